@@ -1,0 +1,78 @@
+//! The PD baseline, Eqs. (34) and (56), with state - reference in the law (MODEL.md: the
+//! paper's literal sign is positive feedback).
+use msgs::State;
+
+use super::math::Real;
+use super::reference::Reference;
+
+/// PD gains, K1 = [kp1 I, kd1 I] (reels) and K2 = [kp2 I, kd2 I] (thrusters).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gains {
+    /// Reel length gain kp1 [V/m].
+    pub kp1: Real,
+    /// Reel speed gain kd1 [V s/m].
+    pub kd1: Real,
+    /// Position gain kp2 [1/s^2].
+    pub kp2: Real,
+    /// Velocity gain kd2 [1/s].
+    pub kd2: Real,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Gains {
+            kp1: 7.0,
+            kd1: 1.0,
+            kp2: 1.0,
+            kd2: 2.0,
+        }
+    }
+}
+
+/// Eq. (34): nu_b = -kp1 (l - l_d) - kd1 (ldot - a) [V].
+pub fn reel_voltage(g: &Gains, s: &State, r: &Reference) -> [Real; 3] {
+    let mut nu = [0.0; 3];
+    for (j, v) in nu.iter_mut().enumerate() {
+        *v = -g.kp1 * (s.tether_length(j) - r.l) - g.kd1 * (s.reel_speed(j) - r.ldot);
+    }
+    nu
+}
+
+/// Eq. (56): u_b = -kp2 (r - r^d) - kd2 (v - v^d) [m/s^2].
+pub fn thrust(g: &Gains, s: &State, r: &Reference) -> [Real; 6] {
+    let mut u = [0.0; 6];
+    let (pos, vel) = (s.positions(), s.velocities());
+    for (k, v) in u.iter_mut().enumerate() {
+        *v = -g.kp2 * (pos[k] - r.r[k]) - g.kd2 * (vel[k] - r.v[k]);
+    }
+    u
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::reference::ReferenceParams;
+
+    #[test]
+    fn pd_pushes_back_towards_the_reference() {
+        let p = ReferenceParams::default();
+        let r = Reference::at(5.0, &p);
+        let mut s = State::new(500, 5.0, r.as_state());
+        assert_eq!(reel_voltage(&Gains::default(), &s, &r), [0.0; 3]);
+        assert_eq!(thrust(&Gains::default(), &s, &r), [0.0; 6]);
+        // Tether too long and reeling out too fast: the voltage must reel in (negative).
+        s.y[12] += 0.1;
+        s.y[15] += 0.2;
+        let nu = reel_voltage(&Gains::default(), &s, &r);
+        assert!((nu[0] - (-7.0 * 0.1 - 1.0 * 0.2)).abs() < 1e-12);
+        assert_eq!(nu[1], 0.0);
+        // Satellite 2 too far along +x: thrust along -x.
+        s.y[2] += 0.5;
+        s.y[8] -= 0.25;
+        let u = thrust(&Gains::default(), &s, &r);
+        assert!((u[2] - (-0.5 + 0.5)).abs() < 1e-12);
+        s.y[8] += 0.25;
+        let u = thrust(&Gains::default(), &s, &r);
+        assert!((u[2] + 0.5).abs() < 1e-12);
+    }
+}

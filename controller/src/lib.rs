@@ -1,0 +1,15 @@
+//! The ttfs controller.
+//!
+//! [`core`] is the control law: `no_std`, allocation-free and free of `unsafe`. It is what flies,
+//! what the in-process simulator runs and what the trainer trains around. Everything that needs
+//! an operating system (the iceoryx2 loop, file loading) sits behind the `std` feature.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![forbid(unsafe_code)]
+
+pub mod core;
+
+pub use crate::core::{
+    pd::Gains,
+    reference::{Reference, ReferenceParams},
+    Controller, ControllerConfig, Mode, StepError,
+};

@@ -1,0 +1,199 @@
+//! The run report: MODEL.md's "reported figures", taken over the control steps
+//! t_k = 0, dt, .., duration (both ends included); steady state means t_k >= settle_time.
+use serde::Serialize;
+
+use crate::trace::Row;
+
+/// The range of a signed error over all t and over the steady state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Band {
+    pub min: f64,
+    pub max: f64,
+    pub max_abs: f64,
+    pub ss_min: f64,
+    pub ss_max: f64,
+    pub ss_max_abs: f64,
+}
+
+impl Band {
+    const EMPTY: Band = Band {
+        min: f64::INFINITY,
+        max: f64::NEG_INFINITY,
+        max_abs: 0.0,
+        ss_min: f64::INFINITY,
+        ss_max: f64::NEG_INFINITY,
+        ss_max_abs: 0.0,
+    };
+
+    fn add(&mut self, v: f64, steady: bool) {
+        self.min = self.min.min(v);
+        self.max = self.max.max(v);
+        self.max_abs = self.max_abs.max(v.abs());
+        if steady {
+            self.ss_min = self.ss_min.min(v);
+            self.ss_max = self.ss_max.max(v);
+            self.ss_max_abs = self.ss_max_abs.max(v.abs());
+        }
+    }
+}
+
+/// The range of the elongation dist/l - 1.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Elongation {
+    pub min: f64,
+    pub max: f64,
+    pub ss_min: f64,
+    pub ss_max: f64,
+}
+
+/// The figures of one run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Tether length error l - l_d [m].
+    pub tether_length_error: Band,
+    /// Reel speed error ldot - a [m/s].
+    pub reel_speed_error: Band,
+    /// Satellite position error r - r^d, any axis [m].
+    pub position_error: Band,
+    /// Satellite velocity error v - v^d, any axis [m/s].
+    pub velocity_error: Band,
+    /// dist/l - 1 over the three tethers.
+    pub elongation: Elongation,
+    /// Largest tension [N].
+    pub peak_tension: f64,
+    /// Largest |u| component [m/s^2].
+    pub peak_thrust: f64,
+    /// Largest per-satellite |u_i| [m/s^2].
+    pub peak_thrust_norm: f64,
+    /// Largest |nu| [V].
+    pub peak_voltage: f64,
+    /// Eq. (63): sum over applied commands of u_k^T u_k dt [m^2/s^3].
+    pub isv: f64,
+    /// Control steps recorded (both ends included).
+    pub samples: u64,
+    /// Steps whose command the plant replaced by its safe command.
+    pub safe_mode_steps: u64,
+}
+
+/// Accumulates a [`Report`] step by step.
+#[derive(Debug, Clone)]
+pub struct ReportBuilder {
+    settle_time: f64,
+    dt: f64,
+    r: Report,
+}
+
+impl ReportBuilder {
+    pub fn new(settle_time: f64, dt: f64) -> ReportBuilder {
+        ReportBuilder {
+            settle_time,
+            dt,
+            r: Report {
+                tether_length_error: Band::EMPTY,
+                reel_speed_error: Band::EMPTY,
+                position_error: Band::EMPTY,
+                velocity_error: Band::EMPTY,
+                elongation: Elongation {
+                    min: f64::INFINITY,
+                    max: f64::NEG_INFINITY,
+                    ss_min: f64::INFINITY,
+                    ss_max: f64::NEG_INFINITY,
+                },
+                peak_tension: 0.0,
+                peak_thrust: 0.0,
+                peak_thrust_norm: 0.0,
+                peak_voltage: 0.0,
+                isv: 0.0,
+                samples: 0,
+                safe_mode_steps: 0,
+            },
+        }
+    }
+
+    /// Adds one control step; `applied` says whether its command was held over a period (false
+    /// for the final state, whose command is computed but never applied).
+    pub fn add(&mut self, row: &Row<'_>, applied: bool) {
+        let steady = row.state.t >= self.settle_time - 1e-9 * self.dt;
+        let r = &mut self.r;
+        let (s, rf, c) = (row.state, row.reference, row.command);
+        for j in 0..3 {
+            r.tether_length_error.add(s.tether_length(j) - rf.l, steady);
+            r.reel_speed_error.add(s.reel_speed(j) - rf.ldot, steady);
+            r.peak_voltage = r.peak_voltage.max(c.nu[j].abs());
+            r.peak_tension = r.peak_tension.max(row.tensions[j]);
+        }
+        let (pos, vel) = (s.positions(), s.velocities());
+        for k in 0..6 {
+            r.position_error.add(pos[k] - rf.r[k], steady);
+            r.velocity_error.add(vel[k] - rf.v[k], steady);
+            r.peak_thrust = r.peak_thrust.max(c.u[k].abs());
+        }
+        for i in 0..3 {
+            let [ux, uy] = c.thrust(i);
+            r.peak_thrust_norm = r.peak_thrust_norm.max((ux * ux + uy * uy).sqrt());
+        }
+        for e in row.elongations() {
+            r.elongation.min = r.elongation.min.min(e);
+            r.elongation.max = r.elongation.max.max(e);
+            if steady {
+                r.elongation.ss_min = r.elongation.ss_min.min(e);
+                r.elongation.ss_max = r.elongation.ss_max.max(e);
+            }
+        }
+        if applied {
+            r.isv += c.u.iter().map(|v| v * v).sum::<f64>() * self.dt;
+            if c.flags & msgs::command_flags::SAFE_MODE != 0 {
+                r.safe_mode_steps += 1;
+            }
+        }
+        r.samples += 1;
+    }
+
+    pub fn finish(self) -> Report {
+        self.r
+    }
+}
+
+impl Report {
+    /// A readable table of the figures.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let band = |s: &mut String, name: &str, unit: &str, b: &Band| {
+            s.push_str(&format!(
+                "  {name:<22} {:>+10.4} .. {:>+9.4} {unit:<5}  t>=settle: {:>+10.4} .. {:>+9.4}  max|.| {:.4}\n",
+                b.min, b.max, b.ss_min, b.ss_max, b.ss_max_abs
+            ));
+        };
+        band(
+            &mut s,
+            "tether length error",
+            "m",
+            &self.tether_length_error,
+        );
+        band(&mut s, "reel speed error", "m/s", &self.reel_speed_error);
+        band(&mut s, "position error", "m", &self.position_error);
+        band(&mut s, "velocity error", "m/s", &self.velocity_error);
+        let e = &self.elongation;
+        s.push_str(&format!(
+            "  {:<22} {:>+10.2e} .. {:>+9.2e} {:<5}  t>=settle: {:>+10.2e} .. {:>+9.2e}\n",
+            "elongation dist/l-1", e.min, e.max, "", e.ss_min, e.ss_max
+        ));
+        s.push_str(&format!(
+            "  {:<22} {:>10.4} N\n",
+            "peak tension", self.peak_tension
+        ));
+        s.push_str(&format!(
+            "  {:<22} {:>10.4} m/s^2 (largest component; per-satellite norm {:.4})\n",
+            "peak thrust", self.peak_thrust, self.peak_thrust_norm
+        ));
+        s.push_str(&format!(
+            "  {:<22} {:>10.4} V\n",
+            "peak voltage", self.peak_voltage
+        ));
+        s.push_str(&format!(
+            "  {:<22} {:>10.4} m^2/s^3\n",
+            "ISV (Eq. 63)", self.isv
+        ));
+        s
+    }
+}

@@ -1,0 +1,546 @@
+//! Scenario files (TOML): what to simulate, validated before anything runs.
+//!
+//! Every key is optional and takes the default of the paper's 100 s deployment. An unknown key,
+//! a wrong array length, a non-finite or non-physical value is refused with a message that
+//! names the key, the value and what is allowed.
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use controller::{ControllerConfig, Gains, Mode, Reference, ReferenceParams};
+use msgs::STATE_DIM;
+use serde::Deserialize;
+
+use crate::dynamics::{Plant, Switches};
+use crate::params::Params;
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// A short name for reports (the file stem when not given).
+    pub name: String,
+    /// Simulated time [s], a whole number of steps.
+    pub duration: f64,
+    /// Control period [s].
+    pub dt: f64,
+    /// duration / dt.
+    pub steps: u64,
+    /// Which control law runs.
+    pub controller: Mode,
+    /// Start of the steady-state figures [s].
+    pub settle_time: f64,
+    pub gains: Gains,
+    pub switches: Switches,
+    /// RK4 steps per control period.
+    pub substeps: u32,
+    pub params: Params,
+    /// The plant state at t = 0.
+    pub initial: [f64; STATE_DIM],
+}
+
+/// Why a scenario was refused.
+#[derive(Debug)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or has a key or type this program does not know.
+    Parse { origin: String, message: String },
+    /// A value is out of its allowed range.
+    Invalid {
+        key: String,
+        value: String,
+        allowed: String,
+    },
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ScenarioError::Io { path, source } => {
+                write!(f, "cannot read scenario {}: {source}", path.display())
+            }
+            ScenarioError::Parse { origin, message } => {
+                write!(f, "scenario {origin} is not valid: {}", message.trim_end())
+            }
+            ScenarioError::Invalid {
+                key,
+                value,
+                allowed,
+            } => write!(
+                f,
+                "scenario key `{key}` = {value} is not allowed: {allowed}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: Option<String>,
+    description: Option<String>,
+    duration: Option<f64>,
+    dt: Option<f64>,
+    controller: Option<String>,
+    settle_time: Option<f64>,
+    #[serde(default)]
+    gains: RawGains,
+    #[serde(default)]
+    disturbances: RawDisturbances,
+    #[serde(default)]
+    model: RawModel,
+    #[serde(default)]
+    initial: RawInitial,
+    #[serde(default)]
+    plant: Params,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGains {
+    kp1: Option<f64>,
+    kd1: Option<f64>,
+    kp2: Option<f64>,
+    kd2: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDisturbances {
+    satellites: Option<bool>,
+    reels: Option<bool>,
+    delta_sign: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawModel {
+    orbit_terms: Option<bool>,
+    substeps: Option<i64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInitial {
+    start: Option<String>,
+    position_offset: Option<Vec<f64>>,
+    velocity_offset: Option<Vec<f64>>,
+    position: Option<Vec<f64>>,
+    velocity: Option<Vec<f64>>,
+    tether_length: Option<Vec<f64>>,
+    reel_speed: Option<Vec<f64>>,
+}
+
+fn invalid(key: &str, value: impl fmt::Display, allowed: &str) -> ScenarioError {
+    ScenarioError::Invalid {
+        key: key.to_string(),
+        value: value.to_string(),
+        allowed: allowed.to_string(),
+    }
+}
+
+fn finite_positive(key: &str, v: f64, unit: &str) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(key, v, &format!("must be finite and > 0 [{unit}]")))
+    }
+}
+
+fn finite_non_negative(key: &str, v: f64, unit: &str) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(
+            key,
+            v,
+            &format!("must be finite and >= 0 [{unit}]"),
+        ))
+    }
+}
+
+fn array<const N: usize>(key: &str, v: &[f64], names: &str) -> Result<[f64; N], ScenarioError> {
+    if v.len() != N {
+        return Err(invalid(
+            key,
+            format!("{v:?}"),
+            &format!("needs exactly {N} values ({names}), got {}", v.len()),
+        ));
+    }
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(invalid(
+            key,
+            format!("{v:?}"),
+            &format!("every value must be finite (value {} is {})", i + 1, v[i]),
+        ));
+    }
+    let mut out = [0.0; N];
+    out.copy_from_slice(v);
+    Ok(out)
+}
+
+const POS_NAMES: &str = "x1, y1, x2, y2, x3, y3";
+const VEL_NAMES: &str = "vx1, vy1, vx2, vy2, vx3, vy3";
+const TETHER_NAMES: &str = "l12, l23, l13";
+
+impl Default for Scenario {
+    /// The paper's 100 s deployment with the default gains: the same as
+    /// `scenarios/deployment.toml`.
+    fn default() -> Self {
+        Scenario::from_toml_str("", "<defaults>").expect("the defaults are valid")
+    }
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut s = Scenario::from_toml_str(&text, &path.display().to_string())?;
+        if s.name.is_empty() {
+            s.name = path
+                .file_stem()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+        }
+        Ok(s)
+    }
+
+    /// Parses and validates scenario text; `origin` names it in messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
+        let raw: RawScenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        let _ = raw.description;
+        let dt = finite_positive("dt", raw.dt.unwrap_or(0.01), "s")?;
+        let duration = finite_positive("duration", raw.duration.unwrap_or(100.0), "s")?;
+        let steps_f = (duration / dt).round();
+        if (steps_f * dt - duration).abs() > 1e-9 * duration.max(1.0) || steps_f < 1.0 {
+            return Err(invalid(
+                "duration",
+                duration,
+                &format!(
+                    "must be a whole number of control periods dt = {dt} s (e.g. {})",
+                    steps_f.max(1.0) * dt
+                ),
+            ));
+        }
+        if steps_f > 1e9 {
+            return Err(invalid(
+                "duration",
+                duration,
+                "must be at most 1e9 control periods",
+            ));
+        }
+        let steps = steps_f as u64;
+        let controller = match raw.controller.as_deref().unwrap_or("pd") {
+            "pd" => Mode::Pd,
+            "none" => Mode::None,
+            other => {
+                return Err(invalid(
+                    "controller",
+                    format!("\"{other}\""),
+                    "must be \"pd\" (PD baseline) or \"none\" (every command zero)",
+                ))
+            }
+        };
+        let settle_time = raw.settle_time.unwrap_or(10.0);
+        if !(settle_time.is_finite() && (0.0..=duration).contains(&settle_time)) {
+            return Err(invalid(
+                "settle_time",
+                settle_time,
+                &format!("must be finite and within [0, duration = {duration}] [s]"),
+            ));
+        }
+        let d = Gains::default();
+        let gains = Gains {
+            kp1: finite_non_negative("gains.kp1", raw.gains.kp1.unwrap_or(d.kp1), "V/m")?,
+            kd1: finite_non_negative("gains.kd1", raw.gains.kd1.unwrap_or(d.kd1), "V s/m")?,
+            kp2: finite_non_negative("gains.kp2", raw.gains.kp2.unwrap_or(d.kp2), "1/s^2")?,
+            kd2: finite_non_negative("gains.kd2", raw.gains.kd2.unwrap_or(d.kd2), "1/s")?,
+        };
+        let delta_sign = raw.disturbances.delta_sign.unwrap_or(1.0);
+        if !delta_sign.is_finite() {
+            return Err(invalid(
+                "disturbances.delta_sign",
+                delta_sign,
+                "must be finite (1.0 as Eq. 6 prints it, -1.0 as Eq. 3 rearranged gives)",
+            ));
+        }
+        let switches = Switches {
+            satellite_disturbance: raw.disturbances.satellites.unwrap_or(true),
+            reel_disturbance: raw.disturbances.reels.unwrap_or(true),
+            delta_sign,
+            orbit_terms: raw.model.orbit_terms.unwrap_or(true),
+        };
+        let substeps = raw.model.substeps.unwrap_or(1);
+        if !(1..=1000).contains(&substeps) {
+            return Err(invalid(
+                "model.substeps",
+                substeps,
+                "must be a whole number from 1 to 1000 (RK4 steps per control period)",
+            ));
+        }
+        let params = raw.plant;
+        for (name, v) in params.named() {
+            let key = format!("plant.{name}");
+            if !v.is_finite() {
+                return Err(invalid(&key, v, "must be finite"));
+            }
+            if Params::must_be_positive(name) && v <= 0.0 {
+                return Err(invalid(&key, v, "must be > 0 (a physical quantity)"));
+            }
+        }
+        let initial = initial_state(&raw.initial, &params)?;
+        Ok(Scenario {
+            name: raw.name.unwrap_or_default(),
+            duration,
+            dt,
+            steps,
+            controller,
+            settle_time,
+            gains,
+            switches,
+            substeps: substeps as u32,
+            params,
+            initial,
+        })
+    }
+
+    /// The plant this scenario simulates.
+    pub fn plant(&self) -> Plant {
+        Plant::new(self.params, self.switches)
+    }
+
+    /// The reference parameters (l0, a, omega0) taken from the plant table.
+    pub fn reference_params(&self) -> ReferenceParams {
+        ReferenceParams {
+            l0: self.params.l0,
+            a: self.params.a,
+            omega0: self.params.omega0,
+        }
+    }
+
+    /// The controller configuration this scenario flies.
+    pub fn controller_config(&self) -> ControllerConfig {
+        ControllerConfig {
+            mode: self.controller,
+            gains: self.gains,
+            reference: self.reference_params(),
+        }
+    }
+
+    /// t_k = k dt, as a product (never accumulated).
+    pub fn time_of(&self, step: u64) -> f64 {
+        step as f64 * self.dt
+    }
+}
+
+fn initial_state(raw: &RawInitial, params: &Params) -> Result<[f64; STATE_DIM], ScenarioError> {
+    let start = raw.start.as_deref().unwrap_or("reference");
+    let mut y = match start {
+        "reference" => {
+            let rp = ReferenceParams {
+                l0: params.l0,
+                a: params.a,
+                omega0: params.omega0,
+            };
+            Reference::at(0.0, &rp).as_state()
+        }
+        "explicit" => {
+            for (key, v) in [
+                ("initial.position", &raw.position),
+                ("initial.velocity", &raw.velocity),
+                ("initial.tether_length", &raw.tether_length),
+                ("initial.reel_speed", &raw.reel_speed),
+            ] {
+                if v.is_none() {
+                    return Err(invalid(
+                        key,
+                        "(missing)",
+                        "is required with start = \"explicit\" (or use start = \"reference\")",
+                    ));
+                }
+            }
+            for (key, v) in [
+                ("initial.position_offset", &raw.position_offset),
+                ("initial.velocity_offset", &raw.velocity_offset),
+            ] {
+                if let Some(v) = v {
+                    return Err(invalid(
+                        key,
+                        format!("{v:?}"),
+                        "offsets apply to start = \"reference\" only; put the values in position/velocity",
+                    ));
+                }
+            }
+            [0.0; STATE_DIM]
+        }
+        other => {
+            return Err(invalid(
+                "initial.start",
+                format!("\"{other}\""),
+                "must be \"reference\" (on the reference at t = 0) or \"explicit\"",
+            ))
+        }
+    };
+    if let Some(v) = &raw.position {
+        y[0..6].copy_from_slice(&array::<6>("initial.position", v, POS_NAMES)?);
+    }
+    if let Some(v) = &raw.velocity {
+        y[6..12].copy_from_slice(&array::<6>("initial.velocity", v, VEL_NAMES)?);
+    }
+    if let Some(v) = &raw.tether_length {
+        let l = array::<3>("initial.tether_length", v, TETHER_NAMES)?;
+        if l.iter().any(|&x| x <= 0.0) {
+            return Err(invalid(
+                "initial.tether_length",
+                format!("{v:?}"),
+                "every natural length must be > 0 [m]",
+            ));
+        }
+        y[12..15].copy_from_slice(&l);
+    }
+    if let Some(v) = &raw.reel_speed {
+        y[15..18].copy_from_slice(&array::<3>("initial.reel_speed", v, TETHER_NAMES)?);
+    }
+    if let Some(v) = &raw.position_offset {
+        let off = array::<6>("initial.position_offset", v, POS_NAMES)?;
+        for k in 0..6 {
+            y[k] += off[k];
+        }
+    }
+    if let Some(v) = &raw.velocity_offset {
+        let off = array::<6>("initial.velocity_offset", v, VEL_NAMES)?;
+        for k in 0..6 {
+            y[6 + k] += off[k];
+        }
+    }
+    Ok(y)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn refuse(text: &str) -> String {
+        Scenario::from_toml_str(text, "test.toml")
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn defaults_are_the_100_s_deployment() {
+        let s = Scenario::default();
+        assert_eq!(s.steps, 10_000);
+        assert_eq!(s.dt, 0.01);
+        assert_eq!(s.controller, Mode::Pd);
+        assert_eq!(s.gains, Gains::default());
+        assert_eq!(s.settle_time, 10.0);
+        assert_eq!(s.initial[12..15], [1.0; 3]);
+        assert_eq!(s.initial[15..18], [1.0; 3]);
+    }
+
+    #[test]
+    fn refusals_name_the_key_the_value_and_what_is_allowed() {
+        assert_eq!(
+            refuse("dt = -0.01"),
+            "scenario key `dt` = -0.01 is not allowed: must be finite and > 0 [s]"
+        );
+        assert_eq!(
+            refuse("duration = 20.005"),
+            "scenario key `duration` = 20.005 is not allowed: must be a whole number of control \
+             periods dt = 0.01 s (e.g. 20)"
+        );
+        assert_eq!(
+            refuse("duration = nan"),
+            "scenario key `duration` = NaN is not allowed: must be finite and > 0 [s]"
+        );
+        assert_eq!(
+            refuse("controller = \"sac\""),
+            "scenario key `controller` = \"sac\" is not allowed: must be \"pd\" (PD baseline) or \
+             \"none\" (every command zero)"
+        );
+        assert_eq!(
+            refuse("settle_time = 200.0"),
+            "scenario key `settle_time` = 200 is not allowed: must be finite and within [0, \
+             duration = 100] [s]"
+        );
+        assert_eq!(
+            refuse("[plant]\nm = 0.0"),
+            "scenario key `plant.m` = 0 is not allowed: must be > 0 (a physical quantity)"
+        );
+        assert_eq!(
+            refuse("[plant]\nmu = inf"),
+            "scenario key `plant.mu` = inf is not allowed: must be finite"
+        );
+        assert_eq!(
+            refuse("[gains]\nkp1 = -7.0"),
+            "scenario key `gains.kp1` = -7 is not allowed: must be finite and >= 0 [V/m]"
+        );
+        assert_eq!(
+            refuse("[initial]\nposition_offset = [0.0, 0.0, 0.0, 0.0, 0.0]"),
+            "scenario key `initial.position_offset` = [0.0, 0.0, 0.0, 0.0, 0.0] is not allowed: \
+             needs exactly 6 values (x1, y1, x2, y2, x3, y3), got 5"
+        );
+        assert_eq!(
+            refuse("[initial]\ntether_length = [1.0, 0.0, 1.0]"),
+            "scenario key `initial.tether_length` = [1.0, 0.0, 1.0] is not allowed: every natural \
+             length must be > 0 [m]"
+        );
+        assert_eq!(
+            refuse("[initial]\nstart = \"explicit\""),
+            "scenario key `initial.position` = (missing) is not allowed: is required with start = \
+             \"explicit\" (or use start = \"reference\")"
+        );
+        assert_eq!(
+            refuse("[initial]\nstart = \"random\""),
+            "scenario key `initial.start` = \"random\" is not allowed: must be \"reference\" (on \
+             the reference at t = 0) or \"explicit\""
+        );
+        assert_eq!(
+            refuse("[model]\nsubsteps = 0"),
+            "scenario key `model.substeps` = 0 is not allowed: must be a whole number from 1 to \
+             1000 (RK4 steps per control period)"
+        );
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_refused_by_name() {
+        let msg = refuse("[gains]\nkp11 = 3.0");
+        assert!(msg.starts_with("scenario test.toml is not valid:"), "{msg}");
+        assert!(msg.contains("unknown field `kp11`"), "{msg}");
+        assert!(
+            msg.contains("expected one of `kp1`, `kd1`, `kp2`, `kd2`"),
+            "{msg}"
+        );
+        let msg = refuse("durration = 10.0");
+        assert!(msg.contains("unknown field `durration`"), "{msg}");
+        let msg = refuse("[plant]\nmass = 10.0");
+        assert!(msg.contains("unknown field `mass`"), "{msg}");
+        let msg = refuse("dt = \"fast\"");
+        assert!(msg.contains("invalid type: string \"fast\""), "{msg}");
+        assert!(msg.contains("dt"), "{msg}");
+    }
+
+    #[test]
+    fn offsets_and_replacements_shape_the_initial_state() {
+        let s = Scenario::from_toml_str(
+            "[initial]\nposition_offset = [0.1, 0.0, 0.0, 0.0, 0.0, -0.2]\ntether_length = [2.0, 2.0, 2.0]",
+            "t",
+        )
+        .unwrap();
+        let r = Reference::at(0.0, &ReferenceParams::default()).as_state();
+        assert_eq!(s.initial[0], r[0] + 0.1);
+        assert_eq!(s.initial[5], r[5] - 0.2);
+        assert_eq!(s.initial[12..15], [2.0; 3]);
+        assert_eq!(s.initial[15..18], [1.0; 3]);
+    }
+}
