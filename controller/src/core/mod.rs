@@ -2,6 +2,7 @@
 //! baseline and learned terms (Eq. 12). No heap, no syscalls, no locks, no logging.
 
 pub mod math;
+pub mod normalise;
 pub mod pd;
 pub mod reference;
 
