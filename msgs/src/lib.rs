@@ -10,6 +10,11 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
 
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
+pub mod policy;
+
 #[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
 
