@@ -1,1 +1,44 @@
-fn main() {}
+//! Plant benchmarks: one RK4 step, and the 100 s deployment in-process (without and with the
+//! trace written to memory), side by side in one run.
+use std::hint::black_box;
+
+use controller::Controller;
+use criterion::{criterion_group, criterion_main, Criterion};
+use plant_sim::integrate::rk4_step;
+use plant_sim::{run_in_process, Input, Recorder, Scenario};
+
+fn benches(c: &mut Criterion) {
+    let s = Scenario::default();
+    let plant = s.plant();
+    let input = Input {
+        nu: [5.5, 5.4, 5.6],
+        u: [0.1, -0.1, 0.05, 0.0, -0.02, 0.03],
+    };
+    let mut y = s.initial;
+    y[0] += 0.01; // slightly taut
+    c.bench_function("rk4_step", |b| {
+        b.iter(|| rk4_step(&plant, black_box(1.23), 0.01, 1, black_box(&y), &input))
+    });
+    let mut g = c.benchmark_group("deployment_100s");
+    g.sample_size(20);
+    g.bench_function("no_trace", |b| {
+        b.iter(|| {
+            let mut ctl = Controller::new(s.controller_config());
+            let mut rec = Recorder::<std::io::Sink>::new(&s, None, 1).unwrap();
+            run_in_process(&s, &mut ctl, &mut rec).unwrap();
+            black_box(rec.finish().unwrap().0.isv)
+        })
+    });
+    g.bench_function("trace_every_step", |b| {
+        b.iter(|| {
+            let mut ctl = Controller::new(s.controller_config());
+            let mut rec = Recorder::new(&s, Some(Vec::with_capacity(8 << 20)), 1).unwrap();
+            run_in_process(&s, &mut ctl, &mut rec).unwrap();
+            black_box(rec.finish().unwrap().1.unwrap().len())
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(plant, benches);
+criterion_main!(plant);

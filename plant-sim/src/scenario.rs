@@ -35,6 +35,66 @@ pub struct Scenario {
     pub params: Params,
     /// The plant state at t = 0.
     pub initial: [f64; STATE_DIM],
+    /// What a run must achieve to pass (`[pass]`); every criterion is optional.
+    pub pass: PassCriteria,
+    /// How a software-in-the-loop run handles faults (`[sil]`).
+    pub sil: SilSettings,
+}
+
+/// The `[pass]` table: limits a run's figures must stay within. An absent key is not checked.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PassCriteria {
+    /// Largest steady-state (t >= settle_time) satellite position error, any axis [m].
+    pub max_position_error: Option<f64>,
+    /// Largest steady-state tether length error |l - l_d| [m].
+    pub max_tether_length_error: Option<f64>,
+    /// Largest tension over the run [N].
+    pub max_peak_tension: Option<f64>,
+    /// Most control periods without a timely command (SIL realtime).
+    pub max_missed_commands: Option<u64>,
+    /// Most steps flown on the plant's safe command (SIL).
+    pub max_safe_mode_steps: Option<u64>,
+}
+
+impl PassCriteria {
+    /// True when no criterion is set.
+    pub fn is_empty(&self) -> bool {
+        *self == PassCriteria::default()
+    }
+}
+
+/// What the plant applies while the controller is silent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SafeCommand {
+    /// Every voltage and thrust zero.
+    Zero,
+    /// The last command the controller sent.
+    Hold,
+}
+
+/// The `[sil]` table: fault handling of a software-in-the-loop run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SilSettings {
+    /// After this many consecutive control periods without a command the plant applies
+    /// `safe_command` (realtime); before that it holds the last command.
+    pub silent_periods: u64,
+    /// What the plant applies while the controller is silent.
+    pub safe_command: SafeCommand,
+    /// How many times `sil` restarts a controller that died.
+    pub max_restarts: u32,
+    /// In lockstep, how long the plant waits for one command before it gives up [s].
+    pub lockstep_timeout: f64,
+}
+
+impl Default for SilSettings {
+    fn default() -> Self {
+        SilSettings {
+            silent_periods: 5,
+            safe_command: SafeCommand::Zero,
+            max_restarts: 3,
+            lockstep_timeout: 10.0,
+        }
+    }
 }
 
 /// Why a scenario was refused.
@@ -97,6 +157,29 @@ struct RawScenario {
     initial: RawInitial,
     #[serde(default)]
     plant: Params,
+    #[serde(default)]
+    pass: RawPass,
+    #[serde(default)]
+    sil: RawSil,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPass {
+    max_position_error: Option<f64>,
+    max_tether_length_error: Option<f64>,
+    max_peak_tension: Option<f64>,
+    max_missed_commands: Option<i64>,
+    max_safe_mode_steps: Option<i64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSil {
+    silent_periods: Option<i64>,
+    safe_command: Option<String>,
+    max_restarts: Option<i64>,
+    lockstep_timeout: Option<f64>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -299,6 +382,8 @@ impl Scenario {
             }
         }
         let initial = initial_state(&raw.initial, &params)?;
+        let pass = pass_criteria(&raw.pass)?;
+        let sil = sil_settings(&raw.sil)?;
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,
@@ -311,6 +396,8 @@ impl Scenario {
             substeps: substeps as u32,
             params,
             initial,
+            pass,
+            sil,
         })
     }
 
@@ -341,6 +428,96 @@ impl Scenario {
     pub fn time_of(&self, step: u64) -> f64 {
         step as f64 * self.dt
     }
+}
+
+fn count(
+    key: &str,
+    v: Option<i64>,
+    lo: i64,
+    hi: i64,
+    what: &str,
+) -> Result<Option<u64>, ScenarioError> {
+    match v {
+        None => Ok(None),
+        Some(n) if (lo..=hi).contains(&n) => Ok(Some(n as u64)),
+        Some(n) => Err(invalid(
+            key,
+            n,
+            &format!("must be a whole number from {lo} to {hi} ({what})"),
+        )),
+    }
+}
+
+fn pass_criteria(raw: &RawPass) -> Result<PassCriteria, ScenarioError> {
+    let limit = |key: &str, v: Option<f64>, unit: &str| -> Result<Option<f64>, ScenarioError> {
+        v.map(|v| finite_positive(key, v, unit)).transpose()
+    };
+    Ok(PassCriteria {
+        max_position_error: limit("pass.max_position_error", raw.max_position_error, "m")?,
+        max_tether_length_error: limit(
+            "pass.max_tether_length_error",
+            raw.max_tether_length_error,
+            "m",
+        )?,
+        max_peak_tension: limit("pass.max_peak_tension", raw.max_peak_tension, "N")?,
+        max_missed_commands: count(
+            "pass.max_missed_commands",
+            raw.max_missed_commands,
+            0,
+            i64::MAX,
+            "control periods",
+        )?,
+        max_safe_mode_steps: count(
+            "pass.max_safe_mode_steps",
+            raw.max_safe_mode_steps,
+            0,
+            i64::MAX,
+            "control steps",
+        )?,
+    })
+}
+
+fn sil_settings(raw: &RawSil) -> Result<SilSettings, ScenarioError> {
+    let d = SilSettings::default();
+    let safe_command =
+        match raw.safe_command.as_deref() {
+            None => d.safe_command,
+            Some("zero") => SafeCommand::Zero,
+            Some("hold") => SafeCommand::Hold,
+            Some(other) => return Err(invalid(
+                "sil.safe_command",
+                format!("\"{other}\""),
+                "must be \"zero\" (every voltage and thrust zero) or \"hold\" (the last command)",
+            )),
+        };
+    let lockstep_timeout = raw.lockstep_timeout.unwrap_or(d.lockstep_timeout);
+    if !(lockstep_timeout.is_finite() && (0.1..=3600.0).contains(&lockstep_timeout)) {
+        return Err(invalid(
+            "sil.lockstep_timeout",
+            lockstep_timeout,
+            "must be from 0.1 to 3600 [s]",
+        ));
+    }
+    Ok(SilSettings {
+        silent_periods: count(
+            "sil.silent_periods",
+            raw.silent_periods,
+            1,
+            1_000_000,
+            "control periods without a command before the safe command",
+        )?
+        .unwrap_or(d.silent_periods),
+        safe_command,
+        max_restarts: count(
+            "sil.max_restarts",
+            raw.max_restarts,
+            0,
+            100,
+            "controller restarts",
+        )?
+        .map_or(d.max_restarts, |n| n as u32),
+        lockstep_timeout,
+    })
 }
 
 fn initial_state(raw: &RawInitial, params: &Params) -> Result<[f64; STATE_DIM], ScenarioError> {
@@ -510,6 +687,55 @@ mod tests {
             "scenario key `model.substeps` = 0 is not allowed: must be a whole number from 1 to \
              1000 (RK4 steps per control period)"
         );
+    }
+
+    #[test]
+    fn pass_and_sil_tables_are_read_and_refused_by_name() {
+        let s = Scenario::default();
+        assert!(s.pass.is_empty());
+        assert_eq!(s.sil, SilSettings::default());
+        let s = Scenario::from_toml_str(
+            "[pass]\nmax_position_error = 0.5\nmax_missed_commands = 0\n\
+             [sil]\nsilent_periods = 3\nsafe_command = \"hold\"\nmax_restarts = 1",
+            "t",
+        )
+        .unwrap();
+        assert_eq!(s.pass.max_position_error, Some(0.5));
+        assert_eq!(s.pass.max_missed_commands, Some(0));
+        assert_eq!(s.pass.max_peak_tension, None);
+        assert_eq!(s.sil.silent_periods, 3);
+        assert_eq!(s.sil.safe_command, SafeCommand::Hold);
+        assert_eq!(s.sil.max_restarts, 1);
+        assert_eq!(
+            refuse("[pass]\nmax_position_error = -0.5"),
+            "scenario key `pass.max_position_error` = -0.5 is not allowed: must be finite and > 0 [m]"
+        );
+        assert_eq!(
+            refuse("[pass]\nmax_missed_commands = -1"),
+            "scenario key `pass.max_missed_commands` = -1 is not allowed: must be a whole number \
+             from 0 to 9223372036854775807 (control periods)"
+        );
+        assert_eq!(
+            refuse("[sil]\nsafe_command = \"brake\""),
+            "scenario key `sil.safe_command` = \"brake\" is not allowed: must be \"zero\" (every \
+             voltage and thrust zero) or \"hold\" (the last command)"
+        );
+        assert_eq!(
+            refuse("[sil]\nsilent_periods = 0"),
+            "scenario key `sil.silent_periods` = 0 is not allowed: must be a whole number from 1 \
+             to 1000000 (control periods without a command before the safe command)"
+        );
+        assert_eq!(
+            refuse("[sil]\nmax_restarts = 1000"),
+            "scenario key `sil.max_restarts` = 1000 is not allowed: must be a whole number from 0 \
+             to 100 (controller restarts)"
+        );
+        assert_eq!(
+            refuse("[sil]\nlockstep_timeout = 0.0"),
+            "scenario key `sil.lockstep_timeout` = 0 is not allowed: must be from 0.1 to 3600 [s]"
+        );
+        let msg = refuse("[sil]\nrestarts = 2");
+        assert!(msg.contains("unknown field `restarts`"), "{msg}");
     }
 
     #[test]

@@ -50,6 +50,7 @@ impl Row<'_> {
 pub struct TraceWriter<W: Write> {
     out: io::BufWriter<W>,
     fmt: ryu::Buffer,
+    line: Vec<u8>,
 }
 
 impl<W: Write> TraceWriter<W> {
@@ -65,40 +66,48 @@ impl<W: Write> TraceWriter<W> {
         Ok(TraceWriter {
             out,
             fmt: ryu::Buffer::new(),
+            line: Vec::with_capacity(1024),
         })
     }
 
-    fn num(&mut self, v: f64) -> io::Result<()> {
+    fn num(&mut self, v: f64) {
         if v.is_finite() {
             let s = self.fmt.format_finite(v);
-            self.out.write_all(s.as_bytes())
+            self.line.extend_from_slice(s.as_bytes());
+        } else if v.is_nan() {
+            self.line.extend_from_slice(b"NaN");
+        } else if v > 0.0 {
+            self.line.extend_from_slice(b"inf");
         } else {
-            write!(self.out, "{v}")
+            self.line.extend_from_slice(b"-inf");
         }
     }
 
-    fn nums(&mut self, vs: &[f64]) -> io::Result<()> {
+    fn nums(&mut self, vs: &[f64]) {
         for &v in vs {
-            self.out.write_all(b",")?;
-            self.num(v)?;
+            self.line.push(b',');
+            self.num(v);
         }
-        Ok(())
     }
 
     /// Appends one row.
     pub fn write(&mut self, row: &Row<'_>) -> io::Result<()> {
-        self.num(row.state.t)?;
-        self.nums(&row.state.y)?;
-        self.nums(row.tensions)?;
-        self.nums(&row.command.nu)?;
-        self.nums(&row.command.u)?;
-        self.nums(&[row.reference.l, row.position_error()])?;
-        self.nums(&row.elongations())?;
-        writeln!(
-            self.out,
+        self.line.clear();
+        self.num(row.state.t);
+        self.nums(&row.state.y);
+        self.nums(row.tensions);
+        self.nums(&row.command.nu);
+        self.nums(&row.command.u);
+        self.nums(&[row.reference.l, row.position_error()]);
+        self.nums(&row.elongations());
+        use std::io::Write as _;
+        write!(
+            self.line,
             ",{},{},{:08x}",
             row.state.step, row.command.flags, row.command.policy_hash
-        )
+        )?;
+        self.line.push(b'\n');
+        self.out.write_all(&self.line)
     }
 
     /// Flushes the buffer and returns the sink.

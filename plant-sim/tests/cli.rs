@@ -1,0 +1,237 @@
+//! `plant-sim simulate` as a user runs it: files, determinism, refusals.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use controller::Controller;
+use plant_sim::trace::{EXTRA_COLUMNS, REQUIRED_COLUMNS};
+use plant_sim::{Scenario, Simulation};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_plant-sim"))
+}
+
+fn scenarios() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ttfs-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn simulate(args: &[&str]) -> std::process::Output {
+    bin().arg("simulate").args(args).output().unwrap()
+}
+
+#[test]
+fn the_shipped_deployment_file_is_the_built_in_default() {
+    let mut s = Scenario::load(&scenarios().join("deployment.toml")).unwrap();
+    assert_eq!(s.name, "deployment");
+    s.name.clear();
+    assert_eq!(s, Scenario::default());
+}
+
+#[test]
+fn every_shipped_scenario_loads() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(scenarios()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 5, "only {n} scenarios shipped");
+}
+
+#[test]
+fn two_runs_write_bit_identical_traces_and_reports() {
+    let dir = tmp("twice");
+    let scenario = scenarios().join("short.toml");
+    let mut outputs = Vec::new();
+    for run in ["a", "b"] {
+        let trace = dir.join(run).join("trace.csv");
+        let out = simulate(&[
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--out",
+            trace.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            stdout.contains("tether length error") && stdout.contains("ISV"),
+            "{stdout}"
+        );
+        outputs.push((
+            std::fs::read(&trace).unwrap(),
+            std::fs::read(dir.join(run).join("report.json")).unwrap(),
+        ));
+    }
+    assert_eq!(outputs[0].0, outputs[1].0, "traces differ");
+    assert_eq!(outputs[0].1, outputs[1].1, "reports differ");
+    let report: serde_json::Value = serde_json::from_slice(&outputs[0].1).unwrap();
+    for key in [
+        "tether_length_error",
+        "reel_speed_error",
+        "position_error",
+        "velocity_error",
+        "elongation",
+        "peak_tension",
+        "peak_thrust",
+        "peak_thrust_norm",
+        "peak_voltage",
+        "isv",
+    ] {
+        assert!(report.get(key).is_some(), "report.json lacks {key}");
+    }
+    for key in ["min", "max", "max_abs", "ss_min", "ss_max", "ss_max_abs"] {
+        assert!(
+            report["position_error"][key].is_f64(),
+            "position_error.{key}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_trace_has_the_documented_columns_and_parses_back_to_the_same_f64() {
+    let dir = tmp("columns");
+    let trace = dir.join("trace.csv");
+    let scenario = scenarios().join("short.toml");
+    let out = simulate(&[
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--out",
+        trace.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header[..31], REQUIRED_COLUMNS);
+    assert_eq!(header[31..], EXTRA_COLUMNS);
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2001, "one row per step, both ends included");
+    // Replay the same scenario in this process: every state value in the file must parse back
+    // to exactly the f64 the plant held.
+    let s = Scenario::load(&scenario).unwrap();
+    let mut sim = Simulation::new(s.clone());
+    let mut c = Controller::new(s.controller_config());
+    let mut cmd = msgs::Command::ZERO;
+    for row in &rows {
+        let state = sim.state();
+        c.step(&state, &mut cmd).unwrap();
+        assert_eq!(row[0].parse::<f64>().unwrap(), state.t);
+        for k in 0..18 {
+            assert_eq!(
+                row[1 + k].parse::<f64>().unwrap().to_bits(),
+                state.y[k].to_bits(),
+                "{}",
+                header[1 + k]
+            );
+        }
+        for j in 0..3 {
+            assert_eq!(row[22 + j].parse::<f64>().unwrap(), cmd.nu[j]);
+        }
+        for k in 0..6 {
+            assert_eq!(row[25 + k].parse::<f64>().unwrap(), cmd.u[k]);
+        }
+        if !sim.is_done() {
+            sim.advance(&cmd);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn every_writes_one_row_per_interval() {
+    let dir = tmp("every");
+    let trace = dir.join("trace.csv");
+    let scenario = scenarios().join("short.toml");
+    let out = simulate(&[
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--out",
+        trace.to_str().unwrap(),
+        "--every",
+        "0.5",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let times: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(times.len(), 41);
+    assert_eq!(times[1], 0.5);
+    assert_eq!(*times.last().unwrap(), 20.0);
+    let bad = simulate(&["--out", trace.to_str().unwrap(), "--every", "0.015"]);
+    assert!(!bad.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&bad.stderr).trim(),
+        "plant-sim: --every 0.015 is not allowed: it must be a positive whole number of control \
+         periods (dt = 0.01 s)"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_refused_scenario_says_why_and_writes_nothing() {
+    let dir = tmp("refused");
+    std::fs::create_dir_all(&dir).unwrap();
+    let cases = [
+        (
+            "dt = 0.0\n",
+            "scenario key `dt` = 0 is not allowed: must be finite and > 0 [s]",
+        ),
+        (
+            "[plant]\nm = -5.0\n",
+            "scenario key `plant.m` = -5 is not allowed: must be > 0 (a physical quantity)",
+        ),
+        (
+            "[gains]\nkp = 1.0\n",
+            "unknown field `kp`, expected one of `kp1`, `kd1`, `kp2`, `kd2`",
+        ),
+    ];
+    for (i, (text, message)) in cases.iter().enumerate() {
+        let file = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&file, text).unwrap();
+        let out_dir = dir.join(format!("out{i}"));
+        let out = simulate(&[
+            "--scenario",
+            file.to_str().unwrap(),
+            "--out",
+            out_dir.join("trace.csv").to_str().unwrap(),
+        ]);
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(message), "{stderr}");
+        assert!(!out_dir.exists(), "a refused scenario must write nothing");
+    }
+    let out = simulate(&[
+        "--scenario",
+        "/nonexistent/x.toml",
+        "--out",
+        dir.join("o/t.csv").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("cannot read scenario /nonexistent/x.toml")
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
