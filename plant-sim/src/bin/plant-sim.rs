@@ -58,11 +58,10 @@ fn simulate(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let scenario = match scenario {
         Some(p) => Scenario::load(p)?,
-        None => {
-            let mut s = Scenario::default();
-            s.name = "deployment (built-in)".into();
-            s
-        }
+        None => Scenario {
+            name: "deployment (built-in)".into(),
+            ..Scenario::default()
+        },
     };
     let every_steps = match every {
         None => 1,
