@@ -7,6 +7,8 @@
 #![forbid(unsafe_code)]
 
 pub mod core;
+#[cfg(feature = "std")]
+pub mod shell;
 
 pub use crate::core::{
     pd::Gains,

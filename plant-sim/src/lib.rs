@@ -10,6 +10,8 @@ pub mod integrate;
 pub mod params;
 pub mod report;
 pub mod scenario;
+#[cfg(feature = "sil")]
+pub mod serve;
 pub mod sim;
 pub mod trace;
 

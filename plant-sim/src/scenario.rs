@@ -424,6 +424,47 @@ impl Scenario {
         }
     }
 
+    /// The same scenario cut or stretched to `duration` seconds (sil's `--duration`), checked
+    /// like the `duration` key.
+    pub fn with_duration(&self, duration: f64) -> Result<Scenario, ScenarioError> {
+        let key = "--duration";
+        let duration = finite_positive(key, duration, "s")?;
+        let steps_f = (duration / self.dt).round();
+        if (steps_f * self.dt - duration).abs() > 1e-9 * duration.max(1.0) || steps_f < 1.0 {
+            return Err(invalid(
+                key,
+                duration,
+                &format!(
+                    "must be a whole number of control periods dt = {} s (e.g. {})",
+                    self.dt,
+                    steps_f.max(1.0) * self.dt
+                ),
+            ));
+        }
+        if steps_f > 1e9 {
+            return Err(invalid(
+                key,
+                duration,
+                "must be at most 1e9 control periods",
+            ));
+        }
+        if self.settle_time > duration {
+            return Err(invalid(
+                key,
+                duration,
+                &format!(
+                    "must be at least the scenario's settle_time = {} s (set a smaller \
+                     settle_time in the scenario for shorter runs)",
+                    self.settle_time
+                ),
+            ));
+        }
+        let mut s = self.clone();
+        s.duration = duration;
+        s.steps = steps_f as u64;
+        Ok(s)
+    }
+
     /// t_k = k dt, as a product (never accumulated).
     pub fn time_of(&self, step: u64) -> f64 {
         step as f64 * self.dt

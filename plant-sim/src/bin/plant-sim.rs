@@ -32,6 +32,9 @@ enum Cmd {
         #[arg(long, value_name = "SECONDS")]
         every: Option<f64>,
     },
+    /// Serves the plant to a controller process over iceoryx2 (a SIL run; `sil run` starts it).
+    #[cfg(feature = "sil")]
+    Serve(serve_cmd::Args),
 }
 
 fn main() -> ExitCode {
@@ -48,6 +51,132 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        #[cfg(feature = "sil")]
+        Cmd::Serve(args) => match serve_cmd::main(args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("plant-sim serve: {e}");
+                ExitCode::FAILURE
+            }
+        },
+    }
+}
+
+#[cfg(feature = "sil")]
+mod serve_cmd {
+    use std::fs::File;
+    use std::io::BufWriter;
+    use std::path::PathBuf;
+    use std::time::Duration;
+
+    use controller::shell::link;
+    use controller::shell::run::WaitMode;
+    use plant_sim::serve::{serve, ServeConfig, TimeMode};
+    use plant_sim::{Recorder, Scenario};
+
+    #[derive(clap::Args)]
+    pub struct Args {
+        /// The run's service prefix (`<prefix>/state`, `<prefix>/command`).
+        #[arg(long)]
+        prefix: String,
+        /// Scenario file (TOML); the built-in 100 s deployment when omitted.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// `lockstep` (deterministic, as fast as the pair goes) or `realtime` (dt of wall time per step).
+        #[arg(long, default_value = "lockstep")]
+        mode: TimeMode,
+        /// Simulated time [s] instead of the scenario's duration.
+        #[arg(long, value_name = "SECONDS")]
+        duration: Option<f64>,
+        /// Folder for trace.csv, timing.csv and plant.json.
+        #[arg(long)]
+        out: PathBuf,
+        /// Spin on the command subscriber instead of sleeping on the command event.
+        #[arg(long)]
+        busy_poll: bool,
+        /// How long to wait for the controller to connect [s].
+        #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+        connect_timeout: f64,
+        /// Lock memory (mlockall); a refusal is reported and the run goes on.
+        #[arg(long)]
+        rt: bool,
+    }
+
+    pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
+        link::quiet_logs();
+        let mut scenario = match &args.scenario {
+            Some(p) => Scenario::load(p)?,
+            None => {
+                let mut s = Scenario::default();
+                s.name = "deployment (built-in)".into();
+                s
+            }
+        };
+        if let Some(d) = args.duration {
+            scenario = scenario.with_duration(d)?;
+        }
+        if !(args.connect_timeout.is_finite() && args.connect_timeout > 0.0) {
+            return Err(format!(
+                "--connect-timeout {} is not allowed: it must be a positive number of seconds",
+                args.connect_timeout
+            )
+            .into());
+        }
+        std::fs::create_dir_all(&args.out)
+            .map_err(|e| format!("cannot create the folder {}: {e}", args.out.display()))?;
+        let create = |name: &str| {
+            let p = args.out.join(name);
+            File::create(&p).map_err(|e| format!("cannot create {}: {e}", p.display()))
+        };
+        let trace = create("trace.csv")?;
+        let mut timing = BufWriter::with_capacity(1 << 16, create("timing.csv")?);
+        if args.rt {
+            if let Err(e) = mlockall() {
+                eprintln!("plant-sim serve: mlockall refused ({e}); running without locked memory");
+            }
+        }
+        let config = ServeConfig {
+            prefix: args.prefix.clone(),
+            mode: args.mode,
+            wait: if args.busy_poll {
+                WaitMode::BusyPoll
+            } else {
+                WaitMode::Event
+            },
+            connect_timeout: Duration::from_secs_f64(args.connect_timeout),
+        };
+        let mut recorder = Recorder::new(&scenario, Some(trace), 1)?;
+        let started = std::time::Instant::now();
+        let result = serve(&scenario, &config, &mut recorder, &mut timing);
+        let wall = started.elapsed().as_secs_f64();
+        // Whatever happened, keep what was recorded.
+        let (report, _) = recorder.finish()?;
+        std::io::Write::flush(&mut timing)?;
+        let (stats, error) = match result {
+            Ok(s) => (Some(s), None),
+            Err(e) => (None, Some(e.to_string())),
+        };
+        let json = serde_json::json!({
+            "scenario": scenario.name,
+            "mode": args.mode,
+            "steps_planned": scenario.steps + 1,
+            "wall_s": wall,
+            "stats": stats,
+            "error": error,
+            "report": report,
+        });
+        let p = args.out.join("plant.json");
+        std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        match error {
+            Some(e) => Err(e.into()),
+            None => Ok(()),
+        }
+    }
+
+    fn mlockall() -> std::io::Result<()> {
+        // The controller crate's shell has the one place that talks to the OS for this.
+        controller::shell::clock::lock_memory()
     }
 }
 

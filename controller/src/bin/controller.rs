@@ -1,0 +1,41 @@
+//! `controller`: the ttfs controller as a process.
+//!
+//! Each subcommand lives in its own module under `src/bin/controller/`; adding one is a new
+//! module, a variant of [`Cmd`] and a line in `main`.
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[path = "controller/run.rs"]
+mod run;
+
+#[derive(Parser)]
+#[command(
+    name = "controller",
+    version,
+    about = "The ttfs controller process (control core behind an iceoryx2 link)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Serves the plant of one SIL run: state in, command out, until the final state.
+    Run(run::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Cmd::Run(args) => run::main(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("controller: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,327 @@
+//! The iceoryx2 services of one SIL run: `<prefix>/state` and `<prefix>/command`.
+//!
+//! Each name carries a publish-subscribe service (the message) and an event service (the
+//! wake-up that follows every send). The plant and the controller both open them through this
+//! module, so both ask for the same settings; iceoryx2 refuses a mismatch at open.
+//!
+//! Runs are isolated by the service-name prefix, not by iceoryx2's global file prefix: all
+//! ttfs runs share one iceoryx2 namespace so that every new node cleans the resources that a
+//! killed run left behind (iceoryx2 does that when a node is created).
+use std::fmt;
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use msgs::{Command, State};
+
+/// The iceoryx2 service flavour every ttfs process uses (inter-process, single-threaded ports).
+pub type Ipc = ipc::Service;
+
+/// Which side of the link a process is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Plant,
+    Controller,
+}
+
+impl Role {
+    fn as_str(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Controller => "controller",
+        }
+    }
+}
+
+/// Why the link could not be set up or used.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkError {
+    /// The prefix is not usable as a service-name prefix.
+    BadPrefix { prefix: String, why: &'static str },
+    /// iceoryx2 refused an operation; `what` says which.
+    Ipc { what: String, detail: String },
+}
+
+impl fmt::Display for LinkError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LinkError::BadPrefix { prefix, why } => write!(
+                f,
+                "prefix {prefix:?} is not allowed: {why} (use 1 to 64 characters from \
+                 A-Z a-z 0-9 _ - ., e.g. `ttfs-run1`)"
+            ),
+            LinkError::Ipc { what, detail } => write!(
+                f,
+                "iceoryx2 could not {what}: {detail} (stale files of a killed run are cleaned \
+                 at the next start; if this persists, check /dev/shm and /tmp/iceoryx2)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for LinkError {}
+
+fn ipc_err(what: impl Into<String>) -> impl FnOnce(&dyn fmt::Debug) -> LinkError {
+    let what = what.into();
+    move |e| LinkError::Ipc {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+macro_rules! ipc_try {
+    ($e:expr, $what:expr) => {
+        $e.map_err(|e| ipc_err($what)(&e))?
+    };
+}
+
+/// Checks that `prefix` can name a run's services.
+pub fn check_prefix(prefix: &str) -> Result<(), LinkError> {
+    let bad = |why| {
+        Err(LinkError::BadPrefix {
+            prefix: prefix.to_string(),
+            why,
+        })
+    };
+    if prefix.is_empty() {
+        return bad("it is empty");
+    }
+    if prefix.len() > 64 {
+        return bad("it is longer than 64 characters");
+    }
+    if !prefix
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+    {
+        return bad("it holds a character other than A-Z a-z 0-9 _ - .");
+    }
+    Ok(())
+}
+
+/// The configuration every ttfs node uses (explicit, so no config file is searched for).
+pub fn config() -> Config {
+    Config::default()
+}
+
+/// Sets iceoryx2's log level from `IOX2_LOG_LEVEL`, or to warnings only.
+pub fn quiet_logs() {
+    set_log_level_from_env_or(LogLevel::Warn);
+}
+
+/// The node name of `role` in the run `prefix`.
+pub fn node_name(prefix: &str, role: Role) -> String {
+    format!("{prefix}/{}", role.as_str())
+}
+
+/// Creates the node of `role` for the run `prefix` (cleaning dead nodes of earlier runs).
+pub fn node(prefix: &str, role: Role) -> Result<Node<Ipc>, LinkError> {
+    check_prefix(prefix)?;
+    let name = node_name(prefix, role);
+    let node_name: NodeName = ipc_try!(name.as_str().try_into(), format!("name a node {name:?}"));
+    let node = ipc_try!(
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(&config())
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Ipc>(),
+        format!("create the node {name:?}")
+    );
+    // Every node cleans dead ones on creation; this also reports nothing when there were none.
+    let _ = node.try_cleanup_dead_nodes();
+    Ok(node)
+}
+
+/// What a node of the run `prefix` with `role` looks like in the node list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PeerState {
+    /// A live node of that name exists.
+    Alive,
+    /// Its process died without cleaning up (SIGKILL, crash).
+    Dead,
+    /// No node of that name exists (it exited cleanly or never started).
+    Absent,
+}
+
+/// Looks up the peer `role` of the run `prefix` in iceoryx2's node list.
+pub fn peer_state(prefix: &str, role: Role) -> Result<PeerState, LinkError> {
+    let wanted = node_name(prefix, role);
+    let mut found = PeerState::Absent;
+    let named = |d: &Option<iceoryx2::node::NodeDetails>| {
+        d.as_ref().is_some_and(|d| d.name().as_str() == wanted)
+    };
+    ipc_try!(
+        Node::<Ipc>::list(&config(), |state| {
+            match &state {
+                NodeState::Alive(v) if named(v.details()) => {
+                    found = PeerState::Alive;
+                    return CallbackProgression::Stop;
+                }
+                NodeState::Dead(v) if named(v.details()) => found = PeerState::Dead,
+                _ => {}
+            }
+            CallbackProgression::Continue
+        }),
+        "list the nodes"
+    );
+    Ok(found)
+}
+
+/// Ports of the plant: publishes states, receives commands.
+pub struct PlantPorts {
+    pub state: Publisher<Ipc, State, ()>,
+    pub state_event: Notifier<Ipc>,
+    pub command: Subscriber<Ipc, Command, ()>,
+    pub command_event: Listener<Ipc>,
+    /// The command event service, to see whether a controller is connected.
+    pub command_events: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+}
+
+impl PlantPorts {
+    /// True once a controller has all its ports: it creates its command notifier last.
+    pub fn controller_connected(&self) -> bool {
+        self.command_events.dynamic_config().number_of_notifiers() > 0
+    }
+}
+
+/// Ports of the controller: receives states, publishes commands.
+pub struct ControllerPorts {
+    pub state: Subscriber<Ipc, State, ()>,
+    pub state_event: Listener<Ipc>,
+    pub command: Publisher<Ipc, Command, ()>,
+    pub command_event: Notifier<Ipc>,
+}
+
+/// Samples a subscriber keeps before the oldest is overwritten (counted as a gap by the reader).
+pub const BUFFER: usize = 8;
+
+fn service_name(prefix: &str, topic: &str) -> Result<ServiceName, LinkError> {
+    let name = format!("{prefix}/{topic}");
+    Ok(ipc_try!(
+        name.as_str().try_into(),
+        format!("name a service {name:?}")
+    ))
+}
+
+macro_rules! pubsub {
+    ($node:expr, $name:expr, $ty:ty) => {
+        ipc_try!(
+            $node
+                .service_builder(&$name)
+                .publish_subscribe::<$ty>()
+                .max_publishers(4)
+                .max_subscribers(4)
+                .max_nodes(8)
+                .subscriber_max_buffer_size(BUFFER)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .open_or_create(),
+            format!("open the service {}", $name.as_str())
+        )
+    };
+}
+
+macro_rules! event {
+    ($node:expr, $name:expr) => {
+        ipc_try!(
+            $node
+                .service_builder(&$name)
+                .event()
+                .max_notifiers(4)
+                .max_listeners(4)
+                .max_nodes(8)
+                .open_or_create(),
+            format!("open the event service {}", $name.as_str())
+        )
+    };
+}
+
+/// Opens (or creates) the run's services and the plant's ports on them.
+pub fn plant_ports(node: &Node<Ipc>, prefix: &str) -> Result<PlantPorts, LinkError> {
+    let (s, c) = (
+        service_name(prefix, "state")?,
+        service_name(prefix, "command")?,
+    );
+    let state = pubsub!(node, s, State);
+    let state_ev = event!(node, s);
+    let command = pubsub!(node, c, Command);
+    let command_ev = event!(node, c);
+    Ok(PlantPorts {
+        state: ipc_try!(
+            state.publisher_builder().create(),
+            "create the state publisher"
+        ),
+        state_event: ipc_try!(
+            state_ev.notifier_builder().create(),
+            "create the state notifier"
+        ),
+        command: ipc_try!(
+            command.subscriber_builder().buffer_size(BUFFER).create(),
+            "create the command subscriber"
+        ),
+        command_event: ipc_try!(
+            command_ev.listener_builder().create(),
+            "create the command listener"
+        ),
+        command_events: command_ev,
+    })
+}
+
+/// Opens (or creates) the run's services and the controller's ports on them.
+pub fn controller_ports(node: &Node<Ipc>, prefix: &str) -> Result<ControllerPorts, LinkError> {
+    let (s, c) = (
+        service_name(prefix, "state")?,
+        service_name(prefix, "command")?,
+    );
+    let state = pubsub!(node, s, State);
+    let state_ev = event!(node, s);
+    let command = pubsub!(node, c, Command);
+    let command_ev = event!(node, c);
+    Ok(ControllerPorts {
+        state: ipc_try!(
+            state.subscriber_builder().buffer_size(BUFFER).create(),
+            "create the state subscriber"
+        ),
+        state_event: ipc_try!(
+            state_ev.listener_builder().create(),
+            "create the state listener"
+        ),
+        command: ipc_try!(
+            command.publisher_builder().create(),
+            "create the command publisher"
+        ),
+        command_event: ipc_try!(
+            command_ev.notifier_builder().create(),
+            "create the command notifier"
+        ),
+    })
+}
+
+/// Publishes `value` on `publisher` (one loan, one copy into shared memory, one send).
+pub fn send<T: Copy + std::fmt::Debug + ZeroCopySend>(
+    publisher: &Publisher<Ipc, T, ()>,
+    value: T,
+) -> Result<(), LinkError> {
+    let sample = ipc_try!(publisher.loan_uninit(), "loan a sample");
+    ipc_try!(sample.write_payload(value).send(), "send a sample");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_prefixes_are_refused_with_the_reason() {
+        assert!(check_prefix("ttfs-run.1_a").is_ok());
+        assert_eq!(
+            check_prefix("a/b").unwrap_err().to_string(),
+            "prefix \"a/b\" is not allowed: it holds a character other than A-Z a-z 0-9 _ - . \
+             (use 1 to 64 characters from A-Z a-z 0-9 _ - ., e.g. `ttfs-run1`)"
+        );
+        assert!(check_prefix("").is_err());
+        assert!(check_prefix(&"x".repeat(65)).is_err());
+    }
+}

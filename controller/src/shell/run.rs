@@ -1,0 +1,271 @@
+//! The controller process's loop: receive a state, run [`Controller::step`], publish the
+//! command. A thin shell; the control law is the unchanged core.
+use std::fmt;
+use std::time::Duration;
+
+use msgs::{state_flags, Command, State};
+
+use super::clock::monotonic_ns;
+use super::link::{self, LinkError, PeerState, Role};
+use crate::{Controller, StepError};
+
+/// How the controller waits for the next state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitMode {
+    /// Sleep on the state event (iceoryx2 listener) and wake when the plant notifies.
+    Event,
+    /// Spin on the subscriber (burns a core; lowest latency). The plant must not notify.
+    BusyPoll,
+}
+
+/// How one controller run is set up.
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    /// The run's service prefix (`<prefix>/state`, `<prefix>/command`).
+    pub prefix: String,
+    pub wait: WaitMode,
+    /// Exit when no state arrived for this long, even though the plant's node is alive.
+    pub stale_after: Duration,
+    /// How often a silent link is checked for a vanished plant and for SIGTERM/SIGINT.
+    pub check_every: Duration,
+}
+
+impl RunConfig {
+    /// Event wake-ups, a plant stale after 2 s, checks every 100 ms.
+    pub fn new(prefix: &str) -> RunConfig {
+        RunConfig {
+            prefix: prefix.to_string(),
+            wait: WaitMode::Event,
+            stale_after: Duration::from_secs(2),
+            check_every: Duration::from_millis(100),
+        }
+    }
+}
+
+/// The policy-swap seam: called once per loop iteration, between two control steps, never
+/// during one.
+///
+/// Whoever stages a new policy off the control path (issue 4: the `<prefix>/policy` service)
+/// implements this and activates the staged policy on `controller` here, so a step always runs
+/// with one policy from start to end. It runs on the control thread: keep it short, and do the
+/// slow part (receiving, validating) elsewhere or in a bounded way.
+pub trait BetweenSteps {
+    fn between_steps(&mut self, controller: &mut Controller);
+}
+
+/// No swap: the controller runs as configured.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoSwap;
+
+impl BetweenSteps for NoSwap {
+    fn between_steps(&mut self, _controller: &mut Controller) {}
+}
+
+impl<F: FnMut(&mut Controller)> BetweenSteps for F {
+    fn between_steps(&mut self, controller: &mut Controller) {
+        self(controller)
+    }
+}
+
+/// How a run ended without error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// The plant's final state was answered.
+    Finished,
+    /// SIGTERM or SIGINT arrived.
+    Stopped,
+}
+
+/// What the loop saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunStats {
+    pub outcome: Outcome,
+    /// Commands published.
+    pub commands: u64,
+    /// States that arrived but were overtaken by a newer one before the controller woke.
+    pub skipped_states: u64,
+    /// The step of the last state answered.
+    pub last_step: Option<u64>,
+}
+
+/// Why the loop stopped with an error.
+#[derive(Debug)]
+pub enum RunError {
+    /// The iceoryx2 link failed.
+    Link(LinkError),
+    /// The plant's process is gone.
+    PlantVanished {
+        peer: PeerState,
+        last_step: Option<u64>,
+    },
+    /// The plant is alive but sent no state for `seconds`.
+    PlantStale {
+        seconds: f64,
+        last_step: Option<u64>,
+    },
+    /// The control core refused a state.
+    Control { step: u64, source: StepError },
+}
+
+impl fmt::Display for RunError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let last = |s: &Option<u64>| match s {
+            Some(k) => format!("after answering step {k}"),
+            None => "before any state arrived".to_string(),
+        };
+        match self {
+            RunError::Link(e) => write!(f, "{e}"),
+            RunError::PlantVanished { peer, last_step } => write!(
+                f,
+                "the plant vanished {} ({}); stopping. Start the pair again with `sil run`",
+                last(last_step),
+                match peer {
+                    PeerState::Dead => "its process died without cleaning up: killed or crashed",
+                    _ => "its node is gone: it exited",
+                }
+            ),
+            RunError::PlantStale { seconds, last_step } => write!(
+                f,
+                "the plant is stale: no state for {seconds:.1} s {} although its node is \
+                 alive; stopping (is it stopped or blocked?)",
+                last(last_step)
+            ),
+            RunError::Control { step, source } => write!(f, "control step {step}: {source}"),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+impl From<LinkError> for RunError {
+    fn from(e: LinkError) -> Self {
+        RunError::Link(e)
+    }
+}
+
+fn link_err(what: &str, e: impl fmt::Debug) -> RunError {
+    RunError::Link(LinkError::Ipc {
+        what: what.to_string(),
+        detail: format!("{e:?}"),
+    })
+}
+
+/// Serves states with `controller` until the final state, a signal, or a failed plant.
+///
+/// Per state: take the newest state, stamp `received_ns`, run the step (no allocation, no
+/// syscall inside), stamp `compute_ns`, publish and notify. `hook` runs between steps.
+pub fn run(
+    controller: &mut Controller,
+    config: &RunConfig,
+    hook: &mut impl BetweenSteps,
+) -> Result<RunStats, RunError> {
+    link::check_prefix(&config.prefix)?;
+    let node = link::node(&config.prefix, Role::Controller)?;
+    let ports = link::controller_ports(&node, &config.prefix)?;
+    // Installs iceoryx2's SIGTERM/SIGINT capture now, so a signal during the run is seen.
+    if node.wait(Duration::ZERO).is_err() {
+        return Ok(RunStats {
+            outcome: Outcome::Stopped,
+            commands: 0,
+            skipped_states: 0,
+            last_step: None,
+        });
+    }
+    let mut stats = RunStats {
+        outcome: Outcome::Finished,
+        commands: 0,
+        skipped_states: 0,
+        last_step: None,
+    };
+    let check_ns = config.check_every.as_nanos() as u64;
+    let stale_ns = config.stale_after.as_nanos() as u64;
+    let mut last_state_ns = monotonic_ns();
+    let mut next_check_ns = last_state_ns + check_ns;
+    let mut command = Command::ZERO;
+    loop {
+        hook.between_steps(controller);
+        if config.wait == WaitMode::Event {
+            let timeout = Duration::from_nanos(next_check_ns.saturating_sub(monotonic_ns()));
+            ports
+                .state_event
+                .timed_wait(|_| {}, timeout)
+                .map_err(|e| link_err("wait for the state event", e))?;
+        }
+        let mut newest: Option<State> = None;
+        loop {
+            match ports.state.receive() {
+                Ok(Some(sample)) => {
+                    if newest.is_some() {
+                        stats.skipped_states += 1;
+                    }
+                    newest = Some(*sample);
+                }
+                Ok(None) => break,
+                Err(e) => return Err(link_err("receive a state", e)),
+            }
+        }
+        let now = monotonic_ns();
+        if let Some(state) = newest {
+            let received_ns = now;
+            controller
+                .step(&state, &mut command)
+                .map_err(|source| RunError::Control {
+                    step: state.step,
+                    source,
+                })?;
+            let done_ns = monotonic_ns();
+            command.state_published_ns = state.published_ns;
+            command.received_ns = received_ns;
+            command.compute_ns = done_ns - received_ns;
+            command.published_ns = monotonic_ns();
+            link::send(&ports.command, command)?;
+            if config.wait == WaitMode::Event {
+                ports
+                    .command_event
+                    .notify()
+                    .map_err(|e| link_err("notify the command event", e))?;
+            }
+            stats.commands += 1;
+            stats.last_step = Some(state.step);
+            last_state_ns = done_ns;
+            if state.flags & state_flags::FINAL != 0 {
+                return Ok(stats);
+            }
+            if stats.commands % 64 == 0 && node.wait(Duration::ZERO).is_err() {
+                stats.outcome = Outcome::Stopped;
+                return Ok(stats);
+            }
+            continue;
+        }
+        if now < next_check_ns {
+            if config.wait == WaitMode::BusyPoll {
+                std::hint::spin_loop();
+            }
+            continue;
+        }
+        // The link was silent for a check period: signals, then the plant's health.
+        next_check_ns = now + check_ns;
+        if node.wait(Duration::ZERO).is_err() {
+            stats.outcome = Outcome::Stopped;
+            return Ok(stats);
+        }
+        let peer = link::peer_state(&config.prefix, Role::Plant)?;
+        let vanished = match peer {
+            PeerState::Dead => true,
+            PeerState::Absent => stats.last_step.is_some(),
+            PeerState::Alive => false,
+        };
+        if vanished {
+            return Err(RunError::PlantVanished {
+                peer,
+                last_step: stats.last_step,
+            });
+        }
+        if now - last_state_ns >= stale_ns {
+            return Err(RunError::PlantStale {
+                seconds: (now - last_state_ns) as f64 * 1e-9,
+                last_step: stats.last_step,
+            });
+        }
+    }
+}

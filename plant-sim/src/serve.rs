@@ -1,0 +1,451 @@
+//! The plant as a SIL process: owns the [`Simulation`], publishes the state every period on
+//! `<prefix>/state` and applies the command that answers it from `<prefix>/command`.
+//!
+//! Two time modes:
+//! - [`TimeMode::Lockstep`]: state k is published, and the plant integrates only once the
+//!   command answering k arrived. The trace is bit-identical to `plant-sim simulate`.
+//! - [`TimeMode::Realtime`]: the plant publishes state k at the absolute deadline
+//!   `start + k dt` (CLOCK_MONOTONIC) and, at deadline k+1, applies whatever answer to k has
+//!   arrived. No answer is a missed command: the plant holds the last command, and after
+//!   `[sil] silent_periods` missed periods applies the safe command (flagged in the trace).
+//!   Answers that come after their deadline are counted as late and dropped.
+use std::io::Write;
+use std::time::Duration;
+
+use controller::shell::clock::{monotonic_ns, sleep_until_ns};
+use controller::shell::link::{self, LinkError, PlantPorts, Role};
+use controller::shell::run::WaitMode;
+use iceoryx2::node::Node;
+use msgs::{command_flags, state_flags, Command, State};
+use serde::Serialize;
+
+use crate::scenario::{SafeCommand, Scenario};
+use crate::sim::{Recorder, Simulation};
+
+/// How simulated time relates to the wall clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TimeMode {
+    Lockstep,
+    Realtime,
+}
+
+impl std::str::FromStr for TimeMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "lockstep" => Ok(TimeMode::Lockstep),
+            "realtime" => Ok(TimeMode::Realtime),
+            other => Err(format!(
+                "mode {other:?} is not known: use `lockstep` (as fast as the pair can go, \
+                 deterministic) or `realtime` (one step per dt of wall time)"
+            )),
+        }
+    }
+}
+
+/// How one plant process serves.
+#[derive(Debug, Clone)]
+pub struct ServeConfig {
+    pub prefix: String,
+    pub mode: TimeMode,
+    pub wait: WaitMode,
+    /// How long to wait for a controller to connect before the first state [s].
+    pub connect_timeout: Duration,
+}
+
+/// What the plant saw; written to `plant.json`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ServeStats {
+    /// Control steps recorded (the final state included).
+    pub steps: u64,
+    /// Commands accepted as the answer to their state.
+    pub commands: u64,
+    /// Periods with no timely, finite answer (realtime; lockstep waits instead).
+    pub missed_commands: u64,
+    /// Answers that arrived after their deadline and were dropped.
+    pub late_commands: u64,
+    /// Answers holding a NaN or infinity, refused before they reached the plant.
+    pub rejected_commands: u64,
+    /// Steps flown on the safe command.
+    pub safe_mode_steps: u64,
+    /// Times the plant entered safe mode.
+    pub safe_mode_entries: u64,
+    /// States whose answer never came while a later state's did (the controller skipped them).
+    pub sequence_gaps: u64,
+    /// Lockstep: states published again because their answer was slow (controller restart).
+    pub republished_states: u64,
+    /// Realtime: steps whose state went out more than half a period after its deadline.
+    pub deadline_misses: u64,
+    /// True when SIGTERM/SIGINT ended the run before its last step.
+    pub stopped_by_signal: bool,
+}
+
+/// Why serving stopped with an error.
+#[derive(Debug)]
+pub enum ServeError {
+    Link(LinkError),
+    /// No controller connected within the timeout.
+    NoController {
+        seconds: f64,
+    },
+    /// Lockstep: the answer to `step` did not come within `[sil] lockstep_timeout`.
+    ControllerSilent {
+        step: u64,
+        seconds: f64,
+    },
+    /// Lockstep: the answer to `step` held a NaN or an infinity.
+    NonFiniteCommand {
+        step: u64,
+    },
+    /// The trace or the timing file could not be written.
+    Io(std::io::Error),
+}
+
+impl std::fmt::Display for ServeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ServeError::Link(e) => write!(f, "{e}"),
+            ServeError::NoController { seconds } => write!(
+                f,
+                "no controller connected within {seconds:.1} s; start `controller run --prefix \
+                 <the same prefix>` (sil does) or check that it did not fail at start"
+            ),
+            ServeError::ControllerSilent { step, seconds } => write!(
+                f,
+                "lockstep: no command answering step {step} within {seconds:.1} s \
+                 ([sil] lockstep_timeout); the controller is gone or stuck"
+            ),
+            ServeError::NonFiniteCommand { step } => write!(
+                f,
+                "lockstep: the command answering step {step} holds a NaN or an infinity; it was \
+                 refused and the run stopped (no NaN reaches the plant)"
+            ),
+            ServeError::Io(e) => write!(f, "writing the trace or timing failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for ServeError {}
+
+impl From<LinkError> for ServeError {
+    fn from(e: LinkError) -> Self {
+        ServeError::Link(e)
+    }
+}
+
+impl From<std::io::Error> for ServeError {
+    fn from(e: std::io::Error) -> Self {
+        ServeError::Io(e)
+    }
+}
+
+fn link_err(what: &str, e: impl std::fmt::Debug) -> ServeError {
+    ServeError::Link(LinkError::Ipc {
+        what: what.to_string(),
+        detail: format!("{e:?}"),
+    })
+}
+
+/// The header of `timing.csv`; one row per step, monotonic nanoseconds (0 = did not happen).
+pub const TIMING_HEADER: &str = "step,deadline_ns,state_published_ns,ctrl_received_ns,\
+compute_ns,cmd_published_ns,plant_received_ns,applied";
+
+/// Which command was applied over a step, in `timing.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Applied {
+    /// The controller's answer to this state.
+    Answer,
+    /// No answer: the last command held.
+    Hold,
+    /// No answer for `silent_periods`: the safe command.
+    Safe,
+}
+
+struct Link {
+    node: Node<link::Ipc>,
+    ports: PlantPorts,
+    wait: WaitMode,
+}
+
+impl Link {
+    fn publish(&self, state: &mut State) -> Result<(), ServeError> {
+        state.published_ns = monotonic_ns();
+        link::send(&self.ports.state, *state)?;
+        if self.wait == WaitMode::Event {
+            self.ports
+                .state_event
+                .notify()
+                .map_err(|e| link_err("notify the state event", e))?;
+        }
+        Ok(())
+    }
+
+    /// Waits for events until `deadline_ns` at most (event mode), or returns (busy-poll).
+    fn wait_until(&self, deadline_ns: u64) -> Result<(), ServeError> {
+        if self.wait == WaitMode::Event {
+            let left = deadline_ns.saturating_sub(monotonic_ns());
+            if left > 0 {
+                self.ports
+                    .command_event
+                    .timed_wait(|_| {}, Duration::from_nanos(left))
+                    .map_err(|e| link_err("wait for the command event", e))?;
+            }
+        } else {
+            std::hint::spin_loop();
+        }
+        Ok(())
+    }
+
+    /// True when SIGTERM or SIGINT arrived.
+    fn signalled(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+}
+
+/// Serves `scenario` until its last step or a signal, recording every step into `recorder`
+/// and one timing row per step into `timing`.
+pub fn serve<W: Write, T: Write>(
+    scenario: &Scenario,
+    config: &ServeConfig,
+    recorder: &mut Recorder<W>,
+    timing: &mut T,
+) -> Result<ServeStats, ServeError> {
+    let node = link::node(&config.prefix, Role::Plant)?;
+    let ports = link::plant_ports(&node, &config.prefix)?;
+    let link = Link {
+        node,
+        ports,
+        wait: config.wait,
+    };
+    let mut stats = ServeStats::default();
+    writeln!(timing, "{TIMING_HEADER}")?;
+    // Wait for the controller, so that state 0 is not published to nobody.
+    let t0 = monotonic_ns();
+    while !link.ports.controller_connected() {
+        if link.signalled() {
+            stats.stopped_by_signal = true;
+            return Ok(stats);
+        }
+        let waited = (monotonic_ns() - t0) as f64 * 1e-9;
+        if waited > config.connect_timeout.as_secs_f64() {
+            return Err(ServeError::NoController { seconds: waited });
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    match config.mode {
+        TimeMode::Lockstep => lockstep(scenario, &link, recorder, timing, &mut stats)?,
+        TimeMode::Realtime => realtime(scenario, &link, recorder, timing, &mut stats)?,
+    }
+    Ok(stats)
+}
+
+fn timing_row<T: Write>(
+    timing: &mut T,
+    deadline_ns: u64,
+    state: &State,
+    answer: Option<(&Command, u64)>,
+    applied: Applied,
+) -> std::io::Result<()> {
+    let (c, received) = match answer {
+        Some((c, r)) => (c.received_ns, r),
+        None => (0, 0),
+    };
+    let (compute, published) = answer.map_or((0, 0), |(c, _)| (c.compute_ns, c.published_ns));
+    writeln!(
+        timing,
+        "{},{},{},{},{},{},{},{}",
+        state.step,
+        deadline_ns,
+        state.published_ns,
+        c,
+        compute,
+        published,
+        received,
+        match applied {
+            Applied::Answer => "answer",
+            Applied::Hold => "hold",
+            Applied::Safe => "safe",
+        }
+    )
+}
+
+fn lockstep<W: Write, T: Write>(
+    scenario: &Scenario,
+    link: &Link,
+    recorder: &mut Recorder<W>,
+    timing: &mut T,
+    stats: &mut ServeStats,
+) -> Result<(), ServeError> {
+    const REPUBLISH_NS: u64 = 100_000_000;
+    let timeout_ns = (scenario.sil.lockstep_timeout * 1e9) as u64;
+    let mut sim = Simulation::new(scenario.clone());
+    loop {
+        let mut state = sim.state();
+        let k = state.step;
+        link.publish(&mut state)?;
+        let since = monotonic_ns();
+        let mut republish_at = since + REPUBLISH_NS;
+        let (command, received) = 'wait: loop {
+            while let Some(sample) = link
+                .ports
+                .command
+                .receive()
+                .map_err(|e| link_err("receive a command", e))?
+            {
+                if sample.answers_step == k {
+                    break 'wait (*sample, monotonic_ns());
+                }
+            }
+            let now = monotonic_ns();
+            if now >= republish_at {
+                // A restarted controller never saw state k: send it again.
+                if link.signalled() {
+                    stats.stopped_by_signal = true;
+                    return Ok(());
+                }
+                if now - since > timeout_ns {
+                    return Err(ServeError::ControllerSilent {
+                        step: k,
+                        seconds: (now - since) as f64 * 1e-9,
+                    });
+                }
+                link.publish(&mut state)?;
+                stats.republished_states += 1;
+                republish_at = now + REPUBLISH_NS;
+            }
+            link.wait_until(republish_at)?;
+        };
+        if !command.is_finite() {
+            stats.rejected_commands += 1;
+            return Err(ServeError::NonFiniteCommand { step: k });
+        }
+        stats.commands += 1;
+        recorder.record(&sim, &state, &command)?;
+        stats.steps += 1;
+        timing_row(
+            timing,
+            0,
+            &state,
+            Some((&command, received)),
+            Applied::Answer,
+        )?;
+        if sim.is_done() {
+            return Ok(());
+        }
+        sim.advance(&command);
+        if k % 256 == 255 && link.signalled() {
+            stats.stopped_by_signal = true;
+            return Ok(());
+        }
+    }
+}
+
+fn realtime<W: Write, T: Write>(
+    scenario: &Scenario,
+    link: &Link,
+    recorder: &mut Recorder<W>,
+    timing: &mut T,
+    stats: &mut ServeStats,
+) -> Result<(), ServeError> {
+    let period = (scenario.dt * 1e9).round() as u64;
+    let sil = scenario.sil;
+    let mut sim = Simulation::new(scenario.clone());
+    let start = monotonic_ns() + period;
+    let mut last = Command::ZERO;
+    let mut silent: u64 = 0;
+    let mut in_safe_mode = false;
+    let mut last_answered: Option<u64> = None;
+    loop {
+        let k = sim.step_index();
+        let deadline = start + k * period;
+        let next = deadline + period;
+        sleep_until_ns(deadline);
+        let mut state = sim.state();
+        if in_safe_mode {
+            state.flags |= state_flags::SAFE_MODE;
+        }
+        link.publish(&mut state)?;
+        if state.published_ns - deadline > period / 2 {
+            stats.deadline_misses += 1;
+        }
+        // Collect the answer to k until the next deadline.
+        let mut answer: Option<(Command, u64)> = None;
+        loop {
+            while let Some(sample) = link
+                .ports
+                .command
+                .receive()
+                .map_err(|e| link_err("receive a command", e))?
+            {
+                let c = *sample;
+                if c.answers_step == k && answer.is_none() {
+                    answer = Some((c, monotonic_ns()));
+                } else if c.answers_step < k {
+                    stats.late_commands += 1;
+                }
+            }
+            if answer.is_some() || monotonic_ns() >= next {
+                break;
+            }
+            link.wait_until(next)?;
+        }
+        if let Some((c, _)) = &answer {
+            if !c.is_finite() {
+                stats.rejected_commands += 1;
+                answer = None;
+            }
+        }
+        let (command, applied) = match &answer {
+            Some((c, _)) => {
+                if let Some(prev) = last_answered {
+                    stats.sequence_gaps += k.saturating_sub(prev + 1);
+                }
+                last_answered = Some(k);
+                stats.commands += 1;
+                silent = 0;
+                in_safe_mode = false;
+                last = *c;
+                (*c, Applied::Answer)
+            }
+            None => {
+                stats.missed_commands += 1;
+                silent += 1;
+                if silent >= sil.silent_periods {
+                    if !in_safe_mode {
+                        stats.safe_mode_entries += 1;
+                    }
+                    in_safe_mode = true;
+                    stats.safe_mode_steps += 1;
+                    let mut c = match sil.safe_command {
+                        SafeCommand::Zero => Command::ZERO,
+                        SafeCommand::Hold => last,
+                    };
+                    c.answers_step = k;
+                    c.flags = command_flags::SAFE_MODE;
+                    c.policy_hash = 0;
+                    (c, Applied::Safe)
+                } else {
+                    (last, Applied::Hold)
+                }
+            }
+        };
+        recorder.record(&sim, &state, &command)?;
+        stats.steps += 1;
+        timing_row(
+            timing,
+            deadline,
+            &state,
+            answer.as_ref().map(|(c, r)| (c, *r)),
+            applied,
+        )?;
+        if sim.is_done() {
+            return Ok(());
+        }
+        sim.advance(&command);
+        if link.signalled() {
+            stats.stopped_by_signal = true;
+            return Ok(());
+        }
+    }
+}
