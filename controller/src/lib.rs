@@ -6,7 +6,12 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
 
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
 pub mod core;
+#[cfg(feature = "std")]
+pub mod policy_cli;
 #[cfg(feature = "std")]
 pub mod shell;
 

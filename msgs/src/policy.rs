@@ -21,6 +21,9 @@
 //! hash ([`PolicyView::hash`]).
 use serde::{Deserialize, Serialize};
 
+/// The `heapless` the header's lists and strings come from, for writers.
+pub use heapless;
+
 /// The first eight bytes of every policy file.
 pub const MAGIC: [u8; 8] = *b"TTFSPOL\0";
 /// The format version this code writes and reads.

@@ -2,13 +2,18 @@
 //! baseline and learned terms (Eq. 12). No heap, no syscalls, no locks, no logging.
 
 pub mod math;
+pub mod monitor;
 pub mod normalise;
 pub mod pd;
+pub mod policy;
 pub mod reference;
 
 use msgs::{command_flags, Command, State};
 
+use self::monitor::{Monitor, MonitorConfig};
+use self::normalise::{satellite_observation, tether_observation};
 use self::pd::Gains;
+use self::policy::{SatelliteMlp, TetherMlp};
 use self::reference::{Reference, ReferenceParams};
 
 /// What the controller computes.
@@ -49,11 +54,46 @@ impl core::fmt::Display for StepError {
 
 impl core::error::Error for StepError {}
 
+/// A loaded policy of either agent, on its way to or from a [`Controller`].
+#[derive(Debug)]
+pub enum AnyPolicy {
+    Tether(TetherMlp),
+    Satellite(SatelliteMlp),
+}
+
+impl AnyPolicy {
+    /// The agent it drives.
+    pub fn role(&self) -> msgs::policy::Role {
+        match self {
+            AnyPolicy::Tether(_) => msgs::policy::Role::Tether,
+            AnyPolicy::Satellite(_) => msgs::policy::Role::Satellite,
+        }
+    }
+
+    /// Its hash (file CRC-32); 0 when empty.
+    pub fn hash(&self) -> u32 {
+        match self {
+            AnyPolicy::Tether(m) => m.hash(),
+            AnyPolicy::Satellite(m) => m.hash(),
+        }
+    }
+}
+
 /// The control law as a plain struct: one [`Controller::step`] per control period.
-#[derive(Debug, Clone)]
+///
+/// The learned compensator (Eq. 12) runs when policies are activated
+/// ([`Controller::activate`]); every method other than `step` runs between two steps, so a
+/// policy is swapped at a step boundary by construction.
+#[derive(Debug)]
 pub struct Controller {
     config: ControllerConfig,
     last_reference: Reference,
+    tether: Option<TetherMlp>,
+    satellite: Option<SatelliteMlp>,
+    monitor: Monitor,
+    policy_hash: u32,
+    /// The step index of the last state stepped.
+    last_step: Option<u64>,
 }
 
 impl Controller {
@@ -61,7 +101,76 @@ impl Controller {
         Controller {
             config,
             last_reference: Reference::at(0.0, &config.reference),
+            tether: None,
+            satellite: None,
+            monitor: Monitor::new(MonitorConfig::default()),
+            policy_hash: 0,
+            last_step: None,
         }
+    }
+
+    /// Activates a loaded policy in its agent's slot and returns what the slot held (reuse its
+    /// buffer for the next load). Clears a monitor trip: the new policy starts afresh. An
+    /// empty network is not activated and comes straight back.
+    pub fn activate(&mut self, policy: AnyPolicy) -> Option<AnyPolicy> {
+        let loaded = match &policy {
+            AnyPolicy::Tether(m) => m.is_loaded(),
+            AnyPolicy::Satellite(m) => m.is_loaded(),
+        };
+        if !loaded {
+            return Some(policy);
+        }
+        let old = match policy {
+            AnyPolicy::Tether(m) => self.tether.replace(m).map(AnyPolicy::Tether),
+            AnyPolicy::Satellite(m) => self.satellite.replace(m).map(AnyPolicy::Satellite),
+        };
+        self.monitor.reset();
+        self.update_hash();
+        old
+    }
+
+    /// Removes both policies (PD only from the next step); returns them.
+    pub fn deactivate(&mut self) -> (Option<TetherMlp>, Option<SatelliteMlp>) {
+        let out = (self.tether.take(), self.satellite.take());
+        self.update_hash();
+        out
+    }
+
+    fn update_hash(&mut self) {
+        self.policy_hash = msgs::policy::pair_hash(
+            self.tether.as_ref().map(TetherMlp::hash),
+            self.satellite.as_ref().map(SatelliteMlp::hash),
+        );
+    }
+
+    /// The active tether policy.
+    pub fn tether_policy(&self) -> Option<&TetherMlp> {
+        self.tether.as_ref()
+    }
+
+    /// The active satellite policy.
+    pub fn satellite_policy(&self) -> Option<&SatelliteMlp> {
+        self.satellite.as_ref()
+    }
+
+    /// [`msgs::policy::pair_hash`] of the active policies (0 with none), as commands carry it.
+    pub fn policy_hash(&self) -> u32 {
+        self.policy_hash
+    }
+
+    /// Sets when the safety monitor trips (and clears a trip).
+    pub fn set_monitor(&mut self, config: MonitorConfig) {
+        self.monitor = Monitor::new(config);
+    }
+
+    /// The safety monitor (its trip says when and why the controller fell back to PD).
+    pub fn monitor(&self) -> &Monitor {
+        &self.monitor
+    }
+
+    /// The step index of the last state stepped, if any.
+    pub fn last_step(&self) -> Option<u64> {
+        self.last_step
     }
 
     pub fn config(&self) -> &ControllerConfig {
@@ -87,7 +196,8 @@ impl Controller {
         let reference = Reference::at(state.t, &self.config.reference);
         self.last_reference = reference;
         out.answers_step = state.step;
-        out.policy_hash = 0;
+        out.policy_hash = self.policy_hash;
+        self.last_step = Some(state.step);
         match self.config.mode {
             Mode::None => {
                 out.nu = [0.0; 3];
@@ -95,12 +205,40 @@ impl Controller {
                 out.flags = command_flags::OPEN_LOOP;
             }
             Mode::Pd => {
-                // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l; the learned terms are zero until
-                // policies are loaded.
+                // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l; the learned terms are zero without
+                // policies and while the safety monitor holds the controller at PD only.
                 let nu_b = pd::reel_voltage(&self.config.gains, state, &reference);
                 let u_b = pd::thrust(&self.config.gains, state, &reference);
-                let nu_l = [0.0; 3];
-                let u_l = [0.0; 6];
+                let mut nu_l = [0.0; 3];
+                let mut u_l = [0.0; 6];
+                let mut contributed = false;
+                if let Some(m) = self.tether.as_ref() {
+                    let y = m.forward_tanh(&tether_observation(state, &reference, m.obs_bounds()));
+                    if self
+                        .monitor
+                        .check(state.step, msgs::policy::Role::Tether, &y)
+                    {
+                        nu_l = m.action_bounds().denormalise(&to_unit(y));
+                        contributed = true;
+                    }
+                }
+                if let Some(m) = self.satellite.as_ref() {
+                    let y =
+                        m.forward_tanh(&satellite_observation(state, &reference, m.obs_bounds()));
+                    if self
+                        .monitor
+                        .check(state.step, msgs::policy::Role::Satellite, &y)
+                    {
+                        u_l = m.action_bounds().denormalise(&to_unit(y));
+                        contributed = true;
+                    }
+                }
+                if self.monitor.is_tripped() {
+                    // A trip in this step discards the other agent's term too: PD only.
+                    nu_l = [0.0; 3];
+                    u_l = [0.0; 6];
+                    contributed = false;
+                }
                 for j in 0..3 {
                     out.nu[j] = nu_b[j] + nu_l[j];
                 }
@@ -108,8 +246,22 @@ impl Controller {
                     out.u[k] = u_b[k] + u_l[k];
                 }
                 out.flags = 0;
+                if contributed {
+                    out.flags |= command_flags::POLICY_ACTIVE;
+                }
+                if self.monitor.is_tripped() {
+                    out.flags |= command_flags::MONITOR_TRIPPED;
+                }
             }
         }
         Ok(())
     }
+}
+
+/// The normalised action `(y + 1) / 2` in [0, 1] from a tanh output.
+fn to_unit<const N: usize>(mut y: [f32; N]) -> [f32; N] {
+    for v in y.iter_mut() {
+        *v = (*v + 1.0) * 0.5;
+    }
+    y
 }

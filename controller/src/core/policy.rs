@@ -1,0 +1,551 @@
+//! The frozen policies: a fixed-capacity MLP forward (ReLU/tanh, the deterministic mean action)
+//! with no heap and no allocation after construction.
+//!
+//! Capacity is fixed at compile time by the type: [`TetherMlp`] holds up to
+//! `18 -> 256 -> 256 -> 3` (71 427 parameters), [`SatelliteMlp`] up to `36 -> 256 -> 256 -> 6`
+//! (76 806), and any smaller network of up to four linear layers of width <= 256 within the
+//! same parameter count. The parameter buffer (~300 KB) lives behind a [`Held`]: a `Box` made
+//! once at start (feature `alloc`) or a `&'static mut` array on a bare-metal target; the
+//! small rest of the network (shapes, bounds) sits inline.
+//!
+//! [`Mlp::load`] copies a decoded policy file into the buffer (off the control path), storing
+//! wide layers transposed so that the forward is a sequence of vectorisable `y += w_i x_i`
+//! updates that skip the zero inputs ReLU produces, and narrow layers (the output) row-major for
+//! chunked dot products. It then runs a behavioural check on canned observations.
+use core::ops::{Deref, DerefMut};
+
+use msgs::policy::{self, Activation, PolicyView, Role, MAX_LINEAR_LAYERS, MAX_WIDTH};
+
+use super::normalise::{
+    ActionBounds, ObsBounds, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
+};
+
+/// Parameter capacity of a tether policy.
+pub const TETHER_PARAMS: usize = Role::Tether.param_capacity();
+/// Parameter capacity of a satellite policy.
+pub const SATELLITE_PARAMS: usize = Role::Satellite.param_capacity();
+
+const _: () = assert!(Role::Tether.obs_dim() == TETHER_OBS_DIM);
+const _: () = assert!(Role::Tether.act_dim() == TETHER_ACT_DIM);
+const _: () = assert!(Role::Satellite.obs_dim() == SATELLITE_OBS_DIM);
+const _: () = assert!(Role::Satellite.act_dim() == SATELLITE_ACT_DIM);
+
+/// The tether agent's network: s_l (18) -> nu_l (3).
+pub type TetherMlp = Mlp<TETHER_OBS_DIM, TETHER_ACT_DIM, TETHER_PARAMS>;
+/// The satellite agent's network: s_sat (36) -> u_l (6).
+pub type SatelliteMlp = Mlp<SATELLITE_OBS_DIM, SATELLITE_ACT_DIM, SATELLITE_PARAMS>;
+
+/// Layers at least this wide are stored transposed (input-major) for the `axpy` kernel.
+const TRANSPOSE_MIN_OUTPUTS: usize = 16;
+
+/// A tanh output this close to +-1 counts as saturated (the action sits at its bound).
+pub const SATURATION_LEVEL: f32 = 0.99;
+
+/// Where a large buffer lives: on the heap (made once, at start) or in a static.
+#[derive(Debug)]
+pub enum Held<T: 'static> {
+    /// A buffer in a `static` (bare metal: e.g. from `static_cell`).
+    Static(&'static mut T),
+    /// A buffer on the heap, allocated once.
+    #[cfg(feature = "alloc")]
+    Boxed(alloc::boxed::Box<T>),
+}
+
+impl<T> Deref for Held<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        match self {
+            Held::Static(t) => t,
+            #[cfg(feature = "alloc")]
+            Held::Boxed(t) => t,
+        }
+    }
+}
+
+impl<T> DerefMut for Held<T> {
+    fn deref_mut(&mut self) -> &mut T {
+        match self {
+            Held::Static(t) => t,
+            #[cfg(feature = "alloc")]
+            Held::Boxed(t) => t,
+        }
+    }
+}
+
+/// A zeroed parameter buffer of `P` values on the heap, built without a stack temporary.
+#[cfg(feature = "alloc")]
+pub fn boxed_params<const P: usize>() -> Held<[f32; P]> {
+    let b: alloc::boxed::Box<[f32]> = alloc::vec![0.0f32; P].into_boxed_slice();
+    match b.try_into() {
+        Ok(b) => Held::Boxed(b),
+        Err(_) => unreachable!("a vec of P values converts to [f32; P]"),
+    }
+}
+
+/// One linear layer inside the buffer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Layer {
+    inputs: usize,
+    outputs: usize,
+    activation: Activation,
+    /// Offset of the weights; the biases follow them.
+    offset: usize,
+    /// Weights stored `[inputs][outputs]` (else `[outputs][inputs]` as in the file).
+    transposed: bool,
+}
+
+const NO_LAYER: Layer = Layer {
+    inputs: 0,
+    outputs: 0,
+    activation: Activation::Identity,
+    offset: 0,
+    transposed: false,
+};
+
+/// Why a policy could not be loaded into an [`Mlp`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum LoadError {
+    /// The file failed [`msgs::policy::decode`].
+    Decode(policy::PolicyError),
+    /// The network gave a non-finite or out-of-range output on a canned observation.
+    Behaviour {
+        /// Which canned observation (see [`canned_observation`]).
+        case: usize,
+        /// Which output.
+        output: usize,
+        /// The tanh output (must be finite and within [-1, 1]).
+        value: f32,
+    },
+}
+
+impl core::fmt::Display for LoadError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            LoadError::Decode(e) => e.fmt(f),
+            LoadError::Behaviour {
+                case,
+                output,
+                value,
+            } => write!(
+                f,
+                "policy rejected: behavioural check failed, output {output} is {value} on canned \
+                 observation {case} (must be finite and in [-1, 1]); the weights overflow, \
+                 re-export a sane checkpoint"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for LoadError {}
+
+impl From<policy::PolicyError> for LoadError {
+    fn from(e: policy::PolicyError) -> Self {
+        LoadError::Decode(e)
+    }
+}
+
+/// Number of canned observations of the behavioural check.
+pub const CANNED_CASES: usize = 5;
+
+/// Canned normalised observation `case`: all 0.5 (on the reference), all 0, all 1, alternating
+/// 0/1, and a ramp from -0.5 to 1.5 (outside the training box).
+pub fn canned_observation<const N: usize>(case: usize) -> [f32; N] {
+    let mut x = [0.0f32; N];
+    for (i, v) in x.iter_mut().enumerate() {
+        *v = match case {
+            0 => 0.5,
+            1 => 0.0,
+            2 => 1.0,
+            3 => (i % 2) as f32,
+            _ => -0.5 + 2.0 * i as f32 / (N.max(2) - 1) as f32,
+        };
+    }
+    x
+}
+
+/// A frozen actor of up to `P` parameters mapping an `IN`-value normalised observation to an
+/// `OUT`-value normalised action in [0, 1].
+#[derive(Debug)]
+pub struct Mlp<const IN: usize, const OUT: usize, const P: usize> {
+    layers: [Layer; MAX_LINEAR_LAYERS],
+    n_layers: usize,
+    obs: ObsBounds<IN>,
+    act: ActionBounds<OUT>,
+    hash: u32,
+    params: Held<[f32; P]>,
+}
+
+impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
+    /// The role whose shapes this type has.
+    pub const ROLE: Role = if IN == TETHER_OBS_DIM {
+        Role::Tether
+    } else {
+        Role::Satellite
+    };
+    const SHAPES_MATCH_ROLE: () = assert!(
+        IN == Self::ROLE.obs_dim()
+            && OUT == Self::ROLE.act_dim()
+            && P == Self::ROLE.param_capacity()
+            && IN <= MAX_WIDTH
+    );
+
+    /// An empty network (no layers; hash 0) around the buffer `params`.
+    pub fn new(params: Held<[f32; P]>) -> Self {
+        #[allow(clippy::let_unit_value)]
+        let _ = Self::SHAPES_MATCH_ROLE;
+        Mlp {
+            layers: [NO_LAYER; MAX_LINEAR_LAYERS],
+            n_layers: 0,
+            obs: ObsBounds {
+                min: [0.0; IN],
+                max: [1.0; IN],
+            },
+            act: ActionBounds {
+                min: [0.0; OUT],
+                max: [0.0; OUT],
+            },
+            hash: 0,
+            params,
+        }
+    }
+
+    /// An empty network on a fresh heap buffer.
+    #[cfg(feature = "alloc")]
+    pub fn boxed() -> Self {
+        Self::new(boxed_params::<P>())
+    }
+
+    /// True once a policy is loaded.
+    pub fn is_loaded(&self) -> bool {
+        self.n_layers > 0
+    }
+
+    /// The loaded policy's hash (its file's CRC-32); 0 when empty.
+    pub fn hash(&self) -> u32 {
+        self.hash
+    }
+
+    /// Observation bounds of the loaded policy (Eq. 13).
+    pub fn obs_bounds(&self) -> &ObsBounds<IN> {
+        &self.obs
+    }
+
+    /// Action bounds of the loaded policy (Eq. 14).
+    pub fn action_bounds(&self) -> &ActionBounds<OUT> {
+        &self.act
+    }
+
+    /// Layer sizes `(inputs, outputs, activation)` of the loaded policy.
+    pub fn layers(&self) -> impl Iterator<Item = (usize, usize, Activation)> + '_ {
+        self.layers[..self.n_layers]
+            .iter()
+            .map(|l| (l.inputs, l.outputs, l.activation))
+    }
+
+    /// Decodes `bytes` (a policy file of this role) and loads it: see [`Mlp::load`].
+    pub fn load_bytes(&mut self, bytes: &[u8]) -> Result<u32, LoadError> {
+        let view = policy::decode_for(bytes, Self::ROLE)?;
+        self.load(&view)
+    }
+
+    /// Loads a decoded policy of this role, then checks that it gives finite outputs in
+    /// [-1, 1] on the canned observations. On error the network is left empty. Returns the
+    /// policy's hash. Does not allocate.
+    pub fn load(&mut self, view: &PolicyView<'_>) -> Result<u32, LoadError> {
+        if view.role() != Self::ROLE {
+            return Err(LoadError::Decode(policy::PolicyError::WrongRole {
+                expected: Self::ROLE,
+                found: view.role(),
+            }));
+        }
+        self.n_layers = 0;
+        self.hash = 0;
+        let h = view.header();
+        self.obs.min.copy_from_slice(&h.obs_min);
+        self.obs.max.copy_from_slice(&h.obs_max);
+        self.act.min.copy_from_slice(&h.act_min);
+        self.act.max.copy_from_slice(&h.act_max);
+        let mut src = view.params();
+        let buf: &mut [f32; P] = &mut self.params;
+        let mut offset = 0;
+        let mut layers = [NO_LAYER; MAX_LINEAR_LAYERS];
+        let mut n = 0;
+        for (k, (inputs, outputs, activation)) in view.layers().enumerate() {
+            let transposed = outputs >= TRANSPOSE_MIN_OUTPUTS;
+            let w = &mut buf[offset..offset + inputs * outputs];
+            for o in 0..outputs {
+                for i in 0..inputs {
+                    let v = src.next().unwrap_or(0.0);
+                    if transposed {
+                        w[i * outputs + o] = v;
+                    } else {
+                        w[o * inputs + i] = v;
+                    }
+                }
+            }
+            let b = &mut buf[offset + inputs * outputs..offset + (inputs + 1) * outputs];
+            for v in b.iter_mut() {
+                *v = src.next().unwrap_or(0.0);
+            }
+            layers[k] = Layer {
+                inputs,
+                outputs,
+                activation,
+                offset,
+                transposed,
+            };
+            offset += (inputs + 1) * outputs;
+            n = k + 1;
+        }
+        self.layers = layers;
+        self.n_layers = n;
+        for case in 0..CANNED_CASES {
+            let y = self.forward_tanh(&canned_observation::<IN>(case));
+            if let Some((output, &value)) = y
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && v.abs() <= 1.0))
+            {
+                self.n_layers = 0;
+                return Err(LoadError::Behaviour {
+                    case,
+                    output,
+                    value,
+                });
+            }
+        }
+        self.hash = view.hash();
+        Ok(self.hash)
+    }
+
+    /// Empties the network.
+    pub fn clear(&mut self) {
+        self.n_layers = 0;
+        self.hash = 0;
+    }
+
+    /// The network's last-layer output, in [-1, 1] (tanh), for a normalised observation.
+    /// All zeros when empty.
+    pub fn forward_tanh(&self, obs: &[f32; IN]) -> [f32; OUT] {
+        let mut out = [0.0f32; OUT];
+        if self.n_layers == 0 {
+            return out;
+        }
+        let mut a = [0.0f32; MAX_WIDTH];
+        let mut b = [0.0f32; MAX_WIDTH];
+        a[..IN].copy_from_slice(obs);
+        let params: &[f32; P] = &self.params;
+        for l in &self.layers[..self.n_layers] {
+            let w = &params[l.offset..l.offset + l.inputs * l.outputs];
+            let bias =
+                &params[l.offset + l.inputs * l.outputs..l.offset + (l.inputs + 1) * l.outputs];
+            let x = &a[..l.inputs];
+            let y = &mut b[..l.outputs];
+            if l.transposed {
+                affine_input_major(w, bias, x, y);
+            } else {
+                affine_output_major(w, bias, x, y);
+            }
+            activate(l.activation, y);
+            core::mem::swap(&mut a, &mut b);
+        }
+        out.copy_from_slice(&a[..OUT]);
+        out
+    }
+
+    /// The deterministic mean action in [0, 1]: `(tanh z + 1) / 2`.
+    pub fn forward(&self, obs: &[f32; IN]) -> [f32; OUT] {
+        let mut y = self.forward_tanh(obs);
+        for v in y.iter_mut() {
+            *v = (*v + 1.0) * 0.5;
+        }
+        y
+    }
+}
+
+/// `y = W x + b` with `W` stored `[inputs][outputs]`: one vectorisable `y += w_i x_i` per input,
+/// skipping zero inputs (half of a ReLU layer's outputs).
+#[inline]
+fn affine_input_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
+    let n = y.len();
+    y.copy_from_slice(bias);
+    for (i, &xi) in x.iter().enumerate() {
+        if xi == 0.0 {
+            continue;
+        }
+        let row = &w[i * n..(i + 1) * n];
+        for (yo, &wo) in y.iter_mut().zip(row) {
+            *yo += wo * xi;
+        }
+    }
+}
+
+/// `y = W x + b` with `W` stored `[outputs][inputs]`: dot products with eight partial sums.
+#[inline]
+fn affine_output_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
+    let n = x.len();
+    for (o, yo) in y.iter_mut().enumerate() {
+        let row = &w[o * n..(o + 1) * n];
+        let mut acc = [0.0f32; 8];
+        let mut rc = row.chunks_exact(8);
+        let mut xc = x.chunks_exact(8);
+        for (r, xs) in (&mut rc).zip(&mut xc) {
+            for l in 0..8 {
+                acc[l] += r[l] * xs[l];
+            }
+        }
+        let mut s = 0.0f32;
+        for (r, xs) in rc.remainder().iter().zip(xc.remainder()) {
+            s += r * xs;
+        }
+        let lanes =
+            ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+        *yo = bias[o] + lanes + s;
+    }
+}
+
+#[inline]
+fn activate(a: Activation, y: &mut [f32]) {
+    match a {
+        Activation::Identity => {}
+        Activation::Relu => {
+            for v in y.iter_mut() {
+                *v = v.max(0.0);
+            }
+        }
+        Activation::Tanh => {
+            for v in y.iter_mut() {
+                *v = libm::tanhf(*v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use msgs::policy::{encode, encode_unchecked, PolicyHeader, Provenance};
+
+    pub(crate) fn header(role: Role, hidden: &[usize], act: Activation) -> PolicyHeader {
+        let (o, a) = (role.obs_dim(), role.act_dim());
+        let lim = role.action_limit();
+        PolicyHeader::mlp(
+            role,
+            hidden,
+            act,
+            (&vec![-1.0; o], &vec![2.0; o]),
+            (&vec![-lim; a], &vec![lim; a]),
+            Provenance::default(),
+        )
+        .unwrap()
+    }
+
+    fn weights(n: usize, seed: u64, scale: f32) -> Vec<f32> {
+        let mut x = seed;
+        (0..n)
+            .map(|_| {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((x >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 2.0 * scale
+            })
+            .collect()
+    }
+
+    /// The plain textbook forward, in f64, from the file's row-major weights.
+    fn reference_forward(h: &PolicyHeader, w: &[f32], x: &[f32]) -> Vec<f64> {
+        let mut a: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+        let mut off = 0;
+        for l in &h.layers {
+            let (i, o) = (l.inputs as usize, l.outputs as usize);
+            let mut y = vec![0.0f64; o];
+            for (r, yr) in y.iter_mut().enumerate() {
+                let mut s = w[off + i * o + r] as f64;
+                for c in 0..i {
+                    s += w[off + r * i + c] as f64 * a[c];
+                }
+                *yr = match Activation::from_code(l.activation).unwrap() {
+                    Activation::Identity => s,
+                    Activation::Relu => s.max(0.0),
+                    Activation::Tanh => s.tanh(),
+                };
+            }
+            off += (i + 1) * o;
+            a = y;
+        }
+        a.iter().map(|v| (v + 1.0) / 2.0).collect()
+    }
+
+    #[test]
+    fn forward_matches_the_textbook_mlp_for_both_roles_and_activations() {
+        for (act, hidden) in [
+            (Activation::Relu, vec![256, 256]),
+            (Activation::Tanh, vec![64, 32]),
+            (Activation::Relu, vec![8]),
+            (Activation::Relu, vec![128, 128, 128]),
+        ] {
+            let h = header(Role::Satellite, &hidden, act);
+            let w = weights(h.param_count(), 5, 0.1);
+            let file = encode(&h, &w).unwrap();
+            let mut m = SatelliteMlp::boxed();
+            m.load_bytes(&file).unwrap();
+            for case in 0..CANNED_CASES {
+                let x = canned_observation::<36>(case);
+                let got = m.forward(&x);
+                let want = reference_forward(&h, &w, &x);
+                for k in 0..6 {
+                    assert!(
+                        (got[k] as f64 - want[k]).abs() < 1e-5,
+                        "{hidden:?} case {case} out {k}: {} vs {}",
+                        got[k],
+                        want[k]
+                    );
+                }
+            }
+            let h = header(Role::Tether, &hidden, act);
+            let w = weights(h.param_count(), 6, 0.1);
+            let mut m = TetherMlp::boxed();
+            m.load_bytes(&encode(&h, &w).unwrap()).unwrap();
+            let x = canned_observation::<18>(4);
+            let want = reference_forward(&h, &w, &x);
+            for (k, g) in m.forward(&x).iter().enumerate() {
+                assert!((*g as f64 - want[k]).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn a_wrong_role_leaves_the_network_empty_and_says_why() {
+        let h = header(Role::Satellite, &[16], Activation::Relu);
+        let file = encode(&h, &weights(h.param_count(), 1, 0.1)).unwrap();
+        let mut m = TetherMlp::boxed();
+        let e = m.load_bytes(&file).unwrap_err();
+        assert!(e
+            .to_string()
+            .starts_with("policy rejected: this is a satellite policy, the tether slot"));
+        assert!(!m.is_loaded());
+        assert_eq!(m.forward_tanh(&[0.5; 18]), [0.0; 3]);
+    }
+
+    #[test]
+    fn weights_that_overflow_fail_the_behavioural_check() {
+        let h = header(Role::Tether, &[8], Activation::Identity);
+        let mut w = weights(h.param_count(), 1, 0.1);
+        // Finite weights whose products overflow f32: inf - inf = NaN at the output.
+        for v in w[..19 * 8].iter_mut() {
+            *v = 3.0e38;
+        }
+        for (k, v) in w[19 * 8..].iter_mut().enumerate() {
+            *v = if k % 2 == 0 { 3.0e38 } else { -3.0e38 };
+        }
+        let file = encode_unchecked(&h, &w).unwrap();
+        let mut m = TetherMlp::boxed();
+        let e = m.load_bytes(&file).unwrap_err();
+        assert!(
+            e.to_string().starts_with("policy rejected: behavioural check failed, output 0 is NaN on canned observation 0"),
+            "{e}"
+        );
+        assert!(!m.is_loaded());
+        assert_eq!(m.hash(), 0);
+    }
+}

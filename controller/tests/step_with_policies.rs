@@ -1,0 +1,146 @@
+//! Eq. (12) with policies: the command is PD plus the de-normalised mean actions; the safety
+//! monitor drops a saturated policy to PD only and a new activation clears it.
+#![allow(clippy::needless_range_loop)] // indices name reels and thrust axes
+
+use controller::core::monitor::{MonitorConfig, TripReason};
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
+use controller::{Controller, ControllerConfig, Gains, Mode, Reference, ReferenceParams};
+use msgs::policy::{encode, pair_hash, Activation, PolicyHeader, Provenance, Role};
+use msgs::{command_flags, Command, State};
+
+/// A policy whose output is the constant tanh(bias) (all weights zero).
+fn constant_policy(role: Role, bias: &[f32]) -> Vec<u8> {
+    let (o, a) = (role.obs_dim(), role.act_dim());
+    let lim = role.action_limit();
+    let h = PolicyHeader::mlp(
+        role,
+        &[4],
+        Activation::Relu,
+        (&vec![-1.0; o], &vec![1.0; o]),
+        (&vec![-lim / 2.0; a], &vec![lim / 2.0; a]),
+        Provenance::default(),
+    )
+    .unwrap();
+    let mut w = vec![0.0f32; h.param_count()];
+    let n = w.len();
+    w[n - a..].copy_from_slice(bias);
+    encode(&h, &w).unwrap()
+}
+
+fn controller() -> (Controller, State, Reference) {
+    let p = ReferenceParams::default();
+    let c = Controller::new(ControllerConfig {
+        mode: Mode::Pd,
+        gains: Gains::default(),
+        reference: p,
+    });
+    let rf = Reference::at(12.0, &p);
+    let mut y = rf.as_state();
+    y[12] += 0.3;
+    y[3] -= 0.2;
+    (c, State::new(1200, 12.0, y), rf)
+}
+
+#[test]
+fn the_command_is_pd_plus_the_denormalised_mean_actions() {
+    let (mut c, s, _) = controller();
+    let mut pd = Command::ZERO;
+    c.step(&s, &mut pd).unwrap();
+    assert_eq!(pd.flags, 0);
+    assert_eq!(pd.policy_hash, 0);
+
+    let bt = [0.5f32, -0.25, 0.0];
+    let bs = [0.1f32, 0.2, -0.3, 0.0, 0.4, -0.5];
+    let mut t = TetherMlp::boxed();
+    let ht = t.load_bytes(&constant_policy(Role::Tether, &bt)).unwrap();
+    let mut sat = SatelliteMlp::boxed();
+    let hs = sat
+        .load_bytes(&constant_policy(Role::Satellite, &bs))
+        .unwrap();
+    c.activate(AnyPolicy::Tether(t));
+    c.activate(AnyPolicy::Satellite(sat));
+
+    let mut out = Command::ZERO;
+    c.step(&s, &mut out).unwrap();
+    assert_eq!(out.flags, command_flags::POLICY_ACTIVE);
+    assert_eq!(out.policy_hash, pair_hash(Some(ht), Some(hs)));
+    assert_eq!(out.policy_hash, c.policy_hash());
+    for j in 0..3 {
+        // Range [-6, 6] V: -6 + (tanh b + 1) / 2 * 12 = 6 tanh b.
+        let nu_l = 6.0 * (bt[j] as f64).tanh();
+        assert!((out.nu[j] - (pd.nu[j] + nu_l)).abs() < 1e-5, "reel {j}");
+    }
+    for k in 0..6 {
+        let u_l = 0.5 * (bs[k] as f64).tanh();
+        assert!((out.u[k] - (pd.u[k] + u_l)).abs() < 1e-6, "thrust {k}");
+    }
+    // Deactivated: PD only again.
+    c.deactivate();
+    c.step(&s, &mut out).unwrap();
+    assert_eq!(
+        (out.nu, out.u, out.flags, out.policy_hash),
+        (pd.nu, pd.u, 0, 0)
+    );
+}
+
+#[test]
+fn a_saturated_policy_trips_the_monitor_to_pd_only_until_a_new_policy_comes() {
+    let (mut c, s, _) = controller();
+    c.set_monitor(MonitorConfig {
+        max_saturated_steps: 3,
+    });
+    let mut pd = Command::ZERO;
+    c.step(&s, &mut pd).unwrap();
+    let mut sat = SatelliteMlp::boxed();
+    // tanh(4) = 0.9993: thrust at its bound.
+    sat.load_bytes(&constant_policy(
+        Role::Satellite,
+        &[4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ))
+    .unwrap();
+    c.activate(AnyPolicy::Satellite(sat));
+    let mut out = Command::ZERO;
+    for k in 0..3 {
+        let s = State {
+            step: 2000 + k,
+            ..s
+        };
+        c.step(&s, &mut out).unwrap();
+        assert_eq!(out.flags, command_flags::POLICY_ACTIVE, "step {k}");
+        assert!(out.u[0] > pd.u[0] + 0.49);
+    }
+    let s4 = State { step: 2003, ..s };
+    c.step(&s4, &mut out).unwrap();
+    assert_eq!(out.flags, command_flags::MONITOR_TRIPPED);
+    assert_eq!((out.nu, out.u), (pd.nu, pd.u), "PD only once tripped");
+    let trip = *c.monitor().trip().unwrap();
+    assert_eq!(trip.step, 2003);
+    assert_eq!(
+        trip.reason,
+        TripReason::Saturated {
+            agent: Role::Satellite,
+            output: 0,
+            steps: 4
+        }
+    );
+    assert_ne!(out.policy_hash, 0, "the hash still names the loaded policy");
+    // A new, sane policy clears the trip.
+    let mut sat = SatelliteMlp::boxed();
+    sat.load_bytes(&constant_policy(Role::Satellite, &[0.1; 6]))
+        .unwrap();
+    let old = c.activate(AnyPolicy::Satellite(sat)).unwrap();
+    assert_eq!(old.role(), Role::Satellite);
+    c.step(&State { step: 2004, ..s }, &mut out).unwrap();
+    assert_eq!(out.flags, command_flags::POLICY_ACTIVE);
+    assert!(c.monitor().trip().is_none());
+}
+
+#[test]
+fn an_empty_network_is_not_activated() {
+    let (mut c, _, _) = controller();
+    let back = c.activate(AnyPolicy::Tether(TetherMlp::boxed()));
+    assert!(matches!(back, Some(AnyPolicy::Tether(_))));
+    assert!(c.tether_policy().is_none());
+    assert_eq!(c.policy_hash(), 0);
+}
