@@ -6,6 +6,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+#[path = "controller/policy.rs"]
+mod policy;
 #[path = "controller/run.rs"]
 mod run;
 
@@ -24,12 +26,15 @@ struct Cli {
 enum Cmd {
     /// Serves the plant of one SIL run: state in, command out, until the final state.
     Run(run::Args),
+    /// Policy files: `inspect`, `verify`, `init`.
+    Policy(policy::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Cmd::Run(args) => run::main(args),
+        Cmd::Policy(args) => policy::main(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,110 @@
+//! `controller policy inspect | verify | init`: policy files on the host.
+use std::path::PathBuf;
+
+use controller::policy_cli::{describe, init_policy, read_policy_file, verify, InitOptions};
+use msgs::policy::{self, Activation, Role};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(clap::Subcommand)]
+enum Cmd {
+    /// Prints a policy file's header (role, layers, bounds, provenance, hash).
+    Inspect {
+        /// The policy file.
+        file: PathBuf,
+    },
+    /// Checks everything (format, CRC, shapes, finite weights, bounds, behaviour); exits
+    /// non-zero with the reason if the controller would refuse the file.
+    Verify {
+        /// The policy file.
+        file: PathBuf,
+        /// Also require this role: `tether` or `satellite`.
+        #[arg(long, value_parser = ["tether", "satellite"])]
+        role: Option<String>,
+    },
+    /// Writes a valid, seeded random policy with small outputs (tests, benchmarks, first runs).
+    Init {
+        /// `tether` (18 -> ... -> 3) or `satellite` (36 -> ... -> 6).
+        #[arg(long, value_parser = ["tether", "satellite"])]
+        role: String,
+        /// Hidden layer widths.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "256,256",
+            value_name = "W1,W2,.."
+        )]
+        hidden: Vec<usize>,
+        /// Seed of the weights.
+        #[arg(long)]
+        seed: u64,
+        /// Hidden activation: `relu` or `tanh`.
+        #[arg(long, default_value = "relu", value_parser = ["relu", "tanh"])]
+        activation: String,
+        /// Horizon the observation bounds cover [s] (the scenario's duration).
+        #[arg(long, default_value_t = 100.0, value_name = "SECONDS")]
+        t_f: f64,
+        /// Where to write the file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn role(name: &str) -> Role {
+    Role::from_name(name).unwrap_or(Role::Tether)
+}
+
+pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
+    match args.command {
+        Cmd::Inspect { file } => {
+            let bytes = read_policy_file(&file)?;
+            let v = policy::decode(&bytes).map_err(|e| format!("{}: {e}", file.display()))?;
+            print!(
+                "file            {}\n{}",
+                file.display(),
+                describe(&v, bytes.len())
+            );
+            Ok(())
+        }
+        Cmd::Verify { file, role: r } => {
+            let bytes = read_policy_file(&file)?;
+            let (r, hash) = verify(&bytes, r.as_deref().map(role))
+                .map_err(|e| format!("{}: {e}", file.display()))?;
+            println!("{}: ok, {r} policy {hash:08x}", file.display());
+            Ok(())
+        }
+        Cmd::Init {
+            role: r,
+            hidden,
+            seed,
+            activation,
+            t_f,
+            out,
+        } => {
+            let mut o = InitOptions::new(role(&r), seed);
+            o.hidden = hidden;
+            o.t_f = t_f;
+            o.activation = if activation == "tanh" {
+                Activation::Tanh
+            } else {
+                Activation::Relu
+            };
+            let bytes = init_policy(&o)?;
+            std::fs::write(&out, &bytes)
+                .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+            let v = policy::decode(&bytes)?;
+            println!(
+                "{}: {} policy {:08x}, {} parameters, seed {seed}",
+                out.display(),
+                v.role(),
+                v.hash(),
+                v.param_count()
+            );
+            Ok(())
+        }
+    }
+}
