@@ -247,9 +247,11 @@ fn timing_row<T: Write>(
     answer: Option<(&Command, u64)>,
     applied: Applied,
 ) -> std::io::Result<()> {
-    let (c, received) = match answer {
-        Some((c, r)) => (c.received_ns, r),
-        None => (0, 0),
+    // With an answer, its echo of the state's publish time: in lockstep a state may have been
+    // published again, and the answer tells which publication it saw.
+    let (sent, c, received) = match answer {
+        Some((c, r)) => (c.state_published_ns, c.received_ns, r),
+        None => (state.published_ns, 0, 0),
     };
     let (compute, published) = answer.map_or((0, 0), |(c, _)| (c.compute_ns, c.published_ns));
     writeln!(
@@ -257,7 +259,7 @@ fn timing_row<T: Write>(
         "{},{},{},{},{},{},{},{}",
         state.step,
         deadline_ns,
-        state.published_ns,
+        sent,
         c,
         compute,
         published,

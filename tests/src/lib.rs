@@ -1,1 +1,13 @@
-
+//! The software-in-the-loop launcher (`sil`) and the helpers of the cross-process tests.
+//!
+//! - [`launcher`]: starts `plant-sim serve` and `controller run` with a fresh prefix,
+//!   supervises them, restarts a controller that died;
+//! - [`outputs`]: summary.json, timing.json, report.md;
+//! - [`plots`]: the PNG plots;
+//! - [`stats`]: latency order statistics and histograms;
+//! - [`os`]: scheduling, affinity, signals and run conditions.
+pub mod launcher;
+pub mod os;
+pub mod outputs;
+pub mod plots;
+pub mod stats;

@@ -14,15 +14,10 @@ pub struct Args {
     #[arg(long, default_value = "pd", value_parser = ["pd", "none"])]
     mode: String,
     /// PD gains kp1,kd1,kp2,kd2 [V/m, V s/m, 1/s^2, 1/s].
-    #[arg(
-        long,
-        value_name = "KP1,KD1,KP2,KD2",
-        value_delimiter = ',',
-        num_args = 4
-    )]
+    #[arg(long, value_name = "KP1,KD1,KP2,KD2", value_delimiter = ',')]
     gains: Option<Vec<f64>>,
     /// Reference parameters l0,a,omega0 [m, m/s, rad/s].
-    #[arg(long, value_name = "L0,A,OMEGA0", value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_name = "L0,A,OMEGA0", value_delimiter = ',')]
     reference: Option<Vec<f64>>,
     /// Spin on the state subscriber instead of sleeping on the state event (give it a core).
     #[arg(long)]
@@ -35,7 +30,13 @@ pub struct Args {
     rt: bool,
 }
 
-fn finite(name: &str, v: &[f64]) -> Result<(), String> {
+fn finite(name: &str, v: &[f64], n: usize) -> Result<(), String> {
+    if v.len() != n {
+        return Err(format!(
+            "--{name} needs {n} comma-separated values, got {}",
+            v.len()
+        ));
+    }
     match v.iter().position(|x| !x.is_finite()) {
         Some(i) => Err(format!(
             "--{name} value {} is {}: every value must be finite",
@@ -50,7 +51,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     link::quiet_logs();
     let gains = match &args.gains {
         Some(g) => {
-            finite("gains", g)?;
+            finite("gains", g, 4)?;
             Gains {
                 kp1: g[0],
                 kd1: g[1],
@@ -62,7 +63,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     };
     let reference = match &args.reference {
         Some(r) => {
-            finite("reference", r)?;
+            finite("reference", r, 3)?;
             ReferenceParams {
                 l0: r[0],
                 a: r[1],

@@ -1,0 +1,138 @@
+//! What `sil` asks of the operating system: scheduling, CPU affinity, signals, run conditions.
+//! Every request reports whether the OS granted it; a refusal never stops a run.
+use std::sync::atomic::{AtomicI32, Ordering};
+
+use serde::Serialize;
+
+/// The SCHED_FIFO priority `--rt` asks for (cyclictest's usual choice).
+pub const RT_PRIORITY: i32 = 80;
+
+/// Puts thread/process `pid` (0 = the calling thread) under SCHED_FIFO at `priority`.
+pub fn set_fifo(pid: i32, priority: i32) -> Result<(), String> {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: `param` is a valid, initialised sched_param that outlives the call; the kernel
+    // only reads it.
+    let r = unsafe { libc::sched_setscheduler(pid, libc::SCHED_FIFO, &param) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().to_string())
+    }
+}
+
+/// The scheduling policy and priority of `pid` (0 = the calling thread), e.g. ("SCHED_FIFO", 80).
+pub fn scheduling_of(pid: i32) -> (String, i32) {
+    // SAFETY: sched_getscheduler takes a plain pid and touches no memory of ours.
+    let policy = unsafe { libc::sched_getscheduler(pid) };
+    let mut param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: `param` is a valid sched_param the kernel writes into; it lives across the call.
+    let _ = unsafe { libc::sched_getparam(pid, &mut param) };
+    let name = match policy {
+        libc::SCHED_OTHER => "SCHED_OTHER",
+        libc::SCHED_FIFO => "SCHED_FIFO",
+        libc::SCHED_RR => "SCHED_RR",
+        libc::SCHED_BATCH => "SCHED_BATCH",
+        libc::SCHED_IDLE => "SCHED_IDLE",
+        _ => "unknown",
+    };
+    (name.to_string(), param.sched_priority)
+}
+
+/// Pins `pid` (None = the calling thread) to the CPUs in `cpus`.
+pub fn pin(pid: Option<u32>, cpus: &[usize]) -> Result<(), String> {
+    let mut set = rustix::thread::CpuSet::new();
+    for &c in cpus {
+        set.set(c);
+    }
+    let pid = pid.and_then(|p| rustix::thread::Pid::from_raw(p as i32));
+    rustix::thread::sched_setaffinity(pid, &set).map_err(|e| e.to_string())
+}
+
+/// The CPUs `pid` (None = the calling thread) may run on.
+pub fn affinity_of(pid: Option<u32>) -> Vec<usize> {
+    let pid = pid.and_then(|p| rustix::thread::Pid::from_raw(p as i32));
+    match rustix::thread::sched_getaffinity(pid) {
+        Ok(set) => (0..rustix::thread::CpuSet::MAX_CPU)
+            .filter(|&c| set.is_set(c))
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+/// Sends `signal` to `pid`; an already gone process is not an error.
+pub fn signal(pid: u32, signal: i32) {
+    // SAFETY: kill takes plain integers and touches no memory of ours.
+    let _ = unsafe { libc::kill(pid as i32, signal) };
+}
+
+static STOP_SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn note_signal(sig: libc::c_int) {
+    STOP_SIGNAL.store(sig, Ordering::SeqCst);
+}
+
+/// Catches SIGINT and SIGTERM from now on: they set a flag that [`stop_signal`] reads.
+pub fn catch_stop_signals() {
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: `note_signal` is async-signal-safe (one atomic store) and has the C ABI a
+        // handler needs; `signal` installs it for a valid signal number.
+        unsafe {
+            libc::signal(sig, note_signal as *const () as libc::sighandler_t);
+        }
+    }
+}
+
+/// The SIGINT/SIGTERM caught so far, if any.
+pub fn stop_signal() -> Option<i32> {
+    match STOP_SIGNAL.load(Ordering::SeqCst) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
+/// Where and how a run ran, for timing.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct Conditions {
+    pub kernel: String,
+    pub cpus_online: usize,
+    pub load_average: String,
+    /// Whether `--rt` was given, and what the OS granted.
+    pub rt_requested: bool,
+    pub plant_scheduling: (String, i32),
+    pub controller_scheduling: (String, i32),
+    pub floor_scheduling: Option<(String, i32)>,
+    pub plant_cpus: Vec<usize>,
+    pub controller_cpus: Vec<usize>,
+    pub mlockall: String,
+    /// `event` (iceoryx2 listener wake-ups) or `busy-poll`.
+    pub wait: String,
+    /// Requests the OS refused, in words.
+    pub refused: Vec<String>,
+}
+
+fn read_trim(path: &str) -> String {
+    std::fs::read_to_string(path)
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|e| format!("unreadable ({e})"))
+}
+
+/// The running kernel's release.
+pub fn kernel() -> String {
+    read_trim("/proc/sys/kernel/osrelease")
+}
+
+/// /proc/loadavg's first three fields.
+pub fn load_average() -> String {
+    read_trim("/proc/loadavg")
+        .split_whitespace()
+        .take(3)
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// CPUs online.
+pub fn cpus_online() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

@@ -1,0 +1,423 @@
+//! The files of a SIL run: summary.json, timing.json, report.md and the plots.
+use std::fmt::Write as _;
+use std::path::Path;
+
+use plant_sim::serve::TimeMode;
+use serde_json::{json, Value};
+
+use crate::launcher::{latencies, read_timing, Collected, RunResult};
+use crate::stats::Latency;
+
+/// What the trace holds: its rows and how many values are not finite.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TraceCheck {
+    pub rows: u64,
+    pub non_finite: u64,
+    pub safe_rows: u64,
+}
+
+/// Counts the rows of a trace and its non-finite values (NaN, inf).
+pub fn check_trace(path: &Path) -> TraceCheck {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let mut c = TraceCheck::default();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let flags_col = header.iter().position(|h| *h == "flags");
+    for line in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != header.len() {
+            continue; // a partial last line of a killed plant
+        }
+        c.rows += 1;
+        c.non_finite += fields
+            .iter()
+            .filter(|f| matches!(**f, "NaN" | "inf" | "-inf"))
+            .count() as u64;
+        if let Some(i) = flags_col {
+            let flags: u32 = fields[i].parse().unwrap_or(0);
+            if flags & msgs::command_flags::SAFE_MODE != 0 {
+                c.safe_rows += 1;
+            }
+        }
+    }
+    c
+}
+
+fn num(v: &Value, path: &[&str]) -> Option<f64> {
+    let mut v = v;
+    for p in path {
+        v = v.get(p)?;
+    }
+    v.as_f64()
+}
+
+/// Checks the scenario's `[pass]` table; returns the failed criteria in words.
+fn pass_failures(ctx: &Collected, report: &Value, stats: &Value) -> Vec<String> {
+    let p = &ctx.scenario.pass;
+    let mut f = Vec::new();
+    let mut limit = |name: &str, limit: Option<f64>, value: Option<f64>, unit: &str| {
+        if let Some(l) = limit {
+            match value {
+                Some(v) if v <= l => {}
+                Some(v) => f.push(format!(
+                    "{name} = {v:.4} {unit} exceeds [pass] {name} = {l}"
+                )),
+                None => f.push(format!("{name} is unknown (the plant did not report it)")),
+            }
+        }
+    };
+    limit(
+        "max_position_error",
+        p.max_position_error,
+        num(report, &["position_error", "ss_max_abs"]),
+        "m",
+    );
+    limit(
+        "max_tether_length_error",
+        p.max_tether_length_error,
+        num(report, &["tether_length_error", "ss_max_abs"]),
+        "m",
+    );
+    limit(
+        "max_peak_tension",
+        p.max_peak_tension,
+        num(report, &["peak_tension"]),
+        "N",
+    );
+    limit(
+        "max_missed_commands",
+        p.max_missed_commands.map(|n| n as f64),
+        num(stats, &["missed_commands"]),
+        "",
+    );
+    limit(
+        "max_safe_mode_steps",
+        p.max_safe_mode_steps.map(|n| n as f64),
+        num(stats, &["safe_mode_steps"]),
+        "",
+    );
+    f
+}
+
+/// Writes every output file of the run and prints the short report.
+pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
+    let out = ctx.out;
+    let plant: Value = std::fs::read_to_string(out.join("plant.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    if plant.is_null() {
+        ctx.failures
+            .push("the plant wrote no plant.json (it was killed or crashed)".into());
+    }
+    if let Some(e) = plant.get("error").and_then(Value::as_str) {
+        ctx.failures.push(format!("plant: {e}"));
+    }
+    let stats = plant.get("stats").cloned().unwrap_or(Value::Null);
+    let report = plant.get("report").cloned().unwrap_or(Value::Null);
+    let rows = read_timing(&out.join("timing.csv")).unwrap_or_default();
+    let trace = check_trace(&out.join("trace.csv"));
+    let realtime = ctx.args.mode == TimeMode::Realtime;
+    let steps_planned = ctx.scenario.steps + 1;
+    if trace.non_finite > 0 {
+        ctx.failures.push(format!(
+            "the trace holds {} non-finite values",
+            trace.non_finite
+        ));
+    }
+    if !realtime && trace.rows != steps_planned && ctx.failures.is_empty() {
+        ctx.failures.push(format!(
+            "lockstep trace has {} rows, {} steps were run: telemetry was lost",
+            trace.rows, steps_planned
+        ));
+    }
+    ctx.failures.extend(pass_failures(&ctx, &report, &stats));
+    let passed = ctx.failures.is_empty();
+    let stat = |k: &str| stats.get(k).cloned().unwrap_or(Value::Null);
+    let mode = if realtime { "realtime" } else { "lockstep" };
+    let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
+    let plant_wall = num(&plant, &["wall_s"]);
+    let summary = json!({
+        "mode": mode,
+        "scenario": ctx.scenario.name,
+        "scenario_file": ctx.scenario_path.map(|p| p.display().to_string()),
+        "prefix": ctx.prefix,
+        "steps": trace.rows,
+        "steps_planned": steps_planned,
+        "controller_restarts": ctx.restarts,
+        "controller_exits": ctx.controller_events,
+        "missed_commands": stat("missed_commands"),
+        "late_commands": stat("late_commands"),
+        "rejected_commands": stat("rejected_commands"),
+        "safe_mode_steps": stat("safe_mode_steps"),
+        "safe_mode_entries": stat("safe_mode_entries"),
+        "sequence_gaps": stat("sequence_gaps"),
+        "republished_states": stat("republished_states"),
+        "deadline_misses": stat("deadline_misses"),
+        "stopped_by_signal": stat("stopped_by_signal"),
+        "trace_rows": trace.rows,
+        "trace_safe_mode_rows": trace.safe_rows,
+        "non_finite_trace_values": trace.non_finite,
+        "wall_s": ctx.wall_s,
+        "plant_loop_wall_s": plant_wall,
+        "speedup_vs_realtime": plant_wall.map(|w| sim_s / w),
+        "passed": passed,
+        "failures": ctx.failures,
+        "pass_criteria": {
+            "max_position_error": ctx.scenario.pass.max_position_error,
+            "max_tether_length_error": ctx.scenario.pass.max_tether_length_error,
+            "max_peak_tension": ctx.scenario.pass.max_peak_tension,
+            "max_missed_commands": ctx.scenario.pass.max_missed_commands,
+            "max_safe_mode_steps": ctx.scenario.pass.max_safe_mode_steps,
+        },
+        "report": report,
+    });
+    let lat = latencies(&rows, &ctx.floor_us, realtime);
+    let mut timing = serde_json::Map::new();
+    for (name, l) in &lat {
+        timing.insert(
+            name.to_string(),
+            serde_json::to_value(l).unwrap_or(Value::Null),
+        );
+    }
+    timing.insert("deadline_misses".into(), stat("deadline_misses"));
+    timing.insert("missed_commands".into(), stat("missed_commands"));
+    timing.insert("late_commands".into(), stat("late_commands"));
+    timing.insert("mode".into(), json!(mode));
+    timing.insert(
+        "machine_floor_method".into(),
+        json!(if realtime {
+            "a thread at the pair's scheduling (SCHED_FIFO 80 with --rt) and CPU sleeping to \
+             absolute 1 ms deadlines on CLOCK_MONOTONIC (clock_nanosleep TIMER_ABSTIME), its \
+             wake-up lateness, as cyclictest measures; taken during this run"
+        } else {
+            "not measured in lockstep"
+        }),
+    );
+    timing.insert(
+        "conditions".into(),
+        serde_json::to_value(&ctx.conditions).unwrap_or(Value::Null),
+    );
+    let timing = Value::Object(timing);
+    let write = |name: &str, text: String| {
+        let p = out.join(name);
+        std::fs::write(&p, text).map_err(|e| format!("cannot write {}: {e}", p.display()))
+    };
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
+    )?;
+    write(
+        "timing.json",
+        serde_json::to_string_pretty(&timing).unwrap_or_default() + "\n",
+    )?;
+    let plots = crate::plots::write_all(out, &rows, &lat, ctx.scenario.dt);
+    let md = report_md(&ctx, &summary, &lat, &plots);
+    write("report.md", md.clone())?;
+    if !ctx.args.quiet {
+        print!("{}", short(&summary, &lat, out));
+    }
+    Ok(RunResult {
+        out: out.to_path_buf(),
+        passed,
+        summary,
+    })
+}
+
+fn lat_of<'a>(lat: &'a [(&str, Latency)], name: &str) -> Option<&'a Latency> {
+    lat.iter().find(|(n, _)| *n == name).map(|(_, l)| l)
+}
+
+fn short(summary: &Value, lat: &[(&str, Latency)], out: &Path) -> String {
+    let mut s = String::new();
+    let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
+    let _ = writeln!(
+        s,
+        "sil {}: scenario {}, {} of {} steps, wall {:.3} s (plant loop {:.3} s, {:.0}x real time)",
+        g("mode").as_str().unwrap_or("?"),
+        g("scenario").as_str().unwrap_or("?"),
+        g("steps"),
+        g("steps_planned"),
+        g("wall_s").as_f64().unwrap_or(f64::NAN),
+        g("plant_loop_wall_s").as_f64().unwrap_or(f64::NAN),
+        g("speedup_vs_realtime").as_f64().unwrap_or(f64::NAN),
+    );
+    let _ = writeln!(
+        s,
+        "  controller restarts {}, missed commands {}, late {}, safe-mode steps {}, sequence gaps {}",
+        g("controller_restarts"),
+        g("missed_commands"),
+        g("late_commands"),
+        g("safe_mode_steps"),
+        g("sequence_gaps")
+    );
+    if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
+        let _ = writeln!(
+            s,
+            "  position error (t >= settle) max {:.4} m, tether length error max {:.4} m, peak tension {:.3} N",
+            num(r, &["position_error", "ss_max_abs"]).unwrap_or(f64::NAN),
+            num(r, &["tether_length_error", "ss_max_abs"]).unwrap_or(f64::NAN),
+            num(r, &["peak_tension"]).unwrap_or(f64::NAN)
+        );
+    }
+    for name in [
+        "round_trip_us",
+        "controller_wake_us",
+        "compute_us",
+        "machine_floor_us",
+    ] {
+        if let Some(l) = lat_of(lat, name).filter(|l| l.count > 0) {
+            let _ = writeln!(s, "  {name:<19} {}", l.line());
+        }
+    }
+    if let (Some(rt), Some(fl)) = (
+        lat_of(lat, "round_trip_us").filter(|l| l.count > 0),
+        lat_of(lat, "machine_floor_us").filter(|l| l.count > 0),
+    ) {
+        let _ = writeln!(
+            s,
+            "  controller round trip p99 {:.1} us; this machine's floor p99 {:.1} us ({:.2}x)",
+            rt.p99,
+            fl.p99,
+            rt.p99 / fl.p99
+        );
+    }
+    let passed = g("passed").as_bool().unwrap_or(false);
+    if passed {
+        let _ = writeln!(s, "  PASSED; files in {}", out.display());
+    } else {
+        let _ = writeln!(s, "  FAILED; files in {}", out.display());
+        for f in g("failures").as_array().into_iter().flatten() {
+            let _ = writeln!(s, "    - {}", f.as_str().unwrap_or("?"));
+        }
+    }
+    s
+}
+
+fn report_md(
+    ctx: &Collected,
+    summary: &Value,
+    lat: &[(&str, Latency)],
+    plots: &[String],
+) -> String {
+    let mut s = String::new();
+    let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
+    let _ = writeln!(
+        s,
+        "# SIL run: {} ({})\n",
+        ctx.scenario.name,
+        g("mode").as_str().unwrap_or("?")
+    );
+    let _ = writeln!(
+        s,
+        "Result: **{}**\n",
+        if g("passed").as_bool() == Some(true) {
+            "passed"
+        } else {
+            "FAILED"
+        }
+    );
+    for f in g("failures").as_array().into_iter().flatten() {
+        let _ = writeln!(s, "- {}", f.as_str().unwrap_or("?"));
+    }
+    let _ = writeln!(s, "\n| figure | value |\n|---|---|");
+    for k in [
+        "steps",
+        "steps_planned",
+        "wall_s",
+        "plant_loop_wall_s",
+        "speedup_vs_realtime",
+        "controller_restarts",
+        "missed_commands",
+        "late_commands",
+        "rejected_commands",
+        "safe_mode_steps",
+        "sequence_gaps",
+        "republished_states",
+        "deadline_misses",
+        "non_finite_trace_values",
+    ] {
+        let _ = writeln!(s, "| {k} | {} |", g(k));
+    }
+    if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
+        let _ = writeln!(
+            s,
+            "\n## Control figures (t >= settle_time = {} s)\n",
+            ctx.scenario.settle_time
+        );
+        let _ = writeln!(s, "| figure | value |\n|---|---|");
+        for (name, path, unit) in [
+            (
+                "position error max",
+                &["position_error", "ss_max_abs"][..],
+                "m",
+            ),
+            (
+                "velocity error max",
+                &["velocity_error", "ss_max_abs"][..],
+                "m/s",
+            ),
+            (
+                "tether length error max",
+                &["tether_length_error", "ss_max_abs"][..],
+                "m",
+            ),
+            (
+                "reel speed error max",
+                &["reel_speed_error", "ss_max_abs"][..],
+                "m/s",
+            ),
+            ("peak tension (all t)", &["peak_tension"][..], "N"),
+            ("peak thrust (all t)", &["peak_thrust"][..], "m/s^2"),
+            ("peak voltage (all t)", &["peak_voltage"][..], "V"),
+            ("ISV (Eq. 63)", &["isv"][..], "m^2/s^3"),
+        ] {
+            let _ = writeln!(
+                s,
+                "| {name} | {:.6} {unit} |",
+                num(r, path).unwrap_or(f64::NAN)
+            );
+        }
+    }
+    let _ = writeln!(s, "\n## Timing [us]\n\n| latency | count | min | p50 | p99 | p99.9 | max |\n|---|---|---|---|---|---|---|");
+    for (name, l) in lat {
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+            l.count, l.min, l.p50, l.p99, l.p999, l.max
+        );
+    }
+    let c = &ctx.conditions;
+    let _ = writeln!(s, "\n## Conditions\n");
+    let _ = writeln!(
+        s,
+        "- kernel {}, {} CPUs online, load average {}",
+        c.kernel, c.cpus_online, c.load_average
+    );
+    let _ = writeln!(
+        s,
+        "- plant {} {} on CPUs {:?}; controller {} {} on CPUs {:?}; wait: {}",
+        c.plant_scheduling.0,
+        c.plant_scheduling.1,
+        c.plant_cpus,
+        c.controller_scheduling.0,
+        c.controller_scheduling.1,
+        c.controller_cpus,
+        c.wait
+    );
+    let _ = writeln!(
+        s,
+        "- --rt requested: {}; mlockall: {}",
+        c.rt_requested, c.mlockall
+    );
+    for r in &c.refused {
+        let _ = writeln!(s, "- refused by the OS: {r}");
+    }
+    if !plots.is_empty() {
+        let _ = writeln!(s, "\n## Plots\n");
+        for p in plots {
+            let _ = writeln!(s, "![{p}]({p})");
+        }
+    }
+    s
+}
