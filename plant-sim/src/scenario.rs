@@ -270,11 +270,15 @@ const POS_NAMES: &str = "x1, y1, x2, y2, x3, y3";
 const VEL_NAMES: &str = "vx1, vy1, vx2, vy2, vx3, vy3";
 const TETHER_NAMES: &str = "l12, l23, l13";
 
+/// The deployment's `[pass]` table, as `scenarios/deployment.toml` writes it: the built-in
+/// default is that file, pass criteria included. Other scenarios pass on what they say.
+const DEFAULT_PASS: &str = "[pass]\nmax_position_error = 0.5\nmax_safe_mode_steps = 0\n";
+
 impl Default for Scenario {
     /// The paper's 100 s deployment with the default gains: the same as
     /// `scenarios/deployment.toml`.
     fn default() -> Self {
-        Scenario::from_toml_str("", "<defaults>").expect("the defaults are valid")
+        Scenario::from_toml_str(DEFAULT_PASS, "<defaults>").expect("the defaults are valid")
     }
 }
 
@@ -733,8 +737,10 @@ mod tests {
     #[test]
     fn pass_and_sil_tables_are_read_and_refused_by_name() {
         let s = Scenario::default();
-        assert!(s.pass.is_empty());
+        assert_eq!(s.pass.max_position_error, Some(0.5));
+        assert_eq!(s.pass.max_safe_mode_steps, Some(0));
         assert_eq!(s.sil, SilSettings::default());
+        assert!(Scenario::from_toml_str("", "t").unwrap().pass.is_empty());
         let s = Scenario::from_toml_str(
             "[pass]\nmax_position_error = 0.5\nmax_missed_commands = 0\n\
              [sil]\nsilent_periods = 3\nsafe_command = \"hold\"\nmax_restarts = 1",

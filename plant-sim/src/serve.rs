@@ -371,7 +371,9 @@ fn realtime<W: Write, T: Write>(
         if state.published_ns - deadline > period / 2 {
             stats.deadline_misses += 1;
         }
-        // Collect the answer to k until the next deadline.
+        // Collect the answer to k until the next deadline; when the plant itself woke late,
+        // the controller still gets half a period (the miss is the plant's, counted above).
+        let next = next.max(state.published_ns + period / 2);
         let mut answer: Option<(Command, u64)> = None;
         loop {
             while let Some(sample) = link
