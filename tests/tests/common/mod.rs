@@ -1,0 +1,143 @@
+//! Helpers of the cross-process tests: the binaries, fresh folders, a watchdog.
+#![allow(dead_code)]
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output};
+use std::sync::Once;
+use std::time::{Duration, Instant};
+
+/// The `sil` binary of this build.
+pub fn sil() -> Command {
+    ensure_binaries();
+    Command::new(env!("CARGO_BIN_EXE_sil"))
+}
+
+/// Folder of this build's binaries (where sil looks for plant-sim and controller).
+pub fn bin_dir() -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_sil"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// `plant-sim` and `controller` are other packages' binaries: cargo builds them for
+/// `cargo test --workspace` but not for `cargo test -p ttfs-tests`. Build them once per test
+/// process with the profile sil was built with (a no-op when they are up to date).
+pub fn ensure_binaries() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args([
+            "build",
+            "--quiet",
+            "-p",
+            "plant-sim",
+            "-p",
+            "controller",
+            "--bins",
+        ]);
+        let dir = bin_dir();
+        if dir.file_name().is_some_and(|n| n == "release") {
+            cmd.arg("--release");
+        }
+        // Into the same target folder as this test binary: .../target/<profile>/.
+        if let Some(target) = dir.parent() {
+            cmd.env("CARGO_TARGET_DIR", target);
+        }
+        cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
+        let status = cmd.status().expect("cargo runs");
+        assert!(status.success(), "building plant-sim and controller failed");
+    });
+}
+
+pub fn plant_sim() -> Command {
+    ensure_binaries();
+    Command::new(bin_dir().join("plant-sim"))
+}
+
+pub fn controller() -> Command {
+    ensure_binaries();
+    Command::new(bin_dir().join("controller"))
+}
+
+/// A shipped test scenario (tests/scenarios/NAME.toml).
+pub fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(format!("{name}.toml"))
+}
+
+/// A fresh, empty folder for one test.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ttfs-sil-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A fresh iceoryx2 service prefix for one test.
+pub fn prefix(name: &str) -> String {
+    format!("ttfs-test-{}-{name}", std::process::id())
+}
+
+/// Waits for `child` at most `limit`; a hung child is killed and fails the test (a watchdog,
+/// not a timing assertion: the limit is far above any normal run).
+pub fn wait_or_kill(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            return st;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what} hung for {limit:?}: killed by the test watchdog");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Runs `cmd` under the watchdog and returns its output.
+pub fn output_within(mut cmd: Command, limit: Duration, what: &str) -> Output {
+    use std::process::Stdio;
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Drain the pipes on threads so a chatty child never blocks.
+    let mut so = child.stdout.take().unwrap();
+    let mut se = child.stderr.take().unwrap();
+    let to = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        std::io::Read::read_to_end(&mut so, &mut v).ok();
+        v
+    });
+    let te = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        std::io::Read::read_to_end(&mut se, &mut v).ok();
+        v
+    });
+    let status = wait_or_kill(&mut child, limit, what);
+    Output {
+        status,
+        stdout: to.join().unwrap(),
+        stderr: te.join().unwrap(),
+    }
+}
+
+/// Reads a JSON file.
+pub fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Waits (under a watchdog) until `path` exists.
+pub fn wait_for_file(path: &Path, limit: Duration) {
+    let start = Instant::now();
+    while !path.exists() {
+        assert!(start.elapsed() < limit, "{} never appeared", path.display());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}

@@ -1,0 +1,162 @@
+//! Lockstep SIL runs: deterministic, lossless, identical to the in-process simulation.
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+
+const WATCHDOG: Duration = Duration::from_secs(120);
+
+fn sil_run(out: &std::path::Path, scenario: &std::path::Path) -> std::process::Output {
+    let mut cmd = sil();
+    cmd.arg("run")
+        .arg("--scenario")
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet");
+    output_within(cmd, WATCHDOG, "sil run")
+}
+
+#[test]
+fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
+    let dir = tmp("identical");
+    let scen = scenario("brief");
+    let out = sil_run(&dir.join("sil"), &scen);
+    assert!(
+        out.status.success(),
+        "sil failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        std::fs::read_to_string(dir.join("sil/summary.json")).unwrap_or_default()
+    );
+    let mut sim = plant_sim();
+    sim.arg("simulate")
+        .arg("--scenario")
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("sim/trace.csv"));
+    let s = output_within(sim, WATCHDOG, "plant-sim simulate");
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let a = std::fs::read(dir.join("sil/trace.csv")).unwrap();
+    let b = std::fs::read(dir.join("sim/trace.csv")).unwrap();
+    assert!(
+        a == b,
+        "the SIL trace differs from simulate's ({} vs {} bytes)",
+        a.len(),
+        b.len()
+    );
+
+    // Lossless: one row per step, steps 0..=N in order.
+    let text = String::from_utf8(a).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let step_col = header.iter().position(|h| *h == "step").unwrap();
+    let steps: Vec<u64> = lines
+        .map(|l| l.split(',').nth(step_col).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(steps, (0..=500).collect::<Vec<u64>>());
+
+    let summary = json(&dir.join("sil/summary.json"));
+    assert_eq!(summary["mode"], "lockstep");
+    assert_eq!(summary["steps"], 501);
+    assert_eq!(summary["steps_planned"], 501);
+    assert_eq!(summary["passed"], true);
+    for k in [
+        "controller_restarts",
+        "missed_commands",
+        "safe_mode_steps",
+        "sequence_gaps",
+    ] {
+        assert_eq!(summary[k], 0, "{k}");
+    }
+    let timing = json(&dir.join("sil/timing.json"));
+    for k in [
+        "round_trip_us",
+        "compute_us",
+        "controller_wake_us",
+        "machine_floor_us",
+    ] {
+        for f in ["count", "min", "p50", "p99", "p999", "max", "histogram"] {
+            assert!(timing[k].get(f).is_some(), "timing.json {k}.{f} missing");
+        }
+    }
+    assert_eq!(timing["round_trip_us"]["count"], 501);
+    assert!(dir.join("sil/report.md").is_file());
+}
+
+#[test]
+fn two_lockstep_runs_in_parallel_give_identical_results() {
+    let dir = tmp("parallel");
+    let scen = scenario("brief");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let (sa, sb) = (scen.clone(), scen.clone());
+    let ta = std::thread::spawn(move || sil_run(&a, &sa));
+    let tb = std::thread::spawn(move || sil_run(&b, &sb));
+    let (oa, ob) = (ta.join().unwrap(), tb.join().unwrap());
+    assert!(
+        oa.status.success(),
+        "{}",
+        String::from_utf8_lossy(&oa.stderr)
+    );
+    assert!(
+        ob.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ob.stderr)
+    );
+    let ja = json(&dir.join("a/summary.json"));
+    let jb = json(&dir.join("b/summary.json"));
+    assert_ne!(ja["prefix"], jb["prefix"], "each run has its own prefix");
+    assert_eq!(ja["report"], jb["report"]);
+    assert_eq!(ja["steps"], 501);
+    assert_eq!(jb["steps"], 501);
+    let ta = std::fs::read(dir.join("a/trace.csv")).unwrap();
+    let tb = std::fs::read(dir.join("b/trace.csv")).unwrap();
+    assert!(ta == tb, "parallel runs gave different traces");
+}
+
+#[test]
+fn a_missing_binary_is_named_with_the_command_that_builds_it() {
+    let dir = tmp("missing");
+    let mut cmd = sil();
+    cmd.arg("run")
+        .arg("--bin-dir")
+        .arg(&dir)
+        .arg("--out")
+        .arg(dir.join("o"));
+    let out = output_within(cmd, WATCHDOG, "sil run");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("the `plant-sim` binary is missing"), "{err}");
+    assert!(
+        err.contains("cargo build -p plant-sim -p controller --bins"),
+        "{err}"
+    );
+}
+
+#[test]
+fn failed_pass_criteria_make_sil_exit_non_zero_and_say_which() {
+    let dir = tmp("passfail");
+    let scen = dir.join("strict.toml");
+    std::fs::write(
+        &scen,
+        "name = \"strict\"\nduration = 2.0\nsettle_time = 1.0\n[pass]\nmax_position_error = 1e-9\n",
+    )
+    .unwrap();
+    let mut cmd = sil();
+    cmd.arg("run")
+        .arg("--scenario")
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("o"));
+    let out = output_within(cmd, WATCHDOG, "sil run");
+    assert_eq!(out.status.code(), Some(1));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("FAILED"), "{stdout}");
+    assert!(
+        stdout.contains("exceeds [pass] max_position_error = 0.000000001"),
+        "{stdout}"
+    );
+    let summary = json(&dir.join("o/summary.json"));
+    assert_eq!(summary["passed"], false);
+    assert_eq!(summary["steps"], 201, "the run itself completed");
+}
