@@ -16,6 +16,7 @@ use controller::shell::clock::{monotonic_ns, sleep_until_ns};
 use controller::shell::link::{self, LinkError, PlantPorts, Role};
 use controller::shell::run::WaitMode;
 use iceoryx2::node::Node;
+use iceoryx2::port::listener::ListenerWaitError;
 use msgs::{command_flags, state_flags, Command, State};
 use serde::Serialize;
 
@@ -166,6 +167,8 @@ struct Link {
     node: Node<link::Ipc>,
     ports: PlantPorts,
     wait: WaitMode,
+    /// A wait was cut short by SIGTERM/SIGINT.
+    interrupted: std::cell::Cell<bool>,
 }
 
 impl Link {
@@ -186,10 +189,15 @@ impl Link {
         if self.wait == WaitMode::Event {
             let left = deadline_ns.saturating_sub(monotonic_ns());
             if left > 0 {
-                self.ports
+                match self
+                    .ports
                     .command_event
                     .timed_wait(|_| {}, Duration::from_nanos(left))
-                    .map_err(|e| link_err("wait for the command event", e))?;
+                {
+                    Ok(_) => {}
+                    Err(ListenerWaitError::InterruptSignal) => self.interrupted.set(true),
+                    Err(e) => return Err(link_err("wait for the command event", e)),
+                }
             }
         } else {
             std::hint::spin_loop();
@@ -199,7 +207,7 @@ impl Link {
 
     /// True when SIGTERM or SIGINT arrived.
     fn signalled(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_err()
+        self.interrupted.get() || self.node.wait(Duration::ZERO).is_err()
     }
 }
 
@@ -217,6 +225,7 @@ pub fn serve<W: Write, T: Write>(
         node,
         ports,
         wait: config.wait,
+        interrupted: std::cell::Cell::new(false),
     };
     let mut stats = ServeStats::default();
     writeln!(timing, "{TIMING_HEADER}")?;
@@ -317,6 +326,10 @@ fn lockstep<W: Write, T: Write>(
                 republish_at = now + REPUBLISH_NS;
             }
             link.wait_until(republish_at)?;
+            if link.interrupted.get() {
+                stats.stopped_by_signal = true;
+                return Ok(());
+            }
         };
         if !command.is_finite() {
             stats.rejected_commands += 1;

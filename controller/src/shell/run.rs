@@ -3,6 +3,7 @@
 use std::fmt;
 use std::time::Duration;
 
+use iceoryx2::port::listener::ListenerWaitError;
 use msgs::{state_flags, Command, State};
 
 use super::clock::monotonic_ns;
@@ -185,11 +186,21 @@ pub fn run(
     loop {
         hook.between_steps(controller);
         if config.wait == WaitMode::Event {
-            let timeout = Duration::from_nanos(next_check_ns.saturating_sub(monotonic_ns()));
-            ports
-                .state_event
-                .timed_wait(|_| {}, timeout)
-                .map_err(|e| link_err("wait for the state event", e))?;
+            // A zero timeout would block for good in iceoryx2: wait only while time is left.
+            let left = next_check_ns.saturating_sub(monotonic_ns());
+            if left > 0 {
+                match ports
+                    .state_event
+                    .timed_wait(|_| {}, Duration::from_nanos(left))
+                {
+                    Ok(_) => {}
+                    Err(ListenerWaitError::InterruptSignal) => {
+                        stats.outcome = Outcome::Stopped;
+                        return Ok(stats);
+                    }
+                    Err(e) => return Err(link_err("wait for the state event", e)),
+                }
+            }
         }
         let mut newest: Option<State> = None;
         loop {
@@ -228,6 +239,7 @@ pub fn run(
             stats.commands += 1;
             stats.last_step = Some(state.step);
             last_state_ns = done_ns;
+            next_check_ns = done_ns + check_ns;
             if state.flags & state_flags::FINAL != 0 {
                 return Ok(stats);
             }

@@ -1,0 +1,166 @@
+//! Faults in SIL runs: a killed controller, a killed plant, a stop request.
+mod common;
+
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use common::*;
+
+const WATCHDOG: Duration = Duration::from_secs(60);
+
+fn read_pid(path: &std::path::Path) -> u32 {
+    wait_for_file(path, WATCHDOG);
+    loop {
+        let t = std::fs::read_to_string(path).unwrap();
+        if let Ok(p) = t.trim().parse() {
+            return p;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn kill(pid: u32, sig: &str) {
+    let st = std::process::Command::new("kill")
+        .arg(format!("-{sig}"))
+        .arg(pid.to_string())
+        .status()
+        .unwrap();
+    assert!(st.success(), "kill -{sig} {pid} failed");
+}
+
+#[test]
+fn sigkill_of_the_controller_in_realtime_is_survived_with_a_restart_and_safe_mode() {
+    let dir = tmp("killctl");
+    let out = dir.join("o");
+    let mut child = sil()
+        .arg("run")
+        .arg("--mode")
+        .arg("realtime")
+        .arg("--scenario")
+        .arg(scenario("fault"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = read_pid(&out.join("controller.pid"));
+    // Let the pair fly for a while (not a timing assertion: any moment of the run will do).
+    std::thread::sleep(Duration::from_millis(1200));
+    kill(first, "KILL");
+    let st = wait_or_kill(&mut child, WATCHDOG, "sil run");
+    let summary = json(&out.join("summary.json"));
+    assert!(st.success(), "the run did not complete: {summary:#}");
+    assert_eq!(summary["controller_restarts"], 1, "{summary:#}");
+    let exits = summary["controller_exits"].as_array().unwrap();
+    assert!(
+        exits[0]["status"].as_str().unwrap().contains("signal 9"),
+        "{summary:#}"
+    );
+    assert_eq!(exits[0]["pid"], first);
+    let safe = summary["safe_mode_steps"].as_u64().unwrap();
+    assert!(
+        safe > 0,
+        "no safe-mode steps while the controller was down: {summary:#}"
+    );
+    assert_eq!(
+        summary["trace_safe_mode_rows"], safe,
+        "every safe step is marked in the trace"
+    );
+    assert_eq!(
+        summary["non_finite_trace_values"], 0,
+        "a NaN reached the plant"
+    );
+    assert_eq!(
+        summary["steps"], 401,
+        "every step of the realtime run was recorded"
+    );
+    // The restarted controller took over again: the last steps were answered.
+    let timing = std::fs::read_to_string(out.join("timing.csv")).unwrap();
+    assert!(
+        timing.lines().last().unwrap().ends_with(",answer"),
+        "{}",
+        timing.lines().last().unwrap()
+    );
+}
+
+#[test]
+fn sigkill_of_the_plant_makes_the_controller_exit_saying_why() {
+    let dir = tmp("killplant");
+    let prefix = prefix("killplant");
+    let mut plant = plant_sim()
+        .args([
+            "serve",
+            "--mode",
+            "realtime",
+            "--duration",
+            "30",
+            "--prefix",
+            &prefix,
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut ctl = controller()
+        .args(["run", "--prefix", &prefix])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    assert!(
+        ctl.try_wait().unwrap().is_none(),
+        "the controller stopped early"
+    );
+    plant.kill().unwrap(); // SIGKILL
+    plant.wait().unwrap();
+    let killed = Instant::now();
+    let st = wait_or_kill(&mut ctl, WATCHDOG, "controller run");
+    let took = killed.elapsed();
+    let mut err = String::new();
+    std::io::Read::read_to_string(ctl.stderr.as_mut().unwrap(), &mut err).unwrap();
+    eprintln!("the controller exited {took:?} after the plant's SIGKILL: {err}");
+    assert_eq!(st.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the plant vanished after answering step"),
+        "{err}"
+    );
+    assert!(err.contains("killed or crashed"), "{err}");
+}
+
+#[test]
+fn sigterm_stops_both_processes_and_keeps_what_was_recorded() {
+    let dir = tmp("sigterm");
+    let out = dir.join("o");
+    let mut child = sil()
+        .args(["run", "--mode", "realtime", "--duration", "30", "--quiet"])
+        .arg("--scenario")
+        .arg(scenario("brief"))
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let plant = read_pid(&out.join("plant.pid"));
+    std::thread::sleep(Duration::from_millis(800));
+    kill(child.id(), "TERM");
+    let st = wait_or_kill(&mut child, WATCHDOG, "sil run");
+    assert_eq!(st.code(), Some(1), "an interrupted run does not pass");
+    let summary = json(&out.join("summary.json"));
+    assert_eq!(summary["stopped_by_signal"], true, "{summary:#}");
+    let steps = summary["steps"].as_u64().unwrap();
+    assert!(steps > 0 && steps < 3001, "{summary:#}");
+    assert!(summary["failures"]
+        .to_string()
+        .contains("interrupted by signal 15"));
+    assert!(out.join("report.md").is_file() && out.join("timing.json").is_file());
+    assert!(
+        !std::path::Path::new(&format!("/proc/{plant}")).exists()
+            || std::fs::read_to_string(format!("/proc/{plant}/stat"))
+                .is_ok_and(|s| s.contains(") Z")),
+        "the plant is still running"
+    );
+}
