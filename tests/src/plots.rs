@@ -1,16 +1,286 @@
-//! PNG plots of a SIL run (plotters, bitmap backend).
+//! PNG plots of a SIL run (plotters, bitmap backend, a font shipped in `tests/assets/`: no
+//! system font or library is needed).
+use std::collections::HashMap;
 use std::path::Path;
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
 
 use crate::launcher::TimingRow;
-use crate::stats::Latency;
+use crate::stats::{Latency, BIN_EDGES_US};
+
+type DynErr = Box<dyn std::error::Error>;
+
+const FONT: &str = "sans-serif";
+static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
+    });
+}
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+/// Columns of a trace, by name.
+struct Trace {
+    cols: HashMap<String, Vec<f64>>,
+}
+
+impl Trace {
+    fn read(path: &Path) -> Result<Trace, DynErr> {
+        let text = std::fs::read_to_string(path)?;
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .ok_or("empty trace")?
+            .split(',')
+            .map(String::from)
+            .collect();
+        let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
+        for line in lines {
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() != header.len() {
+                continue;
+            }
+            for (c, v) in cols.iter_mut().zip(&f) {
+                // The policy hash is hex; anything unparsable becomes NaN and is not drawn.
+                c.push(v.parse().unwrap_or(f64::NAN));
+            }
+        }
+        Ok(Trace {
+            cols: header.into_iter().zip(cols).collect(),
+        })
+    }
+
+    fn col(&self, name: &str) -> &[f64] {
+        self.cols.get(name).map_or(&[], Vec::as_slice)
+    }
+}
+
+fn range(series: &[Vec<f64>]) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in series.iter().flatten().filter(|v| v.is_finite()) {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-9);
+    (lo - pad, hi + pad)
+}
+
+/// One panel of time series sharing an axis.
+fn panel(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    title: &str,
+    y_desc: &str,
+    t: &[f64],
+    series: &[(&str, Vec<f64>)],
+) -> Result<(), DynErr> {
+    let t_max = t.last().copied().unwrap_or(1.0).max(1e-9);
+    let values: Vec<Vec<f64>> = series.iter().map(|(_, v)| v.clone()).collect();
+    let (lo, hi) = range(&values);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, 18))
+        .margin(8)
+        .x_label_area_size(32)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_max, lo..hi)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(y_desc)
+        .label_style((FONT, 12))
+        .draw()?;
+    for (i, (name, v)) in series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                t.iter()
+                    .zip(v)
+                    .filter(|(_, y)| y.is_finite())
+                    .map(|(&x, &y)| (x, y)),
+                color.stroke_width(1),
+            ))?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 12))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()?;
+    Ok(())
+}
+
+fn time_plot(
+    path: &Path,
+    trace: &Trace,
+    panels: &[(&str, &str, Vec<(&str, Vec<f64>)>)],
+) -> Result<(), DynErr> {
+    let root = BitMapBackend::new(path, (1100, 380 * panels.len() as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((panels.len(), 1));
+    let t = trace.col("t");
+    for (area, (title, y, series)) in areas.iter().zip(panels) {
+        panel(area, title, y, t, series)?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn cols(trace: &Trace, names: &[&'static str]) -> Vec<(&'static str, Vec<f64>)> {
+    names.iter().map(|n| (*n, trace.col(n).to_vec())).collect()
+}
+
+fn histograms(path: &Path, lat: &[(&str, Latency)]) -> Result<(), DynErr> {
+    let shown: Vec<&(&str, Latency)> = lat.iter().filter(|(_, l)| l.count > 0).collect();
+    if shown.is_empty() {
+        return Ok(());
+    }
+    let root = BitMapBackend::new(path, (1100, 300 * shown.len() as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((shown.len(), 1));
+    let nbins = BIN_EDGES_US.len() as u32 + 1;
+    for (i, (area, (name, l))) in areas.iter().zip(&shown).enumerate() {
+        let max = l
+            .histogram
+            .iter()
+            .map(|b| b.count)
+            .max()
+            .unwrap_or(1)
+            .max(1);
+        let title = format!(
+            "{name}: p50 {:.1}, p99 {:.1}, max {:.1} us ({} samples)",
+            l.p50, l.p99, l.max, l.count
+        );
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, (FONT, 16))
+            .margin(8)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d((0u32..nbins).into_segmented(), 0u64..max + max / 10 + 1)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(nbins as usize + 1)
+            .x_label_formatter(&|v| match v {
+                SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
+                    match BIN_EDGES_US.get(*i as usize) {
+                        Some(e) if *e >= 1000.0 => format!("<={}ms", e / 1000.0),
+                        Some(e) => format!("<={e}"),
+                        None if *i as usize == BIN_EDGES_US.len() => ">100ms".to_string(),
+                        None => String::new(),
+                    }
+                }
+                SegmentValue::Last => String::new(),
+            })
+            .x_desc("latency bin [us]")
+            .y_desc("samples")
+            .label_style((FONT, 11))
+            .draw()?;
+        let color = COLORS[i % COLORS.len()];
+        chart.draw_series(
+            Histogram::vertical(&chart)
+                .style(color.filled())
+                .margin(3)
+                .data(
+                    l.histogram
+                        .iter()
+                        .enumerate()
+                        .map(|(j, b)| (j as u32, b.count)),
+                ),
+        )?;
+    }
+    root.present()?;
+    Ok(())
+}
 
 /// Writes the plots into `out` and returns their file names; a plot that fails is skipped
 /// with a warning on stderr.
 pub fn write_all(
-    _out: &Path,
+    out: &Path,
     _rows: &[TimingRow],
-    _lat: &[(&str, Latency)],
+    lat: &[(&str, Latency)],
     _dt: f64,
 ) -> Vec<String> {
-    Vec::new()
+    register_font();
+    let mut written = Vec::new();
+    let mut attempt = |name: &str, f: &dyn Fn(&Path) -> Result<(), DynErr>| match f(&out.join(name))
+    {
+        Ok(()) if out.join(name).is_file() => written.push(name.to_string()),
+        Ok(()) => {}
+        Err(e) => eprintln!("sil: plot {name} skipped: {e}"),
+    };
+    let trace = match Trace::read(&out.join("trace.csv")) {
+        Ok(t) if !t.col("t").is_empty() => Some(t),
+        _ => None,
+    };
+    if let Some(trace) = &trace {
+        let ld = trace.col("ld");
+        let len_err = |n: &'static str| -> (&'static str, Vec<f64>) {
+            (n, trace.col(n).iter().zip(ld).map(|(l, d)| l - d).collect())
+        };
+        attempt("tracking.png", &|p| {
+            time_plot(
+                p,
+                trace,
+                &[
+                    (
+                        "Largest satellite position error (any axis)",
+                        "|r - r_d| [m]",
+                        cols(trace, &["pos_err"]),
+                    ),
+                    (
+                        "Tether length error l - l_d",
+                        "[m]",
+                        vec![len_err("l12"), len_err("l23"), len_err("l13")],
+                    ),
+                ],
+            )
+        });
+        attempt("tethers.png", &|p| {
+            time_plot(
+                p,
+                trace,
+                &[
+                    (
+                        "Elongation dist/l - 1",
+                        "[-]",
+                        cols(trace, &["elong12", "elong23", "elong13"]),
+                    ),
+                    ("Tension", "[N]", cols(trace, &["T12", "T23", "T13"])),
+                ],
+            )
+        });
+        attempt("commands.png", &|p| {
+            time_plot(
+                p,
+                trace,
+                &[
+                    (
+                        "Thrust accelerations",
+                        "[m/s^2]",
+                        cols(trace, &["ux1", "uy1", "ux2", "uy2", "ux3", "uy3"]),
+                    ),
+                    ("Reel voltages", "[V]", cols(trace, &["nu1", "nu2", "nu3"])),
+                ],
+            )
+        });
+    }
+    attempt("timing.png", &|p| histograms(p, lat));
+    written
 }
