@@ -179,9 +179,12 @@ fn controller_args(scenario: &Scenario, prefix: &str, args: &RunArgs) -> Vec<Str
     v
 }
 
+/// The floor thread's result: lateness samples [us], its scheduling, a refusal if any.
+type FloorResult = (Vec<f64>, (String, i32), Option<String>);
+
 struct Floor {
     stop: Arc<AtomicBool>,
-    handle: std::thread::JoinHandle<(Vec<f64>, (String, i32), Option<String>)>,
+    handle: std::thread::JoinHandle<FloorResult>,
 }
 
 /// The machine floor, measured as cyclictest does: a thread at the pair's priority sleeping to

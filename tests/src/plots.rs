@@ -126,11 +126,10 @@ fn panel(
     Ok(())
 }
 
-fn time_plot(
-    path: &Path,
-    trace: &Trace,
-    panels: &[(&str, &str, Vec<(&str, Vec<f64>)>)],
-) -> Result<(), DynErr> {
+/// A panel: title, y axis description, named series.
+type Panel<'a> = (&'a str, &'a str, Vec<(&'a str, Vec<f64>)>);
+
+fn time_plot(path: &Path, trace: &Trace, panels: &[Panel]) -> Result<(), DynErr> {
     let root = BitMapBackend::new(path, (1100, 380 * panels.len() as u32)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((panels.len(), 1));

@@ -106,11 +106,10 @@ mod serve_cmd {
         link::quiet_logs();
         let mut scenario = match &args.scenario {
             Some(p) => Scenario::load(p)?,
-            None => {
-                let mut s = Scenario::default();
-                s.name = "deployment (built-in)".into();
-                s
-            }
+            None => Scenario {
+                name: "deployment (built-in)".into(),
+                ..Scenario::default()
+            },
         };
         if let Some(d) = args.duration {
             scenario = scenario.with_duration(d)?;
