@@ -1,0 +1,249 @@
+//! `trainer`: hierarchical SAC training of the ttfs compensators.
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use trainer::env::{LevelKind, ObsMode, ResetMode};
+use trainer::run::{train, RunConfig, RunOptions};
+
+#[derive(Parser)]
+#[command(name = "trainer", version, about = "Hierarchical SAC training of the ttfs compensators on the real plant")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Train the tether agent (Eq. 6 level: nu_l from s_l).
+    Tether(TrainArgs),
+    /// Train the satellite agent (u_l from s_sat) with the reels on nu_b + a frozen tether policy.
+    Satellite(TrainArgs),
+    /// Ablation: one agent for both levels (centralised training, Fig. 11).
+    Central(TrainArgs),
+    /// Both levels in turn: tether, then satellite on the frozen tether policy, then eval.
+    Pipeline(PipelineArgs),
+    /// PD alone against PD + SAC on one scenario; writes DIR/eval.json and plots.
+    Eval(EvalArgs),
+}
+
+#[derive(Args, Clone)]
+struct Common {
+    /// A config TOML (every key optional; see `config.toml` of any run). Options below override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Random seed (weights, noise, resets, minibatches).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Scenario the environment is built on (default: the 100 s deployment).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Hidden layer widths, e.g. 64,64 (at most 256 each).
+    #[arg(long, value_delimiter = ',')]
+    hidden: Option<Vec<usize>>,
+    /// Adam learning rate.
+    #[arg(long)]
+    lr: Option<f64>,
+    /// Steps of uniform random actions before learning.
+    #[arg(long)]
+    warmup: Option<u64>,
+    /// Longest episode [control steps].
+    #[arg(long)]
+    episode_steps: Option<u64>,
+    /// Ablation: `fixed` starts every episode at t = 0 (the paper's comparison), `random` is Eq. 22-23.
+    #[arg(long)]
+    reset: Option<String>,
+    /// Ablation: `raw` feeds unnormalised observations, `normalised` is Eq. 13.
+    #[arg(long)]
+    obs: Option<String>,
+    /// No progress bar or log lines.
+    #[arg(long)]
+    quiet: bool,
+    /// Send each new best policy to a running SIL through `controller push-policy --prefix PREFIX`.
+    #[arg(long)]
+    push: Option<String>,
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// Output directory (config, curves, checkpoints, policies).
+    #[arg(long)]
+    out: PathBuf,
+    /// Environment steps.
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Frozen tether policy (satellite level).
+    #[arg(long)]
+    tether_policy: Option<PathBuf>,
+    /// Continue from OUT/checkpoint.* (same options as the interrupted run).
+    #[arg(long)]
+    resume: bool,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Args)]
+struct PipelineArgs {
+    /// Output directory: OUT/tether/, OUT/satellite/, OUT/eval/.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 150_000)]
+    tether_steps: u64,
+    #[arg(long, default_value_t = 300_000)]
+    satellite_steps: u64,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[arg(long)]
+    tether_policy: PathBuf,
+    #[arg(long)]
+    satellite_policy: PathBuf,
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    #[arg(long, default_value = "out/eval")]
+    out: PathBuf,
+}
+
+fn parse_enum<T>(name: &str, v: &str, options: &[(&str, T)]) -> Result<T, String>
+where
+    T: Copy,
+{
+    options
+        .iter()
+        .find(|(k, _)| *k == v)
+        .map(|(_, t)| *t)
+        .ok_or_else(|| {
+            let names: Vec<&str> = options.iter().map(|(k, _)| *k).collect();
+            format!("--{name} {v}: expected one of {}", names.join(", "))
+        })
+}
+
+fn build_config(level: LevelKind, c: &Common, steps: Option<u64>, tether: Option<&Path>) -> Result<RunConfig, String> {
+    let mut cfg = match &c.config {
+        Some(p) => RunConfig::load(p).map_err(|e| e.to_string())?,
+        None => RunConfig::default(),
+    };
+    cfg.level = level;
+    if let Some(s) = c.seed {
+        cfg.seed = s;
+    }
+    if let Some(s) = &c.scenario {
+        cfg.scenario = s.display().to_string();
+    }
+    if let Some(h) = &c.hidden {
+        cfg.sac.hidden = h.clone();
+    }
+    if let Some(lr) = c.lr {
+        cfg.sac.lr = lr;
+    }
+    if let Some(w) = c.warmup {
+        cfg.warmup_steps = w;
+    }
+    if let Some(e) = c.episode_steps {
+        cfg.env.episode_steps = e;
+    }
+    if let Some(r) = &c.reset {
+        cfg.env.reset = parse_enum("reset", r, &[("random", ResetMode::Random), ("fixed", ResetMode::Fixed)])?;
+    }
+    if let Some(o) = &c.obs {
+        cfg.env.observation = parse_enum("obs", o, &[("normalised", ObsMode::Normalised), ("raw", ObsMode::Raw)])?;
+    }
+    if let Some(s) = steps {
+        cfg.total_steps = s;
+    }
+    if let Some(t) = tether {
+        cfg.tether_policy = t.display().to_string();
+    }
+    cfg.validate().map_err(|e| e.to_string())?;
+    Ok(cfg)
+}
+
+fn options(c: &Common, resume: bool) -> RunOptions {
+    let on_best: Option<Box<dyn Fn(&Path)>> = c.push.clone().map(|prefix| {
+        Box::new(move |p: &Path| trainer::push::push(&prefix, p)) as Box<dyn Fn(&Path)>
+    });
+    RunOptions {
+        resume,
+        quiet: c.quiet,
+        on_best,
+    }
+}
+
+fn report(s: &trainer::run::Summary) {
+    println!(
+        "{}: {} env steps, {} updates; {:.1} updates/s, {:.0} env steps/s (incl. action sampling); wall {:.0} s",
+        s.out.display(),
+        s.env_steps,
+        s.updates,
+        s.updates as f64 / s.update_seconds.max(1e-9),
+        s.env_steps as f64 / s.env_seconds.max(1e-9),
+        s.wall_seconds
+    );
+    if let Some(e) = s.evals.iter().max_by(|a, b| a.reward.total_cmp(&b.reward)) {
+        println!(
+            "  best deterministic eval at step {}: reward {:.1}, length {}, steady-state error {:.4} m",
+            e.total_steps, e.reward, e.length, e.ss_error
+        );
+    }
+}
+
+fn run(cli: Cli) -> Result<(), String> {
+    match cli.cmd {
+        Cmd::Tether(a) => {
+            let cfg = build_config(LevelKind::Tether, &a.common, a.steps, None)?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+            report(&s);
+        }
+        Cmd::Central(a) => {
+            let cfg = build_config(LevelKind::Central, &a.common, a.steps, None)?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+            report(&s);
+        }
+        Cmd::Satellite(a) => {
+            let tp = a.tether_policy.as_deref().ok_or(
+                "the satellite level needs --tether-policy FILE (train one first with `trainer tether`)",
+            )?;
+            let cfg = build_config(LevelKind::Satellite, &a.common, a.steps, Some(tp))?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+            report(&s);
+        }
+        Cmd::Pipeline(a) => {
+            let t0 = std::time::Instant::now();
+            let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
+            let tdir = a.out.join("tether");
+            let s = train(&cfg, &tdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
+            report(&s);
+            let tp = tdir.join("best.actor.json");
+            let cfg = build_config(LevelKind::Satellite, &a.common, Some(a.satellite_steps), Some(&tp))?;
+            let sdir = a.out.join("satellite");
+            let s = train(&cfg, &sdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
+            report(&s);
+            println!("pipeline finished in {:.1} min", t0.elapsed().as_secs_f64() / 60.0);
+        }
+        Cmd::Eval(a) => {
+            let scenario = match &a.scenario {
+                Some(p) => plant_sim::Scenario::load(p).map_err(|e| e.to_string())?,
+                None => plant_sim::Scenario::default(),
+            };
+            let tp = trainer::export::load_frozen(&a.tether_policy)?;
+            let sp = trainer::export::load_frozen(&a.satellite_policy)?;
+            let table = trainer::eval::eval(&scenario, &tp, &sp, &a.out)?;
+            println!("scenario {:?}, {} s; written {}/eval.json and fig4-8 PNGs", scenario.name, scenario.duration, a.out.display());
+            print!("{table}");
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("trainer: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,413 @@
+//! The training environments, built from the plant (`plant_sim`) and the control core
+//! (`controller::core`): the same reference, PD law, normalisation (Eq. 13), de-normalisation
+//! (Eq. 14) and composition (Eq. 12) that fly.
+//!
+//! - [`Level::Tether`]: action nu_l (3), observation s_l (18), reward Eq. (15), termination
+//!   Eq. (20), reset Eq. (22). The satellites fly the PD law alone.
+//! - [`Level::Satellite`]: action u_l (6), observation s_sat (36), reward Eqs. (16)-(19),
+//!   termination Eq. (21), reset Eq. (23); the reels run nu_b + the frozen tether policy.
+//! - [`Level::Central`]: the ablation "centralised training": one agent for both levels,
+//!   observation s_l ++ s_sat (54), action nu_l ++ u_l (9), reward R_l + R_sat, either
+//!   termination.
+//!
+//! Every level integrates the full plant (Eq. 1, 2, 6 with both disturbances) with RK4 + ZOH.
+use controller::core::normalise::{
+    self, ActionBounds, ObsMargins, SatelliteObsBounds, TetherObsBounds, SATELLITE_ACT_DIM,
+    SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
+};
+use controller::core::pd;
+use controller::{Gains, Reference, ReferenceParams};
+use msgs::{State, STATE_DIM, TETHER_ENDS};
+use plant_sim::dynamics::Input;
+use plant_sim::integrate::rk4_step;
+use plant_sim::{Plant, Scenario};
+use serde::{Deserialize, Serialize};
+
+use crate::frozen::FrozenPolicy;
+use crate::rng::Rng;
+
+/// Which agent an environment trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LevelKind {
+    Tether,
+    Satellite,
+    Central,
+}
+
+/// The level with what it needs.
+#[derive(Debug, Clone)]
+pub enum Level {
+    Tether,
+    /// The frozen tether policy that drives the reels beside nu_b.
+    Satellite(Box<FrozenPolicy>),
+    Central,
+}
+
+/// How an episode starts (Eqs. 22-23, or the ablation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ResetMode {
+    /// A random instant of the reference plus uniform noise (the paper's).
+    Random,
+    /// Always t = 0 on the reference plus the same noise (the ablation of Figs. 9-10).
+    Fixed,
+}
+
+/// What the agent sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObsMode {
+    /// Min-max normalised, Eq. (13) (the paper's).
+    Normalised,
+    /// The raw values in SI units (the ablation of Fig. 11).
+    Raw,
+}
+
+/// Table 2's reward weights [a1, a2, a3, a4, b1, b2, b3].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardWeights {
+    pub a1: f64,
+    pub a2: f64,
+    pub a3: f64,
+    pub a4: f64,
+    pub b1: f64,
+    pub b2: f64,
+    pub b3: f64,
+}
+
+impl Default for RewardWeights {
+    fn default() -> Self {
+        RewardWeights {
+            a1: 1.0,
+            a2: 2.5,
+            a3: 1.0,
+            a4: 7.0,
+            b1: 1.0,
+            b2: 1.5,
+            b3: 100.0,
+        }
+    }
+}
+
+/// The environment's settings (saved in the run's config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// Longest episode [control steps]; an episode also ends at t_f (Eqs. 20-21).
+    pub episode_steps: u64,
+    pub reset: ResetMode,
+    pub observation: ObsMode,
+    pub rewards: RewardWeights,
+    /// Termination threshold on ||l - l_d|| [m] (Eq. 20).
+    pub tether_limit: f64,
+    /// Termination threshold on ||r - r^d|| [m] (Eq. 21).
+    pub satellite_limit: f64,
+    /// Reset noise (Eq. 22): tether length [m] and reel speed [m/s], uniform +-.
+    pub tether_noise: [f64; 2],
+    /// Reset noise (Eq. 23): position [m] and velocity [m/s], uniform +-.
+    pub satellite_noise: [f64; 2],
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            episode_steps: 1000,
+            reset: ResetMode::Random,
+            observation: ObsMode::Normalised,
+            rewards: RewardWeights::default(),
+            tether_limit: 2.0,
+            satellite_limit: 1.0,
+            tether_noise: [0.05, 0.05],
+            satellite_noise: [0.05, 0.01],
+        }
+    }
+}
+
+/// The outcome of one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub obs: Vec<f32>,
+    /// The paper's reward (Eq. 15 or Eqs. 16-19).
+    pub reward: f64,
+    /// A termination condition (Eqs. 20-21, error part) or a non-finite state.
+    pub terminated: bool,
+    /// The episode reached its length or t_f (bootstrapped, not terminal).
+    pub truncated: bool,
+}
+
+/// The observation bounds and action ranges of both agents for one scenario.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Normalisation {
+    pub tether_obs: TetherObsBounds,
+    pub satellite_obs: SatelliteObsBounds,
+    pub tether_act: ActionBounds<TETHER_ACT_DIM>,
+    pub satellite_act: ActionBounds<SATELLITE_ACT_DIM>,
+}
+
+impl Normalisation {
+    /// MODEL.md's bounds: reference ranges over [0, t_f] plus the termination margins.
+    pub fn for_scenario(s: &Scenario) -> Normalisation {
+        let p = s.reference_params();
+        let m = ObsMargins::default();
+        Normalisation {
+            tether_obs: normalise::tether_bounds(&p, s.duration, &m).expect("scenario is valid"),
+            satellite_obs: normalise::satellite_bounds(&p, s.duration, &m)
+                .expect("scenario is valid"),
+            tether_act: normalise::default_tether_action_bounds(),
+            satellite_act: normalise::default_satellite_action_bounds(),
+        }
+    }
+}
+
+/// The tether observation, normalised or raw.
+pub fn tether_obs(n: &Normalisation, mode: ObsMode, s: &State, rf: &Reference) -> [f32; TETHER_OBS_DIM] {
+    match mode {
+        ObsMode::Normalised => normalise::tether_observation(s, rf, &n.tether_obs),
+        ObsMode::Raw => normalise::tether_observation_raw(s, rf).map(|v| v as f32),
+    }
+}
+
+/// The satellite observation, normalised or raw.
+pub fn satellite_obs(n: &Normalisation, mode: ObsMode, s: &State, rf: &Reference) -> [f32; SATELLITE_OBS_DIM] {
+    match mode {
+        ObsMode::Normalised => normalise::satellite_observation(s, rf, &n.satellite_obs),
+        ObsMode::Raw => normalise::satellite_observation_raw(s, rf).map(|v| v as f32),
+    }
+}
+
+fn norm3(v: impl Iterator<Item = f64>) -> f64 {
+    v.map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// ||l - l_d|| over the three tethers [m].
+pub fn length_error(s: &State, rf: &Reference) -> f64 {
+    norm3((0..3).map(|j| s.tether_length(j) - rf.l))
+}
+
+/// ||r - r^d|| over the six position components [m].
+pub fn position_error(s: &State, rf: &Reference) -> f64 {
+    norm3((0..6).map(|k| s.positions()[k] - rf.r[k]))
+}
+
+/// Eq. (15): R_l = a1 (1 / (1 + ||H1 e_l||) - 1) + a2 tanh(-||H2 e_l||).
+pub fn tether_reward(w: &RewardWeights, s: &State, rf: &Reference) -> f64 {
+    let el = length_error(s, rf);
+    let ev = norm3((0..3).map(|j| s.reel_speed(j) - rf.ldot));
+    w.a1 * (1.0 / (1.0 + el) - 1.0) + w.a2 * (-ev).tanh()
+}
+
+/// Eqs. (16)-(19): tracking + energy (total thrust u) + tether term (l / dist - 1).
+pub fn satellite_reward(w: &RewardWeights, s: &State, rf: &Reference, u: &[f64; 6]) -> f64 {
+    let ep = position_error(s, rf);
+    let ev = norm3((0..6).map(|k| s.velocities()[k] - rf.v[k]));
+    let tracking = w.a3 * (1.0 / (1.0 + ep) - 1.0) + w.a4 * (-ev).tanh();
+    let un = norm3(u.iter().copied());
+    let energy = w.b1 * (1.0 / (1.0 + w.b2 * un) - 1.0);
+    let mut dis = -3.0;
+    for (j, &(a, b)) in TETHER_ENDS.iter().enumerate() {
+        let (ra, rb) = (s.position(a), s.position(b));
+        let dist = ((ra[0] - rb[0]).powi(2) + (ra[1] - rb[1]).powi(2)).sqrt();
+        let x = s.tether_length(j) / dist.max(1e-9) - 1.0;
+        dis += 1.0 / (1.0 + w.b3 * x * x);
+    }
+    tracking + energy + dis
+}
+
+/// The worst reward one step can give at `level` (each term is bounded below).
+pub fn worst_reward(w: &RewardWeights, level: LevelKind) -> f64 {
+    let tether = -(w.a1 + w.a2);
+    let sat = -(w.a3 + w.a4 + w.b1 + 3.0);
+    match level {
+        LevelKind::Tether => tether,
+        LevelKind::Satellite => sat,
+        LevelKind::Central => tether + sat,
+    }
+}
+
+/// One training environment.
+#[derive(Debug, Clone)]
+pub struct FormationEnv {
+    pub config: EnvConfig,
+    pub level: Level,
+    pub scenario: Scenario,
+    pub norm: Normalisation,
+    plant: Plant,
+    gains: Gains,
+    rp: ReferenceParams,
+    y: [f64; STATE_DIM],
+    k: u64,
+    end: u64,
+}
+
+impl FormationEnv {
+    pub fn new(scenario: Scenario, level: Level, config: EnvConfig) -> FormationEnv {
+        FormationEnv {
+            norm: Normalisation::for_scenario(&scenario),
+            plant: scenario.plant(),
+            gains: scenario.gains,
+            rp: scenario.reference_params(),
+            y: scenario.initial,
+            k: 0,
+            end: scenario.steps,
+            config,
+            level,
+            scenario,
+        }
+    }
+
+    pub fn kind(&self) -> LevelKind {
+        match self.level {
+            Level::Tether => LevelKind::Tether,
+            Level::Satellite(_) => LevelKind::Satellite,
+            Level::Central => LevelKind::Central,
+        }
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        match self.kind() {
+            LevelKind::Tether => TETHER_OBS_DIM,
+            LevelKind::Satellite => SATELLITE_OBS_DIM,
+            LevelKind::Central => TETHER_OBS_DIM + SATELLITE_OBS_DIM,
+        }
+    }
+
+    pub fn act_dim(&self) -> usize {
+        match self.kind() {
+            LevelKind::Tether => TETHER_ACT_DIM,
+            LevelKind::Satellite => SATELLITE_ACT_DIM,
+            LevelKind::Central => TETHER_ACT_DIM + SATELLITE_ACT_DIM,
+        }
+    }
+
+    /// Eq. (13) bounds and Eq. (14) ranges of this level's observation and action, in order.
+    pub fn bounds(&self) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let n = &self.norm;
+        let (t, s) = (&n.tether_obs, &n.satellite_obs);
+        let (ta, sa) = (&n.tether_act, &n.satellite_act);
+        match self.kind() {
+            LevelKind::Tether => (t.min.to_vec(), t.max.to_vec(), ta.min.to_vec(), ta.max.to_vec()),
+            LevelKind::Satellite => (s.min.to_vec(), s.max.to_vec(), sa.min.to_vec(), sa.max.to_vec()),
+            LevelKind::Central => (
+                [&t.min[..], &s.min[..]].concat(),
+                [&t.max[..], &s.max[..]].concat(),
+                [&ta.min[..], &sa.min[..]].concat(),
+                [&ta.max[..], &sa.max[..]].concat(),
+            ),
+        }
+    }
+
+    /// The plant state message at the current step.
+    pub fn state(&self) -> State {
+        State::new(self.k, self.scenario.time_of(self.k), self.y)
+    }
+
+    /// Current step index and the step at which the episode ends.
+    pub fn steps(&self) -> (u64, u64) {
+        (self.k, self.end)
+    }
+
+    fn observe(&self, s: &State, rf: &Reference) -> Vec<f32> {
+        let mode = self.config.observation;
+        match self.kind() {
+            LevelKind::Tether => tether_obs(&self.norm, mode, s, rf).to_vec(),
+            LevelKind::Satellite => satellite_obs(&self.norm, mode, s, rf).to_vec(),
+            LevelKind::Central => {
+                let mut o = tether_obs(&self.norm, mode, s, rf).to_vec();
+                o.extend_from_slice(&satellite_obs(&self.norm, mode, s, rf));
+                o
+            }
+        }
+    }
+
+    /// Eqs. (22)-(23): a point of the reference (random instant, or t = 0 for the ablation)
+    /// plus uniform noise on the trained level's states.
+    pub fn reset(&mut self, rng: &mut Rng) -> Vec<f32> {
+        let steps = self.scenario.steps;
+        self.k = match self.config.reset {
+            ResetMode::Random => rng.below(steps as usize) as u64,
+            ResetMode::Fixed => 0,
+        };
+        self.end = (self.k + self.config.episode_steps).min(steps);
+        let t = self.scenario.time_of(self.k);
+        let rf = Reference::at(t, &self.rp);
+        self.y = rf.as_state();
+        let kind = self.kind();
+        if kind != LevelKind::Satellite {
+            let [dl, dv] = self.config.tether_noise;
+            for j in 0..3 {
+                self.y[12 + j] += rng.range(-dl, dl);
+                self.y[15 + j] += rng.range(-dv, dv);
+            }
+        }
+        if kind != LevelKind::Tether {
+            let [dr, dv] = self.config.satellite_noise;
+            for k in 0..6 {
+                self.y[k] += rng.range(-dr, dr);
+                self.y[6 + k] += rng.range(-dv, dv);
+            }
+        }
+        self.observe(&self.state(), &rf)
+    }
+
+    /// Applies the normalised action `a` (in [0, 1]) for one control period.
+    pub fn step(&mut self, a: &[f32]) -> Step {
+        assert_eq!(a.len(), self.act_dim(), "action length");
+        let t = self.scenario.time_of(self.k);
+        let s = self.state();
+        let rf = Reference::at(t, &self.rp);
+        // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l.
+        let nu_b = pd::reel_voltage(&self.gains, &s, &rf);
+        let u_b = pd::thrust(&self.gains, &s, &rf);
+        let (nu_l, u_l): ([f64; 3], [f64; 6]) = match &self.level {
+            Level::Tether => (self.norm.tether_act.denormalise(&[a[0], a[1], a[2]]), [0.0; 6]),
+            Level::Satellite(tether) => (
+                tether.tether_action(&s, &rf),
+                self.norm.satellite_act.denormalise(&[a[0], a[1], a[2], a[3], a[4], a[5]]),
+            ),
+            Level::Central => (
+                self.norm.tether_act.denormalise(&[a[0], a[1], a[2]]),
+                self.norm.satellite_act.denormalise(&[a[3], a[4], a[5], a[6], a[7], a[8]]),
+            ),
+        };
+        let mut input = Input::default();
+        for j in 0..3 {
+            input.nu[j] = nu_b[j] + nu_l[j];
+        }
+        for k in 0..6 {
+            input.u[k] = u_b[k] + u_l[k];
+        }
+        self.y = rk4_step(&self.plant, t, self.scenario.dt, self.scenario.substeps, &self.y, &input);
+        self.k += 1;
+        let s = self.state();
+        let rf = Reference::at(self.scenario.time_of(self.k), &self.rp);
+        let w = &self.config.rewards;
+        let finite = s.is_finite();
+        let (reward, failed) = if !finite {
+            (worst_reward(w, self.kind()), true)
+        } else {
+            let tether_failed = length_error(&s, &rf) > self.config.tether_limit;
+            let sat_failed = position_error(&s, &rf) > self.config.satellite_limit;
+            match self.kind() {
+                LevelKind::Tether => (tether_reward(w, &s, &rf), tether_failed),
+                LevelKind::Satellite => (satellite_reward(w, &s, &rf, &input.u), sat_failed),
+                LevelKind::Central => (
+                    tether_reward(w, &s, &rf) + satellite_reward(w, &s, &rf, &input.u),
+                    tether_failed || sat_failed,
+                ),
+            }
+        };
+        let obs = if finite {
+            self.observe(&s, &rf)
+        } else {
+            vec![0.0; self.obs_dim()]
+        };
+        Step {
+            obs,
+            reward,
+            terminated: failed,
+            truncated: !failed && self.k >= self.end,
+        }
+    }
+}

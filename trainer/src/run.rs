@@ -1,0 +1,618 @@
+//! The training loop (Algorithm 1): interaction, replay, one update per environment step,
+//! deterministic evaluations on the full deployment, checkpoints with exact resume, curves and
+//! a progress bar.
+use std::collections::HashMap;
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+use indicatif::{ProgressBar, ProgressStyle};
+use plant_sim::Scenario;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{worst_reward, EnvConfig, FormationEnv, Level, LevelKind, ResetMode};
+use crate::frozen::FrozenPolicy;
+use crate::replay::{Replay, Transition};
+use crate::rng::{Rng, RngState};
+use crate::sac::{Sac, SacConfig};
+
+/// Everything a run needs; saved as `config.toml` beside its outputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    pub level: LevelKind,
+    pub seed: u64,
+    /// Environment steps in total (= updates after the warm-up, update-to-data 1).
+    pub total_steps: u64,
+    /// Steps with uniform random actions before the first update.
+    pub warmup_steps: u64,
+    pub replay_capacity: usize,
+    /// A checkpoint at the first episode end after every this many steps (0: only at the end).
+    pub checkpoint_every: u64,
+    /// A deterministic evaluation on the full scenario every this many steps (0: never).
+    pub eval_every: u64,
+    /// Scenario file the environment is built on (empty: the default 100 s deployment).
+    pub scenario: String,
+    /// The frozen tether policy of the satellite level (a `.policy` file or a run directory).
+    pub tether_policy: String,
+    /// Bootstrap a failure with the worst reward forever (r_min / (1 - gamma)) instead of 0, so
+    /// that ending an episode early never pays (the paper's rewards are all negative).
+    pub failure_value: bool,
+    pub sac: SacConfig,
+    pub env: EnvConfig,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            level: LevelKind::Tether,
+            seed: 1,
+            total_steps: 200_000,
+            warmup_steps: 5_000,
+            replay_capacity: 1_000_000,
+            checkpoint_every: 50_000,
+            eval_every: 10_000,
+            scenario: String::new(),
+            tether_policy: String::new(),
+            failure_value: true,
+            sac: SacConfig::default(),
+            env: EnvConfig::default(),
+        }
+    }
+}
+
+/// Why a run could not start or go on.
+#[derive(Debug)]
+pub enum RunError {
+    /// The configuration is invalid; the text says which key and what to do.
+    Config(String),
+    /// A file could not be read or written.
+    Io { path: PathBuf, source: std::io::Error },
+    /// A checkpoint could not be used.
+    Checkpoint(String),
+    /// candle failed.
+    Tensor(candle_core::Error),
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Config(m) => write!(f, "bad training config: {m}"),
+            RunError::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            RunError::Checkpoint(m) => write!(f, "cannot resume: {m}"),
+            RunError::Tensor(e) => write!(f, "tensor computation failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+impl From<candle_core::Error> for RunError {
+    fn from(e: candle_core::Error) -> Self {
+        RunError::Tensor(e)
+    }
+}
+
+fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
+    r.map_err(|source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+impl RunConfig {
+    /// Reads a config TOML; unknown keys and bad values are refused by name.
+    pub fn load(path: &Path) -> Result<RunConfig, RunError> {
+        let text = io(path, fs::read_to_string(path))?;
+        let c: RunConfig = toml::from_str(&text)
+            .map_err(|e| RunError::Config(format!("{}: {e}", path.display())))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    pub fn validate(&self) -> Result<(), RunError> {
+        let bad = |k: &str, v: String, what: &str| {
+            Err(RunError::Config(format!("`{k}` = {v} {what}")))
+        };
+        if self.total_steps == 0 {
+            return bad("total_steps", "0".into(), "must be > 0");
+        }
+        if self.sac.batch == 0 {
+            return bad("sac.batch", "0".into(), "must be > 0 (the paper uses 256)");
+        }
+        if self.replay_capacity < self.sac.batch {
+            return bad(
+                "replay_capacity",
+                self.replay_capacity.to_string(),
+                "must hold at least one batch (sac.batch)",
+            );
+        }
+        if self.warmup_steps < self.sac.batch as u64 {
+            return bad(
+                "warmup_steps",
+                self.warmup_steps.to_string(),
+                &format!("must be at least sac.batch = {} (the first update samples a batch)", self.sac.batch),
+            );
+        }
+        if !(self.sac.lr > 0.0 && self.sac.lr.is_finite()) {
+            return bad("sac.lr", self.sac.lr.to_string(), "must be finite and > 0 (e.g. 3e-4)");
+        }
+        if !(0.0..1.0).contains(&self.sac.gamma) {
+            return bad("sac.gamma", self.sac.gamma.to_string(), "must be in [0, 1) (the paper: 0.99)");
+        }
+        if !(self.sac.tau > 0.0 && self.sac.tau <= 1.0) {
+            return bad("sac.tau", self.sac.tau.to_string(), "must be in (0, 1] (e.g. 0.005)");
+        }
+        if self.sac.hidden.is_empty() || self.sac.hidden.iter().any(|&h| h == 0 || h > 256) {
+            return bad(
+                "sac.hidden",
+                format!("{:?}", self.sac.hidden),
+                "must be one or more widths in 1..=256 (the controller's inference capacity)",
+            );
+        }
+        if !(self.sac.init_alpha > 0.0 && self.sac.init_alpha.is_finite()) {
+            return bad("sac.init_alpha", self.sac.init_alpha.to_string(), "must be > 0");
+        }
+        if self.env.episode_steps == 0 {
+            return bad("env.episode_steps", "0".into(), "must be > 0");
+        }
+        if self.level == LevelKind::Satellite && self.tether_policy.is_empty() {
+            return Err(RunError::Config(
+                "the satellite level needs a frozen tether policy: pass --tether-policy FILE \
+                 (train one first with `trainer tether`)"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn scenario(&self) -> Result<Scenario, RunError> {
+        if self.scenario.is_empty() {
+            Ok(Scenario::default())
+        } else {
+            Scenario::load(Path::new(&self.scenario)).map_err(|e| RunError::Config(e.to_string()))
+        }
+    }
+}
+
+/// One finished episode, a row of `curves.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRow {
+    pub episode: u64,
+    /// Environment steps taken when the episode ended.
+    pub total_steps: u64,
+    /// Sum of the paper's rewards.
+    pub reward: f64,
+    pub length: u64,
+    /// Start time on the reference [s].
+    pub t0: f64,
+    pub terminated: bool,
+}
+
+/// One deterministic evaluation on the full scenario, a row of `evals.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvalRow {
+    pub total_steps: u64,
+    /// Sum of the paper's rewards over the full scenario from the reference at t = 0.
+    pub reward: f64,
+    /// Steps survived (= scenario steps when never terminated).
+    pub length: u64,
+    /// Largest ||l - l_d|| (tether) or ||r - r^d|| (satellite) for t >= settle_time [m].
+    pub ss_error: f64,
+}
+
+/// The state a checkpoint carries besides the tensors.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Meta {
+    total_steps: u64,
+    episode: u64,
+    rng_seed: Vec<u8>,
+    rng_stream: u64,
+    rng_word_pos: String,
+    opt_steps: u64,
+    updates: u64,
+    replay_head: usize,
+    replay_len: usize,
+    curves: Vec<EpisodeRow>,
+    evals: Vec<EvalRow>,
+    best_reward: Option<f64>,
+    update_seconds: f64,
+    env_seconds: f64,
+}
+
+/// What a finished run measured.
+#[derive(Debug, Clone)]
+pub struct Summary {
+    pub out: PathBuf,
+    pub curves: Vec<EpisodeRow>,
+    pub evals: Vec<EvalRow>,
+    pub updates: u64,
+    pub update_seconds: f64,
+    pub env_steps: u64,
+    pub env_seconds: f64,
+    pub wall_seconds: f64,
+}
+
+/// Builds the environment of a config (loading the frozen tether policy if needed).
+pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
+    let scenario = cfg.scenario()?;
+    let level = match cfg.level {
+        LevelKind::Tether => Level::Tether,
+        LevelKind::Central => Level::Central,
+        LevelKind::Satellite => {
+            let p = crate::export::load_frozen(Path::new(&cfg.tether_policy))
+                .map_err(RunError::Config)?;
+            if p.act_dim != 3 || p.sizes[0] != 18 {
+                return Err(RunError::Config(format!(
+                    "{} is not a tether policy (sizes {:?}; a tether policy maps 18 -> 3)",
+                    cfg.tether_policy, p.sizes
+                )));
+            }
+            Level::Satellite(Box::new(p))
+        }
+    };
+    Ok(FormationEnv::new(scenario, level, cfg.env.clone()))
+}
+
+/// The deterministic policy run over the whole scenario from the reference at t = 0, no noise.
+pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps: u64) -> EvalRow {
+    let mut env = env_template.clone();
+    env.config.reset = ResetMode::Fixed;
+    env.config.episode_steps = env.scenario.steps;
+    env.config.tether_noise = [0.0; 2];
+    env.config.satellite_noise = [0.0; 2];
+    let mut rng = Rng::seeded(0);
+    let mut obs = env.reset(&mut rng);
+    let (mut reward, mut length, mut ss) = (0.0, 0, 0.0f64);
+    let settle = env.scenario.settle_time;
+    let rp = env.scenario.reference_params();
+    loop {
+        let a = policy.mean_action(&obs);
+        let st = env.step(&a);
+        reward += st.reward;
+        length += 1;
+        let s = env.state();
+        if s.t >= settle - 1e-9 && s.is_finite() {
+            let rf = controller::Reference::at(s.t, &rp);
+            let e = match env.kind() {
+                LevelKind::Tether => crate::env::length_error(&s, &rf),
+                _ => crate::env::position_error(&s, &rf),
+            };
+            ss = ss.max(e);
+        }
+        obs = st.obs;
+        if st.terminated {
+            ss = f64::INFINITY;
+        }
+        if st.terminated || st.truncated {
+            break;
+        }
+    }
+    EvalRow {
+        total_steps,
+        reward,
+        length,
+        ss_error: ss,
+    }
+}
+
+/// The actor of `sac` frozen for inference.
+pub fn freeze(sac: &Sac, env: &FormationEnv) -> Result<FrozenPolicy, RunError> {
+    let (obs_min, obs_max, act_min, act_max) = env.bounds();
+    Ok(FrozenPolicy {
+        sizes: sac.actor.net.sizes(),
+        layers: sac.actor.net.export()?,
+        act_dim: sac.act_dim,
+        obs_mode: env.config.observation,
+        obs_min,
+        obs_max,
+        act_min,
+        act_max,
+    })
+}
+
+fn write_csvs(out: &Path, curves: &[EpisodeRow], evals: &[EvalRow]) -> Result<(), RunError> {
+    let p = out.join("curves.csv");
+    let mut s = String::from("episode,total_steps,reward,length,t0,terminated\n");
+    for r in curves {
+        s.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            r.episode, r.total_steps, r.reward, r.length, r.t0, r.terminated as u8
+        ));
+    }
+    io(&p, fs::write(&p, s))?;
+    let p = out.join("evals.csv");
+    let mut s = String::from("total_steps,reward,length,ss_error\n");
+    for r in evals {
+        s.push_str(&format!("{},{},{},{}\n", r.total_steps, r.reward, r.length, r.ss_error));
+    }
+    io(&p, fs::write(&p, s))
+}
+
+fn save_checkpoint(out: &Path, sac: &Sac, replay: &Replay, rng: &Rng, meta: &Meta) -> Result<(), RunError> {
+    let mut t = sac.tensors()?;
+    let dev = Device::Cpu;
+    let n = replay.len;
+    let (od, ad) = (replay.obs_dim, replay.act_dim);
+    t.insert("replay.obs".into(), Tensor::from_slice(&replay.obs, (n, od), &dev)?);
+    t.insert("replay.act".into(), Tensor::from_slice(&replay.act, (n, ad), &dev)?);
+    t.insert("replay.rew".into(), Tensor::from_slice(&replay.rew, n, &dev)?);
+    t.insert("replay.next_obs".into(), Tensor::from_slice(&replay.next_obs, (n, od), &dev)?);
+    t.insert("replay.done".into(), Tensor::from_slice(&replay.done, n, &dev)?);
+    let st = rng.state();
+    let mut meta = meta.clone();
+    meta.rng_seed = st.seed.to_vec();
+    meta.rng_stream = st.stream;
+    meta.rng_word_pos = st.word_pos.to_string();
+    // Write-then-rename so an interrupted save never leaves a torn checkpoint.
+    let tmp = out.join("checkpoint.safetensors.tmp");
+    candle_core::safetensors::save(&t, &tmp)?;
+    let p = out.join("checkpoint.safetensors");
+    io(&p, fs::rename(&tmp, &p))?;
+    let p = out.join("checkpoint.json");
+    let text = serde_json::to_string(&meta).expect("meta serialises");
+    io(&p, fs::write(&p, text))
+}
+
+fn load_checkpoint(out: &Path, sac: &mut Sac, replay: &mut Replay) -> Result<(Meta, Rng), RunError> {
+    let p = out.join("checkpoint.json");
+    let text = io(&p, fs::read_to_string(&p))?;
+    let meta: Meta = serde_json::from_str(&text)
+        .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
+    let p = out.join("checkpoint.safetensors");
+    let t: HashMap<String, Tensor> = candle_core::safetensors::load(&p, &Device::Cpu)
+        .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
+    sac.restore(&t, meta.opt_steps, meta.updates).map_err(RunError::Checkpoint)?;
+    let get = |k: &str| -> Result<Vec<f32>, RunError> {
+        t.get(k)
+            .ok_or_else(|| RunError::Checkpoint(format!("no `{k}` in {}", p.display())))?
+            .flatten_all()
+            .and_then(|x| x.to_vec1::<f32>())
+            .map_err(RunError::Tensor)
+    };
+    replay.obs = get("replay.obs")?;
+    replay.act = get("replay.act")?;
+    replay.rew = get("replay.rew")?;
+    replay.next_obs = get("replay.next_obs")?;
+    replay.done = get("replay.done")?;
+    replay.len = meta.replay_len;
+    replay.head = meta.replay_head;
+    if replay.rew.len() != replay.len || replay.obs.len() != replay.len * replay.obs_dim {
+        return Err(RunError::Checkpoint(
+            "the replay buffer in the checkpoint does not match its metadata or the config's \
+             observation size"
+                .into(),
+        ));
+    }
+    let seed: [u8; 32] = meta
+        .rng_seed
+        .clone()
+        .try_into()
+        .map_err(|_| RunError::Checkpoint("rng seed must be 32 bytes".into()))?;
+    let word_pos = meta
+        .rng_word_pos
+        .parse::<u128>()
+        .map_err(|e| RunError::Checkpoint(format!("rng position: {e}")))?;
+    let rng = Rng::from_state(&RngState {
+        seed,
+        stream: meta.rng_stream,
+        word_pos,
+    });
+    Ok((meta, rng))
+}
+
+/// Options that do not change what is learned.
+#[derive(Default)]
+pub struct RunOptions {
+    /// Continue from `out/checkpoint.*` with the config saved in `out/config.toml`.
+    pub resume: bool,
+    /// Hide the progress bar and the periodic log lines.
+    pub quiet: bool,
+    /// Called with each new best policy (for `--push`).
+    pub on_best: Option<Box<dyn Fn(&Path)>>,
+}
+
+/// Trains one agent into directory `out`: `config.toml`, `curves.csv`, `evals.csv`,
+/// `curves.png`, `checkpoint.*`, `final.actor.json` and `best.actor.json` (the best
+/// deterministic evaluation so far).
+pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
+    cfg.validate()?;
+    io(out, fs::create_dir_all(out))?;
+    let mut env = make_env(cfg)?;
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let mut rng = Rng::seeded(cfg.seed);
+    let mut sac = Sac::new(od, ad, cfg.sac.clone(), &mut rng)?;
+    let mut replay = Replay::new(od, ad, cfg.replay_capacity);
+    let cfg_path = out.join("config.toml");
+    let mut meta = Meta {
+        total_steps: 0,
+        episode: 0,
+        rng_seed: vec![],
+        rng_stream: 0,
+        rng_word_pos: String::new(),
+        opt_steps: 0,
+        updates: 0,
+        replay_head: 0,
+        replay_len: 0,
+        curves: vec![],
+        evals: vec![],
+        best_reward: None,
+        update_seconds: 0.0,
+        env_seconds: 0.0,
+    };
+    if opts.resume {
+        let saved = RunConfig::load(&cfg_path)?;
+        if saved.seed != cfg.seed || saved.level != cfg.level || saved.sac != cfg.sac || saved.env != cfg.env {
+            return Err(RunError::Checkpoint(format!(
+                "{} was made with another config (seed, level, sac or env differ); resume with \
+                 the same options or start a new --out directory",
+                cfg_path.display()
+            )));
+        }
+        let (m, r) = load_checkpoint(out, &mut sac, &mut replay)?;
+        meta = m;
+        rng = r;
+    }
+    let text = toml::to_string(cfg).expect("config serialises");
+    io(&cfg_path, fs::write(&cfg_path, text))?;
+
+    let gamma = cfg.sac.gamma;
+    let fail_bootstrap = if cfg.failure_value {
+        gamma * worst_reward(&cfg.env.rewards, cfg.level) / (1.0 - gamma)
+    } else {
+        0.0
+    };
+    let bar = if opts.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(cfg.total_steps);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} steps ({per_sec}, eta {eta}) {msg}",
+            )
+            .expect("template is valid"),
+        );
+        b.set_prefix(format!("{:?}", cfg.level).to_lowercase());
+        b.set_position(meta.total_steps);
+        b
+    };
+    let wall = Instant::now();
+    let mut next_ckpt = if cfg.checkpoint_every > 0 {
+        (meta.total_steps / cfg.checkpoint_every + 1) * cfg.checkpoint_every
+    } else {
+        u64::MAX
+    };
+    let mut next_eval = if cfg.eval_every > 0 {
+        (meta.total_steps / cfg.eval_every + 1) * cfg.eval_every
+    } else {
+        u64::MAX
+    };
+    let mut next_log = meta.total_steps + 10_000;
+    while meta.total_steps < cfg.total_steps {
+        let mut obs = env.reset(&mut rng);
+        let t0 = env.state().t;
+        let (mut ep_reward, mut ep_len) = (0.0, 0u64);
+        let terminated = loop {
+            let te = Instant::now();
+            let a = if meta.total_steps < cfg.warmup_steps {
+                (0..ad).map(|_| rng.uniform() as f32).collect()
+            } else {
+                sac.sample_action(&obs, &mut rng)?
+            };
+            let st = env.step(&a);
+            ep_reward += st.reward;
+            ep_len += 1;
+            meta.total_steps += 1;
+            let (rew, done) = if st.terminated {
+                ((st.reward + fail_bootstrap) as f32, 1.0)
+            } else {
+                (st.reward as f32, 0.0)
+            };
+            replay.push(&Transition {
+                obs: &obs,
+                act: &a,
+                rew,
+                next_obs: &st.obs,
+                done,
+            });
+            obs = st.obs;
+            meta.env_seconds += te.elapsed().as_secs_f64();
+            if meta.total_steps >= cfg.warmup_steps {
+                let tu = Instant::now();
+                let batch = replay.sample(cfg.sac.batch, &mut rng);
+                sac.update(&batch, &mut rng)?;
+                meta.update_seconds += tu.elapsed().as_secs_f64();
+            }
+            if st.terminated || st.truncated || meta.total_steps >= cfg.total_steps {
+                break st.terminated;
+            }
+        };
+        meta.episode += 1;
+        meta.curves.push(EpisodeRow {
+            episode: meta.episode,
+            total_steps: meta.total_steps,
+            reward: ep_reward,
+            length: ep_len,
+            t0,
+            terminated,
+        });
+        bar.set_position(meta.total_steps);
+        bar.set_message(format!("episode {} reward {:.1} len {}", meta.episode, ep_reward, ep_len));
+        if meta.total_steps >= next_eval || meta.total_steps >= cfg.total_steps {
+            next_eval = (meta.total_steps / cfg.eval_every.max(1) + 1) * cfg.eval_every.max(1);
+            let policy = freeze(&sac, &env)?;
+            let row = evaluate(&env, &policy, meta.total_steps);
+            meta.evals.push(row);
+            if meta.best_reward.is_none_or(|b| row.reward > b) {
+                meta.best_reward = Some(row.reward);
+                let p = out.join("best.actor.json");
+                crate::export::write_policy(&p, &policy, &env, cfg, meta.total_steps)
+                    .map_err(RunError::Config)?;
+                if let Some(f) = &opts.on_best {
+                    f(&p);
+                }
+            }
+        }
+        if !opts.quiet && meta.total_steps >= next_log {
+            next_log = meta.total_steps + 10_000;
+            let last = meta.evals.last();
+            bar.println(format!(
+                "[{:?}] step {} episode {} reward {:.1} len {} | updates/s {:.0} env steps/s {:.0} \
+                 alpha {:.4} | last eval reward {:.1} ss error {:.4} m",
+                cfg.level,
+                meta.total_steps,
+                meta.episode,
+                ep_reward,
+                ep_len,
+                sac.updates as f64 / meta.update_seconds.max(1e-9),
+                meta.total_steps as f64 / meta.env_seconds.max(1e-9),
+                sac.alpha()?,
+                last.map_or(f64::NAN, |e| e.reward),
+                last.map_or(f64::NAN, |e| e.ss_error),
+            ));
+        }
+        if meta.total_steps >= next_ckpt || meta.total_steps >= cfg.total_steps {
+            next_ckpt = (meta.total_steps / cfg.checkpoint_every.max(1) + 1) * cfg.checkpoint_every.max(1);
+            meta.opt_steps = sac.critic_opt.t;
+            meta.updates = sac.updates;
+            meta.replay_head = replay.head;
+            meta.replay_len = replay.len;
+            save_checkpoint(out, &sac, &replay, &rng, &meta)?;
+            write_csvs(out, &meta.curves, &meta.evals)?;
+        }
+    }
+    bar.finish_and_clear();
+    let policy = freeze(&sac, &env)?;
+    crate::export::write_policy(&out.join("final.actor.json"), &policy, &env, cfg, meta.total_steps)
+        .map_err(RunError::Config)?;
+    write_csvs(out, &meta.curves, &meta.evals)?;
+    if let Err(e) = crate::plot::curves_png(&out.join("curves.png"), &format!("{:?}", cfg.level), &meta.curves) {
+        eprintln!("warning: curves.png not drawn: {e}");
+    }
+    let summary = Summary {
+        out: out.to_path_buf(),
+        curves: meta.curves,
+        evals: meta.evals,
+        updates: sac.updates,
+        update_seconds: meta.update_seconds,
+        env_steps: meta.total_steps,
+        env_seconds: meta.env_seconds,
+        wall_seconds: wall.elapsed().as_secs_f64(),
+    };
+    let p = out.join("timing.txt");
+    let mut f = io(&p, fs::File::create(&p))?;
+    let _ = writeln!(
+        f,
+        "updates {} in {:.1} s ({:.1}/s); env steps {} in {:.1} s incl. action sampling ({:.0}/s); wall {:.1} s (this session)",
+        summary.updates,
+        summary.update_seconds,
+        summary.updates as f64 / summary.update_seconds.max(1e-9),
+        summary.env_steps,
+        summary.env_seconds,
+        summary.env_steps as f64 / summary.env_seconds.max(1e-9),
+        summary.wall_seconds
+    );
+    Ok(summary)
+}

@@ -1,0 +1,404 @@
+//! Soft Actor-Critic (the paper's Algorithm 1, Eqs. 29-32): a tanh-Gaussian actor mapped to
+//! [0, 1], twin critics with Polyak-averaged targets, a learned temperature with target entropy
+//! -dim(a). Every random number comes from [`Rng`].
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Result, Tensor, Var};
+use serde::{Deserialize, Serialize};
+
+use crate::nn::{Adam, Mlp};
+use crate::replay::Batch;
+use crate::rng::Rng;
+
+/// Bounds on the actor's log standard deviation (the usual SAC values).
+pub const LOG_STD_MIN: f64 = -20.0;
+pub const LOG_STD_MAX: f64 = 2.0;
+const LN_2: f64 = std::f64::consts::LN_2;
+const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
+
+/// SAC hyperparameters (Table 2 plus the usual defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Hidden layer widths of actor and critics.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of actor, critics and temperature (Table 2: 3e-5; 3e-4 is the common
+    /// default and learns faster).
+    pub lr: f64,
+    /// Discount factor gamma.
+    pub gamma: f64,
+    /// Polyak coefficient tau of the target critics.
+    pub tau: f64,
+    /// Minibatch size N.
+    pub batch: usize,
+    /// Initial temperature.
+    pub init_alpha: f64,
+    /// Target entropy; `None` means -dim(a).
+    pub target_entropy: Option<f64>,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        SacConfig {
+            hidden: vec![64, 64],
+            lr: 3e-4,
+            gamma: 0.99,
+            tau: 0.005,
+            batch: 256,
+            init_alpha: 0.1,
+            target_entropy: None,
+        }
+    }
+}
+
+/// What one update measured.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UpdateStats {
+    pub critic_loss: f32,
+    pub actor_loss: f32,
+    pub alpha: f32,
+    pub entropy: f32,
+}
+
+/// The tanh-Gaussian actor: obs -> (mean, log_std) -> a = (tanh(mean + std eps) + 1) / 2.
+#[derive(Debug)]
+pub struct Actor {
+    pub net: Mlp,
+    pub act_dim: usize,
+}
+
+/// A sampled action with its log-density in the [0, 1] action space.
+pub struct Sampled {
+    /// [batch, act_dim], in [0, 1].
+    pub action: Tensor,
+    /// [batch, 1].
+    pub log_prob: Tensor,
+}
+
+impl Actor {
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], rng: &mut Rng, dev: &Device) -> Result<Actor> {
+        let mut sizes = vec![obs_dim];
+        sizes.extend_from_slice(hidden);
+        sizes.push(2 * act_dim);
+        Ok(Actor {
+            net: Mlp::new(&sizes, rng, dev)?,
+            act_dim,
+        })
+    }
+
+    /// (mean, log_std), each [batch, act_dim].
+    pub fn heads(&self, obs: &Tensor, detached: bool) -> Result<(Tensor, Tensor)> {
+        let out = self.net.forward(obs, detached)?;
+        let mean = out.narrow(1, 0, self.act_dim)?;
+        let log_std = out.narrow(1, self.act_dim, self.act_dim)?.clamp(LOG_STD_MIN, LOG_STD_MAX)?;
+        Ok((mean, log_std))
+    }
+
+    /// Reparameterised sample with `eps` ~ N(0, I) of shape [batch, act_dim] (row-major).
+    ///
+    /// log pi(a) = sum_j [ log N(eps_j) - log std_j - log(1 - tanh(z_j)^2) + log 2 ], the last two
+    /// terms being the change of variables z -> tanh z -> (tanh z + 1) / 2; log(1 - tanh^2 z) is
+    /// computed stably as 2 (log 2 - z - softplus(-2 z)).
+    pub fn sample(&self, obs: &Tensor, eps: &[f32], detached: bool) -> Result<Sampled> {
+        let (mean, log_std) = self.heads(obs, detached)?;
+        let (b, a) = mean.dims2()?;
+        let eps_t = Tensor::from_slice(eps, (b, a), obs.device())?;
+        let z = (&mean + log_std.exp()?.mul(&eps_t)?)?;
+        let action = z.tanh()?.affine(0.5, 0.5)?;
+        // Gaussian part that does not depend on the parameters, per row.
+        let gauss: Vec<f32> = eps
+            .chunks(a)
+            .map(|row| {
+                (row.iter().map(|e| -0.5 * (*e as f64) * (*e as f64)).sum::<f64>()
+                    - a as f64 * HALF_LN_2PI
+                    + a as f64 * LN_2) as f32
+            })
+            .collect();
+        let gauss = Tensor::from_vec(gauss, (b, 1), obs.device())?;
+        let m2z = z.affine(-2.0, 0.0)?;
+        let softplus = (m2z.relu()? + m2z.abs()?.neg()?.exp()?.affine(1.0, 1.0)?.log()?)?;
+        let log_1m_t2 = (z + softplus)?.affine(-2.0, 2.0 * LN_2)?;
+        let log_prob = ((gauss - log_std.sum_keepdim(1)?)? - log_1m_t2.sum_keepdim(1)?)?;
+        Ok(Sampled { action, log_prob })
+    }
+
+    /// The deterministic test-time action (tanh(mean) + 1) / 2 of one observation.
+    pub fn mean_action(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        let x = Tensor::from_slice(obs, (1, obs.len()), &Device::Cpu)?;
+        let (mean, _) = self.heads(&x, true)?;
+        mean.tanh()?.affine(0.5, 0.5)?.flatten_all()?.to_vec1::<f32>()
+    }
+}
+
+/// The SAC agent: actor, twin critics, their targets, temperature and optimisers.
+pub struct Sac {
+    pub config: SacConfig,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub actor: Actor,
+    pub q1: Mlp,
+    pub q2: Mlp,
+    pub q1_target: Mlp,
+    pub q2_target: Mlp,
+    pub log_alpha: Var,
+    pub actor_opt: Adam,
+    pub critic_opt: Adam,
+    pub alpha_opt: Adam,
+    pub updates: u64,
+    device: Device,
+}
+
+impl Sac {
+    pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, rng: &mut Rng) -> Result<Sac> {
+        let dev = Device::Cpu;
+        let actor = Actor::new(obs_dim, act_dim, &config.hidden, rng, &dev)?;
+        let mut qs = vec![obs_dim + act_dim];
+        qs.extend_from_slice(&config.hidden);
+        qs.push(1);
+        let q1 = Mlp::new(&qs, rng, &dev)?;
+        let q2 = Mlp::new(&qs, rng, &dev)?;
+        let q1_target = Mlp::new(&qs, rng, &dev)?;
+        let q2_target = Mlp::new(&qs, rng, &dev)?;
+        q1_target.copy_from(&q1)?;
+        q2_target.copy_from(&q2)?;
+        let log_alpha = Var::from_vec(vec![config.init_alpha.ln() as f32], 1, &dev)?;
+        let actor_opt = Adam::new(&actor.net.vars(), config.lr);
+        let critic_vars: Vec<&Var> = q1.vars().into_iter().chain(q2.vars()).collect();
+        let critic_opt = Adam::new(&critic_vars, config.lr);
+        let alpha_opt = Adam::new(&[&log_alpha], config.lr);
+        Ok(Sac {
+            config,
+            obs_dim,
+            act_dim,
+            actor,
+            q1,
+            q2,
+            q1_target,
+            q2_target,
+            log_alpha,
+            actor_opt,
+            critic_opt,
+            alpha_opt,
+            updates: 0,
+            device: dev,
+        })
+    }
+
+    pub fn target_entropy(&self) -> f64 {
+        self.config.target_entropy.unwrap_or(-(self.act_dim as f64))
+    }
+
+    pub fn alpha(&self) -> Result<f32> {
+        Ok(self.log_alpha.as_tensor().exp()?.to_vec1::<f32>()?[0])
+    }
+
+    /// A stochastic action in [0, 1] for one observation (exploration).
+    pub fn sample_action(&self, obs: &[f32], rng: &mut Rng) -> Result<Vec<f32>> {
+        let eps: Vec<f32> = (0..self.act_dim).map(|_| rng.normal() as f32).collect();
+        let x = Tensor::from_slice(obs, (1, obs.len()), &self.device)?;
+        self.actor.sample(&x, &eps, true)?.action.flatten_all()?.to_vec1::<f32>()
+    }
+
+    fn q(&self, net: &Mlp, obs: &Tensor, act: &Tensor, detached: bool) -> Result<Tensor> {
+        net.forward(&Tensor::cat(&[obs, act], 1)?, detached)
+    }
+
+    /// One gradient step of critics, actor and temperature on `batch`, then the Polyak update.
+    /// The three losses touch disjoint parameters (targets and cross terms use detached
+    /// weights), so one backward pass serves all three.
+    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> Result<UpdateStats> {
+        let (n, od, ad) = (batch.len, self.obs_dim, self.act_dim);
+        let dev = &self.device;
+        let obs = Tensor::from_slice(&batch.obs, (n, od), dev)?; // [N, obs]
+        let act = Tensor::from_slice(&batch.act, (n, ad), dev)?; // [N, act]
+        let rew = Tensor::from_slice(&batch.rew, (n, 1), dev)?; // [N, 1]
+        let next_obs = Tensor::from_slice(&batch.next_obs, (n, od), dev)?; // [N, obs]
+        let not_done: Vec<f32> = batch.done.iter().map(|d| 1.0 - d).collect();
+        let not_done = Tensor::from_vec(not_done, (n, 1), dev)?; // [N, 1]
+        let alpha = self.alpha()? as f64;
+        let gamma = self.config.gamma;
+
+        // Eq. (30): y = r + gamma (1 - done) (min Q_target(s', a') - alpha log pi(a'|s')).
+        let eps_next: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
+        let next = self.actor.sample(&next_obs, &eps_next, true)?;
+        let q1t = self.q(&self.q1_target, &next_obs, &next.action, true)?;
+        let q2t = self.q(&self.q2_target, &next_obs, &next.action, true)?;
+        let soft_v = (q1t.minimum(&q2t)? - next.log_prob.affine(alpha, 0.0)?)?;
+        let y = (rew + (soft_v * not_done)?.affine(gamma, 0.0)?)?.detach(); // [N, 1]
+
+        // Eq. (29): 1/2 (Q - y)^2 for each critic.
+        let q1 = self.q(&self.q1, &obs, &act, false)?;
+        let q2 = self.q(&self.q2, &obs, &act, false)?;
+        let critic_loss = ((q1 - &y)?.sqr()?.mean_all()? + (q2 - &y)?.sqr()?.mean_all()?)?
+            .affine(0.5, 0.0)?;
+
+        // Eq. (31): alpha log pi(a~|s) - min Q(s, a~), critics detached.
+        let eps_now: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
+        let now = self.actor.sample(&obs, &eps_now, false)?;
+        let q1p = self.q(&self.q1, &obs, &now.action, true)?;
+        let q2p = self.q(&self.q2, &obs, &now.action, true)?;
+        let actor_loss =
+            (now.log_prob.affine(alpha, 0.0)? - q1p.minimum(&q2p)?)?.mean_all()?;
+
+        // Eq. (32): -log_alpha (log pi + H0), log pi detached.
+        let lp = now.log_prob.detach();
+        let lp_plus_h0 = lp.affine(1.0, self.target_entropy())?.mean_all()?;
+        let alpha_loss = (self.log_alpha.as_tensor() * lp_plus_h0.reshape(1)?)?
+            .neg()?
+            .sum_all()?;
+
+        let total = ((&critic_loss + &actor_loss)? + &alpha_loss)?;
+        let grads = total.backward()?;
+        let critic_vars: Vec<&Var> = self.q1.vars().into_iter().chain(self.q2.vars()).collect();
+        self.critic_opt.step(&critic_vars, &grads)?;
+        self.actor_opt.step(&self.actor.net.vars(), &grads)?;
+        self.alpha_opt.step(&[&self.log_alpha], &grads)?;
+        self.q1_target.polyak_from(&self.q1, self.config.tau)?;
+        self.q2_target.polyak_from(&self.q2, self.config.tau)?;
+        self.updates += 1;
+        Ok(UpdateStats {
+            critic_loss: critic_loss.to_scalar::<f32>()?,
+            actor_loss: actor_loss.to_scalar::<f32>()?,
+            alpha: alpha as f32,
+            entropy: -lp.mean_all()?.to_scalar::<f32>()?,
+        })
+    }
+
+    /// All networks, the temperature and the optimiser moments as safetensors.
+    pub fn tensors(&self) -> Result<HashMap<String, Tensor>> {
+        let mut m = HashMap::new();
+        self.actor.net.save_into("actor", &mut m);
+        self.q1.save_into("q1", &mut m);
+        self.q2.save_into("q2", &mut m);
+        self.q1_target.save_into("q1_target", &mut m);
+        self.q2_target.save_into("q2_target", &mut m);
+        m.insert("log_alpha".into(), self.log_alpha.as_detached_tensor());
+        self.actor_opt.save_into("opt_actor", &mut m)?;
+        self.critic_opt.save_into("opt_critic", &mut m)?;
+        self.alpha_opt.save_into("opt_alpha", &mut m)?;
+        Ok(m)
+    }
+
+    /// Restores what [`Sac::tensors`] wrote; the step counters come from the checkpoint's meta.
+    pub fn restore(&mut self, m: &HashMap<String, Tensor>, opt_steps: u64, updates: u64) -> std::result::Result<(), String> {
+        self.actor.net.load_from("actor", m)?;
+        self.q1.load_from("q1", m)?;
+        self.q2.load_from("q2", m)?;
+        self.q1_target.load_from("q1_target", m)?;
+        self.q2_target.load_from("q2_target", m)?;
+        let la = m.get("log_alpha").ok_or("checkpoint has no `log_alpha`")?;
+        self.log_alpha.set(&la.to_dtype(DType::F32).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+        self.actor_opt.load_from("opt_actor", m)?;
+        self.critic_opt.load_from("opt_critic", m)?;
+        self.alpha_opt.load_from("opt_alpha", m)?;
+        self.actor_opt.t = opt_steps;
+        self.critic_opt.t = opt_steps;
+        self.alpha_opt.t = opt_steps;
+        self.updates = updates;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::replay::{Replay, Transition};
+
+    fn small(hidden: usize, seed: u64) -> (Sac, Rng) {
+        let mut rng = Rng::seeded(seed);
+        let cfg = SacConfig {
+            hidden: vec![hidden, hidden],
+            batch: 64,
+            lr: 1e-3,
+            ..SacConfig::default()
+        };
+        (Sac::new(1, 1, cfg, &mut rng).unwrap(), rng)
+    }
+
+    /// log pi(a) must be the density of a = (tanh z + 1)/2 on [0, 1]: it integrates to one, and
+    /// matches log N(z) - log|da/dz| with the derivative taken numerically.
+    #[test]
+    fn log_prob_is_the_density_of_the_squashed_action_on_0_1() {
+        let (sac, _) = small(8, 1);
+        let obs = Tensor::from_slice(&[0.3f32], (1, 1), &Device::Cpu).unwrap();
+        let (mean, log_std) = sac.actor.heads(&obs, true).unwrap();
+        let mu = mean.to_vec2::<f32>().unwrap()[0][0] as f64;
+        let sd = log_std.exp().unwrap().to_vec2::<f32>().unwrap()[0][0] as f64;
+        // Integral over a in (0, 1) by the midpoint rule on z = atanh(2a - 1).
+        let n = 4000;
+        let mut integral = 0.0;
+        for i in 0..n {
+            let a = (i as f64 + 0.5) / n as f64;
+            let z = (2.0 * a - 1.0).atanh();
+            let eps = ((z - mu) / sd) as f32;
+            let s = sac.actor.sample(&obs, &[eps], true).unwrap();
+            let lp = s.log_prob.to_vec2::<f32>().unwrap()[0][0] as f64;
+            let got_a = s.action.to_vec2::<f32>().unwrap()[0][0] as f64;
+            assert!((got_a - a).abs() < 1e-4, "{got_a} vs {a}");
+            integral += lp.exp() / n as f64;
+            // Numeric change of variables at this z.
+            let h = 1e-5;
+            let dadz = (((z + h).tanh() + 1.0) / 2.0 - ((z - h).tanh() + 1.0) / 2.0) / (2.0 * h);
+            let log_n = -0.5 * ((z - mu) / sd).powi(2) - sd.ln() - HALF_LN_2PI;
+            if a > 0.01 && a < 0.99 {
+                assert!((lp - (log_n - dadz.ln())).abs() < 2e-3, "a={a}: {lp} vs {}", log_n - dadz.ln());
+            }
+        }
+        assert!((integral - 1.0).abs() < 0.01, "density integrates to {integral}");
+    }
+
+    /// A one-step problem: observe x in [0, 1], reward -(a - x)^2; SAC must learn a = x.
+    #[test]
+    fn sac_solves_a_one_dimensional_tracking_problem() {
+        let (mut sac, mut rng) = small(32, 5);
+        let mut replay = Replay::new(1, 1, 10_000);
+        for step in 0..2500 {
+            let x = [rng.uniform() as f32];
+            let a = if step < 256 {
+                vec![rng.uniform() as f32]
+            } else {
+                sac.sample_action(&x, &mut rng).unwrap()
+            };
+            let r = -10.0 * (a[0] - x[0]).powi(2);
+            replay.push(&Transition { obs: &x, act: &a, rew: r, next_obs: &x, done: 1.0 });
+            if step >= 256 {
+                let b = replay.sample(64, &mut rng);
+                sac.update(&b, &mut rng).unwrap();
+            }
+        }
+        for x in [0.2f32, 0.5, 0.8] {
+            let a = sac.actor.mean_action(&[x]).unwrap()[0];
+            assert!((a - x).abs() < 0.08, "x={x}: mean action {a}");
+        }
+    }
+
+    /// Saving the agent and restoring it into a fresh one continues bit for bit.
+    #[test]
+    fn a_restored_agent_updates_exactly_as_the_original() {
+        let (mut a, mut rng) = small(16, 9);
+        let mut replay = Replay::new(1, 1, 1000);
+        for _ in 0..300 {
+            let x = [rng.uniform() as f32];
+            let act = [rng.uniform() as f32];
+            replay.push(&Transition { obs: &x, act: &act, rew: -x[0], next_obs: &x, done: 0.0 });
+        }
+        for _ in 0..5 {
+            let b = replay.sample(64, &mut rng);
+            a.update(&b, &mut rng).unwrap();
+        }
+        let saved = a.tensors().unwrap();
+        let (mut b, _) = small(16, 1234);
+        b.restore(&saved, a.critic_opt.t, a.updates).unwrap();
+        let mut rng_b = Rng::from_state(&rng.state());
+        for _ in 0..5 {
+            let ba = replay.sample(64, &mut rng);
+            let bb = replay.sample(64, &mut rng_b);
+            let sa = a.update(&ba, &mut rng).unwrap();
+            let sb = b.update(&bb, &mut rng_b).unwrap();
+            assert_eq!(sa, sb);
+        }
+        let (ea, eb) = (a.actor.net.export().unwrap(), b.actor.net.export().unwrap());
+        assert_eq!(ea, eb);
+        assert_eq!(a.q2_target.export().unwrap(), b.q2_target.export().unwrap());
+    }
+}
