@@ -164,3 +164,84 @@ fn sigterm_stops_both_processes_and_keeps_what_was_recorded() {
         "the plant is still running"
     );
 }
+
+/// The nodes of run `prefix` that iceoryx2's node list shows, as (role, dead).
+fn nodes_of(prefix: &str) -> Vec<(String, bool)> {
+    use iceoryx2::node::{NodeState, NodeView};
+    use iceoryx2::prelude::*;
+    let mut found = Vec::new();
+    let config = controller::shell::link::config();
+    Node::<ipc::Service>::list(&config, |state| {
+        let (details, dead) = match &state {
+            NodeState::Alive(v) => (v.details().clone(), false),
+            NodeState::Dead(v) => (v.details().clone(), true),
+            _ => (None, false),
+        };
+        if let Some(d) = details {
+            let name = d.name().as_str().to_string();
+            if let Some(role) = name.strip_prefix(&format!("{prefix}/")) {
+                found.push((role.to_string(), dead));
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .unwrap();
+    found.sort();
+    found
+}
+
+#[test]
+fn the_stale_resources_of_a_killed_run_are_cleaned_at_the_next_start() {
+    let dir = tmp("stale");
+    let prefix = prefix("stale");
+    let mut plant = plant_sim()
+        .args([
+            "serve",
+            "--mode",
+            "realtime",
+            "--duration",
+            "30",
+            "--prefix",
+            &prefix,
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut ctl = controller()
+        .args(["run", "--prefix", &prefix])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while nodes_of(&prefix).len() < 2 {
+        assert!(start.elapsed() < WATCHDOG, "the pair never showed up");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    ctl.kill().unwrap();
+    plant.kill().unwrap();
+    ctl.wait().unwrap();
+    plant.wait().unwrap();
+    assert_eq!(
+        nodes_of(&prefix),
+        vec![
+            ("controller".to_string(), true),
+            ("plant".to_string(), true)
+        ],
+        "both nodes are listed dead after SIGKILL"
+    );
+    // The next start (any ttfs node) cleans them.
+    let _node = controller::shell::link::node(
+        &crate::prefix("stale-next"),
+        controller::shell::link::Role::Plant,
+    )
+    .unwrap();
+    assert_eq!(
+        nodes_of(&prefix),
+        vec![],
+        "the killed run's nodes were not cleaned"
+    );
+}
