@@ -14,6 +14,8 @@ pub mod core;
 pub mod policy_cli;
 #[cfg(feature = "std")]
 pub mod shell;
+#[cfg(feature = "ipc")]
+pub mod swap;
 
 pub use crate::core::{
     pd::Gains,

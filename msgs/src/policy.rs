@@ -19,6 +19,8 @@
 //! [`decode`] checks everything that can be checked without running the network and needs no
 //! heap: it borrows the weights from the input bytes. The file's CRC-32 doubles as the policy's
 //! hash ([`PolicyView::hash`]).
+#[cfg(feature = "ipc")]
+use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// The `heapless` the header's lists and strings come from, for writers.
@@ -936,6 +938,85 @@ pub fn encode(header: &PolicyHeader, params: &[f32]) -> Result<alloc::vec::Vec<u
     Ok(out)
 }
 
+/// Longest reason a [`PolicyAck`] carries [bytes of UTF-8].
+pub const ACK_REASON_LEN: usize = 240;
+
+/// [`PolicyAck::outcome`]: the policy is active from `at_step` on.
+pub const ACK_ACCEPTED: u32 = 1;
+/// [`PolicyAck::outcome`]: the policy was refused; the old one keeps running.
+pub const ACK_REJECTED: u32 = 2;
+
+/// The controller's answer to a pushed policy file (`<prefix>/policy` request-response).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
+#[cfg_attr(feature = "ipc", type_name("ttfs::PolicyAck"))]
+#[repr(C)]
+pub struct PolicyAck {
+    /// Accepted: the first step computed with the new policy. Rejected: the next step the
+    /// controller computes (with the old policy).
+    pub at_step: u64,
+    /// The pushed file's CRC-32 (its policy hash); 0 if the file was too broken to tell.
+    pub hash: u32,
+    /// [`ACK_ACCEPTED`] or [`ACK_REJECTED`].
+    pub outcome: u32,
+    /// [`Role::code`] of the slot, 0 when unknown.
+    pub role: u32,
+    /// Bytes of `reason` in use.
+    pub reason_len: u32,
+    /// Why it was rejected (UTF-8, truncated to [`ACK_REASON_LEN`] bytes); empty when accepted.
+    pub reason: [u8; ACK_REASON_LEN],
+}
+
+const _: () = assert!(core::mem::size_of::<PolicyAck>() == 8 + 4 * 4 + ACK_REASON_LEN);
+
+impl PolicyAck {
+    /// An acceptance of `role` policy `hash`, active from `at_step`.
+    pub fn accepted(at_step: u64, role: Role, hash: u32) -> PolicyAck {
+        PolicyAck {
+            at_step,
+            hash,
+            outcome: ACK_ACCEPTED,
+            role: role.code() as u32,
+            reason_len: 0,
+            reason: [0; ACK_REASON_LEN],
+        }
+    }
+
+    /// A rejection with `reason` (cut at a character boundary to fit).
+    pub fn rejected(at_step: u64, role: Option<Role>, hash: u32, reason: &str) -> PolicyAck {
+        let mut n = reason.len().min(ACK_REASON_LEN);
+        while !reason.is_char_boundary(n) {
+            n -= 1;
+        }
+        let mut r = [0u8; ACK_REASON_LEN];
+        r[..n].copy_from_slice(&reason.as_bytes()[..n]);
+        PolicyAck {
+            at_step,
+            hash,
+            outcome: ACK_REJECTED,
+            role: role.map_or(0, |r| r.code() as u32),
+            reason_len: n as u32,
+            reason: r,
+        }
+    }
+
+    /// True when the policy was accepted.
+    pub fn is_accepted(&self) -> bool {
+        self.outcome == ACK_ACCEPTED
+    }
+
+    /// The reason text (empty when accepted).
+    pub fn reason(&self) -> &str {
+        let n = (self.reason_len as usize).min(ACK_REASON_LEN);
+        core::str::from_utf8(&self.reason[..n]).unwrap_or("(reason is not UTF-8)")
+    }
+
+    /// The slot's role, if known.
+    pub fn role(&self) -> Option<Role> {
+        u8::try_from(self.role).ok().and_then(Role::from_code)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1333,6 +1414,21 @@ mod tests {
         b[15] = 200;
         assert!(refusal(&recrc(b))
             .starts_with("policy rejected: the CRC matches but the body does not decode ("));
+    }
+
+    #[test]
+    fn an_ack_carries_its_reason_cut_to_fit() {
+        let a = PolicyAck::accepted(12, Role::Tether, 7);
+        assert!(a.is_accepted());
+        assert_eq!(
+            (a.at_step, a.role(), a.reason()),
+            (12, Some(Role::Tether), "")
+        );
+        let long = "é".repeat(200);
+        let r = PolicyAck::rejected(3, None, 0, &long);
+        assert!(!r.is_accepted());
+        assert_eq!(r.role(), None);
+        assert_eq!(r.reason(), "é".repeat(ACK_REASON_LEN / 2));
     }
 
     #[test]

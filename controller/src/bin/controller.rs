@@ -8,6 +8,8 @@ use clap::{Parser, Subcommand};
 
 #[path = "controller/policy.rs"]
 mod policy;
+#[path = "controller/push_policy.rs"]
+mod push_policy;
 #[path = "controller/run.rs"]
 mod run;
 
@@ -28,6 +30,9 @@ enum Cmd {
     Run(run::Args),
     /// Policy files: `inspect`, `verify`, `init`.
     Policy(policy::Args),
+    /// Swaps a policy into a running controller; exits 0 when accepted, non-zero with the
+    /// reason when rejected.
+    PushPolicy(push_policy::Args),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +40,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Cmd::Run(args) => run::main(args),
         Cmd::Policy(args) => policy::main(args),
+        Cmd::PushPolicy(args) => push_policy::main(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,124 @@
+//! Policy benchmarks, in one run:
+//! - `control_step/pd_only` and `control_step/pd_tether_satellite`: the full control step
+//!   (reference, PD, both observations, both 256x256 policies, monitor, composition);
+//! - `forward_36_256_256_6/ours` vs `/candle`, and `forward_18_256_256_3/ours` vs `/candle`:
+//!   the same weights through our fixed-array forward and candle's (CPU) forward. Before timing,
+//!   the two outputs are checked to agree within 1e-5 (the bench panics otherwise).
+use std::hint::black_box;
+
+use candle_core::{Device, Tensor};
+use controller::core::policy::{canned_observation, SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
+use controller::policy_cli::{init_policy, InitOptions};
+use controller::{Controller, ControllerConfig, Gains, Mode, Reference, ReferenceParams};
+use criterion::{criterion_group, criterion_main, Criterion};
+use msgs::policy::{decode, Role};
+use msgs::{Command, State};
+
+/// The same network as candle tensors: per layer W [out, in] and b [1, out].
+struct CandleMlp {
+    layers: Vec<(Tensor, Tensor)>,
+}
+
+impl CandleMlp {
+    fn from_file(bytes: &[u8]) -> CandleMlp {
+        let v = decode(bytes).unwrap();
+        let params: Vec<f32> = v.params().collect();
+        let mut off = 0;
+        let mut layers = Vec::new();
+        for (i, o, _) in v.layers() {
+            let w = Tensor::from_slice(&params[off..off + i * o], (o, i), &Device::Cpu).unwrap();
+            let b = Tensor::from_slice(
+                &params[off + i * o..off + (i + 1) * o],
+                (1, o),
+                &Device::Cpu,
+            )
+            .unwrap();
+            // Transposed once here, as candle_nn::Linear does per call; contiguous for matmul.
+            layers.push((w.t().unwrap().contiguous().unwrap(), b));
+            off += (i + 1) * o;
+        }
+        CandleMlp { layers }
+    }
+
+    /// ReLU hidden layers, tanh output, (y + 1) / 2.
+    fn forward(&self, x: &[f32]) -> Vec<f32> {
+        let mut h = Tensor::from_slice(x, (1, x.len()), &Device::Cpu).unwrap();
+        let n = self.layers.len();
+        for (k, (wt, b)) in self.layers.iter().enumerate() {
+            h = h.matmul(wt).unwrap().broadcast_add(b).unwrap();
+            h = if k + 1 < n {
+                h.relu().unwrap()
+            } else {
+                h.tanh().unwrap()
+            };
+        }
+        let y = ((h + 1.0).unwrap() * 0.5).unwrap();
+        y.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+    }
+}
+
+fn check_agree(ours: &[f32], theirs: &[f32], what: &str) {
+    for (k, (a, b)) in ours.iter().zip(theirs).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-5,
+            "{what}: output {k}: ours {a}, candle {b}"
+        );
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let tfile = init_policy(&InitOptions::new(Role::Tether, 11)).unwrap();
+    let sfile = init_policy(&InitOptions::new(Role::Satellite, 12)).unwrap();
+    let mut t = TetherMlp::boxed();
+    t.load_bytes(&tfile).unwrap();
+    let mut s = SatelliteMlp::boxed();
+    s.load_bytes(&sfile).unwrap();
+    let ct = CandleMlp::from_file(&tfile);
+    let cs = CandleMlp::from_file(&sfile);
+    for case in 0..5 {
+        let x: [f32; 36] = canned_observation(case);
+        check_agree(&s.forward(&x), &cs.forward(&x), "satellite");
+        let x: [f32; 18] = canned_observation(case);
+        check_agree(&t.forward(&x), &ct.forward(&x), "tether");
+    }
+
+    let xs: [f32; 36] = canned_observation(4);
+    let mut g = c.benchmark_group("forward_36_256_256_6");
+    g.bench_function("ours", |b| b.iter(|| s.forward(black_box(&xs))));
+    g.bench_function("candle", |b| b.iter(|| cs.forward(black_box(&xs))));
+    g.finish();
+    let xt: [f32; 18] = canned_observation(4);
+    let mut g = c.benchmark_group("forward_18_256_256_3");
+    g.bench_function("ours", |b| b.iter(|| t.forward(black_box(&xt))));
+    g.bench_function("candle", |b| b.iter(|| ct.forward(black_box(&xt))));
+    g.finish();
+
+    let p = ReferenceParams::default();
+    let config = ControllerConfig {
+        mode: Mode::Pd,
+        gains: Gains::default(),
+        reference: p,
+    };
+    let mut y = Reference::at(37.0, &p).as_state();
+    y[0] += 0.05;
+    y[13] -= 0.3;
+    y[16] += 0.05;
+    let state = State::new(3700, 37.0, y);
+    let mut out = Command::ZERO;
+    let mut g = c.benchmark_group("control_step");
+    let mut pd = Controller::new(config);
+    g.bench_function("pd_only", |b| {
+        b.iter(|| pd.step(black_box(&state), &mut out).unwrap())
+    });
+    let mut full = Controller::new(config);
+    full.activate(AnyPolicy::Tether(t));
+    full.activate(AnyPolicy::Satellite(s));
+    g.bench_function("pd_tether_satellite", |b| {
+        b.iter(|| full.step(black_box(&state), &mut out).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(policy, benches);
+criterion_main!(policy);

@@ -1,0 +1,482 @@
+//! Policy swaps at runtime, in the manner of cFS table services (feature `ipc`).
+//!
+//! A sender (`controller push-policy`, `sil run --swap`, `trainer ... --push`) sends a policy
+//! file as a `[u8]` request on the iceoryx2 request-response service `<prefix>/policy`. The
+//! controller's **loader thread** (off the control path) decodes and validates it
+//! ([`Mlp::load`]: format, CRC, role, shapes, finite weights, bounds, behaviour on canned
+//! observations) into an inactive buffer, then hands it to the control thread over a bounded
+//! channel. The control loop's [`BetweenSteps`] hook ([`SwapHook`]) activates it between two
+//! steps (never inside one, never blocking: a `try_recv` and a pointer swap) and hands the
+//! displaced buffer back. The loader then acknowledges the sender with a [`PolicyAck`]
+//! (accepted at step k, or rejected with the reason) and records the outcome
+//! ([`SwapRecord`]). A rejected policy never reaches the control thread: the active one keeps
+//! running and no step is missed.
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TryRecvError, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use msgs::policy::{self, PolicyAck, Role};
+
+use crate::core::policy::{SatelliteMlp, TetherMlp};
+use crate::core::AnyPolicy;
+use crate::shell::link;
+use crate::shell::run::BetweenSteps;
+use crate::Controller;
+
+/// The iceoryx2 flavour of the swap ports (same as the control link).
+type Ipc = ipc::Service;
+
+/// The service name of the policy swap of run `prefix`.
+pub fn service_name(prefix: &str) -> String {
+    format!("{prefix}/policy")
+}
+
+/// Largest request a sender may make: a policy file of the largest capacity, with room.
+pub const MAX_REQUEST_LEN: usize = 4 * Role::Satellite.param_capacity() + 16 * 1024;
+
+/// Opens (or creates) `<prefix>/policy` with the settings both sides use.
+fn open_service(
+    node: &Node<Ipc>,
+    prefix: &str,
+) -> Result<
+    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, [u8], (), PolicyAck, ()>,
+    SwapError,
+> {
+    let name = service_name(prefix);
+    let sn: ServiceName = name
+        .as_str()
+        .try_into()
+        .map_err(|e| SwapError::ipc(format!("name the service {name:?}"), e))?;
+    node.service_builder(&sn)
+        .request_response::<[u8], PolicyAck>()
+        .max_clients(8)
+        .max_servers(1)
+        .max_active_requests_per_client(1)
+        .max_response_buffer_size(1)
+        .open_or_create()
+        .map_err(|e| SwapError::ipc(format!("open the service {name:?}"), e))
+}
+
+fn make_node(prefix: &str, who: &str) -> Result<Node<Ipc>, SwapError> {
+    link::check_prefix(prefix).map_err(|e| SwapError::Setup(e.to_string()))?;
+    let name = format!("{prefix}/{who}");
+    let nn: NodeName = name
+        .as_str()
+        .try_into()
+        .map_err(|e| SwapError::ipc(format!("name a node {name:?}"), e))?;
+    NodeBuilder::new()
+        .name(&nn)
+        .config(&link::config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| SwapError::ipc(format!("create the node {name:?}"), e))
+}
+
+/// Why a swap could not be served or sent.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SwapError {
+    /// Bad prefix, unreadable file, or the like.
+    Setup(String),
+    /// iceoryx2 refused an operation.
+    Ipc { what: String, detail: String },
+    /// No controller serves `<prefix>/policy`.
+    NoController { prefix: String },
+    /// The controller did not answer in time.
+    Timeout { seconds: f64 },
+    /// The controller refused the policy.
+    Rejected { reason: String },
+}
+
+impl SwapError {
+    fn ipc(what: String, e: impl std::fmt::Debug) -> SwapError {
+        SwapError::Ipc {
+            what,
+            detail: format!("{e:?}"),
+        }
+    }
+}
+
+impl std::fmt::Display for SwapError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SwapError::Setup(s) => f.write_str(s),
+            SwapError::Ipc { what, detail } => write!(f, "iceoryx2 could not {what}: {detail}"),
+            SwapError::NoController { prefix } => write!(
+                f,
+                "no controller serves {}; is `controller run --prefix {prefix}` (or `sil run`) \
+                 running with that prefix?",
+                service_name(prefix)
+            ),
+            SwapError::Timeout { seconds } => write!(
+                f,
+                "the controller did not acknowledge the policy within {seconds:.1} s (is it \
+                 stepping? a policy is activated between two steps)"
+            ),
+            SwapError::Rejected { reason } => f.write_str(reason),
+        }
+    }
+}
+
+impl std::error::Error for SwapError {}
+
+/// Sends `file` to the controller of run `prefix` and waits up to `timeout` for its answer.
+/// `Ok` carries the acknowledgement, accepted or rejected.
+pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<PolicyAck, SwapError> {
+    if file.len() > MAX_REQUEST_LEN {
+        return Err(SwapError::Setup(format!(
+            "the policy file is {} bytes, over the {MAX_REQUEST_LEN}-byte limit of a swap; is it \
+             a policy?",
+            file.len()
+        )));
+    }
+    let who = format!("push-policy-{}-{}", std::process::id(), unique());
+    let node = make_node(prefix, &who)?;
+    let service = open_service(&node, prefix)?;
+    if service.dynamic_config().number_of_servers() == 0 {
+        return Err(SwapError::NoController {
+            prefix: prefix.to_string(),
+        });
+    }
+    let client = service
+        .client_builder()
+        .initial_max_slice_len(file.len().max(1))
+        .create()
+        .map_err(|e| SwapError::ipc("create the policy client".into(), e))?;
+    let request = client
+        .loan_slice_uninit(file.len())
+        .map_err(|e| SwapError::ipc("loan a request".into(), e))?;
+    let pending = request
+        .write_from_slice(file)
+        .send()
+        .map_err(|e| SwapError::ipc("send the policy".into(), e))?;
+    let start = Instant::now();
+    loop {
+        match pending.receive() {
+            Ok(Some(r)) => return Ok(*r.payload()),
+            Ok(None) => {}
+            Err(e) => return Err(SwapError::ipc("receive the acknowledgement".into(), e)),
+        }
+        if start.elapsed() >= timeout {
+            return Err(SwapError::Timeout {
+                seconds: timeout.as_secs_f64(),
+            });
+        }
+        if !pending.is_connected() && pending.number_of_server_connections() == 0 {
+            return Err(SwapError::NoController {
+                prefix: prefix.to_string(),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+fn unique() -> u64 {
+    use std::sync::atomic::AtomicU64;
+    static N: AtomicU64 = AtomicU64::new(0);
+    N.fetch_add(1, Ordering::Relaxed)
+}
+
+/// One swap request and what became of it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SwapRecord {
+    /// Accepted: the first step run with the new policy; rejected: the step the controller was
+    /// at (it kept running the old policy).
+    pub at_step: u64,
+    /// The slot, if the file said.
+    pub role: Option<Role>,
+    /// The file's CRC-32 (its policy hash), 0 if unreadable.
+    pub hash: u32,
+    /// True when activated.
+    pub accepted: bool,
+    /// Why it was rejected (empty when accepted).
+    pub reason: String,
+}
+
+/// A validated policy on its way to the control thread.
+struct Staged {
+    policy: AnyPolicy,
+}
+
+/// The control thread's answer: where it activated, and the buffer it displaced.
+struct Activated {
+    at_step: u64,
+    old: Option<AnyPolicy>,
+}
+
+/// The control-thread side of the swap: pass it (as `&mut`) to
+/// [`crate::shell::run::run`] as the between-steps hook.
+pub struct SwapHook {
+    staged: Receiver<Staged>,
+    done: SyncSender<Activated>,
+}
+
+impl BetweenSteps for SwapHook {
+    fn between_steps(&mut self, controller: &mut Controller) {
+        match self.staged.try_recv() {
+            Ok(s) => {
+                let at_step = controller.last_step().map_or(0, |k| k + 1);
+                let old = controller.activate(s.policy);
+                // The loader waits for exactly this answer; the channel has room for it.
+                let _ = self.done.try_send(Activated { at_step, old });
+            }
+            Err(TryRecvError::Empty) | Err(TryRecvError::Disconnected) => {}
+        }
+    }
+}
+
+/// The loader thread serving `<prefix>/policy`. Dropping it stops the thread.
+pub struct SwapService {
+    stop: Arc<AtomicBool>,
+    records: Arc<Mutex<Vec<SwapRecord>>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl SwapService {
+    /// Starts serving `<prefix>/policy`; returns the service and the hook for the control
+    /// loop. Fails if the service cannot be set up (the error says why).
+    pub fn start(prefix: &str) -> Result<(SwapService, SwapHook), SwapError> {
+        let (staged_tx, staged_rx) = mpsc::sync_channel::<Staged>(1);
+        let (done_tx, done_rx) = mpsc::sync_channel::<Activated>(1);
+        let stop = Arc::new(AtomicBool::new(false));
+        let records = Arc::new(Mutex::new(Vec::new()));
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), SwapError>>();
+        let prefix = prefix.to_string();
+        let (s, r) = (stop.clone(), records.clone());
+        let thread = std::thread::Builder::new()
+            .name("policy-loader".into())
+            .spawn(move || loader(&prefix, s, r, staged_tx, done_rx, ready_tx))
+            .map_err(|e| SwapError::Setup(format!("cannot start the policy loader: {e}")))?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e),
+            Err(_) => return Err(SwapError::Setup("the policy loader died at start".into())),
+        }
+        Ok((
+            SwapService {
+                stop,
+                records,
+                thread: Some(thread),
+            },
+            SwapHook {
+                staged: staged_rx,
+                done: done_tx,
+            },
+        ))
+    }
+
+    /// Every swap request so far, in order.
+    pub fn records(&self) -> Vec<SwapRecord> {
+        self.records.lock().map(|r| r.clone()).unwrap_or_default()
+    }
+
+    /// Stops the loader and returns the records.
+    pub fn stop(mut self) -> Vec<SwapRecord> {
+        self.shutdown();
+        self.records()
+    }
+
+    fn shutdown(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for SwapService {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+/// How long the loader waits for the control thread to take a staged policy before it gives
+/// up (the controller is not stepping).
+const ACTIVATION_TIMEOUT: Duration = Duration::from_secs(5);
+
+fn loader(
+    prefix: &str,
+    stop: Arc<AtomicBool>,
+    records: Arc<Mutex<Vec<SwapRecord>>>,
+    staged: SyncSender<Staged>,
+    done: Receiver<Activated>,
+    ready: mpsc::Sender<Result<(), SwapError>>,
+) {
+    let setup = (|| {
+        let node = make_node(prefix, "policy-loader")?;
+        let service = open_service(&node, prefix)?;
+        let server = service
+            .server_builder()
+            .create()
+            .map_err(|e| SwapError::ipc("create the policy server".into(), e))?;
+        Ok::<_, SwapError>((node, service, server))
+    })();
+    let (_node, _service, server) = match setup {
+        Ok(x) => {
+            let _ = ready.send(Ok(()));
+            x
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    // The inactive buffers, allocated here, off the control path.
+    let mut spare_t: Option<TetherMlp> = Some(TetherMlp::boxed());
+    let mut spare_s: Option<SatelliteMlp> = Some(SatelliteMlp::boxed());
+    // The step the controller was last known at (for rejections).
+    let mut last_at = 0u64;
+    while !stop.load(Ordering::SeqCst) {
+        let request = match server.receive() {
+            Ok(Some(r)) => r,
+            Ok(None) => {
+                std::thread::sleep(Duration::from_millis(2));
+                continue;
+            }
+            Err(_) => {
+                std::thread::sleep(Duration::from_millis(10));
+                continue;
+            }
+        };
+        let bytes: &[u8] = request.payload();
+        let hash = if bytes.len() >= policy::MIN_FILE_LEN {
+            policy::crc32(&bytes[..bytes.len() - policy::CRC_LEN])
+        } else {
+            0
+        };
+        let loaded: Result<AnyPolicy, (Option<Role>, String)> = match policy::decode(bytes) {
+            Err(e) => Err((None, e.to_string())),
+            Ok(view) => match view.role() {
+                Role::Tether => {
+                    let mut m = spare_t.take().unwrap_or_else(TetherMlp::boxed);
+                    match m.load(&view) {
+                        Ok(_) => Ok(AnyPolicy::Tether(m)),
+                        Err(e) => {
+                            spare_t = Some(m);
+                            Err((Some(Role::Tether), e.to_string()))
+                        }
+                    }
+                }
+                Role::Satellite => {
+                    let mut m = spare_s.take().unwrap_or_else(SatelliteMlp::boxed);
+                    match m.load(&view) {
+                        Ok(_) => Ok(AnyPolicy::Satellite(m)),
+                        Err(e) => {
+                            spare_s = Some(m);
+                            Err((Some(Role::Satellite), e.to_string()))
+                        }
+                    }
+                }
+            },
+        };
+        let record = match loaded {
+            Err((role, reason)) => SwapRecord {
+                at_step: last_at,
+                role,
+                hash,
+                accepted: false,
+                reason,
+            },
+            Ok(policy) => {
+                let role = policy.role();
+                let hash = policy.hash();
+                match activate(&staged, &done, policy, &stop) {
+                    Ok((at_step, old)) => {
+                        last_at = at_step;
+                        match old {
+                            Some(AnyPolicy::Tether(m)) => spare_t = Some(m),
+                            Some(AnyPolicy::Satellite(m)) => spare_s = Some(m),
+                            None => {}
+                        }
+                        SwapRecord {
+                            at_step,
+                            role: Some(role),
+                            hash,
+                            accepted: true,
+                            reason: String::new(),
+                        }
+                    }
+                    Err(reason) => SwapRecord {
+                        at_step: last_at,
+                        role: Some(role),
+                        hash,
+                        accepted: false,
+                        reason,
+                    },
+                }
+            }
+        };
+        let ack = if record.accepted {
+            PolicyAck::accepted(
+                record.at_step,
+                record.role.unwrap_or(Role::Tether),
+                record.hash,
+            )
+        } else {
+            PolicyAck::rejected(record.at_step, record.role, record.hash, &record.reason)
+        };
+        if record.accepted {
+            eprintln!(
+                "controller: policy {:08x} ({}) active from step {}",
+                record.hash,
+                record.role.map_or("?", Role::name),
+                record.at_step
+            );
+        } else {
+            eprintln!(
+                "controller: pushed policy refused, the active one keeps running: {}",
+                record.reason
+            );
+        }
+        let _ = request.send_copy(ack);
+        if let Ok(mut r) = records.lock() {
+            r.push(record);
+        }
+    }
+}
+
+/// Hands `policy` to the control thread and waits for it to be activated.
+fn activate(
+    staged: &SyncSender<Staged>,
+    done: &Receiver<Activated>,
+    policy: AnyPolicy,
+    stop: &AtomicBool,
+) -> Result<(u64, Option<AnyPolicy>), String> {
+    // An answer to an earlier, timed-out hand-over is stale now.
+    while done.try_recv().is_ok() {}
+    match staged.try_send(Staged { policy }) {
+        Ok(()) => {}
+        Err(TrySendError::Full(_)) => {
+            return Err(
+                "policy rejected: an earlier policy is still waiting for the control loop to \
+                 take it (not stepping?)"
+                    .into(),
+            )
+        }
+        Err(TrySendError::Disconnected(_)) => {
+            return Err("policy rejected: the control loop has ended".into())
+        }
+    }
+    let start = Instant::now();
+    loop {
+        match done.recv_timeout(Duration::from_millis(20)) {
+            Ok(a) => return Ok((a.at_step, a.old)),
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err("policy rejected: the control loop has ended".into())
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                if stop.load(Ordering::SeqCst) || start.elapsed() >= ACTIVATION_TIMEOUT {
+                    // The staged policy stays in the channel and may still be activated by a
+                    // later step; say so instead of pretending it was refused.
+                    return Err(format!(
+                        "policy not acknowledged: the control loop did not take it within {} s \
+                         (not stepping?); it may still activate at the next step",
+                        ACTIVATION_TIMEOUT.as_secs()
+                    ));
+                }
+            }
+        }
+    }
+}
