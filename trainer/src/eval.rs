@@ -1,12 +1,13 @@
 //! PD alone against PD + SAC on one scenario, in-process, with the report of `plant_sim`.
 use std::path::Path;
 
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
 use msgs::Command;
 use plant_sim::{Recorder, Report, Scenario, Simulation};
 use plotters::style::{RGBColor, BLUE, RED};
 
-use crate::frozen::FrozenPolicy;
 
 /// Time series of one run for the figures (one row per control step).
 #[derive(Debug, Clone, Default)]
@@ -24,11 +25,32 @@ pub struct Series {
     pub thrust: Vec<f64>,
 }
 
-/// Runs `scenario` with the PD baseline and, when given, the two frozen policies added to it
-/// (Eq. 12), recording the report and the series.
-pub fn run(scenario: &Scenario, policies: Option<(&FrozenPolicy, &FrozenPolicy)>) -> Result<(Report, Series), String> {
-    let mut sim = Simulation::new(scenario.clone());
+/// Flight policy files (bytes) of both agents.
+pub struct Policies {
+    pub tether: Vec<u8>,
+    pub satellite: Vec<u8>,
+}
+
+/// The real controller with both policies loaded and activated, as the flight software does.
+pub fn controller_with(scenario: &Scenario, p: &Policies) -> Result<Controller, String> {
     let mut ctl = Controller::new(scenario.controller_config());
+    let mut t = TetherMlp::boxed();
+    t.load_bytes(&p.tether).map_err(|e| format!("tether policy: {e}"))?;
+    let mut s = SatelliteMlp::boxed();
+    s.load_bytes(&p.satellite).map_err(|e| format!("satellite policy: {e}"))?;
+    ctl.activate(AnyPolicy::Tether(t));
+    ctl.activate(AnyPolicy::Satellite(s));
+    Ok(ctl)
+}
+
+/// Runs `scenario` with `controller::Controller`: PD alone, or PD + both policies (Eq. 12),
+/// recording the report and the series.
+pub fn run(scenario: &Scenario, policies: Option<&Policies>) -> Result<(Report, Series), String> {
+    let mut sim = Simulation::new(scenario.clone());
+    let mut ctl = match policies {
+        Some(p) => controller_with(scenario, p)?,
+        None => Controller::new(scenario.controller_config()),
+    };
     let mut rec = Recorder::<std::io::Sink>::new(scenario, None, 1).map_err(|e| e.to_string())?;
     let rp = scenario.reference_params();
     let mut cmd = Command::ZERO;
@@ -37,17 +59,6 @@ pub fn run(scenario: &Scenario, policies: Option<(&FrozenPolicy, &FrozenPolicy)>
         let state = sim.state();
         ctl.step(&state, &mut cmd).map_err(|e| format!("step {}: {e}", state.step))?;
         let rf = Reference::at(state.t, &rp);
-        if let Some((tp, sp)) = policies {
-            let nu_l = tp.tether_action(&state, &rf);
-            let u_l = sp.satellite_action(&state, &rf);
-            for j in 0..3 {
-                cmd.nu[j] += nu_l[j];
-            }
-            for k in 0..6 {
-                cmd.u[k] += u_l[k];
-            }
-            cmd.flags |= msgs::command_flags::POLICY_ACTIVE;
-        }
         rec.record(&sim, &state, &cmd).map_err(|e| e.to_string())?;
         series.t.push(state.t);
         for j in 0..3 {
@@ -157,10 +168,10 @@ pub fn plots(dir: &Path, pd: &Series, sac: &Series) -> Result<(), Box<dyn std::e
 }
 
 /// `trainer eval`: both runs, `dir/eval.json`, the table (returned) and the figures.
-pub fn eval(scenario: &Scenario, tether: &FrozenPolicy, satellite: &FrozenPolicy, dir: &Path) -> Result<String, String> {
+pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<String, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let (pd, pd_series) = run(scenario, None)?;
-    let (sac, sac_series) = run(scenario, Some((tether, satellite)))?;
+    let (sac, sac_series) = run(scenario, Some(policies))?;
     let json = serde_json::json!({ "pd": pd, "pd_sac": sac });
     let p = dir.join("eval.json");
     std::fs::write(&p, serde_json::to_string_pretty(&json).expect("json")).map_err(|e| format!("{}: {e}", p.display()))?;

@@ -1,16 +1,19 @@
-//! Writing and reading trained policies.
+//! Writing trained policies in the flight format (`msgs::policy`, with provenance) and reading
+//! them back; the trainer's JSON actor files stay readable for resuming pipelines.
 use std::path::Path;
 
+use msgs::policy::{self, Activation, PolicyHeader, Provenance, Role};
 use serde::{Deserialize, Serialize};
 
-use crate::env::{FormationEnv, ObsMode};
+use crate::env::{FormationEnv, LevelKind, ObsMode};
 use crate::frozen::FrozenPolicy;
 use crate::run::RunConfig;
 
-/// The trainer's own actor file (JSON): the weights with what produced them.
+/// The trainer's own actor file (JSON): the full actor (mean and log-std heads) with what
+/// produced it. `export` turns it into a flight `.policy` file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ActorFile {
-    pub level: String,
+    pub level: LevelKind,
     pub sizes: Vec<usize>,
     pub obs_mode: ObsMode,
     pub obs_min: Vec<f32>,
@@ -19,13 +22,27 @@ pub struct ActorFile {
     pub act_max: Vec<f32>,
     pub seed: u64,
     pub steps: u64,
+    /// FNV-1a of the run's config TOML.
+    pub config_hash: u64,
+    /// FNV-1a of the plant parameters and switches trained against.
+    pub plant_hash: u64,
     pub layers: Vec<(Vec<f32>, Vec<f32>)>,
 }
 
-/// Writes `policy` as `<path>` (the trainer's JSON actor file).
+/// 64-bit FNV-1a.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Writes `policy` as the trainer's JSON actor file at `path`.
 pub fn write_policy(path: &Path, policy: &FrozenPolicy, env: &FormationEnv, cfg: &RunConfig, steps: u64) -> Result<(), String> {
     let f = ActorFile {
-        level: format!("{:?}", env.kind()).to_lowercase(),
+        level: env.kind(),
         sizes: policy.sizes.clone(),
         obs_mode: policy.obs_mode,
         obs_min: policy.obs_min.clone(),
@@ -34,22 +51,115 @@ pub fn write_policy(path: &Path, policy: &FrozenPolicy, env: &FormationEnv, cfg:
         act_max: policy.act_max.clone(),
         seed: cfg.seed,
         steps,
+        config_hash: fnv1a(toml::to_string(cfg).expect("config serialises").as_bytes()),
+        plant_hash: fnv1a(format!("{:?}{:?}", env.scenario.params, env.scenario.switches).as_bytes()),
         layers: policy.layers.clone(),
     };
     let text = serde_json::to_string(&f).expect("actor serialises");
     std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// Reads a policy written by [`write_policy`].
-pub fn load_frozen(path: &Path) -> Result<FrozenPolicy, String> {
+fn read_actor(path: &Path) -> Result<ActorFile, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let f: ActorFile = serde_json::from_str(&text)
-        .map_err(|e| format!("{} is not a trainer policy file: {e}", path.display()))?;
-    let act_dim = f.act_min.len();
+    serde_json::from_str(&text).map_err(|e| format!("{} is not a trainer actor file: {e}", path.display()))
+}
+
+/// The flight file of an actor file: ReLU hidden layers, the mean head with tanh, its bounds
+/// (identity bounds 0..1 for the raw-observation ablation) and provenance.
+pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, String> {
+    let role = match a.level {
+        LevelKind::Tether => Role::Tether,
+        LevelKind::Satellite => Role::Satellite,
+        LevelKind::Central => {
+            return Err("a centralised (ablation) actor drives both levels and has no flight format; \
+                        export the hierarchical tether and satellite actors instead"
+                .into())
+        }
+    };
+    let act_dim = a.act_min.len();
+    let n = a.layers.len();
+    let mut params = Vec::new();
+    for (i, (w, b)) in a.layers.iter().enumerate() {
+        if i + 1 < n {
+            params.extend_from_slice(w);
+            params.extend_from_slice(b);
+        } else {
+            // The mean head: the first act_dim rows of the last layer.
+            let inp = w.len() / b.len();
+            params.extend_from_slice(&w[..act_dim * inp]);
+            params.extend_from_slice(&b[..act_dim]);
+        }
+    }
+    let (omin, omax) = match a.obs_mode {
+        ObsMode::Normalised => (a.obs_min.clone(), a.obs_max.clone()),
+        ObsMode::Raw => (vec![0.0; a.obs_min.len()], vec![1.0; a.obs_min.len()]),
+    };
+    let mut version = heapless::String::<64>::new();
+    let _ = version.push_str(concat!("trainer ", env!("CARGO_PKG_VERSION")));
+    let prov = Provenance {
+        trainer_version: version,
+        config_hash: a.config_hash,
+        seed: a.seed,
+        steps: a.steps,
+        plant_params_hash: a.plant_hash,
+    };
+    let hidden = &a.sizes[1..a.sizes.len() - 1];
+    let header = PolicyHeader::mlp(role, hidden, Activation::Relu, (&omin, &omax), (&a.act_min, &a.act_max), prov)
+        .map_err(|e| e.to_string())?;
+    policy::encode(&header, &params).map_err(|e| e.to_string())
+}
+
+/// `trainer export`: actor JSON -> flight `.policy`.
+pub fn export(actor: &Path, out: &Path) -> Result<u32, String> {
+    let bytes = to_policy_bytes(&read_actor(actor)?)?;
+    std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
+    Ok(policy::decode(&bytes).map_err(|e| e.to_string())?.hash())
+}
+
+/// The flight bytes of `path`: a `.policy` file as it is, an actor JSON exported on the fly.
+pub fn policy_bytes(path: &Path) -> Result<Vec<u8>, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if bytes.starts_with(&policy::MAGIC) {
+        Ok(bytes)
+    } else {
+        to_policy_bytes(&read_actor(path)?)
+    }
+}
+
+/// Reads a policy for inference: a flight `.policy` file or a trainer actor JSON.
+pub fn load_frozen(path: &Path) -> Result<FrozenPolicy, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if bytes.starts_with(&policy::MAGIC) {
+        let view = policy::decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+        let h = view.header();
+        let mut params = view.params();
+        let mut sizes = vec![h.layers[0].inputs as usize];
+        let mut layers = Vec::new();
+        for l in h.layers.iter() {
+            let (i, o) = (l.inputs as usize, l.outputs as usize);
+            let w: Vec<f32> = params.by_ref().take(i * o).collect();
+            let b: Vec<f32> = params.by_ref().take(o).collect();
+            sizes.push(o);
+            layers.push((w, b));
+        }
+        // The flight file holds the mean head only; the frozen policy reads act_dim outputs.
+        let act_dim = h.act_min.len();
+        return Ok(FrozenPolicy {
+            sizes,
+            layers,
+            act_dim,
+            obs_mode: ObsMode::Normalised,
+            obs_min: h.obs_min.to_vec(),
+            obs_max: h.obs_max.to_vec(),
+            act_min: h.act_min.to_vec(),
+            act_max: h.act_max.to_vec(),
+        });
+    }
+    let f = read_actor(path)?;
     Ok(FrozenPolicy {
+        act_dim: f.act_min.len(),
         sizes: f.sizes,
         layers: f.layers,
-        act_dim,
         obs_mode: f.obs_mode,
         obs_min: f.obs_min,
         obs_max: f.obs_max,

@@ -403,6 +403,16 @@ fn load_checkpoint(out: &Path, sac: &mut Sac, replay: &mut Replay) -> Result<(Me
     Ok((meta, rng))
 }
 
+/// A log line above the bar, or on stderr when it is not a terminal (nohup, CI), where the
+/// bar is hidden and would swallow the line.
+fn log(bar: &ProgressBar, line: String) {
+    if bar.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
 /// Options that do not change what is learned.
 #[derive(Default)]
 pub struct RunOptions {
@@ -545,6 +555,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
             let policy = freeze(&sac, &env)?;
             let row = evaluate(&env, &policy, meta.total_steps);
             meta.evals.push(row);
+            write_csvs(out, &meta.curves, &meta.evals)?;
             if meta.best_reward.is_none_or(|b| row.reward > b) {
                 meta.best_reward = Some(row.reward);
                 let p = out.join("best.actor.json");
@@ -558,7 +569,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         if !opts.quiet && meta.total_steps >= next_log {
             next_log = meta.total_steps + 10_000;
             let last = meta.evals.last();
-            bar.println(format!(
+            log(&bar, format!(
                 "[{:?}] step {} episode {} reward {:.1} len {} | updates/s {:.0} env steps/s {:.0} \
                  alpha {:.4} | last eval reward {:.1} ss error {:.4} m",
                 cfg.level,

@@ -228,9 +228,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 Some(p) => plant_sim::Scenario::load(p).map_err(|e| e.to_string())?,
                 None => plant_sim::Scenario::default(),
             };
-            let tp = trainer::export::load_frozen(&a.tether_policy)?;
-            let sp = trainer::export::load_frozen(&a.satellite_policy)?;
-            let table = trainer::eval::eval(&scenario, &tp, &sp, &a.out)?;
+            let policies = trainer::eval::Policies {
+                tether: trainer::export::policy_bytes(&a.tether_policy)?,
+                satellite: trainer::export::policy_bytes(&a.satellite_policy)?,
+            };
+            let table = trainer::eval::eval(&scenario, &policies, &a.out)?;
             println!("scenario {:?}, {} s; written {}/eval.json and fig4-8 PNGs", scenario.name, scenario.duration, a.out.display());
             print!("{table}");
         }
