@@ -106,9 +106,10 @@ pub fn config() -> Config {
     Config::default()
 }
 
-/// Sets iceoryx2's log level from `IOX2_LOG_LEVEL`, or to warnings only.
+/// Sets iceoryx2's log level from `IOX2_LOG_LEVEL`, or to errors only (its one warning in a
+/// normal run says that no config file was found, which is by design: see [`config`]).
 pub fn quiet_logs() {
-    set_log_level_from_env_or(LogLevel::Warn);
+    set_log_level_from_env_or(LogLevel::Error);
 }
 
 /// The node name of `role` in the run `prefix`.

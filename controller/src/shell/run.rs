@@ -281,3 +281,110 @@ pub fn run(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ControllerConfig, Gains, Mode, ReferenceParams};
+    use msgs::command_flags;
+
+    fn config(mode: Mode) -> ControllerConfig {
+        ControllerConfig {
+            mode,
+            gains: Gains::default(),
+            reference: ReferenceParams::default(),
+        }
+    }
+
+    /// Plays the plant for `run` in this thread: publish a state, take its answer.
+    fn exchange(ports: &link::PlantPorts, state: State) -> Command {
+        let start = monotonic_ns();
+        link::send(&ports.state, state).unwrap();
+        ports.state_event.notify().unwrap();
+        loop {
+            if let Some(c) = ports.command.receive().unwrap() {
+                if c.answers_step == state.step {
+                    return *c;
+                }
+            }
+            assert!(
+                monotonic_ns() - start < 20_000_000_000,
+                "no answer (watchdog)"
+            );
+            let _ = ports
+                .command_event
+                .timed_wait(|_| {}, Duration::from_millis(10));
+        }
+    }
+
+    #[test]
+    fn run_answers_each_state_with_the_core_s_command_and_swaps_only_between_steps() {
+        let prefix = format!("ttfs-unit-{}-run", std::process::id());
+        let node = link::node(&prefix, Role::Plant).unwrap();
+        let ports = link::plant_ports(&node, &prefix).unwrap();
+        let p = prefix.clone();
+        let served = std::thread::spawn(move || {
+            let mut controller = Controller::new(config(Mode::Pd));
+            let mut calls = 0u32;
+            // The seam: after the second step, swap in an open-loop controller.
+            let mut hook = |c: &mut Controller| {
+                calls += 1;
+                if calls == 3 {
+                    *c = Controller::new(config(Mode::None));
+                }
+            };
+            let stats = run(&mut controller, &RunConfig::new(&p), &mut hook);
+            (stats, calls)
+        });
+        while !ports.controller_connected() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let reference = crate::Reference::at(0.0, &ReferenceParams::default());
+        let mut state = State::new(0, 0.0, reference.as_state());
+        state.y[0] += 0.1; // off the reference: PD answers with a non-zero thrust
+        let mut expected = Command::ZERO;
+        Controller::new(config(Mode::Pd))
+            .step(&state, &mut expected)
+            .unwrap();
+        let got = exchange(&ports, state);
+        assert_eq!((got.nu, got.u, got.flags), (expected.nu, expected.u, 0));
+        assert!(got.u.iter().any(|&u| u != 0.0));
+        assert!(got.received_ns >= got.state_published_ns && got.published_ns >= got.received_ns);
+
+        state.step = 1;
+        state.t = 0.01;
+        let got = exchange(&ports, state);
+        assert_eq!(
+            got.flags, 0,
+            "still PD: the swap waits for the step boundary"
+        );
+
+        state.step = 2;
+        state.t = 0.02;
+        state.flags = state_flags::FINAL;
+        let got = exchange(&ports, state);
+        assert_eq!(
+            got.flags,
+            command_flags::OPEN_LOOP,
+            "the swapped-in law answered"
+        );
+        assert_eq!(got.u, [0.0; 6]);
+
+        let (stats, calls) = served.join().unwrap();
+        let stats = stats.unwrap();
+        assert_eq!(stats.outcome, Outcome::Finished);
+        assert_eq!(stats.commands, 3);
+        assert_eq!(stats.last_step, Some(2));
+        assert!(calls >= 3);
+    }
+
+    #[test]
+    fn run_refuses_a_bad_prefix_before_touching_iceoryx2() {
+        let mut c = Controller::new(config(Mode::Pd));
+        let err = run(&mut c, &RunConfig::new("a b"), &mut NoSwap).unwrap_err();
+        assert!(
+            err.to_string().starts_with("prefix \"a b\" is not allowed"),
+            "{err}"
+        );
+    }
+}
