@@ -1,8 +1,13 @@
 //! `controller run`: the control core serving one SIL run's plant.
 use std::time::Duration;
 
+use controller::core::monitor::MonitorConfig;
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
+use controller::policy_cli::read_policy_file;
 use controller::shell::link;
 use controller::shell::run::{run, NoSwap, Outcome, RunConfig, WaitMode};
+use controller::swap::SwapService;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 
 #[derive(clap::Args)]
@@ -28,6 +33,46 @@ pub struct Args {
     /// Lock memory (mlockall) before serving; a refusal is reported and the run goes on.
     #[arg(long)]
     rt: bool,
+    /// Tether policy file to run from the start (PD + policy, Eq. 12).
+    #[arg(long, value_name = "FILE")]
+    tether_policy: Option<std::path::PathBuf>,
+    /// Satellite policy file to run from the start.
+    #[arg(long, value_name = "FILE")]
+    satellite_policy: Option<std::path::PathBuf>,
+    /// Do not serve `<prefix>/policy` (no runtime swaps with `controller push-policy`).
+    #[arg(long)]
+    no_swap: bool,
+    /// How long a policy output may stay saturated before the safety monitor drops the
+    /// controller to PD only [s] (at the 10 ms control period).
+    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
+    monitor_saturation: f64,
+}
+
+/// Loads the start-up policies named on the command line into `controller`.
+fn load_policies(
+    controller: &mut Controller,
+    args: &Args,
+) -> Result<(), Box<dyn std::error::Error>> {
+    if let Some(f) = &args.tether_policy {
+        let mut m = TetherMlp::boxed();
+        let hash = m
+            .load_bytes(&read_policy_file(f)?)
+            .map_err(|e| format!("--tether-policy {}: {e}", f.display()))?;
+        controller.activate(AnyPolicy::Tether(m));
+        eprintln!("controller: tether policy {hash:08x} from {}", f.display());
+    }
+    if let Some(f) = &args.satellite_policy {
+        let mut m = SatelliteMlp::boxed();
+        let hash = m
+            .load_bytes(&read_policy_file(f)?)
+            .map_err(|e| format!("--satellite-policy {}: {e}", f.display()))?;
+        controller.activate(AnyPolicy::Satellite(m));
+        eprintln!(
+            "controller: satellite policy {hash:08x} from {}",
+            f.display()
+        );
+    }
+    Ok(())
 }
 
 fn finite(name: &str, v: &[f64], n: usize) -> Result<(), String> {
@@ -99,7 +144,34 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     if args.busy_poll {
         config.wait = WaitMode::BusyPoll;
     }
-    let stats = run(&mut controller, &config, &mut NoSwap)?;
+    if !(args.monitor_saturation.is_finite() && args.monitor_saturation >= 0.0) {
+        return Err(format!(
+            "--monitor-saturation {} is not allowed: it must be a number of seconds >= 0",
+            args.monitor_saturation
+        )
+        .into());
+    }
+    controller.set_monitor(MonitorConfig::from_seconds(args.monitor_saturation, 0.01));
+    load_policies(&mut controller, &args)?;
+    let stats = if args.no_swap {
+        run(&mut controller, &config, &mut NoSwap)?
+    } else {
+        let (swaps, mut hook) = SwapService::start(&args.prefix)?;
+        let stats = run(&mut controller, &config, &mut hook);
+        let records = swaps.stop();
+        let accepted = records.iter().filter(|r| r.accepted).count();
+        if !records.is_empty() {
+            eprintln!(
+                "controller: {} policy swaps ({accepted} accepted, {} rejected)",
+                records.len(),
+                records.len() - accepted
+            );
+        }
+        stats?
+    };
+    if let Some(trip) = controller.monitor().trip() {
+        eprintln!("controller: {trip}");
+    }
     let how = match stats.outcome {
         Outcome::Finished => "finished",
         Outcome::Stopped => "stopped by a signal",
