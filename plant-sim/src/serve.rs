@@ -315,7 +315,7 @@ fn lockstep<W: Write, T: Write>(
                     stats.stopped_by_signal = true;
                     return Ok(());
                 }
-                if now - since > timeout_ns {
+                if now.saturating_sub(since) > timeout_ns {
                     return Err(ServeError::ControllerSilent {
                         step: k,
                         seconds: (now - since) as f64 * 1e-9,
@@ -381,7 +381,7 @@ fn realtime<W: Write, T: Write>(
             state.flags |= state_flags::SAFE_MODE;
         }
         link.publish(&mut state)?;
-        if state.published_ns - deadline > period / 2 {
+        if state.published_ns.saturating_sub(deadline) > period / 2 {
             stats.deadline_misses += 1;
         }
         // Collect the answer to k until the next deadline; when the plant itself woke late,

@@ -217,7 +217,8 @@ fn the_stale_resources_of_a_killed_run_are_cleaned_at_the_next_start() {
         .spawn()
         .unwrap();
     let start = Instant::now();
-    while nodes_of(&prefix).len() < 2 {
+    let has = |role: &str| nodes_of(&prefix).iter().any(|(r, _)| r == role);
+    while !(has("plant") && has("controller")) {
         assert!(start.elapsed() < WATCHDOG, "the pair never showed up");
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -225,13 +226,12 @@ fn the_stale_resources_of_a_killed_run_are_cleaned_at_the_next_start() {
     plant.kill().unwrap();
     ctl.wait().unwrap();
     plant.wait().unwrap();
-    assert_eq!(
-        nodes_of(&prefix),
-        vec![
-            ("controller".to_string(), true),
-            ("plant".to_string(), true)
-        ],
-        "both nodes are listed dead after SIGKILL"
+    let listed = nodes_of(&prefix);
+    assert!(
+        listed.iter().all(|(_, dead)| *dead)
+            && listed.contains(&("plant".to_string(), true))
+            && listed.contains(&("controller".to_string(), true)),
+        "every node of the run is listed dead after SIGKILL: {listed:?}"
     );
     // The next start (any ttfs node) cleans them.
     let _node = controller::shell::link::node(

@@ -10,14 +10,16 @@ pub fn monotonic_ns() -> u64 {
 }
 
 /// Sleeps until `deadline_ns` on `CLOCK_MONOTONIC` (an absolute deadline, as cyclictest does).
-/// Returns at once when the deadline has passed.
+/// Returns at once when the deadline has passed; a signal does not cut the sleep short (the
+/// caller checks its signal flag after the deadline).
 pub fn sleep_until_ns(deadline_ns: u64) {
     let request = rustix::time::Timespec {
         tv_sec: (deadline_ns / 1_000_000_000) as _,
         tv_nsec: (deadline_ns % 1_000_000_000) as _,
     };
-    // EINTR: a signal arrived; the caller checks its deadline and its signal flag again.
-    let _ = rustix::thread::clock_nanosleep_absolute(rustix::thread::ClockId::Monotonic, &request);
+    while let Err(rustix::io::Errno::INTR) =
+        rustix::thread::clock_nanosleep_absolute(rustix::thread::ClockId::Monotonic, &request)
+    {}
 }
 
 /// Locks the process's current and future memory (mlockall), so page faults do not stall a

@@ -273,9 +273,9 @@ pub fn run(
                 last_step: stats.last_step,
             });
         }
-        if now - last_state_ns >= stale_ns {
+        if now.saturating_sub(last_state_ns) >= stale_ns {
             return Err(RunError::PlantStale {
-                seconds: (now - last_state_ns) as f64 * 1e-9,
+                seconds: now.saturating_sub(last_state_ns) as f64 * 1e-9,
                 last_step: stats.last_step,
             });
         }
