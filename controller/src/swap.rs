@@ -11,7 +11,7 @@
 //! (accepted at step k, or rejected with the reason) and records the outcome
 //! ([`SwapRecord`]). A rejected policy never reaches the control thread: the active one keeps
 //! running and no step is missed.
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TryRecvError, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -211,10 +211,16 @@ struct Activated {
 pub struct SwapHook {
     staged: Receiver<Staged>,
     done: SyncSender<Activated>,
+    /// The next step the controller will compute, for the loader's rejections.
+    next_step: Arc<AtomicU64>,
 }
 
 impl BetweenSteps for SwapHook {
     fn between_steps(&mut self, controller: &mut Controller) {
+        self.next_step.store(
+            controller.last_step().map_or(0, |k| k + 1),
+            Ordering::Relaxed,
+        );
         match self.staged.try_recv() {
             Ok(s) => {
                 let at_step = controller.last_step().map_or(0, |k| k + 1);
@@ -244,10 +250,11 @@ impl SwapService {
         let records = Arc::new(Mutex::new(Vec::new()));
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), SwapError>>();
         let prefix = prefix.to_string();
-        let (s, r) = (stop.clone(), records.clone());
+        let next_step = Arc::new(AtomicU64::new(0));
+        let (s, r, n) = (stop.clone(), records.clone(), next_step.clone());
         let thread = std::thread::Builder::new()
             .name("policy-loader".into())
-            .spawn(move || loader(&prefix, s, r, staged_tx, done_rx, ready_tx))
+            .spawn(move || loader(&prefix, s, r, n, staged_tx, done_rx, ready_tx))
             .map_err(|e| SwapError::Setup(format!("cannot start the policy loader: {e}")))?;
         match ready_rx.recv() {
             Ok(Ok(())) => {}
@@ -263,6 +270,7 @@ impl SwapService {
             SwapHook {
                 staged: staged_rx,
                 done: done_tx,
+                next_step,
             },
         ))
     }
@@ -300,6 +308,7 @@ fn loader(
     prefix: &str,
     stop: Arc<AtomicBool>,
     records: Arc<Mutex<Vec<SwapRecord>>>,
+    next_step: Arc<AtomicU64>,
     staged: SyncSender<Staged>,
     done: Receiver<Activated>,
     ready: mpsc::Sender<Result<(), SwapError>>,
@@ -326,8 +335,6 @@ fn loader(
     // The inactive buffers, allocated here, off the control path.
     let mut spare_t: Option<TetherMlp> = Some(TetherMlp::boxed());
     let mut spare_s: Option<SatelliteMlp> = Some(SatelliteMlp::boxed());
-    // The step the controller was last known at (for rejections).
-    let mut last_at = 0u64;
     while !stop.load(Ordering::SeqCst) {
         let request = match server.receive() {
             Ok(Some(r)) => r,
@@ -373,7 +380,7 @@ fn loader(
         };
         let record = match loaded {
             Err((role, reason)) => SwapRecord {
-                at_step: last_at,
+                at_step: next_step.load(Ordering::Relaxed),
                 role,
                 hash,
                 accepted: false,
@@ -384,7 +391,6 @@ fn loader(
                 let hash = policy.hash();
                 match activate(&staged, &done, policy, &stop) {
                     Ok((at_step, old)) => {
-                        last_at = at_step;
                         match old {
                             Some(AnyPolicy::Tether(m)) => spare_t = Some(m),
                             Some(AnyPolicy::Satellite(m)) => spare_s = Some(m),
@@ -399,7 +405,7 @@ fn loader(
                         }
                     }
                     Err(reason) => SwapRecord {
-                        at_step: last_at,
+                        at_step: next_step.load(Ordering::Relaxed),
                         role: Some(role),
                         hash,
                         accepted: false,
@@ -478,5 +484,49 @@ fn activate(
                 }
             }
         }
+    }
+}
+
+/// Watches a run's `<prefix>/state` service (as a third, read-only party) to learn how far the
+/// plant has got: `sil run --swap SECONDS:FILE` pushes when the plant's time reaches SECONDS.
+pub struct PlantClock {
+    _node: Node<Ipc>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::State, ()>,
+    latest: Option<(u64, f64)>,
+}
+
+impl PlantClock {
+    /// Subscribes to the states of run `prefix` (the service must exist or be created by the
+    /// plant with the link's settings; only the type is checked here).
+    pub fn open(prefix: &str) -> Result<PlantClock, SwapError> {
+        let who = format!("plant-clock-{}-{}", std::process::id(), unique());
+        let node = make_node(prefix, &who)?;
+        let name = format!("{prefix}/state");
+        let sn: ServiceName = name
+            .as_str()
+            .try_into()
+            .map_err(|e| SwapError::ipc(format!("name the service {name:?}"), e))?;
+        let service = node
+            .service_builder(&sn)
+            .publish_subscribe::<msgs::State>()
+            .open()
+            .map_err(|e| SwapError::ipc(format!("open the service {name:?}"), e))?;
+        let subscriber = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| SwapError::ipc("create the plant-clock subscriber".into(), e))?;
+        Ok(PlantClock {
+            _node: node,
+            subscriber,
+            latest: None,
+        })
+    }
+
+    /// Drains the subscriber; returns the newest (step, t) seen so far.
+    pub fn poll(&mut self) -> Option<(u64, f64)> {
+        while let Ok(Some(s)) = self.subscriber.receive() {
+            self.latest = Some((s.step, s.t));
+        }
+        self.latest
     }
 }

@@ -54,6 +54,15 @@ pub struct RunArgs {
     pub bin_dir: Option<PathBuf>,
     /// Print nothing but errors.
     pub quiet: bool,
+    /// Tether policy file the controller starts with (PD + policy, Eq. 12).
+    pub tether_policy: Option<PathBuf>,
+    /// Satellite policy file the controller starts with.
+    pub satellite_policy: Option<PathBuf>,
+    /// PD baseline only: no policies and no swap service.
+    pub pd_only: bool,
+    /// Policy swaps `(plant time [s], file)`: each is pushed over `<prefix>/policy` as soon as
+    /// the plant's time reaches it, and lands in `summary.json` as `policy_swaps`.
+    pub swaps: Vec<(f64, PathBuf)>,
 }
 
 /// A run's result: the exit code `sil` should return, and where the files are.
@@ -176,7 +185,87 @@ fn controller_args(scenario: &Scenario, prefix: &str, args: &RunArgs) -> Vec<Str
     if args.rt {
         v.push("--rt".into());
     }
+    if args.pd_only {
+        v.push("--no-swap".into());
+    } else {
+        for (flag, file) in [
+            ("--tether-policy", &args.tether_policy),
+            ("--satellite-policy", &args.satellite_policy),
+        ] {
+            if let Some(f) = file {
+                v.push(flag.into());
+                v.push(f.display().to_string());
+            }
+        }
+    }
     v
+}
+
+/// Pushes each swap of `swaps` (sorted by time) when the plant's time reaches it; returns the
+/// `policy_swaps` entries of summary.json.
+fn start_swapper(
+    prefix: String,
+    mut swaps: Vec<(f64, PathBuf)>,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Vec<Value>> {
+    use controller::swap::{push_policy, PlantClock};
+    swaps.sort_by(|a, b| a.0.total_cmp(&b.0));
+    controller::shell::link::quiet_logs();
+    std::thread::spawn(move || {
+        let mut out = Vec::new();
+        let mut clock: Option<PlantClock> = None;
+        for (t, file) in swaps {
+            let entry = |at_step: Value, outcome: &str, reason: String| {
+                json!({"at_s": t, "at_step": at_step, "file": file.display().to_string(),
+                       "outcome": outcome, "reason": reason})
+            };
+            let bytes = match controller::policy_cli::read_policy_file(&file) {
+                Ok(b) => b,
+                Err(e) => {
+                    out.push(entry(Value::Null, "rejected", e.to_string()));
+                    continue;
+                }
+            };
+            let mut reached = false;
+            while !stop.load(Ordering::Relaxed) {
+                if clock.is_none() {
+                    clock = PlantClock::open(&prefix).ok();
+                }
+                if let Some((_, now)) = clock.as_mut().and_then(PlantClock::poll) {
+                    if now >= t {
+                        reached = true;
+                        break;
+                    }
+                }
+                std::thread::sleep(Duration::from_micros(500));
+            }
+            if !reached {
+                out.push(entry(
+                    Value::Null,
+                    "rejected",
+                    format!("not sent: the run ended before the plant reached t = {t} s"),
+                ));
+                continue;
+            }
+            match push_policy(&prefix, &bytes, Duration::from_secs(10)) {
+                Ok(ack) if ack.is_accepted() => {
+                    out.push(entry(json!(ack.at_step), "accepted", String::new()))
+                }
+                Ok(ack) => out.push(entry(
+                    json!(ack.at_step),
+                    "rejected",
+                    ack.reason().to_string(),
+                )),
+                Err(_) if stop.load(Ordering::Relaxed) => out.push(entry(
+                    Value::Null,
+                    "rejected",
+                    "not acknowledged: the run ended while the policy was being sent".into(),
+                )),
+                Err(e) => out.push(entry(Value::Null, "rejected", e.to_string())),
+            }
+        }
+        out
+    })
 }
 
 /// The floor thread's result: lateness samples [us], its scheduling, a refusal if any.
@@ -332,6 +421,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, String> {
     let controller_sched = os::scheduling_of(ctrl.id() as i32);
     let plant_cpus = os::affinity_of(Some(plant.id()));
     let controller_cpus = os::affinity_of(Some(ctrl.id()));
+    let swap_stop = Arc::new(AtomicBool::new(false));
+    let swapper = (!args.swaps.is_empty())
+        .then(|| start_swapper(prefix.clone(), args.swaps.clone(), swap_stop.clone()));
     let floor = (args.mode == TimeMode::Realtime).then(|| {
         let expected = (scenario.duration * 1000.0) as usize + 10_000;
         start_floor(args.rt, pin_cpu, expected)
@@ -401,6 +493,8 @@ pub fn run(args: &RunArgs) -> Result<RunResult, String> {
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
+    swap_stop.store(true, Ordering::Relaxed);
+    let policy_swaps = swapper.map(|h| h.join().unwrap_or_default());
     let floor_result = floor.map(|f| {
         f.stop.store(true, Ordering::Relaxed);
         f.handle.join().unwrap_or_default()
@@ -465,7 +559,62 @@ pub fn run(args: &RunArgs) -> Result<RunResult, String> {
         floor_us,
         conditions,
     };
-    crate::outputs::write_all(ctx)
+    let mut result = crate::outputs::write_all(ctx)?;
+    add_policy_outcomes(&mut result, policy_swaps)?;
+    Ok(result)
+}
+
+/// Adds `policy_swaps` (and the safety monitor's trip, if the controller logged one) to
+/// summary.json and report.md.
+fn add_policy_outcomes(result: &mut RunResult, swaps: Option<Vec<Value>>) -> Result<(), String> {
+    let log = std::fs::read_to_string(result.out.join("controller.log")).unwrap_or_default();
+    let trip = log
+        .lines()
+        .find(|l| l.contains("safety monitor tripped"))
+        .map(|l| l.trim_start_matches("controller: ").to_string());
+    if let Some(obj) = result.summary.as_object_mut() {
+        obj.insert(
+            "policy_swaps".into(),
+            Value::Array(swaps.clone().unwrap_or_default()),
+        );
+        obj.insert(
+            "monitor_trip".into(),
+            trip.clone().map_or(Value::Null, Value::String),
+        );
+    }
+    let p = result.out.join("summary.json");
+    std::fs::write(
+        &p,
+        serde_json::to_string_pretty(&result.summary).unwrap_or_default() + "\n",
+    )
+    .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    let mut md = String::new();
+    if let Some(swaps) = swaps.filter(|s| !s.is_empty()) {
+        md.push_str("\n## Policy swaps\n\n| at t [s] | at step | file | outcome | reason |\n|---|---|---|---|---|\n");
+        for s in swaps {
+            md.push_str(&format!(
+                "| {} | {} | {} | {} | {} |\n",
+                s["at_s"],
+                s["at_step"],
+                s["file"].as_str().unwrap_or(""),
+                s["outcome"].as_str().unwrap_or(""),
+                s["reason"].as_str().unwrap_or("")
+            ));
+        }
+    }
+    if let Some(t) = trip {
+        md.push_str(&format!("\n## Safety monitor\n\n{t}\n"));
+    }
+    if !md.is_empty() {
+        use std::io::Write as _;
+        let p = result.out.join("report.md");
+        OpenOptions::new()
+            .append(true)
+            .open(&p)
+            .and_then(|mut f| f.write_all(md.as_bytes()))
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
+    Ok(())
 }
 
 /// What the launcher hands to the output writers.

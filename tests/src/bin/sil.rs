@@ -51,7 +51,37 @@ enum Cmd {
         /// Print only errors.
         #[arg(long)]
         quiet: bool,
+        /// Tether policy file the controller starts with (PD + policy).
+        #[arg(long, value_name = "FILE")]
+        tether_policy: Option<PathBuf>,
+        /// Satellite policy file the controller starts with.
+        #[arg(long, value_name = "FILE")]
+        satellite_policy: Option<PathBuf>,
+        /// PD baseline only: no policies, no swap service.
+        #[arg(long, conflicts_with_all = ["tether_policy", "satellite_policy", "swap"])]
+        pd_only: bool,
+        /// Swap in the policy FILE when the plant reaches SECONDS (repeatable); outcomes go to
+        /// summary.json `policy_swaps`.
+        #[arg(long, value_name = "SECONDS:FILE", value_parser = parse_swap)]
+        swap: Vec<(f64, PathBuf)>,
     },
+}
+
+/// `SECONDS:FILE` of `--swap`.
+fn parse_swap(s: &str) -> Result<(f64, PathBuf), String> {
+    let (t, f) = s
+        .split_once(':')
+        .ok_or_else(|| format!("--swap {s:?} is not SECONDS:FILE (e.g. --swap 30:tether.pol)"))?;
+    let t: f64 = t
+        .parse()
+        .map_err(|_| format!("--swap {s:?}: {t:?} is not a number of seconds"))?;
+    if !(t.is_finite() && t >= 0.0) {
+        return Err(format!("--swap {s:?}: the time must be finite and >= 0 s"));
+    }
+    if f.is_empty() {
+        return Err(format!("--swap {s:?}: the file is missing"));
+    }
+    Ok((t, PathBuf::from(f)))
 }
 
 fn main() -> ExitCode {
@@ -67,6 +97,10 @@ fn main() -> ExitCode {
                 pin,
                 bin_dir,
                 quiet,
+                tether_policy,
+                satellite_policy,
+                pd_only,
+                swap,
             },
     } = Cli::parse();
     let args = RunArgs {
@@ -79,6 +113,10 @@ fn main() -> ExitCode {
         pin,
         bin_dir,
         quiet,
+        tether_policy,
+        satellite_policy,
+        pd_only,
+        swaps: swap,
     };
     match launcher::run(&args) {
         Ok(r) if r.passed => ExitCode::SUCCESS,
