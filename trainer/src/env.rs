@@ -162,7 +162,12 @@ impl Normalisation {
 }
 
 /// The tether observation, normalised or raw.
-pub fn tether_obs(n: &Normalisation, mode: ObsMode, s: &State, rf: &Reference) -> [f32; TETHER_OBS_DIM] {
+pub fn tether_obs(
+    n: &Normalisation,
+    mode: ObsMode,
+    s: &State,
+    rf: &Reference,
+) -> [f32; TETHER_OBS_DIM] {
     match mode {
         ObsMode::Normalised => normalise::tether_observation(s, rf, &n.tether_obs),
         ObsMode::Raw => normalise::tether_observation_raw(s, rf).map(|v| v as f32),
@@ -170,7 +175,12 @@ pub fn tether_obs(n: &Normalisation, mode: ObsMode, s: &State, rf: &Reference) -
 }
 
 /// The satellite observation, normalised or raw.
-pub fn satellite_obs(n: &Normalisation, mode: ObsMode, s: &State, rf: &Reference) -> [f32; SATELLITE_OBS_DIM] {
+pub fn satellite_obs(
+    n: &Normalisation,
+    mode: ObsMode,
+    s: &State,
+    rf: &Reference,
+) -> [f32; SATELLITE_OBS_DIM] {
     match mode {
         ObsMode::Normalised => normalise::satellite_observation(s, rf, &n.satellite_obs),
         ObsMode::Raw => normalise::satellite_observation_raw(s, rf).map(|v| v as f32),
@@ -287,8 +297,18 @@ impl FormationEnv {
         let (t, s) = (&n.tether_obs, &n.satellite_obs);
         let (ta, sa) = (&n.tether_act, &n.satellite_act);
         match self.kind() {
-            LevelKind::Tether => (t.min.to_vec(), t.max.to_vec(), ta.min.to_vec(), ta.max.to_vec()),
-            LevelKind::Satellite => (s.min.to_vec(), s.max.to_vec(), sa.min.to_vec(), sa.max.to_vec()),
+            LevelKind::Tether => (
+                t.min.to_vec(),
+                t.max.to_vec(),
+                ta.min.to_vec(),
+                ta.max.to_vec(),
+            ),
+            LevelKind::Satellite => (
+                s.min.to_vec(),
+                s.max.to_vec(),
+                sa.min.to_vec(),
+                sa.max.to_vec(),
+            ),
             LevelKind::Central => (
                 [&t.min[..], &s.min[..]].concat(),
                 [&t.max[..], &s.max[..]].concat(),
@@ -361,14 +381,21 @@ impl FormationEnv {
         let nu_b = pd::reel_voltage(&self.gains, &s, &rf);
         let u_b = pd::thrust(&self.gains, &s, &rf);
         let (nu_l, u_l): ([f64; 3], [f64; 6]) = match &self.level {
-            Level::Tether => (self.norm.tether_act.denormalise(&[a[0], a[1], a[2]]), [0.0; 6]),
+            Level::Tether => (
+                self.norm.tether_act.denormalise(&[a[0], a[1], a[2]]),
+                [0.0; 6],
+            ),
             Level::Satellite(tether) => (
                 tether.tether_action(&s, &rf),
-                self.norm.satellite_act.denormalise(&[a[0], a[1], a[2], a[3], a[4], a[5]]),
+                self.norm
+                    .satellite_act
+                    .denormalise(&[a[0], a[1], a[2], a[3], a[4], a[5]]),
             ),
             Level::Central => (
                 self.norm.tether_act.denormalise(&[a[0], a[1], a[2]]),
-                self.norm.satellite_act.denormalise(&[a[3], a[4], a[5], a[6], a[7], a[8]]),
+                self.norm
+                    .satellite_act
+                    .denormalise(&[a[3], a[4], a[5], a[6], a[7], a[8]]),
             ),
         };
         let mut input = Input::default();
@@ -378,7 +405,14 @@ impl FormationEnv {
         for k in 0..6 {
             input.u[k] = u_b[k] + u_l[k];
         }
-        self.y = rk4_step(&self.plant, t, self.scenario.dt, self.scenario.substeps, &self.y, &input);
+        self.y = rk4_step(
+            &self.plant,
+            t,
+            self.scenario.dt,
+            self.scenario.substeps,
+            &self.y,
+            &input,
+        );
         self.k += 1;
         let s = self.state();
         let rf = Reference::at(self.scenario.time_of(self.k), &self.rp);
@@ -409,5 +443,158 @@ impl FormationEnv {
             terminated: failed,
             truncated: !failed && self.k >= self.end,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tether_env(cfg: EnvConfig) -> FormationEnv {
+        FormationEnv::new(Scenario::default(), Level::Tether, cfg)
+    }
+
+    /// Runs `steps` steps from the reference at t = 10 s holding the normalised action `a`;
+    /// returns the largest |l - l_d| seen over the last half.
+    fn hold(env: &mut FormationEnv, a: &[f32], steps: usize) -> f64 {
+        let mut rng = Rng::seeded(0);
+        env.config.reset = ResetMode::Fixed;
+        env.config.tether_noise = [0.0; 2];
+        env.config.satellite_noise = [0.0; 2];
+        env.config.episode_steps = steps as u64;
+        env.reset(&mut rng);
+        let mut worst: f64 = 0.0;
+        for k in 0..steps {
+            let st = env.step(a);
+            assert!(!st.terminated);
+            if k >= steps / 2 {
+                let s = env.state();
+                let rf = Reference::at(s.t, &env.scenario.reference_params());
+                for j in 0..3 {
+                    worst = worst.max((s.tether_length(j) - rf.l).abs());
+                }
+            }
+        }
+        worst
+    }
+
+    /// The composition nu = nu_b + nu_l acts on the real reels: PD alone lags the ramp by
+    /// about a ke / (Dr kp1) = 0.786 m, and the feed-forward a ke / Dr = 5.5 V that the tether
+    /// agent has to learn removes the lag (what remains is the reel disturbance).
+    #[test]
+    fn the_tether_action_is_added_to_the_pd_voltage_and_the_feed_forward_removes_the_lag() {
+        let mut env = tether_env(EnvConfig::default());
+        let pd_only = hold(&mut env, &[0.5; 3], 1000);
+        assert!((pd_only - 0.786).abs() < 0.15, "PD lag {pd_only}");
+        let ff = (0.5 + 5.5 / 16.0) as f32;
+        let with_ff = hold(&mut env, &[ff; 3], 1000);
+        assert!(
+            with_ff < 0.1,
+            "with the feed-forward the error is {with_ff} m"
+        );
+    }
+
+    #[test]
+    fn rewards_are_zero_on_the_reference_and_bounded_by_the_worst_value() {
+        let w = RewardWeights::default();
+        let rp = ReferenceParams::default();
+        let rf = Reference::at(30.0, &rp);
+        let mut s = State::new(3000, 30.0, rf.as_state());
+        assert!(tether_reward(&w, &s, &rf).abs() < 1e-12);
+        // On the reference every tether is exactly at l = dist: the tether term is 0 as well.
+        assert!(satellite_reward(&w, &s, &rf, &[0.0; 6]).abs() < 1e-9);
+        s.y[12] += 1e3;
+        s.y[15] += 1e3;
+        s.y[0] += 1e3;
+        s.y[6] += 1e3;
+        let rt = tether_reward(&w, &s, &rf);
+        let rs = satellite_reward(&w, &s, &rf, &[1e3; 6]);
+        assert!(
+            rt < -3.4 && rt >= worst_reward(&w, LevelKind::Tether),
+            "{rt}"
+        );
+        assert!(
+            rs < -8.5 && rs >= worst_reward(&w, LevelKind::Satellite),
+            "{rs}"
+        );
+        // Eq. (18) uses the total thrust: more thrust, lower reward.
+        let rf2 = Reference::at(30.0, &rp);
+        let s2 = State::new(3000, 30.0, rf2.as_state());
+        assert!(
+            satellite_reward(&w, &s2, &rf2, &[0.1; 6]) < satellite_reward(&w, &s2, &rf2, &[0.0; 6])
+        );
+    }
+
+    #[test]
+    fn an_error_beyond_the_limit_terminates_and_t_f_truncates() {
+        let mut env = tether_env(EnvConfig {
+            tether_limit: 0.05,
+            ..EnvConfig::default()
+        });
+        let mut rng = Rng::seeded(1);
+        env.reset(&mut rng);
+        // Full reel-in voltage: the tethers fall behind the ramp fast.
+        let mut ended = None;
+        for k in 0..500 {
+            let st = env.step(&[0.0; 3]);
+            if st.terminated || st.truncated {
+                ended = Some((k, st.terminated));
+                break;
+            }
+        }
+        assert!(matches!(ended, Some((_, true))), "{ended:?}");
+        let mut env = tether_env(EnvConfig::default());
+        env.reset(&mut rng);
+        let (k, end) = env.steps();
+        assert!(end - k <= 1000 && end <= env.scenario.steps);
+        let mut last = None;
+        for _ in 0..(end - k) {
+            last = Some(env.step(&[0.5 + 5.5 / 16.0; 3]));
+        }
+        let last = last.unwrap();
+        assert!(last.truncated && !last.terminated);
+    }
+
+    #[test]
+    fn resets_are_random_points_of_the_reference_with_bounded_noise_or_t_0_for_the_ablation() {
+        let mut env = tether_env(EnvConfig::default());
+        let mut rng = Rng::seeded(2);
+        let mut starts = Vec::new();
+        for _ in 0..20 {
+            let obs = env.reset(&mut rng);
+            assert_eq!(obs.len(), 18);
+            let s = env.state();
+            let rf = Reference::at(s.t, &env.scenario.reference_params());
+            for j in 0..3 {
+                assert!((s.tether_length(j) - rf.l).abs() <= 0.05);
+                assert!((s.reel_speed(j) - rf.ldot).abs() <= 0.05);
+            }
+            // The satellites start on the reference in the tether environment.
+            assert_eq!(&s.y[0..12], &rf.as_state()[0..12]);
+            starts.push(s.t);
+        }
+        starts.sort_by(f64::total_cmp);
+        assert!(starts[19] - starts[0] > 20.0, "{starts:?}");
+        env.config.reset = ResetMode::Fixed;
+        env.reset(&mut rng);
+        assert_eq!(env.state().t, 0.0);
+    }
+
+    #[test]
+    fn observations_are_the_control_cores_normalised_ones_or_raw_for_the_ablation() {
+        let mut env = tether_env(EnvConfig::default());
+        let mut rng = Rng::seeded(3);
+        let obs = env.reset(&mut rng);
+        let s = env.state();
+        let rf = Reference::at(s.t, &env.scenario.reference_params());
+        assert_eq!(
+            obs,
+            normalise::tether_observation(&s, &rf, &env.norm.tether_obs).to_vec()
+        );
+        env.config.observation = ObsMode::Raw;
+        let obs = env.reset(&mut rng);
+        let s = env.state();
+        let rf = Reference::at(s.t, &env.scenario.reference_params());
+        assert_eq!(obs[0] as f64, rf.l as f32 as f64);
     }
 }

@@ -8,7 +8,6 @@ use msgs::Command;
 use plant_sim::{Recorder, Report, Scenario, Simulation};
 use plotters::style::{RGBColor, BLUE, RED};
 
-
 /// Time series of one run for the figures (one row per control step).
 #[derive(Debug, Clone, Default)]
 pub struct Series {
@@ -25,21 +24,26 @@ pub struct Series {
     pub thrust: Vec<f64>,
 }
 
-/// Flight policy files (bytes) of both agents.
+/// Flight policy files (bytes): the tether agent's, and the satellite agent's when given
+/// (without it the thrusters fly PD alone: the tether level's effect on its own).
 pub struct Policies {
     pub tether: Vec<u8>,
-    pub satellite: Vec<u8>,
+    pub satellite: Option<Vec<u8>>,
 }
 
 /// The real controller with both policies loaded and activated, as the flight software does.
 pub fn controller_with(scenario: &Scenario, p: &Policies) -> Result<Controller, String> {
     let mut ctl = Controller::new(scenario.controller_config());
     let mut t = TetherMlp::boxed();
-    t.load_bytes(&p.tether).map_err(|e| format!("tether policy: {e}"))?;
-    let mut s = SatelliteMlp::boxed();
-    s.load_bytes(&p.satellite).map_err(|e| format!("satellite policy: {e}"))?;
+    t.load_bytes(&p.tether)
+        .map_err(|e| format!("tether policy: {e}"))?;
     ctl.activate(AnyPolicy::Tether(t));
-    ctl.activate(AnyPolicy::Satellite(s));
+    if let Some(bytes) = &p.satellite {
+        let mut s = SatelliteMlp::boxed();
+        s.load_bytes(bytes)
+            .map_err(|e| format!("satellite policy: {e}"))?;
+        ctl.activate(AnyPolicy::Satellite(s));
+    }
     Ok(ctl)
 }
 
@@ -57,7 +61,8 @@ pub fn run(scenario: &Scenario, policies: Option<&Policies>) -> Result<(Report, 
     let mut series = Series::default();
     loop {
         let state = sim.state();
-        ctl.step(&state, &mut cmd).map_err(|e| format!("step {}: {e}", state.step))?;
+        ctl.step(&state, &mut cmd)
+            .map_err(|e| format!("step {}: {e}", state.step))?;
         let rf = Reference::at(state.t, &rp);
         rec.record(&sim, &state, &cmd).map_err(|e| e.to_string())?;
         series.t.push(state.t);
@@ -65,8 +70,12 @@ pub fn run(scenario: &Scenario, policies: Option<&Policies>) -> Result<(Report, 
             series.length_error[j].push(state.tether_length(j) - rf.l);
         }
         let (pos, vel) = (state.positions(), state.velocities());
-        series.position_error.push((0..6).map(|k| (pos[k] - rf.r[k]).abs()).fold(0.0, f64::max));
-        series.velocity_error.push((0..6).map(|k| (vel[k] - rf.v[k]).abs()).fold(0.0, f64::max));
+        series
+            .position_error
+            .push((0..6).map(|k| (pos[k] - rf.r[k]).abs()).fold(0.0, f64::max));
+        series
+            .velocity_error
+            .push((0..6).map(|k| (vel[k] - rf.v[k]).abs()).fold(0.0, f64::max));
         let mut el = [f64::NEG_INFINITY, f64::INFINITY];
         for (j, &(a, b)) in msgs::TETHER_ENDS.iter().enumerate() {
             let (ra, rb) = (state.position(a), state.position(b));
@@ -77,7 +86,9 @@ pub fn run(scenario: &Scenario, policies: Option<&Policies>) -> Result<(Report, 
         }
         series.elongation[0].push(el[0]);
         series.elongation[1].push(el[1]);
-        series.thrust.push(cmd.u.iter().map(|u| u.abs()).fold(0.0, f64::max));
+        series
+            .thrust
+            .push(cmd.u.iter().map(|u| u.abs()).fold(0.0, f64::max));
         if sim.is_done() {
             break;
         }
@@ -100,20 +111,71 @@ fn reduction(pd: f64, sac: f64) -> String {
 /// The paper's comparison table: each figure for PD and PD + SAC and the change.
 pub fn table(pd: &Report, sac: &Report) -> String {
     let rows: [(&str, &str, f64, f64); 10] = [
-        ("tether length error max|.|", "m", pd.tether_length_error.max_abs, sac.tether_length_error.max_abs),
-        ("  t >= settle", "m", pd.tether_length_error.ss_max_abs, sac.tether_length_error.ss_max_abs),
-        ("reel speed error max|.|", "m/s", pd.reel_speed_error.max_abs, sac.reel_speed_error.max_abs),
-        ("  t >= settle", "m/s", pd.reel_speed_error.ss_max_abs, sac.reel_speed_error.ss_max_abs),
-        ("position error max|.|", "m", pd.position_error.max_abs, sac.position_error.max_abs),
-        ("  t >= settle", "m", pd.position_error.ss_max_abs, sac.position_error.ss_max_abs),
-        ("velocity error max|.|", "m/s", pd.velocity_error.max_abs, sac.velocity_error.max_abs),
-        ("  t >= settle", "m/s", pd.velocity_error.ss_max_abs, sac.velocity_error.ss_max_abs),
-        ("peak thrust (component)", "m/s^2", pd.peak_thrust, sac.peak_thrust),
+        (
+            "tether length error max|.|",
+            "m",
+            pd.tether_length_error.max_abs,
+            sac.tether_length_error.max_abs,
+        ),
+        (
+            "  t >= settle",
+            "m",
+            pd.tether_length_error.ss_max_abs,
+            sac.tether_length_error.ss_max_abs,
+        ),
+        (
+            "reel speed error max|.|",
+            "m/s",
+            pd.reel_speed_error.max_abs,
+            sac.reel_speed_error.max_abs,
+        ),
+        (
+            "  t >= settle",
+            "m/s",
+            pd.reel_speed_error.ss_max_abs,
+            sac.reel_speed_error.ss_max_abs,
+        ),
+        (
+            "position error max|.|",
+            "m",
+            pd.position_error.max_abs,
+            sac.position_error.max_abs,
+        ),
+        (
+            "  t >= settle",
+            "m",
+            pd.position_error.ss_max_abs,
+            sac.position_error.ss_max_abs,
+        ),
+        (
+            "velocity error max|.|",
+            "m/s",
+            pd.velocity_error.max_abs,
+            sac.velocity_error.max_abs,
+        ),
+        (
+            "  t >= settle",
+            "m/s",
+            pd.velocity_error.ss_max_abs,
+            sac.velocity_error.ss_max_abs,
+        ),
+        (
+            "peak thrust (component)",
+            "m/s^2",
+            pd.peak_thrust,
+            sac.peak_thrust,
+        ),
         ("ISV (Eq. 63)", "m^2/s^3", pd.isv, sac.isv),
     ];
-    let mut s = format!("{:<28} {:>8} {:>12} {:>12} {:>9}\n", "figure", "unit", "PD", "PD+SAC", "change");
+    let mut s = format!(
+        "{:<28} {:>8} {:>12} {:>12} {:>9}\n",
+        "figure", "unit", "PD", "PD+SAC", "change"
+    );
     for (name, unit, a, b) in rows {
-        s.push_str(&format!("{name:<28} {unit:>8} {a:>12.5} {b:>12.5} {:>9}\n", reduction(a, b)));
+        s.push_str(&format!(
+            "{name:<28} {unit:>8} {a:>12.5} {b:>12.5} {:>9}\n",
+            reduction(a, b)
+        ));
     }
     s.push_str(&format!(
         "{:<28} {:>8} {:>12} {:>12}\n",
@@ -141,29 +203,83 @@ pub fn plots(dir: &Path, pd: &Series, sac: &Series) -> Result<(), Box<dyn std::e
     let mut s = vec![];
     for j in 0..3 {
         let name = ["l12", "l23", "l13"][j];
-        s.push((format!("PD {name}"), pts(&pd.t, &pd.length_error[j]), if j == 0 { RED } else { light[j - 1] }));
+        s.push((
+            format!("PD {name}"),
+            pts(&pd.t, &pd.length_error[j]),
+            if j == 0 { RED } else { light[j - 1] },
+        ));
     }
     for j in 0..3 {
         let name = ["l12", "l23", "l13"][j];
-        s.push((format!("PD+SAC {name}"), pts(&sac.t, &sac.length_error[j]), if j == 0 { BLUE } else { [dark_blue, dark_red][j - 1] }));
+        s.push((
+            format!("PD+SAC {name}"),
+            pts(&sac.t, &sac.length_error[j]),
+            if j == 0 {
+                BLUE
+            } else {
+                [dark_blue, dark_red][j - 1]
+            },
+        ));
     }
-    crate::plot::lines(&dir.join("fig4_tether_length_error.png"), "Tether length error l - l_d (Fig. 4)", "t [s]", "m", &s)?;
+    crate::plot::lines(
+        &dir.join("fig4_tether_length_error.png"),
+        "Tether length error l - l_d (Fig. 4)",
+        "t [s]",
+        "m",
+        &s,
+    )?;
     let pair = |a: &[f64], b: &[f64]| {
         vec![
             ("PD".to_string(), pts(&pd.t, a), RED),
             ("PD+SAC".to_string(), pts(&sac.t, b), BLUE),
         ]
     };
-    crate::plot::lines(&dir.join("fig5_position_error.png"), "Largest satellite position error |r - r^d| (Fig. 5)", "t [s]", "m", &pair(&pd.position_error, &sac.position_error))?;
-    crate::plot::lines(&dir.join("fig6_velocity_error.png"), "Largest satellite velocity error |v - v^d| (Fig. 6)", "t [s]", "m/s", &pair(&pd.velocity_error, &sac.velocity_error))?;
+    crate::plot::lines(
+        &dir.join("fig5_position_error.png"),
+        "Largest satellite position error |r - r^d| (Fig. 5)",
+        "t [s]",
+        "m",
+        &pair(&pd.position_error, &sac.position_error),
+    )?;
+    crate::plot::lines(
+        &dir.join("fig6_velocity_error.png"),
+        "Largest satellite velocity error |v - v^d| (Fig. 6)",
+        "t [s]",
+        "m/s",
+        &pair(&pd.velocity_error, &sac.velocity_error),
+    )?;
     let el = vec![
         ("PD max".to_string(), pts(&pd.t, &pd.elongation[0]), RED),
-        ("PD min".to_string(), pts(&pd.t, &pd.elongation[1]), light[0]),
-        ("PD+SAC max".to_string(), pts(&sac.t, &sac.elongation[0]), BLUE),
-        ("PD+SAC min".to_string(), pts(&sac.t, &sac.elongation[1]), dark_blue),
+        (
+            "PD min".to_string(),
+            pts(&pd.t, &pd.elongation[1]),
+            light[0],
+        ),
+        (
+            "PD+SAC max".to_string(),
+            pts(&sac.t, &sac.elongation[0]),
+            BLUE,
+        ),
+        (
+            "PD+SAC min".to_string(),
+            pts(&sac.t, &sac.elongation[1]),
+            dark_blue,
+        ),
     ];
-    crate::plot::lines(&dir.join("fig7_elongation.png"), "Tether elongation dist/l - 1 (Fig. 7)", "t [s]", "-", &el)?;
-    crate::plot::lines(&dir.join("fig8_thrust.png"), "Largest thrust component |u| (Fig. 8)", "t [s]", "m/s^2", &pair(&pd.thrust, &sac.thrust))?;
+    crate::plot::lines(
+        &dir.join("fig7_elongation.png"),
+        "Tether elongation dist/l - 1 (Fig. 7)",
+        "t [s]",
+        "-",
+        &el,
+    )?;
+    crate::plot::lines(
+        &dir.join("fig8_thrust.png"),
+        "Largest thrust component |u| (Fig. 8)",
+        "t [s]",
+        "m/s^2",
+        &pair(&pd.thrust, &sac.thrust),
+    )?;
     Ok(())
 }
 
@@ -174,7 +290,8 @@ pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<Stri
     let (sac, sac_series) = run(scenario, Some(policies))?;
     let json = serde_json::json!({ "pd": pd, "pd_sac": sac });
     let p = dir.join("eval.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&json).expect("json")).map_err(|e| format!("{}: {e}", p.display()))?;
+    std::fs::write(&p, serde_json::to_string_pretty(&json).expect("json"))
+        .map_err(|e| format!("{}: {e}", p.display()))?;
     if let Err(e) = plots(dir, &pd_series, &sac_series) {
         eprintln!("warning: eval plots not drawn: {e}");
     }

@@ -22,9 +22,11 @@ pub struct ActorFile {
     pub act_max: Vec<f32>,
     pub seed: u64,
     pub steps: u64,
-    /// FNV-1a of the run's config TOML.
+    /// FNV-1a of the run's config TOML (0: unknown).
+    #[serde(default)]
     pub config_hash: u64,
-    /// FNV-1a of the plant parameters and switches trained against.
+    /// FNV-1a of the plant parameters and switches trained against (0: unknown).
+    #[serde(default)]
     pub plant_hash: u64,
     pub layers: Vec<(Vec<f32>, Vec<f32>)>,
 }
@@ -40,7 +42,13 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 /// Writes `policy` as the trainer's JSON actor file at `path`.
-pub fn write_policy(path: &Path, policy: &FrozenPolicy, env: &FormationEnv, cfg: &RunConfig, steps: u64) -> Result<(), String> {
+pub fn write_policy(
+    path: &Path,
+    policy: &FrozenPolicy,
+    env: &FormationEnv,
+    cfg: &RunConfig,
+    steps: u64,
+) -> Result<(), String> {
     let f = ActorFile {
         level: env.kind(),
         sizes: policy.sizes.clone(),
@@ -52,7 +60,9 @@ pub fn write_policy(path: &Path, policy: &FrozenPolicy, env: &FormationEnv, cfg:
         seed: cfg.seed,
         steps,
         config_hash: fnv1a(toml::to_string(cfg).expect("config serialises").as_bytes()),
-        plant_hash: fnv1a(format!("{:?}{:?}", env.scenario.params, env.scenario.switches).as_bytes()),
+        plant_hash: fnv1a(
+            format!("{:?}{:?}", env.scenario.params, env.scenario.switches).as_bytes(),
+        ),
         layers: policy.layers.clone(),
     };
     let text = serde_json::to_string(&f).expect("actor serialises");
@@ -61,7 +71,8 @@ pub fn write_policy(path: &Path, policy: &FrozenPolicy, env: &FormationEnv, cfg:
 
 fn read_actor(path: &Path) -> Result<ActorFile, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{} is not a trainer actor file: {e}", path.display()))
+    serde_json::from_str(&text)
+        .map_err(|e| format!("{} is not a trainer actor file: {e}", path.display()))
 }
 
 /// The flight file of an actor file: ReLU hidden layers, the mean head with tanh, its bounds
@@ -71,9 +82,11 @@ pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, String> {
         LevelKind::Tether => Role::Tether,
         LevelKind::Satellite => Role::Satellite,
         LevelKind::Central => {
-            return Err("a centralised (ablation) actor drives both levels and has no flight format; \
+            return Err(
+                "a centralised (ablation) actor drives both levels and has no flight format; \
                         export the hierarchical tether and satellite actors instead"
-                .into())
+                    .into(),
+            )
         }
     };
     let act_dim = a.act_min.len();
@@ -104,8 +117,15 @@ pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, String> {
         plant_params_hash: a.plant_hash,
     };
     let hidden = &a.sizes[1..a.sizes.len() - 1];
-    let header = PolicyHeader::mlp(role, hidden, Activation::Relu, (&omin, &omax), (&a.act_min, &a.act_max), prov)
-        .map_err(|e| e.to_string())?;
+    let header = PolicyHeader::mlp(
+        role,
+        hidden,
+        Activation::Relu,
+        (&omin, &omax),
+        (&a.act_min, &a.act_max),
+        prov,
+    )
+    .map_err(|e| e.to_string())?;
     policy::encode(&header, &params).map_err(|e| e.to_string())
 }
 

@@ -41,7 +41,10 @@ impl FrozenPolicy {
             }
             h = out;
         }
-        h[..self.act_dim].iter().map(|m| (m.tanh() + 1.0) * 0.5).collect()
+        h[..self.act_dim]
+            .iter()
+            .map(|m| (m.tanh() + 1.0) * 0.5)
+            .collect()
     }
 
     /// Eq. (13) with this policy's bounds (or the raw values for the raw-observation ablation).

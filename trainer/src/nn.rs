@@ -116,7 +116,11 @@ impl Mlp {
     }
 
     /// Fills this network from a safetensors map written by [`Mlp::save_into`].
-    pub fn load_from(&self, prefix: &str, map: &HashMap<String, Tensor>) -> std::result::Result<(), String> {
+    pub fn load_from(
+        &self,
+        prefix: &str,
+        map: &HashMap<String, Tensor>,
+    ) -> std::result::Result<(), String> {
         for (i, l) in self.layers.iter().enumerate() {
             for (name, var) in [("weight", &l.w), ("bias", &l.b)] {
                 let key = format!("{prefix}.l{i}.{name}");
@@ -195,13 +199,23 @@ impl Adam {
     /// Adds the moments to a safetensors map under `prefix` (the step count goes in the config).
     pub fn save_into(&self, prefix: &str, map: &mut HashMap<String, Tensor>) -> Result<()> {
         for (i, (m, v)) in self.m.iter().zip(&self.v).enumerate() {
-            map.insert(format!("{prefix}.m{i}"), Tensor::from_slice(m, m.len(), &Device::Cpu)?);
-            map.insert(format!("{prefix}.v{i}"), Tensor::from_slice(v, v.len(), &Device::Cpu)?);
+            map.insert(
+                format!("{prefix}.m{i}"),
+                Tensor::from_slice(m, m.len(), &Device::Cpu)?,
+            );
+            map.insert(
+                format!("{prefix}.v{i}"),
+                Tensor::from_slice(v, v.len(), &Device::Cpu)?,
+            );
         }
         Ok(())
     }
 
-    pub fn load_from(&mut self, prefix: &str, map: &HashMap<String, Tensor>) -> std::result::Result<(), String> {
+    pub fn load_from(
+        &mut self,
+        prefix: &str,
+        map: &HashMap<String, Tensor>,
+    ) -> std::result::Result<(), String> {
         for i in 0..self.m.len() {
             for (name, slot) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
                 let key = format!("{prefix}.{name}{i}");

@@ -50,7 +50,13 @@ pub fn smooth(ys: &[f64], w: usize) -> Vec<f64> {
 }
 
 /// One or more named series on shared axes; `series` = (label, points, colour).
-pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[(String, Vec<(f64, f64)>, RGBColor)]) -> PlotResult {
+pub fn lines(
+    path: &Path,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    series: &[(String, Vec<(f64, f64)>, RGBColor)],
+) -> PlotResult {
     register_font();
     let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -62,7 +68,11 @@ pub fn lines(path: &Path, title: &str, xlabel: &str, ylabel: &str, series: &[(St
         .x_label_area_size(40)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)?;
-    chart.configure_mesh().x_desc(xlabel).y_desc(ylabel).draw()?;
+    chart
+        .configure_mesh()
+        .x_desc(xlabel)
+        .y_desc(ylabel)
+        .draw()?;
     for (label, pts, colour) in series {
         let c = *colour;
         chart
@@ -86,7 +96,11 @@ pub fn curves_png(path: &Path, level: &str, rows: &[EpisodeRow]) -> PlotResult {
 }
 
 /// Training curves of several runs on shared axes (main run and ablations, Fig. 11).
-pub fn curves_compare_png(path: &Path, level: &str, runs: &[(String, Vec<EpisodeRow>)]) -> PlotResult {
+pub fn curves_compare_png(
+    path: &Path,
+    level: &str,
+    runs: &[(String, Vec<EpisodeRow>)],
+) -> PlotResult {
     let palette = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
     let mut reward = Vec::new();
     let mut length = Vec::new();
@@ -96,11 +110,34 @@ pub fn curves_compare_png(path: &Path, level: &str, runs: &[(String, Vec<Episode
         let l: Vec<f64> = rows.iter().map(|r| r.length as f64).collect();
         let x: Vec<f64> = rows.iter().map(|r| r.episode as f64).collect();
         let c = palette[i % palette.len()];
-        reward.push((format!("{name} (moving mean of {w})"), x.iter().copied().zip(smooth(&r, w)).collect(), c));
-        length.push((format!("{name} (moving mean of {w})"), x.iter().copied().zip(smooth(&l, w)).collect(), c));
+        reward.push((
+            format!("{name} (moving mean of {w})"),
+            x.iter().copied().zip(smooth(&r, w)).collect(),
+            c,
+        ));
+        length.push((
+            format!("{name} (moving mean of {w})"),
+            x.iter().copied().zip(smooth(&l, w)).collect(),
+            c,
+        ));
     }
-    lines(path, &format!("{level}: episode reward"), "episode", "episode reward", &reward)?;
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("curves");
+    lines(
+        path,
+        &format!("{level}: episode reward"),
+        "episode",
+        "episode reward",
+        &reward,
+    )?;
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("curves");
     let lp = path.with_file_name(format!("{stem}_length.png"));
-    lines(&lp, &format!("{level}: episode length"), "episode", "steps", &length)
+    lines(
+        &lp,
+        &format!("{level}: episode length"),
+        "episode",
+        "steps",
+        &length,
+    )
 }

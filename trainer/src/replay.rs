@@ -99,7 +99,8 @@ impl Replay {
             b.obs.extend_from_slice(&self.obs[i * od..(i + 1) * od]);
             b.act.extend_from_slice(&self.act[i * ad..(i + 1) * ad]);
             b.rew.push(self.rew[i]);
-            b.next_obs.extend_from_slice(&self.next_obs[i * od..(i + 1) * od]);
+            b.next_obs
+                .extend_from_slice(&self.next_obs[i * od..(i + 1) * od]);
             b.done.push(self.done[i]);
         }
         b
@@ -115,7 +116,13 @@ mod tests {
         let mut r = Replay::new(1, 1, 3);
         for k in 0..5 {
             let x = [k as f32];
-            r.push(&Transition { obs: &x, act: &x, rew: k as f32, next_obs: &x, done: 0.0 });
+            r.push(&Transition {
+                obs: &x,
+                act: &x,
+                rew: k as f32,
+                next_obs: &x,
+                done: 0.0,
+            });
         }
         assert_eq!(r.len, 3);
         let mut held = r.rew.clone();

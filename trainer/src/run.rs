@@ -24,7 +24,8 @@ use crate::sac::{Sac, SacConfig};
 pub struct RunConfig {
     pub level: LevelKind,
     pub seed: u64,
-    /// Environment steps in total (= updates after the warm-up, update-to-data 1).
+    /// Environment steps in total (= updates after the warm-up, update-to-data 1); the run
+    /// stops at the first episode end at or after it.
     pub total_steps: u64,
     /// Steps with uniform random actions before the first update.
     pub warmup_steps: u64,
@@ -69,7 +70,10 @@ pub enum RunError {
     /// The configuration is invalid; the text says which key and what to do.
     Config(String),
     /// A file could not be read or written.
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// A checkpoint could not be used.
     Checkpoint(String),
     /// candle failed.
@@ -113,9 +117,8 @@ impl RunConfig {
     }
 
     pub fn validate(&self) -> Result<(), RunError> {
-        let bad = |k: &str, v: String, what: &str| {
-            Err(RunError::Config(format!("`{k}` = {v} {what}")))
-        };
+        let bad =
+            |k: &str, v: String, what: &str| Err(RunError::Config(format!("`{k}` = {v} {what}")));
         if self.total_steps == 0 {
             return bad("total_steps", "0".into(), "must be > 0");
         }
@@ -133,17 +136,32 @@ impl RunConfig {
             return bad(
                 "warmup_steps",
                 self.warmup_steps.to_string(),
-                &format!("must be at least sac.batch = {} (the first update samples a batch)", self.sac.batch),
+                &format!(
+                    "must be at least sac.batch = {} (the first update samples a batch)",
+                    self.sac.batch
+                ),
             );
         }
         if !(self.sac.lr > 0.0 && self.sac.lr.is_finite()) {
-            return bad("sac.lr", self.sac.lr.to_string(), "must be finite and > 0 (e.g. 3e-4)");
+            return bad(
+                "sac.lr",
+                self.sac.lr.to_string(),
+                "must be finite and > 0 (e.g. 3e-4)",
+            );
         }
         if !(0.0..1.0).contains(&self.sac.gamma) {
-            return bad("sac.gamma", self.sac.gamma.to_string(), "must be in [0, 1) (the paper: 0.99)");
+            return bad(
+                "sac.gamma",
+                self.sac.gamma.to_string(),
+                "must be in [0, 1) (the paper: 0.99)",
+            );
         }
         if !(self.sac.tau > 0.0 && self.sac.tau <= 1.0) {
-            return bad("sac.tau", self.sac.tau.to_string(), "must be in (0, 1] (e.g. 0.005)");
+            return bad(
+                "sac.tau",
+                self.sac.tau.to_string(),
+                "must be in (0, 1] (e.g. 0.005)",
+            );
         }
         if self.sac.hidden.is_empty() || self.sac.hidden.iter().any(|&h| h == 0 || h > 256) {
             return bad(
@@ -153,7 +171,11 @@ impl RunConfig {
             );
         }
         if !(self.sac.init_alpha > 0.0 && self.sac.init_alpha.is_finite()) {
-            return bad("sac.init_alpha", self.sac.init_alpha.to_string(), "must be > 0");
+            return bad(
+                "sac.init_alpha",
+                self.sac.init_alpha.to_string(),
+                "must be > 0",
+            );
         }
         if self.env.episode_steps == 0 {
             return bad("env.episode_steps", "0".into(), "must be > 0");
@@ -201,6 +223,14 @@ pub struct EvalRow {
     pub length: u64,
     /// Largest ||l - l_d|| (tether) or ||r - r^d|| (satellite) for t >= settle_time [m].
     pub ss_error: f64,
+}
+
+impl EvalRow {
+    /// One number that orders evaluations by survival first, then reward (rewards are
+    /// bounded by a few per step, so 1e6 per step survived dominates).
+    pub fn score(&self) -> f64 {
+        self.length as f64 * 1e6 + self.reward
+    }
 }
 
 /// The state a checkpoint carries besides the tensors.
@@ -326,21 +356,45 @@ fn write_csvs(out: &Path, curves: &[EpisodeRow], evals: &[EvalRow]) -> Result<()
     let p = out.join("evals.csv");
     let mut s = String::from("total_steps,reward,length,ss_error\n");
     for r in evals {
-        s.push_str(&format!("{},{},{},{}\n", r.total_steps, r.reward, r.length, r.ss_error));
+        s.push_str(&format!(
+            "{},{},{},{}\n",
+            r.total_steps, r.reward, r.length, r.ss_error
+        ));
     }
     io(&p, fs::write(&p, s))
 }
 
-fn save_checkpoint(out: &Path, sac: &Sac, replay: &Replay, rng: &Rng, meta: &Meta) -> Result<(), RunError> {
+fn save_checkpoint(
+    out: &Path,
+    sac: &Sac,
+    replay: &Replay,
+    rng: &Rng,
+    meta: &Meta,
+) -> Result<(), RunError> {
     let mut t = sac.tensors()?;
     let dev = Device::Cpu;
     let n = replay.len;
     let (od, ad) = (replay.obs_dim, replay.act_dim);
-    t.insert("replay.obs".into(), Tensor::from_slice(&replay.obs, (n, od), &dev)?);
-    t.insert("replay.act".into(), Tensor::from_slice(&replay.act, (n, ad), &dev)?);
-    t.insert("replay.rew".into(), Tensor::from_slice(&replay.rew, n, &dev)?);
-    t.insert("replay.next_obs".into(), Tensor::from_slice(&replay.next_obs, (n, od), &dev)?);
-    t.insert("replay.done".into(), Tensor::from_slice(&replay.done, n, &dev)?);
+    t.insert(
+        "replay.obs".into(),
+        Tensor::from_slice(&replay.obs, (n, od), &dev)?,
+    );
+    t.insert(
+        "replay.act".into(),
+        Tensor::from_slice(&replay.act, (n, ad), &dev)?,
+    );
+    t.insert(
+        "replay.rew".into(),
+        Tensor::from_slice(&replay.rew, n, &dev)?,
+    );
+    t.insert(
+        "replay.next_obs".into(),
+        Tensor::from_slice(&replay.next_obs, (n, od), &dev)?,
+    );
+    t.insert(
+        "replay.done".into(),
+        Tensor::from_slice(&replay.done, n, &dev)?,
+    );
     let st = rng.state();
     let mut meta = meta.clone();
     meta.rng_seed = st.seed.to_vec();
@@ -356,7 +410,11 @@ fn save_checkpoint(out: &Path, sac: &Sac, replay: &Replay, rng: &Rng, meta: &Met
     io(&p, fs::write(&p, text))
 }
 
-fn load_checkpoint(out: &Path, sac: &mut Sac, replay: &mut Replay) -> Result<(Meta, Rng), RunError> {
+fn load_checkpoint(
+    out: &Path,
+    sac: &mut Sac,
+    replay: &mut Replay,
+) -> Result<(Meta, Rng), RunError> {
     let p = out.join("checkpoint.json");
     let text = io(&p, fs::read_to_string(&p))?;
     let meta: Meta = serde_json::from_str(&text)
@@ -364,7 +422,8 @@ fn load_checkpoint(out: &Path, sac: &mut Sac, replay: &mut Replay) -> Result<(Me
     let p = out.join("checkpoint.safetensors");
     let t: HashMap<String, Tensor> = candle_core::safetensors::load(&p, &Device::Cpu)
         .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
-    sac.restore(&t, meta.opt_steps, meta.updates).map_err(RunError::Checkpoint)?;
+    sac.restore(&t, meta.opt_steps, meta.updates)
+        .map_err(RunError::Checkpoint)?;
     let get = |k: &str| -> Result<Vec<f32>, RunError> {
         t.get(k)
             .ok_or_else(|| RunError::Checkpoint(format!("no `{k}` in {}", p.display())))?
@@ -454,7 +513,11 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
     };
     if opts.resume {
         let saved = RunConfig::load(&cfg_path)?;
-        if saved.seed != cfg.seed || saved.level != cfg.level || saved.sac != cfg.sac || saved.env != cfg.env {
+        if saved.seed != cfg.seed
+            || saved.level != cfg.level
+            || saved.sac != cfg.sac
+            || saved.env != cfg.env
+        {
             return Err(RunError::Checkpoint(format!(
                 "{} was made with another config (seed, level, sac or env differ); resume with \
                  the same options or start a new --out directory",
@@ -535,7 +598,9 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 sac.update(&batch, &mut rng)?;
                 meta.update_seconds += tu.elapsed().as_secs_f64();
             }
-            if st.terminated || st.truncated || meta.total_steps >= cfg.total_steps {
+            // `total_steps` is reached at an episode end, never inside one, so a run stopped
+            // there and resumed continues exactly as one that never stopped.
+            if st.terminated || st.truncated {
                 break st.terminated;
             }
         };
@@ -549,15 +614,21 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
             terminated,
         });
         bar.set_position(meta.total_steps);
-        bar.set_message(format!("episode {} reward {:.1} len {}", meta.episode, ep_reward, ep_len));
+        bar.set_message(format!(
+            "episode {} reward {:.1} len {}",
+            meta.episode, ep_reward, ep_len
+        ));
         if meta.total_steps >= next_eval || meta.total_steps >= cfg.total_steps {
             next_eval = (meta.total_steps / cfg.eval_every.max(1) + 1) * cfg.eval_every.max(1);
             let policy = freeze(&sac, &env)?;
             let row = evaluate(&env, &policy, meta.total_steps);
             meta.evals.push(row);
             write_csvs(out, &meta.curves, &meta.evals)?;
-            if meta.best_reward.is_none_or(|b| row.reward > b) {
-                meta.best_reward = Some(row.reward);
+            // Best = survives longest, then the highest reward: a policy that fails early
+            // collects fewer (negative) rewards and must not win on that.
+            let score = row.score();
+            if meta.best_reward.is_none_or(|b| score > b) {
+                meta.best_reward = Some(score);
                 let p = out.join("best.actor.json");
                 crate::export::write_policy(&p, &policy, &env, cfg, meta.total_steps)
                     .map_err(RunError::Config)?;
@@ -569,7 +640,9 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         if !opts.quiet && meta.total_steps >= next_log {
             next_log = meta.total_steps + 10_000;
             let last = meta.evals.last();
-            log(&bar, format!(
+            log(
+                &bar,
+                format!(
                 "[{:?}] step {} episode {} reward {:.1} len {} | updates/s {:.0} env steps/s {:.0} \
                  alpha {:.4} | last eval reward {:.1} ss error {:.4} m",
                 cfg.level,
@@ -582,10 +655,12 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 sac.alpha()?,
                 last.map_or(f64::NAN, |e| e.reward),
                 last.map_or(f64::NAN, |e| e.ss_error),
-            ));
+            ),
+            );
         }
         if meta.total_steps >= next_ckpt || meta.total_steps >= cfg.total_steps {
-            next_ckpt = (meta.total_steps / cfg.checkpoint_every.max(1) + 1) * cfg.checkpoint_every.max(1);
+            next_ckpt =
+                (meta.total_steps / cfg.checkpoint_every.max(1) + 1) * cfg.checkpoint_every.max(1);
             meta.opt_steps = sac.critic_opt.t;
             meta.updates = sac.updates;
             meta.replay_head = replay.head;
@@ -596,10 +671,20 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
     }
     bar.finish_and_clear();
     let policy = freeze(&sac, &env)?;
-    crate::export::write_policy(&out.join("final.actor.json"), &policy, &env, cfg, meta.total_steps)
-        .map_err(RunError::Config)?;
+    crate::export::write_policy(
+        &out.join("final.actor.json"),
+        &policy,
+        &env,
+        cfg,
+        meta.total_steps,
+    )
+    .map_err(RunError::Config)?;
     write_csvs(out, &meta.curves, &meta.evals)?;
-    if let Err(e) = crate::plot::curves_png(&out.join("curves.png"), &format!("{:?}", cfg.level), &meta.curves) {
+    if let Err(e) = crate::plot::curves_png(
+        &out.join("curves.png"),
+        &format!("{:?}", cfg.level),
+        &meta.curves,
+    ) {
         eprintln!("warning: curves.png not drawn: {e}");
     }
     let summary = Summary {
@@ -626,4 +711,96 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         summary.wall_seconds
     );
     Ok(summary)
+}
+
+/// Throughput of one configuration.
+#[derive(Debug, Clone, Copy)]
+pub struct Bench {
+    pub updates_per_s: f64,
+    pub env_steps: u64,
+    pub env_steps_per_s: f64,
+    pub plant_steps_per_s: f64,
+}
+
+/// Measures SAC updates per second (batch from a replay filled with `updates` random
+/// transitions) and environment steps per second (with the actor sampling each action).
+pub fn bench(cfg: &RunConfig, updates: u64) -> Result<Bench, RunError> {
+    let mut env = make_env(cfg)?;
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let mut rng = Rng::seeded(cfg.seed);
+    let mut sac = Sac::new(od, ad, cfg.sac.clone(), &mut rng)?;
+    let mut replay = Replay::new(od, ad, cfg.replay_capacity);
+    // Plant + PD alone (random actions, no network).
+    let n = updates.max(cfg.sac.batch as u64);
+    let mut obs = env.reset(&mut rng);
+    let t = Instant::now();
+    for _ in 0..n {
+        let a: Vec<f32> = (0..ad).map(|_| rng.uniform() as f32).collect();
+        let st = env.step(&a);
+        replay.push(&Transition {
+            obs: &obs,
+            act: &a,
+            rew: st.reward as f32,
+            next_obs: &st.obs,
+            done: st.terminated as u8 as f32,
+        });
+        obs = if st.terminated || st.truncated {
+            env.reset(&mut rng)
+        } else {
+            st.obs
+        };
+    }
+    let plant_steps_per_s = n as f64 / t.elapsed().as_secs_f64();
+    // Environment steps with the actor choosing the action.
+    let t = Instant::now();
+    for _ in 0..n {
+        let a = sac.sample_action(&obs, &mut rng)?;
+        let st = env.step(&a);
+        obs = if st.terminated || st.truncated {
+            env.reset(&mut rng)
+        } else {
+            st.obs
+        };
+    }
+    let env_steps_per_s = n as f64 / t.elapsed().as_secs_f64();
+    // Updates.
+    let t = Instant::now();
+    for _ in 0..updates {
+        let b = replay.sample(cfg.sac.batch, &mut rng);
+        sac.update(&b, &mut rng)?;
+    }
+    Ok(Bench {
+        updates_per_s: updates as f64 / t.elapsed().as_secs_f64(),
+        env_steps: n,
+        env_steps_per_s,
+        plant_steps_per_s,
+    })
+}
+
+/// Reads a run's `curves.csv`.
+pub fn read_curves(path: &Path) -> Result<Vec<EpisodeRow>, RunError> {
+    let text = io(path, fs::read_to_string(path))?;
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = || {
+            RunError::Config(format!(
+                "{}:{}: not a curves.csv row: {line}",
+                path.display(),
+                i + 1
+            ))
+        };
+        if f.len() != 6 {
+            return Err(bad());
+        }
+        rows.push(EpisodeRow {
+            episode: f[0].parse().map_err(|_| bad())?,
+            total_steps: f[1].parse().map_err(|_| bad())?,
+            reward: f[2].parse().map_err(|_| bad())?,
+            length: f[3].parse().map_err(|_| bad())?,
+            t0: f[4].parse().map_err(|_| bad())?,
+            terminated: f[5] == "1",
+        });
+    }
+    Ok(rows)
 }

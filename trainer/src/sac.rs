@@ -76,7 +76,13 @@ pub struct Sampled {
 }
 
 impl Actor {
-    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], rng: &mut Rng, dev: &Device) -> Result<Actor> {
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: &[usize],
+        rng: &mut Rng,
+        dev: &Device,
+    ) -> Result<Actor> {
         let mut sizes = vec![obs_dim];
         sizes.extend_from_slice(hidden);
         sizes.push(2 * act_dim);
@@ -90,7 +96,9 @@ impl Actor {
     pub fn heads(&self, obs: &Tensor, detached: bool) -> Result<(Tensor, Tensor)> {
         let out = self.net.forward(obs, detached)?;
         let mean = out.narrow(1, 0, self.act_dim)?;
-        let log_std = out.narrow(1, self.act_dim, self.act_dim)?.clamp(LOG_STD_MIN, LOG_STD_MAX)?;
+        let log_std = out
+            .narrow(1, self.act_dim, self.act_dim)?
+            .clamp(LOG_STD_MIN, LOG_STD_MAX)?;
         Ok((mean, log_std))
     }
 
@@ -109,7 +117,9 @@ impl Actor {
         let gauss: Vec<f32> = eps
             .chunks(a)
             .map(|row| {
-                (row.iter().map(|e| -0.5 * (*e as f64) * (*e as f64)).sum::<f64>()
+                (row.iter()
+                    .map(|e| -0.5 * (*e as f64) * (*e as f64))
+                    .sum::<f64>()
                     - a as f64 * HALF_LN_2PI
                     + a as f64 * LN_2) as f32
             })
@@ -126,7 +136,10 @@ impl Actor {
     pub fn mean_action(&self, obs: &[f32]) -> Result<Vec<f32>> {
         let x = Tensor::from_slice(obs, (1, obs.len()), &Device::Cpu)?;
         let (mean, _) = self.heads(&x, true)?;
-        mean.tanh()?.affine(0.5, 0.5)?.flatten_all()?.to_vec1::<f32>()
+        mean.tanh()?
+            .affine(0.5, 0.5)?
+            .flatten_all()?
+            .to_vec1::<f32>()
     }
 }
 
@@ -196,7 +209,11 @@ impl Sac {
     pub fn sample_action(&self, obs: &[f32], rng: &mut Rng) -> Result<Vec<f32>> {
         let eps: Vec<f32> = (0..self.act_dim).map(|_| rng.normal() as f32).collect();
         let x = Tensor::from_slice(obs, (1, obs.len()), &self.device)?;
-        self.actor.sample(&x, &eps, true)?.action.flatten_all()?.to_vec1::<f32>()
+        self.actor
+            .sample(&x, &eps, true)?
+            .action
+            .flatten_all()?
+            .to_vec1::<f32>()
     }
 
     fn q(&self, net: &Mlp, obs: &Tensor, act: &Tensor, detached: bool) -> Result<Tensor> {
@@ -229,16 +246,15 @@ impl Sac {
         // Eq. (29): 1/2 (Q - y)^2 for each critic.
         let q1 = self.q(&self.q1, &obs, &act, false)?;
         let q2 = self.q(&self.q2, &obs, &act, false)?;
-        let critic_loss = ((q1 - &y)?.sqr()?.mean_all()? + (q2 - &y)?.sqr()?.mean_all()?)?
-            .affine(0.5, 0.0)?;
+        let critic_loss =
+            ((q1 - &y)?.sqr()?.mean_all()? + (q2 - &y)?.sqr()?.mean_all()?)?.affine(0.5, 0.0)?;
 
         // Eq. (31): alpha log pi(a~|s) - min Q(s, a~), critics detached.
         let eps_now: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
         let now = self.actor.sample(&obs, &eps_now, false)?;
         let q1p = self.q(&self.q1, &obs, &now.action, true)?;
         let q2p = self.q(&self.q2, &obs, &now.action, true)?;
-        let actor_loss =
-            (now.log_prob.affine(alpha, 0.0)? - q1p.minimum(&q2p)?)?.mean_all()?;
+        let actor_loss = (now.log_prob.affine(alpha, 0.0)? - q1p.minimum(&q2p)?)?.mean_all()?;
 
         // Eq. (32): -log_alpha (log pi + H0), log pi detached.
         let lp = now.log_prob.detach();
@@ -280,14 +296,21 @@ impl Sac {
     }
 
     /// Restores what [`Sac::tensors`] wrote; the step counters come from the checkpoint's meta.
-    pub fn restore(&mut self, m: &HashMap<String, Tensor>, opt_steps: u64, updates: u64) -> std::result::Result<(), String> {
+    pub fn restore(
+        &mut self,
+        m: &HashMap<String, Tensor>,
+        opt_steps: u64,
+        updates: u64,
+    ) -> std::result::Result<(), String> {
         self.actor.net.load_from("actor", m)?;
         self.q1.load_from("q1", m)?;
         self.q2.load_from("q2", m)?;
         self.q1_target.load_from("q1_target", m)?;
         self.q2_target.load_from("q2_target", m)?;
         let la = m.get("log_alpha").ok_or("checkpoint has no `log_alpha`")?;
-        self.log_alpha.set(&la.to_dtype(DType::F32).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+        self.log_alpha
+            .set(&la.to_dtype(DType::F32).map_err(|e| e.to_string())?)
+            .map_err(|e| e.to_string())?;
         self.actor_opt.load_from("opt_actor", m)?;
         self.critic_opt.load_from("opt_critic", m)?;
         self.alpha_opt.load_from("opt_alpha", m)?;
@@ -341,10 +364,17 @@ mod tests {
             let dadz = (((z + h).tanh() + 1.0) / 2.0 - ((z - h).tanh() + 1.0) / 2.0) / (2.0 * h);
             let log_n = -0.5 * ((z - mu) / sd).powi(2) - sd.ln() - HALF_LN_2PI;
             if a > 0.01 && a < 0.99 {
-                assert!((lp - (log_n - dadz.ln())).abs() < 2e-3, "a={a}: {lp} vs {}", log_n - dadz.ln());
+                assert!(
+                    (lp - (log_n - dadz.ln())).abs() < 2e-3,
+                    "a={a}: {lp} vs {}",
+                    log_n - dadz.ln()
+                );
             }
         }
-        assert!((integral - 1.0).abs() < 0.01, "density integrates to {integral}");
+        assert!(
+            (integral - 1.0).abs() < 0.01,
+            "density integrates to {integral}"
+        );
     }
 
     /// A one-step problem: observe x in [0, 1], reward -(a - x)^2; SAC must learn a = x.
@@ -360,7 +390,13 @@ mod tests {
                 sac.sample_action(&x, &mut rng).unwrap()
             };
             let r = -10.0 * (a[0] - x[0]).powi(2);
-            replay.push(&Transition { obs: &x, act: &a, rew: r, next_obs: &x, done: 1.0 });
+            replay.push(&Transition {
+                obs: &x,
+                act: &a,
+                rew: r,
+                next_obs: &x,
+                done: 1.0,
+            });
             if step >= 256 {
                 let b = replay.sample(64, &mut rng);
                 sac.update(&b, &mut rng).unwrap();
@@ -380,7 +416,13 @@ mod tests {
         for _ in 0..300 {
             let x = [rng.uniform() as f32];
             let act = [rng.uniform() as f32];
-            replay.push(&Transition { obs: &x, act: &act, rew: -x[0], next_obs: &x, done: 0.0 });
+            replay.push(&Transition {
+                obs: &x,
+                act: &act,
+                rew: -x[0],
+                next_obs: &x,
+                done: 0.0,
+            });
         }
         for _ in 0..5 {
             let b = replay.sample(64, &mut rng);

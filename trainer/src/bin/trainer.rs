@@ -7,7 +7,11 @@ use trainer::env::{LevelKind, ObsMode, ResetMode};
 use trainer::run::{train, RunConfig, RunOptions};
 
 #[derive(Parser)]
-#[command(name = "trainer", version, about = "Hierarchical SAC training of the ttfs compensators on the real plant")]
+#[command(
+    name = "trainer",
+    version,
+    about = "Hierarchical SAC training of the ttfs compensators on the real plant"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -25,6 +29,36 @@ enum Cmd {
     Pipeline(PipelineArgs),
     /// PD alone against PD + SAC on one scenario; writes DIR/eval.json and plots.
     Eval(EvalArgs),
+    /// Turn a trainer actor file (best.actor.json, final.actor.json) into a flight .policy file.
+    Export {
+        /// The actor JSON of a run.
+        actor: PathBuf,
+        /// The .policy file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Measure SAC updates per second and environment steps per second at a network size.
+    Bench {
+        #[arg(long, default_value = "tether")]
+        level: String,
+        #[arg(long, value_delimiter = ',', default_value = "64,64")]
+        hidden: Vec<usize>,
+        #[arg(long, default_value_t = 1000)]
+        updates: u64,
+        /// Frozen tether policy for the satellite level.
+        #[arg(long)]
+        tether_policy: Option<PathBuf>,
+    },
+    /// Draw the training curves of several runs on shared axes (main run and ablations).
+    Curves {
+        /// name=RUN_DIR, repeatable.
+        #[arg(long = "run", required = true)]
+        runs: Vec<String>,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "training")]
+        title: String,
+    },
 }
 
 #[derive(Args, Clone)]
@@ -99,8 +133,9 @@ struct PipelineArgs {
 struct EvalArgs {
     #[arg(long)]
     tether_policy: PathBuf,
+    /// Without it the thrusters fly PD alone (the tether level's effect on its own).
     #[arg(long)]
-    satellite_policy: PathBuf,
+    satellite_policy: Option<PathBuf>,
     #[arg(long)]
     scenario: Option<PathBuf>,
     #[arg(long, default_value = "out/eval")]
@@ -121,7 +156,12 @@ where
         })
 }
 
-fn build_config(level: LevelKind, c: &Common, steps: Option<u64>, tether: Option<&Path>) -> Result<RunConfig, String> {
+fn build_config(
+    level: LevelKind,
+    c: &Common,
+    steps: Option<u64>,
+    tether: Option<&Path>,
+) -> Result<RunConfig, String> {
     let mut cfg = match &c.config {
         Some(p) => RunConfig::load(p).map_err(|e| e.to_string())?,
         None => RunConfig::default(),
@@ -146,10 +186,18 @@ fn build_config(level: LevelKind, c: &Common, steps: Option<u64>, tether: Option
         cfg.env.episode_steps = e;
     }
     if let Some(r) = &c.reset {
-        cfg.env.reset = parse_enum("reset", r, &[("random", ResetMode::Random), ("fixed", ResetMode::Fixed)])?;
+        cfg.env.reset = parse_enum(
+            "reset",
+            r,
+            &[("random", ResetMode::Random), ("fixed", ResetMode::Fixed)],
+        )?;
     }
     if let Some(o) = &c.obs {
-        cfg.env.observation = parse_enum("obs", o, &[("normalised", ObsMode::Normalised), ("raw", ObsMode::Raw)])?;
+        cfg.env.observation = parse_enum(
+            "obs",
+            o,
+            &[("normalised", ObsMode::Normalised), ("raw", ObsMode::Raw)],
+        )?;
     }
     if let Some(s) = steps {
         cfg.total_steps = s;
@@ -182,7 +230,11 @@ fn report(s: &trainer::run::Summary) {
         s.env_steps as f64 / s.env_seconds.max(1e-9),
         s.wall_seconds
     );
-    if let Some(e) = s.evals.iter().max_by(|a, b| a.reward.total_cmp(&b.reward)) {
+    if let Some(e) = s
+        .evals
+        .iter()
+        .max_by(|a, b| a.score().total_cmp(&b.score()))
+    {
         println!(
             "  best deterministic eval at step {}: reward {:.1}, length {}, steady-state error {:.4} m",
             e.total_steps, e.reward, e.length, e.ss_error
@@ -194,12 +246,14 @@ fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
         Cmd::Tether(a) => {
             let cfg = build_config(LevelKind::Tether, &a.common, a.steps, None)?;
-            let s = train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+            let s =
+                train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
             report(&s);
         }
         Cmd::Central(a) => {
             let cfg = build_config(LevelKind::Central, &a.common, a.steps, None)?;
-            let s = train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+            let s =
+                train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
             report(&s);
         }
         Cmd::Satellite(a) => {
@@ -207,7 +261,8 @@ fn run(cli: Cli) -> Result<(), String> {
                 "the satellite level needs --tether-policy FILE (train one first with `trainer tether`)",
             )?;
             let cfg = build_config(LevelKind::Satellite, &a.common, a.steps, Some(tp))?;
-            let s = train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+            let s =
+                train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
             report(&s);
         }
         Cmd::Pipeline(a) => {
@@ -217,11 +272,84 @@ fn run(cli: Cli) -> Result<(), String> {
             let s = train(&cfg, &tdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
             report(&s);
             let tp = tdir.join("best.actor.json");
-            let cfg = build_config(LevelKind::Satellite, &a.common, Some(a.satellite_steps), Some(&tp))?;
+            let cfg = build_config(
+                LevelKind::Satellite,
+                &a.common,
+                Some(a.satellite_steps),
+                Some(&tp),
+            )?;
             let sdir = a.out.join("satellite");
             let s = train(&cfg, &sdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
             report(&s);
-            println!("pipeline finished in {:.1} min", t0.elapsed().as_secs_f64() / 60.0);
+            let tpol = a.out.join("tether.policy");
+            let spol = a.out.join("satellite.policy");
+            let th = trainer::export::export(&tp, &tpol)?;
+            let sh = trainer::export::export(&sdir.join("best.actor.json"), &spol)?;
+            println!(
+                "exported {} (hash {th:08x}) and {} (hash {sh:08x})",
+                tpol.display(),
+                spol.display()
+            );
+            let scenario = build_config(LevelKind::Tether, &a.common, None, None)?
+                .scenario()
+                .map_err(|e| e.to_string())?;
+            let policies = trainer::eval::Policies {
+                tether: std::fs::read(&tpol).map_err(|e| e.to_string())?,
+                satellite: Some(std::fs::read(&spol).map_err(|e| e.to_string())?),
+            };
+            let table = trainer::eval::eval(&scenario, &policies, &a.out.join("eval"))?;
+            print!("{table}");
+            println!(
+                "pipeline finished in {:.1} min",
+                t0.elapsed().as_secs_f64() / 60.0
+            );
+        }
+        Cmd::Export { actor, out } => {
+            let h = trainer::export::export(&actor, &out)?;
+            println!("wrote {} (hash {h:08x})", out.display());
+        }
+        Cmd::Bench {
+            level,
+            hidden,
+            updates,
+            tether_policy,
+        } => {
+            let kind = parse_enum(
+                "level",
+                &level,
+                &[
+                    ("tether", LevelKind::Tether),
+                    ("satellite", LevelKind::Satellite),
+                    ("central", LevelKind::Central),
+                ],
+            )?;
+            let mut cfg = RunConfig {
+                level: kind,
+                ..RunConfig::default()
+            };
+            cfg.sac.hidden = hidden;
+            if let Some(t) = tether_policy {
+                cfg.tether_policy = t.display().to_string();
+            }
+            cfg.validate().map_err(|e| e.to_string())?;
+            let b = trainer::run::bench(&cfg, updates).map_err(|e| e.to_string())?;
+            println!(
+                "{:?} hidden {:?} batch {}: {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps), {:.0} env steps/s plant + PD alone",
+                kind, cfg.sac.hidden, cfg.sac.batch, b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, b.plant_steps_per_s
+            );
+        }
+        Cmd::Curves { runs, out, title } => {
+            let mut all = Vec::new();
+            for r in &runs {
+                let (name, dir) = r
+                    .split_once('=')
+                    .ok_or_else(|| format!("--run {r}: expected NAME=RUN_DIR"))?;
+                let rows = trainer::run::read_curves(&Path::new(dir).join("curves.csv"))
+                    .map_err(|e| e.to_string())?;
+                all.push((name.to_string(), rows));
+            }
+            trainer::plot::curves_compare_png(&out, &title, &all).map_err(|e| e.to_string())?;
+            println!("wrote {}", out.display());
         }
         Cmd::Eval(a) => {
             let scenario = match &a.scenario {
@@ -230,10 +358,19 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             let policies = trainer::eval::Policies {
                 tether: trainer::export::policy_bytes(&a.tether_policy)?,
-                satellite: trainer::export::policy_bytes(&a.satellite_policy)?,
+                satellite: a
+                    .satellite_policy
+                    .as_deref()
+                    .map(trainer::export::policy_bytes)
+                    .transpose()?,
             };
             let table = trainer::eval::eval(&scenario, &policies, &a.out)?;
-            println!("scenario {:?}, {} s; written {}/eval.json and fig4-8 PNGs", scenario.name, scenario.duration, a.out.display());
+            println!(
+                "scenario {:?}, {} s; written {}/eval.json and fig4-8 PNGs",
+                scenario.name,
+                scenario.duration,
+                a.out.display()
+            );
             print!("{table}");
         }
     }

@@ -1,0 +1,167 @@
+//! End-to-end smoke training for CI: a few hundred steps of each level on a short deployment,
+//! exported to flight policy files that the real controller loads and flies in `trainer eval`;
+//! and an interrupted run that resumes bit for bit.
+use std::path::{Path, PathBuf};
+
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use trainer::env::LevelKind;
+use trainer::run::{train, RunConfig, RunOptions};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ttfs-trainer-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn tiny(level: LevelKind, scenario: &Path, steps: u64) -> RunConfig {
+    let mut c = RunConfig {
+        level,
+        seed: 11,
+        total_steps: steps,
+        warmup_steps: 64,
+        replay_capacity: 10_000,
+        checkpoint_every: 0,
+        eval_every: 150,
+        scenario: scenario.display().to_string(),
+        ..RunConfig::default()
+    };
+    c.sac.hidden = vec![16, 16];
+    c.sac.batch = 32;
+    c.env.episode_steps = 100;
+    c
+}
+
+fn quiet() -> RunOptions {
+    RunOptions {
+        quiet: true,
+        ..RunOptions::default()
+    }
+}
+
+#[test]
+fn a_smoke_pipeline_ends_in_policies_the_controller_loads_and_flies() {
+    let dir = tmp("smoke");
+    let scenario = dir.join("short.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"short\"\nduration = 3.0\nsettle_time = 1.0\n",
+    )
+    .unwrap();
+    let t = train(
+        &tiny(LevelKind::Tether, &scenario, 300),
+        &dir.join("tether"),
+        &quiet(),
+    )
+    .unwrap();
+    assert!(t.env_steps >= 300 && t.updates > 200);
+    assert!(!t.curves.is_empty() && !t.evals.is_empty());
+    for f in [
+        "config.toml",
+        "curves.csv",
+        "evals.csv",
+        "curves.png",
+        "curves_length.png",
+        "checkpoint.safetensors",
+        "best.actor.json",
+        "final.actor.json",
+    ] {
+        assert!(dir.join("tether").join(f).is_file(), "missing {f}");
+    }
+    let tpol = dir.join("tether.policy");
+    trainer::export::export(&dir.join("tether/best.actor.json"), &tpol).unwrap();
+    let mut tm = TetherMlp::boxed();
+    tm.load_bytes(&std::fs::read(&tpol).unwrap())
+        .expect("the controller loads the tether policy");
+
+    let mut sc = tiny(LevelKind::Satellite, &scenario, 300);
+    sc.tether_policy = tpol.display().to_string();
+    train(&sc, &dir.join("satellite"), &quiet()).unwrap();
+    let spol = dir.join("satellite.policy");
+    trainer::export::export(&dir.join("satellite/best.actor.json"), &spol).unwrap();
+    let mut sm = SatelliteMlp::boxed();
+    sm.load_bytes(&std::fs::read(&spol).unwrap())
+        .expect("the controller loads the satellite policy");
+
+    // The exported mean head is the trainer's deterministic action.
+    let frozen = trainer::export::load_frozen(&dir.join("tether/best.actor.json")).unwrap();
+    let obs = [0.5f32; 18];
+    let a = frozen.mean_action(&obs);
+    let flown = tm.forward(&obs);
+    for k in 0..3 {
+        assert!((a[k] - flown[k]).abs() < 1e-5, "{a:?} vs {flown:?}");
+    }
+
+    let policies = trainer::eval::Policies {
+        tether: std::fs::read(&tpol).unwrap(),
+        satellite: Some(std::fs::read(&spol).unwrap()),
+    };
+    let s = plant_sim::Scenario::load(&scenario).unwrap();
+    let table = trainer::eval::eval(&s, &policies, &dir.join("eval")).unwrap();
+    assert!(table.contains("ISV"));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("eval/eval.json")).unwrap())
+            .unwrap();
+    assert!(json["pd"]["isv"].is_number() && json["pd_sac"]["isv"].is_number());
+    assert_eq!(json["pd_sac"]["samples"], 301);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_interrupted_run_resumes_exactly() {
+    let dir = tmp("resume");
+    let scenario = dir.join("short.toml");
+    std::fs::write(&scenario, "duration = 3.0\nsettle_time = 1.0\n").unwrap();
+    let whole = tiny(LevelKind::Tether, &scenario, 400);
+    train(&whole, &dir.join("a"), &quiet()).unwrap();
+    // The same run stopped after 200 steps (an episode end), then resumed to 400.
+    let first = RunConfig {
+        total_steps: 200,
+        ..whole.clone()
+    };
+    train(&first, &dir.join("b"), &quiet()).unwrap();
+    let resumed = RunOptions {
+        resume: true,
+        quiet: true,
+        ..RunOptions::default()
+    };
+    train(&whole, &dir.join("b"), &resumed).unwrap();
+    let a = std::fs::read_to_string(dir.join("a/final.actor.json")).unwrap();
+    let b = std::fs::read_to_string(dir.join("b/final.actor.json")).unwrap();
+    assert_eq!(
+        a, b,
+        "the resumed run's actor differs from the uninterrupted one"
+    );
+    // A different config is refused, with the reason.
+    let other = RunConfig {
+        seed: 12,
+        ..whole.clone()
+    };
+    let e = train(&other, &dir.join("b"), &resumed)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("another config"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_config_is_refused_with_the_key_and_what_to_do() {
+    let dir = tmp("badcfg");
+    let p = dir.join("c.toml");
+    std::fs::write(&p, "total_steps = 10\n[sac]\nhidden = [512, 512]\n").unwrap();
+    let e = RunConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("sac.hidden") && e.contains("1..=256"), "{e}");
+    std::fs::write(&p, "totl_steps = 10\n").unwrap();
+    let e = RunConfig::load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("unknown field") && e.contains("totl_steps"),
+        "{e}"
+    );
+    let c = RunConfig {
+        level: LevelKind::Satellite,
+        ..RunConfig::default()
+    };
+    let e = c.validate().unwrap_err().to_string();
+    assert!(e.contains("--tether-policy"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
