@@ -19,6 +19,9 @@ fn register_font() {
 
 type PlotResult = Result<(), Box<dyn std::error::Error>>;
 
+/// One named line of a figure: (label, points, colour).
+pub type Series = (String, Vec<(f64, f64)>, RGBColor);
+
 fn range_of(ys: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for y in ys.filter(|y| y.is_finite()) {
@@ -55,7 +58,7 @@ pub fn lines(
     title: &str,
     xlabel: &str,
     ylabel: &str,
-    series: &[(String, Vec<(f64, f64)>, RGBColor)],
+    series: &[Series],
 ) -> PlotResult {
     register_font();
     let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();

@@ -472,6 +472,9 @@ fn log(bar: &ProgressBar, line: String) {
     }
 }
 
+/// Called with the path of each new best policy.
+pub type OnBest = Box<dyn Fn(&Path)>;
+
 /// Options that do not change what is learned.
 #[derive(Default)]
 pub struct RunOptions {
@@ -480,7 +483,7 @@ pub struct RunOptions {
     /// Hide the progress bar and the periodic log lines.
     pub quiet: bool,
     /// Called with each new best policy (for `--push`).
-    pub on_best: Option<Box<dyn Fn(&Path)>>,
+    pub on_best: Option<OnBest>,
 }
 
 /// Trains one agent into directory `out`: `config.toml`, `curves.csv`, `evals.csv`,
@@ -552,16 +555,13 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         b
     };
     let wall = Instant::now();
-    let mut next_ckpt = if cfg.checkpoint_every > 0 {
-        (meta.total_steps / cfg.checkpoint_every + 1) * cfg.checkpoint_every
-    } else {
-        u64::MAX
+    let next_multiple = |every: u64| {
+        meta.total_steps
+            .checked_div(every)
+            .map_or(u64::MAX, |k| (k + 1) * every)
     };
-    let mut next_eval = if cfg.eval_every > 0 {
-        (meta.total_steps / cfg.eval_every + 1) * cfg.eval_every
-    } else {
-        u64::MAX
-    };
+    let mut next_ckpt = next_multiple(cfg.checkpoint_every);
+    let mut next_eval = next_multiple(cfg.eval_every);
     let mut next_log = meta.total_steps + 10_000;
     while meta.total_steps < cfg.total_steps {
         let mut obs = env.reset(&mut rng);

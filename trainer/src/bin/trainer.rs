@@ -210,8 +210,8 @@ fn build_config(
 }
 
 fn options(c: &Common, resume: bool) -> RunOptions {
-    let on_best: Option<Box<dyn Fn(&Path)>> = c.push.clone().map(|prefix| {
-        Box::new(move |p: &Path| trainer::push::push(&prefix, p)) as Box<dyn Fn(&Path)>
+    let on_best: Option<trainer::run::OnBest> = c.push.clone().map(|prefix| {
+        Box::new(move |p: &Path| trainer::push::push(&prefix, p)) as trainer::run::OnBest
     });
     RunOptions {
         resume,
