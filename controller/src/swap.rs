@@ -195,6 +195,41 @@ pub struct SwapRecord {
     pub reason: String,
 }
 
+impl SwapRecord {
+    /// The record as one JSON line (with its newline), as [`SwapService::start_recording`]
+    /// appends it: `{"at_step":N,"role":"tether"|"satellite"|null,"hash":"8 hex digits",
+    /// "outcome":"accepted"|"rejected","reason":"..."}`.
+    pub fn json_line(&self) -> String {
+        let role = self
+            .role
+            .map_or_else(|| "null".to_string(), |r| format!("\"{}\"", r.name()));
+        format!(
+            "{{\"at_step\":{},\"role\":{role},\"hash\":\"{:08x}\",\"outcome\":\"{}\",\"reason\":\"{}\"}}\n",
+            self.at_step,
+            self.hash,
+            if self.accepted { "accepted" } else { "rejected" },
+            json_escape(&self.reason)
+        )
+    }
+}
+
+/// `s` as the inside of a JSON string.
+fn json_escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            '\t' => out.push_str("\\t"),
+            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 /// A validated policy on its way to the control thread.
 struct Staged {
     policy: AnyPolicy,
@@ -244,6 +279,33 @@ impl SwapService {
     /// Starts serving `<prefix>/policy`; returns the service and the hook for the control
     /// loop. Fails if the service cannot be set up (the error says why).
     pub fn start(prefix: &str) -> Result<(SwapService, SwapHook), SwapError> {
+        Self::start_recording(prefix, None)
+    }
+
+    /// As [`SwapService::start`], and appends each outcome to `record` as one JSON line
+    /// (`{"at_step","role","hash","outcome","reason"}`, the hash as the trace prints it, flushed before the sender is
+    /// acknowledged: whatever a sender saw acknowledged is on disk, even if the controller is
+    /// killed next). `sil run` reads the file for `summary.json`'s `policy_swaps`, which so
+    /// also lists swaps pushed by `controller push-policy` or `trainer --push`.
+    pub fn start_recording(
+        prefix: &str,
+        record: Option<&std::path::Path>,
+    ) -> Result<(SwapService, SwapHook), SwapError> {
+        let record = match record {
+            Some(p) => Some(
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(p)
+                    .map_err(|e| {
+                        SwapError::Setup(format!(
+                            "cannot open the swap record {} for appending: {e}",
+                            p.display()
+                        ))
+                    })?,
+            ),
+            None => None,
+        };
         let (staged_tx, staged_rx) = mpsc::sync_channel::<Staged>(1);
         let (done_tx, done_rx) = mpsc::sync_channel::<Activated>(1);
         let stop = Arc::new(AtomicBool::new(false));
@@ -254,7 +316,7 @@ impl SwapService {
         let (s, r, n) = (stop.clone(), records.clone(), next_step.clone());
         let thread = std::thread::Builder::new()
             .name("policy-loader".into())
-            .spawn(move || loader(&prefix, s, r, n, staged_tx, done_rx, ready_tx))
+            .spawn(move || loader(&prefix, s, r, n, staged_tx, done_rx, ready_tx, record))
             .map_err(|e| SwapError::Setup(format!("cannot start the policy loader: {e}")))?;
         match ready_rx.recv() {
             Ok(Ok(())) => {}
@@ -304,6 +366,7 @@ impl Drop for SwapService {
 /// up (the controller is not stepping).
 const ACTIVATION_TIMEOUT: Duration = Duration::from_secs(5);
 
+#[allow(clippy::too_many_arguments)]
 fn loader(
     prefix: &str,
     stop: Arc<AtomicBool>,
@@ -312,6 +375,7 @@ fn loader(
     staged: SyncSender<Staged>,
     done: Receiver<Activated>,
     ready: mpsc::Sender<Result<(), SwapError>>,
+    mut record_file: Option<std::fs::File>,
 ) {
     let setup = (|| {
         let node = make_node(prefix, "policy-loader")?;
@@ -436,6 +500,15 @@ fn loader(
                 record.reason
             );
         }
+        if let Some(f) = record_file.as_mut() {
+            use std::io::Write as _;
+            if let Err(e) = f
+                .write_all(record.json_line().as_bytes())
+                .and_then(|()| f.flush())
+            {
+                eprintln!("controller: cannot append to the swap record: {e}");
+            }
+        }
         let _ = request.send_copy(ack);
         if let Ok(mut r) = records.lock() {
             r.push(record);
@@ -528,5 +601,39 @@ impl PlantClock {
             self.latest = Some((s.step, s.t));
         }
         self.latest
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_swap_record_is_one_json_line_with_its_reason_escaped() {
+        let r = SwapRecord {
+            at_step: 42,
+            role: None,
+            hash: 0xdead_beef,
+            accepted: false,
+            reason: "policy rejected: \"x\"\\y\nz\u{1}".into(),
+        };
+        let line = r.json_line();
+        assert!(line.ends_with('\n') && line.matches('\n').count() == 1);
+        assert_eq!(
+            line,
+            "{\"at_step\":42,\"role\":null,\"hash\":\"deadbeef\",\"outcome\":\"rejected\",\
+             \"reason\":\"policy rejected: \\\"x\\\"\\\\y\\nz\\u0001\"}\n"
+        );
+        let ok = SwapRecord {
+            at_step: 7,
+            role: Some(Role::Tether),
+            hash: 1,
+            accepted: true,
+            reason: String::new(),
+        };
+        assert_eq!(
+            ok.json_line(),
+            "{\"at_step\":7,\"role\":\"tether\",\"hash\":\"00000001\",\"outcome\":\"accepted\",\"reason\":\"\"}\n"
+        );
     }
 }

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use controller::shell::clock::{monotonic_ns, sleep_until_ns};
 use controller::Mode;
+use msgs::policy::Role;
 use plant_sim::serve::TimeMode;
 use plant_sim::Scenario;
 use serde_json::{json, Value};
@@ -60,6 +61,9 @@ pub struct RunArgs {
     pub satellite_policy: Option<PathBuf>,
     /// PD baseline only: no policies and no swap service.
     pub pd_only: bool,
+    /// Folder of the default policies (`tether.policy`, `satellite.policy`) instead of the
+    /// shipped `policies/`.
+    pub policy_dir: Option<PathBuf>,
     /// Policy swaps `(plant time [s], file)`: each is pushed over `<prefix>/policy` as soon as
     /// the plant's time reaches it, and lands in `summary.json` as `policy_swaps`.
     pub swaps: Vec<(f64, PathBuf)>,
@@ -85,6 +89,197 @@ pub fn default_scenario() -> Option<PathBuf> {
         }
     }
     candidates.into_iter().find(|p| p.is_file())
+}
+
+/// A policy the controller starts with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StartPolicy {
+    pub role: Role,
+    pub file: PathBuf,
+    /// The policy's hash (CRC-32), as `controller policy inspect` prints it.
+    pub hash: u32,
+    /// `"default"` (the shipped `policies/` file) or the flag that named it.
+    pub source: &'static str,
+}
+
+/// The policies a run starts with, and why a slot is empty.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PolicyPlan {
+    pub pd_only: bool,
+    pub tether: Option<StartPolicy>,
+    pub satellite: Option<StartPolicy>,
+    /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
+    pub notes: Vec<String>,
+}
+
+impl PolicyPlan {
+    /// The trace's `policy` column at step 0 ([`msgs::policy::pair_hash`]).
+    pub fn pair_hash(&self) -> u32 {
+        msgs::policy::pair_hash(
+            self.tether.as_ref().map(|p| p.hash),
+            self.satellite.as_ref().map(|p| p.hash),
+        )
+    }
+
+    /// `summary.json`'s `policies`.
+    pub fn to_json(&self) -> Value {
+        let slot = |p: &Option<StartPolicy>| {
+            p.as_ref().map_or(Value::Null, |p| {
+                json!({"file": shown(&p.file), "hash": format!("{:08x}", p.hash),
+                       "source": p.source})
+            })
+        };
+        json!({
+            "pd_only": self.pd_only,
+            "tether": slot(&self.tether),
+            "satellite": slot(&self.satellite),
+            "trace_policy_at_start": format!("{:08x}", self.pair_hash()),
+            "notes": self.notes,
+        })
+    }
+
+    /// One line for the short report: what flew.
+    pub fn line(&self) -> String {
+        if self.pd_only {
+            return "policies: none (--pd-only: the PD baseline)".into();
+        }
+        let slot = |p: &Option<StartPolicy>, pd: &str| {
+            p.as_ref().map_or_else(
+                || format!("none ({pd} on PD alone)"),
+                |p| format!("{} {:08x} ({})", shown(&p.file), p.hash, p.source),
+            )
+        };
+        format!(
+            "policies: tether {}, satellite {}",
+            slot(&self.tether, "reels"),
+            slot(&self.satellite, "thrusters")
+        )
+    }
+}
+
+/// `p` relative to the current folder when it is inside it (as a user would type it).
+pub fn shown(p: &Path) -> String {
+    let canon = p.canonicalize().ok().or_else(|| {
+        let parent = p.parent()?.canonicalize().ok()?;
+        Some(parent.join(p.file_name()?))
+    });
+    let canon = canon.unwrap_or_else(|| p.to_path_buf());
+    std::env::current_dir()
+        .ok()
+        .and_then(|d| d.canonicalize().ok())
+        .and_then(|d| canon.strip_prefix(d).ok().map(Path::to_path_buf))
+        .unwrap_or(canon)
+        .display()
+        .to_string()
+}
+
+/// Where `sil run` looks for the shipped policy `policies/NAME`, in order: the workspace this
+/// binary was built from, the workspace around the binary (`target/<profile>/../../`), the
+/// current folder. With `--policy-dir DIR`: `DIR/NAME` only.
+pub fn default_policy_candidates(dir: Option<&Path>, name: &str) -> Vec<PathBuf> {
+    if let Some(d) = dir {
+        return vec![d.join(name)];
+    }
+    let mut v = vec![Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("policies")
+        .join(name)];
+    if let Ok(exe) = std::env::current_exe() {
+        if let Some(dir) = exe.parent() {
+            v.push(dir.join("../../policies").join(name));
+        }
+    }
+    v.push(Path::new("policies").join(name));
+    v
+}
+
+/// The shipped policy `policies/NAME`, if there is one.
+pub fn default_policy(dir: Option<&Path>, name: &str) -> Option<PathBuf> {
+    default_policy_candidates(dir, name)
+        .into_iter()
+        .find(|p| p.is_file())
+}
+
+/// The policies a run starts with: `--pd-only` none; otherwise each slot from its flag, else
+/// the shipped `policies/tether.policy` / `policies/satellite.policy` when it exists (a missing
+/// one leaves that level on PD, with a note). Every file is read and verified for its role
+/// before anything starts; a bad one is an error naming the file and what to do.
+pub fn plan_policies(args: &RunArgs, scenario: &Scenario) -> Result<PolicyPlan, String> {
+    let mut plan = PolicyPlan {
+        pd_only: args.pd_only,
+        ..PolicyPlan::default()
+    };
+    if args.pd_only {
+        plan.notes
+            .push("--pd-only: the PD baseline alone, no policies and no swap service".into());
+        return Ok(plan);
+    }
+    let open_loop = scenario.controller_config().mode == Mode::None;
+    for (role, flag, given, name, level) in [
+        (
+            Role::Tether,
+            "--tether-policy",
+            &args.tether_policy,
+            "tether.policy",
+            "the reels",
+        ),
+        (
+            Role::Satellite,
+            "--satellite-policy",
+            &args.satellite_policy,
+            "satellite.policy",
+            "the thrusters",
+        ),
+    ] {
+        let (file, source) = match given {
+            Some(f) => (f.clone(), flag),
+            None if open_loop => {
+                plan.notes.push(format!(
+                    "no default {role} policy: the scenario flies no controller                      (controller = \"none\")"
+                ));
+                continue;
+            }
+            None => match default_policy(args.policy_dir.as_deref(), name) {
+                Some(p) => (p.canonicalize().unwrap_or(p), "default"),
+                None => {
+                    let looked = default_policy_candidates(args.policy_dir.as_deref(), name)
+                        .first()
+                        .map(|p| shown(p))
+                        .unwrap_or_default();
+                    plan.notes.push(format!(
+                        "no {role} policy at {looked}: {level} fly PD alone (pass {flag} FILE \
+                         to fly one)"
+                    ));
+                    continue;
+                }
+            },
+        };
+        let what = if source == "default" {
+            format!("the default {role} policy {}", shown(&file))
+        } else {
+            format!("{flag} {}", file.display())
+        };
+        let bytes = controller::policy_cli::read_policy_file(&file)
+            .map_err(|e| format!("{what} cannot be read: {e}"))?;
+        let (_, hash) = controller::policy_cli::verify(&bytes, Some(role)).map_err(|e| {
+            format!(
+                "{what} is not a valid {role} policy: {e}. Check it with `controller policy \
+                 verify FILE --role {role}`; fly another with {flag} FILE, or the baseline with \
+                 --pd-only"
+            )
+        })?;
+        let p = StartPolicy {
+            role,
+            file,
+            hash,
+            source,
+        };
+        match role {
+            Role::Tether => plan.tether = Some(p),
+            Role::Satellite => plan.satellite = Some(p),
+        }
+    }
+    Ok(plan)
 }
 
 fn binary(dir: &Path, name: &str) -> Result<PathBuf, String> {
@@ -157,8 +352,17 @@ fn describe(status: &ExitStatus) -> String {
     }
 }
 
+/// The file the controller appends its swap outcomes to (`--swap-record`).
+pub const SWAP_RECORD: &str = "policy-swaps.jsonl";
+
 /// The controller's command line for `scenario`.
-fn controller_args(scenario: &Scenario, prefix: &str, args: &RunArgs) -> Vec<String> {
+fn controller_args(
+    scenario: &Scenario,
+    prefix: &str,
+    args: &RunArgs,
+    plan: &PolicyPlan,
+    out: &Path,
+) -> Vec<String> {
     let c = scenario.controller_config();
     let mut v = vec![
         "run".to_string(),
@@ -185,16 +389,18 @@ fn controller_args(scenario: &Scenario, prefix: &str, args: &RunArgs) -> Vec<Str
     if args.rt {
         v.push("--rt".into());
     }
-    if args.pd_only {
+    if plan.pd_only {
         v.push("--no-swap".into());
     } else {
-        for (flag, file) in [
-            ("--tether-policy", &args.tether_policy),
-            ("--satellite-policy", &args.satellite_policy),
+        v.push("--swap-record".into());
+        v.push(out.join(SWAP_RECORD).display().to_string());
+        for (flag, p) in [
+            ("--tether-policy", &plan.tether),
+            ("--satellite-policy", &plan.satellite),
         ] {
-            if let Some(f) = file {
+            if let Some(p) = p {
                 v.push(flag.into());
-                v.push(f.display().to_string());
+                v.push(p.file.display().to_string());
             }
         }
     }
@@ -215,11 +421,22 @@ fn start_swapper(
         let mut out = Vec::new();
         let mut clock: Option<PlantClock> = None;
         for (t, file) in swaps {
+            let bytes = controller::policy_cli::read_policy_file(&file);
+            let hash = match &bytes {
+                Ok(b) if b.len() >= msgs::policy::MIN_FILE_LEN => {
+                    json!(format!(
+                        "{:08x}",
+                        msgs::policy::crc32(&b[..b.len() - msgs::policy::CRC_LEN])
+                    ))
+                }
+                _ => Value::Null,
+            };
             let entry = |at_step: Value, outcome: &str, reason: String| {
                 json!({"at_s": t, "at_step": at_step, "file": file.display().to_string(),
-                       "outcome": outcome, "reason": reason})
+                       "hash": hash, "outcome": outcome, "reason": reason,
+                       "source": "sil --swap"})
             };
-            let bytes = match controller::policy_cli::read_policy_file(&file) {
+            let bytes = match bytes {
                 Ok(b) => b,
                 Err(e) => {
                     out.push(entry(Value::Null, "rejected", e.to_string()));
@@ -326,10 +543,28 @@ pub fn run(args: &RunArgs) -> Result<RunResult, String> {
     if let Some(d) = args.duration {
         scenario = scenario.with_duration(d).map_err(|e| e.to_string())?;
     }
+    let plan = plan_policies(args, &scenario)?;
     let out = args.out.clone().unwrap_or_else(|| default_out(args.mode));
     std::fs::create_dir_all(&out)
         .map_err(|e| format!("cannot create the folder {}: {e}", out.display()))?;
     let prefix = fresh_prefix();
+    // Written first: another process (`controller push-policy`, `trainer --push`) finds the
+    // running pair's services by it.
+    std::fs::write(out.join("prefix"), format!("{prefix}\n"))
+        .map_err(|e| format!("cannot write {}: {e}", out.join("prefix").display()))?;
+    let _ = std::fs::remove_file(out.join(SWAP_RECORD));
+    if !args.quiet {
+        for n in &plan.notes {
+            eprintln!("sil: {n}");
+        }
+        if args.mode == TimeMode::Realtime && !plan.pd_only {
+            eprintln!(
+                "sil: prefix {prefix} (also in {}); push a policy into this run with \
+                 `controller push-policy --prefix {prefix} FILE` or `trainer ... --push {prefix}`",
+                out.join("prefix").display()
+            );
+        }
+    }
     let ncpu = os::cpus_online();
     let pin_cpu = match args.pin {
         Pin::Cpu(c) if c >= ncpu => {
@@ -399,7 +634,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, String> {
         .spawn()
         .map_err(|e| format!("cannot start {}: {e}", plant_bin.display()))?;
     prepare(plant.id(), &mut refused, "plant");
-    let ctrl_args = controller_args(&scenario, &prefix, args);
+    let ctrl_args = controller_args(&scenario, &prefix, args, &plan, &out);
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, String> {
         let (o, e) = log("controller.log")?;
         let child = Command::new(&controller_bin)
@@ -546,8 +781,16 @@ pub fn run(args: &RunArgs) -> Result<RunResult, String> {
         wait: if args.busy_poll { "busy-poll" } else { "event" }.into(),
         refused,
     };
+    let policy_swaps = merge_swaps(
+        policy_swaps.unwrap_or_default(),
+        &read_swap_record(&out.join(SWAP_RECORD)),
+        scenario.dt,
+        &prefix,
+    );
     let ctx = Collected {
         args,
+        policies: &plan,
+        policy_swaps: &policy_swaps,
         scenario: &scenario,
         scenario_path: scenario_path.as_deref(),
         out: &out,
@@ -559,67 +802,58 @@ pub fn run(args: &RunArgs) -> Result<RunResult, String> {
         floor_us,
         conditions,
     };
-    let mut result = crate::outputs::write_all(ctx)?;
-    add_policy_outcomes(&mut result, policy_swaps)?;
-    Ok(result)
+    crate::outputs::write_all(ctx)
 }
 
-/// Adds `policy_swaps` (and the safety monitor's trip, if the controller logged one) to
-/// summary.json and report.md.
-fn add_policy_outcomes(result: &mut RunResult, swaps: Option<Vec<Value>>) -> Result<(), String> {
-    let log = std::fs::read_to_string(result.out.join("controller.log")).unwrap_or_default();
-    let trip = log
+/// The controller's swap record (one JSON object a line; a torn last line of a killed
+/// controller is skipped).
+pub fn read_swap_record(path: &Path) -> Vec<Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
         .lines()
-        .find(|l| l.contains("safety monitor tripped"))
-        .map(|l| l.trim_start_matches("controller: ").to_string());
-    if let Some(obj) = result.summary.as_object_mut() {
-        obj.insert(
-            "policy_swaps".into(),
-            Value::Array(swaps.clone().unwrap_or_default()),
-        );
-        obj.insert(
-            "monitor_trip".into(),
-            trip.clone().map_or(Value::Null, Value::String),
-        );
-    }
-    let p = result.out.join("summary.json");
-    std::fs::write(
-        &p,
-        serde_json::to_string_pretty(&result.summary).unwrap_or_default() + "\n",
-    )
-    .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
-    let mut md = String::new();
-    if let Some(swaps) = swaps.filter(|s| !s.is_empty()) {
-        md.push_str("\n## Policy swaps\n\n| at t [s] | at step | file | outcome | reason |\n|---|---|---|---|---|\n");
-        for s in swaps {
-            md.push_str(&format!(
-                "| {} | {} | {} | {} | {} |\n",
-                s["at_s"],
-                s["at_step"],
-                s["file"].as_str().unwrap_or(""),
-                s["outcome"].as_str().unwrap_or(""),
-                s["reason"].as_str().unwrap_or("")
-            ));
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .collect()
+}
+
+/// `summary.json`'s `policy_swaps`: the swaps `sil --swap` sent, and every other swap the
+/// controller recorded (pushed by `controller push-policy`, `trainer --push`, ...), ordered by
+/// step. A controller record is matched to the `--swap` it acknowledged by (step, hash,
+/// outcome).
+pub fn merge_swaps(mut sent: Vec<Value>, record: &[Value], dt: f64, prefix: &str) -> Vec<Value> {
+    let mut matched = vec![false; sent.len()];
+    let mut external = Vec::new();
+    for r in record {
+        let hit = sent.iter().enumerate().position(|(i, s)| {
+            !matched[i]
+                && s["at_step"] == r["at_step"]
+                && s["hash"] == r["hash"]
+                && s["outcome"] == r["outcome"]
+        });
+        match hit {
+            Some(i) => matched[i] = true,
+            None => external.push(json!({
+                "at_s": r["at_step"].as_f64().map(|k| k * dt),
+                "at_step": r["at_step"],
+                "file": Value::Null,
+                "hash": r["hash"],
+                "role": r["role"],
+                "outcome": r["outcome"],
+                "reason": r["reason"],
+                "source": format!("pushed to {prefix}/policy"),
+            })),
         }
     }
-    if let Some(t) = trip {
-        md.push_str(&format!("\n## Safety monitor\n\n{t}\n"));
-    }
-    if !md.is_empty() {
-        use std::io::Write as _;
-        let p = result.out.join("report.md");
-        OpenOptions::new()
-            .append(true)
-            .open(&p)
-            .and_then(|mut f| f.write_all(md.as_bytes()))
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
-    }
-    Ok(())
+    sent.extend(external);
+    // Stable: equal steps keep their order; unsent swaps (no step) go last.
+    sent.sort_by_key(|s| s["at_step"].as_u64().unwrap_or(u64::MAX));
+    sent
 }
 
 /// What the launcher hands to the output writers.
 pub struct Collected<'a> {
     pub args: &'a RunArgs,
+    pub policies: &'a PolicyPlan,
+    pub policy_swaps: &'a [Value],
     pub scenario: &'a Scenario,
     pub scenario_path: Option<&'a Path>,
     pub out: &'a Path,

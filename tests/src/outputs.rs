@@ -137,6 +137,11 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
     let mode = if realtime { "realtime" } else { "lockstep" };
     let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
     let plant_wall = num(&plant, &["wall_s"]);
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
+    let monitor_trip = log
+        .lines()
+        .find(|l| l.contains("safety monitor tripped"))
+        .map(|l| l.trim_start_matches("controller: ").to_string());
     let summary = json!({
         "mode": mode,
         "scenario": ctx.scenario.name,
@@ -170,6 +175,9 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
             "max_missed_commands": ctx.scenario.pass.max_missed_commands,
             "max_safe_mode_steps": ctx.scenario.pass.max_safe_mode_steps,
         },
+        "policies": ctx.policies.to_json(),
+        "policy_swaps": ctx.policy_swaps,
+        "monitor_trip": monitor_trip,
         "report": report,
     });
     let lat = latencies(&rows, &ctx.floor_us, realtime);
@@ -212,10 +220,11 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
         serde_json::to_string_pretty(&timing).unwrap_or_default() + "\n",
     )?;
     let plots = crate::plots::write_all(out, &rows, &lat, ctx.scenario.dt);
-    let md = report_md(&ctx, &summary, &lat, &plots);
+    let mut md = report_md(&ctx, &summary, &lat, &plots);
+    md.push_str(&policies_md(&ctx, monitor_trip.as_deref()));
     write("report.md", md.clone())?;
     if !ctx.args.quiet {
-        print!("{}", short(&summary, &lat, out));
+        print!("{}", short(&summary, &lat, out, ctx.policies));
     }
     Ok(RunResult {
         out: out.to_path_buf(),
@@ -228,7 +237,68 @@ fn lat_of<'a>(lat: &'a [(&str, Latency)], name: &str) -> Option<&'a Latency> {
     lat.iter().find(|(n, _)| *n == name).map(|(_, l)| l)
 }
 
-fn short(summary: &Value, lat: &[(&str, Latency)], out: &Path) -> String {
+/// report.md's sections on the policies: what flew from the start, the swaps, the monitor.
+fn policies_md(ctx: &Collected, monitor_trip: Option<&str>) -> String {
+    let mut md = String::from("\n## Policies\n\n");
+    let plan = ctx.policies;
+    if plan.pd_only {
+        md.push_str("PD baseline only (`--pd-only`): no policies, no swap service.\n");
+    } else {
+        md.push_str("| level | file | hash | source |\n|---|---|---|---|\n");
+        for (name, p) in [("tether", &plan.tether), ("satellite", &plan.satellite)] {
+            match p {
+                Some(p) => {
+                    let _ = writeln!(
+                        md,
+                        "| {name} | {} | {:08x} | {} |",
+                        crate::launcher::shown(&p.file),
+                        p.hash,
+                        p.source
+                    );
+                }
+                None => {
+                    let _ = writeln!(md, "| {name} | none (PD alone) | | |");
+                }
+            }
+        }
+        let _ = writeln!(
+            md,
+            "\nThe trace's `policy` column starts at {:08x}.",
+            plan.pair_hash()
+        );
+    }
+    for n in &plan.notes {
+        let _ = writeln!(md, "- {n}");
+    }
+    if !ctx.policy_swaps.is_empty() {
+        md.push_str("\n## Policy swaps\n\n| at t [s] | at step | file | hash | source | outcome | reason |\n|---|---|---|---|---|---|---|\n");
+        for s in ctx.policy_swaps {
+            let text = |k: &str| s[k].as_str().unwrap_or("").to_string();
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} |",
+                s["at_s"],
+                s["at_step"],
+                text("file"),
+                text("hash"),
+                text("source"),
+                text("outcome"),
+                text("reason")
+            );
+        }
+    }
+    if let Some(t) = monitor_trip {
+        let _ = writeln!(md, "\n## Safety monitor\n\n{t}");
+    }
+    md
+}
+
+fn short(
+    summary: &Value,
+    lat: &[(&str, Latency)],
+    out: &Path,
+    policies: &crate::launcher::PolicyPlan,
+) -> String {
     let mut s = String::new();
     let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
     let _ = writeln!(
@@ -251,6 +321,18 @@ fn short(summary: &Value, lat: &[(&str, Latency)], out: &Path) -> String {
         g("safe_mode_steps"),
         g("sequence_gaps")
     );
+    let _ = writeln!(s, "  {}", policies.line());
+    let swaps = g("policy_swaps");
+    let swaps = swaps.as_array().map_or(&[][..], Vec::as_slice);
+    if !swaps.is_empty() {
+        let accepted = swaps.iter().filter(|s| s["outcome"] == "accepted").count();
+        let _ = writeln!(
+            s,
+            "  policy swaps {} ({accepted} accepted, {} rejected)",
+            swaps.len(),
+            swaps.len() - accepted
+        );
+    }
     if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
         let _ = writeln!(
             s,

@@ -7,14 +7,19 @@ use common::*;
 
 const WATCHDOG: Duration = Duration::from_secs(120);
 
-fn sil_run(out: &std::path::Path, scenario: &std::path::Path) -> std::process::Output {
+fn sil_run(
+    out: &std::path::Path,
+    scenario: &std::path::Path,
+    extra: &[&str],
+) -> std::process::Output {
     let mut cmd = sil();
     cmd.arg("run")
         .arg("--scenario")
         .arg(scenario)
         .arg("--out")
         .arg(out)
-        .arg("--quiet");
+        .arg("--quiet")
+        .args(extra);
     output_within(cmd, WATCHDOG, "sil run")
 }
 
@@ -22,7 +27,8 @@ fn sil_run(out: &std::path::Path, scenario: &std::path::Path) -> std::process::O
 fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
     let dir = tmp("identical");
     let scen = scenario("brief");
-    let out = sil_run(&dir.join("sil"), &scen);
+    // PD only: `simulate` flies the PD baseline (sil's default adds the shipped policies).
+    let out = sil_run(&dir.join("sil"), &scen, &["--pd-only"]);
     assert!(
         out.status.success(),
         "sil failed: {}\n{}",
@@ -90,8 +96,9 @@ fn two_lockstep_runs_in_parallel_give_identical_results() {
     let scen = scenario("brief");
     let (a, b) = (dir.join("a"), dir.join("b"));
     let (sa, sb) = (scen.clone(), scen.clone());
-    let ta = std::thread::spawn(move || sil_run(&a, &sa));
-    let tb = std::thread::spawn(move || sil_run(&b, &sb));
+    // With the default policies: the learned terms are as deterministic as PD.
+    let ta = std::thread::spawn(move || sil_run(&a, &sa, &[]));
+    let tb = std::thread::spawn(move || sil_run(&b, &sb, &[]));
     let (oa, ob) = (ta.join().unwrap(), tb.join().unwrap());
     assert!(
         oa.status.success(),

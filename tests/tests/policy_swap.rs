@@ -27,23 +27,6 @@ fn init(role: &str, seed: u32, out: &Path) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-/// (step, policy hash) of every trace row.
-fn policy_column(trace: &Path) -> Vec<(u64, String)> {
-    let text = std::fs::read_to_string(trace).unwrap();
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let (ks, kp) = (
-        head.iter().position(|h| *h == "step").unwrap(),
-        head.iter().position(|h| *h == "policy").unwrap(),
-    );
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (f[ks].parse().unwrap(), f[kp].to_string())
-        })
-        .collect()
-}
-
 #[test]
 fn swaps_in_a_realtime_run_land_at_their_acknowledged_steps() {
     let d = tmp("policy-swap");

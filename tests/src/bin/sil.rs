@@ -51,15 +51,23 @@ enum Cmd {
         /// Print only errors.
         #[arg(long)]
         quiet: bool,
-        /// Tether policy file the controller starts with (PD + policy).
+        /// Tether policy file the controller starts with (PD + policy), instead of the
+        /// shipped policies/tether.policy.
         #[arg(long, value_name = "FILE")]
         tether_policy: Option<PathBuf>,
-        /// Satellite policy file the controller starts with.
+        /// Satellite policy file the controller starts with, instead of the shipped
+        /// policies/satellite.policy.
         #[arg(long, value_name = "FILE")]
         satellite_policy: Option<PathBuf>,
-        /// PD baseline only: no policies, no swap service.
-        #[arg(long, conflicts_with_all = ["tether_policy", "satellite_policy", "swap"])]
+        /// PD baseline only: no policies, no swap service. Without it (and without the two
+        /// flags above) the shipped policies/tether.policy and policies/satellite.policy fly,
+        /// those that exist.
+        #[arg(long, conflicts_with_all = ["tether_policy", "satellite_policy", "swap", "policy_dir"])]
         pd_only: bool,
+        /// Folder of the default policies (tether.policy, satellite.policy) instead of the
+        /// shipped policies/.
+        #[arg(long, value_name = "DIR")]
+        policy_dir: Option<PathBuf>,
         /// Swap in the policy FILE when the plant reaches SECONDS (repeatable); outcomes go to
         /// summary.json `policy_swaps`.
         #[arg(long, value_name = "SECONDS:FILE", value_parser = parse_swap)]
@@ -100,6 +108,7 @@ fn main() -> ExitCode {
                 tether_policy,
                 satellite_policy,
                 pd_only,
+                policy_dir,
                 swap,
             },
     } = Cli::parse();
@@ -116,6 +125,7 @@ fn main() -> ExitCode {
         tether_policy,
         satellite_policy,
         pd_only,
+        policy_dir,
         swaps: swap,
     };
     match launcher::run(&args) {

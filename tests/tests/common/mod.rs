@@ -141,3 +141,36 @@ pub fn wait_for_file(path: &Path, limit: Duration) {
         std::thread::sleep(Duration::from_millis(10));
     }
 }
+
+/// (step, policy hash) of every trace row.
+pub fn policy_column(trace: &Path) -> Vec<(u64, String)> {
+    let text = std::fs::read_to_string(trace).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (ks, kp) = (
+        head.iter().position(|h| *h == "step").unwrap(),
+        head.iter().position(|h| *h == "policy").unwrap(),
+    );
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[ks].parse().unwrap(), f[kp].to_string())
+        })
+        .collect()
+}
+
+/// The shipped policy `policies/NAME` of this workspace, if it exists.
+pub fn shipped_policy(name: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../policies")
+        .join(name);
+    p.is_file().then_some(p)
+}
+
+/// The hash (CRC-32) of a policy file, as the controller reports it.
+pub fn policy_hash(path: &Path) -> u32 {
+    let bytes = std::fs::read(path).unwrap();
+    msgs::policy::decode(&bytes)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .hash()
+}

@@ -42,6 +42,10 @@ pub struct Args {
     /// Do not serve `<prefix>/policy` (no runtime swaps with `controller push-policy`).
     #[arg(long)]
     no_swap: bool,
+    /// Append each swap's outcome to FILE as a JSON line (`sil run` reads it for
+    /// summary.json's `policy_swaps`, swaps pushed by anyone included).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_swap")]
+    swap_record: Option<std::path::PathBuf>,
     /// How long a policy output may stay saturated before the safety monitor drops the
     /// controller to PD only [s] (at the 10 ms control period).
     #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
@@ -156,7 +160,8 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let stats = if args.no_swap {
         run(&mut controller, &config, &mut NoSwap)?
     } else {
-        let (swaps, mut hook) = SwapService::start(&args.prefix)?;
+        let (swaps, mut hook) =
+            SwapService::start_recording(&args.prefix, args.swap_record.as_deref())?;
         let stats = run(&mut controller, &config, &mut hook);
         let records = swaps.stop();
         let accepted = records.iter().filter(|r| r.accepted).count();

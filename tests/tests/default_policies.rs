@@ -1,0 +1,167 @@
+//! `sil run` flies the shipped policies by default: `policies/tether.policy` (and
+//! `policies/satellite.policy` once one is shipped); `--pd-only` flies the baseline; a missing
+//! default is skipped with one line; a bad one is refused before anything starts.
+mod common;
+
+use std::path::Path;
+use std::time::Duration;
+
+use common::*;
+use msgs::policy::pair_hash;
+use serde_json::Value;
+
+const WATCHDOG: Duration = Duration::from_secs(120);
+
+fn tether_length_error(summary: &Value) -> f64 {
+    summary["report"]["tether_length_error"]["ss_max_abs"]
+        .as_f64()
+        .unwrap()
+}
+
+#[test]
+fn the_default_run_flies_the_shipped_tether_policy_and_beats_pd_on_tether_length() {
+    let tether = shipped_policy("tether.policy").expect("policies/tether.policy is shipped");
+    let th = policy_hash(&tether);
+    let sh = shipped_policy("satellite.policy").map(|p| policy_hash(&p));
+    let d = tmp("defaults");
+    // The README's command: the 100 s deployment, no flags.
+    let mut cmd = sil();
+    cmd.arg("run").arg("--out").arg(d.join("default"));
+    let o = output_within(cmd, WATCHDOG, "sil run");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(
+        stdout.contains(&format!(
+            "policies: tether policies/tether.policy {th:08x} (default)"
+        )) || stdout.contains(&format!("{th:08x} (default)")),
+        "{stdout}"
+    );
+    if sh.is_none() {
+        // Exactly one line says the satellite level flies PD, and it is not an error.
+        let lines: Vec<&str> = stderr
+            .lines()
+            .filter(|l| l.contains("no satellite policy at"))
+            .collect();
+        assert_eq!(lines.len(), 1, "{stderr}");
+        assert!(lines[0].contains("fly PD alone"), "{stderr}");
+    }
+    let summary = json(&d.join("default/summary.json"));
+    let p = &summary["policies"];
+    assert_eq!(p["pd_only"], false);
+    assert_eq!(p["tether"]["hash"], format!("{th:08x}"));
+    assert_eq!(p["tether"]["source"], "default");
+    assert!(p["tether"]["file"]
+        .as_str()
+        .unwrap()
+        .ends_with("policies/tether.policy"));
+    match sh {
+        Some(h) => assert_eq!(p["satellite"]["hash"], format!("{h:08x}")),
+        None => assert_eq!(p["satellite"], Value::Null),
+    }
+    let pair = format!("{:08x}", pair_hash(Some(th), sh));
+    assert_eq!(p["trace_policy_at_start"], pair);
+    // Every step of the trace was flown by that pair.
+    let col = policy_column(&d.join("default/trace.csv"));
+    assert_eq!(col.len(), 10_001);
+    assert!(col.iter().all(|(_, h)| *h == pair), "{:?}", &col[..2]);
+    let report = std::fs::read_to_string(d.join("default/report.md")).unwrap();
+    assert!(report.contains("## Policies"), "{report}");
+    assert!(report.contains(&format!("{th:08x} | default")), "{report}");
+
+    // The baseline on the same scenario.
+    let mut cmd = sil();
+    cmd.args(["run", "--pd-only", "--quiet", "--out"])
+        .arg(d.join("pd"));
+    let o = output_within(cmd, WATCHDOG, "sil run --pd-only");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let pd = json(&d.join("pd/summary.json"));
+    assert_eq!(pd["policies"]["pd_only"], true);
+    assert_eq!(pd["policies"]["tether"], Value::Null);
+    assert!(policy_column(&d.join("pd/trace.csv"))
+        .iter()
+        .all(|(_, h)| h == "00000000"));
+    let (sac, base) = (tether_length_error(&summary), tether_length_error(&pd));
+    eprintln!("tether length error for t >= 10 s: PD + SAC {sac:.4} m, PD {base:.4} m");
+    assert!(
+        sac < 0.5 * base,
+        "the shipped tether policy does not beat PD clearly: {sac} m vs {base} m"
+    );
+}
+
+fn run_with_policy_dir(dir: &Path, out: &Path) -> std::process::Output {
+    let mut cmd = sil();
+    cmd.args(["run", "--duration", "2", "--scenario"])
+        .arg(scenario("brief"))
+        .arg("--policy-dir")
+        .arg(dir)
+        .arg("--out")
+        .arg(out);
+    output_within(cmd, WATCHDOG, "sil run --policy-dir")
+}
+
+#[test]
+fn missing_default_policies_are_skipped_with_a_line_and_a_bad_one_is_refused() {
+    let d = tmp("policy-dir");
+    let empty = d.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    // Neither default exists: both levels fly PD, one line each, and the run passes.
+    let o = run_with_policy_dir(&empty, &d.join("none"));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    for role in ["tether", "satellite"] {
+        assert_eq!(
+            stderr
+                .lines()
+                .filter(|l| l.starts_with(&format!("sil: no {role} policy at")))
+                .count(),
+            1,
+            "{stderr}"
+        );
+    }
+    let s = json(&d.join("none/summary.json"));
+    assert_eq!(s["policies"]["tether"], Value::Null);
+    assert_eq!(s["policies"]["satellite"], Value::Null);
+    assert_eq!(s["policies"]["notes"].as_array().unwrap().len(), 2);
+    assert!(policy_column(&d.join("none/trace.csv"))
+        .iter()
+        .all(|(_, h)| h == "00000000"));
+
+    // A corrupt default is an error before anything starts (exit 2), naming the file.
+    let bad = d.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    let mut bytes = std::fs::read(shipped_policy("tether.policy").unwrap()).unwrap();
+    bytes[100] ^= 0x01;
+    std::fs::write(bad.join("tether.policy"), bytes).unwrap();
+    let o = run_with_policy_dir(&bad, &d.join("bad-run"));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("the default tether policy")
+            && stderr.contains("bad/tether.policy")
+            && stderr.contains("is not a valid tether policy: policy rejected: CRC-32 mismatch")
+            && stderr.contains("--pd-only"),
+        "{stderr}"
+    );
+    assert!(!d.join("bad-run/trace.csv").exists(), "nothing was started");
+
+    // A satellite policy where the tether one belongs is refused for its role.
+    let wrong = d.join("wrong");
+    std::fs::create_dir_all(&wrong).unwrap();
+    let mut c = controller();
+    c.args([
+        "policy",
+        "init",
+        "--role",
+        "satellite",
+        "--seed",
+        "5",
+        "--out",
+    ])
+    .arg(wrong.join("tether.policy"));
+    assert!(output_within(c, WATCHDOG, "policy init").status.success());
+    let o = run_with_policy_dir(&wrong, &d.join("wrong-run"));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("is not a valid tether policy"), "{stderr}");
+}
