@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output};
 use std::sync::Once;
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 /// The `sil` binary of this build.
 pub fn sil() -> Command {
@@ -19,35 +19,118 @@ pub fn bin_dir() -> PathBuf {
         .to_path_buf()
 }
 
-/// `plant-sim` and `controller` are other packages' binaries: cargo builds them for
-/// `cargo test --workspace` but not for `cargo test -p ttfs-tests`. Build them once per test
-/// process with the profile sil was built with (a no-op when they are up to date).
+/// The newest modification time of the files under `dir` (recursively).
+fn newest_under(dir: &Path) -> Option<SystemTime> {
+    let mut newest = None;
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if let Ok(t) = e.metadata().and_then(|m| m.modified()) {
+                newest = newest.max(Some(t));
+            }
+        }
+    }
+    newest
+}
+
+/// The newest source input of the workspace crates `crates` (their `src/`, `build.rs`,
+/// `Cargo.toml`, and the workspace's `Cargo.toml` and `Cargo.lock`).
+fn newest_source(crates: &[&str]) -> Option<SystemTime> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut newest = None;
+    let mtime = |p: PathBuf| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    for f in ["Cargo.toml", "Cargo.lock"] {
+        newest = newest.max(mtime(root.join(f)));
+    }
+    for c in crates {
+        newest = newest.max(newest_under(&root.join(c).join("src")));
+        newest = newest.max(mtime(root.join(c).join("Cargo.toml")));
+        newest = newest.max(mtime(root.join(c).join("build.rs")));
+    }
+    newest
+}
+
+/// Why `name` in this build's folder cannot be used as it is: missing, or older than one of
+/// its sources (so a `cargo build` would change it). `None`: fresh.
+fn stale(name: &str, crates: &[&str]) -> Option<String> {
+    let bin = bin_dir().join(name);
+    let built = match std::fs::metadata(&bin).and_then(|m| m.modified()) {
+        Ok(t) => t,
+        Err(_) => return Some(format!("{} is missing", bin.display())),
+    };
+    match newest_source(crates) {
+        Some(src) if src > built => Some(format!("{} is older than its sources", bin.display())),
+        _ => None,
+    }
+}
+
+/// Makes sure the other packages' binaries `bins` (name, package, the crates it is built from)
+/// are in this build's folder and fresh. `cargo test --workspace` builds them itself (each of
+/// those packages has integration tests, so cargo builds and uplifts its binaries before any
+/// test runs) and then nothing is rebuilt here. Only when one is missing or older than its
+/// sources (e.g. under `cargo test -p ttfs-tests`) does this run `cargo build` for them, with
+/// the profile of this test binary, saying why.
+fn ensure(bins: &[(&str, &str, &[&str])]) {
+    let reasons: Vec<String> = bins
+        .iter()
+        .filter_map(|(name, _, crates)| stale(name, crates))
+        .collect();
+    if reasons.is_empty() {
+        return;
+    }
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    cmd.args(["build", "--quiet", "--bins"]);
+    for (_, package, _) in bins {
+        cmd.args(["-p", package]);
+    }
+    let dir = bin_dir();
+    if dir.file_name().is_some_and(|n| n == "release") {
+        cmd.arg("--release");
+    }
+    // Into the same target folder as this test binary: .../target/<profile>/.
+    if let Some(target) = dir.parent() {
+        cmd.env("CARGO_TARGET_DIR", target);
+    }
+    cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
+    eprintln!(
+        "ttfs-tests: {}; building them ({:?})",
+        reasons.join(", "),
+        cmd
+    );
+    let status = cmd.status().expect("cargo runs");
+    assert!(status.success(), "building {reasons:?} failed");
+}
+
+/// `plant-sim` and `controller` (see [`ensure`]), checked once per test process.
 pub fn ensure_binaries() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.args([
-            "build",
-            "--quiet",
-            "-p",
-            "plant-sim",
-            "-p",
-            "controller",
-            "--bins",
-        ]);
-        let dir = bin_dir();
-        if dir.file_name().is_some_and(|n| n == "release") {
-            cmd.arg("--release");
-        }
-        // Into the same target folder as this test binary: .../target/<profile>/.
-        if let Some(target) = dir.parent() {
-            cmd.env("CARGO_TARGET_DIR", target);
-        }
-        cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
-        let status = cmd.status().expect("cargo runs");
-        assert!(status.success(), "building plant-sim and controller failed");
+        ensure(&[
+            (
+                "plant-sim",
+                "plant-sim",
+                &["msgs", "controller", "plant-sim"],
+            ),
+            ("controller", "controller", &["msgs", "controller"]),
+        ])
     });
+}
+
+/// The `trainer` binary of this build (see [`ensure`]).
+pub fn trainer() -> Command {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        ensure(&[(
+            "trainer",
+            "trainer",
+            &["msgs", "controller", "plant-sim", "trainer"],
+        )])
+    });
+    Command::new(bin_dir().join("trainer"))
 }
 
 pub fn plant_sim() -> Command {
