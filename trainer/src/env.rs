@@ -15,15 +15,15 @@ use controller::core::normalise::{
     self, ActionBounds, ObsMargins, SatelliteObsBounds, TetherObsBounds, SATELLITE_ACT_DIM,
     SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
-use controller::core::pd;
-use controller::{Gains, Reference, ReferenceParams};
-use msgs::{State, STATE_DIM, TETHER_ENDS};
+use controller::core::policy::TetherMlp;
+use controller::core::{AnyPolicy, Mode};
+use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
+use msgs::{Command, State, STATE_DIM, TETHER_ENDS};
 use plant_sim::dynamics::Input;
 use plant_sim::integrate::rk4_step;
 use plant_sim::{Plant, Scenario};
 use serde::{Deserialize, Serialize};
 
-use crate::frozen::FrozenPolicy;
 use crate::rng::Rng;
 
 /// Which agent an environment trains.
@@ -39,8 +39,9 @@ pub enum LevelKind {
 #[derive(Debug, Clone)]
 pub enum Level {
     Tether,
-    /// The frozen tether policy that drives the reels beside nu_b.
-    Satellite(Box<FrozenPolicy>),
+    /// The frozen tether policy (its flight `.policy` bytes) that drives the reels beside
+    /// nu_b, inside the real [`Controller`].
+    Satellite(Vec<u8>),
     Central,
 }
 
@@ -108,6 +109,16 @@ pub struct EnvConfig {
     pub tether_noise: [f64; 2],
     /// Reset noise (Eq. 23): position [m] and velocity [m/s], uniform +-.
     pub satellite_noise: [f64; 2],
+    /// Share of the random resets drawn from t in [0, early_window) instead of the whole
+    /// reference: the stiff start of the deployment (ramp, largest errors) is where a
+    /// deterministic run from t = 0 fails, and uniform starts visit it ~10 % of the time.
+    pub early_fraction: f64,
+    /// The early window [s] of `early_fraction`.
+    pub early_window: f64,
+    /// Control periods each action is held for (the control law itself runs every period).
+    /// A longer hold makes each decision's effect on the slow satellite motion visible to
+    /// the critic and stretches the discount horizon (gamma per decision) to match.
+    pub action_repeat: u64,
 }
 
 impl Default for EnvConfig {
@@ -121,6 +132,9 @@ impl Default for EnvConfig {
             satellite_limit: 1.0,
             tether_noise: [0.05, 0.05],
             satellite_noise: [0.05, 0.01],
+            early_fraction: 0.0,
+            early_window: 10.0,
+            action_repeat: 1,
         }
     }
 }
@@ -135,6 +149,10 @@ pub struct Step {
     pub terminated: bool,
     /// The episode reached its length or t_f (bootstrapped, not terminal).
     pub truncated: bool,
+    /// The total thrust u = u_b + u_l applied during the last control period [m/s^2].
+    pub thrust: [f64; 6],
+    /// Control periods the step took (`action_repeat`, fewer at an episode end).
+    pub periods: u64,
 }
 
 /// The observation bounds and action ranges of both agents for one scenario.
@@ -237,26 +255,61 @@ pub fn worst_reward(w: &RewardWeights, level: LevelKind) -> f64 {
 }
 
 /// One training environment.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct FormationEnv {
     pub config: EnvConfig,
     pub level: Level,
     pub scenario: Scenario,
     pub norm: Normalisation,
+    /// The flight control law: PD (Eq. 12 with no learned terms) at the tether and central
+    /// levels, PD + the frozen tether policy at the satellite level. The trained agent's
+    /// term is added to its command.
+    controller: Controller,
     plant: Plant,
-    gains: Gains,
     rp: ReferenceParams,
     y: [f64; STATE_DIM],
     k: u64,
     end: u64,
 }
 
+impl Clone for FormationEnv {
+    fn clone(&self) -> Self {
+        let mut env = FormationEnv::new(
+            self.scenario.clone(),
+            self.level.clone(),
+            self.config.clone(),
+        )
+        .expect("the policy loaded once already");
+        env.y = self.y;
+        env.k = self.k;
+        env.end = self.end;
+        env
+    }
+}
+
 impl FormationEnv {
-    pub fn new(scenario: Scenario, level: Level, config: EnvConfig) -> FormationEnv {
-        FormationEnv {
-            norm: Normalisation::for_scenario(&scenario),
-            plant: scenario.plant(),
+    /// The environment of `level` on `scenario`; fails when the frozen tether policy of the
+    /// satellite level is not a flight tether policy the controller loads.
+    pub fn new(
+        scenario: Scenario,
+        level: Level,
+        config: EnvConfig,
+    ) -> Result<FormationEnv, String> {
+        let mut controller = Controller::new(ControllerConfig {
+            mode: Mode::Pd,
             gains: scenario.gains,
+            reference: scenario.reference_params(),
+        });
+        if let Level::Satellite(bytes) = &level {
+            let mut m = TetherMlp::boxed();
+            m.load_bytes(bytes)
+                .map_err(|e| format!("the frozen tether policy: {e}"))?;
+            controller.activate(AnyPolicy::Tether(m));
+        }
+        Ok(FormationEnv {
+            norm: Normalisation::for_scenario(&scenario),
+            controller,
+            plant: scenario.plant(),
             rp: scenario.reference_params(),
             y: scenario.initial,
             k: 0,
@@ -264,7 +317,7 @@ impl FormationEnv {
             config,
             level,
             scenario,
-        }
+        })
     }
 
     pub fn kind(&self) -> LevelKind {
@@ -346,13 +399,28 @@ impl FormationEnv {
     pub fn reset(&mut self, rng: &mut Rng) -> Vec<f32> {
         let steps = self.scenario.steps;
         self.k = match self.config.reset {
-            ResetMode::Random => rng.below(steps as usize) as u64,
+            ResetMode::Random => {
+                // The extra draw only when asked, so the default stream is unchanged.
+                let early =
+                    self.config.early_fraction > 0.0 && rng.uniform() < self.config.early_fraction;
+                let window = if early {
+                    let w = (self.config.early_window / self.scenario.dt).round() as u64;
+                    w.clamp(1, steps)
+                } else {
+                    steps
+                };
+                rng.below(window as usize) as u64
+            }
             ResetMode::Fixed => 0,
         };
         self.end = (self.k + self.config.episode_steps).min(steps);
         let t = self.scenario.time_of(self.k);
         let rf = Reference::at(t, &self.rp);
         self.y = rf.as_state();
+        // A new episode: the safety monitor starts afresh, as after a policy activation.
+        if let (Some(m), _) = self.controller.deactivate() {
+            self.controller.activate(AnyPolicy::Tether(m));
+        }
         let kind = self.kind();
         if kind != LevelKind::Satellite {
             let [dl, dv] = self.config.tether_noise;
@@ -371,22 +439,18 @@ impl FormationEnv {
         self.observe(&self.state(), &rf)
     }
 
-    /// Applies the normalised action `a` (in [0, 1]) for one control period.
+    /// Applies the normalised action `a` (in [0, 1]) for `action_repeat` control periods
+    /// (fewer when the episode ends first): the control law runs every period, the trained
+    /// agent's term is held. The reward is the sum of the periods' rewards.
     pub fn step(&mut self, a: &[f32]) -> Step {
         assert_eq!(a.len(), self.act_dim(), "action length");
-        let t = self.scenario.time_of(self.k);
-        let s = self.state();
-        let rf = Reference::at(t, &self.rp);
-        // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l.
-        let nu_b = pd::reel_voltage(&self.gains, &s, &rf);
-        let u_b = pd::thrust(&self.gains, &s, &rf);
         let (nu_l, u_l): ([f64; 3], [f64; 6]) = match &self.level {
             Level::Tether => (
                 self.norm.tether_act.denormalise(&[a[0], a[1], a[2]]),
                 [0.0; 6],
             ),
-            Level::Satellite(tether) => (
-                tether.tether_action(&s, &rf),
+            Level::Satellite(_) => (
+                [0.0; 3],
                 self.norm
                     .satellite_act
                     .denormalise(&[a[0], a[1], a[2], a[3], a[4], a[5]]),
@@ -398,12 +462,51 @@ impl FormationEnv {
                     .denormalise(&[a[3], a[4], a[5], a[6], a[7], a[8]]),
             ),
         };
-        let mut input = Input::default();
-        for j in 0..3 {
-            input.nu[j] = nu_b[j] + nu_l[j];
+        let (mut reward, mut periods) = (0.0, 0u64);
+        loop {
+            let (r, failed, u) = self.control_period(&nu_l, &u_l);
+            reward += r;
+            periods += 1;
+            let truncated = !failed && self.k >= self.end;
+            if failed || truncated || periods >= self.config.action_repeat.max(1) {
+                let s = self.state();
+                let obs = if s.is_finite() {
+                    let rf = Reference::at(s.t, &self.rp);
+                    self.observe(&s, &rf)
+                } else {
+                    vec![0.0; self.obs_dim()]
+                };
+                return Step {
+                    obs,
+                    reward,
+                    terminated: failed,
+                    truncated,
+                    thrust: u,
+                    periods,
+                };
+            }
         }
-        for k in 0..6 {
-            input.u[k] = u_b[k] + u_l[k];
+    }
+
+    /// One control period with the learned terms `nu_l`, `u_l`: (reward, failed, total u).
+    fn control_period(&mut self, nu_l: &[f64; 3], u_l: &[f64; 6]) -> (f64, bool, [f64; 6]) {
+        let t = self.scenario.time_of(self.k);
+        let s = self.state();
+        // Eq. (12) as it flies: the controller's command (nu_b, u_b, plus the frozen tether
+        // policy's nu_l at the satellite level), then the trained agent's term on top.
+        let mut cmd = Command::ZERO;
+        let mut input = Input::default();
+        if self.controller.step(&s, &mut cmd).is_ok() {
+            for (j, l) in nu_l.iter().enumerate() {
+                input.nu[j] = cmd.nu[j] + l;
+            }
+            for (k, l) in u_l.iter().enumerate() {
+                input.u[k] = cmd.u[k] + l;
+            }
+        } else {
+            // A non-finite state: the plant diverged; the step below ends the episode.
+            input.nu = [f64::NAN; 3];
+            input.u = [f64::NAN; 6];
         }
         self.y = rk4_step(
             &self.plant,
@@ -417,8 +520,7 @@ impl FormationEnv {
         let s = self.state();
         let rf = Reference::at(self.scenario.time_of(self.k), &self.rp);
         let w = &self.config.rewards;
-        let finite = s.is_finite();
-        let (reward, failed) = if !finite {
+        let (reward, failed) = if !s.is_finite() {
             (worst_reward(w, self.kind()), true)
         } else {
             let tether_failed = length_error(&s, &rf) > self.config.tether_limit;
@@ -432,17 +534,7 @@ impl FormationEnv {
                 ),
             }
         };
-        let obs = if finite {
-            self.observe(&s, &rf)
-        } else {
-            vec![0.0; self.obs_dim()]
-        };
-        Step {
-            obs,
-            reward,
-            terminated: failed,
-            truncated: !failed && self.k >= self.end,
-        }
+        (reward, failed, input.u)
     }
 }
 
@@ -451,7 +543,7 @@ mod tests {
     use super::*;
 
     fn tether_env(cfg: EnvConfig) -> FormationEnv {
-        FormationEnv::new(Scenario::default(), Level::Tether, cfg)
+        FormationEnv::new(Scenario::default(), Level::Tether, cfg).unwrap()
     }
 
     /// Runs `steps` steps from the reference at t = 10 s holding the normalised action `a`;

@@ -16,7 +16,29 @@ use crate::env::{worst_reward, EnvConfig, FormationEnv, Level, LevelKind, ResetM
 use crate::frozen::FrozenPolicy;
 use crate::replay::{Replay, Transition};
 use crate::rng::{Rng, RngState};
-use crate::sac::{Sac, SacConfig};
+use crate::sac::{Sac, SacConfig, LOG_STD_MAX, LOG_STD_MIN};
+
+/// What the warm-up steps (before the first update) act with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WarmupMode {
+    /// Uniform actions in [0, 1] (the whole action range).
+    Uniform,
+    /// The initial actor's stochastic actions (with `sac.near_zero_init`: the baseline plus
+    /// small noise, so the replay starts with baseline-like data).
+    Policy,
+}
+
+/// Which deterministic evaluation is kept as `best.actor.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Selection {
+    /// Longest survival, then the highest reward.
+    SurvivalReward,
+    /// Longest survival, then the smallest reported error for t >= settle_time (the largest
+    /// component |l_j - l_d| or |r_k - r^d_k|, the figure `trainer eval` reports).
+    SurvivalError,
+}
 
 /// Everything a run needs; saved as `config.toml` beside its outputs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,6 +63,14 @@ pub struct RunConfig {
     /// Bootstrap a failure with the worst reward forever (r_min / (1 - gamma)) instead of 0, so
     /// that ending an episode early never pays (the paper's rewards are all negative).
     pub failure_value: bool,
+    /// What the warm-up acts with.
+    pub warmup: WarmupMode,
+    /// Updates after the warm-up in which only the critics learn (critic burn-in).
+    pub actor_delay: u64,
+    /// Which evaluation becomes `best.actor.json`.
+    pub selection: Selection,
+    /// Keep every evaluated actor as `evals/step-N.actor.json`.
+    pub keep_evaluated: bool,
     pub sac: SacConfig,
     pub env: EnvConfig,
 }
@@ -58,6 +88,10 @@ impl Default for RunConfig {
             scenario: String::new(),
             tether_policy: String::new(),
             failure_value: true,
+            warmup: WarmupMode::Uniform,
+            actor_delay: 0,
+            selection: Selection::SurvivalReward,
+            keep_evaluated: false,
             sac: SacConfig::default(),
             env: EnvConfig::default(),
         }
@@ -107,13 +141,41 @@ fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
 }
 
 impl RunConfig {
+    /// The defaults of a level. The tether and central levels keep the settings that trained
+    /// the shipped tether policy ([`RunConfig::default`]). The satellite level starts as a
+    /// residual on PD: a near-zero actor (u_l = 0, log std -1.5), a warm-up with that actor
+    /// instead of uniform actions (which are ten times the useful correction), 5000 updates
+    /// of critic burn-in before the actor moves, a third of
+    /// the episodes from the stiff first 10 s, and the best policy chosen by survival, then
+    /// the reported position error.
+    pub fn default_for(level: LevelKind) -> RunConfig {
+        let mut c = RunConfig {
+            level,
+            ..RunConfig::default()
+        };
+        if level == LevelKind::Satellite {
+            c.sac.near_zero_init = true;
+            c.warmup = WarmupMode::Policy;
+            c.selection = Selection::SurvivalError;
+            c.keep_evaluated = true;
+            c.env.early_fraction = 1.0 / 3.0;
+            c.actor_delay = 5_000;
+        }
+        c
+    }
+
     /// Reads a config TOML; unknown keys and bad values are refused by name.
     pub fn load(path: &Path) -> Result<RunConfig, RunError> {
-        let text = io(path, fs::read_to_string(path))?;
-        let c: RunConfig = toml::from_str(&text)
-            .map_err(|e| RunError::Config(format!("{}: {e}", path.display())))?;
+        let c = RunConfig::parse(path)?;
         c.validate()?;
         Ok(c)
+    }
+
+    /// Reads a config TOML without validating it, for command-line options to complete it
+    /// (e.g. `--tether-policy`); [`RunConfig::validate`] must follow.
+    pub fn parse(path: &Path) -> Result<RunConfig, RunError> {
+        let text = io(path, fs::read_to_string(path))?;
+        toml::from_str(&text).map_err(|e| RunError::Config(format!("{}: {e}", path.display())))
     }
 
     pub fn validate(&self) -> Result<(), RunError> {
@@ -149,6 +211,15 @@ impl RunConfig {
                 "must be finite and > 0 (e.g. 3e-4)",
             );
         }
+        if let Some(lr) = self.sac.actor_lr {
+            if !(lr > 0.0 && lr.is_finite()) {
+                return bad(
+                    "sac.actor_lr",
+                    lr.to_string(),
+                    "must be finite and > 0 (e.g. 3e-5), or left out to use sac.lr",
+                );
+            }
+        }
         if !(0.0..1.0).contains(&self.sac.gamma) {
             return bad(
                 "sac.gamma",
@@ -175,6 +246,41 @@ impl RunConfig {
                 "sac.init_alpha",
                 self.sac.init_alpha.to_string(),
                 "must be > 0",
+            );
+        }
+        if !(LOG_STD_MIN..=LOG_STD_MAX).contains(&self.sac.init_log_std) {
+            return bad(
+                "sac.init_log_std",
+                self.sac.init_log_std.to_string(),
+                &format!("must be in [{LOG_STD_MIN}, {LOG_STD_MAX}] (e.g. -1.5)"),
+            );
+        }
+        if !(self.sac.init_head_scale >= 0.0 && self.sac.init_head_scale.is_finite()) {
+            return bad(
+                "sac.init_head_scale",
+                self.sac.init_head_scale.to_string(),
+                "must be finite and >= 0 (e.g. 0.01)",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.env.early_fraction) {
+            return bad(
+                "env.early_fraction",
+                self.env.early_fraction.to_string(),
+                "must be in [0, 1] (a share of the episodes)",
+            );
+        }
+        if !(self.env.early_window > 0.0 && self.env.early_window.is_finite()) {
+            return bad(
+                "env.early_window",
+                self.env.early_window.to_string(),
+                "must be finite and > 0 [s]",
+            );
+        }
+        if self.env.action_repeat == 0 || self.env.action_repeat > 1000 {
+            return bad(
+                "env.action_repeat",
+                self.env.action_repeat.to_string(),
+                "must be in 1..=1000 control periods",
             );
         }
         if self.env.episode_steps == 0 {
@@ -223,6 +329,13 @@ pub struct EvalRow {
     pub length: u64,
     /// Largest ||l - l_d|| (tether) or ||r - r^d|| (satellite) for t >= settle_time [m].
     pub ss_error: f64,
+    /// Largest component |l_j - l_d| (tether) or |r_k - r^d_k| (satellite) for
+    /// t >= settle_time [m]: the figure `trainer eval` reports (infinite after a failure).
+    #[serde(default)]
+    pub ss_max_abs: f64,
+    /// Integral of the squared total thrust over the run (Eq. 63) [m^2/s^3].
+    #[serde(default)]
+    pub isv: f64,
 }
 
 impl EvalRow {
@@ -230,6 +343,22 @@ impl EvalRow {
     /// bounded by a few per step, so 1e6 per step survived dominates).
     pub fn score(&self) -> f64 {
         self.length as f64 * 1e6 + self.reward
+    }
+
+    /// The order of `selection`: larger is better.
+    pub fn score_by(&self, selection: Selection) -> f64 {
+        match selection {
+            Selection::SurvivalReward => self.score(),
+            // Errors are well under 1e3 m when the run survives (the limits are 1-2 m).
+            Selection::SurvivalError => {
+                let e = if self.ss_max_abs.is_finite() {
+                    self.ss_max_abs.min(1e3)
+                } else {
+                    1e3
+                };
+                self.length as f64 * 1e6 - e * 1e3
+            }
+        }
     }
 }
 
@@ -242,6 +371,10 @@ struct Meta {
     rng_stream: u64,
     rng_word_pos: String,
     opt_steps: u64,
+    /// Actor and temperature optimiser steps (absent in checkpoints from before the critic
+    /// burn-in existed: then equal to `opt_steps`).
+    #[serde(default)]
+    actor_opt_steps: Option<u64>,
     updates: u64,
     replay_head: usize,
     replay_len: usize,
@@ -272,18 +405,19 @@ pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
         LevelKind::Tether => Level::Tether,
         LevelKind::Central => Level::Central,
         LevelKind::Satellite => {
-            let p = crate::export::load_frozen(Path::new(&cfg.tether_policy))
-                .map_err(RunError::Config)?;
+            let path = Path::new(&cfg.tether_policy);
+            let p = crate::export::load_frozen(path).map_err(RunError::Config)?;
             if p.act_dim != 3 || p.sizes[0] != 18 {
                 return Err(RunError::Config(format!(
                     "{} is not a tether policy (sizes {:?}; a tether policy maps 18 -> 3)",
                     cfg.tether_policy, p.sizes
                 )));
             }
-            Level::Satellite(Box::new(p))
+            Level::Satellite(crate::export::policy_bytes(path).map_err(RunError::Config)?)
         }
     };
-    Ok(FormationEnv::new(scenario, level, cfg.env.clone()))
+    FormationEnv::new(scenario, level, cfg.env.clone())
+        .map_err(|e| RunError::Config(format!("{}: {e}", cfg.tether_policy)))
 }
 
 /// The deterministic policy run over the whole scenario from the reference at t = 0, no noise.
@@ -291,11 +425,13 @@ pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps:
     let mut env = env_template.clone();
     env.config.reset = ResetMode::Fixed;
     env.config.episode_steps = env.scenario.steps;
+    // The policy acts every control period, as it flies.
+    env.config.action_repeat = 1;
     env.config.tether_noise = [0.0; 2];
     env.config.satellite_noise = [0.0; 2];
     let mut rng = Rng::seeded(0);
     let mut obs = env.reset(&mut rng);
-    let (mut reward, mut length, mut ss) = (0.0, 0, 0.0f64);
+    let (mut reward, mut length, mut ss, mut ss_abs, mut isv) = (0.0, 0, 0.0f64, 0.0f64, 0.0);
     let settle = env.scenario.settle_time;
     let rp = env.scenario.reference_params();
     loop {
@@ -303,18 +439,27 @@ pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps:
         let st = env.step(&a);
         reward += st.reward;
         length += 1;
+        isv += st.thrust.iter().map(|v| v * v).sum::<f64>() * env.scenario.dt;
         let s = env.state();
         if s.t >= settle - 1e-9 && s.is_finite() {
             let rf = controller::Reference::at(s.t, &rp);
-            let e = match env.kind() {
-                LevelKind::Tether => crate::env::length_error(&s, &rf),
-                _ => crate::env::position_error(&s, &rf),
+            let (e, abs) = match env.kind() {
+                LevelKind::Tether => (
+                    crate::env::length_error(&s, &rf),
+                    (0..3).fold(0.0f64, |m, j| m.max((s.tether_length(j) - rf.l).abs())),
+                ),
+                _ => (
+                    crate::env::position_error(&s, &rf),
+                    (0..6).fold(0.0f64, |m, k| m.max((s.positions()[k] - rf.r[k]).abs())),
+                ),
             };
             ss = ss.max(e);
+            ss_abs = ss_abs.max(abs);
         }
         obs = st.obs;
         if st.terminated {
             ss = f64::INFINITY;
+            ss_abs = f64::INFINITY;
         }
         if st.terminated || st.truncated {
             break;
@@ -325,6 +470,8 @@ pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps:
         reward,
         length,
         ss_error: ss,
+        ss_max_abs: ss_abs,
+        isv,
     }
 }
 
@@ -354,11 +501,11 @@ fn write_csvs(out: &Path, curves: &[EpisodeRow], evals: &[EvalRow]) -> Result<()
     }
     io(&p, fs::write(&p, s))?;
     let p = out.join("evals.csv");
-    let mut s = String::from("total_steps,reward,length,ss_error\n");
+    let mut s = String::from("total_steps,reward,length,ss_error,ss_max_abs,isv\n");
     for r in evals {
         s.push_str(&format!(
-            "{},{},{},{}\n",
-            r.total_steps, r.reward, r.length, r.ss_error
+            "{},{},{},{},{},{}\n",
+            r.total_steps, r.reward, r.length, r.ss_error, r.ss_max_abs, r.isv
         ));
     }
     io(&p, fs::write(&p, s))
@@ -422,8 +569,13 @@ fn load_checkpoint(
     let p = out.join("checkpoint.safetensors");
     let t: HashMap<String, Tensor> = candle_core::safetensors::load(&p, &Device::Cpu)
         .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
-    sac.restore(&t, meta.opt_steps, meta.updates)
-        .map_err(RunError::Checkpoint)?;
+    sac.restore(
+        &t,
+        meta.opt_steps,
+        meta.actor_opt_steps.unwrap_or(meta.opt_steps),
+        meta.updates,
+    )
+    .map_err(RunError::Checkpoint)?;
     let get = |k: &str| -> Result<Vec<f32>, RunError> {
         t.get(k)
             .ok_or_else(|| RunError::Checkpoint(format!("no `{k}` in {}", p.display())))?
@@ -505,6 +657,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         rng_stream: 0,
         rng_word_pos: String::new(),
         opt_steps: 0,
+        actor_opt_steps: None,
         updates: 0,
         replay_head: 0,
         replay_len: 0,
@@ -569,19 +722,22 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         let (mut ep_reward, mut ep_len) = (0.0, 0u64);
         let terminated = loop {
             let te = Instant::now();
-            let a = if meta.total_steps < cfg.warmup_steps {
+            let a = if meta.total_steps < cfg.warmup_steps && cfg.warmup == WarmupMode::Uniform {
                 (0..ad).map(|_| rng.uniform() as f32).collect()
             } else {
                 sac.sample_action(&obs, &mut rng)?
             };
             let st = env.step(&a);
             ep_reward += st.reward;
-            ep_len += 1;
+            ep_len += st.periods;
             meta.total_steps += 1;
+            // The agent learns the mean reward per control period of its decision, so the
+            // reward scale (and the failure value) is independent of the action repeat.
+            let r = st.reward / st.periods as f64;
             let (rew, done) = if st.terminated {
-                ((st.reward + fail_bootstrap) as f32, 1.0)
+                ((r + fail_bootstrap) as f32, 1.0)
             } else {
-                (st.reward as f32, 0.0)
+                (r as f32, 0.0)
             };
             replay.push(&Transition {
                 obs: &obs,
@@ -595,7 +751,8 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
             if meta.total_steps >= cfg.warmup_steps {
                 let tu = Instant::now();
                 let batch = replay.sample(cfg.sac.batch, &mut rng);
-                sac.update(&batch, &mut rng)?;
+                let actor = sac.updates >= cfg.actor_delay;
+                sac.update_parts(&batch, &mut rng, actor)?;
                 meta.update_seconds += tu.elapsed().as_secs_f64();
             }
             // `total_steps` is reached at an episode end, never inside one, so a run stopped
@@ -626,7 +783,14 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
             write_csvs(out, &meta.curves, &meta.evals)?;
             // Best = survives longest, then the highest reward: a policy that fails early
             // collects fewer (negative) rewards and must not win on that.
-            let score = row.score();
+            if cfg.keep_evaluated {
+                let d = out.join("evals");
+                io(&d, fs::create_dir_all(&d))?;
+                let p = d.join(format!("step-{}.actor.json", meta.total_steps));
+                crate::export::write_policy(&p, &policy, &env, cfg, meta.total_steps)
+                    .map_err(RunError::Config)?;
+            }
+            let score = row.score_by(cfg.selection);
             if meta.best_reward.is_none_or(|b| score > b) {
                 meta.best_reward = Some(score);
                 let p = out.join("best.actor.json");
@@ -644,7 +808,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 &bar,
                 format!(
                 "[{:?}] step {} episode {} reward {:.1} len {} | updates/s {:.0} env steps/s {:.0} \
-                 alpha {:.4} | last eval reward {:.1} ss error {:.4} m",
+                 alpha {:.4} | last eval reward {:.1} len {} ss error {:.4} m (max abs {:.4} m) ISV {:.2}",
                 cfg.level,
                 meta.total_steps,
                 meta.episode,
@@ -654,7 +818,10 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 meta.total_steps as f64 / meta.env_seconds.max(1e-9),
                 sac.alpha()?,
                 last.map_or(f64::NAN, |e| e.reward),
+                last.map_or(0, |e| e.length),
                 last.map_or(f64::NAN, |e| e.ss_error),
+                last.map_or(f64::NAN, |e| e.ss_max_abs),
+                last.map_or(f64::NAN, |e| e.isv),
             ),
             );
         }
@@ -662,6 +829,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
             next_ckpt =
                 (meta.total_steps / cfg.checkpoint_every.max(1) + 1) * cfg.checkpoint_every.max(1);
             meta.opt_steps = sac.critic_opt.t;
+            meta.actor_opt_steps = Some(sac.actor_opt.t);
             meta.updates = sac.updates;
             meta.replay_head = replay.head;
             meta.replay_len = replay.len;

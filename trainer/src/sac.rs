@@ -25,6 +25,9 @@ pub struct SacConfig {
     /// Adam learning rate of actor, critics and temperature (Table 2: 3e-5; 3e-4 is the common
     /// default and learns faster).
     pub lr: f64,
+    /// Adam learning rate of the actor alone when set (a slower actor than critics: two
+    /// time scales, so the actor follows a critic that has settled).
+    pub actor_lr: Option<f64>,
     /// Discount factor gamma.
     pub gamma: f64,
     /// Polyak coefficient tau of the target critics.
@@ -35,6 +38,15 @@ pub struct SacConfig {
     pub init_alpha: f64,
     /// Target entropy; `None` means -dim(a).
     pub target_entropy: Option<f64>,
+    /// Residual-RL start: the actor's output layer is scaled by `init_head_scale`, its mean
+    /// biases set to 0 (action 0.5, the middle of the range: u_l = 0 for the symmetric
+    /// satellite range) and its log-std biases to `init_log_std`, so the first policy is
+    /// the baseline plus small noise. `false`: PyTorch's default initialisation throughout.
+    pub near_zero_init: bool,
+    /// Log standard deviation of the initial actor when `near_zero_init`.
+    pub init_log_std: f64,
+    /// Scale of the initial output-layer weights when `near_zero_init`.
+    pub init_head_scale: f64,
 }
 
 impl Default for SacConfig {
@@ -42,11 +54,15 @@ impl Default for SacConfig {
         SacConfig {
             hidden: vec![64, 64],
             lr: 3e-4,
+            actor_lr: None,
             gamma: 0.99,
             tau: 0.005,
             batch: 256,
             init_alpha: 0.1,
             target_entropy: None,
+            near_zero_init: false,
+            init_log_std: -1.5,
+            init_head_scale: 0.01,
         }
     }
 }
@@ -165,6 +181,23 @@ impl Sac {
     pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, rng: &mut Rng) -> Result<Sac> {
         let dev = Device::Cpu;
         let actor = Actor::new(obs_dim, act_dim, &config.hidden, rng, &dev)?;
+        if config.near_zero_init {
+            // After the default draw, so the RNG stream (and every other network) is the same
+            // with and without it.
+            let last = actor.net.layers.last().expect("the actor has layers");
+            let w = last.w.as_tensor().affine(config.init_head_scale, 0.0)?;
+            last.w.set(&w)?;
+            let b: Vec<f32> = (0..2 * act_dim)
+                .map(|i| {
+                    if i < act_dim {
+                        0.0
+                    } else {
+                        config.init_log_std as f32
+                    }
+                })
+                .collect();
+            last.b.set(&Tensor::from_vec(b, 2 * act_dim, &dev)?)?;
+        }
         let mut qs = vec![obs_dim + act_dim];
         qs.extend_from_slice(&config.hidden);
         qs.push(1);
@@ -175,7 +208,7 @@ impl Sac {
         q1_target.copy_from(&q1)?;
         q2_target.copy_from(&q2)?;
         let log_alpha = Var::from_vec(vec![config.init_alpha.ln() as f32], 1, &dev)?;
-        let actor_opt = Adam::new(&actor.net.vars(), config.lr);
+        let actor_opt = Adam::new(&actor.net.vars(), config.actor_lr.unwrap_or(config.lr));
         let critic_vars: Vec<&Var> = q1.vars().into_iter().chain(q2.vars()).collect();
         let critic_opt = Adam::new(&critic_vars, config.lr);
         let alpha_opt = Adam::new(&[&log_alpha], config.lr);
@@ -224,6 +257,18 @@ impl Sac {
     /// The three losses touch disjoint parameters (targets and cross terms use detached
     /// weights), so one backward pass serves all three.
     pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> Result<UpdateStats> {
+        self.update_parts(batch, rng, true)
+    }
+
+    /// [`Sac::update`], or with `actor = false` the critics alone (a critic burn-in: the
+    /// actor and the temperature stay as they are while the critics learn the initial
+    /// policy's values, so a random critic never drags a residual actor off the baseline).
+    pub fn update_parts(
+        &mut self,
+        batch: &Batch,
+        rng: &mut Rng,
+        actor: bool,
+    ) -> Result<UpdateStats> {
         let (n, od, ad) = (batch.len, self.obs_dim, self.act_dim);
         let dev = &self.device;
         let obs = Tensor::from_slice(&batch.obs, (n, od), dev)?; // [N, obs]
@@ -248,6 +293,21 @@ impl Sac {
         let q2 = self.q(&self.q2, &obs, &act, false)?;
         let critic_loss =
             ((q1 - &y)?.sqr()?.mean_all()? + (q2 - &y)?.sqr()?.mean_all()?)?.affine(0.5, 0.0)?;
+
+        if !actor {
+            let grads = critic_loss.backward()?;
+            let critic_vars: Vec<&Var> = self.q1.vars().into_iter().chain(self.q2.vars()).collect();
+            self.critic_opt.step(&critic_vars, &grads)?;
+            self.q1_target.polyak_from(&self.q1, self.config.tau)?;
+            self.q2_target.polyak_from(&self.q2, self.config.tau)?;
+            self.updates += 1;
+            return Ok(UpdateStats {
+                critic_loss: critic_loss.to_scalar::<f32>()?,
+                actor_loss: f32::NAN,
+                alpha: alpha as f32,
+                entropy: f32::NAN,
+            });
+        }
 
         // Eq. (31): alpha log pi(a~|s) - min Q(s, a~), critics detached.
         let eps_now: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
@@ -295,11 +355,14 @@ impl Sac {
         Ok(m)
     }
 
-    /// Restores what [`Sac::tensors`] wrote; the step counters come from the checkpoint's meta.
+    /// Restores what [`Sac::tensors`] wrote; the step counters come from the checkpoint's meta
+    /// (`opt_steps` of the critics, `actor_opt_steps` of the actor and temperature, which lag
+    /// after a critic burn-in).
     pub fn restore(
         &mut self,
         m: &HashMap<String, Tensor>,
         opt_steps: u64,
+        actor_opt_steps: u64,
         updates: u64,
     ) -> std::result::Result<(), String> {
         self.actor.net.load_from("actor", m)?;
@@ -314,9 +377,9 @@ impl Sac {
         self.actor_opt.load_from("opt_actor", m)?;
         self.critic_opt.load_from("opt_critic", m)?;
         self.alpha_opt.load_from("opt_alpha", m)?;
-        self.actor_opt.t = opt_steps;
+        self.actor_opt.t = actor_opt_steps;
         self.critic_opt.t = opt_steps;
-        self.alpha_opt.t = opt_steps;
+        self.alpha_opt.t = actor_opt_steps;
         self.updates = updates;
         Ok(())
     }
@@ -430,7 +493,8 @@ mod tests {
         }
         let saved = a.tensors().unwrap();
         let (mut b, _) = small(16, 1234);
-        b.restore(&saved, a.critic_opt.t, a.updates).unwrap();
+        b.restore(&saved, a.critic_opt.t, a.actor_opt.t, a.updates)
+            .unwrap();
         let mut rng_b = Rng::from_state(&rng.state());
         for _ in 0..5 {
             let ba = replay.sample(64, &mut rng);

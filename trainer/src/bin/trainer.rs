@@ -93,8 +93,10 @@ struct Common {
     /// No progress bar or log lines.
     #[arg(long)]
     quiet: bool,
-    /// Send each new best policy to a running SIL through `controller push-policy --prefix PREFIX`.
-    #[arg(long)]
+    /// Send each new best policy to the running SIL (or controller) of service prefix PREFIX
+    /// (`sil run` writes it to OUT/prefix) and print its acknowledgement; a failed push is
+    /// reported and training goes on.
+    #[arg(long, value_name = "PREFIX")]
     push: Option<String>,
 }
 
@@ -163,8 +165,8 @@ fn build_config(
     tether: Option<&Path>,
 ) -> Result<RunConfig, String> {
     let mut cfg = match &c.config {
-        Some(p) => RunConfig::load(p).map_err(|e| e.to_string())?,
-        None => RunConfig::default(),
+        Some(p) => RunConfig::parse(p).map_err(|e| e.to_string())?,
+        None => RunConfig::default_for(level),
     };
     cfg.level = level;
     if let Some(s) = c.seed {
@@ -220,7 +222,7 @@ fn options(c: &Common, resume: bool) -> RunOptions {
     }
 }
 
-fn report(s: &trainer::run::Summary) {
+fn report(s: &trainer::run::Summary, selection: trainer::run::Selection) {
     println!(
         "{}: {} env steps, {} updates; {:.1} updates/s, {:.0} env steps/s (incl. action sampling); wall {:.0} s",
         s.out.display(),
@@ -233,11 +235,11 @@ fn report(s: &trainer::run::Summary) {
     if let Some(e) = s
         .evals
         .iter()
-        .max_by(|a, b| a.score().total_cmp(&b.score()))
+        .max_by(|a, b| a.score_by(selection).total_cmp(&b.score_by(selection)))
     {
         println!(
-            "  best deterministic eval at step {}: reward {:.1}, length {}, steady-state error {:.4} m",
-            e.total_steps, e.reward, e.length, e.ss_error
+            "  best deterministic eval at step {}: reward {:.1}, length {}, steady-state error {:.4} m (largest component {:.4} m), ISV {:.2}",
+            e.total_steps, e.reward, e.length, e.ss_error, e.ss_max_abs, e.isv
         );
     }
 }
@@ -248,13 +250,13 @@ fn run(cli: Cli) -> Result<(), String> {
             let cfg = build_config(LevelKind::Tether, &a.common, a.steps, None)?;
             let s =
                 train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
-            report(&s);
+            report(&s, cfg.selection);
         }
         Cmd::Central(a) => {
             let cfg = build_config(LevelKind::Central, &a.common, a.steps, None)?;
             let s =
                 train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
-            report(&s);
+            report(&s, cfg.selection);
         }
         Cmd::Satellite(a) => {
             let tp = a.tether_policy.as_deref().ok_or(
@@ -263,14 +265,14 @@ fn run(cli: Cli) -> Result<(), String> {
             let cfg = build_config(LevelKind::Satellite, &a.common, a.steps, Some(tp))?;
             let s =
                 train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
-            report(&s);
+            report(&s, cfg.selection);
         }
         Cmd::Pipeline(a) => {
             let t0 = std::time::Instant::now();
             let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
             let tdir = a.out.join("tether");
             let s = train(&cfg, &tdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
-            report(&s);
+            report(&s, cfg.selection);
             let tp = tdir.join("best.actor.json");
             let cfg = build_config(
                 LevelKind::Satellite,
@@ -280,7 +282,7 @@ fn run(cli: Cli) -> Result<(), String> {
             )?;
             let sdir = a.out.join("satellite");
             let s = train(&cfg, &sdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
-            report(&s);
+            report(&s, cfg.selection);
             let tpol = a.out.join("tether.policy");
             let spol = a.out.join("satellite.policy");
             let th = trainer::export::export(&tp, &tpol)?;
