@@ -363,19 +363,63 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
     }
 }
 
-/// `y = W x + b` with `W` stored `[inputs][outputs]`: one vectorisable `y += w_i x_i` per input,
-/// skipping zero inputs (half of a ReLU layer's outputs).
+/// Outputs accumulated in registers at once by [`affine_input_major`]: eight vector registers
+/// (eight ymm with AVX, eight xmm with plain SSE2), so that no partial sum goes through memory.
+const TILE: usize = if cfg!(target_feature = "avx") { 64 } else { 32 };
+
+/// `a + w x`, fused into one instruction where the target has FMA (x86-64-v3, the shipped
+/// build; `core` has no `mul_add`, so this needs `std`). Elsewhere a multiply and an add.
+#[inline(always)]
+fn madd(a: f32, w: f32, x: f32) -> f32 {
+    #[cfg(all(feature = "std", target_feature = "fma"))]
+    {
+        w.mul_add(x, a)
+    }
+    #[cfg(not(all(feature = "std", target_feature = "fma")))]
+    {
+        a + w * x
+    }
+}
+
+/// `y = W x + b` with `W` stored `[inputs][outputs]`.
+///
+/// The non-zero inputs are gathered first without a branch (half of a ReLU layer's outputs are
+/// zero, so this halves the work of the hidden layers). Then, for each tile of [`TILE`] outputs,
+/// the partial sums stay in registers while every non-zero input adds `w_i x_i` to them: one load
+/// and one multiply-add per weight, and no loads or stores of `y` inside the loop.
 #[inline]
 fn affine_input_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
     let n = y.len();
-    y.copy_from_slice(bias);
+    let mut rows = [0usize; MAX_WIDTH];
+    let mut vals = [0.0f32; MAX_WIDTH];
+    let mut nz = 0;
     for (i, &xi) in x.iter().enumerate() {
-        if xi == 0.0 {
-            continue;
+        rows[nz] = i * n;
+        vals[nz] = xi;
+        nz += usize::from(xi != 0.0);
+    }
+    let (rows, vals) = (&rows[..nz], &vals[..nz]);
+    let mut o = 0;
+    while o + TILE <= n {
+        let mut acc = [0.0f32; TILE];
+        acc.copy_from_slice(&bias[o..o + TILE]);
+        for (&r, &xi) in rows.iter().zip(vals) {
+            if let Some(wr) = w[r + o..].first_chunk::<TILE>() {
+                for (a, &wv) in acc.iter_mut().zip(wr) {
+                    *a = madd(*a, wv, xi);
+                }
+            }
         }
-        let row = &w[i * n..(i + 1) * n];
-        for (yo, &wo) in y.iter_mut().zip(row) {
-            *yo += wo * xi;
+        y[o..o + TILE].copy_from_slice(&acc);
+        o += TILE;
+    }
+    if o < n {
+        let tail = &mut y[o..];
+        tail.copy_from_slice(&bias[o..]);
+        for (&r, &xi) in rows.iter().zip(vals) {
+            for (a, &wv) in tail.iter_mut().zip(&w[r + o..r + n]) {
+                *a = madd(*a, wv, xi);
+            }
         }
     }
 }
@@ -391,7 +435,7 @@ fn affine_output_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
         let mut xc = x.chunks_exact(8);
         for (r, xs) in (&mut rc).zip(&mut xc) {
             for l in 0..8 {
-                acc[l] += r[l] * xs[l];
+                acc[l] = madd(acc[l], r[l], xs[l]);
             }
         }
         let mut s = 0.0f32;
@@ -483,6 +527,9 @@ mod tests {
             (Activation::Tanh, vec![64, 32]),
             (Activation::Relu, vec![8]),
             (Activation::Relu, vec![128, 128, 128]),
+            // Widths that are not a multiple of the register tile (the tail path).
+            (Activation::Relu, vec![100, 40]),
+            (Activation::Tanh, vec![200, 17]),
         ] {
             let h = header(Role::Satellite, &hidden, act);
             let w = weights(h.param_count(), 5, 0.1);
