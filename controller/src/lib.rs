@@ -11,6 +11,8 @@ extern crate alloc;
 
 pub mod core;
 #[cfg(feature = "std")]
+pub mod cpu;
+#[cfg(feature = "std")]
 pub mod policy_cli;
 #[cfg(feature = "std")]
 pub mod shell;

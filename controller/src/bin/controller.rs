@@ -37,6 +37,10 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = controller::cpu::check() {
+        eprintln!("controller: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Cmd::Run(args) => run::main(args),
         Cmd::Policy(args) => policy::main(args),

@@ -39,6 +39,10 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = controller::cpu::check() {
+        eprintln!("plant-sim: {e}");
+        return ExitCode::FAILURE;
+    }
     match cli.command {
         Cmd::Simulate {
             scenario,
