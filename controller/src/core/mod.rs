@@ -120,9 +120,18 @@ impl Controller {
         if !loaded {
             return Some(policy);
         }
+        // One forward on a canned observation here, between steps, pulls the new weights into
+        // this core's caches (they were decoded and checked on another thread, maybe another
+        // core), so the first step after a swap does not pay for cold weights.
         let old = match policy {
-            AnyPolicy::Tether(m) => self.tether.replace(m).map(AnyPolicy::Tether),
-            AnyPolicy::Satellite(m) => self.satellite.replace(m).map(AnyPolicy::Satellite),
+            AnyPolicy::Tether(m) => {
+                core::hint::black_box(m.forward(&policy::canned_observation(0)));
+                self.tether.replace(m).map(AnyPolicy::Tether)
+            }
+            AnyPolicy::Satellite(m) => {
+                core::hint::black_box(m.forward(&policy::canned_observation(0)));
+                self.satellite.replace(m).map(AnyPolicy::Satellite)
+            }
         };
         self.monitor.reset();
         self.update_hash();
