@@ -672,6 +672,65 @@ mod tests {
         assert_eq!(env.state().t, 0.0);
     }
 
+    /// `early_fraction` sends that share of the random starts into the early window.
+    #[test]
+    fn the_early_share_of_resets_starts_in_the_early_window() {
+        let mut env = tether_env(EnvConfig {
+            early_fraction: 1.0,
+            early_window: 10.0,
+            ..EnvConfig::default()
+        });
+        let mut rng = Rng::seeded(5);
+        for _ in 0..50 {
+            env.reset(&mut rng);
+            assert!(env.state().t < 10.0, "{}", env.state().t);
+        }
+        env.config.early_fraction = 0.5;
+        let early = (0..400)
+            .filter(|_| {
+                env.reset(&mut rng);
+                env.state().t < 10.0
+            })
+            .count();
+        // 50 % drawn early plus 10 % of the uniform half: about 55 %.
+        assert!((180..260).contains(&early), "{early} of 400 early");
+    }
+
+    /// With an action repeat of n, one step holds the learned term for n control periods
+    /// (the PD law still runs every period) and returns the sum of their rewards.
+    #[test]
+    fn an_action_repeat_holds_the_learned_term_and_sums_the_rewards() {
+        let cfg = EnvConfig {
+            reset: ResetMode::Fixed,
+            tether_noise: [0.0; 2],
+            ..EnvConfig::default()
+        };
+        let mut one = tether_env(cfg.clone());
+        let mut ten = tether_env(EnvConfig {
+            action_repeat: 10,
+            ..cfg
+        });
+        let mut rng = Rng::seeded(6);
+        one.reset(&mut rng);
+        ten.reset(&mut rng);
+        let a = [0.7f32, 0.6, 0.8];
+        let mut sum = 0.0;
+        for _ in 0..10 {
+            sum += one.step(&a).reward;
+        }
+        let st = ten.step(&a);
+        assert_eq!(st.periods, 10);
+        assert_eq!(ten.steps().0, 10);
+        assert!((st.reward - sum).abs() < 1e-9, "{} vs {sum}", st.reward);
+        assert_eq!(ten.state().y, one.state().y);
+        // The episode end cuts the last hold short.
+        ten.config.episode_steps = 15;
+        ten.reset(&mut rng);
+        assert_eq!(ten.step(&a).periods, 10);
+        let last = ten.step(&a);
+        assert!(last.truncated && last.periods == 5, "{last:?}");
+    }
+
     #[test]
     fn observations_are_the_control_cores_normalised_ones_or_raw_for_the_ablation() {
         let mut env = tether_env(EnvConfig::default());

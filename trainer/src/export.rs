@@ -131,7 +131,27 @@ pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, String> {
 
 /// `trainer export`: actor JSON -> flight `.policy`.
 pub fn export(actor: &Path, out: &Path) -> Result<u32, String> {
-    let bytes = to_policy_bytes(&read_actor(actor)?)?;
+    export_with(actor, out, None)
+}
+
+/// [`export`], completing the provenance of an actor file written before the hashes existed
+/// (0) from the `config.toml` its run saved: the config hash is FNV-1a of that file (what the
+/// trainer hashes: the run's config serialised as TOML), the plant hash that of the config's
+/// scenario. Hashes the actor file already carries are kept.
+pub fn export_with(actor: &Path, out: &Path, run_config: Option<&Path>) -> Result<u32, String> {
+    let mut a = read_actor(actor)?;
+    if let Some(p) = run_config {
+        let text = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let cfg = RunConfig::parse(p).map_err(|e| e.to_string())?;
+        if a.config_hash == 0 {
+            a.config_hash = fnv1a(&text);
+        }
+        if a.plant_hash == 0 {
+            let sc = cfg.scenario().map_err(|e| e.to_string())?;
+            a.plant_hash = fnv1a(format!("{:?}{:?}", sc.params, sc.switches).as_bytes());
+        }
+    }
+    let bytes = to_policy_bytes(&a)?;
     std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
     Ok(policy::decode(&bytes).map_err(|e| e.to_string())?.hash())
 }

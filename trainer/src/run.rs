@@ -145,7 +145,9 @@ impl RunConfig {
     /// the shipped tether policy ([`RunConfig::default`]). The satellite level starts as a
     /// residual on PD: a near-zero actor (u_l = 0, log std -1.5), a warm-up with that actor
     /// instead of uniform actions (which are ten times the useful correction), 5000 updates
-    /// of critic burn-in before the actor moves, a third of
+    /// of critic burn-in before the actor moves, an actor lr of 1e-4 (critics 3e-4), each
+    /// decision held for 20 control periods (what made it learn: see trainer/README.md), an
+    /// evaluation every 2500 decisions, a third of
     /// the episodes from the stiff first 10 s, and the best policy chosen by survival, then
     /// the reported position error.
     pub fn default_for(level: LevelKind) -> RunConfig {
@@ -159,7 +161,10 @@ impl RunConfig {
             c.selection = Selection::SurvivalError;
             c.keep_evaluated = true;
             c.env.early_fraction = 1.0 / 3.0;
+            c.env.action_repeat = 20;
+            c.sac.actor_lr = Some(1e-4);
             c.actor_delay = 5_000;
+            c.eval_every = 2_500;
         }
         c
     }
@@ -971,4 +976,60 @@ pub fn read_curves(path: &Path) -> Result<Vec<EpisodeRow>, RunError> {
         });
     }
     Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(length: u64, reward: f64, err: f64) -> EvalRow {
+        EvalRow {
+            total_steps: 0,
+            reward,
+            length,
+            ss_error: err,
+            ss_max_abs: err,
+            isv: 0.0,
+        }
+    }
+
+    /// The kept policy survives longest; among survivors, `survival-error` keeps the smallest
+    /// reported error even at a lower reward, `survival-reward` the highest reward.
+    #[test]
+    fn selection_puts_survival_first_then_the_chosen_figure() {
+        let (low_err, high_reward, died) = (
+            row(10_000, -9000.0, 0.03),
+            row(10_000, -4000.0, 0.12),
+            row(9_000, -100.0, f64::INFINITY),
+        );
+        let best = |sel: Selection| {
+            [low_err, high_reward, died]
+                .into_iter()
+                .max_by(|a, b| a.score_by(sel).total_cmp(&b.score_by(sel)))
+                .unwrap()
+        };
+        assert_eq!(best(Selection::SurvivalError), low_err);
+        assert_eq!(best(Selection::SurvivalReward), high_reward);
+    }
+
+    #[test]
+    fn the_satellite_defaults_are_the_residual_settings_and_the_tether_ones_unchanged() {
+        assert_eq!(
+            RunConfig::default_for(LevelKind::Tether),
+            RunConfig::default()
+        );
+        let s = RunConfig::default_for(LevelKind::Satellite);
+        assert!(s.sac.near_zero_init && s.warmup == WarmupMode::Policy);
+        assert_eq!(s.env.action_repeat, 20);
+        assert_eq!(s.selection, Selection::SurvivalError);
+        let bad = RunConfig {
+            env: EnvConfig {
+                early_fraction: 1.5,
+                ..EnvConfig::default()
+            },
+            ..RunConfig::default()
+        };
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("env.early_fraction"), "{e}");
+    }
 }

@@ -471,6 +471,75 @@ mod tests {
         }
     }
 
+    /// The residual start: the initial actor's mean is the middle of the range (u_l = 0 on
+    /// a symmetric range) and its log-std the configured one, whatever the observation.
+    #[test]
+    fn a_near_zero_actor_starts_at_the_middle_of_the_range_with_the_initial_log_std() {
+        let mut rng = Rng::seeded(4);
+        let cfg = SacConfig {
+            near_zero_init: true,
+            init_log_std: -1.5,
+            ..SacConfig::default()
+        };
+        let sac = Sac::new(36, 6, cfg, &mut rng).unwrap();
+        for x in [0.0f32, 0.3, 1.0] {
+            let obs = Tensor::from_vec(vec![x; 36], (1, 36), &Device::Cpu).unwrap();
+            let (mean, log_std) = sac.actor.heads(&obs, true).unwrap();
+            for m in mean.to_vec2::<f32>().unwrap()[0].iter() {
+                assert!(m.abs() < 0.05, "mean {m} at obs {x}");
+            }
+            for l in log_std.to_vec2::<f32>().unwrap()[0].iter() {
+                assert!((l + 1.5).abs() < 0.05, "log std {l} at obs {x}");
+            }
+            for a in sac.actor.mean_action(&[x; 36]).unwrap() {
+                assert!((a - 0.5).abs() < 0.03, "action {a}");
+            }
+        }
+        // Without it, the default initialisation (the heads are not near zero everywhere).
+        let mut rng = Rng::seeded(4);
+        let plain = Sac::new(36, 6, SacConfig::default(), &mut rng).unwrap();
+        let ones = Tensor::from_vec(vec![1.0f32; 36], (1, 36), &Device::Cpu).unwrap();
+        let (_, ls) = plain.actor.heads(&ones, true).unwrap();
+        assert!(ls.to_vec2::<f32>().unwrap()[0]
+            .iter()
+            .any(|l| (l + 1.5).abs() > 0.05));
+    }
+
+    /// A critic burn-in update moves the critics and nothing else.
+    #[test]
+    fn a_critic_only_update_leaves_the_actor_and_the_temperature_alone() {
+        let (mut sac, mut rng) = small(16, 3);
+        let mut replay = Replay::new(1, 1, 1000);
+        for _ in 0..300 {
+            let x = [rng.uniform() as f32];
+            let act = [rng.uniform() as f32];
+            replay.push(&Transition {
+                obs: &x,
+                act: &act,
+                rew: -x[0],
+                next_obs: &x,
+                done: 0.0,
+            });
+        }
+        let (actor0, q0, alpha0) = (
+            sac.actor.net.export().unwrap(),
+            sac.q1.export().unwrap(),
+            sac.alpha().unwrap(),
+        );
+        for _ in 0..5 {
+            let b = replay.sample(64, &mut rng);
+            sac.update_parts(&b, &mut rng, false).unwrap();
+        }
+        assert_eq!(sac.actor.net.export().unwrap(), actor0);
+        assert_eq!(sac.alpha().unwrap(), alpha0);
+        assert_ne!(sac.q1.export().unwrap(), q0);
+        assert_eq!((sac.critic_opt.t, sac.actor_opt.t, sac.updates), (5, 0, 5));
+        let b = replay.sample(64, &mut rng);
+        sac.update(&b, &mut rng).unwrap();
+        assert_ne!(sac.actor.net.export().unwrap(), actor0);
+        assert_eq!((sac.critic_opt.t, sac.actor_opt.t), (6, 1));
+    }
+
     /// Saving the agent and restoring it into a fresh one continues bit for bit.
     #[test]
     fn a_restored_agent_updates_exactly_as_the_original() {

@@ -36,6 +36,10 @@ enum Cmd {
         /// The .policy file to write.
         #[arg(long)]
         out: PathBuf,
+        /// The run's config.toml: fills a provenance hash the actor file lacks (0), for actor
+        /// files written before the trainer recorded them.
+        #[arg(long)]
+        run_config: Option<PathBuf>,
     },
     /// Measure SAC updates per second and environment steps per second at a network size.
     Bench {
@@ -306,8 +310,12 @@ fn run(cli: Cli) -> Result<(), String> {
                 t0.elapsed().as_secs_f64() / 60.0
             );
         }
-        Cmd::Export { actor, out } => {
-            let h = trainer::export::export(&actor, &out)?;
+        Cmd::Export {
+            actor,
+            out,
+            run_config,
+        } => {
+            let h = trainer::export::export_with(&actor, &out, run_config.as_deref())?;
             println!("wrote {} (hash {h:08x})", out.display());
         }
         Cmd::Bench {
