@@ -90,7 +90,8 @@ struct Layer {
     activation: Activation,
     /// Offset of the weights; the biases follow them.
     offset: usize,
-    /// Weights stored `[inputs][outputs]` (else `[outputs][inputs]` as in the file).
+    /// Weights stored in panels of [`TILE`] outputs, each panel `[inputs][TILE]` (see
+    /// [`panel_index`]); else `[outputs][inputs]` as in the file.
     transposed: bool,
 }
 
@@ -277,7 +278,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
                 for i in 0..inputs {
                     let v = src.next().unwrap_or(0.0);
                     if transposed {
-                        w[i * outputs + o] = v;
+                        w[panel_index(inputs, outputs, i, o)] = v;
                     } else {
                         w[o * inputs + i] = v;
                     }
@@ -381,30 +382,44 @@ fn madd(a: f32, w: f32, x: f32) -> f32 {
     }
 }
 
-/// `y = W x + b` with `W` stored `[inputs][outputs]`.
+/// Where weight `W[o][i]` of a panel-stored layer lives. The outputs are cut into panels of
+/// [`TILE`] (the last one narrower); the panel of outputs `[p, p + width)` starts at
+/// `p * inputs` and holds `[inputs][width]`. So one panel's weights for consecutive inputs are
+/// `width` values apart in one block: the kernel streams through it front to back.
+#[inline]
+fn panel_index(inputs: usize, outputs: usize, i: usize, o: usize) -> usize {
+    let p = o - o % TILE;
+    let width = TILE.min(outputs - p);
+    p * inputs + i * width + (o - p)
+}
+
+/// `y = W x + b` with `W` stored in panels ([`panel_index`]).
 ///
 /// The non-zero inputs are gathered first without a branch (half of a ReLU layer's outputs are
-/// zero, so this halves the work of the hidden layers). Then, for each tile of [`TILE`] outputs,
-/// the partial sums stay in registers while every non-zero input adds `w_i x_i` to them: one load
-/// and one multiply-add per weight, and no loads or stores of `y` inside the loop.
+/// zero, so this halves the work of the hidden layers). Then, for each panel of [`TILE`]
+/// outputs, the partial sums stay in registers while every non-zero input adds `w_i x_i` to
+/// them: one load and one multiply-add per weight, no loads or stores of `y` inside the loop,
+/// and the weights read in ascending order within the panel's block.
 #[inline]
 fn affine_input_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
     let n = y.len();
-    let mut rows = [0usize; MAX_WIDTH];
+    let inputs = x.len();
+    let mut idx = [0usize; MAX_WIDTH];
     let mut vals = [0.0f32; MAX_WIDTH];
     let mut nz = 0;
     for (i, &xi) in x.iter().enumerate() {
-        rows[nz] = i * n;
+        idx[nz] = i;
         vals[nz] = xi;
         nz += usize::from(xi != 0.0);
     }
-    let (rows, vals) = (&rows[..nz], &vals[..nz]);
+    let (idx, vals) = (&idx[..nz], &vals[..nz]);
     let mut o = 0;
     while o + TILE <= n {
+        let panel = &w[o * inputs..(o + TILE) * inputs];
         let mut acc = [0.0f32; TILE];
         acc.copy_from_slice(&bias[o..o + TILE]);
-        for (&r, &xi) in rows.iter().zip(vals) {
-            if let Some(wr) = w[r + o..].first_chunk::<TILE>() {
+        for (&i, &xi) in idx.iter().zip(vals) {
+            if let Some(wr) = panel[i * TILE..].first_chunk::<TILE>() {
                 for (a, &wv) in acc.iter_mut().zip(wr) {
                     *a = madd(*a, wv, xi);
                 }
@@ -414,10 +429,12 @@ fn affine_input_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
         o += TILE;
     }
     if o < n {
+        let width = n - o;
+        let panel = &w[o * inputs..n * inputs];
         let tail = &mut y[o..];
         tail.copy_from_slice(&bias[o..]);
-        for (&r, &xi) in rows.iter().zip(vals) {
-            for (a, &wv) in tail.iter_mut().zip(&w[r + o..r + n]) {
+        for (&i, &xi) in idx.iter().zip(vals) {
+            for (a, &wv) in tail.iter_mut().zip(&panel[i * width..(i + 1) * width]) {
                 *a = madd(*a, wv, xi);
             }
         }
