@@ -19,7 +19,11 @@ fn a_training_pushes_its_best_policies_into_a_running_sil_and_a_corrupt_push_is_
     let d = tmp("trainer-push");
     let out = d.join("sil");
     let shipped = shipped_policy("tether.policy").unwrap();
-    let start_pair = format!("{:08x}", pair_hash(Some(policy_hash(&shipped)), None));
+    // The satellite level flies the shipped satellite policy, when there is one (the default).
+    let satellite = shipped_policy("satellite.policy").map(|p| policy_hash(&p));
+    let start_pair = format!("{:08x}", pair_hash(Some(policy_hash(&shipped)), satellite));
+    // The trainer binary is built (if stale) before the realtime SIL starts its clock.
+    drop(trainer());
     // Long enough for any training below; stopped with SIGTERM once the pushes are done.
     let mut run = sil()
         .args(["run", "--mode", "realtime", "--duration", "200", "--quiet"])
@@ -44,8 +48,14 @@ fn a_training_pushes_its_best_policies_into_a_running_sil_and_a_corrupt_push_is_
         .skip(1)
         .any(|l| l.ends_with(&format!(",{start_pair}")))
     {
-        assert!(start.elapsed() < WATCHDOG, "the SIL never flew its policy");
-        assert!(run.try_wait().unwrap().is_none(), "sil ended early");
+        assert!(
+            start.elapsed() < WATCHDOG,
+            "the SIL never flew its start policies (pair hash {start_pair})"
+        );
+        assert!(
+            run.try_wait().unwrap().is_none(),
+            "sil ended before its trace showed the start policies (pair hash {start_pair})"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
 
@@ -149,7 +159,10 @@ fn a_training_pushes_its_best_policies_into_a_running_sil_and_a_corrupt_push_is_
     );
     let best_pair = format!(
         "{:08x}",
-        pair_hash(Some(u32::from_str_radix(&best_hash, 16).unwrap()), None)
+        pair_hash(
+            Some(u32::from_str_radix(&best_hash, 16).unwrap()),
+            satellite
+        )
     );
     assert_eq!(col.last().unwrap().1, best_pair);
     assert!(r["at_step"].as_u64().unwrap() > *accepted_steps.last().unwrap());
