@@ -390,6 +390,23 @@ mod tests {
     use super::*;
     use crate::replay::{Replay, Transition};
 
+    /// 300 one-step transitions of the 1-D toy problem (reward -x), drawn from `rng`.
+    fn toy_replay(rng: &mut Rng) -> Replay {
+        let mut replay = Replay::new(1, 1, 1000);
+        for _ in 0..300 {
+            let x = [rng.uniform() as f32];
+            let act = [rng.uniform() as f32];
+            replay.push(&Transition {
+                obs: &x,
+                act: &act,
+                rew: -x[0],
+                next_obs: &x,
+                done: 0.0,
+            });
+        }
+        replay
+    }
+
     fn small(hidden: usize, seed: u64) -> (Sac, Rng) {
         let mut rng = Rng::seeded(seed);
         let cfg = SacConfig {
@@ -509,18 +526,7 @@ mod tests {
     #[test]
     fn a_critic_only_update_leaves_the_actor_and_the_temperature_alone() {
         let (mut sac, mut rng) = small(16, 3);
-        let mut replay = Replay::new(1, 1, 1000);
-        for _ in 0..300 {
-            let x = [rng.uniform() as f32];
-            let act = [rng.uniform() as f32];
-            replay.push(&Transition {
-                obs: &x,
-                act: &act,
-                rew: -x[0],
-                next_obs: &x,
-                done: 0.0,
-            });
-        }
+        let replay = toy_replay(&mut rng);
         let (actor0, q0, alpha0) = (
             sac.actor.net.export().unwrap(),
             sac.q1.export().unwrap(),
@@ -544,18 +550,7 @@ mod tests {
     #[test]
     fn a_restored_agent_updates_exactly_as_the_original() {
         let (mut a, mut rng) = small(16, 9);
-        let mut replay = Replay::new(1, 1, 1000);
-        for _ in 0..300 {
-            let x = [rng.uniform() as f32];
-            let act = [rng.uniform() as f32];
-            replay.push(&Transition {
-                obs: &x,
-                act: &act,
-                rew: -x[0],
-                next_obs: &x,
-                done: 0.0,
-            });
-        }
+        let replay = toy_replay(&mut rng);
         for _ in 0..5 {
             let b = replay.sample(64, &mut rng);
             a.update(&b, &mut rng).unwrap();
