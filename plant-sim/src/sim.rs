@@ -30,6 +30,20 @@ impl Simulation {
         }
     }
 
+    /// Places the plant at step `k` in state `y`, e.g. a training episode that starts at a
+    /// random instant of the reference (Eqs. 22-23). The disturbances depend on the absolute
+    /// time t_k = k dt, so the run from there is the one the scenario would fly; `k` may lie
+    /// past the scenario's end only for callers that stop by themselves.
+    pub fn restart_at(&mut self, k: u64, y: [f64; STATE_DIM]) {
+        self.k = k;
+        self.y = y;
+    }
+
+    /// The plant's state vector at t_k.
+    pub fn y(&self) -> &[f64; STATE_DIM] {
+        &self.y
+    }
+
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
     }

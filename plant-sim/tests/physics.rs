@@ -231,3 +231,47 @@ fn the_same_scenario_gives_bit_identical_results() {
         serde_json::to_string(&b).unwrap()
     );
 }
+
+/// A plant placed at step k in the state a full run held there (`Simulation::restart_at`,
+/// what a training episode from a random instant uses) flies on bit for bit like the full
+/// run: the disturbances see absolute time t_k, not the time since the restart.
+#[test]
+fn a_simulation_restarted_at_step_k_continues_the_full_run_exactly() {
+    use controller::Controller;
+    use plant_sim::Simulation;
+    let s = Scenario::default();
+    let mut full = Simulation::new(s.clone());
+    let mut c = Controller::new(s.controller_config());
+    let mut cmd = msgs::Command::ZERO;
+    let k = 1234;
+    for _ in 0..k {
+        c.step(&full.state(), &mut cmd).unwrap();
+        full.advance(&cmd);
+    }
+    let mut restarted = Simulation::new(s.clone());
+    restarted.restart_at(k, *full.y());
+    assert_eq!(restarted.state(), full.state());
+    let mut c2 = Controller::new(s.controller_config());
+    let mut cmd2 = msgs::Command::ZERO;
+    for _ in 0..500 {
+        c.step(&full.state(), &mut cmd).unwrap();
+        c2.step(&restarted.state(), &mut cmd2).unwrap();
+        full.advance(&cmd);
+        restarted.advance(&cmd2);
+    }
+    assert_eq!(restarted.step_index(), k + 500);
+    assert_eq!(restarted.y().map(f64::to_bits), full.y().map(f64::to_bits));
+    // The same state placed at another step meets other disturbances and goes elsewhere.
+    let mut shifted = Simulation::new(s);
+    shifted.restart_at(k + 157, *full.y());
+    let before = *shifted.y();
+    for _ in 0..100 {
+        shifted.advance(&msgs::Command::ZERO);
+    }
+    let mut same = Simulation::new(Scenario::default());
+    same.restart_at(k, before);
+    for _ in 0..100 {
+        same.advance(&msgs::Command::ZERO);
+    }
+    assert_ne!(shifted.y(), same.y());
+}

@@ -18,10 +18,8 @@ use controller::core::normalise::{
 use controller::core::policy::TetherMlp;
 use controller::core::{AnyPolicy, Mode};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
-use msgs::{Command, State, STATE_DIM, TETHER_ENDS};
-use plant_sim::dynamics::Input;
-use plant_sim::integrate::rk4_step;
-use plant_sim::{Plant, Scenario};
+use msgs::{Command, State, TETHER_ENDS};
+use plant_sim::{Scenario, Simulation};
 use serde::{Deserialize, Serialize};
 
 use crate::rng::Rng;
@@ -265,10 +263,9 @@ pub struct FormationEnv {
     /// levels, PD + the frozen tether policy at the satellite level. The trained agent's
     /// term is added to its command.
     controller: Controller,
-    plant: Plant,
+    /// The plant, stepped by [`Simulation::advance`] like every other run of it.
+    sim: Simulation,
     rp: ReferenceParams,
-    y: [f64; STATE_DIM],
-    k: u64,
     end: u64,
 }
 
@@ -280,8 +277,7 @@ impl Clone for FormationEnv {
             self.config.clone(),
         )
         .expect("the policy loaded once already");
-        env.y = self.y;
-        env.k = self.k;
+        env.sim.restart_at(self.sim.step_index(), *self.sim.y());
         env.end = self.end;
         env
     }
@@ -309,10 +305,8 @@ impl FormationEnv {
         Ok(FormationEnv {
             norm: Normalisation::for_scenario(&scenario),
             controller,
-            plant: scenario.plant(),
+            sim: Simulation::new(scenario.clone()),
             rp: scenario.reference_params(),
-            y: scenario.initial,
-            k: 0,
             end: scenario.steps,
             config,
             level,
@@ -373,12 +367,13 @@ impl FormationEnv {
 
     /// The plant state message at the current step.
     pub fn state(&self) -> State {
-        State::new(self.k, self.scenario.time_of(self.k), self.y)
+        let k = self.sim.step_index();
+        State::new(k, self.scenario.time_of(k), *self.sim.y())
     }
 
     /// Current step index and the step at which the episode ends.
     pub fn steps(&self) -> (u64, u64) {
-        (self.k, self.end)
+        (self.sim.step_index(), self.end)
     }
 
     fn observe(&self, s: &State, rf: &Reference) -> Vec<f32> {
@@ -398,7 +393,7 @@ impl FormationEnv {
     /// plus uniform noise on the trained level's states.
     pub fn reset(&mut self, rng: &mut Rng) -> Vec<f32> {
         let steps = self.scenario.steps;
-        self.k = match self.config.reset {
+        let k = match self.config.reset {
             ResetMode::Random => {
                 // The extra draw only when asked, so the default stream is unchanged.
                 let early =
@@ -413,10 +408,10 @@ impl FormationEnv {
             }
             ResetMode::Fixed => 0,
         };
-        self.end = (self.k + self.config.episode_steps).min(steps);
-        let t = self.scenario.time_of(self.k);
+        self.end = (k + self.config.episode_steps).min(steps);
+        let t = self.scenario.time_of(k);
         let rf = Reference::at(t, &self.rp);
-        self.y = rf.as_state();
+        let mut y = rf.as_state();
         // A new episode: the safety monitor starts afresh, as after a policy activation.
         if let (Some(m), _) = self.controller.deactivate() {
             self.controller.activate(AnyPolicy::Tether(m));
@@ -425,17 +420,18 @@ impl FormationEnv {
         if kind != LevelKind::Satellite {
             let [dl, dv] = self.config.tether_noise;
             for j in 0..3 {
-                self.y[12 + j] += rng.range(-dl, dl);
-                self.y[15 + j] += rng.range(-dv, dv);
+                y[12 + j] += rng.range(-dl, dl);
+                y[15 + j] += rng.range(-dv, dv);
             }
         }
         if kind != LevelKind::Tether {
             let [dr, dv] = self.config.satellite_noise;
             for k in 0..6 {
-                self.y[k] += rng.range(-dr, dr);
-                self.y[6 + k] += rng.range(-dv, dv);
+                y[k] += rng.range(-dr, dr);
+                y[6 + k] += rng.range(-dv, dv);
             }
         }
+        self.sim.restart_at(k, y);
         self.observe(&self.state(), &rf)
     }
 
@@ -467,7 +463,7 @@ impl FormationEnv {
             let (r, failed, u) = self.control_period(&nu_l, &u_l);
             reward += r;
             periods += 1;
-            let truncated = !failed && self.k >= self.end;
+            let truncated = !failed && self.sim.step_index() >= self.end;
             if failed || truncated || periods >= self.config.action_repeat.max(1) {
                 let s = self.state();
                 let obs = if s.is_finite() {
@@ -490,35 +486,25 @@ impl FormationEnv {
 
     /// One control period with the learned terms `nu_l`, `u_l`: (reward, failed, total u).
     fn control_period(&mut self, nu_l: &[f64; 3], u_l: &[f64; 6]) -> (f64, bool, [f64; 6]) {
-        let t = self.scenario.time_of(self.k);
         let s = self.state();
         // Eq. (12) as it flies: the controller's command (nu_b, u_b, plus the frozen tether
         // policy's nu_l at the satellite level), then the trained agent's term on top.
         let mut cmd = Command::ZERO;
-        let mut input = Input::default();
         if self.controller.step(&s, &mut cmd).is_ok() {
             for (j, l) in nu_l.iter().enumerate() {
-                input.nu[j] = cmd.nu[j] + l;
+                cmd.nu[j] += l;
             }
             for (k, l) in u_l.iter().enumerate() {
-                input.u[k] = cmd.u[k] + l;
+                cmd.u[k] += l;
             }
         } else {
             // A non-finite state: the plant diverged; the step below ends the episode.
-            input.nu = [f64::NAN; 3];
-            input.u = [f64::NAN; 6];
+            cmd.nu = [f64::NAN; 3];
+            cmd.u = [f64::NAN; 6];
         }
-        self.y = rk4_step(
-            &self.plant,
-            t,
-            self.scenario.dt,
-            self.scenario.substeps,
-            &self.y,
-            &input,
-        );
-        self.k += 1;
+        self.sim.advance(&cmd);
         let s = self.state();
-        let rf = Reference::at(self.scenario.time_of(self.k), &self.rp);
+        let rf = Reference::at(s.t, &self.rp);
         let w = &self.config.rewards;
         let (reward, failed) = if !s.is_finite() {
             (worst_reward(w, self.kind()), true)
@@ -527,14 +513,14 @@ impl FormationEnv {
             let sat_failed = position_error(&s, &rf) > self.config.satellite_limit;
             match self.kind() {
                 LevelKind::Tether => (tether_reward(w, &s, &rf), tether_failed),
-                LevelKind::Satellite => (satellite_reward(w, &s, &rf, &input.u), sat_failed),
+                LevelKind::Satellite => (satellite_reward(w, &s, &rf, &cmd.u), sat_failed),
                 LevelKind::Central => (
-                    tether_reward(w, &s, &rf) + satellite_reward(w, &s, &rf, &input.u),
+                    tether_reward(w, &s, &rf) + satellite_reward(w, &s, &rf, &cmd.u),
                     tether_failed || sat_failed,
                 ),
             }
         };
-        (reward, failed, input.u)
+        (reward, failed, cmd.u)
     }
 }
 
