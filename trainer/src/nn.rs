@@ -2,9 +2,137 @@
 //! an Adam optimiser whose moments are plain vectors (so a checkpoint can hold them exactly).
 use std::collections::HashMap;
 
-use candle_core::{DType, Device, Result, Tensor, Var};
+use candle_core::{
+    bail, CpuStorage, CustomOp1, CustomOp2, DType, Device, Layout, Result, Shape, Tensor, Var,
+};
 
 use crate::rng::Rng;
+
+/// The f32 values of a contiguous CPU tensor (every tensor these ops see is one).
+fn values<'a>(s: &'a CpuStorage, l: &Layout, op: &str) -> Result<&'a [f32]> {
+    match (s, l.contiguous_offsets()) {
+        (CpuStorage::F32(v), Some((a, b))) => Ok(&v[a..b]),
+        (CpuStorage::F32(_), None) => bail!("{op}: needs a contiguous tensor"),
+        _ => bail!("{op}: needs f32"),
+    }
+}
+
+/// `max(x, 0)` with a one-pass gradient. candle's own ReLU backward builds a zero tensor,
+/// a comparison, a cast and a product (a sixth of a SAC update at hidden 64, by perf).
+struct Relu;
+
+impl CustomOp1 for Relu {
+    fn name(&self) -> &'static str {
+        "ttfs-relu"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let x = values(s, l, self.name())?;
+        let y = x.iter().map(|v| if *v > 0.0 { *v } else { 0.0 }).collect();
+        Ok((CpuStorage::F32(y), l.shape().clone()))
+    }
+
+    fn bwd(&self, _arg: &Tensor, res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some(grad.contiguous()?.apply_op2_no_bwd(res, &ReluGrad)?))
+    }
+}
+
+/// `grad * (y > 0)` for [`Relu`]'s output `y`.
+struct ReluGrad;
+
+impl CustomOp2 for ReluGrad {
+    fn name(&self) -> &'static str {
+        "ttfs-relu-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (g, y) = (values(s1, l1, self.name())?, values(s2, l2, self.name())?);
+        if g.len() != y.len() {
+            bail!(
+                "{}: {} gradients for {} values",
+                self.name(),
+                g.len(),
+                y.len()
+            );
+        }
+        let out = g
+            .iter()
+            .zip(y)
+            .map(|(g, y)| if *y > 0.0 { *g } else { 0.0 })
+            .collect();
+        Ok((CpuStorage::F32(out), l1.shape().clone()))
+    }
+}
+
+/// `x + b` for `x` [batch, out] and `b` [out], whose bias gradient is one pass of column sums
+/// (candle's broadcast-add backward goes through a generic reduction: another sixth).
+struct BiasAdd;
+
+impl CustomOp2 for BiasAdd {
+    fn name(&self) -> &'static str {
+        "ttfs-bias-add"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (x, b) = (values(s1, l1, self.name())?, values(s2, l2, self.name())?);
+        let (_, out) = l1.shape().dims2()?;
+        if b.len() != out {
+            bail!("{}: {} biases for {} outputs", self.name(), b.len(), out);
+        }
+        let mut y = x.to_vec();
+        for row in y.chunks_exact_mut(out) {
+            for (v, b) in row.iter_mut().zip(b) {
+                *v += b;
+            }
+        }
+        Ok((CpuStorage::F32(y), l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        _x: &Tensor,
+        _b: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let grad = grad.contiguous()?;
+        let db = grad.apply_op1_no_bwd(&ColumnSums)?;
+        Ok((Some(grad), Some(db)))
+    }
+}
+
+/// Column sums of a [rows, cols] tensor: [cols].
+struct ColumnSums;
+
+impl CustomOp1 for ColumnSums {
+    fn name(&self) -> &'static str {
+        "ttfs-column-sums"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let g = values(s, l, self.name())?;
+        let (_, cols) = l.shape().dims2()?;
+        let mut sums = vec![0.0f32; cols];
+        for row in g.chunks_exact(cols) {
+            for (s, v) in sums.iter_mut().zip(row) {
+                *s += v;
+            }
+        }
+        Ok((CpuStorage::F32(sums), Shape::from(cols)))
+    }
+}
 
 /// One dense layer: `y = x W^T + b`, `W` is [out, in], `b` is [out].
 #[derive(Debug)]
@@ -32,7 +160,7 @@ impl Linear {
         } else {
             (self.w.as_tensor().clone(), self.b.as_tensor().clone())
         };
-        x.matmul(&w.t()?)?.broadcast_add(&b)
+        x.matmul(&w.t()?)?.apply_op2(&b, BiasAdd)
     }
 }
 
@@ -58,7 +186,7 @@ impl Mlp {
         for (i, l) in self.layers.iter().enumerate() {
             h = l.forward(&h, detached)?;
             if i < last {
-                h = h.relu()?;
+                h = h.apply_op1(Relu)?;
             }
         }
         Ok(h)
@@ -237,5 +365,77 @@ impl Adam {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The custom ReLU and bias ops give the values and gradients of candle's own ops: an MLP
+    /// built on them learns exactly what the textbook layer would.
+    #[test]
+    fn the_fused_relu_and_bias_ops_match_candles_values_and_gradients() {
+        let dev = Device::Cpu;
+        let mut rng = Rng::seeded(7);
+        let net = Mlp::new(&[5, 8, 8, 3], &mut rng, &dev).unwrap();
+        // Inputs that put some pre-activations below zero.
+        let x: Vec<f32> = (0..11 * 5).map(|_| rng.range(-2.0, 2.0) as f32).collect();
+        let x = Tensor::from_vec(x, (11, 5), &dev).unwrap();
+        let ours = net.forward(&x, false).unwrap();
+        let mut h = x.clone();
+        for (i, l) in net.layers.iter().enumerate() {
+            h = h
+                .matmul(&l.w.as_tensor().t().unwrap())
+                .unwrap()
+                .broadcast_add(l.b.as_tensor())
+                .unwrap();
+            if i + 1 < net.layers.len() {
+                h = h.relu().unwrap();
+            }
+        }
+        let close = |a: &Tensor, b: &Tensor, what: &str| {
+            let (a, b) = (
+                a.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                b.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            );
+            assert_eq!(a.len(), b.len(), "{what}");
+            for (i, (a, b)) in a.iter().zip(&b).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-6 * (1.0 + b.abs()),
+                    "{what}[{i}]: {a} vs {b}"
+                );
+            }
+        };
+        close(&ours, &h, "outputs");
+        // A loss that weighs every output differently, so every gradient entry matters.
+        let wts = Tensor::from_vec(
+            (0..33).map(|i| i as f32 * 0.1 - 1.0).collect(),
+            (11, 3),
+            &dev,
+        )
+        .unwrap();
+        let g_ours = (ours * &wts)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        let g_ref = (h * &wts).unwrap().sum_all().unwrap().backward().unwrap();
+        let mut zero_grads = 0;
+        for (k, v) in net.vars().into_iter().enumerate() {
+            let (a, b) = (g_ours.get(v).unwrap(), g_ref.get(v).unwrap());
+            close(a, b, &format!("gradient of parameter {k}"));
+            zero_grads += a
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap()
+                .iter()
+                .filter(|g| **g == 0.0)
+                .count();
+        }
+        // The ReLUs cut some paths (the comparison exercises both branches) but not all.
+        assert!(zero_grads > 0 && zero_grads < 40 + 72 + 27, "{zero_grads}");
     }
 }
