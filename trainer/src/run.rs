@@ -38,6 +38,12 @@ pub enum Selection {
     /// Longest survival, then the smallest reported error for t >= settle_time (the largest
     /// component |l_j - l_d| or |r_k - r^d_k|, the figure `trainer eval` reports).
     SurvivalError,
+    /// Longest survival, then the highest reward among the evaluations whose reported error
+    /// is at most `selection_tolerance` above the first evaluation's. With a residual actor
+    /// (`sac.near_zero_init`) the first evaluation is the baseline's, so the kept policy is the
+    /// best by the paper's objective among those no worse than the baseline on the reported
+    /// error; an evaluation above that bound ranks below every one within it (by its error).
+    RewardNoWorse,
 }
 
 /// Everything a run needs; saved as `config.toml` beside its outputs.
@@ -69,6 +75,9 @@ pub struct RunConfig {
     pub actor_delay: u64,
     /// Which evaluation becomes `best.actor.json`.
     pub selection: Selection,
+    /// `reward-no-worse`: how far above the first evaluation's reported error an evaluation
+    /// may be and still compete on reward (0.05 = 5 %).
+    pub selection_tolerance: f64,
     /// Keep every evaluated actor as `evals/step-N.actor.json`.
     pub keep_evaluated: bool,
     pub sac: SacConfig,
@@ -91,6 +100,7 @@ impl Default for RunConfig {
             warmup: WarmupMode::Uniform,
             actor_delay: 0,
             selection: Selection::SurvivalReward,
+            selection_tolerance: 0.05,
             keep_evaluated: false,
             sac: SacConfig::default(),
             env: EnvConfig::default(),
@@ -140,6 +150,11 @@ fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
     })
 }
 
+/// The tether agent's initial mean action: nu_l = a ke / Dr = 5.5 V (the reel's
+/// feed-forward for the 1 m/s ramp, which removes PD's 0.79 m ramp lag) as a share of the
+/// [-8, 8] V range: (5.5 + 8) / 16.
+pub const TETHER_FEED_FORWARD_ACTION: f64 = 0.84375;
+
 impl RunConfig {
     /// The defaults of a level. The tether and central levels keep the settings that trained
     /// the shipped tether policy ([`RunConfig::default`]). The satellite level starts as a
@@ -149,16 +164,28 @@ impl RunConfig {
     /// decision held for 20 control periods (what made it learn: see trainer/README.md), an
     /// evaluation every 2500 decisions, a third of
     /// the episodes from the stiff first 10 s, and the best policy chosen by survival, then
-    /// the reported position error.
+    /// the highest evaluation reward among those whose reported position error is within 5 %
+    /// of the first evaluation's (the baseline's: PD + the frozen tether policy).
     pub fn default_for(level: LevelKind) -> RunConfig {
         let mut c = RunConfig {
             level,
             ..RunConfig::default()
         };
+        if level == LevelKind::Tether {
+            // Session 4: the same residual start, from PD + the ramp's feed-forward.
+            c.sac.near_zero_init = true;
+            c.sac.init_action = vec![TETHER_FEED_FORWARD_ACTION; 3];
+            c.warmup = WarmupMode::Policy;
+            c.actor_delay = 5_000;
+            c.sac.actor_lr = Some(1e-4);
+            c.keep_evaluated = true;
+            c.eval_every = 2_500;
+            c.total_steps = 60_000;
+        }
         if level == LevelKind::Satellite {
             c.sac.near_zero_init = true;
             c.warmup = WarmupMode::Policy;
-            c.selection = Selection::SurvivalError;
+            c.selection = Selection::RewardNoWorse;
             c.keep_evaluated = true;
             c.env.early_fraction = 1.0 / 3.0;
             c.env.action_repeat = 20;
@@ -183,11 +210,48 @@ impl RunConfig {
         toml::from_str(&text).map_err(|e| RunError::Config(format!("{}: {e}", path.display())))
     }
 
+    /// Reads a `--config` file for `level`. A file without `level` overrides the level's
+    /// defaults ([`RunConfig::default_for`]) key by key, so `[env.rewards] a3 = 5.0` changes
+    /// one weight of the satellite settings. A file with `level` is a run's saved config and
+    /// is read as written ([`RunConfig::parse`]: keys older trainers did not write take the
+    /// values those trainers used); it must be for `level`. Not validated.
+    pub fn parse_for(path: &Path, level: LevelKind) -> Result<RunConfig, RunError> {
+        let text = io(path, fs::read_to_string(path))?;
+        let at = |e: &dyn std::fmt::Display| RunError::Config(format!("{}: {e}", path.display()));
+        let file: toml::Table = toml::from_str(&text).map_err(|e| at(&e))?;
+        let cfg: RunConfig = if file.contains_key("level") {
+            toml::from_str(&text).map_err(|e| at(&e))?
+        } else {
+            let mut base =
+                toml::Table::try_from(RunConfig::default_for(level)).map_err(|e| at(&e))?;
+            merge_tables(&mut base, file);
+            base.try_into().map_err(|e| at(&e))?
+        };
+        if cfg.level != level {
+            let name = |l: LevelKind| format!("{l:?}").to_lowercase();
+            return Err(at(&format!(
+                "is the saved config of a {} run; this command trains the {} level (drop \
+                 `level` and the keys that do not apply, or use `trainer {}`)",
+                name(cfg.level),
+                name(level),
+                name(cfg.level)
+            )));
+        }
+        Ok(cfg)
+    }
+
     pub fn validate(&self) -> Result<(), RunError> {
         let bad =
             |k: &str, v: String, what: &str| Err(RunError::Config(format!("`{k}` = {v} {what}")));
         if self.total_steps == 0 {
             return bad("total_steps", "0".into(), "must be > 0");
+        }
+        if !(self.selection_tolerance.is_finite() && self.selection_tolerance >= 0.0) {
+            return bad(
+                "selection_tolerance",
+                self.selection_tolerance.to_string(),
+                "must be a finite share >= 0 (0.05 = 5 % above the first evaluation's error)",
+            );
         }
         if self.sac.batch == 0 {
             return bad("sac.batch", "0".into(), "must be > 0 (the paper uses 256)");
@@ -260,6 +324,25 @@ impl RunConfig {
                 &format!("must be in [{LOG_STD_MIN}, {LOG_STD_MAX}] (e.g. -1.5)"),
             );
         }
+        let act_dim = match self.level {
+            LevelKind::Tether => 3,
+            LevelKind::Satellite => 6,
+            LevelKind::Central => 9,
+        };
+        if !self.sac.init_action.is_empty()
+            && (self.sac.init_action.len() != act_dim
+                || self.sac.init_action.iter().any(|a| !(*a > 0.0 && *a < 1.0)))
+        {
+            return bad(
+                "sac.init_action",
+                format!("{:?}", self.sac.init_action),
+                &format!(
+                    "must be empty or {act_dim} values strictly inside (0, 1) for the {:?} level \
+                     (normalised actions: 0.5 is the middle of the range)",
+                    self.level
+                ),
+            );
+        }
         if !(self.sac.init_head_scale >= 0.0 && self.sac.init_head_scale.is_finite()) {
             return bad(
                 "sac.init_head_scale",
@@ -310,6 +393,18 @@ impl RunConfig {
     }
 }
 
+/// Puts every key of `over` into `base`, descending into tables present in both.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 /// One finished episode, a row of `curves.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRow {
@@ -350,20 +445,44 @@ impl EvalRow {
         self.length as f64 * 1e6 + self.reward
     }
 
-    /// The order of `selection`: larger is better.
-    pub fn score_by(&self, selection: Selection) -> f64 {
+    /// The reported error, capped at 1e3 m (errors are well under that when the run
+    /// survives: the limits are 1-2 m); a failed run's infinite error is the cap.
+    fn capped_error(&self) -> f64 {
+        if self.ss_max_abs.is_finite() {
+            self.ss_max_abs.min(1e3)
+        } else {
+            1e3
+        }
+    }
+
+    /// The order of `selection`: larger is better. `first` is the run's first evaluation
+    /// and `tolerance` the config's `selection_tolerance` (both used by `reward-no-worse`).
+    pub fn score_by(&self, selection: Selection, first: &EvalRow, tolerance: f64) -> f64 {
         match selection {
             Selection::SurvivalReward => self.score(),
-            // Errors are well under 1e3 m when the run survives (the limits are 1-2 m).
-            Selection::SurvivalError => {
-                let e = if self.ss_max_abs.is_finite() {
-                    self.ss_max_abs.min(1e3)
+            Selection::SurvivalError => self.length as f64 * 1e6 - self.capped_error() * 1e3,
+            // Rewards over a whole evaluation are above -2e5 (at most ~16 per step, 1e4
+            // steps), so the offset of 1e6 puts every eligible one above every other, and
+            // 1e7 per step survived above both.
+            Selection::RewardNoWorse => {
+                let survival = self.length as f64 * 1e7;
+                if self.capped_error() <= first.capped_error() * (1.0 + tolerance) {
+                    survival + 1e6 + self.reward.max(-9e5)
                 } else {
-                    1e3
-                };
-                self.length as f64 * 1e6 - e * 1e3
+                    survival - self.capped_error() * 1e3
+                }
             }
         }
+    }
+
+    /// The evaluation `selection` keeps among `rows` (the first row is the reference of
+    /// `reward-no-worse`).
+    pub fn best_of(rows: &[EvalRow], selection: Selection, tolerance: f64) -> Option<&EvalRow> {
+        let first = rows.first()?;
+        rows.iter().max_by(|a, b| {
+            a.score_by(selection, first, tolerance)
+                .total_cmp(&b.score_by(selection, first, tolerance))
+        })
     }
 }
 
@@ -795,7 +914,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 crate::export::write_policy(&p, &policy, &env, cfg, meta.total_steps)
                     .map_err(RunError::Config)?;
             }
-            let score = row.score_by(cfg.selection);
+            let score = row.score_by(cfg.selection, &meta.evals[0], cfg.selection_tolerance);
             if meta.best_reward.is_none_or(|b| score > b) {
                 meta.best_reward = Some(score);
                 let p = out.join("best.actor.json");
@@ -1002,26 +1121,113 @@ mod tests {
             row(10_000, -4000.0, 0.12),
             row(9_000, -100.0, f64::INFINITY),
         );
-        let best = |sel: Selection| {
-            [low_err, high_reward, died]
-                .into_iter()
-                .max_by(|a, b| a.score_by(sel).total_cmp(&b.score_by(sel)))
-                .unwrap()
-        };
+        let best =
+            |sel: Selection| *EvalRow::best_of(&[low_err, high_reward, died], sel, 0.05).unwrap();
         assert_eq!(best(Selection::SurvivalError), low_err);
         assert_eq!(best(Selection::SurvivalReward), high_reward);
     }
 
+    /// `reward-no-worse` keeps the highest reward among survivors whose error is within the
+    /// tolerance of the first evaluation's (the baseline's), and never a policy that left the
+    /// limit, whatever its reward.
     #[test]
-    fn the_satellite_defaults_are_the_residual_settings_and_the_tether_ones_unchanged() {
+    fn reward_no_worse_keeps_the_best_reward_within_the_baselines_error() {
+        let baseline = row(10_000, -9000.0, 0.064);
+        let slightly_worse = row(10_000, -5000.0, 0.066); // within 5 %
+        let better_reward_worse_error = row(10_000, -4000.0, 0.10);
+        let died = row(9_000, -100.0, f64::INFINITY);
+        let rows = [baseline, better_reward_worse_error, slightly_worse, died];
+        let sel = Selection::RewardNoWorse;
+        assert_eq!(*EvalRow::best_of(&rows, sel, 0.05).unwrap(), slightly_worse);
+        // With no tolerance only the baseline itself qualifies.
+        assert_eq!(*EvalRow::best_of(&rows, sel, 0.0).unwrap(), baseline);
+        // When nothing else qualifies the smallest error wins, and survival comes first.
+        let rows = [baseline, better_reward_worse_error, died];
+        assert_eq!(*EvalRow::best_of(&rows, sel, 0.05).unwrap(), baseline);
+        let rows = [
+            row(9_000, -9000.0, f64::INFINITY),
+            died,
+            row(10_000, -9e4, 0.5),
+        ];
+        assert_eq!(EvalRow::best_of(&rows, sel, 0.05).unwrap().length, 10_000);
+    }
+
+    /// A `--config` file without `level` changes only the keys it names, on top of the
+    /// level's own defaults; a saved config of another level and an unknown key are refused
+    /// by name.
+    #[test]
+    fn a_config_file_overrides_the_levels_defaults_key_by_key() {
+        let dir = std::env::temp_dir().join(format!("ttfs-parse-for-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, text: &str| {
+            let p = dir.join(name);
+            fs::write(&p, text).unwrap();
+            p
+        };
+        let p = write("a3.toml", "seed = 3\n[env.rewards]\na3 = 5.0\n");
+        let c = RunConfig::parse_for(&p, LevelKind::Satellite).unwrap();
+        let mut want = RunConfig::default_for(LevelKind::Satellite);
+        want.seed = 3;
+        want.env.rewards.a3 = 5.0;
+        assert_eq!(c, want);
+        // A saved tether config is read as written, and only for the tether level.
+        let saved = toml::to_string(&RunConfig::default()).unwrap();
+        let p = write("saved.toml", &saved);
         assert_eq!(
-            RunConfig::default_for(LevelKind::Tether),
+            RunConfig::parse_for(&p, LevelKind::Tether).unwrap(),
             RunConfig::default()
         );
+        let e = RunConfig::parse_for(&p, LevelKind::Satellite)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("tether run") && e.contains("satellite level"),
+            "{e}"
+        );
+        let p = write("typo.toml", "[env]\nacton_repeat = 5\n");
+        let e = RunConfig::parse_for(&p, LevelKind::Tether)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("acton_repeat"), "{e}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The tether agent's initial action is the reel's ramp feed-forward a ke / Dr of the
+    /// default plant, de-normalised by the flight action bounds (Eq. 14).
+    #[test]
+    fn the_tether_start_is_the_ramps_feed_forward_voltage() {
+        let s = Scenario::default();
+        let p = plant_sim::Params::default();
+        let ff = s.reference_params().a * p.ke / p.drum;
+        assert!((ff - 5.5).abs() < 1e-12, "{ff}");
+        let bounds = controller::core::normalise::default_tether_action_bounds();
+        let nu = bounds.denormalise(&[TETHER_FEED_FORWARD_ACTION as f32; 3]);
+        for v in nu {
+            assert!((v - ff).abs() < 1e-6, "{v} V against {ff} V");
+        }
+    }
+
+    #[test]
+    fn both_levels_default_to_residual_starts_and_the_ablation_levels_do_not() {
+        assert_eq!(
+            RunConfig::default_for(LevelKind::Central),
+            RunConfig {
+                level: LevelKind::Central,
+                ..RunConfig::default()
+            }
+        );
+        let t = RunConfig::default_for(LevelKind::Tether);
+        assert!(t.sac.near_zero_init && t.warmup == WarmupMode::Policy);
+        assert_eq!(t.sac.init_action, vec![TETHER_FEED_FORWARD_ACTION; 3]);
+        assert_eq!(
+            (t.env.action_repeat, t.selection),
+            (1, Selection::SurvivalReward)
+        );
+        t.validate().unwrap();
         let s = RunConfig::default_for(LevelKind::Satellite);
         assert!(s.sac.near_zero_init && s.warmup == WarmupMode::Policy);
         assert_eq!(s.env.action_repeat, 20);
-        assert_eq!(s.selection, Selection::SurvivalError);
+        assert_eq!(s.selection, Selection::RewardNoWorse);
         let bad = RunConfig {
             env: EnvConfig {
                 early_fraction: 1.5,

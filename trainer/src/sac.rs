@@ -47,6 +47,11 @@ pub struct SacConfig {
     pub init_log_std: f64,
     /// Scale of the initial output-layer weights when `near_zero_init`.
     pub init_head_scale: f64,
+    /// The initial actor's mean action in [0, 1] per dimension when `near_zero_init`
+    /// (empty: 0.5, the middle of the range). For the tether agent, 0.84375 is
+    /// nu_l = +5.5 V of the [-8, 8] V range: the reel's feed-forward a ke / Dr for the
+    /// 1 m/s ramp, which removes PD's 0.79 m ramp lag (MODEL.md).
+    pub init_action: Vec<f64>,
 }
 
 impl Default for SacConfig {
@@ -63,6 +68,7 @@ impl Default for SacConfig {
             near_zero_init: false,
             init_log_std: -1.5,
             init_head_scale: 0.01,
+            init_action: Vec::new(),
         }
     }
 }
@@ -190,7 +196,11 @@ impl Sac {
             let b: Vec<f32> = (0..2 * act_dim)
                 .map(|i| {
                     if i < act_dim {
-                        0.0
+                        // The mean z with (tanh z + 1) / 2 = the initial action.
+                        config
+                            .init_action
+                            .get(i)
+                            .map_or(0.0, |a| (2.0 * a - 1.0).atanh() as f32)
                     } else {
                         config.init_log_std as f32
                     }

@@ -169,7 +169,7 @@ fn build_config(
     tether: Option<&Path>,
 ) -> Result<RunConfig, String> {
     let mut cfg = match &c.config {
-        Some(p) => RunConfig::parse(p).map_err(|e| e.to_string())?,
+        Some(p) => RunConfig::parse_for(p, level).map_err(|e| e.to_string())?,
         None => RunConfig::default_for(level),
     };
     cfg.level = level;
@@ -226,7 +226,7 @@ fn options(c: &Common, resume: bool) -> RunOptions {
     }
 }
 
-fn report(s: &trainer::run::Summary, selection: trainer::run::Selection) {
+fn report(s: &trainer::run::Summary, selection: trainer::run::Selection, tolerance: f64) {
     println!(
         "{}: {} env steps, {} updates; {:.1} updates/s, {:.0} env steps/s (incl. action sampling); wall {:.0} s",
         s.out.display(),
@@ -236,11 +236,7 @@ fn report(s: &trainer::run::Summary, selection: trainer::run::Selection) {
         s.env_steps as f64 / s.env_seconds.max(1e-9),
         s.wall_seconds
     );
-    if let Some(e) = s
-        .evals
-        .iter()
-        .max_by(|a, b| a.score_by(selection).total_cmp(&b.score_by(selection)))
-    {
+    if let Some(e) = trainer::run::EvalRow::best_of(&s.evals, selection, tolerance) {
         println!(
             "  best deterministic eval at step {}: reward {:.1}, length {}, steady-state error {:.4} m (largest component {:.4} m), ISV {:.2}",
             e.total_steps, e.reward, e.length, e.ss_error, e.ss_max_abs, e.isv
@@ -254,13 +250,13 @@ fn run(cli: Cli) -> Result<(), String> {
             let cfg = build_config(LevelKind::Tether, &a.common, a.steps, None)?;
             let s =
                 train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
-            report(&s, cfg.selection);
+            report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Central(a) => {
             let cfg = build_config(LevelKind::Central, &a.common, a.steps, None)?;
             let s =
                 train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
-            report(&s, cfg.selection);
+            report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Satellite(a) => {
             let tp = a.tether_policy.as_deref().ok_or(
@@ -269,14 +265,14 @@ fn run(cli: Cli) -> Result<(), String> {
             let cfg = build_config(LevelKind::Satellite, &a.common, a.steps, Some(tp))?;
             let s =
                 train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
-            report(&s, cfg.selection);
+            report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Pipeline(a) => {
             let t0 = std::time::Instant::now();
             let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
             let tdir = a.out.join("tether");
             let s = train(&cfg, &tdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
-            report(&s, cfg.selection);
+            report(&s, cfg.selection, cfg.selection_tolerance);
             let tp = tdir.join("best.actor.json");
             let cfg = build_config(
                 LevelKind::Satellite,
@@ -286,7 +282,7 @@ fn run(cli: Cli) -> Result<(), String> {
             )?;
             let sdir = a.out.join("satellite");
             let s = train(&cfg, &sdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
-            report(&s, cfg.selection);
+            report(&s, cfg.selection, cfg.selection_tolerance);
             let tpol = a.out.join("tether.policy");
             let spol = a.out.join("satellite.policy");
             let th = trainer::export::export(&tp, &tpol)?;
