@@ -156,16 +156,19 @@ fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
 pub const TETHER_FEED_FORWARD_ACTION: f64 = 0.84375;
 
 impl RunConfig {
-    /// The defaults of a level. The tether and central levels keep the settings that trained
-    /// the shipped tether policy ([`RunConfig::default`]). The satellite level starts as a
+    /// The defaults of a level: the settings of the shipped run. The central level (an
+    /// ablation) keeps the generic ones ([`RunConfig::default`], session 2's tether settings).
+    /// The tether level starts as a residual on PD + the ramp feed-forward
+    /// ([`TETHER_FEED_FORWARD_ACTION`]): near-zero head, warm-up with that actor, 5000
+    /// updates of critic burn-in, actor lr 1e-4, an evaluation every 2500 steps, 60k steps.
+    /// The satellite level starts as a
     /// residual on PD: a near-zero actor (u_l = 0, log std -1.5), a warm-up with that actor
     /// instead of uniform actions (which are ten times the useful correction), 5000 updates
     /// of critic burn-in before the actor moves, an actor lr of 1e-4 (critics 3e-4), each
     /// decision held for 20 control periods (what made it learn: see trainer/README.md), an
     /// evaluation every 2500 decisions, a third of
-    /// the episodes from the stiff first 10 s, and the best policy chosen by survival, then
-    /// the highest evaluation reward among those whose reported position error is within 5 %
-    /// of the first evaluation's (the baseline's: PD + the frozen tether policy).
+    /// the episodes from the stiff first 10 s. Both levels keep the evaluation that survives
+    /// longest, then has the highest reward (the paper's objective).
     pub fn default_for(level: LevelKind) -> RunConfig {
         let mut c = RunConfig {
             level,
@@ -185,7 +188,6 @@ impl RunConfig {
         if level == LevelKind::Satellite {
             c.sac.near_zero_init = true;
             c.warmup = WarmupMode::Policy;
-            c.selection = Selection::RewardNoWorse;
             c.keep_evaluated = true;
             c.env.early_fraction = 1.0 / 3.0;
             c.env.action_repeat = 20;
@@ -1227,7 +1229,7 @@ mod tests {
         let s = RunConfig::default_for(LevelKind::Satellite);
         assert!(s.sac.near_zero_init && s.warmup == WarmupMode::Policy);
         assert_eq!(s.env.action_repeat, 20);
-        assert_eq!(s.selection, Selection::RewardNoWorse);
+        assert_eq!(s.selection, Selection::SurvivalReward);
         let bad = RunConfig {
             env: EnvConfig {
                 early_fraction: 1.5,

@@ -127,9 +127,11 @@ struct PipelineArgs {
     /// Output directory: OUT/tether/, OUT/satellite/, OUT/eval/.
     #[arg(long)]
     out: PathBuf,
-    #[arg(long, default_value_t = 150_000)]
+    /// Tether-level steps (the shipped run's).
+    #[arg(long, default_value_t = 60_000)]
     tether_steps: u64,
-    #[arg(long, default_value_t = 300_000)]
+    /// Satellite-level decisions (the shipped run's).
+    #[arg(long, default_value_t = 30_000)]
     satellite_steps: u64,
     #[command(flatten)]
     common: Common,
