@@ -32,7 +32,7 @@ for level in tether satellite; do
             --updates "$UPDATES" "${extra[@]}" 2>/dev/null |
             grep -o '[0-9.]* SAC updates/s' | cut -d' ' -f1)
         # shellcheck disable=SC2086
-        theirs=$(taskset -c "$CORE" "$PY" scripts/bench_pytorch_sac.py $dims --hidden 64,64 \
+        theirs=$(taskset -c "$CORE" "$PY" -W ignore scripts/bench_pytorch_sac.py $dims --hidden 64,64 \
             --updates "$UPDATES")
         ratio=$(python3 -c "print(f'{$ours / $theirs:.2f}')")
         ratios+=("$ratio")
