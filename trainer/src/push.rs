@@ -83,6 +83,82 @@ pub fn push_file(prefix: &str, file: &Path) -> PushOutcome {
     outcome
 }
 
+/// Pushes from a thread of its own, so training never waits for a controller's answer (up to
+/// [`ACK_TIMEOUT`] from a hung one). The policy is read when [`Pusher::send`] is called (the
+/// trainer overwrites `best.actor.json` later); when several are waiting, only the newest is
+/// pushed and the line says how many older ones it replaced. Dropping the pusher waits for the
+/// push in flight, so its answer is printed before the command ends.
+pub struct Pusher {
+    tx: Option<std::sync::mpsc::Sender<(Vec<u8>, String)>>,
+    worker: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Pusher {
+    /// Pushes through the controller's swap client ([`push_bytes`], [`ACK_TIMEOUT`]).
+    pub fn new(prefix: String) -> Pusher {
+        Pusher::with(prefix, |prefix, bytes| {
+            push_bytes(prefix, bytes, ACK_TIMEOUT)
+        })
+    }
+
+    /// With another way to deliver a policy (tests).
+    pub fn with(
+        prefix: String,
+        deliver: impl Fn(&str, &[u8]) -> PushOutcome + Send + 'static,
+    ) -> Pusher {
+        let (tx, rx) = std::sync::mpsc::channel::<(Vec<u8>, String)>();
+        let worker = std::thread::Builder::new()
+            .name("policy-push".into())
+            .spawn(move || {
+                while let Ok(mut next) = rx.recv() {
+                    let mut replaced = 0;
+                    while let Ok(newer) = rx.try_recv() {
+                        next = newer;
+                        replaced += 1;
+                    }
+                    let (bytes, what) = next;
+                    let outcome = deliver(&prefix, &bytes);
+                    let mut line = outcome.line(&prefix, &what);
+                    if replaced > 0 {
+                        line.push_str(&format!(" (replacing {replaced} older best, not pushed)"));
+                    }
+                    eprintln!("{line}");
+                }
+            })
+            .expect("spawning the policy-push thread");
+        Pusher {
+            tx: Some(tx),
+            worker: Some(worker),
+        }
+    }
+
+    /// Queues the policy at `file` (flight `.policy` or actor JSON); a file that does not
+    /// make a flight policy is reported at once and nothing is queued.
+    pub fn send(&self, file: &Path) {
+        match crate::export::policy_bytes(file) {
+            Ok(bytes) => {
+                if let Some(tx) = &self.tx {
+                    // The worker only ends when the sender is gone.
+                    let _ = tx.send((bytes, file.display().to_string()));
+                }
+            }
+            Err(e) => eprintln!(
+                "push of {}: cannot make a flight policy of it: {e}",
+                file.display()
+            ),
+        }
+    }
+}
+
+impl Drop for Pusher {
+    fn drop(&mut self) {
+        drop(self.tx.take());
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -96,6 +172,48 @@ mod tests {
 
     fn prefix(name: &str) -> String {
         format!("ttfs-trainer-push-{}-{name}", std::process::id())
+    }
+
+    /// `--push` never holds training up: `send` returns while a push waits for its answer,
+    /// the policies that queued up meanwhile collapse into the newest, and dropping the
+    /// pusher waits for what is in flight.
+    #[test]
+    fn the_pusher_does_not_wait_for_acks_and_pushes_only_the_newest_of_a_backlog() {
+        use std::sync::mpsc;
+        let dir = std::env::temp_dir().join(format!("ttfs-pusher-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let files: Vec<_> = (0..3)
+            .map(|i| {
+                let p = dir.join(format!("p{i}.policy"));
+                std::fs::write(&p, init_policy(&InitOptions::new(Role::Tether, i)).unwrap())
+                    .unwrap();
+                p
+            })
+            .collect();
+        let (started_tx, started) = mpsc::channel::<Vec<u8>>();
+        let (release, release_rx) = mpsc::channel::<()>();
+        let release_rx = std::sync::Mutex::new(release_rx);
+        let pusher = Pusher::with("test".into(), move |_, bytes| {
+            started_tx.send(bytes.to_vec()).unwrap();
+            release_rx.lock().unwrap().recv().unwrap();
+            PushOutcome::Failed("test delivery".into())
+        });
+        pusher.send(&files[0]);
+        let first = started.recv().unwrap(); // the worker is now blocked in delivery
+                                             // Training goes on: two more bests while the first waits for its answer.
+        pusher.send(&files[1]);
+        pusher.send(&files[2]);
+        release.send(()).unwrap();
+        let second = started.recv().unwrap();
+        release.send(()).unwrap();
+        drop(pusher); // joins: no third delivery was started
+        assert!(
+            started.try_recv().is_err(),
+            "the middle policy must not be pushed"
+        );
+        assert_eq!(first, std::fs::read(&files[0]).unwrap());
+        assert_eq!(second, std::fs::read(&files[2]).unwrap());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

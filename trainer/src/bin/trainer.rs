@@ -219,7 +219,8 @@ fn build_config(
 
 fn options(c: &Common, resume: bool) -> RunOptions {
     let on_best: Option<trainer::run::OnBest> = c.push.clone().map(|prefix| {
-        Box::new(move |p: &Path| trainer::push::push(&prefix, p)) as trainer::run::OnBest
+        let pusher = trainer::push::Pusher::new(prefix);
+        Box::new(move |p: &Path| pusher.send(p)) as trainer::run::OnBest
     });
     RunOptions {
         resume,
