@@ -291,6 +291,27 @@ impl SwapService {
         prefix: &str,
         record: Option<&std::path::Path>,
     ) -> Result<(SwapService, SwapHook), SwapError> {
+        Self::start_with(prefix, record, None)
+    }
+
+    /// As [`SwapService::start_recording`], and keeps each accepted policy's file in the
+    /// folder `store` as `<role>.policy` (written to a temporary file, synced and renamed
+    /// before the sender is acknowledged), so a restarted controller resumes with what was
+    /// flying ([`stored_policy`]).
+    pub fn start_with(
+        prefix: &str,
+        record: Option<&std::path::Path>,
+        store: Option<&std::path::Path>,
+    ) -> Result<(SwapService, SwapHook), SwapError> {
+        if let Some(d) = store {
+            std::fs::create_dir_all(d).map_err(|e| {
+                SwapError::Setup(format!(
+                    "cannot create the policy store {}: {e}",
+                    d.display()
+                ))
+            })?;
+        }
+        let store = store.map(std::path::Path::to_path_buf);
         let record = match record {
             Some(p) => Some(
                 std::fs::OpenOptions::new()
@@ -316,7 +337,11 @@ impl SwapService {
         let (s, r, n) = (stop.clone(), records.clone(), next_step.clone());
         let thread = std::thread::Builder::new()
             .name("policy-loader".into())
-            .spawn(move || loader(&prefix, s, r, n, staged_tx, done_rx, ready_tx, record))
+            .spawn(move || {
+                loader(
+                    &prefix, s, r, n, staged_tx, done_rx, ready_tx, record, store,
+                )
+            })
             .map_err(|e| SwapError::Setup(format!("cannot start the policy loader: {e}")))?;
         match ready_rx.recv() {
             Ok(Ok(())) => {}
@@ -376,6 +401,7 @@ fn loader(
     done: Receiver<Activated>,
     ready: mpsc::Sender<Result<(), SwapError>>,
     mut record_file: Option<std::fs::File>,
+    store: Option<std::path::PathBuf>,
 ) {
     let setup = (|| {
         let node = make_node(prefix, "policy-loader")?;
@@ -500,6 +526,15 @@ fn loader(
                 record.reason
             );
         }
+        if let (true, Some(dir), Some(role)) = (record.accepted, &store, record.role) {
+            if let Err(e) = store_policy(dir, role, bytes) {
+                eprintln!(
+                    "controller: policy {:08x} flies, but keeping it in the store failed ({e}): \
+                     a restarted controller would fly its start policy",
+                    record.hash
+                );
+            }
+        }
         if let Some(f) = record_file.as_mut() {
             use std::io::Write as _;
             if let Err(e) = f
@@ -514,6 +549,85 @@ fn loader(
             r.push(record);
         }
     }
+}
+
+/// The file of `role` in a policy store.
+pub fn store_path(dir: &std::path::Path, role: Role) -> std::path::PathBuf {
+    dir.join(format!("{}.policy", role.name()))
+}
+
+/// Replaces `role`'s file in the store by `bytes` atomically: a crash leaves the old file or
+/// the new one, never half of one.
+fn store_policy(dir: &std::path::Path, role: Role, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write as _;
+    let path = store_path(dir, role);
+    let tmp = dir.join(format!(".{}.policy.tmp", role.name()));
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    std::fs::rename(&tmp, &path)?;
+    // The rename itself is durable once the folder is synced.
+    std::fs::File::open(dir)?.sync_all()
+}
+
+/// What a policy store holds for `role`: `None` when it has no file (nothing was accepted
+/// yet), else the file's bytes or why they cannot be read.
+pub fn stored_policy(dir: &std::path::Path, role: Role) -> Option<Result<Vec<u8>, String>> {
+    let path = store_path(dir, role);
+    match std::fs::read(&path) {
+        Ok(b) => Some(Ok(b)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => Some(Err(format!("{}: {e}", path.display()))),
+    }
+}
+
+/// Activates in `controller` the policies a store holds (accepted by an earlier run of this
+/// controller, before a crash) and returns one line per stored file saying what became of it.
+/// A file that does not load is reported and left alone: the policy already active (the
+/// start policy) keeps flying.
+pub fn resume_from_store(controller: &mut Controller, dir: &std::path::Path) -> Vec<String> {
+    let mut lines = Vec::new();
+    for role in [Role::Tether, Role::Satellite] {
+        let path = store_path(dir, role);
+        let bytes = match stored_policy(dir, role) {
+            None => continue,
+            Some(Ok(b)) => b,
+            Some(Err(e)) => {
+                lines.push(format!(
+                    "cannot read the stored {} policy ({e}); the start policy flies",
+                    role.name()
+                ));
+                continue;
+            }
+        };
+        let loaded = match role {
+            Role::Tether => {
+                let mut m = TetherMlp::boxed();
+                m.load_bytes(&bytes).map(|h| (h, AnyPolicy::Tether(m)))
+            }
+            Role::Satellite => {
+                let mut m = SatelliteMlp::boxed();
+                m.load_bytes(&bytes).map(|h| (h, AnyPolicy::Satellite(m)))
+            }
+        };
+        lines.push(match loaded {
+            Ok((hash, policy)) => {
+                controller.activate(policy);
+                format!(
+                    "{} policy {hash:08x} from the policy store {} (accepted before a restart; \
+                     it replaces the start policy)",
+                    role.name(),
+                    path.display()
+                )
+            }
+            Err(e) => format!(
+                "the stored {} policy {} does not load ({e}); the start policy flies",
+                role.name(),
+                path.display()
+            ),
+        });
+    }
+    lines
 }
 
 /// Hands `policy` to the control thread and waits for it to be activated.
@@ -607,6 +721,42 @@ impl PlantClock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A restarted controller flies what its store holds; a stored file that does not load
+    /// is reported and the start policy keeps flying. Writing over a stored file replaces it.
+    #[test]
+    fn a_policy_store_resumes_what_loads_and_reports_what_does_not() {
+        use crate::policy_cli::{init_policy, InitOptions};
+        use crate::{ControllerConfig, Gains, Mode, ReferenceParams};
+        let dir = std::env::temp_dir().join(format!("ttfs-store-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let pol = |role, seed| init_policy(&InitOptions::new(role, seed)).unwrap();
+        let (start_t, stored_s) = (pol(Role::Tether, 3), pol(Role::Satellite, 4));
+        store_policy(&dir, Role::Satellite, &pol(Role::Satellite, 5)).unwrap();
+        store_policy(&dir, Role::Satellite, &stored_s).unwrap(); // replaced, not appended
+        let mut corrupt = pol(Role::Tether, 6);
+        corrupt[100] ^= 0x01;
+        store_policy(&dir, Role::Tether, &corrupt).unwrap();
+        let mut c = Controller::new(ControllerConfig {
+            mode: Mode::Pd,
+            gains: Gains::default(),
+            reference: ReferenceParams::default(),
+        });
+        let mut m = TetherMlp::boxed();
+        let start_hash = m.load_bytes(&start_t).unwrap();
+        c.activate(AnyPolicy::Tether(m));
+        let lines = resume_from_store(&mut c, &dir);
+        assert_eq!(lines.len(), 2, "{lines:?}");
+        assert!(lines[0].contains("does not load") && lines[0].contains("start policy flies"));
+        assert!(lines[1].contains("from the policy store"), "{lines:?}");
+        assert_eq!(c.tether_policy().unwrap().hash(), start_hash);
+        let want = policy::crc32(&stored_s[..stored_s.len() - policy::CRC_LEN]);
+        assert_eq!(c.satellite_policy().unwrap().hash(), want);
+        // An empty store changes nothing and says nothing.
+        let empty = dir.join("empty");
+        assert!(resume_from_store(&mut c, &empty).is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_swap_record_is_one_json_line_with_its_reason_escaped() {

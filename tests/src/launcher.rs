@@ -352,6 +352,10 @@ fn describe(status: &ExitStatus) -> String {
     }
 }
 
+/// The folder where the controller keeps each accepted policy (`--policy-store`), so a
+/// restarted controller resumes with what was flying.
+pub const POLICY_STORE: &str = "policy-store";
+
 /// The file the controller appends its swap outcomes to (`--swap-record`).
 pub const SWAP_RECORD: &str = "policy-swaps.jsonl";
 
@@ -394,6 +398,8 @@ fn controller_args(
     } else {
         v.push("--swap-record".into());
         v.push(out.join(SWAP_RECORD).display().to_string());
+        v.push("--policy-store".into());
+        v.push(out.join(POLICY_STORE).display().to_string());
         for (flag, p) in [
             ("--tether-policy", &plan.tether),
             ("--satellite-policy", &plan.satellite),
@@ -553,6 +559,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, String> {
     std::fs::write(out.join("prefix"), format!("{prefix}\n"))
         .map_err(|e| format!("cannot write {}: {e}", out.join("prefix").display()))?;
     let _ = std::fs::remove_file(out.join(SWAP_RECORD));
+    // A store left by an earlier run in the same folder is not this run's: the first
+    // controller starts with the planned policies, restarts with what it accepted since.
+    let _ = std::fs::remove_dir_all(out.join(POLICY_STORE));
     if !args.quiet {
         for n in &plan.notes {
             eprintln!("sil: {n}");

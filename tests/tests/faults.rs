@@ -8,6 +8,15 @@ use common::*;
 
 const WATCHDOG: Duration = Duration::from_secs(60);
 
+/// These tests kill processes and clean up after killed ones: a run's start removes the
+/// iceoryx2 nodes of dead processes, which would take the evidence another test's controller
+/// is reading ("killed or crashed" against "exited"). They run one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn read_pid(path: &std::path::Path) -> u32 {
     wait_for_file(path, WATCHDOG);
     loop {
@@ -30,6 +39,7 @@ fn kill(pid: u32, sig: &str) {
 
 #[test]
 fn sigkill_of_the_controller_in_realtime_is_survived_with_a_restart_and_safe_mode() {
+    let _serial = serial();
     let dir = tmp("killctl");
     let out = dir.join("o");
     let mut child = sil()
@@ -86,6 +96,7 @@ fn sigkill_of_the_controller_in_realtime_is_survived_with_a_restart_and_safe_mod
 
 #[test]
 fn sigkill_of_the_plant_makes_the_controller_exit_saying_why() {
+    let _serial = serial();
     let dir = tmp("killplant");
     let prefix = prefix("killplant");
     let mut plant = plant_sim()
@@ -133,6 +144,7 @@ fn sigkill_of_the_plant_makes_the_controller_exit_saying_why() {
 
 #[test]
 fn sigterm_stops_both_processes_and_keeps_what_was_recorded() {
+    let _serial = serial();
     let dir = tmp("sigterm");
     let out = dir.join("o");
     let mut child = sil()
@@ -192,6 +204,7 @@ fn nodes_of(prefix: &str) -> Vec<(String, bool)> {
 
 #[test]
 fn the_stale_resources_of_a_killed_run_are_cleaned_at_the_next_start() {
+    let _serial = serial();
     let dir = tmp("stale");
     let prefix = prefix("stale");
     let mut plant = plant_sim()
@@ -244,4 +257,78 @@ fn the_stale_resources_of_a_killed_run_are_cleaned_at_the_next_start() {
         vec![],
         "the killed run's nodes were not cleaned"
     );
+}
+
+/// A controller restarted after a crash resumes with the policy it had accepted, not its
+/// start policy: the controller keeps each accepted file in the run's `policy-store/`
+/// before it acknowledges the swap, and reads the store when it starts.
+#[test]
+fn a_restarted_controller_resumes_with_the_policy_it_had_accepted() {
+    let _serial = serial();
+    let dir = tmp("killswap");
+    let (t1, t2) = (dir.join("t1.pol"), dir.join("t2.pol"));
+    for (seed, f) in [(1, &t1), (2, &t2)] {
+        let mut c = controller();
+        c.args([
+            "policy",
+            "init",
+            "--role",
+            "tether",
+            "--seed",
+            &seed.to_string(),
+            "--out",
+        ])
+        .arg(f);
+        let o = output_within(c, WATCHDOG, "controller policy init");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let out = dir.join("o");
+    let mut child = sil()
+        .args(["run", "--mode", "realtime", "--quiet", "--out"])
+        .arg(&out)
+        .arg("--scenario")
+        .arg(scenario("fault"))
+        .arg("--tether-policy")
+        .arg(&t1)
+        .arg("--swap")
+        .arg(format!("0.5:{}", t2.display()))
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = read_pid(&out.join("controller.pid"));
+    // The swap's outcome is on disk before its sender is acknowledged.
+    let record = out.join("policy-swaps.jsonl");
+    let waiting = Instant::now();
+    while !std::fs::read_to_string(&record).is_ok_and(|t| t.contains("\"accepted\"")) {
+        assert!(waiting.elapsed() < WATCHDOG, "the swap was never accepted");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    kill(first, "KILL");
+    let st = wait_or_kill(&mut child, WATCHDOG, "sil run");
+    let summary = json(&out.join("summary.json"));
+    assert!(st.success(), "the run did not complete: {summary:#}");
+    assert_eq!(summary["controller_restarts"], 1, "{summary:#}");
+    let swap = &summary["policy_swaps"][0];
+    assert_eq!(swap["outcome"], "accepted", "{summary:#}");
+    let at = swap["at_step"].as_u64().unwrap();
+    let col = policy_column(&out.join("trace.csv"));
+    let started = &col[0].1;
+    // The first row a controller answered with another policy (safe-mode rows, hash 0, are
+    // the plant's): the swap, or the restarted controller if the kill came first.
+    let safe = |h: &String| h.trim_start_matches('0').is_empty();
+    let (first_changed, swapped) = col
+        .iter()
+        .find(|(_, h)| h != started && !safe(h))
+        .expect("the trace never shows the swapped policy");
+    assert!(*first_changed >= at, "{first_changed} < {at}");
+    // After the restart the controller answers again, with the swapped policy.
+    let timing = std::fs::read_to_string(out.join("timing.csv")).unwrap();
+    assert!(timing.lines().last().unwrap().ends_with(",answer"));
+    assert_eq!(
+        &col.last().unwrap().1,
+        swapped,
+        "the restarted controller went back to its start policy"
+    );
+    let ctl_log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
+    assert!(ctl_log.contains("from the policy store"), "{ctl_log}");
 }

@@ -46,6 +46,12 @@ pub struct Args {
     /// summary.json's `policy_swaps`, swaps pushed by anyone included).
     #[arg(long, value_name = "FILE", conflicts_with = "no_swap")]
     swap_record: Option<std::path::PathBuf>,
+    /// Keep each accepted policy in DIR (`tether.policy`, `satellite.policy`) and, at start,
+    /// fly what DIR holds instead of `--tether-policy` / `--satellite-policy`: a controller
+    /// restarted after a crash resumes with the policies that were flying, not the start
+    /// ones. `sil run` passes its run folder's `policy-store/`.
+    #[arg(long, value_name = "DIR", conflicts_with = "no_swap")]
+    policy_store: Option<std::path::PathBuf>,
     /// How long a policy output may stay saturated before the safety monitor drops the
     /// controller to PD only [s] (at the 10 ms control period).
     #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
@@ -75,6 +81,11 @@ fn load_policies(
             "controller: satellite policy {hash:08x} from {}",
             f.display()
         );
+    }
+    if let Some(dir) = &args.policy_store {
+        for line in controller::swap::resume_from_store(controller, dir) {
+            eprintln!("controller: {line}");
+        }
     }
     Ok(())
 }
@@ -160,8 +171,11 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let stats = if args.no_swap {
         run(&mut controller, &config, &mut NoSwap)?
     } else {
-        let (swaps, mut hook) =
-            SwapService::start_recording(&args.prefix, args.swap_record.as_deref())?;
+        let (swaps, mut hook) = SwapService::start_with(
+            &args.prefix,
+            args.swap_record.as_deref(),
+            args.policy_store.as_deref(),
+        )?;
         let stats = run(&mut controller, &config, &mut hook);
         let records = swaps.stop();
         let accepted = records.iter().filter(|r| r.accepted).count();
