@@ -343,7 +343,7 @@ fn run(cli: Cli) -> Result<(), String> {
             cfg.validate().map_err(|e| e.to_string())?;
             let b = trainer::run::bench(&cfg, updates).map_err(|e| e.to_string())?;
             println!(
-                "{:?} hidden {:?} batch {}: {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps), {:.0} env steps/s plant + PD alone",
+                "{:?} hidden {:?} batch {}: {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps), {:.0} env steps/s plant + PD alone (one control period per env step: no action hold)",
                 kind, cfg.sac.hidden, cfg.sac.batch, b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, b.plant_steps_per_s
             );
         }
