@@ -148,18 +148,7 @@ fn missing_default_policies_are_skipped_with_a_line_and_a_bad_one_is_refused() {
     // A satellite policy where the tether one belongs is refused for its role.
     let wrong = d.join("wrong");
     std::fs::create_dir_all(&wrong).unwrap();
-    let mut c = controller();
-    c.args([
-        "policy",
-        "init",
-        "--role",
-        "satellite",
-        "--seed",
-        "5",
-        "--out",
-    ])
-    .arg(wrong.join("tether.policy"));
-    assert!(output_within(c, WATCHDOG, "policy init").status.success());
+    init_policy("satellite", 5, &wrong.join("tether.policy"));
     let o = run_with_policy_dir(&wrong, &d.join("wrong-run"));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");

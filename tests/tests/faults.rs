@@ -267,21 +267,8 @@ fn a_restarted_controller_resumes_with_the_policy_it_had_accepted() {
     let _serial = serial();
     let dir = tmp("killswap");
     let (t1, t2) = (dir.join("t1.pol"), dir.join("t2.pol"));
-    for (seed, f) in [(1, &t1), (2, &t2)] {
-        let mut c = controller();
-        c.args([
-            "policy",
-            "init",
-            "--role",
-            "tether",
-            "--seed",
-            &seed.to_string(),
-            "--out",
-        ])
-        .arg(f);
-        let o = output_within(c, WATCHDOG, "controller policy init");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    }
+    init_policy("tether", 1, &t1);
+    init_policy("tether", 2, &t2);
     let out = dir.join("o");
     let mut child = sil()
         .args(["run", "--mode", "realtime", "--quiet", "--out"])

@@ -4,36 +4,19 @@
 //! old one running and no step is missed; `--pd-only` runs without policies.
 mod common;
 
-use std::path::Path;
 use std::time::Duration;
 
 use common::*;
 
 const WATCHDOG: Duration = Duration::from_secs(180);
 
-fn init(role: &str, seed: u32, out: &Path) {
-    let mut c = controller();
-    c.args([
-        "policy",
-        "init",
-        "--role",
-        role,
-        "--seed",
-        &seed.to_string(),
-        "--out",
-    ])
-    .arg(out);
-    let o = output_within(c, WATCHDOG, "controller policy init");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-}
-
 #[test]
 fn swaps_in_a_realtime_run_land_at_their_acknowledged_steps() {
     let d = tmp("policy-swap");
     let (t1, t2, s1) = (d.join("t1.pol"), d.join("t2.pol"), d.join("s1.pol"));
-    init("tether", 1, &t1);
-    init("tether", 2, &t2);
-    init("satellite", 3, &s1);
+    init_policy("tether", 1, &t1);
+    init_policy("tether", 2, &t2);
+    init_policy("satellite", 3, &s1);
     let bad = d.join("bad.pol");
     let mut b = std::fs::read(&t2).unwrap();
     b[12345] ^= 0x80;

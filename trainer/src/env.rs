@@ -33,6 +33,17 @@ pub enum LevelKind {
     Central,
 }
 
+impl LevelKind {
+    /// Length of the level's action.
+    pub fn act_dim(self) -> usize {
+        match self {
+            LevelKind::Tether => TETHER_ACT_DIM,
+            LevelKind::Satellite => SATELLITE_ACT_DIM,
+            LevelKind::Central => TETHER_ACT_DIM + SATELLITE_ACT_DIM,
+        }
+    }
+}
+
 /// The level with what it needs.
 #[derive(Debug, Clone)]
 pub enum Level {
@@ -331,11 +342,7 @@ impl FormationEnv {
     }
 
     pub fn act_dim(&self) -> usize {
-        match self.kind() {
-            LevelKind::Tether => TETHER_ACT_DIM,
-            LevelKind::Satellite => SATELLITE_ACT_DIM,
-            LevelKind::Central => TETHER_ACT_DIM + SATELLITE_ACT_DIM,
-        }
+        self.kind().act_dim()
     }
 
     /// Eq. (13) bounds and Eq. (14) ranges of this level's observation and action, in order.

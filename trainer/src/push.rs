@@ -67,13 +67,9 @@ pub fn push_bytes(prefix: &str, bytes: &[u8], timeout: Duration) -> PushOutcome 
 }
 
 /// Pushes the policy at `file` (a flight `.policy` file, or a trainer actor JSON such as
-/// `best.actor.json`, exported on the fly) to the SIL at `prefix` and prints the controller's
-/// answer on stderr (`--push`). Never panics: a failure is one line.
-pub fn push(prefix: &str, file: &Path) {
-    push_file(prefix, file);
-}
-
-/// As [`push`], returning the outcome.
+/// `best.actor.json`, exported on the fly) to the SIL at `prefix`, waits for the answer, prints
+/// it on stderr and returns it ([`Pusher`] does the same off the training thread). Never
+/// panics: a failure is one line.
 pub fn push_file(prefix: &str, file: &Path) -> PushOutcome {
     let outcome = match crate::export::policy_bytes(file) {
         Ok(bytes) => push_bytes(prefix, &bytes, ACK_TIMEOUT),

@@ -326,11 +326,7 @@ impl RunConfig {
                 &format!("must be in [{LOG_STD_MIN}, {LOG_STD_MAX}] (e.g. -1.5)"),
             );
         }
-        let act_dim = match self.level {
-            LevelKind::Tether => 3,
-            LevelKind::Satellite => 6,
-            LevelKind::Central => 9,
-        };
+        let act_dim = self.level.act_dim();
         if !self.sac.init_action.is_empty()
             && (self.sac.init_action.len() != act_dim
                 || self.sac.init_action.iter().any(|a| !(*a > 0.0 && *a < 1.0)))

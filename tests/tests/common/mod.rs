@@ -143,6 +143,24 @@ pub fn controller() -> Command {
     Command::new(bin_dir().join("controller"))
 }
 
+/// Writes a seeded random policy of `role` (`tether` or `satellite`) to `out` with
+/// `controller policy init`.
+pub fn init_policy(role: &str, seed: u32, out: &Path) {
+    let mut c = controller();
+    c.args([
+        "policy",
+        "init",
+        "--role",
+        role,
+        "--seed",
+        &seed.to_string(),
+        "--out",
+    ])
+    .arg(out);
+    let o = output_within(c, Duration::from_secs(180), "controller policy init");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 /// A shipped test scenario (tests/scenarios/NAME.toml).
 pub fn scenario(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
