@@ -4,7 +4,7 @@
 //! ```text
 //! offset  size  field
 //! 0       8     magic "TTFSPOL\0"
-//! 8       2     format version, u16 little-endian (this code writes and reads 1)
+//! 8       2     format version, u16 little-endian (this code writes 2, reads 1 and 2)
 //! 10      4     total file length in bytes, u32 little-endian (CRC included)
 //! 14      n     postcard body: PolicyHeader, then the weights as a byte string
 //!               (varint length + f32 little-endian values)
@@ -28,8 +28,11 @@ pub use heapless;
 
 /// The first eight bytes of every policy file.
 pub const MAGIC: [u8; 8] = *b"TTFSPOL\0";
-/// The format version this code writes and reads.
-pub const FORMAT_VERSION: u16 = 1;
+/// The format version this code writes. Version 2 added the header's output law
+/// ([`Law`]); version 1 files (no law) still load, as [`Law::Direct`].
+pub const FORMAT_VERSION: u16 = 2;
+/// The oldest format version this code reads.
+pub const OLDEST_VERSION: u16 = 1;
 /// Bytes before the postcard body: magic, version, length.
 pub const PREAMBLE_LEN: usize = 14;
 /// Bytes of the CRC-32 trailer.
@@ -139,6 +142,105 @@ impl core::fmt::Display for Role {
     }
 }
 
+/// How the de-normalised outputs of a policy (Eq. 14) become the learned term of Eq. (12).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Law {
+    /// The paper's: the outputs are the learned term itself (nu_l [V], u_l [m/s^2]).
+    Direct,
+    /// A gain-scheduled residual applied every control period: the outputs are gains on the
+    /// tracking error `e = reference - state`. Tether (3 outputs, common to the three reels):
+    /// `[ff, kp, kd]`, `nu_l_j = ff + kp (l_d - l_j) + kd (a - ldot_j)` with ff [V],
+    /// kp [V/m], kd [V s/m]. Satellite (6 outputs, two per satellite i):
+    /// `[kp_i, kd_i]`, `u_l_i = kp_i (r_i^d - r_i) + kd_i (v_i^d - v_i)` with kp [s^-2],
+    /// kd [s^-1]. Every gain is non-negative (a negative one is positive feedback).
+    Gains,
+}
+
+impl Law {
+    /// Both laws.
+    pub const ALL: [Law; 2] = [Law::Direct, Law::Gains];
+
+    /// The code stored in the file.
+    pub const fn code(self) -> u8 {
+        match self {
+            Law::Direct => 0,
+            Law::Gains => 1,
+        }
+    }
+
+    /// The law stored as `code`, if any.
+    pub const fn from_code(code: u8) -> Option<Law> {
+        match code {
+            0 => Some(Law::Direct),
+            1 => Some(Law::Gains),
+            _ => None,
+        }
+    }
+
+    /// `"direct"` or `"gains"`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Law::Direct => "direct",
+            Law::Gains => "gains",
+        }
+    }
+
+    /// The law called `name` (`"direct"` or `"gains"`).
+    pub fn from_name(name: &str) -> Option<Law> {
+        Law::ALL.into_iter().find(|l| l.name() == name)
+    }
+
+    /// What output `index` of a `role` policy under this law is, with its unit.
+    pub const fn output_name(self, role: Role, index: usize) -> &'static str {
+        match (self, role) {
+            (Law::Direct, Role::Tether) => "nu_l [V]",
+            (Law::Direct, Role::Satellite) => "u_l [m/s^2]",
+            (Law::Gains, Role::Tether) => match index {
+                0 => "ff [V]",
+                1 => "kp [V/m]",
+                _ => "kd [V s/m]",
+            },
+            (Law::Gains, Role::Satellite) => {
+                if index % 2 == 0 {
+                    "kp [s^-2]"
+                } else {
+                    "kd [s^-1]"
+                }
+            }
+        }
+    }
+
+    /// The interval the action bounds of output `index` must lie in: +-[`Role::action_limit`]
+    /// for a direct output; for a gain, `[0, largest]` with the largest gain that keeps the
+    /// 10 ms loop far from its sampling limit (tether kp 200 V/m, kd 20 V s/m; satellite
+    /// kp 100 s^-2, kd 40 s^-1), and +-12 V for the tether feed-forward.
+    pub const fn bound_interval(self, role: Role, index: usize) -> (f32, f32) {
+        let lim = role.action_limit();
+        match (self, role) {
+            (Law::Direct, _) => (-lim, lim),
+            (Law::Gains, Role::Tether) => match index {
+                0 => (-lim, lim),
+                1 => (0.0, 200.0),
+                _ => (0.0, 20.0),
+            },
+            (Law::Gains, Role::Satellite) => {
+                if index % 2 == 0 {
+                    (0.0, 100.0)
+                } else {
+                    (0.0, 40.0)
+                }
+            }
+        }
+    }
+}
+
+impl core::fmt::Display for Law {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The activation after a linear layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Activation {
@@ -239,6 +341,36 @@ pub struct PolicyHeader {
     pub act_max: heapless::Vec<f32, LIST_ROOM>,
     /// Where the policy came from.
     pub provenance: Provenance,
+    /// [`Law::code`]: how the outputs become the learned term (format version 2 on).
+    pub law: u8,
+}
+
+/// The header of a format version 1 file: [`PolicyHeader`] without the law.
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct PolicyHeaderV1 {
+    role: u8,
+    layers: heapless::Vec<LayerSpec, LIST_ROOM>,
+    obs_min: heapless::Vec<f32, LIST_ROOM>,
+    obs_max: heapless::Vec<f32, LIST_ROOM>,
+    act_min: heapless::Vec<f32, LIST_ROOM>,
+    act_max: heapless::Vec<f32, LIST_ROOM>,
+    provenance: Provenance,
+}
+
+impl From<PolicyHeaderV1> for PolicyHeader {
+    fn from(h: PolicyHeaderV1) -> PolicyHeader {
+        PolicyHeader {
+            role: h.role,
+            layers: h.layers,
+            obs_min: h.obs_min,
+            obs_max: h.obs_max,
+            act_min: h.act_min,
+            act_max: h.act_max,
+            provenance: h.provenance,
+            law: Law::Direct.code(),
+        }
+    }
 }
 
 /// Why a [`PolicyHeader`] could not be built.
@@ -297,7 +429,14 @@ impl PolicyHeader {
             act_min: fill("act_min", act_bounds.0)?,
             act_max: fill("act_max", act_bounds.1)?,
             provenance,
+            law: Law::Direct.code(),
         })
+    }
+
+    /// The same header with the outputs read under `law`.
+    pub fn with_law(mut self, law: Law) -> PolicyHeader {
+        self.law = law.code();
+        self
     }
 
     /// Weights plus biases of all layers.
@@ -390,6 +529,17 @@ pub enum PolicyError {
         min: f32,
         max: f32,
         limit: f32,
+    },
+    /// The law code is neither direct nor gains.
+    UnknownLaw { code: u8 },
+    /// A gain-law bound is not finite, outside [`Law::bound_interval`], or its range is empty.
+    AbsurdGainBounds {
+        index: usize,
+        output: &'static str,
+        min: f32,
+        max: f32,
+        lo: f32,
+        hi: f32,
     },
 }
 
@@ -527,6 +677,17 @@ impl core::fmt::Display for PolicyError {
                 "policy rejected: action bounds {index} are [{min}, {max}]; they must be finite, \
                  within +-{limit} and min < max"
             ),
+            UnknownLaw { code } => write!(
+                f,
+                "policy rejected: output law code {code} is neither direct (0) nor gains (1); \
+                 update the controller or export with a matching trainer"
+            ),
+            AbsurdGainBounds { index, output, min, max, lo, hi } => write!(
+                f,
+                "policy rejected: gain-law output {index} ({output}) has bounds [{min}, {max}]; \
+                 they must be finite, within [{lo}, {hi}] and min < max (a negative gain is \
+                 positive feedback)"
+            ),
         }
     }
 }
@@ -537,6 +698,15 @@ impl core::error::Error for PolicyError {}
 #[derive(Deserialize)]
 struct BodyIn<'a> {
     header: PolicyHeader,
+    #[serde(borrow)]
+    weights: &'a [u8],
+}
+
+/// The body of a format version 1 file.
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct BodyInV1<'a> {
+    header: PolicyHeaderV1,
     #[serde(borrow)]
     weights: &'a [u8],
 }
@@ -568,6 +738,7 @@ struct BodyOut<'a> {
 #[derive(Debug, Clone)]
 pub struct PolicyView<'a> {
     header: PolicyHeader,
+    version: u16,
     role: Role,
     weights: &'a [u8],
     crc: u32,
@@ -582,6 +753,16 @@ impl<'a> PolicyView<'a> {
     /// The agent this policy drives.
     pub fn role(&self) -> Role {
         self.role
+    }
+
+    /// The file's format version.
+    pub fn version(&self) -> u16 {
+        self.version
+    }
+
+    /// How its outputs become the learned term (checked by [`decode`]).
+    pub fn law(&self) -> Law {
+        Law::from_code(self.header.law).unwrap_or(Law::Direct)
     }
 
     /// The policy's hash: the file's CRC-32.
@@ -654,11 +835,11 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
         found.copy_from_slice(&bytes[..8]);
         return Err(PolicyError::WrongMagic { found });
     }
-    match u16_at(bytes, 8) {
+    let version = match u16_at(bytes, 8) {
         0 => return Err(PolicyError::UnsupportedVersion { found: 0 }),
-        FORMAT_VERSION => {}
+        v @ OLDEST_VERSION..=FORMAT_VERSION => v,
         found => return Err(PolicyError::FutureVersion { found }),
-    }
+    };
     let declared = u32_at(bytes, 10) as usize;
     if declared > MAX_FILE_LEN {
         return Err(PolicyError::TooLarge { declared });
@@ -675,8 +856,19 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
         return Err(PolicyError::CrcMismatch { stored, computed });
     }
     let body = &bytes[PREAMBLE_LEN..len - CRC_LEN];
-    let (parsed, rest): (BodyIn<'_>, _) =
-        postcard::take_from_bytes(body).map_err(|reason| PolicyError::Malformed { reason })?;
+    let malformed = |reason| PolicyError::Malformed { reason };
+    let (parsed, rest): (BodyIn<'_>, _) = if version == 1 {
+        let (v1, rest): (BodyInV1<'_>, _) = postcard::take_from_bytes(body).map_err(malformed)?;
+        (
+            BodyIn {
+                header: v1.header.into(),
+                weights: v1.weights,
+            },
+            rest,
+        )
+    } else {
+        postcard::take_from_bytes(body).map_err(malformed)?
+    };
     if !rest.is_empty() {
         return Err(PolicyError::Malformed {
             reason: postcard::Error::DeserializeBadEncoding,
@@ -685,6 +877,7 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
     let role = validate(&parsed.header, parsed.weights)?;
     Ok(PolicyView {
         header: parsed.header,
+        version,
         role,
         weights: parsed.weights,
         crc: computed,
@@ -813,21 +1006,29 @@ fn validate(h: &PolicyHeader, weights: &[u8]) -> Result<Role, PolicyError> {
             return Err(PolicyError::AbsurdObsBounds { index, min, max });
         }
     }
-    let limit = role.action_limit();
+    let law = Law::from_code(h.law).ok_or(PolicyError::UnknownLaw { code: h.law })?;
     for (index, (&min, &max)) in h.act_min.iter().zip(h.act_max.iter()).enumerate() {
-        let ok = min.is_finite()
-            && max.is_finite()
-            && min.abs() <= limit
-            && max.abs() <= limit
-            && min < max;
-        if !ok {
-            return Err(PolicyError::AbsurdActionBounds {
+        let (lo, hi) = law.bound_interval(role, index);
+        let ok = min.is_finite() && max.is_finite() && min >= lo && max <= hi && min < max;
+        if ok {
+            continue;
+        }
+        return Err(match law {
+            Law::Direct => PolicyError::AbsurdActionBounds {
                 index,
                 min,
                 max,
-                limit,
-            });
-        }
+                limit: hi,
+            },
+            Law::Gains => PolicyError::AbsurdGainBounds {
+                index,
+                output: law.output_name(role, index),
+                min,
+                max,
+                lo,
+                hi,
+            },
+        });
     }
     Ok(role)
 }
@@ -1121,7 +1322,7 @@ mod tests {
     fn the_preamble_is_as_documented() {
         let b = file(Role::Tether, &[4]);
         assert_eq!(&b[..8], b"TTFSPOL\0");
-        assert_eq!(u16::from_le_bytes([b[8], b[9]]), 1);
+        assert_eq!(u16::from_le_bytes([b[8], b[9]]), 2);
         assert_eq!(
             u32::from_le_bytes(b[10..14].try_into().unwrap()) as usize,
             b.len()
@@ -1223,18 +1424,18 @@ mod tests {
     #[test]
     fn future_and_zero_versions_are_refused() {
         let mut b = file(Role::Tether, &[4]);
-        b[8..10].copy_from_slice(&2u16.to_le_bytes());
+        b[8..10].copy_from_slice(&3u16.to_le_bytes());
         let b = recrc(b);
         assert_eq!(
             refusal(&b),
-            "policy rejected: format version 2 is newer than this controller reads (version 1); \
+            "policy rejected: format version 3 is newer than this controller reads (version 2); \
              update the controller or export with a matching trainer"
         );
         let mut b = b;
         b[8..10].copy_from_slice(&0u16.to_le_bytes());
         assert_eq!(
             refusal(&recrc(b)),
-            "policy rejected: format version 0 does not exist (this controller reads version 1); \
+            "policy rejected: format version 0 does not exist (this controller reads version 2); \
              the file is corrupt"
         );
     }
@@ -1438,5 +1639,97 @@ mod tests {
         let b = pair_hash(None, Some(1));
         assert!(a != 0 && b != 0 && a != b);
         assert_ne!(pair_hash(Some(1), Some(2)), pair_hash(Some(2), Some(1)));
+    }
+
+    /// A format version 1 file (no law) of `h`'s network, as the code before version 2 wrote it.
+    fn version_1_file(h: &PolicyHeader, w: &[f32]) -> Vec<u8> {
+        let mut weights = Vec::new();
+        for v in w {
+            weights.extend_from_slice(&v.to_le_bytes());
+        }
+        let body = BodyInV1 {
+            header: PolicyHeaderV1 {
+                role: h.role,
+                layers: h.layers.clone(),
+                obs_min: h.obs_min.clone(),
+                obs_max: h.obs_max.clone(),
+                act_min: h.act_min.clone(),
+                act_max: h.act_max.clone(),
+                provenance: h.provenance.clone(),
+            },
+            weights: &weights,
+        };
+        let body = postcard::to_allocvec(&body).unwrap();
+        let len = PREAMBLE_LEN + body.len() + CRC_LEN;
+        let mut b = Vec::with_capacity(len);
+        b.extend_from_slice(&MAGIC);
+        b.extend_from_slice(&1u16.to_le_bytes());
+        b.extend_from_slice(&(len as u32).to_le_bytes());
+        b.extend_from_slice(&body);
+        let crc = crc32(&b);
+        b.extend_from_slice(&crc.to_le_bytes());
+        b
+    }
+
+    #[test]
+    fn a_version_1_file_loads_with_the_direct_law_and_the_same_weights() {
+        let h = header(Role::Satellite, &[8]);
+        let w = weights(h.param_count(), 3);
+        let old = version_1_file(&h, &w);
+        let view = decode(&old).unwrap();
+        assert_eq!(view.law(), Law::Direct);
+        assert_eq!(view.header(), &h);
+        assert!(view.params().eq(w.iter().copied()));
+        let new = encode(&h, &w).unwrap();
+        assert_eq!(u16_at(&new, 8), 2);
+        assert_eq!(decode(&new).unwrap().header(), &h);
+    }
+
+    #[test]
+    fn gain_law_bounds_are_checked_per_output() {
+        let role = Role::Satellite;
+        let (o, a) = (role.obs_dim(), role.act_dim());
+        let mk = |act_min: [f32; 6], act_max: [f32; 6]| {
+            PolicyHeader::mlp(
+                role,
+                &[4],
+                Activation::Relu,
+                (&alloc::vec![-1.0; o], &alloc::vec![2.0; o]),
+                (&act_min, &act_max),
+                Provenance::default(),
+            )
+            .unwrap()
+            .with_law(Law::Gains)
+        };
+        assert_eq!(a, 6);
+        // kp in [0, 60], kd in [0, 20]: beyond the direct law's +-1 m/s^2, fine for gains.
+        let good = mk([0.0; 6], [60.0, 20.0, 60.0, 20.0, 60.0, 20.0]);
+        let b = encode(&good, &weights(good.param_count(), 1)).unwrap();
+        assert_eq!(decode(&b).unwrap().law(), Law::Gains);
+        // The same bounds under the direct law exceed the thrust limit.
+        let mut direct = good.clone();
+        direct.law = Law::Direct.code();
+        assert_eq!(
+            refusal(&bad(&direct, &weights(direct.param_count(), 1))),
+            "policy rejected: action bounds 0 are [0, 60]; they must be finite, within +-1 and \
+             min < max"
+        );
+        // A negative gain is positive feedback.
+        let neg = mk(
+            [0.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+            [60.0, 20.0, 60.0, 20.0, 60.0, 20.0],
+        );
+        assert_eq!(
+            refusal(&bad(&neg, &weights(neg.param_count(), 1))),
+            "policy rejected: gain-law output 1 (kd [s^-1]) has bounds [-1, 20]; they must be \
+             finite, within [0, 40] and min < max (a negative gain is positive feedback)"
+        );
+        let mut unknown = good.clone();
+        unknown.law = 7;
+        assert_eq!(
+            refusal(&bad(&unknown, &weights(unknown.param_count(), 1))),
+            "policy rejected: output law code 7 is neither direct (0) nor gains (1); update the \
+             controller or export with a matching trainer"
+        );
     }
 }
