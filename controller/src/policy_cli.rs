@@ -3,8 +3,9 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use msgs::policy::{self, Activation, PolicyHeader, PolicyView, Provenance, Role};
+use msgs::policy::{self, Activation, Law, PolicyHeader, PolicyView, Provenance, Role};
 
+use crate::core::law;
 use crate::core::normalise::{self, ObsMargins};
 use crate::core::policy::{LoadError, SatelliteMlp, TetherMlp};
 use crate::core::reference::ReferenceParams;
@@ -23,6 +24,9 @@ pub struct InitOptions {
     pub t_f: f64,
     /// Reference the observation bounds cover.
     pub reference: ReferenceParams,
+    /// How the outputs become the learned term; the action ranges are the trainer's for it
+    /// (`core::law::{tether,satellite}_action_bounds`).
+    pub law: Law,
 }
 
 impl InitOptions {
@@ -35,6 +39,7 @@ impl InitOptions {
             activation: Activation::Relu,
             t_f: 100.0,
             reference: ReferenceParams::default(),
+            law: Law::Direct,
         }
     }
 }
@@ -70,7 +75,7 @@ pub fn init_policy(o: &InitOptions) -> Result<Vec<u8>, String> {
     {
         Role::Tether => {
             let b = normalise::tether_bounds(&o.reference, o.t_f, &m).map_err(|e| e.to_string())?;
-            let a = normalise::default_tether_action_bounds();
+            let a = law::tether_action_bounds(o.law);
             (
                 b.min.to_vec(),
                 b.max.to_vec(),
@@ -81,7 +86,7 @@ pub fn init_policy(o: &InitOptions) -> Result<Vec<u8>, String> {
         Role::Satellite => {
             let b =
                 normalise::satellite_bounds(&o.reference, o.t_f, &m).map_err(|e| e.to_string())?;
-            let a = normalise::default_satellite_action_bounds();
+            let a = law::satellite_action_bounds(o.law);
             (
                 b.min.to_vec(),
                 b.max.to_vec(),
@@ -109,7 +114,8 @@ pub fn init_policy(o: &InitOptions) -> Result<Vec<u8>, String> {
         (&act_min, &act_max),
         provenance,
     )
-    .map_err(|e| format!("cannot build the policy header: {e}"))?;
+    .map_err(|e| format!("cannot build the policy header: {e}"))?
+    .with_law(o.law);
     let mut rng = SplitMix64(o.seed);
     let mut params = Vec::with_capacity(header.param_count());
     let n = header.layers.len();
@@ -173,7 +179,7 @@ pub fn describe(v: &PolicyView<'_>, len: usize) -> String {
     let h = v.header();
     let mut s = String::new();
     let _ = writeln!(s, "role            {}", v.role());
-    let _ = writeln!(s, "format version  {}", policy::FORMAT_VERSION);
+    let _ = writeln!(s, "format version  {}", v.version());
     let _ = writeln!(s, "file bytes      {len}");
     let _ = writeln!(s, "hash (CRC-32)   {:08x}", v.hash());
     let shape: Vec<String> = core::iter::once(v.role().obs_dim().to_string())
@@ -188,6 +194,11 @@ pub fn describe(v: &PolicyView<'_>, len: usize) -> String {
     );
     let _ = writeln!(s, "obs_min         {}", range(&h.obs_min));
     let _ = writeln!(s, "obs_max         {}", range(&h.obs_max));
+    let law = v.law();
+    let outputs: Vec<&str> = (0..v.role().act_dim())
+        .map(|i| law.output_name(v.role(), i))
+        .collect();
+    let _ = writeln!(s, "law             {law} (outputs: {})", outputs.join(", "));
     let _ = writeln!(s, "act_min         {:?}", h.act_min.as_slice());
     let _ = writeln!(s, "act_max         {:?}", h.act_max.as_slice());
     let p = &h.provenance;

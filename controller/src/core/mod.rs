@@ -1,6 +1,7 @@
 //! The control core: reference (Eqs. 60-62), PD baseline (Eqs. 34, 56) and the composition of
 //! baseline and learned terms (Eq. 12). No heap, no syscalls, no locks, no logging.
 
+pub mod law;
 pub mod math;
 pub mod monitor;
 pub mod normalise;
@@ -8,6 +9,7 @@ pub mod pd;
 pub mod policy;
 pub mod reference;
 
+use msgs::policy::{Law, Role};
 use msgs::{command_flags, Command, State};
 
 use self::monitor::{Monitor, MonitorConfig};
@@ -214,8 +216,9 @@ impl Controller {
                 out.flags = command_flags::OPEN_LOOP;
             }
             Mode::Pd => {
-                // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l; the learned terms are zero without
-                // policies and while the safety monitor holds the controller at PD only.
+                // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l; the learned terms (under each
+                // policy's law, clamped to the paper's ranges) are zero without policies and
+                // while the safety monitor holds the controller at PD only.
                 let nu_b = pd::reel_voltage(&self.config.gains, state, &reference);
                 let u_b = pd::thrust(&self.config.gains, state, &reference);
                 let mut nu_l = [0.0; 3];
@@ -223,22 +226,18 @@ impl Controller {
                 let mut contributed = false;
                 if let Some(m) = self.tether.as_ref() {
                     let y = m.forward_tanh(&tether_observation(state, &reference, m.obs_bounds()));
-                    if self
-                        .monitor
-                        .check(state.step, msgs::policy::Role::Tether, &y)
-                    {
-                        nu_l = m.action_bounds().denormalise(&to_unit(y));
+                    if watch(&mut self.monitor, m.law(), state.step, Role::Tether, &y) {
+                        let g = m.action_bounds().denormalise(&to_unit(y));
+                        nu_l = law::tether_term(m.law(), &g, state, &reference);
                         contributed = true;
                     }
                 }
                 if let Some(m) = self.satellite.as_ref() {
                     let y =
                         m.forward_tanh(&satellite_observation(state, &reference, m.obs_bounds()));
-                    if self
-                        .monitor
-                        .check(state.step, msgs::policy::Role::Satellite, &y)
-                    {
-                        u_l = m.action_bounds().denormalise(&to_unit(y));
+                    if watch(&mut self.monitor, m.law(), state.step, Role::Satellite, &y) {
+                        let g = m.action_bounds().denormalise(&to_unit(y));
+                        u_l = law::satellite_term(m.law(), &g, state, &reference);
                         contributed = true;
                     }
                 }
@@ -264,6 +263,15 @@ impl Controller {
             }
         }
         Ok(())
+    }
+}
+
+/// The safety monitor's verdict on one policy output: saturation counts only for the direct
+/// law (see [`Monitor::check_finite`]).
+fn watch(monitor: &mut Monitor, law: Law, step: u64, agent: Role, y: &[f32]) -> bool {
+    match law {
+        Law::Direct => monitor.check(step, agent, y),
+        Law::Gains => monitor.check_finite(step, agent, y),
     }
 }
 

@@ -124,6 +124,25 @@ impl Monitor {
         self.trip = None;
     }
 
+    /// [`Monitor::check`] for a policy under the gains law (`msgs::policy::Law::Gains`): only
+    /// a non-finite output trips. A gain at its bound is a validated, bounded choice (the
+    /// learned term it gives is clamped to the paper's range), not a policy stuck at its
+    /// limit, so saturation is not counted.
+    pub fn check_finite(&mut self, step: u64, agent: Role, y: &[f32]) -> bool {
+        if self.trip.is_some() {
+            return false;
+        }
+        self.saturated[slot(agent)] = (0, 0);
+        if let Some(output) = y.iter().position(|v| !v.is_finite()) {
+            self.trip = Some(Trip {
+                step,
+                reason: TripReason::NonFinite { agent, output },
+            });
+            return false;
+        }
+        true
+    }
+
     /// Checks `agent`'s tanh outputs `y` at `step`; returns false (and records the trip) when
     /// the output must not be used.
     pub fn check(&mut self, step: u64, agent: Role, y: &[f32]) -> bool {
@@ -190,6 +209,8 @@ mod tests {
         assert!(m.check(5, Role::Tether, &[0.0, 0.5, 0.0]));
         for k in 6..11 {
             assert!(m.check(k, Role::Tether, &[0.0, 0.0, 1.0]));
+            // A gain-law policy at its bound is not counted, but it still trips on NaN below.
+            assert!(m.check_finite(k, Role::Satellite, &[1.0; 6]));
         }
         // The sixth saturated step in a row trips.
         assert!(!m.check(11, Role::Tether, &[0.0, 0.0, 1.0]));

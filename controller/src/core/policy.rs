@@ -14,7 +14,7 @@
 //! chunked dot products. It then runs a behavioural check on canned observations.
 use core::ops::{Deref, DerefMut};
 
-use msgs::policy::{self, Activation, PolicyView, Role, MAX_LINEAR_LAYERS, MAX_WIDTH};
+use msgs::policy::{self, Activation, Law, PolicyView, Role, MAX_LINEAR_LAYERS, MAX_WIDTH};
 
 use super::normalise::{
     ActionBounds, ObsBounds, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
@@ -172,6 +172,7 @@ pub struct Mlp<const IN: usize, const OUT: usize, const P: usize> {
     n_layers: usize,
     obs: ObsBounds<IN>,
     act: ActionBounds<OUT>,
+    law: Law,
     hash: u32,
     params: Held<[f32; P]>,
 }
@@ -205,6 +206,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
                 min: [0.0; OUT],
                 max: [0.0; OUT],
             },
+            law: Law::Direct,
             hash: 0,
             params,
         }
@@ -234,6 +236,11 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
     /// Action bounds of the loaded policy (Eq. 14).
     pub fn action_bounds(&self) -> &ActionBounds<OUT> {
         &self.act
+    }
+
+    /// How the loaded policy's outputs become its learned term ([`crate::core::law`]).
+    pub fn law(&self) -> Law {
+        self.law
     }
 
     /// Layer sizes `(inputs, outputs, activation)` of the loaded policy.
@@ -266,6 +273,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
         self.obs.max.copy_from_slice(&h.obs_max);
         self.act.min.copy_from_slice(&h.act_min);
         self.act.max.copy_from_slice(&h.act_max);
+        self.law = view.law();
         let mut src = view.params();
         let buf: &mut [f32; P] = &mut self.params;
         let mut offset = 0;

@@ -1,0 +1,166 @@
+//! The learned terms of Eq. (12) from a policy's de-normalised outputs (Eq. 14), under the
+//! policy's output law (`msgs::policy::Law`), clamped to the paper's ranges.
+//!
+//! - [`Law::Direct`] (the paper's): the outputs are nu_l [V] and u_l [m/s^2] themselves.
+//! - [`Law::Gains`] (a gain-scheduled residual): the outputs are gains on the tracking error
+//!   `e = reference - state`, and the term is computed here every control period from the
+//!   state, so a policy that is evaluated less often (or held in training) still closes a
+//!   feedback loop at the control rate.
+//!
+//! Whatever the law and whatever bounds a file declares, each component of a learned term is
+//! clamped to [`TETHER_ACTION_RANGE`] (+-8 V) or [`SATELLITE_ACTION_RANGE`] (+-1 m/s^2): the
+//! baseline is the proven-stable part, the learned term only ever adds a bounded correction.
+//! A NaN passes the clamp unchanged, for the safety monitor to see.
+use msgs::policy::Law;
+use msgs::State;
+
+use super::math::Real;
+use super::normalise::{
+    self, ActionBounds, SATELLITE_ACTION_RANGE, SATELLITE_ACT_DIM, TETHER_ACTION_RANGE,
+    TETHER_ACT_DIM,
+};
+use super::reference::Reference;
+
+/// The gain-law output ranges the trainer uses for the tether agent: the feed-forward ff in
+/// [-8, 8] V (covers the 5.5 V the 1 m/s ramp needs), kp in [0, 100] V/m, kd in [0, 10] V s/m.
+/// At the top of both, the reel loop (Eq. 6 with PD's 7 V/m, 1 V s/m) has its poles at about
+/// -8 and -28 rad/s, far inside the 10 ms sampling limit.
+pub const TETHER_GAIN_BOUNDS: ActionBounds<TETHER_ACT_DIM> = ActionBounds {
+    min: [-8.0, 0.0, 0.0],
+    max: [8.0, 100.0, 10.0],
+};
+
+/// The gain-law output ranges the trainer uses for the satellite agent: kp in [0, 60] s^-2 and
+/// kd in [0, 20] s^-1 per satellite (with PD's 1 s^-2, 2 s^-1 on top: poles near -3 and
+/// -19 rad/s at the top of both).
+pub const SATELLITE_GAIN_BOUNDS: ActionBounds<SATELLITE_ACT_DIM> = ActionBounds {
+    min: [0.0; SATELLITE_ACT_DIM],
+    max: [60.0, 20.0, 60.0, 20.0, 60.0, 20.0],
+};
+
+/// The action bounds a trainer gives a tether agent of `law`.
+pub const fn tether_action_bounds(law: Law) -> ActionBounds<TETHER_ACT_DIM> {
+    match law {
+        Law::Direct => normalise::default_tether_action_bounds(),
+        Law::Gains => TETHER_GAIN_BOUNDS,
+    }
+}
+
+/// The action bounds a trainer gives a satellite agent of `law`.
+pub const fn satellite_action_bounds(law: Law) -> ActionBounds<SATELLITE_ACT_DIM> {
+    match law {
+        Law::Direct => normalise::default_satellite_action_bounds(),
+        Law::Gains => SATELLITE_GAIN_BOUNDS,
+    }
+}
+
+/// The learned reel voltages nu_l [V] of Eq. (12) from the de-normalised outputs `g`.
+pub fn tether_term(
+    law: Law,
+    g: &[Real; TETHER_ACT_DIM],
+    state: &State,
+    reference: &Reference,
+) -> [Real; TETHER_ACT_DIM] {
+    let mut nu = match law {
+        Law::Direct => *g,
+        Law::Gains => {
+            // nu_l_j = ff + kp (l_d - l_j) + kd (a - ldot_j), one gain set for the three reels.
+            let [ff, kp, kd] = *g;
+            let mut nu = [0.0; TETHER_ACT_DIM];
+            for (j, v) in nu.iter_mut().enumerate() {
+                *v = ff
+                    + kp * (reference.l - state.tether_length(j))
+                    + kd * (reference.ldot - state.reel_speed(j));
+            }
+            nu
+        }
+    };
+    clamp_all(&mut nu, TETHER_ACTION_RANGE);
+    nu
+}
+
+/// The learned thrusts u_l [m/s^2] of Eq. (12) from the de-normalised outputs `g`.
+pub fn satellite_term(
+    law: Law,
+    g: &[Real; SATELLITE_ACT_DIM],
+    state: &State,
+    reference: &Reference,
+) -> [Real; SATELLITE_ACT_DIM] {
+    let mut u = match law {
+        Law::Direct => *g,
+        Law::Gains => {
+            // u_l_i = kp_i (r_i^d - r_i) + kd_i (v_i^d - v_i), per axis, gains [kp_i, kd_i].
+            let (pos, vel) = (state.positions(), state.velocities());
+            let mut u = [0.0; SATELLITE_ACT_DIM];
+            for (k, v) in u.iter_mut().enumerate() {
+                let i = k / 2;
+                let (kp, kd) = (g[2 * i], g[2 * i + 1]);
+                *v = kp * (reference.r[k] - pos[k]) + kd * (reference.v[k] - vel[k]);
+            }
+            u
+        }
+    };
+    clamp_all(&mut u, SATELLITE_ACTION_RANGE);
+    u
+}
+
+fn clamp_all(v: &mut [Real], (lo, hi): (f32, f32)) {
+    for x in v.iter_mut() {
+        // f64::clamp keeps a NaN a NaN.
+        *x = x.clamp(lo as Real, hi as Real);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::reference::ReferenceParams;
+
+    fn reference(t: Real) -> Reference {
+        Reference::at(t, &ReferenceParams::default())
+    }
+
+    #[test]
+    fn the_direct_law_passes_the_outputs_through_within_the_paper_ranges() {
+        let rf = reference(3.0);
+        let s = State::new(300, 3.0, rf.as_state());
+        assert_eq!(
+            tether_term(Law::Direct, &[5.5, -2.0, 0.0], &s, &rf),
+            [5.5, -2.0, 0.0]
+        );
+        // A file may declare +-12 V bounds: the term stays within +-8 V.
+        assert_eq!(
+            tether_term(Law::Direct, &[11.0, -12.0, 8.0], &s, &rf),
+            [8.0, -8.0, 8.0]
+        );
+        let u = satellite_term(Law::Direct, &[0.5, -3.0, 0.0, 0.0, 1.0, -1.0], &s, &rf);
+        assert_eq!(u, [0.5, -1.0, 0.0, 0.0, 1.0, -1.0]);
+        assert!(satellite_term(Law::Direct, &[f64::NAN; 6], &s, &rf)[0].is_nan());
+    }
+
+    #[test]
+    fn the_gain_law_is_feedback_on_the_error_per_reel_and_per_satellite() {
+        let rf = reference(3.0);
+        let mut y = rf.as_state();
+        y[12] -= 0.01; // l12 1 cm short
+        y[16] += 0.1; // l23dot 0.1 m/s fast
+        y[2] += 0.002; // x2 2 mm off
+        y[9] -= 0.001; // vy2 1 mm/s slow
+        let s = State::new(300, 3.0, y);
+        let nu = tether_term(Law::Gains, &[5.5, 100.0, 2.0], &s, &rf);
+        assert!((nu[0] - (5.5 + 1.0)).abs() < 1e-9, "{nu:?}");
+        assert!((nu[1] - (5.5 - 0.2)).abs() < 1e-9, "{nu:?}");
+        assert!((nu[2] - 5.5).abs() < 1e-9, "{nu:?}");
+        let u = satellite_term(Law::Gains, &[10.0, 1.0, 50.0, 20.0, 30.0, 3.0], &s, &rf);
+        let want = [0.0, 0.0, -0.1, 0.02, 0.0, 0.0];
+        for k in 0..6 {
+            assert!((u[k] - want[k]).abs() < 1e-9, "{u:?}");
+        }
+        // Far off the reference the gains saturate at the thrust range.
+        let mut y = rf.as_state();
+        y[0] += 0.5;
+        let s = State::new(300, 3.0, y);
+        let u = satellite_term(Law::Gains, &[60.0, 20.0, 0.0, 0.0, 0.0, 0.0], &s, &rf);
+        assert_eq!(u[0], -1.0);
+    }
+}
