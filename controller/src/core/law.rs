@@ -104,6 +104,22 @@ pub fn satellite_term(
     u
 }
 
+/// The thrust bound per axis [m/s^2] that a learned term may not push the total command past
+/// (the paper's "+-1 N", which can only be m/s^2: MODEL.md).
+pub const THRUST_LIMIT: Real = 1.0;
+
+/// Limits the learned thrust `u_l` so that each total component `u_b + u_l` stays within
+/// +-[`THRUST_LIMIT`], or, where the PD term alone is already beyond it, no further from zero
+/// than PD's own: the learned term only ever corrects inside the bound, the baseline keeps its
+/// authority. A NaN stays a NaN.
+pub fn within_thrust_limit(u_b: &[Real; SATELLITE_ACT_DIM], u_l: &mut [Real; SATELLITE_ACT_DIM]) {
+    for (l, b) in u_l.iter_mut().zip(u_b) {
+        let hi = (THRUST_LIMIT - b).max(0.0);
+        let lo = (-THRUST_LIMIT - b).min(0.0);
+        *l = l.clamp(lo, hi);
+    }
+}
+
 fn clamp_all(v: &mut [Real], (lo, hi): (f32, f32)) {
     for x in v.iter_mut() {
         // f64::clamp keeps a NaN a NaN.
@@ -162,5 +178,20 @@ mod tests {
         let s = State::new(300, 3.0, y);
         let u = satellite_term(Law::Gains, &[60.0, 20.0, 0.0, 0.0, 0.0, 0.0], &s, &rf);
         assert_eq!(u[0], -1.0);
+    }
+
+    #[test]
+    fn the_learned_thrust_never_pushes_the_total_past_the_bound_or_past_pd() {
+        let u_b = [0.3, -0.3, 1.5, -1.5, 0.0, 0.99];
+        let mut u_l = [1.0, -1.0, 0.4, -0.4, -1.0, 0.5];
+        within_thrust_limit(&u_b, &mut u_l);
+        assert_eq!(u_l, [0.7, -0.7, 0.0, 0.0, -1.0, 0.010000000000000009]);
+        // Corrections towards zero keep their full size.
+        let mut u_l = [-1.0, 1.0, -1.0, 1.0, 1.0, -1.0];
+        within_thrust_limit(&u_b, &mut u_l);
+        assert_eq!(u_l, [-1.0, 1.0, -1.0, 1.0, 1.0, -1.0]);
+        let mut u_l = [f64::NAN; 6];
+        within_thrust_limit(&u_b, &mut u_l);
+        assert!(u_l[0].is_nan());
     }
 }

@@ -238,6 +238,7 @@ impl Controller {
                     if watch(&mut self.monitor, m.law(), state.step, Role::Satellite, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
                         u_l = law::satellite_term(m.law(), &g, state, &reference);
+                        law::within_thrust_limit(&u_b, &mut u_l);
                         contributed = true;
                     }
                 }
