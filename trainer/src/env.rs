@@ -11,6 +11,7 @@
 //!   termination.
 //!
 //! Every level integrates the full plant (Eq. 1, 2, 6 with both disturbances) with RK4 + ZOH.
+use controller::core::law;
 use controller::core::normalise::{
     self, ActionBounds, ObsMargins, SatelliteObsBounds, TetherObsBounds, SATELLITE_ACT_DIM,
     SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
@@ -18,6 +19,7 @@ use controller::core::normalise::{
 use controller::core::policy::TetherMlp;
 use controller::core::{AnyPolicy, Mode};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
+use msgs::policy::Law;
 use msgs::{Command, State, TETHER_ENDS};
 use plant_sim::{Scenario, Simulation};
 use serde::{Deserialize, Serialize};
@@ -128,6 +130,10 @@ pub struct EnvConfig {
     /// A longer hold makes each decision's effect on the slow satellite motion visible to
     /// the critic and stretches the discount horizon (gamma per decision) to match.
     pub action_repeat: u64,
+    /// How the trained agent's outputs become its learned term (`msgs::policy::Law`):
+    /// `direct` (the paper's: the outputs are nu_l / u_l) or `gains` (a gain-scheduled
+    /// residual: gains on the tracking error, applied every control period).
+    pub law: Law,
 }
 
 impl Default for EnvConfig {
@@ -144,6 +150,7 @@ impl Default for EnvConfig {
             early_fraction: 0.0,
             early_window: 10.0,
             action_repeat: 1,
+            law: Law::Direct,
         }
     }
 }
@@ -174,16 +181,17 @@ pub struct Normalisation {
 }
 
 impl Normalisation {
-    /// MODEL.md's bounds: reference ranges over [0, t_f] plus the termination margins.
-    pub fn for_scenario(s: &Scenario) -> Normalisation {
+    /// MODEL.md's bounds: reference ranges over [0, t_f] plus the termination margins; the
+    /// action ranges of `law`.
+    pub fn for_scenario(s: &Scenario, law: Law) -> Normalisation {
         let p = s.reference_params();
         let m = ObsMargins::default();
         Normalisation {
             tether_obs: normalise::tether_bounds(&p, s.duration, &m).expect("scenario is valid"),
             satellite_obs: normalise::satellite_bounds(&p, s.duration, &m)
                 .expect("scenario is valid"),
-            tether_act: normalise::default_tether_action_bounds(),
-            satellite_act: normalise::default_satellite_action_bounds(),
+            tether_act: law::tether_action_bounds(law),
+            satellite_act: law::satellite_action_bounds(law),
         }
     }
 }
@@ -314,7 +322,7 @@ impl FormationEnv {
             controller.activate(AnyPolicy::Tether(m));
         }
         Ok(FormationEnv {
-            norm: Normalisation::for_scenario(&scenario),
+            norm: Normalisation::for_scenario(&scenario, config.law),
             controller,
             sim: Simulation::new(scenario.clone()),
             rp: scenario.reference_params(),
@@ -444,30 +452,35 @@ impl FormationEnv {
 
     /// Applies the normalised action `a` (in [0, 1]) for `action_repeat` control periods
     /// (fewer when the episode ends first): the control law runs every period, the trained
-    /// agent's term is held. The reward is the sum of the periods' rewards.
+    /// agent's outputs are held (under the gains law the gains are held and the feedback they
+    /// give runs every period). The reward is the sum of the periods' rewards.
     pub fn step(&mut self, a: &[f32]) -> Step {
         assert_eq!(a.len(), self.act_dim(), "action length");
-        let (nu_l, u_l): ([f64; 3], [f64; 6]) = match &self.level {
+        let (g_tether, g_sat): (Option<[f64; 3]>, Option<[f64; 6]>) = match &self.level {
             Level::Tether => (
-                self.norm.tether_act.denormalise(&[a[0], a[1], a[2]]),
-                [0.0; 6],
+                Some(self.norm.tether_act.denormalise(&[a[0], a[1], a[2]])),
+                None,
             ),
             Level::Satellite(_) => (
-                [0.0; 3],
-                self.norm
-                    .satellite_act
-                    .denormalise(&[a[0], a[1], a[2], a[3], a[4], a[5]]),
+                None,
+                Some(
+                    self.norm
+                        .satellite_act
+                        .denormalise(&[a[0], a[1], a[2], a[3], a[4], a[5]]),
+                ),
             ),
             Level::Central => (
-                self.norm.tether_act.denormalise(&[a[0], a[1], a[2]]),
-                self.norm
-                    .satellite_act
-                    .denormalise(&[a[3], a[4], a[5], a[6], a[7], a[8]]),
+                Some(self.norm.tether_act.denormalise(&[a[0], a[1], a[2]])),
+                Some(
+                    self.norm
+                        .satellite_act
+                        .denormalise(&[a[3], a[4], a[5], a[6], a[7], a[8]]),
+                ),
             ),
         };
         let (mut reward, mut periods) = (0.0, 0u64);
         loop {
-            let (r, failed, u) = self.control_period(&nu_l, &u_l);
+            let (r, failed, u) = self.control_period(g_tether.as_ref(), g_sat.as_ref());
             reward += r;
             periods += 1;
             let truncated = !failed && self.sim.step_index() >= self.end;
@@ -491,18 +504,32 @@ impl FormationEnv {
         }
     }
 
-    /// One control period with the learned terms `nu_l`, `u_l`: (reward, failed, total u).
-    fn control_period(&mut self, nu_l: &[f64; 3], u_l: &[f64; 6]) -> (f64, bool, [f64; 6]) {
+    /// One control period with the trained agent's de-normalised outputs (reward, failed,
+    /// total u).
+    fn control_period(
+        &mut self,
+        g_tether: Option<&[f64; 3]>,
+        g_sat: Option<&[f64; 6]>,
+    ) -> (f64, bool, [f64; 6]) {
         let s = self.state();
         // Eq. (12) as it flies: the controller's command (nu_b, u_b, plus the frozen tether
-        // policy's nu_l at the satellite level), then the trained agent's term on top.
+        // policy's nu_l at the satellite level), then the trained agent's term on top, made by
+        // the core's law from this period's state.
         let mut cmd = Command::ZERO;
         if self.controller.step(&s, &mut cmd).is_ok() {
-            for (j, l) in nu_l.iter().enumerate() {
-                cmd.nu[j] += l;
+            let rf = *self.controller.last_reference();
+            let law = self.config.law;
+            if let Some(g) = g_tether {
+                for (j, l) in law::tether_term(law, g, &s, &rf).iter().enumerate() {
+                    cmd.nu[j] += l;
+                }
             }
-            for (k, l) in u_l.iter().enumerate() {
-                cmd.u[k] += l;
+            if let Some(g) = g_sat {
+                let mut u_l = law::satellite_term(law, g, &s, &rf);
+                law::within_thrust_limit(&cmd.u, &mut u_l);
+                for (u, l) in cmd.u.iter_mut().zip(u_l) {
+                    *u += l;
+                }
             }
         } else {
             // A non-finite state: the plant diverged; the step below ends the episode.
@@ -576,6 +603,26 @@ mod tests {
         assert!(
             with_ff < 0.1,
             "with the feed-forward the error is {with_ff} m"
+        );
+    }
+
+    /// Under the gains law the held action is a set of gains whose feedback runs every
+    /// period: the same feed-forward with kp = 100 V/m, kd = 5 V s/m on top holds the tether
+    /// lengths several times closer than the feed-forward alone, even with a 20-period hold.
+    #[test]
+    fn the_gains_law_closes_a_feedback_loop_every_period_under_a_held_action() {
+        let cfg = EnvConfig {
+            law: Law::Gains,
+            action_repeat: 20,
+            ..EnvConfig::default()
+        };
+        let mut env = tether_env(cfg);
+        let ff = (0.5 + 5.5 / 16.0) as f32;
+        let ff_only = hold(&mut env, &[ff, 0.0, 0.0], 50);
+        let stiff = hold(&mut env, &[ff, 1.0, 0.5], 50);
+        assert!(
+            stiff < ff_only / 4.0 && stiff < 0.01,
+            "feed-forward alone {ff_only} m, with the gains {stiff} m"
         );
     }
 

@@ -2,7 +2,7 @@
 //! them back; the trainer's JSON actor files stay readable for resuming pipelines.
 use std::path::Path;
 
-use msgs::policy::{self, Activation, PolicyHeader, Provenance, Role};
+use msgs::policy::{self, Activation, Law, PolicyHeader, Provenance, Role};
 use serde::{Deserialize, Serialize};
 
 use crate::env::{FormationEnv, LevelKind, ObsMode};
@@ -29,6 +29,13 @@ pub struct ActorFile {
     #[serde(default)]
     pub plant_hash: u64,
     pub layers: Vec<(Vec<f32>, Vec<f32>)>,
+    /// How the outputs become the learned term (files without it: the paper's direct law).
+    #[serde(default = "direct_law")]
+    pub law: Law,
+}
+
+fn direct_law() -> Law {
+    Law::Direct
 }
 
 /// 64-bit FNV-1a.
@@ -64,9 +71,30 @@ pub fn write_policy(
             format!("{:?}{:?}", env.scenario.params, env.scenario.switches).as_bytes(),
         ),
         layers: policy.layers.clone(),
+        law: policy.law,
     };
     let text = serde_json::to_string(&f).expect("actor serialises");
     std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The flight `.policy` bytes of a frozen actor of `level` (no provenance): what the
+/// training-time evaluation loads into the controller's own network.
+pub fn flight_bytes(policy: &FrozenPolicy, level: LevelKind) -> Result<Vec<u8>, String> {
+    to_policy_bytes(&ActorFile {
+        level,
+        sizes: policy.sizes.clone(),
+        obs_mode: policy.obs_mode,
+        obs_min: policy.obs_min.clone(),
+        obs_max: policy.obs_max.clone(),
+        act_min: policy.act_min.clone(),
+        act_max: policy.act_max.clone(),
+        seed: 0,
+        steps: 0,
+        config_hash: 0,
+        plant_hash: 0,
+        layers: policy.layers.clone(),
+        law: policy.law,
+    })
 }
 
 fn read_actor(path: &Path) -> Result<ActorFile, String> {
@@ -125,7 +153,8 @@ pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, String> {
         (&a.act_min, &a.act_max),
         prov,
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(|e| e.to_string())?
+    .with_law(a.law);
     policy::encode(&header, &params).map_err(|e| e.to_string())
 }
 
@@ -193,6 +222,7 @@ pub fn load_frozen(path: &Path) -> Result<FrozenPolicy, String> {
             obs_max: h.obs_max.to_vec(),
             act_min: h.act_min.to_vec(),
             act_max: h.act_max.to_vec(),
+            law: view.law(),
         });
     }
     let f = read_actor(path)?;
@@ -205,5 +235,6 @@ pub fn load_frozen(path: &Path) -> Result<FrozenPolicy, String> {
         obs_max: f.obs_max,
         act_min: f.act_min,
         act_max: f.act_max,
+        law: f.law,
     })
 }

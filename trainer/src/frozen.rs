@@ -1,9 +1,9 @@
-//! A trained actor frozen into plain f32 arrays with the bounds it was trained with: the
-//! deterministic mean action (tanh(mean) + 1) / 2, de-normalised (Eq. 14), computed on the host
-//! as the controller's inference does.
-use controller::core::normalise;
-use controller::Reference;
-use msgs::State;
+//! A trained actor frozen into plain f32 arrays with the bounds and the law it was trained
+//! with: what the trainer writes (`export`) and what its flight file is made of. Inference on
+//! it goes through the controller's own network (`run::evaluate` loads the flight bytes);
+//! [`FrozenPolicy::mean_action`] is the host forward for the ablations that have no flight
+//! format (the central agent, raw observations).
+use msgs::policy::Law;
 
 use crate::env::ObsMode;
 
@@ -22,6 +22,8 @@ pub struct FrozenPolicy {
     /// Eq. (14) action range of each component.
     pub act_min: Vec<f32>,
     pub act_max: Vec<f32>,
+    /// How the de-normalised outputs become the learned term.
+    pub law: Law,
 }
 
 impl FrozenPolicy {
@@ -45,45 +47,5 @@ impl FrozenPolicy {
             .iter()
             .map(|m| (m.tanh() + 1.0) * 0.5)
             .collect()
-    }
-
-    /// Eq. (13) with this policy's bounds (or the raw values for the raw-observation ablation).
-    pub fn observe(&self, raw: &[f64]) -> Vec<f32> {
-        match self.obs_mode {
-            ObsMode::Raw => raw.iter().map(|v| *v as f32).collect(),
-            ObsMode::Normalised => raw
-                .iter()
-                .enumerate()
-                .map(|(i, x)| {
-                    let (lo, hi) = (self.obs_min[i] as f64, self.obs_max[i] as f64);
-                    ((x - lo) / (hi - lo)) as f32
-                })
-                .collect(),
-        }
-    }
-
-    /// Eq. (14): the physical action of a normalised one.
-    pub fn denormalise(&self, a: &[f32]) -> Vec<f64> {
-        a.iter()
-            .enumerate()
-            .map(|(i, x)| {
-                let (lo, hi) = (self.act_min[i] as f64, self.act_max[i] as f64);
-                lo + *x as f64 * (hi - lo)
-            })
-            .collect()
-    }
-
-    /// nu_l [V] of a frozen tether policy at `s`.
-    pub fn tether_action(&self, s: &State, rf: &Reference) -> [f64; 3] {
-        let raw = normalise::tether_observation_raw(s, rf);
-        let a = self.denormalise(&self.mean_action(&self.observe(&raw)));
-        [a[0], a[1], a[2]]
-    }
-
-    /// u_l [m/s^2] of a frozen satellite policy at `s`.
-    pub fn satellite_action(&self, s: &State, rf: &Reference) -> [f64; 6] {
-        let raw = normalise::satellite_observation_raw(s, rf);
-        let a = self.denormalise(&self.mean_action(&self.observe(&raw)));
-        [a[0], a[1], a[2], a[3], a[4], a[5]]
     }
 }

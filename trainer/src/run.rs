@@ -9,10 +9,14 @@ use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
+use msgs::policy::Law;
 use plant_sim::Scenario;
 use serde::{Deserialize, Serialize};
 
-use crate::env::{worst_reward, EnvConfig, FormationEnv, Level, LevelKind, ResetMode};
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
+
+use crate::env::{worst_reward, EnvConfig, FormationEnv, Level, LevelKind, ObsMode, ResetMode};
 use crate::frozen::FrozenPolicy;
 use crate::replay::{Replay, Transition};
 use crate::rng::{Rng, RngState};
@@ -150,34 +154,52 @@ fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
     })
 }
 
-/// The tether agent's initial mean action: nu_l = a ke / Dr = 5.5 V (the reel's
+/// The tether agent's initial mean feed-forward: nu_l = a ke / Dr = 5.5 V (the reel's
 /// feed-forward for the 1 m/s ramp, which removes PD's 0.79 m ramp lag) as a share of the
-/// [-8, 8] V range: (5.5 + 8) / 16.
+/// [-8, 8] V range: (5.5 + 8) / 16. The same share under both laws (the gains law's ff has the
+/// direct law's range).
 pub const TETHER_FEED_FORWARD_ACTION: f64 = 0.84375;
+
+/// The gain-law agents' initial gains as a share of their ranges
+/// (`controller::core::law::{TETHER,SATELLITE}_GAIN_BOUNDS`): a tenth, i.e. tether kp 10 V/m,
+/// kd 1 V s/m; satellite kp 6 s^-2, kd 2 s^-1. Small enough that the first policy is a mild
+/// stiffening of PD and training has to find the rest.
+pub const INITIAL_GAIN_ACTION: f64 = 0.1;
+
+/// The satellite level's position weight a3 (Table 2: 1). Eq. (16)'s `a3 (1/(1 + |e|) - 1)`
+/// is about `-a3 |e|`: at a3 = 1 a millimetre costs 1e-3 per step, a hundredth of what the
+/// energy term (Eq. 18) moves by, so the paper's reward is indifferent to the millimetre
+/// accuracy its own claim is about (trainer/README.md).
+pub const SATELLITE_POSITION_WEIGHT: f64 = 50.0;
 
 impl RunConfig {
     /// The defaults of a level: the settings of the shipped run. The central level (an
-    /// ablation) keeps the generic ones ([`RunConfig::default`], session 2's tether settings).
-    /// The tether level starts as a residual on PD + the ramp feed-forward
-    /// ([`TETHER_FEED_FORWARD_ACTION`]): near-zero head, warm-up with that actor, 5000
-    /// updates of critic burn-in, actor lr 1e-4, an evaluation every 2500 steps, 60k steps.
-    /// The satellite level starts as a
-    /// residual on PD: a near-zero actor (u_l = 0, log std -1.5), a warm-up with that actor
-    /// instead of uniform actions (which are ten times the useful correction), 5000 updates
-    /// of critic burn-in before the actor moves, an actor lr of 1e-4 (critics 3e-4), each
-    /// decision held for 20 control periods (what made it learn: see trainer/README.md), an
-    /// evaluation every 2500 decisions, a third of
-    /// the episodes from the stiff first 10 s. Both levels keep the evaluation that survives
-    /// longest, then has the highest reward (the paper's objective).
+    /// ablation) keeps the generic ones ([`RunConfig::default`], the paper's direct law).
+    ///
+    /// Both levels fly the gains law (`msgs::policy::Law::Gains`: a gain-scheduled residual,
+    /// the feedback runs every control period) and start as a residual: a near-zero head
+    /// whose mean is [`INITIAL_GAIN_ACTION`] of each gain range (the tether's feed-forward at
+    /// [`TETHER_FEED_FORWARD_ACTION`]), a warm-up with that actor, 5000 updates of critic
+    /// burn-in, an actor lr of 1e-4 (critics 3e-4), an evaluation every 2500 steps, every
+    /// evaluated actor kept. The tether level trains 60k steps; the satellite level holds each
+    /// decision for 20 control periods, draws a third of the episodes from the stiff first
+    /// 10 s, and weighs position with [`SATELLITE_POSITION_WEIGHT`]. Both keep the
+    /// evaluation that survives longest, then has the highest reward (the paper's objective).
+    /// `trainer/configs/paper-*.toml` are the paper-faithful variants (direct law, Table 2's
+    /// weights).
     pub fn default_for(level: LevelKind) -> RunConfig {
         let mut c = RunConfig {
             level,
             ..RunConfig::default()
         };
         if level == LevelKind::Tether {
-            // Session 4: the same residual start, from PD + the ramp's feed-forward.
+            c.env.law = Law::Gains;
             c.sac.near_zero_init = true;
-            c.sac.init_action = vec![TETHER_FEED_FORWARD_ACTION; 3];
+            c.sac.init_action = vec![
+                TETHER_FEED_FORWARD_ACTION,
+                INITIAL_GAIN_ACTION,
+                INITIAL_GAIN_ACTION,
+            ];
             c.warmup = WarmupMode::Policy;
             c.actor_delay = 5_000;
             c.sac.actor_lr = Some(1e-4);
@@ -186,7 +208,10 @@ impl RunConfig {
             c.total_steps = 60_000;
         }
         if level == LevelKind::Satellite {
+            c.env.law = Law::Gains;
+            c.env.rewards.a3 = SATELLITE_POSITION_WEIGHT;
             c.sac.near_zero_init = true;
+            c.sac.init_action = vec![INITIAL_GAIN_ACTION; 6];
             c.warmup = WarmupMode::Policy;
             c.keep_evaluated = true;
             c.env.early_fraction = 1.0 / 3.0;
@@ -543,6 +568,13 @@ pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
 }
 
 /// The deterministic policy run over the whole scenario from the reference at t = 0, no noise.
+///
+/// The actions come from the controller's own flight network (`controller::core::policy`,
+/// the kernel that flies) loaded from the policy's flight bytes, so the policy is selected on
+/// the forward it will fly with; the env then applies Eq. (14) and the policy's law through
+/// the core, as the controller does. The ablations without a flight format (the central
+/// agent, raw observations) use the host forward of [`FrozenPolicy`]. An actor the flight
+/// loader refuses (e.g. non-finite weights) scores as a failure at step 0.
 pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps: u64) -> EvalRow {
     let mut env = env_template.clone();
     env.config.reset = ResetMode::Fixed;
@@ -551,13 +583,36 @@ pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps:
     env.config.action_repeat = 1;
     env.config.tether_noise = [0.0; 2];
     env.config.satellite_noise = [0.0; 2];
+    let flight = match (env.kind(), policy.obs_mode) {
+        (LevelKind::Central, _) | (_, ObsMode::Raw) => None,
+        (kind, ObsMode::Normalised) => match flight_network(policy, kind) {
+            Ok(m) => Some(m),
+            Err(_) => {
+                return EvalRow {
+                    total_steps,
+                    reward: f64::NEG_INFINITY,
+                    length: 0,
+                    ss_error: f64::INFINITY,
+                    ss_max_abs: f64::INFINITY,
+                    isv: f64::INFINITY,
+                }
+            }
+        },
+    };
+    let act = |obs: &[f32]| -> Vec<f32> {
+        match &flight {
+            Some(AnyPolicy::Tether(m)) => m.forward(obs.try_into().expect("18 values")).to_vec(),
+            Some(AnyPolicy::Satellite(m)) => m.forward(obs.try_into().expect("36 values")).to_vec(),
+            None => policy.mean_action(obs),
+        }
+    };
     let mut rng = Rng::seeded(0);
     let mut obs = env.reset(&mut rng);
     let (mut reward, mut length, mut ss, mut ss_abs, mut isv) = (0.0, 0, 0.0f64, 0.0f64, 0.0);
     let settle = env.scenario.settle_time;
     let rp = env.scenario.reference_params();
     loop {
-        let a = policy.mean_action(&obs);
+        let a = act(&obs);
         let st = env.step(&a);
         reward += st.reward;
         length += 1;
@@ -597,6 +652,24 @@ pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps:
     }
 }
 
+/// The controller's flight network of a frozen tether or satellite actor.
+fn flight_network(policy: &FrozenPolicy, kind: LevelKind) -> Result<AnyPolicy, String> {
+    let bytes = crate::export::flight_bytes(policy, kind)?;
+    match kind {
+        LevelKind::Tether => {
+            let mut m = TetherMlp::boxed();
+            m.load_bytes(&bytes).map_err(|e| e.to_string())?;
+            Ok(AnyPolicy::Tether(m))
+        }
+        LevelKind::Satellite => {
+            let mut m = SatelliteMlp::boxed();
+            m.load_bytes(&bytes).map_err(|e| e.to_string())?;
+            Ok(AnyPolicy::Satellite(m))
+        }
+        LevelKind::Central => Err("the central ablation has no flight format".into()),
+    }
+}
+
 /// The actor of `sac` frozen for inference.
 pub fn freeze(sac: &Sac, env: &FormationEnv) -> Result<FrozenPolicy, RunError> {
     let (obs_min, obs_max, act_min, act_max) = env.bounds();
@@ -609,6 +682,7 @@ pub fn freeze(sac: &Sac, env: &FormationEnv) -> Result<FrozenPolicy, RunError> {
         obs_max,
         act_min,
         act_max,
+        law: env.config.law,
     })
 }
 
@@ -1198,10 +1272,10 @@ mod tests {
         let p = plant_sim::Params::default();
         let ff = s.reference_params().a * p.ke / p.drum;
         assert!((ff - 5.5).abs() < 1e-12, "{ff}");
-        let bounds = controller::core::normalise::default_tether_action_bounds();
-        let nu = bounds.denormalise(&[TETHER_FEED_FORWARD_ACTION as f32; 3]);
-        for v in nu {
-            assert!((v - ff).abs() < 1e-6, "{v} V against {ff} V");
+        for law in [Law::Direct, Law::Gains] {
+            let bounds = controller::core::law::tether_action_bounds(law);
+            let nu = bounds.denormalise(&[TETHER_FEED_FORWARD_ACTION as f32; 3]);
+            assert!((nu[0] - ff).abs() < 1e-6, "{} V against {ff} V", nu[0]);
         }
     }
 
@@ -1216,7 +1290,15 @@ mod tests {
         );
         let t = RunConfig::default_for(LevelKind::Tether);
         assert!(t.sac.near_zero_init && t.warmup == WarmupMode::Policy);
-        assert_eq!(t.sac.init_action, vec![TETHER_FEED_FORWARD_ACTION; 3]);
+        assert_eq!(
+            t.sac.init_action,
+            vec![
+                TETHER_FEED_FORWARD_ACTION,
+                INITIAL_GAIN_ACTION,
+                INITIAL_GAIN_ACTION
+            ]
+        );
+        assert_eq!(t.env.law, Law::Gains);
         assert_eq!(
             (t.env.action_repeat, t.selection),
             (1, Selection::SurvivalReward)
@@ -1226,6 +1308,13 @@ mod tests {
         assert!(s.sac.near_zero_init && s.warmup == WarmupMode::Policy);
         assert_eq!(s.env.action_repeat, 20);
         assert_eq!(s.selection, Selection::SurvivalReward);
+        assert_eq!((s.env.law, s.env.rewards.a3), (Law::Gains, 50.0));
+        RunConfig {
+            tether_policy: "tether.policy".into(),
+            ..s
+        }
+        .validate()
+        .unwrap();
         let bad = RunConfig {
             env: EnvConfig {
                 early_fraction: 1.5,

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use controller::core::policy::{SatelliteMlp, TetherMlp};
+use msgs::policy::Law;
 use trainer::env::LevelKind;
 use trainer::run::{train, RunConfig, RunOptions};
 
@@ -74,9 +75,11 @@ fn a_smoke_pipeline_ends_in_policies_the_controller_loads_and_flies() {
     tm.load_bytes(&std::fs::read(&tpol).unwrap())
         .expect("the controller loads the tether policy");
 
+    // The satellite level as it ships: the gains law.
     let mut sc = tiny(LevelKind::Satellite, &scenario, 300);
     sc.tether_policy = tpol.display().to_string();
-    train(&sc, &dir.join("satellite"), &quiet()).unwrap();
+    sc.env.law = Law::Gains;
+    let strained = train(&sc, &dir.join("satellite"), &quiet()).unwrap();
     let spol = dir.join("satellite.policy");
     trainer::export::export(&dir.join("satellite/best.actor.json"), &spol).unwrap();
     let mut sm = SatelliteMlp::boxed();
@@ -104,6 +107,29 @@ fn a_smoke_pipeline_ends_in_policies_the_controller_loads_and_flies() {
             .unwrap();
     assert!(json["pd"]["isv"].is_number() && json["pd_sac"]["isv"].is_number());
     assert_eq!(json["pd_sac"]["samples"], 301);
+    for arm in ["pd", "pd_tether", "fixed_gain", "pd_sac"] {
+        assert!(
+            json[arm]["position_error"]["ss_max_abs"].is_number(),
+            "{arm}"
+        );
+    }
+    assert!(json["fixed_gain_search"]["kp"].is_number());
+    assert_eq!(sm.law(), Law::Gains);
+
+    // Training selected the policy on the forward that flies: the training-time evaluation
+    // of the kept actor and the flight controller flying its exported file agree to the bit.
+    let kept: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("satellite/best.actor.json")).unwrap(),
+    )
+    .unwrap();
+    let row = strained
+        .evals
+        .iter()
+        .find(|r| r.total_steps == kept["steps"].as_u64().unwrap())
+        .expect("the kept actor was evaluated");
+    let (flown, _) = trainer::eval::run(&s, Some(&policies), None).unwrap();
+    assert_eq!(row.ss_max_abs, flown.position_error.ss_max_abs);
+    assert_eq!(row.isv, flown.isv);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
