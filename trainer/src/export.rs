@@ -48,6 +48,20 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
     h
 }
 
+/// The provenance hash of a run's config: FNV-1a of its TOML, with the frozen tether policy
+/// named by its content (`crc32:H`, the CRC-32 of its flight bytes) instead of its path, so
+/// the same run gives the same hash wherever its files live (a pipeline into another `--out`
+/// writes byte-identical policy files). A tether policy that cannot be read keeps its path.
+pub fn config_hash(cfg: &RunConfig) -> u64 {
+    let mut c = cfg.clone();
+    if !c.tether_policy.is_empty() {
+        if let Ok(bytes) = policy_bytes(Path::new(&c.tether_policy)) {
+            c.tether_policy = format!("crc32:{:08x}", policy::crc32(&bytes));
+        }
+    }
+    fnv1a(toml::to_string(&c).expect("config serialises").as_bytes())
+}
+
 /// Writes `policy` as the trainer's JSON actor file at `path`.
 pub fn write_policy(
     path: &Path,
@@ -66,7 +80,7 @@ pub fn write_policy(
         act_max: policy.act_max.clone(),
         seed: cfg.seed,
         steps,
-        config_hash: fnv1a(toml::to_string(cfg).expect("config serialises").as_bytes()),
+        config_hash: config_hash(cfg),
         plant_hash: fnv1a(
             format!("{:?}{:?}", env.scenario.params, env.scenario.switches).as_bytes(),
         ),
