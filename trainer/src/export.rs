@@ -5,9 +5,9 @@ use std::path::Path;
 use msgs::policy::{self, Activation, Law, PolicyHeader, Provenance, Role};
 use serde::{Deserialize, Serialize};
 
+use crate::config::RunConfig;
 use crate::env::{FormationEnv, LevelKind, ObsMode};
 use crate::frozen::FrozenPolicy;
-use crate::run::RunConfig;
 
 /// The trainer's own actor file (JSON): the full actor (mean and log-std heads) with what
 /// produced it. `export` turns it into a flight `.policy` file.

@@ -1,9 +1,15 @@
 //! Hierarchical SAC training of the ttfs compensators on the real plant and control core.
 //!
-//! `env` (tether and satellite environments), `replay`, `sac` (networks and update), `run`
-//! (the loop, checkpoints, curves), `eval` and `export`.
+//! `env` (tether and satellite environments), `replay`, `sac` (networks and update), `config`
+//! (a run's settings), `run` (the loop), `curves`, `checkpoint`, `evaluation` (during
+//! training), `bench`, `eval` (`trainer eval`: the four-way comparison) and `export`.
+pub mod bench;
+pub mod checkpoint;
+pub mod config;
+pub mod curves;
 pub mod env;
 pub mod eval;
+pub mod evaluation;
 pub mod export;
 pub mod frozen;
 pub mod nn;

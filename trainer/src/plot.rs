@@ -5,7 +5,7 @@ use std::sync::Once;
 
 use plotters::prelude::*;
 
-use crate::run::EpisodeRow;
+use crate::curves::EpisodeRow;
 
 static FONT: Once = Once::new();
 

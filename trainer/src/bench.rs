@@ -1,0 +1,72 @@
+//! `trainer bench`: SAC updates per second and environment steps per second of one config.
+use std::time::Instant;
+
+use crate::config::{RunConfig, RunError};
+use crate::evaluation::make_env;
+use crate::replay::{Replay, Transition};
+use crate::rng::Rng;
+use crate::sac::Sac;
+
+/// Throughput of one configuration.
+#[derive(Debug, Clone, Copy)]
+pub struct Bench {
+    pub updates_per_s: f64,
+    pub env_steps: u64,
+    pub env_steps_per_s: f64,
+    pub plant_steps_per_s: f64,
+}
+
+/// Measures SAC updates per second (batch from a replay filled with `updates` random
+/// transitions) and environment steps per second (with the actor sampling each action).
+pub fn bench(cfg: &RunConfig, updates: u64) -> Result<Bench, RunError> {
+    let mut env = make_env(cfg)?;
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let mut rng = Rng::seeded(cfg.seed);
+    let mut sac = Sac::new(od, ad, cfg.sac.clone(), &mut rng)?;
+    let mut replay = Replay::new(od, ad, cfg.replay_capacity);
+    // Plant + PD alone (random actions, no network).
+    let n = updates.max(cfg.sac.batch as u64);
+    let mut obs = env.reset(&mut rng);
+    let t = Instant::now();
+    for _ in 0..n {
+        let a: Vec<f32> = (0..ad).map(|_| rng.uniform() as f32).collect();
+        let st = env.step(&a);
+        replay.push(&Transition {
+            obs: &obs,
+            act: &a,
+            rew: st.reward as f32,
+            next_obs: &st.obs,
+            done: st.terminated as u8 as f32,
+        });
+        obs = if st.terminated || st.truncated {
+            env.reset(&mut rng)
+        } else {
+            st.obs
+        };
+    }
+    let plant_steps_per_s = n as f64 / t.elapsed().as_secs_f64();
+    // Environment steps with the actor choosing the action.
+    let t = Instant::now();
+    for _ in 0..n {
+        let a = sac.sample_action(&obs, &mut rng)?;
+        let st = env.step(&a);
+        obs = if st.terminated || st.truncated {
+            env.reset(&mut rng)
+        } else {
+            st.obs
+        };
+    }
+    let env_steps_per_s = n as f64 / t.elapsed().as_secs_f64();
+    // Updates.
+    let t = Instant::now();
+    for _ in 0..updates {
+        let b = replay.sample(cfg.sac.batch, &mut rng);
+        sac.update(&b, &mut rng)?;
+    }
+    Ok(Bench {
+        updates_per_s: updates as f64 / t.elapsed().as_secs_f64(),
+        env_steps: n,
+        env_steps_per_s,
+        plant_steps_per_s,
+    })
+}

@@ -1,0 +1,140 @@
+//! Checkpoints with exact resume: the networks, Adam moments, temperature and replay buffer
+//! as safetensors, the RNG position and the run's progress as JSON, written then renamed.
+use std::collections::HashMap;
+use std::fs;
+use std::path::Path;
+
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{io, RunError};
+use crate::curves::{EpisodeRow, EvalRow};
+use crate::replay::Replay;
+use crate::rng::{Rng, RngState};
+use crate::sac::Sac;
+
+/// The state a checkpoint carries besides the tensors.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct Meta {
+    pub(crate) total_steps: u64,
+    pub(crate) episode: u64,
+    pub(crate) rng_seed: Vec<u8>,
+    pub(crate) rng_stream: u64,
+    pub(crate) rng_word_pos: String,
+    pub(crate) opt_steps: u64,
+    /// Actor and temperature optimiser steps (absent in checkpoints from before the critic
+    /// burn-in existed: then equal to `opt_steps`).
+    #[serde(default)]
+    pub(crate) actor_opt_steps: Option<u64>,
+    pub(crate) updates: u64,
+    pub(crate) replay_head: usize,
+    pub(crate) replay_len: usize,
+    pub(crate) curves: Vec<EpisodeRow>,
+    pub(crate) evals: Vec<EvalRow>,
+    pub(crate) best_reward: Option<f64>,
+    pub(crate) update_seconds: f64,
+    pub(crate) env_seconds: f64,
+}
+
+pub(crate) fn save_checkpoint(
+    out: &Path,
+    sac: &Sac,
+    replay: &Replay,
+    rng: &Rng,
+    meta: &Meta,
+) -> Result<(), RunError> {
+    let mut t = sac.tensors()?;
+    let dev = Device::Cpu;
+    let n = replay.len;
+    let (od, ad) = (replay.obs_dim, replay.act_dim);
+    t.insert(
+        "replay.obs".into(),
+        Tensor::from_slice(&replay.obs, (n, od), &dev)?,
+    );
+    t.insert(
+        "replay.act".into(),
+        Tensor::from_slice(&replay.act, (n, ad), &dev)?,
+    );
+    t.insert(
+        "replay.rew".into(),
+        Tensor::from_slice(&replay.rew, n, &dev)?,
+    );
+    t.insert(
+        "replay.next_obs".into(),
+        Tensor::from_slice(&replay.next_obs, (n, od), &dev)?,
+    );
+    t.insert(
+        "replay.done".into(),
+        Tensor::from_slice(&replay.done, n, &dev)?,
+    );
+    let st = rng.state();
+    let mut meta = meta.clone();
+    meta.rng_seed = st.seed.to_vec();
+    meta.rng_stream = st.stream;
+    meta.rng_word_pos = st.word_pos.to_string();
+    // Write-then-rename so an interrupted save never leaves a torn checkpoint.
+    let tmp = out.join("checkpoint.safetensors.tmp");
+    candle_core::safetensors::save(&t, &tmp)?;
+    let p = out.join("checkpoint.safetensors");
+    io(&p, fs::rename(&tmp, &p))?;
+    let p = out.join("checkpoint.json");
+    let text = serde_json::to_string(&meta).expect("meta serialises");
+    io(&p, fs::write(&p, text))
+}
+
+pub(crate) fn load_checkpoint(
+    out: &Path,
+    sac: &mut Sac,
+    replay: &mut Replay,
+) -> Result<(Meta, Rng), RunError> {
+    let p = out.join("checkpoint.json");
+    let text = io(&p, fs::read_to_string(&p))?;
+    let meta: Meta = serde_json::from_str(&text)
+        .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
+    let p = out.join("checkpoint.safetensors");
+    let t: HashMap<String, Tensor> = candle_core::safetensors::load(&p, &Device::Cpu)
+        .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
+    sac.restore(
+        &t,
+        meta.opt_steps,
+        meta.actor_opt_steps.unwrap_or(meta.opt_steps),
+        meta.updates,
+    )
+    .map_err(RunError::Checkpoint)?;
+    let get = |k: &str| -> Result<Vec<f32>, RunError> {
+        t.get(k)
+            .ok_or_else(|| RunError::Checkpoint(format!("no `{k}` in {}", p.display())))?
+            .flatten_all()
+            .and_then(|x| x.to_vec1::<f32>())
+            .map_err(RunError::Tensor)
+    };
+    replay.obs = get("replay.obs")?;
+    replay.act = get("replay.act")?;
+    replay.rew = get("replay.rew")?;
+    replay.next_obs = get("replay.next_obs")?;
+    replay.done = get("replay.done")?;
+    replay.len = meta.replay_len;
+    replay.head = meta.replay_head;
+    if replay.rew.len() != replay.len || replay.obs.len() != replay.len * replay.obs_dim {
+        return Err(RunError::Checkpoint(
+            "the replay buffer in the checkpoint does not match its metadata or the config's \
+             observation size"
+                .into(),
+        ));
+    }
+    let seed: [u8; 32] = meta
+        .rng_seed
+        .clone()
+        .try_into()
+        .map_err(|_| RunError::Checkpoint("rng seed must be 32 bytes".into()))?;
+    let word_pos = meta
+        .rng_word_pos
+        .parse::<u128>()
+        .map_err(|e| RunError::Checkpoint(format!("rng position: {e}")))?;
+    let rng = Rng::from_state(&RngState {
+        seed,
+        stream: meta.rng_stream,
+        word_pos,
+    });
+    Ok((meta, rng))
+}

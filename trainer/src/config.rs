@@ -1,0 +1,524 @@
+//! A training run's settings (`config.toml`): the level defaults of the shipped runs, the
+//! `--config` merge, validation with the key and what to do, and the run's errors.
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use msgs::policy::Law;
+use plant_sim::Scenario;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{EnvConfig, LevelKind};
+use crate::sac::{SacConfig, LOG_STD_MAX, LOG_STD_MIN};
+
+/// What the warm-up steps (before the first update) act with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WarmupMode {
+    /// Uniform actions in [0, 1] (the whole action range).
+    Uniform,
+    /// The initial actor's stochastic actions (with `sac.near_zero_init`: the baseline plus
+    /// small noise, so the replay starts with baseline-like data).
+    Policy,
+}
+
+/// Which deterministic evaluation is kept as `best.actor.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Selection {
+    /// Longest survival, then the highest reward.
+    SurvivalReward,
+    /// Longest survival, then the smallest reported error for t >= settle_time (the largest
+    /// component |l_j - l_d| or |r_k - r^d_k|, the figure `trainer eval` reports).
+    SurvivalError,
+    /// Longest survival, then the highest reward among the evaluations whose reported error
+    /// is at most `selection_tolerance` above the first evaluation's. With a residual actor
+    /// (`sac.near_zero_init`) the first evaluation is the baseline's, so the kept policy is the
+    /// best by the paper's objective among those no worse than the baseline on the reported
+    /// error; an evaluation above that bound ranks below every one within it (by its error).
+    RewardNoWorse,
+}
+
+/// Everything a run needs; saved as `config.toml` beside its outputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    pub level: LevelKind,
+    pub seed: u64,
+    /// Environment steps in total (= updates after the warm-up, update-to-data 1); the run
+    /// stops at the first episode end at or after it.
+    pub total_steps: u64,
+    /// Steps with uniform random actions before the first update.
+    pub warmup_steps: u64,
+    pub replay_capacity: usize,
+    /// A checkpoint at the first episode end after every this many steps (0: only at the end).
+    pub checkpoint_every: u64,
+    /// A deterministic evaluation on the full scenario every this many steps (0: never).
+    pub eval_every: u64,
+    /// Scenario file the environment is built on (empty: the default 100 s deployment).
+    pub scenario: String,
+    /// The frozen tether policy of the satellite level (a `.policy` file or a run directory).
+    pub tether_policy: String,
+    /// Bootstrap a failure with the worst reward forever (r_min / (1 - gamma)) instead of 0, so
+    /// that ending an episode early never pays (the paper's rewards are all negative).
+    pub failure_value: bool,
+    /// What the warm-up acts with.
+    pub warmup: WarmupMode,
+    /// Updates after the warm-up in which only the critics learn (critic burn-in).
+    pub actor_delay: u64,
+    /// Which evaluation becomes `best.actor.json`.
+    pub selection: Selection,
+    /// `reward-no-worse`: how far above the first evaluation's reported error an evaluation
+    /// may be and still compete on reward (0.05 = 5 %).
+    pub selection_tolerance: f64,
+    /// Keep every evaluated actor as `evals/step-N.actor.json`.
+    pub keep_evaluated: bool,
+    pub sac: SacConfig,
+    pub env: EnvConfig,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            level: LevelKind::Tether,
+            seed: 1,
+            total_steps: 200_000,
+            warmup_steps: 5_000,
+            replay_capacity: 1_000_000,
+            checkpoint_every: 50_000,
+            eval_every: 10_000,
+            scenario: String::new(),
+            tether_policy: String::new(),
+            failure_value: true,
+            warmup: WarmupMode::Uniform,
+            actor_delay: 0,
+            selection: Selection::SurvivalReward,
+            selection_tolerance: 0.05,
+            keep_evaluated: false,
+            sac: SacConfig::default(),
+            env: EnvConfig::default(),
+        }
+    }
+}
+
+/// Why a run could not start or go on.
+#[derive(Debug)]
+pub enum RunError {
+    /// The configuration is invalid; the text says which key and what to do.
+    Config(String),
+    /// A file could not be read or written.
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// A checkpoint could not be used.
+    Checkpoint(String),
+    /// candle failed.
+    Tensor(candle_core::Error),
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Config(m) => write!(f, "bad training config: {m}"),
+            RunError::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            RunError::Checkpoint(m) => write!(f, "cannot resume: {m}"),
+            RunError::Tensor(e) => write!(f, "tensor computation failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+impl From<candle_core::Error> for RunError {
+    fn from(e: candle_core::Error) -> Self {
+        RunError::Tensor(e)
+    }
+}
+
+pub(crate) fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
+    r.map_err(|source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The tether agent's initial mean feed-forward: nu_l = a ke / Dr = 5.5 V (the reel's
+/// feed-forward for the 1 m/s ramp, which removes PD's 0.79 m ramp lag) as a share of the
+/// [-8, 8] V range: (5.5 + 8) / 16. The same share under both laws (the gains law's ff has the
+/// direct law's range).
+pub const TETHER_FEED_FORWARD_ACTION: f64 = 0.84375;
+
+/// The gain-law agents' initial gains as a share of their ranges
+/// (`controller::core::law::{TETHER,SATELLITE}_GAIN_BOUNDS`): a tenth, i.e. tether kp 10 V/m,
+/// kd 1 V s/m; satellite kp 6 s^-2, kd 2 s^-1. Small enough that the first policy is a mild
+/// stiffening of PD and training has to find the rest.
+pub const INITIAL_GAIN_ACTION: f64 = 0.1;
+
+/// The satellite level's position weight a3 (Table 2: 1). Eq. (16)'s `a3 (1/(1 + |e|) - 1)`
+/// is about `-a3 |e|`: at a3 = 1 a millimetre costs 1e-3 per step, a hundredth of what the
+/// energy term (Eq. 18) moves by, so the paper's reward is indifferent to the millimetre
+/// accuracy its own claim is about (trainer/README.md).
+pub const SATELLITE_POSITION_WEIGHT: f64 = 50.0;
+
+impl RunConfig {
+    /// The defaults of a level: the settings of the shipped run. The central level (an
+    /// ablation) keeps the generic ones ([`RunConfig::default`], the paper's direct law).
+    ///
+    /// Both levels fly the gains law (`msgs::policy::Law::Gains`: a gain-scheduled residual,
+    /// the feedback runs every control period) and start as a residual: a near-zero head
+    /// whose mean is [`INITIAL_GAIN_ACTION`] of each gain range (the tether's feed-forward at
+    /// [`TETHER_FEED_FORWARD_ACTION`]), a warm-up with that actor, 5000 updates of critic
+    /// burn-in, an actor lr of 1e-4 (critics 3e-4), an evaluation every 2500 steps, every
+    /// evaluated actor kept. The tether level trains 60k steps; the satellite level holds each
+    /// decision for 20 control periods, draws a third of the episodes from the stiff first
+    /// 10 s, and weighs position with [`SATELLITE_POSITION_WEIGHT`]. Both keep the
+    /// evaluation that survives longest, then has the highest reward (the paper's objective).
+    /// `trainer/configs/paper-*.toml` are the paper-faithful variants (direct law, Table 2's
+    /// weights).
+    pub fn default_for(level: LevelKind) -> RunConfig {
+        let mut c = RunConfig {
+            level,
+            ..RunConfig::default()
+        };
+        if level == LevelKind::Tether {
+            c.env.law = Law::Gains;
+            c.sac.near_zero_init = true;
+            c.sac.init_action = vec![
+                TETHER_FEED_FORWARD_ACTION,
+                INITIAL_GAIN_ACTION,
+                INITIAL_GAIN_ACTION,
+            ];
+            c.warmup = WarmupMode::Policy;
+            c.actor_delay = 5_000;
+            c.sac.actor_lr = Some(1e-4);
+            c.keep_evaluated = true;
+            c.eval_every = 2_500;
+            c.total_steps = 60_000;
+        }
+        if level == LevelKind::Satellite {
+            c.env.law = Law::Gains;
+            c.env.rewards.a3 = SATELLITE_POSITION_WEIGHT;
+            c.sac.near_zero_init = true;
+            c.sac.init_action = vec![INITIAL_GAIN_ACTION; 6];
+            c.warmup = WarmupMode::Policy;
+            c.keep_evaluated = true;
+            c.env.early_fraction = 1.0 / 3.0;
+            c.env.action_repeat = 20;
+            c.sac.actor_lr = Some(1e-4);
+            c.actor_delay = 5_000;
+            c.eval_every = 2_500;
+        }
+        c
+    }
+
+    /// Reads a config TOML; unknown keys and bad values are refused by name.
+    pub fn load(path: &Path) -> Result<RunConfig, RunError> {
+        let c = RunConfig::parse(path)?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Reads a config TOML without validating it, for command-line options to complete it
+    /// (e.g. `--tether-policy`); [`RunConfig::validate`] must follow.
+    pub fn parse(path: &Path) -> Result<RunConfig, RunError> {
+        let text = io(path, fs::read_to_string(path))?;
+        toml::from_str(&text).map_err(|e| RunError::Config(format!("{}: {e}", path.display())))
+    }
+
+    /// Reads a `--config` file for `level`. A file without `level` overrides the level's
+    /// defaults ([`RunConfig::default_for`]) key by key, so `[env.rewards] a3 = 5.0` changes
+    /// one weight of the satellite settings. A file with `level` is a run's saved config and
+    /// is read as written ([`RunConfig::parse`]: keys older trainers did not write take the
+    /// values those trainers used); it must be for `level`. Not validated.
+    pub fn parse_for(path: &Path, level: LevelKind) -> Result<RunConfig, RunError> {
+        let text = io(path, fs::read_to_string(path))?;
+        let at = |e: &dyn std::fmt::Display| RunError::Config(format!("{}: {e}", path.display()));
+        let file: toml::Table = toml::from_str(&text).map_err(|e| at(&e))?;
+        let cfg: RunConfig = if file.contains_key("level") {
+            toml::from_str(&text).map_err(|e| at(&e))?
+        } else {
+            let mut base =
+                toml::Table::try_from(RunConfig::default_for(level)).map_err(|e| at(&e))?;
+            merge_tables(&mut base, file);
+            base.try_into().map_err(|e| at(&e))?
+        };
+        if cfg.level != level {
+            let name = |l: LevelKind| format!("{l:?}").to_lowercase();
+            return Err(at(&format!(
+                "is the saved config of a {} run; this command trains the {} level (drop \
+                 `level` and the keys that do not apply, or use `trainer {}`)",
+                name(cfg.level),
+                name(level),
+                name(cfg.level)
+            )));
+        }
+        Ok(cfg)
+    }
+
+    pub fn validate(&self) -> Result<(), RunError> {
+        let bad =
+            |k: &str, v: String, what: &str| Err(RunError::Config(format!("`{k}` = {v} {what}")));
+        if self.total_steps == 0 {
+            return bad("total_steps", "0".into(), "must be > 0");
+        }
+        if !(self.selection_tolerance.is_finite() && self.selection_tolerance >= 0.0) {
+            return bad(
+                "selection_tolerance",
+                self.selection_tolerance.to_string(),
+                "must be a finite share >= 0 (0.05 = 5 % above the first evaluation's error)",
+            );
+        }
+        if self.sac.batch == 0 {
+            return bad("sac.batch", "0".into(), "must be > 0 (the paper uses 256)");
+        }
+        if self.replay_capacity < self.sac.batch {
+            return bad(
+                "replay_capacity",
+                self.replay_capacity.to_string(),
+                "must hold at least one batch (sac.batch)",
+            );
+        }
+        if self.warmup_steps < self.sac.batch as u64 {
+            return bad(
+                "warmup_steps",
+                self.warmup_steps.to_string(),
+                &format!(
+                    "must be at least sac.batch = {} (the first update samples a batch)",
+                    self.sac.batch
+                ),
+            );
+        }
+        if !(self.sac.lr > 0.0 && self.sac.lr.is_finite()) {
+            return bad(
+                "sac.lr",
+                self.sac.lr.to_string(),
+                "must be finite and > 0 (e.g. 3e-4)",
+            );
+        }
+        if let Some(lr) = self.sac.actor_lr {
+            if !(lr > 0.0 && lr.is_finite()) {
+                return bad(
+                    "sac.actor_lr",
+                    lr.to_string(),
+                    "must be finite and > 0 (e.g. 3e-5), or left out to use sac.lr",
+                );
+            }
+        }
+        if !(0.0..1.0).contains(&self.sac.gamma) {
+            return bad(
+                "sac.gamma",
+                self.sac.gamma.to_string(),
+                "must be in [0, 1) (the paper: 0.99)",
+            );
+        }
+        if !(self.sac.tau > 0.0 && self.sac.tau <= 1.0) {
+            return bad(
+                "sac.tau",
+                self.sac.tau.to_string(),
+                "must be in (0, 1] (e.g. 0.005)",
+            );
+        }
+        if self.sac.hidden.is_empty() || self.sac.hidden.iter().any(|&h| h == 0 || h > 256) {
+            return bad(
+                "sac.hidden",
+                format!("{:?}", self.sac.hidden),
+                "must be one or more widths in 1..=256 (the controller's inference capacity)",
+            );
+        }
+        if !(self.sac.init_alpha > 0.0 && self.sac.init_alpha.is_finite()) {
+            return bad(
+                "sac.init_alpha",
+                self.sac.init_alpha.to_string(),
+                "must be > 0",
+            );
+        }
+        if !(LOG_STD_MIN..=LOG_STD_MAX).contains(&self.sac.init_log_std) {
+            return bad(
+                "sac.init_log_std",
+                self.sac.init_log_std.to_string(),
+                &format!("must be in [{LOG_STD_MIN}, {LOG_STD_MAX}] (e.g. -1.5)"),
+            );
+        }
+        let act_dim = self.level.act_dim();
+        if !self.sac.init_action.is_empty()
+            && (self.sac.init_action.len() != act_dim
+                || self.sac.init_action.iter().any(|a| !(*a > 0.0 && *a < 1.0)))
+        {
+            return bad(
+                "sac.init_action",
+                format!("{:?}", self.sac.init_action),
+                &format!(
+                    "must be empty or {act_dim} values strictly inside (0, 1) for the {:?} level \
+                     (normalised actions: 0.5 is the middle of the range)",
+                    self.level
+                ),
+            );
+        }
+        if !(self.sac.init_head_scale >= 0.0 && self.sac.init_head_scale.is_finite()) {
+            return bad(
+                "sac.init_head_scale",
+                self.sac.init_head_scale.to_string(),
+                "must be finite and >= 0 (e.g. 0.01)",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.env.early_fraction) {
+            return bad(
+                "env.early_fraction",
+                self.env.early_fraction.to_string(),
+                "must be in [0, 1] (a share of the episodes)",
+            );
+        }
+        if !(self.env.early_window > 0.0 && self.env.early_window.is_finite()) {
+            return bad(
+                "env.early_window",
+                self.env.early_window.to_string(),
+                "must be finite and > 0 [s]",
+            );
+        }
+        if self.env.action_repeat == 0 || self.env.action_repeat > 1000 {
+            return bad(
+                "env.action_repeat",
+                self.env.action_repeat.to_string(),
+                "must be in 1..=1000 control periods",
+            );
+        }
+        if self.env.episode_steps == 0 {
+            return bad("env.episode_steps", "0".into(), "must be > 0");
+        }
+        if self.level == LevelKind::Satellite && self.tether_policy.is_empty() {
+            return Err(RunError::Config(
+                "the satellite level needs a frozen tether policy: pass --tether-policy FILE \
+                 (train one first with `trainer tether`)"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn scenario(&self) -> Result<Scenario, RunError> {
+        if self.scenario.is_empty() {
+            Ok(Scenario::default())
+        } else {
+            Scenario::load(Path::new(&self.scenario)).map_err(|e| RunError::Config(e.to_string()))
+        }
+    }
+}
+
+/// Puts every key of `over` into `base`, descending into tables present in both.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `--config` file without `level` changes only the keys it names, on top of the
+    /// level's own defaults; a saved config of another level and an unknown key are refused
+    /// by name.
+    #[test]
+    fn a_config_file_overrides_the_levels_defaults_key_by_key() {
+        let dir = std::env::temp_dir().join(format!("ttfs-parse-for-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, text: &str| {
+            let p = dir.join(name);
+            fs::write(&p, text).unwrap();
+            p
+        };
+        let p = write("a3.toml", "seed = 3\n[env.rewards]\na3 = 5.0\n");
+        let c = RunConfig::parse_for(&p, LevelKind::Satellite).unwrap();
+        let mut want = RunConfig::default_for(LevelKind::Satellite);
+        want.seed = 3;
+        want.env.rewards.a3 = 5.0;
+        assert_eq!(c, want);
+        // A saved tether config is read as written, and only for the tether level.
+        let saved = toml::to_string(&RunConfig::default()).unwrap();
+        let p = write("saved.toml", &saved);
+        assert_eq!(
+            RunConfig::parse_for(&p, LevelKind::Tether).unwrap(),
+            RunConfig::default()
+        );
+        let e = RunConfig::parse_for(&p, LevelKind::Satellite)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("tether run") && e.contains("satellite level"),
+            "{e}"
+        );
+        let p = write("typo.toml", "[env]\nacton_repeat = 5\n");
+        let e = RunConfig::parse_for(&p, LevelKind::Tether)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("acton_repeat"), "{e}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The tether agent's initial action is the reel's ramp feed-forward a ke / Dr of the
+    /// default plant, de-normalised by the flight action bounds (Eq. 14).
+    #[test]
+    fn the_tether_start_is_the_ramps_feed_forward_voltage() {
+        let s = Scenario::default();
+        let p = plant_sim::Params::default();
+        let ff = s.reference_params().a * p.ke / p.drum;
+        assert!((ff - 5.5).abs() < 1e-12, "{ff}");
+        for law in [Law::Direct, Law::Gains] {
+            let bounds = controller::core::law::tether_action_bounds(law);
+            let nu = bounds.denormalise(&[TETHER_FEED_FORWARD_ACTION as f32; 3]);
+            assert!((nu[0] - ff).abs() < 1e-6, "{} V against {ff} V", nu[0]);
+        }
+    }
+
+    #[test]
+    fn both_levels_default_to_residual_starts_and_the_ablation_levels_do_not() {
+        assert_eq!(
+            RunConfig::default_for(LevelKind::Central),
+            RunConfig {
+                level: LevelKind::Central,
+                ..RunConfig::default()
+            }
+        );
+        let t = RunConfig::default_for(LevelKind::Tether);
+        assert!(t.sac.near_zero_init && t.warmup == WarmupMode::Policy);
+        assert_eq!(
+            t.sac.init_action,
+            vec![
+                TETHER_FEED_FORWARD_ACTION,
+                INITIAL_GAIN_ACTION,
+                INITIAL_GAIN_ACTION
+            ]
+        );
+        assert_eq!(t.env.law, Law::Gains);
+        assert_eq!(
+            (t.env.action_repeat, t.selection),
+            (1, Selection::SurvivalReward)
+        );
+        t.validate().unwrap();
+        let s = RunConfig::default_for(LevelKind::Satellite);
+        assert!(s.sac.near_zero_init && s.warmup == WarmupMode::Policy);
+        assert_eq!(s.env.action_repeat, 20);
+        assert_eq!(s.selection, Selection::SurvivalReward);
+        assert_eq!((s.env.law, s.env.rewards.a3), (Law::Gains, 50.0));
+        RunConfig {
+            tether_policy: "tether.policy".into(),
+            ..s
+        }
+        .validate()
+        .unwrap();
+        let bad = RunConfig {
+            env: EnvConfig {
+                early_fraction: 1.5,
+                ..EnvConfig::default()
+            },
+            ..RunConfig::default()
+        };
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("env.early_fraction"), "{e}");
+    }
+}

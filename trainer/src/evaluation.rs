@@ -1,0 +1,154 @@
+//! The deterministic evaluation of an actor during training, on the controller's own flight
+//! network, and the environment a config builds.
+use std::path::Path;
+
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
+
+use crate::config::{RunConfig, RunError};
+use crate::curves::EvalRow;
+use crate::env::{FormationEnv, Level, LevelKind, ObsMode, ResetMode};
+use crate::frozen::FrozenPolicy;
+use crate::rng::Rng;
+use crate::sac::Sac;
+
+/// Builds the environment of a config (loading the frozen tether policy if needed).
+pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
+    let scenario = cfg.scenario()?;
+    let level = match cfg.level {
+        LevelKind::Tether => Level::Tether,
+        LevelKind::Central => Level::Central,
+        LevelKind::Satellite => {
+            let path = Path::new(&cfg.tether_policy);
+            let p = crate::export::load_frozen(path).map_err(RunError::Config)?;
+            if p.act_dim != 3 || p.sizes[0] != 18 {
+                return Err(RunError::Config(format!(
+                    "{} is not a tether policy (sizes {:?}; a tether policy maps 18 -> 3)",
+                    cfg.tether_policy, p.sizes
+                )));
+            }
+            Level::Satellite(crate::export::policy_bytes(path).map_err(RunError::Config)?)
+        }
+    };
+    FormationEnv::new(scenario, level, cfg.env.clone())
+        .map_err(|e| RunError::Config(format!("{}: {e}", cfg.tether_policy)))
+}
+
+/// The deterministic policy run over the whole scenario from the reference at t = 0, no noise.
+///
+/// The actions come from the controller's own flight network (`controller::core::policy`,
+/// the kernel that flies) loaded from the policy's flight bytes, so the policy is selected on
+/// the forward it will fly with; the env then applies Eq. (14) and the policy's law through
+/// the core, as the controller does. The ablations without a flight format (the central
+/// agent, raw observations) use the host forward of [`FrozenPolicy`]. An actor the flight
+/// loader refuses (e.g. non-finite weights) scores as a failure at step 0.
+pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps: u64) -> EvalRow {
+    let mut env = env_template.clone();
+    env.config.reset = ResetMode::Fixed;
+    env.config.episode_steps = env.scenario.steps;
+    // The policy acts every control period, as it flies.
+    env.config.action_repeat = 1;
+    env.config.tether_noise = [0.0; 2];
+    env.config.satellite_noise = [0.0; 2];
+    let flight = match (env.kind(), policy.obs_mode) {
+        (LevelKind::Central, _) | (_, ObsMode::Raw) => None,
+        (kind, ObsMode::Normalised) => match flight_network(policy, kind) {
+            Ok(m) => Some(m),
+            Err(_) => {
+                return EvalRow {
+                    total_steps,
+                    reward: f64::NEG_INFINITY,
+                    length: 0,
+                    ss_error: f64::INFINITY,
+                    ss_max_abs: f64::INFINITY,
+                    isv: f64::INFINITY,
+                }
+            }
+        },
+    };
+    let act = |obs: &[f32]| -> Vec<f32> {
+        match &flight {
+            Some(AnyPolicy::Tether(m)) => m.forward(obs.try_into().expect("18 values")).to_vec(),
+            Some(AnyPolicy::Satellite(m)) => m.forward(obs.try_into().expect("36 values")).to_vec(),
+            None => policy.mean_action(obs),
+        }
+    };
+    let mut rng = Rng::seeded(0);
+    let mut obs = env.reset(&mut rng);
+    let (mut reward, mut length, mut ss, mut ss_abs, mut isv) = (0.0, 0, 0.0f64, 0.0f64, 0.0);
+    let settle = env.scenario.settle_time;
+    let rp = env.scenario.reference_params();
+    loop {
+        let a = act(&obs);
+        let st = env.step(&a);
+        reward += st.reward;
+        length += 1;
+        isv += st.thrust.iter().map(|v| v * v).sum::<f64>() * env.scenario.dt;
+        let s = env.state();
+        if s.t >= settle - 1e-9 && s.is_finite() {
+            let rf = controller::Reference::at(s.t, &rp);
+            let (e, abs) = match env.kind() {
+                LevelKind::Tether => (
+                    crate::env::length_error(&s, &rf),
+                    (0..3).fold(0.0f64, |m, j| m.max((s.tether_length(j) - rf.l).abs())),
+                ),
+                _ => (
+                    crate::env::position_error(&s, &rf),
+                    (0..6).fold(0.0f64, |m, k| m.max((s.positions()[k] - rf.r[k]).abs())),
+                ),
+            };
+            ss = ss.max(e);
+            ss_abs = ss_abs.max(abs);
+        }
+        obs = st.obs;
+        if st.terminated {
+            ss = f64::INFINITY;
+            ss_abs = f64::INFINITY;
+        }
+        if st.terminated || st.truncated {
+            break;
+        }
+    }
+    EvalRow {
+        total_steps,
+        reward,
+        length,
+        ss_error: ss,
+        ss_max_abs: ss_abs,
+        isv,
+    }
+}
+
+/// The controller's flight network of a frozen tether or satellite actor.
+fn flight_network(policy: &FrozenPolicy, kind: LevelKind) -> Result<AnyPolicy, String> {
+    let bytes = crate::export::flight_bytes(policy, kind)?;
+    match kind {
+        LevelKind::Tether => {
+            let mut m = TetherMlp::boxed();
+            m.load_bytes(&bytes).map_err(|e| e.to_string())?;
+            Ok(AnyPolicy::Tether(m))
+        }
+        LevelKind::Satellite => {
+            let mut m = SatelliteMlp::boxed();
+            m.load_bytes(&bytes).map_err(|e| e.to_string())?;
+            Ok(AnyPolicy::Satellite(m))
+        }
+        LevelKind::Central => Err("the central ablation has no flight format".into()),
+    }
+}
+
+/// The actor of `sac` frozen for inference.
+pub fn freeze(sac: &Sac, env: &FormationEnv) -> Result<FrozenPolicy, RunError> {
+    let (obs_min, obs_max, act_min, act_max) = env.bounds();
+    Ok(FrozenPolicy {
+        sizes: sac.actor.net.sizes(),
+        layers: sac.actor.net.export()?,
+        act_dim: sac.act_dim,
+        obs_mode: env.config.observation,
+        obs_min,
+        obs_max,
+        act_min,
+        act_max,
+        law: env.config.law,
+    })
+}
