@@ -292,7 +292,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
     let mut f = io(&p, fs::File::create(&p))?;
     let _ = writeln!(
         f,
-        "updates {} in {:.1} s ({:.1}/s); env steps {} in {:.1} s incl. action sampling ({:.0}/s); wall {:.1} s (this session)",
+        "updates {} in {:.1} s ({:.1}/s); env steps {} in {:.1} s incl. action sampling ({:.0}/s); wall {:.1} s",
         summary.updates,
         summary.update_seconds,
         summary.updates as f64 / summary.update_seconds.max(1e-9),
