@@ -235,7 +235,7 @@ pub const ARM_COLOURS: [RGBColor; 4] = [RED, RGBColor(255, 140, 0), RGBColor(0, 
 
 /// The paper's Figs. 4-8 for every arm on shared axes, as PNGs in `dir`. Fig. 4 shows each
 /// arm's largest |l_j - l_d| over the three tethers, Fig. 7 each arm's largest and smallest
-/// elongation.
+/// elongation; Figs. 4-6 have a logarithmic error axis (PD's metres beside millimetres).
 pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Error>> {
     let each = |f: &dyn Fn(&Series) -> Vec<f64>| -> Vec<crate::plot::Series> {
         arms.iter()
@@ -251,26 +251,29 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
             })
             .collect()
     };
-    crate::plot::lines(
+    crate::plot::lines_log(
         &dir.join("fig4_tether_length_error.png"),
         "Largest tether length error |l - l_d| (Fig. 4)",
         "t [s]",
         "m",
         &each(&worst_length),
+        1e-5,
     )?;
-    crate::plot::lines(
+    crate::plot::lines_log(
         &dir.join("fig5_position_error.png"),
         "Largest satellite position error |r - r^d| (Fig. 5)",
         "t [s]",
         "m",
         &each(&|s| s.position_error.clone()),
+        1e-5,
     )?;
-    crate::plot::lines(
+    crate::plot::lines_log(
         &dir.join("fig6_velocity_error.png"),
         "Largest satellite velocity error |v - v^d| (Fig. 6)",
         "t [s]",
         "m/s",
         &each(&|s| s.velocity_error.clone()),
+        1e-6,
     )?;
     let mut el = Vec::new();
     for (name, s, c) in arms {
