@@ -515,6 +515,13 @@ pub enum PolicyError {
         index: usize,
         value: f32,
     },
+    /// A weight or bias is subnormal (non-zero, below 1.2e-38 in magnitude): it changes no
+    /// output a float can show, and on most FPUs each multiplication with it is slow.
+    SubnormalWeight {
+        layer: usize,
+        index: usize,
+        value: f32,
+    },
     /// A bound list has the wrong length.
     BoundsLength {
         what: &'static str,
@@ -662,6 +669,12 @@ impl core::fmt::Display for PolicyError {
                 f,
                 "policy rejected: layer {layer} parameter {index} is {value}; a policy must hold \
                  finite weights only (training diverged? export an earlier checkpoint)"
+            ),
+            SubnormalWeight { layer, index, value } => write!(
+                f,
+                "policy rejected: layer {layer} parameter {index} is {value:e}, a subnormal \
+                 float; such weights do nothing but slow every step down (re-export it with \
+                 `trainer export`, which writes them as 0)"
             ),
             BoundsLength { what, expected, found } => write!(
                 f,
@@ -976,6 +989,13 @@ fn validate(h: &PolicyHeader, weights: &[u8]) -> Result<Role, PolicyError> {
         let value = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
         if !value.is_finite() {
             return Err(PolicyError::NonFiniteWeight {
+                layer,
+                index: i - start,
+                value,
+            });
+        }
+        if value.is_subnormal() {
+            return Err(PolicyError::SubnormalWeight {
                 layer,
                 index: i - start,
                 value,
@@ -1731,5 +1751,20 @@ mod tests {
             "policy rejected: output law code 7 is neither direct (0) nor gains (1); update the \
              controller or export with a matching trainer"
         );
+    }
+
+    #[test]
+    fn subnormal_weights_are_refused() {
+        let h = header(Role::Tether, &[4]);
+        let mut w = weights(h.param_count(), 2);
+        w[5] = 1.0e-40;
+        assert_eq!(
+            refusal(&bad(&h, &w)),
+            "policy rejected: layer 0 parameter 5 is 1e-40, a subnormal float; such weights do \
+             nothing but slow every step down (re-export it with `trainer export`, which writes \
+             them as 0)"
+        );
+        w[5] = 0.0;
+        assert!(decode(&bad(&h, &w)).is_ok());
     }
 }

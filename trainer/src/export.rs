@@ -145,6 +145,13 @@ pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, String> {
             params.extend_from_slice(&b[..act_dim]);
         }
     }
+    // A subnormal weight changes no output and slows every flight step: write it as 0 (the
+    // controller refuses files that hold one).
+    for p in params.iter_mut() {
+        if p.is_subnormal() {
+            *p = 0.0;
+        }
+    }
     let (omin, omax) = match a.obs_mode {
         ObsMode::Normalised => (a.obs_min.clone(), a.obs_max.clone()),
         ObsMode::Raw => (vec![0.0; a.obs_min.len()], vec![1.0; a.obs_min.len()]),
