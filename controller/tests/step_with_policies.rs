@@ -9,7 +9,8 @@ use controller::{Controller, ControllerConfig, Gains, Mode, Reference, Reference
 use msgs::policy::{encode, pair_hash, Activation, PolicyHeader, Provenance, Role};
 use msgs::{command_flags, Command, State};
 
-/// A policy whose output is the constant tanh(bias) (all weights zero).
+/// A policy whose output is the constant tanh(bias) (all weights zero), with observation
+/// bounds wide enough that the test states are inside its envelope.
 fn constant_policy(role: Role, bias: &[f32]) -> Vec<u8> {
     let (o, a) = (role.obs_dim(), role.act_dim());
     let lim = role.action_limit();
@@ -17,7 +18,7 @@ fn constant_policy(role: Role, bias: &[f32]) -> Vec<u8> {
         role,
         &[4],
         Activation::Relu,
-        (&vec![-1.0; o], &vec![1.0; o]),
+        (&vec![-200.0; o], &vec![200.0; o]),
         (&vec![-lim / 2.0; a], &vec![lim / 2.0; a]),
         Provenance::default(),
     )
@@ -143,4 +144,41 @@ fn an_empty_network_is_not_activated() {
     assert!(matches!(back, Some(AnyPolicy::Tether(_))));
     assert!(c.tether_policy().is_none());
     assert_eq!(c.policy_hash(), 0);
+}
+
+/// Outside its operating envelope (an observation beyond the trained bounds) a policy's term
+/// disengages, the command is PD's exactly and says so, and the term is back at the next
+/// step inside; the envelope keeps the record.
+#[test]
+fn outside_its_envelope_a_policy_disengages_and_comes_back() {
+    let (mut c, s, _) = controller();
+    let mut t = TetherMlp::boxed();
+    t.load_bytes(&constant_policy(Role::Tether, &[0.5, 0.5, 0.5]))
+        .unwrap();
+    c.activate(AnyPolicy::Tether(t));
+    let mut inside = Command::ZERO;
+    c.step(&s, &mut inside).unwrap();
+    assert_eq!(inside.flags, command_flags::POLICY_ACTIVE);
+
+    // l12 at 300 m normalises to (300 + 200) / 400 = 1.25: beyond the 10 % margin.
+    let mut far = s;
+    far.step += 1;
+    far.y[12] = 300.0;
+    let mut out = Command::ZERO;
+    c.step(&far, &mut out).unwrap();
+    assert_eq!(out.flags, command_flags::TETHER_OUTSIDE_ENVELOPE);
+    let mut pd_only = Controller::new(*c.config());
+    let mut pd = Command::ZERO;
+    pd_only.step(&far, &mut pd).unwrap();
+    assert_eq!(out.nu, pd.nu);
+    assert_eq!(out.u, pd.u);
+
+    let mut back = s;
+    back.step += 2;
+    c.step(&back, &mut out).unwrap();
+    assert_eq!(out.flags, command_flags::POLICY_ACTIVE);
+    assert_eq!(out.nu, inside.nu);
+    let e = c.envelope();
+    assert_eq!((e.exits(Role::Tether), e.steps_outside(Role::Tether)), (1, 1));
+    assert_eq!(e.first_exit().unwrap().step, 1201);
 }

@@ -57,6 +57,10 @@ pub mod command_flags {
     pub const OPEN_LOOP: u32 = 1 << 2;
     /// The plant substituted this command (safe mode); it did not come from the controller.
     pub const SAFE_MODE: u32 = 1 << 3;
+    /// The tether policy is outside its operating envelope: PD flies the reels alone.
+    pub const TETHER_OUTSIDE_ENVELOPE: u32 = 1 << 4;
+    /// The satellite policy is outside its operating envelope: PD flies the thrusters alone.
+    pub const SATELLITE_OUTSIDE_ENVELOPE: u32 = 1 << 5;
 }
 
 /// The plant's state at step `step`, time `t = step * dt`.

@@ -1,6 +1,7 @@
 //! The control core: reference (Eqs. 60-62), PD baseline (Eqs. 34, 56) and the composition of
 //! baseline and learned terms (Eq. 12). No heap, no syscalls, no locks, no logging.
 
+pub mod envelope;
 pub mod law;
 pub mod math;
 pub mod monitor;
@@ -12,6 +13,7 @@ pub mod reference;
 use msgs::policy::{Law, Role};
 use msgs::{command_flags, Command, State};
 
+use self::envelope::{Envelope, EnvelopeConfig};
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{satellite_observation, tether_observation};
 use self::pd::Gains;
@@ -93,6 +95,7 @@ pub struct Controller {
     tether: Option<TetherMlp>,
     satellite: Option<SatelliteMlp>,
     monitor: Monitor,
+    envelope: Envelope,
     policy_hash: u32,
     /// The step index of the last state stepped.
     last_step: Option<u64>,
@@ -106,6 +109,7 @@ impl Controller {
             tether: None,
             satellite: None,
             monitor: Monitor::new(MonitorConfig::default()),
+            envelope: Envelope::new(EnvelopeConfig::default()),
             policy_hash: 0,
             last_step: None,
         }
@@ -179,6 +183,17 @@ impl Controller {
         &self.monitor
     }
 
+    /// Sets where the learned terms may fly (and forgets the envelope record).
+    pub fn set_envelope(&mut self, config: EnvelopeConfig) {
+        self.envelope = Envelope::new(config);
+    }
+
+    /// The learned terms' operating envelope and what it saw (steps outside, exits, the
+    /// first exit and why).
+    pub fn envelope(&self) -> &Envelope {
+        &self.envelope
+    }
+
     /// The step index of the last state stepped, if any.
     pub fn last_step(&self) -> Option<u64> {
         self.last_step
@@ -217,25 +232,52 @@ impl Controller {
             }
             Mode::Pd => {
                 // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l; the learned terms (under each
-                // policy's law, clamped to the paper's ranges) are zero without policies and
-                // while the safety monitor holds the controller at PD only.
+                // policy's law, clamped to the paper's ranges) are zero without policies,
+                // while an agent is outside its envelope, and while the safety monitor holds
+                // the controller at PD only.
                 let nu_b = pd::reel_voltage(&self.config.gains, state, &reference);
                 let u_b = pd::thrust(&self.config.gains, state, &reference);
                 let mut nu_l = [0.0; 3];
                 let mut u_l = [0.0; 6];
                 let mut contributed = false;
+                let mut outside = 0;
                 if let Some(m) = self.tether.as_ref() {
-                    let y = m.forward_tanh(&tether_observation(state, &reference, m.obs_bounds()));
-                    if watch(&mut self.monitor, m.law(), state.step, Role::Tether, &y) {
+                    let obs = tether_observation(state, &reference, m.obs_bounds());
+                    let y =
+                        if self
+                            .envelope
+                            .admits(state.step, Role::Tether, &obs, state, &reference)
+                        {
+                            Some(m.forward_tanh(&obs))
+                        } else {
+                            outside |= command_flags::TETHER_OUTSIDE_ENVELOPE;
+                            None
+                        };
+                    if let Some(y) =
+                        y.filter(|y| watch(&mut self.monitor, m.law(), state.step, Role::Tether, y))
+                    {
                         let g = m.action_bounds().denormalise(&to_unit(y));
                         nu_l = law::tether_term(m.law(), &g, state, &reference);
                         contributed = true;
                     }
                 }
                 if let Some(m) = self.satellite.as_ref() {
-                    let y =
-                        m.forward_tanh(&satellite_observation(state, &reference, m.obs_bounds()));
-                    if watch(&mut self.monitor, m.law(), state.step, Role::Satellite, &y) {
+                    let obs = satellite_observation(state, &reference, m.obs_bounds());
+                    let y = if self.envelope.admits(
+                        state.step,
+                        Role::Satellite,
+                        &obs,
+                        state,
+                        &reference,
+                    ) {
+                        Some(m.forward_tanh(&obs))
+                    } else {
+                        outside |= command_flags::SATELLITE_OUTSIDE_ENVELOPE;
+                        None
+                    };
+                    if let Some(y) = y.filter(|y| {
+                        watch(&mut self.monitor, m.law(), state.step, Role::Satellite, y)
+                    }) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
                         u_l = law::satellite_term(m.law(), &g, state, &reference);
                         law::within_thrust_limit(&u_b, &mut u_l);
@@ -254,7 +296,7 @@ impl Controller {
                 for k in 0..6 {
                     out.u[k] = u_b[k] + u_l[k];
                 }
-                out.flags = 0;
+                out.flags = outside;
                 if contributed {
                     out.flags |= command_flags::POLICY_ACTIVE;
                 }
