@@ -179,6 +179,9 @@ fn outside_its_envelope_a_policy_disengages_and_comes_back() {
     assert_eq!(out.flags, command_flags::POLICY_ACTIVE);
     assert_eq!(out.nu, inside.nu);
     let e = c.envelope();
-    assert_eq!((e.exits(Role::Tether), e.steps_outside(Role::Tether)), (1, 1));
+    assert_eq!(
+        (e.exits(Role::Tether), e.steps_outside(Role::Tether)),
+        (1, 1)
+    );
     assert_eq!(e.first_exit().unwrap().step, 1201);
 }

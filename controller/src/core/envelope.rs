@@ -86,6 +86,10 @@ pub struct Envelope {
     first_exit: Option<Exit>,
 }
 
+fn sq(x: Real) -> Real {
+    x * x
+}
+
 fn slot(agent: Role) -> usize {
     match agent {
         Role::Tether => 0,
@@ -157,13 +161,13 @@ impl Envelope {
         let (sq, limit) = match agent {
             Role::Tether => (
                 (0..3)
-                    .map(|j| (state.tether_length(j) - reference.l).powi(2))
+                    .map(|j| sq(state.tether_length(j) - reference.l))
                     .sum::<Real>(),
                 self.config.tether_limit,
             ),
             Role::Satellite => (
                 (0..6)
-                    .map(|k| (state.positions()[k] - reference.r[k]).powi(2))
+                    .map(|k| sq(state.positions()[k] - reference.r[k]))
                     .sum::<Real>(),
                 self.config.satellite_limit,
             ),
