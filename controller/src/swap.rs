@@ -17,62 +17,27 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::PortFactory as _;
+use msgs::ipc::{self as link, LinkError};
 use msgs::policy::{self, PolicyAck, Role};
 
 use crate::core::policy::{SatelliteMlp, TetherMlp};
 use crate::core::AnyPolicy;
-use crate::shell::link;
 use crate::shell::run::BetweenSteps;
 use crate::Controller;
 
-/// The iceoryx2 flavour of the swap ports (same as the control link).
-type Ipc = ipc::Service;
+pub use msgs::ipc::policy_service_name as service_name;
+/// Kept at its old path; the watch lives with the transport now.
+pub use msgs::ipc::PlantClock;
+pub use msgs::ipc::MAX_POLICY_REQUEST_LEN as MAX_REQUEST_LEN;
 
-/// The service name of the policy swap of run `prefix`.
-pub fn service_name(prefix: &str) -> String {
-    format!("{prefix}/policy")
-}
-
-/// Largest request a sender may make: a policy file of the largest capacity, with room.
-pub const MAX_REQUEST_LEN: usize = 4 * Role::Satellite.param_capacity() + 16 * 1024;
-
-/// Opens (or creates) `<prefix>/policy` with the settings both sides use.
-fn open_service(
-    node: &Node<Ipc>,
-    prefix: &str,
-) -> Result<
-    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, [u8], (), PolicyAck, ()>,
-    SwapError,
-> {
-    let name = service_name(prefix);
-    let sn: ServiceName = name
-        .as_str()
-        .try_into()
-        .map_err(|e| SwapError::ipc(format!("name the service {name:?}"), e))?;
-    node.service_builder(&sn)
-        .request_response::<[u8], PolicyAck>()
-        .max_clients(8)
-        .max_servers(1)
-        .max_active_requests_per_client(1)
-        .max_response_buffer_size(1)
-        .open_or_create()
-        .map_err(|e| SwapError::ipc(format!("open the service {name:?}"), e))
-}
-
-fn make_node(prefix: &str, who: &str) -> Result<Node<Ipc>, SwapError> {
-    link::check_prefix(prefix).map_err(|e| SwapError::Setup(e.to_string()))?;
-    let name = format!("{prefix}/{who}");
-    let nn: NodeName = name
-        .as_str()
-        .try_into()
-        .map_err(|e| SwapError::ipc(format!("name a node {name:?}"), e))?;
-    NodeBuilder::new()
-        .name(&nn)
-        .config(&link::config())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(|e| SwapError::ipc(format!("create the node {name:?}"), e))
+impl From<LinkError> for SwapError {
+    fn from(e: LinkError) -> Self {
+        match e {
+            LinkError::Ipc { what, detail } => SwapError::Ipc { what, detail },
+            e @ LinkError::BadPrefix { .. } => SwapError::Setup(e.to_string()),
+        }
+    }
 }
 
 /// Why a swap could not be served or sent.
@@ -132,9 +97,9 @@ pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<Polic
             file.len()
         )));
     }
-    let who = format!("push-policy-{}-{}", std::process::id(), unique());
-    let node = make_node(prefix, &who)?;
-    let service = open_service(&node, prefix)?;
+    let who = format!("push-policy-{}-{}", std::process::id(), link::unique());
+    let node = link::aux_node(prefix, &who)?;
+    let service = link::policy_service(&node, prefix)?;
     if service.dynamic_config().number_of_servers() == 0 {
         return Err(SwapError::NoController {
             prefix: prefix.to_string(),
@@ -171,12 +136,6 @@ pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<Polic
         }
         std::thread::sleep(Duration::from_millis(1));
     }
-}
-
-fn unique() -> u64 {
-    use std::sync::atomic::AtomicU64;
-    static N: AtomicU64 = AtomicU64::new(0);
-    N.fetch_add(1, Ordering::Relaxed)
 }
 
 /// One swap request and what became of it.
@@ -404,8 +363,8 @@ fn loader(
     store: Option<std::path::PathBuf>,
 ) {
     let setup = (|| {
-        let node = make_node(prefix, "policy-loader")?;
-        let service = open_service(&node, prefix)?;
+        let node = link::aux_node(prefix, "policy-loader")?;
+        let service = link::policy_service(&node, prefix)?;
         let server = service
             .server_builder()
             .create()
@@ -671,50 +630,6 @@ fn activate(
                 }
             }
         }
-    }
-}
-
-/// Watches a run's `<prefix>/state` service (as a third, read-only party) to learn how far the
-/// plant has got: `sil run --swap SECONDS:FILE` pushes when the plant's time reaches SECONDS.
-pub struct PlantClock {
-    _node: Node<Ipc>,
-    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, msgs::State, ()>,
-    latest: Option<(u64, f64)>,
-}
-
-impl PlantClock {
-    /// Subscribes to the states of run `prefix` (the service must exist or be created by the
-    /// plant with the link's settings; only the type is checked here).
-    pub fn open(prefix: &str) -> Result<PlantClock, SwapError> {
-        let who = format!("plant-clock-{}-{}", std::process::id(), unique());
-        let node = make_node(prefix, &who)?;
-        let name = format!("{prefix}/state");
-        let sn: ServiceName = name
-            .as_str()
-            .try_into()
-            .map_err(|e| SwapError::ipc(format!("name the service {name:?}"), e))?;
-        let service = node
-            .service_builder(&sn)
-            .publish_subscribe::<msgs::State>()
-            .open()
-            .map_err(|e| SwapError::ipc(format!("open the service {name:?}"), e))?;
-        let subscriber = service
-            .subscriber_builder()
-            .create()
-            .map_err(|e| SwapError::ipc("create the plant-clock subscriber".into(), e))?;
-        Ok(PlantClock {
-            _node: node,
-            subscriber,
-            latest: None,
-        })
-    }
-
-    /// Drains the subscriber; returns the newest (step, t) seen so far.
-    pub fn poll(&mut self) -> Option<(u64, f64)> {
-        while let Ok(Some(s)) = self.subscriber.receive() {
-            self.latest = Some((s.step, s.t));
-        }
-        self.latest
     }
 }
 

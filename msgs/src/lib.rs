@@ -3,7 +3,8 @@
 //! The plant publishes a [`State`] every control period; the controller answers with a
 //! [`Command`]. Both are fixed-size `#[repr(C)]` values with no pointers, so they can be
 //! placed in iceoryx2 shared memory as they are (enable the `ipc` feature for the
-//! `ZeroCopySend` derive) and copied bit for bit.
+//! `ZeroCopySend` derive) and copied bit for bit. With `ipc`, [`ipc`] declares the services
+//! they travel on, once for every process.
 //!
 //! Index conventions (MODEL.md): satellites 1..3 are indices 0..3; tethers are
 //! `l1 = l12`, `l2 = l23`, `l3 = l13`.
@@ -13,6 +14,8 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+#[cfg(feature = "ipc")]
+pub mod ipc;
 pub mod policy;
 
 #[cfg(feature = "ipc")]

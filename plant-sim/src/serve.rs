@@ -12,11 +12,10 @@
 use std::io::Write;
 use std::time::Duration;
 
-use controller::shell::clock::{monotonic_ns, sleep_until_ns};
-use controller::shell::link::{self, LinkError, PlantPorts, Role};
-use controller::shell::run::WaitMode;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::ListenerWaitError;
+use msgs::ipc::clock::{monotonic_ns, sleep_until_ns};
+use msgs::ipc::{self as link, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
 use serde::Serialize;
 

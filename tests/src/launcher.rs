@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use controller::shell::clock::{monotonic_ns, sleep_until_ns};
 use controller::Mode;
+use msgs::ipc::clock::{monotonic_ns, sleep_until_ns};
 use msgs::policy::Role;
 use plant_sim::serve::TimeMode;
 use plant_sim::Scenario;
@@ -420,9 +420,10 @@ fn start_swapper(
     mut swaps: Vec<(f64, PathBuf)>,
     stop: Arc<AtomicBool>,
 ) -> std::thread::JoinHandle<Vec<Value>> {
-    use controller::swap::{push_policy, PlantClock};
+    use controller::swap::push_policy;
+    use msgs::ipc::PlantClock;
     swaps.sort_by(|a, b| a.0.total_cmp(&b.0));
-    controller::shell::link::quiet_logs();
+    msgs::ipc::quiet_logs();
     std::thread::spawn(move || {
         let mut out = Vec::new();
         let mut clock: Option<PlantClock> = None;

@@ -182,7 +182,7 @@ fn nodes_of(prefix: &str) -> Vec<(String, bool)> {
     use iceoryx2::node::{NodeState, NodeView};
     use iceoryx2::prelude::*;
     let mut found = Vec::new();
-    let config = controller::shell::link::config();
+    let config = msgs::ipc::config();
     Node::<ipc::Service>::list(&config, |state| {
         let (details, dead) = match &state {
             NodeState::Alive(v) => (v.details().clone(), false),
@@ -247,11 +247,7 @@ fn the_stale_resources_of_a_killed_run_are_cleaned_at_the_next_start() {
         "every node of the run is listed dead after SIGKILL: {listed:?}"
     );
     // The next start (any ttfs node) cleans them.
-    let _node = controller::shell::link::node(
-        &crate::prefix("stale-next"),
-        controller::shell::link::Role::Plant,
-    )
-    .unwrap();
+    let _node = msgs::ipc::node(&crate::prefix("stale-next"), msgs::ipc::Role::Plant).unwrap();
     assert_eq!(
         nodes_of(&prefix),
         vec![],

@@ -1,13 +1,13 @@
 //! The std shell around the control core: what needs an operating system.
 //!
-//! - [`clock`]: the monotonic clock the SIL processes stamp messages with;
-//! - [`link`] (feature `ipc`): the iceoryx2 services of a SIL run, shared with the plant;
 //! - [`run`] (feature `ipc`): the controller process's loop around [`crate::Controller::step`],
-//!   with the [`run::BetweenSteps`] seam where a policy swap happens.
+//!   with the [`run::BetweenSteps`] seam where a policy swap happens;
+//! - [`link`] and [`clock`] (feature `ipc`): the run's transport and clock, declared once in
+//!   [`msgs::ipc`] for every process; kept here under their old paths.
 
 #[cfg(feature = "ipc")]
-pub mod clock;
+pub use msgs::ipc as link;
 #[cfg(feature = "ipc")]
-pub mod link;
+pub use msgs::ipc::clock;
 #[cfg(feature = "ipc")]
 pub mod run;

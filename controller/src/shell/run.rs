@@ -6,18 +6,11 @@ use std::time::Duration;
 use iceoryx2::port::listener::ListenerWaitError;
 use msgs::{state_flags, Command, State};
 
-use super::clock::monotonic_ns;
-use super::link::{self, LinkError, PeerState, Role};
-use crate::{Controller, StepError};
+use msgs::ipc::clock::monotonic_ns;
+pub use msgs::ipc::WaitMode;
+use msgs::ipc::{self as link, LinkError, PeerState, Role};
 
-/// How the controller waits for the next state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WaitMode {
-    /// Sleep on the state event (iceoryx2 listener) and wake when the plant notifies.
-    Event,
-    /// Spin on the subscriber (burns a core; lowest latency). The plant must not notify.
-    BusyPoll,
-}
+use crate::{Controller, StepError};
 
 /// How one controller run is set up.
 #[derive(Debug, Clone)]

@@ -73,8 +73,7 @@ mod serve_cmd {
     use std::path::PathBuf;
     use std::time::Duration;
 
-    use controller::shell::link;
-    use controller::shell::run::WaitMode;
+    use msgs::ipc::{self as link, WaitMode};
     use plant_sim::serve::{serve, ServeConfig, TimeMode};
     use plant_sim::{Recorder, Scenario};
 
@@ -178,8 +177,8 @@ mod serve_cmd {
     }
 
     fn mlockall() -> std::io::Result<()> {
-        // The controller crate's shell has the one place that talks to the OS for this.
-        controller::shell::clock::lock_memory()
+        // The transport's clock module has the one place that talks to the OS for this.
+        msgs::ipc::clock::lock_memory()
     }
 }
 

@@ -18,7 +18,7 @@ pub struct Args {
 }
 
 pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
-    controller::shell::link::quiet_logs();
+    msgs::ipc::quiet_logs();
     if !(args.timeout.is_finite() && args.timeout > 0.0) {
         return Err(format!(
             "--timeout {} is not allowed: it must be a positive number of seconds",

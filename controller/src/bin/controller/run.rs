@@ -5,10 +5,11 @@ use controller::core::monitor::MonitorConfig;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::policy_cli::read_policy_file;
-use controller::shell::link;
-use controller::shell::run::{run, NoSwap, Outcome, RunConfig, WaitMode};
+use controller::shell::run::{run, NoSwap, Outcome, RunConfig};
 use controller::swap::SwapService;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
+use msgs::ipc as link;
+use msgs::ipc::WaitMode;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -145,7 +146,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         Mode::Pd
     };
     if args.rt {
-        if let Err(e) = controller::shell::clock::lock_memory() {
+        if let Err(e) = msgs::ipc::clock::lock_memory() {
             eprintln!("controller: mlockall refused ({e}); running without locked memory");
         }
     }

@@ -1,8 +1,19 @@
-//! The iceoryx2 services of one SIL run: `<prefix>/state` and `<prefix>/command`.
+//! The transport of a SIL run, declared once for every process (feature `ipc`).
 //!
-//! Each name carries a publish-subscribe service (the message) and an event service (the
-//! wake-up that follows every send). The plant and the controller both open them through this
-//! module, so both ask for the same settings; iceoryx2 refuses a mismatch at open.
+//! Every iceoryx2 service of ttfs is named, configured and opened here, beside the messages
+//! that travel on it:
+//! - `<prefix>/state` ([`State`], plant -> controller) and `<prefix>/command` ([`Command`],
+//!   controller -> plant): each name carries a publish-subscribe service (the message) and an
+//!   event service (the wake-up that follows every send), opened by [`plant_ports`] and
+//!   [`controller_ports`];
+//! - `<prefix>/policy` (a policy file as `[u8]`, answered by a [`PolicyAck`]): the
+//!   request-response service of a policy swap, opened by [`policy_service`] for the
+//!   controller's loader (the server) and every sender (the clients);
+//! - a read-only watch of `<prefix>/state` by a third party ([`PlantClock`]).
+//!
+//! [`clock`] is the monotonic clock every process stamps its messages with, and [`WaitMode`]
+//! says how a process waits for its peer. Because both sides open the services through this
+//! module, they ask for the same settings; iceoryx2 refuses a mismatch at open.
 //!
 //! Runs are isolated by the service-name prefix, not by iceoryx2's global file prefix: all
 //! ttfs runs share one iceoryx2 namespace so that every new node cleans the resources that a
@@ -15,10 +26,23 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use msgs::{Command, State};
+
+use crate::policy::{self, PolicyAck};
+use crate::{Command, State};
+
+pub mod clock;
 
 /// The iceoryx2 service flavour every ttfs process uses (inter-process, single-threaded ports).
 pub type Ipc = ipc::Service;
+
+/// How a process waits for its peer's next message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitMode {
+    /// Sleep on the peer's event (iceoryx2 listener) and wake when the peer notifies.
+    Event,
+    /// Spin on the subscriber (burns a core; lowest latency). The peer must not notify.
+    BusyPoll,
+}
 
 /// Which side of the link a process is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -308,6 +332,105 @@ pub fn send<T: Copy + std::fmt::Debug + ZeroCopySend>(
     let sample = ipc_try!(publisher.loan_uninit(), "loan a sample");
     ipc_try!(sample.write_payload(value).send(), "send a sample");
     Ok(())
+}
+
+/// The service name of the policy swap of run `prefix`.
+pub fn policy_service_name(prefix: &str) -> String {
+    format!("{prefix}/policy")
+}
+
+/// Largest request a sender may make: a policy file of the largest capacity, with room.
+pub const MAX_POLICY_REQUEST_LEN: usize = 4 * policy::Role::Satellite.param_capacity() + 16 * 1024;
+
+/// The request-response service of a policy swap: a policy file in, a [`PolicyAck`] out.
+pub type PolicyService =
+    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, [u8], (), PolicyAck, ()>;
+
+/// Creates a helper node `<prefix>/<who>` of the run `prefix` (a policy loader, a sender, a
+/// watcher). It leaves signals to its process, unlike the plant's and the controller's node.
+pub fn aux_node(prefix: &str, who: &str) -> Result<Node<Ipc>, LinkError> {
+    check_prefix(prefix)?;
+    let name = format!("{prefix}/{who}");
+    let nn: NodeName = ipc_try!(name.as_str().try_into(), format!("name a node {name:?}"));
+    Ok(ipc_try!(
+        NodeBuilder::new()
+            .name(&nn)
+            .config(&config())
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>(),
+        format!("create the node {name:?}")
+    ))
+}
+
+/// Opens (or creates) `<prefix>/policy` with the settings both sides use.
+pub fn policy_service(node: &Node<Ipc>, prefix: &str) -> Result<PolicyService, LinkError> {
+    let name = policy_service_name(prefix);
+    let sn: ServiceName = ipc_try!(
+        name.as_str().try_into(),
+        format!("name the service {name:?}")
+    );
+    Ok(ipc_try!(
+        node.service_builder(&sn)
+            .request_response::<[u8], PolicyAck>()
+            .max_clients(8)
+            .max_servers(1)
+            .max_active_requests_per_client(1)
+            .max_response_buffer_size(1)
+            .open_or_create(),
+        format!("open the service {name:?}")
+    ))
+}
+
+/// Watches a run's `<prefix>/state` service (as a third, read-only party) to learn how far the
+/// plant has got: `sil run --swap SECONDS:FILE` pushes when the plant's time reaches SECONDS.
+pub struct PlantClock {
+    _node: Node<Ipc>,
+    subscriber: Subscriber<Ipc, State, ()>,
+    latest: Option<(u64, f64)>,
+}
+
+impl PlantClock {
+    /// Subscribes to the states of run `prefix` (the service must exist or be created by the
+    /// plant with the link's settings; only the type is checked here).
+    pub fn open(prefix: &str) -> Result<PlantClock, LinkError> {
+        let who = format!("plant-clock-{}-{}", std::process::id(), unique());
+        let node = aux_node(prefix, &who)?;
+        let name = format!("{prefix}/state");
+        let sn: ServiceName = ipc_try!(
+            name.as_str().try_into(),
+            format!("name the service {name:?}")
+        );
+        let service = ipc_try!(
+            node.service_builder(&sn)
+                .publish_subscribe::<State>()
+                .open(),
+            format!("open the service {name:?}")
+        );
+        let subscriber = ipc_try!(
+            service.subscriber_builder().create(),
+            "create the plant-clock subscriber"
+        );
+        Ok(PlantClock {
+            _node: node,
+            subscriber,
+            latest: None,
+        })
+    }
+
+    /// Drains the subscriber; returns the newest (step, t) seen so far.
+    pub fn poll(&mut self) -> Option<(u64, f64)> {
+        while let Ok(Some(s)) = self.subscriber.receive() {
+            self.latest = Some((s.step, s.t));
+        }
+        self.latest
+    }
+}
+
+/// A number no earlier call in this process returned (to name helper nodes apart).
+pub fn unique() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static N: AtomicU64 = AtomicU64::new(0);
+    N.fetch_add(1, Ordering::Relaxed)
 }
 
 #[cfg(test)]
