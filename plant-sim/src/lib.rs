@@ -13,6 +13,7 @@ pub mod scenario;
 #[cfg(feature = "sil")]
 pub mod serve;
 pub mod sim;
+pub mod timing;
 pub mod trace;
 
 pub use dynamics::{Input, Plant, Switches};

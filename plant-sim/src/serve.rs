@@ -147,20 +147,8 @@ fn link_err(what: &str, e: impl std::fmt::Debug) -> ServeError {
     })
 }
 
-/// The header of `timing.csv`; one row per step, monotonic nanoseconds (0 = did not happen).
-pub const TIMING_HEADER: &str = "step,deadline_ns,state_published_ns,ctrl_received_ns,\
-compute_ns,cmd_published_ns,plant_received_ns,applied";
-
-/// Which command was applied over a step, in `timing.csv`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Applied {
-    /// The controller's answer to this state.
-    Answer,
-    /// No answer: the last command held.
-    Hold,
-    /// No answer for `silent_periods`: the safe command.
-    Safe,
-}
+pub use crate::timing::TIMING_HEADER;
+use crate::timing::{Applied, TimingRow};
 
 struct Link {
     node: Node<link::Ipc>,
@@ -255,29 +243,7 @@ fn timing_row<T: Write>(
     answer: Option<(&Command, u64)>,
     applied: Applied,
 ) -> std::io::Result<()> {
-    // With an answer, its echo of the state's publish time: in lockstep a state may have been
-    // published again, and the answer tells which publication it saw.
-    let (sent, c, received) = match answer {
-        Some((c, r)) => (c.state_published_ns, c.received_ns, r),
-        None => (state.published_ns, 0, 0),
-    };
-    let (compute, published) = answer.map_or((0, 0), |(c, _)| (c.compute_ns, c.published_ns));
-    writeln!(
-        timing,
-        "{},{},{},{},{},{},{},{}",
-        state.step,
-        deadline_ns,
-        sent,
-        c,
-        compute,
-        published,
-        received,
-        match applied {
-            Applied::Answer => "answer",
-            Applied::Hold => "hold",
-            Applied::Safe => "safe",
-        }
-    )
+    TimingRow::of(deadline_ns, state, answer, applied).write(timing)
 }
 
 fn lockstep<W: Write, T: Write>(

@@ -115,3 +115,188 @@ impl<W: Write> TraceWriter<W> {
         self.out.into_inner().map_err(|e| e.into_error())
     }
 }
+
+/// A trace read back: its header and its rows as text fields, as [`TraceWriter`] wrote them.
+///
+/// A line whose field count differs from the header's (the torn last line of a killed plant,
+/// or a damaged one) is not a row: it is listed in [`TraceFile::skipped`] so that a reader can
+/// say so.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TraceFile {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+    pub skipped: Vec<SkippedLine>,
+}
+
+/// A line of a CSV file that was not read as a row.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SkippedLine {
+    /// Its line number, 1-based (the header is line 1).
+    pub line: usize,
+    /// True when it is the file's last line and has no newline: a write cut short.
+    pub torn: bool,
+    /// What was wrong with it.
+    pub why: String,
+}
+
+/// Why a CSV file of a run could not be read.
+#[derive(Debug)]
+pub enum ReadError {
+    /// The file could not be read.
+    Io {
+        path: std::path::PathBuf,
+        source: io::Error,
+    },
+    /// The file has no header line.
+    Empty { path: std::path::PathBuf },
+}
+
+impl std::fmt::Display for ReadError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ReadError::Io { path, source } => write!(f, "cannot read {}: {source}", path.display()),
+            ReadError::Empty { path } => write!(
+                f,
+                "{} is empty: it has no header line (did the plant start?)",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ReadError {}
+
+/// One line after the header of a CSV file.
+pub(crate) struct CsvLine {
+    /// 1-based line number.
+    pub line: usize,
+    /// The last line, with no newline at the end of the file.
+    pub torn: bool,
+    pub text: String,
+}
+
+/// The header of the CSV file `path` and the lines after it.
+pub(crate) fn csv_lines(path: &std::path::Path) -> Result<(String, Vec<CsvLine>), ReadError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let ends_clean = text.ends_with('\n');
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .ok_or_else(|| ReadError::Empty {
+            path: path.to_path_buf(),
+        })?
+        .to_string();
+    let body: Vec<&str> = lines.collect();
+    let n = body.len();
+    let body = body
+        .into_iter()
+        .enumerate()
+        .map(|(i, l)| CsvLine {
+            line: i + 2,
+            torn: i + 1 == n && !ends_clean,
+            text: l.to_string(),
+        })
+        .collect();
+    Ok((header, body))
+}
+
+impl TraceFile {
+    /// Reads a trace written by [`TraceWriter`].
+    pub fn read(path: &std::path::Path) -> Result<TraceFile, ReadError> {
+        let (header, body) = csv_lines(path)?;
+        let header: Vec<String> = header.split(',').map(String::from).collect();
+        let mut t = TraceFile {
+            header,
+            ..TraceFile::default()
+        };
+        for CsvLine { line, torn, text } in body {
+            let fields: Vec<String> = text.split(',').map(String::from).collect();
+            if fields.len() == t.header.len() {
+                t.rows.push(fields);
+            } else {
+                t.skipped.push(SkippedLine {
+                    line,
+                    torn,
+                    why: format!("{} fields, the header has {}", fields.len(), t.header.len()),
+                });
+            }
+        }
+        Ok(t)
+    }
+
+    /// The index of column `name`.
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+
+    /// Column `name` as text, one entry per row (empty when there is no such column).
+    pub fn text(&self, name: &str) -> Vec<&str> {
+        match self.column(name) {
+            Some(i) => self.rows.iter().map(|r| r[i].as_str()).collect(),
+            None => Vec::new(),
+        }
+    }
+
+    /// Column `name` as numbers, one per row; a field that is not a number (the hex policy
+    /// hash) is NaN. Empty when there is no such column.
+    pub fn numbers(&self, name: &str) -> Vec<f64> {
+        self.text(name)
+            .into_iter()
+            .map(|v| v.parse().unwrap_or(f64::NAN))
+            .collect()
+    }
+
+    /// Every column by name, as [`TraceFile::numbers`].
+    pub fn columns(&self) -> std::collections::HashMap<String, Vec<f64>> {
+        self.header
+            .iter()
+            .map(|h| (h.clone(), self.numbers(h)))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_trace_reads_back_its_rows_and_names_the_lines_it_skipped() {
+        let dir = std::env::temp_dir().join(format!("ttfs-trace-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("trace.csv");
+        std::fs::write(
+            &p,
+            "t,step,policy\n0,0,00000000\n0.01,1\n0.02,2,0000abcd\n0.03,3",
+        )
+        .unwrap();
+        let t = TraceFile::read(&p).unwrap();
+        assert_eq!(t.rows.len(), 2);
+        assert_eq!(t.numbers("step"), [0.0, 2.0]);
+        assert_eq!(t.text("policy"), ["00000000", "0000abcd"]);
+        assert!(t.numbers("policy")[1].is_nan());
+        assert_eq!(
+            t.skipped,
+            [
+                SkippedLine {
+                    line: 3,
+                    torn: false,
+                    why: "2 fields, the header has 3".into()
+                },
+                SkippedLine {
+                    line: 5,
+                    torn: true,
+                    why: "2 fields, the header has 3".into()
+                }
+            ]
+        );
+        std::fs::write(&p, "").unwrap();
+        assert!(TraceFile::read(&p)
+            .unwrap_err()
+            .to_string()
+            .ends_with("is empty: it has no header line (did the plant start?)"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -3,7 +3,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use controller::Controller;
-use plant_sim::trace::{EXTRA_COLUMNS, REQUIRED_COLUMNS};
+use plant_sim::trace::{TraceFile, EXTRA_COLUMNS, REQUIRED_COLUMNS};
 use plant_sim::{Scenario, Simulation};
 
 fn bin() -> Command {
@@ -115,12 +115,11 @@ fn the_trace_has_the_documented_columns_and_parses_back_to_the_same_f64() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let text = std::fs::read_to_string(&trace).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let file = TraceFile::read(&trace).unwrap();
+    let (header, rows) = (&file.header, &file.rows);
     assert_eq!(header[..31], REQUIRED_COLUMNS);
     assert_eq!(header[31..], EXTRA_COLUMNS);
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(file.skipped.is_empty(), "{:?}", file.skipped);
     assert_eq!(rows.len(), 2001, "one row per step, both ends included");
     // Replay the same scenario in this process: every state value in the file must parse back
     // to exactly the f64 the plant held.
@@ -128,7 +127,7 @@ fn the_trace_has_the_documented_columns_and_parses_back_to_the_same_f64() {
     let mut sim = Simulation::new(s.clone());
     let mut c = Controller::new(s.controller_config());
     let mut cmd = msgs::Command::ZERO;
-    for row in &rows {
+    for row in rows {
         let state = sim.state();
         c.step(&state, &mut cmd).unwrap();
         assert_eq!(row[0].parse::<f64>().unwrap(), state.t);
@@ -171,12 +170,7 @@ fn every_writes_one_row_per_interval() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let text = std::fs::read_to_string(&trace).unwrap();
-    let times: Vec<f64> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').next().unwrap().parse().unwrap())
-        .collect();
+    let times = TraceFile::read(&trace).unwrap().numbers("t");
     assert_eq!(times.len(), 41);
     assert_eq!(times[1], 0.5);
     assert_eq!(*times.last().unwrap(), 20.0);

@@ -12,6 +12,8 @@ use controller::Mode;
 use msgs::ipc::clock::{monotonic_ns, sleep_until_ns};
 use msgs::policy::Role;
 use plant_sim::serve::TimeMode;
+use plant_sim::timing::Applied;
+pub use plant_sim::timing::TimingRow;
 use plant_sim::Scenario;
 use serde_json::{json, Value};
 
@@ -882,7 +884,10 @@ pub fn latencies(
     floor_us: &[f64],
     realtime: bool,
 ) -> Vec<(&'static str, Latency)> {
-    let answered: Vec<&TimingRow> = rows.iter().filter(|r| r.applied == "answer").collect();
+    let answered: Vec<&TimingRow> = rows
+        .iter()
+        .filter(|r| r.applied == Applied::Answer)
+        .collect();
     let us = |a: u64, b: u64| (a as f64 - b as f64) * 1e-3;
     let mut v = vec![
         (
@@ -927,42 +932,4 @@ pub fn latencies(
         ));
     }
     v
-}
-
-/// One row of timing.csv.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TimingRow {
-    pub step: u64,
-    pub deadline_ns: u64,
-    pub state_published_ns: u64,
-    pub ctrl_received_ns: u64,
-    pub compute_ns: u64,
-    pub cmd_published_ns: u64,
-    pub plant_received_ns: u64,
-    pub applied: String,
-}
-
-/// Reads timing.csv (as `plant-sim serve` writes it). A line that does not parse (the last
-/// one of a killed plant) is skipped.
-pub fn read_timing(path: &Path) -> Result<Vec<TimingRow>, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let parse = |line: &str| -> Option<TimingRow> {
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() != 8 {
-            return None;
-        }
-        let n = |j: usize| f[j].parse::<u64>().ok();
-        Some(TimingRow {
-            step: n(0)?,
-            deadline_ns: n(1)?,
-            state_published_ns: n(2)?,
-            ctrl_received_ns: n(3)?,
-            compute_ns: n(4)?,
-            cmd_published_ns: n(5)?,
-            plant_received_ns: n(6)?,
-            applied: f[7].to_string(),
-        })
-    };
-    Ok(text.lines().skip(1).filter_map(parse).collect())
 }

@@ -3,9 +3,11 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use plant_sim::serve::TimeMode;
+use plant_sim::timing::TimingFile;
+use plant_sim::trace::TraceFile;
 use serde_json::{json, Value};
 
-use crate::launcher::{latencies, read_timing, Collected, RunResult};
+use crate::launcher::{latencies, Collected, RunResult};
 use crate::stats::Latency;
 
 /// What the trace holds: its rows and how many values are not finite.
@@ -18,20 +20,14 @@ pub struct TraceCheck {
 
 /// Counts the rows of a trace and its non-finite values (NaN, inf).
 pub fn check_trace(path: &Path) -> TraceCheck {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let t = TraceFile::read(path).unwrap_or_default();
     let mut c = TraceCheck::default();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let flags_col = header.iter().position(|h| *h == "flags");
-    for line in lines {
-        let fields: Vec<&str> = line.split(',').collect();
-        if fields.len() != header.len() {
-            continue; // a partial last line of a killed plant
-        }
+    let flags_col = t.column("flags");
+    for fields in &t.rows {
         c.rows += 1;
         c.non_finite += fields
             .iter()
-            .filter(|f| matches!(**f, "NaN" | "inf" | "-inf"))
+            .filter(|f| matches!(f.as_str(), "NaN" | "inf" | "-inf"))
             .count() as u64;
         if let Some(i) = flags_col {
             let flags: u32 = fields[i].parse().unwrap_or(0);
@@ -115,7 +111,9 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
     }
     let stats = plant.get("stats").cloned().unwrap_or(Value::Null);
     let report = plant.get("report").cloned().unwrap_or(Value::Null);
-    let rows = read_timing(&out.join("timing.csv")).unwrap_or_default();
+    let rows = TimingFile::read(&out.join("timing.csv"))
+        .map(|t| t.rows)
+        .unwrap_or_default();
     let trace = check_trace(&out.join("trace.csv"));
     let realtime = ctx.args.mode == TimeMode::Realtime;
     let steps_planned = ctx.scenario.steps + 1;

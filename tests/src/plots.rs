@@ -9,6 +9,7 @@ use plotters::prelude::*;
 
 use crate::launcher::TimingRow;
 use crate::stats::{Latency, BIN_EDGES_US};
+use plant_sim::trace::TraceFile;
 
 type DynErr = Box<dyn std::error::Error>;
 
@@ -38,27 +39,9 @@ struct Trace {
 
 impl Trace {
     fn read(path: &Path) -> Result<Trace, DynErr> {
-        let text = std::fs::read_to_string(path)?;
-        let mut lines = text.lines();
-        let header: Vec<String> = lines
-            .next()
-            .ok_or("empty trace")?
-            .split(',')
-            .map(String::from)
-            .collect();
-        let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
-        for line in lines {
-            let f: Vec<&str> = line.split(',').collect();
-            if f.len() != header.len() {
-                continue;
-            }
-            for (c, v) in cols.iter_mut().zip(&f) {
-                // The policy hash is hex; anything unparsable becomes NaN and is not drawn.
-                c.push(v.parse().unwrap_or(f64::NAN));
-            }
-        }
+        // The policy hash is hex; anything unparsable becomes NaN and is not drawn.
         Ok(Trace {
-            cols: header.into_iter().zip(cols).collect(),
+            cols: TraceFile::read(path)?.columns(),
         })
     }
 

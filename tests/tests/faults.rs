@@ -5,6 +5,7 @@ use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use common::*;
+use plant_sim::timing::Applied;
 
 const WATCHDOG: Duration = Duration::from_secs(60);
 
@@ -86,12 +87,7 @@ fn sigkill_of_the_controller_in_realtime_is_survived_with_a_restart_and_safe_mod
         "every step of the realtime run was recorded"
     );
     // The restarted controller took over again: the last steps were answered.
-    let timing = std::fs::read_to_string(out.join("timing.csv")).unwrap();
-    assert!(
-        timing.lines().last().unwrap().ends_with(",answer"),
-        "{}",
-        timing.lines().last().unwrap()
-    );
+    assert_eq!(last_applied(&out.join("timing.csv")), Applied::Answer);
 }
 
 #[test]
@@ -305,8 +301,7 @@ fn a_restarted_controller_resumes_with_the_policy_it_had_accepted() {
         .expect("the trace never shows the swapped policy");
     assert!(*first_changed >= at, "{first_changed} < {at}");
     // After the restart the controller answers again, with the swapped policy.
-    let timing = std::fs::read_to_string(out.join("timing.csv")).unwrap();
-    assert!(timing.lines().last().unwrap().ends_with(",answer"));
+    assert_eq!(last_applied(&out.join("timing.csv")), Applied::Answer);
     assert_eq!(
         &col.last().unwrap().1,
         swapped,

@@ -4,6 +4,7 @@ mod common;
 use std::time::Duration;
 
 use common::*;
+use plant_sim::trace::TraceFile;
 
 const WATCHDOG: Duration = Duration::from_secs(120);
 
@@ -53,12 +54,12 @@ fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
     );
 
     // Lossless: one row per step, steps 0..=N in order.
-    let text = String::from_utf8(a).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let step_col = header.iter().position(|h| *h == "step").unwrap();
-    let steps: Vec<u64> = lines
-        .map(|l| l.split(',').nth(step_col).unwrap().parse().unwrap())
+    let trace = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
+    assert!(trace.skipped.is_empty(), "{:?}", trace.skipped);
+    let steps: Vec<u64> = trace
+        .text("step")
+        .iter()
+        .map(|k| k.parse().unwrap())
         .collect();
     assert_eq!(steps, (0..=500).collect::<Vec<u64>>());
 

@@ -245,19 +245,24 @@ pub fn wait_for_file(path: &Path, limit: Duration) {
 
 /// (step, policy hash) of every trace row.
 pub fn policy_column(trace: &Path) -> Vec<(u64, String)> {
-    let text = std::fs::read_to_string(trace).unwrap();
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let (ks, kp) = (
-        head.iter().position(|h| *h == "step").unwrap(),
-        head.iter().position(|h| *h == "policy").unwrap(),
-    );
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (f[ks].parse().unwrap(), f[kp].to_string())
-        })
+    let t = plant_sim::trace::TraceFile::read(trace).unwrap();
+    let steps = t.text("step");
+    assert!(!steps.is_empty() || t.rows.is_empty(), "no step column");
+    steps
+        .into_iter()
+        .zip(t.text("policy"))
+        .map(|(k, p)| (k.parse().unwrap(), p.to_string()))
         .collect()
+}
+
+/// The `applied` column of the last row of a run's timing.csv.
+pub fn last_applied(timing: &Path) -> plant_sim::timing::Applied {
+    plant_sim::timing::TimingFile::read(timing)
+        .unwrap()
+        .rows
+        .last()
+        .expect("timing.csv has rows")
+        .applied
 }
 
 /// The shipped policy `policies/NAME` of this workspace, if it exists.
