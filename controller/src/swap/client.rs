@@ -1,0 +1,59 @@
+//! The sender's side of a swap: `controller push-policy`, `sil run --swap`, `trainer --push`.
+use std::time::{Duration, Instant};
+
+use iceoryx2::service::port_factory::PortFactory as _;
+use msgs::ipc as link;
+use msgs::policy::PolicyAck;
+
+use super::{SwapError, MAX_REQUEST_LEN};
+
+/// Sends `file` to the controller of run `prefix` and waits up to `timeout` for its answer.
+/// `Ok` carries the acknowledgement, accepted or rejected.
+pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<PolicyAck, SwapError> {
+    if file.len() > MAX_REQUEST_LEN {
+        return Err(SwapError::Setup(format!(
+            "the policy file is {} bytes, over the {MAX_REQUEST_LEN}-byte limit of a swap; is it \
+             a policy?",
+            file.len()
+        )));
+    }
+    let who = format!("push-policy-{}-{}", std::process::id(), link::unique());
+    let node = link::aux_node(prefix, &who)?;
+    let service = link::policy_service(&node, prefix)?;
+    if service.dynamic_config().number_of_servers() == 0 {
+        return Err(SwapError::NoController {
+            prefix: prefix.to_string(),
+        });
+    }
+    let client = service
+        .client_builder()
+        .initial_max_slice_len(file.len().max(1))
+        .create()
+        .map_err(|e| SwapError::ipc("create the policy client".into(), e))?;
+    let request = client
+        .loan_slice_uninit(file.len())
+        .map_err(|e| SwapError::ipc("loan a request".into(), e))?;
+    let pending = request
+        .write_from_slice(file)
+        .send()
+        .map_err(|e| SwapError::ipc("send the policy".into(), e))?;
+    let start = Instant::now();
+    loop {
+        match pending.receive() {
+            Ok(Some(r)) => return Ok(*r.payload()),
+            Ok(None) => {}
+            Err(e) => return Err(SwapError::ipc("receive the acknowledgement".into(), e)),
+        }
+        if start.elapsed() >= timeout {
+            return Err(SwapError::Timeout {
+                seconds: timeout.as_secs_f64(),
+            });
+        }
+        if !pending.is_connected() && pending.number_of_server_connections() == 0 {
+            return Err(SwapError::NoController {
+                prefix: prefix.to_string(),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}

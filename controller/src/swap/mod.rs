@@ -1,0 +1,89 @@
+//! Policy swaps at runtime, in the manner of cFS table services (feature `ipc`).
+//!
+//! A sender (`controller push-policy`, `sil run --swap`, `trainer ... --push`) sends a policy
+//! file as a `[u8]` request on the iceoryx2 request-response service `<prefix>/policy`. The
+//! controller's **loader thread** (off the control path) decodes and validates it
+//! ([`Mlp::load`]: format, CRC, role, shapes, finite weights, bounds, behaviour on canned
+//! observations) into an inactive buffer, then hands it to the control thread over a bounded
+//! channel. The control loop's [`BetweenSteps`] hook ([`SwapHook`]) activates it between two
+//! steps (never inside one, never blocking: a `try_recv` and a pointer swap) and hands the
+//! displaced buffer back. The loader then acknowledges the sender with a [`PolicyAck`]
+//! (accepted at step k, or rejected with the reason) and records the outcome
+//! ([`SwapRecord`]). A rejected policy never reaches the control thread: the active one keeps
+//! running and no step is missed.
+//!
+//! The parts: [`client`] (the sender, [`push_policy`]), [`service`] (the loader thread and the
+//! control-thread hook), [`store`] (the accepted policies a restarted controller resumes
+//! with) and [`record`] (the outcome of each request, as `sil run` reads it). The service and
+//! its settings are declared with the rest of the transport, in [`msgs::ipc`].
+use msgs::ipc::LinkError;
+
+pub mod client;
+pub mod record;
+pub mod service;
+pub mod store;
+
+pub use client::push_policy;
+pub use msgs::ipc::policy_service_name as service_name;
+/// Kept at its old path; the watch lives with the transport now.
+pub use msgs::ipc::PlantClock;
+pub use msgs::ipc::MAX_POLICY_REQUEST_LEN as MAX_REQUEST_LEN;
+pub use record::SwapRecord;
+pub use service::{SwapHook, SwapService};
+pub use store::{resume_from_store, store_path, stored_policy};
+
+impl From<LinkError> for SwapError {
+    fn from(e: LinkError) -> Self {
+        match e {
+            LinkError::Ipc { what, detail } => SwapError::Ipc { what, detail },
+            e @ LinkError::BadPrefix { .. } => SwapError::Setup(e.to_string()),
+        }
+    }
+}
+
+/// Why a swap could not be served or sent.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SwapError {
+    /// Bad prefix, unreadable file, or the like.
+    Setup(String),
+    /// iceoryx2 refused an operation.
+    Ipc { what: String, detail: String },
+    /// No controller serves `<prefix>/policy`.
+    NoController { prefix: String },
+    /// The controller did not answer in time.
+    Timeout { seconds: f64 },
+    /// The controller refused the policy.
+    Rejected { reason: String },
+}
+
+impl SwapError {
+    fn ipc(what: String, e: impl std::fmt::Debug) -> SwapError {
+        SwapError::Ipc {
+            what,
+            detail: format!("{e:?}"),
+        }
+    }
+}
+
+impl std::fmt::Display for SwapError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SwapError::Setup(s) => f.write_str(s),
+            SwapError::Ipc { what, detail } => write!(f, "iceoryx2 could not {what}: {detail}"),
+            SwapError::NoController { prefix } => write!(
+                f,
+                "no controller serves {}; is `controller run --prefix {prefix}` (or `sil run`) \
+                 running with that prefix?",
+                service_name(prefix)
+            ),
+            SwapError::Timeout { seconds } => write!(
+                f,
+                "the controller did not acknowledge the policy within {seconds:.1} s (is it \
+                 stepping? a policy is activated between two steps)"
+            ),
+            SwapError::Rejected { reason } => f.write_str(reason),
+        }
+    }
+}
+
+impl std::error::Error for SwapError {}
