@@ -1,23 +1,23 @@
 //! The ttfs plant: the nonlinear dynamics of a triangular tethered formation in the orbit frame
 //! (MODEL.md), its scenarios, its trace and its report.
 //!
-//! `params`, `dynamics` and `integrate` know nothing of the controller. `scenario`, `report` and
-//! `sim` put the plant beside the control core's reference and PD law, as `simulate` flies it.
+//! [`plant`] (params, dynamics, integration, [`Simulation`]) knows nothing of the controller.
+//! [`closed_loop`] (scenario, the in-process runner, trace, `timing.csv`, report, serve) puts
+//! the plant beside the control core's reference and PD law, as `simulate` flies it, or serves
+//! it to a controller process. Each module is also reachable at the crate root, as before.
 #![forbid(unsafe_code)]
 
-pub mod dynamics;
-pub mod integrate;
-pub mod params;
-pub mod report;
-pub mod scenario;
+pub mod closed_loop;
+pub mod plant;
+
 #[cfg(feature = "sil")]
-pub mod serve;
-pub mod sim;
-pub mod timing;
-pub mod trace;
+pub use closed_loop::serve;
+pub use closed_loop::{report, runner, scenario, timing, trace};
+pub use plant::{dynamics, integrate, params, simulation};
 
 pub use dynamics::{Input, Plant, Switches};
 pub use params::Params;
 pub use report::Report;
+pub use runner::{report_of, run_in_process, Recorder, RunError};
 pub use scenario::{Scenario, ScenarioError};
-pub use sim::{report_of, run_in_process, Recorder, RunError, Simulation};
+pub use simulation::Simulation;

@@ -19,8 +19,9 @@ use msgs::ipc::{self as link, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
 use serde::Serialize;
 
+use crate::runner::Recorder;
 use crate::scenario::{SafeCommand, Scenario};
-use crate::sim::{Recorder, Simulation};
+use crate::simulation::Simulation;
 
 /// How simulated time relates to the wall clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -1,0 +1,12 @@
+//! What closes the loop around the plant: the scenario (TOML, validation, initial state), the
+//! in-process runner beside the control core ([`runner`], as `plant-sim simulate` flies it),
+//! the trace and `timing.csv` (writers and readers), the report (the paper's figures), and
+//! `serve` (feature `sil`): the plant as a SIL process over the transport of `msgs::ipc`.
+
+pub mod report;
+pub mod runner;
+pub mod scenario;
+#[cfg(feature = "sil")]
+pub mod serve;
+pub mod timing;
+pub mod trace;

@@ -1,0 +1,127 @@
+//! The in-process simulation loop that puts the plant beside the control core, and the
+//! recorder of its trace and report.
+use std::io::Write;
+
+use controller::{Controller, Reference};
+use msgs::{Command, State};
+
+use crate::report::{Report, ReportBuilder};
+use crate::scenario::Scenario;
+use crate::simulation::Simulation;
+use crate::trace::{Row, TraceWriter};
+
+/// Where and how often a run is recorded.
+pub struct Recorder<W: Write> {
+    trace: Option<TraceWriter<W>>,
+    every_steps: u64,
+    report: ReportBuilder,
+    reference: controller::ReferenceParams,
+}
+
+impl<W: Write> Recorder<W> {
+    /// Records into `trace` (if any) every `every_steps` steps; the report takes every step.
+    pub fn new(
+        scenario: &Scenario,
+        trace: Option<W>,
+        every_steps: u64,
+    ) -> std::io::Result<Recorder<W>> {
+        Ok(Recorder {
+            trace: trace.map(TraceWriter::new).transpose()?,
+            every_steps: every_steps.max(1),
+            report: ReportBuilder::new(scenario.settle_time, scenario.dt),
+            reference: scenario.reference_params(),
+        })
+    }
+
+    /// Records the state at t_k and the command answering it.
+    pub fn record(
+        &mut self,
+        sim: &Simulation,
+        state: &State,
+        command: &Command,
+    ) -> std::io::Result<()> {
+        let reference = Reference::at(state.t, &self.reference);
+        let tensions = sim.plant().tensions(&state.y);
+        let row = Row {
+            state,
+            tensions: &tensions,
+            command,
+            reference: &reference,
+        };
+        let last = state.step >= sim.scenario().steps;
+        self.report.add(&row, !last);
+        if let Some(t) = self.trace.as_mut() {
+            if state.step % self.every_steps == 0 || last {
+                t.write(&row)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Flushes the trace and returns the report.
+    pub fn finish(self) -> std::io::Result<(Report, Option<W>)> {
+        let sink = self.trace.map(TraceWriter::finish).transpose()?;
+        Ok((self.report.finish(), sink))
+    }
+}
+
+/// Why an in-process run stopped early.
+#[derive(Debug)]
+pub enum RunError {
+    /// The control core refused a state (it diverged).
+    Control {
+        step: u64,
+        source: controller::StepError,
+    },
+    /// The trace could not be written.
+    Io(std::io::Error),
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Control { step, source } => write!(f, "control step {step} failed: {source}"),
+            RunError::Io(e) => write!(f, "writing the trace failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+impl From<std::io::Error> for RunError {
+    fn from(e: std::io::Error) -> Self {
+        RunError::Io(e)
+    }
+}
+
+/// Runs plant and control core side by side, step by step, no IPC.
+pub fn run_in_process<W: Write>(
+    scenario: &Scenario,
+    controller: &mut Controller,
+    recorder: &mut Recorder<W>,
+) -> Result<(), RunError> {
+    let mut sim = Simulation::new(scenario.clone());
+    let mut command = Command::ZERO;
+    loop {
+        let state = sim.state();
+        controller
+            .step(&state, &mut command)
+            .map_err(|source| RunError::Control {
+                step: state.step,
+                source,
+            })?;
+        recorder.record(&sim, &state, &command)?;
+        if sim.is_done() {
+            return Ok(());
+        }
+        sim.advance(&command);
+    }
+}
+
+/// Runs a scenario in-process with its own controller and returns the report (no trace).
+pub fn report_of(scenario: &Scenario) -> Result<Report, RunError> {
+    let mut c = Controller::new(scenario.controller_config());
+    let mut rec = Recorder::<std::io::Sink>::new(scenario, None, 1)?;
+    run_in_process(scenario, &mut c, &mut rec)?;
+    Ok(rec.finish()?.0)
+}

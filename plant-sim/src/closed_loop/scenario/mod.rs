@@ -1,0 +1,482 @@
+//! Scenario files (TOML): what to simulate, validated before anything runs.
+//!
+//! Every key is optional and takes the default of the paper's 100 s deployment. An unknown key,
+//! a wrong array length, a non-finite or non-physical value is refused with a message that
+//! names the key, the value and what is allowed.
+use std::path::Path;
+
+use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
+use msgs::STATE_DIM;
+
+use crate::dynamics::{Plant, Switches};
+use crate::params::Params;
+
+mod error;
+mod initial;
+mod raw;
+mod validate;
+
+pub use error::ScenarioError;
+use initial::initial_state;
+use raw::*;
+use validate::*;
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// A short name for reports (the file stem when not given).
+    pub name: String,
+    /// Simulated time [s], a whole number of steps.
+    pub duration: f64,
+    /// Control period [s].
+    pub dt: f64,
+    /// duration / dt.
+    pub steps: u64,
+    /// Which control law runs.
+    pub controller: Mode,
+    /// Start of the steady-state figures [s].
+    pub settle_time: f64,
+    pub gains: Gains,
+    pub switches: Switches,
+    /// RK4 steps per control period.
+    pub substeps: u32,
+    pub params: Params,
+    /// The plant state at t = 0.
+    pub initial: [f64; STATE_DIM],
+    /// What a run must achieve to pass (`[pass]`); every criterion is optional.
+    pub pass: PassCriteria,
+    /// How a software-in-the-loop run handles faults (`[sil]`).
+    pub sil: SilSettings,
+}
+
+/// The `[pass]` table: limits a run's figures must stay within. An absent key is not checked.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PassCriteria {
+    /// Largest steady-state (t >= settle_time) satellite position error, any axis [m].
+    pub max_position_error: Option<f64>,
+    /// Largest steady-state tether length error |l - l_d| [m].
+    pub max_tether_length_error: Option<f64>,
+    /// Largest tension over the run [N].
+    pub max_peak_tension: Option<f64>,
+    /// Most control periods without a timely command (SIL realtime).
+    pub max_missed_commands: Option<u64>,
+    /// Most steps flown on the plant's safe command (SIL).
+    pub max_safe_mode_steps: Option<u64>,
+}
+
+impl PassCriteria {
+    /// True when no criterion is set.
+    pub fn is_empty(&self) -> bool {
+        *self == PassCriteria::default()
+    }
+}
+
+/// What the plant applies while the controller is silent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SafeCommand {
+    /// Every voltage and thrust zero.
+    Zero,
+    /// The last command the controller sent.
+    Hold,
+}
+
+/// The `[sil]` table: fault handling of a software-in-the-loop run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SilSettings {
+    /// After this many consecutive control periods without a command the plant applies
+    /// `safe_command` (realtime); before that it holds the last command.
+    pub silent_periods: u64,
+    /// What the plant applies while the controller is silent.
+    pub safe_command: SafeCommand,
+    /// How many times `sil` restarts a controller that died.
+    pub max_restarts: u32,
+    /// In lockstep, how long the plant waits for one command before it gives up [s].
+    pub lockstep_timeout: f64,
+}
+
+impl Default for SilSettings {
+    fn default() -> Self {
+        SilSettings {
+            silent_periods: 5,
+            safe_command: SafeCommand::Zero,
+            max_restarts: 3,
+            lockstep_timeout: 10.0,
+        }
+    }
+}
+
+/// The deployment's `[pass]` table, as `scenarios/deployment.toml` writes it: the built-in
+/// default is that file, pass criteria included. Other scenarios pass on what they say.
+const DEFAULT_PASS: &str = "[pass]\nmax_position_error = 0.5\nmax_safe_mode_steps = 0\n";
+
+impl Default for Scenario {
+    /// The paper's 100 s deployment with the default gains: the same as
+    /// `scenarios/deployment.toml`.
+    fn default() -> Self {
+        Scenario::from_toml_str(DEFAULT_PASS, "<defaults>").expect("the defaults are valid")
+    }
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut s = Scenario::from_toml_str(&text, &path.display().to_string())?;
+        if s.name.is_empty() {
+            s.name = path
+                .file_stem()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+        }
+        Ok(s)
+    }
+
+    /// Parses and validates scenario text; `origin` names it in messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
+        let raw: RawScenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        let _ = raw.description;
+        let dt = finite_positive("dt", raw.dt.unwrap_or(0.01), "s")?;
+        let duration = finite_positive("duration", raw.duration.unwrap_or(100.0), "s")?;
+        let steps_f = (duration / dt).round();
+        if (steps_f * dt - duration).abs() > 1e-9 * duration.max(1.0) || steps_f < 1.0 {
+            return Err(invalid(
+                "duration",
+                duration,
+                &format!(
+                    "must be a whole number of control periods dt = {dt} s (e.g. {})",
+                    steps_f.max(1.0) * dt
+                ),
+            ));
+        }
+        if steps_f > 1e9 {
+            return Err(invalid(
+                "duration",
+                duration,
+                "must be at most 1e9 control periods",
+            ));
+        }
+        let steps = steps_f as u64;
+        let controller = match raw.controller.as_deref().unwrap_or("pd") {
+            "pd" => Mode::Pd,
+            "none" => Mode::None,
+            other => {
+                return Err(invalid(
+                    "controller",
+                    format!("\"{other}\""),
+                    "must be \"pd\" (PD baseline) or \"none\" (every command zero)",
+                ))
+            }
+        };
+        let settle_time = raw.settle_time.unwrap_or(10.0);
+        if !(settle_time.is_finite() && (0.0..=duration).contains(&settle_time)) {
+            return Err(invalid(
+                "settle_time",
+                settle_time,
+                &format!("must be finite and within [0, duration = {duration}] [s]"),
+            ));
+        }
+        let d = Gains::default();
+        let gains = Gains {
+            kp1: finite_non_negative("gains.kp1", raw.gains.kp1.unwrap_or(d.kp1), "V/m")?,
+            kd1: finite_non_negative("gains.kd1", raw.gains.kd1.unwrap_or(d.kd1), "V s/m")?,
+            kp2: finite_non_negative("gains.kp2", raw.gains.kp2.unwrap_or(d.kp2), "1/s^2")?,
+            kd2: finite_non_negative("gains.kd2", raw.gains.kd2.unwrap_or(d.kd2), "1/s")?,
+        };
+        let delta_sign = raw.disturbances.delta_sign.unwrap_or(1.0);
+        if !delta_sign.is_finite() {
+            return Err(invalid(
+                "disturbances.delta_sign",
+                delta_sign,
+                "must be finite (1.0 as Eq. 6 prints it, -1.0 as Eq. 3 rearranged gives)",
+            ));
+        }
+        let switches = Switches {
+            satellite_disturbance: raw.disturbances.satellites.unwrap_or(true),
+            reel_disturbance: raw.disturbances.reels.unwrap_or(true),
+            delta_sign,
+            orbit_terms: raw.model.orbit_terms.unwrap_or(true),
+        };
+        let substeps = raw.model.substeps.unwrap_or(1);
+        if !(1..=1000).contains(&substeps) {
+            return Err(invalid(
+                "model.substeps",
+                substeps,
+                "must be a whole number from 1 to 1000 (RK4 steps per control period)",
+            ));
+        }
+        let params = raw.plant;
+        for (name, v) in params.named() {
+            let key = format!("plant.{name}");
+            if !v.is_finite() {
+                return Err(invalid(&key, v, "must be finite"));
+            }
+            if Params::must_be_positive(name) && v <= 0.0 {
+                return Err(invalid(&key, v, "must be > 0 (a physical quantity)"));
+            }
+        }
+        let initial = initial_state(&raw.initial, &params)?;
+        let pass = pass_criteria(&raw.pass)?;
+        let sil = sil_settings(&raw.sil)?;
+        Ok(Scenario {
+            name: raw.name.unwrap_or_default(),
+            duration,
+            dt,
+            steps,
+            controller,
+            settle_time,
+            gains,
+            switches,
+            substeps: substeps as u32,
+            params,
+            initial,
+            pass,
+            sil,
+        })
+    }
+
+    /// The plant this scenario simulates.
+    pub fn plant(&self) -> Plant {
+        Plant::new(self.params, self.switches)
+    }
+
+    /// The reference parameters (l0, a, omega0) taken from the plant table.
+    pub fn reference_params(&self) -> ReferenceParams {
+        ReferenceParams {
+            l0: self.params.l0,
+            a: self.params.a,
+            omega0: self.params.omega0,
+        }
+    }
+
+    /// The controller configuration this scenario flies.
+    pub fn controller_config(&self) -> ControllerConfig {
+        ControllerConfig {
+            mode: self.controller,
+            gains: self.gains,
+            reference: self.reference_params(),
+        }
+    }
+
+    /// The same scenario cut or stretched to `duration` seconds (sil's `--duration`), checked
+    /// like the `duration` key.
+    pub fn with_duration(&self, duration: f64) -> Result<Scenario, ScenarioError> {
+        let key = "--duration";
+        let duration = finite_positive(key, duration, "s")?;
+        let steps_f = (duration / self.dt).round();
+        if (steps_f * self.dt - duration).abs() > 1e-9 * duration.max(1.0) || steps_f < 1.0 {
+            return Err(invalid(
+                key,
+                duration,
+                &format!(
+                    "must be a whole number of control periods dt = {} s (e.g. {})",
+                    self.dt,
+                    steps_f.max(1.0) * self.dt
+                ),
+            ));
+        }
+        if steps_f > 1e9 {
+            return Err(invalid(
+                key,
+                duration,
+                "must be at most 1e9 control periods",
+            ));
+        }
+        if self.settle_time > duration {
+            return Err(invalid(
+                key,
+                duration,
+                &format!(
+                    "must be at least the scenario's settle_time = {} s (set a smaller \
+                     settle_time in the scenario for shorter runs)",
+                    self.settle_time
+                ),
+            ));
+        }
+        let mut s = self.clone();
+        s.duration = duration;
+        s.steps = steps_f as u64;
+        Ok(s)
+    }
+
+    /// t_k = k dt, as a product (never accumulated).
+    pub fn time_of(&self, step: u64) -> f64 {
+        step as f64 * self.dt
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use controller::Reference;
+
+    fn refuse(text: &str) -> String {
+        Scenario::from_toml_str(text, "test.toml")
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn defaults_are_the_100_s_deployment() {
+        let s = Scenario::default();
+        assert_eq!(s.steps, 10_000);
+        assert_eq!(s.dt, 0.01);
+        assert_eq!(s.controller, Mode::Pd);
+        assert_eq!(s.gains, Gains::default());
+        assert_eq!(s.settle_time, 10.0);
+        assert_eq!(s.initial[12..15], [1.0; 3]);
+        assert_eq!(s.initial[15..18], [1.0; 3]);
+    }
+
+    #[test]
+    fn refusals_name_the_key_the_value_and_what_is_allowed() {
+        assert_eq!(
+            refuse("dt = -0.01"),
+            "scenario key `dt` = -0.01 is not allowed: must be finite and > 0 [s]"
+        );
+        assert_eq!(
+            refuse("duration = 20.005"),
+            "scenario key `duration` = 20.005 is not allowed: must be a whole number of control \
+             periods dt = 0.01 s (e.g. 20)"
+        );
+        assert_eq!(
+            refuse("duration = nan"),
+            "scenario key `duration` = NaN is not allowed: must be finite and > 0 [s]"
+        );
+        assert_eq!(
+            refuse("controller = \"sac\""),
+            "scenario key `controller` = \"sac\" is not allowed: must be \"pd\" (PD baseline) or \
+             \"none\" (every command zero)"
+        );
+        assert_eq!(
+            refuse("settle_time = 200.0"),
+            "scenario key `settle_time` = 200 is not allowed: must be finite and within [0, \
+             duration = 100] [s]"
+        );
+        assert_eq!(
+            refuse("[plant]\nm = 0.0"),
+            "scenario key `plant.m` = 0 is not allowed: must be > 0 (a physical quantity)"
+        );
+        assert_eq!(
+            refuse("[plant]\nmu = inf"),
+            "scenario key `plant.mu` = inf is not allowed: must be finite"
+        );
+        assert_eq!(
+            refuse("[gains]\nkp1 = -7.0"),
+            "scenario key `gains.kp1` = -7 is not allowed: must be finite and >= 0 [V/m]"
+        );
+        assert_eq!(
+            refuse("[initial]\nposition_offset = [0.0, 0.0, 0.0, 0.0, 0.0]"),
+            "scenario key `initial.position_offset` = [0.0, 0.0, 0.0, 0.0, 0.0] is not allowed: \
+             needs exactly 6 values (x1, y1, x2, y2, x3, y3), got 5"
+        );
+        assert_eq!(
+            refuse("[initial]\ntether_length = [1.0, 0.0, 1.0]"),
+            "scenario key `initial.tether_length` = [1.0, 0.0, 1.0] is not allowed: every natural \
+             length must be > 0 [m]"
+        );
+        assert_eq!(
+            refuse("[initial]\nstart = \"explicit\""),
+            "scenario key `initial.position` = (missing) is not allowed: is required with start = \
+             \"explicit\" (or use start = \"reference\")"
+        );
+        assert_eq!(
+            refuse("[initial]\nstart = \"random\""),
+            "scenario key `initial.start` = \"random\" is not allowed: must be \"reference\" (on \
+             the reference at t = 0) or \"explicit\""
+        );
+        assert_eq!(
+            refuse("[model]\nsubsteps = 0"),
+            "scenario key `model.substeps` = 0 is not allowed: must be a whole number from 1 to \
+             1000 (RK4 steps per control period)"
+        );
+    }
+
+    #[test]
+    fn pass_and_sil_tables_are_read_and_refused_by_name() {
+        let s = Scenario::default();
+        assert_eq!(s.pass.max_position_error, Some(0.5));
+        assert_eq!(s.pass.max_safe_mode_steps, Some(0));
+        assert_eq!(s.sil, SilSettings::default());
+        assert!(Scenario::from_toml_str("", "t").unwrap().pass.is_empty());
+        let s = Scenario::from_toml_str(
+            "[pass]\nmax_position_error = 0.5\nmax_missed_commands = 0\n\
+             [sil]\nsilent_periods = 3\nsafe_command = \"hold\"\nmax_restarts = 1",
+            "t",
+        )
+        .unwrap();
+        assert_eq!(s.pass.max_position_error, Some(0.5));
+        assert_eq!(s.pass.max_missed_commands, Some(0));
+        assert_eq!(s.pass.max_peak_tension, None);
+        assert_eq!(s.sil.silent_periods, 3);
+        assert_eq!(s.sil.safe_command, SafeCommand::Hold);
+        assert_eq!(s.sil.max_restarts, 1);
+        assert_eq!(
+            refuse("[pass]\nmax_position_error = -0.5"),
+            "scenario key `pass.max_position_error` = -0.5 is not allowed: must be finite and > 0 [m]"
+        );
+        assert_eq!(
+            refuse("[pass]\nmax_missed_commands = -1"),
+            "scenario key `pass.max_missed_commands` = -1 is not allowed: must be a whole number \
+             from 0 to 9223372036854775807 (control periods)"
+        );
+        assert_eq!(
+            refuse("[sil]\nsafe_command = \"brake\""),
+            "scenario key `sil.safe_command` = \"brake\" is not allowed: must be \"zero\" (every \
+             voltage and thrust zero) or \"hold\" (the last command)"
+        );
+        assert_eq!(
+            refuse("[sil]\nsilent_periods = 0"),
+            "scenario key `sil.silent_periods` = 0 is not allowed: must be a whole number from 1 \
+             to 1000000 (control periods without a command before the safe command)"
+        );
+        assert_eq!(
+            refuse("[sil]\nmax_restarts = 1000"),
+            "scenario key `sil.max_restarts` = 1000 is not allowed: must be a whole number from 0 \
+             to 100 (controller restarts)"
+        );
+        assert_eq!(
+            refuse("[sil]\nlockstep_timeout = 0.0"),
+            "scenario key `sil.lockstep_timeout` = 0 is not allowed: must be from 0.1 to 3600 [s]"
+        );
+        let msg = refuse("[sil]\nrestarts = 2");
+        assert!(msg.contains("unknown field `restarts`"), "{msg}");
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_refused_by_name() {
+        let msg = refuse("[gains]\nkp11 = 3.0");
+        assert!(msg.starts_with("scenario test.toml is not valid:"), "{msg}");
+        assert!(msg.contains("unknown field `kp11`"), "{msg}");
+        assert!(
+            msg.contains("expected one of `kp1`, `kd1`, `kp2`, `kd2`"),
+            "{msg}"
+        );
+        let msg = refuse("durration = 10.0");
+        assert!(msg.contains("unknown field `durration`"), "{msg}");
+        let msg = refuse("[plant]\nmass = 10.0");
+        assert!(msg.contains("unknown field `mass`"), "{msg}");
+        let msg = refuse("dt = \"fast\"");
+        assert!(msg.contains("invalid type: string \"fast\""), "{msg}");
+        assert!(msg.contains("dt"), "{msg}");
+    }
+
+    #[test]
+    fn offsets_and_replacements_shape_the_initial_state() {
+        let s = Scenario::from_toml_str(
+            "[initial]\nposition_offset = [0.1, 0.0, 0.0, 0.0, 0.0, -0.2]\ntether_length = [2.0, 2.0, 2.0]",
+            "t",
+        )
+        .unwrap();
+        let r = Reference::at(0.0, &ReferenceParams::default()).as_state();
+        assert_eq!(s.initial[0], r[0] + 0.1);
+        assert_eq!(s.initial[5], r[5] - 0.2);
+        assert_eq!(s.initial[12..15], [2.0; 3]);
+        assert_eq!(s.initial[15..18], [1.0; 3]);
+    }
+}

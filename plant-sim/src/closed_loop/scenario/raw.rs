@@ -1,0 +1,85 @@
+//! The scenario file as TOML gives it, before validation: every key optional, unknown keys
+//! refused.
+use serde::Deserialize;
+
+use crate::params::Params;
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawScenario {
+    pub(super) name: Option<String>,
+    pub(super) description: Option<String>,
+    pub(super) duration: Option<f64>,
+    pub(super) dt: Option<f64>,
+    pub(super) controller: Option<String>,
+    pub(super) settle_time: Option<f64>,
+    #[serde(default)]
+    pub(super) gains: RawGains,
+    #[serde(default)]
+    pub(super) disturbances: RawDisturbances,
+    #[serde(default)]
+    pub(super) model: RawModel,
+    #[serde(default)]
+    pub(super) initial: RawInitial,
+    #[serde(default)]
+    pub(super) plant: Params,
+    #[serde(default)]
+    pub(super) pass: RawPass,
+    #[serde(default)]
+    pub(super) sil: RawSil,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPass {
+    pub(super) max_position_error: Option<f64>,
+    pub(super) max_tether_length_error: Option<f64>,
+    pub(super) max_peak_tension: Option<f64>,
+    pub(super) max_missed_commands: Option<i64>,
+    pub(super) max_safe_mode_steps: Option<i64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSil {
+    pub(super) silent_periods: Option<i64>,
+    pub(super) safe_command: Option<String>,
+    pub(super) max_restarts: Option<i64>,
+    pub(super) lockstep_timeout: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawGains {
+    pub(super) kp1: Option<f64>,
+    pub(super) kd1: Option<f64>,
+    pub(super) kp2: Option<f64>,
+    pub(super) kd2: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawDisturbances {
+    pub(super) satellites: Option<bool>,
+    pub(super) reels: Option<bool>,
+    pub(super) delta_sign: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawModel {
+    pub(super) orbit_terms: Option<bool>,
+    pub(super) substeps: Option<i64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawInitial {
+    pub(super) start: Option<String>,
+    pub(super) position_offset: Option<Vec<f64>>,
+    pub(super) velocity_offset: Option<Vec<f64>>,
+    pub(super) position: Option<Vec<f64>>,
+    pub(super) velocity: Option<Vec<f64>>,
+    pub(super) tether_length: Option<Vec<f64>>,
+    pub(super) reel_speed: Option<Vec<f64>>,
+}

@@ -1,0 +1,153 @@
+//! The checks of single values and of the `[pass]` and `[sil]` tables; each refusal names the
+//! key, the value and what is allowed.
+use std::fmt;
+
+use super::raw::{RawPass, RawSil};
+use super::{PassCriteria, SafeCommand, SilSettings};
+use crate::scenario::ScenarioError;
+
+pub(super) fn invalid(key: &str, value: impl fmt::Display, allowed: &str) -> ScenarioError {
+    ScenarioError::Invalid {
+        key: key.to_string(),
+        value: value.to_string(),
+        allowed: allowed.to_string(),
+    }
+}
+
+pub(super) fn finite_positive(key: &str, v: f64, unit: &str) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(key, v, &format!("must be finite and > 0 [{unit}]")))
+    }
+}
+
+pub(super) fn finite_non_negative(key: &str, v: f64, unit: &str) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(
+            key,
+            v,
+            &format!("must be finite and >= 0 [{unit}]"),
+        ))
+    }
+}
+
+pub(super) fn array<const N: usize>(
+    key: &str,
+    v: &[f64],
+    names: &str,
+) -> Result<[f64; N], ScenarioError> {
+    if v.len() != N {
+        return Err(invalid(
+            key,
+            format!("{v:?}"),
+            &format!("needs exactly {N} values ({names}), got {}", v.len()),
+        ));
+    }
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(invalid(
+            key,
+            format!("{v:?}"),
+            &format!("every value must be finite (value {} is {})", i + 1, v[i]),
+        ));
+    }
+    let mut out = [0.0; N];
+    out.copy_from_slice(v);
+    Ok(out)
+}
+
+pub(super) const POS_NAMES: &str = "x1, y1, x2, y2, x3, y3";
+pub(super) const VEL_NAMES: &str = "vx1, vy1, vx2, vy2, vx3, vy3";
+pub(super) const TETHER_NAMES: &str = "l12, l23, l13";
+
+pub(super) fn count(
+    key: &str,
+    v: Option<i64>,
+    lo: i64,
+    hi: i64,
+    what: &str,
+) -> Result<Option<u64>, ScenarioError> {
+    match v {
+        None => Ok(None),
+        Some(n) if (lo..=hi).contains(&n) => Ok(Some(n as u64)),
+        Some(n) => Err(invalid(
+            key,
+            n,
+            &format!("must be a whole number from {lo} to {hi} ({what})"),
+        )),
+    }
+}
+
+pub(super) fn pass_criteria(raw: &RawPass) -> Result<PassCriteria, ScenarioError> {
+    let limit = |key: &str, v: Option<f64>, unit: &str| -> Result<Option<f64>, ScenarioError> {
+        v.map(|v| finite_positive(key, v, unit)).transpose()
+    };
+    Ok(PassCriteria {
+        max_position_error: limit("pass.max_position_error", raw.max_position_error, "m")?,
+        max_tether_length_error: limit(
+            "pass.max_tether_length_error",
+            raw.max_tether_length_error,
+            "m",
+        )?,
+        max_peak_tension: limit("pass.max_peak_tension", raw.max_peak_tension, "N")?,
+        max_missed_commands: count(
+            "pass.max_missed_commands",
+            raw.max_missed_commands,
+            0,
+            i64::MAX,
+            "control periods",
+        )?,
+        max_safe_mode_steps: count(
+            "pass.max_safe_mode_steps",
+            raw.max_safe_mode_steps,
+            0,
+            i64::MAX,
+            "control steps",
+        )?,
+    })
+}
+
+pub(super) fn sil_settings(raw: &RawSil) -> Result<SilSettings, ScenarioError> {
+    let d = SilSettings::default();
+    let safe_command =
+        match raw.safe_command.as_deref() {
+            None => d.safe_command,
+            Some("zero") => SafeCommand::Zero,
+            Some("hold") => SafeCommand::Hold,
+            Some(other) => return Err(invalid(
+                "sil.safe_command",
+                format!("\"{other}\""),
+                "must be \"zero\" (every voltage and thrust zero) or \"hold\" (the last command)",
+            )),
+        };
+    let lockstep_timeout = raw.lockstep_timeout.unwrap_or(d.lockstep_timeout);
+    if !(lockstep_timeout.is_finite() && (0.1..=3600.0).contains(&lockstep_timeout)) {
+        return Err(invalid(
+            "sil.lockstep_timeout",
+            lockstep_timeout,
+            "must be from 0.1 to 3600 [s]",
+        ));
+    }
+    Ok(SilSettings {
+        silent_periods: count(
+            "sil.silent_periods",
+            raw.silent_periods,
+            1,
+            1_000_000,
+            "control periods without a command before the safe command",
+        )?
+        .unwrap_or(d.silent_periods),
+        safe_command,
+        max_restarts: count(
+            "sil.max_restarts",
+            raw.max_restarts,
+            0,
+            100,
+            "controller restarts",
+        )?
+        .map_or(d.max_restarts, |n| n as u32),
+        lockstep_timeout,
+    })
+}

@@ -1,0 +1,11 @@
+//! The plant: Table 1's parameters, the dynamics (Eqs. 1, 2, 6 and the disturbances, pure
+//! functions of state, command and time), RK4 with a zero-order hold, and [`Simulation`],
+//! the plant of one scenario stepped one control period at a time. Nothing here knows the
+//! controller.
+//!
+//! [`Simulation`]: simulation::Simulation
+
+pub mod dynamics;
+pub mod integrate;
+pub mod params;
+pub mod simulation;
