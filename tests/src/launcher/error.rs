@@ -1,0 +1,156 @@
+//! Why `sil run` could not start a run (or finish writing it).
+use std::fmt;
+use std::path::PathBuf;
+
+use msgs::policy::Role;
+use plant_sim::ScenarioError;
+
+/// Why a run could not start; `sil` prints it and exits with 2.
+#[derive(Debug)]
+pub enum LaunchError {
+    /// The `plant-sim` or `controller` binary is not where sil looks for it.
+    MissingBinary {
+        name: String,
+        path: PathBuf,
+        /// sil was built with `--release` (the binaries must be too).
+        release: bool,
+    },
+    /// sil's own path (to find the binaries beside it) is unknown.
+    OwnPath(Option<std::io::Error>),
+    /// The scenario was refused (or its `--duration`).
+    Scenario(ScenarioError),
+    /// A start policy cannot be read.
+    PolicyUnreadable { what: String, error: String },
+    /// A start policy is not a valid policy for its slot.
+    PolicyInvalid {
+        what: String,
+        role: Role,
+        flag: &'static str,
+        error: String,
+    },
+    /// `--pin` names a CPU this machine does not have.
+    PinOutOfRange { cpu: usize, cpus: usize },
+    /// A file or folder of the run could not be written or opened.
+    Io {
+        action: &'static str,
+        path: String,
+        source: std::io::Error,
+    },
+    /// A process could not be started.
+    Spawn {
+        binary: PathBuf,
+        source: std::io::Error,
+    },
+    /// A child process could not be waited for.
+    Wait(std::io::Error),
+    /// The run's output files could not be written.
+    Outputs(String),
+}
+
+impl LaunchError {
+    pub(crate) fn io(
+        action: &'static str,
+        path: impl fmt::Display,
+        source: std::io::Error,
+    ) -> LaunchError {
+        LaunchError::Io {
+            action,
+            path: path.to_string(),
+            source,
+        }
+    }
+}
+
+impl fmt::Display for LaunchError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LaunchError::MissingBinary {
+                name,
+                path,
+                release,
+            } => write!(
+                f,
+                "the `{name}` binary is missing: sil looks for it beside itself, at {}. Build both \
+                 with `cargo build{} -p plant-sim -p controller --bins` (the same profile as sil)",
+                path.display(),
+                if *release { " --release" } else { "" }
+            ),
+            LaunchError::OwnPath(Some(e)) => write!(f, "cannot find sil's own path: {e}"),
+            LaunchError::OwnPath(None) => f.write_str("sil's own path has no folder"),
+            LaunchError::Scenario(e) => write!(f, "{e}"),
+            LaunchError::PolicyUnreadable { what, error } => {
+                write!(f, "{what} cannot be read: {error}")
+            }
+            LaunchError::PolicyInvalid {
+                what,
+                role,
+                flag,
+                error,
+            } => write!(
+                f,
+                "{what} is not a valid {role} policy: {error}. Check it with `controller policy \
+                 verify FILE --role {role}`; fly another with {flag} FILE, or the baseline with \
+                 --pd-only"
+            ),
+            LaunchError::PinOutOfRange { cpu, cpus } => write!(
+                f,
+                "--pin {cpu} is not allowed: this machine has CPUs 0 to {}",
+                cpus - 1
+            ),
+            LaunchError::Io {
+                action,
+                path,
+                source,
+            } => write!(f, "cannot {action} {path}: {source}"),
+            LaunchError::Spawn { binary, source } => {
+                write!(f, "cannot start {}: {source}", binary.display())
+            }
+            LaunchError::Wait(e) => write!(f, "{e}"),
+            LaunchError::Outputs(e) => f.write_str(e),
+        }
+    }
+}
+
+impl std::error::Error for LaunchError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            LaunchError::OwnPath(Some(e))
+            | LaunchError::Io { source: e, .. }
+            | LaunchError::Spawn { source: e, .. }
+            | LaunchError::Wait(e) => Some(e),
+            LaunchError::Scenario(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<ScenarioError> for LaunchError {
+    fn from(e: ScenarioError) -> Self {
+        LaunchError::Scenario(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_binary_says_where_sil_looked_and_how_to_build_it() {
+        let e = LaunchError::MissingBinary {
+            name: "plant-sim".into(),
+            path: PathBuf::from("/t/release/plant-sim"),
+            release: true,
+        };
+        assert_eq!(
+            e.to_string(),
+            "the `plant-sim` binary is missing: sil looks for it beside itself, at \
+             /t/release/plant-sim. Build both with `cargo build --release -p plant-sim -p \
+             controller --bins` (the same profile as sil)"
+        );
+        let pin = LaunchError::PinOutOfRange { cpu: 4, cpus: 2 };
+        assert_eq!(
+            pin.to_string(),
+            "--pin 4 is not allowed: this machine has CPUs 0 to 1"
+        );
+    }
+}

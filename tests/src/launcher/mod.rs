@@ -1,0 +1,408 @@
+//! `sil run`: starts `plant-sim serve` and `controller run` with a fresh prefix, supervises them
+//! (restarting a controller that died), then turns what the plant recorded into `summary.json`,
+//! `timing.json`, `report.md` and plots.
+//!
+//! The parts: [`plan`] (the scenario and the start policies), [`spawn`] (binaries, command
+//! lines, logs), [`supervise`] (waiting, restarts, signals), [`swapper`] (`--swap`), [`floor`]
+//! (the machine floor of a realtime run) and [`error`] (why a run could not start).
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use plant_sim::serve::TimeMode;
+use plant_sim::timing::Applied;
+pub use plant_sim::timing::TimingRow;
+use plant_sim::Scenario;
+use serde_json::Value;
+
+use crate::os;
+use crate::stats::Latency;
+
+pub mod error;
+pub mod floor;
+pub mod plan;
+pub mod spawn;
+pub mod supervise;
+pub mod swapper;
+
+pub use error::LaunchError;
+use floor::start_floor;
+pub use plan::{
+    default_policy, default_policy_candidates, default_scenario, plan_policies, shown, PolicyPlan,
+    StartPolicy,
+};
+use spawn::{bin_dir, binary, controller_args, default_out, describe, fresh_prefix, log_file};
+pub use spawn::{POLICY_STORE, SWAP_RECORD};
+use supervise::{supervise, Supervised};
+use swapper::start_swapper;
+pub use swapper::{merge_swaps, read_swap_record};
+
+/// Where the pair is pinned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pin {
+    /// Lockstep with event wake-ups, and `--rt`: both on one CPU (a same-CPU hand-off is ~10x
+    /// cheaper than a cross-CPU wake-up on these VMs); otherwise wherever the OS puts them.
+    Auto,
+    None,
+    Cpu(usize),
+}
+
+impl std::str::FromStr for Pin {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Pin::Auto),
+            "none" => Ok(Pin::None),
+            n => n.parse().map(Pin::Cpu).map_err(|_| {
+                format!("--pin {n:?} is not known: use `auto`, `none` or a CPU number")
+            }),
+        }
+    }
+}
+
+/// Everything `sil run` was asked.
+#[derive(Debug, Clone)]
+pub struct RunArgs {
+    pub scenario: Option<PathBuf>,
+    pub mode: TimeMode,
+    pub duration: Option<f64>,
+    pub out: Option<PathBuf>,
+    pub rt: bool,
+    pub busy_poll: bool,
+    pub pin: Pin,
+    /// Folder holding the `plant-sim` and `controller` binaries (default: beside `sil`).
+    pub bin_dir: Option<PathBuf>,
+    /// Print nothing but errors.
+    pub quiet: bool,
+    /// Tether policy file the controller starts with (PD + policy, Eq. 12).
+    pub tether_policy: Option<PathBuf>,
+    /// Satellite policy file the controller starts with.
+    pub satellite_policy: Option<PathBuf>,
+    /// PD baseline only: no policies and no swap service.
+    pub pd_only: bool,
+    /// Folder of the default policies (`tether.policy`, `satellite.policy`) instead of the
+    /// shipped `policies/`.
+    pub policy_dir: Option<PathBuf>,
+    /// Policy swaps `(plant time [s], file)`: each is pushed over `<prefix>/policy` as soon as
+    /// the plant's time reaches it, and lands in `summary.json` as `policy_swaps`.
+    pub swaps: Vec<(f64, PathBuf)>,
+}
+
+/// A run's result: the exit code `sil` should return, and where the files are.
+#[derive(Debug)]
+pub struct RunResult {
+    pub out: PathBuf,
+    pub passed: bool,
+    pub summary: Value,
+}
+
+/// Runs one SIL pair to its end and writes every output file. `Err` only when the run could
+/// not start (missing binary, bad scenario, unwritable folder).
+pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
+    let bins = bin_dir(args)?;
+    let plant_bin = binary(&bins, "plant-sim")?;
+    let controller_bin = binary(&bins, "controller")?;
+    let scenario_path = args.scenario.clone().or_else(default_scenario);
+    let mut scenario = match &scenario_path {
+        Some(p) => Scenario::load(p)?,
+        None => Scenario {
+            name: "deployment (built-in)".into(),
+            ..Scenario::default()
+        },
+    };
+    if let Some(d) = args.duration {
+        scenario = scenario.with_duration(d)?;
+    }
+    let plan = plan_policies(args, &scenario)?;
+    let out = args.out.clone().unwrap_or_else(|| default_out(args.mode));
+    std::fs::create_dir_all(&out)
+        .map_err(|e| LaunchError::io("create the folder", out.display(), e))?;
+    let prefix = fresh_prefix();
+    // Written first: another process (`controller push-policy`, `trainer --push`) finds the
+    // running pair's services by it.
+    std::fs::write(out.join("prefix"), format!("{prefix}\n"))
+        .map_err(|e| LaunchError::io("write", out.join("prefix").display(), e))?;
+    let _ = std::fs::remove_file(out.join(SWAP_RECORD));
+    // A store left by an earlier run in the same folder is not this run's: the first
+    // controller starts with the planned policies, restarts with what it accepted since.
+    let _ = std::fs::remove_dir_all(out.join(POLICY_STORE));
+    if !args.quiet {
+        for n in &plan.notes {
+            eprintln!("sil: {n}");
+        }
+        if args.mode == TimeMode::Realtime && !plan.pd_only {
+            eprintln!(
+                "sil: prefix {prefix} (also in {}); push a policy into this run with \
+                 `controller push-policy --prefix {prefix} FILE` or `trainer ... --push {prefix}`",
+                out.join("prefix").display()
+            );
+        }
+    }
+    let ncpu = os::cpus_online();
+    let pin_cpu = match args.pin {
+        Pin::Cpu(c) if c >= ncpu => return Err(LaunchError::PinOutOfRange { cpu: c, cpus: ncpu }),
+        Pin::Cpu(c) => Some(c),
+        Pin::None => None,
+        Pin::Auto => {
+            let one_cpu = (args.mode == TimeMode::Lockstep && !args.busy_poll) || args.rt;
+            (one_cpu && !args.busy_poll).then_some(ncpu - 1)
+        }
+    };
+    let mut refused = Vec::new();
+    let prepare = |pid: u32, refused: &mut Vec<String>, who: &str| {
+        if let Some(c) = pin_cpu {
+            if let Err(e) = os::pin(Some(pid), &[c]) {
+                refused.push(format!("pinning the {who} to CPU {c}: {e}"));
+            }
+        }
+        if args.rt {
+            if let Err(e) = os::set_fifo(pid as i32, os::RT_PRIORITY) {
+                refused.push(format!("SCHED_FIFO {} for the {who}: {e}", os::RT_PRIORITY));
+            }
+        }
+    };
+
+    // The plant first: it creates the services and waits for a controller.
+    let mut plant_cmd = Command::new(&plant_bin);
+    plant_cmd
+        .arg("serve")
+        .arg("--prefix")
+        .arg(&prefix)
+        .arg("--mode")
+        .arg(match args.mode {
+            TimeMode::Lockstep => "lockstep",
+            TimeMode::Realtime => "realtime",
+        })
+        .arg("--out")
+        .arg(&out);
+    if let Some(p) = &scenario_path {
+        plant_cmd.arg("--scenario").arg(p);
+    }
+    if let Some(d) = args.duration {
+        plant_cmd.arg(format!("--duration={d}"));
+    }
+    if args.busy_poll {
+        plant_cmd.arg("--busy-poll");
+    }
+    if args.rt {
+        plant_cmd.arg("--rt");
+    }
+    let log = |name: &str| -> Result<(Stdio, Stdio), LaunchError> {
+        let f = log_file(&out, name)?;
+        let g = f
+            .try_clone()
+            .map_err(|e| LaunchError::io("open", out.join(name).display(), e))?;
+        Ok((Stdio::from(f), Stdio::from(g)))
+    };
+    let (o, e) = log("plant.log")?;
+    os::catch_stop_signals();
+    let started = Instant::now();
+    let mut plant = plant_cmd
+        .stdout(o)
+        .stderr(e)
+        .stdin(Stdio::null())
+        .spawn()
+        .map_err(|source| LaunchError::Spawn {
+            binary: plant_bin.clone(),
+            source,
+        })?;
+    prepare(plant.id(), &mut refused, "plant");
+    let ctrl_args = controller_args(&scenario, &prefix, args, &plan, &out);
+    let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {
+        let (o, e) = log("controller.log")?;
+        let child = Command::new(&controller_bin)
+            .args(&ctrl_args)
+            .stdout(o)
+            .stderr(e)
+            .stdin(Stdio::null())
+            .spawn()
+            .map_err(|source| LaunchError::Spawn {
+                binary: controller_bin.clone(),
+                source,
+            })?;
+        prepare(child.id(), refused, "controller");
+        std::fs::write(out.join("controller.pid"), format!("{}\n", child.id()))
+            .map_err(|e| LaunchError::io("write", "controller.pid", e))?;
+        Ok(child)
+    };
+    let ctrl = spawn_controller(&mut refused)?;
+    std::fs::write(out.join("plant.pid"), format!("{}\n", plant.id()))
+        .map_err(|e| LaunchError::io("write", "plant.pid", e))?;
+    let plant_sched = os::scheduling_of(plant.id() as i32);
+    let controller_sched = os::scheduling_of(ctrl.id() as i32);
+    let plant_cpus = os::affinity_of(Some(plant.id()));
+    let controller_cpus = os::affinity_of(Some(ctrl.id()));
+    let swap_stop = Arc::new(AtomicBool::new(false));
+    let swapper = (!args.swaps.is_empty())
+        .then(|| start_swapper(prefix.clone(), args.swaps.clone(), swap_stop.clone()));
+    let floor = (args.mode == TimeMode::Realtime).then(|| {
+        let expected = (scenario.duration * 1000.0) as usize + 10_000;
+        start_floor(args.rt, pin_cpu, expected)
+    });
+
+    // Supervise.
+    let Supervised {
+        restarts,
+        controller_events,
+        plant_status,
+        ctrl_status,
+        mut failures,
+        interrupted,
+    } = supervise(
+        &mut plant,
+        ctrl,
+        scenario.sil.max_restarts,
+        started,
+        &mut refused,
+        spawn_controller,
+    )?;
+    let wall_s = started.elapsed().as_secs_f64();
+    swap_stop.store(true, Ordering::Relaxed);
+    let policy_swaps = swapper.map(|h| h.join().unwrap_or_default());
+    let floor_result = floor.map(|f| {
+        f.stop.store(true, Ordering::Relaxed);
+        f.handle.join().unwrap_or_default()
+    });
+    if !plant_status.success() {
+        failures.push(format!("the plant failed ({})", describe(&plant_status)));
+    }
+    if !ctrl_status.success() && !failures.iter().any(|f| f.contains("restart limit")) {
+        failures.push(format!(
+            "the controller failed ({})",
+            describe(&ctrl_status)
+        ));
+    }
+    if let Some(sig) = interrupted {
+        failures.push(format!(
+            "interrupted by signal {sig}: the files hold what was recorded"
+        ));
+    }
+    let (floor_us, floor_sched, floor_refused) = match floor_result {
+        Some((v, s, r)) => (v, Some(s), r),
+        None => (Vec::new(), None, None),
+    };
+    refused.extend(floor_refused);
+    let mlock = if args.rt {
+        let logs = std::fs::read_to_string(out.join("plant.log")).unwrap_or_default()
+            + &std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
+        if logs.contains("mlockall refused") {
+            refused.push("mlockall (see plant.log / controller.log)".into());
+            "refused".to_string()
+        } else {
+            "locked".to_string()
+        }
+    } else {
+        "not requested".to_string()
+    };
+    let conditions = os::Conditions {
+        kernel: os::kernel(),
+        cpus_online: ncpu,
+        load_average: os::load_average(),
+        rt_requested: args.rt,
+        plant_scheduling: plant_sched,
+        controller_scheduling: controller_sched,
+        floor_scheduling: floor_sched,
+        plant_cpus,
+        controller_cpus,
+        mlockall: mlock,
+        wait: if args.busy_poll { "busy-poll" } else { "event" }.into(),
+        refused,
+    };
+    let policy_swaps = merge_swaps(
+        policy_swaps.unwrap_or_default(),
+        &read_swap_record(&out.join(SWAP_RECORD)),
+        scenario.dt,
+        &prefix,
+    );
+    let ctx = Collected {
+        args,
+        policies: &plan,
+        policy_swaps: &policy_swaps,
+        scenario: &scenario,
+        scenario_path: scenario_path.as_deref(),
+        out: &out,
+        prefix: &prefix,
+        wall_s,
+        restarts,
+        controller_events,
+        failures,
+        floor_us,
+        conditions,
+    };
+    crate::outputs::write_all(ctx).map_err(LaunchError::Outputs)
+}
+
+/// What the launcher hands to the output writers.
+pub struct Collected<'a> {
+    pub args: &'a RunArgs,
+    pub policies: &'a PolicyPlan,
+    pub policy_swaps: &'a [Value],
+    pub scenario: &'a Scenario,
+    pub scenario_path: Option<&'a Path>,
+    pub out: &'a Path,
+    pub prefix: &'a str,
+    pub wall_s: f64,
+    pub restarts: u32,
+    pub controller_events: Vec<Value>,
+    pub failures: Vec<String>,
+    pub floor_us: Vec<f64>,
+    pub conditions: os::Conditions,
+}
+
+/// Latency figures of one run, from timing.csv and the floor thread.
+pub fn latencies(
+    rows: &[TimingRow],
+    floor_us: &[f64],
+    realtime: bool,
+) -> Vec<(&'static str, Latency)> {
+    let answered: Vec<&TimingRow> = rows
+        .iter()
+        .filter(|r| r.applied == Applied::Answer)
+        .collect();
+    let us = |a: u64, b: u64| (a as f64 - b as f64) * 1e-3;
+    let mut v = vec![
+        (
+            "round_trip_us",
+            Latency::of(
+                &answered
+                    .iter()
+                    .map(|r| us(r.plant_received_ns, r.state_published_ns))
+                    .collect::<Vec<_>>(),
+            ),
+        ),
+        (
+            "compute_us",
+            Latency::of(
+                &answered
+                    .iter()
+                    .map(|r| r.compute_ns as f64 * 1e-3)
+                    .collect::<Vec<_>>(),
+            ),
+        ),
+        (
+            "controller_wake_us",
+            Latency::of(
+                &answered
+                    .iter()
+                    .map(|r| us(r.ctrl_received_ns, r.state_published_ns))
+                    .collect::<Vec<_>>(),
+            ),
+        ),
+        ("machine_floor_us", Latency::of(floor_us)),
+    ];
+    if realtime {
+        v.push((
+            "plant_lateness_us",
+            Latency::of(
+                &rows
+                    .iter()
+                    .filter(|r| r.deadline_ns > 0)
+                    .map(|r| us(r.state_published_ns, r.deadline_ns))
+                    .collect::<Vec<_>>(),
+            ),
+        ));
+    }
+    v
+}

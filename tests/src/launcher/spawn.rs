@@ -1,0 +1,137 @@
+//! Starting the two processes: where their binaries are, their command lines, their logs.
+use std::fs::{File, OpenOptions};
+use std::path::{Path, PathBuf};
+use std::process::ExitStatus;
+
+use controller::Mode;
+use msgs::ipc::clock::monotonic_ns;
+use plant_sim::serve::TimeMode;
+use plant_sim::Scenario;
+
+use super::{LaunchError, PolicyPlan, RunArgs};
+
+pub(super) fn binary(dir: &Path, name: &str) -> Result<PathBuf, LaunchError> {
+    let p = dir.join(name);
+    if p.is_file() {
+        Ok(p)
+    } else {
+        let profile = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Err(LaunchError::MissingBinary {
+            name: name.to_string(),
+            path: p,
+            release: profile == "release",
+        })
+    }
+}
+
+pub(super) fn bin_dir(args: &RunArgs) -> Result<PathBuf, LaunchError> {
+    match &args.bin_dir {
+        Some(d) => Ok(d.clone()),
+        None => std::env::current_exe()
+            .map_err(|e| LaunchError::OwnPath(Some(e)))?
+            .parent()
+            .map(Path::to_path_buf)
+            .ok_or(LaunchError::OwnPath(None)),
+    }
+}
+
+pub(super) fn fresh_prefix() -> String {
+    format!(
+        "ttfs-{}-{:x}",
+        std::process::id(),
+        monotonic_ns() % (1 << 40)
+    )
+}
+
+pub(super) fn default_out(mode: TimeMode) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let m = match mode {
+        TimeMode::Lockstep => "lockstep",
+        TimeMode::Realtime => "realtime",
+    };
+    PathBuf::from("out").join(format!("sil-{m}-{secs}-{}", std::process::id()))
+}
+
+pub(super) fn log_file(out: &Path, name: &str) -> Result<File, LaunchError> {
+    let p = out.join(name);
+    OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&p)
+        .map_err(|e| LaunchError::io("open", p.display(), e))
+}
+
+pub(super) fn describe(status: &ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "ended".to_string(),
+    }
+}
+
+/// The folder where the controller keeps each accepted policy (`--policy-store`), so a
+/// restarted controller resumes with what was flying.
+pub const POLICY_STORE: &str = "policy-store";
+
+/// The file the controller appends its swap outcomes to (`--swap-record`).
+pub const SWAP_RECORD: &str = "policy-swaps.jsonl";
+
+/// The controller's command line for `scenario`.
+pub(super) fn controller_args(
+    scenario: &Scenario,
+    prefix: &str,
+    args: &RunArgs,
+    plan: &PolicyPlan,
+    out: &Path,
+) -> Vec<String> {
+    let c = scenario.controller_config();
+    let mut v = vec![
+        "run".to_string(),
+        "--prefix".into(),
+        prefix.into(),
+        "--mode".into(),
+        match c.mode {
+            Mode::Pd => "pd".into(),
+            Mode::None => "none".into(),
+        },
+        // f64's Display prints the shortest text that parses back to the same value.
+        format!(
+            "--gains={},{},{},{}",
+            c.gains.kp1, c.gains.kd1, c.gains.kp2, c.gains.kd2
+        ),
+        format!(
+            "--reference={},{},{}",
+            c.reference.l0, c.reference.a, c.reference.omega0
+        ),
+    ];
+    if args.busy_poll {
+        v.push("--busy-poll".into());
+    }
+    if args.rt {
+        v.push("--rt".into());
+    }
+    if plan.pd_only {
+        v.push("--no-swap".into());
+    } else {
+        v.push("--swap-record".into());
+        v.push(out.join(SWAP_RECORD).display().to_string());
+        v.push("--policy-store".into());
+        v.push(out.join(POLICY_STORE).display().to_string());
+        for (flag, p) in [
+            ("--tether-policy", &plan.tether),
+            ("--satellite-policy", &plan.satellite),
+        ] {
+            if let Some(p) = p {
+                v.push(flag.into());
+                v.push(p.file.display().to_string());
+            }
+        }
+    }
+    v
+}

@@ -1,0 +1,103 @@
+//! Waiting for the pair: restarts of a controller that died (up to `[sil] max_restarts`),
+//! SIGINT/SIGTERM passed on to both, a controller that outlives its plant stopped.
+use std::process::{Child, ExitStatus};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+use super::spawn::describe;
+use super::LaunchError;
+use crate::os;
+
+/// How the pair ended.
+pub struct Supervised {
+    pub restarts: u32,
+    /// One entry per controller exit: when, its pid, how it ended.
+    pub controller_events: Vec<Value>,
+    pub plant_status: ExitStatus,
+    pub ctrl_status: ExitStatus,
+    pub failures: Vec<String>,
+    /// The stop signal sil received, if any.
+    pub interrupted: Option<i32>,
+}
+
+/// Supervises `plant` and `ctrl` until both have ended, restarting the controller with
+/// `spawn_controller` when it dies while the plant runs.
+pub fn supervise(
+    plant: &mut Child,
+    mut ctrl: Child,
+    max_restarts: u32,
+    started: Instant,
+    refused: &mut Vec<String>,
+    mut spawn_controller: impl FnMut(&mut Vec<String>) -> Result<Child, LaunchError>,
+) -> Result<Supervised, LaunchError> {
+    let mut restarts: u32 = 0;
+    let mut controller_events: Vec<Value> = Vec::new();
+    let mut plant_status: Option<ExitStatus> = None;
+    let mut ctrl_status: Option<ExitStatus> = None;
+    let mut failures: Vec<String> = Vec::new();
+    let mut interrupted: Option<i32> = None;
+    let mut plant_done_at: Option<Instant> = None;
+    let mut ctrl_termed = false;
+    loop {
+        std::thread::sleep(Duration::from_millis(5));
+        if interrupted.is_none() {
+            if let Some(sig) = os::stop_signal() {
+                interrupted = Some(sig);
+                os::signal(plant.id(), libc::SIGTERM);
+                if ctrl_status.is_none() {
+                    os::signal(ctrl.id(), libc::SIGTERM);
+                }
+            }
+        }
+        if plant_status.is_none() {
+            if let Some(st) = plant.try_wait().map_err(LaunchError::Wait)? {
+                plant_status = Some(st);
+                plant_done_at = Some(Instant::now());
+            }
+        }
+        if ctrl_status.is_none() {
+            if let Some(st) = ctrl.try_wait().map_err(LaunchError::Wait)? {
+                let at = started.elapsed().as_secs_f64();
+                controller_events
+                    .push(json!({"at_s": at, "pid": ctrl.id(), "status": describe(&st)}));
+                if st.success() || plant_status.is_some() || interrupted.is_some() {
+                    ctrl_status = Some(st);
+                } else if restarts < max_restarts {
+                    // A short back-off, as a supervisor does; the plant flies its safe command.
+                    std::thread::sleep(Duration::from_millis(50));
+                    restarts += 1;
+                    ctrl = spawn_controller(refused)?;
+                } else {
+                    ctrl_status = Some(st);
+                    failures.push(format!(
+                        "the controller died ({}) and the restart limit ([sil] max_restarts = \
+                         {max_restarts}) is reached",
+                        describe(&st)
+                    ));
+                    os::signal(plant.id(), libc::SIGTERM);
+                }
+            }
+        }
+        if let (Some(done), None) = (plant_done_at, ctrl_status) {
+            let waited = done.elapsed();
+            if waited > Duration::from_secs(3) && !ctrl_termed {
+                os::signal(ctrl.id(), libc::SIGTERM);
+                ctrl_termed = true;
+            } else if waited > Duration::from_secs(6) {
+                os::signal(ctrl.id(), libc::SIGKILL);
+            }
+        }
+        if plant_status.is_some() && ctrl_status.is_some() {
+            break;
+        }
+    }
+    Ok(Supervised {
+        restarts,
+        controller_events,
+        plant_status: plant_status.expect("loop ends with both"),
+        ctrl_status: ctrl_status.expect("loop ends with both"),
+        failures,
+        interrupted,
+    })
+}

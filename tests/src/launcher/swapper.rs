@@ -1,0 +1,131 @@
+//! `sil run --swap SECONDS:FILE`: pushes each policy when the plant's time reaches it, and
+//! merges what was sent with the controller's swap record for `summary.json`.
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use serde_json::{json, Value};
+
+/// Pushes each swap of `swaps` (sorted by time) when the plant's time reaches it; returns the
+/// `policy_swaps` entries of summary.json.
+pub(super) fn start_swapper(
+    prefix: String,
+    mut swaps: Vec<(f64, PathBuf)>,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Vec<Value>> {
+    use controller::swap::push_policy;
+    use msgs::ipc::PlantClock;
+    swaps.sort_by(|a, b| a.0.total_cmp(&b.0));
+    msgs::ipc::quiet_logs();
+    std::thread::spawn(move || {
+        let mut out = Vec::new();
+        let mut clock: Option<PlantClock> = None;
+        for (t, file) in swaps {
+            let bytes = controller::policy_cli::read_policy_file(&file);
+            let hash = match &bytes {
+                Ok(b) if b.len() >= msgs::policy::MIN_FILE_LEN => {
+                    json!(format!(
+                        "{:08x}",
+                        msgs::policy::crc32(&b[..b.len() - msgs::policy::CRC_LEN])
+                    ))
+                }
+                _ => Value::Null,
+            };
+            let entry = |at_step: Value, outcome: &str, reason: String| {
+                json!({"at_s": t, "at_step": at_step, "file": file.display().to_string(),
+                       "hash": hash, "outcome": outcome, "reason": reason,
+                       "source": "sil --swap"})
+            };
+            let bytes = match bytes {
+                Ok(b) => b,
+                Err(e) => {
+                    out.push(entry(Value::Null, "rejected", e.to_string()));
+                    continue;
+                }
+            };
+            let mut reached = false;
+            while !stop.load(Ordering::Relaxed) {
+                if clock.is_none() {
+                    clock = PlantClock::open(&prefix).ok();
+                }
+                if let Some((_, now)) = clock.as_mut().and_then(PlantClock::poll) {
+                    if now >= t {
+                        reached = true;
+                        break;
+                    }
+                }
+                std::thread::sleep(Duration::from_micros(500));
+            }
+            if !reached {
+                out.push(entry(
+                    Value::Null,
+                    "rejected",
+                    format!("not sent: the run ended before the plant reached t = {t} s"),
+                ));
+                continue;
+            }
+            match push_policy(&prefix, &bytes, Duration::from_secs(10)) {
+                Ok(ack) if ack.is_accepted() => {
+                    out.push(entry(json!(ack.at_step), "accepted", String::new()))
+                }
+                Ok(ack) => out.push(entry(
+                    json!(ack.at_step),
+                    "rejected",
+                    ack.reason().to_string(),
+                )),
+                Err(_) if stop.load(Ordering::Relaxed) => out.push(entry(
+                    Value::Null,
+                    "rejected",
+                    "not acknowledged: the run ended while the policy was being sent".into(),
+                )),
+                Err(e) => out.push(entry(Value::Null, "rejected", e.to_string())),
+            }
+        }
+        out
+    })
+}
+
+/// The controller's swap record (one JSON object a line; a torn last line of a killed
+/// controller is skipped).
+pub fn read_swap_record(path: &Path) -> Vec<Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .collect()
+}
+
+/// `summary.json`'s `policy_swaps`: the swaps `sil --swap` sent, and every other swap the
+/// controller recorded (pushed by `controller push-policy`, `trainer --push`, ...), ordered by
+/// step. A controller record is matched to the `--swap` it acknowledged by (step, hash,
+/// outcome).
+pub fn merge_swaps(mut sent: Vec<Value>, record: &[Value], dt: f64, prefix: &str) -> Vec<Value> {
+    let mut matched = vec![false; sent.len()];
+    let mut external = Vec::new();
+    for r in record {
+        let hit = sent.iter().enumerate().position(|(i, s)| {
+            !matched[i]
+                && s["at_step"] == r["at_step"]
+                && s["hash"] == r["hash"]
+                && s["outcome"] == r["outcome"]
+        });
+        match hit {
+            Some(i) => matched[i] = true,
+            None => external.push(json!({
+                "at_s": r["at_step"].as_f64().map(|k| k * dt),
+                "at_step": r["at_step"],
+                "file": Value::Null,
+                "hash": r["hash"],
+                "role": r["role"],
+                "outcome": r["outcome"],
+                "reason": r["reason"],
+                "source": format!("pushed to {prefix}/policy"),
+            })),
+        }
+    }
+    sent.extend(external);
+    // Stable: equal steps keep their order; unsent swaps (no step) go last.
+    sent.sort_by_key(|s| s["at_step"].as_u64().unwrap_or(u64::MAX));
+    sent
+}
