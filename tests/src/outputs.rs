@@ -16,12 +16,17 @@ pub struct TraceCheck {
     pub rows: u64,
     pub non_finite: u64,
     pub safe_rows: u64,
+    /// Lines that are not rows, a torn last line (a killed plant) aside.
+    pub malformed: u64,
 }
 
 /// Counts the rows of a trace and its non-finite values (NaN, inf).
 pub fn check_trace(path: &Path) -> TraceCheck {
     let t = TraceFile::read(path).unwrap_or_default();
-    let mut c = TraceCheck::default();
+    let mut c = TraceCheck {
+        malformed: t.skipped.iter().filter(|s| !s.torn).count() as u64,
+        ..TraceCheck::default()
+    };
     let flags_col = t.column("flags");
     for fields in &t.rows {
         c.rows += 1;
@@ -111,12 +116,35 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
     }
     let stats = plant.get("stats").cloned().unwrap_or(Value::Null);
     let report = plant.get("report").cloned().unwrap_or(Value::Null);
-    let rows = TimingFile::read(&out.join("timing.csv"))
-        .map(|t| t.rows)
-        .unwrap_or_default();
+    let timing_file = match TimingFile::read(&out.join("timing.csv")) {
+        Ok(t) => t,
+        Err(e) => {
+            ctx.failures
+                .push(format!("{e}: the run has no latency figures"));
+            TimingFile::default()
+        }
+    };
+    let timing_malformed: Vec<_> = timing_file.malformed().collect();
+    if let Some(first) = timing_malformed.first() {
+        ctx.failures.push(format!(
+            "timing.csv has {} malformed line(s), left out of the latency figures (first: line \
+             {}, {})",
+            timing_malformed.len(),
+            first.line,
+            first.why
+        ));
+    }
+    let timing_malformed = timing_malformed.len();
+    let rows = timing_file.rows;
     let trace = check_trace(&out.join("trace.csv"));
     let realtime = ctx.args.mode == TimeMode::Realtime;
     let steps_planned = ctx.scenario.steps + 1;
+    if trace.malformed > 0 {
+        ctx.failures.push(format!(
+            "the trace has {} malformed line(s) (not the torn last line of a killed plant)",
+            trace.malformed
+        ));
+    }
     if trace.non_finite > 0 {
         ctx.failures.push(format!(
             "the trace holds {} non-finite values",
@@ -161,6 +189,8 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
         "trace_rows": trace.rows,
         "trace_safe_mode_rows": trace.safe_rows,
         "non_finite_trace_values": trace.non_finite,
+        "trace_malformed_lines": trace.malformed,
+        "timing_malformed_lines": timing_malformed,
         "wall_s": ctx.wall_s,
         "plant_loop_wall_s": plant_wall,
         "speedup_vs_realtime": plant_wall.map(|w| sim_s / w),

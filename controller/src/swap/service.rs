@@ -59,6 +59,8 @@ impl BetweenSteps for SwapHook {
 pub struct SwapService {
     stop: Arc<AtomicBool>,
     records: Arc<Mutex<Vec<SwapRecord>>>,
+    /// Requests iceoryx2 failed to hand over (counted; logged at 1, 10, 100, ...).
+    receive_errors: Arc<AtomicU64>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -121,12 +123,18 @@ impl SwapService {
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), SwapError>>();
         let prefix = prefix.to_string();
         let next_step = Arc::new(AtomicU64::new(0));
-        let (s, r, n) = (stop.clone(), records.clone(), next_step.clone());
+        let receive_errors = Arc::new(AtomicU64::new(0));
+        let (s, r, n, e) = (
+            stop.clone(),
+            records.clone(),
+            next_step.clone(),
+            receive_errors.clone(),
+        );
         let thread = std::thread::Builder::new()
             .name("policy-loader".into())
             .spawn(move || {
                 loader(
-                    &prefix, s, r, n, staged_tx, done_rx, ready_tx, record, store,
+                    &prefix, s, r, n, e, staged_tx, done_rx, ready_tx, record, store,
                 )
             })
             .map_err(|e| SwapError::Setup(format!("cannot start the policy loader: {e}")))?;
@@ -139,6 +147,7 @@ impl SwapService {
             SwapService {
                 stop,
                 records,
+                receive_errors,
                 thread: Some(thread),
             },
             SwapHook {
@@ -152,6 +161,11 @@ impl SwapService {
     /// Every swap request so far, in order.
     pub fn records(&self) -> Vec<SwapRecord> {
         self.records.lock().map(|r| r.clone()).unwrap_or_default()
+    }
+
+    /// How many times receiving a request failed in iceoryx2 (the loader goes on serving).
+    pub fn receive_errors(&self) -> u64 {
+        self.receive_errors.load(Ordering::Relaxed)
     }
 
     /// Stops the loader and returns the records.
@@ -174,6 +188,12 @@ impl Drop for SwapService {
     }
 }
 
+/// True for the 1st, 10th, 100th, ... occurrence of a repeated error: each order of magnitude
+/// is logged once, so a persistent failure is seen without flooding the log.
+fn worth_logging(n: u64) -> bool {
+    n > 0 && 10u64.pow(n.ilog10()) == n
+}
+
 /// How long the loader waits for the control thread to take a staged policy before it gives
 /// up (the controller is not stepping).
 const ACTIVATION_TIMEOUT: Duration = Duration::from_secs(5);
@@ -184,6 +204,7 @@ fn loader(
     stop: Arc<AtomicBool>,
     records: Arc<Mutex<Vec<SwapRecord>>>,
     next_step: Arc<AtomicU64>,
+    receive_errors: Arc<AtomicU64>,
     staged: SyncSender<Staged>,
     done: Receiver<Activated>,
     ready: mpsc::Sender<Result<(), SwapError>>,
@@ -219,7 +240,14 @@ fn loader(
                 std::thread::sleep(Duration::from_millis(2));
                 continue;
             }
-            Err(_) => {
+            Err(e) => {
+                let n = receive_errors.fetch_add(1, Ordering::Relaxed) + 1;
+                if worth_logging(n) {
+                    eprintln!(
+                        "controller: the policy loader could not receive a request ({e:?}); \
+                         {n} such error(s) so far, it keeps serving <prefix>/policy"
+                    );
+                }
                 std::thread::sleep(Duration::from_millis(10));
                 continue;
             }
@@ -379,5 +407,16 @@ fn activate(
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_repeated_receive_error_is_logged_once_per_order_of_magnitude() {
+        let logged: Vec<u64> = (0..=2000).filter(|&n| worth_logging(n)).collect();
+        assert_eq!(logged, [1, 10, 100, 1000]);
     }
 }

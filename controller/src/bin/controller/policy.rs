@@ -22,15 +22,15 @@ enum Cmd {
     Verify {
         /// The policy file.
         file: PathBuf,
-        /// Also require this role: `tether` or `satellite`.
-        #[arg(long, value_parser = ["tether", "satellite"])]
-        role: Option<String>,
+        /// Also require this role.
+        #[arg(long, value_enum)]
+        role: Option<RoleArg>,
     },
     /// Writes a valid, seeded random policy with small outputs (tests, benchmarks, first runs).
     Init {
         /// `tether` (18 -> ... -> 3) or `satellite` (36 -> ... -> 6).
-        #[arg(long, value_parser = ["tether", "satellite"])]
-        role: String,
+        #[arg(long, value_enum)]
+        role: RoleArg,
         /// Hidden layer widths.
         #[arg(
             long,
@@ -42,9 +42,9 @@ enum Cmd {
         /// Seed of the weights.
         #[arg(long)]
         seed: u64,
-        /// Hidden activation: `relu` or `tanh`.
-        #[arg(long, default_value = "relu", value_parser = ["relu", "tanh"])]
-        activation: String,
+        /// Hidden activation.
+        #[arg(long, value_enum, default_value_t = ActivationArg::Relu)]
+        activation: ActivationArg,
         /// Horizon the observation bounds cover [s] (the scenario's duration).
         #[arg(long, default_value_t = 100.0, value_name = "SECONDS")]
         t_f: f64,
@@ -54,8 +54,36 @@ enum Cmd {
     },
 }
 
-fn role(name: &str) -> Role {
-    Role::from_name(name).unwrap_or(Role::Tether)
+/// A policy's slot on the command line (`--help` lists the choices; nothing else parses).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RoleArg {
+    Tether,
+    Satellite,
+}
+
+impl From<RoleArg> for Role {
+    fn from(r: RoleArg) -> Role {
+        match r {
+            RoleArg::Tether => Role::Tether,
+            RoleArg::Satellite => Role::Satellite,
+        }
+    }
+}
+
+/// The hidden activation of `policy init`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ActivationArg {
+    Relu,
+    Tanh,
+}
+
+impl From<ActivationArg> for Activation {
+    fn from(a: ActivationArg) -> Activation {
+        match a {
+            ActivationArg::Relu => Activation::Relu,
+            ActivationArg::Tanh => Activation::Tanh,
+        }
+    }
 }
 
 pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
@@ -72,7 +100,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         }
         Cmd::Verify { file, role: r } => {
             let bytes = read_policy_file(&file)?;
-            let (r, hash) = verify(&bytes, r.as_deref().map(role))
+            let (r, hash) = verify(&bytes, r.map(Role::from))
                 .map_err(|e| format!("{}: {e}", file.display()))?;
             println!("{}: ok, {r} policy {hash:08x}", file.display());
             Ok(())
@@ -85,14 +113,10 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             t_f,
             out,
         } => {
-            let mut o = InitOptions::new(role(&r), seed);
+            let mut o = InitOptions::new(r.into(), seed);
             o.hidden = hidden;
             o.t_f = t_f;
-            o.activation = if activation == "tanh" {
-                Activation::Tanh
-            } else {
-                Activation::Relu
-            };
+            o.activation = activation.into();
             let bytes = init_policy(&o)?;
             std::fs::write(&out, &bytes)
                 .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
