@@ -53,12 +53,15 @@ fn num(v: &Value, path: &[&str]) -> Option<f64> {
 }
 
 /// Checks the scenario's `[pass]` table; returns the failed criteria in words.
-fn pass_failures(ctx: &Collected, report: &Value, stats: &Value) -> Vec<String> {
+fn pass_failures(ctx: &Collected, report: &Value, stats: &Value, steady: bool) -> Vec<String> {
     let p = &ctx.scenario.pass;
     let mut f = Vec::new();
     let mut limit = |name: &str, limit: Option<f64>, value: Option<f64>, unit: &str| {
         if let Some(l) = limit {
             match value {
+                // A steady-state criterion (`max_*_error`) of a run that ended before
+                // settle_time is not checked; report.md says why.
+                None if !steady && name.ends_with("_error") => {}
                 Some(v) if v <= l => {}
                 Some(v) => f.push(format!(
                     "{name} = {v:.4} {unit} exceeds [pass] {name} = {l}"
@@ -100,6 +103,34 @@ fn pass_failures(ctx: &Collected, report: &Value, stats: &Value) -> Vec<String> 
     f
 }
 
+/// Why a run that reached simulated time `sim_s` has no steady-state figures (it ended before
+/// `settle_time`), or `None` when it has them.
+pub fn no_steady_state(sim_s: f64, settle_time: f64, dt: f64) -> Option<String> {
+    (sim_s < settle_time - 1e-9 * dt).then(|| {
+        format!(
+            "not available: the run ended at t = {sim_s} s, before the scenario's settle_time = \
+             {settle_time} s, so it has no steady state (run at least {settle_time} s, or set a \
+             smaller settle_time in the scenario)"
+        )
+    })
+}
+
+/// Sets the steady-state (`ss_*`) figures of a report to null.
+fn drop_steady_figures(report: &mut Value) {
+    let Some(r) = report.as_object_mut() else {
+        return;
+    };
+    for band in r.values_mut() {
+        if let Some(b) = band.as_object_mut() {
+            for (k, v) in b.iter_mut() {
+                if k.starts_with("ss_") {
+                    *v = Value::Null;
+                }
+            }
+        }
+    }
+}
+
 /// Writes every output file of the run and prints the short report.
 pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
     let out = ctx.out;
@@ -115,7 +146,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
         ctx.failures.push(format!("plant: {e}"));
     }
     let stats = plant.get("stats").cloned().unwrap_or(Value::Null);
-    let report = plant.get("report").cloned().unwrap_or(Value::Null);
+    let mut report = plant.get("report").cloned().unwrap_or(Value::Null);
     let timing_file = match TimingFile::read(&out.join("timing.csv")) {
         Ok(t) => t,
         Err(e) => {
@@ -157,11 +188,16 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
             trace.rows, steps_planned
         ));
     }
-    ctx.failures.extend(pass_failures(&ctx, &report, &stats));
+    let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
+    let no_steady = no_steady_state(sim_s, ctx.scenario.settle_time, ctx.scenario.dt);
+    if no_steady.is_some() {
+        drop_steady_figures(&mut report);
+    }
+    ctx.failures
+        .extend(pass_failures(&ctx, &report, &stats, no_steady.is_none()));
     let passed = ctx.failures.is_empty();
     let stat = |k: &str| stats.get(k).cloned().unwrap_or(Value::Null);
     let mode = if realtime { "realtime" } else { "lockstep" };
-    let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
     let plant_wall = num(&plant, &["wall_s"]);
     let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
     let monitor_trip = log
@@ -206,6 +242,10 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
         "policies": ctx.policies.to_json(),
         "policy_swaps": ctx.policy_swaps,
         "monitor_trip": monitor_trip,
+        "steady_state": {
+            "available": no_steady.is_none(),
+            "reason": no_steady,
+        },
         "report": report,
     });
     let lat = latencies(&rows, &ctx.floor_us, realtime);
@@ -361,7 +401,17 @@ fn short(
             swaps.len() - accepted
         );
     }
-    if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
+    let steady_reason = summary["steady_state"]["reason"].as_str();
+    if let (Some(r), Some(why)) = (
+        summary.get("report").filter(|r| !r.is_null()),
+        steady_reason,
+    ) {
+        let _ = writeln!(
+            s,
+            "  steady-state figures {why}; peak tension {:.3} N",
+            num(r, &["peak_tension"]).unwrap_or(f64::NAN)
+        );
+    } else if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
         let _ = writeln!(
             s,
             "  position error (t >= settle) max {:.4} m, tether length error max {:.4} m, peak tension {:.3} N",
@@ -455,6 +505,9 @@ fn report_md(
             "\n## Control figures (t >= settle_time = {} s)\n",
             ctx.scenario.settle_time
         );
+        if let Some(why) = summary["steady_state"]["reason"].as_str() {
+            let _ = writeln!(s, "Steady-state figures {why}.\n");
+        }
         let _ = writeln!(s, "| figure | value |\n|---|---|");
         for (name, path, unit) in [
             (
@@ -482,11 +535,10 @@ fn report_md(
             ("peak voltage (all t)", &["peak_voltage"][..], "V"),
             ("ISV (Eq. 63)", &["isv"][..], "m^2/s^3"),
         ] {
-            let _ = writeln!(
-                s,
-                "| {name} | {:.6} {unit} |",
-                num(r, path).unwrap_or(f64::NAN)
-            );
+            let _ = match num(r, path) {
+                Some(v) => writeln!(s, "| {name} | {v:.6} {unit} |"),
+                None => writeln!(s, "| {name} | not available |"),
+            };
         }
     }
     let _ = writeln!(s, "\n## Timing [us]\n\n| latency | count | min | p50 | p99 | p99.9 | max |\n|---|---|---|---|---|---|---|");
@@ -530,4 +582,26 @@ fn report_md(
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_shorter_than_settle_time_has_no_steady_state_and_says_why() {
+        assert_eq!(no_steady_state(10.0, 10.0, 0.01), None);
+        assert_eq!(
+            no_steady_state(5.0, 10.0, 0.01).unwrap(),
+            "not available: the run ended at t = 5 s, before the scenario's settle_time = 10 s, \
+             so it has no steady state (run at least 10 s, or set a smaller settle_time in the \
+             scenario)"
+        );
+        let mut r = json!({"position_error": {"max": 1.0, "ss_max_abs": 0.0}, "isv": 2.0});
+        drop_steady_figures(&mut r);
+        assert_eq!(
+            r,
+            json!({"position_error": {"max": 1.0, "ss_max_abs": null}, "isv": 2.0})
+        );
+    }
 }

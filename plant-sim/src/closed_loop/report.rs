@@ -75,6 +75,21 @@ pub struct Report {
     pub safe_mode_steps: u64,
 }
 
+impl Band {
+    /// True when at least one steady-state sample was added (t >= settle_time).
+    pub fn has_steady_state(&self) -> bool {
+        self.ss_min <= self.ss_max
+    }
+}
+
+impl Report {
+    /// True when the run reached settle_time, so the steady-state (`ss_*`) figures mean
+    /// something; a run that ended earlier has none (its `ss_*` are the empty range).
+    pub fn has_steady_state(&self) -> bool {
+        self.position_error.has_steady_state()
+    }
+}
+
 /// Accumulates a [`Report`] step by step.
 #[derive(Debug, Clone)]
 pub struct ReportBuilder {

@@ -287,17 +287,8 @@ impl Scenario {
                 "must be at most 1e9 control periods",
             ));
         }
-        if self.settle_time > duration {
-            return Err(invalid(
-                key,
-                duration,
-                &format!(
-                    "must be at least the scenario's settle_time = {} s (set a smaller \
-                     settle_time in the scenario for shorter runs)",
-                    self.settle_time
-                ),
-            ));
-        }
+        // A run shorter than settle_time is allowed: it has no steady state, and its report
+        // says so (`Report::has_steady_state`).
         let mut s = self.clone();
         s.duration = duration;
         s.steps = steps_f as u64;
