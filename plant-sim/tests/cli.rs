@@ -104,11 +104,13 @@ fn the_trace_has_the_documented_columns_and_parses_back_to_the_same_f64() {
     let dir = tmp("columns");
     let trace = dir.join("trace.csv");
     let scenario = scenarios().join("short.toml");
+    // PD only: the replay below runs the PD law in this process.
     let out = simulate(&[
         "--scenario",
         scenario.to_str().unwrap(),
         "--out",
         trace.to_str().unwrap(),
+        "--pd-only",
     ]);
     assert!(
         out.status.success(),

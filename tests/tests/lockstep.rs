@@ -28,33 +28,38 @@ fn sil_run(
 fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
     let dir = tmp("identical");
     let scen = scenario("brief");
-    // PD only: `simulate` flies the PD baseline (sil's default adds the shipped policies).
-    let out = sil_run(&dir.join("sil"), &scen, &["--pd-only"]);
-    assert!(
-        out.status.success(),
-        "sil failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        std::fs::read_to_string(dir.join("sil/summary.json")).unwrap_or_default()
-    );
-    let mut sim = plant_sim();
-    sim.arg("simulate")
-        .arg("--scenario")
-        .arg(&scen)
-        .arg("--out")
-        .arg(dir.join("sim/trace.csv"));
-    let s = output_within(sim, WATCHDOG, "plant-sim simulate");
-    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
-    let a = std::fs::read(dir.join("sil/trace.csv")).unwrap();
-    let b = std::fs::read(dir.join("sim/trace.csv")).unwrap();
-    assert!(
-        a == b,
-        "the SIL trace differs from simulate's ({} vs {} bytes)",
-        a.len(),
-        b.len()
-    );
+    // By default both fly what the scenario says (the shipped policies); with --pd-only both
+    // fly the PD baseline. Either way the traces agree byte for byte.
+    for (name, extra) in [("default", &[][..]), ("pd", &["--pd-only"][..])] {
+        let out = sil_run(&dir.join(format!("sil-{name}")), &scen, extra);
+        assert!(
+            out.status.success(),
+            "sil failed: {}\n{}",
+            String::from_utf8_lossy(&out.stderr),
+            std::fs::read_to_string(dir.join(format!("sil-{name}/summary.json")))
+                .unwrap_or_default()
+        );
+        let mut sim = plant_sim();
+        sim.arg("simulate")
+            .arg("--scenario")
+            .arg(&scen)
+            .arg("--out")
+            .arg(dir.join(format!("sim-{name}/trace.csv")))
+            .args(extra);
+        let s = output_within(sim, WATCHDOG, "plant-sim simulate");
+        assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+        let a = std::fs::read(dir.join(format!("sil-{name}/trace.csv"))).unwrap();
+        let b = std::fs::read(dir.join(format!("sim-{name}/trace.csv"))).unwrap();
+        assert!(
+            a == b,
+            "{name}: the SIL trace differs from simulate's ({} vs {} bytes)",
+            a.len(),
+            b.len()
+        );
+    }
 
     // Lossless: one row per step, steps 0..=N in order.
-    let trace = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
+    let trace = TraceFile::read(&dir.join("sil-pd/trace.csv")).unwrap();
     assert!(trace.skipped.is_empty(), "{:?}", trace.skipped);
     let steps: Vec<u64> = trace
         .text("step")
@@ -63,7 +68,7 @@ fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
         .collect();
     assert_eq!(steps, (0..=500).collect::<Vec<u64>>());
 
-    let summary = json(&dir.join("sil/summary.json"));
+    let summary = json(&dir.join("sil-pd/summary.json"));
     assert_eq!(summary["mode"], "lockstep");
     assert_eq!(summary["steps"], 501);
     assert_eq!(summary["steps_planned"], 501);
@@ -76,7 +81,7 @@ fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
     ] {
         assert_eq!(summary[k], 0, "{k}");
     }
-    let timing = json(&dir.join("sil/timing.json"));
+    let timing = json(&dir.join("sil-pd/timing.json"));
     for k in [
         "round_trip_us",
         "compute_us",
@@ -88,7 +93,7 @@ fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
         }
     }
     assert_eq!(timing["round_trip_us"]["count"], 501);
-    assert!(dir.join("sil/report.md").is_file());
+    assert!(dir.join("sil-pd/report.md").is_file());
 }
 
 #[test]

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use controller::Controller;
+use plant_sim::policies::{plan_policies, PolicyArgs};
 use plant_sim::{run_in_process, Recorder, Scenario};
 
 #[derive(Parser)]
@@ -31,10 +32,44 @@ enum Cmd {
         /// Write a trace row every SECONDS (a whole number of control periods); default every step.
         #[arg(long, value_name = "SECONDS")]
         every: Option<f64>,
+        #[command(flatten)]
+        policies: PolicyFlags,
     },
     /// Serves the plant to a controller process over iceoryx2 (a SIL run; `sil run` starts it).
     #[cfg(feature = "sil")]
     Serve(serve_cmd::Args),
+}
+
+/// Which policies fly with the PD law: the same flags, defaults and lookup as `sil run`.
+#[derive(clap::Args)]
+struct PolicyFlags {
+    /// Tether policy file to fly (PD + policy, Eq. 12), instead of the scenario's [policies]
+    /// or the shipped policies/tether.policy.
+    #[arg(long, value_name = "FILE")]
+    tether_policy: Option<PathBuf>,
+    /// Satellite policy file to fly, instead of the scenario's [policies] or the shipped
+    /// policies/satellite.policy.
+    #[arg(long, value_name = "FILE")]
+    satellite_policy: Option<PathBuf>,
+    /// PD baseline only: no policies. Without it (and without the two flags above) the
+    /// scenario's [policies] fly, by default the shipped policies that exist.
+    #[arg(long, conflicts_with_all = ["tether_policy", "satellite_policy", "policy_dir"])]
+    pd_only: bool,
+    /// Folder of the default policies (tether.policy, satellite.policy) instead of the
+    /// shipped policies/.
+    #[arg(long, value_name = "DIR")]
+    policy_dir: Option<PathBuf>,
+}
+
+impl PolicyFlags {
+    fn args(self) -> PolicyArgs {
+        PolicyArgs {
+            tether_policy: self.tether_policy,
+            satellite_policy: self.satellite_policy,
+            pd_only: self.pd_only,
+            policy_dir: self.policy_dir,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -48,7 +83,8 @@ fn main() -> ExitCode {
             scenario,
             out,
             every,
-        } => match simulate(scenario.as_deref(), &out, every) {
+            policies,
+        } => match simulate(scenario.as_deref(), &out, every, &policies.args()) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("plant-sim: {e}");
@@ -186,6 +222,7 @@ fn simulate(
     scenario: Option<&Path>,
     out: &Path,
     every: Option<f64>,
+    policies: &PolicyArgs,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let scenario = match scenario {
         Some(p) => Scenario::load(p)?,
@@ -214,7 +251,12 @@ fn simulate(
             .map_err(|e| format!("cannot create the folder {}: {e}", dir.display()))?;
     }
     let file = File::create(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let plan = plan_policies(policies, &scenario)?;
+    for n in &plan.notes {
+        eprintln!("plant-sim: {n}");
+    }
     let mut controller = Controller::new(scenario.controller_config());
+    plan.activate(&mut controller)?;
     let mut recorder = Recorder::new(&scenario, Some(file), every_steps)?;
     let started = std::time::Instant::now();
     run_in_process(&scenario, &mut controller, &mut recorder)?;
@@ -227,6 +269,7 @@ fn simulate(
         "scenario {}: {} steps of {} s ({} s), controller {:?}",
         scenario.name, scenario.steps, scenario.dt, scenario.duration, scenario.controller
     );
+    println!("{}", plan.line());
     print!("{}", report.table());
     println!(
         "wrote {} and {} in {:.1} ms",

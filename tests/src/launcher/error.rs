@@ -2,7 +2,7 @@
 use std::fmt;
 use std::path::PathBuf;
 
-use msgs::policy::Role;
+use plant_sim::policies::PolicyError;
 use plant_sim::ScenarioError;
 
 /// Why a run could not start; `sil` prints it and exits with 2.
@@ -19,15 +19,8 @@ pub enum LaunchError {
     OwnPath(Option<std::io::Error>),
     /// The scenario was refused (or its `--duration`).
     Scenario(ScenarioError),
-    /// A start policy cannot be read.
-    PolicyUnreadable { what: String, error: String },
-    /// A start policy is not a valid policy for its slot.
-    PolicyInvalid {
-        what: String,
-        role: Role,
-        flag: &'static str,
-        error: String,
-    },
+    /// A start policy cannot be read or is not valid for its slot.
+    Policy(PolicyError),
     /// `--pin` names a CPU this machine does not have.
     PinOutOfRange { cpu: usize, cpus: usize },
     /// A file or folder of the run could not be written or opened.
@@ -78,20 +71,7 @@ impl fmt::Display for LaunchError {
             LaunchError::OwnPath(Some(e)) => write!(f, "cannot find sil's own path: {e}"),
             LaunchError::OwnPath(None) => f.write_str("sil's own path has no folder"),
             LaunchError::Scenario(e) => write!(f, "{e}"),
-            LaunchError::PolicyUnreadable { what, error } => {
-                write!(f, "{what} cannot be read: {error}")
-            }
-            LaunchError::PolicyInvalid {
-                what,
-                role,
-                flag,
-                error,
-            } => write!(
-                f,
-                "{what} is not a valid {role} policy: {error}. Check it with `controller policy \
-                 verify FILE --role {role}`; fly another with {flag} FILE, or the baseline with \
-                 --pd-only"
-            ),
+            LaunchError::Policy(e) => write!(f, "{e}"),
             LaunchError::PinOutOfRange { cpu, cpus } => write!(
                 f,
                 "--pin {cpu} is not allowed: this machine has CPUs 0 to {}",
@@ -119,8 +99,15 @@ impl std::error::Error for LaunchError {
             | LaunchError::Spawn { source: e, .. }
             | LaunchError::Wait(e) => Some(e),
             LaunchError::Scenario(e) => Some(e),
+            LaunchError::Policy(e) => Some(e),
             _ => None,
         }
+    }
+}
+
+impl From<PolicyError> for LaunchError {
+    fn from(e: PolicyError) -> Self {
+        LaunchError::Policy(e)
     }
 }
 

@@ -90,6 +90,18 @@ pub struct RunArgs {
     pub swaps: Vec<(f64, PathBuf)>,
 }
 
+impl RunArgs {
+    /// The policy flags, as `plant-sim simulate` takes them too.
+    pub fn policy_args(&self) -> plan::PolicyArgs {
+        plan::PolicyArgs {
+            tether_policy: self.tether_policy.clone(),
+            satellite_policy: self.satellite_policy.clone(),
+            pd_only: self.pd_only,
+            policy_dir: self.policy_dir.clone(),
+        }
+    }
+}
+
 /// A run's result: the exit code `sil` should return, and where the files are.
 #[derive(Debug)]
 pub struct RunResult {

@@ -1,10 +1,10 @@
 //! What a run flies: the scenario and the policies the controller starts with.
 use std::path::{Path, PathBuf};
 
-use controller::Mode;
-use msgs::policy::Role;
+pub use plant_sim::policies::{
+    default_policy, default_policy_candidates, shown, PolicyArgs, PolicyPlan, StartPolicy,
+};
 use plant_sim::Scenario;
-use serde_json::{json, Value};
 
 use super::{LaunchError, RunArgs};
 
@@ -22,199 +22,11 @@ pub fn default_scenario() -> Option<PathBuf> {
     candidates.into_iter().find(|p| p.is_file())
 }
 
-/// A policy the controller starts with.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StartPolicy {
-    pub role: Role,
-    pub file: PathBuf,
-    /// The policy's hash (CRC-32), as `controller policy inspect` prints it.
-    pub hash: u32,
-    /// `"default"` (the shipped `policies/` file) or the flag that named it.
-    pub source: &'static str,
-}
-
-/// The policies a run starts with, and why a slot is empty.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct PolicyPlan {
-    pub pd_only: bool,
-    pub tether: Option<StartPolicy>,
-    pub satellite: Option<StartPolicy>,
-    /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
-    pub notes: Vec<String>,
-}
-
-impl PolicyPlan {
-    /// The trace's `policy` column at step 0 ([`msgs::policy::pair_hash`]).
-    pub fn pair_hash(&self) -> u32 {
-        msgs::policy::pair_hash(
-            self.tether.as_ref().map(|p| p.hash),
-            self.satellite.as_ref().map(|p| p.hash),
-        )
-    }
-
-    /// `summary.json`'s `policies`.
-    pub fn to_json(&self) -> Value {
-        let slot = |p: &Option<StartPolicy>| {
-            p.as_ref().map_or(Value::Null, |p| {
-                json!({"file": shown(&p.file), "hash": format!("{:08x}", p.hash),
-                       "source": p.source})
-            })
-        };
-        json!({
-            "pd_only": self.pd_only,
-            "tether": slot(&self.tether),
-            "satellite": slot(&self.satellite),
-            "trace_policy_at_start": format!("{:08x}", self.pair_hash()),
-            "notes": self.notes,
-        })
-    }
-
-    /// One line for the short report: what flew.
-    pub fn line(&self) -> String {
-        if self.pd_only {
-            return "policies: none (--pd-only: the PD baseline)".into();
-        }
-        let slot = |p: &Option<StartPolicy>, pd: &str| {
-            p.as_ref().map_or_else(
-                || format!("none ({pd} on PD alone)"),
-                |p| format!("{} {:08x} ({})", shown(&p.file), p.hash, p.source),
-            )
-        };
-        format!(
-            "policies: tether {}, satellite {}",
-            slot(&self.tether, "reels"),
-            slot(&self.satellite, "thrusters")
-        )
-    }
-}
-
-/// `p` relative to the current folder when it is inside it (as a user would type it).
-pub fn shown(p: &Path) -> String {
-    let canon = p.canonicalize().ok().or_else(|| {
-        let parent = p.parent()?.canonicalize().ok()?;
-        Some(parent.join(p.file_name()?))
-    });
-    let canon = canon.unwrap_or_else(|| p.to_path_buf());
-    std::env::current_dir()
-        .ok()
-        .and_then(|d| d.canonicalize().ok())
-        .and_then(|d| canon.strip_prefix(d).ok().map(Path::to_path_buf))
-        .unwrap_or(canon)
-        .display()
-        .to_string()
-}
-
-/// Where `sil run` looks for the shipped policy `policies/NAME`, in order: the workspace this
-/// binary was built from, the workspace around the binary (`target/<profile>/../../`), the
-/// current folder. With `--policy-dir DIR`: `DIR/NAME` only.
-pub fn default_policy_candidates(dir: Option<&Path>, name: &str) -> Vec<PathBuf> {
-    if let Some(d) = dir {
-        return vec![d.join(name)];
-    }
-    let mut v = vec![Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("policies")
-        .join(name)];
-    if let Ok(exe) = std::env::current_exe() {
-        if let Some(dir) = exe.parent() {
-            v.push(dir.join("../../policies").join(name));
-        }
-    }
-    v.push(Path::new("policies").join(name));
-    v
-}
-
-/// The shipped policy `policies/NAME`, if there is one.
-pub fn default_policy(dir: Option<&Path>, name: &str) -> Option<PathBuf> {
-    default_policy_candidates(dir, name)
-        .into_iter()
-        .find(|p| p.is_file())
-}
-
-/// The policies a run starts with: `--pd-only` none; otherwise each slot from its flag, else
-/// the shipped `policies/tether.policy` / `policies/satellite.policy` when it exists (a missing
-/// one leaves that level on PD, with a note). Every file is read and verified for its role
-/// before anything starts; a bad one is an error naming the file and what to do.
+/// The policies a run starts with, planned as `plant-sim simulate` plans them
+/// ([`plant_sim::policies::plan_policies`]).
 pub fn plan_policies(args: &RunArgs, scenario: &Scenario) -> Result<PolicyPlan, LaunchError> {
-    let mut plan = PolicyPlan {
-        pd_only: args.pd_only,
-        ..PolicyPlan::default()
-    };
-    if args.pd_only {
-        plan.notes
-            .push("--pd-only: the PD baseline alone, no policies and no swap service".into());
-        return Ok(plan);
-    }
-    let open_loop = scenario.controller_config().mode == Mode::None;
-    for (role, flag, given, name, level) in [
-        (
-            Role::Tether,
-            "--tether-policy",
-            &args.tether_policy,
-            "tether.policy",
-            "the reels",
-        ),
-        (
-            Role::Satellite,
-            "--satellite-policy",
-            &args.satellite_policy,
-            "satellite.policy",
-            "the thrusters",
-        ),
-    ] {
-        let (file, source) = match given {
-            Some(f) => (f.clone(), flag),
-            None if open_loop => {
-                plan.notes.push(format!(
-                    "no default {role} policy: the scenario flies no controller \
-                     (controller = \"none\")"
-                ));
-                continue;
-            }
-            None => match default_policy(args.policy_dir.as_deref(), name) {
-                Some(p) => (p.canonicalize().unwrap_or(p), "default"),
-                None => {
-                    let looked = default_policy_candidates(args.policy_dir.as_deref(), name)
-                        .first()
-                        .map(|p| shown(p))
-                        .unwrap_or_default();
-                    plan.notes.push(format!(
-                        "no {role} policy at {looked}: {level} fly PD alone (pass {flag} FILE \
-                         to fly one)"
-                    ));
-                    continue;
-                }
-            },
-        };
-        let what = if source == "default" {
-            format!("the default {role} policy {}", shown(&file))
-        } else {
-            format!("{flag} {}", file.display())
-        };
-        let bytes = controller::policy_cli::read_policy_file(&file).map_err(|e| {
-            LaunchError::PolicyUnreadable {
-                what: what.clone(),
-                error: e.to_string(),
-            }
-        })?;
-        let (_, hash) = controller::policy_cli::verify(&bytes, Some(role)).map_err(|e| {
-            LaunchError::PolicyInvalid {
-                what: what.clone(),
-                role,
-                flag,
-                error: e.to_string(),
-            }
-        })?;
-        let p = StartPolicy {
-            role,
-            file,
-            hash,
-            source,
-        };
-        match role {
-            Role::Tether => plan.tether = Some(p),
-            Role::Satellite => plan.satellite = Some(p),
-        }
-    }
-    Ok(plan)
+    Ok(plant_sim::policies::plan_policies(
+        &args.policy_args(),
+        scenario,
+    )?)
 }

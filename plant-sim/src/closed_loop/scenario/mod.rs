@@ -3,7 +3,7 @@
 //! Every key is optional and takes the default of the paper's 100 s deployment. An unknown key,
 //! a wrong array length, a non-finite or non-physical value is refused with a message that
 //! names the key, the value and what is allowed.
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
@@ -47,6 +47,28 @@ pub struct Scenario {
     pub pass: PassCriteria,
     /// How a software-in-the-loop run handles faults (`[sil]`).
     pub sil: SilSettings,
+    /// Which start policies fly (`[policies]`); by default the shipped ones.
+    pub policies: ScenarioPolicies,
+}
+
+/// Where one slot's start policy comes from (`[policies] tether = ..`, `satellite = ..`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum PolicySource {
+    /// `"default"` (or no key): the shipped `policies/<role>.policy`, when it exists.
+    #[default]
+    Default,
+    /// `"none"`: that level flies PD alone.
+    None,
+    /// A file (a relative path is taken from the scenario file's folder).
+    File(PathBuf),
+}
+
+/// The `[policies]` table: what flies with the PD law, in `simulate` and `sil run` alike
+/// (their `--tether-policy`, `--satellite-policy` and `--pd-only` flags override it).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ScenarioPolicies {
+    pub tether: PolicySource,
+    pub satellite: PolicySource,
 }
 
 /// The `[pass]` table: limits a run's figures must stay within. An absent key is not checked.
@@ -125,6 +147,14 @@ impl Scenario {
             source,
         })?;
         let mut s = Scenario::from_toml_str(&text, &path.display().to_string())?;
+        let dir = path.parent().unwrap_or(Path::new(""));
+        for slot in [&mut s.policies.tether, &mut s.policies.satellite] {
+            if let PolicySource::File(f) = slot {
+                if f.is_relative() {
+                    *f = dir.join(&*f);
+                }
+            }
+        }
         if s.name.is_empty() {
             s.name = path
                 .file_stem()
@@ -223,6 +253,20 @@ impl Scenario {
         let initial = initial_state(&raw.initial, &params)?;
         let pass = pass_criteria(&raw.pass)?;
         let sil = sil_settings(&raw.sil)?;
+        let source = |key: &str, v: &Option<String>| match v.as_deref() {
+            None | Some("default") => Ok(PolicySource::Default),
+            Some("none") => Ok(PolicySource::None),
+            Some("") => Err(invalid(
+                key,
+                "\"\"",
+                "use \"default\" (the shipped policy), \"none\" (PD alone) or a policy file",
+            )),
+            Some(f) => Ok(PolicySource::File(PathBuf::from(f))),
+        };
+        let policies = ScenarioPolicies {
+            tether: source("policies.tether", &raw.policies.tether)?,
+            satellite: source("policies.satellite", &raw.policies.satellite)?,
+        };
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,
@@ -237,6 +281,7 @@ impl Scenario {
             initial,
             pass,
             sil,
+            policies,
         })
     }
 
@@ -305,6 +350,23 @@ impl Scenario {
 mod tests {
     use super::*;
     use controller::Reference;
+
+    #[test]
+    fn the_policies_table_says_what_flies_and_defaults_to_the_shipped_policies() {
+        let s = Scenario::from_toml_str("", "t.toml").unwrap();
+        assert_eq!(s.policies, ScenarioPolicies::default());
+        let s = Scenario::from_toml_str(
+            "[policies]\ntether = \"none\"\nsatellite = \"sat.policy\"\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(s.policies.tether, PolicySource::None);
+        assert_eq!(
+            s.policies.satellite,
+            PolicySource::File(PathBuf::from("sat.policy"))
+        );
+        assert!(refuse("[policies]\ntether = \"\"\n").contains("policies.tether"));
+    }
 
     fn refuse(text: &str) -> String {
         Scenario::from_toml_str(text, "test.toml")

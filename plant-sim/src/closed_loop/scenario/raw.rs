@@ -27,6 +27,15 @@ pub(super) struct RawScenario {
     pub(super) pass: RawPass,
     #[serde(default)]
     pub(super) sil: RawSil,
+    #[serde(default)]
+    pub(super) policies: RawPolicies,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPolicies {
+    pub(super) tether: Option<String>,
+    pub(super) satellite: Option<String>,
 }
 
 #[derive(Debug, Default, Deserialize)]

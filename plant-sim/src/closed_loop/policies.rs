@@ -1,0 +1,312 @@
+//! Which policies fly: the scenario's `[policies]` table, the `--tether-policy`,
+//! `--satellite-policy`, `--pd-only` and `--policy-dir` flags, and the shipped `policies/`
+//! files. `plant-sim simulate` and `sil run` plan the same way, so one scenario flies the same
+//! controller in both.
+use std::path::{Path, PathBuf};
+
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
+use controller::{Controller, Mode};
+use msgs::policy::Role;
+use serde_json::{json, Value};
+
+use crate::scenario::{PolicySource, Scenario};
+
+/// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PolicyArgs {
+    /// Tether policy file the controller starts with (PD + policy, Eq. 12).
+    pub tether_policy: Option<PathBuf>,
+    /// Satellite policy file the controller starts with.
+    pub satellite_policy: Option<PathBuf>,
+    /// PD baseline only: no policies (and, in SIL, no swap service).
+    pub pd_only: bool,
+    /// Folder of the default policies instead of the shipped `policies/`.
+    pub policy_dir: Option<PathBuf>,
+}
+
+/// Why the start policies cannot fly.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PolicyError {
+    /// A start policy cannot be read.
+    Unreadable { what: String, error: String },
+    /// A start policy is not a valid policy for its slot.
+    Invalid {
+        what: String,
+        role: Role,
+        flag: &'static str,
+        error: String,
+    },
+}
+
+impl std::fmt::Display for PolicyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PolicyError::Unreadable { what, error } => write!(f, "{what} cannot be read: {error}"),
+            PolicyError::Invalid {
+                what,
+                role,
+                flag,
+                error,
+            } => write!(
+                f,
+                "{what} is not a valid {role} policy: {error}. Check it with `controller policy \
+                 verify FILE --role {role}`; fly another with {flag} FILE, or the baseline with \
+                 --pd-only"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for PolicyError {}
+
+/// A policy the controller starts with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StartPolicy {
+    pub role: Role,
+    pub file: PathBuf,
+    /// The policy's hash (CRC-32), as `controller policy inspect` prints it.
+    pub hash: u32,
+    /// `"default"` (the shipped `policies/` file) or the flag that named it.
+    pub source: &'static str,
+}
+
+/// The policies a run starts with, and why a slot is empty.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PolicyPlan {
+    pub pd_only: bool,
+    pub tether: Option<StartPolicy>,
+    pub satellite: Option<StartPolicy>,
+    /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
+    pub notes: Vec<String>,
+}
+
+impl PolicyPlan {
+    /// The trace's `policy` column at step 0 ([`msgs::policy::pair_hash`]).
+    pub fn pair_hash(&self) -> u32 {
+        msgs::policy::pair_hash(
+            self.tether.as_ref().map(|p| p.hash),
+            self.satellite.as_ref().map(|p| p.hash),
+        )
+    }
+
+    /// `summary.json`'s `policies`.
+    pub fn to_json(&self) -> Value {
+        let slot = |p: &Option<StartPolicy>| {
+            p.as_ref().map_or(Value::Null, |p| {
+                json!({"file": shown(&p.file), "hash": format!("{:08x}", p.hash),
+                       "source": p.source})
+            })
+        };
+        json!({
+            "pd_only": self.pd_only,
+            "tether": slot(&self.tether),
+            "satellite": slot(&self.satellite),
+            "trace_policy_at_start": format!("{:08x}", self.pair_hash()),
+            "notes": self.notes,
+        })
+    }
+
+    /// One line for the short report: what flew.
+    pub fn line(&self) -> String {
+        if self.pd_only {
+            return "policies: none (--pd-only: the PD baseline)".into();
+        }
+        let slot = |p: &Option<StartPolicy>, pd: &str| {
+            p.as_ref().map_or_else(
+                || format!("none ({pd} on PD alone)"),
+                |p| format!("{} {:08x} ({})", shown(&p.file), p.hash, p.source),
+            )
+        };
+        format!(
+            "policies: tether {}, satellite {}",
+            slot(&self.tether, "reels"),
+            slot(&self.satellite, "thrusters")
+        )
+    }
+}
+
+/// `p` relative to the current folder when it is inside it (as a user would type it).
+pub fn shown(p: &Path) -> String {
+    let canon = p.canonicalize().ok().or_else(|| {
+        let parent = p.parent()?.canonicalize().ok()?;
+        Some(parent.join(p.file_name()?))
+    });
+    let canon = canon.unwrap_or_else(|| p.to_path_buf());
+    std::env::current_dir()
+        .ok()
+        .and_then(|d| d.canonicalize().ok())
+        .and_then(|d| canon.strip_prefix(d).ok().map(Path::to_path_buf))
+        .unwrap_or(canon)
+        .display()
+        .to_string()
+}
+
+/// Where `sil run` looks for the shipped policy `policies/NAME`, in order: the workspace this
+/// binary was built from, the workspace around the binary (`target/<profile>/../../`), the
+/// current folder. With `--policy-dir DIR`: `DIR/NAME` only.
+pub fn default_policy_candidates(dir: Option<&Path>, name: &str) -> Vec<PathBuf> {
+    if let Some(d) = dir {
+        return vec![d.join(name)];
+    }
+    let mut v = vec![Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("policies")
+        .join(name)];
+    if let Ok(exe) = std::env::current_exe() {
+        if let Some(dir) = exe.parent() {
+            v.push(dir.join("../../policies").join(name));
+        }
+    }
+    v.push(Path::new("policies").join(name));
+    v
+}
+
+/// The shipped policy `policies/NAME`, if there is one.
+pub fn default_policy(dir: Option<&Path>, name: &str) -> Option<PathBuf> {
+    default_policy_candidates(dir, name)
+        .into_iter()
+        .find(|p| p.is_file())
+}
+
+/// The policies a run starts with: `--pd-only` none; otherwise each slot from its flag, else
+/// from the scenario's `[policies]` table, else (`"default"`) the shipped
+/// `policies/tether.policy` / `policies/satellite.policy` when it exists (a missing one leaves
+/// that level on PD, with a note; `"none"` leaves it on PD on purpose). Every file is read and verified for its role
+/// before anything starts; a bad one is an error naming the file and what to do.
+pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPlan, PolicyError> {
+    let mut plan = PolicyPlan {
+        pd_only: args.pd_only,
+        ..PolicyPlan::default()
+    };
+    if args.pd_only {
+        plan.notes
+            .push("--pd-only: the PD baseline alone, no policies and no swap service".into());
+        return Ok(plan);
+    }
+    let open_loop = scenario.controller_config().mode == Mode::None;
+    for (role, flag, given, in_scenario, name, level) in [
+        (
+            Role::Tether,
+            "--tether-policy",
+            &args.tether_policy,
+            &scenario.policies.tether,
+            "tether.policy",
+            "the reels",
+        ),
+        (
+            Role::Satellite,
+            "--satellite-policy",
+            &args.satellite_policy,
+            &scenario.policies.satellite,
+            "satellite.policy",
+            "the thrusters",
+        ),
+    ] {
+        let given = match (given, in_scenario) {
+            (Some(f), _) => Some((f.clone(), flag)),
+            (None, PolicySource::File(f)) => Some((f.clone(), "scenario [policies]")),
+            (None, PolicySource::None) => {
+                plan.notes.push(format!(
+                    "no {role} policy: the scenario's [policies] {role} = \"none\", {level} fly \
+                     PD alone"
+                ));
+                continue;
+            }
+            (None, PolicySource::Default) => None,
+        };
+        let (file, source) = match given {
+            Some(f) => f,
+            None if open_loop => {
+                plan.notes.push(format!(
+                    "no default {role} policy: the scenario flies no controller \
+                     (controller = \"none\")"
+                ));
+                continue;
+            }
+            None => match default_policy(args.policy_dir.as_deref(), name) {
+                Some(p) => (p.canonicalize().unwrap_or(p), "default"),
+                None => {
+                    let looked = default_policy_candidates(args.policy_dir.as_deref(), name)
+                        .first()
+                        .map(|p| shown(p))
+                        .unwrap_or_default();
+                    plan.notes.push(format!(
+                        "no {role} policy at {looked}: {level} fly PD alone (pass {flag} FILE \
+                         to fly one)"
+                    ));
+                    continue;
+                }
+            },
+        };
+        let what = if source == "default" {
+            format!("the default {role} policy {}", shown(&file))
+        } else {
+            format!("{flag} {}", file.display())
+        };
+        let bytes = controller::policy_cli::read_policy_file(&file).map_err(|e| {
+            PolicyError::Unreadable {
+                what: what.clone(),
+                error: e.to_string(),
+            }
+        })?;
+        let (_, hash) = controller::policy_cli::verify(&bytes, Some(role)).map_err(|e| {
+            PolicyError::Invalid {
+                what: what.clone(),
+                role,
+                flag,
+                error: e.to_string(),
+            }
+        })?;
+        let p = StartPolicy {
+            role,
+            file,
+            hash,
+            source,
+        };
+        match role {
+            Role::Tether => plan.tether = Some(p),
+            Role::Satellite => plan.satellite = Some(p),
+        }
+    }
+    Ok(plan)
+}
+
+impl PolicyPlan {
+    /// Loads the planned policies into `controller` (as `controller run` does with
+    /// `--tether-policy` / `--satellite-policy`).
+    pub fn activate(&self, controller: &mut Controller) -> Result<(), PolicyError> {
+        for p in [&self.tether, &self.satellite].into_iter().flatten() {
+            let what = format!("{} {}", p.source, p.file.display());
+            let bytes = controller::policy_cli::read_policy_file(&p.file).map_err(|e| {
+                PolicyError::Unreadable {
+                    what: what.clone(),
+                    error: e.to_string(),
+                }
+            })?;
+            let invalid = |e: controller::core::policy::LoadError| PolicyError::Invalid {
+                what: what.clone(),
+                role: p.role,
+                flag: match p.role {
+                    Role::Tether => "--tether-policy",
+                    Role::Satellite => "--satellite-policy",
+                },
+                error: e.to_string(),
+            };
+            let policy = match p.role {
+                Role::Tether => {
+                    let mut m = TetherMlp::boxed();
+                    m.load_bytes(&bytes).map_err(invalid)?;
+                    AnyPolicy::Tether(m)
+                }
+                Role::Satellite => {
+                    let mut m = SatelliteMlp::boxed();
+                    m.load_bytes(&bytes).map_err(invalid)?;
+                    AnyPolicy::Satellite(m)
+                }
+            };
+            controller.activate(policy);
+        }
+        Ok(())
+    }
+}
