@@ -1,6 +1,7 @@
 //! What `sil` asks of the operating system: scheduling, CPU affinity, signals, run conditions.
 //! Every request reports whether the OS granted it; a refusal never stops a run.
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Once, OnceLock};
 
 use serde::Serialize;
 
@@ -67,28 +68,32 @@ pub fn signal(pid: u32, signal: i32) {
     let _ = unsafe { libc::kill(pid as i32, signal) };
 }
 
-static STOP_SIGNAL: AtomicI32 = AtomicI32::new(0);
-
-extern "C" fn note_signal(sig: libc::c_int) {
-    STOP_SIGNAL.store(sig, Ordering::SeqCst);
+/// The stop signal caught so far (0: none), set by signal-hook's handler.
+fn stop_flag() -> &'static Arc<AtomicUsize> {
+    static FLAG: OnceLock<Arc<AtomicUsize>> = OnceLock::new();
+    FLAG.get_or_init(|| Arc::new(AtomicUsize::new(0)))
 }
 
-/// Catches SIGINT and SIGTERM from now on: they set a flag that [`stop_signal`] reads.
+/// Catches SIGINT and SIGTERM from now on: they set a flag that [`stop_signal`] reads. A
+/// signal that cannot be caught is reported (sil then stops as the signal's default says).
 pub fn catch_stop_signals() {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: `note_signal` is async-signal-safe (one atomic store) and has the C ABI a
-        // handler needs; `signal` installs it for a valid signal number.
-        unsafe {
-            libc::signal(sig, note_signal as *const () as libc::sighandler_t);
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            if let Err(e) =
+                signal_hook::flag::register_usize(sig, Arc::clone(stop_flag()), sig as usize)
+            {
+                eprintln!("sil: cannot catch signal {sig} ({e}); it will stop sil at once");
+            }
         }
-    }
+    });
 }
 
 /// The SIGINT/SIGTERM caught so far, if any.
 pub fn stop_signal() -> Option<i32> {
-    match STOP_SIGNAL.load(Ordering::SeqCst) {
+    match stop_flag().load(Ordering::SeqCst) {
         0 => None,
-        s => Some(s),
+        s => Some(s as i32),
     }
 }
 

@@ -122,7 +122,7 @@ mod serve_cmd {
         #[arg(long)]
         scenario: Option<PathBuf>,
         /// `lockstep` (deterministic, as fast as the pair goes) or `realtime` (dt of wall time per step).
-        #[arg(long, default_value = "lockstep")]
+        #[arg(long, value_enum, default_value_t = TimeMode::Lockstep)]
         mode: TimeMode,
         /// Simulated time [s] instead of the scenario's duration.
         #[arg(long, value_name = "SECONDS")]

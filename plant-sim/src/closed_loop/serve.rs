@@ -23,24 +23,22 @@ use crate::runner::Recorder;
 use crate::scenario::{SafeCommand, Scenario};
 use crate::simulation::Simulation;
 
-/// How simulated time relates to the wall clock.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// How simulated time relates to the wall clock (`--mode`; `--help` lists the choices).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum TimeMode {
+    /// As fast as the pair can go, deterministic.
     Lockstep,
+    /// One step per dt of wall time.
     Realtime,
 }
 
-impl std::str::FromStr for TimeMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "lockstep" => Ok(TimeMode::Lockstep),
-            "realtime" => Ok(TimeMode::Realtime),
-            other => Err(format!(
-                "mode {other:?} is not known: use `lockstep` (as fast as the pair can go, \
-                 deterministic) or `realtime` (one step per dt of wall time)"
-            )),
+impl TimeMode {
+    /// The word `--mode` takes.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TimeMode::Lockstep => "lockstep",
+            TimeMode::Realtime => "realtime",
         }
     }
 }

@@ -27,7 +27,7 @@ enum Cmd {
         #[arg(long)]
         scenario: Option<PathBuf>,
         /// `lockstep` (deterministic, as fast as the pair goes) or `realtime` (dt per step).
-        #[arg(long, default_value = "lockstep")]
+        #[arg(long, value_enum, default_value_t = TimeMode::Lockstep)]
         mode: TimeMode,
         /// Simulated time [s] instead of the scenario's duration.
         #[arg(long, value_name = "SECONDS")]
@@ -43,7 +43,7 @@ enum Cmd {
         busy_poll: bool,
         /// CPU pinning: `auto` (one CPU for both in event-driven lockstep and with --rt),
         /// `none`, or a CPU number for both.
-        #[arg(long, default_value = "auto")]
+        #[arg(long, default_value = "auto", value_parser = PinParser)]
         pin: Pin,
         /// Folder of the plant-sim and controller binaries (default: beside sil).
         #[arg(long)]
@@ -73,6 +73,39 @@ enum Cmd {
         #[arg(long, value_name = "SECONDS:FILE", value_parser = parse_swap)]
         swap: Vec<(f64, PathBuf)>,
     },
+}
+
+/// `--pin`: `auto`, `none` or a CPU number; `--help` lists them.
+#[derive(Clone)]
+struct PinParser;
+
+impl clap::builder::TypedValueParser for PinParser {
+    type Value = Pin;
+
+    fn parse_ref(
+        &self,
+        _cmd: &clap::Command,
+        _arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<Pin, clap::Error> {
+        let s = value.to_str().unwrap_or_default();
+        s.parse::<Pin>()
+            .map_err(|e| clap::Error::raw(clap::error::ErrorKind::InvalidValue, format!("{e}\n")))
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        use clap::builder::PossibleValue;
+        Some(Box::new(
+            [
+                PossibleValue::new("auto"),
+                PossibleValue::new("none"),
+                PossibleValue::new("CPU").help("a CPU number, for both processes"),
+            ]
+            .into_iter(),
+        ))
+    }
 }
 
 /// `SECONDS:FILE` of `--swap`.

@@ -16,9 +16,9 @@ pub struct Args {
     /// The run's service prefix (`<prefix>/state`, `<prefix>/command`), as `sil` chose it.
     #[arg(long)]
     prefix: String,
-    /// Control law: `pd` (PD baseline) or `none` (every command zero).
-    #[arg(long, default_value = "pd", value_parser = ["pd", "none"])]
-    mode: String,
+    /// Control law.
+    #[arg(long, value_enum, default_value_t = ModeArg::Pd)]
+    mode: ModeArg,
     /// PD gains kp1,kd1,kp2,kd2 [V/m, V s/m, 1/s^2, 1/s].
     #[arg(long, value_name = "KP1,KD1,KP2,KD2", value_delimiter = ',')]
     gains: Option<Vec<f64>>,
@@ -57,6 +57,15 @@ pub struct Args {
     /// controller to PD only [s] (at the 10 ms control period).
     #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
     monitor_saturation: f64,
+}
+
+/// `--mode` (`--help` lists the choices).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ModeArg {
+    /// The PD baseline (plus the policies that are loaded).
+    Pd,
+    /// Every command zero (open loop).
+    None,
 }
 
 /// Loads the start-up policies named on the command line into `controller`.
@@ -140,10 +149,9 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         )
         .into());
     }
-    let mode = if args.mode == "none" {
-        Mode::None
-    } else {
-        Mode::Pd
+    let mode = match args.mode {
+        ModeArg::Pd => Mode::Pd,
+        ModeArg::None => Mode::None,
     };
     if args.rt {
         if let Err(e) = msgs::ipc::clock::lock_memory() {
