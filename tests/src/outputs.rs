@@ -542,12 +542,19 @@ fn report_md(
         }
     }
     let _ = writeln!(s, "\n## Timing [us]\n\n| latency | count | min | p50 | p99 | p99.9 | max |\n|---|---|---|---|---|---|---|");
+    let lockstep = ctx.args.mode == TimeMode::Lockstep;
     for (name, l) in lat {
-        let _ = writeln!(
-            s,
-            "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
-            l.count, l.min, l.p50, l.p99, l.p999, l.max
-        );
+        let _ = if l.count > 0 {
+            writeln!(
+                s,
+                "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                l.count, l.min, l.p50, l.p99, l.p999, l.max
+            )
+        } else if *name == "machine_floor_us" && lockstep {
+            writeln!(s, "| {name} | not measured in lockstep | | | | | |")
+        } else {
+            writeln!(s, "| {name} | no samples | | | | | |")
+        };
     }
     let c = &ctx.conditions;
     let _ = writeln!(s, "\n## Conditions\n");

@@ -9,6 +9,7 @@ use plotters::prelude::*;
 
 use crate::launcher::TimingRow;
 use crate::stats::{Latency, BIN_EDGES_US};
+use plant_sim::timing::Applied;
 use plant_sim::trace::TraceFile;
 
 type DynErr = Box<dyn std::error::Error>;
@@ -128,14 +129,103 @@ fn cols(trace: &Trace, names: &[&'static str]) -> Vec<(&'static str, Vec<f64>)> 
     names.iter().map(|n| (*n, trace.col(n).to_vec())).collect()
 }
 
-fn histograms(path: &Path, lat: &[(&str, Latency)]) -> Result<(), DynErr> {
+/// Round trip and controller wake-up of every answered step against the simulated time
+/// t = k dt [us], on a log axis: a stall shows as a spike at its place in the run.
+fn latency_strip(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    rows: &[TimingRow],
+    dt: f64,
+) -> Result<(), DynErr> {
+    let us = |a: u64, b: u64| (a as f64 - b as f64) * 1e-3;
+    let answered: Vec<&TimingRow> = rows
+        .iter()
+        .filter(|r| r.applied == Applied::Answer)
+        .collect();
+    let series: [(&str, Vec<(f64, f64)>); 2] = [
+        (
+            "round_trip_us",
+            answered
+                .iter()
+                .map(|r| {
+                    (
+                        r.step as f64 * dt,
+                        us(r.plant_received_ns, r.state_published_ns),
+                    )
+                })
+                .collect(),
+        ),
+        (
+            "controller_wake_us",
+            answered
+                .iter()
+                .map(|r| {
+                    (
+                        r.step as f64 * dt,
+                        us(r.ctrl_received_ns, r.state_published_ns),
+                    )
+                })
+                .collect(),
+        ),
+    ];
+    let ys = || series.iter().flat_map(|(_, v)| v.iter().map(|p| p.1));
+    let lo = ys().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
+    let hi = ys().fold(0.0, f64::max);
+    let t_end = rows.last().map_or(1.0, |r| r.step as f64 * dt).max(dt);
+    if !(lo.is_finite() && hi > 0.0) {
+        return Ok(());
+    }
+    let mut chart = ChartBuilder::on(area)
+        .caption("Latency over the run (each answered step)", (FONT, 16))
+        .margin(8)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_end, (lo * 0.8..hi * 1.25).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("simulated time t = k dt [s]")
+        .y_desc("[us] (log)")
+        .label_style((FONT, 11))
+        .draw()?;
+    for (i, (name, pts)) in series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(
+                pts.iter()
+                    .filter(|p| p.1 > 0.0)
+                    .map(|&p| Circle::new(p, 1, color.filled())),
+            )?
+            .label(*name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 3), (x + 12, y + 3)], color.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 12))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
+/// The latency histograms (a log count axis, as OSADL's latency plots draw them, so the rare
+/// slow samples stay visible) and, below, the latency over the run.
+fn histograms(
+    path: &Path,
+    lat: &[(&str, Latency)],
+    rows: &[TimingRow],
+    dt: f64,
+) -> Result<(), DynErr> {
     let shown: Vec<&(&str, Latency)> = lat.iter().filter(|(_, l)| l.count > 0).collect();
     if shown.is_empty() {
         return Ok(());
     }
-    let root = BitMapBackend::new(path, (1100, 300 * shown.len() as u32)).into_drawing_area();
+    let strip = !rows.is_empty();
+    let panels = shown.len() + usize::from(strip);
+    let root = BitMapBackend::new(path, (1100, 300 * panels as u32)).into_drawing_area();
     root.fill(&WHITE)?;
-    let areas = root.split_evenly((shown.len(), 1));
+    let areas = root.split_evenly((panels, 1));
+    if strip {
+        latency_strip(&areas[shown.len()], rows, dt)?;
+    }
     let nbins = BIN_EDGES_US.len() as u32 + 1;
     for (i, (area, (name, l))) in areas.iter().zip(&shown).enumerate() {
         let max = l
@@ -144,7 +234,7 @@ fn histograms(path: &Path, lat: &[(&str, Latency)]) -> Result<(), DynErr> {
             .map(|b| b.count)
             .max()
             .unwrap_or(1)
-            .max(1);
+            .max(1) as f64;
         let title = format!(
             "{name}: p50 {:.1}, p99 {:.1}, max {:.1} us ({} samples)",
             l.p50, l.p99, l.max, l.count
@@ -154,7 +244,10 @@ fn histograms(path: &Path, lat: &[(&str, Latency)]) -> Result<(), DynErr> {
             .margin(8)
             .x_label_area_size(40)
             .y_label_area_size(70)
-            .build_cartesian_2d((0u32..nbins).into_segmented(), 0u64..max + max / 10 + 1)?;
+            .build_cartesian_2d(
+                (0u32..nbins).into_segmented(),
+                (0.5f64..max * 2.0).log_scale(),
+            )?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -171,7 +264,7 @@ fn histograms(path: &Path, lat: &[(&str, Latency)]) -> Result<(), DynErr> {
                 SegmentValue::Last => String::new(),
             })
             .x_desc("latency bin [us]")
-            .y_desc("samples")
+            .y_desc("samples (log)")
             .label_style((FONT, 11))
             .draw()?;
         let color = COLORS[i % COLORS.len()];
@@ -179,11 +272,13 @@ fn histograms(path: &Path, lat: &[(&str, Latency)]) -> Result<(), DynErr> {
             Histogram::vertical(&chart)
                 .style(color.filled())
                 .margin(3)
+                .baseline(0.5)
                 .data(
                     l.histogram
                         .iter()
                         .enumerate()
-                        .map(|(j, b)| (j as u32, b.count)),
+                        .filter(|(_, b)| b.count > 0)
+                        .map(|(j, b)| (j as u32, b.count as f64)),
                 ),
         )?;
     }
@@ -193,12 +288,7 @@ fn histograms(path: &Path, lat: &[(&str, Latency)]) -> Result<(), DynErr> {
 
 /// Writes the plots into `out` and returns their file names; a plot that fails is skipped
 /// with a warning on stderr.
-pub fn write_all(
-    out: &Path,
-    _rows: &[TimingRow],
-    lat: &[(&str, Latency)],
-    _dt: f64,
-) -> Vec<String> {
+pub fn write_all(out: &Path, rows: &[TimingRow], lat: &[(&str, Latency)], dt: f64) -> Vec<String> {
     register_font();
     let mut written = Vec::new();
     let mut attempt = |name: &str, f: &dyn Fn(&Path) -> Result<(), DynErr>| match f(&out.join(name))
@@ -263,6 +353,6 @@ pub fn write_all(
             )
         });
     }
-    attempt("timing.png", &|p| histograms(p, lat));
+    attempt("timing.png", &|p| histograms(p, lat, rows, dt));
     written
 }
