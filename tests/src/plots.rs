@@ -1,4 +1,4 @@
-//! PNG plots of a SIL run (plotters, bitmap backend, a font shipped in `tests/assets/`: no
+//! PNG plots of a SIL run (plotters, bitmap backend, a font shipped in the workspace's `assets/`: no
 //! system font or library is needed).
 use std::collections::HashMap;
 use std::path::Path;
@@ -15,7 +15,7 @@ use plant_sim::trace::TraceFile;
 type DynErr = Box<dyn std::error::Error>;
 
 const FONT: &str = "sans-serif";
-static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
+static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
 
 fn register_font() {
     static ONCE: Once = Once::new();
