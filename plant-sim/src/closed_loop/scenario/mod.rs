@@ -366,6 +366,18 @@ mod tests {
             PolicySource::File(PathBuf::from("sat.policy"))
         );
         assert!(refuse("[policies]\ntether = \"\"\n").contains("policies.tether"));
+        // From a file, a relative policy path is the scenario folder's.
+        let dir = std::env::temp_dir().join(format!("ttfs-scen-pol-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("s.toml");
+        std::fs::write(&f, "[policies]\ntether = \"p/t.policy\"\n").unwrap();
+        let s = Scenario::load(&f).unwrap();
+        assert_eq!(
+            s.policies.tether,
+            PolicySource::File(dir.join("p/t.policy"))
+        );
+        assert_eq!(s.policies.satellite, PolicySource::Default);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     fn refuse(text: &str) -> String {
