@@ -7,7 +7,7 @@ use plant_sim::timing::TimingFile;
 use plant_sim::trace::TraceFile;
 use serde_json::{json, Value};
 
-use crate::launcher::{latencies, Collected, RunResult};
+use crate::launcher::{latencies, Collected, LaunchError, RunResult};
 use crate::stats::Latency;
 
 /// What the trace holds: its rows and how many values are not finite.
@@ -132,7 +132,7 @@ fn drop_steady_figures(report: &mut Value) {
 }
 
 /// Writes every output file of the run and prints the short report.
-pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
+pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let out = ctx.out;
     let plant: Value = std::fs::read_to_string(out.join("plant.json"))
         .ok()
@@ -277,7 +277,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
     let timing = Value::Object(timing);
     let write = |name: &str, text: String| {
         let p = out.join(name);
-        std::fs::write(&p, text).map_err(|e| format!("cannot write {}: {e}", p.display()))
+        std::fs::write(&p, text).map_err(|e| LaunchError::io("write", p.display(), e))
     };
     write(
         "summary.json",

@@ -36,8 +36,6 @@ pub enum LaunchError {
     },
     /// A child process could not be waited for.
     Wait(std::io::Error),
-    /// The run's output files could not be written.
-    Outputs(String),
 }
 
 impl LaunchError {
@@ -86,7 +84,6 @@ impl fmt::Display for LaunchError {
                 write!(f, "cannot start {}: {source}", binary.display())
             }
             LaunchError::Wait(e) => write!(f, "{e}"),
-            LaunchError::Outputs(e) => f.write_str(e),
         }
     }
 }

@@ -343,7 +343,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         floor_us,
         conditions,
     };
-    crate::outputs::write_all(ctx).map_err(LaunchError::Outputs)
+    crate::outputs::write_all(ctx)
 }
 
 /// What the launcher hands to the output writers.
