@@ -3,11 +3,11 @@
 //! A sender (`controller push-policy`, `sil run --swap`, `trainer ... --push`) sends a policy
 //! file as a `[u8]` request on the iceoryx2 request-response service `<prefix>/policy`. The
 //! controller's **loader thread** (off the control path) decodes and validates it
-//! ([`Mlp::load`]: format, CRC, role, shapes, finite weights, bounds, behaviour on canned
+//! ([`Mlp::load`](crate::core::policy::Mlp::load): format, CRC, role, shapes, finite weights, bounds, behaviour on canned
 //! observations) into an inactive buffer, then hands it to the control thread over a bounded
-//! channel. The control loop's [`BetweenSteps`] hook ([`SwapHook`]) activates it between two
+//! channel. The control loop's [`BetweenSteps`](crate::shell::run::BetweenSteps) hook ([`SwapHook`]) activates it between two
 //! steps (never inside one, never blocking: a `try_recv` and a pointer swap) and hands the
-//! displaced buffer back. The loader then acknowledges the sender with a [`PolicyAck`]
+//! displaced buffer back. The loader then acknowledges the sender with a [`PolicyAck`](msgs::policy::PolicyAck)
 //! (accepted at step k, or rejected with the reason) and records the outcome
 //! ([`SwapRecord`]). A rejected policy never reaches the control thread: the active one keeps
 //! running and no step is missed.
