@@ -3,9 +3,11 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use plant_sim::serve::TimeMode;
+use plant_sim::timing::TimingFile;
+use plant_sim::trace::TraceFile;
 use serde_json::{json, Value};
 
-use crate::launcher::{latencies, read_timing, Collected, RunResult};
+use crate::launcher::{latencies, Collected, LaunchError, RunResult};
 use crate::stats::Latency;
 
 /// What the trace holds: its rows and how many values are not finite.
@@ -14,24 +16,23 @@ pub struct TraceCheck {
     pub rows: u64,
     pub non_finite: u64,
     pub safe_rows: u64,
+    /// Lines that are not rows, a torn last line (a killed plant) aside.
+    pub malformed: u64,
 }
 
 /// Counts the rows of a trace and its non-finite values (NaN, inf).
 pub fn check_trace(path: &Path) -> TraceCheck {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    let mut c = TraceCheck::default();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let flags_col = header.iter().position(|h| *h == "flags");
-    for line in lines {
-        let fields: Vec<&str> = line.split(',').collect();
-        if fields.len() != header.len() {
-            continue; // a partial last line of a killed plant
-        }
+    let t = TraceFile::read(path).unwrap_or_default();
+    let mut c = TraceCheck {
+        malformed: t.skipped.iter().filter(|s| !s.torn).count() as u64,
+        ..TraceCheck::default()
+    };
+    let flags_col = t.column("flags");
+    for fields in &t.rows {
         c.rows += 1;
         c.non_finite += fields
             .iter()
-            .filter(|f| matches!(**f, "NaN" | "inf" | "-inf"))
+            .filter(|f| matches!(f.as_str(), "NaN" | "inf" | "-inf"))
             .count() as u64;
         if let Some(i) = flags_col {
             let flags: u32 = fields[i].parse().unwrap_or(0);
@@ -52,12 +53,15 @@ fn num(v: &Value, path: &[&str]) -> Option<f64> {
 }
 
 /// Checks the scenario's `[pass]` table; returns the failed criteria in words.
-fn pass_failures(ctx: &Collected, report: &Value, stats: &Value) -> Vec<String> {
+fn pass_failures(ctx: &Collected, report: &Value, stats: &Value, steady: bool) -> Vec<String> {
     let p = &ctx.scenario.pass;
     let mut f = Vec::new();
     let mut limit = |name: &str, limit: Option<f64>, value: Option<f64>, unit: &str| {
         if let Some(l) = limit {
             match value {
+                // A steady-state criterion (`max_*_error`) of a run that ended before
+                // settle_time is not checked; report.md says why.
+                None if !steady && name.ends_with("_error") => {}
                 Some(v) if v <= l => {}
                 Some(v) => f.push(format!(
                     "{name} = {v:.4} {unit} exceeds [pass] {name} = {l}"
@@ -99,8 +103,36 @@ fn pass_failures(ctx: &Collected, report: &Value, stats: &Value) -> Vec<String> 
     f
 }
 
+/// Why a run that reached simulated time `sim_s` has no steady-state figures (it ended before
+/// `settle_time`), or `None` when it has them.
+pub fn no_steady_state(sim_s: f64, settle_time: f64, dt: f64) -> Option<String> {
+    (sim_s < settle_time - 1e-9 * dt).then(|| {
+        format!(
+            "not available: the run ended at t = {sim_s} s, before the scenario's settle_time = \
+             {settle_time} s, so it has no steady state (run at least {settle_time} s, or set a \
+             smaller settle_time in the scenario)"
+        )
+    })
+}
+
+/// Sets the steady-state (`ss_*`) figures of a report to null.
+fn drop_steady_figures(report: &mut Value) {
+    let Some(r) = report.as_object_mut() else {
+        return;
+    };
+    for band in r.values_mut() {
+        if let Some(b) = band.as_object_mut() {
+            for (k, v) in b.iter_mut() {
+                if k.starts_with("ss_") {
+                    *v = Value::Null;
+                }
+            }
+        }
+    }
+}
+
 /// Writes every output file of the run and prints the short report.
-pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
+pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let out = ctx.out;
     let plant: Value = std::fs::read_to_string(out.join("plant.json"))
         .ok()
@@ -114,11 +146,36 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
         ctx.failures.push(format!("plant: {e}"));
     }
     let stats = plant.get("stats").cloned().unwrap_or(Value::Null);
-    let report = plant.get("report").cloned().unwrap_or(Value::Null);
-    let rows = read_timing(&out.join("timing.csv")).unwrap_or_default();
+    let mut report = plant.get("report").cloned().unwrap_or(Value::Null);
+    let timing_file = match TimingFile::read(&out.join("timing.csv")) {
+        Ok(t) => t,
+        Err(e) => {
+            ctx.failures
+                .push(format!("{e}: the run has no latency figures"));
+            TimingFile::default()
+        }
+    };
+    let timing_malformed: Vec<_> = timing_file.malformed().collect();
+    if let Some(first) = timing_malformed.first() {
+        ctx.failures.push(format!(
+            "timing.csv has {} malformed line(s), left out of the latency figures (first: line \
+             {}, {})",
+            timing_malformed.len(),
+            first.line,
+            first.why
+        ));
+    }
+    let timing_malformed = timing_malformed.len();
+    let rows = timing_file.rows;
     let trace = check_trace(&out.join("trace.csv"));
     let realtime = ctx.args.mode == TimeMode::Realtime;
     let steps_planned = ctx.scenario.steps + 1;
+    if trace.malformed > 0 {
+        ctx.failures.push(format!(
+            "the trace has {} malformed line(s) (not the torn last line of a killed plant)",
+            trace.malformed
+        ));
+    }
     if trace.non_finite > 0 {
         ctx.failures.push(format!(
             "the trace holds {} non-finite values",
@@ -131,11 +188,16 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
             trace.rows, steps_planned
         ));
     }
-    ctx.failures.extend(pass_failures(&ctx, &report, &stats));
+    let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
+    let no_steady = no_steady_state(sim_s, ctx.scenario.settle_time, ctx.scenario.dt);
+    if no_steady.is_some() {
+        drop_steady_figures(&mut report);
+    }
+    ctx.failures
+        .extend(pass_failures(&ctx, &report, &stats, no_steady.is_none()));
     let passed = ctx.failures.is_empty();
     let stat = |k: &str| stats.get(k).cloned().unwrap_or(Value::Null);
     let mode = if realtime { "realtime" } else { "lockstep" };
-    let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
     let plant_wall = num(&plant, &["wall_s"]);
     let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
     let monitor_trip = log
@@ -163,6 +225,8 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
         "trace_rows": trace.rows,
         "trace_safe_mode_rows": trace.safe_rows,
         "non_finite_trace_values": trace.non_finite,
+        "trace_malformed_lines": trace.malformed,
+        "timing_malformed_lines": timing_malformed,
         "wall_s": ctx.wall_s,
         "plant_loop_wall_s": plant_wall,
         "speedup_vs_realtime": plant_wall.map(|w| sim_s / w),
@@ -178,6 +242,10 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
         "policies": ctx.policies.to_json(),
         "policy_swaps": ctx.policy_swaps,
         "monitor_trip": monitor_trip,
+        "steady_state": {
+            "available": no_steady.is_none(),
+            "reason": no_steady,
+        },
         "report": report,
     });
     let lat = latencies(&rows, &ctx.floor_us, realtime);
@@ -209,7 +277,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, String> {
     let timing = Value::Object(timing);
     let write = |name: &str, text: String| {
         let p = out.join(name);
-        std::fs::write(&p, text).map_err(|e| format!("cannot write {}: {e}", p.display()))
+        std::fs::write(&p, text).map_err(|e| LaunchError::io("write", p.display(), e))
     };
     write(
         "summary.json",
@@ -333,7 +401,17 @@ fn short(
             swaps.len() - accepted
         );
     }
-    if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
+    let steady_reason = summary["steady_state"]["reason"].as_str();
+    if let (Some(r), Some(why)) = (
+        summary.get("report").filter(|r| !r.is_null()),
+        steady_reason,
+    ) {
+        let _ = writeln!(
+            s,
+            "  steady-state figures {why}; peak tension {:.3} N",
+            num(r, &["peak_tension"]).unwrap_or(f64::NAN)
+        );
+    } else if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
         let _ = writeln!(
             s,
             "  position error (t >= settle) max {:.4} m, tether length error max {:.4} m, peak tension {:.3} N",
@@ -427,6 +505,9 @@ fn report_md(
             "\n## Control figures (t >= settle_time = {} s)\n",
             ctx.scenario.settle_time
         );
+        if let Some(why) = summary["steady_state"]["reason"].as_str() {
+            let _ = writeln!(s, "Steady-state figures {why}.\n");
+        }
         let _ = writeln!(s, "| figure | value |\n|---|---|");
         for (name, path, unit) in [
             (
@@ -454,20 +535,26 @@ fn report_md(
             ("peak voltage (all t)", &["peak_voltage"][..], "V"),
             ("ISV (Eq. 63)", &["isv"][..], "m^2/s^3"),
         ] {
-            let _ = writeln!(
-                s,
-                "| {name} | {:.6} {unit} |",
-                num(r, path).unwrap_or(f64::NAN)
-            );
+            let _ = match num(r, path) {
+                Some(v) => writeln!(s, "| {name} | {v:.6} {unit} |"),
+                None => writeln!(s, "| {name} | not available |"),
+            };
         }
     }
     let _ = writeln!(s, "\n## Timing [us]\n\n| latency | count | min | p50 | p99 | p99.9 | max |\n|---|---|---|---|---|---|---|");
+    let lockstep = ctx.args.mode == TimeMode::Lockstep;
     for (name, l) in lat {
-        let _ = writeln!(
-            s,
-            "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
-            l.count, l.min, l.p50, l.p99, l.p999, l.max
-        );
+        let _ = if l.count > 0 {
+            writeln!(
+                s,
+                "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                l.count, l.min, l.p50, l.p99, l.p999, l.max
+            )
+        } else if *name == "machine_floor_us" && lockstep {
+            writeln!(s, "| {name} | not measured in lockstep | | | | | |")
+        } else {
+            writeln!(s, "| {name} | no samples | | | | | |")
+        };
     }
     let c = &ctx.conditions;
     let _ = writeln!(s, "\n## Conditions\n");
@@ -502,4 +589,26 @@ fn report_md(
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_shorter_than_settle_time_has_no_steady_state_and_says_why() {
+        assert_eq!(no_steady_state(10.0, 10.0, 0.01), None);
+        assert_eq!(
+            no_steady_state(5.0, 10.0, 0.01).unwrap(),
+            "not available: the run ended at t = 5 s, before the scenario's settle_time = 10 s, \
+             so it has no steady state (run at least 10 s, or set a smaller settle_time in the \
+             scenario)"
+        );
+        let mut r = json!({"position_error": {"max": 1.0, "ss_max_abs": 0.0}, "isv": 2.0});
+        drop_steady_figures(&mut r);
+        assert_eq!(
+            r,
+            json!({"position_error": {"max": 1.0, "ss_max_abs": null}, "isv": 2.0})
+        );
+    }
 }

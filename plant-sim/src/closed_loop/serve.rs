@@ -12,35 +12,33 @@
 use std::io::Write;
 use std::time::Duration;
 
-use controller::shell::clock::{monotonic_ns, sleep_until_ns};
-use controller::shell::link::{self, LinkError, PlantPorts, Role};
-use controller::shell::run::WaitMode;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::ListenerWaitError;
+use msgs::ipc::clock::{monotonic_ns, sleep_until_ns};
+use msgs::ipc::{self as link, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
 use serde::Serialize;
 
+use crate::runner::Recorder;
 use crate::scenario::{SafeCommand, Scenario};
-use crate::sim::{Recorder, Simulation};
+use crate::simulation::Simulation;
 
-/// How simulated time relates to the wall clock.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// How simulated time relates to the wall clock (`--mode`; `--help` lists the choices).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum TimeMode {
+    /// As fast as the pair can go, deterministic.
     Lockstep,
+    /// One step per dt of wall time.
     Realtime,
 }
 
-impl std::str::FromStr for TimeMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "lockstep" => Ok(TimeMode::Lockstep),
-            "realtime" => Ok(TimeMode::Realtime),
-            other => Err(format!(
-                "mode {other:?} is not known: use `lockstep` (as fast as the pair can go, \
-                 deterministic) or `realtime` (one step per dt of wall time)"
-            )),
+impl TimeMode {
+    /// The word `--mode` takes.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TimeMode::Lockstep => "lockstep",
+            TimeMode::Realtime => "realtime",
         }
     }
 }
@@ -148,20 +146,8 @@ fn link_err(what: &str, e: impl std::fmt::Debug) -> ServeError {
     })
 }
 
-/// The header of `timing.csv`; one row per step, monotonic nanoseconds (0 = did not happen).
-pub const TIMING_HEADER: &str = "step,deadline_ns,state_published_ns,ctrl_received_ns,\
-compute_ns,cmd_published_ns,plant_received_ns,applied";
-
-/// Which command was applied over a step, in `timing.csv`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Applied {
-    /// The controller's answer to this state.
-    Answer,
-    /// No answer: the last command held.
-    Hold,
-    /// No answer for `silent_periods`: the safe command.
-    Safe,
-}
+pub use crate::timing::TIMING_HEADER;
+use crate::timing::{Applied, TimingRow};
 
 struct Link {
     node: Node<link::Ipc>,
@@ -256,29 +242,7 @@ fn timing_row<T: Write>(
     answer: Option<(&Command, u64)>,
     applied: Applied,
 ) -> std::io::Result<()> {
-    // With an answer, its echo of the state's publish time: in lockstep a state may have been
-    // published again, and the answer tells which publication it saw.
-    let (sent, c, received) = match answer {
-        Some((c, r)) => (c.state_published_ns, c.received_ns, r),
-        None => (state.published_ns, 0, 0),
-    };
-    let (compute, published) = answer.map_or((0, 0), |(c, _)| (c.compute_ns, c.published_ns));
-    writeln!(
-        timing,
-        "{},{},{},{},{},{},{},{}",
-        state.step,
-        deadline_ns,
-        sent,
-        c,
-        compute,
-        published,
-        received,
-        match applied {
-            Applied::Answer => "answer",
-            Applied::Hold => "hold",
-            Applied::Safe => "safe",
-        }
-    )
+    TimingRow::of(deadline_ns, state, answer, applied).write(timing)
 }
 
 fn lockstep<W: Write, T: Write>(

@@ -3,15 +3,23 @@
 //! Every key is optional and takes the default of the paper's 100 s deployment. An unknown key,
 //! a wrong array length, a non-finite or non-physical value is refused with a message that
 //! names the key, the value and what is allowed.
-use std::fmt;
 use std::path::{Path, PathBuf};
 
-use controller::{ControllerConfig, Gains, Mode, Reference, ReferenceParams};
+use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
-use serde::Deserialize;
 
 use crate::dynamics::{Plant, Switches};
 use crate::params::Params;
+
+mod error;
+mod initial;
+mod raw;
+mod validate;
+
+pub use error::ScenarioError;
+use initial::initial_state;
+use raw::*;
+use validate::*;
 
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,6 +47,28 @@ pub struct Scenario {
     pub pass: PassCriteria,
     /// How a software-in-the-loop run handles faults (`[sil]`).
     pub sil: SilSettings,
+    /// Which start policies fly (`[policies]`); by default the shipped ones.
+    pub policies: ScenarioPolicies,
+}
+
+/// Where one slot's start policy comes from (`[policies] tether = ..`, `satellite = ..`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum PolicySource {
+    /// `"default"` (or no key): the shipped `policies/<role>.policy`, when it exists.
+    #[default]
+    Default,
+    /// `"none"`: that level flies PD alone.
+    None,
+    /// A file (a relative path is taken from the scenario file's folder).
+    File(PathBuf),
+}
+
+/// The `[policies]` table: what flies with the PD law, in `simulate` and `sil run` alike
+/// (their `--tether-policy`, `--satellite-policy` and `--pd-only` flags override it).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ScenarioPolicies {
+    pub tether: PolicySource,
+    pub satellite: PolicySource,
 }
 
 /// The `[pass]` table: limits a run's figures must stay within. An absent key is not checked.
@@ -97,179 +127,6 @@ impl Default for SilSettings {
     }
 }
 
-/// Why a scenario was refused.
-#[derive(Debug)]
-pub enum ScenarioError {
-    /// The file could not be read.
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    /// The file is not valid TOML or has a key or type this program does not know.
-    Parse { origin: String, message: String },
-    /// A value is out of its allowed range.
-    Invalid {
-        key: String,
-        value: String,
-        allowed: String,
-    },
-}
-
-impl fmt::Display for ScenarioError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ScenarioError::Io { path, source } => {
-                write!(f, "cannot read scenario {}: {source}", path.display())
-            }
-            ScenarioError::Parse { origin, message } => {
-                write!(f, "scenario {origin} is not valid: {}", message.trim_end())
-            }
-            ScenarioError::Invalid {
-                key,
-                value,
-                allowed,
-            } => write!(
-                f,
-                "scenario key `{key}` = {value} is not allowed: {allowed}"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for ScenarioError {}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawScenario {
-    name: Option<String>,
-    description: Option<String>,
-    duration: Option<f64>,
-    dt: Option<f64>,
-    controller: Option<String>,
-    settle_time: Option<f64>,
-    #[serde(default)]
-    gains: RawGains,
-    #[serde(default)]
-    disturbances: RawDisturbances,
-    #[serde(default)]
-    model: RawModel,
-    #[serde(default)]
-    initial: RawInitial,
-    #[serde(default)]
-    plant: Params,
-    #[serde(default)]
-    pass: RawPass,
-    #[serde(default)]
-    sil: RawSil,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawPass {
-    max_position_error: Option<f64>,
-    max_tether_length_error: Option<f64>,
-    max_peak_tension: Option<f64>,
-    max_missed_commands: Option<i64>,
-    max_safe_mode_steps: Option<i64>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawSil {
-    silent_periods: Option<i64>,
-    safe_command: Option<String>,
-    max_restarts: Option<i64>,
-    lockstep_timeout: Option<f64>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawGains {
-    kp1: Option<f64>,
-    kd1: Option<f64>,
-    kp2: Option<f64>,
-    kd2: Option<f64>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawDisturbances {
-    satellites: Option<bool>,
-    reels: Option<bool>,
-    delta_sign: Option<f64>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawModel {
-    orbit_terms: Option<bool>,
-    substeps: Option<i64>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawInitial {
-    start: Option<String>,
-    position_offset: Option<Vec<f64>>,
-    velocity_offset: Option<Vec<f64>>,
-    position: Option<Vec<f64>>,
-    velocity: Option<Vec<f64>>,
-    tether_length: Option<Vec<f64>>,
-    reel_speed: Option<Vec<f64>>,
-}
-
-fn invalid(key: &str, value: impl fmt::Display, allowed: &str) -> ScenarioError {
-    ScenarioError::Invalid {
-        key: key.to_string(),
-        value: value.to_string(),
-        allowed: allowed.to_string(),
-    }
-}
-
-fn finite_positive(key: &str, v: f64, unit: &str) -> Result<f64, ScenarioError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(invalid(key, v, &format!("must be finite and > 0 [{unit}]")))
-    }
-}
-
-fn finite_non_negative(key: &str, v: f64, unit: &str) -> Result<f64, ScenarioError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(invalid(
-            key,
-            v,
-            &format!("must be finite and >= 0 [{unit}]"),
-        ))
-    }
-}
-
-fn array<const N: usize>(key: &str, v: &[f64], names: &str) -> Result<[f64; N], ScenarioError> {
-    if v.len() != N {
-        return Err(invalid(
-            key,
-            format!("{v:?}"),
-            &format!("needs exactly {N} values ({names}), got {}", v.len()),
-        ));
-    }
-    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(invalid(
-            key,
-            format!("{v:?}"),
-            &format!("every value must be finite (value {} is {})", i + 1, v[i]),
-        ));
-    }
-    let mut out = [0.0; N];
-    out.copy_from_slice(v);
-    Ok(out)
-}
-
-const POS_NAMES: &str = "x1, y1, x2, y2, x3, y3";
-const VEL_NAMES: &str = "vx1, vy1, vx2, vy2, vx3, vy3";
-const TETHER_NAMES: &str = "l12, l23, l13";
-
 /// The deployment's `[pass]` table, as `scenarios/deployment.toml` writes it: the built-in
 /// default is that file, pass criteria included. Other scenarios pass on what they say.
 const DEFAULT_PASS: &str = "[pass]\nmax_position_error = 0.5\nmax_safe_mode_steps = 0\n";
@@ -290,6 +147,14 @@ impl Scenario {
             source,
         })?;
         let mut s = Scenario::from_toml_str(&text, &path.display().to_string())?;
+        let dir = path.parent().unwrap_or(Path::new(""));
+        for slot in [&mut s.policies.tether, &mut s.policies.satellite] {
+            if let PolicySource::File(f) = slot {
+                if f.is_relative() {
+                    *f = dir.join(&*f);
+                }
+            }
+        }
         if s.name.is_empty() {
             s.name = path
                 .file_stem()
@@ -388,6 +253,20 @@ impl Scenario {
         let initial = initial_state(&raw.initial, &params)?;
         let pass = pass_criteria(&raw.pass)?;
         let sil = sil_settings(&raw.sil)?;
+        let source = |key: &str, v: &Option<String>| match v.as_deref() {
+            None | Some("default") => Ok(PolicySource::Default),
+            Some("none") => Ok(PolicySource::None),
+            Some("") => Err(invalid(
+                key,
+                "\"\"",
+                "use \"default\" (the shipped policy), \"none\" (PD alone) or a policy file",
+            )),
+            Some(f) => Ok(PolicySource::File(PathBuf::from(f))),
+        };
+        let policies = ScenarioPolicies {
+            tether: source("policies.tether", &raw.policies.tether)?,
+            satellite: source("policies.satellite", &raw.policies.satellite)?,
+        };
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,
@@ -402,6 +281,7 @@ impl Scenario {
             initial,
             pass,
             sil,
+            policies,
         })
     }
 
@@ -452,17 +332,8 @@ impl Scenario {
                 "must be at most 1e9 control periods",
             ));
         }
-        if self.settle_time > duration {
-            return Err(invalid(
-                key,
-                duration,
-                &format!(
-                    "must be at least the scenario's settle_time = {} s (set a smaller \
-                     settle_time in the scenario for shorter runs)",
-                    self.settle_time
-                ),
-            ));
-        }
+        // A run shorter than settle_time is allowed: it has no steady state, and its report
+        // says so (`Report::has_steady_state`).
         let mut s = self.clone();
         s.duration = duration;
         s.steps = steps_f as u64;
@@ -475,182 +346,39 @@ impl Scenario {
     }
 }
 
-fn count(
-    key: &str,
-    v: Option<i64>,
-    lo: i64,
-    hi: i64,
-    what: &str,
-) -> Result<Option<u64>, ScenarioError> {
-    match v {
-        None => Ok(None),
-        Some(n) if (lo..=hi).contains(&n) => Ok(Some(n as u64)),
-        Some(n) => Err(invalid(
-            key,
-            n,
-            &format!("must be a whole number from {lo} to {hi} ({what})"),
-        )),
-    }
-}
-
-fn pass_criteria(raw: &RawPass) -> Result<PassCriteria, ScenarioError> {
-    let limit = |key: &str, v: Option<f64>, unit: &str| -> Result<Option<f64>, ScenarioError> {
-        v.map(|v| finite_positive(key, v, unit)).transpose()
-    };
-    Ok(PassCriteria {
-        max_position_error: limit("pass.max_position_error", raw.max_position_error, "m")?,
-        max_tether_length_error: limit(
-            "pass.max_tether_length_error",
-            raw.max_tether_length_error,
-            "m",
-        )?,
-        max_peak_tension: limit("pass.max_peak_tension", raw.max_peak_tension, "N")?,
-        max_missed_commands: count(
-            "pass.max_missed_commands",
-            raw.max_missed_commands,
-            0,
-            i64::MAX,
-            "control periods",
-        )?,
-        max_safe_mode_steps: count(
-            "pass.max_safe_mode_steps",
-            raw.max_safe_mode_steps,
-            0,
-            i64::MAX,
-            "control steps",
-        )?,
-    })
-}
-
-fn sil_settings(raw: &RawSil) -> Result<SilSettings, ScenarioError> {
-    let d = SilSettings::default();
-    let safe_command =
-        match raw.safe_command.as_deref() {
-            None => d.safe_command,
-            Some("zero") => SafeCommand::Zero,
-            Some("hold") => SafeCommand::Hold,
-            Some(other) => return Err(invalid(
-                "sil.safe_command",
-                format!("\"{other}\""),
-                "must be \"zero\" (every voltage and thrust zero) or \"hold\" (the last command)",
-            )),
-        };
-    let lockstep_timeout = raw.lockstep_timeout.unwrap_or(d.lockstep_timeout);
-    if !(lockstep_timeout.is_finite() && (0.1..=3600.0).contains(&lockstep_timeout)) {
-        return Err(invalid(
-            "sil.lockstep_timeout",
-            lockstep_timeout,
-            "must be from 0.1 to 3600 [s]",
-        ));
-    }
-    Ok(SilSettings {
-        silent_periods: count(
-            "sil.silent_periods",
-            raw.silent_periods,
-            1,
-            1_000_000,
-            "control periods without a command before the safe command",
-        )?
-        .unwrap_or(d.silent_periods),
-        safe_command,
-        max_restarts: count(
-            "sil.max_restarts",
-            raw.max_restarts,
-            0,
-            100,
-            "controller restarts",
-        )?
-        .map_or(d.max_restarts, |n| n as u32),
-        lockstep_timeout,
-    })
-}
-
-fn initial_state(raw: &RawInitial, params: &Params) -> Result<[f64; STATE_DIM], ScenarioError> {
-    let start = raw.start.as_deref().unwrap_or("reference");
-    let mut y = match start {
-        "reference" => {
-            let rp = ReferenceParams {
-                l0: params.l0,
-                a: params.a,
-                omega0: params.omega0,
-            };
-            Reference::at(0.0, &rp).as_state()
-        }
-        "explicit" => {
-            for (key, v) in [
-                ("initial.position", &raw.position),
-                ("initial.velocity", &raw.velocity),
-                ("initial.tether_length", &raw.tether_length),
-                ("initial.reel_speed", &raw.reel_speed),
-            ] {
-                if v.is_none() {
-                    return Err(invalid(
-                        key,
-                        "(missing)",
-                        "is required with start = \"explicit\" (or use start = \"reference\")",
-                    ));
-                }
-            }
-            for (key, v) in [
-                ("initial.position_offset", &raw.position_offset),
-                ("initial.velocity_offset", &raw.velocity_offset),
-            ] {
-                if let Some(v) = v {
-                    return Err(invalid(
-                        key,
-                        format!("{v:?}"),
-                        "offsets apply to start = \"reference\" only; put the values in position/velocity",
-                    ));
-                }
-            }
-            [0.0; STATE_DIM]
-        }
-        other => {
-            return Err(invalid(
-                "initial.start",
-                format!("\"{other}\""),
-                "must be \"reference\" (on the reference at t = 0) or \"explicit\"",
-            ))
-        }
-    };
-    if let Some(v) = &raw.position {
-        y[0..6].copy_from_slice(&array::<6>("initial.position", v, POS_NAMES)?);
-    }
-    if let Some(v) = &raw.velocity {
-        y[6..12].copy_from_slice(&array::<6>("initial.velocity", v, VEL_NAMES)?);
-    }
-    if let Some(v) = &raw.tether_length {
-        let l = array::<3>("initial.tether_length", v, TETHER_NAMES)?;
-        if l.iter().any(|&x| x <= 0.0) {
-            return Err(invalid(
-                "initial.tether_length",
-                format!("{v:?}"),
-                "every natural length must be > 0 [m]",
-            ));
-        }
-        y[12..15].copy_from_slice(&l);
-    }
-    if let Some(v) = &raw.reel_speed {
-        y[15..18].copy_from_slice(&array::<3>("initial.reel_speed", v, TETHER_NAMES)?);
-    }
-    if let Some(v) = &raw.position_offset {
-        let off = array::<6>("initial.position_offset", v, POS_NAMES)?;
-        for k in 0..6 {
-            y[k] += off[k];
-        }
-    }
-    if let Some(v) = &raw.velocity_offset {
-        let off = array::<6>("initial.velocity_offset", v, VEL_NAMES)?;
-        for k in 0..6 {
-            y[6 + k] += off[k];
-        }
-    }
-    Ok(y)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use controller::Reference;
+
+    #[test]
+    fn the_policies_table_says_what_flies_and_defaults_to_the_shipped_policies() {
+        let s = Scenario::from_toml_str("", "t.toml").unwrap();
+        assert_eq!(s.policies, ScenarioPolicies::default());
+        let s = Scenario::from_toml_str(
+            "[policies]\ntether = \"none\"\nsatellite = \"sat.policy\"\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(s.policies.tether, PolicySource::None);
+        assert_eq!(
+            s.policies.satellite,
+            PolicySource::File(PathBuf::from("sat.policy"))
+        );
+        assert!(refuse("[policies]\ntether = \"\"\n").contains("policies.tether"));
+        // From a file, a relative policy path is the scenario folder's.
+        let dir = std::env::temp_dir().join(format!("ttfs-scen-pol-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("s.toml");
+        std::fs::write(&f, "[policies]\ntether = \"p/t.policy\"\n").unwrap();
+        let s = Scenario::load(&f).unwrap();
+        assert_eq!(
+            s.policies.tether,
+            PolicySource::File(dir.join("p/t.policy"))
+        );
+        assert_eq!(s.policies.satellite, PolicySource::Default);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     fn refuse(text: &str) -> String {
         Scenario::from_toml_str(text, "test.toml")

@@ -1,0 +1,422 @@
+//! The controller's side of a swap: the loader thread serving `<prefix>/policy` and the hook
+//! that activates a loaded policy between two control steps.
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TryRecvError, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use msgs::ipc as link;
+use msgs::policy::{self, PolicyAck, Role};
+
+use super::record::SwapRecord;
+use super::store::store_policy;
+use super::SwapError;
+use crate::core::policy::{SatelliteMlp, TetherMlp};
+use crate::core::AnyPolicy;
+use crate::shell::run::BetweenSteps;
+use crate::Controller;
+
+/// A validated policy on its way to the control thread.
+struct Staged {
+    policy: AnyPolicy,
+}
+
+/// The control thread's answer: where it activated, and the buffer it displaced.
+struct Activated {
+    at_step: u64,
+    old: Option<AnyPolicy>,
+}
+
+/// The control-thread side of the swap: pass it (as `&mut`) to
+/// [`crate::shell::run::run`] as the between-steps hook.
+pub struct SwapHook {
+    staged: Receiver<Staged>,
+    done: SyncSender<Activated>,
+    /// The next step the controller will compute, for the loader's rejections.
+    next_step: Arc<AtomicU64>,
+}
+
+impl BetweenSteps for SwapHook {
+    fn between_steps(&mut self, controller: &mut Controller) {
+        self.next_step.store(
+            controller.last_step().map_or(0, |k| k + 1),
+            Ordering::Relaxed,
+        );
+        match self.staged.try_recv() {
+            Ok(s) => {
+                let at_step = controller.last_step().map_or(0, |k| k + 1);
+                let old = controller.activate(s.policy);
+                // The loader waits for exactly this answer; the channel has room for it.
+                let _ = self.done.try_send(Activated { at_step, old });
+            }
+            Err(TryRecvError::Empty) | Err(TryRecvError::Disconnected) => {}
+        }
+    }
+}
+
+/// The loader thread serving `<prefix>/policy`. Dropping it stops the thread.
+pub struct SwapService {
+    stop: Arc<AtomicBool>,
+    records: Arc<Mutex<Vec<SwapRecord>>>,
+    /// Requests iceoryx2 failed to hand over (counted; logged at 1, 10, 100, ...).
+    receive_errors: Arc<AtomicU64>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl SwapService {
+    /// Starts serving `<prefix>/policy`; returns the service and the hook for the control
+    /// loop. Fails if the service cannot be set up (the error says why).
+    pub fn start(prefix: &str) -> Result<(SwapService, SwapHook), SwapError> {
+        Self::start_recording(prefix, None)
+    }
+
+    /// As [`SwapService::start`], and appends each outcome to `record` as one JSON line
+    /// (`{"at_step","role","hash","outcome","reason"}`, the hash as the trace prints it, flushed before the sender is
+    /// acknowledged: whatever a sender saw acknowledged is on disk, even if the controller is
+    /// killed next). `sil run` reads the file for `summary.json`'s `policy_swaps`, which so
+    /// also lists swaps pushed by `controller push-policy` or `trainer --push`.
+    pub fn start_recording(
+        prefix: &str,
+        record: Option<&std::path::Path>,
+    ) -> Result<(SwapService, SwapHook), SwapError> {
+        Self::start_with(prefix, record, None)
+    }
+
+    /// As [`SwapService::start_recording`], and keeps each accepted policy's file in the
+    /// folder `store` as `<role>.policy` (written to a temporary file, synced and renamed
+    /// before the sender is acknowledged), so a restarted controller resumes with what was
+    /// flying ([`stored_policy`](super::stored_policy)).
+    pub fn start_with(
+        prefix: &str,
+        record: Option<&std::path::Path>,
+        store: Option<&std::path::Path>,
+    ) -> Result<(SwapService, SwapHook), SwapError> {
+        if let Some(d) = store {
+            std::fs::create_dir_all(d).map_err(|e| {
+                SwapError::Setup(format!(
+                    "cannot create the policy store {}: {e}",
+                    d.display()
+                ))
+            })?;
+        }
+        let store = store.map(std::path::Path::to_path_buf);
+        let record = match record {
+            Some(p) => Some(
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(p)
+                    .map_err(|e| {
+                        SwapError::Setup(format!(
+                            "cannot open the swap record {} for appending: {e}",
+                            p.display()
+                        ))
+                    })?,
+            ),
+            None => None,
+        };
+        let (staged_tx, staged_rx) = mpsc::sync_channel::<Staged>(1);
+        let (done_tx, done_rx) = mpsc::sync_channel::<Activated>(1);
+        let stop = Arc::new(AtomicBool::new(false));
+        let records = Arc::new(Mutex::new(Vec::new()));
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), SwapError>>();
+        let prefix = prefix.to_string();
+        let next_step = Arc::new(AtomicU64::new(0));
+        let receive_errors = Arc::new(AtomicU64::new(0));
+        let (s, r, n, e) = (
+            stop.clone(),
+            records.clone(),
+            next_step.clone(),
+            receive_errors.clone(),
+        );
+        let thread = std::thread::Builder::new()
+            .name("policy-loader".into())
+            .spawn(move || {
+                loader(
+                    &prefix, s, r, n, e, staged_tx, done_rx, ready_tx, record, store,
+                )
+            })
+            .map_err(|e| SwapError::Setup(format!("cannot start the policy loader: {e}")))?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e),
+            Err(_) => return Err(SwapError::Setup("the policy loader died at start".into())),
+        }
+        Ok((
+            SwapService {
+                stop,
+                records,
+                receive_errors,
+                thread: Some(thread),
+            },
+            SwapHook {
+                staged: staged_rx,
+                done: done_tx,
+                next_step,
+            },
+        ))
+    }
+
+    /// Every swap request so far, in order.
+    pub fn records(&self) -> Vec<SwapRecord> {
+        self.records.lock().map(|r| r.clone()).unwrap_or_default()
+    }
+
+    /// How many times receiving a request failed in iceoryx2 (the loader goes on serving).
+    pub fn receive_errors(&self) -> u64 {
+        self.receive_errors.load(Ordering::Relaxed)
+    }
+
+    /// Stops the loader and returns the records.
+    pub fn stop(mut self) -> Vec<SwapRecord> {
+        self.shutdown();
+        self.records()
+    }
+
+    fn shutdown(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for SwapService {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+/// True for the 1st, 10th, 100th, ... occurrence of a repeated error: each order of magnitude
+/// is logged once, so a persistent failure is seen without flooding the log.
+fn worth_logging(n: u64) -> bool {
+    n > 0 && 10u64.pow(n.ilog10()) == n
+}
+
+/// How long the loader waits for the control thread to take a staged policy before it gives
+/// up (the controller is not stepping).
+const ACTIVATION_TIMEOUT: Duration = Duration::from_secs(5);
+
+#[allow(clippy::too_many_arguments)]
+fn loader(
+    prefix: &str,
+    stop: Arc<AtomicBool>,
+    records: Arc<Mutex<Vec<SwapRecord>>>,
+    next_step: Arc<AtomicU64>,
+    receive_errors: Arc<AtomicU64>,
+    staged: SyncSender<Staged>,
+    done: Receiver<Activated>,
+    ready: mpsc::Sender<Result<(), SwapError>>,
+    mut record_file: Option<std::fs::File>,
+    store: Option<std::path::PathBuf>,
+) {
+    let setup = (|| {
+        let node = link::aux_node(prefix, "policy-loader")?;
+        let service = link::policy_service(&node, prefix)?;
+        let server = service
+            .server_builder()
+            .create()
+            .map_err(|e| SwapError::ipc("create the policy server".into(), e))?;
+        Ok::<_, SwapError>((node, service, server))
+    })();
+    let (_node, _service, server) = match setup {
+        Ok(x) => {
+            let _ = ready.send(Ok(()));
+            x
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    // The inactive buffers, allocated here, off the control path.
+    let mut spare_t: Option<TetherMlp> = Some(TetherMlp::boxed());
+    let mut spare_s: Option<SatelliteMlp> = Some(SatelliteMlp::boxed());
+    while !stop.load(Ordering::SeqCst) {
+        let request = match server.receive() {
+            Ok(Some(r)) => r,
+            Ok(None) => {
+                std::thread::sleep(Duration::from_millis(2));
+                continue;
+            }
+            Err(e) => {
+                let n = receive_errors.fetch_add(1, Ordering::Relaxed) + 1;
+                if worth_logging(n) {
+                    eprintln!(
+                        "controller: the policy loader could not receive a request ({e:?}); \
+                         {n} such error(s) so far, it keeps serving <prefix>/policy"
+                    );
+                }
+                std::thread::sleep(Duration::from_millis(10));
+                continue;
+            }
+        };
+        let bytes: &[u8] = request.payload();
+        let hash = if bytes.len() >= policy::MIN_FILE_LEN {
+            policy::crc32(&bytes[..bytes.len() - policy::CRC_LEN])
+        } else {
+            0
+        };
+        let loaded: Result<AnyPolicy, (Option<Role>, String)> = match policy::decode(bytes) {
+            Err(e) => Err((None, e.to_string())),
+            Ok(view) => match view.role() {
+                Role::Tether => {
+                    let mut m = spare_t.take().unwrap_or_else(TetherMlp::boxed);
+                    match m.load(&view) {
+                        Ok(_) => Ok(AnyPolicy::Tether(m)),
+                        Err(e) => {
+                            spare_t = Some(m);
+                            Err((Some(Role::Tether), e.to_string()))
+                        }
+                    }
+                }
+                Role::Satellite => {
+                    let mut m = spare_s.take().unwrap_or_else(SatelliteMlp::boxed);
+                    match m.load(&view) {
+                        Ok(_) => Ok(AnyPolicy::Satellite(m)),
+                        Err(e) => {
+                            spare_s = Some(m);
+                            Err((Some(Role::Satellite), e.to_string()))
+                        }
+                    }
+                }
+            },
+        };
+        let record = match loaded {
+            Err((role, reason)) => SwapRecord {
+                at_step: next_step.load(Ordering::Relaxed),
+                role,
+                hash,
+                accepted: false,
+                reason,
+            },
+            Ok(policy) => {
+                let role = policy.role();
+                let hash = policy.hash();
+                match activate(&staged, &done, policy, &stop) {
+                    Ok((at_step, old)) => {
+                        match old {
+                            Some(AnyPolicy::Tether(m)) => spare_t = Some(m),
+                            Some(AnyPolicy::Satellite(m)) => spare_s = Some(m),
+                            None => {}
+                        }
+                        SwapRecord {
+                            at_step,
+                            role: Some(role),
+                            hash,
+                            accepted: true,
+                            reason: String::new(),
+                        }
+                    }
+                    Err(reason) => SwapRecord {
+                        at_step: next_step.load(Ordering::Relaxed),
+                        role: Some(role),
+                        hash,
+                        accepted: false,
+                        reason,
+                    },
+                }
+            }
+        };
+        let ack = if record.accepted {
+            PolicyAck::accepted(
+                record.at_step,
+                record.role.unwrap_or(Role::Tether),
+                record.hash,
+            )
+        } else {
+            PolicyAck::rejected(record.at_step, record.role, record.hash, &record.reason)
+        };
+        if record.accepted {
+            eprintln!(
+                "controller: policy {:08x} ({}) active from step {}",
+                record.hash,
+                record.role.map_or("?", Role::name),
+                record.at_step
+            );
+        } else {
+            eprintln!(
+                "controller: pushed policy refused, the active one keeps running: {}",
+                record.reason
+            );
+        }
+        if let (true, Some(dir), Some(role)) = (record.accepted, &store, record.role) {
+            if let Err(e) = store_policy(dir, role, bytes) {
+                eprintln!(
+                    "controller: policy {:08x} flies, but keeping it in the store failed ({e}): \
+                     a restarted controller would fly its start policy",
+                    record.hash
+                );
+            }
+        }
+        if let Some(f) = record_file.as_mut() {
+            use std::io::Write as _;
+            if let Err(e) = f
+                .write_all(record.json_line().as_bytes())
+                .and_then(|()| f.flush())
+            {
+                eprintln!("controller: cannot append to the swap record: {e}");
+            }
+        }
+        let _ = request.send_copy(ack);
+        if let Ok(mut r) = records.lock() {
+            r.push(record);
+        }
+    }
+}
+
+/// Hands `policy` to the control thread and waits for it to be activated.
+fn activate(
+    staged: &SyncSender<Staged>,
+    done: &Receiver<Activated>,
+    policy: AnyPolicy,
+    stop: &AtomicBool,
+) -> Result<(u64, Option<AnyPolicy>), String> {
+    // An answer to an earlier, timed-out hand-over is stale now.
+    while done.try_recv().is_ok() {}
+    match staged.try_send(Staged { policy }) {
+        Ok(()) => {}
+        Err(TrySendError::Full(_)) => {
+            return Err(
+                "policy rejected: an earlier policy is still waiting for the control loop to \
+                 take it (not stepping?)"
+                    .into(),
+            )
+        }
+        Err(TrySendError::Disconnected(_)) => {
+            return Err("policy rejected: the control loop has ended".into())
+        }
+    }
+    let start = Instant::now();
+    loop {
+        match done.recv_timeout(Duration::from_millis(20)) {
+            Ok(a) => return Ok((a.at_step, a.old)),
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err("policy rejected: the control loop has ended".into())
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                if stop.load(Ordering::SeqCst) || start.elapsed() >= ACTIVATION_TIMEOUT {
+                    // The staged policy stays in the channel and may still be activated by a
+                    // later step; say so instead of pretending it was refused.
+                    return Err(format!(
+                        "policy not acknowledged: the control loop did not take it within {} s \
+                         (not stepping?); it may still activate at the next step",
+                        ACTIVATION_TIMEOUT.as_secs()
+                    ));
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_repeated_receive_error_is_logged_once_per_order_of_magnitude() {
+        let logged: Vec<u64> = (0..=2000).filter(|&n| worth_logging(n)).collect();
+        assert_eq!(logged, [1, 10, 100, 1000]);
+    }
+}
