@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::rng::Rng;
 
 /// Which agent an environment trains.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum LevelKind {
     Tether,
@@ -57,7 +57,7 @@ pub enum Level {
 }
 
 /// How an episode starts (Eqs. 22-23, or the ablation).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum ResetMode {
     /// A random instant of the reference plus uniform noise (the paper's).
@@ -67,7 +67,7 @@ pub enum ResetMode {
 }
 
 /// What the agent sees.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum ObsMode {
     /// Min-max normalised, Eq. (13) (the paper's).

@@ -1,5 +1,5 @@
-//! PNG figures with plotters' bitmap backend (no system libraries; the font ships in
-//! `trainer/assets`, DejaVu Sans Mono, its licence beside it).
+//! PNG figures with plotters' bitmap backend (no system libraries; the font ships in the
+//! workspace's `assets/`, DejaVu Sans Mono, its licence beside it).
 use std::path::Path;
 use std::sync::Once;
 
@@ -11,7 +11,7 @@ static FONT: Once = Once::new();
 
 fn register_font() {
     FONT.call_once(|| {
-        let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
+        let bytes: &'static [u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
         plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
             .unwrap_or_else(|_| panic!("the bundled font is a valid TrueType file"));
     });

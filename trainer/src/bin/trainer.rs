@@ -43,8 +43,8 @@ enum Cmd {
     },
     /// Measure SAC updates per second and environment steps per second at a network size.
     Bench {
-        #[arg(long, default_value = "tether")]
-        level: String,
+        #[arg(long, value_enum, default_value_t = LevelKind::Tether)]
+        level: LevelKind,
         #[arg(long, value_delimiter = ',', default_value = "64,64")]
         hidden: Vec<usize>,
         #[arg(long, default_value_t = 1000)]
@@ -89,11 +89,11 @@ struct Common {
     #[arg(long)]
     episode_steps: Option<u64>,
     /// Ablation: `fixed` starts every episode at t = 0 (the paper's comparison), `random` is Eq. 22-23.
-    #[arg(long)]
-    reset: Option<String>,
+    #[arg(long, value_enum)]
+    reset: Option<ResetMode>,
     /// Ablation: `raw` feeds unnormalised observations, `normalised` is Eq. 13.
-    #[arg(long)]
-    obs: Option<String>,
+    #[arg(long, value_enum)]
+    obs: Option<ObsMode>,
     /// No progress bar or log lines.
     #[arg(long)]
     quiet: bool,
@@ -150,20 +150,6 @@ struct EvalArgs {
     out: PathBuf,
 }
 
-fn parse_enum<T>(name: &str, v: &str, options: &[(&str, T)]) -> Result<T, String>
-where
-    T: Copy,
-{
-    options
-        .iter()
-        .find(|(k, _)| *k == v)
-        .map(|(_, t)| *t)
-        .ok_or_else(|| {
-            let names: Vec<&str> = options.iter().map(|(k, _)| *k).collect();
-            format!("--{name} {v}: expected one of {}", names.join(", "))
-        })
-}
-
 fn build_config(
     level: LevelKind,
     c: &Common,
@@ -193,19 +179,11 @@ fn build_config(
     if let Some(e) = c.episode_steps {
         cfg.env.episode_steps = e;
     }
-    if let Some(r) = &c.reset {
-        cfg.env.reset = parse_enum(
-            "reset",
-            r,
-            &[("random", ResetMode::Random), ("fixed", ResetMode::Fixed)],
-        )?;
+    if let Some(r) = c.reset {
+        cfg.env.reset = r;
     }
-    if let Some(o) = &c.obs {
-        cfg.env.observation = parse_enum(
-            "obs",
-            o,
-            &[("normalised", ObsMode::Normalised), ("raw", ObsMode::Raw)],
-        )?;
+    if let Some(o) = c.obs {
+        cfg.env.observation = o;
     }
     if let Some(s) = steps {
         cfg.total_steps = s;
@@ -323,15 +301,7 @@ fn run(cli: Cli) -> Result<(), String> {
             updates,
             tether_policy,
         } => {
-            let kind = parse_enum(
-                "level",
-                &level,
-                &[
-                    ("tether", LevelKind::Tether),
-                    ("satellite", LevelKind::Satellite),
-                    ("central", LevelKind::Central),
-                ],
-            )?;
+            let kind = level;
             let mut cfg = RunConfig {
                 level: kind,
                 ..RunConfig::default()
