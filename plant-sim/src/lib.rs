@@ -12,8 +12,8 @@ pub mod plant;
 
 #[cfg(feature = "sil")]
 pub use closed_loop::serve;
-pub use closed_loop::{policies, report, runner, scenario, timing, trace};
-pub use plant::{dynamics, integrate, params, simulation};
+pub use closed_loop::{policies, report, runner, scenario, sensors, timing, trace};
+pub use plant::{actuators, dynamics, integrate, params, simulation};
 
 pub use dynamics::{Input, Plant, Switches};
 pub use params::Params;

@@ -97,6 +97,38 @@ fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
 }
 
 #[test]
+fn a_lockstep_sil_trace_with_sensor_noise_and_saturation_is_byte_identical_to_simulate() {
+    let dir = tmp("noisy");
+    let scen = scenario("noisy");
+    let out = sil_run(&dir.join("sil"), &scen, &[]);
+    assert!(
+        out.status.success(),
+        "sil failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut sim = plant_sim();
+    sim.arg("simulate")
+        .arg("--scenario")
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("sim/trace.csv"));
+    let s = output_within(sim, WATCHDOG, "plant-sim simulate");
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let a = std::fs::read(dir.join("sil/trace.csv")).unwrap();
+    let b = std::fs::read(dir.join("sim/trace.csv")).unwrap();
+    assert!(
+        a == b,
+        "the noisy SIL trace differs from simulate's ({} vs {} bytes)",
+        a.len(),
+        b.len()
+    );
+    // The noise and the saturation did something: commands were clipped.
+    let report = json(&dir.join("sim/report.json"));
+    assert!(report["clipped_commands"].as_u64().unwrap() > 0, "{report}");
+    assert!(report["peak_thrust"].as_f64().unwrap() <= 0.05, "{report}");
+}
+
+#[test]
 fn two_lockstep_runs_in_parallel_give_identical_results() {
     let dir = tmp("parallel");
     let scen = scenario("brief");

@@ -7,6 +7,7 @@ pub mod policies;
 pub mod report;
 pub mod runner;
 pub mod scenario;
+pub mod sensors;
 #[cfg(feature = "sil")]
 pub mod serve;
 pub mod timing;

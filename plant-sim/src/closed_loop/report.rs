@@ -73,6 +73,12 @@ pub struct Report {
     pub samples: u64,
     /// Steps whose command the plant replaced by its safe command.
     pub safe_mode_steps: u64,
+    /// Applied commands the plant clipped to its `[actuators]` limits.
+    pub clipped_commands: u64,
+    /// Largest tether length error norm ||l - l_d|| over the run [m] (Eq. 20's limit: 2 m).
+    pub peak_tether_error_norm: f64,
+    /// Largest satellite position error norm ||r - r^d|| over the run [m] (Eq. 21's: 1 m).
+    pub peak_position_error_norm: f64,
 }
 
 impl Band {
@@ -121,6 +127,9 @@ impl ReportBuilder {
                 isv: 0.0,
                 samples: 0,
                 safe_mode_steps: 0,
+                clipped_commands: 0,
+                peak_tether_error_norm: 0.0,
+                peak_position_error_norm: 0.0,
             },
         }
     }
@@ -131,6 +140,15 @@ impl ReportBuilder {
         let steady = row.state.t >= self.settle_time - 1e-9 * self.dt;
         let r = &mut self.r;
         let (s, rf, c) = (row.state, row.reference, row.command);
+        let (mut el, mut er) = (0.0, 0.0);
+        for j in 0..3 {
+            el += (s.tether_length(j) - rf.l).powi(2);
+        }
+        for k in 0..6 {
+            er += (s.positions()[k] - rf.r[k]).powi(2);
+        }
+        r.peak_tether_error_norm = r.peak_tether_error_norm.max(el.sqrt());
+        r.peak_position_error_norm = r.peak_position_error_norm.max(er.sqrt());
         for j in 0..3 {
             r.tether_length_error.add(s.tether_length(j) - rf.l, steady);
             r.reel_speed_error.add(s.reel_speed(j) - rf.ldot, steady);
@@ -162,6 +180,11 @@ impl ReportBuilder {
             }
         }
         r.samples += 1;
+    }
+
+    /// Counts one applied command that the plant clipped.
+    pub fn count_clipped(&mut self) {
+        self.r.clipped_commands += 1;
     }
 
     pub fn finish(self) -> Report {
@@ -209,6 +232,14 @@ impl Report {
             "  {:<22} {:>10.4} m^2/s^3\n",
             "ISV (Eq. 63)", self.isv
         ));
+        if self.clipped_commands > 0 {
+            s.push_str(&format!(
+                "  {:<22} {:>10} of {} applied commands\n",
+                "clipped commands",
+                self.clipped_commands,
+                self.samples.saturating_sub(1)
+            ));
+        }
         s
     }
 }

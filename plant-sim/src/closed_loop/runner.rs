@@ -7,6 +7,7 @@ use msgs::{Command, State};
 
 use crate::report::{Report, ReportBuilder};
 use crate::scenario::Scenario;
+use crate::sensors::Sensors;
 use crate::simulation::Simulation;
 use crate::trace::{Row, TraceWriter};
 
@@ -40,6 +41,18 @@ impl<W: Write> Recorder<W> {
         state: &State,
         command: &Command,
     ) -> std::io::Result<()> {
+        self.record_applied(sim, state, command, false)
+    }
+
+    /// Records the true state at t_k and the command the plant applies over the period (after
+    /// saturation); `clipped` says the plant clipped it.
+    pub fn record_applied(
+        &mut self,
+        sim: &Simulation,
+        state: &State,
+        command: &Command,
+        clipped: bool,
+    ) -> std::io::Result<()> {
         let reference = Reference::at(state.t, &self.reference);
         let tensions = sim.plant().tensions(&state.y);
         let row = Row {
@@ -50,6 +63,9 @@ impl<W: Write> Recorder<W> {
         };
         let last = state.step >= sim.scenario().steps;
         self.report.add(&row, !last);
+        if clipped && !last {
+            self.report.count_clipped();
+        }
         if let Some(t) = self.trace.as_mut() {
             if state.step % self.every_steps == 0 || last {
                 t.write(&row)?;
@@ -94,27 +110,33 @@ impl From<std::io::Error> for RunError {
     }
 }
 
-/// Runs plant and control core side by side, step by step, no IPC.
+/// Runs plant and control core side by side, step by step, no IPC. The controller sees the
+/// state through the scenario's `[sensors]`; the plant applies its command through the
+/// `[actuators]` limits; the recorder takes the true state and the applied command.
 pub fn run_in_process<W: Write>(
     scenario: &Scenario,
     controller: &mut Controller,
     recorder: &mut Recorder<W>,
 ) -> Result<(), RunError> {
     let mut sim = Simulation::new(scenario.clone());
+    let mut sensors = Sensors::new(scenario.sensors);
     let mut command = Command::ZERO;
     loop {
         let state = sim.state();
+        let seen = sensors.observe(&state);
         controller
-            .step(&state, &mut command)
+            .step(&seen, &mut command)
             .map_err(|source| RunError::Control {
                 step: state.step,
                 source,
             })?;
-        recorder.record(&sim, &state, &command)?;
+        let mut applied = command;
+        let clipped = sim.saturate(&mut applied);
+        recorder.record_applied(&sim, &state, &applied, clipped)?;
         if sim.is_done() {
             return Ok(());
         }
-        sim.advance(&command);
+        sim.advance(&applied);
     }
 }
 

@@ -21,6 +21,7 @@ use serde::Serialize;
 
 use crate::runner::Recorder;
 use crate::scenario::{SafeCommand, Scenario};
+use crate::sensors::Sensors;
 use crate::simulation::Simulation;
 
 /// How simulated time relates to the wall clock (`--mode`; `--help` lists the choices).
@@ -255,8 +256,11 @@ fn lockstep<W: Write, T: Write>(
     const REPUBLISH_NS: u64 = 100_000_000;
     let timeout_ns = (scenario.sil.lockstep_timeout * 1e9) as u64;
     let mut sim = Simulation::new(scenario.clone());
+    let mut sensors = Sensors::new(scenario.sensors);
     loop {
-        let mut state = sim.state();
+        let truth = sim.state();
+        // The controller sees the state through the sensors; the trace keeps the truth.
+        let mut state = sensors.observe(&truth);
         let k = state.step;
         link.publish(&mut state)?;
         let since = monotonic_ns();
@@ -300,7 +304,9 @@ fn lockstep<W: Write, T: Write>(
             return Err(ServeError::NonFiniteCommand { step: k });
         }
         stats.commands += 1;
-        recorder.record(&sim, &state, &command)?;
+        let mut applied = command;
+        let clipped = sim.saturate(&mut applied);
+        recorder.record_applied(&sim, &truth, &applied, clipped)?;
         stats.steps += 1;
         timing_row(
             timing,
@@ -312,7 +318,7 @@ fn lockstep<W: Write, T: Write>(
         if sim.is_done() {
             return Ok(());
         }
-        sim.advance(&command);
+        sim.advance(&applied);
         if k % 256 == 255 && link.signalled() {
             stats.stopped_by_signal = true;
             return Ok(());
@@ -330,6 +336,7 @@ fn realtime<W: Write, T: Write>(
     let period = (scenario.dt * 1e9).round() as u64;
     let sil = scenario.sil;
     let mut sim = Simulation::new(scenario.clone());
+    let mut sensors = Sensors::new(scenario.sensors);
     let start = monotonic_ns() + period;
     let mut last = Command::ZERO;
     let mut silent: u64 = 0;
@@ -340,10 +347,11 @@ fn realtime<W: Write, T: Write>(
         let deadline = start + k * period;
         let next = deadline + period;
         sleep_until_ns(deadline);
-        let mut state = sim.state();
+        let mut truth = sim.state();
         if in_safe_mode {
-            state.flags |= state_flags::SAFE_MODE;
+            truth.flags |= state_flags::SAFE_MODE;
         }
+        let mut state = sensors.observe(&truth);
         link.publish(&mut state)?;
         if state.published_ns.saturating_sub(deadline) > period / 2 {
             stats.deadline_misses += 1;
@@ -411,7 +419,9 @@ fn realtime<W: Write, T: Write>(
                 }
             }
         };
-        recorder.record(&sim, &state, &command)?;
+        let mut saturated = command;
+        let clipped = sim.saturate(&mut saturated);
+        recorder.record_applied(&sim, &truth, &saturated, clipped)?;
         stats.steps += 1;
         timing_row(
             timing,
@@ -423,7 +433,7 @@ fn realtime<W: Write, T: Write>(
         if sim.is_done() {
             return Ok(());
         }
-        sim.advance(&command);
+        sim.advance(&saturated);
         if link.signalled() {
             stats.stopped_by_signal = true;
             return Ok(());

@@ -5,6 +5,7 @@
 //!
 //! [`Simulation`]: simulation::Simulation
 
+pub mod actuators;
 pub mod dynamics;
 pub mod integrate;
 pub mod params;

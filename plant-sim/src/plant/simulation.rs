@@ -70,7 +70,14 @@ impl Simulation {
         self.plant.tensions(&self.y)
     }
 
-    /// Integrates over [t_k, t_k + dt) holding `command`, then k += 1.
+    /// Clips `command` to the scenario's `[actuators]` limits, as the plant applies it; true
+    /// when a component was clipped. Without limits the command is left as it is.
+    pub fn saturate(&self, command: &mut Command) -> bool {
+        self.scenario.actuators.saturate(command)
+    }
+
+    /// Integrates over [t_k, t_k + dt) holding `command` (already saturated, [`Self::saturate`]),
+    /// then k += 1.
     pub fn advance(&mut self, command: &Command) {
         let input = Input {
             nu: command.nu,

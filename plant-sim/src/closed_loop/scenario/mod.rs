@@ -8,8 +8,10 @@ use std::path::{Path, PathBuf};
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
+use crate::actuators::ActuatorLimits;
 use crate::dynamics::{Plant, Switches};
 use crate::params::Params;
+use crate::sensors::SensorNoise;
 
 mod error;
 mod initial;
@@ -49,6 +51,10 @@ pub struct Scenario {
     pub sil: SilSettings,
     /// Which start policies fly (`[policies]`); by default the shipped ones.
     pub policies: ScenarioPolicies,
+    /// Noise on the state the controller sees (`[sensors]`); none by default.
+    pub sensors: SensorNoise,
+    /// Saturation the plant applies to every command (`[actuators]`); none by default.
+    pub actuators: ActuatorLimits,
 }
 
 /// Where one slot's start policy comes from (`[policies] tether = ..`, `satellite = ..`).
@@ -146,7 +152,13 @@ impl Scenario {
             path: path.to_path_buf(),
             source,
         })?;
-        let mut s = Scenario::from_toml_str(&text, &path.display().to_string())?;
+        Scenario::from_toml_str_at(&text, path)
+    }
+
+    /// Parses and validates the text of a scenario that lives at `path` (which names it in
+    /// messages, gives it its default name and the folder of its relative policy files).
+    pub fn from_toml_str_at(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
+        let mut s = Scenario::from_toml_str(text, &path.display().to_string())?;
         let dir = path.parent().unwrap_or(Path::new(""));
         for slot in [&mut s.policies.tether, &mut s.policies.satellite] {
             if let PolicySource::File(f) = slot {
@@ -267,6 +279,8 @@ impl Scenario {
             tether: source("policies.tether", &raw.policies.tether)?,
             satellite: source("policies.satellite", &raw.policies.satellite)?,
         };
+        let sensors = sensor_noise(&raw.sensors)?;
+        let actuators = actuator_limits(&raw.actuators)?;
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,
@@ -282,6 +296,8 @@ impl Scenario {
             pass,
             sil,
             policies,
+            sensors,
+            actuators,
         })
     }
 
@@ -543,5 +559,40 @@ mod tests {
         assert_eq!(s.initial[5], r[5] - 0.2);
         assert_eq!(s.initial[12..15], [2.0; 3]);
         assert_eq!(s.initial[15..18], [1.0; 3]);
+    }
+
+    #[test]
+    fn sensors_and_actuators_are_off_by_default_and_their_refusals_name_the_key() {
+        let s = Scenario::default();
+        assert!(s.sensors.is_off());
+        assert!(s.actuators.is_none());
+        let s = Scenario::from_toml_str(
+            "[sensors]\nposition_noise = 0.01\nlength_rate_noise = 0.001\nseed = 9\n\
+             [actuators]\nmax_thrust = 1.0\n",
+            "t",
+        )
+        .unwrap();
+        assert_eq!(s.sensors.position_noise, 0.01);
+        assert_eq!(s.sensors.velocity_noise, 0.0);
+        assert_eq!(s.sensors.length_rate_noise, 0.001);
+        assert_eq!(s.sensors.seed, 9);
+        assert_eq!(s.actuators.max_thrust, Some(1.0));
+        assert_eq!(s.actuators.max_voltage, None);
+        assert_eq!(
+            refuse("[sensors]\nvelocity_noise = -0.1"),
+            "scenario key `sensors.velocity_noise` = -0.1 is not allowed: must be finite and >= 0 \
+             [m/s, a standard deviation]"
+        );
+        assert_eq!(
+            refuse("[sensors]\nseed = -3"),
+            "scenario key `sensors.seed` = -3 is not allowed: must be a whole number >= 0 (the \
+             seed of the noise streams)"
+        );
+        assert_eq!(
+            refuse("[actuators]\nmax_thrust = 0.0"),
+            "scenario key `actuators.max_thrust` = 0 is not allowed: must be finite and > 0 \
+             [m/s^2 per axis]"
+        );
+        assert!(refuse("[actuators]\nmax_force = 1.0").contains("unknown field `max_force`"));
     }
 }

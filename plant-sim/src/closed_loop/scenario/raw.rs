@@ -29,6 +29,27 @@ pub(super) struct RawScenario {
     pub(super) sil: RawSil,
     #[serde(default)]
     pub(super) policies: RawPolicies,
+    #[serde(default)]
+    pub(super) sensors: RawSensors,
+    #[serde(default)]
+    pub(super) actuators: RawActuators,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSensors {
+    pub(super) position_noise: Option<f64>,
+    pub(super) velocity_noise: Option<f64>,
+    pub(super) length_noise: Option<f64>,
+    pub(super) length_rate_noise: Option<f64>,
+    pub(super) seed: Option<i64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawActuators {
+    pub(super) max_thrust: Option<f64>,
+    pub(super) max_voltage: Option<f64>,
 }
 
 #[derive(Debug, Default, Deserialize)]

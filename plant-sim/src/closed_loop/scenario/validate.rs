@@ -2,9 +2,11 @@
 //! key, the value and what is allowed.
 use std::fmt;
 
-use super::raw::{RawPass, RawSil};
+use super::raw::{RawActuators, RawPass, RawSensors, RawSil};
 use super::{PassCriteria, SafeCommand, SilSettings};
+use crate::actuators::ActuatorLimits;
 use crate::scenario::ScenarioError;
+use crate::sensors::SensorNoise;
 
 pub(super) fn invalid(key: &str, value: impl fmt::Display, allowed: &str) -> ScenarioError {
     ScenarioError::Invalid {
@@ -149,5 +151,46 @@ pub(super) fn sil_settings(raw: &RawSil) -> Result<SilSettings, ScenarioError> {
         )?
         .map_or(d.max_restarts, |n| n as u32),
         lockstep_timeout,
+    })
+}
+
+pub(super) fn sensor_noise(raw: &RawSensors) -> Result<SensorNoise, ScenarioError> {
+    let sd = |key: &str, v: Option<f64>, unit: &str| {
+        finite_non_negative(
+            key,
+            v.unwrap_or(0.0),
+            &format!("{unit}, a standard deviation"),
+        )
+    };
+    let seed = match raw.seed {
+        None => 0,
+        Some(n) if n >= 0 => n as u64,
+        Some(n) => {
+            return Err(invalid(
+                "sensors.seed",
+                n,
+                "must be a whole number >= 0 (the seed of the noise streams)",
+            ))
+        }
+    };
+    Ok(SensorNoise {
+        position_noise: sd("sensors.position_noise", raw.position_noise, "m")?,
+        velocity_noise: sd("sensors.velocity_noise", raw.velocity_noise, "m/s")?,
+        length_noise: sd("sensors.length_noise", raw.length_noise, "m")?,
+        length_rate_noise: sd("sensors.length_rate_noise", raw.length_rate_noise, "m/s")?,
+        seed,
+    })
+}
+
+pub(super) fn actuator_limits(raw: &RawActuators) -> Result<ActuatorLimits, ScenarioError> {
+    Ok(ActuatorLimits {
+        max_thrust: raw
+            .max_thrust
+            .map(|v| finite_positive("actuators.max_thrust", v, "m/s^2 per axis"))
+            .transpose()?,
+        max_voltage: raw
+            .max_voltage
+            .map(|v| finite_positive("actuators.max_voltage", v, "V"))
+            .transpose()?,
     })
 }

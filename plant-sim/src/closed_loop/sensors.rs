@@ -1,0 +1,157 @@
+//! Sensor noise: zero-mean Gaussian noise on the state the controller sees (the `[sensors]`
+//! table). The plant's own state, and the trace, stay the truth.
+//!
+//! The noise is counter-based: the draw for step k of one quantity depends only on the seed,
+//! the quantity and k (a ChaCha8 stream per quantity, positioned at k), so a state published
+//! twice carries the same noise, `simulate` and `plant-sim serve` see the same, and switching one
+//! quantity's noise on leaves the others' draws unchanged.
+use msgs::{layout, State};
+use rand::RngCore;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The `[sensors]` table: standard deviations of the noise on what the controller sees.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorNoise {
+    /// On every position component x1..y3 [m].
+    pub position_noise: f64,
+    /// On every velocity component vx1..vy3 [m/s].
+    pub velocity_noise: f64,
+    /// On every natural tether length l12, l23, l13 [m].
+    pub length_noise: f64,
+    /// On every reel speed l12dot.. [m/s].
+    pub length_rate_noise: f64,
+    /// Seed of the noise streams.
+    pub seed: u64,
+}
+
+impl SensorNoise {
+    /// True when every standard deviation is zero: the controller sees the truth.
+    pub fn is_off(&self) -> bool {
+        self.groups().iter().all(|&(_, _, sd)| sd == 0.0)
+    }
+
+    /// (first index in the state vector, count, standard deviation) per quantity.
+    fn groups(&self) -> [(usize, usize, f64); 4] {
+        [
+            (layout::POSITION, 6, self.position_noise),
+            (layout::VELOCITY, 6, self.velocity_noise),
+            (layout::LENGTH, 3, self.length_noise),
+            (layout::REEL_SPEED, 3, self.length_rate_noise),
+        ]
+    }
+}
+
+/// 32-bit words of a stream reserved for one step (6 normals take 6 u64 = 12 words).
+const WORDS_PER_STEP: u128 = 16;
+
+/// What the controller's sensors report: the true state plus [`SensorNoise`].
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    noise: SensorNoise,
+    streams: [ChaCha8Rng; 4],
+}
+
+impl Sensors {
+    pub fn new(noise: SensorNoise) -> Sensors {
+        let stream = |id: u64| {
+            let mut r = ChaCha8Rng::seed_from_u64(noise.seed);
+            r.set_stream(id);
+            r
+        };
+        Sensors {
+            noise,
+            streams: [stream(0), stream(1), stream(2), stream(3)],
+        }
+    }
+
+    /// The state the controller sees at `truth.step`; `truth` itself when the noise is off.
+    pub fn observe(&mut self, truth: &State) -> State {
+        let mut seen = *truth;
+        if self.noise.is_off() {
+            return seen;
+        }
+        for (g, &(first, count, sd)) in self.noise.groups().iter().enumerate() {
+            if sd == 0.0 {
+                continue;
+            }
+            let rng = &mut self.streams[g];
+            rng.set_word_pos(truth.step as u128 * WORDS_PER_STEP);
+            let mut k = 0;
+            while k < count {
+                let (a, b) = standard_normal_pair(rng);
+                seen.y[first + k] += sd * a;
+                if k + 1 < count {
+                    seen.y[first + k + 1] += sd * b;
+                }
+                k += 2;
+            }
+        }
+        seen
+    }
+}
+
+/// Two independent N(0, 1) draws (Box-Muller).
+fn standard_normal_pair(rng: &mut ChaCha8Rng) -> (f64, f64) {
+    // u1 in (0, 1], u2 in [0, 1): 53-bit uniforms.
+    let u1 = 1.0 - (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+    let u2 = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+    let r = (-2.0 * u1.ln()).sqrt();
+    let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+    (r * c, r * s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn noise(p: f64, v: f64, seed: u64) -> SensorNoise {
+        SensorNoise {
+            position_noise: p,
+            velocity_noise: v,
+            seed,
+            ..SensorNoise::default()
+        }
+    }
+
+    #[test]
+    fn no_noise_is_the_truth_bit_for_bit() {
+        let mut s = Sensors::new(SensorNoise::default());
+        let truth = State::new(3, 0.03, [-0.0; msgs::STATE_DIM]);
+        let seen = s.observe(&truth);
+        assert!(seen.y.iter().all(|v| v.to_bits() == (-0.0f64).to_bits()));
+    }
+
+    #[test]
+    fn noise_depends_on_seed_quantity_and_step_only_and_has_the_asked_spread() {
+        let truth = |k| State::new(k, k as f64 * 0.01, [1.0; msgs::STATE_DIM]);
+        let mut a = Sensors::new(noise(0.01, 0.0, 7));
+        let mut b = Sensors::new(noise(0.01, 0.001, 7));
+        // Out of order and repeated: the same draw for the same step.
+        let a5 = a.observe(&truth(5));
+        let _ = a.observe(&truth(9));
+        assert_eq!(a.observe(&truth(5)).y, a5.y);
+        // Velocity noise on leaves the position draws alone; lengths are untouched.
+        let b5 = b.observe(&truth(5));
+        assert_eq!(b5.y[0..6], a5.y[0..6]);
+        assert_ne!(b5.y[6..12], a5.y[6..12]);
+        assert_eq!(b5.y[12..18], [1.0; 6]);
+        // Another seed, other draws.
+        let mut c = Sensors::new(noise(0.01, 0.0, 8));
+        assert_ne!(c.observe(&truth(5)).y[0..6], a5.y[0..6]);
+        // Zero mean, standard deviation 0.01, over 20 000 steps x 6 components.
+        let (mut sum, mut sq, mut n) = (0.0, 0.0, 0.0);
+        for k in 0..20_000 {
+            for v in &a.observe(&truth(k)).y[0..6] {
+                let e = v - 1.0;
+                sum += e;
+                sq += e * e;
+                n += 1.0;
+            }
+        }
+        let mean = sum / n;
+        let sd = (sq / n - mean * mean).sqrt();
+        assert!(mean.abs() < 1e-4, "mean {mean}");
+        assert!((sd - 0.01).abs() < 2e-4, "sd {sd}");
+    }
+}
