@@ -12,7 +12,7 @@ pub mod plant;
 
 #[cfg(feature = "sil")]
 pub use closed_loop::serve;
-pub use closed_loop::{policies, report, runner, scenario, sensors, timing, trace};
+pub use closed_loop::{campaign, policies, report, runner, scenario, sensors, timing, trace};
 pub use plant::{actuators, dynamics, integrate, params, simulation};
 
 pub use dynamics::{Input, Plant, Switches};

@@ -35,6 +35,9 @@ enum Cmd {
         #[command(flatten)]
         policies: PolicyFlags,
     },
+    /// Monte Carlo campaigns: run (a shard of) a dispersed campaign, merge shards, replay a sample.
+    #[command(subcommand)]
+    Campaign(campaign_cmd::Cmd),
     /// Serves the plant to a controller process over iceoryx2 (a SIL run; `sil run` starts it).
     #[cfg(feature = "sil")]
     Serve(serve_cmd::Args),
@@ -91,6 +94,13 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Cmd::Campaign(c) => match campaign_cmd::main(c) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("plant-sim campaign: {e}");
+                ExitCode::from(2)
+            }
+        },
         #[cfg(feature = "sil")]
         Cmd::Serve(args) => match serve_cmd::main(args) {
             Ok(()) => ExitCode::SUCCESS,
@@ -99,6 +109,149 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+    }
+}
+
+mod campaign_cmd {
+    use std::path::PathBuf;
+
+    use plant_sim::campaign::{self, RunOptions, Shard, Spec};
+
+    #[derive(clap::Subcommand)]
+    pub enum Cmd {
+        /// Flies every sample of the spec (or of one shard) with every arm, on every core.
+        Run {
+            /// Campaign spec (TOML): base scenario, samples, seed, [dispersion], [arms].
+            #[arg(long)]
+            spec: PathBuf,
+            /// Folder for samples.jsonl, summary.json, report.md and the plots.
+            #[arg(long)]
+            out: PathBuf,
+            /// This process's shard, I/N (0-based). Without it: SLURM_ARRAY_TASK_ID /
+            /// SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX with --shard-count, or all.
+            #[arg(long, value_name = "I/N")]
+            shard: Option<String>,
+            /// The number of shards of a Kubernetes Indexed Job (its completions).
+            #[arg(long, value_name = "N")]
+            shard_count: Option<u64>,
+            /// Worker threads; default every core.
+            #[arg(long, value_name = "J")]
+            jobs: Option<usize>,
+            /// No progress bar or progress lines.
+            #[arg(long)]
+            quiet: bool,
+        },
+        /// Merges shard folders into the samples.jsonl and summary.json of one unsharded run.
+        Merge {
+            /// Folder for the merged outputs.
+            #[arg(long)]
+            out: PathBuf,
+            /// The shards' --out folders.
+            #[arg(required = true, value_name = "SHARD_DIR")]
+            shards: Vec<PathBuf>,
+        },
+        /// Writes sample K's scenario, and per arm its trace and report.
+        Replay {
+            #[arg(long)]
+            spec: PathBuf,
+            /// The sample's index (samples.jsonl's `index`).
+            #[arg(long, value_name = "K")]
+            index: u64,
+            #[arg(long)]
+            out: PathBuf,
+        },
+    }
+
+    pub fn main(cmd: Cmd) -> Result<(), Box<dyn std::error::Error>> {
+        match cmd {
+            Cmd::Run {
+                spec,
+                out,
+                shard,
+                shard_count,
+                jobs,
+                quiet,
+            } => {
+                let shard =
+                    Shard::resolve(shard.as_deref(), shard_count, |k| std::env::var(k).ok())?;
+                let spec = Spec::load(&spec)?;
+                let jobs = match jobs {
+                    Some(0) => return Err("--jobs 0 is not allowed: give at least 1".into()),
+                    Some(j) => j,
+                    None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+                };
+                let range = shard.range(spec.samples);
+                eprintln!(
+                    "campaign {}: samples {}..{} of {} (shard {}/{}), arms {}, jobs {jobs}",
+                    spec.path.display(),
+                    range.start,
+                    range.end,
+                    spec.samples,
+                    shard.index,
+                    shard.count,
+                    spec.arms
+                        .iter()
+                        .map(|a| a.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+                let stats = campaign::run(
+                    &spec,
+                    &RunOptions {
+                        out: out.clone(),
+                        shard,
+                        jobs,
+                        progress: !quiet,
+                    },
+                )?;
+                println!(
+                    "campaign: {} samples x {} arms in {:.2} s ({:.1} samples/s, {:.1} runs/s, jobs {}); \
+                     wrote {}/samples.jsonl, summary.json, report.md",
+                    stats.samples,
+                    stats.arms,
+                    stats.seconds,
+                    stats.samples as f64 / stats.seconds.max(1e-9),
+                    (stats.samples as usize * stats.arms) as f64 / stats.seconds.max(1e-9),
+                    stats.jobs,
+                    out.display()
+                );
+                Ok(())
+            }
+            Cmd::Merge { out, shards } => {
+                let n = campaign::merge(&out, &shards)?;
+                println!(
+                    "campaign merge: {n} samples from {} shard folders into {}",
+                    shards.len(),
+                    out.display()
+                );
+                Ok(())
+            }
+            Cmd::Replay { spec, index, out } => {
+                let spec = Spec::load(&spec)?;
+                for r in campaign::replay(&spec, index, &out)? {
+                    let rep = &r.outcome.report;
+                    println!(
+                        "sample {index}, arm {}: position error (t >= settle) {:.4} m, tether length \
+                         error {:.4} m, ISV {:.4} m^2/s^3{}",
+                        r.arm,
+                        rep.position_error.ss_max_abs,
+                        rep.tether_length_error.ss_max_abs,
+                        rep.isv,
+                        if r.outcome.reasons.is_empty() {
+                            String::new()
+                        } else {
+                            format!(", FAILED: {}", r.outcome.reasons.join("; "))
+                        }
+                    );
+                    println!(
+                        "  {}/trace.csv, report.json; again: plant-sim simulate --scenario {}/scenario.toml",
+                        r.dir.display(),
+                        r.dir.display()
+                    );
+                }
+                Ok(())
+            }
+        }
     }
 }
 

@@ -3,6 +3,7 @@
 //! the trace and `timing.csv` (writers and readers), the report (the paper's figures), and
 //! `serve` (feature `sil`): the plant as a SIL process over the transport of `msgs::ipc`.
 
+pub mod campaign;
 pub mod policies;
 pub mod report;
 pub mod runner;

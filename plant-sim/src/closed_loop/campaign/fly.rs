@@ -1,0 +1,128 @@
+//! One sample flown by one arm: the controller the arm says, the sample's scenario, the
+//! report figures and whether a pass criterion or a termination limit was crossed.
+use std::io::Write;
+
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
+use controller::Controller;
+use serde_json::{Map, Value};
+
+use crate::report::Report;
+use crate::runner::{run_in_process, Recorder};
+use crate::scenario::Scenario;
+
+use super::spec::Arm;
+
+/// Eq. (20)'s termination limit on ||l - l_d|| [m].
+pub const TETHER_LIMIT: f64 = 2.0;
+/// Eq. (21)'s termination limit on ||r - r^d|| [m].
+pub const SATELLITE_LIMIT: f64 = 1.0;
+
+/// What one arm did on one sample.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub report: Report,
+    /// Why the run failed (criteria crossed, or the control core stopped it); empty: passed.
+    pub reasons: Vec<String>,
+}
+
+impl Outcome {
+    /// The report's figures plus `failed` (and `reason` when failed), as samples.jsonl holds them.
+    pub fn to_json(&self) -> Value {
+        let mut m = match serde_json::to_value(&self.report) {
+            Ok(Value::Object(m)) => m,
+            _ => Map::new(),
+        };
+        m.insert("failed".into(), Value::Bool(!self.reasons.is_empty()));
+        if !self.reasons.is_empty() {
+            m.insert("reason".into(), Value::String(self.reasons.join("; ")));
+        }
+        Value::Object(m)
+    }
+}
+
+/// The controller `arm` flies on `scenario`.
+pub fn controller_for(arm: &Arm, scenario: &Scenario) -> Controller {
+    let mut c = Controller::new(scenario.controller_config());
+    if let Some(b) = &arm.tether {
+        let mut m = TetherMlp::boxed();
+        m.load_bytes(b).expect("verified when the spec was loaded");
+        c.activate(AnyPolicy::Tether(m));
+    }
+    if let Some(b) = &arm.satellite {
+        let mut m = SatelliteMlp::boxed();
+        m.load_bytes(b).expect("verified when the spec was loaded");
+        c.activate(AnyPolicy::Satellite(m));
+    }
+    c
+}
+
+/// Flies `scenario` with `arm`, writing the trace into `trace` when given.
+pub fn fly<W: Write>(
+    arm: &Arm,
+    scenario: &Scenario,
+    trace: Option<W>,
+) -> std::io::Result<(Outcome, Option<W>)> {
+    let mut c = controller_for(arm, scenario);
+    let mut rec = Recorder::new(scenario, trace, 1)?;
+    let run = run_in_process(scenario, &mut c, &mut rec);
+    let (report, sink) = rec.finish()?;
+    let mut reasons = Vec::new();
+    if let Err(e) = run {
+        reasons.push(e.to_string());
+    }
+    reasons.extend(crossed(scenario, &report));
+    Ok((Outcome { report, reasons }, sink))
+}
+
+/// The pass criteria and termination limits `report` crossed, each in a few words.
+pub fn crossed(scenario: &Scenario, r: &Report) -> Vec<String> {
+    let mut v = Vec::new();
+    if r.peak_tether_error_norm > TETHER_LIMIT {
+        v.push(format!(
+            "termination: ||l - l_d|| reached {:.4} m > {TETHER_LIMIT} m",
+            r.peak_tether_error_norm
+        ));
+    }
+    if r.peak_position_error_norm > SATELLITE_LIMIT {
+        v.push(format!(
+            "termination: ||r - r^d|| reached {:.4} m > {SATELLITE_LIMIT} m",
+            r.peak_position_error_norm
+        ));
+    }
+    let p = &scenario.pass;
+    let steady = r.has_steady_state();
+    if let (Some(m), true) = (p.max_position_error, steady) {
+        if r.position_error.ss_max_abs > m {
+            v.push(format!(
+                "pass.max_position_error: {:.4} m > {m} m",
+                r.position_error.ss_max_abs
+            ));
+        }
+    }
+    if let (Some(m), true) = (p.max_tether_length_error, steady) {
+        if r.tether_length_error.ss_max_abs > m {
+            v.push(format!(
+                "pass.max_tether_length_error: {:.4} m > {m} m",
+                r.tether_length_error.ss_max_abs
+            ));
+        }
+    }
+    if let Some(m) = p.max_peak_tension {
+        if r.peak_tension > m {
+            v.push(format!(
+                "pass.max_peak_tension: {:.4} N > {m} N",
+                r.peak_tension
+            ));
+        }
+    }
+    if let Some(m) = p.max_safe_mode_steps {
+        if r.safe_mode_steps > m {
+            v.push(format!(
+                "pass.max_safe_mode_steps: {} > {m}",
+                r.safe_mode_steps
+            ));
+        }
+    }
+    v
+}

@@ -1,0 +1,612 @@
+//! Monte Carlo campaigns: every sample of a dispersed scenario flown by every arm (a paired
+//! comparison), in-process on every core, sharded across processes or machines and merged.
+//!
+//! - [`spec`]: the campaign spec, the dispersion and sample k's scenario, which depends only on
+//!   (seed, k), never on the shard split or the job count.
+//! - [`fly`]: one sample flown by one arm: its report, and whether it failed.
+//! - [`summary`]: `summary.json` (percentiles, paired counts, worst samples) from the lines of
+//!   `samples.jsonl`, the same for one run and a merge of its shards.
+//! - [`plots`]: `report.md` with CDF plots of the main figures and the worst figure's scatter.
+use std::fmt;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use serde_json::{json, Map, Value};
+
+pub mod fly;
+pub mod plots;
+pub mod spec;
+pub mod summary;
+
+pub use spec::{Sample, Spec};
+
+/// Why a campaign could not run, merge or replay.
+#[derive(Debug)]
+pub enum CampaignError {
+    /// The spec file is not valid TOML or has an unknown key.
+    Parse { path: PathBuf, message: String },
+    /// A spec key has a value that cannot run; `key` is its dotted path.
+    Spec { key: String, message: String },
+    /// `--shard` (or the array variables) is not a shard of the campaign.
+    Shard(String),
+    /// Shard folders that do not make one campaign.
+    Merge(String),
+    /// A file could not be read or written.
+    Io { what: String, error: String },
+}
+
+impl fmt::Display for CampaignError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CampaignError::Parse { path, message } => write!(
+                f,
+                "campaign spec {} is not valid: {}",
+                path.display(),
+                message.trim_end()
+            ),
+            CampaignError::Spec { key, message } => {
+                write!(f, "campaign spec key `{key}` {message}")
+            }
+            CampaignError::Shard(m) | CampaignError::Merge(m) => write!(f, "{m}"),
+            CampaignError::Io { what, error } => write!(f, "{what}: {error}"),
+        }
+    }
+}
+
+impl std::error::Error for CampaignError {}
+
+fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> CampaignError {
+    let what = what.into();
+    move |e| CampaignError::Io {
+        what,
+        error: e.to_string(),
+    }
+}
+
+/// Shard `index` of `count`: the samples [index * n / count, (index + 1) * n / count).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// The sample indices of this shard of `samples`.
+    pub fn range(&self, samples: u64) -> std::ops::Range<u64> {
+        let at = |i: u64| ((i as u128 * samples as u128) / self.count as u128) as u64;
+        at(self.index)..at(self.index + 1)
+    }
+
+    /// Parses `I/N`.
+    pub fn parse(s: &str) -> Result<Shard, CampaignError> {
+        let bad = || {
+            CampaignError::Shard(format!(
+                "--shard {s} is not allowed: write I/N with 0 <= I < N (e.g. 0/4)"
+            ))
+        };
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        Shard::new(index, count).map_err(|_| bad())
+    }
+
+    fn new(index: u64, count: u64) -> Result<Shard, CampaignError> {
+        if count == 0 || index >= count {
+            return Err(CampaignError::Shard(format!(
+                "shard {index} of {count} is not allowed: need 0 <= index < count"
+            )));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The shard: `--shard` when given; else a Slurm array task (`SLURM_ARRAY_TASK_ID` less
+    /// `SLURM_ARRAY_TASK_MIN`, of `SLURM_ARRAY_TASK_COUNT`); else a Kubernetes Indexed Job
+    /// (`JOB_COMPLETION_INDEX` of `--shard-count`); else the whole campaign. `env` reads a
+    /// variable (`std::env::var` in the binary).
+    pub fn resolve(
+        flag: Option<&str>,
+        shard_count: Option<u64>,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<Shard, CampaignError> {
+        if let Some(s) = flag {
+            return Shard::parse(s);
+        }
+        let num = |name: &str| -> Result<Option<u64>, CampaignError> {
+            env(name)
+                .map(|v| {
+                    v.trim().parse::<u64>().map_err(|_| {
+                        CampaignError::Shard(format!(
+                            "{name}={v} is not a whole number; unset it or pass --shard I/N"
+                        ))
+                    })
+                })
+                .transpose()
+        };
+        if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
+            let count = num("SLURM_ARRAY_TASK_COUNT")?.ok_or_else(|| {
+                CampaignError::Shard(
+                    "SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not; pass --shard I/N"
+                        .into(),
+                )
+            })?;
+            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            return Shard::new(id.saturating_sub(min), count);
+        }
+        if let Some(i) = num("JOB_COMPLETION_INDEX")? {
+            let count = shard_count.ok_or_else(|| {
+                CampaignError::Shard(
+                    "JOB_COMPLETION_INDEX is set: pass --shard-count N (the Job's completions)"
+                        .into(),
+                )
+            })?;
+            return Shard::new(i, count);
+        }
+        match shard_count {
+            Some(_) => Err(CampaignError::Shard(
+                "--shard-count needs JOB_COMPLETION_INDEX (a Kubernetes Indexed Job); \
+                 elsewhere pass --shard I/N"
+                    .into(),
+            )),
+            None => Ok(Shard::WHOLE),
+        }
+    }
+}
+
+/// What identifies a campaign in every folder it writes (`campaign.json`).
+pub fn meta(spec: &Spec, shard: Shard) -> Value {
+    let range = shard.range(spec.samples);
+    json!({
+        "spec": spec.path.display().to_string(),
+        "spec_hash": format!("{:016x}", spec.hash),
+        "samples": spec.samples,
+        "seed": spec.seed,
+        "arms": spec.arms.iter().map(|a| a.name.clone()).collect::<Vec<_>>(),
+        "dispersion": spec.dispersion.iter().map(|(k, _)| k.clone()).collect::<Vec<_>>(),
+        "shard": {"index": shard.index, "count": shard.count,
+                  "first": range.start, "end": range.end},
+    })
+}
+
+fn toml_to_json(v: &toml::Value) -> Value {
+    match v {
+        toml::Value::Float(f) => json!(f),
+        toml::Value::Integer(i) => json!(i),
+        toml::Value::Boolean(b) => json!(b),
+        toml::Value::String(s) => json!(s),
+        toml::Value::Array(a) => Value::Array(a.iter().map(toml_to_json).collect()),
+        other => json!(other.to_string()),
+    }
+}
+
+/// Sample `s` flown by every arm of `spec`: its line of `samples.jsonl` (no newline).
+pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
+    let mut arms = Map::new();
+    for arm in &spec.arms {
+        let (o, _) = fly::fly::<std::io::Sink>(arm, &s.scenario, None)
+            .map_err(io_err(format!("sample {}", s.index)))?;
+        arms.insert(arm.name.clone(), o.to_json());
+    }
+    let params: Map<String, Value> = s
+        .params
+        .iter()
+        .map(|(k, v)| (k.clone(), toml_to_json(v)))
+        .collect();
+    let line = json!({
+        "index": s.index,
+        "params": params,
+        "sensor_seed": s.sensor_seed,
+        "arms": arms,
+    });
+    Ok(line.to_string())
+}
+
+/// How a run is carried out.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out: PathBuf,
+    pub shard: Shard,
+    /// Worker threads (>= 1).
+    pub jobs: usize,
+    /// Progress bar on a terminal, log lines otherwise; `false`: neither.
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunStats {
+    pub samples: u64,
+    pub arms: usize,
+    pub seconds: f64,
+    pub jobs: usize,
+}
+
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    log: bool,
+    total: u64,
+    done: AtomicU64,
+    started: Instant,
+    last_log: Mutex<f64>,
+}
+
+impl Progress {
+    fn new(total: u64, enabled: bool) -> Progress {
+        let tty = enabled && std::io::stderr().is_terminal();
+        let bar = tty.then(|| {
+            let b = indicatif::ProgressBar::new(total);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "campaign {bar:40} {pos}/{len} samples, {per_sec}, eta {eta}",
+            ) {
+                b.set_style(style);
+            }
+            b
+        });
+        Progress {
+            bar,
+            log: enabled && !tty,
+            total,
+            done: AtomicU64::new(0),
+            started: Instant::now(),
+            last_log: Mutex::new(0.0),
+        }
+    }
+
+    fn tick(&self) {
+        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+        if let Some(b) = &self.bar {
+            b.inc(1);
+        } else if self.log {
+            let t = self.started.elapsed().as_secs_f64();
+            let mut last = self.last_log.lock().unwrap_or_else(|e| e.into_inner());
+            if t - *last >= 5.0 || done == self.total {
+                *last = t;
+                eprintln!(
+                    "campaign: {done}/{} samples, {t:.1} s, {:.1} samples/s",
+                    self.total,
+                    done as f64 / t.max(1e-9)
+                );
+            }
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// Runs `f` on every index of `range` on `jobs` threads; the results in index order.
+fn parallel<T: Send>(
+    range: std::ops::Range<u64>,
+    jobs: usize,
+    f: impl Fn(u64) -> Result<T, CampaignError> + Sync,
+) -> Result<Vec<T>, CampaignError> {
+    let next = AtomicU64::new(range.start);
+    let out: Mutex<Vec<(u64, T)>> = Mutex::new(Vec::new());
+    let failed: Mutex<Option<(u64, CampaignError)>> = Mutex::new(None);
+    std::thread::scope(|s| {
+        for _ in 0..jobs.max(1) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= range.end {
+                    return;
+                }
+                match f(i) {
+                    Ok(v) => out.lock().unwrap_or_else(|e| e.into_inner()).push((i, v)),
+                    Err(e) => {
+                        let mut g = failed.lock().unwrap_or_else(|e| e.into_inner());
+                        if g.as_ref().is_none_or(|(j, _)| i < *j) {
+                            *g = Some((i, e));
+                        }
+                        next.store(range.end, Ordering::Relaxed);
+                        return;
+                    }
+                }
+            });
+        }
+    });
+    if let Some((_, e)) = failed.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        return Err(e);
+    }
+    let mut v = out.into_inner().unwrap_or_else(|e| e.into_inner());
+    v.sort_by_key(|(i, _)| *i);
+    Ok(v.into_iter().map(|(_, t)| t).collect())
+}
+
+/// Runs this shard of the campaign into `opts.out`: `samples.jsonl`, `campaign.json`,
+/// `summary.json`, `report.md` and its plots. Every sample's scenario is drawn and checked
+/// before the first one flies.
+pub fn run(spec: &Spec, opts: &RunOptions) -> Result<RunStats, CampaignError> {
+    let range = opts.shard.range(spec.samples);
+    let samples = parallel(range.clone(), opts.jobs, |i| spec.sample(i))?;
+    std::fs::create_dir_all(&opts.out)
+        .map_err(io_err(format!("cannot create {}", opts.out.display())))?;
+    let progress = Progress::new(range.end - range.start, opts.progress);
+    let started = Instant::now();
+    let lines = parallel(0..samples.len() as u64, opts.jobs, |i| {
+        let line = sample_line(spec, &samples[i as usize]);
+        progress.tick();
+        line
+    })?;
+    progress.finish();
+    let seconds = started.elapsed().as_secs_f64();
+    write_outputs(&opts.out, &meta(spec, opts.shard), &lines)?;
+    Ok(RunStats {
+        samples: lines.len() as u64,
+        arms: spec.arms.len(),
+        seconds,
+        jobs: opts.jobs,
+    })
+}
+
+/// Writes `samples.jsonl` (the lines in index order), `campaign.json`, `summary.json`,
+/// `report.md` and the plots: one function for a run and for a merge, so both give the same
+/// bytes.
+fn write_outputs(out: &Path, meta: &Value, lines: &[String]) -> Result<(), CampaignError> {
+    let write = |name: &str, bytes: &[u8]| {
+        let p = out.join(name);
+        std::fs::write(&p, bytes).map_err(io_err(format!("cannot write {}", p.display())))
+    };
+    let mut jsonl = Vec::with_capacity(lines.iter().map(|l| l.len() + 1).sum());
+    for l in lines {
+        jsonl.extend_from_slice(l.as_bytes());
+        jsonl.push(b'\n');
+    }
+    write("samples.jsonl", &jsonl)?;
+    write(
+        "campaign.json",
+        (serde_json::to_string_pretty(meta).unwrap_or_default() + "\n").as_bytes(),
+    )?;
+    let parsed: Vec<Value> = lines
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap_or(Value::Null))
+        .collect();
+    let summary = summary::summarize(meta, &parsed);
+    write(
+        "summary.json",
+        (serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n").as_bytes(),
+    )?;
+    let md = plots::report(out, meta, &summary, &parsed).map_err(|e| CampaignError::Io {
+        what: format!("cannot draw the plots in {}", out.display()),
+        error: e.to_string(),
+    })?;
+    write("report.md", md.as_bytes())?;
+    Ok(())
+}
+
+fn read_json(p: &Path) -> Result<Value, CampaignError> {
+    let text =
+        std::fs::read_to_string(p).map_err(io_err(format!("cannot read {}", p.display())))?;
+    serde_json::from_str(&text)
+        .map_err(|e| CampaignError::Merge(format!("{} is not valid JSON: {e}", p.display())))
+}
+
+/// Merges shard folders into `out`: the same `samples.jsonl` (sorted by index), `summary.json`
+/// and report as one unsharded run. The shards must come from one spec and cover every sample
+/// exactly once.
+pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<u64, CampaignError> {
+    if shards.is_empty() {
+        return Err(CampaignError::Merge(
+            "campaign merge needs at least one shard folder".into(),
+        ));
+    }
+    let mut first: Option<Value> = None;
+    let mut lines: Vec<(u64, String)> = Vec::new();
+    for dir in shards {
+        let mut m = read_json(&dir.join("campaign.json"))?;
+        m.as_object_mut().map(|o| o.remove("shard"));
+        match &first {
+            None => first = Some(m),
+            Some(f) if *f == m => {}
+            Some(f) => return Err(CampaignError::Merge(format!(
+                "{} is another campaign than {} (spec {} hash {} against {} hash {}): merge the \
+                     shards of one spec only",
+                dir.display(),
+                shards[0].display(),
+                m["spec"],
+                m["spec_hash"],
+                f["spec"],
+                f["spec_hash"]
+            ))),
+        }
+        let p = dir.join("samples.jsonl");
+        let text =
+            std::fs::read_to_string(&p).map_err(io_err(format!("cannot read {}", p.display())))?;
+        for (n, l) in text.lines().enumerate() {
+            let v: Value = serde_json::from_str(l).map_err(|e| {
+                CampaignError::Merge(format!("{} line {}: {e}", p.display(), n + 1))
+            })?;
+            let i = v["index"].as_u64().ok_or_else(|| {
+                CampaignError::Merge(format!("{} line {}: no index", p.display(), n + 1))
+            })?;
+            lines.push((i, l.to_string()));
+        }
+    }
+    let mut meta = first.unwrap_or(Value::Null);
+    let samples = meta["samples"].as_u64().unwrap_or(0);
+    lines.sort_by_key(|(i, _)| *i);
+    for w in lines.windows(2) {
+        if w[0].0 == w[1].0 {
+            return Err(CampaignError::Merge(format!(
+                "sample {} is in two shard folders: merge each shard once",
+                w[0].0
+            )));
+        }
+    }
+    let have: Vec<u64> = lines.iter().map(|(i, _)| *i).collect();
+    if have.len() as u64 != samples || have.iter().enumerate().any(|(k, i)| k as u64 != *i) {
+        let missing = (0..samples).find(|i| have.binary_search(i).is_err());
+        return Err(CampaignError::Merge(format!(
+            "the shards hold {} of the campaign's {samples} samples (first missing: {}); merge \
+             every shard's folder",
+            have.len(),
+            missing.map_or("none".into(), |i| i.to_string())
+        )));
+    }
+    if let Some(o) = meta.as_object_mut() {
+        o.insert(
+            "shard".into(),
+            json!({"index": 0, "count": 1, "first": 0, "end": samples}),
+        );
+    }
+    std::fs::create_dir_all(out).map_err(io_err(format!("cannot create {}", out.display())))?;
+    let lines: Vec<String> = lines.into_iter().map(|(_, l)| l).collect();
+    write_outputs(out, &meta, &lines)?;
+    Ok(samples)
+}
+
+/// What `campaign replay` wrote for one arm.
+#[derive(Debug, Clone)]
+pub struct Replayed {
+    pub arm: String,
+    pub dir: PathBuf,
+    pub outcome: fly::Outcome,
+}
+
+/// Replays sample `index` into `out`: `scenario.toml` (the sample's scenario), `sample.json`
+/// (its line of `samples.jsonl`) and, per arm, `ARM/scenario.toml` (the same with the arm's
+/// `[policies]`, so `plant-sim simulate --scenario ARM/scenario.toml` flies it again),
+/// `ARM/trace.csv` and `ARM/report.json`.
+pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, CampaignError> {
+    if index >= spec.samples {
+        return Err(CampaignError::Shard(format!(
+            "--index {index} is not a sample of this campaign (0..{})",
+            spec.samples
+        )));
+    }
+    let s = spec.sample(index)?;
+    std::fs::create_dir_all(out).map_err(io_err(format!("cannot create {}", out.display())))?;
+    let write = |p: PathBuf, bytes: &[u8]| {
+        std::fs::write(&p, bytes).map_err(io_err(format!("cannot write {}", p.display())))
+    };
+    write(out.join("scenario.toml"), s.toml.as_bytes())?;
+    let mut done = Vec::new();
+    let mut arms = Map::new();
+    for arm in &spec.arms {
+        let dir = out.join(&arm.name);
+        std::fs::create_dir_all(&dir)
+            .map_err(io_err(format!("cannot create {}", dir.display())))?;
+        let mut table: toml::Table = toml::from_str(&s.toml).map_err(|e| CampaignError::Io {
+            what: "the sample's scenario".into(),
+            error: e.to_string(),
+        })?;
+        let slot = |p: &Option<crate::policies::StartPolicy>| {
+            toml::Value::String(p.as_ref().map_or("none".into(), |p| {
+                p.file
+                    .canonicalize()
+                    .unwrap_or(p.file.clone())
+                    .display()
+                    .to_string()
+            }))
+        };
+        let mut pol = toml::Table::new();
+        pol.insert("tether".into(), slot(&arm.plan.tether));
+        pol.insert("satellite".into(), slot(&arm.plan.satellite));
+        table.insert("policies".into(), toml::Value::Table(pol));
+        write(
+            dir.join("scenario.toml"),
+            toml::to_string(&table).unwrap_or_default().as_bytes(),
+        )?;
+        let tp = dir.join("trace.csv");
+        let file = std::fs::File::create(&tp)
+            .map_err(io_err(format!("cannot create {}", tp.display())))?;
+        let (outcome, _) = fly::fly(arm, &s.scenario, Some(file))
+            .map_err(io_err(format!("cannot write {}", tp.display())))?;
+        let j = outcome.to_json();
+        write(
+            dir.join("report.json"),
+            (serde_json::to_string_pretty(&j).unwrap_or_default() + "\n").as_bytes(),
+        )?;
+        arms.insert(arm.name.clone(), j);
+        done.push(Replayed {
+            arm: arm.name.clone(),
+            dir,
+            outcome,
+        });
+    }
+    let params: Map<String, Value> = s
+        .params
+        .iter()
+        .map(|(k, v)| (k.clone(), toml_to_json(v)))
+        .collect();
+    let line =
+        json!({"index": index, "params": params, "sensor_seed": s.sensor_seed, "arms": arms});
+    write(
+        out.join("sample.json"),
+        (line.to_string() + "\n").as_bytes(),
+    )?;
+    Ok(done)
+}
+
+/// The command that replays sample `index` of the campaign at `spec`.
+pub fn replay_command(spec: &str, index: u64) -> String {
+    format!("plant-sim campaign replay --spec {spec} --index {index} --out out/replay-{index}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env<'a>(vars: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+        move |k| {
+            vars.iter()
+                .find(|(n, _)| *n == k)
+                .map(|(_, v)| v.to_string())
+        }
+    }
+
+    #[test]
+    fn the_shard_comes_from_the_flag_then_slurm_then_an_indexed_job() {
+        let none = env(&[]);
+        assert_eq!(Shard::resolve(None, None, &none).unwrap(), Shard::WHOLE);
+        assert_eq!(
+            Shard::resolve(Some("2/4"), None, &none).unwrap(),
+            Shard { index: 2, count: 4 }
+        );
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+        ]);
+        assert_eq!(
+            Shard::resolve(None, None, &slurm).unwrap(),
+            Shard { index: 2, count: 4 }
+        );
+        assert_eq!(
+            Shard::resolve(Some("0/2"), None, &slurm).unwrap(),
+            Shard { index: 0, count: 2 },
+            "the flag wins"
+        );
+        let k8s = env(&[("JOB_COMPLETION_INDEX", "1")]);
+        assert_eq!(
+            Shard::resolve(None, Some(3), &k8s).unwrap(),
+            Shard { index: 1, count: 3 }
+        );
+        assert!(Shard::resolve(None, None, &k8s)
+            .unwrap_err()
+            .to_string()
+            .contains("--shard-count"));
+        for bad in ["4/4", "1", "a/b", "0/0"] {
+            assert!(Shard::resolve(Some(bad), None, &none).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn shards_cover_every_sample_once() {
+        for n in [1u64, 3, 4, 7] {
+            let mut all = Vec::new();
+            for i in 0..n {
+                all.extend(Shard { index: i, count: n }.range(10));
+            }
+            assert_eq!(all, (0..10).collect::<Vec<_>>());
+        }
+    }
+}

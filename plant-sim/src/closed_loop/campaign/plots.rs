@@ -1,0 +1,298 @@
+//! `report.md` of a campaign and its PNGs: the CDF of each main figure per arm, and the worst
+//! figure against the dispersed parameter that explains it best (plotters, bitmap backend, the
+//! font shipped in the workspace's `assets/`).
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+use serde_json::Value;
+
+use super::summary::{arm_names, column, param_columns, MAIN_FIGURES};
+
+type DynErr = Box<dyn std::error::Error>;
+
+const FONT: &str = "sans-serif";
+static FONT_BYTES: &[u8] = include_bytes!("../../../../assets/DejaVuSansMono.ttf");
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
+    });
+}
+
+const COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+];
+
+fn unit_of(figure: &str) -> &'static str {
+    match figure {
+        f if f.starts_with("position_error") || f.starts_with("tether_length") => "m",
+        f if f.starts_with("velocity_error") || f.starts_with("reel_speed") => "m/s",
+        "isv" => "m^2/s^3",
+        "peak_thrust" | "peak_thrust_norm" => "m/s^2",
+        "peak_tension" => "N",
+        "peak_voltage" => "V",
+        _ => "",
+    }
+}
+
+/// The range of positive finite values, for a log axis; None when there are none.
+fn positive_range(cols: &[Vec<f64>]) -> Option<(f64, f64)> {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for v in cols.iter().flatten().filter(|v| v.is_finite() && **v > 0.0) {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
+    (lo <= hi).then(|| {
+        if lo == hi {
+            (lo * 0.5, hi * 2.0)
+        } else {
+            (lo / 1.2, hi * 1.2)
+        }
+    })
+}
+
+fn cdf_plot(path: &Path, figure: &str, arms: &[String], cols: &[Vec<f64>]) -> Result<bool, DynErr> {
+    let Some((lo, hi)) = positive_range(cols) else {
+        return Ok(false);
+    };
+    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("CDF of {figure} per arm"), (FONT, 18))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(56)
+        .build_cartesian_2d((lo..hi).log_scale(), 0.0..1.0)?;
+    chart
+        .configure_mesh()
+        .x_desc(format!("{figure} [{}] (log)", unit_of(figure)))
+        .y_desc("share of samples")
+        .label_style((FONT, 12))
+        .draw()?;
+    for (i, (arm, c)) in arms.iter().zip(cols).enumerate() {
+        let mut v: Vec<f64> = c
+            .iter()
+            .copied()
+            .filter(|x| x.is_finite() && *x > 0.0)
+            .collect();
+        v.sort_by(f64::total_cmp);
+        let n = c.len().max(1) as f64;
+        let color = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                v.iter().enumerate().map(|(k, x)| (*x, (k + 1) as f64 / n)),
+                color.stroke_width(2),
+            ))?
+            .label(arm.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()?;
+    root.present()?;
+    Ok(true)
+}
+
+fn scatter_plot(
+    path: &Path,
+    figure: &str,
+    param: &str,
+    x: &[f64],
+    series: &[(String, Vec<f64>)],
+) -> Result<bool, DynErr> {
+    let ys: Vec<Vec<f64>> = series.iter().map(|(_, y)| y.clone()).collect();
+    let Some((lo, hi)) = positive_range(&ys) else {
+        return Ok(false);
+    };
+    let xs: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
+    let (mut x0, mut x1) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    if !(x0 < x1) {
+        (x0, x1) = (x0 - 0.5, x0 + 0.5);
+    }
+    let pad = 0.03 * (x1 - x0);
+    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{figure} against {param}"), (FONT, 18))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(64)
+        .build_cartesian_2d((x0 - pad)..(x1 + pad), (lo..hi).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc(param)
+        .y_desc(format!("{figure} [{}] (log)", unit_of(figure)))
+        .label_style((FONT, 12))
+        .draw()?;
+    for (i, (arm, y)) in series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(
+                x.iter()
+                    .zip(y)
+                    .filter(|(a, b)| a.is_finite() && b.is_finite() && **b > 0.0)
+                    .map(|(a, b)| Circle::new((*a, *b), 2, color.filled())),
+            )?
+            .label(arm.as_str())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 3, color.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()?;
+    root.present()?;
+    Ok(true)
+}
+
+fn f(v: &Value) -> String {
+    v.as_f64().map_or("-".into(), |x| format!("{x:.4}"))
+}
+
+/// Writes the PNGs into `out` and returns `report.md`.
+pub fn report(
+    out: &Path,
+    meta: &Value,
+    summary: &Value,
+    lines: &[Value],
+) -> Result<String, DynErr> {
+    register_font();
+    let arms = arm_names(meta);
+    let mut md = String::new();
+    writeln!(md, "# Campaign {}\n", meta["spec"].as_str().unwrap_or(""))?;
+    writeln!(
+        md,
+        "{} samples, seed {}, spec hash {}; arms {} (each flies every sample; the later arms are \
+         compared with `{}` sample by sample).\n",
+        lines.len(),
+        meta["seed"],
+        meta["spec_hash"].as_str().unwrap_or(""),
+        arms.iter()
+            .map(|a| format!("`{a}`"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        arms.first().map_or("", |a| a.as_str())
+    )?;
+    writeln!(md, "## Figures per arm (t >= settle time for the errors)\n")?;
+    writeln!(
+        md,
+        "| arm | figure | p50 | p95 | p99 | max |\n|---|---|---|---|---|---|"
+    )?;
+    for arm in &arms {
+        for fig in MAIN_FIGURES.iter().chain(["clipped_commands"].iter()) {
+            let s = &summary["arms"][arm]["figures"][*fig];
+            writeln!(
+                md,
+                "| {arm} | {fig} | {} | {} | {} | {} |",
+                f(&s["p50"]),
+                f(&s["p95"]),
+                f(&s["p99"]),
+                f(&s["max"])
+            )?;
+        }
+    }
+    writeln!(
+        md,
+        "\nFailures (a `[pass]` criterion or a termination limit crossed):"
+    )?;
+    for arm in &arms {
+        writeln!(
+            md,
+            "- `{arm}`: {} of {}",
+            summary["arms"][arm]["failures"],
+            lines.len()
+        )?;
+    }
+    if arms.len() > 1 {
+        writeln!(md, "\n## Paired comparison\n")?;
+        writeln!(md, "| arms | figure | better | worse | worst ratio | at sample |\n|---|---|---|---|---|---|")?;
+        for arm in &arms[1..] {
+            let key = format!("{arm} vs {}", arms[0]);
+            for fig in MAIN_FIGURES {
+                let p = &summary["paired"][&key][fig];
+                writeln!(
+                    md,
+                    "| {key} | {fig} | {} | {} | {} | {} |",
+                    p["better"],
+                    p["worse"],
+                    f(&p["worst_ratio"]),
+                    p["worst_index"]
+                )?;
+            }
+        }
+    }
+    writeln!(md, "\n## CDFs\n")?;
+    for fig in MAIN_FIGURES {
+        let cols: Vec<Vec<f64>> = arms.iter().map(|a| column(lines, a, fig)).collect();
+        let name = format!("cdf-{}.png", fig.replace('.', "-"));
+        if cdf_plot(&out.join(&name), fig, &arms, &cols)? {
+            writeln!(md, "![{fig}]({name})\n")?;
+        }
+    }
+    let w = &summary["worst_figure"];
+    if let (Some(fig), Some(param)) = (w["figure"].as_str(), w["parameter"].as_str()) {
+        let x = param_columns(lines, meta)
+            .into_iter()
+            .find(|(n, _)| n == param)
+            .map(|(_, c)| c)
+            .unwrap_or_default();
+        let series: Vec<(String, Vec<f64>)> = arms
+            .iter()
+            .map(|a| (a.clone(), column(lines, a, fig)))
+            .collect();
+        writeln!(
+            md,
+            "## Worst figure\n\n`{fig}` of `{}` (worst ratio against `{}`: {}) is explained best by \
+             `{param}` (Spearman {}).\n",
+            w["arm"].as_str().unwrap_or(""),
+            arms.first().map_or("", |a| a.as_str()),
+            f(&w["worst_ratio"]),
+            f(&w["spearman"])
+        )?;
+        if scatter_plot(&out.join("worst-scatter.png"), fig, param, &x, &series)? {
+            writeln!(md, "![worst figure](worst-scatter.png)\n")?;
+        }
+    }
+    writeln!(md, "## Worst samples by position error\n")?;
+    for arm in &arms {
+        writeln!(md, "`{arm}`:\n")?;
+        for e in summary["worst"][arm]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .take(5)
+        {
+            writeln!(
+                md,
+                "- sample {}: {} m{}: `{}`",
+                e["index"],
+                f(&e[super::summary::RANK_FIGURE]),
+                if e["failed"].as_bool() == Some(true) {
+                    " (failed)"
+                } else {
+                    ""
+                },
+                e["replay"].as_str().unwrap_or("")
+            )?;
+        }
+        writeln!(md)?;
+    }
+    Ok(md)
+}

@@ -1,0 +1,451 @@
+//! The campaign spec (TOML): a base scenario, how many samples, a seed, the dispersed keys and
+//! the arms every sample flies. Everything is checked before anything runs, and every refusal
+//! names the key.
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use rand::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Deserialize;
+use toml::{Spanned, Table, Value};
+
+use crate::policies::{plan_policies, PolicyArgs, PolicyPlan};
+use crate::scenario::Scenario;
+
+use super::CampaignError;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSpec {
+    scenario: String,
+    samples: i64,
+    seed: i64,
+    #[serde(default)]
+    dispersion: BTreeMap<Spanned<String>, RawDist>,
+    arms: BTreeMap<Spanned<String>, RawArm>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDist {
+    uniform: Option<[f64; 2]>,
+    normal: Option<[f64; 2]>,
+    choice: Option<Vec<Value>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawArm {
+    #[serde(default)]
+    pd_only: bool,
+    tether_policy: Option<String>,
+    satellite_policy: Option<String>,
+    policy_dir: Option<String>,
+}
+
+/// How one dispersed key is drawn.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Dist {
+    /// Uniform on [lo, hi].
+    Uniform(f64, f64),
+    /// Gaussian with mean and standard deviation.
+    Normal(f64, f64),
+    /// One of the values, each equally likely.
+    Choice(Vec<Value>),
+}
+
+impl Dist {
+    fn draw(&self, rng: &mut ChaCha8Rng) -> Value {
+        match self {
+            Dist::Uniform(lo, hi) => Value::Float(lo + (hi - lo) * unit(rng)),
+            Dist::Normal(mean, sd) => {
+                let u1 = 1.0 - unit(rng);
+                let u2 = unit(rng);
+                let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                Value::Float(mean + sd * z)
+            }
+            Dist::Choice(v) => {
+                let i = ((unit(rng) * v.len() as f64) as usize).min(v.len() - 1);
+                v[i].clone()
+            }
+        }
+    }
+
+    /// The values a valid key must accept: both ends of a uniform, every choice, the mean and
+    /// +-3 standard deviations of a normal.
+    fn probes(&self) -> Vec<Value> {
+        match self {
+            Dist::Uniform(lo, hi) => vec![Value::Float(*lo), Value::Float(*hi)],
+            Dist::Normal(m, s) => vec![
+                Value::Float(*m),
+                Value::Float(m - 3.0 * s),
+                Value::Float(m + 3.0 * s),
+            ],
+            Dist::Choice(v) => v.clone(),
+        }
+    }
+
+    /// As the spec writes it, for messages.
+    fn shown(&self) -> String {
+        match self {
+            Dist::Uniform(a, b) => format!("{{ uniform = [{a}, {b}] }}"),
+            Dist::Normal(a, b) => format!("{{ normal = [{a}, {b}] }}"),
+            Dist::Choice(v) => format!(
+                "{{ choice = [{}] }}",
+                v.iter()
+                    .map(|x| x.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        }
+    }
+}
+
+/// A uniform draw in [0, 1) with 53 random bits.
+fn unit(rng: &mut ChaCha8Rng) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// Scenario keys that hold arrays, and their length; a distribution on one is drawn for each
+/// element on its own.
+const ARRAY_KEYS: [(&str, usize); 6] = [
+    ("initial.position_offset", 6),
+    ("initial.velocity_offset", 6),
+    ("initial.position", 6),
+    ("initial.velocity", 6),
+    ("initial.tether_length", 3),
+    ("initial.reel_speed", 3),
+];
+
+fn array_len(key: &str) -> Option<usize> {
+    ARRAY_KEYS.iter().find(|(k, _)| *k == key).map(|(_, n)| *n)
+}
+
+/// One arm: what flies with the PD law.
+#[derive(Debug, Clone)]
+pub struct Arm {
+    pub name: String,
+    pub args: PolicyArgs,
+    pub plan: PolicyPlan,
+    /// The planned policies' bytes, read once (tether, satellite).
+    pub tether: Option<Vec<u8>>,
+    pub satellite: Option<Vec<u8>>,
+}
+
+/// A checked campaign spec.
+#[derive(Debug, Clone)]
+pub struct Spec {
+    /// The spec file as the user named it (the replay commands repeat it).
+    pub path: PathBuf,
+    /// FNV-1a 64 of the spec text and the base scenario text: shards of one campaign agree.
+    pub hash: u64,
+    /// The base scenario file and its text as a TOML table.
+    pub base_path: PathBuf,
+    base: Table,
+    pub samples: u64,
+    pub seed: u64,
+    /// The dispersed keys, in the spec's order.
+    pub dispersion: Vec<(String, Dist)>,
+    /// The arms, in the spec's order; the first is the one the others are compared against.
+    pub arms: Vec<Arm>,
+}
+
+/// One drawn sample: its index, the drawn values by key, its scenario.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    pub index: u64,
+    /// Drawn values by dotted key (an array key holds one value per element).
+    pub params: Vec<(String, Value)>,
+    /// The seed of this sample's sensor noise (`sensors.seed`).
+    pub sensor_seed: u64,
+    /// The sample's scenario as TOML text (what `campaign replay` writes).
+    pub toml: String,
+    pub scenario: Scenario,
+}
+
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// The 64-bit seed of the stream for `key` of sample `index` (SplitMix64 finaliser over the
+/// campaign seed, the index and the key's hash): independent of the shard split, the job
+/// count and the other keys.
+fn stream_seed(seed: u64, index: u64, key: &str) -> u64 {
+    let mut z =
+        seed ^ index.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ fnv1a(key.as_bytes()).rotate_left(17);
+    for _ in 0..2 {
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+    }
+    z
+}
+
+fn invalid(key: &str, what: impl std::fmt::Display) -> CampaignError {
+    CampaignError::Spec {
+        key: key.to_string(),
+        message: what.to_string(),
+    }
+}
+
+/// Sets the dotted `key` of `table` to `value`, creating tables on the way.
+fn set(table: &mut Table, key: &str, value: Value) -> Result<(), String> {
+    let mut t = table;
+    let parts: Vec<&str> = key.split('.').collect();
+    for p in &parts[..parts.len() - 1] {
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        t = match entry {
+            Value::Table(t) => t,
+            other => return Err(format!("`{p}` is a {}, not a table", other.type_str())),
+        };
+    }
+    t.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+fn by_span<T>(m: BTreeMap<Spanned<String>, T>) -> Vec<(String, T)> {
+    let mut v: Vec<(usize, String, T)> = m
+        .into_iter()
+        .map(|(k, t)| (k.span().start, k.into_inner(), t))
+        .collect();
+    v.sort_by_key(|(s, _, _)| *s);
+    v.into_iter().map(|(_, k, t)| (k, t)).collect()
+}
+
+impl Spec {
+    /// Reads and checks a spec: the base scenario, each distribution against its key's valid
+    /// range, each arm's policies.
+    pub fn load(path: &Path) -> Result<Spec, CampaignError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CampaignError::Io {
+            what: format!("cannot read the campaign spec {}", path.display()),
+            error: e.to_string(),
+        })?;
+        let raw: RawSpec = toml::from_str(&text).map_err(|e| CampaignError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let dir = path.parent().unwrap_or(Path::new(""));
+        let base_path = dir.join(&raw.scenario);
+        let base_text = std::fs::read_to_string(&base_path).map_err(|e| {
+            invalid(
+                "scenario",
+                format!(
+                    "= \"{}\": cannot read {} ({e}); the path is taken from the spec's folder",
+                    raw.scenario,
+                    base_path.display()
+                ),
+            )
+        })?;
+        let base: Table = toml::from_str(&base_text)
+            .map_err(|e| invalid("scenario", format!("{}: {e}", base_path.display())))?;
+        let base_scenario = Scenario::from_toml_str_at(&base_text, &base_path)
+            .map_err(|e| invalid("scenario", e))?;
+        if !(1..=1_000_000_000).contains(&raw.samples) {
+            return Err(invalid(
+                "samples",
+                format!("= {} is not allowed: must be from 1 to 1e9", raw.samples),
+            ));
+        }
+        if raw.seed < 0 {
+            return Err(invalid(
+                "seed",
+                format!("= {} is not allowed: must be a whole number >= 0", raw.seed),
+            ));
+        }
+        let mut dispersion = Vec::new();
+        for (key, d) in by_span(raw.dispersion) {
+            let k = format!("dispersion.\"{key}\"");
+            let dist = match (d.uniform, d.normal, d.choice) {
+                (Some([lo, hi]), None, None) => {
+                    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                        return Err(invalid(
+                            &k,
+                            format!("uniform = [{lo}, {hi}]: needs finite bounds with lo <= hi"),
+                        ));
+                    }
+                    Dist::Uniform(lo, hi)
+                }
+                (None, Some([m, s]), None) => {
+                    if !(m.is_finite() && s.is_finite() && s >= 0.0) {
+                        return Err(invalid(
+                            &k,
+                            format!("normal = [{m}, {s}]: needs a finite mean and a finite standard deviation >= 0"),
+                        ));
+                    }
+                    Dist::Normal(m, s)
+                }
+                (None, None, Some(v)) if !v.is_empty() => Dist::Choice(v),
+                _ => {
+                    return Err(invalid(
+                        &k,
+                        "needs exactly one of { uniform = [lo, hi] }, { normal = [mean, sd] }, \
+                         { choice = [v, ..] } (non-empty)",
+                    ))
+                }
+            };
+            if key.starts_with("policies.") || key == "name" {
+                return Err(invalid(
+                    &k,
+                    "cannot be dispersed: the arms say what flies, and the name is the sample's",
+                ));
+            }
+            // Every probe value alone on the base must give a valid scenario.
+            for probe in dist.probes() {
+                let value = match array_len(&key) {
+                    Some(n) => Value::Array(vec![probe.clone(); n]),
+                    None => probe.clone(),
+                };
+                let mut t = base.clone();
+                set(&mut t, &key, value).map_err(|e| invalid(&k, e))?;
+                let text = toml::to_string(&t).map_err(|e| invalid(&k, e))?;
+                Scenario::from_toml_str_at(&text, &base_path).map_err(|e| {
+                    invalid(
+                        &k,
+                        format!(
+                            "= {}: at {probe} the scenario is refused: {e}",
+                            dist.shown()
+                        ),
+                    )
+                })?;
+            }
+            dispersion.push((key, dist));
+        }
+        let mut arms = Vec::new();
+        for (name, a) in by_span(raw.arms) {
+            let file = |key: &str, v: &Option<String>| -> Result<Option<PathBuf>, CampaignError> {
+                let Some(v) = v else { return Ok(None) };
+                let p = dir.join(v);
+                if !p.exists() {
+                    return Err(invalid(
+                        &format!("arms.{name}.{key}"),
+                        format!(
+                            "= \"{v}\": no such file or folder ({}; paths are taken from the \
+                             spec's folder)",
+                            p.display()
+                        ),
+                    ));
+                }
+                Ok(Some(p))
+            };
+            let args = PolicyArgs {
+                tether_policy: file("tether_policy", &a.tether_policy)?,
+                satellite_policy: file("satellite_policy", &a.satellite_policy)?,
+                pd_only: a.pd_only,
+                policy_dir: file("policy_dir", &a.policy_dir)?,
+            };
+            if a.pd_only
+                && (args.tether_policy.is_some()
+                    || args.satellite_policy.is_some()
+                    || args.policy_dir.is_some())
+            {
+                return Err(invalid(
+                    &format!("arms.{name}"),
+                    "pd_only = true flies no policy: drop the policy keys or pd_only",
+                ));
+            }
+            let plan = plan_policies(&args, &base_scenario)
+                .map_err(|e| invalid(&format!("arms.{name}"), e))?;
+            let read = |p: &Option<crate::policies::StartPolicy>| {
+                p.as_ref()
+                    .map(|p| {
+                        std::fs::read(&p.file).map_err(|e| {
+                            invalid(
+                                &format!("arms.{name}"),
+                                format!("{}: {e}", p.file.display()),
+                            )
+                        })
+                    })
+                    .transpose()
+            };
+            arms.push(Arm {
+                tether: read(&plan.tether)?,
+                satellite: read(&plan.satellite)?,
+                name,
+                args,
+                plan,
+            });
+        }
+        if arms.is_empty() {
+            return Err(invalid(
+                "arms",
+                "needs at least one arm, e.g. pd = { pd_only = true }",
+            ));
+        }
+        let mut h = text.into_bytes();
+        h.extend_from_slice(base_text.as_bytes());
+        Ok(Spec {
+            path: path.to_path_buf(),
+            hash: fnv1a(&h),
+            base_path,
+            base,
+            samples: raw.samples as u64,
+            seed: raw.seed as u64,
+            dispersion,
+            arms,
+        })
+    }
+
+    /// Sample `index`: its draws depend on (seed, index, key) only.
+    pub fn sample(&self, index: u64) -> Result<Sample, CampaignError> {
+        let mut table = self.base.clone();
+        let mut params = Vec::new();
+        for (key, dist) in &self.dispersion {
+            let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(self.seed, index, key));
+            let value = match array_len(key) {
+                Some(n) => Value::Array((0..n).map(|_| dist.draw(&mut rng)).collect()),
+                None => dist.draw(&mut rng),
+            };
+            set(&mut table, key, value.clone()).map_err(|e| invalid(key, e))?;
+            params.push((key.clone(), value));
+        }
+        let dispersed_seed = self.dispersion.iter().any(|(k, _)| k == "sensors.seed");
+        let sensor_seed = if dispersed_seed {
+            match params.iter().find(|(k, _)| k == "sensors.seed") {
+                Some((_, Value::Integer(n))) => *n as u64,
+                _ => 0,
+            }
+        } else {
+            let s = stream_seed(self.seed, index, "sensors.seed") >> 1;
+            set(&mut table, "sensors.seed", Value::Integer(s as i64))
+                .map_err(|e| invalid("sensors.seed", e))?;
+            s
+        };
+        let base_name = table
+            .get("name")
+            .and_then(Value::as_str)
+            .map(str::to_string)
+            .or_else(|| {
+                self.base_path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+            })
+            .unwrap_or_default();
+        table.insert(
+            "name".into(),
+            Value::String(format!("{base_name} sample {index}")),
+        );
+        let toml = toml::to_string(&table).map_err(|e| invalid("scenario", e))?;
+        let scenario = Scenario::from_toml_str_at(&toml, &self.base_path).map_err(|e| {
+            let key = params
+                .iter()
+                .map(|(k, _)| k.as_str())
+                .find(|k| e.to_string().contains(*k))
+                .unwrap_or("dispersion");
+            invalid(key, format!("sample {index} draws a refused scenario: {e}"))
+        })?;
+        Ok(Sample {
+            index,
+            params,
+            sensor_seed,
+            toml,
+            scenario,
+        })
+    }
+}

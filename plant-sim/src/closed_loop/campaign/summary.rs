@@ -1,0 +1,341 @@
+//! `summary.json` from the lines of `samples.jsonl`: per arm and figure the p50, p95, p99 and
+//! max, the failures; each arm against the first, sample by sample (paired); the worst samples
+//! by position error with the command that replays each. A function of the lines alone, so one
+//! run and the merge of its shards give the same bytes.
+use serde_json::{json, Map, Value};
+
+/// The figure the worst samples are ranked by: the steady-state position error [m].
+pub const RANK_FIGURE: &str = "position_error.ss_max_abs";
+
+/// The main figures: CDF plots, the paired headline, the worst figure's scatter.
+pub const MAIN_FIGURES: [&str; 5] = [
+    "position_error.ss_max_abs",
+    "tether_length_error.ss_max_abs",
+    "velocity_error.ss_max_abs",
+    "isv",
+    "peak_thrust",
+];
+
+/// True for a figure where lower is better (magnitudes, peaks, ISV, counts); the signed band
+/// ends and the elongation range are left out of the paired comparison.
+pub fn lower_is_better(figure: &str) -> bool {
+    figure.ends_with("max_abs")
+        || figure.starts_with("peak_")
+        || matches!(figure, "isv" | "clipped_commands" | "safe_mode_steps")
+}
+
+/// The figures of one arm's entry, flattened to dotted names (bands as `position_error.ss_max`).
+pub fn figures(entry: &Value) -> Vec<(String, f64)> {
+    let mut v = Vec::new();
+    let Some(o) = entry.as_object() else { return v };
+    for (k, x) in o {
+        match x {
+            Value::Object(sub) => {
+                for (s, y) in sub {
+                    v.push((format!("{k}.{s}"), y.as_f64().unwrap_or(f64::NAN)));
+                }
+            }
+            Value::Number(n) if k != "samples" => {
+                v.push((k.clone(), n.as_f64().unwrap_or(f64::NAN)))
+            }
+            Value::Null if k != "reason" => v.push((k.clone(), f64::NAN)),
+            _ => {}
+        }
+    }
+    v
+}
+
+/// One figure of one arm over every line (NaN where absent).
+pub fn column(lines: &[Value], arm: &str, figure: &str) -> Vec<f64> {
+    lines
+        .iter()
+        .map(|l| {
+            let e = &l["arms"][arm];
+            match figure.split_once('.') {
+                Some((a, b)) => e[a][b].as_f64(),
+                None => e[figure].as_f64(),
+            }
+            .unwrap_or(f64::NAN)
+        })
+        .collect()
+}
+
+/// Nearest-rank percentile of sorted values (NaN sorts last, so it counts as the worst).
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = ((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+    sorted[rank - 1]
+}
+
+fn num(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        Value::Null
+    }
+}
+
+/// The arm names in the spec's order (the first is the reference of the paired comparison).
+pub fn arm_names(meta: &Value) -> Vec<String> {
+    meta["arms"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|x| x.as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Per arm and figure: p50, p95, p99, max; failures.
+fn per_arm(lines: &[Value], arms: &[String], names: &[String]) -> Value {
+    let mut out = Map::new();
+    for arm in arms {
+        let mut figs = Map::new();
+        for f in names {
+            let mut c = column(lines, arm, f);
+            c.sort_by(f64::total_cmp);
+            figs.insert(
+                f.clone(),
+                json!({"p50": num(percentile(&c, 0.5)), "p95": num(percentile(&c, 0.95)),
+                       "p99": num(percentile(&c, 0.99)), "max": num(percentile(&c, 1.0))}),
+            );
+        }
+        let failures = lines
+            .iter()
+            .filter(|l| l["arms"][arm]["failed"].as_bool().unwrap_or(true))
+            .count();
+        out.insert(arm.clone(), json!({"figures": figs, "failures": failures}));
+    }
+    Value::Object(out)
+}
+
+/// Each later arm against the first, sample by sample: per lower-is-better figure the samples
+/// where it is better, worse, and the worst ratio arm / first (with its sample).
+fn paired(lines: &[Value], arms: &[String], names: &[String]) -> Value {
+    let mut out = Map::new();
+    let Some(first) = arms.first() else {
+        return Value::Object(out);
+    };
+    for arm in &arms[1..] {
+        let mut figs = Map::new();
+        for f in names.iter().filter(|f| lower_is_better(f)) {
+            let (a, b) = (column(lines, arm, f), column(lines, first, f));
+            let (mut better, mut worse) = (0u64, 0u64);
+            let mut worst: Option<(f64, u64)> = None;
+            for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+                if x < y {
+                    better += 1;
+                } else if x > y || (x.is_nan() && !y.is_nan()) {
+                    worse += 1;
+                }
+                if *y > 0.0 && x.is_finite() {
+                    let r = x / y;
+                    let idx = lines[k]["index"].as_u64().unwrap_or(k as u64);
+                    if worst.is_none_or(|(w, _)| r > w) {
+                        worst = Some((r, idx));
+                    }
+                }
+            }
+            figs.insert(
+                f.clone(),
+                json!({"better": better, "worse": worse,
+                       "worst_ratio": worst.map_or(Value::Null, |(r, _)| num(r)),
+                       "worst_index": worst.map(|(_, i)| i)}),
+            );
+        }
+        out.insert(format!("{arm} vs {first}"), Value::Object(figs));
+    }
+    Value::Object(out)
+}
+
+/// The 10 worst samples per arm by [`RANK_FIGURE`], each with its replay command.
+fn worst(lines: &[Value], arms: &[String], spec: &str) -> Value {
+    let mut out = Map::new();
+    for arm in arms {
+        let c = column(lines, arm, RANK_FIGURE);
+        let mut order: Vec<usize> = (0..lines.len()).collect();
+        // Largest first (NaN, a diverged run, before everything); ties by index.
+        order.sort_by(|&i, &j| c[j].total_cmp(&c[i]).then(i.cmp(&j)));
+        let list: Vec<Value> = order
+            .iter()
+            .take(10)
+            .map(|&k| {
+                let idx = lines[k]["index"].as_u64().unwrap_or(k as u64);
+                let e = &lines[k]["arms"][arm];
+                json!({"index": idx, RANK_FIGURE: num(c[k]),
+                       "failed": e["failed"], "reason": e.get("reason").cloned().unwrap_or(Value::Null),
+                       "replay": super::replay_command(spec, idx)})
+            })
+            .collect();
+        out.insert(arm.clone(), Value::Array(list));
+    }
+    Value::Object(out)
+}
+
+/// The dispersed values of every line as numbers, one column per scalar (arrays element by
+/// element as `key[i]`, booleans as 0/1); keys of text values are left out.
+pub fn param_columns(lines: &[Value], meta: &Value) -> Vec<(String, Vec<f64>)> {
+    let mut cols: Vec<(String, Vec<f64>)> = Vec::new();
+    let keys: Vec<String> = meta["dispersion"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|x| x.as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default();
+    let as_num = |v: &Value| match v {
+        Value::Bool(b) => Some(*b as u8 as f64),
+        v => v.as_f64(),
+    };
+    for key in keys {
+        let first = &lines
+            .first()
+            .map(|l| l["params"][&key].clone())
+            .unwrap_or(Value::Null);
+        match first {
+            Value::Array(a) => {
+                for i in 0..a.len() {
+                    let c: Vec<f64> = lines
+                        .iter()
+                        .map(|l| as_num(&l["params"][&key][i]).unwrap_or(f64::NAN))
+                        .collect();
+                    cols.push((format!("{key}[{i}]"), c));
+                }
+            }
+            v if as_num(v).is_some() => {
+                let c = lines
+                    .iter()
+                    .map(|l| as_num(&l["params"][&key]).unwrap_or(f64::NAN))
+                    .collect();
+                cols.push((key, c));
+            }
+            _ => {}
+        }
+    }
+    cols
+}
+
+fn ranks(v: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+    let mut r = vec![0.0; v.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+            j += 1;
+        }
+        let mean = (i + j) as f64 / 2.0;
+        for &k in &idx[i..=j] {
+            r[k] = mean;
+        }
+        i = j + 1;
+    }
+    r
+}
+
+/// Spearman's rank correlation of two columns (0 when either is constant).
+pub fn spearman(a: &[f64], b: &[f64]) -> f64 {
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len() as f64;
+    if n < 2.0 {
+        return 0.0;
+    }
+    let (ma, mb) = (ra.iter().sum::<f64>() / n, rb.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in ra.iter().zip(&rb) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    if saa == 0.0 || sbb == 0.0 {
+        0.0
+    } else {
+        sab / (saa * sbb).sqrt()
+    }
+}
+
+/// The worst figure (the main figure of a later arm with the largest worst ratio against the
+/// first arm; with one arm, the first arm's position error) and the dispersed scalar whose rank
+/// correlation with it is the largest in magnitude.
+pub fn worst_figure(summary_paired: &Value, lines: &[Value], meta: &Value) -> Value {
+    let arms = arm_names(meta);
+    let mut pick = (
+        arms.first().cloned().unwrap_or_default(),
+        RANK_FIGURE.to_string(),
+        None,
+    );
+    let mut best = f64::NEG_INFINITY;
+    for arm in arms.iter().skip(1) {
+        let key = format!("{arm} vs {}", arms[0]);
+        for f in MAIN_FIGURES {
+            if let Some(r) = summary_paired[&key][f]["worst_ratio"].as_f64() {
+                if r > best {
+                    best = r;
+                    pick = (arm.clone(), f.to_string(), Some(r));
+                }
+            }
+        }
+    }
+    let (arm, figure, ratio) = pick;
+    let y = column(lines, &arm, &figure);
+    let mut explained: Option<(String, f64)> = None;
+    for (name, x) in param_columns(lines, meta) {
+        let rho = spearman(&x, &y);
+        if explained.as_ref().is_none_or(|(_, r)| rho.abs() > r.abs()) {
+            explained = Some((name, rho));
+        }
+    }
+    json!({"arm": arm, "figure": figure, "worst_ratio": ratio.map(num),
+           "parameter": explained.as_ref().map(|(n, _)| n.clone()),
+           "spearman": explained.map(|(_, r)| num(r))})
+}
+
+/// `summary.json` of the campaign `meta` from its lines (in index order).
+pub fn summarize(meta: &Value, lines: &[Value]) -> Value {
+    let arms = arm_names(meta);
+    let names: Vec<String> = lines
+        .first()
+        .and_then(|l| arms.first().map(|a| figures(&l["arms"][a])))
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(n, _)| n)
+        .collect();
+    let spec = meta["spec"].as_str().unwrap_or("SPEC.toml");
+    let paired = paired(lines, &arms, &names);
+    let explained = worst_figure(&paired, lines, meta);
+    json!({
+        "spec": meta["spec"],
+        "spec_hash": meta["spec_hash"],
+        "seed": meta["seed"],
+        "samples": lines.len(),
+        "arm_order": arms,
+        "arms": per_arm(lines, &arms, &names),
+        "paired": paired,
+        "worst": worst(lines, &arms, spec),
+        "worst_figure": explained,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_rank_percentiles_and_spearman() {
+        let v: Vec<f64> = (1..=100).map(|x| x as f64).collect();
+        assert_eq!(percentile(&v, 0.5), 50.0);
+        assert_eq!(percentile(&v, 0.95), 95.0);
+        assert_eq!(percentile(&v, 0.99), 99.0);
+        assert_eq!(percentile(&v, 1.0), 100.0);
+        let sq: Vec<f64> = v.iter().map(|x| x * x).collect();
+        assert!((spearman(&v, &sq) - 1.0).abs() < 1e-12);
+        let neg: Vec<f64> = v.iter().map(|x| -x).collect();
+        assert!((spearman(&v, &neg) + 1.0).abs() < 1e-12);
+        assert_eq!(spearman(&v, &[1.0; 100]), 0.0);
+    }
+}

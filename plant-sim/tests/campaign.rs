@@ -1,0 +1,299 @@
+//! `plant-sim campaign`: 4 shards run as separate processes (the way an array job runs them)
+//! merge to the bytes of one unsharded run, the job count changes nothing, a replay gives the
+//! figures of its line, and bad specs are refused before anything runs, naming the key.
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_plant-sim"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ttfs-campaign-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn policy(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../policies")
+        .join(name)
+        .canonicalize()
+        .unwrap()
+        .display()
+        .to_string()
+}
+
+/// A 10 s base scenario and a spec of `samples` samples beside it.
+fn spec(dir: &Path, samples: u64, dispersion: &str) -> PathBuf {
+    std::fs::write(
+        dir.join("base.toml"),
+        "name = \"base\"\nduration = 10.0\nsettle_time = 2.0\n[pass]\nmax_position_error = 0.5\n",
+    )
+    .unwrap();
+    let text = format!(
+        "scenario = \"base.toml\"\nsamples = {samples}\nseed = 7\n[dispersion]\n{dispersion}\n\
+         [arms]\npd = {{ pd_only = true }}\n\
+         pd_sac = {{ tether_policy = \"{}\", satellite_policy = \"{}\" }}\n",
+        policy("tether.policy"),
+        policy("satellite.policy")
+    );
+    let p = dir.join("spec.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const DISPERSION: &str = r#""plant.m" = { uniform = [45.0, 55.0] }
+"plant.E" = { normal = [1.528e9, 1.5e8] }
+"disturbances.delta_sign" = { choice = [1.0, -1.0] }
+"initial.position_offset" = { uniform = [-0.05, 0.05] }
+"sensors.position_noise" = { uniform = [0.0, 0.01] }
+"actuators.max_thrust" = { uniform = [0.2, 1.0] }
+"#;
+
+fn ok(out: Output, what: &str) -> Output {
+    assert!(
+        out.status.success(),
+        "{what} failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    out
+}
+
+fn run(spec: &Path, out: &Path, extra: &[&str], envs: &[(&str, &str)]) -> std::process::Child {
+    let mut c = bin();
+    c.args(["campaign", "run", "--quiet", "--spec"])
+        .arg(spec)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("JOB_COMPLETION_INDEX")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    for (k, v) in envs {
+        c.env(k, v);
+    }
+    c.spawn().unwrap()
+}
+
+#[test]
+fn four_shards_in_four_processes_merge_to_the_unsharded_run_byte_for_byte() {
+    let dir = tmp("shards");
+    let spec = spec(&dir, 14, DISPERSION);
+    // The four shards at once, as separate processes: by flag, by Slurm array variables
+    // (1-based task ids), by a Kubernetes Indexed Job's index.
+    let shards: Vec<(PathBuf, Vec<&str>, Vec<(&str, &str)>)> = vec![
+        (
+            dir.join("s0"),
+            vec!["--shard", "0/4", "--jobs", "1"],
+            vec![],
+        ),
+        (
+            dir.join("s1"),
+            vec!["--jobs", "2"],
+            vec![
+                ("SLURM_ARRAY_TASK_ID", "2"),
+                ("SLURM_ARRAY_TASK_COUNT", "4"),
+                ("SLURM_ARRAY_TASK_MIN", "1"),
+            ],
+        ),
+        (
+            dir.join("s2"),
+            vec!["--shard-count", "4", "--jobs", "1"],
+            vec![("JOB_COMPLETION_INDEX", "2")],
+        ),
+        (dir.join("s3"), vec!["--shard", "3/4"], vec![]),
+    ];
+    let children: Vec<_> = shards
+        .iter()
+        .map(|(out, extra, envs)| run(&spec, out, extra, envs))
+        .collect();
+    for c in children {
+        ok(c.wait_with_output().unwrap(), "a shard");
+    }
+    let whole = dir.join("whole");
+    ok(
+        run(&spec, &whole, &["--jobs", "2"], &[])
+            .wait_with_output()
+            .unwrap(),
+        "unsharded",
+    );
+    let merged = dir.join("merged");
+    let mut m = bin();
+    m.args(["campaign", "merge", "--out"]).arg(&merged);
+    // Out of order on purpose: the merge sorts by index.
+    for s in [3, 1, 0, 2] {
+        m.arg(dir.join(format!("s{s}")));
+    }
+    ok(m.output().unwrap(), "merge");
+    for f in [
+        "samples.jsonl",
+        "summary.json",
+        "campaign.json",
+        "report.md",
+    ] {
+        let a = std::fs::read(whole.join(f)).unwrap();
+        let b = std::fs::read(merged.join(f)).unwrap();
+        assert!(a == b, "{f}: the merge differs from the unsharded run");
+    }
+    // Each shard holds its own range, and the lines are in index order.
+    let first = |d: &str| -> u64 {
+        let t = std::fs::read_to_string(dir.join(d).join("samples.jsonl")).unwrap();
+        let v: serde_json::Value = serde_json::from_str(t.lines().next().unwrap()).unwrap();
+        v["index"].as_u64().unwrap()
+    };
+    assert_eq!(
+        [first("s0"), first("s1"), first("s2"), first("s3")],
+        [0, 3, 7, 10]
+    );
+    // One job gives the same bytes as two.
+    let one = dir.join("one-job");
+    ok(
+        run(&spec, &one, &["--jobs", "1"], &[])
+            .wait_with_output()
+            .unwrap(),
+        "--jobs 1",
+    );
+    assert_eq!(
+        std::fs::read(one.join("samples.jsonl")).unwrap(),
+        std::fs::read(whole.join("samples.jsonl")).unwrap()
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(whole.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["samples"], 14);
+    assert_eq!(summary["worst"]["pd"].as_array().unwrap().len(), 10);
+    for f in ["p50", "p95", "p99", "max"] {
+        assert!(summary["arms"]["pd_sac"]["figures"]["position_error.ss_max_abs"][f].is_number());
+    }
+    assert!(summary["paired"]["pd_sac vs pd"]["isv"]["worse"].is_number());
+    assert!(whole.join("cdf-position_error-ss_max_abs.png").is_file());
+    // A merge missing a shard is refused.
+    let mut m = bin();
+    m.args(["campaign", "merge", "--out"])
+        .arg(dir.join("partial"))
+        .arg(dir.join("s0"))
+        .arg(dir.join("s1"));
+    let out = m.output().unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("first missing: 7"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn a_replay_gives_the_figures_of_its_line_and_simulate_flies_it_again() {
+    let dir = tmp("replay");
+    let spec = spec(&dir, 6, DISPERSION);
+    let whole = dir.join("whole");
+    ok(
+        run(&spec, &whole, &[], &[]).wait_with_output().unwrap(),
+        "run",
+    );
+    let line: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(whole.join("samples.jsonl"))
+            .unwrap()
+            .lines()
+            .nth(4)
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(line["index"], 4);
+    let rdir = dir.join("replay");
+    let mut r = bin();
+    r.args(["campaign", "replay", "--index", "4", "--spec"])
+        .arg(&spec)
+        .arg("--out")
+        .arg(&rdir);
+    ok(r.output().unwrap(), "replay");
+    let sample: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rdir.join("sample.json")).unwrap()).unwrap();
+    assert_eq!(sample, line, "the replayed sample equals its line");
+    for arm in ["pd", "pd_sac"] {
+        let report: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(rdir.join(arm).join("report.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(report, line["arms"][arm], "{arm}");
+        // The arm's scenario file flies the same trace in `plant-sim simulate`.
+        let mut s = bin();
+        s.args(["simulate", "--scenario"])
+            .arg(rdir.join(arm).join("scenario.toml"))
+            .arg("--out")
+            .arg(dir.join(format!("sim-{arm}/trace.csv")));
+        ok(s.output().unwrap(), "simulate");
+        assert!(
+            std::fs::read(rdir.join(arm).join("trace.csv")).unwrap()
+                == std::fs::read(dir.join(format!("sim-{arm}/trace.csv"))).unwrap(),
+            "{arm}: simulate of the replayed scenario flies another trace"
+        );
+    }
+    let scen = std::fs::read_to_string(rdir.join("scenario.toml")).unwrap();
+    assert!(
+        scen.contains("[sensors]") && scen.contains("seed ="),
+        "{scen}"
+    );
+}
+
+#[test]
+fn bad_specs_are_refused_before_anything_runs_naming_the_key() {
+    let dir = tmp("refusals");
+    for (dispersion, key, says) in [
+        (
+            "\"plant.mass\" = { uniform = [45.0, 55.0] }",
+            "plant.mass",
+            "unknown field `mass`",
+        ),
+        (
+            "\"plant.m\" = { uniform = [-5.0, 55.0] }",
+            "plant.m",
+            "must be > 0",
+        ),
+        (
+            "\"plant.E\" = { normal = [1.5e9, 1e9] }",
+            "plant.E",
+            "must be > 0",
+        ),
+        (
+            "\"sensors.position_noise\" = { uniform = [0.02, 0.01] }",
+            "sensors.position_noise",
+            "lo <= hi",
+        ),
+        (
+            "\"initial.position_offset\" = { gaussian = [0.0, 1.0] }",
+            "",
+            "unknown field `gaussian`",
+        ),
+    ] {
+        let spec = spec(&dir, 4, dispersion);
+        let out = dir.join("never");
+        let o = run(&spec, &out, &[], &[]).wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{dispersion} ran");
+        assert!(
+            err.contains(key) && err.contains(says),
+            "{dispersion}: {err}"
+        );
+        assert!(!out.exists(), "{dispersion}: something was written");
+    }
+    // A missing policy file, named by its key.
+    let spec = spec(&dir, 4, "");
+    let text = std::fs::read_to_string(&spec)
+        .unwrap()
+        .replace(&policy("satellite.policy"), "no/such.policy");
+    std::fs::write(&spec, text).unwrap();
+    let o = run(&spec, &dir.join("never"), &[], &[])
+        .wait_with_output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("`arms.pd_sac.satellite_policy`") && err.contains("no/such.policy"),
+        "{err}"
+    );
+}
