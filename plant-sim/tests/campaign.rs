@@ -169,7 +169,7 @@ fn four_shards_in_four_processes_merge_to_the_unsharded_run_byte_for_byte() {
     for f in ["p50", "p95", "p99", "max"] {
         assert!(summary["arms"]["pd_sac"]["figures"]["position_error.ss_max_abs"][f].is_number());
     }
-    assert!(summary["paired"]["pd_sac vs pd"]["isv"]["worse"].is_number());
+    assert!(summary["paired"]["pd_sac vs pd"]["figures"]["isv"]["worse"].is_number());
     assert!(whole.join("cdf-position_error-ss_max_abs.png").is_file());
     // A merge missing a shard is refused.
     let mut m = bin();

@@ -406,7 +406,8 @@ pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<u64, CampaignError> {
         match &first {
             None => first = Some(m),
             Some(f) if *f == m => {}
-            Some(f) => return Err(CampaignError::Merge(format!(
+            Some(f) => {
+                return Err(CampaignError::Merge(format!(
                 "{} is another campaign than {} (spec {} hash {} against {} hash {}): merge the \
                      shards of one spec only",
                 dir.display(),
@@ -415,7 +416,8 @@ pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<u64, CampaignError> {
                 m["spec_hash"],
                 f["spec"],
                 f["spec_hash"]
-            ))),
+            )))
+            }
         }
         let p = dir.join("samples.jsonl");
         let text =

@@ -226,7 +226,7 @@ pub fn report(
         for arm in &arms[1..] {
             let key = format!("{arm} vs {}", arms[0]);
             for fig in MAIN_FIGURES {
-                let p = &summary["paired"][&key][fig];
+                let p = &summary["paired"][&key]["figures"][fig];
                 writeln!(
                     md,
                     "| {key} | {fig} | {} | {} | {} | {} |",
@@ -237,6 +237,16 @@ pub fn report(
                 )?;
             }
         }
+    }
+    for arm in arms.iter().skip(1) {
+        let key = format!("{arm} vs {}", arms[0]);
+        writeln!(
+            md,
+            "\n`{arm}` is worse than `{}` on at least one main figure in {} of {} samples.",
+            arms[0],
+            summary["paired"][&key]["worse_on_any_main_figure"],
+            lines.len()
+        )?;
     }
     writeln!(md, "\n## CDFs\n")?;
     for fig in MAIN_FIGURES {

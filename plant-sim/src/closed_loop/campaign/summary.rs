@@ -146,7 +146,30 @@ fn paired(lines: &[Value], arms: &[String], names: &[String]) -> Value {
                        "worst_index": worst.map(|(_, i)| i)}),
             );
         }
-        out.insert(format!("{arm} vs {first}"), Value::Object(figs));
+        let worse_any = lines
+            .iter()
+            .filter(|l| {
+                MAIN_FIGURES.iter().any(|f| {
+                    let v = |a: &str| {
+                        let e = &l["arms"][a];
+                        let (x, y) = f.split_once('.').unwrap_or((f, ""));
+                        if y.is_empty() {
+                            e[x].as_f64()
+                        } else {
+                            e[x][y].as_f64()
+                        }
+                        .unwrap_or(f64::NAN)
+                    };
+                    let (x, y) = (v(arm), v(first));
+                    x > y || (x.is_nan() && !y.is_nan())
+                })
+            })
+            .count();
+        out.insert(
+            format!("{arm} vs {first}"),
+            json!({"figures": figs, "worse_on_any_main_figure": worse_any,
+                   "main_figures": MAIN_FIGURES}),
+        );
     }
     Value::Object(out)
 }
@@ -273,7 +296,7 @@ pub fn worst_figure(summary_paired: &Value, lines: &[Value], meta: &Value) -> Va
     for arm in arms.iter().skip(1) {
         let key = format!("{arm} vs {}", arms[0]);
         for f in MAIN_FIGURES {
-            if let Some(r) = summary_paired[&key][f]["worst_ratio"].as_f64() {
+            if let Some(r) = summary_paired[&key]["figures"][f]["worst_ratio"].as_f64() {
                 if r > best {
                     best = r;
                     pick = (arm.clone(), f.to_string(), Some(r));
