@@ -79,13 +79,16 @@ fn run(spec: &Path, out: &Path, extra: &[&str], envs: &[(&str, &str)]) -> std::p
     c.spawn().unwrap()
 }
 
+/// A shard's folder, its flags and its environment.
+type ShardRun<'a> = (PathBuf, Vec<&'a str>, Vec<(&'a str, &'a str)>);
+
 #[test]
 fn four_shards_in_four_processes_merge_to_the_unsharded_run_byte_for_byte() {
     let dir = tmp("shards");
     let spec = spec(&dir, 14, DISPERSION);
     // The four shards at once, as separate processes: by flag, by Slurm array variables
     // (1-based task ids), by a Kubernetes Indexed Job's index.
-    let shards: Vec<(PathBuf, Vec<&str>, Vec<(&str, &str)>)> = vec![
+    let shards: Vec<ShardRun> = vec![
         (
             dir.join("s0"),
             vec!["--shard", "0/4", "--jobs", "1"],

@@ -121,7 +121,9 @@ fn scatter_plot(
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(*v), b.max(*v))
         });
-    if !(x0 < x1) {
+    if !(x0.is_finite() && x1.is_finite()) {
+        (x0, x1) = (-0.5, 0.5);
+    } else if x0 >= x1 {
         (x0, x1) = (x0 - 0.5, x0 + 0.5);
     }
     let pad = 0.03 * (x1 - x0);
