@@ -11,6 +11,7 @@
 //!   termination.
 //!
 //! Every level integrates the full plant (Eq. 1, 2, 6 with both disturbances) with RK4 + ZOH.
+use controller::core::envelope::{Envelope, EnvelopeConfig};
 use controller::core::law;
 use controller::core::normalise::{
     self, ActionBounds, ObsMargins, SatelliteObsBounds, TetherObsBounds, SATELLITE_ACT_DIM,
@@ -19,7 +20,7 @@ use controller::core::normalise::{
 use controller::core::policy::TetherMlp;
 use controller::core::{AnyPolicy, Mode};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
-use msgs::policy::Law;
+use msgs::policy::{Law, Role};
 use msgs::{Command, State, TETHER_ENDS};
 use plant_sim::{Scenario, Simulation};
 use serde::{Deserialize, Serialize};
@@ -282,6 +283,9 @@ pub struct FormationEnv {
     /// levels, PD + the frozen tether policy at the satellite level. The trained agent's
     /// term is added to its command.
     controller: Controller,
+    /// The operating envelope of the trained agent's term, as the controller applies it to
+    /// every policy in flight (`controller::core::envelope`).
+    envelope: Envelope,
     /// The plant, stepped by [`Simulation::advance`] like every other run of it.
     sim: Simulation,
     rp: ReferenceParams,
@@ -325,6 +329,7 @@ impl FormationEnv {
             norm: Normalisation::for_scenario(&scenario, config.law),
             controller,
             sim: Simulation::new(scenario.clone()),
+            envelope: Envelope::new(EnvelopeConfig::default()),
             rp: scenario.reference_params(),
             end: scenario.steps,
             config,
@@ -514,11 +519,27 @@ impl FormationEnv {
         let s = self.state();
         // Eq. (12) as it flies: the controller's command (nu_b, u_b, plus the frozen tether
         // policy's nu_l at the satellite level), then the trained agent's term on top, made by
-        // the core's law from this period's state.
+        // the core's law from this period's state, inside the same envelope.
         let mut cmd = Command::ZERO;
         if self.controller.step(&s, &mut cmd).is_ok() {
             let rf = *self.controller.last_reference();
             let law = self.config.law;
+            // The envelope applies to normalised observations only (the raw-observation
+            // ablation has no trained bounds to leave).
+            let normalised = self.config.observation == ObsMode::Normalised;
+            let k = s.step;
+            let g_tether = g_tether.filter(|_| {
+                !normalised || {
+                    let obs = normalise::tether_observation(&s, &rf, &self.norm.tether_obs);
+                    self.envelope.admits(k, Role::Tether, &obs, &s, &rf)
+                }
+            });
+            let g_sat = g_sat.filter(|_| {
+                !normalised || {
+                    let obs = normalise::satellite_observation(&s, &rf, &self.norm.satellite_obs);
+                    self.envelope.admits(k, Role::Satellite, &obs, &s, &rf)
+                }
+            });
             if let Some(g) = g_tether {
                 for (j, l) in law::tether_term(law, g, &s, &rf).iter().enumerate() {
                     cmd.nu[j] += l;
