@@ -18,6 +18,11 @@ pub struct TraceCheck {
     pub safe_rows: u64,
     /// Lines that are not rows, a torn last line (a killed plant) aside.
     pub malformed: u64,
+    /// Rows whose command flew with the tether / satellite policy outside its envelope (PD
+    /// alone at that level), and the step of the first such row.
+    pub tether_outside: u64,
+    pub satellite_outside: u64,
+    pub first_outside_step: Option<u64>,
 }
 
 /// Counts the rows of a trace and its non-finite values (NaN, inf).
@@ -28,6 +33,7 @@ pub fn check_trace(path: &Path) -> TraceCheck {
         ..TraceCheck::default()
     };
     let flags_col = t.column("flags");
+    let step_col = t.column("step");
     for fields in &t.rows {
         c.rows += 1;
         c.non_finite += fields
@@ -38,6 +44,13 @@ pub fn check_trace(path: &Path) -> TraceCheck {
             let flags: u32 = fields[i].parse().unwrap_or(0);
             if flags & msgs::command_flags::SAFE_MODE != 0 {
                 c.safe_rows += 1;
+            }
+            let tether = flags & msgs::command_flags::TETHER_OUTSIDE_ENVELOPE != 0;
+            let satellite = flags & msgs::command_flags::SATELLITE_OUTSIDE_ENVELOPE != 0;
+            c.tether_outside += tether as u64;
+            c.satellite_outside += satellite as u64;
+            if (tether || satellite) && c.first_outside_step.is_none() {
+                c.first_outside_step = step_col.and_then(|j| fields[j].parse().ok());
             }
         }
     }
@@ -216,6 +229,16 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         "missed_commands": stat("missed_commands"),
         "late_commands": stat("late_commands"),
         "rejected_commands": stat("rejected_commands"),
+        "unexpected_commands": stat("unexpected_commands"),
+        "envelope": {
+            "tether_steps_outside": trace.tether_outside,
+            "satellite_steps_outside": trace.satellite_outside,
+            "first_exit_step": trace.first_outside_step,
+            "first_exit": log
+                .lines()
+                .find(|l| l.contains("envelope: first exit"))
+                .map(|l| l.trim_start_matches("controller: envelope: first exit at ").to_string()),
+        },
         "safe_mode_steps": stat("safe_mode_steps"),
         "safe_mode_entries": stat("safe_mode_entries"),
         "sequence_gaps": stat("sequence_gaps"),
@@ -290,6 +313,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let plots = crate::plots::write_all(out, &rows, &lat, ctx.scenario.dt);
     let mut md = report_md(&ctx, &summary, &lat, &plots);
     md.push_str(&policies_md(&ctx, monitor_trip.as_deref()));
+    md.push_str(&envelope_md(&summary["envelope"]));
     write("report.md", md.clone())?;
     if !ctx.args.quiet {
         print!("{}", short(&summary, &lat, out, ctx.policies));
@@ -357,6 +381,27 @@ fn policies_md(ctx: &Collected, monitor_trip: Option<&str>) -> String {
     }
     if let Some(t) = monitor_trip {
         let _ = writeln!(md, "\n## Safety monitor\n\n{t}");
+    }
+    md
+}
+
+/// The report's envelope section: when the learned terms left the states they were trained
+/// on and PD flew alone (nothing when they never did).
+fn envelope_md(e: &Value) -> String {
+    let (t, s) = (
+        e["tether_steps_outside"].as_u64().unwrap_or(0),
+        e["satellite_steps_outside"].as_u64().unwrap_or(0),
+    );
+    if t == 0 && s == 0 {
+        return String::new();
+    }
+    let mut md = format!(
+        "\n## Operating envelope\n\nThe learned terms flew only inside the states their \
+         policies were trained on; outside, PD flew that level alone. Steps outside: tether \
+         {t}, satellite {s}.\n"
+    );
+    if let Some(first) = e["first_exit"].as_str() {
+        let _ = writeln!(md, "\nFirst exit: {first}");
     }
     md
 }
@@ -491,6 +536,7 @@ fn report_md(
         "missed_commands",
         "late_commands",
         "rejected_commands",
+        "unexpected_commands",
         "safe_mode_steps",
         "sequence_gaps",
         "republished_states",

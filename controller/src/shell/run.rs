@@ -78,6 +78,9 @@ pub struct RunStats {
     pub commands: u64,
     /// States that arrived but were overtaken by a newer one before the controller woke.
     pub skipped_states: u64,
+    /// States older than one already answered (not from this run's plant, or replayed):
+    /// never answered.
+    pub stale_states: u64,
     /// The step of the last state answered.
     pub last_step: Option<u64>,
 }
@@ -162,6 +165,7 @@ pub fn run(
             outcome: Outcome::Stopped,
             commands: 0,
             skipped_states: 0,
+            stale_states: 0,
             last_step: None,
         });
     }
@@ -169,6 +173,7 @@ pub fn run(
         outcome: Outcome::Finished,
         commands: 0,
         skipped_states: 0,
+        stale_states: 0,
         last_step: None,
     };
     let check_ns = config.check_every.as_nanos() as u64;
@@ -188,8 +193,12 @@ pub fn run(
                 {
                     Ok(_) => {}
                     Err(ListenerWaitError::InterruptSignal) => {
-                        stats.outcome = Outcome::Stopped;
-                        return Ok(stats);
+                        // Any signal interrupts the wait, SIGCONT after a SIGSTOP too; only a
+                        // termination request (SIGINT, SIGTERM) stops the loop.
+                        if node.wait(Duration::ZERO).is_err() {
+                            stats.outcome = Outcome::Stopped;
+                            return Ok(stats);
+                        }
                     }
                     Err(e) => return Err(link_err("wait for the state event", e)),
                 }
@@ -208,8 +217,14 @@ pub fn run(
                 Err(e) => return Err(link_err("receive a state", e)),
             }
         }
+        if let (Some(s), Some(l)) = (newest, stats.last_step) {
+            if s.step < l {
+                // Older than a state already answered: not this run's plant (or a replay).
+                stats.stale_states += 1;
+            }
+        }
         let now = monotonic_ns();
-        if let Some(state) = newest {
+        if let Some(state) = newest.filter(|s| stats.last_step.is_none_or(|l| s.step >= l)) {
             let received_ns = now;
             controller
                 .step(&state, &mut command)

@@ -36,7 +36,9 @@ impl From<LinkError> for SwapError {
     fn from(e: LinkError) -> Self {
         match e {
             LinkError::Ipc { what, detail } => SwapError::Ipc { what, detail },
-            e @ LinkError::BadPrefix { .. } => SwapError::Setup(e.to_string()),
+            e @ (LinkError::BadPrefix { .. } | LinkError::PortTaken { .. }) => {
+                SwapError::Setup(e.to_string())
+            }
         }
     }
 }

@@ -67,6 +67,13 @@ pub enum LinkError {
     BadPrefix { prefix: String, why: &'static str },
     /// iceoryx2 refused an operation; `what` says which.
     Ipc { what: String, detail: String },
+    /// Another process already holds the one publisher port of `service` (a run's state and
+    /// command services take one publisher each: the plant's and the controller's).
+    PortTaken {
+        service: String,
+        /// The holders as `pid N (command line)`, as far as they could be found.
+        holders: Vec<String>,
+    },
 }
 
 impl fmt::Display for LinkError {
@@ -76,6 +83,17 @@ impl fmt::Display for LinkError {
                 f,
                 "prefix {prefix:?} is not allowed: {why} (use 1 to 64 characters from \
                  A-Z a-z 0-9 _ - ., e.g. `ttfs-run1`)"
+            ),
+            LinkError::PortTaken { service, holders } => write!(
+                f,
+                "another process already publishes on {service}: {}; a run takes one publisher \
+                 per direction (the plant's states, the controller's commands), so this one \
+                 cannot start. Stop that process, or start the run with another prefix",
+                if holders.is_empty() {
+                    "its process could not be found".to_string()
+                } else {
+                    holders.join(", ")
+                }
             ),
             LinkError::Ipc { what, detail } => write!(
                 f,
@@ -236,7 +254,9 @@ macro_rules! pubsub {
             $node
                 .service_builder(&$name)
                 .publish_subscribe::<$ty>()
-                .max_publishers(4)
+                // One publisher per direction: only the plant publishes states, only the
+                // controller commands; a second publisher is refused at creation.
+                .max_publishers(1)
                 .max_subscribers(4)
                 .max_nodes(8)
                 .subscriber_max_buffer_size(BUFFER)
@@ -263,6 +283,49 @@ macro_rules! event {
     };
 }
 
+type PubSubFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>;
+
+/// The one publisher of `service`; [`LinkError::PortTaken`], naming the holder, when another
+/// process has it.
+fn exclusive_publisher<T: std::fmt::Debug + ZeroCopySend>(
+    service: &PubSubFactory<T>,
+    name: &ServiceName,
+    what: &str,
+) -> Result<Publisher<Ipc, T, ()>, LinkError> {
+    use iceoryx2::port::publisher::PublisherCreateError;
+    match service.publisher_builder().create() {
+        Ok(p) => Ok(p),
+        Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+            let mut holders = Vec::new();
+            service.dynamic_config().list_publishers(|d| {
+                if let Ok(pid) = d.node_id.pid::<Ipc>() {
+                    let pid = pid.value();
+                    let cmd = std::fs::read(format!("/proc/{pid}/cmdline"))
+                        .map(|b| {
+                            String::from_utf8_lossy(&b)
+                                .split('\0')
+                                .filter(|a| !a.is_empty())
+                                .collect::<Vec<_>>()
+                                .join(" ")
+                        })
+                        .unwrap_or_default();
+                    holders.push(if cmd.is_empty() {
+                        format!("pid {pid}")
+                    } else {
+                        format!("pid {pid} ({cmd})")
+                    });
+                }
+                CallbackProgression::Continue
+            });
+            Err(LinkError::PortTaken {
+                service: name.as_str().to_string(),
+                holders,
+            })
+        }
+        Err(e) => Err(ipc_err(what)(&e)),
+    }
+}
+
 /// Opens (or creates) the run's services and the plant's ports on them.
 pub fn plant_ports(node: &Node<Ipc>, prefix: &str) -> Result<PlantPorts, LinkError> {
     let (s, c) = (
@@ -274,10 +337,7 @@ pub fn plant_ports(node: &Node<Ipc>, prefix: &str) -> Result<PlantPorts, LinkErr
     let command = pubsub!(node, c, Command);
     let command_ev = event!(node, c);
     Ok(PlantPorts {
-        state: ipc_try!(
-            state.publisher_builder().create(),
-            "create the state publisher"
-        ),
+        state: exclusive_publisher(&state, &s, "create the state publisher")?,
         state_event: ipc_try!(
             state_ev.notifier_builder().create(),
             "create the state notifier"
@@ -313,10 +373,7 @@ pub fn controller_ports(node: &Node<Ipc>, prefix: &str) -> Result<ControllerPort
             state_ev.listener_builder().create(),
             "create the state listener"
         ),
-        command: ipc_try!(
-            command.publisher_builder().create(),
-            "create the command publisher"
-        ),
+        command: exclusive_publisher(&command, &c, "create the command publisher")?,
         command_event: ipc_try!(
             command_ev.notifier_builder().create(),
             "create the command notifier"

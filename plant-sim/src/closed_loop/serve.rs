@@ -66,6 +66,9 @@ pub struct ServeStats {
     pub late_commands: u64,
     /// Answers holding a NaN or infinity, refused before they reached the plant.
     pub rejected_commands: u64,
+    /// Commands answering a step the plant has not published yet: not from this run's
+    /// controller; dropped.
+    pub unexpected_commands: u64,
     /// Steps flown on the safe command.
     pub safe_mode_steps: u64,
     /// Times the plant entered safe mode.
@@ -271,6 +274,9 @@ fn lockstep<W: Write, T: Write>(
                 if sample.answers_step == k {
                     break 'wait (*sample, monotonic_ns());
                 }
+                if sample.answers_step > k {
+                    stats.unexpected_commands += 1;
+                }
             }
             let now = monotonic_ns();
             if now >= republish_at {
@@ -361,21 +367,22 @@ fn realtime<W: Write, T: Write>(
             {
                 let c = *sample;
                 if c.answers_step == k && answer.is_none() {
-                    answer = Some((c, monotonic_ns()));
+                    if c.is_finite() {
+                        answer = Some((c, monotonic_ns()));
+                    } else {
+                        // Refused here, so it cannot displace a finite answer behind it.
+                        stats.rejected_commands += 1;
+                    }
                 } else if c.answers_step < k {
                     stats.late_commands += 1;
+                } else if c.answers_step > k {
+                    stats.unexpected_commands += 1;
                 }
             }
             if answer.is_some() || monotonic_ns() >= next {
                 break;
             }
             link.wait_until(next)?;
-        }
-        if let Some((c, _)) = &answer {
-            if !c.is_finite() {
-                stats.rejected_commands += 1;
-                answer = None;
-            }
         }
         let (command, applied) = match &answer {
             Some((c, _)) => {

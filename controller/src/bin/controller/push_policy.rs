@@ -19,15 +19,18 @@ pub struct Args {
 
 pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     msgs::ipc::quiet_logs();
-    if !(args.timeout.is_finite() && args.timeout > 0.0) {
-        return Err(format!(
-            "--timeout {} is not allowed: it must be a positive number of seconds",
-            args.timeout
-        )
-        .into());
-    }
+    let timeout = Duration::try_from_secs_f64(args.timeout)
+        .ok()
+        .filter(|d| !d.is_zero() && d.as_secs() <= 3_600)
+        .ok_or_else(|| {
+            format!(
+                "--timeout {} is not allowed: it must be a positive number of seconds, at most \
+                 3600",
+                shown(args.timeout)
+            )
+        })?;
     let bytes = read_policy_file(&args.file)?;
-    let ack = push_policy(&args.prefix, &bytes, Duration::from_secs_f64(args.timeout))?;
+    let ack = push_policy(&args.prefix, &bytes, timeout)?;
     if ack.is_accepted() {
         println!(
             "{}: accepted, {} policy {:08x} active from step {}",
@@ -46,5 +49,14 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                 ack.reason()
             ),
         }))
+    }
+}
+
+/// A number as a user typed it, or in exponent form when it is huge.
+fn shown(v: f64) -> String {
+    if v.abs() < 1e6 {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
     }
 }

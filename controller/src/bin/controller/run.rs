@@ -142,13 +142,16 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         }
         None => ReferenceParams::default(),
     };
-    if !(args.stale_after.is_finite() && args.stale_after > 0.0) {
-        return Err(format!(
-            "--stale-after {} is not allowed: it must be a positive number of seconds",
-            args.stale_after
-        )
-        .into());
-    }
+    let stale_after = Duration::try_from_secs_f64(args.stale_after)
+        .ok()
+        .filter(|d| !d.is_zero() && d.as_secs() <= 86_400)
+        .ok_or_else(|| {
+            format!(
+                "--stale-after {} is not allowed: it must be a positive number of seconds, at \
+                 most 86400 (a day)",
+                shown(args.stale_after)
+            )
+        })?;
     let mode = match args.mode {
         ModeArg::Pd => Mode::Pd,
         ModeArg::None => Mode::None,
@@ -164,7 +167,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         reference,
     });
     let mut config = RunConfig::new(&args.prefix);
-    config.stale_after = Duration::from_secs_f64(args.stale_after);
+    config.stale_after = stale_after;
     if args.busy_poll {
         config.wait = WaitMode::BusyPoll;
     }
@@ -200,17 +203,40 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     if let Some(trip) = controller.monitor().trip() {
         eprintln!("controller: {trip}");
     }
+    let env = controller.envelope();
+    if let Some(exit) = env.first_exit() {
+        use msgs::policy::Role;
+        eprintln!(
+            "controller: envelope: first exit at {exit}; steps outside: tether {} ({} exits), \
+             satellite {} ({} exits)",
+            env.steps_outside(Role::Tether),
+            env.exits(Role::Tether),
+            env.steps_outside(Role::Satellite),
+            env.exits(Role::Satellite)
+        );
+    }
     let how = match stats.outcome {
         Outcome::Finished => "finished",
         Outcome::Stopped => "stopped by a signal",
     };
     eprintln!(
-        "controller: {how}: {} commands, {} states overtaken, last step {}",
+        "controller: {how}: {} commands, {} states overtaken, {} stale states not answered, last \
+         step {}",
         stats.commands,
         stats.skipped_states,
+        stats.stale_states,
         stats
             .last_step
             .map_or_else(|| "none".to_string(), |k| k.to_string())
     );
     Ok(())
+}
+
+/// A number as a user typed it, or in exponent form when it is huge.
+fn shown(v: f64) -> String {
+    if v.abs() < 1e6 {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
 }

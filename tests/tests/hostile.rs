@@ -1,0 +1,153 @@
+//! Hostile peers of a running SIL: a second process trying to publish states or commands, a
+//! controller stopped and continued, absurd numeric flags.
+mod common;
+
+use std::process::Stdio;
+use std::time::Duration;
+
+use common::*;
+use plant_sim::timing::Applied;
+
+const WATCHDOG: Duration = Duration::from_secs(60);
+
+/// Like the fault tests, these stop and signal processes; one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn read_trimmed(path: &std::path::Path) -> String {
+    wait_for_file(path, WATCHDOG);
+    loop {
+        let t = std::fs::read_to_string(path).unwrap();
+        if !t.trim().is_empty() {
+            return t.trim().to_string();
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn signal(pid: &str, sig: &str) {
+    let st = std::process::Command::new("kill")
+        .arg(format!("-{sig}"))
+        .arg(pid)
+        .status()
+        .unwrap();
+    assert!(st.success(), "kill -{sig} {pid} failed");
+}
+
+fn realtime_run(out: &std::path::Path) -> std::process::Child {
+    sil()
+        .arg("run")
+        .arg("--mode")
+        .arg("realtime")
+        .arg("--scenario")
+        .arg(scenario("fault"))
+        .arg("--pd-only")
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// A run's state and command services take one publisher each: a second plant or a forger
+/// of commands is refused at start with an error that names the process holding the port,
+/// and the run it tried to join passes with nothing unexpected applied.
+#[test]
+fn a_second_publisher_of_states_or_commands_is_refused_naming_the_holder() {
+    let _serial = serial();
+    let dir = tmp("rogue");
+    let out = dir.join("o");
+    let mut child = realtime_run(&out);
+    let prefix = read_trimmed(&out.join("prefix"));
+    // The controller has its ports once its pid is written and the plant saw it connect;
+    // any moment of the run will do (no timing assertion).
+    read_trimmed(&out.join("controller.pid"));
+    std::thread::sleep(Duration::from_millis(500));
+    let node = msgs::ipc::aux_node(&prefix, "rogue").unwrap();
+    let plant = msgs::ipc::plant_ports(&node, &prefix)
+        .err()
+        .expect("a second state publisher was accepted");
+    let text = plant.to_string();
+    assert!(
+        text.starts_with(&format!(
+            "another process already publishes on {prefix}/state: pid "
+        )) && text.contains("plant-sim"),
+        "{text}"
+    );
+    let ctl = msgs::ipc::controller_ports(&node, &prefix)
+        .err()
+        .expect("a second command publisher was accepted");
+    let text = ctl.to_string();
+    assert!(
+        text.contains(&format!("{prefix}/command: pid ")) && text.contains("controller"),
+        "{text}"
+    );
+    drop(node);
+    let st = wait_or_kill(&mut child, WATCHDOG, "sil run");
+    let summary = json(&out.join("summary.json"));
+    assert!(st.success(), "{summary:#}");
+    assert_eq!(summary["unexpected_commands"], 0, "{summary:#}");
+    assert_eq!(summary["rejected_commands"], 0, "{summary:#}");
+    assert_eq!(summary["controller_restarts"], 0, "{summary:#}");
+}
+
+/// SIGSTOP then SIGCONT: the controller resumes answering (no restart, no exit), and the
+/// last steps of the run are its answers, not the plant's safe command.
+#[test]
+fn a_stopped_and_continued_controller_resumes() {
+    let _serial = serial();
+    let dir = tmp("stopcont");
+    let out = dir.join("o");
+    let mut child = realtime_run(&out);
+    let pid = read_trimmed(&out.join("controller.pid"));
+    std::thread::sleep(Duration::from_millis(800));
+    signal(&pid, "STOP");
+    std::thread::sleep(Duration::from_millis(300));
+    signal(&pid, "CONT");
+    let st = wait_or_kill(&mut child, WATCHDOG, "sil run");
+    let summary = json(&out.join("summary.json"));
+    // The stop costs safe-mode steps, which the fault scenario does not forbid.
+    assert!(st.success(), "{summary:#}");
+    assert_eq!(summary["controller_restarts"], 0, "{summary:#}");
+    assert!(
+        summary["safe_mode_steps"].as_u64().unwrap() > 0,
+        "the stop left no trace: {summary:#}"
+    );
+    assert_eq!(last_applied(&out.join("timing.csv")), Applied::Answer);
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(log.contains("controller: finished"), "{log}");
+}
+
+/// Absurd numeric flags are refused with the reason, never a panic.
+#[test]
+fn absurd_numeric_flags_are_refused_without_a_panic() {
+    for (args, want) in [
+        (
+            vec!["run", "--prefix", "ttfs-absurd", "--stale-after", "1e300"],
+            "--stale-after 1e300 is not allowed",
+        ),
+        (
+            vec![
+                "push-policy",
+                "--prefix",
+                "ttfs-absurd",
+                "--timeout",
+                "1e300",
+                "x.policy",
+            ],
+            "--timeout 1e300 is not allowed",
+        ),
+    ] {
+        let mut c = controller();
+        c.args(&args);
+        let o = output_within(c, WATCHDOG, "controller");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} was accepted");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
