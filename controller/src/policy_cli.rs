@@ -141,8 +141,8 @@ impl std::fmt::Display for ReadError {
             ReadError::Io { path, error } => write!(f, "cannot read policy file {path}: {error}"),
             ReadError::TooLarge { path, len } => write!(
                 f,
-                "policy file {path} is {len} bytes, over the {}-byte limit of a policy file; is \
-                 it a policy?",
+                "policy file {path} is {len} bytes or more, over the {}-byte limit of a policy \
+                 file; is it a policy?",
                 policy::MAX_FILE_LEN
             ),
         }
@@ -151,20 +151,35 @@ impl std::fmt::Display for ReadError {
 
 impl std::error::Error for ReadError {}
 
-/// Reads a policy file's bytes (refusing anything over [`policy::MAX_FILE_LEN`]).
+/// Reads a policy file's bytes, refusing anything over [`policy::MAX_FILE_LEN`]. The read
+/// itself is bounded, so a device or a pipe (`/dev/zero`, whose size reads as 0) is refused
+/// too instead of being read without end.
 pub fn read_policy_file(path: &Path) -> Result<Vec<u8>, ReadError> {
+    use std::io::Read as _;
     let p = path.display().to_string();
-    let meta = std::fs::metadata(path).map_err(|error| ReadError::Io {
+    let io = |error| ReadError::Io {
         path: p.clone(),
         error,
-    })?;
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
     if meta.len() > policy::MAX_FILE_LEN as u64 {
         return Err(ReadError::TooLarge {
             path: p,
             len: meta.len(),
         });
     }
-    std::fs::read(path).map_err(|error| ReadError::Io { path: p, error })
+    let limit = policy::MAX_FILE_LEN as u64 + 1;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(limit).read_to_end(&mut bytes))
+        .map_err(io)?;
+    if bytes.len() as u64 == limit {
+        return Err(ReadError::TooLarge {
+            path: p,
+            len: limit,
+        });
+    }
+    Ok(bytes)
 }
 
 /// A summary of the range of a list of values.

@@ -141,3 +141,19 @@ pub fn load_average() -> String {
 pub fn cpus_online() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
+
+/// Makes the child `cmd` starts receive SIGTERM when sil dies (Linux `PR_SET_PDEATHSIG`), so a
+/// SIGKILLed sil leaves no plant or controller flying on: they stop and write their files.
+pub fn die_with_parent(cmd: &mut std::process::Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure runs in the forked child before exec and only calls prctl, which is
+    // async-signal-safe; it touches no memory of the parent.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}

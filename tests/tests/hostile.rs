@@ -151,3 +151,147 @@ fn absurd_numeric_flags_are_refused_without_a_panic() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
+
+fn alive(pid: &str) -> bool {
+    std::path::Path::new(&format!("/proc/{pid}")).exists()
+        && !std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .unwrap_or_default()
+            .contains(") Z ")
+}
+
+/// A SIGKILLed sil leaves nothing flying: its plant and controller get SIGTERM from the
+/// kernel (parent-death signal) and end.
+#[test]
+fn the_pair_dies_with_a_killed_sil() {
+    let _serial = serial();
+    let dir = tmp("orphans");
+    let out = dir.join("o");
+    let mut child = realtime_run(&out);
+    let plant = read_trimmed(&out.join("plant.pid"));
+    let ctl = read_trimmed(&out.join("controller.pid"));
+    std::thread::sleep(Duration::from_millis(300));
+    child.kill().unwrap(); // SIGKILL
+    let _ = child.wait();
+    let start = std::time::Instant::now();
+    while (alive(&plant) || alive(&ctl)) && start.elapsed() < WATCHDOG {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!alive(&plant), "the plant {plant} outlived sil");
+    assert!(!alive(&ctl), "the controller {ctl} outlived sil");
+}
+
+/// A run folder is one run's: a second run into a folder another run is writing is refused,
+/// an earlier run's folder is refused without --force and replaced with it, and a missing
+/// --swap file stops the run before anything starts.
+#[test]
+fn run_folders_are_not_shared_and_bad_swaps_fail_before_the_start() {
+    let _serial = serial();
+    let dir = tmp("folders");
+    let out = dir.join("o");
+    let mut first = realtime_run(&out);
+    read_trimmed(&out.join("controller.pid"));
+    let mut second = sil();
+    second
+        .args(["run", "--pd-only", "--duration", "1", "--quiet", "--out"])
+        .arg(&out);
+    let o = output_within(second, WATCHDOG, "sil run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("is the folder of a run that is still going"),
+        "{err}"
+    );
+    let st = wait_or_kill(&mut first, WATCHDOG, "sil run");
+    assert!(st.success());
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+
+    let mut again = sil();
+    again
+        .args(["run", "--pd-only", "--duration", "1", "--quiet", "--out"])
+        .arg(&out);
+    let o = output_within(again, WATCHDOG, "sil run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("already holds a run's files"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.json")).unwrap(),
+        summary,
+        "a refused run touched the earlier run's files"
+    );
+    let mut forced = sil();
+    forced
+        .args([
+            "run",
+            "--pd-only",
+            "--duration",
+            "1",
+            "--quiet",
+            "--force",
+            "--out",
+        ])
+        .arg(&out);
+    let o = output_within(forced, WATCHDOG, "sil run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(json(&out.join("summary.json"))["steps"], 101);
+
+    let fresh = dir.join("swap");
+    let mut swap = sil();
+    swap.args([
+        "run",
+        "--duration",
+        "2",
+        "--quiet",
+        "--swap",
+        "1:missing.policy",
+        "--out",
+    ])
+    .arg(&fresh);
+    let o = output_within(swap, WATCHDOG, "sil run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--swap 1:missing.policy: cannot read policy file missing.policy"),
+        "{err}"
+    );
+    assert!(!fresh.join("trace.csv").exists());
+}
+
+/// Inputs that read without bound or blow up a run are refused before anything runs.
+#[test]
+fn unbounded_or_absurd_inputs_are_refused_up_front() {
+    let dir = tmp("inputs");
+    let mut verify = controller();
+    verify.args(["policy", "verify", "/dev/zero"]);
+    let o = output_within(verify, WATCHDOG, "controller policy verify");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("over the 16777216-byte limit"),
+        "{err}"
+    );
+    let empty = dir.join("empty.toml");
+    std::fs::write(&empty, "# nothing\n").unwrap();
+    let long_dt = dir.join("dt.toml");
+    std::fs::write(&long_dt, "dt = 1000.0\nduration = 1000.0\n").unwrap();
+    let long_run = dir.join("long.toml");
+    std::fs::write(&long_run, "duration = 1e7\n").unwrap();
+    for (scenario, want) in [
+        (
+            std::path::PathBuf::from("/dev/zero"),
+            "longer than 1048576 bytes",
+        ),
+        (empty, "it sets no key at all"),
+        (long_dt, "`dt` = 1000 is not allowed: must be at most 1 s"),
+        (long_run, "must be at most 10000000 control periods"),
+    ] {
+        let mut c = plant_sim();
+        c.args(["simulate", "--pd-only", "--scenario"])
+            .arg(&scenario)
+            .arg("--out")
+            .arg(dir.join("o"));
+        let o = output_within(c, WATCHDOG, "plant-sim simulate");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{scenario:?} was accepted");
+        assert!(err.contains(want), "{scenario:?}: {err}");
+        assert!(!dir.join("o").join("trace.csv").exists());
+    }
+}

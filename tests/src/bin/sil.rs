@@ -72,6 +72,9 @@ enum Cmd {
         /// summary.json `policy_swaps`.
         #[arg(long, value_name = "SECONDS:FILE", value_parser = parse_swap)]
         swap: Vec<(f64, PathBuf)>,
+        /// Replace an earlier run's files in --out (a folder with them is refused otherwise).
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -143,6 +146,7 @@ fn main() -> ExitCode {
                 pd_only,
                 policy_dir,
                 swap,
+                force,
             },
     } = Cli::parse();
     let args = RunArgs {
@@ -160,6 +164,7 @@ fn main() -> ExitCode {
         pd_only,
         policy_dir,
         swaps: swap,
+        force,
     };
     match launcher::run(&args) {
         Ok(r) if r.passed => ExitCode::SUCCESS,

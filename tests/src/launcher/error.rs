@@ -36,6 +36,16 @@ pub enum LaunchError {
     },
     /// A child process could not be waited for.
     Wait(std::io::Error),
+    /// Another `sil run` is writing into the same folder.
+    OutInUse { path: PathBuf },
+    /// The folder holds an earlier run's files and `--force` was not given.
+    OutExists { path: PathBuf },
+    /// A `--swap` file cannot be read or is not a policy.
+    BadSwap {
+        seconds: f64,
+        file: PathBuf,
+        reason: String,
+    },
 }
 
 impl LaunchError {
@@ -84,6 +94,27 @@ impl fmt::Display for LaunchError {
                 write!(f, "cannot start {}: {source}", binary.display())
             }
             LaunchError::Wait(e) => write!(f, "{e}"),
+            LaunchError::OutInUse { path } => write!(
+                f,
+                "{} is the folder of a run that is still going (its lock is held); wait for \
+                 it, or give this run another --out",
+                path.display()
+            ),
+            LaunchError::OutExists { path } => write!(
+                f,
+                "{} already holds a run's files; give another --out, or add --force to replace \
+                 them",
+                path.display()
+            ),
+            LaunchError::BadSwap {
+                seconds,
+                file,
+                reason,
+            } => write!(
+                f,
+                "--swap {seconds}:{}: {reason}; nothing was started",
+                file.display()
+            ),
         }
     }
 }

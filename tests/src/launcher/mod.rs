@@ -88,6 +88,91 @@ pub struct RunArgs {
     /// Policy swaps `(plant time [s], file)`: each is pushed over `<prefix>/policy` as soon as
     /// the plant's time reaches it, and lands in `summary.json` as `policy_swaps`.
     pub swaps: Vec<(f64, PathBuf)>,
+    /// Replace the files of an earlier run in `out` (refused without it).
+    pub force: bool,
+}
+
+/// The files (and folders) a run writes into its folder; `--force` removes these, nothing else.
+pub const RUN_FILES: &[&str] = &[
+    "trace.csv",
+    "summary.json",
+    "timing.json",
+    "timing.csv",
+    "report.md",
+    "tracking.png",
+    "tethers.png",
+    "commands.png",
+    "timing.png",
+    "plant.json",
+    "prefix",
+    "policy-swaps.jsonl",
+    "policy-store",
+    "plant.log",
+    "controller.log",
+    "plant.pid",
+    "controller.pid",
+];
+
+/// Takes the run folder `out`: refuses one another run holds (its lock) and, without
+/// `force`, one with an earlier run's files; with `force` removes those files. The lock is
+/// held while the returned file lives and released by the OS when sil dies.
+fn take_out_folder(out: &Path, force: bool) -> Result<std::fs::File, LaunchError> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| LaunchError::io("create the folder", out.display(), e))?;
+    let lock_path = out.join(".lock");
+    let lock = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .map_err(|e| LaunchError::io("open", lock_path.display(), e))?;
+    match lock.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            return Err(LaunchError::OutInUse {
+                path: out.to_path_buf(),
+            })
+        }
+        Err(std::fs::TryLockError::Error(e)) => {
+            return Err(LaunchError::io("lock", lock_path.display(), e))
+        }
+    }
+    let earlier: Vec<PathBuf> = RUN_FILES
+        .iter()
+        .map(|f| out.join(f))
+        .filter(|p| p.exists())
+        .collect();
+    if !earlier.is_empty() {
+        if !force {
+            return Err(LaunchError::OutExists {
+                path: out.to_path_buf(),
+            });
+        }
+        for p in earlier {
+            let r = if p.is_dir() {
+                std::fs::remove_dir_all(&p)
+            } else {
+                std::fs::remove_file(&p)
+            };
+            r.map_err(|e| LaunchError::io("remove", p.display(), e))?;
+        }
+    }
+    Ok(lock)
+}
+
+/// Checks every `--swap` file before anything starts: it must be readable. Its contents are
+/// the controller's to judge while the run flies (a corrupt one is refused there, on the
+/// record, with the active policy staying).
+fn check_swaps(swaps: &[(f64, PathBuf)]) -> Result<(), LaunchError> {
+    for (seconds, file) in swaps {
+        let bad = |reason: String| LaunchError::BadSwap {
+            seconds: *seconds,
+            file: file.clone(),
+            reason,
+        };
+        controller::policy_cli::read_policy_file(file).map_err(|e| bad(e.to_string()))?;
+    }
+    Ok(())
 }
 
 impl RunArgs {
@@ -128,9 +213,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         scenario = scenario.with_duration(d)?;
     }
     let plan = plan_policies(args, &scenario)?;
+    check_swaps(&args.swaps)?;
     let out = args.out.clone().unwrap_or_else(|| default_out(args.mode));
-    std::fs::create_dir_all(&out)
-        .map_err(|e| LaunchError::io("create the folder", out.display(), e))?;
+    let _lock = take_out_folder(&out, args.force)?;
     let prefix = fresh_prefix();
     // Written first: another process (`controller push-policy`, `trainer --push`) finds the
     // running pair's services by it.
@@ -211,6 +296,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let (o, e) = log("plant.log")?;
     os::catch_stop_signals();
     let started = Instant::now();
+    os::die_with_parent(&mut plant_cmd);
     let mut plant = plant_cmd
         .stdout(o)
         .stderr(e)
@@ -224,7 +310,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let ctrl_args = controller_args(&scenario, &prefix, args, &plan, &out);
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {
         let (o, e) = log("controller.log")?;
-        let child = Command::new(&controller_bin)
+        let mut cmd = Command::new(&controller_bin);
+        os::die_with_parent(&mut cmd);
+        let child = cmd
             .args(&ctrl_args)
             .stdout(o)
             .stderr(e)

@@ -9,6 +9,9 @@ use super::spawn::describe;
 use super::LaunchError;
 use crate::os;
 
+/// How long the pair may take to stop after SIGINT/SIGTERM before sil kills it.
+pub const STOP_GRACE: Duration = Duration::from_secs(5);
+
 /// How the pair ended.
 pub struct Supervised {
     pub restarts: u32,
@@ -39,11 +42,14 @@ pub fn supervise(
     let mut interrupted: Option<i32> = None;
     let mut plant_done_at: Option<Instant> = None;
     let mut ctrl_termed = false;
+    let mut interrupted_at: Option<Instant> = None;
+    let mut escalated = false;
     loop {
         std::thread::sleep(Duration::from_millis(5));
         if interrupted.is_none() {
             if let Some(sig) = os::stop_signal() {
                 interrupted = Some(sig);
+                interrupted_at = Some(Instant::now());
                 os::signal(plant.id(), libc::SIGTERM);
                 if ctrl_status.is_none() {
                     os::signal(ctrl.id(), libc::SIGTERM);
@@ -86,6 +92,25 @@ pub fn supervise(
                 ctrl_termed = true;
             } else if waited > Duration::from_secs(6) {
                 os::signal(ctrl.id(), libc::SIGKILL);
+            }
+        }
+        // A process that sleeps through SIGTERM (a plant waiting out a 1000 s period) is
+        // killed after the grace period: a stop request always ends the run.
+        if let (Some(at), false) = (interrupted_at, escalated) {
+            if at.elapsed() > STOP_GRACE {
+                escalated = true;
+                for (status, pid, who) in [
+                    (plant_status.is_none(), plant.id(), "plant"),
+                    (ctrl_status.is_none(), ctrl.id(), "controller"),
+                ] {
+                    if status {
+                        os::signal(pid, libc::SIGKILL);
+                        failures.push(format!(
+                            "the {who} did not stop within {} s of the stop request: killed",
+                            STOP_GRACE.as_secs()
+                        ));
+                    }
+                }
             }
         }
         if plant_status.is_some() && ctrl_status.is_some() {

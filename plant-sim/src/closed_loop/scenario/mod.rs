@@ -139,13 +139,48 @@ impl Default for Scenario {
     }
 }
 
+/// Largest control period a scenario may have [s].
+pub const MAX_DT: f64 = 1.0;
+/// Most control periods a scenario may have.
+pub const MAX_STEPS: u64 = 10_000_000;
+/// Largest scenario file read [bytes]: a scenario is a page of TOML.
+pub const MAX_SCENARIO_LEN: u64 = 1 << 20;
+
+/// Reads a scenario file with a bounded read (a device such as `/dev/zero` is refused, not read
+/// without end).
+fn read_bounded(path: &Path) -> Result<String, ScenarioError> {
+    use std::io::Read as _;
+    let io = |source| ScenarioError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_SCENARIO_LEN + 1).read_to_end(&mut bytes))
+        .map_err(io)?;
+    if bytes.len() as u64 > MAX_SCENARIO_LEN {
+        return Err(io(std::io::Error::other(format!(
+            "longer than {MAX_SCENARIO_LEN} bytes; a scenario is a page of TOML"
+        ))));
+    }
+    String::from_utf8(bytes)
+        .map_err(|e| io(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))
+}
+
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = read_bounded(path)?;
+        // A file that sets no key at all (an empty file) would silently fly the defaults with
+        // every pass criterion unchecked.
+        if toml::from_str::<toml::Table>(&text).is_ok_and(|t| t.is_empty()) {
+            return Err(ScenarioError::Parse {
+                origin: path.display().to_string(),
+                message: "it sets no key at all (empty file?); start from \
+                          scenarios/deployment.toml, which writes out every default"
+                    .to_string(),
+            });
+        }
         let mut s = Scenario::from_toml_str(&text, &path.display().to_string())?;
         let dir = path.parent().unwrap_or(Path::new(""));
         for slot in [&mut s.policies.tether, &mut s.policies.satellite] {
@@ -172,6 +207,13 @@ impl Scenario {
         })?;
         let _ = raw.description;
         let dt = finite_positive("dt", raw.dt.unwrap_or(0.01), "s")?;
+        if dt > MAX_DT {
+            return Err(invalid(
+                "dt",
+                dt,
+                &format!("must be at most {MAX_DT} s (the control period; 0.01 s is the paper's)"),
+            ));
+        }
         let duration = finite_positive("duration", raw.duration.unwrap_or(100.0), "s")?;
         let steps_f = (duration / dt).round();
         if (steps_f * dt - duration).abs() > 1e-9 * duration.max(1.0) || steps_f < 1.0 {
@@ -184,11 +226,15 @@ impl Scenario {
                 ),
             ));
         }
-        if steps_f > 1e9 {
+        if steps_f > MAX_STEPS as f64 {
             return Err(invalid(
                 "duration",
                 duration,
-                "must be at most 1e9 control periods",
+                &format!(
+                    "must be at most {MAX_STEPS} control periods, {} s at dt = {dt} s (a full \
+                     trace of that many steps is about 7 GB)",
+                    MAX_STEPS as f64 * dt
+                ),
             ));
         }
         let steps = steps_f as u64;
@@ -325,7 +371,7 @@ impl Scenario {
                 ),
             ));
         }
-        if steps_f > 1e9 {
+        if steps_f > MAX_STEPS as f64 {
             return Err(invalid(
                 key,
                 duration,
