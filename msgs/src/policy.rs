@@ -202,7 +202,7 @@ impl Law {
                 _ => "kd [V s/m]",
             },
             (Law::Gains, Role::Satellite) => {
-                if index % 2 == 0 {
+                if index.is_multiple_of(2) {
                     "kp [s^-2]"
                 } else {
                     "kd [s^-1]"
@@ -225,7 +225,7 @@ impl Law {
                 _ => (0.0, 20.0),
             },
             (Law::Gains, Role::Satellite) => {
-                if index % 2 == 0 {
+                if index.is_multiple_of(2) {
                     (0.0, 100.0)
                 } else {
                     (0.0, 40.0)

@@ -251,7 +251,7 @@ pub fn run(
             if state.flags & state_flags::FINAL != 0 {
                 return Ok(stats);
             }
-            if stats.commands % 64 == 0 && node.wait(Duration::ZERO).is_err() {
+            if stats.commands.is_multiple_of(64) && node.wait(Duration::ZERO).is_err() {
                 stats.outcome = Outcome::Stopped;
                 return Ok(stats);
             }

@@ -51,7 +51,7 @@ impl<W: Write> Recorder<W> {
         let last = state.step >= sim.scenario().steps;
         self.report.add(&row, !last);
         if let Some(t) = self.trace.as_mut() {
-            if state.step % self.every_steps == 0 || last {
+            if state.step.is_multiple_of(self.every_steps) || last {
                 t.write(&row)?;
             }
         }
