@@ -298,9 +298,22 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         serde_json::to_value(&ctx.conditions).unwrap_or(Value::Null),
     );
     let timing = Value::Object(timing);
+    // Written whole or not at all (a full disk leaves no empty summary.json behind): into a
+    // temporary file, synced, then renamed over the name.
     let write = |name: &str, text: String| {
         let p = out.join(name);
-        std::fs::write(&p, text).map_err(|e| LaunchError::io("write", p.display(), e))
+        let tmp = out.join(format!(".{name}.tmp"));
+        let r = (|| {
+            use std::io::Write as _;
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(text.as_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, &p)
+        })();
+        if r.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        r.map_err(|e| LaunchError::io("write", p.display(), e))
     };
     write(
         "summary.json",

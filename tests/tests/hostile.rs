@@ -295,3 +295,80 @@ fn unbounded_or_absurd_inputs_are_refused_up_front() {
         assert!(!dir.join("o").join("trace.csv").exists());
     }
 }
+
+/// A plant that diverges (absurd but accepted stiffness) is reported as the plant's failure
+/// with its reason, not blamed on the controller.
+#[test]
+fn a_diverging_plant_says_so() {
+    let dir = tmp("diverge");
+    let sc = dir.join("stiff.toml");
+    std::fs::write(
+        &sc,
+        "name = \"stiff\"\nduration = 5.0\nsettle_time = 1.0\n[plant]\nE = 1.0e15\n",
+    )
+    .unwrap();
+    let out = dir.join("o");
+    let mut c = sil();
+    c.args(["run", "--pd-only", "--quiet", "--scenario"])
+        .arg(&sc)
+        .arg("--out")
+        .arg(&out);
+    let o = output_within(c, WATCHDOG, "sil run");
+    assert_eq!(o.status.code(), Some(1));
+    let summary = json(&out.join("summary.json"));
+    let failures = summary["failures"].to_string();
+    assert!(
+        failures.contains("the plant diverged at step"),
+        "{summary:#}"
+    );
+}
+
+/// Many senders at once: every `controller push-policy` gets its answer (the service takes a
+/// bounded number of senders at a time; the others wait for a free one within their
+/// timeout).
+#[test]
+fn thirty_concurrent_pushes_all_get_their_answer() {
+    let _serial = serial();
+    let Some(tether) = shipped_policy("tether.policy") else {
+        eprintln!("skipped: no shipped policies/tether.policy");
+        return;
+    };
+    let dir = tmp("pushers");
+    let out = dir.join("o");
+    let mut run = sil()
+        .args(["run", "--mode", "realtime", "--quiet", "--scenario"])
+        .arg(scenario("fault"))
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let prefix = read_trimmed(&out.join("prefix"));
+    read_trimmed(&out.join("controller.pid"));
+    std::thread::sleep(Duration::from_millis(300));
+    let pushers: Vec<_> = (0..30)
+        .map(|_| {
+            controller()
+                .args(["push-policy", "--prefix", &prefix, "--timeout", "3"])
+                .arg(&tether)
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut failed = Vec::new();
+    for p in pushers {
+        let o = p.wait_with_output().unwrap();
+        if !o.status.success() {
+            failed.push(String::from_utf8_lossy(&o.stderr).into_owned());
+        }
+    }
+    let st = wait_or_kill(&mut run, WATCHDOG, "sil run");
+    assert!(
+        failed.is_empty(),
+        "{} of 30 pushes failed: {failed:?}",
+        failed.len()
+    );
+    assert!(st.success());
+}

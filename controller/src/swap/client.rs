@@ -19,17 +19,39 @@ pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<Polic
     }
     let who = format!("push-policy-{}-{}", std::process::id(), link::unique());
     let node = link::aux_node(prefix, &who)?;
-    let service = link::policy_service(&node, prefix)?;
+    let start = std::time::Instant::now();
+    // A flood of senders can fill the service's node table for a moment: wait for a place.
+    let service = loop {
+        match link::policy_service(&node, prefix) {
+            Err(link::LinkError::Ipc { detail, .. })
+                if detail.contains("ExceedsMaxNumberOfNodes") && start.elapsed() < timeout =>
+            {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            r => break r?,
+        }
+    };
     if service.dynamic_config().number_of_servers() == 0 {
         return Err(SwapError::NoController {
             prefix: prefix.to_string(),
         });
     }
-    let client = service
-        .client_builder()
-        .initial_max_slice_len(file.len().max(1))
-        .create()
-        .map_err(|e| SwapError::ipc("create the policy client".into(), e))?;
+    // The service takes a bounded number of senders at once; a sender that finds them all
+    // taken waits for a free one (within its timeout) instead of failing.
+    let client = loop {
+        use iceoryx2::service::port_factory::client::ClientCreateError;
+        match service
+            .client_builder()
+            .initial_max_slice_len(file.len().max(1))
+            .create()
+        {
+            Ok(c) => break c,
+            Err(ClientCreateError::ExceedsMaxSupportedClients) if start.elapsed() < timeout => {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            Err(e) => return Err(SwapError::ipc("create the policy client".into(), e)),
+        }
+    };
     let request = client
         .loan_slice_uninit(file.len())
         .map_err(|e| SwapError::ipc("loan a request".into(), e))?;

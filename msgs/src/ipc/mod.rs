@@ -429,7 +429,9 @@ pub fn policy_service(node: &Node<Ipc>, prefix: &str) -> Result<PolicyService, L
     Ok(ipc_try!(
         node.service_builder(&sn)
             .request_response::<[u8], PolicyAck>()
-            .max_clients(8)
+            // Senders beyond these wait for a free place (`controller::swap::push_policy`).
+            .max_nodes(64)
+            .max_clients(32)
             .max_servers(1)
             .max_active_requests_per_client(1)
             .max_response_buffer_size(1)

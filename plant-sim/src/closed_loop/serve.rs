@@ -102,6 +102,12 @@ pub enum ServeError {
     },
     /// The trace or the timing file could not be written.
     Io(std::io::Error),
+    /// The plant's own state became non-finite: the model diverged (absurd parameters, a
+    /// step too long for the stiffness), not the controller.
+    Diverged {
+        step: u64,
+        index: usize,
+    },
 }
 
 impl std::fmt::Display for ServeError {
@@ -124,6 +130,12 @@ impl std::fmt::Display for ServeError {
                  refused and the run stopped (no NaN reaches the plant)"
             ),
             ServeError::Io(e) => write!(f, "writing the trace or timing failed: {e}"),
+            ServeError::Diverged { step, index } => write!(
+                f,
+                "the plant diverged at step {step}: state value {index} is not finite; the \
+                 scenario's model does not hold (check [plant] m, E, A and dt against \
+                 scenarios/deployment.toml); the run stopped there"
+            ),
         }
     }
 }
@@ -139,6 +151,17 @@ impl From<LinkError> for ServeError {
 impl From<std::io::Error> for ServeError {
     fn from(e: std::io::Error) -> Self {
         ServeError::Io(e)
+    }
+}
+
+/// [`ServeError::Diverged`] when the plant's state is not finite.
+fn diverged(state: &State) -> Result<(), ServeError> {
+    match state.y.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(ServeError::Diverged {
+            step: state.step,
+            index,
+        }),
+        None => Ok(()),
     }
 }
 
@@ -261,6 +284,7 @@ fn lockstep<W: Write, T: Write>(
     loop {
         let mut state = sim.state();
         let k = state.step;
+        diverged(&state)?;
         link.publish(&mut state)?;
         let since = monotonic_ns();
         let mut republish_at = since + REPUBLISH_NS;
@@ -347,6 +371,7 @@ fn realtime<W: Write, T: Write>(
         let next = deadline + period;
         sleep_until_ns(deadline);
         let mut state = sim.state();
+        diverged(&state)?;
         if in_safe_mode {
             state.flags |= state_flags::SAFE_MODE;
         }
