@@ -67,7 +67,7 @@ impl<W: Write> Recorder<W> {
             self.report.count_clipped();
         }
         if let Some(t) = self.trace.as_mut() {
-            if state.step % self.every_steps == 0 || last {
+            if state.step.is_multiple_of(self.every_steps) || last {
                 t.write(&row)?;
             }
         }

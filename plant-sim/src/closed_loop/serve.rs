@@ -67,6 +67,9 @@ pub struct ServeStats {
     pub late_commands: u64,
     /// Answers holding a NaN or infinity, refused before they reached the plant.
     pub rejected_commands: u64,
+    /// Commands answering a step the plant has not published yet: not from this run's
+    /// controller; dropped.
+    pub unexpected_commands: u64,
     /// Steps flown on the safe command.
     pub safe_mode_steps: u64,
     /// Times the plant entered safe mode.
@@ -100,6 +103,12 @@ pub enum ServeError {
     },
     /// The trace or the timing file could not be written.
     Io(std::io::Error),
+    /// The plant's own state became non-finite: the model diverged (absurd parameters, a
+    /// step too long for the stiffness), not the controller.
+    Diverged {
+        step: u64,
+        index: usize,
+    },
 }
 
 impl std::fmt::Display for ServeError {
@@ -122,6 +131,12 @@ impl std::fmt::Display for ServeError {
                  refused and the run stopped (no NaN reaches the plant)"
             ),
             ServeError::Io(e) => write!(f, "writing the trace or timing failed: {e}"),
+            ServeError::Diverged { step, index } => write!(
+                f,
+                "the plant diverged at step {step}: state value {index} is not finite; the \
+                 scenario's model does not hold (check [plant] m, E, A and dt against \
+                 scenarios/deployment.toml); the run stopped there"
+            ),
         }
     }
 }
@@ -137,6 +152,17 @@ impl From<LinkError> for ServeError {
 impl From<std::io::Error> for ServeError {
     fn from(e: std::io::Error) -> Self {
         ServeError::Io(e)
+    }
+}
+
+/// [`ServeError::Diverged`] when the plant's state is not finite.
+fn diverged(state: &State) -> Result<(), ServeError> {
+    match state.y.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(ServeError::Diverged {
+            step: state.step,
+            index,
+        }),
+        None => Ok(()),
     }
 }
 
@@ -262,6 +288,7 @@ fn lockstep<W: Write, T: Write>(
         // The controller sees the state through the sensors; the trace keeps the truth.
         let mut state = sensors.observe(&truth);
         let k = state.step;
+        diverged(&truth)?;
         link.publish(&mut state)?;
         let since = monotonic_ns();
         let mut republish_at = since + REPUBLISH_NS;
@@ -274,6 +301,9 @@ fn lockstep<W: Write, T: Write>(
             {
                 if sample.answers_step == k {
                     break 'wait (*sample, monotonic_ns());
+                }
+                if sample.answers_step > k {
+                    stats.unexpected_commands += 1;
                 }
             }
             let now = monotonic_ns();
@@ -348,6 +378,7 @@ fn realtime<W: Write, T: Write>(
         let next = deadline + period;
         sleep_until_ns(deadline);
         let mut truth = sim.state();
+        diverged(&truth)?;
         if in_safe_mode {
             truth.flags |= state_flags::SAFE_MODE;
         }
@@ -369,21 +400,22 @@ fn realtime<W: Write, T: Write>(
             {
                 let c = *sample;
                 if c.answers_step == k && answer.is_none() {
-                    answer = Some((c, monotonic_ns()));
+                    if c.is_finite() {
+                        answer = Some((c, monotonic_ns()));
+                    } else {
+                        // Refused here, so it cannot displace a finite answer behind it.
+                        stats.rejected_commands += 1;
+                    }
                 } else if c.answers_step < k {
                     stats.late_commands += 1;
+                } else if c.answers_step > k {
+                    stats.unexpected_commands += 1;
                 }
             }
             if answer.is_some() || monotonic_ns() >= next {
                 break;
             }
             link.wait_until(next)?;
-        }
-        if let Some((c, _)) = &answer {
-            if !c.is_finite() {
-                stats.rejected_commands += 1;
-                answer = None;
-            }
         }
         let (command, applied) = match &answer {
             Some((c, _)) => {
