@@ -41,18 +41,29 @@ impl Outcome {
     }
 }
 
-/// The controller `arm` flies on `scenario`.
-pub fn controller_for(arm: &Arm, scenario: &Scenario) -> Controller {
-    let mut c = Controller::new(scenario.controller_config());
+/// The policies `arm` flies, loaded into the control core's networks.
+pub fn load_policies(arm: &Arm) -> Result<Vec<AnyPolicy>, String> {
+    let mut v = Vec::new();
     if let Some(b) = &arm.tether {
         let mut m = TetherMlp::boxed();
-        m.load_bytes(b).expect("verified when the spec was loaded");
-        c.activate(AnyPolicy::Tether(m));
+        m.load_bytes(b)
+            .map_err(|e| format!("the tether policy does not load: {e}"))?;
+        v.push(AnyPolicy::Tether(m));
     }
     if let Some(b) = &arm.satellite {
         let mut m = SatelliteMlp::boxed();
-        m.load_bytes(b).expect("verified when the spec was loaded");
-        c.activate(AnyPolicy::Satellite(m));
+        m.load_bytes(b)
+            .map_err(|e| format!("the satellite policy does not load: {e}"))?;
+        v.push(AnyPolicy::Satellite(m));
+    }
+    Ok(v)
+}
+
+/// The controller `arm` flies on `scenario`.
+pub fn controller_for(arm: &Arm, scenario: &Scenario) -> Controller {
+    let mut c = Controller::new(scenario.controller_config());
+    for p in load_policies(arm).expect("loaded once when the spec was checked") {
+        c.activate(p);
     }
     c
 }

@@ -364,13 +364,16 @@ impl Spec {
                     })
                     .transpose()
             };
-            arms.push(Arm {
+            let arm = Arm {
                 tether: read(&plan.tether)?,
                 satellite: read(&plan.satellite)?,
                 name,
                 args,
                 plan,
-            });
+            };
+            super::fly::load_policies(&arm)
+                .map_err(|e| invalid(&format!("arms.{}", arm.name), e))?;
+            arms.push(arm);
         }
         if arms.is_empty() {
             return Err(invalid(
