@@ -17,7 +17,7 @@ use self::envelope::{Envelope, EnvelopeConfig};
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{satellite_observation, tether_observation};
 use self::pd::Gains;
-use self::policy::{SatelliteMlp, TetherMlp};
+use self::policy::{SatelliteMlpOf, TetherMlpOf, SATELLITE_PARAMS, TETHER_PARAMS};
 use self::reference::{Reference, ReferenceParams};
 
 /// What the controller computes.
@@ -58,14 +58,15 @@ impl core::fmt::Display for StepError {
 
 impl core::error::Error for StepError {}
 
-/// A loaded policy of either agent, on its way to or from a [`Controller`].
+/// A loaded policy of either agent, on its way to or from a [`Controller`] (of the same
+/// parameter capacities `TP`, `SP`).
 #[derive(Debug)]
-pub enum AnyPolicy {
-    Tether(TetherMlp),
-    Satellite(SatelliteMlp),
+pub enum AnyPolicy<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLITE_PARAMS> {
+    Tether(TetherMlpOf<TP>),
+    Satellite(SatelliteMlpOf<SP>),
 }
 
-impl AnyPolicy {
+impl<const TP: usize, const SP: usize> AnyPolicy<TP, SP> {
     /// The agent it drives.
     pub fn role(&self) -> msgs::policy::Role {
         match self {
@@ -88,12 +89,16 @@ impl AnyPolicy {
 /// The learned compensator (Eq. 12) runs when policies are activated
 /// ([`Controller::activate`]); every method other than `step` runs between two steps, so a
 /// policy is swapped at a step boundary by construction.
+///
+/// `TP` and `SP` are the parameter capacities of the tether and satellite policies it can fly
+/// (the full 256-256 networks by default; a small part picks less, see
+/// [`Controller::with_capacity`]).
 #[derive(Debug)]
-pub struct Controller {
+pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLITE_PARAMS> {
     config: ControllerConfig,
     last_reference: Reference,
-    tether: Option<TetherMlp>,
-    satellite: Option<SatelliteMlp>,
+    tether: Option<TetherMlpOf<TP>>,
+    satellite: Option<SatelliteMlpOf<SP>>,
     monitor: Monitor,
     envelope: Envelope,
     policy_hash: u32,
@@ -102,7 +107,16 @@ pub struct Controller {
 }
 
 impl Controller {
+    /// A controller for policies of up to the full capacities, PD only until one is activated.
     pub fn new(config: ControllerConfig) -> Controller {
+        Controller::with_capacity(config)
+    }
+}
+
+impl<const TP: usize, const SP: usize> Controller<TP, SP> {
+    /// A controller for policies of up to `TP` (tether) and `SP` (satellite) parameters, PD
+    /// only until one is activated.
+    pub fn with_capacity(config: ControllerConfig) -> Controller<TP, SP> {
         Controller {
             config,
             last_reference: Reference::at(0.0, &config.reference),
@@ -118,7 +132,7 @@ impl Controller {
     /// Activates a loaded policy in its agent's slot and returns what the slot held (reuse its
     /// buffer for the next load). Clears a monitor trip: the new policy starts afresh. An
     /// empty network is not activated and comes straight back.
-    pub fn activate(&mut self, policy: AnyPolicy) -> Option<AnyPolicy> {
+    pub fn activate(&mut self, policy: AnyPolicy<TP, SP>) -> Option<AnyPolicy<TP, SP>> {
         let loaded = match &policy {
             AnyPolicy::Tether(m) => m.is_loaded(),
             AnyPolicy::Satellite(m) => m.is_loaded(),
@@ -145,7 +159,7 @@ impl Controller {
     }
 
     /// Removes both policies (PD only from the next step); returns them.
-    pub fn deactivate(&mut self) -> (Option<TetherMlp>, Option<SatelliteMlp>) {
+    pub fn deactivate(&mut self) -> (Option<TetherMlpOf<TP>>, Option<SatelliteMlpOf<SP>>) {
         let out = (self.tether.take(), self.satellite.take());
         self.update_hash();
         out
@@ -153,18 +167,18 @@ impl Controller {
 
     fn update_hash(&mut self) {
         self.policy_hash = msgs::policy::pair_hash(
-            self.tether.as_ref().map(TetherMlp::hash),
-            self.satellite.as_ref().map(SatelliteMlp::hash),
+            self.tether.as_ref().map(TetherMlpOf::hash),
+            self.satellite.as_ref().map(SatelliteMlpOf::hash),
         );
     }
 
     /// The active tether policy.
-    pub fn tether_policy(&self) -> Option<&TetherMlp> {
+    pub fn tether_policy(&self) -> Option<&TetherMlpOf<TP>> {
         self.tether.as_ref()
     }
 
     /// The active satellite policy.
-    pub fn satellite_policy(&self) -> Option<&SatelliteMlp> {
+    pub fn satellite_policy(&self) -> Option<&SatelliteMlpOf<SP>> {
         self.satellite.as_ref()
     }
 

@@ -4,7 +4,8 @@
 //! Capacity is fixed at compile time by the type: [`TetherMlp`] holds up to
 //! `18 -> 256 -> 256 -> 3` (71 427 parameters), [`SatelliteMlp`] up to `36 -> 256 -> 256 -> 6`
 //! (76 806), and any smaller network of up to four linear layers of width <= 256 within the
-//! same parameter count. The parameter buffer (~300 KB) lives behind a [`Held`]: a `Box` made
+//! same parameter count. A smaller part picks a smaller capacity `P` (at most the role's):
+//! [`Mlp::load`] refuses a policy with more than `P` parameters ([`LoadError::Capacity`]). The parameter buffer (~300 KB) lives behind a [`Held`]: a `Box` made
 //! once at start (feature `alloc`) or a `&'static mut` array on a bare-metal target; the
 //! small rest of the network (shapes, bounds) sits inline.
 //!
@@ -31,9 +32,13 @@ const _: () = assert!(Role::Satellite.obs_dim() == SATELLITE_OBS_DIM);
 const _: () = assert!(Role::Satellite.act_dim() == SATELLITE_ACT_DIM);
 
 /// The tether agent's network: s_l (18) -> nu_l (3).
-pub type TetherMlp = Mlp<TETHER_OBS_DIM, TETHER_ACT_DIM, TETHER_PARAMS>;
+pub type TetherMlp = TetherMlpOf<TETHER_PARAMS>;
 /// The satellite agent's network: s_sat (36) -> u_l (6).
-pub type SatelliteMlp = Mlp<SATELLITE_OBS_DIM, SATELLITE_ACT_DIM, SATELLITE_PARAMS>;
+pub type SatelliteMlp = SatelliteMlpOf<SATELLITE_PARAMS>;
+/// The tether agent's network with room for `P` parameters (`P <= TETHER_PARAMS`).
+pub type TetherMlpOf<const P: usize> = Mlp<TETHER_OBS_DIM, TETHER_ACT_DIM, P>;
+/// The satellite agent's network with room for `P` parameters (`P <= SATELLITE_PARAMS`).
+pub type SatelliteMlpOf<const P: usize> = Mlp<SATELLITE_OBS_DIM, SATELLITE_ACT_DIM, P>;
 
 /// Layers at least this wide are stored transposed (input-major) for the `axpy` kernel.
 const TRANSPOSE_MIN_OUTPUTS: usize = 16;
@@ -117,6 +122,16 @@ pub enum LoadError {
         /// The tanh output (must be finite and within [-1, 1]).
         value: f32,
     },
+    /// The policy has more parameters than this network's buffer holds (a build with a
+    /// smaller capacity, e.g. the bare-metal firmware).
+    Capacity {
+        /// The role of the policy.
+        role: Role,
+        /// Parameters (weights + biases) of the policy.
+        params: usize,
+        /// Parameters the buffer holds.
+        capacity: usize,
+    },
 }
 
 impl core::fmt::Display for LoadError {
@@ -132,6 +147,17 @@ impl core::fmt::Display for LoadError {
                 "policy rejected: behavioural check failed, output {output} is {value} on canned \
                  observation {case} (must be finite and in [-1, 1]); the weights overflow, \
                  re-export a sane checkpoint"
+            ),
+            LoadError::Capacity {
+                role,
+                params,
+                capacity,
+            } => write!(
+                f,
+                "policy rejected: the {} policy has {params} parameters, this build's {} buffer \
+                 holds {capacity}; train a smaller network or build with a larger capacity",
+                role.name(),
+                role.name()
             ),
         }
     }
@@ -187,7 +213,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
     const SHAPES_MATCH_ROLE: () = assert!(
         IN == Self::ROLE.obs_dim()
             && OUT == Self::ROLE.act_dim()
-            && P == Self::ROLE.param_capacity()
+            && P <= Self::ROLE.param_capacity()
             && IN <= MAX_WIDTH
     );
 
@@ -268,6 +294,13 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
         }
         self.n_layers = 0;
         self.hash = 0;
+        if view.param_count() > P {
+            return Err(LoadError::Capacity {
+                role: Self::ROLE,
+                params: view.param_count(),
+                capacity: P,
+            });
+        }
         let h = view.header();
         self.obs.min.copy_from_slice(&h.obs_min);
         self.obs.max.copy_from_slice(&h.obs_max);
@@ -343,6 +376,8 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
         let mut a = [0.0f32; MAX_WIDTH];
         let mut b = [0.0f32; MAX_WIDTH];
         a[..IN].copy_from_slice(obs);
+        // Swapping the references, not the 1 KB buffers, between layers.
+        let (mut a, mut b) = (&mut a, &mut b);
         let params: &[f32; P] = &self.params;
         for l in &self.layers[..self.n_layers] {
             let w = &params[l.offset..l.offset + l.inputs * l.outputs];
@@ -374,7 +409,17 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
 
 /// Outputs accumulated in registers at once by [`affine_input_major`]: eight vector registers
 /// (eight ymm with AVX, eight xmm with plain SSE2), so that no partial sum goes through memory.
-const TILE: usize = if cfg!(target_feature = "avx") { 64 } else { 32 };
+/// A Cortex-M4F has 32 scalar single-precision registers: 16 partial sums leave room for the
+/// weights and the input (32 spilled to the stack and cost ~2x the instructions). The tile
+/// sets only the storage order: each output sums the same terms in the same order whatever it
+/// is, so results do not depend on it.
+const TILE: usize = if cfg!(target_feature = "avx") {
+    64
+} else if cfg!(target_arch = "arm") {
+    16
+} else {
+    32
+};
 
 /// `a + w x`, fused into one instruction where the target has FMA (x86-64-v3, the shipped
 /// build; `core` has no `mul_add`, so this needs `std`). Elsewhere a multiply and an add.
@@ -597,6 +642,36 @@ mod tests {
             .starts_with("policy rejected: this is a satellite policy, the tether slot"));
         assert!(!m.is_loaded());
         assert_eq!(m.forward_tanh(&[0.5; 18]), [0.0; 3]);
+    }
+
+    #[test]
+    fn a_policy_over_a_smaller_capacity_is_refused_and_one_within_it_flies_alike() {
+        let h = header(Role::Tether, &[16, 16], Activation::Relu);
+        let w = weights(h.param_count(), 3, 0.1);
+        let file = encode(&h, &w).unwrap();
+        let mut small: TetherMlpOf<100> = Mlp::new(Held::Boxed(Box::new([0.0; 100])));
+        let e = small.load_bytes(&file).unwrap_err();
+        assert_eq!(
+            e,
+            LoadError::Capacity {
+                role: Role::Tether,
+                params: h.param_count(),
+                capacity: 100
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "policy rejected: the tether policy has 627 parameters, this build's tether buffer \
+             holds 100; train a smaller network or build with a larger capacity"
+        );
+        assert!(!small.is_loaded());
+        let mut exact: TetherMlpOf<627> = Mlp::new(Held::Boxed(Box::new([0.0; 627])));
+        let mut full = TetherMlp::boxed();
+        assert_eq!(exact.load_bytes(&file), full.load_bytes(&file));
+        for case in 0..CANNED_CASES {
+            let x = canned_observation::<18>(case);
+            assert_eq!(exact.forward_tanh(&x), full.forward_tanh(&x));
+        }
     }
 
     #[test]
