@@ -16,6 +16,7 @@ extern crate alloc;
 
 #[cfg(feature = "ipc")]
 pub mod ipc;
+pub mod link;
 pub mod policy;
 
 #[cfg(feature = "ipc")]
