@@ -1,0 +1,218 @@
+//! The ttfs controller as bare-metal firmware for QEMU's `mps2-an386` (Cortex-M4F).
+//!
+//! At boot it paints the stack, decodes the two policy files embedded at build time (see
+//! build.rs) with the same `msgs::policy` decoder and `Mlp::load` checks as the std
+//! controller, and activates them. Then it answers frames from UART0 (`msgs::link`): each
+//! state with exactly one `Controller::step` and the command it computed, each request with a
+//! report. A refused frame and a state the core refuses (non-finite) are answered by nothing.
+//!
+//! No heap: the policy buffers are statics sized for the shipped 64-64 networks
+//! ([`TETHER_CAPACITY`], [`SATELLITE_CAPACITY`]); a larger policy is refused at boot with the
+//! core's `LoadError::Capacity` text in every report. All unsafe code of the PIL build is here
+//! (registers, linker symbols, the static buffers); the core keeps `forbid(unsafe_code)`.
+#![no_std]
+#![no_main]
+
+mod board;
+
+use controller::core::monitor::MonitorConfig;
+use controller::core::policy::{Held, Mlp, SatelliteMlpOf, TetherMlpOf};
+use controller::core::AnyPolicy;
+use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
+use cortex_m_rt::entry;
+use msgs::link::{self, CommandFrame, Decoder, Frame, Report, Request, MAX_FRAME};
+use msgs::policy::{decode_for, heapless, Role};
+use msgs::Command;
+
+/// Parameters of `in -> 64 -> 64 -> out`.
+const fn mlp64(inputs: usize, outputs: usize) -> usize {
+    (inputs + 1) * 64 + (64 + 1) * 64 + (64 + 1) * outputs
+}
+
+/// Tether policy capacity: 18 -> 64 -> 64 -> 3, the shipped network (5 571 parameters).
+pub const TETHER_CAPACITY: usize = mlp64(18, 3);
+/// Satellite policy capacity: 36 -> 64 -> 64 -> 6, the shipped network (6 918 parameters).
+pub const SATELLITE_CAPACITY: usize = mlp64(36, 6);
+
+/// The embedded policy files (empty: that agent flies PD only).
+static TETHER_FILE: &[u8] = include_bytes!(env!("TTFS_TETHER_POLICY_FILE"));
+static SATELLITE_FILE: &[u8] = include_bytes!(env!("TTFS_SATELLITE_POLICY_FILE"));
+
+static mut TETHER_BUF: [f32; TETHER_CAPACITY] = [0.0; TETHER_CAPACITY];
+static mut SATELLITE_BUF: [f32; SATELLITE_CAPACITY] = [0.0; SATELLITE_CAPACITY];
+
+type Ctl = Controller<TETHER_CAPACITY, SATELLITE_CAPACITY>;
+type Tether = TetherMlpOf<TETHER_CAPACITY>;
+type Satellite = SatelliteMlpOf<SATELLITE_CAPACITY>;
+type Text = heapless::String<{ link::REPORT_TEXT_LEN }>;
+
+#[entry]
+fn main() -> ! {
+    board::paint_stack();
+    board::uart_init();
+    board::timer_start();
+    let instructions_per_tick = board::instructions_per_tick();
+
+    // SAFETY: `main` runs once and never returns, and nothing else names these statics, so
+    // these are the only references to them for the rest of the program.
+    let (tbuf, sbuf) = unsafe {
+        (
+            &mut *core::ptr::addr_of_mut!(TETHER_BUF),
+            &mut *core::ptr::addr_of_mut!(SATELLITE_BUF),
+        )
+    };
+    let mut error = Text::new();
+    let mut tether = load::<18, 3, TETHER_CAPACITY>(TETHER_FILE, Held::Static(tbuf), &mut error);
+    let mut satellite =
+        load::<36, 6, SATELLITE_CAPACITY>(SATELLITE_FILE, Held::Static(sbuf), &mut error);
+    let (tether_hash, satellite_hash) = (
+        tether.as_ref().map_or(0, Mlp::hash),
+        satellite.as_ref().map_or(0, Mlp::hash),
+    );
+
+    // `controller run`'s configuration: PD gains and reference at their defaults, the monitor
+    // at its 1 s default.
+    let mut ctl = Ctl::with_capacity(ControllerConfig {
+        mode: Mode::Pd,
+        gains: Gains::default(),
+        reference: ReferenceParams::default(),
+    });
+    ctl.set_monitor(MonitorConfig::default());
+    fly(&mut ctl, &mut tether, &mut satellite, true, true);
+
+    let mut decoder = Decoder::new();
+    let mut out = [0u8; MAX_FRAME];
+    let mut steps = 0u64;
+    loop {
+        let frame = match decoder.push(board::uart_read()) {
+            None | Some(Err(_)) => continue,
+            Some(Ok(f)) => f,
+        };
+        let reply = match frame {
+            Frame::State(s) => {
+                let state = s.to_state();
+                let mut command = Command::ZERO;
+                let t0 = board::timer_now();
+                let stepped = ctl.step(&state, &mut command);
+                let t1 = board::timer_now();
+                if stepped.is_err() {
+                    continue;
+                }
+                steps += 1;
+                let ticks = board::ticks_between(t0, t1);
+                Frame::Command(CommandFrame::of(
+                    &command,
+                    ticks.saturating_mul(instructions_per_tick),
+                ))
+            }
+            Frame::Request(r) => {
+                if let Request::Policies {
+                    tether: t,
+                    satellite: s,
+                } = r
+                {
+                    fly(&mut ctl, &mut tether, &mut satellite, t, s);
+                }
+                let (stack_used, stack_size) = board::stack_use();
+                Frame::Report(Report {
+                    steps,
+                    stack_used,
+                    stack_size,
+                    bad_frames: decoder.bad_frames(),
+                    tether_hash,
+                    satellite_hash,
+                    policy_hash: ctl.policy_hash(),
+                    instructions_per_tick,
+                    error: error.clone(),
+                })
+            }
+            Frame::Command(_) | Frame::Report(_) => {
+                decoder.count_unexpected();
+                continue;
+            }
+        };
+        if let Ok(n) = link::encode(&reply, &mut out) {
+            board::uart_write(&out[..n]);
+        }
+    }
+}
+
+/// Decodes and loads one embedded policy file as the std controller does
+/// (`msgs::policy::decode_for`, then `Mlp::load` and its behavioural check); on a refusal the
+/// reason goes into `error` and the agent flies PD only.
+fn load<const IN: usize, const OUT: usize, const P: usize>(
+    file: &'static [u8],
+    buf: Held<[f32; P]>,
+    error: &mut Text,
+) -> Option<Mlp<IN, OUT, P>> {
+    let mut m = Mlp::<IN, OUT, P>::new(buf);
+    if file.is_empty() {
+        return Some(m);
+    }
+    let role: Role = Mlp::<IN, OUT, P>::ROLE;
+    let r = decode_for(file, role)
+        .map_err(controller::core::policy::LoadError::from)
+        .and_then(|view| m.load(&view));
+    if let Err(e) = r {
+        use core::fmt::Write;
+        if error.is_empty() {
+            // Cut at the text's room: the head says what was refused and why.
+            let _ = write!(Truncating(error), "{e}");
+        }
+    }
+    Some(m)
+}
+
+/// Makes the controller fly the loaded policies chosen by `tether` and `satellite` (PD only
+/// for the others) from the next step on.
+fn fly(
+    ctl: &mut Ctl,
+    tether: &mut Option<Tether>,
+    satellite: &mut Option<Satellite>,
+    fly_tether: bool,
+    fly_satellite: bool,
+) {
+    let (t, s) = ctl.deactivate();
+    if t.is_some() {
+        *tether = t;
+    }
+    if s.is_some() {
+        *satellite = s;
+    }
+    if fly_tether {
+        if let Some(m) = tether.take() {
+            if let Some(AnyPolicy::Tether(back)) = ctl.activate(AnyPolicy::Tether(m)) {
+                *tether = Some(back);
+            }
+        }
+    }
+    if fly_satellite {
+        if let Some(m) = satellite.take() {
+            if let Some(AnyPolicy::Satellite(back)) = ctl.activate(AnyPolicy::Satellite(m)) {
+                *satellite = Some(back);
+            }
+        }
+    }
+}
+
+/// A `fmt::Write` into a fixed string that drops what does not fit.
+struct Truncating<'a>(&'a mut Text);
+
+impl core::fmt::Write for Truncating<'_> {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        for c in s.chars() {
+            if self.0.push(c).is_err() {
+                break;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo) -> ! {
+    // Silence: the host's timeout and the plant's silence handling take it from here.
+    loop {
+        board::wait_for_interrupt();
+    }
+}
