@@ -1,0 +1,14 @@
+//! Processor-in-the-loop: the ttfs control core as firmware on a Cortex-M4F under QEMU
+//! (`firmware/`, machine `mps2-an386`), reached over its UART with the `msgs::link` frames.
+//!
+//! - [`target`]: starts QEMU (`-icount shift=0`, UART0 on a fresh unix socket), exchanges
+//!   states for commands with a timeout, kills QEMU on drop.
+//! - [`firmware`]: where the ELF comes from (built once, or `TTFS_FIRMWARE_ELF`).
+//! - [`elf`]: flash and RAM from the ELF's section headers.
+//! - [`figures`]: instructions per step, share of the period at 168 MHz, memory.
+pub mod elf;
+pub mod figures;
+pub mod firmware;
+pub mod target;
+
+pub use target::{LinkError, StartError, Target, TargetConfig};

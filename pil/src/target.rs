@@ -1,0 +1,353 @@
+//! The firmware running under QEMU, reached over UART0 on a unix socket.
+use std::io::{self, Read, Write};
+use std::os::unix::net::UnixStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command as Process, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use msgs::link::{
+    self, BadFrames, CommandFrame, Decoder, Frame, FrameError, Report, Request, StateFrame,
+    MAX_FRAME,
+};
+use msgs::State;
+
+/// How to start the target.
+#[derive(Debug, Clone)]
+pub struct TargetConfig {
+    /// The firmware ELF ([`crate::firmware::elf`]).
+    pub elf: PathBuf,
+    /// The QEMU binary.
+    pub qemu: PathBuf,
+    /// How long one state may wait for its command (wall time).
+    pub step_timeout: Duration,
+    /// How long boot (QEMU start, policy decoding) may take before the first report.
+    pub boot_timeout: Duration,
+}
+
+impl TargetConfig {
+    pub fn new(elf: impl Into<PathBuf>) -> TargetConfig {
+        TargetConfig {
+            elf: elf.into(),
+            qemu: PathBuf::from(QEMU),
+            step_timeout: Duration::from_secs(2),
+            boot_timeout: Duration::from_secs(20),
+        }
+    }
+}
+
+/// The QEMU binary looked up on PATH.
+pub const QEMU: &str = "qemu-system-arm";
+
+/// True when `qemu` can be started (`qemu-system-arm --version` succeeds).
+pub fn qemu_available(qemu: &Path) -> bool {
+    Process::new(qemu)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// Why the target could not be started.
+#[derive(Debug)]
+pub enum StartError {
+    /// QEMU could not be spawned.
+    Spawn { qemu: PathBuf, source: io::Error },
+    /// QEMU exited before its serial socket accepted a connection.
+    Exited { status: String, stderr: String },
+    /// The socket never accepted a connection.
+    NoSocket { path: PathBuf, waited: Duration },
+    /// The firmware did not answer the first request.
+    NoReport(LinkError),
+    /// The firmware refused an embedded policy.
+    Policy(String),
+}
+
+impl std::fmt::Display for StartError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StartError::Spawn { qemu, source } => write!(
+                f,
+                "cannot start {} ({source}); install it (Debian: apt-get install qemu-system-arm)",
+                qemu.display()
+            ),
+            StartError::Exited { status, stderr } => {
+                write!(f, "QEMU exited at start ({status}): {}", stderr.trim())
+            }
+            StartError::NoSocket { path, waited } => write!(
+                f,
+                "QEMU's serial socket {} accepted no connection within {waited:?}",
+                path.display()
+            ),
+            StartError::NoReport(e) => write!(f, "the firmware did not report after boot: {e}"),
+            StartError::Policy(text) => write!(f, "the firmware refused its policy: {text}"),
+        }
+    }
+}
+
+impl std::error::Error for StartError {}
+
+/// Why a state got no command.
+#[derive(Debug)]
+pub enum LinkError {
+    /// No answer within the timeout.
+    Timeout { waited: Duration },
+    /// The answer was refused (counted in [`Target::bad_frames`]).
+    Bad(FrameError),
+    /// The socket closed: QEMU is gone.
+    Closed,
+    /// Reading or writing the socket failed.
+    Io(io::Error),
+}
+
+impl std::fmt::Display for LinkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkError::Timeout { waited } => write!(f, "no answer from the target in {waited:?}"),
+            LinkError::Bad(e) => write!(f, "{e}"),
+            LinkError::Closed => write!(f, "the target's serial line closed (QEMU exited)"),
+            LinkError::Io(e) => write!(f, "serial line: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for LinkError {}
+
+/// A running firmware: QEMU is killed when this is dropped.
+pub struct Target {
+    child: Child,
+    stream: UnixStream,
+    socket: PathBuf,
+    decoder: Decoder,
+    rx: Vec<u8>,
+    rx_at: usize,
+    step_timeout: Duration,
+    stale: u64,
+    boot: Report,
+}
+
+static STARTS: AtomicU32 = AtomicU32::new(0);
+
+impl Target {
+    /// Starts QEMU with the firmware, connects to UART0 and waits for the first report.
+    pub fn start(config: &TargetConfig) -> Result<Target, StartError> {
+        let n = STARTS.fetch_add(1, Ordering::Relaxed);
+        let socket = std::env::temp_dir().join(format!(
+            "ttfs-pil-{}-{n}-{}.sock",
+            std::process::id(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.subsec_nanos())
+        ));
+        let _ = std::fs::remove_file(&socket);
+        let mut child = Process::new(&config.qemu)
+            .args(["-machine", "mps2-an386", "-cpu", "cortex-m4"])
+            .args(["-icount", "shift=0"])
+            .args(["-display", "none", "-monitor", "none", "-nodefaults"])
+            .arg("-chardev")
+            .arg(format!(
+                "socket,id=s0,path={},server=on,wait=off",
+                socket.display()
+            ))
+            .args(["-serial", "chardev:s0", "-kernel"])
+            .arg(&config.elf)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|source| StartError::Spawn {
+                qemu: config.qemu.clone(),
+                source,
+            })?;
+        let started = Instant::now();
+        let stream = loop {
+            if let Ok(Some(status)) = child.try_wait() {
+                let mut stderr = String::new();
+                if let Some(mut e) = child.stderr.take() {
+                    let _ = e.read_to_string(&mut stderr);
+                }
+                return Err(StartError::Exited {
+                    status: status.to_string(),
+                    stderr,
+                });
+            }
+            if let Ok(s) = UnixStream::connect(&socket) {
+                break s;
+            }
+            if started.elapsed() > config.boot_timeout {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(StartError::NoSocket {
+                    path: socket,
+                    waited: config.boot_timeout,
+                });
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        let mut t = Target {
+            child,
+            stream,
+            socket,
+            decoder: Decoder::new(),
+            rx: Vec::with_capacity(4096),
+            rx_at: 0,
+            step_timeout: config.step_timeout,
+            stale: 0,
+            boot: Report {
+                steps: 0,
+                stack_used: 0,
+                stack_size: 0,
+                bad_frames: BadFrames::default(),
+                tether_hash: 0,
+                satellite_hash: 0,
+                policy_hash: 0,
+                instructions_per_tick: 0,
+                error: Default::default(),
+            },
+        };
+        // A lone delimiter first: whatever the line held before ends there.
+        t.stream
+            .write_all(&[0])
+            .map_err(|e| StartError::NoReport(LinkError::Io(e)))?;
+        let boot = t
+            .exchange(&Frame::Request(Request::Report), config.boot_timeout, |f| {
+                matches!(f, Frame::Report(_))
+            })
+            .map_err(StartError::NoReport)?;
+        let Frame::Report(boot) = boot else {
+            unreachable!("exchange returns a frame the predicate accepted")
+        };
+        if !boot.error.is_empty() {
+            return Err(StartError::Policy(boot.error.to_string()));
+        }
+        t.boot = boot;
+        Ok(t)
+    }
+
+    /// The report the firmware gave at boot.
+    pub fn boot_report(&self) -> &Report {
+        &self.boot
+    }
+
+    /// Sends `state` and waits for the command answering it. A refused answer is an error
+    /// (no command), never a command for another step.
+    pub fn step(&mut self, state: &State) -> Result<CommandFrame, LinkError> {
+        let step = state.step;
+        let f = self.exchange(
+            &Frame::State(StateFrame::of(state)),
+            self.step_timeout,
+            |f| matches!(f, Frame::Command(c) if c.answers_step == step),
+        )?;
+        match f {
+            Frame::Command(c) => Ok(c),
+            _ => unreachable!("exchange returns a frame the predicate accepted"),
+        }
+    }
+
+    /// Sends a request and waits for the report.
+    pub fn request(&mut self, request: Request) -> Result<Report, LinkError> {
+        let timeout = self.step_timeout;
+        match self.exchange(&Frame::Request(request), timeout, |f| {
+            matches!(f, Frame::Report(_))
+        })? {
+            Frame::Report(r) => Ok(r),
+            _ => unreachable!("exchange returns a frame the predicate accepted"),
+        }
+    }
+
+    /// Frames from the target this side refused, by kind (`unexpected` counts well-formed
+    /// answers to another step or of another kind).
+    pub fn bad_frames(&self) -> BadFrames {
+        self.decoder.bad_frames()
+    }
+
+    /// Well-formed frames that answered nothing asked (e.g. a late answer after a timeout).
+    pub fn stale_frames(&self) -> u64 {
+        self.stale
+    }
+
+    /// True while QEMU runs.
+    pub fn is_running(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
+    }
+
+    /// QEMU's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    fn exchange(
+        &mut self,
+        frame: &Frame,
+        timeout: Duration,
+        wanted: impl Fn(&Frame) -> bool,
+    ) -> Result<Frame, LinkError> {
+        let mut out = [0u8; MAX_FRAME];
+        let n = link::encode(frame, &mut out).map_err(|e| {
+            LinkError::Io(io::Error::new(io::ErrorKind::InvalidInput, e.to_string()))
+        })?;
+        self.stream.write_all(&out[..n]).map_err(io_error)?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            while self.rx_at < self.rx.len() {
+                let b = self.rx[self.rx_at];
+                self.rx_at += 1;
+                match self.decoder.push(b) {
+                    None => {}
+                    Some(Err(e)) => return Err(LinkError::Bad(e)),
+                    Some(Ok(f)) if wanted(&f) => return Ok(f),
+                    Some(Ok(_)) => {
+                        self.stale += 1;
+                        self.decoder.count_unexpected();
+                    }
+                }
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(LinkError::Timeout { waited: timeout });
+            }
+            self.stream
+                .set_read_timeout(Some(left))
+                .map_err(LinkError::Io)?;
+            self.rx.resize(4096, 0);
+            self.rx_at = 0;
+            match self.stream.read(&mut self.rx) {
+                Ok(0) => {
+                    self.rx.clear();
+                    return Err(LinkError::Closed);
+                }
+                Ok(k) => self.rx.truncate(k),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    self.rx.clear();
+                    return Err(LinkError::Timeout { waited: timeout });
+                }
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => self.rx.clear(),
+                Err(e) => {
+                    self.rx.clear();
+                    return Err(io_error(e));
+                }
+            }
+        }
+    }
+}
+
+fn io_error(e: io::Error) -> LinkError {
+    match e.kind() {
+        io::ErrorKind::BrokenPipe | io::ErrorKind::ConnectionReset => LinkError::Closed,
+        _ => LinkError::Io(e),
+    }
+}
+
+impl Drop for Target {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = std::fs::remove_file(&self.socket);
+    }
+}

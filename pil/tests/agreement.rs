@@ -1,0 +1,308 @@
+//! The firmware under QEMU flies 2 s of the default deployment with the shipped policies,
+//! in-process against the plant (`plant_sim::Simulation` <-> QEMU), and agrees with the same
+//! run on the host's control core; PD only, it agrees bit for bit.
+//!
+//! Skipped, with a message, only when `qemu-system-arm` is not installed (`.ci/run` installs
+//! it).
+use std::path::{Path, PathBuf};
+
+use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::AnyPolicy;
+use controller::{Controller, Reference};
+use msgs::link::Request;
+use msgs::{Command, State};
+use pil::figures::{period_share_percent, Percentiles};
+use pil::{Target, TargetConfig};
+use plant_sim::trace::Row;
+use plant_sim::{Scenario, Simulation};
+
+fn repo(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
+}
+
+/// The columns compared: the 18 state values, 9 command values, position and length errors.
+const COLUMNS: usize = 18 + 9 + 2;
+
+fn column_name(i: usize) -> String {
+    const Y: [&str; 18] = [
+        "x1", "y1", "x2", "y2", "x3", "y3", "vx1", "vy1", "vx2", "vy2", "vx3", "vy3", "l12", "l23",
+        "l13", "l12dot", "l23dot", "l13dot",
+    ];
+    const C: [&str; 9] = [
+        "nu1", "nu2", "nu3", "ux1", "uy1", "ux2", "uy2", "ux3", "uy3",
+    ];
+    match i {
+        0..18 => Y[i].into(),
+        18..27 => C[i - 18].into(),
+        27 => "pos_err".into(),
+        _ => "len_err".into(),
+    }
+}
+
+/// One run's rows: every compared column per step.
+fn row(sim: &Simulation, state: &State, command: &Command) -> [f64; COLUMNS] {
+    let reference = Reference::at(state.t, &sim.scenario().reference_params());
+    let r = Row {
+        state,
+        tensions: &sim.tensions(),
+        command,
+        reference: &reference,
+    };
+    let mut v = [0.0; COLUMNS];
+    v[..18].copy_from_slice(&state.y);
+    v[18..21].copy_from_slice(&command.nu);
+    v[21..27].copy_from_slice(&command.u);
+    v[27] = r.position_error();
+    v[28] = state
+        .tether_lengths()
+        .iter()
+        .fold(0.0f64, |m, l| m.max((l - reference.l).abs()));
+    v
+}
+
+/// The default deployment, its first 2 s.
+fn scenario() -> Scenario {
+    let text = std::fs::read_to_string(repo("scenarios/deployment.toml")).unwrap();
+    let text = text
+        .replace("duration = 100.0", "duration = 2.0")
+        .replace("settle_time = 10.0", "settle_time = 1.0");
+    assert!(text.contains("duration = 2.0") && text.contains("settle_time = 1.0"));
+    Scenario::from_toml_str(&text, "deployment.toml, first 2 s").unwrap()
+}
+
+fn fly_host(with_policies: bool) -> Vec<[f64; COLUMNS]> {
+    let s = scenario();
+    let mut c = Controller::new(s.controller_config());
+    if with_policies {
+        let mut t = TetherMlp::boxed();
+        t.load_bytes(&std::fs::read(repo("policies/tether.policy")).unwrap())
+            .unwrap();
+        let mut sat = SatelliteMlp::boxed();
+        sat.load_bytes(&std::fs::read(repo("policies/satellite.policy")).unwrap())
+            .unwrap();
+        c.activate(AnyPolicy::Tether(t));
+        c.activate(AnyPolicy::Satellite(sat));
+    }
+    let mut sim = Simulation::new(s);
+    let mut rows = Vec::new();
+    loop {
+        let state = sim.state();
+        let mut command = Command::ZERO;
+        c.step(&state, &mut command).unwrap();
+        rows.push(row(&sim, &state, &command));
+        if sim.is_done() {
+            return rows;
+        }
+        sim.advance(&command);
+    }
+}
+
+struct Flown {
+    rows: Vec<[f64; COLUMNS]>,
+    instructions: Vec<u32>,
+    flags: Vec<u32>,
+}
+
+fn fly_target(target: &mut Target) -> Flown {
+    let mut sim = Simulation::new(scenario());
+    let mut out = Flown {
+        rows: Vec::new(),
+        instructions: Vec::new(),
+        flags: Vec::new(),
+    };
+    loop {
+        let state = sim.state();
+        let answer = target
+            .step(&state)
+            .unwrap_or_else(|e| panic!("step {}: {e}", state.step));
+        let mut command = Command::ZERO;
+        answer.write_into(&mut command);
+        out.rows.push(row(&sim, &state, &command));
+        out.instructions.push(answer.instructions);
+        out.flags.push(answer.flags);
+        if sim.is_done() {
+            return out;
+        }
+        sim.advance(&command);
+    }
+}
+
+/// (largest |difference| of any column, its column, its step).
+fn largest_difference(a: &[[f64; COLUMNS]], b: &[[f64; COLUMNS]]) -> (f64, usize, usize) {
+    assert_eq!(a.len(), b.len());
+    let mut worst = (0.0, 0, 0);
+    for (k, (ra, rb)) in a.iter().zip(b).enumerate() {
+        for i in 0..COLUMNS {
+            let d = (ra[i] - rb[i]).abs();
+            if d > worst.0 {
+                worst = (d, i, k);
+            }
+        }
+    }
+    worst
+}
+
+fn column_difference(a: &[[f64; COLUMNS]], b: &[[f64; COLUMNS]], i: usize) -> f64 {
+    a.iter()
+        .zip(b)
+        .fold(0.0, |m: f64, (ra, rb)| m.max((ra[i] - rb[i]).abs()))
+}
+
+fn target() -> Option<Target> {
+    let config = TargetConfig::new(pil::firmware::elf().expect("firmware builds"));
+    if !pil::target::qemu_available(&config.qemu) {
+        eprintln!(
+            "SKIPPED: {} is not installed (apt-get install qemu-system-arm); the PIL \
+             agreement test did not run",
+            config.qemu.display()
+        );
+        return None;
+    }
+    Some(Target::start(&config).expect("the firmware boots and loads the shipped policies"))
+}
+
+#[test]
+fn the_firmware_flies_the_shipped_policies_like_the_host_core_and_pd_bit_for_bit() {
+    let Some(mut target) = target() else {
+        return;
+    };
+    let boot = target.boot_report().clone();
+    let file_hash = |p: &str| {
+        let b = std::fs::read(repo(p)).unwrap();
+        msgs::policy::decode(&b).unwrap().hash()
+    };
+    assert_eq!(boot.tether_hash, file_hash("policies/tether.policy"));
+    assert_eq!(boot.satellite_hash, file_hash("policies/satellite.policy"));
+
+    // With both shipped policies.
+    let host = fly_host(true);
+    let pil = fly_target(&mut target);
+    assert_eq!(pil.rows.len(), 201);
+    assert!(
+        pil.flags
+            .iter()
+            .all(|f| f & msgs::command_flags::POLICY_ACTIVE != 0),
+        "the policies flew every step"
+    );
+    let (worst, col, step) = largest_difference(&host, &pil.rows);
+    let pos = column_difference(&host, &pil.rows, 27);
+    let len = column_difference(&host, &pil.rows, 28);
+    let ins = Percentiles::of(&pil.instructions);
+    let report = target.request(Request::Report).unwrap();
+    eprintln!(
+        "PIL vs host core, 2 s of the deployment with both shipped policies: position error \
+         differs by at most {pos:.3e} m, tether length error by {len:.3e} m; largest difference \
+         of any column {worst:.3e} ({} at step {step})",
+        column_name(col)
+    );
+    eprintln!(
+        "instructions per step p50 {} p99 {} max {} (resolution {}; {:.2} % of 10 ms at 168 MHz \
+         for the max); stack high-water {} of {} bytes; bad frames target {:?} host {:?}",
+        ins.p50,
+        ins.p99,
+        ins.max,
+        report.instructions_per_tick,
+        period_share_percent(ins.max),
+        report.stack_used,
+        report.stack_size,
+        report.bad_frames,
+        target.bad_frames()
+    );
+    assert!(pos <= 1e-4, "position error differs by {pos} m");
+    assert!(len <= 1e-4, "tether length error differs by {len} m");
+    assert_eq!(report.steps, 201);
+    assert_eq!(report.bad_frames.total(), 0);
+    assert_eq!(target.bad_frames().total(), 0);
+    assert!(ins.max > 0 && report.stack_used > 0);
+    assert!(
+        report.stack_used < report.stack_size,
+        "the stack stayed within its region"
+    );
+
+    // PD only: the same f64 arithmetic on both.
+    let r = target
+        .request(Request::Policies {
+            tether: false,
+            satellite: false,
+        })
+        .unwrap();
+    assert_eq!(r.policy_hash, 0);
+    let host = fly_host(false);
+    let pd = fly_target(&mut target);
+    let (worst, col, step) = largest_difference(&host, &pd.rows);
+    let first = first_difference(&host, &pd.rows);
+    let pd_ins = Percentiles::of(&pd.instructions);
+    eprintln!(
+        "PD only: largest difference of any column {worst:e} ({} at step {step}); \
+         instructions per step p50 {} p99 {} max {}",
+        column_name(col),
+        pd_ins.p50,
+        pd_ins.p99,
+        pd_ins.max
+    );
+    // PD only, the core does the same f64 arithmetic on both sides (IEEE add, multiply,
+    // divide and sqrt are correctly rounded in x86 SSE2 and in the Cortex-M4's soft-float
+    // routines alike; Rust contracts nothing into FMAs) except for sin and cos in the
+    // reference (Eqs. 61-62): through nalgebra, the host's std build calls glibc's and the
+    // no_std target calls libm's, and the two differ in the last bit for some arguments. So
+    // the runs agree bit for bit up to the first step whose reference angles meet such an
+    // argument, and from there by a few ulps.
+    if let Some(k) = first {
+        assert!(
+            (0..k).all(|j| host[j] == pd.rows[j]),
+            "bit for bit before step {k}"
+        );
+        let t = scenario().time_of(k as u64);
+        let p = scenario().reference_params();
+        let differs = (0..3).any(|i| {
+            let th = p.omega0 * t + std::f64::consts::TAU * (i as f64) / 3.0;
+            th.sin() != libm::sin(th) || th.cos() != libm::cos(th)
+        });
+        assert!(
+            differs,
+            "PD only differs first at step {k} ({}), where glibc and libm agree on every \
+             reference angle: an unexplained difference",
+            column_name(first_column(&host[k], &pd.rows[k]))
+        );
+        assert!(worst < 1e-12, "PD only differs by {worst}");
+        eprintln!(
+            "PD only: bit for bit up to step {k}, where glibc's and libm's sin/cos of a \
+             reference angle differ in the last bit"
+        );
+    }
+}
+
+/// The first step whose rows differ in any bit.
+fn first_difference(a: &[[f64; COLUMNS]], b: &[[f64; COLUMNS]]) -> Option<usize> {
+    a.iter().zip(b).position(|(ra, rb)| ra != rb)
+}
+
+fn first_column(a: &[f64; COLUMNS], b: &[f64; COLUMNS]) -> usize {
+    (0..COLUMNS).find(|&i| a[i] != b[i]).unwrap_or(0)
+}
+
+#[test]
+fn killing_qemu_ends_the_link_with_an_error_not_a_command() {
+    let Some(mut target) = target() else {
+        return;
+    };
+    let s = scenario();
+    let sim = Simulation::new(s);
+    target.step(&sim.state()).unwrap();
+    let pid = target.pid();
+    std::process::Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status()
+        .unwrap();
+    let e = target.step(&sim.state()).unwrap_err();
+    assert!(
+        matches!(e, pil::LinkError::Closed | pil::LinkError::Timeout { .. }),
+        "{e}"
+    );
+    // The socket closes as QEMU exits, a moment before the process is reaped.
+    let t0 = std::time::Instant::now();
+    while target.is_running() && t0.elapsed() < std::time::Duration::from_secs(5) {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert!(!target.is_running());
+}
