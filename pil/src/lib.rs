@@ -6,6 +6,9 @@
 //! - [`firmware`]: where the ELF comes from (built once, or `TTFS_FIRMWARE_ELF`).
 //! - [`elf`]: flash and RAM from the ELF's section headers.
 //! - [`figures`]: instructions per step, share of the period at 168 MHz, memory.
+//! - [`bridge`]: `pil-bridge run`, the firmware standing where the controller process stands
+//!   on the run's services (`msgs::ipc`), and the pil.json it writes.
+pub mod bridge;
 pub mod elf;
 pub mod figures;
 pub mod firmware;

@@ -1,10 +1,15 @@
 //! `pil-bridge`: the controller firmware under QEMU.
 //!
-//! `pil-bridge probe` boots the firmware, asks for its report and prints the memory figures
-//! (flash, static RAM, the policies' share, stack) as JSON.
+//! `pil-bridge run` stands where `controller run` stands in a SIL run: it starts QEMU with the
+//! firmware and forwards states and commands between the run's services and the firmware,
+//! then writes pil.json. `pil-bridge probe` boots the firmware, asks for its report and prints
+//! the memory figures (flash, static RAM, the policies' share, stack) as JSON.
 use std::path::PathBuf;
+use std::time::Duration;
 
 use clap::{Parser, Subcommand};
+use msgs::ipc::WaitMode;
+use pil::bridge::{self, BridgeConfig};
 use pil::figures::Memory;
 use pil::{Target, TargetConfig};
 
@@ -20,6 +25,33 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Serve a run's states with the firmware under QEMU (as `controller run` serves them).
+    Run {
+        /// The run's service prefix (as `plant-sim serve --prefix`).
+        #[arg(long)]
+        prefix: String,
+        /// Firmware ELF (default: TTFS_FIRMWARE_ELF, else build firmware/).
+        #[arg(long, value_name = "FILE")]
+        elf: Option<PathBuf>,
+        /// The tether policy the run flies (the firmware must hold this file); none: PD only.
+        #[arg(long, value_name = "FILE")]
+        tether_policy: Option<PathBuf>,
+        /// The satellite policy the run flies; none: PD only.
+        #[arg(long, value_name = "FILE")]
+        satellite_policy: Option<PathBuf>,
+        /// Spin on the state subscriber instead of sleeping on the state event.
+        #[arg(long)]
+        busy_poll: bool,
+        /// Exit when the plant is alive but sends no state for this long [s].
+        #[arg(long, default_value_t = 2.0, value_name = "SECONDS")]
+        stale_after: f64,
+        /// How long one state waits for the firmware's answer [s].
+        #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
+        step_timeout: f64,
+        /// Where to write the figures at exit (QEMU's pid goes to qemu.pid beside it).
+        #[arg(long, value_name = "FILE", default_value = "pil.json")]
+        pil_json: PathBuf,
+    },
     /// Boot the firmware, print its memory figures and boot report as JSON.
     Probe {
         /// Firmware ELF (default: TTFS_FIRMWARE_ELF, else build firmware/).
@@ -31,8 +63,96 @@ enum Cmd {
     },
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn seconds(name: &str, v: f64) -> Result<Duration, String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(Duration::from_secs_f64(v))
+    } else {
+        Err(format!(
+            "--{name} {v} is not allowed: it must be a positive number of seconds"
+        ))
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("pil-bridge: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<(), Box<dyn std::error::Error>> {
     match Cli::parse().command {
+        Cmd::Run {
+            prefix,
+            elf,
+            tether_policy,
+            satellite_policy,
+            busy_poll,
+            stale_after,
+            step_timeout,
+            pil_json,
+        } => {
+            msgs::ipc::quiet_logs();
+            let elf = match elf {
+                Some(p) => p,
+                None => pil::firmware::elf()?,
+            };
+            let mut target = TargetConfig::new(&elf);
+            target.step_timeout = seconds("step-timeout", step_timeout)?;
+            let config = BridgeConfig {
+                prefix,
+                wait: if busy_poll {
+                    WaitMode::BusyPoll
+                } else {
+                    WaitMode::Event
+                },
+                stale_after: seconds("stale-after", stale_after)?,
+                check_every: Duration::from_millis(100),
+                target,
+                tether_policy,
+                satellite_policy,
+                qemu_pid_file: Some(pil_json.with_file_name("qemu.pid")),
+            };
+            let (figures, result) = bridge::run(&config);
+            if let Some(f) = &figures {
+                bridge::write_figures(&pil_json, f)
+                    .map_err(|e| format!("{}: {e}", pil_json.display()))?;
+                eprintln!(
+                    "pil-bridge: {} steps, instructions per step p50 {} p99 {} max {} \
+                     ({:.2} % of {} ms at {} MHz for the max); stack {} bytes; {} timeouts, {} \
+                     refused answers",
+                    f.steps_answered,
+                    f.instructions_per_step.p50,
+                    f.instructions_per_step.p99,
+                    f.instructions_per_step.max,
+                    f.period_share_percent.max,
+                    f.period_ms,
+                    f.clock_mhz,
+                    f.stack_high_water_bytes
+                        .map_or_else(|| "unknown".into(), |b| b.to_string()),
+                    f.timeouts,
+                    f.refused_answers
+                );
+            }
+            let stats = result?;
+            eprintln!(
+                "pil-bridge: {}: {} commands, {} states overtaken, last step {}",
+                if stats.stopped {
+                    "stopped by a signal"
+                } else {
+                    "finished"
+                },
+                stats.commands,
+                stats.skipped_states,
+                stats
+                    .last_step
+                    .map_or_else(|| "none".to_string(), |k| k.to_string())
+            );
+            Ok(())
+        }
         Cmd::Probe { elf, policies } => {
             let elf = match elf {
                 Some(p) => p,

@@ -1,0 +1,424 @@
+//! `pil-bridge run`: the firmware standing where the controller process stands.
+//!
+//! It opens the controller's side of the run's services through the shared transport
+//! (`msgs::ipc`, exactly as `controller run` does), forwards each state to the firmware and
+//! publishes the command it answers. A refused or missing answer publishes nothing, so the
+//! plant's silence handling applies (lockstep: it sends the state again; realtime: its safe
+//! command after `[sil] silent_periods`). A dead QEMU ends the bridge with an error, which the
+//! launcher treats as any controller fault (restart up to `[sil] max_restarts`).
+//!
+//! At exit it asks the firmware for its report and writes the figures ([`PilFigures`]).
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use iceoryx2::port::listener::ListenerWaitError;
+use msgs::ipc::clock::monotonic_ns;
+use msgs::ipc::{self as transport, PeerState, Role, WaitMode};
+use msgs::link::{BadFrames, Report, Request};
+use msgs::{state_flags, Command, State};
+use serde::Serialize;
+
+use crate::elf::Sizes;
+use crate::figures::{period_share_percent, Percentiles, CLOCK_HZ, PERIOD};
+use crate::target::{LinkError, StartError, Target, TargetConfig};
+
+/// Flash of the part the firmware is sized for [bytes] (firmware/memory.x).
+pub const FLASH_LIMIT: u64 = 1 << 20;
+/// RAM of that part [bytes].
+pub const RAM_LIMIT: u64 = 192 << 10;
+/// Share of the control period one step may take at [`CLOCK_HZ`] [%].
+pub const SHARE_TARGET_PERCENT: f64 = 2.0;
+
+/// How one bridge run is set up.
+#[derive(Debug, Clone)]
+pub struct BridgeConfig {
+    pub prefix: String,
+    pub wait: WaitMode,
+    /// Exit when no state arrived for this long although the plant's node is alive.
+    pub stale_after: Duration,
+    /// How often a silent link is checked for a vanished plant and for signals.
+    pub check_every: Duration,
+    pub target: TargetConfig,
+    /// The policies the run flies (None: that agent flies PD only); the firmware must hold
+    /// these very files (same hash), embedded at its build.
+    pub tether_policy: Option<PathBuf>,
+    pub satellite_policy: Option<PathBuf>,
+    /// Where QEMU's process id is written once it runs (for whoever supervises the run).
+    pub qemu_pid_file: Option<PathBuf>,
+}
+
+/// Why the bridge stopped with an error.
+#[derive(Debug)]
+pub enum BridgeError {
+    /// The transport failed.
+    Transport(transport::LinkError),
+    /// QEMU or the firmware did not start.
+    Start(StartError),
+    /// The firmware's serial line failed mid-run (QEMU died).
+    Target { step: u64, source: LinkError },
+    /// A policy file of the run is not the one embedded in the firmware.
+    Policy(String),
+    /// The plant's process is gone.
+    PlantVanished { last_step: Option<u64> },
+    /// The plant is alive but sent no state for `seconds`.
+    PlantStale { seconds: f64 },
+}
+
+impl fmt::Display for BridgeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            BridgeError::Transport(e) => write!(f, "{e}"),
+            BridgeError::Start(e) => write!(f, "{e}"),
+            BridgeError::Target { step, source } => {
+                write!(f, "the firmware's line failed at step {step}: {source}")
+            }
+            BridgeError::Policy(why) => write!(f, "{why}"),
+            BridgeError::PlantVanished { last_step } => write!(
+                f,
+                "the plant vanished ({}); stopping",
+                match last_step {
+                    Some(k) => format!("after step {k}"),
+                    None => "before any state".into(),
+                }
+            ),
+            BridgeError::PlantStale { seconds } => write!(
+                f,
+                "the plant is stale: no state for {seconds:.1} s although its node is alive"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for BridgeError {}
+
+impl From<transport::LinkError> for BridgeError {
+    fn from(e: transport::LinkError) -> Self {
+        BridgeError::Transport(e)
+    }
+}
+
+/// What the bridge saw, kept whatever way the run ends.
+#[derive(Debug, Default)]
+pub struct BridgeStats {
+    /// Commands published.
+    pub commands: u64,
+    /// States answered by nothing: no answer in time.
+    pub timeouts: u64,
+    /// States answered by nothing: the answer was refused (bad frame).
+    pub refused: u64,
+    /// States overtaken by a newer one before the bridge took them.
+    pub skipped_states: u64,
+    pub last_step: Option<u64>,
+    /// Instructions of each control step on the target.
+    pub instructions: Vec<u32>,
+    /// A stop signal ended the run.
+    pub stopped: bool,
+}
+
+/// pil.json: what an embedded engineer reads off a PIL run.
+#[derive(Debug, Clone, Serialize)]
+pub struct PilFigures {
+    pub elf: PathBuf,
+    pub machine: &'static str,
+    pub flash_bytes: u64,
+    pub flash_limit_bytes: u64,
+    pub sections: Sizes,
+    pub policy_bytes: u64,
+    pub static_ram_bytes: u64,
+    pub ram_limit_bytes: u64,
+    pub stack_high_water_bytes: Option<u64>,
+    /// The high-water mark already reached at boot (decoding and loading the policies).
+    pub stack_high_water_at_boot_bytes: u64,
+    pub stack_bytes: Option<u64>,
+    pub instructions_per_step: Percentiles,
+    pub instruction_resolution: u32,
+    pub clock_mhz: f64,
+    pub period_ms: f64,
+    /// Share of the period at [`CLOCK_HZ`], one cycle per instruction [%].
+    pub period_share_percent: SharePercent,
+    pub share_target_percent: f64,
+    pub steps_answered: u64,
+    pub timeouts: u64,
+    pub refused_answers: u64,
+    /// Frames the firmware refused, by kind (from its report at exit).
+    pub bad_frames_target: Option<BadFrames>,
+    /// Frames the bridge refused, by kind.
+    pub bad_frames_bridge: BadFrames,
+    pub tether_hash: String,
+    pub satellite_hash: String,
+    pub policy_hash: String,
+}
+
+/// p50, p99, max share of the period [%].
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct SharePercent {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl PilFigures {
+    fn new(
+        config: &BridgeConfig,
+        stats: &BridgeStats,
+        target: &mut Target,
+        sizes: Sizes,
+        policy_bytes: u64,
+    ) -> PilFigures {
+        let boot = target.boot_report().clone();
+        let report: Option<Report> = target
+            .is_running()
+            .then(|| target.request(Request::Report).ok())
+            .flatten();
+        let ins = Percentiles::of(&stats.instructions);
+        PilFigures {
+            elf: config.target.elf.clone(),
+            machine: "qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0",
+            flash_bytes: sizes.flash(),
+            flash_limit_bytes: FLASH_LIMIT,
+            sections: sizes,
+            policy_bytes,
+            static_ram_bytes: sizes.ram(),
+            ram_limit_bytes: RAM_LIMIT,
+            stack_high_water_bytes: report.as_ref().map(|r| u64::from(r.stack_used)),
+            stack_high_water_at_boot_bytes: u64::from(boot.stack_used),
+            stack_bytes: report.as_ref().map(|r| u64::from(r.stack_size)),
+            instructions_per_step: ins,
+            instruction_resolution: boot.instructions_per_tick,
+            clock_mhz: CLOCK_HZ * 1e-6,
+            period_ms: PERIOD * 1e3,
+            period_share_percent: SharePercent {
+                p50: period_share_percent(ins.p50),
+                p99: period_share_percent(ins.p99),
+                max: period_share_percent(ins.max),
+            },
+            share_target_percent: SHARE_TARGET_PERCENT,
+            steps_answered: stats.commands,
+            timeouts: stats.timeouts,
+            refused_answers: stats.refused,
+            bad_frames_target: report.as_ref().map(|r| r.bad_frames),
+            bad_frames_bridge: target.bad_frames(),
+            tether_hash: format!("{:08x}", boot.tether_hash),
+            satellite_hash: format!("{:08x}", boot.satellite_hash),
+            policy_hash: format!("{:08x}", boot.policy_hash),
+        }
+    }
+}
+
+/// Starts the firmware, serves the run `config.prefix` until its final state, a signal or a
+/// failure, and returns the figures of the run (written by the caller, whatever the outcome)
+/// with how it ended.
+pub fn run(config: &BridgeConfig) -> (Option<PilFigures>, Result<BridgeStats, BridgeError>) {
+    let sizes = match crate::elf::sizes(&config.target.elf) {
+        Ok(s) => s,
+        Err(e) => {
+            return (
+                None,
+                Err(BridgeError::Start(StartError::NoReport(LinkError::Io(
+                    std::io::Error::other(e.to_string()),
+                )))),
+            )
+        }
+    };
+    let mut target = match Target::start(&config.target) {
+        Ok(t) => t,
+        Err(e) => return (None, Err(BridgeError::Start(e))),
+    };
+    if let Some(p) = &config.qemu_pid_file {
+        let _ = std::fs::write(p, format!("{}\n", target.pid()));
+    }
+    let mut stats = BridgeStats::default();
+    let mut policy_bytes = 0;
+    let result = choose_policies(config, &mut target, &mut policy_bytes)
+        .and_then(|()| serve(config, &mut target, &mut stats));
+    let figures = PilFigures::new(config, &stats, &mut target, sizes, policy_bytes);
+    (Some(figures), result.map(|()| stats))
+}
+
+/// Checks that the run's policies are the firmware's and flies those (PD only for an agent
+/// the run gives none).
+fn choose_policies(
+    config: &BridgeConfig,
+    target: &mut Target,
+    policy_bytes: &mut u64,
+) -> Result<(), BridgeError> {
+    let boot = target.boot_report().clone();
+    for (name, file, embedded, var) in [
+        (
+            "tether",
+            &config.tether_policy,
+            boot.tether_hash,
+            "TTFS_TETHER_POLICY",
+        ),
+        (
+            "satellite",
+            &config.satellite_policy,
+            boot.satellite_hash,
+            "TTFS_SATELLITE_POLICY",
+        ),
+    ] {
+        let Some(file) = file else { continue };
+        let bytes = std::fs::read(file)
+            .map_err(|e| BridgeError::Policy(format!("{}: {e}", file.display())))?;
+        *policy_bytes += bytes.len() as u64;
+        let hash = msgs::policy::decode(&bytes)
+            .map_err(|e| BridgeError::Policy(format!("{}: {e}", file.display())))?
+            .hash();
+        if hash != embedded {
+            return Err(BridgeError::Policy(format!(
+                "the run flies the {name} policy {hash:08x} ({}), the firmware holds {embedded:08x}; \
+                 rebuild it with {var}={} (cargo build --release in firmware/)",
+                file.display(),
+                file.display()
+            )));
+        }
+    }
+    target
+        .request(Request::Policies {
+            tether: config.tether_policy.is_some(),
+            satellite: config.satellite_policy.is_some(),
+        })
+        .map_err(|source| BridgeError::Target { step: 0, source })?;
+    Ok(())
+}
+
+fn serve(
+    config: &BridgeConfig,
+    target: &mut Target,
+    stats: &mut BridgeStats,
+) -> Result<(), BridgeError> {
+    let node = transport::node(&config.prefix, Role::Controller)?;
+    let ports = transport::controller_ports(&node, &config.prefix)?;
+    let ipc_err = |what: &str, e: &dyn fmt::Debug| {
+        BridgeError::Transport(transport::LinkError::Ipc {
+            what: what.to_string(),
+            detail: format!("{e:?}"),
+        })
+    };
+    if node.wait(Duration::ZERO).is_err() {
+        stats.stopped = true;
+        return Ok(());
+    }
+    let check_ns = config.check_every.as_nanos() as u64;
+    let stale_ns = config.stale_after.as_nanos() as u64;
+    let mut last_state_ns = monotonic_ns();
+    let mut next_check_ns = last_state_ns + check_ns;
+    loop {
+        if config.wait == WaitMode::Event {
+            let left = next_check_ns.saturating_sub(monotonic_ns());
+            if left > 0 {
+                match ports
+                    .state_event
+                    .timed_wait(|_| {}, Duration::from_nanos(left))
+                {
+                    Ok(_) => {}
+                    Err(ListenerWaitError::InterruptSignal) => {
+                        stats.stopped = true;
+                        return Ok(());
+                    }
+                    Err(e) => return Err(ipc_err("wait for the state event", &e)),
+                }
+            }
+        }
+        let mut newest: Option<State> = None;
+        loop {
+            match ports.state.receive() {
+                Ok(Some(sample)) => {
+                    if newest.is_some() {
+                        stats.skipped_states += 1;
+                    }
+                    newest = Some(*sample);
+                }
+                Ok(None) => break,
+                Err(e) => return Err(ipc_err("receive a state", &e)),
+            }
+        }
+        let now = monotonic_ns();
+        if let Some(state) = newest {
+            let received_ns = now;
+            let answer = target.step(&state);
+            let done_ns = monotonic_ns();
+            last_state_ns = done_ns;
+            next_check_ns = done_ns + check_ns;
+            match answer {
+                Ok(c) => {
+                    let mut command = Command::ZERO;
+                    c.write_into(&mut command);
+                    command.state_published_ns = state.published_ns;
+                    command.received_ns = received_ns;
+                    // The bridge's round trip through QEMU, not the target's step time
+                    // (that is `instructions`, in pil.json).
+                    command.compute_ns = done_ns - received_ns;
+                    command.published_ns = monotonic_ns();
+                    transport::send(&ports.command, command)?;
+                    if config.wait == WaitMode::Event {
+                        ports
+                            .command_event
+                            .notify()
+                            .map_err(|e| ipc_err("notify the command event", &e))?;
+                    }
+                    stats.commands += 1;
+                    stats.instructions.push(c.instructions);
+                    stats.last_step = Some(state.step);
+                }
+                // Nothing is published: the plant's silence handling applies.
+                Err(LinkError::Timeout { .. }) if target.is_running() => stats.timeouts += 1,
+                Err(LinkError::Bad(_)) => stats.refused += 1,
+                Err(source) => {
+                    return Err(BridgeError::Target {
+                        step: state.step,
+                        source,
+                    })
+                }
+            }
+            if state.flags & state_flags::FINAL != 0 && stats.last_step == Some(state.step) {
+                return Ok(());
+            }
+            if stats.commands.is_multiple_of(64) && node.wait(Duration::ZERO).is_err() {
+                stats.stopped = true;
+                return Ok(());
+            }
+            continue;
+        }
+        if now < next_check_ns {
+            if config.wait == WaitMode::BusyPoll {
+                std::hint::spin_loop();
+            }
+            continue;
+        }
+        next_check_ns = now + check_ns;
+        if node.wait(Duration::ZERO).is_err() {
+            stats.stopped = true;
+            return Ok(());
+        }
+        if !target.is_running() {
+            return Err(BridgeError::Target {
+                step: stats.last_step.map_or(0, |k| k + 1),
+                source: LinkError::Closed,
+            });
+        }
+        let peer = transport::peer_state(&config.prefix, Role::Plant)?;
+        let vanished = match peer {
+            PeerState::Dead => true,
+            PeerState::Absent => stats.last_step.is_some(),
+            PeerState::Alive => false,
+        };
+        if vanished {
+            return Err(BridgeError::PlantVanished {
+                last_step: stats.last_step,
+            });
+        }
+        if now.saturating_sub(last_state_ns) >= stale_ns {
+            return Err(BridgeError::PlantStale {
+                seconds: now.saturating_sub(last_state_ns) as f64 * 1e-9,
+            });
+        }
+    }
+}
+
+/// Writes `figures` as pretty JSON to `path`.
+pub fn write_figures(path: &Path, figures: &PilFigures) -> std::io::Result<()> {
+    let text = serde_json::to_string_pretty(figures).map_err(std::io::Error::other)?;
+    std::fs::write(path, text + "\n")
+}
