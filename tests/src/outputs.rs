@@ -217,8 +217,14 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         .lines()
         .find(|l| l.contains("safety monitor tripped"))
         .map(|l| l.trim_start_matches("controller: ").to_string());
+    let pil: Value = std::fs::read_to_string(out.join(crate::launcher::spawn::PIL_JSON))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
     let summary = json!({
         "mode": mode,
+        "controller": ctx.args.controller.name(),
+        "pil": pil,
         "scenario": ctx.scenario.name,
         "scenario_file": ctx.scenario_path.map(|p| p.display().to_string()),
         "prefix": ctx.prefix,
@@ -327,6 +333,9 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let mut md = report_md(&ctx, &summary, &lat, &plots);
     md.push_str(&policies_md(&ctx, monitor_trip.as_deref()));
     md.push_str(&envelope_md(&summary["envelope"]));
+    if ctx.args.controller == crate::launcher::ControllerKind::Pil {
+        md.push_str(&pil_md(&summary["pil"], ctx.restarts));
+    }
     write("report.md", md.clone())?;
     if !ctx.args.quiet {
         print!("{}", short(&summary, &lat, out, ctx.policies));
@@ -336,6 +345,102 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         passed,
         summary,
     })
+}
+
+/// report.md's PIL section: memory of the part and the cost of a control step on it.
+fn pil_md(pil: &Value, restarts: u32) -> String {
+    let mut md = String::from("\n## Processor in the loop\n\n");
+    if pil.is_null() {
+        md.push_str("The bridge wrote no pil.json (it failed before the firmware booted; see controller.log).\n");
+        return md;
+    }
+    let n = |path: &[&str]| num(pil, path);
+    let kb =
+        |v: Option<f64>| v.map_or_else(|| "?".to_string(), |b| format!("{:.1} KiB", b / 1024.0));
+    let int = |v: Option<f64>| v.map_or_else(|| "?".to_string(), |b| format!("{b:.0}"));
+    let pct = |v: Option<f64>| v.map_or_else(|| "?".to_string(), |b| format!("{b:.2} %"));
+    let _ = writeln!(
+        md,
+        "The control core as firmware on a Cortex-M4F (`{}`), one `Controller::step` per \
+         state over UART0.\n",
+        pil["machine"].as_str().unwrap_or("?")
+    );
+    md.push_str("| memory | bytes | of the part |\n|---|---|---|\n");
+    let _ = writeln!(
+        md,
+        "| flash (text + rodata + data image) | {} ({}) | {} of {} |",
+        int(n(&["flash_bytes"])),
+        kb(n(&["flash_bytes"])),
+        pct(n(&["flash_bytes"])
+            .zip(n(&["flash_limit_bytes"]))
+            .map(|(a, b)| a / b * 100.0)),
+        kb(n(&["flash_limit_bytes"]))
+    );
+    let _ = writeln!(
+        md,
+        "| of which the embedded policies | {} ({}) | |",
+        int(n(&["policy_bytes"])),
+        kb(n(&["policy_bytes"]))
+    );
+    let _ = writeln!(
+        md,
+        "| static RAM (data + bss) | {} ({}) | {} of {} |",
+        int(n(&["static_ram_bytes"])),
+        kb(n(&["static_ram_bytes"])),
+        pct(n(&["static_ram_bytes"])
+            .zip(n(&["ram_limit_bytes"]))
+            .map(|(a, b)| a / b * 100.0)),
+        kb(n(&["ram_limit_bytes"]))
+    );
+    let _ = writeln!(
+        md,
+        "| stack high-water (painted at boot, read after the run; {} of it at boot) | {} ({}) | of {} left for the stack |",
+        int(n(&["stack_high_water_at_boot_bytes"])),
+        int(n(&["stack_high_water_bytes"])),
+        kb(n(&["stack_high_water_bytes"])),
+        kb(n(&["stack_bytes"]))
+    );
+    let _ = writeln!(
+        md,
+        "\n| instructions per control step (`-icount shift=0`, resolution {}) | p50 | p99 | max |\n|---|---|---|---|",
+        int(n(&["instruction_resolution"]))
+    );
+    let _ = writeln!(
+        md,
+        "| instructions | {} | {} | {} |",
+        int(n(&["instructions_per_step", "p50"])),
+        int(n(&["instructions_per_step", "p99"])),
+        int(n(&["instructions_per_step", "max"]))
+    );
+    let _ = writeln!(
+        md,
+        "| share of the {} ms period at {} MHz, one cycle per instruction | {} | {} | {} |",
+        int(n(&["period_ms"])),
+        int(n(&["clock_mhz"])),
+        pct(n(&["period_share_percent", "p50"])),
+        pct(n(&["period_share_percent", "p99"])),
+        pct(n(&["period_share_percent", "max"]))
+    );
+    let target = n(&["share_target_percent"]);
+    let max = n(&["period_share_percent", "max"]);
+    if let (Some(t), Some(m)) = (target, max) {
+        let _ = writeln!(
+            md,
+            "\nTarget: one step <= {t} % of the period; measured max {m:.2} % ({}).",
+            if m <= t { "met" } else { "not met" }
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nLink: {} steps answered, {} timeouts, {} refused answers; bad frames on the target {}, \
+         on the bridge {}; bridge restarts {restarts}.",
+        int(n(&["steps_answered"])),
+        int(n(&["timeouts"])),
+        int(n(&["refused_answers"])),
+        pil["bad_frames_target"],
+        pil["bad_frames_bridge"]
+    );
+    md
 }
 
 fn lat_of<'a>(lat: &'a [(&str, Latency)], name: &str) -> Option<&'a Latency> {

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use plant_sim::serve::TimeMode;
-use ttfs_tests::launcher::{self, Pin, RunArgs};
+use ttfs_tests::launcher::{self, ControllerKind, Pin, RunArgs};
 
 #[derive(Parser)]
 #[command(
@@ -75,6 +75,15 @@ enum Cmd {
         /// Replace an earlier run's files in --out (a folder with them is refused otherwise).
         #[arg(long)]
         force: bool,
+        /// What stands where the controller process stands: `sil` (`controller run`) or
+        /// `pil` (`pil-bridge run`: the firmware on a Cortex-M4F under QEMU; the shipped
+        /// policies are embedded in it at build time).
+        #[arg(long, value_enum, default_value_t = ControllerKind::Sil)]
+        controller: ControllerKind,
+        /// Firmware ELF for `--controller pil` (default: TTFS_FIRMWARE_ELF, else a
+        /// `cargo build --release` in firmware/).
+        #[arg(long, value_name = "FILE")]
+        firmware: Option<PathBuf>,
     },
 }
 
@@ -147,6 +156,8 @@ fn main() -> ExitCode {
                 policy_dir,
                 swap,
                 force,
+                controller,
+                firmware,
             },
     } = Cli::parse();
     let args = RunArgs {
@@ -165,6 +176,8 @@ fn main() -> ExitCode {
         policy_dir,
         swaps: swap,
         force,
+        controller,
+        firmware,
     };
     match launcher::run(&args) {
         Ok(r) if r.passed => ExitCode::SUCCESS,

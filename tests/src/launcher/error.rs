@@ -46,6 +46,8 @@ pub enum LaunchError {
         file: PathBuf,
         reason: String,
     },
+    /// `--controller pil` cannot fly this run.
+    Pil(String),
 }
 
 impl LaunchError {
@@ -71,10 +73,15 @@ impl fmt::Display for LaunchError {
                 release,
             } => write!(
                 f,
-                "the `{name}` binary is missing: sil looks for it beside itself, at {}. Build both \
-                 with `cargo build{} -p plant-sim -p controller --bins` (the same profile as sil)",
+                "the `{name}` binary is missing: sil looks for it beside itself, at {}. Build \
+                 both with `cargo build{} -p plant-sim -p {} --bins` (the same profile as sil)",
                 path.display(),
-                if *release { " --release" } else { "" }
+                if *release { " --release" } else { "" },
+                if name == "pil-bridge" {
+                    "pil"
+                } else {
+                    "controller"
+                }
             ),
             LaunchError::OwnPath(Some(e)) => write!(f, "cannot find sil's own path: {e}"),
             LaunchError::OwnPath(None) => f.write_str("sil's own path has no folder"),
@@ -115,6 +122,7 @@ impl fmt::Display for LaunchError {
                 "--swap {seconds}:{}: {reason}; nothing was started",
                 file.display()
             ),
+            LaunchError::Pil(why) => write!(f, "--controller pil: {why}"),
         }
     }
 }
@@ -161,6 +169,16 @@ mod tests {
             "the `plant-sim` binary is missing: sil looks for it beside itself, at \
              /t/release/plant-sim. Build both with `cargo build --release -p plant-sim -p \
              controller --bins` (the same profile as sil)"
+        );
+        let e = LaunchError::MissingBinary {
+            name: "pil-bridge".into(),
+            path: PathBuf::from("/t/release/pil-bridge"),
+            release: true,
+        };
+        assert!(
+            e.to_string()
+                .ends_with("Build both with `cargo build --release -p plant-sim -p pil --bins` (the same profile as sil)"),
+            "{e}"
         );
         let pin = LaunchError::PinOutOfRange { cpu: 4, cpus: 2 };
         assert_eq!(

@@ -62,6 +62,25 @@ impl std::str::FromStr for Pin {
     }
 }
 
+/// What stands where the controller process stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ControllerKind {
+    /// `controller run`: the control core on this machine (software in the loop).
+    Sil,
+    /// `pil-bridge run`: the control core as firmware on a Cortex-M4F under QEMU
+    /// (processor in the loop); the bridge starts QEMU.
+    Pil,
+}
+
+impl ControllerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Sil => "sil",
+            ControllerKind::Pil => "pil",
+        }
+    }
+}
+
 /// Everything `sil run` was asked.
 #[derive(Debug, Clone)]
 pub struct RunArgs {
@@ -88,6 +107,10 @@ pub struct RunArgs {
     /// Policy swaps `(plant time [s], file)`: each is pushed over `<prefix>/policy` as soon as
     /// the plant's time reaches it, and lands in `summary.json` as `policy_swaps`.
     pub swaps: Vec<(f64, PathBuf)>,
+    /// The controller process: `controller run` or `pil-bridge run`.
+    pub controller: ControllerKind,
+    /// The firmware ELF of a PIL run (default: the bridge's, `TTFS_FIRMWARE_ELF` or built).
+    pub firmware: Option<PathBuf>,
     /// Replace the files of an earlier run in `out` (refused without it).
     pub force: bool,
 }
@@ -111,6 +134,8 @@ pub const RUN_FILES: &[&str] = &[
     "controller.log",
     "plant.pid",
     "controller.pid",
+    "pil.json",
+    "qemu.pid",
 ];
 
 /// Takes the run folder `out`: refuses one another run holds (its lock) and, without
@@ -200,7 +225,13 @@ pub struct RunResult {
 pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let bins = bin_dir(args)?;
     let plant_bin = binary(&bins, "plant-sim")?;
-    let controller_bin = binary(&bins, "controller")?;
+    let controller_bin = binary(
+        &bins,
+        match args.controller {
+            ControllerKind::Sil => "controller",
+            ControllerKind::Pil => "pil-bridge",
+        },
+    )?;
     let scenario_path = args.scenario.clone().or_else(default_scenario);
     let mut scenario = match &scenario_path {
         Some(p) => Scenario::load(p)?,
@@ -214,6 +245,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     }
     let plan = plan_policies(args, &scenario)?;
     check_swaps(&args.swaps)?;
+    if args.controller == ControllerKind::Pil {
+        spawn::check_pil(args, &scenario)?;
+    }
     let out = args.out.clone().unwrap_or_else(|| default_out(args.mode));
     let _lock = take_out_folder(&out, args.force)?;
     let prefix = fresh_prefix();
@@ -307,7 +341,11 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
             source,
         })?;
     prepare(plant.id(), &mut refused, "plant");
-    let ctrl_args = controller_args(&scenario, &prefix, args, &plan, &out);
+    let ctrl_args = match args.controller {
+        ControllerKind::Sil => controller_args(&scenario, &prefix, args, &plan, &out),
+        ControllerKind::Pil => spawn::bridge_args(&prefix, args, &plan, &out),
+    };
+    let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {
         let (o, e) = log("controller.log")?;
         let mut cmd = Command::new(&controller_bin);

@@ -3,12 +3,15 @@ use std::fs::{File, OpenOptions};
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
 
-use controller::Mode;
+use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::ipc::clock::monotonic_ns;
 use plant_sim::serve::TimeMode;
 use plant_sim::Scenario;
 
 use super::{LaunchError, PolicyPlan, RunArgs};
+
+/// The figures `pil-bridge` writes at exit (flash, RAM, stack, instructions per step).
+pub const PIL_JSON: &str = "pil.json";
 
 pub(super) fn binary(dir: &Path, name: &str) -> Result<PathBuf, LaunchError> {
     let p = dir.join(name);
@@ -123,6 +126,68 @@ pub(super) fn controller_args(
         v.push(out.join(SWAP_RECORD).display().to_string());
         v.push("--policy-store".into());
         v.push(out.join(POLICY_STORE).display().to_string());
+        for (flag, p) in [
+            ("--tether-policy", &plan.tether),
+            ("--satellite-policy", &plan.satellite),
+        ] {
+            if let Some(p) = p {
+                v.push(flag.into());
+                v.push(p.file.display().to_string());
+            }
+        }
+    }
+    v
+}
+
+/// What a PIL run cannot do, refused before anything starts: the firmware flies the default
+/// configuration of `controller run` with the policies embedded at its build, and has no swap
+/// service.
+pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<(), LaunchError> {
+    let flown = ControllerConfig {
+        mode: Mode::Pd,
+        gains: Gains::default(),
+        reference: ReferenceParams::default(),
+    };
+    if scenario.controller_config() != flown {
+        return Err(LaunchError::Pil(format!(
+            "scenario {:?} sets the controller mode, gains or reference away from their \
+             defaults, and the firmware flies the defaults; run it with --controller sil",
+            scenario.name
+        )));
+    }
+    if !args.swaps.is_empty() {
+        return Err(LaunchError::Pil(
+            "--swap needs the controller's swap service, which the firmware has not; run it \
+             with --controller sil"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+/// `pil-bridge run`'s command line: the run's prefix, the policies it flies (the bridge checks
+/// the firmware holds them) and where pil.json goes.
+pub(super) fn bridge_args(
+    prefix: &str,
+    args: &RunArgs,
+    plan: &PolicyPlan,
+    out: &Path,
+) -> Vec<String> {
+    let mut v = vec![
+        "run".to_string(),
+        "--prefix".into(),
+        prefix.into(),
+        "--pil-json".into(),
+        out.join(PIL_JSON).display().to_string(),
+    ];
+    if let Some(elf) = &args.firmware {
+        v.push("--elf".into());
+        v.push(elf.display().to_string());
+    }
+    if args.busy_poll {
+        v.push("--busy-poll".into());
+    }
+    if !plan.pd_only {
         for (flag, p) in [
             ("--tether-policy", &plan.tether),
             ("--satellite-policy", &plan.satellite),

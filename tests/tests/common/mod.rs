@@ -120,6 +120,12 @@ pub fn ensure_binaries() {
     });
 }
 
+/// `pil-bridge` (see [`ensure`]), checked once per test process.
+pub fn ensure_pil_bridge() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| ensure(&[("pil-bridge", "pil", &["msgs", "controller", "pil"])]));
+}
+
 /// The `trainer` binary of this build (see [`ensure`]).
 pub fn trainer() -> Command {
     static ONCE: Once = Once::new();

@@ -1,0 +1,183 @@
+//! Processor in the loop across processes: `sil run --controller pil` puts `pil-bridge` (and
+//! through it the firmware under QEMU) where `controller run` stands. A 20 s lockstep run of
+//! the default scenario passes and agrees with the SIL run; killing QEMU mid-run is a
+//! controller fault like any other.
+//!
+//! Skipped, with a message, only when `qemu-system-arm` is not installed (`.ci/run` installs
+//! it).
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use common::*;
+use plant_sim::trace::TraceFile;
+
+const WATCHDOG: Duration = Duration::from_secs(300);
+
+/// The firmware ELF, or None (with a message) when QEMU is missing.
+fn firmware() -> Option<PathBuf> {
+    if !pil::target::qemu_available(Path::new(pil::target::QEMU)) {
+        eprintln!(
+            "SKIPPED: {} is not installed (apt-get install qemu-system-arm); the PIL tests did \
+             not run",
+            pil::target::QEMU
+        );
+        return None;
+    }
+    ensure_binaries();
+    ensure_pil_bridge();
+    Some(pil::firmware::elf().expect("the firmware builds"))
+}
+
+fn sil_run(out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut cmd = sil();
+    cmd.args(["run", "--duration", "20", "--quiet", "--out"])
+        .arg(out)
+        .args(extra);
+    output_within(cmd, WATCHDOG, "sil run")
+}
+
+fn passed(out: &Path, o: &std::process::Output) -> serde_json::Value {
+    let summary = json(&out.join("summary.json"));
+    assert!(
+        o.status.success(),
+        "sil failed: {}\n{summary:#}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    summary
+}
+
+/// |l_j - l_d| over the three tethers, per row.
+fn length_error(t: &TraceFile) -> Vec<f64> {
+    let ld = t.numbers("ld");
+    let ls: Vec<Vec<f64>> = ["l12", "l23", "l13"].iter().map(|c| t.numbers(c)).collect();
+    (0..ld.len())
+        .map(|k| ls.iter().fold(0.0f64, |m, l| m.max((l[k] - ld[k]).abs())))
+        .collect()
+}
+
+fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .fold(0.0, |m: f64, (x, y)| m.max((x - y).abs()))
+}
+
+#[test]
+fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
+    let Some(elf) = firmware() else { return };
+    let dir = tmp("pil-agree");
+    let elf = elf.display().to_string();
+    let o = sil_run(
+        &dir.join("pil"),
+        &["--controller", "pil", "--firmware", &elf],
+    );
+    let pil_summary = passed(&dir.join("pil"), &o);
+    let o = sil_run(&dir.join("sil"), &[]);
+    let sil_summary = passed(&dir.join("sil"), &o);
+
+    assert_eq!(pil_summary["controller"], "pil");
+    assert_eq!(sil_summary["controller"], "sil");
+    assert!(sil_summary["pil"].is_null());
+    assert_eq!(pil_summary["steps"], 2001);
+    assert_eq!(pil_summary["controller_restarts"], 0);
+    let p = &pil_summary["pil"];
+    assert_eq!(p["steps_answered"], 2001, "{p:#}");
+    assert_eq!(p["timeouts"], 0);
+    assert_eq!(p["refused_answers"], 0);
+    for side in ["bad_frames_target", "bad_frames_bridge"] {
+        for kind in ["cobs", "crc", "length", "payload", "unexpected"] {
+            assert_eq!(p[side][kind], 0, "{side}.{kind}");
+        }
+    }
+    let f = |k: &str| p[k].as_f64().unwrap_or_else(|| panic!("pil.{k}: {p:#}"));
+    assert!(f("flash_bytes") <= f("flash_limit_bytes"));
+    assert!(f("static_ram_bytes") + f("stack_high_water_bytes") <= f("ram_limit_bytes"));
+    assert!(f("policy_bytes") > 0.0 && f("policy_bytes") < f("flash_bytes"));
+    assert!(p["instructions_per_step"]["max"].as_u64().unwrap() > 0);
+    assert_eq!(p["tether_hash"], "b0123337");
+    assert_eq!(p["satellite_hash"], "3022e696");
+    let md = std::fs::read_to_string(dir.join("pil/report.md")).unwrap();
+    assert!(md.contains("## Processor in the loop"), "{md}");
+
+    // Agreement: the f32 forward on the Cortex-M4F's FPU (multiply, then add) against the
+    // host's x86 f32 with FMA, the rest f64 on both.
+    let a = TraceFile::read(&dir.join("pil/trace.csv")).unwrap();
+    let b = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
+    assert_eq!(a.header, b.header);
+    assert_eq!(a.rows.len(), 2001);
+    assert_eq!(b.rows.len(), 2001);
+    let pos = max_abs_difference(&a.numbers("pos_err"), &b.numbers("pos_err"));
+    let len = max_abs_difference(&length_error(&a), &length_error(&b));
+    let (ca, cb) = (a.columns(), b.columns());
+    let mut worst = (0.0, String::new());
+    for (name, va) in &ca {
+        if ["step", "flags", "policy"].contains(&name.as_str()) {
+            continue;
+        }
+        let d = max_abs_difference(va, &cb[name]);
+        if d > worst.0 {
+            worst = (d, name.clone());
+        }
+    }
+    eprintln!(
+        "PIL vs SIL, 20 s lockstep of the default scenario: position error differs by at most \
+         {pos:.3e} m, tether length error by {len:.3e} m; largest difference of any trace \
+         column {:.3e} ({})",
+        worst.0, worst.1
+    );
+    assert!(pos <= 1e-4, "position error differs by {pos} m");
+    assert!(len <= 1e-4, "tether length error differs by {len} m");
+    assert_eq!(
+        a.text("flags"),
+        b.text("flags"),
+        "the same flags every step"
+    );
+    assert_eq!(a.text("policy"), b.text("policy"));
+}
+
+#[test]
+fn killing_qemu_mid_run_is_a_controller_fault_and_the_bridge_is_restarted() {
+    let Some(elf) = firmware() else { return };
+    let dir = tmp("pil-kill");
+    let out = dir.join("run");
+    let mut cmd = sil();
+    cmd.args(["run", "--duration", "20", "--quiet", "--controller", "pil"])
+        .arg("--firmware")
+        .arg(&elf)
+        .arg("--out")
+        .arg(&out);
+    let mut child = cmd.spawn().unwrap();
+    // Once the run is under way (the trace has rows), kill the first QEMU.
+    let t0 = Instant::now();
+    let pid = loop {
+        let rows = std::fs::read_to_string(out.join("trace.csv"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if let (true, Ok(p)) = (rows > 200, std::fs::read_to_string(out.join("qemu.pid"))) {
+            break p.trim().to_string();
+        }
+        assert!(t0.elapsed() < WATCHDOG, "the PIL run never got going");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let killed = std::process::Command::new("kill")
+        .args(["-KILL", &pid])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = wait_or_kill(&mut child, WATCHDOG, "sil run --controller pil");
+    let summary = json(&out.join("summary.json"));
+    assert!(status.success(), "{summary:#}");
+    assert_eq!(summary["controller_restarts"], 1, "{summary:#}");
+    assert_eq!(summary["steps"], 2001);
+    assert_ne!(
+        std::fs::read_to_string(out.join("qemu.pid"))
+            .unwrap()
+            .trim(),
+        pid,
+        "the restarted bridge started a new QEMU"
+    );
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(log.contains("serial line closed"), "{log}");
+}
