@@ -12,11 +12,18 @@ const UART0: usize = 0x4000_4000;
 const UART_DATA: *mut u32 = UART0 as *mut u32;
 const UART_STATE: *const u32 = (UART0 + 0x04) as *const u32;
 const UART_CTRL: *mut u32 = (UART0 + 0x08) as *mut u32;
+const UART_INTSTATUS: *mut u32 = (UART0 + 0x0C) as *mut u32;
 const UART_BAUDDIV: *mut u32 = (UART0 + 0x10) as *mut u32;
 const STATE_TX_FULL: u32 = 1 << 0;
 const STATE_RX_FULL: u32 = 1 << 1;
 const CTRL_TX_EN: u32 = 1 << 0;
 const CTRL_RX_EN: u32 = 1 << 1;
+const CTRL_RX_INT_EN: u32 = 1 << 3;
+const INT_RX: u32 = 1 << 1;
+/// UART0's receive interrupt on mps2-an385/an386.
+const UART0_RX_IRQ: u32 = 0;
+const NVIC_ISER0: *mut u32 = 0xE000_E100 as *mut u32;
+const NVIC_ICPR0: *mut u32 = 0xE000_E280 as *mut u32;
 
 /// SysTick (ARMv7-M system control space).
 const SYST_CSR: *mut u32 = 0xE000_E010 as *mut u32;
@@ -40,21 +47,42 @@ extern "C" {
     static __sheap: u32;
 }
 
+/// Enables UART0 and its receive interrupt, which is never taken (PRIMASK stays set): it only
+/// wakes the core from the WFI in [`uart_read`].
 pub fn uart_init() {
-    // SAFETY: UART0's registers at their documented addresses on this board; nothing else
-    // drives UART0.
+    // SAFETY: UART0's and the NVIC's registers at their documented addresses on this board;
+    // nothing else drives UART0. With PRIMASK set no handler ever runs, so enabling the
+    // interrupt in the NVIC cannot enter one.
     unsafe {
+        core::arch::asm!("cpsid i", options(nomem, nostack));
         write_volatile(UART_BAUDDIV, 16);
-        write_volatile(UART_CTRL, CTRL_TX_EN | CTRL_RX_EN);
+        write_volatile(UART_CTRL, CTRL_TX_EN | CTRL_RX_EN | CTRL_RX_INT_EN);
+        write_volatile(NVIC_ISER0, 1 << UART0_RX_IRQ);
     }
 }
 
-/// Waits for and returns one received byte.
+/// Waits for and returns one received byte, asleep (WFI) while the line is idle.
+///
+/// Sleeping rather than spinning matters under QEMU: a spinning core keeps the emulator's
+/// CPU thread busy and delays the delivery of each received byte (a state frame took ~3 ms
+/// to arrive spinning); asleep, the byte is delivered at once. A pending interrupt wakes WFI
+/// even while PRIMASK masks it (ARMv7-M), so nothing is taken.
 pub fn uart_read() -> u8 {
-    // SAFETY: as in `uart_init`; reading DATA with RX full takes the byte.
+    // SAFETY: as in `uart_init`; reading DATA with RX full takes the byte, and writing
+    // INTSTATUS and ICPR only clears the latched receive interrupt.
     unsafe {
-        while read_volatile(UART_STATE) & STATE_RX_FULL == 0 {}
-        read_volatile(UART_DATA) as u8
+        loop {
+            if read_volatile(UART_STATE) & STATE_RX_FULL != 0 {
+                return read_volatile(UART_DATA) as u8;
+            }
+            write_volatile(UART_INTSTATUS, INT_RX);
+            write_volatile(NVIC_ICPR0, 1 << UART0_RX_IRQ);
+            // A byte that came after the first check pends the interrupt again, and then
+            // WFI returns at once.
+            if read_volatile(UART_STATE) & STATE_RX_FULL == 0 {
+                core::arch::asm!("wfi", options(nomem, nostack));
+            }
+        }
     }
 }
 
