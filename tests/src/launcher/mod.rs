@@ -245,9 +245,11 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     }
     let plan = plan_policies(args, &scenario)?;
     check_swaps(&args.swaps)?;
-    if args.controller == ControllerKind::Pil {
-        spawn::check_pil(args, &scenario)?;
-    }
+    // The firmware of a PIL run (None: a SIL run).
+    let firmware = match args.controller {
+        ControllerKind::Pil => Some(spawn::check_pil(args, &scenario)?),
+        ControllerKind::Sil => None,
+    };
     let out = args.out.clone().unwrap_or_else(|| default_out(args.mode));
     let _lock = take_out_folder(&out, args.force)?;
     let prefix = fresh_prefix();
@@ -341,9 +343,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
             source,
         })?;
     prepare(plant.id(), &mut refused, "plant");
-    let ctrl_args = match args.controller {
-        ControllerKind::Sil => controller_args(&scenario, &prefix, args, &plan, &out),
-        ControllerKind::Pil => spawn::bridge_args(&prefix, args, &plan, &out),
+    let ctrl_args = match &firmware {
+        None => controller_args(&scenario, &prefix, args, &plan, &out),
+        Some(elf) => spawn::bridge_args(&prefix, elf, args, &plan, &out),
     };
     let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {

@@ -142,7 +142,10 @@ pub(super) fn controller_args(
 /// What a PIL run cannot do, refused before anything starts: the firmware flies the default
 /// configuration of `controller run` with the policies embedded at its build, and has no swap
 /// service.
-pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<(), LaunchError> {
+///
+/// Returns the firmware ELF: `--firmware`, else `TTFS_FIRMWARE_ELF`, else built from
+/// firmware/ now (once; a first build takes a while), so that the bridge boots at once.
+pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<PathBuf, LaunchError> {
     let flown = ControllerConfig {
         mode: Mode::Pd,
         gains: Gains::default(),
@@ -162,13 +165,21 @@ pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<(), Launc
                 .into(),
         ));
     }
-    Ok(())
+    match &args.firmware {
+        Some(p) if p.is_file() => Ok(p.clone()),
+        Some(p) => Err(LaunchError::Pil(format!(
+            "--firmware {} is not a file",
+            p.display()
+        ))),
+        None => pil::firmware::elf().map_err(LaunchError::Pil),
+    }
 }
 
 /// `pil-bridge run`'s command line: the run's prefix, the policies it flies (the bridge checks
 /// the firmware holds them) and where pil.json goes.
 pub(super) fn bridge_args(
     prefix: &str,
+    elf: &Path,
     args: &RunArgs,
     plan: &PolicyPlan,
     out: &Path,
@@ -180,10 +191,8 @@ pub(super) fn bridge_args(
         "--pil-json".into(),
         out.join(PIL_JSON).display().to_string(),
     ];
-    if let Some(elf) = &args.firmware {
-        v.push("--elf".into());
-        v.push(elf.display().to_string());
-    }
+    v.push("--elf".into());
+    v.push(elf.display().to_string());
     if args.busy_poll {
         v.push("--busy-poll".into());
     }
