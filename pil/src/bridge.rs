@@ -109,6 +109,8 @@ pub struct BridgeStats {
     pub refused: u64,
     /// States overtaken by a newer one before the bridge took them.
     pub skipped_states: u64,
+    /// States older than one already answered: never answered.
+    pub stale_states: u64,
     pub last_step: Option<u64>,
     /// Instructions of each control step on the target.
     pub instructions: Vec<u32>,
@@ -314,8 +316,12 @@ fn serve(
                 {
                     Ok(_) => {}
                     Err(ListenerWaitError::InterruptSignal) => {
-                        stats.stopped = true;
-                        return Ok(());
+                        // Any signal interrupts the wait (SIGCONT too); only a termination
+                        // request stops the loop.
+                        if node.wait(Duration::ZERO).is_err() {
+                            stats.stopped = true;
+                            return Ok(());
+                        }
                     }
                     Err(e) => return Err(ipc_err("wait for the state event", &e)),
                 }
@@ -334,8 +340,14 @@ fn serve(
                 Err(e) => return Err(ipc_err("receive a state", &e)),
             }
         }
+        if let (Some(s), Some(l)) = (newest, stats.last_step) {
+            if s.step < l {
+                // Older than a state already answered: not this run's plant (or a replay).
+                stats.stale_states += 1;
+            }
+        }
         let now = monotonic_ns();
-        if let Some(state) = newest {
+        if let Some(state) = newest.filter(|s| stats.last_step.is_none_or(|l| s.step >= l)) {
             let received_ns = now;
             let answer = target.step(&state);
             let done_ns = monotonic_ns();

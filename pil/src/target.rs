@@ -141,7 +141,9 @@ impl Target {
                 .map_or(0, |d| d.subsec_nanos())
         ));
         let _ = std::fs::remove_file(&socket);
-        let mut child = Process::new(&config.qemu)
+        let mut qemu = Process::new(&config.qemu);
+        die_with_parent(&mut qemu);
+        let mut child = qemu
             .args(["-machine", "mps2-an386", "-cpu", "cortex-m4"])
             .args(["-icount", "shift=0"])
             .args(["-display", "none", "-monitor", "none", "-nodefaults"])
@@ -334,6 +336,22 @@ impl Target {
                 }
             }
         }
+    }
+}
+
+/// Makes QEMU get SIGKILL when the process that started it dies (Linux `PR_SET_PDEATHSIG`): a
+/// bridge that is SIGKILLed (its `Drop` never runs) leaves no emulator behind.
+fn die_with_parent(cmd: &mut Process) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure runs in the forked child before exec and only calls prctl, which is
+    // async-signal-safe; it touches no memory of the parent.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(io::Error::last_os_error());
+            }
+            Ok(())
+        });
     }
 }
 
