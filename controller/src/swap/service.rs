@@ -190,6 +190,34 @@ impl Drop for SwapService {
 
 /// True for the 1st, 10th, 100th, ... occurrence of a repeated error: each order of magnitude
 /// is logged once, so a persistent failure is seen without flooding the log.
+/// Most a candidate's forward may take (median of [`COST_RUNS`] on canned observations,
+/// measured on the loader's thread before activation): a hundred times what a 256-256 network
+/// takes here, so only a pathological file (one that passes every value check but is slow to
+/// compute) is refused, whatever the load on the machine.
+pub const FORWARD_BUDGET: Duration = Duration::from_millis(1);
+/// Forwards timed per candidate.
+pub const COST_RUNS: usize = 16;
+
+/// The median time of one forward of `p` on the canned observations.
+fn forward_median(p: &AnyPolicy) -> Duration {
+    use crate::core::policy::{canned_observation, CANNED_CASES};
+    let mut t = [Duration::ZERO; COST_RUNS];
+    for (k, slot) in t.iter_mut().enumerate() {
+        let start = std::time::Instant::now();
+        match p {
+            AnyPolicy::Tether(m) => {
+                std::hint::black_box(m.forward(&canned_observation(k % CANNED_CASES)));
+            }
+            AnyPolicy::Satellite(m) => {
+                std::hint::black_box(m.forward(&canned_observation(k % CANNED_CASES)));
+            }
+        }
+        *slot = start.elapsed();
+    }
+    t.sort();
+    t[COST_RUNS / 2]
+}
+
 fn worth_logging(n: u64) -> bool {
     n > 0 && 10u64.pow(n.ilog10()) == n
 }
@@ -294,7 +322,23 @@ fn loader(
             Ok(policy) => {
                 let role = policy.role();
                 let hash = policy.hash();
-                match activate(&staged, &done, policy, &stop) {
+                let cost = forward_median(&policy);
+                let outcome = if cost > FORWARD_BUDGET {
+                    match policy {
+                        AnyPolicy::Tether(m) => spare_t = Some(m),
+                        AnyPolicy::Satellite(m) => spare_s = Some(m),
+                    }
+                    Err(format!(
+                        "policy rejected: its forward takes {} us (median of {COST_RUNS} on \
+                         canned states, measured off the control path), over the {} us a \
+                         learned term may cost a control step; the active policy stays",
+                        cost.as_micros(),
+                        FORWARD_BUDGET.as_micros()
+                    ))
+                } else {
+                    activate(&staged, &done, policy, &stop)
+                };
+                match outcome {
                     Ok((at_step, old)) => {
                         match old {
                             Some(AnyPolicy::Tether(m)) => spare_t = Some(m),
