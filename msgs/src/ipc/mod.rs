@@ -326,16 +326,42 @@ fn exclusive_publisher<T: std::fmt::Debug + ZeroCopySend>(
     }
 }
 
-/// Opens (or creates) the run's services and the plant's ports on them.
-pub fn plant_ports(node: &Node<Ipc>, prefix: &str) -> Result<PlantPorts, LinkError> {
+/// The four services of a run (state and command, each a publish-subscribe and an event
+/// service), opened or created with the settings both sides ask for.
+struct Services {
+    state_name: ServiceName,
+    command_name: ServiceName,
+    state: PubSubFactory<State>,
+    state_ev: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    command: PubSubFactory<Command>,
+    command_ev: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+}
+
+fn open_services(node: &Node<Ipc>, prefix: &str) -> Result<Services, LinkError> {
     let (s, c) = (
         service_name(prefix, "state")?,
         service_name(prefix, "command")?,
     );
-    let state = pubsub!(node, s, State);
-    let state_ev = event!(node, s);
-    let command = pubsub!(node, c, Command);
-    let command_ev = event!(node, c);
+    Ok(Services {
+        state: pubsub!(node, s, State),
+        state_ev: event!(node, s),
+        command: pubsub!(node, c, Command),
+        command_ev: event!(node, c),
+        state_name: s,
+        command_name: c,
+    })
+}
+
+/// Opens (or creates) the run's services and the plant's ports on them.
+pub fn plant_ports(node: &Node<Ipc>, prefix: &str) -> Result<PlantPorts, LinkError> {
+    let Services {
+        state_name: s,
+        state,
+        state_ev,
+        command,
+        command_ev,
+        ..
+    } = open_services(node, prefix)?;
     Ok(PlantPorts {
         state: exclusive_publisher(&state, &s, "create the state publisher")?,
         state_event: ipc_try!(
@@ -356,14 +382,14 @@ pub fn plant_ports(node: &Node<Ipc>, prefix: &str) -> Result<PlantPorts, LinkErr
 
 /// Opens (or creates) the run's services and the controller's ports on them.
 pub fn controller_ports(node: &Node<Ipc>, prefix: &str) -> Result<ControllerPorts, LinkError> {
-    let (s, c) = (
-        service_name(prefix, "state")?,
-        service_name(prefix, "command")?,
-    );
-    let state = pubsub!(node, s, State);
-    let state_ev = event!(node, s);
-    let command = pubsub!(node, c, Command);
-    let command_ev = event!(node, c);
+    let Services {
+        command_name: c,
+        state,
+        state_ev,
+        command,
+        command_ev,
+        ..
+    } = open_services(node, prefix)?;
     Ok(ControllerPorts {
         state: ipc_try!(
             state.subscriber_builder().buffer_size(BUFFER).create(),
