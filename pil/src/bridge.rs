@@ -12,11 +12,10 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use iceoryx2::port::listener::ListenerWaitError;
 use msgs::ipc::clock::monotonic_ns;
 use msgs::ipc::{self as transport, PeerState, Role, WaitMode};
 use msgs::link::{BadFrames, Report, Request};
-use msgs::{state_flags, Command, State};
+use msgs::{state_flags, Command};
 use serde::Serialize;
 
 use crate::elf::Sizes;
@@ -302,129 +301,91 @@ fn serve(
         stats.stopped = true;
         return Ok(());
     }
-    let check_ns = config.check_every.as_nanos() as u64;
     let stale_ns = config.stale_after.as_nanos() as u64;
-    let mut last_state_ns = monotonic_ns();
-    let mut next_check_ns = last_state_ns + check_ns;
+    let mut waiter = transport::StateWaiter::new(config.wait, config.check_every);
+    let counts = |stats: &mut BridgeStats, waiter: &transport::StateWaiter| {
+        stats.skipped_states = waiter.skipped_states;
+        stats.stale_states = waiter.stale_states;
+        stats.last_step = waiter.last_step();
+    };
     loop {
-        if config.wait == WaitMode::Event {
-            let left = next_check_ns.saturating_sub(monotonic_ns());
-            if left > 0 {
-                match ports
-                    .state_event
-                    .timed_wait(|_| {}, Duration::from_nanos(left))
-                {
-                    Ok(_) => {}
-                    Err(ListenerWaitError::InterruptSignal) => {
-                        // Any signal interrupts the wait (SIGCONT too); only a termination
-                        // request stops the loop.
-                        if node.wait(Duration::ZERO).is_err() {
-                            stats.stopped = true;
-                            return Ok(());
-                        }
-                    }
-                    Err(e) => return Err(ipc_err("wait for the state event", &e)),
-                }
-            }
-        }
-        let mut newest: Option<State> = None;
-        loop {
-            match ports.state.receive() {
-                Ok(Some(sample)) => {
-                    if newest.is_some() {
-                        stats.skipped_states += 1;
-                    }
-                    newest = Some(*sample);
-                }
-                Ok(None) => break,
-                Err(e) => return Err(ipc_err("receive a state", &e)),
-            }
-        }
-        if let (Some(s), Some(l)) = (newest, stats.last_step) {
-            if s.step < l {
-                // Older than a state already answered: not this run's plant (or a replay).
-                stats.stale_states += 1;
-            }
-        }
-        let now = monotonic_ns();
-        if let Some(state) = newest.filter(|s| stats.last_step.is_none_or(|l| s.step >= l)) {
-            let received_ns = now;
-            let answer = target.step(&state);
-            let done_ns = monotonic_ns();
-            last_state_ns = done_ns;
-            next_check_ns = done_ns + check_ns;
-            match answer {
-                Ok(c) => {
-                    let mut command = Command::ZERO;
-                    c.write_into(&mut command);
-                    command.state_published_ns = state.published_ns;
-                    command.received_ns = received_ns;
-                    // The bridge's round trip through QEMU, not the target's step time
-                    // (that is `instructions`, in pil.json).
-                    command.compute_ns = done_ns - received_ns;
-                    command.published_ns = monotonic_ns();
-                    transport::send(&ports.command, command)?;
-                    if config.wait == WaitMode::Event {
-                        ports
-                            .command_event
-                            .notify()
-                            .map_err(|e| ipc_err("notify the command event", &e))?;
-                    }
-                    stats.commands += 1;
-                    stats.instructions.push(c.instructions);
-                    stats.last_step = Some(state.step);
-                }
-                // Nothing is published: the plant's silence handling applies.
-                Err(LinkError::Timeout { .. }) if target.is_running() => stats.timeouts += 1,
-                Err(LinkError::Bad(_)) => stats.refused += 1,
-                Err(source) => {
-                    return Err(BridgeError::Target {
-                        step: state.step,
-                        source,
-                    })
-                }
-            }
-            if state.flags & state_flags::FINAL != 0 && stats.last_step == Some(state.step) {
-                return Ok(());
-            }
-            if stats.commands.is_multiple_of(64) && node.wait(Duration::ZERO).is_err() {
+        let next = waiter.poll(&node, &ports)?;
+        counts(stats, &waiter);
+        match next {
+            transport::Next::Idle => {}
+            transport::Next::Stop => {
                 stats.stopped = true;
                 return Ok(());
             }
-            continue;
-        }
-        if now < next_check_ns {
-            if config.wait == WaitMode::BusyPoll {
-                std::hint::spin_loop();
+            transport::Next::State(state) => {
+                let received_ns = monotonic_ns();
+                let answer = target.step(&state);
+                let done_ns = monotonic_ns();
+                waiter.served(done_ns);
+                match answer {
+                    Ok(c) => {
+                        let mut command = Command::ZERO;
+                        c.write_into(&mut command);
+                        command.state_published_ns = state.published_ns;
+                        command.received_ns = received_ns;
+                        // The bridge's round trip through QEMU, not the target's step time
+                        // (that is `instructions`, in pil.json).
+                        command.compute_ns = done_ns - received_ns;
+                        command.published_ns = monotonic_ns();
+                        transport::send(&ports.command, command)?;
+                        if config.wait == WaitMode::Event {
+                            ports
+                                .command_event
+                                .notify()
+                                .map_err(|e| ipc_err("notify the command event", &e))?;
+                        }
+                        stats.commands += 1;
+                        stats.instructions.push(c.instructions);
+                        waiter.answered(state.step, done_ns);
+                        stats.last_step = waiter.last_step();
+                    }
+                    // Nothing is published: the plant's silence handling applies.
+                    Err(LinkError::Timeout { .. }) if target.is_running() => stats.timeouts += 1,
+                    Err(LinkError::Bad(_)) => stats.refused += 1,
+                    Err(source) => {
+                        return Err(BridgeError::Target {
+                            step: state.step,
+                            source,
+                        })
+                    }
+                }
+                if state.flags & state_flags::FINAL != 0 && stats.last_step == Some(state.step) {
+                    return Ok(());
+                }
+                if stats.commands.is_multiple_of(64) && node.wait(Duration::ZERO).is_err() {
+                    stats.stopped = true;
+                    return Ok(());
+                }
             }
-            continue;
-        }
-        next_check_ns = now + check_ns;
-        if node.wait(Duration::ZERO).is_err() {
-            stats.stopped = true;
-            return Ok(());
-        }
-        if !target.is_running() {
-            return Err(BridgeError::Target {
-                step: stats.last_step.map_or(0, |k| k + 1),
-                source: LinkError::Closed,
-            });
-        }
-        let peer = transport::peer_state(&config.prefix, Role::Plant)?;
-        let vanished = match peer {
-            PeerState::Dead => true,
-            PeerState::Absent => stats.last_step.is_some(),
-            PeerState::Alive => false,
-        };
-        if vanished {
-            return Err(BridgeError::PlantVanished {
-                last_step: stats.last_step,
-            });
-        }
-        if now.saturating_sub(last_state_ns) >= stale_ns {
-            return Err(BridgeError::PlantStale {
-                seconds: now.saturating_sub(last_state_ns) as f64 * 1e-9,
-            });
+            transport::Next::Check { silent_ns } => {
+                if !target.is_running() {
+                    return Err(BridgeError::Target {
+                        step: stats.last_step.map_or(0, |k| k + 1),
+                        source: LinkError::Closed,
+                    });
+                }
+                let peer = transport::peer_state(&config.prefix, Role::Plant)?;
+                let vanished = match peer {
+                    PeerState::Dead => true,
+                    PeerState::Absent => stats.last_step.is_some(),
+                    PeerState::Alive => false,
+                };
+                if vanished {
+                    return Err(BridgeError::PlantVanished {
+                        last_step: stats.last_step,
+                    });
+                }
+                if silent_ns >= stale_ns {
+                    return Err(BridgeError::PlantStale {
+                        seconds: silent_ns as f64 * 1e-9,
+                    });
+                }
+            }
         }
     }
 }

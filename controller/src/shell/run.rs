@@ -3,8 +3,7 @@
 use std::fmt;
 use std::time::Duration;
 
-use iceoryx2::port::listener::ListenerWaitError;
-use msgs::{state_flags, Command, State};
+use msgs::{state_flags, Command};
 
 use msgs::ipc::clock::monotonic_ns;
 pub use msgs::ipc::WaitMode;
@@ -176,116 +175,69 @@ pub fn run(
         stale_states: 0,
         last_step: None,
     };
-    let check_ns = config.check_every.as_nanos() as u64;
     let stale_ns = config.stale_after.as_nanos() as u64;
-    let mut last_state_ns = monotonic_ns();
-    let mut next_check_ns = last_state_ns + check_ns;
+    let mut waiter = link::StateWaiter::new(config.wait, config.check_every);
     let mut command = Command::ZERO;
+    let finish = |mut stats: RunStats, waiter: &link::StateWaiter, outcome| {
+        stats.outcome = outcome;
+        stats.skipped_states = waiter.skipped_states;
+        stats.stale_states = waiter.stale_states;
+        stats.last_step = waiter.last_step();
+        stats
+    };
     loop {
         hook.between_steps(controller);
-        if config.wait == WaitMode::Event {
-            // A zero timeout would block for good in iceoryx2: wait only while time is left.
-            let left = next_check_ns.saturating_sub(monotonic_ns());
-            if left > 0 {
-                match ports
-                    .state_event
-                    .timed_wait(|_| {}, Duration::from_nanos(left))
-                {
-                    Ok(_) => {}
-                    Err(ListenerWaitError::InterruptSignal) => {
-                        // Any signal interrupts the wait, SIGCONT after a SIGSTOP too; only a
-                        // termination request (SIGINT, SIGTERM) stops the loop.
-                        if node.wait(Duration::ZERO).is_err() {
-                            stats.outcome = Outcome::Stopped;
-                            return Ok(stats);
-                        }
-                    }
-                    Err(e) => return Err(link_err("wait for the state event", e)),
+        match waiter.poll(&node, &ports)? {
+            link::Next::Idle => {}
+            link::Next::Stop => return Ok(finish(stats, &waiter, Outcome::Stopped)),
+            link::Next::State(state) => {
+                let received_ns = monotonic_ns();
+                controller
+                    .step(&state, &mut command)
+                    .map_err(|source| RunError::Control {
+                        step: state.step,
+                        source,
+                    })?;
+                let done_ns = monotonic_ns();
+                command.state_published_ns = state.published_ns;
+                command.received_ns = received_ns;
+                command.compute_ns = done_ns - received_ns;
+                command.published_ns = monotonic_ns();
+                link::send(&ports.command, command)?;
+                if config.wait == WaitMode::Event {
+                    ports
+                        .command_event
+                        .notify()
+                        .map_err(|e| link_err("notify the command event", e))?;
+                }
+                stats.commands += 1;
+                waiter.answered(state.step, done_ns);
+                if state.flags & state_flags::FINAL != 0 {
+                    return Ok(finish(stats, &waiter, Outcome::Finished));
+                }
+                if stats.commands.is_multiple_of(64) && node.wait(Duration::ZERO).is_err() {
+                    return Ok(finish(stats, &waiter, Outcome::Stopped));
                 }
             }
-        }
-        let mut newest: Option<State> = None;
-        loop {
-            match ports.state.receive() {
-                Ok(Some(sample)) => {
-                    if newest.is_some() {
-                        stats.skipped_states += 1;
-                    }
-                    newest = Some(*sample);
+            // The link was silent for a check period: the plant's health.
+            link::Next::Check { silent_ns } => {
+                let last_step = waiter.last_step();
+                let peer = link::peer_state(&config.prefix, Role::Plant)?;
+                let vanished = match peer {
+                    PeerState::Dead => true,
+                    PeerState::Absent => last_step.is_some(),
+                    PeerState::Alive => false,
+                };
+                if vanished {
+                    return Err(RunError::PlantVanished { peer, last_step });
                 }
-                Ok(None) => break,
-                Err(e) => return Err(link_err("receive a state", e)),
+                if silent_ns >= stale_ns {
+                    return Err(RunError::PlantStale {
+                        seconds: silent_ns as f64 * 1e-9,
+                        last_step,
+                    });
+                }
             }
-        }
-        if let (Some(s), Some(l)) = (newest, stats.last_step) {
-            if s.step < l {
-                // Older than a state already answered: not this run's plant (or a replay).
-                stats.stale_states += 1;
-            }
-        }
-        let now = monotonic_ns();
-        if let Some(state) = newest.filter(|s| stats.last_step.is_none_or(|l| s.step >= l)) {
-            let received_ns = now;
-            controller
-                .step(&state, &mut command)
-                .map_err(|source| RunError::Control {
-                    step: state.step,
-                    source,
-                })?;
-            let done_ns = monotonic_ns();
-            command.state_published_ns = state.published_ns;
-            command.received_ns = received_ns;
-            command.compute_ns = done_ns - received_ns;
-            command.published_ns = monotonic_ns();
-            link::send(&ports.command, command)?;
-            if config.wait == WaitMode::Event {
-                ports
-                    .command_event
-                    .notify()
-                    .map_err(|e| link_err("notify the command event", e))?;
-            }
-            stats.commands += 1;
-            stats.last_step = Some(state.step);
-            last_state_ns = done_ns;
-            next_check_ns = done_ns + check_ns;
-            if state.flags & state_flags::FINAL != 0 {
-                return Ok(stats);
-            }
-            if stats.commands.is_multiple_of(64) && node.wait(Duration::ZERO).is_err() {
-                stats.outcome = Outcome::Stopped;
-                return Ok(stats);
-            }
-            continue;
-        }
-        if now < next_check_ns {
-            if config.wait == WaitMode::BusyPoll {
-                std::hint::spin_loop();
-            }
-            continue;
-        }
-        // The link was silent for a check period: signals, then the plant's health.
-        next_check_ns = now + check_ns;
-        if node.wait(Duration::ZERO).is_err() {
-            stats.outcome = Outcome::Stopped;
-            return Ok(stats);
-        }
-        let peer = link::peer_state(&config.prefix, Role::Plant)?;
-        let vanished = match peer {
-            PeerState::Dead => true,
-            PeerState::Absent => stats.last_step.is_some(),
-            PeerState::Alive => false,
-        };
-        if vanished {
-            return Err(RunError::PlantVanished {
-                peer,
-                last_step: stats.last_step,
-            });
-        }
-        if now.saturating_sub(last_state_ns) >= stale_ns {
-            return Err(RunError::PlantStale {
-                seconds: now.saturating_sub(last_state_ns) as f64 * 1e-9,
-                last_step: stats.last_step,
-            });
         }
     }
 }
@@ -295,6 +247,7 @@ mod tests {
     use super::*;
     use crate::{ControllerConfig, Gains, Mode, ReferenceParams};
     use msgs::command_flags;
+    use msgs::State;
 
     fn config(mode: Mode) -> ControllerConfig {
         ControllerConfig {
