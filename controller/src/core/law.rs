@@ -120,6 +120,23 @@ pub fn within_thrust_limit(u_b: &[Real; SATELLITE_ACT_DIM], u_l: &mut [Real; SAT
     }
 }
 
+/// A fixed extra satellite gain, the simple controller a control engineer tunes by hand:
+/// `u_l = kp (r^d - r) + kd (v^d - v)` per axis [m/s^2] (`kp` [s^-2], `kd` [s^-1]), clamped
+/// and kept within the thrust limit against the PD thrust `u_b` exactly as a learned satellite
+/// term is. Campaigns and `trainer eval` fly it in place of a satellite policy.
+pub fn fixed_gain_term(
+    kp: Real,
+    kd: Real,
+    u_b: &[Real; SATELLITE_ACT_DIM],
+    state: &State,
+    reference: &Reference,
+) -> [Real; SATELLITE_ACT_DIM] {
+    let gains = [kp, kd, kp, kd, kp, kd];
+    let mut u_l = satellite_term(Law::Gains, &gains, state, reference);
+    within_thrust_limit(u_b, &mut u_l);
+    u_l
+}
+
 fn clamp_all(v: &mut [Real], (lo, hi): (f32, f32)) {
     for x in v.iter_mut() {
         // f64::clamp keeps a NaN a NaN.
@@ -178,6 +195,29 @@ mod tests {
         let s = State::new(300, 3.0, y);
         let u = satellite_term(Law::Gains, &[60.0, 20.0, 0.0, 0.0, 0.0, 0.0], &s, &rf);
         assert_eq!(u[0], -1.0);
+    }
+
+    #[test]
+    fn a_fixed_gain_is_the_gain_law_with_one_gain_pair_within_the_thrust_limit() {
+        let rf = reference(3.0);
+        let mut y = rf.as_state();
+        y[2] += 0.002; // x2 2 mm off
+        y[9] -= 0.001; // vy2 1 mm/s slow
+        y[0] += 0.5; // x1 50 cm off: saturates
+        let s = State::new(300, 3.0, y);
+        let u_b = [0.3, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let u = fixed_gain_term(10.0, 4.0, &u_b, &s, &rf);
+        let mut want = satellite_term(Law::Gains, &[10.0, 4.0, 10.0, 4.0, 10.0, 4.0], &s, &rf);
+        within_thrust_limit(&u_b, &mut want);
+        assert_eq!(u, want);
+        assert!(
+            (u[2] + 0.02).abs() < 1e-12 && (u[3] - 0.004).abs() < 1e-12,
+            "{u:?}"
+        );
+        // -5 m/s^2 asked, clamped to -1, and PD's +0.3 leaves it all.
+        assert_eq!(u[0], -1.0);
+        let u_b = [-0.5, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(fixed_gain_term(10.0, 4.0, &u_b, &s, &rf)[0], -0.5);
     }
 
     #[test]
