@@ -12,12 +12,17 @@ pub mod plant;
 
 #[cfg(feature = "sil")]
 pub use closed_loop::serve;
-pub use closed_loop::{campaign, policies, report, runner, scenario, sensors, timing, trace};
+pub use closed_loop::{
+    campaign, control, gain_search, policies, report, runner, scenario, sensors, timing, trace,
+};
 pub use plant::{actuators, dynamics, integrate, params, simulation};
 
+pub use control::{ControlStep, FixedGain, InProcessController};
 pub use dynamics::{Input, Plant, Switches};
 pub use params::Params;
 pub use report::Report;
-pub use runner::{report_of, run_in_process, Recorder, RunError};
+pub use runner::{
+    report_of, run_in_process, run_in_process_observed, Recorder, RunError, StepView,
+};
 pub use scenario::{Scenario, ScenarioError};
 pub use simulation::Simulation;

@@ -231,3 +231,66 @@ fn a_refused_scenario_says_why_and_writes_nothing() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn simulate_flies_a_scenarios_fixed_gain_and_the_controller_process_refuses_it() {
+    let dir = tmp("fixed-gain");
+    std::fs::create_dir_all(&dir).unwrap();
+    let tether = Path::new(env!("CARGO_MANIFEST_DIR")).join("../policies/tether.policy");
+    let write = |name: &str, policies: &str| {
+        let p = dir.join(name);
+        std::fs::write(
+            &p,
+            format!(
+                "duration = 20.0\nsettle_time = 2.0\n[policies]\ntether = \"{}\"\n{policies}",
+                tether.display()
+            ),
+        )
+        .unwrap();
+        p
+    };
+    let fixed = write("fixed.toml", "fixed_gain = { kp = 10.0, kd = 4.0 }\n");
+    let none = write("none.toml", "satellite = \"none\"\n");
+    let report = |scenario: &Path, out: &str| -> serde_json::Value {
+        let o = simulate(&[
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--out",
+            dir.join(out).join("trace.csv").to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let said = String::from_utf8_lossy(&o.stdout).to_string();
+        if out == "fixed" {
+            assert!(
+                said.contains("satellite none, fixed gain kp 10 s^-2, kd 4 s^-1"),
+                "{said}"
+            );
+        }
+        serde_json::from_str(&std::fs::read_to_string(dir.join(out).join("report.json")).unwrap())
+            .unwrap()
+    };
+    let (f, n) = (report(&fixed, "fixed"), report(&none, "none"));
+    // The gain closes the satellites' loop: centimetres to millimetres.
+    let e = |r: &serde_json::Value| r["position_error"]["ss_max_abs"].as_f64().unwrap();
+    assert!(e(&f) < 0.2 * e(&n), "{} vs {}", e(&f), e(&n));
+    // The controller process flies policy files only: `sil run`'s plan refuses the gain.
+    let s = Scenario::load(&fixed).unwrap();
+    let err = plant_sim::policies::plan_policies(&plant_sim::policies::PolicyArgs::default(), &s)
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        err,
+        "the scenario's [policies] fixed_gain (kp 10 s^-2, kd 4 s^-1) flies only in-process \
+         (plant-sim simulate, plant-sim campaign, trainer eval); the controller process flies \
+         policy files: remove fixed_gain from the scenario, or fly --satellite-policy FILE or \
+         --pd-only"
+    );
+    // A --satellite-policy flag takes the satellite slot back from the gain.
+    let args = plant_sim::policies::PolicyArgs {
+        satellite_policy: Some(tether.with_file_name("satellite.policy")),
+        ..Default::default()
+    };
+    let plan = plant_sim::policies::plan_policies(&args, &s).unwrap();
+    assert!(plan.fixed_gain.is_none() && plan.satellite.is_some());
+    let _ = std::fs::remove_dir_all(&dir);
+}

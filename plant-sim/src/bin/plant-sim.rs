@@ -4,9 +4,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use controller::Controller;
-use plant_sim::policies::{plan_policies, PolicyArgs};
-use plant_sim::{run_in_process, Recorder, Scenario};
+use plant_sim::policies::{plan_policies_in_process, PolicyArgs};
+use plant_sim::Scenario;
 
 #[derive(Parser)]
 #[command(
@@ -404,16 +403,14 @@ fn simulate(
             .map_err(|e| format!("cannot create the folder {}: {e}", dir.display()))?;
     }
     let file = File::create(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let plan = plan_policies(policies, &scenario)?;
+    let plan = plan_policies_in_process(policies, &scenario)?;
     for n in &plan.notes {
         eprintln!("plant-sim: {n}");
     }
-    let mut controller = Controller::new(scenario.controller_config());
-    plan.activate(&mut controller)?;
-    let mut recorder = Recorder::new(&scenario, Some(file), every_steps)?;
+    let mut controller = plan.in_process_controller(&scenario)?;
     let started = std::time::Instant::now();
-    run_in_process(&scenario, &mut controller, &mut recorder)?;
-    let (report, _) = recorder.finish()?;
+    let (report, _) =
+        plant_sim::runner::simulate(&scenario, &mut controller, Some(file), every_steps)?;
     let elapsed = started.elapsed();
     let report_path = out.with_file_name("report.json");
     std::fs::write(&report_path, serde_json::to_string_pretty(&report)? + "\n")

@@ -4,6 +4,8 @@
 //! `serve` (feature `sil`): the plant as a SIL process over the transport of `msgs::ipc`.
 
 pub mod campaign;
+pub mod control;
+pub mod gain_search;
 pub mod policies;
 pub mod report;
 pub mod runner;

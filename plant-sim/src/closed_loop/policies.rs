@@ -10,6 +10,7 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
+use crate::control::{FixedGain, InProcessController};
 use crate::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
@@ -37,6 +38,9 @@ pub enum PolicyError {
         flag: &'static str,
         error: String,
     },
+    /// The scenario's `[policies] fixed_gain` asked of a run whose controller is a process
+    /// (`sil run`), which flies policy files only.
+    FixedGainInProcessOnly { gain: FixedGain },
 }
 
 impl std::fmt::Display for PolicyError {
@@ -53,6 +57,14 @@ impl std::fmt::Display for PolicyError {
                 "{what} is not a valid {role} policy: {error}. Check it with `controller policy \
                  verify FILE --role {role}`; fly another with {flag} FILE, or the baseline with \
                  --pd-only"
+            ),
+            PolicyError::FixedGainInProcessOnly { gain } => write!(
+                f,
+                "the scenario's [policies] fixed_gain ({}) flies only in-process (plant-sim \
+                 simulate, plant-sim campaign, trainer eval); the controller process flies policy \
+                 files: remove fixed_gain from the scenario, or fly --satellite-policy FILE or \
+                 --pd-only",
+                gain.label()
             ),
         }
     }
@@ -77,6 +89,9 @@ pub struct PolicyPlan {
     pub pd_only: bool,
     pub tether: Option<StartPolicy>,
     pub satellite: Option<StartPolicy>,
+    /// A fixed extra satellite gain in the satellite slot (the scenario's `[policies]
+    /// fixed_gain`; in-process runs only, see [`plan_policies_in_process`]).
+    pub fixed_gain: Option<FixedGain>,
     /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
     pub notes: Vec<String>,
 }
@@ -98,13 +113,17 @@ impl PolicyPlan {
                        "source": p.source})
             })
         };
-        json!({
+        let mut v = json!({
             "pd_only": self.pd_only,
             "tether": slot(&self.tether),
             "satellite": slot(&self.satellite),
             "trace_policy_at_start": format!("{:08x}", self.pair_hash()),
             "notes": self.notes,
-        })
+        });
+        if let Some(g) = self.fixed_gain {
+            v["fixed_gain"] = json!({"kp": g.kp, "kd": g.kd});
+        }
+        v
     }
 
     /// One line for the short report: what flew.
@@ -118,10 +137,13 @@ impl PolicyPlan {
                 |p| format!("{} {:08x} ({})", shown(&p.file), p.hash, p.source),
             )
         };
+        let satellite = match self.fixed_gain {
+            Some(g) => format!("none, fixed gain {} (scenario [policies])", g.label()),
+            None => slot(&self.satellite, "thrusters"),
+        };
         format!(
-            "policies: tether {}, satellite {}",
+            "policies: tether {}, satellite {satellite}",
             slot(&self.tether, "reels"),
-            slot(&self.satellite, "thrusters")
         )
     }
 }
@@ -169,12 +191,28 @@ pub fn default_policy(dir: Option<&Path>, name: &str) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
+/// The policies a run whose controller is a process starts with ([`plan_policies_in_process`]);
+/// a scenario's fixed gain is refused ([`PolicyError::FixedGainInProcessOnly`]): the
+/// controller process flies policy files only.
+pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPlan, PolicyError> {
+    let plan = plan_policies_in_process(args, scenario)?;
+    match plan.fixed_gain {
+        Some(gain) => Err(PolicyError::FixedGainInProcessOnly { gain }),
+        None => Ok(plan),
+    }
+}
+
 /// The policies a run starts with: `--pd-only` none; otherwise each slot from its flag, else
 /// from the scenario's `[policies]` table, else (`"default"`) the shipped
 /// `policies/tether.policy` / `policies/satellite.policy` when it exists (a missing one leaves
-/// that level on PD, with a note; `"none"` leaves it on PD on purpose). Every file is read and verified for its role
-/// before anything starts; a bad one is an error naming the file and what to do.
-pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPlan, PolicyError> {
+/// that level on PD, with a note; `"none"` leaves it on PD on purpose). The scenario's
+/// `fixed_gain` takes the satellite slot unless `--satellite-policy` names a file. Every file
+/// is read and verified for its role before anything starts; a bad one is an error naming the
+/// file and what to do.
+pub fn plan_policies_in_process(
+    args: &PolicyArgs,
+    scenario: &Scenario,
+) -> Result<PolicyPlan, PolicyError> {
     let mut plan = PolicyPlan {
         pd_only: args.pd_only,
         ..PolicyPlan::default()
@@ -185,6 +223,7 @@ pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPla
         return Ok(plan);
     }
     let open_loop = scenario.controller_config().mode == Mode::None;
+    let fixed = scenario.policies.fixed_gain;
     for (role, flag, given, in_scenario, name, level) in [
         (
             Role::Tether,
@@ -206,6 +245,10 @@ pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPla
         let given = match (given, in_scenario) {
             (Some(f), _) => Some((f.clone(), flag)),
             (None, PolicySource::File(f)) => Some((f.clone(), "scenario [policies]")),
+            (None, PolicySource::None) if role == Role::Satellite && fixed.is_some() => {
+                plan.fixed_gain = fixed;
+                continue;
+            }
             (None, PolicySource::None) => {
                 plan.notes.push(format!(
                     "no {role} policy: the scenario's [policies] {role} = \"none\", {level} fly \
@@ -273,6 +316,17 @@ pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPla
 }
 
 impl PolicyPlan {
+    /// The controller an in-process run flies: the scenario's control core with the planned
+    /// policies loaded, and the planned fixed gain.
+    pub fn in_process_controller(
+        &self,
+        scenario: &Scenario,
+    ) -> Result<InProcessController, PolicyError> {
+        let mut core = Controller::new(scenario.controller_config());
+        self.activate(&mut core)?;
+        Ok(InProcessController::new(core, self.fixed_gain))
+    }
+
     /// Loads the planned policies into `controller` (as `controller run` does with
     /// `--tether-policy` / `--satellite-policy`).
     pub fn activate(&self, controller: &mut Controller) -> Result<(), PolicyError> {

@@ -5,6 +5,7 @@ use std::io::Write;
 use controller::{Controller, Reference};
 use msgs::{Command, State};
 
+use crate::control::ControlStep;
 use crate::report::{Report, ReportBuilder};
 use crate::scenario::Scenario;
 use crate::sensors::Sensors;
@@ -113,10 +114,30 @@ impl From<std::io::Error> for RunError {
 /// Runs plant and control core side by side, step by step, no IPC. The controller sees the
 /// state through the scenario's `[sensors]`; the plant applies its command through the
 /// `[actuators]` limits; the recorder takes the true state and the applied command.
-pub fn run_in_process<W: Write>(
+pub fn run_in_process<W: Write, C: ControlStep + ?Sized>(
     scenario: &Scenario,
-    controller: &mut Controller,
+    controller: &mut C,
     recorder: &mut Recorder<W>,
+) -> Result<(), RunError> {
+    run_in_process_observed(scenario, controller, recorder, |_| {})
+}
+
+/// One step of an in-process run, as [`run_in_process_observed`] shows it.
+pub struct StepView<'a> {
+    /// The plant's true state at t_k (what the trace and the report take).
+    pub truth: &'a State,
+    /// The state the controller saw (the truth plus the `[sensors]` noise).
+    pub seen: &'a State,
+    /// The command the plant applies over the period (after the `[actuators]` limits).
+    pub applied: &'a Command,
+}
+
+/// [`run_in_process`], calling `observe` with every step (for figures beyond the report).
+pub fn run_in_process_observed<W: Write, C: ControlStep + ?Sized>(
+    scenario: &Scenario,
+    controller: &mut C,
+    recorder: &mut Recorder<W>,
+    mut observe: impl FnMut(&StepView<'_>),
 ) -> Result<(), RunError> {
     let mut sim = Simulation::new(scenario.clone());
     let mut sensors = Sensors::new(scenario.sensors);
@@ -125,7 +146,7 @@ pub fn run_in_process<W: Write>(
         let state = sim.state();
         let seen = sensors.observe(&state);
         controller
-            .step(&seen, &mut command)
+            .control(&seen, &mut command)
             .map_err(|source| RunError::Control {
                 step: state.step,
                 source,
@@ -133,11 +154,30 @@ pub fn run_in_process<W: Write>(
         let mut applied = command;
         let clipped = sim.saturate(&mut applied);
         recorder.record_applied(&sim, &state, &applied, clipped)?;
+        observe(&StepView {
+            truth: &state,
+            seen: &seen,
+            applied: &applied,
+        });
         if sim.is_done() {
             return Ok(());
         }
         sim.advance(&applied);
     }
+}
+
+/// What `plant-sim simulate` does once the controller is built: flies `scenario` in-process,
+/// writing the trace into `trace` (when given) every `every_steps` steps, and returns the
+/// report and the trace's sink.
+pub fn simulate<W: Write, C: ControlStep + ?Sized>(
+    scenario: &Scenario,
+    controller: &mut C,
+    trace: Option<W>,
+    every_steps: u64,
+) -> Result<(Report, Option<W>), RunError> {
+    let mut recorder = Recorder::new(scenario, trace, every_steps)?;
+    run_in_process(scenario, controller, &mut recorder)?;
+    Ok(recorder.finish()?)
 }
 
 /// Runs a scenario in-process with its own controller and returns the report (no trace).

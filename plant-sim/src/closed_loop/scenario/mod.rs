@@ -9,6 +9,7 @@ use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
 use crate::actuators::ActuatorLimits;
+use crate::control::FixedGain;
 use crate::dynamics::{Plant, Switches};
 use crate::params::Params;
 use crate::sensors::SensorNoise;
@@ -71,10 +72,14 @@ pub enum PolicySource {
 
 /// The `[policies]` table: what flies with the PD law, in `simulate` and `sil run` alike
 /// (their `--tether-policy`, `--satellite-policy` and `--pd-only` flags override it).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct ScenarioPolicies {
     pub tether: PolicySource,
     pub satellite: PolicySource,
+    /// `fixed_gain = { kp = .., kd = .. }`: a fixed extra satellite gain flown on the
+    /// thrusters in place of a satellite policy (`satellite` is then `None`). In-process runs
+    /// fly it (`plant-sim simulate`, campaigns, `trainer eval`); `sil run` refuses it.
+    pub fixed_gain: Option<FixedGain>,
 }
 
 /// The `[pass]` table: limits a run's figures must stay within. An absent key is not checked.
@@ -321,10 +326,43 @@ impl Scenario {
             )),
             Some(f) => Ok(PolicySource::File(PathBuf::from(f))),
         };
-        let policies = ScenarioPolicies {
+        let mut policies = ScenarioPolicies {
             tether: source("policies.tether", &raw.policies.tether)?,
             satellite: source("policies.satellite", &raw.policies.satellite)?,
+            fixed_gain: None,
         };
+        if let Some(g) = &raw.policies.fixed_gain {
+            let (Some(kp), Some(kd)) = (g.kp, g.kd) else {
+                return Err(invalid(
+                    "policies.fixed_gain",
+                    format!(
+                        "{{ {}}}",
+                        [("kp", g.kp), ("kd", g.kd)]
+                            .iter()
+                            .filter_map(|(n, v)| v.map(|v| format!("{n} = {v} ")))
+                            .collect::<String>()
+                    ),
+                    "needs both kp [s^-2] and kd [s^-1], e.g. { kp = 10.0, kd = 4.0 }",
+                ));
+            };
+            let gain = FixedGain::checked(kp, kd).map_err(|e| {
+                invalid(
+                    &format!("policies.fixed_gain.{}", e.name),
+                    e.value,
+                    &e.allowed(),
+                )
+            })?;
+            if let Some(sat) = raw.policies.satellite.as_deref().filter(|s| *s != "none") {
+                return Err(invalid(
+                    "policies.satellite",
+                    format!("\"{sat}\""),
+                    "policies.fixed_gain flies on the thrusters in place of a satellite policy: \
+                     drop policies.satellite or set it to \"none\"",
+                ));
+            }
+            policies.satellite = PolicySource::None;
+            policies.fixed_gain = Some(gain);
+        }
         let sensors = sensor_noise(&raw.sensors)?;
         let actuators = actuator_limits(&raw.actuators)?;
         Ok(Scenario {
@@ -440,6 +478,42 @@ mod tests {
         );
         assert_eq!(s.policies.satellite, PolicySource::Default);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_fixed_gain_takes_the_satellite_slot_and_is_checked() {
+        let s =
+            Scenario::from_toml_str("[policies]\nfixed_gain = { kp = 10, kd = 4.5 }\n", "t.toml")
+                .unwrap();
+        assert_eq!(s.policies.fixed_gain, Some(FixedGain { kp: 10.0, kd: 4.5 }));
+        assert_eq!(s.policies.satellite, PolicySource::None);
+        assert_eq!(s.policies.tether, PolicySource::Default);
+        let s = Scenario::from_toml_str(
+            "[policies]\nsatellite = \"none\"\nfixed_gain = { kp = 1.0, kd = 0.0 }\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(s.policies.fixed_gain, Some(FixedGain { kp: 1.0, kd: 0.0 }));
+        assert_eq!(
+            refuse("[policies]\nsatellite = \"default\"\nfixed_gain = { kp = 1.0, kd = 2.0 }\n"),
+            "scenario key `policies.satellite` = \"default\" is not allowed: policies.fixed_gain \
+             flies on the thrusters in place of a satellite policy: drop policies.satellite or \
+             set it to \"none\""
+        );
+        assert_eq!(
+            refuse("[policies]\nfixed_gain = { kp = -1.0, kd = 2.0 }\n"),
+            "scenario key `policies.fixed_gain.kp` = -1 is not allowed: must be finite and >= 0 \
+             [s^-2]"
+        );
+        assert_eq!(
+            refuse("[policies]\nfixed_gain = { kp = 3.0 }\n"),
+            "scenario key `policies.fixed_gain` = { kp = 3 } is not allowed: needs both kp \
+             [s^-2] and kd [s^-1], e.g. { kp = 10.0, kd = 4.0 }"
+        );
+        assert!(
+            refuse("[policies]\nfixed_gain = { kp = 3.0, kd = 1.0, ki = 2.0 }\n")
+                .contains("unknown field `ki`")
+        );
     }
 
     fn refuse(text: &str) -> String {

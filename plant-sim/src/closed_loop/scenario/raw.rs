@@ -57,6 +57,14 @@ pub(super) struct RawActuators {
 pub(super) struct RawPolicies {
     pub(super) tether: Option<String>,
     pub(super) satellite: Option<String>,
+    pub(super) fixed_gain: Option<RawFixedGain>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFixedGain {
+    pub(super) kp: Option<f64>,
+    pub(super) kd: Option<f64>,
 }
 
 #[derive(Debug, Default, Deserialize)]
