@@ -1,17 +1,17 @@
-//! PD alone against PD + SAC on one scenario, in-process, with the report of `plant_sim`,
-//! beside the two honest baselines: PD + the tether policy alone, and PD + the tether policy
-//! + the best fixed extra satellite gain of a grid search ([`best_fixed_gain`]).
+//! PD alone against PD + SAC on one scenario, in-process as `plant-sim simulate` flies it (the
+//! scenario's sensor noise and actuator limits included), with the report of `plant_sim`,
+//! beside the honest baselines: PD + the tether policy alone, and PD + the tether policy plus
+//! a fixed extra satellite gain found by a search that brackets its optimum
+//! ([`best_fixed_gain`]): the most accurate one, and the cheapest one as accurate as PD + SAC.
 use std::path::Path;
 
-use std::cmp::Ordering;
-
-use controller::core::law;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
-use msgs::policy::Law;
-use msgs::Command;
-use plant_sim::{Recorder, Report, Scenario, Simulation};
+use plant_sim::gain_search::{self, par_map, SearchResult, SearchSpec};
+use plant_sim::{
+    run_in_process_observed, InProcessController, Recorder, Report, RunError, Scenario,
+};
 use plotters::style::{RGBColor, BLUE, RED};
 
 /// Time series of one run for the figures (one row per control step).
@@ -53,54 +53,84 @@ pub fn controller_with(scenario: &Scenario, p: &Policies) -> Result<Controller, 
     Ok(ctl)
 }
 
-/// A fixed extra satellite gain on top of PD and the tether policy: the simple controller a
-/// control engineer tunes by hand, `u_l = clip(kp (r^d - r) + kd (v^d - v), -1, 1)` per axis
-/// (`controller::core::law` under the gains law, with the same clamp and the same total
-/// thrust limit as a learned term).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct FixedGain {
-    /// [s^-2]
-    pub kp: f64,
-    /// [s^-1]
-    pub kd: f64,
+pub use plant_sim::FixedGain;
+
+/// The first grid `trainer eval` searches for the best fixed gain: kp [s^-2] in half decades
+/// from 1 to 1e4 (1e4 s^-2 is 1/dt^2 at the default dt, the sampled loop's dead-beat gain).
+pub const FIXED_GAIN_KP: [f64; 9] = [1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0];
+/// See [`FIXED_GAIN_KP`]: kd [s^-1] from 1 to 100 (the sampled loop is unstable from PD's kd2
+/// + kd = 2/dt, 198 s^-1 at the default dt).
+pub const FIXED_GAIN_KD: [f64; 7] = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0];
+/// Refinements of the search around its best gain (each halves the grid's log step there).
+pub const FIXED_GAIN_REFINE: u32 = 2;
+/// Values the grid may grow by past each edge when the best gain sits on it.
+pub const FIXED_GAIN_MAX_EXTEND: u32 = 4;
+
+/// Which fixed gain a search looks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GainCriterion {
+    /// The smallest steady-state position error, then the lower ISV.
+    MostAccurate,
+    /// The lowest ISV among the gains whose steady-state position error is at most the given
+    /// one [m] (PD + SAC's, in `trainer eval`): the cheapest gain as accurate as it.
+    CheapestWithin(f64),
 }
 
-/// The grid `trainer eval` searches for the best fixed gain: kp [s^-2] x kd [s^-1], within the
-/// satellite gain law's ranges (`controller::core::law::SATELLITE_GAIN_BOUNDS`).
-pub const FIXED_GAIN_KP: [f64; 9] = [1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0];
-/// See [`FIXED_GAIN_KP`].
-pub const FIXED_GAIN_KD: [f64; 7] = [1.0, 2.0, 4.0, 8.0, 12.0, 16.0, 20.0];
+impl GainCriterion {
+    /// As eval.json and the table state it.
+    pub fn text(&self) -> String {
+        let on = "each gain flown on PD + the tether policy on the scenario as given (its \
+                  [sensors] and [actuators] included)";
+        match self {
+            GainCriterion::MostAccurate => format!(
+                "the smallest steady-state position error (position_error.ss_max_abs, t >= \
+                 settle_time), then the lower ISV; {on}"
+            ),
+            GainCriterion::CheapestWithin(m) => format!(
+                "the lowest ISV among the gains whose steady-state position error is at most \
+                 {m:.4e} m (PD + SAC's), ties by the lower error; while none is, the smallest \
+                 error; {on}"
+            ),
+        }
+    }
 
-/// Runs `scenario` with `controller::Controller`: PD alone, or PD + the policies (Eq. 12),
-/// plus a fixed extra satellite gain when given, recording the report and the series.
+    fn better(&self, a: &Report, b: &Report) -> bool {
+        let key = |r: &Report| [r.position_error.ss_max_abs, r.isv];
+        match *self {
+            // "Cheapest within 0 m" while nothing reaches 0: the smallest error, then the ISV.
+            GainCriterion::MostAccurate => gain_search::cheapest_meeting(key(a), key(b), -1.0),
+            GainCriterion::CheapestWithin(m) => gain_search::cheapest_meeting(key(a), key(b), m),
+        }
+    }
+}
+
+/// Runs `scenario` in-process as `plant-sim simulate` does (`plant_sim::run_in_process`: the
+/// controller sees the state through the scenario's `[sensors]`, the plant applies the
+/// command through its `[actuators]` limits), with `controller::Controller`: PD alone, or PD +
+/// the policies (Eq. 12), or PD + the tether policy + a fixed extra satellite gain
+/// (`plant_sim::InProcessController`). The report and the series are of the true state and
+/// the applied command.
 pub fn run(
     scenario: &Scenario,
     policies: Option<&Policies>,
     fixed: Option<FixedGain>,
 ) -> Result<(Report, Series), String> {
-    let mut sim = Simulation::new(scenario.clone());
-    let mut ctl = match policies {
+    let core = match policies {
         Some(p) => controller_with(scenario, p)?,
         None => Controller::new(scenario.controller_config()),
     };
+    if fixed.is_some() && core.satellite_policy().is_some() {
+        return Err(
+            "a fixed gain flies in place of the satellite policy: give it without one".into(),
+        );
+    }
+    let mut ctl = InProcessController::new(core, fixed);
     let mut rec = Recorder::<std::io::Sink>::new(scenario, None, 1).map_err(|e| e.to_string())?;
     let rp = scenario.reference_params();
-    let mut cmd = Command::ZERO;
     let mut series = Series::default();
-    loop {
-        let state = sim.state();
-        ctl.step(&state, &mut cmd)
-            .map_err(|e| format!("step {}: {e}", state.step))?;
+    run_in_process_observed(scenario, &mut ctl, &mut rec, |v| {
+        let (state, cmd) = (v.truth, v.applied);
         let rf = Reference::at(state.t, &rp);
-        if let Some(g) = fixed {
-            let gains = [g.kp, g.kd, g.kp, g.kd, g.kp, g.kd];
-            let mut u_l = law::satellite_term(Law::Gains, &gains, &state, &rf);
-            law::within_thrust_limit(&cmd.u, &mut u_l);
-            for (u, l) in cmd.u.iter_mut().zip(u_l) {
-                *u += l;
-            }
-        }
-        rec.record(&sim, &state, &cmd).map_err(|e| e.to_string())?;
         series.t.push(state.t);
         for j in 0..3 {
             series.length_error[j].push(state.tether_length(j) - rf.l);
@@ -125,49 +155,185 @@ pub fn run(
         series
             .thrust
             .push(cmd.u.iter().map(|u| u.abs()).fold(0.0, f64::max));
-        if sim.is_done() {
-            break;
-        }
-        if !state.is_finite() {
-            return Err(format!("the plant diverged at step {}", state.step));
-        }
-        sim.advance(&cmd);
-    }
+    })
+    .map_err(|e| match e {
+        RunError::Control { step, .. } => format!("the plant diverged at step {step} ({e})"),
+        e => e.to_string(),
+    })?;
     let (report, _) = rec.finish().map_err(|e| e.to_string())?;
     Ok((report, series))
 }
 
-/// The best fixed extra satellite gain over the grid [`FIXED_GAIN_KP`] x [`FIXED_GAIN_KD`] on
-/// `scenario`, flown on PD + the tether policy of `policies` within the learned term's thrust
-/// limits: the smallest steady-state position error (largest component, t >= settle_time),
-/// ties broken by the lower ISV. Returns the gain and its run.
+/// Reports of the gains flown so far (a second search re-flies none of them).
+pub type GainCache = std::collections::HashMap<(u64, u64), Report>;
+
+/// A fixed extra satellite gain on `scenario` by `criterion`, flown on PD + the tether policy
+/// of `policies` within the learned term's thrust limits: the grid [`FIXED_GAIN_KP`] x
+/// [`FIXED_GAIN_KD`], widened and refined until the best gain is bracketed
+/// (`plant_sim::gain_search`), the gains flown on every core (those in `cache` are not flown
+/// again). Returns the search and the best gain's series.
 pub fn best_fixed_gain(
     scenario: &Scenario,
     policies: &Policies,
-) -> Result<(FixedGain, Report, Series), String> {
+    criterion: GainCriterion,
+    cache: &mut GainCache,
+) -> Result<(SearchResult<Report>, Series), String> {
     let tether_only = Policies {
         tether: policies.tether.clone(),
         satellite: None,
     };
-    let mut best: Option<(FixedGain, Report, Series)> = None;
-    for kp in FIXED_GAIN_KP {
-        for kd in FIXED_GAIN_KD {
-            let g = FixedGain { kp, kd };
-            let (r, series) = run(scenario, Some(&tether_only), Some(g))?;
-            let score = |r: &Report| {
-                let e = r.position_error.ss_max_abs;
-                (if e.is_finite() { e } else { f64::INFINITY }, r.isv)
-            };
-            let better = match &best {
-                None => true,
-                Some((_, b, _)) => score(&r).partial_cmp(&score(b)) == Some(Ordering::Less),
-            };
-            if better {
-                best = Some((g, r, series));
+    let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let spec = SearchSpec {
+        kp: FIXED_GAIN_KP.to_vec(),
+        kd: FIXED_GAIN_KD.to_vec(),
+        refine: FIXED_GAIN_REFINE,
+        max_extend: FIXED_GAIN_MAX_EXTEND,
+    };
+    let key = |g: &FixedGain| (g.kp.to_bits(), g.kd.to_bits());
+    let result = gain_search::search(
+        &spec,
+        |g| g.sampled_loop_stable(&scenario.gains, scenario.dt),
+        |gains| {
+            let todo: Vec<FixedGain> = gains
+                .iter()
+                .filter(|g| !cache.contains_key(&key(g)))
+                .copied()
+                .collect();
+            let flown = par_map(&todo, jobs, |g| {
+                run(scenario, Some(&tether_only), Some(*g)).map(|(r, _)| r)
+            });
+            for (g, r) in todo.iter().zip(flown) {
+                cache.insert(key(g), r?);
             }
+            Ok::<_, String>(gains.iter().map(|g| cache[&key(g)].clone()).collect())
+        },
+        |a, b| criterion.better(a, b),
+    )?;
+    let (_, series) = run(scenario, Some(&tether_only), Some(result.best().gain))?;
+    Ok((result, series))
+}
+
+/// True when the best gain's thrust reached the learned term's limit (1 m/s^2 per axis) or
+/// the plant clipped a command: it sits on an actuator limit too.
+fn at_thrust_limit(r: &Report) -> bool {
+    r.peak_thrust >= controller::core::law::THRUST_LIMIT - 1e-9 || r.clipped_commands > 0
+}
+
+/// A search of eval.json: the gain found, the criterion, the grid, what brackets it, and every
+/// gain flown with its main figures.
+pub fn search_json(
+    search: &SearchResult<Report>,
+    criterion: GainCriterion,
+    pd_sac: &Report,
+) -> serde_json::Value {
+    let b = search.best();
+    let point = |p: &gain_search::Point<Report>| {
+        serde_json::json!({
+            "kp": p.gain.kp, "kd": p.gain.kd, "stable": p.stable,
+            "position_error_ss_max_abs": p.figures.position_error.ss_max_abs,
+            "isv": p.figures.isv, "peak_thrust": p.figures.peak_thrust,
+            "clipped_commands": p.figures.clipped_commands,
+        })
+    };
+    let dominating: Vec<serde_json::Value> = search
+        .points
+        .iter()
+        .filter(|p| dominates(&p.figures, pd_sac))
+        .map(point)
+        .collect();
+    serde_json::json!({
+        "kp": b.gain.kp,
+        "kd": b.gain.kd,
+        "criterion": criterion.text(),
+        "kp_grid": FIXED_GAIN_KP,
+        "kd_grid": FIXED_GAIN_KD,
+        "refine": FIXED_GAIN_REFINE,
+        "max_extend": FIXED_GAIN_MAX_EXTEND,
+        "stability": "a gain is stable when one satellite axis, a double integrator under PD's \
+                      kp2, kd2 plus the gain, sampled every dt with the command held, has its \
+                      poles inside the unit circle: Kp > 0, Kd dt < 2, Kp dt < 2 Kd",
+        "bracket": search.bracket.to_json(),
+        "at_thrust_limit": at_thrust_limit(&b.figures),
+        "kp_axis": search.kp_axis,
+        "kd_axis": search.kd_axis,
+        "flown": search.points.len(),
+        "points": search.points.iter().map(point).collect::<Vec<_>>(),
+        "pd_sac_dominated_by": dominating,
+    })
+}
+
+/// True when `a` is better than `b` on both steady-state position error and ISV.
+fn dominates(a: &Report, b: &Report) -> bool {
+    a.position_error.ss_max_abs < b.position_error.ss_max_abs && a.isv < b.isv
+}
+
+/// The best gain and its four neighbours on the final grid, for the printed table.
+fn search_lines(name: &str, search: &SearchResult<Report>, criterion: GainCriterion) -> String {
+    let b = search.best().gain;
+    let mut s = format!(
+        "{name}: {} gains flown from a {}x{} grid (kp {:?} s^-2, kd {:?} s^-1), widened and \
+         refined {} times; criterion: {}\n  best {}: {}{}\n",
+        search.points.len(),
+        FIXED_GAIN_KP.len(),
+        FIXED_GAIN_KD.len(),
+        FIXED_GAIN_KP,
+        FIXED_GAIN_KD,
+        FIXED_GAIN_REFINE,
+        criterion.text(),
+        b.label(),
+        search.bracket.sentence(),
+        if at_thrust_limit(&search.best().figures) {
+            "; its thrust also reaches the 1 m/s^2 limit (an actuator limit)"
+        } else {
+            ""
+        }
+    );
+    let find = |kp: f64, kd: f64| {
+        search
+            .points
+            .iter()
+            .find(|p| p.gain.kp == kp && p.gain.kd == kd)
+    };
+    let idx = |axis: &[f64], v: f64| axis.iter().position(|x| *x == v).expect("on the axis");
+    let (i, j) = (idx(&search.kp_axis, b.kp), idx(&search.kd_axis, b.kd));
+    let rows = [
+        ("best", Some(b.kp), Some(b.kd)),
+        (
+            "kp below",
+            i.checked_sub(1).map(|i| search.kp_axis[i]),
+            Some(b.kd),
+        ),
+        ("kp above", search.kp_axis.get(i + 1).copied(), Some(b.kd)),
+        (
+            "kd below",
+            Some(b.kp),
+            j.checked_sub(1).map(|j| search.kd_axis[j]),
+        ),
+        ("kd above", Some(b.kp), search.kd_axis.get(j + 1).copied()),
+    ];
+    s.push_str(&format!(
+        "  {:<9} {:>10} {:>9} {:>7} {:>14} {:>10} {:>11}\n",
+        "", "kp [s^-2]", "kd [s^-1]", "stable", "pos err ss [m]", "ISV", "peak thrust"
+    ));
+    for (name, kp, kd) in rows {
+        match (kp, kd) {
+            (Some(kp), Some(kd)) => match find(kp, kd) {
+                Some(p) => s.push_str(&format!(
+                    "  {:<9} {:>10} {:>9} {:>7} {:>14.3e} {:>10.4} {:>11.4}\n",
+                    name,
+                    p.gain.kp,
+                    p.gain.kd,
+                    if p.stable { "yes" } else { "no" },
+                    p.figures.position_error.ss_max_abs,
+                    p.figures.isv,
+                    p.figures.peak_thrust
+                )),
+                None => s.push_str(&format!("  {name:<9} (not flown)\n")),
+            },
+            _ => s.push_str(&format!("  {name:<9} (the grid's edge)\n")),
         }
     }
-    Ok(best.expect("the grid is not empty"))
+    s
 }
 
 fn reduction(pd: f64, sac: f64) -> String {
@@ -200,24 +366,24 @@ pub fn table(arms: &[(&str, &Report)]) -> String {
     let (pd, last) = (arms[0].1, arms[arms.len() - 1]);
     let mut s = format!("{:<28} {:>8}", "figure", "unit");
     for (name, _) in arms {
-        s.push_str(&format!(" {name:>12}"));
+        s.push_str(&format!(" {name:>14}"));
     }
     s.push_str(&format!(" {:>12}\n", format!("{} vs PD", last.0)));
     for (name, unit, f) in rows {
         s.push_str(&format!("{name:<28} {unit:>8}"));
         for (_, r) in arms {
-            s.push_str(&format!(" {:>12.5}", f(r)));
+            s.push_str(&format!(" {:>14.5}", f(r)));
         }
         s.push_str(&format!(" {:>12}\n", reduction(f(pd), f(last.1))));
     }
     s.push_str(&format!("{:<28} {:>8}", "elongation dist/l-1 range", ""));
     for (_, r) in arms {
         let e = format!("{:+.1e}..{:+.1e}", r.elongation.min, r.elongation.max);
-        s.push_str(&format!(" {e:>12}"));
+        s.push_str(&format!(" {e:>14}"));
     }
     s.push_str(&format!("\n{:<28} {:>8}", "peak tension", "N"));
     for (_, r) in arms {
-        s.push_str(&format!(" {:>12.4}", r.peak_tension));
+        s.push_str(&format!(" {:>14.4}", r.peak_tension));
     }
     s.push('\n');
     s
@@ -231,7 +397,13 @@ fn pts(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
 pub type Arm<'a> = (&'a str, &'a Series, RGBColor);
 
 /// The colours of the arms, in the order `eval` runs them.
-pub const ARM_COLOURS: [RGBColor; 4] = [RED, RGBColor(255, 140, 0), RGBColor(0, 160, 0), BLUE];
+pub const ARM_COLOURS: [RGBColor; 5] = [
+    RED,
+    RGBColor(255, 140, 0),
+    RGBColor(0, 160, 0),
+    RGBColor(150, 0, 200),
+    BLUE,
+];
 
 /// The paper's Figs. 4-8 for every arm on shared axes, as PNGs in `dir`. Fig. 4 shows each
 /// arm's largest |l_j - l_d| over the three tethers, Fig. 7 each arm's largest and smallest
@@ -297,11 +469,15 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
     Ok(())
 }
 
-/// `trainer eval`: PD, PD + the tether policy, PD + the tether policy + the best fixed
-/// satellite gain, and PD + both policies (PD + the tether policy when no satellite policy is
-/// given); `dir/eval.json` (`pd`, `pd_tether`, `fixed_gain`, `pd_sac`: full reports with the
-/// same keys, and `fixed_gain_search`: the gain found and the grid), the table (returned) and
-/// the figures.
+/// `trainer eval`: PD, PD + the tether policy, PD + the tether policy + a fixed satellite
+/// gain (the most accurate one, and the cheapest one as accurate as PD + SAC), and PD + both
+/// policies (PD + the tether policy when no satellite policy is
+/// given), each flown as `plant-sim simulate` flies the scenario (sensor noise on what the
+/// controller sees, actuator limits on what the plant applies; the figures are of the true
+/// state); `dir/eval.json` (`pd`, `pd_tether`, `fixed_gain`, `fixed_gain_matched`,
+/// `pd_sac`: full reports with the same keys, `scenario`: its sensors and actuators, and
+/// `fixed_gain_search`, `fixed_gain_matched_search`: the gain found, the criterion, what
+/// brackets it and every gain flown), the table (returned) and the figures.
 pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<String, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let tether_only = Policies {
@@ -310,49 +486,116 @@ pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<Stri
     };
     let (pd, pd_series) = run(scenario, None, None)?;
     let (pdt, pdt_series) = run(scenario, Some(&tether_only), None)?;
-    let (gain, fixed, fixed_series) = best_fixed_gain(scenario, policies)?;
     let (sac, sac_series) = run(scenario, Some(policies), None)?;
+    let mut cache = GainCache::new();
+    let accurate = GainCriterion::MostAccurate;
+    let (search, fixed_series) = best_fixed_gain(scenario, policies, accurate, &mut cache)?;
+    let within = GainCriterion::CheapestWithin(sac.position_error.ss_max_abs);
+    let (matched, matched_series) = best_fixed_gain(scenario, policies, within, &mut cache)?;
+    let (gain, fixed) = (search.best().gain, search.best().figures.clone());
+    let (mgain, mfixed) = (matched.best().gain, matched.best().figures.clone());
     let json = serde_json::json!({
+        "scenario": conditions_json(scenario),
         "pd": pd,
         "pd_tether": pdt,
         "fixed_gain": fixed,
+        "fixed_gain_matched": mfixed,
         "pd_sac": sac,
-        "fixed_gain_search": {
-            "kp": gain.kp,
-            "kd": gain.kd,
-            "kp_grid": FIXED_GAIN_KP,
-            "kd_grid": FIXED_GAIN_KD,
-            "criterion": "smallest position_error.ss_max_abs, then lowest isv; flown on PD + the \
-                          tether policy within the learned term's thrust limits",
-        },
+        "fixed_gain_search": search_json(&search, accurate, &sac),
+        "fixed_gain_matched_search": search_json(&matched, within, &sac),
     });
     let p = dir.join("eval.json");
     std::fs::write(&p, serde_json::to_string_pretty(&json).expect("json"))
         .map_err(|e| format!("{}: {e}", p.display()))?;
-    let fixed_name = format!("fixed {}/{}", gain.kp, gain.kd);
-    let names = ["PD", "PD+tether", fixed_name.as_str(), "PD+SAC"];
-    let series = [&pd_series, &pdt_series, &fixed_series, &sac_series];
-    let arms: Vec<Arm<'_>> = (0..4)
+    let fixed_name = format!("fixed {gain}");
+    let matched_name = format!("cheap {mgain}");
+    let names = [
+        "PD",
+        "PD+tether",
+        fixed_name.as_str(),
+        matched_name.as_str(),
+        "PD+SAC",
+    ];
+    let series = [
+        &pd_series,
+        &pdt_series,
+        &fixed_series,
+        &matched_series,
+        &sac_series,
+    ];
+    let arms: Vec<Arm<'_>> = (0..names.len())
         .map(|k| (names[k], series[k], ARM_COLOURS[k]))
         .collect();
     if let Err(e) = plots(dir, &arms) {
         eprintln!("warning: eval plots not drawn: {e}");
     }
-    let mut text = table(&[
+    let mut text = conditions_line(scenario);
+    text.push_str(&table(&[
         (names[0], &pd),
         (names[1], &pdt),
         (names[2], &fixed),
-        (names[3], &sac),
-    ]);
+        (names[3], &mfixed),
+        (names[4], &sac),
+    ]));
+    text.push_str(&search_lines(
+        &format!("{} (the most accurate fixed gain)", names[2]),
+        &search,
+        accurate,
+    ));
+    text.push_str(&search_lines(
+        &format!(
+            "{} (the cheapest fixed gain as accurate as PD+SAC)",
+            names[3]
+        ),
+        &matched,
+        within,
+    ));
+    let mut flown: Vec<&gain_search::Point<Report>> = search.points.iter().collect();
+    flown.extend(
+        matched
+            .points
+            .iter()
+            .filter(|p| !search.points.iter().any(|q| q.gain == p.gain)),
+    );
+    let dominating = flown.iter().filter(|p| dominates(&p.figures, &sac)).count();
     text.push_str(&format!(
-        "fixed gain: the best of a {}x{} grid (kp {:?} s^-2, kd {:?} s^-1) by steady-state \
-         position error: kp {} s^-2, kd {} s^-1\n",
-        FIXED_GAIN_KP.len(),
-        FIXED_GAIN_KD.len(),
-        FIXED_GAIN_KP,
-        FIXED_GAIN_KD,
-        gain.kp,
-        gain.kd
+        "{}: {dominating} of the {} fixed gains flown beat it on both steady-state position \
+         error and ISV\n",
+        names[4],
+        flown.len()
     ));
     Ok(text)
+}
+
+/// The scenario's sensor noise and actuator limits, for eval.json.
+fn conditions_json(s: &Scenario) -> serde_json::Value {
+    let n = &s.sensors;
+    serde_json::json!({
+        "name": s.name,
+        "duration": s.duration,
+        "sensors": {"position_noise": n.position_noise, "velocity_noise": n.velocity_noise,
+                    "length_noise": n.length_noise, "length_rate_noise": n.length_rate_noise,
+                    "seed": n.seed},
+        "actuators": {"max_thrust": s.actuators.max_thrust, "max_voltage": s.actuators.max_voltage},
+    })
+}
+
+/// One line on what the controller sees and what the plant applies.
+fn conditions_line(s: &Scenario) -> String {
+    let n = &s.sensors;
+    let sensors = if n.is_off() {
+        "no sensor noise".to_string()
+    } else {
+        format!(
+            "sensor noise sd: position {} m, velocity {} m/s, length {} m, reel speed {} m/s \
+             (seed {}; the controllers see it, the figures are of the true state)",
+            n.position_noise, n.velocity_noise, n.length_noise, n.length_rate_noise, n.seed
+        )
+    };
+    let lim = |v: Option<f64>, unit: &str| v.map_or("none".to_string(), |m| format!("{m} {unit}"));
+    format!(
+        "{sensors}; actuator limits: thrust {}, voltage {}\n",
+        lim(s.actuators.max_thrust, "m/s^2 per axis"),
+        lim(s.actuators.max_voltage, "V")
+    )
 }
