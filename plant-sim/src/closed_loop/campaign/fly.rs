@@ -7,6 +7,7 @@ use controller::core::AnyPolicy;
 use controller::Controller;
 use serde_json::{Map, Value};
 
+use crate::control::InProcessController;
 use crate::report::Report;
 use crate::runner::{run_in_process, Recorder};
 use crate::scenario::Scenario;
@@ -59,13 +60,14 @@ pub fn load_policies(arm: &Arm) -> Result<Vec<AnyPolicy>, String> {
     Ok(v)
 }
 
-/// The controller `arm` flies on `scenario`.
-pub fn controller_for(arm: &Arm, scenario: &Scenario) -> Controller {
+/// The controller `arm` flies on `scenario`: the control core with the arm's policies, and
+/// its fixed gain.
+pub fn controller_for(arm: &Arm, scenario: &Scenario) -> InProcessController {
     let mut c = Controller::new(scenario.controller_config());
     for p in load_policies(arm).expect("loaded once when the spec was checked") {
         c.activate(p);
     }
-    c
+    InProcessController::new(c, arm.plan.fixed_gain)
 }
 
 /// Flies `scenario` with `arm`, writing the trace into `trace` when given.

@@ -168,6 +168,11 @@ pub fn meta(spec: &Spec, shard: Shard) -> Value {
         "samples": spec.samples,
         "seed": spec.seed,
         "arms": spec.arms.iter().map(|a| a.name.clone()).collect::<Vec<_>>(),
+        "arm_flies": spec
+            .arms
+            .iter()
+            .map(|a| (a.name.clone(), a.flies()))
+            .collect::<Map<String, Value>>(),
         "dispersion": spec.dispersion.iter().map(|(k, _)| k.clone()).collect::<Vec<_>>(),
         "shard": {"index": shard.index, "count": shard.count,
                   "first": range.start, "end": range.end},
@@ -512,6 +517,12 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         let mut pol = toml::Table::new();
         pol.insert("tether".into(), slot(&arm.plan.tether));
         pol.insert("satellite".into(), slot(&arm.plan.satellite));
+        if let Some(g) = arm.plan.fixed_gain {
+            let mut t = toml::Table::new();
+            t.insert("kp".into(), toml::Value::Float(g.kp));
+            t.insert("kd".into(), toml::Value::Float(g.kd));
+            pol.insert("fixed_gain".into(), toml::Value::Table(t));
+        }
         table.insert("policies".into(), toml::Value::Table(pol));
         write(
             dir.join("scenario.toml"),

@@ -9,8 +9,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::{Spanned, Table, Value};
 
-use crate::policies::{plan_policies, PolicyArgs, PolicyPlan};
-use crate::scenario::Scenario;
+use crate::control::FixedGain;
+use crate::policies::{plan_policies_in_process, PolicyArgs, PolicyPlan};
+use crate::scenario::{PolicySource, Scenario};
 
 use super::CampaignError;
 
@@ -22,7 +23,7 @@ struct RawSpec {
     seed: i64,
     #[serde(default)]
     dispersion: BTreeMap<Spanned<String>, RawDist>,
-    arms: BTreeMap<Spanned<String>, RawArm>,
+    arms: BTreeMap<Spanned<String>, Value>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -31,16 +32,6 @@ struct RawDist {
     uniform: Option<[f64; 2]>,
     normal: Option<[f64; 2]>,
     choice: Option<Vec<Value>>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawArm {
-    #[serde(default)]
-    pd_only: bool,
-    tether_policy: Option<String>,
-    satellite_policy: Option<String>,
-    policy_dir: Option<String>,
 }
 
 /// How one dispersed key is drawn.
@@ -122,14 +113,178 @@ fn array_len(key: &str) -> Option<usize> {
 }
 
 /// One arm: what flies with the PD law.
+///
+/// The rule: an arm says what it changes, level by level; a level it does not name flies what
+/// the base scenario's `[policies]` says (by default the shipped policy). `pd_only = true`
+/// flies PD alone on both levels; `tether_policy` / `satellite_policy` = `"default"` (the
+/// shipped policy), `"none"` (PD alone on that level) or a policy file (from the spec's
+/// folder); `fixed_gain = { kp, kd }` flies a fixed extra satellite gain on the thrusters in
+/// place of a satellite policy; `policy_dir` is where `"default"` looks. So PD + the tether
+/// policy alone is `{ tether_policy = "..", satellite_policy = "none" }`.
 #[derive(Debug, Clone)]
 pub struct Arm {
     pub name: String,
-    pub args: PolicyArgs,
+    /// The policies (and the fixed gain) the arm flies.
     pub plan: PolicyPlan,
     /// The planned policies' bytes, read once (tether, satellite).
     pub tether: Option<Vec<u8>>,
     pub satellite: Option<Vec<u8>>,
+}
+
+impl Arm {
+    /// The same arm with `gain` as its fixed gain (what `campaign tune` flies).
+    pub fn with_fixed_gain(&self, gain: FixedGain) -> Arm {
+        let mut a = self.clone();
+        a.plan.fixed_gain = Some(gain);
+        a
+    }
+
+    /// What each level flies, by hash (the same on every machine, for `campaign.json`):
+    /// `{"tether": "b0123337" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
+    pub fn flies(&self) -> serde_json::Value {
+        let slot = |p: &Option<crate::policies::StartPolicy>| {
+            p.as_ref()
+                .map_or("none".to_string(), |p| format!("{:08x}", p.hash))
+        };
+        let mut v = serde_json::json!({
+            "tether": slot(&self.plan.tether),
+            "satellite": slot(&self.plan.satellite),
+        });
+        if let Some(g) = self.plan.fixed_gain {
+            v["fixed_gain"] = serde_json::json!({"kp": g.kp, "kd": g.kd});
+        }
+        v
+    }
+}
+
+/// The keys an arm may have.
+const ARM_KEYS: &str = "pd_only, tether_policy, satellite_policy, policy_dir or fixed_gain";
+
+/// An arm's table as the spec writes it, each key checked for its type.
+#[derive(Debug, Default)]
+struct RawArm {
+    pd_only: bool,
+    tether_policy: Option<String>,
+    satellite_policy: Option<String>,
+    policy_dir: Option<String>,
+    fixed_gain: Option<FixedGain>,
+}
+
+fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> {
+    let key = |k: &str| format!("arms.{name}.{k}");
+    let Value::Table(t) = v else {
+        return Err(invalid(
+            &format!("arms.{name}"),
+            format!(
+                "= {v} is not an arm: write a table, e.g. {name} = {{ pd_only = true }} or \
+                 {name} = {{ tether_policy = \"default\", satellite_policy = \"none\" }}"
+            ),
+        ));
+    };
+    let mut arm = RawArm::default();
+    let text = |k: &str, x: &Value, what: &str| -> Result<String, CampaignError> {
+        match x {
+            Value::String(s) if !s.is_empty() => Ok(s.clone()),
+            other => Err(invalid(
+                &key(k),
+                format!("= {other} is not allowed: must be {what}"),
+            )),
+        }
+    };
+    for (k, x) in t {
+        match k.as_str() {
+            "pd_only" => {
+                arm.pd_only = x.as_bool().ok_or_else(|| {
+                    invalid(
+                        &key(k),
+                        format!("= {x} is not allowed: must be true or false"),
+                    )
+                })?
+            }
+            "tether_policy" | "satellite_policy" => {
+                let level = if k == "tether_policy" {
+                    "reels"
+                } else {
+                    "thrusters"
+                };
+                let s = text(
+                    k,
+                    x,
+                    &format!(
+                        "\"default\" (the shipped policy), \"none\" (PD alone on the {level}) \
+                         or a policy file"
+                    ),
+                )?;
+                if k == "tether_policy" {
+                    arm.tether_policy = Some(s);
+                } else {
+                    arm.satellite_policy = Some(s);
+                }
+            }
+            "policy_dir" => {
+                arm.policy_dir = Some(text(
+                    k,
+                    x,
+                    "a folder of tether.policy and satellite.policy",
+                )?)
+            }
+            "fixed_gain" => arm.fixed_gain = Some(parse_fixed_gain(&key(k), x)?),
+            _ => {
+                return Err(invalid(
+                    &key(k),
+                    format!("is not a key of an arm: use {ARM_KEYS}"),
+                ))
+            }
+        }
+    }
+    Ok(arm)
+}
+
+/// `{ kp = .., kd = .. }` at `key`.
+fn parse_fixed_gain(key: &str, v: &Value) -> Result<FixedGain, CampaignError> {
+    let example = "e.g. { kp = 10.0, kd = 4.0 } (kp [s^-2], kd [s^-1])";
+    let Value::Table(t) = v else {
+        return Err(invalid(
+            key,
+            format!("= {v} is not allowed: must be a table, {example}"),
+        ));
+    };
+    let (mut kp, mut kd) = (None, None);
+    for (k, x) in t {
+        let slot = match k.as_str() {
+            "kp" => &mut kp,
+            "kd" => &mut kd,
+            _ => {
+                return Err(invalid(
+                    &format!("{key}.{k}"),
+                    "is not a key of a fixed gain: use kp [s^-2] and kd [s^-1]",
+                ))
+            }
+        };
+        let n = match x {
+            Value::Float(f) => *f,
+            Value::Integer(i) => *i as f64,
+            other => {
+                return Err(invalid(
+                    &format!("{key}.{k}"),
+                    format!("= {other} is not allowed: must be a number"),
+                ))
+            }
+        };
+        *slot = Some(n);
+    }
+    let (Some(kp), Some(kd)) = (kp, kd) else {
+        return Err(invalid(
+            key,
+            format!("= {v} needs both kp and kd, {example}"),
+        ));
+    };
+    FixedGain::checked(kp, kd).map_err(|e| {
+        invalid(
+            &format!("{key}.{}", e.name),
+            format!("= {} is not allowed: {}", e.value, e.allowed()),
+        )
+    })
 }
 
 /// A checked campaign spec.
@@ -318,9 +473,9 @@ impl Spec {
             dispersion.push((key, dist));
         }
         let mut arms = Vec::new();
-        for (name, a) in by_span(raw.arms) {
-            let file = |key: &str, v: &Option<String>| -> Result<Option<PathBuf>, CampaignError> {
-                let Some(v) = v else { return Ok(None) };
+        for (name, v) in by_span(raw.arms) {
+            let a = parse_arm(&name, &v)?;
+            let file = |key: &str, v: &str| -> Result<PathBuf, CampaignError> {
                 let p = dir.join(v);
                 if !p.exists() {
                     return Err(invalid(
@@ -332,25 +487,62 @@ impl Spec {
                         ),
                     ));
                 }
-                Ok(Some(p))
+                Ok(p)
             };
-            let args = PolicyArgs {
-                tether_policy: file("tether_policy", &a.tether_policy)?,
-                satellite_policy: file("satellite_policy", &a.satellite_policy)?,
-                pd_only: a.pd_only,
-                policy_dir: file("policy_dir", &a.policy_dir)?,
+            let source = |key: &str, v: &str| -> Result<PolicySource, CampaignError> {
+                Ok(match v {
+                    "default" => PolicySource::Default,
+                    "none" => PolicySource::None,
+                    f => PolicySource::File(file(key, f)?),
+                })
             };
             if a.pd_only
-                && (args.tether_policy.is_some()
-                    || args.satellite_policy.is_some()
-                    || args.policy_dir.is_some())
+                && (a.tether_policy.is_some()
+                    || a.satellite_policy.is_some()
+                    || a.policy_dir.is_some()
+                    || a.fixed_gain.is_some())
             {
                 return Err(invalid(
                     &format!("arms.{name}"),
-                    "pd_only = true flies no policy: drop the policy keys or pd_only",
+                    "pd_only = true flies no policy and no fixed gain: drop the other keys or \
+                     pd_only",
                 ));
             }
-            let plan = plan_policies(&args, &base_scenario)
+            if let (Some(_), Some(sat)) = (&a.fixed_gain, &a.satellite_policy) {
+                if sat != "none" {
+                    return Err(invalid(
+                        &format!("arms.{name}.satellite_policy"),
+                        format!(
+                            "= \"{sat}\" is not allowed with fixed_gain: the fixed gain flies on \
+                             the thrusters in place of a satellite policy; drop satellite_policy \
+                             or set it to \"none\""
+                        ),
+                    ));
+                }
+            }
+            // The arm's levels over the base scenario's [policies].
+            let mut scenario = base_scenario.clone();
+            if let Some(t) = &a.tether_policy {
+                scenario.policies.tether = source("tether_policy", t)?;
+            }
+            if let Some(sp) = &a.satellite_policy {
+                scenario.policies.satellite = source("satellite_policy", sp)?;
+                scenario.policies.fixed_gain = None;
+            }
+            if let Some(g) = a.fixed_gain {
+                scenario.policies.satellite = PolicySource::None;
+                scenario.policies.fixed_gain = Some(g);
+            }
+            let args = PolicyArgs {
+                pd_only: a.pd_only,
+                policy_dir: a
+                    .policy_dir
+                    .as_deref()
+                    .map(|d| file("policy_dir", d))
+                    .transpose()?,
+                ..PolicyArgs::default()
+            };
+            let plan = plan_policies_in_process(&args, &scenario)
                 .map_err(|e| invalid(&format!("arms.{name}"), e))?;
             let read = |p: &Option<crate::policies::StartPolicy>| {
                 p.as_ref()
@@ -368,7 +560,6 @@ impl Spec {
                 tether: read(&plan.tether)?,
                 satellite: read(&plan.satellite)?,
                 name,
-                args,
                 plan,
             };
             super::fly::load_policies(&arm)
