@@ -6,7 +6,8 @@
 //! - [`fly`]: one sample flown by one arm: its report, and whether it failed.
 //! - [`summary`]: `summary.json` (percentiles, paired counts, worst samples) from the lines of
 //!   `samples.jsonl`, the same for one run and a merge of its shards.
-//! - [`plots`]: `report.md` with CDF plots of the main figures and the worst figure's scatter.
+//! - [`plots`]: `report.md` with the arms' Pareto plot and dominance verdict (median position
+//!   error against median ISV), CDF plots of the main figures and the worst figure's scatter.
 use std::fmt;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};

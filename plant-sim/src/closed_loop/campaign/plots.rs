@@ -8,7 +8,7 @@ use std::sync::Once;
 use plotters::prelude::*;
 use serde_json::Value;
 
-use super::summary::{arm_names, column, param_columns, MAIN_FIGURES};
+use super::summary::{arm_names, column, param_columns, MAIN_FIGURES, PARETO_FIGURES};
 
 type DynErr = Box<dyn std::error::Error>;
 
@@ -22,11 +22,15 @@ fn register_font() {
     });
 }
 
-const COLORS: [RGBColor; 4] = [
+const COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
 ];
 
 fn unit_of(figure: &str) -> &'static str {
@@ -164,6 +168,187 @@ fn scatter_plot(
     Ok(true)
 }
 
+/// One point of a Pareto plot: a name, (p5, p50, p95) on x and on y, and whether another
+/// point dominates it.
+pub struct ParetoPoint {
+    pub name: String,
+    pub x: [f64; 3],
+    pub y: [f64; 3],
+    pub dominated: bool,
+}
+
+/// An axis range over the finite positive values, and whether a log scale helps (they span
+/// more than a factor 10).
+fn axis_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64, bool)> {
+    let (lo, hi) = v
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    if lo > hi || lo.is_nan() {
+        return None;
+    }
+    let log = hi / lo > 10.0;
+    Some(if log {
+        (lo / 1.5, hi * 1.5, true)
+    } else {
+        let pad = 0.08 * (hi - lo).max(0.05 * hi);
+        ((lo - pad).max(0.0), hi + pad, false)
+    })
+}
+
+/// Binds `$e` to the marker of point `$i` of `$n` at `$at` and evaluates `$body`: a shape by
+/// `$i % 4`, earlier points larger (so a later point on top of one leaves a visible ring),
+/// filled unless `$hollow`.
+macro_rules! with_marker {
+    ($at:expr, $i:expr, $n:expr, $color:expr, $hollow:expr, |$e:ident| $body:expr) => {{
+        let size = 6 + 2 * ($n - 1 - $i) as i32;
+        let style = if $hollow {
+            $color.stroke_width(2)
+        } else {
+            $color.filled()
+        };
+        match $i % 4 {
+            0 => {
+                let $e = EmptyElement::at($at) + Circle::new((0, 0), size, style);
+                $body
+            }
+            1 => {
+                let $e = EmptyElement::at($at)
+                    + Rectangle::new([(-size, -size), (size, size)], style);
+                $body
+            }
+            2 => {
+                let $e = EmptyElement::at($at) + TriangleMarker::new((0, 0), size + 2, style);
+                $body
+            }
+            _ => {
+                let d = size + 2;
+                let corners = vec![(0, -d), (d, 0), (0, d), (-d, 0), (0, -d)];
+                if $hollow {
+                    let $e = EmptyElement::at($at) + PathElement::new(corners, style);
+                    $body
+                } else {
+                    let $e = EmptyElement::at($at) + Polygon::new(corners, style);
+                    $body
+                }
+            }
+        }
+    }};
+}
+
+/// The Pareto plot: each point at its medians with p5-p95 whiskers on both axes, a distinct
+/// colour, marker and size per point (a later point is drawn smaller on top, so coinciding
+/// points stay visible), filled when nothing dominates it and hollow when something does,
+/// its name beside it and in a legend panel to the right; log axes where the values span more
+/// than a factor 10. Returns false (nothing drawn) without a positive value.
+pub fn pareto_plot(
+    path: &Path,
+    title: &str,
+    (x_name, x_unit): (&str, &str),
+    (y_name, y_unit): (&str, &str),
+    points: &[ParetoPoint],
+) -> Result<bool, DynErr> {
+    register_font();
+    let (Some((x0, x1, xlog)), Some((y0, y1, ylog))) = (
+        axis_range(points.iter().flat_map(|p| p.x)),
+        axis_range(points.iter().flat_map(|p| p.y)),
+    ) else {
+        return Ok(false);
+    };
+    let root = BitMapBackend::new(path, (1100, 640)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (plot, side) = root.split_horizontally(820);
+    let scale = |log: bool| if log { " (log)" } else { "" };
+    let x_desc = format!("median {x_name} [{x_unit}]{}, whiskers p5-p95", scale(xlog));
+    let y_desc = format!("median {y_name} [{y_unit}]{}, whiskers p5-p95", scale(ylog));
+    let n = points.len();
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(x_desc.as_str())
+                .y_desc(y_desc.as_str())
+                .label_style((FONT, 12))
+                .draw()?;
+            for (i, p) in points.iter().enumerate() {
+                let color = COLORS[i % COLORS.len()];
+                let ok = |v: f64| v.is_finite() && v > 0.0;
+                let (mx, my) = (p.x[1], p.y[1]);
+                if !(ok(mx) && ok(my)) {
+                    continue;
+                }
+                let line = color.stroke_width(2);
+                if ok(p.x[0]) && ok(p.x[2]) {
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(p.x[0], my), (p.x[2], my)],
+                        line,
+                    )))?;
+                }
+                if ok(p.y[0]) && ok(p.y[2]) {
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(mx, p.y[0]), (mx, p.y[2])],
+                        line,
+                    )))?;
+                }
+                with_marker!((mx, my), i, n, color, p.dominated, |e| {
+                    chart.draw_series(std::iter::once(e))?;
+                });
+                // The name beside the point, staggered so that neighbours do not overwrite.
+                let dy = -22 + 15 * (i % 4) as i32;
+                chart.draw_series(std::iter::once(
+                    EmptyElement::at((mx, my))
+                        + Text::new(
+                            p.name.clone(),
+                            (14, dy),
+                            (FONT, 14).into_font().color(&color),
+                        ),
+                ))?;
+            }
+        }};
+    }
+    let mut builder = ChartBuilder::on(&plot);
+    builder
+        .caption(title, (FONT, 18))
+        .margin(16)
+        .x_label_area_size(44)
+        .y_label_area_size(64);
+    match (xlog, ylog) {
+        (true, true) => {
+            draw!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?)
+        }
+        (true, false) => draw!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?),
+        (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?),
+        (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1)?),
+    }
+    // The legend: each point's marker and name; hollow = dominated.
+    side.draw(&Text::new("arms", (10, 40), (FONT, 15)))?;
+    for (i, p) in points.iter().enumerate() {
+        let y = 75 + 30 * i as i32;
+        let color = COLORS[i % COLORS.len()];
+        with_marker!((20, y), i, n, color, p.dominated, |e| side.draw(&e)?);
+        side.draw(&Text::new(
+            format!(
+                "{}{}",
+                p.name,
+                if p.dominated { " (dominated)" } else { "" }
+            ),
+            (44, y - 7),
+            (FONT, 14).into_font().color(&color),
+        ))?;
+    }
+    let y = 75 + 30 * n as i32 + 10;
+    side.draw(&Text::new("filled: on the front", (10, y), (FONT, 12)))?;
+    side.draw(&Text::new(
+        "hollow: dominated on both medians",
+        (10, y + 18),
+        (FONT, 12),
+    ))?;
+    root.present()?;
+    Ok(true)
+}
+
 fn f(v: &Value) -> String {
     v.as_f64().map_or("-".into(), |x| format!("{x:.4}"))
 }
@@ -250,6 +435,7 @@ pub fn report(
             lines.len()
         )?;
     }
+    pareto_section(&mut md, out, summary, &arms)?;
     writeln!(md, "\n## CDFs\n")?;
     for fig in MAIN_FIGURES {
         let cols: Vec<Vec<f64>> = arms.iter().map(|a| column(lines, a, fig)).collect();
@@ -307,4 +493,82 @@ pub fn report(
         writeln!(md)?;
     }
     Ok(md)
+}
+
+/// report.md's Pareto section: the table, the dominance verdict and `pareto.png`.
+fn pareto_section(
+    md: &mut String,
+    out: &Path,
+    summary: &Value,
+    arms: &[String],
+) -> Result<(), DynErr> {
+    let p = &summary["pareto"];
+    let [xf, yf] = PARETO_FIGURES;
+    writeln!(
+        md,
+        "\n## Pareto: median position error against median ISV\n\nOne point per arm at its \
+         medians over the samples, whiskers from p5 to p95 on both axes. {}.\n",
+        p["rule"].as_str().unwrap_or("")
+    )?;
+    writeln!(
+        md,
+        "| arm | position error p50 [m] | p5-p95 | ISV p50 [m^2/s^3] | p5-p95 | dominated by |\n\
+         |---|---|---|---|---|---|"
+    )?;
+    let band = |a: &str, fig: &str| {
+        let b = &p["arms"][a][fig];
+        [&b["p5"], &b["p50"], &b["p95"]].map(|v| v.as_f64().unwrap_or(f64::NAN))
+    };
+    let names = |v: &Value| -> Vec<String> {
+        v.as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|x| x.as_str().map(|s| format!("`{s}`")))
+            .collect()
+    };
+    let mut points = Vec::new();
+    for arm in arms {
+        let (x, y) = (band(arm, xf), band(arm, yf));
+        let by = names(&p["arms"][arm]["dominated_by"]);
+        writeln!(
+            md,
+            "| {arm} | {:.4e} | {:.3e} .. {:.3e} | {:.4} | {:.4} .. {:.4} | {} |",
+            x[1],
+            x[0],
+            x[2],
+            y[1],
+            y[0],
+            y[2],
+            if by.is_empty() {
+                "-".to_string()
+            } else {
+                by.join(", ")
+            }
+        )?;
+        points.push(ParetoPoint {
+            name: arm.clone(),
+            x,
+            y,
+            dominated: !by.is_empty(),
+        });
+    }
+    writeln!(md)?;
+    for arm in arms {
+        let by = names(&p["arms"][arm]["dominated_by"]);
+        if by.is_empty() {
+            writeln!(md, "- `{arm}` is not dominated.")?;
+        } else {
+            writeln!(md, "- `{arm}` is dominated by {}.", by.join(", "))?;
+        }
+    }
+    if pareto_plot(
+        &out.join("pareto.png"),
+        "Arms: median position error against median ISV",
+        ("position error, t >= settle", unit_of(xf)),
+        ("ISV (Eq. 63)", unit_of(yf)),
+        &points,
+    )? {
+        writeln!(md, "\n![Pareto](pareto.png)")?;
+    }
+    Ok(())
 }

@@ -318,6 +318,72 @@ pub fn worst_figure(summary_paired: &Value, lines: &[Value], meta: &Value) -> Va
            "spearman": explained.map(|(_, r)| num(r))})
 }
 
+/// The two figures of the Pareto comparison: steady-state position error [m] against ISV
+/// [m^2/s^3].
+pub const PARETO_FIGURES: [&str; 2] = ["position_error.ss_max_abs", "isv"];
+
+/// The dominance rule, as summary.json and report.md state it.
+pub const DOMINANCE_RULE: &str = "arm A dominates arm B when A's median steady-state position \
+    error and A's median ISV are both <= B's and at least one of them is < (a non-finite median \
+    counts as the worst)";
+
+/// A median for dominance: non-finite is the worst.
+fn worst_if_nan(v: f64) -> f64 {
+    if v.is_finite() {
+        v
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// True when medians `a` dominate medians `b` ([`DOMINANCE_RULE`]).
+pub fn dominates(a: [f64; 2], b: [f64; 2]) -> bool {
+    let (a, b) = (a.map(worst_if_nan), b.map(worst_if_nan));
+    a[0] <= b[0] && a[1] <= b[1] && (a[0] < b[0] || a[1] < b[1])
+}
+
+/// Per arm: p5, p50 and p95 of the two Pareto figures, the arms that dominate it and those
+/// it dominates (on the two medians); the front (the arms nothing dominates).
+fn pareto(lines: &[Value], arms: &[String]) -> Value {
+    let stats: Vec<[[f64; 3]; 2]> = arms
+        .iter()
+        .map(|arm| {
+            PARETO_FIGURES.map(|f| {
+                let mut c = column(lines, arm, f);
+                c.sort_by(f64::total_cmp);
+                [
+                    percentile(&c, 0.05),
+                    percentile(&c, 0.5),
+                    percentile(&c, 0.95),
+                ]
+            })
+        })
+        .collect();
+    let median = |i: usize| [stats[i][0][1], stats[i][1][1]];
+    let mut per = Map::new();
+    let mut front = Vec::new();
+    for (i, arm) in arms.iter().enumerate() {
+        let by: Vec<&String> = (0..arms.len())
+            .filter(|&j| j != i && dominates(median(j), median(i)))
+            .map(|j| &arms[j])
+            .collect();
+        let over: Vec<&String> = (0..arms.len())
+            .filter(|&j| j != i && dominates(median(i), median(j)))
+            .map(|j| &arms[j])
+            .collect();
+        if by.is_empty() {
+            front.push(arm.clone());
+        }
+        let band = |s: [f64; 3]| json!({"p5": num(s[0]), "p50": num(s[1]), "p95": num(s[2])});
+        per.insert(
+            arm.clone(),
+            json!({PARETO_FIGURES[0]: band(stats[i][0]), PARETO_FIGURES[1]: band(stats[i][1]),
+                   "dominated_by": by, "dominates": over}),
+        );
+    }
+    json!({"figures": PARETO_FIGURES, "rule": DOMINANCE_RULE, "arms": per, "front": front})
+}
+
 /// `summary.json` of the campaign `meta` from its lines (in index order).
 pub fn summarize(meta: &Value, lines: &[Value]) -> Value {
     let arms = arm_names(meta);
@@ -339,6 +405,7 @@ pub fn summarize(meta: &Value, lines: &[Value]) -> Value {
         "arm_order": arms,
         "arms": per_arm(lines, &arms, &names),
         "paired": paired,
+        "pareto": pareto(lines, &arms),
         "worst": worst(lines, &arms, spec),
         "worst_figure": explained,
     })
@@ -347,6 +414,59 @@ pub fn summarize(meta: &Value, lines: &[Value]) -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A line whose arms have the given position error and ISV.
+    fn line(index: u64, arms: &[(&str, f64, f64)]) -> Value {
+        let mut a = Map::new();
+        for (name, pos, isv) in arms {
+            a.insert(
+                name.to_string(),
+                json!({"position_error": {"ss_max_abs": pos}, "isv": isv, "failed": false}),
+            );
+        }
+        json!({"index": index, "params": {}, "arms": a})
+    }
+
+    #[test]
+    fn dominance_is_on_both_medians_and_names_the_dominating_arms() {
+        // Medians: pd (0.3 m, 14), tight (4 mm, 50), soft (10 mm, 5.5), softer (16 mm, 4.3),
+        // wasteful (10 mm, 9: worse than soft on ISV, equal on position), twin (= soft).
+        let arms = ["pd", "tight", "soft", "softer", "wasteful", "twin"];
+        let lines: Vec<Value> = (0..5)
+            .map(|k| {
+                let s = 1.0 + 0.1 * (k as f64 - 2.0); // the median sample has s = 1
+                line(
+                    k,
+                    &[
+                        ("pd", 0.3 * s, 14.0 * s),
+                        ("tight", 0.004 * s, 50.0 * s),
+                        ("soft", 0.010 * s, 5.5 * s),
+                        ("softer", 0.016 * s, 4.3 * s),
+                        ("wasteful", 0.010 * s, 9.0 * s),
+                        ("twin", 0.010 * s, 5.5 * s),
+                    ],
+                )
+            })
+            .collect();
+        let meta = json!({"arms": arms, "dispersion": [], "spec": "s.toml"});
+        let p = &summarize(&meta, &lines)["pareto"];
+        let by = |a: &str| p["arms"][a]["dominated_by"].clone();
+        assert_eq!(by("pd"), json!(["soft", "softer", "wasteful", "twin"]));
+        assert_eq!(by("tight"), json!([]));
+        assert_eq!(by("soft"), json!([]), "an equal twin does not dominate");
+        assert_eq!(by("softer"), json!([]));
+        assert_eq!(by("wasteful"), json!(["soft", "twin"]));
+        assert_eq!(p["front"], json!(["tight", "soft", "softer", "twin"]));
+        assert_eq!(p["arms"]["soft"]["dominates"], json!(["pd", "wasteful"]));
+        let pos = &p["arms"]["pd"]["position_error.ss_max_abs"];
+        assert!((pos["p50"].as_f64().unwrap() - 0.3).abs() < 1e-12);
+        assert!((pos["p5"].as_f64().unwrap() - 0.3 * 0.8).abs() < 1e-12);
+        assert!((pos["p95"].as_f64().unwrap() - 0.3 * 1.2).abs() < 1e-12);
+        // A non-finite median is the worst: dominated by any finite arm.
+        assert!(dominates([1.0, 1.0], [f64::NAN, 1.5]));
+        assert!(!dominates([1.0, 1.0], [f64::NAN, 0.5]));
+        assert!(!dominates([f64::NAN, 0.5], [1.0, 1.0]));
+    }
 
     #[test]
     fn nearest_rank_percentiles_and_spearman() {
