@@ -114,6 +114,7 @@ fn main() -> ExitCode {
 mod campaign_cmd {
     use std::path::PathBuf;
 
+    use plant_sim::campaign::tune::{self, PositionTarget, TuneOptions};
     use plant_sim::campaign::{self, RunOptions, Shard, Spec};
 
     #[derive(clap::Subcommand)]
@@ -149,6 +150,49 @@ mod campaign_cmd {
             #[arg(required = true, value_name = "SHARD_DIR")]
             shards: Vec<PathBuf>,
         },
+        /// Picks the fixed extra satellite gain a control engineer would fly: a kp x kd grid
+        /// flown over the spec's samples in place of one arm's satellite policy, widened and
+        /// refined until the pick is bracketed; rule: among the gains whose median steady-state
+        /// position error is at most --position-target, the lowest median ISV. Writes
+        /// tune.json, tune.md and tune-pareto.png. Tune on a training dispersion
+        /// (campaigns/training.toml), never on the one the arms are evaluated on.
+        Tune {
+            /// Campaign spec (TOML); its arms fly the same samples, for comparison.
+            #[arg(long)]
+            spec: PathBuf,
+            /// Folder for tune.json, tune.md and tune-pareto.png.
+            #[arg(long)]
+            out: PathBuf,
+            /// The arm whose tether level the gains fly with; default the spec's first arm
+            /// with a fixed_gain.
+            #[arg(long)]
+            arm: Option<String>,
+            /// The first grid's kp values [s^-2], comma-separated.
+            #[arg(long, value_name = "KP,..", default_value = tune::DEFAULT_KP, allow_hyphen_values = true)]
+            kp: String,
+            /// The first grid's kd values [s^-1], comma-separated.
+            #[arg(long, value_name = "KD,..", default_value = tune::DEFAULT_KD, allow_hyphen_values = true)]
+            kd: String,
+            /// Refinements around the pick (each halves the grid's log step there).
+            #[arg(long, default_value_t = tune::DEFAULT_REFINE)]
+            refine: u32,
+            /// Values the grid may grow by past each edge while the pick sits on it.
+            #[arg(long, default_value_t = tune::DEFAULT_MAX_EXTEND)]
+            max_extend: u32,
+            /// The median steady-state position error a gain must meet: metres (0.01) or a
+            /// share of the spec's first arm's median (2%).
+            #[arg(long, value_name = "M|P%", default_value = tune::DEFAULT_TARGET, allow_hyphen_values = true)]
+            position_target: String,
+            /// Fly the spec's first N samples only (default all).
+            #[arg(long, value_name = "N")]
+            samples: Option<u64>,
+            /// Worker threads; default every core.
+            #[arg(long, value_name = "J")]
+            jobs: Option<usize>,
+            /// No progress lines.
+            #[arg(long)]
+            quiet: bool,
+        },
         /// Writes sample K's scenario, and per arm its trace and report.
         Replay {
             #[arg(long)]
@@ -159,6 +203,34 @@ mod campaign_cmd {
             #[arg(long)]
             out: PathBuf,
         },
+    }
+
+    /// `--NAME` as a comma-separated list of gains, each finite and >= 0.
+    fn gains(name: &str, list: &str, unit: &str) -> Result<Vec<f64>, String> {
+        let v: Vec<f64> = list
+            .split(',')
+            .map(|x| {
+                let t = x.trim();
+                t.parse::<f64>()
+                    .ok()
+                    .filter(|g| g.is_finite() && *g >= 0.0)
+                    .ok_or_else(|| {
+                        format!(
+                            "--{name} {t} is not allowed: give comma-separated gains [{unit}], \
+                             each finite and >= 0 (e.g. --{name} 1,3,10)"
+                        )
+                    })
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(v)
+    }
+
+    fn jobs_or_cores(jobs: Option<usize>) -> Result<usize, String> {
+        match jobs {
+            Some(0) => Err("--jobs 0 is not allowed: give at least 1".into()),
+            Some(j) => Ok(j),
+            None => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
+        }
     }
 
     pub fn main(cmd: Cmd) -> Result<(), Box<dyn std::error::Error>> {
@@ -174,11 +246,7 @@ mod campaign_cmd {
                 let shard =
                     Shard::resolve(shard.as_deref(), shard_count, |k| std::env::var(k).ok())?;
                 let spec = Spec::load(&spec)?;
-                let jobs = match jobs {
-                    Some(0) => return Err("--jobs 0 is not allowed: give at least 1".into()),
-                    Some(j) => j,
-                    None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-                };
+                let jobs = jobs_or_cores(jobs)?;
                 let range = shard.range(spec.samples);
                 eprintln!(
                     "campaign {}: samples {}..{} of {} (shard {}/{}), arms {}, jobs {jobs}",
@@ -222,6 +290,53 @@ mod campaign_cmd {
                     "campaign merge: {n} samples from {} shard folders into {}",
                     shards.len(),
                     out.display()
+                );
+                Ok(())
+            }
+            Cmd::Tune {
+                spec,
+                out,
+                arm,
+                kp,
+                kd,
+                refine,
+                max_extend,
+                position_target,
+                samples,
+                jobs,
+                quiet,
+            } => {
+                let opts = TuneOptions {
+                    kp: gains("kp", &kp, "s^-2")?,
+                    kd: gains("kd", &kd, "s^-1")?,
+                    target: PositionTarget::parse(&position_target)?,
+                    jobs: jobs_or_cores(jobs)?,
+                    out,
+                    arm,
+                    refine,
+                    max_extend,
+                    samples,
+                    progress: !quiet,
+                };
+                let spec = Spec::load(&spec)?;
+                let t = campaign::tune::tune(&spec, &opts)?;
+                let best = t.search.best();
+                println!(
+                    "campaign tune: {} gains x {} samples ({} runs) in {:.1} s, jobs {}; pick kp {} \
+                     kd {} (median position error {:.4e} m, target {:.4e} m; median ISV {:.4} \
+                     m^2/s^3), {}; wrote {}/tune.json, tune.md, tune-pareto.png",
+                    t.search.points.len(),
+                    t.samples,
+                    t.runs,
+                    t.seconds,
+                    opts.jobs,
+                    best.gain.kp,
+                    best.gain.kd,
+                    best.figures.position[1],
+                    t.target_m,
+                    best.figures.isv[1],
+                    t.search.bracket.verdict(),
+                    opts.out.display()
                 );
                 Ok(())
             }

@@ -8,6 +8,7 @@
 //!   `samples.jsonl`, the same for one run and a merge of its shards.
 //! - [`plots`]: `report.md` with the arms' Pareto plot and dominance verdict (median position
 //!   error against median ISV), CDF plots of the main figures and the worst figure's scatter.
+//! - [`tune`]: `campaign tune`, the fixed gain picked on a spec's samples by a written rule.
 use std::fmt;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -21,6 +22,7 @@ pub mod fly;
 pub mod plots;
 pub mod spec;
 pub mod summary;
+pub mod tune;
 
 pub use spec::{Sample, Spec};
 
@@ -35,6 +37,8 @@ pub enum CampaignError {
     Shard(String),
     /// Shard folders that do not make one campaign.
     Merge(String),
+    /// A command-line value that cannot run (the message names the flag and the value).
+    Usage(String),
     /// A file could not be read or written.
     Io { what: String, error: String },
 }
@@ -51,7 +55,9 @@ impl fmt::Display for CampaignError {
             CampaignError::Spec { key, message } => {
                 write!(f, "campaign spec key `{key}` {message}")
             }
-            CampaignError::Shard(m) | CampaignError::Merge(m) => write!(f, "{m}"),
+            CampaignError::Shard(m) | CampaignError::Merge(m) | CampaignError::Usage(m) => {
+                write!(f, "{m}")
+            }
             CampaignError::Io { what, error } => write!(f, "{what}: {error}"),
         }
     }
