@@ -520,7 +520,9 @@ impl Spec {
                     ));
                 }
             }
-            // The arm's levels over the base scenario's [policies].
+            // The arm's levels over the base scenario's [policies]. Everything an arm may change
+            // is laid over the base here, one key at a time; a per-arm switch of the scenario's
+            // navigation filter (fly with or without it) belongs here too, as a key of the arm.
             let mut scenario = base_scenario.clone();
             if let Some(t) = &a.tether_policy {
                 scenario.policies.tether = source("tether_policy", t)?;
