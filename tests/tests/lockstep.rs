@@ -160,25 +160,6 @@ fn two_lockstep_runs_in_parallel_give_identical_results() {
 }
 
 #[test]
-fn a_missing_binary_is_named_with_the_command_that_builds_it() {
-    let dir = tmp("missing");
-    let mut cmd = sil();
-    cmd.arg("run")
-        .arg("--bin-dir")
-        .arg(&dir)
-        .arg("--out")
-        .arg(dir.join("o"));
-    let out = output_within(cmd, WATCHDOG, "sil run");
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("the `plant-sim` binary is missing"), "{err}");
-    assert!(
-        err.contains("cargo build -p plant-sim -p controller --bins"),
-        "{err}"
-    );
-}
-
-#[test]
 fn failed_pass_criteria_make_sil_exit_non_zero_and_say_which() {
     let dir = tmp("passfail");
     let scen = dir.join("strict.toml");

@@ -5,17 +5,27 @@ use std::process::{Child, Command, ExitStatus, Output};
 use std::sync::Once;
 use std::time::{Duration, Instant, SystemTime};
 
-/// The `sil` binary of this build.
+/// The `sil` binary of this build (see [`ensure`]), with `plant-sim` and `controller` beside it.
 pub fn sil() -> Command {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        ensure(&[(
+            "sil",
+            "sil",
+            &["msgs", "controller", "plant-sim", "pil", "sil"],
+        )])
+    });
     ensure_binaries();
-    Command::new(env!("CARGO_BIN_EXE_sil"))
+    Command::new(bin_dir().join("sil"))
 }
 
-/// Folder of this build's binaries (where sil looks for plant-sim and controller).
+/// Folder of this build's binaries (where sil looks for plant-sim and controller): the
+/// profile folder above this test binary (`target/<profile>/deps/<test>`).
 pub fn bin_dir() -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_sil"))
-        .parent()
-        .unwrap()
+    let exe = std::env::current_exe().expect("the test binary knows its path");
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("the test binary lies in target/<profile>/deps/")
         .to_path_buf()
 }
 

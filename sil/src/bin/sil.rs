@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use plant_sim::serve::TimeMode;
-use ttfs_tests::launcher::{self, ControllerKind, Pin, RunArgs};
+use sil::launcher::{self, ControllerKind, Pin, RunArgs};
 
 #[derive(Parser)]
 #[command(

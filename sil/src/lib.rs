@@ -1,4 +1,4 @@
-//! The software-in-the-loop launcher (`sil`) and the helpers of the cross-process tests.
+//! The software-in-the-loop launcher behind the `sil` binary.
 //!
 //! - [`launcher`]: starts `plant-sim serve` and `controller run` with a fresh prefix,
 //!   supervises them, restarts a controller that died;
