@@ -1,0 +1,106 @@
+//! The lines `sil run` prints when it ends (unless `--quiet`).
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde_json::Value;
+
+use super::num;
+use crate::stats::Latency;
+
+fn lat_of<'a>(lat: &'a [(&str, Latency)], name: &str) -> Option<&'a Latency> {
+    lat.iter().find(|(n, _)| *n == name).map(|(_, l)| l)
+}
+
+/// The short report: the run, its policies, its figures, the verdict and where its files are.
+pub(super) fn short(
+    summary: &Value,
+    lat: &[(&str, Latency)],
+    out: &Path,
+    policies: &crate::launcher::PolicyPlan,
+) -> String {
+    let mut s = String::new();
+    let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
+    let _ = writeln!(
+        s,
+        "sil {}: scenario {}, {} of {} steps, wall {:.3} s (plant loop {:.3} s, {:.0}x real time)",
+        g("mode").as_str().unwrap_or("?"),
+        g("scenario").as_str().unwrap_or("?"),
+        g("steps"),
+        g("steps_planned"),
+        g("wall_s").as_f64().unwrap_or(f64::NAN),
+        g("plant_loop_wall_s").as_f64().unwrap_or(f64::NAN),
+        g("speedup_vs_realtime").as_f64().unwrap_or(f64::NAN),
+    );
+    let _ = writeln!(
+        s,
+        "  controller restarts {}, missed commands {}, late {}, safe-mode steps {}, sequence gaps {}",
+        g("controller_restarts"),
+        g("missed_commands"),
+        g("late_commands"),
+        g("safe_mode_steps"),
+        g("sequence_gaps")
+    );
+    let _ = writeln!(s, "  {}", policies.line());
+    let swaps = g("policy_swaps");
+    let swaps = swaps.as_array().map_or(&[][..], Vec::as_slice);
+    if !swaps.is_empty() {
+        let accepted = swaps.iter().filter(|s| s["outcome"] == "accepted").count();
+        let _ = writeln!(
+            s,
+            "  policy swaps {} ({accepted} accepted, {} rejected)",
+            swaps.len(),
+            swaps.len() - accepted
+        );
+    }
+    let steady_reason = summary["steady_state"]["reason"].as_str();
+    if let (Some(r), Some(why)) = (
+        summary.get("report").filter(|r| !r.is_null()),
+        steady_reason,
+    ) {
+        let _ = writeln!(
+            s,
+            "  steady-state figures {why}; peak tension {:.3} N",
+            num(r, &["peak_tension"]).unwrap_or(f64::NAN)
+        );
+    } else if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
+        let _ = writeln!(
+            s,
+            "  position error (t >= settle) max {:.4} m, tether length error max {:.4} m, peak tension {:.3} N",
+            num(r, &["position_error", "ss_max_abs"]).unwrap_or(f64::NAN),
+            num(r, &["tether_length_error", "ss_max_abs"]).unwrap_or(f64::NAN),
+            num(r, &["peak_tension"]).unwrap_or(f64::NAN)
+        );
+    }
+    for name in [
+        "round_trip_us",
+        "controller_wake_us",
+        "compute_us",
+        "machine_floor_us",
+    ] {
+        if let Some(l) = lat_of(lat, name).filter(|l| l.count > 0) {
+            let _ = writeln!(s, "  {name:<19} {}", l.line());
+        }
+    }
+    if let (Some(rt), Some(fl)) = (
+        lat_of(lat, "round_trip_us").filter(|l| l.count > 0),
+        lat_of(lat, "machine_floor_us").filter(|l| l.count > 0),
+    ) {
+        let _ = writeln!(
+            s,
+            "  controller round trip p99 {:.1} us; this machine's floor p99 {:.1} us ({:.2}x)",
+            rt.p99,
+            fl.p99,
+            rt.p99 / fl.p99
+        );
+    }
+    let passed = g("passed").as_bool().unwrap_or(false);
+    if passed {
+        let _ = writeln!(s, "  PASSED; files in {}", out.display());
+    } else {
+        let _ = writeln!(s, "  FAILED; files in {}", out.display());
+        for f in g("failures").as_array().into_iter().flatten() {
+            let _ = writeln!(s, "    - {}", f.as_str().unwrap_or("?"));
+        }
+    }
+    s
+}

@@ -1,0 +1,152 @@
+//! The files of a SIL run, by concern:
+//! - [`trace`]: the trace check (rows, non-finite values, malformed lines, envelope exits);
+//! - [`pass`]: pass judging (the scenario's `[pass]` criteria, the steady state);
+//! - `summary`: summary.json and timing.json, written whole or not at all;
+//! - `report`: report.md;
+//! - `console`: the lines `sil run` prints.
+//!
+//! [`write_all`] reads back what the processes left (plant.json, timing.csv, trace.csv,
+//! controller.log, pil.json), judges the run and writes the files; the plots come from
+//! [`crate::plots`].
+use plant_sim::serve::TimeMode;
+use plant_sim::timing::TimingFile;
+use serde_json::Value;
+
+use crate::launcher::{latencies, Collected, LaunchError, RunResult};
+
+mod console;
+pub mod pass;
+mod report;
+mod summary;
+pub mod trace;
+
+fn num(v: &Value, path: &[&str]) -> Option<f64> {
+    let mut v = v;
+    for p in path {
+        v = v.get(p)?;
+    }
+    v.as_f64()
+}
+
+/// Writes every output file of the run and prints the short report.
+pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
+    let out = ctx.out;
+    let plant: Value = std::fs::read_to_string(out.join("plant.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    if plant.is_null() {
+        ctx.failures
+            .push("the plant wrote no plant.json (it was killed or crashed)".into());
+    }
+    if let Some(e) = plant.get("error").and_then(Value::as_str) {
+        ctx.failures.push(format!("plant: {e}"));
+    }
+    let stats = plant.get("stats").cloned().unwrap_or(Value::Null);
+    let mut report = plant.get("report").cloned().unwrap_or(Value::Null);
+    let timing_file = match TimingFile::read(&out.join("timing.csv")) {
+        Ok(t) => t,
+        Err(e) => {
+            ctx.failures
+                .push(format!("{e}: the run has no latency figures"));
+            TimingFile::default()
+        }
+    };
+    let timing_malformed: Vec<_> = timing_file.malformed().collect();
+    if let Some(first) = timing_malformed.first() {
+        ctx.failures.push(format!(
+            "timing.csv has {} malformed line(s), left out of the latency figures (first: line \
+             {}, {})",
+            timing_malformed.len(),
+            first.line,
+            first.why
+        ));
+    }
+    let timing_malformed = timing_malformed.len();
+    let rows = timing_file.rows;
+    let trace = trace::check_trace(&out.join("trace.csv"));
+    let realtime = ctx.args.mode == TimeMode::Realtime;
+    let steps_planned = ctx.scenario.steps + 1;
+    if trace.malformed > 0 {
+        ctx.failures.push(format!(
+            "the trace has {} malformed line(s) (not the torn last line of a killed plant)",
+            trace.malformed
+        ));
+    }
+    if trace.non_finite > 0 {
+        ctx.failures.push(format!(
+            "the trace holds {} non-finite values",
+            trace.non_finite
+        ));
+    }
+    if !realtime && trace.rows != steps_planned && ctx.failures.is_empty() {
+        ctx.failures.push(format!(
+            "lockstep trace has {} rows, {} steps were run: telemetry was lost",
+            trace.rows, steps_planned
+        ));
+    }
+    let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
+    let no_steady = pass::no_steady_state(sim_s, ctx.scenario.settle_time, ctx.scenario.dt);
+    if no_steady.is_some() {
+        pass::drop_steady_figures(&mut report);
+    }
+    ctx.failures.extend(pass::pass_failures(
+        &ctx,
+        &report,
+        &stats,
+        no_steady.is_none(),
+    ));
+    let passed = ctx.failures.is_empty();
+    let mode = if realtime { "realtime" } else { "lockstep" };
+    let plant_wall = num(&plant, &["wall_s"]);
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
+    let monitor_trip = log
+        .lines()
+        .find(|l| l.contains("safety monitor tripped"))
+        .map(|l| l.trim_start_matches("controller: ").to_string());
+    let pil: Value = std::fs::read_to_string(out.join(crate::launcher::spawn::PIL_JSON))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    let summary = summary::summary(
+        &ctx,
+        summary::Facts {
+            mode,
+            pil,
+            trace,
+            steps_planned,
+            stats: &stats,
+            log: &log,
+            timing_malformed,
+            plant_wall,
+            sim_s,
+            passed,
+            monitor_trip: monitor_trip.as_deref(),
+            no_steady,
+            report,
+        },
+    );
+    let lat = latencies(&rows, &ctx.floor_us, realtime);
+    let timing = summary::timing(&ctx, &lat, &stats, mode, realtime);
+    summary::write_whole(
+        out,
+        "summary.json",
+        serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
+    )?;
+    summary::write_whole(
+        out,
+        "timing.json",
+        serde_json::to_string_pretty(&timing).unwrap_or_default() + "\n",
+    )?;
+    let plots = crate::plots::write_all(out, &rows, &lat, ctx.scenario.dt);
+    let md = report::markdown(&ctx, &summary, &lat, &plots, monitor_trip.as_deref());
+    summary::write_whole(out, "report.md", md)?;
+    if !ctx.args.quiet {
+        print!("{}", console::short(&summary, &lat, out, ctx.policies));
+    }
+    Ok(RunResult {
+        out: out.to_path_buf(),
+        passed,
+        summary,
+    })
+}

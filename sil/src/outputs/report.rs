@@ -1,0 +1,338 @@
+//! report.md of a SIL run: the run's figures, control and timing tables, conditions and plots,
+//! the policies and their swaps, the operating envelope, and the processor-in-the-loop section.
+use std::fmt::Write as _;
+
+use plant_sim::serve::TimeMode;
+use serde_json::Value;
+
+use super::num;
+use crate::launcher::Collected;
+use crate::stats::Latency;
+
+/// The whole of report.md.
+pub(super) fn markdown(
+    ctx: &Collected,
+    summary: &Value,
+    lat: &[(&str, Latency)],
+    plots: &[String],
+    monitor_trip: Option<&str>,
+) -> String {
+    let mut md = report_md(ctx, summary, lat, plots);
+    md.push_str(&policies_md(ctx, monitor_trip));
+    md.push_str(&envelope_md(&summary["envelope"]));
+    if ctx.args.controller == crate::launcher::ControllerKind::Pil {
+        md.push_str(&pil_md(&summary["pil"], ctx.restarts));
+    }
+    md
+}
+
+/// report.md's PIL section: memory of the part and the cost of a control step on it.
+fn pil_md(pil: &Value, restarts: u32) -> String {
+    let mut md = String::from("\n## Processor in the loop\n\n");
+    if pil.is_null() {
+        md.push_str("The bridge wrote no pil.json (it failed before the firmware booted; see controller.log).\n");
+        return md;
+    }
+    let n = |path: &[&str]| num(pil, path);
+    let kb =
+        |v: Option<f64>| v.map_or_else(|| "?".to_string(), |b| format!("{:.1} KiB", b / 1024.0));
+    let int = |v: Option<f64>| v.map_or_else(|| "?".to_string(), |b| format!("{b:.0}"));
+    let pct = |v: Option<f64>| v.map_or_else(|| "?".to_string(), |b| format!("{b:.2} %"));
+    let _ = writeln!(
+        md,
+        "The control core as firmware on a Cortex-M4F (`{}`), one `Controller::step` per \
+         state over UART0.\n",
+        pil["machine"].as_str().unwrap_or("?")
+    );
+    md.push_str("| memory | bytes | of the part |\n|---|---|---|\n");
+    let _ = writeln!(
+        md,
+        "| flash (text + rodata + data image) | {} ({}) | {} of {} |",
+        int(n(&["flash_bytes"])),
+        kb(n(&["flash_bytes"])),
+        pct(n(&["flash_bytes"])
+            .zip(n(&["flash_limit_bytes"]))
+            .map(|(a, b)| a / b * 100.0)),
+        kb(n(&["flash_limit_bytes"]))
+    );
+    let _ = writeln!(
+        md,
+        "| of which the embedded policies | {} ({}) | |",
+        int(n(&["policy_bytes"])),
+        kb(n(&["policy_bytes"]))
+    );
+    let _ = writeln!(
+        md,
+        "| static RAM (data + bss) | {} ({}) | {} of {} |",
+        int(n(&["static_ram_bytes"])),
+        kb(n(&["static_ram_bytes"])),
+        pct(n(&["static_ram_bytes"])
+            .zip(n(&["ram_limit_bytes"]))
+            .map(|(a, b)| a / b * 100.0)),
+        kb(n(&["ram_limit_bytes"]))
+    );
+    let _ = writeln!(
+        md,
+        "| stack high-water (painted at boot, read after the run; {} of it at boot) | {} ({}) | of {} left for the stack |",
+        int(n(&["stack_high_water_at_boot_bytes"])),
+        int(n(&["stack_high_water_bytes"])),
+        kb(n(&["stack_high_water_bytes"])),
+        kb(n(&["stack_bytes"]))
+    );
+    let _ = writeln!(
+        md,
+        "\n| instructions per control step (`-icount shift=0`, resolution {}) | p50 | p99 | max |\n|---|---|---|---|",
+        int(n(&["instruction_resolution"]))
+    );
+    let _ = writeln!(
+        md,
+        "| instructions | {} | {} | {} |",
+        int(n(&["instructions_per_step", "p50"])),
+        int(n(&["instructions_per_step", "p99"])),
+        int(n(&["instructions_per_step", "max"]))
+    );
+    let _ = writeln!(
+        md,
+        "| share of the {} ms period at {} MHz, one cycle per instruction | {} | {} | {} |",
+        int(n(&["period_ms"])),
+        int(n(&["clock_mhz"])),
+        pct(n(&["period_share_percent", "p50"])),
+        pct(n(&["period_share_percent", "p99"])),
+        pct(n(&["period_share_percent", "max"]))
+    );
+    let target = n(&["share_target_percent"]);
+    let max = n(&["period_share_percent", "max"]);
+    if let (Some(t), Some(m)) = (target, max) {
+        let _ = writeln!(
+            md,
+            "\nTarget: one step <= {t} % of the period; measured max {m:.2} % ({}).",
+            if m <= t { "met" } else { "not met" }
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nLink: {} steps answered, {} timeouts, {} refused answers; bad frames on the target {}, \
+         on the bridge {}; bridge restarts {restarts}.",
+        int(n(&["steps_answered"])),
+        int(n(&["timeouts"])),
+        int(n(&["refused_answers"])),
+        pil["bad_frames_target"],
+        pil["bad_frames_bridge"]
+    );
+    md
+}
+
+/// report.md's sections on the policies: what flew from the start, the swaps, the monitor.
+fn policies_md(ctx: &Collected, monitor_trip: Option<&str>) -> String {
+    let mut md = String::from("\n## Policies\n\n");
+    let plan = ctx.policies;
+    if plan.pd_only {
+        md.push_str("PD baseline only (`--pd-only`): no policies, no swap service.\n");
+    } else {
+        md.push_str("| level | file | hash | source |\n|---|---|---|---|\n");
+        for (name, p) in [("tether", &plan.tether), ("satellite", &plan.satellite)] {
+            match p {
+                Some(p) => {
+                    let _ = writeln!(
+                        md,
+                        "| {name} | {} | {:08x} | {} |",
+                        crate::launcher::shown(&p.file),
+                        p.hash,
+                        p.source
+                    );
+                }
+                None => {
+                    let _ = writeln!(md, "| {name} | none (PD alone) | | |");
+                }
+            }
+        }
+        let _ = writeln!(
+            md,
+            "\nThe trace's `policy` column starts at {:08x}.",
+            plan.pair_hash()
+        );
+    }
+    for n in &plan.notes {
+        let _ = writeln!(md, "- {n}");
+    }
+    if !ctx.policy_swaps.is_empty() {
+        md.push_str("\n## Policy swaps\n\n| at t [s] | at step | file | hash | source | outcome | reason |\n|---|---|---|---|---|---|---|\n");
+        for s in ctx.policy_swaps {
+            let text = |k: &str| s[k].as_str().unwrap_or("").to_string();
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} |",
+                s["at_s"],
+                s["at_step"],
+                text("file"),
+                text("hash"),
+                text("source"),
+                text("outcome"),
+                text("reason")
+            );
+        }
+    }
+    if let Some(t) = monitor_trip {
+        let _ = writeln!(md, "\n## Safety monitor\n\n{t}");
+    }
+    md
+}
+
+/// The report's envelope section: when the learned terms left the states they were trained
+/// on and PD flew alone (nothing when they never did).
+fn envelope_md(e: &Value) -> String {
+    let (t, s) = (
+        e["tether_steps_outside"].as_u64().unwrap_or(0),
+        e["satellite_steps_outside"].as_u64().unwrap_or(0),
+    );
+    if t == 0 && s == 0 {
+        return String::new();
+    }
+    let mut md = format!(
+        "\n## Operating envelope\n\nThe learned terms flew only inside the states their \
+         policies were trained on; outside, PD flew that level alone. Steps outside: tether \
+         {t}, satellite {s}.\n"
+    );
+    if let Some(first) = e["first_exit"].as_str() {
+        let _ = writeln!(md, "\nFirst exit: {first}");
+    }
+    md
+}
+
+fn report_md(
+    ctx: &Collected,
+    summary: &Value,
+    lat: &[(&str, Latency)],
+    plots: &[String],
+) -> String {
+    let mut s = String::new();
+    let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
+    let _ = writeln!(
+        s,
+        "# SIL run: {} ({})\n",
+        ctx.scenario.name,
+        g("mode").as_str().unwrap_or("?")
+    );
+    let _ = writeln!(
+        s,
+        "Result: **{}**\n",
+        if g("passed").as_bool() == Some(true) {
+            "passed"
+        } else {
+            "FAILED"
+        }
+    );
+    for f in g("failures").as_array().into_iter().flatten() {
+        let _ = writeln!(s, "- {}", f.as_str().unwrap_or("?"));
+    }
+    let _ = writeln!(s, "\n| figure | value |\n|---|---|");
+    for k in [
+        "steps",
+        "steps_planned",
+        "wall_s",
+        "plant_loop_wall_s",
+        "speedup_vs_realtime",
+        "controller_restarts",
+        "missed_commands",
+        "late_commands",
+        "rejected_commands",
+        "unexpected_commands",
+        "safe_mode_steps",
+        "sequence_gaps",
+        "republished_states",
+        "deadline_misses",
+        "non_finite_trace_values",
+    ] {
+        let _ = writeln!(s, "| {k} | {} |", g(k));
+    }
+    if let Some(r) = summary.get("report").filter(|r| !r.is_null()) {
+        let _ = writeln!(
+            s,
+            "\n## Control figures (t >= settle_time = {} s)\n",
+            ctx.scenario.settle_time
+        );
+        if let Some(why) = summary["steady_state"]["reason"].as_str() {
+            let _ = writeln!(s, "Steady-state figures {why}.\n");
+        }
+        let _ = writeln!(s, "| figure | value |\n|---|---|");
+        for (name, path, unit) in [
+            (
+                "position error max",
+                &["position_error", "ss_max_abs"][..],
+                "m",
+            ),
+            (
+                "velocity error max",
+                &["velocity_error", "ss_max_abs"][..],
+                "m/s",
+            ),
+            (
+                "tether length error max",
+                &["tether_length_error", "ss_max_abs"][..],
+                "m",
+            ),
+            (
+                "reel speed error max",
+                &["reel_speed_error", "ss_max_abs"][..],
+                "m/s",
+            ),
+            ("peak tension (all t)", &["peak_tension"][..], "N"),
+            ("peak thrust (all t)", &["peak_thrust"][..], "m/s^2"),
+            ("peak voltage (all t)", &["peak_voltage"][..], "V"),
+            ("ISV (Eq. 63)", &["isv"][..], "m^2/s^3"),
+        ] {
+            let _ = match num(r, path) {
+                Some(v) => writeln!(s, "| {name} | {v:.6} {unit} |"),
+                None => writeln!(s, "| {name} | not available |"),
+            };
+        }
+    }
+    let _ = writeln!(s, "\n## Timing [us]\n\n| latency | count | min | p50 | p99 | p99.9 | max |\n|---|---|---|---|---|---|---|");
+    let lockstep = ctx.args.mode == TimeMode::Lockstep;
+    for (name, l) in lat {
+        let _ = if l.count > 0 {
+            writeln!(
+                s,
+                "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                l.count, l.min, l.p50, l.p99, l.p999, l.max
+            )
+        } else if *name == "machine_floor_us" && lockstep {
+            writeln!(s, "| {name} | not measured in lockstep | | | | | |")
+        } else {
+            writeln!(s, "| {name} | no samples | | | | | |")
+        };
+    }
+    let c = &ctx.conditions;
+    let _ = writeln!(s, "\n## Conditions\n");
+    let _ = writeln!(
+        s,
+        "- kernel {}, {} CPUs online, load average {}",
+        c.kernel, c.cpus_online, c.load_average
+    );
+    let _ = writeln!(
+        s,
+        "- plant {} {} on CPUs {:?}; controller {} {} on CPUs {:?}; wait: {}",
+        c.plant_scheduling.0,
+        c.plant_scheduling.1,
+        c.plant_cpus,
+        c.controller_scheduling.0,
+        c.controller_scheduling.1,
+        c.controller_cpus,
+        c.wait
+    );
+    let _ = writeln!(
+        s,
+        "- --rt requested: {}; mlockall: {}",
+        c.rt_requested, c.mlockall
+    );
+    for r in &c.refused {
+        let _ = writeln!(s, "- refused by the OS: {r}");
+    }
+    if !plots.is_empty() {
+        let _ = writeln!(s, "\n## Plots\n");
+        for p in plots {
+            let _ = writeln!(s, "![{p}]({p})");
+        }
+    }
+    s
+}

@@ -1,0 +1,170 @@
+//! The JSON files of a SIL run: summary.json (what ran and how it went) and timing.json (the
+//! latency figures and the run's conditions), each written whole or not at all.
+use std::path::Path;
+
+use serde_json::{json, Value};
+
+use super::trace::TraceCheck;
+use crate::launcher::{Collected, LaunchError};
+use crate::stats::Latency;
+
+/// What [`super::write_all`] read back from the run's files and judged, for summary.json.
+pub(super) struct Facts<'a> {
+    /// `lockstep` or `realtime`.
+    pub mode: &'static str,
+    /// pil.json of a `--controller pil` run (null otherwise).
+    pub pil: Value,
+    pub trace: TraceCheck,
+    pub steps_planned: u64,
+    /// plant.json's `stats`.
+    pub stats: &'a Value,
+    /// controller.log.
+    pub log: &'a str,
+    pub timing_malformed: usize,
+    pub plant_wall: Option<f64>,
+    /// Simulated time the trace reached [s].
+    pub sim_s: f64,
+    pub passed: bool,
+    pub monitor_trip: Option<&'a str>,
+    /// Why the run has no steady-state figures, if it has none.
+    pub no_steady: Option<String>,
+    /// plant.json's `report` (steady-state figures null without a steady state).
+    pub report: Value,
+}
+
+/// The figure `k` of plant.json's `stats`, null when the plant did not report it.
+pub(super) fn stat(stats: &Value, k: &str) -> Value {
+    stats.get(k).cloned().unwrap_or(Value::Null)
+}
+
+/// summary.json.
+pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
+    let Facts {
+        mode,
+        pil,
+        trace,
+        steps_planned,
+        stats,
+        log,
+        timing_malformed,
+        plant_wall,
+        sim_s,
+        passed,
+        monitor_trip,
+        no_steady,
+        report,
+    } = facts;
+    let stat = |k: &str| stat(stats, k);
+    json!({
+        "mode": mode,
+        "controller": ctx.args.controller.name(),
+        "pil": pil,
+        "scenario": ctx.scenario.name,
+        "scenario_file": ctx.scenario_path.map(|p| p.display().to_string()),
+        "prefix": ctx.prefix,
+        "steps": trace.rows,
+        "steps_planned": steps_planned,
+        "controller_restarts": ctx.restarts,
+        "controller_exits": ctx.controller_events,
+        "missed_commands": stat("missed_commands"),
+        "late_commands": stat("late_commands"),
+        "rejected_commands": stat("rejected_commands"),
+        "unexpected_commands": stat("unexpected_commands"),
+        "envelope": {
+            "tether_steps_outside": trace.tether_outside,
+            "satellite_steps_outside": trace.satellite_outside,
+            "first_exit_step": trace.first_outside_step,
+            "first_exit": log
+                .lines()
+                .find(|l| l.contains("envelope: first exit"))
+                .map(|l| l.trim_start_matches("controller: envelope: first exit at ").to_string()),
+        },
+        "safe_mode_steps": stat("safe_mode_steps"),
+        "safe_mode_entries": stat("safe_mode_entries"),
+        "sequence_gaps": stat("sequence_gaps"),
+        "republished_states": stat("republished_states"),
+        "deadline_misses": stat("deadline_misses"),
+        "stopped_by_signal": stat("stopped_by_signal"),
+        "trace_rows": trace.rows,
+        "trace_safe_mode_rows": trace.safe_rows,
+        "non_finite_trace_values": trace.non_finite,
+        "trace_malformed_lines": trace.malformed,
+        "timing_malformed_lines": timing_malformed,
+        "wall_s": ctx.wall_s,
+        "plant_loop_wall_s": plant_wall,
+        "speedup_vs_realtime": plant_wall.map(|w| sim_s / w),
+        "passed": passed,
+        "failures": ctx.failures,
+        "pass_criteria": {
+            "max_position_error": ctx.scenario.pass.max_position_error,
+            "max_tether_length_error": ctx.scenario.pass.max_tether_length_error,
+            "max_peak_tension": ctx.scenario.pass.max_peak_tension,
+            "max_missed_commands": ctx.scenario.pass.max_missed_commands,
+            "max_safe_mode_steps": ctx.scenario.pass.max_safe_mode_steps,
+        },
+        "policies": ctx.policies.to_json(),
+        "policy_swaps": ctx.policy_swaps,
+        "monitor_trip": monitor_trip,
+        "steady_state": {
+            "available": no_steady.is_none(),
+            "reason": no_steady,
+        },
+        "report": report,
+    })
+}
+
+/// timing.json: every latency's figures, the misses, the machine floor's method and the run's
+/// conditions.
+pub(super) fn timing(
+    ctx: &Collected,
+    lat: &[(&str, Latency)],
+    stats: &Value,
+    mode: &str,
+    realtime: bool,
+) -> Value {
+    let stat = |k: &str| stat(stats, k);
+    let mut timing = serde_json::Map::new();
+    for (name, l) in lat {
+        timing.insert(
+            name.to_string(),
+            serde_json::to_value(l).unwrap_or(Value::Null),
+        );
+    }
+    timing.insert("deadline_misses".into(), stat("deadline_misses"));
+    timing.insert("missed_commands".into(), stat("missed_commands"));
+    timing.insert("late_commands".into(), stat("late_commands"));
+    timing.insert("mode".into(), json!(mode));
+    timing.insert(
+        "machine_floor_method".into(),
+        json!(if realtime {
+            "a thread at the pair's scheduling (SCHED_FIFO 80 with --rt) and CPU sleeping to \
+             absolute 1 ms deadlines on CLOCK_MONOTONIC (clock_nanosleep TIMER_ABSTIME), its \
+             wake-up lateness, as cyclictest measures; taken during this run"
+        } else {
+            "not measured in lockstep"
+        }),
+    );
+    timing.insert(
+        "conditions".into(),
+        serde_json::to_value(&ctx.conditions).unwrap_or(Value::Null),
+    );
+    Value::Object(timing)
+}
+
+/// Writes `text` to `out/name` whole or not at all (a full disk leaves no empty summary.json
+/// behind): into a temporary file, synced, then renamed over the name.
+pub(super) fn write_whole(out: &Path, name: &str, text: String) -> Result<(), LaunchError> {
+    let p = out.join(name);
+    let tmp = out.join(format!(".{name}.tmp"));
+    let r = (|| {
+        use std::io::Write as _;
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(text.as_bytes())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, &p)
+    })();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r.map_err(|e| LaunchError::io("write", p.display(), e))
+}
