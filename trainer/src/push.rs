@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use controller::swap::{push_policy, SwapError};
-use msgs::policy::PolicyAck;
+use msgs::ipc::swap::PolicyAck;
 
 /// How long a push waits for the controller's acknowledgement (it activates between two
 /// steps; a realtime SIL steps every 10 ms, a lockstep one faster).

@@ -3,7 +3,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::service::port_factory::PortFactory as _;
 use msgs::ipc as link;
-use msgs::policy::PolicyAck;
+use msgs::ipc::swap::PolicyAck;
 
 use super::{SwapError, MAX_REQUEST_LEN};
 
@@ -22,7 +22,7 @@ pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<Polic
     let start = std::time::Instant::now();
     // A flood of senders can fill the service's node table for a moment: wait for a place.
     let service = loop {
-        match link::policy_service(&node, prefix) {
+        match link::swap::policy_service(&node, prefix) {
             Err(link::LinkError::Ipc { detail, .. })
                 if detail.contains("ExceedsMaxNumberOfNodes") && start.elapsed() < timeout =>
             {

@@ -7,7 +7,7 @@
 //! observations) into an inactive buffer, then hands it to the control thread over a bounded
 //! channel. The control loop's [`BetweenSteps`](crate::shell::run::BetweenSteps) hook ([`SwapHook`]) activates it between two
 //! steps (never inside one, never blocking: a `try_recv` and a pointer swap) and hands the
-//! displaced buffer back. The loader then acknowledges the sender with a [`PolicyAck`](msgs::policy::PolicyAck)
+//! displaced buffer back. The loader then acknowledges the sender with a [`PolicyAck`](msgs::ipc::swap::PolicyAck)
 //! (accepted at step k, or rejected with the reason) and records the outcome
 //! ([`SwapRecord`]). A rejected policy never reaches the control thread: the active one keeps
 //! running and no step is missed.
@@ -24,10 +24,10 @@ pub mod service;
 pub mod store;
 
 pub use client::push_policy;
-pub use msgs::ipc::policy_service_name as service_name;
+pub use msgs::ipc::swap::policy_service_name as service_name;
+pub use msgs::ipc::swap::MAX_POLICY_REQUEST_LEN as MAX_REQUEST_LEN;
 /// Kept at its old path; the watch lives with the transport now.
 pub use msgs::ipc::PlantClock;
-pub use msgs::ipc::MAX_POLICY_REQUEST_LEN as MAX_REQUEST_LEN;
 pub use record::SwapRecord;
 pub use service::{SwapHook, SwapService};
 pub use store::{resume_from_store, store_path, stored_policy};

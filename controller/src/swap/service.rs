@@ -7,7 +7,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use msgs::ipc as link;
-use msgs::policy::{self, PolicyAck, Role};
+use msgs::ipc::swap::PolicyAck;
+use msgs::policy::{self, Role};
 
 use super::record::SwapRecord;
 use super::store::store_policy;
@@ -241,7 +242,7 @@ fn loader(
 ) {
     let setup = (|| {
         let node = link::aux_node(prefix, "policy-loader")?;
-        let service = link::policy_service(&node, prefix)?;
+        let service = link::swap::policy_service(&node, prefix)?;
         let server = service
             .server_builder()
             .create()

@@ -6,8 +6,8 @@
 //!   controller -> plant): each name carries a publish-subscribe service (the message) and an
 //!   event service (the wake-up that follows every send), opened by [`plant_ports`] and
 //!   [`controller_ports`];
-//! - `<prefix>/policy` (a policy file as `[u8]`, answered by a [`PolicyAck`]): the
-//!   request-response service of a policy swap, opened by [`policy_service`] for the
+//! - `<prefix>/policy` (a policy file as `[u8]`, answered by a [`swap::PolicyAck`]): the
+//!   request-response service of a policy swap, opened by [`swap::policy_service`] for the
 //!   controller's loader (the server) and every sender (the clients);
 //! - a read-only watch of `<prefix>/state` by a third party ([`PlantClock`]).
 //!
@@ -27,7 +27,6 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::policy::{self, PolicyAck};
 use crate::{Command, State};
 
 pub mod clock;
@@ -544,17 +543,8 @@ pub fn send<T: Copy + std::fmt::Debug + ZeroCopySend>(
     Ok(())
 }
 
-/// The service name of the policy swap of run `prefix`.
-pub fn policy_service_name(prefix: &str) -> String {
-    format!("{prefix}/policy")
-}
-
-/// Largest request a sender may make: a policy file of the largest capacity, with room.
-pub const MAX_POLICY_REQUEST_LEN: usize = 4 * policy::Role::Satellite.param_capacity() + 16 * 1024;
-
-/// The request-response service of a policy swap: a policy file in, a [`PolicyAck`] out.
-pub type PolicyService =
-    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, [u8], (), PolicyAck, ()>;
+// The policy swap of a run (`<prefix>/policy`): its service and its reply.
+pub mod swap;
 
 /// Creates a helper node `<prefix>/<who>` of the run `prefix` (a policy loader, a sender, a
 /// watcher). It leaves signals to its process, unlike the plant's and the controller's node.
@@ -569,27 +559,6 @@ pub fn aux_node(prefix: &str, who: &str) -> Result<Node<Ipc>, LinkError> {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>(),
         format!("create the node {name:?}")
-    ))
-}
-
-/// Opens (or creates) `<prefix>/policy` with the settings both sides use.
-pub fn policy_service(node: &Node<Ipc>, prefix: &str) -> Result<PolicyService, LinkError> {
-    let name = policy_service_name(prefix);
-    let sn: ServiceName = ipc_try!(
-        name.as_str().try_into(),
-        format!("name the service {name:?}")
-    );
-    Ok(ipc_try!(
-        node.service_builder(&sn)
-            .request_response::<[u8], PolicyAck>()
-            // Senders beyond these wait for a free place (`controller::swap::push_policy`).
-            .max_nodes(64)
-            .max_clients(32)
-            .max_servers(1)
-            .max_active_requests_per_client(1)
-            .max_response_buffer_size(1)
-            .open_or_create(),
-        format!("open the service {name:?}")
     ))
 }
 
