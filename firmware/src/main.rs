@@ -2,7 +2,7 @@
 //!
 //! At boot it paints the stack, decodes the two policy files embedded at build time (see
 //! build.rs) with the same `msgs::policy` decoder and `Mlp::load` checks as the std
-//! controller, and activates them. Then it answers frames from UART0 (`msgs::link`): each
+//! controller, and activates them. Then it answers frames from UART0 (`msgs::frame`): each
 //! state with exactly one `Controller::step` and the command it computed, each request with a
 //! report. A refused frame and a state the core refuses (non-finite) are answered by nothing.
 //!
@@ -20,7 +20,7 @@ use controller::core::policy::{Held, Mlp, SatelliteMlpOf, TetherMlpOf};
 use controller::core::AnyPolicy;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use cortex_m_rt::entry;
-use msgs::link::{self, CommandFrame, Decoder, Frame, Report, Request, MAX_FRAME};
+use msgs::frame::{self, CommandFrame, Decoder, Frame, Report, Request, MAX_FRAME};
 use msgs::policy::{decode_for, heapless, Role};
 use msgs::Command;
 
@@ -44,7 +44,7 @@ static mut SATELLITE_BUF: [f32; SATELLITE_CAPACITY] = [0.0; SATELLITE_CAPACITY];
 type Ctl = Controller<TETHER_CAPACITY, SATELLITE_CAPACITY>;
 type Tether = TetherMlpOf<TETHER_CAPACITY>;
 type Satellite = SatelliteMlpOf<SATELLITE_CAPACITY>;
-type Text = heapless::String<{ link::REPORT_TEXT_LEN }>;
+type Text = heapless::String<{ frame::REPORT_TEXT_LEN }>;
 
 #[entry]
 fn main() -> ! {
@@ -131,7 +131,7 @@ fn main() -> ! {
                 continue;
             }
         };
-        if let Ok(n) = link::encode(&reply, &mut out) {
+        if let Ok(n) = frame::encode(&reply, &mut out) {
             board::uart_write(&out[..n]);
         }
     }

@@ -14,9 +14,9 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+pub mod frame;
 #[cfg(feature = "ipc")]
 pub mod ipc;
-pub mod link;
 pub mod policy;
 
 #[cfg(feature = "ipc")]

@@ -12,9 +12,9 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use msgs::frame::{BadFrames, Report, Request};
 use msgs::ipc::clock::monotonic_ns;
 use msgs::ipc::{self as transport, PeerState, Role, WaitMode};
-use msgs::link::{BadFrames, Report, Request};
 use msgs::{state_flags, Command};
 use serde::Serialize;
 

@@ -1,5 +1,5 @@
 //! Processor-in-the-loop: the ttfs control core as firmware on a Cortex-M4F under QEMU
-//! (`firmware/`, machine `mps2-an386`), reached over its UART with the `msgs::link` frames.
+//! (`firmware/`, machine `mps2-an386`), reached over its UART in the frames of `msgs::frame`.
 //!
 //! - [`target`]: starts QEMU (`-icount shift=0`, UART0 on a fresh unix socket), exchanges
 //!   states for commands with a timeout, kills QEMU on drop.

@@ -6,7 +6,7 @@ use std::process::{Child, Command as Process, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-use msgs::link::{
+use msgs::frame::{
     self, BadFrames, CommandFrame, Decoder, Frame, FrameError, Report, Request, StateFrame,
     MAX_FRAME,
 };
@@ -286,7 +286,7 @@ impl Target {
         wanted: impl Fn(&Frame) -> bool,
     ) -> Result<Frame, LinkError> {
         let mut out = [0u8; MAX_FRAME];
-        let n = link::encode(frame, &mut out).map_err(|e| {
+        let n = frame::encode(frame, &mut out).map_err(|e| {
             LinkError::Io(io::Error::new(io::ErrorKind::InvalidInput, e.to_string()))
         })?;
         self.stream.write_all(&out[..n]).map_err(io_error)?;

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
-use msgs::link::Request;
+use msgs::frame::Request;
 use msgs::{Command, State};
 use pil::figures::{period_share_percent, Percentiles};
 use pil::{Target, TargetConfig};

@@ -7,7 +7,7 @@ use msgs::{state_flags, Command};
 
 use msgs::ipc::clock::monotonic_ns;
 pub use msgs::ipc::WaitMode;
-use msgs::ipc::{self as link, LinkError, PeerState, Role};
+use msgs::ipc::{self, LinkError, PeerState, Role};
 
 use crate::{Controller, StepError};
 
@@ -155,9 +155,9 @@ pub fn run(
     config: &RunConfig,
     hook: &mut impl BetweenSteps,
 ) -> Result<RunStats, RunError> {
-    link::check_prefix(&config.prefix)?;
-    let node = link::node(&config.prefix, Role::Controller)?;
-    let ports = link::controller_ports(&node, &config.prefix)?;
+    ipc::check_prefix(&config.prefix)?;
+    let node = ipc::node(&config.prefix, Role::Controller)?;
+    let ports = ipc::controller_ports(&node, &config.prefix)?;
     // Installs iceoryx2's SIGTERM/SIGINT capture now, so a signal during the run is seen.
     if node.wait(Duration::ZERO).is_err() {
         return Ok(RunStats {
@@ -176,9 +176,9 @@ pub fn run(
         last_step: None,
     };
     let stale_ns = config.stale_after.as_nanos() as u64;
-    let mut waiter = link::StateWaiter::new(config.wait, config.check_every);
+    let mut waiter = ipc::StateWaiter::new(config.wait, config.check_every);
     let mut command = Command::ZERO;
-    let finish = |mut stats: RunStats, waiter: &link::StateWaiter, outcome| {
+    let finish = |mut stats: RunStats, waiter: &ipc::StateWaiter, outcome| {
         stats.outcome = outcome;
         stats.skipped_states = waiter.skipped_states;
         stats.stale_states = waiter.stale_states;
@@ -188,9 +188,9 @@ pub fn run(
     loop {
         hook.between_steps(controller);
         match waiter.poll(&node, &ports)? {
-            link::Next::Idle => {}
-            link::Next::Stop => return Ok(finish(stats, &waiter, Outcome::Stopped)),
-            link::Next::State(state) => {
+            ipc::Next::Idle => {}
+            ipc::Next::Stop => return Ok(finish(stats, &waiter, Outcome::Stopped)),
+            ipc::Next::State(state) => {
                 let received_ns = monotonic_ns();
                 controller
                     .step(&state, &mut command)
@@ -203,7 +203,7 @@ pub fn run(
                 command.received_ns = received_ns;
                 command.compute_ns = done_ns - received_ns;
                 command.published_ns = monotonic_ns();
-                link::send(&ports.command, command)?;
+                ipc::send(&ports.command, command)?;
                 if config.wait == WaitMode::Event {
                     ports
                         .command_event
@@ -220,9 +220,9 @@ pub fn run(
                 }
             }
             // The link was silent for a check period: the plant's health.
-            link::Next::Check { silent_ns } => {
+            ipc::Next::Check { silent_ns } => {
                 let last_step = waiter.last_step();
-                let peer = link::peer_state(&config.prefix, Role::Plant)?;
+                let peer = ipc::peer_state(&config.prefix, Role::Plant)?;
                 let vanished = match peer {
                     PeerState::Dead => true,
                     PeerState::Absent => last_step.is_some(),
@@ -258,9 +258,9 @@ mod tests {
     }
 
     /// Plays the plant for `run` in this thread: publish a state, take its answer.
-    fn exchange(ports: &link::PlantPorts, state: State) -> Command {
+    fn exchange(ports: &ipc::PlantPorts, state: State) -> Command {
         let start = monotonic_ns();
-        link::send(&ports.state, state).unwrap();
+        ipc::send(&ports.state, state).unwrap();
         ports.state_event.notify().unwrap();
         loop {
             if let Some(c) = ports.command.receive().unwrap() {
@@ -281,8 +281,8 @@ mod tests {
     #[test]
     fn run_answers_each_state_with_the_core_s_command_and_swaps_only_between_steps() {
         let prefix = format!("ttfs-unit-{}-run", std::process::id());
-        let node = link::node(&prefix, Role::Plant).unwrap();
-        let ports = link::plant_ports(&node, &prefix).unwrap();
+        let node = ipc::node(&prefix, Role::Plant).unwrap();
+        let ports = ipc::plant_ports(&node, &prefix).unwrap();
         let p = prefix.clone();
         let served = std::thread::spawn(move || {
             let mut controller = Controller::new(config(Mode::Pd));

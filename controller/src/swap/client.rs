@@ -2,7 +2,7 @@
 use std::time::{Duration, Instant};
 
 use iceoryx2::service::port_factory::PortFactory as _;
-use msgs::ipc as link;
+use msgs::ipc;
 use msgs::ipc::swap::PolicyAck;
 
 use super::{SwapError, MAX_REQUEST_LEN};
@@ -17,13 +17,13 @@ pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<Polic
             file.len()
         )));
     }
-    let who = format!("push-policy-{}-{}", std::process::id(), link::unique());
-    let node = link::aux_node(prefix, &who)?;
+    let who = format!("push-policy-{}-{}", std::process::id(), ipc::unique());
+    let node = ipc::aux_node(prefix, &who)?;
     let start = std::time::Instant::now();
     // A flood of senders can fill the service's node table for a moment: wait for a place.
     let service = loop {
-        match link::swap::policy_service(&node, prefix) {
-            Err(link::LinkError::Ipc { detail, .. })
+        match ipc::swap::policy_service(&node, prefix) {
+            Err(ipc::LinkError::Ipc { detail, .. })
                 if detail.contains("ExceedsMaxNumberOfNodes") && start.elapsed() < timeout =>
             {
                 std::thread::sleep(Duration::from_millis(5));

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use msgs::ipc as link;
+use msgs::ipc;
 use msgs::ipc::swap::PolicyAck;
 use msgs::policy::{self, Role};
 
@@ -241,8 +241,8 @@ fn loader(
     store: Option<std::path::PathBuf>,
 ) {
     let setup = (|| {
-        let node = link::aux_node(prefix, "policy-loader")?;
-        let service = link::swap::policy_service(&node, prefix)?;
+        let node = ipc::aux_node(prefix, "policy-loader")?;
+        let service = ipc::swap::policy_service(&node, prefix)?;
         let server = service
             .server_builder()
             .create()

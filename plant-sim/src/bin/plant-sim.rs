@@ -262,7 +262,7 @@ mod serve_cmd {
     use std::path::PathBuf;
     use std::time::Duration;
 
-    use msgs::ipc::{self as link, WaitMode};
+    use msgs::ipc::{self, WaitMode};
     use plant_sim::serve::{serve, ServeConfig, TimeMode};
     use plant_sim::{Recorder, Scenario};
 
@@ -295,7 +295,7 @@ mod serve_cmd {
     }
 
     pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
-        link::quiet_logs();
+        ipc::quiet_logs();
         let mut scenario = match &args.scenario {
             Some(p) => Scenario::load(p)?,
             None => Scenario {

@@ -15,7 +15,7 @@ use std::time::Duration;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::ListenerWaitError;
 use msgs::ipc::clock::{monotonic_ns, sleep_until_ns};
-use msgs::ipc::{self as link, LinkError, PlantPorts, Role, WaitMode};
+use msgs::ipc::{self, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
 use serde::Serialize;
 
@@ -177,7 +177,7 @@ pub use crate::timing::TIMING_HEADER;
 use crate::timing::{Applied, TimingRow};
 
 struct Link {
-    node: Node<link::Ipc>,
+    node: Node<ipc::Ipc>,
     ports: PlantPorts,
     wait: WaitMode,
     /// A wait was cut short by SIGTERM/SIGINT.
@@ -187,7 +187,7 @@ struct Link {
 impl Link {
     fn publish(&self, state: &mut State) -> Result<(), ServeError> {
         state.published_ns = monotonic_ns();
-        link::send(&self.ports.state, *state)?;
+        ipc::send(&self.ports.state, *state)?;
         if self.wait == WaitMode::Event {
             self.ports
                 .state_event
@@ -232,8 +232,8 @@ pub fn serve<W: Write, T: Write>(
     recorder: &mut Recorder<W>,
     timing: &mut T,
 ) -> Result<ServeStats, ServeError> {
-    let node = link::node(&config.prefix, Role::Plant)?;
-    let ports = link::plant_ports(&node, &config.prefix)?;
+    let node = ipc::node(&config.prefix, Role::Plant)?;
+    let ports = ipc::plant_ports(&node, &config.prefix)?;
     let link = Link {
         node,
         ports,

@@ -8,7 +8,7 @@ use controller::policy_cli::read_policy_file;
 use controller::shell::run::{run, NoSwap, Outcome, RunConfig};
 use controller::swap::SwapService;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
-use msgs::ipc as link;
+use msgs::ipc;
 use msgs::ipc::WaitMode;
 
 #[derive(clap::Args)]
@@ -118,7 +118,7 @@ fn finite(name: &str, v: &[f64], n: usize) -> Result<(), String> {
 }
 
 pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
-    link::quiet_logs();
+    ipc::quiet_logs();
     let gains = match &args.gains {
         Some(g) => {
             finite("gains", g, 4)?;
