@@ -11,7 +11,7 @@ use controller::core::policy::TetherMlp;
 use controller::core::AnyPolicy;
 use controller::policy_cli::{init_policy, InitOptions};
 use controller::shell::run::BetweenSteps;
-use controller::swap::SwapService;
+use controller::swap::service::SwapService;
 use controller::{Controller, ControllerConfig, Gains, Mode, Reference, ReferenceParams};
 use msgs::policy::{pair_hash, Role};
 use msgs::{Command, State};

@@ -1,5 +1,5 @@
 //! The firmware under QEMU flies 2 s of the default deployment with the shipped policies,
-//! in-process against the plant (`plant_sim::Simulation` <-> QEMU), and agrees with the same
+//! in-process against the plant (`plant_sim::plant::simulation::Simulation` <-> QEMU), and agrees with the same
 //! run on the host's control core; PD only, it agrees bit for bit.
 //!
 //! Skipped, with a message, only when `qemu-system-arm` is not installed (`.ci/run` installs
@@ -13,8 +13,9 @@ use msgs::frame::Request;
 use msgs::{Command, State};
 use pil::figures::{period_share_percent, Percentiles};
 use pil::{Target, TargetConfig};
-use plant_sim::trace::Row;
-use plant_sim::{Scenario, Simulation};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::trace::Row;
+use plant_sim::plant::simulation::Simulation;
 
 fn repo(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)

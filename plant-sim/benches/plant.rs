@@ -4,8 +4,10 @@ use std::hint::black_box;
 
 use controller::Controller;
 use criterion::{criterion_group, criterion_main, Criterion};
-use plant_sim::integrate::rk4_step;
-use plant_sim::{run_in_process, Input, Recorder, Scenario};
+use plant_sim::closed_loop::runner::{run_in_process, Recorder};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::plant::dynamics::Input;
+use plant_sim::plant::integrate::rk4_step;
 
 fn benches(c: &mut Criterion) {
     let s = Scenario::default();

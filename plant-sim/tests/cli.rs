@@ -3,8 +3,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use controller::Controller;
-use plant_sim::trace::{TraceFile, EXTRA_COLUMNS, REQUIRED_COLUMNS};
-use plant_sim::{Scenario, Simulation};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::trace::{TraceFile, EXTRA_COLUMNS, REQUIRED_COLUMNS};
+use plant_sim::plant::simulation::Simulation;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_plant-sim"))

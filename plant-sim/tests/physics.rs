@@ -1,8 +1,11 @@
 //! Physics tests of the plant: each one fails if an equation of MODEL.md is implemented wrong.
 use controller::{Reference, ReferenceParams};
 use msgs::{STATE_DIM, TETHER_ENDS};
-use plant_sim::integrate::rk4_step;
-use plant_sim::{report_of, Input, Params, Plant, Scenario, Switches};
+use plant_sim::closed_loop::runner::report_of;
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::plant::dynamics::{Input, Plant, Switches};
+use plant_sim::plant::integrate::rk4_step;
+use plant_sim::plant::params::Params;
 
 /// Orbit terms, both disturbances and control off: only the tethers act.
 fn isolated_plant() -> Plant {
@@ -238,7 +241,7 @@ fn the_same_scenario_gives_bit_identical_results() {
 #[test]
 fn a_simulation_restarted_at_step_k_continues_the_full_run_exactly() {
     use controller::Controller;
-    use plant_sim::Simulation;
+    use plant_sim::plant::simulation::Simulation;
     let s = Scenario::default();
     let mut full = Simulation::new(s.clone());
     let mut c = Controller::new(s.controller_config());

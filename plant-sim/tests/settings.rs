@@ -1,8 +1,9 @@
 //! `[sensors]` and `[actuators]`: the controller sees a noisy state, the plant clips commands,
 //! the trace and the report keep the truth and the applied command.
 use controller::Controller;
-use plant_sim::trace::TraceFile;
-use plant_sim::{report_of, run_in_process, Recorder, Scenario};
+use plant_sim::closed_loop::runner::{report_of, run_in_process, Recorder};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::trace::TraceFile;
 
 fn scenario(extra: &str) -> Scenario {
     Scenario::from_toml_str(&format!("duration = 20.0\n{extra}"), "t.toml").unwrap()

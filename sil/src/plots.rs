@@ -9,8 +9,8 @@ use plotters::prelude::*;
 
 use crate::launcher::TimingRow;
 use crate::stats::{Latency, BIN_EDGES_US};
-use plant_sim::timing::Applied;
-use plant_sim::trace::TraceFile;
+use plant_sim::closed_loop::timing::Applied;
+use plant_sim::closed_loop::trace::TraceFile;
 
 type DynErr = Box<dyn std::error::Error>;
 

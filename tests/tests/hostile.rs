@@ -6,7 +6,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use common::*;
-use plant_sim::timing::Applied;
+use plant_sim::closed_loop::timing::Applied;
 
 const WATCHDOG: Duration = Duration::from_secs(60);
 

@@ -4,7 +4,7 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use plant_sim::trace::TraceFile;
+use plant_sim::closed_loop::trace::TraceFile;
 
 const WATCHDOG: Duration = Duration::from_secs(120);
 

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use common::*;
-use plant_sim::trace::TraceFile;
+use plant_sim::closed_loop::trace::TraceFile;
 
 const WATCHDOG: Duration = Duration::from_secs(300);
 

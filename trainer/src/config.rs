@@ -4,7 +4,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use msgs::policy::Law;
-use plant_sim::Scenario;
+use plant_sim::closed_loop::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
 use crate::env::{EnvConfig, LevelKind};
@@ -465,7 +465,7 @@ mod tests {
     #[test]
     fn the_tether_start_is_the_ramps_feed_forward_voltage() {
         let s = Scenario::default();
-        let p = plant_sim::Params::default();
+        let p = plant_sim::plant::params::Params::default();
         let ff = s.reference_params().a * p.ke / p.drum;
         assert!((ff - 5.5).abs() < 1e-12, "{ff}");
         for law in [Law::Direct, Law::Gains] {

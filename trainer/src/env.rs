@@ -22,7 +22,8 @@ use controller::core::{AnyPolicy, Mode};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
 use msgs::policy::{Law, Role};
 use msgs::{Command, State, TETHER_ENDS};
-use plant_sim::{Scenario, Simulation};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::plant::simulation::Simulation;
 use serde::{Deserialize, Serialize};
 
 use crate::rng::Rng;

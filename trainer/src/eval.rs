@@ -11,7 +11,10 @@ use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
 use msgs::policy::Law;
 use msgs::Command;
-use plant_sim::{Recorder, Report, Scenario, Simulation};
+use plant_sim::closed_loop::report::Report;
+use plant_sim::closed_loop::runner::Recorder;
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::plant::simulation::Simulation;
 use plotters::style::{RGBColor, BLUE, RED};
 
 /// Time series of one run for the figures (one row per control step).

@@ -4,7 +4,8 @@
 use std::path::Path;
 use std::time::Duration;
 
-use controller::swap::{push_policy, SwapError};
+use controller::swap::client::push_policy;
+use controller::swap::SwapError;
 use msgs::ipc::swap::PolicyAck;
 
 /// How long a push waits for the controller's acknowledgement (it activates between two
@@ -58,7 +59,7 @@ impl PushOutcome {
 /// Sends flight-format policy `bytes` to the controller of run `prefix` and waits for its
 /// answer.
 pub fn push_bytes(prefix: &str, bytes: &[u8], timeout: Duration) -> PushOutcome {
-    controller::shell::link::quiet_logs();
+    msgs::ipc::quiet_logs();
     match push_policy(prefix, bytes, timeout) {
         Ok(ack) => PushOutcome::of_ack(&ack),
         Err(SwapError::Rejected { reason }) => PushOutcome::Rejected { at_step: 0, reason },
@@ -160,7 +161,7 @@ mod tests {
     use super::*;
     use controller::policy_cli::{init_policy, InitOptions};
     use controller::shell::run::BetweenSteps;
-    use controller::swap::SwapService;
+    use controller::swap::service::SwapService;
     use controller::{Controller, ControllerConfig, Gains, Mode, Reference, ReferenceParams};
     use msgs::policy::Role;
     use std::sync::atomic::{AtomicBool, Ordering};

@@ -99,7 +99,7 @@ fn a_smoke_pipeline_ends_in_policies_the_controller_loads_and_flies() {
         tether: std::fs::read(&tpol).unwrap(),
         satellite: Some(std::fs::read(&spol).unwrap()),
     };
-    let s = plant_sim::Scenario::load(&scenario).unwrap();
+    let s = plant_sim::closed_loop::scenario::Scenario::load(&scenario).unwrap();
     let table = trainer::eval::eval(&s, &policies, &dir.join("eval")).unwrap();
     assert!(table.contains("ISV"));
     let json: serde_json::Value =

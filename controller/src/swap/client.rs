@@ -3,18 +3,18 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::service::port_factory::PortFactory as _;
 use msgs::ipc;
-use msgs::ipc::swap::PolicyAck;
+use msgs::ipc::swap::{PolicyAck, MAX_POLICY_REQUEST_LEN};
 
-use super::{SwapError, MAX_REQUEST_LEN};
+use super::SwapError;
 
 /// Sends `file` to the controller of run `prefix` and waits up to `timeout` for its answer.
 /// `Ok` carries the acknowledgement, accepted or rejected.
 pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<PolicyAck, SwapError> {
-    if file.len() > MAX_REQUEST_LEN {
+    if file.len() > MAX_POLICY_REQUEST_LEN {
         return Err(SwapError::Setup(format!(
-            "the policy file is {} bytes, over the {MAX_REQUEST_LEN}-byte limit of a swap; is it \
-             a policy?",
-            file.len()
+            "the policy file is {} bytes, over the {}-byte limit of a swap; is it a policy?",
+            file.len(),
+            MAX_POLICY_REQUEST_LEN
         )));
     }
     let who = format!("push-policy-{}-{}", std::process::id(), ipc::unique());

@@ -5,32 +5,24 @@
 //! controller's **loader thread** (off the control path) decodes and validates it
 //! ([`Mlp::load`](crate::core::policy::Mlp::load): format, CRC, role, shapes, finite weights, bounds, behaviour on canned
 //! observations) into an inactive buffer, then hands it to the control thread over a bounded
-//! channel. The control loop's [`BetweenSteps`](crate::shell::run::BetweenSteps) hook ([`SwapHook`]) activates it between two
+//! channel. The control loop's [`BetweenSteps`](crate::shell::run::BetweenSteps) hook ([`SwapHook`](service::SwapHook)) activates it between two
 //! steps (never inside one, never blocking: a `try_recv` and a pointer swap) and hands the
 //! displaced buffer back. The loader then acknowledges the sender with a [`PolicyAck`](msgs::ipc::swap::PolicyAck)
 //! (accepted at step k, or rejected with the reason) and records the outcome
-//! ([`SwapRecord`]). A rejected policy never reaches the control thread: the active one keeps
+//! ([`SwapRecord`](record::SwapRecord)). A rejected policy never reaches the control thread: the active one keeps
 //! running and no step is missed.
 //!
-//! The parts: [`client`] (the sender, [`push_policy`]), [`service`] (the loader thread and the
+//! The parts: [`client`] (the sender, [`push_policy`](client::push_policy)), [`service`] (the loader thread and the
 //! control-thread hook), [`store`] (the accepted policies a restarted controller resumes
 //! with) and [`record`] (the outcome of each request, as `sil run` reads it). The service and
-//! its settings are declared with the rest of the transport, in [`msgs::ipc`].
+//! its settings are declared with the rest of the transport, in [`msgs::ipc::swap`].
+use msgs::ipc::swap::policy_service_name;
 use msgs::ipc::LinkError;
 
 pub mod client;
 pub mod record;
 pub mod service;
 pub mod store;
-
-pub use client::push_policy;
-pub use msgs::ipc::swap::policy_service_name as service_name;
-pub use msgs::ipc::swap::MAX_POLICY_REQUEST_LEN as MAX_REQUEST_LEN;
-/// Kept at its old path; the watch lives with the transport now.
-pub use msgs::ipc::PlantClock;
-pub use record::SwapRecord;
-pub use service::{SwapHook, SwapService};
-pub use store::{resume_from_store, store_path, stored_policy};
 
 impl From<LinkError> for SwapError {
     fn from(e: LinkError) -> Self {
@@ -76,7 +68,7 @@ impl std::fmt::Display for SwapError {
                 f,
                 "no controller serves {}; is `controller run --prefix {prefix}` (or `sil run`) \
                  running with that prefix?",
-                service_name(prefix)
+                policy_service_name(prefix)
             ),
             SwapError::Timeout { seconds } => write!(
                 f,

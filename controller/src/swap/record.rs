@@ -18,7 +18,7 @@ pub struct SwapRecord {
 }
 
 impl SwapRecord {
-    /// The record as one JSON line (with its newline), as [`SwapService::start_recording`](super::SwapService::start_recording)
+    /// The record as one JSON line (with its newline), as [`SwapService::start_recording`](super::service::SwapService::start_recording)
     /// appends it: `{"at_step":N,"role":"tether"|"satellite"|null,"hash":"8 hex digits",
     /// "outcome":"accepted"|"rejected","reason":"..."}`.
     pub fn json_line(&self) -> String {

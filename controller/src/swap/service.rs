@@ -87,7 +87,7 @@ impl SwapService {
     /// As [`SwapService::start_recording`], and keeps each accepted policy's file in the
     /// folder `store` as `<role>.policy` (written to a temporary file, synced and renamed
     /// before the sender is acknowledged), so a restarted controller resumes with what was
-    /// flying ([`stored_policy`](super::stored_policy)).
+    /// flying ([`stored_policy`](super::store::stored_policy)).
     pub fn start_with(
         prefix: &str,
         record: Option<&std::path::Path>,

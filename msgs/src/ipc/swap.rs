@@ -29,7 +29,7 @@ pub fn policy_service(node: &Node<Ipc>, prefix: &str) -> Result<PolicyService, L
     Ok(ipc_try!(
         node.service_builder(&sn)
             .request_response::<[u8], PolicyAck>()
-            // Senders beyond these wait for a free place (`controller::swap::push_policy`).
+            // Senders beyond these wait for a free place (`controller::swap::client::push_policy`).
             .max_nodes(64)
             .max_clients(32)
             .max_servers(1)

@@ -5,8 +5,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use controller::Controller;
-use plant_sim::policies::{plan_policies, PolicyArgs};
-use plant_sim::{run_in_process, Recorder, Scenario};
+use plant_sim::closed_loop::policies::{plan_policies, PolicyArgs};
+use plant_sim::closed_loop::runner::{run_in_process, Recorder};
+use plant_sim::closed_loop::scenario::Scenario;
 
 #[derive(Parser)]
 #[command(
@@ -115,7 +116,7 @@ fn main() -> ExitCode {
 mod campaign_cmd {
     use std::path::PathBuf;
 
-    use plant_sim::campaign::{self, RunOptions, Shard, Spec};
+    use plant_sim::closed_loop::campaign::{self, RunOptions, Shard, Spec};
 
     #[derive(clap::Subcommand)]
     pub enum Cmd {
@@ -263,8 +264,9 @@ mod serve_cmd {
     use std::time::Duration;
 
     use msgs::ipc::{self, WaitMode};
-    use plant_sim::serve::{serve, ServeConfig, TimeMode};
-    use plant_sim::{Recorder, Scenario};
+    use plant_sim::closed_loop::runner::Recorder;
+    use plant_sim::closed_loop::scenario::Scenario;
+    use plant_sim::closed_loop::serve::{serve, ServeConfig, TimeMode};
 
     #[derive(clap::Args)]
     pub struct Args {

@@ -10,7 +10,7 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
-use crate::scenario::{PolicySource, Scenario};
+use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -2,7 +2,7 @@
 //! t_k = 0, dt, .., duration (both ends included); steady state means t_k >= settle_time.
 use serde::Serialize;
 
-use crate::trace::Row;
+use crate::closed_loop::trace::Row;
 
 /// The range of a signed error over all t and over the steady state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -5,11 +5,11 @@ use std::io::Write;
 use controller::{Controller, Reference};
 use msgs::{Command, State};
 
-use crate::report::{Report, ReportBuilder};
-use crate::scenario::Scenario;
-use crate::sensors::Sensors;
-use crate::simulation::Simulation;
-use crate::trace::{Row, TraceWriter};
+use crate::closed_loop::report::{Report, ReportBuilder};
+use crate::closed_loop::scenario::Scenario;
+use crate::closed_loop::sensors::Sensors;
+use crate::closed_loop::trace::{Row, TraceWriter};
+use crate::plant::simulation::Simulation;
 
 /// Where and how often a run is recorded.
 pub struct Recorder<W: Write> {

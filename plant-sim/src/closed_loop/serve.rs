@@ -19,10 +19,10 @@ use msgs::ipc::{self, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
 use serde::Serialize;
 
-use crate::runner::Recorder;
-use crate::scenario::{SafeCommand, Scenario};
-use crate::sensors::Sensors;
-use crate::simulation::Simulation;
+use crate::closed_loop::runner::Recorder;
+use crate::closed_loop::scenario::{SafeCommand, Scenario};
+use crate::closed_loop::sensors::Sensors;
+use crate::plant::simulation::Simulation;
 
 /// How simulated time relates to the wall clock (`--mode`; `--help` lists the choices).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -173,8 +173,8 @@ fn link_err(what: &str, e: impl std::fmt::Debug) -> ServeError {
     })
 }
 
-pub use crate::timing::TIMING_HEADER;
-use crate::timing::{Applied, TimingRow};
+pub use crate::closed_loop::timing::TIMING_HEADER;
+use crate::closed_loop::timing::{Applied, TimingRow};
 
 struct Link {
     node: Node<ipc::Ipc>,

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use msgs::{Command, State};
 
-pub use crate::trace::{ReadError, SkippedLine};
+pub use crate::closed_loop::trace::{ReadError, SkippedLine};
 
 /// The header of `timing.csv`; one row per step, monotonic nanoseconds (0 = did not happen).
 pub const TIMING_HEADER: &str = "step,deadline_ns,state_published_ns,ctrl_received_ns,\
@@ -133,9 +133,9 @@ pub struct TimingFile {
 impl TimingFile {
     /// Reads timing.csv as `plant-sim serve` writes it.
     pub fn read(path: &Path) -> Result<TimingFile, ReadError> {
-        let (_header, body) = crate::trace::csv_lines(path)?;
+        let (_header, body) = crate::closed_loop::trace::csv_lines(path)?;
         let mut t = TimingFile::default();
-        for crate::trace::CsvLine { line, torn, text } in body {
+        for crate::closed_loop::trace::CsvLine { line, torn, text } in body {
             match TimingRow::parse(&text) {
                 Ok(r) => t.rows.push(r),
                 Err(why) => t.skipped.push(SkippedLine { line, torn, why }),

@@ -3,7 +3,7 @@
 //! Pure functions of state, command and time.
 use msgs::{layout, STATE_DIM, TETHER_ENDS};
 
-use crate::params::Params;
+use crate::plant::params::Params;
 
 /// Which terms of the model are switched on.
 #[derive(Debug, Clone, Copy, PartialEq)]

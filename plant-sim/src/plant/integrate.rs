@@ -1,7 +1,7 @@
 //! Classical RK4 with the command held over the period (zero-order hold).
 use msgs::STATE_DIM;
 
-use crate::dynamics::{Input, Plant};
+use crate::plant::dynamics::{Input, Plant};
 
 /// Advances `y` from `t` by `dt` with `substeps` equal RK4 steps under the held `input`.
 /// The disturbances are evaluated at every stage time.

@@ -1,9 +1,9 @@
 //! The plant stepped one control period at a time.
 use msgs::{Command, State, STATE_DIM};
 
-use crate::dynamics::{Input, Plant};
-use crate::integrate::rk4_step;
-use crate::scenario::Scenario;
+use crate::closed_loop::scenario::Scenario;
+use crate::plant::dynamics::{Input, Plant};
+use crate::plant::integrate::rk4_step;
 
 /// The plant of one scenario, at control step `k`.
 #[derive(Debug, Clone)]

@@ -3,7 +3,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use plant_sim::serve::TimeMode;
+use plant_sim::closed_loop::serve::TimeMode;
 use sil::launcher::{self, ControllerKind, Pin, RunArgs};
 
 #[derive(Parser)]

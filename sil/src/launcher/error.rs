@@ -2,8 +2,8 @@
 use std::fmt;
 use std::path::PathBuf;
 
-use plant_sim::policies::PolicyError;
-use plant_sim::ScenarioError;
+use plant_sim::closed_loop::policies::PolicyError;
+use plant_sim::closed_loop::scenario::ScenarioError;
 
 /// Why a run could not start; `sil` prints it and exits with 2.
 #[derive(Debug)]

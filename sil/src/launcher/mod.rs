@@ -11,10 +11,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use plant_sim::serve::TimeMode;
-use plant_sim::timing::Applied;
-pub use plant_sim::timing::TimingRow;
-use plant_sim::Scenario;
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::serve::TimeMode;
+use plant_sim::closed_loop::timing::Applied;
+pub use plant_sim::closed_loop::timing::TimingRow;
 use serde_json::Value;
 
 use crate::os;

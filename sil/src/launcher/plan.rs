@@ -1,10 +1,10 @@
 //! What a run flies: the scenario and the policies the controller starts with.
 use std::path::{Path, PathBuf};
 
-pub use plant_sim::policies::{
+pub use plant_sim::closed_loop::policies::{
     default_policy, default_policy_candidates, shown, PolicyArgs, PolicyPlan, StartPolicy,
 };
-use plant_sim::Scenario;
+use plant_sim::closed_loop::scenario::Scenario;
 
 use super::{LaunchError, RunArgs};
 
@@ -23,9 +23,9 @@ pub fn default_scenario() -> Option<PathBuf> {
 }
 
 /// The policies a run starts with, planned as `plant-sim simulate` plans them
-/// ([`plant_sim::policies::plan_policies`]).
+/// ([`plant_sim::closed_loop::policies::plan_policies`]).
 pub fn plan_policies(args: &RunArgs, scenario: &Scenario) -> Result<PolicyPlan, LaunchError> {
-    Ok(plant_sim::policies::plan_policies(
+    Ok(plant_sim::closed_loop::policies::plan_policies(
         &args.policy_args(),
         scenario,
     )?)

@@ -5,8 +5,8 @@ use std::process::ExitStatus;
 
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::ipc::clock::monotonic_ns;
-use plant_sim::serve::TimeMode;
-use plant_sim::Scenario;
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::serve::TimeMode;
 
 use super::{LaunchError, PolicyPlan, RunArgs};
 

@@ -14,7 +14,7 @@ pub(super) fn start_swapper(
     mut swaps: Vec<(f64, PathBuf)>,
     stop: Arc<AtomicBool>,
 ) -> std::thread::JoinHandle<Vec<Value>> {
-    use controller::swap::push_policy;
+    use controller::swap::client::push_policy;
     use msgs::ipc::PlantClock;
     swaps.sort_by(|a, b| a.0.total_cmp(&b.0));
     msgs::ipc::quiet_logs();

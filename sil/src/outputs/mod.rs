@@ -8,8 +8,8 @@
 //! [`write_all`] reads back what the processes left (plant.json, timing.csv, trace.csv,
 //! controller.log, pil.json), judges the run and writes the files; the plots come from
 //! [`crate::plots`].
-use plant_sim::serve::TimeMode;
-use plant_sim::timing::TimingFile;
+use plant_sim::closed_loop::serve::TimeMode;
+use plant_sim::closed_loop::timing::TimingFile;
 use serde_json::Value;
 
 use crate::launcher::{latencies, Collected, LaunchError, RunResult};

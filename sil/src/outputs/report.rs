@@ -2,7 +2,7 @@
 //! the policies and their swaps, the operating envelope, and the processor-in-the-loop section.
 use std::fmt::Write as _;
 
-use plant_sim::serve::TimeMode;
+use plant_sim::closed_loop::serve::TimeMode;
 use serde_json::Value;
 
 use super::num;

@@ -2,7 +2,7 @@
 //! malformed lines, steps flown outside the policies' envelope).
 use std::path::Path;
 
-use plant_sim::trace::TraceFile;
+use plant_sim::closed_loop::trace::TraceFile;
 
 /// What the trace holds: its rows and how many values are not finite.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

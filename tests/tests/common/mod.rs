@@ -261,7 +261,7 @@ pub fn wait_for_file(path: &Path, limit: Duration) {
 
 /// (step, policy hash) of every trace row.
 pub fn policy_column(trace: &Path) -> Vec<(u64, String)> {
-    let t = plant_sim::trace::TraceFile::read(trace).unwrap();
+    let t = plant_sim::closed_loop::trace::TraceFile::read(trace).unwrap();
     let steps = t.text("step");
     assert!(!steps.is_empty() || t.rows.is_empty(), "no step column");
     steps
@@ -272,8 +272,8 @@ pub fn policy_column(trace: &Path) -> Vec<(u64, String)> {
 }
 
 /// The `applied` column of the last row of a run's timing.csv.
-pub fn last_applied(timing: &Path) -> plant_sim::timing::Applied {
-    plant_sim::timing::TimingFile::read(timing)
+pub fn last_applied(timing: &Path) -> plant_sim::closed_loop::timing::Applied {
+    plant_sim::closed_loop::timing::TimingFile::read(timing)
         .unwrap()
         .rows
         .last()

@@ -332,8 +332,9 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Cmd::Eval(a) => {
             let scenario = match &a.scenario {
-                Some(p) => plant_sim::Scenario::load(p).map_err(|e| e.to_string())?,
-                None => plant_sim::Scenario::default(),
+                Some(p) => plant_sim::closed_loop::scenario::Scenario::load(p)
+                    .map_err(|e| e.to_string())?,
+                None => plant_sim::closed_loop::scenario::Scenario::default(),
             };
             let policies = trainer::eval::Policies {
                 tether: trainer::export::policy_bytes(&a.tether_policy)?,

@@ -3,7 +3,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use controller::policy_cli::read_policy_file;
-use controller::swap::{push_policy, SwapError};
+use controller::swap::client::push_policy;
+use controller::swap::SwapError;
 
 #[derive(clap::Args)]
 pub struct Args {

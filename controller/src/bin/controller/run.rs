@@ -6,7 +6,7 @@ use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::policy_cli::read_policy_file;
 use controller::shell::run::{run, NoSwap, Outcome, RunConfig};
-use controller::swap::SwapService;
+use controller::swap::service::SwapService;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::ipc;
 use msgs::ipc::WaitMode;
@@ -93,7 +93,7 @@ fn load_policies(
         );
     }
     if let Some(dir) = &args.policy_store {
-        for line in controller::swap::resume_from_store(controller, dir) {
+        for line in controller::swap::store::resume_from_store(controller, dir) {
             eprintln!("controller: {line}");
         }
     }

@@ -7,9 +7,9 @@ use controller::core::AnyPolicy;
 use controller::Controller;
 use serde_json::{Map, Value};
 
-use crate::report::Report;
-use crate::runner::{run_in_process, Recorder};
-use crate::scenario::Scenario;
+use crate::closed_loop::report::Report;
+use crate::closed_loop::runner::{run_in_process, Recorder};
+use crate::closed_loop::scenario::Scenario;
 
 use super::spec::Arm;
 

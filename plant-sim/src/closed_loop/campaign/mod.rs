@@ -500,7 +500,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
             what: "the sample's scenario".into(),
             error: e.to_string(),
         })?;
-        let slot = |p: &Option<crate::policies::StartPolicy>| {
+        let slot = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
             toml::Value::String(p.as_ref().map_or("none".into(), |p| {
                 p.file
                     .canonicalize()

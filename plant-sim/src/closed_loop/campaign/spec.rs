@@ -9,8 +9,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::{Spanned, Table, Value};
 
-use crate::policies::{plan_policies, PolicyArgs, PolicyPlan};
-use crate::scenario::Scenario;
+use crate::closed_loop::policies::{plan_policies, PolicyArgs, PolicyPlan};
+use crate::closed_loop::scenario::Scenario;
 
 use super::CampaignError;
 
@@ -352,7 +352,7 @@ impl Spec {
             }
             let plan = plan_policies(&args, &base_scenario)
                 .map_err(|e| invalid(&format!("arms.{name}"), e))?;
-            let read = |p: &Option<crate::policies::StartPolicy>| {
+            let read = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
                 p.as_ref()
                     .map(|p| {
                         std::fs::read(&p.file).map_err(|e| {

@@ -4,8 +4,8 @@ use msgs::STATE_DIM;
 
 use super::raw::RawInitial;
 use super::validate::*;
-use crate::params::Params;
-use crate::scenario::ScenarioError;
+use crate::closed_loop::scenario::ScenarioError;
+use crate::plant::params::Params;
 
 pub(super) fn initial_state(
     raw: &RawInitial,

@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
-use crate::actuators::ActuatorLimits;
-use crate::dynamics::{Plant, Switches};
-use crate::params::Params;
-use crate::sensors::SensorNoise;
+use crate::closed_loop::sensors::SensorNoise;
+use crate::plant::actuators::ActuatorLimits;
+use crate::plant::dynamics::{Plant, Switches};
+use crate::plant::params::Params;
 
 mod error;
 mod initial;

@@ -2,7 +2,7 @@
 //! refused.
 use serde::Deserialize;
 
-use crate::params::Params;
+use crate::plant::params::Params;
 
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -4,9 +4,9 @@ use std::fmt;
 
 use super::raw::{RawActuators, RawPass, RawSensors, RawSil};
 use super::{PassCriteria, SafeCommand, SilSettings};
-use crate::actuators::ActuatorLimits;
-use crate::scenario::ScenarioError;
-use crate::sensors::SensorNoise;
+use crate::closed_loop::scenario::ScenarioError;
+use crate::closed_loop::sensors::SensorNoise;
+use crate::plant::actuators::ActuatorLimits;
 
 pub(super) fn invalid(key: &str, value: impl fmt::Display, allowed: &str) -> ScenarioError {
     ScenarioError::Invalid {
