@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Does a policy swap change the controller's compute time? (issue 4: < 10 % on the p99)
+# Does a policy swap change the controller's compute time? (target: under 10 % on the p99)
 #   scripts/swap-p99.sh [PAIRS] [SECONDS]     (defaults 3 pairs of 30 s)
 # Runs PAIRS realtime SIL runs without a swap and PAIRS with a swap every 5 s (alternating two
 # 256-256 satellite policies, so every swap brings cold weights), interleaved so that both see

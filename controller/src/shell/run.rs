@@ -38,7 +38,7 @@ impl RunConfig {
 /// The policy-swap seam: called once per loop iteration, between two control steps, never
 /// during one.
 ///
-/// Whoever stages a new policy off the control path (issue 4: the `<prefix>/policy` service)
+/// Whoever stages a new policy off the control path (the swap service on `<prefix>/policy`)
 /// implements this and activates the staged policy on `controller` here, so a step always runs
 /// with one policy from start to end. It runs on the control thread: keep it short, and do the
 /// slow part (receiving, validating) elsewhere or in a bounded way.
