@@ -3,8 +3,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use controller::Controller;
-use plant_sim::trace::{TraceFile, EXTRA_COLUMNS, REQUIRED_COLUMNS};
-use plant_sim::{Scenario, Simulation};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::trace::{TraceFile, EXTRA_COLUMNS, REQUIRED_COLUMNS};
+use plant_sim::plant::simulation::Simulation;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_plant-sim"))
@@ -275,9 +276,12 @@ fn simulate_flies_a_scenarios_fixed_gain_and_the_controller_process_refuses_it()
     assert!(e(&f) < 0.2 * e(&n), "{} vs {}", e(&f), e(&n));
     // The controller process flies policy files only: `sil run`'s plan refuses the gain.
     let s = Scenario::load(&fixed).unwrap();
-    let err = plant_sim::policies::plan_policies(&plant_sim::policies::PolicyArgs::default(), &s)
-        .unwrap_err()
-        .to_string();
+    let err = plant_sim::closed_loop::policies::plan_policies(
+        &plant_sim::closed_loop::policies::PolicyArgs::default(),
+        &s,
+    )
+    .unwrap_err()
+    .to_string();
     assert_eq!(
         err,
         "the scenario's [policies] fixed_gain (kp 10 s^-2, kd 4 s^-1) flies only in-process \
@@ -286,11 +290,11 @@ fn simulate_flies_a_scenarios_fixed_gain_and_the_controller_process_refuses_it()
          --pd-only"
     );
     // A --satellite-policy flag takes the satellite slot back from the gain.
-    let args = plant_sim::policies::PolicyArgs {
+    let args = plant_sim::closed_loop::policies::PolicyArgs {
         satellite_policy: Some(tether.with_file_name("satellite.policy")),
         ..Default::default()
     };
-    let plan = plant_sim::policies::plan_policies(&args, &s).unwrap();
+    let plan = plant_sim::closed_loop::policies::plan_policies(&args, &s).unwrap();
     assert!(plan.fixed_gain.is_none() && plan.satellite.is_some());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -8,10 +8,11 @@ use std::path::Path;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
-use plant_sim::gain_search::{self, par_map, SearchResult, SearchSpec};
-use plant_sim::{
-    run_in_process_observed, InProcessController, Recorder, Report, RunError, Scenario,
-};
+use plant_sim::closed_loop::control::InProcessController;
+use plant_sim::closed_loop::gain_search::{self, par_map, SearchResult, SearchSpec};
+use plant_sim::closed_loop::report::Report;
+use plant_sim::closed_loop::runner::{run_in_process_observed, Recorder, RunError};
+use plant_sim::closed_loop::scenario::Scenario;
 use plotters::style::{RGBColor, BLUE, RED};
 
 /// Time series of one run for the figures (one row per control step).
@@ -53,7 +54,7 @@ pub fn controller_with(scenario: &Scenario, p: &Policies) -> Result<Controller, 
     Ok(ctl)
 }
 
-pub use plant_sim::FixedGain;
+pub use plant_sim::closed_loop::control::FixedGain;
 
 /// The first grid `trainer eval` searches for the best fixed gain: kp [s^-2] in half decades
 /// from 1 to 1e4 (1e4 s^-2 is 1/dt^2 at the default dt, the sampled loop's dead-beat gain).
@@ -104,11 +105,11 @@ impl GainCriterion {
     }
 }
 
-/// Runs `scenario` in-process as `plant-sim simulate` does (`plant_sim::run_in_process`: the
+/// Runs `scenario` in-process as `plant-sim simulate` does (`plant_sim::closed_loop::runner::run_in_process`: the
 /// controller sees the state through the scenario's `[sensors]`, the plant applies the
 /// command through its `[actuators]` limits), with `controller::Controller`: PD alone, or PD +
 /// the policies (Eq. 12), or PD + the tether policy + a fixed extra satellite gain
-/// (`plant_sim::InProcessController`). The report and the series are of the true state and
+/// (`plant_sim::closed_loop::control::InProcessController`). The report and the series are of the true state and
 /// the applied command.
 pub fn run(
     scenario: &Scenario,
@@ -170,7 +171,7 @@ pub type GainCache = std::collections::HashMap<(u64, u64), Report>;
 /// A fixed extra satellite gain on `scenario` by `criterion`, flown on PD + the tether policy
 /// of `policies` within the learned term's thrust limits: the grid [`FIXED_GAIN_KP`] x
 /// [`FIXED_GAIN_KD`], widened and refined until the best gain is bracketed
-/// (`plant_sim::gain_search`), the gains flown on every core (those in `cache` are not flown
+/// (`plant_sim::closed_loop::gain_search`), the gains flown on every core (those in `cache` are not flown
 /// again). Returns the search and the best gain's series.
 pub fn best_fixed_gain(
     scenario: &Scenario,

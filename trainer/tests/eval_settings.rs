@@ -1,12 +1,12 @@
 //! `trainer eval` flies a scenario's `[sensors]` and `[actuators]` as `plant-sim simulate`
 //! does: with noise and saturation its figures differ from the noise-free ones, and each arm's
 //! report equals the one `plant-sim simulate` computes for the same scenario and policies
-//! (`plant_sim::policies::plan_policies_in_process` + `plant_sim::runner::simulate`, the calls
+//! (`plant_sim::closed_loop::policies::plan_policies_in_process` + `plant_sim::closed_loop::runner::simulate`, the calls
 //! the binary makes), the fixed-gain arm through the scenario's `[policies] fixed_gain`.
 use std::path::{Path, PathBuf};
 
-use plant_sim::policies::{plan_policies_in_process, PolicyArgs};
-use plant_sim::Scenario;
+use plant_sim::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
+use plant_sim::closed_loop::scenario::Scenario;
 use serde_json::Value;
 
 fn policy(name: &str) -> PathBuf {
@@ -54,7 +54,8 @@ fn simulate(file: &Path, args: &PolicyArgs) -> Value {
     let s = Scenario::load(file).unwrap();
     let plan = plan_policies_in_process(args, &s).unwrap();
     let mut c = plan.in_process_controller(&s).unwrap();
-    let (report, _) = plant_sim::runner::simulate::<std::io::Sink, _>(&s, &mut c, None, 1).unwrap();
+    let (report, _) =
+        plant_sim::closed_loop::runner::simulate::<std::io::Sink, _>(&s, &mut c, None, 1).unwrap();
     serde_json::from_str(&serde_json::to_string_pretty(&report).unwrap()).unwrap()
 }
 

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use plant_sim::policies::{plan_policies_in_process, PolicyArgs};
-use plant_sim::Scenario;
+use plant_sim::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
+use plant_sim::closed_loop::scenario::Scenario;
 
 #[derive(Parser)]
 #[command(
@@ -114,8 +114,8 @@ fn main() -> ExitCode {
 mod campaign_cmd {
     use std::path::PathBuf;
 
-    use plant_sim::campaign::tune::{self, PositionTarget, TuneOptions};
-    use plant_sim::campaign::{self, RunOptions, Shard, Spec};
+    use plant_sim::closed_loop::campaign::tune::{self, PositionTarget, TuneOptions};
+    use plant_sim::closed_loop::campaign::{self, RunOptions, Shard, Spec};
 
     #[derive(clap::Subcommand)]
     pub enum Cmd {
@@ -376,9 +376,10 @@ mod serve_cmd {
     use std::path::PathBuf;
     use std::time::Duration;
 
-    use msgs::ipc::{self as link, WaitMode};
-    use plant_sim::serve::{serve, ServeConfig, TimeMode};
-    use plant_sim::{Recorder, Scenario};
+    use msgs::ipc::{self, WaitMode};
+    use plant_sim::closed_loop::runner::Recorder;
+    use plant_sim::closed_loop::scenario::Scenario;
+    use plant_sim::closed_loop::serve::{serve, ServeConfig, TimeMode};
 
     #[derive(clap::Args)]
     pub struct Args {
@@ -409,7 +410,7 @@ mod serve_cmd {
     }
 
     pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
-        link::quiet_logs();
+        ipc::quiet_logs();
         let mut scenario = match &args.scenario {
             Some(p) => Scenario::load(p)?,
             None => Scenario {
@@ -524,8 +525,12 @@ fn simulate(
     }
     let mut controller = plan.in_process_controller(&scenario)?;
     let started = std::time::Instant::now();
-    let (report, _) =
-        plant_sim::runner::simulate(&scenario, &mut controller, Some(file), every_steps)?;
+    let (report, _) = plant_sim::closed_loop::runner::simulate(
+        &scenario,
+        &mut controller,
+        Some(file),
+        every_steps,
+    )?;
     let elapsed = started.elapsed();
     let report_path = out.with_file_name("report.json");
     std::fs::write(&report_path, serde_json::to_string_pretty(&report)? + "\n")

@@ -11,7 +11,7 @@
 //! returns.
 use serde_json::{json, Value};
 
-use crate::control::FixedGain;
+use crate::closed_loop::control::FixedGain;
 
 /// Where the search starts and how far it may go.
 #[derive(Debug, Clone, PartialEq)]

@@ -10,8 +10,8 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
-use crate::control::{FixedGain, InProcessController};
-use crate::scenario::{PolicySource, Scenario};
+use crate::closed_loop::control::{FixedGain, InProcessController};
+use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
 #[derive(Debug, Clone, Default, PartialEq)]

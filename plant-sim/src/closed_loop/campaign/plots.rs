@@ -576,12 +576,12 @@ fn pareto_section(
 /// What `campaign tune`'s plot shows.
 pub struct TunePlot {
     /// Every gain flown: the gain, its (median position error, median ISV), whether stable.
-    pub gains: Vec<(crate::control::FixedGain, [f64; 2], bool)>,
+    pub gains: Vec<(crate::closed_loop::control::FixedGain, [f64; 2], bool)>,
     /// Indices into `gains` of the front (nothing flown better on both medians), by rising
     /// position error.
     pub front: Vec<usize>,
     /// The gain the rule picked and its spread over the samples.
-    pub pick: (crate::control::FixedGain, super::tune::Spread),
+    pub pick: (crate::closed_loop::control::FixedGain, super::tune::Spread),
     /// The spec's arms on the same samples.
     pub arms: Vec<(String, super::tune::Spread)>,
     /// The median position target [m].

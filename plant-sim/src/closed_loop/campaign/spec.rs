@@ -9,9 +9,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::{Spanned, Table, Value};
 
-use crate::control::FixedGain;
-use crate::policies::{plan_policies_in_process, PolicyArgs, PolicyPlan};
-use crate::scenario::{PolicySource, Scenario};
+use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::policies::{plan_policies_in_process, PolicyArgs, PolicyPlan};
+use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 use super::CampaignError;
 
@@ -142,7 +142,7 @@ impl Arm {
     /// What each level flies, by hash (the same on every machine, for `campaign.json`):
     /// `{"tether": "b0123337" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
     pub fn flies(&self) -> serde_json::Value {
-        let slot = |p: &Option<crate::policies::StartPolicy>| {
+        let slot = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
             p.as_ref()
                 .map_or("none".to_string(), |p| format!("{:08x}", p.hash))
         };
@@ -546,7 +546,7 @@ impl Spec {
             };
             let plan = plan_policies_in_process(&args, &scenario)
                 .map_err(|e| invalid(&format!("arms.{name}"), e))?;
-            let read = |p: &Option<crate::policies::StartPolicy>| {
+            let read = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
                 p.as_ref()
                     .map(|p| {
                         std::fs::read(&p.file).map_err(|e| {

@@ -13,8 +13,8 @@ use super::fly::fly;
 use super::plots::{tune_plot, TunePlot};
 use super::summary::dominates;
 use super::{io_err, parallel, CampaignError, Spec};
-use crate::control::FixedGain;
-use crate::gain_search::{self, SearchResult, SearchSpec};
+use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::gain_search::{self, SearchResult, SearchSpec};
 
 /// The default first grid, 9 x 9: kp [s^-2] (`--kp`).
 pub const DEFAULT_KP: &str = "1,2,3,5,10,20,30,50,100";

@@ -3,8 +3,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use plant_sim::serve::TimeMode;
-use ttfs_tests::launcher::{self, ControllerKind, Pin, RunArgs};
+use plant_sim::closed_loop::serve::TimeMode;
+use sil::launcher::{self, ControllerKind, Pin, RunArgs};
 
 #[derive(Parser)]
 #[command(
