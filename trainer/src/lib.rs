@@ -12,6 +12,7 @@ pub mod eval;
 pub mod evaluation;
 pub mod export;
 pub mod frozen;
+pub mod gemm;
 pub mod nn;
 pub mod plot;
 pub mod push;
