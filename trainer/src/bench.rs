@@ -3,6 +3,7 @@ use std::time::Instant;
 
 use crate::config::{RunConfig, RunError};
 use crate::evaluation::make_env;
+use crate::par::Threads;
 use crate::replay::{Replay, Transition};
 use crate::rng::Rng;
 use crate::sac::Sac;
@@ -18,11 +19,13 @@ pub struct Bench {
 
 /// Measures SAC updates per second (batch from a replay filled with `updates` random
 /// transitions) and environment steps per second (with the actor sampling each action).
-pub fn bench(cfg: &RunConfig, updates: u64) -> Result<Bench, RunError> {
+/// The updates run on `threads`.
+pub fn bench(cfg: &RunConfig, updates: u64, threads: &Threads) -> Result<Bench, RunError> {
     let mut env = make_env(cfg)?;
     let (od, ad) = (env.obs_dim(), env.act_dim());
     let mut rng = Rng::seeded(cfg.seed);
     let mut sac = Sac::new(od, ad, cfg.sac.clone(), &mut rng)?;
+    sac.set_threads(threads.clone());
     let mut replay = Replay::new(od, ad, cfg.replay_capacity);
     // Plant + PD alone (random actions, no network).
     let n = updates.max(cfg.sac.batch as u64);

@@ -14,6 +14,7 @@ pub mod export;
 pub mod frozen;
 pub mod gemm;
 pub mod nn;
+pub mod par;
 pub mod plot;
 pub mod push;
 pub mod replay;

@@ -1,14 +1,31 @@
 //! Small fully connected networks on candle Vars, initialised from the trainer's own RNG, and
 //! an Adam optimiser whose moments are plain vectors (so a checkpoint can hold them exactly).
+//!
+//! A network's weights and biases are one flat `Var` (layer by layer: `W` [out, in]
+//! row-major, then `b` [out]), and its whole forward pass is one candle custom op with its own
+//! backward ([`Mlp::forward`]; the twin critics share one op, [`twin_forward`]). The products
+//! go through [`crate::gemm`]; the op keeps the hidden activations for its backward and skips
+//! the gradients nobody asked for (a detached network's parameters, an input that is data).
+//! With a thread pool of two ([`crate::par`]), the twin critics run one per thread, and a
+//! single network splits its forward by rows and its backward into the weight and the input
+//! gradient of each layer. Every split leaves each value's arithmetic as it is (the products
+//! are exact under any split, `crate::gemm`), so the results do not depend on the thread
+//! count.
+use std::cell::RefCell;
 use std::collections::HashMap;
+use std::ops::Range;
+use std::sync::OnceLock;
 
 use candle_core::{
-    bail, CpuStorage, CustomOp1, CustomOp2, DType, Device, Layout, Result, Shape, Tensor, Var,
+    bail, CpuStorage, CustomOp2, CustomOp3, DType, Device, InplaceOp2, Layout, Result, Shape,
+    Storage, Tensor, Var,
 };
 
+use crate::gemm::{gemm, View};
+use crate::par;
 use crate::rng::Rng;
 
-/// The f32 values of a contiguous CPU tensor (every tensor these ops see is one).
+/// The f32 values of a contiguous CPU storage (every tensor these ops see is one).
 fn values<'a>(s: &'a CpuStorage, l: &Layout, op: &str) -> Result<&'a [f32]> {
     match (s, l.contiguous_offsets()) {
         (CpuStorage::F32(v), Some((a, b))) => Ok(&v[a..b]),
@@ -17,230 +34,588 @@ fn values<'a>(s: &'a CpuStorage, l: &Layout, op: &str) -> Result<&'a [f32]> {
     }
 }
 
-/// `max(x, 0)` with a one-pass gradient. candle's own ReLU backward builds a zero tensor,
-/// a comparison, a cast and a product (a sixth of a SAC update at hidden 64, by perf).
-struct Relu;
-
-impl CustomOp1 for Relu {
-    fn name(&self) -> &'static str {
-        "ttfs-relu"
-    }
-
-    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let x = values(s, l, self.name())?;
-        let y = x.iter().map(|v| if *v > 0.0 { *v } else { 0.0 }).collect();
-        Ok((CpuStorage::F32(y), l.shape().clone()))
-    }
-
-    fn bwd(&self, _arg: &Tensor, res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
-        Ok(Some(grad.contiguous()?.apply_op2_no_bwd(res, &ReluGrad)?))
+/// Runs `f` on the f32 values of a CPU tensor (made contiguous first if it is not).
+fn with_values<R>(t: &Tensor, op: &str, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
+    let t = t.contiguous()?;
+    let (s, l) = t.storage_and_layout();
+    match &*s {
+        Storage::Cpu(c) => Ok(f(values(c, l, op)?)),
+        _ => bail!("{op}: needs a CPU tensor"),
     }
 }
 
-/// `grad * (y > 0)` for [`Relu`]'s output `y`.
-struct ReluGrad;
+/// Layer sizes `[in, hidden.., out]` and where each layer sits in the flat parameters.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Arch {
+    pub sizes: Vec<usize>,
+}
 
-impl CustomOp2 for ReluGrad {
-    fn name(&self) -> &'static str {
-        "ttfs-relu-grad"
+impl Arch {
+    pub fn new(sizes: &[usize]) -> Arch {
+        assert!(
+            sizes.len() >= 2,
+            "a network needs an input and an output size"
+        );
+        Arch {
+            sizes: sizes.to_vec(),
+        }
     }
 
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-    ) -> Result<(CpuStorage, Shape)> {
-        let (g, y) = (values(s1, l1, self.name())?, values(s2, l2, self.name())?);
-        if g.len() != y.len() {
-            bail!(
-                "{}: {} gradients for {} values",
-                self.name(),
-                g.len(),
-                y.len()
-            );
-        }
-        let out = g
-            .iter()
-            .zip(y)
-            .map(|(g, y)| if *y > 0.0 { *g } else { 0.0 })
-            .collect();
-        Ok((CpuStorage::F32(out), l1.shape().clone()))
+    pub fn layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.sizes[0]
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.sizes[self.sizes.len() - 1]
+    }
+
+    /// Offset of layer `l`'s weights in the flat parameters.
+    fn offset(&self, l: usize) -> usize {
+        self.sizes
+            .windows(2)
+            .take(l)
+            .map(|w| w[0] * w[1] + w[1])
+            .sum()
+    }
+
+    /// Layer `l`'s weights `W` [out, in] in the flat parameters.
+    pub fn w(&self, l: usize) -> Range<usize> {
+        let o = self.offset(l);
+        o..o + self.sizes[l] * self.sizes[l + 1]
+    }
+
+    /// Layer `l`'s biases `b` [out] in the flat parameters.
+    pub fn b(&self, l: usize) -> Range<usize> {
+        let e = self.w(l).end;
+        e..e + self.sizes[l + 1]
+    }
+
+    /// Number of parameters.
+    pub fn param_count(&self) -> usize {
+        self.offset(self.layers())
+    }
+
+    /// The lengths of the tensors the parameters are saved as: W0, b0, W1, b1, ...
+    pub fn parts(&self) -> Vec<usize> {
+        (0..self.layers())
+            .flat_map(|l| [self.w(l).len(), self.b(l).len()])
+            .collect()
     }
 }
 
-/// `x + b` for `x` [batch, out] and `b` [out], whose bias gradient is one pass of column sums
-/// (candle's broadcast-add backward goes through a generic reduction: another sixth).
-struct BiasAdd;
-
-impl CustomOp2 for BiasAdd {
-    fn name(&self) -> &'static str {
-        "ttfs-bias-add"
+/// Splits `v` into the lengths `lens` (which add up to at most `v.len()`).
+fn split_mut<'a>(mut v: &'a mut [f32], lens: &[usize]) -> Vec<&'a mut [f32]> {
+    let mut out = Vec::with_capacity(lens.len());
+    for &n in lens {
+        let (a, b) = v.split_at_mut(n);
+        out.push(a);
+        v = b;
     }
+    out
+}
 
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-    ) -> Result<(CpuStorage, Shape)> {
-        let (x, b) = (values(s1, l1, self.name())?, values(s2, l2, self.name())?);
-        let (_, out) = l1.shape().dims2()?;
-        if b.len() != out {
-            bail!("{}: {} biases for {} outputs", self.name(), b.len(), out);
+/// Buffers for the forward pass of `rows` rows: one per hidden layer and the output, each row
+/// holding the layer's biases (where each value's chain starts).
+fn biased_buffers(arch: &Arch, p: &[f32], rows: usize) -> (Vec<Vec<f32>>, Vec<f32>) {
+    let fill = |l: usize| {
+        let b = &p[arch.b(l)];
+        let mut v = Vec::with_capacity(rows * b.len());
+        for _ in 0..rows {
+            v.extend_from_slice(b);
         }
-        let mut y = x.to_vec();
-        for row in y.chunks_exact_mut(out) {
-            for (v, b) in row.iter_mut().zip(b) {
-                *v += b;
+        v
+    };
+    let last = arch.layers() - 1;
+    ((0..last).map(fill).collect(), fill(last))
+}
+
+/// The forward pass of `rows` rows of `x` [rows, in]: the hidden layers' activations (after
+/// the ReLU) into `hidden[l]` [rows, sizes[l + 1]], the output into `out` [rows, out], each
+/// given holding its layer's biases ([`biased_buffers`]).
+fn forward_rows(
+    arch: &Arch,
+    p: &[f32],
+    x: &[f32],
+    rows: usize,
+    hidden: &mut [&mut [f32]],
+    out: &mut [f32],
+) {
+    let last = arch.layers() - 1;
+    for l in 0..=last {
+        let (inp, o) = (arch.sizes[l], arch.sizes[l + 1]);
+        let (before, after) = hidden.split_at_mut(l);
+        let input: &[f32] = if l == 0 { x } else { &*before[l - 1] };
+        let y: &mut [f32] = if l == last { &mut *out } else { &mut *after[0] };
+        // y = b + x W^T, each value one chain from its bias.
+        gemm(
+            y,
+            o,
+            View::rows(input, rows, inp),
+            View::transposed(&p[arch.w(l)], o, inp),
+            true,
+        );
+        if l < last {
+            y.iter_mut().for_each(|v| *v = v.max(0.0));
+        }
+    }
+}
+
+/// The forward pass of one network over all rows, split into two row blocks when a second
+/// thread is there to take one. Returns (hidden activations, output).
+fn forward_net(arch: &Arch, p: &[f32], x: &[f32], rows: usize) -> (Vec<Vec<f32>>, Vec<f32>) {
+    let (mut hidden, mut out) = biased_buffers(arch, p, rows);
+    let split = rows / 2;
+    if par::threads() > 1 && split >= 8 {
+        let (mut top, mut bottom): (Vec<&mut [f32]>, Vec<&mut [f32]>) = hidden
+            .iter_mut()
+            .zip(&arch.sizes[1..])
+            .map(|(h, n)| h.split_at_mut(split * n))
+            .unzip();
+        let (out_top, out_bottom) = out.split_at_mut(split * arch.outputs());
+        let (x_top, x_bottom) = x.split_at(split * arch.inputs());
+        par::join(
+            || forward_rows(arch, p, x_top, split, &mut top, out_top),
+            || forward_rows(arch, p, x_bottom, rows - split, &mut bottom, out_bottom),
+        );
+    } else {
+        let mut hs: Vec<&mut [f32]> = hidden.iter_mut().map(|h| &mut h[..]).collect();
+        forward_rows(arch, p, x, rows, &mut hs, &mut out);
+    }
+    (hidden, out)
+}
+
+/// Layer `l`'s weight and bias gradients from the gradient `g` [rows, out] of its
+/// pre-activations and its input `a` [rows, in]: `dW = g^T a` (all rows at once: one chain per
+/// weight over the batch in order) and `db` = the column sums of `g` in row order.
+fn layer_param_grads(
+    g: &[f32],
+    a: &[f32],
+    rows: usize,
+    inp: usize,
+    o: usize,
+    dw: &mut [f32],
+    db: &mut [f32],
+) {
+    gemm(
+        dw,
+        inp,
+        View::transposed(g, rows, o),
+        View::rows(a, rows, inp),
+        false,
+    );
+    db.fill(0.0);
+    for row in g.chunks_exact(o) {
+        for (s, v) in db.iter_mut().zip(row) {
+            *s += v;
+        }
+    }
+}
+
+/// One network's parameters `p` and input `x` [rows, in].
+#[derive(Clone, Copy)]
+struct Net<'a> {
+    arch: &'a Arch,
+    p: &'a [f32],
+    x: &'a [f32],
+    rows: usize,
+}
+
+/// The backward pass of one network from the output gradient `g_out` [rows, out] and the
+/// hidden activations of its forward: the parameter gradient into `dp` (when given) and the
+/// input gradient (when `need_dx`).
+fn backward_net(
+    net: Net,
+    hidden: &[Vec<f32>],
+    g_out: &[f32],
+    dp: Option<&mut [f32]>,
+    need_dx: bool,
+) -> Option<Vec<f32>> {
+    let Net { arch, p, x, rows } = net;
+    let mut parts = dp.map(|dp| split_mut(dp, &arch.parts()));
+    // The gradient of the current layer's pre-activations: g_out, then each layer's input
+    // gradient through the ReLU.
+    let mut g: Option<Vec<f32>> = None;
+    for l in (0..arch.layers()).rev() {
+        let g_ref: &[f32] = g.as_deref().unwrap_or(g_out);
+        let (inp, o) = (arch.sizes[l], arch.sizes[l + 1]);
+        let a: &[f32] = if l == 0 { x } else { &hidden[l - 1] };
+        let want_input = l > 0 || need_dx;
+        // Every value is written (accumulate = false): only the returned input gradient
+        // needs a buffer of its own.
+        let mut d_in = match (want_input, l) {
+            (false, _) => Vec::new(),
+            (true, 0) => vec![0.0f32; rows * inp],
+            (true, _) => scratch(rows * inp),
+        };
+        let w = &p[arch.w(l)];
+        let input_grad = |d_in: &mut Vec<f32>| {
+            if want_input {
+                gemm(
+                    d_in,
+                    inp,
+                    View::rows(g_ref, rows, o),
+                    View::rows(w, o, inp),
+                    false,
+                );
+                if l > 0 {
+                    // Through the ReLU: its output is positive where its input was.
+                    for (d, h) in d_in.iter_mut().zip(a) {
+                        if *h <= 0.0 {
+                            *d = 0.0;
+                        }
+                    }
+                }
             }
+        };
+        match parts.as_mut() {
+            Some(parts) => {
+                let (dws, dbs) = parts.split_at_mut(2 * l + 1);
+                let (dw, db) = (&mut *dws[2 * l], &mut *dbs[0]);
+                par::join(
+                    || layer_param_grads(g_ref, a, rows, inp, o, dw, db),
+                    || input_grad(&mut d_in),
+                );
+            }
+            None => input_grad(&mut d_in),
         }
-        Ok((CpuStorage::F32(y), l1.shape().clone()))
+        if let Some(done) = g.take() {
+            recycle(done);
+        }
+        if l == 0 {
+            return need_dx.then_some(d_in);
+        }
+        g = Some(d_in);
+    }
+    unreachable!("the loop returns at layer 0")
+}
+
+thread_local! {
+    /// Gradient buffers of finished backward layers, for the next ones on this thread.
+    static SPARE: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A buffer of `n` values whose contents the caller overwrites (a spare one when there is).
+fn scratch(n: usize) -> Vec<f32> {
+    let mut v = SPARE.with(|s| s.borrow_mut().pop()).unwrap_or_default();
+    v.resize(n, 0.0);
+    v
+}
+
+/// Hands a buffer back for [`scratch`].
+fn recycle(v: Vec<f32>) {
+    SPARE.with(|s| {
+        let mut s = s.borrow_mut();
+        if s.len() < 8 {
+            s.push(v);
+        }
+    });
+}
+
+/// The shape and row count of an input `x` [rows, in] for `arch`, or an error naming the op.
+fn rows_of(l: &Layout, arch: &Arch, op: &str) -> Result<usize> {
+    let (rows, cols) = l.shape().dims2()?;
+    if cols != arch.inputs() {
+        bail!(
+            "{op}: input has {cols} columns, the network takes {}",
+            arch.inputs()
+        );
+    }
+    Ok(rows)
+}
+
+fn check_params(p: &[f32], arch: &Arch, op: &str) -> Result<()> {
+    if p.len() != arch.param_count() {
+        bail!(
+            "{op}: {} parameters for a {:?} network of {}",
+            p.len(),
+            arch.sizes,
+            arch.param_count()
+        );
+    }
+    Ok(())
+}
+
+/// What the forward pass keeps for the backward.
+type Saved = Vec<Vec<f32>>;
+
+/// One network's forward pass `(x [rows, in], params [P]) -> [rows, out]`.
+struct MlpOp {
+    arch: Arch,
+    need_dx: bool,
+    need_dp: bool,
+    saved: OnceLock<Saved>,
+}
+
+impl CustomOp2 for MlpOp {
+    fn name(&self) -> &'static str {
+        "ttfs-mlp"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (x, p) = (values(s1, l1, self.name())?, values(s2, l2, self.name())?);
+        let rows = rows_of(l1, &self.arch, self.name())?;
+        check_params(p, &self.arch, self.name())?;
+        let (hidden, out) = forward_net(&self.arch, p, x, rows);
+        if self.need_dx || self.need_dp {
+            let _ = self.saved.set(hidden);
+        }
+        Ok((
+            CpuStorage::F32(out),
+            Shape::from((rows, self.arch.outputs())),
+        ))
     }
 
     fn bwd(
         &self,
-        _x: &Tensor,
-        _b: &Tensor,
+        x: &Tensor,
+        p: &Tensor,
         _res: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>)> {
-        let grad = grad.contiguous()?;
-        let db = grad.apply_op1_no_bwd(&ColumnSums)?;
-        Ok((Some(grad), Some(db)))
+        let Some(hidden) = self.saved.get() else {
+            bail!("{}: backward without a forward", self.name());
+        };
+        let rows = x.dims2()?.0;
+        let mut dp = self.need_dp.then(|| vec![0.0f32; self.arch.param_count()]);
+        let dx = with_values(x, self.name(), |x| {
+            with_values(p, self.name(), |p| {
+                with_values(grad, self.name(), |g| {
+                    let net = Net {
+                        arch: &self.arch,
+                        p,
+                        x,
+                        rows,
+                    };
+                    backward_net(net, hidden, g, dp.as_deref_mut(), self.need_dx)
+                })
+            })
+        })???;
+        let dev = x.device();
+        Ok((
+            dx.map(|d| Tensor::from_vec(d, (rows, self.arch.inputs()), dev))
+                .transpose()?,
+            dp.map(|d| Tensor::from_vec(d, self.arch.param_count(), dev))
+                .transpose()?,
+        ))
     }
 }
 
-/// Column sums of a [rows, cols] tensor: [cols].
-struct ColumnSums;
+/// Two networks of one architecture on one input: `(x, p1, p2) -> [2, rows, out]`, each
+/// network on its own thread when there are two.
+struct TwinOp {
+    arch: Arch,
+    need_dx: bool,
+    need_dp: bool,
+    saved: OnceLock<[Saved; 2]>,
+}
 
-impl CustomOp1 for ColumnSums {
+impl CustomOp3 for TwinOp {
     fn name(&self) -> &'static str {
-        "ttfs-column-sums"
+        "ttfs-twin-mlp"
     }
 
-    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let g = values(s, l, self.name())?;
-        let (_, cols) = l.shape().dims2()?;
-        let mut sums = vec![0.0f32; cols];
-        for row in g.chunks_exact(cols) {
-            for (s, v) in sums.iter_mut().zip(row) {
-                *s += v;
-            }
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let x = values(s1, l1, self.name())?;
+        let (p1, p2) = (values(s2, l2, self.name())?, values(s3, l3, self.name())?);
+        let rows = rows_of(l1, &self.arch, self.name())?;
+        check_params(p1, &self.arch, self.name())?;
+        check_params(p2, &self.arch, self.name())?;
+        let one = |p: &[f32]| {
+            let (mut hs, mut out) = biased_buffers(&self.arch, p, rows);
+            let mut refs: Vec<&mut [f32]> = hs.iter_mut().map(|h| &mut h[..]).collect();
+            forward_rows(&self.arch, p, x, rows, &mut refs, &mut out);
+            (hs, out)
+        };
+        let ((h1, o1), (h2, o2)) = par::join(|| one(p1), || one(p2));
+        if self.need_dx || self.need_dp {
+            let _ = self.saved.set([h1, h2]);
         }
-        Ok((CpuStorage::F32(sums), Shape::from(cols)))
+        let mut out = o1;
+        out.extend_from_slice(&o2);
+        Ok((
+            CpuStorage::F32(out),
+            Shape::from((2, rows, self.arch.outputs())),
+        ))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        p1: &Tensor,
+        p2: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let Some([h1, h2]) = self.saved.get() else {
+            bail!("{}: backward without a forward", self.name());
+        };
+        let rows = x.dims2()?.0;
+        let n = rows * self.arch.outputs();
+        let (mut dp1, mut dp2) = (
+            self.need_dp.then(|| vec![0.0f32; self.arch.param_count()]),
+            self.need_dp.then(|| vec![0.0f32; self.arch.param_count()]),
+        );
+        let (dx1, dx2) = with_values(x, self.name(), |x| {
+            with_values(p1, self.name(), |p1| {
+                with_values(p2, self.name(), |p2| {
+                    with_values(grad, self.name(), |g| {
+                        let (g1, g2) = g.split_at(n);
+                        let (d1, d2) = (dp1.as_deref_mut(), dp2.as_deref_mut());
+                        let net = |p| Net {
+                            arch: &self.arch,
+                            p,
+                            x,
+                            rows,
+                        };
+                        par::join(
+                            || backward_net(net(p1), h1, g1, d1, self.need_dx),
+                            || backward_net(net(p2), h2, g2, d2, self.need_dx),
+                        )
+                    })
+                })
+            })
+        })????;
+        let dev = x.device();
+        let dx = match (dx1, dx2) {
+            (Some(mut a), Some(b)) => {
+                a.iter_mut().zip(&b).for_each(|(a, b)| *a += b);
+                Some(Tensor::from_vec(a, (rows, self.arch.inputs()), dev)?)
+            }
+            _ => None,
+        };
+        let t = |d: Option<Vec<f32>>| {
+            d.map(|d| Tensor::from_vec(d, self.arch.param_count(), dev))
+                .transpose()
+        };
+        Ok((dx, t(dp1)?, t(dp2)?))
     }
 }
 
-/// One dense layer: `y = x W^T + b`, `W` is [out, in], `b` is [out].
+/// A ReLU multilayer perceptron with a linear output layer, its parameters one flat Var.
 #[derive(Debug)]
-pub struct Linear {
-    pub w: Var,
-    pub b: Var,
+pub struct Mlp {
+    pub arch: Arch,
+    pub params: Var,
 }
 
-impl Linear {
-    /// PyTorch's default initialisation: W and b uniform in +-1/sqrt(in).
-    pub fn new(inp: usize, out: usize, rng: &mut Rng, dev: &Device) -> Result<Linear> {
-        let k = 1.0 / (inp as f64).sqrt();
-        let w: Vec<f32> = (0..inp * out).map(|_| rng.range(-k, k) as f32).collect();
-        let b: Vec<f32> = (0..out).map(|_| rng.range(-k, k) as f32).collect();
-        Ok(Linear {
-            w: Var::from_vec(w, (out, inp), dev)?,
-            b: Var::from_vec(b, out, dev)?,
+impl Mlp {
+    /// `sizes` = [in, hidden.., out]; layer by layer, W then b uniform in +-1/sqrt(in)
+    /// (PyTorch's default initialisation), drawn in that order from `rng`.
+    pub fn new(sizes: &[usize], rng: &mut Rng, dev: &Device) -> Result<Mlp> {
+        let arch = Arch::new(sizes);
+        let mut p = Vec::with_capacity(arch.param_count());
+        for w in sizes.windows(2) {
+            let k = 1.0 / (w[0] as f64).sqrt();
+            p.extend((0..w[0] * w[1] + w[1]).map(|_| rng.range(-k, k) as f32));
+        }
+        let n = p.len();
+        Ok(Mlp {
+            arch,
+            params: Var::from_vec(p, n, dev)?,
         })
     }
 
     /// `x`: [batch, in] -> [batch, out]; `detached` cuts the weights out of the gradient graph.
     pub fn forward(&self, x: &Tensor, detached: bool) -> Result<Tensor> {
-        let (w, b) = if detached {
-            (self.w.as_detached_tensor(), self.b.as_detached_tensor())
-        } else {
-            (self.w.as_tensor().clone(), self.b.as_tensor().clone())
+        let p = self.param_tensor(detached);
+        let op = MlpOp {
+            arch: self.arch.clone(),
+            need_dx: x.track_op(),
+            need_dp: !detached,
+            saved: OnceLock::new(),
         };
-        x.matmul(&w.t()?)?.apply_op2(&b, BiasAdd)
-    }
-}
-
-/// A ReLU multilayer perceptron with a linear output layer.
-#[derive(Debug)]
-pub struct Mlp {
-    pub layers: Vec<Linear>,
-}
-
-impl Mlp {
-    /// `sizes` = [in, hidden.., out].
-    pub fn new(sizes: &[usize], rng: &mut Rng, dev: &Device) -> Result<Mlp> {
-        let layers = sizes
-            .windows(2)
-            .map(|w| Linear::new(w[0], w[1], rng, dev))
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Mlp { layers })
+        x.contiguous()?.apply_op2(&p, op)
     }
 
-    pub fn forward(&self, x: &Tensor, detached: bool) -> Result<Tensor> {
-        let mut h = x.clone();
-        let last = self.layers.len() - 1;
-        for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h, detached)?;
-            if i < last {
-                h = h.apply_op1(Relu)?;
-            }
+    fn param_tensor(&self, detached: bool) -> Tensor {
+        if detached {
+            self.params.as_detached_tensor()
+        } else {
+            self.params.as_tensor().clone()
         }
-        Ok(h)
     }
 
-    /// All parameters in a fixed order: l0.w, l0.b, l1.w, ...
+    /// The parameters as one host vector.
+    pub fn values(&self) -> Result<Vec<f32>> {
+        self.params.as_tensor().to_vec1::<f32>()
+    }
+
+    /// Changes layer `l`'s weights and biases with `f(w, b)`.
+    pub fn edit_layer(&self, l: usize, f: impl FnOnce(&mut [f32], &mut [f32])) -> Result<()> {
+        let mut p = self.values()?;
+        let (w, b) = (self.arch.w(l), self.arch.b(l));
+        let (head, tail) = p.split_at_mut(b.start);
+        f(&mut head[w], &mut tail[..b.len()]);
+        self.params.set(&Tensor::from_vec(
+            p,
+            self.arch.param_count(),
+            self.params.device(),
+        )?)
+    }
+
+    /// All parameters (one Var).
     pub fn vars(&self) -> Vec<&Var> {
-        self.layers.iter().flat_map(|l| [&l.w, &l.b]).collect()
+        vec![&self.params]
     }
 
-    /// Copies every parameter of `other` (same shapes) into `self`.
+    /// Copies every parameter of `other` (same architecture) into `self`.
     pub fn copy_from(&self, other: &Mlp) -> Result<()> {
-        for (a, b) in self.vars().into_iter().zip(other.vars()) {
-            a.set(&b.as_detached_tensor().copy()?)?;
-        }
-        Ok(())
+        self.params.set(&other.params.as_detached_tensor().copy()?)
     }
 
-    /// Polyak averaging: `self <- tau * src + (1 - tau) * self`.
+    /// Polyak averaging in place: `self <- tau * src + (1 - tau) * self`.
     pub fn polyak_from(&self, src: &Mlp, tau: f64) -> Result<()> {
-        for (t, s) in self.vars().into_iter().zip(src.vars()) {
-            let new = (s.as_detached_tensor().affine(tau, 0.0)?
-                + t.as_detached_tensor().affine(1.0 - tau, 0.0)?)?;
-            t.set(&new)?;
-        }
-        Ok(())
+        self.params
+            .as_tensor()
+            .inplace_op2(&src.params.as_detached_tensor(), &Polyak { tau })
     }
 
     /// Layer sizes [in, hidden.., out].
     pub fn sizes(&self) -> Vec<usize> {
-        let mut s = vec![self.layers[0].w.dims()[1]];
-        s.extend(self.layers.iter().map(|l| l.w.dims()[0]));
-        s
+        self.arch.sizes.clone()
     }
 
     /// Weights and biases as row-major f32 vectors, layer by layer.
     pub fn export(&self) -> Result<Vec<(Vec<f32>, Vec<f32>)>> {
-        self.layers
-            .iter()
-            .map(|l| {
-                Ok((
-                    l.w.as_tensor().flatten_all()?.to_vec1::<f32>()?,
-                    l.b.as_tensor().to_vec1::<f32>()?,
-                ))
-            })
-            .collect()
+        let p = self.values()?;
+        Ok((0..self.arch.layers())
+            .map(|l| (p[self.arch.w(l)].to_vec(), p[self.arch.b(l)].to_vec()))
+            .collect())
     }
 
-    /// Adds this network's tensors to a safetensors map under `prefix`.
-    pub fn save_into(&self, prefix: &str, map: &mut HashMap<String, Tensor>) {
-        for (i, l) in self.layers.iter().enumerate() {
-            map.insert(format!("{prefix}.l{i}.weight"), l.w.as_detached_tensor());
-            map.insert(format!("{prefix}.l{i}.bias"), l.b.as_detached_tensor());
+    /// Adds this network's tensors to a safetensors map under `prefix`: `l{i}.weight`
+    /// [out, in] and `l{i}.bias` [out] per layer.
+    pub fn save_into(&self, prefix: &str, map: &mut HashMap<String, Tensor>) -> Result<()> {
+        for (i, (w, b)) in self.export()?.into_iter().enumerate() {
+            let (inp, o) = (self.arch.sizes[i], self.arch.sizes[i + 1]);
+            map.insert(
+                format!("{prefix}.l{i}.weight"),
+                Tensor::from_vec(w, (o, inp), &Device::Cpu)?,
+            );
+            map.insert(
+                format!("{prefix}.l{i}.bias"),
+                Tensor::from_vec(b, o, &Device::Cpu)?,
+            );
         }
+        Ok(())
     }
 
     /// Fills this network from a safetensors map written by [`Mlp::save_into`].
@@ -249,22 +624,94 @@ impl Mlp {
         prefix: &str,
         map: &HashMap<String, Tensor>,
     ) -> std::result::Result<(), String> {
-        for (i, l) in self.layers.iter().enumerate() {
-            for (name, var) in [("weight", &l.w), ("bias", &l.b)] {
+        let mut p = vec![0.0f32; self.arch.param_count()];
+        for i in 0..self.arch.layers() {
+            let (inp, o) = (self.arch.sizes[i], self.arch.sizes[i + 1]);
+            for (name, dims, range) in [
+                ("weight", vec![o, inp], self.arch.w(i)),
+                ("bias", vec![o], self.arch.b(i)),
+            ] {
                 let key = format!("{prefix}.l{i}.{name}");
                 let t = map
                     .get(&key)
                     .ok_or_else(|| format!("checkpoint has no tensor `{key}`"))?;
-                if t.dims() != var.dims() {
+                if t.dims() != dims {
                     return Err(format!(
                         "checkpoint tensor `{key}` is {:?}, the network expects {:?} (another \
                          network size? use the config saved beside the checkpoint)",
                         t.dims(),
-                        var.dims()
+                        dims
                     ));
                 }
-                var.set(t).map_err(|e| e.to_string())?;
+                let v = t
+                    .to_dtype(DType::F32)
+                    .and_then(|t| t.flatten_all())
+                    .and_then(|t| t.to_vec1::<f32>())
+                    .map_err(|e| e.to_string())?;
+                p[range].copy_from_slice(&v);
             }
+        }
+        let t = Tensor::from_vec(p, self.arch.param_count(), &Device::Cpu)
+            .map_err(|e| e.to_string())?;
+        self.params.set(&t).map_err(|e| e.to_string())
+    }
+}
+
+/// The twin networks `a` and `b` (one architecture) on one input `x` [batch, in]: their
+/// outputs, each [batch, out], from one op that runs them side by side.
+pub fn twin_forward(a: &Mlp, b: &Mlp, x: &Tensor, detached: bool) -> Result<(Tensor, Tensor)> {
+    if a.arch != b.arch {
+        bail!(
+            "twin networks differ: {:?} and {:?}",
+            a.arch.sizes,
+            b.arch.sizes
+        );
+    }
+    let op = TwinOp {
+        arch: a.arch.clone(),
+        need_dx: x.track_op(),
+        need_dp: !detached,
+        saved: OnceLock::new(),
+    };
+    let both =
+        x.contiguous()?
+            .apply_op3(&a.param_tensor(detached), &b.param_tensor(detached), op)?;
+    Ok((both.get(0)?, both.get(1)?))
+}
+
+/// `target <- tau * src + (1 - tau) * target`, element by element, in place.
+struct Polyak {
+    tau: f64,
+}
+
+impl InplaceOp2 for Polyak {
+    fn name(&self) -> &'static str {
+        "ttfs-polyak"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<()> {
+        let src = values(s2, l2, self.name())?;
+        let (CpuStorage::F32(t), Some((a, b))) = (s1, l1.contiguous_offsets()) else {
+            bail!("{}: needs a contiguous f32 target", self.name());
+        };
+        let t = &mut t[a..b];
+        if t.len() != src.len() {
+            bail!(
+                "{}: {} targets for {} sources",
+                self.name(),
+                t.len(),
+                src.len()
+            );
+        }
+        let (tau, keep) = (self.tau as f32, (1.0 - self.tau) as f32);
+        for (t, s) in t.iter_mut().zip(src) {
+            *t = tau * s + keep * *t;
         }
         Ok(())
     }
@@ -279,14 +726,80 @@ pub struct Adam {
     pub eps: f64,
     /// Steps taken.
     pub t: u64,
-    /// First moments, one vector per parameter.
+    /// First moments, one vector per Var.
     pub m: Vec<Vec<f32>>,
-    /// Second moments, one vector per parameter.
+    /// Second moments, one vector per Var.
     pub v: Vec<Vec<f32>>,
+    /// How each Var's moments are saved: the lengths of its tensors (a network's layers), so
+    /// the checkpoint names `m0, m1, ..` one per layer weight and bias as before the networks'
+    /// parameters were one Var.
+    pub parts: Vec<Vec<usize>>,
+}
+
+/// One Adam step of one Var, in place: the step's constants and the Var's moments.
+struct AdamStep<'a> {
+    step: f32,
+    sq_bc2: f32,
+    b1: f32,
+    b2: f32,
+    eps: f32,
+    moments: RefCell<(&'a mut [f32], &'a mut [f32])>,
+}
+
+impl InplaceOp2 for AdamStep<'_> {
+    fn name(&self) -> &'static str {
+        "ttfs-adam"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<()> {
+        let g = values(s2, l2, self.name())?;
+        let (CpuStorage::F32(w), Some((a, b))) = (s1, l1.contiguous_offsets()) else {
+            bail!("{}: needs a contiguous f32 parameter", self.name());
+        };
+        let w = &mut w[a..b];
+        let mut mv = self.moments.borrow_mut();
+        let (m, v) = &mut *mv;
+        if w.len() != g.len() || m.len() != g.len() || v.len() != g.len() {
+            bail!(
+                "{}: {} parameters, {} gradients, {} and {} moments",
+                self.name(),
+                w.len(),
+                g.len(),
+                m.len(),
+                v.len()
+            );
+        }
+        let (b1, b2, eps, step, sq_bc2) = (self.b1, self.b2, self.eps, self.step, self.sq_bc2);
+        for (((w, m), v), g) in w.iter_mut().zip(m.iter_mut()).zip(v.iter_mut()).zip(g) {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *w -= step * *m / (v.sqrt() / sq_bc2 + eps);
+        }
+        Ok(())
+    }
 }
 
 impl Adam {
+    /// Moments for `vars`, each saved as one tensor.
     pub fn new(vars: &[&Var], lr: f64) -> Adam {
+        let parts = vars.iter().map(|v| vec![v.elem_count()]).collect();
+        Adam::with_parts(vars, parts, lr)
+    }
+
+    /// Moments for the parameters of `nets`, saved per layer weight and bias.
+    pub fn for_networks(nets: &[&Mlp], lr: f64) -> Adam {
+        let vars: Vec<&Var> = nets.iter().map(|n| &n.params).collect();
+        let parts = nets.iter().map(|n| n.arch.parts()).collect();
+        Adam::with_parts(&vars, parts, lr)
+    }
+
+    fn with_parts(vars: &[&Var], parts: Vec<Vec<usize>>, lr: f64) -> Adam {
         let zeros = |v: &&Var| vec![0.0f32; v.elem_count()];
         Adam {
             lr,
@@ -296,45 +809,59 @@ impl Adam {
             t: 0,
             m: vars.iter().map(zeros).collect(),
             v: vars.iter().map(zeros).collect(),
+            parts,
         }
     }
 
-    /// One step on `vars` with gradients `grads` (a Var without a gradient is left alone).
+    /// One step on `vars` with gradients `grads` (a Var without a gradient is left alone),
+    /// the Vars two at a time when a second thread is there.
     pub fn step(&mut self, vars: &[&Var], grads: &candle_core::backprop::GradStore) -> Result<()> {
         self.t += 1;
         let bc1 = 1.0 - self.beta1.powi(self.t as i32);
         let bc2 = 1.0 - self.beta2.powi(self.t as i32);
-        let step = (self.lr / bc1) as f32;
-        let sq_bc2 = bc2.sqrt() as f32;
+        let (step, sq_bc2) = ((self.lr / bc1) as f32, bc2.sqrt() as f32);
         let (b1, b2, eps) = (self.beta1 as f32, self.beta2 as f32, self.eps as f32);
-        for (i, var) in vars.iter().enumerate() {
-            let Some(g) = grads.get(var.as_tensor()) else {
-                continue;
-            };
-            let g = g.flatten_all()?.to_vec1::<f32>()?;
-            let mut w = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
-            let (m, v) = (&mut self.m[i], &mut self.v[i]);
-            for (((w, m), v), g) in w.iter_mut().zip(m.iter_mut()).zip(v.iter_mut()).zip(&g) {
-                *m = b1 * *m + (1.0 - b1) * g;
-                *v = b2 * *v + (1.0 - b2) * g * g;
-                *w -= step * *m / (v.sqrt() / sq_bc2 + eps);
-            }
-            var.set(&Tensor::from_vec(w, var.shape(), var.device())?)?;
-        }
-        Ok(())
+        let mut jobs: Vec<(&Var, &Tensor, AdamStep)> = vars
+            .iter()
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+            .filter_map(|(var, (m, v))| {
+                grads.get(var.as_tensor()).map(|g| {
+                    (
+                        *var,
+                        g,
+                        AdamStep {
+                            step,
+                            sq_bc2,
+                            b1,
+                            b2,
+                            eps,
+                            moments: RefCell::new((&mut m[..], &mut v[..])),
+                        },
+                    )
+                })
+            })
+            .collect();
+        par::for_each_mut(&mut jobs, |(var, g, op)| {
+            var.as_tensor().inplace_op2(&g.contiguous()?, &*op)
+        })
     }
 
-    /// Adds the moments to a safetensors map under `prefix` (the step count goes in the config).
+    /// Adds the moments to a safetensors map under `prefix` (the step count goes in the config):
+    /// `m{j}`, `v{j}` for the j-th saved part over all Vars in order.
     pub fn save_into(&self, prefix: &str, map: &mut HashMap<String, Tensor>) -> Result<()> {
-        for (i, (m, v)) in self.m.iter().zip(&self.v).enumerate() {
-            map.insert(
-                format!("{prefix}.m{i}"),
-                Tensor::from_slice(m, m.len(), &Device::Cpu)?,
-            );
-            map.insert(
-                format!("{prefix}.v{i}"),
-                Tensor::from_slice(v, v.len(), &Device::Cpu)?,
-            );
+        let mut j = 0;
+        for ((m, v), parts) in self.m.iter().zip(&self.v).zip(&self.parts) {
+            let mut off = 0;
+            for &n in parts {
+                for (name, data) in [("m", m), ("v", v)] {
+                    map.insert(
+                        format!("{prefix}.{name}{j}"),
+                        Tensor::from_slice(&data[off..off + n], n, &Device::Cpu)?,
+                    );
+                }
+                off += n;
+                j += 1;
+            }
         }
         Ok(())
     }
@@ -344,24 +871,34 @@ impl Adam {
         prefix: &str,
         map: &HashMap<String, Tensor>,
     ) -> std::result::Result<(), String> {
+        let mut j = 0;
         for i in 0..self.m.len() {
-            for (name, slot) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
-                let key = format!("{prefix}.{name}{i}");
-                let t = map
-                    .get(&key)
-                    .ok_or_else(|| format!("checkpoint has no optimiser tensor `{key}`"))?;
-                let data = t
-                    .to_dtype(DType::F32)
-                    .and_then(|t| t.to_vec1::<f32>())
-                    .map_err(|e| e.to_string())?;
-                if data.len() != slot.len() {
-                    return Err(format!(
-                        "optimiser tensor `{key}` has {} values, expected {}",
-                        data.len(),
-                        slot.len()
-                    ));
+            let mut off = 0;
+            for &n in &self.parts[i] {
+                for name in ["m", "v"] {
+                    let key = format!("{prefix}.{name}{j}");
+                    let t = map
+                        .get(&key)
+                        .ok_or_else(|| format!("checkpoint has no optimiser tensor `{key}`"))?;
+                    let data = t
+                        .to_dtype(DType::F32)
+                        .and_then(|t| t.to_vec1::<f32>())
+                        .map_err(|e| e.to_string())?;
+                    if data.len() != n {
+                        return Err(format!(
+                            "optimiser tensor `{key}` has {} values, expected {n}",
+                            data.len(),
+                        ));
+                    }
+                    let slot = if name == "m" {
+                        &mut self.m[i]
+                    } else {
+                        &mut self.v[i]
+                    };
+                    slot[off..off + n].copy_from_slice(&data);
                 }
-                *slot = data;
+                off += n;
+                j += 1;
             }
         }
         Ok(())
@@ -372,70 +909,205 @@ impl Adam {
 mod tests {
     use super::*;
 
-    /// The custom ReLU and bias ops give the values and gradients of candle's own ops: an MLP
-    /// built on them learns exactly what the textbook layer would.
-    #[test]
-    fn the_fused_relu_and_bias_ops_match_candles_values_and_gradients() {
-        let dev = Device::Cpu;
-        let mut rng = Rng::seeded(7);
-        let net = Mlp::new(&[5, 8, 8, 3], &mut rng, &dev).unwrap();
-        // Inputs that put some pre-activations below zero.
-        let x: Vec<f32> = (0..11 * 5).map(|_| rng.range(-2.0, 2.0) as f32).collect();
-        let x = Tensor::from_vec(x, (11, 5), &dev).unwrap();
-        let ours = net.forward(&x, false).unwrap();
+    /// The same network written with candle's own ops (matmul, broadcast add, ReLU) on the
+    /// layers of the flat parameters, so candle's backward gives the reference gradients.
+    fn reference(arch: &Arch, p: &Tensor, x: &Tensor) -> Tensor {
         let mut h = x.clone();
-        for (i, l) in net.layers.iter().enumerate() {
-            h = h
-                .matmul(&l.w.as_tensor().t().unwrap())
+        for l in 0..arch.layers() {
+            let (inp, o) = (arch.sizes[l], arch.sizes[l + 1]);
+            let w = p
+                .narrow(0, arch.w(l).start, o * inp)
                 .unwrap()
-                .broadcast_add(l.b.as_tensor())
+                .reshape((o, inp))
                 .unwrap();
-            if i + 1 < net.layers.len() {
+            let b = p.narrow(0, arch.b(l).start, o).unwrap();
+            h = h
+                .matmul(&w.t().unwrap())
+                .unwrap()
+                .broadcast_add(&b)
+                .unwrap();
+            if l + 1 < arch.layers() {
                 h = h.relu().unwrap();
             }
         }
-        let close = |a: &Tensor, b: &Tensor, what: &str| {
-            let (a, b) = (
-                a.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
-                b.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+        h
+    }
+
+    fn flat(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+    }
+
+    fn close(a: &[f32], b: &[f32], what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        for (i, (a, b)) in a.iter().zip(b).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-6 * (1.0 + b.abs()),
+                "{what}[{i}]: {a} vs {b}"
             );
-            assert_eq!(a.len(), b.len(), "{what}");
-            for (i, (a, b)) in a.iter().zip(&b).enumerate() {
-                assert!(
-                    (a - b).abs() <= 1e-6 * (1.0 + b.abs()),
-                    "{what}[{i}]: {a} vs {b}"
-                );
-            }
-        };
-        close(&ours, &h, "outputs");
-        // A loss that weighs every output differently, so every gradient entry matters.
-        let wts = Tensor::from_vec(
-            (0..33).map(|i| i as f32 * 0.1 - 1.0).collect(),
-            (11, 3),
-            &dev,
-        )
-        .unwrap();
-        let g_ours = (ours * &wts)
-            .unwrap()
-            .sum_all()
-            .unwrap()
-            .backward()
-            .unwrap();
-        let g_ref = (h * &wts).unwrap().sum_all().unwrap().backward().unwrap();
-        let mut zero_grads = 0;
-        for (k, v) in net.vars().into_iter().enumerate() {
-            let (a, b) = (g_ours.get(v).unwrap(), g_ref.get(v).unwrap());
-            close(a, b, &format!("gradient of parameter {k}"));
-            zero_grads += a
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f32>()
-                .unwrap()
-                .iter()
-                .filter(|g| **g == 0.0)
-                .count();
         }
-        // The ReLUs cut some paths (the comparison exercises both branches) but not all.
-        assert!(zero_grads > 0 && zero_grads < 40 + 72 + 27, "{zero_grads}");
+    }
+
+    /// A loss that weighs every output differently, so every gradient entry matters.
+    fn weights(rows: usize, cols: usize, dev: &Device) -> Tensor {
+        let n = rows * cols;
+        Tensor::from_vec(
+            (0..n).map(|i| i as f32 / n as f32 * 2.0 - 1.0).collect(),
+            (rows, cols),
+            dev,
+        )
+        .unwrap()
+    }
+
+    /// The fused network op gives candle's values, and its input and parameter gradients, in
+    /// each of the ways the update uses it (trained weights, detached weights with a trained
+    /// input, both), on one thread and on two.
+    #[test]
+    fn the_fused_network_op_matches_candles_values_and_gradients() {
+        let dev = Device::Cpu;
+        let two = crate::par::Threads::new(2).unwrap();
+        for (sizes, rows) in [
+            (&[5usize, 8, 8, 3][..], 11usize),
+            (&[21, 40, 33, 1][..], 70),
+        ] {
+            let mut rng = Rng::seeded(7);
+            let net = Mlp::new(sizes, &mut rng, &dev).unwrap();
+            // Inputs that put some pre-activations below zero.
+            let x: Vec<f32> = (0..rows * sizes[0])
+                .map(|_| rng.range(-2.0, 2.0) as f32)
+                .collect();
+            let xv = Var::from_vec(x, (rows, sizes[0]), &dev).unwrap();
+            let wts = weights(rows, net.arch.outputs(), &dev);
+            let want = reference(&net.arch, net.params.as_tensor(), xv.as_tensor());
+            let g_ref = (&want * &wts)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let (want_dp, want_dx) = (
+                flat(g_ref.get(&net.params).unwrap()),
+                flat(g_ref.get(&xv).unwrap()),
+            );
+            for threads in [crate::par::Threads::default(), two.clone()] {
+                for (input_trained, detached) in [(false, false), (true, true), (true, false)] {
+                    let (ours, grads) = threads.install(|| {
+                        let x = if input_trained {
+                            xv.as_tensor().clone()
+                        } else {
+                            xv.as_detached_tensor()
+                        };
+                        let y = net.forward(&x, detached).unwrap();
+                        let g = (&y * &wts).unwrap().sum_all().unwrap().backward().unwrap();
+                        (flat(&y), g)
+                    });
+                    let what = format!(
+                        "{sizes:?} on {} threads, input {input_trained}, detached {detached}",
+                        threads.count()
+                    );
+                    close(&ours, &flat(&want), &format!("outputs, {what}"));
+                    match grads.get(&net.params) {
+                        Some(g) => {
+                            assert!(!detached, "{what}: a detached network got a gradient");
+                            close(&flat(g), &want_dp, &format!("parameter gradient, {what}"));
+                        }
+                        None => assert!(detached, "{what}: no parameter gradient"),
+                    }
+                    match grads.get(&xv) {
+                        Some(g) => {
+                            assert!(input_trained, "{what}: data got a gradient");
+                            close(&flat(g), &want_dx, &format!("input gradient, {what}"));
+                        }
+                        None => assert!(!input_trained, "{what}: no input gradient"),
+                    }
+                }
+            }
+            // The ReLUs cut some paths (the comparison exercises both branches) but not all.
+            let zeros = want_dp.iter().filter(|g| **g == 0.0).count();
+            assert!(zeros > 0 && zeros < want_dp.len(), "{zeros}");
+        }
+    }
+
+    /// The twin op gives each network's values and gradients as two separate reference
+    /// networks do, and the sum of both input gradients, on one thread and on two.
+    #[test]
+    fn the_twin_op_matches_two_separate_networks() {
+        let dev = Device::Cpu;
+        let mut rng = Rng::seeded(9);
+        let sizes = [9usize, 24, 16, 1];
+        let (a, b) = (
+            Mlp::new(&sizes, &mut rng, &dev).unwrap(),
+            Mlp::new(&sizes, &mut rng, &dev).unwrap(),
+        );
+        let rows = 37;
+        let x: Vec<f32> = (0..rows * 9).map(|_| rng.range(-2.0, 2.0) as f32).collect();
+        let xv = Var::from_vec(x, (rows, 9), &dev).unwrap();
+        let (wa, wb) = (
+            weights(rows, 1, &dev),
+            weights(rows, 1, &dev).affine(-0.5, 0.3).unwrap(),
+        );
+        let ra = reference(&a.arch, a.params.as_tensor(), xv.as_tensor());
+        let rb = reference(&b.arch, b.params.as_tensor(), xv.as_tensor());
+        let g_ref = ((&ra * &wa).unwrap().sum_all().unwrap()
+            + (&rb * &wb).unwrap().sum_all().unwrap())
+        .unwrap()
+        .backward()
+        .unwrap();
+        for threads in [
+            crate::par::Threads::default(),
+            crate::par::Threads::new(2).unwrap(),
+        ] {
+            for detached in [false, true] {
+                let (ya, yb, grads) = threads.install(|| {
+                    let (ya, yb) = twin_forward(&a, &b, xv.as_tensor(), detached).unwrap();
+                    let loss = ((&ya * &wa).unwrap().sum_all().unwrap()
+                        + (&yb * &wb).unwrap().sum_all().unwrap())
+                    .unwrap();
+                    (flat(&ya), flat(&yb), loss.backward().unwrap())
+                });
+                let what = format!("{} threads, detached {detached}", threads.count());
+                close(&ya, &flat(&ra), &format!("first outputs, {what}"));
+                close(&yb, &flat(&rb), &format!("second outputs, {what}"));
+                close(
+                    &flat(grads.get(&xv).unwrap()),
+                    &flat(g_ref.get(&xv).unwrap()),
+                    &format!("input gradient, {what}"),
+                );
+                for (net, name) in [(&a, "first"), (&b, "second")] {
+                    match grads.get(&net.params) {
+                        Some(g) => close(
+                            &flat(g),
+                            &flat(g_ref.get(&net.params).unwrap()),
+                            &format!("{name} parameter gradient, {what}"),
+                        ),
+                        None => assert!(detached, "{what}: no {name} parameter gradient"),
+                    }
+                }
+            }
+        }
+    }
+
+    /// The flat parameters are the layers in order, drawn as the per-layer networks were:
+    /// what the checkpoints and the flight export read.
+    #[test]
+    fn the_flat_parameters_are_the_layers_in_order() {
+        let dev = Device::Cpu;
+        let sizes = [3usize, 4, 2];
+        let net = Mlp::new(&sizes, &mut Rng::seeded(1), &dev).unwrap();
+        let mut rng = Rng::seeded(1);
+        let mut want = Vec::new();
+        for w in sizes.windows(2) {
+            let k = 1.0 / (w[0] as f64).sqrt();
+            let layer: Vec<f32> = (0..w[0] * w[1]).map(|_| rng.range(-k, k) as f32).collect();
+            let bias: Vec<f32> = (0..w[1]).map(|_| rng.range(-k, k) as f32).collect();
+            want.push((layer, bias));
+        }
+        assert_eq!(net.export().unwrap(), want);
+        assert_eq!(net.arch.parts(), vec![12, 4, 8, 2]);
+        let mut m = HashMap::new();
+        net.save_into("n", &mut m).unwrap();
+        assert_eq!(m["n.l1.weight"].dims(), &[2, 4]);
+        let other = Mlp::new(&sizes, &mut Rng::seeded(2), &dev).unwrap();
+        other.load_from("n", &m).unwrap();
+        assert_eq!(other.export().unwrap(), want);
     }
 }

@@ -12,6 +12,7 @@ use crate::checkpoint::{load_checkpoint, save_checkpoint, Meta};
 use crate::config::io;
 use crate::curves::write_csvs;
 use crate::env::worst_reward;
+use crate::par::Threads;
 use crate::replay::{Replay, Transition};
 use crate::rng::Rng;
 use crate::sac::Sac;
@@ -59,6 +60,8 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Called with each new best policy (for `--push`).
     pub on_best: Option<OnBest>,
+    /// Threads of the SAC update (the same run with any count).
+    pub threads: Threads,
 }
 
 /// Trains one agent into directory `out`: `config.toml`, `curves.csv`, `evals.csv`,
@@ -71,6 +74,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
     let (od, ad) = (env.obs_dim(), env.act_dim());
     let mut rng = Rng::seeded(cfg.seed);
     let mut sac = Sac::new(od, ad, cfg.sac.clone(), &mut rng)?;
+    sac.set_threads(opts.threads.clone());
     let mut replay = Replay::new(od, ad, cfg.replay_capacity);
     let cfg_path = out.join("config.toml");
     let mut meta = Meta {

@@ -6,7 +6,8 @@ use std::collections::HashMap;
 use candle_core::{DType, Device, Result, Tensor, Var};
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{Adam, Mlp};
+use crate::nn::{twin_forward, Adam, Mlp};
+use crate::par::{self, Threads};
 use crate::replay::Batch;
 use crate::rng::Rng;
 
@@ -180,6 +181,8 @@ pub struct Sac {
     pub critic_opt: Adam,
     pub alpha_opt: Adam,
     pub updates: u64,
+    /// The threads of [`Sac::update`] (results do not depend on them).
+    pub threads: Threads,
     device: Device,
 }
 
@@ -190,12 +193,12 @@ impl Sac {
         if config.near_zero_init {
             // After the default draw, so the RNG stream (and every other network) is the same
             // with and without it.
-            let last = actor.net.layers.last().expect("the actor has layers");
-            let w = last.w.as_tensor().affine(config.init_head_scale, 0.0)?;
-            last.w.set(&w)?;
-            let b: Vec<f32> = (0..2 * act_dim)
-                .map(|i| {
-                    if i < act_dim {
+            let last = actor.net.arch.layers() - 1;
+            actor.net.edit_layer(last, |w, b| {
+                let scale = config.init_head_scale as f32;
+                w.iter_mut().for_each(|w| *w *= scale);
+                for (i, b) in b.iter_mut().enumerate() {
+                    *b = if i < act_dim {
                         // The mean z with (tanh z + 1) / 2 = the initial action.
                         config
                             .init_action
@@ -203,10 +206,9 @@ impl Sac {
                             .map_or(0.0, |a| (2.0 * a - 1.0).atanh() as f32)
                     } else {
                         config.init_log_std as f32
-                    }
-                })
-                .collect();
-            last.b.set(&Tensor::from_vec(b, 2 * act_dim, &dev)?)?;
+                    };
+                }
+            })?;
         }
         let mut qs = vec![obs_dim + act_dim];
         qs.extend_from_slice(&config.hidden);
@@ -218,9 +220,8 @@ impl Sac {
         q1_target.copy_from(&q1)?;
         q2_target.copy_from(&q2)?;
         let log_alpha = Var::from_vec(vec![config.init_alpha.ln() as f32], 1, &dev)?;
-        let actor_opt = Adam::new(&actor.net.vars(), config.actor_lr.unwrap_or(config.lr));
-        let critic_vars: Vec<&Var> = q1.vars().into_iter().chain(q2.vars()).collect();
-        let critic_opt = Adam::new(&critic_vars, config.lr);
+        let actor_opt = Adam::for_networks(&[&actor.net], config.actor_lr.unwrap_or(config.lr));
+        let critic_opt = Adam::for_networks(&[&q1, &q2], config.lr);
         let alpha_opt = Adam::new(&[&log_alpha], config.lr);
         Ok(Sac {
             config,
@@ -236,8 +237,14 @@ impl Sac {
             critic_opt,
             alpha_opt,
             updates: 0,
+            threads: Threads::default(),
             device: dev,
         })
+    }
+
+    /// Runs the updates on `threads` from now on.
+    pub fn set_threads(&mut self, threads: Threads) {
+        self.threads = threads;
     }
 
     pub fn target_entropy(&self) -> f64 {
@@ -259,8 +266,15 @@ impl Sac {
             .to_vec1::<f32>()
     }
 
-    fn q(&self, net: &Mlp, obs: &Tensor, act: &Tensor, detached: bool) -> Result<Tensor> {
-        net.forward(&Tensor::cat(&[obs, act], 1)?, detached)
+    /// (Q1, Q2) of the critics `a` and `b` at (obs, act), each [batch, 1].
+    fn twin_q(
+        a: &Mlp,
+        b: &Mlp,
+        obs: &Tensor,
+        act: &Tensor,
+        detached: bool,
+    ) -> Result<(Tensor, Tensor)> {
+        twin_forward(a, b, &Tensor::cat(&[obs, act], 1)?, detached)
     }
 
     /// One gradient step of critics, actor and temperature on `batch`, then the Polyak update.
@@ -274,6 +288,16 @@ impl Sac {
     /// actor and the temperature stay as they are while the critics learn the initial
     /// policy's values, so a random critic never drags a residual actor off the baseline).
     pub fn update_parts(
+        &mut self,
+        batch: &Batch,
+        rng: &mut Rng,
+        actor: bool,
+    ) -> Result<UpdateStats> {
+        let threads = self.threads.clone();
+        threads.install(|| self.update_on_threads(batch, rng, actor))
+    }
+
+    fn update_on_threads(
         &mut self,
         batch: &Batch,
         rng: &mut Rng,
@@ -293,23 +317,26 @@ impl Sac {
         // Eq. (30): y = r + gamma (1 - done) (min Q_target(s', a') - alpha log pi(a'|s')).
         let eps_next: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
         let next = self.actor.sample(&next_obs, &eps_next, true)?;
-        let q1t = self.q(&self.q1_target, &next_obs, &next.action, true)?;
-        let q2t = self.q(&self.q2_target, &next_obs, &next.action, true)?;
+        let (q1t, q2t) = Sac::twin_q(
+            &self.q1_target,
+            &self.q2_target,
+            &next_obs,
+            &next.action,
+            true,
+        )?;
         let soft_v = (q1t.minimum(&q2t)? - next.log_prob.affine(alpha, 0.0)?)?;
         let y = (rew + (soft_v * not_done)?.affine(gamma, 0.0)?)?.detach(); // [N, 1]
 
         // Eq. (29): 1/2 (Q - y)^2 for each critic.
-        let q1 = self.q(&self.q1, &obs, &act, false)?;
-        let q2 = self.q(&self.q2, &obs, &act, false)?;
+        let (q1, q2) = Sac::twin_q(&self.q1, &self.q2, &obs, &act, false)?;
         let critic_loss =
             ((q1 - &y)?.sqr()?.mean_all()? + (q2 - &y)?.sqr()?.mean_all()?)?.affine(0.5, 0.0)?;
 
         if !actor {
             let grads = critic_loss.backward()?;
-            let critic_vars: Vec<&Var> = self.q1.vars().into_iter().chain(self.q2.vars()).collect();
-            self.critic_opt.step(&critic_vars, &grads)?;
-            self.q1_target.polyak_from(&self.q1, self.config.tau)?;
-            self.q2_target.polyak_from(&self.q2, self.config.tau)?;
+            self.critic_opt
+                .step(&[&self.q1.params, &self.q2.params], &grads)?;
+            self.polyak()?;
             self.updates += 1;
             return Ok(UpdateStats {
                 critic_loss: critic_loss.to_scalar::<f32>()?,
@@ -322,8 +349,7 @@ impl Sac {
         // Eq. (31): alpha log pi(a~|s) - min Q(s, a~), critics detached.
         let eps_now: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
         let now = self.actor.sample(&obs, &eps_now, false)?;
-        let q1p = self.q(&self.q1, &obs, &now.action, true)?;
-        let q2p = self.q(&self.q2, &obs, &now.action, true)?;
+        let (q1p, q2p) = Sac::twin_q(&self.q1, &self.q2, &obs, &now.action, true)?;
         let actor_loss = (now.log_prob.affine(alpha, 0.0)? - q1p.minimum(&q2p)?)?.mean_all()?;
 
         // Eq. (32): -log_alpha (log pi + H0), log pi detached.
@@ -335,12 +361,17 @@ impl Sac {
 
         let total = ((&critic_loss + &actor_loss)? + &alpha_loss)?;
         let grads = total.backward()?;
-        let critic_vars: Vec<&Var> = self.q1.vars().into_iter().chain(self.q2.vars()).collect();
-        self.critic_opt.step(&critic_vars, &grads)?;
-        self.actor_opt.step(&self.actor.net.vars(), &grads)?;
+        let (critic_vars, actor_vars) =
+            ([&self.q1.params, &self.q2.params], [&self.actor.net.params]);
+        let (critic_opt, actor_opt) = (&mut self.critic_opt, &mut self.actor_opt);
+        let (c, a) = par::join(
+            || critic_opt.step(&critic_vars, &grads),
+            || actor_opt.step(&actor_vars, &grads),
+        );
+        c?;
+        a?;
         self.alpha_opt.step(&[&self.log_alpha], &grads)?;
-        self.q1_target.polyak_from(&self.q1, self.config.tau)?;
-        self.q2_target.polyak_from(&self.q2, self.config.tau)?;
+        self.polyak()?;
         self.updates += 1;
         Ok(UpdateStats {
             critic_loss: critic_loss.to_scalar::<f32>()?,
@@ -350,14 +381,24 @@ impl Sac {
         })
     }
 
+    /// The Polyak step of both target critics, side by side when there are two threads.
+    fn polyak(&self) -> Result<()> {
+        let tau = self.config.tau;
+        let (a, b) = par::join(
+            || self.q1_target.polyak_from(&self.q1, tau),
+            || self.q2_target.polyak_from(&self.q2, tau),
+        );
+        a.and(b)
+    }
+
     /// All networks, the temperature and the optimiser moments as safetensors.
     pub fn tensors(&self) -> Result<HashMap<String, Tensor>> {
         let mut m = HashMap::new();
-        self.actor.net.save_into("actor", &mut m);
-        self.q1.save_into("q1", &mut m);
-        self.q2.save_into("q2", &mut m);
-        self.q1_target.save_into("q1_target", &mut m);
-        self.q2_target.save_into("q2_target", &mut m);
+        self.actor.net.save_into("actor", &mut m)?;
+        self.q1.save_into("q1", &mut m)?;
+        self.q2.save_into("q2", &mut m)?;
+        self.q1_target.save_into("q1_target", &mut m)?;
+        self.q2_target.save_into("q2_target", &mut m)?;
         m.insert("log_alpha".into(), self.log_alpha.as_detached_tensor());
         self.actor_opt.save_into("opt_actor", &mut m)?;
         self.critic_opt.save_into("opt_critic", &mut m)?;
@@ -554,6 +595,59 @@ mod tests {
         sac.update(&b, &mut rng).unwrap();
         assert_ne!(sac.actor.net.export().unwrap(), actor0);
         assert_eq!((sac.critic_opt.t, sac.actor_opt.t), (6, 1));
+    }
+
+    /// The update learns the same bits on one thread and on two, at the shipped sizes'
+    /// shapes (a 64-wide critic on 21 inputs, batch 256) as on the small test networks.
+    #[test]
+    fn two_threads_learn_exactly_what_one_thread_learns() {
+        for (od, ad, hidden, batch) in [(1, 1, 16, 64), (18, 3, 64, 256)] {
+            let run = |threads: usize| {
+                let mut rng = Rng::seeded(21);
+                let cfg = SacConfig {
+                    hidden: vec![hidden, hidden],
+                    batch,
+                    ..SacConfig::default()
+                };
+                let mut sac = Sac::new(od, ad, cfg, &mut rng).unwrap();
+                sac.set_threads(Threads::new(threads).unwrap());
+                let mut replay = Replay::new(od, ad, 2000);
+                for _ in 0..600 {
+                    let obs: Vec<f32> = (0..od).map(|_| rng.uniform() as f32).collect();
+                    let act: Vec<f32> = (0..ad).map(|_| rng.uniform() as f32).collect();
+                    replay.push(&Transition {
+                        obs: &obs,
+                        act: &act,
+                        rew: -obs[0],
+                        next_obs: &obs,
+                        done: 0.0,
+                    });
+                }
+                let mut stats = Vec::new();
+                for i in 0..8 {
+                    let b = replay.sample(batch, &mut rng);
+                    let st = sac.update_parts(&b, &mut rng, i >= 2).unwrap();
+                    // Bits: the critic-only updates report NaN actor figures.
+                    stats.push(
+                        [st.critic_loss, st.actor_loss, st.alpha, st.entropy].map(f32::to_bits),
+                    );
+                }
+                (
+                    stats,
+                    sac.actor.net.values().unwrap(),
+                    sac.q2.values().unwrap(),
+                    sac.q1_target.values().unwrap(),
+                    sac.critic_opt.v.clone(),
+                )
+            };
+            let (one, two) = (run(1), run(2));
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(one.0, two.0, "update stats at hidden {hidden}");
+            assert_eq!(bits(&one.1), bits(&two.1), "actor at hidden {hidden}");
+            assert_eq!(bits(&one.2), bits(&two.2), "critic 2 at hidden {hidden}");
+            assert_eq!(bits(&one.3), bits(&two.3), "target 1 at hidden {hidden}");
+            assert_eq!(one.4, two.4, "critic moments at hidden {hidden}");
+        }
     }
 
     /// Saving the agent and restoring it into a fresh one continues bit for bit.

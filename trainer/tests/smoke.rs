@@ -170,6 +170,72 @@ fn an_interrupted_run_resumes_exactly() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The thread count is a speed setting: both levels trained on two threads export the policy
+/// files (hashes) of the same runs on one thread, and a run resumed on two threads ends where
+/// the uninterrupted one-thread run does.
+#[test]
+fn two_threads_export_the_policies_of_one_thread() {
+    let dir = tmp("threads");
+    let scenario = dir.join("short.toml");
+    std::fs::write(&scenario, "duration = 3.0\nsettle_time = 1.0\n").unwrap();
+    let on = |n: usize| RunOptions {
+        quiet: true,
+        threads: trainer::par::Threads::new(n).unwrap(),
+        ..RunOptions::default()
+    };
+    let mut hashes = Vec::new();
+    for n in [1, 2] {
+        let d = dir.join(format!("t{n}"));
+        train(
+            &tiny(LevelKind::Tether, &scenario, 300),
+            &d.join("tether"),
+            &on(n),
+        )
+        .unwrap();
+        let tpol = d.join("tether.policy");
+        let th = trainer::export::export(&d.join("tether/best.actor.json"), &tpol).unwrap();
+        let mut sc = tiny(LevelKind::Satellite, &scenario, 300);
+        sc.tether_policy = tpol.display().to_string();
+        train(&sc, &d.join("satellite"), &on(n)).unwrap();
+        let sh = trainer::export::export(&d.join("satellite/best.actor.json"), &d.join("s.policy"))
+            .unwrap();
+        let fin = std::fs::read_to_string(d.join("satellite/final.actor.json")).unwrap();
+        hashes.push((th, sh, fin));
+    }
+    assert_eq!(
+        hashes[0].0, hashes[1].0,
+        "tether policy hash, 1 vs 2 threads"
+    );
+    assert_eq!(
+        hashes[0].1, hashes[1].1,
+        "satellite policy hash, 1 vs 2 threads"
+    );
+    assert!(
+        hashes[0].2 == hashes[1].2,
+        "the final satellite actors differ"
+    );
+    // Half a tether run on one thread, resumed on two, against the whole run on one.
+    let whole = tiny(LevelKind::Tether, &scenario, 400);
+    let first = RunConfig {
+        total_steps: 200,
+        ..whole.clone()
+    };
+    train(&whole, &dir.join("a"), &on(1)).unwrap();
+    train(&first, &dir.join("b"), &on(1)).unwrap();
+    let resumed = RunOptions {
+        resume: true,
+        ..on(2)
+    };
+    train(&whole, &dir.join("b"), &resumed).unwrap();
+    let a = std::fs::read_to_string(dir.join("a/final.actor.json")).unwrap();
+    let b = std::fs::read_to_string(dir.join("b/final.actor.json")).unwrap();
+    assert!(
+        a == b,
+        "the run resumed on two threads differs from the whole run"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn a_bad_config_is_refused_with_the_key_and_what_to_do() {
     let dir = tmp("badcfg");

@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use trainer::env::{LevelKind, ObsMode, ResetMode};
+use trainer::par::Threads;
 use trainer::run::{train, RunConfig, RunOptions};
 
 #[derive(Parser)]
@@ -52,6 +53,10 @@ enum Cmd {
         /// Frozen tether policy for the satellite level.
         #[arg(long)]
         tether_policy: Option<PathBuf>,
+        /// Threads of the SAC update (as for the training commands; RAYON_NUM_THREADS does
+        /// not change it).
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        threads: usize,
     },
     /// Draw the training curves of several runs on shared axes (main run and ablations).
     Curves {
@@ -102,6 +107,11 @@ struct Common {
     /// reported and training goes on.
     #[arg(long, value_name = "PREFIX")]
     push: Option<String>,
+    /// Threads of the SAC update: 1 (the default) or 2, which runs the twin critics side by
+    /// side and splits the actor's work. The run learns the same bits with any count.
+    /// RAYON_NUM_THREADS does not change it.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    threads: usize,
 }
 
 #[derive(Args)]
@@ -195,16 +205,17 @@ fn build_config(
     Ok(cfg)
 }
 
-fn options(c: &Common, resume: bool) -> RunOptions {
+fn options(c: &Common, resume: bool) -> Result<RunOptions, String> {
     let on_best: Option<trainer::run::OnBest> = c.push.clone().map(|prefix| {
         let pusher = trainer::push::Pusher::new(prefix);
         Box::new(move |p: &Path| pusher.send(p)) as trainer::run::OnBest
     });
-    RunOptions {
+    Ok(RunOptions {
         resume,
         quiet: c.quiet,
         on_best,
-    }
+        threads: Threads::new(c.threads)?,
+    })
 }
 
 fn report(s: &trainer::run::Summary, selection: trainer::run::Selection, tolerance: f64) {
@@ -230,13 +241,13 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Tether(a) => {
             let cfg = build_config(LevelKind::Tether, &a.common, a.steps, None)?;
             let s =
-                train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+                train(&cfg, &a.out, &options(&a.common, a.resume)?).map_err(|e| e.to_string())?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Central(a) => {
             let cfg = build_config(LevelKind::Central, &a.common, a.steps, None)?;
             let s =
-                train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+                train(&cfg, &a.out, &options(&a.common, a.resume)?).map_err(|e| e.to_string())?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Satellite(a) => {
@@ -245,14 +256,14 @@ fn run(cli: Cli) -> Result<(), String> {
             )?;
             let cfg = build_config(LevelKind::Satellite, &a.common, a.steps, Some(tp))?;
             let s =
-                train(&cfg, &a.out, &options(&a.common, a.resume)).map_err(|e| e.to_string())?;
+                train(&cfg, &a.out, &options(&a.common, a.resume)?).map_err(|e| e.to_string())?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Pipeline(a) => {
             let t0 = std::time::Instant::now();
             let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
             let tdir = a.out.join("tether");
-            let s = train(&cfg, &tdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
+            let s = train(&cfg, &tdir, &options(&a.common, false)?).map_err(|e| e.to_string())?;
             report(&s, cfg.selection, cfg.selection_tolerance);
             let tp = tdir.join("best.actor.json");
             let cfg = build_config(
@@ -262,7 +273,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 Some(&tp),
             )?;
             let sdir = a.out.join("satellite");
-            let s = train(&cfg, &sdir, &options(&a.common, false)).map_err(|e| e.to_string())?;
+            let s = train(&cfg, &sdir, &options(&a.common, false)?).map_err(|e| e.to_string())?;
             report(&s, cfg.selection, cfg.selection_tolerance);
             let tpol = a.out.join("tether.policy");
             let spol = a.out.join("satellite.policy");
@@ -300,6 +311,7 @@ fn run(cli: Cli) -> Result<(), String> {
             hidden,
             updates,
             tether_policy,
+            threads,
         } => {
             let kind = level;
             let mut cfg = RunConfig {
@@ -311,10 +323,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 cfg.tether_policy = t.display().to_string();
             }
             cfg.validate().map_err(|e| e.to_string())?;
-            let b = trainer::run::bench(&cfg, updates).map_err(|e| e.to_string())?;
+            let threads = Threads::new(threads)?;
+            let b = trainer::run::bench(&cfg, updates, &threads).map_err(|e| e.to_string())?;
             println!(
-                "{:?} hidden {:?} batch {}: {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps), {:.0} env steps/s plant + PD alone (one control period per env step: no action hold)",
-                kind, cfg.sac.hidden, cfg.sac.batch, b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, b.plant_steps_per_s
+                "{:?} hidden {:?} batch {}, {} update thread(s): {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps), {:.0} env steps/s plant + PD alone (one control period per env step: no action hold)",
+                kind, cfg.sac.hidden, cfg.sac.batch, threads.count(), b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, b.plant_steps_per_s
             );
         }
         Cmd::Curves { runs, out, title } => {
