@@ -21,3 +21,27 @@ pub mod replay;
 pub mod rng;
 pub mod run;
 pub mod sac;
+
+/// Process settings for training, set once by the `trainer` binary before anything else runs:
+///
+/// - candle's own element-wise threads are off (`CANDLE_NUM_THREADS=1`): the update's threads
+///   are `--threads` ([`par::Threads`]); left on, candle starts a second thread that spins
+///   between element-wise ops of 64k values or more (the parameter gradients at hidden 256)
+///   and takes a core from the environment or the other update thread;
+/// - glibc's allocator keeps freed memory for reuse instead of returning it to the system: an
+///   update allocates and frees the same few megabytes of activations and gradients each time,
+///   and without this every large block comes back as fresh pages (a page fault per 4 KB: a
+///   sixth of an update at hidden 256, by perf). Up to 1 GB of freed memory is kept.
+pub fn setup_process() {
+    // Edition 2021: set_var is safe; no other thread runs yet.
+    std::env::set_var("CANDLE_NUM_THREADS", "1");
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator thresholds; it is called before any thread
+    // starts, and a refused setting (return 0) leaves the default in place.
+    unsafe {
+        // Blocks up to 32 MB (glibc's ceiling) from the heap instead of fresh mappings.
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        // Free memory at the heap's top is trimmed only beyond 1 GB.
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}
