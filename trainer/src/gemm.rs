@@ -9,8 +9,8 @@
 //! `tests::every_kernel_gives_the_same_bits_and_the_f64_products_to_rounding` checks it.
 //!
 //! The kernels are the GotoBLAS scheme: `k` in blocks of [`KC`]; `A` packed into panels of
-//! `MR` rows (`[MR][KC]`: each row a copy of the matrix row, at a fixed stride the kernel knows
-//! at compile time); `B` read in place when its rows are contiguous, else packed into panels of
+//! `MR` rows by plain copies (`[MR][KC]`, each row a copy of the matrix row at a stride the
+//! kernel knows at compile time, or `[k][MR]` for a transposed matrix); `B` read in place when its rows are contiguous, else packed into panels of
 //! `NR` columns (`[k][NR]`, zero past the edge); a register-tiled micro-kernel per `MR x NR`
 //! tile of `C` (masked at the edges), a `B` panel (16 KB) staying in L1 while the `A` panels
 //! stream past it. The packing buffers are per thread and reused, so a product allocates
@@ -115,7 +115,7 @@ pub fn gemm(c: &mut [f32], ldc: usize, a: View, b: View, accumulate: bool) {
             if !direct {
                 pack_b(pb, b, k0, kc, nr);
             }
-            pack_a(pa, a, k0, kc, mr);
+            let depth_major = pack_a(pa, a, k0, kc, mr);
             for jp in 0..n.div_ceil(nr) {
                 let j0 = jp * nr;
                 let nn = nr.min(n - j0);
@@ -130,6 +130,7 @@ pub fn gemm(c: &mut [f32], ldc: usize, a: View, b: View, accumulate: bool) {
                     let ap = &pa[ip * mr * KC..(ip + 1) * mr * KC];
                     let tile = &mut c[i0 * ldc + j0..];
                     let panel = Panel {
+                        depth_major,
                         kc,
                         mr,
                         a: ap,
@@ -278,39 +279,70 @@ fn pack_b(buf: &mut Vec<f32>, b: View, k0: usize, kc: usize, nr: usize) {
     }
 }
 
-/// Packs depth columns `k0..k0 + kc` of `A` into panels of `mr` rows: panel `ip` holds its
-/// rows one after the other at stride [`KC`] (`[mr][KC]`, the first `kc` of each used; rows
-/// past the matrix edge are zero).
-fn pack_a(buf: &mut Vec<f32>, a: View, k0: usize, kc: usize, mr: usize) {
+/// `dst[d * N..(d + 1) * N] = data[src(d)..src(d) + N]` for d < kc: a depth-major panel of
+/// full columns, copied N values at a time without a call to memcpy.
+#[inline(always)]
+fn copy_columns<const N: usize>(
+    dst: &mut [f32],
+    data: &[f32],
+    kc: usize,
+    src: impl Fn(usize) -> usize,
+) {
+    for (d, col) in dst.chunks_exact_mut(N).take(kc).enumerate() {
+        let s = src(d);
+        let from: &[f32; N] = data[s..s + N].try_into().expect("N values");
+        let to: &mut [f32; N] = col.try_into().expect("N values");
+        *to = *from;
+    }
+}
+
+/// Packs depth columns `k0..k0 + kc` of `A` into panels of `mr` rows (zero past the matrix
+/// edge), each a plain copy of A's contiguous runs: row by row at stride [`KC`] when A's rows
+/// are contiguous (`[mr][KC]`), depth index by depth index (`[kc][mr]`, "depth-major") when
+/// its columns are (a transposed matrix). Returns whether the panels are depth-major.
+fn pack_a(buf: &mut Vec<f32>, a: View, k0: usize, kc: usize, mr: usize) -> bool {
     let m = a.rows;
     let panels = m.div_ceil(mr);
     let len = panels * mr * KC;
     if buf.len() < len {
         buf.resize(len, 0.0);
     }
+    let depth_major = a.cs != 1 && a.rs == 1;
     for ip in 0..panels {
         let i0 = ip * mr;
         let mm = mr.min(m - i0);
         let dst = &mut buf[ip * mr * KC..(ip + 1) * mr * KC];
+        if depth_major {
+            let src = |d: usize| (k0 + d) * a.cs + i0;
+            match (mm == mr, mr) {
+                (true, 12) => copy_columns::<12>(dst, a.data, kc, src),
+                (true, 6) => copy_columns::<6>(dst, a.data, kc, src),
+                (true, 4) => copy_columns::<4>(dst, a.data, kc, src),
+                _ => {
+                    for (d, col) in dst.chunks_exact_mut(mr).take(kc).enumerate() {
+                        let s = src(d);
+                        col[..mm].copy_from_slice(&a.data[s..s + mm]);
+                        col[mm..].fill(0.0);
+                    }
+                }
+            }
+            continue;
+        }
         for row in dst.chunks_exact_mut(KC).skip(mm) {
             row[..kc].fill(0.0);
         }
-        if a.cs == 1 {
-            for (i, row) in dst.chunks_exact_mut(KC).take(mm).enumerate() {
+        for (i, row) in dst.chunks_exact_mut(KC).take(mm).enumerate() {
+            if a.cs == 1 {
                 let s = (i0 + i) * a.rs + k0;
                 row[..kc].copy_from_slice(&a.data[s..s + kc]);
-            }
-        } else if a.rs == 1 {
-            // Column p of A is a contiguous run over the rows (A is a transposed matrix).
-            transpose(&a.data[k0 * a.cs + i0..], a.cs, kc, mm, dst, KC);
-        } else {
-            for (i, row) in dst.chunks_exact_mut(KC).take(mm).enumerate() {
+            } else {
                 for (d, slot) in row[..kc].iter_mut().enumerate() {
                     *slot = a.at(i0 + i, k0 + d);
                 }
             }
         }
     }
+    depth_major
 }
 
 /// The instruction set the kernels run with, detected once per call (cheap: a cached cpuid).
@@ -390,9 +422,11 @@ impl Isa {
     }
 }
 
-/// The operands of one tile: `mm` (of `mr`) packed rows of `A` (`a[i * KC + d]`), `kc` rows
-/// of `nn` (at most NR) columns of `B` at stride `ldb` (`b[d * ldb + j]`).
+/// The operands of one tile: `mm` (of `mr`) packed rows of `A` (`a[i * KC + d]`, or
+/// `a[d * mr + i]` when `depth_major`), `kc` rows of `nn` (at most NR) columns of `B` at
+/// stride `ldb` (`b[d * ldb + j]`).
 struct Panel<'a> {
+    depth_major: bool,
     kc: usize,
     mr: usize,
     a: &'a [f32],
@@ -435,7 +469,11 @@ mod portable {
         for d in 0..p.kc {
             let bp = &p.b[d * p.ldb..d * p.ldb + nn];
             for (i, row) in t.iter_mut().enumerate() {
-                let av = p.a[i * KC + d];
+                let av = if p.depth_major {
+                    p.a[d * p.mr + i]
+                } else {
+                    p.a[i * KC + d]
+                };
                 for (x, bv) in row.iter_mut().zip(bp) {
                     *x = av.mul_add(*bv, *x);
                 }
@@ -463,22 +501,23 @@ mod x86 {
     /// AVX-512F must be available; see [`super::Isa::kernel`] for the bounds.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn kernel512<const MR: usize>(p: &Panel, c: &mut [f32], ldc: usize, acc: bool) {
-        if p.nn == NR512 {
-            // SAFETY: the caller's contract.
-            unsafe { kernel512_body::<MR, true>(p, c, ldc, acc) }
-        } else {
-            // SAFETY: the caller's contract.
-            unsafe { kernel512_body::<MR, false>(p, c, ldc, acc) }
+        // SAFETY (all four): the caller's contract.
+        match (p.nn == NR512, p.depth_major) {
+            (true, false) => unsafe { kernel512_body::<MR, true, false>(p, c, ldc, acc) },
+            (false, false) => unsafe { kernel512_body::<MR, false, false>(p, c, ldc, acc) },
+            (true, true) => unsafe { kernel512_body::<MR, true, true>(p, c, ldc, acc) },
+            (false, true) => unsafe { kernel512_body::<MR, false, true>(p, c, ldc, acc) },
         }
     }
 
-    /// [`kernel512`] for a full (`FULL`) or a masked edge tile.
+    /// [`kernel512`] for a full (`FULL`) or a masked edge tile, on row-major or depth-major
+    /// (`DM`) A panels.
     ///
     /// # Safety
     /// As [`kernel512`].
     #[inline]
     #[target_feature(enable = "avx512f")]
-    unsafe fn kernel512_body<const MR: usize, const FULL: bool>(
+    unsafe fn kernel512_body<const MR: usize, const FULL: bool, const DM: bool>(
         p: &Panel,
         c: &mut [f32],
         ldc: usize,
@@ -512,8 +551,8 @@ mod x86 {
         }
         let (ap, bp) = (p.a.as_ptr(), p.b.as_ptr());
         for d in 0..kc {
-            // SAFETY: d < kc <= KC, so i * KC + d < MR * KC; B row d holds nn values from
-            // d * ldb (asserted above), and a FULL tile has nn = 32.
+            // SAFETY: d < kc <= KC and i < MR, so i * KC + d and d * MR + i < MR * KC; B row
+            // d holds nn values from d * ldb (asserted above), and a FULL tile has nn = 32.
             unsafe {
                 let (b0, b1) = if FULL {
                     (
@@ -527,7 +566,7 @@ mod x86 {
                     )
                 };
                 for (i, row) in t.iter_mut().enumerate() {
-                    let av = _mm512_set1_ps(*ap.add(i * KC + d));
+                    let av = _mm512_set1_ps(*ap.add(if DM { d * MR + i } else { i * KC + d }));
                     row[0] = _mm512_fmadd_ps(av, b0, row[0]);
                     row[1] = _mm512_fmadd_ps(av, b1, row[1]);
                 }
@@ -555,22 +594,23 @@ mod x86 {
     /// AVX2 and FMA must be available; see [`super::Isa::kernel`] for the bounds.
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn kernel256<const MR: usize>(p: &Panel, c: &mut [f32], ldc: usize, acc: bool) {
-        if p.nn == NR256 {
-            // SAFETY: the caller's contract.
-            unsafe { kernel256_body::<MR, true>(p, c, ldc, acc) }
-        } else {
-            // SAFETY: the caller's contract.
-            unsafe { kernel256_body::<MR, false>(p, c, ldc, acc) }
+        // SAFETY (all four): the caller's contract.
+        match (p.nn == NR256, p.depth_major) {
+            (true, false) => unsafe { kernel256_body::<MR, true, false>(p, c, ldc, acc) },
+            (false, false) => unsafe { kernel256_body::<MR, false, false>(p, c, ldc, acc) },
+            (true, true) => unsafe { kernel256_body::<MR, true, true>(p, c, ldc, acc) },
+            (false, true) => unsafe { kernel256_body::<MR, false, true>(p, c, ldc, acc) },
         }
     }
 
-    /// [`kernel256`] for a full (`FULL`) or a masked edge tile.
+    /// [`kernel256`] for a full (`FULL`) or a masked edge tile, on row-major or depth-major
+    /// (`DM`) A panels.
     ///
     /// # Safety
     /// As [`kernel256`].
     #[inline]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn kernel256_body<const MR: usize, const FULL: bool>(
+    unsafe fn kernel256_body<const MR: usize, const FULL: bool, const DM: bool>(
         p: &Panel,
         c: &mut [f32],
         ldc: usize,
@@ -594,8 +634,8 @@ mod x86 {
         }
         let (ap, bp) = (p.a.as_ptr(), p.b.as_ptr());
         for d in 0..kc {
-            // SAFETY: d < kc <= KC, so i * KC + d < MR * KC; B row d holds nn values from
-            // d * ldb (asserted above), and a FULL tile has nn = 16.
+            // SAFETY: d < kc <= KC and i < MR, so i * KC + d and d * MR + i < MR * KC; B row
+            // d holds nn values from d * ldb (asserted above), and a FULL tile has nn = 16.
             unsafe {
                 let (b0, b1) = if FULL {
                     (
@@ -609,7 +649,7 @@ mod x86 {
                     )
                 };
                 for (i, row) in t.iter_mut().enumerate() {
-                    let av = _mm256_set1_ps(*ap.add(i * KC + d));
+                    let av = _mm256_set1_ps(*ap.add(if DM { d * MR + i } else { i * KC + d }));
                     row[0] = _mm256_fmadd_ps(av, b0, row[0]);
                     row[1] = _mm256_fmadd_ps(av, b1, row[1]);
                 }

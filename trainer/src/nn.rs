@@ -237,11 +237,11 @@ fn backward_net(
     let Net { arch, p, x, rows } = net;
     let mut parts = dp.map(|dp| split_mut(dp, &arch.parts()));
     // The gradient of the current layer's pre-activations: g_out, then each layer's input
-    // gradient through the ReLU.
+    // gradient through the ReLU (the first rows * sizes[l + 1] values of a spare buffer).
     let mut g: Option<Vec<f32>> = None;
     for l in (0..arch.layers()).rev() {
-        let g_ref: &[f32] = g.as_deref().unwrap_or(g_out);
         let (inp, o) = (arch.sizes[l], arch.sizes[l + 1]);
+        let g_ref: &[f32] = g.as_deref().map_or(g_out, |g| &g[..rows * o]);
         let a: &[f32] = if l == 0 { x } else { &hidden[l - 1] };
         let want_input = l > 0 || need_dx;
         // Every value is written (accumulate = false): only the returned input gradient
@@ -253,6 +253,7 @@ fn backward_net(
         };
         let w = &p[arch.w(l)];
         let input_grad = |d_in: &mut Vec<f32>| {
+            let d_in = &mut d_in[..if want_input { rows * inp } else { 0 }];
             if want_input {
                 gemm(
                     d_in,
@@ -298,10 +299,13 @@ thread_local! {
     static SPARE: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
 }
 
-/// A buffer of `n` values whose contents the caller overwrites (a spare one when there is).
+/// A buffer of at least `n` values whose first `n` the caller overwrites (a spare one when
+/// there is; never shortened, so a spare is zeroed only where it grows).
 fn scratch(n: usize) -> Vec<f32> {
     let mut v = SPARE.with(|s| s.borrow_mut().pop()).unwrap_or_default();
-    v.resize(n, 0.0);
+    if v.len() < n {
+        v.resize(n, 0.0);
+    }
     v
 }
 
