@@ -18,8 +18,8 @@ pub struct Bench {
 }
 
 /// Measures SAC updates per second (batch from a replay filled with `updates` random
-/// transitions) and environment steps per second (with the actor sampling each action).
-/// The updates run on `threads`.
+/// transitions, timed after 20 warm-up updates) and environment steps per second (with the
+/// actor sampling each action). The updates run on `threads`.
 pub fn bench(cfg: &RunConfig, updates: u64, threads: &Threads) -> Result<Bench, RunError> {
     let mut env = make_env(cfg)?;
     let (od, ad) = (env.obs_dim(), env.act_dim());
@@ -60,7 +60,11 @@ pub fn bench(cfg: &RunConfig, updates: u64, threads: &Threads) -> Result<Bench, 
         };
     }
     let env_steps_per_s = n as f64 / t.elapsed().as_secs_f64();
-    // Updates.
+    // Updates, after 20 to warm the buffers and threads (as the PyTorch side does).
+    for _ in 0..20 {
+        let b = replay.sample(cfg.sac.batch, &mut rng);
+        sac.update(&b, &mut rng)?;
+    }
     let t = Instant::now();
     for _ in 0..updates {
         let b = replay.sample(cfg.sac.batch, &mut rng);
