@@ -314,25 +314,49 @@ impl Sac {
         let alpha = self.alpha()? as f64;
         let gamma = self.config.gamma;
 
-        // Eq. (30): y = r + gamma (1 - done) (min Q_target(s', a') - alpha log pi(a'|s')).
+        // The three forward passes below depend only on the batch and the current weights,
+        // so they run side by side when there is a second thread; the noise is drawn first, in
+        // the order it always was (next, then now).
         let eps_next: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
-        let next = self.actor.sample(&next_obs, &eps_next, true)?;
-        let (q1t, q2t) = Sac::twin_q(
-            &self.q1_target,
-            &self.q2_target,
-            &next_obs,
-            &next.action,
-            true,
-        )?;
-        let soft_v = (q1t.minimum(&q2t)? - next.log_prob.affine(alpha, 0.0)?)?;
-        let y = (rew + (soft_v * not_done)?.affine(gamma, 0.0)?)?.detach(); // [N, 1]
+        let eps_now: Option<Vec<f32>> =
+            actor.then(|| (0..n * ad).map(|_| rng.normal() as f32).collect());
+        let this = &*self;
+        let (y, (q, now)) = par::join(
+            // Eq. (30): y = r + gamma (1 - done) (min Q_target(s', a') - alpha log pi(a'|s')).
+            || -> Result<Tensor> {
+                let next = this.actor.sample(&next_obs, &eps_next, true)?;
+                let (q1t, q2t) = Sac::twin_q(
+                    &this.q1_target,
+                    &this.q2_target,
+                    &next_obs,
+                    &next.action,
+                    true,
+                )?;
+                let soft_v = (q1t.minimum(&q2t)? - next.log_prob.affine(alpha, 0.0)?)?;
+                Ok((rew + (soft_v * not_done)?.affine(gamma, 0.0)?)?.detach()) // [N, 1]
+            },
+            || {
+                par::join(
+                    || Sac::twin_q(&this.q1, &this.q2, &obs, &act, false),
+                    // Eq. (31)'s terms: a~ ~ pi(.|s) and the detached critics at (s, a~).
+                    || -> Result<Option<(Sampled, Tensor, Tensor)>> {
+                        let Some(eps_now) = &eps_now else {
+                            return Ok(None);
+                        };
+                        let now = this.actor.sample(&obs, eps_now, false)?;
+                        let (q1p, q2p) = Sac::twin_q(&this.q1, &this.q2, &obs, &now.action, true)?;
+                        Ok(Some((now, q1p, q2p)))
+                    },
+                )
+            },
+        );
+        let (y, (q1, q2), now) = (y?, q?, now?);
 
         // Eq. (29): 1/2 (Q - y)^2 for each critic.
-        let (q1, q2) = Sac::twin_q(&self.q1, &self.q2, &obs, &act, false)?;
         let critic_loss =
             ((q1 - &y)?.sqr()?.mean_all()? + (q2 - &y)?.sqr()?.mean_all()?)?.affine(0.5, 0.0)?;
 
-        if !actor {
+        let Some((now, q1p, q2p)) = now else {
             let grads = critic_loss.backward()?;
             self.critic_opt
                 .step(&[&self.q1.params, &self.q2.params], &grads)?;
@@ -344,12 +368,9 @@ impl Sac {
                 alpha: alpha as f32,
                 entropy: f32::NAN,
             });
-        }
+        };
 
         // Eq. (31): alpha log pi(a~|s) - min Q(s, a~), critics detached.
-        let eps_now: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
-        let now = self.actor.sample(&obs, &eps_now, false)?;
-        let (q1p, q2p) = Sac::twin_q(&self.q1, &self.q2, &obs, &now.action, true)?;
         let actor_loss = (now.log_prob.affine(alpha, 0.0)? - q1p.minimum(&q2p)?)?.mean_all()?;
 
         // Eq. (32): -log_alpha (log pi + H0), log pi detached.
