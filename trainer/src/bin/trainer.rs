@@ -107,9 +107,10 @@ struct Common {
     /// reported and training goes on.
     #[arg(long, value_name = "PREFIX")]
     push: Option<String>,
-    /// Threads of the SAC update: 1 (the default) or 2, which runs the twin critics side by
-    /// side and splits the actor's work. The run learns the same bits with any count.
-    /// RAYON_NUM_THREADS does not change it.
+    /// Threads of the SAC update: 1 (the default) or 2, which runs the update's independent
+    /// forward passes, the twin critics and the optimiser steps side by side and splits a
+    /// network's work. The run learns the same bits with any count. RAYON_NUM_THREADS does not
+    /// change it.
     #[arg(long, default_value_t = 1, value_name = "N")]
     threads: usize,
 }
@@ -345,8 +346,9 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Cmd::Eval(a) => {
             let scenario = match &a.scenario {
-                Some(p) => plant_sim::Scenario::load(p).map_err(|e| e.to_string())?,
-                None => plant_sim::Scenario::default(),
+                Some(p) => plant_sim::closed_loop::scenario::Scenario::load(p)
+                    .map_err(|e| e.to_string())?,
+                None => plant_sim::closed_loop::scenario::Scenario::default(),
             };
             let policies = trainer::eval::Policies {
                 tether: trainer::export::policy_bytes(&a.tether_policy)?,
