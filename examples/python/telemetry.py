@@ -56,6 +56,7 @@ class Command(ctypes.Structure):
         ("published_ns", ctypes.c_uint64),
         ("flags", ctypes.c_uint32),
         ("policy_hash", ctypes.c_uint32),
+        ("estimate", ctypes.c_double * STATE_DIM),
     ]
 
     @staticmethod
@@ -64,7 +65,7 @@ class Command(ctypes.Structure):
 
 
 assert ctypes.sizeof(State) == 8 + 8 + 8 * STATE_DIM + 8 + 4 + 4
-assert ctypes.sizeof(Command) == 8 + 8 * 9 + 4 * 8 + 4 + 4
+assert ctypes.sizeof(Command) == 8 + 8 * 9 + 4 * 8 + 4 + 4 + 8 * STATE_DIM
 
 
 def subscribe(node, name, payload):

@@ -14,6 +14,7 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+pub mod estimator;
 #[cfg(feature = "ipc")]
 pub mod ipc;
 pub mod link;
@@ -65,6 +66,9 @@ pub mod command_flags {
     pub const TETHER_OUTSIDE_ENVELOPE: u32 = 1 << 4;
     /// The satellite policy is outside its operating envelope: PD flies the thrusters alone.
     pub const SATELLITE_OUTSIDE_ENVELOPE: u32 = 1 << 5;
+    /// The navigation filter is on: the command was computed from [`crate::Command::estimate`],
+    /// which holds the filter's estimate of the answered state.
+    pub const ESTIMATED: u32 = 1 << 6;
 }
 
 /// The plant's state at step `step`, time `t = step * dt`.
@@ -111,11 +115,15 @@ pub struct Command {
     pub flags: u32,
     /// Short hash of the active policy pair (0 with PD only).
     pub policy_hash: u32,
+    /// The navigation filter's estimate of the answered state, laid out as [`State::y`]
+    /// (valid when `flags` has [`command_flags::ESTIMATED`]; zero otherwise). It travels
+    /// with the command so that the plant, which writes the trace, records it.
+    pub estimate: [f64; STATE_DIM],
 }
 
 const _: () = assert!(core::mem::size_of::<State>() == 8 + 8 + 8 * STATE_DIM + 8 + 4 + 4);
 const _: () = assert!(core::mem::align_of::<State>() == 8);
-const _: () = assert!(core::mem::size_of::<Command>() == 8 + 8 * 9 + 4 * 8 + 4 + 4);
+const _: () = assert!(core::mem::size_of::<Command>() == 8 + 8 * 9 + 4 * 8 + 4 + 4 + 8 * STATE_DIM);
 const _: () = assert!(core::mem::align_of::<Command>() == 8);
 
 impl State {
@@ -201,6 +209,7 @@ impl Command {
         published_ns: 0,
         flags: 0,
         policy_hash: 0,
+        estimate: [0.0; STATE_DIM],
     };
 
     /// Thrust acceleration of satellite `i` (0-based) [m/s^2].
@@ -216,6 +225,11 @@ impl Command {
     /// True when every voltage and thrust is finite.
     pub fn is_finite(&self) -> bool {
         self.nu.iter().chain(self.u.iter()).all(|v| v.is_finite())
+    }
+
+    /// The navigation filter's estimate of the answered state, when the filter computed one.
+    pub fn estimated(&self) -> Option<&[f64; STATE_DIM]> {
+        (self.flags & command_flags::ESTIMATED != 0).then_some(&self.estimate)
     }
 }
 
