@@ -1,17 +1,22 @@
 //! Policy benchmarks, in one run:
 //! - `control_step/pd_only` and `control_step/pd_tether_satellite`: the full control step
 //!   (reference, PD, both observations, both 256x256 policies, monitor, composition);
+//! - `control_step/*_filter` and `*_filter_start_up`: the same with the navigation filter on,
+//!   in its constant-gain steady state and during its start-up (time-varying gain), on a
+//!   stream of consecutive states (a filter takes each step once);
 //! - `forward_36_256_256_6/ours` vs `/candle`, and `forward_18_256_256_3/ours` vs `/candle`:
 //!   the same weights through our fixed-array forward and candle's (CPU) forward. Before timing,
 //!   the two outputs are checked to agree within 1e-5 (the bench panics otherwise).
 use std::hint::black_box;
 
 use candle_core::{Device, Tensor};
+use controller::core::estimator::EstimatorConfig;
 use controller::core::policy::{canned_observation, SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::policy_cli::{init_policy, InitOptions};
 use controller::{Controller, ControllerConfig, Gains, Mode, Reference, ReferenceParams};
 use criterion::{criterion_group, criterion_main, Criterion};
+use msgs::estimator::EstimatorSettings;
 use msgs::policy::{decode, Role};
 use msgs::{Command, State};
 
@@ -99,6 +104,7 @@ fn benches(c: &mut Criterion) {
         mode: Mode::Pd,
         gains: Gains::default(),
         reference: p,
+        estimator: None,
     };
     let mut y = Reference::at(37.0, &p).as_state();
     y[0] += 0.05;
@@ -117,7 +123,80 @@ fn benches(c: &mut Criterion) {
     g.bench_function("pd_tether_satellite", |b| {
         b.iter(|| full.step(black_box(&state), &mut out).unwrap())
     });
+    // With the filter: consecutive steps of the same state, so each step predicts and
+    // corrects (a repeated step index would reuse the estimate). Past its start-up, or held
+    // inside it by starting again every 1000 steps (its start-up lasts longer).
+    let filter = nominal_filter();
+    let mut pd_f = Controller::new(ControllerConfig {
+        estimator: Some(filter),
+        ..config
+    });
+    let mut full_f = Controller::new(ControllerConfig {
+        estimator: Some(filter),
+        ..config
+    });
+    let mut t2 = TetherMlp::boxed();
+    t2.load_bytes(&tfile).unwrap();
+    let mut s2 = SatelliteMlp::boxed();
+    s2.load_bytes(&sfile).unwrap();
+    full_f.activate(AnyPolicy::Tether(t2));
+    full_f.activate(AnyPolicy::Satellite(s2));
+    let start = filter
+        .satellite()
+        .start_steps
+        .max(filter.tether().start_steps) as u64;
+    let mut k = 0u64;
+    for c in [&mut pd_f, &mut full_f] {
+        for j in 0..=start {
+            let s = State::new(j, 37.0 + j as f64 * 0.01, y);
+            c.step(&s, &mut out).unwrap();
+        }
+        assert!(!c.estimator().unwrap().starting_up());
+    }
+    k += start + 1;
+    let next = |k: &mut u64| {
+        *k += 1;
+        State::new(*k, 37.0, y)
+    };
+    g.bench_function("pd_only_filter", |b| {
+        b.iter(|| pd_f.step(black_box(&next(&mut k)), &mut out).unwrap())
+    });
+    g.bench_function("pd_tether_satellite_filter", |b| {
+        b.iter(|| full_f.step(black_box(&next(&mut k)), &mut out).unwrap())
+    });
+    let mut j = 0u64;
+    let restarting = |j: &mut u64| {
+        *j = (*j + 1) % 1000;
+        State::new(*j, 37.0, y)
+    };
+    g.bench_function("pd_only_filter_start_up", |b| {
+        b.iter(|| pd_f.step(black_box(&restarting(&mut j)), &mut out).unwrap())
+    });
     g.finish();
+}
+
+/// The deployment's nominal filter with 1 cm / 1 mm/s measurement noise.
+fn nominal_filter() -> EstimatorConfig {
+    let tm = 0.062 * 0.1 / (0.275 * 0.275);
+    EstimatorConfig::new(EstimatorSettings {
+        dt: 0.01,
+        mass: 50.0,
+        ea: 1.528e9 * 1.963e-7,
+        orbital_rate: 9.9623616932e-4,
+        motor_time_constant: tm,
+        voltage_gain: 0.05 / (tm * 0.275),
+        max_thrust: f64::INFINITY,
+        max_voltage: f64::INFINITY,
+        position_noise: 0.01,
+        velocity_noise: 0.001,
+        length_noise: 0.005,
+        length_rate_noise: 0.001,
+        satellite_accel_noise: 0.001,
+        satellite_disturbance_walk: 0.03,
+        tether_accel_noise: 0.001,
+        tether_disturbance_walk: 0.3,
+    })
+    .unwrap()
 }
 
 criterion_group!(policy, benches);

@@ -35,6 +35,7 @@ fn controller() -> (Controller, State, Reference) {
         mode: Mode::Pd,
         gains: Gains::default(),
         reference: p,
+        estimator: None,
     });
     let rf = Reference::at(12.0, &p);
     let mut y = rf.as_state();

@@ -53,6 +53,7 @@ fn pushed_policies_swap_at_a_step_boundary_and_bad_ones_are_refused() {
         mode: Mode::Pd,
         gains: Gains::default(),
         reference: p,
+        estimator: None,
     });
     let mut t = TetherMlp::boxed();
     let h1 = t.load_bytes(&t1).unwrap();

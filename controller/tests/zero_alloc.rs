@@ -1,28 +1,34 @@
 //! The control step allocates nothing: 100 000 steps (release; 5 000 in debug builds) with both
-//! full-size policies active and a swap of both in the middle, under a counting global allocator.
+//! full-size policies active and a swap of both in the middle, and 100 000 with the navigation
+//! filter on as well (start-ups included), under a counting global allocator.
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
+use controller::core::estimator::EstimatorConfig;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::policy_cli::{init_policy, InitOptions};
 use controller::{Controller, ControllerConfig, Gains, Mode, Reference, ReferenceParams};
+use msgs::estimator::EstimatorSettings;
 use msgs::policy::Role;
 use msgs::{command_flags, Command, State};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
 thread_local! {
     static ARMED: Cell<bool> = const { Cell::new(false) };
+    /// Allocations of this thread while armed (each test counts its own thread's).
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
 }
 
 fn note() {
     if ARMED.with(Cell::get) {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        ALLOCATIONS.with(|n| n.set(n.get() + 1));
     }
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
 }
 
 unsafe impl GlobalAlloc for Counting {
@@ -64,6 +70,7 @@ fn a_hundred_thousand_steps_with_policies_and_a_swap_allocate_nothing() {
         mode: Mode::Pd,
         gains: Gains::default(),
         reference: p,
+        estimator: None,
     });
     // Everything that may allocate happens before the count starts: the four buffers and the
     // file bytes.
@@ -123,11 +130,7 @@ fn a_hundred_thousand_steps_with_policies_and_a_swap_allocate_nothing() {
     hashes[1] = out.policy_hash;
     ARMED.with(|a| a.set(false));
 
-    assert_eq!(
-        ALLOCATIONS.load(Ordering::SeqCst),
-        0,
-        "the control path allocated"
-    );
+    assert_eq!(allocations(), 0, "the control path allocated");
     assert_eq!(with_policy, STEPS, "every step ran the policies");
     assert_eq!(hashes[0], first_hash);
     assert_ne!(hashes[1], first_hash, "the swap took effect");
@@ -137,5 +140,75 @@ fn a_hundred_thousand_steps_with_policies_and_a_swap_allocate_nothing() {
     let v = std::hint::black_box(vec![1u8; 10]);
     ARMED.with(|a| a.set(false));
     drop(v);
-    assert!(ALLOCATIONS.load(Ordering::SeqCst) >= 1);
+    assert!(allocations() >= 1);
+}
+
+/// The deployment's nominal filter settings with 1 cm / 1 mm/s measurement noise.
+fn noisy_filter() -> EstimatorConfig {
+    let tm = 0.062 * 0.1 / (0.275 * 0.275);
+    EstimatorConfig::new(EstimatorSettings {
+        dt: 0.01,
+        mass: 50.0,
+        ea: 1.528e9 * 1.963e-7,
+        orbital_rate: 9.9623616932e-4,
+        motor_time_constant: tm,
+        voltage_gain: 0.05 / (tm * 0.275),
+        max_thrust: 1.0,
+        max_voltage: f64::INFINITY,
+        position_noise: 0.01,
+        velocity_noise: 0.001,
+        length_noise: 0.005,
+        length_rate_noise: 0.001,
+        satellite_accel_noise: 0.001,
+        satellite_disturbance_walk: 0.03,
+        tether_accel_noise: 0.001,
+        tether_disturbance_walk: 0.3,
+    })
+    .unwrap()
+}
+
+#[test]
+fn a_hundred_thousand_steps_with_the_navigation_filter_and_policies_allocate_nothing() {
+    let p = ReferenceParams::default();
+    let mut c = Controller::new(ControllerConfig {
+        mode: Mode::Pd,
+        gains: Gains::default(),
+        reference: p,
+        estimator: Some(noisy_filter()),
+    });
+    let files: Vec<Vec<u8>> = [(Role::Tether, 5), (Role::Satellite, 6)]
+        .iter()
+        .map(|&(role, seed)| init_policy(&InitOptions::new(role, seed)).unwrap())
+        .collect();
+    let mut t = TetherMlp::boxed();
+    let mut s = SatelliteMlp::boxed();
+    t.load_bytes(&files[0]).unwrap();
+    s.load_bytes(&files[1]).unwrap();
+    c.activate(AnyPolicy::Tether(t));
+    c.activate(AnyPolicy::Satellite(s));
+    let mut out = Command::ZERO;
+    let mut estimated = 0u64;
+
+    ARMED.with(|a| a.set(true));
+    for k in 0..STEPS {
+        // 100 s runs one after the other: each restart (a step back) starts the filter again,
+        // start-up included.
+        let t = (k % 10_000) as f64 * 0.01;
+        let mut y = Reference::at(t, &p).as_state();
+        // A deterministic stand-in for sensor noise.
+        for (i, v) in y.iter_mut().enumerate() {
+            *v += 0.003 * (((k * 31 + i as u64 * 17) % 13) as f64 - 6.0) / 6.0;
+        }
+        let state = State::new(k % 10_000, t, y);
+        c.step(&state, &mut out).unwrap();
+        if out.flags & command_flags::ESTIMATED != 0 {
+            estimated += 1;
+        }
+    }
+    ARMED.with(|a| a.set(false));
+
+    assert_eq!(allocations(), 0, "the control path allocated");
+    assert_eq!(estimated, STEPS, "every step flew the estimate");
+    let f = c.estimator().unwrap();
+    assert_eq!(f.starts(), STEPS.div_ceil(10_000));
 }

@@ -76,6 +76,7 @@ fn main() -> ! {
         mode: Mode::Pd,
         gains: Gains::default(),
         reference: ReferenceParams::default(),
+        estimator: None,
     });
     ctl.set_monitor(MonitorConfig::default());
     fly(&mut ctl, &mut tether, &mut satellite, true, true);

@@ -318,6 +318,7 @@ impl FormationEnv {
             mode: Mode::Pd,
             gains: scenario.gains,
             reference: scenario.reference_params(),
+            estimator: None,
         });
         if let Level::Satellite(bytes) = &level {
             let mut m = TetherMlp::boxed();

@@ -243,6 +243,7 @@ mod tests {
                 mode: Mode::Pd,
                 gains: Gains::default(),
                 reference: p,
+                estimator: None,
             });
             let mut out = msgs::Command::ZERO;
             let mut k = 0u64;

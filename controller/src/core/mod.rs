@@ -1,7 +1,9 @@
-//! The control core: reference (Eqs. 60-62), PD baseline (Eqs. 34, 56) and the composition of
-//! baseline and learned terms (Eq. 12). No heap, no syscalls, no locks, no logging.
+//! The control core: the navigation filter, reference (Eqs. 60-62), PD baseline (Eqs. 34, 56)
+//! and the composition of baseline and learned terms (Eq. 12). No heap, no syscalls, no locks,
+//! no logging.
 
 pub mod envelope;
+pub mod estimator;
 pub mod law;
 pub mod math;
 pub mod monitor;
@@ -14,6 +16,7 @@ use msgs::policy::{Law, Role};
 use msgs::{command_flags, Command, State};
 
 use self::envelope::{Envelope, EnvelopeConfig};
+use self::estimator::{Estimator, EstimatorConfig};
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{satellite_observation, tether_observation};
 use self::pd::Gains;
@@ -35,6 +38,9 @@ pub struct ControllerConfig {
     pub mode: Mode,
     pub gains: Gains,
     pub reference: ReferenceParams,
+    /// The navigation filter, when on: every law then flies on its estimate instead of the
+    /// measured state. `None` (off) flies the measurement as it comes.
+    pub estimator: Option<EstimatorConfig>,
 }
 
 /// Why a control step produced no command.
@@ -42,6 +48,9 @@ pub struct ControllerConfig {
 pub enum StepError {
     /// The state holds a NaN or an infinity at the given index (time is index 18).
     NonFiniteState { index: usize },
+    /// The navigation filter's estimate holds a NaN or an infinity at the given index (the
+    /// filter starts again from the next measurement).
+    NonFiniteEstimate { index: usize },
 }
 
 impl core::fmt::Display for StepError {
@@ -51,6 +60,11 @@ impl core::fmt::Display for StepError {
                 f,
                 "state value {index} is not finite; the plant diverged or the message is corrupt, \
                  so no command was computed"
+            ),
+            StepError::NonFiniteEstimate { index } => write!(
+                f,
+                "the navigation filter's estimate of state value {index} is not finite, so no \
+                 command was computed; the filter starts again from the next measurement"
             ),
         }
     }
@@ -101,6 +115,8 @@ pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLI
     satellite: Option<SatelliteMlpOf<SP>>,
     monitor: Monitor,
     envelope: Envelope,
+    /// The navigation filter, when the configuration has one.
+    estimator: Option<Estimator>,
     policy_hash: u32,
     /// The step index of the last state stepped.
     last_step: Option<u64>,
@@ -124,8 +140,54 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             satellite: None,
             monitor: Monitor::new(MonitorConfig::default()),
             envelope: Envelope::new(EnvelopeConfig::default()),
+            estimator: config.estimator.map(Estimator::new),
             policy_hash: 0,
             last_step: None,
+        }
+    }
+
+    /// Switches the navigation filter on with `config` (a fresh filter, started by the next
+    /// state) or off (`None`).
+    pub fn set_estimator(&mut self, config: Option<EstimatorConfig>) {
+        self.config.estimator = config;
+        self.estimator = config.map(Estimator::new);
+    }
+
+    /// The navigation filter, when it is on.
+    pub fn estimator(&self) -> Option<&Estimator> {
+        self.estimator.as_ref()
+    }
+
+    /// The state the control law flies for the measured `state`: the navigation filter's
+    /// estimate when it is on (the filter takes `state` in once: stepping the same state
+    /// afterwards reuses this estimate), else `state` itself.
+    ///
+    /// [`Controller::step`] calls it; call it before to time the filter alone, or to see what
+    /// the law will see.
+    pub fn estimate_state(&mut self, state: &State) -> Result<State, StepError> {
+        if !state.t.is_finite() {
+            return Err(StepError::NonFiniteState { index: 18 });
+        }
+        if let Some(index) = state.y.iter().position(|v| !v.is_finite()) {
+            return Err(StepError::NonFiniteState { index });
+        }
+        let Some(f) = self.estimator.as_mut() else {
+            return Ok(*state);
+        };
+        let est = *f.update(state);
+        if let Some(index) = est.y.iter().position(|v| !v.is_finite()) {
+            f.reset();
+            return Err(StepError::NonFiniteEstimate { index });
+        }
+        Ok(est)
+    }
+
+    /// Tells the navigation filter the command that is finally sent for the last stepped
+    /// state, when the caller changed the one [`Controller::step`] wrote (the trainer adds its
+    /// agent's term): the filter predicts the next state with it.
+    pub fn command_sent(&mut self, command: &Command) {
+        if let Some(f) = self.estimator.as_mut() {
+            f.set_input(&command.nu, &command.u);
         }
     }
 
@@ -222,17 +284,19 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         &self.last_reference
     }
 
-    /// Computes the command answering `state` into `out`.
+    /// Computes the command answering the measured `state` into `out`.
     ///
-    /// Only the control fields of `out` (`answers_step`, `nu`, `u`, `flags`, `policy_hash`) are
-    /// written; time stamps belong to the caller. On error `out` is left untouched.
-    pub fn step(&mut self, state: &State, out: &mut Command) -> Result<(), StepError> {
-        if !state.t.is_finite() {
-            return Err(StepError::NonFiniteState { index: 18 });
-        }
-        if let Some(index) = state.y.iter().position(|v| !v.is_finite()) {
-            return Err(StepError::NonFiniteState { index });
-        }
+    /// With the navigation filter on, everything below flies on its estimate
+    /// ([`Controller::estimate_state`]), which `out.estimate` then holds (flag
+    /// [`command_flags::ESTIMATED`]); the command is the filter's input for the next
+    /// prediction.
+    ///
+    /// Only the control fields of `out` (`answers_step`, `nu`, `u`, `flags`, `policy_hash`,
+    /// and `estimate` when the filter is on) are written; time stamps belong to the caller. On
+    /// error `out` is left untouched.
+    pub fn step(&mut self, measured: &State, out: &mut Command) -> Result<(), StepError> {
+        let seen = self.estimate_state(measured)?;
+        let state = &seen;
         let reference = Reference::at(state.t, &self.config.reference);
         self.last_reference = reference;
         out.answers_step = state.step;
@@ -318,6 +382,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     out.flags |= command_flags::MONITOR_TRIPPED;
                 }
             }
+        }
+        if let Some(f) = self.estimator.as_mut() {
+            f.set_input(&out.nu, &out.u);
+            out.estimate = state.y;
+            out.flags |= command_flags::ESTIMATED;
         }
         Ok(())
     }

@@ -254,6 +254,7 @@ mod tests {
             mode,
             gains: Gains::default(),
             reference: ReferenceParams::default(),
+            estimator: None,
         }
     }
 

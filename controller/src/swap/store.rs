@@ -107,6 +107,7 @@ mod tests {
             mode: Mode::Pd,
             gains: Gains::default(),
             reference: ReferenceParams::default(),
+            estimator: None,
         });
         let mut m = TetherMlp::boxed();
         let start_hash = m.load_bytes(&start_t).unwrap();

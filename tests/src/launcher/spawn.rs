@@ -113,6 +113,13 @@ pub(super) fn controller_args(
             c.reference.l0, c.reference.a, c.reference.omega0
         ),
     ];
+    if let Some(e) = &c.estimator {
+        let mut arg = String::from("--estimator=");
+        e.settings()
+            .write_arg(&mut arg)
+            .expect("writing into a String cannot fail");
+        v.push(arg);
+    }
     if args.busy_poll {
         v.push("--busy-poll".into());
     }
@@ -150,6 +157,7 @@ pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<PathBuf, 
         mode: Mode::Pd,
         gains: Gains::default(),
         reference: ReferenceParams::default(),
+        estimator: None,
     };
     if scenario.controller_config() != flown {
         return Err(LaunchError::Pil(format!(

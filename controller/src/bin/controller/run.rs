@@ -1,6 +1,7 @@
 //! `controller run`: the control core serving one SIL run's plant.
 use std::time::Duration;
 
+use controller::core::estimator::EstimatorConfig;
 use controller::core::monitor::MonitorConfig;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
@@ -25,6 +26,13 @@ pub struct Args {
     /// Reference parameters l0,a,omega0 [m, m/s, rad/s].
     #[arg(long, value_name = "L0,A,OMEGA0", value_delimiter = ',')]
     reference: Option<Vec<f64>>,
+    /// Fly on the navigation filter's estimate, built from these settings (every one of
+    /// `dt, mass, ea, orbital_rate, motor_time_constant, voltage_gain, max_thrust,
+    /// max_voltage, position_noise, velocity_noise, length_noise, length_rate_noise,
+    /// satellite_accel_noise, satellite_disturbance_walk, tether_accel_noise,
+    /// tether_disturbance_walk`, as `sil run` writes them from the scenario's `[estimator]`).
+    #[arg(long, value_name = "NAME=VALUE,..")]
+    estimator: Option<String>,
     /// Spin on the state subscriber instead of sleeping on the state event (give it a core).
     #[arg(long)]
     busy_poll: bool,
@@ -142,6 +150,14 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         }
         None => ReferenceParams::default(),
     };
+    let estimator = match &args.estimator {
+        None => None,
+        Some(text) => {
+            let settings = msgs::estimator::EstimatorSettings::parse_arg(text)
+                .map_err(|e| format!("--estimator: {e}"))?;
+            Some(EstimatorConfig::new(settings).map_err(|e| format!("--estimator: {e}"))?)
+        }
+    };
     let stale_after = Duration::try_from_secs_f64(args.stale_after)
         .ok()
         .filter(|d| !d.is_zero() && d.as_secs() <= 86_400)
@@ -165,6 +181,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         mode,
         gains,
         reference,
+        estimator,
     });
     let mut config = RunConfig::new(&args.prefix);
     config.stale_after = stale_after;

@@ -367,6 +367,7 @@ impl Scenario {
             mode: self.controller,
             gains: self.gains,
             reference: self.reference_params(),
+            estimator: None,
         }
     }
 
