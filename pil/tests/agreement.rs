@@ -47,6 +47,8 @@ fn row(sim: &Simulation, state: &State, command: &Command) -> [f64; COLUMNS] {
         tensions: &sim.tensions(),
         command,
         reference: &reference,
+        measured: state,
+        estimate: None,
     };
     let mut v = [0.0; COLUMNS];
     v[..18].copy_from_slice(&state.y);

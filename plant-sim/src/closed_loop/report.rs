@@ -46,6 +46,54 @@ pub struct Elongation {
     pub ss_max: f64,
 }
 
+/// One group's error against the true state, over every recorded step and every component of
+/// the group: the navigation filter's estimate beside the raw measurement it came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EstimationError {
+    /// RMS of estimate - truth.
+    pub rms: f64,
+    /// Largest |estimate - truth|.
+    pub max: f64,
+    /// RMS of measurement - truth.
+    pub raw_rms: f64,
+    /// Largest |measurement - truth|.
+    pub raw_max: f64,
+}
+
+/// The navigation filter's errors per group (positions [m], velocities [m/s], tether lengths
+/// [m], reel speeds [m/s]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Estimation {
+    pub position: EstimationError,
+    pub velocity: EstimationError,
+    pub length: EstimationError,
+    pub reel_speed: EstimationError,
+    /// Steps with an estimate of their own state (a held or safe command carries none).
+    pub steps: u64,
+}
+
+/// Sums of squares and largest errors of one group.
+#[derive(Debug, Clone, Copy, Default)]
+struct ErrorSums {
+    sq: f64,
+    max: f64,
+    raw_sq: f64,
+    raw_max: f64,
+    n: u64,
+}
+
+impl ErrorSums {
+    fn finish(&self) -> EstimationError {
+        let n = self.n.max(1) as f64;
+        EstimationError {
+            rms: (self.sq / n).sqrt(),
+            max: self.max,
+            raw_rms: (self.raw_sq / n).sqrt(),
+            raw_max: self.raw_max,
+        }
+    }
+}
+
 /// The figures of one run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Report {
@@ -79,6 +127,10 @@ pub struct Report {
     pub peak_tether_error_norm: f64,
     /// Largest satellite position error norm ||r - r^d|| over the run [m] (Eq. 21's: 1 m).
     pub peak_position_error_norm: f64,
+    /// The navigation filter's estimation error, when the run flies the filter (absent
+    /// otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimation: Option<Estimation>,
 }
 
 impl Band {
@@ -102,6 +154,8 @@ pub struct ReportBuilder {
     settle_time: f64,
     dt: f64,
     r: Report,
+    /// Per group (position, velocity, length, reel speed), when the run flies the filter.
+    estimation: Option<([ErrorSums; 4], u64)>,
 }
 
 impl ReportBuilder {
@@ -130,8 +184,15 @@ impl ReportBuilder {
                 clipped_commands: 0,
                 peak_tether_error_norm: 0.0,
                 peak_position_error_norm: 0.0,
+                estimation: None,
             },
+            estimation: None,
         }
+    }
+
+    /// Adds the navigation filter's estimation error to the report.
+    pub fn with_estimation(&mut self) {
+        self.estimation = Some(([ErrorSums::default(); 4], 0));
     }
 
     /// Adds one control step; `applied` says whether its command was held over a period (false
@@ -180,6 +241,28 @@ impl ReportBuilder {
             }
         }
         r.samples += 1;
+        if let (Some((sums, steps)), Some(est)) = (self.estimation.as_mut(), row.estimate) {
+            if est.iter().all(|v| v.is_finite()) {
+                *steps += 1;
+                let groups = [(0, 6), (6, 6), (12, 3), (15, 3)];
+                for (g, &(first, count)) in sums.iter_mut().zip(groups.iter()) {
+                    let range = first..first + count;
+                    let values = est[range.clone()]
+                        .iter()
+                        .zip(&row.measured.y[range.clone()])
+                        .zip(&s.y[range]);
+                    for ((est, measured), truth) in values {
+                        let e = est - truth;
+                        let raw = measured - truth;
+                        g.sq += e * e;
+                        g.max = g.max.max(e.abs());
+                        g.raw_sq += raw * raw;
+                        g.raw_max = g.raw_max.max(raw.abs());
+                        g.n += 1;
+                    }
+                }
+            }
+        }
     }
 
     /// Counts one applied command that the plant clipped.
@@ -187,7 +270,16 @@ impl ReportBuilder {
         self.r.clipped_commands += 1;
     }
 
-    pub fn finish(self) -> Report {
+    pub fn finish(mut self) -> Report {
+        if let Some((g, steps)) = self.estimation {
+            self.r.estimation = Some(Estimation {
+                position: g[0].finish(),
+                velocity: g[1].finish(),
+                length: g[2].finish(),
+                reel_speed: g[3].finish(),
+                steps,
+            });
+        }
         self.r
     }
 }
@@ -232,6 +324,23 @@ impl Report {
             "  {:<22} {:>10.4} m^2/s^3\n",
             "ISV (Eq. 63)", self.isv
         ));
+        if let Some(e) = &self.estimation {
+            s.push_str(&format!(
+                "  navigation filter      estimate RMS / max, raw measurement RMS / max ({} steps)\n",
+                e.steps
+            ));
+            for (name, unit, g) in [
+                ("position", "m", &e.position),
+                ("velocity", "m/s", &e.velocity),
+                ("tether length", "m", &e.length),
+                ("reel speed", "m/s", &e.reel_speed),
+            ] {
+                s.push_str(&format!(
+                    "    {name:<20} {:>10.3e} / {:>9.3e} {unit:<5} raw {:>10.3e} / {:>9.3e}\n",
+                    g.rms, g.max, g.raw_rms, g.raw_max
+                ));
+            }
+        }
         if self.clipped_commands > 0 {
             s.push_str(&format!(
                 "  {:<22} {:>10} of {} applied commands\n",

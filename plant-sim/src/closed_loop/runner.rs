@@ -17,6 +17,9 @@ pub struct Recorder<W: Write> {
     every_steps: u64,
     report: ReportBuilder,
     reference: controller::ReferenceParams,
+    /// The run flies the navigation filter: the trace has its estimate columns and the report
+    /// its estimation error.
+    estimated: bool,
 }
 
 impl<W: Write> Recorder<W> {
@@ -26,40 +29,63 @@ impl<W: Write> Recorder<W> {
         trace: Option<W>,
         every_steps: u64,
     ) -> std::io::Result<Recorder<W>> {
+        let estimated = scenario.estimator.is_some();
+        let mut report = ReportBuilder::new(scenario.settle_time, scenario.dt);
+        if estimated {
+            report.with_estimation();
+        }
         Ok(Recorder {
-            trace: trace.map(TraceWriter::new).transpose()?,
+            trace: trace
+                .map(|w| TraceWriter::with_estimate(w, estimated))
+                .transpose()?,
             every_steps: every_steps.max(1),
-            report: ReportBuilder::new(scenario.settle_time, scenario.dt),
+            report,
             reference: scenario.reference_params(),
+            estimated,
         })
     }
 
-    /// Records the state at t_k and the command answering it.
+    /// Records the state at t_k (measured as it is) and the command answering it.
     pub fn record(
         &mut self,
         sim: &Simulation,
         state: &State,
         command: &Command,
     ) -> std::io::Result<()> {
-        self.record_applied(sim, state, command, false)
+        self.record_applied(sim, state, state, command, false)
     }
 
-    /// Records the true state at t_k and the command the plant applies over the period (after
-    /// saturation); `clipped` says the plant clipped it.
+    /// Records the true state at t_k, what the sensors gave the controller (`measured`) and
+    /// the command the plant applies over the period (after saturation, with the estimate the
+    /// controller sent in it); `clipped` says the plant clipped it.
     pub fn record_applied(
         &mut self,
         sim: &Simulation,
         state: &State,
+        measured: &State,
         command: &Command,
         clipped: bool,
     ) -> std::io::Result<()> {
         let reference = Reference::at(state.t, &self.reference);
         let tensions = sim.plant().tensions(&state.y);
+        // The estimate of this step: a held or safe command carries none.
+        let estimate = if self.estimated {
+            Some(
+                command
+                    .estimated()
+                    .filter(|_| command.answers_step == state.step)
+                    .unwrap_or(&[f64::NAN; msgs::STATE_DIM]),
+            )
+        } else {
+            None
+        };
         let row = Row {
             state,
             tensions: &tensions,
             command,
             reference: &reference,
+            measured,
+            estimate,
         };
         let last = state.step >= sim.scenario().steps;
         self.report.add(&row, !last);
@@ -132,7 +158,7 @@ pub fn run_in_process<W: Write>(
             })?;
         let mut applied = command;
         let clipped = sim.saturate(&mut applied);
-        recorder.record_applied(&sim, &state, &applied, clipped)?;
+        recorder.record_applied(&sim, &state, &seen, &applied, clipped)?;
         if sim.is_done() {
             return Ok(());
         }

@@ -336,7 +336,7 @@ fn lockstep<W: Write, T: Write>(
         stats.commands += 1;
         let mut applied = command;
         let clipped = sim.saturate(&mut applied);
-        recorder.record_applied(&sim, &truth, &applied, clipped)?;
+        recorder.record_applied(&sim, &truth, &state, &applied, clipped)?;
         stats.steps += 1;
         timing_row(
             timing,
@@ -453,7 +453,7 @@ fn realtime<W: Write, T: Write>(
         };
         let mut saturated = command;
         let clipped = sim.saturate(&mut saturated);
-        recorder.record_applied(&sim, &truth, &saturated, clipped)?;
+        recorder.record_applied(&sim, &truth, &state, &saturated, clipped)?;
         stats.steps += 1;
         timing_row(
             timing,

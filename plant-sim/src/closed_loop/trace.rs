@@ -18,13 +18,44 @@ pub const EXTRA_COLUMNS: [&str; 8] = [
     "ld", "pos_err", "elong12", "elong23", "elong13", "step", "flags", "policy",
 ];
 
+/// The columns a trace of a run with the navigation filter on (`[estimator] enabled = true`)
+/// adds after [`EXTRA_COLUMNS`]: the filter's estimate of each state value, in the state's
+/// order (NaN on a step whose applied command carried no estimate of that step: a held or safe
+/// command in realtime SIL).
+pub const ESTIMATE_COLUMNS: [&str; 18] = [
+    "x1_est",
+    "y1_est",
+    "x2_est",
+    "y2_est",
+    "x3_est",
+    "y3_est",
+    "vx1_est",
+    "vy1_est",
+    "vx2_est",
+    "vy2_est",
+    "vx3_est",
+    "vy3_est",
+    "l12_est",
+    "l23_est",
+    "l13_est",
+    "l12dot_est",
+    "l23dot_est",
+    "l13dot_est",
+];
+
 /// One recorded step: the state at t_k, its tensions, the command computed from it.
 #[derive(Debug, Clone, Copy)]
 pub struct Row<'a> {
+    /// The true state.
     pub state: &'a State,
     pub tensions: &'a [f64; 3],
     pub command: &'a Command,
     pub reference: &'a Reference,
+    /// The state the controller's sensors gave (the true state without `[sensors]`).
+    pub measured: &'a State,
+    /// The navigation filter's estimate of the state, when the run flies the filter (NaN
+    /// values when the applied command carried no estimate of this step).
+    pub estimate: Option<&'a [f64; msgs::STATE_DIM]>,
 }
 
 impl Row<'_> {
@@ -51,15 +82,23 @@ pub struct TraceWriter<W: Write> {
     out: io::BufWriter<W>,
     fmt: ryu::Buffer,
     line: Vec<u8>,
+    estimate: bool,
 }
 
 impl<W: Write> TraceWriter<W> {
     /// Starts a trace and writes its header.
     pub fn new(sink: W) -> io::Result<TraceWriter<W>> {
+        TraceWriter::with_estimate(sink, false)
+    }
+
+    /// Starts a trace and writes its header, with the [`ESTIMATE_COLUMNS`] when `estimate`.
+    pub fn with_estimate(sink: W, estimate: bool) -> io::Result<TraceWriter<W>> {
         let mut out = io::BufWriter::with_capacity(1 << 16, sink);
+        let extra: &[&str] = if estimate { &ESTIMATE_COLUMNS } else { &[] };
         let header: Vec<&str> = REQUIRED_COLUMNS
             .iter()
             .chain(EXTRA_COLUMNS.iter())
+            .chain(extra.iter())
             .copied()
             .collect();
         writeln!(out, "{}", header.join(","))?;
@@ -67,6 +106,7 @@ impl<W: Write> TraceWriter<W> {
             out,
             fmt: ryu::Buffer::new(),
             line: Vec::with_capacity(1024),
+            estimate,
         })
     }
 
@@ -106,6 +146,9 @@ impl<W: Write> TraceWriter<W> {
             ",{},{},{:08x}",
             row.state.step, row.command.flags, row.command.policy_hash
         )?;
+        if self.estimate {
+            self.nums(row.estimate.unwrap_or(&[f64::NAN; msgs::STATE_DIM]));
+        }
         self.line.push(b'\n');
         self.out.write_all(&self.line)
     }

@@ -142,6 +142,9 @@ pub struct Spec {
     /// The base scenario file and its text as a TOML table.
     pub base_path: PathBuf,
     base: Table,
+    /// The base scenario's `[plant]` values by name: the nominal plant of the navigation
+    /// filter's model in every sample.
+    nominal: Vec<(&'static str, f64)>,
     pub samples: u64,
     pub seed: u64,
     /// The dispersed keys, in the spec's order.
@@ -388,6 +391,7 @@ impl Spec {
             hash: fnv1a(&h),
             base_path,
             base,
+            nominal: base_scenario.params.named().to_vec(),
             samples: raw.samples as u64,
             seed: raw.seed as u64,
             dispersion,
@@ -407,6 +411,28 @@ impl Spec {
             };
             set(&mut table, key, value.clone()).map_err(|e| invalid(key, e))?;
             params.push((key.clone(), value));
+        }
+        // The flight computer knows only the nominal plant: where the spec disperses a `[plant]`
+        // key that the navigation filter's model takes, the sample's filter keeps the base's
+        // value (unless the spec or the base sets `estimator.model.<key>` itself).
+        for (name, value) in &self.nominal {
+            let (plant_key, model_key) =
+                (format!("plant.{name}"), format!("estimator.model.{name}"));
+            let dispersed = |k: &str| self.dispersion.iter().any(|(d, _)| d == k);
+            let in_base = self
+                .base
+                .get("estimator")
+                .and_then(|e| e.get("model"))
+                .and_then(|m| m.get(*name))
+                .is_some();
+            if crate::scenario::estimator::MODEL_KEYS.contains(name)
+                && dispersed(&plant_key)
+                && !dispersed(&model_key)
+                && !in_base
+            {
+                set(&mut table, &model_key, Value::Float(*value))
+                    .map_err(|e| invalid(&model_key, e))?;
+            }
         }
         let dispersed_seed = self.dispersion.iter().any(|(k, _)| k == "sensors.seed");
         let sensor_seed = if dispersed_seed {

@@ -5,6 +5,7 @@
 //! names the key, the value and what is allowed.
 use std::path::{Path, PathBuf};
 
+use controller::core::estimator::EstimatorConfig;
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
@@ -14,6 +15,7 @@ use crate::params::Params;
 use crate::sensors::SensorNoise;
 
 mod error;
+pub mod estimator;
 mod initial;
 mod raw;
 mod validate;
@@ -55,6 +57,8 @@ pub struct Scenario {
     pub sensors: SensorNoise,
     /// Saturation the plant applies to every command (`[actuators]`); none by default.
     pub actuators: ActuatorLimits,
+    /// The control core's navigation filter (`[estimator]`); off (`None`) by default.
+    pub estimator: Option<EstimatorConfig>,
 }
 
 /// Where one slot's start policy comes from (`[policies] tether = ..`, `satellite = ..`).
@@ -327,6 +331,8 @@ impl Scenario {
         };
         let sensors = sensor_noise(&raw.sensors)?;
         let actuators = actuator_limits(&raw.actuators)?;
+        let estimator =
+            estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,
@@ -344,6 +350,7 @@ impl Scenario {
             policies,
             sensors,
             actuators,
+            estimator,
         })
     }
 
@@ -367,7 +374,7 @@ impl Scenario {
             mode: self.controller,
             gains: self.gains,
             reference: self.reference_params(),
-            estimator: None,
+            estimator: self.estimator,
         }
     }
 
@@ -606,6 +613,82 @@ mod tests {
         assert_eq!(s.initial[5], r[5] - 0.2);
         assert_eq!(s.initial[12..15], [2.0; 3]);
         assert_eq!(s.initial[15..18], [1.0; 3]);
+    }
+
+    #[test]
+    fn the_estimator_is_off_by_default_takes_its_noise_from_sensors_and_is_refused_by_name() {
+        assert!(Scenario::default().estimator.is_none());
+        // Checked even when off.
+        assert!(refuse("[estimator]\nposition_noise = \"sensor\"\n").contains("estimator"));
+        let on = |text: &str| {
+            Scenario::from_toml_str(&format!("[estimator]\nenabled = true\n{text}"), "t")
+                .unwrap()
+                .estimator
+                .unwrap()
+        };
+        let e = on("");
+        let s = e.settings();
+        assert_eq!(s.dt, 0.01);
+        assert_eq!(s.mass, 50.0);
+        assert!((s.ea - 299.9464).abs() < 1e-9);
+        assert!((s.orbital_rate - 9.9623616932e-4).abs() < 1e-13);
+        assert!((s.motor_time_constant - 0.0819834711).abs() < 1e-10);
+        assert_eq!(s.max_thrust, f64::INFINITY);
+        assert_eq!([s.position_noise, s.velocity_noise], [0.0, 0.0]);
+        assert_eq!(
+            s.satellite_disturbance_walk,
+            estimator::SATELLITE_DISTURBANCE_WALK
+        );
+        // "sensors" (or nothing) follows [sensors]; a number is taken as it is; the model
+        // follows [plant] unless [estimator.model] says otherwise; the limits [actuators].
+        let e = Scenario::from_toml_str(
+            "[sensors]\nposition_noise = 0.01\nvelocity_noise = 0.001\n\
+             [actuators]\nmax_thrust = 1.0\n[plant]\nm = 45.0\n\
+             [estimator]\nenabled = true\nposition_noise = \"sensors\"\nvelocity_noise = 0.002\n\
+             length_noise = 0\n[estimator.model]\nE = 1.6e9\n",
+            "t",
+        )
+        .unwrap()
+        .estimator
+        .unwrap();
+        let s = e.settings();
+        assert_eq!(
+            [s.position_noise, s.velocity_noise, s.length_noise],
+            [0.01, 0.002, 0.0]
+        );
+        assert_eq!((s.mass, s.max_thrust), (45.0, 1.0));
+        assert!((s.ea - 1.6e9 * 1.963e-7).abs() < 1e-9);
+        assert_eq!(
+            refuse("[estimator]\nposition_noise = \"sensor\""),
+            "scenario key `estimator.position_noise` = \"sensor\" is not allowed: must be \
+             \"sensors\" (the [sensors] value, 0 m) or a standard deviation from 0 to 1000 [m]"
+        );
+        assert_eq!(
+            refuse("[estimator]\nvelocity_noise = -0.1"),
+            "scenario key `estimator.velocity_noise` = -0.1 is not allowed: must be \
+             \"sensors\" (the [sensors] value, 0 m/s) or a standard deviation from 0 to 1000 \
+             [m/s]"
+        );
+        assert_eq!(
+            refuse("[estimator]\nsatellite_disturbance_walk = 0.0"),
+            "scenario key `estimator.satellite_disturbance_walk` = 0 is not allowed: must be \
+             finite, > 0 and at most 1000 [m/s^3 per sqrt(Hz)]"
+        );
+        assert_eq!(
+            refuse("[estimator]\ntether_accel_noise = nan"),
+            "scenario key `estimator.tether_accel_noise` = NaN is not allowed: must be finite, \
+             >= 0 and at most 1000 [m/s^2 per sqrt(Hz)]"
+        );
+        assert_eq!(
+            refuse("[estimator.model]\nE = -1.0"),
+            "scenario key `estimator.model.E` = -1 is not allowed: must be finite and > 0 [Pa]"
+        );
+        let msg = refuse("[estimator]\nenable = true");
+        assert!(msg.contains("unknown field `enable`"), "{msg}");
+        let msg = refuse("[estimator.model]\nomega0 = 0.003");
+        assert!(msg.contains("unknown field `omega0`"), "{msg}");
+        let msg = refuse("[estimator]\nenabled = \"yes\"");
+        assert!(msg.contains("invalid type: string \"yes\""), "{msg}");
     }
 
     #[test]

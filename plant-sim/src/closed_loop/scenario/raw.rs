@@ -33,6 +33,8 @@ pub(super) struct RawScenario {
     pub(super) sensors: RawSensors,
     #[serde(default)]
     pub(super) actuators: RawActuators,
+    #[serde(default)]
+    pub(super) estimator: super::estimator::RawEstimator,
 }
 
 #[derive(Debug, Default, Deserialize)]
