@@ -333,6 +333,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let mut md = report_md(&ctx, &summary, &lat, &plots);
     md.push_str(&policies_md(&ctx, monitor_trip.as_deref()));
     md.push_str(&envelope_md(&summary["envelope"]));
+    md.push_str(&estimation_md(&summary["report"]["estimation"]));
     if ctx.args.controller == crate::launcher::ControllerKind::Pil {
         md.push_str(&pil_md(&summary["pil"], ctx.restarts));
     }
@@ -345,6 +346,49 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         passed,
         summary,
     })
+}
+
+/// report.md's navigation-filter section (when the run flew the filter): each group's error
+/// against the truth, the estimate's beside the raw measurement's.
+fn estimation_md(e: &Value) -> String {
+    let mut s = String::new();
+    if !e.is_object() {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "\n## Navigation filter\n\nThe controller flew on the filter's estimate ([estimator]); \
+         errors against the true state over {} steps (the trace's `*_est` columns hold the \
+         estimate).\n",
+        e["steps"]
+    );
+    let _ = writeln!(
+        s,
+        "| group | estimate RMS | estimate max | raw measurement RMS | raw max | RMS ratio raw / estimate |\n|---|---|---|---|---|---|"
+    );
+    for (key, name, unit) in [
+        ("position", "position", "m"),
+        ("velocity", "velocity", "m/s"),
+        ("length", "tether length", "m"),
+        ("reel_speed", "reel speed", "m/s"),
+    ] {
+        let g = &e[key];
+        let f = |k: &str| g[k].as_f64().unwrap_or(f64::NAN);
+        let ratio = if f("rms") > 0.0 {
+            format!("{:.1}", f("raw_rms") / f("rms"))
+        } else {
+            "-".to_string()
+        };
+        let _ = writeln!(
+            s,
+            "| {name} [{unit}] | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {ratio} |",
+            f("rms"),
+            f("max"),
+            f("raw_rms"),
+            f("raw_max")
+        );
+    }
+    s
 }
 
 /// report.md's PIL section: memory of the part and the cost of a control step on it.
@@ -581,6 +625,21 @@ fn short(
             num(r, &["position_error", "ss_max_abs"]).unwrap_or(f64::NAN),
             num(r, &["tether_length_error", "ss_max_abs"]).unwrap_or(f64::NAN),
             num(r, &["peak_tension"]).unwrap_or(f64::NAN)
+        );
+    }
+    if let Some(e) = summary
+        .get("report")
+        .and_then(|r| r.get("estimation"))
+        .filter(|e| e.is_object())
+    {
+        let g = |k: &str, f: &str| num(e, &[k, f]).unwrap_or(f64::NAN);
+        let _ = writeln!(
+            s,
+            "  navigation filter: position RMS {:.2e} m (raw {:.2e}), velocity RMS {:.2e} m/s (raw {:.2e})",
+            g("position", "rms"),
+            g("position", "raw_rms"),
+            g("velocity", "rms"),
+            g("velocity", "raw_rms")
         );
     }
     for name in [

@@ -129,6 +129,59 @@ fn a_lockstep_sil_trace_with_sensor_noise_and_saturation_is_byte_identical_to_si
 }
 
 #[test]
+fn a_lockstep_sil_trace_flown_on_the_navigation_filter_is_byte_identical_to_simulate() {
+    let dir = tmp("estimated");
+    let scen = scenario("estimated");
+    // With the shipped policies (the default) and with PD alone: the estimate travels back in
+    // each command and the plant writes it.
+    for (name, extra) in [("default", &[][..]), ("pd", &["--pd-only"][..])] {
+        let out = sil_run(&dir.join(format!("sil-{name}")), &scen, extra);
+        assert!(
+            out.status.success(),
+            "sil failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let mut sim = plant_sim();
+        sim.arg("simulate")
+            .arg("--scenario")
+            .arg(&scen)
+            .arg("--out")
+            .arg(dir.join(format!("sim-{name}/trace.csv")))
+            .args(extra);
+        let s = output_within(sim, WATCHDOG, "plant-sim simulate");
+        assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+        let a = std::fs::read(dir.join(format!("sil-{name}/trace.csv"))).unwrap();
+        let b = std::fs::read(dir.join(format!("sim-{name}/trace.csv"))).unwrap();
+        assert!(
+            a == b,
+            "{name}: the SIL trace with the filter differs from simulate's ({} vs {} bytes)",
+            a.len(),
+            b.len()
+        );
+        let trace = TraceFile::read(&dir.join(format!("sil-{name}/trace.csv"))).unwrap();
+        let (x, est) = (trace.numbers("x1"), trace.numbers("x1_est"));
+        assert_eq!(est.len(), 501, "one estimate per step");
+        assert!(est.iter().all(|v| v.is_finite()));
+        assert!(
+            x.iter().zip(&est).any(|(a, b)| a != b),
+            "the estimate is not the truth"
+        );
+        // The estimation error, with the raw measurement's beside it, in every report.
+        let summary = json(&dir.join(format!("sil-{name}/summary.json")));
+        let e = &summary["report"]["estimation"];
+        let (rms, raw) = (
+            e["position"]["rms"].as_f64().unwrap(),
+            e["position"]["raw_rms"].as_f64().unwrap(),
+        );
+        assert!(rms < raw, "{e}");
+        let sim_report = json(&dir.join(format!("sim-{name}/report.json")));
+        assert_eq!(sim_report["estimation"], *e);
+        let md = std::fs::read_to_string(dir.join(format!("sil-{name}/report.md"))).unwrap();
+        assert!(md.contains("Navigation filter"), "{md}");
+    }
+}
+
+#[test]
 fn two_lockstep_runs_in_parallel_give_identical_results() {
     let dir = tmp("parallel");
     let scen = scenario("brief");
