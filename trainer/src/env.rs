@@ -318,7 +318,7 @@ impl FormationEnv {
             mode: Mode::Pd,
             gains: scenario.gains,
             reference: scenario.reference_params(),
-            estimator: None,
+            estimator: scenario.estimator,
         });
         if let Level::Satellite(bytes) = &level {
             let mut m = TetherMlp::boxed();
@@ -392,6 +392,13 @@ impl FormationEnv {
         State::new(k, self.scenario.time_of(k), *self.sim.y())
     }
 
+    /// The state the control law and the agent see at the current step: the navigation
+    /// filter's estimate when the scenario flies it (`[estimator]`), else the plant's state.
+    fn seen(&mut self) -> State {
+        let s = self.state();
+        self.controller.estimate_state(&s).unwrap_or(s)
+    }
+
     /// Current step index and the step at which the episode ends.
     pub fn steps(&self) -> (u64, u64) {
         (self.sim.step_index(), self.end)
@@ -437,6 +444,8 @@ impl FormationEnv {
         if let (Some(m), _) = self.controller.deactivate() {
             self.controller.activate(AnyPolicy::Tether(m));
         }
+        // And the navigation filter, started by the episode's first state.
+        self.controller.set_estimator(self.scenario.estimator);
         let kind = self.kind();
         if kind != LevelKind::Satellite {
             let [dl, dv] = self.config.tether_noise;
@@ -453,7 +462,8 @@ impl FormationEnv {
             }
         }
         self.sim.restart_at(k, y);
-        self.observe(&self.state(), &rf)
+        let seen = self.seen();
+        self.observe(&seen, &rf)
     }
 
     /// Applies the normalised action `a` (in [0, 1]) for `action_repeat` control periods
@@ -491,7 +501,7 @@ impl FormationEnv {
             periods += 1;
             let truncated = !failed && self.sim.step_index() >= self.end;
             if failed || truncated || periods >= self.config.action_repeat.max(1) {
-                let s = self.state();
+                let s = self.seen();
                 let obs = if s.is_finite() {
                     let rf = Reference::at(s.t, &self.rp);
                     self.observe(&s, &rf)
@@ -517,12 +527,17 @@ impl FormationEnv {
         g_tether: Option<&[f64; 3]>,
         g_sat: Option<&[f64; 6]>,
     ) -> (f64, bool, [f64; 6]) {
-        let s = self.state();
+        let truth = self.state();
         // Eq. (12) as it flies: the controller's command (nu_b, u_b, plus the frozen tether
         // policy's nu_l at the satellite level), then the trained agent's term on top, made by
-        // the core's law from this period's state, inside the same envelope.
+        // the core's law from this period's state (the filter's estimate of it when the
+        // scenario flies the filter), inside the same envelope.
         let mut cmd = Command::ZERO;
-        if self.controller.step(&s, &mut cmd).is_ok() {
+        if self.controller.step(&truth, &mut cmd).is_ok() {
+            let s = match cmd.estimated() {
+                Some(y) => State::new(truth.step, truth.t, *y),
+                None => truth,
+            };
             let rf = *self.controller.last_reference();
             let law = self.config.law;
             // The envelope applies to normalised observations only (the raw-observation
@@ -553,6 +568,7 @@ impl FormationEnv {
                     *u += l;
                 }
             }
+            self.controller.command_sent(&cmd);
         } else {
             // A non-finite state: the plant diverged; the step below ends the episode.
             cmd.nu = [f64::NAN; 3];

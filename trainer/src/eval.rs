@@ -10,7 +10,7 @@ use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
 use msgs::policy::Law;
-use msgs::Command;
+use msgs::{Command, State};
 use plant_sim::{Recorder, Report, Scenario, Simulation};
 use plotters::style::{RGBColor, BLUE, RED};
 
@@ -93,12 +93,17 @@ pub fn run(
             .map_err(|e| format!("step {}: {e}", state.step))?;
         let rf = Reference::at(state.t, &rp);
         if let Some(g) = fixed {
+            // On the state the controller flew: the navigation filter's estimate when it is on.
+            let seen = cmd
+                .estimated()
+                .map_or(state, |y| State::new(state.step, state.t, *y));
             let gains = [g.kp, g.kd, g.kp, g.kd, g.kp, g.kd];
-            let mut u_l = law::satellite_term(Law::Gains, &gains, &state, &rf);
+            let mut u_l = law::satellite_term(Law::Gains, &gains, &seen, &rf);
             law::within_thrust_limit(&cmd.u, &mut u_l);
             for (u, l) in cmd.u.iter_mut().zip(u_l) {
                 *u += l;
             }
+            ctl.command_sent(&cmd);
         }
         rec.record(&sim, &state, &cmd).map_err(|e| e.to_string())?;
         series.t.push(state.t);
