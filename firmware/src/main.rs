@@ -3,8 +3,10 @@
 //! At boot it paints the stack, decodes the two policy files embedded at build time (see
 //! build.rs) with the same `msgs::policy` decoder and `Mlp::load` checks as the std
 //! controller, and activates them. Then it answers frames from UART0 (`msgs::link`): each
-//! state with exactly one `Controller::step` and the command it computed, each request with a
-//! report. A refused frame and a state the core refuses (non-finite) are answered by nothing.
+//! state with exactly one `Controller::step` and the command it computed (with the navigation
+//! filter's estimate and its share of the instructions when a request switched the filter
+//! on), each request with a report. A refused frame and a state the core refuses (non-finite)
+//! are answered by nothing.
 //!
 //! No heap: the policy buffers are statics sized for the shipped 64-64 networks
 //! ([`TETHER_CAPACITY`], [`SATELLITE_CAPACITY`]); a larger policy is refused at boot with the
@@ -17,6 +19,7 @@ mod board;
 
 use controller::core::monitor::MonitorConfig;
 use controller::core::policy::{Held, Mlp, SatelliteMlpOf, TetherMlpOf};
+use controller::core::estimator::EstimatorConfig;
 use controller::core::AnyPolicy;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use cortex_m_rt::entry;
@@ -81,6 +84,7 @@ fn main() -> ! {
     ctl.set_monitor(MonitorConfig::default());
     fly(&mut ctl, &mut tether, &mut satellite, true, true);
 
+    let mut estimator_error = Text::new();
     let mut decoder = Decoder::new();
     let mut out = [0u8; MAX_FRAME];
     let mut steps = 0u64;
@@ -93,26 +97,47 @@ fn main() -> ! {
             Frame::State(s) => {
                 let state = s.to_state();
                 let mut command = Command::ZERO;
+                // With the filter on, its part is timed alone first; the step then flies the
+                // estimate it made (the same state is taken in once).
                 let t0 = board::timer_now();
-                let stepped = ctl.step(&state, &mut command);
+                let filtered = ctl.estimator().is_some() && ctl.estimate_state(&state).is_ok();
                 let t1 = board::timer_now();
+                let stepped = ctl.step(&state, &mut command);
+                let t2 = board::timer_now();
                 if stepped.is_err() {
                     continue;
                 }
                 steps += 1;
-                let ticks = board::ticks_between(t0, t1);
+                let ticks = board::ticks_between(t0, t2);
+                let filter_ticks = if filtered {
+                    board::ticks_between(t0, t1)
+                } else {
+                    0
+                };
                 Frame::Command(CommandFrame::of(
                     &command,
                     ticks.saturating_mul(instructions_per_tick),
+                    filter_ticks.saturating_mul(instructions_per_tick),
                 ))
             }
             Frame::Request(r) => {
-                if let Request::Policies {
-                    tether: t,
-                    satellite: s,
-                } = r
-                {
-                    fly(&mut ctl, &mut tether, &mut satellite, t, s);
+                match r {
+                    Request::Policies {
+                        tether: t,
+                        satellite: s,
+                    } => fly(&mut ctl, &mut tether, &mut satellite, t, s),
+                    Request::Estimator(settings) => {
+                        estimator_error.clear();
+                        match settings.map(EstimatorConfig::new).transpose() {
+                            Ok(config) => ctl.set_estimator(config),
+                            Err(e) => {
+                                use core::fmt::Write;
+                                ctl.set_estimator(None);
+                                let _ = write!(Truncating(&mut estimator_error), "{e}");
+                            }
+                        }
+                    }
+                    Request::Report => {}
                 }
                 let (stack_used, stack_size) = board::stack_use();
                 Frame::Report(Report {
@@ -125,6 +150,8 @@ fn main() -> ! {
                     policy_hash: ctl.policy_hash(),
                     instructions_per_tick,
                     error: error.clone(),
+                    estimator_on: ctl.estimator().is_some(),
+                    estimator_error: estimator_error.clone(),
                 })
             }
             Frame::Command(_) | Frame::Report(_) => {

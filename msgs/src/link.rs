@@ -11,10 +11,12 @@
 //! No heap: frames are encoded into and decoded from fixed buffers of [`MAX_FRAME`] bytes.
 use serde::{Deserialize, Serialize};
 
-use crate::{Command, State, STATE_DIM};
+use crate::estimator::EstimatorSettings;
+use crate::{command_flags, Command, State, STATE_DIM};
 
-/// Largest postcard payload of any [`Frame`] [bytes].
-pub const MAX_PAYLOAD: usize = 240;
+/// Largest postcard payload of any [`Frame`] [bytes]: a command with the navigation filter's
+/// estimate takes about 250.
+pub const MAX_PAYLOAD: usize = 400;
 /// Length of the CRC-32 that follows the payload [bytes].
 pub const CRC_LEN: usize = 4;
 /// Largest encoded frame, delimiter included: COBS adds one byte per 254 and one at the start.
@@ -74,11 +76,15 @@ pub struct CommandFrame {
     pub policy_hash: u32,
     /// Instructions the control step took on the target (see the firmware for the resolution).
     pub instructions: u32,
+    /// Of those, the navigation filter's (0 with the filter off).
+    pub filter_instructions: u32,
+    /// [`Command::estimate`] when the filter is on ([`command_flags::ESTIMATED`]).
+    pub estimate: Option<[f64; STATE_DIM]>,
 }
 
 impl CommandFrame {
-    /// The link form of the control fields of `command`.
-    pub fn of(command: &Command, instructions: u32) -> CommandFrame {
+    /// The link form of the control fields of `command` (its estimate when it has one).
+    pub fn of(command: &Command, instructions: u32, filter_instructions: u32) -> CommandFrame {
         CommandFrame {
             answers_step: command.answers_step,
             nu: command.nu,
@@ -86,6 +92,8 @@ impl CommandFrame {
             flags: command.flags,
             policy_hash: command.policy_hash,
             instructions,
+            filter_instructions,
+            estimate: command.estimated().copied(),
         }
     }
 
@@ -96,16 +104,26 @@ impl CommandFrame {
         out.u = self.u;
         out.flags = self.flags;
         out.policy_hash = self.policy_hash;
+        match self.estimate {
+            Some(e) => out.estimate = e,
+            None => {
+                out.estimate = [0.0; STATE_DIM];
+                out.flags &= !command_flags::ESTIMATED;
+            }
+        }
     }
 }
 
 /// What the host asks the target between two states; each is answered by a [`Report`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Request {
     /// Report only.
     Report,
     /// Fly (true) or set aside (false) each loaded policy from the next state on, then report.
     Policies { tether: bool, satellite: bool },
+    /// Switch the navigation filter on with these settings (its gains are computed on the
+    /// target, which takes a while) or off, then report ([`Report::estimator_on`]).
+    Estimator(Option<EstimatorSettings>),
 }
 
 /// Frames refused, by why.
@@ -174,6 +192,10 @@ pub struct Report {
     pub instructions_per_tick: u32,
     /// Empty when both embedded policies loaded, else why not (the controller's own text).
     pub error: heapless::String<REPORT_TEXT_LEN>,
+    /// The navigation filter is on.
+    pub estimator_on: bool,
+    /// Empty unless the last [`Request::Estimator`] was refused, then why (the core's text).
+    pub estimator_error: heapless::String<REPORT_TEXT_LEN>,
 }
 
 /// Everything that crosses the link.
@@ -421,7 +443,23 @@ mod tests {
                 flags: 3,
                 policy_hash: 0xdead_beef,
                 instructions: 33_000,
+                filter_instructions: 0,
+                estimate: None,
             }),
+            Frame::Command(CommandFrame {
+                answers_step: u64::MAX,
+                nu: [f64::MAX; 3],
+                u: [-f64::MAX; 6],
+                flags: u32::MAX,
+                policy_hash: u32::MAX,
+                instructions: u32::MAX,
+                filter_instructions: u32::MAX,
+                estimate: Some([-f64::MAX; STATE_DIM]),
+            }),
+            Frame::Request(Request::Estimator(Some(EstimatorSettings::from_values(
+                [f64::MAX; 16],
+            )))),
+            Frame::Request(Request::Estimator(None)),
             Frame::Request(Request::Report),
             Frame::Request(Request::Policies {
                 tether: true,
@@ -442,7 +480,9 @@ mod tests {
                 satellite_hash: 2,
                 policy_hash: 3,
                 instructions_per_tick: 40,
-                error,
+                error: error.clone(),
+                estimator_on: true,
+                estimator_error: error,
             }),
         ]
     }
@@ -568,10 +608,18 @@ mod tests {
         c.policy_hash = 7;
         c.compute_ns = 5;
         let mut out = Command::ZERO;
-        CommandFrame::of(&c, 10).write_into(&mut out);
+        CommandFrame::of(&c, 10, 0).write_into(&mut out);
         assert_eq!(out.compute_ns, 0);
         out.compute_ns = 5;
         assert_eq!(out, c);
+        // With the filter's estimate.
+        c.flags |= command_flags::ESTIMATED;
+        c.estimate[17] = 0.25;
+        let f = CommandFrame::of(&c, 10, 4);
+        assert_eq!(f.estimate.unwrap()[17], 0.25);
+        f.write_into(&mut out);
+        assert_eq!(out.estimate, c.estimate);
+        assert_eq!(out.estimated(), Some(&c.estimate));
     }
 
     #[test]
@@ -582,7 +630,7 @@ mod tests {
         );
         assert_eq!(
             EncodeError.to_string(),
-            "frame not encoded: its payload exceeds the link's 240 bytes"
+            "frame not encoded: its payload exceeds the link's 400 bytes"
         );
     }
 }

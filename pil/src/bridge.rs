@@ -12,6 +12,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use msgs::estimator::EstimatorSettings;
 use msgs::ipc::clock::monotonic_ns;
 use msgs::ipc::{self as transport, PeerState, Role, WaitMode};
 use msgs::link::{BadFrames, Report, Request};
@@ -45,6 +46,8 @@ pub struct BridgeConfig {
     pub satellite_policy: Option<PathBuf>,
     /// Where QEMU's process id is written once it runs (for whoever supervises the run).
     pub qemu_pid_file: Option<PathBuf>,
+    /// The navigation filter the run flies (sent to the firmware, which builds it), or none.
+    pub estimator: Option<EstimatorSettings>,
 }
 
 /// Why the bridge stopped with an error.
@@ -58,6 +61,8 @@ pub enum BridgeError {
     Target { step: u64, source: LinkError },
     /// A policy file of the run is not the one embedded in the firmware.
     Policy(String),
+    /// The firmware refused the run's navigation filter settings.
+    Estimator(String),
     /// The plant's process is gone.
     PlantVanished { last_step: Option<u64> },
     /// The plant is alive but sent no state for `seconds`.
@@ -73,6 +78,10 @@ impl fmt::Display for BridgeError {
                 write!(f, "the firmware's line failed at step {step}: {source}")
             }
             BridgeError::Policy(why) => write!(f, "{why}"),
+            BridgeError::Estimator(why) => write!(
+                f,
+                "the firmware refused the navigation filter's settings: {why}"
+            ),
             BridgeError::PlantVanished { last_step } => write!(
                 f,
                 "the plant vanished ({}); stopping",
@@ -113,6 +122,8 @@ pub struct BridgeStats {
     pub last_step: Option<u64>,
     /// Instructions of each control step on the target.
     pub instructions: Vec<u32>,
+    /// Of those, the navigation filter's (with the filter on).
+    pub filter_instructions: Vec<u32>,
     /// A stop signal ended the run.
     pub stopped: bool,
 }
@@ -133,6 +144,10 @@ pub struct PilFigures {
     pub stack_high_water_at_boot_bytes: u64,
     pub stack_bytes: Option<u64>,
     pub instructions_per_step: Percentiles,
+    /// The navigation filter's part of each step (null when the run flies without it).
+    pub filter_instructions_per_step: Option<Percentiles>,
+    /// Its share of the period at [`CLOCK_HZ`] [%].
+    pub filter_period_share_percent: Option<SharePercent>,
     pub instruction_resolution: u32,
     pub clock_mhz: f64,
     pub period_ms: f64,
@@ -173,6 +188,15 @@ impl PilFigures {
             .then(|| target.request(Request::Report).ok())
             .flatten();
         let ins = Percentiles::of(&stats.instructions);
+        let filter = config
+            .estimator
+            .is_some()
+            .then(|| Percentiles::of(&stats.filter_instructions));
+        let share = |p: &Percentiles| SharePercent {
+            p50: period_share_percent(p.p50),
+            p99: period_share_percent(p.p99),
+            max: period_share_percent(p.max),
+        };
         PilFigures {
             elf: config.target.elf.clone(),
             machine: "qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -icount shift=0",
@@ -186,14 +210,12 @@ impl PilFigures {
             stack_high_water_at_boot_bytes: u64::from(boot.stack_used),
             stack_bytes: report.as_ref().map(|r| u64::from(r.stack_size)),
             instructions_per_step: ins,
+            filter_instructions_per_step: filter,
+            filter_period_share_percent: filter.as_ref().map(share),
             instruction_resolution: boot.instructions_per_tick,
             clock_mhz: CLOCK_HZ * 1e-6,
             period_ms: PERIOD * 1e3,
-            period_share_percent: SharePercent {
-                p50: period_share_percent(ins.p50),
-                p99: period_share_percent(ins.p99),
-                max: period_share_percent(ins.max),
-            },
+            period_share_percent: share(&ins),
             share_target_percent: SHARE_TARGET_PERCENT,
             steps_answered: stats.commands,
             timeouts: stats.timeouts,
@@ -232,6 +254,7 @@ pub fn run(config: &BridgeConfig) -> (Option<PilFigures>, Result<BridgeStats, Br
     let mut stats = BridgeStats::default();
     let mut policy_bytes = 0;
     let result = choose_policies(config, &mut target, &mut policy_bytes)
+        .and_then(|()| choose_estimator(config, &mut target))
         .and_then(|()| serve(config, &mut target, &mut stats));
     let figures = PilFigures::new(config, &stats, &mut target, sizes, policy_bytes);
     (Some(figures), result.map(|()| stats))
@@ -281,6 +304,24 @@ fn choose_policies(
             satellite: config.satellite_policy.is_some(),
         })
         .map_err(|source| BridgeError::Target { step: 0, source })?;
+    Ok(())
+}
+
+/// Switches the firmware's navigation filter on with the run's settings (the target computes
+/// the gains, so it gets the boot's time to answer), or leaves it off.
+fn choose_estimator(config: &BridgeConfig, target: &mut Target) -> Result<(), BridgeError> {
+    let Some(settings) = config.estimator else {
+        return Ok(());
+    };
+    let report = target
+        .request_within(
+            Request::Estimator(Some(settings)),
+            config.target.boot_timeout,
+        )
+        .map_err(|source| BridgeError::Target { step: 0, source })?;
+    if !report.estimator_on {
+        return Err(BridgeError::Estimator(report.estimator_error.to_string()));
+    }
     Ok(())
 }
 
@@ -341,6 +382,9 @@ fn serve(
                         }
                         stats.commands += 1;
                         stats.instructions.push(c.instructions);
+                        if config.estimator.is_some() {
+                            stats.filter_instructions.push(c.filter_instructions);
+                        }
                         waiter.answered(state.step, done_ns);
                         stats.last_step = waiter.last_step();
                     }

@@ -206,6 +206,8 @@ impl Target {
                 policy_hash: 0,
                 instructions_per_tick: 0,
                 error: Default::default(),
+                estimator_on: false,
+                estimator_error: Default::default(),
             },
         };
         // A lone delimiter first: whatever the line held before ends there.
@@ -247,9 +249,18 @@ impl Target {
         }
     }
 
-    /// Sends a request and waits for the report.
+    /// Sends a request and waits for the report (as long as a step may take).
     pub fn request(&mut self, request: Request) -> Result<Report, LinkError> {
-        let timeout = self.step_timeout;
+        self.request_within(request, self.step_timeout)
+    }
+
+    /// Sends a request and waits up to `timeout` for the report (switching the navigation
+    /// filter on solves its Riccati equations on the target, in software floating point).
+    pub fn request_within(
+        &mut self,
+        request: Request,
+        timeout: Duration,
+    ) -> Result<Report, LinkError> {
         match self.exchange(&Frame::Request(request), timeout, |f| {
             matches!(f, Frame::Report(_))
         })? {

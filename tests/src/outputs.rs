@@ -465,6 +465,22 @@ fn pil_md(pil: &Value, restarts: u32) -> String {
         pct(n(&["period_share_percent", "p99"])),
         pct(n(&["period_share_percent", "max"]))
     );
+    if pil["filter_instructions_per_step"].is_object() {
+        let _ = writeln!(
+            md,
+            "| of which the navigation filter | {} | {} | {} |",
+            int(n(&["filter_instructions_per_step", "p50"])),
+            int(n(&["filter_instructions_per_step", "p99"])),
+            int(n(&["filter_instructions_per_step", "max"]))
+        );
+        let _ = writeln!(
+            md,
+            "| its share of the period | {} | {} | {} |",
+            pct(n(&["filter_period_share_percent", "p50"])),
+            pct(n(&["filter_period_share_percent", "p99"])),
+            pct(n(&["filter_period_share_percent", "max"]))
+        );
+    }
     let target = n(&["share_target_percent"]);
     let max = n(&["period_share_percent", "max"]);
     if let (Some(t), Some(m)) = (target, max) {

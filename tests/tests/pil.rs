@@ -138,6 +138,50 @@ fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
 }
 
 #[test]
+fn a_pil_run_flown_on_the_navigation_filter_reports_its_cycles_and_agrees_with_sil() {
+    let Some(elf) = firmware() else { return };
+    let dir = tmp("pil-filter");
+    let elf = elf.display().to_string();
+    let scen = scenario("estimated").display().to_string();
+    let run = |out: &Path, extra: &[&str]| {
+        let mut cmd = sil();
+        cmd.args(["run", "--quiet", "--scenario", &scen, "--out"])
+            .arg(out)
+            .args(extra);
+        output_within(cmd, WATCHDOG, "sil run")
+    };
+    let o = run(
+        &dir.join("pil"),
+        &["--controller", "pil", "--firmware", &elf],
+    );
+    let pil_summary = passed(&dir.join("pil"), &o);
+    let o = run(&dir.join("sil"), &[]);
+    passed(&dir.join("sil"), &o);
+    let p = &pil_summary["pil"];
+    assert_eq!(p["steps_answered"], 501, "{p:#}");
+    let filter = p["filter_instructions_per_step"]["max"].as_u64().unwrap();
+    let step = p["instructions_per_step"]["max"].as_u64().unwrap();
+    assert!(
+        filter > 0 && filter < step,
+        "filter {filter} of {step}: {p:#}"
+    );
+    assert!(p["filter_period_share_percent"]["max"].as_f64().unwrap() > 0.0);
+    let md = std::fs::read_to_string(dir.join("pil/report.md")).unwrap();
+    assert!(md.contains("of which the navigation filter"), "{md}");
+    // The estimate came back over the link into the trace, and agrees with the host's.
+    let a = TraceFile::read(&dir.join("pil/trace.csv")).unwrap();
+    let b = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
+    assert_eq!(a.header, b.header);
+    let mut worst: f64 = 0.0;
+    for c in plant_sim::trace::ESTIMATE_COLUMNS {
+        worst = worst.max(max_abs_difference(&a.numbers(c), &b.numbers(c)));
+    }
+    eprintln!("PIL vs SIL with the filter, 5 s lockstep: estimates differ by at most {worst:.3e}");
+    assert!(worst <= 1e-4, "the estimates differ by {worst}");
+    assert_eq!(a.text("flags"), b.text("flags"));
+}
+
+#[test]
 fn killing_qemu_mid_run_is_a_controller_fault_and_the_bridge_is_restarted() {
     let Some(elf) = firmware() else { return };
     let dir = tmp("pil-kill");

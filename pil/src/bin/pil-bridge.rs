@@ -51,6 +51,10 @@ enum Cmd {
         /// Where to write the figures at exit (QEMU's pid goes to qemu.pid beside it).
         #[arg(long, value_name = "FILE", default_value = "pil.json")]
         pil_json: PathBuf,
+        /// Fly the navigation filter with these settings (the form of `controller run
+        /// --estimator`, as `sil run` writes it from the scenario's `[estimator]`).
+        #[arg(long, value_name = "NAME=VALUE,..")]
+        estimator: Option<String>,
     },
     /// Boot the firmware, print its memory figures and boot report as JSON.
     Probe {
@@ -94,8 +98,14 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             stale_after,
             step_timeout,
             pil_json,
+            estimator,
         } => {
             msgs::ipc::quiet_logs();
+            let estimator = estimator
+                .as_deref()
+                .map(msgs::estimator::EstimatorSettings::parse_arg)
+                .transpose()
+                .map_err(|e| format!("--estimator: {e}"))?;
             let elf = match elf {
                 Some(p) => p,
                 None => pil::firmware::elf()?,
@@ -115,6 +125,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                 tether_policy,
                 satellite_policy,
                 qemu_pid_file: Some(pil_json.with_file_name("qemu.pid")),
+                estimator,
             };
             let (figures, result) = bridge::run(&config);
             if let Some(f) = &figures {
@@ -136,6 +147,12 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                     f.timeouts,
                     f.refused_answers
                 );
+                if let Some(p) = &f.filter_instructions_per_step {
+                    eprintln!(
+                        "pil-bridge: of which the navigation filter p50 {} p99 {} max {}",
+                        p.p50, p.p99, p.max
+                    );
+                }
             }
             let stats = result?;
             eprintln!(

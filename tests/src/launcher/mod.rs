@@ -345,7 +345,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     prepare(plant.id(), &mut refused, "plant");
     let ctrl_args = match &firmware {
         None => controller_args(&scenario, &prefix, args, &plan, &out),
-        Some(elf) => spawn::bridge_args(&prefix, elf, args, &plan, &out),
+        Some(elf) => spawn::bridge_args(&scenario, &prefix, elf, args, &plan, &out),
     };
     let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {

@@ -153,11 +153,13 @@ pub(super) fn controller_args(
 /// Returns the firmware ELF: `--firmware`, else `TTFS_FIRMWARE_ELF`, else built from
 /// firmware/ now (once; a first build takes a while), so that the bridge boots at once.
 pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<PathBuf, LaunchError> {
+    // The navigation filter is set up over the link (the firmware builds it from the
+    // scenario's settings); the rest is the firmware's build.
     let flown = ControllerConfig {
         mode: Mode::Pd,
         gains: Gains::default(),
         reference: ReferenceParams::default(),
-        estimator: None,
+        estimator: scenario.estimator,
     };
     if scenario.controller_config() != flown {
         return Err(LaunchError::Pil(format!(
@@ -186,6 +188,7 @@ pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<PathBuf, 
 /// `pil-bridge run`'s command line: the run's prefix, the policies it flies (the bridge checks
 /// the firmware holds them) and where pil.json goes.
 pub(super) fn bridge_args(
+    scenario: &Scenario,
     prefix: &str,
     elf: &Path,
     args: &RunArgs,
@@ -201,6 +204,13 @@ pub(super) fn bridge_args(
     ];
     v.push("--elf".into());
     v.push(elf.display().to_string());
+    if let Some(e) = &scenario.estimator {
+        let mut arg = String::from("--estimator=");
+        e.settings()
+            .write_arg(&mut arg)
+            .expect("writing into a String cannot fail");
+        v.push(arg);
+    }
     if args.busy_poll {
         v.push("--busy-poll".into());
     }
