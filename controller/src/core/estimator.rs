@@ -106,12 +106,36 @@ pub struct AxisGain {
     /// Steps after a start during which the filter runs the Riccati recursion itself (the
     /// exact Kalman filter from the starting covariance) before it holds the constant gain.
     pub start_steps: u32,
-    f: M3,
-    q: M3,
+    /// What a step computes with, in single precision (see [`Estimator`]).
+    step: Step32,
+}
+
+/// One filter's model in single precision, as the step uses it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Step32 {
+    transition: [f32; 4],
+    gain: Gain32,
+    f: M3f,
+    q: M3f,
     /// Measurement variances of q and qdot.
-    r: [Real; 2],
+    r: [f32; 2],
     /// The covariance the filter starts with: the measurement's on q and qdot, b's spread.
-    p0: M3,
+    p0: M3f,
+    /// q, qdot measured without noise (zero variance): the estimate is the measurement.
+    exact: [bool; 2],
+}
+
+type Gain32 = [[f32; 2]; 3];
+type M3f = [[f32; 3]; 3];
+
+fn to_f32<const R: usize, const C: usize>(m: &[[Real; C]; R]) -> [[f32; C]; R] {
+    let mut out = [[0.0f32; C]; R];
+    for (o, row) in out.iter_mut().zip(m) {
+        for (v, x) in o.iter_mut().zip(row) {
+            *v = *x as f32;
+        }
+    }
+    out
 }
 /// The checked settings of a navigation filter and the gains computed from them, fixed before
 /// the first step.
@@ -312,24 +336,54 @@ fn process_noise(alpha: Real, dt: Real, qa: Real, qb: Real) -> M3 {
     q
 }
 
+/// The arithmetic the covariance recursion needs, in either precision (double when the gains
+/// are solved at configuration, single in the start-up of a step).
+trait Float:
+    Copy
+    + PartialOrd
+    + core::ops::Add<Output = Self>
+    + core::ops::Sub<Output = Self>
+    + core::ops::Mul<Output = Self>
+    + core::ops::Div<Output = Self>
+    + core::ops::Neg<Output = Self>
+{
+    const ZERO: Self;
+    fn finite(self) -> bool;
+}
+
+impl Float for f64 {
+    const ZERO: f64 = 0.0;
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl Float for f32 {
+    const ZERO: f32 = 0.0;
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
+
 /// The Kalman update of the predicted covariance `m` by a measurement of q and qdot with
 /// variances `r`: the gain and the posterior covariance, or `None` when the innovation's
 /// covariance is not positive.
-fn kalman_update(m: &M3, r: &[Real; 2]) -> Option<(Gain, M3)> {
+#[allow(clippy::type_complexity)]
+fn kalman_update<T: Float>(m: &[[T; 3]; 3], r: &[T; 2]) -> Option<([[T; 2]; 3], [[T; 3]; 3])> {
     // S = H M H' + R (2x2), K = M H' S^-1.
     let (s00, s01, s11) = (m[0][0] + r[0], m[0][1], m[1][1] + r[1]);
     let det = s00 * s11 - s01 * s01;
-    if !(det.is_finite() && det > 0.0) {
+    if !(det.finite() && det > T::ZERO) {
         return None;
     }
     let (i00, i01, i11) = (s11 / det, -s01 / det, s00 / det);
-    let mut k = [[0.0; 2]; 3];
+    let mut k = [[T::ZERO; 2]; 3];
     for (row, kr) in k.iter_mut().enumerate() {
         kr[0] = m[row][0] * i00 + m[row][1] * i01;
         kr[1] = m[row][0] * i01 + m[row][1] * i11;
     }
     // P = M - K H M, kept symmetric.
-    let mut p = [[0.0; 3]; 3];
+    let mut p = [[T::ZERO; 3]; 3];
     for i in 0..3 {
         for j in i..3 {
             let v = m[i][j] - (k[i][0] * m[0][j] + k[i][1] * m[1][j]);
@@ -342,15 +396,15 @@ fn kalman_update(m: &M3, r: &[Real; 2]) -> Option<(Gain, M3)> {
 
 /// The predicted covariance one period after `p`: F P F' + Q, with F = [[1, f01, f02],
 /// [0, f11, f12], [0, 0, 1]] (the start-up runs it every step, so its zeros are skipped).
-fn predict_covariance(f: &M3, p: &M3, q: &M3) -> M3 {
+fn predict_covariance<T: Float>(f: &[[T; 3]; 3], p: &[[T; 3]; 3], q: &[[T; 3]; 3]) -> [[T; 3]; 3] {
     let (f01, f02, f11, f12) = (f[0][1], f[0][2], f[1][1], f[1][2]);
-    let mut fp = [[0.0; 3]; 3];
+    let mut fp = [[T::ZERO; 3]; 3];
     for j in 0..3 {
         fp[0][j] = p[0][j] + f01 * p[1][j] + f02 * p[2][j];
         fp[1][j] = f11 * p[1][j] + f12 * p[2][j];
         fp[2][j] = p[2][j];
     }
-    let mut m = [[0.0; 3]; 3];
+    let mut m = [[T::ZERO; 3]; 3];
     for i in 0..3 {
         m[i][0] = fp[i][0] + f01 * fp[i][1] + f02 * fp[i][2] + q[i][0];
         m[i][1] = f11 * fp[i][1] + f12 * fp[i][2] + q[i][1];
@@ -444,10 +498,20 @@ impl AxisGain {
             ],
             iterations,
             start_steps,
-            f,
-            q,
-            r,
-            p0,
+            step: Step32 {
+                transition: [
+                    f[0][1] as f32,
+                    f[0][2] as f32,
+                    f[1][1] as f32,
+                    f[1][2] as f32,
+                ],
+                gain: to_f32(&gain),
+                f: to_f32(&f),
+                q: to_f32(&q),
+                r: [r[0] as f32, r[1] as f32],
+                p0: to_f32(&p0),
+                exact: [r[0] == 0.0, r[1] == 0.0],
+            },
         })
     }
 }
@@ -456,20 +520,31 @@ impl AxisGain {
 /// for the tethers (each set shares one model, so one covariance).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct StartUp {
-    p: [M3; 2],
+    p: [M3f; 2],
     /// Steps taken since the start.
     steps: u32,
 }
 
 /// The filter: its gains, its estimate and the command it predicts with.
+///
+/// Positions and lengths are kept in double precision; everything else a step computes (the
+/// model's accelerations, rates, b, the increments and the start-up's covariances) is single
+/// precision, which the Cortex-M4F computes in hardware while double precision is software
+/// there. Single precision holds what it carries with room to spare (a step's increments,
+/// rates of 1 m/s to 1e-7 m/s, a tension's relative error below 1e-3), host and target round
+/// the same, and a position is never rounded to single precision. A quantity measured without
+/// noise (a zero noise setting) is taken as measured, as the exact Kalman filter does.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Estimator {
     config: EstimatorConfig,
-    /// `[q, qdot, b]` per filter, after the last update.
-    x: [[Real; 3]; AXES],
+    /// q (positions, lengths) per filter, after the last update.
+    q: [Real; AXES],
+    /// qdot and b per filter.
+    qdot: [f32; AXES],
+    b: [f32; AXES],
     /// The commanded thrust (6) and voltages (3) held over the coming period, within the
     /// nominal limits.
-    input: [Real; AXES],
+    input: [f32; AXES],
     /// The step index of the last state taken in.
     last_step: Option<u64>,
     /// The last estimate as a state (the measured state's step, time and flags).
@@ -477,22 +552,34 @@ pub struct Estimator {
     /// How many times the filter started from the measurement.
     starts: u64,
     /// The gains in use: satellite axes, tethers.
-    gains: [Gain; 2],
+    gains: [Gain32; 2],
     /// The start-up's covariances, until both gains are near their steady state.
     start_up: Option<StartUp>,
+    /// The model's constants in single precision: 2 n, 3 n^2, EA / m, the voltage gain.
+    model: [f32; 4],
 }
 
 impl Estimator {
     pub fn new(config: EstimatorConfig) -> Estimator {
+        let s = &config.settings;
+        let n = s.orbital_rate;
         Estimator {
             config,
-            x: [[0.0; 3]; AXES],
+            q: [0.0; AXES],
+            qdot: [0.0; AXES],
+            b: [0.0; AXES],
             input: [0.0; AXES],
             last_step: None,
             estimate: State::ZERO,
             starts: 0,
-            gains: [config.satellite.gain, config.tether.gain],
+            gains: [config.satellite.step.gain, config.tether.step.gain],
             start_up: None,
+            model: [
+                (2.0 * n) as f32,
+                (3.0 * n * n) as f32,
+                (s.ea / s.mass) as f32,
+                s.voltage_gain as f32,
+            ],
         }
     }
 
@@ -514,11 +601,7 @@ impl Estimator {
     /// tethers l12, l23, l13 [m/s^2]): on the satellites, the disturbance d plus what the
     /// nominal model misses.
     pub fn unknown_accelerations(&self) -> [Real; AXES] {
-        let mut b = [0.0; AXES];
-        for (v, x) in b.iter_mut().zip(self.x.iter()) {
-            *v = x[2];
-        }
-        b
+        self.b.map(Real::from)
     }
 
     /// How many times the filter started from the measurement (the first state, a gap longer
@@ -538,10 +621,10 @@ impl Estimator {
     pub fn set_input(&mut self, nu: &[Real; 3], u: &[Real; 6]) {
         let s = &self.config.settings;
         for (i, v) in self.input[..6].iter_mut().zip(u) {
-            *i = v.clamp(-s.max_thrust, s.max_thrust);
+            *i = v.clamp(-s.max_thrust, s.max_thrust) as f32;
         }
         for (i, v) in self.input[6..].iter_mut().zip(nu) {
-            *i = v.clamp(-s.max_voltage, s.max_voltage);
+            *i = v.clamp(-s.max_voltage, s.max_voltage) as f32;
         }
     }
 
@@ -564,30 +647,43 @@ impl Estimator {
         }
         self.last_step = Some(z.step);
         self.estimate = *z;
-        for k in 0..6 {
-            self.estimate.y[layout::POSITION + k] = self.x[k][0];
-            self.estimate.y[layout::VELOCITY + k] = self.x[k][1];
-        }
-        for j in 0..3 {
-            self.estimate.y[layout::LENGTH + j] = self.x[6 + j][0];
-            self.estimate.y[layout::REEL_SPEED + j] = self.x[6 + j][1];
+        let (sat, tether) = (&self.config.satellite.step, &self.config.tether.step);
+        for a in 0..AXES {
+            let (iq, iv, exact) = if a < 6 {
+                (layout::POSITION + a, layout::VELOCITY + a, sat.exact)
+            } else {
+                (
+                    layout::LENGTH + a - 6,
+                    layout::REEL_SPEED + a - 6,
+                    tether.exact,
+                )
+            };
+            // A quantity measured exactly is its measurement (z itself, already there).
+            if !exact[0] {
+                self.estimate.y[iq] = self.q[a];
+            }
+            if !exact[1] {
+                self.estimate.y[iv] = Real::from(self.qdot[a]);
+            }
         }
         &self.estimate
     }
 
     /// The measurement as it is, b zero, and the start-up's covariances.
     fn start(&mut self, z: &State) {
-        for (a, x) in self.x.iter_mut().enumerate() {
+        for a in 0..AXES {
             let (q, qdot) = measured(z, a);
-            *x = [q, qdot, 0.0];
+            self.q[a] = q;
+            self.qdot[a] = qdot as f32;
+            self.b[a] = 0.0;
         }
         self.starts += 1;
-        let c = &self.config;
+        let (sat, tether) = (&self.config.satellite.step, &self.config.tether.step);
         self.start_up = Some(StartUp {
-            p: [c.satellite.p0, c.tether.p0],
+            p: [sat.p0, tether.p0],
             steps: 0,
         });
-        self.gains = [c.satellite.gain, c.tether.gain];
+        self.gains = [sat.gain, tether.gain];
     }
 
     /// During the start-up, the exact Kalman gains of this step (`periods` after the last);
@@ -602,22 +698,23 @@ impl Estimator {
             .into_iter()
             .enumerate()
         {
+            let st = &g.step;
             if su.steps > g.start_steps {
-                self.gains[i] = g.gain;
+                self.gains[i] = st.gain;
                 continue;
             }
             // A missed state's period passes without a measurement.
             let mut m = su.p[i];
             for _ in 0..periods {
-                m = predict_covariance(&g.f, &m, &g.q);
+                m = predict_covariance(&st.f, &m, &st.q);
             }
-            match kalman_update(&m, &g.r) {
+            match kalman_update(&m, &st.r) {
                 Some((k, p)) => {
                     self.gains[i] = k;
                     su.p[i] = p;
                     done = false;
                 }
-                None => self.gains[i] = g.gain,
+                None => self.gains[i] = st.gain,
             }
         }
         if done {
@@ -627,55 +724,51 @@ impl Estimator {
 
     /// One period ahead under the nominal model and the held command.
     fn predict(&mut self) {
-        let s = &self.config.settings;
-        let mut a = [0.0; AXES];
+        let [two_n, three_n2, ea_over_m, voltage_gain] = self.model;
+        let mut a = [0.0f32; AXES];
         // Satellites: Eq. (1)'s orbital terms linearised at the centroid, and the thrust.
-        let n = s.orbital_rate;
         for i in 0..3 {
             let (x, y) = (2 * i, 2 * i + 1);
-            a[x] = 2.0 * n * self.x[y][1] + self.input[x];
-            a[y] = -2.0 * n * self.x[x][1] + 3.0 * n * n * self.x[y][0] + self.input[y];
+            a[x] = two_n * self.qdot[y] + self.input[x];
+            a[y] = -two_n * self.qdot[x] + three_n2 * self.q[y] as f32 + self.input[y];
         }
         // Eq. (2) at the estimated positions and lengths, equal and opposite on both ends.
-        let inv_m = 1.0 / s.mass;
         for (j, &(p, q)) in TETHER_ENDS.iter().enumerate() {
-            let f = tension_on(
-                [self.x[2 * p][0], self.x[2 * p + 1][0]],
-                [self.x[2 * q][0], self.x[2 * q + 1][0]],
-                self.x[6 + j][0],
-                s.ea,
-            );
-            a[2 * p] += f[0] * inv_m;
-            a[2 * p + 1] += f[1] * inv_m;
-            a[2 * q] -= f[0] * inv_m;
-            a[2 * q + 1] -= f[1] * inv_m;
+            let dx = (self.q[2 * q] - self.q[2 * p]) as f32;
+            let dy = (self.q[2 * q + 1] - self.q[2 * p + 1]) as f32;
+            let f = tension_per_mass(dx, dy, self.q[6 + j] as f32, ea_over_m);
+            a[2 * p] += f[0];
+            a[2 * p + 1] += f[1];
+            a[2 * q] -= f[0];
+            a[2 * q + 1] -= f[1];
         }
         // Reels: Eq. (6)'s voltage term (its -ldot/Tm is in the transition).
         for j in 0..3 {
-            a[6 + j] = s.voltage_gain * self.input[6 + j];
+            a[6 + j] = voltage_gain * self.input[6 + j];
         }
-        for (k, x) in self.x.iter_mut().enumerate() {
+        for k in 0..AXES {
             let [f01, f02, f11, f12] = if k < 6 {
-                self.config.satellite.transition
+                self.config.satellite.step.transition
             } else {
-                self.config.tether.transition
+                self.config.tether.step.transition
             };
-            let w = a[k] + x[2];
-            let q = x[0] + f01 * x[1] + f02 * w;
-            x[1] = f11 * x[1] + f12 * w;
-            x[0] = q;
+            let w = a[k] + self.b[k];
+            let v = self.qdot[k];
+            self.q[k] += Real::from(f01 * v + f02 * w);
+            self.qdot[k] = f11 * v + f12 * w;
         }
     }
 
-    /// The constant-gain correction by the measurement.
+    /// The correction by the measurement, with the gain of this step.
     fn correct(&mut self, z: &State) {
-        for (a, x) in self.x.iter_mut().enumerate() {
+        for a in 0..AXES {
             let k = &self.gains[usize::from(a >= 6)];
             let (q, qdot) = measured(z, a);
-            let (e0, e1) = (q - x[0], qdot - x[1]);
-            x[0] += k[0][0] * e0 + k[0][1] * e1;
-            x[1] += k[1][0] * e0 + k[1][1] * e1;
-            x[2] += k[2][0] * e0 + k[2][1] * e1;
+            let e0 = (q - self.q[a]) as f32;
+            let e1 = qdot as f32 - self.qdot[a];
+            self.q[a] += Real::from(k[0][0] * e0 + k[0][1] * e1);
+            self.qdot[a] += k[1][0] * e0 + k[1][1] * e1;
+            self.b[a] += k[2][0] * e0 + k[2][1] * e1;
         }
     }
 }
@@ -689,14 +782,13 @@ fn measured(z: &State, a: usize) -> (Real, Real) {
     }
 }
 
-/// Eq. (2) as the filter's model has it: the force [N] of a tether of natural length `l` and
-/// stiffness `ea` on the satellite at `ri`, towards the one at `rj`; zero when slack.
-pub fn tension_on(ri: [Real; 2], rj: [Real; 2], l: Real, ea: Real) -> [Real; 2] {
-    let dx = rj[0] - ri[0];
-    let dy = rj[1] - ri[1];
-    let dist = libm::sqrt(dx * dx + dy * dy);
+/// Eq. (2) as the filter's model has it, per unit mass: the acceleration [m/s^2] a tether of
+/// natural length `l` and stiffness per mass `ea_over_m` [N/kg] gives the satellite at one end,
+/// towards the other at (`dx`, `dy`) from it; zero when slack.
+pub fn tension_per_mass(dx: f32, dy: f32, l: f32, ea_over_m: f32) -> [f32; 2] {
+    let dist = libm::sqrtf(dx * dx + dy * dy);
     if dist > l && dist > 0.0 {
-        let k = ea * (dist - l) / (l * dist);
+        let k = ea_over_m * (dist - l) / (l * dist);
         [k * dx, k * dy]
     } else {
         [0.0, 0.0]
