@@ -120,18 +120,32 @@ fn benches(c: &mut Criterion) {
     let mut full = Controller::new(config);
     full.activate(AnyPolicy::Tether(t));
     full.activate(AnyPolicy::Satellite(s));
+    full.step(&state, &mut out).unwrap();
+    flies_both_policies(out.flags, "pd_tether_satellite");
     g.bench_function("pd_tether_satellite", |b| {
         b.iter(|| full.step(black_box(&state), &mut out).unwrap())
     });
     // With the filter: consecutive steps of the same state, so each step predicts and
     // corrects (a repeated step index would reuse the estimate). Past its start-up, or held
-    // inside it by starting again every 1000 steps (its start-up lasts longer).
+    // inside it by starting again every 1000 steps (its start-up lasts longer). A state that
+    // stays put is one the filter can believe only on a reference that stays put (the
+    // deployment's, frozen at 37 s: no reeling, no spin); the step computes the same either way.
     let filter = nominal_filter();
+    let still = ReferenceParams {
+        l0: Reference::at(37.0, &p).as_state()[12],
+        a: 0.0,
+        omega0: 0.0,
+    };
+    let mut y = Reference::at(37.0, &still).as_state();
+    y[0] += 0.05;
+    y[13] -= 0.3;
     let mut pd_f = Controller::new(ControllerConfig {
+        reference: still,
         estimator: Some(filter),
         ..config
     });
     let mut full_f = Controller::new(ControllerConfig {
+        reference: still,
         estimator: Some(filter),
         ..config
     });
@@ -146,13 +160,15 @@ fn benches(c: &mut Criterion) {
         .start_steps
         .max(filter.tether().start_steps) as u64;
     let mut k = 0u64;
+    // The start-up ends on the step after its last time-varying gain.
     for c in [&mut pd_f, &mut full_f] {
-        for j in 0..=start {
-            let s = State::new(j, 37.0 + j as f64 * 0.01, y);
+        for j in 0..=start + 1 {
+            let s = State::new(j, 37.0, y);
             c.step(&s, &mut out).unwrap();
         }
         assert!(!c.estimator().unwrap().starting_up());
     }
+    flies_both_policies(out.flags, "pd_tether_satellite_filter");
     k += start + 1;
     let next = |k: &mut u64| {
         *k += 1;
@@ -164,6 +180,7 @@ fn benches(c: &mut Criterion) {
     g.bench_function("pd_tether_satellite_filter", |b| {
         b.iter(|| full_f.step(black_box(&next(&mut k)), &mut out).unwrap())
     });
+    flies_both_policies(out.flags, "pd_tether_satellite_filter, after the bench");
     let mut j = 0u64;
     let restarting = |j: &mut u64| {
         *j = (*j + 1) % 1000;
@@ -173,6 +190,19 @@ fn benches(c: &mut Criterion) {
         b.iter(|| pd_f.step(black_box(&restarting(&mut j)), &mut out).unwrap())
     });
     g.finish();
+}
+
+/// Panics unless the command came from PD and both policies (no monitor trip, no envelope
+/// exit), so that a bench of the full step times the full step.
+fn flies_both_policies(flags: u32, bench: &str) {
+    use msgs::command_flags::{
+        MONITOR_TRIPPED, POLICY_ACTIVE, SATELLITE_OUTSIDE_ENVELOPE, TETHER_OUTSIDE_ENVELOPE,
+    };
+    let off = MONITOR_TRIPPED | TETHER_OUTSIDE_ENVELOPE | SATELLITE_OUTSIDE_ENVELOPE;
+    assert!(
+        flags & POLICY_ACTIVE != 0 && flags & off == 0,
+        "{bench}: the step did not fly both policies (flags {flags:#x})"
+    );
 }
 
 /// The deployment's nominal filter with 1 cm / 1 mm/s measurement noise.
