@@ -15,9 +15,9 @@
 extern crate alloc;
 
 pub mod estimator;
+pub mod frame;
 #[cfg(feature = "ipc")]
 pub mod ipc;
-pub mod link;
 pub mod policy;
 
 #[cfg(feature = "ipc")]

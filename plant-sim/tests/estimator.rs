@@ -4,10 +4,11 @@
 //! and the report carry it; a campaign's samples keep the nominal plant in the filter.
 use controller::Controller;
 use msgs::State;
-use plant_sim::campaign::spec::Spec;
-use plant_sim::sensors::Sensors;
-use plant_sim::trace::{TraceFile, ESTIMATE_COLUMNS, EXTRA_COLUMNS, REQUIRED_COLUMNS};
-use plant_sim::{report_of, run_in_process, Recorder, Scenario};
+use plant_sim::closed_loop::campaign::spec::Spec;
+use plant_sim::closed_loop::runner::{report_of, run_in_process, Recorder};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::sensors::Sensors;
+use plant_sim::closed_loop::trace::{TraceFile, ESTIMATE_COLUMNS, EXTRA_COLUMNS, REQUIRED_COLUMNS};
 
 fn scenario(text: &str) -> Scenario {
     Scenario::from_toml_str(text, "t.toml").unwrap()

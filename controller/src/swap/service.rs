@@ -6,8 +6,9 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use msgs::ipc as link;
-use msgs::policy::{self, PolicyAck, Role};
+use msgs::ipc;
+use msgs::ipc::swap::PolicyAck;
+use msgs::policy::{self, Role};
 
 use super::record::SwapRecord;
 use super::store::store_policy;
@@ -86,7 +87,7 @@ impl SwapService {
     /// As [`SwapService::start_recording`], and keeps each accepted policy's file in the
     /// folder `store` as `<role>.policy` (written to a temporary file, synced and renamed
     /// before the sender is acknowledged), so a restarted controller resumes with what was
-    /// flying ([`stored_policy`](super::stored_policy)).
+    /// flying ([`stored_policy`](super::store::stored_policy)).
     pub fn start_with(
         prefix: &str,
         record: Option<&std::path::Path>,
@@ -240,8 +241,8 @@ fn loader(
     store: Option<std::path::PathBuf>,
 ) {
     let setup = (|| {
-        let node = link::aux_node(prefix, "policy-loader")?;
-        let service = link::policy_service(&node, prefix)?;
+        let node = ipc::aux_node(prefix, "policy-loader")?;
+        let service = ipc::swap::policy_service(&node, prefix)?;
         let server = service
             .server_builder()
             .create()

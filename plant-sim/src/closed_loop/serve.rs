@@ -15,14 +15,14 @@ use std::time::Duration;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::ListenerWaitError;
 use msgs::ipc::clock::{monotonic_ns, sleep_until_ns};
-use msgs::ipc::{self as link, LinkError, PlantPorts, Role, WaitMode};
+use msgs::ipc::{self, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
 use serde::Serialize;
 
-use crate::runner::Recorder;
-use crate::scenario::{SafeCommand, Scenario};
-use crate::sensors::Sensors;
-use crate::simulation::Simulation;
+use crate::closed_loop::runner::Recorder;
+use crate::closed_loop::scenario::{SafeCommand, Scenario};
+use crate::closed_loop::sensors::Sensors;
+use crate::plant::simulation::Simulation;
 
 /// How simulated time relates to the wall clock (`--mode`; `--help` lists the choices).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -173,11 +173,11 @@ fn link_err(what: &str, e: impl std::fmt::Debug) -> ServeError {
     })
 }
 
-pub use crate::timing::TIMING_HEADER;
-use crate::timing::{Applied, TimingRow};
+pub use crate::closed_loop::timing::TIMING_HEADER;
+use crate::closed_loop::timing::{Applied, TimingRow};
 
 struct Link {
-    node: Node<link::Ipc>,
+    node: Node<ipc::Ipc>,
     ports: PlantPorts,
     wait: WaitMode,
     /// A wait was cut short by SIGTERM/SIGINT.
@@ -187,7 +187,7 @@ struct Link {
 impl Link {
     fn publish(&self, state: &mut State) -> Result<(), ServeError> {
         state.published_ns = monotonic_ns();
-        link::send(&self.ports.state, *state)?;
+        ipc::send(&self.ports.state, *state)?;
         if self.wait == WaitMode::Event {
             self.ports
                 .state_event
@@ -232,8 +232,8 @@ pub fn serve<W: Write, T: Write>(
     recorder: &mut Recorder<W>,
     timing: &mut T,
 ) -> Result<ServeStats, ServeError> {
-    let node = link::node(&config.prefix, Role::Plant)?;
-    let ports = link::plant_ports(&node, &config.prefix)?;
+    let node = ipc::node(&config.prefix, Role::Plant)?;
+    let ports = ipc::plant_ports(&node, &config.prefix)?;
     let link = Link {
         node,
         ports,

@@ -9,10 +9,10 @@ use controller::core::estimator::EstimatorConfig;
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
-use crate::actuators::ActuatorLimits;
-use crate::dynamics::{Plant, Switches};
-use crate::params::Params;
-use crate::sensors::SensorNoise;
+use crate::closed_loop::sensors::SensorNoise;
+use crate::plant::actuators::ActuatorLimits;
+use crate::plant::dynamics::{Plant, Switches};
+use crate::plant::params::Params;
 
 mod error;
 pub mod estimator;
