@@ -746,13 +746,13 @@ impl Estimator {
         for j in 0..3 {
             a[6 + j] = voltage_gain * self.input[6 + j];
         }
-        for k in 0..AXES {
+        for (k, ak) in a.iter().enumerate() {
             let [f01, f02, f11, f12] = if k < 6 {
                 self.config.satellite.step.transition
             } else {
                 self.config.tether.step.transition
             };
-            let w = a[k] + self.b[k];
+            let w = ak + self.b[k];
             let v = self.qdot[k];
             self.q[k] += Real::from(f01 * v + f02 * w);
             self.qdot[k] = f11 * v + f12 * w;
