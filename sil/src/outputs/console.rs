@@ -71,6 +71,21 @@ pub(super) fn short(
             num(r, &["peak_tension"]).unwrap_or(f64::NAN)
         );
     }
+    if let Some(e) = summary
+        .get("report")
+        .and_then(|r| r.get("estimation"))
+        .filter(|e| e.is_object())
+    {
+        let g = |k: &str, f: &str| num(e, &[k, f]).unwrap_or(f64::NAN);
+        let _ = writeln!(
+            s,
+            "  navigation filter: position RMS {:.2e} m (raw {:.2e}), velocity RMS {:.2e} m/s (raw {:.2e})",
+            g("position", "rms"),
+            g("position", "raw_rms"),
+            g("velocity", "rms"),
+            g("velocity", "raw_rms")
+        );
+    }
     for name in [
         "round_trip_us",
         "controller_wake_us",
