@@ -103,11 +103,18 @@ impl ControlStep for InProcessController {
         if let Some(g) = self.fixed_gain {
             // Open loop (`controller = "none"`) flies nothing, the fixed gain included.
             if self.core.config().mode == Mode::Pd {
+                // On the state the control law flew: the navigation filter's estimate when it
+                // is on, else the state seen.
+                let flown = out
+                    .estimated()
+                    .map_or(*seen, |y| State::new(seen.step, seen.t, *y));
                 let reference = self.core.last_reference();
-                let u_l = law::fixed_gain_term(g.kp, g.kd, &out.u, seen, reference);
+                let u_l = law::fixed_gain_term(g.kp, g.kd, &out.u, &flown, reference);
                 for (u, l) in out.u.iter_mut().zip(u_l) {
                     *u += l;
                 }
+                // The filter predicts the next state with the command finally sent.
+                self.core.command_sent(out);
             }
         }
         Ok(())
