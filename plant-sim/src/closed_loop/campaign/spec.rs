@@ -86,7 +86,7 @@ impl Dist {
     }
 
     /// As the spec writes it, for messages.
-    fn shown(&self) -> String {
+    pub fn shown(&self) -> String {
         match self {
             Dist::Uniform(a, b) => format!("{{ uniform = [{a}, {b}] }}"),
             Dist::Normal(a, b) => format!("{{ normal = [{a}, {b}] }}"),
@@ -222,104 +222,168 @@ fn by_span<T>(m: BTreeMap<Spanned<String>, T>) -> Vec<(String, T)> {
     v.into_iter().map(|(_, k, t)| (k, t)).collect()
 }
 
+/// The spec without its arms: what a training run draws its episodes from (`trainer
+/// --dispersion`), which flies its own agent instead of the arms.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDispersionSpec {
+    scenario: String,
+    samples: i64,
+    seed: i64,
+    #[serde(default)]
+    dispersion: BTreeMap<Spanned<String>, RawDist>,
+    /// Read by `campaign run`, not here.
+    #[serde(default, rename = "arms")]
+    _arms: Option<Value>,
+}
+
+/// What both loaders check: the base scenario, the sample count, the seed, the dispersion.
+struct Checked {
+    base_path: PathBuf,
+    base_text: String,
+    base: Table,
+    base_scenario: Scenario,
+    samples: u64,
+    seed: u64,
+    dispersion: Vec<(String, Dist)>,
+}
+
+fn read_spec(path: &Path) -> Result<String, CampaignError> {
+    std::fs::read_to_string(path).map_err(|e| CampaignError::Io {
+        what: format!("cannot read the campaign spec {}", path.display()),
+        error: e.to_string(),
+    })
+}
+
+fn parse_error(path: &Path) -> impl FnOnce(toml::de::Error) -> CampaignError + '_ {
+    move |e| CampaignError::Parse {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// Reads the base scenario and checks the sample count, the seed and each distribution
+/// against its key's valid range.
+fn check(
+    path: &Path,
+    scenario: &str,
+    samples: i64,
+    seed: i64,
+    raw_dispersion: BTreeMap<Spanned<String>, RawDist>,
+) -> Result<Checked, CampaignError> {
+    let dir = path.parent().unwrap_or(Path::new(""));
+    let base_path = dir.join(scenario);
+    let base_text = std::fs::read_to_string(&base_path).map_err(|e| {
+        invalid(
+            "scenario",
+            format!(
+                "= \"{}\": cannot read {} ({e}); the path is taken from the spec's folder",
+                scenario,
+                base_path.display()
+            ),
+        )
+    })?;
+    let base: Table = toml::from_str(&base_text)
+        .map_err(|e| invalid("scenario", format!("{}: {e}", base_path.display())))?;
+    let base_scenario =
+        Scenario::from_toml_str_at(&base_text, &base_path).map_err(|e| invalid("scenario", e))?;
+    if !(1..=1_000_000_000).contains(&samples) {
+        return Err(invalid(
+            "samples",
+            format!("= {samples} is not allowed: must be from 1 to 1e9"),
+        ));
+    }
+    if seed < 0 {
+        return Err(invalid(
+            "seed",
+            format!("= {seed} is not allowed: must be a whole number >= 0"),
+        ));
+    }
+    let mut dispersion = Vec::new();
+    for (key, d) in by_span(raw_dispersion) {
+        let k = format!("dispersion.\"{key}\"");
+        let dist = match (d.uniform, d.normal, d.choice) {
+            (Some([lo, hi]), None, None) => {
+                if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                    return Err(invalid(
+                        &k,
+                        format!("uniform = [{lo}, {hi}]: needs finite bounds with lo <= hi"),
+                    ));
+                }
+                Dist::Uniform(lo, hi)
+            }
+            (None, Some([m, s]), None) => {
+                if !(m.is_finite() && s.is_finite() && s >= 0.0) {
+                    return Err(invalid(
+                            &k,
+                            format!("normal = [{m}, {s}]: needs a finite mean and a finite standard deviation >= 0"),
+                        ));
+                }
+                Dist::Normal(m, s)
+            }
+            (None, None, Some(v)) if !v.is_empty() => Dist::Choice(v),
+            _ => {
+                return Err(invalid(
+                    &k,
+                    "needs exactly one of { uniform = [lo, hi] }, { normal = [mean, sd] }, \
+                         { choice = [v, ..] } (non-empty)",
+                ))
+            }
+        };
+        if key.starts_with("policies.") || key == "name" {
+            return Err(invalid(
+                &k,
+                "cannot be dispersed: the arms say what flies, and the name is the sample's",
+            ));
+        }
+        // Every probe value alone on the base must give a valid scenario.
+        for probe in dist.probes() {
+            let value = match array_len(&key) {
+                Some(n) => Value::Array(vec![probe.clone(); n]),
+                None => probe.clone(),
+            };
+            let mut t = base.clone();
+            set(&mut t, &key, value).map_err(|e| invalid(&k, e))?;
+            let text = toml::to_string(&t).map_err(|e| invalid(&k, e))?;
+            Scenario::from_toml_str_at(&text, &base_path).map_err(|e| {
+                invalid(
+                    &k,
+                    format!(
+                        "= {}: at {probe} the scenario is refused: {e}",
+                        dist.shown()
+                    ),
+                )
+            })?;
+        }
+        dispersion.push((key, dist));
+    }
+    Ok(Checked {
+        base_path,
+        base_text,
+        base,
+        base_scenario,
+        samples: samples as u64,
+        seed: seed as u64,
+        dispersion,
+    })
+}
+
 impl Spec {
     /// Reads and checks a spec: the base scenario, each distribution against its key's valid
     /// range, each arm's policies.
     pub fn load(path: &Path) -> Result<Spec, CampaignError> {
-        let text = std::fs::read_to_string(path).map_err(|e| CampaignError::Io {
-            what: format!("cannot read the campaign spec {}", path.display()),
-            error: e.to_string(),
-        })?;
-        let raw: RawSpec = toml::from_str(&text).map_err(|e| CampaignError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let text = read_spec(path)?;
+        let raw: RawSpec = toml::from_str(&text).map_err(parse_error(path))?;
         let dir = path.parent().unwrap_or(Path::new(""));
-        let base_path = dir.join(&raw.scenario);
-        let base_text = std::fs::read_to_string(&base_path).map_err(|e| {
-            invalid(
-                "scenario",
-                format!(
-                    "= \"{}\": cannot read {} ({e}); the path is taken from the spec's folder",
-                    raw.scenario,
-                    base_path.display()
-                ),
-            )
-        })?;
-        let base: Table = toml::from_str(&base_text)
-            .map_err(|e| invalid("scenario", format!("{}: {e}", base_path.display())))?;
-        let base_scenario = Scenario::from_toml_str_at(&base_text, &base_path)
-            .map_err(|e| invalid("scenario", e))?;
-        if !(1..=1_000_000_000).contains(&raw.samples) {
-            return Err(invalid(
-                "samples",
-                format!("= {} is not allowed: must be from 1 to 1e9", raw.samples),
-            ));
-        }
-        if raw.seed < 0 {
-            return Err(invalid(
-                "seed",
-                format!("= {} is not allowed: must be a whole number >= 0", raw.seed),
-            ));
-        }
-        let mut dispersion = Vec::new();
-        for (key, d) in by_span(raw.dispersion) {
-            let k = format!("dispersion.\"{key}\"");
-            let dist = match (d.uniform, d.normal, d.choice) {
-                (Some([lo, hi]), None, None) => {
-                    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                        return Err(invalid(
-                            &k,
-                            format!("uniform = [{lo}, {hi}]: needs finite bounds with lo <= hi"),
-                        ));
-                    }
-                    Dist::Uniform(lo, hi)
-                }
-                (None, Some([m, s]), None) => {
-                    if !(m.is_finite() && s.is_finite() && s >= 0.0) {
-                        return Err(invalid(
-                            &k,
-                            format!("normal = [{m}, {s}]: needs a finite mean and a finite standard deviation >= 0"),
-                        ));
-                    }
-                    Dist::Normal(m, s)
-                }
-                (None, None, Some(v)) if !v.is_empty() => Dist::Choice(v),
-                _ => {
-                    return Err(invalid(
-                        &k,
-                        "needs exactly one of { uniform = [lo, hi] }, { normal = [mean, sd] }, \
-                         { choice = [v, ..] } (non-empty)",
-                    ))
-                }
-            };
-            if key.starts_with("policies.") || key == "name" {
-                return Err(invalid(
-                    &k,
-                    "cannot be dispersed: the arms say what flies, and the name is the sample's",
-                ));
-            }
-            // Every probe value alone on the base must give a valid scenario.
-            for probe in dist.probes() {
-                let value = match array_len(&key) {
-                    Some(n) => Value::Array(vec![probe.clone(); n]),
-                    None => probe.clone(),
-                };
-                let mut t = base.clone();
-                set(&mut t, &key, value).map_err(|e| invalid(&k, e))?;
-                let text = toml::to_string(&t).map_err(|e| invalid(&k, e))?;
-                Scenario::from_toml_str_at(&text, &base_path).map_err(|e| {
-                    invalid(
-                        &k,
-                        format!(
-                            "= {}: at {probe} the scenario is refused: {e}",
-                            dist.shown()
-                        ),
-                    )
-                })?;
-            }
-            dispersion.push((key, dist));
-        }
+        let Checked {
+            base_path,
+            base_text,
+            base,
+            base_scenario,
+            samples,
+            seed,
+            dispersion,
+        } = check(path, &raw.scenario, raw.samples, raw.seed, raw.dispersion)?;
         let mut arms = Vec::new();
         for (name, a) in by_span(raw.arms) {
             let file = |key: &str, v: &Option<String>| -> Result<Option<PathBuf>, CampaignError> {
@@ -392,10 +456,32 @@ impl Spec {
             base_path,
             base,
             nominal: base_scenario.params.named().to_vec(),
-            samples: raw.samples as u64,
-            seed: raw.seed as u64,
+            samples,
+            seed,
             dispersion,
             arms,
+        })
+    }
+
+    /// Reads and checks a spec's base scenario, sample count, seed and dispersion as
+    /// [`Spec::load`] does, without its arms (which need not be there): the spec a training
+    /// run draws its episodes from. The arms table, if any, is left to `campaign run`.
+    pub fn load_dispersion(path: &Path) -> Result<Spec, CampaignError> {
+        let text = read_spec(path)?;
+        let raw: RawDispersionSpec = toml::from_str(&text).map_err(parse_error(path))?;
+        let c = check(path, &raw.scenario, raw.samples, raw.seed, raw.dispersion)?;
+        let mut h = text.into_bytes();
+        h.extend_from_slice(c.base_text.as_bytes());
+        Ok(Spec {
+            path: path.to_path_buf(),
+            hash: fnv1a(&h),
+            base_path: c.base_path,
+            base: c.base,
+            nominal: c.base_scenario.params.named().to_vec(),
+            samples: c.samples,
+            seed: c.seed,
+            dispersion: c.dispersion,
+            arms: Vec::new(),
         })
     }
 
