@@ -38,6 +38,27 @@ pub enum Selection {
     RewardNoWorse,
 }
 
+/// Training across dispersions (`--dispersion`, trainer/README.md): the campaign spec whose
+/// dispersion each episode is drawn from, and how many of its samples each evaluation flies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DispersionConfig {
+    /// The campaign spec (`plant-sim campaign`'s format; its arms are not read).
+    pub spec: String,
+    /// Samples of the spec's evaluation stream each training-time evaluation flies (the mean
+    /// of their figures ranks the evaluations).
+    pub evaluation_samples: u64,
+}
+
+impl Default for DispersionConfig {
+    fn default() -> Self {
+        DispersionConfig {
+            spec: String::new(),
+            evaluation_samples: 4,
+        }
+    }
+}
+
 /// Everything a run needs; saved as `config.toml` beside its outputs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -74,6 +95,10 @@ pub struct RunConfig {
     pub keep_evaluated: bool,
     pub sac: SacConfig,
     pub env: EnvConfig,
+    /// Episodes drawn from a dispersion spec; absent (and not written, so a run without it
+    /// saves the config, and hashes, of before): every episode flies `scenario`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dispersion: Option<DispersionConfig>,
 }
 
 impl Default for RunConfig {
@@ -96,6 +121,7 @@ impl Default for RunConfig {
             keep_evaluated: false,
             sac: SacConfig::default(),
             env: EnvConfig::default(),
+            dispersion: None,
         }
     }
 }
@@ -384,6 +410,30 @@ impl RunConfig {
         }
         if self.env.episode_steps == 0 {
             return bad("env.episode_steps", "0".into(), "must be > 0");
+        }
+        if let Some(d) = &self.dispersion {
+            if d.spec.is_empty() {
+                return bad(
+                    "dispersion.spec",
+                    "\"\"".into(),
+                    "must name a campaign spec (e.g. campaigns/training.toml), or drop [dispersion]",
+                );
+            }
+            if !(1..=100).contains(&d.evaluation_samples) {
+                return bad(
+                    "dispersion.evaluation_samples",
+                    d.evaluation_samples.to_string(),
+                    "must be in 1..=100 (samples each training-time evaluation flies)",
+                );
+            }
+            if !self.scenario.is_empty() {
+                return Err(RunError::Config(format!(
+                    "`scenario` = \"{}\" and `dispersion.spec` = \"{}\" are both set: with a \
+                     dispersion the spec's base scenario is the one trained on; drop --scenario \
+                     (or the spec's `scenario` names the base)",
+                    self.scenario, d.spec
+                )));
+            }
         }
         if self.level == LevelKind::Satellite && self.tether_policy.is_empty() {
             return Err(RunError::Config(

@@ -10,7 +10,14 @@
 //!   observation s_l ++ s_sat (54), action nu_l ++ u_l (9), reward R_l + R_sat, either
 //!   termination.
 //!
-//! Every level integrates the full plant (Eq. 1, 2, 6 with both disturbances) with RK4 + ZOH.
+//! Every level integrates the full plant (Eq. 1, 2, 6 with both disturbances) with RK4 + ZOH,
+//! as `plant-sim simulate` flies a scenario: the controller sees the state through the
+//! scenario's `[sensors]` (and its navigation filter), the plant applies the command through
+//! its `[actuators]` limits, the rewards and terminations take the true state. With a
+//! dispersion ([`crate::dispersion`]) each episode flies a sample of the spec instead of the
+//! base scenario.
+use std::sync::Arc;
+
 use controller::core::envelope::{Envelope, EnvelopeConfig};
 use controller::core::law;
 use controller::core::normalise::{
@@ -22,9 +29,11 @@ use controller::core::{AnyPolicy, Mode};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
 use msgs::policy::{Law, Role};
 use msgs::{Command, State, TETHER_ENDS};
+use plant_sim::sensors::Sensors;
 use plant_sim::{Scenario, Simulation};
 use serde::{Deserialize, Serialize};
 
+use crate::dispersion::Dispersion;
 use crate::rng::Rng;
 
 /// Which agent an environment trains.
@@ -277,7 +286,11 @@ pub fn worst_reward(w: &RewardWeights, level: LevelKind) -> f64 {
 pub struct FormationEnv {
     pub config: EnvConfig,
     pub level: Level,
+    /// The base scenario: the reference, the observation bounds, the controller's PD gains
+    /// and time grid. Without a dispersion, also what every episode flies.
     pub scenario: Scenario,
+    /// Where each episode's scenario is drawn from, if anywhere.
+    pub dispersion: Option<Arc<Dispersion>>,
     pub norm: Normalisation,
     /// The flight control law: PD (Eq. 12 with no learned terms) at the tether and central
     /// levels, PD + the frozen tether policy at the satellite level. The trained agent's
@@ -286,8 +299,11 @@ pub struct FormationEnv {
     /// The operating envelope of the trained agent's term, as the controller applies it to
     /// every policy in flight (`controller::core::envelope`).
     envelope: Envelope,
-    /// The plant, stepped by [`Simulation::advance`] like every other run of it.
+    /// The plant of the episode's scenario, stepped by [`Simulation::advance`] like every
+    /// other run of it.
     sim: Simulation,
+    /// What the controller's sensors report (the episode's `[sensors]`).
+    sensors: Sensors,
     rp: ReferenceParams,
     end: u64,
 }
@@ -300,7 +316,10 @@ impl Clone for FormationEnv {
             self.config.clone(),
         )
         .expect("the policy loaded once already");
-        env.sim.restart_at(self.sim.step_index(), *self.sim.y());
+        env.dispersion = self.dispersion.clone();
+        env.sim = self.sim.clone();
+        env.sensors = self.sensors.clone();
+        env.controller.set_estimator(self.sim.scenario().estimator);
         env.end = self.end;
         env
     }
@@ -330,6 +349,8 @@ impl FormationEnv {
             norm: Normalisation::for_scenario(&scenario, config.law),
             controller,
             sim: Simulation::new(scenario.clone()),
+            sensors: Sensors::new(scenario.sensors),
+            dispersion: None,
             envelope: Envelope::new(EnvelopeConfig::default()),
             rp: scenario.reference_params(),
             end: scenario.steps,
@@ -392,10 +413,29 @@ impl FormationEnv {
         State::new(k, self.scenario.time_of(k), *self.sim.y())
     }
 
-    /// The state the control law and the agent see at the current step: the navigation
-    /// filter's estimate when the scenario flies it (`[estimator]`), else the plant's state.
-    fn seen(&mut self) -> State {
+    /// Draws each episode's scenario from `dispersion` from the next reset on.
+    pub fn with_dispersion(mut self, dispersion: Arc<Dispersion>) -> FormationEnv {
+        self.dispersion = Some(dispersion);
+        self
+    }
+
+    /// The scenario the current episode flies (the base one without a dispersion).
+    pub fn episode_scenario(&self) -> &Scenario {
+        self.sim.scenario()
+    }
+
+    /// What the sensors report at the current step (the episode's `[sensors]` noise on the
+    /// plant's state; the state itself without noise).
+    fn measured(&mut self) -> State {
         let s = self.state();
+        self.sensors.observe(&s)
+    }
+
+    /// The state the control law and the agent see at the current step: the navigation
+    /// filter's estimate of the measurement when the scenario flies it (`[estimator]`), else
+    /// the measurement.
+    fn seen(&mut self) -> State {
+        let s = self.measured();
         self.controller.estimate_state(&s).unwrap_or(s)
     }
 
@@ -418,8 +458,24 @@ impl FormationEnv {
     }
 
     /// Eqs. (22)-(23): a point of the reference (random instant, or t = 0 for the ablation)
-    /// plus uniform noise on the trained level's states.
+    /// plus uniform noise on the trained level's states. With a dispersion the episode first
+    /// draws its sample (its index from `rng`), flies its plant, sensors, actuators and
+    /// filter, and starts with the sample's initial deviation from the reference in place of
+    /// the reset noise. Panics on a sample the scenario checks refuse; [`Self::try_reset`]
+    /// returns it.
     pub fn reset(&mut self, rng: &mut Rng) -> Vec<f32> {
+        self.try_reset(rng).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// [`Self::reset`], with a refused dispersion sample as an error.
+    pub fn try_reset(&mut self, rng: &mut Rng) -> Result<Vec<f32>, String> {
+        let sample = match &self.dispersion {
+            Some(d) => Some(
+                d.episode(rng)
+                    .map_err(|e| format!("--dispersion {}: {e}", d.spec.path.display()))?,
+            ),
+            None => None,
+        };
         let steps = self.scenario.steps;
         let k = match self.config.reset {
             ResetMode::Random => {
@@ -444,6 +500,16 @@ impl FormationEnv {
         if let (Some(m), _) = self.controller.deactivate() {
             self.controller.activate(AnyPolicy::Tether(m));
         }
+        if let Some(sample) = sample {
+            // The sample's deviation from the reference at t = 0, placed at this start.
+            let at0 = Reference::at(0.0, &self.rp).as_state();
+            for (i, v) in y.iter_mut().enumerate() {
+                *v += sample.initial[i] - at0[i];
+            }
+            self.start(sample, k, y);
+            let seen = self.seen();
+            return Ok(self.observe(&seen, &rf));
+        }
         // And the navigation filter, started by the episode's first state.
         self.controller.set_estimator(self.scenario.estimator);
         let kind = self.kind();
@@ -463,6 +529,29 @@ impl FormationEnv {
         }
         self.sim.restart_at(k, y);
         let seen = self.seen();
+        Ok(self.observe(&seen, &rf))
+    }
+
+    /// Flies `scenario` (a dispersion sample) from step `k` in state `y`: its plant, sensors,
+    /// actuator limits and navigation filter (started afresh by the first state).
+    fn start(&mut self, scenario: Scenario, k: u64, y: [f64; msgs::STATE_DIM]) {
+        self.controller.set_estimator(scenario.estimator);
+        self.sensors = Sensors::new(scenario.sensors);
+        self.sim = Simulation::new(scenario);
+        self.sim.restart_at(k, y);
+    }
+
+    /// Starts a deterministic run of the whole of `scenario` (an evaluation sample) from
+    /// t = 0 in its own initial state; the episode lasts `config.episode_steps`.
+    pub fn start_scenario(&mut self, scenario: Scenario) -> Vec<f32> {
+        if let (Some(m), _) = self.controller.deactivate() {
+            self.controller.activate(AnyPolicy::Tether(m));
+        }
+        self.end = self.config.episode_steps.min(self.scenario.steps);
+        let y = scenario.initial;
+        self.start(scenario, 0, y);
+        let seen = self.seen();
+        let rf = Reference::at(seen.t, &self.rp);
         self.observe(&seen, &rf)
     }
 
@@ -527,16 +616,16 @@ impl FormationEnv {
         g_tether: Option<&[f64; 3]>,
         g_sat: Option<&[f64; 6]>,
     ) -> (f64, bool, [f64; 6]) {
-        let truth = self.state();
+        let measured = self.measured();
         // Eq. (12) as it flies: the controller's command (nu_b, u_b, plus the frozen tether
         // policy's nu_l at the satellite level), then the trained agent's term on top, made by
         // the core's law from this period's state (the filter's estimate of it when the
         // scenario flies the filter), inside the same envelope.
         let mut cmd = Command::ZERO;
-        if self.controller.step(&truth, &mut cmd).is_ok() {
+        if self.controller.step(&measured, &mut cmd).is_ok() {
             let s = match cmd.estimated() {
-                Some(y) => State::new(truth.step, truth.t, *y),
-                None => truth,
+                Some(y) => State::new(measured.step, measured.t, *y),
+                None => measured,
             };
             let rf = *self.controller.last_reference();
             let law = self.config.law;
@@ -574,6 +663,8 @@ impl FormationEnv {
             cmd.nu = [f64::NAN; 3];
             cmd.u = [f64::NAN; 6];
         }
+        // The plant applies the command within its [actuators] limits.
+        self.sim.saturate(&mut cmd);
         self.sim.advance(&cmd);
         let s = self.state();
         let rf = Reference::at(s.t, &self.rp);

@@ -1,12 +1,14 @@
 //! The deterministic evaluation of an actor during training, on the controller's own flight
 //! network, and the environment a config builds.
 use std::path::Path;
+use std::sync::Arc;
 
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 
 use crate::config::{RunConfig, RunError};
 use crate::curves::EvalRow;
+use crate::dispersion::Dispersion;
 use crate::env::{FormationEnv, Level, LevelKind, ObsMode, ResetMode};
 use crate::frozen::FrozenPolicy;
 use crate::rng::Rng;
@@ -14,7 +16,15 @@ use crate::sac::Sac;
 
 /// Builds the environment of a config (loading the frozen tether policy if needed).
 pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
-    let scenario = cfg.scenario()?;
+    let dispersion = cfg
+        .dispersion
+        .as_ref()
+        .map(|d| Dispersion::load(Path::new(&d.spec), d.evaluation_samples))
+        .transpose()?;
+    let scenario = match &dispersion {
+        Some(d) => d.base()?,
+        None => cfg.scenario()?,
+    };
     let level = match cfg.level {
         LevelKind::Tether => Level::Tether,
         LevelKind::Central => Level::Central,
@@ -30,11 +40,18 @@ pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
             Level::Satellite(crate::export::policy_bytes(path).map_err(RunError::Config)?)
         }
     };
-    FormationEnv::new(scenario, level, cfg.env.clone())
-        .map_err(|e| RunError::Config(format!("{}: {e}", cfg.tether_policy)))
+    let env = FormationEnv::new(scenario, level, cfg.env.clone())
+        .map_err(|e| RunError::Config(format!("{}: {e}", cfg.tether_policy)))?;
+    Ok(match dispersion {
+        Some(d) => env.with_dispersion(Arc::new(d)),
+        None => env,
+    })
 }
 
-/// The deterministic policy run over the whole scenario from the reference at t = 0, no noise.
+/// The deterministic policy run over the whole scenario from the reference at t = 0, no
+/// reset noise (the scenario's own sensor noise, if any). With a dispersion, the run of each
+/// of its evaluation samples from the sample's own initial state: the reward and the figures
+/// are the samples' means, the length the shortest.
 ///
 /// The actions come from the controller's own flight network (`controller::core::policy`,
 /// the kernel that flies) loaded from the policy's flight bytes, so the policy is selected on
@@ -43,6 +60,38 @@ pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
 /// agent, raw observations) use the host forward of [`FrozenPolicy`]. An actor the flight
 /// loader refuses (e.g. non-finite weights) scores as a failure at step 0.
 pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps: u64) -> EvalRow {
+    let Some(d) = env_template.dispersion.clone() else {
+        return evaluate_one(env_template, None, policy, total_steps);
+    };
+    let n = d.evaluation_samples;
+    let rows: Vec<EvalRow> = (0..n)
+        .map(|i| {
+            // Drawn once already when the spec was loaded.
+            let s = d
+                .evaluation(i)
+                .expect("the evaluation samples were checked at load");
+            evaluate_one(env_template, Some(s), policy, total_steps)
+        })
+        .collect();
+    let mean = |f: fn(&EvalRow) -> f64| rows.iter().map(f).sum::<f64>() / n as f64;
+    EvalRow {
+        total_steps,
+        reward: mean(|r| r.reward),
+        length: rows.iter().map(|r| r.length).min().unwrap_or(0),
+        ss_error: mean(|r| r.ss_error),
+        ss_max_abs: mean(|r| r.ss_max_abs),
+        isv: mean(|r| r.isv),
+    }
+}
+
+/// One deterministic run: of the environment's own scenario from the reference at t = 0, or
+/// of `sample` from its initial state.
+fn evaluate_one(
+    env_template: &FormationEnv,
+    sample: Option<plant_sim::Scenario>,
+    policy: &FrozenPolicy,
+    total_steps: u64,
+) -> EvalRow {
     let mut env = env_template.clone();
     env.config.reset = ResetMode::Fixed;
     env.config.episode_steps = env.scenario.steps;
@@ -73,8 +122,14 @@ pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps:
             None => policy.mean_action(obs),
         }
     };
-    let mut rng = Rng::seeded(0);
-    let mut obs = env.reset(&mut rng);
+    let mut obs = match sample {
+        Some(s) => env.start_scenario(s),
+        None => {
+            // The evaluation's own reset: no draw from a dispersion.
+            env.dispersion = None;
+            env.reset(&mut Rng::seeded(0))
+        }
+    };
     let (mut reward, mut length, mut ss, mut ss_abs, mut isv) = (0.0, 0, 0.0f64, 0.0f64, 0.0);
     let settle = env.scenario.settle_time;
     let rp = env.scenario.reference_params();

@@ -51,9 +51,16 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 /// The provenance hash of a run's config: FNV-1a of its TOML, with the frozen tether policy
 /// named by its content (`crc32:H`, the CRC-32 of its flight bytes) instead of its path, so
 /// the same run gives the same hash wherever its files live (a pipeline into another `--out`
-/// writes byte-identical policy files). A tether policy that cannot be read keeps its path.
+/// writes byte-identical policy files). A dispersion spec is named by its content in the same
+/// way (`fnv:H`, the hash of the spec and its base scenario, as `campaign.json` gives it). A
+/// file that cannot be read keeps its path.
 pub fn config_hash(cfg: &RunConfig) -> u64 {
     let mut c = cfg.clone();
+    if let Some(d) = c.dispersion.as_mut() {
+        if let Ok(spec) = plant_sim::campaign::Spec::load_dispersion(Path::new(&d.spec)) {
+            d.spec = format!("fnv:{:016x}", spec.hash);
+        }
+    }
     if !c.tether_policy.is_empty() {
         if let Ok(bytes) = policy_bytes(Path::new(&c.tether_policy)) {
             c.tether_policy = format!("crc32:{:08x}", policy::crc32(&bytes));

@@ -34,6 +34,11 @@ impl Rng {
         lo + (hi - lo) * self.uniform()
     }
 
+    /// 64 uniform bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.inner.random::<u64>()
+    }
+
     /// Uniform integer in [0, n).
     pub fn below(&mut self, n: usize) -> usize {
         self.inner.random_range(0..n)

@@ -66,8 +66,9 @@ pub struct RunOptions {
 /// deterministic evaluation so far).
 pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
     cfg.validate()?;
-    io(out, fs::create_dir_all(out))?;
+    // The environment first: a spec or policy it refuses leaves nothing written.
     let mut env = make_env(cfg)?;
+    io(out, fs::create_dir_all(out))?;
     let (od, ad) = (env.obs_dim(), env.act_dim());
     let mut rng = Rng::seeded(cfg.seed);
     let mut sac = Sac::new(od, ad, cfg.sac.clone(), &mut rng)?;
@@ -96,10 +97,11 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
             || saved.level != cfg.level
             || saved.sac != cfg.sac
             || saved.env != cfg.env
+            || saved.dispersion != cfg.dispersion
         {
             return Err(RunError::Checkpoint(format!(
-                "{} was made with another config (seed, level, sac or env differ); resume with \
-                 the same options or start a new --out directory",
+                "{} was made with another config (seed, level, sac, env or dispersion differ); \
+                 resume with the same options or start a new --out directory",
                 cfg_path.display()
             )));
         }
@@ -140,7 +142,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
     let mut next_eval = next_multiple(cfg.eval_every);
     let mut next_log = meta.total_steps + 10_000;
     while meta.total_steps < cfg.total_steps {
-        let mut obs = env.reset(&mut rng);
+        let mut obs = env.try_reset(&mut rng).map_err(RunError::Config)?;
         let t0 = env.state().t;
         let (mut ep_reward, mut ep_len) = (0.0, 0u64);
         let terminated = loop {

@@ -76,6 +76,10 @@ struct Common {
     /// Scenario the environment is built on (default: the 100 s deployment).
     #[arg(long)]
     scenario: Option<PathBuf>,
+    /// Draw each episode's plant, initial deviation, sensor noise and actuator limits from
+    /// this campaign spec's dispersion (its base scenario is trained on; trainer/README.md).
+    #[arg(long, value_name = "SPEC")]
+    dispersion: Option<PathBuf>,
     /// Hidden layer widths, e.g. 64,64 (at most 256 each).
     #[arg(long, value_delimiter = ',')]
     hidden: Option<Vec<usize>>,
@@ -166,6 +170,11 @@ fn build_config(
     }
     if let Some(s) = &c.scenario {
         cfg.scenario = s.display().to_string();
+    }
+    if let Some(d) = &c.dispersion {
+        let mut dc = cfg.dispersion.take().unwrap_or_default();
+        dc.spec = d.display().to_string();
+        cfg.dispersion = Some(dc);
     }
     if let Some(h) = &c.hidden {
         cfg.sac.hidden = h.clone();
