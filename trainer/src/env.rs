@@ -29,7 +29,7 @@ use controller::core::{AnyPolicy, Mode};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
 use msgs::policy::{Law, Role};
 use msgs::{Command, State, TETHER_ENDS};
-use plant_sim::sensors::Sensors;
+use plant_sim::closed_loop::sensors::Sensors;
 use plant_sim::{Scenario, Simulation};
 use serde::{Deserialize, Serialize};
 

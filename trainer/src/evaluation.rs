@@ -88,7 +88,7 @@ pub fn evaluate(env_template: &FormationEnv, policy: &FrozenPolicy, total_steps:
 /// of `sample` from its initial state.
 fn evaluate_one(
     env_template: &FormationEnv,
-    sample: Option<plant_sim::Scenario>,
+    sample: Option<plant_sim::closed_loop::scenario::Scenario>,
     policy: &FrozenPolicy,
     total_steps: u64,
 ) -> EvalRow {
