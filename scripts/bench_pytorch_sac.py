@@ -7,7 +7,7 @@ twin critics on [obs, act] with Polyak targets (tau 0.005), learned temperature 
 entropy -dim(a), gamma 0.99, batch 256, Adam lr 3e-4 (foreach), one backward pass per loss,
 foreach Polyak updates, minibatches
 drawn uniformly from a filled replay buffer. One thread (`torch.set_num_threads(1)`), like
-`RAYON_NUM_THREADS=1` for candle. Prints one line: "<updates/s>".
+`trainer bench --threads 1`. Prints one line: "<updates/s>".
 
 usage: bench_pytorch_sac.py --obs 18 --act 3 --hidden 64,64 --updates 1000
 """

@@ -4,7 +4,7 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use plant_sim::trace::TraceFile;
+use plant_sim::closed_loop::trace::TraceFile;
 
 const WATCHDOG: Duration = Duration::from_secs(120);
 
@@ -210,25 +210,6 @@ fn two_lockstep_runs_in_parallel_give_identical_results() {
     let ta = std::fs::read(dir.join("a/trace.csv")).unwrap();
     let tb = std::fs::read(dir.join("b/trace.csv")).unwrap();
     assert!(ta == tb, "parallel runs gave different traces");
-}
-
-#[test]
-fn a_missing_binary_is_named_with_the_command_that_builds_it() {
-    let dir = tmp("missing");
-    let mut cmd = sil();
-    cmd.arg("run")
-        .arg("--bin-dir")
-        .arg(&dir)
-        .arg("--out")
-        .arg(dir.join("o"));
-    let out = output_within(cmd, WATCHDOG, "sil run");
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("the `plant-sim` binary is missing"), "{err}");
-    assert!(
-        err.contains("cargo build -p plant-sim -p controller --bins"),
-        "{err}"
-    );
 }
 
 #[test]

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use common::*;
-use plant_sim::trace::TraceFile;
+use plant_sim::closed_loop::trace::TraceFile;
 
 const WATCHDOG: Duration = Duration::from_secs(300);
 
@@ -173,7 +173,7 @@ fn a_pil_run_flown_on_the_navigation_filter_reports_its_cycles_and_agrees_with_s
     let b = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
     assert_eq!(a.header, b.header);
     let mut worst: f64 = 0.0;
-    for c in plant_sim::trace::ESTIMATE_COLUMNS {
+    for c in plant_sim::closed_loop::trace::ESTIMATE_COLUMNS {
         worst = worst.max(max_abs_difference(&a.numbers(c), &b.numbers(c)));
     }
     eprintln!("PIL vs SIL with the filter, 5 s lockstep: estimates differ by at most {worst:.3e}");

@@ -7,9 +7,9 @@ use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::policy_cli::read_policy_file;
 use controller::shell::run::{run, NoSwap, Outcome, RunConfig};
-use controller::swap::SwapService;
+use controller::swap::service::SwapService;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
-use msgs::ipc as link;
+use msgs::ipc;
 use msgs::ipc::WaitMode;
 
 #[derive(clap::Args)]
@@ -101,7 +101,7 @@ fn load_policies(
         );
     }
     if let Some(dir) = &args.policy_store {
-        for line in controller::swap::resume_from_store(controller, dir) {
+        for line in controller::swap::store::resume_from_store(controller, dir) {
             eprintln!("controller: {line}");
         }
     }
@@ -126,7 +126,7 @@ fn finite(name: &str, v: &[f64], n: usize) -> Result<(), String> {
 }
 
 pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
-    link::quiet_logs();
+    ipc::quiet_logs();
     let gains = match &args.gains {
         Some(g) => {
             finite("gains", g, 4)?;
