@@ -29,6 +29,31 @@ fn read_pid(path: &std::path::Path) -> u32 {
     }
 }
 
+/// Waits (under a watchdog) until the plant's `timing` file holds a row whose command was the
+/// controller's answer; fails at once if the controller exits before that.
+fn wait_for_an_answer(timing: &std::path::Path, ctl: &mut std::process::Child, limit: Duration) {
+    let start = Instant::now();
+    loop {
+        // Before the first block is written the file is missing or empty: not yet.
+        if let Ok(t) = plant_sim::closed_loop::timing::TimingFile::read(timing) {
+            if t.rows.iter().any(|r| r.applied == Applied::Answer) {
+                return;
+            }
+        }
+        if let Some(st) = ctl.try_wait().unwrap() {
+            let mut err = String::new();
+            std::io::Read::read_to_string(ctl.stderr.as_mut().unwrap(), &mut err).unwrap();
+            panic!("the controller exited ({st}) before answering a state: {err}");
+        }
+        assert!(
+            start.elapsed() < limit,
+            "no answered step in {} after {limit:?}",
+            timing.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 fn kill(pid: u32, sig: &str) {
     let st = std::process::Command::new("kill")
         .arg(format!("-{sig}"))
@@ -112,12 +137,15 @@ fn sigkill_of_the_plant_makes_the_controller_exit_saying_why() {
         .spawn()
         .unwrap();
     let mut ctl = controller()
-        .args(["run", "--prefix", &prefix])
+        // A loaded machine may start the plant slowly: no stale verdict before it flies.
+        .args(["run", "--prefix", &prefix, "--stale-after", "30"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1000));
+    // Kill only once the pair flies: the plant's timing.csv shows a step the controller
+    // answered (the plant writes it in 64 KiB blocks, a few seconds of a realtime run).
+    wait_for_an_answer(&dir.join("timing.csv"), &mut ctl, WATCHDOG);
     assert!(
         ctl.try_wait().unwrap().is_none(),
         "the controller stopped early"
