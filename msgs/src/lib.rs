@@ -6,8 +6,8 @@
 //! `ZeroCopySend` derive) and copied bit for bit. With `ipc`, [`ipc`] declares the services
 //! they travel on, once for every process.
 //!
-//! Index conventions (MODEL.md): satellites 1..3 are indices 0..3; tethers are
-//! `l1 = l12`, `l2 = l23`, `l3 = l13`.
+//! Index conventions (docs/model.md, "Frame and state"): satellites 1..3 are indices 0..3;
+//! tethers are `l1 = l12`, `l2 = l23`, `l3 = l13`.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
 

@@ -1,5 +1,5 @@
 //! The ttfs plant: the nonlinear dynamics of a triangular tethered formation in the orbit frame
-//! (MODEL.md), its scenarios, its trace and its report.
+//! (docs/model.md), its scenarios, its trace and its report.
 //!
 //! [`plant`] (params, dynamics, integration, [`Simulation`](plant::simulation::Simulation))
 //! knows nothing of the controller. [`closed_loop`] (scenario, the in-process runner, trace,

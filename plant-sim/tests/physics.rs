@@ -1,4 +1,4 @@
-//! Physics tests of the plant: each one fails if an equation of MODEL.md is implemented wrong.
+//! Physics tests of the plant: each one fails if an equation of docs/model.md is implemented wrong.
 use controller::{Reference, ReferenceParams};
 use msgs::{STATE_DIM, TETHER_ENDS};
 use plant_sim::closed_loop::runner::report_of;
@@ -159,7 +159,7 @@ fn halving_dt_shrinks_the_rk4_error_about_16_times() {
     }
 }
 
-/// Closed-form Hill-Clohessy-Wiltshire motion in MODEL.md's frame (x against the velocity,
+/// Closed-form Hill-Clohessy-Wiltshire motion in docs/model.md's frame (x against the velocity,
 /// y radially out): xdd = 2n ydot, ydd = -2n xdot + 3n^2 y.
 fn hcw(n: f64, t: f64, r0: [f64; 2], v0: [f64; 2]) -> [f64; 2] {
     let c = v0[0] - 2.0 * n * r0[1];
@@ -213,7 +213,8 @@ fn small_open_loop_offsets_follow_hill_clohessy_wiltshire() {
 fn the_default_pd_run_reproduces_model_md_baseline_figures() {
     let report = report_of(&Scenario::default()).unwrap();
     let e = report.tether_length_error;
-    // MODEL.md: tether length error about -0.82..0 m; ISV about 14 m^2/s^3; position ~0.4 m.
+    // docs/model.md, "Reported figures": tether length error about -0.82..0 m; ISV about
+    // 14 m^2/s^3; position ~0.4 m.
     assert!((-0.83..=-0.80).contains(&e.min), "{e:?}");
     assert!((-1e-9..=1e-3).contains(&e.max), "{e:?}");
     assert!((13.5..=14.5).contains(&report.isv), "ISV {}", report.isv);

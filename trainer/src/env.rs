@@ -183,7 +183,7 @@ pub struct Normalisation {
 }
 
 impl Normalisation {
-    /// MODEL.md's bounds: reference ranges over [0, t_f] plus the termination margins; the
+    /// docs/model.md's bounds: reference ranges over [0, t_f] plus the termination margins; the
     /// action ranges of `law`.
     pub fn for_scenario(s: &Scenario, law: Law) -> Normalisation {
         let p = s.reference_params();

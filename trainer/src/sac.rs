@@ -50,7 +50,7 @@ pub struct SacConfig {
     /// The initial actor's mean action in [0, 1] per dimension when `near_zero_init`
     /// (empty: 0.5, the middle of the range). For the tether agent, 0.84375 is
     /// nu_l = +5.5 V of the [-8, 8] V range: the reel's feed-forward a ke / Dr for the
-    /// 1 m/s ramp, which removes PD's 0.79 m ramp lag (MODEL.md).
+    /// 1 m/s ramp, which removes PD's 0.79 m ramp lag (docs/model.md).
     pub init_action: Vec<f64>,
 }
 

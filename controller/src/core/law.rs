@@ -105,7 +105,7 @@ pub fn satellite_term(
 }
 
 /// The thrust bound per axis [m/s^2] that a learned term may not push the total command past
-/// (the paper's "+-1 N", which can only be m/s^2: MODEL.md).
+/// (the paper's "+-1 N", which can only be m/s^2: docs/model.md, "Plant").
 pub const THRUST_LIMIT: Real = 1.0;
 
 /// Limits the learned thrust `u_l` so that each total component `u_b + u_l` stays within

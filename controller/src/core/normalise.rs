@@ -3,7 +3,7 @@
 //! These are the functions that fly *and* the functions the trainer trains on: one
 //! normalisation, one ordering, one set of bounds.
 //!
-//! # Observations (MODEL.md, "RL compensator")
+//! # Observations (docs/model.md, "The learned compensator")
 //! The paper keeps `e = reference - state` in the observations (not in the PD law):
 //!
 //! - tether agent, 18 values: `s_l = {eta_r, eta, e_l}` with

@@ -1,4 +1,4 @@
-//! The PD baseline, Eqs. (34) and (56), with state - reference in the law (MODEL.md: the
+//! The PD baseline, Eqs. (34) and (56), with state - reference in the law (docs/model.md: the
 //! paper's literal sign is positive feedback).
 use msgs::State;
 

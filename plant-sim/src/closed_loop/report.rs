@@ -1,4 +1,4 @@
-//! The run report: MODEL.md's "reported figures", taken over the control steps
+//! The run report: docs/model.md's "Reported figures", taken over the control steps
 //! t_k = 0, dt, .., duration (both ends included); steady state means t_k >= settle_time.
 use serde::Serialize;
 

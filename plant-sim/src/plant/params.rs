@@ -1,5 +1,5 @@
 //! Table 1 of the paper, in SI units, every value overridable from a scenario's `[plant]` table
-//! by its MODEL.md name.
+//! by its docs/model.md name.
 use serde::{Deserialize, Serialize};
 
 /// Physical parameters of the formation, the orbit and the reels.
@@ -76,7 +76,7 @@ impl Params {
         self.armature_resistance * self.inertia / (self.ke * self.km)
     }
 
-    /// The parameters by their MODEL.md names, in declaration order, for validation messages.
+    /// The parameters by their docs/model.md names, in declaration order, for validation messages.
     pub fn named(&self) -> [(&'static str, f64); 13] {
         [
             ("m", self.m),
@@ -121,7 +121,7 @@ mod tests {
         assert_eq!(p.km, 0.275);
         assert_eq!(p.inertia, 0.1);
         assert_eq!((p.a, p.l0), (1.0, 1.0));
-        // MODEL.md's derived values.
+        // docs/model.md's derived values.
         assert!((p.orbital_rate() - 9.9623616932e-4).abs() < 1e-13);
         assert!((p.ea() - 299.9464).abs() < 1e-9);
         assert!((p.motor_time_constant() - 0.0819834711).abs() < 1e-10);
