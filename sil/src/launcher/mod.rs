@@ -2,9 +2,10 @@
 //! (restarting a controller that died), then turns what the plant recorded into `summary.json`,
 //! `timing.json`, `report.md` and plots.
 //!
-//! The parts: [`plan`] (the scenario and the start policies), [`spawn`] (binaries, command
-//! lines, logs), [`supervise`] (waiting, restarts, signals), [`swapper`] (`--swap`), [`floor`]
-//! (the machine floor of a realtime run) and [`error`] (why a run could not start).
+//! The parts: [`args`] (what `sil run` is asked), [`plan`] (the scenario and the start
+//! policies), [`spawn`] (binaries, command lines, logs), [`supervise`] (waiting, restarts,
+//! signals), [`swapper`] (`--swap`), [`floor`] (the machine floor of a realtime run) and
+//! [`error`] (why a run could not start).
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -20,6 +21,7 @@ use serde_json::Value;
 use crate::os;
 use crate::stats::Latency;
 
+pub mod args;
 pub mod error;
 pub mod floor;
 pub mod plan;
@@ -27,6 +29,7 @@ pub mod spawn;
 pub mod supervise;
 pub mod swapper;
 
+pub use args::RunArgs;
 pub use error::LaunchError;
 use floor::start_floor;
 pub use plan::{
@@ -79,40 +82,6 @@ impl ControllerKind {
             ControllerKind::Pil => "pil",
         }
     }
-}
-
-/// Everything `sil run` was asked.
-#[derive(Debug, Clone)]
-pub struct RunArgs {
-    pub scenario: Option<PathBuf>,
-    pub mode: TimeMode,
-    pub duration: Option<f64>,
-    pub out: Option<PathBuf>,
-    pub rt: bool,
-    pub busy_poll: bool,
-    pub pin: Pin,
-    /// Folder holding the `plant-sim` and `controller` binaries (default: beside `sil`).
-    pub bin_dir: Option<PathBuf>,
-    /// Print nothing but errors.
-    pub quiet: bool,
-    /// Tether policy file the controller starts with (PD + policy, Eq. 12).
-    pub tether_policy: Option<PathBuf>,
-    /// Satellite policy file the controller starts with.
-    pub satellite_policy: Option<PathBuf>,
-    /// PD baseline only: no policies and no swap service.
-    pub pd_only: bool,
-    /// Folder of the default policies (`tether.policy`, `satellite.policy`) instead of the
-    /// shipped `policies/`.
-    pub policy_dir: Option<PathBuf>,
-    /// Policy swaps `(plant time [s], file)`: each is pushed over `<prefix>/policy` as soon as
-    /// the plant's time reaches it, and lands in `summary.json` as `policy_swaps`.
-    pub swaps: Vec<(f64, PathBuf)>,
-    /// The controller process: `controller run` or `pil-bridge run`.
-    pub controller: ControllerKind,
-    /// The firmware ELF of a PIL run (default: the bridge's, `TTFS_FIRMWARE_ELF` or built).
-    pub firmware: Option<PathBuf>,
-    /// Replace the files of an earlier run in `out` (refused without it).
-    pub force: bool,
 }
 
 /// The files (and folders) a run writes into its folder; `--force` removes these, nothing else.
@@ -198,18 +167,6 @@ fn check_swaps(swaps: &[(f64, PathBuf)]) -> Result<(), LaunchError> {
         controller::policy_cli::read_policy_file(file).map_err(|e| bad(e.to_string()))?;
     }
     Ok(())
-}
-
-impl RunArgs {
-    /// The policy flags, as `plant-sim simulate` takes them too.
-    pub fn policy_args(&self) -> plan::PolicyArgs {
-        plan::PolicyArgs {
-            tether_policy: self.tether_policy.clone(),
-            satellite_policy: self.satellite_policy.clone(),
-            pd_only: self.pd_only,
-            policy_dir: self.policy_dir.clone(),
-        }
-    }
 }
 
 /// A run's result: the exit code `sil` should return, and where the files are.

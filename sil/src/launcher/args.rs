@@ -1,0 +1,135 @@
+//! What `sil run` is asked: its command line, parsed by clap straight into [`RunArgs`] (the
+//! doc comments below are the `--help` text).
+use std::path::PathBuf;
+
+use plant_sim::closed_loop::serve::TimeMode;
+
+use super::{plan, ControllerKind, Pin};
+
+/// Everything `sil run` was asked.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML); default the shipped scenarios/deployment.toml (100 s).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// `lockstep` (deterministic, as fast as the pair goes) or `realtime` (dt per step).
+    #[arg(long, value_enum, default_value_t = TimeMode::Lockstep)]
+    pub mode: TimeMode,
+    /// Simulated time [s] instead of the scenario's duration.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Output folder; default a new folder under out/.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Ask for SCHED_FIFO 80, mlockall and CPU pinning; refusals are reported, the run goes on.
+    #[arg(long)]
+    pub rt: bool,
+    /// Both processes spin instead of sleeping on iceoryx2 events (each needs a core).
+    #[arg(long)]
+    pub busy_poll: bool,
+    /// CPU pinning: `auto` (one CPU for both in event-driven lockstep and with --rt),
+    /// `none`, or a CPU number for both.
+    #[arg(long, default_value = "auto", value_parser = PinParser)]
+    pub pin: Pin,
+    /// Folder of the plant-sim and controller binaries (default: beside sil).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Print only errors.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Tether policy file the controller starts with (PD + policy), instead of the
+    /// shipped policies/tether.policy.
+    #[arg(long, value_name = "FILE")]
+    pub tether_policy: Option<PathBuf>,
+    /// Satellite policy file the controller starts with, instead of the shipped
+    /// policies/satellite.policy.
+    #[arg(long, value_name = "FILE")]
+    pub satellite_policy: Option<PathBuf>,
+    /// PD baseline only: no policies, no swap service. Without it (and without the two
+    /// flags above) the shipped policies/tether.policy and policies/satellite.policy fly,
+    /// those that exist.
+    #[arg(long, conflicts_with_all = ["tether_policy", "satellite_policy", "swaps", "policy_dir"])]
+    pub pd_only: bool,
+    /// Folder of the default policies (tether.policy, satellite.policy) instead of the
+    /// shipped policies/.
+    #[arg(long, value_name = "DIR")]
+    pub policy_dir: Option<PathBuf>,
+    /// Swap in the policy FILE when the plant reaches SECONDS (repeatable); outcomes go to
+    /// summary.json `policy_swaps`.
+    #[arg(long = "swap", value_name = "SECONDS:FILE", value_parser = parse_swap)]
+    pub swaps: Vec<(f64, PathBuf)>,
+    /// Replace an earlier run's files in --out (a folder with them is refused otherwise).
+    #[arg(long)]
+    pub force: bool,
+    /// What stands where the controller process stands: `sil` (`controller run`) or
+    /// `pil` (`pil-bridge run`: the firmware on a Cortex-M4F under QEMU; the shipped
+    /// policies are embedded in it at build time).
+    #[arg(long, value_enum, default_value_t = ControllerKind::Sil)]
+    pub controller: ControllerKind,
+    /// Firmware ELF for `--controller pil` (default: TTFS_FIRMWARE_ELF, else a
+    /// `cargo build --release` in firmware/).
+    #[arg(long, value_name = "FILE")]
+    pub firmware: Option<PathBuf>,
+}
+
+impl RunArgs {
+    /// The policy flags, as `plant-sim simulate` takes them too.
+    pub fn policy_args(&self) -> plan::PolicyArgs {
+        plan::PolicyArgs {
+            tether_policy: self.tether_policy.clone(),
+            satellite_policy: self.satellite_policy.clone(),
+            pd_only: self.pd_only,
+            policy_dir: self.policy_dir.clone(),
+        }
+    }
+}
+
+/// `--pin`: `auto`, `none` or a CPU number; `--help` lists them.
+#[derive(Clone)]
+struct PinParser;
+
+impl clap::builder::TypedValueParser for PinParser {
+    type Value = Pin;
+
+    fn parse_ref(
+        &self,
+        _cmd: &clap::Command,
+        _arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<Pin, clap::Error> {
+        let s = value.to_str().unwrap_or_default();
+        s.parse::<Pin>()
+            .map_err(|e| clap::Error::raw(clap::error::ErrorKind::InvalidValue, format!("{e}\n")))
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        use clap::builder::PossibleValue;
+        Some(Box::new(
+            [
+                PossibleValue::new("auto"),
+                PossibleValue::new("none"),
+                PossibleValue::new("CPU").help("a CPU number, for both processes"),
+            ]
+            .into_iter(),
+        ))
+    }
+}
+
+/// `SECONDS:FILE` of `--swap`.
+fn parse_swap(s: &str) -> Result<(f64, PathBuf), String> {
+    let (t, f) = s
+        .split_once(':')
+        .ok_or_else(|| format!("--swap {s:?} is not SECONDS:FILE (e.g. --swap 30:tether.pol)"))?;
+    let t: f64 = t
+        .parse()
+        .map_err(|_| format!("--swap {s:?}: {t:?} is not a number of seconds"))?;
+    if !(t.is_finite() && t >= 0.0) {
+        return Err(format!("--swap {s:?}: the time must be finite and >= 0 s"));
+    }
+    if f.is_empty() {
+        return Err(format!("--swap {s:?}: the file is missing"));
+    }
+    Ok((t, PathBuf::from(f)))
+}
