@@ -126,15 +126,7 @@ pub(super) fn controller_args(
         v.push(out.join(SWAP_RECORD).display().to_string());
         v.push("--policy-store".into());
         v.push(out.join(POLICY_STORE).display().to_string());
-        for (flag, p) in [
-            ("--tether-policy", &plan.tether),
-            ("--satellite-policy", &plan.satellite),
-        ] {
-            if let Some(p) = p {
-                v.push(flag.into());
-                v.push(p.file.display().to_string());
-            }
-        }
+        push_start_policies(&mut v, plan);
     }
     v
 }
@@ -175,6 +167,19 @@ pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<PathBuf, 
     }
 }
 
+/// `--tether-policy FILE` and `--satellite-policy FILE` for the start policies that `plan` has.
+fn push_start_policies(v: &mut Vec<String>, plan: &PolicyPlan) {
+    for (flag, p) in [
+        ("--tether-policy", &plan.tether),
+        ("--satellite-policy", &plan.satellite),
+    ] {
+        if let Some(p) = p {
+            v.push(flag.into());
+            v.push(p.file.display().to_string());
+        }
+    }
+}
+
 /// `pil-bridge run`'s command line: the run's prefix, the policies it flies (the bridge checks
 /// the firmware holds them) and where pil.json goes.
 pub(super) fn bridge_args(
@@ -197,15 +202,7 @@ pub(super) fn bridge_args(
         v.push("--busy-poll".into());
     }
     if !plan.pd_only {
-        for (flag, p) in [
-            ("--tether-policy", &plan.tether),
-            ("--satellite-policy", &plan.satellite),
-        ] {
-            if let Some(p) = p {
-                v.push(flag.into());
-                v.push(p.file.display().to_string());
-            }
-        }
+        push_start_policies(&mut v, plan);
     }
     v
 }
