@@ -45,15 +45,23 @@ fn pil_md(pil: &Value, restarts: u32) -> String {
         pil["machine"].as_str().unwrap_or("?")
     );
     md.push_str("| memory | bytes | of the part |\n|---|---|---|\n");
-    let _ = writeln!(
-        md,
-        "| flash (text + rodata + data image) | {} ({}) | {} of {} |",
-        int(n(&["flash_bytes"])),
-        kb(n(&["flash_bytes"])),
-        pct(n(&["flash_bytes"])
-            .zip(n(&["flash_limit_bytes"]))
-            .map(|(a, b)| a / b * 100.0)),
-        kb(n(&["flash_limit_bytes"]))
+    // A row of memory used against the part's limit: bytes, KiB, and the share of the limit.
+    let used_of = |md: &mut String, what: &str, used: &str, limit: &str| {
+        let (used, limit) = (n(&[used]), n(&[limit]));
+        let _ = writeln!(
+            md,
+            "| {what} | {} ({}) | {} of {} |",
+            int(used),
+            kb(used),
+            pct(used.zip(limit).map(|(a, b)| a / b * 100.0)),
+            kb(limit)
+        );
+    };
+    used_of(
+        &mut md,
+        "flash (text + rodata + data image)",
+        "flash_bytes",
+        "flash_limit_bytes",
     );
     let _ = writeln!(
         md,
@@ -61,15 +69,11 @@ fn pil_md(pil: &Value, restarts: u32) -> String {
         int(n(&["policy_bytes"])),
         kb(n(&["policy_bytes"]))
     );
-    let _ = writeln!(
-        md,
-        "| static RAM (data + bss) | {} ({}) | {} of {} |",
-        int(n(&["static_ram_bytes"])),
-        kb(n(&["static_ram_bytes"])),
-        pct(n(&["static_ram_bytes"])
-            .zip(n(&["ram_limit_bytes"]))
-            .map(|(a, b)| a / b * 100.0)),
-        kb(n(&["ram_limit_bytes"]))
+    used_of(
+        &mut md,
+        "static RAM (data + bss)",
+        "static_ram_bytes",
+        "ram_limit_bytes",
     );
     let _ = writeln!(
         md,
@@ -335,4 +339,35 @@ fn report_md(
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pil_memory_table_gives_bytes_kib_and_the_share_of_the_part() {
+        let pil = serde_json::json!({
+            "machine": "netduinoplus2",
+            "flash_bytes": 65536.0,
+            "flash_limit_bytes": 1048576.0,
+            "policy_bytes": 10240.0,
+            "static_ram_bytes": 4096.0,
+            "ram_limit_bytes": 131072.0,
+        });
+        let md = pil_md(&pil, 0);
+        for row in [
+            "| flash (text + rodata + data image) | 65536 (64.0 KiB) | 6.25 % of 1024.0 KiB |",
+            "| of which the embedded policies | 10240 (10.0 KiB) | |",
+            "| static RAM (data + bss) | 4096 (4.0 KiB) | 3.12 % of 128.0 KiB |",
+        ] {
+            assert!(md.contains(&format!("{row}\n")), "no row {row:?} in:\n{md}");
+        }
+        // A figure the bridge did not write reads "?", not 0.
+        let md = pil_md(&serde_json::json!({ "flash_bytes": 65536.0 }), 0);
+        assert!(
+            md.contains("| flash (text + rodata + data image) | 65536 (64.0 KiB) | ? of ? |\n"),
+            "{md}"
+        );
+    }
 }
