@@ -1,5 +1,6 @@
 //! report.md of a SIL run: the run's figures, control and timing tables, conditions and plots,
-//! the policies and their swaps, the operating envelope, and the processor-in-the-loop section.
+//! the policies and their swaps, the operating envelope, the navigation filter, and the
+//! processor-in-the-loop section.
 use std::fmt::Write as _;
 
 use plant_sim::closed_loop::serve::TimeMode;
@@ -20,10 +21,54 @@ pub(super) fn markdown(
     let mut md = report_md(ctx, summary, lat, plots);
     md.push_str(&policies_md(ctx, monitor_trip));
     md.push_str(&envelope_md(&summary["envelope"]));
+    md.push_str(&estimation_md(&summary["report"]["estimation"]));
     if ctx.args.controller == crate::launcher::ControllerKind::Pil {
         md.push_str(&pil_md(&summary["pil"], ctx.restarts));
     }
     md
+}
+
+/// report.md's navigation-filter section (when the run flew the filter): each group's error
+/// against the truth, the estimate's beside the raw measurement's.
+fn estimation_md(e: &Value) -> String {
+    let mut s = String::new();
+    if !e.is_object() {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "\n## Navigation filter\n\nThe controller flew on the filter's estimate ([estimator]); \
+         errors against the true state over {} steps (the trace's `*_est` columns hold the \
+         estimate).\n",
+        e["steps"]
+    );
+    let _ = writeln!(
+        s,
+        "| group | estimate RMS | estimate max | raw measurement RMS | raw max | RMS ratio raw / estimate |\n|---|---|---|---|---|---|"
+    );
+    for (key, name, unit) in [
+        ("position", "position", "m"),
+        ("velocity", "velocity", "m/s"),
+        ("length", "tether length", "m"),
+        ("reel_speed", "reel speed", "m/s"),
+    ] {
+        let g = &e[key];
+        let f = |k: &str| g[k].as_f64().unwrap_or(f64::NAN);
+        let ratio = if f("rms") > 0.0 {
+            format!("{:.1}", f("raw_rms") / f("rms"))
+        } else {
+            "-".to_string()
+        };
+        let _ = writeln!(
+            s,
+            "| {name} [{unit}] | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {ratio} |",
+            f("rms"),
+            f("max"),
+            f("raw_rms"),
+            f("raw_max")
+        );
+    }
+    s
 }
 
 /// report.md's PIL section: memory of the part and the cost of a control step on it.
@@ -104,6 +149,22 @@ fn pil_md(pil: &Value, restarts: u32) -> String {
         pct(n(&["period_share_percent", "p99"])),
         pct(n(&["period_share_percent", "max"]))
     );
+    if pil["filter_instructions_per_step"].is_object() {
+        let _ = writeln!(
+            md,
+            "| of which the navigation filter | {} | {} | {} |",
+            int(n(&["filter_instructions_per_step", "p50"])),
+            int(n(&["filter_instructions_per_step", "p99"])),
+            int(n(&["filter_instructions_per_step", "max"]))
+        );
+        let _ = writeln!(
+            md,
+            "| its share of the period | {} | {} | {} |",
+            pct(n(&["filter_period_share_percent", "p50"])),
+            pct(n(&["filter_period_share_percent", "p99"])),
+            pct(n(&["filter_period_share_percent", "max"]))
+        );
+    }
     let target = n(&["share_target_percent"]);
     let max = n(&["period_share_percent", "max"]);
     if let (Some(t), Some(m)) = (target, max) {
