@@ -17,9 +17,9 @@
 
 mod board;
 
+use controller::core::estimator::EstimatorConfig;
 use controller::core::monitor::MonitorConfig;
 use controller::core::policy::{Held, Mlp, SatelliteMlpOf, TetherMlpOf};
-use controller::core::estimator::EstimatorConfig;
 use controller::core::AnyPolicy;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use cortex_m_rt::entry;
