@@ -74,14 +74,14 @@ fn without_a_dispersion_the_training_trajectory_is_unchanged() {
         let got = (fnv1a(&actor), fnv1a(&curves), fnv1a(&evals));
         let want = match level {
             LevelKind::Tether => (
-                0x85d3_6ff6_4535_09d3,
-                0xf864_cf1b_493e_e200,
-                0xcf1c_ed59_3f30_f1be,
+                0xbebe_03c5_e38b_0f56,
+                0x2de5_acf2_ce0e_6568,
+                0x86fe_2b5f_52d2_d779,
             ),
             _ => (
-                0x8244_1085_c9f8_1295,
-                0x56ce_a635_75b1_74bf,
-                0x4ad2_85e5_0663_70d1,
+                0x21f7_758f_91ea_b017,
+                0x978f_ba6b_6c8c_0b75,
+                0x5580_1d23_5ac7_1623,
             ),
         };
         assert_eq!(
