@@ -119,6 +119,9 @@ pub struct BridgeStats {
     pub skipped_states: u64,
     /// States older than one already answered: never answered.
     pub stale_states: u64,
+    /// States the plant published again while their answer was on its way: not answered
+    /// twice.
+    pub repeated_states: u64,
     pub last_step: Option<u64>,
     /// Instructions of each control step on the target.
     pub instructions: Vec<u32>,
@@ -347,6 +350,7 @@ fn serve(
     let counts = |stats: &mut BridgeStats, waiter: &transport::StateWaiter| {
         stats.skipped_states = waiter.skipped_states;
         stats.stale_states = waiter.stale_states;
+        stats.repeated_states = waiter.repeated_states;
         stats.last_step = waiter.last_step();
     };
     loop {

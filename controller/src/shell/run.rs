@@ -80,6 +80,9 @@ pub struct RunStats {
     /// States older than one already answered (not from this run's plant, or replayed):
     /// never answered.
     pub stale_states: u64,
+    /// States the plant published again while their answer was on its way: not answered
+    /// twice.
+    pub repeated_states: u64,
     /// The step of the last state answered.
     pub last_step: Option<u64>,
 }
@@ -165,6 +168,7 @@ pub fn run(
             commands: 0,
             skipped_states: 0,
             stale_states: 0,
+            repeated_states: 0,
             last_step: None,
         });
     }
@@ -173,6 +177,7 @@ pub fn run(
         commands: 0,
         skipped_states: 0,
         stale_states: 0,
+        repeated_states: 0,
         last_step: None,
     };
     let stale_ns = config.stale_after.as_nanos() as u64;
@@ -182,6 +187,7 @@ pub fn run(
         stats.outcome = outcome;
         stats.skipped_states = waiter.skipped_states;
         stats.stale_states = waiter.stale_states;
+        stats.repeated_states = waiter.repeated_states;
         stats.last_step = waiter.last_step();
         stats
     };
@@ -338,6 +344,44 @@ mod tests {
         assert_eq!(stats.commands, 3);
         assert_eq!(stats.last_step, Some(2));
         assert!(calls >= 3);
+    }
+
+    /// A lockstep plant whose answer is slow publishes the same state again: the answer is
+    /// already on its way, so the controller does not answer it twice (a second answer would
+    /// be one more step of work, and one more command the plant throws away).
+    #[test]
+    fn a_state_published_again_is_not_answered_twice() {
+        let prefix = format!("ttfs-unit-{}-again", std::process::id());
+        let node = ipc::node(&prefix, Role::Plant).unwrap();
+        let ports = ipc::plant_ports(&node, &prefix).unwrap();
+        let p = prefix.clone();
+        let served = std::thread::spawn(move || {
+            let mut controller = Controller::new(config(Mode::Pd));
+            run(&mut controller, &RunConfig::new(&p), &mut NoSwap)
+        });
+        while !ports.controller_connected() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let reference = crate::Reference::at(0.0, &ReferenceParams::default());
+        let mut state = State::new(0, 0.0, reference.as_state());
+        exchange(&ports, state);
+        // State 0 again, as the plant republishes it; then state 1, the final one. Every
+        // command that arrives answers 0 once and 1 once.
+        ipc::send(&ports.state, state).unwrap();
+        ports.state_event.notify().unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        state.step = 1;
+        state.t = 0.01;
+        state.flags = state_flags::FINAL;
+        let got = exchange(&ports, state);
+        assert_eq!(got.answers_step, 1);
+        let stats = served.join().unwrap().unwrap();
+        assert_eq!(stats.outcome, Outcome::Finished);
+        assert_eq!(stats.commands, 2, "{stats:?}");
+        assert_eq!(stats.repeated_states, 1, "{stats:?}");
+        assert_eq!(stats.last_step, Some(1));
+        let extra = ports.command.receive().unwrap().map(|c| c.answers_step);
+        assert_eq!(extra, None, "a second answer came");
     }
 
     #[test]

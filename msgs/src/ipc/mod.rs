@@ -438,6 +438,9 @@ pub struct StateWaiter {
     pub skipped_states: u64,
     /// States older than one already answered (not this run's plant, or replayed).
     pub stale_states: u64,
+    /// States published again by a lockstep plant whose answer was slow to come (the answer
+    /// was already sent): not answered twice.
+    pub repeated_states: u64,
 }
 
 impl StateWaiter {
@@ -452,6 +455,7 @@ impl StateWaiter {
             last_step: None,
             skipped_states: 0,
             stale_states: 0,
+            repeated_states: 0,
         }
     }
 
@@ -512,6 +516,11 @@ impl StateWaiter {
             if self.last_step.is_some_and(|l| state.step < l) {
                 // Older than a state already answered: not this run's plant (or a replay).
                 self.stale_states += 1;
+            } else if self.last_step == Some(state.step) {
+                // The lockstep plant publishes a state again when its answer is slow (it
+                // cannot tell a slow controller from a restarted one); the answer is on its
+                // way, and a second one would only cost a step.
+                self.repeated_states += 1;
             } else {
                 return Ok(Next::State(state));
             }

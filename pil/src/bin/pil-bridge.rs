@@ -156,7 +156,8 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             }
             let stats = result?;
             eprintln!(
-                "pil-bridge: {}: {} commands, {} states overtaken, last step {}",
+                "pil-bridge: {}: {} commands, {} states overtaken, {} states published again \
+                 not answered twice, last step {}",
                 if stats.stopped {
                     "stopped by a signal"
                 } else {
@@ -164,6 +165,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                 },
                 stats.commands,
                 stats.skipped_states,
+                stats.repeated_states,
                 stats
                     .last_step
                     .map_or_else(|| "none".to_string(), |k| k.to_string())

@@ -70,6 +70,10 @@ pub struct RunArgs {
     /// `cargo build --release` in firmware/).
     #[arg(long, value_name = "FILE")]
     pub firmware: Option<PathBuf>,
+    /// How long the plant waits for the controller to connect [s] (default 10, or 60 with
+    /// `--controller pil`: QEMU boots the firmware and decodes its policies first).
+    #[arg(long, value_name = "SECONDS")]
+    pub connect_timeout: Option<f64>,
 }
 
 impl RunArgs {

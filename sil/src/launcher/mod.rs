@@ -279,6 +279,11 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     if args.rt {
         plant_cmd.arg("--rt");
     }
+    let connect_timeout = args.connect_timeout.unwrap_or(match args.controller {
+        ControllerKind::Sil => 10.0,
+        ControllerKind::Pil => 60.0,
+    });
+    plant_cmd.arg(format!("--connect-timeout={connect_timeout}"));
     let log = |name: &str| -> Result<(Stdio, Stdio), LaunchError> {
         let f = log_file(&out, name)?;
         let g = f

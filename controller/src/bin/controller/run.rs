@@ -237,11 +237,12 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         Outcome::Stopped => "stopped by a signal",
     };
     eprintln!(
-        "controller: {how}: {} commands, {} states overtaken, {} stale states not answered, last \
-         step {}",
+        "controller: {how}: {} commands, {} states overtaken, {} stale states not answered, {} \
+         states published again not answered twice, last step {}",
         stats.commands,
         stats.skipped_states,
         stats.stale_states,
+        stats.repeated_states,
         stats
             .last_step
             .map_or_else(|| "none".to_string(), |k| k.to_string())
