@@ -225,6 +225,117 @@ fn a_campaign_with_fixed_gain_arms_writes_the_pareto_plot_and_the_right_verdict(
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A spec over a noisy base scenario (`filter` sets its `[estimator] enabled`), with `arms`.
+fn noisy_spec(dir: &Path, filter: bool, arms: &str) -> PathBuf {
+    std::fs::write(
+        dir.join(format!("noisy-base-{filter}.toml")),
+        format!(
+            "name = \"noisy\"\nduration = 10.0\nsettle_time = 2.0\n[sensors]\n\
+             position_noise = 0.01\nvelocity_noise = 0.001\n[estimator]\nenabled = {filter}\n"
+        ),
+    )
+    .unwrap();
+    let p = dir.join(format!("noisy-{filter}.toml"));
+    std::fs::write(
+        &p,
+        format!(
+            "scenario = \"noisy-base-{filter}.toml\"\nsamples = 3\nseed = 5\n[dispersion]\n\
+             \"plant.m\" = {{ uniform = [45.0, 55.0] }}\n[arms]\n{arms}"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn lines(out: &Path) -> Vec<Value> {
+    std::fs::read_to_string(out.join("samples.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn an_arm_switches_the_navigation_filter_on_or_off_whatever_the_base_says() {
+    let dir = tmp("estimator-arms");
+    // Base filter off: `raw` flies the measurement, `filtered` the estimate.
+    let off = noisy_spec(
+        &dir,
+        false,
+        "raw = { pd_only = true }
+filtered = { pd_only = true, estimator = true }
+",
+    );
+    // Base filter on: `raw` switches it off, `filtered` flies the base's.
+    let on = noisy_spec(
+        &dir,
+        true,
+        "raw = { pd_only = true, estimator = false }
+filtered = { pd_only = true }
+",
+    );
+    let (a, b) = (dir.join("off"), dir.join("on"));
+    ok(
+        campaign(&["run", "--quiet"], &off, &a),
+        "run, base filter off",
+    );
+    ok(
+        campaign(&["run", "--quiet"], &on, &b),
+        "run, base filter on",
+    );
+    let (la, lb) = (lines(&a), lines(&b));
+    assert_eq!(la.len(), 3);
+    for (x, y) in la.iter().zip(&lb) {
+        // The same sample flown the same way gives the same figures, whichever way it was
+        // written; the filter's arm carries its estimation error, the raw one none.
+        assert_eq!(x["arms"]["raw"], y["arms"]["raw"]);
+        assert_eq!(x["arms"]["filtered"], y["arms"]["filtered"]);
+        assert!(x["arms"]["raw"]["estimation"].is_null(), "{x}");
+        assert!(x["arms"]["filtered"]["estimation"].is_object(), "{x}");
+        // The filtered arm flew its estimate: well below the 1 cm raw noise, and a different
+        // thrust history than the raw arm's.
+        let e = &x["arms"]["filtered"]["estimation"]["position"];
+        assert!(
+            e["rms"].as_f64().unwrap() < 0.2 * e["raw_rms"].as_f64().unwrap(),
+            "{e}"
+        );
+        assert_ne!(x["arms"]["filtered"]["isv"], x["arms"]["raw"]["isv"]);
+    }
+    let flies = json(&a.join("campaign.json"))["arm_flies"].clone();
+    assert_eq!(flies["filtered"]["estimator"], true);
+    assert!(flies["raw"]["estimator"].is_null());
+    // The replayed arm's scenario flies the filter as the arm did: `simulate` gives its trace.
+    ok(
+        bin()
+            .args(["campaign", "replay", "--index", "1", "--spec"])
+            .arg(&on)
+            .arg("--out")
+            .arg(dir.join("replay"))
+            .output()
+            .unwrap(),
+        "replay",
+    );
+    for arm in ["raw", "filtered"] {
+        let r = dir.join("replay").join(arm);
+        let sim = dir.join(format!("sim-{arm}.csv"));
+        ok(
+            bin()
+                .args(["simulate", "--scenario"])
+                .arg(r.join("scenario.toml"))
+                .arg("--out")
+                .arg(&sim)
+                .output()
+                .unwrap(),
+            "simulate",
+        );
+        assert!(
+            std::fs::read(r.join("trace.csv")).unwrap() == std::fs::read(&sim).unwrap(),
+            "{arm}: the replayed trace is not simulate's"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
     let dir = tmp("arm-keys");
@@ -233,7 +344,14 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
         (
             "fg = { fixed_gian = { kp = 1.0, kd = 2.0 } }".to_string(),
             "campaign spec key `arms.fg.fixed_gian` is not a key of an arm: use pd_only, \
-             tether_policy, satellite_policy, policy_dir or fixed_gain"
+             tether_policy, satellite_policy, policy_dir, fixed_gain or estimator"
+                .to_string(),
+        ),
+        (
+            "fg = { pd_only = true, estimator = \"on\" }".to_string(),
+            "campaign spec key `arms.fg.estimator` = \"on\" is not allowed: must be true (fly \
+             the navigation filter, with the base scenario's [estimator] settings) or false (fly \
+             the measurement)"
                 .to_string(),
         ),
         (

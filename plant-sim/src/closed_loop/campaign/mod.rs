@@ -201,7 +201,7 @@ fn toml_to_json(v: &toml::Value) -> Value {
 pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
     let mut arms = Map::new();
     for arm in &spec.arms {
-        let (o, _) = fly::fly::<std::io::Sink>(arm, &s.scenario, None)
+        let (o, _) = fly::fly::<std::io::Sink>(arm, s.scenario_for(arm), None)
             .map_err(io_err(format!("sample {}", s.index)))?;
         arms.insert(arm.name.clone(), o.to_json());
     }
@@ -508,7 +508,14 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         let dir = out.join(&arm.name);
         std::fs::create_dir_all(&dir)
             .map_err(io_err(format!("cannot create {}", dir.display())))?;
-        let mut table: toml::Table = toml::from_str(&s.toml).map_err(|e| CampaignError::Io {
+        let text = match arm.estimator {
+            Some(on) => spec::with_estimator(&s.toml, on).map_err(|e| CampaignError::Io {
+                what: "the sample's scenario".into(),
+                error: e,
+            })?,
+            None => s.toml.clone(),
+        };
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| CampaignError::Io {
             what: "the sample's scenario".into(),
             error: e.to_string(),
         })?;
@@ -538,7 +545,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         let tp = dir.join("trace.csv");
         let file = std::fs::File::create(&tp)
             .map_err(io_err(format!("cannot create {}", tp.display())))?;
-        let (outcome, _) = fly::fly(arm, &s.scenario, Some(file))
+        let (outcome, _) = fly::fly(arm, s.scenario_for(arm), Some(file))
             .map_err(io_err(format!("cannot write {}", tp.display())))?;
         let j = outcome.to_json();
         write(

@@ -119,13 +119,18 @@ fn array_len(key: &str) -> Option<usize> {
 /// flies PD alone on both levels; `tether_policy` / `satellite_policy` = `"default"` (the
 /// shipped policy), `"none"` (PD alone on that level) or a policy file (from the spec's
 /// folder); `fixed_gain = { kp, kd }` flies a fixed extra satellite gain on the thrusters in
-/// place of a satellite policy; `policy_dir` is where `"default"` looks. So PD + the tether
-/// policy alone is `{ tether_policy = "..", satellite_policy = "none" }`.
+/// place of a satellite policy; `policy_dir` is where `"default"` looks; `estimator = true`
+/// or `false` flies the navigation filter (the base scenario's `[estimator]` settings) or not,
+/// whatever the base's `enabled` says. So PD + the tether policy alone is
+/// `{ tether_policy = "..", satellite_policy = "none" }`.
 #[derive(Debug, Clone)]
 pub struct Arm {
     pub name: String,
     /// The policies (and the fixed gain) the arm flies.
     pub plan: PolicyPlan,
+    /// The navigation filter on (`true`) or off (`false`) in this arm; `None`: as the base
+    /// scenario says.
+    pub estimator: Option<bool>,
     /// The planned policies' bytes, read once (tether, satellite).
     pub tether: Option<Vec<u8>>,
     pub satellite: Option<Vec<u8>>,
@@ -153,12 +158,16 @@ impl Arm {
         if let Some(g) = self.plan.fixed_gain {
             v["fixed_gain"] = serde_json::json!({"kp": g.kp, "kd": g.kd});
         }
+        if let Some(on) = self.estimator {
+            v["estimator"] = serde_json::json!(on);
+        }
         v
     }
 }
 
 /// The keys an arm may have.
-const ARM_KEYS: &str = "pd_only, tether_policy, satellite_policy, policy_dir or fixed_gain";
+const ARM_KEYS: &str =
+    "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain or estimator";
 
 /// An arm's table as the spec writes it, each key checked for its type.
 #[derive(Debug, Default)]
@@ -168,6 +177,7 @@ struct RawArm {
     satellite_policy: Option<String>,
     policy_dir: Option<String>,
     fixed_gain: Option<FixedGain>,
+    estimator: Option<bool>,
 }
 
 fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> {
@@ -229,6 +239,18 @@ fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> {
                 )?)
             }
             "fixed_gain" => arm.fixed_gain = Some(parse_fixed_gain(&key(k), x)?),
+            "estimator" => {
+                arm.estimator = Some(x.as_bool().ok_or_else(|| {
+                    invalid(
+                        &key(k),
+                        format!(
+                            "= {x} is not allowed: must be true (fly the navigation filter, with \
+                             the base scenario's [estimator] settings) or false (fly the \
+                             measurement)"
+                        ),
+                    )
+                })?)
+            }
             _ => {
                 return Err(invalid(
                     &key(k),
@@ -319,6 +341,32 @@ pub struct Sample {
     /// The sample's scenario as TOML text (what `campaign replay` writes).
     pub toml: String,
     pub scenario: Scenario,
+    /// The same sample with the navigation filter switched the other way (`[estimator]
+    /// enabled` flipped), drawn when an arm of the spec asks for it.
+    pub flipped: Option<Scenario>,
+}
+
+impl Sample {
+    /// The scenario `arm` flies on this sample: the sample's, with the arm's filter switch.
+    pub fn scenario_for(&self, arm: &Arm) -> &Scenario {
+        match (arm.estimator, &self.flipped) {
+            (Some(on), Some(f)) if on != self.scenario.estimator.is_some() => f,
+            _ => &self.scenario,
+        }
+    }
+}
+
+/// `toml` (a scenario's text) with `[estimator] enabled = on`.
+pub fn with_estimator(toml: &str, on: bool) -> Result<String, String> {
+    let mut table: toml::Table = toml::from_str(toml).map_err(|e| e.to_string())?;
+    let entry = table
+        .entry("estimator")
+        .or_insert_with(|| Value::Table(toml::Table::new()));
+    let Value::Table(t) = entry else {
+        return Err("[estimator] is not a table".into());
+    };
+    t.insert("enabled".into(), Value::Boolean(on));
+    toml::to_string(&table).map_err(|e| e.to_string())
 }
 
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -588,8 +636,8 @@ impl Spec {
                 }
             }
             // The arm's levels over the base scenario's [policies]. Everything an arm may change
-            // is laid over the base here, one key at a time; a per-arm switch of the scenario's
-            // navigation filter (fly with or without it) belongs here too, as a key of the arm.
+            // is laid over the base here, one key at a time; the arm's navigation filter switch
+            // is laid over each sample ([`Sample::scenario_for`]).
             let mut scenario = base_scenario.clone();
             if let Some(t) = &a.tether_policy {
                 scenario.policies.tether = source("tether_policy", t)?;
@@ -630,6 +678,7 @@ impl Spec {
                 satellite: read(&plan.satellite)?,
                 name,
                 plan,
+                estimator: a.estimator,
             };
             super::fly::load_policies(&arm)
                 .map_err(|e| invalid(&format!("arms.{}", arm.name), e))?;
@@ -748,12 +797,34 @@ impl Spec {
                 .unwrap_or("dispersion");
             invalid(key, format!("sample {index} draws a refused scenario: {e}"))
         })?;
+        let base_on = scenario.estimator.is_some();
+        let flipped = if self
+            .arms
+            .iter()
+            .any(|a| a.estimator.is_some_and(|on| on != base_on))
+        {
+            let text = with_estimator(&toml, !base_on).map_err(|e| invalid("estimator", e))?;
+            Some(
+                Scenario::from_toml_str_at(&text, &self.base_path).map_err(|e| {
+                    invalid(
+                        "estimator",
+                        format!(
+                            "sample {index} with the navigation filter {}: {e}",
+                            if base_on { "off" } else { "on" }
+                        ),
+                    )
+                })?,
+            )
+        } else {
+            None
+        };
         Ok(Sample {
             index,
             params,
             sensor_seed,
             toml,
             scenario,
+            flipped,
         })
     }
 }

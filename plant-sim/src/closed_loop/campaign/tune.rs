@@ -206,7 +206,7 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
     // share target.
     let flown =
         |a: &super::spec::Arm, s: &super::Sample| -> Result<(f64, f64, bool), CampaignError> {
-            let (o, _) = fly::<std::io::Sink>(a, &s.scenario, None)
+            let (o, _) = fly::<std::io::Sink>(a, s.scenario_for(a), None)
                 .map_err(io_err(format!("sample {}", s.index)))?;
             Ok((
                 o.report.position_error.ss_max_abs,
@@ -236,7 +236,7 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
             max_extend: opts.max_extend,
         },
         |g| {
-            let s = &samples[0].scenario;
+            let s = samples[0].scenario_for(arm);
             g.sampled_loop_stable(&s.gains, s.dt)
         },
         |gains: &[FixedGain]| {
