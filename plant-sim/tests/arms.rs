@@ -605,7 +605,10 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
     let names = |s: &plant_sim::closed_loop::campaign::Spec| -> Vec<String> {
         s.arms.iter().map(|a| a.name.clone()).collect()
     };
-    assert_eq!(names(&train), ["pd", "pd_tether", "fixed_gain", "pd_sac"]);
+    assert_eq!(
+        names(&train),
+        ["pd", "pd_tether", "fixed_gain", "fixed_stiff", "pd_sac"]
+    );
     assert_eq!(names(&eval), names(&train));
     // No training sample is an evaluation sample.
     let draws = |s: &plant_sim::closed_loop::campaign::Spec, i| {
@@ -621,4 +624,9 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
     assert!(arm("fixed_gain").plan.fixed_gain.is_some());
     assert!(arm("fixed_gain").plan.satellite.is_none());
     assert!(arm("pd_sac").plan.satellite.is_some());
+    // Every arm of both flies the navigation filter: the comparison is of controllers as they
+    // would fly, on the estimate.
+    for a in eval.arms.iter().chain(&train.arms) {
+        assert_eq!(a.estimator, Some(true), "arm {}", a.name);
+    }
 }
