@@ -1,6 +1,7 @@
 //! Monte Carlo campaigns: every sample of a dispersed scenario flown by every arm (a paired
 //! comparison), in-process on every core, sharded across processes or machines and merged.
 //!
+//! - [`arm`]: one arm (what flies with PD) and its table in the spec, checked key by key.
 //! - [`spec`]: the campaign spec, the dispersion and sample k's scenario, which depends only on
 //!   (seed, k), never on the shard split or the job count.
 //! - [`fly`]: one sample flown by one arm: its report, and whether it failed.
@@ -18,6 +19,7 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
+pub mod arm;
 pub mod fly;
 pub mod plots;
 pub mod spec;

@@ -9,10 +9,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::{Spanned, Table, Value};
 
-use crate::closed_loop::control::FixedGain;
-use crate::closed_loop::policies::{plan_policies_in_process, PolicyArgs, PolicyPlan};
+use crate::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
+use super::arm::parse_arm;
+pub use super::arm::Arm;
 use super::CampaignError;
 
 #[derive(Debug, Deserialize)]
@@ -112,203 +113,6 @@ fn array_len(key: &str) -> Option<usize> {
     ARRAY_KEYS.iter().find(|(k, _)| *k == key).map(|(_, n)| *n)
 }
 
-/// One arm: what flies with the PD law.
-///
-/// The rule: an arm says what it changes, level by level; a level it does not name flies what
-/// the base scenario's `[policies]` says (by default the shipped policy). `pd_only = true`
-/// flies PD alone on both levels; `tether_policy` / `satellite_policy` = `"default"` (the
-/// shipped policy), `"none"` (PD alone on that level) or a policy file (from the spec's
-/// folder); `fixed_gain = { kp, kd }` flies a fixed extra satellite gain on the thrusters in
-/// place of a satellite policy; `policy_dir` is where `"default"` looks; `estimator = true`
-/// or `false` flies the navigation filter (the base scenario's `[estimator]` settings) or not,
-/// whatever the base's `enabled` says. So PD + the tether policy alone is
-/// `{ tether_policy = "..", satellite_policy = "none" }`.
-#[derive(Debug, Clone)]
-pub struct Arm {
-    pub name: String,
-    /// The policies (and the fixed gain) the arm flies.
-    pub plan: PolicyPlan,
-    /// The navigation filter on (`true`) or off (`false`) in this arm; `None`: as the base
-    /// scenario says.
-    pub estimator: Option<bool>,
-    /// The planned policies' bytes, read once (tether, satellite).
-    pub tether: Option<Vec<u8>>,
-    pub satellite: Option<Vec<u8>>,
-}
-
-impl Arm {
-    /// The same arm with `gain` as its fixed gain (what `campaign tune` flies).
-    pub fn with_fixed_gain(&self, gain: FixedGain) -> Arm {
-        let mut a = self.clone();
-        a.plan.fixed_gain = Some(gain);
-        a
-    }
-
-    /// What each level flies, by hash (the same on every machine, for `campaign.json`):
-    /// `{"tether": "b0123337" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
-    pub fn flies(&self) -> serde_json::Value {
-        let slot = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
-            p.as_ref()
-                .map_or("none".to_string(), |p| format!("{:08x}", p.hash))
-        };
-        let mut v = serde_json::json!({
-            "tether": slot(&self.plan.tether),
-            "satellite": slot(&self.plan.satellite),
-        });
-        if let Some(g) = self.plan.fixed_gain {
-            v["fixed_gain"] = serde_json::json!({"kp": g.kp, "kd": g.kd});
-        }
-        if let Some(on) = self.estimator {
-            v["estimator"] = serde_json::json!(on);
-        }
-        v
-    }
-}
-
-/// The keys an arm may have.
-const ARM_KEYS: &str =
-    "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain or estimator";
-
-/// An arm's table as the spec writes it, each key checked for its type.
-#[derive(Debug, Default)]
-struct RawArm {
-    pd_only: bool,
-    tether_policy: Option<String>,
-    satellite_policy: Option<String>,
-    policy_dir: Option<String>,
-    fixed_gain: Option<FixedGain>,
-    estimator: Option<bool>,
-}
-
-fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> {
-    let key = |k: &str| format!("arms.{name}.{k}");
-    let Value::Table(t) = v else {
-        return Err(invalid(
-            &format!("arms.{name}"),
-            format!(
-                "= {v} is not an arm: write a table, e.g. {name} = {{ pd_only = true }} or \
-                 {name} = {{ tether_policy = \"default\", satellite_policy = \"none\" }}"
-            ),
-        ));
-    };
-    let mut arm = RawArm::default();
-    let text = |k: &str, x: &Value, what: &str| -> Result<String, CampaignError> {
-        match x {
-            Value::String(s) if !s.is_empty() => Ok(s.clone()),
-            other => Err(invalid(
-                &key(k),
-                format!("= {other} is not allowed: must be {what}"),
-            )),
-        }
-    };
-    for (k, x) in t {
-        match k.as_str() {
-            "pd_only" => {
-                arm.pd_only = x.as_bool().ok_or_else(|| {
-                    invalid(
-                        &key(k),
-                        format!("= {x} is not allowed: must be true or false"),
-                    )
-                })?
-            }
-            "tether_policy" | "satellite_policy" => {
-                let level = if k == "tether_policy" {
-                    "reels"
-                } else {
-                    "thrusters"
-                };
-                let s = text(
-                    k,
-                    x,
-                    &format!(
-                        "\"default\" (the shipped policy), \"none\" (PD alone on the {level}) \
-                         or a policy file"
-                    ),
-                )?;
-                if k == "tether_policy" {
-                    arm.tether_policy = Some(s);
-                } else {
-                    arm.satellite_policy = Some(s);
-                }
-            }
-            "policy_dir" => {
-                arm.policy_dir = Some(text(
-                    k,
-                    x,
-                    "a folder of tether.policy and satellite.policy",
-                )?)
-            }
-            "fixed_gain" => arm.fixed_gain = Some(parse_fixed_gain(&key(k), x)?),
-            "estimator" => {
-                arm.estimator = Some(x.as_bool().ok_or_else(|| {
-                    invalid(
-                        &key(k),
-                        format!(
-                            "= {x} is not allowed: must be true (fly the navigation filter, with \
-                             the base scenario's [estimator] settings) or false (fly the \
-                             measurement)"
-                        ),
-                    )
-                })?)
-            }
-            _ => {
-                return Err(invalid(
-                    &key(k),
-                    format!("is not a key of an arm: use {ARM_KEYS}"),
-                ))
-            }
-        }
-    }
-    Ok(arm)
-}
-
-/// `{ kp = .., kd = .. }` at `key`.
-fn parse_fixed_gain(key: &str, v: &Value) -> Result<FixedGain, CampaignError> {
-    let example = "e.g. { kp = 10.0, kd = 4.0 } (kp [s^-2], kd [s^-1])";
-    let Value::Table(t) = v else {
-        return Err(invalid(
-            key,
-            format!("= {v} is not allowed: must be a table, {example}"),
-        ));
-    };
-    let (mut kp, mut kd) = (None, None);
-    for (k, x) in t {
-        let slot = match k.as_str() {
-            "kp" => &mut kp,
-            "kd" => &mut kd,
-            _ => {
-                return Err(invalid(
-                    &format!("{key}.{k}"),
-                    "is not a key of a fixed gain: use kp [s^-2] and kd [s^-1]",
-                ))
-            }
-        };
-        let n = match x {
-            Value::Float(f) => *f,
-            Value::Integer(i) => *i as f64,
-            other => {
-                return Err(invalid(
-                    &format!("{key}.{k}"),
-                    format!("= {other} is not allowed: must be a number"),
-                ))
-            }
-        };
-        *slot = Some(n);
-    }
-    let (Some(kp), Some(kd)) = (kp, kd) else {
-        return Err(invalid(
-            key,
-            format!("= {v} needs both kp and kd, {example}"),
-        ));
-    };
-    FixedGain::checked(kp, kd).map_err(|e| {
-        invalid(
-            &format!("{key}.{}", e.name),
-            format!("= {} is not allowed: {}", e.value, e.allowed()),
-        )
-    })
-}
-
 /// A checked campaign spec.
 #[derive(Debug, Clone)]
 pub struct Spec {
@@ -392,7 +196,7 @@ fn stream_seed(seed: u64, index: u64, key: &str) -> u64 {
     z
 }
 
-fn invalid(key: &str, what: impl std::fmt::Display) -> CampaignError {
+pub(super) fn invalid(key: &str, what: impl std::fmt::Display) -> CampaignError {
     CampaignError::Spec {
         key: key.to_string(),
         message: what.to_string(),
