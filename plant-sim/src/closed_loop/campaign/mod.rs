@@ -9,6 +9,7 @@
 //!   `samples.jsonl`, the same for one run and a merge of its shards.
 //! - [`plots`]: `report.md` with the arms' Pareto plot and dominance verdict (median position
 //!   error against median ISV), CDF plots of the main figures and the worst figure's scatter.
+//! - [`pareto`]: the Pareto plots of the arms and of `campaign tune`.
 //! - [`tune`]: `campaign tune`, the fixed gain picked on a spec's samples by a written rule.
 use std::fmt;
 use std::io::IsTerminal;
@@ -21,6 +22,7 @@ use serde_json::{json, Map, Value};
 
 pub mod arm;
 pub mod fly;
+pub mod pareto;
 pub mod plots;
 pub mod spec;
 pub mod summary;

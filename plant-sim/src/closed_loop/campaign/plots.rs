@@ -8,21 +8,22 @@ use std::sync::Once;
 use plotters::prelude::*;
 use serde_json::Value;
 
+use super::pareto::{pareto_plot, ParetoPoint};
 use super::summary::{arm_names, column, param_columns, MAIN_FIGURES, PARETO_FIGURES};
 
-type DynErr = Box<dyn std::error::Error>;
+pub(super) type DynErr = Box<dyn std::error::Error>;
 
-const FONT: &str = "sans-serif";
+pub(super) const FONT: &str = "sans-serif";
 static FONT_BYTES: &[u8] = include_bytes!("../../../../assets/DejaVuSansMono.ttf");
 
-fn register_font() {
+pub(super) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
     });
 }
 
-const COLORS: [RGBColor; 8] = [
+pub(super) const COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -33,7 +34,7 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-fn unit_of(figure: &str) -> &'static str {
+pub(super) fn unit_of(figure: &str) -> &'static str {
     match figure {
         f if f.starts_with("position_error") || f.starts_with("tether_length") => "m",
         f if f.starts_with("velocity_error") || f.starts_with("reel_speed") => "m/s",
@@ -46,7 +47,7 @@ fn unit_of(figure: &str) -> &'static str {
 }
 
 /// The range of positive finite values, for a log axis; None when there are none.
-fn positive_range(cols: &[Vec<f64>]) -> Option<(f64, f64)> {
+pub(super) fn positive_range(cols: &[Vec<f64>]) -> Option<(f64, f64)> {
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     for v in cols.iter().flatten().filter(|v| v.is_finite() && **v > 0.0) {
@@ -164,187 +165,6 @@ fn scatter_plot(
         .border_style(BLACK)
         .position(SeriesLabelPosition::LowerRight)
         .draw()?;
-    root.present()?;
-    Ok(true)
-}
-
-/// One point of a Pareto plot: a name, (p5, p50, p95) on x and on y, and whether another
-/// point dominates it.
-pub struct ParetoPoint {
-    pub name: String,
-    pub x: [f64; 3],
-    pub y: [f64; 3],
-    pub dominated: bool,
-}
-
-/// An axis range over the finite positive values, and whether a log scale helps (they span
-/// more than a factor 10).
-fn axis_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64, bool)> {
-    let (lo, hi) = v
-        .filter(|x| x.is_finite() && *x > 0.0)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-            (a.min(x), b.max(x))
-        });
-    if lo > hi || lo.is_nan() {
-        return None;
-    }
-    let log = hi / lo > 10.0;
-    Some(if log {
-        (lo / 1.5, hi * 1.5, true)
-    } else {
-        let pad = 0.08 * (hi - lo).max(0.05 * hi);
-        ((lo - pad).max(0.0), hi + pad, false)
-    })
-}
-
-/// Binds `$e` to the marker of point `$i` of `$n` at `$at` and evaluates `$body`: a shape by
-/// `$i % 4`, earlier points larger (so a later point on top of one leaves a visible ring),
-/// filled unless `$hollow`.
-macro_rules! with_marker {
-    ($at:expr, $i:expr, $n:expr, $color:expr, $hollow:expr, |$e:ident| $body:expr) => {{
-        let size = 6 + 2 * ($n - 1 - $i) as i32;
-        let style = if $hollow {
-            $color.stroke_width(2)
-        } else {
-            $color.filled()
-        };
-        match $i % 4 {
-            0 => {
-                let $e = EmptyElement::at($at) + Circle::new((0, 0), size, style);
-                $body
-            }
-            1 => {
-                let $e = EmptyElement::at($at)
-                    + Rectangle::new([(-size, -size), (size, size)], style);
-                $body
-            }
-            2 => {
-                let $e = EmptyElement::at($at) + TriangleMarker::new((0, 0), size + 2, style);
-                $body
-            }
-            _ => {
-                let d = size + 2;
-                let corners = vec![(0, -d), (d, 0), (0, d), (-d, 0), (0, -d)];
-                if $hollow {
-                    let $e = EmptyElement::at($at) + PathElement::new(corners, style);
-                    $body
-                } else {
-                    let $e = EmptyElement::at($at) + Polygon::new(corners, style);
-                    $body
-                }
-            }
-        }
-    }};
-}
-
-/// The Pareto plot: each point at its medians with p5-p95 whiskers on both axes, a distinct
-/// colour, marker and size per point (a later point is drawn smaller on top, so coinciding
-/// points stay visible), filled when nothing dominates it and hollow when something does,
-/// its name beside it and in a legend panel to the right; log axes where the values span more
-/// than a factor 10. Returns false (nothing drawn) without a positive value.
-pub fn pareto_plot(
-    path: &Path,
-    title: &str,
-    (x_name, x_unit): (&str, &str),
-    (y_name, y_unit): (&str, &str),
-    points: &[ParetoPoint],
-) -> Result<bool, DynErr> {
-    register_font();
-    let (Some((x0, x1, xlog)), Some((y0, y1, ylog))) = (
-        axis_range(points.iter().flat_map(|p| p.x)),
-        axis_range(points.iter().flat_map(|p| p.y)),
-    ) else {
-        return Ok(false);
-    };
-    let root = BitMapBackend::new(path, (1100, 640)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (plot, side) = root.split_horizontally(820);
-    let scale = |log: bool| if log { " (log)" } else { "" };
-    let x_desc = format!("median {x_name} [{x_unit}]{}, whiskers p5-p95", scale(xlog));
-    let y_desc = format!("median {y_name} [{y_unit}]{}, whiskers p5-p95", scale(ylog));
-    let n = points.len();
-    macro_rules! draw {
-        ($chart:expr) => {{
-            let mut chart = $chart;
-            chart
-                .configure_mesh()
-                .x_desc(x_desc.as_str())
-                .y_desc(y_desc.as_str())
-                .label_style((FONT, 12))
-                .draw()?;
-            for (i, p) in points.iter().enumerate() {
-                let color = COLORS[i % COLORS.len()];
-                let ok = |v: f64| v.is_finite() && v > 0.0;
-                let (mx, my) = (p.x[1], p.y[1]);
-                if !(ok(mx) && ok(my)) {
-                    continue;
-                }
-                let line = color.stroke_width(2);
-                if ok(p.x[0]) && ok(p.x[2]) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(p.x[0], my), (p.x[2], my)],
-                        line,
-                    )))?;
-                }
-                if ok(p.y[0]) && ok(p.y[2]) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(mx, p.y[0]), (mx, p.y[2])],
-                        line,
-                    )))?;
-                }
-                with_marker!((mx, my), i, n, color, p.dominated, |e| {
-                    chart.draw_series(std::iter::once(e))?;
-                });
-                // The name beside the point, staggered so that neighbours do not overwrite.
-                let dy = -22 + 15 * (i % 4) as i32;
-                chart.draw_series(std::iter::once(
-                    EmptyElement::at((mx, my))
-                        + Text::new(
-                            p.name.clone(),
-                            (14, dy),
-                            (FONT, 14).into_font().color(&color),
-                        ),
-                ))?;
-            }
-        }};
-    }
-    let mut builder = ChartBuilder::on(&plot);
-    builder
-        .caption(title, (FONT, 18))
-        .margin(16)
-        .x_label_area_size(44)
-        .y_label_area_size(64);
-    match (xlog, ylog) {
-        (true, true) => {
-            draw!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?)
-        }
-        (true, false) => draw!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?),
-        (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?),
-        (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1)?),
-    }
-    // The legend: each point's marker and name; hollow = dominated.
-    side.draw(&Text::new("arms", (10, 40), (FONT, 15)))?;
-    for (i, p) in points.iter().enumerate() {
-        let y = 75 + 30 * i as i32;
-        let color = COLORS[i % COLORS.len()];
-        with_marker!((20, y), i, n, color, p.dominated, |e| side.draw(&e)?);
-        side.draw(&Text::new(
-            format!(
-                "{}{}",
-                p.name,
-                if p.dominated { " (dominated)" } else { "" }
-            ),
-            (44, y - 7),
-            (FONT, 14).into_font().color(&color),
-        ))?;
-    }
-    let y = 75 + 30 * n as i32 + 10;
-    side.draw(&Text::new("filled: on the front", (10, y), (FONT, 12)))?;
-    side.draw(&Text::new(
-        "hollow: dominated on both medians",
-        (10, y + 18),
-        (FONT, 12),
-    ))?;
     root.present()?;
     Ok(true)
 }
@@ -571,173 +391,4 @@ fn pareto_section(
         writeln!(md, "\n![Pareto](pareto.png)")?;
     }
     Ok(())
-}
-
-/// What `campaign tune`'s plot shows.
-pub struct TunePlot {
-    /// Every gain flown: the gain, its (median position error, median ISV), whether stable.
-    pub gains: Vec<(crate::closed_loop::control::FixedGain, [f64; 2], bool)>,
-    /// Indices into `gains` of the front (nothing flown better on both medians), by rising
-    /// position error.
-    pub front: Vec<usize>,
-    /// The gain the rule picked and its spread over the samples.
-    pub pick: (crate::closed_loop::control::FixedGain, super::tune::Spread),
-    /// The spec's arms on the same samples.
-    pub arms: Vec<(String, super::tune::Spread)>,
-    /// The median position target [m].
-    pub target_m: f64,
-}
-
-/// `campaign tune`'s plot: every gain flown as a small grey point (a cross when past the
-/// sampled loop's stability limit), the front joined by a line, the target as a dashed
-/// vertical line, the pick and the spec's arms at their medians with p5-p95 whiskers (as in
-/// the campaign's Pareto plot). Returns false (nothing drawn) without a positive value.
-pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
-    register_font();
-    let xs = t
-        .gains
-        .iter()
-        .map(|g| g.1[0])
-        .chain(t.arms.iter().flat_map(|a| a.1.position))
-        .chain(t.pick.1.position)
-        .chain(std::iter::once(t.target_m));
-    let ys = t
-        .gains
-        .iter()
-        .map(|g| g.1[1])
-        .chain(t.arms.iter().flat_map(|a| a.1.isv))
-        .chain(t.pick.1.isv);
-    let (Some((x0, x1, xlog)), Some((y0, y1, ylog))) = (axis_range(xs), axis_range(ys)) else {
-        return Ok(false);
-    };
-    let root = BitMapBackend::new(path, (1100, 640)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (plot, side) = root.split_horizontally(820);
-    let scale = |log: bool| if log { " (log)" } else { "" };
-    let x_desc = format!("median position error, t >= settle [m]{}", scale(xlog));
-    let y_desc = format!("median ISV (Eq. 63) [m^2/s^3]{}", scale(ylog));
-    let ok = |v: f64| v.is_finite() && v > 0.0;
-    let in_range = |x: f64, y: f64| ok(x) && ok(y) && x <= x1 && y <= y1;
-    let pick_name = format!("pick kp {} kd {}", t.pick.0.kp, t.pick.0.kd);
-    let named: Vec<(String, super::tune::Spread)> = std::iter::once((pick_name, t.pick.1))
-        .chain(t.arms.iter().cloned())
-        .collect();
-    let n = named.len();
-    macro_rules! draw {
-        ($chart:expr) => {{
-            let mut chart = $chart;
-            chart
-                .configure_mesh()
-                .x_desc(x_desc.as_str())
-                .y_desc(y_desc.as_str())
-                .label_style((FONT, 12))
-                .draw()?;
-            let grey = RGBColor(150, 150, 150);
-            for (_, m, stable) in &t.gains {
-                if !in_range(m[0], m[1]) {
-                    continue;
-                }
-                if *stable {
-                    chart.draw_series(std::iter::once(Circle::new(
-                        (m[0], m[1]),
-                        3,
-                        grey.filled(),
-                    )))?;
-                } else {
-                    chart.draw_series(std::iter::once(Cross::new(
-                        (m[0], m[1]),
-                        4,
-                        grey.stroke_width(1),
-                    )))?;
-                }
-            }
-            let front: Vec<(f64, f64)> = t
-                .front
-                .iter()
-                .map(|&i| (t.gains[i].1[0], t.gains[i].1[1]))
-                .filter(|&(x, y)| in_range(x, y))
-                .collect();
-            chart.draw_series(std::iter::once(PathElement::new(
-                front,
-                BLACK.stroke_width(1),
-            )))?;
-            chart.draw_series(DashedLineSeries::new(
-                vec![(t.target_m, y0), (t.target_m, y1)],
-                6,
-                4,
-                BLACK.stroke_width(1),
-            ))?;
-            for (i, (name, s)) in named.iter().enumerate() {
-                let color = COLORS[i % COLORS.len()];
-                let (mx, my) = (s.position[1], s.isv[1]);
-                if !in_range(mx, my) {
-                    continue;
-                }
-                let line = color.stroke_width(2);
-                if ok(s.position[0]) && ok(s.position[2]) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(s.position[0], my), (s.position[2].min(x1), my)],
-                        line,
-                    )))?;
-                }
-                if ok(s.isv[0]) && ok(s.isv[2]) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(mx, s.isv[0]), (mx, s.isv[2].min(y1))],
-                        line,
-                    )))?;
-                }
-                with_marker!((mx, my), i, n, color, false, |e| {
-                    chart.draw_series(std::iter::once(e))?;
-                });
-                let dy = -22 + 15 * (i % 4) as i32;
-                chart.draw_series(std::iter::once(
-                    EmptyElement::at((mx, my))
-                        + Text::new(name.clone(), (14, dy), (FONT, 14).into_font().color(&color)),
-                ))?;
-            }
-        }};
-    }
-    let mut builder = ChartBuilder::on(&plot);
-    builder
-        .caption("Fixed gains flown over the samples", (FONT, 18))
-        .margin(16)
-        .x_label_area_size(44)
-        .y_label_area_size(64);
-    match (xlog, ylog) {
-        (true, true) => {
-            draw!(builder.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?)
-        }
-        (true, false) => draw!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?),
-        (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?),
-        (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1)?),
-    }
-    side.draw(&Text::new("medians, p5-p95 whiskers", (10, 40), (FONT, 15)))?;
-    for (i, (name, _)) in named.iter().enumerate() {
-        let y = 75 + 30 * i as i32;
-        let color = COLORS[i % COLORS.len()];
-        with_marker!((20, y), i, n, color, false, |e| side.draw(&e)?);
-        side.draw(&Text::new(
-            name.clone(),
-            (44, y - 7),
-            (FONT, 14).into_font().color(&color),
-        ))?;
-    }
-    let y = 75 + 30 * n as i32 + 10;
-    for (k, line) in [
-        "grey dot: a gain flown".to_string(),
-        "grey cross: past the stability limit".into(),
-        "black line: the gains' front".into(),
-        format!("dashed: the target {:.3e} m", t.target_m),
-    ]
-    .iter()
-    .enumerate()
-    {
-        side.draw(&Text::new(
-            line.as_str(),
-            (10, y + 18 * k as i32),
-            (FONT, 12),
-        ))?;
-    }
-    root.present()?;
-    Ok(true)
 }

@@ -10,7 +10,7 @@ use std::time::Instant;
 use serde_json::{json, Map, Value};
 
 use super::fly::fly;
-use super::plots::{tune_plot, TunePlot};
+use super::pareto::{tune_plot, TunePlot};
 use super::summary::dominates;
 use super::{io_err, parallel, CampaignError, Spec};
 use crate::closed_loop::control::FixedGain;
