@@ -7,7 +7,7 @@ use msgs::policy::Law;
 use plant_sim::closed_loop::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
-use crate::env::{EnvConfig, LevelKind};
+use crate::env::{EnvConfig, LevelKind, Normalisation};
 use crate::sac::{SacConfig, LOG_STD_MAX, LOG_STD_MIN};
 
 /// What the warm-up steps (before the first update) act with.
@@ -36,6 +36,15 @@ pub enum Selection {
     /// best by the paper's objective among those no worse than the baseline on the reported
     /// error; an evaluation above that bound ranks below every one within it (by its error).
     RewardNoWorse,
+    /// Longest survival, then the lowest `max(e / e_0, ISV / ISV_0)`: e the reported error
+    /// (the campaign's position error at the satellite level), ISV Eq. (63)'s, `_0` the first
+    /// evaluation's. The figures a campaign ranks, not the reward: an evaluation better than
+    /// the first on both scores below 1, and the kept one is the evaluation that improves on
+    /// the first by the largest common factor. With a residual actor started at a chosen gain
+    /// (`env.satellite_initial_gains`) the first evaluation is that gain's, so the kept policy
+    /// is that gain unless a later actor beats it on both figures (or on one, by more than it
+    /// loses on the other).
+    Front,
 }
 
 /// Training across dispersions (`--dispersion`, trainer/README.md): the campaign spec whose
@@ -411,6 +420,22 @@ impl RunConfig {
         if self.env.episode_steps == 0 {
             return bad("env.episode_steps", "0".into(), "must be > 0");
         }
+        self.validate_satellite_gains()?;
+        let w = &self.env.rewards;
+        if !(w.thrust_charge >= 0.0 && w.thrust_charge.is_finite()) {
+            return bad(
+                "env.rewards.thrust_charge",
+                w.thrust_charge.to_string(),
+                "must be finite and >= 0 (0 turns the peak-thrust charge off; e.g. 1.0)",
+            );
+        }
+        if !(0.0..1.0).contains(&w.thrust_free) {
+            return bad(
+                "env.rewards.thrust_free",
+                w.thrust_free.to_string(),
+                "must be a share of the thrust limit in [0, 1) (e.g. 0.75: charged above 0.75 m/s^2)",
+            );
+        }
         if let Some(d) = &self.dispersion {
             if d.spec.is_empty() {
                 return bad(
@@ -443,6 +468,100 @@ impl RunConfig {
             ));
         }
         Ok(())
+    }
+
+    /// `env.satellite_gain_max` and `env.satellite_initial_gains`: the gains law, a satellite
+    /// agent, finite gains, bounds > 0 and initial gains strictly inside them.
+    fn validate_satellite_gains(&self) -> Result<(), RunError> {
+        let (max, init) = (
+            self.env.satellite_gain_max,
+            self.env.satellite_initial_gains,
+        );
+        for (key, g) in [
+            ("env.satellite_gain_max", max),
+            ("env.satellite_initial_gains", init),
+        ] {
+            let Some(g) = g else { continue };
+            let shown = format!("{{ kp = {}, kd = {} }}", g.kp, g.kd);
+            let fail = |what: String| Err(RunError::Config(format!("`{key}` = {shown} {what}")));
+            if self.env.law != Law::Gains {
+                return fail(
+                    "needs the gains law (`env.law = \"gains\"`): the direct law's outputs are \
+                     thrusts, not gains"
+                        .into(),
+                );
+            }
+            if self.level == LevelKind::Tether {
+                return fail("applies to the satellite and central levels, not the tether".into());
+            }
+            if !(g.kp.is_finite() && g.kd.is_finite() && g.kp >= 0.0 && g.kd >= 0.0) {
+                return fail("must be finite gains >= 0 [kp in s^-2, kd in s^-1]".into());
+            }
+        }
+        if let Some(g) = max {
+            // The flight format's intervals (`msgs::policy::Law::bound_interval`): a policy
+            // declaring more would be refused by every loader, the trainer's evaluation too.
+            let (_, kp_top) = Law::Gains.bound_interval(msgs::policy::Role::Satellite, 0);
+            let (_, kd_top) = Law::Gains.bound_interval(msgs::policy::Role::Satellite, 1);
+            if !(g.kp > 0.0 && g.kd > 0.0 && g.kp <= kp_top as f64 && g.kd <= kd_top as f64) {
+                return Err(RunError::Config(format!(
+                    "`env.satellite_gain_max` = {{ kp = {}, kd = {} }} must be in (0, {kp_top}] \
+                     s^-2 and (0, {kd_top}] s^-1 (the lower bounds are 0; the flight format \
+                     refuses larger gain bounds, docs/policy-format.md)",
+                    g.kp, g.kd
+                )));
+            }
+        }
+        if let Some(g) = init {
+            let b = self.satellite_gain_bounds();
+            let (kp_max, kd_max) = (b.max[0] as f64, b.max[1] as f64);
+            if !(g.kp > 0.0 && g.kp < kp_max && g.kd > 0.0 && g.kd < kd_max) {
+                return Err(RunError::Config(format!(
+                    "`env.satellite_initial_gains` = {{ kp = {}, kd = {} }} must lie strictly \
+                     inside the gain bounds (0, {kp_max}) s^-2 and (0, {kd_max}) s^-1 (raise \
+                     `env.satellite_gain_max`, or choose a gain inside)",
+                    g.kp, g.kd
+                )));
+            }
+            if !self.sac.near_zero_init {
+                return Err(RunError::Config(
+                    "`env.satellite_initial_gains` needs `sac.near_zero_init = true` (the \
+                     initial gains are the near-zero actor's mean)"
+                        .into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The satellite gain bounds the run trains in (and its policy declares).
+    fn satellite_gain_bounds(&self) -> controller::core::normalise::ActionBounds<6> {
+        Normalisation::for_config(&Scenario::default(), &self.env).satellite_act
+    }
+
+    /// The SAC settings the run's agent starts from: `sac` with `sac.init_action`'s satellite
+    /// shares set by `env.satellite_initial_gains` when it is given (normalised within the
+    /// run's gain bounds).
+    pub fn sac_config(&self) -> crate::sac::SacConfig {
+        let mut sac = self.sac.clone();
+        if let Some(g) = self.env.satellite_initial_gains {
+            let b = self.satellite_gain_bounds();
+            let share: Vec<f64> = g
+                .per_output()
+                .iter()
+                .zip(b.min.iter().zip(&b.max))
+                .map(|(v, (lo, hi))| (v - *lo as f64) / (*hi as f64 - *lo as f64))
+                .collect();
+            let offset = match self.level {
+                LevelKind::Central => LevelKind::Tether.act_dim(),
+                _ => 0,
+            };
+            if sac.init_action.len() != self.level.act_dim() {
+                sac.init_action = vec![0.5; self.level.act_dim()];
+            }
+            sac.init_action[offset..offset + share.len()].copy_from_slice(&share);
+        }
+        sac
     }
 
     pub fn scenario(&self) -> Result<Scenario, RunError> {
@@ -570,5 +689,66 @@ mod tests {
         };
         let e = bad.validate().unwrap_err().to_string();
         assert!(e.contains("env.early_fraction"), "{e}");
+    }
+
+    /// The satellite gain bounds and initial gains: absent, a saved config is the one of
+    /// before (no new keys); set, the initial gains become the actor's initial action within
+    /// the bounds; gains outside the bounds, under the direct law or on the tether level, and
+    /// a bad thrust charge, are refused by key.
+    #[test]
+    fn satellite_gain_bounds_and_initial_gains_are_set_and_checked_by_key() {
+        use crate::env::SatelliteGains;
+        let base = RunConfig {
+            tether_policy: "tether.policy".into(),
+            ..RunConfig::default_for(LevelKind::Satellite)
+        };
+        let text = toml::to_string(&base).unwrap();
+        for key in [
+            "satellite_gain_max",
+            "satellite_initial_gains",
+            "thrust_charge",
+            "thrust_free",
+        ] {
+            assert!(!text.contains(key), "{key} in the default config:\n{text}");
+        }
+        assert_eq!(base.sac_config(), base.sac);
+        let mut c = base.clone();
+        c.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 40.0 });
+        c.env.satellite_initial_gains = Some(SatelliteGains { kp: 10.0, kd: 30.0 });
+        c.validate().unwrap();
+        let a = c.sac_config().init_action;
+        let want = [1.0 / 3.0, 0.75, 1.0 / 3.0, 0.75, 1.0 / 3.0, 0.75];
+        assert!(
+            a.iter().zip(want).all(|(x, w)| (x - w).abs() < 1e-12),
+            "{a:?}"
+        );
+        let back: RunConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        assert_eq!(back, c);
+        let refused = |c: &RunConfig, key: &str| {
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains(key), "{key}: {e}");
+        };
+        // kd 30 is outside the default bounds (kd <= 20 s^-1).
+        let mut d = c.clone();
+        d.env.satellite_gain_max = None;
+        refused(&d, "env.satellite_initial_gains");
+        let mut d = c.clone();
+        d.env.law = Law::Direct;
+        refused(&d, "env.satellite_gain_max");
+        let mut d = c.clone();
+        d.env.satellite_gain_max = Some(SatelliteGains { kp: 0.0, kd: 40.0 });
+        refused(&d, "env.satellite_gain_max");
+        // Past the flight format's kd 40 s^-1: no loader would take the policy.
+        d.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 50.0 });
+        refused(&d, "docs/policy-format.md");
+        let mut d = c.clone();
+        d.env.rewards.thrust_charge = -1.0;
+        refused(&d, "env.rewards.thrust_charge");
+        let mut d = c.clone();
+        d.env.rewards.thrust_free = 1.0;
+        refused(&d, "env.rewards.thrust_free");
+        let mut t = RunConfig::default_for(LevelKind::Tether);
+        t.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 50.0 });
+        refused(&t, "env.satellite_gain_max");
     }
 }

@@ -74,6 +74,20 @@ impl EvalRow {
                     survival - self.capped_error() * 1e3
                 }
             }
+            // Ratios to a surviving first evaluation are finite and positive; 1e6 per step
+            // survived dominates them. A failed run's infinite figures are capped.
+            Selection::Front => {
+                let ratio = |v: f64, v0: f64| {
+                    if v.is_finite() && v0 > 0.0 && v0.is_finite() {
+                        (v / v0).min(1e3)
+                    } else {
+                        1e3
+                    }
+                };
+                let worst = ratio(self.capped_error(), first.capped_error())
+                    .max(ratio(self.isv, first.isv));
+                self.length as f64 * 1e6 - worst
+            }
         }
     }
 
@@ -194,5 +208,30 @@ mod tests {
             row(10_000, -9e4, 0.5),
         ];
         assert_eq!(EvalRow::best_of(&rows, sel, 0.05).unwrap().length, 10_000);
+    }
+
+    /// `front` keeps the evaluation that beats the first on both position error and ISV by
+    /// the largest common factor, whatever the rewards; an evaluation better on one figure and
+    /// worse on the other by more loses to the first; survival still comes first.
+    #[test]
+    fn front_selection_ranks_on_position_error_and_isv_not_reward() {
+        let fig = |length: u64, reward: f64, err: f64, isv: f64| EvalRow {
+            isv,
+            ..row(length, reward, err)
+        };
+        let start = fig(10_000, -5000.0, 0.004, 3.15);
+        let both = fig(10_000, -6000.0, 0.0036, 3.10); // 0.9x error, 0.987x ISV
+        let best_reward = fig(10_000, -3000.0, 0.0030, 3.30); // stiffer: dearer ISV
+        let more_on_both = fig(10_000, -7000.0, 0.0038, 3.12); // 0.95x, 0.994x
+        let died = fig(9_000, -100.0, f64::INFINITY, f64::INFINITY);
+        let sel = Selection::Front;
+        let rows = [start, best_reward, more_on_both, both, died];
+        assert_eq!(*EvalRow::best_of(&rows, sel, 0.0).unwrap(), both);
+        // Nothing better on both: the first evaluation stays.
+        let rows = [start, best_reward, died];
+        assert_eq!(*EvalRow::best_of(&rows, sel, 0.0).unwrap(), start);
+        // The survivor wins over every failed run.
+        let rows = [died, fig(10_000, -9e4, 0.5, 40.0)];
+        assert_eq!(EvalRow::best_of(&rows, sel, 0.0).unwrap().length, 10_000);
     }
 }

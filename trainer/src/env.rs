@@ -87,7 +87,8 @@ pub enum ObsMode {
     Raw,
 }
 
-/// Table 2's reward weights [a1, a2, a3, a4, b1, b2, b3].
+/// Table 2's reward weights [a1, a2, a3, a4, b1, b2, b3], and the weight and free share of
+/// the peak-thrust charge (not in the paper; off by default, see [`thrust_charge`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardWeights {
@@ -98,6 +99,25 @@ pub struct RewardWeights {
     pub b1: f64,
     pub b2: f64,
     pub b3: f64,
+    /// Weight c of the charge on each total thrust component above `thrust_free` of the
+    /// thrust limit (satellite and central levels). 0 (the default, not written to a saved
+    /// config) leaves the paper's reward.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub thrust_charge: f64,
+    /// The share f of the thrust limit (1 m/s^2) a component may reach before it is charged.
+    #[serde(skip_serializing_if = "is_default_free")]
+    pub thrust_free: f64,
+}
+
+/// The default `thrust_free`: three quarters of the thrust limit.
+pub const DEFAULT_THRUST_FREE: f64 = 0.75;
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_default_free(v: &f64) -> bool {
+    *v == DEFAULT_THRUST_FREE
 }
 
 impl Default for RewardWeights {
@@ -110,7 +130,25 @@ impl Default for RewardWeights {
             b1: 1.0,
             b2: 1.5,
             b3: 100.0,
+            thrust_charge: 0.0,
+            thrust_free: DEFAULT_THRUST_FREE,
         }
+    }
+}
+
+/// The satellite gains' upper bounds of the gains law [s^-2, s^-1], the same for every
+/// satellite (`[env] satellite_gain_max = { kp = 30.0, kd = 40.0 }`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SatelliteGains {
+    pub kp: f64,
+    pub kd: f64,
+}
+
+impl SatelliteGains {
+    /// The six outputs `[kp, kd]` per satellite.
+    pub fn per_output(&self) -> [f64; SATELLITE_ACT_DIM] {
+        [self.kp, self.kd, self.kp, self.kd, self.kp, self.kd]
     }
 }
 
@@ -145,6 +183,18 @@ pub struct EnvConfig {
     /// `direct` (the paper's: the outputs are nu_l / u_l) or `gains` (a gain-scheduled
     /// residual: gains on the tracking error, applied every control period).
     pub law: Law,
+    /// Under the gains law, the satellite gains' upper bounds (the lower ones stay 0); the
+    /// exported policy declares them. Absent (the default, not written to a saved config):
+    /// `controller::core::law::SATELLITE_GAIN_BOUNDS` (kp 60 s^-2, kd 20 s^-1). Whatever the
+    /// bounds, the controller clamps the learned thrust to +-1 m/s^2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub satellite_gain_max: Option<SatelliteGains>,
+    /// Under the gains law, the satellite agent's initial gains (the mean of its near-zero
+    /// start, `sac.near_zero_init`), e.g. a point of the fixed-gain front; they set
+    /// `sac.init_action`'s satellite shares within the bounds. Absent: `sac.init_action` as
+    /// given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub satellite_initial_gains: Option<SatelliteGains>,
 }
 
 impl Default for EnvConfig {
@@ -162,6 +212,8 @@ impl Default for EnvConfig {
             early_window: 10.0,
             action_repeat: 1,
             law: Law::Direct,
+            satellite_gain_max: None,
+            satellite_initial_gains: None,
         }
     }
 }
@@ -204,6 +256,17 @@ impl Normalisation {
             tether_act: law::tether_action_bounds(law),
             satellite_act: law::satellite_action_bounds(law),
         }
+    }
+
+    /// [`Self::for_scenario`] with the satellite gain bounds of `config`
+    /// (`satellite_gain_max`, gains law only: [`crate::config::RunConfig::validate`] refuses
+    /// it under the direct law).
+    pub fn for_config(s: &Scenario, config: &EnvConfig) -> Normalisation {
+        let mut n = Normalisation::for_scenario(s, config.law);
+        if let (Law::Gains, Some(g)) = (config.law, config.satellite_gain_max) {
+            n.satellite_act.max = g.per_output().map(|v| v as f32);
+        }
+        n
     }
 }
 
@@ -268,13 +331,32 @@ pub fn satellite_reward(w: &RewardWeights, s: &State, rf: &Reference, u: &[f64; 
         let x = s.tether_length(j) / dist.max(1e-9) - 1.0;
         dis += 1.0 / (1.0 + w.b3 * x * x);
     }
-    tracking + energy + dis
+    tracking + energy + dis + thrust_charge(w, u)
+}
+
+/// The peak-thrust charge (not in the paper; `thrust_charge` = 0 turns it off):
+/// `-c sum_k min(1, max(0, |u_k| - f u_max) / ((1 - f) u_max))` over the six total thrust
+/// components, with u_max the thrust limit ([`law::THRUST_LIMIT`], 1 m/s^2), c
+/// `thrust_charge` and f `thrust_free`. Nothing below f u_max, c per component at the limit
+/// (bounded by 6 c per period). What it charges is what a campaign ranks and Eqs. (16)-(19)
+/// miss: a stiff gain spending the whole thrust authority on the initial offset.
+pub fn thrust_charge(w: &RewardWeights, u: &[f64; 6]) -> f64 {
+    if w.thrust_charge == 0.0 {
+        return 0.0;
+    }
+    let free = w.thrust_free * law::THRUST_LIMIT;
+    let span = (1.0 - w.thrust_free) * law::THRUST_LIMIT;
+    let over: f64 = u
+        .iter()
+        .map(|v| ((v.abs() - free).max(0.0) / span).min(1.0))
+        .sum();
+    -w.thrust_charge * over
 }
 
 /// The worst reward one step can give at `level` (each term is bounded below).
 pub fn worst_reward(w: &RewardWeights, level: LevelKind) -> f64 {
     let tether = -(w.a1 + w.a2);
-    let sat = -(w.a3 + w.a4 + w.b1 + 3.0);
+    let sat = -(w.a3 + w.a4 + w.b1 + 3.0 + 6.0 * w.thrust_charge);
     match level {
         LevelKind::Tether => tether,
         LevelKind::Satellite => sat,
@@ -347,7 +429,7 @@ impl FormationEnv {
             controller.activate(AnyPolicy::Tether(m));
         }
         Ok(FormationEnv {
-            norm: Normalisation::for_scenario(&scenario, config.law),
+            norm: Normalisation::for_config(&scenario, &config),
             controller,
             sim: Simulation::new(scenario.clone()),
             sensors: Sensors::new(scenario.sensors),
@@ -784,6 +866,61 @@ mod tests {
         let s2 = State::new(3000, 30.0, rf2.as_state());
         assert!(
             satellite_reward(&w, &s2, &rf2, &[0.1; 6]) < satellite_reward(&w, &s2, &rf2, &[0.0; 6])
+        );
+    }
+
+    /// The peak-thrust charge: nothing at or below `thrust_free` of the limit, linear above
+    /// it, `thrust_charge` per component at the limit and no more beyond it, within the worst
+    /// reward; off (0) it leaves the paper's reward bit for bit.
+    #[test]
+    fn the_thrust_charge_charges_only_thrust_above_the_free_share() {
+        let rp = ReferenceParams::default();
+        let rf = Reference::at(30.0, &rp);
+        let s = State::new(3000, 30.0, rf.as_state());
+        let off = RewardWeights::default();
+        let on = RewardWeights {
+            thrust_charge: 2.0,
+            thrust_free: 0.5,
+            ..off
+        };
+        for u in [[0.0; 6], [0.3; 6], [0.9, -0.2, 1.0, 0.0, -1.5, 0.6]] {
+            assert_eq!(thrust_charge(&off, &u), 0.0);
+        }
+        assert_eq!(thrust_charge(&on, &[0.5, -0.5, 0.2, 0.0, -0.1, 0.4]), 0.0);
+        // 0.75 is half-way from 0.5 to the limit; -1.0 at the limit; 1.5 beyond it counts as 1.
+        let c = thrust_charge(&on, &[0.75, 0.0, -1.0, 0.0, 1.5, 0.0]);
+        assert!((c - -2.0 * (0.5 + 1.0 + 1.0)).abs() < 1e-12, "{c}");
+        let u = [0.9, -0.8, 0.2, 0.0, 0.7, 1.0];
+        let plain = satellite_reward(&off, &s, &rf, &u);
+        let charged = satellite_reward(&on, &s, &rf, &u);
+        assert!((charged - plain - thrust_charge(&on, &u)).abs() < 1e-12);
+        assert!(charged < plain);
+        let worst = satellite_reward(&on, &s, &rf, &[1e3; 6]);
+        assert!(worst >= worst_reward(&on, LevelKind::Satellite), "{worst}");
+        assert!(worst_reward(&on, LevelKind::Satellite) < worst_reward(&off, LevelKind::Satellite));
+    }
+
+    /// `satellite_gain_max` sets the gains law's satellite bounds (what the policy declares);
+    /// without it they are the law's defaults, and the direct law ignores it.
+    #[test]
+    fn the_satellite_gain_bounds_come_from_the_config() {
+        let sc = Scenario::default();
+        let mut c = EnvConfig {
+            law: Law::Gains,
+            ..EnvConfig::default()
+        };
+        assert_eq!(
+            Normalisation::for_config(&sc, &c).satellite_act,
+            law::SATELLITE_GAIN_BOUNDS
+        );
+        c.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 40.0 });
+        let b = Normalisation::for_config(&sc, &c).satellite_act;
+        assert_eq!(b.min, [0.0; 6]);
+        assert_eq!(b.max, [30.0, 40.0, 30.0, 40.0, 30.0, 40.0]);
+        // The middle of the range is half of each bound.
+        assert_eq!(
+            b.denormalise(&[0.5; 6]),
+            [15.0, 20.0, 15.0, 20.0, 15.0, 20.0]
         );
     }
 

@@ -74,7 +74,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
     io(out, fs::create_dir_all(out))?;
     let (od, ad) = (env.obs_dim(), env.act_dim());
     let mut rng = Rng::seeded(cfg.seed);
-    let mut sac = Sac::new(od, ad, cfg.sac.clone(), &mut rng)?;
+    let mut sac = Sac::new(od, ad, cfg.sac_config(), &mut rng)?;
     sac.set_threads(opts.threads.clone());
     let mut replay = Replay::new(od, ad, cfg.replay_capacity);
     let cfg_path = out.join("config.toml");

@@ -295,3 +295,49 @@ fn no_campaign_spec_can_draw_the_training_streams() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A satellite run with its own gain bounds and initial gains (`env.satellite_gain_max`,
+/// `env.satellite_initial_gains`), the peak-thrust charge and `selection = "front"` across a
+/// dispersion: the exported flight file declares the configured bounds, and the actor that
+/// has not moved yet flies the initial gains (kp 10 s^-2, kd 30 s^-1, above the default
+/// kd bound of 20) through the controller's own network.
+#[test]
+fn configured_satellite_gain_bounds_and_initial_gains_reach_the_flight_file() {
+    use trainer::env::SatelliteGains;
+    let dir = tmp("gains");
+    let spec = spec(&dir, "");
+    let mut cfg = dispersed(LevelKind::Satellite, &spec, 150);
+    // The actor never moves in this run: every evaluation is the initial one.
+    cfg.actor_delay = 10_000;
+    cfg.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 40.0 });
+    cfg.env.satellite_initial_gains = Some(SatelliteGains { kp: 10.0, kd: 30.0 });
+    cfg.env.rewards.thrust_charge = 1.0;
+    cfg.selection = trainer::run::Selection::Front;
+    let out = dir.join("run");
+    let s = train(&cfg, &out, &quiet()).unwrap();
+    assert!(!s.evals.is_empty());
+    let saved = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(
+        saved.contains("satellite_gain_max") && saved.contains("thrust_charge"),
+        "{saved}"
+    );
+    let file = dir.join("sat.policy");
+    trainer::export::export(&out.join("best.actor.json"), &file).unwrap();
+    let mut m = controller::core::policy::SatelliteMlp::boxed();
+    m.load_bytes(&std::fs::read(&file).unwrap()).unwrap();
+    let b = *m.action_bounds();
+    assert_eq!(b.min, [0.0; 6]);
+    assert_eq!(b.max, [30.0, 40.0, 30.0, 40.0, 30.0, 40.0]);
+    // The near-zero head's output varies by well under a percent over observations.
+    for obs in [[0.5f32; 36], [0.2; 36], [0.8; 36]] {
+        let g = b.denormalise(&m.forward(&obs));
+        for (i, v) in g.iter().enumerate() {
+            let want = if i % 2 == 0 { 10.0 } else { 30.0 };
+            assert!(
+                (v - want).abs() < 0.02 * want,
+                "output {i}: {v} against {want}"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
