@@ -429,6 +429,14 @@ impl RunConfig {
                 "must be finite and >= 0 (0 turns the peak-thrust charge off; e.g. 1.0)",
             );
         }
+        if !(w.tracking_after >= 0.0 && w.tracking_after.is_finite()) {
+            return bad(
+                "env.rewards.tracking_after",
+                w.tracking_after.to_string(),
+                "must be finite and >= 0 [s from the episode's start] (0: every period; e.g. \
+                 10.0, the deployment's settle_time)",
+            );
+        }
         if !(0.0..1.0).contains(&w.thrust_free) {
             return bad(
                 "env.rewards.thrust_free",
@@ -708,6 +716,7 @@ mod tests {
             "satellite_initial_gains",
             "thrust_charge",
             "thrust_free",
+            "tracking_after",
         ] {
             assert!(!text.contains(key), "{key} in the default config:\n{text}");
         }
@@ -747,6 +756,9 @@ mod tests {
         let mut d = c.clone();
         d.env.rewards.thrust_free = 1.0;
         refused(&d, "env.rewards.thrust_free");
+        let mut d = c.clone();
+        d.env.rewards.tracking_after = -1.0;
+        refused(&d, "env.rewards.tracking_after");
         let mut t = RunConfig::default_for(LevelKind::Tether);
         t.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 50.0 });
         refused(&t, "env.satellite_gain_max");

@@ -107,6 +107,13 @@ pub struct RewardWeights {
     /// The share f of the thrust limit (1 m/s^2) a component may reach before it is charged.
     #[serde(skip_serializing_if = "is_default_free")]
     pub thrust_free: f64,
+    /// Time from the episode's start [s] before the satellite tracking terms (a3, a4) count:
+    /// a campaign ranks the position and velocity errors from the settle time on, and the
+    /// ISV over the whole run, so with this at the scenario's `settle_time` the closing of
+    /// the initial offset is charged its thrust (energy, peak) and not its error. 0 (the
+    /// default, not written to a saved config): every period, the paper's reward.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub tracking_after: f64,
 }
 
 /// The default `thrust_free`: three quarters of the thrust limit.
@@ -132,6 +139,7 @@ impl Default for RewardWeights {
             b3: 100.0,
             thrust_charge: 0.0,
             thrust_free: DEFAULT_THRUST_FREE,
+            tracking_after: 0.0,
         }
     }
 }
@@ -319,9 +327,25 @@ pub fn tether_reward(w: &RewardWeights, s: &State, rf: &Reference) -> f64 {
 
 /// Eqs. (16)-(19): tracking + energy (total thrust u) + tether term (l / dist - 1).
 pub fn satellite_reward(w: &RewardWeights, s: &State, rf: &Reference, u: &[f64; 6]) -> f64 {
+    satellite_reward_tracking(w, s, rf, u, true)
+}
+
+/// [`satellite_reward`], with the tracking terms (a3, a4) only when `tracking` (see
+/// `RewardWeights::tracking_after`).
+pub fn satellite_reward_tracking(
+    w: &RewardWeights,
+    s: &State,
+    rf: &Reference,
+    u: &[f64; 6],
+    tracking: bool,
+) -> f64 {
     let ep = position_error(s, rf);
     let ev = norm3((0..6).map(|k| s.velocities()[k] - rf.v[k]));
-    let tracking = w.a3 * (1.0 / (1.0 + ep) - 1.0) + w.a4 * (-ev).tanh();
+    let tracking = if tracking {
+        w.a3 * (1.0 / (1.0 + ep) - 1.0) + w.a4 * (-ev).tanh()
+    } else {
+        0.0
+    };
     let un = norm3(u.iter().copied());
     let energy = w.b1 * (1.0 / (1.0 + w.b2 * un) - 1.0);
     let mut dis = -3.0;
@@ -389,6 +413,8 @@ pub struct FormationEnv {
     sensors: Sensors,
     rp: ReferenceParams,
     end: u64,
+    /// The step the episode started at.
+    begin: u64,
 }
 
 impl Clone for FormationEnv {
@@ -404,6 +430,7 @@ impl Clone for FormationEnv {
         env.sensors = self.sensors.clone();
         env.controller.set_estimator(self.sim.scenario().estimator);
         env.end = self.end;
+        env.begin = self.begin;
         env
     }
 }
@@ -437,6 +464,7 @@ impl FormationEnv {
             envelope: Envelope::new(EnvelopeConfig::default()),
             rp: scenario.reference_params(),
             end: scenario.steps,
+            begin: 0,
             config,
             level,
             scenario,
@@ -576,6 +604,7 @@ impl FormationEnv {
             ResetMode::Fixed => 0,
         };
         self.end = (k + self.config.episode_steps).min(steps);
+        self.begin = k;
         let t = self.scenario.time_of(k);
         let rf = Reference::at(t, &self.rp);
         let mut y = rf.as_state();
@@ -631,6 +660,7 @@ impl FormationEnv {
             self.controller.activate(AnyPolicy::Tether(m));
         }
         self.end = self.config.episode_steps.min(self.scenario.steps);
+        self.begin = 0;
         let y = scenario.initial;
         self.start(scenario, 0, y);
         let seen = self.seen();
@@ -752,6 +782,8 @@ impl FormationEnv {
         let s = self.state();
         let rf = Reference::at(s.t, &self.rp);
         let w = &self.config.rewards;
+        let tracking = w.tracking_after == 0.0
+            || (s.step - self.begin) as f64 * self.scenario.dt >= w.tracking_after - 1e-9;
         let (reward, failed) = if !s.is_finite() {
             (worst_reward(w, self.kind()), true)
         } else {
@@ -759,9 +791,13 @@ impl FormationEnv {
             let sat_failed = position_error(&s, &rf) > self.config.satellite_limit;
             match self.kind() {
                 LevelKind::Tether => (tether_reward(w, &s, &rf), tether_failed),
-                LevelKind::Satellite => (satellite_reward(w, &s, &rf, &cmd.u), sat_failed),
+                LevelKind::Satellite => (
+                    satellite_reward_tracking(w, &s, &rf, &cmd.u, tracking),
+                    sat_failed,
+                ),
                 LevelKind::Central => (
-                    tether_reward(w, &s, &rf) + satellite_reward(w, &s, &rf, &cmd.u),
+                    tether_reward(w, &s, &rf)
+                        + satellite_reward_tracking(w, &s, &rf, &cmd.u, tracking),
                     tether_failed || sat_failed,
                 ),
             }
@@ -898,6 +934,39 @@ mod tests {
         let worst = satellite_reward(&on, &s, &rf, &[1e3; 6]);
         assert!(worst >= worst_reward(&on, LevelKind::Satellite), "{worst}");
         assert!(worst_reward(&on, LevelKind::Satellite) < worst_reward(&off, LevelKind::Satellite));
+    }
+
+    /// `tracking_after`: the satellite tracking terms count from that long after the
+    /// episode's start on; before it the reward is the rest of Eqs. (16)-(19) alone (the same
+    /// flight, so from then on the rewards are equal step for step).
+    #[test]
+    fn tracking_after_charges_the_tracking_terms_only_from_then_on() {
+        let run = |after: f64| {
+            let mut cfg = EnvConfig {
+                reset: ResetMode::Fixed,
+                episode_steps: 300,
+                ..EnvConfig::default()
+            };
+            cfg.rewards.tracking_after = after;
+            let mut env = FormationEnv::new(Scenario::default(), Level::Central, cfg).unwrap();
+            env.reset(&mut Rng::seeded(3));
+            (0..300)
+                .map(|_| env.step(&[0.5; 9]).reward)
+                .collect::<Vec<_>>()
+        };
+        let (always, late) = (run(0.0), run(1.0));
+        // Periods 1..=99 end before 1 s: charged less (the reset noise is a tracking error).
+        for k in 0..99 {
+            assert!(
+                late[k] > always[k] + 1e-6,
+                "period {k}: {} {}",
+                late[k],
+                always[k]
+            );
+        }
+        for k in 99..300 {
+            assert_eq!(late[k], always[k], "period {k}");
+        }
     }
 
     /// `satellite_gain_max` sets the gains law's satellite bounds (what the policy declares);
