@@ -57,6 +57,12 @@ pub struct DispersionConfig {
     /// Samples of the spec's evaluation stream each training-time evaluation flies (the mean
     /// of their figures ranks the evaluations).
     pub evaluation_samples: u64,
+    /// `true`: every episode and evaluation sample flies the navigation filter (the base
+    /// scenario's `[estimator]` settings, its noise model the sample's `[sensors]`), as the
+    /// campaign arms with `estimator = true` do; `false`: none does; absent (not written, so
+    /// earlier configs keep their hash): as each drawn sample says.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<bool>,
 }
 
 impl Default for DispersionConfig {
@@ -64,6 +70,7 @@ impl Default for DispersionConfig {
         DispersionConfig {
             spec: String::new(),
             evaluation_samples: 4,
+            estimator: None,
         }
     }
 }

@@ -12,6 +12,7 @@
 //! do, about 2^-64 per pair.)
 use std::path::Path;
 
+use plant_sim::closed_loop::campaign::spec::with_estimator;
 use plant_sim::closed_loop::campaign::{CampaignError, Spec};
 use plant_sim::closed_loop::scenario::Scenario;
 
@@ -67,6 +68,9 @@ pub struct Dispersion {
     evaluations: Spec,
     /// Samples each training-time evaluation flies.
     pub evaluation_samples: u64,
+    /// The navigation filter on (`true`) or off (`false`) in every episode and evaluation
+    /// sample, with the base scenario's `[estimator]` settings; `None`: as each sample says.
+    pub estimator: Option<bool>,
 }
 
 fn refused(path: &Path, e: CampaignError) -> RunError {
@@ -81,7 +85,11 @@ impl Dispersion {
     /// refuses a dispersed key a training episode cannot apply, naming it and its
     /// distribution. The first episodes' and every evaluation sample are drawn once here, so
     /// a distribution that draws a refused scenario is reported before anything is written.
-    pub fn load(path: &Path, evaluation_samples: u64) -> Result<Dispersion, RunError> {
+    pub fn load(
+        path: &Path,
+        evaluation_samples: u64,
+        estimator: Option<bool>,
+    ) -> Result<Dispersion, RunError> {
         let spec = Spec::load_dispersion(path).map_err(|e| refused(path, e))?;
         for (key, dist) in &spec.dispersion {
             let reason = if REFERENCE_KEYS.contains(&key.as_str()) {
@@ -118,9 +126,10 @@ impl Dispersion {
             episodes,
             evaluations,
             evaluation_samples,
+            estimator,
         };
         for i in 0..64 {
-            d.episodes.sample(i).map_err(|e| refused(path, e))?;
+            d.drawn(&d.episodes, i).map_err(|e| refused(path, e))?;
         }
         for i in 0..evaluation_samples {
             d.evaluation(i).map_err(|e| refused(path, e))?;
@@ -136,12 +145,36 @@ impl Dispersion {
     /// The scenario of the next training episode: the sample whose index the run's RNG draws.
     pub fn episode(&self, rng: &mut Rng) -> Result<Scenario, CampaignError> {
         let index = rng.next_u64();
-        Ok(self.episodes.sample(index)?.scenario)
+        self.drawn(&self.episodes, index)
     }
 
     /// The scenario of evaluation sample `i` (the same for every evaluation of a run and for
     /// every run on this spec).
     pub fn evaluation(&self, i: u64) -> Result<Scenario, CampaignError> {
-        Ok(self.evaluations.sample(i)?.scenario)
+        self.drawn(&self.evaluations, i)
+    }
+
+    /// Sample `index` of `stream`, with the filter switched as [`Dispersion::estimator`] says
+    /// (the same draws either way: the switch is laid over the drawn scenario).
+    fn drawn(&self, stream: &Spec, index: u64) -> Result<Scenario, CampaignError> {
+        let sample = stream.sample(index)?;
+        match self.estimator {
+            Some(on) if on != sample.scenario.estimator.is_some() => {
+                let text = with_estimator(&sample.toml, on).map_err(|e| CampaignError::Spec {
+                    key: "estimator".into(),
+                    message: e,
+                })?;
+                Scenario::from_toml_str_at(&text, &stream.base_path).map_err(|e| {
+                    CampaignError::Spec {
+                        key: "estimator".into(),
+                        message: format!(
+                            "sample {index} with the navigation filter {}: {e}",
+                            if on { "on" } else { "off" }
+                        ),
+                    }
+                })
+            }
+            _ => Ok(sample.scenario),
+        }
     }
 }

@@ -19,7 +19,7 @@ pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
     let dispersion = cfg
         .dispersion
         .as_ref()
-        .map(|d| Dispersion::load(Path::new(&d.spec), d.evaluation_samples))
+        .map(|d| Dispersion::load(Path::new(&d.spec), d.evaluation_samples, d.estimator))
         .transpose()?;
     let scenario = match &dispersion {
         Some(d) => d.base()?,

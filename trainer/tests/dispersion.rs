@@ -118,6 +118,7 @@ fn dispersed(level: LevelKind, spec: &Path, steps: u64) -> RunConfig {
     c.dispersion = Some(trainer::config::DispersionConfig {
         spec: spec.display().to_string(),
         evaluation_samples: 2,
+        estimator: None,
     });
     c
 }
@@ -177,6 +178,41 @@ fn dispersed_episodes_are_drawn_deterministically_from_the_seed() {
     }
     masses.dedup();
     assert!(masses.len() > 10, "{masses:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `[dispersion] estimator = true` flies the navigation filter in every episode of a spec that
+/// does not, with the same draws: the episodes equal those of the same spec with
+/// `"estimator.enabled" = { choice = [true] }` added; `false` takes the filter off a spec that
+/// flies it, and changes nothing else.
+#[test]
+fn the_config_switches_the_filter_of_every_episode_without_changing_the_draws() {
+    let dir = tmp("filter-switch");
+    let with = spec(&dir, "");
+    let text = std::fs::read_to_string(&with).unwrap();
+    let without = dir.join("spec-raw.toml");
+    let raw: String = text
+        .lines()
+        .filter(|l| !l.starts_with("\"estimator.enabled\""))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_ne!(raw, text);
+    std::fs::write(&without, raw).unwrap();
+    let switched = |p: &Path, on: Option<bool>| {
+        let mut c = dispersed(LevelKind::Satellite, p, 100);
+        c.dispersion.as_mut().unwrap().estimator = on;
+        episodes(&c, 1, 6)
+    };
+    let flown = switched(&with, None);
+    assert!(flown.iter().all(|e| e.contains("filter true")), "{flown:?}");
+    assert_eq!(switched(&without, Some(true)), flown);
+    let off = switched(&with, Some(false));
+    assert_eq!(off, switched(&without, None));
+    let draws = |e: &String| e.split(" filter ").next().unwrap().to_string();
+    for (a, b) in off.iter().zip(&flown) {
+        assert!(a.contains("filter false"), "{a}");
+        assert_eq!(draws(a), draws(b));
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
