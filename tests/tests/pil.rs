@@ -97,7 +97,7 @@ fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
     assert!(f("policy_bytes") > 0.0 && f("policy_bytes") < f("flash_bytes"));
     assert!(p["instructions_per_step"]["max"].as_u64().unwrap() > 0);
     assert_eq!(p["tether_hash"], "b0123337");
-    assert_eq!(p["satellite_hash"], "3022e696");
+    assert_eq!(p["satellite_hash"], "12d1084a");
     let md = std::fs::read_to_string(dir.join("pil/report.md")).unwrap();
     assert!(md.contains("## Processor in the loop"), "{md}");
 
