@@ -15,6 +15,8 @@
 extern crate alloc;
 
 pub mod estimator;
+#[cfg(feature = "std")]
+pub mod file;
 pub mod frame;
 #[cfg(feature = "ipc")]
 pub mod ipc;

@@ -336,5 +336,80 @@ fn a_restarted_controller_resumes_with_the_policy_it_had_accepted() {
         "the restarted controller went back to its start policy"
     );
     let ctl_log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
-    assert!(ctl_log.contains("from the policy store"), "{ctl_log}");
+    assert!(ctl_log.contains("policy store: resumed"), "{ctl_log}");
+}
+
+/// A restarted controller flies only a stored policy this run accepted: a valid policy file
+/// put into `policy-store/` by anyone else is refused (and said so in controller.log,
+/// summary.json and report.md), a FIFO there does not block the controller, and the run goes
+/// on with the start policy.
+#[test]
+fn a_restarted_controller_refuses_a_stored_policy_this_run_never_accepted() {
+    let _serial = serial();
+    let dir = tmp("foreignstore");
+    let (t1, foreign) = (dir.join("t1.pol"), dir.join("foreign.pol"));
+    init_policy("tether", 1, &t1);
+    init_policy("tether", 9, &foreign);
+    let out = dir.join("o");
+    let mut child = sil()
+        .args(["run", "--mode", "realtime", "--quiet", "--out"])
+        .arg(&out)
+        .arg("--scenario")
+        .arg(scenario("fault"))
+        .arg("--tether-policy")
+        .arg(&t1)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = read_pid(&out.join("controller.pid"));
+    let store = out.join("policy-store");
+    wait_for_file(&store, WATCHDOG);
+    std::fs::copy(&foreign, store.join("tether.policy")).unwrap();
+    let fifo = store.join("satellite.policy");
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    kill(first, "KILL");
+    let st = wait_or_kill(&mut child, WATCHDOG, "sil run");
+    let summary = json(&out.join("summary.json"));
+    assert!(st.success(), "the run did not complete: {summary:#}");
+    assert_eq!(summary["controller_restarts"], 1, "{summary:#}");
+    let ctl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(
+        !ctl_log.contains("policy store: resumed"),
+        "a policy never pushed was resumed: {ctl_log}"
+    );
+    let foreign_hash = format!("{:08x}", policy_hash(&foreign));
+    let events = summary["policy_store"].as_array().unwrap();
+    let refused = |role: &str| {
+        events
+            .iter()
+            .find(|e| e["role"] == role && e["outcome"] == "refused")
+            .unwrap_or_else(|| panic!("no refused {role} file in {summary:#}"))
+    };
+    assert_eq!(refused("tether")["hash"], foreign_hash.as_str());
+    assert!(refused("satellite")["detail"]
+        .as_str()
+        .unwrap()
+        .contains("FIFO"));
+    // The restarted controller answers again, with the start policy.
+    assert_eq!(last_applied(&out.join("timing.csv")), Applied::Answer);
+    let col = policy_column(&out.join("trace.csv"));
+    assert_eq!(
+        col.last().unwrap().1,
+        col[0].1,
+        "the restarted controller does not fly its start policy"
+    );
+    let flown = summary["policies_flown"].as_array().unwrap();
+    assert!(
+        flown.iter().all(|p| p["hash"] != foreign_hash.as_str()),
+        "{summary:#}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("## Policy store") && report.contains(&foreign_hash),
+        "{report}"
+    );
 }

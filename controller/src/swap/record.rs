@@ -2,7 +2,7 @@
 use msgs::policy::Role;
 
 /// One swap request and what became of it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct SwapRecord {
     /// Accepted: the first step run with the new policy; rejected: the step the controller was
     /// at (it kept running the old policy).

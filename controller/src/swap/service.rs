@@ -386,15 +386,8 @@ fn loader(
                 record.reason
             );
         }
-        if let (true, Some(dir), Some(role)) = (record.accepted, &store, record.role) {
-            if let Err(e) = store_policy(dir, role, bytes) {
-                eprintln!(
-                    "controller: policy {:08x} flies, but keeping it in the store failed ({e}): \
-                     a restarted controller would fly its start policy",
-                    record.hash
-                );
-            }
-        }
+        // Recorded first: a restarted controller resumes a stored file only when the record
+        // lists it as accepted.
         if let Some(f) = record_file.as_mut() {
             use std::io::Write as _;
             if let Err(e) = f
@@ -402,6 +395,15 @@ fn loader(
                 .and_then(|()| f.flush())
             {
                 eprintln!("controller: cannot append to the swap record: {e}");
+            }
+        }
+        if let (true, Some(dir), Some(role)) = (record.accepted, &store, record.role) {
+            if let Err(e) = store_policy(dir, role, bytes) {
+                eprintln!(
+                    "controller: policy {:08x} flies, but keeping it in the store failed ({e}): \
+                     a restarted controller would fly its start policy",
+                    record.hash
+                );
             }
         }
         let _ = request.send_copy(ack);

@@ -20,6 +20,7 @@ pub(super) fn markdown(
 ) -> String {
     let mut md = report_md(ctx, summary, lat, plots);
     md.push_str(&policies_md(ctx, monitor_trip));
+    md.push_str(&flown_md(summary));
     md.push_str(&envelope_md(&summary["envelope"]));
     md.push_str(&estimation_md(&summary["report"]["estimation"]));
     if ctx.args.controller == crate::launcher::ControllerKind::Pil {
@@ -239,6 +240,42 @@ fn policies_md(ctx: &Collected, monitor_trip: Option<&str>) -> String {
     }
     if let Some(t) = monitor_trip {
         let _ = writeln!(md, "\n## Safety monitor\n\n{t}");
+    }
+    md
+}
+
+/// report.md's list of every policy that flew and where it came from, and what each
+/// controller start did with the policy store (nothing when the run flew no policy).
+fn flown_md(summary: &Value) -> String {
+    let mut md = String::new();
+    let text = |v: &Value| v.as_str().map_or_else(|| v.to_string(), str::to_string);
+    if let Some(flown) = summary["policies_flown"]
+        .as_array()
+        .filter(|a| !a.is_empty())
+    {
+        md.push_str(
+            "\n## Policies flown\n\n| level | hash | from step | source |\n|---|---|---|---|\n",
+        );
+        for p in flown {
+            let step = p["from_step"]
+                .as_u64()
+                .map_or_else(|| "a restart".to_string(), |k| k.to_string());
+            let _ = writeln!(
+                md,
+                "| {} | {} | {step} | {} |",
+                text(&p["role"]),
+                text(&p["hash"]),
+                text(&p["source"])
+            );
+        }
+    }
+    if let Some(events) = summary["policy_store"].as_array().filter(|a| !a.is_empty()) {
+        md.push_str(
+            "\n## Policy store\n\nWhat each restarted controller found in `policy-store/`:\n\n",
+        );
+        for e in events {
+            let _ = writeln!(md, "- {}", text(&e["detail"]));
+        }
     }
     md
 }

@@ -104,6 +104,8 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         },
         "policies": ctx.policies.to_json(),
         "policy_swaps": ctx.policy_swaps,
+        "policy_store": store_events(log),
+        "policies_flown": policies_flown(ctx, log),
         "monitor_trip": monitor_trip,
         "steady_state": {
             "available": no_steady.is_none(),
@@ -111,6 +113,73 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         },
         "report": report,
     })
+}
+
+/// summary.json's `policy_store`: what each controller start did with the run's policy store,
+/// from controller.log's `policy store:` lines (`resumed` or `refused`, the level, the hash,
+/// the line).
+pub(super) fn store_events(log: &str) -> Vec<Value> {
+    log.lines()
+        .filter_map(|l| l.split_once("policy store: ").map(|(_, rest)| rest))
+        .filter_map(|rest| {
+            let w: Vec<&str> = rest.split_whitespace().take(4).collect();
+            match w[..] {
+                [outcome @ ("resumed" | "refused"), role, "policy", hash] => Some(json!({
+                    "outcome": outcome,
+                    "role": role,
+                    "hash": (hash != "--------").then_some(hash),
+                    "detail": rest,
+                })),
+                _ => None,
+            }
+        })
+        .collect()
+}
+
+/// summary.json's `policies_flown`: every policy that flew in the run and where it came from,
+/// in order: the start policies, each accepted swap, each policy a restarted controller
+/// resumed from the policy store.
+pub(super) fn policies_flown(ctx: &Collected, log: &str) -> Vec<Value> {
+    let plan = ctx.policies;
+    let mut v = Vec::new();
+    for (role, p) in [("tether", &plan.tether), ("satellite", &plan.satellite)] {
+        if let Some(p) = p {
+            v.push(json!({
+                "role": role,
+                "hash": format!("{:08x}", p.hash),
+                "from_step": 0,
+                "source": format!("start policy {} ({})", crate::launcher::shown(&p.file), p.source),
+            }));
+        }
+    }
+    for s in ctx
+        .policy_swaps
+        .iter()
+        .filter(|s| s["outcome"] == "accepted")
+    {
+        let file = s["file"]
+            .as_str()
+            .map(|f| format!(" {f}"))
+            .unwrap_or_default();
+        v.push(json!({
+            "role": s["role"],
+            "hash": s["hash"],
+            "from_step": s["at_step"],
+            "source": format!("swap{file} ({})", s["source"].as_str().unwrap_or("pushed")),
+        }));
+    }
+    for e in store_events(log)
+        .into_iter()
+        .filter(|e| e["outcome"] == "resumed")
+    {
+        v.push(json!({
+            "role": e["role"],
+            "hash": e["hash"],
+            "from_step": Value::Null,
+            "source": "the policy store, resumed by a restarted controller",
+        }));
+    }
+    v
 }
 
 /// timing.json: every latency's figures, the misses, the machine floor's method and the run's

@@ -58,8 +58,15 @@ pub struct Args {
     /// Keep each accepted policy in DIR (`tether.policy`, `satellite.policy`) and, at start,
     /// fly what DIR holds instead of `--tether-policy` / `--satellite-policy`: a controller
     /// restarted after a crash resumes with the policies that were flying, not the start
-    /// ones. `sil run` passes its run folder's `policy-store/`.
-    #[arg(long, value_name = "DIR", conflicts_with = "no_swap")]
+    /// ones. Only a file whose hash `--swap-record` lists as accepted is resumed; any other
+    /// (never pushed, unreadable, a FIFO) is refused with a `policy store:` line and the start
+    /// policy flies. `sil run` passes its run folder's `policy-store/`.
+    #[arg(
+        long,
+        value_name = "DIR",
+        conflicts_with = "no_swap",
+        requires = "swap_record"
+    )]
     policy_store: Option<std::path::PathBuf>,
     /// How long a policy output may stay saturated before the safety monitor drops the
     /// controller to PD only [s] (at the 10 ms control period).
@@ -101,8 +108,9 @@ fn load_policies(
         );
     }
     if let Some(dir) = &args.policy_store {
-        for line in controller::swap::store::resume_from_store(controller, dir) {
-            eprintln!("controller: {line}");
+        let record = args.swap_record.as_deref();
+        for r in controller::swap::store::resume_from_store(controller, dir, record) {
+            eprintln!("controller: {}", r.line);
         }
     }
     Ok(())
