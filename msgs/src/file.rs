@@ -1,6 +1,8 @@
-//! Reading an input file with a bound (feature `std`): every file a ttfs command reads goes
-//! through [`read_bounded`], so a device (`/dev/zero`), a FIFO or a huge sparse file is refused
-//! with its name instead of being read without end or blocking the reader.
+//! Files (feature `std`). Every file a ttfs command reads goes through [`read_bounded`], so a
+//! device (`/dev/zero`), a FIFO or a huge sparse file is refused with its name instead of being
+//! read without end or blocking the reader. The files of a run folder are created with
+//! [`create_nofollow`] (a symbolic link at their place is refused, never written through) or
+//! written whole with [`write_atomic`] (temporary file created new, synced, renamed).
 use std::fmt;
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
@@ -131,6 +133,64 @@ pub fn read_bounded_text(path: &Path, limit: u64) -> Result<String, ReadError> {
     })
 }
 
+/// Opens `path` for writing without following a symbolic link at its place (`O_NOFOLLOW`): a
+/// link there is refused (`ELOOP`), never written through. `append` appends to an existing
+/// file; otherwise the file is created or truncated.
+pub fn create_nofollow(path: &Path, append: bool) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let mut o = std::fs::OpenOptions::new();
+    o.create(true).custom_flags(libc::O_NOFOLLOW);
+    if append {
+        o.append(true);
+    } else {
+        o.write(true).truncate(true);
+    }
+    o.open(path).map_err(|e| {
+        if e.raw_os_error() == Some(libc::ELOOP) {
+            std::io::Error::other(format!(
+                "{} is a symbolic link; it is not written through (remove it)",
+                path.display()
+            ))
+        } else {
+            e
+        }
+    })
+}
+
+/// Writes `bytes` to `path` whole or not at all: into a temporary file beside it (`.<name>.tmp`,
+/// created new: whatever sat at that name, a link included, is removed first, never
+/// followed), synced, then renamed over `path`, and the folder synced. A full disk or a
+/// crash leaves the old file or the new one, never half of one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write as _;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::other(format!("{} names no file", path.display())))?;
+    let tmp = dir.join(format!(".{}.tmp", name.to_string_lossy()));
+    match std::fs::remove_file(&tmp) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+        _ => {}
+    }
+    let r = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)?;
+        std::fs::File::open(dir)?.sync_all()
+    })();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,6 +252,25 @@ mod tests {
             read_bounded_text(&small, 10),
             Err(ReadError::NotText { .. })
         ));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn run_files_are_never_written_through_a_link() {
+        let d = dir("links");
+        let victim = d.join("victim");
+        std::fs::write(&victim, b"keep").unwrap();
+        let link = d.join("trace.csv");
+        std::os::unix::fs::symlink(&victim, &link).unwrap();
+        let e = create_nofollow(&link, false).unwrap_err();
+        assert!(e.to_string().contains("symbolic link"), "{e}");
+        assert!(create_nofollow(&link, true).is_err());
+        // A link at the temporary name is removed, not followed.
+        std::os::unix::fs::symlink(&victim, d.join(".summary.json.tmp")).unwrap();
+        write_atomic(&d.join("summary.json"), b"new").unwrap();
+        assert_eq!(std::fs::read(&victim).unwrap(), b"keep");
+        assert_eq!(std::fs::read(d.join("summary.json")).unwrap(), b"new");
+        assert!(std::fs::symlink_metadata(d.join(".summary.json.tmp")).is_err());
         std::fs::remove_dir_all(&d).unwrap();
     }
 }

@@ -249,7 +249,9 @@ pub fn run(config: &BridgeConfig) -> (Option<PilFigures>, Result<BridgeStats, Br
         Err(e) => return (None, Err(BridgeError::Start(e))),
     };
     if let Some(p) = &config.qemu_pid_file {
-        let _ = std::fs::write(p, format!("{}\n", target.pid()));
+        let _ = msgs::file::create_nofollow(p, false).and_then(|mut f| {
+            std::io::Write::write_all(&mut f, format!("{}\n", target.pid()).as_bytes())
+        });
     }
     let mut stats = BridgeStats::default();
     let mut policy_bytes = 0;
@@ -437,5 +439,5 @@ fn serve(
 /// Writes `figures` as pretty JSON to `path`.
 pub fn write_figures(path: &Path, figures: &PilFigures) -> std::io::Result<()> {
     let text = serde_json::to_string_pretty(figures).map_err(std::io::Error::other)?;
-    std::fs::write(path, text + "\n")
+    msgs::file::write_atomic(path, (text + "\n").as_bytes())
 }

@@ -372,3 +372,53 @@ fn thirty_concurrent_pushes_all_get_their_answer() {
     );
     assert!(st.success());
 }
+
+/// A symbolic link in a run folder is an earlier run's file: a dangling `trace.csv` link or a
+/// `.summary.json.tmp` link to another file is refused without --force (naming the link) and
+/// removed, never followed, with it; the files they point at are never written.
+#[test]
+fn links_in_a_run_folder_are_refused_and_never_written_through() {
+    let _serial = serial();
+    let dir = tmp("links");
+    let out = dir.join("o");
+    std::fs::create_dir_all(&out).unwrap();
+    let elsewhere = dir.join("elsewhere.csv");
+    let victim = dir.join("victim");
+    std::fs::write(&victim, "keep\n").unwrap();
+    std::os::unix::fs::symlink(&elsewhere, out.join("trace.csv")).unwrap();
+    std::os::unix::fs::symlink(&victim, out.join(".summary.json.tmp")).unwrap();
+    let run = |force: bool| {
+        let mut c = sil();
+        c.args(["run", "--pd-only", "--duration", "1", "--quiet", "--out"])
+            .arg(&out);
+        if force {
+            c.arg("--force");
+        }
+        output_within(c, WATCHDOG, "sil run")
+    };
+    let o = run(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("already holds a run's files")
+            && err.contains("trace.csv, a symbolic link to")
+            && err.contains(".summary.json.tmp, a symbolic link to"),
+        "{err}"
+    );
+    assert!(
+        !elsewhere.exists(),
+        "the refused run wrote through the link"
+    );
+    let o = run(true);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        !elsewhere.exists(),
+        "the plant wrote through the trace link"
+    );
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "keep\n");
+    assert!(!std::fs::symlink_metadata(out.join("trace.csv"))
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert_eq!(json(&out.join("summary.json"))["steps"], 101);
+}

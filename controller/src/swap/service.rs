@@ -103,18 +103,12 @@ impl SwapService {
         }
         let store = store.map(std::path::Path::to_path_buf);
         let record = match record {
-            Some(p) => Some(
-                std::fs::OpenOptions::new()
-                    .create(true)
-                    .append(true)
-                    .open(p)
-                    .map_err(|e| {
-                        SwapError::Setup(format!(
-                            "cannot open the swap record {} for appending: {e}",
-                            p.display()
-                        ))
-                    })?,
-            ),
+            Some(p) => Some(msgs::file::create_nofollow(p, true).map_err(|e| {
+                SwapError::Setup(format!(
+                    "cannot open the swap record {} for appending: {e}",
+                    p.display()
+                ))
+            })?),
             None => None,
         };
         let (staged_tx, staged_rx) = mpsc::sync_channel::<Staged>(1);

@@ -14,15 +14,7 @@ pub fn store_path(dir: &std::path::Path, role: Role) -> std::path::PathBuf {
 /// Replaces `role`'s file in the store by `bytes` atomically: a crash leaves the old file or
 /// the new one, never half of one.
 pub(super) fn store_policy(dir: &std::path::Path, role: Role, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write as _;
-    let path = store_path(dir, role);
-    let tmp = dir.join(format!(".{}.policy.tmp", role.name()));
-    let mut f = std::fs::File::create(&tmp)?;
-    f.write_all(bytes)?;
-    f.sync_all()?;
-    std::fs::rename(&tmp, &path)?;
-    // The rename itself is durable once the folder is synced.
-    std::fs::File::open(dir)?.sync_all()
+    msgs::file::write_atomic(&store_path(dir, role), bytes)
 }
 
 /// What a policy store holds for `role`: `None` when it has no file (nothing was accepted

@@ -371,7 +371,6 @@ mod campaign_cmd {
 
 #[cfg(feature = "sil")]
 mod serve_cmd {
-    use std::fs::File;
     use std::io::BufWriter;
     use std::path::PathBuf;
     use std::time::Duration;
@@ -432,7 +431,8 @@ mod serve_cmd {
             .map_err(|e| format!("cannot create the folder {}: {e}", args.out.display()))?;
         let create = |name: &str| {
             let p = args.out.join(name);
-            File::create(&p).map_err(|e| format!("cannot create {}: {e}", p.display()))
+            msgs::file::create_nofollow(&p, false)
+                .map_err(|e| format!("cannot create {}: {e}", p.display()))
         };
         let trace = create("trace.csv")?;
         let mut timing = BufWriter::with_capacity(1 << 16, create("timing.csv")?);
@@ -472,7 +472,7 @@ mod serve_cmd {
             "report": report,
         });
         let p = args.out.join("plant.json");
-        std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")
+        msgs::file::write_atomic(&p, (serde_json::to_string_pretty(&json)? + "\n").as_bytes())
             .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
         match error {
             Some(e) => Err(e.into()),

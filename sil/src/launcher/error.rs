@@ -39,7 +39,11 @@ pub enum LaunchError {
     /// Another `sil run` is writing into the same folder.
     OutInUse { path: PathBuf },
     /// The folder holds an earlier run's files and `--force` was not given.
-    OutExists { path: PathBuf },
+    OutExists {
+        path: PathBuf,
+        /// The earlier run's files found there (a symbolic link marked as such).
+        found: Vec<String>,
+    },
     /// A `--swap` file cannot be read or is not a policy.
     BadSwap {
         seconds: f64,
@@ -107,11 +111,12 @@ impl fmt::Display for LaunchError {
                  it, or give this run another --out",
                 path.display()
             ),
-            LaunchError::OutExists { path } => write!(
+            LaunchError::OutExists { path, found } => write!(
                 f,
-                "{} already holds a run's files; give another --out, or add --force to replace \
-                 them",
-                path.display()
+                "{} already holds a run's files ({}); give another --out, or add --force to \
+                 replace them (a link is removed, never followed)",
+                path.display(),
+                found.join(", ")
             ),
             LaunchError::BadSwap {
                 seconds,

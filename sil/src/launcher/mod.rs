@@ -111,10 +111,12 @@ pub const RUN_FILES: &[&str] = &[
 /// `force`, one with an earlier run's files; with `force` removes those files. The lock is
 /// held while the returned file lives and released by the OS when sil dies.
 fn take_out_folder(out: &Path, force: bool) -> Result<std::fs::File, LaunchError> {
+    use std::os::unix::fs::OpenOptionsExt as _;
     std::fs::create_dir_all(out)
         .map_err(|e| LaunchError::io("create the folder", out.display(), e))?;
     let lock_path = out.join(".lock");
     let lock = std::fs::OpenOptions::new()
+        .custom_flags(libc::O_NOFOLLOW)
         .create(true)
         .truncate(false)
         .write(true)
@@ -131,19 +133,41 @@ fn take_out_folder(out: &Path, force: bool) -> Result<std::fs::File, LaunchError
             return Err(LaunchError::io("lock", lock_path.display(), e))
         }
     }
-    let earlier: Vec<PathBuf> = RUN_FILES
+    // A run file is there when its name is taken at all, a dangling link included; and any
+    // symbolic link in the folder counts as an earlier run's file (a run never makes one,
+    // and a run file or temporary file must not be written through one).
+    let mut earlier: Vec<PathBuf> = RUN_FILES
         .iter()
         .map(|f| out.join(f))
-        .filter(|p| p.exists())
+        .filter(|p| std::fs::symlink_metadata(p).is_ok())
         .collect();
+    let entries = std::fs::read_dir(out).map_err(|e| LaunchError::io("list", out.display(), e))?;
+    for entry in entries.flatten() {
+        let p = entry.path();
+        if entry.file_type().is_ok_and(|t| t.is_symlink()) && !earlier.contains(&p) {
+            earlier.push(p);
+        }
+    }
     if !earlier.is_empty() {
         if !force {
+            let found = earlier
+                .iter()
+                .map(|p| {
+                    let name = p.file_name().unwrap_or_default().to_string_lossy();
+                    match std::fs::read_link(p) {
+                        Ok(to) => format!("{name}, a symbolic link to {}", to.display()),
+                        Err(_) => name.to_string(),
+                    }
+                })
+                .collect();
             return Err(LaunchError::OutExists {
                 path: out.to_path_buf(),
+                found,
             });
         }
         for p in earlier {
-            let r = if p.is_dir() {
+            // A link is removed, never followed: only a real folder is removed with its files.
+            let r = if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_dir()) {
                 std::fs::remove_dir_all(&p)
             } else {
                 std::fs::remove_file(&p)
@@ -152,6 +176,14 @@ fn take_out_folder(out: &Path, force: bool) -> Result<std::fs::File, LaunchError
         }
     }
     Ok(lock)
+}
+
+/// Writes a small run file (`prefix`, the pid files) without following a link at its place.
+fn write_run_file(p: &Path, text: &str) -> Result<(), LaunchError> {
+    use std::io::Write as _;
+    msgs::file::create_nofollow(p, false)
+        .and_then(|mut f| f.write_all(text.as_bytes()))
+        .map_err(|e| LaunchError::io("write", p.display(), e))
 }
 
 /// Checks every `--swap` file before anything starts: it must be readable. Its contents are
@@ -212,8 +244,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let prefix = fresh_prefix();
     // Written first: another process (`controller push-policy`, `trainer --push`) finds the
     // running pair's services by it.
-    std::fs::write(out.join("prefix"), format!("{prefix}\n"))
-        .map_err(|e| LaunchError::io("write", out.join("prefix").display(), e))?;
+    write_run_file(&out.join("prefix"), &format!("{prefix}\n"))?;
     let _ = std::fs::remove_file(out.join(SWAP_RECORD));
     // A store left by an earlier run in the same folder is not this run's: the first
     // controller starts with the planned policies, restarts with what it accepted since.
@@ -320,13 +351,11 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
                 source,
             })?;
         prepare(child.id(), refused, "controller");
-        std::fs::write(out.join("controller.pid"), format!("{}\n", child.id()))
-            .map_err(|e| LaunchError::io("write", "controller.pid", e))?;
+        write_run_file(&out.join("controller.pid"), &format!("{}\n", child.id()))?;
         Ok(child)
     };
     let ctrl = spawn_controller(&mut refused)?;
-    std::fs::write(out.join("plant.pid"), format!("{}\n", plant.id()))
-        .map_err(|e| LaunchError::io("write", "plant.pid", e))?;
+    write_run_file(&out.join("plant.pid"), &format!("{}\n", plant.id()))?;
     let plant_sched = os::scheduling_of(plant.id() as i32);
     let controller_sched = os::scheduling_of(ctrl.id() as i32);
     let plant_cpus = os::affinity_of(Some(plant.id()));

@@ -1,5 +1,5 @@
 //! Starting the two processes: where their binaries are, their command lines, their logs.
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
 
@@ -62,11 +62,7 @@ pub(super) fn default_out(mode: TimeMode) -> PathBuf {
 
 pub(super) fn log_file(out: &Path, name: &str) -> Result<File, LaunchError> {
     let p = out.join(name);
-    OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&p)
-        .map_err(|e| LaunchError::io("open", p.display(), e))
+    msgs::file::create_nofollow(&p, true).map_err(|e| LaunchError::io("open", p.display(), e))
 }
 
 pub(super) fn describe(status: &ExitStatus) -> String {

@@ -221,19 +221,9 @@ pub(super) fn timing(
 }
 
 /// Writes `text` to `out/name` whole or not at all (a full disk leaves no empty summary.json
-/// behind): into a temporary file, synced, then renamed over the name.
+/// behind), never through a link ([`msgs::file::write_atomic`]).
 pub(super) fn write_whole(out: &Path, name: &str, text: String) -> Result<(), LaunchError> {
     let p = out.join(name);
-    let tmp = out.join(format!(".{name}.tmp"));
-    let r = (|| {
-        use std::io::Write as _;
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(text.as_bytes())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, &p)
-    })();
-    if r.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    r.map_err(|e| LaunchError::io("write", p.display(), e))
+    msgs::file::write_atomic(&p, text.as_bytes())
+        .map_err(|e| LaunchError::io("write", p.display(), e))
 }
