@@ -1,9 +1,19 @@
-//! The safety monitor: a policy output that is not finite, or that stays saturated longer than a
-//! set number of steps, drops the controller to PD only until a new policy is activated (or
-//! [`Monitor::reset`]). The trip (step and reason) is kept for the trace and the report.
+//! The safety monitor: a policy output that is not finite, that stays saturated longer than a
+//! set number of steps, or that chatters (flips sign at high amplitude on most steps of a
+//! window: a bang-bang effort just under saturation, which no trained policy flies), drops the
+//! controller to PD only until a new policy is activated (or [`Monitor::reset`]). The trip
+//! (step and reason) is kept for the trace and the report. Allocation-free, `no_std`.
 use msgs::policy::Role;
 
 use super::policy::SATURATION_LEVEL;
+
+/// An output counts toward chatter when it and the same output one step earlier are both at
+/// least this far out (of the tanh range, 1) and of opposite signs.
+pub const CHATTER_LEVEL: f32 = 0.9;
+/// The window chatter is judged over [steps]: 1 s at the 10 ms control period.
+pub const CHATTER_WINDOW: u32 = 100;
+/// Most policy outputs the monitor tracks (the satellite policy's 6).
+const MAX_OUTPUTS: usize = 6;
 
 /// When the monitor trips.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,6 +57,14 @@ pub enum TripReason {
         output: usize,
         steps: u32,
     },
+    /// `agent`'s policy output `output` flipped sign at high amplitude ([`CHATTER_LEVEL`]) on
+    /// `flips` of the last `steps` steps (more than half): bang-bang chatter.
+    Chatter {
+        agent: Role,
+        output: usize,
+        flips: u32,
+        steps: u32,
+    },
 }
 
 /// A trip: the step whose command fell back to PD first, and why.
@@ -75,6 +93,18 @@ impl core::fmt::Display for Trip {
                  {steps} steps; running PD only",
                 self.step
             ),
+            TripReason::Chatter {
+                agent,
+                output,
+                flips,
+                steps,
+            } => write!(
+                f,
+                "safety monitor tripped at step {}: {agent} policy output {output} chattered, its \
+                 sign flipping at |y| >= {CHATTER_LEVEL} on {flips} of {steps} steps; running PD \
+                 only",
+                self.step
+            ),
         }
     }
 }
@@ -85,7 +115,50 @@ pub struct Monitor {
     config: MonitorConfig,
     /// Consecutive saturated steps per agent (tether, satellite) and the output that saturated.
     saturated: [(u32, usize); 2],
+    /// Per agent: chatter over the current window.
+    chatter: [Chatter; 2],
     trip: Option<Trip>,
+}
+
+/// One agent's chatter count over the current window of [`CHATTER_WINDOW`] steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Chatter {
+    /// The outputs one step earlier (0 before the first).
+    last: [f32; MAX_OUTPUTS],
+    /// Steps of the window so far.
+    steps: u32,
+    /// Per output, the steps of the window on which it flipped at high amplitude.
+    flips: [u32; MAX_OUTPUTS],
+}
+
+impl Chatter {
+    const NEW: Chatter = Chatter {
+        last: [0.0; MAX_OUTPUTS],
+        steps: 0,
+        flips: [0; MAX_OUTPUTS],
+    };
+
+    /// Adds a step's outputs; at the end of a window returns the output that flipped on more
+    /// than half of its steps (and how often), and starts the next window.
+    fn add(&mut self, y: &[f32]) -> Option<(usize, u32, u32)> {
+        for (k, &v) in y.iter().enumerate().take(MAX_OUTPUTS) {
+            let w = self.last[k];
+            if v.abs() >= CHATTER_LEVEL && w.abs() >= CHATTER_LEVEL && (v > 0.0) != (w > 0.0) {
+                self.flips[k] += 1;
+            }
+            self.last[k] = v;
+        }
+        self.steps += 1;
+        if self.steps < CHATTER_WINDOW {
+            return None;
+        }
+        let worst = (0..MAX_OUTPUTS).max_by_key(|&k| self.flips[k]).unwrap_or(0);
+        let found =
+            (2 * self.flips[worst] > self.steps).then_some((worst, self.flips[worst], self.steps));
+        self.steps = 0;
+        self.flips = [0; MAX_OUTPUTS];
+        found
+    }
 }
 
 fn slot(agent: Role) -> usize {
@@ -100,6 +173,7 @@ impl Monitor {
         Monitor {
             config,
             saturated: [(0, 0); 2],
+            chatter: [Chatter::NEW; 2],
             trip: None,
         }
     }
@@ -121,6 +195,7 @@ impl Monitor {
     /// Clears a trip and the saturation counts (a new policy was activated).
     pub fn reset(&mut self) {
         self.saturated = [(0, 0); 2];
+        self.chatter = [Chatter::NEW; 2];
         self.trip = None;
     }
 
@@ -175,6 +250,18 @@ impl Monitor {
             });
             return false;
         }
+        if let Some((output, flips, steps)) = self.chatter[slot(agent)].add(y) {
+            self.trip = Some(Trip {
+                step,
+                reason: TripReason::Chatter {
+                    agent,
+                    output,
+                    flips,
+                    steps,
+                },
+            });
+            return false;
+        }
         true
     }
 }
@@ -219,5 +306,37 @@ mod tests {
             "safety monitor tripped at step 11: tether policy output 2 saturated for 6 steps; \
              running PD only"
         );
+    }
+
+    #[test]
+    fn bang_bang_chatter_just_under_saturation_trips_and_a_smooth_or_small_output_does_not() {
+        let mut m = Monitor::new(MonitorConfig::default());
+        // A satellite output flipping +-0.985 (under the saturation level) every step.
+        let w = CHATTER_WINDOW as u64;
+        for k in 0..w - 1 {
+            let v = if k % 2 == 0 { 0.985 } else { -0.985 };
+            assert!(m.check(k, Role::Satellite, &[0.1, v, 0.0, 0.0, 0.0, 0.0]));
+        }
+        assert!(!m.check(w - 1, Role::Satellite, &[0.1, -0.985, 0.0, 0.0, 0.0, 0.0]));
+        assert_eq!(
+            m.trip().unwrap().to_string(),
+            format!(
+                "safety monitor tripped at step {}: satellite policy output 1 chattered, its sign \
+                 flipping at |y| >= 0.9 on 99 of 100 steps; running PD only",
+                w - 1
+            )
+        );
+        // The same flips at a small amplitude, or a large output that flips on less than half
+        // of the steps, fly on.
+        for (amp, period) in [(0.5f32, 1u64), (0.985, 3)] {
+            let mut m = Monitor::new(MonitorConfig::default());
+            for k in 0..10 * w {
+                let v = if (k / period) % 2 == 0 { amp } else { -amp };
+                assert!(
+                    m.check(k, Role::Tether, &[v, 0.0, 0.0]),
+                    "{amp} {period} {k}"
+                );
+            }
+        }
     }
 }
