@@ -58,6 +58,18 @@ pub(super) fn pass_failures(
         num(stats, &["safe_mode_steps"]),
         "",
     );
+    if let Some(m) = p.min_peak_tension {
+        match num(report, &["peak_tension"]) {
+            Some(v) if v >= m => {}
+            Some(v) => f.push(format!(
+                "peak_tension = {v:.4} N is below [pass] min_peak_tension = {m} (the tethers \
+                 stayed slack)"
+            )),
+            None => f.push(
+                "min_peak_tension: peak_tension is unknown (the plant did not report it)".into(),
+            ),
+        }
+    }
     f
 }
 

@@ -99,6 +99,7 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
             "max_position_error": ctx.scenario.pass.max_position_error,
             "max_tether_length_error": ctx.scenario.pass.max_tether_length_error,
             "max_peak_tension": ctx.scenario.pass.max_peak_tension,
+            "min_peak_tension": ctx.scenario.pass.min_peak_tension,
             "max_missed_commands": ctx.scenario.pass.max_missed_commands,
             "max_safe_mode_steps": ctx.scenario.pass.max_safe_mode_steps,
         },

@@ -129,6 +129,14 @@ pub fn crossed(scenario: &Scenario, r: &Report) -> Vec<String> {
             ));
         }
     }
+    if let Some(m) = p.min_peak_tension {
+        if r.peak_tension < m {
+            v.push(format!(
+                "pass.min_peak_tension: {:.4} N < {m} N (the tethers stayed slack)",
+                r.peak_tension
+            ));
+        }
+    }
     if let Some(m) = p.max_safe_mode_steps {
         if r.safe_mode_steps > m {
             v.push(format!(

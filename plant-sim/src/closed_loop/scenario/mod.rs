@@ -95,6 +95,9 @@ pub struct PassCriteria {
     pub max_tether_length_error: Option<f64>,
     /// Largest tension over the run [N].
     pub max_peak_tension: Option<f64>,
+    /// Least the largest tension over the run may be [N]: a run whose tethers all stay slack
+    /// (peak tension 0 N) fails it.
+    pub min_peak_tension: Option<f64>,
     /// Most control periods without a timely command (SIL realtime).
     pub max_missed_commands: Option<u64>,
     /// Most steps flown on the plant's safe command (SIL).
@@ -144,7 +147,8 @@ impl Default for SilSettings {
 
 /// The deployment's `[pass]` table, as `scenarios/deployment.toml` writes it: the built-in
 /// default is that file, pass criteria included. Other scenarios pass on what they say.
-const DEFAULT_PASS: &str = "[pass]\nmax_position_error = 0.5\nmax_safe_mode_steps = 0\n";
+const DEFAULT_PASS: &str = "[pass]\nmax_position_error = 0.5\nmax_tether_length_error = 2.0\n\
+    min_peak_tension = 0.01\nmax_safe_mode_steps = 0\n";
 
 impl Default for Scenario {
     /// The paper's 100 s deployment with the default gains: the same as
@@ -611,6 +615,15 @@ mod tests {
         let s = Scenario::default();
         assert_eq!(s.pass.max_position_error, Some(0.5));
         assert_eq!(s.pass.max_safe_mode_steps, Some(0));
+        // The deployment judges its tethers too: a policy that keeps them all slack (peak
+        // tension 0 N) or off their length fails, in the built-in default and the shipped file.
+        assert_eq!(s.pass.max_tether_length_error, Some(2.0));
+        assert_eq!(s.pass.min_peak_tension, Some(0.01));
+        let shipped = Scenario::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/deployment.toml"),
+        )
+        .unwrap();
+        assert_eq!(shipped.pass, s.pass);
         assert_eq!(s.sil, SilSettings::default());
         assert!(Scenario::from_toml_str("", "t").unwrap().pass.is_empty());
         let s = Scenario::from_toml_str(

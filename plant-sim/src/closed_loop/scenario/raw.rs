@@ -75,6 +75,7 @@ pub(super) struct RawPass {
     pub(super) max_position_error: Option<f64>,
     pub(super) max_tether_length_error: Option<f64>,
     pub(super) max_peak_tension: Option<f64>,
+    pub(super) min_peak_tension: Option<f64>,
     pub(super) max_missed_commands: Option<i64>,
     pub(super) max_safe_mode_steps: Option<i64>,
 }

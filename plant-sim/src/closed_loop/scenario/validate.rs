@@ -94,6 +94,7 @@ pub(super) fn pass_criteria(raw: &RawPass) -> Result<PassCriteria, ScenarioError
             "m",
         )?,
         max_peak_tension: limit("pass.max_peak_tension", raw.max_peak_tension, "N")?,
+        min_peak_tension: limit("pass.min_peak_tension", raw.min_peak_tension, "N")?,
         max_missed_commands: count(
             "pass.max_missed_commands",
             raw.max_missed_commands,
