@@ -155,31 +155,15 @@ impl std::error::Error for ReadError {}
 /// itself is bounded, so a device or a pipe (`/dev/zero`, whose size reads as 0) is refused
 /// too instead of being read without end.
 pub fn read_policy_file(path: &Path) -> Result<Vec<u8>, ReadError> {
-    use std::io::Read as _;
     let p = path.display().to_string();
-    let io = |error| ReadError::Io {
-        path: p.clone(),
-        error,
-    };
-    let meta = std::fs::metadata(path).map_err(io)?;
-    if meta.len() > policy::MAX_FILE_LEN as u64 {
-        return Err(ReadError::TooLarge {
+    msgs::file::read_bounded(path, policy::MAX_FILE_LEN as u64).map_err(|e| match e {
+        msgs::file::ReadError::TooLarge { len, .. } => ReadError::TooLarge { path: p, len },
+        msgs::file::ReadError::Io { error, .. } => ReadError::Io { path: p, error },
+        e => ReadError::Io {
             path: p,
-            len: meta.len(),
-        });
-    }
-    let limit = policy::MAX_FILE_LEN as u64 + 1;
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|f| f.take(limit).read_to_end(&mut bytes))
-        .map_err(io)?;
-    if bytes.len() as u64 == limit {
-        return Err(ReadError::TooLarge {
-            path: p,
-            len: limit,
-        });
-    }
-    Ok(bytes)
+            error: std::io::Error::other(e.to_string()),
+        },
+    })
 }
 
 /// A summary of the range of a list of values.

@@ -7,6 +7,13 @@ use std::fmt;
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
+/// Largest text input a command reads [bytes]: a scenario, a campaign spec, a trainer
+/// config, a JSON summary.
+pub const MAX_TEXT_LEN: u64 = 1 << 20;
+/// Largest record a run or a campaign leaves and a command reads back [bytes]: a trace, a
+/// timing file, a log, samples.jsonl.
+pub const MAX_RECORD_LEN: u64 = 4 << 30;
+
 /// Why [`read_bounded`] refused a file.
 #[derive(Debug)]
 pub enum ReadError {

@@ -285,8 +285,8 @@ fn choose_policies(
         ),
     ] {
         let Some(file) = file else { continue };
-        let bytes = std::fs::read(file)
-            .map_err(|e| BridgeError::Policy(format!("{}: {e}", file.display())))?;
+        let bytes = msgs::file::read_bounded(file, msgs::policy::MAX_FILE_LEN as u64)
+            .map_err(|e| BridgeError::Policy(e.to_string()))?;
         *policy_bytes += bytes.len() as u64;
         let hash = msgs::policy::decode(&bytes)
             .map_err(|e| BridgeError::Policy(format!("{}: {e}", file.display())))?

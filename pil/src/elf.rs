@@ -56,7 +56,12 @@ const SHF_EXECINSTR: u32 = 0x4;
 
 /// Reads the section sizes of the ELF at `path`.
 pub fn sizes(path: &Path) -> Result<Sizes, ElfError> {
-    sizes_of(&std::fs::read(path).map_err(ElfError::Io)?)
+    sizes_of(&msgs::file::read_bounded(path, 256 << 20).map_err(|e| {
+        ElfError::Io(match e {
+            msgs::file::ReadError::Io { error, .. } => error,
+            e => std::io::Error::other(e.to_string()),
+        })
+    })?)
 }
 
 /// Section sizes of an ELF image in memory.

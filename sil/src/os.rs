@@ -118,7 +118,7 @@ pub struct Conditions {
 }
 
 fn read_trim(path: &str) -> String {
-    std::fs::read_to_string(path)
+    msgs::file::read_bounded_text(std::path::Path::new(path), msgs::file::MAX_TEXT_LEN)
         .map(|s| s.trim().to_string())
         .unwrap_or_else(|e| format!("unreadable ({e})"))
 }

@@ -265,9 +265,47 @@ fn unbounded_or_absurd_inputs_are_refused_up_front() {
     let o = output_within(verify, WATCHDOG, "controller policy verify");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
+        !o.status.success() && err.contains("/dev/zero is a character device, not a regular file"),
+        "{err}"
+    );
+    // A policy file over the limit is refused by its size, before it is read.
+    let big = dir.join("big.policy");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(3 << 30)
+        .unwrap();
+    let mut verify = controller();
+    verify.arg("policy").arg("verify").arg(&big);
+    let o = output_within(verify, WATCHDOG, "controller policy verify");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
         !o.status.success() && err.contains("over the 16777216-byte limit"),
         "{err}"
     );
+    // campaign run reads its spec and its base scenario with the same bound.
+    let spec = dir.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "scenario = \"/dev/zero\"\nsamples = 1\nseed = 1\n[arms]\npd = { pd_only = true }\n",
+    )
+    .unwrap();
+    for (spec, want) in [
+        (
+            std::path::PathBuf::from("/dev/zero"),
+            "/dev/zero is a character device, not a regular file",
+        ),
+        (spec, "/dev/zero is a character device, not a regular file"),
+    ] {
+        let mut c = plant_sim();
+        c.args(["campaign", "run", "--quiet", "--spec"])
+            .arg(&spec)
+            .arg("--out")
+            .arg(dir.join("c"));
+        let o = output_within(c, WATCHDOG, "plant-sim campaign run");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{spec:?} was accepted");
+        assert!(err.contains(want), "{spec:?}: {err}");
+    }
     let empty = dir.join("empty.toml");
     std::fs::write(&empty, "# nothing\n").unwrap();
     let long_dt = dir.join("dt.toml");
@@ -277,7 +315,7 @@ fn unbounded_or_absurd_inputs_are_refused_up_front() {
     for (scenario, want) in [
         (
             std::path::PathBuf::from("/dev/zero"),
-            "longer than 1048576 bytes",
+            "/dev/zero is a character device, not a regular file",
         ),
         (empty, "it sets no key at all"),
         (long_dt, "`dt` = 1000 is not allowed: must be at most 1 s"),

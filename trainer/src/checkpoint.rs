@@ -88,7 +88,7 @@ pub(crate) fn load_checkpoint(
     replay: &mut Replay,
 ) -> Result<(Meta, Rng), RunError> {
     let p = out.join("checkpoint.json");
-    let text = io(&p, fs::read_to_string(&p))?;
+    let text = io(&p, crate::config::read_text(&p, msgs::file::MAX_RECORD_LEN))?;
     let meta: Meta = serde_json::from_str(&text)
         .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
     let p = out.join("checkpoint.safetensors");

@@ -1,6 +1,5 @@
 //! A training run's settings (`config.toml`): the level defaults of the shipped runs, the
 //! `--config` merge, validation with the key and what to do, and the run's errors.
-use std::fs;
 use std::path::{Path, PathBuf};
 
 use msgs::policy::Law;
@@ -161,6 +160,14 @@ impl From<candle_core::Error> for RunError {
     }
 }
 
+/// The text of `path`, read with a bound ([`msgs::file::read_bounded_text`]) as an I/O result.
+pub(crate) fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
+    msgs::file::read_bounded_text(path, limit).map_err(|e| match e {
+        msgs::file::ReadError::Io { error, .. } => error,
+        e => std::io::Error::other(e.to_string()),
+    })
+}
+
 pub(crate) fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
     r.map_err(|source| RunError::Io {
         path: path.to_path_buf(),
@@ -247,7 +254,7 @@ impl RunConfig {
     /// Reads a config TOML without validating it, for command-line options to complete it
     /// (e.g. `--tether-policy`); [`RunConfig::validate`] must follow.
     pub fn parse(path: &Path) -> Result<RunConfig, RunError> {
-        let text = io(path, fs::read_to_string(path))?;
+        let text = io(path, read_text(path, msgs::file::MAX_TEXT_LEN))?;
         toml::from_str(&text).map_err(|e| RunError::Config(format!("{}: {e}", path.display())))
     }
 
@@ -257,7 +264,7 @@ impl RunConfig {
     /// is read as written ([`RunConfig::parse`]: keys older trainers did not write take the
     /// values those trainers used); it must be for `level`. Not validated.
     pub fn parse_for(path: &Path, level: LevelKind) -> Result<RunConfig, RunError> {
-        let text = io(path, fs::read_to_string(path))?;
+        let text = io(path, read_text(path, msgs::file::MAX_TEXT_LEN))?;
         let at = |e: &dyn std::fmt::Display| RunError::Config(format!("{}: {e}", path.display()));
         let file: toml::Table = toml::from_str(&text).map_err(|e| at(&e))?;
         let cfg: RunConfig = if file.contains_key("level") {
@@ -469,6 +476,7 @@ fn merge_tables(base: &mut toml::Table, over: toml::Table) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs;
 
     /// A `--config` file without `level` changes only the keys it names, on top of the
     /// level's own defaults; a saved config of another level and an unknown key are refused

@@ -115,7 +115,10 @@ pub(crate) fn write_csvs(
 
 /// Reads a run's `curves.csv`.
 pub fn read_curves(path: &Path) -> Result<Vec<EpisodeRow>, RunError> {
-    let text = io(path, fs::read_to_string(path))?;
+    let text = io(
+        path,
+        crate::config::read_text(path, msgs::file::MAX_RECORD_LEN),
+    )?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();

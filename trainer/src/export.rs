@@ -120,8 +120,11 @@ pub fn flight_bytes(policy: &FrozenPolicy, level: LevelKind) -> Result<Vec<u8>, 
     })
 }
 
+/// Largest actor JSON or policy file read [bytes] (a 256-256 actor is about 2 MB of JSON).
+const ACTOR_LIMIT: u64 = 256 << 20;
+
 fn read_actor(path: &Path) -> Result<ActorFile, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = msgs::file::read_bounded_text(path, ACTOR_LIMIT).map_err(|e| e.to_string())?;
     serde_json::from_str(&text)
         .map_err(|e| format!("{} is not a trainer actor file: {e}", path.display()))
 }
@@ -200,7 +203,8 @@ pub fn export(actor: &Path, out: &Path) -> Result<u32, String> {
 pub fn export_with(actor: &Path, out: &Path, run_config: Option<&Path>) -> Result<u32, String> {
     let mut a = read_actor(actor)?;
     if let Some(p) = run_config {
-        let text = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let text =
+            msgs::file::read_bounded(p, msgs::file::MAX_TEXT_LEN).map_err(|e| e.to_string())?;
         let cfg = RunConfig::parse(p).map_err(|e| e.to_string())?;
         if a.config_hash == 0 {
             a.config_hash = fnv1a(&text);
@@ -217,7 +221,7 @@ pub fn export_with(actor: &Path, out: &Path, run_config: Option<&Path>) -> Resul
 
 /// The flight bytes of `path`: a `.policy` file as it is, an actor JSON exported on the fly.
 pub fn policy_bytes(path: &Path) -> Result<Vec<u8>, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = msgs::file::read_bounded(path, ACTOR_LIMIT).map_err(|e| e.to_string())?;
     if bytes.starts_with(&policy::MAGIC) {
         Ok(bytes)
     } else {
@@ -227,7 +231,7 @@ pub fn policy_bytes(path: &Path) -> Result<Vec<u8>, String> {
 
 /// Reads a policy for inference: a flight `.policy` file or a trainer actor JSON.
 pub fn load_frozen(path: &Path) -> Result<FrozenPolicy, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = msgs::file::read_bounded(path, ACTOR_LIMIT).map_err(|e| e.to_string())?;
     if bytes.starts_with(&policy::MAGIC) {
         let view = policy::decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
         let h = view.header();

@@ -220,9 +220,14 @@ pub(crate) struct CsvLine {
 
 /// The header of the CSV file `path` and the lines after it.
 pub(crate) fn csv_lines(path: &std::path::Path) -> Result<(String, Vec<CsvLine>), ReadError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
-        path: path.to_path_buf(),
-        source,
+    let text = msgs::file::read_bounded_text(path, msgs::file::MAX_RECORD_LEN).map_err(|e| {
+        ReadError::Io {
+            path: path.to_path_buf(),
+            source: match e {
+                msgs::file::ReadError::Io { error, .. } => error,
+                e => std::io::Error::other(e.to_string()),
+            },
+        }
     })?;
     let ends_clean = text.ends_with('\n');
     let mut lines = text.lines();

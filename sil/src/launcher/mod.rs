@@ -411,8 +411,8 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     };
     refused.extend(floor_refused);
     let mlock = if args.rt {
-        let logs = std::fs::read_to_string(out.join("plant.log")).unwrap_or_default()
-            + &std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
+        let logs = crate::outputs::read_run_file(&out.join("plant.log"))
+            + &crate::outputs::read_run_file(&out.join("controller.log"));
         if logs.contains("mlockall refused") {
             refused.push("mlockall (see plant.log / controller.log)".into());
             "refused".to_string()

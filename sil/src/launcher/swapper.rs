@@ -89,7 +89,7 @@ pub(super) fn start_swapper(
 /// The controller's swap record (one JSON object a line; a torn last line of a killed
 /// controller is skipped).
 pub fn read_swap_record(path: &Path) -> Vec<Value> {
-    std::fs::read_to_string(path)
+    msgs::file::read_bounded_text(path, msgs::file::MAX_RECORD_LEN)
         .unwrap_or_default()
         .lines()
         .filter_map(|l| serde_json::from_str::<Value>(l).ok())

@@ -20,6 +20,11 @@ mod report;
 mod summary;
 pub mod trace;
 
+/// A log or record the run's processes left, read with a bound; empty when missing or refused.
+pub(crate) fn read_run_file(p: &std::path::Path) -> String {
+    msgs::file::read_bounded_text(p, msgs::file::MAX_RECORD_LEN).unwrap_or_default()
+}
+
 fn num(v: &Value, path: &[&str]) -> Option<f64> {
     let mut v = v;
     for p in path {
@@ -31,10 +36,11 @@ fn num(v: &Value, path: &[&str]) -> Option<f64> {
 /// Writes every output file of the run and prints the short report.
 pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let out = ctx.out;
-    let plant: Value = std::fs::read_to_string(out.join("plant.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(Value::Null);
+    let plant: Value =
+        msgs::file::read_bounded_text(&out.join("plant.json"), msgs::file::MAX_TEXT_LEN)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or(Value::Null);
     if plant.is_null() {
         ctx.failures
             .push("the plant wrote no plant.json (it was killed or crashed)".into());
@@ -99,15 +105,18 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let passed = ctx.failures.is_empty();
     let mode = if realtime { "realtime" } else { "lockstep" };
     let plant_wall = num(&plant, &["wall_s"]);
-    let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
+    let log = read_run_file(&out.join("controller.log"));
     let monitor_trip = log
         .lines()
         .find(|l| l.contains("safety monitor tripped"))
         .map(|l| l.trim_start_matches("controller: ").to_string());
-    let pil: Value = std::fs::read_to_string(out.join(crate::launcher::spawn::PIL_JSON))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(Value::Null);
+    let pil: Value = msgs::file::read_bounded_text(
+        &out.join(crate::launcher::spawn::PIL_JSON),
+        msgs::file::MAX_TEXT_LEN,
+    )
+    .ok()
+    .and_then(|t| serde_json::from_str(&t).ok())
+    .unwrap_or(Value::Null);
     let summary = summary::summary(
         &ctx,
         summary::Facts {

@@ -298,8 +298,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 .scenario()
                 .map_err(|e| e.to_string())?;
             let policies = trainer::eval::Policies {
-                tether: std::fs::read(&tpol).map_err(|e| e.to_string())?,
-                satellite: Some(std::fs::read(&spol).map_err(|e| e.to_string())?),
+                tether: controller::policy_cli::read_policy_file(&tpol)
+                    .map_err(|e| e.to_string())?,
+                satellite: Some(
+                    controller::policy_cli::read_policy_file(&spol).map_err(|e| e.to_string())?,
+                ),
             };
             let table = trainer::eval::eval(&scenario, &policies, &a.out.join("eval"))?;
             print!("{table}");

@@ -395,8 +395,12 @@ fn write_outputs(out: &Path, meta: &Value, lines: &[String]) -> Result<(), Campa
 }
 
 fn read_json(p: &Path) -> Result<Value, CampaignError> {
-    let text =
-        std::fs::read_to_string(p).map_err(io_err(format!("cannot read {}", p.display())))?;
+    let text = msgs::file::read_bounded_text(p, msgs::file::MAX_TEXT_LEN).map_err(|e| {
+        CampaignError::Io {
+            what: format!("cannot read {}", p.display()),
+            error: e.to_string(),
+        }
+    })?;
     serde_json::from_str(&text)
         .map_err(|e| CampaignError::Merge(format!("{} is not valid JSON: {e}", p.display())))
 }
@@ -432,8 +436,12 @@ pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<u64, CampaignError> {
             }
         }
         let p = dir.join("samples.jsonl");
-        let text =
-            std::fs::read_to_string(&p).map_err(io_err(format!("cannot read {}", p.display())))?;
+        let text = msgs::file::read_bounded_text(&p, msgs::file::MAX_RECORD_LEN).map_err(|e| {
+            CampaignError::Io {
+                what: format!("cannot read {}", p.display()),
+                error: e.to_string(),
+            }
+        })?;
         for (n, l) in text.lines().enumerate() {
             let v: Value = serde_json::from_str(l).map_err(|e| {
                 CampaignError::Merge(format!("{} line {}: {e}", p.display(), n + 1))

@@ -404,7 +404,7 @@ struct Checked {
 }
 
 fn read_spec(path: &Path) -> Result<String, CampaignError> {
-    std::fs::read_to_string(path).map_err(|e| CampaignError::Io {
+    msgs::file::read_bounded_text(path, msgs::file::MAX_TEXT_LEN).map_err(|e| CampaignError::Io {
         what: format!("cannot read the campaign spec {}", path.display()),
         error: e.to_string(),
     })
@@ -428,16 +428,17 @@ fn check(
 ) -> Result<Checked, CampaignError> {
     let dir = path.parent().unwrap_or(Path::new(""));
     let base_path = dir.join(scenario);
-    let base_text = std::fs::read_to_string(&base_path).map_err(|e| {
-        invalid(
-            "scenario",
-            format!(
-                "= \"{}\": cannot read {} ({e}); the path is taken from the spec's folder",
-                scenario,
-                base_path.display()
-            ),
-        )
-    })?;
+    let base_text =
+        msgs::file::read_bounded_text(&base_path, msgs::file::MAX_TEXT_LEN).map_err(|e| {
+            invalid(
+                "scenario",
+                format!(
+                    "= \"{}\": cannot read {} ({e}); the path is taken from the spec's folder",
+                    scenario,
+                    base_path.display()
+                ),
+            )
+        })?;
     let base: Table = toml::from_str(&base_text)
         .map_err(|e| invalid("scenario", format!("{}: {e}", base_path.display())))?;
     let base_scenario =
@@ -616,12 +617,13 @@ impl Spec {
             let read = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
                 p.as_ref()
                     .map(|p| {
-                        std::fs::read(&p.file).map_err(|e| {
-                            invalid(
-                                &format!("arms.{name}"),
-                                format!("{}: {e}", p.file.display()),
-                            )
-                        })
+                        msgs::file::read_bounded(&p.file, msgs::policy::MAX_FILE_LEN as u64)
+                            .map_err(|e| {
+                                invalid(
+                                    &format!("arms.{name}"),
+                                    format!("{}: {e}", p.file.display()),
+                                )
+                            })
                     })
                     .transpose()
             };

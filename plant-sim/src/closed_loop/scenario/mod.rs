@@ -168,22 +168,10 @@ pub const MAX_SCENARIO_LEN: u64 = 1 << 20;
 /// Reads a scenario file with a bounded read (a device such as `/dev/zero` is refused, not read
 /// without end).
 fn read_bounded(path: &Path) -> Result<String, ScenarioError> {
-    use std::io::Read as _;
-    let io = |source| ScenarioError::Io {
+    msgs::file::read_bounded_text(path, MAX_SCENARIO_LEN).map_err(|e| ScenarioError::Io {
         path: path.to_path_buf(),
-        source,
-    };
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|f| f.take(MAX_SCENARIO_LEN + 1).read_to_end(&mut bytes))
-        .map_err(io)?;
-    if bytes.len() as u64 > MAX_SCENARIO_LEN {
-        return Err(io(std::io::Error::other(format!(
-            "longer than {MAX_SCENARIO_LEN} bytes; a scenario is a page of TOML"
-        ))));
-    }
-    String::from_utf8(bytes)
-        .map_err(|e| io(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))
+        source: std::io::Error::other(format!("{e}; a scenario is a page of TOML")),
+    })
 }
 
 impl Scenario {
