@@ -174,6 +174,37 @@ fn four_shards_in_four_processes_merge_to_the_unsharded_run_byte_for_byte() {
     }
     assert!(summary["paired"]["pd_sac vs pd"]["figures"]["isv"]["worse"].is_number());
     assert!(whole.join("cdf-position_error-ss_max_abs.png").is_file());
+    // A merge into a folder that holds a campaign is refused without --force (the campaign
+    // is left as it was) and replaces it with --force.
+    let again = |force: bool| {
+        let mut m = bin();
+        m.args(["campaign", "merge", "--out"]).arg(&whole);
+        if force {
+            m.arg("--force");
+        }
+        m.arg(dir.join("s0")).arg(dir.join("s1"));
+        m.arg(dir.join("s2")).arg(dir.join("s3"));
+        m.output().unwrap()
+    };
+    let before = std::fs::read(whole.join("summary.json")).unwrap();
+    std::fs::write(whole.join("report.md"), "an earlier campaign's report\n").unwrap();
+    let out = again(false);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("already holds a campaign's files") && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(whole.join("report.md")).unwrap(),
+        "an earlier campaign's report\n"
+    );
+    ok(again(true), "merge --force");
+    assert_eq!(std::fs::read(whole.join("summary.json")).unwrap(), before);
+    assert_ne!(
+        std::fs::read_to_string(whole.join("report.md")).unwrap(),
+        "an earlier campaign's report\n"
+    );
     // A merge missing a shard is refused.
     let mut m = bin();
     m.args(["campaign", "merge", "--out"])

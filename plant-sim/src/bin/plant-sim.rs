@@ -149,6 +149,9 @@ mod campaign_cmd {
             /// The shards' --out folders.
             #[arg(required = true, value_name = "SHARD_DIR")]
             shards: Vec<PathBuf>,
+            /// Replace the campaign files --out already holds (refused without it).
+            #[arg(long)]
+            force: bool,
         },
         /// Picks the fixed extra satellite gain a control engineer would fly: a kp x kd grid
         /// flown over the spec's samples in place of one arm's satellite policy, widened and
@@ -284,8 +287,8 @@ mod campaign_cmd {
                 );
                 Ok(())
             }
-            Cmd::Merge { out, shards } => {
-                let n = campaign::merge(&out, &shards)?;
+            Cmd::Merge { out, shards, force } => {
+                let n = campaign::merge(&out, &shards, force)?;
                 println!(
                     "campaign merge: {n} samples from {} shard folders into {}",
                     shards.len(),

@@ -407,12 +407,30 @@ fn read_json(p: &Path) -> Result<Value, CampaignError> {
 
 /// Merges shard folders into `out`: the same `samples.jsonl` (sorted by index), `summary.json`
 /// and report as one unsharded run. The shards must come from one spec and cover every sample
-/// exactly once.
-pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<u64, CampaignError> {
+/// exactly once. An `out` that already holds a campaign's files is refused unless `force`
+/// (then they are replaced), so a merge never overwrites a campaign silently.
+pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, CampaignError> {
     if shards.is_empty() {
         return Err(CampaignError::Merge(
             "campaign merge needs at least one shard folder".into(),
         ));
+    }
+    let held: Vec<&str> = [
+        "samples.jsonl",
+        "campaign.json",
+        "summary.json",
+        "report.md",
+    ]
+    .into_iter()
+    .filter(|f| std::fs::symlink_metadata(out.join(f)).is_ok())
+    .collect();
+    if !held.is_empty() && !force {
+        return Err(CampaignError::Merge(format!(
+            "--out {} already holds a campaign's files ({}); give another --out, or add --force \
+             to replace them",
+            out.display(),
+            held.join(", ")
+        )));
     }
     let mut first: Option<Value> = None;
     let mut lines: Vec<(u64, String)> = Vec::new();
