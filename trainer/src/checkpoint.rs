@@ -72,14 +72,20 @@ pub(crate) fn save_checkpoint(
     meta.rng_seed = st.seed.to_vec();
     meta.rng_stream = st.stream;
     meta.rng_word_pos = st.word_pos.to_string();
-    // Write-then-rename so an interrupted save never leaves a torn checkpoint.
+    // Write-then-rename (synced) so an interrupted save never leaves a torn checkpoint: a crash
+    // mid-write resumes from the previous one. A full disk fails naming the file.
     let tmp = out.join("checkpoint.safetensors.tmp");
-    candle_core::safetensors::save(&t, &tmp)?;
+    let _ = fs::remove_file(&tmp);
+    candle_core::safetensors::save(&t, &tmp).map_err(|e| RunError::Io {
+        path: tmp.clone(),
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    io(&tmp, fs::File::open(&tmp).and_then(|f| f.sync_all()))?;
     let p = out.join("checkpoint.safetensors");
     io(&p, fs::rename(&tmp, &p))?;
     let p = out.join("checkpoint.json");
     let text = serde_json::to_string(&meta).expect("meta serialises");
-    io(&p, fs::write(&p, text))
+    io(&p, msgs::file::write_atomic(&p, text.as_bytes()))
 }
 
 pub(crate) fn load_checkpoint(

@@ -1,6 +1,5 @@
 //! A run's curves: one row per episode (`curves.csv`) and per deterministic evaluation
 //! (`evals.csv`), and the selection of the kept policy among the evaluations.
-use std::fs;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -101,7 +100,7 @@ pub(crate) fn write_csvs(
             r.episode, r.total_steps, r.reward, r.length, r.t0, r.terminated as u8
         ));
     }
-    io(&p, fs::write(&p, s))?;
+    io(&p, msgs::file::write_atomic(&p, s.as_bytes()))?;
     let p = out.join("evals.csv");
     let mut s = String::from("total_steps,reward,length,ss_error,ss_max_abs,isv\n");
     for r in evals {
@@ -110,7 +109,7 @@ pub(crate) fn write_csvs(
             r.total_steps, r.reward, r.length, r.ss_error, r.ss_max_abs, r.isv
         ));
     }
-    io(&p, fs::write(&p, s))
+    io(&p, msgs::file::write_atomic(&p, s.as_bytes()))
 }
 
 /// Reads a run's `curves.csv`.

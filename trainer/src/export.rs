@@ -97,7 +97,8 @@ pub fn write_policy(
         law: policy.law,
     };
     let text = serde_json::to_string(&f).expect("actor serialises");
-    std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+    msgs::file::write_atomic(path, text.as_bytes())
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
 /// The flight `.policy` bytes of a frozen actor of `level` (no provenance): what the
@@ -215,7 +216,8 @@ pub fn export_with(actor: &Path, out: &Path, run_config: Option<&Path>) -> Resul
         }
     }
     let bytes = to_policy_bytes(&a)?;
-    std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
+    msgs::file::write_atomic(out, &bytes)
+        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     Ok(policy::decode(&bytes).map_err(|e| e.to_string())?.hash())
 }
 
