@@ -265,9 +265,47 @@ fn unbounded_or_absurd_inputs_are_refused_up_front() {
     let o = output_within(verify, WATCHDOG, "controller policy verify");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
+        !o.status.success() && err.contains("/dev/zero is a character device, not a regular file"),
+        "{err}"
+    );
+    // A policy file over the limit is refused by its size, before it is read.
+    let big = dir.join("big.policy");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(3 << 30)
+        .unwrap();
+    let mut verify = controller();
+    verify.arg("policy").arg("verify").arg(&big);
+    let o = output_within(verify, WATCHDOG, "controller policy verify");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
         !o.status.success() && err.contains("over the 16777216-byte limit"),
         "{err}"
     );
+    // campaign run reads its spec and its base scenario with the same bound.
+    let spec = dir.join("spec.toml");
+    std::fs::write(
+        &spec,
+        "scenario = \"/dev/zero\"\nsamples = 1\nseed = 1\n[arms]\npd = { pd_only = true }\n",
+    )
+    .unwrap();
+    for (spec, want) in [
+        (
+            std::path::PathBuf::from("/dev/zero"),
+            "/dev/zero is a character device, not a regular file",
+        ),
+        (spec, "/dev/zero is a character device, not a regular file"),
+    ] {
+        let mut c = plant_sim();
+        c.args(["campaign", "run", "--quiet", "--spec"])
+            .arg(&spec)
+            .arg("--out")
+            .arg(dir.join("c"));
+        let o = output_within(c, WATCHDOG, "plant-sim campaign run");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{spec:?} was accepted");
+        assert!(err.contains(want), "{spec:?}: {err}");
+    }
     let empty = dir.join("empty.toml");
     std::fs::write(&empty, "# nothing\n").unwrap();
     let long_dt = dir.join("dt.toml");
@@ -277,7 +315,7 @@ fn unbounded_or_absurd_inputs_are_refused_up_front() {
     for (scenario, want) in [
         (
             std::path::PathBuf::from("/dev/zero"),
-            "longer than 1048576 bytes",
+            "/dev/zero is a character device, not a regular file",
         ),
         (empty, "it sets no key at all"),
         (long_dt, "`dt` = 1000 is not allowed: must be at most 1 s"),
@@ -371,4 +409,54 @@ fn thirty_concurrent_pushes_all_get_their_answer() {
         failed.len()
     );
     assert!(st.success());
+}
+
+/// A symbolic link in a run folder is an earlier run's file: a dangling `trace.csv` link or a
+/// `.summary.json.tmp` link to another file is refused without --force (naming the link) and
+/// removed, never followed, with it; the files they point at are never written.
+#[test]
+fn links_in_a_run_folder_are_refused_and_never_written_through() {
+    let _serial = serial();
+    let dir = tmp("links");
+    let out = dir.join("o");
+    std::fs::create_dir_all(&out).unwrap();
+    let elsewhere = dir.join("elsewhere.csv");
+    let victim = dir.join("victim");
+    std::fs::write(&victim, "keep\n").unwrap();
+    std::os::unix::fs::symlink(&elsewhere, out.join("trace.csv")).unwrap();
+    std::os::unix::fs::symlink(&victim, out.join(".summary.json.tmp")).unwrap();
+    let run = |force: bool| {
+        let mut c = sil();
+        c.args(["run", "--pd-only", "--duration", "1", "--quiet", "--out"])
+            .arg(&out);
+        if force {
+            c.arg("--force");
+        }
+        output_within(c, WATCHDOG, "sil run")
+    };
+    let o = run(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("already holds a run's files")
+            && err.contains("trace.csv, a symbolic link to")
+            && err.contains(".summary.json.tmp, a symbolic link to"),
+        "{err}"
+    );
+    assert!(
+        !elsewhere.exists(),
+        "the refused run wrote through the link"
+    );
+    let o = run(true);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        !elsewhere.exists(),
+        "the plant wrote through the trace link"
+    );
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "keep\n");
+    assert!(!std::fs::symlink_metadata(out.join("trace.csv"))
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert_eq!(json(&out.join("summary.json"))["steps"], 101);
 }

@@ -1,6 +1,5 @@
 //! A run's curves: one row per episode (`curves.csv`) and per deterministic evaluation
 //! (`evals.csv`), and the selection of the kept policy among the evaluations.
-use std::fs;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -115,7 +114,7 @@ pub(crate) fn write_csvs(
             r.episode, r.total_steps, r.reward, r.length, r.t0, r.terminated as u8
         ));
     }
-    io(&p, fs::write(&p, s))?;
+    io(&p, msgs::file::write_atomic(&p, s.as_bytes()))?;
     let p = out.join("evals.csv");
     let mut s = String::from("total_steps,reward,length,ss_error,ss_max_abs,isv\n");
     for r in evals {
@@ -124,12 +123,15 @@ pub(crate) fn write_csvs(
             r.total_steps, r.reward, r.length, r.ss_error, r.ss_max_abs, r.isv
         ));
     }
-    io(&p, fs::write(&p, s))
+    io(&p, msgs::file::write_atomic(&p, s.as_bytes()))
 }
 
 /// Reads a run's `curves.csv`.
 pub fn read_curves(path: &Path) -> Result<Vec<EpisodeRow>, RunError> {
-    let text = io(path, fs::read_to_string(path))?;
+    let text = io(
+        path,
+        crate::config::read_text(path, msgs::file::MAX_RECORD_LEN),
+    )?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();

@@ -103,18 +103,12 @@ impl SwapService {
         }
         let store = store.map(std::path::Path::to_path_buf);
         let record = match record {
-            Some(p) => Some(
-                std::fs::OpenOptions::new()
-                    .create(true)
-                    .append(true)
-                    .open(p)
-                    .map_err(|e| {
-                        SwapError::Setup(format!(
-                            "cannot open the swap record {} for appending: {e}",
-                            p.display()
-                        ))
-                    })?,
-            ),
+            Some(p) => Some(msgs::file::create_nofollow(p, true).map_err(|e| {
+                SwapError::Setup(format!(
+                    "cannot open the swap record {} for appending: {e}",
+                    p.display()
+                ))
+            })?),
             None => None,
         };
         let (staged_tx, staged_rx) = mpsc::sync_channel::<Staged>(1);
@@ -386,15 +380,8 @@ fn loader(
                 record.reason
             );
         }
-        if let (true, Some(dir), Some(role)) = (record.accepted, &store, record.role) {
-            if let Err(e) = store_policy(dir, role, bytes) {
-                eprintln!(
-                    "controller: policy {:08x} flies, but keeping it in the store failed ({e}): \
-                     a restarted controller would fly its start policy",
-                    record.hash
-                );
-            }
-        }
+        // Recorded first: a restarted controller resumes a stored file only when the record
+        // lists it as accepted.
         if let Some(f) = record_file.as_mut() {
             use std::io::Write as _;
             if let Err(e) = f
@@ -402,6 +389,15 @@ fn loader(
                 .and_then(|()| f.flush())
             {
                 eprintln!("controller: cannot append to the swap record: {e}");
+            }
+        }
+        if let (true, Some(dir), Some(role)) = (record.accepted, &store, record.role) {
+            if let Err(e) = store_policy(dir, role, bytes) {
+                eprintln!(
+                    "controller: policy {:08x} flies, but keeping it in the store failed ({e}): \
+                     a restarted controller would fly its start policy",
+                    record.hash
+                );
             }
         }
         let _ = request.send_copy(ack);

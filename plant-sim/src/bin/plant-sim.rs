@@ -149,6 +149,9 @@ mod campaign_cmd {
             /// The shards' --out folders.
             #[arg(required = true, value_name = "SHARD_DIR")]
             shards: Vec<PathBuf>,
+            /// Replace the campaign files --out already holds (refused without it).
+            #[arg(long)]
+            force: bool,
         },
         /// Picks the fixed extra satellite gain a control engineer would fly: a kp x kd grid
         /// flown over the spec's samples in place of one arm's satellite policy, widened and
@@ -284,8 +287,8 @@ mod campaign_cmd {
                 );
                 Ok(())
             }
-            Cmd::Merge { out, shards } => {
-                let n = campaign::merge(&out, &shards)?;
+            Cmd::Merge { out, shards, force } => {
+                let n = campaign::merge(&out, &shards, force)?;
                 println!(
                     "campaign merge: {n} samples from {} shard folders into {}",
                     shards.len(),
@@ -371,7 +374,6 @@ mod campaign_cmd {
 
 #[cfg(feature = "sil")]
 mod serve_cmd {
-    use std::fs::File;
     use std::io::BufWriter;
     use std::path::PathBuf;
     use std::time::Duration;
@@ -432,7 +434,8 @@ mod serve_cmd {
             .map_err(|e| format!("cannot create the folder {}: {e}", args.out.display()))?;
         let create = |name: &str| {
             let p = args.out.join(name);
-            File::create(&p).map_err(|e| format!("cannot create {}: {e}", p.display()))
+            msgs::file::create_nofollow(&p, false)
+                .map_err(|e| format!("cannot create {}: {e}", p.display()))
         };
         let trace = create("trace.csv")?;
         let mut timing = BufWriter::with_capacity(1 << 16, create("timing.csv")?);
@@ -472,7 +475,7 @@ mod serve_cmd {
             "report": report,
         });
         let p = args.out.join("plant.json");
-        std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")
+        msgs::file::write_atomic(&p, (serde_json::to_string_pretty(&json)? + "\n").as_bytes())
             .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
         match error {
             Some(e) => Err(e.into()),

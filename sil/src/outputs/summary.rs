@@ -99,11 +99,14 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
             "max_position_error": ctx.scenario.pass.max_position_error,
             "max_tether_length_error": ctx.scenario.pass.max_tether_length_error,
             "max_peak_tension": ctx.scenario.pass.max_peak_tension,
+            "min_peak_tension": ctx.scenario.pass.min_peak_tension,
             "max_missed_commands": ctx.scenario.pass.max_missed_commands,
             "max_safe_mode_steps": ctx.scenario.pass.max_safe_mode_steps,
         },
         "policies": ctx.policies.to_json(),
         "policy_swaps": ctx.policy_swaps,
+        "policy_store": store_events(log),
+        "policies_flown": policies_flown(ctx, log),
         "monitor_trip": monitor_trip,
         "steady_state": {
             "available": no_steady.is_none(),
@@ -111,6 +114,73 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         },
         "report": report,
     })
+}
+
+/// summary.json's `policy_store`: what each controller start did with the run's policy store,
+/// from controller.log's `policy store:` lines (`resumed` or `refused`, the level, the hash,
+/// the line).
+pub(super) fn store_events(log: &str) -> Vec<Value> {
+    log.lines()
+        .filter_map(|l| l.split_once("policy store: ").map(|(_, rest)| rest))
+        .filter_map(|rest| {
+            let w: Vec<&str> = rest.split_whitespace().take(4).collect();
+            match w[..] {
+                [outcome @ ("resumed" | "refused"), role, "policy", hash] => Some(json!({
+                    "outcome": outcome,
+                    "role": role,
+                    "hash": (hash != "--------").then_some(hash),
+                    "detail": rest,
+                })),
+                _ => None,
+            }
+        })
+        .collect()
+}
+
+/// summary.json's `policies_flown`: every policy that flew in the run and where it came from,
+/// in order: the start policies, each accepted swap, each policy a restarted controller
+/// resumed from the policy store.
+pub(super) fn policies_flown(ctx: &Collected, log: &str) -> Vec<Value> {
+    let plan = ctx.policies;
+    let mut v = Vec::new();
+    for (role, p) in [("tether", &plan.tether), ("satellite", &plan.satellite)] {
+        if let Some(p) = p {
+            v.push(json!({
+                "role": role,
+                "hash": format!("{:08x}", p.hash),
+                "from_step": 0,
+                "source": format!("start policy {} ({})", crate::launcher::shown(&p.file), p.source),
+            }));
+        }
+    }
+    for s in ctx
+        .policy_swaps
+        .iter()
+        .filter(|s| s["outcome"] == "accepted")
+    {
+        let file = s["file"]
+            .as_str()
+            .map(|f| format!(" {f}"))
+            .unwrap_or_default();
+        v.push(json!({
+            "role": s["role"],
+            "hash": s["hash"],
+            "from_step": s["at_step"],
+            "source": format!("swap{file} ({})", s["source"].as_str().unwrap_or("pushed")),
+        }));
+    }
+    for e in store_events(log)
+        .into_iter()
+        .filter(|e| e["outcome"] == "resumed")
+    {
+        v.push(json!({
+            "role": e["role"],
+            "hash": e["hash"],
+            "from_step": Value::Null,
+            "source": "the policy store, resumed by a restarted controller",
+        }));
+    }
+    v
 }
 
 /// timing.json: every latency's figures, the misses, the machine floor's method and the run's
@@ -152,19 +222,9 @@ pub(super) fn timing(
 }
 
 /// Writes `text` to `out/name` whole or not at all (a full disk leaves no empty summary.json
-/// behind): into a temporary file, synced, then renamed over the name.
+/// behind), never through a link ([`msgs::file::write_atomic`]).
 pub(super) fn write_whole(out: &Path, name: &str, text: String) -> Result<(), LaunchError> {
     let p = out.join(name);
-    let tmp = out.join(format!(".{name}.tmp"));
-    let r = (|| {
-        use std::io::Write as _;
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(text.as_bytes())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, &p)
-    })();
-    if r.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    r.map_err(|e| LaunchError::io("write", p.display(), e))
+    msgs::file::write_atomic(&p, text.as_bytes())
+        .map_err(|e| LaunchError::io("write", p.display(), e))
 }

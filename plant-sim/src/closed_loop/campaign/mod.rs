@@ -399,20 +399,42 @@ fn write_outputs(out: &Path, meta: &Value, lines: &[String]) -> Result<(), Campa
 }
 
 fn read_json(p: &Path) -> Result<Value, CampaignError> {
-    let text =
-        std::fs::read_to_string(p).map_err(io_err(format!("cannot read {}", p.display())))?;
+    let text = msgs::file::read_bounded_text(p, msgs::file::MAX_TEXT_LEN).map_err(|e| {
+        CampaignError::Io {
+            what: format!("cannot read {}", p.display()),
+            error: e.to_string(),
+        }
+    })?;
     serde_json::from_str(&text)
         .map_err(|e| CampaignError::Merge(format!("{} is not valid JSON: {e}", p.display())))
 }
 
 /// Merges shard folders into `out`: the same `samples.jsonl` (sorted by index), `summary.json`
 /// and report as one unsharded run. The shards must come from one spec and cover every sample
-/// exactly once.
-pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<u64, CampaignError> {
+/// exactly once. An `out` that already holds a campaign's files is refused unless `force`
+/// (then they are replaced), so a merge never overwrites a campaign silently.
+pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, CampaignError> {
     if shards.is_empty() {
         return Err(CampaignError::Merge(
             "campaign merge needs at least one shard folder".into(),
         ));
+    }
+    let held: Vec<&str> = [
+        "samples.jsonl",
+        "campaign.json",
+        "summary.json",
+        "report.md",
+    ]
+    .into_iter()
+    .filter(|f| std::fs::symlink_metadata(out.join(f)).is_ok())
+    .collect();
+    if !held.is_empty() && !force {
+        return Err(CampaignError::Merge(format!(
+            "--out {} already holds a campaign's files ({}); give another --out, or add --force \
+             to replace them",
+            out.display(),
+            held.join(", ")
+        )));
     }
     let mut first: Option<Value> = None;
     let mut lines: Vec<(u64, String)> = Vec::new();
@@ -436,8 +458,12 @@ pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<u64, CampaignError> {
             }
         }
         let p = dir.join("samples.jsonl");
-        let text =
-            std::fs::read_to_string(&p).map_err(io_err(format!("cannot read {}", p.display())))?;
+        let text = msgs::file::read_bounded_text(&p, msgs::file::MAX_RECORD_LEN).map_err(|e| {
+            CampaignError::Io {
+                what: format!("cannot read {}", p.display()),
+                error: e.to_string(),
+            }
+        })?;
         for (n, l) in text.lines().enumerate() {
             let v: Value = serde_json::from_str(l).map_err(|e| {
                 CampaignError::Merge(format!("{} line {}: {e}", p.display(), n + 1))
