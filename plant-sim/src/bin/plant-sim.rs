@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use plant_sim::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
+use plant_sim::closed_loop::runlog::{self, RunLog};
 use plant_sim::closed_loop::scenario::Scenario;
 
 #[derive(Parser)]
@@ -31,6 +32,9 @@ enum Cmd {
         /// Write a trace row every SECONDS (a whole number of control periods); default every step.
         #[arg(long, value_name = "SECONDS")]
         every: Option<f64>,
+        /// Do not write run.mcap beside the trace.
+        #[arg(long)]
+        no_mcap: bool,
         #[command(flatten)]
         policies: PolicyFlags,
     },
@@ -85,8 +89,9 @@ fn main() -> ExitCode {
             scenario,
             out,
             every,
+            no_mcap,
             policies,
-        } => match simulate(scenario.as_deref(), &out, every, &policies.args()) {
+        } => match simulate(scenario.as_deref(), &out, every, no_mcap, &policies.args()) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("plant-sim: {e}");
@@ -377,6 +382,7 @@ mod serve_cmd {
     use std::time::Duration;
 
     use msgs::ipc::{self, WaitMode};
+    use plant_sim::closed_loop::runlog::{self, RunLog};
     use plant_sim::closed_loop::runner::Recorder;
     use plant_sim::closed_loop::scenario::Scenario;
     use plant_sim::closed_loop::serve::{serve, ServeConfig, TimeMode};
@@ -407,6 +413,15 @@ mod serve_cmd {
         /// Lock memory (mlockall); a refusal is reported and the run goes on.
         #[arg(long)]
         rt: bool,
+        /// Do not write run.mcap.
+        #[arg(long)]
+        no_mcap: bool,
+        /// Serve the run live over the Foxglove WebSocket protocol on ADDR (loopback only).
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = runlog::live::DEFAULT_ADDR)]
+        live: Option<String>,
+        /// Lockstep: pace the run to RATE x real time (1.0: real time) for the live view.
+        #[arg(long, value_name = "RATE", requires = "live")]
+        live_rate: Option<f64>,
     }
 
     pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
@@ -428,6 +443,29 @@ mod serve_cmd {
             )
             .into());
         }
+        let live = args
+            .live
+            .as_deref()
+            .map(runlog::live::parse_addr)
+            .transpose()?;
+        let pace = match (args.live_rate, args.mode) {
+            (None, _) => None,
+            (Some(r), TimeMode::Lockstep) if r.is_finite() && r > 0.0 => Some(r),
+            (Some(r), TimeMode::Lockstep) => {
+                return Err(format!(
+                    "--live-rate {r} is not allowed: give a positive factor of real time (1.0: \
+                     real time, 10: ten times faster)"
+                )
+                .into())
+            }
+            (Some(_), TimeMode::Realtime) => {
+                return Err(
+                    "--live-rate paces a lockstep run; a realtime run already goes at \
+                            real time: drop --live-rate"
+                        .into(),
+                )
+            }
+        };
         std::fs::create_dir_all(&args.out)
             .map_err(|e| format!("cannot create the folder {}: {e}", args.out.display()))?;
         let create = |name: &str| {
@@ -450,12 +488,26 @@ mod serve_cmd {
                 WaitMode::Event
             },
             connect_timeout: Duration::from_secs_f64(args.connect_timeout),
+            pace,
         };
-        let mut recorder = Recorder::new(&scenario, Some(trace), 1)?;
+        let mut log = RunLog::new(&scenario, true);
+        if !args.no_mcap {
+            log = log.with_mcap_file(&args.out.join(runlog::FILE_NAME))?;
+        }
+        if let Some(addr) = live {
+            log = log.with_live(addr)?;
+            eprintln!(
+                "plant-sim serve: live view on ws://{} ({})",
+                log.live.as_ref().map_or("", |l| l.address()),
+                runlog::live::SUBPROTOCOL
+            );
+        }
+        let mut recorder = Recorder::new(&scenario, Some(trace), 1)?.with_log(log);
         let started = std::time::Instant::now();
         let result = serve(&scenario, &config, &mut recorder, &mut timing);
         let wall = started.elapsed().as_secs_f64();
         // Whatever happened, keep what was recorded.
+        let live_stats = recorder.live_stats();
         let (report, _) = recorder.finish()?;
         std::io::Write::flush(&mut timing)?;
         let (stats, error) = match result {
@@ -470,6 +522,8 @@ mod serve_cmd {
             "stats": stats,
             "error": error,
             "report": report,
+            "mcap": (!args.no_mcap).then_some(runlog::FILE_NAME),
+            "live": live_stats,
         });
         let p = args.out.join("plant.json");
         std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")
@@ -490,6 +544,7 @@ fn simulate(
     scenario: Option<&Path>,
     out: &Path,
     every: Option<f64>,
+    no_mcap: bool,
     policies: &PolicyArgs,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let scenario = match scenario {
@@ -524,12 +579,19 @@ fn simulate(
         eprintln!("plant-sim: {n}");
     }
     let mut controller = plan.in_process_controller(&scenario)?;
+    let mcap_path = out.with_file_name(runlog::FILE_NAME);
+    let log = if no_mcap {
+        None
+    } else {
+        Some(RunLog::new(&scenario, false).with_mcap_file(&mcap_path)?)
+    };
     let started = std::time::Instant::now();
-    let (report, _) = plant_sim::closed_loop::runner::simulate(
+    let (report, _) = plant_sim::closed_loop::runner::simulate_logged(
         &scenario,
         &mut controller,
         Some(file),
         every_steps,
+        log,
     )?;
     let elapsed = started.elapsed();
     let report_path = out.with_file_name("report.json");
@@ -542,8 +604,13 @@ fn simulate(
     println!("{}", plan.line());
     print!("{}", report.table());
     println!(
-        "wrote {} and {} in {:.1} ms",
+        "wrote {}{} and {} in {:.1} ms",
         out.display(),
+        if no_mcap {
+            String::new()
+        } else {
+            format!(", {}", mcap_path.display())
+        },
         report_path.display(),
         elapsed.as_secs_f64() * 1e3
     );

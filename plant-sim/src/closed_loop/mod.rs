@@ -1,6 +1,7 @@
 //! What closes the loop around the plant: the scenario (TOML, validation, initial state), the
 //! in-process runner beside the control core ([`runner`], as `plant-sim simulate` flies it),
-//! the trace and `timing.csv` (writers and readers), the report (the paper's figures), and
+//! the trace and `timing.csv` (writers and readers), the run log (`run.mcap` and the live
+//! Foxglove view, [`runlog`]), the report (the paper's figures), and
 //! `serve` (feature `sil`): the plant as a SIL process over the transport of `msgs::ipc`.
 
 pub mod campaign;
@@ -8,6 +9,7 @@ pub mod control;
 pub mod gain_search;
 pub mod policies;
 pub mod report;
+pub mod runlog;
 pub mod runner;
 pub mod scenario;
 pub mod sensors;

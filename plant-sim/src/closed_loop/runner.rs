@@ -7,6 +7,7 @@ use msgs::{Command, State};
 
 use crate::closed_loop::control::ControlStep;
 use crate::closed_loop::report::{Report, ReportBuilder};
+use crate::closed_loop::runlog::{RunLog, Stamps};
 use crate::closed_loop::scenario::Scenario;
 use crate::closed_loop::sensors::Sensors;
 use crate::closed_loop::trace::{Row, TraceWriter};
@@ -21,6 +22,8 @@ pub struct Recorder<W: Write> {
     /// The run flies the navigation filter: the trace has its estimate columns and the report
     /// its estimation error.
     estimated: bool,
+    /// The MCAP log and the live view, when the run writes or serves them.
+    log: Option<RunLog>,
 }
 
 impl<W: Write> Recorder<W> {
@@ -43,7 +46,20 @@ impl<W: Write> Recorder<W> {
             report,
             reference: scenario.reference_params(),
             estimated,
+            log: None,
         })
+    }
+
+    /// Also writes every step into `log` (`run.mcap`, the live view), right after its trace
+    /// row.
+    pub fn with_log(mut self, log: RunLog) -> Recorder<W> {
+        self.log = Some(log);
+        self
+    }
+
+    /// The live view's figures so far, when the run serves one.
+    pub fn live_stats(&self) -> Option<serde_json::Value> {
+        self.log.as_ref()?.live.as_ref().map(|l| l.stats())
     }
 
     /// Records the state at t_k (measured as it is) and the command answering it.
@@ -66,6 +82,19 @@ impl<W: Write> Recorder<W> {
         measured: &State,
         command: &Command,
         clipped: bool,
+    ) -> std::io::Result<()> {
+        self.record_step(sim, state, measured, command, clipped, None)
+    }
+
+    /// [`Recorder::record_applied`] for a SIL plant, with the step's `stamps` for the log.
+    pub fn record_step(
+        &mut self,
+        sim: &Simulation,
+        state: &State,
+        measured: &State,
+        command: &Command,
+        clipped: bool,
+        stamps: Option<&Stamps>,
     ) -> std::io::Result<()> {
         let reference = Reference::at(state.t, &self.reference);
         let tensions = sim.plant().tensions(&state.y);
@@ -98,13 +127,22 @@ impl<W: Write> Recorder<W> {
                 t.write(&row)?;
             }
         }
+        if let Some(log) = self.log.as_mut() {
+            log.step(&row, stamps)?;
+        }
         Ok(())
     }
 
-    /// Flushes the trace and returns the report.
+    /// Flushes the trace, closes the log (the report as its `/summary`) and returns the
+    /// report.
     pub fn finish(self) -> std::io::Result<(Report, Option<W>)> {
         let sink = self.trace.map(TraceWriter::finish).transpose()?;
-        Ok((self.report.finish(), sink))
+        let report = self.report.finish();
+        if let Some(log) = self.log {
+            let summary = serde_json::to_value(&report).unwrap_or_default();
+            log.finish(&summary)?;
+        }
+        Ok((report, sink))
     }
 }
 
@@ -201,7 +239,21 @@ pub fn simulate<W: Write, C: ControlStep + ?Sized>(
     trace: Option<W>,
     every_steps: u64,
 ) -> Result<(Report, Option<W>), RunError> {
+    simulate_logged(scenario, controller, trace, every_steps, None)
+}
+
+/// [`simulate`], writing every step into `log` too (`run.mcap`) when given.
+pub fn simulate_logged<W: Write, C: ControlStep + ?Sized>(
+    scenario: &Scenario,
+    controller: &mut C,
+    trace: Option<W>,
+    every_steps: u64,
+    log: Option<RunLog>,
+) -> Result<(Report, Option<W>), RunError> {
     let mut recorder = Recorder::new(scenario, trace, every_steps)?;
+    if let Some(log) = log {
+        recorder = recorder.with_log(log);
+    }
     run_in_process(scenario, controller, &mut recorder)?;
     Ok(recorder.finish()?)
 }

@@ -19,6 +19,7 @@ use msgs::ipc::{self, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
 use serde::Serialize;
 
+use crate::closed_loop::runlog::Stamps;
 use crate::closed_loop::runner::Recorder;
 use crate::closed_loop::scenario::{SafeCommand, Scenario};
 use crate::closed_loop::sensors::Sensors;
@@ -52,6 +53,9 @@ pub struct ServeConfig {
     pub wait: WaitMode,
     /// How long to wait for a controller to connect before the first state [s].
     pub connect_timeout: Duration,
+    /// Lockstep: publish step k no earlier than t_k / rate of wall time after the first, so
+    /// that a person can watch the live view (`--live-rate`); `None`: as fast as the pair goes.
+    pub pace: Option<f64>,
 }
 
 /// What the plant saw; written to `plant.json`.
@@ -155,6 +159,13 @@ impl From<std::io::Error> for ServeError {
     }
 }
 
+/// UNIX time [ns], for the log's wall-clock stamps.
+fn wall_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// [`ServeError::Diverged`] when the plant's state is not finite.
 fn diverged(state: &State) -> Result<(), ServeError> {
     match state.y.iter().position(|v| !v.is_finite()) {
@@ -256,7 +267,7 @@ pub fn serve<W: Write, T: Write>(
         std::thread::sleep(Duration::from_millis(2));
     }
     match config.mode {
-        TimeMode::Lockstep => lockstep(scenario, &link, recorder, timing, &mut stats)?,
+        TimeMode::Lockstep => lockstep(scenario, &link, recorder, timing, &mut stats, config.pace)?,
         TimeMode::Realtime => realtime(scenario, &link, recorder, timing, &mut stats)?,
     }
     Ok(stats)
@@ -278,17 +289,22 @@ fn lockstep<W: Write, T: Write>(
     recorder: &mut Recorder<W>,
     timing: &mut T,
     stats: &mut ServeStats,
+    pace: Option<f64>,
 ) -> Result<(), ServeError> {
     const REPUBLISH_NS: u64 = 100_000_000;
     let timeout_ns = (scenario.sil.lockstep_timeout * 1e9) as u64;
     let mut sim = Simulation::new(scenario.clone());
     let mut sensors = Sensors::new(scenario.sensors);
+    let paced_from = monotonic_ns();
     loop {
         let truth = sim.state();
         // The controller sees the state through the sensors; the trace keeps the truth.
         let mut state = sensors.observe(&truth);
         let k = state.step;
         diverged(&truth)?;
+        if let Some(rate) = pace {
+            sleep_until_ns(paced_from + (truth.t / rate * 1e9) as u64);
+        }
         link.publish(&mut state)?;
         let since = monotonic_ns();
         let mut republish_at = since + REPUBLISH_NS;
@@ -336,7 +352,11 @@ fn lockstep<W: Write, T: Write>(
         stats.commands += 1;
         let mut applied = command;
         let clipped = sim.saturate(&mut applied);
-        recorder.record_applied(&sim, &truth, &state, &applied, clipped)?;
+        let stamps = Stamps {
+            plant_received_ns: Some(received),
+            wall_time_ns: wall_ns(),
+        };
+        recorder.record_step(&sim, &truth, &state, &applied, clipped, Some(&stamps))?;
         stats.steps += 1;
         timing_row(
             timing,
@@ -349,7 +369,7 @@ fn lockstep<W: Write, T: Write>(
             return Ok(());
         }
         sim.advance(&applied);
-        if k % 256 == 255 && link.signalled() {
+        if (pace.is_some() || k % 256 == 255) && link.signalled() {
             stats.stopped_by_signal = true;
             return Ok(());
         }
@@ -453,7 +473,11 @@ fn realtime<W: Write, T: Write>(
         };
         let mut saturated = command;
         let clipped = sim.saturate(&mut saturated);
-        recorder.record_applied(&sim, &truth, &state, &saturated, clipped)?;
+        let stamps = Stamps {
+            plant_received_ns: answer.as_ref().map(|(_, r)| *r),
+            wall_time_ns: wall_ns(),
+        };
+        recorder.record_step(&sim, &truth, &state, &saturated, clipped, Some(&stamps))?;
         stats.steps += 1;
         timing_row(
             timing,

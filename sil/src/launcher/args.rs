@@ -66,6 +66,20 @@ pub struct RunArgs {
     /// policies are embedded in it at build time).
     #[arg(long, value_enum, default_value_t = ControllerKind::Sil)]
     pub controller: ControllerKind,
+    /// Do not write run.mcap (the MCAP log of the run's channels, for Foxglove and
+    /// PlotJuggler).
+    #[arg(long)]
+    pub no_mcap: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol (foxglove.websocket.v1) on
+    /// ADDR, a loopback address (default 127.0.0.1:8765); read-only, the loop never waits
+    /// on it.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = plant_sim::closed_loop::runlog::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
+    /// Lockstep with --live: pace the run to RATE x real time (1.0: real time) so that a
+    /// person can watch.
+    #[arg(long, value_name = "RATE", requires = "live")]
+    pub live_rate: Option<f64>,
     /// Firmware ELF for `--controller pil` (default: TTFS_FIRMWARE_ELF, else a
     /// `cargo build --release` in firmware/).
     #[arg(long, value_name = "FILE")]

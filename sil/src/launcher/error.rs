@@ -48,6 +48,8 @@ pub enum LaunchError {
     },
     /// `--controller pil` cannot fly this run.
     Pil(String),
+    /// `--live` or `--live-rate` cannot serve this run.
+    Live(String),
 }
 
 impl LaunchError {
@@ -123,6 +125,7 @@ impl fmt::Display for LaunchError {
                 file.display()
             ),
             LaunchError::Pil(why) => write!(f, "--controller pil: {why}"),
+            LaunchError::Live(why) => write!(f, "{why}; nothing was started"),
         }
     }
 }

@@ -87,6 +87,8 @@ impl ControllerKind {
 /// The files (and folders) a run writes into its folder; `--force` removes these, nothing else.
 pub const RUN_FILES: &[&str] = &[
     "trace.csv",
+    "run.mcap",
+    "run.mcap.tmp",
     "summary.json",
     "timing.json",
     "timing.csv",
@@ -169,6 +171,37 @@ fn check_swaps(swaps: &[(f64, PathBuf)]) -> Result<(), LaunchError> {
     Ok(())
 }
 
+/// Checks `--live` and `--live-rate` before anything starts: a loopback address that is
+/// free, a positive rate of a lockstep run.
+fn check_live(args: &RunArgs) -> Result<(), LaunchError> {
+    use plant_sim::closed_loop::runlog::live;
+    if let Some(r) = args.live_rate {
+        if args.mode == TimeMode::Realtime {
+            return Err(LaunchError::Live(
+                "--live-rate paces a lockstep run; a realtime run already goes at real time: \
+                 drop --live-rate"
+                    .into(),
+            ));
+        }
+        if !(r.is_finite() && r > 0.0) {
+            return Err(LaunchError::Live(format!(
+                "--live-rate {r} is not allowed: give a positive factor of real time (1.0: \
+                 real time, 10: ten times faster)"
+            )));
+        }
+    }
+    if let Some(a) = &args.live {
+        let addr = live::parse_addr(a).map_err(LaunchError::Live)?;
+        std::net::TcpListener::bind(addr).map_err(|e| {
+            LaunchError::Live(format!(
+                "--live {a}: cannot listen there ({e}); another run's live view may hold it: \
+                 give another port, e.g. --live 127.0.0.1:8766"
+            ))
+        })?;
+    }
+    Ok(())
+}
+
 /// A run's result: the exit code `sil` should return, and where the files are.
 #[derive(Debug)]
 pub struct RunResult {
@@ -202,6 +235,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     }
     let plan = plan_policies(args, &scenario)?;
     check_swaps(&args.swaps)?;
+    check_live(args)?;
     // The firmware of a PIL run (None: a SIL run).
     let firmware = match args.controller {
         ControllerKind::Pil => Some(spawn::check_pil(args, &scenario)?),
@@ -278,6 +312,22 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     }
     if args.rt {
         plant_cmd.arg("--rt");
+    }
+    if args.no_mcap {
+        plant_cmd.arg("--no-mcap");
+    }
+    if let Some(addr) = &args.live {
+        plant_cmd.arg(format!("--live={addr}"));
+        if !args.quiet {
+            eprintln!(
+                "sil: live view on ws://{addr} ({}; in Foxglove: Open connection, Foxglove \
+                 WebSocket)",
+                plant_sim::closed_loop::runlog::live::SUBPROTOCOL
+            );
+        }
+    }
+    if let Some(r) = args.live_rate {
+        plant_cmd.arg(format!("--live-rate={r}"));
     }
     let log = |name: &str| -> Result<(Stdio, Stdio), LaunchError> {
         let f = log_file(&out, name)?;

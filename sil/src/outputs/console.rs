@@ -108,6 +108,23 @@ pub(super) fn short(
             rt.p99 / fl.p99
         );
     }
+    if let Some(m) = g("mcap").as_str() {
+        let _ = writeln!(
+            s,
+            "  MCAP log {} (Foxglove: open it with the layout assets/foxglove/ttfs-layout.json)",
+            out.join(m).display()
+        );
+    }
+    if let Some(l) = g("live").as_object() {
+        let _ = writeln!(
+            s,
+            "  live view {}: {} viewer(s), {} message(s) from viewers ignored, {} step(s) dropped",
+            l.get("address").and_then(|v| v.as_str()).unwrap_or("?"),
+            l.get("clients").unwrap_or(&Value::Null),
+            l.get("ignored_client_messages").unwrap_or(&Value::Null),
+            l.get("dropped_steps").unwrap_or(&Value::Null),
+        );
+    }
     let passed = g("passed").as_bool().unwrap_or(false);
     if passed {
         let _ = writeln!(s, "  PASSED; files in {}", out.display());

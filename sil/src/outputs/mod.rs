@@ -126,6 +126,20 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
             report,
         },
     );
+    let mut summary = summary;
+    let mcap_path = out.join(plant_sim::closed_loop::runlog::FILE_NAME);
+    let mcap = !ctx.args.no_mcap && mcap_path.exists();
+    if let Some(m) = summary.as_object_mut() {
+        m.insert(
+            "mcap".into(),
+            mcap.then_some(plant_sim::closed_loop::runlog::FILE_NAME)
+                .into(),
+        );
+        m.insert(
+            "live".into(),
+            plant.get("live").cloned().unwrap_or(Value::Null),
+        );
+    }
     let lat = latencies(&rows, &ctx.floor_us, realtime);
     let timing = summary::timing(&ctx, &lat, &stats, mode, realtime);
     summary::write_whole(
@@ -133,6 +147,20 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         "summary.json",
         serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
     )?;
+    if mcap {
+        // The swaps' outcomes and the summary join the plant's log; the run's other files do
+        // not depend on it.
+        match plant_sim::closed_loop::runlog::complete_sil(
+            &mcap_path,
+            ctx.policy_swaps,
+            &summary,
+            ctx.scenario.dt,
+        ) {
+            Ok(None) => {}
+            Ok(Some(note)) => eprintln!("sil: {note}"),
+            Err(e) => eprintln!("sil: {e}; the trace and summary.json are complete"),
+        }
+    }
     summary::write_whole(
         out,
         "timing.json",

@@ -1,0 +1,201 @@
+//! The run log across real processes: `run.mcap` of a lockstep SIL read back by the official
+//! Python MCAP reader (PyPI `mcap`, `tests/python/check_mcap.py`), and the live view of
+//! `sil run --live` followed by Foxglove WebSocket clients (PyPI `websockets`,
+//! `tests/python/live_client.py`). Skipped only when python3 is absent; `.ci/run` installs both
+//! packages.
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::*;
+
+const WATCHDOG: Duration = Duration::from_secs(120);
+
+fn script(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("python")
+        .join(name)
+}
+
+fn python() -> Option<Command> {
+    if Command::new("python3").arg("--version").output().is_err() {
+        eprintln!("SKIPPED: python3 is not installed, so the MCAP and live-view checks cannot run");
+        return None;
+    }
+    Some(Command::new("python3"))
+}
+
+/// The last line of a Python check, as JSON; the check must have exited 0.
+fn python_result(o: &std::process::Output, what: &str) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{what} failed (are the packages installed? `python3 -m pip install mcap websockets`): \
+         {}\n{stdout}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(stdout.lines().last().expect("a result line")).unwrap()
+}
+
+fn lockstep_run(out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut cmd = sil();
+    cmd.args(["run", "--quiet", "--scenario"])
+        .arg(scenario("envelope"))
+        .arg("--out")
+        .arg(out)
+        .args(extra);
+    output_within(cmd, WATCHDOG, "sil run")
+}
+
+#[test]
+fn the_mcap_log_of_a_lockstep_run_holds_every_state_and_the_swaps_and_envelope_events() {
+    let Some(mut py) = python() else { return };
+    let d = tmp("mcap");
+    let (good, bad) = (d.join("t1.pol"), d.join("bad.pol"));
+    init_policy("tether", 7, &good);
+    let mut b = std::fs::read(&good).unwrap();
+    b[2000] ^= 0x80;
+    std::fs::write(&bad, b).unwrap();
+    let out = d.join("run");
+    // Paced to 10x real time (a live view nobody watches), so that the swaps land mid-run.
+    let o = lockstep_run(
+        &out,
+        &[
+            &format!("--live=127.0.0.1:{}", free_port()),
+            "--live-rate",
+            "10",
+            "--swap",
+            &format!("3:{}", good.display()),
+            "--swap",
+            &format!("6:{}", bad.display()),
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = json(&out.join("summary.json"));
+    assert_eq!(summary["mcap"], "run.mcap");
+    let outcomes: Vec<&str> = summary["policy_swaps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["outcome"].as_str().unwrap())
+        .collect();
+    assert_eq!(outcomes, ["accepted", "rejected"], "{summary}");
+    // The scenario leaves the satellite envelope at step 10 (tests/scenarios/envelope.toml).
+    assert_eq!(summary["envelope"]["first_exit_step"], 10, "{summary}");
+    py.arg(script("check_mcap.py")).arg(&out);
+    let r = python_result(
+        &output_within(py, WATCHDOG, "check_mcap.py"),
+        "check_mcap.py",
+    );
+    assert_eq!(r["failures"], serde_json::json!([]), "{r}");
+    assert_eq!(r["state_samples"], 1001, "{r}");
+    for topic in [
+        "/state",
+        "/measurement",
+        "/command",
+        "/reference",
+        "/tethers",
+        "/tracking",
+        "/timing",
+    ] {
+        assert_eq!(r["topics"][topic], 1001, "{topic}: {r}");
+    }
+    assert_eq!(
+        r["envelope_events"][0],
+        serde_json::json!([10, "satellite_envelope_exit"])
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A loopback port nobody listens on now.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trace() {
+    let Some(_) = python() else { return };
+    let d = tmp("live");
+    // Neither, --no-mcap, and --live paced to 5x real time with two viewers.
+    let plain = d.join("plain");
+    let o = lockstep_run(&plain, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let no_mcap = d.join("no-mcap");
+    let o = lockstep_run(&no_mcap, &["--no-mcap"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!no_mcap.join("run.mcap").exists());
+    assert_eq!(
+        json(&no_mcap.join("summary.json"))["mcap"],
+        serde_json::Value::Null
+    );
+
+    let live = d.join("live");
+    let port = free_port();
+    let url = format!("ws://127.0.0.1:{port}");
+    let mut run = sil();
+    run.args(["run", "--quiet", "--live-rate", "5", "--scenario"])
+        .arg(scenario("envelope"))
+        .arg(format!("--live=127.0.0.1:{port}"))
+        .arg("--out")
+        .arg(&live)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let mut child = run.spawn().unwrap();
+    let viewer = |args: &[&str]| {
+        let mut c = Command::new("python3");
+        c.arg(script("live_client.py")).arg(&url).args(args);
+        std::thread::spawn(move || output_within(c, WATCHDOG, "live_client.py"))
+    };
+    let watcher = viewer(&["--topic", "/state", "--steps", "100"]);
+    let leaver = viewer(&["--topic", "/command", "--junk", "--leave-after", "20"]);
+    let watched = python_result(&watcher.join().unwrap(), "the watching viewer");
+    let left = python_result(&leaver.join().unwrap(), "the viewer that leaves");
+    let status = wait_or_kill(&mut child, WATCHDOG, "sil run --live");
+    assert!(status.success(), "sil run --live failed");
+
+    assert!(watched["consecutive"].as_u64().unwrap() >= 100, "{watched}");
+    assert_eq!(watched["gaps"], serde_json::json!([]), "{watched}");
+    assert_eq!(watched["capabilities"], serde_json::json!(["time"]));
+    // The leaver sent 4 messages, got a warning for each and left in the middle of the run.
+    assert_eq!(left["sent"], 4, "{left}");
+    assert_eq!(left["warnings"], 4, "{left}");
+    assert!(left["last"].as_u64().unwrap() < 1000, "{left}");
+    let summary = json(&live.join("summary.json"));
+    assert_eq!(summary["live"]["ignored_client_messages"], 4, "{summary}");
+    assert_eq!(summary["live"]["clients"], 2, "{summary}");
+    assert_eq!(summary["live"]["dropped_steps"], 0, "{summary}");
+
+    let trace = |dir: &Path| std::fs::read(dir.join("trace.csv")).unwrap();
+    let t = trace(&plain);
+    assert_eq!(t.iter().filter(|&&c| c == b'\n').count(), 1002);
+    assert!(t == trace(&no_mcap), "--no-mcap changed the trace");
+    assert!(t == trace(&live), "--live with viewers changed the trace");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_live_view_off_loopback_or_a_paced_realtime_run_is_refused_before_it_starts() {
+    let d = tmp("live-refused");
+    let out = d.join("run");
+    let o = lockstep_run(&out, &["--live=0.0.0.0:8765"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains(
+            "--live 0.0.0.0:8765 is not allowed: the live view serves on a loopback address only"
+        ),
+        "{e}"
+    );
+    assert!(!out.join("trace.csv").exists());
+    let o = lockstep_run(&out, &["--live", "--live-rate", "1", "--mode", "realtime"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("--live-rate paces a lockstep run"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}
