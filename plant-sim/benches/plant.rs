@@ -1,9 +1,11 @@
 //! Plant benchmarks: one RK4 step, and the 100 s deployment in-process (without and with the
-//! trace written to memory), side by side in one run.
+//! trace written to memory, and with the trace and the MCAP log, `run.mcap`, written to
+//! memory), side by side in one run.
 use std::hint::black_box;
 
 use controller::Controller;
 use criterion::{criterion_group, criterion_main, Criterion};
+use plant_sim::closed_loop::runlog::RunLog;
 use plant_sim::closed_loop::runner::{run_in_process, Recorder};
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::plant::dynamics::Input;
@@ -35,6 +37,18 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             let mut ctl = Controller::new(s.controller_config());
             let mut rec = Recorder::new(&s, Some(Vec::with_capacity(8 << 20)), 1).unwrap();
+            run_in_process(&s, &mut ctl, &mut rec).unwrap();
+            black_box(rec.finish().unwrap().1.unwrap().len())
+        })
+    });
+    g.bench_function("trace_and_mcap_every_step", |b| {
+        b.iter(|| {
+            let mut ctl = Controller::new(s.controller_config());
+            let mcap = std::io::Cursor::new(Vec::with_capacity(16 << 20));
+            let log = RunLog::new(&s, false).with_mcap(Box::new(mcap)).unwrap();
+            let mut rec = Recorder::new(&s, Some(Vec::with_capacity(8 << 20)), 1)
+                .unwrap()
+                .with_log(log);
             run_in_process(&s, &mut ctl, &mut rec).unwrap();
             black_box(rec.finish().unwrap().1.unwrap().len())
         })

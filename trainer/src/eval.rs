@@ -11,6 +11,7 @@ use controller::{Controller, Reference};
 use plant_sim::closed_loop::control::InProcessController;
 use plant_sim::closed_loop::gain_search::{self, par_map, SearchResult, SearchSpec};
 use plant_sim::closed_loop::report::Report;
+use plant_sim::closed_loop::runlog::RunLog;
 use plant_sim::closed_loop::runner::{run_in_process_observed, Recorder, RunError};
 use plant_sim::closed_loop::scenario::Scenario;
 use plotters::style::{RGBColor, BLUE, RED};
@@ -116,6 +117,17 @@ pub fn run(
     policies: Option<&Policies>,
     fixed: Option<FixedGain>,
 ) -> Result<(Report, Series), String> {
+    run_logged(scenario, policies, fixed, None)
+}
+
+/// [`run`], writing every step into the MCAP file `mcap` too when given (`run.mcap`, as
+/// `plant-sim simulate` writes it).
+pub fn run_logged(
+    scenario: &Scenario,
+    policies: Option<&Policies>,
+    fixed: Option<FixedGain>,
+    mcap: Option<&Path>,
+) -> Result<(Report, Series), String> {
     let core = match policies {
         Some(p) => controller_with(scenario, p)?,
         None => Controller::new(scenario.controller_config()),
@@ -127,6 +139,12 @@ pub fn run(
     }
     let mut ctl = InProcessController::new(core, fixed);
     let mut rec = Recorder::<std::io::Sink>::new(scenario, None, 1).map_err(|e| e.to_string())?;
+    if let Some(p) = mcap {
+        let log = RunLog::new(scenario, false)
+            .with_mcap_file(p)
+            .map_err(|e| e.to_string())?;
+        rec = rec.with_log(log);
+    }
     let rp = scenario.reference_params();
     let mut series = Series::default();
     run_in_process_observed(scenario, &mut ctl, &mut rec, |v| {
@@ -480,6 +498,17 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
 /// `fixed_gain_search`, `fixed_gain_matched_search`: the gain found, the criterion, what
 /// brackets it and every gain flown), the table (returned) and the figures.
 pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<String, String> {
+    eval_logged(scenario, policies, dir, false)
+}
+
+/// [`eval`], and with `mcap` the PD + SAC arm's steps in `dir/run.mcap` (the channels of
+/// `plant-sim simulate`'s log).
+pub fn eval_logged(
+    scenario: &Scenario,
+    policies: &Policies,
+    dir: &Path,
+    mcap: bool,
+) -> Result<String, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let tether_only = Policies {
         tether: policies.tether.clone(),
@@ -487,7 +516,13 @@ pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<Stri
     };
     let (pd, pd_series) = run(scenario, None, None)?;
     let (pdt, pdt_series) = run(scenario, Some(&tether_only), None)?;
-    let (sac, sac_series) = run(scenario, Some(policies), None)?;
+    let log = dir.join(plant_sim::closed_loop::runlog::FILE_NAME);
+    let (sac, sac_series) = run_logged(
+        scenario,
+        Some(policies),
+        None,
+        mcap.then_some(log.as_path()),
+    )?;
     let mut cache = GainCache::new();
     let accurate = GainCriterion::MostAccurate;
     let (search, fixed_series) = best_fixed_gain(scenario, policies, accurate, &mut cache)?;

@@ -363,7 +363,7 @@ mod campaign_cmd {
                         }
                     );
                     println!(
-                        "  {}/trace.csv, report.json; again: plant-sim simulate --scenario {}/scenario.toml",
+                        "  {}/trace.csv, run.mcap, report.json; again: plant-sim simulate --scenario {}/scenario.toml",
                         r.dir.display(),
                         r.dir.display()
                     );

@@ -163,6 +163,9 @@ struct EvalArgs {
     scenario: Option<PathBuf>,
     #[arg(long, default_value = "out/eval")]
     out: PathBuf,
+    /// Do not write run.mcap (the PD + SAC run's log, for Foxglove and PlotJuggler).
+    #[arg(long)]
+    no_mcap: bool,
 }
 
 fn build_config(
@@ -367,12 +370,17 @@ fn run(cli: Cli) -> Result<(), String> {
                     .map(trainer::export::policy_bytes)
                     .transpose()?,
             };
-            let table = trainer::eval::eval(&scenario, &policies, &a.out)?;
+            let table = trainer::eval::eval_logged(&scenario, &policies, &a.out, !a.no_mcap)?;
             println!(
-                "scenario {:?}, {} s; written {}/eval.json and fig4-8 PNGs",
+                "scenario {:?}, {} s; written {}/eval.json{} and fig4-8 PNGs",
                 scenario.name,
                 scenario.duration,
-                a.out.display()
+                a.out.display(),
+                if a.no_mcap {
+                    ""
+                } else {
+                    ", run.mcap (PD + SAC)"
+                }
             );
             print!("{table}");
         }

@@ -9,6 +9,7 @@ use serde_json::{Map, Value};
 
 use crate::closed_loop::control::InProcessController;
 use crate::closed_loop::report::Report;
+use crate::closed_loop::runlog::RunLog;
 use crate::closed_loop::runner::{run_in_process, Recorder};
 use crate::closed_loop::scenario::Scenario;
 
@@ -76,8 +77,21 @@ pub fn fly<W: Write>(
     scenario: &Scenario,
     trace: Option<W>,
 ) -> std::io::Result<(Outcome, Option<W>)> {
+    fly_logged(arm, scenario, trace, None)
+}
+
+/// [`fly`], writing every step into `log` too (`run.mcap` of a replay) when given.
+pub fn fly_logged<W: Write>(
+    arm: &Arm,
+    scenario: &Scenario,
+    trace: Option<W>,
+    log: Option<RunLog>,
+) -> std::io::Result<(Outcome, Option<W>)> {
     let mut c = controller_for(arm, scenario);
     let mut rec = Recorder::new(scenario, trace, 1)?;
+    if let Some(log) = log {
+        rec = rec.with_log(log);
+    }
     let run = run_in_process(scenario, &mut c, &mut rec);
     let (report, sink) = rec.finish()?;
     let mut reasons = Vec::new();

@@ -538,8 +538,13 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         let tp = dir.join("trace.csv");
         let file = std::fs::File::create(&tp)
             .map_err(io_err(format!("cannot create {}", tp.display())))?;
-        let (outcome, _) = fly::fly(arm, &s.scenario, Some(file))
-            .map_err(io_err(format!("cannot write {}", tp.display())))?;
+        let mp = dir.join(crate::closed_loop::runlog::FILE_NAME);
+        let log = crate::closed_loop::runlog::RunLog::new(&s.scenario, false)
+            .with_mcap_file(&mp)
+            .map_err(io_err(format!("cannot create {}", mp.display())))?;
+        let (outcome, _) = fly::fly_logged(arm, &s.scenario, Some(file), Some(log)).map_err(
+            io_err(format!("cannot write {} or {}", tp.display(), mp.display())),
+        )?;
         let j = outcome.to_json();
         write(
             dir.join("report.json"),
