@@ -684,6 +684,8 @@ pub struct RunLog {
     pub encoder: Encoder,
     pub mcap: Option<McapLog>,
     pub live: Option<live::Feed>,
+    /// The last step's log time.
+    last_time: u64,
 }
 
 impl RunLog {
@@ -697,6 +699,7 @@ impl RunLog {
             ),
             mcap: None,
             live: None,
+            last_time: 0,
         }
     }
 
@@ -727,15 +730,28 @@ impl RunLog {
                 m.write(msg.topic, msg.log_time, &msg.data)?;
             }
         }
+        self.last_time = log_time(row.state.t);
         if let Some(l) = self.live.as_mut() {
-            l.send(log_time(row.state.t), msgs);
+            l.send(self.last_time, msgs);
         }
         Ok(())
     }
 
     /// Closes the MCAP file with `summary` (the live view ends with the process).
     pub fn finish(self, summary: &Value) -> std::io::Result<()> {
-        if let Some(l) = self.live {
+        if let Some(mut l) = self.live {
+            // The plant's report, at the last step (a SIL run's summary.json comes later, in
+            // the file only).
+            let lt = self.last_time;
+            let data = summary_json(lt, summary);
+            l.send(
+                lt,
+                &[Message {
+                    topic: Topic::Summary,
+                    log_time: lt,
+                    data,
+                }],
+            );
             l.finish();
         }
         match self.mcap {
