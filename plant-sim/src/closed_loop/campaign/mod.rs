@@ -1,6 +1,7 @@
 //! Monte Carlo campaigns: every sample of a dispersed scenario flown by every arm (a paired
 //! comparison), in-process on every core, sharded across processes or machines and merged.
 //!
+//! - [`arm`]: one arm (what flies with PD) and its table in the spec, checked key by key.
 //! - [`spec`]: the campaign spec, the dispersion and sample k's scenario, which depends only on
 //!   (seed, k), never on the shard split or the job count.
 //! - [`fly`]: one sample flown by one arm: its report, and whether it failed.
@@ -8,6 +9,7 @@
 //!   `samples.jsonl`, the same for one run and a merge of its shards.
 //! - [`plots`]: `report.md` with the arms' Pareto plot and dominance verdict (median position
 //!   error against median ISV), CDF plots of the main figures and the worst figure's scatter.
+//! - [`pareto`]: the Pareto plots of the arms and of `campaign tune`.
 //! - [`tune`]: `campaign tune`, the fixed gain picked on a spec's samples by a written rule.
 use std::fmt;
 use std::io::IsTerminal;
@@ -18,7 +20,9 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
+pub mod arm;
 pub mod fly;
+pub mod pareto;
 pub mod plots;
 pub mod spec;
 pub mod summary;
@@ -201,7 +205,7 @@ fn toml_to_json(v: &toml::Value) -> Value {
 pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
     let mut arms = Map::new();
     for arm in &spec.arms {
-        let (o, _) = fly::fly::<std::io::Sink>(arm, &s.scenario, None)
+        let (o, _) = fly::fly::<std::io::Sink>(arm, s.scenario_for(arm), None)
             .map_err(io_err(format!("sample {}", s.index)))?;
         arms.insert(arm.name.clone(), o.to_json());
     }
@@ -508,7 +512,14 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         let dir = out.join(&arm.name);
         std::fs::create_dir_all(&dir)
             .map_err(io_err(format!("cannot create {}", dir.display())))?;
-        let mut table: toml::Table = toml::from_str(&s.toml).map_err(|e| CampaignError::Io {
+        let text = match arm.estimator {
+            Some(on) => spec::with_estimator(&s.toml, on).map_err(|e| CampaignError::Io {
+                what: "the sample's scenario".into(),
+                error: e,
+            })?,
+            None => s.toml.clone(),
+        };
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| CampaignError::Io {
             what: "the sample's scenario".into(),
             error: e.to_string(),
         })?;
@@ -538,11 +549,12 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         let tp = dir.join("trace.csv");
         let file = std::fs::File::create(&tp)
             .map_err(io_err(format!("cannot create {}", tp.display())))?;
+        let scenario = s.scenario_for(arm);
         let mp = dir.join(crate::closed_loop::runlog::FILE_NAME);
-        let log = crate::closed_loop::runlog::RunLog::new(&s.scenario, false)
+        let log = crate::closed_loop::runlog::RunLog::new(scenario, false)
             .with_mcap_file(&mp)
             .map_err(io_err(format!("cannot create {}", mp.display())))?;
-        let (outcome, _) = fly::fly_logged(arm, &s.scenario, Some(file), Some(log)).map_err(
+        let (outcome, _) = fly::fly_logged(arm, scenario, Some(file), Some(log)).map_err(
             io_err(format!("cannot write {} or {}", tp.display(), mp.display())),
         )?;
         let j = outcome.to_json();

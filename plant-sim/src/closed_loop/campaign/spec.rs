@@ -9,10 +9,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::{Spanned, Table, Value};
 
-use crate::closed_loop::control::FixedGain;
-use crate::closed_loop::policies::{plan_policies_in_process, PolicyArgs, PolicyPlan};
+use crate::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
+use super::arm::parse_arm;
+pub use super::arm::Arm;
 use super::CampaignError;
 
 #[derive(Debug, Deserialize)]
@@ -112,181 +113,6 @@ fn array_len(key: &str) -> Option<usize> {
     ARRAY_KEYS.iter().find(|(k, _)| *k == key).map(|(_, n)| *n)
 }
 
-/// One arm: what flies with the PD law.
-///
-/// The rule: an arm says what it changes, level by level; a level it does not name flies what
-/// the base scenario's `[policies]` says (by default the shipped policy). `pd_only = true`
-/// flies PD alone on both levels; `tether_policy` / `satellite_policy` = `"default"` (the
-/// shipped policy), `"none"` (PD alone on that level) or a policy file (from the spec's
-/// folder); `fixed_gain = { kp, kd }` flies a fixed extra satellite gain on the thrusters in
-/// place of a satellite policy; `policy_dir` is where `"default"` looks. So PD + the tether
-/// policy alone is `{ tether_policy = "..", satellite_policy = "none" }`.
-#[derive(Debug, Clone)]
-pub struct Arm {
-    pub name: String,
-    /// The policies (and the fixed gain) the arm flies.
-    pub plan: PolicyPlan,
-    /// The planned policies' bytes, read once (tether, satellite).
-    pub tether: Option<Vec<u8>>,
-    pub satellite: Option<Vec<u8>>,
-}
-
-impl Arm {
-    /// The same arm with `gain` as its fixed gain (what `campaign tune` flies).
-    pub fn with_fixed_gain(&self, gain: FixedGain) -> Arm {
-        let mut a = self.clone();
-        a.plan.fixed_gain = Some(gain);
-        a
-    }
-
-    /// What each level flies, by hash (the same on every machine, for `campaign.json`):
-    /// `{"tether": "b0123337" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
-    pub fn flies(&self) -> serde_json::Value {
-        let slot = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
-            p.as_ref()
-                .map_or("none".to_string(), |p| format!("{:08x}", p.hash))
-        };
-        let mut v = serde_json::json!({
-            "tether": slot(&self.plan.tether),
-            "satellite": slot(&self.plan.satellite),
-        });
-        if let Some(g) = self.plan.fixed_gain {
-            v["fixed_gain"] = serde_json::json!({"kp": g.kp, "kd": g.kd});
-        }
-        v
-    }
-}
-
-/// The keys an arm may have.
-const ARM_KEYS: &str = "pd_only, tether_policy, satellite_policy, policy_dir or fixed_gain";
-
-/// An arm's table as the spec writes it, each key checked for its type.
-#[derive(Debug, Default)]
-struct RawArm {
-    pd_only: bool,
-    tether_policy: Option<String>,
-    satellite_policy: Option<String>,
-    policy_dir: Option<String>,
-    fixed_gain: Option<FixedGain>,
-}
-
-fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> {
-    let key = |k: &str| format!("arms.{name}.{k}");
-    let Value::Table(t) = v else {
-        return Err(invalid(
-            &format!("arms.{name}"),
-            format!(
-                "= {v} is not an arm: write a table, e.g. {name} = {{ pd_only = true }} or \
-                 {name} = {{ tether_policy = \"default\", satellite_policy = \"none\" }}"
-            ),
-        ));
-    };
-    let mut arm = RawArm::default();
-    let text = |k: &str, x: &Value, what: &str| -> Result<String, CampaignError> {
-        match x {
-            Value::String(s) if !s.is_empty() => Ok(s.clone()),
-            other => Err(invalid(
-                &key(k),
-                format!("= {other} is not allowed: must be {what}"),
-            )),
-        }
-    };
-    for (k, x) in t {
-        match k.as_str() {
-            "pd_only" => {
-                arm.pd_only = x.as_bool().ok_or_else(|| {
-                    invalid(
-                        &key(k),
-                        format!("= {x} is not allowed: must be true or false"),
-                    )
-                })?
-            }
-            "tether_policy" | "satellite_policy" => {
-                let level = if k == "tether_policy" {
-                    "reels"
-                } else {
-                    "thrusters"
-                };
-                let s = text(
-                    k,
-                    x,
-                    &format!(
-                        "\"default\" (the shipped policy), \"none\" (PD alone on the {level}) \
-                         or a policy file"
-                    ),
-                )?;
-                if k == "tether_policy" {
-                    arm.tether_policy = Some(s);
-                } else {
-                    arm.satellite_policy = Some(s);
-                }
-            }
-            "policy_dir" => {
-                arm.policy_dir = Some(text(
-                    k,
-                    x,
-                    "a folder of tether.policy and satellite.policy",
-                )?)
-            }
-            "fixed_gain" => arm.fixed_gain = Some(parse_fixed_gain(&key(k), x)?),
-            _ => {
-                return Err(invalid(
-                    &key(k),
-                    format!("is not a key of an arm: use {ARM_KEYS}"),
-                ))
-            }
-        }
-    }
-    Ok(arm)
-}
-
-/// `{ kp = .., kd = .. }` at `key`.
-fn parse_fixed_gain(key: &str, v: &Value) -> Result<FixedGain, CampaignError> {
-    let example = "e.g. { kp = 10.0, kd = 4.0 } (kp [s^-2], kd [s^-1])";
-    let Value::Table(t) = v else {
-        return Err(invalid(
-            key,
-            format!("= {v} is not allowed: must be a table, {example}"),
-        ));
-    };
-    let (mut kp, mut kd) = (None, None);
-    for (k, x) in t {
-        let slot = match k.as_str() {
-            "kp" => &mut kp,
-            "kd" => &mut kd,
-            _ => {
-                return Err(invalid(
-                    &format!("{key}.{k}"),
-                    "is not a key of a fixed gain: use kp [s^-2] and kd [s^-1]",
-                ))
-            }
-        };
-        let n = match x {
-            Value::Float(f) => *f,
-            Value::Integer(i) => *i as f64,
-            other => {
-                return Err(invalid(
-                    &format!("{key}.{k}"),
-                    format!("= {other} is not allowed: must be a number"),
-                ))
-            }
-        };
-        *slot = Some(n);
-    }
-    let (Some(kp), Some(kd)) = (kp, kd) else {
-        return Err(invalid(
-            key,
-            format!("= {v} needs both kp and kd, {example}"),
-        ));
-    };
-    FixedGain::checked(kp, kd).map_err(|e| {
-        invalid(
-            &format!("{key}.{}", e.name),
-            format!("= {} is not allowed: {}", e.value, e.allowed()),
-        )
-    })
-}
-
 /// A checked campaign spec.
 #[derive(Debug, Clone)]
 pub struct Spec {
@@ -319,6 +145,32 @@ pub struct Sample {
     /// The sample's scenario as TOML text (what `campaign replay` writes).
     pub toml: String,
     pub scenario: Scenario,
+    /// The same sample with the navigation filter switched the other way (`[estimator]
+    /// enabled` flipped), drawn when an arm of the spec asks for it.
+    pub flipped: Option<Scenario>,
+}
+
+impl Sample {
+    /// The scenario `arm` flies on this sample: the sample's, with the arm's filter switch.
+    pub fn scenario_for(&self, arm: &Arm) -> &Scenario {
+        match (arm.estimator, &self.flipped) {
+            (Some(on), Some(f)) if on != self.scenario.estimator.is_some() => f,
+            _ => &self.scenario,
+        }
+    }
+}
+
+/// `toml` (a scenario's text) with `[estimator] enabled = on`.
+pub fn with_estimator(toml: &str, on: bool) -> Result<String, String> {
+    let mut table: toml::Table = toml::from_str(toml).map_err(|e| e.to_string())?;
+    let entry = table
+        .entry("estimator")
+        .or_insert_with(|| Value::Table(toml::Table::new()));
+    let Value::Table(t) = entry else {
+        return Err("[estimator] is not a table".into());
+    };
+    t.insert("enabled".into(), Value::Boolean(on));
+    toml::to_string(&table).map_err(|e| e.to_string())
 }
 
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -344,7 +196,7 @@ fn stream_seed(seed: u64, index: u64, key: &str) -> u64 {
     z
 }
 
-fn invalid(key: &str, what: impl std::fmt::Display) -> CampaignError {
+pub(super) fn invalid(key: &str, what: impl std::fmt::Display) -> CampaignError {
     CampaignError::Spec {
         key: key.to_string(),
         message: what.to_string(),
@@ -588,8 +440,8 @@ impl Spec {
                 }
             }
             // The arm's levels over the base scenario's [policies]. Everything an arm may change
-            // is laid over the base here, one key at a time; a per-arm switch of the scenario's
-            // navigation filter (fly with or without it) belongs here too, as a key of the arm.
+            // is laid over the base here, one key at a time; the arm's navigation filter switch
+            // is laid over each sample ([`Sample::scenario_for`]).
             let mut scenario = base_scenario.clone();
             if let Some(t) = &a.tether_policy {
                 scenario.policies.tether = source("tether_policy", t)?;
@@ -630,6 +482,7 @@ impl Spec {
                 satellite: read(&plan.satellite)?,
                 name,
                 plan,
+                estimator: a.estimator,
             };
             super::fly::load_policies(&arm)
                 .map_err(|e| invalid(&format!("arms.{}", arm.name), e))?;
@@ -748,12 +601,34 @@ impl Spec {
                 .unwrap_or("dispersion");
             invalid(key, format!("sample {index} draws a refused scenario: {e}"))
         })?;
+        let base_on = scenario.estimator.is_some();
+        let flipped = if self
+            .arms
+            .iter()
+            .any(|a| a.estimator.is_some_and(|on| on != base_on))
+        {
+            let text = with_estimator(&toml, !base_on).map_err(|e| invalid("estimator", e))?;
+            Some(
+                Scenario::from_toml_str_at(&text, &self.base_path).map_err(|e| {
+                    invalid(
+                        "estimator",
+                        format!(
+                            "sample {index} with the navigation filter {}: {e}",
+                            if base_on { "off" } else { "on" }
+                        ),
+                    )
+                })?,
+            )
+        } else {
+            None
+        };
         Ok(Sample {
             index,
             params,
             sensor_seed,
             toml,
             scenario,
+            flipped,
         })
     }
 }
