@@ -364,6 +364,9 @@ fn a_restarted_controller_refuses_a_stored_policy_this_run_never_accepted() {
     let first = read_pid(&out.join("controller.pid"));
     let store = out.join("policy-store");
     wait_for_file(&store, WATCHDOG);
+    // Into the run, as the SIGKILL test above: a controller killed within its first
+    // milliseconds, while iceoryx2 creates its policy service, is another fault than this one.
+    std::thread::sleep(Duration::from_millis(1200));
     std::fs::copy(&foreign, store.join("tether.policy")).unwrap();
     let fifo = store.join("satellite.policy");
     assert!(std::process::Command::new("mkfifo")
