@@ -96,8 +96,8 @@ fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
     assert!(f("static_ram_bytes") + f("stack_high_water_bytes") <= f("ram_limit_bytes"));
     assert!(f("policy_bytes") > 0.0 && f("policy_bytes") < f("flash_bytes"));
     assert!(p["instructions_per_step"]["max"].as_u64().unwrap() > 0);
-    assert_eq!(p["tether_hash"], "b0123337");
-    assert_eq!(p["satellite_hash"], "12d1084a");
+    assert_eq!(p["tether_hash"], "fbb4e645");
+    assert_eq!(p["satellite_hash"], "8d64ea4e");
     let md = std::fs::read_to_string(dir.join("pil/report.md")).unwrap();
     assert!(md.contains("## Processor in the loop"), "{md}");
 

@@ -41,7 +41,7 @@ impl Arm {
     }
 
     /// What each level flies, by hash (the same on every machine, for `campaign.json`):
-    /// `{"tether": "b0123337" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
+    /// `{"tether": "fbb4e645" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
     pub fn flies(&self) -> serde_json::Value {
         let slot = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
             p.as_ref()
