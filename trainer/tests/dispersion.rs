@@ -48,7 +48,12 @@ fn small(level: LevelKind, scenario: &Path, steps: u64) -> RunConfig {
     c.sac.batch = 32;
     c.env.episode_steps = 100;
     if level == LevelKind::Satellite {
-        c.tether_policy = repo().join("policies/tether.policy").display().to_string();
+        // A fixed tether policy (the one shipped when the trajectories below were pinned), not
+        // whatever policies/ ships now: the satellite trajectory depends on it.
+        c.tether_policy = repo()
+            .join("trainer/tests/data/tether-b0123337.policy")
+            .display()
+            .to_string();
     }
     c
 }
