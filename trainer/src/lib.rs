@@ -15,6 +15,7 @@ pub mod export;
 pub mod frozen;
 pub mod gemm;
 pub mod nn;
+pub mod optim;
 pub mod par;
 pub mod plot;
 pub mod push;

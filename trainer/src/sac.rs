@@ -6,7 +6,8 @@ use std::collections::HashMap;
 use candle_core::{DType, Device, Result, Tensor, Var};
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{twin_forward, Adam, Mlp};
+use crate::nn::{twin_forward, Mlp};
+use crate::optim::Adam;
 use crate::par::{self, Threads};
 use crate::replay::Batch;
 use crate::rng::Rng;
