@@ -12,7 +12,6 @@
 //! do, about 2^-64 per pair.)
 use std::path::Path;
 
-use plant_sim::closed_loop::campaign::spec::with_estimator;
 use plant_sim::closed_loop::campaign::{CampaignError, Spec};
 use plant_sim::closed_loop::scenario::Scenario;
 
@@ -160,19 +159,7 @@ impl Dispersion {
         let sample = stream.sample(index)?;
         match self.estimator {
             Some(on) if on != sample.scenario.estimator.is_some() => {
-                let text = with_estimator(&sample.toml, on).map_err(|e| CampaignError::Spec {
-                    key: "estimator".into(),
-                    message: e,
-                })?;
-                Scenario::from_toml_str_at(&text, &stream.base_path).map_err(|e| {
-                    CampaignError::Spec {
-                        key: "estimator".into(),
-                        message: format!(
-                            "sample {index} with the navigation filter {}: {e}",
-                            if on { "on" } else { "off" }
-                        ),
-                    }
-                })
+                stream.with_filter(index, &sample.toml, on)
             }
             _ => Ok(sample.scenario),
         }

@@ -533,6 +533,22 @@ impl Spec {
         })
     }
 
+    /// Sample `index`'s scenario (its TOML text `toml`) with the navigation filter switched on
+    /// or off (`[estimator] enabled = on`): what an arm with `estimator` flies, and a training
+    /// run with `[dispersion] estimator`.
+    pub fn with_filter(&self, index: u64, toml: &str, on: bool) -> Result<Scenario, CampaignError> {
+        let text = with_estimator(toml, on).map_err(|e| invalid("estimator", e))?;
+        Scenario::from_toml_str_at(&text, &self.base_path).map_err(|e| {
+            invalid(
+                "estimator",
+                format!(
+                    "sample {index} with the navigation filter {}: {e}",
+                    if on { "on" } else { "off" }
+                ),
+            )
+        })
+    }
+
     /// Sample `index`: its draws depend on (seed, index, key) only.
     pub fn sample(&self, index: u64) -> Result<Sample, CampaignError> {
         let mut table = self.base.clone();
@@ -609,18 +625,7 @@ impl Spec {
             .iter()
             .any(|a| a.estimator.is_some_and(|on| on != base_on))
         {
-            let text = with_estimator(&toml, !base_on).map_err(|e| invalid("estimator", e))?;
-            Some(
-                Scenario::from_toml_str_at(&text, &self.base_path).map_err(|e| {
-                    invalid(
-                        "estimator",
-                        format!(
-                            "sample {index} with the navigation filter {}: {e}",
-                            if base_on { "off" } else { "on" }
-                        ),
-                    )
-                })?,
-            )
+            Some(self.with_filter(index, &toml, !base_on)?)
         } else {
             None
         };
