@@ -41,8 +41,8 @@ fn column_name(i: usize) -> String {
 }
 
 /// One run's rows: every compared column per step.
-fn row(sim: &Simulation, state: &State, command: &Command) -> [f64; COLUMNS] {
-    let reference = Reference::at(state.t, &sim.scenario().reference_params());
+fn row(s: &Scenario, sim: &Simulation, state: &State, command: &Command) -> [f64; COLUMNS] {
+    let reference = Reference::at(state.t, &s.reference_params());
     let r = Row {
         state,
         tensions: &sim.tensions(),
@@ -86,13 +86,13 @@ fn fly_host(with_policies: bool) -> Vec<[f64; COLUMNS]> {
         c.activate(AnyPolicy::Tether(t));
         c.activate(AnyPolicy::Satellite(sat));
     }
-    let mut sim = Simulation::new(s);
+    let mut sim = s.simulation();
     let mut rows = Vec::new();
     loop {
         let state = sim.state();
         let mut command = Command::ZERO;
         c.step(&state, &mut command).unwrap();
-        rows.push(row(&sim, &state, &command));
+        rows.push(row(&s, &sim, &state, &command));
         if sim.is_done() {
             return rows;
         }
@@ -107,7 +107,8 @@ struct Flown {
 }
 
 fn fly_target(target: &mut Target) -> Flown {
-    let mut sim = Simulation::new(scenario());
+    let s = scenario();
+    let mut sim = s.simulation();
     let mut out = Flown {
         rows: Vec::new(),
         instructions: Vec::new(),
@@ -120,7 +121,7 @@ fn fly_target(target: &mut Target) -> Flown {
             .unwrap_or_else(|e| panic!("step {}: {e}", state.step));
         let mut command = Command::ZERO;
         answer.write_into(&mut command);
-        out.rows.push(row(&sim, &state, &command));
+        out.rows.push(row(&s, &sim, &state, &command));
         out.instructions.push(answer.instructions);
         out.flags.push(answer.flags);
         if sim.is_done() {
@@ -290,7 +291,7 @@ fn killing_qemu_ends_the_link_with_an_error_not_a_command() {
         return;
     };
     let s = scenario();
-    let sim = Simulation::new(s);
+    let sim = s.simulation();
     target.step(&sim.state()).unwrap();
     let pid = target.pid();
     std::process::Command::new("kill")

@@ -5,7 +5,6 @@ use std::process::Command;
 use controller::Controller;
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::trace::{TraceFile, EXTRA_COLUMNS, REQUIRED_COLUMNS};
-use plant_sim::plant::simulation::Simulation;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_plant-sim"))
@@ -127,7 +126,7 @@ fn the_trace_has_the_documented_columns_and_parses_back_to_the_same_f64() {
     // Replay the same scenario in this process: every state value in the file must parse back
     // to exactly the f64 the plant held.
     let s = Scenario::load(&scenario).unwrap();
-    let mut sim = Simulation::new(s.clone());
+    let mut sim = s.simulation();
     let mut c = Controller::new(s.controller_config());
     let mut cmd = msgs::Command::ZERO;
     for row in rows {

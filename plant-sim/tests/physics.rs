@@ -242,9 +242,8 @@ fn the_same_scenario_gives_bit_identical_results() {
 #[test]
 fn a_simulation_restarted_at_step_k_continues_the_full_run_exactly() {
     use controller::Controller;
-    use plant_sim::plant::simulation::Simulation;
     let s = Scenario::default();
-    let mut full = Simulation::new(s.clone());
+    let mut full = s.simulation();
     let mut c = Controller::new(s.controller_config());
     let mut cmd = msgs::Command::ZERO;
     let k = 1234;
@@ -252,7 +251,7 @@ fn a_simulation_restarted_at_step_k_continues_the_full_run_exactly() {
         c.step(&full.state(), &mut cmd).unwrap();
         full.advance(&cmd);
     }
-    let mut restarted = Simulation::new(s.clone());
+    let mut restarted = s.simulation();
     restarted.restart_at(k, *full.y());
     assert_eq!(restarted.state(), full.state());
     let mut c2 = Controller::new(s.controller_config());
@@ -266,13 +265,13 @@ fn a_simulation_restarted_at_step_k_continues_the_full_run_exactly() {
     assert_eq!(restarted.step_index(), k + 500);
     assert_eq!(restarted.y().map(f64::to_bits), full.y().map(f64::to_bits));
     // The same state placed at another step meets other disturbances and goes elsewhere.
-    let mut shifted = Simulation::new(s);
+    let mut shifted = s.simulation();
     shifted.restart_at(k + 157, *full.y());
     let before = *shifted.y();
     for _ in 0..100 {
         shifted.advance(&msgs::Command::ZERO);
     }
-    let mut same = Simulation::new(Scenario::default());
+    let mut same = Scenario::default().simulation();
     same.restart_at(k, before);
     for _ in 0..100 {
         same.advance(&msgs::Command::ZERO);

@@ -406,6 +406,8 @@ pub struct FormationEnv {
     /// The operating envelope of the trained agent's term, as the controller applies it to
     /// every policy in flight (`controller::core::envelope`).
     envelope: Envelope,
+    /// The scenario the current episode flies (a dispersion's draw, or the base one).
+    episode: Scenario,
     /// The plant of the episode's scenario, stepped by [`Simulation::advance`] like every
     /// other run of it.
     sim: Simulation,
@@ -427,8 +429,9 @@ impl Clone for FormationEnv {
         .expect("the policy loaded once already");
         env.dispersion = self.dispersion.clone();
         env.sim = self.sim.clone();
+        env.episode = self.episode.clone();
         env.sensors = self.sensors.clone();
-        env.controller.set_estimator(self.sim.scenario().estimator);
+        env.controller.set_estimator(self.episode.estimator);
         env.end = self.end;
         env.begin = self.begin;
         env
@@ -458,7 +461,8 @@ impl FormationEnv {
         Ok(FormationEnv {
             norm: Normalisation::for_config(&scenario, &config),
             controller,
-            sim: Simulation::new(scenario.clone()),
+            sim: scenario.simulation(),
+            episode: scenario.clone(),
             sensors: Sensors::new(scenario.sensors),
             dispersion: None,
             envelope: Envelope::new(EnvelopeConfig::default()),
@@ -532,7 +536,7 @@ impl FormationEnv {
 
     /// The scenario the current episode flies (the base one without a dispersion).
     pub fn episode_scenario(&self) -> &Scenario {
-        self.sim.scenario()
+        &self.episode
     }
 
     /// What the sensors report at the current step (the episode's `[sensors]` noise on the
@@ -649,8 +653,9 @@ impl FormationEnv {
     fn start(&mut self, scenario: Scenario, k: u64, y: [f64; msgs::STATE_DIM]) {
         self.controller.set_estimator(scenario.estimator);
         self.sensors = Sensors::new(scenario.sensors);
-        self.sim = Simulation::new(scenario);
+        self.sim = scenario.simulation();
         self.sim.restart_at(k, y);
+        self.episode = scenario;
     }
 
     /// Starts a deterministic run of the whole of `scenario` (an evaluation sample) from

@@ -117,7 +117,7 @@ impl<W: Write> Recorder<W> {
             measured,
             estimate,
         };
-        let last = state.step >= sim.scenario().steps;
+        let last = state.step >= sim.setup().steps;
         self.report.add(&row, !last);
         if clipped && !last {
             self.report.count_clipped();
@@ -203,7 +203,7 @@ pub fn run_in_process_observed<W: Write, C: ControlStep + ?Sized>(
     recorder: &mut Recorder<W>,
     mut observe: impl FnMut(&StepView<'_>),
 ) -> Result<(), RunError> {
-    let mut sim = Simulation::new(scenario.clone());
+    let mut sim = scenario.simulation();
     let mut sensors = Sensors::new(scenario.sensors);
     let mut command = Command::ZERO;
     loop {

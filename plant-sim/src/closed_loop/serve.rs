@@ -23,7 +23,6 @@ use crate::closed_loop::runlog::Stamps;
 use crate::closed_loop::runner::Recorder;
 use crate::closed_loop::scenario::{SafeCommand, Scenario};
 use crate::closed_loop::sensors::Sensors;
-use crate::plant::simulation::Simulation;
 
 /// How simulated time relates to the wall clock (`--mode`; `--help` lists the choices).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -293,7 +292,7 @@ fn lockstep<W: Write, T: Write>(
 ) -> Result<(), ServeError> {
     const REPUBLISH_NS: u64 = 100_000_000;
     let timeout_ns = (scenario.sil.lockstep_timeout * 1e9) as u64;
-    let mut sim = Simulation::new(scenario.clone());
+    let mut sim = scenario.simulation();
     let mut sensors = Sensors::new(scenario.sensors);
     let paced_from = monotonic_ns();
     loop {
@@ -385,7 +384,7 @@ fn realtime<W: Write, T: Write>(
 ) -> Result<(), ServeError> {
     let period = (scenario.dt * 1e9).round() as u64;
     let sil = scenario.sil;
-    let mut sim = Simulation::new(scenario.clone());
+    let mut sim = scenario.simulation();
     let mut sensors = Sensors::new(scenario.sensors);
     let start = monotonic_ns() + period;
     let mut last = Command::ZERO;

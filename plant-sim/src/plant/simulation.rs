@@ -1,33 +1,56 @@
 //! The plant stepped one control period at a time.
 use msgs::{Command, State, STATE_DIM};
 
-use crate::closed_loop::scenario::Scenario;
+use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Input, Plant};
 use crate::plant::integrate::rk4_step;
 
-/// The plant of one scenario, at control step `k`.
+/// What the plant of one run is made of: the dynamics, where they start, how a control period
+/// is integrated, how long the run lasts and what the actuators saturate at. A scenario gives
+/// one (`Scenario::plant_setup`); nothing here knows the controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantSetup {
+    pub plant: Plant,
+    /// The state at t = 0.
+    pub initial: [f64; STATE_DIM],
+    /// Control period [s]; t_k = k dt.
+    pub dt: f64,
+    /// RK4 steps per control period.
+    pub substeps: u32,
+    /// Control periods in the run: the state at t = steps dt is the last one.
+    pub steps: u64,
+    /// Saturation applied to every command.
+    pub actuators: ActuatorLimits,
+}
+
+impl PlantSetup {
+    /// t_k = k dt, as a product (never accumulated).
+    pub fn time_of(&self, step: u64) -> f64 {
+        step as f64 * self.dt
+    }
+}
+
+/// The plant of one run, at control step `k`.
 #[derive(Debug, Clone)]
 pub struct Simulation {
-    scenario: Scenario,
-    plant: Plant,
+    setup: PlantSetup,
     y: [f64; STATE_DIM],
     k: u64,
 }
 
 impl Simulation {
-    pub fn new(scenario: Scenario) -> Simulation {
+    pub fn new(setup: PlantSetup) -> Simulation {
         Simulation {
-            plant: scenario.plant(),
-            y: scenario.initial,
+            y: setup.initial,
             k: 0,
-            scenario,
+            setup,
         }
     }
 
     /// Places the plant at step `k` in state `y`, e.g. a training episode that starts at a
     /// random instant of the reference (Eqs. 22-23). The disturbances depend on the absolute
-    /// time t_k = k dt, so the run from there is the one the scenario would fly; `k` may lie
-    /// past the scenario's end only for callers that stop by themselves.
+    /// time t_k = k dt, so the run from there is the one the setup would fly; `k` may lie
+    /// past the run's end only for callers that stop by themselves.
     pub fn restart_at(&mut self, k: u64, y: [f64; STATE_DIM]) {
         self.k = k;
         self.y = y;
@@ -38,12 +61,12 @@ impl Simulation {
         &self.y
     }
 
-    pub fn scenario(&self) -> &Scenario {
-        &self.scenario
+    pub fn setup(&self) -> &PlantSetup {
+        &self.setup
     }
 
     pub fn plant(&self) -> &Plant {
-        &self.plant
+        &self.setup.plant
     }
 
     /// The current step index k.
@@ -53,12 +76,12 @@ impl Simulation {
 
     /// True once the state at t = duration is reached.
     pub fn is_done(&self) -> bool {
-        self.k >= self.scenario.steps
+        self.k >= self.setup.steps
     }
 
     /// The state message at t_k (flag FINAL on the last one).
     pub fn state(&self) -> State {
-        let mut s = State::new(self.k, self.scenario.time_of(self.k), self.y);
+        let mut s = State::new(self.k, self.setup.time_of(self.k), self.y);
         if self.is_done() {
             s.flags |= msgs::state_flags::FINAL;
         }
@@ -67,13 +90,13 @@ impl Simulation {
 
     /// Tension magnitudes at the current state [N].
     pub fn tensions(&self) -> [f64; 3] {
-        self.plant.tensions(&self.y)
+        self.setup.plant.tensions(&self.y)
     }
 
-    /// Clips `command` to the scenario's `[actuators]` limits, as the plant applies it; true
-    /// when a component was clipped. Without limits the command is left as it is.
+    /// Clips `command` to the actuator limits, as the plant applies it; true when a
+    /// component was clipped. Without limits the command is left as it is.
     pub fn saturate(&self, command: &mut Command) -> bool {
-        self.scenario.actuators.saturate(command)
+        self.setup.actuators.saturate(command)
     }
 
     /// Integrates over [t_k, t_k + dt) holding `command` (already saturated, [`Self::saturate`]),
@@ -83,12 +106,12 @@ impl Simulation {
             nu: command.nu,
             u: command.u,
         };
-        let t = self.scenario.time_of(self.k);
+        let t = self.setup.time_of(self.k);
         self.y = rk4_step(
-            &self.plant,
+            &self.setup.plant,
             t,
-            self.scenario.dt,
-            self.scenario.substeps,
+            self.setup.dt,
+            self.setup.substeps,
             &self.y,
             &input,
         );

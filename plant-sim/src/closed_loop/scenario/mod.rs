@@ -14,6 +14,7 @@ use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Plant, Switches};
 use crate::plant::params::Params;
+use crate::plant::simulation::{PlantSetup, Simulation};
 
 mod error;
 pub mod estimator;
@@ -387,6 +388,24 @@ impl Scenario {
     /// The plant this scenario simulates.
     pub fn plant(&self) -> Plant {
         Plant::new(self.params, self.switches)
+    }
+
+    /// The plant run this scenario flies: its plant, initial state, step, duration and
+    /// actuator limits (what [`Simulation`] needs, without the controller's settings).
+    pub fn plant_setup(&self) -> PlantSetup {
+        PlantSetup {
+            plant: self.plant(),
+            initial: self.initial,
+            dt: self.dt,
+            substeps: self.substeps,
+            steps: self.steps,
+            actuators: self.actuators,
+        }
+    }
+
+    /// The plant of this scenario at t = 0.
+    pub fn simulation(&self) -> Simulation {
+        Simulation::new(self.plant_setup())
     }
 
     /// The reference parameters (l0, a, omega0) taken from the plant table.
