@@ -384,6 +384,7 @@ mod serve_cmd {
     use std::time::Duration;
 
     use msgs::ipc::{self, WaitMode};
+    use plant_sim::closed_loop::record::PlantRecord;
     use plant_sim::closed_loop::runlog::{self, RunLog};
     use plant_sim::closed_loop::runner::Recorder;
     use plant_sim::closed_loop::scenario::Scenario;
@@ -517,20 +518,18 @@ mod serve_cmd {
             Ok(s) => (Some(s), None),
             Err(e) => (None, Some(e.to_string())),
         };
-        let json = serde_json::json!({
-            "scenario": scenario.name,
-            "mode": args.mode,
-            "steps_planned": scenario.steps + 1,
-            "wall_s": wall,
-            "stats": stats,
-            "error": error,
-            "report": report,
-            "mcap": (!args.no_mcap).then_some(runlog::FILE_NAME),
-            "live": live_stats,
-        });
-        let p = args.out.join("plant.json");
-        msgs::file::write_atomic(&p, (serde_json::to_string_pretty(&json)? + "\n").as_bytes())
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+        let record = PlantRecord {
+            scenario: scenario.name.clone(),
+            mode: args.mode,
+            steps_planned: scenario.steps + 1,
+            wall_s: wall,
+            stats,
+            error: error.clone(),
+            report,
+            mcap: (!args.no_mcap).then(|| runlog::FILE_NAME.to_string()),
+            live: live_stats,
+        };
+        record.write(&args.out)?;
         match error {
             Some(e) => Err(e.into()),
             None => Ok(()),

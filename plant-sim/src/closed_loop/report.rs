@@ -1,17 +1,30 @@
 //! The run report: docs/model.md's "Reported figures", taken over the control steps
 //! t_k = 0, dt, .., duration (both ends included); steady state means t_k >= settle_time.
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::closed_loop::trace::Row;
 
+/// serde_json writes a non-finite figure as null (the empty steady-state range of a run that
+/// ended before settle_time is +-inf); it reads back as NaN, which no comparison passes, so
+/// such a range still has no steady state.
+fn nullable<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
 /// The range of a signed error over all t and over the steady state.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Band {
+    #[serde(deserialize_with = "nullable")]
     pub min: f64,
+    #[serde(deserialize_with = "nullable")]
     pub max: f64,
+    #[serde(deserialize_with = "nullable")]
     pub max_abs: f64,
+    #[serde(deserialize_with = "nullable")]
     pub ss_min: f64,
+    #[serde(deserialize_with = "nullable")]
     pub ss_max: f64,
+    #[serde(deserialize_with = "nullable")]
     pub ss_max_abs: f64,
 }
 
@@ -38,31 +51,39 @@ impl Band {
 }
 
 /// The range of the elongation dist/l - 1.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Elongation {
+    #[serde(deserialize_with = "nullable")]
     pub min: f64,
+    #[serde(deserialize_with = "nullable")]
     pub max: f64,
+    #[serde(deserialize_with = "nullable")]
     pub ss_min: f64,
+    #[serde(deserialize_with = "nullable")]
     pub ss_max: f64,
 }
 
 /// One group's error against the true state, over every recorded step and every component of
 /// the group: the navigation filter's estimate beside the raw measurement it came from.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EstimationError {
     /// RMS of estimate - truth.
+    #[serde(deserialize_with = "nullable")]
     pub rms: f64,
     /// Largest |estimate - truth|.
+    #[serde(deserialize_with = "nullable")]
     pub max: f64,
     /// RMS of measurement - truth.
+    #[serde(deserialize_with = "nullable")]
     pub raw_rms: f64,
     /// Largest |measurement - truth|.
+    #[serde(deserialize_with = "nullable")]
     pub raw_max: f64,
 }
 
 /// The navigation filter's errors per group (positions [m], velocities [m/s], tether lengths
 /// [m], reel speeds [m/s]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Estimation {
     pub position: EstimationError,
     pub velocity: EstimationError,
@@ -95,7 +116,7 @@ impl ErrorSums {
 }
 
 /// The figures of one run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Report {
     /// Tether length error l - l_d [m].
     pub tether_length_error: Band,
@@ -108,14 +129,19 @@ pub struct Report {
     /// dist/l - 1 over the three tethers.
     pub elongation: Elongation,
     /// Largest tension [N].
+    #[serde(deserialize_with = "nullable")]
     pub peak_tension: f64,
     /// Largest |u| component [m/s^2].
+    #[serde(deserialize_with = "nullable")]
     pub peak_thrust: f64,
     /// Largest per-satellite |u_i| [m/s^2].
+    #[serde(deserialize_with = "nullable")]
     pub peak_thrust_norm: f64,
     /// Largest |nu| [V].
+    #[serde(deserialize_with = "nullable")]
     pub peak_voltage: f64,
     /// Eq. (63): sum over applied commands of u_k^T u_k dt [m^2/s^3].
+    #[serde(deserialize_with = "nullable")]
     pub isv: f64,
     /// Control steps recorded (both ends included).
     pub samples: u64,
@@ -124,12 +150,14 @@ pub struct Report {
     /// Applied commands the plant clipped to its `[actuators]` limits.
     pub clipped_commands: u64,
     /// Largest tether length error norm ||l - l_d|| over the run [m] (Eq. 20's limit: 2 m).
+    #[serde(deserialize_with = "nullable")]
     pub peak_tether_error_norm: f64,
     /// Largest satellite position error norm ||r - r^d|| over the run [m] (Eq. 21's: 1 m).
+    #[serde(deserialize_with = "nullable")]
     pub peak_position_error_norm: f64,
     /// The navigation filter's estimation error, when the run flies the filter (absent
     /// otherwise).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimation: Option<Estimation>,
 }
 

@@ -58,7 +58,7 @@ impl<W: Write> Recorder<W> {
     }
 
     /// The live view's figures so far, when the run serves one.
-    pub fn live_stats(&self) -> Option<serde_json::Value> {
+    pub fn live_stats(&self) -> Option<crate::closed_loop::runlog::live::LiveFigures> {
         self.log.as_ref()?.live.as_ref().map(|l| l.stats())
     }
 

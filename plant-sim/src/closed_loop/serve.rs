@@ -17,7 +17,7 @@ use iceoryx2::port::listener::ListenerWaitError;
 use msgs::ipc::clock::{monotonic_ns, sleep_until_ns};
 use msgs::ipc::{self, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::closed_loop::runlog::Stamps;
 use crate::closed_loop::runner::Recorder;
@@ -25,7 +25,7 @@ use crate::closed_loop::scenario::{SafeCommand, Scenario};
 use crate::closed_loop::sensors::Sensors;
 
 /// How simulated time relates to the wall clock (`--mode`; `--help` lists the choices).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum TimeMode {
     /// As fast as the pair can go, deterministic.
@@ -58,7 +58,7 @@ pub struct ServeConfig {
 }
 
 /// What the plant saw; written to `plant.json`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ServeStats {
     /// Control steps recorded (the final state included).
     pub steps: u64,

@@ -1,6 +1,7 @@
 //! The files of a SIL run, by concern:
 //! - [`trace`]: the trace check (rows, non-finite values, malformed lines, envelope exits);
-//! - [`pass`]: pass judging (the scenario's `[pass]` criteria, the steady state);
+//! - [`pass`]: the steady state a short run does not have (the `[pass]` criteria are judged by
+//!   `plant_sim::closed_loop::pass`, as in campaigns);
 //! - `summary`: summary.json and timing.json, written whole or not at all;
 //! - `report`: report.md;
 //! - `console`: the lines `sil run` prints.
@@ -8,6 +9,8 @@
 //! [`write_all`] reads back what the processes left (plant.json, timing.csv, trace.csv,
 //! controller.log, pil.json), judges the run and writes the files; the plots come from
 //! [`crate::plots`].
+use plant_sim::closed_loop::pass::PassFigures;
+use plant_sim::closed_loop::record::PlantRecord;
 use plant_sim::closed_loop::serve::TimeMode;
 use plant_sim::closed_loop::timing::TimingFile;
 use serde_json::Value;
@@ -36,20 +39,30 @@ fn num(v: &Value, path: &[&str]) -> Option<f64> {
 /// Writes every output file of the run and prints the short report.
 pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let out = ctx.out;
-    let plant: Value =
-        msgs::file::read_bounded_text(&out.join("plant.json"), msgs::file::MAX_TEXT_LEN)
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok())
-            .unwrap_or(Value::Null);
-    if plant.is_null() {
-        ctx.failures
-            .push("the plant wrote no plant.json (it was killed or crashed)".into());
-    }
-    if let Some(e) = plant.get("error").and_then(Value::as_str) {
+    let plant = match PlantRecord::read(out) {
+        Ok(Some(r)) => Some(r),
+        Ok(None) => {
+            ctx.failures
+                .push("the plant wrote no plant.json (it was killed or crashed)".into());
+            None
+        }
+        Err(e) => {
+            ctx.failures.push(e);
+            None
+        }
+    };
+    if let Some(e) = plant.as_ref().and_then(|p| p.error.as_deref()) {
         ctx.failures.push(format!("plant: {e}"));
     }
-    let stats = plant.get("stats").cloned().unwrap_or(Value::Null);
-    let mut report = plant.get("report").cloned().unwrap_or(Value::Null);
+    let stats = plant
+        .as_ref()
+        .and_then(|p| p.stats.as_ref())
+        .map_or(Value::Null, |s| {
+            serde_json::to_value(s).unwrap_or(Value::Null)
+        });
+    let mut report = plant.as_ref().map_or(Value::Null, |p| {
+        serde_json::to_value(&p.report).unwrap_or(Value::Null)
+    });
     let timing_file = match TimingFile::read(&out.join("timing.csv")) {
         Ok(t) => t,
         Err(e) => {
@@ -96,15 +109,26 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     if no_steady.is_some() {
         pass::drop_steady_figures(&mut report);
     }
-    ctx.failures.extend(pass::pass_failures(
-        &ctx,
-        &report,
-        &stats,
-        no_steady.is_none(),
-    ));
+    match &plant {
+        Some(p) => ctx.failures.extend(
+            ctx.scenario.pass.failures(&PassFigures {
+                report: &p.report,
+                steady: no_steady.is_none(),
+                missed_commands: p.stats.as_ref().map(|s| s.missed_commands),
+                safe_mode_steps: p
+                    .stats
+                    .as_ref()
+                    .map_or(p.report.safe_mode_steps, |s| s.safe_mode_steps),
+            }),
+        ),
+        None if !ctx.scenario.pass.is_empty() => ctx
+            .failures
+            .push("the [pass] criteria cannot be judged without the plant's figures".into()),
+        None => {}
+    }
     let passed = ctx.failures.is_empty();
     let mode = if realtime { "realtime" } else { "lockstep" };
-    let plant_wall = num(&plant, &["wall_s"]);
+    let plant_wall = plant.as_ref().map(|p| p.wall_s);
     let log = read_run_file(&out.join("controller.log"));
     let monitor_trip = log
         .lines()
@@ -146,7 +170,12 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         );
         m.insert(
             "live".into(),
-            plant.get("live").cloned().unwrap_or(Value::Null),
+            plant
+                .as_ref()
+                .and_then(|p| p.live.as_ref())
+                .map_or(Value::Null, |l| {
+                    serde_json::to_value(l).unwrap_or(Value::Null)
+                }),
         );
     }
     let lat = latencies(&rows, &ctx.floor_us, realtime);

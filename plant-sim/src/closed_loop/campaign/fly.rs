@@ -8,6 +8,7 @@ use controller::Controller;
 use serde_json::{Map, Value};
 
 use crate::closed_loop::control::InProcessController;
+use crate::closed_loop::pass::PassFigures;
 use crate::closed_loop::report::Report;
 use crate::closed_loop::runlog::RunLog;
 use crate::closed_loop::runner::{run_in_process, Recorder};
@@ -117,47 +118,11 @@ pub fn crossed(scenario: &Scenario, r: &Report) -> Vec<String> {
             r.peak_position_error_norm
         ));
     }
-    let p = &scenario.pass;
-    let steady = r.has_steady_state();
-    if let (Some(m), true) = (p.max_position_error, steady) {
-        if r.position_error.ss_max_abs > m {
-            v.push(format!(
-                "pass.max_position_error: {:.4} m > {m} m",
-                r.position_error.ss_max_abs
-            ));
-        }
-    }
-    if let (Some(m), true) = (p.max_tether_length_error, steady) {
-        if r.tether_length_error.ss_max_abs > m {
-            v.push(format!(
-                "pass.max_tether_length_error: {:.4} m > {m} m",
-                r.tether_length_error.ss_max_abs
-            ));
-        }
-    }
-    if let Some(m) = p.max_peak_tension {
-        if r.peak_tension > m {
-            v.push(format!(
-                "pass.max_peak_tension: {:.4} N > {m} N",
-                r.peak_tension
-            ));
-        }
-    }
-    if let Some(m) = p.min_peak_tension {
-        if r.peak_tension < m {
-            v.push(format!(
-                "pass.min_peak_tension: {:.4} N < {m} N (the tethers stayed slack)",
-                r.peak_tension
-            ));
-        }
-    }
-    if let Some(m) = p.max_safe_mode_steps {
-        if r.safe_mode_steps > m {
-            v.push(format!(
-                "pass.max_safe_mode_steps: {} > {m}",
-                r.safe_mode_steps
-            ));
-        }
-    }
+    v.extend(scenario.pass.failures(&PassFigures {
+        report: r,
+        steady: r.has_steady_state(),
+        missed_commands: None,
+        safe_mode_steps: r.safe_mode_steps,
+    }));
     v
 }

@@ -18,7 +18,7 @@ use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TryS
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use tungstenite::handshake::server::{ErrorResponse, Request, Response};
 use tungstenite::{Message as WsMessage, WebSocket};
@@ -70,18 +70,29 @@ pub struct LiveStats {
     pub client_dropped_steps: AtomicU64,
 }
 
+/// The live view's figures at one instant, as plant.json and summary.json hold them.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LiveFigures {
+    pub address: String,
+    pub clients: u64,
+    pub refused_connections: u64,
+    pub ignored_client_messages: u64,
+    pub dropped_steps: u64,
+    pub client_dropped_steps: u64,
+}
+
 impl LiveStats {
-    /// The figures as JSON.
-    pub fn to_json(&self) -> Value {
+    /// The figures now.
+    pub fn figures(&self) -> LiveFigures {
         let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
-        json!({
-            "address": self.address,
-            "clients": g(&self.clients),
-            "refused_connections": g(&self.refused_connections),
-            "ignored_client_messages": g(&self.ignored_client_messages),
-            "dropped_steps": g(&self.dropped_steps),
-            "client_dropped_steps": g(&self.client_dropped_steps),
-        })
+        LiveFigures {
+            address: self.address.clone(),
+            clients: g(&self.clients),
+            refused_connections: g(&self.refused_connections),
+            ignored_client_messages: g(&self.ignored_client_messages),
+            dropped_steps: g(&self.dropped_steps),
+            client_dropped_steps: g(&self.client_dropped_steps),
+        }
     }
 }
 
@@ -173,16 +184,16 @@ impl Feed {
     }
 
     /// Ends the feed (viewers are told the stream ended) and returns its figures.
-    pub fn finish(mut self) -> Value {
+    pub fn finish(mut self) -> LiveFigures {
         self.tx = None;
         // Give the viewers' threads a moment to send what is queued and close.
         std::thread::sleep(Duration::from_millis(50));
-        self.stats.to_json()
+        self.stats.figures()
     }
 
     /// Its figures so far.
-    pub fn stats(&self) -> Value {
-        self.stats.to_json()
+    pub fn stats(&self) -> LiveFigures {
+        self.stats.figures()
     }
 }
 

@@ -1,0 +1,101 @@
+//! `plant.json`: what a served plant leaves for the launcher, typed on both sides (written by
+//! `plant-sim serve`, read by `sil run`), so a figure is named in one place.
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::closed_loop::report::Report;
+use crate::closed_loop::runlog::live::LiveFigures;
+use crate::closed_loop::serve::{ServeStats, TimeMode};
+
+/// The file's name in the run folder.
+pub const FILE_NAME: &str = "plant.json";
+
+/// One served run, as the plant saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlantRecord {
+    /// The scenario's name.
+    pub scenario: String,
+    pub mode: TimeMode,
+    /// States the run was to publish (steps + 1: both ends).
+    pub steps_planned: u64,
+    /// Wall time of the plant loop [s].
+    pub wall_s: f64,
+    /// What the plant saw; absent when serving stopped with an error.
+    pub stats: Option<ServeStats>,
+    /// Why serving stopped, when it did not finish.
+    pub error: Option<String>,
+    /// The run's figures over what was recorded (also after an error).
+    pub report: Report,
+    /// The run log's file name, when one was written.
+    pub mcap: Option<String>,
+    /// The live view's figures, when it was served.
+    pub live: Option<LiveFigures>,
+}
+
+impl PlantRecord {
+    /// Writes `dir/plant.json` whole or not at all, never through a link.
+    pub fn write(&self, dir: &Path) -> Result<(), String> {
+        let p = dir.join(FILE_NAME);
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| format!("cannot encode {}: {e}", p.display()))?
+            + "\n";
+        msgs::file::write_atomic(&p, text.as_bytes())
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))
+    }
+
+    /// Reads `dir/plant.json` (with a bound); `Ok(None)` when the plant left none (it was
+    /// killed or crashed), an error when the file is there but is not a plant record.
+    pub fn read(dir: &Path) -> Result<Option<PlantRecord>, String> {
+        let p = dir.join(FILE_NAME);
+        if std::fs::symlink_metadata(&p).is_err() {
+            return Ok(None);
+        }
+        let text = msgs::file::read_bounded_text(&p, msgs::file::MAX_TEXT_LEN)
+            .map_err(|e| e.to_string())?;
+        serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| format!("{} is not a plant record: {e}", p.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::closed_loop::report::ReportBuilder;
+
+    #[test]
+    fn a_record_reads_back_as_written_even_without_a_steady_state() {
+        let dir = std::env::temp_dir().join(format!("ttfs-plant-record-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        assert_eq!(PlantRecord::read(&dir).unwrap(), None);
+        // An empty report: its steady-state ranges are +-inf, written as null.
+        let record = PlantRecord {
+            scenario: "deployment".into(),
+            mode: TimeMode::Lockstep,
+            steps_planned: 10_001,
+            wall_s: 0.5,
+            stats: Some(ServeStats {
+                steps: 10_001,
+                missed_commands: 2,
+                ..ServeStats::default()
+            }),
+            error: None,
+            report: ReportBuilder::new(10.0, 0.01).finish(),
+            mcap: Some("run.mcap".into()),
+            live: None,
+        };
+        record.write(&dir).unwrap();
+        let text = std::fs::read_to_string(dir.join(FILE_NAME)).unwrap();
+        assert!(text.contains("\"ss_min\": null"), "{text}");
+        let back = PlantRecord::read(&dir).unwrap().unwrap();
+        assert!(!back.report.has_steady_state());
+        assert_eq!(back.stats, record.stats);
+        back.write(&dir).unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join(FILE_NAME)).unwrap(), text);
+        std::fs::write(dir.join(FILE_NAME), "{\"scenario\": 3}").unwrap();
+        let e = PlantRecord::read(&dir).unwrap_err();
+        assert!(e.contains("is not a plant record"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
