@@ -5,10 +5,11 @@ use serde::Deserialize;
 use serde::Serialize;
 
 use super::header::PolicyHeaderV1;
+use super::signature::{parse_block, Envelope, SIGNATURE_BLOCK_LEN, SIGNED_VERSION};
 use super::{
-    crc32, Activation, Law, PolicyError, PolicyHeader, Role, CRC_LEN, FORMAT_VERSION, MAGIC,
-    MAX_FILE_LEN, MAX_LINEAR_LAYERS, MAX_WIDTH, MIN_FILE_LEN, MIN_OBS_RANGE, OBS_BOUND_LIMIT,
-    OLDEST_VERSION, PREAMBLE_LEN,
+    crc32, Activation, Law, PolicyError, PolicyHeader, Role, CRC_LEN, MAGIC, MAX_FILE_LEN,
+    MAX_LINEAR_LAYERS, MAX_WIDTH, MIN_FILE_LEN, MIN_OBS_RANGE, OBS_BOUND_LIMIT, OLDEST_VERSION,
+    PREAMBLE_LEN,
 };
 
 /// The body as it is decoded: the header and the weights borrowed from the input.
@@ -36,6 +37,9 @@ pub struct PolicyView<'a> {
     role: Role,
     weights: &'a [u8],
     crc: u32,
+    /// The postcard body (header and weights), as a signature re-wraps it.
+    pub(super) body: &'a [u8],
+    envelope: Option<Envelope<'a>>,
 }
 
 impl<'a> PolicyView<'a> {
@@ -62,6 +66,13 @@ impl<'a> PolicyView<'a> {
     /// The policy's hash: the file's CRC-32.
     pub fn hash(&self) -> u32 {
         self.crc
+    }
+
+    /// The signature block of a signed file (format version 3), not yet verified: see
+    /// [`Envelope::verify`] and [`check_trust`](super::check_trust). `None` for an unsigned
+    /// file.
+    pub fn envelope(&self) -> Option<&Envelope<'a>> {
+        self.envelope.as_ref()
     }
 
     /// The layers with their decoded activations.
@@ -112,7 +123,7 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
     }
     let version = match u16_at(bytes, 8) {
         0 => return Err(PolicyError::UnsupportedVersion { found: 0 }),
-        v @ OLDEST_VERSION..=FORMAT_VERSION => v,
+        v @ OLDEST_VERSION..=SIGNED_VERSION => v,
         found => return Err(PolicyError::FutureVersion { found }),
     };
     let declared = u32_at(bytes, 10) as usize;
@@ -130,7 +141,17 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
     if stored != computed {
         return Err(PolicyError::CrcMismatch { stored, computed });
     }
-    let body = &bytes[PREAMBLE_LEN..len - CRC_LEN];
+    let (body, envelope) = if version == SIGNED_VERSION {
+        if len < MIN_FILE_LEN + SIGNATURE_BLOCK_LEN {
+            return Err(PolicyError::NoSignatureBlock { len });
+        }
+        let at = len - CRC_LEN - SIGNATURE_BLOCK_LEN;
+        let signed = &bytes[..at + SIGNATURE_BLOCK_LEN - super::SIGNATURE_LEN];
+        let env = parse_block(&bytes[at..len - CRC_LEN], signed)?;
+        (&bytes[PREAMBLE_LEN..at], Some(env))
+    } else {
+        (&bytes[PREAMBLE_LEN..len - CRC_LEN], None)
+    };
     let malformed = |reason| PolicyError::Malformed { reason };
     let (parsed, rest): (BodyIn<'_>, _) = if version == 1 {
         let (v1, rest): (BodyInV1<'_>, _) = postcard::take_from_bytes(body).map_err(malformed)?;
@@ -156,6 +177,8 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
         role,
         weights: parsed.weights,
         crc: computed,
+        body,
+        envelope,
     })
 }
 

@@ -1,8 +1,8 @@
 //! Why a byte string is not an acceptable policy file: [`PolicyError`], and the message each
 //! refusal gives (what was wrong, with the values, and what to do).
 use super::{
-    Activation, Role, CAPACITY_HIDDEN, FORMAT_VERSION, MAX_FILE_LEN, MAX_LINEAR_LAYERS, MAX_WIDTH,
-    MIN_FILE_LEN, MIN_OBS_RANGE, OBS_BOUND_LIMIT,
+    Activation, Role, CAPACITY_HIDDEN, MAX_FILE_LEN, MAX_LINEAR_LAYERS, MAX_WIDTH, MIN_FILE_LEN,
+    MIN_OBS_RANGE, OBS_BOUND_LIMIT, SIGNATURE_BLOCK_LEN, SIGNED_VERSION,
 };
 
 /// Why a byte string is not an acceptable policy file. Each message says what was wrong, with
@@ -97,6 +97,10 @@ pub enum PolicyError {
         max: f32,
         limit: f32,
     },
+    /// A signed file (version 3) too short to hold its signature block.
+    NoSignatureBlock { len: usize },
+    /// A signature block's role code is neither tether nor satellite.
+    UnknownSignedRole { code: u8 },
     /// The law code is neither direct nor gains.
     UnknownLaw { code: u8 },
     /// A gain-law bound is not finite, outside [`Law::bound_interval`], or its range is empty.
@@ -132,12 +136,13 @@ impl core::fmt::Display for PolicyError {
             UnsupportedVersion { found } => write!(
                 f,
                 "policy rejected: format version {found} does not exist (this controller reads \
-                 version {FORMAT_VERSION}); the file is corrupt"
+                 versions 1 to {SIGNED_VERSION}); the file is corrupt"
             ),
             FutureVersion { found } => write!(
                 f,
                 "policy rejected: format version {found} is newer than this controller reads \
-                 (version {FORMAT_VERSION}); update the controller or export with a matching trainer"
+                 (versions 1 to {SIGNED_VERSION}); update the controller or export with a \
+                 matching trainer"
             ),
             TooLarge { declared } => write!(
                 f,
@@ -249,6 +254,17 @@ impl core::fmt::Display for PolicyError {
                 f,
                 "policy rejected: action bounds {index} are [{min}, {max}]; they must be finite, \
                  within +-{limit} and min < max"
+            ),
+            NoSignatureBlock { len } => write!(
+                f,
+                "policy rejected: a signed file (format version {SIGNED_VERSION}) of {len} bytes \
+                 cannot hold its {SIGNATURE_BLOCK_LEN}-byte signature block; the file is \
+                 truncated or corrupt, copy it again"
+            ),
+            UnknownSignedRole { code } => write!(
+                f,
+                "policy rejected: the signature block's role code {code} is neither tether (1) \
+                 nor satellite (2); the signer is broken, sign it again"
             ),
             UnknownLaw { code } => write!(
                 f,

@@ -4,12 +4,17 @@
 //! ```text
 //! offset  size  field
 //! 0       8     magic "TTFSPOL\0"
-//! 8       2     format version, u16 little-endian (this code writes 2, reads 1 and 2)
+//! 8       2     format version, u16 little-endian (this code writes 2, or 3 when signed;
+//!               reads 1 to 3)
 //! 10      4     total file length in bytes, u32 little-endian (CRC included)
 //! 14      n     postcard body: PolicyHeader, then the weights as a byte string
 //!               (varint length + f32 little-endian values)
 //! 14+n    4     CRC-32 (IEEE, as zlib/PNG) of bytes 0 .. 14+n, u32 little-endian
 //! ```
+//!
+//! A signed file (version 3, [`sign`], [`check_trust`]) has a 105-byte signature block between
+//! the body and the CRC: the role it is signed for, a counter, the signer's Ed25519 public key
+//! and the signature over every byte before it.
 //!
 //! Weights are stored layer by layer: the matrix `W` row-major as `[outputs][inputs]` (the
 //! `[out, in]` order of PyTorch and candle's `Linear`), then the bias `b` (`outputs` values).
@@ -28,6 +33,7 @@ mod decode;
 mod encode;
 mod error;
 mod header;
+mod signature;
 #[cfg(test)]
 mod tests;
 mod vocabulary;
@@ -38,6 +44,12 @@ pub use encode::{encode, encode_unchecked};
 pub use encode::{encode_into, encode_unchecked_into, encoded_len, EncodeError};
 pub use error::PolicyError;
 pub use header::{LayerSpec, PolicyHeader, Provenance, TooLong};
+#[cfg(feature = "alloc")]
+pub use signature::sign;
+pub use signature::{
+    check_trust, public_key, Envelope, KeyId, TrustError, PUBLIC_KEY_LEN, SECRET_KEY_LEN,
+    SIGNATURE_BLOCK_LEN, SIGNATURE_LEN, SIGNED_VERSION,
+};
 pub use vocabulary::{Activation, Law, Role};
 
 /// The `heapless` the header's lists and strings come from, for writers.
@@ -45,7 +57,8 @@ pub use heapless;
 
 /// The first eight bytes of every policy file.
 pub const MAGIC: [u8; 8] = *b"TTFSPOL\0";
-/// The format version this code writes. Version 2 added the header's output law
+/// The format version this code writes for an unsigned file ([`SIGNED_VERSION`], 3, for a
+/// signed one). Version 2 added the header's output law
 /// ([`Law`]); version 1 files (no law) still load, as [`Law::Direct`].
 pub const FORMAT_VERSION: u16 = 2;
 /// The oldest format version this code reads.

@@ -204,19 +204,19 @@ fn wrong_magic_is_refused() {
 #[test]
 fn future_and_zero_versions_are_refused() {
     let mut b = file(Role::Tether, &[4]);
-    b[8..10].copy_from_slice(&3u16.to_le_bytes());
+    b[8..10].copy_from_slice(&4u16.to_le_bytes());
     let b = recrc(b);
     assert_eq!(
         refusal(&b),
-        "policy rejected: format version 3 is newer than this controller reads (version 2); \
-         update the controller or export with a matching trainer"
+        "policy rejected: format version 4 is newer than this controller reads (versions 1 to \
+         3); update the controller or export with a matching trainer"
     );
     let mut b = b;
     b[8..10].copy_from_slice(&0u16.to_le_bytes());
     assert_eq!(
         refusal(&recrc(b)),
-        "policy rejected: format version 0 does not exist (this controller reads version 2); \
-         the file is corrupt"
+        "policy rejected: format version 0 does not exist (this controller reads versions 1 to \
+         3); the file is corrupt"
     );
 }
 
@@ -512,4 +512,133 @@ fn subnormal_weights_are_refused() {
     );
     w[5] = 0.0;
     assert!(decode(&bad(&h, &w)).is_ok());
+}
+
+const SECRET: [u8; SECRET_KEY_LEN] = [7; SECRET_KEY_LEN];
+const OTHER_SECRET: [u8; SECRET_KEY_LEN] = [9; SECRET_KEY_LEN];
+
+#[test]
+fn a_signed_file_decodes_to_the_same_policy_and_verifies_with_its_key() {
+    let f = file(Role::Tether, &[8, 4]);
+    let signed = sign(&f, Role::Tether, 5, &SECRET).unwrap();
+    assert_eq!(u16_at(&signed, 8), SIGNED_VERSION);
+    assert_eq!(signed.len(), f.len() + SIGNATURE_BLOCK_LEN);
+    let (a, b) = (decode(&f).unwrap(), decode(&signed).unwrap());
+    assert_eq!(a.header(), b.header());
+    assert!(a.params().eq(b.params()));
+    assert!(a.envelope().is_none());
+    let env = b.envelope().unwrap();
+    assert_eq!((env.role(), env.counter()), (Role::Tether, 5));
+    let key = public_key(&SECRET);
+    assert_eq!(env.signer(), &key);
+    assert_eq!(env.verify(&key), Ok(()));
+    assert_eq!(check_trust(&b, &key, None), Ok(5));
+    assert_eq!(check_trust(&b, &key, Some(4)), Ok(5));
+    // Signing a signed file replaces its signature; the policy stays the same.
+    let again = sign(&signed, Role::Tether, 6, &SECRET).unwrap();
+    assert_eq!(again.len(), signed.len());
+    assert_eq!(decode(&again).unwrap().envelope().unwrap().counter(), 6);
+    assert_eq!(decode(&again).unwrap().header(), a.header());
+}
+
+#[test]
+fn each_trust_refusal_has_its_own_reason() {
+    let key = public_key(&SECRET);
+    let f = file(Role::Satellite, &[8]);
+    let refuse = |bytes: &[u8], last| check_trust(&decode(bytes).unwrap(), &key, last).unwrap_err();
+    assert_eq!(refuse(&f, None), TrustError::Unsigned);
+    let foreign = sign(&f, Role::Satellite, 1, &OTHER_SECRET).unwrap();
+    let e = refuse(&foreign, None);
+    assert_eq!(
+        e,
+        TrustError::ForeignKey {
+            signer: KeyId::of(&public_key(&OTHER_SECRET)),
+            trusted: KeyId::of(&key)
+        }
+    );
+    assert!(e.to_string().contains("not by the trusted key"), "{e}");
+    let wrong_role = sign(&f, Role::Tether, 1, &SECRET).unwrap();
+    let e = refuse(&wrong_role, None);
+    assert_eq!(
+        e,
+        TrustError::WrongRole {
+            signed_for: Role::Tether,
+            slot: Role::Satellite
+        }
+    );
+    assert!(e.to_string().contains("signed for the tether slot"), "{e}");
+    let old = sign(&f, Role::Satellite, 3, &SECRET).unwrap();
+    for last in [3, 4] {
+        let e = refuse(&old, Some(last));
+        assert_eq!(
+            e,
+            TrustError::Replayed {
+                role: Role::Satellite,
+                counter: 3,
+                last
+            }
+        );
+        assert!(e.to_string().contains("not above"), "{e}");
+    }
+    let codes: Vec<&str> = [
+        TrustError::Unsigned,
+        refuse(&foreign, None),
+        refuse(&wrong_role, None),
+        refuse(&old, Some(3)),
+    ]
+    .iter()
+    .map(TrustError::code)
+    .collect();
+    assert_eq!(codes, ["unsigned", "foreign-key", "wrong-role", "replayed"]);
+}
+
+#[test]
+fn an_edit_after_signing_breaks_the_signature_even_with_a_good_crc() {
+    let key = public_key(&SECRET);
+    let signed = sign(&file(Role::Tether, &[8]), Role::Tether, 2, &SECRET).unwrap();
+    // Every byte the signature covers: the preamble, the body (a weight), the role, the counter.
+    let n = signed.len();
+    let block = n - CRC_LEN - SIGNATURE_BLOCK_LEN;
+    for at in [
+        10,
+        PREAMBLE_LEN + 40,
+        n - CRC_LEN - 20,
+        block + 1,
+        block + 8,
+    ] {
+        let mut b = signed.clone();
+        b[at] ^= 0x01;
+        let b = recrc(b);
+        match decode(&b) {
+            // A broken preamble or weight may be refused by the format already.
+            Err(_) => continue,
+            Ok(v) => assert_eq!(
+                check_trust(&v, &key, None),
+                Err(TrustError::BadSignature {
+                    signer: KeyId::of(&key)
+                }),
+                "byte {at}"
+            ),
+        }
+    }
+    // Rewriting the signer's key to the trusted one does not help a foreign signature.
+    let mut forged = sign(&file(Role::Tether, &[8]), Role::Tether, 2, &OTHER_SECRET).unwrap();
+    forged[block + 9..block + 9 + PUBLIC_KEY_LEN].copy_from_slice(&key);
+    let forged = recrc(forged);
+    let e = check_trust(&decode(&forged).unwrap(), &key, None).unwrap_err();
+    assert_eq!(e.code(), "bad-signature");
+}
+
+#[test]
+fn a_signed_file_too_short_for_its_block_or_with_an_unknown_role_is_refused() {
+    let f = file(Role::Tether, &[4]);
+    let mut b = MAGIC.to_vec();
+    b.extend_from_slice(&SIGNED_VERSION.to_le_bytes());
+    b.extend_from_slice(&60u32.to_le_bytes());
+    b.resize(60, 0);
+    assert!(refusal(&recrc(b)).contains("60 bytes cannot hold its 105-byte signature block"));
+    let mut s = sign(&f, Role::Tether, 1, &SECRET).unwrap();
+    let at = s.len() - CRC_LEN - SIGNATURE_BLOCK_LEN;
+    s[at] = 9;
+    assert!(refusal(&recrc(s)).contains("role code 9"));
 }
