@@ -13,6 +13,8 @@ pub mod core;
 #[cfg(feature = "std")]
 pub mod cpu;
 #[cfg(feature = "std")]
+pub mod keys;
+#[cfg(feature = "std")]
 pub mod policy_cli;
 #[cfg(feature = "std")]
 pub mod shell;

@@ -181,6 +181,17 @@ pub fn describe(v: &PolicyView<'_>, len: usize) -> String {
     let _ = writeln!(s, "format version  {}", v.version());
     let _ = writeln!(s, "file bytes      {len}");
     let _ = writeln!(s, "hash (CRC-32)   {:08x}", v.hash());
+    let _ = match v.envelope() {
+        Some(e) => writeln!(
+            s,
+            "signature       key {}, {} slot, counter {} (not verified here: `controller run \
+             --trust` does)",
+            e.signer_id(),
+            e.role(),
+            e.counter()
+        ),
+        None => writeln!(s, "signature       none (unsigned)"),
+    };
     let shape: Vec<String> = core::iter::once(v.role().obs_dim().to_string())
         .chain(v.layers().map(|(_, o, a)| format!("{o} {}", a.name())))
         .collect();

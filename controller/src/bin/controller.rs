@@ -6,6 +6,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+#[path = "controller/keys.rs"]
+mod keys;
 #[path = "controller/policy.rs"]
 mod policy;
 #[path = "controller/push_policy.rs"]
@@ -28,8 +30,10 @@ struct Cli {
 enum Cmd {
     /// Serves the plant of one SIL run: state in, command out, until the final state.
     Run(run::Args),
-    /// Policy files: `inspect`, `verify`, `init`.
+    /// Policy files: `inspect`, `verify`, `init`, `sign`.
     Policy(policy::Args),
+    /// Policy signing keys: `init`.
+    Keys(keys::Args),
     /// Swaps a policy into a running controller; exits 0 when accepted, non-zero with the
     /// reason when rejected.
     PushPolicy(push_policy::Args),
@@ -44,6 +48,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Cmd::Run(args) => run::main(args),
         Cmd::Policy(args) => policy::main(args),
+        Cmd::Keys(args) => keys::main(args),
         Cmd::PushPolicy(args) => push_policy::main(args),
     };
     match result {

@@ -15,22 +15,34 @@ pub struct SwapRecord {
     pub accepted: bool,
     /// Why it was rejected (empty when accepted).
     pub reason: String,
+    /// How its signature was judged (`controller run --trust`).
+    pub signature: crate::keys::SignatureNote,
 }
 
 impl SwapRecord {
     /// The record as one JSON line (with its newline), as [`SwapService::start_recording`](super::service::SwapService::start_recording)
     /// appends it: `{"at_step":N,"role":"tether"|"satellite"|null,"hash":"8 hex digits",
-    /// "outcome":"accepted"|"rejected","reason":"..."}`.
+    /// "outcome":"accepted"|"rejected","reason":"...","signature":"unchecked"|"verified"|
+    /// "unsigned"|"foreign-key"|"bad-signature"|"wrong-role"|"replayed"|"",
+    /// "signer":"16 hex digits"|null,"counter":N|null}`.
     pub fn json_line(&self) -> String {
         let role = self
             .role
             .map_or_else(|| "null".to_string(), |r| format!("\"{}\"", r.name()));
+        let sig = &self.signature;
         format!(
-            "{{\"at_step\":{},\"role\":{role},\"hash\":\"{:08x}\",\"outcome\":\"{}\",\"reason\":\"{}\"}}\n",
+            "{{\"at_step\":{},\"role\":{role},\"hash\":\"{:08x}\",\"outcome\":\"{}\",\"reason\":\"{}\",\
+             \"signature\":\"{}\",\"signer\":{},\"counter\":{}}}\n",
             self.at_step,
             self.hash,
             if self.accepted { "accepted" } else { "rejected" },
-            json_escape(&self.reason)
+            json_escape(&self.reason),
+            json_escape(&sig.status),
+            sig.signer
+                .as_ref()
+                .map_or_else(|| "null".to_string(), |s| format!("\"{}\"", json_escape(s))),
+            sig.counter
+                .map_or_else(|| "null".to_string(), |c| c.to_string()),
         )
     }
 }
@@ -64,13 +76,15 @@ mod tests {
             hash: 0xdead_beef,
             accepted: false,
             reason: "policy rejected: \"x\"\\y\nz\u{1}".into(),
+            signature: Default::default(),
         };
         let line = r.json_line();
         assert!(line.ends_with('\n') && line.matches('\n').count() == 1);
         assert_eq!(
             line,
             "{\"at_step\":42,\"role\":null,\"hash\":\"deadbeef\",\"outcome\":\"rejected\",\
-             \"reason\":\"policy rejected: \\\"x\\\"\\\\y\\nz\\u0001\"}\n"
+             \"reason\":\"policy rejected: \\\"x\\\"\\\\y\\nz\\u0001\",\"signature\":\"\",\
+             \"signer\":null,\"counter\":null}\n"
         );
         let ok = SwapRecord {
             at_step: 7,
@@ -78,10 +92,16 @@ mod tests {
             hash: 1,
             accepted: true,
             reason: String::new(),
+            signature: crate::keys::SignatureNote {
+                status: "verified".into(),
+                signer: Some("0123456789abcdef".into()),
+                counter: Some(3),
+            },
         };
         assert_eq!(
             ok.json_line(),
-            "{\"at_step\":7,\"role\":\"tether\",\"hash\":\"00000001\",\"outcome\":\"accepted\",\"reason\":\"\"}\n"
+            "{\"at_step\":7,\"role\":\"tether\",\"hash\":\"00000001\",\"outcome\":\"accepted\",\"reason\":\"\",\
+             \"signature\":\"verified\",\"signer\":\"0123456789abcdef\",\"counter\":3}\n"
         );
     }
 }

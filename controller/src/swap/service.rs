@@ -15,6 +15,7 @@ use super::store::store_policy;
 use super::SwapError;
 use crate::core::policy::{SatelliteMlp, TetherMlp};
 use crate::core::AnyPolicy;
+use crate::keys::{SignatureNote, Trust};
 use crate::shell::run::BetweenSteps;
 use crate::Controller;
 
@@ -81,17 +82,22 @@ impl SwapService {
         prefix: &str,
         record: Option<&std::path::Path>,
     ) -> Result<(SwapService, SwapHook), SwapError> {
-        Self::start_with(prefix, record, None)
+        Self::start_with(prefix, record, None, None)
     }
 
     /// As [`SwapService::start_recording`], and keeps each accepted policy's file in the
     /// folder `store` as `<role>.policy` (written to a temporary file, synced and renamed
     /// before the sender is acknowledged), so a restarted controller resumes with what was
     /// flying ([`stored_policy`](super::store::stored_policy)).
+    ///
+    /// With `trust`, a pushed policy must be signed by its key, for its own role, with a
+    /// counter above the last accepted for that role ([`Trust::check`]); each refusal has its
+    /// own reason in the acknowledgement and the record, and the active policy keeps flying.
     pub fn start_with(
         prefix: &str,
         record: Option<&std::path::Path>,
         store: Option<&std::path::Path>,
+        trust: Option<Trust>,
     ) -> Result<(SwapService, SwapHook), SwapError> {
         if let Some(d) = store {
             std::fs::create_dir_all(d).map_err(|e| {
@@ -129,7 +135,7 @@ impl SwapService {
             .name("policy-loader".into())
             .spawn(move || {
                 loader(
-                    &prefix, s, r, n, e, staged_tx, done_rx, ready_tx, record, store,
+                    &prefix, s, r, n, e, staged_tx, done_rx, ready_tx, record, store, trust,
                 )
             })
             .map_err(|e| SwapError::Setup(format!("cannot start the policy loader: {e}")))?;
@@ -233,6 +239,7 @@ fn loader(
     ready: mpsc::Sender<Result<(), SwapError>>,
     mut record_file: Option<std::fs::File>,
     store: Option<std::path::PathBuf>,
+    mut trust: Option<Trust>,
 ) {
     let setup = (|| {
         let node = ipc::aux_node(prefix, "policy-loader")?;
@@ -281,9 +288,26 @@ fn loader(
         } else {
             0
         };
+        let mut note = SignatureNote::default();
+        let mut counter = None;
         let loaded: Result<AnyPolicy, (Option<Role>, String)> = match policy::decode(bytes) {
             Err(e) => Err((None, e.to_string())),
-            Ok(view) => match view.role() {
+            Ok(view) => match trust.as_ref().map(|t| t.check(&view)) {
+                None => {
+                    note = SignatureNote::of(&view, "unchecked");
+                    Ok(view)
+                }
+                Some(Ok(c)) => {
+                    note = SignatureNote::of(&view, "verified");
+                    counter = Some(c);
+                    Ok(view)
+                }
+                Some(Err(e)) => {
+                    note = SignatureNote::of(&view, e.code());
+                    Err((Some(view.role()), e.to_string()))
+                }
+            }
+            .and_then(|view| match view.role() {
                 Role::Tether => {
                     let mut m = spare_t.take().unwrap_or_else(TetherMlp::boxed);
                     match m.load(&view) {
@@ -304,7 +328,7 @@ fn loader(
                         }
                     }
                 }
-            },
+            }),
         };
         let record = match loaded {
             Err((role, reason)) => SwapRecord {
@@ -313,6 +337,7 @@ fn loader(
                 hash,
                 accepted: false,
                 reason,
+                signature: note,
             },
             Ok(policy) => {
                 let role = policy.role();
@@ -340,12 +365,16 @@ fn loader(
                             Some(AnyPolicy::Satellite(m)) => spare_s = Some(m),
                             None => {}
                         }
+                        if let (Some(t), Some(c)) = (trust.as_mut(), counter) {
+                            t.accept(role, c);
+                        }
                         SwapRecord {
                             at_step,
                             role: Some(role),
                             hash,
                             accepted: true,
                             reason: String::new(),
+                            signature: note,
                         }
                     }
                     Err(reason) => SwapRecord {
@@ -354,6 +383,7 @@ fn loader(
                         hash,
                         accepted: false,
                         reason,
+                        signature: note,
                     },
                 }
             }
@@ -369,10 +399,11 @@ fn loader(
         };
         if record.accepted {
             eprintln!(
-                "controller: policy {:08x} ({}) active from step {}",
+                "controller: policy {:08x} ({}) active from step {} ({})",
                 record.hash,
                 record.role.map_or("?", Role::name),
-                record.at_step
+                record.at_step,
+                describe_signature(&record.signature)
             );
         } else {
             eprintln!(
@@ -404,6 +435,20 @@ fn loader(
         if let Ok(mut r) = records.lock() {
             r.push(record);
         }
+    }
+}
+
+/// A signature note as a log line says it: `unsigned, not checked`, `signed by key K, counter
+/// N, verified`.
+pub fn describe_signature(n: &SignatureNote) -> String {
+    let signed = match (&n.signer, n.counter) {
+        (Some(k), Some(c)) => format!("signed by key {k}, counter {c}"),
+        _ => "unsigned".to_string(),
+    };
+    match n.status.as_str() {
+        "unchecked" => format!("{signed}, not checked: no trusted key"),
+        "" => signed,
+        s => format!("{signed}, {s}"),
     }
 }
 

@@ -4,6 +4,7 @@ use msgs::policy::{self, Role};
 
 use crate::core::policy::{SatelliteMlp, TetherMlp};
 use crate::core::AnyPolicy;
+use crate::keys::Trust;
 use crate::Controller;
 
 /// The file of `role` in a policy store.
@@ -32,10 +33,19 @@ pub fn stored_policy(dir: &std::path::Path, role: Role) -> Option<Result<Vec<u8>
 /// Largest swap record read at start [bytes]: a record line is about 100 bytes.
 pub const MAX_RECORD_LEN: u64 = 16 << 20;
 
-/// The (role, hash) of every swap a swap record (`--swap-record`, one JSON line per outcome as
+/// One swap a swap record lists as accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AcceptedSwap {
+    pub role: Role,
+    pub hash: u32,
+    /// Its signature's counter (a controller with `--trust`), `None` when unsigned.
+    pub counter: Option<u64>,
+}
+
+/// Every swap a swap record (`--swap-record`, one JSON line per outcome as
 /// [`SwapRecord::json_line`](super::record::SwapRecord::json_line) writes it) lists as
 /// accepted, in order. A missing record lists none; a torn last line is skipped.
-pub fn accepted_swaps(record: &std::path::Path) -> Result<Vec<(Role, u32)>, String> {
+pub fn accepted_swaps(record: &std::path::Path) -> Result<Vec<AcceptedSwap>, String> {
     let text = match msgs::file::read_bounded_text(record, MAX_RECORD_LEN) {
         Ok(t) => t,
         Err(msgs::file::ReadError::Io { error, .. })
@@ -59,7 +69,18 @@ pub fn accepted_swaps(record: &std::path::Path) -> Result<Vec<(Role, u32)>, Stri
                 "satellite" => Role::Satellite,
                 _ => return None,
             };
-            Some((role, u32::from_str_radix(&field(l, "hash")?, 16).ok()?))
+            let counter = l.find("\"counter\":").and_then(|at| {
+                let rest = &l[at + "\"counter\":".len()..];
+                let end = rest
+                    .find(|c: char| !c.is_ascii_digit())
+                    .unwrap_or(rest.len());
+                rest[..end].parse().ok()
+            });
+            Some(AcceptedSwap {
+                role,
+                hash: u32::from_str_radix(&field(l, "hash")?, 16).ok()?,
+                counter,
+            })
         })
         .collect())
 }
@@ -83,10 +104,18 @@ pub struct Resumed {
 /// else), that does not load, or that cannot be read (a FIFO, a device, an oversized file) is
 /// refused and left alone: the policy already active for that level (the start policy) keeps
 /// flying. Without a record nothing can be checked and every stored file is refused.
+///
+/// With `trust` (`controller run --trust`) each stored file's signature is verified again
+/// (trusted key, its own role) and its counter must be the highest this run accepted for the
+/// role: a stored file edited, replaced by another signed one, or by an older signed one
+/// while the controller was down is refused with the reason. `trust` then holds, per role,
+/// the highest counter the record lists as accepted (or the resumed file's), so that a
+/// restarted controller still refuses a replay of anything older.
 pub fn resume_from_store(
     controller: &mut Controller,
     dir: &std::path::Path,
     record: Option<&std::path::Path>,
+    mut trust: Option<&mut Trust>,
 ) -> Vec<Resumed> {
     let mut out = Vec::new();
     let accepted = match record {
@@ -95,6 +124,13 @@ pub fn resume_from_store(
             Err("no swap record (--swap-record) names the policies accepted in this run".into())
         }
     };
+    if let (Some(t), Ok(a)) = (trust.as_deref_mut(), &accepted) {
+        for s in a {
+            if let Some(c) = s.counter {
+                t.accept(s.role, c);
+            }
+        }
+    }
     for role in [Role::Tether, Role::Satellite] {
         let path = store_path(dir, role);
         let refused = |hash, why: String| Resumed {
@@ -118,12 +154,37 @@ pub fn resume_from_store(
         };
         let hash = (bytes.len() >= policy::MIN_FILE_LEN)
             .then(|| policy::crc32(&bytes[..bytes.len() - policy::CRC_LEN]));
+        let mut counter = None;
+        if let Some(t) = trust.as_deref() {
+            let checked = policy::decode_for(&bytes, role)
+                .map_err(|e| format!("it does not load: {e}"))
+                .and_then(|view| {
+                    let c = t
+                        .check_signature(&view)
+                        .map_err(|e| format!("its signature does not verify: {e}"))?;
+                    match t.last(role) {
+                        Some(last) if c < last => Err(format!(
+                            "its signature counter {c} is below {last}, the last {} counter \
+                             accepted in this run: an older signed file put in its place",
+                            role.name()
+                        )),
+                        _ => Ok(c),
+                    }
+                });
+            match checked {
+                Ok(c) => counter = Some(c),
+                Err(why) => {
+                    out.push(refused(hash, why));
+                    continue;
+                }
+            }
+        }
         match (&accepted, hash) {
             (Err(e), _) => {
                 out.push(refused(hash, e.clone()));
                 continue;
             }
-            (Ok(a), Some(h)) if a.contains(&(role, h)) => {}
+            (Ok(a), Some(h)) if a.iter().any(|s| (s.role, s.hash) == (role, h)) => {}
             (Ok(_), _) => {
                 out.push(refused(
                     hash,
@@ -149,13 +210,20 @@ pub fn resume_from_store(
         out.push(match loaded {
             Ok((hash, p)) => {
                 controller.activate(p);
+                let signed = match (counter, trust.as_deref_mut()) {
+                    (Some(c), Some(t)) => {
+                        t.accept(role, c);
+                        format!(", signature of key {} verified, counter {c}", t.key_id())
+                    }
+                    _ => String::new(),
+                };
                 Resumed {
                     role,
                     hash: Some(hash),
                     resumed: true,
                     line: format!(
                         "policy store: resumed {} policy {hash:08x} from {} (accepted in this \
-                         run before a restart; it replaces the start policy)",
+                         run before a restart{signed}; it replaces the start policy)",
                         role.name(),
                         path.display()
                     ),
@@ -178,6 +246,7 @@ mod tests {
             hash: policy::crc32(&bytes[..bytes.len() - policy::CRC_LEN]),
             accepted: true,
             reason: String::new(),
+            signature: Default::default(),
         }
         .json_line()
     }
@@ -219,7 +288,7 @@ mod tests {
         let mut m = TetherMlp::boxed();
         let start_hash = m.load_bytes(&start_t).unwrap();
         c.activate(AnyPolicy::Tether(m));
-        let got = resume_from_store(&mut c, &dir, Some(&record));
+        let got = resume_from_store(&mut c, &dir, Some(&record), None);
         assert_eq!(got.len(), 2, "{got:?}");
         assert!(!got[0].resumed && got[0].line.contains("not that of a tether swap accepted"));
         assert!(got[0].line.contains("the start policy flies"), "{got:?}");
@@ -234,7 +303,7 @@ mod tests {
             reference: ReferenceParams::default(),
             estimator: None,
         });
-        let got = resume_from_store(&mut fresh, &dir, None);
+        let got = resume_from_store(&mut fresh, &dir, None, None);
         assert!(got.iter().all(|r| !r.resumed), "{got:?}");
         assert!(fresh.satellite_policy().is_none());
         // A FIFO in the store is refused at once, not waited on.
@@ -244,11 +313,11 @@ mod tests {
             .status()
             .unwrap()
             .success());
-        let got = resume_from_store(&mut fresh, &dir, Some(&record));
+        let got = resume_from_store(&mut fresh, &dir, Some(&record), None);
         assert!(!got[0].resumed && got[0].line.contains("FIFO"), "{got:?}");
         // An empty store changes nothing and says nothing.
         let empty = dir.join("empty");
-        assert!(resume_from_store(&mut c, &empty, Some(&record)).is_empty());
+        assert!(resume_from_store(&mut c, &empty, Some(&record), None).is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

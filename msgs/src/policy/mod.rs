@@ -47,8 +47,8 @@ pub use header::{LayerSpec, PolicyHeader, Provenance, TooLong};
 #[cfg(feature = "alloc")]
 pub use signature::sign;
 pub use signature::{
-    check_trust, public_key, Envelope, KeyId, TrustError, PUBLIC_KEY_LEN, SECRET_KEY_LEN,
-    SIGNATURE_BLOCK_LEN, SIGNATURE_LEN, SIGNED_VERSION,
+    check_trust, is_valid_public_key, public_key, Envelope, KeyId, TrustError, PUBLIC_KEY_LEN,
+    SECRET_KEY_LEN, SIGNATURE_BLOCK_LEN, SIGNATURE_LEN, SIGNED_VERSION,
 };
 pub use vocabulary::{Activation, Law, Role};
 

@@ -198,6 +198,12 @@ pub fn check_trust(
     }
 }
 
+/// True when `key` is an Ed25519 public key a signature can verify with (a point on the
+/// curve, not of small order).
+pub fn is_valid_public_key(key: &[u8; PUBLIC_KEY_LEN]) -> bool {
+    ed25519_dalek::VerifyingKey::from_bytes(key).is_ok_and(|k| !k.is_weak())
+}
+
 /// The public key of the secret key `secret`.
 pub fn public_key(secret: &[u8; SECRET_KEY_LEN]) -> [u8; PUBLIC_KEY_LEN] {
     ed25519_dalek::SigningKey::from_bytes(secret)

@@ -26,6 +26,23 @@ enum Cmd {
         #[arg(long, value_enum)]
         role: Option<RoleArg>,
     },
+    /// Signs a policy file with a secret key (`controller keys init`): the signature covers
+    /// the file, its role and a counter, so a controller with the public key (`--trust`)
+    /// flies it, and never an older one again. Writes FILE in place, or --out.
+    Sign {
+        /// The secret key file (`policy-signing.key`).
+        #[arg(long, value_name = "KEY")]
+        key: PathBuf,
+        /// The policy file (unsigned or signed; a signed one is signed anew).
+        file: PathBuf,
+        /// The signature's counter (>= 1). By default one above the counter of FILE and of
+        /// --out, when they are signed, else 1.
+        #[arg(long, value_name = "N")]
+        counter: Option<u64>,
+        /// Where to write the signed file (default: FILE itself).
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
     /// Writes a valid, seeded random policy with small outputs (tests, benchmarks, first runs).
     Init {
         /// `tether` (18 -> ... -> 3) or `satellite` (36 -> ... -> 6).
@@ -103,6 +120,30 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             let (r, hash) = verify(&bytes, r.map(Role::from))
                 .map_err(|e| format!("{}: {e}", file.display()))?;
             println!("{}: ok, {r} policy {hash:08x}", file.display());
+            Ok(())
+        }
+        Cmd::Sign {
+            key,
+            file,
+            counter,
+            out,
+        } => {
+            let bytes = read_policy_file(&file)?;
+            let out = out.unwrap_or_else(|| file.clone());
+            let previous = [controller::keys::signed_counter(&out)];
+            let (signed, s) = controller::keys::sign_file(&bytes, &key, counter, &previous)
+                .map_err(|e| format!("{}: {e}", file.display()))?;
+            msgs::file::write_atomic(&out, &signed)
+                .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+            println!(
+                "{}: {} policy {:08x}, signed by key {} for the {} slot, counter {}",
+                out.display(),
+                s.role,
+                s.hash,
+                s.signer,
+                s.role,
+                s.counter
+            );
             Ok(())
         }
         Cmd::Init {

@@ -5,12 +5,15 @@ use controller::core::estimator::EstimatorConfig;
 use controller::core::monitor::MonitorConfig;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
+use controller::keys::{SignatureNote, Trust};
 use controller::policy_cli::read_policy_file;
 use controller::shell::run::{run, NoSwap, Outcome, RunConfig};
+use controller::swap::service::describe_signature;
 use controller::swap::service::SwapService;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::ipc;
 use msgs::ipc::WaitMode;
+use msgs::policy::{self, Role};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -68,6 +71,12 @@ pub struct Args {
         requires = "swap_record"
     )]
     policy_store: Option<std::path::PathBuf>,
+    /// Fly only policies signed by this public key (`controller keys init`): a start policy,
+    /// a stored one and every push must be signed by it, for its own role, and a push's
+    /// counter must be above the last accepted for that role (`controller policy sign`).
+    /// Without it policies are not checked for a signature ("unsigned").
+    #[arg(long, value_name = "PUBKEY")]
+    trust: Option<std::path::PathBuf>,
     /// How long a policy output may stay saturated before the safety monitor drops the
     /// controller to PD only [s] (at the 10 ms control period).
     #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
@@ -83,33 +92,62 @@ enum ModeArg {
     None,
 }
 
-/// Loads the start-up policies named on the command line into `controller`.
+/// Checks a start policy's signature with `trust` (when set) and records its counter;
+/// returns how the log describes it.
+fn check_start(
+    bytes: &[u8],
+    role: Role,
+    trust: Option<&mut Trust>,
+) -> Result<String, Box<dyn std::error::Error>> {
+    let view = policy::decode_for(bytes, role)?;
+    match trust {
+        None => Ok(describe_signature(&SignatureNote::of(&view, "unchecked"))),
+        Some(t) => {
+            let c = t.check_signature(&view)?;
+            t.accept(role, c);
+            Ok(describe_signature(&SignatureNote::of(&view, "verified")))
+        }
+    }
+}
+
+/// Loads the start-up policies named on the command line into `controller`, then what the
+/// policy store holds.
 fn load_policies(
     controller: &mut Controller,
     args: &Args,
+    mut trust: Option<&mut Trust>,
 ) -> Result<(), Box<dyn std::error::Error>> {
     if let Some(f) = &args.tether_policy {
+        let bytes = read_policy_file(f)?;
+        let signed = check_start(&bytes, Role::Tether, trust.as_deref_mut())
+            .map_err(|e| format!("--tether-policy {}: {e}", f.display()))?;
         let mut m = TetherMlp::boxed();
         let hash = m
-            .load_bytes(&read_policy_file(f)?)
+            .load_bytes(&bytes)
             .map_err(|e| format!("--tether-policy {}: {e}", f.display()))?;
         controller.activate(AnyPolicy::Tether(m));
-        eprintln!("controller: tether policy {hash:08x} from {}", f.display());
+        eprintln!(
+            "controller: tether policy {hash:08x} from {} ({signed})",
+            f.display()
+        );
     }
     if let Some(f) = &args.satellite_policy {
+        let bytes = read_policy_file(f)?;
+        let signed = check_start(&bytes, Role::Satellite, trust.as_deref_mut())
+            .map_err(|e| format!("--satellite-policy {}: {e}", f.display()))?;
         let mut m = SatelliteMlp::boxed();
         let hash = m
-            .load_bytes(&read_policy_file(f)?)
+            .load_bytes(&bytes)
             .map_err(|e| format!("--satellite-policy {}: {e}", f.display()))?;
         controller.activate(AnyPolicy::Satellite(m));
         eprintln!(
-            "controller: satellite policy {hash:08x} from {}",
+            "controller: satellite policy {hash:08x} from {} ({signed})",
             f.display()
         );
     }
     if let Some(dir) = &args.policy_store {
         let record = args.swap_record.as_deref();
-        for r in controller::swap::store::resume_from_store(controller, dir, record) {
+        for r in controller::swap::store::resume_from_store(controller, dir, record, trust) {
             eprintln!("controller: {}", r.line);
         }
     }
@@ -204,7 +242,19 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         .into());
     }
     controller.set_monitor(MonitorConfig::from_seconds(args.monitor_saturation, 0.01));
-    load_policies(&mut controller, &args)?;
+    let mut trust = match &args.trust {
+        None => None,
+        Some(f) => {
+            let t = Trust::from_file(f).map_err(|e| format!("--trust: {e}"))?;
+            eprintln!(
+                "controller: trusting policies signed by key {} ({})",
+                t.key_id(),
+                f.display()
+            );
+            Some(t)
+        }
+    };
+    load_policies(&mut controller, &args, trust.as_mut())?;
     let stats = if args.no_swap {
         run(&mut controller, &config, &mut NoSwap)?
     } else {
@@ -212,6 +262,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             &args.prefix,
             args.swap_record.as_deref(),
             args.policy_store.as_deref(),
+            trust,
         )?;
         let stats = run(&mut controller, &config, &mut hook);
         let records = swaps.stop();
@@ -230,7 +281,6 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     }
     let env = controller.envelope();
     if let Some(exit) = env.first_exit() {
-        use msgs::policy::Role;
         eprintln!(
             "controller: envelope: first exit at {exit}; steps outside: tether {} ({} exits), \
              satellite {} ({} exits)",
