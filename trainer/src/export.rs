@@ -202,6 +202,33 @@ pub fn export(actor: &Path, out: &Path) -> Result<u32, String> {
 /// trainer hashes: the run's config serialised as TOML), the plant hash that of the config's
 /// scenario. Hashes the actor file already carries are kept.
 pub fn export_with(actor: &Path, out: &Path, run_config: Option<&Path>) -> Result<u32, String> {
+    let bytes = exported_bytes(actor, run_config)?;
+    msgs::file::write_atomic(out, &bytes)
+        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    Ok(policy::decode(&bytes).map_err(|e| e.to_string())?.hash())
+}
+
+/// `trainer export --sign KEY`: [`export_with`], signed with the secret key `key`
+/// (`controller keys init`) for the policy's role, with `counter` or by default one above the
+/// counter of the `out` already there (when signed), else 1. A controller with the public key
+/// (`controller run --trust`) flies it.
+pub fn export_signed(
+    actor: &Path,
+    out: &Path,
+    run_config: Option<&Path>,
+    key: &Path,
+    counter: Option<u64>,
+) -> Result<controller::keys::Signed, String> {
+    let bytes = exported_bytes(actor, run_config)?;
+    let previous = [controller::keys::signed_counter(out)];
+    let (signed, s) = controller::keys::sign_file(&bytes, key, counter, &previous)?;
+    msgs::file::write_atomic(out, &signed)
+        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    Ok(s)
+}
+
+/// The flight file of an actor JSON, its provenance completed from `run_config`.
+fn exported_bytes(actor: &Path, run_config: Option<&Path>) -> Result<Vec<u8>, String> {
     let mut a = read_actor(actor)?;
     if let Some(p) = run_config {
         let text =
@@ -215,10 +242,7 @@ pub fn export_with(actor: &Path, out: &Path, run_config: Option<&Path>) -> Resul
             a.plant_hash = fnv1a(format!("{:?}{:?}", sc.params, sc.switches).as_bytes());
         }
     }
-    let bytes = to_policy_bytes(&a)?;
-    msgs::file::write_atomic(out, &bytes)
-        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
-    Ok(policy::decode(&bytes).map_err(|e| e.to_string())?.hash())
+    to_policy_bytes(&a)
 }
 
 /// The flight bytes of `path`: a `.policy` file as it is, an actor JSON exported on the fly.

@@ -52,6 +52,9 @@ pub enum LaunchError {
     },
     /// `--controller pil` cannot fly this run.
     Pil(String),
+    /// The scenario's `[policies] trust` key cannot be read, or a start policy is not signed
+    /// by it.
+    Trust(String),
     /// `--live` or `--live-rate` cannot serve this run.
     Live(String),
 }
@@ -130,6 +133,7 @@ impl fmt::Display for LaunchError {
                 file.display()
             ),
             LaunchError::Pil(why) => write!(f, "--controller pil: {why}"),
+            LaunchError::Trust(why) => write!(f, "[policies] trust: {why}; nothing was started"),
             LaunchError::Live(why) => write!(f, "{why}; nothing was started"),
         }
     }

@@ -266,6 +266,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         scenario = scenario.with_duration(d)?;
     }
     let plan = plan_policies(args, &scenario)?;
+    let trust = plan::check_trust(&scenario, &plan)?;
     check_swaps(&args.swaps)?;
     check_live(args)?;
     // The firmware of a PIL run (None: a SIL run).
@@ -500,6 +501,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let ctx = Collected {
         args,
         policies: &plan,
+        trust: trust.as_ref(),
         policy_swaps: &policy_swaps,
         scenario: &scenario,
         scenario_path: scenario_path.as_deref(),
@@ -519,6 +521,8 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
 pub struct Collected<'a> {
     pub args: &'a RunArgs,
     pub policies: &'a PolicyPlan,
+    /// The key the controller trusts (`[policies] trust`); `None`: unsigned policies fly.
+    pub trust: Option<&'a plan::TrustPlan>,
     pub policy_swaps: &'a [Value],
     pub scenario: &'a Scenario,
     pub scenario_path: Option<&'a Path>,

@@ -30,3 +30,43 @@ pub fn plan_policies(args: &RunArgs, scenario: &Scenario) -> Result<PolicyPlan, 
         scenario,
     )?)
 }
+
+/// The key a run's controller trusts (`[policies] trust`), as summary.json and the report
+/// name it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TrustPlan {
+    pub file: PathBuf,
+    pub key_id: String,
+}
+
+/// Reads the scenario's `[policies] trust` key and checks, before anything starts, that each
+/// start policy is signed by it for its own slot (the controller would refuse it at start).
+/// `None` without a trust key: policies fly unsigned, as the report says.
+pub fn check_trust(
+    scenario: &Scenario,
+    plan: &PolicyPlan,
+) -> Result<Option<TrustPlan>, LaunchError> {
+    let Some(file) = &scenario.policies.trust else {
+        return Ok(None);
+    };
+    let trust = controller::keys::Trust::from_file(file).map_err(LaunchError::Trust)?;
+    for p in [&plan.tether, &plan.satellite].into_iter().flatten() {
+        let refused = |why: String| {
+            LaunchError::Trust(format!(
+                "the {} start policy {} is refused: {why}",
+                p.role,
+                shown(&p.file)
+            ))
+        };
+        let bytes = controller::policy_cli::read_policy_file(&p.file)
+            .map_err(|e| refused(e.to_string()))?;
+        let view = msgs::policy::decode_for(&bytes, p.role).map_err(|e| refused(e.to_string()))?;
+        trust
+            .check_signature(&view)
+            .map_err(|e| refused(e.to_string()))?;
+    }
+    Ok(Some(TrustPlan {
+        file: file.clone(),
+        key_id: trust.key_id().to_string(),
+    }))
+}

@@ -129,6 +129,10 @@ pub(super) fn controller_args(
         v.push(out.join(SWAP_RECORD).display().to_string());
         v.push("--policy-store".into());
         v.push(out.join(POLICY_STORE).display().to_string());
+        if let Some(key) = &scenario.policies.trust {
+            v.push("--trust".into());
+            v.push(key.display().to_string());
+        }
         push_start_policies(&mut v, plan);
     }
     v
@@ -217,6 +221,10 @@ pub(super) fn bridge_args(
     }
     if !plan.pd_only {
         push_start_policies(&mut v, plan);
+    }
+    if let Some(key) = &scenario.policies.trust {
+        v.push("--trust".into());
+        v.push(key.display().to_string());
     }
     v
 }

@@ -111,7 +111,12 @@ pub fn merge_swaps(mut sent: Vec<Value>, record: &[Value], dt: f64, prefix: &str
                 && s["outcome"] == r["outcome"]
         });
         match hit {
-            Some(i) => matched[i] = true,
+            Some(i) => {
+                matched[i] = true;
+                for k in ["signature", "signer", "counter"] {
+                    sent[i][k] = r[k].clone();
+                }
+            }
             None => external.push(json!({
                 "at_s": r["at_step"].as_f64().map(|k| k * dt),
                 "at_step": r["at_step"],
@@ -120,6 +125,9 @@ pub fn merge_swaps(mut sent: Vec<Value>, record: &[Value], dt: f64, prefix: &str
                 "role": r["role"],
                 "outcome": r["outcome"],
                 "reason": r["reason"],
+                "signature": r["signature"],
+                "signer": r["signer"],
+                "counter": r["counter"],
                 "source": format!("pushed to {prefix}/policy"),
             })),
         }

@@ -217,17 +217,36 @@ fn policies_md(ctx: &Collected, monitor_trip: Option<&str>) -> String {
             "\nThe trace's `policy` column starts at {:08x}.",
             plan.pair_hash()
         );
+        let _ = match ctx.trust {
+            None => writeln!(
+                md,
+                "\nSignatures: unsigned. No `[policies] trust` key: the controller flies any \
+                 valid policy file, signed or not, from whoever can push to the run."
+            ),
+            Some(t) => writeln!(
+                md,
+                "\nSignatures: signed. The controller flies only policies signed by key {} \
+                 (`{}`) for their own slot, each push with a counter above the last accepted.",
+                t.key_id,
+                t.file.display()
+            ),
+        };
     }
     for n in &plan.notes {
         let _ = writeln!(md, "- {n}");
     }
     if !ctx.policy_swaps.is_empty() {
-        md.push_str("\n## Policy swaps\n\n| at t [s] | at step | file | hash | source | outcome | reason |\n|---|---|---|---|---|---|---|\n");
+        md.push_str("\n## Policy swaps\n\n| at t [s] | at step | file | hash | source | outcome | signature | reason |\n|---|---|---|---|---|---|---|---|\n");
         for s in ctx.policy_swaps {
             let text = |k: &str| s[k].as_str().unwrap_or("").to_string();
+            let signature = match (text("signature").as_str(), s["counter"].as_u64()) {
+                ("", _) => String::new(),
+                (status, Some(c)) => format!("{status} ({}, counter {c})", text("signer")),
+                (status, None) => status.to_string(),
+            };
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {signature} | {} |",
                 s["at_s"],
                 s["at_step"],
                 text("file"),

@@ -104,6 +104,14 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
             "max_safe_mode_steps": ctx.scenario.pass.max_safe_mode_steps,
         },
         "policies": ctx.policies.to_json(),
+        "policy_signatures": match ctx.trust {
+            None => json!({"status": "unsigned", "trusted_key": null, "trust_file": null}),
+            Some(t) => json!({
+                "status": "signed",
+                "trusted_key": t.key_id,
+                "trust_file": t.file.display().to_string(),
+            }),
+        },
         "policy_swaps": ctx.policy_swaps,
         "policy_store": store_events(log),
         "policies_flown": policies_flown(ctx, log),

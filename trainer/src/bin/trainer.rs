@@ -41,6 +41,13 @@ enum Cmd {
         /// files written before the trainer recorded them.
         #[arg(long)]
         run_config: Option<PathBuf>,
+        /// Sign the policy with this secret key (`controller keys init`), for controllers
+        /// that trust its public key (`controller run --trust`, `[policies] trust`).
+        #[arg(long, value_name = "KEY")]
+        sign: Option<PathBuf>,
+        /// The signature's counter (with --sign; default: one above --out's, else 1).
+        #[arg(long, value_name = "N", requires = "sign")]
+        counter: Option<u64>,
     },
     /// Measure SAC updates per second and environment steps per second at a network size.
     Bench {
@@ -318,10 +325,31 @@ fn run(cli: Cli) -> Result<(), String> {
             actor,
             out,
             run_config,
-        } => {
-            let h = trainer::export::export_with(&actor, &out, run_config.as_deref())?;
-            println!("wrote {} (hash {h:08x})", out.display());
-        }
+            sign,
+            counter,
+        } => match sign {
+            None => {
+                let h = trainer::export::export_with(&actor, &out, run_config.as_deref())?;
+                println!("wrote {} (hash {h:08x}, unsigned)", out.display());
+            }
+            Some(key) => {
+                let s = trainer::export::export_signed(
+                    &actor,
+                    &out,
+                    run_config.as_deref(),
+                    &key,
+                    counter,
+                )?;
+                println!(
+                    "wrote {} (hash {:08x}, signed by key {} for the {} slot, counter {})",
+                    out.display(),
+                    s.hash,
+                    s.signer,
+                    s.role,
+                    s.counter
+                );
+            }
+        },
         Cmd::Bench {
             level,
             hidden,

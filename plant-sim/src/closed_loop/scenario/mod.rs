@@ -85,6 +85,11 @@ pub struct ScenarioPolicies {
     /// thrusters in place of a satellite policy (`satellite` is then `None`). In-process runs
     /// fly it (`plant-sim simulate`, campaigns, `trainer eval`); `sil run` refuses it.
     pub fixed_gain: Option<FixedGain>,
+    /// `trust = "keys/policy-signing.pub"`: the public key `sil run` gives its controller
+    /// (`controller run --trust`), which then flies only policies signed by it (a relative
+    /// path is taken from the scenario file's folder). In-process runs do not check
+    /// signatures.
+    pub trust: Option<PathBuf>,
 }
 
 /// The `[pass]` table: limits a run's figures must stay within. An absent key is not checked.
@@ -202,6 +207,11 @@ impl Scenario {
                 if f.is_relative() {
                     *f = dir.join(&*f);
                 }
+            }
+        }
+        if let Some(f) = &mut s.policies.trust {
+            if f.is_relative() {
+                *f = dir.join(&*f);
             }
         }
         if s.name.is_empty() {
@@ -327,6 +337,18 @@ impl Scenario {
             tether: source("policies.tether", &raw.policies.tether)?,
             satellite: source("policies.satellite", &raw.policies.satellite)?,
             fixed_gain: None,
+            trust: match raw.policies.trust.as_deref() {
+                None => None,
+                Some("") => {
+                    return Err(invalid(
+                        "policies.trust",
+                        "\"\"",
+                        "name a public key file (`controller keys init` writes \
+                         policy-signing.pub), or drop the key to fly unsigned policies",
+                    ))
+                }
+                Some(f) => Some(PathBuf::from(f)),
+            },
         };
         if let Some(g) = &raw.policies.fixed_gain {
             let (Some(kp), Some(kd)) = (g.kp, g.kd) else {

@@ -60,6 +60,7 @@ pub(super) struct RawPolicies {
     pub(super) tether: Option<String>,
     pub(super) satellite: Option<String>,
     pub(super) fixed_gain: Option<RawFixedGain>,
+    pub(super) trust: Option<String>,
 }
 
 #[derive(Debug, Default, Deserialize)]
