@@ -24,7 +24,7 @@ use controller::core::AnyPolicy;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use cortex_m_rt::entry;
 use msgs::frame::{self, CommandFrame, Decoder, Frame, Report, Request, MAX_FRAME};
-use msgs::policy::{decode_for, heapless, Role};
+use msgs::policy::{check_trust, decode_for, heapless, KeyId, Role, PUBLIC_KEY_LEN};
 use msgs::Command;
 
 /// Parameters of `in -> 64 -> 64 -> out`.
@@ -40,6 +40,9 @@ pub const SATELLITE_CAPACITY: usize = mlp64(36, 6);
 /// The embedded policy files (empty: that agent flies PD only).
 static TETHER_FILE: &[u8] = include_bytes!(env!("TTFS_TETHER_POLICY_FILE"));
 static SATELLITE_FILE: &[u8] = include_bytes!(env!("TTFS_SATELLITE_POLICY_FILE"));
+/// The public key the embedded policies must be signed with (build.rs, `TTFS_TRUST_KEY`);
+/// empty: none, the policies are not checked for a signature.
+static TRUST_KEY: &[u8] = include_bytes!(env!("TTFS_TRUST_KEY_FILE"));
 
 static mut TETHER_BUF: [f32; TETHER_CAPACITY] = [0.0; TETHER_CAPACITY];
 static mut SATELLITE_BUF: [f32; SATELLITE_CAPACITY] = [0.0; SATELLITE_CAPACITY];
@@ -65,9 +68,24 @@ fn main() -> ! {
         )
     };
     let mut error = Text::new();
-    let mut tether = load::<18, 3, TETHER_CAPACITY>(TETHER_FILE, Held::Static(tbuf), &mut error);
-    let mut satellite =
-        load::<36, 6, SATELLITE_CAPACITY>(SATELLITE_FILE, Held::Static(sbuf), &mut error);
+    let trust: Option<&[u8; PUBLIC_KEY_LEN]> = TRUST_KEY.try_into().ok();
+    let mut verify_ticks = 0u32;
+    let mut tether = load::<18, 3, TETHER_CAPACITY>(
+        TETHER_FILE,
+        Held::Static(tbuf),
+        trust,
+        &mut verify_ticks,
+        &mut error,
+    );
+    let mut satellite = load::<36, 6, SATELLITE_CAPACITY>(
+        SATELLITE_FILE,
+        Held::Static(sbuf),
+        trust,
+        &mut verify_ticks,
+        &mut error,
+    );
+    let verify_instructions = u64::from(verify_ticks) * u64::from(instructions_per_tick);
+    let trust_key_id = trust.map(|k| KeyId::of(k).0);
     let (tether_hash, satellite_hash) = (
         tether.as_ref().map_or(0, Mlp::hash),
         satellite.as_ref().map_or(0, Mlp::hash),
@@ -152,6 +170,8 @@ fn main() -> ! {
                     error: error.clone(),
                     estimator_on: ctl.estimator().is_some(),
                     estimator_error: estimator_error.clone(),
+                    trust_key_id,
+                    verify_instructions,
                 })
             }
             Frame::Command(_) | Frame::Report(_) => {
@@ -166,25 +186,45 @@ fn main() -> ! {
 }
 
 /// Decodes and loads one embedded policy file as the std controller does
-/// (`msgs::policy::decode_for`, then `Mlp::load` and its behavioural check); on a refusal the
-/// reason goes into `error` and the agent flies PD only.
+/// (`msgs::policy::decode_for`, with a trusted key `msgs::policy::check_trust`, then
+/// `Mlp::load` and its behavioural check); on a refusal the reason goes into `error` and the
+/// agent flies PD only. The signature check's ticks are added to `verify_ticks`.
 fn load<const IN: usize, const OUT: usize, const P: usize>(
     file: &'static [u8],
     buf: Held<[f32; P]>,
+    trust: Option<&[u8; PUBLIC_KEY_LEN]>,
+    verify_ticks: &mut u32,
     error: &mut Text,
 ) -> Option<Mlp<IN, OUT, P>> {
+    use core::fmt::Write;
     let mut m = Mlp::<IN, OUT, P>::new(buf);
     if file.is_empty() {
         return Some(m);
     }
     let role: Role = Mlp::<IN, OUT, P>::ROLE;
-    let r = decode_for(file, role)
-        .map_err(controller::core::policy::LoadError::from)
-        .and_then(|view| m.load(&view));
-    if let Err(e) = r {
-        use core::fmt::Write;
+    let view = match decode_for(file, role) {
+        Ok(v) => v,
+        Err(e) => {
+            if error.is_empty() {
+                // Cut at the text's room: the head says what was refused and why.
+                let _ = write!(Truncating(error), "{e}");
+            }
+            return Some(m);
+        }
+    };
+    if let Some(key) = trust {
+        let t0 = board::timer_now();
+        let checked = check_trust(&view, key, None);
+        *verify_ticks = verify_ticks.saturating_add(board::ticks_between(t0, board::timer_now()));
+        if let Err(e) = checked {
+            if error.is_empty() {
+                let _ = write!(Truncating(error), "{role}: {e}");
+            }
+            return Some(m);
+        }
+    }
+    if let Err(e) = m.load(&view) {
         if error.is_empty() {
-            // Cut at the text's room: the head says what was refused and why.
             let _ = write!(Truncating(error), "{e}");
         }
     }

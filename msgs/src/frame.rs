@@ -196,6 +196,13 @@ pub struct Report {
     pub estimator_on: bool,
     /// Empty unless the last [`Request::Estimator`] was refused, then why (the core's text).
     pub estimator_error: heapless::String<REPORT_TEXT_LEN>,
+    /// The id ([`crate::policy::KeyId`]) of the public key the firmware checks the embedded
+    /// policies' signatures with (built with `TTFS_TRUST_KEY`); `None`: it has no key and
+    /// flies unsigned policies.
+    pub trust_key_id: Option<[u8; 8]>,
+    /// Instructions the signature checks of the embedded policies took at boot (0 without a
+    /// key or policies).
+    pub verify_instructions: u64,
 }
 
 /// Everything that crosses the link.
@@ -483,6 +490,8 @@ mod tests {
                 error: error.clone(),
                 estimator_on: true,
                 estimator_error: error,
+                trust_key_id: Some([0xff; 8]),
+                verify_instructions: u64::MAX,
             }),
         ]
     }

@@ -48,6 +48,34 @@ pub struct BridgeConfig {
     pub qemu_pid_file: Option<PathBuf>,
     /// The navigation filter the run flies (sent to the firmware, which builds it), or none.
     pub estimator: Option<EstimatorSettings>,
+    /// The id of the key the run trusts (`--trust`): the firmware must have been built with
+    /// it. None: whatever the firmware holds.
+    pub trust: Option<[u8; 8]>,
+}
+
+/// The key id of a public key file (`ttfs-policy-key ed25519 public <64 hex digits>`).
+pub fn trust_key_id(path: &std::path::Path) -> Result<[u8; 8], String> {
+    let text = msgs::file::read_bounded_text(path, 4096).map_err(|e| e.to_string())?;
+    let fields: Vec<&str> = text.split_whitespace().collect();
+    let hex = match fields[..] {
+        ["ttfs-policy-key", "ed25519", "public", hex]
+            if hex.len() == 64 && hex.bytes().all(|c| c.is_ascii_hexdigit()) =>
+        {
+            hex
+        }
+        _ => {
+            return Err(format!(
+                "{} is not a public key file (one line `ttfs-policy-key ed25519 public <64 hex \
+                 digits>`, as `controller keys init` writes it)",
+                path.display()
+            ))
+        }
+    };
+    let mut id = [0u8; 8];
+    for (i, b) in id.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).map_err(|e| e.to_string())?;
+    }
+    Ok(id)
 }
 
 /// Why the bridge stopped with an error.
@@ -167,6 +195,22 @@ pub struct PilFigures {
     pub tether_hash: String,
     pub satellite_hash: String,
     pub policy_hash: String,
+    /// How the firmware checked the embedded policies' signatures at boot.
+    pub signatures: SignatureFigures,
+}
+
+/// pil.json's `signatures`: the key the firmware was built with (`TTFS_TRUST_KEY`), and what
+/// checking the embedded policies' Ed25519 signatures cost at boot.
+#[derive(Debug, Clone, Serialize)]
+pub struct SignatureFigures {
+    /// `signed` (a trusted key is built in) or `unsigned` (none: nothing is checked).
+    pub status: &'static str,
+    /// The trusted key's id (16 hex digits), null without one.
+    pub trusted_key: Option<String>,
+    /// Instructions both checks took (the `-icount` count: one cycle per instruction).
+    pub verify_instructions: u64,
+    /// The same as milliseconds at [`CLOCK_HZ`], one cycle per instruction.
+    pub verify_ms: f64,
 }
 
 /// p50, p99, max share of the period [%].
@@ -228,6 +272,18 @@ impl PilFigures {
             tether_hash: format!("{:08x}", boot.tether_hash),
             satellite_hash: format!("{:08x}", boot.satellite_hash),
             policy_hash: format!("{:08x}", boot.policy_hash),
+            signatures: SignatureFigures {
+                status: if boot.trust_key_id.is_some() {
+                    "signed"
+                } else {
+                    "unsigned"
+                },
+                trusted_key: boot
+                    .trust_key_id
+                    .map(|id| msgs::policy::KeyId(id).to_string()),
+                verify_instructions: boot.verify_instructions,
+                verify_ms: boot.verify_instructions as f64 / CLOCK_HZ * 1e3,
+            },
         }
     }
 }
@@ -273,6 +329,22 @@ fn choose_policies(
     policy_bytes: &mut u64,
 ) -> Result<(), BridgeError> {
     let boot = target.boot_report().clone();
+    if let Some(want) = config.trust {
+        let want = msgs::policy::KeyId(want);
+        match boot.trust_key_id.map(msgs::policy::KeyId) {
+            Some(have) if have == want => {}
+            have => {
+                return Err(BridgeError::Policy(format!(
+                    "the run trusts key {want}, the firmware was built {}; rebuild it with \
+                     TTFS_TRUST_KEY=<the public key file> (cargo build --release in firmware/)",
+                    have.map_or_else(
+                        || "without a key (it checks no signature)".to_string(),
+                        |k| format!("with key {k}")
+                    )
+                )))
+            }
+        }
+    }
     for (name, file, embedded, var) in [
         (
             "tether",
@@ -294,6 +366,14 @@ fn choose_policies(
         let hash = msgs::policy::decode(&bytes)
             .map_err(|e| BridgeError::Policy(format!("{}: {e}", file.display())))?
             .hash();
+        if hash != embedded && embedded == 0 && !boot.error.is_empty() {
+            return Err(BridgeError::Policy(format!(
+                "the run flies the {name} policy {hash:08x} ({}), which the firmware refused at \
+                 boot: {}",
+                file.display(),
+                boot.error
+            )));
+        }
         if hash != embedded {
             return Err(BridgeError::Policy(format!(
                 "the run flies the {name} policy {hash:08x} ({}), the firmware holds {embedded:08x}; \

@@ -208,6 +208,8 @@ impl Target {
                 error: Default::default(),
                 estimator_on: false,
                 estimator_error: Default::default(),
+                trust_key_id: None,
+                verify_instructions: 0,
             },
         };
         // A lone delimiter first: whatever the line held before ends there.

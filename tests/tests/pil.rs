@@ -98,6 +98,9 @@ fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
     assert!(p["instructions_per_step"]["max"].as_u64().unwrap() > 0);
     assert_eq!(p["tether_hash"], "fbb4e645");
     assert_eq!(p["satellite_hash"], "8d64ea4e");
+    // Built without TTFS_TRUST_KEY: it checks no signature and says so.
+    assert_eq!(p["signatures"]["status"], "unsigned", "{p:#}");
+    assert_eq!(p["signatures"]["verify_instructions"], 0, "{p:#}");
     let md = std::fs::read_to_string(dir.join("pil/report.md")).unwrap();
     assert!(md.contains("## Processor in the loop"), "{md}");
 
@@ -224,4 +227,113 @@ fn killing_qemu_mid_run_is_a_controller_fault_and_the_bridge_is_restarted() {
     );
     let log = std::fs::read_to_string(out.join("controller.log")).unwrap();
     assert!(log.contains("serial line closed"), "{log}");
+}
+
+/// The firmware built with a trusted key (`TTFS_TRUST_KEY`) checks the embedded policies'
+/// signatures at boot and pil.json reports what that cost; a run that trusts a key the
+/// firmware was not built with is refused. Builds the firmware a second time (its own target
+/// folder, a few minutes), so not in CI:
+/// `cargo test --release -p ttfs-tests --test pil -- --ignored signed`.
+#[test]
+#[ignore]
+fn a_firmware_built_with_a_trusted_key_verifies_its_policies_and_reports_the_cost() {
+    let Some(plain_elf) = firmware() else { return };
+    let dir = tmp("pil-signed");
+    let keys = dir.join("keys");
+    let ctl = |args: &[&std::ffi::OsStr]| {
+        let o = controller().args(args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    ctl(&[
+        "keys".as_ref(),
+        "init".as_ref(),
+        "--out".as_ref(),
+        keys.as_os_str(),
+    ]);
+    let key = keys.join("policy-signing.key");
+    let public = keys.join("policy-signing.pub");
+    let mut signed = Vec::new();
+    for name in ["tether", "satellite"] {
+        let f = dir.join(format!("{name}.policy"));
+        let shipped = shipped_policy(name).expect("the shipped policies");
+        ctl(&[
+            "policy".as_ref(),
+            "sign".as_ref(),
+            "--key".as_ref(),
+            key.as_os_str(),
+            shipped.as_os_str(),
+            "--out".as_ref(),
+            f.as_os_str(),
+        ]);
+        signed.push(f);
+    }
+    let target = dir.join("firmware-target");
+    let st = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+        .args(["build", "--release", "--quiet"])
+        .current_dir(pil::firmware::dir())
+        .env("CARGO_TARGET_DIR", &target)
+        .env("TTFS_TRUST_KEY", &public)
+        .env("TTFS_TETHER_POLICY", &signed[0])
+        .env("TTFS_SATELLITE_POLICY", &signed[1])
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .status()
+        .unwrap();
+    assert!(st.success(), "the keyed firmware build failed");
+    let elf = target.join("thumbv7em-none-eabihf/release/ttfs-firmware");
+    let scenario = dir.join("trusted.toml");
+    std::fs::write(
+        &scenario,
+        format!("[policies]\ntrust = \"{}\"\n", public.display()),
+    )
+    .unwrap();
+    let run = |elf: &Path, out: &Path| {
+        let mut cmd = sil();
+        cmd.args([
+            "run",
+            "--duration",
+            "2",
+            "--quiet",
+            "--controller",
+            "pil",
+            "--firmware",
+        ])
+        .arg(elf)
+        .arg("--scenario")
+        .arg(&scenario)
+        .arg("--tether-policy")
+        .arg(&signed[0])
+        .arg("--satellite-policy")
+        .arg(&signed[1])
+        .arg("--out")
+        .arg(out);
+        output_within(cmd, WATCHDOG, "sil run --controller pil (trusted)")
+    };
+    let out = dir.join("signed");
+    let o = run(&elf, &out);
+    let summary = passed(&out, &o);
+    let sig = &summary["pil"]["signatures"];
+    assert_eq!(sig["status"], "signed", "{sig:#}");
+    assert_eq!(
+        sig["trusted_key"].as_str().unwrap(),
+        &std::fs::read_to_string(&public)
+            .unwrap()
+            .split_whitespace()
+            .last()
+            .unwrap()[..16]
+    );
+    let n = sig["verify_instructions"].as_u64().unwrap();
+    assert!(n > 0, "{sig:#}");
+    eprintln!(
+        "PIL: checking both embedded policies' Ed25519 signatures at boot took {n} instructions \
+         ({} ms at 168 MHz)",
+        sig["verify_ms"]
+    );
+    // The firmware built without the key does not pass for one that checks signatures.
+    let out = dir.join("plain");
+    let o = run(&plain_elf, &out);
+    assert!(!o.status.success());
+    let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
+    assert!(log.contains("built without a key"), "{log}");
 }

@@ -38,6 +38,7 @@ pub struct PolicyView<'a> {
     weights: &'a [u8],
     crc: u32,
     /// The postcard body (header and weights), as a signature re-wraps it.
+    #[cfg_attr(not(feature = "alloc"), allow(dead_code))]
     pub(super) body: &'a [u8],
     envelope: Option<Envelope<'a>>,
 }

@@ -55,6 +55,11 @@ enum Cmd {
         /// --estimator`, as `sil run` writes it from the scenario's `[estimator]`).
         #[arg(long, value_name = "NAME=VALUE,..")]
         estimator: Option<String>,
+        /// The public key the run trusts (`controller keys init`): the firmware must have been
+        /// built with it (`TTFS_TRUST_KEY`), so that it checked the embedded policies'
+        /// signatures at boot.
+        #[arg(long, value_name = "PUBKEY")]
+        trust: Option<PathBuf>,
     },
     /// Boot the firmware, print its memory figures and boot report as JSON.
     Probe {
@@ -99,6 +104,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             step_timeout,
             pil_json,
             estimator,
+            trust,
         } => {
             msgs::ipc::quiet_logs();
             let estimator = estimator
@@ -126,6 +132,11 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                 satellite_policy,
                 qemu_pid_file: Some(pil_json.with_file_name("qemu.pid")),
                 estimator,
+                trust: trust
+                    .as_deref()
+                    .map(bridge::trust_key_id)
+                    .transpose()
+                    .map_err(|e| format!("--trust: {e}"))?,
             };
             let (figures, result) = bridge::run(&config);
             if let Some(f) = &figures {
