@@ -53,13 +53,16 @@ fn key_bytes(path: &Path) -> [u8; 32] {
     k
 }
 
-/// A copy of the test scenario `name` that trusts `public`.
-fn trusting(name: &str, public: &Path, dir: &Path) -> PathBuf {
+/// A copy of the test scenario `name` that trusts `public`, with `more` in its `[policies]`.
+fn trusting(name: &str, public: &Path, dir: &Path, more: &str) -> PathBuf {
     let text = std::fs::read_to_string(scenario(name)).unwrap();
     let f = dir.join(format!("{name}-trusted.toml"));
     std::fs::write(
         &f,
-        format!("{text}\n[policies]\ntrust = \"{}\"\n", public.display()),
+        format!(
+            "{text}\n[policies]\ntrust = \"{}\"\n{more}",
+            public.display()
+        ),
     )
     .unwrap();
     f
@@ -105,7 +108,8 @@ fn a_trusting_controller_refuses_four_bad_uploads_each_for_its_reason_and_keeps_
     ])
     .arg(&out)
     .arg("--scenario")
-    .arg(trusting("brief", &public, &d))
+    // The tether level only: the shipped satellite policy is not signed.
+    .arg(trusting("brief", &public, &d, "satellite = \"none\"\n"))
     .arg("--tether-policy")
     .arg(&start);
     for (t, f) in [
@@ -193,7 +197,7 @@ fn a_trusting_controller_refuses_four_bad_uploads_each_for_its_reason_and_keeps_
     );
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("Signatures: signed"), "{report}");
-    assert!(report.contains("| replayed |"), "{report}");
+    assert!(report.contains("| rejected | replayed ("), "{report}");
 }
 
 #[test]
@@ -208,7 +212,7 @@ fn a_trusting_run_refuses_an_unsigned_start_policy_before_it_starts_and_a_plain_
     cmd.args(["run", "--duration", "1", "--quiet", "--out"])
         .arg(&out)
         .arg("--scenario")
-        .arg(trusting("brief", &public, &d))
+        .arg(trusting("brief", &public, &d, ""))
         .arg("--tether-policy")
         .arg(&t1);
     let o = output_within(cmd, WATCHDOG, "sil run (unsigned start)");
@@ -271,7 +275,7 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
         .args(["run", "--mode", "realtime", "--quiet", "--out"])
         .arg(&out)
         .arg("--scenario")
-        .arg(trusting("fault", &public, &d))
+        .arg(trusting("fault", &public, &d, ""))
         .arg("--tether-policy")
         .arg(&t1)
         .arg("--satellite-policy")
@@ -296,6 +300,17 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
         std::thread::sleep(Duration::from_millis(5));
     }
     let store = out.join("policy-store");
+    // The store is written after the record: wait until it holds what was accepted last.
+    for (file, want) in [("tether.policy", &t3), ("satellite.policy", &s2)] {
+        let want = std::fs::read(want).unwrap();
+        while std::fs::read(store.join(file)).ok().as_ref() != Some(&want) {
+            assert!(
+                waiting.elapsed() < WATCHDOG,
+                "{file} never became the accepted one"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
     // Rolled back: the store's tether file becomes t2, accepted earlier in this run.
     std::fs::copy(&t2, store.join("tether.policy")).unwrap();
     // Edited: a weight of the stored satellite file changes, the CRC is made good, and a line

@@ -69,7 +69,7 @@ pub fn accepted_swaps(record: &std::path::Path) -> Result<Vec<AcceptedSwap>, Str
                 "satellite" => Role::Satellite,
                 _ => return None,
             };
-            let counter = l.find("\"counter\":").and_then(|at| {
+            let counter = l.rfind("\"counter\":").and_then(|at| {
                 let rest = &l[at + "\"counter\":".len()..];
                 let end = rest
                     .find(|c: char| !c.is_ascii_digit())

@@ -511,12 +511,22 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("ttfs-scen-pol-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let f = dir.join("s.toml");
-        std::fs::write(&f, "[policies]\ntether = \"p/t.policy\"\n").unwrap();
+        std::fs::write(
+            &f,
+            "[policies]\ntether = \"p/t.policy\"\ntrust = \"keys/policy-signing.pub\"\n",
+        )
+        .unwrap();
         let s = Scenario::load(&f).unwrap();
         assert_eq!(
             s.policies.tether,
             PolicySource::File(dir.join("p/t.policy"))
         );
+        assert_eq!(
+            s.policies.trust,
+            Some(dir.join("keys/policy-signing.pub")),
+            "the trusted key is the scenario folder's too"
+        );
+        assert!(refuse("[policies]\ntrust = \"\"\n").contains("policies.trust"));
         assert_eq!(s.policies.satellite, PolicySource::Default);
         std::fs::remove_dir_all(&dir).unwrap();
     }
