@@ -26,7 +26,7 @@ impl PassCriteria {
         let mut above = |name: &str, limit: Option<f64>, value: f64, unit: &str| {
             if let Some(l) = limit {
                 // NaN (a figure that was not recorded) fails too.
-                if !(value <= l) {
+                if value.is_nan() || value > l {
                     v.push(format!(
                         "{name} = {value:.4}{unit} exceeds [pass] {name} = {l}"
                     ));
@@ -67,7 +67,7 @@ impl PassCriteria {
             f.safe_mode_steps,
         );
         if let Some(m) = self.min_peak_tension {
-            if !(r.peak_tension >= m) {
+            if r.peak_tension.is_nan() || r.peak_tension < m {
                 v.push(format!(
                     "peak_tension = {:.4} N is below [pass] min_peak_tension = {m} (the tethers \
                      stayed slack)",
