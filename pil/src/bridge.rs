@@ -460,7 +460,7 @@ fn serve(
                         command.compute_ns = done_ns - received_ns;
                         command.published_ns = monotonic_ns();
                         transport::send(&ports.command, command)?;
-                        if config.wait == WaitMode::Event {
+                        if config.wait.notifies() {
                             ports
                                 .command_event
                                 .notify()

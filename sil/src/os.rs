@@ -111,7 +111,8 @@ pub struct Conditions {
     pub plant_cpus: Vec<usize>,
     pub controller_cpus: Vec<usize>,
     pub mlockall: String,
-    /// `event` (iceoryx2 listener wake-ups) or `busy-poll`.
+    /// How the pair waited for each other: `spin` (a bounded spin, then the event), `event`
+    /// (iceoryx2 listener wake-ups) or `busy-poll`.
     pub wait: String,
     /// Requests the OS refused, in words.
     pub refused: Vec<String>,

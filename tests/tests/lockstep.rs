@@ -181,6 +181,103 @@ fn a_lockstep_sil_trace_flown_on_the_navigation_filter_is_byte_identical_to_simu
     }
 }
 
+/// The waiting strategy changes how fast a lockstep pair goes, never what it flies: the
+/// default bounded spin, the plain event sleep and busy-polling write the same trace, byte for
+/// byte, and that of `plant-sim simulate`.
+#[test]
+fn the_lockstep_trace_is_unchanged_by_the_waiting_strategy() {
+    let dir = tmp("wait-modes");
+    let scen = scenario("brief");
+    let mut sim = plant_sim();
+    sim.arg("simulate")
+        .arg("--scenario")
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("sim/trace.csv"));
+    let s = output_within(sim, WATCHDOG, "plant-sim simulate");
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let expected = std::fs::read(dir.join("sim/trace.csv")).unwrap();
+    // `--pin none`: the default pinning would put `event` on one CPU and leave the others
+    // unpinned; here each strategy runs as it is, whatever `auto` makes of it.
+    for (name, flags) in [
+        ("spin", &[][..]),
+        ("event", &["--wait", "event"][..]),
+        ("busy-poll", &["--busy-poll"][..]),
+        ("spin", &["--wait", "spin"][..]),
+    ] {
+        let out = dir.join(format!("sil-{name}-{}", flags.len()));
+        let mut extra = vec!["--pin", "none"];
+        extra.extend_from_slice(flags);
+        let o = sil_run(&out, &scen, &extra);
+        assert!(
+            o.status.success(),
+            "{name}: sil failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let timing = json(&out.join("timing.json"));
+        assert_eq!(timing["conditions"]["wait"], name, "{flags:?}");
+        let got = std::fs::read(out.join("trace.csv")).unwrap();
+        assert!(
+            got == expected,
+            "--wait {name}: the trace differs from simulate's ({} vs {} bytes)",
+            got.len(),
+            expected.len()
+        );
+    }
+}
+
+/// The default wait spins only while the peer answers within the spin's bound: a controller
+/// with no plant to serve sleeps, so waiting costs it (almost) no CPU time. A controller that
+/// spun without bound would use all the CPU it was given.
+#[test]
+fn a_waiting_controller_burns_no_core() {
+    let p = prefix("idle");
+    let mut c = controller();
+    c.args([
+        "run",
+        "--prefix",
+        &p,
+        "--mode",
+        "pd",
+        "--no-swap",
+        "--stale-after",
+        "4",
+    ])
+    .stdout(std::process::Stdio::null())
+    .stderr(std::process::Stdio::piped());
+    let mut child = c.spawn().expect("controller starts");
+    let getconf = std::process::Command::new("getconf")
+        .arg("CLK_TCK")
+        .output()
+        .expect("getconf CLK_TCK");
+    let tick_hz: f64 = String::from_utf8_lossy(&getconf.stdout)
+        .trim()
+        .parse()
+        .unwrap();
+    let cpu = |pid: u32| -> f64 {
+        // utime and stime, fields 14 and 15 of /proc/PID/stat, in clock ticks.
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+        let after = &stat[stat.rfind(')').unwrap() + 2..];
+        let f: Vec<&str> = after.split(' ').collect();
+        let ticks: u64 = f[11].parse::<u64>().unwrap() + f[12].parse::<u64>().unwrap();
+        ticks as f64 / tick_hz
+    };
+    // Past its start (node, ports), then 2 s of waiting for a plant that never comes.
+    std::thread::sleep(Duration::from_millis(700));
+    let (c0, t0) = (cpu(child.id()), std::time::Instant::now());
+    std::thread::sleep(Duration::from_secs(2));
+    let (c1, waited) = (cpu(child.id()), t0.elapsed().as_secs_f64());
+    let _ = child.kill();
+    let _ = child.wait();
+    let share = (c1 - c0) / waited;
+    assert!(
+        share < 0.1,
+        "the waiting controller used {:.2} s of CPU in {waited:.2} s ({:.0} %)",
+        c1 - c0,
+        share * 100.0
+    );
+}
+
 #[test]
 fn two_lockstep_runs_in_parallel_give_identical_results() {
     let dir = tmp("parallel");

@@ -24,11 +24,12 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
-    /// Event wake-ups, a plant stale after 2 s, checks every 100 ms.
+    /// The default wait (a bounded spin, then the event), a plant stale after 2 s, checks
+    /// every 100 ms.
     pub fn new(prefix: &str) -> RunConfig {
         RunConfig {
             prefix: prefix.to_string(),
-            wait: WaitMode::Event,
+            wait: WaitMode::default(),
             stale_after: Duration::from_secs(2),
             check_every: Duration::from_millis(100),
         }
@@ -210,7 +211,7 @@ pub fn run(
                 command.compute_ns = done_ns - received_ns;
                 command.published_ns = monotonic_ns();
                 ipc::send(&ports.command, command)?;
-                if config.wait == WaitMode::Event {
+                if config.wait.notifies() {
                     ports
                         .command_event
                         .notify()

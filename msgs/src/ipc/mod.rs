@@ -11,9 +11,10 @@
 //!   controller's loader (the server) and every sender (the clients);
 //! - a read-only watch of `<prefix>/state` by a third party ([`PlantClock`]).
 //!
-//! [`clock`] is the monotonic clock every process stamps its messages with, and [`WaitMode`]
-//! says how a process waits for its peer. Because both sides open the services through this
-//! module, they ask for the same settings; iceoryx2 refuses a mismatch at open.
+//! [`clock`] is the monotonic clock every process stamps its messages with, and [`wait`] says
+//! how a process waits for its peer ([`WaitMode`]: a bounded spin before the sleep by
+//! default). Because both sides open the services through this module, they ask for the same
+//! settings; iceoryx2 refuses a mismatch at open.
 //!
 //! Runs are isolated by the service-name prefix, not by iceoryx2's global file prefix: all
 //! ttfs runs share one iceoryx2 namespace so that every new node cleans the resources that a
@@ -30,18 +31,12 @@ use iceoryx2::prelude::*;
 use crate::{Command, State};
 
 pub mod clock;
+pub mod wait;
+
+pub use wait::{Spinner, WaitMode};
 
 /// The iceoryx2 service flavour every ttfs process uses (inter-process, single-threaded ports).
 pub type Ipc = ipc::Service;
-
-/// How a process waits for its peer's next message.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WaitMode {
-    /// Sleep on the peer's event (iceoryx2 listener) and wake when the peer notifies.
-    Event,
-    /// Spin on the subscriber (burns a core; lowest latency). The peer must not notify.
-    BusyPoll,
-}
 
 /// Which side of the link a process is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -423,13 +418,16 @@ pub enum Next {
 }
 
 /// The controller side's wait for states, shared by every process that stands where the
-/// controller stands (`controller run`, `pil-bridge run`): sleep on the state event (or spin),
+/// controller stands (`controller run`, `pil-bridge run`): spin briefly on the state
+/// subscriber, then sleep on the state event (or only sleep, or only spin: [`WaitMode`]),
 /// take the newest state, count the ones overtaken and the stale ones, tell a termination
 /// request from any other signal (SIGCONT after a SIGSTOP only interrupts the wait), and say
 /// when a silent period calls for a health check.
 #[derive(Debug)]
 pub struct StateWaiter {
     wait: WaitMode,
+    /// The bounded spin before the sleep ([`WaitMode::Spin`]).
+    pub spinner: Spinner,
     check_ns: u64,
     last_state_ns: u64,
     next_check_ns: u64,
@@ -449,6 +447,7 @@ impl StateWaiter {
         let check_ns = check_every.as_nanos() as u64;
         StateWaiter {
             wait,
+            spinner: Spinner::new(),
             check_ns,
             last_state_ns: now,
             next_check_ns: now + check_ns,
@@ -479,7 +478,12 @@ impl StateWaiter {
     /// One round of waiting on `ports` of `node`.
     pub fn poll(&mut self, node: &Node<Ipc>, ports: &ControllerPorts) -> Result<Next, LinkError> {
         use iceoryx2::port::listener::ListenerWaitError;
-        if self.wait == WaitMode::Event {
+        // Spin mode: the newest state is often a few microseconds away; watch for it first.
+        let arrived = self.wait == WaitMode::Spin
+            && self
+                .spinner
+                .spin(|| ports.state.has_samples().unwrap_or(true));
+        if self.wait != WaitMode::BusyPoll && !arrived {
             // A zero timeout would block for good in iceoryx2: wait only while time is left.
             let left = self.next_check_ns.saturating_sub(clock::monotonic_ns());
             if left > 0 {

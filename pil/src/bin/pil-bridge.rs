@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Parser, Subcommand};
-use msgs::ipc::WaitMode;
+use msgs::ipc::wait::{parse_wait, WaitMode};
 use pil::bridge::{self, BridgeConfig};
 use pil::figures::Memory;
 use pil::{Target, TargetConfig};
@@ -39,9 +39,13 @@ enum Cmd {
         /// The satellite policy the run flies; none: PD only.
         #[arg(long, value_name = "FILE")]
         satellite_policy: Option<PathBuf>,
-        /// Spin on the state subscriber instead of sleeping on the state event.
+        /// Spin on the state subscriber without bound (`--wait busy-poll`).
         #[arg(long)]
         busy_poll: bool,
+        /// How to wait for the state: `spin` (watch the subscriber for up to 200 us, then sleep on
+        /// the event; the default), `event` (sleep on the event at once) or `busy-poll`.
+        #[arg(long, value_name = "MODE", value_parser = parse_wait, conflicts_with = "busy_poll")]
+        wait: Option<WaitMode>,
         /// Exit when the plant is alive but sends no state for this long [s].
         #[arg(long, default_value_t = 2.0, value_name = "SECONDS")]
         stale_after: f64,
@@ -100,6 +104,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             tether_policy,
             satellite_policy,
             busy_poll,
+            wait,
             stale_after,
             step_timeout,
             pil_json,
@@ -120,11 +125,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             target.step_timeout = seconds("step-timeout", step_timeout)?;
             let config = BridgeConfig {
                 prefix,
-                wait: if busy_poll {
-                    WaitMode::BusyPoll
-                } else {
-                    WaitMode::Event
-                },
+                wait: WaitMode::from_flags(wait, busy_poll),
                 stale_after: seconds("stale-after", stale_after)?,
                 check_every: Duration::from_millis(100),
                 target,

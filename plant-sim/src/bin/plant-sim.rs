@@ -383,7 +383,8 @@ mod serve_cmd {
     use std::path::PathBuf;
     use std::time::Duration;
 
-    use msgs::ipc::{self, WaitMode};
+    use msgs::ipc;
+    use msgs::ipc::wait::{parse_wait, WaitMode};
     use plant_sim::closed_loop::record::PlantRecord;
     use plant_sim::closed_loop::runlog::{self, RunLog};
     use plant_sim::closed_loop::runner::Recorder;
@@ -407,9 +408,13 @@ mod serve_cmd {
         /// Folder for trace.csv, timing.csv and plant.json.
         #[arg(long)]
         out: PathBuf,
-        /// Spin on the command subscriber instead of sleeping on the command event.
+        /// Spin on the command subscriber without bound (`--wait busy-poll`).
         #[arg(long)]
         busy_poll: bool,
+        /// How to wait for the command: `spin` (watch the subscriber for up to 200 us, then sleep on
+        /// the event; the default), `event` (sleep on the event at once) or `busy-poll`.
+        #[arg(long, value_name = "MODE", value_parser = parse_wait, conflicts_with = "busy_poll")]
+        wait: Option<WaitMode>,
         /// How long to wait for the controller to connect [s].
         #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
         connect_timeout: f64,
@@ -486,11 +491,7 @@ mod serve_cmd {
         let config = ServeConfig {
             prefix: args.prefix.clone(),
             mode: args.mode,
-            wait: if args.busy_poll {
-                WaitMode::BusyPoll
-            } else {
-                WaitMode::Event
-            },
+            wait: WaitMode::from_flags(args.wait, args.busy_poll),
             connect_timeout: Duration::from_secs_f64(args.connect_timeout),
             pace,
         };

@@ -190,6 +190,8 @@ struct Link {
     node: Node<ipc::Ipc>,
     ports: PlantPorts,
     wait: WaitMode,
+    /// The bounded spin before the sleep ([`WaitMode::Spin`]).
+    spinner: std::cell::RefCell<ipc::Spinner>,
     /// A wait was cut short by SIGTERM/SIGINT.
     interrupted: std::cell::Cell<bool>,
 }
@@ -198,7 +200,7 @@ impl Link {
     fn publish(&self, state: &mut State) -> Result<(), ServeError> {
         state.published_ns = monotonic_ns();
         ipc::send(&self.ports.state, *state)?;
-        if self.wait == WaitMode::Event {
+        if self.wait.notifies() {
             self.ports
                 .state_event
                 .notify()
@@ -207,9 +209,16 @@ impl Link {
         Ok(())
     }
 
-    /// Waits for events until `deadline_ns` at most (event mode), or returns (busy-poll).
+    /// Waits for a command until `deadline_ns` at most: spins on the subscriber for a while
+    /// (spin mode) and sleeps on the command event (spin and event modes), or returns at once
+    /// (busy-poll).
     fn wait_until(&self, deadline_ns: u64) -> Result<(), ServeError> {
-        if self.wait == WaitMode::Event {
+        let arrived = self.wait == WaitMode::Spin
+            && self
+                .spinner
+                .borrow_mut()
+                .spin(|| self.ports.command.has_samples().unwrap_or(true));
+        if self.wait != WaitMode::BusyPoll && !arrived {
             let left = deadline_ns.saturating_sub(monotonic_ns());
             if left > 0 {
                 match self
@@ -248,6 +257,7 @@ pub fn serve<W: Write, T: Write>(
         node,
         ports,
         wait: config.wait,
+        spinner: std::cell::RefCell::new(ipc::Spinner::new()),
         interrupted: std::cell::Cell::new(false),
     };
     let mut stats = ServeStats::default();

@@ -2,6 +2,7 @@
 //! doc comments below are the `--help` text).
 use std::path::PathBuf;
 
+use msgs::ipc::WaitMode;
 use plant_sim::closed_loop::serve::TimeMode;
 
 use super::{plan, ControllerKind, Pin};
@@ -24,11 +25,18 @@ pub struct RunArgs {
     /// Ask for SCHED_FIFO 80, mlockall and CPU pinning; refusals are reported, the run goes on.
     #[arg(long)]
     pub rt: bool,
-    /// Both processes spin instead of sleeping on iceoryx2 events (each needs a core).
+    /// Both processes spin without bound instead of sleeping on iceoryx2 events (each needs a
+    /// core; `--wait busy-poll`).
     #[arg(long)]
     pub busy_poll: bool,
-    /// CPU pinning: `auto` (one CPU for both in event-driven lockstep and with --rt),
-    /// `none`, or a CPU number for both.
+    /// How the two processes wait for each other: `spin` (watch for the other's message for up
+    /// to 200 us, then sleep on its event; the default), `event` (sleep at once) or
+    /// `busy-poll`. Both pinned to one CPU, `spin` sleeps at once (as `event`).
+    #[arg(long, value_name = "MODE", value_parser = msgs::ipc::wait::parse_wait,
+          conflicts_with = "busy_poll")]
+    pub wait: Option<WaitMode>,
+    /// CPU pinning: `auto` (one CPU for both with `--wait event` in lockstep, and with --rt
+    /// unless busy-polling), `none`, or a CPU number for both.
     #[arg(long, default_value = "auto", value_parser = PinParser)]
     pub pin: Pin,
     /// Folder of the plant-sim and controller binaries (default: beside sil).
@@ -91,6 +99,11 @@ pub struct RunArgs {
 }
 
 impl RunArgs {
+    /// The waiting strategy asked for (`--wait`, `--busy-poll`), before pinning is weighed.
+    pub fn wait_mode(&self) -> WaitMode {
+        WaitMode::from_flags(self.wait, self.busy_poll)
+    }
+
     /// The policy flags, as `plant-sim simulate` takes them too.
     pub fn policy_args(&self) -> plan::PolicyArgs {
         plan::PolicyArgs {

@@ -12,6 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
+use msgs::ipc::WaitMode;
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::serve::TimeMode;
 use plant_sim::closed_loop::timing::Applied;
@@ -297,15 +298,36 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         }
     }
     let ncpu = os::cpus_online();
+    let asked = args.wait_mode();
     let pin_cpu = match args.pin {
         Pin::Cpu(c) if c >= ncpu => return Err(LaunchError::PinOutOfRange { cpu: c, cpus: ncpu }),
         Pin::Cpu(c) => Some(c),
         Pin::None => None,
         Pin::Auto => {
-            let one_cpu = (args.mode == TimeMode::Lockstep && !args.busy_poll) || args.rt;
-            (one_cpu && !args.busy_poll).then_some(ncpu - 1)
+            // Sleeping hand-offs are cheapest on one CPU (no cross-CPU wake-up); a spinning
+            // pair needs a CPU each, so `spin` and `busy-poll` stay unpinned (but with --rt).
+            let one_cpu = (args.mode == TimeMode::Lockstep && asked == WaitMode::Event)
+                || (args.rt && asked != WaitMode::BusyPoll);
+            one_cpu.then_some(ncpu - 1)
         }
     };
+    // On one CPU a spin only keeps the other process from running: sleep at once there.
+    let wait = if asked == WaitMode::Spin && (pin_cpu.is_some() || ncpu < 2) {
+        if args.wait.is_some() && !args.quiet {
+            eprintln!(
+                "sil: both processes share one CPU, so they sleep on each other's events at once                  (--wait event): a spin would only delay the other"
+            );
+        }
+        WaitMode::Event
+    } else {
+        asked
+    };
+    let resolved = RunArgs {
+        wait: Some(wait),
+        busy_poll: false,
+        ..args.clone()
+    };
+    let args = &resolved;
     let mut refused = Vec::new();
     let prepare = |pid: u32, refused: &mut Vec<String>, who: &str| {
         if let Some(c) = pin_cpu {
@@ -339,9 +361,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     if let Some(d) = args.duration {
         plant_cmd.arg(format!("--duration={d}"));
     }
-    if args.busy_poll {
-        plant_cmd.arg("--busy-poll");
-    }
+    plant_cmd.arg(format!("--wait={wait}"));
     if args.rt {
         plant_cmd.arg("--rt");
     }
@@ -489,7 +509,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         plant_cpus,
         controller_cpus,
         mlockall: mlock,
-        wait: if args.busy_poll { "busy-poll" } else { "event" }.into(),
+        wait: wait.as_str().into(),
         refused,
     };
     let policy_swaps = merge_swaps(

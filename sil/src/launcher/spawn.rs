@@ -116,9 +116,7 @@ pub(super) fn controller_args(
             .expect("writing into a String cannot fail");
         v.push(arg);
     }
-    if args.busy_poll {
-        v.push("--busy-poll".into());
-    }
+    v.push(format!("--wait={}", args.wait_mode()));
     if args.rt {
         v.push("--rt".into());
     }
@@ -216,9 +214,7 @@ pub(super) fn bridge_args(
             .expect("writing into a String cannot fail");
         v.push(arg);
     }
-    if args.busy_poll {
-        v.push("--busy-poll".into());
-    }
+    v.push(format!("--wait={}", args.wait_mode()));
     if !plan.pd_only {
         push_start_policies(&mut v, plan);
     }

@@ -12,7 +12,7 @@ use controller::swap::service::describe_signature;
 use controller::swap::service::SwapService;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::ipc;
-use msgs::ipc::WaitMode;
+use msgs::ipc::wait::{parse_wait, WaitMode};
 use msgs::policy::{self, Role};
 
 #[derive(clap::Args)]
@@ -36,9 +36,13 @@ pub struct Args {
     /// tether_disturbance_walk`, as `sil run` writes them from the scenario's `[estimator]`).
     #[arg(long, value_name = "NAME=VALUE,..")]
     estimator: Option<String>,
-    /// Spin on the state subscriber instead of sleeping on the state event (give it a core).
+    /// Spin on the state subscriber without bound (`--wait busy-poll`; give it a core).
     #[arg(long)]
     busy_poll: bool,
+    /// How to wait for the state: `spin` (watch the subscriber for up to 200 us, then sleep on
+    /// the event; the default), `event` (sleep on the event at once) or `busy-poll`.
+    #[arg(long, value_name = "MODE", value_parser = parse_wait, conflicts_with = "busy_poll")]
+    wait: Option<WaitMode>,
     /// Exit when the plant is alive but sends no state for this long [s].
     #[arg(long, default_value_t = 2.0, value_name = "SECONDS")]
     stale_after: f64,
@@ -231,9 +235,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     });
     let mut config = RunConfig::new(&args.prefix);
     config.stale_after = stale_after;
-    if args.busy_poll {
-        config.wait = WaitMode::BusyPoll;
-    }
+    config.wait = WaitMode::from_flags(args.wait, args.busy_poll);
     if !(args.monitor_saturation.is_finite() && args.monitor_saturation >= 0.0) {
         return Err(format!(
             "--monitor-saturation {} is not allowed: it must be a number of seconds >= 0",
