@@ -2,7 +2,8 @@
 //!
 //! At boot it paints the stack, decodes the two policy files embedded at build time (see
 //! build.rs) with the same `msgs::policy` decoder and `Mlp::load` checks as the std
-//! controller, and activates them. Then it answers frames from UART0 (`msgs::frame`): each
+//! controller, and activates them. Then it answers frames from the host (`msgs::frame`, one in
+//! each Ethernet frame of the board's LAN9220: board.rs): each
 //! state with exactly one `Controller::step` and the command it computed (with the navigation
 //! filter's estimate and its share of the instructions when a request switched the filter
 //! on), each request with a report. A refused frame and a state the core refuses (non-finite)
@@ -55,7 +56,6 @@ type Text = heapless::String<{ frame::REPORT_TEXT_LEN }>;
 #[entry]
 fn main() -> ! {
     board::paint_stack();
-    board::uart_init();
     board::timer_start();
     let instructions_per_tick = board::instructions_per_tick();
 
@@ -105,82 +105,89 @@ fn main() -> ! {
     let mut estimator_error = Text::new();
     let mut decoder = Decoder::new();
     let mut out = [0u8; MAX_FRAME];
+    let mut rx = board::Packet::new();
+    let mut tx = board::Packet::new();
     let mut steps = 0u64;
+    // The link comes up once the policies are in: the host asks for the boot report until
+    // it gets one.
+    board::link_init();
     loop {
-        let frame = match decoder.push(board::uart_read()) {
-            None | Some(Err(_)) => continue,
-            Some(Ok(f)) => f,
-        };
-        let reply = match frame {
-            Frame::State(s) => {
-                let state = s.to_state();
-                let mut command = Command::ZERO;
-                // With the filter on, its part is timed alone first; the step then flies the
-                // estimate it made (the same state is taken in once).
-                let t0 = board::timer_now();
-                let filtered = ctl.estimator().is_some() && ctl.estimate_state(&state).is_ok();
-                let t1 = board::timer_now();
-                let stepped = ctl.step(&state, &mut command);
-                let t2 = board::timer_now();
-                if stepped.is_err() {
-                    continue;
+        for &byte in board::link_receive(&mut rx) {
+            let frame = match decoder.push(byte) {
+                None | Some(Err(_)) => continue,
+                Some(Ok(f)) => f,
+            };
+            let reply = match frame {
+                Frame::State(s) => {
+                    let state = s.to_state();
+                    let mut command = Command::ZERO;
+                    // With the filter on, its part is timed alone first; the step then flies the
+                    // estimate it made (the same state is taken in once).
+                    let t0 = board::timer_now();
+                    let filtered = ctl.estimator().is_some() && ctl.estimate_state(&state).is_ok();
+                    let t1 = board::timer_now();
+                    let stepped = ctl.step(&state, &mut command);
+                    let t2 = board::timer_now();
+                    if stepped.is_err() {
+                        continue;
+                    }
+                    steps += 1;
+                    let ticks = board::ticks_between(t0, t2);
+                    let filter_ticks = if filtered {
+                        board::ticks_between(t0, t1)
+                    } else {
+                        0
+                    };
+                    Frame::Command(CommandFrame::of(
+                        &command,
+                        ticks.saturating_mul(instructions_per_tick),
+                        filter_ticks.saturating_mul(instructions_per_tick),
+                    ))
                 }
-                steps += 1;
-                let ticks = board::ticks_between(t0, t2);
-                let filter_ticks = if filtered {
-                    board::ticks_between(t0, t1)
-                } else {
-                    0
-                };
-                Frame::Command(CommandFrame::of(
-                    &command,
-                    ticks.saturating_mul(instructions_per_tick),
-                    filter_ticks.saturating_mul(instructions_per_tick),
-                ))
-            }
-            Frame::Request(r) => {
-                match r {
-                    Request::Policies {
-                        tether: t,
-                        satellite: s,
-                    } => fly(&mut ctl, &mut tether, &mut satellite, t, s),
-                    Request::Estimator(settings) => {
-                        estimator_error.clear();
-                        match settings.map(EstimatorConfig::new).transpose() {
-                            Ok(config) => ctl.set_estimator(config),
-                            Err(e) => {
-                                use core::fmt::Write;
-                                ctl.set_estimator(None);
-                                let _ = write!(Truncating(&mut estimator_error), "{e}");
+                Frame::Request(r) => {
+                    match r {
+                        Request::Policies {
+                            tether: t,
+                            satellite: s,
+                        } => fly(&mut ctl, &mut tether, &mut satellite, t, s),
+                        Request::Estimator(settings) => {
+                            estimator_error.clear();
+                            match settings.map(EstimatorConfig::new).transpose() {
+                                Ok(config) => ctl.set_estimator(config),
+                                Err(e) => {
+                                    use core::fmt::Write;
+                                    ctl.set_estimator(None);
+                                    let _ = write!(Truncating(&mut estimator_error), "{e}");
+                                }
                             }
                         }
+                        Request::Report => {}
                     }
-                    Request::Report => {}
+                    let (stack_used, stack_size) = board::stack_use();
+                    Frame::Report(Report {
+                        steps,
+                        stack_used,
+                        stack_size,
+                        bad_frames: decoder.bad_frames(),
+                        tether_hash,
+                        satellite_hash,
+                        policy_hash: ctl.policy_hash(),
+                        instructions_per_tick,
+                        error: error.clone(),
+                        estimator_on: ctl.estimator().is_some(),
+                        estimator_error: estimator_error.clone(),
+                        trust_key_id,
+                        verify_instructions,
+                    })
                 }
-                let (stack_used, stack_size) = board::stack_use();
-                Frame::Report(Report {
-                    steps,
-                    stack_used,
-                    stack_size,
-                    bad_frames: decoder.bad_frames(),
-                    tether_hash,
-                    satellite_hash,
-                    policy_hash: ctl.policy_hash(),
-                    instructions_per_tick,
-                    error: error.clone(),
-                    estimator_on: ctl.estimator().is_some(),
-                    estimator_error: estimator_error.clone(),
-                    trust_key_id,
-                    verify_instructions,
-                })
+                Frame::Command(_) | Frame::Report(_) => {
+                    decoder.count_unexpected();
+                    continue;
+                }
+            };
+            if let Ok(n) = frame::encode(&reply, &mut out) {
+                board::link_send(&mut tx, &out[..n]);
             }
-            Frame::Command(_) | Frame::Report(_) => {
-                decoder.count_unexpected();
-                continue;
-            }
-        };
-        if let Ok(n) = frame::encode(&reply, &mut out) {
-            board::uart_write(&out[..n]);
         }
     }
 }

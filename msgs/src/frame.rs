@@ -1,5 +1,6 @@
 //! The processor-in-the-loop link: states to a controller on a target board and its commands
-//! back, over a byte stream (a UART).
+//! back, over a byte stream or a packet link (the PIL firmware takes one frame in each
+//! Ethernet frame).
 //!
 //! A frame is `COBS(postcard(payload) ++ CRC-32 LE) ++ [0]`: the zero byte ends a frame and
 //! never occurs inside one, so a receiver that lost bytes (or started mid-frame) is in step

@@ -1,6 +1,14 @@
-//! The firmware running under QEMU, reached over UART0 on a unix socket.
-use std::io::{self, Read, Write};
-use std::os::unix::net::UnixStream;
+//! The firmware running under QEMU, reached over the board's Ethernet controller (LAN9220):
+//! QEMU's `dgram` network backend carries each Ethernet frame as one datagram between two unix
+//! sockets, one bound by QEMU and one by this side.
+//!
+//! One `msgs::frame` frame travels in each Ethernet frame (EtherType [`ETHERTYPE`], to the
+//! broadcast address), after a big-endian length of the bytes that follow (firmware/src/board.rs
+//! is the other end). A UART link carried the same frames before; the board's UART holds one
+//! byte, and QEMU delivered one per turn of its main loop, which made every round trip cost
+//! milliseconds of wall time.
+use std::io::{self, Read};
+use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -114,10 +122,22 @@ impl std::fmt::Display for LinkError {
 
 impl std::error::Error for LinkError {}
 
+/// The link's EtherType (IEEE 802 local experimental 1).
+pub const ETHERTYPE: u16 = 0x88B5;
+/// This side's address on the link (locally administered).
+const HOST_MAC: [u8; 6] = [0x02, 0x00, 0x00, 0x00, 0x00, 0x02];
+/// Destination, source, EtherType and the payload's length [bytes].
+const HEADER: usize = 6 + 6 + 2 + 2;
+/// How often the boot report is asked for again while the firmware does not answer (it
+/// switches the link on only once its policies are decoded, and drops what came before).
+const BOOT_ASK_EVERY: Duration = Duration::from_millis(250);
+
 /// A running firmware: QEMU is killed when this is dropped.
 pub struct Target {
     child: Child,
-    stream: UnixStream,
+    link: UnixDatagram,
+    /// QEMU's socket (the link sends there) and this side's.
+    qemu_socket: PathBuf,
     socket: PathBuf,
     decoder: Decoder,
     rx: Vec<u8>,
@@ -130,29 +150,41 @@ pub struct Target {
 static STARTS: AtomicU32 = AtomicU32::new(0);
 
 impl Target {
-    /// Starts QEMU with the firmware, connects to UART0 and waits for the first report.
+    /// Starts QEMU with the firmware, connects to its Ethernet link and waits for the first
+    /// report.
     pub fn start(config: &TargetConfig) -> Result<Target, StartError> {
         let n = STARTS.fetch_add(1, Ordering::Relaxed);
-        let socket = std::env::temp_dir().join(format!(
-            "ttfs-pil-{}-{n}-{}.sock",
+        let stem = format!(
+            "ttfs-pil-{}-{n}-{}",
             std::process::id(),
             std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0, |d| d.subsec_nanos())
-        ));
+        );
+        let socket = std::env::temp_dir().join(format!("{stem}-host.sock"));
+        let qemu_socket = std::env::temp_dir().join(format!("{stem}-qemu.sock"));
         let _ = std::fs::remove_file(&socket);
+        let _ = std::fs::remove_file(&qemu_socket);
+        let link = UnixDatagram::bind(&socket).map_err(|e| StartError::Spawn {
+            qemu: config.qemu.clone(),
+            source: io::Error::new(
+                e.kind(),
+                format!("binding the link's socket {}: {e}", socket.display()),
+            ),
+        })?;
         let mut qemu = Process::new(&config.qemu);
         die_with_parent(&mut qemu);
         let mut child = qemu
             .args(["-machine", "mps2-an386", "-cpu", "cortex-m4"])
             .args(["-icount", "shift=0"])
             .args(["-display", "none", "-monitor", "none", "-nodefaults"])
-            .arg("-chardev")
+            .arg("-netdev")
             .arg(format!(
-                "socket,id=s0,path={},server=on,wait=off",
+                "dgram,id=n0,local.type=unix,local.path={},remote.type=unix,remote.path={}",
+                qemu_socket.display(),
                 socket.display()
             ))
-            .args(["-serial", "chardev:s0", "-kernel"])
+            .args(["-net", "nic,netdev=n0,model=lan9118", "-kernel"])
             .arg(&config.elf)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -163,7 +195,7 @@ impl Target {
                 source,
             })?;
         let started = Instant::now();
-        let stream = loop {
+        loop {
             if let Ok(Some(status)) = child.try_wait() {
                 let mut stderr = String::new();
                 if let Some(mut e) = child.stderr.take() {
@@ -174,22 +206,24 @@ impl Target {
                     stderr,
                 });
             }
-            if let Ok(s) = UnixStream::connect(&socket) {
-                break s;
+            if link.connect(&qemu_socket).is_ok() {
+                break;
             }
             if started.elapsed() > config.boot_timeout {
                 let _ = child.kill();
                 let _ = child.wait();
+                let _ = std::fs::remove_file(&socket);
                 return Err(StartError::NoSocket {
-                    path: socket,
+                    path: qemu_socket,
                     waited: config.boot_timeout,
                 });
             }
             std::thread::sleep(Duration::from_millis(5));
-        };
+        }
         let mut t = Target {
             child,
-            stream,
+            link,
+            qemu_socket,
             socket,
             decoder: Decoder::new(),
             rx: Vec::with_capacity(4096),
@@ -212,15 +246,24 @@ impl Target {
                 verify_instructions: 0,
             },
         };
-        // A lone delimiter first: whatever the line held before ends there.
-        t.stream
-            .write_all(&[0])
-            .map_err(|e| StartError::NoReport(LinkError::Io(e)))?;
-        let boot = t
-            .exchange(&Frame::Request(Request::Report), config.boot_timeout, |f| {
-                matches!(f, Frame::Report(_))
-            })
-            .map_err(StartError::NoReport)?;
+        // The firmware drops what comes before its link is up: ask until it answers.
+        let boot = loop {
+            let left = config.boot_timeout.saturating_sub(started.elapsed());
+            match t.exchange(
+                &Frame::Request(Request::Report),
+                left.min(BOOT_ASK_EVERY),
+                |f| matches!(f, Frame::Report(_)),
+            ) {
+                Ok(f) => break f,
+                Err(LinkError::Timeout { .. }) if !left.is_zero() && t.is_running() => {}
+                Err(LinkError::Timeout { .. }) => {
+                    return Err(StartError::NoReport(LinkError::Timeout {
+                        waited: config.boot_timeout,
+                    }))
+                }
+                Err(e) => return Err(StartError::NoReport(e)),
+            }
+        };
         let Frame::Report(boot) = boot else {
             unreachable!("exchange returns a frame the predicate accepted")
         };
@@ -292,6 +335,16 @@ impl Target {
         self.child.id()
     }
 
+    /// No answer within `timeout`: a datagram link does not close, so a silent QEMU may be a
+    /// dead one ([`LinkError::Closed`]).
+    fn timed_out(&mut self, timeout: Duration) -> LinkError {
+        if self.is_running() {
+            LinkError::Timeout { waited: timeout }
+        } else {
+            LinkError::Closed
+        }
+    }
+
     fn exchange(
         &mut self,
         frame: &Frame,
@@ -302,7 +355,13 @@ impl Target {
         let n = frame::encode(frame, &mut out).map_err(|e| {
             LinkError::Io(io::Error::new(io::ErrorKind::InvalidInput, e.to_string()))
         })?;
-        self.stream.write_all(&out[..n]).map_err(io_error)?;
+        let mut packet = [0u8; HEADER + MAX_FRAME];
+        packet[0..6].copy_from_slice(&[0xFF; 6]);
+        packet[6..12].copy_from_slice(&HOST_MAC);
+        packet[12..14].copy_from_slice(&ETHERTYPE.to_be_bytes());
+        packet[14..16].copy_from_slice(&(n as u16).to_be_bytes());
+        packet[HEADER..HEADER + n].copy_from_slice(&out[..n]);
+        self.link.send(&packet[..HEADER + n]).map_err(io_error)?;
         let deadline = Instant::now() + timeout;
         loop {
             while self.rx_at < self.rx.len() {
@@ -320,19 +379,27 @@ impl Target {
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                return Err(LinkError::Timeout { waited: timeout });
+                return Err(self.timed_out(timeout));
             }
-            self.stream
+            self.link
                 .set_read_timeout(Some(left))
                 .map_err(LinkError::Io)?;
             self.rx.resize(4096, 0);
             self.rx_at = 0;
-            match self.stream.read(&mut self.rx) {
-                Ok(0) => {
-                    self.rx.clear();
-                    return Err(LinkError::Closed);
+            match self.link.recv(&mut self.rx) {
+                Ok(k) => {
+                    // One link frame: keep its payload, drop anything else on the wire.
+                    let payload = (k >= HEADER && self.rx[12..14] == ETHERTYPE.to_be_bytes())
+                        .then(|| usize::from(u16::from_be_bytes([self.rx[14], self.rx[15]])))
+                        .filter(|&m| HEADER + m <= k);
+                    match payload {
+                        Some(m) => {
+                            self.rx.truncate(HEADER + m);
+                            self.rx_at = HEADER;
+                        }
+                        None => self.rx.clear(),
+                    }
                 }
-                Ok(k) => self.rx.truncate(k),
                 Err(e)
                     if matches!(
                         e.kind(),
@@ -340,7 +407,7 @@ impl Target {
                     ) =>
                 {
                     self.rx.clear();
-                    return Err(LinkError::Timeout { waited: timeout });
+                    return Err(self.timed_out(timeout));
                 }
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => self.rx.clear(),
                 Err(e) => {
@@ -370,7 +437,9 @@ fn die_with_parent(cmd: &mut Process) {
 
 fn io_error(e: io::Error) -> LinkError {
     match e.kind() {
-        io::ErrorKind::BrokenPipe | io::ErrorKind::ConnectionReset => LinkError::Closed,
+        io::ErrorKind::BrokenPipe
+        | io::ErrorKind::ConnectionReset
+        | io::ErrorKind::ConnectionRefused => LinkError::Closed,
         _ => LinkError::Io(e),
     }
 }
@@ -380,5 +449,6 @@ impl Drop for Target {
         let _ = self.child.kill();
         let _ = self.child.wait();
         let _ = std::fs::remove_file(&self.socket);
+        let _ = std::fs::remove_file(&self.qemu_socket);
     }
 }

@@ -87,7 +87,7 @@ fn pil_md(pil: &Value, restarts: u32) -> String {
     let _ = writeln!(
         md,
         "The control core as firmware on a Cortex-M4F (`{}`), one `Controller::step` per \
-         state over UART0.\n",
+         state over the board's Ethernet.\n",
         pil["machine"].as_str().unwrap_or("?")
     );
     md.push_str("| memory | bytes | of the part |\n|---|---|---|\n");
