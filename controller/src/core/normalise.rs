@@ -104,12 +104,27 @@ impl Default for ObsMargins {
 
 impl<const N: usize> ObsBounds<N> {
     /// Eq. (13) on an already assembled observation: `(x - min) / (max - min)` per component.
+    ///
+    /// In f64, rounded once to the f32 the policy takes; with the `f32-fpu` feature (the
+    /// Cortex-M4F firmware, whose FPU is single precision) in f32 from the raw value rounded
+    /// to f32, which moves a component by a few f32 ulps at most (the raw values are at most
+    /// ~10^3 in their units, the bounds are f32 already, and the error block is formed in f64
+    /// before this, so no difference of large numbers happens in f32). docs/model.md,
+    /// "Precision on the target", states the rule.
     pub fn normalise(&self, raw: &[Real; N]) -> [f32; N] {
         let mut out = [0.0f32; N];
         for i in 0..N {
-            let lo = self.min[i] as Real;
-            let hi = self.max[i] as Real;
-            out[i] = ((raw[i] - lo) / (hi - lo)) as f32;
+            #[cfg(not(feature = "f32-fpu"))]
+            {
+                let lo = self.min[i] as Real;
+                let hi = self.max[i] as Real;
+                out[i] = ((raw[i] - lo) / (hi - lo)) as f32;
+            }
+            #[cfg(feature = "f32-fpu")]
+            {
+                let (lo, hi) = (self.min[i], self.max[i]);
+                out[i] = (raw[i] as f32 - lo) / (hi - lo);
+            }
         }
         out
     }
