@@ -9,9 +9,46 @@ pub type Vec2 = Vector2<Real>;
 pub const SQRT_3: Real = 1.732_050_807_568_877_2;
 pub const TAU: Real = core::f64::consts::TAU;
 
-/// sin and cos of `x` without std (libm through nalgebra's `ComplexField`).
+/// sin and cos of `x`: the platform's through nalgebra's `ComplexField` with std (glibc's on
+/// the host); without std libm's `sincos`, which gives the bits of libm's `sin` and `cos`
+/// (what nalgebra calls there) with one shared argument reduction instead of two: on the
+/// Cortex-M4F, where f64 is software, that halves the reference's cost (a test pins the
+/// equality).
 #[inline]
 pub fn sin_cos(x: Real) -> (Real, Real) {
-    use nalgebra::ComplexField;
-    (ComplexField::sin(x), ComplexField::cos(x))
+    #[cfg(feature = "std")]
+    {
+        use nalgebra::ComplexField;
+        (ComplexField::sin(x), ComplexField::cos(x))
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::sincos(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The no_std build's `sincos` is libm's `sin` and `cos` bit for bit, over the reference's
+    /// angles (omega0 t + 2 pi i / 3 for 0 <= t <= 1000 s) and far beyond: so the firmware's
+    /// reference is what libm's two calls give, and PD flies as before on the target.
+    #[test]
+    fn libm_sincos_is_libm_sin_and_cos_bit_for_bit() {
+        let mut x = -50.0f64;
+        let mut n = 0;
+        while x < 50.0 {
+            let (s, c) = libm::sincos(x);
+            assert_eq!(s.to_bits(), libm::sin(x).to_bits(), "sin {x:e}");
+            assert_eq!(c.to_bits(), libm::cos(x).to_bits(), "cos {x:e}");
+            x += 0.000_731_3;
+            n += 1;
+        }
+        assert!(n > 100_000);
+        for i in 0..3 {
+            for k in 0..=100_000 {
+                let th = 0.003 * (k as f64 * 0.01) + core::f64::consts::TAU * (i as f64) / 3.0;
+                assert_eq!(libm::sincos(th), (libm::sin(th), libm::cos(th)), "{th:e}");
+            }
+        }
+    }
 }

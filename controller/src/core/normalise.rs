@@ -151,12 +151,23 @@ impl<const N: usize> ActionBounds<N> {
     }
 
     /// Eq. (14): `x = x_min + x_norm (x_max - x_min)` per component.
+    ///
+    /// In f64; with the `f32-fpu` feature in f32 (bounds and output are f32 there: a few f32
+    /// ulps of the action), as [`ObsBounds::normalise`] says.
     pub fn denormalise(&self, norm: &[f32; N]) -> [Real; N] {
         let mut out = [0.0; N];
         for i in 0..N {
-            let lo = self.min[i] as Real;
-            let hi = self.max[i] as Real;
-            out[i] = lo + norm[i] as Real * (hi - lo);
+            #[cfg(not(feature = "f32-fpu"))]
+            {
+                let lo = self.min[i] as Real;
+                let hi = self.max[i] as Real;
+                out[i] = lo + norm[i] as Real * (hi - lo);
+            }
+            #[cfg(feature = "f32-fpu")]
+            {
+                let (lo, hi) = (self.min[i], self.max[i]);
+                out[i] = Real::from(lo + norm[i] * (hi - lo));
+            }
         }
         out
     }
