@@ -28,7 +28,7 @@ pub const FLASH_LIMIT: u64 = 1 << 20;
 /// RAM of that part [bytes].
 pub const RAM_LIMIT: u64 = 192 << 10;
 /// Share of the control period one step may take at [`CLOCK_HZ`] [%].
-pub const SHARE_TARGET_PERCENT: f64 = 2.0;
+pub const SHARE_TARGET_PERCENT: f64 = 3.0;
 
 /// How one bridge run is set up.
 #[derive(Debug, Clone)]
