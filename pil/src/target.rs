@@ -131,6 +131,8 @@ const HEADER: usize = 6 + 6 + 2 + 2;
 /// How often the boot report is asked for again while the firmware does not answer (it
 /// switches the link on only once its policies are decoded, and drops what came before).
 const BOOT_ASK_EVERY: Duration = Duration::from_millis(250);
+/// How long a second boot report is waited for and dropped after the first.
+const BOOT_SPARE_WAIT: Duration = Duration::from_millis(50);
 
 /// A running firmware: QEMU is killed when this is dropped.
 pub struct Target {
@@ -247,7 +249,9 @@ impl Target {
             },
         };
         // The firmware drops what comes before its link is up: ask until it answers.
+        let mut asks = 0u32;
         let boot = loop {
+            asks += 1;
             let left = config.boot_timeout.saturating_sub(started.elapsed());
             match t.exchange(
                 &Frame::Request(Request::Report),
@@ -267,6 +271,11 @@ impl Target {
         let Frame::Report(boot) = boot else {
             unreachable!("exchange returns a frame the predicate accepted")
         };
+        if asks > 1 {
+            // An earlier ask may have come in just before its answer was given up on: its
+            // report follows this one at once. It answers nothing: not counted as unexpected.
+            t.drop_spare_reports(BOOT_SPARE_WAIT);
+        }
         if !boot.error.is_empty() {
             return Err(StartError::Policy(boot.error.to_string()));
         }
@@ -333,6 +342,35 @@ impl Target {
     /// QEMU's process id.
     pub fn pid(&self) -> u32 {
         self.child.id()
+    }
+
+    /// Reads what arrives within `wait` and drops the reports in it (other frames cannot come
+    /// before a state was sent).
+    fn drop_spare_reports(&mut self, wait: Duration) {
+        let deadline = Instant::now() + wait;
+        let mut buf = [0u8; 4096];
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() || self.link.set_read_timeout(Some(left)).is_err() {
+                return;
+            }
+            let Ok(k) = self.link.recv(&mut buf) else {
+                return;
+            };
+            if k < HEADER || buf[12..14] != ETHERTYPE.to_be_bytes() {
+                continue;
+            }
+            let m = usize::from(u16::from_be_bytes([buf[14], buf[15]]));
+            let mut d = Decoder::new();
+            for &b in buf.get(HEADER..HEADER + m).unwrap_or_default() {
+                if let Some(Ok(f)) = d.push(b) {
+                    if !matches!(f, Frame::Report(_)) {
+                        self.stale += 1;
+                        self.decoder.count_unexpected();
+                    }
+                }
+            }
+        }
     }
 
     /// No answer within `timeout`: a datagram link does not close, so a silent QEMU may be a
