@@ -3,10 +3,10 @@
 //! At boot it paints the stack, decodes the two policy files embedded at build time (see
 //! build.rs) with the same `msgs::policy` decoder and `Mlp::load` checks as the std
 //! controller, and activates them. Then it answers frames from the host (`msgs::frame`, one in
-//! each Ethernet frame of the board's LAN9220: board.rs): each
-//! state with exactly one `Controller::step` and the command it computed (with the navigation
-//! filter's estimate and its share of the instructions when a request switched the filter
-//! on), each request with a report. A refused frame and a state the core refuses (non-finite)
+//! each Ethernet frame of the board's LAN9220: board.rs): each state with exactly one
+//! `Controller::step` and the command it computed (with the navigation filter's estimate and
+//! its share of the instructions when a request switched the filter on), each request with a
+//! report. A refused frame and a state the core refuses (non-finite)
 //! are answered by nothing.
 //!
 //! No heap: the policy buffers are statics sized for the shipped 64-64 networks
