@@ -71,6 +71,12 @@ pub mod command_flags {
     /// The navigation filter is on: the command was computed from [`crate::Command::estimate`],
     /// which holds the filter's estimate of the answered state.
     pub const ESTIMATED: u32 = 1 << 6;
+    /// The fault detector found a reel or a length sensor failing: PD alone flies the reels
+    /// from then on (no tether policy term).
+    pub const TETHER_FAULT_DETECTED: u32 = 1 << 7;
+    /// The fault detector found a thruster failing: PD alone flies the thrusters from then on
+    /// (no satellite policy term).
+    pub const SATELLITE_FAULT_DETECTED: u32 = 1 << 8;
 }
 
 /// The plant's state at step `step`, time `t = step * dt`.

@@ -4,6 +4,7 @@
 
 pub mod envelope;
 pub mod estimator;
+pub mod faults;
 pub mod law;
 pub mod math;
 pub mod monitor;
@@ -17,6 +18,7 @@ use msgs::{command_flags, Command, State};
 
 use self::envelope::{Envelope, EnvelopeConfig};
 use self::estimator::{Estimator, EstimatorConfig};
+use self::faults::{FaultDetector, FaultDetectorConfig};
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{satellite_observation, tether_observation};
 use self::pd::Gains;
@@ -117,6 +119,8 @@ pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLI
     envelope: Envelope,
     /// The navigation filter, when the configuration has one.
     estimator: Option<Estimator>,
+    /// The fault detector, when set ([`Controller::set_fault_detector`]).
+    detector: Option<FaultDetector>,
     policy_hash: u32,
     /// The step index of the last state stepped.
     last_step: Option<u64>,
@@ -141,6 +145,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             monitor: Monitor::new(MonitorConfig::default()),
             envelope: Envelope::new(EnvelopeConfig::default()),
             estimator: config.estimator.map(Estimator::new),
+            detector: None,
             policy_hash: 0,
             last_step: None,
         }
@@ -182,13 +187,29 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         Ok(est)
     }
 
-    /// Tells the navigation filter the command that is finally sent for the last stepped
-    /// state, when the caller changed the one [`Controller::step`] wrote (the trainer adds its
-    /// agent's term): the filter predicts the next state with it.
+    /// Tells the navigation filter (and the fault detector) the command that is finally sent
+    /// for the last stepped state, when the caller changed the one [`Controller::step`] wrote
+    /// (the trainer adds its agent's term): the filter predicts the next state with it.
     pub fn command_sent(&mut self, command: &Command) {
         if let Some(f) = self.estimator.as_mut() {
             f.set_input(&command.nu, &command.u);
         }
+        if let Some(d) = self.detector.as_mut() {
+            d.set_input(&command.nu, &command.u);
+        }
+    }
+
+    /// Switches the fault detector on with `config` (fresh: nothing detected) or off
+    /// (`None`). Off by default. A detection takes the learned term off its level for the
+    /// rest of the run ([`command_flags::TETHER_FAULT_DETECTED`],
+    /// [`command_flags::SATELLITE_FAULT_DETECTED`]).
+    pub fn set_fault_detector(&mut self, config: Option<FaultDetectorConfig>) {
+        self.detector = config.map(FaultDetector::new);
+    }
+
+    /// The fault detector, when it is on.
+    pub fn fault_detector(&self) -> Option<&FaultDetector> {
+        self.detector.as_ref()
     }
 
     /// Activates a loaded policy in its agent's slot and returns what the slot held (reuse its
@@ -309,6 +330,13 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 out.flags = command_flags::OPEN_LOOP;
             }
             Mode::Pd => {
+                // The detector judges the last period before the learned terms are flown.
+                let (mut tether_faulty, mut satellite_faulty) = (false, false);
+                if let Some(d) = self.detector.as_mut() {
+                    d.update(measured, state);
+                    tether_faulty = d.tether().is_some();
+                    satellite_faulty = d.satellite().is_some();
+                }
                 // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l; the learned terms (under each
                 // policy's law, clamped to the paper's ranges) are zero without policies,
                 // while an agent is outside its envelope, and while the safety monitor holds
@@ -319,7 +347,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 let mut u_l = [0.0; 6];
                 let mut contributed = false;
                 let mut outside = 0;
-                if let Some(m) = self.tether.as_ref() {
+                if let Some(m) = self.tether.as_ref().filter(|_| !tether_faulty) {
                     let obs = tether_observation(state, &reference, m.obs_bounds());
                     let y =
                         if self
@@ -339,7 +367,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                         contributed = true;
                     }
                 }
-                if let Some(m) = self.satellite.as_ref() {
+                if let Some(m) = self.satellite.as_ref().filter(|_| !satellite_faulty) {
                     let obs = satellite_observation(state, &reference, m.obs_bounds());
                     let y = if self.envelope.admits(
                         state.step,
@@ -381,7 +409,16 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 if self.monitor.is_tripped() {
                     out.flags |= command_flags::MONITOR_TRIPPED;
                 }
+                if tether_faulty {
+                    out.flags |= command_flags::TETHER_FAULT_DETECTED;
+                }
+                if satellite_faulty {
+                    out.flags |= command_flags::SATELLITE_FAULT_DETECTED;
+                }
             }
+        }
+        if let Some(d) = self.detector.as_mut() {
+            d.set_input(&out.nu, &out.u);
         }
         if let Some(f) = self.estimator.as_mut() {
             f.set_input(&out.nu, &out.u);

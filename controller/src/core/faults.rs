@@ -1,0 +1,388 @@
+//! The fault detector: it notices what the nominal model says should not happen, and names the
+//! control level it happened on, so that the controller takes the learned term off that level
+//! (PD alone flies it from then on).
+//!
+//! Three residuals, each low-passed (first order, time constant `time_constant`) and compared
+//! with its threshold; one that stays beyond it for `persistence` consecutive steps is a
+//! detection, latched for the rest of the run:
+//! - **thrust** (satellite level), per axis: the acceleration of the state the law flies (the
+//!   navigation filter's estimate when it is on, else the measurement), `(v_k - v_{k-1}) / dt`,
+//!   minus what the nominal model gives for the command sent at k-1 (Eq. 1 linearised at the
+//!   centroid as the filter has it, Eq. 2's tensions, the thrust within the nominal limit),
+//!   both ends of the period averaged. The disturbance d is the same on every satellite
+//!   (docs/model.md), so the median over the three satellites of each component is taken off:
+//!   what is left is what one satellite does that the others do not.
+//! - **reel** (tether level), per reel: the reel speed against Eq. (6) without its disturbance,
+//!   integrated exactly over the period with the voltage sent, as an acceleration; the three
+//!   reels fly the same ramp under the same disturbance law, so the median over the reels is
+//!   taken off too.
+//! - **length rate** (tether level), per tether: the measured length's change over the period
+//!   against the measured reel speed (trapezoid), which no healthy sensor pair breaks.
+//!
+//! Once a length sensor is found failing, the thrust residual (whose tensions come from the
+//! lengths) is no longer judged.
+//!
+//! No heap, no allocation in a step: a few dozen multiply-adds and three medians.
+use msgs::estimator::EstimatorSettings;
+use msgs::{layout, State, TETHER_ENDS};
+
+use super::math::Real;
+
+/// Default low-pass time constant of every residual [s].
+pub const TIME_CONSTANT: Real = 0.5;
+/// Default thrust residual threshold [m/s^2].
+pub const THRUST_THRESHOLD: Real = 0.03;
+/// Reel residual threshold with noise-free reel speeds [m/s^2]: the three reels fly the same
+/// law on the same ramp, so a healthy reel's residual is zero to rounding.
+pub const REEL_THRESHOLD: Real = 0.002;
+/// What the reel threshold grows by per m/s of reel-speed noise (about six standard deviations
+/// of the low-passed residual that the noise gives) [m/s^2 per m/s].
+pub const REEL_NOISE_FACTOR: Real = 100.0;
+/// Length-rate residual threshold with noise-free lengths [m/s].
+pub const LENGTH_RATE_THRESHOLD: Real = 0.3;
+/// What the length-rate threshold grows by per m of length noise [m/s per m].
+pub const LENGTH_NOISE_FACTOR: Real = 100.0;
+/// Default persistence [s].
+pub const PERSISTENCE: Real = 0.2;
+/// Default time after the first state before a residual may trip [s]: the start-up of the
+/// filter and of the low-pass.
+pub const ARM_AFTER: Real = 2.0;
+
+/// The detector's nominal model and thresholds, fixed before the first step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultDetectorConfig {
+    /// Control period [s].
+    pub dt: Real,
+    /// Nominal tether stiffness per satellite mass EA / m [N/kg].
+    pub ea_over_m: Real,
+    /// Nominal orbital rate n [rad/s] (0: the orbital terms are off).
+    pub orbital_rate: Real,
+    /// Nominal reel time constant Tm [s].
+    pub motor_time_constant: Real,
+    /// Nominal reel voltage gain Dr / (Tm ke) [m/s^2 per V].
+    pub voltage_gain: Real,
+    /// Thrust limit per axis the command is taken within [m/s^2] (infinite: none).
+    pub max_thrust: Real,
+    /// Voltage limit [V] (infinite: none).
+    pub max_voltage: Real,
+    /// Low-pass time constant [s].
+    pub time_constant: Real,
+    pub thrust_threshold: Real,
+    pub reel_threshold: Real,
+    pub length_rate_threshold: Real,
+    /// Steps a residual must stay beyond its threshold.
+    pub persistence: u32,
+    /// Steps after the first state before a detection may be made.
+    pub arm_steps: u32,
+}
+
+impl FaultDetectorConfig {
+    /// The default thresholds on the nominal model of `model` (the navigation filter's
+    /// settings, whether or not the filter is on); the tether thresholds grow with the
+    /// measurement noise it names.
+    pub fn from_model(model: &EstimatorSettings) -> FaultDetectorConfig {
+        let steps = |s: Real| (s / model.dt + 0.5) as u32;
+        FaultDetectorConfig {
+            dt: model.dt,
+            ea_over_m: model.ea / model.mass,
+            orbital_rate: model.orbital_rate,
+            motor_time_constant: model.motor_time_constant,
+            voltage_gain: model.voltage_gain,
+            max_thrust: model.max_thrust,
+            max_voltage: model.max_voltage,
+            time_constant: TIME_CONSTANT,
+            thrust_threshold: THRUST_THRESHOLD,
+            reel_threshold: REEL_THRESHOLD + REEL_NOISE_FACTOR * model.length_rate_noise,
+            length_rate_threshold: LENGTH_RATE_THRESHOLD + LENGTH_NOISE_FACTOR * model.length_noise,
+            persistence: steps(PERSISTENCE).max(1),
+            arm_steps: steps(ARM_AFTER),
+        }
+    }
+}
+
+/// Which residual tripped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Channel {
+    /// Thrust axis 0..6 (ux1, uy1, .. uy3).
+    Thrust(u8),
+    /// Reel 0..3 (l12, l23, l13).
+    Reel(u8),
+    /// Length sensor 0..3.
+    LengthRate(u8),
+}
+
+impl Channel {
+    /// "thrust", "reel" or "length_rate".
+    pub fn name(&self) -> &'static str {
+        match self {
+            Channel::Thrust(_) => "thrust",
+            Channel::Reel(_) => "reel",
+            Channel::LengthRate(_) => "length_rate",
+        }
+    }
+
+    /// The axis, reel or tether index.
+    pub fn index(&self) -> usize {
+        match *self {
+            Channel::Thrust(i) | Channel::Reel(i) | Channel::LengthRate(i) => i as usize,
+        }
+    }
+}
+
+/// A latched detection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// The step at which it was made.
+    pub step: u64,
+    pub channel: Channel,
+    /// The low-passed residual then (m/s^2 or m/s).
+    pub residual: Real,
+}
+
+const CHANNELS: usize = 12;
+
+/// The detector's state between two steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultDetector {
+    config: FaultDetectorConfig,
+    /// The last measured and flown states and the command sent for them.
+    last: Option<(State, State)>,
+    input_u: [Real; 6],
+    input_nu: [Real; 3],
+    /// Low-passed residuals: thrust 0..6, reel 6..9, length rate 9..12.
+    z: [Real; CHANNELS],
+    over: [u32; CHANNELS],
+    /// Largest |z| per channel group (thrust, reel, length rate) since armed.
+    peak: [Real; 3],
+    steps: u64,
+    satellite: Option<Detection>,
+    tether: Option<Detection>,
+    /// A length-rate residual has tripped (whichever tether detection came first).
+    lengths_failed: bool,
+}
+
+impl FaultDetector {
+    pub fn new(config: FaultDetectorConfig) -> FaultDetector {
+        FaultDetector {
+            config,
+            last: None,
+            input_u: [0.0; 6],
+            input_nu: [0.0; 3],
+            z: [0.0; CHANNELS],
+            over: [0; CHANNELS],
+            peak: [0.0; 3],
+            steps: 0,
+            satellite: None,
+            tether: None,
+            lengths_failed: false,
+        }
+    }
+
+    pub fn config(&self) -> &FaultDetectorConfig {
+        &self.config
+    }
+
+    /// The satellite-level detection (a thruster), once made.
+    pub fn satellite(&self) -> Option<&Detection> {
+        self.satellite.as_ref()
+    }
+
+    /// The tether-level detection (a reel or a length sensor), once made.
+    pub fn tether(&self) -> Option<&Detection> {
+        self.tether.as_ref()
+    }
+
+    /// The largest low-passed residual seen since the detector armed, per group: thrust
+    /// [m/s^2], reel [m/s^2], length rate [m/s] (what a threshold is set against).
+    pub fn peak_residuals(&self) -> [Real; 3] {
+        self.peak
+    }
+
+    /// The command that is held over the coming period (the one sent for the last state).
+    pub fn set_input(&mut self, nu: &[Real; 3], u: &[Real; 6]) {
+        let c = &self.config;
+        for (i, v) in self.input_u.iter_mut().zip(u) {
+            *i = v.clamp(-c.max_thrust, c.max_thrust);
+        }
+        for (i, v) in self.input_nu.iter_mut().zip(nu) {
+            *i = v.clamp(-c.max_voltage, c.max_voltage);
+        }
+    }
+
+    /// Takes in the measured state and the state the law flies for it. A state that does not
+    /// follow the last one by one step starts the residuals again (nothing is latched off).
+    pub fn update(&mut self, measured: &State, flown: &State) {
+        let follows = self
+            .last
+            .as_ref()
+            .is_some_and(|(m, _)| measured.step == m.step + 1);
+        if self
+            .last
+            .as_ref()
+            .is_some_and(|(m, _)| m.step == measured.step)
+        {
+            return;
+        }
+        if follows {
+            let (lm, lf) = self.last.expect("checked");
+            let mut r = [0.0; CHANNELS];
+            self.thrust_residuals(&lf.y, &flown.y, &mut r);
+            self.reel_residuals(&lf.y, &flown.y, &mut r);
+            self.length_rate_residuals(&lm.y, &measured.y, &mut r);
+            let alpha = (self.config.dt / self.config.time_constant).min(1.0);
+            for (z, r) in self.z.iter_mut().zip(r) {
+                *z += alpha * (r - *z);
+            }
+            self.steps += 1;
+            if self.steps > u64::from(self.config.arm_steps) {
+                self.judge(measured.step);
+            }
+        } else {
+            self.z = [0.0; CHANNELS];
+            self.over = [0; CHANNELS];
+            self.steps = 0;
+        }
+        self.last = Some((*measured, *flown));
+    }
+
+    fn judge(&mut self, step: u64) {
+        let c = self.config;
+        // A length sensor found failing makes Eq. (2)'s tensions in the thrust residual
+        // unreliable: the thrusters are not judged on them from then on.
+        for k in 0..CHANNELS {
+            if k < 6 && self.lengths_failed {
+                continue;
+            }
+            let (threshold, group) = match k {
+                0..6 => (c.thrust_threshold, 0),
+                6..9 => (c.reel_threshold, 1),
+                _ => (c.length_rate_threshold, 2),
+            };
+            let a = self.z[k].abs();
+            if a > self.peak[group] {
+                self.peak[group] = a;
+            }
+            if a > threshold {
+                self.over[k] = self.over[k].saturating_add(1);
+            } else {
+                self.over[k] = 0;
+            }
+            if self.over[k] < c.persistence {
+                continue;
+            }
+            if k >= 9 {
+                self.lengths_failed = true;
+            }
+            let (slot, channel) = match k {
+                0..6 => (&mut self.satellite, Channel::Thrust(k as u8)),
+                6..9 => (&mut self.tether, Channel::Reel((k - 6) as u8)),
+                _ => (&mut self.tether, Channel::LengthRate((k - 9) as u8)),
+            };
+            if slot.is_none() {
+                *slot = Some(Detection {
+                    step,
+                    channel,
+                    residual: self.z[k],
+                });
+            }
+        }
+    }
+
+    /// The nominal acceleration of each satellite axis at state `y` under thrust `u`.
+    fn satellite_accel(&self, y: &[Real; msgs::STATE_DIM]) -> [Real; 6] {
+        let c = &self.config;
+        let n = c.orbital_rate;
+        let mut a = [0.0; 6];
+        for i in 0..3 {
+            let (vx, vy) = (y[layout::VELOCITY + 2 * i], y[layout::VELOCITY + 2 * i + 1]);
+            a[2 * i] = 2.0 * n * vy;
+            a[2 * i + 1] = -2.0 * n * vx + 3.0 * n * n * y[2 * i + 1];
+        }
+        for (j, &(p, q)) in TETHER_ENDS.iter().enumerate() {
+            let dx = y[2 * q] - y[2 * p];
+            let dy = y[2 * q + 1] - y[2 * p + 1];
+            let l = y[layout::LENGTH + j];
+            let dist = libm::sqrt(dx * dx + dy * dy);
+            if dist > l && dist > 0.0 {
+                let k = c.ea_over_m * (dist - l) / (l * dist);
+                a[2 * p] += k * dx;
+                a[2 * p + 1] += k * dy;
+                a[2 * q] -= k * dx;
+                a[2 * q + 1] -= k * dy;
+            }
+        }
+        a
+    }
+
+    fn thrust_residuals(
+        &self,
+        last: &[Real; msgs::STATE_DIM],
+        now: &[Real; msgs::STATE_DIM],
+        r: &mut [Real; CHANNELS],
+    ) {
+        let (a0, a1) = (self.satellite_accel(last), self.satellite_accel(now));
+        let dt = self.config.dt;
+        let mut e = [0.0; 6];
+        for k in 0..6 {
+            let measured = (now[layout::VELOCITY + k] - last[layout::VELOCITY + k]) / dt;
+            e[k] = measured - (0.5 * (a0[k] + a1[k]) + self.input_u[k]);
+        }
+        for axis in 0..2 {
+            let m = median3(e[axis], e[2 + axis], e[4 + axis]);
+            for i in 0..3 {
+                r[2 * i + axis] = e[2 * i + axis] - m;
+            }
+        }
+    }
+
+    fn reel_residuals(
+        &self,
+        last: &[Real; msgs::STATE_DIM],
+        now: &[Real; msgs::STATE_DIM],
+        r: &mut [Real; CHANNELS],
+    ) {
+        let c = &self.config;
+        let decay = libm::exp(-c.dt / c.motor_time_constant);
+        let phi1 = c.motor_time_constant * (1.0 - decay);
+        let mut e = [0.0; 3];
+        for (j, e) in e.iter_mut().enumerate() {
+            let predicted =
+                decay * last[layout::REEL_SPEED + j] + phi1 * c.voltage_gain * self.input_nu[j];
+            *e = (now[layout::REEL_SPEED + j] - predicted) / phi1;
+        }
+        let m = median3(e[0], e[1], e[2]);
+        for j in 0..3 {
+            r[6 + j] = e[j] - m;
+        }
+    }
+
+    fn length_rate_residuals(
+        &self,
+        last: &[Real; msgs::STATE_DIM],
+        now: &[Real; msgs::STATE_DIM],
+        r: &mut [Real; CHANNELS],
+    ) {
+        for j in 0..3 {
+            let (l, ld) = (layout::LENGTH + j, layout::REEL_SPEED + j);
+            r[9 + j] = (now[l] - last[l]) / self.config.dt - 0.5 * (now[ld] + last[ld]);
+        }
+    }
+}
+
+/// The median of three values.
+fn median3(a: Real, b: Real, c: Real) -> Real {
+    a.max(b).min(a.min(b).max(c))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_median_of_three_is_the_middle_one() {
+        assert_eq!(median3(1.0, 2.0, 3.0), 2.0);
+        assert_eq!(median3(3.0, 1.0, 2.0), 2.0);
+        assert_eq!(median3(2.0, 3.0, 1.0), 2.0);
+        assert_eq!(median3(5.0, 5.0, -1.0), 5.0);
+    }
+}
