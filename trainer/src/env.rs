@@ -463,7 +463,8 @@ impl FormationEnv {
             controller,
             sim: scenario.simulation(),
             episode: scenario.clone(),
-            sensors: Sensors::new(scenario.sensors),
+            sensors: Sensors::new(scenario.sensors)
+                .with_fault(scenario.faults.as_ref(), scenario.dt),
             dispersion: None,
             envelope: Envelope::new(EnvelopeConfig::default()),
             rp: scenario.reference_params(),
@@ -652,7 +653,8 @@ impl FormationEnv {
     /// actuator limits and navigation filter (started afresh by the first state).
     fn start(&mut self, scenario: Scenario, k: u64, y: [f64; msgs::STATE_DIM]) {
         self.controller.set_estimator(scenario.estimator);
-        self.sensors = Sensors::new(scenario.sensors);
+        self.sensors =
+            Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
         self.sim = scenario.simulation();
         self.sim.restart_at(k, y);
         self.episode = scenario;
@@ -781,8 +783,8 @@ impl FormationEnv {
             cmd.nu = [f64::NAN; 3];
             cmd.u = [f64::NAN; 6];
         }
-        // The plant applies the command within its [actuators] limits.
-        self.sim.saturate(&mut cmd);
+        // The plant applies the command within its [actuators] limits, and its [faults].
+        self.sim.actuate(&mut cmd);
         self.sim.advance(&cmd);
         let s = self.state();
         let rf = Reference::at(s.t, &self.rp);

@@ -41,7 +41,7 @@ pub struct Policies {
 
 /// The real controller with both policies loaded and activated, as the flight software does.
 pub fn controller_with(scenario: &Scenario, p: &Policies) -> Result<Controller, String> {
-    let mut ctl = Controller::new(scenario.controller_config());
+    let mut ctl = scenario.controller();
     let mut t = TetherMlp::boxed();
     t.load_bytes(&p.tether)
         .map_err(|e| format!("tether policy: {e}"))?;
@@ -130,7 +130,7 @@ pub fn run_logged(
 ) -> Result<(Report, Series), String> {
     let core = match policies {
         Some(p) => controller_with(scenario, p)?,
-        None => Controller::new(scenario.controller_config()),
+        None => scenario.controller(),
     };
     if fixed.is_some() && core.satellite_policy().is_some() {
         return Err(

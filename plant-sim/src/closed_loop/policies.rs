@@ -322,7 +322,7 @@ impl PolicyPlan {
         &self,
         scenario: &Scenario,
     ) -> Result<InProcessController, PolicyError> {
-        let mut core = Controller::new(scenario.controller_config());
+        let mut core = scenario.controller();
         self.activate(&mut core)?;
         Ok(InProcessController::new(core, self.fixed_gain))
     }

@@ -159,6 +159,69 @@ pub struct Report {
     /// otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimation: Option<Estimation>,
+    /// The scenario's `[faults]` fault, when it has one (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<FaultRecord>,
+    /// When the controller's fault detector took a level's learned term off (the first
+    /// command with `TETHER_FAULT_DETECTED` / `SATELLITE_FAULT_DETECTED`); absent when it never
+    /// did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault_detection: Option<FaultDetection>,
+}
+
+/// The injected fault, as the report names it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultRecord {
+    /// `[faults] kind`.
+    pub kind: String,
+    /// The level it strikes: "satellite" or "tether".
+    pub level: String,
+    /// The thrust axis, reel or tether.
+    pub axis: usize,
+    /// From when [s].
+    pub time: f64,
+    /// In words.
+    pub description: String,
+}
+
+/// When each level's fault was detected [s] (`None`: not on that level).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FaultDetection {
+    pub tether_at: Option<f64>,
+    pub satellite_at: Option<f64>,
+}
+
+impl Report {
+    /// When the detector found the fault's own level failing [s], if it did at or after the
+    /// fault's time (a detection before it, or on the other level, is a false alarm).
+    pub fn fault_detected_at(&self) -> Option<f64> {
+        let f = self.fault.as_ref()?;
+        let d = self.fault_detection.as_ref()?;
+        let at = if f.level == "tether" {
+            d.tether_at
+        } else {
+            d.satellite_at
+        }?;
+        (at >= f.time - 1e-9).then_some(at)
+    }
+
+    /// Whether the detector fired where no fault was active: with no fault, or before the
+    /// fault's time, or on the level the fault does not strike.
+    pub fn false_alarm(&self) -> bool {
+        let Some(d) = self.fault_detection.as_ref() else {
+            return false;
+        };
+        let Some(f) = self.fault.as_ref() else {
+            return true;
+        };
+        let early = |at: Option<f64>| at.is_some_and(|t| t < f.time - 1e-9);
+        let (own, other) = if f.level == "tether" {
+            (d.tether_at, d.satellite_at)
+        } else {
+            (d.satellite_at, d.tether_at)
+        };
+        early(own) || other.is_some_and(|t| t < f.time - 1e-9)
+    }
 }
 
 impl Band {
@@ -213,9 +276,22 @@ impl ReportBuilder {
                 peak_tether_error_norm: 0.0,
                 peak_position_error_norm: 0.0,
                 estimation: None,
+                fault: None,
+                fault_detection: None,
             },
             estimation: None,
         }
+    }
+
+    /// Names the scenario's fault in the report.
+    pub fn with_fault(&mut self, fault: &crate::plant::faults::Fault) {
+        self.r.fault = Some(FaultRecord {
+            kind: fault.kind.name().to_string(),
+            level: fault.kind.level().to_string(),
+            axis: fault.kind.axis(),
+            time: fault.time,
+            description: fault.describe(),
+        });
     }
 
     /// Adds the navigation filter's estimation error to the report.
@@ -269,6 +345,24 @@ impl ReportBuilder {
             }
         }
         r.samples += 1;
+        let detected = |bit: u32| c.flags & bit != 0;
+        for (bit, tether) in [
+            (msgs::command_flags::TETHER_FAULT_DETECTED, true),
+            (msgs::command_flags::SATELLITE_FAULT_DETECTED, false),
+        ] {
+            if detected(bit) {
+                let d = r.fault_detection.get_or_insert(FaultDetection {
+                    tether_at: None,
+                    satellite_at: None,
+                });
+                let slot = if tether {
+                    &mut d.tether_at
+                } else {
+                    &mut d.satellite_at
+                };
+                slot.get_or_insert(s.t);
+            }
+        }
         if let (Some((sums, steps)), Some(est)) = (self.estimation.as_mut(), row.estimate) {
             if est.iter().all(|v| v.is_finite()) {
                 *steps += 1;

@@ -2,7 +2,7 @@
 //! recorder of its trace and report.
 use std::io::Write;
 
-use controller::{Controller, Reference};
+use controller::Reference;
 use msgs::{Command, State};
 
 use crate::closed_loop::control::ControlStep;
@@ -37,6 +37,9 @@ impl<W: Write> Recorder<W> {
         let mut report = ReportBuilder::new(scenario.settle_time, scenario.dt);
         if estimated {
             report.with_estimation();
+        }
+        if let Some(f) = &scenario.faults {
+            report.with_fault(f);
         }
         Ok(Recorder {
             trace: trace
@@ -204,7 +207,8 @@ pub fn run_in_process_observed<W: Write, C: ControlStep + ?Sized>(
     mut observe: impl FnMut(&StepView<'_>),
 ) -> Result<(), RunError> {
     let mut sim = scenario.simulation();
-    let mut sensors = Sensors::new(scenario.sensors);
+    let mut sensors =
+        Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
     let mut command = Command::ZERO;
     loop {
         let state = sim.state();
@@ -216,7 +220,7 @@ pub fn run_in_process_observed<W: Write, C: ControlStep + ?Sized>(
                 source,
             })?;
         let mut applied = command;
-        let clipped = sim.saturate(&mut applied);
+        let clipped = sim.actuate(&mut applied);
         recorder.record_applied(&sim, &state, &seen, &applied, clipped)?;
         observe(&StepView {
             truth: &state,
@@ -260,7 +264,7 @@ pub fn simulate_logged<W: Write, C: ControlStep + ?Sized>(
 
 /// Runs a scenario in-process with its own controller and returns the report (no trace).
 pub fn report_of(scenario: &Scenario) -> Result<Report, RunError> {
-    let mut c = Controller::new(scenario.controller_config());
+    let mut c = scenario.controller();
     let mut rec = Recorder::<std::io::Sink>::new(scenario, None, 1)?;
     run_in_process(scenario, &mut c, &mut rec)?;
     Ok(rec.finish()?.0)

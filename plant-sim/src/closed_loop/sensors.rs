@@ -10,6 +10,8 @@ use rand::RngCore;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::plant::faults::Fault;
+
 /// The `[sensors]` table: standard deviations of the noise on what the controller sees.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SensorNoise {
@@ -50,6 +52,16 @@ const WORDS_PER_STEP: u128 = 16;
 pub struct Sensors {
     noise: SensorNoise,
     streams: [ChaCha8Rng; 4],
+    /// A frozen length sensor, when the scenario has one.
+    frozen: Option<Frozen>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Frozen {
+    tether: usize,
+    from_step: u64,
+    /// The length it reads from `from_step` on, once read.
+    held: Option<f64>,
 }
 
 impl Sensors {
@@ -62,11 +74,42 @@ impl Sensors {
         Sensors {
             noise,
             streams: [stream(0), stream(1), stream(2), stream(3)],
+            frozen: None,
         }
+    }
+
+    /// The same sensors with the scenario's `[faults]` sensor fault, if it is one: from the
+    /// fault's first step (control period `dt`) on, that tether's length reads what it read
+    /// at that step (noise included) for ever.
+    pub fn with_fault(mut self, fault: Option<&Fault>, dt: f64) -> Sensors {
+        self.frozen = fault.and_then(|f| {
+            f.frozen_tether().map(|tether| Frozen {
+                tether,
+                from_step: f.first_step(dt),
+                held: None,
+            })
+        });
+        self
     }
 
     /// The state the controller sees at `truth.step`; `truth` itself when the noise is off.
     pub fn observe(&mut self, truth: &State) -> State {
+        let mut seen = self.noisy(truth);
+        if let Some(f) = self.frozen.as_mut() {
+            let i = layout::LENGTH + f.tether;
+            if truth.step >= f.from_step {
+                // The first reading at or after the fault's step is the one it keeps (a
+                // state observed again before it, e.g. republished, reads the same).
+                match f.held {
+                    Some(v) => seen.y[i] = v,
+                    None => f.held = Some(seen.y[i]),
+                }
+            }
+        }
+        seen
+    }
+
+    fn noisy(&mut self, truth: &State) -> State {
         let mut seen = *truth;
         if self.noise.is_off() {
             return seen;

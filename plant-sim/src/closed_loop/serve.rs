@@ -293,7 +293,8 @@ fn lockstep<W: Write, T: Write>(
     const REPUBLISH_NS: u64 = 100_000_000;
     let timeout_ns = (scenario.sil.lockstep_timeout * 1e9) as u64;
     let mut sim = scenario.simulation();
-    let mut sensors = Sensors::new(scenario.sensors);
+    let mut sensors =
+        Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
     let paced_from = monotonic_ns();
     loop {
         let truth = sim.state();
@@ -350,7 +351,7 @@ fn lockstep<W: Write, T: Write>(
         }
         stats.commands += 1;
         let mut applied = command;
-        let clipped = sim.saturate(&mut applied);
+        let clipped = sim.actuate(&mut applied);
         let stamps = Stamps {
             plant_received_ns: Some(received),
             wall_time_ns: wall_ns(),
@@ -385,7 +386,8 @@ fn realtime<W: Write, T: Write>(
     let period = (scenario.dt * 1e9).round() as u64;
     let sil = scenario.sil;
     let mut sim = scenario.simulation();
-    let mut sensors = Sensors::new(scenario.sensors);
+    let mut sensors =
+        Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
     let start = monotonic_ns() + period;
     let mut last = Command::ZERO;
     let mut silent: u64 = 0;
@@ -471,7 +473,7 @@ fn realtime<W: Write, T: Write>(
             }
         };
         let mut saturated = command;
-        let clipped = sim.saturate(&mut saturated);
+        let clipped = sim.actuate(&mut saturated);
         let stamps = Stamps {
             plant_received_ns: answer.as_ref().map(|(_, r)| *r),
             wall_time_ns: wall_ns(),

@@ -40,6 +40,10 @@ pub struct Plant {
     pub ea: f64,
     /// Reel time constant Tm [s].
     pub tm: f64,
+    /// Each reel motor's torque constant as a fraction of the nominal km (1 when healthy; a
+    /// `[faults] kind = "reel_torque"` lowers one): Eq. (6)'s right-hand side of reel j
+    /// scales by it, since 1/Tm and Dr/(Tm ke) are both proportional to km.
+    pub torque_scale: [f64; 3],
 }
 
 /// The ZOH inputs of one period: reel voltages [V] and thrust accelerations [m/s^2].
@@ -57,6 +61,7 @@ impl Plant {
             n: params.orbital_rate(),
             ea: params.ea(),
             tm: params.motor_time_constant(),
+            torque_scale: [1.0; 3],
         }
     }
 
@@ -161,7 +166,8 @@ impl Plant {
             let l = y[layout::LENGTH + j];
             let ldot = y[layout::REEL_SPEED + j];
             dy[layout::LENGTH + j] = ldot;
-            dy[layout::REEL_SPEED + j] = self.reel_motor_accel(l, ldot, input.nu[j]);
+            dy[layout::REEL_SPEED + j] =
+                self.torque_scale[j] * self.reel_motor_accel(l, ldot, input.nu[j]);
         }
         dy
     }

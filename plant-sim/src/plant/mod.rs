@@ -7,6 +7,7 @@
 
 pub mod actuators;
 pub mod dynamics;
+pub mod faults;
 pub mod integrate;
 pub mod params;
 pub mod simulation;

@@ -3,6 +3,7 @@ use msgs::{Command, State, STATE_DIM};
 
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Input, Plant};
+use crate::plant::faults::Fault;
 use crate::plant::integrate::rk4_step;
 
 /// What the plant of one run is made of: the dynamics, where they start, how a control period
@@ -21,6 +22,8 @@ pub struct PlantSetup {
     pub steps: u64,
     /// Saturation applied to every command.
     pub actuators: ActuatorLimits,
+    /// A fault from a time on (`[faults]`), applied to the command and the plant.
+    pub fault: Option<Fault>,
 }
 
 impl PlantSetup {
@@ -99,8 +102,27 @@ impl Simulation {
         self.setup.actuators.saturate(command)
     }
 
-    /// Integrates over [t_k, t_k + dt) holding `command` (already saturated, [`Self::saturate`]),
-    /// then k += 1.
+    /// What the actuators deliver over [t_k, t_k + dt) for `command`: clipped to the actuator
+    /// limits ([`Self::saturate`]), then changed by an active thruster fault; a reel fault takes
+    /// effect in the plant from its time on. Returns whether the limits clipped a component (a
+    /// fault's change is not a clip).
+    pub fn actuate(&mut self, command: &mut Command) -> bool {
+        let clipped = self.saturate(command);
+        if let Some(f) = self.setup.fault {
+            let t = self.setup.time_of(self.k);
+            f.apply_to_command(t, command);
+            self.setup.plant.torque_scale = f.torque_scale(t);
+        }
+        clipped
+    }
+
+    /// The run's fault, if any.
+    pub fn fault(&self) -> Option<&Fault> {
+        self.setup.fault.as_ref()
+    }
+
+    /// Integrates over [t_k, t_k + dt) holding `command` (as the actuators deliver it,
+    /// [`Self::actuate`]), then k += 1.
     pub fn advance(&mut self, command: &Command) {
         let input = Input {
             nu: command.nu,

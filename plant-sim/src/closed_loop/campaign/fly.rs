@@ -4,7 +4,6 @@ use std::io::Write;
 
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
-use controller::Controller;
 use serde_json::{Map, Value};
 
 use crate::closed_loop::control::InProcessController;
@@ -65,7 +64,7 @@ pub fn load_policies(arm: &Arm) -> Result<Vec<AnyPolicy>, String> {
 /// The controller `arm` flies on `scenario`: the control core with the arm's policies, and
 /// its fixed gain.
 pub fn controller_for(arm: &Arm, scenario: &Scenario) -> InProcessController {
-    let mut c = Controller::new(scenario.controller_config());
+    let mut c = scenario.controller();
     for p in load_policies(arm).expect("loaded once when the spec was checked") {
         c.activate(p);
     }

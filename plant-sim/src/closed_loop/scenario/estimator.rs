@@ -82,8 +82,9 @@ fn noise(group: &str, v: &Option<Value>, sensors: f64, unit: &str) -> Result<f64
     }
 }
 
-/// The filter the scenario flies: `None` unless `[estimator] enabled = true`. Every key is
-/// checked whether or not the filter is on.
+/// The filter's settings (its nominal model, which the fault detector takes too) and the filter
+/// the scenario flies: `None` unless `[estimator] enabled = true`. Every key is checked whether
+/// or not the filter is on.
 pub(super) fn estimator(
     raw: &RawEstimator,
     dt: f64,
@@ -91,7 +92,7 @@ pub(super) fn estimator(
     switches: &Switches,
     sensors: &SensorNoise,
     actuators: &ActuatorLimits,
-) -> Result<Option<EstimatorConfig>, ScenarioError> {
+) -> Result<(EstimatorSettings, Option<EstimatorConfig>), ScenarioError> {
     let m = &raw.model;
     let nominal = |name: &str, v: Option<f64>, dflt: f64, unit: &str| match v {
         Some(v) => finite_positive(&format!("estimator.model.{name}"), v, unit),
@@ -193,7 +194,7 @@ pub(super) fn estimator(
         )?,
     };
     if !raw.enabled.unwrap_or(false) {
-        return Ok(None);
+        return Ok((settings, None));
     }
     let config = EstimatorConfig::new(settings).map_err(|e| {
         invalid(
@@ -202,5 +203,5 @@ pub(super) fn estimator(
             &format!("does not make a filter: {e}"),
         )
     })?;
-    Ok(Some(config))
+    Ok((settings, Some(config)))
 }

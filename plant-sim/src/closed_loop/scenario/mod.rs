@@ -13,8 +13,10 @@ use crate::closed_loop::control::FixedGain;
 use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Plant, Switches};
+use crate::plant::faults::Fault;
 use crate::plant::params::Params;
 use crate::plant::simulation::{PlantSetup, Simulation};
+use controller::core::faults::FaultDetectorConfig;
 
 mod error;
 pub mod estimator;
@@ -61,6 +63,11 @@ pub struct Scenario {
     pub actuators: ActuatorLimits,
     /// The control core's navigation filter (`[estimator]`); off (`None`) by default.
     pub estimator: Option<EstimatorConfig>,
+    /// An actuator or sensor fault from a time on (`[faults]`); none by default.
+    pub faults: Option<Fault>,
+    /// The control core's fault detector (`[fault_detection]`), on by default, with the
+    /// nominal model the navigation filter would take (`None`: off).
+    pub fault_detection: Option<FaultDetectorConfig>,
 }
 
 /// Where one slot's start policy comes from (`[policies] tether = ..`, `satellite = ..`).
@@ -384,8 +391,14 @@ impl Scenario {
         }
         let sensors = sensor_noise(&raw.sensors)?;
         let actuators = actuator_limits(&raw.actuators)?;
-        let estimator =
+        let (nominal, estimator) =
             estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
+        let faults = fault(&raw.faults, duration, &actuators)?;
+        let fault_detection = raw
+            .fault_detection
+            .enabled
+            .unwrap_or(true)
+            .then(|| FaultDetectorConfig::from_model(&nominal));
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,
@@ -404,6 +417,8 @@ impl Scenario {
             sensors,
             actuators,
             estimator,
+            faults,
+            fault_detection,
         })
     }
 
@@ -422,6 +437,7 @@ impl Scenario {
             substeps: self.substeps,
             steps: self.steps,
             actuators: self.actuators,
+            fault: self.faults,
         }
     }
 
@@ -447,6 +463,14 @@ impl Scenario {
             reference: self.reference_params(),
             estimator: self.estimator,
         }
+    }
+
+    /// The control core this scenario flies (PD only until policies are activated): its
+    /// configuration and its fault detector.
+    pub fn controller(&self) -> controller::Controller {
+        let mut c = controller::Controller::new(self.controller_config());
+        c.set_fault_detector(self.fault_detection);
+        c
     }
 
     /// The same scenario cut or stretched to `duration` seconds (sil's `--duration`), checked
@@ -815,6 +839,98 @@ mod tests {
         assert!(msg.contains("unknown field `omega0`"), "{msg}");
         let msg = refuse("[estimator]\nenabled = \"yes\"");
         assert!(msg.contains("invalid type: string \"yes\""), "{msg}");
+    }
+
+    #[test]
+    fn each_fault_kind_is_read_and_a_wrong_fault_is_refused_by_name() {
+        use crate::plant::faults::FaultKind;
+        let s = Scenario::default();
+        assert_eq!(s.faults, None);
+        assert!(s.fault_detection.is_some(), "the detector is on by default");
+        let fault = |text: &str| {
+            Scenario::from_toml_str(
+                &format!("[actuators]\nmax_thrust = 1.0\n[faults]\n{text}"),
+                "t",
+            )
+            .unwrap()
+            .faults
+            .unwrap()
+        };
+        let f = fault("kind = \"thruster_stuck\"\naxis = 5\ntime = 40.0\nvalue = -0.5\n");
+        assert_eq!(
+            f.kind,
+            FaultKind::ThrusterStuck {
+                axis: 5,
+                value: -0.5
+            }
+        );
+        assert_eq!(f.time, 40.0);
+        let f = fault("kind = \"thruster_lost\"\naxis = 0\ntime = 0.0\n");
+        assert_eq!(f.kind, FaultKind::ThrusterLost { axis: 0 });
+        let f = fault("kind = \"reel_torque\"\naxis = 2\ntime = 10.0\nfraction = 0.4\n");
+        assert_eq!(
+            f.kind,
+            FaultKind::ReelTorque {
+                reel: 2,
+                fraction: 0.4
+            }
+        );
+        let f = fault("kind = \"length_sensor_freeze\"\naxis = 1\ntime = 99.99\n");
+        assert_eq!(f.kind, FaultKind::LengthSensorFrozen { tether: 1 });
+        assert_eq!(
+            Scenario::from_toml_str("[faults]\nkind = \"none\"\n", "t")
+                .unwrap()
+                .faults,
+            None
+        );
+        assert!(
+            Scenario::from_toml_str("[fault_detection]\nenabled = false\n", "t")
+                .unwrap()
+                .fault_detection
+                .is_none()
+        );
+        assert_eq!(
+            refuse("[faults]\nkind = \"thruster_jammed\"\naxis = 0\ntime = 1.0\n"),
+            "scenario key `faults.kind` = \"thruster_jammed\" is not allowed: must be \"none\" \
+             or one of \"thruster_stuck\", \"thruster_lost\", \"reel_torque\", \
+             \"length_sensor_freeze\""
+        );
+        assert_eq!(
+            refuse("[faults]\nkind = \"thruster_lost\"\naxis = 6\ntime = 1.0\n"),
+            "scenario key `faults.axis` = 6 is not allowed: is out of range for kind \
+             \"thruster_lost\": a thrust axis 0..5: ux1, uy1, ux2, uy2, ux3, uy3"
+        );
+        assert_eq!(
+            refuse("[faults]\nkind = \"reel_torque\"\naxis = 3\ntime = 1.0\nfraction = 0.5\n"),
+            "scenario key `faults.axis` = 3 is not allowed: is out of range for kind \
+             \"reel_torque\": a reel or tether 0..2: l12, l23, l13"
+        );
+        assert_eq!(
+            refuse("[faults]\nkind = \"reel_torque\"\naxis = 0\ntime = 1.0\nfraction = 1.0\n"),
+            "scenario key `faults.fraction` = 1 is not allowed: must be within [0, 1): the share \
+             of the torque constant lost"
+        );
+        assert!(refuse(
+            "[faults]\nkind = \"reel_torque\"\naxis = 0\ntime = 1.0\nfraction = -0.1\n"
+        )
+        .contains("must be within [0, 1)"));
+        assert_eq!(
+            refuse("duration = 20.0\n[faults]\nkind = \"length_sensor_freeze\"\naxis = 0\ntime = 20.0\n"),
+            "scenario key `faults.time` = 20 is not allowed: must be within [0, duration = 20) \
+             [s]: a fault past the run never happens"
+        );
+        assert!(refuse("[faults]\nkind = \"thruster_lost\"\naxis = 0\n")
+            .contains("`faults.time` = (missing)"));
+        assert_eq!(
+            refuse("[faults]\nkind = \"thruster_lost\"\naxis = 0\ntime = 1.0\nvalue = 0.3\n"),
+            "scenario key `faults.value` = (set) is not allowed: applies to kind \
+             \"thruster_stuck\" only, not \"thruster_lost\""
+        );
+        assert!(refuse("[actuators]\nmax_thrust = 1.0\n[faults]\nkind = \"thruster_stuck\"\naxis = 0\ntime = 1.0\nvalue = 1.5\n")
+            .contains("within the thrust limit +-1"));
+        assert!(refuse("[faults]\naxis = 0\n").contains("needs faults.kind"));
+        assert!(refuse("[faults]\nkind = \"thruster_lost\"\nthruster = 0\n")
+            .contains("unknown field `thruster`"));
     }
 
     #[test]

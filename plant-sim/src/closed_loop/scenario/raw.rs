@@ -35,6 +35,26 @@ pub(super) struct RawScenario {
     pub(super) actuators: RawActuators,
     #[serde(default)]
     pub(super) estimator: super::estimator::RawEstimator,
+    #[serde(default)]
+    pub(super) faults: RawFaults,
+    #[serde(default)]
+    pub(super) fault_detection: RawFaultDetection,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFaults {
+    pub(super) kind: Option<String>,
+    pub(super) axis: Option<i64>,
+    pub(super) time: Option<f64>,
+    pub(super) value: Option<f64>,
+    pub(super) fraction: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFaultDetection {
+    pub(super) enabled: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]

@@ -2,11 +2,12 @@
 //! key, the value and what is allowed.
 use std::fmt;
 
-use super::raw::{RawActuators, RawPass, RawSensors, RawSil};
+use super::raw::{RawActuators, RawFaults, RawPass, RawSensors, RawSil};
 use super::{PassCriteria, SafeCommand, SilSettings};
 use crate::closed_loop::scenario::ScenarioError;
 use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
+use crate::plant::faults::{Fault, FaultKind, KIND_NAMES};
 
 pub(super) fn invalid(key: &str, value: impl fmt::Display, allowed: &str) -> ScenarioError {
     ScenarioError::Invalid {
@@ -194,4 +195,156 @@ pub(super) fn actuator_limits(raw: &RawActuators) -> Result<ActuatorLimits, Scen
             .map(|v| finite_positive("actuators.max_voltage", v, "V"))
             .transpose()?,
     })
+}
+
+/// The `[faults]` table: no fault without it (or with `kind = "none"`); otherwise one fault of
+/// a known kind, on an axis that exists, from a time within the run, with the value its kind
+/// needs and no key another kind takes.
+pub(super) fn fault(
+    raw: &RawFaults,
+    duration: f64,
+    actuators: &ActuatorLimits,
+) -> Result<Option<Fault>, ScenarioError> {
+    let kinds = || {
+        format!(
+            "must be \"none\" or one of {}",
+            KIND_NAMES
+                .iter()
+                .map(|k| format!("\"{k}\""))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    let kind = match raw.kind.as_deref() {
+        None | Some("none") => {
+            let given = [
+                ("faults.axis", raw.axis.is_some()),
+                ("faults.time", raw.time.is_some()),
+                ("faults.value", raw.value.is_some()),
+                ("faults.fraction", raw.fraction.is_some()),
+            ];
+            if let Some((key, _)) = given.iter().find(|(_, g)| *g) {
+                return Err(invalid(
+                    key,
+                    "(set)",
+                    &format!("needs faults.kind: {}", kinds()),
+                ));
+            }
+            return Ok(None);
+        }
+        Some(k) => k,
+    };
+    if !KIND_NAMES.contains(&kind) {
+        return Err(invalid("faults.kind", format!("\"{kind}\""), &kinds()));
+    }
+    let thruster = kind.starts_with("thruster");
+    let (hi, names) = if thruster {
+        (5, "a thrust axis 0..5: ux1, uy1, ux2, uy2, ux3, uy3")
+    } else {
+        (2, "a reel or tether 0..2: l12, l23, l13")
+    };
+    let axis = match raw.axis {
+        None => {
+            return Err(invalid(
+                "faults.axis",
+                "(missing)",
+                &format!("is required: {names}"),
+            ))
+        }
+        Some(a) if (0..=hi).contains(&a) => a as usize,
+        Some(a) => {
+            return Err(invalid(
+                "faults.axis",
+                a,
+                &format!("is out of range for kind \"{kind}\": {names}"),
+            ))
+        }
+    };
+    let time = match raw.time {
+        None => {
+            return Err(invalid(
+                "faults.time",
+                "(missing)",
+                "is required: when the fault starts [s]",
+            ))
+        }
+        Some(t) if t.is_finite() && (0.0..duration).contains(&t) => t,
+        Some(t) => {
+            return Err(invalid(
+                "faults.time",
+                t,
+                &format!(
+                "must be within [0, duration = {duration}) [s]: a fault past the run never happens"
+            ),
+            ))
+        }
+    };
+    let unused = |key: &str, given: bool, owner: &str| -> Result<(), ScenarioError> {
+        if given {
+            Err(invalid(
+                key,
+                "(set)",
+                &format!("applies to kind \"{owner}\" only, not \"{kind}\""),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    if kind != "thruster_stuck" {
+        unused("faults.value", raw.value.is_some(), "thruster_stuck")?;
+    }
+    if kind != "reel_torque" {
+        unused("faults.fraction", raw.fraction.is_some(), "reel_torque")?;
+    }
+    let kind = match kind {
+        "thruster_stuck" => {
+            let limit = actuators.max_thrust.unwrap_or(f64::INFINITY);
+            let value = match raw.value {
+                Some(v) if v.is_finite() && v.abs() <= limit => v,
+                Some(v) => {
+                    return Err(invalid(
+                        "faults.value",
+                        v,
+                        &format!(
+                            "must be finite and within the thrust limit +-{limit} [m/s^2] \
+                             ([actuators] max_thrust)"
+                        ),
+                    ))
+                }
+                None => return Err(invalid(
+                    "faults.value",
+                    "(missing)",
+                    "is required with kind \"thruster_stuck\": the thrust it is stuck at [m/s^2]",
+                )),
+            };
+            FaultKind::ThrusterStuck { axis, value }
+        }
+        "thruster_lost" => FaultKind::ThrusterLost { axis },
+        "reel_torque" => {
+            let fraction = match raw.fraction {
+                Some(f) if f.is_finite() && (0.0..1.0).contains(&f) => f,
+                Some(f) => {
+                    return Err(invalid(
+                        "faults.fraction",
+                        f,
+                        "must be within [0, 1): the share of the torque constant lost",
+                    ))
+                }
+                None => {
+                    return Err(invalid(
+                        "faults.fraction",
+                        "(missing)",
+                        "is required with kind \"reel_torque\": the share of the torque \
+                         constant lost, in [0, 1)",
+                    ))
+                }
+            };
+            FaultKind::ReelTorque {
+                reel: axis,
+                fraction,
+            }
+        }
+        _ => FaultKind::LengthSensorFrozen { tether: axis },
+    };
+    Ok(Some(Fault { kind, time }))
 }

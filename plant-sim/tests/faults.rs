@@ -1,0 +1,229 @@
+//! Actuator and sensor faults (`[faults]`) and the control core's fault detector, as
+//! `plant-sim simulate` and campaigns fly them: each kind changes what the plant applies or
+//! measures from its time on; the detector trips on each kind in a short run, on the level
+//! the fault strikes, and not on a fault-free run; after a detection the learned term of that
+//! level is off (the trace's flags, and the command equals PD there).
+use controller::{Gains, Reference};
+use msgs::{command_flags, Command, State};
+use plant_sim::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
+use plant_sim::closed_loop::report::Report;
+use plant_sim::closed_loop::runner::{run_in_process_observed, Recorder};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::plant::faults::FaultKind;
+
+/// The shipped deployment cut to 30 s, with the sensors and the thrust limit of the dispersed
+/// campaign, the navigation filter on, and `faults`.
+fn scenario(faults: &str) -> Scenario {
+    let text = format!(
+        "duration = 30.0\n[sensors]\nposition_noise = 0.005\nvelocity_noise = 0.0005\nseed = 5\n\
+         [actuators]\nmax_thrust = 1.0\n[estimator]\nenabled = true\n{faults}"
+    );
+    Scenario::from_toml_str(&text, "faults-test").unwrap()
+}
+
+struct Run {
+    report: Report,
+    steps: Vec<(State, State, Command)>,
+}
+
+/// Flies `s` with the shipped policies (PD + SAC), keeping every step's truth, what the
+/// controller saw and the applied command.
+fn fly(s: &Scenario) -> Run {
+    let plan = plan_policies_in_process(&PolicyArgs::default(), s).unwrap();
+    assert!(
+        plan.tether.is_some() && plan.satellite.is_some(),
+        "the shipped policies fly"
+    );
+    let mut c = plan.in_process_controller(s).unwrap();
+    let mut rec = Recorder::<std::io::Sink>::new(s, None, 1).unwrap();
+    let mut steps = Vec::new();
+    run_in_process_observed(s, &mut c, &mut rec, |v| {
+        steps.push((*v.truth, *v.seen, *v.applied))
+    })
+    .unwrap();
+    let peaks = c.core.fault_detector().unwrap().peak_residuals();
+    eprintln!("{}: peak residuals {peaks:?}", s.name);
+    Run {
+        report: rec.finish().unwrap().0,
+        steps,
+    }
+}
+
+const STUCK: &str = "[faults]\nkind = \"thruster_stuck\"\naxis = 3\ntime = 12.0\nvalue = 0.4\n";
+const LOST: &str = "[faults]\nkind = \"thruster_lost\"\naxis = 0\ntime = 12.0\n";
+const REEL: &str = "[faults]\nkind = \"reel_torque\"\naxis = 1\ntime = 12.0\nfraction = 0.6\n";
+const FREEZE: &str = "[faults]\nkind = \"length_sensor_freeze\"\naxis = 2\ntime = 12.0\n";
+
+#[test]
+fn each_fault_kind_changes_what_the_plant_applies_or_measures_from_its_time_on() {
+    let healthy = fly(&scenario(""));
+    let k0 = 1200; // t = 12 s
+                   // Thrust axis 3 is 0.4 m/s^2 from its time on, and what it was commanded before.
+    let stuck = fly(&scenario(STUCK));
+    assert!(stuck.steps[..k0].iter().all(|(_, _, c)| c.u[3] != 0.4));
+    assert!(stuck.steps[k0..].iter().all(|(_, _, c)| c.u[3] == 0.4));
+    assert_eq!(
+        stuck.steps[..k0],
+        healthy.steps[..k0],
+        "nothing changes before"
+    );
+    let lost = fly(&scenario(LOST));
+    assert!(lost.steps[k0..].iter().all(|(_, _, c)| c.u[0] == 0.0));
+    assert!(lost.steps[..k0].iter().all(|(_, _, c)| c.u[0] != 0.0));
+    // The frozen sensor reads what it read at the fault's step; the truth moves on.
+    let frozen = fly(&scenario(FREEZE));
+    let held = frozen.steps[k0].1.y[14];
+    assert!(frozen.steps[k0..]
+        .iter()
+        .all(|(_, seen, _)| seen.y[14] == held));
+    let (truth_end, _, _) = frozen.steps.last().unwrap();
+    assert!(truth_end.y[14] > held + 10.0, "the tether deploys on");
+    // The weaker reel answers a voltage step at 0.4 of the healthy rate (Eq. 6 scaled).
+    let s = scenario(REEL);
+    let mut sim = s.simulation();
+    let f = *sim.fault().unwrap();
+    assert_eq!(
+        f.kind,
+        FaultKind::ReelTorque {
+            reel: 1,
+            fraction: 0.6
+        }
+    );
+    let mut c = Command::ZERO;
+    c.nu = [8.0; 3];
+    sim.restart_at(k0 as u64 - 1, s.initial);
+    sim.actuate(&mut c);
+    assert_eq!(
+        sim.plant().torque_scale,
+        [1.0; 3],
+        "healthy before its time"
+    );
+    sim.restart_at(k0 as u64, s.initial);
+    sim.actuate(&mut c);
+    assert_eq!(sim.plant().torque_scale, [1.0, 0.4, 1.0]);
+    let input = plant_sim::plant::dynamics::Input { nu: c.nu, u: c.u };
+    let dy = sim.plant().derivative(12.0, &s.initial, &input);
+    assert!((dy[16] / dy[15] - 0.4).abs() < 1e-12, "{}", dy[16] / dy[15]);
+    sim.advance(&c);
+    let rate = |j: usize| sim.y()[15 + j] - s.initial[15 + j];
+    assert!(
+        ((rate(1) / rate(0)) - 0.4).abs() < 0.03,
+        "{}",
+        rate(1) / rate(0)
+    );
+    assert_eq!(rate(0), rate(2));
+    assert_eq!(c.nu, [8.0; 3], "the command is not touched");
+}
+
+/// The step of the first command with `bit`, if any.
+fn first_flag(run: &Run, bit: u32) -> Option<usize> {
+    run.steps.iter().position(|(_, _, c)| c.flags & bit != 0)
+}
+
+#[test]
+fn the_detector_trips_on_each_kind_on_its_level_and_not_on_a_fault_free_run() {
+    let healthy = fly(&scenario(""));
+    assert_eq!(healthy.report.fault_detection, None, "no false alarm");
+    assert!(!healthy.report.false_alarm());
+    for (faults, level_bit, other_bit, within) in [
+        (
+            STUCK,
+            command_flags::SATELLITE_FAULT_DETECTED,
+            command_flags::TETHER_FAULT_DETECTED,
+            1.0,
+        ),
+        (
+            LOST,
+            command_flags::SATELLITE_FAULT_DETECTED,
+            command_flags::TETHER_FAULT_DETECTED,
+            5.0,
+        ),
+        (
+            REEL,
+            command_flags::TETHER_FAULT_DETECTED,
+            command_flags::SATELLITE_FAULT_DETECTED,
+            10.0,
+        ),
+        (
+            FREEZE,
+            command_flags::TETHER_FAULT_DETECTED,
+            command_flags::SATELLITE_FAULT_DETECTED,
+            1.0,
+        ),
+    ] {
+        let s = scenario(faults);
+        let run = fly(&s);
+        let kind = s.faults.unwrap().kind.name();
+        let at = first_flag(&run, level_bit)
+            .unwrap_or_else(|| panic!("{kind}: not detected ({:?})", run.report.fault_detection));
+        let t = at as f64 * 0.01;
+        eprintln!("{kind}: detected at {t} s");
+        assert!(
+            (12.0..12.0 + within).contains(&t),
+            "{kind}: detected at {t} s"
+        );
+        // Latched: every later command carries the flag.
+        assert!(run.steps[at..]
+            .iter()
+            .all(|(_, _, c)| c.flags & level_bit != 0));
+        assert_eq!(
+            first_flag(&run, other_bit),
+            None,
+            "{kind}: the other level is healthy"
+        );
+        assert_eq!(run.report.fault_detected_at(), Some(t));
+        assert!(!run.report.false_alarm());
+    }
+}
+
+#[test]
+fn after_a_detection_pd_alone_flies_the_faulty_level() {
+    let gains = Gains::default();
+    let rp = controller::ReferenceParams::default();
+    for (faults, tether) in [(LOST, false), (FREEZE, true)] {
+        let run = fly(&scenario(faults));
+        let bit = if tether {
+            command_flags::TETHER_FAULT_DETECTED
+        } else {
+            command_flags::SATELLITE_FAULT_DETECTED
+        };
+        let at = first_flag(&run, bit).unwrap();
+        let mut learned_before = false;
+        for (k, (truth, _, c)) in run.steps.iter().enumerate() {
+            // The law flies the filter's estimate, which the command carries.
+            let flown = State::new(truth.step, truth.t, *c.estimated().unwrap());
+            let r = Reference::at(truth.t, &rp);
+            let (pd, got): (Vec<f64>, Vec<f64>) = if tether {
+                (
+                    controller::core::pd::reel_voltage(&gains, &flown, &r).to_vec(),
+                    c.nu.to_vec(),
+                )
+            } else {
+                // Axis 0 is the lost one; the others are as commanded (within the limit).
+                let pd = controller::core::pd::thrust(&gains, &flown, &r);
+                (pd[1..].to_vec(), c.u[1..].to_vec())
+            };
+            // The plant clips the thrust at the 1 m/s^2 limit.
+            let limit = if tether { f64::INFINITY } else { 1.0 };
+            let same = pd
+                .iter()
+                .zip(&got)
+                .all(|(a, b)| (a.clamp(-limit, limit) - b).abs() < 1e-12);
+            if k >= at {
+                assert!(
+                    same,
+                    "step {k}: PD alone after the detection: {pd:?} vs {got:?}"
+                );
+                // The other level's policy still flies.
+                assert!(
+                    c.flags & command_flags::POLICY_ACTIVE != 0,
+                    "step {k}: flags {:#b}",
+                    c.flags
+                );
+            } else if !same {
+                learned_before = true;
+            }
+        }
+        assert!(learned_before, "the learned term flew before the detection");
+    }
+}
