@@ -227,3 +227,96 @@ fn after_a_detection_pd_alone_flies_the_faulty_level() {
         assert!(learned_before, "the learned term flew before the detection");
     }
 }
+
+/// A fault campaign of a few samples per kind on a short base: `summary.json` and report.md
+/// hold the per-kind figures, PD and PD + SAC side by side; each sample's fault is drawn in
+/// turn and recorded with its draws.
+#[test]
+fn a_small_fault_campaign_writes_the_figures_per_kind() {
+    use plant_sim::closed_loop::campaign::{run, spec::Spec, RunOptions, Shard};
+    let dir = std::env::temp_dir().join(format!("ttfs-fault-campaign-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("base.toml"),
+        "duration = 30.0\n[actuators]\nmax_thrust = 1.0\n",
+    )
+    .unwrap();
+    let policies = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../policies")
+        .canonicalize()
+        .unwrap();
+    std::fs::write(
+        dir.join("spec.toml"),
+        format!(
+            "scenario = \"base.toml\"\nsamples = 10\nseed = 3\n\
+             [faults]\nkinds = [\"none\", \"thruster_stuck\", \"thruster_lost\", \"reel_torque\", \
+             \"length_sensor_freeze\"]\ntime = {{ uniform = [10.0, 20.0] }}\n\
+             value = {{ uniform = [0.3, 0.8] }}\nfraction = {{ uniform = [0.5, 0.8] }}\n\
+             [dispersion]\n\"sensors.velocity_noise\" = {{ uniform = [0.0, 0.001] }}\n\
+             [arms]\npd = {{ pd_only = true, estimator = true }}\n\
+             pd_sac = {{ tether_policy = \"{0}/tether.policy\", satellite_policy = \
+             \"{0}/satellite.policy\", estimator = true }}\n",
+            policies.display()
+        ),
+    )
+    .unwrap();
+    let spec = Spec::load(&dir.join("spec.toml")).unwrap();
+    let s1 = spec.sample(1).unwrap();
+    let f = s1.scenario.faults.unwrap();
+    assert_eq!(f.kind.name(), "thruster_stuck");
+    assert!((10.0..=20.0).contains(&f.time));
+    let FaultKind::ThrusterStuck { value, .. } = f.kind else {
+        unreachable!()
+    };
+    assert!((0.3..=0.8).contains(&value.abs()));
+    assert_eq!(spec.sample(0).unwrap().scenario.faults, None);
+    assert_eq!(
+        spec.sample(8).unwrap().scenario.faults.unwrap().kind.name(),
+        "reel_torque"
+    );
+    let out = dir.join("out");
+    run(
+        &spec,
+        &RunOptions {
+            out: out.clone(),
+            shard: Shard::parse("0/1").unwrap(),
+            jobs: 2,
+            progress: false,
+        },
+    )
+    .unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let kinds = summary["faults"]["kinds"].as_object().unwrap();
+    assert_eq!(kinds.len(), 5, "{kinds:?}");
+    for (kind, k) in kinds {
+        assert_eq!(k["samples"], 2, "{kind}");
+        for arm in ["pd", "pd_sac"] {
+            let a = &k["arms"][arm];
+            if kind == "none" {
+                assert_eq!(a["detected"], 0, "{kind} {arm}");
+                assert!(a["detection_rate"].is_null());
+            } else {
+                // The thruster and sensor faults are found in every sample, by both arms.
+                if kind != "reel_torque" {
+                    assert_eq!(a["detected"], 2, "{kind} {arm}: {a}");
+                }
+                assert!(a["delay_max"].as_f64().is_none_or(|d| d < 10.0), "{a}");
+            }
+            assert_eq!(a["false_alarms"], 0, "{kind} {arm}");
+        }
+    }
+    assert_eq!(summary["faults"]["false_alarms"]["pd_sac"], 0);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Faults"), "{md}");
+    assert!(
+        md.contains("| thruster_lost | 2 | pd_sac | 2 (100.0 %) |"),
+        "{md}"
+    );
+    eprintln!(
+        "{}",
+        &md[md.find("## Faults").unwrap()..][..2000.min(md.len() - md.find("## Faults").unwrap())]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

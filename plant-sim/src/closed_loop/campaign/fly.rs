@@ -35,6 +35,20 @@ impl Outcome {
             Ok(Value::Object(m)) => m,
             _ => Map::new(),
         };
+        // The fault and the detections as two figures: when the fault's own level was found
+        // failing (null: never; absent: no fault), and whether the detector fired where no
+        // fault was active.
+        m.remove("fault");
+        m.remove("fault_detection");
+        if self.report.fault.is_some() {
+            m.insert(
+                "fault_detected_at".into(),
+                self.report
+                    .fault_detected_at()
+                    .map_or(Value::Null, Value::from),
+            );
+        }
+        m.insert("false_alarm".into(), Value::Bool(self.report.false_alarm()));
         m.insert("failed".into(), Value::Bool(!self.reasons.is_empty()));
         if !self.reasons.is_empty() {
             m.insert("reason".into(), Value::String(self.reasons.join("; ")));

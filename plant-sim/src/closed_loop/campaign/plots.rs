@@ -227,6 +227,7 @@ pub fn report(
             lines.len()
         )?;
     }
+    faults_section(&mut md, summary, &arms, lines.len())?;
     if arms.len() > 1 {
         writeln!(md, "\n## Paired comparison\n")?;
         writeln!(md, "| arms | figure | better | worse | worst ratio | at sample |\n|---|---|---|---|---|---|")?;
@@ -389,6 +390,61 @@ fn pareto_section(
         &points,
     )? {
         writeln!(md, "\n![Pareto](pareto.png)")?;
+    }
+    Ok(())
+}
+
+/// The fault detector's false alarms per arm and, when the samples fly faults, the figures per
+/// fault kind: PD and the other arms side by side.
+fn faults_section(
+    md: &mut String,
+    summary: &Value,
+    arms: &[String],
+    samples: usize,
+) -> std::fmt::Result {
+    let fs = &summary["faults"];
+    writeln!(
+        md,
+        "\nFault detector false alarms (a level found failing where no fault was active):"
+    )?;
+    for arm in arms {
+        writeln!(md, "- `{arm}`: {} of {samples}", fs["false_alarms"][arm])?;
+    }
+    let Some(kinds) = fs["kinds"].as_object().filter(|k| !k.is_empty()) else {
+        return Ok(());
+    };
+    writeln!(md, "\n## Faults\n")?;
+    writeln!(
+        md,
+        "Per fault kind: in how many samples the fault was detected on its level, the delay from \
+         the fault to the detection, the samples that crossed a termination limit (Eqs. 20-21), \
+         and those that crossed one where `{}` did not.\n",
+        arms[0]
+    )?;
+    writeln!(
+        md,
+        "| kind | samples | arm | detected | delay p50 [s] | delay max [s] | terminated | \
+         terminated where `{}` did not | false alarms |\n|---|---|---|---|---|---|---|---|---|",
+        arms[0]
+    )?;
+    for (kind, k) in kinds {
+        for arm in arms {
+            let a = &k["arms"][arm];
+            let rate = a["detection_rate"]
+                .as_f64()
+                .map_or("-".to_string(), |r| format!("{:.1} %", 100.0 * r));
+            writeln!(
+                md,
+                "| {kind} | {} | {arm} | {} ({rate}) | {} | {} | {} | {} | {} |",
+                k["samples"],
+                a["detected"],
+                f(&a["delay_p50"]),
+                f(&a["delay_max"]),
+                a["terminated"],
+                a["terminated_where_first_did_not"],
+                a["false_alarms"]
+            )?;
+        }
     }
     Ok(())
 }

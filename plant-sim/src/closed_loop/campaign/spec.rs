@@ -24,7 +24,167 @@ struct RawSpec {
     seed: i64,
     #[serde(default)]
     dispersion: BTreeMap<Spanned<String>, RawDist>,
+    faults: Option<RawFaultSpec>,
     arms: BTreeMap<Spanned<String>, Value>,
+}
+
+/// The spec's `[faults]` table: which kind each sample flies (in turn), and how its time, its
+/// stuck thrust and its torque drop are drawn.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFaultSpec {
+    kinds: Vec<String>,
+    time: RawDist,
+    value: Option<RawDist>,
+    fraction: Option<RawDist>,
+}
+
+/// How a campaign disperses faults: sample i flies `kinds[i mod kinds.len()]` ("none": no
+/// fault), on an axis drawn uniformly among that kind's, from a drawn time; a stuck thruster
+/// at a drawn magnitude of either sign, a reel whose torque constant drops by a drawn fraction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultSpec {
+    pub kinds: Vec<String>,
+    pub time: Dist,
+    /// |stuck thrust| [m/s^2] (needed with "thruster_stuck").
+    pub value: Option<Dist>,
+    /// Torque-constant drop (needed with "reel_torque").
+    pub fraction: Option<Dist>,
+}
+
+impl FaultSpec {
+    /// The scenario keys of sample `index`'s fault (none for a "none" sample), drawn from the
+    /// stream of (seed, index, "faults").
+    fn draw(&self, seed: u64, index: u64) -> Vec<(String, Value)> {
+        let kind = &self.kinds[(index % self.kinds.len() as u64) as usize];
+        if kind == "none" {
+            return Vec::new();
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, index, "faults"));
+        let axes: i64 = if kind.starts_with("thruster") { 6 } else { 3 };
+        let axis = ((unit(&mut rng) * axes as f64) as i64).min(axes - 1);
+        let time = self.time.draw(&mut rng);
+        let mut v = vec![
+            ("faults.kind".to_string(), Value::String(kind.clone())),
+            ("faults.axis".to_string(), Value::Integer(axis)),
+            ("faults.time".to_string(), time),
+        ];
+        match kind.as_str() {
+            "thruster_stuck" => {
+                let sign = if unit(&mut rng) < 0.5 { -1.0 } else { 1.0 };
+                let m = self.value.as_ref().map(|d| d.draw(&mut rng));
+                let m = m.and_then(|m| m.as_float()).unwrap_or(0.0);
+                v.push(("faults.value".into(), Value::Float(sign * m)));
+            }
+            "reel_torque" => {
+                if let Some(d) = &self.fraction {
+                    v.push(("faults.fraction".into(), d.draw(&mut rng)));
+                }
+            }
+            _ => {}
+        }
+        v
+    }
+
+    /// Checks the kinds and each distribution: every kind known, the ones a kind needs given,
+    /// and every probe of each (both ends of a uniform, ..) a fault the base scenario accepts.
+    fn check(
+        raw: RawFaultSpec,
+        base: &Table,
+        base_path: &Path,
+    ) -> Result<FaultSpec, CampaignError> {
+        use crate::plant::faults::KIND_NAMES;
+        if raw.kinds.is_empty() {
+            return Err(invalid("faults.kinds", "needs at least one kind"));
+        }
+        for k in &raw.kinds {
+            if k != "none" && !KIND_NAMES.contains(&k.as_str()) {
+                return Err(invalid(
+                    "faults.kinds",
+                    format!(
+                        "\"{k}\" is not a fault kind: use \"none\" or one of {}",
+                        KIND_NAMES.join(", ")
+                    ),
+                ));
+            }
+        }
+        let spec = FaultSpec {
+            time: dist_of("faults.time", raw.time)?,
+            value: raw.value.map(|d| dist_of("faults.value", d)).transpose()?,
+            fraction: raw
+                .fraction
+                .map(|d| dist_of("faults.fraction", d))
+                .transpose()?,
+            kinds: raw.kinds,
+        };
+        let has = |k: &str| spec.kinds.iter().any(|x| x == k);
+        for (kind, key, given) in [
+            ("thruster_stuck", "faults.value", spec.value.is_some()),
+            ("reel_torque", "faults.fraction", spec.fraction.is_some()),
+        ] {
+            if has(kind) != given {
+                return Err(invalid(
+                    key,
+                    if given {
+                        format!("is drawn for kind {kind} only, which faults.kinds does not name")
+                    } else {
+                        format!("is needed: faults.kinds names {kind}")
+                    },
+                ));
+            }
+        }
+        let probe = |key: &str, d: &Dist, fixed: &[(&str, Value)]| -> Result<(), CampaignError> {
+            for p in d.probes() {
+                let mut t = base.clone();
+                for (k, v) in fixed {
+                    set(&mut t, k, v.clone()).map_err(|e| invalid(key, e))?;
+                }
+                set(&mut t, key, p.clone()).map_err(|e| invalid(key, e))?;
+                let text = toml::to_string(&t).map_err(|e| invalid(key, e))?;
+                Scenario::from_toml_str_at(&text, base_path).map_err(|e| {
+                    invalid(
+                        key,
+                        format!("= {}: at {p} the scenario is refused: {e}", d.shown()),
+                    )
+                })?;
+            }
+            Ok(())
+        };
+        let kind = |k: &str| ("faults.kind", Value::String(k.into()));
+        let axis = ("faults.axis", Value::Integer(0));
+        let time0 = ("faults.time", Value::Float(0.0));
+        let first = spec.kinds.iter().find(|k| *k != "none");
+        if let Some(k) = first {
+            let mut fixed = vec![kind(k), axis.clone()];
+            if k == "thruster_stuck" {
+                fixed.push(("faults.value", Value::Float(0.0)));
+            }
+            if k == "reel_torque" {
+                fixed.push(("faults.fraction", Value::Float(0.0)));
+            }
+            probe("faults.time", &spec.time, &fixed)?;
+        }
+        if let Some(d) = &spec.value {
+            probe(
+                "faults.value",
+                d,
+                &[kind("thruster_stuck"), axis.clone(), time0.clone()],
+            )?;
+            let neg = match d {
+                Dist::Uniform(lo, hi) => Dist::Uniform(-hi, -lo),
+                other => other.clone(),
+            };
+            probe(
+                "faults.value",
+                &neg,
+                &[kind("thruster_stuck"), axis.clone(), time0.clone()],
+            )?;
+        }
+        if let Some(d) = &spec.fraction {
+            probe("faults.fraction", d, &[kind("reel_torque"), axis, time0])?;
+        }
+        Ok(spec)
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -130,6 +290,8 @@ pub struct Spec {
     pub seed: u64,
     /// The dispersed keys, in the spec's order.
     pub dispersion: Vec<(String, Dist)>,
+    /// How the samples' faults are drawn (`[faults]`), when the spec has them.
+    pub faults: Option<FaultSpec>,
     /// The arms, in the spec's order; the first is the one the others are compared against.
     pub arms: Vec<Arm>,
 }
@@ -239,6 +401,7 @@ struct RawDispersionSpec {
     seed: i64,
     #[serde(default)]
     dispersion: BTreeMap<Spanned<String>, RawDist>,
+    faults: Option<RawFaultSpec>,
     /// Read by `campaign run`, not here.
     #[serde(default, rename = "arms")]
     _arms: Option<Value>,
@@ -253,6 +416,7 @@ struct Checked {
     samples: u64,
     seed: u64,
     dispersion: Vec<(String, Dist)>,
+    faults: Option<FaultSpec>,
 }
 
 fn read_spec(path: &Path) -> Result<String, CampaignError> {
@@ -269,6 +433,38 @@ fn parse_error(path: &Path) -> impl FnOnce(toml::de::Error) -> CampaignError + '
     }
 }
 
+/// A distribution as the spec writes it, checked; `k` names it in messages.
+fn dist_of(k: &str, d: RawDist) -> Result<Dist, CampaignError> {
+    Ok(match (d.uniform, d.normal, d.choice) {
+        (Some([lo, hi]), None, None) => {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(invalid(
+                    k,
+                    format!("uniform = [{lo}, {hi}]: needs finite bounds with lo <= hi"),
+                ));
+            }
+            Dist::Uniform(lo, hi)
+        }
+        (None, Some([m, s]), None) => {
+            if !(m.is_finite() && s.is_finite() && s >= 0.0) {
+                return Err(invalid(
+                        k,
+                        format!("normal = [{m}, {s}]: needs a finite mean and a finite standard deviation >= 0"),
+                    ));
+            }
+            Dist::Normal(m, s)
+        }
+        (None, None, Some(v)) if !v.is_empty() => Dist::Choice(v),
+        _ => {
+            return Err(invalid(
+                k,
+                "needs exactly one of { uniform = [lo, hi] }, { normal = [mean, sd] }, \
+                     { choice = [v, ..] } (non-empty)",
+            ))
+        }
+    })
+}
+
 /// Reads the base scenario and checks the sample count, the seed and each distribution
 /// against its key's valid range.
 fn check(
@@ -277,6 +473,7 @@ fn check(
     samples: i64,
     seed: i64,
     raw_dispersion: BTreeMap<Spanned<String>, RawDist>,
+    raw_faults: Option<RawFaultSpec>,
 ) -> Result<Checked, CampaignError> {
     let dir = path.parent().unwrap_or(Path::new(""));
     let base_path = dir.join(scenario);
@@ -310,38 +507,12 @@ fn check(
     let mut dispersion = Vec::new();
     for (key, d) in by_span(raw_dispersion) {
         let k = format!("dispersion.\"{key}\"");
-        let dist = match (d.uniform, d.normal, d.choice) {
-            (Some([lo, hi]), None, None) => {
-                if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                    return Err(invalid(
-                        &k,
-                        format!("uniform = [{lo}, {hi}]: needs finite bounds with lo <= hi"),
-                    ));
-                }
-                Dist::Uniform(lo, hi)
-            }
-            (None, Some([m, s]), None) => {
-                if !(m.is_finite() && s.is_finite() && s >= 0.0) {
-                    return Err(invalid(
-                            &k,
-                            format!("normal = [{m}, {s}]: needs a finite mean and a finite standard deviation >= 0"),
-                        ));
-                }
-                Dist::Normal(m, s)
-            }
-            (None, None, Some(v)) if !v.is_empty() => Dist::Choice(v),
-            _ => {
-                return Err(invalid(
-                    &k,
-                    "needs exactly one of { uniform = [lo, hi] }, { normal = [mean, sd] }, \
-                         { choice = [v, ..] } (non-empty)",
-                ))
-            }
-        };
-        if key.starts_with("policies.") || key == "name" {
+        let dist = dist_of(&k, d)?;
+        if key.starts_with("policies.") || key == "name" || key.starts_with("faults.") {
             return Err(invalid(
                 &k,
-                "cannot be dispersed: the arms say what flies, and the name is the sample's",
+                "cannot be dispersed: the arms say what flies, the name is the sample's, and the \
+                 spec's [faults] table draws the faults",
             ));
         }
         // Every probe value alone on the base must give a valid scenario.
@@ -365,6 +536,9 @@ fn check(
         }
         dispersion.push((key, dist));
     }
+    let faults = raw_faults
+        .map(|f| FaultSpec::check(f, &base, &base_path))
+        .transpose()?;
     Ok(Checked {
         base_path,
         base_text,
@@ -373,6 +547,7 @@ fn check(
         samples: samples as u64,
         seed: seed as u64,
         dispersion,
+        faults,
     })
 }
 
@@ -391,7 +566,15 @@ impl Spec {
             samples,
             seed,
             dispersion,
-        } = check(path, &raw.scenario, raw.samples, raw.seed, raw.dispersion)?;
+            faults,
+        } = check(
+            path,
+            &raw.scenario,
+            raw.samples,
+            raw.seed,
+            raw.dispersion,
+            raw.faults,
+        )?;
         let mut arms = Vec::new();
         for (name, v) in by_span(raw.arms) {
             let a = parse_arm(&name, &v)?;
@@ -507,6 +690,7 @@ impl Spec {
             samples,
             seed,
             dispersion,
+            faults,
             arms,
         })
     }
@@ -517,7 +701,14 @@ impl Spec {
     pub fn load_dispersion(path: &Path) -> Result<Spec, CampaignError> {
         let text = read_spec(path)?;
         let raw: RawDispersionSpec = toml::from_str(&text).map_err(parse_error(path))?;
-        let c = check(path, &raw.scenario, raw.samples, raw.seed, raw.dispersion)?;
+        let c = check(
+            path,
+            &raw.scenario,
+            raw.samples,
+            raw.seed,
+            raw.dispersion,
+            raw.faults,
+        )?;
         let mut h = text.into_bytes();
         h.extend_from_slice(c.base_text.as_bytes());
         Ok(Spec {
@@ -529,6 +720,7 @@ impl Spec {
             samples: c.samples,
             seed: c.seed,
             dispersion: c.dispersion,
+            faults: c.faults,
             arms: Vec::new(),
         })
     }
@@ -561,6 +753,12 @@ impl Spec {
             };
             set(&mut table, key, value.clone()).map_err(|e| invalid(key, e))?;
             params.push((key.clone(), value));
+        }
+        if let Some(f) = &self.faults {
+            for (key, value) in f.draw(self.seed, index) {
+                set(&mut table, &key, value.clone()).map_err(|e| invalid(&key, e))?;
+                params.push((key, value));
+            }
         }
         // The flight computer knows only the nominal plant: where the spec disperses a `[plant]`
         // key that the navigation filter's model takes, the sample's filter keeps the base's

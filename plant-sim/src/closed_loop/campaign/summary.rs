@@ -28,7 +28,7 @@ pub fn lower_is_better(figure: &str) -> bool {
 pub fn figures(entry: &Value) -> Vec<(String, f64)> {
     let mut v = Vec::new();
     let Some(o) = entry.as_object() else { return v };
-    for (k, x) in o {
+    for (k, x) in o.iter().filter(|(k, _)| !k.starts_with("fault")) {
         match x {
             Value::Object(sub) => {
                 for (s, y) in sub {
@@ -408,7 +408,92 @@ pub fn summarize(meta: &Value, lines: &[Value]) -> Value {
         "pareto": pareto(lines, &arms),
         "worst": worst(lines, &arms, spec),
         "worst_figure": explained,
+        "faults": faults(lines, &arms),
     })
+}
+
+/// Eq. (20)-(21)'s termination limits, crossed by `arm` on line `l`.
+fn terminated(l: &Value, arm: &str) -> bool {
+    let e = &l["arms"][arm];
+    let over = |k: &str, limit: f64| e[k].as_f64().is_none_or(|v| v > limit);
+    over("peak_tether_error_norm", super::fly::TETHER_LIMIT)
+        || over("peak_position_error_norm", super::fly::SATELLITE_LIMIT)
+}
+
+/// The fault detector over the campaign: per arm the false alarms (a detection where no fault
+/// was active) over every sample; and per fault kind the samples and, per arm, in how many the
+/// fault was detected on its level, the median and largest delay from the fault to the
+/// detection, how many crossed a termination limit, and how many crossed one where the first
+/// arm did not.
+fn faults(lines: &[Value], arms: &[String]) -> Value {
+    let mut false_alarms = Map::new();
+    for arm in arms {
+        let n = lines
+            .iter()
+            .filter(|l| l["arms"][arm]["false_alarm"].as_bool() == Some(true))
+            .count();
+        false_alarms.insert(arm.clone(), json!(n));
+    }
+    let kind_of = |l: &Value| {
+        l["params"]["faults.kind"]
+            .as_str()
+            .unwrap_or("none")
+            .to_string()
+    };
+    let mut kinds: Vec<String> = Vec::new();
+    for l in lines {
+        let k = kind_of(l);
+        if !kinds.contains(&k) {
+            kinds.push(k);
+        }
+    }
+    let mut per_kind = Map::new();
+    if lines
+        .iter()
+        .any(|l| l["params"].get("faults.kind").is_some())
+    {
+        for kind in &kinds {
+            let of: Vec<&Value> = lines.iter().filter(|l| kind_of(l) == *kind).collect();
+            let mut by_arm = Map::new();
+            for arm in arms {
+                let mut delays: Vec<f64> = of
+                    .iter()
+                    .filter_map(|l| {
+                        let at = l["arms"][arm]["fault_detected_at"].as_f64()?;
+                        Some(at - l["params"]["faults.time"].as_f64()?)
+                    })
+                    .collect();
+                delays.sort_by(f64::total_cmp);
+                let term = of.iter().filter(|l| terminated(l, arm)).count();
+                let term_alone = of
+                    .iter()
+                    .filter(|l| terminated(l, arm) && !terminated(l, &arms[0]))
+                    .count();
+                let fa = of
+                    .iter()
+                    .filter(|l| l["arms"][arm]["false_alarm"].as_bool() == Some(true))
+                    .count();
+                by_arm.insert(
+                    arm.clone(),
+                    json!({
+                        "detected": delays.len(),
+                        "detection_rate": if of.is_empty() || kind == "none" {
+                            Value::Null
+                        } else {
+                            num(delays.len() as f64 / of.len() as f64)
+                        },
+                        "delay_p50": num(percentile(&delays, 0.5)),
+                        "delay_max": num(percentile(&delays, 1.0)),
+                        "terminated": term,
+                        "terminated_where_first_did_not": term_alone,
+                        "false_alarms": fa,
+                    }),
+                );
+            }
+            per_kind.insert(kind.clone(), json!({"samples": of.len(), "arms": by_arm}));
+        }
+    }
+    json!({"false_alarms": false_alarms, "kinds": per_kind})
 }
 
 #[cfg(test)]
