@@ -34,7 +34,7 @@ pub const TIME_CONSTANT: Real = 0.5;
 pub const THRUST_THRESHOLD: Real = 0.03;
 /// Reel residual threshold with noise-free reel speeds [m/s^2]: the three reels fly the same
 /// law on the same ramp, so a healthy reel's residual is zero to rounding.
-pub const REEL_THRESHOLD: Real = 0.002;
+pub const REEL_THRESHOLD: Real = 0.0005;
 /// What the reel threshold grows by per m/s of reel-speed noise (about six standard deviations
 /// of the low-passed residual that the noise gives) [m/s^2 per m/s].
 pub const REEL_NOISE_FACTOR: Real = 100.0;
@@ -42,6 +42,10 @@ pub const REEL_NOISE_FACTOR: Real = 100.0;
 pub const LENGTH_RATE_THRESHOLD: Real = 0.3;
 /// What the length-rate threshold grows by per m of length noise [m/s per m].
 pub const LENGTH_NOISE_FACTOR: Real = 100.0;
+/// What the thrust threshold grows by per m/s^2 of modelled tension acceleration (the largest
+/// over the satellites, low-passed): Eq. (2)'s EA and the mass are known to +-20 % and +-10 %
+/// in a dispersed campaign, and the median over the satellites can double what is left.
+pub const TENSION_UNCERTAINTY: Real = 0.5;
 /// Default persistence [s].
 pub const PERSISTENCE: Real = 0.2;
 /// Default time after the first state before a residual may trip [s]: the start-up of the
@@ -51,6 +55,9 @@ pub const ARM_AFTER: Real = 2.0;
 /// The detector's nominal model and thresholds, fixed before the first step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FaultDetectorConfig {
+    /// The nominal model it was built from ([`FaultDetectorConfig::from_model`]; what
+    /// `controller run --fault-detection` takes).
+    pub model: EstimatorSettings,
     /// Control period [s].
     pub dt: Real,
     /// Nominal tether stiffness per satellite mass EA / m [N/kg].
@@ -68,6 +75,8 @@ pub struct FaultDetectorConfig {
     /// Low-pass time constant [s].
     pub time_constant: Real,
     pub thrust_threshold: Real,
+    /// The thrust threshold's growth with the tension acceleration the model gives.
+    pub tension_uncertainty: Real,
     pub reel_threshold: Real,
     pub length_rate_threshold: Real,
     /// Steps a residual must stay beyond its threshold.
@@ -83,6 +92,7 @@ impl FaultDetectorConfig {
     pub fn from_model(model: &EstimatorSettings) -> FaultDetectorConfig {
         let steps = |s: Real| (s / model.dt + 0.5) as u32;
         FaultDetectorConfig {
+            model: *model,
             dt: model.dt,
             ea_over_m: model.ea / model.mass,
             orbital_rate: model.orbital_rate,
@@ -92,6 +102,7 @@ impl FaultDetectorConfig {
             max_voltage: model.max_voltage,
             time_constant: TIME_CONSTANT,
             thrust_threshold: THRUST_THRESHOLD,
+            tension_uncertainty: TENSION_UNCERTAINTY,
             reel_threshold: REEL_THRESHOLD + REEL_NOISE_FACTOR * model.length_rate_noise,
             length_rate_threshold: LENGTH_RATE_THRESHOLD + LENGTH_NOISE_FACTOR * model.length_noise,
             persistence: steps(PERSISTENCE).max(1),
@@ -152,7 +163,11 @@ pub struct FaultDetector {
     /// Low-passed residuals: thrust 0..6, reel 6..9, length rate 9..12.
     z: [Real; CHANNELS],
     over: [u32; CHANNELS],
-    /// Largest |z| per channel group (thrust, reel, length rate) since armed.
+    /// The largest tension acceleration of the model over the satellite axes, low-passed (it
+    /// follows a rise at once) [m/s^2].
+    tension: Real,
+    /// Largest |z| per channel group (thrust, reel, length rate) since armed, as a fraction
+    /// of its threshold then.
     peak: [Real; 3],
     steps: u64,
     satellite: Option<Detection>,
@@ -170,6 +185,7 @@ impl FaultDetector {
             input_nu: [0.0; 3],
             z: [0.0; CHANNELS],
             over: [0; CHANNELS],
+            tension: 0.0,
             peak: [0.0; 3],
             steps: 0,
             satellite: None,
@@ -192,8 +208,8 @@ impl FaultDetector {
         self.tether.as_ref()
     }
 
-    /// The largest low-passed residual seen since the detector armed, per group: thrust
-    /// [m/s^2], reel [m/s^2], length rate [m/s] (what a threshold is set against).
+    /// The largest low-passed residual seen since the detector armed, per group (thrust, reel,
+    /// length rate), as a fraction of its threshold then: 1 and above trips once it lasts.
     pub fn peak_residuals(&self) -> [Real; 3] {
         self.peak
     }
@@ -226,19 +242,21 @@ impl FaultDetector {
         if follows {
             let (lm, lf) = self.last.expect("checked");
             let mut r = [0.0; CHANNELS];
-            self.thrust_residuals(&lf.y, &flown.y, &mut r);
+            let tension = self.thrust_residuals(&lf.y, &flown.y, &mut r);
             self.reel_residuals(&lf.y, &flown.y, &mut r);
             self.length_rate_residuals(&lm.y, &measured.y, &mut r);
             let alpha = (self.config.dt / self.config.time_constant).min(1.0);
             for (z, r) in self.z.iter_mut().zip(r) {
                 *z += alpha * (r - *z);
             }
+            self.tension = tension.max(self.tension + alpha * (tension - self.tension));
             self.steps += 1;
             if self.steps > u64::from(self.config.arm_steps) {
                 self.judge(measured.step);
             }
         } else {
             self.z = [0.0; CHANNELS];
+            self.tension = 0.0;
             self.over = [0; CHANNELS];
             self.steps = 0;
         }
@@ -254,13 +272,13 @@ impl FaultDetector {
                 continue;
             }
             let (threshold, group) = match k {
-                0..6 => (c.thrust_threshold, 0),
+                0..6 => (c.thrust_threshold + c.tension_uncertainty * self.tension, 0),
                 6..9 => (c.reel_threshold, 1),
                 _ => (c.length_rate_threshold, 2),
             };
             let a = self.z[k].abs();
-            if a > self.peak[group] {
-                self.peak[group] = a;
+            if a / threshold > self.peak[group] {
+                self.peak[group] = a / threshold;
             }
             if a > threshold {
                 self.over[k] = self.over[k].saturating_add(1);
@@ -288,11 +306,13 @@ impl FaultDetector {
         }
     }
 
-    /// The nominal acceleration of each satellite axis at state `y` under thrust `u`.
-    fn satellite_accel(&self, y: &[Real; msgs::STATE_DIM]) -> [Real; 6] {
+    /// The nominal acceleration of each satellite axis at state `y` without thrust, and the
+    /// tensions' part of it.
+    fn satellite_accel(&self, y: &[Real; msgs::STATE_DIM]) -> ([Real; 6], [Real; 6]) {
         let c = &self.config;
         let n = c.orbital_rate;
         let mut a = [0.0; 6];
+        let mut t = [0.0; 6];
         for i in 0..3 {
             let (vx, vy) = (y[layout::VELOCITY + 2 * i], y[layout::VELOCITY + 2 * i + 1]);
             a[2 * i] = 2.0 * n * vy;
@@ -305,13 +325,16 @@ impl FaultDetector {
             let dist = libm::sqrt(dx * dx + dy * dy);
             if dist > l && dist > 0.0 {
                 let k = c.ea_over_m * (dist - l) / (l * dist);
-                a[2 * p] += k * dx;
-                a[2 * p + 1] += k * dy;
-                a[2 * q] -= k * dx;
-                a[2 * q + 1] -= k * dy;
+                t[2 * p] += k * dx;
+                t[2 * p + 1] += k * dy;
+                t[2 * q] -= k * dx;
+                t[2 * q + 1] -= k * dy;
             }
         }
-        a
+        for (a, t) in a.iter_mut().zip(t) {
+            *a += t;
+        }
+        (a, t)
     }
 
     fn thrust_residuals(
@@ -319,8 +342,12 @@ impl FaultDetector {
         last: &[Real; msgs::STATE_DIM],
         now: &[Real; msgs::STATE_DIM],
         r: &mut [Real; CHANNELS],
-    ) {
-        let (a0, a1) = (self.satellite_accel(last), self.satellite_accel(now));
+    ) -> Real {
+        let ((a0, t0), (a1, t1)) = (self.satellite_accel(last), self.satellite_accel(now));
+        let mut tension: Real = 0.0;
+        for k in 0..6 {
+            tension = tension.max(t0[k].abs()).max(t1[k].abs());
+        }
         let dt = self.config.dt;
         let mut e = [0.0; 6];
         for k in 0..6 {
@@ -333,6 +360,7 @@ impl FaultDetector {
                 r[2 * i + axis] = e[2 * i + axis] - m;
             }
         }
+        tension
     }
 
     fn reel_residuals(

@@ -36,6 +36,11 @@ pub struct Args {
     /// tether_disturbance_walk`, as `sil run` writes them from the scenario's `[estimator]`).
     #[arg(long, value_name = "NAME=VALUE,..")]
     estimator: Option<String>,
+    /// Run the fault detector on this nominal model (the same names and form as
+    /// `--estimator`; `sil run` writes them from the scenario unless `[fault_detection]
+    /// enabled = false`): a level found failing flies PD alone from then on.
+    #[arg(long, value_name = "NAME=VALUE,..")]
+    fault_detection: Option<String>,
     /// Spin on the state subscriber instead of sleeping on the state event (give it a core).
     #[arg(long)]
     busy_poll: bool,
@@ -204,6 +209,16 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             Some(EstimatorConfig::new(settings).map_err(|e| format!("--estimator: {e}"))?)
         }
     };
+    let fault_detection = match &args.fault_detection {
+        None => None,
+        Some(text) => {
+            let model = msgs::estimator::EstimatorSettings::parse_arg(text)
+                .map_err(|e| format!("--fault-detection: {e}"))?;
+            Some(controller::core::faults::FaultDetectorConfig::from_model(
+                &model,
+            ))
+        }
+    };
     let stale_after = Duration::try_from_secs_f64(args.stale_after)
         .ok()
         .filter(|d| !d.is_zero() && d.as_secs() <= 86_400)
@@ -242,6 +257,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         .into());
     }
     controller.set_monitor(MonitorConfig::from_seconds(args.monitor_saturation, 0.01));
+    controller.set_fault_detector(fault_detection);
     let mut trust = match &args.trust {
         None => None,
         Some(f) => {
