@@ -182,6 +182,55 @@ fn a_lockstep_sil_trace_flown_on_the_navigation_filter_is_byte_identical_to_simu
 }
 
 #[test]
+fn a_lockstep_sil_run_with_a_lost_thruster_detects_it_and_flies_pd_on_the_thrusters_as_simulate_does(
+) {
+    let dir = tmp("thruster-lost");
+    let scen = scenario("thruster-lost");
+    let out = sil_run(&dir.join("sil"), &scen, &[]);
+    assert!(
+        out.status.success(),
+        "sil failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut sim = plant_sim();
+    sim.arg("simulate")
+        .arg("--scenario")
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("sim/trace.csv"));
+    let s = output_within(sim, WATCHDOG, "plant-sim simulate");
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let a = std::fs::read(dir.join("sil/trace.csv")).unwrap();
+    let b = std::fs::read(dir.join("sim/trace.csv")).unwrap();
+    assert!(
+        a == b,
+        "the SIL trace with the fault differs from simulate's"
+    );
+    let summary = json(&dir.join("sil/summary.json"));
+    let f = &summary["faults"];
+    assert_eq!(f["detector"], true, "{f}");
+    assert_eq!(f["injected"]["kind"], "thruster_lost", "{f}");
+    let at = f["detected"]["satellite_at"].as_f64().unwrap();
+    assert!((4.0..8.0).contains(&at), "{f}");
+    assert!(f["detected"]["tether_at"].is_null(), "{f}");
+    // The trace's flags: the satellite level flagged from the detection on, never before.
+    let trace = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
+    let (t, flags) = (trace.numbers("t"), trace.numbers("flags"));
+    let bit = msgs::command_flags::SATELLITE_FAULT_DETECTED;
+    for (t, f) in t.iter().zip(&flags) {
+        assert_eq!((*f as u32) & bit != 0, *t >= at - 1e-9, "t = {t}");
+    }
+    let md = std::fs::read_to_string(dir.join("sil/report.md")).unwrap();
+    assert!(md.contains("## Faults"), "{md}");
+    assert!(
+        md.contains(&format!(
+            "found the satellite level failing at t = {at} s and took the satellite policy's term off"
+        )),
+        "{md}"
+    );
+}
+
+#[test]
 fn two_lockstep_runs_in_parallel_give_identical_results() {
     let dir = tmp("parallel");
     let scen = scenario("brief");

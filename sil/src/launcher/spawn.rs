@@ -116,6 +116,13 @@ pub(super) fn controller_args(
             .expect("writing into a String cannot fail");
         v.push(arg);
     }
+    if let Some(d) = &scenario.fault_detection {
+        let mut arg = String::from("--fault-detection=");
+        d.model
+            .write_arg(&mut arg)
+            .expect("writing into a String cannot fail");
+        v.push(arg);
+    }
     if args.busy_poll {
         v.push("--busy-poll".into());
     }

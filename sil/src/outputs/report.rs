@@ -22,6 +22,7 @@ pub(super) fn markdown(
     md.push_str(&policies_md(ctx, monitor_trip));
     md.push_str(&flown_md(summary));
     md.push_str(&envelope_md(&summary["envelope"]));
+    md.push_str(&faults_md(&summary["faults"]));
     md.push_str(&estimation_md(&summary["report"]["estimation"]));
     if ctx.args.controller == crate::launcher::ControllerKind::Pil {
         md.push_str(&pil_md(&summary["pil"], ctx.restarts));
@@ -316,6 +317,45 @@ fn envelope_md(e: &Value) -> String {
     );
     if let Some(first) = e["first_exit"].as_str() {
         let _ = writeln!(md, "\nFirst exit: {first}");
+    }
+    md
+}
+
+/// The report's faults section: the injected fault and what the detector found (nothing when
+/// there was neither).
+fn faults_md(f: &Value) -> String {
+    let (injected, detected) = (&f["injected"], &f["detected"]);
+    if injected.is_null() && detected.is_null() {
+        return String::new();
+    }
+    let mut md = String::from("\n## Faults\n\n");
+    match injected["description"].as_str() {
+        Some(d) => {
+            let _ = writeln!(md, "Injected ([faults]): {d}.");
+        }
+        None => md.push_str("Injected: none.\n"),
+    }
+    if !f["detector"].as_bool().unwrap_or(false) {
+        md.push_str("\nThe fault detector was off.\n");
+        return md;
+    }
+    let at = |k: &str| detected[k].as_f64();
+    match (at("tether_at"), at("satellite_at")) {
+        (None, None) => md.push_str("\nThe fault detector found no level failing.\n"),
+        (t, s) => {
+            for (level, at, what) in [
+                ("tether", t, "the tether policy's term"),
+                ("satellite", s, "the satellite policy's term"),
+            ] {
+                if let Some(at) = at {
+                    let _ = writeln!(
+                        md,
+                        "\nThe fault detector found the {level} level failing at t = {at} s and \
+                         took {what} off: PD alone flew it from then on."
+                    );
+                }
+            }
+        }
     }
     md
 }

@@ -116,6 +116,12 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         "policy_store": store_events(log),
         "policies_flown": policies_flown(ctx, log),
         "monitor_trip": monitor_trip,
+        "faults": {
+            "detector": ctx.scenario.fault_detection.is_some()
+                && ctx.args.controller.name() != "pil",
+            "injected": report.get("fault").cloned().unwrap_or(Value::Null),
+            "detected": report.get("fault_detection").cloned().unwrap_or(Value::Null),
+        },
         "steady_state": {
             "available": no_steady.is_none(),
             "reason": no_steady,
