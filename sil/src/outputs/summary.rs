@@ -55,7 +55,13 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         report,
     } = facts;
     let stat = |k: &str| stat(stats, k);
-    json!({
+    // The fault detector (the PIL firmware has none) and what it found.
+    let faults = json!({
+        "detector": ctx.scenario.fault_detection.is_some() && ctx.args.controller.name() != "pil",
+        "injected": report.get("fault").cloned().unwrap_or(Value::Null),
+        "detected": report.get("fault_detection").cloned().unwrap_or(Value::Null),
+    });
+    let mut summary = json!({
         "mode": mode,
         "controller": ctx.args.controller.name(),
         "pil": pil,
@@ -116,18 +122,14 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         "policy_store": store_events(log),
         "policies_flown": policies_flown(ctx, log),
         "monitor_trip": monitor_trip,
-        "faults": {
-            "detector": ctx.scenario.fault_detection.is_some()
-                && ctx.args.controller.name() != "pil",
-            "injected": report.get("fault").cloned().unwrap_or(Value::Null),
-            "detected": report.get("fault_detection").cloned().unwrap_or(Value::Null),
-        },
         "steady_state": {
             "available": no_steady.is_none(),
             "reason": no_steady,
         },
         "report": report,
-    })
+    });
+    summary["faults"] = faults;
+    summary
 }
 
 /// summary.json's `policy_store`: what each controller start did with the run's policy store,
