@@ -4,7 +4,6 @@ use std::io::Write;
 
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
-use controller::Controller;
 use serde_json::{Map, Value};
 
 use crate::closed_loop::control::InProcessController;
@@ -36,6 +35,20 @@ impl Outcome {
             Ok(Value::Object(m)) => m,
             _ => Map::new(),
         };
+        // The fault and the detections as two figures: when the fault's own level was found
+        // failing (null: never; absent: no fault), and whether the detector fired where no
+        // fault was active.
+        m.remove("fault");
+        m.remove("fault_detection");
+        if self.report.fault.is_some() {
+            m.insert(
+                "fault_detected_at".into(),
+                self.report
+                    .fault_detected_at()
+                    .map_or(Value::Null, Value::from),
+            );
+        }
+        m.insert("false_alarm".into(), Value::Bool(self.report.false_alarm()));
         m.insert("failed".into(), Value::Bool(!self.reasons.is_empty()));
         if !self.reasons.is_empty() {
             m.insert("reason".into(), Value::String(self.reasons.join("; ")));
@@ -65,7 +78,7 @@ pub fn load_policies(arm: &Arm) -> Result<Vec<AnyPolicy>, String> {
 /// The controller `arm` flies on `scenario`: the control core with the arm's policies, and
 /// its fixed gain.
 pub fn controller_for(arm: &Arm, scenario: &Scenario) -> InProcessController {
-    let mut c = Controller::new(scenario.controller_config());
+    let mut c = scenario.controller();
     for p in load_policies(arm).expect("loaded once when the spec was checked") {
         c.activate(p);
     }
