@@ -10,6 +10,8 @@ use plant_sim::closed_loop::runner::{run_in_process, Recorder};
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::plant::dynamics::Input;
 use plant_sim::plant::integrate::rk4_step;
+use plant_sim::plant::lanes::Lanes;
+use plant_sim::plant::simulation::Simulation;
 
 fn benches(c: &mut Criterion) {
     let s = Scenario::default();
@@ -23,6 +25,38 @@ fn benches(c: &mut Criterion) {
     c.bench_function("rk4_step", |b| {
         b.iter(|| rk4_step(&plant, black_box(1.23), 0.01, 1, black_box(&y), &input))
     });
+    // Eight plants one period on: eight scalar steps against one step of eight lanes (two
+    // AVX2 chunks of four), from the same states, side by side.
+    let mut g = c.benchmark_group("eight_plants");
+    let sims: Vec<Simulation> = (0..8).map(|_| s.simulation()).collect();
+    let command = msgs::Command {
+        nu: input.nu,
+        u: input.u,
+        ..msgs::Command::ZERO
+    };
+    g.bench_function("scalar", |b| {
+        let mut sims = sims.clone();
+        b.iter(|| {
+            for sim in sims.iter_mut() {
+                sim.restart_at(123, y);
+                sim.advance(black_box(&command));
+            }
+            black_box(sims[7].y()[0])
+        })
+    });
+    g.bench_function("lanes", |b| {
+        let mut lanes = Lanes::new(sims.clone());
+        let commands = vec![command; 8];
+        let live = vec![true; 8];
+        b.iter(|| {
+            for l in 0..8 {
+                lanes.restart_at(l, 123, y);
+            }
+            lanes.advance(black_box(&commands), &live);
+            black_box(lanes.lane(7).y()[0])
+        })
+    });
+    g.finish();
     let mut g = c.benchmark_group("deployment_100s");
     g.sample_size(20);
     g.bench_function("no_trace", |b| {

@@ -8,5 +8,6 @@
 pub mod actuators;
 pub mod dynamics;
 pub mod integrate;
+pub mod lanes;
 pub mod params;
 pub mod simulation;
