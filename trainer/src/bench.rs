@@ -7,6 +7,7 @@ use crate::par::Threads;
 use crate::replay::{Replay, Transition};
 use crate::rng::Rng;
 use crate::sac::Sac;
+use crate::vec_env::VecEnv;
 
 /// Throughput of one configuration.
 #[derive(Debug, Clone, Copy)]
@@ -48,18 +49,28 @@ pub fn bench(cfg: &RunConfig, updates: u64, threads: &Threads) -> Result<Bench, 
         };
     }
     let plant_steps_per_s = n as f64 / t.elapsed().as_secs_f64();
-    // Environment steps with the actor choosing the action.
-    let t = Instant::now();
-    for _ in 0..n {
-        let a = sac.sample_action(&obs, &mut rng)?;
-        let st = env.step(&a);
-        obs = if st.terminated || st.truncated {
-            env.reset(&mut rng)
-        } else {
-            st.obs
-        };
+    // Environment steps with the actor choosing the actions, `envs` environments at once
+    // (one batched actor forward per step of them all).
+    let k = cfg.envs.max(1);
+    let mut vec = VecEnv::new(env, k);
+    let mut all: Vec<Vec<f32>> = vec![obs];
+    for i in 1..k {
+        all.push(vec.env_mut(i).reset(&mut rng));
     }
-    let env_steps_per_s = n as f64 / t.elapsed().as_secs_f64();
+    let rounds = n.div_ceil(k as u64);
+    let t = Instant::now();
+    for _ in 0..rounds {
+        let views: Vec<&[f32]> = all.iter().map(|o| &o[..]).collect();
+        let a = sac.sample_actions(&views, &mut rng)?;
+        for (i, st) in vec.step(&a).into_iter().enumerate() {
+            all[i] = if st.terminated || st.truncated {
+                vec.env_mut(i).reset(&mut rng)
+            } else {
+                st.obs
+            };
+        }
+    }
+    let env_steps_per_s = (rounds * k as u64) as f64 / t.elapsed().as_secs_f64();
     // Updates, after 20 to warm the buffers and threads (as the PyTorch side does).
     for _ in 0..20 {
         let b = replay.sample(cfg.sac.batch, &mut rng);

@@ -110,10 +110,27 @@ pub struct RunConfig {
     pub keep_evaluated: bool,
     pub sac: SacConfig,
     pub env: EnvConfig,
+    /// Environments stepped at once (a vectorised environment, as SB3's `VecEnv`): each
+    /// step collects one transition from every environment, then makes one update per
+    /// transition (update-to-data 1, as with one environment). Each runs its own episodes (its
+    /// own dispersion draws). 1 (not written) is the single environment of before.
+    #[serde(default = "one_env", skip_serializing_if = "is_one_env")]
+    pub envs: usize,
     /// Episodes drawn from a dispersion spec; absent (and not written, so a run without it
     /// saves the config, and hashes, of before): every episode flies `scenario`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dispersion: Option<DispersionConfig>,
+}
+
+/// Most environments of a vectorised environment.
+pub const MAX_ENVS: usize = 256;
+
+fn one_env() -> usize {
+    1
+}
+
+fn is_one_env(n: &usize) -> bool {
+    *n == 1
 }
 
 impl Default for RunConfig {
@@ -136,6 +153,7 @@ impl Default for RunConfig {
             keep_evaluated: false,
             sac: SacConfig::default(),
             env: EnvConfig::default(),
+            envs: 1,
             dispersion: None,
         }
     }
@@ -319,6 +337,13 @@ impl RunConfig {
         }
         if self.sac.batch == 0 {
             return bad("sac.batch", "0".into(), "must be > 0 (the paper uses 256)");
+        }
+        if !(1..=MAX_ENVS).contains(&self.envs) {
+            return bad(
+                "envs",
+                self.envs.to_string(),
+                &format!("must be 1 to {MAX_ENVS} (environments stepped at once)"),
+            );
         }
         if self.replay_capacity < self.sac.batch {
             return bad(

@@ -23,6 +23,7 @@ pub mod replay;
 pub mod rng;
 pub mod run;
 pub mod sac;
+pub mod vec_env;
 
 /// Process settings for training, set once by the `trainer` binary before anything else runs:
 ///

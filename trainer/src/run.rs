@@ -16,6 +16,7 @@ use crate::par::Threads;
 use crate::replay::{Replay, Transition};
 use crate::rng::Rng;
 use crate::sac::Sac;
+use crate::vec_env::VecEnv;
 
 pub use crate::bench::{bench, Bench};
 pub use crate::config::{
@@ -24,6 +25,14 @@ pub use crate::config::{
 };
 pub use crate::curves::{read_curves, EpisodeRow, EvalRow};
 pub use crate::evaluation::{evaluate, freeze, make_env};
+
+/// One environment's running episode.
+struct Episode {
+    obs: Vec<f32>,
+    t0: f64,
+    reward: f64,
+    length: u64,
+}
 
 /// What a finished run measured.
 #[derive(Debug, Clone)]
@@ -70,7 +79,7 @@ pub struct RunOptions {
 pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
     cfg.validate()?;
     // The environment first: a spec or policy it refuses leaves nothing written.
-    let mut env = make_env(cfg)?;
+    let env = make_env(cfg)?;
     io(out, fs::create_dir_all(out))?;
     let (od, ad) = (env.obs_dim(), env.act_dim());
     let mut rng = Rng::seeded(cfg.seed);
@@ -145,20 +154,52 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
     let mut next_ckpt = next_multiple(cfg.checkpoint_every);
     let mut next_eval = next_multiple(cfg.eval_every);
     let mut next_log = meta.total_steps + 10_000;
-    while meta.total_steps < cfg.total_steps {
-        let mut obs = env.try_reset(&mut rng).map_err(RunError::Config)?;
-        let t0 = env.state().t;
-        let (mut ep_reward, mut ep_len) = (0.0, 0u64);
-        let terminated = loop {
-            let te = Instant::now();
-            let a = if meta.total_steps < cfg.warmup_steps && cfg.warmup == WarmupMode::Uniform {
-                (0..ad).map(|_| rng.uniform() as f32).collect()
+    // K environments (`envs`); each runs its own episode. With one, an episode runs to its
+    // end before the loop looks at `total_steps`, as the single environment always did.
+    let n_envs = cfg.envs.max(1);
+    let mut envs = VecEnv::new(env, n_envs);
+    let mut running: Vec<Option<Episode>> = (0..n_envs).map(|_| None).collect();
+    let (mut ep_reward, mut ep_len) = (0.0, 0u64);
+    loop {
+        let idle = running.iter().all(Option::is_none);
+        if meta.total_steps >= cfg.total_steps && (n_envs > 1 || idle) {
+            break;
+        }
+        for (i, slot) in running.iter_mut().enumerate() {
+            if slot.is_none() {
+                let e = envs.env_mut(i);
+                let obs = e.try_reset(&mut rng).map_err(RunError::Config)?;
+                *slot = Some(Episode {
+                    t0: e.state().t,
+                    obs,
+                    reward: 0.0,
+                    length: 0,
+                });
+            }
+        }
+        let te = Instant::now();
+        let actions: Vec<Vec<f32>> =
+            if meta.total_steps < cfg.warmup_steps && cfg.warmup == WarmupMode::Uniform {
+                (0..n_envs)
+                    .map(|_| (0..ad).map(|_| rng.uniform() as f32).collect())
+                    .collect()
             } else {
-                sac.sample_action(&obs, &mut rng)?
+                let obs: Vec<&[f32]> = running
+                    .iter()
+                    .map(|e| e.as_ref().map_or(&[][..], |e| &e.obs[..]))
+                    .collect();
+                sac.sample_actions(&obs, &mut rng)?
             };
-            let st = env.step(&a);
-            ep_reward += st.reward;
-            ep_len += st.periods;
+        let steps = envs.step(&actions);
+        meta.env_seconds += te.elapsed().as_secs_f64();
+        let mut ended = false;
+        for (i, (st, a)) in steps.into_iter().zip(&actions).enumerate() {
+            let te = Instant::now();
+            let Some(ep) = running[i].as_mut() else {
+                continue;
+            };
+            ep.reward += st.reward;
+            ep.length += st.periods;
             meta.total_steps += 1;
             // The agent learns the mean reward per control period of its decision, so the
             // reward scale (and the failure value) is independent of the action repeat.
@@ -169,13 +210,13 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 (r as f32, 0.0)
             };
             replay.push(&Transition {
-                obs: &obs,
-                act: &a,
+                obs: &ep.obs,
+                act: a,
                 rew,
                 next_obs: &st.obs,
                 done,
             });
-            obs = st.obs;
+            ep.obs = st.obs;
             meta.env_seconds += te.elapsed().as_secs_f64();
             if meta.total_steps >= cfg.warmup_steps {
                 let tu = Instant::now();
@@ -184,30 +225,40 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 sac.update_parts(&batch, &mut rng, actor)?;
                 meta.update_seconds += tu.elapsed().as_secs_f64();
             }
-            // `total_steps` is reached at an episode end, never inside one, so a run stopped
-            // there and resumed continues exactly as one that never stopped.
+            // With one environment `total_steps` is reached at an episode end, never inside
+            // one, so a run stopped there and resumed continues exactly as one that never
+            // stopped.
             if st.terminated || st.truncated {
-                break st.terminated;
+                let ep = running[i].take().expect("a running episode");
+                (ep_reward, ep_len) = (ep.reward, ep.length);
+                meta.episode += 1;
+                meta.curves.push(EpisodeRow {
+                    episode: meta.episode,
+                    total_steps: meta.total_steps,
+                    reward: ep.reward,
+                    length: ep.length,
+                    t0: ep.t0,
+                    terminated: st.terminated,
+                });
+                bar.set_position(meta.total_steps);
+                bar.set_message(format!(
+                    "episode {} reward {:.1} len {}",
+                    meta.episode, ep.reward, ep.length
+                ));
+                ended = true;
             }
-        };
-        meta.episode += 1;
-        meta.curves.push(EpisodeRow {
-            episode: meta.episode,
-            total_steps: meta.total_steps,
-            reward: ep_reward,
-            length: ep_len,
-            t0,
-            terminated,
-        });
-        bar.set_position(meta.total_steps);
-        bar.set_message(format!(
-            "episode {} reward {:.1} len {}",
-            meta.episode, ep_reward, ep_len
-        ));
+        }
+        // Evaluations and checkpoints come at episode ends; with several environments also at
+        // the end of the run (which several environments reach mid-episode).
+        let last = n_envs > 1 && meta.total_steps >= cfg.total_steps;
+        if !(ended || last) {
+            continue;
+        }
+        let env = envs.first();
         if meta.total_steps >= next_eval || meta.total_steps >= cfg.total_steps {
             next_eval = (meta.total_steps / cfg.eval_every.max(1) + 1) * cfg.eval_every.max(1);
-            let policy = freeze(&sac, &env)?;
-            let row = evaluate(&env, &policy, meta.total_steps);
+            let policy = freeze(&sac, env)?;
+            let row = evaluate(env, &policy, meta.total_steps);
             meta.evals.push(row);
             write_csvs(out, &meta.curves, &meta.evals)?;
             // Best = survives longest, then the highest reward: a policy that fails early
@@ -216,14 +267,14 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 let d = out.join("evals");
                 io(&d, fs::create_dir_all(&d))?;
                 let p = d.join(format!("step-{}.actor.json", meta.total_steps));
-                crate::export::write_policy(&p, &policy, &env, cfg, meta.total_steps)
+                crate::export::write_policy(&p, &policy, env, cfg, meta.total_steps)
                     .map_err(RunError::Config)?;
             }
             let score = row.score_by(cfg.selection, &meta.evals[0], cfg.selection_tolerance);
             if meta.best_reward.is_none_or(|b| score > b) {
                 meta.best_reward = Some(score);
                 let p = out.join("best.actor.json");
-                crate::export::write_policy(&p, &policy, &env, cfg, meta.total_steps)
+                crate::export::write_policy(&p, &policy, env, cfg, meta.total_steps)
                     .map_err(RunError::Config)?;
                 if let Some(f) = &opts.on_best {
                     f(&p);
@@ -267,11 +318,12 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         }
     }
     bar.finish_and_clear();
-    let policy = freeze(&sac, &env)?;
+    let env = envs.first();
+    let policy = freeze(&sac, env)?;
     crate::export::write_policy(
         &out.join("final.actor.json"),
         &policy,
-        &env,
+        env,
         cfg,
         meta.total_steps,
     )

@@ -267,6 +267,20 @@ impl Sac {
             .to_vec1::<f32>()
     }
 
+    /// [`Sac::sample_action`] for the observations of many environments at once (a vectorised
+    /// environment): the noise drawn environment by environment, in order, then one forward of
+    /// the whole batch. One observation is exactly [`Sac::sample_action`].
+    pub fn sample_actions(&self, obs: &[&[f32]], rng: &mut Rng) -> Result<Vec<Vec<f32>>> {
+        if let [one] = obs {
+            return Ok(vec![self.sample_action(one, rng)?]);
+        }
+        let n = obs.len();
+        let eps: Vec<f32> = (0..n * self.act_dim).map(|_| rng.normal() as f32).collect();
+        let flat: Vec<f32> = obs.concat();
+        let x = Tensor::from_vec(flat, (n, self.obs_dim), &self.device)?;
+        self.actor.sample(&x, &eps, true)?.action.to_vec2::<f32>()
+    }
+
     /// (Q1, Q2) of the critics `a` and `b` at (obs, act), each [batch, 1].
     fn twin_q(
         a: &Mlp,

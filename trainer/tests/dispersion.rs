@@ -382,3 +382,48 @@ fn configured_satellite_gain_bounds_and_initial_gains_reach_the_flight_file() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A vectorised environment: `envs = 1` written out is the single environment (the pinned
+/// trajectory above), and `envs = 4` trains across the dispersion with four environments at
+/// once, one transition from each per step and one update per transition, reproducibly, its
+/// config saying so.
+#[test]
+fn a_vectorised_environment_of_one_is_the_single_one_and_of_four_is_reproducible() {
+    let dir = tmp("envs");
+    let p = spec(&dir, "");
+    let single = dispersed(LevelKind::Tether, &p, 300);
+    train(&single, &dir.join("single"), &quiet()).unwrap();
+    let one = RunConfig {
+        envs: 1,
+        ..single.clone()
+    };
+    train(&one, &dir.join("one"), &quiet()).unwrap();
+    let read = |d: &str, f: &str| std::fs::read_to_string(dir.join(d).join(f)).unwrap();
+    for f in ["final.actor.json", "curves.csv", "evals.csv", "config.toml"] {
+        assert_eq!(read("single", f), read("one", f), "{f}");
+    }
+    let four = RunConfig {
+        envs: 4,
+        ..single.clone()
+    };
+    let a = train(&four, &dir.join("four-a"), &quiet()).unwrap();
+    train(&four, &dir.join("four-b"), &quiet()).unwrap();
+    for f in ["final.actor.json", "curves.csv", "evals.csv"] {
+        assert_eq!(read("four-a", f), read("four-b", f), "{f}");
+    }
+    assert_ne!(read("four-a", "curves.csv"), read("single", "curves.csv"));
+    assert!(read("four-a", "config.toml").contains("envs = 4"));
+    // Every step collected four transitions and made four updates after the warm-up.
+    assert!(a.env_steps >= 300 && a.env_steps < 304, "{}", a.env_steps);
+    assert_eq!(a.updates, a.env_steps - 64 + 1);
+    assert!(!a.evals.is_empty(), "the run ends with an evaluation");
+    let bad = RunConfig {
+        envs: 0,
+        ..single.clone()
+    };
+    let e = train(&bad, &dir.join("never"), &quiet())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("`envs` = 0"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

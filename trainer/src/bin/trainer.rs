@@ -64,6 +64,10 @@ enum Cmd {
         /// not change it).
         #[arg(long, default_value_t = 1, value_name = "N")]
         threads: usize,
+        /// Environments stepped at once in the environment-step figure (a vectorised
+        /// environment, one batched actor forward per step).
+        #[arg(long, default_value_t = 1, value_name = "K")]
+        envs: usize,
     },
     /// Draw the training curves of several runs on shared axes (main run and ablations).
     Curves {
@@ -110,6 +114,12 @@ struct Common {
     /// Ablation: `raw` feeds unnormalised observations, `normalised` is Eq. 13.
     #[arg(long, value_enum)]
     obs: Option<ObsMode>,
+    /// Environments stepped at once (a vectorised environment): each step collects a
+    /// transition from each, with one batched actor forward, and makes one update per
+    /// transition. 1 (the default) is the single environment; a resumed run with more starts
+    /// their running episodes afresh.
+    #[arg(long, value_name = "K")]
+    envs: Option<usize>,
     /// No progress bar or log lines.
     #[arg(long)]
     quiet: bool,
@@ -214,6 +224,9 @@ fn build_config(
     }
     if let Some(o) = c.obs {
         cfg.env.observation = o;
+    }
+    if let Some(k) = c.envs {
+        cfg.envs = k;
     }
     if let Some(s) = steps {
         cfg.total_steps = s;
@@ -356,10 +369,12 @@ fn run(cli: Cli) -> Result<(), String> {
             updates,
             tether_policy,
             threads,
+            envs,
         } => {
             let kind = level;
             let mut cfg = RunConfig {
                 level: kind,
+                envs,
                 ..RunConfig::default()
             };
             cfg.sac.hidden = hidden;
@@ -370,8 +385,8 @@ fn run(cli: Cli) -> Result<(), String> {
             let threads = Threads::new(threads)?;
             let b = trainer::run::bench(&cfg, updates, &threads).map_err(|e| e.to_string())?;
             println!(
-                "{:?} hidden {:?} batch {}, {} update thread(s): {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps), {:.0} env steps/s plant + PD alone (one control period per env step: no action hold)",
-                kind, cfg.sac.hidden, cfg.sac.batch, threads.count(), b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, b.plant_steps_per_s
+                "{:?} hidden {:?} batch {}, {} update thread(s): {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps, {} env(s) at once), {:.0} env steps/s plant + PD alone (one control period per env step: no action hold)",
+                kind, cfg.sac.hidden, cfg.sac.batch, threads.count(), b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, cfg.envs, b.plant_steps_per_s
             );
         }
         Cmd::Curves { runs, out, title } => {
