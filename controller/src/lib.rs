@@ -9,6 +9,8 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+#[cfg(feature = "std")]
+pub mod batch;
 pub mod core;
 #[cfg(feature = "std")]
 pub mod cpu;

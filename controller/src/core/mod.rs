@@ -18,7 +18,10 @@ use msgs::{command_flags, Command, State};
 use self::envelope::{Envelope, EnvelopeConfig};
 use self::estimator::{Estimator, EstimatorConfig};
 use self::monitor::{Monitor, MonitorConfig};
-use self::normalise::{satellite_observation, tether_observation};
+use self::normalise::{
+    satellite_observation, tether_observation, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM,
+    TETHER_ACT_DIM, TETHER_OBS_DIM,
+};
 use self::pd::Gains;
 use self::policy::{SatelliteMlpOf, TetherMlpOf, SATELLITE_PARAMS, TETHER_PARAMS};
 use self::reference::{Reference, ReferenceParams};
@@ -295,13 +298,86 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     /// and `estimate` when the filter is on) are written; time stamps belong to the caller. On
     /// error `out` is left untouched.
     pub fn step(&mut self, measured: &State, out: &mut Command) -> Result<(), StepError> {
+        let p = self.prepare(measured, out)?;
+        let tether = match (&p.tether_obs, self.tether.as_ref()) {
+            (Some(obs), Some(m)) => Some(m.forward_tanh(obs)),
+            _ => None,
+        };
+        let satellite = match (&p.satellite_obs, self.satellite.as_ref()) {
+            (Some(obs), Some(m)) => Some(m.forward_tanh(obs)),
+            _ => None,
+        };
+        self.complete(&p, tether, satellite, out);
+        Ok(())
+    }
+
+    /// The first half of [`Controller::step`]: the estimate, the reference, the PD terms and,
+    /// for each active policy whose envelope admits the state, its observation
+    /// ([`Prepared::tether_obs`], [`Prepared::satellite_obs`]). The caller runs the policies'
+    /// forwards ([`policy::Mlp::forward_tanh`], or a batched forward of many controllers'
+    /// observations that gives the same outputs) and hands their outputs to
+    /// [`Controller::complete`]. `step` is exactly `prepare`, the forwards, `complete`.
+    ///
+    /// On error `out` is left untouched and nothing is to be completed.
+    pub fn prepare(&mut self, measured: &State, out: &mut Command) -> Result<Prepared, StepError> {
         let seen = self.estimate_state(measured)?;
-        let state = &seen;
+        let state = seen;
         let reference = Reference::at(state.t, &self.config.reference);
         self.last_reference = reference;
         out.answers_step = state.step;
         out.policy_hash = self.policy_hash;
         self.last_step = Some(state.step);
+        let mut p = Prepared {
+            state,
+            reference,
+            nu_b: [0.0; 3],
+            u_b: [0.0; 6],
+            tether_obs: None,
+            satellite_obs: None,
+            outside: 0,
+        };
+        if self.config.mode == Mode::Pd {
+            let state = &p.state;
+            p.nu_b = pd::reel_voltage(&self.config.gains, state, &reference);
+            p.u_b = pd::thrust(&self.config.gains, state, &reference);
+            if let Some(m) = self.tether.as_ref() {
+                let obs = tether_observation(state, &reference, m.obs_bounds());
+                if self
+                    .envelope
+                    .admits(state.step, Role::Tether, &obs, state, &reference)
+                {
+                    p.tether_obs = Some(obs);
+                } else {
+                    p.outside |= command_flags::TETHER_OUTSIDE_ENVELOPE;
+                }
+            }
+            if let Some(m) = self.satellite.as_ref() {
+                let obs = satellite_observation(state, &reference, m.obs_bounds());
+                if self
+                    .envelope
+                    .admits(state.step, Role::Satellite, &obs, state, &reference)
+                {
+                    p.satellite_obs = Some(obs);
+                } else {
+                    p.outside |= command_flags::SATELLITE_OUTSIDE_ENVELOPE;
+                }
+            }
+        }
+        Ok(p)
+    }
+
+    /// The second half of [`Controller::step`]: the learned terms from the policies' tanh
+    /// outputs (`tether`, `satellite`: given exactly where [`Prepared`] holds an observation),
+    /// the safety monitor, the composition of Eq. (12) and the filter's input, into `out`.
+    pub fn complete(
+        &mut self,
+        p: &Prepared,
+        tether: Option<[f32; TETHER_ACT_DIM]>,
+        satellite: Option<[f32; SATELLITE_ACT_DIM]>,
+        out: &mut Command,
+    ) {
+        let state = &p.state;
+        let reference = &p.reference;
         match self.config.mode {
             Mode::None => {
                 out.nu = [0.0; 3];
@@ -313,52 +389,22 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 // policy's law, clamped to the paper's ranges) are zero without policies,
                 // while an agent is outside its envelope, and while the safety monitor holds
                 // the controller at PD only.
-                let nu_b = pd::reel_voltage(&self.config.gains, state, &reference);
-                let u_b = pd::thrust(&self.config.gains, state, &reference);
+                let (nu_b, u_b) = (&p.nu_b, &p.u_b);
                 let mut nu_l = [0.0; 3];
                 let mut u_l = [0.0; 6];
                 let mut contributed = false;
-                let mut outside = 0;
-                if let Some(m) = self.tether.as_ref() {
-                    let obs = tether_observation(state, &reference, m.obs_bounds());
-                    let y =
-                        if self
-                            .envelope
-                            .admits(state.step, Role::Tether, &obs, state, &reference)
-                        {
-                            Some(m.forward_tanh(&obs))
-                        } else {
-                            outside |= command_flags::TETHER_OUTSIDE_ENVELOPE;
-                            None
-                        };
-                    if let Some(y) =
-                        y.filter(|y| watch(&mut self.monitor, m.law(), state.step, Role::Tether, y))
-                    {
+                if let (Some(m), Some(y)) = (self.tether.as_ref(), tether) {
+                    if watch(&mut self.monitor, m.law(), state.step, Role::Tether, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
-                        nu_l = law::tether_term(m.law(), &g, state, &reference);
+                        nu_l = law::tether_term(m.law(), &g, state, reference);
                         contributed = true;
                     }
                 }
-                if let Some(m) = self.satellite.as_ref() {
-                    let obs = satellite_observation(state, &reference, m.obs_bounds());
-                    let y = if self.envelope.admits(
-                        state.step,
-                        Role::Satellite,
-                        &obs,
-                        state,
-                        &reference,
-                    ) {
-                        Some(m.forward_tanh(&obs))
-                    } else {
-                        outside |= command_flags::SATELLITE_OUTSIDE_ENVELOPE;
-                        None
-                    };
-                    if let Some(y) = y.filter(|y| {
-                        watch(&mut self.monitor, m.law(), state.step, Role::Satellite, y)
-                    }) {
+                if let (Some(m), Some(y)) = (self.satellite.as_ref(), satellite) {
+                    if watch(&mut self.monitor, m.law(), state.step, Role::Satellite, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
-                        u_l = law::satellite_term(m.law(), &g, state, &reference);
-                        law::within_thrust_limit(&u_b, &mut u_l);
+                        u_l = law::satellite_term(m.law(), &g, state, reference);
+                        law::within_thrust_limit(u_b, &mut u_l);
                         contributed = true;
                     }
                 }
@@ -374,7 +420,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 for k in 0..6 {
                     out.u[k] = u_b[k] + u_l[k];
                 }
-                out.flags = outside;
+                out.flags = p.outside;
                 if contributed {
                     out.flags |= command_flags::POLICY_ACTIVE;
                 }
@@ -388,8 +434,23 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             out.estimate = state.y;
             out.flags |= command_flags::ESTIMATED;
         }
-        Ok(())
     }
+}
+
+/// What [`Controller::prepare`] computed for one step, for [`Controller::complete`].
+#[derive(Debug, Clone, Copy)]
+pub struct Prepared {
+    /// The state the law flies (the filter's estimate when it is on).
+    state: State,
+    reference: Reference,
+    nu_b: [f64; 3],
+    u_b: [f64; 6],
+    /// The tether policy's normalised observation, when it is active and inside its envelope:
+    /// its forward is to run.
+    pub tether_obs: Option<[f32; TETHER_OBS_DIM]>,
+    /// The same for the satellite policy.
+    pub satellite_obs: Option<[f32; SATELLITE_OBS_DIM]>,
+    outside: u32,
 }
 
 /// The safety monitor's verdict on one policy output: saturation counts only for the direct

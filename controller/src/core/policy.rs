@@ -407,6 +407,153 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
     }
 }
 
+/// Lanes of one register tile of the batched forward ([`Mlp::forward_tanh_lanes`]).
+#[cfg(feature = "alloc")]
+const LANE_TILE: usize = 4;
+/// Outputs of one register tile of the batched forward: two 256-bit registers per lane.
+#[cfg(feature = "alloc")]
+const OUT_TILE: usize = 16;
+
+/// The activations of a batched forward, kept between calls so that a step allocates nothing
+/// once the lane count is reached.
+#[cfg(feature = "alloc")]
+#[derive(Debug, Default, Clone)]
+pub struct LaneScratch {
+    a: alloc::vec::Vec<f32>,
+    b: alloc::vec::Vec<f32>,
+}
+
+#[cfg(feature = "alloc")]
+impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
+    /// [`Mlp::forward_tanh`] of many observations at once (host only): `out[l]` is the tanh
+    /// output for `obs[l]`.
+    ///
+    /// The wide layers run as a small matrix product: a tile of [`OUT_TILE`] outputs times
+    /// [`LANE_TILE`] lanes stays in registers while each weight row is loaded once for all the
+    /// tile's lanes. Every output sums the same terms in the same order, with the same
+    /// multiply-add, as the single forward; the single forward skips zero inputs (ReLU's),
+    /// this one skips an input only where it is zero in every lane of a tile and adds the
+    /// others, and `a + w * 0` is `a` except that an exact zero may change sign.
+    /// So every output equals the single forward's in value, bit for bit unless it is an exact
+    /// zero (whose sign [`Mlp::forward`]'s `(y + 1) / 2` and every use of it remove). The narrow
+    /// layers (the output) run lane by lane through the same kernel as the single forward.
+    pub fn forward_tanh_lanes(
+        &self,
+        obs: &[[f32; IN]],
+        out: &mut [[f32; OUT]],
+        scratch: &mut LaneScratch,
+    ) {
+        assert_eq!(obs.len(), out.len(), "one output per observation");
+        let lanes = obs.len();
+        if self.n_layers == 0 {
+            out.iter_mut().for_each(|o| *o = [0.0; OUT]);
+            return;
+        }
+        let need = lanes * MAX_WIDTH;
+        scratch.a.resize(need.max(scratch.a.len()), 0.0);
+        scratch.b.resize(need.max(scratch.b.len()), 0.0);
+        let (mut a, mut b) = (&mut scratch.a[..need], &mut scratch.b[..need]);
+        for (l, o) in obs.iter().enumerate() {
+            a[l * MAX_WIDTH..l * MAX_WIDTH + IN].copy_from_slice(o);
+        }
+        let params: &[f32; P] = &self.params;
+        for l in &self.layers[..self.n_layers] {
+            let w = &params[l.offset..l.offset + l.inputs * l.outputs];
+            let bias =
+                &params[l.offset + l.inputs * l.outputs..l.offset + (l.inputs + 1) * l.outputs];
+            if l.transposed {
+                affine_input_major_lanes(w, bias, l.inputs, l.outputs, a, b, lanes);
+            } else {
+                for k in 0..lanes {
+                    let x = &a[k * MAX_WIDTH..k * MAX_WIDTH + l.inputs];
+                    let y = &mut b[k * MAX_WIDTH..k * MAX_WIDTH + l.outputs];
+                    affine_output_major(w, bias, x, y);
+                }
+            }
+            for k in 0..lanes {
+                activate(
+                    l.activation,
+                    &mut b[k * MAX_WIDTH..k * MAX_WIDTH + l.outputs],
+                );
+            }
+            core::mem::swap(&mut a, &mut b);
+        }
+        for (k, o) in out.iter_mut().enumerate() {
+            o.copy_from_slice(&a[k * MAX_WIDTH..k * MAX_WIDTH + OUT]);
+        }
+    }
+}
+
+/// `y_l = W x_l + b` for every lane `l` (activations `[lane][MAX_WIDTH]`), `W` stored in panels
+/// ([`panel_index`]): within a panel, the weights of one input for consecutive outputs are
+/// contiguous, so a tile reads one row slice per input and uses it for all its lanes.
+#[cfg(feature = "alloc")]
+fn affine_input_major_lanes(
+    w: &[f32],
+    bias: &[f32],
+    inputs: usize,
+    outputs: usize,
+    x: &[f32],
+    y: &mut [f32],
+    lanes: usize,
+) {
+    let mut p = 0;
+    while p < outputs {
+        let width = TILE.min(outputs - p);
+        let panel = &w[p * inputs..(p + width) * inputs];
+        let mut o0 = 0;
+        while o0 < width {
+            let ow = OUT_TILE.min(width - o0);
+            let mut l0 = 0;
+            while l0 < lanes {
+                let lw = LANE_TILE.min(lanes - l0);
+                if ow == OUT_TILE && lw == LANE_TILE {
+                    let mut acc = [[0.0f32; OUT_TILE]; LANE_TILE];
+                    for row in acc.iter_mut() {
+                        row.copy_from_slice(&bias[p + o0..p + o0 + OUT_TILE]);
+                    }
+                    for i in 0..inputs {
+                        // An input zero in every lane of the tile adds nothing to any (ReLU
+                        // zeros it in many lanes at once: lanes of like states share them).
+                        if (0..LANE_TILE).all(|k| x[(l0 + k) * MAX_WIDTH + i] == 0.0) {
+                            continue;
+                        }
+                        let Some(wr) = panel[i * width + o0..].first_chunk::<OUT_TILE>() else {
+                            continue;
+                        };
+                        for (k, row) in acc.iter_mut().enumerate() {
+                            let xv = x[(l0 + k) * MAX_WIDTH + i];
+                            for (a, &wv) in row.iter_mut().zip(wr) {
+                                *a = madd(*a, wv, xv);
+                            }
+                        }
+                    }
+                    for (k, row) in acc.iter().enumerate() {
+                        let at = (l0 + k) * MAX_WIDTH + p + o0;
+                        y[at..at + OUT_TILE].copy_from_slice(row);
+                    }
+                } else {
+                    for k in l0..l0 + lw {
+                        let at = k * MAX_WIDTH + p + o0;
+                        let yo = &mut y[at..at + ow];
+                        yo.copy_from_slice(&bias[p + o0..p + o0 + ow]);
+                        for i in 0..inputs {
+                            let xv = x[k * MAX_WIDTH + i];
+                            let wr = &panel[i * width + o0..i * width + o0 + ow];
+                            for (a, &wv) in yo.iter_mut().zip(wr) {
+                                *a = madd(*a, wv, xv);
+                            }
+                        }
+                    }
+                }
+                l0 += lw;
+            }
+            o0 += ow;
+        }
+        p += width;
+    }
+}
+
 /// Outputs accumulated in registers at once by [`affine_input_major`]: eight vector registers
 /// (eight ymm with AVX, eight xmm with plain SSE2), so that no partial sum goes through memory.
 /// A Cortex-M4F has 32 scalar single-precision registers: 16 partial sums leave room for the
@@ -536,7 +683,7 @@ fn activate(a: Activation, y: &mut [f32]) {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use msgs::policy::{encode, encode_unchecked, PolicyHeader, Provenance};
 
@@ -627,6 +774,61 @@ mod tests {
             let want = reference_forward(&h, &w, &x);
             for (k, g) in m.forward(&x).iter().enumerate() {
                 assert!((*g as f64 - want[k]).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn the_batched_forward_equals_the_single_forward_bit_for_bit() {
+        // Shapes with tails (outputs not a multiple of the tiles), ReLU zeros, both roles; lane
+        // counts around the lane tile.
+        for (act, hidden) in [
+            (Activation::Relu, vec![64, 64]),
+            (Activation::Relu, vec![256, 256]),
+            (Activation::Tanh, vec![64, 32]),
+            (Activation::Relu, vec![100, 40]),
+            (Activation::Relu, vec![8]),
+        ] {
+            let h = header(Role::Satellite, &hidden, act);
+            let w = weights(h.param_count(), 9, 0.3);
+            let mut m = SatelliteMlp::boxed();
+            m.load_bytes(&encode(&h, &w).unwrap()).unwrap();
+            let mut scratch = LaneScratch::default();
+            for lanes in [1usize, 3, 4, 5, 8, 13] {
+                let obs: Vec<[f32; 36]> = (0..lanes)
+                    .map(|l| {
+                        let mut x = canned_observation::<36>(l % CANNED_CASES);
+                        for (i, v) in x.iter_mut().enumerate() {
+                            *v += 0.37 * ((l * 7 + i) % 5) as f32 - 0.6;
+                        }
+                        x
+                    })
+                    .collect();
+                let mut got = vec![[0.0f32; 6]; lanes];
+                m.forward_tanh_lanes(&obs, &mut got, &mut scratch);
+                for (l, o) in obs.iter().enumerate() {
+                    let want = m.forward_tanh(o);
+                    for k in 0..6 {
+                        assert_eq!(got[l][k], want[k], "{hidden:?} lane {l} of {lanes} out {k}");
+                        let unit = |v: f32| ((v + 1.0) * 0.5).to_bits();
+                        assert_eq!(unit(got[l][k]), unit(want[k]));
+                    }
+                }
+            }
+            let h = header(Role::Tether, &hidden, act);
+            let w = weights(h.param_count(), 4, 0.3);
+            let mut m = TetherMlp::boxed();
+            m.load_bytes(&encode(&h, &w).unwrap()).unwrap();
+            let obs: Vec<[f32; 18]> = (0..6).map(canned_observation::<18>).collect();
+            let mut got = vec![[0.0f32; 3]; 6];
+            m.forward_tanh_lanes(&obs, &mut got, &mut scratch);
+            for (l, o) in obs.iter().enumerate() {
+                let want = m.forward_tanh(o);
+                for k in 0..3 {
+                    assert_eq!(got[l][k], want[k], "tether lane {l}");
+                    let unit = |v: f32| ((v + 1.0) * 0.5).to_bits();
+                    assert_eq!(unit(got[l][k]), unit(want[k]));
+                }
             }
         }
     }
