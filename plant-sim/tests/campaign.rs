@@ -331,3 +331,101 @@ fn bad_specs_are_refused_before_anything_runs_naming_the_key() {
         "{err}"
     );
 }
+
+#[test]
+fn samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
+    let dir = tmp("lanes");
+    // Samples of two lengths (lanes that finish early), every kind of arm: PD, both policies
+    // with the navigation filter, the tether policy with a fixed gain.
+    std::fs::write(
+        dir.join("base.toml"),
+        "name = \"base\"\nduration = 10.0\nsettle_time = 2.0\n[pass]\nmax_position_error = 0.5\n",
+    )
+    .unwrap();
+    let text = format!(
+        "scenario = \"base.toml\"\nsamples = 11\nseed = 3\n[dispersion]\n{DISPERSION}\
+         \"duration\" = {{ choice = [6.0, 10.0] }}\n\
+         [arms]\npd = {{ pd_only = true }}\n\
+         pd_sac = {{ tether_policy = \"{t}\", satellite_policy = \"{s}\", estimator = true }}\n\
+         fixed = {{ tether_policy = \"{t}\", fixed_gain = {{ kp = 5.0, kd = 20.0 }} }}\n",
+        t = policy("tether.policy"),
+        s = policy("satellite.policy")
+    );
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, text).unwrap();
+    let flown = |lanes: &str, jobs: &str| {
+        let out = dir.join(format!("lanes-{lanes}-jobs-{jobs}"));
+        ok(
+            run(&spec, &out, &["--lanes", lanes, "--jobs", jobs], &[])
+                .wait_with_output()
+                .unwrap(),
+            &format!("--lanes {lanes}"),
+        );
+        std::fs::read(out.join("samples.jsonl")).unwrap()
+    };
+    let one = flown("1", "1");
+    for (lanes, jobs) in [("3", "1"), ("8", "2")] {
+        assert!(
+            flown(lanes, jobs) == one,
+            "--lanes {lanes} --jobs {jobs} wrote another samples.jsonl than --lanes 1"
+        );
+    }
+    let lines: Vec<serde_json::Value> = String::from_utf8(one)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 11);
+    let durations: std::collections::BTreeSet<String> = lines
+        .iter()
+        .map(|l| l["params"]["duration"].to_string())
+        .collect();
+    assert_eq!(durations.len(), 2, "both lengths were drawn: {durations:?}");
+    // A figure of the campaign equals `plant-sim simulate` of the same drawn scenario (the
+    // replay's scenario file of the arm): the bound is zero.
+    let index = lines
+        .iter()
+        .position(|l| l["params"]["duration"] == 6.0)
+        .unwrap();
+    let rdir = dir.join("replay");
+    let mut r = bin();
+    r.args([
+        "campaign",
+        "replay",
+        "--index",
+        &index.to_string(),
+        "--spec",
+    ])
+    .arg(&spec)
+    .arg("--out")
+    .arg(&rdir);
+    ok(r.output().unwrap(), "replay");
+    for arm in ["pd", "pd_sac", "fixed"] {
+        let sim = dir.join(format!("sim-{arm}"));
+        let mut s = bin();
+        s.args(["simulate", "--no-mcap", "--scenario"])
+            .arg(rdir.join(arm).join("scenario.toml"))
+            .arg("--out")
+            .arg(sim.join("trace.csv"));
+        ok(s.output().unwrap(), "simulate");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(sim.join("report.json")).unwrap())
+                .unwrap();
+        let figures = &lines[index]["arms"][arm];
+        for key in ["isv", "peak_tension", "peak_position_error_norm"] {
+            let (a, b) = (
+                figures[key].as_f64().unwrap(),
+                report[key].as_f64().unwrap(),
+            );
+            assert!(a == b, "{arm} {key}: campaign {a}, simulate {b}");
+        }
+        let (a, b) = (
+            &figures["position_error"]["ss_max_abs"],
+            &report["position_error"]["ss_max_abs"],
+        );
+        assert!(
+            a.is_number() && a == b,
+            "{arm} position error: {a} against {b}"
+        );
+    }
+}

@@ -142,6 +142,10 @@ mod campaign_cmd {
             /// Worker threads; default every core.
             #[arg(long, value_name = "J")]
             jobs: Option<usize>,
+            /// Samples each worker flies at once, in lanes (the plants integrated together, the
+            /// policy forwards batched); samples.jsonl is the same for any count.
+            #[arg(long, value_name = "K", default_value_t = campaign::DEFAULT_LANES)]
+            lanes: usize,
             /// No progress bar or progress lines.
             #[arg(long)]
             quiet: bool,
@@ -249,15 +253,23 @@ mod campaign_cmd {
                 shard,
                 shard_count,
                 jobs,
+                lanes,
                 quiet,
             } => {
+                if lanes == 0 {
+                    return Err(
+                        "--lanes 0 is not allowed: give at least 1 (1 flies one sample \
+                                at a time)"
+                            .into(),
+                    );
+                }
                 let shard =
                     Shard::resolve(shard.as_deref(), shard_count, |k| std::env::var(k).ok())?;
                 let spec = Spec::load(&spec)?;
                 let jobs = jobs_or_cores(jobs)?;
                 let range = shard.range(spec.samples);
                 eprintln!(
-                    "campaign {}: samples {}..{} of {} (shard {}/{}), arms {}, jobs {jobs}",
+                    "campaign {}: samples {}..{} of {} (shard {}/{}), arms {}, jobs {jobs}, lanes {lanes}",
                     spec.path.display(),
                     range.start,
                     range.end,
@@ -276,6 +288,7 @@ mod campaign_cmd {
                         out: out.clone(),
                         shard,
                         jobs,
+                        lanes,
                         progress: !quiet,
                     },
                 )?;

@@ -100,24 +100,34 @@ impl InProcessController {
 impl ControlStep for InProcessController {
     fn control(&mut self, seen: &State, out: &mut Command) -> Result<(), StepError> {
         self.core.step(seen, out)?;
-        if let Some(g) = self.fixed_gain {
-            // Open loop (`controller = "none"`) flies nothing, the fixed gain included.
-            if self.core.config().mode == Mode::Pd {
-                // On the state the control law flew: the navigation filter's estimate when it
-                // is on, else the state seen.
-                let flown = out
-                    .estimated()
-                    .map_or(*seen, |y| State::new(seen.step, seen.t, *y));
-                let reference = self.core.last_reference();
-                let u_l = law::fixed_gain_term(g.kp, g.kd, &out.u, &flown, reference);
-                for (u, l) in out.u.iter_mut().zip(u_l) {
-                    *u += l;
-                }
-                // The filter predicts the next state with the command finally sent.
-                self.core.command_sent(out);
-            }
-        }
+        add_fixed_gain(&mut self.core, self.fixed_gain, seen, out);
         Ok(())
+    }
+}
+
+/// Adds the fixed gain `gain` (when set) to `out`, the command `core` just computed for
+/// `seen`: what [`InProcessController`] does after the core's step, for a batch of lanes too.
+pub fn add_fixed_gain(
+    core: &mut Controller,
+    gain: Option<FixedGain>,
+    seen: &State,
+    out: &mut Command,
+) {
+    let Some(g) = gain else { return };
+    // Open loop (`controller = "none"`) flies nothing, the fixed gain included.
+    if core.config().mode == Mode::Pd {
+        // On the state the control law flew: the navigation filter's estimate when it is on,
+        // else the state seen.
+        let flown = out
+            .estimated()
+            .map_or(*seen, |y| State::new(seen.step, seen.t, *y));
+        let reference = core.last_reference();
+        let u_l = law::fixed_gain_term(g.kp, g.kd, &out.u, &flown, reference);
+        for (u, l) in out.u.iter_mut().zip(u_l) {
+            *u += l;
+        }
+        // The filter predicts the next state with the command finally sent.
+        core.command_sent(out);
     }
 }
 

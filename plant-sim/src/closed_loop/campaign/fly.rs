@@ -7,12 +7,17 @@ use controller::core::AnyPolicy;
 use controller::Controller;
 use serde_json::{Map, Value};
 
-use crate::closed_loop::control::InProcessController;
+use controller::batch::{step_lanes, LaneBuffers};
+use msgs::{Command, State};
+
+use crate::closed_loop::control::{add_fixed_gain, InProcessController};
 use crate::closed_loop::pass::PassFigures;
 use crate::closed_loop::report::Report;
 use crate::closed_loop::runlog::RunLog;
-use crate::closed_loop::runner::{run_in_process, Recorder};
+use crate::closed_loop::runner::{run_in_process, Recorder, RunError};
 use crate::closed_loop::scenario::Scenario;
+use crate::closed_loop::sensors::Sensors;
+use crate::plant::lanes::Lanes;
 
 use super::spec::Arm;
 
@@ -101,6 +106,81 @@ pub fn fly_logged<W: Write>(
     }
     reasons.extend(crossed(scenario, &report));
     Ok((Outcome { report, reasons }, sink))
+}
+
+/// [`fly`] of every scenario of `scenarios` at once, without traces: one lane per scenario, the
+/// plants integrated together ([`Lanes`]), the controllers stepped together with their policy
+/// forwards batched ([`step_lanes`]). Every lane flies exactly what [`fly`] flies on its
+/// scenario (the same operations in the same order), so each outcome is [`fly`]'s, bit for bit.
+/// A lane whose run ends early (its scenario is shorter, or the control core stopped it) stops
+/// there while the others fly on.
+pub fn fly_lanes(arm: &Arm, scenarios: &[&Scenario]) -> std::io::Result<Vec<Outcome>> {
+    let n = scenarios.len();
+    let gain = arm.plan.fixed_gain;
+    let mut cores: Vec<Controller> = scenarios
+        .iter()
+        .map(|s| controller_for(arm, s).core)
+        .collect();
+    let mut lanes = Lanes::new(scenarios.iter().map(|s| s.simulation()).collect());
+    let mut sensors: Vec<Sensors> = scenarios.iter().map(|s| Sensors::new(s.sensors)).collect();
+    let mut recs = scenarios
+        .iter()
+        .map(|s| Recorder::<std::io::Sink>::new(s, None, 1))
+        .collect::<std::io::Result<Vec<_>>>()?;
+    let mut commands = vec![Command::ZERO; n];
+    let mut applied = vec![Command::ZERO; n];
+    let mut live = vec![true; n];
+    let mut errors: Vec<Option<RunError>> = (0..n).map(|_| None).collect();
+    let mut truth = vec![State::ZERO; n];
+    let mut seen: Vec<Option<State>> = vec![None; n];
+    let mut buf = LaneBuffers::default();
+    let mut results = Vec::with_capacity(n);
+    while live.iter().any(|&b| b) {
+        for l in 0..n {
+            seen[l] = live[l].then(|| {
+                truth[l] = lanes.lane(l).state();
+                sensors[l].observe(&truth[l])
+            });
+        }
+        step_lanes(&mut cores, &seen, &mut commands, &mut buf, &mut results);
+        for l in 0..n {
+            let (Some(r), Some(seen_l)) = (results[l].take(), seen[l].as_ref()) else {
+                continue;
+            };
+            if let Err(source) = r {
+                errors[l] = Some(RunError::Control {
+                    step: truth[l].step,
+                    source,
+                });
+                live[l] = false;
+                continue;
+            }
+            add_fixed_gain(&mut cores[l], gain, seen_l, &mut commands[l]);
+            applied[l] = commands[l];
+            let sim = lanes.lane(l);
+            let clipped = sim.saturate(&mut applied[l]);
+            if let Err(e) = recs[l].record_applied(sim, &truth[l], seen_l, &applied[l], clipped) {
+                errors[l] = Some(RunError::Io(e));
+                live[l] = false;
+                continue;
+            }
+            if sim.is_done() {
+                live[l] = false;
+            }
+        }
+        lanes.advance(&applied, &live);
+    }
+    let mut out = Vec::with_capacity(n);
+    for ((rec, error), scenario) in recs.into_iter().zip(errors).zip(scenarios) {
+        let (report, _) = rec.finish()?;
+        let mut reasons = Vec::new();
+        if let Some(e) = error {
+            reasons.push(e.to_string());
+        }
+        reasons.extend(crossed(scenario, &report));
+        out.push(Outcome { report, reasons });
+    }
+    Ok(out)
 }
 
 /// The pass criteria and termination limits `report` crossed, each in a few words.

@@ -201,7 +201,8 @@ fn toml_to_json(v: &toml::Value) -> Value {
     }
 }
 
-/// Sample `s` flown by every arm of `spec`: its line of `samples.jsonl` (no newline).
+/// Sample `s` flown by every arm of `spec`, one run at a time ([`fly::fly`]): its line of
+/// `samples.jsonl` (no newline).
 pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
     let mut arms = Map::new();
     for arm in &spec.arms {
@@ -209,19 +210,50 @@ pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
             .map_err(io_err(format!("sample {}", s.index)))?;
         arms.insert(arm.name.clone(), o.to_json());
     }
+    Ok(line_of(s, arms))
+}
+
+/// A sample's line from its arms' figures.
+fn line_of(s: &Sample, arms: Map<String, Value>) -> String {
     let params: Map<String, Value> = s
         .params
         .iter()
         .map(|(k, v)| (k.clone(), toml_to_json(v)))
         .collect();
-    let line = json!({
+    json!({
         "index": s.index,
         "params": params,
         "sensor_seed": s.sensor_seed,
         "arms": arms,
-    });
-    Ok(line.to_string())
+    })
+    .to_string()
 }
+
+/// The samples `samples` flown by every arm of `spec`, all samples of one arm at once in lanes
+/// ([`fly::fly_lanes`]): their lines of `samples.jsonl`, in order. Each line is the one
+/// [`fly::fly`] gives the sample alone, whatever the samples flown beside it.
+pub fn sample_lines(spec: &Spec, samples: &[Sample]) -> Result<Vec<String>, CampaignError> {
+    let mut arms: Vec<Map<String, Value>> = vec![Map::new(); samples.len()];
+    for arm in &spec.arms {
+        let scenarios: Vec<&crate::closed_loop::scenario::Scenario> =
+            samples.iter().map(|s| s.scenario_for(arm)).collect();
+        let first = samples.first().map_or(0, |s| s.index);
+        let outcomes =
+            fly::fly_lanes(arm, &scenarios).map_err(io_err(format!("samples from {first}")))?;
+        for (m, o) in arms.iter_mut().zip(outcomes) {
+            m.insert(arm.name.clone(), o.to_json());
+        }
+    }
+    Ok(samples
+        .iter()
+        .zip(arms)
+        .map(|(s, arms)| line_of(s, arms))
+        .collect())
+}
+
+/// Samples flown at once in lanes by default ([`RunOptions::lanes`]): two chunks of the
+/// plant's four-wide lanes.
+pub const DEFAULT_LANES: usize = 8;
 
 /// How a run is carried out.
 #[derive(Debug, Clone)]
@@ -230,6 +262,9 @@ pub struct RunOptions {
     pub shard: Shard,
     /// Worker threads (>= 1).
     pub jobs: usize,
+    /// Samples each worker flies at once, in lanes (>= 1; [`DEFAULT_LANES`]); 1 flies one run
+    /// at a time ([`fly::fly`]). Any count writes the same `samples.jsonl`.
+    pub lanes: usize,
     /// Progress bar on a terminal, log lines otherwise; `false`: neither.
     pub progress: bool,
 }
@@ -347,11 +382,23 @@ pub fn run(spec: &Spec, opts: &RunOptions) -> Result<RunStats, CampaignError> {
         .map_err(io_err(format!("cannot create {}", opts.out.display())))?;
     let progress = Progress::new(range.end - range.start, opts.progress);
     let started = Instant::now();
-    let lines = parallel(0..samples.len() as u64, opts.jobs, |i| {
-        let line = sample_line(spec, &samples[i as usize]);
-        progress.tick();
-        line
+    let k = opts.lanes.max(1);
+    let groups = samples.len().div_ceil(k) as u64;
+    let lines = parallel(0..groups, opts.jobs, |g| {
+        let first = g as usize * k;
+        let group = &samples[first..(first + k).min(samples.len())];
+        // One lane flies the samples one run at a time, as before lanes.
+        let lines = if k == 1 {
+            group.iter().map(|s| sample_line(spec, s)).collect()
+        } else {
+            sample_lines(spec, group)
+        };
+        for _ in group {
+            progress.tick();
+        }
+        lines
     })?;
+    let lines: Vec<String> = lines.into_iter().flatten().collect();
     progress.finish();
     let seconds = started.elapsed().as_secs_f64();
     write_outputs(&opts.out, &meta(spec, opts.shard), &lines)?;
