@@ -76,7 +76,13 @@ impl Sensors {
                 continue;
             }
             let rng = &mut self.streams[g];
-            rng.set_word_pos(truth.step as u128 * WORDS_PER_STEP);
+            // The stream already stands at this step's words after the previous step's (the
+            // common case): reading on from its buffer gives the same words as seeking, which
+            // would throw the buffer away.
+            let at = truth.step as u128 * WORDS_PER_STEP;
+            if rng.get_word_pos() != at {
+                rng.set_word_pos(at);
+            }
             let mut k = 0;
             while k < count {
                 let (a, b) = standard_normal_pair(rng);
@@ -85,6 +91,11 @@ impl Sensors {
                     seen.y[first + k + 1] += sd * b;
                 }
                 k += 2;
+            }
+            // On to the next step's first word (two per u64 drawn).
+            let used = count.div_ceil(2) as u128 * 4;
+            for _ in 0..(WORDS_PER_STEP - used) / 2 {
+                rng.next_u64();
             }
         }
         seen
