@@ -320,9 +320,21 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     ///
     /// On error `out` is left untouched and nothing is to be completed.
     pub fn prepare(&mut self, measured: &State, out: &mut Command) -> Result<Prepared, StepError> {
+        self.prepare_with(measured, out, Reference::at)
+    }
+
+    /// [`Controller::prepare`] with the reference given by `reference(t, params)`, which must
+    /// be [`Reference::at`]'s value (a caller stepping many controllers at one time computes it
+    /// once for them all).
+    pub fn prepare_with(
+        &mut self,
+        measured: &State,
+        out: &mut Command,
+        reference: impl FnOnce(f64, &ReferenceParams) -> Reference,
+    ) -> Result<Prepared, StepError> {
         let seen = self.estimate_state(measured)?;
         let state = seen;
-        let reference = Reference::at(state.t, &self.config.reference);
+        let reference = reference(state.t, &self.config.reference);
         self.last_reference = reference;
         out.answers_step = state.step;
         out.policy_hash = self.policy_hash;

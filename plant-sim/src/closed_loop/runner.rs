@@ -97,6 +97,39 @@ impl<W: Write> Recorder<W> {
         stamps: Option<&Stamps>,
     ) -> std::io::Result<()> {
         let reference = Reference::at(state.t, &self.reference);
+        self.record_at(sim, state, measured, command, clipped, stamps, &reference)
+    }
+
+    /// The reference parameters the recorder measures against.
+    pub fn reference_params(&self) -> &controller::ReferenceParams {
+        &self.reference
+    }
+
+    /// [`Recorder::record_applied`] with the reference at `state.t` given (`Reference::at` of
+    /// [`Recorder::reference_params`]; lanes at one time share it).
+    pub fn record_applied_at(
+        &mut self,
+        sim: &Simulation,
+        state: &State,
+        measured: &State,
+        command: &Command,
+        clipped: bool,
+        reference: &Reference,
+    ) -> std::io::Result<()> {
+        self.record_at(sim, state, measured, command, clipped, None, reference)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn record_at(
+        &mut self,
+        sim: &Simulation,
+        state: &State,
+        measured: &State,
+        command: &Command,
+        clipped: bool,
+        stamps: Option<&Stamps>,
+        reference: &Reference,
+    ) -> std::io::Result<()> {
         let tensions = sim.plant().tensions(&state.y);
         // The estimate of this step: a held or safe command carries none.
         let estimate = if self.estimated {
@@ -113,7 +146,7 @@ impl<W: Write> Recorder<W> {
             state,
             tensions: &tensions,
             command,
-            reference: &reference,
+            reference,
             measured,
             estimate,
         };

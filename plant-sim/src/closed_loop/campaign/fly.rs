@@ -4,7 +4,7 @@ use std::io::Write;
 
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
-use controller::Controller;
+use controller::{Controller, Reference, ReferenceParams};
 use serde_json::{Map, Value};
 
 use controller::batch::{step_lanes, LaneBuffers};
@@ -135,6 +135,7 @@ pub fn fly_lanes(arm: &Arm, scenarios: &[&Scenario]) -> std::io::Result<Vec<Outc
     let mut seen: Vec<Option<State>> = vec![None; n];
     let mut buf = LaneBuffers::default();
     let mut results = Vec::with_capacity(n);
+    let mut reference: Option<(u64, ReferenceParams, Reference)> = None;
     while live.iter().any(|&b| b) {
         for l in 0..n {
             seen[l] = live[l].then(|| {
@@ -159,7 +160,19 @@ pub fn fly_lanes(arm: &Arm, scenarios: &[&Scenario]) -> std::io::Result<Vec<Outc
             applied[l] = commands[l];
             let sim = lanes.lane(l);
             let clipped = sim.saturate(&mut applied[l]);
-            if let Err(e) = recs[l].record_applied(sim, &truth[l], seen_l, &applied[l], clipped) {
+            // The reference of lanes at one time, computed once for them.
+            let (t, p) = (truth[l].t, *recs[l].reference_params());
+            let reference = match &reference {
+                Some((bits, q, r)) if *bits == t.to_bits() && *q == p => *r,
+                _ => {
+                    let r = Reference::at(t, &p);
+                    reference = Some((t.to_bits(), p, r));
+                    r
+                }
+            };
+            let recorded =
+                recs[l].record_applied_at(sim, &truth[l], seen_l, &applied[l], clipped, &reference);
+            if let Err(e) = recorded {
                 errors[l] = Some(RunError::Io(e));
                 live[l] = false;
                 continue;
