@@ -9,5 +9,6 @@ pub mod actuators;
 pub mod dynamics;
 pub mod faults;
 pub mod integrate;
+pub mod lanes;
 pub mod params;
 pub mod simulation;
