@@ -142,9 +142,49 @@ pub fn check_prefix(prefix: &str) -> Result<(), LinkError> {
     Ok(())
 }
 
+/// The environment variable that puts a process's iceoryx2 files under a domain of their own
+/// (see [`config`]).
+pub const DOMAIN_ENV: &str = "TTFS_IOX2_DOMAIN";
+
 /// The configuration every ttfs node uses (explicit, so no config file is searched for).
+///
+/// With `TTFS_IOX2_DOMAIN=NAME` (1 to 32 of A-Z a-z 0-9 _ -) the process's iceoryx2 files live
+/// apart from every other domain's: its shared memory is named with the prefix `ttfs_NAME_`
+/// (/dev/shm is one for the whole machine, network namespaces too) and its node, service and
+/// event files lie under `/tmp/iceoryx2-NAME/`. Two processes see each other only in the same
+/// domain: the two "hosts" of a run across network namespaces on one machine each take one.
+/// An invalid name is ignored with a line on stderr (the default domain is used).
 pub fn config() -> Config {
-    Config::default()
+    let mut c = Config::default();
+    if let Some(name) = std::env::var_os(DOMAIN_ENV) {
+        match domain_paths(&name.to_string_lossy()) {
+            Ok((prefix, root)) => {
+                c.global.prefix = prefix;
+                c.global.set_root_path(&root);
+            }
+            Err(why) => eprintln!("{DOMAIN_ENV}: {why}; using the default iceoryx2 domain"),
+        }
+    }
+    c
+}
+
+/// The shared-memory prefix and the root folder of the iceoryx2 domain `name`.
+fn domain_paths(name: &str) -> Result<(FileName, Path), String> {
+    let ok = !name.is_empty()
+        && name.len() <= 32
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-'));
+    if !ok {
+        return Err(format!(
+            "{name:?} is not a domain name (use 1 to 32 of A-Z a-z 0-9 _ -)"
+        ));
+    }
+    let prefix = FileName::new(format!("ttfs_{name}_").as_bytes())
+        .map_err(|e| format!("{name:?} makes no file prefix: {e:?}"))?;
+    let root = Path::new(format!("/tmp/iceoryx2-{name}/").as_bytes())
+        .map_err(|e| format!("{name:?} makes no root folder: {e:?}"))?;
+    Ok((prefix, root))
 }
 
 /// Sets iceoryx2's log level from `IOX2_LOG_LEVEL`, or to errors only (its one warning in a
@@ -555,6 +595,9 @@ pub fn send<T: Copy + std::fmt::Debug + ZeroCopySend>(
 // The policy swap of a run (`<prefix>/policy`): its service and its reply.
 pub mod swap;
 
+// A gateway's halves of the two sides' ports (one thread each way).
+pub mod bridge;
+
 /// Creates a helper node `<prefix>/<who>` of the run `prefix` (a policy loader, a sender, a
 /// watcher). It leaves signals to its process, unlike the plant's and the controller's node.
 pub fn aux_node(prefix: &str, who: &str) -> Result<Node<Ipc>, LinkError> {
@@ -637,5 +680,15 @@ mod tests {
         );
         assert!(check_prefix("").is_err());
         assert!(check_prefix(&"x".repeat(65)).is_err());
+    }
+
+    #[test]
+    fn a_domain_names_its_own_shared_memory_prefix_and_root() {
+        let (prefix, root) = domain_paths("plant-1").unwrap();
+        assert_eq!(prefix.as_bytes(), b"ttfs_plant-1_");
+        assert_eq!(root.as_bytes(), b"/tmp/iceoryx2-plant-1/");
+        assert!(domain_paths("a/b").is_err());
+        assert!(domain_paths("").is_err());
+        assert!(domain_paths(&"x".repeat(33)).is_err());
     }
 }
