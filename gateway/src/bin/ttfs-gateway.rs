@@ -1,0 +1,82 @@
+//! `ttfs-gateway`: one side of a run across two hosts (see the crate's documentation).
+use clap::{Parser, Subcommand};
+use ttfs_gateway::{certs, controller_side, plant_side, StopFlag};
+
+#[derive(Parser)]
+#[command(
+    name = "ttfs-gateway",
+    about = "Mirrors a run's iceoryx2 services between the plant's host and the controller's \
+             host over zenoh"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Beside `plant-sim serve`: stands where the controller stands.
+    Plant(plant_side::PlantSideArgs),
+    /// Beside `controller run`: stands where the plant stands.
+    Controller(controller_side::ControllerSideArgs),
+    /// Writes the CA, keys and certificates of a mutual-TLS link (plant/ and controller/).
+    Certs(certs::CertsArgs),
+}
+
+fn main() {
+    msgs::ipc::quiet_logs();
+    let cli = Cli::parse();
+    let stop = StopFlag::on_signals();
+    let code =
+        match cli.command {
+            Cmd::Plant(a) => match plant_side::run(&a, &stop) {
+                Ok(r) => {
+                    eprintln!(
+                        "ttfs-gateway plant: {} states sent, {} commands received, lost {} states \
+                     and {} commands, {} disconnects, {} refused peers",
+                        r.states_sent,
+                        r.commands_received,
+                        r.states_lost,
+                        r.commands_lost,
+                        r.disconnects,
+                        r.refused_peers
+                    );
+                    0
+                }
+                Err(e) => {
+                    eprintln!("ttfs-gateway plant: {e}");
+                    1
+                }
+            },
+            Cmd::Controller(a) => {
+                match controller_side::run(&a, &stop) {
+                    Ok(s) => {
+                        eprintln!(
+                    "ttfs-gateway controller: run {}: {} states received, {} commands sent, \
+                     {} states lost, {} disconnects, {} refused peers",
+                    s.run, s.states_received, s.commands_sent, s.states_lost, s.disconnects,
+                    s.refused_peers
+                );
+                        0
+                    }
+                    Err(e) => {
+                        eprintln!("ttfs-gateway controller: {e}");
+                        1
+                    }
+                }
+            }
+            Cmd::Certs(a) => match certs::write(&a) {
+                Ok(dirs) => {
+                    for d in dirs {
+                        println!("{}", d.display());
+                    }
+                    0
+                }
+                Err(e) => {
+                    eprintln!("ttfs-gateway certs: {e}");
+                    2
+                }
+            },
+        };
+    std::process::exit(code);
+}

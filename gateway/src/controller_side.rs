@@ -1,0 +1,294 @@
+//! The gateway on the controller's host: it stands where the plant stands. It joins the run
+//! whose plant gateway it finds on the link, publishes the states that come over it to the
+//! local controller (under this host's own prefix), and sends the controller's commands back
+//! with what this host measured about them (how long it held each state, as durations).
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use iceoryx2::port::listener::ListenerWaitError;
+use msgs::frame::CommandFrame;
+use msgs::ipc::clock::monotonic_ns;
+use msgs::ipc::{self, bridge, Role};
+use msgs::state_flags;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+use crate::link::{self, LinkArgs};
+use crate::wire::{self, CommandMsg, SeqGaps, StateMsg};
+use crate::{zerr, GatewayError, StopFlag};
+
+/// `ttfs-gateway controller`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ControllerSideArgs {
+    /// The prefix of this host's services (the one `controller run --prefix` was given).
+    #[arg(long)]
+    pub prefix: String,
+    /// The run to join, by its prefix on the plant's host (default: the first one found).
+    #[arg(long, value_name = "PREFIX")]
+    pub run: Option<String>,
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+/// What the controller's gateway saw.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct ControllerSideStats {
+    /// The run joined (its prefix on the plant's host).
+    pub run: String,
+    pub states_received: u64,
+    pub commands_sent: u64,
+    pub states_lost: u64,
+    pub out_of_order: u64,
+    pub foreign_messages: u64,
+    pub refused_peers: u64,
+    /// The plant's gateway was lost (its session closed) this many times.
+    pub disconnects: u64,
+}
+
+const RING: usize = 4096;
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Held {
+    step: u64,
+    /// The publication on this host (what the controller echoes).
+    local_published_ns: u64,
+    /// The plant's publication stamp (its host's clock), echoed back.
+    remote_published_ns: u64,
+    arrived_ns: u64,
+}
+
+struct Shared {
+    held: Mutex<Vec<Held>>,
+    final_step: AtomicU64,
+    states_lost: AtomicU64,
+    commands_sent: AtomicU64,
+    /// The command answering the final state went out.
+    finished: StopFlag,
+}
+
+/// Serves the link until the answer to the plant's final state went out, or a signal.
+pub fn run(
+    args: &ControllerSideArgs,
+    stop: &StopFlag,
+) -> Result<ControllerSideStats, GatewayError> {
+    let local = args.prefix.clone();
+    ipc::check_prefix(&local)?;
+    if let Some(r) = &args.run {
+        ipc::check_prefix(r)?;
+    }
+    link::LogCounter::install();
+    let session = link::open(&args.link)?;
+    let mut stats = ControllerSideStats::default();
+    // The controller sees a plant node as long as this gateway runs.
+    let node = bridge::node_as(&local, Role::Plant)?;
+    let feed = bridge::state_feed(&node, &local)?;
+
+    let runs = session
+        .liveliness()
+        .declare_subscriber(wire::key("*", wire::PLANT_GATEWAY))
+        .history(true)
+        .wait()
+        .map_err(zerr("watch for plant gateways"))?;
+    let run = loop {
+        if stop.raised() {
+            return Ok(stats);
+        }
+        if let Ok(Some(s)) = runs.recv_timeout(Duration::from_millis(100)) {
+            if s.kind() != SampleKind::Put {
+                continue;
+            }
+            let Some(p) = wire::prefix_of(s.key_expr().as_str(), wire::PLANT_GATEWAY) else {
+                continue;
+            };
+            if args.run.as_ref().is_none_or(|r| *r == p) {
+                break p;
+            }
+        }
+    };
+    eprintln!("ttfs-gateway: joined run {run} (local prefix {local})");
+    stats.run = run.clone();
+    let states = session
+        .declare_subscriber(wire::key(&run, wire::STATE))
+        .wait()
+        .map_err(zerr("subscribe to the states"))?;
+    let publisher = session
+        .declare_publisher(wire::key(&run, wire::COMMAND))
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::RealTime)
+        .express(true)
+        .wait()
+        .map_err(zerr("declare the command publisher"))?;
+    let shared = Arc::new(Shared {
+        held: Mutex::new(vec![Held::default(); RING]),
+        final_step: AtomicU64::new(u64::MAX),
+        states_lost: AtomicU64::new(0),
+        commands_sent: AtomicU64::new(0),
+        finished: StopFlag::new(),
+    });
+    let commands = {
+        let (shared, run, local, stop, session) = (
+            shared.clone(),
+            run.clone(),
+            local.clone(),
+            stop.clone(),
+            session.clone(),
+        );
+        std::thread::Builder::new()
+            .name("commands".into())
+            .spawn(move || forward_commands(&session, &run, &local, &publisher, &shared, &stop))
+            .expect("a thread can be started")
+    };
+    let policy =
+        crate::policy::serve_controller_side(&session, &run, &local, stop, &shared.finished)?;
+    let mut seq = SeqGaps::default();
+    while !stop.raised() && !shared.finished.raised() && !commands.is_finished() {
+        while let Ok(Some(s)) = runs.try_recv() {
+            if s.kind() == SampleKind::Delete
+                && s.key_expr().as_str() == wire::key(&run, wire::PLANT_GATEWAY)
+            {
+                stats.disconnects += 1;
+                eprintln!("ttfs-gateway: lost the plant's gateway");
+            }
+        }
+        let sample = match states.recv_timeout(Duration::from_millis(50)) {
+            Ok(Some(s)) => s,
+            Ok(None) => continue,
+            Err(e) => {
+                return Err(GatewayError::Zenoh {
+                    what: "receive a state".into(),
+                    detail: e.to_string(),
+                })
+            }
+        };
+        let arrived_ns = monotonic_ns();
+        let Some(msg) = wire::decode::<StateMsg>(&sample.payload().to_bytes()) else {
+            stats.foreign_messages += 1;
+            continue;
+        };
+        if msg.prefix != run {
+            stats.foreign_messages += 1;
+            continue;
+        }
+        if !seq.see(msg.sender, msg.seq) {
+            continue;
+        }
+        shared.states_lost.store(seq.lost, Ordering::Relaxed);
+        let mut state = msg.frame.to_state();
+        state.published_ns = monotonic_ns();
+        shared.held.lock().expect("no thread panics holding it")
+            [(state.step % RING as u64) as usize] = Held {
+            step: state.step,
+            local_published_ns: state.published_ns,
+            remote_published_ns: msg.published_ns,
+            arrived_ns,
+        };
+        if state.flags & state_flags::FINAL != 0 {
+            shared.final_step.store(state.step, Ordering::Relaxed);
+        }
+        ipc::send(&feed.state, state)?;
+        bridge::notify(&feed.state_event)?;
+        stats.states_received += 1;
+    }
+    shared.finished.raise();
+    let r = commands
+        .join()
+        .unwrap_or_else(|_| Err(GatewayError::Usage("the command thread panicked".into())));
+    let _ = policy.join();
+    stats.states_lost = seq.lost;
+    stats.out_of_order = seq.out_of_order;
+    stats.commands_sent = shared.commands_sent.load(Ordering::Relaxed);
+    stats.refused_peers = link::REFUSED_HANDSHAKES.load(Ordering::Relaxed);
+    r.map(|()| stats)
+}
+
+fn forward_commands(
+    session: &zenoh::Session,
+    run: &str,
+    local: &str,
+    publisher: &zenoh::pubsub::Publisher<'_>,
+    shared: &Shared,
+    stop: &StopFlag,
+) -> Result<(), GatewayError> {
+    let node = ipc::aux_node(local, &format!("gateway-commands-{}", std::process::id()))?;
+    let tap = bridge::command_tap(&node, local)?;
+    let sender = crate::plant_side::sender_id();
+    let mut seq = 0u64;
+    let mut token = None;
+    while !stop.raised() && !shared.finished.raised() {
+        if token.is_none() && tap.controller_connected() {
+            // The plant's side opens its command port (and the plant starts) on this token.
+            token = Some(
+                session
+                    .liveliness()
+                    .declare_token(wire::key(run, wire::CONTROLLER_GATEWAY))
+                    .wait()
+                    .map_err(zerr("declare the controller gateway's token"))?,
+            );
+            eprintln!("ttfs-gateway: the controller is connected");
+        }
+        match tap
+            .command_event
+            .timed_wait(|_| {}, Duration::from_millis(50))
+        {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => {
+                return Err(GatewayError::Ipc(ipc::LinkError::Ipc {
+                    what: "wait for the command event".into(),
+                    detail: format!("{e:?}"),
+                }))
+            }
+        }
+        loop {
+            let c = match tap.command.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => break,
+                Err(e) => {
+                    return Err(GatewayError::Ipc(ipc::LinkError::Ipc {
+                        what: "receive a command".into(),
+                        detail: format!("{e:?}"),
+                    }))
+                }
+            };
+            let h = shared.held.lock().expect("no thread panics holding it")
+                [(c.answers_step % RING as u64) as usize];
+            if h.step != c.answers_step || h.local_published_ns != c.state_published_ns {
+                // Not the answer to a state this gateway published (a stale controller's).
+                continue;
+            }
+            let now = monotonic_ns();
+            let msg = CommandMsg {
+                prefix: run.to_string(),
+                sender,
+                seq,
+                state_published_ns: h.remote_published_ns,
+                held_ns: now.saturating_sub(h.arrived_ns),
+                received_after_ns: c.received_ns.saturating_sub(h.arrived_ns),
+                published_after_ns: c.published_ns.saturating_sub(h.arrived_ns),
+                compute_ns: c.compute_ns,
+                states_lost: shared.states_lost.load(Ordering::Relaxed),
+                frame: CommandFrame::of(&c, 0, 0),
+            };
+            if let Err(e) = publisher.put(wire::encode(&msg)).wait() {
+                eprintln!(
+                    "ttfs-gateway: sending the command for step {}: {e}",
+                    c.answers_step
+                );
+            }
+            seq += 1;
+            shared.commands_sent.fetch_add(1, Ordering::Relaxed);
+            if shared.final_step.load(Ordering::Relaxed) == c.answers_step {
+                eprintln!(
+                    "ttfs-gateway: the answer to the plant's final state {} went out; stopping",
+                    c.answers_step
+                );
+                shared.finished.raise();
+                // Give zenoh the time to put it on the wire before the session closes.
+                std::thread::sleep(Duration::from_millis(200));
+                break;
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,365 @@
+//! The gateway on the plant's host: it stands where the controller stands. One thread reads
+//! the plant's states (iceoryx2) and sends them onto the link; the main thread waits for the
+//! controller's gateway, then publishes the commands that come back to the plant, with their
+//! time stamps brought onto this host's clock, and records the link.
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::ListenerWaitError;
+use msgs::frame::StateFrame;
+use msgs::ipc::clock::monotonic_ns;
+use msgs::ipc::{self, bridge, Role};
+use msgs::{state_flags, Command};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+use crate::link::{self, LinkArgs};
+use crate::report::{self, Gap, LinkReport, LinkRow};
+use crate::wire::{self, CommandMsg, SeqGaps, StateMsg};
+use crate::{zerr, GatewayError, StopFlag};
+
+/// `ttfs-gateway plant`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlantSideArgs {
+    /// The run's prefix on this host (the one `plant-sim serve --prefix` was given).
+    #[arg(long)]
+    pub prefix: String,
+    #[command(flatten)]
+    pub link: LinkArgs,
+    /// Run folder: link.json and link.csv go there (none written without it).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// States remembered for the commands that answer them (by step, modulo).
+const RING: usize = 4096;
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Sent {
+    step: u64,
+    published_ns: u64,
+    forwarded_ns: u64,
+}
+
+struct Shared {
+    sent: Mutex<Vec<Sent>>,
+    states_sent: AtomicU64,
+    /// The step of the plant's final state, once it went out; `u64::MAX` before.
+    final_step: AtomicU64,
+    last_forwarded: AtomicU64,
+    /// Ends the state thread.
+    done: StopFlag,
+    /// States sent by the gateway's earlier incarnations in this run.
+    base_states_sent: u64,
+}
+
+/// A number to tell this gateway's messages from an earlier incarnation's.
+pub(crate) fn sender_id() -> u64 {
+    (monotonic_ns() << 16) ^ u64::from(std::process::id())
+}
+
+/// Serves the link until the plant's final state is answered or a signal.
+pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayError> {
+    let prefix = args.prefix.clone();
+    ipc::check_prefix(&prefix)?;
+    link::LogCounter::install();
+    let session = link::open(&args.link)?;
+    let started = Instant::now();
+    let mut base = args
+        .out
+        .as_deref()
+        .and_then(LinkReport::read)
+        .unwrap_or_default();
+    base.starts += 1;
+    base.endpoint = args
+        .link
+        .listen
+        .clone()
+        .or(args.link.connect.clone())
+        .unwrap_or_default();
+    base.tls = args.link.tls.is_some();
+    let base_refused = base.refused_peers;
+    let mut csv = match &args.out {
+        Some(o) => Some(report::open_csv(o).map_err(|source| GatewayError::Io {
+            path: o.join(report::LINK_CSV).display().to_string(),
+            source,
+        })?),
+        None => None,
+    };
+    let sender = sender_id();
+    let _token = session
+        .liveliness()
+        .declare_token(wire::key(&prefix, wire::PLANT_GATEWAY))
+        .wait()
+        .map_err(zerr("declare the plant gateway's token"))?;
+    let peers = session
+        .liveliness()
+        .declare_subscriber(wire::key(&prefix, wire::CONTROLLER_GATEWAY))
+        .history(true)
+        .wait()
+        .map_err(zerr("watch the controller gateway's token"))?;
+    let commands = session
+        .declare_subscriber(wire::key(&prefix, wire::COMMAND))
+        .wait()
+        .map_err(zerr("subscribe to the commands"))?;
+    let publisher = session
+        .declare_publisher(wire::key(&prefix, wire::STATE))
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::RealTime)
+        .express(true)
+        .wait()
+        .map_err(zerr("declare the state publisher"))?;
+    let shared = Arc::new(Shared {
+        sent: Mutex::new(vec![Sent::default(); RING]),
+        states_sent: AtomicU64::new(0),
+        final_step: AtomicU64::new(u64::MAX),
+        last_forwarded: AtomicU64::new(u64::MAX),
+        done: StopFlag::new(),
+        base_states_sent: base.states_sent,
+    });
+    let policy = crate::policy::PlantPolicyBridge::start(&session, &prefix, stop)?;
+    let states = {
+        let (shared, prefix, stop) = (shared.clone(), prefix.clone(), stop.clone());
+        std::thread::Builder::new()
+            .name("states".into())
+            .spawn(move || forward_states(&prefix, sender, &publisher, &shared, &stop))
+            .expect("a thread can be started")
+    };
+
+    // The plant starts once a controller is connected: that is once the command notifier
+    // exists, so it is made only when the controller's side is there.
+    let mut report = base.clone();
+    let mut connected = false;
+    while !connected {
+        if stop.raised() || states.is_finished() {
+            return finish(states, &shared, policy, report, args, base_refused);
+        }
+        if let Ok(Some(s)) = peers.recv_timeout(Duration::from_millis(100)) {
+            connected = s.kind() == SampleKind::Put;
+        }
+    }
+    eprintln!("ttfs-gateway: the controller's gateway is there; the plant may start");
+    let node = bridge::node_as(&prefix, Role::Controller)?;
+    let feed = bridge::command_feed(&node, &prefix)?;
+    let mut seq = SeqGaps::default();
+    let mut remote_lost: BTreeMap<u64, u64> = BTreeMap::new();
+    let mut last_command: Option<Instant> = None;
+    let mut last_written = Instant::now();
+    let at = |i: Instant| i.duration_since(started).as_secs_f64();
+    loop {
+        if stop.raised() || states.is_finished() {
+            break;
+        }
+        while let Ok(Some(s)) = peers.try_recv() {
+            match s.kind() {
+                SampleKind::Delete => {
+                    report.disconnects += 1;
+                    let last = shared.last_forwarded.load(Ordering::Relaxed);
+                    report.gaps.push(Gap {
+                        lost_at_s: at(Instant::now()),
+                        back_at_s: None,
+                        last_step_before: (last != u64::MAX).then_some(last),
+                    });
+                    eprintln!("ttfs-gateway: lost the controller's gateway");
+                }
+                SampleKind::Put => {
+                    if let Some(g) = report.gaps.last_mut().filter(|g| g.back_at_s.is_none()) {
+                        g.back_at_s = Some(at(Instant::now()));
+                        report.reconnects += 1;
+                        eprintln!("ttfs-gateway: the controller's gateway is back");
+                    }
+                }
+            }
+        }
+        let sample = match commands.recv_timeout(Duration::from_millis(50)) {
+            Ok(Some(s)) => s,
+            Ok(None) => {
+                if last_written.elapsed() > Duration::from_secs(1) {
+                    write_report(args, &report, base_refused);
+                    last_written = Instant::now();
+                }
+                continue;
+            }
+            Err(e) => {
+                return Err(GatewayError::Zenoh {
+                    what: "receive a command".into(),
+                    detail: e.to_string(),
+                })
+            }
+        };
+        let received_ns = monotonic_ns();
+        let Some(msg) = wire::decode::<CommandMsg>(&sample.payload().to_bytes()) else {
+            report.foreign_messages += 1;
+            continue;
+        };
+        if msg.prefix != prefix {
+            report.foreign_messages += 1;
+            continue;
+        }
+        if !seq.see(msg.sender, msg.seq) {
+            continue;
+        }
+        remote_lost.insert(msg.sender, msg.states_lost);
+        let step = msg.frame.answers_step;
+        let sent = {
+            let ring = shared.sent.lock().expect("no thread panics holding it");
+            let s = ring[(step % RING as u64) as usize];
+            (s.step == step && s.published_ns == msg.state_published_ns).then_some(s)
+        };
+        let mut c = Command::ZERO;
+        msg.frame.write_into(&mut c);
+        c.state_published_ns = msg.state_published_ns;
+        c.compute_ns = msg.compute_ns;
+        match sent {
+            Some(s) => {
+                let row = LinkRow {
+                    step,
+                    state_published_ns: s.published_ns,
+                    forwarded_ns: s.forwarded_ns,
+                    command_received_ns: received_ns,
+                    remote_held_ns: msg.held_ns,
+                };
+                // The controller's stamps on this host's clock: half the wire time each way.
+                let arrived = s.forwarded_ns + row.round_trip_ns() / 2;
+                c.received_ns = arrived + msg.received_after_ns;
+                c.published_ns = arrived + msg.published_after_ns;
+                if let Some(w) = csv.as_mut() {
+                    let _ = row.write(w);
+                }
+            }
+            None => {
+                c.received_ns = received_ns;
+                c.published_ns = received_ns;
+            }
+        }
+        ipc::send(&feed.command, c)?;
+        bridge::notify(&feed.command_event)?;
+        report.commands_received += 1;
+        let now = Instant::now();
+        if let Some(l) = last_command {
+            report.longest_silence_s = report
+                .longest_silence_s
+                .max(now.duration_since(l).as_secs_f64());
+        }
+        last_command = Some(now);
+        report.commands_lost = base.commands_lost + seq.lost;
+        report.out_of_order = base.out_of_order + seq.out_of_order;
+        report.states_lost = base.states_lost + remote_lost.values().sum::<u64>();
+        report.states_sent = base.states_sent + shared.states_sent.load(Ordering::Relaxed);
+        if shared.final_step.load(Ordering::Relaxed) == step {
+            eprintln!("ttfs-gateway: the plant's final state {step} is answered; stopping");
+            break;
+        }
+    }
+    if let Some(mut w) = csv {
+        use std::io::Write as _;
+        let _ = w.flush();
+    }
+    report.commands_lost = base.commands_lost + seq.lost;
+    report.out_of_order = base.out_of_order + seq.out_of_order;
+    report.states_lost = base.states_lost + remote_lost.values().sum::<u64>();
+    finish(states, &shared, policy, report, args, base_refused)
+}
+
+fn write_report(args: &PlantSideArgs, report: &LinkReport, base_refused: u64) {
+    if let Some(o) = &args.out {
+        let mut r = report.clone();
+        r.refused_peers = base_refused + link::REFUSED_HANDSHAKES.load(Ordering::Relaxed);
+        if let Err(e) = r.write(o) {
+            eprintln!(
+                "ttfs-gateway: writing {}: {e}",
+                o.join(report::LINK_JSON).display()
+            );
+        }
+    }
+}
+
+fn finish(
+    states: std::thread::JoinHandle<Result<(), GatewayError>>,
+    shared: &Shared,
+    policy: crate::policy::PlantPolicyBridge,
+    mut report: LinkReport,
+    args: &PlantSideArgs,
+    base_refused: u64,
+) -> Result<LinkReport, GatewayError> {
+    shared.done.raise();
+    let r = states
+        .join()
+        .unwrap_or_else(|_| Err(GatewayError::Usage("the state thread panicked".into())));
+    let (pushes, failures) = policy.stop();
+    report.policy_pushes += pushes;
+    report.policy_push_failures += failures;
+    report.refused_peers = base_refused + link::REFUSED_HANDSHAKES.load(Ordering::Relaxed);
+    report.states_sent = shared.base_states_sent + shared.states_sent.load(Ordering::Relaxed);
+    write_report(args, &report, base_refused);
+    r.map(|()| report)
+}
+
+fn forward_states(
+    prefix: &str,
+    sender: u64,
+    publisher: &zenoh::pubsub::Publisher<'_>,
+    shared: &Shared,
+    stop: &StopFlag,
+) -> Result<(), GatewayError> {
+    let node = ipc::aux_node(prefix, &format!("gateway-states-{}", std::process::id()))?;
+    let tap = bridge::state_tap(&node, prefix)?;
+    let mut seq = 0u64;
+    while !stop.raised() && !shared.done.raised() {
+        match tap
+            .state_event
+            .timed_wait(|_| {}, Duration::from_millis(50))
+        {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => {
+                return Err(GatewayError::Ipc(ipc::LinkError::Ipc {
+                    what: "wait for the state event".into(),
+                    detail: format!("{e:?}"),
+                }))
+            }
+        }
+        loop {
+            let s = match tap.state.receive() {
+                Ok(Some(sample)) => *sample,
+                Ok(None) => break,
+                Err(e) => {
+                    return Err(GatewayError::Ipc(ipc::LinkError::Ipc {
+                        what: "receive a state".into(),
+                        detail: format!("{e:?}"),
+                    }))
+                }
+            };
+            let msg = StateMsg {
+                prefix: prefix.to_string(),
+                sender,
+                seq,
+                published_ns: s.published_ns,
+                frame: StateFrame::of(&s),
+            };
+            let bytes = wire::encode(&msg);
+            let forwarded_ns = monotonic_ns();
+            shared.sent.lock().expect("no thread panics holding it")
+                [(s.step % RING as u64) as usize] = Sent {
+                step: s.step,
+                published_ns: s.published_ns,
+                forwarded_ns,
+            };
+            if let Err(e) = publisher.put(bytes).wait() {
+                // The session is being closed (the link is down): the state is lost, as it
+                // would be on the wire; the sequence number tells the other side.
+                eprintln!("ttfs-gateway: sending state {}: {e}", s.step);
+            }
+            seq += 1;
+            shared.states_sent.fetch_add(1, Ordering::Relaxed);
+            shared.last_forwarded.store(s.step, Ordering::Relaxed);
+            if s.flags & state_flags::FINAL != 0 {
+                shared.final_step.store(s.step, Ordering::Relaxed);
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,217 @@
+//! Policy pushes across the link. On the plant's host, where `sil run --swap`, `controller
+//! push-policy` and `trainer --push` send a policy file to `<prefix>/policy`, the plant's
+//! gateway serves that service in the controller's place and forwards each file as a zenoh
+//! query; on the controller's host the controller's gateway pushes it to the local controller
+//! (`controller::swap::client::push_policy`), which validates it as it validates every push,
+//! and its acknowledgement travels back as the query's reply.
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use msgs::ipc::{self, swap::PolicyAck};
+use msgs::policy::Role;
+use zenoh::Wait;
+
+use crate::wire::{self, PolicyReply};
+use crate::{zerr, GatewayError, StopFlag};
+
+/// How long a push waits for the controller's host across the link.
+pub const PUSH_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// The plant side's server of `<prefix>/policy`, forwarding to the link.
+pub struct PlantPolicyBridge {
+    thread: Option<JoinHandle<()>>,
+    done: StopFlag,
+    pushes: Arc<AtomicU64>,
+    failures: Arc<AtomicU64>,
+}
+
+impl PlantPolicyBridge {
+    /// Serves `<prefix>/policy` on this host until [`PlantPolicyBridge::stop`].
+    pub fn start(
+        session: &zenoh::Session,
+        prefix: &str,
+        stop: &StopFlag,
+    ) -> Result<PlantPolicyBridge, GatewayError> {
+        let node = ipc::aux_node(prefix, &format!("gateway-policy-{}", std::process::id()))?;
+        let service = ipc::swap::policy_service(&node, prefix)?;
+        let server = service.server_builder().create().map_err(|e| {
+            GatewayError::Ipc(ipc::LinkError::Ipc {
+                what: "create the policy server".into(),
+                detail: format!("{e:?}"),
+            })
+        })?;
+        drop((server, service, node));
+        let done = StopFlag::new();
+        let (pushes, failures) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+        let thread = {
+            let (session, prefix, stop, done) = (
+                session.clone(),
+                prefix.to_string(),
+                stop.clone(),
+                done.clone(),
+            );
+            let (pushes, failures) = (pushes.clone(), failures.clone());
+            std::thread::Builder::new()
+                .name("policy".into())
+                .spawn(move || {
+                    if let Err(e) = serve(&session, &prefix, &stop, &done, &pushes, &failures) {
+                        eprintln!("ttfs-gateway: policy pushes stop crossing the link: {e}");
+                    }
+                })
+                .expect("a thread can be started")
+        };
+        Ok(PlantPolicyBridge {
+            thread: Some(thread),
+            done,
+            pushes,
+            failures,
+        })
+    }
+
+    /// Stops serving; returns (pushes forwarded, pushes that got no answer across the link).
+    pub fn stop(mut self) -> (u64, u64) {
+        self.done.raise();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        (
+            self.pushes.load(Ordering::Relaxed),
+            self.failures.load(Ordering::Relaxed),
+        )
+    }
+}
+
+fn ipc_err(what: &str, e: impl std::fmt::Debug) -> GatewayError {
+    GatewayError::Ipc(ipc::LinkError::Ipc {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    })
+}
+
+fn serve(
+    session: &zenoh::Session,
+    prefix: &str,
+    stop: &StopFlag,
+    done: &StopFlag,
+    pushes: &AtomicU64,
+    failures: &AtomicU64,
+) -> Result<(), GatewayError> {
+    // Made in this thread: iceoryx2 ports stay on the thread that made them.
+    let node = ipc::aux_node(prefix, &format!("gateway-policy-{}", std::process::id()))?;
+    let service = ipc::swap::policy_service(&node, prefix)?;
+    let server = service
+        .server_builder()
+        .create()
+        .map_err(|e| ipc_err("create the policy server", e))?;
+    let key = wire::key(prefix, wire::POLICY);
+    while !stop.raised() && !done.raised() {
+        let request = match server.receive() {
+            Ok(Some(r)) => r,
+            Ok(None) => {
+                std::thread::sleep(Duration::from_millis(5));
+                continue;
+            }
+            Err(e) => return Err(ipc_err("receive a policy request", e)),
+        };
+        let bytes: Vec<u8> = request.payload().to_vec();
+        pushes.fetch_add(1, Ordering::Relaxed);
+        let reply = forward(session, &key, bytes);
+        let ack = match reply {
+            Ok(r) => {
+                let role = u8::try_from(r.role).ok().and_then(Role::from_code);
+                if r.outcome == ipc::swap::ACK_ACCEPTED {
+                    PolicyAck::accepted(r.at_step, role.unwrap_or(Role::Tether), r.hash)
+                } else {
+                    PolicyAck::rejected(r.at_step, role, r.hash, &r.reason)
+                }
+            }
+            Err(why) => {
+                failures.fetch_add(1, Ordering::Relaxed);
+                eprintln!("ttfs-gateway: a policy push got no answer across the link: {why}");
+                PolicyAck::rejected(0, None, 0, &why)
+            }
+        };
+        let _ = request.send_copy(ack);
+    }
+    Ok(())
+}
+
+/// Sends `bytes` to the controller's host and waits for its reply.
+fn forward(session: &zenoh::Session, key: &str, bytes: Vec<u8>) -> Result<PolicyReply, String> {
+    let replies = session
+        .get(key)
+        .payload(bytes)
+        .timeout(PUSH_TIMEOUT)
+        .wait()
+        .map_err(|e| format!("the query could not be sent: {e}"))?;
+    let none = format!(
+        "no answer from the controller's host within {} s across the link (is its gateway \
+         connected?); whether it took the policy is not known here",
+        PUSH_TIMEOUT.as_secs()
+    );
+    match replies.recv_timeout(PUSH_TIMEOUT + Duration::from_secs(1)) {
+        Ok(Some(reply)) => match reply.result() {
+            Ok(sample) => wire::decode::<PolicyReply>(&sample.payload().to_bytes())
+                .ok_or_else(|| "the controller's host answered with no policy reply".to_string()),
+            Err(e) => Err(format!(
+                "the controller's host answered with an error: {}",
+                String::from_utf8_lossy(&e.payload().to_bytes())
+            )),
+        },
+        _ => Err(none),
+    }
+}
+
+/// The controller side's queryable: each policy file is pushed to the local controller.
+pub fn serve_controller_side(
+    session: &zenoh::Session,
+    run: &str,
+    local: &str,
+    stop: &StopFlag,
+    done: &StopFlag,
+) -> Result<JoinHandle<()>, GatewayError> {
+    let queryable = session
+        .declare_queryable(wire::key(run, wire::POLICY))
+        .wait()
+        .map_err(zerr("declare the policy queryable"))?;
+    let (local, stop, done) = (local.to_string(), stop.clone(), done.clone());
+    Ok(std::thread::Builder::new()
+        .name("policy".into())
+        .spawn(move || {
+            while !stop.raised() && !done.raised() {
+                let Ok(Some(query)) = queryable.recv_timeout(Duration::from_millis(100)) else {
+                    continue;
+                };
+                let bytes = query
+                    .payload()
+                    .map(|p| p.to_bytes().into_owned())
+                    .unwrap_or_default();
+                let reply =
+                    match controller::swap::client::push_policy(&local, &bytes, PUSH_TIMEOUT) {
+                        Ok(ack) => PolicyReply {
+                            at_step: ack.at_step,
+                            hash: ack.hash,
+                            outcome: ack.outcome,
+                            role: ack.role,
+                            reason: ack.reason().to_string(),
+                        },
+                        Err(e) => PolicyReply {
+                            at_step: 0,
+                            hash: 0,
+                            outcome: ipc::swap::ACK_REJECTED,
+                            role: 0,
+                            reason: format!("on the controller's host: {e}"),
+                        },
+                    };
+                if let Err(e) = query
+                    .reply(query.key_expr().clone(), wire::encode(&reply))
+                    .wait()
+                {
+                    eprintln!("ttfs-gateway: answering a policy push: {e}");
+                }
+            }
+        })
+        .expect("a thread can be started"))
+}
