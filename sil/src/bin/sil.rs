@@ -21,12 +21,26 @@ enum Cmd {
     /// summary.json, timing.json, report.md and plots. Exits non-zero when a process failed
     /// or the scenario's [pass] criteria fail.
     Run(RunArgs),
+    /// The controller's host of a run across two hosts (the plant's is `sil run --remote`):
+    /// starts the controller's gateway, connecting to the plant host's, and `controller run`,
+    /// and supervises them. Exits non-zero when either failed.
+    RunController(launcher::remote::ControllerHostArgs),
 }
 
 fn main() -> ExitCode {
-    let Cli {
-        command: Cmd::Run(args),
-    } = Cli::parse();
+    let args = match Cli::parse().command {
+        Cmd::Run(args) => args,
+        Cmd::RunController(a) => {
+            return match launcher::remote::run_controller(&a) {
+                Ok(true) => ExitCode::SUCCESS,
+                Ok(false) => ExitCode::FAILURE,
+                Err(e) => {
+                    eprintln!("sil: {e}");
+                    ExitCode::from(2)
+                }
+            };
+        }
+    };
     match launcher::run(&args) {
         Ok(r) if r.passed => ExitCode::SUCCESS,
         Ok(_) => ExitCode::FAILURE,

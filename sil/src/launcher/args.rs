@@ -88,6 +88,16 @@ pub struct RunArgs {
     /// `--controller pil`: QEMU boots the firmware and decodes its policies first).
     #[arg(long, value_name = "SECONDS")]
     pub connect_timeout: Option<f64>,
+    /// The controller runs on another host: in its place here, the plant's gateway
+    /// (`ttfs-gateway plant`) listens on ENDPOINT (`tcp/0.0.0.0:7447`, or `tls/0.0.0.0:7447`
+    /// with --tls); start `sil run-controller --connect ...` on the other host. summary.json
+    /// and report.md add the link.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub remote: Option<String>,
+    /// With --remote: this host's TLS folder (ca.pem, cert.pem, key.pem from `ttfs-gateway
+    /// certs`); the link is mutual TLS.
+    #[arg(long, value_name = "DIR", requires = "remote")]
+    pub tls: Option<PathBuf>,
 }
 
 impl RunArgs {

@@ -57,6 +57,8 @@ pub enum LaunchError {
     Trust(String),
     /// `--live` or `--live-rate` cannot serve this run.
     Live(String),
+    /// `--remote` (or `sil run-controller`) cannot run as asked.
+    Remote(String),
 }
 
 impl LaunchError {
@@ -135,6 +137,7 @@ impl fmt::Display for LaunchError {
             LaunchError::Pil(why) => write!(f, "--controller pil: {why}"),
             LaunchError::Trust(why) => write!(f, "[policies] trust: {why}; nothing was started"),
             LaunchError::Live(why) => write!(f, "{why}; nothing was started"),
+            LaunchError::Remote(why) => write!(f, "{why}; nothing was started"),
         }
     }
 }

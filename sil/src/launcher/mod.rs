@@ -25,6 +25,7 @@ pub mod args;
 pub mod error;
 pub mod floor;
 pub mod plan;
+pub mod remote;
 pub mod spawn;
 pub mod supervise;
 pub mod swapper;
@@ -107,6 +108,12 @@ pub const RUN_FILES: &[&str] = &[
     "controller.pid",
     "pil.json",
     "qemu.pid",
+    "gateway.log",
+    "gateway.pid",
+    "link.json",
+    "link.json.tmp",
+    "link.csv",
+    "controller-host.json",
 ];
 
 /// Takes the run folder `out`: refuses one another run holds (its lock) and, without
@@ -234,6 +241,31 @@ fn check_live(args: &RunArgs) -> Result<(), LaunchError> {
     Ok(())
 }
 
+/// Checks `--remote` before anything starts: the controller on the other host is a
+/// `controller run`, and policy pushes do not cross the link.
+fn check_remote(args: &RunArgs) -> Result<(), LaunchError> {
+    let Some(endpoint) = &args.remote else {
+        return Ok(());
+    };
+    if args.controller == ControllerKind::Pil {
+        return Err(LaunchError::Remote(
+            "--remote runs the controller on another host with `sil run-controller`;              --controller pil is for a controller on this host"
+                .into(),
+        ));
+    }
+    if !(endpoint.starts_with("tcp/") || endpoint.starts_with("tls/")) {
+        return Err(LaunchError::Remote(format!(
+            "--remote {endpoint}: give the endpoint to listen on as tcp/HOST:PORT or              tls/HOST:PORT (e.g. tcp/0.0.0.0:7447)"
+        )));
+    }
+    if endpoint.starts_with("tls/") != args.tls.is_some() {
+        return Err(LaunchError::Remote(format!(
+            "--remote {endpoint}: a tls/ endpoint takes --tls DIR (from `ttfs-gateway certs`),              a tcp/ one none"
+        )));
+    }
+    Ok(())
+}
+
 /// A run's result: the exit code `sil` should return, and where the files are.
 #[derive(Debug)]
 pub struct RunResult {
@@ -247,13 +279,21 @@ pub struct RunResult {
 pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let bins = bin_dir(args)?;
     let plant_bin = binary(&bins, "plant-sim")?;
+    check_remote(args)?;
+    // With --remote the plant's gateway stands where the controller stands, and is supervised
+    // (restarted) as the controller is.
     let controller_bin = binary(
         &bins,
-        match args.controller {
-            ControllerKind::Sil => "controller",
-            ControllerKind::Pil => "pil-bridge",
+        match (args.controller, &args.remote) {
+            (_, Some(_)) => "ttfs-gateway",
+            (ControllerKind::Sil, None) => "controller",
+            (ControllerKind::Pil, None) => "pil-bridge",
         },
     )?;
+    let (ctrl_log, ctrl_pid) = match args.remote {
+        Some(_) => ("gateway.log", "gateway.pid"),
+        None => ("controller.log", "controller.pid"),
+    };
     let scenario_path = args.scenario.clone().or_else(default_scenario);
     let mut scenario = match &scenario_path {
         Some(p) => Scenario::load(p)?,
@@ -301,6 +341,8 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         Pin::Cpu(c) if c >= ncpu => return Err(LaunchError::PinOutOfRange { cpu: c, cpus: ncpu }),
         Pin::Cpu(c) => Some(c),
         Pin::None => None,
+        // Across hosts the link's threads need the CPUs the OS gives them.
+        Pin::Auto if args.remote.is_some() => None,
         Pin::Auto => {
             let one_cpu = (args.mode == TimeMode::Lockstep && !args.busy_poll) || args.rt;
             (one_cpu && !args.busy_poll).then_some(ncpu - 1)
@@ -361,10 +403,14 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     if let Some(r) = args.live_rate {
         plant_cmd.arg(format!("--live-rate={r}"));
     }
-    let connect_timeout = args.connect_timeout.unwrap_or(match args.controller {
-        ControllerKind::Sil => 10.0,
-        ControllerKind::Pil => 60.0,
-    });
+    let connect_timeout = args
+        .connect_timeout
+        .unwrap_or(match (args.controller, &args.remote) {
+            // The other host's side is started by hand.
+            (_, Some(_)) => 120.0,
+            (ControllerKind::Sil, None) => 10.0,
+            (ControllerKind::Pil, None) => 60.0,
+        });
     plant_cmd.arg(format!("--connect-timeout={connect_timeout}"));
     let log = |name: &str| -> Result<(Stdio, Stdio), LaunchError> {
         let f = log_file(&out, name)?;
@@ -387,13 +433,14 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
             source,
         })?;
     prepare(plant.id(), &mut refused, "plant");
-    let ctrl_args = match &firmware {
-        None => controller_args(&scenario, &prefix, args, &plan, &out),
-        Some(elf) => spawn::bridge_args(&scenario, &prefix, elf, args, &plan, &out),
+    let ctrl_args = match (&firmware, &args.remote) {
+        (_, Some(endpoint)) => spawn::gateway_args(&prefix, endpoint, args, &out),
+        (None, None) => controller_args(&scenario, &prefix, args, &plan, &out),
+        (Some(elf), None) => spawn::bridge_args(&scenario, &prefix, elf, args, &plan, &out),
     };
     let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {
-        let (o, e) = log("controller.log")?;
+        let (o, e) = log(ctrl_log)?;
         let mut cmd = Command::new(&controller_bin);
         os::die_with_parent(&mut cmd);
         let child = cmd
@@ -407,7 +454,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
                 source,
             })?;
         prepare(child.id(), refused, "controller");
-        write_run_file(&out.join("controller.pid"), &format!("{}\n", child.id()))?;
+        write_run_file(&out.join(ctrl_pid), &format!("{}\n", child.id()))?;
         Ok(child)
     };
     let ctrl = spawn_controller(&mut refused)?;

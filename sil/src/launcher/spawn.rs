@@ -228,3 +228,27 @@ pub(super) fn bridge_args(
     }
     v
 }
+
+/// `ttfs-gateway plant`'s command line: the run's prefix, the endpoint it listens on, its TLS
+/// folder, and the run folder for link.json and link.csv.
+pub(super) fn gateway_args(
+    prefix: &str,
+    endpoint: &str,
+    args: &RunArgs,
+    out: &Path,
+) -> Vec<String> {
+    let mut v = vec![
+        "plant".to_string(),
+        "--prefix".into(),
+        prefix.into(),
+        "--listen".into(),
+        endpoint.into(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    if let Some(dir) = &args.tls {
+        v.push("--tls".into());
+        v.push(dir.display().to_string());
+    }
+    v
+}

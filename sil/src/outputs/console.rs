@@ -40,6 +40,25 @@ pub(super) fn short(
         g("safe_mode_steps"),
         g("sequence_gaps")
     );
+    if let Some(l) = summary.get("link").filter(|l| !l.is_null()) {
+        let _ = writeln!(
+            s,
+            "  link {} ({}): messages lost {} (states {}, commands {}), disconnects {}, \
+             reconnects {}, refused peers {}",
+            l["endpoint"].as_str().unwrap_or("?"),
+            if l["tls"] == true {
+                "mutual TLS"
+            } else {
+                "TCP"
+            },
+            l["messages_lost"],
+            l["states_lost"],
+            l["commands_lost"],
+            l["disconnects"],
+            l["reconnects"],
+            l["refused_peers"]
+        );
+    }
     let _ = writeln!(s, "  {}", policies.line());
     let swaps = g("policy_swaps");
     let swaps = swaps.as_array().map_or(&[][..], Vec::as_slice);
@@ -88,6 +107,7 @@ pub(super) fn short(
     }
     for name in [
         "round_trip_us",
+        "link_round_trip_us",
         "controller_wake_us",
         "compute_us",
         "machine_floor_us",

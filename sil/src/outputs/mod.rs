@@ -18,6 +18,7 @@ use serde_json::Value;
 use crate::launcher::{latencies, Collected, LaunchError, RunResult};
 
 mod console;
+mod link;
 pub mod pass;
 mod report;
 mod summary;
@@ -37,6 +38,15 @@ fn num(v: &Value, path: &[&str]) -> Option<f64> {
 }
 
 /// Writes every output file of the run and prints the short report.
+/// Writes `text` to `name` in `out` whole or not at all.
+pub(crate) fn summary_write_whole(
+    out: &std::path::Path,
+    name: &str,
+    text: String,
+) -> Result<(), LaunchError> {
+    summary::write_whole(out, name, text)
+}
+
 pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let out = ctx.out;
     let plant = match PlantRecord::read(out) {
@@ -178,7 +188,14 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
                 }),
         );
     }
-    let lat = latencies(&rows, &ctx.floor_us, realtime);
+    let mut lat = latencies(&rows, &ctx.floor_us, realtime);
+    if ctx.args.remote.is_some() {
+        let (link, link_rtt) = link::read(out);
+        if let Some(m) = summary.as_object_mut() {
+            m.insert("link".into(), link::summary(link, &link_rtt, &lat));
+        }
+        lat.push(("link_round_trip_us", link_rtt));
+    }
     let timing = summary::timing(&ctx, &lat, &stats, mode, realtime);
     summary::write_whole(
         out,

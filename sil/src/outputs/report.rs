@@ -408,6 +408,52 @@ fn report_md(
             };
         }
     }
+    if let Some(l) = summary.get("link").filter(|l| !l.is_null()) {
+        let _ = writeln!(s, "\n## Link\n");
+        let _ = writeln!(
+            s,
+            "The controller ran on another host, over {} ({}). `link_round_trip_us` below is \
+             the wire's round trip; `round_trip_us` adds both hosts' iceoryx2 hops and the \
+             control step.\n",
+            l["endpoint"].as_str().unwrap_or("?"),
+            if l["tls"] == true {
+                "mutual TLS"
+            } else {
+                "TCP"
+            }
+        );
+        let _ = writeln!(s, "| figure | value |\n|---|---|");
+        for k in [
+            "states_sent",
+            "commands_received",
+            "messages_lost",
+            "states_lost",
+            "commands_lost",
+            "out_of_order",
+            "foreign_messages",
+            "refused_peers",
+            "disconnects",
+            "reconnects",
+            "longest_silence_s",
+            "starts",
+        ] {
+            let _ = writeln!(s, "| {k} | {} |", l[k]);
+        }
+        if let Some(gaps) = l["gaps"].as_array().filter(|g| !g.is_empty()) {
+            let _ = writeln!(s, "\nGaps (the other host's gateway lost, then back):\n");
+            for gap in gaps {
+                let _ = writeln!(
+                    s,
+                    "- lost at {:.2} s (after step {}), back at {}",
+                    gap["lost_at_s"].as_f64().unwrap_or(f64::NAN),
+                    gap["last_step_before"],
+                    gap["back_at_s"]
+                        .as_f64()
+                        .map_or("never".to_string(), |b| format!("{b:.2} s"))
+                );
+            }
+        }
+    }
     let _ = writeln!(s, "\n## Timing [us]\n\n| latency | count | min | p50 | p99 | p99.9 | max |\n|---|---|---|---|---|---|---|");
     let lockstep = ctx.args.mode == TimeMode::Lockstep;
     for (name, l) in lat {

@@ -1,0 +1,297 @@
+//! `sil run-controller`: the controller's host of a run across two hosts. It starts the
+//! controller's gateway (`ttfs-gateway controller`, connecting to the plant host's gateway)
+//! and `controller run` on a prefix of this host, and supervises them as `sil run` does: a
+//! controller that dies while the gateway runs is restarted. The run's files (trace, summary,
+//! report) are written on the plant's host by its `sil run --remote`.
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::Instant;
+
+use clap::{Args, FromArgMatches};
+use plant_sim::closed_loop::scenario::Scenario;
+use serde_json::json;
+
+use super::spawn::{bin_dir, binary, controller_args, describe, fresh_prefix, log_file};
+use super::supervise::{supervise, Supervised};
+use super::{
+    default_scenario, plan_policies, take_out_folder, write_run_file, LaunchError, RunArgs,
+};
+use crate::os;
+
+/// What `sil run-controller` is asked.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ControllerHostArgs {
+    /// The plant host's gateway (its `sil run --remote` endpoint, with that host's address):
+    /// `tcp/10.0.0.1:7447`, or `tls/plant-host:7447` with --tls.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: String,
+    /// This host's TLS folder (ca.pem, cert.pem, key.pem from `ttfs-gateway certs`).
+    #[arg(long, value_name = "DIR")]
+    pub tls: Option<PathBuf>,
+    /// The run to join, by its prefix on the plant's host (default: the first one found).
+    #[arg(long, value_name = "PREFIX")]
+    pub run: Option<String>,
+    /// The prefix of this host's services (default: a fresh one).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Scenario file, the same as the plant host's (the controller's mode, gains, reference,
+    /// navigation filter and policies come from it).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Tether policy file instead of the shipped one (as `sil run`).
+    #[arg(long, value_name = "FILE")]
+    pub tether_policy: Option<PathBuf>,
+    /// Satellite policy file instead of the shipped one.
+    #[arg(long, value_name = "FILE")]
+    pub satellite_policy: Option<PathBuf>,
+    /// PD baseline only.
+    #[arg(long, conflicts_with_all = ["tether_policy", "satellite_policy", "policy_dir"])]
+    pub pd_only: bool,
+    /// Folder of the default policies instead of the shipped policies/.
+    #[arg(long, value_name = "DIR")]
+    pub policy_dir: Option<PathBuf>,
+    /// The controller spins instead of sleeping on iceoryx2 events.
+    #[arg(long)]
+    pub busy_poll: bool,
+    /// Folder for this host's logs (controller.log, gateway.log) and the policy store;
+    /// default a new folder under out/.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Replace an earlier run's files in --out.
+    #[arg(long)]
+    pub force: bool,
+    /// Folder of the controller and ttfs-gateway binaries (default: beside sil).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// Print only errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `controller run --stale-after` on the controller's host [s].
+pub const STALE_AFTER_S: f64 = 10.0;
+
+/// `sil run`'s arguments with the controller's settings of `a` (the rest at their defaults).
+fn run_args(a: &ControllerHostArgs) -> RunArgs {
+    let cmd = RunArgs::augment_args(clap::Command::new("sil-run"));
+    let m = cmd
+        .try_get_matches_from(["sil-run"])
+        .expect("sil run's defaults parse");
+    let mut r = RunArgs::from_arg_matches(&m).expect("sil run's defaults parse");
+    r.scenario = a.scenario.clone();
+    r.tether_policy = a.tether_policy.clone();
+    r.satellite_policy = a.satellite_policy.clone();
+    r.pd_only = a.pd_only;
+    r.policy_dir = a.policy_dir.clone();
+    r.busy_poll = a.busy_poll;
+    r.bin_dir = a.bin_dir.clone();
+    r
+}
+
+/// Runs the controller's host to the end of the run; `Ok(true)` when both processes ended
+/// well.
+pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
+    let args = run_args(a);
+    let bins = bin_dir(&args)?;
+    let gateway_bin = binary(&bins, "ttfs-gateway")?;
+    let controller_bin = binary(&bins, "controller")?;
+    if a.connect.starts_with("tls/") != a.tls.is_some() {
+        return Err(LaunchError::Remote(format!(
+            "--connect {}: a tls/ endpoint takes --tls DIR (from `ttfs-gateway certs`), a tcp/ \
+             one none",
+            a.connect
+        )));
+    }
+    let scenario_path = args.scenario.clone().or_else(default_scenario);
+    let scenario = match &scenario_path {
+        Some(p) => Scenario::load(p)?,
+        None => Scenario::default(),
+    };
+    let plan = plan_policies(&args, &scenario)?;
+    let out = a.out.clone().unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        PathBuf::from("out").join(format!("controller-host-{secs}-{}", std::process::id()))
+    });
+    let _lock = take_out_folder(&out, a.force)?;
+    let prefix = a.prefix.clone().unwrap_or_else(fresh_prefix);
+    msgs::ipc::check_prefix(&prefix).map_err(|e| LaunchError::Remote(e.to_string()))?;
+    write_run_file(&out.join("prefix"), &format!("{prefix}\n"))?;
+    let _ = std::fs::remove_dir_all(out.join(super::POLICY_STORE));
+    if !a.quiet {
+        for n in &plan.notes {
+            eprintln!("sil: {n}");
+        }
+    }
+    let log = |name: &str| -> Result<(Stdio, Stdio), LaunchError> {
+        let f = log_file(&out, name)?;
+        let g = f
+            .try_clone()
+            .map_err(|e| LaunchError::io("open", out.join(name).display(), e))?;
+        Ok((Stdio::from(f), Stdio::from(g)))
+    };
+    os::catch_stop_signals();
+    let started = Instant::now();
+    let mut gw_cmd = Command::new(&gateway_bin);
+    gw_cmd
+        .args(["controller", "--prefix", &prefix, "--connect", &a.connect])
+        .stdin(Stdio::null());
+    if let Some(d) = &a.tls {
+        gw_cmd.arg("--tls").arg(d);
+    }
+    if let Some(r) = &a.run {
+        gw_cmd.args(["--run", r]);
+    }
+    let (o, e) = log("gateway.log")?;
+    os::die_with_parent(&mut gw_cmd);
+    let mut gateway = gw_cmd
+        .stdout(o)
+        .stderr(e)
+        .spawn()
+        .map_err(|source| LaunchError::Spawn {
+            binary: gateway_bin.clone(),
+            source,
+        })?;
+    write_run_file(&out.join("gateway.pid"), &format!("{}\n", gateway.id()))?;
+    let mut ctrl_args = controller_args(&scenario, &prefix, &args, &plan, &out);
+    // A cut link is a silent plant to the controller: it waits out a few seconds of it
+    // before it gives up (and is restarted).
+    ctrl_args.push(format!("--stale-after={STALE_AFTER_S}"));
+    let spawn_controller = |_: &mut Vec<String>| -> Result<Child, LaunchError> {
+        let (o, e) = log("controller.log")?;
+        let mut cmd = Command::new(&controller_bin);
+        os::die_with_parent(&mut cmd);
+        let child = cmd
+            .args(&ctrl_args)
+            .stdout(o)
+            .stderr(e)
+            .stdin(Stdio::null())
+            .spawn()
+            .map_err(|source| LaunchError::Spawn {
+                binary: controller_bin.clone(),
+                source,
+            })?;
+        write_run_file(&out.join("controller.pid"), &format!("{}\n", child.id()))?;
+        Ok(child)
+    };
+    // The controller starts once the gateway has joined a run: before, it would only wait
+    // for states that cannot come (and give up on its silent plant).
+    if !a.quiet {
+        eprintln!("sil: controller host: waiting for a run at {}", a.connect);
+    }
+    loop {
+        let log = super::super::outputs::read_run_file(&out.join("gateway.log"));
+        if log.contains("joined run ") {
+            break;
+        }
+        if let Some(st) = gateway.try_wait().map_err(LaunchError::Wait)? {
+            let summary = json!({
+                "prefix": prefix, "connect": a.connect, "tls": a.tls.is_some(), "joined": null,
+                "controller_restarts": 0, "controller_exits": [],
+                "gateway": log.lines().last(), "wall_s": started.elapsed().as_secs_f64(),
+                "passed": false,
+                "failures": [format!("the gateway ended ({}) before a run was joined", describe(&st))],
+            });
+            super::super::outputs::summary_write_whole(
+                &out,
+                "controller-host.json",
+                serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
+            )?;
+            if !a.quiet {
+                eprintln!(
+                    "sil run-controller: the gateway ended ({}) before a run was joined",
+                    describe(&st)
+                );
+            }
+            return Ok(false);
+        }
+        if let Some(sig) = os::stop_signal() {
+            os::signal(gateway.id(), sig);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let mut refused = Vec::new();
+    let ctrl = spawn_controller(&mut refused)?;
+    if !a.quiet {
+        eprintln!(
+            "sil: controller host: prefix {prefix}, connecting to {}; logs in {}",
+            a.connect,
+            out.display()
+        );
+    }
+    let Supervised {
+        restarts,
+        controller_events,
+        plant_status: gateway_status,
+        ctrl_status,
+        failures,
+        interrupted,
+    } = supervise(
+        &mut gateway,
+        ctrl,
+        scenario.sil.max_restarts,
+        started,
+        &mut refused,
+        spawn_controller,
+    )?;
+    let mut failures: Vec<String> = failures
+        .into_iter()
+        .map(|f| f.replace("the plant", "the gateway"))
+        .collect();
+    if !gateway_status.success() {
+        failures.push(format!(
+            "the gateway failed ({})",
+            describe(&gateway_status)
+        ));
+    }
+    if !ctrl_status.success() && !failures.iter().any(|f| f.contains("restart limit")) {
+        failures.push(format!(
+            "the controller failed ({})",
+            describe(&ctrl_status)
+        ));
+    }
+    if let Some(sig) = interrupted {
+        failures.push(format!("interrupted by signal {sig}"));
+    }
+    let gateway_log = super::super::outputs::read_run_file(&out.join("gateway.log"));
+    let joined = gateway_log
+        .lines()
+        .find_map(|l| l.split_once("joined run ").map(|(_, r)| r.to_string()))
+        .map(|r| r.split(' ').next().unwrap_or_default().to_string());
+    let last = gateway_log
+        .lines()
+        .rfind(|l| l.starts_with("ttfs-gateway controller:"))
+        .map(str::to_string);
+    let ok = failures.is_empty();
+    let summary = json!({
+        "prefix": prefix,
+        "connect": a.connect,
+        "tls": a.tls.is_some(),
+        "joined": joined,
+        "controller_restarts": restarts,
+        "controller_exits": controller_events,
+        "gateway": last,
+        "wall_s": started.elapsed().as_secs_f64(),
+        "passed": ok,
+        "failures": failures,
+    });
+    super::super::outputs::summary_write_whole(
+        &out,
+        "controller-host.json",
+        serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
+    )?;
+    if !a.quiet {
+        eprintln!(
+            "sil run-controller: {}; controller restarts {restarts}; {}",
+            last.as_deref()
+                .unwrap_or("the gateway said nothing at its end"),
+            if ok {
+                "ended well".to_string()
+            } else {
+                failures.join("; ")
+            }
+        );
+    }
+    Ok(ok)
+}
