@@ -130,6 +130,12 @@ pub fn ensure_binaries() {
     });
 }
 
+/// `ttfs-gateway` (see [`ensure`]), checked once per test process.
+pub fn ensure_gateway() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| ensure(&[("ttfs-gateway", "ttfs-gateway", &["msgs", "gateway"])]));
+}
+
 /// `pil-bridge` (see [`ensure`]), checked once per test process.
 pub fn ensure_pil_bridge() {
     static ONCE: Once = Once::new();

@@ -1,0 +1,444 @@
+//! Runs across two hosts: the plant's side (`sil run --remote`) in one network namespace, the
+//! controller's side (`sil run-controller`) in another, joined by a veth pair, each with its
+//! own iceoryx2 domain (TTFS_IOX2_DOMAIN), so nothing but the link joins them.
+//!
+//! The namespaces need root. Without them the tests say so and pass as skipped, unless
+//! TTFS_REQUIRE_NETNS=1 (set by .ci/run), where a skip is a failure.
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use common::*;
+
+const WATCHDOG: Duration = Duration::from_secs(180);
+const PLANT_ADDR: &str = "10.77.0.1";
+const CONTROLLER_ADDR: &str = "10.77.0.2";
+
+/// Two network namespaces joined by a veth pair; removed when dropped (a failing test too).
+struct Hosts {
+    plant_ns: String,
+    controller_ns: String,
+    controller_dev: String,
+    tag: String,
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let o = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("`ip` cannot run: {e}"))?;
+    if o.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "`ip {}` failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&o.stderr).trim()
+        ))
+    }
+}
+
+impl Hosts {
+    /// The two hosts, or `None` (after saying why) where namespaces cannot be made.
+    fn make(name: &str) -> Option<Hosts> {
+        static N: AtomicU32 = AtomicU32::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        let id = format!("{}{n}", std::process::id() % 100_000);
+        let hosts = Hosts {
+            plant_ns: format!("ttfs-{id}-{name}-plant"),
+            controller_ns: format!("ttfs-{id}-{name}-ctrl"),
+            controller_dev: format!("tc{id}"),
+            tag: format!("{id}-{name}"),
+        };
+        let plant_dev = format!("tp{id}");
+        let made = (|| {
+            ip(&["netns", "add", &hosts.plant_ns])?;
+            ip(&["netns", "add", &hosts.controller_ns])?;
+            ip(&[
+                "link",
+                "add",
+                &plant_dev,
+                "netns",
+                &hosts.plant_ns,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &hosts.controller_dev,
+                "netns",
+                &hosts.controller_ns,
+            ])?;
+            for (ns, dev, addr) in [
+                (&hosts.plant_ns, &plant_dev, PLANT_ADDR),
+                (&hosts.controller_ns, &hosts.controller_dev, CONTROLLER_ADDR),
+            ] {
+                ip(&["-n", ns, "addr", "add", &format!("{addr}/24"), "dev", dev])?;
+                ip(&["-n", ns, "link", "set", dev, "up"])?;
+                ip(&["-n", ns, "link", "set", "lo", "up"])?;
+            }
+            Ok::<(), String>(())
+        })();
+        match made {
+            Ok(()) => Some(hosts),
+            Err(why) => {
+                drop(hosts);
+                let msg = format!(
+                    "across_hosts: network namespaces are not available here ({why}); run as \
+                     root with iproute2 to test runs across two hosts"
+                );
+                if std::env::var("TTFS_REQUIRE_NETNS").is_ok_and(|v| v == "1") {
+                    panic!("{msg}; TTFS_REQUIRE_NETNS=1 makes this a failure");
+                }
+                eprintln!("{msg}: SKIPPED");
+                None
+            }
+        }
+    }
+
+    /// `bin args` on the plant's host (`plant`) or the controller's, in its own iceoryx2
+    /// domain.
+    fn on(&self, plant: bool, bin: &Path) -> Command {
+        let (ns, side) = if plant {
+            (&self.plant_ns, "p")
+        } else {
+            (&self.controller_ns, "c")
+        };
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns])
+            .arg("env")
+            .arg(format!("TTFS_IOX2_DOMAIN=t{}{side}", self.tag))
+            .arg(bin);
+        c
+    }
+
+    /// Takes the controller's end of the link down (`false`) or up.
+    fn link(&self, up: bool) {
+        ip(&[
+            "-n",
+            &self.controller_ns,
+            "link",
+            "set",
+            &self.controller_dev,
+            if up { "up" } else { "down" },
+        ])
+        .unwrap();
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        // Removing a namespace removes its end of the veth pair, and so the pair.
+        for ns in [&self.plant_ns, &self.controller_ns] {
+            let _ = ip(&["netns", "del", ns]);
+        }
+        for side in ["p", "c"] {
+            let _ = std::fs::remove_dir_all(format!("/tmp/iceoryx2-t{}{side}", self.tag));
+        }
+    }
+}
+
+fn sil_bin() -> PathBuf {
+    let _ = sil();
+    ensure_gateway();
+    bin_dir().join("sil")
+}
+
+/// Starts `sil run --remote` on the plant's host.
+fn plant_side(h: &Hosts, endpoint: &str, out: &Path, extra: &[&str]) -> Child {
+    let mut c = h.on(true, &sil_bin());
+    c.args(["run", "--remote", endpoint, "--quiet", "--out"])
+        .arg(out)
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    c.spawn().unwrap()
+}
+
+/// Starts `sil run-controller --connect` on the controller's host.
+fn controller_side(h: &Hosts, endpoint: &str, out: &Path, extra: &[&str]) -> Child {
+    let mut c = h.on(false, &sil_bin());
+    c.args(["run-controller", "--connect", endpoint, "--quiet", "--out"])
+        .arg(out)
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    c.spawn().unwrap()
+}
+
+fn stderr_of(c: &mut Child) -> String {
+    let mut s = String::new();
+    if let Some(mut e) = c.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut s);
+    }
+    s
+}
+
+/// Waits for both sides; panics with their logs when either failed.
+fn finish(mut plant: Child, mut ctrl: Child, out: &Path, ctrl_out: &Path) -> serde_json::Value {
+    let p = wait_or_kill(&mut plant, WATCHDOG, "sil run --remote");
+    let c = wait_or_kill(&mut ctrl, WATCHDOG, "sil run-controller");
+    let logs = |o: &Path| {
+        [
+            "gateway.log",
+            "controller.log",
+            "plant.log",
+            "summary.json",
+            "controller-host.json",
+        ]
+        .iter()
+        .map(|f| {
+            format!(
+                "--- {f}\n{}",
+                std::fs::read_to_string(o.join(f)).unwrap_or_default()
+            )
+        })
+        .collect::<String>()
+    };
+    assert!(
+        p.success() && c.success(),
+        "plant side {p}, controller side {c}\n{}\n{}\n=== plant host\n{}\n=== controller host\n{}",
+        stderr_of(&mut plant),
+        stderr_of(&mut ctrl),
+        logs(out),
+        logs(ctrl_out)
+    );
+    json(&out.join("summary.json"))
+}
+
+fn simulate(scenario: &Path, out: &Path) -> Vec<u8> {
+    let mut sim = plant_sim();
+    sim.args(["simulate", "--out"])
+        .arg(out)
+        .arg("--scenario")
+        .arg(scenario);
+    let s = output_within(sim, WATCHDOG, "plant-sim simulate");
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    std::fs::read(out).unwrap()
+}
+
+fn endpoint(proto: &str) -> String {
+    format!("{proto}/{PLANT_ADDR}:7447")
+}
+
+#[test]
+fn a_lockstep_run_across_two_hosts_equals_simulate_byte_for_byte() {
+    let Some(h) = Hosts::make("lock") else {
+        return;
+    };
+    let dir = tmp("across-lock");
+    let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
+    let ep = endpoint("tcp");
+    let scen = scenario("across");
+    let scen = scen.to_str().unwrap();
+    let plant = plant_side(&h, &ep, &out, &["--scenario", scen]);
+    // The controller's host takes the same prefix as the plant's: only separate iceoryx2
+    // domains let both hold a publisher of <prefix>/state (the plant, and the gateway in the
+    // plant's place).
+    wait_for_file(&out.join("prefix"), WATCHDOG);
+    let prefix = std::fs::read_to_string(out.join("prefix")).unwrap();
+    let ctrl = controller_side(
+        &h,
+        &ep,
+        &ctrl_out,
+        &["--prefix", prefix.trim(), "--scenario", scen],
+    );
+    let summary = finish(plant, ctrl, &out, &ctrl_out);
+
+    let a = std::fs::read(out.join("trace.csv")).unwrap();
+    let b = simulate(Path::new(scen), &dir.join("sim.csv"));
+    assert!(
+        a == b,
+        "the trace across hosts differs from simulate's ({} vs {} bytes)",
+        a.len(),
+        b.len()
+    );
+    assert_eq!(summary["steps"], 2001, "{summary:#}");
+    let link = &summary["link"];
+    assert_eq!(link["tls"], false, "{link:#}");
+    assert_eq!(link["messages_lost"], 0, "{link:#}");
+    assert_eq!(link["commands_received"], 2001, "{link:#}");
+    assert!(
+        link["round_trip_us"]["count"].as_u64().unwrap() >= 2001,
+        "{link:#}"
+    );
+    let host = json(&ctrl_out.join("controller-host.json"));
+    assert_eq!(host["joined"], prefix.trim(), "{host:#}");
+}
+
+/// Lines of timing.csv: (step, applied).
+fn applied(out: &Path) -> Vec<(u64, String)> {
+    std::fs::read_to_string(out.join("timing.csv"))
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((f.first()?.parse().ok()?, f.last()?.to_string()))
+        })
+        .collect()
+}
+
+#[test]
+fn a_realtime_run_across_two_hosts_passes_and_reports_the_link_round_trip() {
+    let Some(h) = Hosts::make("rt") else {
+        return;
+    };
+    let dir = tmp("across-rt");
+    let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
+    let ep = endpoint("tcp");
+    let plant = plant_side(&h, &ep, &out, &["--mode", "realtime", "--duration", "10"]);
+    let ctrl = controller_side(&h, &ep, &ctrl_out, &[]);
+    let summary = finish(plant, ctrl, &out, &ctrl_out);
+    assert_eq!(summary["passed"], true, "{summary:#}");
+    assert_eq!(summary["steps"], 1001, "{summary:#}");
+    let link = &summary["link"];
+    for k in ["round_trip_us", "plant_round_trip_us"] {
+        let p99 = link[k]["p99"].as_f64().unwrap_or(0.0);
+        assert!(p99 > 0.0, "{k} has no p99: {link:#}");
+    }
+    assert!(link["messages_lost"].is_u64(), "{link:#}");
+    let timing = json(&out.join("timing.json"));
+    assert!(
+        timing["link_round_trip_us"]["count"].as_u64().unwrap() > 900,
+        "{timing:#}"
+    );
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("## Link") && md.contains("| link_round_trip_us |"),
+        "{md}"
+    );
+}
+
+#[test]
+fn a_cut_link_gives_the_safe_command_and_the_run_completes_with_the_gap_counted() {
+    let Some(h) = Hosts::make("cut") else {
+        return;
+    };
+    let dir = tmp("across-cut");
+    let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
+    let ep = endpoint("tcp");
+    let scen = scenario("link-cut");
+    let scen = scen.to_str().unwrap();
+    let plant = plant_side(&h, &ep, &out, &["--mode", "realtime", "--scenario", scen]);
+    let ctrl = controller_side(&h, &ep, &ctrl_out, &["--scenario", scen]);
+    // Cut once the run flies (not a timing assertion: any moment well inside the run).
+    let start = Instant::now();
+    while applied(&out).len() < 200 {
+        assert!(start.elapsed() < WATCHDOG, "the run never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    h.link(false);
+    std::thread::sleep(Duration::from_secs(2));
+    h.link(true);
+    let summary = finish(plant, ctrl, &out, &ctrl_out);
+    assert_eq!(summary["steps"], 801, "the run completed: {summary:#}");
+    let rows = applied(&out);
+    let first_safe = rows
+        .iter()
+        .position(|(_, a)| a == "safe")
+        .unwrap_or_else(|| panic!("no safe command during the cut: {summary:#}"));
+    // The safe command came after the scenario's 5 silent periods, not later.
+    let last_answer = rows[..first_safe]
+        .iter()
+        .rposition(|(_, a)| a == "answer")
+        .unwrap();
+    assert_eq!(
+        first_safe - last_answer,
+        5,
+        "{:?}",
+        &rows[last_answer..=first_safe]
+    );
+    assert_eq!(
+        rows.last().unwrap().1,
+        "answer",
+        "the controller's side took over again"
+    );
+    let link = &summary["link"];
+    assert!(link["disconnects"].as_u64().unwrap() >= 1, "{link:#}");
+    assert_eq!(link["disconnects"], link["reconnects"], "{link:#}");
+    let gap = &link["gaps"][0];
+    assert!(
+        gap["back_at_s"].as_f64().unwrap() > gap["lost_at_s"].as_f64().unwrap(),
+        "{link:#}"
+    );
+    assert!(
+        link["longest_silence_s"].as_f64().unwrap() >= 1.0,
+        "{link:#}"
+    );
+}
+
+#[test]
+fn a_peer_without_the_runs_certificate_is_refused_and_counted() {
+    let Some(h) = Hosts::make("tls") else {
+        return;
+    };
+    let dir = tmp("across-tls");
+    let certs = |name: &str| {
+        let mut c = Command::new(bin_dir().join("ttfs-gateway"));
+        c.args(["certs", "--host", PLANT_ADDR, "--out"])
+            .arg(dir.join(name));
+        let o = output_within(c, WATCHDOG, "ttfs-gateway certs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let _ = sil_bin();
+    certs("run");
+    certs("other");
+    let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
+    let ep = endpoint("tls");
+    let tls = |name: &str, side: &str| dir.join(name).join(side).display().to_string();
+    let scen = scenario("brief");
+    let scen = scen.to_str().unwrap();
+    let plant = plant_side(
+        &h,
+        &ep,
+        &out,
+        &["--scenario", scen, "--tls", &tls("run", "plant")],
+    );
+    // A controller's host with a certificate of another CA: refused during the handshake.
+    let wrong_out = dir.join("wrong-host");
+    let mut wrong = controller_side(&h, &ep, &wrong_out, &["--tls", &tls("other", "controller")]);
+    let start = Instant::now();
+    while std::fs::read_to_string(out.join("link.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["refused_peers"].as_u64())
+        .unwrap_or(0)
+        == 0
+    {
+        assert!(
+            start.elapsed() < WATCHDOG,
+            "the wrong peer was never refused"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = Command::new("kill")
+        .args(["-TERM", &wrong.id().to_string()])
+        .status();
+    let _ = wait_or_kill(&mut wrong, WATCHDOG, "the wrong controller host");
+    let wrong_host = json(&wrong_out.join("controller-host.json"));
+    assert!(wrong_host["joined"].is_null(), "{wrong_host:#}");
+    // Its controller was never started: no run was joined.
+    assert_eq!(
+        wrong_host["controller_exits"],
+        serde_json::json!([]),
+        "{wrong_host:#}"
+    );
+    assert!(!wrong_out.join("controller.log").exists());
+    // The right certificate: the run flies, over mutual TLS, as simulate does.
+    let ctrl = controller_side(
+        &h,
+        &ep,
+        &ctrl_out,
+        &["--scenario", scen, "--tls", &tls("run", "controller")],
+    );
+    let summary = finish(plant, ctrl, &out, &ctrl_out);
+    let link = &summary["link"];
+    assert_eq!(link["tls"], true, "{link:#}");
+    assert!(link["refused_peers"].as_u64().unwrap() >= 1, "{link:#}");
+    let a = std::fs::read(out.join("trace.csv")).unwrap();
+    let b = simulate(Path::new(scen), &dir.join("sim.csv"));
+    assert!(a == b, "the trace over TLS differs from simulate's");
+}
