@@ -49,6 +49,9 @@ pub struct ControllerSideStats {
 
 const RING: usize = 4096;
 
+/// How long the plant's gateway may be gone (a cut link, a restart) before this side ends.
+pub const GONE_AFTER: Duration = Duration::from_secs(15);
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Held {
     step: u64,
@@ -143,14 +146,28 @@ pub fn run(
     let policy =
         crate::policy::serve_controller_side(&session, &run, &local, stop, &shared.finished)?;
     let mut seq = SeqGaps::default();
+    let mut lost_since: Option<std::time::Instant> = None;
     while !stop.raised() && !shared.finished.raised() && !commands.is_finished() {
         while let Ok(Some(s)) = runs.try_recv() {
-            if s.kind() == SampleKind::Delete
-                && s.key_expr().as_str() == wire::key(&run, wire::PLANT_GATEWAY)
-            {
-                stats.disconnects += 1;
-                eprintln!("ttfs-gateway: lost the plant's gateway");
+            if s.key_expr().as_str() != wire::key(&run, wire::PLANT_GATEWAY) {
+                continue;
             }
+            if s.kind() == SampleKind::Delete {
+                stats.disconnects += 1;
+                lost_since = Some(std::time::Instant::now());
+                eprintln!("ttfs-gateway: lost the plant's gateway");
+            } else {
+                lost_since = None;
+            }
+        }
+        if lost_since.is_some_and(|t| t.elapsed() > GONE_AFTER) {
+            shared.finished.raise();
+            let _ = commands.join();
+            return Err(GatewayError::Usage(format!(
+                "the plant's gateway of run {run} has been gone for {} s: the run ended \
+                 without its final state reaching this host, or the plant's host is gone",
+                GONE_AFTER.as_secs()
+            )));
         }
         let sample = match states.recv_timeout(Duration::from_millis(50)) {
             Ok(Some(s)) => s,

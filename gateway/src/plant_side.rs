@@ -141,6 +141,8 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         if let Ok(Some(s)) = peers.recv_timeout(Duration::from_millis(100)) {
             connected = s.kind() == SampleKind::Put;
         }
+        // The refused peers are in link.json while the plant still waits.
+        write_report(args, &report, base_refused);
     }
     eprintln!("ttfs-gateway: the controller's gateway is there; the plant may start");
     let node = bridge::node_as(&prefix, Role::Controller)?;
@@ -175,15 +177,13 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
                 }
             }
         }
+        if last_written.elapsed() > Duration::from_secs(1) {
+            write_report(args, &report, base_refused);
+            last_written = Instant::now();
+        }
         let sample = match commands.recv_timeout(Duration::from_millis(50)) {
             Ok(Some(s)) => s,
-            Ok(None) => {
-                if last_written.elapsed() > Duration::from_secs(1) {
-                    write_report(args, &report, base_refused);
-                    last_written = Instant::now();
-                }
-                continue;
-            }
+            Ok(None) => continue,
             Err(e) => {
                 return Err(GatewayError::Zenoh {
                     what: "receive a command".into(),

@@ -326,7 +326,14 @@ fn a_cut_link_gives_the_safe_command_and_the_run_completes_with_the_gap_counted(
     let ctrl = controller_side(&h, &ep, &ctrl_out, &["--scenario", scen]);
     // Cut once the run flies (not a timing assertion: any moment well inside the run).
     let start = Instant::now();
-    while applied(&out).len() < 200 {
+    let answered = || {
+        std::fs::read_to_string(out.join("link.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["commands_received"].as_u64())
+            .unwrap_or(0)
+    };
+    while answered() < 200 {
         assert!(start.elapsed() < WATCHDOG, "the run never started");
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -334,7 +341,7 @@ fn a_cut_link_gives_the_safe_command_and_the_run_completes_with_the_gap_counted(
     std::thread::sleep(Duration::from_secs(2));
     h.link(true);
     let summary = finish(plant, ctrl, &out, &ctrl_out);
-    assert_eq!(summary["steps"], 801, "the run completed: {summary:#}");
+    assert_eq!(summary["steps"], 1001, "the run completed: {summary:#}");
     let rows = applied(&out);
     let first_safe = rows
         .iter()
