@@ -41,10 +41,13 @@ const NOISY: &str = "[sensors]\nposition_noise = 0.01\nvelocity_noise = 0.001\n\
 
 #[test]
 fn with_the_filter_off_every_estimator_key_set_flies_todays_run_bit_for_bit() {
+    // [estimator.model] is also the fault detector's nominal model (a model 20 % off its
+    // plant is what the detector is there to notice), so the detector is off here.
     let keys =
         "[estimator]\nenabled = false\nposition_noise = 0.02\nvelocity_noise = \"sensors\"\n\
                 satellite_accel_noise = 0.5\ntether_disturbance_walk = 2.0\n\
-                [estimator.model]\nm = 60.0\nE = 1e9\n";
+                [estimator.model]\nm = 60.0\nE = 1e9\n\
+                [fault_detection]\nenabled = false\n";
     for base in ["duration = 20.0\n", &format!("duration = 20.0\n{NOISY}")] {
         let plain = scenario(base);
         let off = scenario(&format!("{base}{keys}"));
