@@ -66,7 +66,7 @@ pub(crate) fn zerr(what: &str) -> impl FnOnce(zenoh::Error) -> GatewayError + '_
 }
 
 /// Set by SIGTERM or SIGINT; every loop of the gateway looks at it.
-#[derive(Clone)]
+#[derive(Clone, Default)]
 pub struct StopFlag(Arc<AtomicBool>);
 
 impl StopFlag {
@@ -82,7 +82,7 @@ impl StopFlag {
 
     /// A flag no signal raises.
     pub fn new() -> StopFlag {
-        StopFlag(Arc::new(AtomicBool::new(false)))
+        StopFlag::default()
     }
 
     pub fn raised(&self) -> bool {
