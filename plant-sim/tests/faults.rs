@@ -282,6 +282,7 @@ fn a_small_fault_campaign_writes_the_figures_per_kind() {
             out: out.clone(),
             shard: Shard::parse("0/1").unwrap(),
             jobs: 2,
+            lanes: plant_sim::closed_loop::campaign::DEFAULT_LANES,
             progress: false,
         },
     )
