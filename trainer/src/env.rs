@@ -432,6 +432,8 @@ impl Clone for FormationEnv {
         env.episode = self.episode.clone();
         env.sensors = self.sensors.clone();
         env.controller.set_estimator(self.episode.estimator);
+        env.controller
+            .set_fault_detector(self.episode.fault_detection);
         env.end = self.end;
         env.begin = self.begin;
         env
@@ -452,6 +454,8 @@ impl FormationEnv {
             reference: scenario.reference_params(),
             estimator: scenario.estimator,
         });
+        // The fault detector flies as in flight (`Scenario::controller`).
+        controller.set_fault_detector(scenario.fault_detection);
         if let Level::Satellite(bytes) = &level {
             let mut m = TetherMlp::boxed();
             m.load_bytes(bytes)
@@ -629,6 +633,8 @@ impl FormationEnv {
         }
         // And the navigation filter, started by the episode's first state.
         self.controller.set_estimator(self.scenario.estimator);
+        self.controller
+            .set_fault_detector(self.scenario.fault_detection);
         let kind = self.kind();
         if kind != LevelKind::Satellite {
             let [dl, dv] = self.config.tether_noise;
@@ -653,6 +659,7 @@ impl FormationEnv {
     /// actuator limits and navigation filter (started afresh by the first state).
     fn start(&mut self, scenario: Scenario, k: u64, y: [f64; msgs::STATE_DIM]) {
         self.controller.set_estimator(scenario.estimator);
+        self.controller.set_fault_detector(scenario.fault_detection);
         self.sensors =
             Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
         self.sim = scenario.simulation();
