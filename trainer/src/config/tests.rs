@@ -1,0 +1,169 @@
+use super::*;
+use std::fs;
+
+/// A `--config` file without `level` changes only the keys it names, on top of the
+/// level's own defaults; a saved config of another level and an unknown key are refused
+/// by name.
+#[test]
+fn a_config_file_overrides_the_levels_defaults_key_by_key() {
+    let dir = std::env::temp_dir().join(format!("ttfs-parse-for-{}", std::process::id()));
+    fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        fs::write(&p, text).unwrap();
+        p
+    };
+    let p = write("a3.toml", "seed = 3\n[env.rewards]\na3 = 5.0\n");
+    let c = RunConfig::parse_for(&p, LevelKind::Satellite).unwrap();
+    let mut want = RunConfig::default_for(LevelKind::Satellite);
+    want.seed = 3;
+    want.env.rewards.a3 = 5.0;
+    assert_eq!(c, want);
+    // A saved tether config is read as written, and only for the tether level.
+    let saved = toml::to_string(&RunConfig::default()).unwrap();
+    let p = write("saved.toml", &saved);
+    assert_eq!(
+        RunConfig::parse_for(&p, LevelKind::Tether).unwrap(),
+        RunConfig::default()
+    );
+    let e = RunConfig::parse_for(&p, LevelKind::Satellite)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("tether run") && e.contains("satellite level"),
+        "{e}"
+    );
+    let p = write("typo.toml", "[env]\nacton_repeat = 5\n");
+    let e = RunConfig::parse_for(&p, LevelKind::Tether)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("acton_repeat"), "{e}");
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The tether agent's initial action is the reel's ramp feed-forward a ke / Dr of the
+/// default plant, de-normalised by the flight action bounds (Eq. 14).
+#[test]
+fn the_tether_start_is_the_ramps_feed_forward_voltage() {
+    let s = Scenario::default();
+    let p = plant_sim::plant::params::Params::default();
+    let ff = s.reference_params().a * p.ke / p.drum;
+    assert!((ff - 5.5).abs() < 1e-12, "{ff}");
+    for law in [Law::Direct, Law::Gains] {
+        let bounds = controller::core::law::tether_action_bounds(law);
+        let nu = bounds.denormalise(&[TETHER_FEED_FORWARD_ACTION as f32; 3]);
+        assert!((nu[0] - ff).abs() < 1e-6, "{} V against {ff} V", nu[0]);
+    }
+}
+
+#[test]
+fn both_levels_default_to_residual_starts_and_the_ablation_levels_do_not() {
+    assert_eq!(
+        RunConfig::default_for(LevelKind::Central),
+        RunConfig {
+            level: LevelKind::Central,
+            ..RunConfig::default()
+        }
+    );
+    let t = RunConfig::default_for(LevelKind::Tether);
+    assert!(t.sac.near_zero_init && t.warmup == WarmupMode::Policy);
+    assert_eq!(
+        t.sac.init_action,
+        vec![
+            TETHER_FEED_FORWARD_ACTION,
+            INITIAL_GAIN_ACTION,
+            INITIAL_GAIN_ACTION
+        ]
+    );
+    assert_eq!(t.env.law, Law::Gains);
+    assert_eq!(
+        (t.env.action_repeat, t.selection),
+        (1, Selection::SurvivalReward)
+    );
+    t.validate().unwrap();
+    let s = RunConfig::default_for(LevelKind::Satellite);
+    assert!(s.sac.near_zero_init && s.warmup == WarmupMode::Policy);
+    assert_eq!(s.env.action_repeat, 20);
+    assert_eq!(s.selection, Selection::SurvivalReward);
+    assert_eq!((s.env.law, s.env.rewards.a3), (Law::Gains, 50.0));
+    RunConfig {
+        tether_policy: "tether.policy".into(),
+        ..s
+    }
+    .validate()
+    .unwrap();
+    let bad = RunConfig {
+        env: EnvConfig {
+            early_fraction: 1.5,
+            ..EnvConfig::default()
+        },
+        ..RunConfig::default()
+    };
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("env.early_fraction"), "{e}");
+}
+
+/// The satellite gain bounds and initial gains: absent, a saved config is the one of
+/// before (no new keys); set, the initial gains become the actor's initial action within
+/// the bounds; gains outside the bounds, under the direct law or on the tether level, and
+/// a bad thrust charge, are refused by key.
+#[test]
+fn satellite_gain_bounds_and_initial_gains_are_set_and_checked_by_key() {
+    use crate::env::SatelliteGains;
+    let base = RunConfig {
+        tether_policy: "tether.policy".into(),
+        ..RunConfig::default_for(LevelKind::Satellite)
+    };
+    let text = toml::to_string(&base).unwrap();
+    for key in [
+        "satellite_gain_max",
+        "satellite_initial_gains",
+        "thrust_charge",
+        "thrust_free",
+        "tracking_after",
+    ] {
+        assert!(!text.contains(key), "{key} in the default config:\n{text}");
+    }
+    assert_eq!(base.sac_config(), base.sac);
+    let mut c = base.clone();
+    c.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 40.0 });
+    c.env.satellite_initial_gains = Some(SatelliteGains { kp: 10.0, kd: 30.0 });
+    c.validate().unwrap();
+    let a = c.sac_config().init_action;
+    let want = [1.0 / 3.0, 0.75, 1.0 / 3.0, 0.75, 1.0 / 3.0, 0.75];
+    assert!(
+        a.iter().zip(want).all(|(x, w)| (x - w).abs() < 1e-12),
+        "{a:?}"
+    );
+    let back: RunConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+    assert_eq!(back, c);
+    let refused = |c: &RunConfig, key: &str| {
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains(key), "{key}: {e}");
+    };
+    // kd 30 is outside the default bounds (kd <= 20 s^-1).
+    let mut d = c.clone();
+    d.env.satellite_gain_max = None;
+    refused(&d, "env.satellite_initial_gains");
+    let mut d = c.clone();
+    d.env.law = Law::Direct;
+    refused(&d, "env.satellite_gain_max");
+    let mut d = c.clone();
+    d.env.satellite_gain_max = Some(SatelliteGains { kp: 0.0, kd: 40.0 });
+    refused(&d, "env.satellite_gain_max");
+    // Past the flight format's kd 40 s^-1: no loader would take the policy.
+    d.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 50.0 });
+    refused(&d, "docs/policy-format.md");
+    let mut d = c.clone();
+    d.env.rewards.thrust_charge = -1.0;
+    refused(&d, "env.rewards.thrust_charge");
+    let mut d = c.clone();
+    d.env.rewards.thrust_free = 1.0;
+    refused(&d, "env.rewards.thrust_free");
+    let mut d = c.clone();
+    d.env.rewards.tracking_after = -1.0;
+    refused(&d, "env.rewards.tracking_after");
+    let mut t = RunConfig::default_for(LevelKind::Tether);
+    t.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 50.0 });
+    refused(&t, "env.satellite_gain_max");
+}
