@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use rand::{RngCore, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::{Spanned, Table, Value};
@@ -16,6 +16,14 @@ use super::arm::parse_arm;
 pub use super::arm::Arm;
 use super::CampaignError;
 
+mod dist;
+mod faults;
+
+pub use dist::Dist;
+use dist::{dist_of, RawDist};
+pub use faults::FaultSpec;
+use faults::RawFaultSpec;
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawSpec {
@@ -26,236 +34,6 @@ struct RawSpec {
     dispersion: BTreeMap<Spanned<String>, RawDist>,
     faults: Option<RawFaultSpec>,
     arms: BTreeMap<Spanned<String>, Value>,
-}
-
-/// The spec's `[faults]` table: which kind each sample flies (in turn), and how its time, its
-/// stuck thrust and its torque drop are drawn.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawFaultSpec {
-    kinds: Vec<String>,
-    time: RawDist,
-    value: Option<RawDist>,
-    fraction: Option<RawDist>,
-}
-
-/// How a campaign disperses faults: sample i flies `kinds[i mod kinds.len()]` ("none": no
-/// fault), on an axis drawn uniformly among that kind's, from a drawn time; a stuck thruster
-/// at a drawn magnitude of either sign, a reel whose torque constant drops by a drawn fraction.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FaultSpec {
-    pub kinds: Vec<String>,
-    pub time: Dist,
-    /// |stuck thrust| [m/s^2] (needed with "thruster_stuck").
-    pub value: Option<Dist>,
-    /// Torque-constant drop (needed with "reel_torque").
-    pub fraction: Option<Dist>,
-}
-
-impl FaultSpec {
-    /// The scenario keys of sample `index`'s fault (none for a "none" sample), drawn from the
-    /// stream of (seed, index, "faults").
-    fn draw(&self, seed: u64, index: u64) -> Vec<(String, Value)> {
-        let kind = &self.kinds[(index % self.kinds.len() as u64) as usize];
-        if kind == "none" {
-            return Vec::new();
-        }
-        let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, index, "faults"));
-        let axes: i64 = if kind.starts_with("thruster") { 6 } else { 3 };
-        let axis = ((unit(&mut rng) * axes as f64) as i64).min(axes - 1);
-        let time = self.time.draw(&mut rng);
-        let mut v = vec![
-            ("faults.kind".to_string(), Value::String(kind.clone())),
-            ("faults.axis".to_string(), Value::Integer(axis)),
-            ("faults.time".to_string(), time),
-        ];
-        match kind.as_str() {
-            "thruster_stuck" => {
-                let sign = if unit(&mut rng) < 0.5 { -1.0 } else { 1.0 };
-                let m = self.value.as_ref().map(|d| d.draw(&mut rng));
-                let m = m.and_then(|m| m.as_float()).unwrap_or(0.0);
-                v.push(("faults.value".into(), Value::Float(sign * m)));
-            }
-            "reel_torque" => {
-                if let Some(d) = &self.fraction {
-                    v.push(("faults.fraction".into(), d.draw(&mut rng)));
-                }
-            }
-            _ => {}
-        }
-        v
-    }
-
-    /// Checks the kinds and each distribution: every kind known, the ones a kind needs given,
-    /// and every probe of each (both ends of a uniform, ..) a fault the base scenario accepts.
-    fn check(
-        raw: RawFaultSpec,
-        base: &Table,
-        base_path: &Path,
-    ) -> Result<FaultSpec, CampaignError> {
-        use crate::plant::faults::KIND_NAMES;
-        if raw.kinds.is_empty() {
-            return Err(invalid("faults.kinds", "needs at least one kind"));
-        }
-        for k in &raw.kinds {
-            if k != "none" && !KIND_NAMES.contains(&k.as_str()) {
-                return Err(invalid(
-                    "faults.kinds",
-                    format!(
-                        "\"{k}\" is not a fault kind: use \"none\" or one of {}",
-                        KIND_NAMES.join(", ")
-                    ),
-                ));
-            }
-        }
-        let spec = FaultSpec {
-            time: dist_of("faults.time", raw.time)?,
-            value: raw.value.map(|d| dist_of("faults.value", d)).transpose()?,
-            fraction: raw
-                .fraction
-                .map(|d| dist_of("faults.fraction", d))
-                .transpose()?,
-            kinds: raw.kinds,
-        };
-        let has = |k: &str| spec.kinds.iter().any(|x| x == k);
-        for (kind, key, given) in [
-            ("thruster_stuck", "faults.value", spec.value.is_some()),
-            ("reel_torque", "faults.fraction", spec.fraction.is_some()),
-        ] {
-            if has(kind) != given {
-                return Err(invalid(
-                    key,
-                    if given {
-                        format!("is drawn for kind {kind} only, which faults.kinds does not name")
-                    } else {
-                        format!("is needed: faults.kinds names {kind}")
-                    },
-                ));
-            }
-        }
-        let probe = |key: &str, d: &Dist, fixed: &[(&str, Value)]| -> Result<(), CampaignError> {
-            for p in d.probes() {
-                let mut t = base.clone();
-                for (k, v) in fixed {
-                    set(&mut t, k, v.clone()).map_err(|e| invalid(key, e))?;
-                }
-                set(&mut t, key, p.clone()).map_err(|e| invalid(key, e))?;
-                let text = toml::to_string(&t).map_err(|e| invalid(key, e))?;
-                Scenario::from_toml_str_at(&text, base_path).map_err(|e| {
-                    invalid(
-                        key,
-                        format!("= {}: at {p} the scenario is refused: {e}", d.shown()),
-                    )
-                })?;
-            }
-            Ok(())
-        };
-        let kind = |k: &str| ("faults.kind", Value::String(k.into()));
-        let axis = ("faults.axis", Value::Integer(0));
-        let time0 = ("faults.time", Value::Float(0.0));
-        let first = spec.kinds.iter().find(|k| *k != "none");
-        if let Some(k) = first {
-            let mut fixed = vec![kind(k), axis.clone()];
-            if k == "thruster_stuck" {
-                fixed.push(("faults.value", Value::Float(0.0)));
-            }
-            if k == "reel_torque" {
-                fixed.push(("faults.fraction", Value::Float(0.0)));
-            }
-            probe("faults.time", &spec.time, &fixed)?;
-        }
-        if let Some(d) = &spec.value {
-            probe(
-                "faults.value",
-                d,
-                &[kind("thruster_stuck"), axis.clone(), time0.clone()],
-            )?;
-            let neg = match d {
-                Dist::Uniform(lo, hi) => Dist::Uniform(-hi, -lo),
-                other => other.clone(),
-            };
-            probe(
-                "faults.value",
-                &neg,
-                &[kind("thruster_stuck"), axis.clone(), time0.clone()],
-            )?;
-        }
-        if let Some(d) = &spec.fraction {
-            probe("faults.fraction", d, &[kind("reel_torque"), axis, time0])?;
-        }
-        Ok(spec)
-    }
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawDist {
-    uniform: Option<[f64; 2]>,
-    normal: Option<[f64; 2]>,
-    choice: Option<Vec<Value>>,
-}
-
-/// How one dispersed key is drawn.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Dist {
-    /// Uniform on [lo, hi].
-    Uniform(f64, f64),
-    /// Gaussian with mean and standard deviation.
-    Normal(f64, f64),
-    /// One of the values, each equally likely.
-    Choice(Vec<Value>),
-}
-
-impl Dist {
-    fn draw(&self, rng: &mut ChaCha8Rng) -> Value {
-        match self {
-            Dist::Uniform(lo, hi) => Value::Float(lo + (hi - lo) * unit(rng)),
-            Dist::Normal(mean, sd) => {
-                let u1 = 1.0 - unit(rng);
-                let u2 = unit(rng);
-                let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-                Value::Float(mean + sd * z)
-            }
-            Dist::Choice(v) => {
-                let i = ((unit(rng) * v.len() as f64) as usize).min(v.len() - 1);
-                v[i].clone()
-            }
-        }
-    }
-
-    /// The values a valid key must accept: both ends of a uniform, every choice, the mean and
-    /// +-3 standard deviations of a normal.
-    fn probes(&self) -> Vec<Value> {
-        match self {
-            Dist::Uniform(lo, hi) => vec![Value::Float(*lo), Value::Float(*hi)],
-            Dist::Normal(m, s) => vec![
-                Value::Float(*m),
-                Value::Float(m - 3.0 * s),
-                Value::Float(m + 3.0 * s),
-            ],
-            Dist::Choice(v) => v.clone(),
-        }
-    }
-
-    /// As the spec writes it, for messages.
-    pub fn shown(&self) -> String {
-        match self {
-            Dist::Uniform(a, b) => format!("{{ uniform = [{a}, {b}] }}"),
-            Dist::Normal(a, b) => format!("{{ normal = [{a}, {b}] }}"),
-            Dist::Choice(v) => format!(
-                "{{ choice = [{}] }}",
-                v.iter()
-                    .map(|x| x.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        }
-    }
-}
-
-/// A uniform draw in [0, 1) with 53 random bits.
-fn unit(rng: &mut ChaCha8Rng) -> f64 {
-    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 /// Scenario keys that hold arrays, and their length; a distribution on one is drawn for each
@@ -347,7 +125,7 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 /// The 64-bit seed of the stream for `key` of sample `index` (SplitMix64 finaliser over the
 /// campaign seed, the index and the key's hash): independent of the shard split, the job
 /// count and the other keys.
-fn stream_seed(seed: u64, index: u64, key: &str) -> u64 {
+pub(super) fn stream_seed(seed: u64, index: u64, key: &str) -> u64 {
     let mut z =
         seed ^ index.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ fnv1a(key.as_bytes()).rotate_left(17);
     for _ in 0..2 {
@@ -366,7 +144,7 @@ pub(super) fn invalid(key: &str, what: impl std::fmt::Display) -> CampaignError 
 }
 
 /// Sets the dotted `key` of `table` to `value`, creating tables on the way.
-fn set(table: &mut Table, key: &str, value: Value) -> Result<(), String> {
+pub(super) fn set(table: &mut Table, key: &str, value: Value) -> Result<(), String> {
     let mut t = table;
     let parts: Vec<&str> = key.split('.').collect();
     for p in &parts[..parts.len() - 1] {
@@ -434,37 +212,6 @@ fn parse_error(path: &Path) -> impl FnOnce(toml::de::Error) -> CampaignError + '
 }
 
 /// A distribution as the spec writes it, checked; `k` names it in messages.
-fn dist_of(k: &str, d: RawDist) -> Result<Dist, CampaignError> {
-    Ok(match (d.uniform, d.normal, d.choice) {
-        (Some([lo, hi]), None, None) => {
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(invalid(
-                    k,
-                    format!("uniform = [{lo}, {hi}]: needs finite bounds with lo <= hi"),
-                ));
-            }
-            Dist::Uniform(lo, hi)
-        }
-        (None, Some([m, s]), None) => {
-            if !(m.is_finite() && s.is_finite() && s >= 0.0) {
-                return Err(invalid(
-                        k,
-                        format!("normal = [{m}, {s}]: needs a finite mean and a finite standard deviation >= 0"),
-                    ));
-            }
-            Dist::Normal(m, s)
-        }
-        (None, None, Some(v)) if !v.is_empty() => Dist::Choice(v),
-        _ => {
-            return Err(invalid(
-                k,
-                "needs exactly one of { uniform = [lo, hi] }, { normal = [mean, sd] }, \
-                     { choice = [v, ..] } (non-empty)",
-            ))
-        }
-    })
-}
-
 /// Reads the base scenario and checks the sample count, the seed and each distribution
 /// against its key's valid range.
 fn check(
