@@ -1,0 +1,316 @@
+use super::*;
+
+fn tether_env(cfg: EnvConfig) -> FormationEnv {
+    FormationEnv::new(Scenario::default(), Level::Tether, cfg).unwrap()
+}
+
+/// Runs `steps` steps from the reference at t = 10 s holding the normalised action `a`;
+/// returns the largest |l - l_d| seen over the last half.
+fn hold(env: &mut FormationEnv, a: &[f32], steps: usize) -> f64 {
+    let mut rng = Rng::seeded(0);
+    env.config.reset = ResetMode::Fixed;
+    env.config.tether_noise = [0.0; 2];
+    env.config.satellite_noise = [0.0; 2];
+    env.config.episode_steps = steps as u64;
+    env.reset(&mut rng);
+    let mut worst: f64 = 0.0;
+    for k in 0..steps {
+        let st = env.step(a);
+        assert!(!st.terminated);
+        if k >= steps / 2 {
+            let s = env.state();
+            let rf = Reference::at(s.t, &env.scenario.reference_params());
+            for j in 0..3 {
+                worst = worst.max((s.tether_length(j) - rf.l).abs());
+            }
+        }
+    }
+    worst
+}
+
+/// The composition nu = nu_b + nu_l acts on the real reels: PD alone lags the ramp by
+/// about a ke / (Dr kp1) = 0.786 m, and the feed-forward a ke / Dr = 5.5 V that the tether
+/// agent has to learn removes the lag (what remains is the reel disturbance).
+#[test]
+fn the_tether_action_is_added_to_the_pd_voltage_and_the_feed_forward_removes_the_lag() {
+    let mut env = tether_env(EnvConfig::default());
+    let pd_only = hold(&mut env, &[0.5; 3], 1000);
+    assert!((pd_only - 0.786).abs() < 0.15, "PD lag {pd_only}");
+    let ff = (0.5 + 5.5 / 16.0) as f32;
+    let with_ff = hold(&mut env, &[ff; 3], 1000);
+    assert!(
+        with_ff < 0.1,
+        "with the feed-forward the error is {with_ff} m"
+    );
+}
+
+/// Under the gains law the held action is a set of gains whose feedback runs every
+/// period: the same feed-forward with kp = 100 V/m, kd = 5 V s/m on top holds the tether
+/// lengths several times closer than the feed-forward alone, even with a 20-period hold.
+#[test]
+fn the_gains_law_closes_a_feedback_loop_every_period_under_a_held_action() {
+    let cfg = EnvConfig {
+        law: Law::Gains,
+        action_repeat: 20,
+        ..EnvConfig::default()
+    };
+    let mut env = tether_env(cfg);
+    let ff = (0.5 + 5.5 / 16.0) as f32;
+    let ff_only = hold(&mut env, &[ff, 0.0, 0.0], 50);
+    let stiff = hold(&mut env, &[ff, 1.0, 0.5], 50);
+    assert!(
+        stiff < ff_only / 4.0 && stiff < 0.01,
+        "feed-forward alone {ff_only} m, with the gains {stiff} m"
+    );
+}
+
+#[test]
+fn rewards_are_zero_on_the_reference_and_bounded_by_the_worst_value() {
+    let w = RewardWeights::default();
+    let rp = ReferenceParams::default();
+    let rf = Reference::at(30.0, &rp);
+    let mut s = State::new(3000, 30.0, rf.as_state());
+    assert!(tether_reward(&w, &s, &rf).abs() < 1e-12);
+    // On the reference every tether is exactly at l = dist: the tether term is 0 as well.
+    assert!(satellite_reward(&w, &s, &rf, &[0.0; 6]).abs() < 1e-9);
+    s.y[12] += 1e3;
+    s.y[15] += 1e3;
+    s.y[0] += 1e3;
+    s.y[6] += 1e3;
+    let rt = tether_reward(&w, &s, &rf);
+    let rs = satellite_reward(&w, &s, &rf, &[1e3; 6]);
+    assert!(
+        rt < -3.4 && rt >= worst_reward(&w, LevelKind::Tether),
+        "{rt}"
+    );
+    assert!(
+        rs < -8.5 && rs >= worst_reward(&w, LevelKind::Satellite),
+        "{rs}"
+    );
+    // Eq. (18) uses the total thrust: more thrust, lower reward.
+    let rf2 = Reference::at(30.0, &rp);
+    let s2 = State::new(3000, 30.0, rf2.as_state());
+    assert!(
+        satellite_reward(&w, &s2, &rf2, &[0.1; 6]) < satellite_reward(&w, &s2, &rf2, &[0.0; 6])
+    );
+}
+
+/// The peak-thrust charge: nothing at or below `thrust_free` of the limit, linear above
+/// it, `thrust_charge` per component at the limit and no more beyond it, within the worst
+/// reward; off (0) it leaves the paper's reward bit for bit.
+#[test]
+fn the_thrust_charge_charges_only_thrust_above_the_free_share() {
+    let rp = ReferenceParams::default();
+    let rf = Reference::at(30.0, &rp);
+    let s = State::new(3000, 30.0, rf.as_state());
+    let off = RewardWeights::default();
+    let on = RewardWeights {
+        thrust_charge: 2.0,
+        thrust_free: 0.5,
+        ..off
+    };
+    for u in [[0.0; 6], [0.3; 6], [0.9, -0.2, 1.0, 0.0, -1.5, 0.6]] {
+        assert_eq!(thrust_charge(&off, &u), 0.0);
+    }
+    assert_eq!(thrust_charge(&on, &[0.5, -0.5, 0.2, 0.0, -0.1, 0.4]), 0.0);
+    // 0.75 is half-way from 0.5 to the limit; -1.0 at the limit; 1.5 beyond it counts as 1.
+    let c = thrust_charge(&on, &[0.75, 0.0, -1.0, 0.0, 1.5, 0.0]);
+    assert!((c - -2.0 * (0.5 + 1.0 + 1.0)).abs() < 1e-12, "{c}");
+    let u = [0.9, -0.8, 0.2, 0.0, 0.7, 1.0];
+    let plain = satellite_reward(&off, &s, &rf, &u);
+    let charged = satellite_reward(&on, &s, &rf, &u);
+    assert!((charged - plain - thrust_charge(&on, &u)).abs() < 1e-12);
+    assert!(charged < plain);
+    let worst = satellite_reward(&on, &s, &rf, &[1e3; 6]);
+    assert!(worst >= worst_reward(&on, LevelKind::Satellite), "{worst}");
+    assert!(worst_reward(&on, LevelKind::Satellite) < worst_reward(&off, LevelKind::Satellite));
+}
+
+/// `tracking_after`: the satellite tracking terms count from that long after the
+/// episode's start on; before it the reward is the rest of Eqs. (16)-(19) alone (the same
+/// flight, so from then on the rewards are equal step for step).
+#[test]
+fn tracking_after_charges_the_tracking_terms_only_from_then_on() {
+    let run = |after: f64| {
+        let mut cfg = EnvConfig {
+            reset: ResetMode::Fixed,
+            episode_steps: 300,
+            ..EnvConfig::default()
+        };
+        cfg.rewards.tracking_after = after;
+        let mut env = FormationEnv::new(Scenario::default(), Level::Central, cfg).unwrap();
+        env.reset(&mut Rng::seeded(3));
+        (0..300)
+            .map(|_| env.step(&[0.5; 9]).reward)
+            .collect::<Vec<_>>()
+    };
+    let (always, late) = (run(0.0), run(1.0));
+    // Periods 1..=99 end before 1 s: charged less (the reset noise is a tracking error).
+    for k in 0..99 {
+        assert!(
+            late[k] > always[k] + 1e-6,
+            "period {k}: {} {}",
+            late[k],
+            always[k]
+        );
+    }
+    for k in 99..300 {
+        assert_eq!(late[k], always[k], "period {k}");
+    }
+}
+
+/// `satellite_gain_max` sets the gains law's satellite bounds (what the policy declares);
+/// without it they are the law's defaults, and the direct law ignores it.
+#[test]
+fn the_satellite_gain_bounds_come_from_the_config() {
+    let sc = Scenario::default();
+    let mut c = EnvConfig {
+        law: Law::Gains,
+        ..EnvConfig::default()
+    };
+    assert_eq!(
+        Normalisation::for_config(&sc, &c).satellite_act,
+        law::SATELLITE_GAIN_BOUNDS
+    );
+    c.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 40.0 });
+    let b = Normalisation::for_config(&sc, &c).satellite_act;
+    assert_eq!(b.min, [0.0; 6]);
+    assert_eq!(b.max, [30.0, 40.0, 30.0, 40.0, 30.0, 40.0]);
+    // The middle of the range is half of each bound.
+    assert_eq!(
+        b.denormalise(&[0.5; 6]),
+        [15.0, 20.0, 15.0, 20.0, 15.0, 20.0]
+    );
+}
+
+#[test]
+fn an_error_beyond_the_limit_terminates_and_t_f_truncates() {
+    let mut env = tether_env(EnvConfig {
+        tether_limit: 0.05,
+        ..EnvConfig::default()
+    });
+    let mut rng = Rng::seeded(1);
+    env.reset(&mut rng);
+    // Full reel-in voltage: the tethers fall behind the ramp fast.
+    let mut ended = None;
+    for k in 0..500 {
+        let st = env.step(&[0.0; 3]);
+        if st.terminated || st.truncated {
+            ended = Some((k, st.terminated));
+            break;
+        }
+    }
+    assert!(matches!(ended, Some((_, true))), "{ended:?}");
+    let mut env = tether_env(EnvConfig::default());
+    env.reset(&mut rng);
+    let (k, end) = env.steps();
+    assert!(end - k <= 1000 && end <= env.scenario.steps);
+    let mut last = None;
+    for _ in 0..(end - k) {
+        last = Some(env.step(&[0.5 + 5.5 / 16.0; 3]));
+    }
+    let last = last.unwrap();
+    assert!(last.truncated && !last.terminated);
+}
+
+#[test]
+fn resets_are_random_points_of_the_reference_with_bounded_noise_or_t_0_for_the_ablation() {
+    let mut env = tether_env(EnvConfig::default());
+    let mut rng = Rng::seeded(2);
+    let mut starts = Vec::new();
+    for _ in 0..20 {
+        let obs = env.reset(&mut rng);
+        assert_eq!(obs.len(), 18);
+        let s = env.state();
+        let rf = Reference::at(s.t, &env.scenario.reference_params());
+        for j in 0..3 {
+            assert!((s.tether_length(j) - rf.l).abs() <= 0.05);
+            assert!((s.reel_speed(j) - rf.ldot).abs() <= 0.05);
+        }
+        // The satellites start on the reference in the tether environment.
+        assert_eq!(&s.y[0..12], &rf.as_state()[0..12]);
+        starts.push(s.t);
+    }
+    starts.sort_by(f64::total_cmp);
+    assert!(starts[19] - starts[0] > 20.0, "{starts:?}");
+    env.config.reset = ResetMode::Fixed;
+    env.reset(&mut rng);
+    assert_eq!(env.state().t, 0.0);
+}
+
+/// `early_fraction` sends that share of the random starts into the early window.
+#[test]
+fn the_early_share_of_resets_starts_in_the_early_window() {
+    let mut env = tether_env(EnvConfig {
+        early_fraction: 1.0,
+        early_window: 10.0,
+        ..EnvConfig::default()
+    });
+    let mut rng = Rng::seeded(5);
+    for _ in 0..50 {
+        env.reset(&mut rng);
+        assert!(env.state().t < 10.0, "{}", env.state().t);
+    }
+    env.config.early_fraction = 0.5;
+    let early = (0..400)
+        .filter(|_| {
+            env.reset(&mut rng);
+            env.state().t < 10.0
+        })
+        .count();
+    // 50 % drawn early plus 10 % of the uniform half: about 55 %.
+    assert!((180..260).contains(&early), "{early} of 400 early");
+}
+
+/// With an action repeat of n, one step holds the learned term for n control periods
+/// (the PD law still runs every period) and returns the sum of their rewards.
+#[test]
+fn an_action_repeat_holds_the_learned_term_and_sums_the_rewards() {
+    let cfg = EnvConfig {
+        reset: ResetMode::Fixed,
+        tether_noise: [0.0; 2],
+        ..EnvConfig::default()
+    };
+    let mut one = tether_env(cfg.clone());
+    let mut ten = tether_env(EnvConfig {
+        action_repeat: 10,
+        ..cfg
+    });
+    let mut rng = Rng::seeded(6);
+    one.reset(&mut rng);
+    ten.reset(&mut rng);
+    let a = [0.7f32, 0.6, 0.8];
+    let mut sum = 0.0;
+    for _ in 0..10 {
+        sum += one.step(&a).reward;
+    }
+    let st = ten.step(&a);
+    assert_eq!(st.periods, 10);
+    assert_eq!(ten.steps().0, 10);
+    assert!((st.reward - sum).abs() < 1e-9, "{} vs {sum}", st.reward);
+    assert_eq!(ten.state().y, one.state().y);
+    // The episode end cuts the last hold short.
+    ten.config.episode_steps = 15;
+    ten.reset(&mut rng);
+    assert_eq!(ten.step(&a).periods, 10);
+    let last = ten.step(&a);
+    assert!(last.truncated && last.periods == 5, "{last:?}");
+}
+
+#[test]
+fn observations_are_the_control_cores_normalised_ones_or_raw_for_the_ablation() {
+    let mut env = tether_env(EnvConfig::default());
+    let mut rng = Rng::seeded(3);
+    let obs = env.reset(&mut rng);
+    let s = env.state();
+    let rf = Reference::at(s.t, &env.scenario.reference_params());
+    assert_eq!(
+        obs,
+        normalise::tether_observation(&s, &rf, &env.norm.tether_obs).to_vec()
+    );
+    env.config.observation = ObsMode::Raw;
+    let obs = env.reset(&mut rng);
+    let s = env.state();
+    let rf = Reference::at(s.t, &env.scenario.reference_params());
+    assert_eq!(obs[0] as f64, rf.l as f32 as f64);
+}
