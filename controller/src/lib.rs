@@ -28,3 +28,7 @@ pub use crate::core::{
     reference::{Reference, ReferenceParams},
     Controller, ControllerConfig, Mode, StepError,
 };
+/// The seam between two control steps where a staged policy is activated (the control loop's
+/// hook; [`swap::service::SwapHook`] implements it).
+#[cfg(feature = "ipc")]
+pub use crate::shell::run::BetweenSteps;

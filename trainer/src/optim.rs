@@ -61,8 +61,8 @@ pub struct Adam {
     /// Second moments, one vector per Var.
     pub v: Vec<Vec<f32>>,
     /// How each Var's moments are saved: the lengths of its tensors (a network's layers), so
-    /// the checkpoint names `m0, m1, ..` one per layer weight and bias as before the networks'
-    /// parameters were one Var.
+    /// the checkpoint names `m0, m1, ..`, one per layer weight and bias, although a network's
+    /// parameters are one Var.
     pub parts: Vec<Vec<usize>>,
 }
 

@@ -160,8 +160,8 @@ impl Drop for Pusher {
 mod tests {
     use super::*;
     use controller::policy_cli::{init_policy, InitOptions};
-    use controller::shell::run::BetweenSteps;
     use controller::swap::service::SwapService;
+    use controller::BetweenSteps;
     use controller::{Controller, ControllerConfig, Gains, Mode, Reference, ReferenceParams};
     use msgs::policy::Role;
     use std::sync::atomic::{AtomicBool, Ordering};

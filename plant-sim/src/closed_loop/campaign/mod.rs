@@ -387,7 +387,7 @@ pub fn run(spec: &Spec, opts: &RunOptions) -> Result<RunStats, CampaignError> {
     let lines = parallel(0..groups, opts.jobs, |g| {
         let first = g as usize * k;
         let group = &samples[first..(first + k).min(samples.len())];
-        // One lane flies the samples one run at a time, as before lanes.
+        // One lane: the samples fly one run at a time.
         let lines = if k == 1 {
             group.iter().map(|s| sample_line(spec, s)).collect()
         } else {
