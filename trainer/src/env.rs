@@ -95,6 +95,8 @@ pub enum ObsMode {
     Raw,
 }
 
+/// The satellite gains' upper bounds of the gains law [s^-2, s^-1], the same for every
+/// satellite (`[env] satellite_gain_max = { kp = 30.0, kd = 40.0 }`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SatelliteGains {

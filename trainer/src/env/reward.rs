@@ -63,9 +63,6 @@ impl Default for RewardWeights {
     }
 }
 
-/// The satellite gains' upper bounds of the gains law [s^-2, s^-1], the same for every
-/// satellite (`[env] satellite_gain_max = { kp = 30.0, kd = 40.0 }`).
-
 fn norm3(v: impl Iterator<Item = f64>) -> f64 {
     v.map(|x| x * x).sum::<f64>().sqrt()
 }
