@@ -15,7 +15,7 @@ use msgs::{Command, State};
 use crate::core::normalise::{
     SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
-use crate::core::policy::LaneScratch;
+use crate::core::policy::{LaneScratch, Mlp};
 use crate::core::{Controller, Prepared, StepError};
 
 /// Buffers of [`step_lanes`], kept between steps so that a step allocates nothing once the
@@ -23,16 +23,84 @@ use crate::core::{Controller, Prepared, StepError};
 #[derive(Debug, Default)]
 pub struct LaneBuffers {
     prepared: Vec<Option<Prepared>>,
-    tether_lanes: Vec<usize>,
-    tether_obs: Vec<[f32; TETHER_OBS_DIM]>,
-    tether_out: Vec<[f32; TETHER_ACT_DIM]>,
-    satellite_lanes: Vec<usize>,
-    satellite_obs: Vec<[f32; SATELLITE_OBS_DIM]>,
-    satellite_out: Vec<[f32; SATELLITE_ACT_DIM]>,
-    tether_y: Vec<Option<[f32; TETHER_ACT_DIM]>>,
-    satellite_y: Vec<Option<[f32; SATELLITE_ACT_DIM]>>,
+    tether: LevelBatch<TETHER_OBS_DIM, TETHER_ACT_DIM>,
+    satellite: LevelBatch<SATELLITE_OBS_DIM, SATELLITE_ACT_DIM>,
     done: Vec<bool>,
     scratch: LaneScratch,
+}
+
+/// One level's batch: the lanes of the network being run, their observations and outputs, and
+/// each lane's output of the step (`y[l]`; none: the level flies no learned term there).
+#[derive(Debug)]
+struct LevelBatch<const IN: usize, const OUT: usize> {
+    lanes: Vec<usize>,
+    obs: Vec<[f32; IN]>,
+    out: Vec<[f32; OUT]>,
+    y: Vec<Option<[f32; OUT]>>,
+}
+
+impl<const IN: usize, const OUT: usize> Default for LevelBatch<IN, OUT> {
+    fn default() -> Self {
+        LevelBatch {
+            lanes: Vec::new(),
+            obs: Vec::new(),
+            out: Vec::new(),
+            y: Vec::new(),
+        }
+    }
+}
+
+impl<const IN: usize, const OUT: usize> LevelBatch<IN, OUT> {
+    /// Runs this level's forwards for every prepared lane with an observation and a policy:
+    /// the lanes whose network has the hash of the first such lane in one batch, then the next
+    /// network's, until every lane has its output in `y`.
+    fn forward<C, const P: usize>(
+        &mut self,
+        ctls: &[C],
+        prepared: &[Option<Prepared>],
+        done: &mut Vec<bool>,
+        scratch: &mut LaneScratch,
+        obs_of: impl Fn(&Prepared) -> Option<[f32; IN]>,
+        policy_of: impl Fn(&C) -> Option<&Mlp<IN, OUT, P>>,
+    ) {
+        let n = ctls.len();
+        self.y.clear();
+        self.y.resize(n, None);
+        done.clear();
+        done.resize(n, false);
+        loop {
+            self.lanes.clear();
+            let mut lead: Option<(usize, u32)> = None;
+            for (l, c) in ctls.iter().enumerate() {
+                let (Some(p), false) = (&prepared[l], done[l]) else {
+                    continue;
+                };
+                let (Some(_), Some(m)) = (obs_of(p), policy_of(c)) else {
+                    continue;
+                };
+                let h = *lead.get_or_insert((l, m.hash()));
+                if m.hash() == h.1 {
+                    self.lanes.push(l);
+                    done[l] = true;
+                }
+            }
+            let Some((lead, _)) = lead else { break };
+            self.obs.clear();
+            for &l in &self.lanes {
+                if let Some(o) = prepared[l].as_ref().and_then(&obs_of) {
+                    self.obs.push(o);
+                }
+            }
+            self.out.clear();
+            self.out.resize(self.obs.len(), [0.0; OUT]);
+            if let Some(m) = policy_of(&ctls[lead]) {
+                m.forward_tanh_lanes(&self.obs, &mut self.out, scratch);
+            }
+            for (k, &l) in self.lanes.iter().enumerate() {
+                self.y[l] = Some(self.out[k]);
+            }
+        }
+    }
 }
 
 /// Steps every lane `l` with `measured[l]` = `Some(state)` as [`Controller::step`] does, into
@@ -72,83 +140,26 @@ pub fn step_lanes<const TP: usize, const SP: usize>(
             }
         }
     }
-    buf.tether_y.clear();
-    buf.tether_y.resize(n, None);
-    buf.satellite_y.clear();
-    buf.satellite_y.resize(n, None);
-    // The tether forwards, one batch per network (almost always one).
-    buf.done.clear();
-    buf.done.resize(n, false);
-    loop {
-        buf.tether_lanes.clear();
-        let mut lead: Option<(usize, u32)> = None;
-        for (l, c) in ctls.iter().enumerate() {
-            let (Some(p), false) = (&buf.prepared[l], buf.done[l]) else {
-                continue;
-            };
-            let (Some(_), Some(m)) = (&p.tether_obs, c.tether_policy()) else {
-                continue;
-            };
-            let h = *lead.get_or_insert((l, m.hash()));
-            if m.hash() == h.1 {
-                buf.tether_lanes.push(l);
-                buf.done[l] = true;
-            }
-        }
-        let Some((lead, _)) = lead else { break };
-        buf.tether_obs.clear();
-        for &l in &buf.tether_lanes {
-            if let Some(Some(o)) = buf.prepared[l].as_ref().map(|p| p.tether_obs) {
-                buf.tether_obs.push(o);
-            }
-        }
-        buf.tether_out.clear();
-        buf.tether_out
-            .resize(buf.tether_obs.len(), [0.0; TETHER_ACT_DIM]);
-        if let Some(m) = ctls[lead].tether_policy() {
-            m.forward_tanh_lanes(&buf.tether_obs, &mut buf.tether_out, &mut buf.scratch);
-        }
-        for (k, &l) in buf.tether_lanes.iter().enumerate() {
-            buf.tether_y[l] = Some(buf.tether_out[k]);
-        }
-    }
-    buf.done.iter_mut().for_each(|d| *d = false);
-    loop {
-        buf.satellite_lanes.clear();
-        let mut lead: Option<(usize, u32)> = None;
-        for (l, c) in ctls.iter().enumerate() {
-            let (Some(p), false) = (&buf.prepared[l], buf.done[l]) else {
-                continue;
-            };
-            let (Some(_), Some(m)) = (&p.satellite_obs, c.satellite_policy()) else {
-                continue;
-            };
-            let h = *lead.get_or_insert((l, m.hash()));
-            if m.hash() == h.1 {
-                buf.satellite_lanes.push(l);
-                buf.done[l] = true;
-            }
-        }
-        let Some((lead, _)) = lead else { break };
-        buf.satellite_obs.clear();
-        for &l in &buf.satellite_lanes {
-            if let Some(Some(o)) = buf.prepared[l].as_ref().map(|p| p.satellite_obs) {
-                buf.satellite_obs.push(o);
-            }
-        }
-        buf.satellite_out.clear();
-        buf.satellite_out
-            .resize(buf.satellite_obs.len(), [0.0; SATELLITE_ACT_DIM]);
-        if let Some(m) = ctls[lead].satellite_policy() {
-            m.forward_tanh_lanes(&buf.satellite_obs, &mut buf.satellite_out, &mut buf.scratch);
-        }
-        for (k, &l) in buf.satellite_lanes.iter().enumerate() {
-            buf.satellite_y[l] = Some(buf.satellite_out[k]);
-        }
-    }
+    // The forwards, one batch per network and level (almost always one each).
+    buf.tether.forward(
+        ctls,
+        &buf.prepared,
+        &mut buf.done,
+        &mut buf.scratch,
+        |p| p.tether_obs,
+        |c| c.tether_policy(),
+    );
+    buf.satellite.forward(
+        ctls,
+        &buf.prepared,
+        &mut buf.done,
+        &mut buf.scratch,
+        |p| p.satellite_obs,
+        |c| c.satellite_policy(),
+    );
     for l in 0..n {
         if let Some(p) = buf.prepared[l].as_ref() {
-            ctls[l].complete(p, buf.tether_y[l], buf.satellite_y[l], &mut out[l]);
+            ctls[l].complete(p, buf.tether.y[l], buf.satellite.y[l], &mut out[l]);
         }
     }
 }
