@@ -436,6 +436,17 @@ struct Panel<'a> {
     nn: usize,
 }
 
+impl Panel<'_> {
+    /// The tile's depth, rows, columns and B stride, checked against a micro-kernel of `mr`
+    /// rows and `nr` columns: the bounds its unchecked loads rely on (panics otherwise).
+    fn tile(&self, mr: usize, nr: usize) -> (usize, usize, usize, usize) {
+        let (kc, mm, nn, ldb) = (self.kc, self.mm, self.nn, self.ldb);
+        assert!(kc <= KC && mm <= mr && nn <= nr && self.a.len() >= mr * KC);
+        assert!(kc == 0 || self.b.len() >= (kc - 1) * ldb + nn);
+        (kc, mm, nn, ldb)
+    }
+}
+
 /// [`gemm`] forced onto one instruction set (the tests compare them).
 pub fn gemm_with(isa: Isa, c: &mut [f32], ldc: usize, a: View, b: View, accumulate: bool) {
     FORCE.with(|f| f.set(Some(isa)));
@@ -490,6 +501,19 @@ mod x86 {
     use super::{Panel, KC};
     use std::arch::x86_64::*;
 
+    /// Calls the micro-kernel `body` specialised for a full or an edge tile (`full`) and for the
+    /// A panel's layout.
+    macro_rules! by_tile {
+        ($body:ident, $mr:ident, $full:expr, $p:ident, $c:ident, $ldc:ident, $acc:ident) => {
+            match ($full, $p.depth_major) {
+                (true, false) => $body::<$mr, true, false>($p, $c, $ldc, $acc),
+                (false, false) => $body::<$mr, false, false>($p, $c, $ldc, $acc),
+                (true, true) => $body::<$mr, true, true>($p, $c, $ldc, $acc),
+                (false, true) => $body::<$mr, false, true>($p, $c, $ldc, $acc),
+            }
+        };
+    }
+
     pub const MR512: usize = 12;
     pub const MR512_SHORT: usize = 4;
     pub const NR512: usize = 32;
@@ -501,13 +525,8 @@ mod x86 {
     /// AVX-512F must be available; see [`super::Isa::kernel`] for the bounds.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn kernel512<const MR: usize>(p: &Panel, c: &mut [f32], ldc: usize, acc: bool) {
-        // SAFETY (all four): the caller's contract.
-        match (p.nn == NR512, p.depth_major) {
-            (true, false) => unsafe { kernel512_body::<MR, true, false>(p, c, ldc, acc) },
-            (false, false) => unsafe { kernel512_body::<MR, false, false>(p, c, ldc, acc) },
-            (true, true) => unsafe { kernel512_body::<MR, true, true>(p, c, ldc, acc) },
-            (false, true) => unsafe { kernel512_body::<MR, false, true>(p, c, ldc, acc) },
-        }
+        // SAFETY: the caller's contract.
+        unsafe { by_tile!(kernel512_body, MR, p.nn == NR512, p, c, ldc, acc) }
     }
 
     /// [`kernel512`] for a full (`FULL`) or a masked edge tile, on row-major or depth-major
@@ -523,9 +542,7 @@ mod x86 {
         ldc: usize,
         acc: bool,
     ) {
-        let (kc, mm, nn, ldb) = (p.kc, p.mm, p.nn, p.ldb);
-        assert!(kc <= KC && mm <= MR && nn <= NR512 && p.a.len() >= MR * KC);
-        assert!(kc == 0 || p.b.len() >= (kc - 1) * ldb + nn);
+        let (kc, mm, nn, ldb) = p.tile(MR, NR512);
         let m0: __mmask16 = if nn >= 16 {
             0xffff
         } else {
@@ -594,13 +611,8 @@ mod x86 {
     /// AVX2 and FMA must be available; see [`super::Isa::kernel`] for the bounds.
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn kernel256<const MR: usize>(p: &Panel, c: &mut [f32], ldc: usize, acc: bool) {
-        // SAFETY (all four): the caller's contract.
-        match (p.nn == NR256, p.depth_major) {
-            (true, false) => unsafe { kernel256_body::<MR, true, false>(p, c, ldc, acc) },
-            (false, false) => unsafe { kernel256_body::<MR, false, false>(p, c, ldc, acc) },
-            (true, true) => unsafe { kernel256_body::<MR, true, true>(p, c, ldc, acc) },
-            (false, true) => unsafe { kernel256_body::<MR, false, true>(p, c, ldc, acc) },
-        }
+        // SAFETY: the caller's contract.
+        unsafe { by_tile!(kernel256_body, MR, p.nn == NR256, p, c, ldc, acc) }
     }
 
     /// [`kernel256`] for a full (`FULL`) or a masked edge tile, on row-major or depth-major
@@ -616,9 +628,7 @@ mod x86 {
         ldc: usize,
         acc: bool,
     ) {
-        let (kc, mm, nn, ldb) = (p.kc, p.mm, p.nn, p.ldb);
-        assert!(kc <= KC && mm <= MR && nn <= NR256 && p.a.len() >= MR * KC);
-        assert!(kc == 0 || p.b.len() >= (kc - 1) * ldb + nn);
+        let (kc, mm, nn, ldb) = p.tile(MR, NR256);
         let m0 = mask256(nn);
         let m1 = mask256(nn.saturating_sub(8));
         let cp = c.as_mut_ptr();
