@@ -9,6 +9,19 @@ use candle_core::{bail, CpuStorage, DType, Device, InplaceOp2, Layout, Result, T
 use crate::nn::{values, Mlp};
 use crate::par;
 
+/// The f32 values an in-place op `op` writes (`what` it calls them in its error).
+fn values_mut<'a>(
+    s: &'a mut CpuStorage,
+    l: &Layout,
+    op: &str,
+    what: &str,
+) -> Result<&'a mut [f32]> {
+    match (s, l.contiguous_offsets()) {
+        (CpuStorage::F32(v), Some((a, b))) => Ok(&mut v[a..b]),
+        _ => bail!("{op}: needs a contiguous f32 {what}"),
+    }
+}
+
 /// `target <- tau * src + (1 - tau) * target`, element by element, in place.
 pub(crate) struct Polyak {
     pub(crate) tau: f64,
@@ -27,10 +40,7 @@ impl InplaceOp2 for Polyak {
         l2: &Layout,
     ) -> Result<()> {
         let src = values(s2, l2, self.name())?;
-        let (CpuStorage::F32(t), Some((a, b))) = (s1, l1.contiguous_offsets()) else {
-            bail!("{}: needs a contiguous f32 target", self.name());
-        };
-        let t = &mut t[a..b];
+        let t = values_mut(s1, l1, self.name(), "target")?;
         if t.len() != src.len() {
             bail!(
                 "{}: {} targets for {} sources",
@@ -89,10 +99,7 @@ impl InplaceOp2 for AdamStep<'_> {
         l2: &Layout,
     ) -> Result<()> {
         let g = values(s2, l2, self.name())?;
-        let (CpuStorage::F32(w), Some((a, b))) = (s1, l1.contiguous_offsets()) else {
-            bail!("{}: needs a contiguous f32 parameter", self.name());
-        };
-        let w = &mut w[a..b];
+        let w = values_mut(s1, l1, self.name(), "parameter")?;
         let mut mv = self.moments.borrow_mut();
         let (m, v) = &mut *mv;
         if w.len() != g.len() || m.len() != g.len() || v.len() != g.len() {
