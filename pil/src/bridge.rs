@@ -417,12 +417,6 @@ fn serve(
 ) -> Result<(), BridgeError> {
     let node = transport::node(&config.prefix, Role::Controller)?;
     let ports = transport::controller_ports(&node, &config.prefix)?;
-    let ipc_err = |what: &str, e: &dyn fmt::Debug| {
-        BridgeError::Transport(transport::LinkError::Ipc {
-            what: what.to_string(),
-            detail: format!("{e:?}"),
-        })
-    };
     if node.wait(Duration::ZERO).is_err() {
         stats.stopped = true;
         return Ok(());
@@ -461,10 +455,12 @@ fn serve(
                         command.published_ns = monotonic_ns();
                         transport::send(&ports.command, command)?;
                         if config.wait.notifies() {
-                            ports
-                                .command_event
-                                .notify()
-                                .map_err(|e| ipc_err("notify the command event", &e))?;
+                            ports.command_event.notify().map_err(|e| {
+                                BridgeError::Transport(transport::LinkError::ipc(
+                                    "notify the command event",
+                                    e,
+                                ))
+                            })?;
                         }
                         stats.commands += 1;
                         stats.instructions.push(c.instructions);

@@ -143,13 +143,6 @@ impl From<LinkError> for RunError {
     }
 }
 
-fn link_err(what: &str, e: impl fmt::Debug) -> RunError {
-    RunError::Link(LinkError::Ipc {
-        what: what.to_string(),
-        detail: format!("{e:?}"),
-    })
-}
-
 /// Serves states with `controller` until the final state, a signal, or a failed plant.
 ///
 /// Per state: take the newest state, stamp `received_ns`, run the step (no allocation, no
@@ -212,10 +205,9 @@ pub fn run(
                 command.published_ns = monotonic_ns();
                 ipc::send(&ports.command, command)?;
                 if config.wait.notifies() {
-                    ports
-                        .command_event
-                        .notify()
-                        .map_err(|e| link_err("notify the command event", e))?;
+                    ports.command_event.notify().map_err(|e| {
+                        RunError::Link(LinkError::ipc("notify the command event", e))
+                    })?;
                 }
                 stats.commands += 1;
                 waiter.answered(state.step, done_ns);

@@ -23,9 +23,7 @@ pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<Polic
     // A flood of senders can fill the service's node table for a moment: wait for a place.
     let service = loop {
         match ipc::swap::policy_service(&node, prefix) {
-            Err(ipc::LinkError::Ipc { detail, .. })
-                if detail.contains("ExceedsMaxNumberOfNodes") && start.elapsed() < timeout =>
-            {
+            Err(ipc::LinkError::ServiceFull { .. }) if start.elapsed() < timeout => {
                 std::thread::sleep(Duration::from_millis(5));
             }
             r => break r?,
@@ -49,22 +47,32 @@ pub fn push_policy(prefix: &str, file: &[u8], timeout: Duration) -> Result<Polic
             Err(ClientCreateError::ExceedsMaxSupportedClients) if start.elapsed() < timeout => {
                 std::thread::sleep(Duration::from_millis(5));
             }
-            Err(e) => return Err(SwapError::ipc("create the policy client".into(), e)),
+            Err(e) => {
+                return Err(SwapError::Link(ipc::LinkError::ipc(
+                    "create the policy client",
+                    e,
+                )))
+            }
         }
     };
     let request = client
         .loan_slice_uninit(file.len())
-        .map_err(|e| SwapError::ipc("loan a request".into(), e))?;
+        .map_err(|e| SwapError::Link(ipc::LinkError::ipc("loan a request", e)))?;
     let pending = request
         .write_from_slice(file)
         .send()
-        .map_err(|e| SwapError::ipc("send the policy".into(), e))?;
+        .map_err(|e| SwapError::Link(ipc::LinkError::ipc("send the policy", e)))?;
     let start = Instant::now();
     loop {
         match pending.receive() {
             Ok(Some(r)) => return Ok(*r.payload()),
             Ok(None) => {}
-            Err(e) => return Err(SwapError::ipc("receive the acknowledgement".into(), e)),
+            Err(e) => {
+                return Err(SwapError::Link(ipc::LinkError::ipc(
+                    "receive the acknowledgement",
+                    e,
+                )))
+            }
         }
         if start.elapsed() >= timeout {
             return Err(SwapError::Timeout {

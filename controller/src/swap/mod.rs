@@ -26,12 +26,7 @@ pub mod store;
 
 impl From<LinkError> for SwapError {
     fn from(e: LinkError) -> Self {
-        match e {
-            LinkError::Ipc { what, detail } => SwapError::Ipc { what, detail },
-            e @ (LinkError::BadPrefix { .. } | LinkError::PortTaken { .. }) => {
-                SwapError::Setup(e.to_string())
-            }
-        }
+        SwapError::Link(e)
     }
 }
 
@@ -40,8 +35,9 @@ impl From<LinkError> for SwapError {
 pub enum SwapError {
     /// Bad prefix, unreadable file, or the like.
     Setup(String),
-    /// iceoryx2 refused an operation.
-    Ipc { what: String, detail: String },
+    /// The run's transport failed: a bad prefix, a full service, or iceoryx2 refused an
+    /// operation.
+    Link(LinkError),
     /// No controller serves `<prefix>/policy`.
     NoController { prefix: String },
     /// The controller did not answer in time.
@@ -50,20 +46,11 @@ pub enum SwapError {
     Rejected { reason: String },
 }
 
-impl SwapError {
-    fn ipc(what: String, e: impl std::fmt::Debug) -> SwapError {
-        SwapError::Ipc {
-            what,
-            detail: format!("{e:?}"),
-        }
-    }
-}
-
 impl std::fmt::Display for SwapError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             SwapError::Setup(s) => f.write_str(s),
-            SwapError::Ipc { what, detail } => write!(f, "iceoryx2 could not {what}: {detail}"),
+            SwapError::Link(e) => write!(f, "{e}"),
             SwapError::NoController { prefix } => write!(
                 f,
                 "no controller serves {}; is `controller run --prefix {prefix}` (or `sil run`) \

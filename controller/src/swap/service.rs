@@ -247,7 +247,7 @@ fn loader(
         let server = service
             .server_builder()
             .create()
-            .map_err(|e| SwapError::ipc("create the policy server".into(), e))?;
+            .map_err(|e| SwapError::Link(ipc::LinkError::ipc("create the policy server", e)))?;
         Ok::<_, SwapError>((node, service, server))
     })();
     let (_node, _service, server) = match setup {

@@ -16,7 +16,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use super::{
-    exclusive_publisher, ipc_err, node_name, open_services, Ipc, LinkError, Role, Services, BUFFER,
+    exclusive_publisher, node_name, open_services, Ipc, LinkError, Role, Services, BUFFER,
 };
 use crate::{Command, State};
 
@@ -143,5 +143,5 @@ pub fn notify(notifier: &Notifier<Ipc>) -> Result<(), LinkError> {
     notifier
         .notify()
         .map(|_| ())
-        .map_err(|e| ipc_err("notify an event")(&e))
+        .map_err(|e| LinkError::ipc("notify an event", e))
 }

@@ -68,6 +68,9 @@ pub enum LinkError {
         /// The holders as `pid N (command line)`, as far as they could be found.
         holders: Vec<String>,
     },
+    /// `service` already has as many processes attached as it admits (`max` nodes); one may
+    /// be let in once another detaches.
+    ServiceFull { service: String, max: usize },
 }
 
 impl fmt::Display for LinkError {
@@ -89,6 +92,11 @@ impl fmt::Display for LinkError {
                     holders.join(", ")
                 }
             ),
+            LinkError::ServiceFull { service, max } => write!(
+                f,
+                "{service} already has the {max} processes attached that it admits; try again \
+                 when a sender has finished"
+            ),
             LinkError::Ipc { what, detail } => write!(
                 f,
                 "iceoryx2 could not {what}: {detail} (stale files of a killed run are cleaned \
@@ -100,17 +108,20 @@ impl fmt::Display for LinkError {
 
 impl std::error::Error for LinkError {}
 
-fn ipc_err(what: impl Into<String>) -> impl FnOnce(&dyn fmt::Debug) -> LinkError {
-    let what = what.into();
-    move |e| LinkError::Ipc {
-        what,
-        detail: format!("{e:?}"),
+impl LinkError {
+    /// iceoryx2 refused to `what`, with `e` its error (every crate's iceoryx2 failures that no
+    /// caller branches on are made here).
+    pub fn ipc(what: impl Into<String>, e: impl fmt::Debug) -> LinkError {
+        LinkError::Ipc {
+            what: what.into(),
+            detail: format!("{e:?}"),
+        }
     }
 }
 
 macro_rules! ipc_try {
     ($e:expr, $what:expr) => {
-        $e.map_err(|e| ipc_err($what)(&e))?
+        $e.map_err(|e| LinkError::ipc($what, e))?
     };
 }
 
@@ -356,7 +367,7 @@ fn exclusive_publisher<T: std::fmt::Debug + ZeroCopySend>(
                 holders,
             })
         }
-        Err(e) => Err(ipc_err(what)(&e)),
+        Err(e) => Err(LinkError::ipc(what, e)),
     }
 }
 
@@ -539,7 +550,7 @@ impl StateWaiter {
                             return Ok(Next::Stop);
                         }
                     }
-                    Err(e) => return Err(ipc_err("wait for the state event")(&e)),
+                    Err(e) => return Err(LinkError::ipc("wait for the state event", e)),
                 }
             }
         }
@@ -553,7 +564,7 @@ impl StateWaiter {
                     newest = Some(*sample);
                 }
                 Ok(None) => break,
-                Err(e) => return Err(ipc_err("receive a state")(&e)),
+                Err(e) => return Err(LinkError::ipc("receive a state", e)),
             }
         }
         if let Some(state) = newest {

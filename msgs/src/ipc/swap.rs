@@ -3,8 +3,11 @@
 //! controller's loader answers with a [`PolicyAck`] (accepted from a step, or rejected with the
 //! reason). The file itself is [`crate::policy`]'s format.
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::request_response::{
+    RequestResponseOpenError, RequestResponseOpenOrCreateError,
+};
 
-use super::{ipc_err, Ipc, LinkError};
+use super::{Ipc, LinkError};
 use crate::policy::{self, Role};
 
 /// The service name of the policy swap of run `prefix`.
@@ -26,19 +29,30 @@ pub fn policy_service(node: &Node<Ipc>, prefix: &str) -> Result<PolicyService, L
         name.as_str().try_into(),
         format!("name the service {name:?}")
     );
-    Ok(ipc_try!(
-        node.service_builder(&sn)
-            .request_response::<[u8], PolicyAck>()
-            // Senders beyond these wait for a free place (`controller::swap::client::push_policy`).
-            .max_nodes(64)
-            .max_clients(32)
-            .max_servers(1)
-            .max_active_requests_per_client(1)
-            .max_response_buffer_size(1)
-            .open_or_create(),
-        format!("open the service {name:?}")
-    ))
+    let opened = node
+        .service_builder(&sn)
+        .request_response::<[u8], PolicyAck>()
+        // Senders beyond these wait for a free place (`controller::swap::client::push_policy`).
+        .max_nodes(POLICY_SERVICE_MAX_NODES)
+        .max_clients(32)
+        .max_servers(1)
+        .max_active_requests_per_client(1)
+        .max_response_buffer_size(1)
+        .open_or_create();
+    match opened {
+        Ok(service) => Ok(service),
+        Err(RequestResponseOpenOrCreateError::RequestResponseOpenError(
+            RequestResponseOpenError::ExceedsMaxNumberOfNodes,
+        )) => Err(LinkError::ServiceFull {
+            service: name,
+            max: POLICY_SERVICE_MAX_NODES,
+        }),
+        Err(e) => Err(LinkError::ipc(format!("open the service {name:?}"), e)),
+    }
 }
+
+/// Processes the policy service admits at once (the controller and the senders).
+pub const POLICY_SERVICE_MAX_NODES: usize = 64;
 
 /// Longest reason a [`PolicyAck`] carries [bytes of UTF-8].
 pub const ACK_REASON_LEN: usize = 240;

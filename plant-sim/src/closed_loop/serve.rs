@@ -176,13 +176,6 @@ fn diverged(state: &State) -> Result<(), ServeError> {
     }
 }
 
-fn link_err(what: &str, e: impl std::fmt::Debug) -> ServeError {
-    ServeError::Link(LinkError::Ipc {
-        what: what.to_string(),
-        detail: format!("{e:?}"),
-    })
-}
-
 pub use crate::closed_loop::timing::TIMING_HEADER;
 use crate::closed_loop::timing::{Applied, TimingRow};
 
@@ -204,7 +197,7 @@ impl Link {
             self.ports
                 .state_event
                 .notify()
-                .map_err(|e| link_err("notify the state event", e))?;
+                .map_err(|e| ServeError::Link(LinkError::ipc("notify the state event", e)))?;
         }
         Ok(())
     }
@@ -228,7 +221,12 @@ impl Link {
                 {
                     Ok(_) => {}
                     Err(ListenerWaitError::InterruptSignal) => self.interrupted.set(true),
-                    Err(e) => return Err(link_err("wait for the command event", e)),
+                    Err(e) => {
+                        return Err(ServeError::Link(LinkError::ipc(
+                            "wait for the command event",
+                            e,
+                        )))
+                    }
                 }
             }
         } else {
@@ -323,7 +321,7 @@ fn lockstep<W: Write, T: Write>(
                 .ports
                 .command
                 .receive()
-                .map_err(|e| link_err("receive a command", e))?
+                .map_err(|e| ServeError::Link(LinkError::ipc("receive a command", e)))?
             {
                 if sample.answers_step == k {
                     break 'wait (*sample, monotonic_ns());
@@ -427,7 +425,7 @@ fn realtime<W: Write, T: Write>(
                 .ports
                 .command
                 .receive()
-                .map_err(|e| link_err("receive a command", e))?
+                .map_err(|e| ServeError::Link(LinkError::ipc("receive a command", e)))?
             {
                 let c = *sample;
                 if c.answers_step == k && answer.is_none() {
