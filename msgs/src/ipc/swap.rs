@@ -150,4 +150,29 @@ mod tests {
         assert_eq!(r.role(), None);
         assert_eq!(r.reason(), "é".repeat(ACK_REASON_LEN / 2));
     }
+
+    #[test]
+    fn a_policy_service_with_every_place_taken_says_it_is_full() {
+        let prefix = format!("ttfs-full-{}", std::process::id());
+        let mut held = Vec::new();
+        for k in 0..POLICY_SERVICE_MAX_NODES {
+            let node = crate::ipc::aux_node(&prefix, &format!("n{k}")).unwrap();
+            let service = policy_service(&node, &prefix).unwrap();
+            held.push((service, node));
+        }
+        let node = crate::ipc::aux_node(&prefix, "one-more").unwrap();
+        let e = policy_service(&node, &prefix)
+            .err()
+            .expect("no place is left");
+        assert_eq!(
+            e,
+            LinkError::ServiceFull {
+                service: format!("{prefix}/policy"),
+                max: POLICY_SERVICE_MAX_NODES,
+            }
+        );
+        // A place that is given up is taken again.
+        held.pop();
+        assert!(policy_service(&node, &prefix).is_ok());
+    }
 }
