@@ -161,9 +161,9 @@ mod tests {
             held.push((service, node));
         }
         let node = crate::ipc::aux_node(&prefix, "one-more").unwrap();
-        let e = policy_service(&node, &prefix)
-            .err()
-            .expect("no place is left");
+        let Err(e) = policy_service(&node, &prefix) else {
+            panic!("a place was left");
+        };
         assert_eq!(
             e,
             LinkError::ServiceFull {
