@@ -281,3 +281,124 @@ mod tests {
         std::fs::remove_dir_all(&d).unwrap();
     }
 }
+
+/// Why [`take_out_folder`] refused a command's `--out` folder.
+#[derive(Debug)]
+pub enum OutFolderError {
+    /// Another command writing into the folder holds its lock.
+    InUse { path: PathBuf },
+    /// The folder holds an earlier run's files (a symbolic link marked as such) and `--force`
+    /// was not given.
+    Holds { path: PathBuf, found: Vec<String> },
+    /// The folder could not be created, locked, listed or cleared.
+    Io {
+        what: &'static str,
+        path: PathBuf,
+        error: std::io::Error,
+    },
+}
+
+impl fmt::Display for OutFolderError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            OutFolderError::InUse { path } => write!(
+                f,
+                "{} is the folder of a run that is still going (its lock is held); wait for \
+                 it, or give this run another --out",
+                path.display()
+            ),
+            OutFolderError::Holds { path, found } => write!(
+                f,
+                "{} already holds a run's files ({}); give another --out, or add --force to \
+                 replace them (a link is removed, never followed)",
+                path.display(),
+                found.join(", ")
+            ),
+            OutFolderError::Io { what, path, error } => {
+                write!(f, "cannot {what} {}: {error}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for OutFolderError {}
+
+/// Takes the `--out` folder `out` of a command that writes `files` (names in the folder) into
+/// it, the convention of every ttfs command: the folder is created if need be; one another
+/// command is writing into holds its lock and is refused; without `force`, one that holds any
+/// of `files` (a dangling link included) or any symbolic link is refused, naming them; with
+/// `force` those are removed (a link removed, never followed) and nothing else. The lock
+/// (`out/.lock`) is held while the returned file lives and released by the OS when the
+/// process dies.
+pub fn take_out_folder(
+    out: &Path,
+    files: &[&str],
+    force: bool,
+) -> Result<std::fs::File, OutFolderError> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let io = |what, path: &Path| {
+        let path = path.to_path_buf();
+        move |error| OutFolderError::Io { what, path, error }
+    };
+    std::fs::create_dir_all(out).map_err(io("create the folder", out))?;
+    let lock_path = out.join(".lock");
+    let lock = std::fs::OpenOptions::new()
+        .custom_flags(libc::O_NOFOLLOW)
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .map_err(io("open", &lock_path))?;
+    match lock.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            return Err(OutFolderError::InUse {
+                path: out.to_path_buf(),
+            })
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io("lock", &lock_path)(e)),
+    }
+    // A run file is there when its name is taken at all, a dangling link included; and any
+    // symbolic link in the folder counts as an earlier run's file (a run never makes one,
+    // and a run file or temporary file must not be written through one).
+    let mut earlier: Vec<PathBuf> = files
+        .iter()
+        .map(|f| out.join(f))
+        .filter(|p| std::fs::symlink_metadata(p).is_ok())
+        .collect();
+    for entry in std::fs::read_dir(out).map_err(io("list", out))?.flatten() {
+        let p = entry.path();
+        if entry.file_type().is_ok_and(|t| t.is_symlink()) && !earlier.contains(&p) {
+            earlier.push(p);
+        }
+    }
+    if earlier.is_empty() {
+        return Ok(lock);
+    }
+    if !force {
+        let found = earlier
+            .iter()
+            .map(|p| {
+                let name = p.file_name().unwrap_or_default().to_string_lossy();
+                match std::fs::read_link(p) {
+                    Ok(to) => format!("{name}, a symbolic link to {}", to.display()),
+                    Err(_) => name.to_string(),
+                }
+            })
+            .collect();
+        return Err(OutFolderError::Holds {
+            path: out.to_path_buf(),
+            found,
+        });
+    }
+    for p in earlier {
+        // A link is removed, never followed: only a real folder is removed with its files.
+        let r = if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_dir()) {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+        r.map_err(io("remove", &p))?;
+    }
+    Ok(lock)
+}

@@ -36,14 +36,9 @@ pub enum LaunchError {
     },
     /// A child process could not be waited for.
     Wait(std::io::Error),
-    /// Another `sil run` is writing into the same folder.
-    OutInUse { path: PathBuf },
-    /// The folder holds an earlier run's files and `--force` was not given.
-    OutExists {
-        path: PathBuf,
-        /// The earlier run's files found there (a symbolic link marked as such).
-        found: Vec<String>,
-    },
+    /// The `--out` folder is another run's, holds an earlier run's files without `--force`,
+    /// or could not be taken.
+    Out(msgs::file::OutFolderError),
     /// A `--swap` file cannot be read or is not a policy.
     BadSwap {
         seconds: f64,
@@ -112,19 +107,7 @@ impl fmt::Display for LaunchError {
                 write!(f, "cannot start {}: {source}", binary.display())
             }
             LaunchError::Wait(e) => write!(f, "{e}"),
-            LaunchError::OutInUse { path } => write!(
-                f,
-                "{} is the folder of a run that is still going (its lock is held); wait for \
-                 it, or give this run another --out",
-                path.display()
-            ),
-            LaunchError::OutExists { path, found } => write!(
-                f,
-                "{} already holds a run's files ({}); give another --out, or add --force to \
-                 replace them (a link is removed, never followed)",
-                path.display(),
-                found.join(", ")
-            ),
+            LaunchError::Out(e) => write!(f, "{e}"),
             LaunchError::BadSwap {
                 seconds,
                 file,
@@ -153,6 +136,12 @@ impl std::error::Error for LaunchError {
             LaunchError::Policy(e) => Some(e),
             _ => None,
         }
+    }
+}
+
+impl From<msgs::file::OutFolderError> for LaunchError {
+    fn from(e: msgs::file::OutFolderError) -> Self {
+        LaunchError::Out(e)
     }
 }
 

@@ -117,75 +117,9 @@ pub const RUN_FILES: &[&str] = &[
     "controller-host.json",
 ];
 
-/// Takes the run folder `out`: refuses one another run holds (its lock) and, without
-/// `force`, one with an earlier run's files; with `force` removes those files. The lock is
-/// held while the returned file lives and released by the OS when sil dies.
+/// Takes the run folder `out` ([`msgs::file::take_out_folder`] with [`RUN_FILES`]).
 fn take_out_folder(out: &Path, force: bool) -> Result<std::fs::File, LaunchError> {
-    use std::os::unix::fs::OpenOptionsExt as _;
-    std::fs::create_dir_all(out)
-        .map_err(|e| LaunchError::io("create the folder", out.display(), e))?;
-    let lock_path = out.join(".lock");
-    let lock = std::fs::OpenOptions::new()
-        .custom_flags(libc::O_NOFOLLOW)
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(&lock_path)
-        .map_err(|e| LaunchError::io("open", lock_path.display(), e))?;
-    match lock.try_lock() {
-        Ok(()) => {}
-        Err(std::fs::TryLockError::WouldBlock) => {
-            return Err(LaunchError::OutInUse {
-                path: out.to_path_buf(),
-            })
-        }
-        Err(std::fs::TryLockError::Error(e)) => {
-            return Err(LaunchError::io("lock", lock_path.display(), e))
-        }
-    }
-    // A run file is there when its name is taken at all, a dangling link included; and any
-    // symbolic link in the folder counts as an earlier run's file (a run never makes one,
-    // and a run file or temporary file must not be written through one).
-    let mut earlier: Vec<PathBuf> = RUN_FILES
-        .iter()
-        .map(|f| out.join(f))
-        .filter(|p| std::fs::symlink_metadata(p).is_ok())
-        .collect();
-    let entries = std::fs::read_dir(out).map_err(|e| LaunchError::io("list", out.display(), e))?;
-    for entry in entries.flatten() {
-        let p = entry.path();
-        if entry.file_type().is_ok_and(|t| t.is_symlink()) && !earlier.contains(&p) {
-            earlier.push(p);
-        }
-    }
-    if !earlier.is_empty() {
-        if !force {
-            let found = earlier
-                .iter()
-                .map(|p| {
-                    let name = p.file_name().unwrap_or_default().to_string_lossy();
-                    match std::fs::read_link(p) {
-                        Ok(to) => format!("{name}, a symbolic link to {}", to.display()),
-                        Err(_) => name.to_string(),
-                    }
-                })
-                .collect();
-            return Err(LaunchError::OutExists {
-                path: out.to_path_buf(),
-                found,
-            });
-        }
-        for p in earlier {
-            // A link is removed, never followed: only a real folder is removed with its files.
-            let r = if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_dir()) {
-                std::fs::remove_dir_all(&p)
-            } else {
-                std::fs::remove_file(&p)
-            };
-            r.map_err(|e| LaunchError::io("remove", p.display(), e))?;
-        }
-    }
-    Ok(lock)
+    msgs::file::take_out_folder(out, RUN_FILES, force).map_err(LaunchError::from)
 }
 
 /// Writes a small run file (`prefix`, the pid files) without following a link at its place.
