@@ -2,11 +2,11 @@
 use std::time::Instant;
 
 use crate::config::{RunConfig, RunError};
-use crate::evaluation::make_env;
 use crate::par::Threads;
 use crate::replay::{Replay, Transition};
 use crate::rng::Rng;
 use crate::sac::Sac;
+use crate::training_eval::make_env;
 use crate::vec_env::VecEnv;
 
 /// Throughput of one configuration.

@@ -1,6 +1,6 @@
 //! A trained actor frozen into plain f32 arrays with the bounds and the law it was trained
 //! with: what the trainer writes (`export`) and what its flight file is made of. Inference on
-//! it goes through the controller's own network (`evaluation::evaluate` loads the flight bytes);
+//! it goes through the controller's own network (`training_eval::evaluate` loads the flight bytes);
 //! [`FrozenPolicy::mean_action`] is the host forward for the ablations that have no flight
 //! format (the central agent, raw observations).
 use msgs::policy::Law;

@@ -10,7 +10,6 @@ pub mod curves;
 pub mod dispersion;
 pub mod env;
 pub mod eval;
-pub mod evaluation;
 pub mod export;
 pub mod frozen;
 pub mod gemm;
@@ -23,6 +22,7 @@ pub mod replay;
 pub mod rng;
 pub mod run;
 pub mod sac;
+pub mod training_eval;
 pub mod vec_env;
 
 /// Process settings for training, set once by the `trainer` binary before anything else runs:

@@ -24,7 +24,7 @@ pub use crate::config::{
     TETHER_FEED_FORWARD_ACTION,
 };
 pub use crate::curves::{read_curves, EpisodeRow, EvalRow};
-pub use crate::evaluation::{evaluate, freeze, make_env};
+pub use crate::training_eval::{evaluate, freeze, make_env};
 
 /// One environment's running episode.
 struct Episode {
