@@ -27,7 +27,7 @@ wall() { # wall seconds of "$@"
 
 sims=()
 for i in 1 2 3 4 5 6 7; do
-    sims+=("$(wall taskset -c "$cpu" "$bin" simulate --pd-only --out "$tmp/sim/trace.csv")")
+    sims+=("$(wall taskset -c "$cpu" "$bin" simulate --pd-only --force --out "$tmp/sim")")
 done
 sim=$(printf '%s\n' "${sims[@]}" | sort -g | sed -n 4p)
 

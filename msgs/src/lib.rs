@@ -16,6 +16,8 @@ extern crate alloc;
 
 pub mod estimator;
 #[cfg(feature = "std")]
+pub mod exit;
+#[cfg(feature = "std")]
 pub mod file;
 pub mod frame;
 #[cfg(feature = "ipc")]

@@ -216,7 +216,7 @@ fn a_campaign_with_fixed_gain_arms_writes_the_pareto_plot_and_the_right_verdict(
             .args(["simulate", "--scenario"])
             .arg(r.join("scenario.toml"))
             .arg("--out")
-            .arg(&sim)
+            .arg(sim.parent().unwrap())
             .output()
             .unwrap(),
         "simulate",
@@ -317,13 +317,13 @@ filtered = { pd_only = true }
     );
     for arm in ["raw", "filtered"] {
         let r = dir.join("replay").join(arm);
-        let sim = dir.join(format!("sim-{arm}.csv"));
+        let sim = dir.join(format!("sim-{arm}")).join("trace.csv");
         ok(
             bin()
                 .args(["simulate", "--scenario"])
                 .arg(r.join("scenario.toml"))
                 .arg("--out")
-                .arg(&sim)
+                .arg(sim.parent().unwrap())
                 .output()
                 .unwrap(),
             "simulate",

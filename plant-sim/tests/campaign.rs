@@ -259,7 +259,7 @@ fn a_replay_gives_the_figures_of_its_line_and_simulate_flies_it_again() {
         s.args(["simulate", "--scenario"])
             .arg(rdir.join(arm).join("scenario.toml"))
             .arg("--out")
-            .arg(dir.join(format!("sim-{arm}/trace.csv")));
+            .arg(dir.join(format!("sim-{arm}")));
         ok(s.output().unwrap(), "simulate");
         assert!(
             std::fs::read(rdir.join(arm).join("trace.csv")).unwrap()
@@ -406,7 +406,7 @@ fn samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
         s.args(["simulate", "--no-mcap", "--scenario"])
             .arg(rdir.join(arm).join("scenario.toml"))
             .arg("--out")
-            .arg(sim.join("trace.csv"));
+            .arg(&sim);
         ok(s.output().unwrap(), "simulate");
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(sim.join("report.json")).unwrap())

@@ -56,7 +56,7 @@ fn two_runs_write_bit_identical_traces_and_reports() {
             "--scenario",
             scenario.to_str().unwrap(),
             "--out",
-            trace.to_str().unwrap(),
+            trace.parent().unwrap().to_str().unwrap(),
         ]);
         assert!(
             out.status.success(),
@@ -109,7 +109,7 @@ fn the_trace_has_the_documented_columns_and_parses_back_to_the_same_f64() {
         "--scenario",
         scenario.to_str().unwrap(),
         "--out",
-        trace.to_str().unwrap(),
+        trace.parent().unwrap().to_str().unwrap(),
         "--pd-only",
     ]);
     assert!(
@@ -163,7 +163,7 @@ fn every_writes_one_row_per_interval() {
         "--scenario",
         scenario.to_str().unwrap(),
         "--out",
-        trace.to_str().unwrap(),
+        trace.parent().unwrap().to_str().unwrap(),
         "--every",
         "0.5",
     ]);
@@ -176,7 +176,12 @@ fn every_writes_one_row_per_interval() {
     assert_eq!(times.len(), 41);
     assert_eq!(times[1], 0.5);
     assert_eq!(*times.last().unwrap(), 20.0);
-    let bad = simulate(&["--out", trace.to_str().unwrap(), "--every", "0.015"]);
+    let bad = simulate(&[
+        "--out",
+        trace.parent().unwrap().to_str().unwrap(),
+        "--every",
+        "0.015",
+    ]);
     assert!(!bad.status.success());
     assert_eq!(
         String::from_utf8_lossy(&bad.stderr).trim(),
@@ -212,7 +217,7 @@ fn a_refused_scenario_says_why_and_writes_nothing() {
             "--scenario",
             file.to_str().unwrap(),
             "--out",
-            out_dir.join("trace.csv").to_str().unwrap(),
+            out_dir.to_str().unwrap(),
         ]);
         assert!(!out.status.success());
         let stderr = String::from_utf8_lossy(&out.stderr);
@@ -223,7 +228,7 @@ fn a_refused_scenario_says_why_and_writes_nothing() {
         "--scenario",
         "/nonexistent/x.toml",
         "--out",
-        dir.join("o/t.csv").to_str().unwrap(),
+        dir.join("o").to_str().unwrap(),
     ]);
     assert!(!out.status.success());
     assert!(
@@ -256,7 +261,7 @@ fn simulate_flies_a_scenarios_fixed_gain_and_the_controller_process_refuses_it()
             "--scenario",
             scenario.to_str().unwrap(),
             "--out",
-            dir.join(out).join("trace.csv").to_str().unwrap(),
+            dir.join(out).to_str().unwrap(),
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let said = String::from_utf8_lossy(&o.stdout).to_string();
@@ -295,5 +300,82 @@ fn simulate_flies_a_scenarios_fixed_gain_and_the_controller_process_refuses_it()
     };
     let plan = plant_sim::closed_loop::policies::plan_policies(&args, &s).unwrap();
     assert!(plan.fixed_gain.is_none() && plan.satellite.is_some());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn out_is_a_folder_an_earlier_run_in_it_is_kept_unless_force_and_bad_input_exits_2() {
+    let dir = tmp("out-folder");
+    let scenario = scenarios().join("short.toml");
+    let out = dir.join("run");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "--pd-only",
+            "--no-mcap",
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        simulate(&args)
+    };
+    let first = run(&[]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let trace = std::fs::read(out.join("trace.csv")).unwrap();
+    assert!(out.join("report.json").is_file());
+    // An earlier run's folder is refused, naming its files, and left as it was.
+    std::fs::write(out.join("trace.csv"), b"kept").unwrap();
+    let again = run(&[]);
+    assert_eq!(again.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("already holds a run's files (trace.csv, report.json)")
+            && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(out.join("trace.csv")).unwrap(), b"kept");
+    // --force replaces them.
+    let forced = run(&["--force"]);
+    assert!(
+        forced.status.success(),
+        "{}",
+        String::from_utf8_lossy(&forced.stderr)
+    );
+    assert_eq!(std::fs::read(out.join("trace.csv")).unwrap(), trace);
+    // A file name given as --out (the old form) is refused with the folder to give.
+    let csv = dir.join("x").join("trace.csv");
+    let o = simulate(&["--pd-only", "--out", csv.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("names a file; --out is the folder")
+            && err.contains(&format!("--out {}", dir.join("x").display())),
+        "{err}"
+    );
+    assert!(!csv.exists());
+    // A policy of the wrong role: exit 2 (not done), as every command gives for bad input.
+    let satellite = Path::new(env!("CARGO_MANIFEST_DIR")).join("../policies/satellite.policy");
+    if satellite.is_file() {
+        let o = simulate(&[
+            "--tether-policy",
+            satellite.to_str().unwrap(),
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--out",
+            dir.join("wrong-role").to_str().unwrap(),
+        ]);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(!dir.join("wrong-role").exists());
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -284,6 +284,7 @@ fn a_small_fault_campaign_writes_the_figures_per_kind() {
             jobs: 2,
             lanes: plant_sim::closed_loop::campaign::DEFAULT_LANES,
             progress: false,
+            force: false,
         },
     )
     .unwrap();

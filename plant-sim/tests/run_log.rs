@@ -27,7 +27,7 @@ fn simulate(scenario: &Path, trace: &Path, extra: &[&str]) {
         .arg("--scenario")
         .arg(scenario)
         .arg("--out")
-        .arg(trace)
+        .arg(trace.parent().unwrap())
         .args(extra)
         .output()
         .unwrap();

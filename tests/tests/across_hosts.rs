@@ -216,7 +216,7 @@ fn simulate(scenario: &Path, out: &Path) -> Vec<u8> {
         .arg(scenario);
     let s = output_within(sim, WATCHDOG, "plant-sim simulate");
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
-    std::fs::read(out).unwrap()
+    std::fs::read(out.join("trace.csv")).unwrap()
 }
 
 fn endpoint(proto: &str) -> String {
@@ -248,7 +248,7 @@ fn a_lockstep_run_across_two_hosts_equals_simulate_byte_for_byte() {
     let summary = finish(plant, ctrl, &out, &ctrl_out);
 
     let a = std::fs::read(out.join("trace.csv")).unwrap();
-    let b = simulate(Path::new(scen), &dir.join("sim.csv"));
+    let b = simulate(Path::new(scen), &dir.join("sim"));
     assert!(
         a == b,
         "the trace across hosts differs from simulate's ({} vs {} bytes)",
@@ -446,6 +446,6 @@ fn a_peer_without_the_runs_certificate_is_refused_and_counted() {
     assert_eq!(link["tls"], true, "{link:#}");
     assert!(link["refused_peers"].as_u64().unwrap() >= 1, "{link:#}");
     let a = std::fs::read(out.join("trace.csv")).unwrap();
-    let b = simulate(Path::new(scen), &dir.join("sim.csv"));
+    let b = simulate(Path::new(scen), &dir.join("sim"));
     assert!(a == b, "the trace over TLS differs from simulate's");
 }

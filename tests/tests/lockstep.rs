@@ -44,7 +44,7 @@ fn a_lockstep_sil_trace_is_byte_identical_to_simulate_and_holds_every_step() {
             .arg("--scenario")
             .arg(&scen)
             .arg("--out")
-            .arg(dir.join(format!("sim-{name}/trace.csv")))
+            .arg(dir.join(format!("sim-{name}")))
             .args(extra);
         let s = output_within(sim, WATCHDOG, "plant-sim simulate");
         assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
@@ -111,7 +111,7 @@ fn a_lockstep_sil_trace_with_sensor_noise_and_saturation_is_byte_identical_to_si
         .arg("--scenario")
         .arg(&scen)
         .arg("--out")
-        .arg(dir.join("sim/trace.csv"));
+        .arg(dir.join("sim"));
     let s = output_within(sim, WATCHDOG, "plant-sim simulate");
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
     let a = std::fs::read(dir.join("sil/trace.csv")).unwrap();
@@ -146,7 +146,7 @@ fn a_lockstep_sil_trace_flown_on_the_navigation_filter_is_byte_identical_to_simu
             .arg("--scenario")
             .arg(&scen)
             .arg("--out")
-            .arg(dir.join(format!("sim-{name}/trace.csv")))
+            .arg(dir.join(format!("sim-{name}")))
             .args(extra);
         let s = output_within(sim, WATCHDOG, "plant-sim simulate");
         assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
@@ -193,7 +193,7 @@ fn the_lockstep_trace_is_unchanged_by_the_waiting_strategy() {
         .arg("--scenario")
         .arg(&scen)
         .arg("--out")
-        .arg(dir.join("sim/trace.csv"));
+        .arg(dir.join("sim"));
     let s = output_within(sim, WATCHDOG, "plant-sim simulate");
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
     let expected = std::fs::read(dir.join("sim/trace.csv")).unwrap();
@@ -294,7 +294,7 @@ fn a_lockstep_sil_run_with_a_lost_thruster_detects_it_and_flies_pd_on_the_thrust
         .arg("--scenario")
         .arg(&scen)
         .arg("--out")
-        .arg(dir.join("sim/trace.csv"));
+        .arg(dir.join("sim"));
     let s = output_within(sim, WATCHDOG, "plant-sim simulate");
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
     let a = std::fs::read(dir.join("sil/trace.csv")).unwrap();

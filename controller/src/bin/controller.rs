@@ -5,6 +5,7 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use controller::swap::SwapError;
 
 #[path = "controller/keys.rs"]
 mod keys;
@@ -42,8 +43,7 @@ enum Cmd {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Err(e) = controller::cpu::check() {
-        eprintln!("controller: {e}");
-        return ExitCode::FAILURE;
+        return msgs::exit::exit("controller", Err(e));
     }
     let result = match cli.command {
         Cmd::Run(args) => run::main(args),
@@ -52,10 +52,18 @@ fn main() -> ExitCode {
         Cmd::PushPolicy(args) => push_policy::main(args),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) => ExitCode::from(msgs::exit::DONE),
         Err(e) => {
             eprintln!("controller: {e}");
-            ExitCode::FAILURE
+            // A verdict of no (a refused push, a policy that fails verification) is 1; a
+            // command that could not do its work is 2.
+            let refused = matches!(e.downcast_ref(), Some(SwapError::Rejected { .. }))
+                || e.is::<policy::Refused>();
+            ExitCode::from(if refused {
+                msgs::exit::REFUSED
+            } else {
+                msgs::exit::ERROR
+            })
         }
     }
 }

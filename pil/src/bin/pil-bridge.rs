@@ -87,13 +87,7 @@ fn seconds(name: &str, v: f64) -> Result<Duration, String> {
 }
 
 fn main() -> std::process::ExitCode {
-    match run() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("pil-bridge: {e}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    msgs::exit::exit("pil-bridge", run().map(|()| true))
 }
 
 fn run() -> Result<(), Box<dyn std::error::Error>> {

@@ -1,5 +1,4 @@
 //! `plant-sim`: the ttfs plant as a process.
-use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -26,13 +25,17 @@ enum Cmd {
         /// Scenario file (TOML); the built-in 100 s deployment when omitted.
         #[arg(long)]
         scenario: Option<PathBuf>,
-        /// Trace CSV to write; report.json goes beside it.
-        #[arg(long, default_value = "out/trace.csv")]
+        /// Folder to write trace.csv, run.mcap and report.json into (created if need be; one
+        /// with an earlier run's files is refused unless --force).
+        #[arg(long, value_name = "DIR", default_value = "out/simulate")]
         out: PathBuf,
+        /// Replace an earlier run's files in --out.
+        #[arg(long)]
+        force: bool,
         /// Write a trace row every SECONDS (a whole number of control periods); default every step.
         #[arg(long, value_name = "SECONDS")]
         every: Option<f64>,
-        /// Do not write run.mcap beside the trace.
+        /// Do not write run.mcap.
         #[arg(long)]
         no_mcap: bool,
         #[command(flatten)]
@@ -81,38 +84,35 @@ impl PolicyFlags {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Err(e) = controller::cpu::check() {
-        eprintln!("plant-sim: {e}");
-        return ExitCode::FAILURE;
+        return msgs::exit::exit("plant-sim", Err(e));
     }
     match cli.command {
         Cmd::Simulate {
             scenario,
             out,
+            force,
             every,
             no_mcap,
             policies,
-        } => match simulate(scenario.as_deref(), &out, every, no_mcap, &policies.args()) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("plant-sim: {e}");
-                ExitCode::FAILURE
-            }
-        },
-        Cmd::Campaign(c) => match campaign_cmd::main(c) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("plant-sim campaign: {e}");
-                ExitCode::from(2)
-            }
-        },
+        } => msgs::exit::exit(
+            "plant-sim",
+            simulate(
+                scenario.as_deref(),
+                &out,
+                force,
+                every,
+                no_mcap,
+                &policies.args(),
+            )
+            .map(|()| true),
+        ),
+        Cmd::Campaign(c) => {
+            msgs::exit::exit("plant-sim campaign", campaign_cmd::main(c).map(|()| true))
+        }
         #[cfg(feature = "sil")]
-        Cmd::Serve(args) => match serve_cmd::main(args) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("plant-sim serve: {e}");
-                ExitCode::FAILURE
-            }
-        },
+        Cmd::Serve(args) => {
+            msgs::exit::exit("plant-sim serve", serve_cmd::main(args).map(|()| true))
+        }
     }
 }
 
@@ -130,7 +130,7 @@ mod campaign_cmd {
             #[arg(long)]
             spec: PathBuf,
             /// Folder for samples.jsonl, summary.json, report.md and the plots.
-            #[arg(long)]
+            #[arg(long, value_name = "DIR")]
             out: PathBuf,
             /// This process's shard, I/N (0-based). Without it: SLURM_ARRAY_TASK_ID /
             /// SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX with --shard-count, or all.
@@ -149,11 +149,14 @@ mod campaign_cmd {
             /// No progress bar or progress lines.
             #[arg(long)]
             quiet: bool,
+            /// Replace an earlier campaign's files in --out (refused without it).
+            #[arg(long)]
+            force: bool,
         },
         /// Merges shard folders into the samples.jsonl and summary.json of one unsharded run.
         Merge {
             /// Folder for the merged outputs.
-            #[arg(long)]
+            #[arg(long, value_name = "DIR")]
             out: PathBuf,
             /// The shards' --out folders.
             #[arg(required = true, value_name = "SHARD_DIR")]
@@ -173,7 +176,7 @@ mod campaign_cmd {
             #[arg(long)]
             spec: PathBuf,
             /// Folder for tune.json, tune.md and tune-pareto.png.
-            #[arg(long)]
+            #[arg(long, value_name = "DIR")]
             out: PathBuf,
             /// The arm whose tether level the gains fly with; default the spec's first arm
             /// with a fixed_gain.
@@ -212,7 +215,7 @@ mod campaign_cmd {
             /// The sample's index (samples.jsonl's `index`).
             #[arg(long, value_name = "K")]
             index: u64,
-            #[arg(long)]
+            #[arg(long, value_name = "DIR")]
             out: PathBuf,
         },
     }
@@ -255,6 +258,7 @@ mod campaign_cmd {
                 jobs,
                 lanes,
                 quiet,
+                force,
             } => {
                 if lanes == 0 {
                     return Err(
@@ -290,6 +294,7 @@ mod campaign_cmd {
                         jobs,
                         lanes,
                         progress: !quiet,
+                        force,
                     },
                 )?;
                 println!(
@@ -419,7 +424,7 @@ mod serve_cmd {
         #[arg(long, value_name = "SECONDS")]
         duration: Option<f64>,
         /// Folder for trace.csv, timing.csv and plant.json.
-        #[arg(long)]
+        #[arg(long, value_name = "DIR")]
         out: PathBuf,
         /// Spin on the command subscriber without bound (`--wait busy-poll`).
         #[arg(long)]
@@ -556,9 +561,18 @@ mod serve_cmd {
     }
 }
 
+/// The files `plant-sim simulate` writes into its `--out` folder (`--force` replaces these).
+const SIMULATE_FILES: &[&str] = &[
+    "trace.csv",
+    runlog::FILE_NAME,
+    "run.mcap.tmp",
+    "report.json",
+];
+
 fn simulate(
     scenario: Option<&Path>,
     out: &Path,
+    force: bool,
     every: Option<f64>,
     no_mcap: bool,
     policies: &PolicyArgs,
@@ -585,17 +599,28 @@ fn simulate(
             n as u64
         }
     };
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create the folder {}: {e}", dir.display()))?;
+    if out.extension().is_some_and(|e| e == "csv") && !out.is_dir() {
+        return Err(format!(
+            "--out {} names a file; --out is the folder simulate writes trace.csv, run.mcap \
+             and report.json into (e.g. --out {})",
+            out.display(),
+            out.parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .unwrap_or(Path::new("out/simulate"))
+                .display()
+        )
+        .into());
     }
-    let file = File::create(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let plan = plan_policies_in_process(policies, &scenario)?;
     for n in &plan.notes {
         eprintln!("plant-sim: {n}");
     }
     let mut controller = plan.in_process_controller(&scenario)?;
-    let mcap_path = out.with_file_name(runlog::FILE_NAME);
+    let _lock = msgs::file::take_out_folder(out, SIMULATE_FILES, force)?;
+    let trace_path = out.join("trace.csv");
+    let file = msgs::file::create_nofollow(&trace_path, false)
+        .map_err(|e| format!("cannot create {}: {e}", trace_path.display()))?;
+    let mcap_path = out.join(runlog::FILE_NAME);
     let log = if no_mcap {
         None
     } else {
@@ -610,9 +635,12 @@ fn simulate(
         log,
     )?;
     let elapsed = started.elapsed();
-    let report_path = out.with_file_name("report.json");
-    std::fs::write(&report_path, serde_json::to_string_pretty(&report)? + "\n")
-        .map_err(|e| format!("cannot write {}: {e}", report_path.display()))?;
+    let report_path = out.join("report.json");
+    msgs::file::write_atomic(
+        &report_path,
+        (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
+    )
+    .map_err(|e| format!("cannot write {}: {e}", report_path.display()))?;
     println!(
         "scenario {}: {} steps of {} s ({} s), controller {:?}",
         scenario.name, scenario.steps, scenario.dt, scenario.duration, scenario.controller
@@ -621,7 +649,7 @@ fn simulate(
     print!("{}", report.table());
     println!(
         "wrote {}{} and {} in {:.1} ms",
-        out.display(),
+        trace_path.display(),
         if no_mcap {
             String::new()
         } else {

@@ -31,22 +31,8 @@ fn main() -> ExitCode {
     let args = match Cli::parse().command {
         Cmd::Run(args) => args,
         Cmd::RunController(a) => {
-            return match launcher::remote::run_controller(&a) {
-                Ok(true) => ExitCode::SUCCESS,
-                Ok(false) => ExitCode::FAILURE,
-                Err(e) => {
-                    eprintln!("sil: {e}");
-                    ExitCode::from(2)
-                }
-            };
+            return msgs::exit::exit("sil", launcher::remote::run_controller(&a));
         }
     };
-    match launcher::run(&args) {
-        Ok(r) if r.passed => ExitCode::SUCCESS,
-        Ok(_) => ExitCode::FAILURE,
-        Err(e) => {
-            eprintln!("sil: {e}");
-            ExitCode::from(2)
-        }
-    }
+    msgs::exit::exit("sil", launcher::run(&args).map(|r| r.passed))
 }

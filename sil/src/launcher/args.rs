@@ -11,7 +11,7 @@ use super::{plan, ControllerKind, Pin};
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
     /// Scenario file (TOML); default the shipped scenarios/deployment.toml (100 s).
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
     pub scenario: Option<PathBuf>,
     /// `lockstep` (deterministic, as fast as the pair goes) or `realtime` (dt per step).
     #[arg(long, value_enum, default_value_t = TimeMode::Lockstep)]
@@ -20,7 +20,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
     /// Output folder; default a new folder under out/.
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Ask for SCHED_FIFO 80, mlockall and CPU pinning; refusals are reported, the run goes on.
     #[arg(long)]
@@ -37,10 +37,10 @@ pub struct RunArgs {
     pub wait: Option<WaitMode>,
     /// CPU pinning: `auto` (one CPU for both with `--wait event` in lockstep, and with --rt
     /// unless busy-polling), `none`, or a CPU number for both.
-    #[arg(long, default_value = "auto", value_parser = PinParser)]
+    #[arg(long, value_name = "auto|none|CPU", default_value = "auto", value_parser = PinParser)]
     pub pin: Pin,
     /// Folder of the plant-sim and controller binaries (default: beside sil).
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
     /// Print only errors.
     #[arg(long)]

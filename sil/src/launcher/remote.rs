@@ -55,7 +55,7 @@ pub struct ControllerHostArgs {
     pub busy_poll: bool,
     /// Folder for this host's logs (controller.log, gateway.log) and the policy store;
     /// default a new folder under out/.
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Replace an earlier run's files in --out.
     #[arg(long)]

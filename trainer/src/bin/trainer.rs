@@ -35,7 +35,7 @@ enum Cmd {
         /// The actor JSON of a run.
         actor: PathBuf,
         /// The .policy file to write.
-        #[arg(long)]
+        #[arg(long, value_name = "FILE")]
         out: PathBuf,
         /// The run's config.toml: fills a provenance hash the actor file lacks (0), for actor
         /// files written before the trainer recorded them.
@@ -74,7 +74,7 @@ enum Cmd {
         /// name=RUN_DIR, repeatable.
         #[arg(long = "run", required = true)]
         runs: Vec<String>,
-        #[arg(long)]
+        #[arg(long, value_name = "DIR")]
         out: PathBuf,
         #[arg(long, default_value = "training")]
         title: String,
@@ -139,7 +139,7 @@ struct Common {
 #[derive(Args)]
 struct TrainArgs {
     /// Output directory (config, curves, checkpoints, policies).
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Environment steps.
     #[arg(long)]
@@ -157,7 +157,7 @@ struct TrainArgs {
 #[derive(Args)]
 struct PipelineArgs {
     /// Output directory: OUT/tether/, OUT/satellite/, OUT/eval/.
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Tether-level steps (the shipped run's).
     #[arg(long, default_value_t = 60_000)]
@@ -178,7 +178,7 @@ struct EvalArgs {
     satellite_policy: Option<PathBuf>,
     #[arg(long)]
     scenario: Option<PathBuf>,
-    #[arg(long, default_value = "out/eval")]
+    #[arg(long, value_name = "DIR", default_value = "out/eval")]
     out: PathBuf,
     /// Do not write run.mcap (the PD + SAC run's log, for Foxglove and PlotJuggler).
     #[arg(long)]
@@ -436,11 +436,5 @@ fn run(cli: Cli) -> Result<(), String> {
 
 fn main() -> ExitCode {
     trainer::setup_process();
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("trainer: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    msgs::exit::exit("trainer", run(Cli::parse()).map(|()| true))
 }

@@ -66,7 +66,7 @@ enum Cmd {
         #[arg(long, default_value_t = 100.0, value_name = "SECONDS")]
         t_f: f64,
         /// Where to write the file.
-        #[arg(long)]
+        #[arg(long, value_name = "FILE")]
         out: PathBuf,
     },
 }
@@ -103,6 +103,18 @@ impl From<ActivationArg> for Activation {
     }
 }
 
+/// `policy verify` rejects the file: the verdict, not a failure to judge it (exit 1).
+#[derive(Debug)]
+pub struct Refused(String);
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Refused {}
+
 pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     match args.command {
         Cmd::Inspect { file } => {
@@ -118,7 +130,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         Cmd::Verify { file, role: r } => {
             let bytes = read_policy_file(&file)?;
             let (r, hash) = verify(&bytes, r.map(Role::from))
-                .map_err(|e| format!("{}: {e}", file.display()))?;
+                .map_err(|e| Refused(format!("{}: {e}", file.display())))?;
             println!("{}: ok, {r} policy {hash:08x}", file.display());
             Ok(())
         }

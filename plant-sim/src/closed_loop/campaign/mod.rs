@@ -45,6 +45,8 @@ pub enum CampaignError {
     Usage(String),
     /// A file could not be read or written.
     Io { what: String, error: String },
+    /// The `--out` folder is another run's or holds an earlier campaign's files.
+    Out(msgs::file::OutFolderError),
 }
 
 impl fmt::Display for CampaignError {
@@ -63,6 +65,7 @@ impl fmt::Display for CampaignError {
                 write!(f, "{m}")
             }
             CampaignError::Io { what, error } => write!(f, "{what}: {error}"),
+            CampaignError::Out(e) => write!(f, "{e}"),
         }
     }
 }
@@ -267,7 +270,18 @@ pub struct RunOptions {
     pub lanes: usize,
     /// Progress bar on a terminal, log lines otherwise; `false`: neither.
     pub progress: bool,
+    /// Replace an earlier campaign's files in `out` (refused otherwise).
+    pub force: bool,
 }
+
+/// The files a campaign run writes into its folder whose presence marks an earlier campaign
+/// there (`--force` replaces them; the plots are redrawn).
+pub const CAMPAIGN_FILES: &[&str] = &[
+    "samples.jsonl",
+    "campaign.json",
+    "summary.json",
+    "report.md",
+];
 
 /// What a run did.
 #[derive(Debug, Clone)]
@@ -378,8 +392,8 @@ fn parallel<T: Send>(
 pub fn run(spec: &Spec, opts: &RunOptions) -> Result<RunStats, CampaignError> {
     let range = opts.shard.range(spec.samples);
     let samples = parallel(range.clone(), opts.jobs, |i| spec.sample(i))?;
-    std::fs::create_dir_all(&opts.out)
-        .map_err(io_err(format!("cannot create {}", opts.out.display())))?;
+    let _lock = msgs::file::take_out_folder(&opts.out, CAMPAIGN_FILES, opts.force)
+        .map_err(CampaignError::Out)?;
     let progress = Progress::new(range.end - range.start, opts.progress);
     let started = Instant::now();
     let k = opts.lanes.max(1);
