@@ -26,42 +26,73 @@ impl SwapRecord {
     /// "unsigned"|"foreign-key"|"bad-signature"|"wrong-role"|"replayed"|"",
     /// "signer":"16 hex digits"|null,"counter":N|null}`.
     pub fn json_line(&self) -> String {
-        let role = self
-            .role
-            .map_or_else(|| "null".to_string(), |r| format!("\"{}\"", r.name()));
-        let sig = &self.signature;
-        format!(
-            "{{\"at_step\":{},\"role\":{role},\"hash\":\"{:08x}\",\"outcome\":\"{}\",\"reason\":\"{}\",\
-             \"signature\":\"{}\",\"signer\":{},\"counter\":{}}}\n",
-            self.at_step,
-            self.hash,
-            if self.accepted { "accepted" } else { "rejected" },
-            json_escape(&self.reason),
-            json_escape(&sig.status),
-            sig.signer
-                .as_ref()
-                .map_or_else(|| "null".to_string(), |s| format!("\"{}\"", json_escape(s))),
-            sig.counter
-                .map_or_else(|| "null".to_string(), |c| c.to_string()),
-        )
+        let mut line = serde_json::to_string(&SwapLine::from(self)).expect("a record is JSON");
+        line.push('\n');
+        line
+    }
+
+    /// Reads one line of the record back ([`SwapRecord::json_line`]'s form); `None` for a
+    /// line that is not one (a torn last line of a killed controller).
+    pub fn parse_line(line: &str) -> Option<SwapRecord> {
+        let l: SwapLine = serde_json::from_str(line).ok()?;
+        let role = match l.role.as_deref() {
+            None => None,
+            Some(name) => Some(Role::from_name(name)?),
+        };
+        Some(SwapRecord {
+            at_step: l.at_step,
+            role,
+            hash: u32::from_str_radix(&l.hash, 16).ok()?,
+            accepted: match l.outcome.as_str() {
+                "accepted" => true,
+                "rejected" => false,
+                _ => return None,
+            },
+            reason: l.reason,
+            signature: crate::keys::SignatureNote {
+                status: l.signature,
+                signer: l.signer,
+                counter: l.counter,
+            },
+        })
+    }
+
+    /// "accepted" or "rejected", as the record and summary.json say it.
+    pub fn outcome(&self) -> &'static str {
+        if self.accepted {
+            "accepted"
+        } else {
+            "rejected"
+        }
     }
 }
 
-/// `s` as the inside of a JSON string.
-fn json_escape(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            '\n' => out.push_str("\\n"),
-            '\r' => out.push_str("\\r"),
-            '\t' => out.push_str("\\t"),
-            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
-            c => out.push(c),
+/// A record's line on disk.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SwapLine {
+    at_step: u64,
+    role: Option<String>,
+    hash: String,
+    outcome: String,
+    reason: String,
+    signature: String,
+    signer: Option<String>,
+    counter: Option<u64>,
+}
+
+impl From<&SwapRecord> for SwapLine {
+    fn from(r: &SwapRecord) -> Self {
+        SwapLine {
+            at_step: r.at_step,
+            role: r.role.map(|r| r.name().to_string()),
+            hash: format!("{:08x}", r.hash),
+            outcome: r.outcome().to_string(),
+            reason: r.reason.clone(),
+            signature: r.signature.status.clone(),
+            signer: r.signature.signer.clone(),
+            counter: r.signature.counter,
         }
     }
-    out
 }
 
 #[cfg(test)]
@@ -103,5 +134,9 @@ mod tests {
             "{\"at_step\":7,\"role\":\"tether\",\"hash\":\"00000001\",\"outcome\":\"accepted\",\"reason\":\"\",\
              \"signature\":\"verified\",\"signer\":\"0123456789abcdef\",\"counter\":3}\n"
         );
+        // Each line reads back as the record it was.
+        assert_eq!(SwapRecord::parse_line(&line), Some(r));
+        assert_eq!(SwapRecord::parse_line(&ok.json_line()), Some(ok));
+        assert_eq!(SwapRecord::parse_line("{\"at_step\":4,\"role\":nul"), None);
     }
 }

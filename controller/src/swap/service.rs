@@ -283,11 +283,7 @@ fn loader(
             }
         };
         let bytes: &[u8] = request.payload();
-        let hash = if bytes.len() >= policy::MIN_FILE_LEN {
-            policy::crc32(&bytes[..bytes.len() - policy::CRC_LEN])
-        } else {
-            0
-        };
+        let hash = policy::file_hash(bytes).unwrap_or(0);
         let mut note = SignatureNote::default();
         let mut counter = None;
         let loaded: Result<AnyPolicy, (Option<Role>, String)> = match policy::decode(bytes) {

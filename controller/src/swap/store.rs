@@ -152,8 +152,7 @@ pub fn resume_from_store(
                 continue;
             }
         };
-        let hash = (bytes.len() >= policy::MIN_FILE_LEN)
-            .then(|| policy::crc32(&bytes[..bytes.len() - policy::CRC_LEN]));
+        let hash = policy::file_hash(&bytes);
         let mut counter = None;
         if let Some(t) = trust.as_deref() {
             let checked = policy::decode_for(&bytes, role)
@@ -243,7 +242,7 @@ mod tests {
         super::super::record::SwapRecord {
             at_step: 3,
             role: Some(role),
-            hash: policy::crc32(&bytes[..bytes.len() - policy::CRC_LEN]),
+            hash: policy::file_hash(bytes).unwrap(),
             accepted: true,
             reason: String::new(),
             signature: Default::default(),
@@ -294,7 +293,7 @@ mod tests {
         assert!(got[0].line.contains("the start policy flies"), "{got:?}");
         assert!(got[1].resumed && got[1].line.contains("resumed"), "{got:?}");
         assert_eq!(c.tether_policy().unwrap().hash(), start_hash);
-        let want = policy::crc32(&stored_s[..stored_s.len() - policy::CRC_LEN]);
+        let want = policy::file_hash(&stored_s).unwrap();
         assert_eq!(c.satellite_policy().unwrap().hash(), want);
         // Without a record nothing is resumed.
         let mut fresh = Controller::new(ControllerConfig {

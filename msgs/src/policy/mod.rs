@@ -98,6 +98,13 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     h.finalize()
 }
 
+/// A policy file's hash: the CRC-32 of every byte before its stored CRC (what the file's own
+/// CRC says when it is intact, and the hash the controller, its store and the swap record
+/// name the policy by); `None` for bytes too short to be a policy file.
+pub fn file_hash(bytes: &[u8]) -> Option<u32> {
+    (bytes.len() >= MIN_FILE_LEN).then(|| crc32(&bytes[..bytes.len() - CRC_LEN]))
+}
+
 /// The short hash of an active policy pair that [`crate::Command::policy_hash`] carries:
 /// 0 with no policy, otherwise the CRC-32 of both policy hashes (0 for an empty slot).
 pub fn pair_hash(tether: Option<u32>, satellite: Option<u32>) -> u32 {

@@ -5,6 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+use controller::swap::record::SwapRecord;
 use serde_json::{json, Value};
 
 /// Pushes each swap of `swaps` (sorted by time) when the plant's time reaches it; returns the
@@ -23,14 +24,9 @@ pub(super) fn start_swapper(
         let mut clock: Option<PlantClock> = None;
         for (t, file) in swaps {
             let bytes = controller::policy_cli::read_policy_file(&file);
-            let hash = match &bytes {
-                Ok(b) if b.len() >= msgs::policy::MIN_FILE_LEN => {
-                    json!(format!(
-                        "{:08x}",
-                        msgs::policy::crc32(&b[..b.len() - msgs::policy::CRC_LEN])
-                    ))
-                }
-                _ => Value::Null,
+            let hash = match bytes.as_deref().ok().and_then(msgs::policy::file_hash) {
+                Some(h) => json!(format!("{h:08x}")),
+                None => Value::Null,
             };
             let entry = |at_step: Value, outcome: &str, reason: String| {
                 json!({"at_s": t, "at_step": at_step, "file": file.display().to_string(),
@@ -88,11 +84,11 @@ pub(super) fn start_swapper(
 
 /// The controller's swap record (one JSON object a line; a torn last line of a killed
 /// controller is skipped).
-pub fn read_swap_record(path: &Path) -> Vec<Value> {
+pub fn read_swap_record(path: &Path) -> Vec<SwapRecord> {
     msgs::file::read_bounded_text(path, msgs::file::MAX_RECORD_LEN)
         .unwrap_or_default()
         .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(SwapRecord::parse_line)
         .collect()
 }
 
@@ -100,34 +96,41 @@ pub fn read_swap_record(path: &Path) -> Vec<Value> {
 /// controller recorded (pushed by `controller push-policy`, `trainer --push`, ...), ordered by
 /// step. A controller record is matched to the `--swap` it acknowledged by (step, hash,
 /// outcome).
-pub fn merge_swaps(mut sent: Vec<Value>, record: &[Value], dt: f64, prefix: &str) -> Vec<Value> {
+pub fn merge_swaps(
+    mut sent: Vec<Value>,
+    record: &[SwapRecord],
+    dt: f64,
+    prefix: &str,
+) -> Vec<Value> {
     let mut matched = vec![false; sent.len()];
     let mut external = Vec::new();
     for r in record {
+        let hash = format!("{:08x}", r.hash);
+        let sig = &r.signature;
         let hit = sent.iter().enumerate().position(|(i, s)| {
             !matched[i]
-                && s["at_step"] == r["at_step"]
-                && s["hash"] == r["hash"]
-                && s["outcome"] == r["outcome"]
+                && s["at_step"].as_u64() == Some(r.at_step)
+                && s["hash"].as_str() == Some(hash.as_str())
+                && s["outcome"].as_str() == Some(r.outcome())
         });
         match hit {
             Some(i) => {
                 matched[i] = true;
-                for k in ["signature", "signer", "counter"] {
-                    sent[i][k] = r[k].clone();
-                }
+                sent[i]["signature"] = json!(sig.status);
+                sent[i]["signer"] = json!(sig.signer);
+                sent[i]["counter"] = json!(sig.counter);
             }
             None => external.push(json!({
-                "at_s": r["at_step"].as_f64().map(|k| k * dt),
-                "at_step": r["at_step"],
+                "at_s": r.at_step as f64 * dt,
+                "at_step": r.at_step,
                 "file": Value::Null,
-                "hash": r["hash"],
-                "role": r["role"],
-                "outcome": r["outcome"],
-                "reason": r["reason"],
-                "signature": r["signature"],
-                "signer": r["signer"],
-                "counter": r["counter"],
+                "hash": hash,
+                "role": r.role.map(|r| r.name()),
+                "outcome": r.outcome(),
+                "reason": r.reason,
+                "signature": sig.status,
+                "signer": sig.signer,
+                "counter": sig.counter,
                 "source": format!("pushed to {prefix}/policy"),
             })),
         }
