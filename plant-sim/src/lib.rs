@@ -9,3 +9,4 @@
 
 pub mod closed_loop;
 pub mod plant;
+pub mod plot_style;

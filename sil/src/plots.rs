@@ -2,7 +2,6 @@
 //! system font or library is needed).
 use std::collections::HashMap;
 use std::path::Path;
-use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -14,15 +13,7 @@ use plant_sim::closed_loop::trace::TraceFile;
 
 type DynErr = Box<dyn std::error::Error>;
 
-const FONT: &str = "sans-serif";
-static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
-
-fn register_font() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
-    });
-}
+use plant_sim::plot_style::{register_font, FONT};
 
 const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),

@@ -1,21 +1,12 @@
 //! PNG figures with plotters' bitmap backend (no system libraries; the font ships in the
 //! workspace's `assets/`, DejaVu Sans Mono, its licence beside it).
 use std::path::Path;
-use std::sync::Once;
 
 use plotters::prelude::*;
 
 use crate::curves::EpisodeRow;
 
-static FONT: Once = Once::new();
-
-fn register_font() {
-    FONT.call_once(|| {
-        let bytes: &'static [u8] = include_bytes!("../../assets/DejaVuSansMono.ttf");
-        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-            .unwrap_or_else(|_| panic!("the bundled font is a valid TrueType file"));
-    });
-}
+use plant_sim::plot_style::{register_font, FONT};
 
 type PlotResult = Result<(), Box<dyn std::error::Error>>;
 
@@ -66,7 +57,7 @@ pub fn lines(
     let (x0, x1) = range_of(series.iter().flat_map(|s| s.1.iter().map(|p| p.0)));
     let (y0, y1) = range_of(series.iter().flat_map(|s| s.1.iter().map(|p| p.1)));
     let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
+        .caption(title, (FONT, 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)
@@ -112,7 +103,7 @@ pub fn lines_log(
         .filter(|y| y.is_finite())
         .fold(floor * 10.0, f64::max);
     let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
+        .caption(title, (FONT, 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)

@@ -3,7 +3,6 @@
 //! font shipped in the workspace's `assets/`).
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Once;
 
 use plotters::prelude::*;
 use serde_json::Value;
@@ -13,15 +12,7 @@ use super::summary::{arm_names, column, param_columns, MAIN_FIGURES, PARETO_FIGU
 
 pub(super) type DynErr = Box<dyn std::error::Error>;
 
-pub(super) const FONT: &str = "sans-serif";
-static FONT_BYTES: &[u8] = include_bytes!("../../../../assets/DejaVuSansMono.ttf");
-
-pub(super) fn register_font() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
-    });
-}
+pub(super) use crate::plot_style::{register_font, FONT};
 
 pub(super) const COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
