@@ -209,73 +209,33 @@ pub(crate) fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
     })
 }
 
-/// The tether agent's initial mean feed-forward: nu_l = a ke / Dr = 5.5 V (the reel's
-/// feed-forward for the 1 m/s ramp, which removes PD's 0.79 m ramp lag) as a share of the
-/// [-8, 8] V range: (5.5 + 8) / 16. The same share under both laws (the gains law's ff has the
-/// direct law's range).
-pub const TETHER_FEED_FORWARD_ACTION: f64 = 0.84375;
-
-/// The gain-law agents' initial gains as a share of their ranges
-/// (`controller::core::law::{TETHER,SATELLITE}_GAIN_BOUNDS`): a tenth, i.e. tether kp 10 V/m,
-/// kd 1 V s/m; satellite kp 6 s^-2, kd 2 s^-1. Small enough that the first policy is a mild
-/// stiffening of PD and training has to find the rest.
-pub const INITIAL_GAIN_ACTION: f64 = 0.1;
-
-/// The satellite level's position weight a3 (Table 2: 1). Eq. (16)'s `a3 (1/(1 + |e|) - 1)`
-/// is about `-a3 |e|`: at a3 = 1 a millimetre costs 1e-3 per step, a hundredth of what the
-/// energy term (Eq. 18) moves by, so the paper's reward is indifferent to the millimetre
-/// accuracy its own claim is about (trainer/README.md).
-pub const SATELLITE_POSITION_WEIGHT: f64 = 50.0;
+/// The shipped settings of the tether level (`trainer/configs/tether.toml`, built in): the one
+/// place they are written.
+const TETHER_DEFAULTS: &str = include_str!("../configs/tether.toml");
+/// The shipped settings of the satellite level (`trainer/configs/satellite.toml`, built in).
+const SATELLITE_DEFAULTS: &str = include_str!("../configs/satellite.toml");
 
 impl RunConfig {
-    /// The defaults of a level: the settings of the shipped run. The central level (an
-    /// ablation) keeps the generic ones ([`RunConfig::default`], the paper's direct law).
-    ///
-    /// Both levels fly the gains law (`msgs::policy::Law::Gains`: a gain-scheduled residual,
-    /// the feedback runs every control period) and start as a residual: a near-zero head
-    /// whose mean is [`INITIAL_GAIN_ACTION`] of each gain range (the tether's feed-forward at
-    /// [`TETHER_FEED_FORWARD_ACTION`]), a warm-up with that actor, 5000 updates of critic
-    /// burn-in, an actor lr of 1e-4 (critics 3e-4), an evaluation every 2500 steps, every
-    /// evaluated actor kept. The tether level trains 60k steps; the satellite level holds each
-    /// decision for 20 control periods, draws a third of the episodes from the stiff first
-    /// 10 s, and weighs position with [`SATELLITE_POSITION_WEIGHT`]. Both keep the
-    /// evaluation that survives longest, then has the highest reward (the paper's objective).
-    /// `trainer/configs/paper-*.toml` are the paper-faithful variants (direct law, Table 2's
-    /// weights).
+    /// The defaults of a level: the paper's (Table 2: [`RunConfig::default`]) with the
+    /// shipped run's settings of the level over them, key by key: `trainer/configs/tether.toml`
+    /// and `trainer/configs/satellite.toml`, carried by the binary. The central level (an
+    /// ablation) keeps the paper's, with the direct law. `trainer/configs/paper-*.toml` are
+    /// the paper-faithful variants of the two levels (direct law, Table 2's weights).
     pub fn default_for(level: LevelKind) -> RunConfig {
-        let mut c = RunConfig {
+        let shipped = match level {
+            LevelKind::Tether => TETHER_DEFAULTS,
+            LevelKind::Satellite => SATELLITE_DEFAULTS,
+            LevelKind::Central => "",
+        };
+        let mut base = toml::Table::try_from(RunConfig {
             level,
             ..RunConfig::default()
-        };
-        if level == LevelKind::Tether {
-            c.env.law = Law::Gains;
-            c.sac.near_zero_init = true;
-            c.sac.init_action = vec![
-                TETHER_FEED_FORWARD_ACTION,
-                INITIAL_GAIN_ACTION,
-                INITIAL_GAIN_ACTION,
-            ];
-            c.warmup = WarmupMode::Policy;
-            c.actor_delay = 5_000;
-            c.sac.actor_lr = Some(1e-4);
-            c.keep_evaluated = true;
-            c.eval_every = 2_500;
-            c.total_steps = 60_000;
-        }
-        if level == LevelKind::Satellite {
-            c.env.law = Law::Gains;
-            c.env.rewards.a3 = SATELLITE_POSITION_WEIGHT;
-            c.sac.near_zero_init = true;
-            c.sac.init_action = vec![INITIAL_GAIN_ACTION; 6];
-            c.warmup = WarmupMode::Policy;
-            c.keep_evaluated = true;
-            c.env.early_fraction = 1.0 / 3.0;
-            c.env.action_repeat = 20;
-            c.sac.actor_lr = Some(1e-4);
-            c.actor_delay = 5_000;
-            c.eval_every = 2_500;
-        }
-        c
+        })
+        .expect("a config is a TOML table");
+        let over: toml::Table = toml::from_str(shipped).expect("the built-in level settings parse");
+        merge_tables(&mut base, over);
+        base.try_into()
+            .expect("the built-in level settings are a config")
     }
 
     /// Reads a config TOML; unknown keys and bad values are refused by name.

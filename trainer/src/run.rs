@@ -19,10 +19,7 @@ use crate::sac::Sac;
 use crate::vec_env::VecEnv;
 
 pub use crate::bench::{bench, Bench};
-pub use crate::config::{
-    RunConfig, RunError, Selection, WarmupMode, INITIAL_GAIN_ACTION, SATELLITE_POSITION_WEIGHT,
-    TETHER_FEED_FORWARD_ACTION,
-};
+pub use crate::config::{RunConfig, RunError, Selection, WarmupMode};
 pub use crate::curves::{read_curves, EpisodeRow, EvalRow};
 pub use crate::training_eval::{evaluate, freeze, make_env};
 

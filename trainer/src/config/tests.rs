@@ -51,7 +51,8 @@ fn the_tether_start_is_the_ramps_feed_forward_voltage() {
     assert!((ff - 5.5).abs() < 1e-12, "{ff}");
     for law in [Law::Direct, Law::Gains] {
         let bounds = controller::core::law::tether_action_bounds(law);
-        let nu = bounds.denormalise(&[TETHER_FEED_FORWARD_ACTION as f32; 3]);
+        let start = RunConfig::default_for(LevelKind::Tether).sac.init_action[0];
+        let nu = bounds.denormalise(&[start as f32; 3]);
         assert!((nu[0] - ff).abs() < 1e-6, "{} V against {ff} V", nu[0]);
     }
 }
@@ -67,14 +68,7 @@ fn both_levels_default_to_residual_starts_and_the_ablation_levels_do_not() {
     );
     let t = RunConfig::default_for(LevelKind::Tether);
     assert!(t.sac.near_zero_init && t.warmup == WarmupMode::Policy);
-    assert_eq!(
-        t.sac.init_action,
-        vec![
-            TETHER_FEED_FORWARD_ACTION,
-            INITIAL_GAIN_ACTION,
-            INITIAL_GAIN_ACTION
-        ]
-    );
+    assert_eq!(t.sac.init_action, vec![0.84375, 0.1, 0.1]);
     assert_eq!(t.env.law, Law::Gains);
     assert_eq!(
         (t.env.action_repeat, t.selection),
