@@ -55,6 +55,27 @@ fn range(series: &[Vec<f64>]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// Decimals that tell apart the ticks of an axis spanning `span`.
+fn tick_decimals(span: f64) -> usize {
+    if !(span.is_finite() && span > 0.0) {
+        return 1;
+    }
+    (1.0 - span.log10().floor()).clamp(0.0, 6.0) as usize
+}
+
+/// A tick label with `decimals` decimals; never "-0.0" (a tick at zero reads "0").
+fn tick_label(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
+    if s.trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
+        "0".to_string()
+    } else {
+        s
+    }
+}
+
 /// One panel of time series sharing an axis.
 fn panel(
     area: &DrawingArea<BitMapBackend, Shift>,
@@ -72,12 +93,17 @@ fn panel(
         .x_label_area_size(32)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..t_max, lo..hi)?;
+    let decimals = tick_decimals(hi - lo);
     chart
         .configure_mesh()
         .x_desc("t [s]")
         .y_desc(y_desc)
+        .y_label_formatter(&|v| tick_label(*v, decimals))
         .label_style((FONT, 12))
         .draw()?;
+    // Curves that lie on each other (three tethers deploying alike) stay apart: the first is
+    // drawn widest and each next one narrower on top, so every colour shows as a band.
+    let n = series.len();
     for (i, (name, v)) in series.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
         chart
@@ -86,7 +112,7 @@ fn panel(
                     .zip(v)
                     .filter(|(_, y)| y.is_finite())
                     .map(|(&x, &y)| (x, y)),
-                color.stroke_width(1),
+                color.stroke_width(1 + 2 * (n - 1 - i) as u32),
             ))?
             .label(*name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
@@ -256,6 +282,7 @@ fn histograms(
             })
             .x_desc("latency bin [us]")
             .y_desc("samples (log)")
+            .y_label_formatter(&|v| format!("{}", v.round() as u64))
             .label_style((FONT, 11))
             .draw()?;
         let color = COLORS[i % COLORS.len()];
@@ -346,4 +373,19 @@ pub fn write_all(out: &Path, rows: &[TimingRow], lat: &[(&str, Latency)], dt: f6
     }
     attempt("timing.png", &|p| histograms(p, lat, rows, dt));
     written
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_labels_tell_ticks_apart_and_never_read_minus_zero() {
+        assert_eq!(tick_label(-0.0001, tick_decimals(2.0)), "0");
+        assert_eq!(tick_label(-0.0, 1), "0");
+        assert_eq!(tick_label(-0.2, tick_decimals(1.0)), "-0.2");
+        assert_eq!(tick_label(50.0, tick_decimals(100.0)), "50");
+        assert_eq!(tick_label(0.015, tick_decimals(0.02)), "0.015");
+        assert_eq!(tick_decimals(f64::NAN), 1);
+    }
 }
