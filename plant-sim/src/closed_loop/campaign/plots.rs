@@ -37,6 +37,47 @@ pub(super) fn unit_of(figure: &str) -> &'static str {
     }
 }
 
+/// A log axis's tick: plain digits from 0.001 to 10 000 ("0.1", "1", "250"), else
+/// scientific ("2e-5").
+pub(super) fn log_tick(v: f64) -> String {
+    if v != 0.0 && !(1e-3..1e4).contains(&v.abs()) {
+        return format!("{v:.0e}");
+    }
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() || s == "-" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
+/// The unit of a dispersed scenario key (an array element `key[k]` has its key's), as
+/// scenarios/deployment.toml documents it; "-" for a dimensionless one.
+pub(super) fn param_unit(param: &str) -> &'static str {
+    let key = param.split('[').next().unwrap_or(param);
+    match key {
+        "plant.m" => "kg",
+        "plant.R" | "plant.Dr" | "plant.l0" => "m",
+        "plant.mu" => "m^3/s^2",
+        "plant.omega0" => "rad/s",
+        "plant.E" => "Pa",
+        "plant.A" => "m^2",
+        "plant.Ra" => "Ohm",
+        "plant.ke" => "V s/rad",
+        "plant.km" => "N m/A",
+        "plant.J" => "kg m^2",
+        "plant.a" => "m/s",
+        "actuators.max_thrust" => "m/s^2",
+        "actuators.max_voltage" => "V",
+        "initial.position_offset" | "initial.position" | "initial.tether_length" => "m",
+        "initial.velocity_offset" | "initial.velocity" | "initial.reel_speed" => "m/s",
+        "sensors.position_noise" | "sensors.length_noise" => "m",
+        "sensors.velocity_noise" | "sensors.length_rate_noise" => "m/s",
+        _ => "-",
+    }
+}
+
 /// The range of positive finite values, for a log axis; None when there are none.
 pub(super) fn positive_range(cols: &[Vec<f64>]) -> Option<(f64, f64)> {
     let mut lo = f64::INFINITY;
@@ -133,8 +174,10 @@ fn scatter_plot(
         .build_cartesian_2d((x0 - pad)..(x1 + pad), (lo..hi).log_scale())?;
     chart
         .configure_mesh()
-        .x_desc(param)
+        .x_desc(format!("{param} [{}]", param_unit(param)))
         .y_desc(format!("{figure} [{}] (log)", unit_of(figure)))
+        .y_labels(6)
+        .y_label_formatter(&|v| log_tick(*v))
         .label_style((FONT, 12))
         .draw()?;
     for (i, (arm, y)) in series.iter().enumerate() {

@@ -54,3 +54,16 @@ fn shards_cover_every_sample_once() {
         assert_eq!(all, (0..10).collect::<Vec<_>>());
     }
 }
+
+#[test]
+fn scatter_axes_name_their_units_and_log_ticks_read_plainly() {
+    use super::plots::{log_tick, param_unit};
+    assert_eq!(param_unit("plant.m"), "kg");
+    assert_eq!(param_unit("initial.position_offset[2]"), "m");
+    assert_eq!(param_unit("disturbances.delta_sign"), "-");
+    assert_eq!(log_tick(1.0), "1");
+    assert_eq!(log_tick(0.1), "0.1");
+    assert_eq!(log_tick(250.0), "250");
+    assert_eq!(log_tick(2e-5), "2e-5");
+    assert_eq!(log_tick(0.0), "0");
+}
