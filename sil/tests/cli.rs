@@ -72,3 +72,33 @@ fn a_missing_binary_is_named_with_the_command_that_builds_it() {
         "{err}"
     );
 }
+
+/// A mistyped subcommand gets the one it is near; a flag that sets a scenario value is named
+/// as the flag; both exit 2.
+#[test]
+fn a_mistyped_command_gets_a_suggestion_and_a_bad_flag_is_named_as_a_flag() {
+    let o = sil(&["rnu".as_ref()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("unrecognized subcommand 'rnu'")
+            && err.contains("a similar subcommand exists: 'run'"),
+        "{err}"
+    );
+    let dir = tmp("duration-0");
+    let out = dir.join("o");
+    let o = sil(&[
+        "run".as_ref(),
+        "--duration".as_ref(),
+        "0".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("sil: --duration 0 is not allowed: must be finite and > 0 [s]"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -29,6 +29,13 @@ impl fmt::Display for ScenarioError {
             ScenarioError::Parse { origin, message } => {
                 write!(f, "scenario {origin} is not valid: {}", message.trim_end())
             }
+            // A command-line flag that sets a scenario value (`--duration`) is named as the
+            // flag it is.
+            ScenarioError::Invalid {
+                key,
+                value,
+                allowed,
+            } if key.starts_with("--") => write!(f, "{key} {value} is not allowed: {allowed}"),
             ScenarioError::Invalid {
                 key,
                 value,
