@@ -6,7 +6,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use iceoryx2::port::listener::ListenerWaitError;
 use msgs::frame::CommandFrame;
 use msgs::ipc::clock::monotonic_ns;
 use msgs::ipc::{self, bridge, Role};
@@ -16,7 +15,7 @@ use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
 use crate::link::{self, LinkArgs};
-use crate::wire::{self, CommandMsg, SeqGaps, StateMsg};
+use crate::wire::{self, CommandMsg, Inbox, StateMsg};
 use crate::{zerr, GatewayError, StopFlag};
 
 /// `ttfs-gateway controller`.
@@ -145,7 +144,7 @@ pub fn run(
     };
     let policy =
         crate::policy::serve_controller_side(&session, &run, &local, stop, &shared.finished)?;
-    let mut seq = SeqGaps::default();
+    let mut inbox = Inbox::default();
     let mut lost_since: Option<std::time::Instant> = None;
     while !stop.raised() && !shared.finished.raised() && !commands.is_finished() {
         while let Ok(Some(s)) = runs.try_recv() {
@@ -169,29 +168,12 @@ pub fn run(
                 GONE_AFTER.as_secs()
             )));
         }
-        let sample = match states.recv_timeout(Duration::from_millis(50)) {
-            Ok(Some(s)) => s,
-            Ok(None) => continue,
-            Err(e) => {
-                return Err(GatewayError::Zenoh {
-                    what: "receive a state".into(),
-                    detail: e.to_string(),
-                })
-            }
-        };
-        let arrived_ns = monotonic_ns();
-        let Some(msg) = wire::decode::<StateMsg>(&sample.payload().to_bytes()) else {
-            stats.foreign_messages += 1;
+        let Some((msg, arrived_ns)) =
+            inbox.next::<StateMsg>(&states, "a state", &run, Duration::from_millis(50))?
+        else {
             continue;
         };
-        if msg.prefix != run {
-            stats.foreign_messages += 1;
-            continue;
-        }
-        if !seq.see(msg.sender, msg.seq) {
-            continue;
-        }
-        shared.states_lost.store(seq.lost, Ordering::Relaxed);
+        shared.states_lost.store(inbox.seq.lost, Ordering::Relaxed);
         let mut state = msg.frame.to_state();
         state.published_ns = monotonic_ns();
         shared.held.lock().expect("no thread panics holding it")
@@ -213,8 +195,9 @@ pub fn run(
         .join()
         .unwrap_or_else(|_| Err(GatewayError::Usage("the command thread panicked".into())));
     let _ = policy.join();
-    stats.states_lost = seq.lost;
-    stats.out_of_order = seq.out_of_order;
+    stats.states_lost = inbox.seq.lost;
+    stats.out_of_order = inbox.seq.out_of_order;
+    stats.foreign_messages = inbox.foreign;
     stats.commands_sent = shared.commands_sent.load(Ordering::Relaxed);
     stats.refused_peers = link::REFUSED_HANDSHAKES.load(Ordering::Relaxed);
     r.map(|()| stats)
@@ -245,34 +228,12 @@ fn forward_commands(
             );
             eprintln!("ttfs-gateway: the controller is connected");
         }
-        match tap
-            .command_event
-            .timed_wait(|_| {}, Duration::from_millis(50))
-        {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-            Err(e) => {
-                return Err(GatewayError::Ipc(ipc::LinkError::Ipc {
-                    what: "wait for the command event".into(),
-                    detail: format!("{e:?}"),
-                }))
-            }
-        }
-        loop {
-            let c = match tap.command.receive() {
-                Ok(Some(sample)) => *sample,
-                Ok(None) => break,
-                Err(e) => {
-                    return Err(GatewayError::Ipc(ipc::LinkError::Ipc {
-                        what: "receive a command".into(),
-                        detail: format!("{e:?}"),
-                    }))
-                }
-            };
+        crate::drain(&tap.command_event, &tap.command, "command", |c| {
             let h = shared.held.lock().expect("no thread panics holding it")
                 [(c.answers_step % RING as u64) as usize];
             if h.step != c.answers_step || h.local_published_ns != c.state_published_ns {
                 // Not the answer to a state this gateway published (a stale controller's).
-                continue;
+                return Ok(true);
             }
             let now = monotonic_ns();
             let msg = CommandMsg {
@@ -303,9 +264,10 @@ fn forward_commands(
                 shared.finished.raise();
                 // Give zenoh the time to put it on the wire before the session closes.
                 std::thread::sleep(Duration::from_millis(200));
-                break;
+                return Ok(false);
             }
-        }
+            Ok(true)
+        })?;
     }
     Ok(())
 }

@@ -65,6 +65,34 @@ pub(crate) fn zerr(what: &str) -> impl FnOnce(zenoh::Error) -> GatewayError + '_
     }
 }
 
+/// Waits up to 50 ms for `event`, then hands each sample `sub` holds to `take`, until none is
+/// left or `take` says to stop (false). `what` names the samples in the errors.
+pub(crate) fn drain<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend>(
+    event: &iceoryx2::port::listener::Listener<msgs::ipc::Ipc>,
+    sub: &iceoryx2::port::subscriber::Subscriber<msgs::ipc::Ipc, T, ()>,
+    what: &str,
+    mut take: impl FnMut(T) -> Result<bool, GatewayError>,
+) -> Result<(), GatewayError> {
+    use iceoryx2::port::listener::ListenerWaitError;
+    let err =
+        |w: String, e: &dyn std::fmt::Debug| GatewayError::Ipc(msgs::ipc::LinkError::ipc(w, e));
+    match event.timed_wait(|_| {}, std::time::Duration::from_millis(50)) {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+        Err(e) => return Err(err(format!("wait for the {what} event"), &e)),
+    }
+    loop {
+        match sub.receive() {
+            Ok(Some(sample)) => {
+                if !take(*sample)? {
+                    return Ok(());
+                }
+            }
+            Ok(None) => return Ok(()),
+            Err(e) => return Err(err(format!("receive a {what}"), &e)),
+        }
+    }
+}
+
 /// Set by SIGTERM or SIGINT; every loop of the gateway looks at it.
 #[derive(Clone, Default)]
 pub struct StopFlag(Arc<AtomicBool>);

@@ -8,7 +8,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::ListenerWaitError;
 use msgs::frame::StateFrame;
 use msgs::ipc::clock::monotonic_ns;
 use msgs::ipc::{self, bridge, Role};
@@ -19,7 +18,7 @@ use zenoh::Wait;
 
 use crate::link::{self, LinkArgs};
 use crate::report::{self, Gap, LinkReport, LinkRow};
-use crate::wire::{self, CommandMsg, SeqGaps, StateMsg};
+use crate::wire::{self, CommandMsg, Inbox, StateMsg};
 use crate::{zerr, GatewayError, StopFlag};
 
 /// `ttfs-gateway plant`.
@@ -147,7 +146,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
     eprintln!("ttfs-gateway: the controller's gateway is there; the plant may start");
     let node = bridge::node_as(&prefix, Role::Controller)?;
     let feed = bridge::command_feed(&node, &prefix)?;
-    let mut seq = SeqGaps::default();
+    let mut inbox = Inbox::default();
     let mut remote_lost: BTreeMap<u64, u64> = BTreeMap::new();
     let mut last_command: Option<Instant> = None;
     let mut last_written = Instant::now();
@@ -181,28 +180,12 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
             write_report(args, &report, base_refused);
             last_written = Instant::now();
         }
-        let sample = match commands.recv_timeout(Duration::from_millis(50)) {
-            Ok(Some(s)) => s,
-            Ok(None) => continue,
-            Err(e) => {
-                return Err(GatewayError::Zenoh {
-                    what: "receive a command".into(),
-                    detail: e.to_string(),
-                })
-            }
-        };
-        let received_ns = monotonic_ns();
-        let Some(msg) = wire::decode::<CommandMsg>(&sample.payload().to_bytes()) else {
-            report.foreign_messages += 1;
+        let next =
+            inbox.next::<CommandMsg>(&commands, "a command", &prefix, Duration::from_millis(50));
+        report.foreign_messages = base.foreign_messages + inbox.foreign;
+        let Some((msg, received_ns)) = next? else {
             continue;
         };
-        if msg.prefix != prefix {
-            report.foreign_messages += 1;
-            continue;
-        }
-        if !seq.see(msg.sender, msg.seq) {
-            continue;
-        }
         remote_lost.insert(msg.sender, msg.states_lost);
         let step = msg.frame.answers_step;
         let sent = {
@@ -246,8 +229,8 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
                 .max(now.duration_since(l).as_secs_f64());
         }
         last_command = Some(now);
-        report.commands_lost = base.commands_lost + seq.lost;
-        report.out_of_order = base.out_of_order + seq.out_of_order;
+        report.commands_lost = base.commands_lost + inbox.seq.lost;
+        report.out_of_order = base.out_of_order + inbox.seq.out_of_order;
         report.states_lost = base.states_lost + remote_lost.values().sum::<u64>();
         report.states_sent = base.states_sent + shared.states_sent.load(Ordering::Relaxed);
         if shared.final_step.load(Ordering::Relaxed) == step {
@@ -259,8 +242,8 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         use std::io::Write as _;
         let _ = w.flush();
     }
-    report.commands_lost = base.commands_lost + seq.lost;
-    report.out_of_order = base.out_of_order + seq.out_of_order;
+    report.commands_lost = base.commands_lost + inbox.seq.lost;
+    report.out_of_order = base.out_of_order + inbox.seq.out_of_order;
     report.states_lost = base.states_lost + remote_lost.values().sum::<u64>();
     finish(states, &shared, policy, report, args, base_refused)
 }
@@ -310,29 +293,7 @@ fn forward_states(
     let tap = bridge::state_tap(&node, prefix)?;
     let mut seq = 0u64;
     while !stop.raised() && !shared.done.raised() {
-        match tap
-            .state_event
-            .timed_wait(|_| {}, Duration::from_millis(50))
-        {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-            Err(e) => {
-                return Err(GatewayError::Ipc(ipc::LinkError::Ipc {
-                    what: "wait for the state event".into(),
-                    detail: format!("{e:?}"),
-                }))
-            }
-        }
-        loop {
-            let s = match tap.state.receive() {
-                Ok(Some(sample)) => *sample,
-                Ok(None) => break,
-                Err(e) => {
-                    return Err(GatewayError::Ipc(ipc::LinkError::Ipc {
-                        what: "receive a state".into(),
-                        detail: format!("{e:?}"),
-                    }))
-                }
-            };
+        crate::drain(&tap.state_event, &tap.state, "state", |s| {
             let msg = StateMsg {
                 prefix: prefix.to_string(),
                 sender,
@@ -359,7 +320,8 @@ fn forward_states(
             if s.flags & state_flags::FINAL != 0 {
                 shared.final_step.store(s.step, Ordering::Relaxed);
             }
-        }
+            Ok(true)
+        })?;
     }
     Ok(())
 }

@@ -76,6 +76,84 @@ pub struct PolicyReply {
     pub reason: String,
 }
 
+/// The envelope of every state and command on the link.
+pub trait Envelope: for<'a> Deserialize<'a> {
+    /// The run prefix on the plant's host.
+    fn prefix(&self) -> &str;
+    /// The sending gateway.
+    fn sender(&self) -> u64;
+    /// Its sequence number.
+    fn seq(&self) -> u64;
+}
+
+macro_rules! envelope {
+    ($t:ty) => {
+        impl Envelope for $t {
+            fn prefix(&self) -> &str {
+                &self.prefix
+            }
+            fn sender(&self) -> u64 {
+                self.sender
+            }
+            fn seq(&self) -> u64 {
+                self.seq
+            }
+        }
+    };
+}
+envelope!(StateMsg);
+envelope!(CommandMsg);
+
+/// What a subscriber of the link takes in: the run it belongs to, the gaps in the senders'
+/// numbers, and the messages dropped as another run's or as no message of the link at all.
+#[derive(Debug, Default)]
+pub struct Inbox {
+    pub seq: SeqGaps,
+    pub foreign: u64,
+}
+
+/// The zenoh subscriber of one key of the link.
+pub type Sub =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+impl Inbox {
+    /// Waits up to `wait` for the next message of run `prefix` on `sub` (`what` names it for
+    /// the error): `None` when none came, or what came was not a new message of this run
+    /// (counted in [`Inbox::foreign`] or by [`Inbox::seq`]); else the message and its arrival
+    /// on this host's monotonic clock [ns].
+    pub fn next<T: Envelope>(
+        &mut self,
+        sub: &Sub,
+        what: &str,
+        prefix: &str,
+        wait: std::time::Duration,
+    ) -> Result<Option<(T, u64)>, crate::GatewayError> {
+        let sample = match sub.recv_timeout(wait) {
+            Ok(Some(s)) => s,
+            Ok(None) => return Ok(None),
+            Err(e) => {
+                return Err(crate::GatewayError::Zenoh {
+                    what: format!("receive {what}"),
+                    detail: e.to_string(),
+                })
+            }
+        };
+        let arrived_ns = msgs::ipc::clock::monotonic_ns();
+        let Some(msg) = decode::<T>(&sample.payload().to_bytes()) else {
+            self.foreign += 1;
+            return Ok(None);
+        };
+        if msg.prefix() != prefix {
+            self.foreign += 1;
+            return Ok(None);
+        }
+        if !self.seq.see(msg.sender(), msg.seq()) {
+            return Ok(None);
+        }
+        Ok(Some((msg, arrived_ns)))
+    }
+}
+
 /// postcard bytes of `v`.
 pub fn encode<T: Serialize>(v: &T) -> Vec<u8> {
     postcard::to_stdvec(v).expect("the wire messages always serialise")
