@@ -281,6 +281,24 @@ fn applied(out: &Path) -> Vec<(u64, String)> {
         .collect()
 }
 
+/// A count in the plant gateway's link.json (0 before it is written).
+fn link_count(out: &Path, key: &str) -> u64 {
+    std::fs::read_to_string(out.join("link.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v[key].as_u64())
+        .unwrap_or(0)
+}
+
+/// Waits (under the watchdog) until the plant's gateway has received `n` commands.
+fn wait_for_commands(out: &Path, n: u64) {
+    let start = Instant::now();
+    while link_count(out, "commands_received") < n {
+        assert!(start.elapsed() < WATCHDOG, "the run never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 #[test]
 fn a_realtime_run_across_two_hosts_passes_and_reports_the_link_round_trip() {
     let Some(h) = Hosts::make("rt") else {
@@ -325,18 +343,7 @@ fn a_cut_link_gives_the_safe_command_and_the_run_completes_with_the_gap_counted(
     let plant = plant_side(&h, &ep, &out, &["--mode", "realtime", "--scenario", scen]);
     let ctrl = controller_side(&h, &ep, &ctrl_out, &["--scenario", scen]);
     // Cut once the run flies (not a timing assertion: any moment well inside the run).
-    let start = Instant::now();
-    let answered = || {
-        std::fs::read_to_string(out.join("link.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v["commands_received"].as_u64())
-            .unwrap_or(0)
-    };
-    while answered() < 200 {
-        assert!(start.elapsed() < WATCHDOG, "the run never started");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_commands(&out, 200);
     h.link(false);
     std::thread::sleep(Duration::from_secs(2));
     h.link(true);
@@ -448,4 +455,50 @@ fn a_peer_without_the_runs_certificate_is_refused_and_counted() {
     let a = std::fs::read(out.join("trace.csv")).unwrap();
     let b = simulate(Path::new(scen), &dir.join("sim"));
     assert!(a == b, "the trace over TLS differs from simulate's");
+}
+
+#[test]
+fn a_gateway_that_dies_is_restarted_and_the_run_completes() {
+    let Some(h) = Hosts::make("gwkill") else {
+        return;
+    };
+    let dir = tmp("across-gwkill");
+    let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
+    let ep = endpoint("tcp");
+    let scen = scenario("link-cut");
+    let scen = scen.to_str().unwrap();
+    let plant = plant_side(&h, &ep, &out, &["--mode", "realtime", "--scenario", scen]);
+    let ctrl = controller_side(&h, &ep, &ctrl_out, &["--scenario", scen]);
+    wait_for_commands(&out, 200);
+    // The plant's gateway, as a crash would end it: no chance to close its session or ports.
+    let pid = std::fs::read_to_string(out.join("gateway.pid")).unwrap();
+    let killed = Command::new("kill")
+        .args(["-KILL", pid.trim()])
+        .status()
+        .unwrap();
+    assert!(killed.success(), "kill -KILL {}", pid.trim());
+    let summary = finish(plant, ctrl, &out, &ctrl_out);
+    assert_eq!(summary["steps"], 1001, "the run completed: {summary:#}");
+    let rows = applied(&out);
+    let first_safe = rows
+        .iter()
+        .position(|(_, a)| a == "safe")
+        .unwrap_or_else(|| panic!("no safe command while the gateway was down: {summary:#}"));
+    assert!(
+        rows[first_safe..].iter().any(|(_, a)| a == "answer") && rows.last().unwrap().1 == "answer",
+        "the restarted gateway carried the commands again: {:?}",
+        &rows[first_safe..]
+    );
+    let link = &summary["link"];
+    assert_eq!(link["gateway_restarts"], 1, "{link:#}");
+    assert_eq!(link["starts"], 2, "{link:#}");
+    let exits = link["gateway_exits"].as_array().unwrap();
+    assert_eq!(exits.len(), 2, "the killed one and the last: {link:#}");
+    assert_eq!(exits[0]["status"], "killed by signal 9", "{link:#}");
+    assert_eq!(
+        exits[0]["pid"].as_u64().unwrap(),
+        pid.trim().parse::<u64>().unwrap()
+    );
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("| gateway_restarts | 1 |"), "{md}");
 }

@@ -177,7 +177,7 @@ fn check_live(args: &RunArgs) -> Result<(), LaunchError> {
 }
 
 /// Checks `--remote` before anything starts: the controller on the other host is a
-/// `controller run`, and policy pushes do not cross the link.
+/// `controller run` (`sil run-controller`), and the endpoint and TLS folder agree.
 fn check_remote(args: &RunArgs) -> Result<(), LaunchError> {
     let Some(endpoint) = &args.remote else {
         return Ok(());

@@ -36,8 +36,16 @@ fn figures(l: &Latency) -> Value {
 }
 
 /// summary.json's `link`: the gateway's counts, the wire round trip and, next to it, the
-/// run's round trip from the plant's publication to its receipt of the answer.
-pub(super) fn summary(link: Value, rtt: &Latency, lat: &[(&str, Latency)]) -> Value {
+/// run's round trip from the plant's publication to its receipt of the answer; and the
+/// plant gateway's restarts by sil (it stands in the controller's place, so these are also
+/// the run's `controller_restarts` and `controller_exits`).
+pub(super) fn summary(
+    link: Value,
+    rtt: &Latency,
+    lat: &[(&str, Latency)],
+    restarts: u32,
+    exits: &[Value],
+) -> Value {
     let end_to_end = lat
         .iter()
         .find(|(n, _)| *n == "round_trip_us")
@@ -51,6 +59,8 @@ pub(super) fn summary(link: Value, rtt: &Latency, lat: &[(&str, Latency)]) -> Va
                    plant_round_trip_us is the run's round_trip_us (publication to receipt at \
                    the plant), which adds both hosts' iceoryx2 hops and the control step",
         "written": !link.is_null(),
+        "gateway_restarts": restarts,
+        "gateway_exits": exits,
     });
     if let (Some(m), Some(l)) = (v.as_object_mut(), link.as_object()) {
         for (k, x) in l {

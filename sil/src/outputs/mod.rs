@@ -192,7 +192,10 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     if ctx.args.remote.is_some() {
         let (link, link_rtt) = link::read(out);
         if let Some(m) = summary.as_object_mut() {
-            m.insert("link".into(), link::summary(link, &link_rtt, &lat));
+            m.insert(
+                "link".into(),
+                link::summary(link, &link_rtt, &lat, ctx.restarts, &ctx.controller_events),
+            );
         }
         lat.push(("link_round_trip_us", link_rtt));
     }

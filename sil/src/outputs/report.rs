@@ -476,6 +476,7 @@ fn report_md(
             "reconnects",
             "longest_silence_s",
             "starts",
+            "gateway_restarts",
         ] {
             let _ = writeln!(s, "| {k} | {} |", l[k]);
         }
