@@ -502,3 +502,151 @@ fn a_gateway_that_dies_is_restarted_and_the_run_completes() {
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("| gateway_restarts | 1 |"), "{md}");
 }
+
+/// `controller keys init` in `dir`: (the secret key's 32 bytes, the public key file).
+fn signing_key(dir: &Path) -> ([u8; 32], PathBuf) {
+    let o = controller()
+        .args(["keys", "init", "--out"])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // `ttfs-policy-key ed25519 KIND HEX`
+    let text = std::fs::read_to_string(dir.join("policy-signing.key")).unwrap();
+    let hex = text.split_whitespace().last().unwrap();
+    let mut k = [0u8; 32];
+    for (i, b) in k.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap();
+    }
+    (k, dir.join("policy-signing.pub"))
+}
+
+#[test]
+fn policy_pushes_from_the_plants_host_are_validated_by_the_controller_across_the_link() {
+    use msgs::policy::{sign, Role};
+    let Some(h) = Hosts::make("push") else {
+        return;
+    };
+    let dir = tmp("across-push");
+    let (secret, public) = signing_key(&dir.join("keys"));
+    let (t1, t2) = (dir.join("t1.pol"), dir.join("t2.pol"));
+    init_policy("tether", 1, &t1);
+    init_policy("tether", 2, &t2);
+    let signed = |file: &Path, role, counter, name: &str| {
+        let f = dir.join(name);
+        std::fs::write(
+            &f,
+            sign(&std::fs::read(file).unwrap(), role, counter, &secret).unwrap(),
+        )
+        .unwrap();
+        f
+    };
+    let start = signed(&t1, Role::Tether, 5, "start.pol");
+    let good = signed(&t2, Role::Tether, 6, "good.pol");
+    // Signed for the satellite slot: the controller's trust check refuses it for its role.
+    let wrong_role = signed(&t2, Role::Satellite, 7, "wrong-role.pol");
+    let corrupt = dir.join("corrupt.pol");
+    let mut b = std::fs::read(&good).unwrap();
+    b[12345] ^= 0x80;
+    std::fs::write(&corrupt, b).unwrap();
+    // Both hosts fly the same scenario: the controller trusts the key, the tether level only.
+    let scen = dir.join("across-trusted.toml");
+    std::fs::write(
+        &scen,
+        format!(
+            "{}\n[policies]\ntrust = \"{}\"\nsatellite = \"none\"\n",
+            std::fs::read_to_string(scenario("across")).unwrap(),
+            public.display()
+        ),
+    )
+    .unwrap();
+    let scen = scen.to_str().unwrap();
+    let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
+    let ep = endpoint("tcp");
+    let start_s = start.display().to_string();
+    let swap = |t: f64, f: &Path| format!("{t}:{}", f.display());
+    let plant = plant_side(
+        &h,
+        &ep,
+        &out,
+        &[
+            "--scenario",
+            scen,
+            // Long enough (a few seconds of wall time) for the push below to land mid-run.
+            "--duration",
+            "60",
+            "--tether-policy",
+            &start_s,
+            "--swap",
+            &swap(4.0, &corrupt),
+            "--swap",
+            &swap(8.0, &wrong_role),
+            "--swap",
+            &swap(14.0, &good),
+        ],
+    );
+    let ctrl = controller_side(
+        &h,
+        &ep,
+        &ctrl_out,
+        &["--scenario", scen, "--tether-policy", &start_s],
+    );
+    // `controller push-policy` on the plant's host, while the run flies: the controller's
+    // reason comes back to it across the link.
+    wait_for_commands(&out, 100);
+    let prefix = std::fs::read_to_string(out.join("prefix")).unwrap();
+    let mut push = h.on(true, &bin_dir().join("controller"));
+    push.args(["push-policy", "--prefix", prefix.trim()])
+        .arg(&wrong_role);
+    let o = output_within(push, WATCHDOG, "controller push-policy");
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{said}");
+    assert!(said.contains("signed for the satellite slot"), "{said}");
+    let summary = finish(plant, ctrl, &out, &ctrl_out);
+
+    let swaps = summary["policy_swaps"].as_array().unwrap();
+    let outcomes: Vec<&str> = swaps
+        .iter()
+        .map(|s| s["outcome"].as_str().unwrap())
+        .collect();
+    assert_eq!(outcomes, ["rejected", "rejected", "accepted"], "{swaps:#?}");
+    let reason = |i: usize| swaps[i]["reason"].as_str().unwrap();
+    assert!(
+        reason(0).starts_with("policy rejected: CRC-32 mismatch"),
+        "{swaps:#?}"
+    );
+    assert!(
+        reason(1).contains("signed for the satellite slot"),
+        "{swaps:#?}"
+    );
+    assert_eq!(swaps[2]["file"], good.display().to_string(), "{swaps:#?}");
+    // The start policy flew every step until the accepted one, from its acknowledged step on.
+    assert_eq!(summary["missed_commands"], 0, "{summary:#}");
+    let col = policy_column(&out.join("trace.csv"));
+    assert_eq!(col.len(), 6001);
+    let changes: Vec<u64> = col
+        .windows(2)
+        .filter(|w| w[0].1 != w[1].1)
+        .map(|w| w[1].0)
+        .collect();
+    assert_eq!(
+        changes,
+        [swaps[2]["at_step"].as_u64().unwrap()],
+        "{swaps:#?}"
+    );
+    // The controller's own record on its host has all four, the command line's among them.
+    let record = std::fs::read_to_string(ctrl_out.join("policy-swaps.jsonl")).unwrap();
+    let codes: Vec<String> = record
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["signature"].to_string())
+        .collect();
+    assert_eq!(codes.len(), 4, "{record}");
+    assert_eq!(
+        codes.iter().filter(|c| *c == "\"wrong-role\"").count(),
+        2,
+        "{record}"
+    );
+    let link = &summary["link"];
+    assert_eq!(link["policy_pushes"], 4, "{link:#}");
+    assert_eq!(link["policy_push_failures"], 0, "{link:#}");
+}
