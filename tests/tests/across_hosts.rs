@@ -650,3 +650,63 @@ fn policy_pushes_from_the_plants_host_are_validated_by_the_controller_across_the
     assert_eq!(link["policy_pushes"], 4, "{link:#}");
     assert_eq!(link["policy_push_failures"], 0, "{link:#}");
 }
+
+/// The 100 s deployment (`scenarios/deployment.toml`, the default of `sil run` and
+/// `plant-sim simulate`) in lockstep across the two namespaces, beside a local lockstep
+/// `sil run` of the same scenario in the same test: both traces equal `simulate`'s byte for
+/// byte, and the wall times are printed with their ratio. Slow (two 100 s runs in lockstep,
+/// plus simulate), so not in CI:
+/// `TTFS_REQUIRE_NETNS=1 cargo test --release -p ttfs-tests --test across_hosts -- --ignored --nocapture`
+#[test]
+#[ignore = "two 100 s lockstep runs; run by hand for the README's figure"]
+fn the_100_s_deployment_in_lockstep_across_two_hosts_equals_simulate_beside_a_local_run() {
+    let Some(h) = Hosts::make("d100") else {
+        return;
+    };
+    let dir = tmp("across-100");
+    let scen = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/deployment.toml");
+    let scen = scen.to_str().unwrap();
+    let sim = simulate(Path::new(scen), &dir.join("sim.csv"));
+    // The local run first, then the one across the hosts, one after the other on this machine.
+    let local = dir.join("local");
+    let mut run = sil();
+    run.args([
+        "run",
+        "--mode",
+        "lockstep",
+        "--quiet",
+        "--scenario",
+        scen,
+        "--out",
+    ])
+    .arg(&local);
+    let o = output_within(run, WATCHDOG, "sil run (local)");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let local_summary = json(&local.join("summary.json"));
+    let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
+    let ep = endpoint("tcp");
+    let plant = plant_side(&h, &ep, &out, &["--scenario", scen]);
+    let ctrl = controller_side(&h, &ep, &ctrl_out, &["--scenario", scen]);
+    let summary = finish(plant, ctrl, &out, &ctrl_out);
+    for (what, o) in [("local", &local), ("across hosts", &out)] {
+        let t = std::fs::read(o.join("trace.csv")).unwrap();
+        assert!(t == sim, "the {what} trace differs from simulate's");
+    }
+    assert_eq!(summary["steps"], 10001, "{summary:#}");
+    assert_eq!(summary["link"]["messages_lost"], 0, "{summary:#}");
+    let loop_s = |s: &serde_json::Value| s["plant_loop_wall_s"].as_f64().unwrap();
+    let (a, l) = (loop_s(&summary), loop_s(&local_summary));
+    eprintln!(
+        "100 s deployment, lockstep: across two namespaces plant loop {a:.2} s (sil run wall \
+         {:.2} s), local {l:.2} s (wall {:.2} s): {:.2}x; both traces byte-identical to \
+         simulate's; link round trip p50 {} us, p99 {} us; load average {}",
+        summary["wall_s"].as_f64().unwrap(),
+        local_summary["wall_s"].as_f64().unwrap(),
+        a / l,
+        summary["link"]["round_trip_us"]["p50"],
+        summary["link"]["round_trip_us"]["p99"],
+        std::fs::read_to_string("/proc/loadavg")
+            .unwrap_or_default()
+            .trim()
+    );
+}
