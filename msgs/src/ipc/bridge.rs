@@ -61,7 +61,7 @@ pub struct StateFeed {
 pub struct CommandTap {
     pub command: Subscriber<Ipc, Command, ()>,
     pub command_event: Listener<Ipc>,
-    command_events: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    pub(super) command_events: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
 }
 
 impl CommandTap {
@@ -72,70 +72,81 @@ impl CommandTap {
 }
 
 pub fn state_tap(node: &Node<Ipc>, prefix: &str) -> Result<StateTap, LinkError> {
-    let Services {
-        state, state_ev, ..
-    } = open_services(node, prefix)?;
-    Ok(StateTap {
-        state: ipc_try!(
-            state.subscriber_builder().buffer_size(BUFFER).create(),
-            "create the state subscriber"
-        ),
-        state_event: ipc_try!(
-            state_ev.listener_builder().create(),
-            "create the state listener"
-        ),
-    })
+    StateTap::on(&open_services(node, prefix)?)
 }
 
 pub fn command_feed(node: &Node<Ipc>, prefix: &str) -> Result<CommandFeed, LinkError> {
-    let Services {
-        command_name,
-        command,
-        command_ev,
-        ..
-    } = open_services(node, prefix)?;
-    Ok(CommandFeed {
-        command: exclusive_publisher(&command, &command_name, "create the command publisher")?,
-        command_event: ipc_try!(
-            command_ev.notifier_builder().create(),
-            "create the command notifier"
-        ),
-    })
+    CommandFeed::on(&open_services(node, prefix)?)
 }
 
 pub fn state_feed(node: &Node<Ipc>, prefix: &str) -> Result<StateFeed, LinkError> {
-    let Services {
-        state_name,
-        state,
-        state_ev,
-        ..
-    } = open_services(node, prefix)?;
-    Ok(StateFeed {
-        state: exclusive_publisher(&state, &state_name, "create the state publisher")?,
-        state_event: ipc_try!(
-            state_ev.notifier_builder().create(),
-            "create the state notifier"
-        ),
-    })
+    StateFeed::on(&open_services(node, prefix)?)
 }
 
 pub fn command_tap(node: &Node<Ipc>, prefix: &str) -> Result<CommandTap, LinkError> {
-    let Services {
-        command,
-        command_ev,
-        ..
-    } = open_services(node, prefix)?;
-    Ok(CommandTap {
-        command: ipc_try!(
-            command.subscriber_builder().buffer_size(BUFFER).create(),
-            "create the command subscriber"
-        ),
-        command_event: ipc_try!(
-            command_ev.listener_builder().create(),
-            "create the command listener"
-        ),
-        command_events: command_ev,
-    })
+    CommandTap::on(open_services(node, prefix)?)
+}
+
+// The halves of the ports on opened services, in the order the plant's and the controller's
+// ports are made ([`super::plant_ports`], [`super::controller_ports`] are two of them each).
+
+impl StateTap {
+    pub(super) fn on(s: &Services) -> Result<StateTap, LinkError> {
+        Ok(StateTap {
+            state: ipc_try!(
+                s.state.subscriber_builder().buffer_size(BUFFER).create(),
+                "create the state subscriber"
+            ),
+            state_event: ipc_try!(
+                s.state_ev.listener_builder().create(),
+                "create the state listener"
+            ),
+        })
+    }
+}
+
+impl CommandFeed {
+    pub(super) fn on(s: &Services) -> Result<CommandFeed, LinkError> {
+        Ok(CommandFeed {
+            command: exclusive_publisher(
+                &s.command,
+                &s.command_name,
+                "create the command publisher",
+            )?,
+            command_event: ipc_try!(
+                s.command_ev.notifier_builder().create(),
+                "create the command notifier"
+            ),
+        })
+    }
+}
+
+impl StateFeed {
+    pub(super) fn on(s: &Services) -> Result<StateFeed, LinkError> {
+        Ok(StateFeed {
+            state: exclusive_publisher(&s.state, &s.state_name, "create the state publisher")?,
+            state_event: ipc_try!(
+                s.state_ev.notifier_builder().create(),
+                "create the state notifier"
+            ),
+        })
+    }
+}
+
+impl CommandTap {
+    pub(super) fn on(s: Services) -> Result<CommandTap, LinkError> {
+        Ok(CommandTap {
+            command: ipc_try!(
+                s.command.subscriber_builder().buffer_size(BUFFER).create(),
+                "create the command subscriber"
+            ),
+            command_event: ipc_try!(
+                s.command_ev.listener_builder().create(),
+                "create the command listener"
+            ),
+            command_events: s.command_ev,
+        })
+    }
 }
 
 /// Notifies `notifier` (the wake-up that follows every send).

@@ -399,56 +399,28 @@ fn open_services(node: &Node<Ipc>, prefix: &str) -> Result<Services, LinkError> 
 
 /// Opens (or creates) the run's services and the plant's ports on them.
 pub fn plant_ports(node: &Node<Ipc>, prefix: &str) -> Result<PlantPorts, LinkError> {
-    let Services {
-        state_name: s,
-        state,
-        state_ev,
-        command,
-        command_ev,
-        ..
-    } = open_services(node, prefix)?;
+    let s = open_services(node, prefix)?;
+    let states = bridge::StateFeed::on(&s)?;
+    let commands = bridge::CommandTap::on(s)?;
     Ok(PlantPorts {
-        state: exclusive_publisher(&state, &s, "create the state publisher")?,
-        state_event: ipc_try!(
-            state_ev.notifier_builder().create(),
-            "create the state notifier"
-        ),
-        command: ipc_try!(
-            command.subscriber_builder().buffer_size(BUFFER).create(),
-            "create the command subscriber"
-        ),
-        command_event: ipc_try!(
-            command_ev.listener_builder().create(),
-            "create the command listener"
-        ),
-        command_events: command_ev,
+        state: states.state,
+        state_event: states.state_event,
+        command: commands.command,
+        command_event: commands.command_event,
+        command_events: commands.command_events,
     })
 }
 
 /// Opens (or creates) the run's services and the controller's ports on them.
 pub fn controller_ports(node: &Node<Ipc>, prefix: &str) -> Result<ControllerPorts, LinkError> {
-    let Services {
-        command_name: c,
-        state,
-        state_ev,
-        command,
-        command_ev,
-        ..
-    } = open_services(node, prefix)?;
+    let s = open_services(node, prefix)?;
+    let states = bridge::StateTap::on(&s)?;
+    let commands = bridge::CommandFeed::on(&s)?;
     Ok(ControllerPorts {
-        state: ipc_try!(
-            state.subscriber_builder().buffer_size(BUFFER).create(),
-            "create the state subscriber"
-        ),
-        state_event: ipc_try!(
-            state_ev.listener_builder().create(),
-            "create the state listener"
-        ),
-        command: exclusive_publisher(&command, &c, "create the command publisher")?,
-        command_event: ipc_try!(
-            command_ev.notifier_builder().create(),
-            "create the command notifier"
-        ),
+        state: states.state,
+        state_event: states.state_event,
+        command: commands.command,
+        command_event: commands.command_event,
     })
 }
 
