@@ -7,7 +7,7 @@
 //! signals), [`swapper`] (`--swap`), [`floor`] (the machine floor of a realtime run) and
 //! [`error`] (why a run could not start).
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
@@ -38,7 +38,7 @@ pub use plan::{
     default_policy, default_policy_candidates, default_scenario, plan_policies, shown, PolicyPlan,
     StartPolicy,
 };
-use spawn::{bin_dir, binary, controller_args, default_out, describe, fresh_prefix, log_file};
+use spawn::{bin_dir, binary, controller_args, default_out, describe, fresh_prefix};
 pub use spawn::{POLICY_STORE, SWAP_RECORD};
 use supervise::{supervise, Supervised};
 use swapper::start_swapper;
@@ -366,26 +366,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
             (ControllerKind::Pil, None) => 60.0,
         });
     plant_cmd.arg(format!("--connect-timeout={connect_timeout}"));
-    let log = |name: &str| -> Result<(Stdio, Stdio), LaunchError> {
-        let f = log_file(&out, name)?;
-        let g = f
-            .try_clone()
-            .map_err(|e| LaunchError::io("open", out.join(name).display(), e))?;
-        Ok((Stdio::from(f), Stdio::from(g)))
-    };
-    let (o, e) = log("plant.log")?;
     os::catch_stop_signals();
     let started = Instant::now();
-    os::die_with_parent(&mut plant_cmd);
-    let mut plant = plant_cmd
-        .stdout(o)
-        .stderr(e)
-        .stdin(Stdio::null())
-        .spawn()
-        .map_err(|source| LaunchError::Spawn {
-            binary: plant_bin.clone(),
-            source,
-        })?;
+    let mut plant = spawn::spawn_logged(plant_cmd, &out, "plant.log")?;
     prepare(plant.id(), &mut refused, "plant");
     let ctrl_args = match (&firmware, &args.remote) {
         (_, Some(endpoint)) => spawn::gateway_args(&prefix, endpoint, args, &out),
@@ -394,19 +377,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     };
     let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {
-        let (o, e) = log(ctrl_log)?;
         let mut cmd = Command::new(&controller_bin);
-        os::die_with_parent(&mut cmd);
-        let child = cmd
-            .args(&ctrl_args)
-            .stdout(o)
-            .stderr(e)
-            .stdin(Stdio::null())
-            .spawn()
-            .map_err(|source| LaunchError::Spawn {
-                binary: controller_bin.clone(),
-                source,
-            })?;
+        cmd.args(&ctrl_args);
+        let child = spawn::spawn_logged(cmd, &out, ctrl_log)?;
         prepare(child.id(), refused, "controller");
         write_run_file(&out.join(ctrl_pid), &format!("{}\n", child.id()))?;
         Ok(child)

@@ -4,14 +4,14 @@
 //! controller that dies while the gateway runs is restarted. The run's files (trace, summary,
 //! report) are written on the plant's host by its `sil run --remote`.
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::Instant;
 
 use clap::{Args, FromArgMatches};
 use plant_sim::closed_loop::scenario::Scenario;
 use serde_json::json;
 
-use super::spawn::{bin_dir, binary, controller_args, describe, fresh_prefix, log_file};
+use super::spawn::{bin_dir, binary, controller_args, describe, fresh_prefix, spawn_logged};
 use super::supervise::{supervise, Supervised};
 use super::{
     default_scenario, plan_policies, take_out_folder, write_run_file, LaunchError, RunArgs,
@@ -124,54 +124,26 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
             eprintln!("sil: {n}");
         }
     }
-    let log = |name: &str| -> Result<(Stdio, Stdio), LaunchError> {
-        let f = log_file(&out, name)?;
-        let g = f
-            .try_clone()
-            .map_err(|e| LaunchError::io("open", out.join(name).display(), e))?;
-        Ok((Stdio::from(f), Stdio::from(g)))
-    };
     os::catch_stop_signals();
     let started = Instant::now();
     let mut gw_cmd = Command::new(&gateway_bin);
-    gw_cmd
-        .args(["controller", "--prefix", &prefix, "--connect", &a.connect])
-        .stdin(Stdio::null());
+    gw_cmd.args(["controller", "--prefix", &prefix, "--connect", &a.connect]);
     if let Some(d) = &a.tls {
         gw_cmd.arg("--tls").arg(d);
     }
     if let Some(r) = &a.run {
         gw_cmd.args(["--run", r]);
     }
-    let (o, e) = log("gateway.log")?;
-    os::die_with_parent(&mut gw_cmd);
-    let mut gateway = gw_cmd
-        .stdout(o)
-        .stderr(e)
-        .spawn()
-        .map_err(|source| LaunchError::Spawn {
-            binary: gateway_bin.clone(),
-            source,
-        })?;
+    let mut gateway = spawn_logged(gw_cmd, &out, "gateway.log")?;
     write_run_file(&out.join("gateway.pid"), &format!("{}\n", gateway.id()))?;
     let mut ctrl_args = controller_args(&scenario, &prefix, &args, &plan, &out);
     // A cut link is a silent plant to the controller: it waits out a few seconds of it
     // before it gives up (and is restarted).
     ctrl_args.push(format!("--stale-after={STALE_AFTER_S}"));
     let spawn_controller = |_: &mut Vec<String>| -> Result<Child, LaunchError> {
-        let (o, e) = log("controller.log")?;
         let mut cmd = Command::new(&controller_bin);
-        os::die_with_parent(&mut cmd);
-        let child = cmd
-            .args(&ctrl_args)
-            .stdout(o)
-            .stderr(e)
-            .stdin(Stdio::null())
-            .spawn()
-            .map_err(|source| LaunchError::Spawn {
-                binary: controller_bin.clone(),
-                source,
-            })?;
+        cmd.args(&ctrl_args);
+        let child = spawn_logged(cmd, &out, "controller.log")?;
         write_run_file(&out.join("controller.pid"), &format!("{}\n", child.id()))?;
         Ok(child)
     };
@@ -193,11 +165,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
                 "passed": false,
                 "failures": [format!("the gateway ended ({}) before a run was joined", describe(&st))],
             });
-            super::super::outputs::summary_write_whole(
-                &out,
-                "controller-host.json",
-                serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
-            )?;
+            write_host_summary(&out, &summary)?;
             if !a.quiet {
                 eprintln!(
                     "sil run-controller: the gateway ended ({}) before a run was joined",
@@ -276,11 +244,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         "passed": ok,
         "failures": failures,
     });
-    super::super::outputs::summary_write_whole(
-        &out,
-        "controller-host.json",
-        serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
-    )?;
+    write_host_summary(&out, &summary)?;
     if !a.quiet {
         eprintln!(
             "sil run-controller: {}; controller restarts {restarts}; {}",
@@ -294,4 +258,16 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         );
     }
     Ok(ok)
+}
+
+/// Writes this host's `controller-host.json` (whole, through a temporary file).
+fn write_host_summary(
+    out: &std::path::Path,
+    summary: &serde_json::Value,
+) -> Result<(), LaunchError> {
+    super::super::outputs::summary_write_whole(
+        out,
+        "controller-host.json",
+        serde_json::to_string_pretty(summary).unwrap_or_default() + "\n",
+    )
 }

@@ -1,7 +1,7 @@
 //! Starting the two processes: where their binaries are, their command lines, their logs.
 use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::ExitStatus;
+use std::process::{Child, Command, ExitStatus, Stdio};
 
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::ipc::clock::monotonic_ns;
@@ -63,6 +63,24 @@ pub(super) fn default_out(mode: TimeMode) -> PathBuf {
 pub(super) fn log_file(out: &Path, name: &str) -> Result<File, LaunchError> {
     let p = out.join(name);
     msgs::file::create_nofollow(&p, true).map_err(|e| LaunchError::io("open", p.display(), e))
+}
+
+/// Starts `cmd` as one of the run's processes: no stdin, its stdout and stderr to `out/log`
+/// (made anew), and ended with sil (`os::die_with_parent`).
+pub(super) fn spawn_logged(mut cmd: Command, out: &Path, log: &str) -> Result<Child, LaunchError> {
+    let f = log_file(out, log)?;
+    let g = f
+        .try_clone()
+        .map_err(|e| LaunchError::io("open", out.join(log).display(), e))?;
+    crate::os::die_with_parent(&mut cmd);
+    cmd.stdout(Stdio::from(f))
+        .stderr(Stdio::from(g))
+        .stdin(Stdio::null())
+        .spawn()
+        .map_err(|source| LaunchError::Spawn {
+            binary: PathBuf::from(cmd.get_program()),
+            source,
+        })
 }
 
 pub(super) fn describe(status: &ExitStatus) -> String {
