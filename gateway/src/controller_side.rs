@@ -27,6 +27,10 @@ pub struct ControllerSideArgs {
     /// The run to join, by its prefix on the plant's host (default: the first one found).
     #[arg(long, value_name = "PREFIX")]
     pub run: Option<String>,
+    /// Give up when no run (or not --run) is found within SECONDS (default: wait until a
+    /// signal). `sil run-controller` gives a restarted gateway the time a run may be gone.
+    #[arg(long, value_name = "SECONDS")]
+    pub join_timeout: Option<f64>,
     #[command(flatten)]
     pub link: LinkArgs,
 }
@@ -93,9 +97,18 @@ pub fn run(
         .history(true)
         .wait()
         .map_err(zerr("watch for plant gateways"))?;
+    let waiting = std::time::Instant::now();
     let run = loop {
         if stop.raised() {
             return Ok(stats);
+        }
+        if let Some(t) = args.join_timeout {
+            if waiting.elapsed().as_secs_f64() > t {
+                return Err(GatewayError::Usage(format!(
+                    "no run {}found on the link within --join-timeout {t} s",
+                    args.run.as_ref().map_or(String::new(), |r| format!("{r} "))
+                )));
+            }
         }
         if let Ok(Some(s)) = runs.recv_timeout(Duration::from_millis(100)) {
             if s.kind() != SampleKind::Put {

@@ -457,50 +457,90 @@ fn a_peer_without_the_runs_certificate_is_refused_and_counted() {
     assert!(a == b, "the trace over TLS differs from simulate's");
 }
 
-#[test]
-fn a_gateway_that_dies_is_restarted_and_the_run_completes() {
-    let Some(h) = Hosts::make("gwkill") else {
-        return;
-    };
-    let dir = tmp("across-gwkill");
+/// A realtime run in which the gateway of one host (`plant`: the plant's) is killed once the
+/// run flies; returns the plant host's summary, the controller host's controller-host.json
+/// and the plant host's run folder (`None`: no namespaces here).
+fn kill_a_gateway(
+    name: &str,
+    plant: bool,
+) -> Option<(serde_json::Value, serde_json::Value, PathBuf)> {
+    let h = Hosts::make(name)?;
+    let dir = tmp(&format!("across-{name}"));
     let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
     let ep = endpoint("tcp");
     let scen = scenario("link-cut");
     let scen = scen.to_str().unwrap();
-    let plant = plant_side(&h, &ep, &out, &["--mode", "realtime", "--scenario", scen]);
-    let ctrl = controller_side(&h, &ep, &ctrl_out, &["--scenario", scen]);
+    let p = plant_side(&h, &ep, &out, &["--mode", "realtime", "--scenario", scen]);
+    let c = controller_side(&h, &ep, &ctrl_out, &["--scenario", scen]);
     wait_for_commands(&out, 200);
-    // The plant's gateway, as a crash would end it: no chance to close its session or ports.
-    let pid = std::fs::read_to_string(out.join("gateway.pid")).unwrap();
+    // As a crash would end it: no chance to close its session or its ports.
+    let pid_file = if plant { &out } else { &ctrl_out }.join("gateway.pid");
+    let pid = std::fs::read_to_string(pid_file).unwrap();
     let killed = Command::new("kill")
         .args(["-KILL", pid.trim()])
         .status()
         .unwrap();
     assert!(killed.success(), "kill -KILL {}", pid.trim());
-    let summary = finish(plant, ctrl, &out, &ctrl_out);
+    let summary = finish(p, c, &out, &ctrl_out);
     assert_eq!(summary["steps"], 1001, "the run completed: {summary:#}");
     let rows = applied(&out);
     let first_safe = rows
         .iter()
         .position(|(_, a)| a == "safe")
         .unwrap_or_else(|| panic!("no safe command while the gateway was down: {summary:#}"));
+    // The restarted gateway carried the commands again: after the gap, most steps are
+    // answered (a loaded host may hold a late one now and then).
+    let last_safe = rows.iter().rposition(|(_, a)| a == "safe").unwrap();
+    let after = &rows[last_safe + 1..];
+    let answered = after.iter().filter(|(_, a)| a == "answer").count();
     assert!(
-        rows[first_safe..].iter().any(|(_, a)| a == "answer") && rows.last().unwrap().1 == "answer",
-        "the restarted gateway carried the commands again: {:?}",
+        answered * 2 > after.len() && after.len() > 500,
+        "{answered} of the {} steps after the gap answered: {:?}",
+        after.len(),
         &rows[first_safe..]
     );
-    let link = &summary["link"];
-    assert_eq!(link["gateway_restarts"], 1, "{link:#}");
-    assert_eq!(link["starts"], 2, "{link:#}");
-    let exits = link["gateway_exits"].as_array().unwrap();
-    assert_eq!(exits.len(), 2, "the killed one and the last: {link:#}");
-    assert_eq!(exits[0]["status"], "killed by signal 9", "{link:#}");
+    let host = json(&ctrl_out.join("controller-host.json"));
+    let exits = if plant {
+        &summary["link"]["gateway_exits"]
+    } else {
+        &host["gateway_exits"]
+    };
+    let exits = exits.as_array().unwrap();
+    assert_eq!(exits.len(), 2, "the killed one and the last: {exits:?}");
+    assert_eq!(exits[0]["status"], "killed by signal 9", "{exits:?}");
     assert_eq!(
         exits[0]["pid"].as_u64().unwrap(),
         pid.trim().parse::<u64>().unwrap()
     );
+    assert_eq!(exits[1]["status"], "exit code 0", "{exits:?}");
+    Some((summary, host, out))
+}
+
+#[test]
+fn a_plant_gateway_that_dies_is_restarted_and_the_run_completes() {
+    let Some((summary, host, out)) = kill_a_gateway("gwplant", true) else {
+        return;
+    };
+    let link = &summary["link"];
+    assert_eq!(link["gateway_restarts"], 1, "{link:#}");
+    assert_eq!(link["starts"], 2, "{link:#}");
+    assert_eq!(host["gateway_restarts"], 0, "{host:#}");
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("| gateway_restarts | 1 |"), "{md}");
+}
+
+#[test]
+fn a_controller_gateway_that_dies_is_restarted_and_the_run_completes() {
+    let Some((summary, host, _)) = kill_a_gateway("gwctrl", false) else {
+        return;
+    };
+    assert_eq!(host["gateway_restarts"], 1, "{host:#}");
+    assert_eq!(host["passed"], true, "{host:#}");
+    // The plant's host saw the controller's gateway go and come back.
+    let link = &summary["link"];
+    assert_eq!(link["gateway_restarts"], 0, "{link:#}");
+    assert!(link["disconnects"].as_u64().unwrap() >= 1, "{link:#}");
+    assert_eq!(link["disconnects"], link["reconnects"], "{link:#}");
 }
 
 /// `controller keys init` in `dir`: (the secret key's 32 bytes, the public key file).

@@ -406,6 +406,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         ctrl_status,
         mut failures,
         interrupted,
+        ..
     } = supervise(
         &mut plant,
         ctrl,
@@ -413,6 +414,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         started,
         &mut refused,
         spawn_controller,
+        None,
     )?;
     let wall_s = started.elapsed().as_secs_f64();
     swap_stop.store(true, Ordering::Relaxed);

@@ -1,8 +1,9 @@
 //! `sil run-controller`: the controller's host of a run across two hosts. It starts the
 //! controller's gateway (`ttfs-gateway controller`, connecting to the plant host's gateway)
 //! and `controller run` on a prefix of this host, and supervises them as `sil run` does: a
-//! controller that dies while the gateway runs is restarted. The run's files (trace, summary,
-//! report) are written on the plant's host by its `sil run --remote`.
+//! controller that dies while the gateway runs is restarted, and so is a gateway that fails
+//! (it joins the run it had joined). The run's files (trace, summary, report) are written on
+//! the plant's host by its `sil run --remote`.
 use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::time::Instant;
@@ -68,6 +69,17 @@ pub struct ControllerHostArgs {
     pub quiet: bool,
 }
 
+/// How long a restarted gateway looks for the run it joined before it gives up [s]: as long
+/// as the gateway waits for a plant's gateway that is gone (ttfs-gateway's GONE_AFTER).
+pub const REJOIN_WITHIN_S: f64 = 15.0;
+
+/// The run a gateway's log says it joined (`ttfs-gateway: joined run PREFIX (...)`).
+fn joined_run(log: &str) -> Option<String> {
+    log.lines()
+        .find_map(|l| l.split_once("joined run ").map(|(_, r)| r.to_string()))
+        .map(|r| r.split(' ').next().unwrap_or_default().to_string())
+}
+
 /// `controller run --stale-after` on the controller's host [s].
 pub const STALE_AFTER_S: f64 = 10.0;
 
@@ -126,16 +138,25 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     }
     os::catch_stop_signals();
     let started = Instant::now();
-    let mut gw_cmd = Command::new(&gateway_bin);
-    gw_cmd.args(["controller", "--prefix", &prefix, "--connect", &a.connect]);
-    if let Some(d) = &a.tls {
-        gw_cmd.arg("--tls").arg(d);
-    }
-    if let Some(r) = &a.run {
-        gw_cmd.args(["--run", r]);
-    }
-    let mut gateway = spawn_logged(gw_cmd, &out, "gateway.log")?;
-    write_run_file(&out.join("gateway.pid"), &format!("{}\n", gateway.id()))?;
+    // The gateway's command line: the first joins `--run` or the first run it finds, a
+    // restarted one the run joined, within the time a plant's gateway may be gone.
+    let spawn_gateway = |joined: Option<&str>| -> Result<Child, LaunchError> {
+        let mut cmd = Command::new(&gateway_bin);
+        cmd.args(["controller", "--prefix", &prefix, "--connect", &a.connect]);
+        if let Some(d) = &a.tls {
+            cmd.arg("--tls").arg(d);
+        }
+        if let Some(r) = joined.or(a.run.as_deref()) {
+            cmd.args(["--run", r]);
+        }
+        if joined.is_some() {
+            cmd.arg(format!("--join-timeout={REJOIN_WITHIN_S}"));
+        }
+        let child = spawn_logged(cmd, &out, "gateway.log")?;
+        write_run_file(&out.join("gateway.pid"), &format!("{}\n", child.id()))?;
+        Ok(child)
+    };
+    let mut gateway = spawn_gateway(None)?;
     let mut ctrl_args = controller_args(&scenario, &prefix, &args, &plan, &out);
     // A cut link is a silent plant to the controller: it waits out a few seconds of it
     // before it gives up (and is restarted).
@@ -152,15 +173,16 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     if !a.quiet {
         eprintln!("sil: controller host: waiting for a run at {}", a.connect);
     }
-    loop {
+    let joined = loop {
         let log = super::super::outputs::read_run_file(&out.join("gateway.log"));
-        if log.contains("joined run ") {
-            break;
+        if let Some(run) = joined_run(&log) {
+            break run;
         }
         if let Some(st) = gateway.try_wait().map_err(LaunchError::Wait)? {
             let summary = json!({
                 "prefix": prefix, "connect": a.connect, "tls": a.tls.is_some(), "joined": null,
                 "controller_restarts": 0, "controller_exits": [],
+                "gateway_restarts": 0, "gateway_exits": [{"pid": gateway.id(), "status": describe(&st)}],
                 "gateway": log.lines().last(), "wall_s": started.elapsed().as_secs_f64(),
                 "passed": false,
                 "failures": [format!("the gateway ended ({}) before a run was joined", describe(&st))],
@@ -178,7 +200,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
             os::signal(gateway.id(), sig);
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    };
     let mut refused = Vec::new();
     let ctrl = spawn_controller(&mut refused)?;
     if !a.quiet {
@@ -195,6 +217,8 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         ctrl_status,
         failures,
         interrupted,
+        plant_restarts: gateway_restarts,
+        plant_events: gateway_exits,
     } = supervise(
         &mut gateway,
         ctrl,
@@ -202,6 +226,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         started,
         &mut refused,
         spawn_controller,
+        Some(&mut || spawn_gateway(Some(&joined))),
     )?;
     let mut failures: Vec<String> = failures
         .into_iter()
@@ -223,10 +248,6 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         failures.push(format!("interrupted by signal {sig}"));
     }
     let gateway_log = super::super::outputs::read_run_file(&out.join("gateway.log"));
-    let joined = gateway_log
-        .lines()
-        .find_map(|l| l.split_once("joined run ").map(|(_, r)| r.to_string()))
-        .map(|r| r.split(' ').next().unwrap_or_default().to_string());
     let last = gateway_log
         .lines()
         .rfind(|l| l.starts_with("ttfs-gateway controller:"))
@@ -239,6 +260,8 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         "joined": joined,
         "controller_restarts": restarts,
         "controller_exits": controller_events,
+        "gateway_restarts": gateway_restarts,
+        "gateway_exits": gateway_exits,
         "gateway": last,
         "wall_s": started.elapsed().as_secs_f64(),
         "passed": ok,

@@ -1,4 +1,5 @@
-//! Waiting for the pair: restarts of a controller that died (up to `[sil] max_restarts`),
+//! Waiting for the pair: restarts of a controller that died (up to `[sil] max_restarts`), and
+//! of a gateway in the plant's place that failed,
 //! SIGINT/SIGTERM passed on to both, a controller that outlives its plant stopped.
 use std::process::{Child, ExitStatus};
 use std::time::{Duration, Instant};
@@ -22,10 +23,19 @@ pub struct Supervised {
     pub failures: Vec<String>,
     /// The stop signal sil received, if any.
     pub interrupted: Option<i32>,
+    /// Restarts of the first process (only with a `respawn_plant`: a gateway in the plant's
+    /// place), and one entry per exit of it, as `controller_events`.
+    pub plant_restarts: u32,
+    pub plant_events: Vec<Value>,
 }
 
+/// How to start the first process again when it dies (a gateway standing in the plant's
+/// place; a plant itself is never restarted).
+pub type Respawn<'a> = &'a mut dyn FnMut() -> Result<Child, LaunchError>;
+
 /// Supervises `plant` and `ctrl` until both have ended, restarting the controller with
-/// `spawn_controller` when it dies while the plant runs.
+/// `spawn_controller` when it dies while the plant runs, and, with `respawn_plant`, the first
+/// process when it fails (each up to `max_restarts` times).
 pub fn supervise(
     plant: &mut Child,
     mut ctrl: Child,
@@ -33,7 +43,10 @@ pub fn supervise(
     started: Instant,
     refused: &mut Vec<String>,
     mut spawn_controller: impl FnMut(&mut Vec<String>) -> Result<Child, LaunchError>,
+    mut respawn_plant: Option<Respawn>,
 ) -> Result<Supervised, LaunchError> {
+    let mut plant_restarts: u32 = 0;
+    let mut plant_events: Vec<Value> = Vec::new();
     let mut restarts: u32 = 0;
     let mut controller_events: Vec<Value> = Vec::new();
     let mut plant_status: Option<ExitStatus> = None;
@@ -58,8 +71,26 @@ pub fn supervise(
         }
         if plant_status.is_none() {
             if let Some(st) = plant.try_wait().map_err(LaunchError::Wait)? {
-                plant_status = Some(st);
-                plant_done_at = Some(Instant::now());
+                if respawn_plant.is_some() {
+                    let at = started.elapsed().as_secs_f64();
+                    plant_events
+                        .push(json!({"at_s": at, "pid": plant.id(), "status": describe(&st)}));
+                }
+                match respawn_plant.as_mut() {
+                    Some(respawn)
+                        if !st.success()
+                            && interrupted.is_none()
+                            && plant_restarts < max_restarts =>
+                    {
+                        std::thread::sleep(Duration::from_millis(50));
+                        plant_restarts += 1;
+                        *plant = respawn()?;
+                    }
+                    _ => {
+                        plant_status = Some(st);
+                        plant_done_at = Some(Instant::now());
+                    }
+                }
             }
         }
         if ctrl_status.is_none() {
@@ -124,5 +155,7 @@ pub fn supervise(
         ctrl_status: ctrl_status.expect("loop ends with both"),
         failures,
         interrupted,
+        plant_restarts,
+        plant_events,
     })
 }
