@@ -10,7 +10,6 @@ use msgs::frame::CommandFrame;
 use msgs::ipc::clock::monotonic_ns;
 use msgs::ipc::{self, bridge, Role};
 use msgs::state_flags;
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
@@ -124,17 +123,7 @@ pub fn run(
     };
     eprintln!("ttfs-gateway: joined run {run} (local prefix {local})");
     stats.run = run.clone();
-    let states = session
-        .declare_subscriber(wire::key(&run, wire::STATE))
-        .wait()
-        .map_err(zerr("subscribe to the states"))?;
-    let publisher = session
-        .declare_publisher(wire::key(&run, wire::COMMAND))
-        .congestion_control(CongestionControl::Block)
-        .priority(Priority::RealTime)
-        .express(true)
-        .wait()
-        .map_err(zerr("declare the command publisher"))?;
+    let (states, publisher) = link::ends(&session, &run, wire::STATE, wire::COMMAND)?;
     let shared = Arc::new(Shared {
         held: Mutex::new(vec![Held::default(); RING]),
         final_step: AtomicU64::new(u64::MAX),

@@ -169,6 +169,38 @@ pub fn open(args: &LinkArgs) -> Result<Session, GatewayError> {
     zenoh::open(c).wait().map_err(zerr("open the session"))
 }
 
+/// A gateway's two ends of the run `prefix` on the link: the subscriber of what it takes off
+/// (`take`: the states on the controller's side, the commands on the plant's) and the
+/// publisher of what it puts on (`put`). Each message goes out at once (express, real-time
+/// priority) and waits for the wire rather than being dropped.
+pub(crate) fn ends(
+    session: &Session,
+    prefix: &str,
+    take: &str,
+    put: &str,
+) -> Result<(crate::wire::Sub, zenoh::pubsub::Publisher<'static>), GatewayError> {
+    use crate::wire::key;
+    use zenoh::qos::{CongestionControl, Priority};
+    let failed = |what: String| {
+        move |e: zenoh::Error| GatewayError::Zenoh {
+            what,
+            detail: e.to_string(),
+        }
+    };
+    let sub = session
+        .declare_subscriber(key(prefix, take))
+        .wait()
+        .map_err(failed(format!("subscribe to the {take}s")))?;
+    let publisher = session
+        .declare_publisher(key(prefix, put))
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::RealTime)
+        .express(true)
+        .wait()
+        .map_err(failed(format!("declare the {put} publisher")))?;
+    Ok((sub, publisher))
+}
+
 /// TLS handshakes the listening side refused (a peer without a certificate of the run's CA):
 /// zenoh reports each as a warning of its TLS link, which [`LogCounter`] counts here.
 pub static REFUSED_HANDSHAKES: AtomicU64 = AtomicU64::new(0);

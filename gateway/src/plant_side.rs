@@ -12,7 +12,6 @@ use msgs::frame::StateFrame;
 use msgs::ipc::clock::monotonic_ns;
 use msgs::ipc::{self, bridge, Role};
 use msgs::{state_flags, Command};
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
@@ -101,17 +100,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         .history(true)
         .wait()
         .map_err(zerr("watch the controller gateway's token"))?;
-    let commands = session
-        .declare_subscriber(wire::key(&prefix, wire::COMMAND))
-        .wait()
-        .map_err(zerr("subscribe to the commands"))?;
-    let publisher = session
-        .declare_publisher(wire::key(&prefix, wire::STATE))
-        .congestion_control(CongestionControl::Block)
-        .priority(Priority::RealTime)
-        .express(true)
-        .wait()
-        .map_err(zerr("declare the state publisher"))?;
+    let (commands, publisher) = link::ends(&session, &prefix, wire::COMMAND, wire::STATE)?;
     let shared = Arc::new(Shared {
         sent: Mutex::new(vec![Sent::default(); RING]),
         states_sent: AtomicU64::new(0),
