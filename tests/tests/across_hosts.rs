@@ -709,7 +709,7 @@ fn the_100_s_deployment_in_lockstep_across_two_hosts_equals_simulate_beside_a_lo
     let dir = tmp("across-100");
     let scen = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/deployment.toml");
     let scen = scen.to_str().unwrap();
-    let sim = simulate(Path::new(scen), &dir.join("sim.csv"));
+    let sim = simulate(Path::new(scen), &dir.join("sim"));
     // The local run first, then the one across the hosts, one after the other on this machine.
     let local = dir.join("local");
     let mut run = sil();
