@@ -753,3 +753,60 @@ fn the_100_s_deployment_in_lockstep_across_two_hosts_equals_simulate_beside_a_lo
             .trim()
     );
 }
+
+/// The realtime figure of the README: 60 s at 100 Hz across the two namespaces beside a local
+/// realtime `sil run` of the same scenario, one after the other; prints the missed commands
+/// and the round-trip percentiles of both. Slow (two 60 s runs), so not in CI:
+/// `TTFS_REQUIRE_NETNS=1 cargo test --release -p ttfs-tests --test across_hosts -- --ignored --nocapture`
+#[test]
+#[ignore = "two 60 s realtime runs; run by hand for the README's figure"]
+fn a_60_s_realtime_run_across_two_hosts_beside_a_local_one() {
+    let Some(h) = Hosts::make("rt60") else {
+        return;
+    };
+    let dir = tmp("across-rt60");
+    let local = dir.join("local");
+    let mut run = sil();
+    run.args([
+        "run",
+        "--mode",
+        "realtime",
+        "--duration",
+        "60",
+        "--quiet",
+        "--out",
+    ])
+    .arg(&local);
+    let o = output_within(run, WATCHDOG, "sil run (local)");
+    let local_summary = json(&local.join("summary.json"));
+    assert!(
+        o.status.code().is_some(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
+    let ep = endpoint("tcp");
+    let plant = plant_side(&h, &ep, &out, &["--mode", "realtime", "--duration", "60"]);
+    let ctrl = controller_side(&h, &ep, &ctrl_out, &[]);
+    let summary = finish(plant, ctrl, &out, &ctrl_out);
+    assert_eq!(summary["steps"], 6001, "{summary:#}");
+    let local_timing = json(&local.join("timing.json"));
+    eprintln!(
+        "realtime 60 s: across two namespaces {} of 6001 commands missed, passed {}, link round \
+         trip p50 {} us p99 {} us, plant round trip p50 {} us p99 {} us; local {} missed, \
+         passed {}, round trip p50 {} us p99 {} us; load average {}",
+        summary["missed_commands"],
+        summary["passed"],
+        summary["link"]["round_trip_us"]["p50"],
+        summary["link"]["round_trip_us"]["p99"],
+        summary["link"]["plant_round_trip_us"]["p50"],
+        summary["link"]["plant_round_trip_us"]["p99"],
+        local_summary["missed_commands"],
+        local_summary["passed"],
+        local_timing["round_trip_us"]["p50"],
+        local_timing["round_trip_us"]["p99"],
+        std::fs::read_to_string("/proc/loadavg")
+            .unwrap_or_default()
+            .trim()
+    );
+}
