@@ -154,3 +154,100 @@ fn missing_default_policies_are_skipped_with_a_line_and_a_bad_one_is_refused() {
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("is not a valid tether policy"), "{stderr}");
 }
+
+/// `sil run` with no flags, in `cwd`, for 2 s into `out`.
+fn run_in(cwd: &Path, out: &Path) -> std::process::Output {
+    let mut cmd = sil();
+    cmd.args(["run", "--duration", "2", "--out"])
+        .arg(out)
+        .current_dir(cwd);
+    output_within(cmd, WATCHDOG, "sil run")
+}
+
+#[test]
+fn a_copied_checkout_flies_its_own_files_and_outside_one_nothing_flies_silently() {
+    let d = tmp("copied-checkout").canonicalize().unwrap();
+    // A checkout elsewhere: a workspace Cargo.toml, its own policies and scenario; the run
+    // starts two folders below its root.
+    let root = d.join("checkout");
+    let cwd = root.join("work/deeper");
+    std::fs::create_dir_all(&cwd).unwrap();
+    std::fs::create_dir_all(root.join("policies")).unwrap();
+    std::fs::create_dir_all(root.join("scenarios")).unwrap();
+    std::fs::write(root.join("Cargo.toml"), "[workspace]\nmembers = []\n").unwrap();
+    let tether = root.join("policies/tether.policy");
+    let satellite = root.join("policies/satellite.policy");
+    init_policy("tether", 11, &tether);
+    init_policy("satellite", 12, &satellite);
+    let (th, sh) = (policy_hash(&tether), policy_hash(&satellite));
+    for (name, shipped) in [("tether.policy", th), ("satellite.policy", sh)] {
+        if let Some(p) = shipped_policy(name) {
+            assert_ne!(policy_hash(&p), shipped, "the copy's {name} must differ");
+        }
+    }
+    let shipped_scenario =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/deployment.toml");
+    let text = std::fs::read_to_string(shipped_scenario).unwrap();
+    assert!(text.contains("name = \"deployment\""));
+    std::fs::write(
+        root.join("scenarios/deployment.toml"),
+        text.replace("name = \"deployment\"", "name = \"copied deployment\""),
+    )
+    .unwrap();
+
+    let o = run_in(&cwd, &d.join("run"));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    // The first lines name each file absolutely, with its hash.
+    let first: Vec<&str> = stderr.lines().take(2).collect();
+    assert_eq!(
+        first,
+        [
+            format!(
+                "sil: tether policy {} hash {th:08x} (default)",
+                tether.display()
+            ),
+            format!(
+                "sil: satellite policy {} hash {sh:08x} (default)",
+                satellite.display()
+            ),
+        ],
+        "{stderr}"
+    );
+    let s = json(&d.join("run/summary.json"));
+    assert_eq!(s["scenario"], "copied deployment");
+    let p = &s["policies"];
+    assert_eq!(p["tether"]["file"], tether.display().to_string());
+    assert_eq!(p["tether"]["hash"], format!("{th:08x}"));
+    assert_eq!(p["satellite"]["file"], satellite.display().to_string());
+    assert_eq!(p["satellite"]["hash"], format!("{sh:08x}"));
+    let pair = format!("{:08x}", pair_hash(Some(th), Some(sh)));
+    assert!(policy_column(&d.join("run/trace.csv"))
+        .iter()
+        .all(|(_, h)| *h == pair));
+
+    // Outside any checkout: no default flies, and each line says where it looked and what to
+    // pass.
+    let outside = d.join("outside");
+    std::fs::create_dir_all(&outside).unwrap();
+    let o = run_in(&outside, &d.join("run-outside"));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let not_inside = format!("{} is not inside a ttfs checkout", outside.display());
+    for (what, pass) in [
+        ("scenarios/deployment.toml", "--scenario FILE"),
+        ("policies/tether.policy", "--tether-policy FILE"),
+        ("policies/satellite.policy", "--satellite-policy FILE"),
+    ] {
+        assert!(
+            stderr.lines().any(|l| l.contains(&not_inside)
+                && l.contains(&format!("no default {what}"))
+                && l.contains(pass)),
+            "{what}: {stderr}"
+        );
+    }
+    let s = json(&d.join("run-outside/summary.json"));
+    assert_eq!(s["scenario"], "deployment (built-in)");
+    assert_eq!(s["policies"]["tether"], Value::Null);
+    assert_eq!(s["policies"]["satellite"], Value::Null);
+}

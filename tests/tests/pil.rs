@@ -270,7 +270,7 @@ fn a_firmware_built_with_a_trusted_key_verifies_its_policies_and_reports_the_cos
     let target = dir.join("firmware-target");
     let st = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
         .args(["build", "--release", "--quiet"])
-        .current_dir(pil::firmware::dir())
+        .current_dir(pil::firmware::dir().expect("the tests run inside the checkout"))
         .env("CARGO_TARGET_DIR", &target)
         .env("TTFS_TRUST_KEY", &public)
         .env("TTFS_TETHER_POLICY", &signed[0])

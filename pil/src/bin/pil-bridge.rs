@@ -30,7 +30,8 @@ enum Cmd {
         /// The run's service prefix (as `plant-sim serve --prefix`).
         #[arg(long)]
         prefix: String,
-        /// Firmware ELF (default: TTFS_FIRMWARE_ELF, else build firmware/).
+        /// Firmware ELF (default: TTFS_FIRMWARE_ELF, else build firmware/ of the checkout
+        /// around the current folder).
         #[arg(long, value_name = "FILE")]
         elf: Option<PathBuf>,
         /// The tether policy the run flies (the firmware must hold this file); none: PD only.
@@ -67,7 +68,8 @@ enum Cmd {
     },
     /// Boot the firmware, print its memory figures and boot report as JSON.
     Probe {
-        /// Firmware ELF (default: TTFS_FIRMWARE_ELF, else build firmware/).
+        /// Firmware ELF (default: TTFS_FIRMWARE_ELF, else build firmware/ of the checkout
+        /// around the current folder).
         #[arg(long, value_name = "FILE")]
         elf: Option<PathBuf>,
         /// Policy files embedded in the firmware, for their share of flash.

@@ -61,11 +61,12 @@ struct PolicyFlags {
     #[arg(long, value_name = "FILE")]
     satellite_policy: Option<PathBuf>,
     /// PD baseline only: no policies. Without it (and without the two flags above) the
-    /// scenario's [policies] fly, by default the shipped policies that exist.
+    /// scenario's [policies] fly, by default those of policies/ in the checkout around the
+    /// current folder that exist.
     #[arg(long, conflicts_with_all = ["tether_policy", "satellite_policy", "policy_dir"])]
     pd_only: bool,
-    /// Folder of the default policies (tether.policy, satellite.policy) instead of the
-    /// shipped policies/.
+    /// Folder of the default policies (tether.policy, satellite.policy) instead of
+    /// policies/ of the checkout around the current folder.
     #[arg(long, value_name = "DIR")]
     policy_dir: Option<PathBuf>,
 }
@@ -612,6 +613,9 @@ fn simulate(
         .into());
     }
     let plan = plan_policies_in_process(policies, &scenario)?;
+    for l in plan.start_lines() {
+        eprintln!("plant-sim: {l}");
+    }
     for n in &plan.notes {
         eprintln!("plant-sim: {n}");
     }

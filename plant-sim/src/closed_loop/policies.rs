@@ -76,6 +76,8 @@ impl std::error::Error for PolicyError {}
 #[derive(Debug, Clone, PartialEq)]
 pub struct StartPolicy {
     pub role: Role,
+    /// The file, absolute ([`absolute`]): summary.json, the report and the first printed lines
+    /// name it so, and a copied checkout reads apart from the original.
     pub file: PathBuf,
     /// The policy's hash (CRC-32), as `controller policy inspect` prints it.
     pub hash: u32,
@@ -109,7 +111,7 @@ impl PolicyPlan {
     pub fn to_json(&self) -> Value {
         let slot = |p: &Option<StartPolicy>| {
             p.as_ref().map_or(Value::Null, |p| {
-                json!({"file": shown(&p.file), "hash": format!("{:08x}", p.hash),
+                json!({"file": p.file.display().to_string(), "hash": format!("{:08x}", p.hash),
                        "source": p.source})
             })
         };
@@ -126,6 +128,24 @@ impl PolicyPlan {
         v
     }
 
+    /// The lines `sil run` and `plant-sim simulate` print first: each start policy's
+    /// absolute path, hash and source.
+    pub fn start_lines(&self) -> Vec<String> {
+        [&self.tether, &self.satellite]
+            .into_iter()
+            .flatten()
+            .map(|p| {
+                format!(
+                    "{} policy {} hash {:08x} ({})",
+                    p.role,
+                    p.file.display(),
+                    p.hash,
+                    p.source
+                )
+            })
+            .collect()
+    }
+
     /// One line for the short report: what flew.
     pub fn line(&self) -> String {
         if self.pd_only {
@@ -134,7 +154,7 @@ impl PolicyPlan {
         let slot = |p: &Option<StartPolicy>, pd: &str| {
             p.as_ref().map_or_else(
                 || format!("none ({pd} on PD alone)"),
-                |p| format!("{} {:08x} ({})", shown(&p.file), p.hash, p.source),
+                |p| format!("{} {:08x} ({})", p.file.display(), p.hash, p.source),
             )
         };
         let satellite = match self.fixed_gain {
@@ -146,6 +166,13 @@ impl PolicyPlan {
             slot(&self.tether, "reels"),
         )
     }
+}
+
+/// `p` absolute: resolved through links when it exists, else joined to the current folder.
+pub fn absolute(p: &Path) -> PathBuf {
+    p.canonicalize()
+        .or_else(|_| std::path::absolute(p))
+        .unwrap_or_else(|_| p.to_path_buf())
 }
 
 /// `p` relative to the current folder when it is inside it (as a user would type it).
@@ -164,24 +191,50 @@ pub fn shown(p: &Path) -> String {
         .to_string()
 }
 
-/// Where `sil run` looks for the shipped policy `policies/NAME`, in order: the workspace this
-/// binary was built from, the workspace around the binary (`target/<profile>/../../`), the
-/// current folder. With `--policy-dir DIR`: `DIR/NAME` only.
+/// The checkout a command stands in: the nearest folder, from `start` upward, that holds a
+/// workspace `Cargo.toml` (one with a `[workspace]` table) and a `policies/` folder. The
+/// default policies and the default scenario come from it, never from the tree a binary was
+/// built from, so a copied checkout flies its own files.
+pub fn checkout_root_from(start: &Path) -> Option<PathBuf> {
+    start.ancestors().find_map(|d| {
+        let manifest = d.join("Cargo.toml");
+        let is_workspace = std::fs::metadata(&manifest)
+            .is_ok_and(|m| m.is_file() && m.len() < 1 << 20)
+            && std::fs::read_to_string(&manifest)
+                .is_ok_and(|t| t.lines().any(|l| l.trim() == "[workspace]"));
+        (is_workspace && d.join("policies").is_dir()).then(|| d.to_path_buf())
+    })
+}
+
+/// [`checkout_root_from`] the current folder (absolute).
+pub fn checkout_root() -> Option<PathBuf> {
+    let cwd = std::env::current_dir().ok()?;
+    checkout_root_from(&cwd.canonicalize().unwrap_or(cwd))
+}
+
+/// Why no default file was found outside a checkout, and what to pass instead.
+pub fn no_checkout_note(what: &str, pass: &str) -> String {
+    let cwd = std::env::current_dir()
+        .map(|d| d.display().to_string())
+        .unwrap_or_else(|_| "the current folder".into());
+    format!(
+        "{cwd} is not inside a ttfs checkout (no folder from it upward holds a workspace \
+         Cargo.toml and policies/), so there is no default {what}: run from a checkout, or \
+         pass {pass}"
+    )
+}
+
+/// Where `sil run` and `plant-sim simulate` look for the shipped policy `policies/NAME`: in
+/// the checkout around the current folder ([`checkout_root`]); with `--policy-dir DIR`:
+/// `DIR/NAME` only. Empty outside a checkout.
 pub fn default_policy_candidates(dir: Option<&Path>, name: &str) -> Vec<PathBuf> {
-    if let Some(d) = dir {
-        return vec![d.join(name)];
+    match dir {
+        Some(d) => vec![d.join(name)],
+        None => checkout_root()
+            .map(|root| root.join("policies").join(name))
+            .into_iter()
+            .collect(),
     }
-    let mut v = vec![Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("policies")
-        .join(name)];
-    if let Ok(exe) = std::env::current_exe() {
-        if let Some(dir) = exe.parent() {
-            v.push(dir.join("../../policies").join(name));
-        }
-    }
-    v.push(Path::new("policies").join(name));
-    v
 }
 
 /// The shipped policy `policies/NAME`, if there is one.
@@ -268,16 +321,22 @@ pub fn plan_policies_in_process(
                 continue;
             }
             None => match default_policy(args.policy_dir.as_deref(), name) {
-                Some(p) => (p.canonicalize().unwrap_or(p), "default"),
+                Some(p) => (absolute(&p), "default"),
                 None => {
-                    let looked = default_policy_candidates(args.policy_dir.as_deref(), name)
-                        .first()
-                        .map(|p| shown(p))
-                        .unwrap_or_default();
-                    plan.notes.push(format!(
-                        "no {role} policy at {looked}: {level} fly PD alone (pass {flag} FILE \
-                         to fly one)"
-                    ));
+                    match default_policy_candidates(args.policy_dir.as_deref(), name).first() {
+                        Some(looked) => plan.notes.push(format!(
+                            "no {role} policy at {}: {level} fly PD alone (pass {flag} FILE \
+                             to fly one)",
+                            shown(looked)
+                        )),
+                        None => plan.notes.push(format!(
+                            "no {role} policy: {}; {level} fly PD alone",
+                            no_checkout_note(
+                                &format!("policies/{name}"),
+                                &format!("--policy-dir DIR or {flag} FILE")
+                            )
+                        )),
+                    }
                     continue;
                 }
             },
@@ -303,7 +362,7 @@ pub fn plan_policies_in_process(
         })?;
         let p = StartPolicy {
             role,
-            file,
+            file: absolute(&file),
             hash,
             source,
         };

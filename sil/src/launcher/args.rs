@@ -10,7 +10,8 @@ use super::{plan, ControllerKind, Pin};
 /// Everything `sil run` was asked.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
-    /// Scenario file (TOML); default the shipped scenarios/deployment.toml (100 s).
+    /// Scenario file (TOML); default scenarios/deployment.toml of the checkout around the
+    /// current folder (100 s), else the identical built-in deployment.
     #[arg(long, value_name = "FILE")]
     pub scenario: Option<PathBuf>,
     /// `lockstep` (deterministic, as fast as the pair goes) or `realtime` (dt per step).
@@ -54,12 +55,12 @@ pub struct RunArgs {
     #[arg(long, value_name = "FILE")]
     pub satellite_policy: Option<PathBuf>,
     /// PD baseline only: no policies, no swap service. Without it (and without the two
-    /// flags above) the shipped policies/tether.policy and policies/satellite.policy fly,
-    /// those that exist.
+    /// flags above) policies/tether.policy and policies/satellite.policy of the checkout
+    /// around the current folder fly, those that exist.
     #[arg(long, conflicts_with_all = ["tether_policy", "satellite_policy", "swaps", "policy_dir"])]
     pub pd_only: bool,
-    /// Folder of the default policies (tether.policy, satellite.policy) instead of the
-    /// shipped policies/.
+    /// Folder of the default policies (tether.policy, satellite.policy) instead of
+    /// policies/ of the checkout around the current folder.
     #[arg(long, value_name = "DIR")]
     pub policy_dir: Option<PathBuf>,
     /// Swap in the policy FILE when the plant reaches SECONDS (repeatable); outcomes go to
@@ -89,7 +90,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "RATE", requires = "live")]
     pub live_rate: Option<f64>,
     /// Firmware ELF for `--controller pil` (default: TTFS_FIRMWARE_ELF, else a
-    /// `cargo build --release` in firmware/).
+    /// `cargo build --release` in firmware/ of the checkout around the current folder).
     #[arg(long, value_name = "FILE")]
     pub firmware: Option<PathBuf>,
     /// How long the plant waits for the controller to connect [s] (default 10, or 60 with

@@ -35,8 +35,8 @@ pub use args::RunArgs;
 pub use error::LaunchError;
 use floor::start_floor;
 pub use plan::{
-    default_policy, default_policy_candidates, default_scenario, plan_policies, shown, PolicyPlan,
-    StartPolicy,
+    checkout_root, default_policy, default_policy_candidates, default_scenario,
+    default_scenario_note, plan_policies, shown, PolicyPlan, StartPolicy,
 };
 use spawn::{bin_dir, binary, controller_args, default_out, describe, fresh_prefix};
 pub use spawn::{POLICY_STORE, SWAP_RECORD};
@@ -260,6 +260,12 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     // controller starts with the planned policies, restarts with what it accepted since.
     let _ = std::fs::remove_dir_all(out.join(POLICY_STORE));
     if !args.quiet {
+        if scenario_path.is_none() {
+            eprintln!("sil: {}", default_scenario_note());
+        }
+        for l in plan.start_lines() {
+            eprintln!("sil: {l}");
+        }
         for n in &plan.notes {
             eprintln!("sil: {n}");
         }

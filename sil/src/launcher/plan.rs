@@ -1,25 +1,30 @@
 //! What a run flies: the scenario and the policies the controller starts with.
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 pub use plant_sim::closed_loop::policies::{
-    default_policy, default_policy_candidates, shown, PolicyArgs, PolicyPlan, StartPolicy,
+    checkout_root, default_policy, default_policy_candidates, no_checkout_note, shown, PolicyArgs,
+    PolicyPlan, StartPolicy,
 };
 use plant_sim::closed_loop::scenario::Scenario;
 
 use super::{LaunchError, RunArgs};
 
-/// The scenario `sil run` uses with no `--scenario`: the shipped `scenarios/deployment.toml`
-/// found from the source tree this binary was built from or from the binary's place in
-/// `target/<profile>/`, else the identical built-in default.
+/// The scenario `sil run` uses with no `--scenario`: `scenarios/deployment.toml` of the
+/// checkout around the current folder ([`checkout_root`]), else (outside a checkout) the
+/// identical built-in default, which [`default_scenario_note`] says.
 pub fn default_scenario() -> Option<PathBuf> {
-    let mut candidates =
-        vec![Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/deployment.toml")];
-    if let Ok(exe) = std::env::current_exe() {
-        if let Some(dir) = exe.parent() {
-            candidates.push(dir.join("../../scenarios/deployment.toml"));
-        }
-    }
-    candidates.into_iter().find(|p| p.is_file())
+    checkout_root()
+        .map(|root| root.join("scenarios/deployment.toml"))
+        .filter(|p| p.is_file())
+}
+
+/// The line `sil run` prints when it flies the built-in deployment because no checkout is
+/// around the current folder.
+pub fn default_scenario_note() -> String {
+    format!(
+        "{}; flying the built-in deployment (the defaults scenarios/deployment.toml writes out)",
+        no_checkout_note("scenarios/deployment.toml", "--scenario FILE")
+    )
 }
 
 /// The policies a run starts with, planned as `plant-sim simulate` plans them

@@ -203,7 +203,7 @@ fn policies_md(ctx: &Collected, monitor_trip: Option<&str>) -> String {
                     let _ = writeln!(
                         md,
                         "| {name} | {} | {:08x} | {} |",
-                        crate::launcher::shown(&p.file),
+                        p.file.display(),
                         p.hash,
                         p.source
                     );

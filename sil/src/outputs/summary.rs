@@ -165,7 +165,7 @@ pub(super) fn policies_flown(ctx: &Collected, log: &str) -> Vec<Value> {
                 "role": role,
                 "hash": format!("{:08x}", p.hash),
                 "from_step": 0,
-                "source": format!("start policy {} ({})", crate::launcher::shown(&p.file), p.source),
+                "source": format!("start policy {} ({})", p.file.display(), p.source),
             }));
         }
     }
