@@ -218,6 +218,39 @@ fn four_shards_in_four_processes_merge_to_the_unsharded_run_byte_for_byte() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // Every line carries its checksum; a line edited by hand is
+    // refused with exit 2, naming the file and the line, and nothing is written.
+    let text = std::fs::read_to_string(dir.join("s1/samples.jsonl")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let v: serde_json::Value = serde_json::from_str(&lines[1]).unwrap();
+    assert!(v["crc32"].as_str().is_some_and(|c| c.len() == 8), "{v}");
+    // A hand edit: another sensor seed (a whole number, so the text is known exactly).
+    let seed = v["sensor_seed"].as_u64().unwrap();
+    let was = format!("\"sensor_seed\":{seed}");
+    assert!(lines[1].contains(&was), "{}", lines[1]);
+    lines[1] = lines[1].replacen(&was, &format!("\"sensor_seed\":{}", seed ^ 1), 1);
+    let edited = dir.join("s1-edited");
+    std::fs::create_dir_all(&edited).unwrap();
+    std::fs::copy(dir.join("s1/campaign.json"), edited.join("campaign.json")).unwrap();
+    std::fs::write(edited.join("samples.jsonl"), lines.join("\n") + "\n").unwrap();
+    let mut m = bin();
+    m.args(["campaign", "merge", "--out"])
+        .arg(dir.join("edited-merge"))
+        .arg(dir.join("s0"))
+        .arg(&edited)
+        .arg(dir.join("s2"))
+        .arg(dir.join("s3"));
+    let out = m.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!(
+            "{} line 2 fails its checksum",
+            edited.join("samples.jsonl").display()
+        )),
+        "{err}"
+    );
+    assert!(!dir.join("edited-merge/samples.jsonl").exists());
 }
 
 #[test]

@@ -5,6 +5,7 @@
 //! - [`spec`]: the campaign spec, the dispersion and sample k's scenario, which depends only on
 //!   (seed, k), never on the shard split or the job count.
 //! - [`fly`]: one sample flown by one arm: its report, and whether it failed.
+//! - [`line`]: the checksum each line of `samples.jsonl` carries, which a merge checks.
 //! - [`summary`]: `summary.json` (percentiles, paired counts, worst samples) from the lines of
 //!   `samples.jsonl`, the same for one run and a merge of its shards.
 //! - [`plots`]: `report.md` with the arms' Pareto plot and dominance verdict (median position
@@ -22,6 +23,7 @@ use serde_json::{json, Map, Value};
 
 pub mod arm;
 pub mod fly;
+pub mod line;
 pub mod pareto;
 pub mod plots;
 pub mod spec;
@@ -216,20 +218,22 @@ pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
     Ok(line_of(s, arms))
 }
 
-/// A sample's line from its arms' figures.
+/// A sample's line from its arms' figures, with its checksum ([`line::seal`]).
 fn line_of(s: &Sample, arms: Map<String, Value>) -> String {
     let params: Map<String, Value> = s
         .params
         .iter()
         .map(|(k, v)| (k.clone(), toml_to_json(v)))
         .collect();
-    json!({
-        "index": s.index,
-        "params": params,
-        "sensor_seed": s.sensor_seed,
-        "arms": arms,
-    })
-    .to_string()
+    line::seal(
+        &json!({
+            "index": s.index,
+            "params": params,
+            "sensor_seed": s.sensor_seed,
+            "arms": arms,
+        })
+        .to_string(),
+    )
 }
 
 /// The samples `samples` flown by every arm of `spec`, all samples of one arm at once in lanes
@@ -526,6 +530,14 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
             }
         })?;
         for (n, l) in text.lines().enumerate() {
+            line::check(l).map_err(|why| {
+                CampaignError::Merge(format!(
+                    "{} line {} {why}; fly that shard again with `campaign run` (a merge takes \
+                     only the lines a campaign wrote)",
+                    p.display(),
+                    n + 1
+                ))
+            })?;
             let v: Value = serde_json::from_str(l).map_err(|e| {
                 CampaignError::Merge(format!("{} line {}: {e}", p.display(), n + 1))
             })?;
@@ -661,12 +673,11 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         .iter()
         .map(|(k, v)| (k.clone(), toml_to_json(v)))
         .collect();
-    let line =
-        json!({"index": index, "params": params, "sensor_seed": s.sensor_seed, "arms": arms});
-    write(
-        out.join("sample.json"),
-        (line.to_string() + "\n").as_bytes(),
-    )?;
+    let line = line::seal(
+        &json!({"index": index, "params": params, "sensor_seed": s.sensor_seed, "arms": arms})
+            .to_string(),
+    );
+    write(out.join("sample.json"), (line + "\n").as_bytes())?;
     Ok(done)
 }
 
