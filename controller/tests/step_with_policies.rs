@@ -12,8 +12,13 @@ use msgs::{command_flags, Command, State};
 /// A policy whose output is the constant tanh(bias) (all weights zero), with observation
 /// bounds wide enough that the test states are inside its envelope.
 fn constant_policy(role: Role, bias: &[f32]) -> Vec<u8> {
+    constant_policy_within(role, bias, role.action_limit() / 2.0)
+}
+
+/// [`constant_policy`] with action bounds +-`half` (the learned term is tanh(bias) x `half`).
+fn constant_policy_within(role: Role, bias: &[f32], half: f32) -> Vec<u8> {
     let (o, a) = (role.obs_dim(), role.act_dim());
-    let lim = role.action_limit();
+    let lim = 2.0 * half;
     let h = PolicyHeader::mlp(
         role,
         &[4],
@@ -91,6 +96,7 @@ fn a_saturated_policy_trips_the_monitor_to_pd_only_until_a_new_policy_comes() {
     let (mut c, s, _) = controller();
     c.set_monitor(MonitorConfig {
         max_saturated_steps: 3,
+        ..MonitorConfig::default()
     });
     let mut pd = Command::ZERO;
     c.step(&s, &mut pd).unwrap();
@@ -185,4 +191,58 @@ fn outside_its_envelope_a_policy_disengages_and_comes_back() {
         (1, 1)
     );
     assert_eq!(e.first_exit().unwrap().step, 1201);
+}
+
+#[test]
+fn a_tether_term_held_just_under_saturation_trips_the_monitor_on_its_effort() {
+    let (mut c, s, _) = controller();
+    let mut pd = Command::ZERO;
+    c.step(&s, &mut pd).unwrap();
+    // 0.985 of the +-8 V range on every reel (7.88 V, under the 0.99 saturation mark, never
+    // flipping sign): 13.6 V RMS, past the default bound of 1.25 x PD's peak (12.24 V).
+    let mut t = TetherMlp::boxed();
+    t.load_bytes(&constant_policy_within(
+        Role::Tether,
+        &[0.985f32.atanh(); 3],
+        Role::Tether.action_limit(),
+    ))
+    .unwrap();
+    c.activate(AnyPolicy::Tether(t));
+    let mut out = Command::ZERO;
+    let mut k = 0;
+    loop {
+        c.step(
+            &State {
+                step: 1201 + k,
+                ..s
+            },
+            &mut out,
+        )
+        .unwrap();
+        if out.flags & command_flags::MONITOR_TRIPPED != 0 {
+            break;
+        }
+        assert_eq!(out.flags, command_flags::POLICY_ACTIVE, "step {k}");
+        // The term flies (the voltage limit caps the sum).
+        assert!(out.nu[0] > pd.nu[0] + 1.0, "{:?}", out.nu);
+        k += 1;
+        assert!(k < 1000, "the monitor never tripped");
+    }
+    // The running effort (1 s time constant) passes the bound after about 1.9 s.
+    assert!((150..250).contains(&k), "{k}");
+    assert_eq!((out.nu, out.u), (pd.nu, pd.u), "PD only once tripped");
+    let trip = *c.monitor().trip().unwrap();
+    assert_eq!(trip.step, 1201 + k);
+    match trip.reason {
+        TripReason::Effort {
+            agent,
+            effort,
+            bound,
+        } => {
+            assert_eq!(agent, Role::Tether);
+            assert_eq!(bound, MonitorConfig::default().max_tether_effort);
+            assert!(effort > bound && effort < 13.7, "{effort}");
+        }
+        other => panic!("tripped for another reason: {other:?}"),
+    }
 }

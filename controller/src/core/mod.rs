@@ -437,16 +437,25 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 if let (Some(m), Some(y)) = (self.tether.as_ref(), tether) {
                     if watch(&mut self.monitor, m.law(), state.step, Role::Tether, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
-                        nu_l = law::tether_term(m.law(), &g, state, reference);
-                        contributed = true;
+                        let term = law::tether_term(m.law(), &g, state, reference);
+                        if self.monitor.check_effort(state.step, Role::Tether, &term) {
+                            nu_l = term;
+                            contributed = true;
+                        }
                     }
                 }
                 if let (Some(m), Some(y)) = (self.satellite.as_ref(), satellite) {
                     if watch(&mut self.monitor, m.law(), state.step, Role::Satellite, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
-                        u_l = law::satellite_term(m.law(), &g, state, reference);
-                        law::within_thrust_limit(u_b, &mut u_l);
-                        contributed = true;
+                        let mut term = law::satellite_term(m.law(), &g, state, reference);
+                        law::within_thrust_limit(u_b, &mut term);
+                        if self
+                            .monitor
+                            .check_effort(state.step, Role::Satellite, &term)
+                        {
+                            u_l = term;
+                            contributed = true;
+                        }
                     }
                 }
                 if self.monitor.is_tripped() {

@@ -1,8 +1,9 @@
 //! The safety monitor: a policy output that is not finite, that stays saturated longer than a
 //! set number of steps, or that chatters (flips sign at high amplitude on most steps of a
-//! window: a bang-bang effort just under saturation, which no trained policy flies), drops the
-//! controller to PD only until a new policy is activated (or [`Monitor::reset`]). The trip
-//! (step and reason) is kept for the trace and the report. Allocation-free, `no_std`.
+//! window: a bang-bang effort just under saturation, which no trained policy flies), or a
+//! learned term whose running effort passes a bound set from PD's (see [`MonitorConfig`]),
+//! drops the controller to PD only until a new policy is activated (or [`Monitor::reset`]).
+//! The trip (step and reason) is kept for the trace and the report. Allocation-free, `no_std`.
 use msgs::policy::Role;
 
 use super::policy::SATURATION_LEVEL;
@@ -14,13 +15,36 @@ pub const CHATTER_LEVEL: f32 = 0.9;
 pub const CHATTER_WINDOW: u32 = 100;
 /// Most policy outputs the monitor tracks (the satellite policy's 6).
 const MAX_OUTPUTS: usize = 6;
+/// The running effort's time constant [steps]: 1 s at the 10 ms control period. The effort is
+/// the exponentially weighted mean of ||learned term||^2 with weight 1 / EFFORT_STEPS per step,
+/// and its square root (an RMS) is judged against the bound.
+pub const EFFORT_STEPS: u32 = 100;
+/// PD's peak running effort (the same RMS, [`EFFORT_STEPS`]) on the shipped deployment
+/// (`scenarios/deployment.toml`, `plant-sim simulate --pd-only`): the reel voltages nu_b
+/// [V], reached at t = 37 s.
+pub const PD_TETHER_EFFORT: f64 = 9.79;
+/// The same for PD's thrust u_b [m/s^2], reached at t = 1.2 s (the initial transient).
+pub const PD_SATELLITE_EFFORT: f64 = 1.20;
+/// The default bounds are this many times PD's peak effort. The shipped tether policy carries
+/// most of the reel work itself (its peak running effort on the shipped deployment is 9.84 V,
+/// PD's own peak), so the bound leaves it a quarter more; a term held at the +-8 V clamp
+/// (13.9 V) passes it.
+pub const EFFORT_MARGIN: f64 = 1.25;
 
 /// When the monitor trips.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MonitorConfig {
     /// Consecutive steps an agent may keep any output saturated (|tanh output| >=
     /// [`SATURATION_LEVEL`], i.e. the action at its bound); one more trips the monitor.
     pub max_saturated_steps: u32,
+    /// Bound on the tether policy's running effort, the RMS of ||nu_l|| [V] over
+    /// [`EFFORT_STEPS`]; default [`EFFORT_MARGIN`] x [`PD_TETHER_EFFORT`]: the learned term
+    /// may spend a quarter more than PD needs at its peak on the shipped deployment, never
+    /// more. Infinite: off.
+    pub max_tether_effort: f64,
+    /// The same for the satellite policy's ||u_l|| [m/s^2]; default [`EFFORT_MARGIN`] x
+    /// [`PD_SATELLITE_EFFORT`].
+    pub max_satellite_effort: f64,
 }
 
 impl MonitorConfig {
@@ -33,15 +57,27 @@ impl MonitorConfig {
         };
         MonitorConfig {
             max_saturated_steps: steps,
+            ..MonitorConfig::default()
+        }
+    }
+
+    /// The bound on `agent`'s running effort.
+    pub fn max_effort(&self, agent: Role) -> f64 {
+        match agent {
+            Role::Tether => self.max_tether_effort,
+            Role::Satellite => self.max_satellite_effort,
         }
     }
 }
 
 impl Default for MonitorConfig {
-    /// 100 steps: 1 s at the 10 ms control period.
+    /// 100 steps (1 s at the 10 ms control period) of saturation; the effort bounds at
+    /// [`EFFORT_MARGIN`] x PD's peak effort on the shipped deployment.
     fn default() -> Self {
         MonitorConfig {
             max_saturated_steps: 100,
+            max_tether_effort: EFFORT_MARGIN * PD_TETHER_EFFORT,
+            max_satellite_effort: EFFORT_MARGIN * PD_SATELLITE_EFFORT,
         }
     }
 }
@@ -64,6 +100,13 @@ pub enum TripReason {
         output: usize,
         flips: u32,
         steps: u32,
+    },
+    /// `agent`'s learned term ran at `effort` (RMS over [`EFFORT_STEPS`], V or m/s^2), above
+    /// the bound `bound`.
+    Effort {
+        agent: Role,
+        effort: f64,
+        bound: f64,
     },
 }
 
@@ -105,6 +148,24 @@ impl core::fmt::Display for Trip {
                  only",
                 self.step
             ),
+            TripReason::Effort {
+                agent,
+                effort,
+                bound,
+            } => {
+                let unit = match agent {
+                    Role::Tether => "V",
+                    Role::Satellite => "m/s^2",
+                };
+                write!(
+                    f,
+                    "safety monitor tripped at step {}: the {agent} policy's learned term ran at \
+                     {effort:.3} {unit} RMS over the last {EFFORT_STEPS} steps, above the bound \
+                     {bound:.3} {unit} (by default {EFFORT_MARGIN} x PD's peak effort on the \
+                     shipped deployment); running PD only",
+                    self.step
+                )
+            }
         }
     }
 }
@@ -117,6 +178,8 @@ pub struct Monitor {
     saturated: [(u32, usize); 2],
     /// Per agent: chatter over the current window.
     chatter: [Chatter; 2],
+    /// Per agent: the running mean of ||learned term||^2 ([`EFFORT_STEPS`]).
+    effort: [f64; 2],
     trip: Option<Trip>,
 }
 
@@ -174,6 +237,7 @@ impl Monitor {
             config,
             saturated: [(0, 0); 2],
             chatter: [Chatter::NEW; 2],
+            effort: [0.0; 2],
             trip: None,
         }
     }
@@ -196,7 +260,40 @@ impl Monitor {
     pub fn reset(&mut self) {
         self.saturated = [(0, 0); 2];
         self.chatter = [Chatter::NEW; 2];
+        self.effort = [0.0; 2];
         self.trip = None;
+    }
+
+    /// `agent`'s running effort: the RMS of its learned term over [`EFFORT_STEPS`].
+    pub fn effort(&self, agent: Role) -> f64 {
+        libm::sqrt(self.effort[slot(agent)])
+    }
+
+    /// Adds `agent`'s learned term `term` (nu_l [V] or u_l [m/s^2], as it would fly) at `step`
+    /// to its running effort; returns false (and records the trip) when the effort passes the
+    /// bound, so the term must not fly. The policy's outputs passed [`Monitor::check`] (or
+    /// [`Monitor::check_finite`]) first.
+    pub fn check_effort(&mut self, step: u64, agent: Role, term: &[f64]) -> bool {
+        if self.trip.is_some() {
+            return false;
+        }
+        let e = &mut self.effort[slot(agent)];
+        let sq: f64 = term.iter().map(|v| v * v).sum();
+        *e += (sq - *e) / EFFORT_STEPS as f64;
+        let (effort, bound) = (libm::sqrt(*e), self.config.max_effort(agent));
+        // A non-finite effort cannot come from finite outputs, but it never flies either.
+        if effort.is_nan() || effort > bound {
+            self.trip = Some(Trip {
+                step,
+                reason: TripReason::Effort {
+                    agent,
+                    effort,
+                    bound,
+                },
+            });
+            return false;
+        }
+        true
     }
 
     /// [`Monitor::check`] for a policy under the gains law (`msgs::policy::Law::Gains`): only
@@ -327,7 +424,7 @@ mod tests {
             )
         );
         // The same flips at a small amplitude, or a large output that flips on less than half
-        // of the steps, fly on.
+        // of the steps, fly on (the effort bound is off here: only chatter is judged).
         for (amp, period) in [(0.5f32, 1u64), (0.985, 3)] {
             let mut m = Monitor::new(MonitorConfig::default());
             for k in 0..10 * w {
@@ -338,5 +435,58 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_learned_term_whose_running_effort_passes_pds_trips_and_one_within_it_does_not() {
+        let d = MonitorConfig::default();
+        assert_eq!(d.max_tether_effort, 1.25 * PD_TETHER_EFFORT);
+        assert_eq!(d.max_satellite_effort, 1.25 * PD_SATELLITE_EFFORT);
+        // A tether feed-forward holding 8 V on every reel (13.9 V RMS) passes the 12.24 V
+        // bound after about 1.5 time constants: the mean square 192 (1 - 0.99^n) passes
+        // 12.24^2 = 149.8 at n = 151.
+        let mut m = Monitor::new(d);
+        let held = [8.0; 3];
+        let mut k = 0;
+        while m.check_effort(k, Role::Tether, &held) {
+            k += 1;
+            assert!(k < 1000, "never tripped");
+        }
+        assert!((145..155).contains(&k), "{k}");
+        assert_eq!(
+            m.trip().unwrap().to_string(),
+            format!(
+                "safety monitor tripped at step {k}: the tether policy's learned term ran at \
+                 {:.3} V RMS over the last 100 steps, above the bound 12.237 V (by default 1.25 \
+                 x PD's peak effort on the shipped deployment); running PD only",
+                m.effort(Role::Tether)
+            )
+        );
+        assert!(m.effort(Role::Tether) > d.max_tether_effort);
+        // Tripped: nothing flies until a reset.
+        assert!(!m.check_effort(69, Role::Satellite, &[0.0; 6]));
+        m.reset();
+        assert_eq!(m.effort(Role::Tether), 0.0);
+        // A satellite term at 0.985 of its range on every axis, flipping sign each step (the
+        // chatter the saturation count misses), trips on effort too; a term at PD's peak
+        // level held for ten time constants does not.
+        let mut m = Monitor::new(d);
+        let tripped = (0..1000u64).find(|&k| {
+            let v = if k % 2 == 0 { 0.985 } else { -0.985 };
+            !m.check_effort(k, Role::Satellite, &[v; 6])
+        });
+        assert!(tripped.is_some_and(|k| k < 200), "{tripped:?}");
+        let mut m = Monitor::new(d);
+        let at_pd = PD_SATELLITE_EFFORT / 6f64.sqrt();
+        for k in 0..10 * EFFORT_STEPS as u64 {
+            assert!(m.check_effort(k, Role::Satellite, &[at_pd; 6]), "{k}");
+        }
+        assert!(m.effort(Role::Satellite) < PD_SATELLITE_EFFORT);
+        // An infinite bound turns the check off.
+        let mut m = Monitor::new(MonitorConfig {
+            max_tether_effort: f64::INFINITY,
+            ..d
+        });
+        assert!((0..1000).all(|k| m.check_effort(k, Role::Tether, &held)));
     }
 }

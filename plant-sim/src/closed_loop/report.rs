@@ -167,6 +167,10 @@ pub struct Report {
     /// did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fault_detection: Option<FaultDetection>,
+    /// When the safety monitor dropped the controller to PD only [s] (the first command with
+    /// `MONITOR_TRIPPED`); absent when it never did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub monitor_tripped_at: Option<f64>,
 }
 
 /// The injected fault, as the report names it.
@@ -278,6 +282,7 @@ impl ReportBuilder {
                 estimation: None,
                 fault: None,
                 fault_detection: None,
+                monitor_tripped_at: None,
             },
             estimation: None,
         }
@@ -345,6 +350,9 @@ impl ReportBuilder {
             }
         }
         r.samples += 1;
+        if c.flags & msgs::command_flags::MONITOR_TRIPPED != 0 && r.monitor_tripped_at.is_none() {
+            r.monitor_tripped_at = Some(s.t);
+        }
         let detected = |bit: u32| c.flags & bit != 0;
         for (bit, tether) in [
             (msgs::command_flags::TETHER_FAULT_DETECTED, true),

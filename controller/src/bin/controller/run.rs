@@ -90,6 +90,14 @@ pub struct Args {
     /// controller to PD only [s] (at the 10 ms control period).
     #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
     monitor_saturation: f64,
+    /// Bound on the tether policy's running effort, the RMS of its learned reel voltages over
+    /// 1 s [V]; past it the safety monitor drops the controller to PD only. Default: 1.25 x
+    /// PD's peak effort on the shipped deployment (9.79 V).
+    #[arg(long, default_value_t = MonitorConfig::default().max_tether_effort, value_name = "VOLTS")]
+    monitor_tether_effort: f64,
+    /// The same for the satellite policy's learned thrust [m/s^2] (default 1.25 x PD's 1.20).
+    #[arg(long, default_value_t = MonitorConfig::default().max_satellite_effort, value_name = "M_PER_S2")]
+    monitor_satellite_effort: f64,
 }
 
 /// `--mode` (`--help` lists the choices).
@@ -258,7 +266,22 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         )
         .into());
     }
-    controller.set_monitor(MonitorConfig::from_seconds(args.monitor_saturation, 0.01));
+    for (flag, v) in [
+        ("--monitor-tether-effort", args.monitor_tether_effort),
+        ("--monitor-satellite-effort", args.monitor_satellite_effort),
+    ] {
+        if v.is_nan() || v <= 0.0 {
+            return Err(format!(
+                "{flag} {v} is not allowed: it must be an RMS effort > 0 (inf turns the bound off)"
+            )
+            .into());
+        }
+    }
+    controller.set_monitor(MonitorConfig {
+        max_tether_effort: args.monitor_tether_effort,
+        max_satellite_effort: args.monitor_satellite_effort,
+        ..MonitorConfig::from_seconds(args.monitor_saturation, 0.01)
+    });
     controller.set_fault_detector(fault_detection);
     let mut trust = match &args.trust {
         None => None,
