@@ -1,5 +1,5 @@
-//! Storage faults: `sil run` and `campaign run` into a full 2 MiB tmpfs fail with exit 2 naming
-//! the file they could not write, and never report a pass. Needs `mount` (root); without it
+//! Storage faults: `sil run`, `campaign run` and `trainer` into a full 2 MiB tmpfs fail with
+//! exit 2 naming the file they could not write, and never report a pass. Needs `mount` (root); without it
 //! each test prints why it is skipped.
 mod common;
 
@@ -107,9 +107,10 @@ fn a_campaign_run_on_a_full_disk_fails_naming_the_file() {
     assert_failed_naming(&o, &out, "campaign run");
 }
 
-/// The trainer on a full disk fails naming the file it could not write (its config, a
+/// The trainer on a full disk fails (exit 2) naming the file it could not write (its config, a
 /// checkpoint, the curves or an export) and leaves no torn checkpoint: a checkpoint is
-/// written to a temporary file, synced and renamed.
+/// written to a temporary file, synced and renamed (trainer's smoke test resumes one whose
+/// checkpoint.json a crash left behind).
 #[test]
 fn a_training_run_on_a_full_disk_fails_naming_the_file_and_tears_no_checkpoint() {
     for (name, free) in [("trainfull", 0), ("trainhalf", 48 << 10)] {
@@ -125,10 +126,7 @@ fn a_training_run_on_a_full_disk_fails_naming_the_file_and_tears_no_checkpoint()
         .arg(&out);
         let o = output_within(c, WATCHDOG, "trainer tether");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(
-            !o.status.success(),
-            "{free} bytes free: the run succeeded: {err}"
-        );
+        assert_eq!(o.status.code(), Some(2), "{free} bytes free: {err}");
         assert!(
             err.contains(&out.display().to_string()) && err.contains("No space left on device"),
             "{free} bytes free: the error names no file: {err}"

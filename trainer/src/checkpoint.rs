@@ -1,5 +1,8 @@
 //! Checkpoints with exact resume: the networks, Adam moments, temperature and replay buffer
-//! as safetensors, the RNG position and the run's progress as JSON, written then renamed.
+//! as safetensors, with the RNG position and the run's progress (JSON) inside the same file,
+//! written then renamed: one rename commits the whole checkpoint, so a crash at any point
+//! resumes from the previous one or the new one, never from a mix. `checkpoint.json` is a
+//! readable copy of the progress, written after.
 use std::collections::HashMap;
 use std::fs;
 use std::path::Path;
@@ -72,6 +75,11 @@ pub(crate) fn save_checkpoint(
     meta.rng_seed = st.seed.to_vec();
     meta.rng_stream = st.stream;
     meta.rng_word_pos = st.word_pos.to_string();
+    let text = serde_json::to_string(&meta).expect("meta serialises");
+    t.insert(
+        META_TENSOR.into(),
+        Tensor::from_slice(text.as_bytes(), text.len(), &dev)?,
+    );
     // Write-then-rename (synced) so an interrupted save never leaves a torn checkpoint: a crash
     // mid-write resumes from the previous one. A full disk fails naming the file.
     let tmp = out.join("checkpoint.safetensors.tmp");
@@ -84,22 +92,45 @@ pub(crate) fn save_checkpoint(
     let p = out.join("checkpoint.safetensors");
     io(&p, fs::rename(&tmp, &p))?;
     let p = out.join("checkpoint.json");
-    let text = serde_json::to_string(&meta).expect("meta serialises");
     io(&p, msgs::file::write_atomic(&p, text.as_bytes()))
 }
+
+/// The tensor of `checkpoint.safetensors` holding the progress JSON (its UTF-8 bytes).
+const META_TENSOR: &str = "checkpoint.meta";
 
 pub(crate) fn load_checkpoint(
     out: &Path,
     sac: &mut Sac,
     replay: &mut Replay,
 ) -> Result<(Meta, Rng), RunError> {
-    let p = out.join("checkpoint.json");
-    let text = io(&p, crate::config::read_text(&p, msgs::file::MAX_RECORD_LEN))?;
-    let meta: Meta = serde_json::from_str(&text)
-        .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
     let p = out.join("checkpoint.safetensors");
     let t: HashMap<String, Tensor> = candle_core::safetensors::load(&p, &Device::Cpu)
         .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
+    // The progress saved with these tensors; a checkpoint from before it was kept inside
+    // has it in checkpoint.json only.
+    let (text, from) = match t.get(META_TENSOR) {
+        Some(m) => {
+            let bytes = m
+                .to_vec1::<u8>()
+                .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
+            let text = String::from_utf8(bytes).map_err(|e| {
+                RunError::Checkpoint(format!(
+                    "{}: `{META_TENSOR}` is not UTF-8: {e}",
+                    p.display()
+                ))
+            })?;
+            (text, p.clone())
+        }
+        None => {
+            let j = out.join("checkpoint.json");
+            (
+                io(&j, crate::config::read_text(&j, msgs::file::MAX_RECORD_LEN))?,
+                j,
+            )
+        }
+    };
+    let meta: Meta = serde_json::from_str(&text)
+        .map_err(|e| RunError::Checkpoint(format!("{}: {e}", from.display())))?;
     sac.restore(
         &t,
         meta.opt_steps,

@@ -167,6 +167,29 @@ fn an_interrupted_run_resumes_exactly() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("another config"), "{e}");
+
+    // A crash between the checkpoint's files: run c saved its checkpoint at 300 steps, but
+    // checkpoint.json still reads as at 200 (run b's, as a crash right after the tensors'
+    // rename leaves it). The resume takes the progress saved inside the tensors' file, so it
+    // ends where the uninterrupted run does.
+    let third = RunConfig {
+        total_steps: 300,
+        ..whole.clone()
+    };
+    let mid = dir.join("mid");
+    std::fs::create_dir_all(&mid).unwrap();
+    train(&first, &mid, &quiet()).unwrap();
+    let older = std::fs::read(mid.join("checkpoint.json")).unwrap();
+    train(&third, &dir.join("c"), &quiet()).unwrap();
+    assert_ne!(std::fs::read(dir.join("c/checkpoint.json")).unwrap(), older);
+    std::fs::write(dir.join("c/checkpoint.json"), &older).unwrap();
+    train(&whole, &dir.join("c"), &resumed).unwrap();
+    let c = std::fs::read_to_string(dir.join("c/final.actor.json")).unwrap();
+    assert_eq!(
+        a, c,
+        "the run resumed after a crash between the checkpoint's files differs from the \
+         uninterrupted one"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
