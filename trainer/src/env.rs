@@ -426,6 +426,8 @@ impl FormationEnv {
         if let (Some(m), _) = self.controller.deactivate() {
             self.controller.activate(AnyPolicy::Tether(m));
         }
+        let monitor = *self.controller.monitor().config();
+        self.controller.set_monitor(monitor);
         if let Some(sample) = sample {
             // The sample's deviation from the reference at t = 0, placed at this start.
             let at0 = Reference::at(0.0, &self.rp).as_state();
@@ -577,15 +579,29 @@ impl FormationEnv {
                     self.envelope.admits(k, Role::Satellite, &obs, &s, &rf)
                 }
             });
-            if let Some(g) = g_tether {
-                for (j, l) in law::tether_term(law, g, &s, &rf).iter().enumerate() {
-                    cmd.nu[j] += l;
+            // The agent's terms pass the safety monitor's effort bound as the core's own
+            // policies do; a trip flies PD alone from this step on, as it does in flight.
+            let was_tripped = self.controller.monitor().is_tripped();
+            let nu_l = g_tether
+                .map(|g| law::tether_term(law, g, &s, &rf))
+                .filter(|t| self.controller.check_learned_effort(k, Role::Tether, t));
+            let u_l = g_sat
+                .map(|g| {
+                    let mut u_l = law::satellite_term(law, g, &s, &rf);
+                    law::within_thrust_limit(&cmd.u, &mut u_l);
+                    u_l
+                })
+                .filter(|t| self.controller.check_learned_effort(k, Role::Satellite, t));
+            if self.controller.monitor().is_tripped() {
+                if !was_tripped {
+                    // Tripped in this step: the frozen policy's term goes too.
+                    (cmd.nu, cmd.u) = self.controller.last_baseline();
                 }
-            }
-            if let Some(g) = g_sat {
-                let mut u_l = law::satellite_term(law, g, &s, &rf);
-                law::within_thrust_limit(&cmd.u, &mut u_l);
-                for (u, l) in cmd.u.iter_mut().zip(u_l) {
+            } else {
+                for (v, l) in cmd.nu.iter_mut().zip(nu_l.unwrap_or_default()) {
+                    *v += l;
+                }
+                for (u, l) in cmd.u.iter_mut().zip(u_l.unwrap_or_default()) {
                     *u += l;
                 }
             }

@@ -116,6 +116,8 @@ impl<const TP: usize, const SP: usize> AnyPolicy<TP, SP> {
 pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLITE_PARAMS> {
     config: ControllerConfig,
     last_reference: Reference,
+    /// The PD part (nu_b, u_b) of the last command [`Controller::complete`] wrote.
+    last_baseline: ([f64; 3], [f64; 6]),
     tether: Option<TetherMlpOf<TP>>,
     satellite: Option<SatelliteMlpOf<SP>>,
     monitor: Monitor,
@@ -143,6 +145,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         Controller {
             config,
             last_reference: Reference::at(0.0, &config.reference),
+            last_baseline: ([0.0; 3], [0.0; 6]),
             tether: None,
             satellite: None,
             monitor: Monitor::new(MonitorConfig::default()),
@@ -308,6 +311,20 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         &self.last_reference
     }
 
+    /// The PD part (nu_b, u_b) of the last command [`Controller::step`] wrote (zero outside
+    /// `Mode::Pd`).
+    pub fn last_baseline(&self) -> ([f64; 3], [f64; 6]) {
+        self.last_baseline
+    }
+
+    /// Judges a learned term flown outside the core (the trainer adds its agent's term to the
+    /// command [`Controller::step`] wrote) against the safety monitor's effort bound, as the
+    /// core judges its own policies' terms ([`Monitor::check_effort`]); false: the monitor is
+    /// tripped (now or before) and the command must be PD alone.
+    pub fn check_learned_effort(&mut self, step: u64, agent: Role, term: &[f64]) -> bool {
+        self.monitor.check_effort(step, agent, term)
+    }
+
     /// Computes the command answering the measured `state` into `out`.
     ///
     /// With the navigation filter on, everything below flies on its estimate
@@ -431,6 +448,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 // while an agent is outside its envelope, and while the safety monitor holds
                 // the controller at PD only.
                 let (nu_b, u_b) = (&p.nu_b, &p.u_b);
+                self.last_baseline = (*nu_b, *u_b);
                 let mut nu_l = [0.0; 3];
                 let mut u_l = [0.0; 6];
                 let mut contributed = false;
