@@ -95,7 +95,8 @@ pub struct Args {
     /// PD's peak effort on the shipped deployment (9.79 V).
     #[arg(long, default_value_t = MonitorConfig::default().max_tether_effort, value_name = "VOLTS")]
     monitor_tether_effort: f64,
-    /// The same for the satellite policy's learned thrust [m/s^2] (default 1.25 x PD's 1.20).
+    /// The same for the satellite policy's learned thrust [m/s^2] (default inf: off; 1.25 x
+    /// PD's peak is 1.5).
     #[arg(long, default_value_t = MonitorConfig::default().max_satellite_effort, value_name = "M_PER_S2")]
     monitor_satellite_effort: f64,
 }
@@ -271,6 +272,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         ("--monitor-satellite-effort", args.monitor_satellite_effort),
     ] {
         if v.is_nan() || v <= 0.0 {
+            // inf is allowed: the bound off.
             return Err(format!(
                 "{flag} {v} is not allowed: it must be an RMS effort > 0 (inf turns the bound off)"
             )
