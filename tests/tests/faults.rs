@@ -158,7 +158,8 @@ fn sigkill_of_the_plant_makes_the_controller_exit_saying_why() {
     let mut err = String::new();
     std::io::Read::read_to_string(ctl.stderr.as_mut().unwrap(), &mut err).unwrap();
     eprintln!("the controller exited {took:?} after the plant's SIGKILL: {err}");
-    assert_eq!(st.code(), Some(1), "{err}");
+    // Exit 2: not done (docs/cli.md), the peer died.
+    assert_eq!(st.code(), Some(2), "{err}");
     assert!(
         err.contains("the plant vanished after answering step"),
         "{err}"
