@@ -402,3 +402,18 @@ pub fn take_out_folder(
     }
     Ok(lock)
 }
+
+/// The nearest folder, from `start` upward, holding a workspace `Cargo.toml` (one with a
+/// `[workspace]` table) for which `holds` is true: how every command finds its checkout
+/// (`plant_sim::closed_loop::policies::checkout_root_from` for the policies and the
+/// scenario; `pil::firmware` for the firmware).
+pub fn workspace_root_from(start: &Path, holds: impl Fn(&Path) -> bool) -> Option<PathBuf> {
+    start.ancestors().find_map(|d| {
+        let manifest = d.join("Cargo.toml");
+        let is_workspace = std::fs::metadata(&manifest)
+            .is_ok_and(|m| m.is_file() && m.len() < 1 << 20)
+            && std::fs::read_to_string(&manifest)
+                .is_ok_and(|t| t.lines().any(|l| l.trim() == "[workspace]"));
+        (is_workspace && holds(d)).then(|| d.to_path_buf())
+    })
+}

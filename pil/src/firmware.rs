@@ -10,14 +10,7 @@ use std::sync::OnceLock;
 /// The checkout a command stands in: the nearest folder, from `start` upward, holding a
 /// workspace `Cargo.toml` (with a `[workspace]` table) and `firmware/Cargo.toml`.
 pub fn checkout_root_from(start: &Path) -> Option<PathBuf> {
-    start.ancestors().find_map(|d| {
-        let manifest = d.join("Cargo.toml");
-        let is_workspace = std::fs::metadata(&manifest)
-            .is_ok_and(|m| m.is_file() && m.len() < 1 << 20)
-            && std::fs::read_to_string(&manifest)
-                .is_ok_and(|t| t.lines().any(|l| l.trim() == "[workspace]"));
-        (is_workspace && d.join("firmware/Cargo.toml").is_file()).then(|| d.to_path_buf())
-    })
+    msgs::file::workspace_root_from(start, |d| d.join("firmware/Cargo.toml").is_file())
 }
 
 /// The firmware package folder of the checkout around the current folder, or why there is

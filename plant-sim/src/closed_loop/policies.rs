@@ -196,14 +196,7 @@ pub fn shown(p: &Path) -> String {
 /// default policies and the default scenario come from it, never from the tree a binary was
 /// built from, so a copied checkout flies its own files.
 pub fn checkout_root_from(start: &Path) -> Option<PathBuf> {
-    start.ancestors().find_map(|d| {
-        let manifest = d.join("Cargo.toml");
-        let is_workspace = std::fs::metadata(&manifest)
-            .is_ok_and(|m| m.is_file() && m.len() < 1 << 20)
-            && std::fs::read_to_string(&manifest)
-                .is_ok_and(|t| t.lines().any(|l| l.trim() == "[workspace]"));
-        (is_workspace && d.join("policies").is_dir()).then(|| d.to_path_buf())
-    })
+    msgs::file::workspace_root_from(start, |d| d.join("policies").is_dir())
 }
 
 /// [`checkout_root_from`] the current folder (absolute).
