@@ -407,17 +407,11 @@ fn loader(
                 record.reason
             );
         }
-        // Recorded first: a restarted controller resumes a stored file only when the record
-        // lists it as accepted.
-        if let Some(f) = record_file.as_mut() {
-            use std::io::Write as _;
-            if let Err(e) = f
-                .write_all(record.json_line().as_bytes())
-                .and_then(|()| f.flush())
-            {
-                eprintln!("controller: cannot append to the swap record: {e}");
-            }
-        }
+        // Stored, then recorded, then acknowledged. The record is the commit: a restarted
+        // controller resumes a stored file only when the record lists it as accepted, so once
+        // the record says "accepted" the file it names is already in the store. A crash
+        // between the two leaves a stored file the record does not list, which a restarted
+        // controller refuses (the start policy flies; the sender was never acknowledged).
         if let (true, Some(dir), Some(role)) = (record.accepted, &store, record.role) {
             if let Err(e) = store_policy(dir, role, bytes) {
                 eprintln!(
@@ -425,6 +419,15 @@ fn loader(
                      a restarted controller would fly its start policy",
                     record.hash
                 );
+            }
+        }
+        if let Some(f) = record_file.as_mut() {
+            use std::io::Write as _;
+            if let Err(e) = f
+                .write_all(record.json_line().as_bytes())
+                .and_then(|()| f.flush())
+            {
+                eprintln!("controller: cannot append to the swap record: {e}");
             }
         }
         let _ = request.send_copy(ack);
