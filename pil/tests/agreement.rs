@@ -1,6 +1,7 @@
 //! The firmware under QEMU flies 2 s of the default deployment with the shipped policies,
 //! in-process against the plant (`plant_sim::plant::simulation::Simulation` <-> QEMU), and agrees with the same
-//! run on the host's control core; PD only, it agrees bit for bit.
+//! run on the host's control core, within the f32 rounding of the target's laws (PD alone
+//! too: docs/model.md, "Precision on the target").
 //!
 //! Skipped, with a message, only when `qemu-system-arm` is not installed (`.ci/run` installs
 //! it).
@@ -166,7 +167,7 @@ fn target() -> Option<Target> {
 }
 
 #[test]
-fn the_firmware_flies_the_shipped_policies_like_the_host_core_and_pd_bit_for_bit() {
+fn the_firmware_flies_the_shipped_policies_and_pd_like_the_host_core() {
     let Some(mut target) = target() else {
         return;
     };
@@ -223,7 +224,11 @@ fn the_firmware_flies_the_shipped_policies_like_the_host_core_and_pd_bit_for_bit
         "the stack stayed within its region"
     );
 
-    // PD only: the same f64 arithmetic on both.
+    // PD only: the target forms the deviation from the reference in f64 like the host and
+    // flies the PD laws on it in f32 (docs/model.md, "Precision on the target"), so each
+    // command differs by f32 rounding of itself: at most a few 1e-7 V of the ~5.5 V reel
+    // command. A deviation taken in f32 (positions of ~58 m, f32 step 4e-6 m) would move the
+    // commands by ~1e-5.
     let r = target
         .request(Request::Policies {
             tether: false,
@@ -234,55 +239,28 @@ fn the_firmware_flies_the_shipped_policies_like_the_host_core_and_pd_bit_for_bit
     let host = fly_host(false);
     let pd = fly_target(&mut target);
     let (worst, col, step) = largest_difference(&host, &pd.rows);
-    let first = first_difference(&host, &pd.rows);
+    let commands = (18..27)
+        .map(|c| column_difference(&host, &pd.rows, c))
+        .fold(0.0, f64::max);
+    let (pos, len) = (
+        column_difference(&host, &pd.rows, 27),
+        column_difference(&host, &pd.rows, 28),
+    );
     let pd_ins = Percentiles::of(&pd.instructions);
     eprintln!(
-        "PD only: largest difference of any column {worst:e} ({} at step {step}); \
-         instructions per step p50 {} p99 {} max {}",
+        "PD only: largest difference of any column {worst:e} ({} at step {step}), of a \
+         command {commands:e}, of the position error {pos:e} m, of the length error {len:e} \
+         m; instructions per step p50 {} p99 {} max {}",
         column_name(col),
         pd_ins.p50,
         pd_ins.p99,
         pd_ins.max
     );
-    // PD only, the core does the same f64 arithmetic on both sides (IEEE add, multiply,
-    // divide and sqrt are correctly rounded in x86 SSE2 and in the Cortex-M4's soft-float
-    // routines alike; Rust contracts nothing into FMAs) except for sin and cos in the
-    // reference (Eqs. 61-62): through nalgebra, the host's std build calls glibc's and the
-    // no_std target calls libm's, and the two differ in the last bit for some arguments. So
-    // the runs agree bit for bit up to the first step whose reference angles meet such an
-    // argument, and from there by a few ulps.
-    if let Some(k) = first {
-        assert!(
-            (0..k).all(|j| host[j] == pd.rows[j]),
-            "bit for bit before step {k}"
-        );
-        let t = scenario().time_of(k as u64);
-        let p = scenario().reference_params();
-        let differs = (0..3).any(|i| {
-            let th = p.omega0 * t + std::f64::consts::TAU * (i as f64) / 3.0;
-            th.sin() != libm::sin(th) || th.cos() != libm::cos(th)
-        });
-        assert!(
-            differs,
-            "PD only differs first at step {k} ({}), where glibc and libm agree on every \
-             reference angle: an unexplained difference",
-            column_name(first_column(&host[k], &pd.rows[k]))
-        );
-        assert!(worst < 1e-12, "PD only differs by {worst}");
-        eprintln!(
-            "PD only: bit for bit up to step {k}, where glibc's and libm's sin/cos of a \
-             reference angle differ in the last bit"
-        );
-    }
-}
-
-/// The first step whose rows differ in any bit.
-fn first_difference(a: &[[f64; COLUMNS]], b: &[[f64; COLUMNS]]) -> Option<usize> {
-    a.iter().zip(b).position(|(ra, rb)| ra != rb)
-}
-
-fn first_column(a: &[f64; COLUMNS], b: &[f64; COLUMNS]) -> usize {
-    (0..COLUMNS).find(|&i| a[i] != b[i]).unwrap_or(0)
+    assert!(commands <= 2e-6, "a PD command differs by {commands}");
+    assert!(
+        pos <= 1e-8 && len <= 1e-8,
+        "PD only: errors differ by {pos} m, {len} m"
+    );
 }
 
 #[test]

@@ -15,8 +15,8 @@
 use msgs::policy::Role;
 use msgs::State;
 
-use super::math::Real;
-use super::reference::Reference;
+use super::math::{Fast, Real};
+use super::reference::{Deviation, Reference};
 
 /// Where the learned terms may fly.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,10 +86,6 @@ pub struct Envelope {
     first_exit: Option<Exit>,
 }
 
-fn sq(x: Real) -> Real {
-    x * x
-}
-
 fn slot(agent: Role) -> usize {
     match agent {
         Role::Tether => 0,
@@ -122,7 +118,12 @@ impl Envelope {
         state: &State,
         reference: &Reference,
     ) -> bool {
-        let why = self.excursion(agent, obs, state, reference);
+        self.admits_of(step, agent, obs, &Deviation::of(state, reference))
+    }
+
+    /// [`Envelope::admits`] with the state's deviation `d` from the reference.
+    pub fn admits_of(&mut self, step: u64, agent: Role, obs: &[f32], d: &Deviation) -> bool {
+        let why = self.excursion(agent, obs, d);
         let k = slot(agent);
         match why {
             None => {
@@ -143,13 +144,7 @@ impl Envelope {
         }
     }
 
-    fn excursion(
-        &self,
-        agent: Role,
-        obs: &[f32],
-        state: &State,
-        reference: &Reference,
-    ) -> Option<Excursion> {
+    fn excursion(&self, agent: Role, obs: &[f32], d: &Deviation) -> Option<Excursion> {
         let m = self.config.obs_margin;
         if let Some((index, &value)) = obs
             .iter()
@@ -160,21 +155,17 @@ impl Envelope {
         }
         let (sq, limit) = match agent {
             Role::Tether => (
-                (0..3)
-                    .map(|j| sq(state.tether_length(j) - reference.l))
-                    .sum::<Real>(),
+                d.length.iter().map(|&e| e * e).sum::<Fast>(),
                 self.config.tether_limit,
             ),
             Role::Satellite => (
-                (0..6)
-                    .map(|k| sq(state.positions()[k] - reference.r[k]))
-                    .sum::<Real>(),
+                d.position.iter().map(|&e| e * e).sum::<Fast>(),
                 self.config.satellite_limit,
             ),
         };
-        if sq > limit * limit {
+        if sq > (limit * limit) as Fast {
             return Some(Excursion::Error {
-                value: libm::sqrt(sq),
+                value: libm::sqrt(sq as Real),
                 limit,
             });
         }

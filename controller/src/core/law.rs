@@ -14,12 +14,12 @@
 use msgs::policy::Law;
 use msgs::State;
 
-use super::math::Real;
+use super::math::{Fast, Real};
 use super::normalise::{
     self, ActionBounds, SATELLITE_ACTION_RANGE, SATELLITE_ACT_DIM, TETHER_ACTION_RANGE,
     TETHER_ACT_DIM,
 };
-use super::reference::Reference;
+use super::reference::{Deviation, Reference};
 
 /// The gain-law output ranges the trainer uses for the tether agent: the feed-forward ff in
 /// [-8, 8] V (covers the 5.5 V the 1 m/s ramp needs), kp in [0, 100] V/m, kd in [0, 10] V s/m.
@@ -61,22 +61,25 @@ pub fn tether_term(
     state: &State,
     reference: &Reference,
 ) -> [Real; TETHER_ACT_DIM] {
-    let mut nu = match law {
-        Law::Direct => *g,
+    tether_term_of(law, g, &Deviation::of(state, reference))
+}
+
+/// [`tether_term`] on the state's deviation `d` from the reference (in [`Fast`]).
+pub fn tether_term_of(
+    law: Law,
+    g: &[Real; TETHER_ACT_DIM],
+    d: &Deviation,
+) -> [Real; TETHER_ACT_DIM] {
+    let g = g.map(|v| v as Fast);
+    let nu = match law {
+        Law::Direct => g,
         Law::Gains => {
             // nu_l_j = ff + kp (l_d - l_j) + kd (a - ldot_j), one gain set for the three reels.
-            let [ff, kp, kd] = *g;
-            let mut nu = [0.0; TETHER_ACT_DIM];
-            for (j, v) in nu.iter_mut().enumerate() {
-                *v = ff
-                    + kp * (reference.l - state.tether_length(j))
-                    + kd * (reference.ldot - state.reel_speed(j));
-            }
-            nu
+            let [ff, kp, kd] = g;
+            core::array::from_fn(|j| ff + kp * -d.length[j] + kd * -d.reel_speed[j])
         }
     };
-    clamp_all(&mut nu, TETHER_ACTION_RANGE);
-    nu
+    clamped(nu, TETHER_ACTION_RANGE)
 }
 
 /// The learned thrusts u_l [m/s^2] of Eq. (12) from the de-normalised outputs `g`.
@@ -86,22 +89,28 @@ pub fn satellite_term(
     state: &State,
     reference: &Reference,
 ) -> [Real; SATELLITE_ACT_DIM] {
-    let mut u = match law {
-        Law::Direct => *g,
+    satellite_term_of(law, g, &Deviation::of(state, reference))
+}
+
+/// [`satellite_term`] on the state's deviation `d` from the reference (in [`Fast`]).
+pub fn satellite_term_of(
+    law: Law,
+    g: &[Real; SATELLITE_ACT_DIM],
+    d: &Deviation,
+) -> [Real; SATELLITE_ACT_DIM] {
+    let g = g.map(|v| v as Fast);
+    let u = match law {
+        Law::Direct => g,
         Law::Gains => {
             // u_l_i = kp_i (r_i^d - r_i) + kd_i (v_i^d - v_i), per axis, gains [kp_i, kd_i].
-            let (pos, vel) = (state.positions(), state.velocities());
-            let mut u = [0.0; SATELLITE_ACT_DIM];
-            for (k, v) in u.iter_mut().enumerate() {
+            core::array::from_fn(|k| {
                 let i = k / 2;
                 let (kp, kd) = (g[2 * i], g[2 * i + 1]);
-                *v = kp * (reference.r[k] - pos[k]) + kd * (reference.v[k] - vel[k]);
-            }
-            u
+                kp * -d.position[k] + kd * -d.velocity[k]
+            })
         }
     };
-    clamp_all(&mut u, SATELLITE_ACTION_RANGE);
-    u
+    clamped(u, SATELLITE_ACTION_RANGE)
 }
 
 /// The thrust bound per axis [m/s^2] that a learned term may not push the total command past
@@ -113,10 +122,13 @@ pub const THRUST_LIMIT: Real = 1.0;
 /// than PD's own: the learned term only ever corrects inside the bound, the baseline keeps its
 /// authority. A NaN stays a NaN.
 pub fn within_thrust_limit(u_b: &[Real; SATELLITE_ACT_DIM], u_l: &mut [Real; SATELLITE_ACT_DIM]) {
-    for (l, b) in u_l.iter_mut().zip(u_b) {
-        let hi = (THRUST_LIMIT - b).max(0.0);
-        let lo = (-THRUST_LIMIT - b).min(0.0);
-        *l = l.clamp(lo, hi);
+    // In [`Fast`]: on the target a command rounded to f32 moves the bound by 6e-8 m/s^2.
+    let limit = THRUST_LIMIT as Fast;
+    for (l, &b) in u_l.iter_mut().zip(u_b) {
+        let b = b as Fast;
+        let hi = (limit - b).max(0.0);
+        let lo = (-limit - b).min(0.0);
+        *l = (*l as Fast).clamp(lo, hi) as Real;
     }
 }
 
@@ -137,11 +149,9 @@ pub fn fixed_gain_term(
     u_l
 }
 
-fn clamp_all(v: &mut [Real], (lo, hi): (f32, f32)) {
-    for x in v.iter_mut() {
-        // f64::clamp keeps a NaN a NaN.
-        *x = x.clamp(lo as Real, hi as Real);
-    }
+/// Each component of `v` clamped to `(lo, hi)`, as [`Real`]. `clamp` keeps a NaN a NaN.
+fn clamped<const N: usize>(v: [Fast; N], (lo, hi): (f32, f32)) -> [Real; N] {
+    v.map(|x| x.clamp(lo as Fast, hi as Fast) as Real)
 }
 
 #[cfg(test)]

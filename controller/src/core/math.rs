@@ -6,7 +6,24 @@ pub type Real = f64;
 /// A planar vector in the orbit frame [m], [m/s] or [m/s^2].
 pub type Vec2 = Vector2<Real>;
 
+/// The precision of the arithmetic after the state's deviation from the reference is formed
+/// ([`super::reference::Deviation`]): the PD laws, the learned terms' laws and observations,
+/// the envelope and the thrust limit. f64 on the host, so these are the f64 laws of the paper;
+/// f32 with the `f32-fpu` feature (the Cortex-M4F, whose FPU is single precision and where f64
+/// is software), where every value is a difference of about a metre or less, a gain or a
+/// command, so f32's 6e-8 relative rounding is far below the controller's resolution.
+/// docs/model.md, "Precision on the target", states the rule.
+#[cfg(not(feature = "f32-fpu"))]
+pub type Fast = f64;
+/// See the host's definition.
+#[cfg(feature = "f32-fpu")]
+pub type Fast = f32;
+
 pub const SQRT_3: Real = 1.732_050_807_568_877_2;
+/// 1 / sqrt(3), correctly rounded.
+pub const INV_SQRT_3: Real = 0.577_350_269_189_625_7;
+/// sin(2 pi / 3) = sqrt(3) / 2 (cos(2 pi / 3) = -1/2 exactly).
+pub const SIN_120: Real = 0.866_025_403_784_438_6;
 pub const TAU: Real = core::f64::consts::TAU;
 
 /// sin and cos of `x`: the platform's through nalgebra's `ComplexField` with std (glibc's on

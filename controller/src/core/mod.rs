@@ -21,12 +21,12 @@ use self::estimator::{Estimator, EstimatorConfig};
 use self::faults::{FaultDetector, FaultDetectorConfig};
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{
-    satellite_observation, tether_observation, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM,
+    satellite_observation_of, tether_observation_of, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM,
     TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 use self::pd::Gains;
-use self::policy::{SatelliteMlpOf, TetherMlpOf, SATELLITE_PARAMS, TETHER_PARAMS};
-use self::reference::{Reference, ReferenceParams};
+use self::policy::{Activations, SatelliteMlpOf, TetherMlpOf, SATELLITE_PARAMS, TETHER_PARAMS};
+use self::reference::{Deviation, Reference, ReferenceParams};
 
 /// What the controller computes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -129,6 +129,8 @@ pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLI
     policy_hash: u32,
     /// The step index of the last state stepped.
     last_step: Option<u64>,
+    /// The policies' layer buffers, kept so that a step does not clear them.
+    activations: Activations,
 }
 
 impl Controller {
@@ -154,6 +156,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             detector: None,
             policy_hash: 0,
             last_step: None,
+            activations: Activations::new(),
         }
     }
 
@@ -338,11 +341,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     pub fn step(&mut self, measured: &State, out: &mut Command) -> Result<(), StepError> {
         let p = self.prepare(measured, out)?;
         let tether = match (&p.tether_obs, self.tether.as_ref()) {
-            (Some(obs), Some(m)) => Some(m.forward_tanh(obs)),
+            (Some(obs), Some(m)) => Some(m.forward_tanh_in(obs, &mut self.activations)),
             _ => None,
         };
         let satellite = match (&p.satellite_obs, self.satellite.as_ref()) {
-            (Some(obs), Some(m)) => Some(m.forward_tanh(obs)),
+            (Some(obs), Some(m)) => Some(m.forward_tanh_in(obs, &mut self.activations)),
             _ => None,
         };
         self.complete(&p, tether, satellite, out);
@@ -379,7 +382,12 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         self.last_step = Some(state.step);
         let mut p = Prepared {
             state,
-            reference,
+            deviation: Deviation {
+                length: [0.0; 3],
+                reel_speed: [0.0; 3],
+                position: [0.0; 6],
+                velocity: [0.0; 6],
+            },
             nu_b: [0.0; 3],
             u_b: [0.0; 6],
             tether_obs: None,
@@ -396,24 +404,25 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 p.tether_faulty = d.tether().is_some();
                 p.satellite_faulty = d.satellite().is_some();
             }
-            p.nu_b = pd::reel_voltage(&self.config.gains, state, &reference);
-            p.u_b = pd::thrust(&self.config.gains, state, &reference);
+            // The deviation from the reference is formed once, in f64, and everything below
+            // flies on it (math::Fast: f32 on the Cortex-M4F).
+            let d = Deviation::of(state, &reference);
+            p.deviation = d;
+            p.nu_b = pd::reel_voltage_of(&self.config.gains, &d);
+            p.u_b = pd::thrust_of(&self.config.gains, &d);
             if let Some(m) = self.tether.as_ref().filter(|_| !p.tether_faulty) {
-                let obs = tether_observation(state, &reference, m.obs_bounds());
-                if self
-                    .envelope
-                    .admits(state.step, Role::Tether, &obs, state, &reference)
-                {
+                let obs = tether_observation_of(state, &reference, &d, m.obs_bounds());
+                if self.envelope.admits_of(state.step, Role::Tether, &obs, &d) {
                     p.tether_obs = Some(obs);
                 } else {
                     p.outside |= command_flags::TETHER_OUTSIDE_ENVELOPE;
                 }
             }
             if let Some(m) = self.satellite.as_ref().filter(|_| !p.satellite_faulty) {
-                let obs = satellite_observation(state, &reference, m.obs_bounds());
+                let obs = satellite_observation_of(state, &reference, &d, m.obs_bounds());
                 if self
                     .envelope
-                    .admits(state.step, Role::Satellite, &obs, state, &reference)
+                    .admits_of(state.step, Role::Satellite, &obs, &d)
                 {
                     p.satellite_obs = Some(obs);
                 } else {
@@ -435,7 +444,6 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         out: &mut Command,
     ) {
         let state = &p.state;
-        let reference = &p.reference;
         match self.config.mode {
             Mode::None => {
                 out.nu = [0.0; 3];
@@ -455,7 +463,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 if let (Some(m), Some(y)) = (self.tether.as_ref(), tether) {
                     if watch(&mut self.monitor, m.law(), state.step, Role::Tether, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
-                        let term = law::tether_term(m.law(), &g, state, reference);
+                        let term = law::tether_term_of(m.law(), &g, &p.deviation);
                         if self.monitor.check_effort(state.step, Role::Tether, &term) {
                             nu_l = term;
                             contributed = true;
@@ -465,7 +473,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 if let (Some(m), Some(y)) = (self.satellite.as_ref(), satellite) {
                     if watch(&mut self.monitor, m.law(), state.step, Role::Satellite, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
-                        let mut term = law::satellite_term(m.law(), &g, state, reference);
+                        let mut term = law::satellite_term_of(m.law(), &g, &p.deviation);
                         law::within_thrust_limit(u_b, &mut term);
                         if self
                             .monitor
@@ -519,7 +527,8 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
 pub struct Prepared {
     /// The state the law flies (the filter's estimate when it is on).
     state: State,
-    reference: Reference,
+    /// `state - reference`, which the laws fly on.
+    deviation: Deviation,
     nu_b: [f64; 3],
     u_b: [f64; 6],
     /// The tether policy's normalised observation, when it is active and inside its envelope:

@@ -6,6 +6,7 @@
 //! The trip (step and reason) is kept for the trace and the report. Allocation-free, `no_std`.
 use msgs::policy::Role;
 
+use super::math::{Fast, Real};
 use super::policy::SATURATION_LEVEL;
 
 /// An output counts toward chatter when it and the same output one step earlier are both at
@@ -182,7 +183,8 @@ pub struct Monitor {
     /// Per agent: chatter over the current window.
     chatter: [Chatter; 2],
     /// Per agent: the running mean of ||learned term||^2 ([`EFFORT_STEPS`]).
-    effort: [f64; 2],
+    /// The running mean of ||term||^2 per agent, in [`Fast`] like the terms' laws.
+    effort: [Fast; 2],
     trip: Option<Trip>,
 }
 
@@ -269,7 +271,7 @@ impl Monitor {
 
     /// `agent`'s running effort: the RMS of its learned term over [`EFFORT_STEPS`].
     pub fn effort(&self, agent: Role) -> f64 {
-        libm::sqrt(self.effort[slot(agent)])
+        libm::sqrt(self.effort[slot(agent)] as Real)
     }
 
     /// Adds `agent`'s learned term `term` (nu_l [V] or u_l [m/s^2], as it would fly) at `step`
@@ -281,9 +283,18 @@ impl Monitor {
             return false;
         }
         let e = &mut self.effort[slot(agent)];
-        let sq: f64 = term.iter().map(|v| v * v).sum();
-        *e += (sq - *e) / EFFORT_STEPS as f64;
-        let (effort, bound) = (libm::sqrt(*e), self.config.max_effort(agent));
+        let sq: Fast = term.iter().map(|&v| v as Fast * v as Fast).sum();
+        *e += (sq - *e) / EFFORT_STEPS as Fast;
+        let bound = self.config.max_effort(agent);
+        // Well under the bound the RMS cannot pass it: `e <= b^2 (1 - 4 eps)`, as computed,
+        // puts sqrt(e) below b(1 - eps), so the rounded root is at most b. Then the square root
+        // (in software on the Cortex-M4F, hundreds of instructions) is not taken; otherwise
+        // the decision is the root's, as always. A NaN fails the `<=`.
+        let b = bound as Fast;
+        if *e <= b * b * (1.0 - 4.0 * Fast::EPSILON) {
+            return true;
+        }
+        let effort = libm::sqrt(*e as Real);
         // A non-finite effort cannot come from finite outputs, but it never flies either.
         if effort.is_nan() || effort > bound {
             self.trip = Some(Trip {

@@ -31,8 +31,8 @@
 //! restored). Default ranges: `nu_l` in `[-8, 8]` V, `u_l` in `[-1, 1]` m/s^2 per axis.
 use msgs::State;
 
-use super::math::Real;
-use super::reference::{satellite_reference, Reference, ReferenceParams};
+use super::math::{Fast, Real};
+use super::reference::{satellite_reference, Deviation, Reference, ReferenceParams};
 
 /// Length of the tether agent's observation s_l.
 pub const TETHER_OBS_DIM: usize = 18;
@@ -103,28 +103,19 @@ impl Default for ObsMargins {
 }
 
 impl<const N: usize> ObsBounds<N> {
-    /// Eq. (13) on an already assembled observation: `(x - min) / (max - min)` per component.
-    ///
-    /// In f64, rounded once to the f32 the policy takes; with the `f32-fpu` feature (the
-    /// Cortex-M4F firmware, whose FPU is single precision) in f32 from the raw value rounded
-    /// to f32, which moves a component by a few f32 ulps at most (the raw values are at most
-    /// ~10^3 in their units, the bounds are f32 already, and the error block is formed in f64
-    /// before this, so no difference of large numbers happens in f32). docs/model.md,
-    /// "Precision on the target", states the rule.
-    pub fn normalise(&self, raw: &[Real; N]) -> [f32; N] {
+    /// Eq. (13) on an already assembled observation: `(x - min) / (max - min)` per component,
+    /// in [`Fast`] and rounded once to the f32 the policy takes: on the host in f64; on the
+    /// target (`f32-fpu`) in f32 from the raw value rounded to f32, which moves a component by
+    /// a few f32 ulps at most (the raw values are at most ~10^3 in their units, the bounds are
+    /// f32 already, and the error block is formed in f64 before this, so no difference of
+    /// large numbers happens in f32). docs/model.md, "Precision on the target", states the
+    /// rule.
+    pub fn normalise(&self, raw: &[Fast; N]) -> [f32; N] {
         let mut out = [0.0f32; N];
         for i in 0..N {
-            #[cfg(not(feature = "f32-fpu"))]
-            {
-                let lo = self.min[i] as Real;
-                let hi = self.max[i] as Real;
-                out[i] = ((raw[i] - lo) / (hi - lo)) as f32;
-            }
-            #[cfg(feature = "f32-fpu")]
-            {
-                let (lo, hi) = (self.min[i], self.max[i]);
-                out[i] = (raw[i] as f32 - lo) / (hi - lo);
-            }
+            let lo = self.min[i] as Fast;
+            let hi = self.max[i] as Fast;
+            out[i] = ((raw[i] - lo) / (hi - lo)) as f32;
         }
         out
     }
@@ -150,26 +141,14 @@ impl<const N: usize> ActionBounds<N> {
         }
     }
 
-    /// Eq. (14): `x = x_min + x_norm (x_max - x_min)` per component.
-    ///
-    /// In f64; with the `f32-fpu` feature in f32 (bounds and output are f32 there: a few f32
-    /// ulps of the action), as [`ObsBounds::normalise`] says.
+    /// Eq. (14): `x = x_min + x_norm (x_max - x_min)` per component, in [`Fast`] (f32 on the
+    /// target: a few f32 ulps of the action), as [`ObsBounds::normalise`] says.
     pub fn denormalise(&self, norm: &[f32; N]) -> [Real; N] {
-        let mut out = [0.0; N];
-        for i in 0..N {
-            #[cfg(not(feature = "f32-fpu"))]
-            {
-                let lo = self.min[i] as Real;
-                let hi = self.max[i] as Real;
-                out[i] = lo + norm[i] as Real * (hi - lo);
-            }
-            #[cfg(feature = "f32-fpu")]
-            {
-                let (lo, hi) = (self.min[i], self.max[i]);
-                out[i] = Real::from(lo + norm[i] * (hi - lo));
-            }
-        }
-        out
+        core::array::from_fn(|i| {
+            let lo = self.min[i] as Fast;
+            let hi = self.max[i] as Fast;
+            (lo + norm[i] as Fast * (hi - lo)) as Real
+        })
     }
 }
 
@@ -184,16 +163,27 @@ pub const fn default_satellite_action_bounds() -> ActionBounds<SATELLITE_ACT_DIM
 }
 
 /// The raw (not normalised) tether observation `{eta_r, eta, e_l}`, `e_l = eta_r - eta`.
-pub fn tether_observation_raw(state: &State, reference: &Reference) -> [Real; TETHER_OBS_DIM] {
+pub fn tether_observation_raw(state: &State, reference: &Reference) -> [Fast; TETHER_OBS_DIM] {
+    tether_observation_raw_of(state, reference, &Deviation::of(state, reference))
+}
+
+/// [`tether_observation_raw`] with the state's deviation `d` from the reference, which gives
+/// the error block.
+pub fn tether_observation_raw_of(
+    state: &State,
+    reference: &Reference,
+    d: &Deviation,
+) -> [Fast; TETHER_OBS_DIM] {
     let mut s = [0.0; TETHER_OBS_DIM];
     for j in 0..3 {
         let eta_r = [reference.l, reference.ldot];
         let eta = [state.tether_length(j), state.reel_speed(j)];
+        let e = [-d.length[j], -d.reel_speed[j]];
         for q in 0..2 {
             let k = 3 * q + j;
-            s[k] = eta_r[q];
-            s[6 + k] = eta[q];
-            s[12 + k] = eta_r[q] - eta[q];
+            s[k] = eta_r[q] as Fast;
+            s[6 + k] = eta[q] as Fast;
+            s[12 + k] = e[q];
         }
     }
     s
@@ -203,16 +193,25 @@ pub fn tether_observation_raw(state: &State, reference: &Reference) -> [Real; TE
 pub fn satellite_observation_raw(
     state: &State,
     reference: &Reference,
-) -> [Real; SATELLITE_OBS_DIM] {
+) -> [Fast; SATELLITE_OBS_DIM] {
+    satellite_observation_raw_of(state, reference, &Deviation::of(state, reference))
+}
+
+/// [`satellite_observation_raw`] with the state's deviation `d` from the reference.
+pub fn satellite_observation_raw_of(
+    state: &State,
+    reference: &Reference,
+    d: &Deviation,
+) -> [Fast; SATELLITE_OBS_DIM] {
     let mut s = [0.0; SATELLITE_OBS_DIM];
     let (pos, vel) = (state.positions(), state.velocities());
     for k in 0..6 {
-        s[k] = reference.r[k];
-        s[6 + k] = reference.v[k];
-        s[12 + k] = pos[k];
-        s[18 + k] = vel[k];
-        s[24 + k] = reference.r[k] - pos[k];
-        s[30 + k] = reference.v[k] - vel[k];
+        s[k] = reference.r[k] as Fast;
+        s[6 + k] = reference.v[k] as Fast;
+        s[12 + k] = pos[k] as Fast;
+        s[18 + k] = vel[k] as Fast;
+        s[24 + k] = -d.position[k];
+        s[30 + k] = -d.velocity[k];
     }
     s
 }
@@ -226,6 +225,16 @@ pub fn tether_observation(
     bounds.normalise(&tether_observation_raw(state, reference))
 }
 
+/// [`tether_observation`] with the state's deviation `d` from the reference.
+pub fn tether_observation_of(
+    state: &State,
+    reference: &Reference,
+    d: &Deviation,
+    bounds: &TetherObsBounds,
+) -> [f32; TETHER_OBS_DIM] {
+    bounds.normalise(&tether_observation_raw_of(state, reference, d))
+}
+
 /// Eq. (13): the normalised satellite observation s_sat (36 values).
 pub fn satellite_observation(
     state: &State,
@@ -233,6 +242,16 @@ pub fn satellite_observation(
     bounds: &SatelliteObsBounds,
 ) -> [f32; SATELLITE_OBS_DIM] {
     bounds.normalise(&satellite_observation_raw(state, reference))
+}
+
+/// [`satellite_observation`] with the state's deviation `d` from the reference.
+pub fn satellite_observation_of(
+    state: &State,
+    reference: &Reference,
+    d: &Deviation,
+    bounds: &SatelliteObsBounds,
+) -> [f32; SATELLITE_OBS_DIM] {
+    bounds.normalise(&satellite_observation_raw_of(state, reference, d))
 }
 
 /// Eq. (14): the tether action nu_l [V] from a normalised policy output in [0, 1].

@@ -2,8 +2,8 @@
 //! paper's literal sign is positive feedback).
 use msgs::State;
 
-use super::math::Real;
-use super::reference::Reference;
+use super::math::{Fast, Real};
+use super::reference::{Deviation, Reference};
 
 /// PD gains, K1 = [kp1 I, kd1 I] (reels) and K2 = [kp2 I, kd2 I] (thrusters).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,21 +31,24 @@ impl Default for Gains {
 
 /// Eq. (34): nu_b = -kp1 (l - l_d) - kd1 (ldot - a) [V].
 pub fn reel_voltage(g: &Gains, s: &State, r: &Reference) -> [Real; 3] {
-    let mut nu = [0.0; 3];
-    for (j, v) in nu.iter_mut().enumerate() {
-        *v = -g.kp1 * (s.tether_length(j) - r.l) - g.kd1 * (s.reel_speed(j) - r.ldot);
-    }
-    nu
+    reel_voltage_of(g, &Deviation::of(s, r))
+}
+
+/// [`reel_voltage`] of the state's deviation `d` from the reference (in [`Fast`]).
+pub fn reel_voltage_of(g: &Gains, d: &Deviation) -> [Real; 3] {
+    let (kp1, kd1) = (g.kp1 as Fast, g.kd1 as Fast);
+    core::array::from_fn(|j| (-kp1 * d.length[j] - kd1 * d.reel_speed[j]) as Real)
 }
 
 /// Eq. (56): u_b = -kp2 (r - r^d) - kd2 (v - v^d) [m/s^2].
 pub fn thrust(g: &Gains, s: &State, r: &Reference) -> [Real; 6] {
-    let mut u = [0.0; 6];
-    let (pos, vel) = (s.positions(), s.velocities());
-    for (k, v) in u.iter_mut().enumerate() {
-        *v = -g.kp2 * (pos[k] - r.r[k]) - g.kd2 * (vel[k] - r.v[k]);
-    }
-    u
+    thrust_of(g, &Deviation::of(s, r))
+}
+
+/// [`thrust`] of the state's deviation `d` from the reference (in [`Fast`]).
+pub fn thrust_of(g: &Gains, d: &Deviation) -> [Real; 6] {
+    let (kp2, kd2) = (g.kp2 as Fast, g.kd2 as Fast);
+    core::array::from_fn(|k| (-kp2 * d.position[k] - kd2 * d.velocity[k]) as Real)
 }
 
 #[cfg(test)]

@@ -369,15 +369,21 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
     /// The network's last-layer output, in [-1, 1] (tanh), for a normalised observation.
     /// All zeros when empty.
     pub fn forward_tanh(&self, obs: &[f32; IN]) -> [f32; OUT] {
+        self.forward_tanh_in(obs, &mut Activations::new())
+    }
+
+    /// [`Mlp::forward_tanh`] with its layer buffers given: a caller that keeps them (the
+    /// controller) saves clearing 2 KB per forward (~800 instructions on the Cortex-M4F). What
+    /// they hold before does not matter: every value read is written first in this call.
+    pub fn forward_tanh_in(&self, obs: &[f32; IN], buffers: &mut Activations) -> [f32; OUT] {
         let mut out = [0.0f32; OUT];
         if self.n_layers == 0 {
             return out;
         }
-        let mut a = [0.0f32; MAX_WIDTH];
-        let mut b = [0.0f32; MAX_WIDTH];
+        let Activations(a, b) = buffers;
         a[..IN].copy_from_slice(obs);
         // Swapping the references, not the 1 KB buffers, between layers.
-        let (mut a, mut b) = (&mut a, &mut b);
+        let (mut a, mut b) = (a, b);
         let params: &[f32; P] = &self.params;
         for l in &self.layers[..self.n_layers] {
             let w = &params[l.offset..l.offset + l.inputs * l.outputs];
@@ -404,6 +410,29 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
             *v = (*v + 1.0) * 0.5;
         }
         y
+    }
+}
+
+/// The two layer buffers of a forward ([`Mlp::forward_tanh_in`]), as wide as the widest layer
+/// a file may declare.
+#[derive(Clone)]
+pub struct Activations([f32; MAX_WIDTH], [f32; MAX_WIDTH]);
+
+impl Activations {
+    pub const fn new() -> Activations {
+        Activations([0.0; MAX_WIDTH], [0.0; MAX_WIDTH])
+    }
+}
+
+impl Default for Activations {
+    fn default() -> Activations {
+        Activations::new()
+    }
+}
+
+impl core::fmt::Debug for Activations {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("Activations")
     }
 }
 
@@ -600,6 +629,7 @@ fn panel_index(inputs: usize, outputs: usize, i: usize, o: usize) -> usize {
 /// outputs, the partial sums stay in registers while every non-zero input adds `w_i x_i` to
 /// them: one load and one multiply-add per weight, no loads or stores of `y` inside the loop,
 /// and the weights read in ascending order within the panel's block.
+#[cfg(not(target_arch = "arm"))]
 #[inline]
 fn affine_input_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
     let n = y.len();
@@ -636,6 +666,48 @@ fn affine_input_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
         for (&i, &xi) in idx.iter().zip(vals) {
             for (a, &wv) in tail.iter_mut().zip(&panel[i * width..(i + 1) * width]) {
                 *a = madd(*a, wv, xi);
+            }
+        }
+    }
+}
+
+/// [`affine_input_major`] on the Cortex-M4F: each input is tested for zero where it is used
+/// instead of gathered first. On that in-order core without SIMD a predicted branch costs a
+/// cycle or two, while the gather costs a dozen instructions per input and two 1 KB index
+/// buffers cleared per layer; the panels are walked as fixed-size rows, so no bounds check is
+/// left in the loop (`firmware`'s instructions per step fell by ~8k of ~78k). The same terms
+/// are summed in the same order (zero inputs skipped either way), so the outputs are the
+/// host's bit for bit.
+#[cfg(target_arch = "arm")]
+#[inline]
+fn affine_input_major(w: &[f32], bias: &[f32], x: &[f32], y: &mut [f32]) {
+    let n = y.len();
+    let inputs = x.len();
+    let mut o = 0;
+    while o + TILE <= n {
+        let (rows, _) = w[o * inputs..(o + TILE) * inputs].as_chunks::<TILE>();
+        let mut acc = [0.0f32; TILE];
+        acc.copy_from_slice(&bias[o..o + TILE]);
+        for (wr, &xi) in rows.iter().zip(x) {
+            if xi != 0.0 {
+                for (a, &wv) in acc.iter_mut().zip(wr) {
+                    *a = madd(*a, wv, xi);
+                }
+            }
+        }
+        y[o..o + TILE].copy_from_slice(&acc);
+        o += TILE;
+    }
+    if o < n {
+        let width = n - o;
+        let panel = &w[o * inputs..n * inputs];
+        let tail = &mut y[o..];
+        tail.copy_from_slice(&bias[o..]);
+        for (wr, &xi) in panel.chunks_exact(width).zip(x) {
+            if xi != 0.0 {
+                for (a, &wv) in tail.iter_mut().zip(wr) {
+                    *a = madd(*a, wv, xi);
+                }
             }
         }
     }

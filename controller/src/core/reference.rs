@@ -1,5 +1,8 @@
-//! The deployment reference, Eqs. (60)-(62), with analytic velocities.
-use super::math::{sin_cos, Real, SQRT_3, TAU};
+//! The deployment reference, Eqs. (60)-(62), with analytic velocities, and the state's
+//! deviation from it.
+use msgs::State;
+
+use super::math::{sin_cos, Fast, Real, INV_SQRT_3, SIN_120};
 
 /// Parameters of the reference (Table 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,8 +44,9 @@ impl Reference {
         let l = desired_length(t, p);
         let mut r = [0.0; 6];
         let mut v = [0.0; 6];
+        let base = sin_cos(p.omega0 * t);
         for i in 0..3 {
-            let (ri, vi) = satellite_reference(i, t, l, p);
+            let (ri, vi) = on_triangle(i, base, l, p);
             r[2 * i..2 * i + 2].copy_from_slice(&ri);
             v[2 * i..2 * i + 2].copy_from_slice(&vi);
         }
@@ -73,14 +77,63 @@ pub fn satellite_reference(
     l: Real,
     p: &ReferenceParams,
 ) -> ([Real; 2], [Real; 2]) {
-    let th = p.omega0 * t + TAU * (i as Real) / 3.0;
-    let (s, c) = sin_cos(th);
-    let rho = l / SQRT_3;
+    on_triangle(i, sin_cos(p.omega0 * t), l, p)
+}
+
+/// [`satellite_reference`] from `(sin, cos)` of satellite 0's angle `omega0 t`. Satellite `i`
+/// sits `2 pi i / 3` further on: its sine and cosine are those of satellite 0 rotated with
+/// cos(2 pi / 3) = -1/2 (exact) and sin(2 pi / 3) = [`SIN_120`], within an ulp or two of
+/// sin and cos of the sum, and one sin/cos per step instead of three (on the Cortex-M4F, where
+/// f64 is software, each costs ~3 900 instructions).
+fn on_triangle(
+    i: usize,
+    (s0, c0): (Real, Real),
+    l: Real,
+    p: &ReferenceParams,
+) -> ([Real; 2], [Real; 2]) {
+    let (s, c) = match i {
+        0 => (s0, c0),
+        1 => (-0.5 * s0 + SIN_120 * c0, -0.5 * c0 - SIN_120 * s0),
+        _ => (-0.5 * s0 - SIN_120 * c0, -0.5 * c0 + SIN_120 * s0),
+    };
+    // Times 1/sqrt(3) rather than over sqrt(3): an ulp apart, and a divide is a software
+    // routine of ~200 instructions on the Cortex-M4F.
+    let rho = l * INV_SQRT_3;
     let r = [rho * c, rho * s];
-    let radial = p.a / SQRT_3;
-    let tangential = l * p.omega0 / SQRT_3;
+    let radial = p.a * INV_SQRT_3;
+    let tangential = l * p.omega0 * INV_SQRT_3;
     let v = [radial * c - tangential * s, radial * s + tangential * c];
     (r, v)
+}
+
+/// The state's deviation from the reference, `state - reference`: tether lengths, reel speeds,
+/// positions and velocities. Each difference is formed in f64, where the values (lengths and
+/// positions up to ~100 m) hold their centimetres, and is then kept in [`Fast`]: everything
+/// that flies on it (the PD laws, the learned terms, the observations' error blocks, the
+/// envelope) is formed from it once per step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Deviation {
+    /// l_j - l_d [m].
+    pub length: [Fast; 3],
+    /// ldot_j - a [m/s].
+    pub reel_speed: [Fast; 3],
+    /// r_k - r^d_k [m], x1, y1, .. y3.
+    pub position: [Fast; 6],
+    /// v_k - v^d_k [m/s].
+    pub velocity: [Fast; 6],
+}
+
+impl Deviation {
+    /// `state - reference`.
+    pub fn of(state: &State, reference: &Reference) -> Deviation {
+        let (pos, vel) = (state.positions(), state.velocities());
+        Deviation {
+            length: core::array::from_fn(|j| (state.tether_length(j) - reference.l) as Fast),
+            reel_speed: core::array::from_fn(|j| (state.reel_speed(j) - reference.ldot) as Fast),
+            position: core::array::from_fn(|k| (pos[k] - reference.r[k]) as Fast),
+            velocity: core::array::from_fn(|k| (vel[k] - reference.v[k]) as Fast),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -102,6 +155,30 @@ mod tests {
                 assert!((dist(&rf.r, i, j) - rf.l).abs() < 1e-12 * rf.l.max(1.0));
             }
         }
+    }
+
+    #[test]
+    fn the_rotated_satellites_are_within_a_few_ulps_of_their_own_sin_and_cos() {
+        let p = ReferenceParams::default();
+        let mut worst = 0.0f64;
+        for k in 0..=100_000 {
+            let t = k as f64 * 0.01;
+            let rf = Reference::at(t, &p);
+            for i in 1..3 {
+                let th = p.omega0 * t + core::f64::consts::TAU * (i as f64) / 3.0;
+                let (s, c) = sin_cos(th);
+                let rho = rf.l * INV_SQRT_3;
+                for (got, want) in [(rf.r[2 * i], rho * c), (rf.r[2 * i + 1], rho * s)] {
+                    worst = worst.max((got - want).abs() / rho);
+                }
+            }
+        }
+        // Both sides round: the rotation (about 2 ulps) and the direct angle itself, whose sum
+        // omega0 t + 2 pi i / 3 is rounded to an ulp of ~4 rad (up to 2 ulps of the sine).
+        assert!(
+            worst <= 8.0 * f64::EPSILON,
+            "worst relative difference {worst:e}"
+        );
     }
 
     #[test]
