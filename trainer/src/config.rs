@@ -171,6 +171,13 @@ pub enum RunError {
     },
     /// A checkpoint could not be used.
     Checkpoint(String),
+    /// A checkpoint's tensors do not fit the agent.
+    Restore(crate::checkpoint::RestoreError),
+    /// A policy file (the frozen tether policy, an actor file) could not be read, made or
+    /// written.
+    Policy(crate::export::ExportError),
+    /// An episode could not be drawn (a dispersion sample the scenario checks refuse).
+    Env(crate::env::EnvError),
     /// candle failed.
     Tensor(candle_core::Error),
 }
@@ -181,12 +188,26 @@ impl std::fmt::Display for RunError {
             RunError::Config(m) => write!(f, "bad training config: {m}"),
             RunError::Io { path, source } => write!(f, "{}: {source}", path.display()),
             RunError::Checkpoint(m) => write!(f, "cannot resume: {m}"),
+            RunError::Restore(e) => write!(f, "cannot resume: {e}"),
+            RunError::Policy(e) => write!(f, "bad training config: {e}"),
+            RunError::Env(e) => write!(f, "bad training config: {e}"),
             RunError::Tensor(e) => write!(f, "tensor computation failed: {e}"),
         }
     }
 }
 
-impl std::error::Error for RunError {}
+impl std::error::Error for RunError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            RunError::Io { source, .. } => Some(source),
+            RunError::Restore(e) => Some(e),
+            RunError::Policy(e) => Some(e),
+            RunError::Env(e) => Some(e),
+            RunError::Tensor(e) => Some(e),
+            RunError::Config(_) | RunError::Checkpoint(_) => None,
+        }
+    }
+}
 
 impl From<candle_core::Error> for RunError {
     fn from(e: candle_core::Error) -> Self {

@@ -16,6 +16,7 @@
 //! its `[actuators]` limits, the rewards and terminations take the true state. With a
 //! dispersion ([`crate::dispersion`]) each episode flies a sample of the spec instead of the
 //! base scenario.
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use controller::core::envelope::{Envelope, EnvelopeConfig};
@@ -23,11 +24,12 @@ use controller::core::law;
 use controller::core::normalise::{
     self, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
-use controller::core::policy::TetherMlp;
+use controller::core::policy::{LoadError, TetherMlp};
 use controller::core::{AnyPolicy, Mode};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
 use msgs::policy::{Law, Role};
 use msgs::{Command, State};
+use plant_sim::closed_loop::campaign::CampaignError;
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::sensors::Sensors;
 use plant_sim::plant::simulation::Simulation;
@@ -44,6 +46,38 @@ pub use reward::{
     length_error, position_error, satellite_reward, satellite_reward_tracking, tether_reward,
     thrust_charge, worst_reward, RewardWeights, DEFAULT_THRUST_FREE,
 };
+
+/// Why an environment could not be built or an episode started.
+#[derive(Debug)]
+pub enum EnvError {
+    /// The satellite level's frozen tether policy does not load into the controller.
+    TetherPolicy(LoadError),
+    /// The episode's dispersion sample (of the spec at `spec`) is refused.
+    Dispersion {
+        spec: PathBuf,
+        source: CampaignError,
+    },
+}
+
+impl std::fmt::Display for EnvError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EnvError::TetherPolicy(e) => write!(f, "the frozen tether policy: {e}"),
+            EnvError::Dispersion { spec, source } => {
+                write!(f, "--dispersion {}: {source}", spec.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for EnvError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            EnvError::TetherPolicy(e) => Some(e),
+            EnvError::Dispersion { source, .. } => Some(source),
+        }
+    }
+}
 
 /// Which agent an environment trains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -252,7 +286,7 @@ impl FormationEnv {
         scenario: Scenario,
         level: Level,
         config: EnvConfig,
-    ) -> Result<FormationEnv, String> {
+    ) -> Result<FormationEnv, EnvError> {
         let mut controller = Controller::new(ControllerConfig {
             mode: Mode::Pd,
             gains: scenario.gains,
@@ -263,8 +297,7 @@ impl FormationEnv {
         controller.set_fault_detector(scenario.fault_detection);
         if let Level::Satellite(bytes) = &level {
             let mut m = TetherMlp::boxed();
-            m.load_bytes(bytes)
-                .map_err(|e| format!("the frozen tether policy: {e}"))?;
+            m.load_bytes(bytes).map_err(EnvError::TetherPolicy)?;
             controller.activate(AnyPolicy::Tether(m));
         }
         Ok(FormationEnv {
@@ -393,12 +426,12 @@ impl FormationEnv {
     }
 
     /// [`Self::reset`], with a refused dispersion sample as an error.
-    pub fn try_reset(&mut self, rng: &mut Rng) -> Result<Vec<f32>, String> {
+    pub fn try_reset(&mut self, rng: &mut Rng) -> Result<Vec<f32>, EnvError> {
         let sample = match &self.dispersion {
-            Some(d) => Some(
-                d.episode(rng)
-                    .map_err(|e| format!("--dispersion {}: {e}", d.spec.path.display()))?,
-            ),
+            Some(d) => Some(d.episode(rng).map_err(|source| EnvError::Dispersion {
+                spec: d.spec.path.clone(),
+                source,
+            })?),
             None => None,
         };
         let steps = self.scenario.steps;

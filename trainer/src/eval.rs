@@ -12,9 +12,14 @@ use plant_sim::closed_loop::control::InProcessController;
 use plant_sim::closed_loop::gain_search::{self, par_map, SearchResult, SearchSpec};
 use plant_sim::closed_loop::report::Report;
 use plant_sim::closed_loop::runlog::RunLog;
-use plant_sim::closed_loop::runner::{run_in_process_observed, Recorder, RunError};
+use plant_sim::closed_loop::runner::{run_in_process_observed, Recorder};
 use plant_sim::closed_loop::scenario::Scenario;
 use plotters::style::{RGBColor, BLUE, RED};
+
+mod error;
+
+use error::written;
+pub use error::EvalError;
 
 /// Time series of one run for the figures (one row per control step).
 #[derive(Debug, Clone, Default)]
@@ -40,16 +45,15 @@ pub struct Policies {
 }
 
 /// The real controller with both policies loaded and activated, as the flight software does.
-pub fn controller_with(scenario: &Scenario, p: &Policies) -> Result<Controller, String> {
+pub fn controller_with(scenario: &Scenario, p: &Policies) -> Result<Controller, EvalError> {
+    let refused = |role| move |source| EvalError::Policy { role, source };
     let mut ctl = scenario.controller();
     let mut t = TetherMlp::boxed();
-    t.load_bytes(&p.tether)
-        .map_err(|e| format!("tether policy: {e}"))?;
+    t.load_bytes(&p.tether).map_err(refused("tether"))?;
     ctl.activate(AnyPolicy::Tether(t));
     if let Some(bytes) = &p.satellite {
         let mut s = SatelliteMlp::boxed();
-        s.load_bytes(bytes)
-            .map_err(|e| format!("satellite policy: {e}"))?;
+        s.load_bytes(bytes).map_err(refused("satellite"))?;
         ctl.activate(AnyPolicy::Satellite(s));
     }
     Ok(ctl)
@@ -116,7 +120,7 @@ pub fn run(
     scenario: &Scenario,
     policies: Option<&Policies>,
     fixed: Option<FixedGain>,
-) -> Result<(Report, Series), String> {
+) -> Result<(Report, Series), EvalError> {
     run_logged(scenario, policies, fixed, None)
 }
 
@@ -127,22 +131,20 @@ pub fn run_logged(
     policies: Option<&Policies>,
     fixed: Option<FixedGain>,
     mcap: Option<&Path>,
-) -> Result<(Report, Series), String> {
+) -> Result<(Report, Series), EvalError> {
     let core = match policies {
         Some(p) => controller_with(scenario, p)?,
         None => scenario.controller(),
     };
     if fixed.is_some() && core.satellite_policy().is_some() {
-        return Err(
-            "a fixed gain flies in place of the satellite policy: give it without one".into(),
-        );
+        return Err(EvalError::FixedWithPolicy);
     }
     let mut ctl = InProcessController::new(core, fixed);
-    let mut rec = Recorder::<std::io::Sink>::new(scenario, None, 1).map_err(|e| e.to_string())?;
+    let mut rec = Recorder::<std::io::Sink>::new(scenario, None, 1).map_err(EvalError::Record)?;
     if let Some(p) = mcap {
         let log = RunLog::new(scenario, false)
             .with_mcap_file(p)
-            .map_err(|e| e.to_string())?;
+            .map_err(EvalError::Record)?;
         rec = rec.with_log(log);
     }
     let rp = scenario.reference_params();
@@ -175,11 +177,8 @@ pub fn run_logged(
             .thrust
             .push(cmd.u.iter().map(|u| u.abs()).fold(0.0, f64::max));
     })
-    .map_err(|e| match e {
-        RunError::Control { step, .. } => format!("the plant diverged at step {step} ({e})"),
-        e => e.to_string(),
-    })?;
-    let (report, _) = rec.finish().map_err(|e| e.to_string())?;
+    .map_err(EvalError::Flight)?;
+    let (report, _) = rec.finish().map_err(EvalError::Record)?;
     Ok((report, series))
 }
 
@@ -196,7 +195,7 @@ pub fn best_fixed_gain(
     policies: &Policies,
     criterion: GainCriterion,
     cache: &mut GainCache,
-) -> Result<(SearchResult<Report>, Series), String> {
+) -> Result<(SearchResult<Report>, Series), EvalError> {
     let tether_only = Policies {
         tether: policies.tether.clone(),
         satellite: None,
@@ -224,7 +223,7 @@ pub fn best_fixed_gain(
             for (g, r) in todo.iter().zip(flown) {
                 cache.insert(key(g), r?);
             }
-            Ok::<_, String>(gains.iter().map(|g| cache[&key(g)].clone()).collect())
+            Ok::<_, EvalError>(gains.iter().map(|g| cache[&key(g)].clone()).collect())
         },
         |a, b| criterion.better(a, b),
     )?;
@@ -497,7 +496,7 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
 /// `pd_sac`: full reports with the same keys, `scenario`: its sensors and actuators, and
 /// `fixed_gain_search`, `fixed_gain_matched_search`: the gain found, the criterion, what
 /// brackets it and every gain flown), the table (returned) and the figures.
-pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<String, String> {
+pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<String, EvalError> {
     eval_logged(scenario, policies, dir, false)
 }
 
@@ -508,8 +507,8 @@ pub fn eval_logged(
     policies: &Policies,
     dir: &Path,
     mcap: bool,
-) -> Result<String, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+) -> Result<String, EvalError> {
+    written(dir, std::fs::create_dir_all(dir))?;
     let tether_only = Policies {
         tether: policies.tether.clone(),
         satellite: None,
@@ -541,8 +540,8 @@ pub fn eval_logged(
         "fixed_gain_matched_search": search_json(&matched, within, &sac),
     });
     let p = dir.join("eval.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&json).expect("json"))
-        .map_err(|e| format!("{}: {e}", p.display()))?;
+    let text = serde_json::to_string_pretty(&json).expect("json");
+    written(&p, std::fs::write(&p, text))?;
     let fixed_name = format!("fixed {gain}");
     let matched_name = format!("cheap {mgain}");
     let names = [

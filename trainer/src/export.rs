@@ -1,13 +1,102 @@
 //! Writing trained policies in the flight format (`msgs::policy`, with provenance) and reading
 //! them back; the trainer's JSON actor files stay readable for resuming pipelines.
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use msgs::policy::{self, Activation, Law, PolicyHeader, Provenance, Role};
+use controller::core::policy::LoadError;
+use msgs::file::ReadError;
+use msgs::policy::{self, Activation, EncodeError, Law, PolicyError, PolicyHeader, Provenance};
+use msgs::policy::{Role, TooLong};
 use serde::{Deserialize, Serialize};
 
-use crate::config::RunConfig;
+use crate::config::{RunConfig, RunError};
 use crate::env::{FormationEnv, LevelKind, ObsMode};
 use crate::frozen::FrozenPolicy;
+
+/// Why a policy could not be read, made or written.
+#[derive(Debug)]
+pub enum ExportError {
+    /// A policy, actor or config file could not be read.
+    Read(ReadError),
+    /// The file is neither a flight policy nor a trainer actor file.
+    NotActor {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+    /// A flight policy file does not decode.
+    BadPolicy { path: PathBuf, source: PolicyError },
+    /// A file could not be written.
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// A centralised (ablation) actor has no flight format.
+    Central,
+    /// The actor's layers do not fit a policy header.
+    Header(TooLong),
+    /// The policy could not be encoded.
+    Encode(EncodeError),
+    /// The policy made does not decode.
+    Decode(PolicyError),
+    /// The controller's network refuses the policy.
+    Load(LoadError),
+    /// The run's config (`--run-config`) or its scenario is refused.
+    Config(Box<RunError>),
+    /// The policy could not be signed (the key, the counter).
+    Sign(String),
+}
+
+impl std::fmt::Display for ExportError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExportError::Read(e) => write!(f, "{e}"),
+            ExportError::NotActor { path, source } => {
+                write!(
+                    f,
+                    "{} is not a trainer actor file: {source}",
+                    path.display()
+                )
+            }
+            ExportError::BadPolicy { path, source } => write!(f, "{}: {source}", path.display()),
+            ExportError::Write { path, source } => {
+                write!(f, "cannot write {}: {source}", path.display())
+            }
+            ExportError::Central => write!(
+                f,
+                "a centralised (ablation) actor drives both levels and has no flight format; \
+                 export the hierarchical tether and satellite actors instead"
+            ),
+            ExportError::Header(e) => write!(f, "{e}"),
+            ExportError::Encode(e) => write!(f, "{e}"),
+            ExportError::Decode(e) => write!(f, "{e}"),
+            ExportError::Load(e) => write!(f, "{e}"),
+            ExportError::Config(e) => write!(f, "{e}"),
+            ExportError::Sign(m) => write!(f, "{m}"),
+        }
+    }
+}
+
+impl std::error::Error for ExportError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ExportError::Read(e) => Some(e),
+            ExportError::NotActor { source, .. } => Some(source),
+            ExportError::BadPolicy { source, .. } | ExportError::Decode(source) => Some(source),
+            ExportError::Write { source, .. } => Some(source),
+            ExportError::Header(e) => Some(e),
+            ExportError::Encode(e) => Some(e),
+            ExportError::Load(e) => Some(e),
+            ExportError::Config(e) => Some(e.as_ref()),
+            ExportError::Central | ExportError::Sign(_) => None,
+        }
+    }
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
+    msgs::file::write_atomic(path, bytes).map_err(|source| ExportError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
 
 /// The trainer's own actor file (JSON): the full actor (mean and log-std heads) with what
 /// produced it. `export` turns it into a flight `.policy` file.
@@ -78,7 +167,7 @@ pub fn write_policy(
     env: &FormationEnv,
     cfg: &RunConfig,
     steps: u64,
-) -> Result<(), String> {
+) -> Result<(), ExportError> {
     let f = ActorFile {
         level: env.kind(),
         sizes: policy.sizes.clone(),
@@ -97,13 +186,12 @@ pub fn write_policy(
         law: policy.law,
     };
     let text = serde_json::to_string(&f).expect("actor serialises");
-    msgs::file::write_atomic(path, text.as_bytes())
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+    write(path, text.as_bytes())
 }
 
 /// The flight `.policy` bytes of a frozen actor of `level` (no provenance): what the
 /// training-time evaluation loads into the controller's own network.
-pub fn flight_bytes(policy: &FrozenPolicy, level: LevelKind) -> Result<Vec<u8>, String> {
+pub fn flight_bytes(policy: &FrozenPolicy, level: LevelKind) -> Result<Vec<u8>, ExportError> {
     to_policy_bytes(&ActorFile {
         level,
         sizes: policy.sizes.clone(),
@@ -124,25 +212,21 @@ pub fn flight_bytes(policy: &FrozenPolicy, level: LevelKind) -> Result<Vec<u8>, 
 /// Largest actor JSON or policy file read [bytes] (a 256-256 actor is about 2 MB of JSON).
 const ACTOR_LIMIT: u64 = 256 << 20;
 
-fn read_actor(path: &Path) -> Result<ActorFile, String> {
-    let text = msgs::file::read_bounded_text(path, ACTOR_LIMIT).map_err(|e| e.to_string())?;
-    serde_json::from_str(&text)
-        .map_err(|e| format!("{} is not a trainer actor file: {e}", path.display()))
+fn read_actor(path: &Path) -> Result<ActorFile, ExportError> {
+    let text = msgs::file::read_bounded_text(path, ACTOR_LIMIT).map_err(ExportError::Read)?;
+    serde_json::from_str(&text).map_err(|source| ExportError::NotActor {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// The flight file of an actor file: ReLU hidden layers, the mean head with tanh, its bounds
 /// (identity bounds 0..1 for the raw-observation ablation) and provenance.
-pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, String> {
+pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, ExportError> {
     let role = match a.level {
         LevelKind::Tether => Role::Tether,
         LevelKind::Satellite => Role::Satellite,
-        LevelKind::Central => {
-            return Err(
-                "a centralised (ablation) actor drives both levels and has no flight format; \
-                        export the hierarchical tether and satellite actors instead"
-                    .into(),
-            )
-        }
+        LevelKind::Central => return Err(ExportError::Central),
     };
     let act_dim = a.act_min.len();
     let n = a.layers.len();
@@ -187,13 +271,13 @@ pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, String> {
         (&a.act_min, &a.act_max),
         prov,
     )
-    .map_err(|e| e.to_string())?
+    .map_err(ExportError::Header)?
     .with_law(a.law);
-    policy::encode(&header, &params).map_err(|e| e.to_string())
+    policy::encode(&header, &params).map_err(ExportError::Encode)
 }
 
 /// `trainer export`: actor JSON -> flight `.policy`.
-pub fn export(actor: &Path, out: &Path) -> Result<u32, String> {
+pub fn export(actor: &Path, out: &Path) -> Result<u32, ExportError> {
     export_with(actor, out, None)
 }
 
@@ -201,11 +285,14 @@ pub fn export(actor: &Path, out: &Path) -> Result<u32, String> {
 /// (0) from the `config.toml` its run saved: the config hash is FNV-1a of that file (what the
 /// trainer hashes: the run's config serialised as TOML), the plant hash that of the config's
 /// scenario. Hashes the actor file already carries are kept.
-pub fn export_with(actor: &Path, out: &Path, run_config: Option<&Path>) -> Result<u32, String> {
+pub fn export_with(
+    actor: &Path,
+    out: &Path,
+    run_config: Option<&Path>,
+) -> Result<u32, ExportError> {
     let bytes = exported_bytes(actor, run_config)?;
-    msgs::file::write_atomic(out, &bytes)
-        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
-    Ok(policy::decode(&bytes).map_err(|e| e.to_string())?.hash())
+    write(out, &bytes)?;
+    Ok(policy::decode(&bytes).map_err(ExportError::Decode)?.hash())
 }
 
 /// `trainer export --sign KEY`: [`export_with`], signed with the secret key `key`
@@ -218,27 +305,29 @@ pub fn export_signed(
     run_config: Option<&Path>,
     key: &Path,
     counter: Option<u64>,
-) -> Result<controller::keys::Signed, String> {
+) -> Result<controller::keys::Signed, ExportError> {
     let bytes = exported_bytes(actor, run_config)?;
     let previous = [controller::keys::signed_counter(out)];
-    let (signed, s) = controller::keys::sign_file(&bytes, key, counter, &previous)?;
-    msgs::file::write_atomic(out, &signed)
-        .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    let (signed, s) =
+        controller::keys::sign_file(&bytes, key, counter, &previous).map_err(ExportError::Sign)?;
+    write(out, &signed)?;
     Ok(s)
 }
 
 /// The flight file of an actor JSON, its provenance completed from `run_config`.
-fn exported_bytes(actor: &Path, run_config: Option<&Path>) -> Result<Vec<u8>, String> {
+fn exported_bytes(actor: &Path, run_config: Option<&Path>) -> Result<Vec<u8>, ExportError> {
     let mut a = read_actor(actor)?;
     if let Some(p) = run_config {
         let text =
-            msgs::file::read_bounded(p, msgs::file::MAX_TEXT_LEN).map_err(|e| e.to_string())?;
-        let cfg = RunConfig::parse(p).map_err(|e| e.to_string())?;
+            msgs::file::read_bounded(p, msgs::file::MAX_TEXT_LEN).map_err(ExportError::Read)?;
+        let cfg = RunConfig::parse(p).map_err(|e| ExportError::Config(Box::new(e)))?;
         if a.config_hash == 0 {
             a.config_hash = fnv1a(&text);
         }
         if a.plant_hash == 0 {
-            let sc = cfg.scenario().map_err(|e| e.to_string())?;
+            let sc = cfg
+                .scenario()
+                .map_err(|e| ExportError::Config(Box::new(e)))?;
             a.plant_hash = fnv1a(format!("{:?}{:?}", sc.params, sc.switches).as_bytes());
         }
     }
@@ -246,8 +335,8 @@ fn exported_bytes(actor: &Path, run_config: Option<&Path>) -> Result<Vec<u8>, St
 }
 
 /// The flight bytes of `path`: a `.policy` file as it is, an actor JSON exported on the fly.
-pub fn policy_bytes(path: &Path) -> Result<Vec<u8>, String> {
-    let bytes = msgs::file::read_bounded(path, ACTOR_LIMIT).map_err(|e| e.to_string())?;
+pub fn policy_bytes(path: &Path) -> Result<Vec<u8>, ExportError> {
+    let bytes = msgs::file::read_bounded(path, ACTOR_LIMIT).map_err(ExportError::Read)?;
     if bytes.starts_with(&policy::MAGIC) {
         Ok(bytes)
     } else {
@@ -256,10 +345,13 @@ pub fn policy_bytes(path: &Path) -> Result<Vec<u8>, String> {
 }
 
 /// Reads a policy for inference: a flight `.policy` file or a trainer actor JSON.
-pub fn load_frozen(path: &Path) -> Result<FrozenPolicy, String> {
-    let bytes = msgs::file::read_bounded(path, ACTOR_LIMIT).map_err(|e| e.to_string())?;
+pub fn load_frozen(path: &Path) -> Result<FrozenPolicy, ExportError> {
+    let bytes = msgs::file::read_bounded(path, ACTOR_LIMIT).map_err(ExportError::Read)?;
     if bytes.starts_with(&policy::MAGIC) {
-        let view = policy::decode(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+        let view = policy::decode(&bytes).map_err(|source| ExportError::BadPolicy {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let h = view.header();
         let mut params = view.params();
         let mut sizes = vec![h.layers[0].inputs as usize];

@@ -21,6 +21,7 @@ use candle_core::{
     Var,
 };
 
+use crate::checkpoint::RestoreError;
 use crate::gemm::{gemm, View};
 use crate::optim::Polyak;
 use crate::par;
@@ -628,7 +629,7 @@ impl Mlp {
         &self,
         prefix: &str,
         map: &HashMap<String, Tensor>,
-    ) -> std::result::Result<(), String> {
+    ) -> std::result::Result<(), RestoreError> {
         let mut p = vec![0.0f32; self.arch.param_count()];
         for i in 0..self.arch.layers() {
             let (inp, o) = (self.arch.sizes[i], self.arch.sizes[i + 1]);
@@ -637,28 +638,22 @@ impl Mlp {
                 ("bias", vec![o], self.arch.b(i)),
             ] {
                 let key = format!("{prefix}.l{i}.{name}");
-                let t = map
-                    .get(&key)
-                    .ok_or_else(|| format!("checkpoint has no tensor `{key}`"))?;
+                let Some(t) = map.get(&key) else {
+                    return Err(RestoreError::NoTensor { key });
+                };
                 if t.dims() != dims {
-                    return Err(format!(
-                        "checkpoint tensor `{key}` is {:?}, the network expects {:?} (another \
-                         network size? use the config saved beside the checkpoint)",
-                        t.dims(),
-                        dims
-                    ));
+                    return Err(RestoreError::Shape {
+                        found: t.dims().to_vec(),
+                        expected: dims,
+                        key,
+                    });
                 }
-                let v = t
-                    .to_dtype(DType::F32)
-                    .and_then(|t| t.flatten_all())
-                    .and_then(|t| t.to_vec1::<f32>())
-                    .map_err(|e| e.to_string())?;
+                let v = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
                 p[range].copy_from_slice(&v);
             }
         }
-        let t = Tensor::from_vec(p, self.arch.param_count(), &Device::Cpu)
-            .map_err(|e| e.to_string())?;
-        self.params.set(&t).map_err(|e| e.to_string())
+        let t = Tensor::from_vec(p, self.arch.param_count(), &Device::Cpu)?;
+        Ok(self.params.set(&t)?)
     }
 }
 

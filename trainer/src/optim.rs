@@ -6,6 +6,7 @@ use std::collections::HashMap;
 
 use candle_core::{bail, CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor, Var};
 
+use crate::checkpoint::RestoreError;
 use crate::nn::{values, Mlp};
 use crate::par;
 
@@ -207,25 +208,23 @@ impl Adam {
         &mut self,
         prefix: &str,
         map: &HashMap<String, Tensor>,
-    ) -> std::result::Result<(), String> {
+    ) -> std::result::Result<(), RestoreError> {
         let mut j = 0;
         for i in 0..self.m.len() {
             let mut off = 0;
             for &n in &self.parts[i] {
                 for name in ["m", "v"] {
                     let key = format!("{prefix}.{name}{j}");
-                    let t = map
-                        .get(&key)
-                        .ok_or_else(|| format!("checkpoint has no optimiser tensor `{key}`"))?;
-                    let data = t
-                        .to_dtype(DType::F32)
-                        .and_then(|t| t.to_vec1::<f32>())
-                        .map_err(|e| e.to_string())?;
+                    let Some(t) = map.get(&key) else {
+                        return Err(RestoreError::NoOptimiserTensor { key });
+                    };
+                    let data = t.to_dtype(DType::F32)?.to_vec1::<f32>()?;
                     if data.len() != n {
-                        return Err(format!(
-                            "optimiser tensor `{key}` has {} values, expected {n}",
-                            data.len(),
-                        ));
+                        return Err(RestoreError::Length {
+                            key,
+                            found: data.len(),
+                            expected: n,
+                        });
                     }
                     let slot = if name == "m" {
                         &mut self.m[i]

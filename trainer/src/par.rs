@@ -11,12 +11,47 @@ pub struct Threads {
     pool: Option<Arc<rayon::ThreadPool>>,
 }
 
+/// Why [`Threads::new`] refused a thread count.
+#[derive(Debug)]
+pub enum ThreadsError {
+    /// `--threads 0`.
+    Zero,
+    /// The system could not start a pool of `n` threads.
+    Start {
+        n: usize,
+        source: rayon::ThreadPoolBuildError,
+    },
+}
+
+impl std::fmt::Display for ThreadsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ThreadsError::Zero => write!(
+                f,
+                "--threads 0: the update needs at least one thread (1 or 2)"
+            ),
+            ThreadsError::Start { n, source } => {
+                write!(f, "--threads {n}: cannot start the threads: {source}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for ThreadsError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ThreadsError::Zero => None,
+            ThreadsError::Start { source, .. } => Some(source),
+        }
+    }
+}
+
 impl Threads {
     /// `n` threads (1: the calling thread alone, no pool). Refuses 0 and a pool the system
     /// cannot start.
-    pub fn new(n: usize) -> Result<Threads, String> {
+    pub fn new(n: usize) -> Result<Threads, ThreadsError> {
         match n {
-            0 => Err("--threads 0: the update needs at least one thread (1 or 2)".into()),
+            0 => Err(ThreadsError::Zero),
             1 => Ok(Threads::default()),
             n => rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
@@ -25,7 +60,7 @@ impl Threads {
                 .map(|p| Threads {
                     pool: Some(Arc::new(p)),
                 })
-                .map_err(|e| format!("--threads {n}: cannot start the threads: {e}")),
+                .map_err(|source| ThreadsError::Start { n, source }),
         }
     }
 

@@ -165,7 +165,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         for (i, slot) in running.iter_mut().enumerate() {
             if slot.is_none() {
                 let e = envs.env_mut(i);
-                let obs = e.try_reset(&mut rng).map_err(RunError::Config)?;
+                let obs = e.try_reset(&mut rng).map_err(RunError::Env)?;
                 *slot = Some(Episode {
                     t0: e.state().t,
                     obs,
@@ -265,14 +265,14 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
                 io(&d, fs::create_dir_all(&d))?;
                 let p = d.join(format!("step-{}.actor.json", meta.total_steps));
                 crate::export::write_policy(&p, &policy, env, cfg, meta.total_steps)
-                    .map_err(RunError::Config)?;
+                    .map_err(RunError::Policy)?;
             }
             let score = row.score_by(cfg.selection, &meta.evals[0], cfg.selection_tolerance);
             if meta.best_reward.is_none_or(|b| score > b) {
                 meta.best_reward = Some(score);
                 let p = out.join("best.actor.json");
                 crate::export::write_policy(&p, &policy, env, cfg, meta.total_steps)
-                    .map_err(RunError::Config)?;
+                    .map_err(RunError::Policy)?;
                 if let Some(f) = &opts.on_best {
                     f(&p);
                 }
@@ -324,7 +324,7 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
         cfg,
         meta.total_steps,
     )
-    .map_err(RunError::Config)?;
+    .map_err(RunError::Policy)?;
     write_csvs(out, &meta.curves, &meta.evals)?;
     if let Err(e) = crate::plot::curves_png(
         &out.join("curves.png"),

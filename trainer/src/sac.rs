@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use candle_core::{DType, Device, Result, Tensor, Var};
 use serde::{Deserialize, Serialize};
 
+use crate::checkpoint::RestoreError;
 use crate::nn::{twin_forward, Mlp};
 use crate::optim::Adam;
 use crate::par::{self, Threads};
@@ -451,16 +452,14 @@ impl Sac {
         opt_steps: u64,
         actor_opt_steps: u64,
         updates: u64,
-    ) -> std::result::Result<(), String> {
+    ) -> std::result::Result<(), RestoreError> {
         self.actor.net.load_from("actor", m)?;
         self.q1.load_from("q1", m)?;
         self.q2.load_from("q2", m)?;
         self.q1_target.load_from("q1_target", m)?;
         self.q2_target.load_from("q2_target", m)?;
-        let la = m.get("log_alpha").ok_or("checkpoint has no `log_alpha`")?;
-        self.log_alpha
-            .set(&la.to_dtype(DType::F32).map_err(|e| e.to_string())?)
-            .map_err(|e| e.to_string())?;
+        let la = m.get("log_alpha").ok_or(RestoreError::NoTemperature)?;
+        self.log_alpha.set(&la.to_dtype(DType::F32)?)?;
         self.actor_opt.load_from("opt_actor", m)?;
         self.critic_opt.load_from("opt_critic", m)?;
         self.alpha_opt.load_from("opt_alpha", m)?;

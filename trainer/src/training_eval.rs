@@ -10,6 +10,7 @@ use crate::config::{RunConfig, RunError};
 use crate::curves::EvalRow;
 use crate::dispersion::Dispersion;
 use crate::env::{FormationEnv, Level, LevelKind, ObsMode, ResetMode};
+use crate::export::ExportError;
 use crate::frozen::FrozenPolicy;
 use crate::rng::Rng;
 use crate::sac::Sac;
@@ -30,14 +31,14 @@ pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
         LevelKind::Central => Level::Central,
         LevelKind::Satellite => {
             let path = Path::new(&cfg.tether_policy);
-            let p = crate::export::load_frozen(path).map_err(RunError::Config)?;
+            let p = crate::export::load_frozen(path).map_err(RunError::Policy)?;
             if p.act_dim != 3 || p.sizes[0] != 18 {
                 return Err(RunError::Config(format!(
                     "{} is not a tether policy (sizes {:?}; a tether policy maps 18 -> 3)",
                     cfg.tether_policy, p.sizes
                 )));
             }
-            Level::Satellite(crate::export::policy_bytes(path).map_err(RunError::Config)?)
+            Level::Satellite(crate::export::policy_bytes(path).map_err(RunError::Policy)?)
         }
     };
     let env = FormationEnv::new(scenario, level, cfg.env.clone())
@@ -175,20 +176,20 @@ fn evaluate_one(
 }
 
 /// The controller's flight network of a frozen tether or satellite actor.
-fn flight_network(policy: &FrozenPolicy, kind: LevelKind) -> Result<AnyPolicy, String> {
+fn flight_network(policy: &FrozenPolicy, kind: LevelKind) -> Result<AnyPolicy, ExportError> {
     let bytes = crate::export::flight_bytes(policy, kind)?;
     match kind {
         LevelKind::Tether => {
             let mut m = TetherMlp::boxed();
-            m.load_bytes(&bytes).map_err(|e| e.to_string())?;
+            m.load_bytes(&bytes).map_err(ExportError::Load)?;
             Ok(AnyPolicy::Tether(m))
         }
         LevelKind::Satellite => {
             let mut m = SatelliteMlp::boxed();
-            m.load_bytes(&bytes).map_err(|e| e.to_string())?;
+            m.load_bytes(&bytes).map_err(ExportError::Load)?;
             Ok(AnyPolicy::Satellite(m))
         }
-        LevelKind::Central => Err("the central ablation has no flight format".into()),
+        LevelKind::Central => Err(ExportError::Central),
     }
 }
 

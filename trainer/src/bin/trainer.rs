@@ -7,6 +7,9 @@ use trainer::env::{LevelKind, ObsMode, ResetMode};
 use trainer::par::Threads;
 use trainer::run::{train, RunConfig, RunOptions};
 
+/// Whatever stops a command: printed after `trainer: `, exit 2 (docs/cli.md).
+type Error = Box<dyn std::error::Error>;
+
 #[derive(Parser)]
 #[command(
     name = "trainer",
@@ -190,9 +193,9 @@ fn build_config(
     c: &Common,
     steps: Option<u64>,
     tether: Option<&Path>,
-) -> Result<RunConfig, String> {
+) -> Result<RunConfig, Error> {
     let mut cfg = match &c.config {
-        Some(p) => RunConfig::parse_for(p, level).map_err(|e| e.to_string())?,
+        Some(p) => RunConfig::parse_for(p, level)?,
         None => RunConfig::default_for(level),
     };
     cfg.level = level;
@@ -234,11 +237,11 @@ fn build_config(
     if let Some(t) = tether {
         cfg.tether_policy = t.display().to_string();
     }
-    cfg.validate().map_err(|e| e.to_string())?;
+    cfg.validate()?;
     Ok(cfg)
 }
 
-fn options(c: &Common, resume: bool) -> Result<RunOptions, String> {
+fn options(c: &Common, resume: bool) -> Result<RunOptions, Error> {
     let on_best: Option<trainer::run::OnBest> = c.push.clone().map(|prefix| {
         let pusher = trainer::push::Pusher::new(prefix);
         Box::new(move |p: &Path| pusher.send(p)) as trainer::run::OnBest
@@ -269,18 +272,16 @@ fn report(s: &trainer::run::Summary, selection: trainer::run::Selection, toleran
     }
 }
 
-fn run(cli: Cli) -> Result<(), String> {
+fn run(cli: Cli) -> Result<(), Error> {
     match cli.cmd {
         Cmd::Tether(a) => {
             let cfg = build_config(LevelKind::Tether, &a.common, a.steps, None)?;
-            let s =
-                train(&cfg, &a.out, &options(&a.common, a.resume)?).map_err(|e| e.to_string())?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Central(a) => {
             let cfg = build_config(LevelKind::Central, &a.common, a.steps, None)?;
-            let s =
-                train(&cfg, &a.out, &options(&a.common, a.resume)?).map_err(|e| e.to_string())?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Satellite(a) => {
@@ -288,15 +289,14 @@ fn run(cli: Cli) -> Result<(), String> {
                 "the satellite level needs --tether-policy FILE (train one first with `trainer tether`)",
             )?;
             let cfg = build_config(LevelKind::Satellite, &a.common, a.steps, Some(tp))?;
-            let s =
-                train(&cfg, &a.out, &options(&a.common, a.resume)?).map_err(|e| e.to_string())?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Pipeline(a) => {
             let t0 = std::time::Instant::now();
             let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
             let tdir = a.out.join("tether");
-            let s = train(&cfg, &tdir, &options(&a.common, false)?).map_err(|e| e.to_string())?;
+            let s = train(&cfg, &tdir, &options(&a.common, false)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
             let tp = tdir.join("best.actor.json");
             let cfg = build_config(
@@ -306,7 +306,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 Some(&tp),
             )?;
             let sdir = a.out.join("satellite");
-            let s = train(&cfg, &sdir, &options(&a.common, false)?).map_err(|e| e.to_string())?;
+            let s = train(&cfg, &sdir, &options(&a.common, false)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
             let tpol = a.out.join("tether.policy");
             let spol = a.out.join("satellite.policy");
@@ -317,15 +317,10 @@ fn run(cli: Cli) -> Result<(), String> {
                 tpol.display(),
                 spol.display()
             );
-            let scenario = build_config(LevelKind::Tether, &a.common, None, None)?
-                .scenario()
-                .map_err(|e| e.to_string())?;
+            let scenario = build_config(LevelKind::Tether, &a.common, None, None)?.scenario()?;
             let policies = trainer::eval::Policies {
-                tether: controller::policy_cli::read_policy_file(&tpol)
-                    .map_err(|e| e.to_string())?,
-                satellite: Some(
-                    controller::policy_cli::read_policy_file(&spol).map_err(|e| e.to_string())?,
-                ),
+                tether: controller::policy_cli::read_policy_file(&tpol)?,
+                satellite: Some(controller::policy_cli::read_policy_file(&spol)?),
             };
             let table = trainer::eval::eval(&scenario, &policies, &a.out.join("eval"))?;
             print!("{table}");
@@ -381,9 +376,9 @@ fn run(cli: Cli) -> Result<(), String> {
             if let Some(t) = tether_policy {
                 cfg.tether_policy = t.display().to_string();
             }
-            cfg.validate().map_err(|e| e.to_string())?;
+            cfg.validate()?;
             let threads = Threads::new(threads)?;
-            let b = trainer::run::bench(&cfg, updates, &threads).map_err(|e| e.to_string())?;
+            let b = trainer::run::bench(&cfg, updates, &threads)?;
             println!(
                 "{:?} hidden {:?} batch {}, {} update thread(s): {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps, {} env(s) at once), {:.0} env steps/s plant + PD alone (one control period per env step: no action hold)",
                 kind, cfg.sac.hidden, cfg.sac.batch, threads.count(), b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, cfg.envs, b.plant_steps_per_s
@@ -395,17 +390,15 @@ fn run(cli: Cli) -> Result<(), String> {
                 let (name, dir) = r
                     .split_once('=')
                     .ok_or_else(|| format!("--run {r}: expected NAME=RUN_DIR"))?;
-                let rows = trainer::run::read_curves(&Path::new(dir).join("curves.csv"))
-                    .map_err(|e| e.to_string())?;
+                let rows = trainer::run::read_curves(&Path::new(dir).join("curves.csv"))?;
                 all.push((name.to_string(), rows));
             }
-            trainer::plot::curves_compare_png(&out, &title, &all).map_err(|e| e.to_string())?;
+            trainer::plot::curves_compare_png(&out, &title, &all)?;
             println!("wrote {}", out.display());
         }
         Cmd::Eval(a) => {
             let scenario = match &a.scenario {
-                Some(p) => plant_sim::closed_loop::scenario::Scenario::load(p)
-                    .map_err(|e| e.to_string())?,
+                Some(p) => plant_sim::closed_loop::scenario::Scenario::load(p)?,
                 None => plant_sim::closed_loop::scenario::Scenario::default(),
             };
             let policies = trainer::eval::Policies {
