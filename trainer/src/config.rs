@@ -178,6 +178,9 @@ pub enum RunError {
     Policy(crate::export::ExportError),
     /// An episode could not be drawn (a dispersion sample the scenario checks refuse).
     Env(crate::env::EnvError),
+    /// The run's folder is refused: another run is writing into it, or it holds an earlier
+    /// run's files (neither `resume` nor `force` given).
+    Out(msgs::file::OutFolderError),
     /// candle failed.
     Tensor(candle_core::Error),
 }
@@ -191,6 +194,10 @@ impl std::fmt::Display for RunError {
             RunError::Restore(e) => write!(f, "cannot resume: {e}"),
             RunError::Policy(e) => write!(f, "bad training config: {e}"),
             RunError::Env(e) => write!(f, "bad training config: {e}"),
+            RunError::Out(e @ msgs::file::OutFolderError::Holds { .. }) => {
+                write!(f, "{e}; or continue that run with --resume")
+            }
+            RunError::Out(e) => write!(f, "{e}"),
             RunError::Tensor(e) => write!(f, "tensor computation failed: {e}"),
         }
     }
@@ -203,6 +210,7 @@ impl std::error::Error for RunError {
             RunError::Restore(e) => Some(e),
             RunError::Policy(e) => Some(e),
             RunError::Env(e) => Some(e),
+            RunError::Out(e) => Some(e),
             RunError::Tensor(e) => Some(e),
             RunError::Config(_) | RunError::Checkpoint(_) => None,
         }

@@ -495,20 +495,36 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
 /// state); `dir/eval.json` (`pd`, `pd_tether`, `fixed_gain`, `fixed_gain_matched`,
 /// `pd_sac`: full reports with the same keys, `scenario`: its sensors and actuators, and
 /// `fixed_gain_search`, `fixed_gain_matched_search`: the gain found, the criterion, what
-/// brackets it and every gain flown), the table (returned) and the figures.
+/// brackets it and every gain flown), the table (returned) and the figures. A `dir` that holds
+/// an earlier evaluation's files ([`EVAL_FILES`]) is refused ([`eval_logged`] replaces them
+/// with `force`).
 pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<String, EvalError> {
-    eval_logged(scenario, policies, dir, false)
+    eval_logged(scenario, policies, dir, false, false)
 }
 
+/// The files [`eval`] writes into its folder.
+pub const EVAL_FILES: &[&str] = &[
+    "eval.json",
+    plant_sim::closed_loop::runlog::FILE_NAME,
+    "fig4_tether_length_error.png",
+    "fig5_position_error.png",
+    "fig6_velocity_error.png",
+    "fig7_elongation.png",
+    "fig8_thrust.png",
+];
+
 /// [`eval`], and with `mcap` the PD + SAC arm's steps in `dir/run.mcap` (the channels of
-/// `plant-sim simulate`'s log).
+/// `plant-sim simulate`'s log); with `force` an earlier evaluation's files in `dir` are
+/// replaced instead of refused. The folder is taken as every command takes its `--out`
+/// ([`msgs::file::take_out_folder`]), before anything is flown.
 pub fn eval_logged(
     scenario: &Scenario,
     policies: &Policies,
     dir: &Path,
     mcap: bool,
+    force: bool,
 ) -> Result<String, EvalError> {
-    written(dir, std::fs::create_dir_all(dir))?;
+    let _lock = msgs::file::take_out_folder(dir, EVAL_FILES, force).map_err(EvalError::Out)?;
     let tether_only = Policies {
         tether: policies.tether.clone(),
         satellite: None,

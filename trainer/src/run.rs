@@ -57,11 +57,30 @@ fn log(bar: &ProgressBar, line: String) {
 /// Called with the path of each new best policy.
 pub type OnBest = Box<dyn Fn(&Path)>;
 
+/// The files a run writes into its folder ([`train`]); a folder that holds any of them holds
+/// an earlier run, refused unless `force` ([`RunOptions::force`]) or continued (`resume`).
+pub const TRAIN_FILES: &[&str] = &[
+    "config.toml",
+    "curves.csv",
+    "evals.csv",
+    "curves.png",
+    "checkpoint.safetensors",
+    "checkpoint.safetensors.tmp",
+    "checkpoint.json",
+    "final.actor.json",
+    "best.actor.json",
+    "evals",
+    "timing.txt",
+];
+
 /// Options that do not change what is learned.
 #[derive(Default)]
 pub struct RunOptions {
     /// Continue from `out/checkpoint.*` with the config saved in `out/config.toml`.
     pub resume: bool,
+    /// Replace an earlier run's files in `out` ([`TRAIN_FILES`]) instead of refusing the
+    /// folder; ignored with `resume`.
+    pub force: bool,
     /// Hide the progress bar and the periodic log lines.
     pub quiet: bool,
     /// Called with each new best policy (for `--push`).
@@ -72,12 +91,17 @@ pub struct RunOptions {
 
 /// Trains one agent into directory `out`: `config.toml`, `curves.csv`, `evals.csv`,
 /// `curves.png`, `checkpoint.*`, `final.actor.json` and `best.actor.json` (the best
-/// deterministic evaluation so far).
+/// deterministic evaluation so far). The folder is taken as every command takes its `--out`
+/// ([`msgs::file::take_out_folder`]): locked while the run goes, and one that holds an earlier
+/// run's files ([`TRAIN_FILES`]) is refused unless `resume` continues that run or `force`
+/// replaces its files.
 pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
     cfg.validate()?;
     // The environment first: a spec or policy it refuses leaves nothing written.
     let env = make_env(cfg)?;
-    io(out, fs::create_dir_all(out))?;
+    let earlier: &[&str] = if opts.resume { &[] } else { TRAIN_FILES };
+    let _lock = msgs::file::take_out_folder(out, earlier, opts.force && !opts.resume)
+        .map_err(RunError::Out)?;
     let (od, ad) = (env.obs_dim(), env.act_dim());
     let mut rng = Rng::seeded(cfg.seed);
     let mut sac = Sac::new(od, ad, cfg.sac_config(), &mut rng)?;

@@ -77,7 +77,8 @@ enum Cmd {
         /// name=RUN_DIR, repeatable.
         #[arg(long = "run", required = true)]
         runs: Vec<String>,
-        #[arg(long, value_name = "DIR")]
+        /// The PNG file to write.
+        #[arg(long, value_name = "FILE")]
         out: PathBuf,
         #[arg(long, default_value = "training")]
         title: String,
@@ -141,9 +142,13 @@ struct Common {
 
 #[derive(Args)]
 struct TrainArgs {
-    /// Output directory (config, curves, checkpoints, policies).
+    /// Output directory (config, curves, checkpoints, policies; created if need be; one with
+    /// an earlier run's files is refused unless --resume or --force).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
+    /// Replace an earlier run's files in --out (start over there).
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
     /// Environment steps.
     #[arg(long)]
     steps: Option<u64>,
@@ -159,9 +164,13 @@ struct TrainArgs {
 
 #[derive(Args)]
 struct PipelineArgs {
-    /// Output directory: OUT/tether/, OUT/satellite/, OUT/eval/.
+    /// Output directory: OUT/tether/, OUT/satellite/, OUT/eval/, OUT/tether.policy,
+    /// OUT/satellite.policy (one holding any of them is refused unless --force).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
+    /// Replace an earlier pipeline's results in --out.
+    #[arg(long)]
+    force: bool,
     /// Tether-level steps (the shipped run's).
     #[arg(long, default_value_t = 60_000)]
     tether_steps: u64,
@@ -181,12 +190,26 @@ struct EvalArgs {
     satellite_policy: Option<PathBuf>,
     #[arg(long)]
     scenario: Option<PathBuf>,
+    /// Folder to write eval.json, the figures and run.mcap into (created if need be; one with
+    /// an earlier evaluation's files is refused unless --force).
     #[arg(long, value_name = "DIR", default_value = "out/eval")]
     out: PathBuf,
+    /// Replace an earlier evaluation's files in --out.
+    #[arg(long)]
+    force: bool,
     /// Do not write run.mcap (the PD + SAC run's log, for Foxglove and PlotJuggler).
     #[arg(long)]
     no_mcap: bool,
 }
+
+/// What `trainer pipeline` writes into its `--out` folder (`--force` replaces these).
+const PIPELINE_FILES: &[&str] = &[
+    "tether",
+    "satellite",
+    "eval",
+    "tether.policy",
+    "satellite.policy",
+];
 
 fn build_config(
     level: LevelKind,
@@ -241,13 +264,14 @@ fn build_config(
     Ok(cfg)
 }
 
-fn options(c: &Common, resume: bool) -> Result<RunOptions, Error> {
+fn options(c: &Common, resume: bool, force: bool) -> Result<RunOptions, Error> {
     let on_best: Option<trainer::run::OnBest> = c.push.clone().map(|prefix| {
         let pusher = trainer::push::Pusher::new(prefix);
         Box::new(move |p: &Path| pusher.send(p)) as trainer::run::OnBest
     });
     Ok(RunOptions {
         resume,
+        force,
         quiet: c.quiet,
         on_best,
         threads: Threads::new(c.threads)?,
@@ -276,12 +300,12 @@ fn run(cli: Cli) -> Result<(), Error> {
     match cli.cmd {
         Cmd::Tether(a) => {
             let cfg = build_config(LevelKind::Tether, &a.common, a.steps, None)?;
-            let s = train(&cfg, &a.out, &options(&a.common, a.resume)?)?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume, a.force)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Central(a) => {
             let cfg = build_config(LevelKind::Central, &a.common, a.steps, None)?;
-            let s = train(&cfg, &a.out, &options(&a.common, a.resume)?)?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume, a.force)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Satellite(a) => {
@@ -289,14 +313,16 @@ fn run(cli: Cli) -> Result<(), Error> {
                 "the satellite level needs --tether-policy FILE (train one first with `trainer tether`)",
             )?;
             let cfg = build_config(LevelKind::Satellite, &a.common, a.steps, Some(tp))?;
-            let s = train(&cfg, &a.out, &options(&a.common, a.resume)?)?;
+            let s = train(&cfg, &a.out, &options(&a.common, a.resume, a.force)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
         Cmd::Pipeline(a) => {
             let t0 = std::time::Instant::now();
             let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
+            // The whole folder is refused (or its results replaced) before anything runs.
+            let _lock = msgs::file::take_out_folder(&a.out, PIPELINE_FILES, a.force)?;
             let tdir = a.out.join("tether");
-            let s = train(&cfg, &tdir, &options(&a.common, false)?)?;
+            let s = train(&cfg, &tdir, &options(&a.common, false, false)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
             let tp = tdir.join("best.actor.json");
             let cfg = build_config(
@@ -306,7 +332,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 Some(&tp),
             )?;
             let sdir = a.out.join("satellite");
-            let s = train(&cfg, &sdir, &options(&a.common, false)?)?;
+            let s = train(&cfg, &sdir, &options(&a.common, false, false)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
             let tpol = a.out.join("tether.policy");
             let spol = a.out.join("satellite.policy");
@@ -409,7 +435,8 @@ fn run(cli: Cli) -> Result<(), Error> {
                     .map(trainer::export::policy_bytes)
                     .transpose()?,
             };
-            let table = trainer::eval::eval_logged(&scenario, &policies, &a.out, !a.no_mcap)?;
+            let table =
+                trainer::eval::eval_logged(&scenario, &policies, &a.out, !a.no_mcap, a.force)?;
             println!(
                 "scenario {:?}, {} s; written {}/eval.json{} and fig4-8 PNGs",
                 scenario.name,

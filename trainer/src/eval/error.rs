@@ -18,7 +18,10 @@ pub enum EvalError {
     Flight(RunError),
     /// The run's recorder or its `run.mcap` could not be started or finished.
     Record(std::io::Error),
-    /// The folder or `eval.json` could not be written.
+    /// The folder is refused: another command is writing into it, or it holds an earlier
+    /// evaluation's files and `force` was not given.
+    Out(msgs::file::OutFolderError),
+    /// `eval.json` could not be written.
     Write {
         path: PathBuf,
         source: std::io::Error,
@@ -38,6 +41,7 @@ impl std::fmt::Display for EvalError {
             }
             EvalError::Flight(e) => write!(f, "{e}"),
             EvalError::Record(e) => write!(f, "{e}"),
+            EvalError::Out(e) => write!(f, "{e}"),
             EvalError::Write { path, source } => write!(f, "{}: {source}", path.display()),
         }
     }
@@ -49,6 +53,7 @@ impl std::error::Error for EvalError {
             EvalError::Policy { source, .. } => Some(source),
             EvalError::FixedWithPolicy => None,
             EvalError::Flight(e) => Some(e),
+            EvalError::Out(e) => Some(e),
             EvalError::Record(e) | EvalError::Write { source: e, .. } => Some(e),
         }
     }
