@@ -31,15 +31,17 @@ for i in 1 2 3 4 5 6 7; do
 done
 sim=$(printf '%s\n' "${sims[@]}" | sort -g | sed -n 4p)
 
-campaign() { # lanes jobs [pin]
-    local pin=()
+campaign() { # lanes jobs [pin]: wall seconds; a failed run stops the script
+    local pin=() out="$tmp/c-$1-$2${3:+-$3}" t
     [ -n "${3:-}" ] && pin=(taskset -c "$cpu")
-    wall "${pin[@]}" "$bin" campaign run --quiet --spec campaigns/dispersed.toml --shard 0/5 \
-        --lanes "$1" --jobs "$2" --out "$tmp/c-$1-$2"
+    t=$(wall "${pin[@]}" "$bin" campaign run --quiet --spec campaigns/dispersed.toml --shard 0/5 \
+        --lanes "$1" --jobs "$2" --out "$out")
+    [ -s "$out/samples.jsonl" ] || { echo "campaign --lanes $1 --jobs $2 wrote no samples" >&2; exit 1; }
+    echo "$t"
 }
 one=$(campaign 1 1 pin)
 lanes=$(campaign 8 1 pin)
-cmp -s "$tmp/c-1-1/samples.jsonl" "$tmp/c-8-1/samples.jsonl" \
+cmp -s "$tmp/c-1-1-pin/samples.jsonl" "$tmp/c-8-1-pin/samples.jsonl" \
     || { echo "samples.jsonl differs between --lanes 1 and --lanes 8" >&2; exit 1; }
 j1=$(campaign 8 1)
 j2=$(campaign 8 2)
