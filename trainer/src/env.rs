@@ -25,6 +25,7 @@ use controller::core::normalise::{
     self, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 use controller::core::policy::{LoadError, TetherMlp};
+use controller::core::reference::Deviation;
 use controller::core::{AnyPolicy, Mode};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
 use msgs::policy::{Law, Role};
@@ -600,27 +601,29 @@ impl FormationEnv {
             // ablation has no trained bounds to leave).
             let normalised = self.config.observation == ObsMode::Normalised;
             let k = s.step;
+            let d = Deviation::of(&s, &rf);
             let g_tether = g_tether.filter(|_| {
                 !normalised || {
-                    let obs = normalise::tether_observation(&s, &rf, &self.norm.tether_obs);
-                    self.envelope.admits(k, Role::Tether, &obs, &s, &rf)
+                    let obs = normalise::tether_observation(&s, &rf, &d, &self.norm.tether_obs);
+                    self.envelope.admits(k, Role::Tether, &obs, &d)
                 }
             });
             let g_sat = g_sat.filter(|_| {
                 !normalised || {
-                    let obs = normalise::satellite_observation(&s, &rf, &self.norm.satellite_obs);
-                    self.envelope.admits(k, Role::Satellite, &obs, &s, &rf)
+                    let obs =
+                        normalise::satellite_observation(&s, &rf, &d, &self.norm.satellite_obs);
+                    self.envelope.admits(k, Role::Satellite, &obs, &d)
                 }
             });
             // The agent's terms pass the safety monitor's effort bound as the core's own
             // policies do; a trip flies PD alone from this step on, as it does in flight.
             let was_tripped = self.controller.monitor().is_tripped();
             let nu_l = g_tether
-                .map(|g| law::tether_term(law, g, &s, &rf))
+                .map(|g| law::tether_term(law, g, &d))
                 .filter(|t| self.controller.check_learned_effort(k, Role::Tether, t));
             let u_l = g_sat
                 .map(|g| {
-                    let mut u_l = law::satellite_term(law, g, &s, &rf);
+                    let mut u_l = law::satellite_term(law, g, &d);
                     law::within_thrust_limit(&cmd.u, &mut u_l);
                     u_l
                 })

@@ -13,10 +13,9 @@
 //! fault of the policy and does not latch. What happened is kept for the report: the steps
 //! outside, the number of exits, and the first exit with its reason.
 use msgs::policy::Role;
-use msgs::State;
 
 use super::math::{Fast, Real};
-use super::reference::{Deviation, Reference};
+use super::reference::Deviation;
 
 /// Where the learned terms may fly.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -110,19 +109,7 @@ impl Envelope {
 
     /// Whether `agent`'s term may fly at `step` with normalised observation `obs`; updates
     /// the record. Call once per agent with a policy, every step.
-    pub fn admits(
-        &mut self,
-        step: u64,
-        agent: Role,
-        obs: &[f32],
-        state: &State,
-        reference: &Reference,
-    ) -> bool {
-        self.admits_of(step, agent, obs, &Deviation::of(state, reference))
-    }
-
-    /// [`Envelope::admits`] with the state's deviation `d` from the reference.
-    pub fn admits_of(&mut self, step: u64, agent: Role, obs: &[f32], d: &Deviation) -> bool {
+    pub fn admits(&mut self, step: u64, agent: Role, obs: &[f32], d: &Deviation) -> bool {
         let why = self.excursion(agent, obs, d);
         let k = slot(agent);
         match why {
@@ -201,18 +188,34 @@ impl Envelope {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::reference::ReferenceParams;
+    use crate::core::reference::{Reference, ReferenceParams};
+    use msgs::State;
 
     #[test]
     fn an_agent_leaves_on_an_observation_or_an_error_and_comes_back() {
         let rf = Reference::at(20.0, &ReferenceParams::default());
         let on_ref = State::new(2000, 20.0, rf.as_state());
         let mut e = Envelope::new(EnvelopeConfig::default());
-        assert!(e.admits(2000, Role::Tether, &[0.5, 1.05, -0.05], &on_ref, &rf));
-        assert!(!e.admits(2001, Role::Tether, &[0.5, 1.2, 0.0], &on_ref, &rf));
-        assert!(!e.admits(2002, Role::Tether, &[f32::NAN, 0.5, 0.0], &on_ref, &rf));
+        assert!(e.admits(
+            2000,
+            Role::Tether,
+            &[0.5, 1.05, -0.05],
+            &Deviation::of(&on_ref, &rf)
+        ));
+        assert!(!e.admits(
+            2001,
+            Role::Tether,
+            &[0.5, 1.2, 0.0],
+            &Deviation::of(&on_ref, &rf)
+        ));
+        assert!(!e.admits(
+            2002,
+            Role::Tether,
+            &[f32::NAN, 0.5, 0.0],
+            &Deviation::of(&on_ref, &rf)
+        ));
         assert!(e.is_outside(Role::Tether));
-        assert!(e.admits(2003, Role::Tether, &[0.5; 3], &on_ref, &rf));
+        assert!(e.admits(2003, Role::Tether, &[0.5; 3], &Deviation::of(&on_ref, &rf)));
         assert_eq!(
             (e.exits(Role::Tether), e.steps_outside(Role::Tether)),
             (1, 2)
@@ -226,8 +229,8 @@ mod tests {
         y[0] += 0.8;
         y[1] += 0.8;
         let off = State::new(2004, 20.0, y);
-        assert!(!e.admits(2004, Role::Satellite, &[0.5; 6], &off, &rf));
-        assert!(e.admits(2004, Role::Tether, &[0.5; 3], &off, &rf));
+        assert!(!e.admits(2004, Role::Satellite, &[0.5; 6], &Deviation::of(&off, &rf)));
+        assert!(e.admits(2004, Role::Tether, &[0.5; 3], &Deviation::of(&off, &rf)));
         assert_eq!(e.exits(Role::Satellite), 1);
         e.reset();
         assert_eq!(e.first_exit(), None);

@@ -54,22 +54,9 @@ pub const fn satellite_action_bounds(law: Law) -> ActionBounds<SATELLITE_ACT_DIM
     }
 }
 
-/// The learned reel voltages nu_l [V] of Eq. (12) from the de-normalised outputs `g`.
-pub fn tether_term(
-    law: Law,
-    g: &[Real; TETHER_ACT_DIM],
-    state: &State,
-    reference: &Reference,
-) -> [Real; TETHER_ACT_DIM] {
-    tether_term_of(law, g, &Deviation::of(state, reference))
-}
-
-/// [`tether_term`] on the state's deviation `d` from the reference (in [`Fast`]).
-pub fn tether_term_of(
-    law: Law,
-    g: &[Real; TETHER_ACT_DIM],
-    d: &Deviation,
-) -> [Real; TETHER_ACT_DIM] {
+/// The learned reel voltages nu_l [V] of Eq. (12) from the de-normalised outputs `g`, on the
+/// state's deviation `d` from the reference ([`Deviation::of`]), in [`Fast`].
+pub fn tether_term(law: Law, g: &[Real; TETHER_ACT_DIM], d: &Deviation) -> [Real; TETHER_ACT_DIM] {
     let g = g.map(|v| v as Fast);
     let nu = match law {
         Law::Direct => g,
@@ -82,18 +69,9 @@ pub fn tether_term_of(
     clamped(nu, TETHER_ACTION_RANGE)
 }
 
-/// The learned thrusts u_l [m/s^2] of Eq. (12) from the de-normalised outputs `g`.
+/// The learned thrusts u_l [m/s^2] of Eq. (12) from the de-normalised outputs `g`, on the
+/// state's deviation `d` from the reference, in [`Fast`].
 pub fn satellite_term(
-    law: Law,
-    g: &[Real; SATELLITE_ACT_DIM],
-    state: &State,
-    reference: &Reference,
-) -> [Real; SATELLITE_ACT_DIM] {
-    satellite_term_of(law, g, &Deviation::of(state, reference))
-}
-
-/// [`satellite_term`] on the state's deviation `d` from the reference (in [`Fast`]).
-pub fn satellite_term_of(
     law: Law,
     g: &[Real; SATELLITE_ACT_DIM],
     d: &Deviation,
@@ -144,7 +122,7 @@ pub fn fixed_gain_term(
     reference: &Reference,
 ) -> [Real; SATELLITE_ACT_DIM] {
     let gains = [kp, kd, kp, kd, kp, kd];
-    let mut u_l = satellite_term(Law::Gains, &gains, state, reference);
+    let mut u_l = satellite_term(Law::Gains, &gains, &Deviation::of(state, reference));
     within_thrust_limit(u_b, &mut u_l);
     u_l
 }
@@ -168,17 +146,21 @@ mod tests {
         let rf = reference(3.0);
         let s = State::new(300, 3.0, rf.as_state());
         assert_eq!(
-            tether_term(Law::Direct, &[5.5, -2.0, 0.0], &s, &rf),
+            tether_term(Law::Direct, &[5.5, -2.0, 0.0], &Deviation::of(&s, &rf)),
             [5.5, -2.0, 0.0]
         );
         // A file may declare +-12 V bounds: the term stays within +-8 V.
         assert_eq!(
-            tether_term(Law::Direct, &[11.0, -12.0, 8.0], &s, &rf),
+            tether_term(Law::Direct, &[11.0, -12.0, 8.0], &Deviation::of(&s, &rf)),
             [8.0, -8.0, 8.0]
         );
-        let u = satellite_term(Law::Direct, &[0.5, -3.0, 0.0, 0.0, 1.0, -1.0], &s, &rf);
+        let u = satellite_term(
+            Law::Direct,
+            &[0.5, -3.0, 0.0, 0.0, 1.0, -1.0],
+            &Deviation::of(&s, &rf),
+        );
         assert_eq!(u, [0.5, -1.0, 0.0, 0.0, 1.0, -1.0]);
-        assert!(satellite_term(Law::Direct, &[f64::NAN; 6], &s, &rf)[0].is_nan());
+        assert!(satellite_term(Law::Direct, &[f64::NAN; 6], &Deviation::of(&s, &rf))[0].is_nan());
     }
 
     #[test]
@@ -190,11 +172,15 @@ mod tests {
         y[2] += 0.002; // x2 2 mm off
         y[9] -= 0.001; // vy2 1 mm/s slow
         let s = State::new(300, 3.0, y);
-        let nu = tether_term(Law::Gains, &[5.5, 100.0, 2.0], &s, &rf);
+        let nu = tether_term(Law::Gains, &[5.5, 100.0, 2.0], &Deviation::of(&s, &rf));
         assert!((nu[0] - (5.5 + 1.0)).abs() < 1e-9, "{nu:?}");
         assert!((nu[1] - (5.5 - 0.2)).abs() < 1e-9, "{nu:?}");
         assert!((nu[2] - 5.5).abs() < 1e-9, "{nu:?}");
-        let u = satellite_term(Law::Gains, &[10.0, 1.0, 50.0, 20.0, 30.0, 3.0], &s, &rf);
+        let u = satellite_term(
+            Law::Gains,
+            &[10.0, 1.0, 50.0, 20.0, 30.0, 3.0],
+            &Deviation::of(&s, &rf),
+        );
         let want = [0.0, 0.0, -0.1, 0.02, 0.0, 0.0];
         for k in 0..6 {
             assert!((u[k] - want[k]).abs() < 1e-9, "{u:?}");
@@ -203,7 +189,11 @@ mod tests {
         let mut y = rf.as_state();
         y[0] += 0.5;
         let s = State::new(300, 3.0, y);
-        let u = satellite_term(Law::Gains, &[60.0, 20.0, 0.0, 0.0, 0.0, 0.0], &s, &rf);
+        let u = satellite_term(
+            Law::Gains,
+            &[60.0, 20.0, 0.0, 0.0, 0.0, 0.0],
+            &Deviation::of(&s, &rf),
+        );
         assert_eq!(u[0], -1.0);
     }
 
@@ -217,7 +207,11 @@ mod tests {
         let s = State::new(300, 3.0, y);
         let u_b = [0.3, 0.0, 0.0, 0.0, 0.0, 0.0];
         let u = fixed_gain_term(10.0, 4.0, &u_b, &s, &rf);
-        let mut want = satellite_term(Law::Gains, &[10.0, 4.0, 10.0, 4.0, 10.0, 4.0], &s, &rf);
+        let mut want = satellite_term(
+            Law::Gains,
+            &[10.0, 4.0, 10.0, 4.0, 10.0, 4.0],
+            &Deviation::of(&s, &rf),
+        );
         within_thrust_limit(&u_b, &mut want);
         assert_eq!(u, want);
         assert!(

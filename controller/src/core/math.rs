@@ -48,7 +48,7 @@ pub fn sin_cos(x: Real) -> (Real, Real) {
 mod tests {
     /// The no_std build's `sincos` is libm's `sin` and `cos` bit for bit, over the reference's
     /// angles (omega0 t + 2 pi i / 3 for 0 <= t <= 1000 s) and far beyond: so the firmware's
-    /// reference is what libm's two calls give, and PD flies as before on the target.
+    /// reference is what libm's two calls give.
     #[test]
     fn libm_sincos_is_libm_sin_and_cos_bit_for_bit() {
         let mut x = -50.0f64;

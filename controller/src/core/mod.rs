@@ -21,7 +21,7 @@ use self::estimator::{Estimator, EstimatorConfig};
 use self::faults::{FaultDetector, FaultDetectorConfig};
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{
-    satellite_observation_of, tether_observation_of, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM,
+    satellite_observation, tether_observation, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM,
     TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 use self::pd::Gains;
@@ -411,19 +411,16 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             p.nu_b = pd::reel_voltage_of(&self.config.gains, &d);
             p.u_b = pd::thrust_of(&self.config.gains, &d);
             if let Some(m) = self.tether.as_ref().filter(|_| !p.tether_faulty) {
-                let obs = tether_observation_of(state, &reference, &d, m.obs_bounds());
-                if self.envelope.admits_of(state.step, Role::Tether, &obs, &d) {
+                let obs = tether_observation(state, &reference, &d, m.obs_bounds());
+                if self.envelope.admits(state.step, Role::Tether, &obs, &d) {
                     p.tether_obs = Some(obs);
                 } else {
                     p.outside |= command_flags::TETHER_OUTSIDE_ENVELOPE;
                 }
             }
             if let Some(m) = self.satellite.as_ref().filter(|_| !p.satellite_faulty) {
-                let obs = satellite_observation_of(state, &reference, &d, m.obs_bounds());
-                if self
-                    .envelope
-                    .admits_of(state.step, Role::Satellite, &obs, &d)
-                {
+                let obs = satellite_observation(state, &reference, &d, m.obs_bounds());
+                if self.envelope.admits(state.step, Role::Satellite, &obs, &d) {
                     p.satellite_obs = Some(obs);
                 } else {
                     p.outside |= command_flags::SATELLITE_OUTSIDE_ENVELOPE;
@@ -463,7 +460,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 if let (Some(m), Some(y)) = (self.tether.as_ref(), tether) {
                     if watch(&mut self.monitor, m.law(), state.step, Role::Tether, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
-                        let term = law::tether_term_of(m.law(), &g, &p.deviation);
+                        let term = law::tether_term(m.law(), &g, &p.deviation);
                         if self.monitor.check_effort(state.step, Role::Tether, &term) {
                             nu_l = term;
                             contributed = true;
@@ -473,7 +470,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 if let (Some(m), Some(y)) = (self.satellite.as_ref(), satellite) {
                     if watch(&mut self.monitor, m.law(), state.step, Role::Satellite, &y) {
                         let g = m.action_bounds().denormalise(&to_unit(y));
-                        let mut term = law::satellite_term_of(m.law(), &g, &p.deviation);
+                        let mut term = law::satellite_term(m.law(), &g, &p.deviation);
                         law::within_thrust_limit(u_b, &mut term);
                         if self
                             .monitor

@@ -162,14 +162,9 @@ pub const fn default_satellite_action_bounds() -> ActionBounds<SATELLITE_ACT_DIM
     ActionBounds::uniform(SATELLITE_ACTION_RANGE)
 }
 
-/// The raw (not normalised) tether observation `{eta_r, eta, e_l}`, `e_l = eta_r - eta`.
-pub fn tether_observation_raw(state: &State, reference: &Reference) -> [Fast; TETHER_OBS_DIM] {
-    tether_observation_raw_of(state, reference, &Deviation::of(state, reference))
-}
-
-/// [`tether_observation_raw`] with the state's deviation `d` from the reference, which gives
-/// the error block.
-pub fn tether_observation_raw_of(
+/// The raw (not normalised) tether observation `{eta_r, eta, e_l}`, `e_l = eta_r - eta`, the
+/// error block from the state's deviation `d` from the reference ([`Deviation::of`]).
+pub fn tether_observation_raw(
     state: &State,
     reference: &Reference,
     d: &Deviation,
@@ -189,16 +184,9 @@ pub fn tether_observation_raw_of(
     s
 }
 
-/// The raw (not normalised) satellite observation `{eps_r, eps, e_sat}`, `e_sat = eps_r - eps`.
+/// The raw (not normalised) satellite observation `{eps_r, eps, e_sat}`, `e_sat = eps_r - eps`,
+/// the error block from the state's deviation `d` from the reference.
 pub fn satellite_observation_raw(
-    state: &State,
-    reference: &Reference,
-) -> [Fast; SATELLITE_OBS_DIM] {
-    satellite_observation_raw_of(state, reference, &Deviation::of(state, reference))
-}
-
-/// [`satellite_observation_raw`] with the state's deviation `d` from the reference.
-pub fn satellite_observation_raw_of(
     state: &State,
     reference: &Reference,
     d: &Deviation,
@@ -216,42 +204,25 @@ pub fn satellite_observation_raw_of(
     s
 }
 
-/// Eq. (13): the normalised tether observation s_l (18 values) of `state` against `reference`.
+/// Eq. (13): the normalised tether observation s_l (18 values) of `state` against `reference`
+/// (`d` = [`Deviation::of`] them).
 pub fn tether_observation(
-    state: &State,
-    reference: &Reference,
-    bounds: &TetherObsBounds,
-) -> [f32; TETHER_OBS_DIM] {
-    bounds.normalise(&tether_observation_raw(state, reference))
-}
-
-/// [`tether_observation`] with the state's deviation `d` from the reference.
-pub fn tether_observation_of(
     state: &State,
     reference: &Reference,
     d: &Deviation,
     bounds: &TetherObsBounds,
 ) -> [f32; TETHER_OBS_DIM] {
-    bounds.normalise(&tether_observation_raw_of(state, reference, d))
+    bounds.normalise(&tether_observation_raw(state, reference, d))
 }
 
 /// Eq. (13): the normalised satellite observation s_sat (36 values).
 pub fn satellite_observation(
     state: &State,
     reference: &Reference,
-    bounds: &SatelliteObsBounds,
-) -> [f32; SATELLITE_OBS_DIM] {
-    bounds.normalise(&satellite_observation_raw(state, reference))
-}
-
-/// [`satellite_observation`] with the state's deviation `d` from the reference.
-pub fn satellite_observation_of(
-    state: &State,
-    reference: &Reference,
     d: &Deviation,
     bounds: &SatelliteObsBounds,
 ) -> [f32; SATELLITE_OBS_DIM] {
-    bounds.normalise(&satellite_observation_raw_of(state, reference, d))
+    bounds.normalise(&satellite_observation_raw(state, reference, d))
 }
 
 /// Eq. (14): the tether action nu_l [V] from a normalised policy output in [0, 1].
@@ -466,8 +437,8 @@ mod tests {
         let (p, bt, bs) = setup();
         let rf = Reference::at(50.0, &p);
         let mut s = State::new(5000, 50.0, rf.as_state());
-        let ot = tether_observation(&s, &rf, &bt);
-        let os = satellite_observation(&s, &rf, &bs);
+        let ot = tether_observation(&s, &rf, &Deviation::of(&s, &rf), &bt);
+        let os = satellite_observation(&s, &rf, &Deviation::of(&s, &rf), &bs);
         for &x in &ot[12..18] {
             assert!((x - 0.5).abs() < 1e-6);
         }
@@ -478,13 +449,13 @@ mod tests {
         assert!((ot[0] - 0.5).abs() < 1e-6 && ot[0] == ot[6]);
         // Tether 2 (l23) 1 m too long: eta[1] up, e_l[1] = l_d - l = -1 -> 0.25.
         s.y[13] += 1.0;
-        let ot = tether_observation(&s, &rf, &bt);
+        let ot = tether_observation(&s, &rf, &Deviation::of(&s, &rf), &bt);
         assert!((ot[7] - 53.0 / 104.0).abs() < 1e-6);
         assert!((ot[13] - 0.25).abs() < 1e-6);
         assert!((ot[12] - 0.5).abs() < 1e-6 && (ot[14] - 0.5).abs() < 1e-6);
         // Satellite 3 vy 0.25 m/s too slow: e_sat index 30 + 5 = 35 -> (0.25 + 0.5) / 1.
         s.y[11] -= 0.25;
-        let os = satellite_observation(&s, &rf, &bs);
+        let os = satellite_observation(&s, &rf, &Deviation::of(&s, &rf), &bs);
         assert!((os[35] - 0.75).abs() < 1e-6);
     }
 

@@ -5,6 +5,7 @@ use controller::core::normalise::{
     self, ActionBounds, ObsMargins, SatelliteObsBounds, TetherObsBounds, SATELLITE_ACT_DIM,
     SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
+use controller::core::reference::Deviation;
 use controller::Reference;
 use msgs::policy::Law;
 use msgs::State;
@@ -55,9 +56,10 @@ pub fn tether_obs(
     s: &State,
     rf: &Reference,
 ) -> [f32; TETHER_OBS_DIM] {
+    let d = Deviation::of(s, rf);
     match mode {
-        ObsMode::Normalised => normalise::tether_observation(s, rf, &n.tether_obs),
-        ObsMode::Raw => normalise::tether_observation_raw(s, rf).map(|v| v as f32),
+        ObsMode::Normalised => normalise::tether_observation(s, rf, &d, &n.tether_obs),
+        ObsMode::Raw => normalise::tether_observation_raw(s, rf, &d).map(|v| v as f32),
     }
 }
 
@@ -68,8 +70,9 @@ pub fn satellite_obs(
     s: &State,
     rf: &Reference,
 ) -> [f32; SATELLITE_OBS_DIM] {
+    let d = Deviation::of(s, rf);
     match mode {
-        ObsMode::Normalised => normalise::satellite_observation(s, rf, &n.satellite_obs),
-        ObsMode::Raw => normalise::satellite_observation_raw(s, rf).map(|v| v as f32),
+        ObsMode::Normalised => normalise::satellite_observation(s, rf, &d, &n.satellite_obs),
+        ObsMode::Raw => normalise::satellite_observation_raw(s, rf, &d).map(|v| v as f32),
     }
 }

@@ -306,7 +306,8 @@ fn observations_are_the_control_cores_normalised_ones_or_raw_for_the_ablation() 
     let rf = Reference::at(s.t, &env.scenario.reference_params());
     assert_eq!(
         obs,
-        normalise::tether_observation(&s, &rf, &env.norm.tether_obs).to_vec()
+        normalise::tether_observation(&s, &rf, &Deviation::of(&s, &rf), &env.norm.tether_obs)
+            .to_vec()
     );
     env.config.observation = ObsMode::Raw;
     let obs = env.reset(&mut rng);
