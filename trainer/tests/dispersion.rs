@@ -59,13 +59,17 @@ fn small(level: LevelKind, scenario: &Path, steps: u64) -> RunConfig {
 }
 
 /// Without `--dispersion` a run is the one the trainer made before dispersions existed: the
-/// hashes of its final actor and curves were taken from the trainer of that time (on an
-/// x86-64 CPU with this binary's target features; another CPU level rounds differently).
+/// hashes of its final actors were taken from the trainer of that time (on an x86-64 CPU with
+/// this binary's target features; another CPU level rounds differently). The curves' and
+/// evaluations' hashes were taken again when the reference came to take one sin/cos a step and
+/// rotate it (its last bits moved, and with them the last digits of the rewards and figures
+/// these files print); the actors, the trajectory itself, stayed the same bits.
 #[test]
 fn without_a_dispersion_the_training_trajectory_is_unchanged() {
     let dir = tmp("unchanged");
     let scenario = dir.join("short.toml");
     std::fs::write(&scenario, "duration = 3.0\nsettle_time = 1.0\n").unwrap();
+    let mut differ = Vec::new();
     for level in [LevelKind::Tether, LevelKind::Satellite] {
         let out = dir.join(format!("{level:?}"));
         train(&small(level, &scenario, 300), &out, &quiet()).unwrap();
@@ -81,19 +85,22 @@ fn without_a_dispersion_the_training_trajectory_is_unchanged() {
             LevelKind::Tether => (
                 0xbebe_03c5_e38b_0f56,
                 0x2de5_acf2_ce0e_6568,
-                0x86fe_2b5f_52d2_d779,
+                0x56ea_0693_22ba_f8cf,
             ),
             _ => (
                 0x21f7_758f_91ea_b017,
-                0x978f_ba6b_6c8c_0b75,
-                0x5580_1d23_5ac7_1623,
+                0xa0b1_cf61_36a1_f2f9,
+                0x06ea_5541_c213_db4b,
             ),
         };
-        assert_eq!(
-            got, want,
-            "{level:?}: (actor, curves, evals) hashes {got:x?} differ from the trainer's before dispersions {want:x?}"
-        );
+        if got != want {
+            differ.push(format!(
+                "{level:?}: (actor, curves, evals) hashes {got:x?} differ from the trainer's \
+                 before dispersions {want:x?}"
+            ));
+        }
     }
+    assert!(differ.is_empty(), "{}", differ.join("; "));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
