@@ -341,7 +341,7 @@ fn a_restarted_controller_resumes_with_the_policy_it_had_accepted() {
 }
 
 /// A restarted controller flies only a stored policy this run accepted: a valid policy file
-/// put into `policy-store/` by anyone else is refused (and said so in controller.log,
+/// put into `policy-store/` by anyone else (under a name of the store's own form) is refused (and said so in controller.log,
 /// summary.json and report.md), a FIFO there does not block the controller, and the run goes
 /// on with the start policy.
 #[test]
@@ -368,8 +368,14 @@ fn a_restarted_controller_refuses_a_stored_policy_this_run_never_accepted() {
     // Into the run, as the SIGKILL test above: a controller killed within its first
     // milliseconds, while iceoryx2 creates its policy service, is another fault than this one.
     std::thread::sleep(Duration::from_millis(1200));
-    std::fs::copy(&foreign, store.join("tether.policy")).unwrap();
-    let fifo = store.join("satellite.policy");
+    // Under the names the store gives its own files.
+    let foreign_hash = format!("{:08x}", policy_hash(&foreign));
+    std::fs::copy(
+        &foreign,
+        store.join(format!("tether-{foreign_hash}.policy")),
+    )
+    .unwrap();
+    let fifo = store.join("satellite-0badf00d.policy");
     assert!(std::process::Command::new("mkfifo")
         .arg(&fifo)
         .status()
@@ -385,7 +391,6 @@ fn a_restarted_controller_refuses_a_stored_policy_this_run_never_accepted() {
         !ctl_log.contains("policy store: resumed"),
         "a policy never pushed was resumed: {ctl_log}"
     );
-    let foreign_hash = format!("{:08x}", policy_hash(&foreign));
     let events = summary["policy_store"].as_array().unwrap();
     let refused = |role: &str| {
         events

@@ -1,8 +1,9 @@
 //! Signed policies across real processes: a controller that trusts a key (the scenario's
 //! `[policies] trust`, passed by `sil run` as `controller run --trust`) refuses unsigned,
 //! foreign-key, wrong-role and replayed pushes, each with its own reason, and keeps flying its
-//! policy without a missed command; a restarted controller verifies its policy store again and
-//! refuses a stored file edited or rolled back while it was down.
+//! policy without a missed command; a restarted controller verifies its policy store again,
+//! refuses a stored file edited or rolled back while it was down and flies the newest accepted
+//! policy that still verifies.
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -251,8 +252,10 @@ fn read_pid(path: &Path) -> u32 {
 
 /// A stored file edited (its CRC made good again, and the swap record made to list its hash
 /// as accepted), or replaced by an older signed policy this run had accepted, while the
-/// controller is down: the restarted controller verifies the store again, refuses both with
-/// the reason (controller.log, summary.json, report.md) and flies its start policies.
+/// controller is down: the restarted controller verifies the store again and refuses both with
+/// the reason (controller.log, summary.json, report.md). It then flies, per level, the newest
+/// accepted policy whose stored file still verifies (the tether's t2, accepted before the
+/// rolled-back t3), and the start policy where none does (the satellite's).
 #[test]
 fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back() {
     let d = tmp("signed-store");
@@ -299,23 +302,24 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
         );
         std::thread::sleep(Duration::from_millis(5));
     }
+    // The store is written before the record lists a swap: each accepted file is there,
+    // under its own name.
     let store = out.join("policy-store");
-    // The store is written after the record: wait until it holds what was accepted last.
-    for (file, want) in [("tether.policy", &t3), ("satellite.policy", &s2)] {
-        let want = std::fs::read(want).unwrap();
-        while std::fs::read(store.join(file)).ok().as_ref() != Some(&want) {
-            assert!(
-                waiting.elapsed() < WATCHDOG,
-                "{file} never became the accepted one"
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
+    let stored = |role: &str, f: &Path| store.join(format!("{role}-{:08x}.policy", policy_hash(f)));
+    for (role, f) in [("tether", &t2), ("tether", &t3), ("satellite", &s2)] {
+        assert_eq!(
+            std::fs::read(stored(role, f)).ok(),
+            Some(std::fs::read(f).unwrap()),
+            "{role} {}",
+            f.display()
+        );
     }
-    // Rolled back: the store's tether file becomes t2, accepted earlier in this run.
-    std::fs::copy(&t2, store.join("tether.policy")).unwrap();
-    // Edited: a weight of the stored satellite file changes, the CRC is made good, and a line
-    // naming the edited file as accepted is appended to the record.
-    let sat = store.join("satellite.policy");
+    // Rolled back: the store's t3 file becomes t2, accepted earlier in this run.
+    std::fs::copy(&t2, stored("tether", &t3)).unwrap();
+    // Edited: a weight of the stored satellite file changes and the CRC is made good, in
+    // place and under the name of its new hash, and a line naming the edited file as accepted
+    // is appended to the record.
+    let sat = stored("satellite", &s2);
     let mut b = std::fs::read(&sat).unwrap();
     let n = b.len();
     b[n / 2] ^= 0x01;
@@ -323,6 +327,7 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
     b[n - 4..].copy_from_slice(&crc.to_le_bytes());
     std::fs::write(&sat, &b).unwrap();
     let edited = format!("{:08x}", crc);
+    std::fs::write(store.join(format!("satellite-{edited}.policy")), &b).unwrap();
     let mut r = std::fs::OpenOptions::new()
         .append(true)
         .open(&record)
@@ -347,25 +352,55 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
     assert!(st.success(), "the run did not complete: {summary:#}");
     assert_eq!(summary["controller_restarts"], 1, "{summary:#}");
     let ctl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
-    assert!(!ctl_log.contains("policy store: resumed"), "{ctl_log}");
+    let (h2, hs1) = (policy_hash(&t2), policy_hash(&s1));
     let events = summary["policy_store"].as_array().unwrap();
-    let detail = |role: &str| {
+    let refused = |role: &str| -> Vec<String> {
         events
             .iter()
-            .find(|e| e["role"] == role && e["outcome"] == "refused")
-            .unwrap_or_else(|| panic!("no refused {role} file in {summary:#}"))["detail"]
-            .as_str()
-            .unwrap()
-            .to_string()
+            .filter(|e| e["role"] == role && e["outcome"] == "refused")
+            .map(|e| e["detail"].as_str().unwrap().to_string())
+            .collect()
     };
-    let t = detail("tether");
-    assert!(t.contains("counter 2 is below 3"), "{t}");
-    let s = detail("satellite");
-    assert!(s.contains("does not match the file's bytes"), "{s}");
-    // The run goes on with the start policies, answered again after the restart.
+    let resumed: Vec<&serde_json::Value> = events
+        .iter()
+        .filter(|e| e["outcome"] == "resumed")
+        .collect();
+    let t = refused("tether");
+    assert_eq!(t.len(), 1, "{summary:#}");
+    assert!(t[0].contains("counter 2 is below 3"), "{}", t[0]);
+    // The tether falls back to t2, whose own file verifies; its counter stays the last
+    // accepted, 3, for the pushes to come.
+    assert_eq!(resumed.len(), 1, "{summary:#}");
+    assert_eq!(resumed[0]["role"], "tether");
+    assert_eq!(resumed[0]["hash"], format!("{h2:08x}").as_str());
+    assert!(
+        ctl_log.contains(&format!("policy store: resumed tether policy {h2:08x}")),
+        "{ctl_log}"
+    );
+    let detail = resumed[0]["detail"].as_str().unwrap();
+    assert!(detail.contains("verified, counter 2"), "{detail}");
+    // Both satellite files are refused: the edited one the forged record line names, and the
+    // accepted s2's, edited in place.
+    let s = refused("satellite");
+    assert_eq!(s.len(), 2, "{summary:#}");
+    assert!(
+        s.iter()
+            .all(|d| d.contains("does not match the file's bytes")
+                && d.ends_with("the start policy flies")),
+        "{s:#?}"
+    );
+    assert!(
+        s[0].contains(&format!("satellite policy {edited}")),
+        "{s:#?}"
+    );
+    // The run goes on with t2 and the satellite start policy, answered again after the restart.
     assert_eq!(last_applied(&out.join("timing.csv")), Applied::Answer);
     let col = policy_column(&out.join("trace.csv"));
-    assert_eq!(col.last().unwrap().1, col[0].1, "{ctl_log}");
+    assert_eq!(
+        col.last().unwrap().1,
+        format!("{:08x}", msgs::policy::pair_hash(Some(h2), Some(hs1))),
+        "{ctl_log}"
+    );
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
         report.contains("## Policy store") && report.contains("is below 3"),

@@ -11,7 +11,7 @@ use msgs::ipc::swap::PolicyAck;
 use msgs::policy::{self, Role};
 
 use super::record::SwapRecord;
-use super::store::store_policy;
+use super::store::{accepted_swaps, prune_store, store_policy, Kept};
 use super::SwapError;
 use crate::core::policy::{SatelliteMlp, TetherMlp};
 use crate::core::AnyPolicy;
@@ -86,9 +86,12 @@ impl SwapService {
     }
 
     /// As [`SwapService::start_recording`], and keeps each accepted policy's file in the
-    /// folder `store` as `<role>.policy` (written to a temporary file, synced and renamed
-    /// before the sender is acknowledged), so a restarted controller resumes with what was
-    /// flying ([`stored_policy`](super::store::stored_policy)).
+    /// folder `store` as `<role>-<hash8>.policy` (written to a temporary file, synced and
+    /// renamed before the sender is acknowledged), so a restarted controller resumes with what
+    /// was flying ([`resume_from_store`](super::store::resume_from_store)). After each
+    /// accepted swap the store keeps the files of the [`STORE_KEEP`](super::store::STORE_KEEP)
+    /// newest accepted policies of that role (counted from `record`'s accepted swaps, those of
+    /// earlier controllers of the run included) and removes the others of that role.
     ///
     /// With `trust`, a pushed policy must be signed by its key, for its own role, with a
     /// counter above the last accepted for that role ([`Trust::check`]); each refusal has its
@@ -108,6 +111,12 @@ impl SwapService {
             })?;
         }
         let store = store.map(std::path::Path::to_path_buf);
+        // What the store keeps so far: the accepted swaps an earlier controller of this run
+        // recorded (none in a record that cannot be read: nothing older is removed then).
+        let kept = match (&store, record) {
+            (Some(_), Some(r)) => Kept::from_accepted(&accepted_swaps(r).unwrap_or_default()),
+            _ => Kept::default(),
+        };
         let record = match record {
             Some(p) => Some(msgs::file::create_nofollow(p, true).map_err(|e| {
                 SwapError::Setup(format!(
@@ -135,7 +144,17 @@ impl SwapService {
             .name("policy-loader".into())
             .spawn(move || {
                 loader(
-                    &prefix, s, r, n, e, staged_tx, done_rx, ready_tx, record, store, trust,
+                    &prefix,
+                    s,
+                    r,
+                    n,
+                    e,
+                    staged_tx,
+                    done_rx,
+                    ready_tx,
+                    record,
+                    store.map(|dir| (dir, kept)),
+                    trust,
                 )
             })
             .map_err(|e| SwapError::Setup(format!("cannot start the policy loader: {e}")))?;
@@ -238,7 +257,7 @@ fn loader(
     done: Receiver<Activated>,
     ready: mpsc::Sender<Result<(), SwapError>>,
     mut record_file: Option<std::fs::File>,
-    store: Option<std::path::PathBuf>,
+    mut store: Option<(std::path::PathBuf, Kept)>,
     mut trust: Option<Trust>,
 ) {
     let setup = (|| {
@@ -407,18 +426,22 @@ fn loader(
                 record.reason
             );
         }
-        // Stored, then recorded, then acknowledged. The record is the commit: a restarted
-        // controller resumes a stored file only when the record lists it as accepted, so once
-        // the record says "accepted" the file it names is already in the store. A crash
+        // Stored, then recorded, then acknowledged, then the store pruned. The record is the
+        // commit: a restarted controller resumes a stored file only when the record lists it
+        // as accepted, so once the record says "accepted" the file it names is already in the
+        // store (under its own name: the files of the earlier accepted policies stay). A crash
         // between the two leaves a stored file the record does not list, which a restarted
-        // controller refuses (the start policy flies; the sender was never acknowledged).
-        if let (true, Some(dir), Some(role)) = (record.accepted, &store, record.role) {
-            if let Err(e) = store_policy(dir, role, bytes) {
-                eprintln!(
+        // controller refuses (the newest accepted policy before it flies; the sender was never
+        // acknowledged), and the next accepted swap removes.
+        let mut stored = false;
+        if let (true, Some((dir, _)), Some(role)) = (record.accepted, &store, record.role) {
+            match store_policy(dir, role, record.hash, bytes) {
+                Ok(_) => stored = true,
+                Err(e) => eprintln!(
                     "controller: policy {:08x} flies, but keeping it in the store failed ({e}): \
-                     a restarted controller would fly its start policy",
+                     a restarted controller would fly an older accepted policy or its start one",
                     record.hash
-                );
+                ),
             }
         }
         if let Some(f) = record_file.as_mut() {
@@ -431,6 +454,21 @@ fn loader(
             }
         }
         let _ = request.send_copy(ack);
+        if let (true, Some((dir, kept)), Some(role)) =
+            (record.accepted, store.as_mut(), record.role)
+        {
+            let keep = kept.accept(role, record.hash);
+            if stored {
+                if let Err(e) = prune_store(dir, role, keep) {
+                    eprintln!(
+                        "controller: cannot remove the older {} policies from the store {} \
+                         ({e}); the next accepted swap tries again",
+                        role.name(),
+                        dir.display()
+                    );
+                }
+            }
+        }
         if let Ok(mut r) = records.lock() {
             r.push(record);
         }

@@ -67,12 +67,15 @@ pub struct Args {
     /// summary.json's `policy_swaps`, swaps pushed by anyone included).
     #[arg(long, value_name = "FILE", conflicts_with = "no_swap")]
     swap_record: Option<std::path::PathBuf>,
-    /// Keep each accepted policy in DIR (`tether.policy`, `satellite.policy`) and, at start,
-    /// fly what DIR holds instead of `--tether-policy` / `--satellite-policy`: a controller
-    /// restarted after a crash resumes with the policies that were flying, not the start
-    /// ones. Only a file whose hash `--swap-record` lists as accepted is resumed; any other
-    /// (never pushed, unreadable, a FIFO) is refused with a `policy store:` line and the start
-    /// policy flies. `sil run` passes its run folder's `policy-store/`.
+    /// Keep each accepted policy in DIR (`<role>-<hash8>.policy`, the newest 4 of each role)
+    /// and, at start, fly what DIR holds instead of `--tether-policy` / `--satellite-policy`:
+    /// a controller restarted after a crash resumes with the policies that were flying, not
+    /// the start ones. For each level the swaps `--swap-record` lists as accepted are tried
+    /// from the newest: the first whose stored file is good (reads, hashes to the listed hash,
+    /// loads; with `--trust`, verifies) flies. Each refused one, and any file no accepted swap
+    /// lists (never pushed, unreadable, a FIFO), is reported with a `policy store:` line; only
+    /// when none is good does the start policy fly. `sil run` passes its run folder's
+    /// `policy-store/`.
     #[arg(
         long,
         value_name = "DIR",
