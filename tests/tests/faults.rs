@@ -422,3 +422,114 @@ fn a_restarted_controller_refuses_a_stored_policy_this_run_never_accepted() {
         "{report}"
     );
 }
+
+/// A controller restarted after a crash falls back to the newest accepted policy whose stored
+/// file is good: a run accepts t2 then t3 for the tether, t3's file in `policy-store/` is
+/// edited before the controller is killed (it reads the store only at start), and the
+/// restarted controller refuses t3 (controller.log, summary.json, report.md) and flies t2, not
+/// its start policy t1.
+#[test]
+fn a_restarted_controller_refuses_an_edited_stored_policy_and_flies_the_one_accepted_before() {
+    let _serial = serial();
+    let dir = tmp("fallbackstore");
+    let (t1, t2, t3) = (dir.join("t1.pol"), dir.join("t2.pol"), dir.join("t3.pol"));
+    init_policy("tether", 1, &t1);
+    init_policy("tether", 2, &t2);
+    init_policy("tether", 3, &t3);
+    let (h1, h2, h3) = (policy_hash(&t1), policy_hash(&t2), policy_hash(&t3));
+    let out = dir.join("o");
+    let mut child = sil()
+        .args(["run", "--mode", "realtime", "--quiet", "--out"])
+        .arg(&out)
+        .arg("--scenario")
+        .arg(scenario("fault"))
+        .arg("--tether-policy")
+        .arg(&t1)
+        .arg("--swap")
+        .arg(format!("0.3:{}", t2.display()))
+        .arg("--swap")
+        .arg(format!("0.6:{}", t3.display()))
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = read_pid(&out.join("controller.pid"));
+    let record = out.join("policy-swaps.jsonl");
+    let waiting = Instant::now();
+    while std::fs::read_to_string(&record).map_or(0, |t| t.matches("\"accepted\"").count()) < 2 {
+        assert!(
+            waiting.elapsed() < WATCHDOG,
+            "the swaps were never accepted"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // The store is written before the record lists a swap: both files are there, each under
+    // its own name.
+    let store = out.join("policy-store");
+    let name = |h: u32| format!("tether-{h:08x}.policy");
+    let mut names: Vec<String> = std::fs::read_dir(&store)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    let mut want = vec![name(h2), name(h3)];
+    want.sort();
+    assert_eq!(names, want);
+    assert_eq!(
+        std::fs::read(store.join(name(h2))).unwrap(),
+        std::fs::read(&t2).unwrap()
+    );
+    // t3's file is edited: one bit of a weight.
+    let t3_file = store.join(name(h3));
+    let mut b = std::fs::read(&t3_file).unwrap();
+    let n = b.len();
+    b[n / 2] ^= 0x01;
+    std::fs::write(&t3_file, &b).unwrap();
+    kill(first, "KILL");
+    let st = wait_or_kill(&mut child, WATCHDOG, "sil run");
+    let summary = json(&out.join("summary.json"));
+    assert!(st.success(), "the run did not complete: {summary:#}");
+    assert_eq!(summary["controller_restarts"], 1, "{summary:#}");
+    let ctl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    let events = summary["policy_store"].as_array().unwrap();
+    assert_eq!(events.len(), 2, "{summary:#}");
+    assert_eq!(events[0]["outcome"], "refused", "{summary:#}");
+    assert_eq!(events[0]["role"], "tether");
+    let detail = events[0]["detail"].as_str().unwrap();
+    assert!(
+        detail.contains(&format!("is not {h3:08x}"))
+            && detail.contains(&t3_file.display().to_string()),
+        "{detail}"
+    );
+    assert_eq!(events[1]["outcome"], "resumed", "{summary:#}");
+    assert_eq!(events[1]["hash"], format!("{h2:08x}").as_str());
+    assert!(
+        ctl_log.contains(&format!("policy store: resumed tether policy {h2:08x}")),
+        "{ctl_log}"
+    );
+    // The restarted controller answers again, with t2: neither t3 nor the start policy t1.
+    assert_eq!(last_applied(&out.join("timing.csv")), Applied::Answer);
+    let col = policy_column(&out.join("trace.csv"));
+    // The satellite level flies its start policy throughout (the shipped one, when planned).
+    let satellite = summary["policies"]["satellite"]["hash"]
+        .as_str()
+        .map(|h| u32::from_str_radix(h, 16).unwrap());
+    let pair = |h| format!("{:08x}", msgs::policy::pair_hash(Some(h), satellite));
+    assert_eq!(col[0].1, pair(h1));
+    assert_eq!(
+        col.last().unwrap().1,
+        pair(h2),
+        "the restarted controller does not fly t2: {ctl_log}"
+    );
+    let flown = summary["policies_flown"].as_array().unwrap();
+    assert!(
+        flown
+            .iter()
+            .any(|p| p["hash"] == format!("{h2:08x}").as_str() && p["from_step"].is_null()),
+        "{summary:#}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("## Policy store") && report.contains(&format!("is not {h3:08x}")),
+        "{report}"
+    );
+}
