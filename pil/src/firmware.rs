@@ -54,6 +54,67 @@ pub fn elf() -> Result<PathBuf, String> {
     BUILT.get_or_init(build).clone()
 }
 
+/// Largest firmware ELF read to name it [bytes]: the part has 1 MiB of flash, an ELF with
+/// its debug sections a few MiB.
+pub const MAX_ELF_LEN: u64 = 256 << 20;
+
+/// What flies in a PIL run, named as the start policies are: the firmware ELF's absolute path,
+/// the SHA-256 of its bytes, and where it came from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Identity {
+    /// Absolute, through links.
+    pub file: PathBuf,
+    /// SHA-256 of the file, 64 lower-case hex digits (as `sha256sum` prints it).
+    pub sha256: String,
+    /// `--firmware`, `TTFS_FIRMWARE_ELF`, or `built in <firmware folder>`.
+    pub source: String,
+}
+
+impl Identity {
+    /// Reads `path` (bounded, [`MAX_ELF_LEN`]) and names it; `source` says where it came from.
+    pub fn of(path: &Path, source: &str) -> Result<Identity, String> {
+        use sha2::Digest as _;
+        let bytes = msgs::file::read_bounded(path, MAX_ELF_LEN)
+            .map_err(|e| format!("cannot read the firmware ELF: {e}"))?;
+        let digest = sha2::Sha256::digest(&bytes);
+        let sha256 = digest.iter().fold(String::with_capacity(64), |mut s, b| {
+            use std::fmt::Write as _;
+            let _ = write!(s, "{b:02x}");
+            s
+        });
+        let file = path
+            .canonicalize()
+            .map_err(|e| format!("cannot resolve the firmware ELF {}: {e}", path.display()))?;
+        Ok(Identity {
+            file,
+            sha256,
+            source: source.to_string(),
+        })
+    }
+
+    /// The line `sil run` prints first, beside the start policies'.
+    pub fn line(&self) -> String {
+        format!(
+            "firmware {} sha256 {} ({})",
+            self.file.display(),
+            self.sha256,
+            self.source
+        )
+    }
+}
+
+/// Where [`elf`] takes the firmware from, as [`Identity::source`] says it.
+pub fn elf_source() -> String {
+    if std::env::var_os("TTFS_FIRMWARE_ELF").is_some() {
+        "TTFS_FIRMWARE_ELF".to_string()
+    } else {
+        dir().map_or_else(
+            |_| "built in firmware/".to_string(),
+            |d| format!("built in {}", d.display()),
+        )
+    }
+}
+
 fn build() -> Result<PathBuf, String> {
     let dir = dir()?;
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
@@ -78,7 +139,32 @@ fn build() -> Result<PathBuf, String> {
 
 #[cfg(test)]
 mod tests {
-    use super::checkout_root_from;
+    use super::{checkout_root_from, Identity};
+
+    #[test]
+    fn a_firmware_is_named_by_its_absolute_path_and_sha256() {
+        let d = std::env::temp_dir().join(format!("pil-identity-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(d.join("sub")).unwrap();
+        std::fs::write(d.join("fw.elf"), b"abc").unwrap();
+        let id = Identity::of(&d.join("sub/../fw.elf"), "--firmware").unwrap();
+        assert_eq!(id.file, d.canonicalize().unwrap().join("fw.elf"));
+        // SHA-256("abc"), FIPS 180-2 appendix B.1.
+        assert_eq!(
+            id.sha256,
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+        assert_eq!(
+            id.line(),
+            format!(
+                "firmware {} sha256 {} (--firmware)",
+                id.file.display(),
+                id.sha256
+            )
+        );
+        assert!(Identity::of(&d.join("missing.elf"), "x").is_err());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 
     #[test]
     fn the_checkout_is_the_nearest_workspace_with_firmware_above_the_folder() {

@@ -31,11 +31,25 @@ fn firmware() -> Option<PathBuf> {
 }
 
 fn sil_run(out: &Path, extra: &[&str]) -> std::process::Output {
+    sil_run_saying(out, &[&["--quiet"], extra].concat())
+}
+
+/// As [`sil_run`], with sil's lines unless `extra` has `--quiet`.
+fn sil_run_saying(out: &Path, extra: &[&str]) -> std::process::Output {
     let mut cmd = sil();
-    cmd.args(["run", "--duration", "20", "--quiet", "--out"])
+    cmd.args(["run", "--duration", "20", "--out"])
         .arg(out)
         .args(extra);
     output_within(cmd, WATCHDOG, "sil run")
+}
+
+/// SHA-256 of `path`, as `sha256sum` prints it.
+fn sha256_of(path: &Path) -> String {
+    use sha2::Digest as _;
+    sha2::Sha256::digest(std::fs::read(path).unwrap())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 fn passed(out: &Path, o: &std::process::Output) -> serde_json::Value {
@@ -68,18 +82,34 @@ fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
 fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
     let Some(elf) = firmware() else { return };
     let dir = tmp("pil-agree");
-    let elf = elf.display().to_string();
-    let o = sil_run(
+    let elf_arg = elf.display().to_string();
+    let o = sil_run_saying(
         &dir.join("pil"),
-        &["--controller", "pil", "--firmware", &elf],
+        &["--controller", "pil", "--firmware", &elf_arg],
     );
     let pil_summary = passed(&dir.join("pil"), &o);
-    let o = sil_run(&dir.join("sil"), &[]);
-    let sil_summary = passed(&dir.join("sil"), &o);
+    let o_sil = sil_run(&dir.join("sil"), &[]);
+    let sil_summary = passed(&dir.join("sil"), &o_sil);
 
     assert_eq!(pil_summary["controller"], "pil");
     assert_eq!(sil_summary["controller"], "sil");
     assert!(sil_summary["pil"].is_null());
+    // What flies is named: the firmware ELF's absolute path and SHA-256, in sil's first lines
+    // (beside the start policies') and in summary.json.
+    let (abs, sha) = (elf.canonicalize().unwrap(), sha256_of(&elf));
+    let fw = &pil_summary["firmware"];
+    assert_eq!(fw["file"], abs.display().to_string().as_str(), "{fw:#}");
+    assert_eq!(fw["sha256"], sha.as_str(), "{fw:#}");
+    assert_eq!(fw["source"], "--firmware", "{fw:#}");
+    assert!(sil_summary["firmware"].is_null());
+    let err = String::from_utf8_lossy(&o.stderr);
+    let first: Vec<&str> = err.lines().take(6).collect();
+    let named = format!("sil: firmware {} sha256 {sha} (--firmware)", abs.display());
+    assert!(first.contains(&named.as_str()), "{first:#?}");
+    assert!(
+        first.iter().any(|l| l.starts_with("sil: tether policy ")),
+        "{first:#?}"
+    );
     assert_eq!(pil_summary["steps"], 2001);
     assert_eq!(pil_summary["controller_restarts"], 0);
     let p = &pil_summary["pil"];
@@ -103,6 +133,10 @@ fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
     assert_eq!(p["signatures"]["verify_instructions"], 0, "{p:#}");
     let md = std::fs::read_to_string(dir.join("pil/report.md")).unwrap();
     assert!(md.contains("## Processor in the loop"), "{md}");
+    assert!(
+        md.contains(&format!("Firmware: `{}`, SHA-256 `{sha}`", abs.display())),
+        "{md}"
+    );
 
     // Agreement: the f32 forward on the Cortex-M4F's FPU (multiply, then add) against the
     // host's x86 f32 with FMA, the rest f64 on both.

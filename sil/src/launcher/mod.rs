@@ -266,6 +266,9 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         for l in plan.start_lines() {
             eprintln!("sil: {l}");
         }
+        if let Some(fw) = &firmware {
+            eprintln!("sil: {}", fw.line());
+        }
         for n in &plan.notes {
             eprintln!("sil: {n}");
         }
@@ -379,7 +382,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let ctrl_args = match (&firmware, &args.remote) {
         (_, Some(endpoint)) => spawn::gateway_args(&prefix, endpoint, args, &out),
         (None, None) => controller_args(&scenario, &prefix, args, &plan, &out),
-        (Some(elf), None) => spawn::bridge_args(&scenario, &prefix, elf, args, &plan, &out),
+        (Some(fw), None) => spawn::bridge_args(&scenario, &prefix, &fw.file, args, &plan, &out),
     };
     let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {
@@ -483,6 +486,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let ctx = Collected {
         args,
         policies: &plan,
+        firmware: firmware.as_ref(),
         trust: trust.as_ref(),
         policy_swaps: &policy_swaps,
         scenario: &scenario,
@@ -503,6 +507,8 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
 pub struct Collected<'a> {
     pub args: &'a RunArgs,
     pub policies: &'a PolicyPlan,
+    /// The firmware ELF a `--controller pil` run flies (`None`: a SIL run).
+    pub firmware: Option<&'a pil::firmware::Identity>,
     /// The key the controller trusts (`[policies] trust`); `None`: unsigned policies fly.
     pub trust: Option<&'a plan::TrustPlan>,
     pub policy_swaps: &'a [Value],

@@ -165,9 +165,13 @@ pub(super) fn controller_args(
 /// configuration of `controller run` with the policies embedded at its build, and has no swap
 /// service.
 ///
-/// Returns the firmware ELF: `--firmware`, else `TTFS_FIRMWARE_ELF`, else built from
-/// firmware/ now (once; a first build takes a while), so that the bridge boots at once.
-pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<PathBuf, LaunchError> {
+/// Returns the firmware ELF, named by its absolute path and SHA-256: `--firmware`, else
+/// `TTFS_FIRMWARE_ELF`, else built from firmware/ now (once; a first build takes a while), so
+/// that the bridge boots at once.
+pub(super) fn check_pil(
+    args: &RunArgs,
+    scenario: &Scenario,
+) -> Result<pil::firmware::Identity, LaunchError> {
     // The navigation filter is set up over the link (the firmware builds it from the
     // scenario's settings); the rest is the firmware's build.
     let flown = ControllerConfig {
@@ -190,14 +194,20 @@ pub(super) fn check_pil(args: &RunArgs, scenario: &Scenario) -> Result<PathBuf, 
                 .into(),
         ));
     }
-    match &args.firmware {
-        Some(p) if p.is_file() => Ok(p.clone()),
-        Some(p) => Err(LaunchError::Pil(format!(
-            "--firmware {} is not a file",
-            p.display()
-        ))),
-        None => pil::firmware::elf().map_err(LaunchError::Pil),
-    }
+    let (elf, source) = match &args.firmware {
+        Some(p) if p.is_file() => (p.clone(), "--firmware".to_string()),
+        Some(p) => {
+            return Err(LaunchError::Pil(format!(
+                "--firmware {} is not a file",
+                p.display()
+            )))
+        }
+        None => (
+            pil::firmware::elf().map_err(LaunchError::Pil)?,
+            pil::firmware::elf_source(),
+        ),
+    };
+    pil::firmware::Identity::of(&elf, &source).map_err(LaunchError::Pil)
 }
 
 /// `--tether-policy FILE` and `--satellite-policy FILE` for the start policies that `plan` has.

@@ -26,6 +26,15 @@ pub(super) fn markdown(
     md.push_str(&estimation_md(&summary["report"]["estimation"]));
     if ctx.args.controller == crate::launcher::ControllerKind::Pil {
         md.push_str(&pil_md(&summary["pil"], ctx.restarts));
+        if let Some(f) = ctx.firmware {
+            let _ = writeln!(
+                md,
+                "\nFirmware: `{}`, SHA-256 `{}` ({}).",
+                f.file.display(),
+                f.sha256,
+                f.source
+            );
+        }
     }
     md
 }

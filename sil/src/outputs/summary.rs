@@ -61,6 +61,14 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         "injected": report.get("fault").cloned().unwrap_or(Value::Null),
         "detected": report.get("fault_detection").cloned().unwrap_or(Value::Null),
     });
+    // The firmware ELF a PIL run flies (null in a SIL run).
+    let firmware = ctx.firmware.map_or(Value::Null, |f| {
+        json!({
+            "file": f.file.display().to_string(),
+            "sha256": f.sha256,
+            "source": f.source,
+        })
+    });
     let mut summary = json!({
         "mode": mode,
         "controller": ctx.args.controller.name(),
@@ -129,6 +137,7 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         "report": report,
     });
     summary["faults"] = faults;
+    summary["firmware"] = firmware;
     summary
 }
 
