@@ -246,3 +246,96 @@ fn a_tether_term_held_just_under_saturation_trips_the_monitor_on_its_effort() {
         other => panic!("tripped for another reason: {other:?}"),
     }
 }
+
+/// The deployment's nominal model, noise-free, for the fault detector.
+fn nominal_model() -> msgs::estimator::EstimatorSettings {
+    let tm = 0.062 * 0.1 / (0.275 * 0.275);
+    msgs::estimator::EstimatorSettings {
+        dt: 0.01,
+        mass: 50.0,
+        ea: 1.528e9 * 1.963e-7,
+        orbital_rate: (3.98603e14_f64 / (7378e3_f64 * 7378e3 * 7378e3)).sqrt(),
+        motor_time_constant: tm,
+        voltage_gain: 0.05 / (tm * 0.275),
+        max_thrust: f64::INFINITY,
+        max_voltage: f64::INFINITY,
+        position_noise: 0.0,
+        velocity_noise: 0.0,
+        length_noise: 0.0,
+        length_rate_noise: 0.0,
+        satellite_accel_noise: 0.001,
+        satellite_disturbance_walk: 0.03,
+        tether_accel_noise: 0.001,
+        tether_disturbance_walk: 0.3,
+    }
+}
+
+#[test]
+fn a_detected_thruster_fault_takes_the_satellite_term_off_and_the_tether_term_flies_on() {
+    use controller::core::faults::FaultDetectorConfig;
+    let (mut c, s, _) = controller();
+    c.set_fault_detector(Some(FaultDetectorConfig::from_model(&nominal_model())));
+    let tether = constant_policy(Role::Tether, &[0.5; 3]);
+    let mut t = TetherMlp::boxed();
+    t.load_bytes(&tether).unwrap();
+    c.activate(AnyPolicy::Tether(t));
+    let mut sat = SatelliteMlp::boxed();
+    sat.load_bytes(&constant_policy(Role::Satellite, &[0.2; 6]))
+        .unwrap();
+    c.activate(AnyPolicy::Satellite(sat));
+    // The same tether policy without a satellite policy or a detector, and PD alone.
+    let mut tether_only = Controller::new(*c.config());
+    let mut t = TetherMlp::boxed();
+    t.load_bytes(&tether).unwrap();
+    tether_only.activate(AnyPolicy::Tether(t));
+    let mut pd_only = Controller::new(*c.config());
+    // The reels are healthy: the three alike, at rest, and the lengths with them. The
+    // satellites are not: they stay where they are whatever is commanded, and satellite 2
+    // (0.2 m off in y) is commanded a thrust the other two are not. The time is held, so the
+    // reference and the policies' view stay where they are.
+    let mut y = s.y;
+    y[12..15].copy_from_slice(&[s.y[12]; 3]);
+    y[15..18].copy_from_slice(&[0.0; 3]);
+    let (mut out, mut t_out, mut pd) = (Command::ZERO, Command::ZERO, Command::ZERO);
+    let mut detected = None;
+    for k in 0..600u64 {
+        let now = State::new(s.step + k, s.t, y);
+        c.step(&now, &mut out).unwrap();
+        tether_only.step(&now, &mut t_out).unwrap();
+        pd_only.step(&now, &mut pd).unwrap();
+        assert_eq!(
+            out.flags & command_flags::TETHER_FAULT_DETECTED,
+            0,
+            "step {k}: the reels are healthy"
+        );
+        // The tether policy's term flies throughout.
+        assert_eq!(
+            out.flags & !command_flags::SATELLITE_FAULT_DETECTED,
+            command_flags::POLICY_ACTIVE,
+            "step {k}"
+        );
+        assert_eq!(out.nu, t_out.nu, "step {k}");
+        assert!(out.nu.iter().zip(&pd.nu).all(|(a, b)| a != b), "step {k}");
+        if out.flags & command_flags::SATELLITE_FAULT_DETECTED != 0 {
+            detected.get_or_insert(k);
+            // PD alone on the thrusters.
+            assert_eq!(out.u, pd.u, "step {k}");
+        } else {
+            assert!(detected.is_none(), "step {k}: the detection is latched");
+            // The satellite policy's term flies (where PD leaves it room within the limit).
+            assert!(
+                out.u.iter().zip(&pd.u).any(|(a, b)| a != b),
+                "step {k}: {:#b} {:?} {:?}",
+                out.flags,
+                out.u,
+                pd.u
+            );
+        }
+    }
+    let at = detected.expect("the thruster fault is detected");
+    assert!(
+        at >= 200,
+        "detected at step {at}, before the detector armed"
+    );
+    assert_eq!(c.fault_detector().unwrap().tether(), None);
+}
