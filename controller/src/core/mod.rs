@@ -404,6 +404,12 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 p.tether_faulty = d.tether().is_some();
                 p.satellite_faulty = d.satellite().is_some();
             }
+            // A detection takes the learned term off its own level only. Taking both off (each
+            // policy was trained with the other level healthy) was flown on
+            // campaigns/faults.toml and is worse with a lost thruster: the tethers then lag
+            // taut under PD, as with PD alone, and PD + SAC ended past a termination limit in
+            // 189 of 200 samples instead of 134 (PD alone: 194), past one that PD alone kept in
+            // 2 samples instead of 1. See docs/model.md, "The fault detector".
             // The deviation from the reference is formed once, in f64, and everything below
             // flies on it (math::Fast: f32 on the Cortex-M4F).
             let d = Deviation::of(state, &reference);
