@@ -54,6 +54,19 @@ pub struct Sensors {
     streams: [ChaCha8Rng; 4],
     /// A frozen length sensor, when the scenario has one.
     frozen: Option<Frozen>,
+    /// The normals drawn so far, kept for the next run of the same seed ([`Sensors::with_memo`]).
+    memo: Option<NormalMemo>,
+}
+
+/// The standard normals of one noise seed, kept step after step as a run draws them, so that
+/// the next run of the same seed (the next arm of a campaign sample) reads them instead of
+/// drawing them again. They are the stream's own values, so a run that reads them sees what it
+/// would have drawn, bit for bit.
+#[derive(Debug, Clone, Default)]
+pub struct NormalMemo {
+    seed: Option<u64>,
+    /// Per quantity: the pairs of step 0, then of step 1, ... (`count.div_ceil(2)` per step).
+    pairs: [Vec<(f64, f64)>; 4],
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -75,7 +88,28 @@ impl Sensors {
             noise,
             streams: [stream(0), stream(1), stream(2), stream(3)],
             frozen: None,
+            memo: None,
         }
+    }
+
+    /// The same sensors reading and extending `memo`: the normals it holds for this seed are
+    /// read from it, and the ones drawn past its end are added to it. A memo of another seed is
+    /// emptied first. [`Sensors::into_memo`] gives it back for the next run.
+    pub fn with_memo(mut self, mut memo: NormalMemo) -> Sensors {
+        if memo.seed != Some(self.noise.seed) {
+            memo = NormalMemo {
+                seed: Some(self.noise.seed),
+                ..NormalMemo::default()
+            };
+        }
+        self.memo = Some(memo);
+        self
+    }
+
+    /// The memo given to [`Sensors::with_memo`], with what this run drew added; an empty one
+    /// when none was given.
+    pub fn into_memo(self) -> NormalMemo {
+        self.memo.unwrap_or_default()
     }
 
     /// The same sensors with the scenario's `[faults]` sensor fault, if it is one: from the
@@ -118,30 +152,52 @@ impl Sensors {
             if sd == 0.0 {
                 continue;
             }
+            let pairs = count.div_ceil(2);
+            let at = truth.step as usize * pairs;
+            if let Some(kept) = self
+                .memo
+                .as_ref()
+                .and_then(|m| m.pairs[g].get(at..at + pairs))
+            {
+                add_pairs(&mut seen.y[first..first + count], sd, kept);
+                continue;
+            }
             let rng = &mut self.streams[g];
             // The stream already stands at this step's words after the previous step's (the
             // common case): reading on from its buffer gives the same words as seeking, which
             // would throw the buffer away.
-            let at = truth.step as u128 * WORDS_PER_STEP;
-            if rng.get_word_pos() != at {
-                rng.set_word_pos(at);
+            let word = truth.step as u128 * WORDS_PER_STEP;
+            if rng.get_word_pos() != word {
+                rng.set_word_pos(word);
             }
-            let mut k = 0;
-            while k < count {
-                let (a, b) = standard_normal_pair(rng);
-                seen.y[first + k] += sd * a;
-                if k + 1 < count {
-                    seen.y[first + k + 1] += sd * b;
-                }
-                k += 2;
+            let mut drawn = [(0.0, 0.0); 3];
+            for d in drawn.iter_mut().take(pairs) {
+                *d = standard_normal_pair(rng);
             }
+            add_pairs(&mut seen.y[first..first + count], sd, &drawn[..pairs]);
             // On to the next step's first word (two per u64 drawn).
-            let used = count.div_ceil(2) as u128 * 4;
+            let used = pairs as u128 * 4;
             for _ in 0..(WORDS_PER_STEP - used) / 2 {
                 rng.next_u64();
             }
+            if let Some(m) = self.memo.as_mut() {
+                if m.pairs[g].len() == at {
+                    m.pairs[g].extend_from_slice(&drawn[..pairs]);
+                }
+            }
         }
         seen
+    }
+}
+
+/// `y[k] += sd * n_k` for the normals of `pairs` in order (a pair's second one unused past
+/// the end of `y`).
+fn add_pairs(y: &mut [f64], sd: f64, pairs: &[(f64, f64)]) {
+    for (k, &(a, b)) in pairs.iter().enumerate() {
+        y[2 * k] += sd * a;
+        if 2 * k + 1 < y.len() {
+            y[2 * k + 1] += sd * b;
+        }
     }
 }
 
@@ -166,6 +222,45 @@ mod tests {
             seed,
             ..SensorNoise::default()
         }
+    }
+
+    #[test]
+    fn a_run_reading_the_memo_sees_what_it_would_draw_bit_for_bit() {
+        // Every group on, lengths with an odd count (the pair's second normal unused).
+        let n = SensorNoise {
+            length_noise: 0.001,
+            length_rate_noise: 0.0001,
+            ..noise(0.01, 0.001, 7)
+        };
+        let truth = |k| State::new(k, k as f64 * 0.01, [1.0; msgs::STATE_DIM]);
+        let bits = |s: State| s.y.map(f64::to_bits);
+        let mut plain = Sensors::new(n);
+        let drawn: Vec<_> = (0..300).map(|k| bits(plain.observe(&truth(k)))).collect();
+        // A first run of 200 steps fills the memo; the second reads it and draws on past it,
+        // the third reads all 300 steps, the last out of order. Each sees the plain draws.
+        let mut memo = NormalMemo::default();
+        for (steps, order) in [(200, false), (300, false), (300, true)] {
+            let mut s = Sensors::new(n).with_memo(memo);
+            let ks: Vec<u64> = if order {
+                (0..steps).rev().collect()
+            } else {
+                (0..steps).collect()
+            };
+            for k in ks {
+                assert_eq!(bits(s.observe(&truth(k))), drawn[k as usize], "step {k}");
+            }
+            memo = s.into_memo();
+        }
+        assert_eq!(memo.pairs[0].len(), 300 * 3);
+        assert_eq!(memo.pairs[2].len(), 300 * 2);
+        // A memo of another seed is not read: seed 8 draws its own noise.
+        let mut other = Sensors::new(noise(0.01, 0.001, 8)).with_memo(memo);
+        let mut fresh = Sensors::new(noise(0.01, 0.001, 8));
+        assert_eq!(
+            bits(other.observe(&truth(5))),
+            bits(fresh.observe(&truth(5)))
+        );
+        assert_ne!(bits(fresh.observe(&truth(5))), drawn[5]);
     }
 
     #[test]

@@ -16,7 +16,7 @@ use crate::closed_loop::report::Report;
 use crate::closed_loop::runlog::RunLog;
 use crate::closed_loop::runner::{run_in_process, Recorder, RunError};
 use crate::closed_loop::scenario::Scenario;
-use crate::closed_loop::sensors::Sensors;
+use crate::closed_loop::sensors::{NormalMemo, Sensors};
 use crate::plant::lanes::Lanes;
 
 use super::spec::Arm;
@@ -128,7 +128,16 @@ pub fn fly_logged<W: Write>(
 /// scenario (the same operations in the same order), so each outcome is [`fly`]'s, bit for bit.
 /// A lane whose run ends early (its scenario is shorter, or the control core stopped it) stops
 /// there while the others fly on.
-pub fn fly_lanes(arm: &Arm, scenarios: &[&Scenario]) -> std::io::Result<Vec<Outcome>> {
+///
+/// `memos` holds one [`NormalMemo`] per scenario: the sensor noise its lane draws is kept there,
+/// and read back by the next call with the same scenarios (the next arm of the same samples),
+/// which then draws none of it again.
+pub fn fly_lanes(
+    arm: &Arm,
+    scenarios: &[&Scenario],
+    memos: &mut [NormalMemo],
+) -> std::io::Result<Vec<Outcome>> {
+    assert_eq!(memos.len(), scenarios.len(), "one memo per scenario");
     if scenarios.iter().any(|s| s.faults.is_some()) {
         // A `[faults]` fault changes the delivered command and the plant's torque constant
         // from its time on (`Simulation::actuate`), which the lanes' integration does not
@@ -145,7 +154,11 @@ pub fn fly_lanes(arm: &Arm, scenarios: &[&Scenario]) -> std::io::Result<Vec<Outc
         .map(|s| controller_for(arm, s).core)
         .collect();
     let mut lanes = Lanes::new(scenarios.iter().map(|s| s.simulation()).collect());
-    let mut sensors: Vec<Sensors> = scenarios.iter().map(|s| Sensors::new(s.sensors)).collect();
+    let mut sensors: Vec<Sensors> = scenarios
+        .iter()
+        .zip(memos.iter_mut())
+        .map(|(s, m)| Sensors::new(s.sensors).with_memo(std::mem::take(m)))
+        .collect();
     let mut recs = scenarios
         .iter()
         .map(|s| Recorder::<std::io::Sink>::new(s, None, 1))
@@ -205,6 +218,9 @@ pub fn fly_lanes(arm: &Arm, scenarios: &[&Scenario]) -> std::io::Result<Vec<Outc
             }
         }
         lanes.advance(&applied, &live);
+    }
+    for (m, s) in memos.iter_mut().zip(sensors) {
+        *m = s.into_memo();
     }
     let mut out = Vec::with_capacity(n);
     for ((rec, error), scenario) in recs.into_iter().zip(errors).zip(scenarios) {

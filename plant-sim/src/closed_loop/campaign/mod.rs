@@ -241,12 +241,14 @@ fn line_of(s: &Sample, arms: Map<String, Value>) -> String {
 /// [`fly::fly`] gives the sample alone, whatever the samples flown beside it.
 pub fn sample_lines(spec: &Spec, samples: &[Sample]) -> Result<Vec<String>, CampaignError> {
     let mut arms: Vec<Map<String, Value>> = vec![Map::new(); samples.len()];
+    // Every arm of a sample sees the same sensor noise: drawn by the first arm, read by the rest.
+    let mut memos = vec![crate::closed_loop::sensors::NormalMemo::default(); samples.len()];
     for arm in &spec.arms {
         let scenarios: Vec<&crate::closed_loop::scenario::Scenario> =
             samples.iter().map(|s| s.scenario_for(arm)).collect();
         let first = samples.first().map_or(0, |s| s.index);
-        let outcomes =
-            fly::fly_lanes(arm, &scenarios).map_err(io_err(format!("samples from {first}")))?;
+        let outcomes = fly::fly_lanes(arm, &scenarios, &mut memos)
+            .map_err(io_err(format!("samples from {first}")))?;
         for (m, o) in arms.iter_mut().zip(outcomes) {
             m.insert(arm.name.clone(), o.to_json());
         }
