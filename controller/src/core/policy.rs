@@ -461,8 +461,9 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
     /// [`LANE_TILE`] lanes stays in registers while each weight row is loaded once for all the
     /// tile's lanes. Every output sums the same terms in the same order, with the same
     /// multiply-add, as the single forward; the single forward skips zero inputs (ReLU's),
-    /// this one skips an input only where it is zero in every lane of a tile and adds the
-    /// others, and `a + w * 0` is `a` except that an exact zero may change sign.
+    /// this one adds every input (a test per input and lane costs more than the multiply-adds
+    /// it saves in a register tile), and `a + w * 0` is `a` except that an exact zero may
+    /// change sign.
     /// So every output equals the single forward's in value, bit for bit unless it is an exact
     /// zero (whose sign [`Mlp::forward`]'s `(y + 1) / 2` and every use of it remove). The narrow
     /// layers (the output) run lane by lane through the same kernel as the single forward.
@@ -541,17 +542,16 @@ fn affine_input_major_lanes(
                     for row in acc.iter_mut() {
                         row.copy_from_slice(&bias[p + o0..p + o0 + OUT_TILE]);
                     }
-                    for i in 0..inputs {
-                        // An input zero in every lane of the tile adds nothing to any (ReLU
-                        // zeros it in many lanes at once: lanes of like states share them).
-                        if (0..LANE_TILE).all(|k| x[(l0 + k) * MAX_WIDTH + i] == 0.0) {
-                            continue;
-                        }
-                        let Some(wr) = panel[i * width + o0..].first_chunk::<OUT_TILE>() else {
+                    let rows: [&[f32]; LANE_TILE] = core::array::from_fn(|k| {
+                        let at = (l0 + k) * MAX_WIDTH;
+                        &x[at..at + inputs]
+                    });
+                    for (i, w_in) in panel.chunks_exact(width).take(inputs).enumerate() {
+                        let Some(wr) = w_in[o0..].first_chunk::<OUT_TILE>() else {
                             continue;
                         };
-                        for (k, row) in acc.iter_mut().enumerate() {
-                            let xv = x[(l0 + k) * MAX_WIDTH + i];
+                        for (row, xr) in acc.iter_mut().zip(&rows) {
+                            let xv = xr[i];
                             for (a, &wv) in row.iter_mut().zip(wr) {
                                 *a = madd(*a, wv, xv);
                             }
