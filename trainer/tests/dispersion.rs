@@ -63,7 +63,10 @@ fn small(level: LevelKind, scenario: &Path, steps: u64) -> RunConfig {
 /// this binary's target features; another CPU level rounds differently). The curves' and
 /// evaluations' hashes were taken again when the reference came to take one sin/cos a step and
 /// rotate it (its last bits moved, and with them the last digits of the rewards and figures
-/// these files print); the actors, the trajectory itself, stayed the same bits.
+/// these files print); the actors, the trajectory itself, stayed the same bits. The satellite
+/// evaluations' hash was taken again when the plant came to take its own sine and cosine
+/// (`plant_sim::plant::trig`, within 2 ulps of the C library's): only the last digits of an
+/// evaluation's figures moved, and the actors and curves kept their bits.
 #[test]
 fn without_a_dispersion_the_training_trajectory_is_unchanged() {
     let dir = tmp("unchanged");
@@ -90,7 +93,7 @@ fn without_a_dispersion_the_training_trajectory_is_unchanged() {
             _ => (
                 0x21f7_758f_91ea_b017,
                 0xa0b1_cf61_36a1_f2f9,
-                0x06ea_5541_c213_db4b,
+                0x7113_0a47_d534_3b65,
             ),
         };
         if got != want {

@@ -90,21 +90,24 @@ impl Plant {
         out
     }
 
-    /// Section VI: d_i(t) = 0.1 [sin t, cos t] [m/s^2], the same on every satellite.
+    /// Section VI: d_i(t) = 0.1 [sin t, cos t] [m/s^2], the same on every satellite (the
+    /// plant's own sine and cosine, [`crate::plant::trig`]).
     #[inline]
     pub fn satellite_disturbance(&self, t: f64) -> [f64; 2] {
         if self.switches.satellite_disturbance {
-            [0.1 * t.sin(), 0.1 * t.cos()]
+            let (s, c) = crate::plant::trig::sin_cos(t);
+            [0.1 * s, 0.1 * c]
         } else {
             [0.0, 0.0]
         }
     }
 
-    /// Section VI: delta_i = ldot_i sin(l_i) (l in metres).
+    /// Section VI: delta_i = ldot_i sin(l_i) (l in metres), with the plant's own sine
+    /// ([`crate::plant::trig`], which the lanes evaluate four at a time).
     #[inline]
     pub fn reel_disturbance(&self, l: f64, ldot: f64) -> f64 {
         if self.switches.reel_disturbance {
-            ldot * l.sin()
+            ldot * crate::plant::trig::sin(l)
         } else {
             0.0
         }

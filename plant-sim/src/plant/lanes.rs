@@ -10,9 +10,9 @@
 //! Every lane computes exactly what [`Simulation::advance`] computes: the same operations in the
 //! same order, branches replaced by selects of the same values, in f64, with no fused
 //! multiply-add (Rust never contracts `a * b + c`). So a lane equals the scalar plant bit for
-//! bit (pinned by a test below). Only the transcendental functions (`sin`, `cos` of the time
-//! and of the tether lengths) stay scalar, one call per lane, as the scalar plant makes them;
-//! lanes at the same time share one `sin`/`cos` of it.
+//! bit (pinned by a test below). The sine of the tether lengths is the plant's own
+//! ([`trig::sin4`], four lanes in one go, equal to the scalar plant's [`trig::sin`]); the
+//! sine and cosine of the time are [`trig::sin_cos`], one call for the lanes at the same time.
 //!
 //! Each lane carries its own constants (mass, stiffness, reel constants, switches, period,
 //! substeps) and its own command, so lanes of different draws of a dispersion fly side by side,
@@ -26,6 +26,7 @@ use msgs::{layout, Command, STATE_DIM, TETHER_ENDS};
 
 use crate::plant::dynamics::Plant;
 use crate::plant::simulation::Simulation;
+use crate::plant::trig;
 
 /// Lanes per chunk: four f64 fill one 256-bit AVX2 register.
 pub const WIDTH: usize = 4;
@@ -183,11 +184,12 @@ impl Chunk {
             let l = &y[layout::LENGTH + j];
             let ldot = &y[layout::REEL_SPEED + j];
             dy[layout::LENGTH + j] = *ldot;
-            // delta = ldot sin(l): one scalar sine per lane, where switched on.
+            // delta = ldot sin(l), the plant's sine of four lanes at once, where switched on.
+            let sin_l = trig::sin4(l);
             let mut delta = [0.0; WIDTH];
             for k in 0..WIDTH {
                 if c.reel_disturbance[k] {
-                    delta[k] = ldot[k] * l[k].sin();
+                    delta[k] = ldot[k] * sin_l[k];
                 }
             }
             let neg = map2(ldot, ldot, |v, _| -v);
@@ -266,7 +268,8 @@ impl Chunk {
             let (s, c) = match last {
                 Some((b, s, c)) if b == bits => (s, c),
                 _ => {
-                    let sc = (0.1 * t[l].sin(), 0.1 * t[l].cos());
+                    let (s, c) = trig::sin_cos(t[l]);
+                    let sc = (0.1 * s, 0.1 * c);
                     last = Some((bits, sc.0, sc.1));
                     sc
                 }

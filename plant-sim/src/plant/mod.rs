@@ -12,3 +12,4 @@ pub mod integrate;
 pub mod lanes;
 pub mod params;
 pub mod simulation;
+pub mod trig;
