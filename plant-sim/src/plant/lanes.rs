@@ -98,6 +98,9 @@ struct Consts {
     orbit_terms: [bool; WIDTH],
     dt: V,
     substeps: [u32; WIDTH],
+    /// Each reel's torque constant as a fraction of the nominal ([`Plant::torque_scale`]; a
+    /// reel fault lowers it from a time on).
+    torque_scale: [V; 3],
 }
 
 impl Consts {
@@ -117,6 +120,9 @@ impl Consts {
         self.orbit_terms[l] = p.switches.orbit_terms;
         self.dt[l] = dt;
         self.substeps[l] = substeps;
+        for j in 0..3 {
+            self.torque_scale[j][l] = p.torque_scale[j];
+        }
     }
 }
 
@@ -193,10 +199,11 @@ impl Chunk {
                 }
             }
             let neg = map2(ldot, ldot, |v, _| -v);
-            dy[layout::REEL_SPEED + j] = add(
+            let accel = add(
                 &add(&div(&neg, &c.tm), &mul(&c.voltage_gain, &self.nu[j])),
                 &mul(&c.disturbance_gain, &delta),
             );
+            dy[layout::REEL_SPEED + j] = mul(&c.torque_scale[j], &accel);
         }
         dy
     }
@@ -308,6 +315,7 @@ impl Lanes {
                 orbit_terms: [false; WIDTH],
                 dt: splat(0.0),
                 substeps: [1; WIDTH],
+                torque_scale: [splat(1.0); 3],
             },
             y: [[0.0; WIDTH]; STATE_DIM],
             nu: [[0.0; WIDTH]; 3],
@@ -340,6 +348,11 @@ impl Lanes {
         &self.sims[l]
     }
 
+    /// Lane `l` as a scalar plant, to apply its command ([`Simulation::actuate`]).
+    pub fn lane_mut(&mut self, l: usize) -> &mut Simulation {
+        &mut self.sims[l]
+    }
+
     /// Every lane, in order.
     pub fn lanes(&self) -> &[Simulation] {
         &self.sims
@@ -370,6 +383,10 @@ impl Lanes {
             for l in 0..n {
                 let (s, cmd) = (&self.sims[first + l], &commands[first + l]);
                 t[l] = s.setup().time_of(s.step_index());
+                // A reel fault changes the torque constant from a time on (Simulation::actuate).
+                for j in 0..3 {
+                    ch.c.torque_scale[j][l] = s.plant().torque_scale[j];
+                }
                 for j in 0..3 {
                     ch.nu[j][l] = cmd.nu[j];
                 }

@@ -138,15 +138,6 @@ pub fn fly_lanes(
     memos: &mut [NormalMemo],
 ) -> std::io::Result<Vec<Outcome>> {
     assert_eq!(memos.len(), scenarios.len(), "one memo per scenario");
-    if scenarios.iter().any(|s| s.faults.is_some()) {
-        // A `[faults]` fault changes the delivered command and the plant's torque constant
-        // from its time on (`Simulation::actuate`), which the lanes' integration does not
-        // carry: such samples fly one at a time, with the same outcome a lane would give.
-        return scenarios
-            .iter()
-            .map(|s| fly::<std::io::Sink>(arm, s, None).map(|(o, _)| o))
-            .collect();
-    }
     let n = scenarios.len();
     let gain = arm.plan.fixed_gain;
     let mut cores: Vec<Controller> = scenarios
@@ -157,7 +148,11 @@ pub fn fly_lanes(
     let mut sensors: Vec<Sensors> = scenarios
         .iter()
         .zip(memos.iter_mut())
-        .map(|(s, m)| Sensors::new(s.sensors).with_memo(std::mem::take(m)))
+        .map(|(s, m)| {
+            Sensors::new(s.sensors)
+                .with_fault(s.faults.as_ref(), s.dt)
+                .with_memo(std::mem::take(m))
+        })
         .collect();
     let mut recs = scenarios
         .iter()
@@ -194,8 +189,8 @@ pub fn fly_lanes(
             }
             add_fixed_gain(&mut cores[l], gain, seen_l, &mut commands[l]);
             applied[l] = commands[l];
+            let clipped = lanes.lane_mut(l).actuate(&mut applied[l]);
             let sim = lanes.lane(l);
-            let clipped = sim.saturate(&mut applied[l]);
             // The reference of lanes at one time, computed once for them.
             let (t, p) = (truth[l].t, *recs[l].reference_params());
             let reference = match &reference {
