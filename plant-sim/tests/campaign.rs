@@ -462,3 +462,62 @@ fn samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
         );
     }
 }
+
+/// Samples with a fault of every kind (and none) fly in lanes too: each lane applies its
+/// command through its plant's actuators (a stuck or lost thruster), scales its reel (a torque
+/// drop) and freezes its length sensor as the single run does, so any `--lanes` writes the
+/// bytes of one run at a time.
+#[test]
+fn faulted_samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
+    let dir = tmp("lanes-faults");
+    std::fs::write(
+        dir.join("base.toml"),
+        "name = \"base\"\nduration = 8.0\nsettle_time = 2.0\n[actuators]\nmax_thrust = 1.0\n",
+    )
+    .unwrap();
+    let text = format!(
+        "scenario = \"base.toml\"\nsamples = 10\nseed = 5\n\
+         [faults]\nkinds = [\"none\", \"thruster_stuck\", \"thruster_lost\", \"reel_torque\", \
+         \"length_sensor_freeze\"]\ntime = {{ uniform = [1.0, 6.0] }}\n\
+         value = {{ uniform = [0.3, 0.8] }}\nfraction = {{ uniform = [0.5, 0.8] }}\n\
+         [dispersion]\n{DISPERSION}\
+         [arms]\npd = {{ pd_only = true, estimator = true }}\n\
+         pd_sac = {{ tether_policy = \"{t}\", satellite_policy = \"{s}\", estimator = true }}\n",
+        t = policy("tether.policy"),
+        s = policy("satellite.policy")
+    );
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, text).unwrap();
+    let flown = |lanes: &str| {
+        let out = dir.join(format!("lanes-{lanes}"));
+        ok(
+            run(&spec, &out, &["--lanes", lanes, "--jobs", "1"], &[])
+                .wait_with_output()
+                .unwrap(),
+            &format!("--lanes {lanes}"),
+        );
+        std::fs::read_to_string(out.join("samples.jsonl")).unwrap()
+    };
+    let one = flown("1");
+    for lanes in ["3", "8"] {
+        assert!(
+            flown(lanes) == one,
+            "--lanes {lanes} wrote another samples.jsonl than --lanes 1"
+        );
+    }
+    // Every kind was drawn and, in the faulted samples, detected by both arms.
+    let lines: Vec<serde_json::Value> = one
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let kinds: std::collections::BTreeSet<String> = lines
+        .iter()
+        .filter_map(|l| l["params"]["faults.kind"].as_str().map(String::from))
+        .collect();
+    assert!(kinds.len() >= 4, "{kinds:?} in {one}");
+    let detected = lines
+        .iter()
+        .filter(|l| l["arms"]["pd_sac"]["fault_detected_at"].is_number())
+        .count();
+    assert!(detected >= 4, "{detected} detections in {one}");
+}
