@@ -16,13 +16,16 @@
 //! arguments); outside that range, and for non-finite arguments, it is the C library's `sin`.
 //! The operations are the same in both forms and Rust never fuses a multiply-add, so [`sin4`]
 //! equals four [`sin`] bit for bit (also checked below).
+// The constants are written with fdlibm's published digits (more than a double holds), so that
+// each can be checked against its source; each rounds to the double fdlibm uses.
+#![allow(clippy::excessive_precision)]
 
 /// Beyond this `|x|` (or a NaN) the reduction is not exact: the C library's `sin` is used.
 const REDUCED_MAX: f64 = 1.0e5;
 /// 1.5 * 2^52: `(v + SHIFT) - SHIFT` rounds `v` to the nearest integer (ties to even) for
 /// `|v| < 2^51`, and the low bits of `v + SHIFT` hold that integer.
 const SHIFT: f64 = 6_755_399_441_055_744.0;
-const TWO_OVER_PI: f64 = 6.366_197_723_675_813_824_33e-1;
+const TWO_OVER_PI: f64 = std::f64::consts::FRAC_2_PI;
 /// pi/2 = P1 + P2 + P3: the first 33 bits, the next 33, the next 53.
 const P1: f64 = 1.570_796_326_734_125_614_17e0;
 const P2: f64 = 6.077_100_506_303_965_976_60e-11;
