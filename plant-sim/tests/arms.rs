@@ -553,6 +553,40 @@ fn tune_picks_the_cheapest_gain_meeting_the_target_and_brackets_it() {
             "a neighbour is better: {n}"
         );
     }
+    // The same search in lanes of other widths (one sample at a time; 2 + 1) finds the same
+    // figures, bit for bit.
+    let without = |mut v: Value| {
+        for k in ["seconds", "jobs", "lanes"] {
+            v.as_object_mut().unwrap().remove(k);
+        }
+        v
+    };
+    for lanes in ["1", "2"] {
+        let o = dir.join(format!("tune-lanes-{lanes}"));
+        let args = [
+            "tune",
+            "--quiet",
+            "--kp",
+            "1,4,16",
+            "--kd",
+            "1,4,16",
+            "--refine",
+            "1",
+            "--position-target",
+            "0.02",
+            "--jobs",
+            "1",
+            "--lanes",
+            lanes,
+        ];
+        ok(campaign(&args, &spec, &o), "tune --lanes");
+        let other = json(&o.join("tune.json"));
+        assert_eq!(other["lanes"].as_u64(), lanes.parse().ok());
+        assert!(
+            without(other) == without(j.clone()),
+            "--lanes {lanes} found other figures"
+        );
+    }
     // The spec's arms flew the same samples, for comparison; the files are there.
     assert!(j["arms"]["pd"]["isv"]["p50"].is_number());
     assert!(j["front"].as_array().is_some_and(|f| !f.is_empty()));

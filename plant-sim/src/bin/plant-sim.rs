@@ -205,6 +205,10 @@ mod campaign_cmd {
             /// Worker threads; default every core.
             #[arg(long, value_name = "J")]
             jobs: Option<usize>,
+            /// Samples each worker flies at once, in lanes; the figures are the same for any
+            /// count.
+            #[arg(long, value_name = "K", default_value_t = campaign::DEFAULT_LANES)]
+            lanes: usize,
             /// No progress lines.
             #[arg(long)]
             quiet: bool,
@@ -249,6 +253,15 @@ mod campaign_cmd {
         }
     }
 
+    fn check_lanes(lanes: usize) -> Result<(), String> {
+        if lanes == 0 {
+            return Err(
+                "--lanes 0 is not allowed: give at least 1 (1 flies one sample at a time)".into(),
+            );
+        }
+        Ok(())
+    }
+
     pub fn main(cmd: Cmd) -> Result<(), Box<dyn std::error::Error>> {
         match cmd {
             Cmd::Run {
@@ -261,13 +274,7 @@ mod campaign_cmd {
                 quiet,
                 force,
             } => {
-                if lanes == 0 {
-                    return Err(
-                        "--lanes 0 is not allowed: give at least 1 (1 flies one sample \
-                                at a time)"
-                            .into(),
-                    );
-                }
+                check_lanes(lanes)?;
                 let shard =
                     Shard::resolve(shard.as_deref(), shard_count, |k| std::env::var(k).ok())?;
                 let spec = Spec::load(&spec)?;
@@ -331,13 +338,16 @@ mod campaign_cmd {
                 position_target,
                 samples,
                 jobs,
+                lanes,
                 quiet,
             } => {
+                check_lanes(lanes)?;
                 let opts = TuneOptions {
                     kp: gains("kp", &kp, "s^-2")?,
                     kd: gains("kd", &kd, "s^-1")?,
                     target: PositionTarget::parse(&position_target)?,
                     jobs: jobs_or_cores(jobs)?,
+                    lanes,
                     out,
                     arm,
                     refine,

@@ -9,12 +9,14 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use super::fly::fly;
+use super::fly::fly_lanes;
 use super::pareto::{tune_plot, TunePlot};
+use super::spec::Arm;
 use super::summary::dominates;
-use super::{io_err, parallel, CampaignError, Spec};
+use super::{io_err, parallel, CampaignError, Sample, Spec};
 use crate::closed_loop::control::FixedGain;
 use crate::closed_loop::gain_search::{self, SearchResult, SearchSpec};
+use crate::closed_loop::sensors::NormalMemo;
 
 /// The default first grid, 9 x 9: kp [s^-2] (`--kp`).
 pub const DEFAULT_KP: &str = "1,2,3,5,10,20,30,50,100";
@@ -77,8 +79,53 @@ pub struct TuneOptions {
     /// Fly the first N samples only (default all).
     pub samples: Option<u64>,
     pub jobs: usize,
+    /// Samples each worker flies at once, in lanes (>= 1); the figures are the same for any
+    /// count.
+    pub lanes: usize,
     /// Log lines on stderr.
     pub progress: bool,
+}
+
+/// (steady-state position error, ISV, failed) of every arm of `arms` on every sample, per arm
+/// in the samples' order: groups of `lanes` samples, each flown by every arm in turn in lanes
+/// ([`fly_lanes`], the single runs' figures bit for bit; the arms of a group read the sensor
+/// noise the first drew), `jobs` groups at once.
+fn flown_in_lanes(
+    arms: &[Arm],
+    samples: &[Sample],
+    lanes: usize,
+    jobs: usize,
+) -> Result<Vec<Vec<(f64, f64, bool)>>, CampaignError> {
+    let groups: Vec<&[Sample]> = samples.chunks(lanes).collect();
+    let per_group = parallel(0..groups.len() as u64, jobs, |g| {
+        let group = groups[g as usize];
+        let mut memos = vec![NormalMemo::default(); group.len()];
+        let first = group.first().map_or(0, |s| s.index);
+        arms.iter()
+            .map(|a| {
+                let scenarios: Vec<_> = group.iter().map(|s| s.scenario_for(a)).collect();
+                let outcomes = fly_lanes(a, &scenarios, &mut memos)
+                    .map_err(io_err(format!("samples from {first}")))?;
+                Ok(outcomes
+                    .iter()
+                    .map(|o| {
+                        (
+                            o.report.position_error.ss_max_abs,
+                            o.report.isv,
+                            !o.reasons.is_empty(),
+                        )
+                    })
+                    .collect::<Vec<_>>())
+            })
+            .collect::<Result<Vec<_>, CampaignError>>()
+    })?;
+    let mut out = vec![Vec::with_capacity(samples.len()); arms.len()];
+    for group in per_group {
+        for (a, runs) in out.iter_mut().zip(group) {
+            a.extend(runs);
+        }
+    }
+    Ok(out)
 }
 
 /// One gain's (or arm's) figures over the samples.
@@ -204,21 +251,14 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
     };
     // The spec's arms on the same samples: the points to compare with, and the reference of a
     // share target.
-    let flown =
-        |a: &super::spec::Arm, s: &super::Sample| -> Result<(f64, f64, bool), CampaignError> {
-            let (o, _) = fly::<std::io::Sink>(a, s.scenario_for(a), None)
-                .map_err(io_err(format!("sample {}", s.index)))?;
-            Ok((
-                o.report.position_error.ss_max_abs,
-                o.report.isv,
-                !o.reasons.is_empty(),
-            ))
-        };
-    let mut arms = Vec::new();
-    for a in &spec.arms {
-        let runs = parallel(0..n, opts.jobs, |i| flown(a, &samples[i as usize]))?;
-        arms.push((a.name.clone(), Spread::of(&runs)));
-    }
+    let lanes = opts.lanes.max(1);
+    let flown = |arms: &[Arm]| flown_in_lanes(arms, &samples, lanes, opts.jobs);
+    let arms: Vec<(String, Spread)> = spec
+        .arms
+        .iter()
+        .zip(flown(&spec.arms)?)
+        .map(|(a, runs)| (a.name.clone(), Spread::of(&runs)))
+        .collect();
     log(format!(
         "the spec's {} arms flown on {n} samples",
         arms.len()
@@ -241,17 +281,13 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
         },
         |gains: &[FixedGain]| {
             let arms_of: Vec<_> = gains.iter().map(|g| arm.with_fixed_gain(*g)).collect();
-            let per = n as usize;
-            let all = parallel(0..(gains.len() * per) as u64, opts.jobs, |k| {
-                let (g, i) = (k as usize / per, k as usize % per);
-                flown(&arms_of[g], &samples[i])
-            })?;
-            runs += all.len() as u64;
+            let all = flown(&arms_of)?;
+            runs += (gains.len() * n as usize) as u64;
             log(format!(
                 "{} gains x {n} samples flown ({runs} runs so far)",
                 gains.len()
             ));
-            Ok(all.chunks(per).map(Spread::of).collect())
+            Ok(all.iter().map(|r| Spread::of(r)).collect())
         },
         |a, b| better(a, b, target_m),
     )?;
@@ -367,6 +403,7 @@ fn tune_json(spec: &Spec, opts: &TuneOptions, t: &Tuned, arms: &[(String, Spread
         "runs": t.runs,
         "seconds": t.seconds,
         "jobs": opts.jobs,
+        "lanes": opts.lanes,
     })
 }
 
