@@ -86,6 +86,9 @@ pub struct TuneOptions {
     pub progress: bool,
 }
 
+/// One run's figures for the search: (steady-state position error, ISV, failed).
+type Figures = (f64, f64, bool);
+
 /// (steady-state position error, ISV, failed) of every arm of `arms` on every sample, per arm
 /// in the samples' order: groups of `lanes` samples, each flown by every arm in turn in lanes
 /// ([`fly_lanes`], the single runs' figures bit for bit; the arms of a group read the sensor
@@ -95,7 +98,7 @@ fn flown_in_lanes(
     samples: &[Sample],
     lanes: usize,
     jobs: usize,
-) -> Result<Vec<Vec<(f64, f64, bool)>>, CampaignError> {
+) -> Result<Vec<Vec<Figures>>, CampaignError> {
     let groups: Vec<&[Sample]> = samples.chunks(lanes).collect();
     let per_group = parallel(0..groups.len() as u64, jobs, |g| {
         let group = groups[g as usize];
@@ -140,7 +143,7 @@ pub struct Spread {
 }
 
 impl Spread {
-    fn of(runs: &[(f64, f64, bool)]) -> Spread {
+    fn of(runs: &[Figures]) -> Spread {
         let pct = |mut v: Vec<f64>| {
             v.sort_by(f64::total_cmp);
             let at = |p: f64| {
