@@ -474,25 +474,10 @@ fn tune_picks_the_cheapest_gain_meeting_the_target_and_brackets_it() {
         ),
     );
     let out = dir.join("tune");
+    let grid = ["tune", "--quiet", "--kp", "1,4,16", "--kd", "1,4,16"];
+    let search = [&grid[..], &["--refine", "1", "--position-target", "0.02"]].concat();
     let o = ok(
-        campaign(
-            &[
-                "tune",
-                "--quiet",
-                "--kp",
-                "1,4,16",
-                "--kd",
-                "1,4,16",
-                "--refine",
-                "1",
-                "--position-target",
-                "0.02",
-                "--jobs",
-                "2",
-            ],
-            &spec,
-            &out,
-        ),
+        campaign(&[&search[..], &["--jobs", "2"]].concat(), &spec, &out),
         "tune",
     );
     let said = String::from_utf8_lossy(&o.stdout);
@@ -563,22 +548,7 @@ fn tune_picks_the_cheapest_gain_meeting_the_target_and_brackets_it() {
     };
     for lanes in ["1", "2"] {
         let o = dir.join(format!("tune-lanes-{lanes}"));
-        let args = [
-            "tune",
-            "--quiet",
-            "--kp",
-            "1,4,16",
-            "--kd",
-            "1,4,16",
-            "--refine",
-            "1",
-            "--position-target",
-            "0.02",
-            "--jobs",
-            "1",
-            "--lanes",
-            lanes,
-        ];
+        let args = [&search[..], &["--jobs", "1", "--lanes", lanes]].concat();
         ok(campaign(&args, &spec, &o), "tune --lanes");
         let other = json(&o.join("tune.json"));
         assert_eq!(other["lanes"].as_u64(), lanes.parse().ok());
@@ -599,18 +569,7 @@ fn tune_picks_the_cheapest_gain_meeting_the_target_and_brackets_it() {
     let out2 = dir.join("tune-share");
     ok(
         campaign(
-            &[
-                "tune",
-                "--quiet",
-                "--kp",
-                "1,4,16",
-                "--kd",
-                "1,4,16",
-                "--refine",
-                "0",
-                "--position-target",
-                "5%",
-            ],
+            &[&grid[..], &["--refine", "0", "--position-target", "5%"]].concat(),
             &spec,
             &out2,
         ),
