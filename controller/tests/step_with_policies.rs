@@ -274,7 +274,11 @@ fn nominal_model() -> msgs::estimator::EstimatorSettings {
 fn a_detected_thruster_fault_takes_the_satellite_term_off_and_the_tether_term_flies_on() {
     use controller::core::faults::FaultDetectorConfig;
     let (mut c, s, _) = controller();
-    c.set_fault_detector(Some(FaultDetectorConfig::from_model(&nominal_model())));
+    // Without the lost thrust's reallocation to the tethers, which moves their references
+    // (plant-sim/tests/faults.rs flies it): here the tether command is the tether policy's.
+    let mut config = FaultDetectorConfig::from_model(&nominal_model());
+    config.reallocation = controller::core::reallocation::Reallocation::OFF;
+    c.set_fault_detector(Some(config));
     let tether = constant_policy(Role::Tether, &[0.5; 3]);
     let mut t = TetherMlp::boxed();
     t.load_bytes(&tether).unwrap();

@@ -30,7 +30,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Serves the plant of one SIL run: state in, command out, until the final state.
-    Run(run::Args),
+    // Boxed: its arguments dwarf the other commands'.
+    Run(Box<run::Args>),
     /// Policy files: `inspect`, `verify`, `init`, `sign`.
     Policy(policy::Args),
     /// Policy signing keys: `init`.
@@ -46,7 +47,7 @@ fn main() -> ExitCode {
         return msgs::exit::exit("controller", Err(e));
     }
     let result = match cli.command {
-        Cmd::Run(args) => run::main(args),
+        Cmd::Run(args) => run::main(*args),
         Cmd::Policy(args) => policy::main(args),
         Cmd::Keys(args) => keys::main(args),
         Cmd::PushPolicy(args) => push_policy::main(args),

@@ -27,6 +27,7 @@ use msgs::estimator::EstimatorSettings;
 use msgs::{layout, State, TETHER_ENDS};
 
 use super::math::Real;
+use super::reallocation::Reallocation;
 
 /// Default low-pass time constant of every residual [s].
 pub const TIME_CONSTANT: Real = 0.5;
@@ -83,6 +84,8 @@ pub struct FaultDetectorConfig {
     pub persistence: u32,
     /// Steps after the first state before a detection may be made.
     pub arm_steps: u32,
+    /// What a lost thruster's command asks of its satellite's tethers once detected.
+    pub reallocation: Reallocation,
 }
 
 impl FaultDetectorConfig {
@@ -107,6 +110,7 @@ impl FaultDetectorConfig {
             length_rate_threshold: LENGTH_RATE_THRESHOLD + LENGTH_NOISE_FACTOR * model.length_noise,
             persistence: steps(PERSISTENCE).max(1),
             arm_steps: steps(ARM_AFTER),
+            reallocation: Reallocation::DEFAULT,
         }
     }
 }
@@ -267,8 +271,15 @@ impl FaultDetector {
         let c = self.config;
         // A length sensor found failing makes Eq. (2)'s tensions in the thrust residual
         // unreliable: the thrusters are not judged on them from then on.
+        // Once a lost thruster's command moves its tethers apart (reallocation.rs), the reels'
+        // unmodelled term (Eq. 6: ldot_i sin l_i) differs from reel to reel, and the median no
+        // longer takes it out of the reel residual: the reels are not judged from then on.
+        let reels_apart = self.satellite.is_some() && c.reallocation.is_on();
         for k in 0..CHANNELS {
             if k < 6 && self.lengths_failed {
+                continue;
+            }
+            if (6..9).contains(&k) && reels_apart {
                 continue;
             }
             let (threshold, group) = match k {

@@ -11,6 +11,7 @@ pub mod monitor;
 pub mod normalise;
 pub mod pd;
 pub mod policy;
+pub mod reallocation;
 pub mod reference;
 
 use msgs::policy::{Law, Role};
@@ -18,10 +19,11 @@ use msgs::{command_flags, Command, State};
 
 use self::envelope::{Envelope, EnvelopeConfig};
 use self::estimator::{Estimator, EstimatorConfig};
-use self::faults::{FaultDetector, FaultDetectorConfig};
+use self::faults::{Channel, Detection, FaultDetector, FaultDetectorConfig};
+use self::math::Real;
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{
-    satellite_observation, tether_observation, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM,
+    satellite_observation, tether_observation_shifted, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM,
     TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 use self::pd::Gains;
@@ -399,10 +401,18 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         if self.config.mode == Mode::Pd {
             let state = &p.state;
             // The detector judges the last period before the learned terms are flown.
+            let mut lost_axis = None;
             if let Some(d) = self.detector.as_mut() {
                 d.update(measured, state);
                 p.tether_faulty = d.tether().is_some();
                 p.satellite_faulty = d.satellite().is_some();
+                if let Some(Detection {
+                    channel: Channel::Thrust(axis),
+                    ..
+                }) = d.satellite()
+                {
+                    lost_axis = Some(*axis as usize);
+                }
             }
             // A detection takes the learned term off its own level only. Taking both off (each
             // policy was trained with the other level healthy) was flown on
@@ -412,12 +422,31 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             // 2 samples instead of 1. See docs/model.md, "The fault detector".
             // The deviation from the reference is formed once, in f64, and everything below
             // flies on it (math::Fast: f32 on the Cortex-M4F).
-            let d = Deviation::of(state, &reference);
+            let mut d = Deviation::of(state, &reference);
+            p.u_b = pd::thrust_of(&self.config.gains, &d);
+            // A lost thruster's PD command, in part, through its satellite's two tethers: their
+            // reference lengths move apart by a tension difference across the lost axis
+            // (reallocation.rs). PD's reel law and the tether policy see the moved references.
+            let mut shortening = [0.0; 3];
+            if let (Some(k), Some(det)) = (lost_axis, self.detector.as_ref()) {
+                let c = det.config();
+                shortening = c.reallocation.shortening(
+                    state.positions(),
+                    k / 2,
+                    k % 2,
+                    p.u_b[k] as Real,
+                    reference.l,
+                    c.ea_over_m,
+                );
+                for (e, s) in d.length.iter_mut().zip(shortening) {
+                    *e += s;
+                }
+            }
             p.deviation = d;
             p.nu_b = pd::reel_voltage_of(&self.config.gains, &d);
-            p.u_b = pd::thrust_of(&self.config.gains, &d);
             if let Some(m) = self.tether.as_ref().filter(|_| !p.tether_faulty) {
-                let obs = tether_observation(state, &reference, &d, m.obs_bounds());
+                let obs =
+                    tether_observation_shifted(state, &reference, &d, &shortening, m.obs_bounds());
                 if self.envelope.admits(state.step, Role::Tether, &obs, &d) {
                     p.tether_obs = Some(obs);
                 } else {

@@ -215,6 +215,25 @@ pub fn tether_observation(
     bounds.normalise(&tether_observation_raw(state, reference, d))
 }
 
+/// [`tether_observation`] against the reference lengths `l_d - shortening[j]` (a lost
+/// thruster's command carried by the tethers, [`super::reallocation`]), `d` formed against
+/// them. With no shortening it is [`tether_observation`], bit for bit.
+pub fn tether_observation_shifted(
+    state: &State,
+    reference: &Reference,
+    d: &Deviation,
+    shortening: &[Fast; 3],
+    bounds: &TetherObsBounds,
+) -> [f32; TETHER_OBS_DIM] {
+    let mut raw = tether_observation_raw(state, reference, d);
+    for (j, &s) in shortening.iter().enumerate() {
+        if s != 0.0 {
+            raw[j] = (reference.l - s as Real) as Fast;
+        }
+    }
+    bounds.normalise(&raw)
+}
+
 /// Eq. (13): the normalised satellite observation s_sat (36 values).
 pub fn satellite_observation(
     state: &State,

@@ -41,6 +41,13 @@ pub struct Args {
     /// enabled = false`): a level found failing flies PD alone from then on.
     #[arg(long, value_name = "NAME=VALUE,..")]
     fault_detection: Option<String>,
+    /// After a thrust detection, ask this share of PD's command for the lost axis of its
+    /// satellite's two tethers, as a tension difference, moving their reference lengths by at
+    /// most MAX_SHIFT metres (`0,0`: not at all; `sil run` writes the scenario's
+    /// `[fault_detection] reallocation_gain, reallocation_max_shift`). Needs
+    /// `--fault-detection`.
+    #[arg(long, value_name = "GAIN,MAX_SHIFT", requires = "fault_detection")]
+    thrust_reallocation: Option<String>,
     /// Spin on the state subscriber without bound (`--wait busy-poll`; give it a core).
     #[arg(long)]
     busy_poll: bool,
@@ -230,9 +237,12 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         Some(text) => {
             let model = msgs::estimator::EstimatorSettings::parse_arg(text)
                 .map_err(|e| format!("--fault-detection: {e}"))?;
-            Some(controller::core::faults::FaultDetectorConfig::from_model(
-                &model,
-            ))
+            let mut config = controller::core::faults::FaultDetectorConfig::from_model(&model);
+            if let Some(text) = &args.thrust_reallocation {
+                config.reallocation = reallocation_arg(text)
+                    .map_err(|e| format!("--thrust-reallocation {text:?}: {e}"))?;
+            }
+            Some(config)
         }
     };
     let stale_after = Duration::try_from_secs_f64(args.stale_after)
@@ -361,4 +371,22 @@ fn shown(v: f64) -> String {
     } else {
         format!("{v:e}")
     }
+}
+
+/// `GAIN,MAX_SHIFT` of `--thrust-reallocation`: a share in [0, 1] and a length in [0, 2] m.
+fn reallocation_arg(text: &str) -> Result<controller::core::reallocation::Reallocation, String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let [gain, shift] = parts[..] else {
+        return Err("give two numbers, GAIN,MAX_SHIFT (for example 0.2,0.4)".into());
+    };
+    let number = |name: &str, v: &str, hi: f64| -> Result<f64, String> {
+        match v.parse::<f64>() {
+            Ok(x) if x.is_finite() && (0.0..=hi).contains(&x) => Ok(x),
+            _ => Err(format!("{name} {v:?} must be a number within [0, {hi}]")),
+        }
+    };
+    Ok(controller::core::reallocation::Reallocation {
+        gain: number("GAIN", gain, 1.0)?,
+        max_shift: number("MAX_SHIFT", shift, 2.0)?,
+    })
 }
