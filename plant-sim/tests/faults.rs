@@ -34,6 +34,21 @@ fn fly(s: &Scenario) -> Run {
         plan.tether.is_some() && plan.satellite.is_some(),
         "the shipped policies fly"
     );
+    fly_plan(s, plan)
+}
+
+/// Flies `s` with PD alone.
+fn fly_pd(s: &Scenario) -> Run {
+    let args = PolicyArgs {
+        pd_only: true,
+        ..PolicyArgs::default()
+    };
+    let plan = plan_policies_in_process(&args, s).unwrap();
+    assert!(plan.tether.is_none() && plan.satellite.is_none());
+    fly_plan(s, plan)
+}
+
+fn fly_plan(s: &Scenario, plan: plant_sim::closed_loop::policies::PolicyPlan) -> Run {
     let mut c = plan.in_process_controller(s).unwrap();
     let mut rec = Recorder::<std::io::Sink>::new(s, None, 1).unwrap();
     let mut steps = Vec::new();
@@ -321,4 +336,96 @@ fn a_small_fault_campaign_writes_the_figures_per_kind() {
         &md[md.find("## Faults").unwrap()..][..2000.min(md.len() - md.find("## Faults").unwrap())]
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The largest ||r - r^d|| (all six coordinates) of the truth from `from` seconds on.
+fn peak_position_error_from(run: &Run, from: f64) -> f64 {
+    let rp = controller::ReferenceParams::default();
+    run.steps
+        .iter()
+        .filter(|(truth, _, _)| truth.t >= from)
+        .map(|(truth, _, _)| {
+            let r = Reference::at(truth.t, &rp);
+            let p = truth.positions();
+            (0..6).map(|k| (p[k] - r.r[k]).powi(2)).sum::<f64>().sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+/// A lost thruster (uy1, the tangent of satellite 1) under PD alone: after the detection, the
+/// satellite's two tethers carry part of PD's command for the lost axis by moving their
+/// reference lengths apart, and the reel command is PD's against the moved references. It
+/// keeps the satellite nearer its reference than PD without it (`reallocation_gain = 0`),
+/// and nothing differs before the detection.
+#[test]
+fn a_lost_thruster_s_command_is_carried_by_its_tethers_after_the_detection() {
+    let lost = "[faults]\nkind = \"thruster_lost\"\naxis = 1\ntime = 12.0\n";
+    let text = |extra: &str| {
+        format!(
+            "duration = 100.0\n[sensors]\nposition_noise = 0.005\nvelocity_noise = 0.0005\n\
+             seed = 5\n[actuators]\nmax_thrust = 1.0\n[estimator]\nenabled = true\n{lost}\
+             [fault_detection]\n{extra}"
+        )
+    };
+    let with = Scenario::from_toml_str(&text(""), "reallocated").unwrap();
+    let without =
+        Scenario::from_toml_str(&text("reallocation_gain = 0.0\n"), "not-reallocated").unwrap();
+    let config = with.fault_detection.unwrap();
+    assert!(config.reallocation.is_on(), "on by default");
+    let (a, b) = (fly_pd(&with), fly_pd(&without));
+    let at = first_flag(&a, command_flags::SATELLITE_FAULT_DETECTED).unwrap();
+    assert_eq!(
+        Some(at),
+        first_flag(&b, command_flags::SATELLITE_FAULT_DETECTED),
+        "the same detection"
+    );
+    for k in 0..at {
+        assert_eq!(
+            a.steps[k].2, b.steps[k].2,
+            "step {k}: the same before the detection"
+        );
+    }
+    let gains = Gains::default();
+    let rp = controller::ReferenceParams::default();
+    let mut moved = 0;
+    for (truth, _, c) in &a.steps[at..] {
+        let flown = State::new(truth.step, truth.t, *c.estimated().unwrap());
+        let r = Reference::at(truth.t, &rp);
+        let mut d = controller::core::reference::Deviation::of(&flown, &r);
+        let u = controller::core::pd::thrust_of(&gains, &d);
+        let s =
+            config
+                .reallocation
+                .shortening(flown.positions(), 0, 1, u[1], r.l, config.ea_over_m);
+        assert_eq!(s[1], 0.0, "l23 does not touch satellite 1");
+        if s[0] != 0.0 {
+            moved += 1;
+        }
+        for (e, s) in d.length.iter_mut().zip(s) {
+            *e += s;
+        }
+        let nu = controller::core::pd::reel_voltage_of(&gains, &d);
+        for (j, (want, sent)) in nu.iter().zip(c.nu).enumerate() {
+            assert!(
+                (want - sent).abs() < 1e-12,
+                "t = {}: reel {j}: {sent} sent, PD against the moved reference gives {want}",
+                truth.t,
+            );
+        }
+    }
+    assert!(
+        moved > (a.steps.len() - at) / 2,
+        "the references moved: {moved} steps"
+    );
+    assert_eq!(
+        first_flag(&a, command_flags::TETHER_FAULT_DETECTED),
+        None,
+        "tethers moved apart are not a reel fault"
+    );
+    let (pa, pb) = (
+        peak_position_error_from(&a, 20.0),
+        peak_position_error_from(&b, 20.0),
+    );
+    eprintln!("peak ||r - r^d|| from 20 s: {pa:.3} m reallocated, {pb:.3} m not");
+    assert!(pa < 0.7 * pb, "{pa} against {pb}");
 }

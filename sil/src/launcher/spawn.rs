@@ -140,6 +140,8 @@ pub(super) fn controller_args(
             .write_arg(&mut arg)
             .expect("writing into a String cannot fail");
         v.push(arg);
+        let r = d.reallocation;
+        v.push(format!("--thrust-reallocation={},{}", r.gain, r.max_shift));
     }
     v.push(format!("--wait={}", args.wait_mode()));
     if args.rt {

@@ -55,6 +55,8 @@ pub(super) struct RawFaults {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawFaultDetection {
     pub(super) enabled: Option<bool>,
+    pub(super) reallocation_gain: Option<f64>,
+    pub(super) reallocation_max_shift: Option<f64>,
 }
 
 #[derive(Debug, Default, Deserialize)]

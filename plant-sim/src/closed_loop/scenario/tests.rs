@@ -419,6 +419,42 @@ fn each_fault_kind_is_read_and_a_wrong_fault_is_refused_by_name() {
 }
 
 #[test]
+fn the_lost_thrust_reallocation_is_on_by_default_set_by_name_and_refused_out_of_range() {
+    use controller::core::reallocation::Reallocation;
+    let on = |text: &str| {
+        Scenario::from_toml_str(text, "t")
+            .unwrap()
+            .fault_detection
+            .unwrap()
+            .reallocation
+    };
+    assert_eq!(on(""), Reallocation::DEFAULT);
+    assert_eq!(
+        on("[fault_detection]\nreallocation_gain = 0.5\nreallocation_max_shift = 0.8\n"),
+        Reallocation {
+            gain: 0.5,
+            max_shift: 0.8
+        }
+    );
+    assert!(!on("[fault_detection]\nreallocation_gain = 0.0\n").is_on());
+    assert_eq!(
+        refuse("[fault_detection]\nreallocation_gain = 1.5\n"),
+        "scenario key `fault_detection.reallocation_gain` = 1.5 is not allowed: must be within \
+         [0, 1] (0: a lost thruster's command is not asked of the tethers)"
+    );
+    assert_eq!(
+        refuse("[fault_detection]\nreallocation_max_shift = -0.1\n"),
+        "scenario key `fault_detection.reallocation_max_shift` = -0.1 is not allowed: must be \
+         within [0, 2] m"
+    );
+    assert_eq!(
+        refuse("[fault_detection]\nenabled = false\nreallocation_gain = 0.2\n"),
+        "scenario key `fault_detection.reallocation_gain` = (set) is not allowed: acts on a \
+         detection: it needs the detector (drop it, or enabled = true)"
+    );
+}
+
+#[test]
 fn sensors_and_actuators_are_off_by_default_and_their_refusals_name_the_key() {
     let s = Scenario::default();
     assert!(s.sensors.is_off());

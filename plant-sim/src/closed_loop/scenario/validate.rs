@@ -2,12 +2,14 @@
 //! key, the value and what is allowed.
 use std::fmt;
 
-use super::raw::{RawActuators, RawFaults, RawPass, RawSensors, RawSil};
+use super::raw::{RawActuators, RawFaultDetection, RawFaults, RawPass, RawSensors, RawSil};
 use super::{PassCriteria, SafeCommand, SilSettings};
 use crate::closed_loop::scenario::ScenarioError;
 use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::faults::{Fault, FaultKind, KIND_NAMES};
+use controller::core::faults::FaultDetectorConfig;
+use msgs::estimator::EstimatorSettings;
 
 pub(super) fn invalid(key: &str, value: impl fmt::Display, allowed: &str) -> ScenarioError {
     ScenarioError::Invalid {
@@ -195,6 +197,57 @@ pub(super) fn actuator_limits(raw: &RawActuators) -> Result<ActuatorLimits, Scen
             .map(|v| finite_positive("actuators.max_voltage", v, "V"))
             .transpose()?,
     })
+}
+
+/// The `[fault_detection]` table: the detector on unless `enabled = false`, on the nominal
+/// model `nominal`, with the lost-thrust reallocation's share in [0, 1] and its largest length
+/// shift in [0, 2] m (the tether termination limit is 2 m).
+pub(super) fn fault_detection(
+    raw: &RawFaultDetection,
+    nominal: &EstimatorSettings,
+) -> Result<Option<FaultDetectorConfig>, ScenarioError> {
+    let bounded = |key: &str, v: Option<f64>, hi: f64, unit: &str| match v {
+        Some(x) if !(x.is_finite() && (0.0..=hi).contains(&x)) => {
+            Err(invalid(key, x, &format!("must be within [0, {hi}]{unit}")))
+        }
+        _ => Ok(v),
+    };
+    let gain = bounded(
+        "fault_detection.reallocation_gain",
+        raw.reallocation_gain,
+        1.0,
+        " (0: a lost thruster's command is not asked of the tethers)",
+    )?;
+    let shift = bounded(
+        "fault_detection.reallocation_max_shift",
+        raw.reallocation_max_shift,
+        2.0,
+        " m",
+    )?;
+    if !raw.enabled.unwrap_or(true) {
+        if let Some(key) = [
+            ("fault_detection.reallocation_gain", gain.is_some()),
+            ("fault_detection.reallocation_max_shift", shift.is_some()),
+        ]
+        .iter()
+        .find_map(|(k, set)| set.then_some(*k))
+        {
+            return Err(invalid(
+                key,
+                "(set)",
+                "acts on a detection: it needs the detector (drop it, or enabled = true)",
+            ));
+        }
+        return Ok(None);
+    }
+    let mut config = FaultDetectorConfig::from_model(nominal);
+    if let Some(g) = gain {
+        config.reallocation.gain = g;
+    }
+    if let Some(s) = shift {
+        config.reallocation.max_shift = s;
+    }
+    Ok(Some(config))
 }
 
 /// The `[faults]` table: no fault without it (or with `kind = "none"`); otherwise one fault of
