@@ -310,6 +310,11 @@ fn a_lockstep_sil_run_with_a_lost_thruster_detects_it_and_flies_pd_on_the_thrust
     let at = f["detected"]["satellite_at"].as_f64().unwrap();
     assert!((4.0..8.0).contains(&at), "{f}");
     assert!(f["detected"]["tether_at"].is_null(), "{f}");
+    assert_eq!(f["reallocation"]["gain"], 1.0, "{f}");
+    assert_eq!(
+        f["reallocation"]["max_shift_m"], 0.3,
+        "the scenario's bound: {f}"
+    );
     // The trace's flags: the satellite level flagged from the detection on, never before.
     let trace = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
     let (t, flags) = (trace.numbers("t"), trace.numbers("flags"));
@@ -323,6 +328,13 @@ fn a_lockstep_sil_run_with_a_lost_thruster_detects_it_and_flies_pd_on_the_thrust
         md.contains(&format!(
             "found the satellite level failing at t = {at} s and took the satellite policy's term off"
         )),
+        "{md}"
+    );
+    assert!(
+        md.contains(
+            "two tethers carried PD's command for the lost axis, as a tension difference \
+             (share 1, reference shifts of at most 0.3 m)"
+        ),
         "{md}"
     );
 }

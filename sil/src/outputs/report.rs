@@ -364,6 +364,19 @@ fn faults_md(f: &Value) -> String {
                     );
                 }
             }
+            let r = &f["reallocation"];
+            if let (Some(_), Some(gain), Some(shift)) =
+                (s, r["gain"].as_f64(), r["max_shift_m"].as_f64())
+            {
+                if gain > 0.0 && shift > 0.0 {
+                    let _ = writeln!(
+                        md,
+                        "\nFrom then on the failing satellite's two tethers carried PD's command \
+                         for the lost axis, as a tension difference (share {gain}, reference \
+                         shifts of at most {shift} m)."
+                    );
+                }
+            }
         }
     }
     md

@@ -56,8 +56,18 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
     } = facts;
     let stat = |k: &str| stat(stats, k);
     // The fault detector (the PIL firmware has none) and what it found.
+    let detector = ctx.scenario.fault_detection.is_some() && ctx.args.controller.name() != "pil";
+    // What a thrust detection asks of the failing satellite's tethers (null: no detector).
+    let reallocation = match &ctx.scenario.fault_detection {
+        Some(d) if detector => json!({
+            "gain": d.reallocation.gain,
+            "max_shift_m": d.reallocation.max_shift,
+        }),
+        _ => Value::Null,
+    };
     let faults = json!({
-        "detector": ctx.scenario.fault_detection.is_some() && ctx.args.controller.name() != "pil",
+        "detector": detector,
+        "reallocation": reallocation,
         "injected": report.get("fault").cloned().unwrap_or(Value::Null),
         "detected": report.get("fault_detection").cloned().unwrap_or(Value::Null),
     });
