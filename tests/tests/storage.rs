@@ -131,6 +131,10 @@ fn a_training_run_on_a_full_disk_fails_naming_the_file_and_tears_no_checkpoint()
             err.contains(&out.display().to_string()) && err.contains("No space left on device"),
             "{free} bytes free: the error names no file: {err}"
         );
+        assert!(
+            !err.contains("bad training config"),
+            "{free} bytes free: a full disk is not a config error: {err}"
+        );
         if let Ok(t) = std::fs::read_to_string(out.join("checkpoint.json")) {
             assert!(
                 serde_json::from_str::<serde_json::Value>(&t).is_ok(),

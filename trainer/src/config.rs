@@ -192,6 +192,8 @@ impl std::fmt::Display for RunError {
             RunError::Io { path, source } => write!(f, "{}: {source}", path.display()),
             RunError::Checkpoint(m) => write!(f, "cannot resume: {m}"),
             RunError::Restore(e) => write!(f, "cannot resume: {e}"),
+            // A file the run could not write (a full disk) is not a config error.
+            RunError::Policy(e @ crate::export::ExportError::Write { .. }) => write!(f, "{e}"),
             RunError::Policy(e) => write!(f, "bad training config: {e}"),
             RunError::Env(e) => write!(f, "bad training config: {e}"),
             RunError::Out(e @ msgs::file::OutFolderError::Holds { .. }) => {

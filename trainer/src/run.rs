@@ -100,8 +100,20 @@ pub fn train(cfg: &RunConfig, out: &Path, opts: &RunOptions) -> Result<Summary, 
     // The environment first: a spec or policy it refuses leaves nothing written.
     let env = make_env(cfg)?;
     let earlier: &[&str] = if opts.resume { &[] } else { TRAIN_FILES };
-    let _lock = msgs::file::take_out_folder(out, earlier, opts.force && !opts.resume)
-        .map_err(RunError::Out)?;
+    let _lock = msgs::file::take_out_folder(out, earlier, opts.force && !opts.resume).map_err(
+        |e| match e {
+            // Resuming, only a link can be in the way, and --force does not go with --resume.
+            msgs::file::OutFolderError::Holds { path, found } if opts.resume => {
+                RunError::Checkpoint(format!(
+                    "{} holds {} (a link is never followed or written through); remove it \
+                     and resume again",
+                    path.display(),
+                    found.join(", ")
+                ))
+            }
+            e => RunError::Out(e),
+        },
+    )?;
     let (od, ad) = (env.obs_dim(), env.act_dim());
     let mut rng = Rng::seeded(cfg.seed);
     let mut sac = Sac::new(od, ad, cfg.sac_config(), &mut rng)?;

@@ -93,6 +93,23 @@ fn a_training_folder_with_an_earlier_run_is_refused_unless_resumed_or_forced() {
     assert_eq!(read(&out.join("final.actor.json")), actor);
     assert_eq!(read(&out.join("curves.csv")), curves);
 
+    // A link in the folder stops a resume with advice that fits it: not --force, which does
+    // not go with --resume.
+    let link = out.join("stray");
+    std::os::unix::fs::symlink(dir.join("elsewhere"), &link).unwrap();
+    let o = tether(&["--resume", "--steps", "300"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("cannot resume")
+            && e.contains("stray, a symbolic link to")
+            && e.contains("remove it and resume again")
+            && !e.contains("--force"),
+        "{e}"
+    );
+    assert_eq!(read(&out.join("final.actor.json")), actor);
+    std::fs::remove_file(&link).unwrap();
+
     // --resume continues the run there, further.
     let steps = |f: &serde_json::Value| f["steps"].as_u64().unwrap();
     done(&tether(&["--resume", "--steps", "300"]));
