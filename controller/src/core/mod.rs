@@ -424,9 +424,10 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             // flies on it (math::Fast: f32 on the Cortex-M4F).
             let mut d = Deviation::of(state, &reference);
             p.u_b = pd::thrust_of(&self.config.gains, &d);
-            // A lost thruster's PD command, in part, through its satellite's two tethers: their
-            // reference lengths move apart by a tension difference across the lost axis
-            // (reallocation.rs). PD's reel law and the tether policy see the moved references.
+            // A lost thruster's PD command (the share `reallocation.gain`) through its
+            // satellite's two tethers: their reference lengths move apart by a tension
+            // difference across the lost axis (reallocation.rs). PD's reel law and the tether
+            // policy see the moved references.
             let mut shortening = [0.0; 3];
             if let (Some(k), Some(det)) = (lost_axis, self.detector.as_ref()) {
                 let c = det.config();
