@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The lanes figures of the README's performance table, side by side in one run:
+# The lanes figures of docs/measurements.md ("Campaigns and lanes"), side by side in one run:
 #   1. the per-core cost of one paired campaign sample against one whole-process
 #      `plant-sim simulate --pd-only`: `campaign run --jobs 1` pinned to one core (taskset) on
 #      200 samples of campaigns/dispersed.toml (its shard 0/5), wall time per sample, against

@@ -756,9 +756,9 @@ fn the_100_s_deployment_in_lockstep_across_two_hosts_equals_simulate_beside_a_lo
     );
 }
 
-/// The realtime figure of the README: 60 s at 100 Hz across the two namespaces beside a local
-/// realtime `sil run` of the same scenario, one after the other; prints the missed commands
-/// and the round-trip percentiles of both. Slow (two 60 s runs), so not in CI:
+/// The realtime figure of docs/measurements.md ("Across hosts"): 60 s at 100 Hz across the
+/// two namespaces beside a local realtime `sil run` of the same scenario, one after the other;
+/// prints the missed commands and the round-trip percentiles of both. Slow (two 60 s runs), so not in CI:
 /// `TTFS_REQUIRE_NETNS=1 cargo test --release -p ttfs-tests --test across_hosts -- --ignored --nocapture`
 #[test]
 #[ignore = "two 60 s realtime runs; run by hand for the README's figure"]
