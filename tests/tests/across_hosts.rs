@@ -703,7 +703,7 @@ fn policy_pushes_from_the_plants_host_are_validated_by_the_controller_across_the
 /// plus simulate), so not in CI:
 /// `TTFS_REQUIRE_NETNS=1 cargo test --release -p ttfs-tests --test across_hosts -- --ignored --nocapture`
 #[test]
-#[ignore = "two 100 s lockstep runs; run by hand for the README's figure"]
+#[ignore = "two 100 s lockstep runs; run by hand for its figure in docs/measurements.md"]
 fn the_100_s_deployment_in_lockstep_across_two_hosts_equals_simulate_beside_a_local_run() {
     let Some(h) = Hosts::make("d100") else {
         return;
@@ -761,7 +761,7 @@ fn the_100_s_deployment_in_lockstep_across_two_hosts_equals_simulate_beside_a_lo
 /// prints the missed commands and the round-trip percentiles of both. Slow (two 60 s runs), so not in CI:
 /// `TTFS_REQUIRE_NETNS=1 cargo test --release -p ttfs-tests --test across_hosts -- --ignored --nocapture`
 #[test]
-#[ignore = "two 60 s realtime runs; run by hand for the README's figure"]
+#[ignore = "two 60 s realtime runs; run by hand for its figure in docs/measurements.md"]
 fn a_60_s_realtime_run_across_two_hosts_beside_a_local_one() {
     let Some(h) = Hosts::make("rt60") else {
         return;
