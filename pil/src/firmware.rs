@@ -13,6 +13,9 @@ pub fn checkout_root_from(start: &Path) -> Option<PathBuf> {
     msgs::file::workspace_root_from(start, |d| d.join("firmware/Cargo.toml").is_file())
 }
 
+/// The variable that names a firmware ELF built beforehand (CI builds it once).
+pub const ELF_VAR: &str = "TTFS_FIRMWARE_ELF";
+
 /// The firmware package folder of the checkout around the current folder, or why there is
 /// none and what to pass.
 pub fn dir() -> Result<PathBuf, String> {
@@ -31,27 +34,118 @@ pub fn dir() -> Result<PathBuf, String> {
         })
 }
 
+/// The target the firmware is built for (firmware/.cargo/config.toml).
+pub const TARGET: &str = "thumbv7em-none-eabihf";
+
 /// The ELF `cargo build --release` writes in the firmware folder `dir`.
 pub fn built_path(dir: &Path) -> PathBuf {
-    dir.join("target/thumbv7em-none-eabihf/release/ttfs-firmware")
+    dir.join("target")
+        .join(TARGET)
+        .join("release/ttfs-firmware")
 }
 
-/// The firmware ELF: `TTFS_FIRMWARE_ELF`, or [`built_path`] of [`dir`] after building it.
+/// The firmware ELF: `TTFS_FIRMWARE_ELF` (checked by [`check_elf`]), or [`built_path`] of
+/// [`dir`] after building it.
 pub fn elf() -> Result<PathBuf, String> {
     static BUILT: OnceLock<Result<PathBuf, String>> = OnceLock::new();
-    if let Some(p) = std::env::var_os("TTFS_FIRMWARE_ELF") {
+    if let Some(p) = std::env::var_os(ELF_VAR) {
         let p = PathBuf::from(p);
-        return if p.is_file() {
-            Ok(p)
-        } else {
-            Err(format!(
-                "TTFS_FIRMWARE_ELF={} is not a file; build it with `cargo build --release` in \
-                 firmware/ or unset it",
-                p.display()
-            ))
+        let Err(why) = check_elf(&p) else {
+            return Ok(p);
         };
+        return Err({
+            let build = dir().map_or_else(
+                |_| "firmware/".to_string(),
+                |d| built_path(&d).display().to_string(),
+            );
+            format!(
+                "{ELF_VAR}={} {why}; point it at the firmware `cargo build --release` \
+                 in firmware/ writes ({build}), or unset it to have the firmware built",
+                p.display()
+            )
+        });
     }
     BUILT.get_or_init(build).clone()
+}
+
+/// ELF's `e_machine` of a 32-bit Arm image.
+const EM_ARM: u16 = 40;
+
+/// Checks that `path` is a 32-bit little-endian Arm ELF file, as the firmware is, before QEMU
+/// is asked to load it; `Err` says what it is instead (the caller names the file).
+pub fn check_elf(path: &Path) -> Result<(), String> {
+    use std::io::Read as _;
+    let mut head = [0u8; 20];
+    let mut f = std::fs::File::open(path).map_err(|e| format!("cannot be opened ({e})"))?;
+    if !f.metadata().is_ok_and(|m| m.is_file()) {
+        return Err("is not a file".into());
+    }
+    let n = f
+        .read(&mut head)
+        .map_err(|e| format!("cannot be read ({e})"))?;
+    if n < head.len() || head[..4] != *b"\x7fELF" {
+        return Err("is not an ELF file".into());
+    }
+    let machine = u16::from_le_bytes([head[18], head[19]]);
+    if head[4] != 1 || head[5] != 1 || machine != EM_ARM {
+        return Err(format!(
+            "is not a 32-bit little-endian Arm ELF (class {}, data {}, machine {machine}), so \
+             not a {TARGET} firmware",
+            head[4], head[5]
+        ));
+    }
+    Ok(())
+}
+
+/// The `rustc` the firmware build will use: the one beside `$CARGO` (the toolchain running
+/// this), else `rustc` on PATH.
+fn rustc() -> PathBuf {
+    std::env::var_os("CARGO")
+        .map(PathBuf::from)
+        .map(|c| c.with_file_name("rustc"))
+        .filter(|r| r.is_file())
+        .unwrap_or_else(|| "rustc".into())
+}
+
+/// Why the toolchain that builds the firmware in `dir` cannot, in one line with the command
+/// that installs what it lacks: [`TARGET`]'s standard library is not installed. `None` when it
+/// is (or when rustc cannot say: the build will).
+pub fn target_missing(dir: &Path) -> Option<String> {
+    let o = Command::new(rustc())
+        .args(["--print", "target-libdir", "--target", TARGET])
+        .current_dir(dir)
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .output()
+        .ok()
+        .filter(|o| o.status.success())?;
+    let libdir = PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+    if libdir.is_dir() {
+        return None;
+    }
+    let version = Command::new(rustc())
+        .arg("--version")
+        .current_dir(dir)
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default();
+    Some(format!(
+        "the {TARGET} target the firmware is built for is not installed for {version} ({} is \
+         missing); install it with `rustup target add {TARGET}`",
+        libdir.display()
+    ))
+}
+
+/// What a PIL run on this machine lacks, in one line with the command that installs it:
+/// `qemu` ([`crate::target::qemu_missing`]), then, when the firmware is to be built (no
+/// `TTFS_FIRMWARE_ELF`), the target ([`target_missing`]). `None`: nothing is missing.
+pub fn missing_prerequisite(qemu: &Path) -> Option<String> {
+    crate::target::qemu_missing(qemu).or_else(|| {
+        if std::env::var_os(ELF_VAR).is_some() {
+            return None;
+        }
+        dir().ok().and_then(|d| target_missing(&d))
+    })
 }
 
 /// Largest firmware ELF read to name it [bytes]: the part has 1 MiB of flash, an ELF with
@@ -105,8 +199,8 @@ impl Identity {
 
 /// Where [`elf`] takes the firmware from, as [`Identity::source`] says it.
 pub fn elf_source() -> String {
-    if std::env::var_os("TTFS_FIRMWARE_ELF").is_some() {
-        "TTFS_FIRMWARE_ELF".to_string()
+    if std::env::var_os(ELF_VAR).is_some() {
+        ELF_VAR.to_string()
     } else {
         dir().map_or_else(
             |_| "built in firmware/".to_string(),
@@ -117,21 +211,33 @@ pub fn elf_source() -> String {
 
 fn build() -> Result<PathBuf, String> {
     let dir = dir()?;
+    if let Some(why) = target_missing(&dir) {
+        return Err(why);
+    }
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let status = Command::new(cargo)
-        .args(["build", "--release", "--quiet"])
+    // cargo's own output, shown whole when the build fails.
+    let o = Command::new(cargo)
+        .args(["build", "--release"])
         .current_dir(&dir)
         .env("CARGO_TARGET_DIR", dir.join("target"))
+        .env("CARGO_TERM_COLOR", "never")
         // The host build's flags (x86-64-v3) are not the target's.
         .env_remove("RUSTFLAGS")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
         .env_remove("CARGO_BUILD_TARGET")
-        .status()
-        .map_err(|e| format!("cannot run cargo to build the firmware: {e}"))?;
-    if !status.success() {
+        .output()
+        .map_err(|e| {
+            format!(
+                "cannot run cargo to build the firmware in {}: {e}",
+                dir.display()
+            )
+        })?;
+    if !o.status.success() {
         return Err(format!(
-            "building the firmware failed ({status}); run `cargo build --release` in {}",
-            dir.display()
+            "`cargo build --release` of the firmware in {} failed ({}); cargo said:\n{}",
+            dir.display(),
+            o.status,
+            String::from_utf8_lossy(&o.stderr).trim_end()
         ));
     }
     Ok(built_path(&dir))

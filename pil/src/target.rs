@@ -47,14 +47,34 @@ impl TargetConfig {
 /// The QEMU binary looked up on PATH.
 pub const QEMU: &str = "qemu-system-arm";
 
-/// True when `qemu` can be started (`qemu-system-arm --version` succeeds).
-pub fn qemu_available(qemu: &Path) -> bool {
-    Process::new(qemu)
+/// The one command that installs [`QEMU`] (Debian, Ubuntu).
+pub const INSTALL_QEMU: &str = "apt-get install qemu-system-arm";
+
+/// Why `qemu` cannot be started, in one line with the command that installs it; `None` when
+/// `qemu --version` succeeds.
+pub fn qemu_missing(qemu: &Path) -> Option<String> {
+    match Process::new(qemu)
         .arg("--version")
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
+        .stderr(Stdio::piped())
+        .output()
+    {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(format!(
+            "`{} --version` failed ({}: {}); reinstall it with `{INSTALL_QEMU} --reinstall`",
+            qemu.display(),
+            o.status,
+            String::from_utf8_lossy(&o.stderr).trim().replace('\n', " ")
+        )),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Some(format!(
+            "{} is not installed (not found on PATH); install it with `{INSTALL_QEMU}`",
+            qemu.display()
+        )),
+        Err(e) => Some(format!(
+            "{} cannot be started ({e}); install it with `{INSTALL_QEMU}`",
+            qemu.display()
+        )),
+    }
 }
 
 /// Why the target could not be started.
@@ -77,7 +97,7 @@ impl std::fmt::Display for StartError {
         match self {
             StartError::Spawn { qemu, source } => write!(
                 f,
-                "cannot start {} ({source}); install it (Debian: apt-get install qemu-system-arm)",
+                "cannot start {} ({source}); install it with `{INSTALL_QEMU}`",
                 qemu.display()
             ),
             StartError::Exited { status, stderr } => {

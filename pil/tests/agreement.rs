@@ -3,8 +3,9 @@
 //! run on the host's control core, within the f32 rounding of the target's laws (PD alone
 //! too: docs/model.md, "Precision on the target").
 //!
-//! Skipped, with a message, only when `qemu-system-arm` is not installed (`.ci/run` installs
-//! it).
+//! Skipped, with one line naming what is missing and how to install it, only when
+//! `qemu-system-arm` or the firmware's target is not installed (`cargo xtask test` lists the
+//! skip at its end; `TTFS_REQUIRE_ALL=1`, as `.ci/run` sets, makes it a failure).
 use std::path::{Path, PathBuf};
 
 use controller::core::policy::{SatelliteMlp, TetherMlp};
@@ -153,17 +154,21 @@ fn column_difference(a: &[[f64; COLUMNS]], b: &[[f64; COLUMNS]], i: usize) -> f6
         .fold(0.0, |m: f64, (ra, rb)| m.max((ra[i] - rb[i]).abs()))
 }
 
+/// The firmware under QEMU, or None where this machine lacks QEMU or the firmware's target
+/// (a skip, named in one line: [`xtask::skip`]).
 fn target() -> Option<Target> {
-    let config = TargetConfig::new(pil::firmware::elf().expect("firmware builds"));
-    if !pil::target::qemu_available(&config.qemu) {
-        eprintln!(
-            "SKIPPED: {} is not installed (apt-get install qemu-system-arm); the PIL \
-             agreement test did not run",
-            config.qemu.display()
-        );
+    let qemu = PathBuf::from(pil::target::QEMU);
+    if let Some(why) = pil::firmware::missing_prerequisite(&qemu) {
+        xtask::skip(file!(), &why, &[]);
         return None;
     }
-    Some(Target::start(&config).expect("the firmware boots and loads the shipped policies"))
+    let config = TargetConfig::new(pil::firmware::elf().unwrap_or_else(|e| panic!("{e}")));
+    Some(Target::start(&config).unwrap_or_else(|e| {
+        panic!(
+            "the firmware {} did not boot with the shipped policies: {e}",
+            config.elf.display()
+        )
+    }))
 }
 
 #[test]

@@ -2,8 +2,9 @@
 //! controller's side (`sil run-controller`) in another, joined by a veth pair, each with its
 //! own iceoryx2 domain (TTFS_IOX2_DOMAIN), so nothing but the link joins them.
 //!
-//! The namespaces need root. Without them the tests say so and pass as skipped, unless
-//! TTFS_REQUIRE_NETNS=1 (set by .ci/run), where a skip is a failure.
+//! The namespaces need root and iproute2. Without them the tests say which, in one line, and
+//! pass as skipped, unless TTFS_REQUIRE_NETNS=1 or TTFS_REQUIRE_ALL=1 (both set by .ci/run),
+//! where a skip is a failure.
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -53,6 +54,18 @@ impl Hosts {
             controller_dev: format!("tc{id}"),
             tag: format!("{id}-{name}"),
         };
+        if let Err(e) = Command::new("ip").arg("-V").output() {
+            drop(hosts);
+            xtask::skip(
+                file!(),
+                &format!(
+                    "`ip` cannot be run ({e}), so no network namespaces can be made; install \
+                     iproute2 with `apt-get install iproute2`"
+                ),
+                &["TTFS_REQUIRE_NETNS"],
+            );
+            return None;
+        }
         let plant_dev = format!("tp{id}");
         let made = (|| {
             ip(&["netns", "add", &hosts.plant_ns])?;
@@ -85,14 +98,14 @@ impl Hosts {
             Ok(()) => Some(hosts),
             Err(why) => {
                 drop(hosts);
-                let msg = format!(
-                    "across_hosts: network namespaces are not available here ({why}); run as \
-                     root with iproute2 to test runs across two hosts"
+                xtask::skip(
+                    file!(),
+                    &format!(
+                        "network namespaces cannot be made here ({why}); making them needs \
+                         root: run the tests as root"
+                    ),
+                    &["TTFS_REQUIRE_NETNS"],
                 );
-                if std::env::var("TTFS_REQUIRE_NETNS").is_ok_and(|v| v == "1") {
-                    panic!("{msg}; TTFS_REQUIRE_NETNS=1 makes this a failure");
-                }
-                eprintln!("{msg}: SKIPPED");
                 None
             }
         }

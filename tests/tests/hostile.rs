@@ -367,10 +367,7 @@ fn a_diverging_plant_says_so() {
 #[test]
 fn thirty_concurrent_pushes_all_get_their_answer() {
     let _serial = serial();
-    let Some(tether) = shipped_policy("tether.policy") else {
-        eprintln!("skipped: no shipped policies/tether.policy");
-        return;
-    };
+    let tether = shipped_policy("tether.policy").expect("policies/tether.policy is shipped");
     let dir = tmp("pushers");
     let out = dir.join("o");
     let mut run = sil()

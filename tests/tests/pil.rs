@@ -3,8 +3,10 @@
 //! the default scenario passes and agrees with the SIL run; killing QEMU mid-run is a
 //! controller fault like any other.
 //!
-//! Skipped, with a message, only when `qemu-system-arm` is not installed (`.ci/run` installs
-//! it).
+//! Skipped, with one line naming what is missing and how to install it, only when
+//! `qemu-system-arm` or the firmware's target is not installed (`cargo xtask test` lists the
+//! skip at its end; `TTFS_REQUIRE_ALL=1`, as `.ci/run` sets, makes it a failure). The messages
+//! a missing QEMU or a wrong firmware give are checked on every machine.
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -15,19 +17,16 @@ use plant_sim::closed_loop::trace::TraceFile;
 
 const WATCHDOG: Duration = Duration::from_secs(300);
 
-/// The firmware ELF, or None (with a message) when QEMU is missing.
+/// The firmware ELF, or None where this machine lacks QEMU or the firmware's target (a skip,
+/// named in one line: [`xtask::skip`]).
 fn firmware() -> Option<PathBuf> {
-    if !pil::target::qemu_available(Path::new(pil::target::QEMU)) {
-        eprintln!(
-            "SKIPPED: {} is not installed (apt-get install qemu-system-arm); the PIL tests did \
-             not run",
-            pil::target::QEMU
-        );
+    if let Some(why) = pil::firmware::missing_prerequisite(Path::new(pil::target::QEMU)) {
+        xtask::skip(file!(), &why, &[]);
         return None;
     }
     ensure_binaries();
     ensure_pil_bridge();
-    Some(pil::firmware::elf().expect("the firmware builds"))
+    Some(pil::firmware::elf().unwrap_or_else(|e| panic!("{e}")))
 }
 
 fn sil_run(out: &Path, extra: &[&str]) -> std::process::Output {
@@ -370,4 +369,79 @@ fn a_firmware_built_with_a_trusted_key_verifies_its_policies_and_reports_the_cos
     assert!(!o.status.success());
     let log = std::fs::read_to_string(out.join("controller.log")).unwrap_or_default();
     assert!(log.contains("built without a key"), "{log}");
+}
+
+/// `sil run --controller pil` with `env`, for 1 s into `out`, expected to stop before anything
+/// starts (exit 2); its stderr.
+fn pil_run_refused(out: &Path, extra: &[&str], env: &[(&str, &Path)]) -> String {
+    ensure_pil_bridge();
+    let mut cmd = sil();
+    cmd.args(["run", "--controller", "pil", "--duration", "1", "--out"])
+        .arg(out)
+        .args(extra)
+        .env_remove(pil::firmware::ELF_VAR);
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let o = output_within(cmd, WATCHDOG, "sil run --controller pil");
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(!out.join("trace.csv").exists(), "nothing starts: {err}");
+    err
+}
+
+/// The one line of `err` that holds `needle`.
+fn line_naming<'a>(err: &'a str, needle: &str) -> &'a str {
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains(needle)).collect();
+    assert_eq!(lines.len(), 1, "one line names {needle}: {err}");
+    lines[0]
+}
+
+/// What a PIL run lacks is named before anything starts, in one line with what to do: QEMU
+/// missing from PATH (with the command that installs it), a firmware ELF that is not there, not
+/// an ELF, or not an Arm one. Runs on every machine: nothing here needs QEMU.
+#[test]
+fn a_missing_qemu_or_a_wrong_firmware_is_named_in_one_line_before_anything_starts() {
+    let dir = tmp("pil-missing");
+    // A PATH without qemu-system-arm (sil finds plant-sim and pil-bridge beside itself).
+    let empty = dir.join("empty-path");
+    std::fs::create_dir_all(&empty).unwrap();
+    let err = pil_run_refused(&dir.join("no-qemu"), &[], &[("PATH", &empty)]);
+    let line = line_naming(&err, "qemu-system-arm");
+    assert!(
+        line.contains("qemu-system-arm is not installed (not found on PATH)")
+            && line.ends_with("install it with `apt-get install qemu-system-arm`"),
+        "{err}"
+    );
+
+    // TTFS_FIRMWARE_ELF naming something else than the firmware, each checked before QEMU is
+    // looked for: a missing file, a text file, a host (x86-64) ELF.
+    let text = dir.join("firmware.txt");
+    std::fs::write(&text, "not a firmware\n").unwrap();
+    let host_elf = bin_dir().join("sil");
+    for (i, (elf, why)) in [
+        (dir.join("missing.elf"), "cannot be opened"),
+        (text, "is not an ELF file"),
+        (host_elf, "is not a 32-bit little-endian Arm ELF"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let err = pil_run_refused(
+            &dir.join(format!("elf-{i}")),
+            &[],
+            &[(pil::firmware::ELF_VAR, &elf)],
+        );
+        let line = line_naming(&err, "TTFS_FIRMWARE_ELF=");
+        assert!(
+            line.contains(&format!("TTFS_FIRMWARE_ELF={} {why}", elf.display()))
+                && line.contains("or unset it"),
+            "{err}"
+        );
+        // The same file as --firmware.
+        let arg = elf.display().to_string();
+        let err = pil_run_refused(&dir.join(format!("arg-{i}")), &["--firmware", &arg], &[]);
+        let line = line_naming(&err, "--firmware ");
+        assert!(line.contains(&format!("--firmware {arg} {why}")), "{err}");
+    }
 }

@@ -1,5 +1,7 @@
 //! The Python telemetry example (`examples/python/telemetry.py`, iceoryx2's Python package)
-//! follows a running realtime SIL and receives every state of its window, in order.
+//! follows a running realtime SIL and receives every state of its window, in order. Skipped,
+//! with one line naming what is missing and the command that installs it, only when python3 or
+//! the iceoryx2 package is absent (`TTFS_REQUIRE_ALL=1`, as `.ci/run` sets, makes it a failure).
 mod common;
 
 use std::process::{Command, Stdio};
@@ -11,8 +13,8 @@ const WATCHDOG: Duration = Duration::from_secs(60);
 
 #[test]
 fn the_python_example_receives_every_state_of_a_realtime_run_in_order() {
-    if Command::new("python3").arg("--version").output().is_err() {
-        eprintln!("SKIPPED: python3 is not installed, so the Python telemetry example cannot run");
+    if let Some(why) = python_missing(&["python3"], &["iceoryx2"]) {
+        xtask::skip(file!(), &why, &[]);
         return;
     }
     let dir = tmp("python");
@@ -44,8 +46,7 @@ fn the_python_example_receives_every_state_of_a_realtime_run_in_order() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
         o.status.success(),
-        "telemetry.py failed (is the iceoryx2 package installed? `python3 -m pip install \
-         \"iceoryx2>=0.10,<0.11\"`): {stderr}\n{}",
+        "telemetry.py failed: {stderr}\n{}",
         String::from_utf8_lossy(&o.stdout)
     );
     assert!(status.success(), "sil run failed");

@@ -1,8 +1,9 @@
 //! The run log across real processes: `run.mcap` of a lockstep SIL read back by the official
 //! Python MCAP reader (PyPI `mcap`, `tests/python/check_mcap.py`), and the live view of
 //! `sil run --live` followed by Foxglove WebSocket clients (PyPI `websockets`,
-//! `tests/python/live_client.py`). Skipped only when python3 is absent; `.ci/run` installs both
-//! packages.
+//! `tests/python/live_client.py`). Skipped, with one line naming what is missing and the
+//! command that installs it, only when python3 or the package is absent (`.ci/run` installs
+//! both and sets `TTFS_REQUIRE_ALL=1`, which makes a skip a failure).
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -19,9 +20,11 @@ fn script(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn python() -> Option<Command> {
-    if Command::new("python3").arg("--version").output().is_err() {
-        eprintln!("SKIPPED: python3 is not installed, so the MCAP and live-view checks cannot run");
+/// python3 when it can import `modules`, else None after a skip naming what is missing and
+/// how to install it ([`python_missing`]).
+fn python(modules: &[&str]) -> Option<Command> {
+    if let Some(why) = python_missing(&["python3"], modules) {
+        xtask::skip(file!(), &why, &[]);
         return None;
     }
     Some(Command::new("python3"))
@@ -32,8 +35,7 @@ fn python_result(o: &std::process::Output, what: &str) -> serde_json::Value {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),
-        "{what} failed (are the packages installed? `python3 -m pip install mcap websockets`): \
-         {}\n{stdout}",
+        "{what} failed: {}\n{stdout}",
         String::from_utf8_lossy(&o.stderr)
     );
     serde_json::from_str(stdout.lines().last().expect("a result line")).unwrap()
@@ -51,7 +53,9 @@ fn lockstep_run(out: &Path, extra: &[&str]) -> std::process::Output {
 
 #[test]
 fn the_mcap_log_of_a_lockstep_run_holds_every_state_and_the_swaps_and_envelope_events() {
-    let Some(mut py) = python() else { return };
+    let Some(mut py) = python(&["mcap"]) else {
+        return;
+    };
     let d = tmp("mcap");
     let (good, bad) = (d.join("t1.pol"), d.join("bad.pol"));
     init_policy("tether", 7, &good);
@@ -123,7 +127,9 @@ fn free_port() -> u16 {
 
 #[test]
 fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trace() {
-    let Some(_) = python() else { return };
+    let Some(_) = python(&["websockets"]) else {
+        return;
+    };
     let d = tmp("live");
     // Neither, --no-mcap, and --live paced to 5x real time with two viewers.
     let plain = d.join("plain");
@@ -201,4 +207,32 @@ fn a_live_view_off_loopback_or_a_paced_realtime_run_is_refused_before_it_starts(
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("--live-rate paces a lockstep run"), "{e}");
     let _ = std::fs::remove_dir_all(&d);
+}
+
+/// What a Python check lacks is named in one line with the command that installs it: a
+/// python3 that is not there, and one that cannot import the packages (`-S`: without its
+/// site-packages, where pip installs them).
+#[test]
+fn a_missing_python_or_package_is_named_in_one_line_with_its_install_command() {
+    let d = tmp("no-python");
+    let absent = d.join("python3");
+    let absent = absent.to_str().unwrap();
+    let why = python_missing(&[absent], &["mcap"]).expect("no python3 there");
+    assert!(
+        why.starts_with(&format!("{absent} cannot be run ("))
+            && why.ends_with("install it with `apt-get install python3-pip`"),
+        "{why}"
+    );
+    if python_missing(&["python3"], &[]).is_some() {
+        // No python3 at all: the line above is what this machine's tests print.
+        return;
+    }
+    let why = python_missing(&["python3", "-S"], &["mcap", "websockets"])
+        .expect("without site-packages neither imports");
+    assert_eq!(
+        why,
+        "the Python packages mcap, websockets are not installed for python3 -S; install them \
+         with `python3 -m pip install \"mcap>=1.2,<2\" \"websockets>=13,<18\"`"
+    );
+    assert!(!why.contains('\n'));
 }

@@ -1,6 +1,6 @@
 //! Storage faults: `sil run`, `campaign run` and `trainer` into a full 2 MiB tmpfs fail with
 //! exit 2 naming the file they could not write, and never report a pass. Needs `mount` (root); without it
-//! each test prints why it is skipped.
+//! each test says why it is skipped in one line (`TTFS_REQUIRE_ALL=1` makes that a failure).
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -23,19 +23,20 @@ impl Tmpfs {
             .args(["-t", "tmpfs", "-o", "size=2m", "tmpfs"])
             .arg(&dir)
             .output();
-        match o {
-            Ok(o) if o.status.success() => {}
-            Ok(o) => {
-                println!(
-                    "skipped: cannot mount a tmpfs ({})",
-                    String::from_utf8_lossy(&o.stderr).trim()
-                );
-                return None;
-            }
-            Err(e) => {
-                println!("skipped: cannot run mount ({e})");
-                return None;
-            }
+        let why = match o {
+            Ok(o) if o.status.success() => None,
+            Ok(o) => Some(format!(
+                "cannot mount a tmpfs here (mount said: {}); mounting needs root: run the tests \
+                 as root",
+                String::from_utf8_lossy(&o.stderr).trim().replace('\n', " ")
+            )),
+            Err(e) => Some(format!(
+                "`mount` cannot be run ({e}); install it with `apt-get install mount`"
+            )),
+        };
+        if let Some(why) = why {
+            xtask::skip(file!(), &why, &[]);
+            return None;
         }
         let fs = Tmpfs(dir);
         let fill = vec![0u8; (2 << 20) - free as usize];

@@ -196,14 +196,30 @@ pub(super) fn check_pil(
                 .into(),
         ));
     }
-    let (elf, source) = match &args.firmware {
-        Some(p) if p.is_file() => (p.clone(), "--firmware".to_string()),
-        Some(p) => {
-            return Err(LaunchError::Pil(format!(
-                "--firmware {} is not a file",
-                p.display()
-            )))
-        }
+    // What the bridge will start, before anything starts: a firmware named is checked first
+    // (cheap), then QEMU, and only then is the firmware built.
+    let given = match &args.firmware {
+        Some(p) => match pil::firmware::check_elf(p) {
+            Ok(()) => Some((p.clone(), "--firmware".to_string())),
+            Err(why) => {
+                return Err(LaunchError::Pil(format!(
+                    "--firmware {} {why}; pass the ELF `cargo build --release` in firmware/ \
+                     writes, or leave --firmware out to have it built",
+                    p.display()
+                )))
+            }
+        },
+        None if std::env::var_os(pil::firmware::ELF_VAR).is_some() => Some((
+            pil::firmware::elf().map_err(LaunchError::Pil)?,
+            pil::firmware::elf_source(),
+        )),
+        None => None,
+    };
+    if let Some(why) = pil::target::qemu_missing(Path::new(pil::target::QEMU)) {
+        return Err(LaunchError::Pil(why));
+    }
+    let (elf, source) = match given {
+        Some(g) => g,
         None => (
             pil::firmware::elf().map_err(LaunchError::Pil)?,
             pil::firmware::elf_source(),

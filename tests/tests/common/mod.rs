@@ -302,3 +302,67 @@ pub fn policy_hash(path: &Path) -> u32 {
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
         .hash()
 }
+
+/// The Python packages the tests run, as `.ci/run` installs them: (module, pip requirement).
+pub const PYTHON_PACKAGES: [(&str, &str); 3] = [
+    ("iceoryx2", "iceoryx2>=0.10,<0.11"),
+    ("mcap", "mcap>=1.2,<2"),
+    ("websockets", "websockets>=13,<18"),
+];
+
+/// Why `python` (a program and its first arguments, e.g. `["python3"]`) cannot run a check
+/// that imports `modules` (of [`PYTHON_PACKAGES`]): one line naming what is missing and the
+/// command that installs it. `None`: it can.
+pub fn python_missing(python: &[&str], modules: &[&str]) -> Option<String> {
+    let run = |args: &[&str]| {
+        Command::new(python[0])
+            .args(&python[1..])
+            .args(args)
+            .output()
+    };
+    match run(&["--version"]) {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => {
+            return Some(format!(
+                "`{} --version` failed ({}); reinstall it with `apt-get install --reinstall \
+                 python3-pip`",
+                python.join(" "),
+                o.status
+            ))
+        }
+        Err(e) => {
+            return Some(format!(
+                "{} cannot be run ({e}); install it with `apt-get install python3-pip`",
+                python[0]
+            ))
+        }
+    }
+    let missing: Vec<&str> = modules
+        .iter()
+        .copied()
+        .filter(|m| !run(&["-c", &format!("import {m}")]).is_ok_and(|o| o.status.success()))
+        .collect();
+    if missing.is_empty() {
+        return None;
+    }
+    let requirements: Vec<String> = missing
+        .iter()
+        .map(|m| {
+            let (_, r) = PYTHON_PACKAGES
+                .iter()
+                .find(|(module, _)| module == m)
+                .unwrap_or_else(|| panic!("{m} is not in PYTHON_PACKAGES"));
+            format!("\"{r}\"")
+        })
+        .collect();
+    Some(format!(
+        "the Python package{} {} {} not installed for {}; install {} with `{} -m pip install {}`",
+        if missing.len() == 1 { "" } else { "s" },
+        missing.join(", "),
+        if missing.len() == 1 { "is" } else { "are" },
+        python.join(" "),
+        if missing.len() == 1 { "it" } else { "them" },
+        python[0],
+        requirements.join(" ")
+    ))
+}

@@ -1,0 +1,165 @@
+//! `cargo xtask test [ARGS]` (the alias in .cargo/config.toml): the README's test command.
+//!
+//! 1. Installs the targets rust-toolchain.toml names that the toolchain lacks (rustup installs
+//!    them with a toolchain it installs, not into one already there).
+//! 2. Runs `cargo test --workspace --release --no-fail-fast ARGS`, its output passed through
+//!    unchanged (without `--workspace` when ARGS name packages: `cargo xtask test -p pil`).
+//! 3. Lists the test groups that did not run on this machine and why (xtask's [`skip`]
+//!    records), and exits non-zero if any test failed.
+//!
+//! [`skip`]: xtask::skip
+use std::path::Path;
+use std::process::{Command, ExitCode};
+
+const USAGE: &str = "usage: cargo xtask test [ARGS...]  (runs `cargo test --workspace --release \
+                     --no-fail-fast ARGS...`, then lists the tests that did not run here; with \
+                     -p CRATE only those packages)";
+
+fn main() -> ExitCode {
+    let mut args = std::env::args().skip(1);
+    match args.next().as_deref() {
+        Some("test") => test(args.collect()),
+        Some("-h" | "--help") => {
+            println!("{USAGE}");
+            ExitCode::SUCCESS
+        }
+        other => {
+            eprintln!(
+                "xtask: {} is not a task; {USAGE}",
+                other.map_or("nothing".to_string(), |o| format!("`{o}`"))
+            );
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn root() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
+}
+
+fn test(args: Vec<String>) -> ExitCode {
+    install_missing_targets();
+    let Some(skips) = xtask::skips_dir() else {
+        eprintln!(
+            "xtask: cannot find the target folder above {:?} (no CACHEDIR.TAG): the skipped \
+             tests cannot be listed",
+            std::env::current_exe().ok()
+        );
+        return ExitCode::from(2);
+    };
+    let _ = std::fs::remove_dir_all(&skips);
+    // `-p CRATE` narrows the run to those packages (cargo refuses it beside --workspace).
+    let narrowed = args
+        .iter()
+        .take_while(|a| *a != "--")
+        .any(|a| a.starts_with("-p") || a.starts_with("--package"));
+    let mut cmd = cargo();
+    cmd.arg("test");
+    if !narrowed {
+        cmd.arg("--workspace");
+    }
+    let status = cmd
+        .args(["--release", "--no-fail-fast"])
+        .args(&args)
+        .current_dir(root())
+        .status();
+    let status = match status {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("xtask: cannot run cargo: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let skipped = xtask::read_skips(&skips);
+    let lines = xtask::summary(&skipped);
+    if lines.is_empty() {
+        eprintln!("\nxtask: every test ran (none was skipped for want of a prerequisite)");
+    } else {
+        eprintln!(
+            "\nxtask: {} test(s) did not run on this machine; a pass says nothing of them \
+             ({}=1 makes each a failure):",
+            skipped.len(),
+            xtask::REQUIRE_ALL
+        );
+        for l in lines {
+            eprintln!("{l}");
+        }
+    }
+    if status.success() {
+        eprintln!("xtask: cargo test passed");
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("xtask: cargo test failed ({status}); the failures are above");
+        ExitCode::from(status.code().map_or(1, |c| c.clamp(1, 255) as u8))
+    }
+}
+
+/// The targets rust-toolchain.toml names.
+fn toolchain_targets() -> Vec<String> {
+    let file = root().join("rust-toolchain.toml");
+    let Ok(text) = std::fs::read_to_string(&file) else {
+        return Vec::new();
+    };
+    let table: toml::Table = match toml::from_str(&text) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("xtask: {} cannot be read: {e}", file.display());
+            return Vec::new();
+        }
+    };
+    table
+        .get("toolchain")
+        .and_then(|t| t.get("targets"))
+        .and_then(toml::Value::as_array)
+        .map(|a| {
+            a.iter()
+                .filter_map(toml::Value::as_str)
+                .map(String::from)
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The target's standard library folder when the active toolchain lacks it, else None (also
+/// when rustc cannot say: the build will).
+fn missing_target(target: &str) -> Option<String> {
+    let o = Command::new("rustc")
+        .args(["--print", "target-libdir", "--target", target])
+        .current_dir(root())
+        .output()
+        .ok()
+        .filter(|o| o.status.success())?;
+    let libdir = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    (!Path::new(&libdir).is_dir()).then_some(libdir)
+}
+
+fn install_missing_targets() {
+    for target in toolchain_targets() {
+        let Some(libdir) = missing_target(&target) else {
+            continue;
+        };
+        eprintln!(
+            "xtask: rust-toolchain.toml names the target {target}, which this toolchain lacks \
+             ({libdir} is missing); installing it: rustup target add {target}"
+        );
+        match Command::new("rustup")
+            .args(["target", "add", &target])
+            .current_dir(root())
+            .status()
+        {
+            Ok(s) if s.success() => {}
+            Ok(s) => eprintln!(
+                "xtask: `rustup target add {target}` failed ({s}); the tests that need it will \
+                 say so"
+            ),
+            Err(e) => eprintln!(
+                "xtask: rustup cannot run ({e}), so {target} cannot be installed; the tests that \
+                 need it will say so"
+            ),
+        }
+    }
+}
