@@ -1,6 +1,8 @@
 //! `sil run` flies the shipped policies by default: `policies/tether.policy` (and
-//! `policies/satellite.policy` once one is shipped); `--pd-only` flies the baseline; a missing
-//! default is skipped with one line; a bad one is refused before anything starts.
+//! `policies/satellite.policy` once one is shipped), from the checkout around the current
+//! folder, or outside any checkout (an installed binary) the copies built into the binary;
+//! `--pd-only` flies the baseline; a missing default is skipped with one line and the verdict
+//! says PD alone flew; a bad one is refused before anything starts.
 mod common;
 
 use std::path::Path;
@@ -105,10 +107,19 @@ fn missing_default_policies_are_skipped_with_a_line_and_a_bad_one_is_refused() {
     let d = tmp("policy-dir");
     let empty = d.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    // Neither default exists: both levels fly PD, one line each, and the run passes.
+    // Neither default exists: both levels fly PD, one line each, and the run passes, with a
+    // verdict that says it was PD's pass.
     let o = run_with_policy_dir(&empty, &d.join("none"));
     let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stderr}");
+    assert!(
+        stdout.lines().any(|l| l.starts_with(
+            "  PASSED (PD alone flew the reels and the thrusters: no default tether or \
+             satellite policy was found); files in "
+        )),
+        "{stdout}"
+    );
     for role in ["tether", "satellite"] {
         assert_eq!(
             stderr
@@ -165,7 +176,7 @@ fn run_in(cwd: &Path, out: &Path) -> std::process::Output {
 }
 
 #[test]
-fn a_copied_checkout_flies_its_own_files_and_outside_one_nothing_flies_silently() {
+fn a_copied_checkout_flies_its_own_files_and_outside_one_the_built_in_copies_fly() {
     let d = tmp("copied-checkout").canonicalize().unwrap();
     // A checkout elsewhere: a workspace Cargo.toml, its own policies and scenario; the run
     // starts two folders below its root.
@@ -226,28 +237,61 @@ fn a_copied_checkout_flies_its_own_files_and_outside_one_nothing_flies_silently(
         .iter()
         .all(|(_, h)| *h == pair));
 
-    // Outside any checkout: no default flies, and each line says where it looked and what to
-    // pass.
+    // Outside any checkout (as an installed binary runs): the shipped policies built into
+    // the binaries fly, named by hash, from files written into the cache folder; the scenario
+    // is the built-in deployment, with one line saying so.
     let outside = d.join("outside");
     std::fs::create_dir_all(&outside).unwrap();
-    let o = run_in(&outside, &d.join("run-outside"));
+    let cache = d.join("cache");
+    let mut cmd = sil();
+    cmd.args(["run", "--duration", "2", "--out"])
+        .arg(d.join("run-outside"))
+        .current_dir(&outside)
+        .env("XDG_CACHE_HOME", &cache);
+    let o = output_within(cmd, WATCHDOG, "sil run");
     let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stderr}");
+    assert!(
+        stdout.lines().any(|l| l.starts_with("  PASSED; files in ")),
+        "{stdout}"
+    );
     let not_inside = format!("{} is not inside a ttfs checkout", outside.display());
-    for (what, pass) in [
-        ("scenarios/deployment.toml", "--scenario FILE"),
-        ("policies/tether.policy", "--tether-policy FILE"),
-        ("policies/satellite.policy", "--satellite-policy FILE"),
-    ] {
-        assert!(
-            stderr.lines().any(|l| l.contains(&not_inside)
-                && l.contains(&format!("no default {what}"))
-                && l.contains(pass)),
-            "{what}: {stderr}"
-        );
-    }
+    let notes: Vec<&str> = stderr.lines().filter(|l| l.contains(&not_inside)).collect();
+    assert_eq!(notes.len(), 1, "{stderr}");
+    assert!(
+        notes[0].contains("no default scenarios/deployment.toml")
+            && notes[0].contains("--scenario FILE"),
+        "{stderr}"
+    );
     let s = json(&d.join("run-outside/summary.json"));
     assert_eq!(s["scenario"], "deployment (built-in)");
-    assert_eq!(s["policies"]["tether"], Value::Null);
-    assert_eq!(s["policies"]["satellite"], Value::Null);
+    let mut hashes = Vec::new();
+    for role in ["tether", "satellite"] {
+        let shipped = shipped_policy(&format!("{role}.policy")).unwrap();
+        let h = policy_hash(&shipped);
+        let file = cache
+            .canonicalize()
+            .unwrap()
+            .join(format!("ttfs/policies/{role}-{h:08x}.policy"));
+        assert_eq!(
+            std::fs::read(&file).unwrap(),
+            std::fs::read(&shipped).unwrap(),
+            "the built-in {role} policy is the shipped one"
+        );
+        let p = &s["policies"][role];
+        assert_eq!(p["hash"], format!("{h:08x}"), "{p:#}");
+        assert_eq!(p["source"], "built-in", "{p:#}");
+        assert_eq!(p["file"], file.display().to_string(), "{p:#}");
+        let line = format!(
+            "sil: {role} policy {} hash {h:08x} (built-in)",
+            file.display()
+        );
+        assert!(stderr.lines().any(|l| l == line), "{line}\n{stderr}");
+        hashes.push(h);
+    }
+    let pair = format!("{:08x}", pair_hash(Some(hashes[0]), Some(hashes[1])));
+    assert!(policy_column(&d.join("run-outside/trace.csv"))
+        .iter()
+        .all(|(_, h)| *h == pair));
 }

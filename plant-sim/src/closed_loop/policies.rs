@@ -1,7 +1,8 @@
 //! Which policies fly: the scenario's `[policies]` table, the `--tether-policy`,
 //! `--satellite-policy`, `--pd-only` and `--policy-dir` flags, and the shipped `policies/`
-//! files. `plant-sim simulate` and `sil run` plan the same way, so one scenario flies the same
-//! controller in both.
+//! files (those of the checkout around the current folder; outside any checkout, as for an
+//! installed binary, the copies built into the binary: [`BUILT_IN`]). `plant-sim simulate`
+//! and `sil run` plan the same way, so one scenario flies the same controller in both.
 use std::path::{Path, PathBuf};
 
 use controller::core::policy::{SatelliteMlp, TetherMlp};
@@ -81,7 +82,8 @@ pub struct StartPolicy {
     pub file: PathBuf,
     /// The policy's hash (CRC-32), as `controller policy inspect` prints it.
     pub hash: u32,
-    /// `"default"` (the shipped `policies/` file) or the flag that named it.
+    /// `"default"` (the shipped `policies/` file), `"built-in"` (its copy built into the
+    /// binary, [`BUILT_IN`]) or the flag that named it.
     pub source: &'static str,
 }
 
@@ -96,6 +98,9 @@ pub struct PolicyPlan {
     pub fixed_gain: Option<FixedGain>,
     /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
     pub notes: Vec<String>,
+    /// The slots left on PD because their default policy was not found (a checkout's
+    /// `policies/` or `--policy-dir` without it): the verdict says so ([`Self::pd_alone`]).
+    pub missing_defaults: Vec<Role>,
 }
 
 impl PolicyPlan {
@@ -144,6 +149,27 @@ impl PolicyPlan {
                 )
             })
             .collect()
+    }
+
+    /// Where a default policy was not found, what flew in its place, for the verdict line:
+    /// "PD alone flew the thrusters: no default satellite policy was found". `None` when every
+    /// default was found (or none was asked for).
+    pub fn pd_alone(&self) -> Option<String> {
+        let (levels, roles): (Vec<&str>, Vec<String>) = self
+            .missing_defaults
+            .iter()
+            .map(|r| match r {
+                Role::Tether => ("the reels", r.to_string()),
+                Role::Satellite => ("the thrusters", r.to_string()),
+            })
+            .unzip();
+        (!levels.is_empty()).then(|| {
+            format!(
+                "PD alone flew {}: no default {} policy was found",
+                levels.join(" and "),
+                roles.join(" or ")
+            )
+        })
     }
 
     /// One line for the short report: what flew.
@@ -217,6 +243,56 @@ pub fn no_checkout_note(what: &str, pass: &str) -> String {
     )
 }
 
+/// The shipped policies, `policies/NAME` of the tree the binary was built from: what flies by
+/// default outside any checkout (an installed `sil`, `plant-sim` or `trainer` run from
+/// anywhere). Named by hash as a file is; [`built_in_file`] gives the file the controller
+/// process reads.
+pub const BUILT_IN: [(&str, &[u8]); 2] = [
+    (
+        "tether.policy",
+        include_bytes!("../../../policies/tether.policy"),
+    ),
+    (
+        "satellite.policy",
+        include_bytes!("../../../policies/satellite.policy"),
+    ),
+];
+
+/// Where [`built_in_file`] writes the built-in policies: `$XDG_CACHE_HOME/ttfs/policies`, else
+/// `$HOME/.cache/ttfs/policies`, else the temporary folder's `ttfs-policies`.
+pub fn built_in_dir() -> PathBuf {
+    let set = |v: &str| {
+        std::env::var_os(v)
+            .filter(|s| !s.is_empty())
+            .map(PathBuf::from)
+    };
+    set("XDG_CACHE_HOME")
+        .or_else(|| set("HOME").map(|h| h.join(".cache")))
+        .map(|c| c.join("ttfs/policies"))
+        .unwrap_or_else(|| std::env::temp_dir().join("ttfs-policies"))
+}
+
+/// The built-in copy of `policies/NAME` ([`BUILT_IN`]) as a file, `STEM-HASH.policy` in
+/// [`built_in_dir`] (written once, rewritten when it holds other bytes), and its bytes.
+pub fn built_in_file(name: &str) -> Result<(PathBuf, &'static [u8]), String> {
+    let (_, bytes) = BUILT_IN
+        .iter()
+        .find(|(n, _)| *n == name)
+        .ok_or_else(|| format!("no built-in policies/{name}"))?;
+    let hash = msgs::policy::decode(bytes)
+        .map_err(|e| format!("the built-in policies/{name} does not decode: {e}"))?
+        .hash();
+    let stem = name.strip_suffix(".policy").unwrap_or(name);
+    let dir = built_in_dir();
+    let file = dir.join(format!("{stem}-{hash:08x}.policy"));
+    if std::fs::read(&file).ok().as_deref() != Some(*bytes) {
+        std::fs::create_dir_all(&dir)
+            .and_then(|()| msgs::file::write_atomic(&file, bytes))
+            .map_err(|e| format!("cannot write it to {}: {e}", file.display()))?;
+    }
+    Ok((file, bytes))
+}
+
 /// Where `sil run` and `plant-sim simulate` look for the shipped policy `policies/NAME`: in
 /// the checkout around the current folder ([`checkout_root`]); with `--policy-dir DIR`:
 /// `DIR/NAME` only. Empty outside a checkout.
@@ -250,8 +326,10 @@ pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPla
 
 /// The policies a run starts with: `--pd-only` none; otherwise each slot from its flag, else
 /// from the scenario's `[policies]` table, else (`"default"`) the shipped
-/// `policies/tether.policy` / `policies/satellite.policy` when it exists (a missing one leaves
-/// that level on PD, with a note; `"none"` leaves it on PD on purpose). The scenario's
+/// `policies/tether.policy` / `policies/satellite.policy` of the checkout when it exists (a
+/// missing one leaves that level on PD, with a note and in [`PolicyPlan::missing_defaults`];
+/// `"none"` leaves it on PD on purpose), or outside any checkout the built-in copy
+/// ([`BUILT_IN`]). The scenario's
 /// `fixed_gain` takes the satellite slot unless `--satellite-policy` names a file. Every file
 /// is read and verified for its role before anything starts; a bad one is an error naming the
 /// file and what to do.
@@ -315,27 +393,30 @@ pub fn plan_policies_in_process(
             }
             None => match default_policy(args.policy_dir.as_deref(), name) {
                 Some(p) => (absolute(&p), "default"),
-                None => {
-                    match default_policy_candidates(args.policy_dir.as_deref(), name).first() {
-                        Some(looked) => plan.notes.push(format!(
+                None => match default_policy_candidates(args.policy_dir.as_deref(), name).first() {
+                    Some(looked) => {
+                        plan.notes.push(format!(
                             "no {role} policy at {}: {level} fly PD alone (pass {flag} FILE \
                              to fly one)",
                             shown(looked)
-                        )),
-                        None => plan.notes.push(format!(
-                            "no {role} policy: {}; {level} fly PD alone",
-                            no_checkout_note(
-                                &format!("policies/{name}"),
-                                &format!("--policy-dir DIR or {flag} FILE")
-                            )
-                        )),
+                        ));
+                        plan.missing_defaults.push(role);
+                        continue;
                     }
-                    continue;
-                }
+                    // Outside any checkout: the copy built into this binary.
+                    None => {
+                        let (file, _) =
+                            built_in_file(name).map_err(|error| PolicyError::Unreadable {
+                                what: format!("the built-in {role} policy"),
+                                error,
+                            })?;
+                        (file, "built-in")
+                    }
+                },
             },
         };
-        let what = if source == "default" {
-            format!("the default {role} policy {}", shown(&file))
+        let what = if source == "default" || source == "built-in" {
+            format!("the {source} {role} policy {}", shown(&file))
         } else {
             format!("{flag} {}", file.display())
         };

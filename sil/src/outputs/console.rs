@@ -146,10 +146,15 @@ pub(super) fn short(
         );
     }
     let passed = g("passed").as_bool().unwrap_or(false);
+    // A run whose default policy was not found is no pass (or failure) of the shipped
+    // controller: the verdict says what flew instead.
+    let instead = policies
+        .pd_alone()
+        .map_or_else(String::new, |w| format!(" ({w})"));
     if passed {
-        let _ = writeln!(s, "  PASSED; files in {}", out.display());
+        let _ = writeln!(s, "  PASSED{instead}; files in {}", out.display());
     } else {
-        let _ = writeln!(s, "  FAILED; files in {}", out.display());
+        let _ = writeln!(s, "  FAILED{instead}; files in {}", out.display());
         for f in g("failures").as_array().into_iter().flatten() {
             let _ = writeln!(s, "    - {}", f.as_str().unwrap_or("?"));
         }
