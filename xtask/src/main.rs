@@ -78,6 +78,11 @@ fn test(args: Vec<String>) -> ExitCode {
     let lines = xtask::summary(&skipped);
     if lines.is_empty() {
         eprintln!("\nxtask: every test ran (none was skipped for want of a prerequisite)");
+    } else if skipped.iter().any(|s| s.required) {
+        eprintln!(
+            "\nxtask: {} test(s) lack a prerequisite on this machine, which fails them here:",
+            skipped.len()
+        );
     } else {
         eprintln!(
             "\nxtask: {} test(s) did not run on this machine; a pass says nothing of them \
@@ -85,9 +90,9 @@ fn test(args: Vec<String>) -> ExitCode {
             skipped.len(),
             xtask::REQUIRE_ALL
         );
-        for l in lines {
-            eprintln!("{l}");
-        }
+    }
+    for l in lines {
+        eprintln!("{l}");
     }
     if status.success() {
         eprintln!("xtask: cargo test passed");
