@@ -1,7 +1,8 @@
 //! The run log as a user meets it: `plant-sim simulate` writes `run.mcap` beside the trace
 //! (read back here with the `mcap` crate's reader), `--no-mcap` writes none and the same
-//! trace, the shipped Foxglove layout plots only fields the channels carry, and a log cut
-//! short keeps what it had when a SIL run completes it.
+//! trace, the shipped Foxglove layout plots only fields the channels carry, every message
+//! validates against its channel's strict schema, and a log cut short keeps what it had when
+//! a SIL run completes it.
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -173,5 +174,176 @@ fn completing_a_log_cut_short_keeps_its_messages_and_adds_the_swaps_and_summary(
     assert!(log["/events"]
         .iter()
         .any(|(_, e)| e["kind"] == "policy_swap"));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Checks `v` against the JSON Schema `schema` (at `at`, for the message). A strict checker of
+/// the keywords the channels' schemas use (`type`, `properties`, `required`,
+/// `additionalProperties`, `minimum`, `maximum`, and the annotations `title` and
+/// `description`): a schema with any other keyword fails, so a keyword it cannot check is
+/// never passed over.
+fn validate(schema: &Value, v: &Value, at: &str) -> Result<(), String> {
+    let s = schema
+        .as_object()
+        .ok_or_else(|| format!("{at}: the schema {schema} is not an object"))?;
+    for k in s.keys() {
+        let known = [
+            "title",
+            "description",
+            "type",
+            "properties",
+            "required",
+            "additionalProperties",
+            "minimum",
+            "maximum",
+        ];
+        if !known.contains(&k.as_str()) {
+            return Err(format!("{at}: the checker does not know the keyword {k:?}"));
+        }
+    }
+    if let Some(t) = s.get("type") {
+        let types: Vec<&str> = match t {
+            Value::String(t) => vec![t.as_str()],
+            Value::Array(a) => a.iter().map(|x| x.as_str().unwrap()).collect(),
+            _ => return Err(format!("{at}: type {t} is neither a name nor a list")),
+        };
+        let is = |ty: &str| match ty {
+            "null" => v.is_null(),
+            "boolean" => v.is_boolean(),
+            "integer" => v.is_u64() || v.is_i64(),
+            "number" => v.is_number(),
+            "string" => v.is_string(),
+            "object" => v.is_object(),
+            "array" => v.is_array(),
+            other => panic!("{at}: unknown type {other}"),
+        };
+        if !types.iter().any(|ty| is(ty)) {
+            return Err(format!("{at} = {v} is not of type {t}"));
+        }
+    }
+    if let Some(x) = v.as_f64() {
+        if let Some(m) = s.get("minimum").and_then(Value::as_f64) {
+            if x < m {
+                return Err(format!("{at} = {v} is below the minimum {m}"));
+            }
+        }
+        if let Some(m) = s.get("maximum").and_then(Value::as_f64) {
+            if x > m {
+                return Err(format!("{at} = {v} is above the maximum {m}"));
+            }
+        }
+    }
+    if let Some(o) = v.as_object() {
+        let props = s.get("properties").and_then(Value::as_object);
+        for r in s
+            .get("required")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+        {
+            let r = r.as_str().unwrap();
+            if !o.contains_key(r) {
+                return Err(format!("{at} lacks the required field {r:?}"));
+            }
+        }
+        for (k, x) in o {
+            match props.and_then(|p| p.get(k)) {
+                Some(sub) => validate(sub, x, &format!("{at}.{k}"))?,
+                None if s.get("additionalProperties") == Some(&Value::Bool(false)) => {
+                    return Err(format!(
+                        "{at} has the field {k:?} its schema does not allow"
+                    ))
+                }
+                None => {}
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Every object schema in `schema` requires each property it names and allows no other.
+fn assert_strict(schema: &Value, at: &str) {
+    let Some(props) = schema.get("properties").and_then(Value::as_object) else {
+        return;
+    };
+    let mut req: Vec<&str> = schema["required"]
+        .as_array()
+        .unwrap_or_else(|| panic!("{at} declares no required fields"))
+        .iter()
+        .map(|r| r.as_str().unwrap())
+        .collect();
+    req.sort();
+    let mut names: Vec<&str> = props.keys().map(String::as_str).collect();
+    names.sort();
+    assert_eq!(req, names, "{at}: required is not every property");
+    assert_eq!(schema["additionalProperties"], false, "{at}");
+    for (k, sub) in props {
+        assert_strict(sub, &format!("{at}.{k}"));
+    }
+}
+
+#[test]
+fn every_message_of_a_run_validates_against_its_channels_strict_schema() {
+    let d = tmp("schemas");
+    let scenario = workspace().join("tests/scenarios/estimated.toml");
+    let trace = d.join("trace.csv");
+    simulate(&scenario, &trace, &[]);
+    let path = d.join("run.mcap");
+    // As a SIL run completes it: a swap on /policy_swaps and /events, summary.json on /summary.
+    let swaps = vec![serde_json::json!({"at_step": 40, "hash": "0000abcd",
+        "outcome": "rejected", "reason": "bad signature", "file": "t.pol", "source": "sil --swap"})];
+    let summary = serde_json::json!({"passed": true, "steps": 500});
+    runlog::complete_sil(&path, &swaps, &summary, 0.01).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let mut count: HashMap<String, usize> = HashMap::new();
+    let mut schemas: HashMap<String, Value> = HashMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let topic = m.channel.topic.clone();
+        let schema = schemas.entry(topic.clone()).or_insert_with(|| {
+            let s: Value =
+                serde_json::from_slice(&m.channel.schema.as_ref().unwrap().data).unwrap();
+            assert_strict(&s, &topic);
+            s
+        });
+        let v: Value = serde_json::from_slice(&m.data).unwrap();
+        if let Err(e) = validate(schema, &v, &topic) {
+            panic!("{e}\n{v}");
+        }
+        *count.entry(topic).or_default() += 1;
+    }
+    // Every channel a simulated run writes, and those a SIL run adds, were checked.
+    for t in CHANNELS.iter().filter(|t| **t != Topic::Timing) {
+        assert!(
+            count.get(t.name()).is_some_and(|&n| n > 0),
+            "{}: {count:?}",
+            t.name()
+        );
+    }
+    // The checker refuses what a strict schema must: a missing field, an extra field, a
+    // field of another type, a step that is not an integer.
+    let state = &schemas["/state"];
+    let good: Value = serde_json::from_slice(
+        &mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .find(|m| m.channel.topic == "/state")
+            .unwrap()
+            .data,
+    )
+    .unwrap();
+    validate(state, &good, "/state").unwrap();
+    let edit = |f: &dyn Fn(&mut serde_json::Map<String, Value>)| {
+        let mut v = good.clone();
+        f(v.as_object_mut().unwrap());
+        validate(state, &v, "/state").unwrap_err()
+    };
+    assert!(edit(&|o| drop(o.remove("x1"))).contains("required field \"x1\""));
+    assert!(edit(&|o| drop(o.insert("extra".into(), 1.into()))).contains("does not allow"));
+    assert!(edit(&|o| drop(o.insert("x1".into(), "1".into()))).contains("not of type"));
+    assert!(edit(&|o| drop(o.insert("step".into(), Value::Null))).contains("not of type"));
+    // The live view's summary message is the file's.
+    let s: Value = serde_json::from_slice(&runlog::summary_json(7, &summary)).unwrap();
+    validate(&Topic::Summary.schema(), &s, "/summary").unwrap();
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -2,7 +2,8 @@
 """Reads a run's run.mcap with the official MCAP reader (PyPI `mcap`) and checks it against
 the run's trace.csv and summary.json:
 
-- every channel has a JSON Schema, and every message is JSON whose fields the schema names;
+- every channel has a JSON Schema, and every message is JSON that validates against it (PyPI
+  `jsonschema`, the schema's required fields and no others);
 - /state has one sample per trace row, and each equals the row of the same step, bit for bit;
 - the envelope exits and returns on /events are at the steps where the trace's flags change,
   and the first exit is summary.json's envelope.first_exit_step;
@@ -19,6 +20,7 @@ import json
 import sys
 from pathlib import Path
 
+import jsonschema
 from mcap.reader import make_reader
 
 STATE = ["x1", "y1", "x2", "y2", "x3", "y3", "vx1", "vy1", "vx2", "vy2", "vx3", "vy3",
@@ -32,6 +34,7 @@ def main(out: Path) -> int:
     summary = json.load(open(out / "summary.json"))
     by_topic = {}
     schemas = {}
+    validators = {}
     with open(out / "run.mcap", "rb") as f:
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages():
@@ -41,11 +44,14 @@ def main(out: Path) -> int:
                     schemas[channel.topic] = {}
                 else:
                     schemas[channel.topic] = json.loads(schema.data)
+                cls = jsonschema.validators.validator_for(schemas[channel.topic])
+                cls.check_schema(schemas[channel.topic])
+                validators[channel.topic] = cls(schemas[channel.topic])
             data = json.loads(message.data)
-            props = schemas[channel.topic].get("properties", {})
-            extra = set(data) - set(props)
-            if extra:
-                failures.append(f"{channel.topic} message has fields its schema lacks: {extra}")
+            error = jsonschema.exceptions.best_match(validators[channel.topic].iter_errors(data))
+            if error is not None and len(failures) < 20:
+                failures.append(f"{channel.topic} message of log time {message.log_time} does "
+                                f"not validate: {error.message} at {list(error.absolute_path)}")
             by_topic.setdefault(channel.topic, []).append((message.log_time, data))
 
     state = by_topic.get("/state", [])

@@ -1,8 +1,8 @@
 //! The run log across real processes: `run.mcap` of a lockstep SIL read back by the official
-//! Python MCAP reader (PyPI `mcap`, `tests/python/check_mcap.py`), and the live view of
-//! `sil run --live` followed by Foxglove WebSocket clients (PyPI `websockets`,
-//! `tests/python/live_client.py`). Skipped only when python3 is absent; `.ci/run` installs both
-//! packages.
+//! Python MCAP reader and checked by a JSON Schema validator (PyPI `mcap` and `jsonschema`,
+//! `tests/python/check_mcap.py`), and the live view of `sil run --live` followed by Foxglove
+//! WebSocket clients (PyPI `websockets`, `tests/python/live_client.py`). Skipped only when
+//! python3 is absent; `.ci/run` installs the packages.
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -32,7 +32,7 @@ fn python_result(o: &std::process::Output, what: &str) -> serde_json::Value {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),
-        "{what} failed (are the packages installed? `python3 -m pip install mcap websockets`): \
+        "{what} failed (are the packages installed? `python3 -m pip install mcap jsonschema websockets`): \
          {}\n{stdout}",
         String::from_utf8_lossy(&o.stderr)
     );

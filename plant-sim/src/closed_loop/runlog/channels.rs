@@ -86,13 +86,14 @@ impl Topic {
         }
     }
 
-    /// Its JSON Schema.
+    /// Its JSON Schema: every field is required and no other is allowed, so a message either
+    /// validates or says what is wrong.
     pub fn schema(self) -> Value {
         let numbers = |desc: &str, names: &[&str]| {
             let mut props = serde_json::Map::new();
             props.insert(
                 "step".into(),
-                json!({"type": "integer", "description": "control step index"}),
+                json!({"type": "integer", "minimum": 0, "description": "control step index"}),
             );
             props.insert(
                 "t".into(),
@@ -101,8 +102,10 @@ impl Topic {
             for n in names {
                 props.insert((*n).into(), json!({"type": ["number", "null"]}));
             }
-            json!({"title": self.schema_name(), "description": desc, "type": "object",
-                   "properties": props})
+            strict(
+                json!({"title": self.schema_name(), "description": desc, "type": "object",
+                          "properties": props}),
+            )
         };
         match self {
             Topic::State => numbers(
@@ -126,9 +129,9 @@ impl Topic {
                 let part = |d: &str| {
                     let props: serde_json::Map<String, Value> = COMMAND_FIELDS
                         .iter()
-                        .map(|n| ((*n).to_string(), json!({"type": "number"})))
+                        .map(|n| ((*n).to_string(), json!({"type": ["number", "null"]})))
                         .collect();
-                    json!({"type": "object", "description": d, "properties": props})
+                    strict(json!({"type": "object", "description": d, "properties": props}))
                 };
                 let p = s["properties"].as_object_mut().expect("an object");
                 p.insert(
@@ -136,7 +139,7 @@ impl Topic {
                     part("PD law on the state the controller flew on"),
                 );
                 p.insert("learned".into(), part("the command less PD"));
-                p.insert("flags".into(), json!({"type": "integer"}));
+                p.insert("flags".into(), json!({"type": "integer", "minimum": 0}));
                 p.insert(
                     "policy".into(),
                     json!({"type": "string", "description": "active policy hash"}),
@@ -144,7 +147,7 @@ impl Topic {
                 for b in FLAG_NAMES {
                     p.insert(b.1.into(), json!({"type": "boolean"}));
                 }
-                s
+                strict(s)
             }
             Topic::Reference => numbers(
                 "the reference: desired length and reel speed, positions and velocities",
@@ -162,20 +165,19 @@ impl Topic {
                 "stamps of the step (CLOCK_MONOTONIC ns; wall_time_ns: UNIX time ns) and latencies [us]",
                 &TIMING_FIELDS,
             ),
-            Topic::Events => json!({
+            Topic::Events => strict(json!({
                 "title": "foxglove.Log", "type": "object",
                 "description": "a run event: envelope exits and returns, monitor trips, safe mode, policy changes and swaps",
                 "properties": {
-                    "timestamp": {"type": "object", "properties": {
-                        "sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+                    "timestamp": time_schema(false),
                     "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error"},
                     "message": {"type": "string"}, "name": {"type": "string"},
                     "file": {"type": "string"}, "line": {"type": "integer"},
-                    "step": {"type": "integer"}, "t": {"type": "number"},
+                    "step": {"type": "integer", "minimum": 0}, "t": {"type": "number"},
                     "kind": {"type": "string"}
                 }
-            }),
-            Topic::PolicySwaps => json!({
+            })),
+            Topic::PolicySwaps => strict(json!({
                 "title": "ttfs.PolicySwap", "type": "object",
                 "description": "a policy swap the controller saw, as summary.json's policy_swaps",
                 "properties": {
@@ -184,15 +186,46 @@ impl Topic {
                     "outcome": {"type": "string"}, "reason": {"type": ["string", "null"]},
                     "source": {"type": ["string", "null"]}
                 }
-            }),
-            Topic::Summary => json!({
+            })),
+            Topic::Summary => strict(json!({
                 "title": "ttfs.Summary", "type": "object",
-                "description": "the run's summary (summary.json of a SIL run, report.json of an in-process run)",
-                "properties": {"step": {"type": "integer"}, "t": {"type": "number"},
+                "description": "the run's summary (summary.json of a SIL run, report.json of an \
+                    in-process run) at the run's last log time",
+                "properties": {"t": {"type": "number", "description": "simulated time [s]"},
                                "summary": {"type": "object"}}
-            }),
+            })),
         }
     }
+}
+
+/// `schema` (an object schema) with every property it names required and no other allowed.
+fn strict(mut schema: Value) -> Value {
+    let names: Vec<Value> = schema["properties"]
+        .as_object()
+        .map(|p| p.keys().map(|k| Value::String(k.clone())).collect())
+        .unwrap_or_default();
+    if let Some(o) = schema.as_object_mut() {
+        o.insert("required".into(), Value::Array(names));
+        o.insert("additionalProperties".into(), Value::Bool(false));
+    }
+    schema
+}
+
+/// The schema of a time {sec, nsec} (Foxglove's `time`): nanoseconds as two integers, each
+/// exact in a JavaScript number; `nullable`: null where there is no stamp.
+fn time_schema(nullable: bool) -> Value {
+    let ty = if nullable {
+        json!(["object", "null"])
+    } else {
+        json!("object")
+    };
+    strict(json!({
+        "title": "time", "type": ty,
+        "properties": {
+            "sec": {"type": "integer", "minimum": 0},
+            "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}
+        }
+    }))
 }
 
 pub(super) const REFERENCE_FIELDS: [&str; 14] = [

@@ -103,9 +103,9 @@ impl McapLog {
     }
 }
 
-/// A `/summary` message at log time `lt`.
+/// A `/summary` message at log time `lt` (the run's, not a step's: it has no `step`).
 pub fn summary_json(lt: u64, summary: &Value) -> Vec<u8> {
-    serde_json::to_vec(&json!({"step": Value::Null, "t": lt as f64 * 1e-9, "summary": summary}))
+    serde_json::to_vec(&json!({"t": lt as f64 * 1e-9, "summary": summary}))
         .expect("JSON into memory")
 }
 
