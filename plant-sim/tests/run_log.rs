@@ -347,3 +347,67 @@ fn every_message_of_a_run_validates_against_its_channels_strict_schema() {
     validate(&Topic::Summary.schema(), &s, "/summary").unwrap();
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn a_completed_log_is_in_log_time_order_with_the_swaps_at_their_steps() {
+    let d = tmp("order");
+    let scenario = workspace().join("scenarios/short.toml");
+    simulate(&scenario, &d.join("trace.csv"), &[]);
+    let path = d.join("run.mcap");
+    // Two swaps mid-run, given out of order, and one without a step (at the end).
+    let swap = |step: Value, hash: &str| {
+        serde_json::json!({"at_step": step, "hash": hash, "outcome": "accepted",
+            "reason": "", "file": "t.pol", "source": "sil --swap"})
+    };
+    let swaps = vec![
+        swap(1200.into(), "0000aaaa"),
+        swap(390.into(), "0000bbbb"),
+        swap(Value::Null, "0000cccc"),
+    ];
+    let summary = serde_json::json!({"passed": true});
+    runlog::complete_sil(&path, &swaps, &summary, 0.01).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    // File order, as a streaming reader meets the messages.
+    let seen: Vec<(u64, String, Value)> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            let v = serde_json::from_slice(&m.data).unwrap();
+            (m.log_time, m.channel.topic.clone(), v)
+        })
+        .collect();
+    for w in seen.windows(2) {
+        assert!(
+            w[0].0 <= w[1].0,
+            "{} at {} ns before {} at {} ns",
+            w[0].1,
+            w[0].0,
+            w[1].1,
+            w[1].0
+        );
+    }
+    let swapped: Vec<(u64, &str)> = seen
+        .iter()
+        .filter(|m| m.1 == "/policy_swaps")
+        .map(|m| (m.0, m.2["hash"].as_str().unwrap()))
+        .collect();
+    let end = seen.iter().map(|m| m.0).max().unwrap();
+    assert_eq!(
+        swapped,
+        [
+            (runlog::log_time(3.9), "0000bbbb"),
+            (runlog::log_time(12.0), "0000aaaa"),
+            (end, "0000cccc")
+        ]
+    );
+    // Each swap comes after its step's state.
+    let at = |topic: &str, step: u64| {
+        seen.iter()
+            .position(|m| m.1 == topic && m.2["step"] == step)
+            .unwrap()
+    };
+    assert!(at("/state", 390) < at("/policy_swaps", 390));
+    assert!(at("/policy_swaps", 390) < at("/state", 391));
+    assert_eq!(seen.last().unwrap().1, "/summary");
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -9,7 +9,8 @@ the run's trace.csv and summary.json:
   and the first exit is summary.json's envelope.first_exit_step;
 - /policy_swaps (and a policy_swap event each) are at the steps where summary.json's
   policy_swaps puts them, with the same hash and outcome;
-- /summary is summary.json.
+- /summary is summary.json;
+- the messages are in log-time order in the file.
 
 Prints one JSON line with what it found; exits 1 with the reasons when a check fails.
 
@@ -53,6 +54,16 @@ def main(out: Path) -> int:
                 failures.append(f"{channel.topic} message of log time {message.log_time} does "
                                 f"not validate: {error.message} at {list(error.absolute_path)}")
             by_topic.setdefault(channel.topic, []).append((message.log_time, data))
+
+    # In file order, as a streaming reader meets them, the log times never go back.
+    with open(out / "run.mcap", "rb") as f:
+        last = None
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            if last is not None and message.log_time < last[0]:
+                failures.append(f"{channel.topic} at {message.log_time} ns comes after "
+                                f"{last[1]} at {last[0]} ns in the file")
+                break
+            last = (message.log_time, channel.topic)
 
     state = by_topic.get("/state", [])
     if len(state) != len(rows):

@@ -193,8 +193,8 @@ impl RunLog {
 
 /// Completes a SIL run's `run.mcap` (written by the plant) with what only the end of the run
 /// knows: each entry of `swaps` (summary.json's `policy_swaps`) on `/policy_swaps` and
-/// `/events` at its step (`dt` apart), and `summary` (summary.json) on `/summary` in place
-/// of the plant's report. The file is rewritten beside and renamed over, so a failure leaves
+/// `/events` at its step (`dt` apart), among the messages in log-time order, and `summary`
+/// (summary.json) on `/summary` in place of the plant's report. The file is rewritten beside and renamed over, so a failure leaves
 /// the plant's file as it was. A file cut short (a killed plant) keeps every message up to
 /// the cut, and the returned note says where it stopped.
 pub fn complete_sil(
@@ -246,43 +246,57 @@ pub fn complete_sil(
         }
     }
     topics.sort_by_key(|t| t.id());
+    // The swaps' messages, each at its step's log time (after that step's own messages), in
+    // log-time order: the file stays in log-time order for a streaming reader.
+    let last = messages.iter().map(|m| m.log_time).max().unwrap_or(0);
+    let mut swap_msgs: Vec<(u64, Topic, Vec<u8>)> = Vec::new();
+    for s in swaps {
+        let step = s.get("at_step").and_then(Value::as_u64);
+        let lt = step.map_or(last, |k| log_time(k as f64 * dt));
+        let t = lt as f64 * 1e-9;
+        let hash = s.get("hash").and_then(Value::as_str);
+        let outcome = s
+            .get("outcome")
+            .and_then(Value::as_str)
+            .unwrap_or("unknown");
+        let reason = s.get("reason").and_then(Value::as_str);
+        let file = s.get("file").and_then(Value::as_str);
+        let source = s.get("source").and_then(Value::as_str);
+        let msg = json!({
+            "step": step, "t": t, "file": file, "hash": hash, "outcome": outcome,
+            "reason": reason, "source": source,
+        });
+        let to_vec = |v: &Value| serde_json::to_vec(v).expect("JSON into memory");
+        swap_msgs.push((lt, Topic::PolicySwaps, to_vec(&msg)));
+        let text = format!(
+            "policy swap {}: {}{}{}",
+            hash.unwrap_or("-"),
+            outcome,
+            file.map(|f| format!(" ({f})")).unwrap_or_default(),
+            reason.map(|r| format!(": {r}")).unwrap_or_default(),
+        );
+        let level = if outcome == "accepted" { 2 } else { 3 };
+        let ev = event_json(step.unwrap_or(0), t, "policy_swap", level, &text);
+        swap_msgs.push((lt, Topic::Events, to_vec(&ev)));
+    }
+    // Stable: the swaps of one step keep summary.json's order.
+    swap_msgs.sort_by_key(|m| m.0);
     let write = || -> std::io::Result<()> {
         let mut log = McapLog::create(&tmp, &topics)?;
+        let mut pending = swap_msgs.iter().peekable();
         for m in &messages {
             if m.channel.id == Topic::Summary.id() {
                 continue;
+            }
+            while let Some((lt, topic, data)) = pending.next_if(|s| s.0 < m.log_time) {
+                log.write(*topic, *lt, data)?;
             }
             if let Some(t) = CHANNELS.iter().find(|t| t.id() == m.channel.id) {
                 log.write(*t, m.log_time, &m.data)?;
             }
         }
-        for s in swaps {
-            let step = s.get("at_step").and_then(Value::as_u64);
-            let lt = step.map_or(log.last_time, |k| log_time(k as f64 * dt));
-            let t = lt as f64 * 1e-9;
-            let hash = s.get("hash").and_then(Value::as_str);
-            let outcome = s
-                .get("outcome")
-                .and_then(Value::as_str)
-                .unwrap_or("unknown");
-            let reason = s.get("reason").and_then(Value::as_str);
-            let file = s.get("file").and_then(Value::as_str);
-            let source = s.get("source").and_then(Value::as_str);
-            let msg = json!({
-                "step": step, "t": t, "file": file, "hash": hash, "outcome": outcome,
-                "reason": reason, "source": source,
-            });
-            log.write(Topic::PolicySwaps, lt, &serde_json::to_vec(&msg)?)?;
-            let text = format!(
-                "policy swap {}: {}{}{}",
-                hash.unwrap_or("-"),
-                outcome,
-                file.map(|f| format!(" ({f})")).unwrap_or_default(),
-                reason.map(|r| format!(": {r}")).unwrap_or_default(),
-            );
-            let level = if outcome == "accepted" { 2 } else { 3 };
-            let ev = event_json(step.unwrap_or(0), t, "policy_swap", level, &text);
-            log.write(Topic::Events, lt, &serde_json::to_vec(&ev)?)?;
+        for (lt, topic, data) in pending {
+            log.write(*topic, *lt, data)?;
         }
         log.finish(summary)
     };
