@@ -161,10 +161,19 @@ impl Topic {
                 "position error per satellite |r_i - r_i^d| [m], the largest axis error, tether length errors",
                 &TRACKING_FIELDS,
             ),
-            Topic::Timing => numbers(
-                "stamps of the step (CLOCK_MONOTONIC ns; wall_time_ns: UNIX time ns) and latencies [us]",
-                &TIMING_FIELDS,
-            ),
+            Topic::Timing => {
+                let mut s = numbers(
+                    "stamps of the step as times {sec, nsec}, exact in a JavaScript number \
+                     (CLOCK_MONOTONIC; wall_time: UNIX time; null: the step had none), and \
+                     latencies [us]",
+                    &TIMING_LATENCIES,
+                );
+                let p = s["properties"].as_object_mut().expect("an object");
+                for n in TIMING_STAMPS {
+                    p.insert(n.into(), time_schema(true));
+                }
+                strict(s)
+            }
             Topic::Events => strict(json!({
                 "title": "foxglove.Log", "type": "object",
                 "description": "a run event: envelope exits and returns, monitor trips, safe mode, policy changes and swaps",
@@ -238,16 +247,20 @@ pub(super) const TETHER_FIELDS: [&str; 13] = [
 pub(super) const TRACKING_FIELDS: [&str; 7] = [
     "sat1", "sat2", "sat3", "pos_err", "l12_err", "l23_err", "l13_err",
 ];
-pub(super) const TIMING_FIELDS: [&str; 9] = [
-    "state_published_ns",
-    "controller_received_ns",
-    "command_published_ns",
-    "plant_received_ns",
+/// The stamps of `/timing`, each a time {sec, nsec}.
+pub(super) const TIMING_STAMPS: [&str; 5] = [
+    "state_published",
+    "controller_received",
+    "command_published",
+    "plant_received",
+    "wall_time",
+];
+/// The latencies of `/timing` [us].
+pub(super) const TIMING_LATENCIES: [&str; 4] = [
     "controller_wake_us",
     "compute_us",
     "answer_us",
     "round_trip_us",
-    "wall_time_ns",
 ];
 
 /// The command flags the log names (bit, field name, what an event says when it rises).

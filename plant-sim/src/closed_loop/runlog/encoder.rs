@@ -8,7 +8,7 @@ use serde_json::{json, Value};
 
 use super::channels::{
     flag_event, state_fields, Topic, CHANNELS, COMMAND_FIELDS, FLAG_NAMES, REFERENCE_FIELDS,
-    TETHER_FIELDS, TIMING_FIELDS, TRACKING_FIELDS,
+    TETHER_FIELDS, TIMING_LATENCIES, TRACKING_FIELDS,
 };
 use crate::closed_loop::trace::Row;
 
@@ -81,6 +81,21 @@ impl<'a> Json<'a> {
     fn int(&mut self, k: &str, v: u64) {
         self.key(k);
         let _ = write!(self.out, "{v}");
+    }
+    /// A time of `ns` nanoseconds as {"sec", "nsec"} (each exact in a JavaScript number,
+    /// which `ns` above 2^53 is not); 0, no stamp, is null.
+    fn time(&mut self, k: &str, ns: u64) {
+        self.key(k);
+        if ns == 0 {
+            self.out.extend_from_slice(b"null");
+        } else {
+            let _ = write!(
+                self.out,
+                "{{\"sec\":{},\"nsec\":{}}}",
+                ns / 1_000_000_000,
+                ns % 1_000_000_000
+            );
+        }
     }
     fn raw(&mut self, k: &str, v: &str) {
         self.key(k);
@@ -260,25 +275,25 @@ impl Encoder {
             let recv = st.plant_received_ns.unwrap_or(0);
             let (out, fmt) = self.slot(Topic::Timing, lt);
             let mut j = Json::object(out, fmt, k, t);
-            j.int("state_published_ns", pub_ns);
-            j.int(
-                "controller_received_ns",
+            j.time("state_published", pub_ns);
+            j.time(
+                "controller_received",
                 if answered { c.received_ns } else { 0 },
             );
-            j.int(
-                "command_published_ns",
+            j.time(
+                "command_published",
                 if answered { c.published_ns } else { 0 },
             );
-            j.int("plant_received_ns", recv);
+            j.time("plant_received", recv);
             if answered {
                 j.num("controller_wake_us", us(pub_ns, c.received_ns));
                 j.num("compute_us", c.compute_ns as f64 * 1e-3);
                 j.num("answer_us", us(pub_ns, c.published_ns));
             } else {
-                j.nums(&TIMING_FIELDS[4..7], &[f64::NAN; 3]);
+                j.nums(&TIMING_LATENCIES[..3], &[f64::NAN; 3]);
             }
             j.num("round_trip_us", us(pub_ns, recv));
-            j.int("wall_time_ns", st.wall_time_ns);
+            j.time("wall_time", st.wall_time_ns);
             j.end();
         }
         // Events: flag edges and policy changes, at the step where they show in the trace.
@@ -325,4 +340,73 @@ pub fn event_json(step: u64, t: f64, kind: &str, level: u8, text: &str) -> Value
         "name": "ttfs", "file": "", "line": 0,
         "step": step, "t": t, "kind": kind,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `/timing` of a served step: every stamp a time {sec, nsec} whose two integers are exact
+    /// in a JavaScript number (a UNIX time in ns is above 2^53) and give back the nanoseconds;
+    /// a stamp the step did not have is null.
+    #[test]
+    fn timing_stamps_are_times_that_javascript_keeps_exact() {
+        let s = crate::closed_loop::scenario::Scenario::default();
+        let mut enc = Encoder::new(s.controller_config(), false, true);
+        let state = State {
+            published_ns: 123_456_789_012,
+            ..State::new(7, 0.07, [1.0; msgs::STATE_DIM])
+        };
+        let command = msgs::Command {
+            answers_step: 7,
+            received_ns: 123_456_790_000,
+            published_ns: 123_456_799_999,
+            ..msgs::Command::default()
+        };
+        let reference = Reference::at(0.07, &s.controller_config().reference);
+        let row = Row {
+            state: &state,
+            tensions: &[0.0; 3],
+            command: &command,
+            reference: &reference,
+            measured: &state,
+            estimate: None,
+        };
+        let wall = 1_798_000_000_123_456_789_u64;
+        assert!(wall > 1 << 53);
+        let stamps = Stamps {
+            plant_received_ns: None,
+            wall_time_ns: wall,
+        };
+        enc.encode(&row, Some(&stamps));
+        let m = enc.messages[..enc.len]
+            .iter()
+            .find(|m| m.topic == Topic::Timing)
+            .expect("a /timing message");
+        let v: Value = serde_json::from_slice(&m.data).unwrap();
+        let ns = |k: &str| {
+            let t = &v[k];
+            let (sec, nsec) = (t["sec"].as_u64().unwrap(), t["nsec"].as_u64().unwrap());
+            assert!(sec < 1 << 53 && nsec < 1_000_000_000, "{k}: {t}");
+            sec * 1_000_000_000 + nsec
+        };
+        assert_eq!(ns("wall_time"), wall);
+        assert_eq!(ns("state_published"), 123_456_789_012);
+        assert_eq!(ns("controller_received"), 123_456_790_000);
+        assert_eq!(ns("command_published"), 123_456_799_999);
+        assert!(v["plant_received"].is_null(), "{v}");
+        assert!(
+            (v["answer_us"].as_f64().unwrap() - 10.987).abs() < 1e-9,
+            "{v}"
+        );
+        // No field is an integer past 2^53.
+        fn check(v: &Value) {
+            match v {
+                Value::Number(n) => assert!(n.as_u64().is_none_or(|x| x < 1 << 53), "{n}"),
+                Value::Object(o) => o.values().for_each(check),
+                _ => {}
+            }
+        }
+        check(&v);
+    }
 }
