@@ -315,11 +315,10 @@ fn serve_client(stream: TcpStream, rx: Receiver<Arc<Batch>>, advertise: &str, st
         }
         if ended {
             let _ = ws.send(WsMessage::text(
-                json!({"op": "status", "level": 0, "message": "the run ended", "id": "ended"})
+                json!({"op": "status", "level": 0, "message": RUN_ENDED, "id": "ended"})
                     .to_string(),
             ));
-            let _ = ws.close(None);
-            let _ = ws.flush();
+            close(&mut ws);
             return;
         }
         // Read what the viewer sent.
@@ -332,6 +331,36 @@ fn serve_client(stream: TcpStream, rx: Receiver<Arc<Batch>>, advertise: &str, st
                     e.kind(),
                     std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                 ) => {}
+            Err(_) => return,
+        }
+    }
+}
+
+/// What the live view tells its viewers when the run ends: in a status and as the reason of
+/// the close frame (status 1000, a normal closure).
+pub const RUN_ENDED: &str = "the run ended";
+
+/// Closes with status 1000 and [`RUN_ENDED`], then reads until the viewer answers the close
+/// (a few hundred reads of the 2 ms timeout at most: a viewer that never answers is left).
+fn close(ws: &mut WebSocket<TcpStream>) {
+    let frame = tungstenite::protocol::CloseFrame {
+        code: tungstenite::protocol::frame::coding::CloseCode::Normal,
+        reason: RUN_ENDED.into(),
+    };
+    if ws.close(Some(frame)).is_err() {
+        return;
+    }
+    for _ in 0..250 {
+        match ws.read() {
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                let _ = ws.flush();
+            }
             Err(_) => return,
         }
     }
@@ -424,6 +453,40 @@ fn handle_text(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// When the run ends, a viewer gets the close frame with status 1000 (normal closure) and
+    /// the reason, after the status that says so.
+    #[test]
+    fn the_live_view_closes_with_status_1000_and_a_reason() {
+        let feed = Feed::start("127.0.0.1:0".parse().unwrap(), &[Topic::State]).unwrap();
+        let url = format!("ws://{}", feed.address());
+        let stream = TcpStream::connect(feed.address()).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_secs(30)))
+            .unwrap();
+        let mut req = tungstenite::client::IntoClientRequest::into_client_request(url).unwrap();
+        req.headers_mut().insert(
+            "Sec-WebSocket-Protocol",
+            tungstenite::http::HeaderValue::from_static(SUBPROTOCOL),
+        );
+        let (mut ws, _) = tungstenite::client::client(req, stream).unwrap();
+        // serverInfo and advertise: the viewer is served.
+        for _ in 0..2 {
+            assert!(matches!(ws.read().unwrap(), WsMessage::Text(_)));
+        }
+        feed.finish();
+        let mut status = None;
+        let frame = loop {
+            match ws.read().unwrap() {
+                WsMessage::Text(t) => status = Some(t.to_string()),
+                WsMessage::Close(f) => break f.expect("a close frame with a status"),
+                _ => {}
+            }
+        };
+        assert_eq!(u16::from(frame.code), 1000);
+        assert_eq!(frame.reason.as_str(), RUN_ENDED);
+        assert!(status.is_some_and(|s| s.contains(RUN_ENDED)));
+    }
 
     #[test]
     fn the_live_address_must_be_loopback() {
