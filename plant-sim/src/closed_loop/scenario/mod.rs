@@ -175,6 +175,16 @@ impl Default for Scenario {
 pub const MAX_DT: f64 = 1.0;
 /// Most control periods a scenario may have.
 pub const MAX_STEPS: u64 = 10_000_000;
+/// Why a run longer than [`MAX_STEPS`] control periods of `dt` is refused (the `duration`
+/// key and sil's `--duration`).
+fn too_many_steps(dt: f64) -> String {
+    format!(
+        "must be at most {MAX_STEPS} control periods, {} s at dt = {dt} s (a full trace of that \
+         many steps is about 7 GB)",
+        MAX_STEPS as f64 * dt
+    )
+}
+
 /// Largest scenario file read [bytes]: a scenario is a page of TOML.
 pub const MAX_SCENARIO_LEN: u64 = 1 << 20;
 
@@ -258,15 +268,7 @@ impl Scenario {
             ));
         }
         if steps_f > MAX_STEPS as f64 {
-            return Err(invalid(
-                "duration",
-                duration,
-                &format!(
-                    "must be at most {MAX_STEPS} control periods, {} s at dt = {dt} s (a full \
-                     trace of that many steps is about 7 GB)",
-                    MAX_STEPS as f64 * dt
-                ),
-            ));
+            return Err(invalid("duration", duration, &too_many_steps(dt)));
         }
         let steps = steps_f as u64;
         let controller = match raw.controller.as_deref().unwrap_or("pd") {
@@ -487,11 +489,7 @@ impl Scenario {
             ));
         }
         if steps_f > MAX_STEPS as f64 {
-            return Err(invalid(
-                key,
-                duration,
-                "must be at most 1e9 control periods",
-            ));
+            return Err(invalid(key, duration, &too_many_steps(self.dt)));
         }
         // A run shorter than settle_time is allowed: it has no steady state, and its report
         // says so (`Report::has_steady_state`).

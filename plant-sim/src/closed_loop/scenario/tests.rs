@@ -488,3 +488,21 @@ fn sensors_and_actuators_are_off_by_default_and_their_refusals_name_the_key() {
     );
     assert!(refuse("[actuators]\nmax_force = 1.0").contains("unknown field `max_force`"));
 }
+
+#[test]
+fn a_duration_past_the_step_limit_is_refused_with_the_limit_in_periods_and_seconds() {
+    // sil's --duration and the scenario's key give the same limit, at the scenario's dt.
+    let s = Scenario::from_toml_str("dt = 0.01\n", "t.toml").unwrap();
+    let e = s.with_duration(200_000.0).unwrap_err().to_string();
+    assert!(
+        e.contains("--duration 200000 is not allowed")
+            && e.contains("must be at most 10000000 control periods, 100000 s at dt = 0.01 s"),
+        "{e}"
+    );
+    assert!(s.with_duration(100_000.0).is_ok());
+    let e = refuse("dt = 0.02\nduration = 250000.0\n");
+    assert!(
+        e.contains("must be at most 10000000 control periods, 200000 s at dt = 0.02 s"),
+        "{e}"
+    );
+}
