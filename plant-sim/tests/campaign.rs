@@ -521,3 +521,72 @@ fn faulted_samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
         .count();
     assert!(detected >= 4, "{detected} detections in {one}");
 }
+
+/// The resident memory of process `pid` [kB] (`VmRSS` of /proc/PID/status), None once it is
+/// gone.
+fn rss_kb(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// A campaign of 1e9 samples (the most a spec allows) streams its lines to samples.jsonl as
+/// they are flown, with memory that does not grow with the sample count: it is stopped after
+/// its first lines, its resident memory having stayed small all along, and those lines are
+/// the bytes of a 16-sample campaign of the same seed (a sample depends only on the seed and
+/// its index).
+#[test]
+fn a_campaign_of_a_billion_samples_streams_its_lines_in_bounded_memory() {
+    let dir = tmp("billion");
+    let huge = spec(&dir, 1_000_000_000, DISPERSION);
+    let out = dir.join("huge");
+    let mut child = run(&huge, &out, &["--jobs", "2"], &[]);
+    let pid = child.id();
+    let want = 16;
+    let (mut peak, mut polls) = (0u64, 0u32);
+    let lines = loop {
+        if let Some(kb) = rss_kb(pid) {
+            peak = peak.max(kb);
+        }
+        let text = std::fs::read_to_string(out.join("samples.jsonl")).unwrap_or_default();
+        let done = text.matches('\n').count();
+        if done >= want || peak > 200 * 1024 {
+            break text;
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            let o = child.wait_with_output().unwrap();
+            panic!(
+                "the campaign ended ({status}) before {want} lines: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        // A watchdog against a hang, not a speed limit: a line takes well under a second.
+        polls += 1;
+        assert!(
+            polls < 6000,
+            "no {want} lines of samples.jsonl in 10 minutes"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    if let Some(kb) = rss_kb(pid) {
+        peak = peak.max(kb);
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        peak <= 200 * 1024,
+        "the campaign's resident memory reached {peak} kB (bound 200 MB) with {} lines written",
+        lines.matches('\n').count()
+    );
+    let head: Vec<&str> = lines.lines().take(want).collect();
+    let small = spec(&dir, want as u64, DISPERSION);
+    let sout = dir.join("small");
+    ok(
+        run(&small, &sout, &[], &[]).wait_with_output().unwrap(),
+        "the 16-sample campaign",
+    );
+    let text = std::fs::read_to_string(sout.join("samples.jsonl")).unwrap();
+    let sixteen: Vec<&str> = text.lines().collect();
+    assert_eq!(head, sixteen);
+    let _ = std::fs::remove_dir_all(&dir);
+}

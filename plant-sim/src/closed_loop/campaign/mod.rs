@@ -392,77 +392,238 @@ fn parallel<T: Send>(
     Ok(v.into_iter().map(|(_, t)| t).collect())
 }
 
-/// Runs this shard of the campaign into `opts.out`: `samples.jsonl`, `campaign.json`,
-/// `summary.json`, `report.md` and its plots. Every sample's scenario is drawn and checked
-/// before the first one flies.
+/// Samples whose draws are checked before a run takes its folder: a refused draw among them
+/// leaves nothing written. Later samples are drawn as they fly, so memory does not grow with
+/// the campaign's size.
+pub const CHECKED_FIRST: u64 = 1024;
+
+/// Runs `f` on every index of `0..groups` on `jobs` threads and hands each result to `sink`
+/// in index order, as soon as it and those before it are done. At most `window` groups are
+/// taken past the first one not yet handed on, so the results held wait in a bounded queue
+/// whatever the count. The first failure (of `f` at the lowest index, or of `sink`) stops
+/// the taking of new groups; the results before it are still handed on, then it is returned.
+fn stream<T: Send>(
+    groups: u64,
+    jobs: usize,
+    window: u64,
+    f: impl Fn(u64) -> Result<T, CampaignError> + Sync,
+    mut sink: impl FnMut(T) -> Result<(), CampaignError>,
+) -> Result<(), CampaignError> {
+    struct State<T> {
+        next_take: u64,
+        next_give: u64,
+        in_flight: usize,
+        done: std::collections::BTreeMap<u64, T>,
+        failed: Option<(u64, CampaignError)>,
+        /// No more groups are taken.
+        stop: bool,
+    }
+    let state = Mutex::new(State {
+        next_take: 0,
+        next_give: 0,
+        in_flight: 0,
+        done: std::collections::BTreeMap::new(),
+        failed: None,
+        stop: false,
+    });
+    let changed = std::sync::Condvar::new();
+    let lock = || state.lock().unwrap_or_else(|e| e.into_inner());
+    let window = window.max(1);
+    std::thread::scope(|s| {
+        for _ in 0..jobs.max(1) {
+            s.spawn(|| loop {
+                let g = {
+                    let mut st = lock();
+                    while !st.stop && st.next_take < groups && st.next_take >= st.next_give + window
+                    {
+                        st = changed.wait(st).unwrap_or_else(|e| e.into_inner());
+                    }
+                    if st.stop || st.next_take >= groups {
+                        return;
+                    }
+                    st.next_take += 1;
+                    st.in_flight += 1;
+                    st.next_take - 1
+                };
+                let r = f(g);
+                let mut st = lock();
+                st.in_flight -= 1;
+                match r {
+                    Ok(v) => {
+                        st.done.insert(g, v);
+                    }
+                    Err(e) => {
+                        if st.failed.as_ref().is_none_or(|(j, _)| g < *j) {
+                            st.failed = Some((g, e));
+                        }
+                        st.stop = true;
+                    }
+                }
+                changed.notify_all();
+            });
+        }
+        // This thread hands the results on, in order.
+        loop {
+            let mut st = lock();
+            let next = st.next_give;
+            if next == groups {
+                return Ok(());
+            }
+            match st.done.remove(&next) {
+                Some(v) => {
+                    drop(st);
+                    let r = sink(v);
+                    let mut st = lock();
+                    st.next_give += 1;
+                    if let Err(e) = r {
+                        st.stop = true;
+                        changed.notify_all();
+                        return Err(e);
+                    }
+                    changed.notify_all();
+                }
+                None if st.failed.as_ref().is_some_and(|(j, _)| *j <= next)
+                    || (st.failed.is_some() && st.in_flight == 0) =>
+                {
+                    let (_, e) = st.failed.take().expect("a failure");
+                    return Err(e);
+                }
+                None => drop(changed.wait(st).unwrap_or_else(|e| e.into_inner())),
+            }
+        }
+    })
+}
+
+/// `samples.jsonl` being written, line by line, with `campaign.json` beside it.
+struct SamplesFile {
+    path: PathBuf,
+    file: std::io::BufWriter<std::fs::File>,
+    lines: u64,
+}
+
+impl SamplesFile {
+    /// Writes `campaign.json` (`meta`) into `out` and starts `samples.jsonl` there.
+    fn create(out: &Path, meta: &Value) -> Result<SamplesFile, CampaignError> {
+        let p = out.join("campaign.json");
+        std::fs::write(
+            &p,
+            (serde_json::to_string_pretty(meta).unwrap_or_default() + "\n").as_bytes(),
+        )
+        .map_err(io_err(format!("cannot write {}", p.display())))?;
+        let path = out.join("samples.jsonl");
+        let file = std::fs::File::create(&path)
+            .map_err(io_err(format!("cannot write {}", path.display())))?;
+        Ok(SamplesFile {
+            path,
+            file: std::io::BufWriter::with_capacity(1 << 16, file),
+            lines: 0,
+        })
+    }
+
+    /// Appends `lines` (a group's) and hands them to the file, so a run stopped later keeps
+    /// them.
+    fn write(&mut self, lines: &[String]) -> Result<(), CampaignError> {
+        use std::io::Write;
+        let err = io_err(format!("cannot write {}", self.path.display()));
+        let mut put = || -> std::io::Result<()> {
+            for l in lines {
+                self.file.write_all(l.as_bytes())?;
+                self.file.write_all(b"\n")?;
+            }
+            self.file.flush()
+        };
+        put().map_err(err)?;
+        self.lines += lines.len() as u64;
+        Ok(())
+    }
+
+    /// Closes `samples.jsonl` and writes what is computed from all its lines, read back from
+    /// the file: `summary.json`, `report.md` and the plots.
+    fn finish(self, out: &Path, meta: &Value) -> Result<u64, CampaignError> {
+        use std::io::{BufRead, Write};
+        let SamplesFile {
+            path,
+            mut file,
+            lines,
+        } = self;
+        file.flush()
+            .map_err(io_err(format!("cannot write {}", path.display())))?;
+        drop(file);
+        let read = std::fs::File::open(&path)
+            .map_err(io_err(format!("cannot read {}", path.display())))?;
+        let mut parsed: Vec<Value> = Vec::new();
+        for l in std::io::BufReader::new(read).lines() {
+            let l = l.map_err(io_err(format!("cannot read {}", path.display())))?;
+            parsed.push(serde_json::from_str(&l).unwrap_or(Value::Null));
+        }
+        let write = |name: &str, bytes: &[u8]| {
+            let p = out.join(name);
+            std::fs::write(&p, bytes).map_err(io_err(format!("cannot write {}", p.display())))
+        };
+        let summary = summary::summarize(meta, &parsed);
+        write(
+            "summary.json",
+            (serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n").as_bytes(),
+        )?;
+        let md = plots::report(out, meta, &summary, &parsed).map_err(|e| CampaignError::Io {
+            what: format!("cannot draw the plots in {}", out.display()),
+            error: e.to_string(),
+        })?;
+        write("report.md", md.as_bytes())?;
+        Ok(lines)
+    }
+}
+
+/// Runs this shard of the campaign into `opts.out`: `campaign.json`, `samples.jsonl` (each
+/// line written as soon as it and those before it are flown), then `summary.json`, `report.md`
+/// and its plots from the lines read back from `samples.jsonl`. The first [`CHECKED_FIRST`]
+/// samples' scenarios are drawn and checked before anything is written; each later one is
+/// drawn when it flies (a refused draw stops the run, naming the sample, with the lines
+/// before it kept). Memory does not grow with the number of samples until the summary.
 pub fn run(spec: &Spec, opts: &RunOptions) -> Result<RunStats, CampaignError> {
     let range = opts.shard.range(spec.samples);
-    let samples = parallel(range.clone(), opts.jobs, |i| spec.sample(i))?;
+    let checked = range.start..range.end.min(range.start + CHECKED_FIRST);
+    parallel(checked, opts.jobs, |i| spec.sample(i).map(drop))?;
     let _lock = msgs::file::take_out_folder(&opts.out, CAMPAIGN_FILES, opts.force)
         .map_err(CampaignError::Out)?;
+    let meta = meta(spec, opts.shard);
+    let mut file = SamplesFile::create(&opts.out, &meta)?;
     let progress = Progress::new(range.end - range.start, opts.progress);
     let started = Instant::now();
-    let k = opts.lanes.max(1);
-    let groups = samples.len().div_ceil(k) as u64;
-    let lines = parallel(0..groups, opts.jobs, |g| {
-        let first = g as usize * k;
-        let group = &samples[first..(first + k).min(samples.len())];
-        // One lane: the samples fly one run at a time.
-        let lines = if k == 1 {
-            group.iter().map(|s| sample_line(spec, s)).collect()
-        } else {
-            sample_lines(spec, group)
-        };
-        for _ in group {
-            progress.tick();
-        }
-        lines
-    })?;
-    let lines: Vec<String> = lines.into_iter().flatten().collect();
+    let k = opts.lanes.max(1) as u64;
+    let groups = (range.end - range.start).div_ceil(k);
+    let jobs = opts.jobs.max(1);
+    stream(
+        groups,
+        jobs,
+        2 * jobs as u64,
+        |g| {
+            let first = range.start + g * k;
+            let group = (first..(first + k).min(range.end))
+                .map(|i| spec.sample(i))
+                .collect::<Result<Vec<Sample>, _>>()?;
+            // One lane: the samples fly one run at a time.
+            let lines = if k == 1 {
+                group.iter().map(|s| sample_line(spec, s)).collect()
+            } else {
+                sample_lines(spec, &group)
+            };
+            for _ in &group {
+                progress.tick();
+            }
+            lines
+        },
+        |lines: Vec<String>| file.write(&lines),
+    )?;
     progress.finish();
     let seconds = started.elapsed().as_secs_f64();
-    write_outputs(&opts.out, &meta(spec, opts.shard), &lines)?;
+    let samples = file.finish(&opts.out, &meta)?;
     Ok(RunStats {
-        samples: lines.len() as u64,
+        samples,
         arms: spec.arms.len(),
         seconds,
         jobs: opts.jobs,
     })
-}
-
-/// Writes `samples.jsonl` (the lines in index order), `campaign.json`, `summary.json`,
-/// `report.md` and the plots: one function for a run and for a merge, so both give the same
-/// bytes.
-fn write_outputs(out: &Path, meta: &Value, lines: &[String]) -> Result<(), CampaignError> {
-    let write = |name: &str, bytes: &[u8]| {
-        let p = out.join(name);
-        std::fs::write(&p, bytes).map_err(io_err(format!("cannot write {}", p.display())))
-    };
-    let mut jsonl = Vec::with_capacity(lines.iter().map(|l| l.len() + 1).sum());
-    for l in lines {
-        jsonl.extend_from_slice(l.as_bytes());
-        jsonl.push(b'\n');
-    }
-    write("samples.jsonl", &jsonl)?;
-    write(
-        "campaign.json",
-        (serde_json::to_string_pretty(meta).unwrap_or_default() + "\n").as_bytes(),
-    )?;
-    let parsed: Vec<Value> = lines
-        .iter()
-        .map(|l| serde_json::from_str(l).unwrap_or(Value::Null))
-        .collect();
-    let summary = summary::summarize(meta, &parsed);
-    write(
-        "summary.json",
-        (serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n").as_bytes(),
-    )?;
-    let md = plots::report(out, meta, &summary, &parsed).map_err(|e| CampaignError::Io {
-        what: format!("cannot draw the plots in {}", out.display()),
-        error: e.to_string(),
-    })?;
-    write("report.md", md.as_bytes())?;
-    Ok(())
 }
 
 fn read_json(p: &Path) -> Result<Value, CampaignError> {
@@ -577,8 +738,11 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
         );
     }
     std::fs::create_dir_all(out).map_err(io_err(format!("cannot create {}", out.display())))?;
+    let mut file = SamplesFile::create(out, &meta)?;
     let lines: Vec<String> = lines.into_iter().map(|(_, l)| l).collect();
-    write_outputs(out, &meta, &lines)?;
+    file.write(&lines)?;
+    drop(lines);
+    file.finish(out, &meta)?;
     Ok(samples)
 }
 
