@@ -1,5 +1,6 @@
 //! The run log across real processes: `run.mcap` of a lockstep SIL read back by the official
-//! Python MCAP reader (PyPI `mcap`, `tests/python/check_mcap.py`), and the live view of
+//! Python MCAP reader and checked by a JSON Schema validator (PyPI `mcap` and `jsonschema`,
+//! `tests/python/check_mcap.py`), and the live view of
 //! `sil run --live` followed by Foxglove WebSocket clients (PyPI `websockets`,
 //! `tests/python/live_client.py`). Skipped, with one line naming what is missing and the
 //! command that installs it, only when python3 or the package is absent (`.ci/run` installs
@@ -53,7 +54,7 @@ fn lockstep_run(out: &Path, extra: &[&str]) -> std::process::Output {
 
 #[test]
 fn the_mcap_log_of_a_lockstep_run_holds_every_state_and_the_swaps_and_envelope_events() {
-    let Some(mut py) = python(&["mcap"]) else {
+    let Some(mut py) = python(&["mcap", "jsonschema"]) else {
         return;
     };
     let d = tmp("mcap");
