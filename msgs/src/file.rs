@@ -29,6 +29,8 @@ pub enum ReadError {
     TooLarge { path: PathBuf, len: u64, limit: u64 },
     /// The file is not UTF-8 text ([`read_bounded_text`]).
     NotText { path: PathBuf },
+    /// The path is a symbolic link, which [`read_bounded_nofollow`] does not follow.
+    Link { path: PathBuf },
 }
 
 impl ReadError {
@@ -38,7 +40,8 @@ impl ReadError {
             ReadError::Io { path, .. }
             | ReadError::NotRegular { path, .. }
             | ReadError::TooLarge { path, .. }
-            | ReadError::NotText { path } => path,
+            | ReadError::NotText { path }
+            | ReadError::Link { path } => path,
         }
     }
 }
@@ -61,6 +64,11 @@ impl fmt::Display for ReadError {
             ReadError::NotText { path } => {
                 write!(f, "{} is not UTF-8 text", path.display())
             }
+            ReadError::Link { path } => write!(
+                f,
+                "{} is a symbolic link, which is not followed here; put the file itself there",
+                path.display()
+            ),
         }
     }
 }
@@ -97,6 +105,16 @@ fn kind_of(t: std::fs::FileType) -> &'static str {
 /// 3 GiB sparse file costs nothing; the read itself is capped at `limit + 1` bytes in case
 /// the file grows meanwhile.
 pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, ReadError> {
+    read_bounded_with(path, limit, 0)
+}
+
+/// As [`read_bounded`], but a symbolic link at `path` is refused ([`ReadError::Link`]), never
+/// followed (`O_NOFOLLOW`): for the files a program wrote itself into a folder of its own.
+pub fn read_bounded_nofollow(path: &Path, limit: u64) -> Result<Vec<u8>, ReadError> {
+    read_bounded_with(path, limit, libc::O_NOFOLLOW)
+}
+
+fn read_bounded_with(path: &Path, limit: u64, flags: i32) -> Result<Vec<u8>, ReadError> {
     use std::os::unix::fs::OpenOptionsExt as _;
     let io = |error| ReadError::Io {
         path: path.to_path_buf(),
@@ -104,9 +122,17 @@ pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, ReadError> {
     };
     let f = std::fs::OpenOptions::new()
         .read(true)
-        .custom_flags(libc::O_NONBLOCK)
+        .custom_flags(libc::O_NONBLOCK | flags)
         .open(path)
-        .map_err(io)?;
+        .map_err(|e| {
+            if flags & libc::O_NOFOLLOW != 0 && e.raw_os_error() == Some(libc::ELOOP) {
+                ReadError::Link {
+                    path: path.to_path_buf(),
+                }
+            } else {
+                io(e)
+            }
+        })?;
     let meta = f.metadata().map_err(io)?;
     if !meta.file_type().is_file() {
         return Err(ReadError::NotRegular {
