@@ -245,11 +245,374 @@ pub fn sign_file(
 }
 
 /// A controller's trusted key and the last counter it accepted for each role: what `--trust`
-/// checks every start, stored and pushed policy against ([`policy::check_trust`]).
+/// checks every start, stored and pushed policy against ([`policy::check_trust`]). Read from
+/// a key file ([`Trust::from_file`]), it also holds the key's counter state, so the highest
+/// counter accepted per slot outlives the run ([`Trust::save`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Trust {
     key: [u8; PUBLIC_KEY_LEN],
     last: [Option<u64>; 2],
+    /// The key file and its counter state, when read from a file.
+    files: Option<(PathBuf, PathBuf)>,
+}
+
+/// Why a trusted key could not be set up.
+#[derive(Debug)]
+pub enum TrustFileError {
+    /// The key file is not a public key ([`read_key`]'s message).
+    Key(String),
+    /// Its counter state cannot be read.
+    Counters(CounterStateError),
+}
+
+impl std::fmt::Display for TrustFileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TrustFileError::Key(e) => f.write_str(e),
+            TrustFileError::Counters(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for TrustFileError {}
+
+/// Why a start policy is refused by a trusting controller.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StartRefusal {
+    /// Its signature does not verify with the trusted key, for its slot.
+    Signature(policy::TrustError),
+    /// Its counter is below the highest counter the key's counter state holds for the slot.
+    RolledBack {
+        role: Role,
+        counter: u64,
+        floor: u64,
+        key: KeyId,
+        key_file: PathBuf,
+        state: PathBuf,
+    },
+}
+
+impl std::fmt::Display for StartRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StartRefusal::Signature(e) => write!(f, "{e}"),
+            StartRefusal::RolledBack {
+                role,
+                counter,
+                floor,
+                key,
+                key_file,
+                state,
+            } => write!(
+                f,
+                "policy refused: its signature counter {counter} is below {floor}, the highest \
+                 {role} counter of key {key} accepted so far (kept in {}): an older signed \
+                 policy, refused as a rollback. Fly one signed with a counter of at least \
+                 {floor}, or, to fly this one knowingly, reset the slot with `controller keys \
+                 reset-counter --trust {} --slot {role}`",
+                state.display(),
+                key_file.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for StartRefusal {}
+
+/// The first word of a counter state file.
+const COUNTERS_TAG: &str = "ttfs-policy-counters";
+/// The version of the counter state's layout.
+const COUNTERS_VERSION: &str = "1";
+
+/// The counter state of the trusted public key file `key`: beside it, with the extension
+/// `counters` (`keys/policy-signing.pub` keeps `keys/policy-signing.counters`). It holds, per
+/// slot, the highest signature counter a controller trusting that key has accepted, in any run:
+/// a controller refuses a start policy below it and a push not above it, as secure boot's
+/// anti-rollback counters do. `controller keys reset-counter` lowers it, and logs so in
+/// [`counter_log_path`].
+pub fn counter_state_path(key: &Path) -> PathBuf {
+    key.with_extension("counters")
+}
+
+/// Where `controller keys reset-counter` logs each reset: the counter state's name with
+/// `.log` added.
+pub fn counter_log_path(key: &Path) -> PathBuf {
+    let mut p = counter_state_path(key).into_os_string();
+    p.push(".log");
+    PathBuf::from(p)
+}
+
+/// Why a counter state could not be read or written. Nothing is ever overwritten that could
+/// not be read.
+#[derive(Debug)]
+pub enum CounterStateError {
+    /// It exists but cannot be read.
+    Unreadable { path: PathBuf, error: String },
+    /// It is not a counter state as a controller writes it.
+    Damaged {
+        path: PathBuf,
+        line: usize,
+        why: String,
+    },
+    /// It holds the counters of another key.
+    OtherKey {
+        path: PathBuf,
+        found: KeyId,
+        trusted: KeyId,
+    },
+    /// It cannot be written (or locked).
+    Write {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+}
+
+impl std::fmt::Display for CounterStateError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CounterStateError::Unreadable { path, error } => write!(
+                f,
+                "cannot read the counter state {} ({error}); it is left as it is: make it \
+                 readable, or put back the file a controller wrote",
+                path.display()
+            ),
+            CounterStateError::Damaged { path, line, why } => write!(
+                f,
+                "the counter state {} is damaged (line {line}: {why}); it is left as it is and \
+                 nothing was flown: restore it from a backup, or, knowing that older signed \
+                 policies may then fly again, move it away (a new state starts with no \
+                 counter)",
+                path.display()
+            ),
+            CounterStateError::OtherKey {
+                path,
+                found,
+                trusted,
+            } => write!(
+                f,
+                "the counter state {} holds the counters of key {found}, not of the trusted key \
+                 {trusted} (the key file beside it was replaced?); it is left as it is: trust \
+                 the key it belongs to, or move it away (the new key starts with no counter)",
+                path.display()
+            ),
+            CounterStateError::Write { path, error } => write!(
+                f,
+                "cannot write the counter state {}: {error}; the counters accepted would not \
+                 outlive this run: make the trusted key's folder writable",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for CounterStateError {}
+
+/// The highest counter accepted per slot (tether, satellite), `None` before the first.
+pub type Counters = [Option<u64>; 2];
+
+/// Reads the counter state `path` of `key`; a missing file holds no counter.
+pub fn read_counters(
+    path: &Path,
+    key: &[u8; PUBLIC_KEY_LEN],
+) -> Result<Counters, CounterStateError> {
+    let text = match msgs::file::read_bounded_nofollow(path, MAX_KEY_FILE_LEN) {
+        Ok(b) => b,
+        Err(msgs::file::ReadError::Io { error, .. })
+            if error.kind() == std::io::ErrorKind::NotFound =>
+        {
+            return Ok([None, None])
+        }
+        Err(e) => {
+            return Err(CounterStateError::Unreadable {
+                path: path.to_path_buf(),
+                error: e.to_string(),
+            })
+        }
+    };
+    let damaged = |line: usize, why: String| CounterStateError::Damaged {
+        path: path.to_path_buf(),
+        line,
+        why,
+    };
+    let text = String::from_utf8(text).map_err(|_| damaged(1, "not UTF-8 text".into()))?;
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap_or("").split_whitespace().collect();
+    let [tag, version, hex] = head[..] else {
+        return Err(damaged(
+            1,
+            format!("expected `{COUNTERS_TAG} {COUNTERS_VERSION} <public key, 64 hex digits>`"),
+        ));
+    };
+    if tag != COUNTERS_TAG || version != COUNTERS_VERSION {
+        return Err(damaged(
+            1,
+            format!("expected `{COUNTERS_TAG} {COUNTERS_VERSION} ...`, found `{tag} {version}`"),
+        ));
+    }
+    let found = parse_key_hex(hex)
+        .ok_or_else(|| damaged(1, format!("{hex:?} is not a public key (64 hex digits)")))?;
+    if found != *key {
+        return Err(CounterStateError::OtherKey {
+            path: path.to_path_buf(),
+            found: KeyId::of(&found),
+            trusted: KeyId::of(key),
+        });
+    }
+    let mut last = [None, None];
+    for (i, line) in lines.enumerate() {
+        let n = i + 2;
+        let w: Vec<&str> = line.split_whitespace().collect();
+        let [name, value] = w[..] else {
+            return Err(damaged(
+                n,
+                format!("expected `<slot> <counter>`, found {line:?}"),
+            ));
+        };
+        let role = Role::from_name(name)
+            .ok_or_else(|| damaged(n, format!("{name:?} is not a slot (tether, satellite)")))?;
+        let c: u64 = value
+            .parse()
+            .map_err(|_| damaged(n, format!("{value:?} is not a counter")))?;
+        if last[slot(role)].is_some() {
+            return Err(damaged(n, format!("the {name} slot is listed twice")));
+        }
+        last[slot(role)] = Some(c);
+    }
+    Ok(last)
+}
+
+/// The 32 bytes 64 hex digits spell.
+fn parse_key_hex(hex: &str) -> Option<[u8; 32]> {
+    if hex.len() != 64 || !hex.bytes().all(|c| c.is_ascii_hexdigit()) {
+        return None;
+    }
+    let mut key = [0u8; 32];
+    for (i, b) in key.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).ok()?;
+    }
+    Some(key)
+}
+
+fn counters_text(key: &[u8; PUBLIC_KEY_LEN], last: &Counters) -> String {
+    let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
+    let mut t = format!("{COUNTERS_TAG} {COUNTERS_VERSION} {hex}\n");
+    for role in Role::ALL {
+        if let Some(c) = last[slot(role)] {
+            t.push_str(&format!("{} {c}\n", role.name()));
+        }
+    }
+    t
+}
+
+/// Runs `f` on the counter state `path` of `key` under an exclusive lock (a `.lock` file
+/// beside it), so that controllers trusting the same key never lose each other's counters:
+/// `f` gets the counters on disk and returns those to write. Returns those it got.
+fn update_counters(
+    path: &Path,
+    key: &[u8; PUBLIC_KEY_LEN],
+    f: impl FnOnce(Counters) -> Counters,
+) -> Result<Counters, CounterStateError> {
+    let write = |error| CounterStateError::Write {
+        path: path.to_path_buf(),
+        error,
+    };
+    let mut lock = path.as_os_str().to_owned();
+    lock.push(".lock");
+    let lock = msgs::file::create_nofollow(Path::new(&lock), true).map_err(write)?;
+    lock.lock().map_err(write)?;
+    let before = read_counters(path, key)?;
+    let after = f(before);
+    if after != before {
+        msgs::file::write_atomic(path, counters_text(key, &after).as_bytes()).map_err(write)?;
+    }
+    Ok(before)
+}
+
+/// What `controller keys reset-counter` did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CounterReset {
+    pub state: PathBuf,
+    pub log: PathBuf,
+    pub key: KeyId,
+    /// Each slot reset and the counter it held.
+    pub reset: Vec<(Role, Option<u64>)>,
+}
+
+/// Why a counter could not be reset.
+#[derive(Debug)]
+pub enum ResetError {
+    /// The key file is not a public key.
+    Key(String),
+    /// The counter state cannot be read or written.
+    Counters(CounterStateError),
+    /// The reset could not be logged (the counter state was reset).
+    Log {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+}
+
+impl std::fmt::Display for ResetError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ResetError::Key(e) => f.write_str(e),
+            ResetError::Counters(e) => write!(f, "{e}"),
+            ResetError::Log { path, error } => write!(
+                f,
+                "the counter was reset, but the reset could not be logged to {}: {error}; \
+                 note it by hand",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ResetError {}
+
+/// Forgets the highest counter accepted for `slots` in the counter state of the public key
+/// file `key_file`, so a policy signed with any counter may fly there again, and appends one
+/// line per reset to [`counter_log_path`] (`<unix seconds> reset <slot> from <counter|none>`).
+pub fn reset_counter(key_file: &Path, slots: &[Role]) -> Result<CounterReset, ResetError> {
+    let key = read_key(key_file, KeyKind::Public).map_err(ResetError::Key)?;
+    let state = counter_state_path(key_file);
+    let before = update_counters(&state, &key, |mut c| {
+        for &r in slots {
+            c[slot(r)] = None;
+        }
+        c
+    })
+    .map_err(ResetError::Counters)?;
+    let reset: Vec<(Role, Option<u64>)> = slots.iter().map(|&r| (r, before[slot(r)])).collect();
+    let log = counter_log_path(key_file);
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let text: String = reset
+        .iter()
+        .map(|(r, c)| {
+            format!(
+                "{now} reset {} from {}\n",
+                r.name(),
+                c.map_or_else(|| "none".to_string(), |c| c.to_string())
+            )
+        })
+        .collect();
+    let logged = (|| {
+        use std::io::Write as _;
+        let mut f = msgs::file::create_nofollow(&log, true)?;
+        f.write_all(text.as_bytes())?;
+        f.sync_all()
+    })();
+    logged.map_err(|error| ResetError::Log {
+        path: log.clone(),
+        error,
+    })?;
+    Ok(CounterReset {
+        state,
+        log,
+        key: KeyId::of(&key),
+        reset,
+    })
 }
 
 /// How a policy's signature was judged, as the swap record and the log say it.
@@ -286,17 +649,76 @@ fn slot(role: Role) -> usize {
 }
 
 impl Trust {
-    /// Trusts `key`; no counter accepted yet.
+    /// Trusts `key`; no counter accepted yet, and none kept beyond this process.
     pub fn new(key: [u8; PUBLIC_KEY_LEN]) -> Trust {
         Trust {
             key,
             last: [None, None],
+            files: None,
         }
     }
 
-    /// Reads the public key file `path` ([`read_key`]).
-    pub fn from_file(path: &Path) -> Result<Trust, String> {
-        read_key(path, KeyKind::Public).map(Trust::new)
+    /// Reads the public key file `path` ([`read_key`]) and its counter state
+    /// ([`counter_state_path`]; none yet when missing): the highest counters accepted with
+    /// that key in earlier runs are the floor of this one.
+    pub fn from_file(path: &Path) -> Result<Trust, TrustFileError> {
+        let key = read_key(path, KeyKind::Public).map_err(TrustFileError::Key)?;
+        let state = counter_state_path(path);
+        let last = read_counters(&state, &key).map_err(TrustFileError::Counters)?;
+        Ok(Trust {
+            key,
+            last,
+            files: Some((path.to_path_buf(), state)),
+        })
+    }
+
+    /// The counter state this trust keeps its counters in, when read from a key file.
+    pub fn counter_state(&self) -> Option<&Path> {
+        self.files.as_ref().map(|(_, s)| s.as_path())
+    }
+
+    /// Writes the counters accepted so far into the key's counter state (merged with what
+    /// it holds: the higher counter of each slot stays). Nothing to do without a key file.
+    pub fn save(&self) -> Result<(), CounterStateError> {
+        let Some((_, state)) = &self.files else {
+            return Ok(());
+        };
+        let mine = self.last;
+        update_counters(state, &self.key, |disk| {
+            let higher = |a: Option<u64>, b: Option<u64>| match (a, b) {
+                (Some(a), Some(b)) => Some(a.max(b)),
+                (a, b) => a.or(b),
+            };
+            [higher(disk[0], mine[0]), higher(disk[1], mine[1])]
+        })
+        .map(|_| ())
+    }
+
+    /// Checks a start policy: signed by the trusted key for its slot, and with a counter at
+    /// least the highest accepted for the slot (in any run, as the counter state holds it),
+    /// unless `flown_in_this_run` (a restarted controller given the start policy its run began
+    /// with). Returns its counter; accepting it is [`Trust::accept`].
+    pub fn check_start(
+        &self,
+        view: &policy::PolicyView<'_>,
+        flown_in_this_run: bool,
+    ) -> Result<u64, StartRefusal> {
+        let c = self
+            .check_signature(view)
+            .map_err(StartRefusal::Signature)?;
+        match (self.last(view.role()), &self.files) {
+            (Some(floor), Some((key_file, state))) if c < floor && !flown_in_this_run => {
+                Err(StartRefusal::RolledBack {
+                    role: view.role(),
+                    counter: c,
+                    floor,
+                    key: self.key_id(),
+                    key_file: key_file.clone(),
+                    state: state.clone(),
+                })
+            }
+            _ => Ok(c),
+        }
     }
 
     /// The trusted key's id.
@@ -393,6 +815,124 @@ mod tests {
         assert!(read_key(&short, KeyKind::Public)
             .unwrap_err()
             .contains("is not a ttfs key file"));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn the_highest_counter_outlives_the_run_and_only_an_explicit_reset_lowers_it() {
+        let d = dir("counters");
+        let pair = init_keys(&d).unwrap();
+        let f =
+            crate::policy_cli::init_policy(&crate::policy_cli::InitOptions::new(Role::Tether, 1))
+                .unwrap();
+        let signed = |c| sign_file(&f, &pair.secret_file, Some(c), &[]).unwrap().0;
+        let (p1, p5) = (signed(1), signed(5));
+        let (v1, v5) = (policy::decode(&p1).unwrap(), policy::decode(&p5).unwrap());
+        // A run accepts counter 5.
+        let mut t = Trust::from_file(&pair.public_file).unwrap();
+        let state = counter_state_path(&pair.public_file);
+        assert_eq!(state, d.join("policy-signing.counters"));
+        assert_eq!(t.counter_state(), Some(state.as_path()));
+        assert_eq!(t.last(Role::Tether), None);
+        assert_eq!(t.check(&v5), Ok(5));
+        t.accept(Role::Tether, 5);
+        t.save().unwrap();
+        // A fresh run refuses counter 1, as a start policy and as a push; not counter 5, nor
+        // counter 1 when this run flew it before a restart.
+        let fresh = Trust::from_file(&pair.public_file).unwrap();
+        assert_eq!(fresh.last(Role::Tether), Some(5));
+        assert_eq!(fresh.last(Role::Satellite), None);
+        let e = fresh.check_start(&v1, false).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "policy refused: its signature counter 1 is below 5, the highest tether counter \
+                 of key {} accepted so far (kept in {}): an older signed policy, refused as a \
+                 rollback. Fly one signed with a counter of at least 5, or, to fly this one \
+                 knowingly, reset the slot with `controller keys reset-counter --trust {} \
+                 --slot tether`",
+                fresh.key_id(),
+                state.display(),
+                pair.public_file.display()
+            )
+        );
+        assert!(matches!(
+            fresh.check(&v1),
+            Err(policy::TrustError::Replayed { last: 5, .. })
+        ));
+        assert_eq!(fresh.check_start(&v5, false), Ok(5));
+        assert_eq!(fresh.check_start(&v1, true), Ok(1));
+        // Saving a lower counter (another controller of the key) keeps the higher one.
+        let mut low = Trust::from_file(&pair.public_file).unwrap();
+        low.last = [Some(2), Some(3)];
+        low.save().unwrap();
+        let t = Trust::from_file(&pair.public_file).unwrap();
+        assert_eq!(
+            (t.last(Role::Tether), t.last(Role::Satellite)),
+            (Some(5), Some(3))
+        );
+        // The reset: said, logged, and counter 1 flies again.
+        let r = reset_counter(&pair.public_file, &[Role::Tether]).unwrap();
+        assert_eq!(r.reset, [(Role::Tether, Some(5))]);
+        assert_eq!(r.log, d.join("policy-signing.counters.log"));
+        let log = std::fs::read_to_string(&r.log).unwrap();
+        assert!(log.ends_with(" reset tether from 5\n"), "{log}");
+        let t = Trust::from_file(&pair.public_file).unwrap();
+        assert_eq!(
+            (t.last(Role::Tether), t.last(Role::Satellite)),
+            (None, Some(3))
+        );
+        assert_eq!(t.check_start(&v1, false), Ok(1));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_damaged_or_foreign_counter_state_is_refused_and_left_as_it_is() {
+        let d = dir("damaged");
+        let pair = init_keys(&d).unwrap();
+        let state = counter_state_path(&pair.public_file);
+        let mut t = Trust::from_file(&pair.public_file).unwrap();
+        t.accept(Role::Tether, 4);
+        t.save().unwrap();
+        let good = std::fs::read_to_string(&state).unwrap();
+        let damaged = good.replace("tether 4", "tether four");
+        std::fs::write(&state, &damaged).unwrap();
+        let e = Trust::from_file(&pair.public_file).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "the counter state {} is damaged (line 2: \"four\" is not a counter); it is left \
+                 as it is and nothing was flown: restore it from a backup, or, knowing that \
+                 older signed policies may then fly again, move it away (a new state starts \
+                 with no counter)",
+                state.display()
+            )
+        );
+        // Neither a save nor a reset writes over it.
+        assert!(matches!(
+            t.save(),
+            Err(CounterStateError::Damaged { line: 2, .. })
+        ));
+        assert!(matches!(
+            reset_counter(&pair.public_file, &Role::ALL),
+            Err(ResetError::Counters(CounterStateError::Damaged { .. }))
+        ));
+        assert_eq!(std::fs::read_to_string(&state).unwrap(), damaged);
+        // The counters of another key.
+        let other = init_keys(&d.join("other")).unwrap();
+        let other_text = std::fs::read_to_string(&other.public_file).unwrap();
+        let other_hex = other_text.split_whitespace().last().unwrap();
+        let mine_hex = good.split_whitespace().nth(2).unwrap();
+        std::fs::write(&state, good.replace(mine_hex, other_hex)).unwrap();
+        let e = Trust::from_file(&pair.public_file).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!(
+                "holds the counters of key {}, not of the trusted key {}",
+                KeyId::of(&other.public),
+                KeyId::of(&pair.public)
+            )),
+            "{e}"
+        );
         std::fs::remove_dir_all(&d).unwrap();
     }
 }

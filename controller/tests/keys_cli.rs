@@ -213,3 +213,66 @@ fn policy_sign_refuses_bad_key_files_with_clear_errors() {
     assert!(stderr(&o).contains("is a secret key"), "{}", stderr(&o));
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `controller keys reset-counter` forgets a slot's highest counter in the counter state
+/// beside the key, says so and logs it; it refuses a damaged state and leaves it as it is.
+#[test]
+fn keys_reset_counter_forgets_a_slots_counter_and_logs_it() {
+    let d = dir("reset");
+    let keys = d.join("keys");
+    assert!(controller(&["keys", "init", "--out", s(&keys)])
+        .status
+        .success());
+    let public = keys.join("policy-signing.pub");
+    let key_hex = std::fs::read_to_string(&public)
+        .unwrap()
+        .split_whitespace()
+        .last()
+        .unwrap()
+        .to_string();
+    let state = keys.join("policy-signing.counters");
+    std::fs::write(
+        &state,
+        format!("ttfs-policy-counters 1 {key_hex}\ntether 5\nsatellite 2\n"),
+    )
+    .unwrap();
+    let o = controller(&[
+        "keys",
+        "reset-counter",
+        "--trust",
+        s(&public),
+        "--slot",
+        "tether",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(
+        out.contains(&format!("counter state {}: key ", state.display()))
+            && out.contains("tether slot reset from 5 to none"),
+        "{out}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(&state).unwrap(),
+        format!("ttfs-policy-counters 1 {key_hex}\nsatellite 2\n")
+    );
+    let log = std::fs::read_to_string(keys.join("policy-signing.counters.log")).unwrap();
+    assert!(log.ends_with(" reset tether from 5\n"), "{log}");
+    // A damaged state is refused, not written over.
+    std::fs::write(&state, "hello\n").unwrap();
+    let o = controller(&[
+        "keys",
+        "reset-counter",
+        "--trust",
+        s(&public),
+        "--slot",
+        "all",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("is damaged (line 1: expected `ttfs-policy-counters 1"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read_to_string(&state).unwrap(), "hello\n");
+    std::fs::remove_dir_all(&d).unwrap();
+}

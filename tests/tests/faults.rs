@@ -370,12 +370,8 @@ fn a_restarted_controller_refuses_a_stored_policy_this_run_never_accepted() {
     std::thread::sleep(Duration::from_millis(1200));
     // Under the names the store gives its own files.
     let foreign_hash = format!("{:08x}", policy_hash(&foreign));
-    std::fs::copy(
-        &foreign,
-        store.join(format!("tether-{foreign_hash}.policy")),
-    )
-    .unwrap();
-    let fifo = store.join("satellite-0badf00d.policy");
+    std::fs::copy(&foreign, store.join(store_name("tether", &foreign))).unwrap();
+    let fifo = store.join(format!("satellite-{}.policy", "0bad".repeat(16)));
     assert!(std::process::Command::new("mkfifo")
         .arg(&fifo)
         .status()
@@ -436,7 +432,7 @@ fn a_restarted_controller_refuses_an_edited_stored_policy_and_flies_the_one_acce
     init_policy("tether", 1, &t1);
     init_policy("tether", 2, &t2);
     init_policy("tether", 3, &t3);
-    let (h1, h2, h3) = (policy_hash(&t1), policy_hash(&t2), policy_hash(&t3));
+    let (h1, h2) = (policy_hash(&t1), policy_hash(&t2));
     let out = dir.join("o");
     let mut child = sil()
         .args(["run", "--mode", "realtime", "--quiet", "--out"])
@@ -465,21 +461,20 @@ fn a_restarted_controller_refuses_an_edited_stored_policy_and_flies_the_one_acce
     // The store is written before the record lists a swap: both files are there, each under
     // its own name.
     let store = out.join("policy-store");
-    let name = |h: u32| format!("tether-{h:08x}.policy");
     let mut names: Vec<String> = std::fs::read_dir(&store)
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
     names.sort();
-    let mut want = vec![name(h2), name(h3)];
+    let mut want = vec![store_name("tether", &t2), store_name("tether", &t3)];
     want.sort();
     assert_eq!(names, want);
     assert_eq!(
-        std::fs::read(store.join(name(h2))).unwrap(),
+        std::fs::read(store.join(store_name("tether", &t2))).unwrap(),
         std::fs::read(&t2).unwrap()
     );
     // t3's file is edited: one bit of a weight.
-    let t3_file = store.join(name(h3));
+    let t3_file = store.join(store_name("tether", &t3));
     let mut b = std::fs::read(&t3_file).unwrap();
     let n = b.len();
     b[n / 2] ^= 0x01;
@@ -496,7 +491,7 @@ fn a_restarted_controller_refuses_an_edited_stored_policy_and_flies_the_one_acce
     assert_eq!(events[0]["role"], "tether");
     let detail = events[0]["detail"].as_str().unwrap();
     assert!(
-        detail.contains(&format!("is not {h3:08x}"))
+        detail.contains(&format!("is not {}", sha256_hex(&t3)))
             && detail.contains(&t3_file.display().to_string()),
         "{detail}"
     );
@@ -529,7 +524,8 @@ fn a_restarted_controller_refuses_an_edited_stored_policy_and_flies_the_one_acce
     );
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        report.contains("## Policy store") && report.contains(&format!("is not {h3:08x}")),
+        report.contains("## Policy store")
+            && report.contains(&format!("is not {}", sha256_hex(&t3))),
         "{report}"
     );
 }

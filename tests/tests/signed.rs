@@ -3,7 +3,8 @@
 //! foreign-key, wrong-role and replayed pushes, each with its own reason, and keeps flying its
 //! policy without a missed command; a restarted controller verifies its policy store again,
 //! refuses a stored file edited or rolled back while it was down and flies the newest accepted
-//! policy that still verifies.
+//! policy that still verifies. An edited swap record cannot make it resume a policy the run
+//! never received, and the highest counter accepted outlives the run.
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -305,7 +306,7 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
     // The store is written before the record lists a swap: each accepted file is there,
     // under its own name.
     let store = out.join("policy-store");
-    let stored = |role: &str, f: &Path| store.join(format!("{role}-{:08x}.policy", policy_hash(f)));
+    let stored = |role: &str, f: &Path| store.join(store_name(role, f));
     for (role, f) in [("tether", &t2), ("tether", &t3), ("satellite", &s2)] {
         assert_eq!(
             std::fs::read(stored(role, f)).ok(),
@@ -318,7 +319,7 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
     std::fs::copy(&t2, stored("tether", &t3)).unwrap();
     // Edited: a weight of the stored satellite file changes and the CRC is made good, in
     // place and under the name of its new hash, and a line naming the edited file as accepted
-    // is appended to the record.
+    // (untagged: only the run's controllers have the record key) is appended to the record.
     let sat = stored("satellite", &s2);
     let mut b = std::fs::read(&sat).unwrap();
     let n = b.len();
@@ -327,7 +328,9 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
     b[n - 4..].copy_from_slice(&crc.to_le_bytes());
     std::fs::write(&sat, &b).unwrap();
     let edited = format!("{:08x}", crc);
-    std::fs::write(store.join(format!("satellite-{edited}.policy")), &b).unwrap();
+    let edited_file = d.join("edited.policy");
+    std::fs::write(&edited_file, &b).unwrap();
+    std::fs::write(store.join(store_name("satellite", &edited_file)), &b).unwrap();
     let mut r = std::fs::OpenOptions::new()
         .append(true)
         .open(&record)
@@ -379,19 +382,24 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
     );
     let detail = resumed[0]["detail"].as_str().unwrap();
     assert!(detail.contains("verified, counter 2"), "{detail}");
-    // Both satellite files are refused: the edited one the forged record line names, and the
-    // accepted s2's, edited in place.
+    // Both satellite files are refused: the accepted s2's, edited in place (its signature),
+    // and the edited one the forged record line names (no tagged line lists it).
     let s = refused("satellite");
     assert_eq!(s.len(), 2, "{summary:#}");
     assert!(
-        s.iter()
-            .all(|d| d.contains("does not match the file's bytes")
-                && d.ends_with("the start policy flies")),
+        s.iter().all(|d| d.ends_with("the start policy flies")),
+        "{s:#?}"
+    );
+    assert!(s[0].contains("does not match the file's bytes"), "{s:#?}");
+    assert!(
+        s[1].contains(&format!("satellite policy {edited}"))
+            && s[1].contains("is not that of a satellite swap accepted in this run"),
         "{s:#?}"
     );
     assert!(
-        s[0].contains(&format!("satellite policy {edited}")),
-        "{s:#?}"
+        ctl_log.contains("swap record: 1 line(s) of the swap record are not believed")
+            && ctl_log.contains("it carries no tag"),
+        "{ctl_log}"
     );
     // The run goes on with t2 and the satellite start policy, answered again after the restart.
     assert_eq!(last_applied(&out.join("timing.csv")), Applied::Answer);
@@ -406,4 +414,158 @@ fn a_restarted_trusting_controller_refuses_a_stored_policy_edited_or_rolled_back
         report.contains("## Policy store") && report.contains("is below 3"),
         "{report}"
     );
+}
+
+/// Waits until the swap record lists `n` accepted swaps.
+fn wait_accepted(record: &Path, n: usize) {
+    let waiting = Instant::now();
+    while std::fs::read_to_string(record).map_or(0, |t| t.matches("\"accepted\"").count()) < n {
+        assert!(
+            waiting.elapsed() < WATCHDOG,
+            "the swaps were never accepted"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The record-edit attack under `--trust`: while the controller runs, the swap record's
+/// newest accepted line is rewritten to name an older signed policy (t0, counter 1) that this
+/// run never received, and t0 is put in the store under the name the line gives it; the
+/// controller is then killed. The restarted controller does not believe the edited line (its
+/// tag does not verify), refuses t0, and flies t2, the newest policy it truly accepted whose
+/// line and file are intact. The highest counter accepted (4, t3's) then outlives the run:
+/// a fresh run with t0 as its start policy is refused before it starts, until `controller
+/// keys reset-counter` forgets it.
+#[test]
+fn an_edited_swap_record_cannot_make_a_restart_resume_a_policy_never_received() {
+    let d = tmp("signed-record-edit");
+    let (secret, public) = keys(&d.join("keys"));
+    let pol = |seed: u32, counter: u64| {
+        let raw = d.join(format!("tether-{seed}.raw"));
+        init_policy("tether", seed, &raw);
+        let f = d.join(format!("tether-{seed}.pol"));
+        sign(&secret, &raw, &f, counter);
+        f
+    };
+    let (t0, t1, t2, t3) = (pol(10, 1), pol(11, 2), pol(12, 3), pol(13, 4));
+    let scenario = trusting("fault", &public, &d, "satellite = \"none\"\n");
+    let out = d.join("o");
+    let mut child = sil()
+        .args(["run", "--mode", "realtime", "--quiet", "--out"])
+        .arg(&out)
+        .arg("--scenario")
+        .arg(&scenario)
+        .arg("--tether-policy")
+        .arg(&t1)
+        .arg("--swap")
+        .arg(format!("0.3:{}", t2.display()))
+        .arg("--swap")
+        .arg(format!("0.6:{}", t3.display()))
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let first = read_pid(&out.join("controller.pid"));
+    let record = out.join("policy-swaps.jsonl");
+    wait_accepted(&record, 2);
+    let store = out.join("policy-store");
+    let hash = |f: &Path| format!("{:08x}", policy_hash(f));
+    let digest = |f: &Path| sha256_hex(f);
+    let text = std::fs::read_to_string(&record).unwrap();
+    let newest = text
+        .lines()
+        .rfind(|l| l.contains("\"accepted\""))
+        .unwrap()
+        .to_string();
+    assert!(newest.contains(&digest(&t3)), "{newest}");
+    let forged = newest
+        .replace(&hash(&t3), &hash(&t0))
+        .replace(&digest(&t3), &digest(&t0))
+        .replace("\"counter\":4", "\"counter\":1");
+    std::fs::write(&record, text.replace(&newest, &forged)).unwrap();
+    std::fs::copy(&t0, store.join(store_name("tether", &t0))).unwrap();
+    let st = std::process::Command::new("kill")
+        .args(["-KILL", &first.to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let st = wait_or_kill(&mut child, WATCHDOG, "sil run");
+    let summary = json(&out.join("summary.json"));
+    assert!(st.success(), "the run did not complete: {summary:#}");
+    assert_eq!(summary["controller_restarts"], 1, "{summary:#}");
+    let ctl_log = std::fs::read_to_string(out.join("controller.log")).unwrap();
+    assert!(
+        ctl_log.contains("swap record: 1 line(s) of the swap record are not believed")
+            && ctl_log.contains("its tag does not verify under this run's record key"),
+        "{ctl_log}"
+    );
+    let events = summary["policy_store"].as_array().unwrap();
+    let resumed: Vec<&serde_json::Value> = events
+        .iter()
+        .filter(|e| e["outcome"] == "resumed")
+        .collect();
+    assert_eq!(resumed.len(), 1, "{summary:#}");
+    assert_eq!(resumed[0]["hash"], hash(&t2).as_str(), "{summary:#}");
+    let t0_refused: Vec<&serde_json::Value> = events
+        .iter()
+        .filter(|e| e["outcome"] == "refused" && e["hash"] == hash(&t0).as_str())
+        .collect();
+    assert_eq!(t0_refused.len(), 1, "{summary:#}");
+    assert!(
+        t0_refused[0]["detail"]
+            .as_str()
+            .unwrap()
+            .contains("is not that of a tether swap accepted in this run"),
+        "{summary:#}"
+    );
+    // t0 never flew: the last rows fly t2.
+    let col = policy_column(&out.join("trace.csv"));
+    let h2 = policy_hash(&t2);
+    assert_eq!(
+        col.last().unwrap().1,
+        format!("{:08x}", msgs::policy::pair_hash(Some(h2), None)),
+        "{ctl_log}"
+    );
+    let h0 = format!(
+        "{:08x}",
+        msgs::policy::pair_hash(Some(policy_hash(&t0)), None)
+    );
+    assert!(col.iter().all(|(_, h)| *h != h0), "{ctl_log}");
+
+    // A fresh run refuses t0 (counter 1) as its start policy: counter 4 was accepted.
+    let state = d.join("keys").join("policy-signing.counters");
+    let kept = std::fs::read_to_string(&state).unwrap();
+    assert!(kept.contains("\ntether 4\n"), "{kept}");
+    let fresh = |name: &str| {
+        let mut cmd = sil();
+        cmd.args(["run", "--duration", "1", "--quiet", "--out"])
+            .arg(d.join(name))
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--tether-policy")
+            .arg(&t0);
+        output_within(cmd, WATCHDOG, "sil run (fresh)")
+    };
+    let o = fresh("fresh");
+    assert_eq!(o.status.code(), Some(2), "{o:?}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("its signature counter 1 is below 4, the highest tether counter of key")
+            && err.contains("refused as a rollback")
+            && err.contains("controller keys reset-counter --trust"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read_to_string(&state).unwrap(), kept);
+    // The explicit, logged reset; then t0 flies.
+    let o = controller()
+        .args(["keys", "reset-counter", "--slot", "tether", "--trust"])
+        .arg(&public)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("tether slot reset from 4 to none"));
+    let o = fresh("after-reset");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read_to_string(&state)
+        .unwrap()
+        .contains("\ntether 1\n"));
 }

@@ -31,7 +31,7 @@ impl From<LinkError> for SwapError {
 }
 
 /// Why a swap could not be served or sent.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug)]
 pub enum SwapError {
     /// Bad prefix, unreadable file, or the like.
     Setup(String),
@@ -44,6 +44,8 @@ pub enum SwapError {
     Timeout { seconds: f64 },
     /// The controller refused the policy.
     Rejected { reason: String },
+    /// The swap record cannot be opened or written.
+    Record(record::RecordError),
 }
 
 impl std::fmt::Display for SwapError {
@@ -63,6 +65,7 @@ impl std::fmt::Display for SwapError {
                  stepping? a policy is activated between two steps)"
             ),
             SwapError::Rejected { reason } => f.write_str(reason),
+            SwapError::Record(e) => write!(f, "{e}"),
         }
     }
 }

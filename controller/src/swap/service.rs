@@ -10,8 +10,8 @@ use msgs::ipc;
 use msgs::ipc::swap::PolicyAck;
 use msgs::policy::{self, Role};
 
-use super::record::SwapRecord;
-use super::store::{accepted_swaps, prune_store, store_policy, Kept};
+use super::record::{sha256, CheckedRecord, RecordKey, RecordWriter, Started, SwapRecord};
+use super::store::{prune_store, store_policy, Kept};
 use super::SwapError;
 use crate::core::policy::{SatelliteMlp, TetherMlp};
 use crate::core::AnyPolicy;
@@ -57,6 +57,18 @@ impl BetweenSteps for SwapHook {
     }
 }
 
+/// The swap record a loader appends to.
+pub struct RecordSetup<'a> {
+    /// The record file (`--swap-record`).
+    pub path: &'a std::path::Path,
+    /// The run's record key, that tags each line.
+    pub key: RecordKey,
+    /// The record as it was read at start with that key ([`super::record::read_record`]).
+    pub read: &'a CheckedRecord,
+    /// The start policies this controller flies, noted first.
+    pub started: &'a [Started],
+}
+
 /// The loader thread serving `<prefix>/policy`. Dropping it stops the thread.
 pub struct SwapService {
     stop: Arc<AtomicBool>,
@@ -70,35 +82,33 @@ impl SwapService {
     /// Starts serving `<prefix>/policy`; returns the service and the hook for the control
     /// loop. Fails if the service cannot be set up (the error says why).
     pub fn start(prefix: &str) -> Result<(SwapService, SwapHook), SwapError> {
-        Self::start_recording(prefix, None)
+        Self::start_with(prefix, None, None, None)
     }
 
-    /// As [`SwapService::start`], and appends each outcome to `record` as one JSON line
-    /// (`{"at_step","role","hash","outcome","reason"}`, the hash as the trace prints it, flushed before the sender is
-    /// acknowledged: whatever a sender saw acknowledged is on disk, even if the controller is
-    /// killed next). `sil run` reads the file for `summary.json`'s `policy_swaps`, which so
-    /// also lists swaps pushed by `controller push-policy` or `trainer --push`.
-    pub fn start_recording(
-        prefix: &str,
-        record: Option<&std::path::Path>,
-    ) -> Result<(SwapService, SwapHook), SwapError> {
-        Self::start_with(prefix, record, None, None)
-    }
-
-    /// As [`SwapService::start_recording`], and keeps each accepted policy's file in the
-    /// folder `store` as `<role>-<hash8>.policy` (written to a temporary file, synced and
-    /// renamed before the sender is acknowledged), so a restarted controller resumes with what
-    /// was flying ([`resume_from_store`](super::store::resume_from_store)). After each
-    /// accepted swap the store keeps the files of the [`STORE_KEEP`](super::store::STORE_KEEP)
-    /// newest accepted policies of that role (counted from `record`'s accepted swaps, those of
-    /// earlier controllers of the run included) and removes the others of that role.
+    /// As [`SwapService::start`], and:
     ///
-    /// With `trust`, a pushed policy must be signed by its key, for its own role, with a
-    /// counter above the last accepted for that role ([`Trust::check`]); each refusal has its
-    /// own reason in the acknowledgement and the record, and the active policy keeps flying.
+    /// - with `record`, first appends its start lines, then each outcome to its file as one
+    ///   JSON line tagged with the run's record key ([`RecordWriter`]; flushed before the
+    ///   sender is acknowledged: whatever a sender saw acknowledged is on disk, even if the
+    ///   controller is killed next). `sil run` reads the file for `summary.json`'s
+    ///   `policy_swaps`, which so also lists swaps pushed by `controller push-policy` or
+    ///   `trainer --push`;
+    /// - with `store` (and `record`), keeps each accepted policy's file in that folder as
+    ///   `<role>-<sha256>.policy` (written to a temporary file, synced and renamed before the
+    ///   record lists it and the sender is acknowledged), so a restarted controller resumes
+    ///   with what was flying ([`resume_from_store`](super::store::resume_from_store)). After
+    ///   each accepted swap the store keeps the files of the
+    ///   [`STORE_KEEP`](super::store::STORE_KEEP) newest accepted policies of that role
+    ///   (counted from the record's accepted swaps, those of earlier controllers of the run
+    ///   included) and removes the others of that role;
+    /// - with `trust`, a pushed policy must be signed by its key, for its own role, with a
+    ///   counter above the last accepted for that role ([`Trust::check`]); each refusal has
+    ///   its own reason in the acknowledgement and the record, and the active policy keeps
+    ///   flying. Each accepted counter is written to the key's counter state
+    ///   ([`Trust::save`]) before the sender is acknowledged.
     pub fn start_with(
         prefix: &str,
-        record: Option<&std::path::Path>,
+        record: Option<RecordSetup<'_>>,
         store: Option<&std::path::Path>,
         trust: Option<Trust>,
     ) -> Result<(SwapService, SwapHook), SwapError> {
@@ -112,18 +122,24 @@ impl SwapService {
         }
         let store = store.map(std::path::Path::to_path_buf);
         // What the store keeps so far: the accepted swaps an earlier controller of this run
-        // recorded (none in a record that cannot be read: nothing older is removed then).
-        let kept = match (&store, record) {
-            (Some(_), Some(r)) => Kept::from_accepted(&accepted_swaps(r).unwrap_or_default()),
+        // recorded on lines that verify.
+        let kept = match (&store, &record) {
+            (Some(_), Some(r)) => Kept::from_record(r.read),
             _ => Kept::default(),
         };
         let record = match record {
-            Some(p) => Some(msgs::file::create_nofollow(p, true).map_err(|e| {
-                SwapError::Setup(format!(
-                    "cannot open the swap record {} for appending: {e}",
-                    p.display()
-                ))
-            })?),
+            Some(r) => {
+                let mut w = RecordWriter::open(r.path, r.key, r.read).map_err(SwapError::Record)?;
+                for s in r.started {
+                    w.append_started(s).map_err(|error| {
+                        SwapError::Record(super::record::RecordError::Write {
+                            path: r.path.to_path_buf(),
+                            error,
+                        })
+                    })?;
+                }
+                Some(w)
+            }
             None => None,
         };
         let (staged_tx, staged_rx) = mpsc::sync_channel::<Staged>(1);
@@ -256,7 +272,7 @@ fn loader(
     staged: SyncSender<Staged>,
     done: Receiver<Activated>,
     ready: mpsc::Sender<Result<(), SwapError>>,
-    mut record_file: Option<std::fs::File>,
+    mut record_file: Option<RecordWriter>,
     mut store: Option<(std::path::PathBuf, Kept)>,
     mut trust: Option<Trust>,
 ) {
@@ -303,6 +319,7 @@ fn loader(
         };
         let bytes: &[u8] = request.payload();
         let hash = policy::file_hash(bytes).unwrap_or(0);
+        let digest = sha256(bytes);
         let mut note = SignatureNote::default();
         let mut counter = None;
         let loaded: Result<AnyPolicy, (Option<Role>, String)> = match policy::decode(bytes) {
@@ -350,6 +367,7 @@ fn loader(
                 at_step: next_step.load(Ordering::Relaxed),
                 role,
                 hash,
+                digest,
                 accepted: false,
                 reason,
                 signature: note,
@@ -382,11 +400,18 @@ fn loader(
                         }
                         if let (Some(t), Some(c)) = (trust.as_mut(), counter) {
                             t.accept(role, c);
+                            if let Err(e) = t.save() {
+                                eprintln!(
+                                    "controller: policy {hash:08x} flies, but its counter {c} \
+                                     could not be kept: {e}"
+                                );
+                            }
                         }
                         SwapRecord {
                             at_step,
                             role: Some(role),
                             hash,
+                            digest,
                             accepted: true,
                             reason: String::new(),
                             signature: note,
@@ -396,6 +421,7 @@ fn loader(
                         at_step: next_step.load(Ordering::Relaxed),
                         role: Some(role),
                         hash,
+                        digest,
                         accepted: false,
                         reason,
                         signature: note,
@@ -435,7 +461,7 @@ fn loader(
         // acknowledged), and the next accepted swap removes.
         let mut stored = false;
         if let (true, Some((dir, _)), Some(role)) = (record.accepted, &store, record.role) {
-            match store_policy(dir, role, record.hash, bytes) {
+            match store_policy(dir, role, bytes) {
                 Ok(_) => stored = true,
                 Err(e) => eprintln!(
                     "controller: policy {:08x} flies, but keeping it in the store failed ({e}): \
@@ -444,12 +470,8 @@ fn loader(
                 ),
             }
         }
-        if let Some(f) = record_file.as_mut() {
-            use std::io::Write as _;
-            if let Err(e) = f
-                .write_all(record.json_line().as_bytes())
-                .and_then(|()| f.flush())
-            {
+        if let Some(w) = record_file.as_mut() {
+            if let Err(e) = w.append(&record) {
                 eprintln!("controller: cannot append to the swap record: {e}");
             }
         }
@@ -457,7 +479,7 @@ fn loader(
         if let (true, Some((dir, kept)), Some(role)) =
             (record.accepted, store.as_mut(), record.role)
         {
-            let keep = kept.accept(role, record.hash);
+            let keep = kept.accept(role, record.digest);
             if stored {
                 if let Err(e) = prune_store(dir, role, keep) {
                     eprintln!(

@@ -54,6 +54,8 @@ pub enum LaunchError {
     Live(String),
     /// `--remote` (or `sil run-controller`) cannot run as asked.
     Remote(String),
+    /// No key could be drawn for the run's swap record.
+    RecordKey(controller::swap::record::RecordKeyError),
 }
 
 impl LaunchError {
@@ -107,6 +109,7 @@ impl fmt::Display for LaunchError {
                 write!(f, "cannot start {}: {source}", binary.display())
             }
             LaunchError::Wait(e) => write!(f, "{e}"),
+            LaunchError::RecordKey(e) => write!(f, "{e}; nothing was started"),
             LaunchError::Out(e) => write!(f, "{e}"),
             LaunchError::BadSwap {
                 seconds,

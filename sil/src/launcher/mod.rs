@@ -385,9 +385,15 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         (Some(fw), None) => spawn::bridge_args(&scenario, &prefix, &fw.file, args, &plan, &out),
     };
     let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
+    let record_key =
+        controller::swap::record::RecordKey::generate().map_err(LaunchError::RecordKey)?;
+    let record_key_hex = record_key.to_hex();
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {
         let mut cmd = Command::new(&controller_bin);
         cmd.args(&ctrl_args);
+        // Every controller of the run tags the swap record with the run's key, so a
+        // restarted one believes only what a controller of this run wrote.
+        cmd.env(controller::swap::record::RECORD_KEY_ENV, &record_key_hex);
         let child = spawn::spawn_logged(cmd, &out, ctrl_log)?;
         prepare(child.id(), refused, "controller");
         write_run_file(&out.join(ctrl_pid), &format!("{}\n", child.id()))?;
@@ -479,7 +485,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     };
     let policy_swaps = merge_swaps(
         policy_swaps.unwrap_or_default(),
-        &read_swap_record(&out.join(SWAP_RECORD)),
+        &read_swap_record(&out.join(SWAP_RECORD), &record_key),
         scenario.dt,
         &prefix,
     );

@@ -45,7 +45,8 @@ pub struct TrustPlan {
 }
 
 /// Reads the scenario's `[policies] trust` key and checks, before anything starts, that each
-/// start policy is signed by it for its own slot (the controller would refuse it at start).
+/// start policy is signed by it for its own slot, with a counter not below the key's counter
+/// state (the controller would refuse it at start).
 /// `None` without a trust key: policies fly unsigned, as the report says.
 pub fn check_trust(
     scenario: &Scenario,
@@ -54,7 +55,8 @@ pub fn check_trust(
     let Some(file) = &scenario.policies.trust else {
         return Ok(None);
     };
-    let trust = controller::keys::Trust::from_file(file).map_err(LaunchError::Trust)?;
+    let trust =
+        controller::keys::Trust::from_file(file).map_err(|e| LaunchError::Trust(e.to_string()))?;
     for p in [&plan.tether, &plan.satellite].into_iter().flatten() {
         let refused = |why: String| {
             LaunchError::Trust(format!(
@@ -66,8 +68,9 @@ pub fn check_trust(
         let bytes = controller::policy_cli::read_policy_file(&p.file)
             .map_err(|e| refused(e.to_string()))?;
         let view = msgs::policy::decode_for(&bytes, p.role).map_err(|e| refused(e.to_string()))?;
+        // A new run: its start policies must not be older than the key's counter state.
         trust
-            .check_signature(&view)
+            .check_start(&view, false)
             .map_err(|e| refused(e.to_string()))?;
     }
     Ok(Some(TrustPlan {

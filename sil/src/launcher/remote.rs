@@ -161,9 +161,15 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     // A cut link is a silent plant to the controller: it waits out a few seconds of it
     // before it gives up (and is restarted).
     ctrl_args.push(format!("--stale-after={STALE_AFTER_S}"));
+    let record_key = controller::swap::record::RecordKey::generate()
+        .map_err(LaunchError::RecordKey)?
+        .to_hex();
     let spawn_controller = |_: &mut Vec<String>| -> Result<Child, LaunchError> {
         let mut cmd = Command::new(&controller_bin);
         cmd.args(&ctrl_args);
+        // Every controller of the run tags the swap record with the run's key, so a
+        // restarted one believes only what a controller of this run wrote.
+        cmd.env(controller::swap::record::RECORD_KEY_ENV, &record_key);
         let child = spawn_logged(cmd, &out, "controller.log")?;
         write_run_file(&out.join("controller.pid"), &format!("{}\n", child.id()))?;
         Ok(child)

@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use controller::swap::record::SwapRecord;
+use controller::swap::record::{read_record, RecordKey, SwapRecord};
 use serde_json::{json, Value};
 
 /// Pushes each swap of `swaps` (sorted by time) when the plant's time reaches it; returns the
@@ -82,14 +82,13 @@ pub(super) fn start_swapper(
     })
 }
 
-/// The controller's swap record (one JSON object a line; a torn last line of a killed
-/// controller is skipped).
-pub fn read_swap_record(path: &Path) -> Vec<SwapRecord> {
-    msgs::file::read_bounded_text(path, msgs::file::MAX_RECORD_LEN)
+/// The controller's swap record: the lines whose tag verifies under the run's record `key`
+/// (a torn last line of a killed controller, and any line written or edited by anyone else,
+/// are left out, as a restarted controller leaves them out).
+pub fn read_swap_record(path: &Path, key: &RecordKey) -> Vec<SwapRecord> {
+    read_record(path, Some(key))
+        .map(|r| r.swaps)
         .unwrap_or_default()
-        .lines()
-        .filter_map(SwapRecord::parse_line)
-        .collect()
 }
 
 /// `summary.json`'s `policy_swaps`: the swaps `sil --swap` sent, and every other swap the

@@ -295,6 +295,19 @@ pub fn shipped_policy(name: &str) -> Option<PathBuf> {
     p.is_file().then_some(p)
 }
 
+/// The SHA-256 of the file `f`, in 64 lower-case hex digits.
+pub fn sha256_hex(f: &Path) -> String {
+    use sha2::Digest as _;
+    let d = sha2::Sha256::digest(std::fs::read(f).unwrap());
+    d.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The name a controller's policy store gives the `role` policy file `f`:
+/// `<role>-<SHA-256 of its bytes>.policy`.
+pub fn store_name(role: &str, f: &Path) -> String {
+    format!("{role}-{}.policy", sha256_hex(f))
+}
+
 /// The hash (CRC-32) of a policy file, as the controller reports it.
 pub fn policy_hash(path: &Path) -> u32 {
     let bytes = std::fs::read(path).unwrap();

@@ -8,8 +8,10 @@ use controller::core::AnyPolicy;
 use controller::keys::{SignatureNote, Trust};
 use controller::policy_cli::read_policy_file;
 use controller::shell::run::{run, NoSwap, Outcome, RunConfig};
+use controller::swap::record::{read_record, sha256, CheckedRecord, RecordKey, Started};
 use controller::swap::service::describe_signature;
-use controller::swap::service::SwapService;
+use controller::swap::service::{RecordSetup, SwapService};
+use controller::swap::store::NoRecord;
 use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::ipc;
 use msgs::ipc::wait::{parse_wait, WaitMode};
@@ -74,15 +76,16 @@ pub struct Args {
     /// summary.json's `policy_swaps`, swaps pushed by anyone included).
     #[arg(long, value_name = "FILE", conflicts_with = "no_swap")]
     swap_record: Option<std::path::PathBuf>,
-    /// Keep each accepted policy in DIR (`<role>-<hash8>.policy`, the newest 4 of each role)
+    /// Keep each accepted policy in DIR (`<role>-<sha256>.policy`, the newest 4 of each role)
     /// and, at start, fly what DIR holds instead of `--tether-policy` / `--satellite-policy`:
     /// a controller restarted after a crash resumes with the policies that were flying, not
-    /// the start ones. For each level the swaps `--swap-record` lists as accepted are tried
-    /// from the newest: the first whose stored file is good (reads, hashes to the listed hash,
-    /// loads; with `--trust`, verifies) flies. Each refused one, and any file no accepted swap
-    /// lists (never pushed, unreadable, a FIFO), is reported with a `policy store:` line; only
-    /// when none is good does the start policy fly. `sil run` passes its run folder's
-    /// `policy-store/`.
+    /// the start ones. For each level the swaps `--swap-record` lists as accepted, on lines
+    /// whose tag verifies under the run's record key (TTFS_SWAP_RECORD_KEY), are tried from
+    /// the newest: the first whose stored file is good (a file, not a link; reads; hashes to
+    /// the listed SHA-256; loads; with `--trust`, verifies) flies. Each refused one, and any
+    /// file no such swap lists (never pushed, named by an edited record line, unreadable, a
+    /// FIFO, a link), is reported with a `policy store:` line; only when none is good does the
+    /// start policy fly. `sil run` passes its run folder's `policy-store/`.
     #[arg(
         long,
         value_name = "DIR",
@@ -93,7 +96,10 @@ pub struct Args {
     /// Fly only policies signed by this public key (`controller keys init`): a start policy,
     /// a stored one and every push must be signed by it, for its own role, and a push's
     /// counter must be above the last accepted for that role (`controller policy sign`).
-    /// Without it policies are not checked for a signature ("unsigned").
+    /// The highest counter accepted per slot is kept beside the key (PUBKEY with the
+    /// extension `.counters`), so a start policy below it is refused in a later run too
+    /// (`controller keys reset-counter` lowers it). Without it policies are not checked for a
+    /// signature ("unsigned").
     #[arg(long, value_name = "PUBKEY")]
     trust: Option<std::path::PathBuf>,
     /// How long a policy output may stay saturated before the safety monitor drops the
@@ -120,35 +126,55 @@ enum ModeArg {
     None,
 }
 
-/// Checks a start policy's signature with `trust` (when set) and records its counter;
-/// returns how the log describes it.
+/// Checks a start policy's signature with `trust` (when set: signed for its slot, with a
+/// counter not below the key's counter state unless this run flew it before a restart, as
+/// `record` notes) and records its counter; returns how the log describes it, and its start
+/// line for the record.
 fn check_start(
     bytes: &[u8],
     role: Role,
     trust: Option<&mut Trust>,
-) -> Result<String, Box<dyn std::error::Error>> {
+    record: Option<&CheckedRecord>,
+) -> Result<(String, Started), Box<dyn std::error::Error>> {
     let view = policy::decode_for(bytes, role)?;
+    let digest = sha256(bytes);
+    let started = Started {
+        role,
+        digest,
+        counter: view.envelope().map(|e| e.counter()),
+    };
     match trust {
-        None => Ok(describe_signature(&SignatureNote::of(&view, "unchecked"))),
+        None => Ok((
+            describe_signature(&SignatureNote::of(&view, "unchecked")),
+            started,
+        )),
         Some(t) => {
-            let c = t.check_signature(&view)?;
+            let flown = record.is_some_and(|r| r.started.contains(&started));
+            let c = t.check_start(&view, flown)?;
             t.accept(role, c);
-            Ok(describe_signature(&SignatureNote::of(&view, "verified")))
+            Ok((
+                describe_signature(&SignatureNote::of(&view, "verified")),
+                started,
+            ))
         }
     }
 }
 
 /// Loads the start-up policies named on the command line into `controller`, then what the
-/// policy store holds.
+/// policy store holds; returns the start lines for the record.
 fn load_policies(
     controller: &mut Controller,
     args: &Args,
     mut trust: Option<&mut Trust>,
-) -> Result<(), Box<dyn std::error::Error>> {
+    record: Option<&Result<CheckedRecord, controller::swap::record::RecordError>>,
+) -> Result<Vec<Started>, Box<dyn std::error::Error>> {
+    let read = record.and_then(|r| r.as_ref().ok());
+    let mut started = Vec::new();
     if let Some(f) = &args.tether_policy {
         let bytes = read_policy_file(f)?;
-        let signed = check_start(&bytes, Role::Tether, trust.as_deref_mut())
+        let (signed, s) = check_start(&bytes, Role::Tether, trust.as_deref_mut(), read)
             .map_err(|e| format!("--tether-policy {}: {e}", f.display()))?;
+        started.push(s);
         let mut m = TetherMlp::boxed();
         let hash = m
             .load_bytes(&bytes)
@@ -161,8 +187,9 @@ fn load_policies(
     }
     if let Some(f) = &args.satellite_policy {
         let bytes = read_policy_file(f)?;
-        let signed = check_start(&bytes, Role::Satellite, trust.as_deref_mut())
+        let (signed, s) = check_start(&bytes, Role::Satellite, trust.as_deref_mut(), read)
             .map_err(|e| format!("--satellite-policy {}: {e}", f.display()))?;
+        started.push(s);
         let mut m = SatelliteMlp::boxed();
         let hash = m
             .load_bytes(&bytes)
@@ -173,13 +200,21 @@ fn load_policies(
             f.display()
         );
     }
+    // The start counters outlive the run: a later run refuses an older start policy.
+    if let Some(t) = trust.as_deref() {
+        t.save().map_err(|e| format!("--trust: {e}"))?;
+    }
     if let Some(dir) = &args.policy_store {
-        let record = args.swap_record.as_deref();
+        let record = match record {
+            None => Err(NoRecord::NotGiven),
+            Some(Err(e)) => Err(NoRecord::Unreadable(e)),
+            Some(Ok(r)) => Ok(r),
+        };
         for r in controller::swap::store::resume_from_store(controller, dir, record, trust) {
             eprintln!("controller: {}", r.line);
         }
     }
-    Ok(())
+    Ok(started)
 }
 
 fn finite(name: &str, v: &[f64], n: usize) -> Result<(), String> {
@@ -310,16 +345,56 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             Some(t)
         }
     };
-    load_policies(&mut controller, &args, trust.as_mut())?;
+    // The run's record key tags each line of the swap record, so a restarted controller
+    // believes only what a controller of this run wrote.
+    let record_key = match (&args.swap_record, RecordKey::from_env()?) {
+        (None, _) => None,
+        (Some(_), Some(k)) => Some(k),
+        (Some(p), None) => {
+            if args.policy_store.is_some() {
+                eprintln!(
+                    "controller: {} is not set: the swap record {} is tagged with a key of this \
+                 process only, and a controller restarted on it resumes nothing from the \
+                 policy store (`sil run` sets a key for each run)",
+                    controller::swap::record::RECORD_KEY_ENV,
+                    p.display()
+                );
+            }
+            Some(RecordKey::generate()?)
+        }
+    };
+    let record = args
+        .swap_record
+        .as_deref()
+        .map(|p| read_record(p, record_key.as_ref()));
+    match &record {
+        Some(Ok(r)) => {
+            if let Some(line) = r.refusal_summary() {
+                eprintln!("controller: swap record: {line}");
+            }
+        }
+        Some(Err(e)) => eprintln!("controller: {e}"),
+        None => {}
+    }
+    let started = load_policies(&mut controller, &args, trust.as_mut(), record.as_ref())?;
     let stats = if args.no_swap {
         run(&mut controller, &config, &mut NoSwap)?
     } else {
-        let (swaps, mut hook) = SwapService::start_with(
-            &args.prefix,
-            args.swap_record.as_deref(),
-            args.policy_store.as_deref(),
-            trust,
-        )?;
+        let empty = CheckedRecord::default();
+        let setup = match (&args.swap_record, record_key) {
+            (Some(path), Some(key)) => Some(RecordSetup {
+                path,
+                key,
+                read: match &record {
+                    Some(Ok(r)) => r,
+                    _ => &empty,
+                },
+                started: &started,
+            }),
+            _ => None,
+        };
+        let (swaps, mut hook) =
+            SwapService::start_with(&args.prefix, setup, args.policy_store.as_deref(), trust)?;
         let stats = run(&mut controller, &config, &mut hook);
         let records = swaps.stop();
         let accepted = records.iter().filter(|r| r.accepted).count();
