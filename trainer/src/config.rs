@@ -125,6 +125,33 @@ pub struct RunConfig {
 /// Most environments of a vectorised environment.
 pub const MAX_ENVS: usize = 256;
 
+/// The most memory a run's replay buffer and batch may take where the machine does not say
+/// what it has available (no `/proc/meminfo`) [bytes]: 64 GiB.
+pub const MAX_TRAINING_MEMORY: u64 = 64 << 30;
+
+/// What a run's replay buffer and batch may take [bytes], and where that figure comes from:
+/// `MemAvailable` of `/proc/meminfo` (the memory the machine can give without swapping),
+/// else [`MAX_TRAINING_MEMORY`].
+pub fn memory_limit() -> (u64, &'static str) {
+    let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|t| {
+        let line = t.lines().find(|l| l.starts_with("MemAvailable:"))?;
+        let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kb.saturating_mul(1024))
+    });
+    match available {
+        Some(b) => (b, "MemAvailable in /proc/meminfo"),
+        None => (
+            MAX_TRAINING_MEMORY,
+            "the stated maximum MAX_TRAINING_MEMORY",
+        ),
+    }
+}
+
+/// Floats each sample of a batch keeps per unit of a network layer: its value before and after
+/// the activation and their two gradients, in each of the five networks (the actor, two critics
+/// and their two targets).
+const BATCH_FLOATS_PER_UNIT: u64 = 20;
+
 fn one_env() -> usize {
     1
 }
@@ -313,6 +340,58 @@ impl RunConfig {
         Ok(cfg)
     }
 
+    /// Bytes the replay buffer takes when full: `replay_capacity` transitions
+    /// ([`crate::replay::Replay::transition_bytes`]).
+    pub fn replay_bytes(&self) -> u64 {
+        let t = crate::replay::Replay::transition_bytes(self.level.obs_dim(), self.level.act_dim());
+        (self.replay_capacity as u64).saturating_mul(t)
+    }
+
+    /// Bytes one update's batch takes (an estimate from above): the sampled transitions and
+    /// each layer's values and gradients ([`BATCH_FLOATS_PER_UNIT`]) for every sample.
+    pub fn batch_bytes(&self) -> u64 {
+        let (od, ad) = (self.level.obs_dim() as u64, self.level.act_dim() as u64);
+        let units = od + ad + 1 + self.sac.hidden.iter().map(|&h| h as u64).sum::<u64>();
+        let per_sample = crate::replay::Replay::transition_bytes(od as usize, ad as usize)
+            .saturating_add(units.saturating_mul(BATCH_FLOATS_PER_UNIT * 4));
+        (self.sac.batch as u64).saturating_mul(per_sample)
+    }
+
+    /// Refuses a replay capacity or batch whose memory is more than `limit` ([`memory_limit`]:
+    /// bytes, and where the figure comes from), before anything runs.
+    pub fn check_memory(&self, (limit, source): (u64, &str)) -> Result<(), RunError> {
+        let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+        let (batch, replay) = (self.batch_bytes(), self.replay_bytes());
+        if batch > limit {
+            return Err(RunError::Config(format!(
+                "`sac.batch` = {} is not allowed: one update's batch needs about {batch} bytes \
+                 ({:.2} GiB) and the limit is {limit} bytes ({:.2} GiB, {source}); give a \
+                 smaller batch (the paper uses 256)",
+                self.sac.batch,
+                gib(batch),
+                gib(limit)
+            )));
+        }
+        let need = replay.saturating_add(batch);
+        if need > limit {
+            let fits = (limit - batch)
+                / crate::replay::Replay::transition_bytes(
+                    self.level.obs_dim(),
+                    self.level.act_dim(),
+                );
+            return Err(RunError::Config(format!(
+                "`replay_capacity` = {} is not allowed: the full replay buffer needs {replay} \
+                 bytes ({:.2} GiB; with the batch {need} bytes) and the limit is {limit} bytes \
+                 ({:.2} GiB, {source}); give at most {fits} transitions (the paper uses \
+                 1000000)",
+                self.replay_capacity,
+                gib(replay),
+                gib(limit)
+            )));
+        }
+        Ok(())
+    }
+
     pub fn validate(&self) -> Result<(), RunError> {
         let bad =
             |k: &str, v: String, what: &str| Err(RunError::Config(format!("`{k}` = {v} {what}")));
@@ -343,6 +422,7 @@ impl RunConfig {
                 "must hold at least one batch (sac.batch)",
             );
         }
+        self.check_memory(memory_limit())?;
         if self.warmup_steps < self.sac.batch as u64 {
             return bad(
                 "warmup_steps",

@@ -98,6 +98,15 @@ impl LevelKind {
             LevelKind::Central => TETHER_ACT_DIM + SATELLITE_ACT_DIM,
         }
     }
+
+    /// Length of the level's observation.
+    pub fn obs_dim(self) -> usize {
+        match self {
+            LevelKind::Tether => TETHER_OBS_DIM,
+            LevelKind::Satellite => SATELLITE_OBS_DIM,
+            LevelKind::Central => TETHER_OBS_DIM + SATELLITE_OBS_DIM,
+        }
+    }
 }
 
 /// The level with what it needs.
@@ -328,11 +337,7 @@ impl FormationEnv {
     }
 
     pub fn obs_dim(&self) -> usize {
-        match self.kind() {
-            LevelKind::Tether => TETHER_OBS_DIM,
-            LevelKind::Satellite => SATELLITE_OBS_DIM,
-            LevelKind::Central => TETHER_OBS_DIM + SATELLITE_OBS_DIM,
-        }
+        self.kind().obs_dim()
     }
 
     pub fn act_dim(&self) -> usize {

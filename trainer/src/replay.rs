@@ -60,12 +60,27 @@ impl Replay {
         }
     }
 
+    /// Bytes one transition takes: s, a, R, s' and done as f32.
+    pub fn transition_bytes(obs_dim: usize, act_dim: usize) -> u64 {
+        4 * (2 * obs_dim as u64 + act_dim as u64 + 2)
+    }
+
     pub fn push(&mut self, t: &Transition<'_>) {
         assert_eq!(t.obs.len(), self.obs_dim);
         assert_eq!(t.act.len(), self.act_dim);
         let (od, ad, i) = (self.obs_dim, self.act_dim, self.head);
         if self.len < self.capacity && i == self.len {
-            // Grow lazily: memory follows what was collected, not the capacity.
+            // Grow lazily: memory follows what was collected, not the capacity, and never
+            // past it (the doubling stops at the capacity, which the config's memory check
+            // counts).
+            if self.rew.len() == self.rew.capacity() {
+                let more = self.len.max(1024).min(self.capacity - self.len);
+                self.obs.reserve_exact(more * od);
+                self.act.reserve_exact(more * ad);
+                self.rew.reserve_exact(more);
+                self.next_obs.reserve_exact(more * od);
+                self.done.reserve_exact(more);
+            }
             self.obs.extend_from_slice(t.obs);
             self.act.extend_from_slice(t.act);
             self.rew.push(t.rew);

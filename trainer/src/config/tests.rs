@@ -161,3 +161,70 @@ fn satellite_gain_bounds_and_initial_gains_are_set_and_checked_by_key() {
     t.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 50.0 });
     refused(&t, "env.satellite_gain_max");
 }
+
+/// A replay capacity or batch whose memory the machine cannot give is refused before the run
+/// starts, naming the key, the bytes it needs and the limit; the shipped settings fit.
+#[test]
+fn a_replay_capacity_or_batch_past_the_memory_limit_is_refused_by_key() {
+    let base = RunConfig::default_for(LevelKind::Tether);
+    // The shipped run: 1e6 transitions of the tether level.
+    let t = crate::replay::Replay::transition_bytes(
+        LevelKind::Tether.obs_dim(),
+        LevelKind::Tether.act_dim(),
+    );
+    assert_eq!(base.replay_bytes(), 1_000_000 * t);
+    base.check_memory((1 << 30, "a test's 1 GiB")).unwrap();
+    // 1e12 transitions: refused by validate on any machine, and against a stated limit.
+    let huge = RunConfig {
+        replay_capacity: 1_000_000_000_000,
+        ..base.clone()
+    };
+    let e = huge.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("`replay_capacity` = 1000000000000 is not allowed")
+            && e.contains(&format!("needs {} bytes", 1_000_000_000_000 * t))
+            && e.contains("the limit is"),
+        "{e}"
+    );
+    let e = huge
+        .check_memory((1 << 30, "a test's 1 GiB"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("the limit is 1073741824 bytes (1.00 GiB, a test's 1 GiB)"),
+        "{e}"
+    );
+    // The largest capacity the message offers fits; one more does not.
+    let fits: usize = e
+        .split("give at most ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    let at = |n: usize| RunConfig {
+        replay_capacity: n,
+        ..base.clone()
+    };
+    at(fits).check_memory((1 << 30, "")).unwrap();
+    at(fits + 1).check_memory((1 << 30, "")).unwrap_err();
+    // A batch that alone is past the limit is named as the batch.
+    let big_batch = RunConfig {
+        sac: crate::sac::SacConfig {
+            batch: 10_000_000,
+            ..base.sac.clone()
+        },
+        replay_capacity: 10_000_000,
+        warmup_steps: 10_000_000,
+        ..base.clone()
+    };
+    let e = big_batch
+        .check_memory((1 << 30, "a test's 1 GiB"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`sac.batch` = 10000000 is not allowed")
+            && e.contains(&format!("needs about {} bytes", big_batch.batch_bytes())),
+        "{e}"
+    );
+}
