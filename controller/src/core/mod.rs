@@ -6,6 +6,7 @@ pub mod envelope;
 pub mod estimator;
 pub mod faults;
 pub mod law;
+pub mod lqr;
 pub mod math;
 pub mod monitor;
 pub mod normalise;
