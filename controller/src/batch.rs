@@ -159,7 +159,13 @@ pub fn step_lanes<const TP: usize, const SP: usize>(
     );
     for l in 0..n {
         if let Some(p) = buf.prepared[l].as_ref() {
-            ctls[l].complete(p, buf.tether.y[l], buf.satellite.y[l], &mut out[l]);
+            ctls[l].complete(
+                p,
+                buf.tether.y[l],
+                buf.satellite.y[l],
+                &crate::core::Overrides::NONE,
+                &mut out[l],
+            );
         }
     }
 }

@@ -56,7 +56,7 @@ fn fly_plan(s: &Scenario, plan: plant_sim::closed_loop::policies::PolicyPlan) ->
         steps.push((*v.truth, *v.seen, *v.applied))
     })
     .unwrap();
-    let peaks = c.core.fault_detector().unwrap().peak_residuals();
+    let peaks = c.fault_detector().unwrap().peak_residuals();
     eprintln!("{}: peak residuals {peaks:?}", s.name);
     Run {
         report: rec.finish().unwrap().0,

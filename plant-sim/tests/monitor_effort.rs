@@ -6,9 +6,10 @@ use std::path::Path;
 use controller::core::monitor::{
     MonitorConfig, EFFORT_STEPS, PD_SATELLITE_EFFORT, PD_TETHER_EFFORT,
 };
+use controller::Controller;
 use msgs::policy::Role;
 use msgs::{Command, State};
-use plant_sim::closed_loop::control::{ControlStep, InProcessController};
+use plant_sim::closed_loop::control::ControlStep;
 use plant_sim::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
 use plant_sim::closed_loop::runner::{run_in_process, run_in_process_observed, Recorder};
 use plant_sim::closed_loop::scenario::Scenario;
@@ -20,14 +21,14 @@ fn shipped() -> Scenario {
 
 /// The controller, recording each level's peak running effort as the monitor sees it.
 struct Watched {
-    c: InProcessController,
+    c: Controller,
     peak: [f64; 2],
 }
 
 impl ControlStep for Watched {
     fn control(&mut self, seen: &State, out: &mut Command) -> Result<(), controller::StepError> {
         self.c.control(seen, out)?;
-        let m = self.c.core.monitor();
+        let m = self.c.monitor();
         self.peak[0] = self.peak[0].max(m.effort(Role::Tether));
         self.peak[1] = self.peak[1].max(m.effort(Role::Satellite));
         Ok(())
@@ -68,7 +69,7 @@ fn the_shipped_policies_fly_within_the_effort_bound_on_the_shipped_deployment() 
     assert!(plan.tether.is_some() && plan.satellite.is_some());
     let mut c = plan.in_process_controller(&s).unwrap();
     let bound = MonitorConfig::default();
-    c.core.set_monitor(bound);
+    c.set_monitor(bound);
     let mut w = Watched { c, peak: [0.0; 2] };
     let mut rec = Recorder::<std::io::Sink>::new(&s, None, 1).unwrap();
     run_in_process(&s, &mut w, &mut rec).unwrap();
@@ -79,7 +80,7 @@ fn the_shipped_policies_fly_within_the_effort_bound_on_the_shipped_deployment() 
         w.peak[0], bound.max_tether_effort, w.peak[1], bound.max_satellite_effort
     );
     assert_eq!(report.monitor_tripped_at, None);
-    assert_eq!(w.c.core.monitor().trip(), None);
+    assert_eq!(w.c.monitor().trip(), None);
     assert!(
         w.peak[0] > 0.0 && w.peak[1] > 0.0,
         "both learned terms flew"

@@ -8,7 +8,6 @@ use std::path::Path;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
-use plant_sim::closed_loop::control::InProcessController;
 use plant_sim::closed_loop::gain_search::{self, par_map, SearchResult, SearchSpec};
 use plant_sim::closed_loop::report::Report;
 use plant_sim::closed_loop::runlog::RunLog;
@@ -113,9 +112,9 @@ impl GainCriterion {
 /// Runs `scenario` in-process as `plant-sim simulate` does (`plant_sim::closed_loop::runner::run_in_process`: the
 /// controller sees the state through the scenario's `[sensors]`, the plant applies the
 /// command through its `[actuators]` limits), with `controller::Controller`: PD alone, or PD +
-/// the policies (Eq. 12), or PD + the tether policy + a fixed extra satellite gain
-/// (`plant_sim::closed_loop::control::InProcessController`). The report and the series are of the true state and
-/// the applied command.
+/// the policies (Eq. 12), or PD + the tether policy + a fixed extra satellite gain (the
+/// core's extra law, `controller::core::law::ExtraLaw`). The report and the series are of the
+/// true state and the applied command.
 pub fn run(
     scenario: &Scenario,
     policies: Option<&Policies>,
@@ -132,14 +131,14 @@ pub fn run_logged(
     fixed: Option<FixedGain>,
     mcap: Option<&Path>,
 ) -> Result<(Report, Series), EvalError> {
-    let core = match policies {
+    let mut ctl = match policies {
         Some(p) => controller_with(scenario, p)?,
         None => scenario.controller(),
     };
-    if fixed.is_some() && core.satellite_policy().is_some() {
+    if fixed.is_some() && ctl.satellite_policy().is_some() {
         return Err(EvalError::FixedWithPolicy);
     }
-    let mut ctl = InProcessController::new(core, fixed);
+    ctl.set_extra_law(fixed.map(|g| g.law()));
     let mut rec = Recorder::<std::io::Sink>::new(scenario, None, 1).map_err(EvalError::Record)?;
     if let Some(p) = mcap {
         let log = RunLog::new(scenario, false)

@@ -12,14 +12,13 @@
 //! baseline is the proven-stable part, the learned term only ever adds a bounded correction.
 //! A NaN passes the clamp unchanged, for the safety monitor to see.
 use msgs::policy::Law;
-use msgs::State;
 
 use super::math::{Fast, Real};
 use super::normalise::{
     self, ActionBounds, SATELLITE_ACTION_RANGE, SATELLITE_ACT_DIM, TETHER_ACTION_RANGE,
     TETHER_ACT_DIM,
 };
-use super::reference::{Deviation, Reference};
+use super::reference::Deviation;
 
 /// The gain-law output ranges the trainer uses for the tether agent: the feed-forward ff in
 /// [-8, 8] V (covers the 5.5 V the 1 m/s ramp needs), kp in [0, 100] V/m, kd in [0, 10] V s/m.
@@ -110,21 +109,29 @@ pub fn within_thrust_limit(u_b: &[Real; SATELLITE_ACT_DIM], u_l: &mut [Real; SAT
     }
 }
 
-/// A fixed extra satellite gain, the simple controller a control engineer tunes by hand:
-/// `u_l = kp (r^d - r) + kd (v^d - v)` per axis [m/s^2] (`kp` [s^-2], `kd` [s^-1]), clamped
-/// and kept within the thrust limit against the PD thrust `u_b` exactly as a learned satellite
-/// term is. Campaigns and `trainer eval` fly it in place of a satellite policy.
-pub fn fixed_gain_term(
-    kp: Real,
-    kd: Real,
-    u_b: &[Real; SATELLITE_ACT_DIM],
-    state: &State,
-    reference: &Reference,
-) -> [Real; SATELLITE_ACT_DIM] {
-    let gains = [kp, kd, kp, kd, kp, kd];
-    let mut u_l = satellite_term(Law::Gains, &gains, &Deviation::of(state, reference));
-    within_thrust_limit(u_b, &mut u_l);
-    u_l
+/// A control law the core flies on top of PD beside (or in place of) the learned terms of
+/// Eq. (12), set by [`crate::core::Controller::set_extra_law`] and composed by
+/// [`crate::core::Controller::complete`] with the same thrust limit and safety monitor as a
+/// learned term. Each variant is a satellite-level law; it stands in for a satellite policy,
+/// so while one is set the core flies no satellite policy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ExtraLaw {
+    /// A fixed extra satellite gain, the simple controller a control engineer tunes by hand:
+    /// `u_l = kp (r^d - r) + kd (v^d - v)` per axis [m/s^2] (`kp` [s^-2], `kd` [s^-1]),
+    /// clamped exactly as a learned satellite term under the gains law is.
+    FixedGain { kp: Real, kd: Real },
+}
+
+impl ExtraLaw {
+    /// The law's thrust u [m/s^2] on the state's deviation `d` from the reference, clamped
+    /// to [`SATELLITE_ACTION_RANGE`] (before the thrust limit, which the core applies).
+    pub fn satellite_term(&self, d: &Deviation) -> [Real; SATELLITE_ACT_DIM] {
+        match *self {
+            ExtraLaw::FixedGain { kp, kd } => {
+                satellite_term(Law::Gains, &[kp, kd, kp, kd, kp, kd], d)
+            }
+        }
+    }
 }
 
 /// Each component of `v` clamped to `(lo, hi)`, as [`Real`]. `clamp` keeps a NaN a NaN.
@@ -135,7 +142,8 @@ fn clamped<const N: usize>(v: [Fast; N], (lo, hi): (f32, f32)) -> [Real; N] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::reference::ReferenceParams;
+    use crate::core::reference::{Reference, ReferenceParams};
+    use msgs::State;
 
     fn reference(t: Real) -> Reference {
         Reference::at(t, &ReferenceParams::default())
@@ -198,30 +206,23 @@ mod tests {
     }
 
     #[test]
-    fn a_fixed_gain_is_the_gain_law_with_one_gain_pair_within_the_thrust_limit() {
+    fn a_fixed_gain_is_the_gain_law_with_one_gain_pair() {
         let rf = reference(3.0);
         let mut y = rf.as_state();
         y[2] += 0.002; // x2 2 mm off
         y[9] -= 0.001; // vy2 1 mm/s slow
-        y[0] += 0.5; // x1 50 cm off: saturates
+        y[0] += 2.0; // x1 2 m off: saturates
         let s = State::new(300, 3.0, y);
-        let u_b = [0.3, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let u = fixed_gain_term(10.0, 4.0, &u_b, &s, &rf);
-        let mut want = satellite_term(
-            Law::Gains,
-            &[10.0, 4.0, 10.0, 4.0, 10.0, 4.0],
-            &Deviation::of(&s, &rf),
-        );
-        within_thrust_limit(&u_b, &mut want);
+        let d = Deviation::of(&s, &rf);
+        let u = ExtraLaw::FixedGain { kp: 10.0, kd: 4.0 }.satellite_term(&d);
+        let want = satellite_term(Law::Gains, &[10.0, 4.0, 10.0, 4.0, 10.0, 4.0], &d);
         assert_eq!(u, want);
         assert!(
             (u[2] + 0.02).abs() < 1e-12 && (u[3] - 0.004).abs() < 1e-12,
             "{u:?}"
         );
-        // -5 m/s^2 asked, clamped to -1, and PD's +0.3 leaves it all.
+        // -20 m/s^2 asked, clamped to the paper's -1.
         assert_eq!(u[0], -1.0);
-        let u_b = [-0.5, 0.0, 0.0, 0.0, 0.0, 0.0];
-        assert_eq!(fixed_gain_term(10.0, 4.0, &u_b, &s, &rf)[0], -0.5);
     }
 
     #[test]

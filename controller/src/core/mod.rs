@@ -20,11 +20,12 @@ use msgs::{command_flags, Command, State};
 use self::envelope::{Envelope, EnvelopeConfig};
 use self::estimator::{Estimator, EstimatorConfig};
 use self::faults::{Channel, Detection, FaultDetector, FaultDetectorConfig};
-use self::math::Real;
+use self::law::ExtraLaw;
+use self::math::{Fast, Real};
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{
-    satellite_observation, tether_observation_shifted, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM,
-    TETHER_ACT_DIM, TETHER_OBS_DIM,
+    satellite_observation, tether_observation_shifted, ObsBounds, SATELLITE_ACT_DIM,
+    SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 use self::pd::Gains;
 use self::policy::{Activations, SatelliteMlpOf, TetherMlpOf, SATELLITE_PARAMS, TETHER_PARAMS};
@@ -105,6 +106,45 @@ impl<const TP: usize, const SP: usize> AnyPolicy<TP, SP> {
     }
 }
 
+/// One level's learned term computed outside the core for one step: the de-normalised
+/// outputs (Eq. 14) of an agent the core does not hold (the trainer's agent while it trains),
+/// flown in that level's place of a policy's output by [`Controller::step_with`]. It passes
+/// what a policy's term passes: the fault detector's level rule, the envelope (on the
+/// observation normalised by `obs_bounds`), the law, the clamps, the thrust limit, the safety
+/// monitor's effort bound and its trip rule. The outputs are not a policy's tanh outputs, so
+/// the monitor's saturation and chatter watch does not see them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Learned<'a, const A: usize, const O: usize> {
+    /// How the outputs become the term.
+    pub law: Law,
+    /// The de-normalised outputs.
+    pub outputs: [Real; A],
+    /// The bounds the agent's observation is normalised by (Eq. 13), which the envelope judges
+    /// it on; `None`: no envelope (an agent trained on raw observations has no bounds to leave).
+    pub obs_bounds: Option<&'a ObsBounds<O>>,
+}
+
+/// The tether level's [`Learned`] term: nu_l [V] from 3 outputs, 18 observations.
+pub type LearnedTether<'a> = Learned<'a, TETHER_ACT_DIM, TETHER_OBS_DIM>;
+/// The satellite level's [`Learned`] term: u_l [m/s^2] from 6 outputs, 36 observations.
+pub type LearnedSatellite<'a> = Learned<'a, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM>;
+
+/// The per-step input of [`Controller::step_with`]: for each level, a learned term that flies
+/// in place of the active policy's output (`None`: the policy's, if any).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Overrides<'a> {
+    pub tether: Option<LearnedTether<'a>>,
+    pub satellite: Option<LearnedSatellite<'a>>,
+}
+
+impl Overrides<'_> {
+    /// No override: every level flies its policy (or PD alone).
+    pub const NONE: Overrides<'static> = Overrides {
+        tether: None,
+        satellite: None,
+    };
+}
+
 /// The control law as a plain struct: one [`Controller::step`] per control period.
 ///
 /// The learned compensator (Eq. 12) runs when policies are activated
@@ -122,6 +162,9 @@ pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLI
     last_baseline: ([f64; 3], [f64; 6]),
     tether: Option<TetherMlpOf<TP>>,
     satellite: Option<SatelliteMlpOf<SP>>,
+    /// The extra law flown on the satellite level in place of a satellite policy, when set
+    /// ([`Controller::set_extra_law`]).
+    extra: Option<ExtraLaw>,
     monitor: Monitor,
     envelope: Envelope,
     /// The navigation filter, when the configuration has one.
@@ -152,6 +195,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             last_baseline: ([0.0; 3], [0.0; 6]),
             tether: None,
             satellite: None,
+            extra: None,
             monitor: Monitor::new(MonitorConfig::default()),
             envelope: Envelope::new(EnvelopeConfig::default()),
             estimator: config.estimator.map(Estimator::new),
@@ -330,6 +374,22 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         self.monitor.check_effort(step, agent, term)
     }
 
+    /// Sets the extra law (`None`: none) the satellite level flies on top of PD in place of
+    /// a satellite policy ([`ExtraLaw`]): from the next step, [`Controller::complete`] composes
+    /// it under the thrust limit, the safety monitor (its effort bound and its trip rule: a
+    /// trip flies PD alone) and the fault detector's level rule, as a learned satellite term.
+    /// While it is set the satellite policy, if one is active, is not flown. The envelope does
+    /// not judge it: the envelope is a policy's training data, and a law that was not trained
+    /// has none.
+    pub fn set_extra_law(&mut self, law: Option<ExtraLaw>) {
+        self.extra = law;
+    }
+
+    /// The extra law, when one is set.
+    pub fn extra_law(&self) -> Option<&ExtraLaw> {
+        self.extra.as_ref()
+    }
+
     /// Computes the command answering the measured `state` into `out`.
     ///
     /// With the navigation filter on, everything below flies on its estimate
@@ -341,16 +401,31 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     /// and `estimate` when the filter is on) are written; time stamps belong to the caller. On
     /// error `out` is left untouched.
     pub fn step(&mut self, measured: &State, out: &mut Command) -> Result<(), StepError> {
+        self.step_with(measured, &Overrides::NONE, out)
+    }
+
+    /// [`Controller::step`] with `overrides`: a level given a [`Learned`] term flies it in
+    /// place of its policy's output (that policy's forward is not run).
+    pub fn step_with(
+        &mut self,
+        measured: &State,
+        overrides: &Overrides,
+        out: &mut Command,
+    ) -> Result<(), StepError> {
         let p = self.prepare(measured, out)?;
-        let tether = match (&p.tether_obs, self.tether.as_ref()) {
-            (Some(obs), Some(m)) => Some(m.forward_tanh_in(obs, &mut self.activations)),
+        let tether = match (&p.tether_obs, self.tether.as_ref(), &overrides.tether) {
+            (Some(obs), Some(m), None) => Some(m.forward_tanh_in(obs, &mut self.activations)),
             _ => None,
         };
-        let satellite = match (&p.satellite_obs, self.satellite.as_ref()) {
-            (Some(obs), Some(m)) => Some(m.forward_tanh_in(obs, &mut self.activations)),
+        let satellite = match (
+            &p.satellite_obs,
+            self.satellite.as_ref(),
+            &overrides.satellite,
+        ) {
+            (Some(obs), Some(m), None) => Some(m.forward_tanh_in(obs, &mut self.activations)),
             _ => None,
         };
-        self.complete(&p, tether, satellite, out);
+        self.complete(&p, tether, satellite, overrides, out);
         Ok(())
     }
 
@@ -394,6 +469,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             u_b: [0.0; 6],
             tether_obs: None,
             satellite_obs: None,
+            shortening: [0.0; 3],
             outside: 0,
             tether_faulty: false,
             satellite_faulty: false,
@@ -444,6 +520,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 }
             }
             p.deviation = d;
+            p.shortening = shortening;
             p.nu_b = pd::reel_voltage_of(&self.config.gains, &d);
             if let Some(m) = self.tether.as_ref().filter(|_| !p.tether_faulty) {
                 let obs =
@@ -454,7 +531,9 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     p.outside |= command_flags::TETHER_OUTSIDE_ENVELOPE;
                 }
             }
-            if let Some(m) = self.satellite.as_ref().filter(|_| !p.satellite_faulty) {
+            // An extra law flies the satellite level in place of a satellite policy.
+            let satellite = self.satellite.as_ref().filter(|_| self.extra.is_none());
+            if let Some(m) = satellite.filter(|_| !p.satellite_faulty) {
                 let obs = satellite_observation(state, &reference, &d, m.obs_bounds());
                 if self.envelope.admits(state.step, Role::Satellite, &obs, &d) {
                     p.satellite_obs = Some(obs);
@@ -466,14 +545,17 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         Ok(p)
     }
 
-    /// The second half of [`Controller::step`]: the learned terms from the policies' tanh
-    /// outputs (`tether`, `satellite`: given exactly where [`Prepared`] holds an observation),
-    /// the safety monitor, the composition of Eq. (12) and the filter's input, into `out`.
+    /// The second half of [`Controller::step`], and the one place Eq. (12) is composed: the
+    /// learned terms from the policies' tanh outputs (`tether`, `satellite`: given exactly
+    /// where [`Prepared`] holds an observation) or from `overrides` (in their level's place),
+    /// the extra law ([`Controller::set_extra_law`]), the envelope, the thrust limit, the
+    /// safety monitor and its trip rule, and the filter's input, into `out`.
     pub fn complete(
         &mut self,
         p: &Prepared,
         tether: Option<[f32; TETHER_ACT_DIM]>,
         satellite: Option<[f32; SATELLITE_ACT_DIM]>,
+        overrides: &Overrides,
         out: &mut Command,
     ) {
         let state = &p.state;
@@ -487,40 +569,44 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 // Eq. (12): nu = nu_b + nu_l, u = u_b + u_l; the learned terms (under each
                 // policy's law, clamped to the paper's ranges) are zero without policies,
                 // while an agent is outside its envelope, and while the safety monitor holds
-                // the controller at PD only.
+                // the controller at PD only. An extra law's thrust u_x is added last, under
+                // the same thrust limit and monitor: u = u_b + u_l + u_x.
                 let (nu_b, u_b) = (&p.nu_b, &p.u_b);
                 self.last_baseline = (*nu_b, *u_b);
                 let mut nu_l = [0.0; 3];
                 let mut u_l = [0.0; 6];
+                let mut u_x = None;
                 let mut contributed = false;
-                if let (Some(m), Some(y)) = (self.tether.as_ref(), tether) {
-                    if watch(&mut self.monitor, m.law(), state.step, Role::Tether, &y) {
-                        let g = m.action_bounds().denormalise(&to_unit(y));
-                        let term = law::tether_term(m.law(), &g, &p.deviation);
-                        if self.monitor.check_effort(state.step, Role::Tether, &term) {
-                            nu_l = term;
-                            contributed = true;
-                        }
+                let mut outside = p.outside;
+                let step = state.step;
+                if let Some(term) = self.tether_term(p, tether, overrides, &mut outside) {
+                    if self.monitor.check_effort(step, Role::Tether, &term) {
+                        nu_l = term;
+                        contributed = true;
                     }
                 }
-                if let (Some(m), Some(y)) = (self.satellite.as_ref(), satellite) {
-                    if watch(&mut self.monitor, m.law(), state.step, Role::Satellite, &y) {
-                        let g = m.action_bounds().denormalise(&to_unit(y));
-                        let mut term = law::satellite_term(m.law(), &g, &p.deviation);
-                        law::within_thrust_limit(u_b, &mut term);
-                        if self
-                            .monitor
-                            .check_effort(state.step, Role::Satellite, &term)
-                        {
-                            u_l = term;
-                            contributed = true;
-                        }
+                if let Some(mut term) = self.satellite_term(p, satellite, overrides, &mut outside) {
+                    law::within_thrust_limit(u_b, &mut term);
+                    if self.monitor.check_effort(step, Role::Satellite, &term) {
+                        u_l = term;
+                        contributed = true;
+                    }
+                }
+                let extra = self
+                    .extra
+                    .filter(|_| overrides.satellite.is_none() && !p.satellite_faulty);
+                if let Some(x) = extra {
+                    let mut term = x.satellite_term(&p.deviation);
+                    law::within_thrust_limit(u_b, &mut term);
+                    if self.monitor.check_effort(step, Role::Satellite, &term) {
+                        u_x = Some(term);
                     }
                 }
                 if self.monitor.is_tripped() {
                     // A trip in this step discards the other agent's term too: PD only.
                     nu_l = [0.0; 3];
                     u_l = [0.0; 6];
+                    u_x = None;
                     contributed = false;
                 }
                 for j in 0..3 {
@@ -529,7 +615,12 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 for k in 0..6 {
                     out.u[k] = u_b[k] + u_l[k];
                 }
-                out.flags = p.outside;
+                if let Some(u_x) = u_x {
+                    for k in 0..6 {
+                        out.u[k] += u_x[k];
+                    }
+                }
+                out.flags = outside;
                 if contributed {
                     out.flags |= command_flags::POLICY_ACTIVE;
                 }
@@ -553,6 +644,72 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             out.flags |= command_flags::ESTIMATED;
         }
     }
+
+    /// The tether level's learned term nu_l before the effort bound: `overrides.tether`'s
+    /// (inside its envelope, on a healthy level), else the tether policy's from its tanh
+    /// output `y` (which the monitor watches); `None`: none flies. An override outside its
+    /// envelope sets its flag in `outside`.
+    fn tether_term(
+        &mut self,
+        p: &Prepared,
+        y: Option<[f32; TETHER_ACT_DIM]>,
+        overrides: &Overrides,
+        outside: &mut u32,
+    ) -> Option<[Real; TETHER_ACT_DIM]> {
+        let step = p.state.step;
+        if let Some(o) = &overrides.tether {
+            if p.tether_faulty {
+                return None;
+            }
+            if let Some(bounds) = o.obs_bounds {
+                let (rf, d) = (&self.last_reference, &p.deviation);
+                let obs = tether_observation_shifted(&p.state, rf, d, &p.shortening, bounds);
+                if !self.envelope.admits(step, Role::Tether, &obs, d) {
+                    *outside |= command_flags::TETHER_OUTSIDE_ENVELOPE;
+                    return None;
+                }
+            }
+            return Some(law::tether_term(o.law, &o.outputs, &p.deviation));
+        }
+        let (m, y) = (self.tether.as_ref()?, y?);
+        if !watch(&mut self.monitor, m.law(), step, Role::Tether, &y) {
+            return None;
+        }
+        let g = m.action_bounds().denormalise(&to_unit(y));
+        Some(law::tether_term(m.law(), &g, &p.deviation))
+    }
+
+    /// The satellite level's learned term u_l before the thrust limit and the effort bound,
+    /// as [`Controller::tether_term`] for the tether level.
+    fn satellite_term(
+        &mut self,
+        p: &Prepared,
+        y: Option<[f32; SATELLITE_ACT_DIM]>,
+        overrides: &Overrides,
+        outside: &mut u32,
+    ) -> Option<[Real; SATELLITE_ACT_DIM]> {
+        let step = p.state.step;
+        if let Some(o) = &overrides.satellite {
+            if p.satellite_faulty {
+                return None;
+            }
+            if let Some(bounds) = o.obs_bounds {
+                let (rf, d) = (&self.last_reference, &p.deviation);
+                let obs = satellite_observation(&p.state, rf, d, bounds);
+                if !self.envelope.admits(step, Role::Satellite, &obs, d) {
+                    *outside |= command_flags::SATELLITE_OUTSIDE_ENVELOPE;
+                    return None;
+                }
+            }
+            return Some(law::satellite_term(o.law, &o.outputs, &p.deviation));
+        }
+        let (m, y) = (self.satellite.as_ref()?, y?);
+        if !watch(&mut self.monitor, m.law(), step, Role::Satellite, &y) {
+            return None;
+        }
+        let g = m.action_bounds().denormalise(&to_unit(y));
+        Some(law::satellite_term(m.law(), &g, &p.deviation))
+    }
 }
 
 /// What [`Controller::prepare`] computed for one step, for [`Controller::complete`].
@@ -569,6 +726,8 @@ pub struct Prepared {
     pub tether_obs: Option<[f32; TETHER_OBS_DIM]>,
     /// The same for the satellite policy.
     pub satellite_obs: Option<[f32; SATELLITE_OBS_DIM]>,
+    /// How far a lost thruster's reallocation moved each tether's reference length [m].
+    shortening: [Fast; 3],
     outside: u32,
     /// The fault detector found the tether (reel) level failing: it flies PD alone.
     tether_faulty: bool,

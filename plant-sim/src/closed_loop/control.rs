@@ -1,14 +1,14 @@
-//! What an in-process run flies: the control core with its policies, plus, in place of a
-//! satellite policy, an optional fixed extra satellite gain (the simple controller a control
-//! engineer tunes by hand, the honest baseline of a learned satellite level).
+//! What an in-process run flies beside the control core's policies: an optional fixed extra
+//! satellite gain (the simple controller a control engineer tunes by hand, the honest baseline
+//! of a learned satellite level), in place of a satellite policy.
 //!
-//! The fixed gain is `controller::core::law::fixed_gain_term` (the gains law with one gain pair,
-//! clamped and kept within the thrust limit as a learned term is), applied on top of the
-//! core's command to the state the core flew on. `plant-sim simulate`, campaigns and
-//! `trainer eval` all fly it through [`InProcessController`]; the controller process does not
-//! (`sil run` refuses a scenario that sets one).
-use controller::core::law;
-use controller::{Controller, Gains, Mode, StepError};
+//! The fixed gain is the core's extra law `controller::core::law::ExtraLaw::FixedGain`
+//! ([`FixedGain::law`]), which `Controller::set_extra_law` sets: the core composes it with PD
+//! under the thrust limit and the safety monitor, as it composes a learned term.
+//! `plant-sim simulate`, campaigns and `trainer eval` all fly it so; the controller process
+//! does not (`sil run` refuses a scenario that sets one).
+use controller::core::law::ExtraLaw;
+use controller::{Controller, Gains, StepError};
 use msgs::{Command, State};
 
 /// A fixed extra satellite gain: `u_l = kp (r^d - r) + kd (v^d - v)` per axis, on top of PD.
@@ -42,6 +42,14 @@ impl FixedGain {
         kp > 0.0 && kd * dt < 2.0 && kp * dt < 2.0 * kd
     }
 
+    /// The control core's extra law of this gain.
+    pub fn law(&self) -> ExtraLaw {
+        ExtraLaw::FixedGain {
+            kp: self.kp,
+            kd: self.kd,
+        }
+    }
+
     /// `kp 10 s^-2, kd 4 s^-1`.
     pub fn label(&self) -> String {
         format!("kp {} s^-2, kd {} s^-1", self.kp, self.kd)
@@ -69,8 +77,7 @@ impl GainRefused {
     }
 }
 
-/// One control step from the state the controller sees: the control core alone
-/// ([`Controller`]) or with a fixed gain ([`InProcessController`]).
+/// One control step from the state the controller sees.
 pub trait ControlStep {
     /// The command answering `seen`, into `out` (as [`Controller::step`]).
     fn control(&mut self, seen: &State, out: &mut Command) -> Result<(), StepError>;
@@ -79,55 +86,6 @@ pub trait ControlStep {
 impl ControlStep for Controller {
     fn control(&mut self, seen: &State, out: &mut Command) -> Result<(), StepError> {
         self.step(seen, out)
-    }
-}
-
-/// The control core and, when set, a fixed extra satellite gain on top of its command. The
-/// gain stands in for a satellite policy, so the core should fly none (the callers that build
-/// one from a plan or an arm make sure of it).
-#[derive(Debug)]
-pub struct InProcessController {
-    pub core: Controller,
-    pub fixed_gain: Option<FixedGain>,
-}
-
-impl InProcessController {
-    pub fn new(core: Controller, fixed_gain: Option<FixedGain>) -> InProcessController {
-        InProcessController { core, fixed_gain }
-    }
-}
-
-impl ControlStep for InProcessController {
-    fn control(&mut self, seen: &State, out: &mut Command) -> Result<(), StepError> {
-        self.core.step(seen, out)?;
-        add_fixed_gain(&mut self.core, self.fixed_gain, seen, out);
-        Ok(())
-    }
-}
-
-/// Adds the fixed gain `gain` (when set) to `out`, the command `core` just computed for
-/// `seen`: what [`InProcessController`] does after the core's step, for a batch of lanes too.
-pub fn add_fixed_gain(
-    core: &mut Controller,
-    gain: Option<FixedGain>,
-    seen: &State,
-    out: &mut Command,
-) {
-    let Some(g) = gain else { return };
-    // Open loop (`controller = "none"`) flies nothing, the fixed gain included.
-    if core.config().mode == Mode::Pd {
-        // On the state the control law flew: the navigation filter's estimate when it is on,
-        // else the state seen.
-        let flown = out
-            .estimated()
-            .map_or(*seen, |y| State::new(seen.step, seen.t, *y));
-        let reference = core.last_reference();
-        let u_l = law::fixed_gain_term(g.kp, g.kd, &out.u, &flown, reference);
-        for (u, l) in out.u.iter_mut().zip(u_l) {
-            *u += l;
-        }
-        // The filter predicts the next state with the command finally sent.
-        core.command_sent(out);
     }
 }
 

@@ -10,7 +10,7 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
-use crate::closed_loop::control::{FixedGain, InProcessController};
+use crate::closed_loop::control::FixedGain;
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
@@ -369,14 +369,12 @@ pub fn plan_policies_in_process(
 
 impl PolicyPlan {
     /// The controller an in-process run flies: the scenario's control core with the planned
-    /// policies loaded, and the planned fixed gain.
-    pub fn in_process_controller(
-        &self,
-        scenario: &Scenario,
-    ) -> Result<InProcessController, PolicyError> {
+    /// policies loaded, and the planned fixed gain as its extra law.
+    pub fn in_process_controller(&self, scenario: &Scenario) -> Result<Controller, PolicyError> {
         let mut core = scenario.controller();
         self.activate(&mut core)?;
-        Ok(InProcessController::new(core, self.fixed_gain))
+        core.set_extra_law(self.fixed_gain.map(|g| g.law()));
+        Ok(core)
     }
 
     /// Loads the planned policies into `controller` (as `controller run` does with

@@ -10,7 +10,6 @@ use serde_json::{Map, Value};
 use controller::batch::{step_lanes, LaneBuffers};
 use msgs::{Command, State};
 
-use crate::closed_loop::control::{add_fixed_gain, InProcessController};
 use crate::closed_loop::pass::PassFigures;
 use crate::closed_loop::report::Report;
 use crate::closed_loop::runlog::RunLog;
@@ -82,13 +81,14 @@ pub fn load_policies(arm: &Arm) -> Result<Vec<AnyPolicy>, String> {
 }
 
 /// The controller `arm` flies on `scenario`: the control core with the arm's policies, and
-/// its fixed gain.
-pub fn controller_for(arm: &Arm, scenario: &Scenario) -> InProcessController {
+/// its fixed gain as the core's extra law.
+pub fn controller_for(arm: &Arm, scenario: &Scenario) -> Controller {
     let mut c = scenario.controller();
     for p in load_policies(arm).expect("loaded once when the spec was checked") {
         c.activate(p);
     }
-    InProcessController::new(c, arm.plan.fixed_gain)
+    c.set_extra_law(arm.plan.fixed_gain.map(|g| g.law()));
+    c
 }
 
 /// Flies `scenario` with `arm`, writing the trace into `trace` when given.
@@ -139,11 +139,7 @@ pub fn fly_lanes(
 ) -> std::io::Result<Vec<Outcome>> {
     assert_eq!(memos.len(), scenarios.len(), "one memo per scenario");
     let n = scenarios.len();
-    let gain = arm.plan.fixed_gain;
-    let mut cores: Vec<Controller> = scenarios
-        .iter()
-        .map(|s| controller_for(arm, s).core)
-        .collect();
+    let mut cores: Vec<Controller> = scenarios.iter().map(|s| controller_for(arm, s)).collect();
     let mut lanes = Lanes::new(scenarios.iter().map(|s| s.simulation()).collect());
     let mut sensors: Vec<Sensors> = scenarios
         .iter()
@@ -187,7 +183,6 @@ pub fn fly_lanes(
                 live[l] = false;
                 continue;
             }
-            add_fixed_gain(&mut cores[l], gain, seen_l, &mut commands[l]);
             applied[l] = commands[l];
             let clipped = lanes.lane_mut(l).actuate(&mut applied[l]);
             let sim = lanes.lane(l);
