@@ -343,3 +343,161 @@ fn a_detected_thruster_fault_takes_the_satellite_term_off_and_the_tether_term_fl
     );
     assert_eq!(c.fault_detector().unwrap().tether(), None);
 }
+
+/// A stiff extra law (a fixed satellite gain of 10^4 s^-2, 10^2 s^-1, as a scheduled gain at
+/// the top of its schedule would ask) flies through the core: its thrust is clamped and the
+/// total command stays within the thrust limit on every axis, PD's own command where PD alone
+/// is past it; a satellite policy, if loaded, is not flown beside it; open loop flies none.
+#[test]
+fn a_stiff_extra_law_is_held_within_the_thrust_limit() {
+    use controller::core::law::{ExtraLaw, THRUST_LIMIT};
+    let (mut c, mut s, rf) = controller();
+    // Satellite 2 0.2 m below its reference in y (from `controller()`) and 0.4 m past it in
+    // x, satellite 3 drifting at 2 m/s in y: PD alone asks past the limit there.
+    s.y[2] += 0.4;
+    s.y[11] += 2.0;
+    let mut pd = Command::ZERO;
+    c.step(&s, &mut pd).unwrap();
+    assert!(
+        pd.u[5] < -THRUST_LIMIT,
+        "PD alone past the limit: {:?}",
+        pd.u
+    );
+    let mut sat = SatelliteMlp::boxed();
+    sat.load_bytes(&constant_policy(Role::Satellite, &[0.5; 6]))
+        .unwrap();
+    c.activate(AnyPolicy::Satellite(sat));
+    let law = ExtraLaw::FixedGain { kp: 1e4, kd: 1e2 };
+    c.set_extra_law(Some(law));
+    assert_eq!(c.extra_law(), Some(&law));
+    let mut out = Command::ZERO;
+    c.step(&State { step: 1201, ..s }, &mut out).unwrap();
+    assert_eq!(out.nu, pd.nu, "the extra law flies on the thrusters only");
+    for k in 0..6 {
+        if pd.u[k].abs() > THRUST_LIMIT {
+            assert_eq!(out.u[k], pd.u[k], "axis {k}: PD keeps its authority");
+        } else {
+            assert!(
+                out.u[k].abs() <= THRUST_LIMIT + 1e-15,
+                "axis {k}: {:?}",
+                out.u
+            );
+        }
+    }
+    // Towards the reference at the full limit where the gain asks more than it allows: -x
+    // and +y on satellite 2.
+    assert!((out.u[2] + THRUST_LIMIT).abs() < 1e-12, "{:?}", out.u);
+    assert!((out.u[3] - THRUST_LIMIT).abs() < 1e-12, "{:?}", out.u);
+    // Not a policy: the command does not say a policy flew, and the loaded satellite policy
+    // (which would push +0.46 m/s^2 on every axis) did not.
+    assert_eq!(out.flags & command_flags::POLICY_ACTIVE, 0);
+    let d = controller::core::reference::Deviation::of(&s, &rf);
+    let mut want = law.satellite_term(&d);
+    controller::core::law::within_thrust_limit(&pd.u, &mut want);
+    for k in 0..6 {
+        assert_eq!(out.u[k], pd.u[k] + want[k], "axis {k}");
+    }
+    // Open loop flies nothing, the extra law included.
+    let mut open = Controller::new(ControllerConfig {
+        mode: Mode::None,
+        ..*c.config()
+    });
+    open.set_extra_law(Some(law));
+    open.step(&s, &mut out).unwrap();
+    assert_eq!((out.nu, out.u), ([0.0; 3], [0.0; 6]));
+}
+
+/// The safety monitor judges an extra law's effort as a learned satellite term's: past the
+/// bound it trips, and the controller flies PD alone from then on.
+#[test]
+fn an_extra_law_past_the_effort_bound_trips_the_monitor_to_pd_only() {
+    use controller::core::law::ExtraLaw;
+    let (mut c, s, _) = controller();
+    let mut pd = Command::ZERO;
+    c.step(&s, &mut pd).unwrap();
+    c.set_monitor(MonitorConfig {
+        max_satellite_effort: 0.1,
+        ..MonitorConfig::default()
+    });
+    c.set_extra_law(Some(ExtraLaw::FixedGain { kp: 10.0, kd: 4.0 }));
+    let mut out = Command::ZERO;
+    let mut k = 0;
+    loop {
+        c.step(
+            &State {
+                step: 1201 + k,
+                ..s
+            },
+            &mut out,
+        )
+        .unwrap();
+        if out.flags & command_flags::MONITOR_TRIPPED != 0 {
+            break;
+        }
+        assert_ne!(out.u, pd.u, "the extra law flies until the trip (step {k})");
+        k += 1;
+        assert!(k < 1000, "the monitor never tripped");
+    }
+    assert_eq!((out.nu, out.u), (pd.nu, pd.u), "PD only once tripped");
+    match c.monitor().trip().unwrap().reason {
+        TripReason::Effort { agent, bound, .. } => {
+            assert_eq!((agent, bound), (Role::Satellite, 0.1));
+        }
+        other => panic!("tripped for another reason: {other:?}"),
+    }
+    c.step(
+        &State {
+            step: 1300 + k,
+            ..s
+        },
+        &mut out,
+    )
+    .unwrap();
+    assert_eq!((out.nu, out.u), (pd.nu, pd.u), "and PD only after");
+}
+
+/// A learned term given for one step (the trainer's agent, de-normalised) flies in its
+/// level's place exactly as a policy with the same output would, and its envelope disengages
+/// it where the policy's would.
+#[test]
+fn a_learned_override_flies_as_the_policy_with_that_output_would() {
+    use controller::core::{LearnedSatellite, Overrides};
+    use msgs::policy::Law;
+    let (mut c, s, _) = controller();
+    let bs = [0.1f32, 0.2, -0.3, 0.0, 0.4, -0.5];
+    let mut sat = SatelliteMlp::boxed();
+    sat.load_bytes(&constant_policy(Role::Satellite, &bs))
+        .unwrap();
+    let bounds = *sat.obs_bounds();
+    // The weights are zero: the output is tanh(bias) whatever the observation.
+    let y = sat.forward_tanh(&[0.5; 36]);
+    let outputs = sat.action_bounds().denormalise(&y.map(|v| (v + 1.0) * 0.5));
+    c.activate(AnyPolicy::Satellite(sat));
+    let mut by_policy = Command::ZERO;
+    c.step(&s, &mut by_policy).unwrap();
+
+    let (mut d, _, _) = controller();
+    let overrides = Overrides {
+        tether: None,
+        satellite: Some(LearnedSatellite {
+            law: Law::Direct,
+            outputs,
+            obs_bounds: Some(&bounds),
+        }),
+    };
+    let mut out = Command::ZERO;
+    d.step_with(&s, &overrides, &mut out).unwrap();
+    assert_eq!((out.nu, out.u), (by_policy.nu, by_policy.u));
+    assert_eq!(out.flags, command_flags::POLICY_ACTIVE);
+
+    // Satellite 1 300 m off normalises past the policy's bounds: PD alone on that level.
+    let mut far = s;
+    far.step += 1;
+    far.y[0] = 300.0;
+    d.step_with(&far, &overrides, &mut out).unwrap();
+    assert_eq!(out.flags, command_flags::SATELLITE_OUTSIDE_ENVELOPE);
+    let mut pd = Command::ZERO;
+    Controller::new(*d.config()).step(&far, &mut pd).unwrap();
+    assert_eq!((out.nu, out.u), (pd.nu, pd.u));
+    assert_eq!(d.envelope().exits(Role::Satellite), 1);
+}
