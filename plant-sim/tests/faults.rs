@@ -429,3 +429,53 @@ fn a_lost_thruster_s_command_is_carried_by_its_tethers_after_the_detection() {
     eprintln!("peak ||r - r^d|| from 20 s: {pa:.3} m reallocated, {pb:.3} m not");
     assert!(pa < 0.7 * pb, "{pa} against {pb}");
 }
+
+/// A frozen length sensor (l12 at 40 s) on the paper's deployment, PD alone, with and without
+/// the navigation filter: once the detector finds it, the controller flies the length carried
+/// on the reel speeds, and the deployment completes as the fault-free one does (the true
+/// lengths within 0.1 m of it). Before the isolation a frozen reading ran PD's reel out to
+/// hundreds of volts and ||l - l_d|| past its 2 m termination limit.
+#[test]
+fn a_frozen_length_sensor_is_isolated_and_the_deployment_completes() {
+    let freeze = "[faults]\nkind = \"length_sensor_freeze\"\naxis = 0\ntime = 40.0\n";
+    for filter in ["false", "true"] {
+        let text = |faults: &str| format!("[estimator]\nenabled = {filter}\n{faults}");
+        let faulted = Scenario::from_toml_str(&text(freeze), "frozen").unwrap();
+        let healthy = Scenario::from_toml_str(&text(""), "healthy").unwrap();
+        let (a, b) = (fly_pd(&faulted), fly_pd(&healthy));
+        assert_eq!(a.steps.len(), b.steps.len());
+        let frozen = a.steps[4000].1.y[12];
+        assert!(a.steps[4000..]
+            .iter()
+            .all(|(_, seen, _)| seen.y[12] == frozen));
+        let mut worst: f64 = 0.0;
+        for ((ta, _, _), (tb, _, _)) in a.steps[4000..].iter().zip(&b.steps[4000..]) {
+            for j in 12..15 {
+                worst = worst.max((ta.y[j] - tb.y[j]).abs());
+            }
+        }
+        eprintln!("filter {filter}: true lengths within {worst:.4} m of the fault-free run");
+        assert!(
+            worst < 0.1,
+            "filter {filter}: {worst} m from the fault-free run"
+        );
+        assert!(
+            a.report.peak_tether_error_norm < 2.0,
+            "filter {filter}: ||l - l_d|| reached {}",
+            a.report.peak_tether_error_norm
+        );
+        let end = a.steps.last().unwrap().0;
+        assert!((end.y[12] - 101.0).abs() < 1.0, "l12 ends at {}", end.y[12]);
+        if filter == "true" {
+            // The length the controller flies, from half a second after the fault on.
+            for (truth, _, c) in &a.steps[4050..] {
+                let flown = c.estimated().unwrap()[12];
+                assert!(
+                    (flown - truth.y[12]).abs() < 1e-3,
+                    "{flown} vs {}",
+                    truth.y[12]
+                );
+            }
+        }
+    }
+}

@@ -22,6 +22,17 @@
 //! Once a length sensor is found failing, the thrust residual (whose tensions come from the
 //! lengths) is no longer judged.
 //!
+//! **Isolation of a length sensor.** The detector carries each tether's length on its two
+//! measured reel speeds (the trapezoid the length-rate residual compares with), from an anchor
+//! on the flown length: two anchors per tether, each renewed every `2 W` steps, the one `W`
+//! steps after the other ([`CARRY_ANCHOR_AGE`] = W), so that one of them is always between W
+//! and 2 W old. When a length sensor is found failing, its tether's length is carried on from
+//! the older anchor, which was set before the sensor failed if the detection came within W of
+//! the failure, and [`FaultDetector::isolated`] gives the measured state with that reading
+//! replaced: the controller flies it (the navigation filter takes it in) instead of the frozen
+//! reading, for the rest of the run. This is analytic redundancy: the reel speed and the length
+//! are two measurements of one motion.
+//!
 //! No heap, no allocation in a step: a few dozen multiply-adds and three medians.
 use msgs::estimator::EstimatorSettings;
 use msgs::{layout, State, TETHER_ENDS};
@@ -52,6 +63,13 @@ pub const PERSISTENCE: Real = 0.2;
 /// Default time after the first state before a residual may trip [s]: the start-up of the
 /// filter and of the low-pass.
 pub const ARM_AFTER: Real = 2.0;
+/// The least age W of the anchor a failed length sensor's tether is carried on from [s]: a
+/// length-rate detection made within W of the sensor's failure carries the length from before
+/// it. On the 1 m/s deployment ramp a frozen sensor is found in about 0.4 s; a freeze is found
+/// within W = 2 s down to a reel speed of 0.31 m/s (below 0.3 m/s the residual never reaches
+/// its threshold). The carried length drifts by the trapezoid's error over at most 2 W before
+/// the detection and by the reel-speed noise integrated after it.
+pub const CARRY_ANCHOR_AGE: Real = 2.0;
 
 /// The detector's nominal model and thresholds, fixed before the first step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,6 +102,8 @@ pub struct FaultDetectorConfig {
     pub persistence: u32,
     /// Steps after the first state before a detection may be made.
     pub arm_steps: u32,
+    /// The least age W of a carried length's anchor [steps] ([`CARRY_ANCHOR_AGE`]).
+    pub anchor_steps: u32,
     /// What a lost thruster's command asks of its satellite's tethers once detected.
     pub reallocation: Reallocation,
 }
@@ -110,6 +130,7 @@ impl FaultDetectorConfig {
             length_rate_threshold: LENGTH_RATE_THRESHOLD + LENGTH_NOISE_FACTOR * model.length_noise,
             persistence: steps(PERSISTENCE).max(1),
             arm_steps: steps(ARM_AFTER),
+            anchor_steps: steps(CARRY_ANCHOR_AGE).max(1),
             reallocation: Reallocation::DEFAULT,
         }
     }
@@ -178,6 +199,14 @@ pub struct FaultDetector {
     tether: Option<Detection>,
     /// A length-rate residual has tripped (whichever tether detection came first).
     lengths_failed: bool,
+    /// Per tether, its length carried on the measured reel speeds from two anchors (the
+    /// second renewed `anchor_steps` after the first); once its sensor is isolated, the first
+    /// holds the length carried from the older of the two, and is renewed no more.
+    carried: [[Real; 2]; 3],
+    /// Steps since the anchors were first set.
+    anchor_age: u64,
+    /// The length sensors found failing: their readings are replaced by the carried lengths.
+    isolated: [bool; 3],
 }
 
 impl FaultDetector {
@@ -195,6 +224,9 @@ impl FaultDetector {
             satellite: None,
             tether: None,
             lengths_failed: false,
+            carried: [[0.0; 2]; 3],
+            anchor_age: 0,
+            isolated: [false; 3],
         }
     }
 
@@ -216,6 +248,77 @@ impl FaultDetector {
     /// length rate), as a fraction of its threshold then: 1 and above trips once it lasts.
     pub fn peak_residuals(&self) -> [Real; 3] {
         self.peak
+    }
+
+    /// The length sensors isolated (found failing: their tethers' lengths are carried on the
+    /// reel speeds), by tether.
+    pub fn isolated_lengths(&self) -> [bool; 3] {
+        self.isolated
+    }
+
+    /// `measured` with each isolated length sensor's reading replaced by its tether's length
+    /// carried on the reel speeds up to `measured`; `None` while no sensor is isolated (fly
+    /// `measured` as it is).
+    pub fn isolated(&self, measured: &State) -> Option<State> {
+        if !self.isolated.contains(&true) {
+            return None;
+        }
+        let (last, _) = self.last.as_ref()?;
+        let mut s = *measured;
+        for j in (0..3).filter(|&j| self.isolated[j]) {
+            s.y[layout::LENGTH + j] =
+                self.carried[j][0] + self.carried_increment(j, last, measured);
+        }
+        Some(s)
+    }
+
+    /// How far tether `j` reeled between the measured states `last` and `now`: the trapezoid on
+    /// the two reel speeds over the periods between them (none when `now` is not later).
+    fn carried_increment(&self, j: usize, last: &State, now: &State) -> Real {
+        let periods = now.step.saturating_sub(last.step) as Real;
+        let ld = layout::REEL_SPEED + j;
+        periods * self.config.dt * 0.5 * (last.y[ld] + now.y[ld])
+    }
+
+    /// Carries the lengths from `last` to `now` and renews the anchors of the tethers not
+    /// isolated on the flown lengths.
+    fn carry(&mut self, last: Option<&State>, now: &State, flown: &State) {
+        let w = u64::from(self.config.anchor_steps);
+        for j in 0..3 {
+            if let Some(last) = last {
+                let inc = self.carried_increment(j, last, now);
+                for c in self.carried[j].iter_mut() {
+                    *c += inc;
+                }
+            }
+            if self.isolated[j] {
+                continue;
+            }
+            let l = flown.y[layout::LENGTH + j];
+            if last.is_none() {
+                self.carried[j] = [l; 2];
+            } else if self.anchor_age % (2 * w) == 0 {
+                self.carried[j][0] = l;
+            } else if self.anchor_age % (2 * w) == w {
+                self.carried[j][1] = l;
+            }
+        }
+        self.anchor_age = if last.is_none() {
+            1
+        } else {
+            self.anchor_age + 1
+        };
+    }
+
+    /// Isolates length sensor `j`: its tether is carried on from the older anchor.
+    fn isolate(&mut self, j: usize) {
+        let w = u64::from(self.config.anchor_steps);
+        // Anchor 0 was renewed (age mod 2W) steps ago, anchor 1 (age - W mod 2W) steps ago.
+        let phase = self.anchor_age.saturating_sub(1) % (2 * w);
+        if phase < w {
+            self.carried[j][0] = self.carried[j][1];
+        }
+        self.isolated[j] = true;
     }
 
     /// The command that is held over the coming period (the one sent for the last state).
@@ -243,6 +346,8 @@ impl FaultDetector {
         {
             return;
         }
+        let earlier = self.last.map(|(m, _)| m).filter(|m| measured.step > m.step);
+        self.carry(earlier.as_ref(), measured, flown);
         if follows {
             let (lm, lf) = self.last.expect("checked");
             let mut r = [0.0; CHANNELS];
@@ -301,6 +406,9 @@ impl FaultDetector {
             }
             if k >= 9 {
                 self.lengths_failed = true;
+                if !self.isolated[k - 9] {
+                    self.isolate(k - 9);
+                }
             }
             let (slot, channel) = match k {
                 0..6 => (&mut self.satellite, Channel::Thrust(k as u8)),

@@ -375,7 +375,10 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         out: &mut Command,
         reference: impl FnOnce(f64, &ReferenceParams) -> Reference,
     ) -> Result<Prepared, StepError> {
-        let seen = self.estimate_state(measured)?;
+        // An isolated length sensor's reading is replaced by its tether's length carried on the
+        // reel speeds (faults.rs) before anything flies on it; the detector judges the reading.
+        let isolated = self.detector.as_ref().and_then(|d| d.isolated(measured));
+        let seen = self.estimate_state(isolated.as_ref().unwrap_or(measured))?;
         let state = seen;
         let reference = reference(state.t, &self.config.reference);
         self.last_reference = reference;
