@@ -1,12 +1,16 @@
 //! Actuator and sensor faults (the scenario's `[faults]` table): from a time on, a thruster
 //! axis stuck at a value or lost, a reel motor whose torque constant has dropped by a fraction,
-//! or a tether length sensor that freezes.
+//! a tether length sensor that freezes, or a reel that jams (the TSS-1 failure: its speed is 0
+//! whatever the voltage).
 //!
 //! Each fault is a change to what the plant applies or measures, made outside the RK4
 //! derivative: a thruster fault replaces one component of the applied command
 //! ([`Fault::apply_to_command`]), a reel fault scales one reel's motor by a per-reel factor of
 //! the plant ([`Fault::torque_scale`], `Plant::torque_scale`), and a sensor fault holds one
-//! measured length ([`Fault::frozen_tether`], applied by `closed_loop::sensors::Sensors`). A
+//! measured length ([`Fault::frozen_tether`], applied by `closed_loop::sensors::Sensors`); a
+//! jammed reel's motor factor is 0 and its speed is set to 0 at the start of every period
+//! from the fault's time on ([`Fault::jammed_reel`], `Simulation::actuate`), so that its
+//! length holds. A
 //! fault is active at control step k when t_k = k dt >= its time.
 use msgs::Command;
 
@@ -24,14 +28,18 @@ pub enum FaultKind {
     /// The length sensor of tether `tether` (0..3) keeps reporting the length it measured at
     /// the fault's time.
     LengthSensorFrozen { tether: usize },
+    /// Reel `reel` (0..3) jams: its speed is 0 whatever the voltage, and its tether's natural
+    /// length holds.
+    ReelJam { reel: usize },
 }
 
 /// Every kind's name, as the `[faults] kind` key writes it.
-pub const KIND_NAMES: [&str; 4] = [
+pub const KIND_NAMES: [&str; 5] = [
     "thruster_stuck",
     "thruster_lost",
     "reel_torque",
     "length_sensor_freeze",
+    "reel_jam",
 ];
 
 impl FaultKind {
@@ -42,6 +50,7 @@ impl FaultKind {
             FaultKind::ThrusterLost { .. } => KIND_NAMES[1],
             FaultKind::ReelTorque { .. } => KIND_NAMES[2],
             FaultKind::LengthSensorFrozen { .. } => KIND_NAMES[3],
+            FaultKind::ReelJam { .. } => KIND_NAMES[4],
         }
     }
 
@@ -57,7 +66,7 @@ impl FaultKind {
     pub fn axis(&self) -> usize {
         match *self {
             FaultKind::ThrusterStuck { axis, .. } | FaultKind::ThrusterLost { axis } => axis,
-            FaultKind::ReelTorque { reel, .. } => reel,
+            FaultKind::ReelTorque { reel, .. } | FaultKind::ReelJam { reel } => reel,
             FaultKind::LengthSensorFrozen { tether } => tether,
         }
     }
@@ -102,15 +111,26 @@ impl Fault {
     }
 
     /// Each reel motor's torque-constant factor over the period that starts at `t` (1 when
-    /// healthy).
+    /// healthy; 0 for a jammed reel, whose speed [`Fault::jammed_reel`] also sets to 0).
     pub fn torque_scale(&self, t: f64) -> [f64; 3] {
         let mut s = [1.0; 3];
-        if let FaultKind::ReelTorque { reel, fraction } = self.kind {
-            if self.active_at(t) {
-                s[reel] = 1.0 - fraction;
+        if self.active_at(t) {
+            match self.kind {
+                FaultKind::ReelTorque { reel, fraction } => s[reel] = 1.0 - fraction,
+                FaultKind::ReelJam { reel } => s[reel] = 0.0,
+                _ => {}
             }
         }
         s
+    }
+
+    /// The reel that is jammed over the period that starts at `t`, if any: its speed is 0 from
+    /// the start of the period on.
+    pub fn jammed_reel(&self, t: f64) -> Option<usize> {
+        match self.kind {
+            FaultKind::ReelJam { reel } if self.active_at(t) => Some(reel),
+            _ => None,
+        }
     }
 
     /// The tether whose length sensor freezes, if this is a sensor fault.
@@ -140,6 +160,7 @@ impl Fault {
             FaultKind::LengthSensorFrozen { tether } => {
                 format!("length sensor {tether} ({}) frozen", TETHER_NAMES[tether])
             }
+            FaultKind::ReelJam { reel } => format!("reel {reel} ({}) jammed", TETHER_NAMES[reel]),
         };
         format!("{what} from {} s", self.time)
     }
@@ -196,5 +217,24 @@ mod tests {
         assert_eq!(c.nu, [5.0; 3]);
         assert_eq!(f.frozen_tether(), None);
         assert_eq!(f.kind.level(), "tether");
+    }
+
+    #[test]
+    fn a_jammed_reel_stops_from_its_time_on_and_touches_no_command() {
+        let f = Fault {
+            kind: FaultKind::ReelJam { reel: 2 },
+            time: 3.0,
+        };
+        assert_eq!(f.jammed_reel(2.99), None);
+        assert_eq!(f.torque_scale(2.99), [1.0; 3]);
+        assert_eq!(f.jammed_reel(3.0), Some(2));
+        assert_eq!(f.torque_scale(3.0), [1.0, 1.0, 0.0]);
+        let mut c = Command::ZERO;
+        c.nu = [5.0; 3];
+        assert!(!f.apply_to_command(4.0, &mut c));
+        assert_eq!(c.nu, [5.0; 3]);
+        assert_eq!(f.kind.level(), "tether");
+        assert_eq!(f.kind.name(), "reel_jam");
+        assert_eq!(f.describe(), "reel 2 (l13) jammed from 3 s");
     }
 }

@@ -387,6 +387,10 @@ impl Lanes {
                 for j in 0..3 {
                     ch.c.torque_scale[j][l] = s.plant().torque_scale[j];
                 }
+                // A jammed reel's speed is set to 0 there too.
+                if let Some(j) = s.fault().and_then(|f| f.jammed_reel(t[l])) {
+                    ch.y[layout::REEL_SPEED + j][l] = s.y()[layout::REEL_SPEED + j];
+                }
                 for j in 0..3 {
                     ch.nu[j][l] = cmd.nu[j];
                 }

@@ -1,5 +1,5 @@
 //! The plant stepped one control period at a time.
-use msgs::{Command, State, STATE_DIM};
+use msgs::{layout, Command, State, STATE_DIM};
 
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Input, Plant};
@@ -104,7 +104,7 @@ impl Simulation {
 
     /// What the actuators deliver over [t_k, t_k + dt) for `command`: clipped to the actuator
     /// limits ([`Self::saturate`]), then changed by an active thruster fault; a reel fault takes
-    /// effect in the plant from its time on. Returns whether the limits clipped a component (a
+    /// effect in the plant from its time on (a jammed reel's speed is set to 0 here). Returns whether the limits clipped a component (a
     /// fault's change is not a clip).
     pub fn actuate(&mut self, command: &mut Command) -> bool {
         let clipped = self.saturate(command);
@@ -112,6 +112,9 @@ impl Simulation {
             let t = self.setup.time_of(self.k);
             f.apply_to_command(t, command);
             self.setup.plant.torque_scale = f.torque_scale(t);
+            if let Some(j) = f.jammed_reel(t) {
+                self.y[layout::REEL_SPEED + j] = 0.0;
+            }
         }
         clipped
     }

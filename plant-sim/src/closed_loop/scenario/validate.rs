@@ -397,6 +397,7 @@ pub(super) fn fault(
                 fraction,
             }
         }
+        "reel_jam" => FaultKind::ReelJam { reel: axis },
         _ => FaultKind::LengthSensorFrozen { tether: axis },
     };
     Ok(Some(Fault { kind, time }))
