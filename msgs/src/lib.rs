@@ -79,6 +79,9 @@ pub mod command_flags {
     /// The fault detector found a thruster failing: PD alone flies the thrusters from then on
     /// (no satellite policy term).
     pub const SATELLITE_FAULT_DETECTED: u32 = 1 << 8;
+    /// The fault detector found a reel jammed: the deployment is held from then on (every
+    /// tether's reference at the jammed side's length, the triangle spinning on).
+    pub const DEPLOYMENT_HELD: u32 = 1 << 9;
 }
 
 /// The plant's state at step `step`, time `t = step * dt`.

@@ -70,6 +70,11 @@ pub const ARM_AFTER: Real = 2.0;
 /// its threshold). The carried length drifts by the trapezoid's error over at most 2 W before
 /// the detection and by the reel-speed noise integrated after it.
 pub const CARRY_ANCHOR_AGE: Real = 2.0;
+/// A reel whose residual tripped is found jammed when its measured speed stays within this of
+/// zero for the persistence [m/s] (noise-free; it grows by six standard deviations of the
+/// reel-speed noise). The ramp runs at 1 m/s, and a reel with a dropped torque constant still
+/// turns.
+pub const JAM_SPEED: Real = 0.01;
 
 /// The detector's nominal model and thresholds, fixed before the first step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -104,6 +109,8 @@ pub struct FaultDetectorConfig {
     pub arm_steps: u32,
     /// The least age W of a carried length's anchor [steps] ([`CARRY_ANCHOR_AGE`]).
     pub anchor_steps: u32,
+    /// The reel speed below which a tripped reel is jammed [m/s] ([`JAM_SPEED`]).
+    pub jam_speed: Real,
     /// What a lost thruster's command asks of its satellite's tethers once detected.
     pub reallocation: Reallocation,
 }
@@ -131,6 +138,7 @@ impl FaultDetectorConfig {
             persistence: steps(PERSISTENCE).max(1),
             arm_steps: steps(ARM_AFTER),
             anchor_steps: steps(CARRY_ANCHOR_AGE).max(1),
+            jam_speed: JAM_SPEED + 6.0 * model.length_rate_noise,
             reallocation: Reallocation::DEFAULT,
         }
     }
@@ -207,6 +215,13 @@ pub struct FaultDetector {
     anchor_age: u64,
     /// The length sensors found failing: their readings are replaced by the carried lengths.
     isolated: [bool; 3],
+    /// Per reel, the steps its measured speed has stayed below `jam_speed`.
+    still: [u32; 3],
+    /// The reel found jammed: its residual tripped and it stands still.
+    jammed: Option<u8>,
+    /// Once a reel is jammed, the side of the held triangle and the length of every tether
+    /// [m].
+    hold: Option<(Real, Real)>,
 }
 
 impl FaultDetector {
@@ -227,7 +242,29 @@ impl FaultDetector {
             carried: [[0.0; 2]; 3],
             anchor_age: 0,
             isolated: [false; 3],
+            still: [0; 3],
+            jammed: None,
+            hold: None,
         }
+    }
+
+    /// The reel found jammed, once: its residual tripped and its speed has stayed within
+    /// `jam_speed` of zero for the persistence since.
+    pub fn jammed_reel(&self) -> Option<usize> {
+        self.jammed.map(usize::from)
+    }
+
+    /// The held deployment, once a reel is jammed: `(side, length)`, latched at the first call
+    /// after the jam is found. The satellites hold the reference triangle of the `side` they
+    /// fly to then (`planned`, the reference's length then), spinning on; every tether holds the
+    /// shortest of the three lengths of `flown` (the jammed one, which stopped first). Neither
+    /// reference jumps: the tethers stay as stretched as the deployment had them.
+    pub fn hold(&mut self, flown: &State, planned: Real) -> Option<(Real, Real)> {
+        if self.jammed.is_some() && self.hold.is_none() {
+            let l = &flown.y[layout::LENGTH..layout::LENGTH + 3];
+            self.hold = Some((planned, l[0].min(l[1]).min(l[2])));
+        }
+        self.hold
     }
 
     pub fn config(&self) -> &FaultDetectorConfig {
@@ -362,6 +399,23 @@ impl FaultDetector {
             self.steps += 1;
             if self.steps > u64::from(self.config.arm_steps) {
                 self.judge(measured.step);
+            }
+            for j in 0..3 {
+                let still = measured.y[layout::REEL_SPEED + j].abs() < self.config.jam_speed;
+                self.still[j] = if still {
+                    self.still[j].saturating_add(1)
+                } else {
+                    0
+                };
+            }
+            if let Some(Detection {
+                channel: Channel::Reel(j),
+                ..
+            }) = self.tether
+            {
+                if self.jammed.is_none() && self.still[usize::from(j)] >= self.config.persistence {
+                    self.jammed = Some(j);
+                }
             }
         } else {
             self.z = [0.0; CHANNELS];

@@ -380,7 +380,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         let isolated = self.detector.as_ref().and_then(|d| d.isolated(measured));
         let seen = self.estimate_state(isolated.as_ref().unwrap_or(measured))?;
         let state = seen;
-        let reference = reference(state.t, &self.config.reference);
+        let mut reference = reference(state.t, &self.config.reference);
         self.last_reference = reference;
         out.answers_step = state.step;
         out.policy_hash = self.policy_hash;
@@ -407,6 +407,20 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             let mut lost_axis = None;
             if let Some(d) = self.detector.as_mut() {
                 d.update(measured, state);
+                // A jammed reel holds the deployment (faults.rs, FaultDetector::hold).
+                if let Some((l0, length)) = d.hold(state, reference.l) {
+                    let held = ReferenceParams {
+                        l0,
+                        a: 0.0,
+                        ..self.config.reference
+                    };
+                    reference = Reference {
+                        l: length,
+                        ..Reference::at(state.t, &held)
+                    };
+                    self.last_reference = reference;
+                    p.outside |= command_flags::DEPLOYMENT_HELD;
+                }
                 p.tether_faulty = d.tether().is_some();
                 p.satellite_faulty = d.satellite().is_some();
                 if let Some(Detection {
@@ -572,6 +586,7 @@ pub struct Prepared {
     pub tether_obs: Option<[f32; TETHER_OBS_DIM]>,
     /// The same for the satellite policy.
     pub satellite_obs: Option<[f32; SATELLITE_OBS_DIM]>,
+    /// The flags prepare sets: an agent outside its envelope, a held deployment.
     outside: u32,
     /// The fault detector found the tether (reel) level failing: it flies PD alone.
     tether_faulty: bool,

@@ -171,6 +171,20 @@ pub struct Report {
     /// `MONITOR_TRIPPED`); absent when it never did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub monitor_tripped_at: Option<f64>,
+    /// When the controller held the deployment (a jammed reel: the first command with
+    /// `DEPLOYMENT_HELD`) and at what length; absent when it never did. Every error figure is
+    /// against the held reference from then on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deployment_held: Option<DeploymentHeld>,
+}
+
+/// When and at what length the deployment was held.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DeploymentHeld {
+    /// [s]
+    pub at: f64,
+    /// Every tether's reference length from then on [m].
+    pub length: f64,
 }
 
 /// The injected fault, as the report names it.
@@ -283,6 +297,7 @@ impl ReportBuilder {
                 fault: None,
                 fault_detection: None,
                 monitor_tripped_at: None,
+                deployment_held: None,
             },
             estimation: None,
         }
@@ -393,6 +408,11 @@ impl ReportBuilder {
                 }
             }
         }
+    }
+
+    /// The deployment was held from `at` [s] at `length` [m].
+    pub fn held(&mut self, at: f64, length: f64) {
+        self.r.deployment_held = Some(DeploymentHeld { at, length });
     }
 
     /// Counts one applied command that the plant clipped.

@@ -24,6 +24,9 @@ pub struct Recorder<W: Write> {
     estimated: bool,
     /// The MCAP log and the live view, when the run writes or serves them.
     log: Option<RunLog>,
+    /// The reference the controller holds once a command says `DEPLOYMENT_HELD` (the triangle
+    /// and the tethers' length): the run is judged against it from then on.
+    held: Option<(controller::ReferenceParams, f64)>,
 }
 
 impl<W: Write> Recorder<W> {
@@ -50,6 +53,7 @@ impl<W: Write> Recorder<W> {
             reference: scenario.reference_params(),
             estimated,
             log: None,
+            held: None,
         })
     }
 
@@ -133,6 +137,37 @@ impl<W: Write> Recorder<W> {
         stamps: Option<&Stamps>,
         reference: &Reference,
     ) -> std::io::Result<()> {
+        // A held deployment (a jammed reel): from the first held command on, the reference
+        // is the one the controller holds (controller::core::faults, FaultDetector::hold): the
+        // triangle of the side flown then, spinning on, and every tether at the shortest flown
+        // length then (its estimate when the filter is on, else what it measured).
+        if self.held.is_none()
+            && command.flags & msgs::command_flags::DEPLOYMENT_HELD != 0
+            && command.answers_step == state.step
+        {
+            let flown = command.estimated().unwrap_or(&measured.y);
+            let l = &flown[msgs::layout::LENGTH..msgs::layout::LENGTH + 3];
+            let length = l[0].min(l[1]).min(l[2]);
+            let side = controller::core::reference::desired_length(state.t, &self.reference);
+            let p = controller::ReferenceParams {
+                l0: side,
+                a: 0.0,
+                ..self.reference
+            };
+            self.held = Some((p, length));
+            self.report.held(state.t, length);
+        }
+        let held;
+        let reference = match &self.held {
+            Some((p, length)) => {
+                held = Reference {
+                    l: *length,
+                    ..Reference::at(state.t, p)
+                };
+                &held
+            }
+            None => reference,
+        };
         let tensions = sim.plant().tensions(&state.y);
         // The estimate of this step: a held or safe command carries none.
         let estimate = if self.estimated {

@@ -452,13 +452,17 @@ fn faults_section(
         md,
         "Per fault kind: in how many samples the fault was detected on its level, the delay from \
          the fault to the detection, the samples that crossed a termination limit (Eqs. 20-21), \
-         and those that crossed one where `{}` did not.\n",
+         and those that crossed one where `{}` did not; then how each sample ended: completed \
+         (the deployment reached its planned length), held (a jammed reel: the formation safe \
+         and stopped short, judged against the held reference) or lost (a termination limit \
+         crossed).\n",
         arms[0]
     )?;
     writeln!(
         md,
         "| kind | samples | arm | detected | delay p50 [s] | delay max [s] | terminated | \
-         terminated where `{}` did not | false alarms |\n|---|---|---|---|---|---|---|---|---|",
+         terminated where `{}` did not | false alarms | completed | held | lost |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|",
         arms[0]
     )?;
     for (kind, k) in kinds {
@@ -469,14 +473,17 @@ fn faults_section(
                 .map_or("-".to_string(), |r| format!("{:.1} %", 100.0 * r));
             writeln!(
                 md,
-                "| {kind} | {} | {arm} | {} ({rate}) | {} | {} | {} | {} | {} |",
+                "| {kind} | {} | {arm} | {} ({rate}) | {} | {} | {} | {} | {} | {} | {} | {} |",
                 k["samples"],
                 a["detected"],
                 f(&a["delay_p50"]),
                 f(&a["delay_max"]),
                 a["terminated"],
                 a["terminated_where_first_did_not"],
-                a["false_alarms"]
+                a["false_alarms"],
+                a["completed"],
+                a["held"],
+                a["lost"]
             )?;
         }
     }

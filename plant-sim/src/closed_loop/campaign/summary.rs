@@ -420,11 +420,18 @@ fn terminated(l: &Value, arm: &str) -> bool {
         || over("peak_position_error_norm", super::fly::SATELLITE_LIMIT)
 }
 
+/// Whether `arm` held the deployment on line `l` (a jammed reel: the report's
+/// `deployment_held`), judged against the held reference from then on.
+fn held(l: &Value, arm: &str) -> bool {
+    l["arms"][arm].get("deployment_held").is_some()
+}
+
 /// The fault detector over the campaign: per arm the false alarms (a detection where no fault
 /// was active) over every sample; and per fault kind the samples and, per arm, in how many the
 /// fault was detected on its level, the median and largest delay from the fault to the
 /// detection, how many crossed a termination limit, and how many crossed one where the first
-/// arm did not.
+/// arm did not; and how each sample ended: `lost` (a termination limit crossed, the same count
+/// as `terminated`), `held` (not lost, the deployment held short) or `completed` (neither).
 fn faults(lines: &[Value], arms: &[String]) -> Value {
     let mut false_alarms = Map::new();
     for arm in arms {
@@ -473,6 +480,10 @@ fn faults(lines: &[Value], arms: &[String]) -> Value {
                     .iter()
                     .filter(|l| l["arms"][arm]["false_alarm"].as_bool() == Some(true))
                     .count();
+                let held = of
+                    .iter()
+                    .filter(|l| !terminated(l, arm) && held(l, arm))
+                    .count();
                 by_arm.insert(
                     arm.clone(),
                     json!({
@@ -487,6 +498,9 @@ fn faults(lines: &[Value], arms: &[String]) -> Value {
                         "terminated": term,
                         "terminated_where_first_did_not": term_alone,
                         "false_alarms": fa,
+                        "completed": of.len() - term - held,
+                        "held": held,
+                        "lost": term,
                     }),
                 );
             }
