@@ -479,3 +479,38 @@ fn a_frozen_length_sensor_is_isolated_and_the_deployment_completes() {
         }
     }
 }
+
+/// A jammed reel (l12 at 40 s) on the paper's deployment, PD alone with the filter: its speed
+/// is 0 from then on, the controller finds the jam and holds the deployment at the jammed
+/// length, the other two tethers stop there, and the run stays inside the termination limits
+/// judged against the held reference.
+#[test]
+fn a_jammed_reel_holds_the_deployment_inside_the_termination_limits() {
+    let text = "[estimator]\nenabled = true\n\
+                [faults]\nkind = \"reel_jam\"\naxis = 0\ntime = 40.0\n";
+    let s = Scenario::from_toml_str(text, "jammed").unwrap();
+    let run = fly_pd(&s);
+    let jammed = run.steps[4000].0.y[12];
+    assert!(run.steps[4001..]
+        .iter()
+        .all(|(truth, _, _)| truth.y[15] == 0.0 && truth.y[12] == jammed));
+    let at = first_flag(&run, command_flags::DEPLOYMENT_HELD).expect("held");
+    assert!((4000..4050).contains(&at), "held at step {at}");
+    assert!(run.steps[at..]
+        .iter()
+        .all(|(_, _, c)| c.flags & command_flags::DEPLOYMENT_HELD != 0));
+    assert_eq!(first_flag(&run, command_flags::DEPLOYMENT_HELD), Some(at));
+    let held = run.report.deployment_held.expect("the report says so");
+    assert_eq!(held.at, at as f64 * 0.01);
+    assert_eq!(held.length, jammed);
+    let end = run.steps.last().unwrap().0;
+    for j in 12..15 {
+        assert!(
+            (end.y[j] - jammed).abs() < 0.1,
+            "{j}: {} vs {jammed}",
+            end.y[j]
+        );
+    }
+    assert!(run.report.peak_tether_error_norm < 2.0);
+    assert!(run.report.peak_position_error_norm < 1.0);
+}

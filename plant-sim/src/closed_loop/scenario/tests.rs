@@ -360,6 +360,8 @@ fn each_fault_kind_is_read_and_a_wrong_fault_is_refused_by_name() {
     );
     let f = fault("kind = \"length_sensor_freeze\"\naxis = 1\ntime = 99.99\n");
     assert_eq!(f.kind, FaultKind::LengthSensorFrozen { tether: 1 });
+    let f = fault("kind = \"reel_jam\"\naxis = 2\ntime = 30.0\n");
+    assert_eq!(f.kind, FaultKind::ReelJam { reel: 2 });
     assert_eq!(
         Scenario::from_toml_str("[faults]\nkind = \"none\"\n", "t")
             .unwrap()
@@ -376,7 +378,7 @@ fn each_fault_kind_is_read_and_a_wrong_fault_is_refused_by_name() {
         refuse("[faults]\nkind = \"thruster_jammed\"\naxis = 0\ntime = 1.0\n"),
         "scenario key `faults.kind` = \"thruster_jammed\" is not allowed: must be \"none\" \
              or one of \"thruster_stuck\", \"thruster_lost\", \"reel_torque\", \
-             \"length_sensor_freeze\""
+             \"length_sensor_freeze\", \"reel_jam\""
     );
     assert_eq!(
         refuse("[faults]\nkind = \"thruster_lost\"\naxis = 6\ntime = 1.0\n"),
