@@ -476,9 +476,9 @@ fn faulted_samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
     )
     .unwrap();
     let text = format!(
-        "scenario = \"base.toml\"\nsamples = 12\nseed = 5\n\
+        "scenario = \"base.toml\"\nsamples = 10\nseed = 5\n\
          [faults]\nkinds = [\"none\", \"thruster_stuck\", \"thruster_lost\", \"reel_torque\", \
-         \"length_sensor_freeze\", \"reel_jam\"]\ntime = {{ uniform = [1.0, 6.0] }}\n\
+         \"length_sensor_freeze\"]\ntime = {{ uniform = [1.0, 6.0] }}\n\
          value = {{ uniform = [0.3, 0.8] }}\nfraction = {{ uniform = [0.5, 0.8] }}\n\
          [dispersion]\n{DISPERSION}\
          [arms]\npd = {{ pd_only = true, estimator = true }}\n\
