@@ -334,7 +334,7 @@ impl FaultDetector {
             let l = flown.y[layout::LENGTH + j];
             if last.is_none() {
                 self.carried[j] = [l; 2];
-            } else if self.anchor_age % (2 * w) == 0 {
+            } else if self.anchor_age.is_multiple_of(2 * w) {
                 self.carried[j][0] = l;
             } else if self.anchor_age % (2 * w) == w {
                 self.carried[j][1] = l;

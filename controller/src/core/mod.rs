@@ -634,8 +634,8 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     out.u[k] = u_b[k] + u_l[k];
                 }
                 if let Some(u_x) = u_x {
-                    for k in 0..6 {
-                        out.u[k] += u_x[k];
+                    for (u, x) in out.u.iter_mut().zip(u_x) {
+                        *u += x;
                     }
                 }
                 out.flags = outside;
