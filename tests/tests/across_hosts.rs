@@ -692,11 +692,17 @@ fn policy_pushes_from_the_plants_host_are_validated_by_the_controller_across_the
         [swaps[2]["at_step"].as_u64().unwrap()],
         "{swaps:#?}"
     );
-    // The controller's own record on its host has all four, the command line's among them.
+    // The controller's own record on its host: the tagged line of the policy it started with,
+    // then all four swaps, the command line's among them.
     let record = std::fs::read_to_string(ctrl_out.join("policy-swaps.jsonl")).unwrap();
-    let codes: Vec<String> = record
+    let lines: Vec<serde_json::Value> = record
         .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["signature"].to_string())
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines[0]["started"], "tether", "{record}");
+    let codes: Vec<String> = lines[1..]
+        .iter()
+        .map(|l| l["signature"].to_string())
         .collect();
     assert_eq!(codes.len(), 4, "{record}");
     assert_eq!(
