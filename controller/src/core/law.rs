@@ -134,6 +134,46 @@ impl ExtraLaw {
     }
 }
 
+/// A classical law the core flies on the tether level on top of PD in place of a tether
+/// policy, set by [`crate::core::Controller::set_tether_law`] and composed by
+/// [`crate::core::Controller::complete`] with the same clamp, effort bound, trip rule and
+/// fault-detector level rule as a learned tether term. While one is set the core flies no
+/// tether policy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TetherLaw {
+    /// PD's structure on the reels (Eq. 34) with its own gains, plus the deployment ramp's
+    /// feed-forward: `nu_x_j = feed_forward ldot_d + kp (l_d - l_j) + kd (ldot_d - ldot_j)`
+    /// [V] (`kp` [V/m], `kd` [V s/m], `feed_forward` [V s/m]), the gains law of a tether
+    /// policy ([`tether_term`] under [`Law::Gains`]) with constant outputs, clamped as it is.
+    /// The reels then fly PD's gains plus these (kp1 + kp, kd1 + kd).
+    ///
+    /// `feed_forward` is the voltage per reel speed that holds a reel at a constant speed on
+    /// the nominal Eq. (6) without disturbance: `0 = -ldot/Tm + Dr/(Tm ke) nu` gives
+    /// `nu = (ke / Dr) ldot`, 1 / (Tm b) with b = Dr / (Tm ke) the voltage gain (5.5 V s/m
+    /// on Table 1). Eq. (6) has no tension term, and the reference's tension is zero, so the
+    /// ramp needs nothing for it; the ramp's speed is constant, so nothing for acceleration.
+    /// 0: no feed-forward. A held deployment (reference speed 0) asks none.
+    Reel {
+        kp: Real,
+        kd: Real,
+        feed_forward: Real,
+    },
+}
+
+impl TetherLaw {
+    /// The law's reel voltages [V] on the state's deviation `d` from the reference whose reel
+    /// speed is `reel_speed` [m/s] (ldot_d), clamped to [`TETHER_ACTION_RANGE`].
+    pub fn tether_term(&self, d: &Deviation, reel_speed: Real) -> [Real; TETHER_ACT_DIM] {
+        match *self {
+            TetherLaw::Reel {
+                kp,
+                kd,
+                feed_forward,
+            } => tether_term(Law::Gains, &[feed_forward * reel_speed, kp, kd], d),
+        }
+    }
+}
+
 /// Each component of `v` clamped to `(lo, hi)`, as [`Real`]. `clamp` keeps a NaN a NaN.
 fn clamped<const N: usize>(v: [Fast; N], (lo, hi): (f32, f32)) -> [Real; N] {
     v.map(|x| x.clamp(lo as Fast, hi as Fast) as Real)
@@ -223,6 +263,83 @@ mod tests {
         );
         // -20 m/s^2 asked, clamped to the paper's -1.
         assert_eq!(u[0], -1.0);
+    }
+
+    #[test]
+    fn the_reel_law_is_the_gain_law_with_the_ramp_voltage_as_its_feed_forward() {
+        let rf = reference(3.0);
+        let mut y = rf.as_state();
+        y[12] -= 0.01; // l12 1 cm short
+        y[16] += 0.1; // l23dot 0.1 m/s fast
+        y[14] += 1.0; // l13 1 m long: saturates
+        let s = State::new(300, 3.0, y);
+        let d = Deviation::of(&s, &rf);
+        let law = TetherLaw::Reel {
+            kp: 20.0,
+            kd: 3.0,
+            feed_forward: 5.5,
+        };
+        let nu = law.tether_term(&d, rf.ldot);
+        assert_eq!(nu, tether_term(Law::Gains, &[5.5, 20.0, 3.0], &d));
+        assert!((nu[0] - (5.5 + 0.2)).abs() < 1e-12, "{nu:?}");
+        assert!((nu[1] - (5.5 - 0.3)).abs() < 1e-12, "{nu:?}");
+        // 5.5 - 20 V asked, clamped to the paper's -8.
+        assert_eq!(nu[2], -8.0);
+        // A held deployment (reference speed 0) asks no feed-forward.
+        let held = law.tether_term(&d, 0.0);
+        assert!((held[0] - 0.2).abs() < 1e-12, "{held:?}");
+    }
+
+    #[test]
+    fn the_core_adds_the_reel_law_to_pd_under_the_monitor() {
+        use crate::core::monitor::MonitorConfig;
+        use crate::core::{Controller, ControllerConfig, Mode};
+        use msgs::{command_flags, Command};
+        let config = ControllerConfig {
+            mode: Mode::Pd,
+            gains: crate::core::pd::Gains::default(),
+            reference: ReferenceParams::default(),
+            estimator: None,
+        };
+        let rf = reference(3.0);
+        let mut y = rf.as_state();
+        y[12] -= 0.01;
+        y[16] += 0.1;
+        let s = State::new(300, 3.0, y);
+        let mut c = Controller::new(config);
+        let mut pd = Command::ZERO;
+        c.step(&s, &mut pd).unwrap();
+        let law = TetherLaw::Reel {
+            kp: 20.0,
+            kd: 3.0,
+            feed_forward: 5.5,
+        };
+        c.set_tether_law(Some(law));
+        assert_eq!(c.tether_law(), Some(&law));
+        let mut out = Command::ZERO;
+        c.step(&State { step: 301, ..s }, &mut out).unwrap();
+        let want = law.tether_term(&Deviation::of(&s, &rf), 1.0);
+        for j in 0..3 {
+            assert_eq!(out.nu[j], pd.nu[j] + want[j], "reel {j}");
+        }
+        assert_eq!(out.u, pd.u, "the reel law flies on the reels only");
+        assert_eq!(out.flags & command_flags::POLICY_ACTIVE, 0, "not a policy");
+        // Past the effort bound the monitor trips and the reels fly PD alone.
+        c.set_monitor(MonitorConfig {
+            max_tether_effort: 0.5,
+            ..MonitorConfig::default()
+        });
+        c.step(&State { step: 302, ..s }, &mut out).unwrap();
+        assert_ne!(out.flags & command_flags::MONITOR_TRIPPED, 0);
+        assert_eq!(out.nu, pd.nu);
+        // Open loop flies nothing, the reel law included.
+        let mut open = Controller::new(ControllerConfig {
+            mode: Mode::None,
+            ..config
+        });
+        open.set_tether_law(Some(law));
+        open.step(&s, &mut out).unwrap();
+        assert_eq!(out.nu, [0.0; 3]);
     }
 
     #[test]

@@ -21,7 +21,7 @@ use msgs::{command_flags, Command, State};
 use self::envelope::{Envelope, EnvelopeConfig};
 use self::estimator::{Estimator, EstimatorConfig};
 use self::faults::{Channel, Detection, FaultDetector, FaultDetectorConfig};
-use self::law::ExtraLaw;
+use self::law::{ExtraLaw, TetherLaw};
 use self::math::{Fast, Real};
 use self::monitor::{Monitor, MonitorConfig};
 use self::normalise::{
@@ -166,6 +166,9 @@ pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLI
     /// The extra law flown on the satellite level in place of a satellite policy, when set
     /// ([`Controller::set_extra_law`]).
     extra: Option<ExtraLaw>,
+    /// The law flown on the tether level in place of a tether policy, when set
+    /// ([`Controller::set_tether_law`]).
+    tether_law: Option<TetherLaw>,
     monitor: Monitor,
     envelope: Envelope,
     /// The navigation filter, when the configuration has one.
@@ -197,6 +200,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             tether: None,
             satellite: None,
             extra: None,
+            tether_law: None,
             monitor: Monitor::new(MonitorConfig::default()),
             envelope: Envelope::new(EnvelopeConfig::default()),
             estimator: config.estimator.map(Estimator::new),
@@ -391,6 +395,21 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         self.extra.as_ref()
     }
 
+    /// Sets the law (`None`: none) the tether level flies on top of PD in place of a tether
+    /// policy ([`TetherLaw`]): from the next step, [`Controller::complete`] composes it as a
+    /// learned tether term, under the +-8 V clamp, the safety monitor (its effort bound and
+    /// its trip rule: a trip flies PD alone) and the fault detector's level rule. While it is
+    /// set the tether policy, if one is active, is not flown. The envelope does not judge it
+    /// (as [`Controller::set_extra_law`] says).
+    pub fn set_tether_law(&mut self, law: Option<TetherLaw>) {
+        self.tether_law = law;
+    }
+
+    /// The tether law, when one is set.
+    pub fn tether_law(&self) -> Option<&TetherLaw> {
+        self.tether_law.as_ref()
+    }
+
     /// Computes the command answering the measured `state` into `out`.
     ///
     /// With the navigation filter on, everything below flies on its estimate
@@ -540,7 +559,9 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             p.deviation = d;
             p.shortening = shortening;
             p.nu_b = pd::reel_voltage_of(&self.config.gains, &d);
-            if let Some(m) = self.tether.as_ref().filter(|_| !p.tether_faulty) {
+            // A tether law flies the tether level in place of a tether policy.
+            let tether = self.tether.as_ref().filter(|_| self.tether_law.is_none());
+            if let Some(m) = tether.filter(|_| !p.tether_faulty) {
                 let obs =
                     tether_observation_shifted(state, &reference, &d, &shortening, m.obs_bounds());
                 if self.envelope.admits(state.step, Role::Tether, &obs, &d) {
@@ -566,7 +587,8 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     /// The second half of [`Controller::step`], and the one place Eq. (12) is composed: the
     /// learned terms from the policies' tanh outputs (`tether`, `satellite`: given exactly
     /// where [`Prepared`] holds an observation) or from `overrides` (in their level's place),
-    /// the extra law ([`Controller::set_extra_law`]), the envelope, the thrust limit, the
+    /// the extra law ([`Controller::set_extra_law`]), the tether law
+    /// ([`Controller::set_tether_law`]), the envelope, the thrust limit, the
     /// safety monitor and its trip rule, and the filter's input, into `out`.
     pub fn complete(
         &mut self,
@@ -588,12 +610,14 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 // policy's law, clamped to the paper's ranges) are zero without policies,
                 // while an agent is outside its envelope, and while the safety monitor holds
                 // the controller at PD only. An extra law's thrust u_x is added last, under
-                // the same thrust limit and monitor: u = u_b + u_l + u_x.
+                // the same thrust limit and monitor: u = u_b + u_l + u_x; a tether law's
+                // voltage nu_x likewise, under the same clamp and monitor: nu = nu_b + nu_x.
                 let (nu_b, u_b) = (&p.nu_b, &p.u_b);
                 self.last_baseline = (*nu_b, *u_b);
                 let mut nu_l = [0.0; 3];
                 let mut u_l = [0.0; 6];
                 let mut u_x = None;
+                let mut nu_x = None;
                 let mut contributed = false;
                 let mut outside = p.outside;
                 let step = state.step;
@@ -608,6 +632,15 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     if self.monitor.check_effort(step, Role::Satellite, &term) {
                         u_l = term;
                         contributed = true;
+                    }
+                }
+                let tether_law = self
+                    .tether_law
+                    .filter(|_| overrides.tether.is_none() && !p.tether_faulty);
+                if let Some(x) = tether_law {
+                    let term = x.tether_term(&p.deviation, self.last_reference.ldot);
+                    if self.monitor.check_effort(step, Role::Tether, &term) {
+                        nu_x = Some(term);
                     }
                 }
                 let extra = self
@@ -625,6 +658,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     nu_l = [0.0; 3];
                     u_l = [0.0; 6];
                     u_x = None;
+                    nu_x = None;
                     contributed = false;
                 }
                 for j in 0..3 {
@@ -632,6 +666,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 }
                 for k in 0..6 {
                     out.u[k] = u_b[k] + u_l[k];
+                }
+                if let Some(nu_x) = nu_x {
+                    for (nu, x) in out.nu.iter_mut().zip(nu_x) {
+                        *nu += x;
+                    }
                 }
                 if let Some(u_x) = u_x {
                     for (u, x) in out.u.iter_mut().zip(u_x) {
