@@ -171,7 +171,10 @@ mod campaign_cmd {
         /// refined until the pick is bracketed; rule: among the gains whose median steady-state
         /// position error is at most --position-target, the lowest median ISV. Writes
         /// tune.json, tune.md and tune-pareto.png. Tune on a training dispersion
-        /// (campaigns/training.toml), never on the one the arms are evaluated on.
+        /// (campaigns/training.toml), never on the one the arms are evaluated on. On an arm
+        /// with a reel_law (--arm NAME) the grid is the reel law's kp [V/m] and kd [V s/m] in
+        /// place of a tether policy, and the rule the lowest median tether length error (ties:
+        /// the lower median position error); it writes tune.json and tune.md.
         Tune {
             /// Campaign spec (TOML); its arms fly the same samples, for comparison.
             #[arg(long)]
@@ -358,6 +361,25 @@ mod campaign_cmd {
                 let spec = Spec::load(&spec)?;
                 let t = campaign::tune::tune(&spec, &opts)?;
                 let best = t.search.best();
+                if let Some(law) = t.reel_law {
+                    println!(
+                        "campaign tune: {} reel laws x {} samples ({} runs) in {:.1} s, jobs {}; \
+                         pick {} (median tether length error {:.4e} m, median position error \
+                         {:.4e} m, median ISV {:.4} m^2/s^3), {}; wrote {}/tune.json, tune.md",
+                        t.search.points.len(),
+                        t.samples,
+                        t.runs,
+                        t.seconds,
+                        opts.jobs,
+                        law.label(),
+                        best.figures.tether[1],
+                        best.figures.position[1],
+                        best.figures.isv[1],
+                        t.search.bracket.verdict(),
+                        opts.out.display()
+                    );
+                    return Ok(());
+                }
                 println!(
                     "campaign tune: {} gains x {} samples ({} runs) in {:.1} s, jobs {}; pick kp {} \
                      kd {} (median position error {:.4e} m, target {:.4e} m; median ISV {:.4} \

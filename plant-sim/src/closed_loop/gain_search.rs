@@ -6,7 +6,9 @@
 //!
 //! `trainer eval` searches one scenario this way (criterion: the smallest steady-state
 //! position error), `plant-sim campaign tune` a campaign's samples (criterion: the lowest
-//! median ISV among the gains that meet a median position target). The search knows neither:
+//! median ISV among the gains that meet a median position target), and a reel law's kp and kd
+//! the same way (the pair read as [V/m], [V s/m], with the reel loop's stability limit:
+//! `campaign::tune_reel`). The search knows none of them:
 //! it takes a function that flies a batch of gains and a strict "better than" on what it
 //! returns.
 use serde_json::{json, Value};

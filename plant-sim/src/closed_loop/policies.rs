@@ -11,7 +11,7 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
-use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::control::{FixedGain, ReelLaw};
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
@@ -42,6 +42,8 @@ pub enum PolicyError {
     /// The scenario's `[policies] fixed_gain` asked of a run whose controller is a process
     /// (`sil run`), which flies policy files only.
     FixedGainInProcessOnly { gain: FixedGain },
+    /// The scenario's `[policies] reel_law` asked of a run whose controller is a process.
+    ReelLawInProcessOnly { law: ReelLaw },
 }
 
 impl std::fmt::Display for PolicyError {
@@ -66,6 +68,13 @@ impl std::fmt::Display for PolicyError {
                  files: remove fixed_gain from the scenario, or fly --satellite-policy FILE or \
                  --pd-only",
                 gain.label()
+            ),
+            PolicyError::ReelLawInProcessOnly { law } => write!(
+                f,
+                "the scenario's [policies] reel_law ({}) flies only in-process (plant-sim \
+                 simulate, plant-sim campaign); the controller process flies policy files: \
+                 remove reel_law from the scenario, or fly --tether-policy FILE or --pd-only",
+                law.label()
             ),
         }
     }
@@ -96,6 +105,9 @@ pub struct PolicyPlan {
     /// A fixed extra satellite gain in the satellite slot (the scenario's `[policies]
     /// fixed_gain`; in-process runs only, see [`plan_policies_in_process`]).
     pub fixed_gain: Option<FixedGain>,
+    /// A tuned reel law in the tether slot (the scenario's `[policies] reel_law`; in-process
+    /// runs only).
+    pub reel_law: Option<ReelLaw>,
     /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
     pub notes: Vec<String>,
     /// The slots left on PD because their default policy was not found (a checkout's
@@ -129,6 +141,9 @@ impl PolicyPlan {
         });
         if let Some(g) = self.fixed_gain {
             v["fixed_gain"] = json!({"kp": g.kp, "kd": g.kd});
+        }
+        if let Some(r) = self.reel_law {
+            v["reel_law"] = json!({"kp": r.kp, "kd": r.kd, "feed_forward": r.feed_forward});
         }
         v
     }
@@ -187,10 +202,11 @@ impl PolicyPlan {
             Some(g) => format!("none, fixed gain {} (scenario [policies])", g.label()),
             None => slot(&self.satellite, "thrusters"),
         };
-        format!(
-            "policies: tether {}, satellite {satellite}",
-            slot(&self.tether, "reels"),
-        )
+        let tether = match self.reel_law {
+            Some(r) => format!("none, reel law {} (scenario [policies])", r.label()),
+            None => slot(&self.tether, "reels"),
+        };
+        format!("policies: tether {tether}, satellite {satellite}")
     }
 }
 
@@ -318,6 +334,9 @@ pub fn default_policy(dir: Option<&Path>, name: &str) -> Option<PathBuf> {
 /// controller process flies policy files only.
 pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPlan, PolicyError> {
     let plan = plan_policies_in_process(args, scenario)?;
+    if let Some(law) = plan.reel_law {
+        return Err(PolicyError::ReelLawInProcessOnly { law });
+    }
     match plan.fixed_gain {
         Some(gain) => Err(PolicyError::FixedGainInProcessOnly { gain }),
         None => Ok(plan),
@@ -330,7 +349,8 @@ pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPla
 /// missing one leaves that level on PD, with a note and in [`PolicyPlan::missing_defaults`];
 /// `"none"` leaves it on PD on purpose), or outside any checkout the built-in copy
 /// ([`BUILT_IN`]). The scenario's
-/// `fixed_gain` takes the satellite slot unless `--satellite-policy` names a file. Every file
+/// `fixed_gain` takes the satellite slot unless `--satellite-policy` names a file, and its
+/// `reel_law` the tether slot unless `--tether-policy` does. Every file
 /// is read and verified for its role before anything starts; a bad one is an error naming the
 /// file and what to do.
 pub fn plan_policies_in_process(
@@ -348,6 +368,7 @@ pub fn plan_policies_in_process(
     }
     let open_loop = scenario.controller_config().mode == Mode::None;
     let fixed = scenario.policies.fixed_gain;
+    let reel = scenario.policies.reel_law;
     for (role, flag, given, in_scenario, name, level) in [
         (
             Role::Tether,
@@ -371,6 +392,10 @@ pub fn plan_policies_in_process(
             (None, PolicySource::File(f)) => Some((f.clone(), "scenario [policies]")),
             (None, PolicySource::None) if role == Role::Satellite && fixed.is_some() => {
                 plan.fixed_gain = fixed;
+                continue;
+            }
+            (None, PolicySource::None) if role == Role::Tether && reel.is_some() => {
+                plan.reel_law = reel;
                 continue;
             }
             (None, PolicySource::None) => {
@@ -455,7 +480,13 @@ impl PolicyPlan {
         let mut core = scenario.controller();
         self.activate(&mut core)?;
         core.set_extra_law(self.fixed_gain.map(|g| g.law()));
+        core.set_tether_law(self.tether_law(scenario));
         Ok(core)
+    }
+
+    /// The control core's tether law of the planned reel law, on `scenario`'s nominal model.
+    pub fn tether_law(&self, scenario: &Scenario) -> Option<controller::core::law::TetherLaw> {
+        self.reel_law.map(|r| r.law(&scenario.nominal))
     }
 
     /// Loads the planned policies into `controller` (as `controller run` does with

@@ -2,7 +2,7 @@
 //! gain, the navigation filter switch), and its table in the spec, checked key by key.
 use toml::Value;
 
-use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::control::{FixedGain, ReelLaw};
 use crate::closed_loop::policies::PolicyPlan;
 
 use super::spec::invalid;
@@ -15,7 +15,8 @@ use super::CampaignError;
 /// flies PD alone on both levels; `tether_policy` / `satellite_policy` = `"default"` (the
 /// shipped policy), `"none"` (PD alone on that level) or a policy file (from the spec's
 /// folder); `fixed_gain = { kp, kd }` flies a fixed extra satellite gain on the thrusters in
-/// place of a satellite policy; `policy_dir` is where `"default"` looks; `estimator = true`
+/// place of a satellite policy; `reel_law = { kp, kd, feed_forward }` flies a tuned reel law on
+/// the reels in place of a tether policy; `policy_dir` is where `"default"` looks; `estimator = true`
 /// or `false` flies the navigation filter (the base scenario's `[estimator]` settings) or not,
 /// whatever the base's `enabled` says. So PD + the tether policy alone is
 /// `{ tether_policy = "..", satellite_policy = "none" }`.
@@ -40,6 +41,13 @@ impl Arm {
         a
     }
 
+    /// The same arm with `law` as its reel law (what `campaign tune` flies on a reel arm).
+    pub fn with_reel_law(&self, law: ReelLaw) -> Arm {
+        let mut a = self.clone();
+        a.plan.reel_law = Some(law);
+        a
+    }
+
     /// What each level flies, by hash (the same on every machine, for `campaign.json`):
     /// `{"tether": "fbb4e645" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
     pub fn flies(&self) -> serde_json::Value {
@@ -54,6 +62,10 @@ impl Arm {
         if let Some(g) = self.plan.fixed_gain {
             v["fixed_gain"] = serde_json::json!({"kp": g.kp, "kd": g.kd});
         }
+        if let Some(r) = self.plan.reel_law {
+            v["reel_law"] =
+                serde_json::json!({"kp": r.kp, "kd": r.kd, "feed_forward": r.feed_forward});
+        }
         if let Some(on) = self.estimator {
             v["estimator"] = serde_json::json!(on);
         }
@@ -63,7 +75,7 @@ impl Arm {
 
 /// The keys an arm may have.
 pub(super) const ARM_KEYS: &str =
-    "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain or estimator";
+    "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain, reel_law or estimator";
 
 /// An arm's table as the spec writes it, each key checked for its type.
 #[derive(Debug, Default)]
@@ -73,6 +85,7 @@ pub(super) struct RawArm {
     pub(super) satellite_policy: Option<String>,
     pub(super) policy_dir: Option<String>,
     pub(super) fixed_gain: Option<FixedGain>,
+    pub(super) reel_law: Option<ReelLaw>,
     pub(super) estimator: Option<bool>,
 }
 
@@ -135,6 +148,7 @@ pub(super) fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> 
                 )?)
             }
             "fixed_gain" => arm.fixed_gain = Some(parse_fixed_gain(&key(k), x)?),
+            "reel_law" => arm.reel_law = Some(parse_reel_law(&key(k), x)?),
             "estimator" => {
                 arm.estimator = Some(x.as_bool().ok_or_else(|| {
                     invalid(
@@ -198,6 +212,66 @@ fn parse_fixed_gain(key: &str, v: &Value) -> Result<FixedGain, CampaignError> {
         ));
     };
     FixedGain::checked(kp, kd).map_err(|e| {
+        invalid(
+            &format!("{key}.{}", e.name),
+            format!("= {} is not allowed: {}", e.value, e.allowed()),
+        )
+    })
+}
+
+/// `{ kp = .., kd = .., feed_forward = .. }` at `key`, each key checked.
+fn parse_reel_law(key: &str, v: &Value) -> Result<ReelLaw, CampaignError> {
+    let example = "e.g. { kp = 20.0, kd = 1.0, feed_forward = true } (kp [V/m], kd [V s/m] on top \
+                   of PD's kp1, kd1; feed_forward: the ramp's voltage (ke / Dr) a of the nominal \
+                   model)";
+    let Value::Table(t) = v else {
+        return Err(invalid(
+            key,
+            format!("= {v} is not allowed: must be a table, {example}"),
+        ));
+    };
+    let (mut kp, mut kd, mut ff) = (None, None, None);
+    for (k, x) in t {
+        let at = format!("{key}.{k}");
+        match k.as_str() {
+            "kp" | "kd" => {
+                let n = match x {
+                    Value::Float(f) => *f,
+                    Value::Integer(i) => *i as f64,
+                    other => {
+                        return Err(invalid(
+                            &at,
+                            format!("= {other} is not allowed: must be a number"),
+                        ))
+                    }
+                };
+                *(if k == "kp" { &mut kp } else { &mut kd }) = Some(n);
+            }
+            "feed_forward" => {
+                ff = Some(x.as_bool().ok_or_else(|| {
+                    invalid(
+                        &at,
+                        format!(
+                            "= {x} is not allowed: must be true (add the ramp's voltage) or false"
+                        ),
+                    )
+                })?)
+            }
+            _ => {
+                return Err(invalid(
+                    &at,
+                    "is not a key of a reel law: use kp [V/m], kd [V s/m] and feed_forward",
+                ))
+            }
+        }
+    }
+    let (Some(kp), Some(kd), Some(ff)) = (kp, kd, ff) else {
+        return Err(invalid(
+            key,
+            format!("= {v} needs kp, kd and feed_forward, {example}"),
+        ));
+    };
+    ReelLaw::checked(kp, kd, ff).map_err(|e| {
         invalid(
             &format!("{key}.{}", e.name),
             format!("= {} is not allowed: {}", e.value, e.allowed()),

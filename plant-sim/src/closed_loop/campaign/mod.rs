@@ -29,6 +29,7 @@ pub mod plots;
 pub mod spec;
 pub mod summary;
 pub mod tune;
+pub mod tune_reel;
 
 pub use spec::{Sample, Spec};
 
@@ -805,6 +806,13 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
             t.insert("kp".into(), toml::Value::Float(g.kp));
             t.insert("kd".into(), toml::Value::Float(g.kd));
             pol.insert("fixed_gain".into(), toml::Value::Table(t));
+        }
+        if let Some(r) = arm.plan.reel_law {
+            let mut t = toml::Table::new();
+            t.insert("kp".into(), toml::Value::Float(r.kp));
+            t.insert("kd".into(), toml::Value::Float(r.kd));
+            t.insert("feed_forward".into(), toml::Value::Boolean(r.feed_forward));
+            pol.insert("reel_law".into(), toml::Value::Table(t));
         }
         table.insert("policies".into(), toml::Value::Table(pol));
         write(

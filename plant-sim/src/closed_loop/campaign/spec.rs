@@ -350,13 +350,26 @@ impl Spec {
                 && (a.tether_policy.is_some()
                     || a.satellite_policy.is_some()
                     || a.policy_dir.is_some()
-                    || a.fixed_gain.is_some())
+                    || a.fixed_gain.is_some()
+                    || a.reel_law.is_some())
             {
                 return Err(invalid(
                     &format!("arms.{name}"),
-                    "pd_only = true flies no policy and no fixed gain: drop the other keys or \
-                     pd_only",
+                    "pd_only = true flies no policy, no fixed gain and no reel law: drop the \
+                     other keys or pd_only",
                 ));
+            }
+            if let (Some(_), Some(t)) = (&a.reel_law, &a.tether_policy) {
+                if t != "none" {
+                    return Err(invalid(
+                        &format!("arms.{name}.tether_policy"),
+                        format!(
+                            "= \"{t}\" is not allowed with reel_law: the reel law flies on the \
+                             reels in place of a tether policy; drop tether_policy or set it to \
+                             \"none\""
+                        ),
+                    ));
+                }
             }
             if let (Some(_), Some(sat)) = (&a.fixed_gain, &a.satellite_policy) {
                 if sat != "none" {
@@ -384,6 +397,15 @@ impl Spec {
             if let Some(g) = a.fixed_gain {
                 scenario.policies.satellite = PolicySource::None;
                 scenario.policies.fixed_gain = Some(g);
+            }
+            if let Some(t) = &a.tether_policy {
+                if t != "none" {
+                    scenario.policies.reel_law = None;
+                }
+            }
+            if let Some(r) = a.reel_law {
+                scenario.policies.tether = PolicySource::None;
+                scenario.policies.reel_law = Some(r);
             }
             let args = PolicyArgs {
                 pd_only: a.pd_only,

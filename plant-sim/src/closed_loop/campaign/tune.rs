@@ -14,7 +14,7 @@ use super::pareto::{tune_plot, TunePlot};
 use super::spec::Arm;
 use super::summary::dominates;
 use super::{io_err, parallel, CampaignError, Sample, Spec};
-use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::control::{FixedGain, ReelLaw};
 use crate::closed_loop::gain_search::{self, SearchResult, SearchSpec};
 use crate::closed_loop::sensors::NormalMemo;
 
@@ -86,14 +86,15 @@ pub struct TuneOptions {
     pub progress: bool,
 }
 
-/// One run's figures for the search: (steady-state position error, ISV, failed).
-type Figures = (f64, f64, bool);
+/// One run's figures for the search: (steady-state position error, ISV, failed, steady-state
+/// tether length error).
+pub(super) type Figures = (f64, f64, bool, f64);
 
 /// (steady-state position error, ISV, failed) of every arm of `arms` on every sample, per arm
 /// in the samples' order: groups of `lanes` samples, each flown by every arm in turn in lanes
 /// ([`fly_lanes`], the single runs' figures bit for bit; the arms of a group read the sensor
 /// noise the first drew), `jobs` groups at once.
-fn flown_in_lanes(
+pub(super) fn flown_in_lanes(
     arms: &[Arm],
     samples: &[Sample],
     lanes: usize,
@@ -116,6 +117,7 @@ fn flown_in_lanes(
                             o.report.position_error.ss_max_abs,
                             o.report.isv,
                             !o.reasons.is_empty(),
+                            o.report.tether_length_error.ss_max_abs,
                         )
                     })
                     .collect::<Vec<_>>())
@@ -140,10 +142,12 @@ pub struct Spread {
     pub isv: [f64; 3],
     /// Samples where a pass criterion or a termination limit was crossed.
     pub failures: u64,
+    /// p5, p50, p95 of the steady-state tether length error [m].
+    pub tether: [f64; 3],
 }
 
 impl Spread {
-    fn of(runs: &[Figures]) -> Spread {
+    pub(super) fn of(runs: &[Figures]) -> Spread {
         let pct = |mut v: Vec<f64>| {
             v.sort_by(f64::total_cmp);
             let at = |p: f64| {
@@ -156,17 +160,18 @@ impl Spread {
             position: pct(runs.iter().map(|r| r.0).collect()),
             isv: pct(runs.iter().map(|r| r.1).collect()),
             failures: runs.iter().filter(|r| r.2).count() as u64,
+            tether: pct(runs.iter().map(|r| r.3).collect()),
         }
     }
 
-    fn medians(&self) -> [f64; 2] {
+    pub(super) fn medians(&self) -> [f64; 2] {
         [self.position[1], self.isv[1]]
     }
 
-    fn to_json(self) -> Value {
+    pub(super) fn to_json(self) -> Value {
         let b = |s: [f64; 3]| json!({"p5": s[0], "p50": s[1], "p95": s[2]});
         json!({"position_error.ss_max_abs": b(self.position), "isv": b(self.isv),
-               "failures": self.failures})
+               "tether_length_error.ss_max_abs": b(self.tether), "failures": self.failures})
     }
 }
 
@@ -189,6 +194,9 @@ pub struct Tuned {
     pub runs: u64,
     pub seconds: f64,
     pub arm: String,
+    /// The pick as a reel law, when the arm tuned is a reel-law arm (`reel_law`): the search's
+    /// kp and kd are then the reel law's [V/m], [V s/m].
+    pub reel_law: Option<ReelLaw>,
 }
 
 /// Runs `campaign tune` and writes `tune.json`, `tune.md` and `tune-pareto.png` into
@@ -220,7 +228,7 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
                 ))
             })?,
     };
-    if arm.plan.satellite.is_some() {
+    if arm.plan.satellite.is_some() && arm.plan.reel_law.is_none() {
         return Err(CampaignError::Usage(format!(
             "--arm {} flies a satellite policy: a fixed gain flies in its place; pick an arm \
              with fixed_gain or with satellite_policy = \"none\"",
@@ -266,6 +274,9 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
         "the spec's {} arms flown on {n} samples",
         arms.len()
     ));
+    if let Some(law) = arm.plan.reel_law {
+        return super::tune_reel::tune(spec, opts, arm, law, &samples, &arms, flown, started);
+    }
     let target_m = match opts.target {
         PositionTarget::Metres(m) => m,
         PositionTarget::Share(s) => s * arms[0].1.position[1],
@@ -301,6 +312,7 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
         runs,
         seconds: started.elapsed().as_secs_f64(),
         arm: arm.name.clone(),
+        reel_law: None,
     };
     std::fs::create_dir_all(&opts.out)
         .map_err(io_err(format!("cannot create {}", opts.out.display())))?;
@@ -506,6 +518,7 @@ mod tests {
             position: [0.0, p, 1.0],
             isv: [100.0, i, 0.0],
             failures: 0,
+            tether: [0.0; 3],
         };
         assert!(better(&s(0.009, 5.0), &s(0.005, 9.0), 0.01));
         assert!(!better(&s(0.011, 5.0), &s(0.005, 9.0), 0.01));

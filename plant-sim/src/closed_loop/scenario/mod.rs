@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 
 use controller::core::estimator::EstimatorConfig;
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
+use msgs::estimator::EstimatorSettings;
 use msgs::STATE_DIM;
 
-use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::control::{FixedGain, ReelLaw};
 use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Plant, Switches};
@@ -68,6 +69,10 @@ pub struct Scenario {
     /// The control core's fault detector (`[fault_detection]`), on by default, with the
     /// nominal model the navigation filter would take (`None`: off).
     pub fault_detection: Option<FaultDetectorConfig>,
+    /// The nominal model the flight computer knows (`[estimator.model]`, each value from
+    /// `[plant]` unless set; a campaign pins it to the base's), whether or not the filter is
+    /// on: the reel law's feed-forward is computed from it.
+    pub nominal: EstimatorSettings,
 }
 
 /// Where one slot's start policy comes from (`[policies] tether = ..`, `satellite = ..`).
@@ -88,6 +93,9 @@ pub enum PolicySource {
 pub struct ScenarioPolicies {
     pub tether: PolicySource,
     pub satellite: PolicySource,
+    /// `reel_law = { kp = .., kd = .., feed_forward = .. }`: a tuned reel law flown on the
+    /// reels in place of a tether policy (`tether` is then `None`); in-process runs only.
+    pub reel_law: Option<ReelLaw>,
     /// `fixed_gain = { kp = .., kd = .. }`: a fixed extra satellite gain flown on the
     /// thrusters in place of a satellite policy (`satellite` is then `None`). In-process runs
     /// fly it (`plant-sim simulate`, campaigns, `trainer eval`); `sil run` refuses it.
@@ -169,6 +177,33 @@ impl Default for Scenario {
     fn default() -> Self {
         Scenario::from_toml_str(DEFAULT_PASS, "<defaults>").expect("the defaults are valid")
     }
+}
+
+/// The `[policies] reel_law` table, checked: kp and kd finite and >= 0, feed_forward given.
+fn reel_law(r: &RawReelLaw) -> Result<ReelLaw, ScenarioError> {
+    let (Some(kp), Some(kd), Some(ff)) = (r.kp, r.kd, r.feed_forward) else {
+        let given: String = [
+            r.kp.map(|v| format!("kp = {v} ")),
+            r.kd.map(|v| format!("kd = {v} ")),
+            r.feed_forward.map(|v| format!("feed_forward = {v} ")),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        return Err(invalid(
+            "policies.reel_law",
+            format!("{{ {given}}}"),
+            "needs kp [V/m], kd [V s/m] and feed_forward (true or false), e.g. \
+             { kp = 20.0, kd = 1.0, feed_forward = true }",
+        ));
+    };
+    ReelLaw::checked(kp, kd, ff).map_err(|e| {
+        invalid(
+            &format!("policies.reel_law.{}", e.name),
+            e.value,
+            &e.allowed(),
+        )
+    })
 }
 
 /// Largest control period a scenario may have [s].
@@ -346,6 +381,7 @@ impl Scenario {
             tether: source("policies.tether", &raw.policies.tether)?,
             satellite: source("policies.satellite", &raw.policies.satellite)?,
             fixed_gain: None,
+            reel_law: None,
             trust: match raw.policies.trust.as_deref() {
                 None => None,
                 Some("") => {
@@ -391,6 +427,18 @@ impl Scenario {
             policies.satellite = PolicySource::None;
             policies.fixed_gain = Some(gain);
         }
+        if let Some(r) = &raw.policies.reel_law {
+            policies.reel_law = Some(reel_law(r)?);
+            if let Some(t) = raw.policies.tether.as_deref().filter(|s| *s != "none") {
+                return Err(invalid(
+                    "policies.tether",
+                    format!("\"{t}\""),
+                    "policies.reel_law flies on the reels in place of a tether policy: drop \
+                     policies.tether or set it to \"none\"",
+                ));
+            }
+            policies.tether = PolicySource::None;
+        }
         let sensors = sensor_noise(&raw.sensors)?;
         let actuators = actuator_limits(&raw.actuators)?;
         let (nominal, estimator) =
@@ -417,6 +465,7 @@ impl Scenario {
             estimator,
             faults,
             fault_detection,
+            nominal,
         })
     }
 

@@ -82,7 +82,16 @@ pub(super) struct RawPolicies {
     pub(super) tether: Option<String>,
     pub(super) satellite: Option<String>,
     pub(super) fixed_gain: Option<RawFixedGain>,
+    pub(super) reel_law: Option<RawReelLaw>,
     pub(super) trust: Option<String>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawReelLaw {
+    pub(super) kp: Option<f64>,
+    pub(super) kd: Option<f64>,
+    pub(super) feed_forward: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
