@@ -344,7 +344,7 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
         (
             "fg = { fixed_gian = { kp = 1.0, kd = 2.0 } }".to_string(),
             "campaign spec key `arms.fg.fixed_gian` is not a key of an arm: use pd_only, \
-             tether_policy, satellite_policy, policy_dir, fixed_gain or estimator"
+             tether_policy, satellite_policy, policy_dir, fixed_gain, reel_law or estimator"
                 .to_string(),
         ),
         (
@@ -394,8 +394,8 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
         ),
         (
             "fg = { pd_only = true, fixed_gain = { kp = 1.0, kd = 4.0 } }".into(),
-            "campaign spec key `arms.fg` pd_only = true flies no policy and no fixed gain: drop \
-             the other keys or pd_only"
+            "campaign spec key `arms.fg` pd_only = true flies no policy, no fixed gain and no \
+             reel law: drop the other keys or pd_only"
                 .into(),
         ),
         (
@@ -600,7 +600,15 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
     };
     assert_eq!(
         names(&train),
-        ["pd", "pd_tether", "fixed_gain", "fixed_stiff", "pd_sac"]
+        [
+            "pd",
+            "pd_tether",
+            "fixed_gain",
+            "fixed_stiff",
+            "reel_law",
+            "reel_stiff",
+            "pd_sac"
+        ]
     );
     assert_eq!(names(&eval), names(&train));
     // No training sample is an evaluation sample.

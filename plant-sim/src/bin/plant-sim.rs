@@ -173,8 +173,9 @@ mod campaign_cmd {
         /// tune.json, tune.md and tune-pareto.png. Tune on a training dispersion
         /// (campaigns/training.toml), never on the one the arms are evaluated on. On an arm
         /// with a reel_law (--arm NAME) the grid is the reel law's kp [V/m] and kd [V s/m] in
-        /// place of a tether policy, and the rule the lowest median tether length error (ties:
-        /// the lower median position error); it writes tune.json and tune.md.
+        /// place of a tether policy, and the rule the fewest failed samples, then the lowest
+        /// median tether length error, then the lower median position error; it writes
+        /// tune.json and tune.md.
         Tune {
             /// Campaign spec (TOML); its arms fly the same samples, for comparison.
             #[arg(long)]

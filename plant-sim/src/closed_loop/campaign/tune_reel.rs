@@ -16,14 +16,19 @@ use crate::closed_loop::control::{FixedGain, ReelLaw};
 use crate::closed_loop::gain_search::{self, SearchResult, SearchSpec};
 
 /// The rule a reel law is picked by, as tune.json and tune.md state it.
-pub const REEL_RULE: &str = "the lowest median steady-state tether length error (ties: the \
-    lower median steady-state position error, the second figure); a law whose sampled reel \
-    loop is unstable never wins over a stable one";
+pub const REEL_RULE: &str = "the fewest failed samples (a pass criterion or a termination \
+    limit crossed), then the lowest median steady-state tether length error, then the lower \
+    median steady-state position error (the second figure); a law whose sampled reel loop is \
+    unstable never wins over a stable one";
 
-/// True when `a` is better than `b` by [`REEL_RULE`] (non-finite medians are the worst).
+/// True when `a` is better than `b` by [`REEL_RULE`] (non-finite medians are the worst). The
+/// failures come first: on `campaigns/training.toml` the stiffest laws (kp 1110 V/m and up)
+/// reach tether errors of tens of micrometres while failing 14 to 25 of 200 samples, which no
+/// engineer flies.
 fn better(a: &Spread, b: &Spread) -> bool {
     let fin = |v: f64| if v.is_finite() { v } else { f64::INFINITY };
-    (fin(a.tether[1]), fin(a.position[1])) < (fin(b.tether[1]), fin(b.position[1]))
+    (a.failures, fin(a.tether[1]), fin(a.position[1]))
+        < (b.failures, fin(b.tether[1]), fin(b.position[1]))
 }
 
 /// The reel law of the search's (kp, kd) pair `g`, with the arm's feed-forward switch.
@@ -236,13 +241,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_reel_rule_is_the_tether_median_then_the_position_median() {
-        let s = |tether: f64, position: f64| Spread {
+    fn the_reel_rule_is_the_failures_then_the_tether_median_then_the_position_median() {
+        let f = |tether: f64, position: f64, failures: u64| Spread {
             position: [0.0, position, 1.0],
             isv: [0.0; 3],
-            failures: 0,
+            failures,
             tether: [0.0, tether, 1.0],
         };
+        let s = |tether: f64, position: f64| f(tether, position, 0);
+        // A law that fails a sample more loses, however accurate.
+        assert!(better(&s(0.01, 0.05), &f(1e-5, 0.05, 1)));
         assert!(better(&s(0.01, 0.05), &s(0.02, 0.001)));
         assert!(!better(&s(0.02, 0.001), &s(0.01, 0.05)));
         assert!(better(&s(0.01, 0.004), &s(0.01, 0.005)));
