@@ -319,8 +319,8 @@ mod tests {
         let mut out = Command::ZERO;
         c.step(&State { step: 301, ..s }, &mut out).unwrap();
         let want = law.tether_term(&Deviation::of(&s, &rf), 1.0);
-        for j in 0..3 {
-            assert_eq!(out.nu[j], pd.nu[j] + want[j], "reel {j}");
+        for (j, w) in want.iter().enumerate() {
+            assert_eq!(out.nu[j], pd.nu[j] + w, "reel {j}");
         }
         assert_eq!(out.u, pd.u, "the reel law flies on the reels only");
         assert_eq!(out.flags & command_flags::POLICY_ACTIVE, 0, "not a policy");

@@ -131,8 +131,9 @@ impl ReelLaw {
         }
     }
 
-    /// Whether one reel's error loop, Eq. (6) on the nominal model (`e'' = -e'/Tm - b (Kp e
-    /// + Kd e')`, Kp = kp + kp1, Kd = kd + kd1, the disturbance left out), sampled every `dt`
+    /// Whether one reel's error loop, Eq. (6) on the nominal model
+    /// (`e'' = -e'/Tm - b (Kp e + Kd e')`, Kp = kp + kp1, Kd = kd + kd1, the disturbance left
+    /// out), sampled every `dt`
     /// with the voltage held, is stable. The zero-order hold of `[[0, 1], [0, -1/Tm]]`,
     /// `[0, b]` is exact: with `q = exp(-dt/Tm)`, `Ad = [[1, Tm (1 - q)], [0, q]]` and
     /// `Bd = b Tm [dt - Tm (1 - q), 1 - q]`; the closed loop `Ad - Bd [Kp, Kd]` has both
