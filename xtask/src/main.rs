@@ -37,8 +37,33 @@ fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
+/// The cargo that runs the tests, in the environment the user's own `cargo test` would have.
+///
+/// `cargo xtask` is `cargo run`, which sets xtask's package variables (`CARGO_PKG_NAME`,
+/// `CARGO_MANIFEST_DIR`, ...) for it. Build scripts that track those variables
+/// (`cargo:rerun-if-env-changed`, ring's among them) would see them change against a plain
+/// `cargo build` and rebuild, with everything above them (rustls, zenoh, the gateway): minutes
+/// on every switch between the two. So they are removed for the child cargo.
 fn cargo() -> Command {
-    Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
+    let mut cmd = Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()));
+    for (key, _) in std::env::vars_os() {
+        let Some(key) = key.to_str() else { continue };
+        if is_set_by_cargo_run(key) {
+            cmd.env_remove(key);
+        }
+    }
+    cmd
+}
+
+/// The variables `cargo run` sets for the binary it runs, beside the ones every cargo child
+/// gets (`CARGO`, and the dynamic library path, which no build script here tracks).
+fn is_set_by_cargo_run(key: &str) -> bool {
+    key.starts_with("CARGO_PKG_")
+        || key.starts_with("CARGO_MANIFEST_")
+        || matches!(
+            key,
+            "CARGO_CRATE_NAME" | "CARGO_BIN_NAME" | "CARGO_PRIMARY_PACKAGE"
+        )
 }
 
 fn test(args: Vec<String>) -> ExitCode {
