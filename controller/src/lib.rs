@@ -19,6 +19,8 @@ pub mod keys;
 #[cfg(feature = "std")]
 pub mod policy_cli;
 #[cfg(feature = "std")]
+pub mod setup;
+#[cfg(feature = "std")]
 pub mod shell;
 #[cfg(feature = "ipc")]
 pub mod swap;

@@ -1,6 +1,6 @@
 //! The navigation filter's settings as they cross a process boundary: from a scenario to
-//! `controller run` (one command-line argument, [`EstimatorSettings::write_arg`] /
-//! [`EstimatorSettings::parse_arg`]) and to the firmware over the PIL link (postcard).
+//! `controller run` (the `[estimator]` table of its setup file, `controller::setup`) and to
+//! the firmware over the PIL link (postcard).
 //!
 //! They are the numbers the control core needs to build its filter (its nominal model, the
 //! measurement noise it assumes and its process noise), already in the core's units; the
@@ -49,7 +49,7 @@ pub struct EstimatorSettings {
     pub tether_disturbance_walk: f64,
 }
 
-/// The fields of [`EstimatorSettings`] by name, in declaration order (the command-line form).
+/// The fields of [`EstimatorSettings`] by name, in declaration order.
 pub const FIELDS: [&str; 16] = [
     "dt",
     "mass",
@@ -68,59 +68,6 @@ pub const FIELDS: [&str; 16] = [
     "tether_accel_noise",
     "tether_disturbance_walk",
 ];
-
-/// Why a command-line form of [`EstimatorSettings`] was refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ArgError<'a> {
-    /// An item is not `name=value`.
-    NotAPair { item: &'a str },
-    /// A name that is not one of [`FIELDS`].
-    UnknownField { name: &'a str },
-    /// A value that does not parse as a number.
-    NotANumber { name: &'a str, value: &'a str },
-    /// A field given twice.
-    Repeated { name: &'a str },
-    /// A field not given.
-    Missing { name: &'static str },
-}
-
-impl core::fmt::Display for ArgError<'_> {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            ArgError::NotAPair { item } => {
-                write!(f, "`{item}` is not name=value (e.g. dt=0.01)")
-            }
-            ArgError::UnknownField { name } => write!(
-                f,
-                "`{name}` is not an estimator setting; they are {}",
-                FieldList
-            ),
-            ArgError::NotANumber { name, value } => {
-                write!(f, "{name}={value}: `{value}` is not a number")
-            }
-            ArgError::Repeated { name } => write!(f, "{name} is given twice"),
-            ArgError::Missing { name } => write!(
-                f,
-                "{name} is missing; every one of {} must be given",
-                FieldList
-            ),
-        }
-    }
-}
-
-struct FieldList;
-
-impl core::fmt::Display for FieldList {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        for (i, n) in FIELDS.iter().enumerate() {
-            if i > 0 {
-                f.write_str(", ")?;
-            }
-            f.write_str(n)?;
-        }
-        Ok(())
-    }
-}
 
 impl EstimatorSettings {
     /// The values in [`FIELDS`] order.
@@ -165,97 +112,5 @@ impl EstimatorSettings {
             tether_accel_noise: v[14],
             tether_disturbance_walk: v[15],
         }
-    }
-
-    /// Writes the command-line form `dt=0.01,mass=50,..` (every field, each number in the
-    /// shortest form that parses back to the same f64).
-    pub fn write_arg(&self, f: &mut impl core::fmt::Write) -> core::fmt::Result {
-        for (i, (name, v)) in FIELDS.iter().zip(self.values()).enumerate() {
-            if i > 0 {
-                f.write_char(',')?;
-            }
-            write!(f, "{name}={v}")?;
-        }
-        Ok(())
-    }
-
-    /// Parses the command-line form [`EstimatorSettings::write_arg`] writes: every field
-    /// exactly once, in any order. Whether the values make a filter is the core's check.
-    pub fn parse_arg(text: &str) -> Result<EstimatorSettings, ArgError<'_>> {
-        let mut values = [f64::NAN; 16];
-        let mut seen = [false; 16];
-        for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let (name, value) = item.split_once('=').ok_or(ArgError::NotAPair { item })?;
-            let (name, value) = (name.trim(), value.trim());
-            let i = FIELDS
-                .iter()
-                .position(|n| *n == name)
-                .ok_or(ArgError::UnknownField { name })?;
-            if seen[i] {
-                return Err(ArgError::Repeated { name });
-            }
-            values[i] = value
-                .parse::<f64>()
-                .map_err(|_| ArgError::NotANumber { name, value })?;
-            seen[i] = true;
-        }
-        if let Some(i) = seen.iter().position(|s| !s) {
-            return Err(ArgError::Missing { name: FIELDS[i] });
-        }
-        Ok(EstimatorSettings::from_values(values))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn sample() -> EstimatorSettings {
-        let mut v = [0.0; 16];
-        for (i, x) in v.iter_mut().enumerate() {
-            *x = 0.1 * (i as f64 + 1.0) / 3.0;
-        }
-        v[6] = f64::INFINITY;
-        EstimatorSettings::from_values(v)
-    }
-
-    #[test]
-    fn the_command_line_form_round_trips_bit_for_bit() {
-        let s = sample();
-        let mut text = std::string::String::new();
-        s.write_arg(&mut text).unwrap();
-        assert!(text.starts_with("dt=0.03333333333333333,mass="), "{text}");
-        assert!(text.contains("max_thrust=inf,"), "{text}");
-        let back = EstimatorSettings::parse_arg(&text).unwrap();
-        for (a, b) in s.values().iter().zip(back.values()) {
-            assert_eq!(a.to_bits(), b.to_bits());
-        }
-    }
-
-    #[test]
-    fn a_bad_command_line_form_is_refused_naming_the_field() {
-        let mut text = std::string::String::new();
-        sample().write_arg(&mut text).unwrap();
-        let msg = |t: &str| EstimatorSettings::parse_arg(t).unwrap_err().to_string();
-        assert_eq!(
-            msg(&text.replace("mass=", "masse=")),
-            format!(
-                "`masse` is not an estimator setting; they are {}",
-                FIELDS.join(", ")
-            )
-        );
-        assert_eq!(
-            msg(&text.replace("dt=0.03333333333333333", "dt=fast")),
-            "dt=fast: `fast` is not a number"
-        );
-        assert_eq!(msg(&format!("{text},dt=0.01")), "dt is given twice");
-        assert_eq!(
-            msg("dt=0.01"),
-            format!(
-                "mass is missing; every one of {} must be given",
-                FIELDS.join(", ")
-            )
-        );
-        assert_eq!(msg("dt"), "`dt` is not name=value (e.g. dt=0.01)");
     }
 }

@@ -292,3 +292,43 @@ mod tests {
         std::fs::remove_dir_all(&d).unwrap();
     }
 }
+
+/// What the firmware cannot fly of a controller setup: it flies PD with the default gains and
+/// reference (its build), and builds its navigation filter from the setup's settings over the
+/// link; the rest of a setup is the host controller's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NotFlown {
+    /// The setup's parts away from the firmware's build (`mode`, `gains`, `reference`).
+    pub parts: Vec<&'static str>,
+}
+
+impl std::fmt::Display for NotFlown {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "it sets the controller's {} away from the defaults, and the firmware flies the \
+             defaults; run it with --controller sil",
+            self.parts.join(", ")
+        )
+    }
+}
+
+impl std::error::Error for NotFlown {}
+
+/// Whether the firmware flies `setup` as the host controller would.
+pub fn flies(setup: &controller::setup::Setup) -> Result<(), NotFlown> {
+    let built = controller::setup::Setup::default();
+    let parts: Vec<&'static str> = [
+        ("mode", setup.mode != built.mode),
+        ("gains", setup.gains != built.gains),
+        ("reference", setup.reference != built.reference),
+    ]
+    .iter()
+    .filter_map(|(name, away)| away.then_some(*name))
+    .collect();
+    if parts.is_empty() {
+        Ok(())
+    } else {
+        Err(NotFlown { parts })
+    }
+}

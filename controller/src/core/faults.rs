@@ -79,8 +79,8 @@ pub const JAM_SPEED: Real = 0.01;
 /// The detector's nominal model and thresholds, fixed before the first step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FaultDetectorConfig {
-    /// The nominal model it was built from ([`FaultDetectorConfig::from_model`]; what
-    /// `controller run --fault-detection` takes).
+    /// The nominal model it was built from ([`FaultDetectorConfig::from_model`]; what a
+    /// controller setup's `[fault_detection.model]` holds).
     pub model: EstimatorSettings,
     /// Control period [s].
     pub dt: Real,

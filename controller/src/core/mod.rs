@@ -34,6 +34,8 @@ use self::reference::{Deviation, Reference, ReferenceParams};
 
 /// What the controller computes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(rename_all = "lowercase"))]
 pub enum Mode {
     /// PD baseline (plus the learned terms, once policies are loaded).
     Pd,

@@ -7,6 +7,8 @@ use super::reference::{Deviation, Reference};
 
 /// PD gains, K1 = [kp1 I, kd1 I] (reels) and K2 = [kp2 I, kd2 I] (thrusters).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(deny_unknown_fields))]
 pub struct Gains {
     /// Reel length gain kp1 [V/m].
     pub kp1: Real,

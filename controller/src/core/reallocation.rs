@@ -21,6 +21,8 @@ use msgs::TETHER_ENDS;
 
 /// How much of the lost axis's PD command the tethers take over.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(deny_unknown_fields))]
 pub struct Reallocation {
     /// The share of PD's command on the lost axis asked of the tethers (0: off).
     pub gain: Real,

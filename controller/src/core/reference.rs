@@ -6,6 +6,8 @@ use super::math::{sin_cos, Fast, Real, INV_SQRT_3, SIN_120};
 
 /// Parameters of the reference (Table 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(deny_unknown_fields))]
 pub struct ReferenceParams {
     /// Initial tether length l0 [m].
     pub l0: Real,

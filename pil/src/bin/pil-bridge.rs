@@ -56,10 +56,12 @@ enum Cmd {
         /// Where to write the figures at exit (QEMU's pid goes to qemu.pid beside it).
         #[arg(long, value_name = "FILE", default_value = "pil.json")]
         pil_json: PathBuf,
-        /// Fly the navigation filter with these settings (the form of `controller run
-        /// --estimator`, as `sil run` writes it from the scenario's `[estimator]`).
-        #[arg(long, value_name = "NAME=VALUE,..")]
-        estimator: Option<String>,
+        /// The controller setup the run flies (`controller run --setup`, the file `sil run`
+        /// writes in its run folder): the firmware builds its navigation filter from the
+        /// setup's `[estimator]` over the link, and refuses a setup away from its build (PD
+        /// with the default gains and reference). Without it: the defaults, no filter.
+        #[arg(long, value_name = "FILE")]
+        setup: Option<PathBuf>,
         /// The public key the run trusts (`controller keys init`): the firmware must have been
         /// built with it (`TTFS_TRUST_KEY`), so that it checked the embedded policies'
         /// signatures at boot.
@@ -104,15 +106,18 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             stale_after,
             step_timeout,
             pil_json,
-            estimator,
+            setup,
             trust,
         } => {
             msgs::ipc::quiet_logs();
-            let estimator = estimator
-                .as_deref()
-                .map(msgs::estimator::EstimatorSettings::parse_arg)
-                .transpose()
-                .map_err(|e| format!("--estimator: {e}"))?;
+            let setup = match &setup {
+                Some(path) => {
+                    controller::setup::Setup::read(path).map_err(|e| format!("--setup: {e}"))?
+                }
+                None => controller::setup::Setup::default(),
+            };
+            pil::firmware::flies(&setup).map_err(|e| format!("--setup: {e}"))?;
+            let estimator = setup.estimator;
             let elf = match elf {
                 Some(p) => p,
                 None => pil::firmware::elf()?,

@@ -107,6 +107,7 @@ pub const RUN_FILES: &[&str] = &[
     "controller.log",
     "plant.pid",
     "controller.pid",
+    controller::setup::FILE_NAME,
     "pil.json",
     "qemu.pid",
     "gateway.log",
@@ -376,14 +377,15 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         });
     plant_cmd.arg(format!("--connect-timeout={connect_timeout}"));
     os::catch_stop_signals();
+    // The controller's command line (and its setup file) before anything starts.
+    let ctrl_args = match (&firmware, &args.remote) {
+        (_, Some(endpoint)) => spawn::gateway_args(&prefix, endpoint, args, &out),
+        (None, None) => controller_args(&scenario, &prefix, args, &plan, &out)?,
+        (Some(fw), None) => spawn::bridge_args(&scenario, &prefix, &fw.file, args, &plan, &out)?,
+    };
     let started = Instant::now();
     let mut plant = spawn::spawn_logged(plant_cmd, &out, "plant.log")?;
     prepare(plant.id(), &mut refused, "plant");
-    let ctrl_args = match (&firmware, &args.remote) {
-        (_, Some(endpoint)) => spawn::gateway_args(&prefix, endpoint, args, &out),
-        (None, None) => controller_args(&scenario, &prefix, args, &plan, &out),
-        (Some(fw), None) => spawn::bridge_args(&scenario, &prefix, &fw.file, args, &plan, &out),
-    };
     let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
     let record_key =
         controller::swap::record::RecordKey::generate().map_err(LaunchError::RecordKey)?;

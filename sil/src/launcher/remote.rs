@@ -157,7 +157,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         Ok(child)
     };
     let mut gateway = spawn_gateway(None)?;
-    let mut ctrl_args = controller_args(&scenario, &prefix, &args, &plan, &out);
+    let mut ctrl_args = controller_args(&scenario, &prefix, &args, &plan, &out)?;
     // A cut link is a silent plant to the controller: it waits out a few seconds of it
     // before it gives up (and is restarted).
     ctrl_args.push(format!("--stale-after={STALE_AFTER_S}"));

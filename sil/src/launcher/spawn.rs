@@ -3,7 +3,7 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 
-use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
+use controller::setup;
 use msgs::ipc::clock::monotonic_ns;
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::serve::TimeMode;
@@ -99,50 +99,41 @@ pub const POLICY_STORE: &str = "policy-store";
 /// The file the controller appends its swap outcomes to (`--swap-record`).
 pub const SWAP_RECORD: &str = "policy-swaps.jsonl";
 
-/// The controller's command line for `scenario`.
+/// Writes the controller's setup for `scenario` into the run folder ([`setup::FILE_NAME`]),
+/// where it stays as the record of what flew, and returns its path.
+pub(super) fn write_setup(scenario: &Scenario, out: &Path) -> Result<PathBuf, LaunchError> {
+    let path = out.join(setup::FILE_NAME);
+    scenario
+        .controller_setup()
+        .write(&path)
+        .map_err(|e| LaunchError::Io {
+            action: "write the controller's setup",
+            path: path.display().to_string(),
+            source: match e {
+                setup::SetupError::Write { error, .. } => error,
+                other => std::io::Error::other(other.to_string()),
+            },
+        })?;
+    Ok(path)
+}
+
+/// The controller's command line for `scenario`, its setup written into the run folder
+/// ([`write_setup`]).
 pub(super) fn controller_args(
     scenario: &Scenario,
     prefix: &str,
     args: &RunArgs,
     plan: &PolicyPlan,
     out: &Path,
-) -> Vec<String> {
-    let c = scenario.controller_config();
+) -> Result<Vec<String>, LaunchError> {
+    let setup = write_setup(scenario, out)?;
     let mut v = vec![
         "run".to_string(),
         "--prefix".into(),
         prefix.into(),
-        "--mode".into(),
-        match c.mode {
-            Mode::Pd => "pd".into(),
-            Mode::None => "none".into(),
-        },
-        // f64's Display prints the shortest text that parses back to the same value.
-        format!(
-            "--gains={},{},{},{}",
-            c.gains.kp1, c.gains.kd1, c.gains.kp2, c.gains.kd2
-        ),
-        format!(
-            "--reference={},{},{}",
-            c.reference.l0, c.reference.a, c.reference.omega0
-        ),
+        "--setup".into(),
+        setup.display().to_string(),
     ];
-    if let Some(e) = &c.estimator {
-        let mut arg = String::from("--estimator=");
-        e.settings()
-            .write_arg(&mut arg)
-            .expect("writing into a String cannot fail");
-        v.push(arg);
-    }
-    if let Some(d) = &scenario.fault_detection {
-        let mut arg = String::from("--fault-detection=");
-        d.model
-            .write_arg(&mut arg)
-            .expect("writing into a String cannot fail");
-        v.push(arg);
-        let r = d.reallocation;
-        v.push(format!("--thrust-reallocation={},{}", r.gain, r.max_shift));
-    }
     v.push(format!("--wait={}", args.wait_mode()));
     if args.rt {
         v.push("--rt".into());
@@ -160,7 +151,7 @@ pub(super) fn controller_args(
         }
         push_start_policies(&mut v, plan);
     }
-    v
+    Ok(v)
 }
 
 /// What a PIL run cannot do, refused before anything starts: the firmware flies the default
@@ -174,21 +165,8 @@ pub(super) fn check_pil(
     args: &RunArgs,
     scenario: &Scenario,
 ) -> Result<pil::firmware::Identity, LaunchError> {
-    // The navigation filter is set up over the link (the firmware builds it from the
-    // scenario's settings); the rest is the firmware's build.
-    let flown = ControllerConfig {
-        mode: Mode::Pd,
-        gains: Gains::default(),
-        reference: ReferenceParams::default(),
-        estimator: scenario.estimator,
-    };
-    if scenario.controller_config() != flown {
-        return Err(LaunchError::Pil(format!(
-            "scenario {:?} sets the controller mode, gains or reference away from their \
-             defaults, and the firmware flies the defaults; run it with --controller sil",
-            scenario.name
-        )));
-    }
+    pil::firmware::flies(&scenario.controller_setup())
+        .map_err(|e| LaunchError::Pil(format!("scenario {:?}: {e}", scenario.name)))?;
     if !args.swaps.is_empty() {
         return Err(LaunchError::Pil(
             "--swap needs the controller's swap service, which the firmware has not; run it \
@@ -250,7 +228,7 @@ pub(super) fn bridge_args(
     args: &RunArgs,
     plan: &PolicyPlan,
     out: &Path,
-) -> Vec<String> {
+) -> Result<Vec<String>, LaunchError> {
     let mut v = vec![
         "run".to_string(),
         "--prefix".into(),
@@ -260,13 +238,8 @@ pub(super) fn bridge_args(
     ];
     v.push("--elf".into());
     v.push(elf.display().to_string());
-    if let Some(e) = &scenario.estimator {
-        let mut arg = String::from("--estimator=");
-        e.settings()
-            .write_arg(&mut arg)
-            .expect("writing into a String cannot fail");
-        v.push(arg);
-    }
+    v.push("--setup".into());
+    v.push(write_setup(scenario, out)?.display().to_string());
     v.push(format!("--wait={}", args.wait_mode()));
     if !plan.pd_only {
         push_start_policies(&mut v, plan);
@@ -275,7 +248,7 @@ pub(super) fn bridge_args(
         v.push("--trust".into());
         v.push(key.display().to_string());
     }
-    v
+    Ok(v)
 }
 
 /// `ttfs-gateway plant`'s command line: the run's prefix, the endpoint it listens on, its TLS

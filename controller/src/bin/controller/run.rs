@@ -1,18 +1,18 @@
 //! `controller run`: the control core serving one SIL run's plant.
 use std::time::Duration;
 
-use controller::core::estimator::EstimatorConfig;
 use controller::core::monitor::MonitorConfig;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::keys::{SignatureNote, Trust};
 use controller::policy_cli::read_policy_file;
+use controller::setup::Setup;
 use controller::shell::run::{run, NoSwap, Outcome, RunConfig};
 use controller::swap::record::{read_record, sha256, CheckedRecord, RecordKey, Started};
 use controller::swap::service::describe_signature;
 use controller::swap::service::{RecordSetup, SwapService};
 use controller::swap::store::NoRecord;
-use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
+use controller::Controller;
 use msgs::ipc;
 use msgs::ipc::wait::{parse_wait, WaitMode};
 use msgs::policy::{self, Role};
@@ -22,34 +22,12 @@ pub struct Args {
     /// The run's service prefix (`<prefix>/state`, `<prefix>/command`), as `sil` chose it.
     #[arg(long)]
     prefix: String,
-    /// Control law.
-    #[arg(long, value_enum, default_value_t = ModeArg::Pd)]
-    mode: ModeArg,
-    /// PD gains kp1,kd1,kp2,kd2 [V/m, V s/m, 1/s^2, 1/s].
-    #[arg(long, value_name = "KP1,KD1,KP2,KD2", value_delimiter = ',')]
-    gains: Option<Vec<f64>>,
-    /// Reference parameters l0,a,omega0 [m, m/s, rad/s].
-    #[arg(long, value_name = "L0,A,OMEGA0", value_delimiter = ',')]
-    reference: Option<Vec<f64>>,
-    /// Fly on the navigation filter's estimate, built from these settings (every one of
-    /// `dt, mass, ea, orbital_rate, motor_time_constant, voltage_gain, max_thrust,
-    /// max_voltage, position_noise, velocity_noise, length_noise, length_rate_noise,
-    /// satellite_accel_noise, satellite_disturbance_walk, tether_accel_noise,
-    /// tether_disturbance_walk`, as `sil run` writes them from the scenario's `[estimator]`).
-    #[arg(long, value_name = "NAME=VALUE,..")]
-    estimator: Option<String>,
-    /// Run the fault detector on this nominal model (the same names and form as
-    /// `--estimator`; `sil run` writes them from the scenario unless `[fault_detection]
-    /// enabled = false`): a level found failing flies PD alone from then on.
-    #[arg(long, value_name = "NAME=VALUE,..")]
-    fault_detection: Option<String>,
-    /// After a thrust detection, ask this share of PD's command for the lost axis of its
-    /// satellite's two tethers, as a tension difference, moving their reference lengths by at
-    /// most MAX_SHIFT metres (`0,0`: not at all; `sil run` writes the scenario's
-    /// `[fault_detection] reallocation_gain, reallocation_max_shift`). Needs
-    /// `--fault-detection`.
-    #[arg(long, value_name = "GAIN,MAX_SHIFT", requires = "fault_detection")]
-    thrust_reallocation: Option<String>,
+    /// What the controller flies (its mode, PD gains, reference, navigation filter and fault
+    /// detector), as the TOML file `sil run` writes in its run folder
+    /// (`controller-setup.toml`). Without it: the paper's controller, PD with Table 1's gains
+    /// and reference, no filter, no detector.
+    #[arg(long, value_name = "FILE")]
+    setup: Option<std::path::PathBuf>,
     /// Spin on the state subscriber without bound (`--wait busy-poll`; give it a core).
     #[arg(long)]
     busy_poll: bool,
@@ -115,15 +93,6 @@ pub struct Args {
     /// PD's peak is 1.5).
     #[arg(long, default_value_t = MonitorConfig::default().max_satellite_effort, value_name = "M_PER_S2")]
     monitor_satellite_effort: f64,
-}
-
-/// `--mode` (`--help` lists the choices).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum ModeArg {
-    /// The PD baseline (plus the policies that are loaded).
-    Pd,
-    /// Every command zero (open loop).
-    None,
 }
 
 /// Checks a start policy's signature with `trust` (when set: signed for its slot, with a
@@ -217,68 +186,11 @@ fn load_policies(
     Ok(started)
 }
 
-fn finite(name: &str, v: &[f64], n: usize) -> Result<(), String> {
-    if v.len() != n {
-        return Err(format!(
-            "--{name} needs {n} comma-separated values, got {}",
-            v.len()
-        ));
-    }
-    match v.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(format!(
-            "--{name} value {} is {}: every value must be finite",
-            i + 1,
-            v[i]
-        )),
-        None => Ok(()),
-    }
-}
-
 pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     ipc::quiet_logs();
-    let gains = match &args.gains {
-        Some(g) => {
-            finite("gains", g, 4)?;
-            Gains {
-                kp1: g[0],
-                kd1: g[1],
-                kp2: g[2],
-                kd2: g[3],
-            }
-        }
-        None => Gains::default(),
-    };
-    let reference = match &args.reference {
-        Some(r) => {
-            finite("reference", r, 3)?;
-            ReferenceParams {
-                l0: r[0],
-                a: r[1],
-                omega0: r[2],
-            }
-        }
-        None => ReferenceParams::default(),
-    };
-    let estimator = match &args.estimator {
-        None => None,
-        Some(text) => {
-            let settings = msgs::estimator::EstimatorSettings::parse_arg(text)
-                .map_err(|e| format!("--estimator: {e}"))?;
-            Some(EstimatorConfig::new(settings).map_err(|e| format!("--estimator: {e}"))?)
-        }
-    };
-    let fault_detection = match &args.fault_detection {
-        None => None,
-        Some(text) => {
-            let model = msgs::estimator::EstimatorSettings::parse_arg(text)
-                .map_err(|e| format!("--fault-detection: {e}"))?;
-            let mut config = controller::core::faults::FaultDetectorConfig::from_model(&model);
-            if let Some(text) = &args.thrust_reallocation {
-                config.reallocation = reallocation_arg(text)
-                    .map_err(|e| format!("--thrust-reallocation {text:?}: {e}"))?;
-            }
-            Some(config)
-        }
+    let setup = match &args.setup {
+        Some(path) => Setup::read(path).map_err(|e| format!("--setup: {e}"))?,
+        None => Setup::default(),
     };
     let stale_after = Duration::try_from_secs_f64(args.stale_after)
         .ok()
@@ -290,21 +202,12 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                 shown(args.stale_after)
             )
         })?;
-    let mode = match args.mode {
-        ModeArg::Pd => Mode::Pd,
-        ModeArg::None => Mode::None,
-    };
     if args.rt {
         if let Err(e) = msgs::ipc::clock::lock_memory() {
             eprintln!("controller: mlockall refused ({e}); running without locked memory");
         }
     }
-    let mut controller = Controller::new(ControllerConfig {
-        mode,
-        gains,
-        reference,
-        estimator,
-    });
+    let mut controller = setup.controller().map_err(|e| format!("--setup: {e}"))?;
     let mut config = RunConfig::new(&args.prefix);
     config.stale_after = stale_after;
     config.wait = WaitMode::from_flags(args.wait, args.busy_poll);
@@ -332,7 +235,6 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         max_satellite_effort: args.monitor_satellite_effort,
         ..MonitorConfig::from_seconds(args.monitor_saturation, 0.01)
     });
-    controller.set_fault_detector(fault_detection);
     let mut trust = match &args.trust {
         None => None,
         Some(f) => {
@@ -446,22 +348,4 @@ fn shown(v: f64) -> String {
     } else {
         format!("{v:e}")
     }
-}
-
-/// `GAIN,MAX_SHIFT` of `--thrust-reallocation`: a share in [0, 1] and a length in [0, 2] m.
-fn reallocation_arg(text: &str) -> Result<controller::core::reallocation::Reallocation, String> {
-    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
-    let [gain, shift] = parts[..] else {
-        return Err("give two numbers, GAIN,MAX_SHIFT (for example 0.2,0.4)".into());
-    };
-    let number = |name: &str, v: &str, hi: f64| -> Result<f64, String> {
-        match v.parse::<f64>() {
-            Ok(x) if x.is_finite() && (0.0..=hi).contains(&x) => Ok(x),
-            _ => Err(format!("{name} {v:?} must be a number within [0, {hi}]")),
-        }
-    };
-    Ok(controller::core::reallocation::Reallocation {
-        gain: number("GAIN", gain, 1.0)?,
-        max_shift: number("MAX_SHIFT", shift, 2.0)?,
-    })
 }

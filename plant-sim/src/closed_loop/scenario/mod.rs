@@ -463,6 +463,24 @@ impl Scenario {
         }
     }
 
+    /// What a controller process flies for this scenario (`sil run` writes it into the run
+    /// folder for `controller run --setup`): the same mode, gains, reference, filter settings
+    /// and detector as [`Scenario::controller`].
+    pub fn controller_setup(&self) -> controller::setup::Setup {
+        controller::setup::Setup {
+            mode: self.controller,
+            gains: self.gains,
+            reference: self.reference_params(),
+            estimator: self.estimator.map(|e| *e.settings()),
+            fault_detection: self
+                .fault_detection
+                .map(|d| controller::setup::FaultDetection {
+                    model: d.model,
+                    reallocation: d.reallocation,
+                }),
+        }
+    }
+
     /// The control core this scenario flies (PD only until policies are activated): its
     /// configuration and its fault detector.
     pub fn controller(&self) -> controller::Controller {
