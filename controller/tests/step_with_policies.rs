@@ -392,7 +392,7 @@ fn a_stiff_extra_law_is_held_within_the_thrust_limit() {
     // (which would push +0.46 m/s^2 on every axis) did not.
     assert_eq!(out.flags & command_flags::POLICY_ACTIVE, 0);
     let d = controller::core::reference::Deviation::of(&s, &rf);
-    let mut want = law.satellite_term(&d);
+    let mut want = law.satellite_term(&s, &rf, &d, &pd.u);
     controller::core::law::within_thrust_limit(&pd.u, &mut want);
     for k in 0..6 {
         assert_eq!(out.u[k], pd.u[k] + want[k], "axis {k}");

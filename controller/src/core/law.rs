@@ -13,12 +13,14 @@
 //! A NaN passes the clamp unchanged, for the safety monitor to see.
 use msgs::policy::Law;
 
+use super::lqr::{scheduling_length, LqrSchedule, DEPLOYMENT_TABLE_POINTS};
 use super::math::{Fast, Real};
 use super::normalise::{
     self, ActionBounds, SATELLITE_ACTION_RANGE, SATELLITE_ACT_DIM, TETHER_ACTION_RANGE,
     TETHER_ACT_DIM,
 };
-use super::reference::Deviation;
+use super::reference::{Deviation, Reference};
+use msgs::State;
 
 /// The gain-law output ranges the trainer uses for the tether agent: the feed-forward ff in
 /// [-8, 8] V (covers the 5.5 V the 1 m/s ramp needs), kp in [0, 100] V/m, kd in [0, 10] V s/m.
@@ -120,14 +122,76 @@ pub enum ExtraLaw {
     /// `u_l = kp (r^d - r) + kd (v^d - v)` per axis [m/s^2] (`kp` [s^-2], `kd` [s^-1]),
     /// clamped exactly as a learned satellite term under the gains law is.
     FixedGain { kp: Real, kd: Real },
+    /// A gain scheduled on the time since the start of the run: the soft gain `(kp0, kd0)`
+    /// while the formation settles from its dispersed start (until `from` [s]), the stiff
+    /// gain `(kp1, kd1)` from `to` [s] on, blended linearly in between
+    /// ([`ExtraLaw::gains_at`]); each step flies the fixed gain of its time.
+    ScheduledGain {
+        kp0: Real,
+        kd0: Real,
+        kp1: Real,
+        kd1: Real,
+        from: Real,
+        to: Real,
+    },
+    /// The LQR's thrusts in place of PD's (docs/model.md, "The LQR arm"): the table's law
+    /// `u = -K(l) (x - x_ref)` ([`LqrSchedule::command`], scheduled on the mean natural length
+    /// of the state flown), as the term `u - u_b` on top of PD's `u_b`, so the total thrust is
+    /// the LQR's (under the same clamp, thrust limit and monitor as any extra law). The
+    /// table's voltage rows are not flown: the tether level stays PD's (and its policy's). A
+    /// reference, not a copy: on a target the table is a `static` in flash.
+    Lqr(&'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>),
 }
 
 impl ExtraLaw {
-    /// The law's thrust u [m/s^2] on the state's deviation `d` from the reference, clamped
-    /// to [`SATELLITE_ACTION_RANGE`] (before the thrust limit, which the core applies).
-    pub fn satellite_term(&self, d: &Deviation) -> [Real; SATELLITE_ACT_DIM] {
+    /// The gain `(kp, kd)` a gain law flies at time `t` [s] (`None` for the LQR). For the
+    /// scheduled gain: `w = (t - from) / (to - from)` clamped to [0, 1] (0 before `from`, 1
+    /// from `to` on, a step at `from` when `to == from`), `kp = kp0 + w (kp1 - kp0)`, the same
+    /// for kd.
+    pub fn gains_at(&self, t: Real) -> Option<(Real, Real)> {
         match *self {
-            ExtraLaw::FixedGain { kp, kd } => {
+            ExtraLaw::FixedGain { kp, kd } => Some((kp, kd)),
+            ExtraLaw::ScheduledGain {
+                kp0,
+                kd0,
+                kp1,
+                kd1,
+                from,
+                to,
+            } => {
+                let w = if t <= from {
+                    0.0
+                } else if t >= to {
+                    1.0
+                } else {
+                    (t - from) / (to - from)
+                };
+                Some((kp0 + w * (kp1 - kp0), kd0 + w * (kd1 - kd0)))
+            }
+            ExtraLaw::Lqr(_) => None,
+        }
+    }
+
+    /// The law's thrust u [m/s^2] for the flown `state`, its `reference` and their deviation
+    /// `d`, on top of PD's thrust `u_b`, clamped to [`SATELLITE_ACTION_RANGE`] (before the
+    /// thrust limit, which the core applies).
+    pub fn satellite_term(
+        &self,
+        state: &State,
+        reference: &Reference,
+        d: &Deviation,
+        u_b: &[Real; SATELLITE_ACT_DIM],
+    ) -> [Real; SATELLITE_ACT_DIM] {
+        match self {
+            ExtraLaw::Lqr(table) => {
+                let cmd = table.command(d, reference, scheduling_length(state));
+                clamped(
+                    core::array::from_fn(|k| (cmd.u[k] - u_b[k]) as Fast),
+                    SATELLITE_ACTION_RANGE,
+                )
+            }
+            gain => {
+                let (kp, kd) = gain.gains_at(state.t).unwrap_or((0.0, 0.0));
                 satellite_term(Law::Gains, &[kp, kd, kp, kd, kp, kd], d)
             }
         }
@@ -214,7 +278,7 @@ mod tests {
         y[0] += 2.0; // x1 2 m off: saturates
         let s = State::new(300, 3.0, y);
         let d = Deviation::of(&s, &rf);
-        let u = ExtraLaw::FixedGain { kp: 10.0, kd: 4.0 }.satellite_term(&d);
+        let u = ExtraLaw::FixedGain { kp: 10.0, kd: 4.0 }.satellite_term(&s, &rf, &d, &[0.0; 6]);
         let want = satellite_term(Law::Gains, &[10.0, 4.0, 10.0, 4.0, 10.0, 4.0], &d);
         assert_eq!(u, want);
         assert!(
@@ -223,6 +287,76 @@ mod tests {
         );
         // -20 m/s^2 asked, clamped to the paper's -1.
         assert_eq!(u[0], -1.0);
+    }
+
+    #[test]
+    fn a_scheduled_gain_is_soft_before_its_ramp_stiff_after_and_linear_between() {
+        let law = ExtraLaw::ScheduledGain {
+            kp0: 5.0,
+            kd0: 20.0,
+            kp1: 45.0,
+            kd1: 60.0,
+            from: 2.0,
+            to: 6.0,
+        };
+        assert_eq!(law.gains_at(0.0), Some((5.0, 20.0)));
+        assert_eq!(law.gains_at(2.0), Some((5.0, 20.0)));
+        assert_eq!(law.gains_at(3.0), Some((15.0, 30.0)));
+        assert_eq!(law.gains_at(6.0), Some((45.0, 60.0)));
+        assert_eq!(law.gains_at(90.0), Some((45.0, 60.0)));
+        // A step at `from` when the ramp has no length.
+        let step = ExtraLaw::ScheduledGain {
+            kp0: 5.0,
+            kd0: 20.0,
+            kp1: 45.0,
+            kd1: 60.0,
+            from: 4.0,
+            to: 4.0,
+        };
+        assert_eq!(step.gains_at(4.0), Some((5.0, 20.0)));
+        assert_eq!(step.gains_at(4.0 + 1e-9), Some((45.0, 60.0)));
+        // Each step flies the fixed gain of its time.
+        for t in [1.0, 3.0, 50.0] {
+            let rf = reference(t);
+            let mut y = rf.as_state();
+            y[2] += 0.002;
+            y[9] -= 0.001;
+            let s = State::new(100, t, y);
+            let d = Deviation::of(&s, &rf);
+            let (kp, kd) = law.gains_at(t).unwrap();
+            assert_eq!(
+                law.satellite_term(&s, &rf, &d, &[0.3; 6]),
+                ExtraLaw::FixedGain { kp, kd }.satellite_term(&s, &rf, &d, &[0.0; 6])
+            );
+        }
+    }
+
+    #[test]
+    fn the_lqr_law_flies_the_tables_thrust_in_place_of_pds() {
+        use crate::core::lqr::{GainMatrix, LQR_INPUTS, LQR_STATES};
+        // One gain: satellite 1's thrust along the triangle's x axis from its x deviation.
+        let mut g: [GainMatrix; DEPLOYMENT_TABLE_POINTS] =
+            [[[0.0 as Fast; LQR_STATES]; LQR_INPUTS]; DEPLOYMENT_TABLE_POINTS];
+        for k in g.iter_mut() {
+            k[0][0] = 4.0;
+        }
+        let lengths = core::array::from_fn(|i| 1.0 + i as Real);
+        let table = LqrSchedule::new(lengths, g).unwrap();
+        let table: &'static LqrSchedule<DEPLOYMENT_TABLE_POINTS> =
+            std::boxed::Box::leak(std::boxed::Box::new(table));
+        let rf = reference(0.0); // theta = 0: the triangle's axes are the orbit frame's
+        let mut y = rf.as_state();
+        y[0] += 0.1;
+        let s = State::new(0, 0.0, y);
+        let d = Deviation::of(&s, &rf);
+        let u_b = [0.05, -0.02, 0.0, 0.0, 0.0, 0.0];
+        let u = ExtraLaw::Lqr(table).satellite_term(&s, &rf, &d, &u_b);
+        // PD's u_b plus the term is the table's -4 * 0.1 on x1, 0 elsewhere.
+        assert!((u_b[0] + u[0] + 0.4).abs() < 1e-6, "{u:?}");
+        for k in 1..6 {
+            assert!((u_b[k] + u[k]).abs() < 1e-12, "{u:?}");
+        }
+        assert_eq!(ExtraLaw::Lqr(table).gains_at(3.0), None);
     }
 
     #[test]

@@ -614,7 +614,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     .extra
                     .filter(|_| overrides.satellite.is_none() && !p.satellite_faulty);
                 if let Some(x) = extra {
-                    let mut term = x.satellite_term(&p.deviation);
+                    let mut term = x.satellite_term(state, &self.last_reference, &p.deviation, u_b);
                     law::within_thrust_limit(u_b, &mut term);
                     if self.monitor.check_effort(step, Role::Satellite, &term) {
                         u_x = Some(term);
