@@ -344,8 +344,49 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
         (
             "fg = { fixed_gian = { kp = 1.0, kd = 2.0 } }".to_string(),
             "campaign spec key `arms.fg.fixed_gian` is not a key of an arm: use pd_only, \
-             tether_policy, satellite_policy, policy_dir, fixed_gain or estimator"
+             tether_policy, satellite_policy, policy_dir, fixed_gain, scheduled_gain, lqr or \
+             estimator"
                 .to_string(),
+        ),
+        (
+            "sg = { scheduled_gain = { soft = { kp = 5, kd = 20 }, stiff = { kp = 40, kd = 60 }, \
+             from = 2.0, to = 1.0 } }"
+                .into(),
+            "campaign spec key `arms.sg.scheduled_gain.to` = 1 is not allowed: must be finite \
+             and >= from (2 s) [s]"
+                .into(),
+        ),
+        (
+            "sg = { scheduled_gain = { soft = { kp = 5, kd = 20 }, stiff = { kp = -4, kd = 60 }, \
+             from = 2.0, to = 8.0 } }"
+                .into(),
+            "campaign spec key `arms.sg.scheduled_gain.stiff.kp` = -4 is not allowed: must be \
+             finite and >= 0 [s^-2]"
+                .into(),
+        ),
+        (
+            "sg = { scheduled_gain = { soft = { kp = 5, kd = 20 }, from = 2.0, to = 8.0 } }"
+                .into(),
+            "is not allowed: stiff is missing, e.g. { soft = { kp = 5.0, kd = 20.0 }, stiff = \
+             { kp = 40.0, kd = 60.0 }, from = 2.0, to = 8.0 }"
+                .into(),
+        ),
+        (
+            "l = { lqr = { position = 0.0, velocity = 0.05 } }".into(),
+            "campaign spec key `arms.l.lqr.position` = 0 is not allowed: must be finite and > 0 \
+             [m]"
+                .into(),
+        ),
+        (
+            "l = { lqr = { position = 0.02, velocity = 0.05, thrust = 1.0 } }".into(),
+            "campaign spec key `arms.l.lqr.thrust` = 1.0 is not allowed: thrust is not a key of \
+             lqr: use position, velocity"
+                .into(),
+        ),
+        (
+            "l = { fixed_gain = { kp = 1.0, kd = 4.0 }, lqr = { position = 0.02, velocity = 0.05 } }"
+                .into(),
+            "campaign spec key `arms.l.lqr` is not allowed with fixed_gain".into(),
         ),
         (
             "fg = { pd_only = true, estimator = \"on\" }".to_string(),
@@ -600,7 +641,16 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
     };
     assert_eq!(
         names(&train),
-        ["pd", "pd_tether", "fixed_gain", "fixed_stiff", "pd_sac"]
+        [
+            "pd",
+            "pd_tether",
+            "fixed_gain",
+            "fixed_stiff",
+            "scheduled",
+            "lqr",
+            "lqr_soft",
+            "pd_sac"
+        ]
     );
     assert_eq!(names(&eval), names(&train));
     // No training sample is an evaluation sample.
@@ -617,6 +667,10 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
     assert!(arm("fixed_gain").plan.fixed_gain.is_some());
     assert!(arm("fixed_gain").plan.satellite.is_none());
     assert!(arm("pd_sac").plan.satellite.is_some());
+    for n in ["scheduled", "lqr", "lqr_soft"] {
+        assert!(arm(n).plan.satellite_law.is_some() && arm(n).plan.satellite.is_none());
+    }
+    assert!(arm("scheduled").scheduled_gain().is_some());
     // Every arm of both flies the navigation filter: the comparison is of controllers as they
     // would fly, on the estimate.
     for a in eval.arms.iter().chain(&train.arms) {

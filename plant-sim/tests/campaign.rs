@@ -369,7 +369,8 @@ fn bad_specs_are_refused_before_anything_runs_naming_the_key() {
 fn samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
     let dir = tmp("lanes");
     // Samples of two lengths (lanes that finish early), every kind of arm: PD, both policies
-    // with the navigation filter, the tether policy with a fixed gain.
+    // with the navigation filter, the tether policy with a fixed gain, with a scheduled gain
+    // (its ramp inside the run) and with the LQR's thrusts on the filter's estimate.
     std::fs::write(
         dir.join("base.toml"),
         "name = \"base\"\nduration = 10.0\nsettle_time = 2.0\n[pass]\nmax_position_error = 0.5\n",
@@ -380,7 +381,10 @@ fn samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
          \"duration\" = {{ choice = [6.0, 10.0] }}\n\
          [arms]\npd = {{ pd_only = true }}\n\
          pd_sac = {{ tether_policy = \"{t}\", satellite_policy = \"{s}\", estimator = true }}\n\
-         fixed = {{ tether_policy = \"{t}\", fixed_gain = {{ kp = 5.0, kd = 20.0 }} }}\n",
+         fixed = {{ tether_policy = \"{t}\", fixed_gain = {{ kp = 5.0, kd = 20.0 }} }}\n\
+         scheduled = {{ tether_policy = \"{t}\", scheduled_gain = {{ soft = {{ kp = 5.0, kd = 20.0 }}, \
+         stiff = {{ kp = 40.0, kd = 60.0 }}, from = 1.0, to = 4.0 }} }}\n\
+         lqr = {{ tether_policy = \"{t}\", lqr = {{ position = 0.02, velocity = 0.05 }}, estimator = true }}\n",
         t = policy("tether.policy"),
         s = policy("satellite.policy")
     );
@@ -414,6 +418,13 @@ fn samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
         .map(|l| l["params"]["duration"].to_string())
         .collect();
     assert_eq!(durations.len(), 2, "both lengths were drawn: {durations:?}");
+    // The schedule stiffens past the fixed gain it starts from, and the LQR flies its own
+    // thrusts: each arm's figures are its own.
+    for l in &lines {
+        let isv = |arm: &str| l["arms"][arm]["isv"].as_f64().unwrap();
+        assert_ne!(isv("scheduled"), isv("fixed"), "{l}");
+        assert_ne!(isv("lqr"), isv("fixed"), "{l}");
+    }
     // A figure of the campaign equals `plant-sim simulate` of the same drawn scenario (the
     // replay's scenario file of the arm): the bound is zero.
     let index = lines
@@ -433,7 +444,7 @@ fn samples_flown_in_lanes_write_the_bytes_of_one_lane_at_a_time() {
     .arg("--out")
     .arg(&rdir);
     ok(r.output().unwrap(), "replay");
-    for arm in ["pd", "pd_sac", "fixed"] {
+    for arm in ["pd", "pd_sac", "fixed", "scheduled", "lqr"] {
         let sim = dir.join(format!("sim-{arm}"));
         let mut s = bin();
         s.args(["simulate", "--no-mcap", "--scenario"])

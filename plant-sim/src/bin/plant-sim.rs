@@ -180,7 +180,8 @@ mod campaign_cmd {
             #[arg(long, value_name = "DIR")]
             out: PathBuf,
             /// The arm whose tether level the gains fly with; default the spec's first arm
-            /// with a fixed_gain.
+            /// with a fixed_gain. On an arm with a scheduled_gain the gains are its stiff
+            /// gain (its soft gain and its ramp as the arm sets them).
             #[arg(long)]
             arm: Option<String>,
             /// The first grid's kp values [s^-2], comma-separated.
@@ -361,7 +362,7 @@ mod campaign_cmd {
                 println!(
                     "campaign tune: {} gains x {} samples ({} runs) in {:.1} s, jobs {}; pick kp {} \
                      kd {} (median position error {:.4e} m, target {:.4e} m; median ISV {:.4} \
-                     m^2/s^3), {}; wrote {}/tune.json, tune.md, tune-pareto.png",
+                     m^2/s^3), {}: {}; wrote {}/tune.json, tune.md, tune-pareto.png",
                     t.search.points.len(),
                     t.samples,
                     t.runs,
@@ -373,6 +374,7 @@ mod campaign_cmd {
                     t.target_m,
                     best.figures.isv[1],
                     t.search.bracket.verdict(),
+                    t.spec_line(),
                     opts.out.display()
                 );
                 Ok(())

@@ -1,15 +1,25 @@
-//! What an in-process run flies beside the control core's policies: an optional fixed extra
-//! satellite gain (the simple controller a control engineer tunes by hand, the honest baseline
-//! of a learned satellite level), in place of a satellite policy.
+//! What an in-process run flies beside the control core's policies, in place of a satellite
+//! policy: a fixed extra satellite gain (the simple controller a control engineer tunes by
+//! hand, the honest baseline of a learned satellite level), a gain scheduled from soft to stiff
+//! over the first seconds ([`ScheduledGain`]), or the LQR's thrusts ([`LqrArm`]).
 //!
-//! The fixed gain is the core's extra law `controller::core::law::ExtraLaw::FixedGain`
-//! ([`FixedGain::law`]), which `Controller::set_extra_law` sets: the core composes it with PD
-//! under the thrust limit and the safety monitor, as it composes a learned term.
+//! Each is one of the core's extra laws `controller::core::law::ExtraLaw` ([`FixedGain::law`],
+//! [`SatelliteLaw::law`]), which `Controller::set_extra_law` sets: the core composes it with
+//! PD under the thrust limit and the safety monitor, as it composes a learned term.
 //! `plant-sim simulate`, campaigns and `trainer eval` all fly it so; the controller process
 //! does not (`sil run` refuses a scenario that sets one).
+use std::sync::Mutex;
+
 use controller::core::law::ExtraLaw;
+use controller::core::lqr::{LqrSchedule, DEPLOYMENT_TABLE_POINTS};
 use controller::{Controller, Gains, StepError};
 use msgs::{Command, State};
+
+use crate::closed_loop::scenario::Scenario;
+use crate::design::lqr::{
+    deployment_grid, flight_schedule, schedule, Design, Reels, TensionModel, Weights,
+};
+use crate::plant::params::Params;
 
 /// A fixed extra satellite gain: `u_l = kp (r^d - r) + kd (v^d - v)` per axis, on top of PD.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -60,6 +70,369 @@ impl std::fmt::Display for FixedGain {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}/{}", self.kp, self.kd)
     }
+}
+
+/// A satellite gain scheduled on the time since the start of the run: `soft` until `from`
+/// [s], `stiff` from `to` [s] on, blended linearly in between (the core's
+/// `ExtraLaw::ScheduledGain`). Soft while the formation settles from its dispersed start,
+/// where a stiff gain pays in peak thrust; stiff after, where it buys position accuracy.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ScheduledGain {
+    pub soft: FixedGain,
+    pub stiff: FixedGain,
+    /// End of the soft gain [s].
+    pub from: f64,
+    /// Start of the stiff gain [s].
+    pub to: f64,
+}
+
+impl ScheduledGain {
+    /// A schedule whose times are finite, `0 <= from <= to` (the gains are checked by
+    /// [`FixedGain::checked`] first); the refusal names the key, its value and what is allowed.
+    pub fn checked(
+        soft: FixedGain,
+        stiff: FixedGain,
+        from: f64,
+        to: f64,
+    ) -> Result<ScheduledGain, ScheduleRefused> {
+        if !(from.is_finite() && from >= 0.0) {
+            return Err(ScheduleRefused {
+                name: "from",
+                value: from,
+                allowed: "must be finite and >= 0 [s] (the time the soft gain starts to blend \
+                          into the stiff one)"
+                    .into(),
+            });
+        }
+        if !(to.is_finite() && to >= from) {
+            return Err(ScheduleRefused {
+                name: "to",
+                value: to,
+                allowed: format!(
+                    "must be finite and >= from ({from} s) [s] (the time the stiff gain is \
+                     reached)"
+                ),
+            });
+        }
+        Ok(ScheduledGain {
+            soft,
+            stiff,
+            from,
+            to,
+        })
+    }
+
+    /// The same schedule with `stiff` as its stiff gain (what `campaign tune` searches).
+    pub fn with_stiff(&self, stiff: FixedGain) -> ScheduledGain {
+        ScheduledGain { stiff, ..*self }
+    }
+
+    /// The control core's extra law of this schedule.
+    pub fn law(&self) -> ExtraLaw {
+        ExtraLaw::ScheduledGain {
+            kp0: self.soft.kp,
+            kd0: self.soft.kd,
+            kp1: self.stiff.kp,
+            kd1: self.stiff.kd,
+            from: self.from,
+            to: self.to,
+        }
+    }
+
+    /// `kp 5 s^-2, kd 20 s^-1 until 2 s, kp 40 s^-2, kd 60 s^-1 from 6 s`.
+    pub fn label(&self) -> String {
+        format!(
+            "{} until {} s, {} from {} s",
+            self.soft.label(),
+            self.from,
+            self.stiff.label(),
+            self.to
+        )
+    }
+}
+
+/// A schedule value that cannot fly: `name` (`from` or `to`) with `value`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScheduleRefused {
+    pub name: &'static str,
+    pub value: f64,
+    pub allowed: String,
+}
+
+/// The LQR arm: the thrusts of the LQR designed on the scenario's nominal model
+/// (`plant_sim::design::lqr`, docs/model.md "The LQR arm"), with Bryson's values `position`
+/// [m] and `velocity` [m/s] and the rest of [`Weights::LIMITS`], PD's reel law closed inside
+/// the design model ([`Reels::Pd`], the scenario's gains), the tension on its taut side, over
+/// the deployment's grid, in place of PD's thrusts.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LqrArm {
+    /// Bryson's largest acceptable position deviation per axis [m].
+    pub position: f64,
+    /// Bryson's largest acceptable velocity deviation per axis [m/s].
+    pub velocity: f64,
+}
+
+/// The flight tables designed so far, by their design's inputs: a campaign flies one design
+/// on every sample, so each is designed once and lives as long as the process (the core takes
+/// a `&'static` table, as it would a table in flash).
+type DesignKey = (Vec<u64>, [u64; 2]);
+static DESIGNED: Mutex<Vec<(DesignKey, &'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>)>> =
+    Mutex::new(Vec::new());
+
+impl LqrArm {
+    /// The weights of this arm's design.
+    pub fn weights(&self) -> Weights {
+        Weights {
+            position: self.position,
+            velocity: self.velocity,
+            ..Weights::LIMITS
+        }
+    }
+
+    /// Checked: both values finite and > 0.
+    pub fn checked(position: f64, velocity: f64) -> Result<LqrArm, ScheduleRefused> {
+        for (name, value, unit) in [("position", position, "m"), ("velocity", velocity, "m/s")] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ScheduleRefused {
+                    name,
+                    value,
+                    allowed: format!(
+                        "must be finite and > 0 [{unit}] (Bryson's largest acceptable \
+                         deviation: smaller is stiffer)"
+                    ),
+                });
+            }
+        }
+        Ok(LqrArm { position, velocity })
+    }
+
+    /// The flight table designed for `scenario`: on its nominal model (`Scenario::nominal`,
+    /// what the flight computer knows, not the sample's dispersed plant), its PD gains and its
+    /// control period. Designed once per distinct input and kept.
+    pub fn table(
+        &self,
+        scenario: &Scenario,
+    ) -> Result<&'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>, String> {
+        let design = Design {
+            weights: self.weights(),
+            tension: TensionModel::Taut,
+            reels: Reels::Pd(scenario.gains),
+        };
+        let p: &Params = &scenario.nominal;
+        let key: DesignKey = (
+            [
+                p.m,
+                p.orbit_radius,
+                p.mu,
+                p.omega0,
+                p.youngs_modulus,
+                p.area,
+                p.drum,
+                p.armature_resistance,
+                p.ke,
+                p.km,
+                p.inertia,
+                p.a,
+                p.l0,
+                scenario.dt,
+                scenario.gains.kp1,
+                scenario.gains.kd1,
+                scenario.gains.kp2,
+                scenario.gains.kd2,
+            ]
+            .iter()
+            .map(|v| v.to_bits())
+            .collect(),
+            [self.position.to_bits(), self.velocity.to_bits()],
+        );
+        let mut designed = DESIGNED.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, t)) = designed.iter().find(|(k, _)| *k == key) {
+            return Ok(t);
+        }
+        let points = schedule(p, &design, &deployment_grid(), scenario.dt)
+            .map_err(|e| format!("the LQR design ({}) failed: {e}", self.label()))?;
+        let table = flight_schedule::<DEPLOYMENT_TABLE_POINTS>(&points)?;
+        let table: &'static LqrSchedule<DEPLOYMENT_TABLE_POINTS> = Box::leak(Box::new(table));
+        designed.push((key, table));
+        Ok(table)
+    }
+
+    /// `LQR, Bryson position 0.02 m, velocity 0.05 m/s`.
+    pub fn label(&self) -> String {
+        format!(
+            "LQR, Bryson position {} m, velocity {} m/s",
+            self.position, self.velocity
+        )
+    }
+}
+
+/// A classical satellite law flown in place of a satellite policy, beside the fixed gain: the
+/// scheduled gain (`scheduled_gain = { .. }`) or the LQR (`lqr = { .. }`), the keys of a
+/// scenario's `[policies]` and of a campaign arm alike.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SatelliteLaw {
+    Scheduled(ScheduledGain),
+    Lqr(LqrArm),
+}
+
+impl SatelliteLaw {
+    /// The key that sets it.
+    pub fn key(&self) -> &'static str {
+        match self {
+            SatelliteLaw::Scheduled(_) => "scheduled_gain",
+            SatelliteLaw::Lqr(_) => "lqr",
+        }
+    }
+
+    /// The control core's extra law for `scenario` (the LQR is designed on its nominal model).
+    pub fn law(&self, scenario: &Scenario) -> Result<ExtraLaw, String> {
+        Ok(match self {
+            SatelliteLaw::Scheduled(g) => g.law(),
+            SatelliteLaw::Lqr(l) => ExtraLaw::Lqr(l.table(scenario)?),
+        })
+    }
+
+    pub fn label(&self) -> String {
+        match self {
+            SatelliteLaw::Scheduled(g) => format!("scheduled gain {}", g.label()),
+            SatelliteLaw::Lqr(l) => l.label(),
+        }
+    }
+
+    /// `{"scheduled_gain": {..}}` or `{"lqr": {..}}`'s value, for `campaign.json` and
+    /// `summary.json`.
+    pub fn to_json(&self) -> serde_json::Value {
+        match self {
+            SatelliteLaw::Scheduled(g) => serde_json::json!({
+                "soft": {"kp": g.soft.kp, "kd": g.soft.kd},
+                "stiff": {"kp": g.stiff.kp, "kd": g.stiff.kd},
+                "from": g.from, "to": g.to}),
+            SatelliteLaw::Lqr(l) => {
+                serde_json::json!({"position": l.position, "velocity": l.velocity})
+            }
+        }
+    }
+
+    /// The value as a scenario's `[policies]` writes it (a replay's scenario file).
+    pub fn to_toml(&self) -> toml::Value {
+        let mut t = toml::Table::new();
+        let gain = |g: &FixedGain| {
+            let mut t = toml::Table::new();
+            t.insert("kp".into(), toml::Value::Float(g.kp));
+            t.insert("kd".into(), toml::Value::Float(g.kd));
+            toml::Value::Table(t)
+        };
+        match self {
+            SatelliteLaw::Scheduled(g) => {
+                t.insert("soft".into(), gain(&g.soft));
+                t.insert("stiff".into(), gain(&g.stiff));
+                t.insert("from".into(), toml::Value::Float(g.from));
+                t.insert("to".into(), toml::Value::Float(g.to));
+            }
+            SatelliteLaw::Lqr(l) => {
+                t.insert("position".into(), toml::Value::Float(l.position));
+                t.insert("velocity".into(), toml::Value::Float(l.velocity));
+            }
+        }
+        toml::Value::Table(t)
+    }
+
+    /// Reads `v`, the value of key `key` (`scheduled_gain` or `lqr`; `prefix` is the dotted
+    /// path before it, for messages), checked key by key.
+    pub fn parse(key: &str, prefix: &str, v: &toml::Value) -> Result<SatelliteLaw, LawRefused> {
+        let at = |k: &str| format!("{prefix}{key}.{k}");
+        let refuse = |key: String, value: &dyn std::fmt::Display, allowed: String| LawRefused {
+            key,
+            value: value.to_string(),
+            allowed,
+        };
+        let (example, keys): (&str, &[&str]) = match key {
+            "scheduled_gain" => (
+                "e.g. { soft = { kp = 5.0, kd = 20.0 }, stiff = { kp = 40.0, kd = 60.0 }, from = \
+                 2.0, to = 8.0 } (kp [s^-2], kd [s^-1], from and to [s] since the start)",
+                &["soft", "stiff", "from", "to"],
+            ),
+            _ => (
+                "e.g. { position = 0.02, velocity = 0.05 } (Bryson's values [m], [m/s])",
+                &["position", "velocity"],
+            ),
+        };
+        let toml::Value::Table(t) = v else {
+            return Err(refuse(
+                format!("{prefix}{key}"),
+                v,
+                format!("must be a table, {example}"),
+            ));
+        };
+        if let Some((k, x)) = t.iter().find(|(k, _)| !keys.contains(&k.as_str())) {
+            return Err(refuse(
+                at(k),
+                x,
+                format!("{k} is not a key of {key}: use {}", keys.join(", ")),
+            ));
+        }
+        if let Some(missing) = keys.iter().find(|k| !t.contains_key(**k)) {
+            return Err(refuse(
+                format!("{prefix}{key}"),
+                v,
+                format!("{missing} is missing, {example}"),
+            ));
+        }
+        let number = |x: &toml::Value, k: String| -> Result<f64, LawRefused> {
+            match x {
+                toml::Value::Float(f) => Ok(*f),
+                toml::Value::Integer(i) => Ok(*i as f64),
+                other => Err(refuse(k, other, "must be a number".into())),
+            }
+        };
+        let refused = |e: ScheduleRefused| refuse(at(e.name), &e.value, e.allowed);
+        if key == "lqr" {
+            let position = number(&t["position"], at("position"))?;
+            let velocity = number(&t["velocity"], at("velocity"))?;
+            return LqrArm::checked(position, velocity)
+                .map(SatelliteLaw::Lqr)
+                .map_err(refused);
+        }
+        let gain = |k: &str| -> Result<FixedGain, LawRefused> {
+            let want = "must be a table { kp = .., kd = .. } (kp [s^-2], kd [s^-1])";
+            let toml::Value::Table(g) = &t[k] else {
+                return Err(refuse(at(k), &t[k], want.into()));
+            };
+            if let Some((n, x)) = g.iter().find(|(n, _)| *n != "kp" && *n != "kd") {
+                return Err(refuse(
+                    format!("{}.{n}", at(k)),
+                    x,
+                    format!("{n} is not a key of a gain: use kp [s^-2] and kd [s^-1]"),
+                ));
+            }
+            let (Some(kp), Some(kd)) = (g.get("kp"), g.get("kd")) else {
+                return Err(refuse(
+                    at(k),
+                    &t[k],
+                    format!("needs both kp and kd: {want}"),
+                ));
+            };
+            let kp = number(kp, format!("{}.kp", at(k)))?;
+            let kd = number(kd, format!("{}.kd", at(k)))?;
+            FixedGain::checked(kp, kd)
+                .map_err(|e| refuse(format!("{}.{}", at(k), e.name), &e.value, e.allowed()))
+        };
+        let (soft, stiff) = (gain("soft")?, gain("stiff")?);
+        let from = number(&t["from"], at("from"))?;
+        let to = number(&t["to"], at("to"))?;
+        ScheduledGain::checked(soft, stiff, from, to)
+            .map(SatelliteLaw::Scheduled)
+            .map_err(refused)
+    }
+}
+
+/// Why a `scheduled_gain` or `lqr` value was refused: `key` (its full dotted path) = `value`
+/// is not allowed: `allowed`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LawRefused {
+    pub key: String,
+    pub value: String,
+    pub allowed: String,
 }
 
 /// A gain value that cannot fly: `name` (`kp` or `kd`) is not finite and >= 0.

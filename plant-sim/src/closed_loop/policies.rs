@@ -11,7 +11,7 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
-use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::control::{FixedGain, SatelliteLaw};
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
@@ -42,6 +42,10 @@ pub enum PolicyError {
     /// The scenario's `[policies] fixed_gain` asked of a run whose controller is a process
     /// (`sil run`), which flies policy files only.
     FixedGainInProcessOnly { gain: FixedGain },
+    /// The same for `[policies] scheduled_gain` or `lqr`.
+    LawInProcessOnly { law: SatelliteLaw },
+    /// The scenario's satellite law cannot be made (the LQR's design failed).
+    LawRefused { law: SatelliteLaw, error: String },
 }
 
 impl std::fmt::Display for PolicyError {
@@ -66,6 +70,21 @@ impl std::fmt::Display for PolicyError {
                  files: remove fixed_gain from the scenario, or fly --satellite-policy FILE or \
                  --pd-only",
                 gain.label()
+            ),
+            PolicyError::LawInProcessOnly { law } => write!(
+                f,
+                "the scenario's [policies] {} ({}) flies only in-process (plant-sim simulate, \
+                 plant-sim campaign); the controller process flies policy files: remove {} from \
+                 the scenario, or fly --satellite-policy FILE or --pd-only",
+                law.key(),
+                law.label(),
+                law.key()
+            ),
+            PolicyError::LawRefused { law, error } => write!(
+                f,
+                "the scenario's [policies] {} ({}) cannot fly: {error}",
+                law.key(),
+                law.label()
             ),
         }
     }
@@ -96,6 +115,9 @@ pub struct PolicyPlan {
     /// A fixed extra satellite gain in the satellite slot (the scenario's `[policies]
     /// fixed_gain`; in-process runs only, see [`plan_policies_in_process`]).
     pub fixed_gain: Option<FixedGain>,
+    /// A scheduled gain or the LQR in the satellite slot (the scenario's `[policies]
+    /// scheduled_gain` or `lqr`; in-process runs only).
+    pub satellite_law: Option<SatelliteLaw>,
     /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
     pub notes: Vec<String>,
     /// The slots left on PD because their default policy was not found (a checkout's
@@ -129,6 +151,9 @@ impl PolicyPlan {
         });
         if let Some(g) = self.fixed_gain {
             v["fixed_gain"] = json!({"kp": g.kp, "kd": g.kd});
+        }
+        if let Some(l) = self.satellite_law {
+            v[l.key()] = l.to_json();
         }
         v
     }
@@ -183,9 +208,10 @@ impl PolicyPlan {
                 |p| format!("{} {:08x} ({})", p.file.display(), p.hash, p.source),
             )
         };
-        let satellite = match self.fixed_gain {
-            Some(g) => format!("none, fixed gain {} (scenario [policies])", g.label()),
-            None => slot(&self.satellite, "thrusters"),
+        let satellite = match (self.fixed_gain, self.satellite_law) {
+            (Some(g), _) => format!("none, fixed gain {} (scenario [policies])", g.label()),
+            (None, Some(l)) => format!("none, {} (scenario [policies])", l.label()),
+            (None, None) => slot(&self.satellite, "thrusters"),
         };
         format!(
             "policies: tether {}, satellite {satellite}",
@@ -318,9 +344,10 @@ pub fn default_policy(dir: Option<&Path>, name: &str) -> Option<PathBuf> {
 /// controller process flies policy files only.
 pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPlan, PolicyError> {
     let plan = plan_policies_in_process(args, scenario)?;
-    match plan.fixed_gain {
-        Some(gain) => Err(PolicyError::FixedGainInProcessOnly { gain }),
-        None => Ok(plan),
+    match (plan.fixed_gain, plan.satellite_law) {
+        (Some(gain), _) => Err(PolicyError::FixedGainInProcessOnly { gain }),
+        (None, Some(law)) => Err(PolicyError::LawInProcessOnly { law }),
+        (None, None) => Ok(plan),
     }
 }
 
@@ -348,6 +375,7 @@ pub fn plan_policies_in_process(
     }
     let open_loop = scenario.controller_config().mode == Mode::None;
     let fixed = scenario.policies.fixed_gain;
+    let law = scenario.policies.satellite_law;
     for (role, flag, given, in_scenario, name, level) in [
         (
             Role::Tether,
@@ -371,6 +399,15 @@ pub fn plan_policies_in_process(
             (None, PolicySource::File(f)) => Some((f.clone(), "scenario [policies]")),
             (None, PolicySource::None) if role == Role::Satellite && fixed.is_some() => {
                 plan.fixed_gain = fixed;
+                continue;
+            }
+            (None, PolicySource::None) if role == Role::Satellite && law.is_some() => {
+                if let Some(l) = law {
+                    // Designed here once, so that a failing design is refused before the run.
+                    l.law(scenario)
+                        .map_err(|error| PolicyError::LawRefused { law: l, error })?;
+                }
+                plan.satellite_law = law;
                 continue;
             }
             (None, PolicySource::None) => {
@@ -454,8 +491,25 @@ impl PolicyPlan {
     pub fn in_process_controller(&self, scenario: &Scenario) -> Result<Controller, PolicyError> {
         let mut core = scenario.controller();
         self.activate(&mut core)?;
-        core.set_extra_law(self.fixed_gain.map(|g| g.law()));
+        core.set_extra_law(self.extra_law(scenario)?);
         Ok(core)
+    }
+
+    /// The control core's extra law of the plan for `scenario`: the fixed gain's, or the
+    /// scheduled gain's or the LQR's (designed on the scenario's nominal model); `None`: none.
+    pub fn extra_law(
+        &self,
+        scenario: &Scenario,
+    ) -> Result<Option<controller::core::law::ExtraLaw>, PolicyError> {
+        if let Some(g) = self.fixed_gain {
+            return Ok(Some(g.law()));
+        }
+        self.satellite_law
+            .map(|l| {
+                l.law(scenario)
+                    .map_err(|error| PolicyError::LawRefused { law: l, error })
+            })
+            .transpose()
     }
 
     /// Loads the planned policies into `controller` (as `controller run` does with

@@ -2,7 +2,7 @@
 //! gain, the navigation filter switch), and its table in the spec, checked key by key.
 use toml::Value;
 
-use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::control::{FixedGain, SatelliteLaw, ScheduledGain};
 use crate::closed_loop::policies::PolicyPlan;
 
 use super::spec::invalid;
@@ -15,7 +15,9 @@ use super::CampaignError;
 /// flies PD alone on both levels; `tether_policy` / `satellite_policy` = `"default"` (the
 /// shipped policy), `"none"` (PD alone on that level) or a policy file (from the spec's
 /// folder); `fixed_gain = { kp, kd }` flies a fixed extra satellite gain on the thrusters in
-/// place of a satellite policy; `policy_dir` is where `"default"` looks; `estimator = true`
+/// place of a satellite policy, `scheduled_gain = { soft, stiff, from, to }` a gain scheduled
+/// from soft to stiff over time since the start, `lqr = { position, velocity }` the LQR's
+/// thrusts in place of PD's (at most one of the three); `policy_dir` is where `"default"` looks; `estimator = true`
 /// or `false` flies the navigation filter (the base scenario's `[estimator]` settings) or not,
 /// whatever the base's `enabled` says. So PD + the tether policy alone is
 /// `{ tether_policy = "..", satellite_policy = "none" }`.
@@ -40,6 +42,22 @@ impl Arm {
         a
     }
 
+    /// The same arm with `schedule` as its scheduled gain (what `campaign tune` flies on an
+    /// arm with a `scheduled_gain`).
+    pub fn with_scheduled_gain(&self, schedule: ScheduledGain) -> Arm {
+        let mut a = self.clone();
+        a.plan.satellite_law = Some(SatelliteLaw::Scheduled(schedule));
+        a
+    }
+
+    /// The arm's scheduled gain, if it flies one.
+    pub fn scheduled_gain(&self) -> Option<ScheduledGain> {
+        match self.plan.satellite_law {
+            Some(SatelliteLaw::Scheduled(g)) => Some(g),
+            _ => None,
+        }
+    }
+
     /// What each level flies, by hash (the same on every machine, for `campaign.json`):
     /// `{"tether": "fbb4e645" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
     pub fn flies(&self) -> serde_json::Value {
@@ -54,6 +72,9 @@ impl Arm {
         if let Some(g) = self.plan.fixed_gain {
             v["fixed_gain"] = serde_json::json!({"kp": g.kp, "kd": g.kd});
         }
+        if let Some(l) = self.plan.satellite_law {
+            v[l.key()] = l.to_json();
+        }
         if let Some(on) = self.estimator {
             v["estimator"] = serde_json::json!(on);
         }
@@ -63,7 +84,8 @@ impl Arm {
 
 /// The keys an arm may have.
 pub(super) const ARM_KEYS: &str =
-    "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain or estimator";
+    "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain, scheduled_gain, lqr or \
+     estimator";
 
 /// An arm's table as the spec writes it, each key checked for its type.
 #[derive(Debug, Default)]
@@ -73,6 +95,7 @@ pub(super) struct RawArm {
     pub(super) satellite_policy: Option<String>,
     pub(super) policy_dir: Option<String>,
     pub(super) fixed_gain: Option<FixedGain>,
+    pub(super) satellite_law: Option<SatelliteLaw>,
     pub(super) estimator: Option<bool>,
 }
 
@@ -135,6 +158,25 @@ pub(super) fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> 
                 )?)
             }
             "fixed_gain" => arm.fixed_gain = Some(parse_fixed_gain(&key(k), x)?),
+            "scheduled_gain" | "lqr" => {
+                let law = SatelliteLaw::parse(k, &format!("arms.{name}."), x).map_err(|e| {
+                    invalid(
+                        &e.key,
+                        format!("= {} is not allowed: {}", e.value, e.allowed),
+                    )
+                })?;
+                if let Some(other) = arm.satellite_law {
+                    return Err(invalid(
+                        &key(k),
+                        format!(
+                            "is not allowed with {}: one law flies on the thrusters in place of \
+                             a satellite policy; keep one of them",
+                            other.key()
+                        ),
+                    ));
+                }
+                arm.satellite_law = Some(law);
+            }
             "estimator" => {
                 arm.estimator = Some(x.as_bool().ok_or_else(|| {
                     invalid(

@@ -81,13 +81,14 @@ pub fn load_policies(arm: &Arm) -> Result<Vec<AnyPolicy>, String> {
 }
 
 /// The controller `arm` flies on `scenario`: the control core with the arm's policies, and
-/// its fixed gain as the core's extra law.
+/// its fixed gain, scheduled gain or LQR as the core's extra law.
 pub fn controller_for(arm: &Arm, scenario: &Scenario) -> Controller {
     let mut c = scenario.controller();
     for p in load_policies(arm).expect("loaded once when the spec was checked") {
         c.activate(p);
     }
-    c.set_extra_law(arm.plan.fixed_gain.map(|g| g.law()));
+    let law = arm.plan.extra_law(scenario);
+    c.set_extra_law(law.expect("the arm's law was made once when the spec was checked"));
     c
 }
 

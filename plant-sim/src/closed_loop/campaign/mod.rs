@@ -806,6 +806,9 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
             t.insert("kd".into(), toml::Value::Float(g.kd));
             pol.insert("fixed_gain".into(), toml::Value::Table(t));
         }
+        if let Some(l) = arm.plan.satellite_law {
+            pol.insert(l.key().into(), l.to_toml());
+        }
         table.insert("policies".into(), toml::Value::Table(pol));
         write(
             dir.join("scenario.toml"),

@@ -350,7 +350,8 @@ impl Spec {
                 && (a.tether_policy.is_some()
                     || a.satellite_policy.is_some()
                     || a.policy_dir.is_some()
-                    || a.fixed_gain.is_some())
+                    || a.fixed_gain.is_some()
+                    || a.satellite_law.is_some())
             {
                 return Err(invalid(
                     &format!("arms.{name}"),
@@ -358,14 +359,30 @@ impl Spec {
                      pd_only",
                 ));
             }
-            if let (Some(_), Some(sat)) = (&a.fixed_gain, &a.satellite_policy) {
+            if let (Some(_), Some(law)) = (&a.fixed_gain, &a.satellite_law) {
+                return Err(invalid(
+                    &format!("arms.{name}.{}", law.key()),
+                    "is not allowed with fixed_gain: one law flies on the thrusters in place of \
+                     a satellite policy; keep one of them",
+                ));
+            }
+            let law_key = a
+                .fixed_gain
+                .map(|_| "fixed_gain")
+                .or(a.satellite_law.map(|l| l.key()));
+            if let (Some(law), Some(sat)) = (law_key, &a.satellite_policy) {
                 if sat != "none" {
                     return Err(invalid(
                         &format!("arms.{name}.satellite_policy"),
                         format!(
-                            "= \"{sat}\" is not allowed with fixed_gain: the fixed gain flies on \
-                             the thrusters in place of a satellite policy; drop satellite_policy \
-                             or set it to \"none\""
+                            "= \"{sat}\" is not allowed with {law}: the {} flies on the \
+                             thrusters in place of a satellite policy; drop satellite_policy or \
+                             set it to \"none\"",
+                            if law == "fixed_gain" {
+                                "fixed gain"
+                            } else {
+                                law
+                            }
                         ),
                     ));
                 }
@@ -380,10 +397,17 @@ impl Spec {
             if let Some(sp) = &a.satellite_policy {
                 scenario.policies.satellite = source("satellite_policy", sp)?;
                 scenario.policies.fixed_gain = None;
+                scenario.policies.satellite_law = None;
             }
             if let Some(g) = a.fixed_gain {
                 scenario.policies.satellite = PolicySource::None;
                 scenario.policies.fixed_gain = Some(g);
+                scenario.policies.satellite_law = None;
+            }
+            if let Some(l) = a.satellite_law {
+                scenario.policies.satellite = PolicySource::None;
+                scenario.policies.fixed_gain = None;
+                scenario.policies.satellite_law = Some(l);
             }
             let args = PolicyArgs {
                 pd_only: a.pd_only,

@@ -14,7 +14,7 @@ use super::pareto::{tune_plot, TunePlot};
 use super::spec::Arm;
 use super::summary::dominates;
 use super::{io_err, parallel, CampaignError, Sample, Spec};
-use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::control::{FixedGain, ScheduledGain};
 use crate::closed_loop::gain_search::{self, SearchResult, SearchSpec};
 use crate::closed_loop::sensors::NormalMemo;
 
@@ -189,6 +189,23 @@ pub struct Tuned {
     pub runs: u64,
     pub seconds: f64,
     pub arm: String,
+    /// The arm's scheduled gain, whose stiff gain the search flew (`None`: a fixed gain).
+    pub schedule: Option<ScheduledGain>,
+}
+
+impl Tuned {
+    /// The spec line of the pick: `fixed_gain = { .. }` or `scheduled_gain = { .. }`.
+    pub fn spec_line(&self) -> String {
+        let g = self.search.best().gain;
+        match self.schedule {
+            None => format!("fixed_gain = {{ kp = {}, kd = {} }}", g.kp, g.kd),
+            Some(s) => format!(
+                "scheduled_gain = {{ soft = {{ kp = {}, kd = {} }}, stiff = {{ kp = {}, kd = {} }}, \
+                 from = {}, to = {} }}",
+                s.soft.kp, s.soft.kd, g.kp, g.kd, s.from, s.to
+            ),
+        }
+    }
 }
 
 /// Runs `campaign tune` and writes `tune.json`, `tune.md` and `tune-pareto.png` into
@@ -227,6 +244,21 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
             arm.name
         )));
     }
+    // On an arm with a scheduled gain the search flies its stiff gain, the soft gain and the
+    // ramp as the arm sets them.
+    let schedule = arm.scheduled_gain();
+    if arm.plan.satellite_law.is_some() && schedule.is_none() {
+        return Err(CampaignError::Usage(format!(
+            "--arm {} flies the LQR: campaign tune searches a fixed gain, or a scheduled gain's \
+             stiff gain; pick an arm with fixed_gain, scheduled_gain or satellite_policy = \
+             \"none\"",
+            arm.name
+        )));
+    }
+    let arm_with = |g: FixedGain| match schedule {
+        Some(s) => arm.with_scheduled_gain(s.with_stiff(g)),
+        None => arm.with_fixed_gain(g),
+    };
     let n = match opts.samples {
         Some(0) => {
             return Err(CampaignError::Usage(
@@ -283,7 +315,7 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
             g.sampled_loop_stable(&s.gains, s.dt)
         },
         |gains: &[FixedGain]| {
-            let arms_of: Vec<_> = gains.iter().map(|g| arm.with_fixed_gain(*g)).collect();
+            let arms_of: Vec<_> = gains.iter().map(|g| arm_with(*g)).collect();
             let all = flown(&arms_of)?;
             runs += (gains.len() * n as usize) as u64;
             log(format!(
@@ -301,6 +333,7 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
         runs,
         seconds: started.elapsed().as_secs_f64(),
         arm: arm.name.clone(),
+        schedule,
     };
     std::fs::create_dir_all(&opts.out)
         .map_err(io_err(format!("cannot create {}", opts.out.display())))?;
@@ -393,7 +426,7 @@ fn tune_json(spec: &Spec, opts: &TuneOptions, t: &Tuned, arms: &[(String, Spread
         "pick": {"kp": best.gain.kp, "kd": best.gain.kd, "figures": best.figures.to_json(),
                  "meets_target": best.figures.position[1] <= t.target_m,
                  "against_the_arms": pick_vs,
-                 "spec_line": format!("fixed_gain = {{ kp = {}, kd = {} }}", best.gain.kp, best.gain.kd)},
+                 "spec_line": t.spec_line()},
         "bracket": t.search.bracket.to_json(),
         "grid": {"kp": opts.kp, "kd": opts.kd, "refine": opts.refine, "max_extend": opts.max_extend,
                  "kp_axis": t.search.kp_axis, "kd_axis": t.search.kd_axis},
@@ -413,24 +446,37 @@ fn tune_json(spec: &Spec, opts: &TuneOptions, t: &Tuned, arms: &[(String, Spread
 fn tune_md(spec: &Spec, t: &Tuned, arms: &[(String, Spread)], drawn: bool) -> String {
     let best = t.search.best();
     let mut md = format!(
-        "# Fixed-gain tuning on {}\n\n{} samples (seed {}), the gains flown on arm `{}` in \
-         place of a satellite policy; {} gains, {} runs in {:.1} s.\n\nRule: {TUNE_RULE}. \
+        "# {} tuning on {}\n\n{} samples (seed {}), the gains flown on arm `{}` in \
+         place of a satellite policy{}; {} gains, {} runs in {:.1} s.\n\nRule: {TUNE_RULE}. \
          Target: median position error <= {:.4e} m.\n\n**Pick: kp {} s^-2, kd {} s^-1** \
-         (`fixed_gain = {{ kp = {}, kd = {} }}`): median position error {:.4e} m (p5-p95 \
+         (`{}`): median position error {:.4e} m (p5-p95 \
          {:.3e} .. {:.3e}), median ISV {:.4} m^2/s^3 (p5-p95 {:.4} .. {:.4}), {} failures. The \
          search is {}.\n\n",
+        if t.schedule.is_some() {
+            "Scheduled-gain"
+        } else {
+            "Fixed-gain"
+        },
         spec.path.display(),
         t.samples,
         spec.seed,
         t.arm,
+        match t.schedule {
+            Some(s) => format!(
+                " (as the stiff gain of its schedule: {} until {} s, the stiff gain from {} s)",
+                s.soft.label(),
+                s.from,
+                s.to
+            ),
+            None => String::new(),
+        },
         t.search.points.len(),
         t.runs,
         t.seconds,
         t.target_m,
         best.gain.kp,
         best.gain.kd,
-        best.gain.kp,
-        best.gain.kd,
+        t.spec_line(),
         best.figures.position[1],
         best.figures.position[0],
         best.figures.position[2],
@@ -498,6 +544,95 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    /// A synthetic spread whose answer is known: the median position error falls with kp
+    /// (1 cm is met from kp 4 on), the median ISV is a bowl around kp 8, kd 4. Of the 3 x 3
+    /// grid the rule's pick is its centre, interior, whatever the search flies around it.
+    #[test]
+    fn the_search_with_the_tune_rule_picks_the_interior_point_of_a_known_spread() {
+        let spread = |g: &FixedGain| {
+            let p = 0.04 / g.kp;
+            let i = 1.0 + (g.kp / 8.0).ln().powi(2) + (g.kd / 4.0).ln().powi(2);
+            Spread {
+                position: [p * 0.5, p, p * 2.0],
+                isv: [i * 0.9, i, i * 1.1],
+                failures: 0,
+            }
+        };
+        let mut flown = 0;
+        let r = gain_search::search(
+            &SearchSpec {
+                kp: vec![2.0, 8.0, 32.0],
+                kd: vec![1.0, 4.0, 16.0],
+                refine: 1,
+                max_extend: 2,
+            },
+            |_| true,
+            |gains: &[FixedGain]| -> Result<Vec<Spread>, ()> {
+                flown += gains.len();
+                Ok(gains.iter().map(spread).collect())
+            },
+            |a, b| better(a, b, 0.01),
+        )
+        .unwrap();
+        assert_eq!(r.best().gain, FixedGain { kp: 8.0, kd: 4.0 });
+        assert_eq!(r.bracket.verdict(), "interior", "{:?}", r.bracket);
+        assert!(flown > 9, "the refinement flew the pick's new neighbours");
+        // Every point that meets the target is no cheaper than the pick.
+        for p in &r.points {
+            if p.figures.position[1] <= 0.01 {
+                assert!(p.figures.isv[1] >= r.best().figures.isv[1], "{:?}", p.gain);
+            }
+        }
+    }
+
+    #[test]
+    fn a_scheduled_pick_keeps_its_soft_gain_and_its_ramp() {
+        let soft = FixedGain { kp: 5.0, kd: 20.0 };
+        let s = ScheduledGain::checked(soft, soft, 2.0, 8.0).unwrap();
+        let search = gain_search::search(
+            &SearchSpec {
+                kp: vec![40.0],
+                kd: vec![60.0],
+                refine: 0,
+                max_extend: 0,
+            },
+            |_| true,
+            |g: &[FixedGain]| -> Result<Vec<Spread>, ()> {
+                Ok(g.iter()
+                    .map(|g| Spread::of(&[(g.kp, 1.0, false)]))
+                    .collect())
+            },
+            |a, b| better(a, b, 0.01),
+        )
+        .unwrap();
+        let g = search.best().gain;
+        let t = Tuned {
+            search,
+            target_m: 0.01,
+            samples: 1,
+            runs: 1,
+            seconds: 0.0,
+            arm: "scheduled".into(),
+            schedule: Some(s),
+        };
+        assert_eq!(
+            t.spec_line(),
+            format!(
+                "scheduled_gain = {{ soft = {{ kp = 5, kd = 20 }}, stiff = {{ kp = {}, kd = {} }}, \
+                 from = 2, to = 8 }}",
+                g.kp, g.kd
+            )
+        );
+        assert_eq!(
+            Tuned {
+                schedule: None,
+                ..t
+            }
+            .spec_line(),
+            format!("fixed_gain = {{ kp = {}, kd = {} }}", g.kp, g.kd)
+        );
     }
 
     #[test]

@@ -82,23 +82,16 @@ fn noise(group: &str, v: &Option<Value>, sensors: f64, unit: &str) -> Result<f64
     }
 }
 
-/// The filter's settings (its nominal model, which the fault detector takes too) and the filter
-/// the scenario flies: `None` unless `[estimator] enabled = true`. Every key is checked whether
-/// or not the filter is on.
-pub(super) fn estimator(
-    raw: &RawEstimator,
-    dt: f64,
-    plant: &Params,
-    switches: &Switches,
-    sensors: &SensorNoise,
-    actuators: &ActuatorLimits,
-) -> Result<(EstimatorSettings, Option<EstimatorConfig>), ScenarioError> {
+/// The nominal plant the flight computer knows: `[plant]` with each `[estimator.model]` key
+/// over it (a campaign keeps the base's value there where it disperses `[plant]`). The
+/// navigation filter's model and the LQR's design take it.
+pub(super) fn nominal_params(raw: &RawEstimator, plant: &Params) -> Result<Params, ScenarioError> {
     let m = &raw.model;
     let nominal = |name: &str, v: Option<f64>, dflt: f64, unit: &str| match v {
         Some(v) => finite_positive(&format!("estimator.model.{name}"), v, unit),
         None => Ok(dflt),
     };
-    let p = Params {
+    Ok(Params {
         m: nominal("m", m.m, plant.m, "kg")?,
         orbit_radius: nominal("R", m.orbit_radius, plant.orbit_radius, "m")?,
         mu: nominal("mu", m.mu, plant.mu, "m^3/s^2")?,
@@ -115,7 +108,21 @@ pub(super) fn estimator(
         km: nominal("km", m.km, plant.km, "N m/A")?,
         inertia: nominal("J", m.inertia, plant.inertia, "kg m^2")?,
         ..*plant
-    };
+    })
+}
+
+/// The filter's settings (its nominal model, which the fault detector takes too) and the filter
+/// the scenario flies: `None` unless `[estimator] enabled = true`. Every key is checked whether
+/// or not the filter is on.
+pub(super) fn estimator(
+    raw: &RawEstimator,
+    dt: f64,
+    plant: &Params,
+    switches: &Switches,
+    sensors: &SensorNoise,
+    actuators: &ActuatorLimits,
+) -> Result<(EstimatorSettings, Option<EstimatorConfig>), ScenarioError> {
+    let p = nominal_params(raw, plant)?;
     let process = |name: &str, v: Option<f64>, dflt: f64, unit: &str, zero_ok: bool| {
         let key = format!("estimator.{name}");
         let v = v.unwrap_or(dflt);

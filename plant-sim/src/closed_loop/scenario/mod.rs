@@ -9,7 +9,7 @@ use controller::core::estimator::EstimatorConfig;
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
-use crate::closed_loop::control::FixedGain;
+use crate::closed_loop::control::{FixedGain, SatelliteLaw};
 use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Plant, Switches};
@@ -49,6 +49,9 @@ pub struct Scenario {
     /// RK4 steps per control period.
     pub substeps: u32,
     pub params: Params,
+    /// The nominal plant the flight computer knows (`[estimator.model]` over `[plant]`; a
+    /// campaign's sample keeps the base's values there): the LQR is designed on it.
+    pub nominal: Params,
     /// The plant state at t = 0.
     pub initial: [f64; STATE_DIM],
     /// What a run must achieve to pass (`[pass]`); every criterion is optional.
@@ -92,6 +95,9 @@ pub struct ScenarioPolicies {
     /// thrusters in place of a satellite policy (`satellite` is then `None`). In-process runs
     /// fly it (`plant-sim simulate`, campaigns, `trainer eval`); `sil run` refuses it.
     pub fixed_gain: Option<FixedGain>,
+    /// `scheduled_gain = { .. }` or `lqr = { .. }`: a classical satellite law flown on the
+    /// thrusters in place of a satellite policy, as `fixed_gain` is (at most one of the three).
+    pub satellite_law: Option<SatelliteLaw>,
     /// `trust = "keys/policy-signing.pub"`: the public key `sil run` gives its controller
     /// (`controller run --trust`), which then flies only policies signed by it (a relative
     /// path is taken from the scenario file's folder). In-process runs do not check
@@ -346,6 +352,7 @@ impl Scenario {
             tether: source("policies.tether", &raw.policies.tether)?,
             satellite: source("policies.satellite", &raw.policies.satellite)?,
             fixed_gain: None,
+            satellite_law: None,
             trust: match raw.policies.trust.as_deref() {
                 None => None,
                 Some("") => {
@@ -391,8 +398,44 @@ impl Scenario {
             policies.satellite = PolicySource::None;
             policies.fixed_gain = Some(gain);
         }
+        for (key, v) in [
+            ("scheduled_gain", &raw.policies.scheduled_gain),
+            ("lqr", &raw.policies.lqr),
+        ] {
+            let Some(v) = v else { continue };
+            let law = SatelliteLaw::parse(key, "policies.", v)
+                .map_err(|e| invalid(&e.key, e.value, &e.allowed))?;
+            let taken = if policies.fixed_gain.is_some() {
+                Some("fixed_gain")
+            } else {
+                policies.satellite_law.map(|l| l.key())
+            };
+            if let Some(other) = taken {
+                return Err(invalid(
+                    &format!("policies.{key}"),
+                    v,
+                    &format!(
+                        "policies.{other} is set too: one law flies on the thrusters in place of \
+                         a satellite policy; keep one of them"
+                    ),
+                ));
+            }
+            if let Some(sat) = raw.policies.satellite.as_deref().filter(|s| *s != "none") {
+                return Err(invalid(
+                    "policies.satellite",
+                    format!("\"{sat}\""),
+                    &format!(
+                        "policies.{key} flies on the thrusters in place of a satellite policy: \
+                         drop policies.satellite or set it to \"none\""
+                    ),
+                ));
+            }
+            policies.satellite = PolicySource::None;
+            policies.satellite_law = Some(law);
+        }
         let sensors = sensor_noise(&raw.sensors)?;
         let actuators = actuator_limits(&raw.actuators)?;
+        let nominal_plant = estimator::nominal_params(&raw.estimator, &params)?;
         let (nominal, estimator) =
             estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
         let faults = fault(&raw.faults, duration, &actuators)?;
@@ -408,6 +451,7 @@ impl Scenario {
             switches,
             substeps: substeps as u32,
             params,
+            nominal: nominal_plant,
             initial,
             pass,
             sil,

@@ -82,6 +82,9 @@ pub(super) struct RawPolicies {
     pub(super) tether: Option<String>,
     pub(super) satellite: Option<String>,
     pub(super) fixed_gain: Option<RawFixedGain>,
+    /// Checked key by key by `SatelliteLaw::parse`.
+    pub(super) scheduled_gain: Option<toml::Value>,
+    pub(super) lqr: Option<toml::Value>,
     pub(super) trust: Option<String>,
 }
 
