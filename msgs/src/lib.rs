@@ -82,6 +82,16 @@ pub mod command_flags {
     /// The fault detector found a reel jammed: the deployment is held from then on (every
     /// tether's reference at the jammed side's length, the triangle spinning on).
     pub const DEPLOYMENT_HELD: u32 = 1 << 9;
+    /// The controller closed the latch valve of thrust axis k (bit `10 + k`, k = 0..6: ux1,
+    /// uy1, .. uy3) after a thrust detection on it: a plant that carries latch valves delivers
+    /// nothing on that axis from then on ([`valve_closed`]). Every bit of [`VALVES_CLOSED`]
+    /// is an isolation.
+    pub const VALVES_CLOSED: u32 = 0x3f << 10;
+
+    /// The bit of [`VALVES_CLOSED`] that closes the latch valve of thrust axis `axis` (0..6).
+    pub const fn valve_closed(axis: usize) -> u32 {
+        1 << (10 + axis)
+    }
 }
 
 /// The plant's state at step `step`, time `t = step * dt`.

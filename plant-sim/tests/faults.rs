@@ -514,3 +514,48 @@ fn a_jammed_reel_holds_the_deployment_inside_the_termination_limits() {
     assert!(run.report.peak_tether_error_norm < 2.0);
     assert!(run.report.peak_position_error_norm < 1.0);
 }
+
+/// A stuck thruster (uy2 at 0.4 m/s^2 from 12 s) on a plant with latch valves: the controller
+/// closes that axis's valve in the command that carries the detection, the plant's thrust on
+/// the axis reads 0 from then on (stuck before), and the report says when and where. Without
+/// valves the same run closes none and the axis stays stuck.
+#[test]
+fn a_stuck_thruster_s_valve_closes_after_the_detection_and_the_axis_reads_0_from_then_on() {
+    let text = format!(
+        "duration = 30.0\n[sensors]\nposition_noise = 0.005\nvelocity_noise = 0.0005\nseed = 5\n\
+         [actuators]\nmax_thrust = 1.0\nlatch_valves = true\n[estimator]\nenabled = true\n{STUCK}"
+    );
+    let s = Scenario::from_toml_str(&text, "valves").unwrap();
+    assert!(s.actuators.latch_valves);
+    assert!(
+        s.fault_detection.unwrap().latch_valves,
+        "the controller knows"
+    );
+    let run = fly(&s);
+    let k0 = 1200;
+    let at = first_flag(&run, command_flags::SATELLITE_FAULT_DETECTED).expect("detected");
+    assert!((k0..k0 + 100).contains(&at), "detected at step {at}");
+    let valve = command_flags::valve_closed(3);
+    assert_eq!(first_flag(&run, command_flags::VALVES_CLOSED), Some(at));
+    assert!(run.steps[at..].iter().all(|(_, _, c)| c.flags & valve != 0));
+    assert!(run.steps[at..]
+        .iter()
+        .all(|(_, _, c)| c.flags & command_flags::VALVES_CLOSED == valve));
+    assert!(run.steps[k0..at].iter().all(|(_, _, c)| c.u[3] == 0.4));
+    assert!(run.steps[at..].iter().all(|(_, _, c)| c.u[3] == 0.0));
+    let isolated = run.report.thruster_isolated.expect("the report says so");
+    assert_eq!((isolated.at, isolated.axis), (at as f64 * 0.01, 3));
+    eprintln!(
+        "valves: isolated at {} s, peak ||r - r^d|| {:.3} m",
+        isolated.at, run.report.peak_position_error_norm
+    );
+
+    let without = fly(&scenario(STUCK));
+    assert_eq!(first_flag(&without, command_flags::VALVES_CLOSED), None);
+    assert!(without.steps[k0..].iter().all(|(_, _, c)| c.u[3] == 0.4));
+    assert_eq!(without.report.thruster_isolated, None);
+    eprintln!(
+        "no valves: peak ||r - r^d|| {:.3} m",
+        without.report.peak_position_error_norm
+    );
+}

@@ -113,6 +113,11 @@ pub struct FaultDetectorConfig {
     pub jam_speed: Real,
     /// What a lost thruster's command asks of its satellite's tethers once detected.
     pub reallocation: Reallocation,
+    /// The plant carries a latch valve per thrust axis (the scenario's `[actuators]
+    /// latch_valves`): after a thrust detection the controller closes the failing axis's valve
+    /// (`command_flags::valve_closed`), which isolates a stuck thruster, and the axis is a lost
+    /// thruster from then on. Off by default.
+    pub latch_valves: bool,
 }
 
 impl FaultDetectorConfig {
@@ -140,6 +145,7 @@ impl FaultDetectorConfig {
             anchor_steps: steps(CARRY_ANCHOR_AGE).max(1),
             jam_speed: JAM_SPEED + 6.0 * model.length_rate_noise,
             reallocation: Reallocation::DEFAULT,
+            latch_valves: false,
         }
     }
 }

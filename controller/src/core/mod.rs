@@ -506,6 +506,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 }) = d.satellite()
                 {
                     lost_axis = Some(*axis as usize);
+                    // A stuck thruster is isolated by closing its axis's latch valve: the axis
+                    // is a lost thruster from then on, which the reallocation below carries.
+                    if d.config().latch_valves {
+                        p.outside |= command_flags::valve_closed(*axis as usize);
+                    }
                 }
             }
             // A detection takes the learned term off its own level only. Taking both off (each

@@ -176,6 +176,20 @@ pub struct Report {
     /// against the held reference from then on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deployment_held: Option<DeploymentHeld>,
+    /// When the controller closed a thrust axis's latch valve (the first command with a
+    /// `VALVES_CLOSED` bit: a stuck thruster isolated, the axis lost from then on); absent
+    /// when it never did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thruster_isolated: Option<ThrusterIsolated>,
+}
+
+/// When and on which thrust axis a latch valve was closed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ThrusterIsolated {
+    /// [s]
+    pub at: f64,
+    /// The thrust axis 0..6 (ux1, uy1, .. uy3).
+    pub axis: usize,
 }
 
 /// When and at what length the deployment was held.
@@ -298,6 +312,7 @@ impl ReportBuilder {
                 fault_detection: None,
                 monitor_tripped_at: None,
                 deployment_held: None,
+                thruster_isolated: None,
             },
             estimation: None,
         }
@@ -367,6 +382,15 @@ impl ReportBuilder {
         r.samples += 1;
         if c.flags & msgs::command_flags::MONITOR_TRIPPED != 0 && r.monitor_tripped_at.is_none() {
             r.monitor_tripped_at = Some(s.t);
+        }
+        let valves = c.flags & msgs::command_flags::VALVES_CLOSED;
+        if valves != 0 && r.thruster_isolated.is_none() {
+            r.thruster_isolated = Some(ThrusterIsolated {
+                at: s.t,
+                axis: (0..6)
+                    .find(|&k| valves & msgs::command_flags::valve_closed(k) != 0)
+                    .unwrap_or(0),
+            });
         }
         let detected = |bit: u32| c.flags & bit != 0;
         for (bit, tether) in [

@@ -9,6 +9,11 @@ pub struct ActuatorLimits {
     pub max_thrust: Option<f64>,
     /// Largest reel voltage |nu| [V].
     pub max_voltage: Option<f64>,
+    /// A latch valve per thrust axis, upstream of its thruster, as propulsion systems carry
+    /// one: the controller closes it (`command_flags::valve_closed`) and it stays closed for
+    /// the rest of the run, the axis delivering nothing whatever is commanded or stuck
+    /// (`Simulation::actuate`). Off by default: without valves the bits are ignored.
+    pub latch_valves: bool,
 }
 
 impl ActuatorLimits {
@@ -50,6 +55,7 @@ mod tests {
         let limits = ActuatorLimits {
             max_thrust: Some(1.0),
             max_voltage: Some(8.0),
+            latch_valves: false,
         };
         assert!(limits.saturate(&mut c));
         assert_eq!(c.u, [0.5, -1.0, 1.0, 0.0, -0.99, 1.0]);

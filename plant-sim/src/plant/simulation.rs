@@ -1,5 +1,5 @@
 //! The plant stepped one control period at a time.
-use msgs::{layout, Command, State, STATE_DIM};
+use msgs::{command_flags, layout, Command, State, STATE_DIM};
 
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Input, Plant};
@@ -39,6 +39,9 @@ pub struct Simulation {
     setup: PlantSetup,
     y: [f64; STATE_DIM],
     k: u64,
+    /// The latch valves closed so far (`command_flags::VALVES_CLOSED` bits), with
+    /// `actuators.latch_valves`.
+    valves_closed: u32,
 }
 
 impl Simulation {
@@ -46,6 +49,7 @@ impl Simulation {
         Simulation {
             y: setup.initial,
             k: 0,
+            valves_closed: 0,
             setup,
         }
     }
@@ -104,8 +108,10 @@ impl Simulation {
 
     /// What the actuators deliver over [t_k, t_k + dt) for `command`: clipped to the actuator
     /// limits ([`Self::saturate`]), then changed by an active thruster fault; a reel fault takes
-    /// effect in the plant from its time on (a jammed reel's speed is set to 0 here). Returns whether the limits clipped a component (a
-    /// fault's change is not a clip).
+    /// effect in the plant from its time on (a jammed reel's speed is set to 0 here). With
+    /// latch valves (`actuators.latch_valves`), a valve the command closes stays closed, and
+    /// its axis delivers 0 from this period on, stuck or not. Returns whether the limits
+    /// clipped a component (a fault's or a valve's change is not a clip).
     pub fn actuate(&mut self, command: &mut Command) -> bool {
         let clipped = self.saturate(command);
         if let Some(f) = self.setup.fault {
@@ -116,7 +122,21 @@ impl Simulation {
                 self.y[layout::REEL_SPEED + j] = 0.0;
             }
         }
+        if self.setup.actuators.latch_valves {
+            self.valves_closed |= command.flags & command_flags::VALVES_CLOSED;
+            for (k, u) in command.u.iter_mut().enumerate() {
+                if self.valves_closed & command_flags::valve_closed(k) != 0 {
+                    *u = 0.0;
+                }
+            }
+        }
         clipped
+    }
+
+    /// The latch valves closed so far, by thrust axis (all open without
+    /// `actuators.latch_valves`).
+    pub fn valves_closed(&self) -> [bool; 6] {
+        std::array::from_fn(|k| self.valves_closed & command_flags::valve_closed(k) != 0)
     }
 
     /// The run's fault, if any.

@@ -142,6 +142,9 @@ pub(super) fn controller_args(
         v.push(arg);
         let r = d.reallocation;
         v.push(format!("--thrust-reallocation={},{}", r.gain, r.max_shift));
+        if d.latch_valves {
+            v.push("--latch-valves".into());
+        }
     }
     v.push(format!("--wait={}", args.wait_mode()));
     if args.rt {

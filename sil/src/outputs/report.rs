@@ -364,6 +364,14 @@ fn faults_md(f: &Value) -> String {
                     );
                 }
             }
+            let v = &f["isolated"];
+            if let (Some(at), Some(axis)) = (v["at"].as_f64(), v["axis"].as_u64()) {
+                let _ = writeln!(
+                    md,
+                    "\nThe controller closed the latch valve of thrust axis {axis} at t = {at} s, \
+                     isolating its thruster: the axis delivered nothing from then on."
+                );
+            }
             let r = &f["reallocation"];
             if let (Some(_), Some(gain), Some(shift)) =
                 (s, r["gain"].as_f64(), r["max_shift_m"].as_f64())

@@ -65,12 +65,16 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         }),
         _ => Value::Null,
     };
-    let faults = json!({
+    let mut faults = json!({
         "detector": detector,
         "reallocation": reallocation,
         "injected": report.get("fault").cloned().unwrap_or(Value::Null),
         "detected": report.get("fault_detection").cloned().unwrap_or(Value::Null),
     });
+    // A latch valve the controller closed (`[actuators] latch_valves`): when and on which axis.
+    if let Some(v) = report.get("thruster_isolated") {
+        faults["isolated"] = v.clone();
+    }
     // The firmware ELF a PIL run flies (null in a SIL run).
     let firmware = ctx.firmware.map_or(Value::Null, |f| {
         json!({

@@ -50,6 +50,12 @@ pub struct Args {
     /// `--fault-detection`.
     #[arg(long, value_name = "GAIN,MAX_SHIFT", requires = "fault_detection")]
     thrust_reallocation: Option<String>,
+    /// The plant carries a latch valve per thrust axis: after a thrust detection, close the
+    /// failing axis's valve (the command's `valve_closed` bit), which isolates a stuck
+    /// thruster; the axis is a lost thruster from then on (`sil run` passes it when the
+    /// scenario sets `[actuators] latch_valves = true`). Needs `--fault-detection`.
+    #[arg(long, requires = "fault_detection")]
+    latch_valves: bool,
     /// Spin on the state subscriber without bound (`--wait busy-poll`; give it a core).
     #[arg(long)]
     busy_poll: bool,
@@ -277,6 +283,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                 config.reallocation = reallocation_arg(text)
                     .map_err(|e| format!("--thrust-reallocation {text:?}: {e}"))?;
             }
+            config.latch_valves = args.latch_valves;
             Some(config)
         }
     };

@@ -3,7 +3,7 @@ use std::io::Write;
 
 use controller::core::pd;
 use controller::{ControllerConfig, Mode, Reference};
-use msgs::State;
+use msgs::{command_flags, State};
 use serde_json::{json, Value};
 
 use super::channels::{
@@ -310,6 +310,15 @@ impl Encoder {
                 }
             }
         }
+        // An isolation: a latch valve closed (it stays closed, so each bit rises once).
+        let closed = c.flags & !self.last_flags & command_flags::VALVES_CLOSED;
+        for axis in (0..6).filter(|&k| closed & command_flags::valve_closed(k) != 0) {
+            let text = format!(
+                "latch valve of thrust axis {axis} ({}) closed: a lost thruster from now on",
+                crate::plant::faults::AXIS_NAMES[axis]
+            );
+            self.event(k, t, "thruster_isolated", 3, &text);
+        }
         if self.last_policy.is_some_and(|p| p != c.policy_hash) {
             let text = format!(
                 "active policy {:08x} -> {:08x}",
@@ -408,5 +417,55 @@ mod tests {
             }
         }
         check(&v);
+    }
+
+    /// A closed latch valve is an `/events` message at the step whose command first carries
+    /// it, and only there.
+    #[test]
+    fn a_closed_latch_valve_is_one_isolation_event() {
+        let s = crate::closed_loop::scenario::Scenario::default();
+        let mut enc = Encoder::new(s.controller_config(), false, false);
+        let reference = Reference::at(0.0, &s.controller_config().reference);
+        let mut events = Vec::new();
+        for (k, flags) in [
+            0,
+            command_flags::SATELLITE_FAULT_DETECTED | command_flags::valve_closed(3),
+            command_flags::SATELLITE_FAULT_DETECTED | command_flags::valve_closed(3),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let state = State::new(k as u64, k as f64 * 0.01, [1.0; msgs::STATE_DIM]);
+            let command = msgs::Command {
+                answers_step: k as u64,
+                flags,
+                ..msgs::Command::default()
+            };
+            let row = Row {
+                state: &state,
+                tensions: &[0.0; 3],
+                command: &command,
+                reference: &reference,
+                measured: &state,
+                estimate: None,
+            };
+            enc.encode(&row, None);
+            for m in enc.messages[..enc.len].iter() {
+                if m.topic == Topic::Events {
+                    events.push(serde_json::from_slice::<Value>(&m.data).unwrap());
+                }
+            }
+        }
+        assert_eq!(events.len(), 1, "{events:?}");
+        assert_eq!(events[0]["kind"], "thruster_isolated");
+        assert_eq!(events[0]["step"], 1);
+        assert!(
+            events[0]["message"]
+                .as_str()
+                .unwrap()
+                .contains("thrust axis 3 (uy2) closed"),
+            "{}",
+            events[0]
+        );
     }
 }

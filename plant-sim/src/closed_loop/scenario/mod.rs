@@ -396,7 +396,7 @@ impl Scenario {
         let (nominal, estimator) =
             estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
         let faults = fault(&raw.faults, duration, &actuators)?;
-        let fault_detection = fault_detection(&raw.fault_detection, &nominal)?;
+        let fault_detection = fault_detection(&raw.fault_detection, &nominal, &actuators)?;
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,

@@ -74,6 +74,7 @@ pub(super) struct RawSensors {
 pub(super) struct RawActuators {
     pub(super) max_thrust: Option<f64>,
     pub(super) max_voltage: Option<f64>,
+    pub(super) latch_valves: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]

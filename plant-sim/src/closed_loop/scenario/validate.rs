@@ -196,6 +196,7 @@ pub(super) fn actuator_limits(raw: &RawActuators) -> Result<ActuatorLimits, Scen
             .max_voltage
             .map(|v| finite_positive("actuators.max_voltage", v, "V"))
             .transpose()?,
+        latch_valves: raw.latch_valves.unwrap_or(false),
     })
 }
 
@@ -205,6 +206,7 @@ pub(super) fn actuator_limits(raw: &RawActuators) -> Result<ActuatorLimits, Scen
 pub(super) fn fault_detection(
     raw: &RawFaultDetection,
     nominal: &EstimatorSettings,
+    actuators: &ActuatorLimits,
 ) -> Result<Option<FaultDetectorConfig>, ScenarioError> {
     let bounded = |key: &str, v: Option<f64>, hi: f64, unit: &str| match v {
         Some(x) if !(x.is_finite() && (0.0..=hi).contains(&x)) => {
@@ -247,6 +249,8 @@ pub(super) fn fault_detection(
     if let Some(s) = shift {
         config.reallocation.max_shift = s;
     }
+    // The controller closes a failing axis's latch valve when the plant carries them.
+    config.latch_valves = actuators.latch_valves;
     Ok(Some(config))
 }
 
