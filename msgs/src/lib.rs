@@ -92,6 +92,16 @@ pub mod command_flags {
     pub const fn valve_closed(axis: usize) -> u32 {
         1 << (10 + axis)
     }
+
+    /// After a thrust detection the formation rides the common disturbance along orbit axis
+    /// x (bit 16) or y (bit 17): every satellite's reference along it is moved by the
+    /// formation's mean deviation ([`rides`]; controller::core::ride).
+    pub const RIDES: u32 = 0b11 << 16;
+
+    /// The bit of [`RIDES`] of orbit axis `axis` (0: x, 1: y).
+    pub const fn rides(axis: usize) -> u32 {
+        1 << (16 + axis)
+    }
 }
 
 /// The plant's state at step `step`, time `t = step * dt`.

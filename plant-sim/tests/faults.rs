@@ -559,3 +559,48 @@ fn a_stuck_thruster_s_valve_closes_after_the_detection_and_the_axis_reads_0_from
         without.report.peak_position_error_norm
     );
 }
+
+/// A lost ux1 at 60 s on the paper's deployment, PD alone with the filter, within the thrust
+/// and voltage limits of campaigns/faults.toml: without the ride the tethers' pretension and
+/// the disturbance carry satellite 1 past the 1 m limit; with `[fault_detection] ride = true`
+/// the formation rides the common disturbance along x from the detection on (every command
+/// says so), the run stays inside both limits judged against the reference flown, and the
+/// report gives that reference's offset from the planned one.
+#[test]
+fn after_a_lost_thruster_the_formation_rides_the_common_disturbance_inside_the_limits() {
+    let text = |ride: bool| {
+        format!(
+            "[estimator]\nenabled = true\n[actuators]\nmax_thrust = 1.0\nmax_voltage = 12.0\n\
+             [fault_detection]\nride = {ride}\n\
+             [faults]\nkind = \"thruster_lost\"\naxis = 0\ntime = 60.0\n"
+        )
+    };
+    let plain = fly_pd(&Scenario::from_toml_str(&text(false), "lost").unwrap());
+    assert!(plain.report.peak_position_error_norm > 1.0);
+    assert_eq!(first_flag(&plain, command_flags::RIDES), None);
+    assert_eq!(plain.report.formation_rides, None);
+
+    let s = Scenario::from_toml_str(&text(true), "ridden").unwrap();
+    assert!(s.fault_detection.unwrap().ride);
+    let run = fly_pd(&s);
+    let at = first_flag(&run, command_flags::SATELLITE_FAULT_DETECTED).expect("detected");
+    assert_eq!(first_flag(&run, command_flags::RIDES), Some(at));
+    assert!(run.steps[at..]
+        .iter()
+        .all(|(_, _, c)| c.flags & command_flags::RIDES == command_flags::rides(0)));
+    let rides = run.report.formation_rides.expect("the report says so");
+    assert_eq!((rides.at, rides.axis), (at as f64 * 0.01, 0));
+    eprintln!(
+        "ridden: peak ||r - r^d|| {:.3} m, ||l - l_d|| {:.3} m, offset {:.3} m; \
+         without: {:.3} m",
+        run.report.peak_position_error_norm,
+        run.report.peak_tether_error_norm,
+        rides.peak_offset,
+        plain.report.peak_position_error_norm
+    );
+    assert!(run.report.peak_position_error_norm < 1.0);
+    assert!(run.report.peak_tether_error_norm < 2.0);
+    // The reference flown is metres off the planned one along x: satellite 1 drifts freely
+    // along its lost axis, and the report says how far.
+    assert!(rides.peak_offset.is_finite() && rides.peak_offset > 1.0);
+}

@@ -118,6 +118,9 @@ pub struct FaultDetectorConfig {
     /// (`command_flags::valve_closed`), which isolates a stuck thruster, and the axis is a lost
     /// thruster from then on. Off by default.
     pub latch_valves: bool,
+    /// After a thrust detection the formation rides the common disturbance along the lost
+    /// axis (`super::ride`; the scenario's `[fault_detection] ride`). Off by default.
+    pub ride: bool,
 }
 
 impl FaultDetectorConfig {
@@ -146,6 +149,7 @@ impl FaultDetectorConfig {
             jam_speed: JAM_SPEED + 6.0 * model.length_rate_noise,
             reallocation: Reallocation::DEFAULT,
             latch_valves: false,
+            ride: false,
         }
     }
 }

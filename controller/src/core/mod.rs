@@ -14,6 +14,7 @@ pub mod pd;
 pub mod policy;
 pub mod reallocation;
 pub mod reference;
+pub mod ride;
 
 use msgs::policy::{Law, Role};
 use msgs::{command_flags, Command, State};
@@ -522,13 +523,30 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             // The deviation from the reference is formed once, in f64, and everything below
             // flies on it (math::Fast: f32 on the Cortex-M4F).
             let mut d = Deviation::of(state, &reference);
+            // Along a lost axis the formation rides the common disturbance (ride.rs): PD flies
+            // the shape along it, and the healthy satellites hold the common motion slowly.
+            let ride = lost_axis
+                .filter(|_| self.detector.as_ref().is_some_and(|d| d.config().ride))
+                .map(|k| {
+                    p.outside |= command_flags::rides(k % 2);
+                    (k, ride::ride(&mut d, k % 2))
+                });
             p.u_b = pd::thrust_of(&self.config.gains, &d);
+            if let Some((k, (c, cd))) = ride {
+                let u = ride::common_thrust(c, cd) as Real;
+                for i in (0..3).filter(|&i| i != k / 2) {
+                    p.u_b[2 * i + k % 2] += u;
+                }
+            }
             // A lost thruster's PD command (the share `reallocation.gain`) through its
             // satellite's two tethers: their reference lengths move apart by a tension
             // difference across the lost axis (reallocation.rs). PD's reel law and the tether
             // policy see the moved references.
             let mut shortening = [0.0; 3];
-            if let (Some(k), Some(det)) = (lost_axis, self.detector.as_ref()) {
+            // The ride takes the tethers' pretension out, and with it what a tension
+            // difference could push with: a tether only pulls, so the shortened one would drag
+            // the failing satellite towards its other end (ride.rs). It flies without.
+            if let (Some(k), Some(det), None) = (lost_axis, self.detector.as_ref(), ride) {
                 let c = det.config();
                 shortening = c.reallocation.shortening(
                     state.positions(),
@@ -545,6 +563,15 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             p.deviation = d;
             p.shortening = shortening;
             p.nu_b = pd::reel_voltage_of(&self.config.gains, &d);
+            // The ride relieves the tethers' pretension (ride.rs): the reels get the ramp's
+            // steady voltage, so that PD's lag, which keeps every tether taut and pulls the
+            // failing satellite inwards where it cannot thrust, goes.
+            if let (Some(_), Some(det)) = (ride, self.detector.as_ref()) {
+                let v = ride::ramp_voltage(reference.ldot, det.config());
+                for nu in p.nu_b.iter_mut() {
+                    *nu += v;
+                }
+            }
             if let Some(m) = self.tether.as_ref().filter(|_| !p.tether_faulty) {
                 let obs =
                     tether_observation_shifted(state, &reference, &d, &shortening, m.obs_bounds());
@@ -751,7 +778,8 @@ pub struct Prepared {
     pub satellite_obs: Option<[f32; SATELLITE_OBS_DIM]>,
     /// How far a lost thruster's reallocation moved each tether's reference length [m].
     shortening: [Fast; 3],
-    /// The flags prepare sets: an agent outside its envelope, a held deployment.
+    /// The flags prepare sets: an agent outside its envelope, a held deployment, a closed latch
+    /// valve, a ridden axis.
     outside: u32,
     /// The fault detector found the tether (reel) level failing: it flies PD alone.
     tether_faulty: bool,

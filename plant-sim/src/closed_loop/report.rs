@@ -181,6 +181,24 @@ pub struct Report {
     /// when it never did.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub thruster_isolated: Option<ThrusterIsolated>,
+    /// When and along which orbit axis the formation rode the common disturbance (the first
+    /// command with a `RIDES` bit, `[fault_detection] ride`), and the largest offset of the
+    /// ridden reference from the planned one; absent when it never did. Every error figure is
+    /// against the ridden reference from then on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub formation_rides: Option<FormationRides>,
+}
+
+/// When and along which axis the formation rode the common disturbance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FormationRides {
+    /// [s]
+    pub at: f64,
+    /// The orbit axis: 0 (x) or 1 (y).
+    pub axis: usize,
+    /// The largest |offset| of every satellite's reference along the axis from the planned
+    /// one (the formation's mean deviation) [m].
+    pub peak_offset: f64,
 }
 
 /// When and on which thrust axis a latch valve was closed.
@@ -313,6 +331,7 @@ impl ReportBuilder {
                 monitor_tripped_at: None,
                 deployment_held: None,
                 thruster_isolated: None,
+                formation_rides: None,
             },
             estimation: None,
         }
@@ -437,6 +456,22 @@ impl ReportBuilder {
     /// The deployment was held from `at` [s] at `length` [m].
     pub fn held(&mut self, at: f64, length: f64) {
         self.r.deployment_held = Some(DeploymentHeld { at, length });
+    }
+
+    /// The formation rides the common disturbance along orbit axis `axis` from `at` [s].
+    pub fn rides(&mut self, at: f64, axis: usize) {
+        self.r.formation_rides = Some(FormationRides {
+            at,
+            axis,
+            peak_offset: 0.0,
+        });
+    }
+
+    /// The ridden reference's offset from the planned one at this step [m].
+    pub fn ride_offset(&mut self, offset: f64) {
+        if let Some(r) = self.r.formation_rides.as_mut() {
+            r.peak_offset = r.peak_offset.max(offset.abs());
+        }
     }
 
     /// Counts one applied command that the plant clipped.

@@ -27,6 +27,9 @@ pub struct Recorder<W: Write> {
     /// The reference the controller holds once a command says `DEPLOYMENT_HELD` (the triangle
     /// and the tethers' length): the run is judged against it from then on.
     held: Option<(controller::ReferenceParams, f64)>,
+    /// The orbit axis the formation rides the common disturbance along, once a command says
+    /// so (`command_flags::RIDES`): the run is judged against the ridden reference from then on.
+    rides: Option<usize>,
 }
 
 impl<W: Write> Recorder<W> {
@@ -54,6 +57,7 @@ impl<W: Write> Recorder<W> {
             estimated,
             log: None,
             held: None,
+            rides: None,
         })
     }
 
@@ -165,6 +169,39 @@ impl<W: Write> Recorder<W> {
                     ..Reference::at(state.t, p)
                 };
                 &held
+            }
+            None => reference,
+        };
+        // A ridden axis (controller::core::ride): from the first riding command on, every
+        // satellite's reference along it moves by the formation's mean deviation from the
+        // reference above, as the controller formed it from its flown state (the estimate when
+        // the filter is on, else the measurement).
+        let answered = command.answers_step == state.step;
+        if self.rides.is_none() && answered && command.flags & msgs::command_flags::RIDES != 0 {
+            let axis = usize::from(command.flags & msgs::command_flags::rides(1) != 0);
+            self.rides = Some(axis);
+            self.report.rides(state.t, axis);
+        }
+        let ridden;
+        let reference = match self.rides {
+            Some(a) => {
+                let flown = State {
+                    y: *command
+                        .estimated()
+                        .filter(|_| answered)
+                        .unwrap_or(&measured.y),
+                    ..*measured
+                };
+                let d = controller::core::reference::Deviation::of(&flown, reference);
+                let (c, cd) = controller::core::ride::offset(&d, a);
+                let mut r = *reference;
+                for i in 0..3 {
+                    r.r[2 * i + a] += c;
+                    r.v[2 * i + a] += cd;
+                }
+                self.report.ride_offset(c);
+                ridden = r;
+                &ridden
             }
             None => reference,
         };

@@ -145,6 +145,9 @@ pub(super) fn controller_args(
         if d.latch_valves {
             v.push("--latch-valves".into());
         }
+        if d.ride {
+            v.push("--ride".into());
+        }
     }
     v.push(format!("--wait={}", args.wait_mode()));
     if args.rt {

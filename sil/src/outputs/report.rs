@@ -372,11 +372,26 @@ fn faults_md(f: &Value) -> String {
                      isolating its thruster: the axis delivered nothing from then on."
                 );
             }
+            let v = &f["rides"];
+            if let (Some(at), Some(axis), Some(offset)) = (
+                v["at"].as_f64(),
+                v["axis"].as_u64(),
+                v["peak_offset"].as_f64(),
+            ) {
+                let name = if axis == 0 { "x" } else { "y" };
+                let _ = writeln!(
+                    md,
+                    "\nFrom t = {at} s the formation rode the common disturbance along {name}: \
+                     the run is judged against the reference flown, at most {offset:.3} m from \
+                     the planned one along {name}."
+                );
+            }
             let r = &f["reallocation"];
             if let (Some(_), Some(gain), Some(shift)) =
                 (s, r["gain"].as_f64(), r["max_shift_m"].as_f64())
             {
-                if gain > 0.0 && shift > 0.0 {
+                // While the formation rides, the tethers carry none of it (ride.rs).
+                if gain > 0.0 && shift > 0.0 && f["rides"].is_null() {
                     let _ = writeln!(
                         md,
                         "\nFrom then on the failing satellite's two tethers carried PD's command \

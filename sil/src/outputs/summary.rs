@@ -75,6 +75,10 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
     if let Some(v) = report.get("thruster_isolated") {
         faults["isolated"] = v.clone();
     }
+    // The formation rode the common disturbance along a lost axis (`[fault_detection] ride`).
+    if let Some(v) = report.get("formation_rides") {
+        faults["rides"] = v.clone();
+    }
     // The firmware ELF a PIL run flies (null in a SIL run).
     let firmware = ctx.firmware.map_or(Value::Null, |f| {
         json!({

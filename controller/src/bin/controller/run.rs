@@ -56,6 +56,12 @@ pub struct Args {
     /// scenario sets `[actuators] latch_valves = true`). Needs `--fault-detection`.
     #[arg(long, requires = "fault_detection")]
     latch_valves: bool,
+    /// After a thrust detection, ride the common disturbance along the lost axis: PD flies
+    /// the formation's shape along it and the healthy satellites hold the common motion slowly
+    /// (`sil run` passes it when the scenario sets `[fault_detection] ride = true`). Needs
+    /// `--fault-detection`.
+    #[arg(long, requires = "fault_detection")]
+    ride: bool,
     /// Spin on the state subscriber without bound (`--wait busy-poll`; give it a core).
     #[arg(long)]
     busy_poll: bool,
@@ -284,6 +290,7 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                     .map_err(|e| format!("--thrust-reallocation {text:?}: {e}"))?;
             }
             config.latch_valves = args.latch_valves;
+            config.ride = args.ride;
             Some(config)
         }
     };

@@ -57,6 +57,7 @@ pub(super) struct RawFaultDetection {
     pub(super) enabled: Option<bool>,
     pub(super) reallocation_gain: Option<f64>,
     pub(super) reallocation_max_shift: Option<f64>,
+    pub(super) ride: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]

@@ -230,6 +230,7 @@ pub(super) fn fault_detection(
         if let Some(key) = [
             ("fault_detection.reallocation_gain", gain.is_some()),
             ("fault_detection.reallocation_max_shift", shift.is_some()),
+            ("fault_detection.ride", raw.ride.is_some()),
         ]
         .iter()
         .find_map(|(k, set)| set.then_some(*k))
@@ -251,6 +252,7 @@ pub(super) fn fault_detection(
     }
     // The controller closes a failing axis's latch valve when the plant carries them.
     config.latch_valves = actuators.latch_valves;
+    config.ride = raw.ride.unwrap_or(false);
     Ok(Some(config))
 }
 
