@@ -48,6 +48,15 @@ pub struct FaultDetection {
     pub model: EstimatorSettings,
     /// What a lost thruster's command asks of its satellite's tethers once detected.
     pub reallocation: Reallocation,
+    /// The plant carries a latch valve per thrust axis (`[actuators] latch_valves`): after a
+    /// thrust detection the controller closes the failing axis's valve, which isolates a
+    /// stuck thruster. Off when not given.
+    #[serde(default)]
+    pub latch_valves: bool,
+    /// After a thrust detection the formation rides the common disturbance along the lost
+    /// axis (`[fault_detection] ride`). Off when not given.
+    #[serde(default)]
+    pub ride: bool,
 }
 
 impl Default for Setup {
@@ -221,6 +230,8 @@ impl Setup {
         self.fault_detection.map(|d| {
             let mut c = FaultDetectorConfig::from_model(&d.model);
             c.reallocation = d.reallocation;
+            c.latch_valves = d.latch_valves;
+            c.ride = d.ride;
             c
         })
     }
@@ -280,6 +291,8 @@ mod tests {
                     gain: 0.25,
                     max_shift: 0.6,
                 },
+                latch_valves: true,
+                ride: false,
             }),
         }
     }

@@ -176,6 +176,38 @@ pub struct Report {
     /// against the held reference from then on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deployment_held: Option<DeploymentHeld>,
+    /// When the controller closed a thrust axis's latch valve (the first command with a
+    /// `VALVES_CLOSED` bit: a stuck thruster isolated, the axis lost from then on); absent
+    /// when it never did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thruster_isolated: Option<ThrusterIsolated>,
+    /// When and along which orbit axis the formation rode the common disturbance (the first
+    /// command with a `RIDES` bit, `[fault_detection] ride`), and the largest offset of the
+    /// ridden reference from the planned one; absent when it never did. Every error figure is
+    /// against the ridden reference from then on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub formation_rides: Option<FormationRides>,
+}
+
+/// When and along which axis the formation rode the common disturbance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FormationRides {
+    /// [s]
+    pub at: f64,
+    /// The orbit axis: 0 (x) or 1 (y).
+    pub axis: usize,
+    /// The largest |offset| of every satellite's reference along the axis from the planned
+    /// one (the formation's mean deviation) [m].
+    pub peak_offset: f64,
+}
+
+/// When and on which thrust axis a latch valve was closed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ThrusterIsolated {
+    /// [s]
+    pub at: f64,
+    /// The thrust axis 0..6 (ux1, uy1, .. uy3).
+    pub axis: usize,
 }
 
 /// When and at what length the deployment was held.
@@ -298,6 +330,8 @@ impl ReportBuilder {
                 fault_detection: None,
                 monitor_tripped_at: None,
                 deployment_held: None,
+                thruster_isolated: None,
+                formation_rides: None,
             },
             estimation: None,
         }
@@ -368,6 +402,15 @@ impl ReportBuilder {
         if c.flags & msgs::command_flags::MONITOR_TRIPPED != 0 && r.monitor_tripped_at.is_none() {
             r.monitor_tripped_at = Some(s.t);
         }
+        let valves = c.flags & msgs::command_flags::VALVES_CLOSED;
+        if valves != 0 && r.thruster_isolated.is_none() {
+            r.thruster_isolated = Some(ThrusterIsolated {
+                at: s.t,
+                axis: (0..6)
+                    .find(|&k| valves & msgs::command_flags::valve_closed(k) != 0)
+                    .unwrap_or(0),
+            });
+        }
         let detected = |bit: u32| c.flags & bit != 0;
         for (bit, tether) in [
             (msgs::command_flags::TETHER_FAULT_DETECTED, true),
@@ -413,6 +456,22 @@ impl ReportBuilder {
     /// The deployment was held from `at` [s] at `length` [m].
     pub fn held(&mut self, at: f64, length: f64) {
         self.r.deployment_held = Some(DeploymentHeld { at, length });
+    }
+
+    /// The formation rides the common disturbance along orbit axis `axis` from `at` [s].
+    pub fn rides(&mut self, at: f64, axis: usize) {
+        self.r.formation_rides = Some(FormationRides {
+            at,
+            axis,
+            peak_offset: 0.0,
+        });
+    }
+
+    /// The ridden reference's offset from the planned one at this step [m].
+    pub fn ride_offset(&mut self, offset: f64) {
+        if let Some(r) = self.r.formation_rides.as_mut() {
+            r.peak_offset = r.peak_offset.max(offset.abs());
+        }
     }
 
     /// Counts one applied command that the plant clipped.

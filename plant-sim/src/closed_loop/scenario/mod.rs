@@ -439,7 +439,7 @@ impl Scenario {
         let (nominal, estimator) =
             estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
         let faults = fault(&raw.faults, duration, &actuators)?;
-        let fault_detection = fault_detection(&raw.fault_detection, &nominal)?;
+        let fault_detection = fault_detection(&raw.fault_detection, &nominal, &actuators)?;
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,
@@ -521,6 +521,8 @@ impl Scenario {
                 .map(|d| controller::setup::FaultDetection {
                     model: d.model,
                     reallocation: d.reallocation,
+                    latch_valves: d.latch_valves,
+                    ride: d.ride,
                 }),
         }
     }

@@ -57,6 +57,7 @@ pub(super) struct RawFaultDetection {
     pub(super) enabled: Option<bool>,
     pub(super) reallocation_gain: Option<f64>,
     pub(super) reallocation_max_shift: Option<f64>,
+    pub(super) ride: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -74,6 +75,7 @@ pub(super) struct RawSensors {
 pub(super) struct RawActuators {
     pub(super) max_thrust: Option<f64>,
     pub(super) max_voltage: Option<f64>,
+    pub(super) latch_valves: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
