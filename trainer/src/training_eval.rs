@@ -17,6 +17,27 @@ use crate::sac::Sac;
 
 /// Builds the environment of a config (loading the frozen tether policy if needed).
 pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
+    make_env_with(cfg, || {
+        let path = Path::new(&cfg.tether_policy);
+        let p = crate::export::load_frozen(path).map_err(RunError::Policy)?;
+        if p.act_dim != 3 || p.sizes[0] != 18 {
+            return Err(RunError::Config(format!(
+                "{} is not a tether policy (sizes {:?}; a tether policy maps 18 -> 3)",
+                cfg.tether_policy, p.sizes
+            )));
+        }
+        crate::export::policy_bytes(path).map_err(RunError::Policy)
+    })
+}
+
+/// [`make_env`] with the satellite level's frozen tether policy (its flight `.policy` bytes)
+/// from `tether_policy` instead of the file `cfg.tether_policy` names; called at the satellite
+/// level only, after the dispersion and the scenario loaded. `cfg.tether_policy` names the
+/// policy in the error of one the controller refuses.
+pub fn make_env_with(
+    cfg: &RunConfig,
+    tether_policy: impl FnOnce() -> Result<Vec<u8>, RunError>,
+) -> Result<FormationEnv, RunError> {
     let dispersion = cfg
         .dispersion
         .as_ref()
@@ -29,17 +50,7 @@ pub fn make_env(cfg: &RunConfig) -> Result<FormationEnv, RunError> {
     let level = match cfg.level {
         LevelKind::Tether => Level::Tether,
         LevelKind::Central => Level::Central,
-        LevelKind::Satellite => {
-            let path = Path::new(&cfg.tether_policy);
-            let p = crate::export::load_frozen(path).map_err(RunError::Policy)?;
-            if p.act_dim != 3 || p.sizes[0] != 18 {
-                return Err(RunError::Config(format!(
-                    "{} is not a tether policy (sizes {:?}; a tether policy maps 18 -> 3)",
-                    cfg.tether_policy, p.sizes
-                )));
-            }
-            Level::Satellite(crate::export::policy_bytes(path).map_err(RunError::Policy)?)
-        }
+        LevelKind::Satellite => Level::Satellite(tether_policy()?),
     };
     let env = FormationEnv::new(scenario, level, cfg.env.clone())
         .map_err(|e| RunError::Config(format!("{}: {e}", cfg.tether_policy)))?;
