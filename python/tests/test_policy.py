@@ -1,0 +1,90 @@
+"""Flight policies both ways: read, inspect, verify, sign, run and write them."""
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ttfs
+from ttfs import Policy
+from ttfs.policy import init_keys
+
+
+def test_a_shipped_policy_reads_inspects_and_verifies(root):
+    p = Policy.read(root / "policies" / "tether.policy")
+    assert p.role == "tether" and p.sizes[0] == 18 and p.sizes[-1] == 3
+    assert p.law in ("direct", "gains")
+    assert len(p.obs_min) == 18 and len(p.act_max) == 3
+    assert p.verify(role="tether") is False
+    assert "role            tether" in str(p)
+    with pytest.raises(ValueError, match="satellite"):
+        p.verify(role="satellite")
+    # The package carries the same file as the satellite level's default frozen policy.
+    assert Policy.from_bytes(ttfs._ttfs.SHIPPED_TETHER_POLICY).hash == p.hash
+
+
+def test_a_missing_policy_file_is_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nowhere.policy"):
+        Policy.read(tmp_path / "nowhere.policy")
+
+
+def mlp(sizes, seed):
+    rng = np.random.default_rng(seed)
+    return [
+        (rng.normal(0, 1 / np.sqrt(i), (o, i)).astype(np.float32), rng.normal(0, 0.1, o).astype(np.float32))
+        for i, o in zip(sizes[:-1], sizes[1:])
+    ]
+
+
+def numpy_forward(layers, obs):
+    h = obs.astype(np.float32)
+    for j, (w, b) in enumerate(layers):
+        h = h @ w.T + b
+        h = np.maximum(h, 0) if j + 1 < len(layers) else np.tanh(h)
+    return (h + 1) / 2
+
+
+@pytest.mark.parametrize("level,sizes", [("tether", [18, 64, 64, 3]), ("satellite", [36, 32, 6])])
+def test_numpy_weights_round_trip_through_a_flight_file(tmp_path, level, sizes):
+    env = gym.make({"tether": "ttfs/Tether-v0", "satellite": "ttfs/Satellite-v0"}[level]).unwrapped
+    layers = mlp(sizes, 4)
+    p = Policy.from_layers(level, layers, env.bounds(), law=env.law, seed=9, steps=1234)
+    path = tmp_path / f"{level}.policy"
+    p.write(path)
+    q = Policy.read(path)
+    assert q.sizes == sizes and q.law == env.law and q.provenance["steps"] == 1234
+    for (w, b), (qw, qb, act) in zip(layers, q.layers):
+        assert np.array_equal(w, qw) and np.array_equal(b, qb)
+    for got, want in zip((q.obs_min, q.obs_max, q.act_min, q.act_max), env.bounds()):
+        assert np.array_equal(got, want)
+    assert q.verify(role=level) is False
+    # The controller's own forward is the stated network within float rounding.
+    obs = np.random.default_rng(1).random((500, sizes[0]), dtype=np.float32)
+    assert np.max(np.abs(q.forward(obs) - numpy_forward(layers, obs))) < 1e-5
+
+
+def test_a_network_of_the_wrong_sizes_is_refused_naming_both():
+    env = gym.make("ttfs/Tether-v0").unwrapped
+    with pytest.raises(ValueError, match=r"layer 0 takes 36 inputs; a tether policy observes 18"):
+        Policy.from_layers("tether", mlp([36, 16, 3], 0), env.bounds())
+    with pytest.raises(ValueError, match=r"gives 6 outputs; a tether policy acts with 3"):
+        Policy.from_layers("tether", mlp([18, 16, 6], 0), env.bounds())
+    with pytest.raises(ValueError, match=r"obs_min has 18 values; a satellite policy has 36"):
+        Policy.from_layers("satellite", mlp([36, 16, 6], 0), env.bounds())
+
+
+def test_a_signed_policy_shows_and_verifies_its_signature(tmp_path, root):
+    secret, public = init_keys(tmp_path / "keys")
+    p = Policy.read(root / "policies" / "tether.policy")
+    s = p.sign(secret, counter=3)
+    assert s.signature["counter"] == 3 and s.signature["role"] == "tether"
+    assert "counter 3" in str(s)
+    assert s.verify(trusted_key=public) is True
+    other_secret, other_public = init_keys(tmp_path / "other")
+    with pytest.raises(ValueError):
+        s.verify(trusted_key=other_public)
+    with pytest.raises(ValueError, match="not signed"):
+        p.verify(trusted_key=public)
+    # Edited after signing: the signature no longer matches.
+    edited = bytearray(s.data)
+    edited[200] ^= 1
+    with pytest.raises(ValueError):
+        Policy.from_bytes(bytes(edited)).verify(trusted_key=public)
