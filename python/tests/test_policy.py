@@ -88,3 +88,27 @@ def test_a_signed_policy_shows_and_verifies_its_signature(tmp_path, root):
     edited[200] ^= 1
     with pytest.raises(ValueError):
         Policy.from_bytes(bytes(edited)).verify(trusted_key=public)
+
+
+def test_the_onnx_export_of_a_shipped_policy_is_the_flight_forward(root):
+    ort = pytest.importorskip("onnxruntime", reason="pip install onnxruntime")
+    for name in ("tether", "satellite"):
+        p = Policy.read(root / "policies" / f"{name}.policy")
+        session = ort.InferenceSession(p.to_onnx(), providers=["CPUExecutionProvider"])
+        obs = np.random.default_rng(2).random((10_000, p.sizes[0]), dtype=np.float32)
+        got = session.run(["action"], {"obs": obs})[0]
+        assert got.shape == (10_000, p.sizes[-1])
+        assert np.max(np.abs(got - p.forward(obs))) <= 1e-6, name
+
+
+def test_an_onnx_mlp_imports_as_a_flight_policy(root):
+    p = Policy.read(root / "policies" / "tether.policy")
+    env = gym.make("ttfs/Tether-v0").unwrapped
+    q = Policy.from_onnx("tether", p.to_onnx(), env.bounds(), law=p.law)
+    assert q.sizes == p.sizes
+    for (w, b, _), (qw, qb, _) in zip(p.layers, q.layers):
+        assert np.array_equal(w, qw) and np.array_equal(b, qb)
+    obs = np.random.default_rng(3).random((100, 18), dtype=np.float32)
+    assert np.array_equal(q.forward(obs), p.forward(obs))
+    with pytest.raises(ValueError, match="graph"):
+        Policy.from_onnx("tether", b"\x08\x08", env.bounds())

@@ -134,6 +134,23 @@ class Policy:
         out = _ttfs.policy_forward(self.data, o.reshape(1, -1) if one else o)
         return out[0] if one else out
 
+    def to_onnx(self) -> bytes:
+        """This policy as an ONNX model: input ``obs`` (the normalised observation, float32
+        ``[batch, obs_dim]``), output ``action`` (the mean action in [0, 1]); see
+        ``ttfs.onnx``."""
+        from .onnx import to_onnx
+
+        return to_onnx(self)
+
+    @classmethod
+    def from_onnx(cls, role: str, data: bytes, bounds, *, law: str = "direct", **provenance) -> "Policy":
+        """A policy from an ONNX MLP (``Gemm``/``MatMul`` layers, ReLU or tanh between, tanh
+        last; see ``ttfs.onnx``) with the env's ``bounds`` and ``law``, as ``from_layers``."""
+        from .onnx import from_onnx
+
+        layers, activation = from_onnx(bytes(data))
+        return cls.from_layers(role, layers, bounds, law=law, hidden_activation=activation, **provenance)
+
     def __str__(self) -> str:
         return self.description
 
