@@ -317,10 +317,15 @@ pub fn policy_hash(path: &Path) -> u32 {
 }
 
 /// The Python packages the tests run, as `.ci/run` installs them: (module, pip requirement).
-pub const PYTHON_PACKAGES: [(&str, &str); 3] = [
+pub const PYTHON_PACKAGES: [(&str, &str); 8] = [
     ("iceoryx2", "iceoryx2>=0.10,<0.11"),
     ("mcap", "mcap>=1.2,<2"),
     ("websockets", "websockets>=13,<18"),
+    ("maturin", "maturin>=1.9,<2"),
+    ("gymnasium", "gymnasium>=1.0,<2"),
+    ("numpy", "numpy>=1.24"),
+    ("pytest", "pytest>=7"),
+    ("onnxruntime", "onnxruntime>=1.16"),
 ];
 
 /// Why `python` (a program and its first arguments, e.g. `["python3"]`) cannot run a check
