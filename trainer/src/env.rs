@@ -19,16 +19,13 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use controller::core::envelope::{Envelope, EnvelopeConfig};
-use controller::core::law;
 use controller::core::normalise::{
-    self, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
+    SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 use controller::core::policy::{LoadError, TetherMlp};
-use controller::core::reference::Deviation;
-use controller::core::{AnyPolicy, Mode};
+use controller::core::{AnyPolicy, LearnedSatellite, LearnedTether, Mode, Overrides};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
-use msgs::policy::{Law, Role};
+use msgs::policy::Law;
 use msgs::{Command, State};
 use plant_sim::closed_loop::campaign::CampaignError;
 use plant_sim::closed_loop::scenario::Scenario;
@@ -250,11 +247,9 @@ pub struct FormationEnv {
     pub norm: Normalisation,
     /// The flight control law: PD (Eq. 12 with no learned terms) at the tether and central
     /// levels, PD + the frozen tether policy at the satellite level. The trained agent's
-    /// term is added to its command.
+    /// term flies in its level's place ([`Controller::step_with`]), inside the controller's
+    /// envelope and under its safety monitor.
     controller: Controller,
-    /// The operating envelope of the trained agent's term, as the controller applies it to
-    /// every policy in flight (`controller::core::envelope`).
-    envelope: Envelope,
     /// The scenario the current episode flies (a dispersion's draw, or the base one).
     episode: Scenario,
     /// The plant of the episode's scenario, stepped by [`Simulation::advance`] like every
@@ -318,7 +313,6 @@ impl FormationEnv {
             sensors: Sensors::new(scenario.sensors)
                 .with_fault(scenario.faults.as_ref(), scenario.dt),
             dispersion: None,
-            envelope: Envelope::new(EnvelopeConfig::default()),
             rp: scenario.reference_params(),
             end: scenario.steps,
             begin: 0,
@@ -590,64 +584,33 @@ impl FormationEnv {
         g_sat: Option<&[f64; 6]>,
     ) -> (f64, bool, [f64; 6]) {
         let measured = self.measured();
-        // Eq. (12) as it flies: the controller's command (nu_b, u_b, plus the frozen tether
-        // policy's nu_l at the satellite level), then the trained agent's term on top, made by
-        // the core's law from this period's state (the filter's estimate of it when the
-        // scenario flies the filter), inside the same envelope.
+        // Eq. (12) as it flies: the control core composes the controller's command (nu_b, u_b,
+        // plus the frozen tether policy's nu_l at the satellite level) with the trained
+        // agent's term in its level's place, made by the core's law from this period's state
+        // (the filter's estimate of it when the scenario flies the filter), inside the same
+        // envelope and under the same safety monitor: a trip flies PD alone from this step
+        // on, as it does in flight. The envelope applies to normalised observations only (the
+        // raw-observation ablation has no trained bounds to leave).
+        let normalised = self.config.observation == ObsMode::Normalised;
+        let law = self.config.law;
+        let overrides = Overrides {
+            tether: g_tether.map(|g| LearnedTether {
+                law,
+                outputs: *g,
+                obs_bounds: normalised.then_some(&self.norm.tether_obs),
+            }),
+            satellite: g_sat.map(|g| LearnedSatellite {
+                law,
+                outputs: *g,
+                obs_bounds: normalised.then_some(&self.norm.satellite_obs),
+            }),
+        };
         let mut cmd = Command::ZERO;
-        if self.controller.step(&measured, &mut cmd).is_ok() {
-            let s = match cmd.estimated() {
-                Some(y) => State::new(measured.step, measured.t, *y),
-                None => measured,
-            };
-            let rf = *self.controller.last_reference();
-            let law = self.config.law;
-            // The envelope applies to normalised observations only (the raw-observation
-            // ablation has no trained bounds to leave).
-            let normalised = self.config.observation == ObsMode::Normalised;
-            let k = s.step;
-            let d = Deviation::of(&s, &rf);
-            let g_tether = g_tether.filter(|_| {
-                !normalised || {
-                    let obs = normalise::tether_observation(&s, &rf, &d, &self.norm.tether_obs);
-                    self.envelope.admits(k, Role::Tether, &obs, &d)
-                }
-            });
-            let g_sat = g_sat.filter(|_| {
-                !normalised || {
-                    let obs =
-                        normalise::satellite_observation(&s, &rf, &d, &self.norm.satellite_obs);
-                    self.envelope.admits(k, Role::Satellite, &obs, &d)
-                }
-            });
-            // The agent's terms pass the safety monitor's effort bound as the core's own
-            // policies do; a trip flies PD alone from this step on, as it does in flight.
-            let was_tripped = self.controller.monitor().is_tripped();
-            let nu_l = g_tether
-                .map(|g| law::tether_term(law, g, &d))
-                .filter(|t| self.controller.check_learned_effort(k, Role::Tether, t));
-            let u_l = g_sat
-                .map(|g| {
-                    let mut u_l = law::satellite_term(law, g, &d);
-                    law::within_thrust_limit(&cmd.u, &mut u_l);
-                    u_l
-                })
-                .filter(|t| self.controller.check_learned_effort(k, Role::Satellite, t));
-            if self.controller.monitor().is_tripped() {
-                if !was_tripped {
-                    // Tripped in this step: the frozen policy's term goes too.
-                    (cmd.nu, cmd.u) = self.controller.last_baseline();
-                }
-            } else {
-                for (v, l) in cmd.nu.iter_mut().zip(nu_l.unwrap_or_default()) {
-                    *v += l;
-                }
-                for (u, l) in cmd.u.iter_mut().zip(u_l.unwrap_or_default()) {
-                    *u += l;
-                }
-            }
-            self.controller.command_sent(&cmd);
-        } else {
+        if self
+            .controller
+            .step_with(&measured, &overrides, &mut cmd)
+            .is_err()
+        {
             // A non-finite state: the plant diverged; the step below ends the episode.
             cmd.nu = [f64::NAN; 3];
             cmd.u = [f64::NAN; 6];

@@ -1,4 +1,7 @@
 use super::*;
+use controller::core::law;
+use controller::core::normalise;
+use controller::core::reference::Deviation;
 
 fn tether_env(cfg: EnvConfig) -> FormationEnv {
     FormationEnv::new(Scenario::default(), Level::Tether, cfg).unwrap()
@@ -314,4 +317,48 @@ fn observations_are_the_control_cores_normalised_ones_or_raw_for_the_ablation() 
     let s = env.state();
     let rf = Reference::at(s.t, &env.scenario.reference_params());
     assert_eq!(obs[0] as f64, rf.l as f32 as f64);
+}
+
+/// The trained agent's term passes the control core's fault detector as a policy's term
+/// does: before a thruster is lost the satellite agent's action moves the thrust, and once
+/// the detector has found the thruster lost its term is off (PD alone flies the thrusters,
+/// as in flight), whatever the action.
+#[test]
+fn a_detected_thruster_fault_takes_the_trained_satellite_term_off_as_in_flight() {
+    let scenario = Scenario::from_toml_str(
+        "duration = 10.0\n[faults]\nkind = \"thruster_lost\"\naxis = 1\ntime = 1.0\n",
+        "thruster-lost",
+    )
+    .unwrap();
+    let thrust_after = |steps: usize, satellite: f32| {
+        let mut env = FormationEnv::new(
+            scenario.clone(),
+            Level::Central,
+            EnvConfig {
+                reset: ResetMode::Fixed,
+                tether_noise: [0.0; 2],
+                satellite_noise: [0.0; 2],
+                ..EnvConfig::default()
+            },
+        )
+        .unwrap();
+        env.reset(&mut Rng::seeded(0));
+        let ff = (0.5 + 5.5 / 16.0) as f32;
+        let mut a = [ff, ff, ff, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5];
+        for _ in 0..steps {
+            env.step(&a);
+        }
+        a[3..].fill(satellite);
+        env.step(&a).thrust
+    };
+    assert_ne!(
+        thrust_after(50, 0.75),
+        thrust_after(50, 0.5),
+        "before the fault"
+    );
+    assert_eq!(
+        thrust_after(900, 0.75),
+        thrust_after(900, 0.5),
+        "once detected"
+    );
 }
