@@ -28,8 +28,8 @@ use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
 use msgs::policy::Law;
 use msgs::{Command, State};
 use plant_sim::closed_loop::campaign::CampaignError;
+use plant_sim::closed_loop::period::{ClosedLoop, Pilot};
 use plant_sim::closed_loop::scenario::Scenario;
-use plant_sim::closed_loop::sensors::Sensors;
 use plant_sim::plant::simulation::Simulation;
 use serde::{Deserialize, Serialize};
 
@@ -252,11 +252,9 @@ pub struct FormationEnv {
     controller: Controller,
     /// The scenario the current episode flies (a dispersion's draw, or the base one).
     episode: Scenario,
-    /// The plant of the episode's scenario, stepped by [`Simulation::advance`] like every
-    /// other run of it.
-    sim: Simulation,
-    /// What the controller's sensors report (the episode's `[sensors]`).
-    sensors: Sensors,
+    /// The plant of the episode's scenario and what the controller's sensors report of it
+    /// (the episode's `[sensors]`), flown one period at a time like every other run of it.
+    closed: ClosedLoop,
     rp: ReferenceParams,
     end: u64,
     /// The step the episode started at.
@@ -272,9 +270,8 @@ impl Clone for FormationEnv {
         )
         .expect("the policy loaded once already");
         env.dispersion = self.dispersion.clone();
-        env.sim = self.sim.clone();
+        env.closed = self.closed.clone();
         env.episode = self.episode.clone();
-        env.sensors = self.sensors.clone();
         env.controller.set_estimator(self.episode.estimator);
         env.controller
             .set_fault_detector(self.episode.fault_detection);
@@ -308,10 +305,8 @@ impl FormationEnv {
         Ok(FormationEnv {
             norm: Normalisation::for_config(&scenario, &config),
             controller,
-            sim: scenario.simulation(),
+            closed: ClosedLoop::of(&scenario),
             episode: scenario.clone(),
-            sensors: Sensors::new(scenario.sensors)
-                .with_fault(scenario.faults.as_ref(), scenario.dt),
             dispersion: None,
             rp: scenario.reference_params(),
             end: scenario.steps,
@@ -367,8 +362,9 @@ impl FormationEnv {
 
     /// The plant state message at the current step.
     pub fn state(&self) -> State {
-        let k = self.sim.step_index();
-        State::new(k, self.scenario.time_of(k), *self.sim.y())
+        let sim = self.closed.sim();
+        let k = sim.step_index();
+        State::new(k, self.scenario.time_of(k), *sim.y())
     }
 
     /// Draws each episode's scenario from `dispersion` from the next reset on.
@@ -386,7 +382,7 @@ impl FormationEnv {
     /// plant's state; the state itself without noise).
     fn measured(&mut self) -> State {
         let s = self.state();
-        self.sensors.observe(&s)
+        self.closed.sensors_mut(0).observe(&s)
     }
 
     /// The state the control law and the agent see at the current step: the navigation
@@ -399,7 +395,7 @@ impl FormationEnv {
 
     /// Current step index and the step at which the episode ends.
     pub fn steps(&self) -> (u64, u64) {
-        (self.sim.step_index(), self.end)
+        (self.closed.sim().step_index(), self.end)
     }
 
     fn observe(&self, s: &State, rf: &Reference) -> Vec<f32> {
@@ -490,7 +486,8 @@ impl FormationEnv {
                 y[6 + k] += rng.range(-dv, dv);
             }
         }
-        self.sim.restart_at(k, y);
+        self.closed.sim_mut().restart_at(k, y);
+        self.closed.resume(0);
         let seen = self.seen();
         Ok(self.observe(&seen, &rf))
     }
@@ -500,10 +497,8 @@ impl FormationEnv {
     fn start(&mut self, scenario: Scenario, k: u64, y: [f64; msgs::STATE_DIM]) {
         self.controller.set_estimator(scenario.estimator);
         self.controller.set_fault_detector(scenario.fault_detection);
-        self.sensors =
-            Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
-        self.sim = scenario.simulation();
-        self.sim.restart_at(k, y);
+        self.closed = ClosedLoop::of(&scenario);
+        self.closed.sim_mut().restart_at(k, y);
         self.episode = scenario;
     }
 
@@ -555,7 +550,7 @@ impl FormationEnv {
             let (r, failed, u) = self.control_period(g_tether.as_ref(), g_sat.as_ref());
             reward += r;
             periods += 1;
-            let truncated = !failed && self.sim.step_index() >= self.end;
+            let truncated = !failed && self.closed.sim().step_index() >= self.end;
             if failed || truncated || periods >= self.config.action_repeat.max(1) {
                 let s = self.seen();
                 let obs = if s.is_finite() {
@@ -583,7 +578,6 @@ impl FormationEnv {
         g_tether: Option<&[f64; 3]>,
         g_sat: Option<&[f64; 6]>,
     ) -> (f64, bool, [f64; 6]) {
-        let measured = self.measured();
         // Eq. (12) as it flies: the control core composes the controller's command (nu_b, u_b,
         // plus the frozen tether policy's nu_l at the satellite level) with the trained
         // agent's term in its level's place, made by the core's law from this period's state
@@ -605,19 +599,14 @@ impl FormationEnv {
                 obs_bounds: normalised.then_some(&self.norm.satellite_obs),
             }),
         };
-        let mut cmd = Command::ZERO;
-        if self
-            .controller
-            .step_with(&measured, &overrides, &mut cmd)
-            .is_err()
-        {
-            // A non-finite state: the plant diverged; the step below ends the episode.
-            cmd.nu = [f64::NAN; 3];
-            cmd.u = [f64::NAN; 6];
-        }
-        // The plant applies the command within its [actuators] limits, and its [faults].
-        self.sim.actuate(&mut cmd);
-        self.sim.advance(&cmd);
+        // The plant applies the command within its [actuators] limits, and its [faults]; the
+        // episode ends before the scenario's last state, so every period advances the plant.
+        let mut agent = Agent {
+            controller: &mut self.controller,
+            overrides,
+        };
+        self.closed.period(&mut agent, &mut [None]);
+        let cmd = *self.closed.applied(0);
         let s = self.state();
         let rf = Reference::at(s.t, &self.rp);
         let w = &self.config.rewards;
@@ -642,6 +631,50 @@ impl FormationEnv {
             }
         };
         (reward, failed, cmd.u)
+    }
+}
+
+/// The environment's part of a period: the command from the control core, with the trained
+/// agent's term in its level's place; nothing is recorded (the reward takes the state the
+/// period ends in).
+struct Agent<'a> {
+    controller: &'a mut Controller,
+    overrides: Overrides<'a>,
+}
+
+impl Pilot for Agent<'_> {
+    type Error = std::convert::Infallible;
+
+    fn command(
+        &mut self,
+        _: usize,
+        _: &State,
+        measured: &mut State,
+        out: &mut Command,
+    ) -> Result<bool, Self::Error> {
+        *out = Command::ZERO;
+        if self
+            .controller
+            .step_with(measured, &self.overrides, out)
+            .is_err()
+        {
+            // A non-finite state: the plant diverged; the period's reward ends the episode.
+            out.nu = [f64::NAN; 3];
+            out.u = [f64::NAN; 6];
+        }
+        Ok(true)
+    }
+
+    fn record(
+        &mut self,
+        _: usize,
+        _: &Simulation,
+        _: &State,
+        _: &State,
+        _: &Command,
+        _: bool,
+    ) -> Result<(), Self::Error> {
+        Ok(())
     }
 }
 

@@ -9,6 +9,7 @@ pub mod campaign;
 pub mod control;
 pub mod gain_search;
 pub mod pass;
+pub mod period;
 pub mod policies;
 #[cfg(feature = "sil")]
 pub mod record;

@@ -6,10 +6,10 @@ use controller::Reference;
 use msgs::{Command, State};
 
 use crate::closed_loop::control::ControlStep;
+use crate::closed_loop::period::{ClosedLoop, Pilot};
 use crate::closed_loop::report::{Report, ReportBuilder};
 use crate::closed_loop::runlog::{RunLog, Stamps};
 use crate::closed_loop::scenario::Scenario;
-use crate::closed_loop::sensors::Sensors;
 use crate::closed_loop::trace::{Row, TraceWriter};
 use crate::plant::simulation::Simulation;
 
@@ -274,31 +274,57 @@ pub fn run_in_process_observed<W: Write, C: ControlStep + ?Sized>(
     recorder: &mut Recorder<W>,
     mut observe: impl FnMut(&StepView<'_>),
 ) -> Result<(), RunError> {
-    let mut sim = scenario.simulation();
-    let mut sensors =
-        Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
-    let mut command = Command::ZERO;
-    loop {
-        let state = sim.state();
-        let seen = sensors.observe(&state);
-        controller
-            .control(&seen, &mut command)
+    ClosedLoop::of(scenario).run_one(&mut InProcess {
+        controller,
+        recorder,
+        observe: &mut observe,
+    })
+}
+
+/// The in-process run's part of a period: the command from the control core, the step into
+/// the recorder (and to `observe`).
+struct InProcess<'a, W: Write, C: ?Sized, F> {
+    controller: &'a mut C,
+    recorder: &'a mut Recorder<W>,
+    observe: &'a mut F,
+}
+
+impl<W: Write, C: ControlStep + ?Sized, F: FnMut(&StepView<'_>)> Pilot for InProcess<'_, W, C, F> {
+    type Error = RunError;
+
+    fn command(
+        &mut self,
+        _: usize,
+        truth: &State,
+        seen: &mut State,
+        out: &mut Command,
+    ) -> Result<bool, RunError> {
+        self.controller
+            .control(seen, out)
             .map_err(|source| RunError::Control {
-                step: state.step,
+                step: truth.step,
                 source,
             })?;
-        let mut applied = command;
-        let clipped = sim.actuate(&mut applied);
-        recorder.record_applied(&sim, &state, &seen, &applied, clipped)?;
-        observe(&StepView {
-            truth: &state,
-            seen: &seen,
-            applied: &applied,
+        Ok(true)
+    }
+
+    fn record(
+        &mut self,
+        _: usize,
+        sim: &Simulation,
+        truth: &State,
+        seen: &State,
+        applied: &Command,
+        clipped: bool,
+    ) -> Result<(), RunError> {
+        self.recorder
+            .record_applied(sim, truth, seen, applied, clipped)?;
+        (self.observe)(&StepView {
+            truth,
+            seen,
+            applied,
         });
-        if sim.is_done() {
-            return Ok(());
-        }
-        sim.advance(&applied);
+        Ok(())
     }
 }
 

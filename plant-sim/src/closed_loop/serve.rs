@@ -19,10 +19,11 @@ use msgs::ipc::{self, LinkError, PlantPorts, Role, WaitMode};
 use msgs::{command_flags, state_flags, Command, State};
 use serde::{Deserialize, Serialize};
 
+use crate::closed_loop::period::{ClosedLoop, Pilot};
 use crate::closed_loop::runlog::Stamps;
 use crate::closed_loop::runner::Recorder;
-use crate::closed_loop::scenario::{SafeCommand, Scenario};
-use crate::closed_loop::sensors::Sensors;
+use crate::closed_loop::scenario::{SafeCommand, Scenario, SilSettings};
+use crate::plant::simulation::Simulation;
 
 /// How simulated time relates to the wall clock (`--mode`; `--help` lists the choices).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -298,22 +299,54 @@ fn lockstep<W: Write, T: Write>(
     stats: &mut ServeStats,
     pace: Option<f64>,
 ) -> Result<(), ServeError> {
-    const REPUBLISH_NS: u64 = 100_000_000;
-    let timeout_ns = (scenario.sil.lockstep_timeout * 1e9) as u64;
-    let mut sim = scenario.simulation();
-    let mut sensors =
-        Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
-    let paced_from = monotonic_ns();
-    loop {
-        let truth = sim.state();
-        // The controller sees the state through the sensors; the trace keeps the truth.
-        let mut state = sensors.observe(&truth);
+    ClosedLoop::of(scenario).run_one(&mut Lockstep {
+        link,
+        recorder,
+        timing,
+        stats,
+        pace,
+        paced_from: monotonic_ns(),
+        timeout_ns: (scenario.sil.lockstep_timeout * 1e9) as u64,
+        answer: (Command::ZERO, 0),
+    })
+}
+
+/// A lockstep plant's part of a period: state k is published (the controller sees it through
+/// the sensors; the trace keeps the truth), and the plant integrates only once the command
+/// answering k arrived.
+struct Lockstep<'a, W: Write, T: Write> {
+    link: &'a Link,
+    recorder: &'a mut Recorder<W>,
+    timing: &'a mut T,
+    stats: &'a mut ServeStats,
+    pace: Option<f64>,
+    paced_from: u64,
+    timeout_ns: u64,
+    /// The answer to this period's state, and when it was received.
+    answer: (Command, u64),
+}
+
+impl<W: Write, T: Write> Pilot for Lockstep<'_, W, T> {
+    type Error = ServeError;
+
+    fn sense(&mut self, _: usize, truth: &mut State) -> Result<(), ServeError> {
+        diverged(truth)
+    }
+
+    fn command(
+        &mut self,
+        _: usize,
+        truth: &State,
+        state: &mut State,
+        out: &mut Command,
+    ) -> Result<bool, ServeError> {
+        const REPUBLISH_NS: u64 = 100_000_000;
+        let (link, stats) = (self.link, &mut *self.stats);
         let k = state.step;
-        diverged(&truth)?;
-        if let Some(rate) = pace {
-            sleep_until_ns(paced_from + (truth.t / rate * 1e9) as u64);
+        if let Some(rate) = self.pace {
+            sleep_until_ns(self.paced_from + (truth.t / rate * 1e9) as u64);
         }
-        link.publish(&mut state)?;
+        link.publish(state)?;
         let since = monotonic_ns();
         let mut republish_at = since + REPUBLISH_NS;
         let (command, received) = 'wait: loop {
@@ -335,22 +368,22 @@ fn lockstep<W: Write, T: Write>(
                 // A restarted controller never saw state k: send it again.
                 if link.signalled() {
                     stats.stopped_by_signal = true;
-                    return Ok(());
+                    return Ok(false);
                 }
-                if now.saturating_sub(since) > timeout_ns {
+                if now.saturating_sub(since) > self.timeout_ns {
                     return Err(ServeError::ControllerSilent {
                         step: k,
                         seconds: (now - since) as f64 * 1e-9,
                     });
                 }
-                link.publish(&mut state)?;
+                link.publish(state)?;
                 stats.republished_states += 1;
                 republish_at = now + REPUBLISH_NS;
             }
             link.wait_until(republish_at)?;
             if link.interrupted.get() {
                 stats.stopped_by_signal = true;
-                return Ok(());
+                return Ok(false);
             }
         };
         if !command.is_finite() {
@@ -358,29 +391,45 @@ fn lockstep<W: Write, T: Write>(
             return Err(ServeError::NonFiniteCommand { step: k });
         }
         stats.commands += 1;
-        let mut applied = command;
-        let clipped = sim.actuate(&mut applied);
+        self.answer = (command, received);
+        *out = command;
+        Ok(true)
+    }
+
+    fn record(
+        &mut self,
+        _: usize,
+        sim: &Simulation,
+        truth: &State,
+        state: &State,
+        applied: &Command,
+        clipped: bool,
+    ) -> Result<(), ServeError> {
+        let (command, received) = &self.answer;
         let stamps = Stamps {
-            plant_received_ns: Some(received),
+            plant_received_ns: Some(*received),
             wall_time_ns: wall_ns(),
         };
-        recorder.record_step(&sim, &truth, &state, &applied, clipped, Some(&stamps))?;
-        stats.steps += 1;
+        self.recorder
+            .record_step(sim, truth, state, applied, clipped, Some(&stamps))?;
+        self.stats.steps += 1;
         timing_row(
-            timing,
+            self.timing,
             0,
-            &state,
-            Some((&command, received)),
+            state,
+            Some((command, *received)),
             Applied::Answer,
         )?;
-        if sim.is_done() {
-            return Ok(());
+        Ok(())
+    }
+
+    fn advanced(&mut self, _: usize, sim: &Simulation) -> Result<bool, ServeError> {
+        let k = sim.step_index() - 1;
+        if (self.pace.is_some() || k % 256 == 255) && self.link.signalled() {
+            self.stats.stopped_by_signal = true;
+            return Ok(false);
         }
-        sim.advance(&applied);
-        if (pace.is_some() || k % 256 == 255) && link.signalled() {
-            stats.stopped_by_signal = true;
-            return Ok(());
-        }
+        Ok(true)
     }
 }
 
@@ -392,28 +441,72 @@ fn realtime<W: Write, T: Write>(
     stats: &mut ServeStats,
 ) -> Result<(), ServeError> {
     let period = (scenario.dt * 1e9).round() as u64;
-    let sil = scenario.sil;
-    let mut sim = scenario.simulation();
-    let mut sensors =
-        Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
-    let start = monotonic_ns() + period;
-    let mut last = Command::ZERO;
-    let mut silent: u64 = 0;
-    let mut in_safe_mode = false;
-    let mut last_answered: Option<u64> = None;
-    loop {
-        let k = sim.step_index();
-        let deadline = start + k * period;
-        let next = deadline + period;
-        sleep_until_ns(deadline);
-        let mut truth = sim.state();
-        diverged(&truth)?;
-        if in_safe_mode {
+    ClosedLoop::of(scenario).run_one(&mut Realtime {
+        link,
+        recorder,
+        timing,
+        stats,
+        period,
+        sil: scenario.sil,
+        start: monotonic_ns() + period,
+        deadline: 0,
+        last: Command::ZERO,
+        silent: 0,
+        in_safe_mode: false,
+        last_answered: None,
+        answer: None,
+        applied: Applied::Answer,
+    })
+}
+
+/// A realtime plant's part of a period: state k goes out at the absolute deadline
+/// `start + k dt`, and at deadline k+1 the plant applies whatever answer to k has arrived (or
+/// holds the last command, then the safe command).
+struct Realtime<'a, W: Write, T: Write> {
+    link: &'a Link,
+    recorder: &'a mut Recorder<W>,
+    timing: &'a mut T,
+    stats: &'a mut ServeStats,
+    period: u64,
+    sil: SilSettings,
+    start: u64,
+    /// This period's deadline.
+    deadline: u64,
+    last: Command,
+    silent: u64,
+    in_safe_mode: bool,
+    last_answered: Option<u64>,
+    /// This period's answer and when it was received, if one came.
+    answer: Option<(Command, u64)>,
+    /// What this period applies.
+    applied: Applied,
+}
+
+impl<W: Write, T: Write> Pilot for Realtime<'_, W, T> {
+    type Error = ServeError;
+
+    fn sense(&mut self, _: usize, truth: &mut State) -> Result<(), ServeError> {
+        self.deadline = self.start + truth.step * self.period;
+        sleep_until_ns(self.deadline);
+        diverged(truth)?;
+        if self.in_safe_mode {
             truth.flags |= state_flags::SAFE_MODE;
         }
-        let mut state = sensors.observe(&truth);
-        link.publish(&mut state)?;
-        if state.published_ns.saturating_sub(deadline) > period / 2 {
+        Ok(())
+    }
+
+    fn command(
+        &mut self,
+        _: usize,
+        _: &State,
+        state: &mut State,
+        out: &mut Command,
+    ) -> Result<bool, ServeError> {
+        let (link, stats, period) = (self.link, &mut *self.stats, self.period);
+        let k = state.step;
+        let next = self.deadline + period;
+        link.publish(state)?;
+        if state.published_ns.saturating_sub(self.deadline) > period / 2 {
             stats.deadline_misses += 1;
         }
         // Collect the answer to k until the next deadline; when the plant itself woke late,
@@ -448,60 +541,75 @@ fn realtime<W: Write, T: Write>(
         }
         let (command, applied) = match &answer {
             Some((c, _)) => {
-                if let Some(prev) = last_answered {
+                if let Some(prev) = self.last_answered {
                     stats.sequence_gaps += k.saturating_sub(prev + 1);
                 }
-                last_answered = Some(k);
+                self.last_answered = Some(k);
                 stats.commands += 1;
-                silent = 0;
-                in_safe_mode = false;
-                last = *c;
+                self.silent = 0;
+                self.in_safe_mode = false;
+                self.last = *c;
                 (*c, Applied::Answer)
             }
             None => {
                 stats.missed_commands += 1;
-                silent += 1;
-                if silent >= sil.silent_periods {
-                    if !in_safe_mode {
+                self.silent += 1;
+                if self.silent >= self.sil.silent_periods {
+                    if !self.in_safe_mode {
                         stats.safe_mode_entries += 1;
                     }
-                    in_safe_mode = true;
+                    self.in_safe_mode = true;
                     stats.safe_mode_steps += 1;
-                    let mut c = match sil.safe_command {
+                    let mut c = match self.sil.safe_command {
                         SafeCommand::Zero => Command::ZERO,
-                        SafeCommand::Hold => last,
+                        SafeCommand::Hold => self.last,
                     };
                     c.answers_step = k;
                     c.flags = command_flags::SAFE_MODE;
                     c.policy_hash = 0;
                     (c, Applied::Safe)
                 } else {
-                    (last, Applied::Hold)
+                    (self.last, Applied::Hold)
                 }
             }
         };
-        let mut saturated = command;
-        let clipped = sim.actuate(&mut saturated);
+        self.answer = answer;
+        self.applied = applied;
+        *out = command;
+        Ok(true)
+    }
+
+    fn record(
+        &mut self,
+        _: usize,
+        sim: &Simulation,
+        truth: &State,
+        state: &State,
+        saturated: &Command,
+        clipped: bool,
+    ) -> Result<(), ServeError> {
         let stamps = Stamps {
-            plant_received_ns: answer.as_ref().map(|(_, r)| *r),
+            plant_received_ns: self.answer.as_ref().map(|(_, r)| *r),
             wall_time_ns: wall_ns(),
         };
-        recorder.record_step(&sim, &truth, &state, &saturated, clipped, Some(&stamps))?;
-        stats.steps += 1;
+        self.recorder
+            .record_step(sim, truth, state, saturated, clipped, Some(&stamps))?;
+        self.stats.steps += 1;
         timing_row(
-            timing,
-            deadline,
-            &state,
-            answer.as_ref().map(|(c, r)| (c, *r)),
-            applied,
+            self.timing,
+            self.deadline,
+            state,
+            self.answer.as_ref().map(|(c, r)| (c, *r)),
+            self.applied,
         )?;
-        if sim.is_done() {
-            return Ok(());
+        Ok(())
+    }
+
+    fn advanced(&mut self, _: usize, _: &Simulation) -> Result<bool, ServeError> {
+        if self.link.signalled() {
+            self.stats.stopped_by_signal = true;
+            return Ok(false);
         }
-        sim.advance(&saturated);
-        if link.signalled() {
-            stats.stopped_by_signal = true;
-            return Ok(());
-        }
+        Ok(true)
     }
 }

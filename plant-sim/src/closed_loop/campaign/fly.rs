@@ -11,12 +11,14 @@ use controller::batch::{step_lanes, LaneBuffers};
 use msgs::{Command, State};
 
 use crate::closed_loop::pass::PassFigures;
+use crate::closed_loop::period::{sensors_of, ClosedLoop, Pilot};
 use crate::closed_loop::report::Report;
 use crate::closed_loop::runlog::RunLog;
 use crate::closed_loop::runner::{run_in_process, Recorder, RunError};
 use crate::closed_loop::scenario::Scenario;
 use crate::closed_loop::sensors::{NormalMemo, Sensors};
 use crate::plant::lanes::Lanes;
+use crate::plant::simulation::Simulation;
 
 use super::spec::Arm;
 
@@ -138,91 +140,109 @@ pub fn fly_lanes(
     memos: &mut [NormalMemo],
 ) -> std::io::Result<Vec<Outcome>> {
     assert_eq!(memos.len(), scenarios.len(), "one memo per scenario");
-    let n = scenarios.len();
-    let mut cores: Vec<Controller> = scenarios.iter().map(|s| controller_for(arm, s)).collect();
-    let mut lanes = Lanes::new(scenarios.iter().map(|s| s.simulation()).collect());
-    let mut sensors: Vec<Sensors> = scenarios
+    let cores: Vec<Controller> = scenarios.iter().map(|s| controller_for(arm, s)).collect();
+    let lanes = Lanes::new(scenarios.iter().map(|s| s.simulation()).collect());
+    let sensors: Vec<Sensors> = scenarios
         .iter()
         .zip(memos.iter_mut())
-        .map(|(s, m)| {
-            Sensors::new(s.sensors)
-                .with_fault(s.faults.as_ref(), s.dt)
-                .with_memo(std::mem::take(m))
-        })
+        .map(|(s, m)| sensors_of(s).with_memo(std::mem::take(m)))
         .collect();
-    let mut recs = scenarios
+    let recs = scenarios
         .iter()
         .map(|s| Recorder::<std::io::Sink>::new(s, None, 1))
         .collect::<std::io::Result<Vec<_>>>()?;
-    let mut commands = vec![Command::ZERO; n];
-    let mut applied = vec![Command::ZERO; n];
-    let mut live = vec![true; n];
-    let mut errors: Vec<Option<RunError>> = (0..n).map(|_| None).collect();
-    let mut truth = vec![State::ZERO; n];
-    let mut seen: Vec<Option<State>> = vec![None; n];
-    let mut buf = LaneBuffers::default();
-    let mut results = Vec::with_capacity(n);
-    let mut reference: Option<(u64, ReferenceParams, Reference)> = None;
-    while live.iter().any(|&b| b) {
-        for l in 0..n {
-            seen[l] = live[l].then(|| {
-                truth[l] = lanes.lane(l).state();
-                sensors[l].observe(&truth[l])
-            });
-        }
-        step_lanes(&mut cores, &seen, &mut commands, &mut buf, &mut results);
-        for l in 0..n {
-            let (Some(r), Some(seen_l)) = (results[l].take(), seen[l].as_ref()) else {
-                continue;
-            };
-            if let Err(source) = r {
-                errors[l] = Some(RunError::Control {
-                    step: truth[l].step,
-                    source,
-                });
-                live[l] = false;
-                continue;
-            }
-            applied[l] = commands[l];
-            let clipped = lanes.lane_mut(l).actuate(&mut applied[l]);
-            let sim = lanes.lane(l);
-            // The reference of lanes at one time, computed once for them.
-            let (t, p) = (truth[l].t, *recs[l].reference_params());
-            let reference = match &reference {
-                Some((bits, q, r)) if *bits == t.to_bits() && *q == p => *r,
-                _ => {
-                    let r = Reference::at(t, &p);
-                    reference = Some((t.to_bits(), p, r));
-                    r
-                }
-            };
-            let recorded =
-                recs[l].record_applied_at(sim, &truth[l], seen_l, &applied[l], clipped, &reference);
-            if let Err(e) = recorded {
-                errors[l] = Some(RunError::Io(e));
-                live[l] = false;
-                continue;
-            }
-            if sim.is_done() {
-                live[l] = false;
-            }
-        }
-        lanes.advance(&applied, &live);
-    }
-    for (m, s) in memos.iter_mut().zip(sensors) {
+    let mut pilot = LanePilot {
+        commands: vec![Command::ZERO; cores.len()],
+        cores,
+        buf: LaneBuffers::default(),
+        results: Vec::with_capacity(scenarios.len()),
+        recs,
+        reference: None,
+    };
+    let mut closed = ClosedLoop::new(lanes, sensors);
+    let ends = closed.run(&mut pilot);
+    for (m, s) in memos.iter_mut().zip(closed.into_sensors()) {
         *m = s.into_memo();
     }
-    let mut out = Vec::with_capacity(n);
-    for ((rec, error), scenario) in recs.into_iter().zip(errors).zip(scenarios) {
+    let mut out = Vec::with_capacity(scenarios.len());
+    for ((rec, end), scenario) in pilot.recs.into_iter().zip(ends).zip(scenarios) {
         let (report, _) = rec.finish()?;
         let mut reasons = Vec::new();
-        if let Some(e) = error {
+        if let Err(e) = end {
             reasons.push(e.to_string());
         }
         reasons.extend(crossed(scenario, &report));
         out.push(Outcome { report, reasons });
     }
     Ok(out)
+}
+
+/// The campaign lanes' part of a period: the controllers stepped together (their policy
+/// forwards batched, [`step_lanes`]), each lane into its recorder.
+struct LanePilot {
+    cores: Vec<Controller>,
+    /// The commands [`step_lanes`] wrote, by lane.
+    commands: Vec<Command>,
+    buf: LaneBuffers,
+    results: Vec<Option<Result<(), controller::StepError>>>,
+    recs: Vec<Recorder<std::io::Sink>>,
+    /// The reference of lanes at one time, computed once for them.
+    reference: Option<(u64, ReferenceParams, Reference)>,
+}
+
+impl Pilot for LanePilot {
+    type Error = RunError;
+
+    fn batch(&mut self, seen: &[Option<State>]) {
+        step_lanes(
+            &mut self.cores,
+            seen,
+            &mut self.commands,
+            &mut self.buf,
+            &mut self.results,
+        );
+    }
+
+    fn command(
+        &mut self,
+        l: usize,
+        truth: &State,
+        _: &mut State,
+        out: &mut Command,
+    ) -> Result<bool, RunError> {
+        match self.results[l].take() {
+            Some(Ok(())) => {
+                *out = self.commands[l];
+                Ok(true)
+            }
+            Some(Err(source)) => Err(RunError::Control {
+                step: truth.step,
+                source,
+            }),
+            None => unreachable!("step_lanes answers every lane it was given"),
+        }
+    }
+
+    fn record(
+        &mut self,
+        l: usize,
+        sim: &Simulation,
+        truth: &State,
+        seen: &State,
+        applied: &Command,
+        clipped: bool,
+    ) -> Result<(), RunError> {
+        let (t, p) = (truth.t, *self.recs[l].reference_params());
+        let reference = match &self.reference {
+            Some((bits, q, r)) if *bits == t.to_bits() && *q == p => *r,
+            _ => {
+                let r = Reference::at(t, &p);
+                self.reference = Some((t.to_bits(), p, r));
+                r
+            }
+        };
+        Ok(self.recs[l].record_applied_at(sim, truth, seen, applied, clipped, &reference)?)
+    }
 }
 
 /// The pass criteria and termination limits `report` crossed, each in a few words.
