@@ -199,9 +199,8 @@ impl<P: Plants> ClosedLoop<P> {
     /// state (recorded, not advanced), or when its pilot stopped it or failed: `ended[l]` then
     /// holds how (`Ok`: it reached its end or was stopped), and the lane flies no more.
     pub fn period<D: Pilot>(&mut self, pilot: &mut D, ended: &mut [Option<Result<(), D::Error>>]) {
-        let n = self.live.len();
-        assert_eq!(ended.len(), n, "one end per lane");
-        for l in 0..n {
+        assert_eq!(ended.len(), self.live.len(), "one end per lane");
+        for (l, ended) in ended.iter_mut().enumerate() {
             self.seen[l] = None;
             if !self.live[l] {
                 continue;
@@ -209,14 +208,14 @@ impl<P: Plants> ClosedLoop<P> {
             let mut truth = self.plants.lane(l).state();
             if let Err(e) = pilot.sense(l, &mut truth) {
                 self.live[l] = false;
-                ended[l] = Some(Err(e));
+                *ended = Some(Err(e));
                 continue;
             }
             self.truth[l] = truth;
             self.seen[l] = Some(self.sensors[l].observe(&truth));
         }
         pilot.batch(&self.seen);
-        for l in 0..n {
+        for (l, ended) in ended.iter_mut().enumerate() {
             let Some(seen) = self.seen[l].as_mut() else {
                 continue;
             };
@@ -237,11 +236,11 @@ impl<P: Plants> ClosedLoop<P> {
             };
             if let Some(end) = end {
                 self.live[l] = false;
-                ended[l] = Some(end);
+                *ended = Some(end);
             }
         }
         self.plants.advance(&self.applied, &self.live);
-        for l in 0..n {
+        for (l, ended) in ended.iter_mut().enumerate() {
             if !self.live[l] {
                 continue;
             }
@@ -252,7 +251,7 @@ impl<P: Plants> ClosedLoop<P> {
             };
             if let Some(end) = end {
                 self.live[l] = false;
-                ended[l] = Some(end);
+                *ended = Some(end);
             }
         }
     }
