@@ -14,6 +14,7 @@ pub mod pd;
 pub mod policy;
 pub mod reallocation;
 pub mod reference;
+pub mod ride;
 
 use msgs::policy::{Law, Role};
 use msgs::{command_flags, Command, State};
@@ -34,6 +35,8 @@ use self::reference::{Deviation, Reference, ReferenceParams};
 
 /// What the controller computes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "std", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "std", serde(rename_all = "lowercase"))]
 pub enum Mode {
     /// PD baseline (plus the learned terms, once policies are loaded).
     Pd,
@@ -525,6 +528,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 }) = d.satellite()
                 {
                     lost_axis = Some(*axis as usize);
+                    // A stuck thruster is isolated by closing its axis's latch valve: the axis
+                    // is a lost thruster from then on, which the reallocation below carries.
+                    if d.config().latch_valves {
+                        p.outside |= command_flags::valve_closed(*axis as usize);
+                    }
                 }
             }
             // A detection takes the learned term off its own level only. Taking both off (each
@@ -536,13 +544,30 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             // The deviation from the reference is formed once, in f64, and everything below
             // flies on it (math::Fast: f32 on the Cortex-M4F).
             let mut d = Deviation::of(state, &reference);
+            // Along a lost axis the formation rides the common disturbance (ride.rs): PD flies
+            // the shape along it, and the healthy satellites hold the common motion slowly.
+            let ride = lost_axis
+                .filter(|_| self.detector.as_ref().is_some_and(|d| d.config().ride))
+                .map(|k| {
+                    p.outside |= command_flags::rides(k % 2);
+                    (k, ride::ride(&mut d, k % 2))
+                });
             p.u_b = pd::thrust_of(&self.config.gains, &d);
+            if let Some((k, (c, cd))) = ride {
+                let u = ride::common_thrust(c, cd) as Real;
+                for i in (0..3).filter(|&i| i != k / 2) {
+                    p.u_b[2 * i + k % 2] += u;
+                }
+            }
             // A lost thruster's PD command (the share `reallocation.gain`) through its
             // satellite's two tethers: their reference lengths move apart by a tension
             // difference across the lost axis (reallocation.rs). PD's reel law and the tether
             // policy see the moved references.
             let mut shortening = [0.0; 3];
-            if let (Some(k), Some(det)) = (lost_axis, self.detector.as_ref()) {
+            // The ride takes the tethers' pretension out, and with it what a tension
+            // difference could push with: a tether only pulls, so the shortened one would drag
+            // the failing satellite towards its other end (ride.rs). It flies without.
+            if let (Some(k), Some(det), None) = (lost_axis, self.detector.as_ref(), ride) {
                 let c = det.config();
                 shortening = c.reallocation.shortening(
                     state.positions(),
@@ -559,6 +584,15 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             p.deviation = d;
             p.shortening = shortening;
             p.nu_b = pd::reel_voltage_of(&self.config.gains, &d);
+            // The ride relieves the tethers' pretension (ride.rs): the reels get the ramp's
+            // steady voltage, so that PD's lag, which keeps every tether taut and pulls the
+            // failing satellite inwards where it cannot thrust, goes.
+            if let (Some(_), Some(det)) = (ride, self.detector.as_ref()) {
+                let v = ride::ramp_voltage(reference.ldot, det.config());
+                for nu in p.nu_b.iter_mut() {
+                    *nu += v;
+                }
+            }
             // A tether law flies the tether level in place of a tether policy.
             let tether = self.tether.as_ref().filter(|_| self.tether_law.is_none());
             if let Some(m) = tether.filter(|_| !p.tether_faulty) {
@@ -647,7 +681,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     .extra
                     .filter(|_| overrides.satellite.is_none() && !p.satellite_faulty);
                 if let Some(x) = extra {
-                    let mut term = x.satellite_term(&p.deviation);
+                    let mut term = x.satellite_term(state, &self.last_reference, &p.deviation, u_b);
                     law::within_thrust_limit(u_b, &mut term);
                     if self.monitor.check_effort(step, Role::Satellite, &term) {
                         u_x = Some(term);
@@ -785,7 +819,8 @@ pub struct Prepared {
     pub satellite_obs: Option<[f32; SATELLITE_OBS_DIM]>,
     /// How far a lost thruster's reallocation moved each tether's reference length [m].
     shortening: [Fast; 3],
-    /// The flags prepare sets: an agent outside its envelope, a held deployment.
+    /// The flags prepare sets: an agent outside its envelope, a held deployment, a closed latch
+    /// valve, a ridden axis.
     outside: u32,
     /// The fault detector found the tether (reel) level failing: it flies PD alone.
     tether_faulty: bool,

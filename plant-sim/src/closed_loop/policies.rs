@@ -11,7 +11,7 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
-use crate::closed_loop::control::{FixedGain, ReelLaw};
+use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteLaw};
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
@@ -44,6 +44,10 @@ pub enum PolicyError {
     FixedGainInProcessOnly { gain: FixedGain },
     /// The scenario's `[policies] reel_law` asked of a run whose controller is a process.
     ReelLawInProcessOnly { law: ReelLaw },
+    /// The same for `[policies] scheduled_gain` or `lqr`.
+    LawInProcessOnly { law: SatelliteLaw },
+    /// The scenario's satellite law cannot be made (the LQR's design failed).
+    LawRefused { law: SatelliteLaw, error: String },
 }
 
 impl std::fmt::Display for PolicyError {
@@ -74,6 +78,21 @@ impl std::fmt::Display for PolicyError {
                 "the scenario's [policies] reel_law ({}) flies only in-process (plant-sim \
                  simulate, plant-sim campaign); the controller process flies policy files: \
                  remove reel_law from the scenario, or fly --tether-policy FILE or --pd-only",
+                law.label()
+            ),
+            PolicyError::LawInProcessOnly { law } => write!(
+                f,
+                "the scenario's [policies] {} ({}) flies only in-process (plant-sim simulate, \
+                 plant-sim campaign); the controller process flies policy files: remove {} from \
+                 the scenario, or fly --satellite-policy FILE or --pd-only",
+                law.key(),
+                law.label(),
+                law.key()
+            ),
+            PolicyError::LawRefused { law, error } => write!(
+                f,
+                "the scenario's [policies] {} ({}) cannot fly: {error}",
+                law.key(),
                 law.label()
             ),
         }
@@ -108,6 +127,9 @@ pub struct PolicyPlan {
     /// A tuned reel law in the tether slot (the scenario's `[policies] reel_law`; in-process
     /// runs only).
     pub reel_law: Option<ReelLaw>,
+    /// A scheduled gain or the LQR in the satellite slot (the scenario's `[policies]
+    /// scheduled_gain` or `lqr`; in-process runs only).
+    pub satellite_law: Option<SatelliteLaw>,
     /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
     pub notes: Vec<String>,
     /// The slots left on PD because their default policy was not found (a checkout's
@@ -144,6 +166,9 @@ impl PolicyPlan {
         }
         if let Some(r) = self.reel_law {
             v["reel_law"] = json!({"kp": r.kp, "kd": r.kd, "feed_forward": r.feed_forward});
+        }
+        if let Some(l) = self.satellite_law {
+            v[l.key()] = l.to_json();
         }
         v
     }
@@ -198,9 +223,10 @@ impl PolicyPlan {
                 |p| format!("{} {:08x} ({})", p.file.display(), p.hash, p.source),
             )
         };
-        let satellite = match self.fixed_gain {
-            Some(g) => format!("none, fixed gain {} (scenario [policies])", g.label()),
-            None => slot(&self.satellite, "thrusters"),
+        let satellite = match (self.fixed_gain, self.satellite_law) {
+            (Some(g), _) => format!("none, fixed gain {} (scenario [policies])", g.label()),
+            (None, Some(l)) => format!("none, {} (scenario [policies])", l.label()),
+            (None, None) => slot(&self.satellite, "thrusters"),
         };
         let tether = match self.reel_law {
             Some(r) => format!("none, reel law {} (scenario [policies])", r.label()),
@@ -337,9 +363,10 @@ pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPla
     if let Some(law) = plan.reel_law {
         return Err(PolicyError::ReelLawInProcessOnly { law });
     }
-    match plan.fixed_gain {
-        Some(gain) => Err(PolicyError::FixedGainInProcessOnly { gain }),
-        None => Ok(plan),
+    match (plan.fixed_gain, plan.satellite_law) {
+        (Some(gain), _) => Err(PolicyError::FixedGainInProcessOnly { gain }),
+        (None, Some(law)) => Err(PolicyError::LawInProcessOnly { law }),
+        (None, None) => Ok(plan),
     }
 }
 
@@ -369,6 +396,7 @@ pub fn plan_policies_in_process(
     let open_loop = scenario.controller_config().mode == Mode::None;
     let fixed = scenario.policies.fixed_gain;
     let reel = scenario.policies.reel_law;
+    let law = scenario.policies.satellite_law;
     for (role, flag, given, in_scenario, name, level) in [
         (
             Role::Tether,
@@ -396,6 +424,15 @@ pub fn plan_policies_in_process(
             }
             (None, PolicySource::None) if role == Role::Tether && reel.is_some() => {
                 plan.reel_law = reel;
+                continue;
+            }
+            (None, PolicySource::None) if role == Role::Satellite && law.is_some() => {
+                if let Some(l) = law {
+                    // Designed here once, so that a failing design is refused before the run.
+                    l.law(scenario)
+                        .map_err(|error| PolicyError::LawRefused { law: l, error })?;
+                }
+                plan.satellite_law = law;
                 continue;
             }
             (None, PolicySource::None) => {
@@ -479,7 +516,7 @@ impl PolicyPlan {
     pub fn in_process_controller(&self, scenario: &Scenario) -> Result<Controller, PolicyError> {
         let mut core = scenario.controller();
         self.activate(&mut core)?;
-        core.set_extra_law(self.fixed_gain.map(|g| g.law()));
+        core.set_extra_law(self.extra_law(scenario)?);
         core.set_tether_law(self.tether_law(scenario));
         Ok(core)
     }
@@ -487,6 +524,23 @@ impl PolicyPlan {
     /// The control core's tether law of the planned reel law, on `scenario`'s nominal model.
     pub fn tether_law(&self, scenario: &Scenario) -> Option<controller::core::law::TetherLaw> {
         self.reel_law.map(|r| r.law(&scenario.nominal))
+    }
+
+    /// The control core's extra law of the plan for `scenario`: the fixed gain's, or the
+    /// scheduled gain's or the LQR's (designed on the scenario's nominal model); `None`: none.
+    pub fn extra_law(
+        &self,
+        scenario: &Scenario,
+    ) -> Result<Option<controller::core::law::ExtraLaw>, PolicyError> {
+        if let Some(g) = self.fixed_gain {
+            return Ok(Some(g.law()));
+        }
+        self.satellite_law
+            .map(|l| {
+                l.law(scenario)
+                    .map_err(|error| PolicyError::LawRefused { law: l, error })
+            })
+            .transpose()
     }
 
     /// Loads the planned policies into `controller` (as `controller run` does with

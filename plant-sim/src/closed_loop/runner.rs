@@ -6,10 +6,10 @@ use controller::Reference;
 use msgs::{Command, State};
 
 use crate::closed_loop::control::ControlStep;
+use crate::closed_loop::period::{ClosedLoop, Pilot};
 use crate::closed_loop::report::{Report, ReportBuilder};
 use crate::closed_loop::runlog::{RunLog, Stamps};
 use crate::closed_loop::scenario::Scenario;
-use crate::closed_loop::sensors::Sensors;
 use crate::closed_loop::trace::{Row, TraceWriter};
 use crate::plant::simulation::Simulation;
 
@@ -27,6 +27,9 @@ pub struct Recorder<W: Write> {
     /// The reference the controller holds once a command says `DEPLOYMENT_HELD` (the triangle
     /// and the tethers' length): the run is judged against it from then on.
     held: Option<(controller::ReferenceParams, f64)>,
+    /// The orbit axis the formation rides the common disturbance along, once a command says
+    /// so (`command_flags::RIDES`): the run is judged against the ridden reference from then on.
+    rides: Option<usize>,
 }
 
 impl<W: Write> Recorder<W> {
@@ -54,6 +57,7 @@ impl<W: Write> Recorder<W> {
             estimated,
             log: None,
             held: None,
+            rides: None,
         })
     }
 
@@ -168,6 +172,39 @@ impl<W: Write> Recorder<W> {
             }
             None => reference,
         };
+        // A ridden axis (controller::core::ride): from the first riding command on, every
+        // satellite's reference along it moves by the formation's mean deviation from the
+        // reference above, as the controller formed it from its flown state (the estimate when
+        // the filter is on, else the measurement).
+        let answered = command.answers_step == state.step;
+        if self.rides.is_none() && answered && command.flags & msgs::command_flags::RIDES != 0 {
+            let axis = usize::from(command.flags & msgs::command_flags::rides(1) != 0);
+            self.rides = Some(axis);
+            self.report.rides(state.t, axis);
+        }
+        let ridden;
+        let reference = match self.rides {
+            Some(a) => {
+                let flown = State {
+                    y: *command
+                        .estimated()
+                        .filter(|_| answered)
+                        .unwrap_or(&measured.y),
+                    ..*measured
+                };
+                let d = controller::core::reference::Deviation::of(&flown, reference);
+                let (c, cd) = controller::core::ride::offset(&d, a);
+                let mut r = *reference;
+                for i in 0..3 {
+                    r.r[2 * i + a] += c;
+                    r.v[2 * i + a] += cd;
+                }
+                self.report.ride_offset(c);
+                ridden = r;
+                &ridden
+            }
+            None => reference,
+        };
         let tensions = sim.plant().tensions(&state.y);
         // The estimate of this step: a held or safe command carries none.
         let estimate = if self.estimated {
@@ -274,31 +311,57 @@ pub fn run_in_process_observed<W: Write, C: ControlStep + ?Sized>(
     recorder: &mut Recorder<W>,
     mut observe: impl FnMut(&StepView<'_>),
 ) -> Result<(), RunError> {
-    let mut sim = scenario.simulation();
-    let mut sensors =
-        Sensors::new(scenario.sensors).with_fault(scenario.faults.as_ref(), scenario.dt);
-    let mut command = Command::ZERO;
-    loop {
-        let state = sim.state();
-        let seen = sensors.observe(&state);
-        controller
-            .control(&seen, &mut command)
+    ClosedLoop::of(scenario).run_one(&mut InProcess {
+        controller,
+        recorder,
+        observe: &mut observe,
+    })
+}
+
+/// The in-process run's part of a period: the command from the control core, the step into
+/// the recorder (and to `observe`).
+struct InProcess<'a, W: Write, C: ?Sized, F> {
+    controller: &'a mut C,
+    recorder: &'a mut Recorder<W>,
+    observe: &'a mut F,
+}
+
+impl<W: Write, C: ControlStep + ?Sized, F: FnMut(&StepView<'_>)> Pilot for InProcess<'_, W, C, F> {
+    type Error = RunError;
+
+    fn command(
+        &mut self,
+        _: usize,
+        truth: &State,
+        seen: &mut State,
+        out: &mut Command,
+    ) -> Result<bool, RunError> {
+        self.controller
+            .control(seen, out)
             .map_err(|source| RunError::Control {
-                step: state.step,
+                step: truth.step,
                 source,
             })?;
-        let mut applied = command;
-        let clipped = sim.actuate(&mut applied);
-        recorder.record_applied(&sim, &state, &seen, &applied, clipped)?;
-        observe(&StepView {
-            truth: &state,
-            seen: &seen,
-            applied: &applied,
+        Ok(true)
+    }
+
+    fn record(
+        &mut self,
+        _: usize,
+        sim: &Simulation,
+        truth: &State,
+        seen: &State,
+        applied: &Command,
+        clipped: bool,
+    ) -> Result<(), RunError> {
+        self.recorder
+            .record_applied(sim, truth, seen, applied, clipped)?;
+        (self.observe)(&StepView {
+            truth,
+            seen,
+            applied,
         });
-        if sim.is_done() {
-            return Ok(());
-        }
-        sim.advance(&applied);
+        Ok(())
     }
 }
 

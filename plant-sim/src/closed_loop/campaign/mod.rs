@@ -814,6 +814,9 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
             t.insert("feed_forward".into(), toml::Value::Boolean(r.feed_forward));
             pol.insert("reel_law".into(), toml::Value::Table(t));
         }
+        if let Some(l) = arm.plan.satellite_law {
+            pol.insert(l.key().into(), l.to_toml());
+        }
         table.insert("policies".into(), toml::Value::Table(pol));
         write(
             dir.join("scenario.toml"),

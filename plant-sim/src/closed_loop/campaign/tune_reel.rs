@@ -90,6 +90,7 @@ pub(super) fn tune(
         runs,
         seconds: started.elapsed().as_secs_f64(),
         arm: arm.name.clone(),
+        schedule: None,
     };
     std::fs::create_dir_all(&opts.out)
         .map_err(io_err(format!("cannot create {}", opts.out.display())))?;
@@ -125,7 +126,7 @@ fn front(search: &SearchResult<Spread>) -> Vec<usize> {
     f
 }
 
-fn spec_line(l: &ReelLaw) -> String {
+pub(super) fn spec_line(l: &ReelLaw) -> String {
     format!(
         "reel_law = {{ kp = {}, kd = {}, feed_forward = {} }}",
         l.kp, l.kd, l.feed_forward

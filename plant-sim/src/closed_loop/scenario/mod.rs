@@ -7,10 +7,9 @@ use std::path::{Path, PathBuf};
 
 use controller::core::estimator::EstimatorConfig;
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
-use msgs::estimator::EstimatorSettings;
 use msgs::STATE_DIM;
 
-use crate::closed_loop::control::{FixedGain, ReelLaw};
+use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteLaw};
 use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Plant, Switches};
@@ -50,6 +49,10 @@ pub struct Scenario {
     /// RK4 steps per control period.
     pub substeps: u32,
     pub params: Params,
+    /// The nominal plant the flight computer knows (`[estimator.model]` over `[plant]`; a
+    /// campaign's sample keeps the base's values there), whether or not the filter is on: the
+    /// LQR is designed on it, and the reel law's feed-forward is computed from it.
+    pub nominal: Params,
     /// The plant state at t = 0.
     pub initial: [f64; STATE_DIM],
     /// What a run must achieve to pass (`[pass]`); every criterion is optional.
@@ -69,10 +72,6 @@ pub struct Scenario {
     /// The control core's fault detector (`[fault_detection]`), on by default, with the
     /// nominal model the navigation filter would take (`None`: off).
     pub fault_detection: Option<FaultDetectorConfig>,
-    /// The nominal model the flight computer knows (`[estimator.model]`, each value from
-    /// `[plant]` unless set; a campaign pins it to the base's), whether or not the filter is
-    /// on: the reel law's feed-forward is computed from it.
-    pub nominal: EstimatorSettings,
 }
 
 /// Where one slot's start policy comes from (`[policies] tether = ..`, `satellite = ..`).
@@ -100,6 +99,9 @@ pub struct ScenarioPolicies {
     /// thrusters in place of a satellite policy (`satellite` is then `None`). In-process runs
     /// fly it (`plant-sim simulate`, campaigns, `trainer eval`); `sil run` refuses it.
     pub fixed_gain: Option<FixedGain>,
+    /// `scheduled_gain = { .. }` or `lqr = { .. }`: a classical satellite law flown on the
+    /// thrusters in place of a satellite policy, as `fixed_gain` is (at most one of the three).
+    pub satellite_law: Option<SatelliteLaw>,
     /// `trust = "keys/policy-signing.pub"`: the public key `sil run` gives its controller
     /// (`controller run --trust`), which then flies only policies signed by it (a relative
     /// path is taken from the scenario file's folder). In-process runs do not check
@@ -382,6 +384,7 @@ impl Scenario {
             satellite: source("policies.satellite", &raw.policies.satellite)?,
             fixed_gain: None,
             reel_law: None,
+            satellite_law: None,
             trust: match raw.policies.trust.as_deref() {
                 None => None,
                 Some("") => {
@@ -439,12 +442,48 @@ impl Scenario {
             }
             policies.tether = PolicySource::None;
         }
+        for (key, v) in [
+            ("scheduled_gain", &raw.policies.scheduled_gain),
+            ("lqr", &raw.policies.lqr),
+        ] {
+            let Some(v) = v else { continue };
+            let law = SatelliteLaw::parse(key, "policies.", v)
+                .map_err(|e| invalid(&e.key, e.value, &e.allowed))?;
+            let taken = if policies.fixed_gain.is_some() {
+                Some("fixed_gain")
+            } else {
+                policies.satellite_law.map(|l| l.key())
+            };
+            if let Some(other) = taken {
+                return Err(invalid(
+                    &format!("policies.{key}"),
+                    v,
+                    &format!(
+                        "policies.{other} is set too: one law flies on the thrusters in place of \
+                         a satellite policy; keep one of them"
+                    ),
+                ));
+            }
+            if let Some(sat) = raw.policies.satellite.as_deref().filter(|s| *s != "none") {
+                return Err(invalid(
+                    "policies.satellite",
+                    format!("\"{sat}\""),
+                    &format!(
+                        "policies.{key} flies on the thrusters in place of a satellite policy: \
+                         drop policies.satellite or set it to \"none\""
+                    ),
+                ));
+            }
+            policies.satellite = PolicySource::None;
+            policies.satellite_law = Some(law);
+        }
         let sensors = sensor_noise(&raw.sensors)?;
         let actuators = actuator_limits(&raw.actuators)?;
+        let nominal_plant = estimator::nominal_params(&raw.estimator, &params)?;
         let (nominal, estimator) =
             estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
         let faults = fault(&raw.faults, duration, &actuators)?;
-        let fault_detection = fault_detection(&raw.fault_detection, &nominal)?;
+        let fault_detection = fault_detection(&raw.fault_detection, &nominal, &actuators)?;
         Ok(Scenario {
             name: raw.name.unwrap_or_default(),
             duration,
@@ -456,6 +495,7 @@ impl Scenario {
             switches,
             substeps: substeps as u32,
             params,
+            nominal: nominal_plant,
             initial,
             pass,
             sil,
@@ -465,7 +505,6 @@ impl Scenario {
             estimator,
             faults,
             fault_detection,
-            nominal,
         })
     }
 
@@ -509,6 +548,26 @@ impl Scenario {
             gains: self.gains,
             reference: self.reference_params(),
             estimator: self.estimator,
+        }
+    }
+
+    /// What a controller process flies for this scenario (`sil run` writes it into the run
+    /// folder for `controller run --setup`): the same mode, gains, reference, filter settings
+    /// and detector as [`Scenario::controller`].
+    pub fn controller_setup(&self) -> controller::setup::Setup {
+        controller::setup::Setup {
+            mode: self.controller,
+            gains: self.gains,
+            reference: self.reference_params(),
+            estimator: self.estimator.map(|e| *e.settings()),
+            fault_detection: self
+                .fault_detection
+                .map(|d| controller::setup::FaultDetection {
+                    model: d.model,
+                    reallocation: d.reallocation,
+                    latch_valves: d.latch_valves,
+                    ride: d.ride,
+                }),
         }
     }
 

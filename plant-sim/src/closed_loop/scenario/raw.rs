@@ -57,6 +57,7 @@ pub(super) struct RawFaultDetection {
     pub(super) enabled: Option<bool>,
     pub(super) reallocation_gain: Option<f64>,
     pub(super) reallocation_max_shift: Option<f64>,
+    pub(super) ride: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -74,6 +75,7 @@ pub(super) struct RawSensors {
 pub(super) struct RawActuators {
     pub(super) max_thrust: Option<f64>,
     pub(super) max_voltage: Option<f64>,
+    pub(super) latch_valves: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -83,6 +85,9 @@ pub(super) struct RawPolicies {
     pub(super) satellite: Option<String>,
     pub(super) fixed_gain: Option<RawFixedGain>,
     pub(super) reel_law: Option<RawReelLaw>,
+    /// Checked key by key by `SatelliteLaw::parse`.
+    pub(super) scheduled_gain: Option<toml::Value>,
+    pub(super) lqr: Option<toml::Value>,
     pub(super) trust: Option<String>,
 }
 
