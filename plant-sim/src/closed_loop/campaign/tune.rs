@@ -574,6 +574,7 @@ mod tests {
                 position: [p * 0.5, p, p * 2.0],
                 isv: [i * 0.9, i, i * 1.1],
                 failures: 0,
+                tether: [0.0; 3],
             }
         };
         let mut flown = 0;
@@ -617,7 +618,7 @@ mod tests {
             |_| true,
             |g: &[FixedGain]| -> Result<Vec<Spread>, ()> {
                 Ok(g.iter()
-                    .map(|g| Spread::of(&[(g.kp, 1.0, false)]))
+                    .map(|g| Spread::of(&[(g.kp, 1.0, false, 0.0)]))
                     .collect())
             },
             |a, b| better(a, b, 0.01),
@@ -631,6 +632,7 @@ mod tests {
             runs: 1,
             seconds: 0.0,
             arm: "scheduled".into(),
+            reel_law: None,
             schedule: Some(s),
         };
         assert_eq!(
