@@ -262,8 +262,8 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
     if arm.plan.satellite_law.is_some() && schedule.is_none() && arm.plan.reel_law.is_none() {
         return Err(CampaignError::Usage(format!(
             "--arm {} flies the LQR: campaign tune searches a fixed gain, or a scheduled gain's \
-             stiff gain; pick an arm with fixed_gain, scheduled_gain or satellite_policy = \
-             \"none\"",
+             stiff gain, or a reel law; pick an arm with fixed_gain, scheduled_gain, reel_law or \
+             satellite_policy = \"none\"",
             arm.name
         )));
     }
