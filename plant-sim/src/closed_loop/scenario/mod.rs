@@ -9,7 +9,7 @@ use controller::core::estimator::EstimatorConfig;
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
-use crate::closed_loop::control::{FixedGain, SatelliteLaw};
+use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteLaw};
 use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Plant, Switches};
@@ -50,7 +50,8 @@ pub struct Scenario {
     pub substeps: u32,
     pub params: Params,
     /// The nominal plant the flight computer knows (`[estimator.model]` over `[plant]`; a
-    /// campaign's sample keeps the base's values there): the LQR is designed on it.
+    /// campaign's sample keeps the base's values there), whether or not the filter is on: the
+    /// LQR is designed on it, and the reel law's feed-forward is computed from it.
     pub nominal: Params,
     /// The plant state at t = 0.
     pub initial: [f64; STATE_DIM],
@@ -91,6 +92,9 @@ pub enum PolicySource {
 pub struct ScenarioPolicies {
     pub tether: PolicySource,
     pub satellite: PolicySource,
+    /// `reel_law = { kp = .., kd = .., feed_forward = .. }`: a tuned reel law flown on the
+    /// reels in place of a tether policy (`tether` is then `None`); in-process runs only.
+    pub reel_law: Option<ReelLaw>,
     /// `fixed_gain = { kp = .., kd = .. }`: a fixed extra satellite gain flown on the
     /// thrusters in place of a satellite policy (`satellite` is then `None`). In-process runs
     /// fly it (`plant-sim simulate`, campaigns, `trainer eval`); `sil run` refuses it.
@@ -175,6 +179,33 @@ impl Default for Scenario {
     fn default() -> Self {
         Scenario::from_toml_str(DEFAULT_PASS, "<defaults>").expect("the defaults are valid")
     }
+}
+
+/// The `[policies] reel_law` table, checked: kp and kd finite and >= 0, feed_forward given.
+fn reel_law(r: &RawReelLaw) -> Result<ReelLaw, ScenarioError> {
+    let (Some(kp), Some(kd), Some(ff)) = (r.kp, r.kd, r.feed_forward) else {
+        let given: String = [
+            r.kp.map(|v| format!("kp = {v} ")),
+            r.kd.map(|v| format!("kd = {v} ")),
+            r.feed_forward.map(|v| format!("feed_forward = {v} ")),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        return Err(invalid(
+            "policies.reel_law",
+            format!("{{ {given}}}"),
+            "needs kp [V/m], kd [V s/m] and feed_forward (true or false), e.g. \
+             { kp = 20.0, kd = 1.0, feed_forward = true }",
+        ));
+    };
+    ReelLaw::checked(kp, kd, ff).map_err(|e| {
+        invalid(
+            &format!("policies.reel_law.{}", e.name),
+            e.value,
+            &e.allowed(),
+        )
+    })
 }
 
 /// Largest control period a scenario may have [s].
@@ -352,6 +383,7 @@ impl Scenario {
             tether: source("policies.tether", &raw.policies.tether)?,
             satellite: source("policies.satellite", &raw.policies.satellite)?,
             fixed_gain: None,
+            reel_law: None,
             satellite_law: None,
             trust: match raw.policies.trust.as_deref() {
                 None => None,
@@ -397,6 +429,18 @@ impl Scenario {
             }
             policies.satellite = PolicySource::None;
             policies.fixed_gain = Some(gain);
+        }
+        if let Some(r) = &raw.policies.reel_law {
+            policies.reel_law = Some(reel_law(r)?);
+            if let Some(t) = raw.policies.tether.as_deref().filter(|s| *s != "none") {
+                return Err(invalid(
+                    "policies.tether",
+                    format!("\"{t}\""),
+                    "policies.reel_law flies on the reels in place of a tether policy: drop \
+                     policies.tether or set it to \"none\"",
+                ));
+            }
+            policies.tether = PolicySource::None;
         }
         for (key, v) in [
             ("scheduled_gain", &raw.policies.scheduled_gain),
