@@ -1,9 +1,11 @@
 //! The plant's equations of motion: Eq. (1) (typos fixed, orbital terms literal), the tether
 //! tension of Eq. (2), the reel motors of Eq. (6) and the disturbances of Section VI.
-//! Pure functions of state, command and time.
+//! Pure functions of state, command and time, written once over [`Real`]: one plant in `f64`
+//! ([`Plant::derivative`]) or four lanes at once ([`crate::plant::lanes`]).
 use msgs::{layout, STATE_DIM, TETHER_ENDS};
 
 use crate::plant::params::Params;
+use crate::plant::real::Real;
 
 /// Which terms of the model are switched on.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,19 +67,33 @@ impl Plant {
         }
     }
 
+    /// The constants the equations read, derived from this plant as it is now (its reel
+    /// factors included).
+    #[inline]
+    pub fn coeffs(&self) -> Coeffs<f64> {
+        let p = &self.params;
+        Coeffs {
+            ea: self.ea,
+            inv_m: 1.0 / p.m,
+            tm: self.tm,
+            voltage_gain: p.drum / (self.tm * p.ke),
+            disturbance_gain: self.switches.delta_sign * (p.drum / self.tm),
+            two_n: 2.0 * self.n,
+            n2: self.n * self.n,
+            mu: p.mu,
+            big_r: p.orbit_radius,
+            satellite_disturbance: self.switches.satellite_disturbance,
+            reel_disturbance: self.switches.reel_disturbance,
+            orbit_terms: self.switches.orbit_terms,
+            torque_scale: self.torque_scale,
+        }
+    }
+
     /// Eq. (2): the tension of tether `j` [N] for natural length `l` and satellites at `ri`,
     /// `rj`, as the force on satellite i (towards j). Zero when slack or at zero distance.
     #[inline]
     pub fn tension_on(&self, ri: [f64; 2], rj: [f64; 2], l: f64) -> [f64; 2] {
-        let dx = rj[0] - ri[0];
-        let dy = rj[1] - ri[1];
-        let dist = (dx * dx + dy * dy).sqrt();
-        if dist > l && dist > 0.0 {
-            let mag = self.ea / l * (dist - l);
-            [mag * dx / dist, mag * dy / dist]
-        } else {
-            [0.0, 0.0]
-        }
+        tension(self.ea, ri, rj, l)
     }
 
     /// Magnitudes of the three tensions [N] (l12, l23, l13) at state `y`.
@@ -106,77 +122,147 @@ impl Plant {
     /// ([`crate::plant::trig`], which the lanes evaluate four at a time).
     #[inline]
     pub fn reel_disturbance(&self, l: f64, ldot: f64) -> f64 {
-        if self.switches.reel_disturbance {
-            ldot * crate::plant::trig::sin(l)
-        } else {
-            0.0
-        }
+        reel_disturbance(self.switches.reel_disturbance, l, ldot)
     }
 
-    /// Eq. (6): ldd = -ldot/Tm + Dr/(Tm ke) nu + s (Dr/Tm) delta.
+    /// Eq. (6): ldd = -ldot/Tm + Dr/(Tm ke) nu + s (Dr/Tm) delta, at the nominal torque
+    /// constant.
     #[inline]
     pub fn reel_motor_accel(&self, l: f64, ldot: f64, nu: f64) -> f64 {
-        let p = &self.params;
-        -ldot / self.tm
-            + p.drum / (self.tm * p.ke) * nu
-            + self.switches.delta_sign * (p.drum / self.tm) * self.reel_disturbance(l, ldot)
+        let c = Coeffs {
+            torque_scale: [1.0; 3],
+            ..self.coeffs()
+        };
+        reel_accel(&c, 0, l, ldot, nu)
     }
 
     /// Eq. (1): the orbital acceleration of a satellite at (x, y) moving at (vx, vy), without
     /// tension, thrust or disturbance [m/s^2].
     #[inline]
     pub fn orbital_accel(&self, r: [f64; 2], v: [f64; 2]) -> [f64; 2] {
-        if !self.switches.orbit_terms {
-            return [0.0, 0.0];
-        }
-        let (n, mu, big_r) = (self.n, self.params.mu, self.params.orbit_radius);
-        let (x, y) = (r[0], r[1]);
-        let ry = big_r + y;
-        let rho2 = x * x + ry * ry;
-        let rho3 = rho2 * rho2.sqrt();
-        [
-            2.0 * n * v[1] + n * n * x - mu * x / rho3,
-            -2.0 * n * v[0] + n * n * ry - mu * ry / rho3,
-        ]
+        orbital_accel(&self.coeffs(), r, v)
     }
 
     /// The state derivative dy/dt at time `t` under input `input`.
     pub fn derivative(&self, t: f64, y: &[f64; STATE_DIM], input: &Input) -> [f64; STATE_DIM] {
-        let mut dy = [0.0; STATE_DIM];
-        // Positions change with velocities.
-        dy[layout::POSITION..layout::POSITION + 6]
-            .copy_from_slice(&y[layout::VELOCITY..layout::VELOCITY + 6]);
-        // Tensions, equal and opposite on the two ends of each tether.
-        let mut force = [[0.0f64; 2]; 3];
-        for (j, &(a, b)) in TETHER_ENDS.iter().enumerate() {
-            let f = self.tension_on(pos(y, a), pos(y, b), y[layout::LENGTH + j]);
-            force[a][0] += f[0];
-            force[a][1] += f[1];
-            force[b][0] -= f[0];
-            force[b][1] -= f[1];
-        }
-        let d = self.satellite_disturbance(t);
-        let inv_m = 1.0 / self.params.m;
-        for (i, f) in force.iter().enumerate() {
-            let r = pos(y, i);
-            let v = [y[layout::VELOCITY + 2 * i], y[layout::VELOCITY + 2 * i + 1]];
-            let g = self.orbital_accel(r, v);
-            for k in 0..2 {
-                dy[layout::VELOCITY + 2 * i + k] = g[k] + f[k] * inv_m + input.u[2 * i + k] + d[k];
-            }
-        }
-        for j in 0..3 {
-            let l = y[layout::LENGTH + j];
-            let ldot = y[layout::REEL_SPEED + j];
-            dy[layout::LENGTH + j] = ldot;
-            dy[layout::REEL_SPEED + j] =
-                self.torque_scale[j] * self.reel_motor_accel(l, ldot, input.nu[j]);
-        }
-        dy
+        derivative(
+            &self.coeffs(),
+            y,
+            &input.nu,
+            &input.u,
+            self.satellite_disturbance(t),
+        )
     }
 }
 
-#[inline]
-fn pos(y: &[f64; STATE_DIM], i: usize) -> [f64; 2] {
+/// The constants of Eqs. (1), (2) and (6), as [`Plant::coeffs`] derives them: of one plant in
+/// `f64`, or of four lanes' plants in [`crate::plant::real::F4`].
+#[derive(Debug, Clone, Copy)]
+pub struct Coeffs<T: Real> {
+    /// EA [N].
+    pub ea: T,
+    /// 1 / m.
+    pub inv_m: T,
+    /// Tm [s].
+    pub tm: T,
+    /// Dr / (Tm ke).
+    pub voltage_gain: T,
+    /// s Dr / Tm.
+    pub disturbance_gain: T,
+    /// 2 n.
+    pub two_n: T,
+    /// n n.
+    pub n2: T,
+    pub mu: T,
+    /// The orbit radius R.
+    pub big_r: T,
+    pub satellite_disturbance: T::Mask,
+    pub reel_disturbance: T::Mask,
+    pub orbit_terms: T::Mask,
+    /// Each reel's torque constant as a fraction of the nominal ([`Plant::torque_scale`]).
+    pub torque_scale: [T; 3],
+}
+
+/// Eq. (2) on satellite i at `ri` from the tether of natural length `l` to `rj`; zero where
+/// slack or at zero distance.
+#[inline(always)]
+pub fn tension<T: Real>(ea: T, ri: [T; 2], rj: [T; 2], l: T) -> [T; 2] {
+    let dx = rj[0] - ri[0];
+    let dy = rj[1] - ri[1];
+    let dist = (dx * dx + dy * dy).sqrt();
+    let mag = ea / l * (dist - l);
+    let taut = T::taut(dist, l);
+    [
+        T::select(taut, mag * dx / dist),
+        T::select(taut, mag * dy / dist),
+    ]
+}
+
+/// delta = ldot sin(l) where switched `on`, else zero.
+#[inline(always)]
+pub fn reel_disturbance<T: Real>(on: T::Mask, l: T, ldot: T) -> T {
+    T::select(on, ldot * l.sin())
+}
+
+/// Eq. (6) of reel `j`, scaled by its torque factor.
+#[inline(always)]
+pub fn reel_accel<T: Real>(c: &Coeffs<T>, j: usize, l: T, ldot: T, nu: T) -> T {
+    let delta = reel_disturbance(c.reel_disturbance, l, ldot);
+    c.torque_scale[j] * (-ldot / c.tm + c.voltage_gain * nu + c.disturbance_gain * delta)
+}
+
+/// Eq. (1)'s orbital terms (Coriolis, centrifugal, gravity) where switched on, else zero.
+#[inline(always)]
+pub fn orbital_accel<T: Real>(c: &Coeffs<T>, r: [T; 2], v: [T; 2]) -> [T; 2] {
+    let ry = c.big_r + r[1];
+    let rho2 = r[0] * r[0] + ry * ry;
+    let rho3 = rho2 * rho2.sqrt();
+    let gx = c.two_n * v[1] + c.n2 * r[0] - c.mu * r[0] / rho3;
+    let gy = -c.two_n * v[0] + c.n2 * ry - c.mu * ry / rho3;
+    [T::select(c.orbit_terms, gx), T::select(c.orbit_terms, gy)]
+}
+
+/// The state derivative dy/dt under reel voltages `nu`, thrusts `u` and the satellites'
+/// disturbance `d` (evaluated at the stage's time).
+#[inline(always)]
+pub fn derivative<T: Real>(
+    c: &Coeffs<T>,
+    y: &[T; STATE_DIM],
+    nu: &[T; 3],
+    u: &[T; 6],
+    d: [T; 2],
+) -> [T; STATE_DIM] {
+    let zero = T::splat(0.0);
+    let mut dy = [zero; STATE_DIM];
+    // Positions change with velocities.
+    dy[layout::POSITION..layout::POSITION + 6]
+        .copy_from_slice(&y[layout::VELOCITY..layout::VELOCITY + 6]);
+    // Tensions, equal and opposite on the two ends of each tether.
+    let mut force = [[zero; 2]; 3];
+    for (j, &(a, b)) in TETHER_ENDS.iter().enumerate() {
+        let f = tension(c.ea, pos(y, a), pos(y, b), y[layout::LENGTH + j]);
+        for k in 0..2 {
+            force[a][k] = force[a][k] + f[k];
+            force[b][k] = force[b][k] - f[k];
+        }
+    }
+    for (i, f) in force.iter().enumerate() {
+        let v = [y[layout::VELOCITY + 2 * i], y[layout::VELOCITY + 2 * i + 1]];
+        let g = orbital_accel(c, pos(y, i), v);
+        for k in 0..2 {
+            dy[layout::VELOCITY + 2 * i + k] = g[k] + f[k] * c.inv_m + u[2 * i + k] + d[k];
+        }
+    }
+    for j in 0..3 {
+        let l = y[layout::LENGTH + j];
+        let ldot = y[layout::REEL_SPEED + j];
+        dy[layout::LENGTH + j] = ldot;
+        dy[layout::REEL_SPEED + j] = reel_accel(c, j, l, ldot, nu[j]);
+    }
+    dy
+}
+
+#[inline(always)]
+fn pos<T: Real>(y: &[T; STATE_DIM], i: usize) -> [T; 2] {
     [y[2 * i], y[2 * i + 1]]
 }

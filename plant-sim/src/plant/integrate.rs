@@ -1,7 +1,10 @@
-//! Classical RK4 with the command held over the period (zero-order hold).
+//! Classical RK4 with the command held over the period (zero-order hold), written once over
+//! [`Real`]: [`rk4_step`] for one plant, and the lanes' chunks ([`crate::plant::lanes`]) call
+//! [`rk4`] with four lanes at once.
 use msgs::STATE_DIM;
 
-use crate::plant::dynamics::{Input, Plant};
+use crate::plant::dynamics::{derivative, Coeffs, Input, Plant};
+use crate::plant::real::Real;
 
 /// Advances `y` from `t` by `dt` with `substeps` equal RK4 steps under the held `input`.
 /// The disturbances are evaluated at every stage time.
@@ -13,31 +16,47 @@ pub fn rk4_step(
     y: &[f64; STATE_DIM],
     input: &Input,
 ) -> [f64; STATE_DIM] {
+    let c = plant.coeffs();
     let h = dt / substeps as f64;
     let mut y = *y;
     for s in 0..substeps {
         let ts = t + h * s as f64;
-        y = rk4(plant, ts, h, &y, input);
+        y = rk4(&c, ts, h, &y, &input.nu, &input.u, |t| {
+            plant.satellite_disturbance(t)
+        });
     }
     y
 }
 
-#[inline]
-fn rk4(plant: &Plant, t: f64, h: f64, y: &[f64; STATE_DIM], input: &Input) -> [f64; STATE_DIM] {
-    let k1 = plant.derivative(t, y, input);
-    let k2 = plant.derivative(t + 0.5 * h, &axpy(y, 0.5 * h, &k1), input);
-    let k3 = plant.derivative(t + 0.5 * h, &axpy(y, 0.5 * h, &k2), input);
-    let k4 = plant.derivative(t + h, &axpy(y, h, &k3), input);
-    let mut out = [0.0; STATE_DIM];
+/// One RK4 step of length `h` from `t`, the inputs held; `disturbance(t)` gives the
+/// satellites' disturbance at a stage time (evaluated at `t`, `t + h/2` and `t + h`).
+#[inline(always)]
+pub fn rk4<T: Real>(
+    c: &Coeffs<T>,
+    t: T,
+    h: T,
+    y: &[T; STATE_DIM],
+    nu: &[T; 3],
+    u: &[T; 6],
+    disturbance: impl Fn(T) -> [T; 2],
+) -> [T; STATE_DIM] {
+    let half_h = T::splat(0.5) * h;
+    let d_mid = disturbance(t + half_h);
+    let k1 = derivative(c, y, nu, u, disturbance(t));
+    let k2 = derivative(c, &axpy(y, half_h, &k1), nu, u, d_mid);
+    let k3 = derivative(c, &axpy(y, half_h, &k2), nu, u, d_mid);
+    let k4 = derivative(c, &axpy(y, h, &k3), nu, u, disturbance(t + h));
+    let (two, h6) = (T::splat(2.0), h / T::splat(6.0));
+    let mut out = *y;
     for i in 0..STATE_DIM {
-        out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        out[i] = y[i] + h6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
     }
     out
 }
 
-#[inline]
-fn axpy(y: &[f64; STATE_DIM], a: f64, k: &[f64; STATE_DIM]) -> [f64; STATE_DIM] {
-    let mut out = [0.0; STATE_DIM];
+#[inline(always)]
+fn axpy<T: Real>(y: &[T; STATE_DIM], a: T, k: &[T; STATE_DIM]) -> [T; STATE_DIM] {
+    let mut out = *y;
     for i in 0..STATE_DIM {
         out[i] = y[i] + a * k[i];
     }

@@ -3,14 +3,17 @@
 //! [`Lanes`] holds one [`Simulation`] per lane (its scenario, limits, step index and state, so
 //! each lane reads like the scalar plant) and, beside them, the lanes' states and constants cut
 //! into chunks of [`WIDTH`] lanes: every state component, every plant constant and every input
-//! is a `[f64; WIDTH]`, so one RK4 stage of a chunk is a sequence of element-wise operations the
-//! compiler turns into AVX2 f64x4 instructions (`vaddpd`, `vmulpd`, `vdivpd`, `vsqrtpd` on ymm
-//! registers; `cargo bench -p plant-sim --bench plant` times it against the scalar step).
+//! is an [`F4`] (`[f64; WIDTH]`), so one RK4 stage of a chunk is a sequence of element-wise
+//! operations the compiler turns into AVX2 f64x4 instructions (`vaddpd`, `vmulpd`, `vdivpd`,
+//! `vsqrtpd` on ymm registers; `cargo bench -p plant-sim --bench plant` times it against the
+//! scalar step).
 //!
-//! Every lane computes exactly what [`Simulation::advance`] computes: the same operations in the
-//! same order, branches replaced by selects of the same values, in f64, with no fused
-//! multiply-add (Rust never contracts `a * b + c`). So a lane equals the scalar plant bit for
-//! bit (pinned by a test below). The sine of the tether lengths is the plant's own
+//! The equations and RK4 are the scalar plant's own ([`crate::plant::dynamics::derivative`] and
+//! [`crate::plant::integrate::rk4`], written once over [`Real`]), and each lane's constants are
+//! its plant's [`crate::plant::dynamics::Plant::coeffs`]. So every lane computes exactly what
+//! [`Simulation::advance`] computes: the same operations in the same order, branches replaced
+//! by selects of the same values, in f64, with no fused multiply-add (Rust never contracts
+//! `a * b + c`), and a lane equals the scalar plant bit for bit (pinned by a test below). The sine of the tether lengths is the plant's own
 //! ([`trig::sin4`], four lanes in one go, equal to the scalar plant's [`trig::sin`]); the
 //! sine and cosine of the time are [`trig::sin_cos`], one call for the lanes at the same time.
 //!
@@ -22,240 +25,70 @@
 // the vectoriser (several arrays indexed alike in one loop).
 #![allow(clippy::needless_range_loop)]
 
-use msgs::{layout, Command, STATE_DIM, TETHER_ENDS};
+use msgs::{layout, Command, STATE_DIM};
 
-use crate::plant::dynamics::Plant;
+use crate::plant::dynamics::Coeffs;
+use crate::plant::integrate::rk4;
+use crate::plant::real::{Real, F4};
 use crate::plant::simulation::Simulation;
 use crate::plant::trig;
 
-/// Lanes per chunk: four f64 fill one 256-bit AVX2 register.
-pub const WIDTH: usize = 4;
+pub use crate::plant::real::WIDTH;
 
-type V = [f64; WIDTH];
-
-#[inline(always)]
-fn splat(x: f64) -> V {
-    [x; WIDTH]
-}
-
-#[inline(always)]
-fn map2(a: &V, b: &V, f: impl Fn(f64, f64) -> f64) -> V {
-    let mut o = [0.0; WIDTH];
-    for l in 0..WIDTH {
-        o[l] = f(a[l], b[l]);
-    }
-    o
-}
-
-#[inline(always)]
-fn add(a: &V, b: &V) -> V {
-    map2(a, b, |x, y| x + y)
-}
-
-#[inline(always)]
-fn sub(a: &V, b: &V) -> V {
-    map2(a, b, |x, y| x - y)
-}
-
-#[inline(always)]
-fn mul(a: &V, b: &V) -> V {
-    map2(a, b, |x, y| x * y)
-}
-
-#[inline(always)]
-fn div(a: &V, b: &V) -> V {
-    map2(a, b, |x, y| x / y)
-}
-
-/// `on[l] ? v[l] : 0.0`, as a branch-free select.
-#[inline(always)]
-fn select(on: &[bool; WIDTH], v: &V) -> V {
-    let mut o = [0.0; WIDTH];
-    for l in 0..WIDTH {
-        o[l] = if on[l] { v[l] } else { 0.0 };
-    }
-    o
-}
-
-/// The constants of one chunk's lanes, derived once as [`Plant`] and its callers derive them.
-#[derive(Debug, Clone, Copy)]
-struct Consts {
-    ea: V,
-    /// 1 / m.
-    inv_m: V,
-    tm: V,
-    /// Dr / (Tm ke).
-    voltage_gain: V,
-    /// s Dr / Tm.
-    disturbance_gain: V,
-    /// 2 n, n n.
-    two_n: V,
-    n2: V,
-    mu: V,
-    big_r: V,
-    satellite_disturbance: [bool; WIDTH],
-    reel_disturbance: [bool; WIDTH],
-    orbit_terms: [bool; WIDTH],
-    dt: V,
-    substeps: [u32; WIDTH],
-    /// Each reel's torque constant as a fraction of the nominal ([`Plant::torque_scale`]; a
-    /// reel fault lowers it from a time on).
-    torque_scale: [V; 3],
-}
-
-impl Consts {
-    fn set(&mut self, l: usize, p: &Plant, dt: f64, substeps: u32) {
-        let q = &p.params;
-        self.ea[l] = p.ea;
-        self.inv_m[l] = 1.0 / q.m;
-        self.tm[l] = p.tm;
-        self.voltage_gain[l] = q.drum / (p.tm * q.ke);
-        self.disturbance_gain[l] = p.switches.delta_sign * (q.drum / p.tm);
-        self.two_n[l] = 2.0 * p.n;
-        self.n2[l] = p.n * p.n;
-        self.mu[l] = q.mu;
-        self.big_r[l] = q.orbit_radius;
-        self.satellite_disturbance[l] = p.switches.satellite_disturbance;
-        self.reel_disturbance[l] = p.switches.reel_disturbance;
-        self.orbit_terms[l] = p.switches.orbit_terms;
-        self.dt[l] = dt;
-        self.substeps[l] = substeps;
-        for j in 0..3 {
-            self.torque_scale[j][l] = p.torque_scale[j];
-        }
+/// Lane `l` of `c` set to one plant's constants.
+fn set_lane(c: &mut Coeffs<F4>, l: usize, p: &Coeffs<f64>) {
+    c.ea[l] = p.ea;
+    c.inv_m[l] = p.inv_m;
+    c.tm[l] = p.tm;
+    c.voltage_gain[l] = p.voltage_gain;
+    c.disturbance_gain[l] = p.disturbance_gain;
+    c.two_n[l] = p.two_n;
+    c.n2[l] = p.n2;
+    c.mu[l] = p.mu;
+    c.big_r[l] = p.big_r;
+    c.satellite_disturbance[l] = p.satellite_disturbance;
+    c.reel_disturbance[l] = p.reel_disturbance;
+    c.orbit_terms[l] = p.orbit_terms;
+    for j in 0..3 {
+        c.torque_scale[j][l] = p.torque_scale[j];
     }
 }
 
-/// One chunk: [`WIDTH`] lanes' states (`y[i][lane]`), inputs and constants.
+/// One chunk: [`WIDTH`] lanes' constants, periods, states (`y[i][lane]`) and inputs.
 #[derive(Debug, Clone, Copy)]
 struct Chunk {
-    c: Consts,
-    y: [V; STATE_DIM],
-    nu: [V; 3],
-    u: [V; 6],
+    c: Coeffs<F4>,
+    dt: F4,
+    substeps: [u32; WIDTH],
+    y: [F4; STATE_DIM],
+    nu: [F4; 3],
+    u: [F4; 6],
 }
 
 impl Chunk {
-    /// [`Plant::derivative`] of every lane at its time `t`, with the disturbance `d` (its
-    /// `0.1 [sin t, cos t]` already evaluated, or zero where switched off).
-    #[inline(always)]
-    fn derivative(&self, y: &[V; STATE_DIM], d: &[V; 2]) -> [V; STATE_DIM] {
-        let c = &self.c;
-        let mut dy = [[0.0; WIDTH]; STATE_DIM];
-        dy[layout::POSITION..layout::POSITION + 6]
-            .copy_from_slice(&y[layout::VELOCITY..layout::VELOCITY + 6]);
-        let mut force = [[[0.0f64; WIDTH]; 2]; 3];
-        for (j, &(a, b)) in TETHER_ENDS.iter().enumerate() {
-            let l = &y[layout::LENGTH + j];
-            let dx = sub(&y[2 * b], &y[2 * a]);
-            let dy_ = sub(&y[2 * b + 1], &y[2 * a + 1]);
-            let dist = map2(&add(&mul(&dx, &dx), &mul(&dy_, &dy_)), &dx, |s, _| s.sqrt());
-            let mag = mul(&div(&c.ea, l), &sub(&dist, l));
-            let fx = div(&mul(&mag, &dx), &dist);
-            let fy = div(&mul(&mag, &dy_), &dist);
-            let mut taut = [false; WIDTH];
-            for k in 0..WIDTH {
-                taut[k] = dist[k] > l[k] && dist[k] > 0.0;
-            }
-            let f = [select(&taut, &fx), select(&taut, &fy)];
-            for k in 0..2 {
-                force[a][k] = add(&force[a][k], &f[k]);
-                force[b][k] = sub(&force[b][k], &f[k]);
-            }
-        }
-        for (i, f) in force.iter().enumerate() {
-            let x = &y[2 * i];
-            let yy = &y[2 * i + 1];
-            let vx = &y[layout::VELOCITY + 2 * i];
-            let vy = &y[layout::VELOCITY + 2 * i + 1];
-            let ry = add(&c.big_r, yy);
-            let rho2 = add(&mul(x, x), &mul(&ry, &ry));
-            let rho3 = mul(&rho2, &map2(&rho2, &rho2, |s, _| s.sqrt()));
-            let gx = sub(
-                &add(&mul(&c.two_n, vy), &mul(&c.n2, x)),
-                &div(&mul(&c.mu, x), &rho3),
-            );
-            let minus_two_n = map2(&c.two_n, &c.two_n, |a, _| -a);
-            let gy = sub(
-                &add(&mul(&minus_two_n, vx), &mul(&c.n2, &ry)),
-                &div(&mul(&c.mu, &ry), &rho3),
-            );
-            let g = [select(&c.orbit_terms, &gx), select(&c.orbit_terms, &gy)];
-            for k in 0..2 {
-                let a = add(&add(&g[k], &mul(&f[k], &c.inv_m)), &self.u[2 * i + k]);
-                dy[layout::VELOCITY + 2 * i + k] = add(&a, &d[k]);
-            }
-        }
-        for j in 0..3 {
-            let l = &y[layout::LENGTH + j];
-            let ldot = &y[layout::REEL_SPEED + j];
-            dy[layout::LENGTH + j] = *ldot;
-            // delta = ldot sin(l), the plant's sine of four lanes at once, where switched on.
-            let sin_l = trig::sin4(l);
-            let mut delta = [0.0; WIDTH];
-            for k in 0..WIDTH {
-                if c.reel_disturbance[k] {
-                    delta[k] = ldot[k] * sin_l[k];
-                }
-            }
-            let neg = map2(ldot, ldot, |v, _| -v);
-            let accel = add(
-                &add(&div(&neg, &c.tm), &mul(&c.voltage_gain, &self.nu[j])),
-                &mul(&c.disturbance_gain, &delta),
-            );
-            dy[layout::REEL_SPEED + j] = mul(&c.torque_scale[j], &accel);
-        }
-        dy
-    }
-
-    /// `y + a k`, lane by lane.
-    #[inline(always)]
-    fn axpy(y: &[V; STATE_DIM], a: &V, k: &[V; STATE_DIM]) -> [V; STATE_DIM] {
-        let mut out = [[0.0; WIDTH]; STATE_DIM];
-        for i in 0..STATE_DIM {
-            out[i] = add(&y[i], &mul(a, &k[i]));
-        }
-        out
-    }
-
     /// Advances every lane from its time `t` over its period (its substeps), holding the
     /// chunk's inputs: [`crate::plant::integrate::rk4_step`] lane by lane.
-    fn advance(&mut self, t: &V) {
-        let c = self.c;
-        let steps = *c.substeps.iter().max().unwrap_or(&1);
-        let mut h = [0.0; WIDTH];
+    fn advance(&mut self, t: &F4) {
+        let steps = *self.substeps.iter().max().unwrap_or(&1);
+        let mut h = F4::default();
         for l in 0..WIDTH {
-            h[l] = c.dt[l] / c.substeps[l] as f64;
+            h[l] = self.dt[l] / self.substeps[l] as f64;
         }
-        let half_h = mul(&splat(0.5), &h);
-        let h6 = div(&h, &splat(6.0));
         for s in 0..steps {
-            let mut ts = [0.0; WIDTH];
+            let mut ts = F4::default();
             for l in 0..WIDTH {
                 ts[l] = t[l] + h[l] * s as f64;
             }
             let y = self.y;
-            let d1 = self.disturbance(&ts);
-            let d2 = self.disturbance(&add(&ts, &half_h));
-            let d4 = self.disturbance(&add(&ts, &h));
-            let k1 = self.derivative(&y, &d1);
-            let k2 = self.derivative(&Self::axpy(&y, &half_h, &k1), &d2);
-            let k3 = self.derivative(&Self::axpy(&y, &half_h, &k2), &d2);
-            let k4 = self.derivative(&Self::axpy(&y, &h, &k3), &d4);
-            let two = splat(2.0);
-            let mut live = [false; WIDTH];
+            let next = rk4(&self.c, ts, h, &y, &self.nu, &self.u, |t| {
+                self.disturbance(&t)
+            });
             for l in 0..WIDTH {
-                live[l] = s < c.substeps[l];
-            }
-            for i in 0..STATE_DIM {
-                let sum = add(
-                    &add(&add(&k1[i], &mul(&two, &k2[i])), &mul(&two, &k3[i])),
-                    &k4[i],
-                );
-                let next = add(&y[i], &mul(&h6, &sum));
-                for l in 0..WIDTH {
-                    // A lane with fewer substeps keeps its state once they are done.
-                    self.y[i][l] = if live[l] { next[l] } else { y[i][l] };
+                // A lane with fewer substeps keeps its state once they are done.
+                if s < self.substeps[l] {
+                    for i in 0..STATE_DIM {
+                        self.y[i][l] = next[i][l];
+                    }
                 }
             }
         }
@@ -264,8 +97,8 @@ impl Chunk {
     /// `0.1 [sin t, cos t]` per lane where the satellite disturbance is on, else zero; one
     /// `sin`/`cos` for a run of lanes at the same time.
     #[inline(always)]
-    fn disturbance(&self, t: &V) -> [V; 2] {
-        let mut d = [[0.0; WIDTH]; 2];
+    fn disturbance(&self, t: &F4) -> [F4; 2] {
+        let mut d = [F4::default(); 2];
         let mut last: Option<(u64, f64, f64)> = None;
         for l in 0..WIDTH {
             if !self.c.satellite_disturbance[l] {
@@ -299,33 +132,36 @@ impl Lanes {
     /// The lanes of `sims`, each from its scenario's plant at its current step and state.
     pub fn new(sims: Vec<Simulation>) -> Lanes {
         let n_chunks = sims.len().div_ceil(WIDTH);
+        let (zero, one) = (F4::splat(0.0), F4::splat(1.0));
         let blank = Chunk {
-            c: Consts {
-                ea: splat(0.0),
-                inv_m: splat(0.0),
-                tm: splat(1.0),
-                voltage_gain: splat(0.0),
-                disturbance_gain: splat(0.0),
-                two_n: splat(0.0),
-                n2: splat(0.0),
-                mu: splat(0.0),
-                big_r: splat(1.0),
+            c: Coeffs {
+                ea: zero,
+                inv_m: zero,
+                tm: one,
+                voltage_gain: zero,
+                disturbance_gain: zero,
+                two_n: zero,
+                n2: zero,
+                mu: zero,
+                big_r: one,
                 satellite_disturbance: [false; WIDTH],
                 reel_disturbance: [false; WIDTH],
                 orbit_terms: [false; WIDTH],
-                dt: splat(0.0),
-                substeps: [1; WIDTH],
-                torque_scale: [splat(1.0); 3],
+                torque_scale: [one; 3],
             },
-            y: [[0.0; WIDTH]; STATE_DIM],
-            nu: [[0.0; WIDTH]; 3],
-            u: [[0.0; WIDTH]; 6],
+            dt: zero,
+            substeps: [1; WIDTH],
+            y: [zero; STATE_DIM],
+            nu: [zero; 3],
+            u: [zero; 6],
         };
         let mut chunks = vec![blank; n_chunks];
         for (i, s) in sims.iter().enumerate() {
             let ch = &mut chunks[i / WIDTH];
             let l = i % WIDTH;
-            ch.c.set(l, s.plant(), s.setup().dt, s.setup().substeps);
+            set_lane(&mut ch.c, l, &s.plant().coeffs());
+            ch.dt[l] = s.setup().dt;
+            ch.substeps[l] = s.setup().substeps;
             for (k, v) in s.y().iter().enumerate() {
                 ch.y[k][l] = *v;
             }
@@ -379,7 +215,7 @@ impl Lanes {
             if !live[first..first + n].iter().any(|&b| b) {
                 continue;
             }
-            let mut t = [0.0; WIDTH];
+            let mut t = F4::default();
             for l in 0..n {
                 let (s, cmd) = (&self.sims[first + l], &commands[first + l]);
                 t[l] = s.setup().time_of(s.step_index());

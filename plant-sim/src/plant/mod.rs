@@ -11,5 +11,6 @@ pub mod faults;
 pub mod integrate;
 pub mod lanes;
 pub mod params;
+pub mod real;
 pub mod simulation;
 pub mod trig;
