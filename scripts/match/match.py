@@ -270,8 +270,8 @@ def report(args) -> None:
         lines.append("|---|---|")
         for k in pairs:
             a, b = k.split(",")
-            lines.append(f"| {LABELS[a]} > {LABELS[b]} | {float(poi[k]):.2f} "
-                         f"[{float(poi_ci[k][0]):.2f}, {float(poi_ci[k][1]):.2f}] |")
+            lines.append(f"| {LABELS[a]} > {LABELS[b]} | {np.ravel(poi[k])[0]:.2f} "
+                         f"[{np.ravel(poi_ci[k])[0]:.2f}, {np.ravel(poi_ci[k])[1]:.2f}] |")
     text = "\n".join(lines)
     print(text)
     (root / "report.md").write_text(text + "\n")
