@@ -112,3 +112,12 @@ def test_an_onnx_mlp_imports_as_a_flight_policy(root):
     assert np.array_equal(q.forward(obs), p.forward(obs))
     with pytest.raises(ValueError, match="graph"):
         Policy.from_onnx("tether", b"\x08\x08", env.bounds())
+
+
+def test_importing_the_package_imports_neither_torch_nor_sb3():
+    import subprocess
+    import sys
+
+    code = "import sys, ttfs; print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
