@@ -8,6 +8,7 @@
 
 pub mod campaign;
 pub mod control;
+pub mod fault_bound;
 pub mod gain_search;
 pub mod pass;
 pub mod period;

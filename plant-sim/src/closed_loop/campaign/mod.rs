@@ -219,22 +219,31 @@ pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
     Ok(line_of(s, arms))
 }
 
-/// A sample's line from its arms' figures, with its checksum ([`line::seal`]).
+/// A sample's line from its arms' figures, with its checksum ([`line::seal`]); a faulted
+/// sample's line also gives its fault's bound (`fault_bound`,
+/// [`crate::closed_loop::fault_bound`]).
 fn line_of(s: &Sample, arms: Map<String, Value>) -> String {
     let params: Map<String, Value> = s
         .params
         .iter()
         .map(|(k, v)| (k.clone(), toml_to_json(v)))
         .collect();
-    line::seal(
-        &json!({
-            "index": s.index,
-            "params": params,
-            "sensor_seed": s.sensor_seed,
-            "arms": arms,
-        })
-        .to_string(),
-    )
+    let mut line = json!({
+        "index": s.index,
+        "params": params,
+        "sensor_seed": s.sensor_seed,
+        "arms": arms,
+    });
+    if let Some(b) = crate::closed_loop::fault_bound::bound(&s.scenario) {
+        line["fault_bound"] = json!({
+            "inside": b.inside(),
+            "need": b.need,
+            "have": b.have,
+            "unit": b.unit,
+            "what": b.what,
+        });
+    }
+    line::seal(&line.to_string())
 }
 
 /// The samples `samples` flown by every arm of `spec`, all samples of one arm at once in lanes
@@ -845,15 +854,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
             outcome,
         });
     }
-    let params: Map<String, Value> = s
-        .params
-        .iter()
-        .map(|(k, v)| (k.clone(), toml_to_json(v)))
-        .collect();
-    let line = line::seal(
-        &json!({"index": index, "params": params, "sensor_seed": s.sensor_seed, "arms": arms})
-            .to_string(),
-    );
+    let line = line_of(&s, arms);
     write(out.join("sample.json"), (line + "\n").as_bytes())?;
     Ok(done)
 }

@@ -487,5 +487,33 @@ fn faults_section(
             )?;
         }
     }
+    writeln!(
+        md,
+        "\nThe same outcomes split by what physics allows (docs/model.md, \"What a fault leaves \
+         inside the limits\"): each sample's fault inside or beyond its bound (the line's \
+         `fault_bound`), completed / held / lost.\n"
+    )?;
+    writeln!(
+        md,
+        "| kind | arm | inside | completed / held / lost inside | beyond | \
+         completed / held / lost beyond |\n|---|---|---|---|---|---|"
+    )?;
+    for (kind, k) in kinds {
+        for arm in arms {
+            let a = &k["arms"][arm];
+            let part = |w: &str| {
+                let p = &a[w];
+                format!("{} / {} / {}", p["completed"], p["held"], p["lost"])
+            };
+            writeln!(
+                md,
+                "| {kind} | {arm} | {} | {} | {} | {} |",
+                a["inside"]["samples"],
+                part("inside"),
+                a["beyond"]["samples"],
+                part("beyond")
+            )?;
+        }
+    }
     Ok(())
 }

@@ -431,7 +431,8 @@ fn held(l: &Value, arm: &str) -> bool {
 /// fault was detected on its level, the median and largest delay from the fault to the
 /// detection, how many crossed a termination limit, and how many crossed one where the first
 /// arm did not; and how each sample ended: `lost` (a termination limit crossed, the same count
-/// as `terminated`), `held` (not lost, the deployment held short) or `completed` (neither).
+/// as `terminated`), `held` (not lost, the deployment held short) or `completed` (neither),
+/// in all and split into the samples `inside` and `beyond` their fault's bound.
 fn faults(lines: &[Value], arms: &[String]) -> Value {
     let mut false_alarms = Map::new();
     for arm in arms {
@@ -480,6 +481,21 @@ fn faults(lines: &[Value], arms: &[String]) -> Value {
                     .iter()
                     .filter(|l| l["arms"][arm]["false_alarm"].as_bool() == Some(true))
                     .count();
+                // How the samples inside and beyond their fault's bound ended
+                // (`fault_bound.inside` of the line, crate::closed_loop::fault_bound).
+                let split = |inside: bool| {
+                    let of: Vec<&&Value> = of
+                        .iter()
+                        .filter(|l| l["fault_bound"]["inside"].as_bool() == Some(inside))
+                        .collect();
+                    let lost = of.iter().filter(|l| terminated(l, arm)).count();
+                    let held = of
+                        .iter()
+                        .filter(|l| !terminated(l, arm) && held(l, arm))
+                        .count();
+                    json!({"samples": of.len(), "completed": of.len() - lost - held,
+                           "held": held, "lost": lost})
+                };
                 let held = of
                     .iter()
                     .filter(|l| !terminated(l, arm) && held(l, arm))
@@ -487,6 +503,8 @@ fn faults(lines: &[Value], arms: &[String]) -> Value {
                 by_arm.insert(
                     arm.clone(),
                     json!({
+                        "inside": split(true),
+                        "beyond": split(false),
                         "detected": delays.len(),
                         "detection_rate": if of.is_empty() || kind == "none" {
                             Value::Null
