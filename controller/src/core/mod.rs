@@ -499,6 +499,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             outside: 0,
             tether_faulty: false,
             satellite_faulty: false,
+            rides: false,
         };
         if self.config.mode == Mode::Pd {
             let state = &p.state;
@@ -552,6 +553,12 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     p.outside |= command_flags::rides(k % 2);
                     (k, ride::ride(&mut d, k % 2))
                 });
+            // While the formation rides, the reels fly PD and the ramp's steady voltage alone
+            // (below): a tether policy's or tether law's term on top would feed the ramp
+            // forward twice and run every tether long and slack, loosening the failing
+            // satellite from the formation that follows it (docs/model.md, "What the tethers
+            // can carry across a lost axis, and the ride").
+            p.rides = ride.is_some();
             p.u_b = pd::thrust_of(&self.config.gains, &d);
             if let Some((k, (c, cd))) = ride {
                 let u = ride::common_thrust(c, cd) as Real;
@@ -595,7 +602,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             }
             // A tether law flies the tether level in place of a tether policy.
             let tether = self.tether.as_ref().filter(|_| self.tether_law.is_none());
-            if let Some(m) = tether.filter(|_| !p.tether_faulty) {
+            if let Some(m) = tether.filter(|_| !p.tether_faulty && !p.rides) {
                 let obs =
                     tether_observation_shifted(state, &reference, &d, &shortening, m.obs_bounds());
                 if self.envelope.admits(state.step, Role::Tether, &obs, &d) {
@@ -670,7 +677,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 }
                 let tether_law = self
                     .tether_law
-                    .filter(|_| overrides.tether.is_none() && !p.tether_faulty);
+                    .filter(|_| overrides.tether.is_none() && !p.tether_faulty && !p.rides);
                 if let Some(x) = tether_law {
                     let term = x.tether_term(&p.deviation, self.last_reference.ldot);
                     if self.monitor.check_effort(step, Role::Tether, &term) {
@@ -749,7 +756,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     ) -> Option<[Real; TETHER_ACT_DIM]> {
         let step = p.state.step;
         if let Some(o) = &overrides.tether {
-            if p.tether_faulty {
+            if p.tether_faulty || p.rides {
                 return None;
             }
             if let Some(bounds) = o.obs_bounds {
@@ -826,6 +833,9 @@ pub struct Prepared {
     tether_faulty: bool,
     /// The same for the satellite (thrust) level.
     satellite_faulty: bool,
+    /// The formation rides a lost thrust axis (`ride`): the tether level flies PD and the
+    /// ramp's steady voltage alone.
+    rides: bool,
 }
 
 /// The safety monitor's verdict on one policy output: saturation counts only for the direct
