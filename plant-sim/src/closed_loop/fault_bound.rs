@@ -183,13 +183,18 @@ fn thruster(s: &Scenario, axis: usize, stuck: Option<f64>, ea_m: f64, lag: f64) 
         // What the tethers give along the axis: a tension difference (the reallocation),
         // bounded by its largest shift and by the pretension (a tether only pulls), across
         // the bisector, `|e_1 - e_2| = 1`. With the ride the formation follows the failing
-        // satellite instead: the healthy pair's PD flies the shape, so a force F on the
-        // failing satellite leaves a relative drift of at most F times the step response's
-        // peak (3 F / kp2 steadily), sqrt(2/3) of it as position error norm, which the 1 m
-        // limit bounds.
+        // satellite instead: the healthy pair's PD flies the shape, and its slow PD on the
+        // common motion pushes back with F / 2 each, so a force F on the failing satellite
+        // leaves a relative drift of at most 3/2 F times the step response's peak (9/2 F /
+        // kp2 steadily), sqrt(2/3) of it as position error norm, which the 1 m limit bounds.
+        // A stuck thrust that stays is not carried so: the formation following it would
+        // accelerate with F / 3 for the rest of the run, and the tethers, tension-free under
+        // the ride, hold none of it.
         let have = match realloc {
             Some(r) => ea_m * r.max_shift.min(lag).min(shift_limit) / l * tangent.abs(),
-            None if ride => SATELLITE_LIMIT / ((2.0f64 / 3.0).sqrt() * step_peak),
+            None if ride && left == 0.0 => {
+                SATELLITE_LIMIT / ((2.0f64 / 3.0).sqrt() * 1.5 * step_peak)
+            }
             None => 0.0,
         };
         let ratio = |(n, h): (f64, f64)| {
@@ -241,7 +246,8 @@ fn thruster(s: &Scenario, axis: usize, stuck: Option<f64>, ea_m: f64, lag: f64) 
         need: worst.0,
         have: worst.1,
         unit: "m/s^2",
-        what: "the steady force along the failing axis against what the tethers give",
+        what: "the steady force along the failing axis against what the tethers or the followed \
+               formation give",
     }
 }
 
