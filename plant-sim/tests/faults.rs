@@ -604,3 +604,120 @@ fn after_a_lost_thruster_the_formation_rides_the_common_disturbance_inside_the_l
     // along its lost axis, and the report says how far.
     assert!(rides.peak_offset.is_finite() && rides.peak_offset > 1.0);
 }
+
+/// Whether a run crossed a termination limit (Eqs. 20-21), as a campaign counts it lost.
+fn lost(run: &Run) -> bool {
+    run.report.peak_position_error_norm > 1.0 || run.report.peak_tether_error_norm > 2.0
+}
+
+/// docs/model.md, "What a fault leaves inside the limits", flown on each side of two bounds by
+/// PD alone with the filter, within 1 m/s^2 and 12 V:
+/// - a lost thruster at 60 s without the ride: the satellite must hold PD's pretension and the
+///   reference's own acceleration along the lost axis by the reallocation's tension difference,
+///   which acts across the tethers' bisector only. uy1 (satellite 1's tangent) is inside, ux1
+///   (its radial, where the pretension pulls) beyond;
+/// - uy1 stuck at 0.5 m/s^2 from 60 s, with the ride: with its latch valve closed at the
+///   detection the axis is a lost one, whose formation the healthy pair's PD follows (inside);
+///   without a valve the stuck thrust stays, and neither the tension-free tethers nor the
+///   followed formation carry it (beyond).
+///
+/// Each prediction holds: inside, the run stays inside both limits; beyond, it crosses one.
+#[test]
+fn a_thruster_fault_inside_its_bound_is_kept_and_one_beyond_is_lost() {
+    use plant_sim::closed_loop::fault_bound::bound;
+    let base = "[estimator]\nenabled = true\n[actuators]\nmax_thrust = 1.0\nmax_voltage = 12.0\n";
+    let cases = [
+        (
+            "lost uy1",
+            "[fault_detection]\nride = false\n[faults]\nkind = \"thruster_lost\"\naxis = 1\ntime = 60.0\n",
+            true,
+        ),
+        (
+            "lost ux1",
+            "[fault_detection]\nride = false\n[faults]\nkind = \"thruster_lost\"\naxis = 0\ntime = 60.0\n",
+            false,
+        ),
+        (
+            "stuck uy1, a valve",
+            "latch_valves = true\n[fault_detection]\nride = true\n[faults]\nkind = \"thruster_stuck\"\naxis = 1\ntime = 60.0\nvalue = 0.5\n",
+            true,
+        ),
+        (
+            "stuck uy1, no valve",
+            "[fault_detection]\nride = true\n[faults]\nkind = \"thruster_stuck\"\naxis = 1\ntime = 60.0\nvalue = 0.5\n",
+            false,
+        ),
+    ];
+    for (name, faults, inside) in cases {
+        let s = Scenario::from_toml_str(&format!("{base}{faults}"), name).unwrap();
+        let b = bound(&s).expect("a faulted scenario has a bound");
+        let run = fly_pd(&s);
+        eprintln!(
+            "{name}: need {:.4} {} against {:.4} ({}); peak ||r - r^d|| {:.3} m, ||l - l_d|| {:.3} m",
+            b.need,
+            b.unit,
+            b.have,
+            b.what,
+            run.report.peak_position_error_norm,
+            run.report.peak_tether_error_norm
+        );
+        assert_eq!(b.inside(), inside, "{name}: {b:?}");
+        assert_eq!(
+            lost(&run),
+            !inside,
+            "{name}: the bound says inside = {inside}"
+        );
+    }
+}
+
+/// While the formation rides a lost axis, the reels fly PD and the ramp's steady voltage alone,
+/// with the shipped policies too: from the detection on every reel command is PD's on the
+/// flown state plus `ke l_d' / Dr` of the nominal model, and no learned term flies (the
+/// satellite policy is off on its failing level, the tether policy while the formation
+/// rides); before it the learned terms flew.
+#[test]
+fn while_the_formation_rides_the_reels_fly_pd_and_the_ramp_voltage_alone() {
+    let text = "[estimator]\nenabled = true\n[actuators]\nmax_thrust = 1.0\nmax_voltage = 12.0\n\
+                latch_valves = true\n[fault_detection]\nride = true\n\
+                [faults]\nkind = \"thruster_stuck\"\naxis = 1\ntime = 26.0\nvalue = -0.9\n";
+    let s = Scenario::from_toml_str(text, "ridden-sac").unwrap();
+    let config = s.fault_detection.unwrap();
+    let run = fly(&s);
+    let at = first_flag(&run, command_flags::RIDES).expect("the formation rides");
+    assert_eq!(
+        first_flag(&run, command_flags::SATELLITE_FAULT_DETECTED),
+        Some(at)
+    );
+    let gains = Gains::default();
+    let rp = controller::ReferenceParams::default();
+    let mut learned_before = false;
+    for (k, (truth, _, c)) in run.steps.iter().enumerate() {
+        let flown = State::new(truth.step, truth.t, *c.estimated().unwrap());
+        let r = Reference::at(truth.t, &rp);
+        let pd = controller::core::pd::reel_voltage(&gains, &flown, &r);
+        let v = controller::core::ride::ramp_voltage(r.ldot, &config);
+        let clip = |x: f64| x.clamp(-12.0, 12.0);
+        let same = pd
+            .iter()
+            .zip(&c.nu)
+            .all(|(a, b)| (clip(a + v) - b).abs() < 1e-9);
+        if k >= at {
+            assert!(
+                same,
+                "step {k}: PD + ramp voltage {pd:?} + {v} vs {:?}",
+                c.nu
+            );
+            assert_eq!(c.flags & command_flags::POLICY_ACTIVE, 0, "step {k}");
+        } else if c.flags & command_flags::POLICY_ACTIVE != 0 {
+            learned_before = true;
+        }
+    }
+    assert!(
+        learned_before,
+        "the learned terms flew before the detection"
+    );
+    eprintln!(
+        "ridden with the policies: detected at step {at}, peak ||r - r^d|| {:.3} m",
+        run.report.peak_position_error_norm
+    );
+}
