@@ -11,6 +11,7 @@ extern crate alloc;
 
 #[cfg(feature = "std")]
 pub mod batch;
+pub mod configure;
 pub mod core;
 #[cfg(feature = "std")]
 pub mod cpu;

@@ -5,7 +5,9 @@
 //! `controller run --setup FILE` (and `pil-bridge run --setup FILE`) on it; the in-process runs
 //! (`plant-sim simulate`, campaigns, the trainer) build their controller from the same
 //! [`Setup`] ([`Setup::controller`]). So there is one reading of a scenario's controller
-//! settings, and the file in the run folder says what flew.
+//! settings, and the file in the run folder says what flew. A setup configures its core through
+//! its [`Setup::message`] (`controller::configure`), which is also what the PIL bridge sends
+//! the firmware at start.
 //!
 //! The file is TOML: every number in the shortest form that reads back to the same `f64` (an
 //! infinite limit is `inf`), each table's keys checked (an unknown key is refused, naming it).
@@ -15,7 +17,7 @@ use std::path::{Path, PathBuf};
 use msgs::estimator::EstimatorSettings;
 use serde::{Deserialize, Serialize};
 
-use crate::core::estimator::{EstimatorConfig, EstimatorError};
+use crate::configure::{configure, ConfigError, Configured};
 use crate::core::faults::FaultDetectorConfig;
 use crate::core::reallocation::Reallocation;
 use crate::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
@@ -79,17 +81,9 @@ pub enum SetupError {
     Read(msgs::file::ReadError),
     /// The file is not a setup: TOML's own message, with the line and the key.
     Parse { path: PathBuf, message: String },
-    /// A value is out of its range: `key` (e.g. `gains.kp1`) and what it must be.
-    Value {
-        key: String,
-        value: f64,
-        allowed: &'static str,
-    },
-    /// The navigation filter (`estimator`) or the detector's model cannot be built.
-    Estimator {
-        key: &'static str,
-        error: EstimatorError,
-    },
+    /// A value is out of its range (its key, e.g. `gains.kp1`, and what it must be), or the
+    /// navigation filter (`estimator`) cannot be built.
+    Config(ConfigError),
     /// The file could not be written.
     Write {
         path: PathBuf,
@@ -108,12 +102,7 @@ impl fmt::Display for SetupError {
                 path.display(),
                 message.trim_end()
             ),
-            SetupError::Value {
-                key,
-                value,
-                allowed,
-            } => write!(f, "setup {key} = {value} is not allowed: it {allowed}"),
-            SetupError::Estimator { key, error } => write!(f, "setup {key}: {error}"),
+            SetupError::Config(e) => write!(f, "setup {e}"),
             SetupError::Write { path, error } => {
                 write!(f, "cannot write {}: {error}", path.display())
             }
@@ -151,97 +140,68 @@ impl Setup {
         })
     }
 
-    /// Every value in its range: the gains and the reference finite, the filter and the
-    /// detector's model buildable, the reallocation a share in [0, 1] and a shift in [0, 2] m.
+    /// Every value in its range: the gains and the reference finite, the filter buildable, the
+    /// reallocation a share in [0, 1] and a shift in [0, 2] m ([`configure`]).
     pub fn check(&self) -> Result<(), SetupError> {
-        let g = &self.gains;
-        let r = &self.reference;
-        for (key, value) in [
-            ("gains.kp1", g.kp1),
-            ("gains.kd1", g.kd1),
-            ("gains.kp2", g.kp2),
-            ("gains.kd2", g.kd2),
-            ("reference.l0", r.l0),
-            ("reference.a", r.a),
-            ("reference.omega0", r.omega0),
-        ] {
-            if !value.is_finite() {
-                return Err(SetupError::Value {
-                    key: key.into(),
-                    value,
-                    allowed: "must be finite",
-                });
-            }
+        self.configured().map(drop)
+    }
+
+    /// What the control core is configured with, as it crosses a process or a board boundary
+    /// (the PIL firmware receives it over the link): the one conversion of a setup.
+    pub fn message(&self) -> msgs::config::ControllerConfig {
+        let (g, r) = (&self.gains, &self.reference);
+        msgs::config::ControllerConfig {
+            version: msgs::config::VERSION,
+            mode: match self.mode {
+                Mode::Pd => msgs::config::Mode::Pd,
+                Mode::None => msgs::config::Mode::None,
+            },
+            gains: msgs::config::Gains {
+                kp1: g.kp1,
+                kd1: g.kd1,
+                kp2: g.kp2,
+                kd2: g.kd2,
+            },
+            reference: msgs::config::Reference {
+                l0: r.l0,
+                a: r.a,
+                omega0: r.omega0,
+            },
+            estimator: self.estimator,
+            fault_detection: self.fault_detection.map(|d| msgs::config::FaultDetection {
+                model: d.model,
+                reallocation: msgs::config::Reallocation {
+                    gain: d.reallocation.gain,
+                    max_shift: d.reallocation.max_shift,
+                },
+                latch_valves: d.latch_valves,
+                ride: d.ride,
+            }),
         }
-        if let Some(s) = self.estimator {
-            EstimatorConfig::new(s).map_err(|error| SetupError::Estimator {
-                key: "estimator",
-                error,
-            })?;
-        }
-        if let Some(d) = &self.fault_detection {
-            let re = &d.reallocation;
-            for (key, value, hi, allowed) in [
-                (
-                    "fault_detection.reallocation.gain",
-                    re.gain,
-                    1.0,
-                    "must be a share within [0, 1]",
-                ),
-                (
-                    "fault_detection.reallocation.max_shift",
-                    re.max_shift,
-                    2.0,
-                    "must be a length within [0, 2] m",
-                ),
-            ] {
-                if !(value.is_finite() && (0.0..=hi).contains(&value)) {
-                    return Err(SetupError::Value {
-                        key: key.into(),
-                        value,
-                        allowed,
-                    });
-                }
-            }
-        }
-        Ok(())
+    }
+
+    /// The setup checked and configured ([`configure`] of [`Setup::message`]).
+    pub fn configured(&self) -> Result<Configured, SetupError> {
+        configure(&self.message()).map_err(SetupError::Config)
     }
 
     /// The control core's configuration (the policies and the monitor apart).
     pub fn config(&self) -> Result<ControllerConfig, SetupError> {
-        let estimator = self
-            .estimator
-            .map(EstimatorConfig::new)
-            .transpose()
-            .map_err(|error| SetupError::Estimator {
-                key: "estimator",
-                error,
-            })?;
-        Ok(ControllerConfig {
-            mode: self.mode,
-            gains: self.gains,
-            reference: self.reference,
-            estimator,
-        })
+        self.configured().map(|c| c.core)
     }
 
     /// The fault detector's configuration, when the detector is on.
     pub fn fault_detector(&self) -> Option<FaultDetectorConfig> {
-        self.fault_detection.map(|d| {
-            let mut c = FaultDetectorConfig::from_model(&d.model);
-            c.reallocation = d.reallocation;
-            c.latch_valves = d.latch_valves;
-            c.ride = d.ride;
-            c
-        })
+        self.message()
+            .fault_detection
+            .as_ref()
+            .map(crate::configure::fault_detector)
     }
 
     /// The control core this setup flies: PD only until policies are activated, with its
     /// navigation filter and fault detector.
     pub fn controller(&self) -> Result<Controller, SetupError> {
-        let mut c = Controller::new(self.config()?);
-        c.set_fault_detector(self.fault_detector());
-        Ok(c)
+        self.configured().map(|c| c.controller())
     }
 }
 
@@ -354,5 +314,41 @@ mod tests {
             .to_string();
         assert!(e.contains("missing.toml"), "{e}");
         let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_setup_configures_its_core_through_its_message() {
+        let s = full();
+        let c = s.configured().unwrap();
+        assert_eq!(c.core.mode, s.mode);
+        assert_eq!(format!("{:?}", c.core.gains), format!("{:?}", s.gains));
+        assert_eq!(c.core.reference, s.reference);
+        assert_eq!(c.core.estimator.map(|e| *e.settings()), s.estimator);
+        let d = c.fault_detector.unwrap();
+        assert_eq!(d.model, settings());
+        assert_eq!(d.reallocation, s.fault_detection.unwrap().reallocation);
+        assert!(d.latch_valves && !d.ride);
+        assert_eq!(Some(d), s.fault_detector());
+        let open = Setup {
+            mode: Mode::None,
+            fault_detection: None,
+            estimator: None,
+            ..full()
+        };
+        let c = open.configured().unwrap();
+        assert_eq!(c.core.mode, Mode::None);
+        assert!(c.core.estimator.is_none() && c.fault_detector.is_none());
+        // A message of another version is refused, saying what to do.
+        let mut m = s.message();
+        assert_eq!(m.version, msgs::config::VERSION);
+        m.version += 1;
+        let e = configure(&m).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!(
+                "configuration version {} is not version",
+                m.version
+            )) && e.ends_with("build both sides from one checkout"),
+            "{e}"
+        );
     }
 }

@@ -5,9 +5,11 @@
 //! controller, and activates them. Then it answers frames from the host (`msgs::frame`, one in
 //! each Ethernet frame of the board's LAN9220: board.rs): each state with exactly one
 //! `Controller::step` and the command it computed (with the navigation filter's estimate and
-//! its share of the instructions when a request switched the filter on), each request with a
-//! report. A refused frame and a state the core refuses (non-finite)
-//! are answered by nothing.
+//! its share of the instructions when the filter is on), each request with a report. The host
+//! configures the core at start (`Request::Configure`: the run's controller setup, read by
+//! `controller::configure` as on the host: mode, gains, reference, navigation filter, fault
+//! detector); a refused configuration is answered with the key and its value in the report. A
+//! refused frame and a state the core refuses (non-finite) are answered by nothing.
 //!
 //! No heap: the policy buffers are statics sized for the shipped 64-64 networks
 //! ([`TETHER_CAPACITY`], [`SATELLITE_CAPACITY`]); a larger policy is refused at boot with the
@@ -18,7 +20,7 @@
 
 mod board;
 
-use controller::core::estimator::EstimatorConfig;
+use controller::configure::{configure, Configured};
 use controller::core::monitor::MonitorConfig;
 use controller::core::policy::{Held, Mlp, SatelliteMlpOf, TetherMlpOf};
 use controller::core::AnyPolicy;
@@ -91,8 +93,9 @@ fn main() -> ! {
         satellite.as_ref().map_or(0, Mlp::hash),
     );
 
-    // `controller run`'s configuration: PD gains and reference at their defaults, the monitor
-    // at its 1 s default.
+    // `controller run`'s default configuration until the host sends the run's
+    // (`Request::Configure`): PD gains and reference at their defaults, the monitor at its 1 s
+    // default.
     let mut ctl = Ctl::with_capacity(ControllerConfig {
         mode: Mode::Pd,
         gains: Gains::default(),
@@ -102,7 +105,7 @@ fn main() -> ! {
     ctl.set_monitor(MonitorConfig::default());
     fly(&mut ctl, &mut tether, &mut satellite, true, true);
 
-    let mut estimator_error = Text::new();
+    let mut config_error = Text::new();
     let mut decoder = Decoder::new();
     let mut out = [0u8; MAX_FRAME];
     let mut rx = board::Packet::new();
@@ -121,10 +124,14 @@ fn main() -> ! {
                 Frame::State(s) => {
                     let state = s.to_state();
                     let mut command = Command::ZERO;
-                    // With the filter on, its part is timed alone first; the step then flies the
-                    // estimate it made (the same state is taken in once).
+                    // With the filter on, its part is timed alone first, on what the step takes
+                    // in (an isolated length sensor's reading replaced: the fault detector); the
+                    // step then flies the estimate it made (the same state is taken in once).
                     let t0 = board::timer_now();
-                    let filtered = ctl.estimator().is_some() && ctl.estimate_state(&state).is_ok();
+                    let filtered = ctl.estimator().is_some() && {
+                        let seen = ctl.fault_detector().and_then(|d| d.isolated(&state));
+                        ctl.estimate_state(seen.as_ref().unwrap_or(&state)).is_ok()
+                    };
                     let t1 = board::timer_now();
                     let stepped = ctl.step(&state, &mut command);
                     let t2 = board::timer_now();
@@ -150,14 +157,13 @@ fn main() -> ! {
                             tether: t,
                             satellite: s,
                         } => fly(&mut ctl, &mut tether, &mut satellite, t, s),
-                        Request::Estimator(settings) => {
-                            estimator_error.clear();
-                            match settings.map(EstimatorConfig::new).transpose() {
-                                Ok(config) => ctl.set_estimator(config),
+                        Request::Configure(message) => {
+                            config_error.clear();
+                            match configure(&message) {
+                                Ok(c) => reconfigure(&mut ctl, &mut tether, &mut satellite, &c),
                                 Err(e) => {
                                     use core::fmt::Write;
-                                    ctl.set_estimator(None);
-                                    let _ = write!(Truncating(&mut estimator_error), "{e}");
+                                    let _ = write!(Truncating(&mut config_error), "{e}");
                                 }
                             }
                         }
@@ -174,8 +180,10 @@ fn main() -> ! {
                         policy_hash: ctl.policy_hash(),
                         instructions_per_tick,
                         error: error.clone(),
+                        config_version: msgs::config::VERSION,
+                        config_error: config_error.clone(),
                         estimator_on: ctl.estimator().is_some(),
-                        estimator_error: estimator_error.clone(),
+                        fault_detector_on: ctl.fault_detector().is_some(),
                         trust_key_id,
                         verify_instructions,
                     })
@@ -268,6 +276,30 @@ fn fly(
             }
         }
     }
+}
+
+/// A fresh core configured by `c` in place of `ctl` (the monitor at its default), flying the
+/// policies `ctl` flew.
+fn reconfigure(
+    ctl: &mut Ctl,
+    tether: &mut Option<Tether>,
+    satellite: &mut Option<Satellite>,
+    c: &Configured,
+) {
+    let flying = (
+        ctl.tether_policy().is_some(),
+        ctl.satellite_policy().is_some(),
+    );
+    let (t, s) = ctl.deactivate();
+    if t.is_some() {
+        *tether = t;
+    }
+    if s.is_some() {
+        *satellite = s;
+    }
+    *ctl = c.controller();
+    ctl.set_monitor(MonitorConfig::default());
+    fly(ctl, tether, satellite, flying.0, flying.1);
 }
 
 /// A `fmt::Write` into a fixed string that drops what does not fit.

@@ -12,11 +12,12 @@
 //! No heap: frames are encoded into and decoded from fixed buffers of [`MAX_FRAME`] bytes.
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::EstimatorSettings;
+use crate::config::ControllerConfig;
 use crate::{command_flags, Command, State, STATE_DIM};
 
 /// Largest postcard payload of any [`Frame`] [bytes]: a command with the navigation filter's
-/// estimate takes about 250.
+/// estimate takes about 250, a controller configuration with the filter and the detector about
+/// 340.
 pub const MAX_PAYLOAD: usize = 400;
 /// Length of the CRC-32 that follows the payload [bytes].
 pub const CRC_LEN: usize = 4;
@@ -122,9 +123,11 @@ pub enum Request {
     Report,
     /// Fly (true) or set aside (false) each loaded policy from the next state on, then report.
     Policies { tether: bool, satellite: bool },
-    /// Switch the navigation filter on with these settings (its gains are computed on the
-    /// target, which takes a while) or off, then report ([`Report::estimator_on`]).
-    Estimator(Option<EstimatorSettings>),
+    /// Configure the control core with this (mode, gains, reference, navigation filter, fault
+    /// detector: a fresh core, which keeps flying the policies it flew), then report: accepted
+    /// when [`Report::config_error`] is empty. The filter's gains are computed on the target,
+    /// which takes a while.
+    Configure(ControllerConfig),
 }
 
 /// Frames refused, by why.
@@ -193,10 +196,15 @@ pub struct Report {
     pub instructions_per_tick: u32,
     /// Empty when both embedded policies loaded, else why not (the controller's own text).
     pub error: heapless::String<REPORT_TEXT_LEN>,
+    /// The [`crate::config::VERSION`] of the configurations the target takes.
+    pub config_version: u16,
+    /// Empty unless the last [`Request::Configure`] was refused, then why: the key and its
+    /// value (the core's text); the core keeps the configuration it had.
+    pub config_error: heapless::String<REPORT_TEXT_LEN>,
     /// The navigation filter is on.
     pub estimator_on: bool,
-    /// Empty unless the last [`Request::Estimator`] was refused, then why (the core's text).
-    pub estimator_error: heapless::String<REPORT_TEXT_LEN>,
+    /// The fault detector is on.
+    pub fault_detector_on: bool,
     /// The id ([`crate::policy::KeyId`]) of the public key the firmware checks the embedded
     /// policies' signatures with (built with `TTFS_TRUST_KEY`); `None`: it has no key and
     /// flies unsigned policies.
@@ -424,6 +432,7 @@ impl Decoder {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config;
 
     fn state_frame(k: u64) -> Frame {
         let mut y = [0.0; STATE_DIM];
@@ -436,6 +445,36 @@ mod tests {
             y,
             flags: 1,
         })
+    }
+
+    /// The largest configuration: every value at its widest, the filter and the detector on.
+    fn full_config() -> ControllerConfig {
+        let settings = crate::estimator::EstimatorSettings::from_values([-f64::MAX; 16]);
+        ControllerConfig {
+            version: u16::MAX,
+            mode: config::Mode::Pd,
+            gains: config::Gains {
+                kp1: f64::MAX,
+                kd1: -0.0,
+                kp2: f64::MIN_POSITIVE,
+                kd2: f64::INFINITY,
+            },
+            reference: config::Reference {
+                l0: f64::MAX,
+                a: -f64::MAX,
+                omega0: 1e-300,
+            },
+            estimator: Some(settings),
+            fault_detection: Some(config::FaultDetection {
+                model: settings,
+                reallocation: config::Reallocation {
+                    gain: f64::MAX,
+                    max_shift: -f64::MAX,
+                },
+                latch_valves: true,
+                ride: true,
+            }),
+        }
     }
 
     fn frames() -> Vec<Frame> {
@@ -464,10 +503,13 @@ mod tests {
                 filter_instructions: u32::MAX,
                 estimate: Some([-f64::MAX; STATE_DIM]),
             }),
-            Frame::Request(Request::Estimator(Some(EstimatorSettings::from_values(
-                [f64::MAX; 16],
-            )))),
-            Frame::Request(Request::Estimator(None)),
+            Frame::Request(Request::Configure(full_config())),
+            Frame::Request(Request::Configure(ControllerConfig {
+                mode: config::Mode::None,
+                estimator: None,
+                fault_detection: None,
+                ..full_config()
+            })),
             Frame::Request(Request::Report),
             Frame::Request(Request::Policies {
                 tether: true,
@@ -489,8 +531,10 @@ mod tests {
                 policy_hash: 3,
                 instructions_per_tick: 40,
                 error: error.clone(),
+                config_version: u16::MAX,
+                config_error: error,
                 estimator_on: true,
-                estimator_error: error,
+                fault_detector_on: true,
                 trust_key_id: Some([0xff; 8]),
                 verify_instructions: u64::MAX,
             }),

@@ -14,6 +14,7 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+pub mod config;
 pub mod estimator;
 #[cfg(feature = "std")]
 pub mod exit;

@@ -12,7 +12,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use msgs::estimator::EstimatorSettings;
+use msgs::config::ControllerConfig;
 use msgs::frame::{BadFrames, Report, Request};
 use msgs::ipc::clock::monotonic_ns;
 use msgs::ipc::{self as transport, PeerState, Role, WaitMode};
@@ -46,8 +46,9 @@ pub struct BridgeConfig {
     pub satellite_policy: Option<PathBuf>,
     /// Where QEMU's process id is written once it runs (for whoever supervises the run).
     pub qemu_pid_file: Option<PathBuf>,
-    /// The navigation filter the run flies (sent to the firmware, which builds it), or none.
-    pub estimator: Option<EstimatorSettings>,
+    /// The controller configuration the run flies (`controller::setup::Setup::message`: mode,
+    /// gains, reference, navigation filter, fault detector), sent to the firmware at start.
+    pub controller: ControllerConfig,
     /// The id of the key the run trusts (`--trust`): the firmware must have been built with
     /// it. None: whatever the firmware holds.
     pub trust: Option<[u8; 8]>,
@@ -89,8 +90,8 @@ pub enum BridgeError {
     Target { step: u64, source: LinkError },
     /// A policy file of the run is not the one embedded in the firmware.
     Policy(String),
-    /// The firmware refused the run's navigation filter settings.
-    Estimator(String),
+    /// The firmware refused the run's controller configuration (why: the key and its value).
+    Config(String),
     /// The plant's process is gone.
     PlantVanished { last_step: Option<u64> },
     /// The plant is alive but sent no state for `seconds`.
@@ -106,9 +107,9 @@ impl fmt::Display for BridgeError {
                 write!(f, "the firmware's line failed at step {step}: {source}")
             }
             BridgeError::Policy(why) => write!(f, "{why}"),
-            BridgeError::Estimator(why) => write!(
+            BridgeError::Config(why) => write!(
                 f,
-                "the firmware refused the navigation filter's settings: {why}"
+                "the firmware refused the controller configuration: {why}"
             ),
             BridgeError::PlantVanished { last_step } => write!(
                 f,
@@ -236,6 +237,7 @@ impl PilFigures {
             .flatten();
         let ins = Percentiles::of(&stats.instructions);
         let filter = config
+            .controller
             .estimator
             .is_some()
             .then(|| Percentiles::of(&stats.filter_instructions));
@@ -315,7 +317,7 @@ pub fn run(config: &BridgeConfig) -> (Option<PilFigures>, Result<BridgeStats, Br
     let mut stats = BridgeStats::default();
     let mut policy_bytes = 0;
     let result = choose_policies(config, &mut target, &mut policy_bytes)
-        .and_then(|()| choose_estimator(config, &mut target))
+        .and_then(|()| configure(&mut target, &config.controller, config.target.boot_timeout))
         .and_then(|()| serve(config, &mut target, &mut stats));
     let figures = PilFigures::new(config, &stats, &mut target, sizes, policy_bytes);
     (Some(figures), result.map(|()| stats))
@@ -392,20 +394,44 @@ fn choose_policies(
     Ok(())
 }
 
-/// Switches the firmware's navigation filter on with the run's settings (the target computes
-/// the gains, so it gets the boot's time to answer), or leaves it off.
-fn choose_estimator(config: &BridgeConfig, target: &mut Target) -> Result<(), BridgeError> {
-    let Some(settings) = config.estimator else {
-        return Ok(());
-    };
+/// Configures the firmware's control core with `controller` (a fresh core, flying the
+/// policies chosen before), waiting up to `timeout` for its report: the target solves the
+/// navigation filter's Riccati equations itself, in software floating point. A configuration
+/// the firmware refuses is an error naming the key and its value, as the firmware's core
+/// (`controller::configure`) says it.
+pub fn configure(
+    target: &mut Target,
+    controller: &ControllerConfig,
+    timeout: Duration,
+) -> Result<(), BridgeError> {
+    let takes = target.boot_report().config_version;
+    if takes != controller.version {
+        return Err(BridgeError::Config(format!(
+            "the firmware takes configuration version {takes}, the run's is version {}; rebuild \
+             the firmware from this checkout (cargo build --release in firmware/)",
+            controller.version
+        )));
+    }
     let report = target
-        .request_within(
-            Request::Estimator(Some(settings)),
-            config.target.boot_timeout,
-        )
+        .request_within(Request::Configure(*controller), timeout)
         .map_err(|source| BridgeError::Target { step: 0, source })?;
-    if !report.estimator_on {
-        return Err(BridgeError::Estimator(report.estimator_error.to_string()));
+    if !report.config_error.is_empty() {
+        return Err(BridgeError::Config(report.config_error.to_string()));
+    }
+    let on = |b: bool| if b { "on" } else { "off" };
+    let (filter, detector) = (
+        controller.estimator.is_some(),
+        controller.fault_detection.is_some(),
+    );
+    if report.estimator_on != filter || report.fault_detector_on != detector {
+        return Err(BridgeError::Config(format!(
+            "it answered with the navigation filter {} and the fault detector {}, the run's \
+             configuration has them {} and {}",
+            on(report.estimator_on),
+            on(report.fault_detector_on),
+            on(filter),
+            on(detector)
+        )));
     }
     Ok(())
 }
@@ -464,7 +490,7 @@ fn serve(
                         }
                         stats.commands += 1;
                         stats.instructions.push(c.instructions);
-                        if config.estimator.is_some() {
+                        if config.controller.estimator.is_some() {
                             stats.filter_instructions.push(c.filter_instructions);
                         }
                         waiter.answered(state.step, done_ns);

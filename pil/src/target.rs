@@ -262,8 +262,10 @@ impl Target {
                 policy_hash: 0,
                 instructions_per_tick: 0,
                 error: Default::default(),
+                config_version: 0,
+                config_error: Default::default(),
                 estimator_on: false,
-                estimator_error: Default::default(),
+                fault_detector_on: false,
                 trust_key_id: None,
                 verify_instructions: 0,
             },
@@ -328,8 +330,9 @@ impl Target {
         self.request_within(request, self.step_timeout)
     }
 
-    /// Sends a request and waits up to `timeout` for the report (switching the navigation
-    /// filter on solves its Riccati equations on the target, in software floating point).
+    /// Sends a request and waits up to `timeout` for the report (a configuration with the
+    /// navigation filter solves its Riccati equations on the target, in software floating
+    /// point).
     pub fn request_within(
         &mut self,
         request: Request,

@@ -293,3 +293,77 @@ fn killing_qemu_ends_the_link_with_an_error_not_a_command() {
     }
     assert!(!target.is_running());
 }
+
+/// The firmware configures its core from the run's controller configuration over the link, as
+/// `controller::configure` reads it on the host: a value it refuses is answered with its key and
+/// the value (which `pil-bridge run` reports, failing the run), and the core keeps what it had.
+#[test]
+fn the_firmware_takes_the_runs_configuration_and_refuses_a_bad_value_naming_its_key() {
+    let Some(mut target) = target() else {
+        return;
+    };
+    let boot_hash = target.boot_report().policy_hash;
+    let setup = scenario().controller_setup();
+    let model = setup
+        .fault_detection
+        .expect("the detector is on by default")
+        .model;
+    let timeout = std::time::Duration::from_secs(60);
+    let refused = |target: &mut Target, m: msgs::config::ControllerConfig| {
+        pil::bridge::configure(target, &m, timeout)
+            .unwrap_err()
+            .to_string()
+    };
+    let mut bad = setup.message();
+    bad.gains.kd2 = f64::NAN;
+    assert_eq!(
+        refused(&mut target, bad),
+        "the firmware refused the controller configuration: gains.kd2 = NaN is not allowed: it \
+         must be finite"
+    );
+    let mut bad = setup.message();
+    if let Some(d) = bad.fault_detection.as_mut() {
+        d.reallocation.max_shift = 2.5;
+    }
+    assert_eq!(
+        refused(&mut target, bad),
+        "the firmware refused the controller configuration: \
+         fault_detection.reallocation.max_shift = 2.5 is not allowed: it must be a length within \
+         [0, 2] m"
+    );
+    let mut bad = setup.message();
+    bad.estimator = Some(msgs::estimator::EstimatorSettings { dt: -0.01, ..model });
+    let e = refused(&mut target, bad);
+    assert!(
+        e.starts_with(
+            "the firmware refused the controller configuration: estimator: estimator setting \
+             `dt` = -0.01 is not allowed"
+        ),
+        "{e}"
+    );
+    // Another version is refused by the firmware itself, saying what to do.
+    let mut other = setup.message();
+    other.version += 1;
+    let r = target.request(Request::Configure(other)).unwrap();
+    assert!(
+        r.config_error.starts_with(&format!(
+            "configuration version {} is not version {}",
+            other.version,
+            msgs::config::VERSION
+        )),
+        "{}",
+        r.config_error
+    );
+    // The refusals left the boot's configuration: no filter, no detector.
+    assert!(!r.estimator_on && !r.fault_detector_on, "{r:?}");
+
+    // The run's configuration is taken: the detector on, the policies still flying.
+    pil::bridge::configure(&mut target, &setup.message(), timeout).unwrap();
+    let r = target.request(Request::Report).unwrap();
+    assert!(
+        r.config_error.is_empty() && r.fault_detector_on && !r.estimator_on,
+        "{r:?}"
+    );
+    assert_eq!(r.policy_hash, boot_hash, "the policies still fly");
+    assert_ne!(boot_hash, 0);
+}

@@ -1,7 +1,8 @@
 //! Processor in the loop across processes: `sil run --controller pil` puts `pil-bridge` (and
 //! through it the firmware under QEMU) where `controller run` stands. A 20 s lockstep run of
-//! the default scenario passes and agrees with the SIL run; killing QEMU mid-run is a
-//! controller fault like any other.
+//! the default scenario passes and agrees with the SIL run, and so do runs with their own gains,
+//! deployment rate and filter settings, and with a stuck thruster the fault detector finds (at
+//! the same step); killing QEMU mid-run is a controller fault like any other.
 //!
 //! Skipped, with one line naming what is missing and how to install it, only when
 //! `qemu-system-arm` or the firmware's target is not installed (`cargo xtask test` lists the
@@ -139,38 +140,15 @@ fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
 
     // Agreement: the f32 forward on the Cortex-M4F's FPU (multiply, then add) against the
     // host's x86 f32 with FMA, the rest f64 on both.
-    let a = TraceFile::read(&dir.join("pil/trace.csv")).unwrap();
-    let b = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
-    assert_eq!(a.header, b.header);
-    assert_eq!(a.rows.len(), 2001);
-    assert_eq!(b.rows.len(), 2001);
-    let pos = max_abs_difference(&a.numbers("pos_err"), &b.numbers("pos_err"));
-    let len = max_abs_difference(&length_error(&a), &length_error(&b));
-    let (ca, cb) = (a.columns(), b.columns());
-    let mut worst = (0.0, String::new());
-    for (name, va) in &ca {
-        if ["step", "flags", "policy"].contains(&name.as_str()) {
-            continue;
-        }
-        let d = max_abs_difference(va, &cb[name]);
-        if d > worst.0 {
-            worst = (d, name.clone());
-        }
-    }
+    let a = agreement(&dir);
     eprintln!(
         "PIL vs SIL, 20 s lockstep of the default scenario: position error differs by at most \
-         {pos:.3e} m, tether length error by {len:.3e} m; largest difference of any trace \
-         column {:.3e} ({})",
-        worst.0, worst.1
+         {:.3e} m, tether length error by {:.3e} m; largest difference of any trace column \
+         {:.3e} ({})",
+        a.pos, a.len, a.worst.0, a.worst.1
     );
-    assert!(pos <= 1e-4, "position error differs by {pos} m");
-    assert!(len <= 1e-4, "tether length error differs by {len} m");
-    assert_eq!(
-        a.text("flags"),
-        b.text("flags"),
-        "the same flags every step"
-    );
-    assert_eq!(a.text("policy"), b.text("policy"));
+    assert!(a.pos <= 1e-4, "position error differs by {} m", a.pos);
+    assert!(a.len <= 1e-4, "tether length error differs by {} m", a.len);
 }
 
 #[test]
@@ -205,16 +183,203 @@ fn a_pil_run_flown_on_the_navigation_filter_reports_its_cycles_and_agrees_with_s
     let md = std::fs::read_to_string(dir.join("pil/report.md")).unwrap();
     assert!(md.contains("of which the navigation filter"), "{md}");
     // The estimate came back over the link into the trace, and agrees with the host's.
+    let a = agreement(&dir);
+    eprintln!(
+        "PIL vs SIL with the filter, 5 s lockstep: estimates differ by at most {:.3e}",
+        a.estimates()
+    );
+    assert!(
+        a.estimates() <= 1e-4,
+        "the estimates differ by {}",
+        a.estimates()
+    );
+}
+
+/// `sil run` of the scenario file `name` into `dir/pil` (`--controller pil`, the firmware
+/// `elf`) and `dir/sil`, both passed; their summaries.
+fn pil_and_sil(dir: &Path, elf: &Path, name: &str) -> (serde_json::Value, serde_json::Value) {
+    let scen = scenario(name).display().to_string();
+    let elf = elf.display().to_string();
+    let run = |out: &Path, extra: &[&str]| {
+        let mut cmd = sil();
+        cmd.args(["run", "--quiet", "--scenario", &scen, "--out"])
+            .arg(out)
+            .args(extra);
+        let o = output_within(cmd, WATCHDOG, "sil run");
+        passed(out, &o)
+    };
+    let pil = run(
+        &dir.join("pil"),
+        &["--controller", "pil", "--firmware", &elf],
+    );
+    let sil = run(&dir.join("sil"), &[]);
+    assert_eq!(pil["steps"], sil["steps"]);
+    assert_eq!(
+        pil["pil"]["steps_answered"], pil["steps"],
+        "{:#}",
+        pil["pil"]
+    );
+    assert_eq!(pil["controller_restarts"], 0);
+    (pil, sil)
+}
+
+/// How the traces of `dir/pil` and `dir/sil` agree: the largest difference of the position
+/// error, of the tether length error, of any column (and its name), of the navigation filter's
+/// estimate (None: flown without the filter). The flags and the policy column must be equal
+/// every step.
+struct Agreement {
+    pos: f64,
+    len: f64,
+    worst: (f64, String),
+    estimates: Option<f64>,
+}
+
+impl Agreement {
+    /// The estimates' largest difference; the runs flew on the filter.
+    fn estimates(&self) -> f64 {
+        self.estimates
+            .expect("the traces have the navigation filter's estimate columns")
+    }
+}
+
+fn agreement(dir: &Path) -> Agreement {
     let a = TraceFile::read(&dir.join("pil/trace.csv")).unwrap();
     let b = TraceFile::read(&dir.join("sil/trace.csv")).unwrap();
     assert_eq!(a.header, b.header);
-    let mut worst: f64 = 0.0;
-    for c in plant_sim::closed_loop::trace::ESTIMATE_COLUMNS {
-        worst = worst.max(max_abs_difference(&a.numbers(c), &b.numbers(c)));
+    assert_eq!(a.rows.len(), b.rows.len());
+    assert_eq!(
+        a.text("flags"),
+        b.text("flags"),
+        "the same flags every step"
+    );
+    assert_eq!(a.text("policy"), b.text("policy"));
+    let (ca, cb) = (a.columns(), b.columns());
+    let mut worst = (0.0, String::new());
+    for (name, va) in &ca {
+        if ["step", "flags", "policy"].contains(&name.as_str()) {
+            continue;
+        }
+        let d = max_abs_difference(va, &cb[name]);
+        if d > worst.0 {
+            worst = (d, name.clone());
+        }
     }
-    eprintln!("PIL vs SIL with the filter, 5 s lockstep: estimates differ by at most {worst:.3e}");
-    assert!(worst <= 1e-4, "the estimates differ by {worst}");
-    assert_eq!(a.text("flags"), b.text("flags"));
+    let columns = plant_sim::closed_loop::trace::ESTIMATE_COLUMNS;
+    let estimates = ca.contains_key(columns[0]).then(|| {
+        columns
+            .iter()
+            .map(|c| max_abs_difference(&a.numbers(c), &b.numbers(c)))
+            .fold(0.0, f64::max)
+    });
+    Agreement {
+        pos: max_abs_difference(&a.numbers("pos_err"), &b.numbers("pos_err")),
+        len: max_abs_difference(&length_error(&a), &length_error(&b)),
+        worst,
+        estimates,
+    }
+}
+
+/// The firmware flies the run's own controller setup, sent over the link at start: PD gains,
+/// a deployment rate and filter settings away from the defaults agree with SIL as the default
+/// run does (with the defaults instead, the commands would differ by volts).
+#[test]
+fn a_pil_run_with_its_own_gains_deployment_rate_and_filter_settings_agrees_with_sil() {
+    let Some(elf) = firmware() else { return };
+    let dir = tmp("pil-tuned");
+    let (pil, _) = pil_and_sil(&dir, &elf, "pil-tuned");
+    // What both flew: the scenario's setup, written into each run folder.
+    let setup = |run: &str| {
+        let text = std::fs::read_to_string(dir.join(run).join("controller-setup.toml")).unwrap();
+        text.parse::<toml::Table>().unwrap()
+    };
+    let s = setup("pil");
+    assert_eq!(s, setup("sil"));
+    assert_eq!(s["gains"]["kp1"].as_float(), Some(55.0), "{s}");
+    assert_eq!(s["reference"]["a"].as_float(), Some(0.8), "{s}");
+    assert_eq!(
+        s["estimator"]["position_noise"].as_float(),
+        Some(0.02),
+        "{s}"
+    );
+    assert!(
+        pil["pil"]["filter_instructions_per_step"]["max"]
+            .as_u64()
+            .unwrap()
+            > 0
+    );
+    let a = agreement(&dir);
+    eprintln!(
+        "PIL vs SIL, 5 s lockstep of tests/scenarios/pil-tuned.toml: position error differs by \
+         at most {:.3e} m, tether length error by {:.3e} m, the estimates by {:.3e}; largest \
+         difference of any trace column {:.3e} ({})",
+        a.pos,
+        a.len,
+        a.estimates(),
+        a.worst.0,
+        a.worst.1
+    );
+    assert!(a.pos <= 1e-4, "position error differs by {} m", a.pos);
+    assert!(a.len <= 1e-4, "tether length error differs by {} m", a.len);
+    assert!(
+        a.estimates() <= 1e-4,
+        "the estimates differ by {}",
+        a.estimates()
+    );
+}
+
+/// The firmware's fault detector, configured over the link as the controller process's is,
+/// finds a stuck thruster at the step SIL's does, closes its latch valve, carries the lost axis
+/// on the tethers and rides the common disturbance; the runs agree as fault-free runs do.
+#[test]
+fn a_faulted_pil_run_detects_the_fault_at_the_step_sil_does_and_agrees_with_it() {
+    let Some(elf) = firmware() else { return };
+    let dir = tmp("pil-stuck");
+    let (pil, sil) = pil_and_sil(&dir, &elf, "pil-stuck");
+    let (fp, fs) = (&pil["faults"], &sil["faults"]);
+    assert_eq!(fp["detector"], true, "{fp:#}");
+    assert_eq!(fp["injected"]["kind"], "thruster_stuck", "{fp:#}");
+    let at = fp["detected"]["satellite_at"].as_f64();
+    assert!(at.is_some_and(|t| (4.0..8.0).contains(&t)), "{fp:#}");
+    assert!(fp["detected"]["tether_at"].is_null(), "{fp:#}");
+    assert!(
+        !fp["isolated"].is_null() && !fp["rides"].is_null(),
+        "{fp:#}"
+    );
+    // The same detection, valve and ride, at the same times (the flags below: every step).
+    for k in [
+        "detector",
+        "reallocation",
+        "injected",
+        "detected",
+        "isolated",
+    ] {
+        assert_eq!(fp[k], fs[k], "faults.{k}");
+    }
+    for k in ["at", "axis"] {
+        assert_eq!(fp["rides"][k], fs["rides"][k], "faults.rides.{k}");
+    }
+    let offset = |f: &serde_json::Value| f["rides"]["peak_offset"].as_f64().unwrap();
+    assert!((offset(fp) - offset(fs)).abs() <= 1e-4, "{fp:#} {fs:#}");
+    let a = agreement(&dir);
+    eprintln!(
+        "PIL vs SIL, 10 s lockstep of tests/scenarios/pil-stuck.toml: the stuck thruster found \
+         at t = {} s by both; position error differs by at most {:.3e} m, tether length error \
+         by {:.3e} m, the estimates by {:.3e}; largest difference of any trace column {:.3e} \
+         ({})",
+        at.unwrap(),
+        a.pos,
+        a.len,
+        a.estimates(),
+        a.worst.0,
+        a.worst.1
+    );
+    assert!(a.pos <= 1e-4, "position error differs by {} m", a.pos);
+    assert!(a.len <= 1e-4, "tether length error differs by {} m", a.len);
+    assert!(
+        a.estimates() <= 1e-4,
+        "the estimates differ by {}",
+        a.estimates()
+    );
 }
 
 #[test]

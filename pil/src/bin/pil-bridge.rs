@@ -57,9 +57,9 @@ enum Cmd {
         #[arg(long, value_name = "FILE", default_value = "pil.json")]
         pil_json: PathBuf,
         /// The controller setup the run flies (`controller run --setup`, the file `sil run`
-        /// writes in its run folder): the firmware builds its navigation filter from the
-        /// setup's `[estimator]` over the link, and refuses a setup away from its build (PD
-        /// with the default gains and reference). Without it: the defaults, no filter.
+        /// writes in its run folder): sent to the firmware at start, which configures its core
+        /// from it (mode, gains, reference, navigation filter, fault detector) as `controller
+        /// run` does. Without it: the defaults, no filter, no detector.
         #[arg(long, value_name = "FILE")]
         setup: Option<PathBuf>,
         /// The public key the run trusts (`controller keys init`): the firmware must have been
@@ -116,8 +116,6 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                 }
                 None => controller::setup::Setup::default(),
             };
-            pil::firmware::flies(&setup).map_err(|e| format!("--setup: {e}"))?;
-            let estimator = setup.estimator;
             let elf = match elf {
                 Some(p) => p,
                 None => pil::firmware::elf()?,
@@ -133,7 +131,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                 tether_policy,
                 satellite_policy,
                 qemu_pid_file: Some(pil_json.with_file_name("qemu.pid")),
-                estimator,
+                controller: setup.message(),
                 trust: trust
                     .as_deref()
                     .map(bridge::trust_key_id)

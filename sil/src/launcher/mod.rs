@@ -247,7 +247,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     check_live(args)?;
     // The firmware of a PIL run (None: a SIL run).
     let firmware = match args.controller {
-        ControllerKind::Pil => Some(spawn::check_pil(args, &scenario)?),
+        ControllerKind::Pil => Some(spawn::check_pil(args)?),
         ControllerKind::Sil => None,
     };
     let out = args.out.clone().unwrap_or_else(|| default_out(args.mode));

@@ -154,19 +154,14 @@ pub(super) fn controller_args(
     Ok(v)
 }
 
-/// What a PIL run cannot do, refused before anything starts: the firmware flies the default
-/// configuration of `controller run` with the policies embedded at its build, and has no swap
-/// service.
+/// What a PIL run cannot do, refused before anything starts: the firmware flies the policies
+/// embedded at its build (the bridge checks the run's are those) and has no swap service. It
+/// flies every controller setup `controller run` flies: the bridge sends it the run's.
 ///
 /// Returns the firmware ELF, named by its absolute path and SHA-256: `--firmware`, else
 /// `TTFS_FIRMWARE_ELF`, else built from firmware/ now (once; a first build takes a while), so
 /// that the bridge boots at once.
-pub(super) fn check_pil(
-    args: &RunArgs,
-    scenario: &Scenario,
-) -> Result<pil::firmware::Identity, LaunchError> {
-    pil::firmware::flies(&scenario.controller_setup())
-        .map_err(|e| LaunchError::Pil(format!("scenario {:?}: {e}", scenario.name)))?;
+pub(super) fn check_pil(args: &RunArgs) -> Result<pil::firmware::Identity, LaunchError> {
     if !args.swaps.is_empty() {
         return Err(LaunchError::Pil(
             "--swap needs the controller's swap service, which the firmware has not; run it \

@@ -55,8 +55,8 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
         report,
     } = facts;
     let stat = |k: &str| stat(stats, k);
-    // The fault detector (the PIL firmware has none) and what it found.
-    let detector = ctx.scenario.fault_detection.is_some() && ctx.args.controller.name() != "pil";
+    // The fault detector (the controller process's or the PIL firmware's) and what it found.
+    let detector = ctx.scenario.fault_detection.is_some();
     // What a thrust detection asks of the failing satellite's tethers (null: no detector).
     let reallocation = match &ctx.scenario.fault_detection {
         Some(d) if detector => json!({
