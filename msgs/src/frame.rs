@@ -117,6 +117,9 @@ impl CommandFrame {
 }
 
 /// What the host asks the target between two states; each is answered by a [`Report`].
+// Without a heap (the firmware has none) the configuration cannot be boxed; a request is made
+// once per exchange, never per step.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Request {
     /// Report only.
