@@ -501,3 +501,97 @@ fn a_learned_override_flies_as_the_policy_with_that_output_would() {
     assert_eq!((out.nu, out.u), (pd.nu, pd.u));
     assert_eq!(d.envelope().exits(Role::Satellite), 1);
 }
+
+/// A satellite base (the law a satellite policy was trained on top of) flies under the policy:
+/// the command is PD + the base's thrust + the policy's term, the policy's term limited around
+/// PD + the base; an override in the policy's place flies on the base as the policy does;
+/// outside the policy's envelope the base flies alone; an extra law set in its place (not as
+/// a base) flies without the policy.
+#[test]
+fn a_satellite_base_flies_under_the_policy_and_alone_outside_its_envelope() {
+    use controller::core::law::{within_thrust_limit, ExtraLaw};
+    use controller::core::reference::Deviation;
+    use controller::core::{LearnedSatellite, Overrides};
+    use msgs::policy::Law;
+    let (mut c, s, rf) = controller();
+    let mut pd = Command::ZERO;
+    c.step(&s, &mut pd).unwrap();
+    let base = ExtraLaw::ScheduledGain {
+        kp0: 5.0,
+        kd0: 20.0,
+        kp1: 160.0,
+        kd1: 15.0,
+        from: 0.0,
+        to: 4.0,
+    };
+    let d = Deviation::of(&s, &rf);
+    let mut u_x = base.satellite_term(&s, &rf, &d, &pd.u);
+    within_thrust_limit(&pd.u, &mut u_x);
+    assert!(u_x.iter().any(|x| x.abs() > 0.1), "the base acts: {u_x:?}");
+
+    // The base alone, no policy loaded: as the same law in place of a policy.
+    c.set_satellite_base(Some(base));
+    assert_eq!(c.satellite_base(), Some(&base));
+    let mut alone = Command::ZERO;
+    c.step(&State { step: 1201, ..s }, &mut alone).unwrap();
+    for k in 0..6 {
+        assert_eq!(alone.u[k], pd.u[k] + u_x[k], "axis {k}");
+    }
+    assert_eq!(alone.flags & command_flags::POLICY_ACTIVE, 0);
+
+    // With the policy: PD + base + the policy's term around PD + base.
+    let bs = [0.1f32, 0.2, -0.3, 0.0, 0.4, -0.5];
+    let mut sat = SatelliteMlp::boxed();
+    sat.load_bytes(&constant_policy(Role::Satellite, &bs))
+        .unwrap();
+    let bounds = *sat.obs_bounds();
+    let y = sat.forward_tanh(&[0.5; 36]);
+    let outputs = sat.action_bounds().denormalise(&y.map(|v| (v + 1.0) * 0.5));
+    c.activate(AnyPolicy::Satellite(sat));
+    let mut out = Command::ZERO;
+    c.step(&State { step: 1202, ..s }, &mut out).unwrap();
+    assert_eq!(out.flags, command_flags::POLICY_ACTIVE);
+    let u_bx: [f64; 6] = core::array::from_fn(|k| pd.u[k] + u_x[k]);
+    let mut u_l = controller::core::law::satellite_term(Law::Direct, &outputs, &d);
+    within_thrust_limit(&u_bx, &mut u_l);
+    for k in 0..6 {
+        assert_eq!(out.u[k], pd.u[k] + u_l[k] + u_x[k], "axis {k}");
+        assert!(out.u[k].abs() <= 1.0 + 1e-12, "axis {k}: {:?}", out.u);
+    }
+    assert_ne!(out.u, alone.u, "the policy's term flies on the base");
+
+    // The trainer's override in the policy's place flies the same command.
+    let (mut t, _, _) = controller();
+    t.set_satellite_base(Some(base));
+    let overrides = Overrides {
+        tether: None,
+        satellite: Some(LearnedSatellite {
+            law: Law::Direct,
+            outputs,
+            obs_bounds: Some(&bounds),
+        }),
+    };
+    let mut by_override = Command::ZERO;
+    t.step_with(&State { step: 1202, ..s }, &overrides, &mut by_override)
+        .unwrap();
+    assert_eq!(by_override.u, out.u);
+
+    // Outside the policy's envelope (satellite 1 300 m off) the base flies alone.
+    let mut far = s;
+    far.step = 1203;
+    far.y[0] = 300.0;
+    c.step(&far, &mut out).unwrap();
+    assert_eq!(out.flags, command_flags::SATELLITE_OUTSIDE_ENVELOPE);
+    let mut base_only = Controller::new(*c.config());
+    base_only.set_extra_law(Some(base));
+    let mut want = Command::ZERO;
+    base_only.step(&far, &mut want).unwrap();
+    assert_eq!(out.u, want.u);
+
+    // The same law set in the policy's place flies without the policy.
+    c.set_extra_law(Some(base));
+    assert_eq!(c.satellite_base(), None);
+    c.step(&State { step: 1204, ..s }, &mut out).unwrap();
+    assert_eq!(out.flags & command_flags::POLICY_ACTIVE, 0);
+    assert_eq!(out.u, alone.u);
+}

@@ -167,8 +167,12 @@ pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLI
     tether: Option<TetherMlpOf<TP>>,
     satellite: Option<SatelliteMlpOf<SP>>,
     /// The extra law flown on the satellite level in place of a satellite policy, when set
-    /// ([`Controller::set_extra_law`]).
+    /// ([`Controller::set_extra_law`]), or under it as its base
+    /// ([`Controller::set_satellite_base`]).
     extra: Option<ExtraLaw>,
+    /// The extra law is the satellite policy's base: it flies under the learned satellite
+    /// term instead of in its place.
+    extra_is_base: bool,
     /// The law flown on the tether level in place of a tether policy, when set
     /// ([`Controller::set_tether_law`]).
     tether_law: Option<TetherLaw>,
@@ -203,6 +207,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             tether: None,
             satellite: None,
             extra: None,
+            extra_is_base: false,
             tether_law: None,
             monitor: Monitor::new(MonitorConfig::default()),
             envelope: Envelope::new(EnvelopeConfig::default()),
@@ -391,11 +396,30 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     /// has none.
     pub fn set_extra_law(&mut self, law: Option<ExtraLaw>) {
         self.extra = law;
+        self.extra_is_base = false;
     }
 
-    /// The extra law, when one is set.
+    /// The extra law, when one is set (in place of the satellite policy, or as its base).
     pub fn extra_law(&self) -> Option<&ExtraLaw> {
         self.extra.as_ref()
+    }
+
+    /// Sets the extra law (`None`: none) as the satellite level's base: the law a satellite
+    /// policy (or a satellite override) was trained on top of. From the next step
+    /// [`Controller::complete`] composes `u = u_b + u_x + u_l`: the base's thrust `u_x` as an
+    /// extra law's (the thrust limit around PD's `u_b`, the safety monitor, the fault
+    /// detector's level rule), then the learned term `u_l` (its envelope, the thrust limit
+    /// around `u_b + u_x`, the monitor). Outside the policy's envelope the base flies alone; a
+    /// trip flies PD alone, as ever. Replaces an extra law set by
+    /// [`Controller::set_extra_law`].
+    pub fn set_satellite_base(&mut self, law: Option<ExtraLaw>) {
+        self.extra = law;
+        self.extra_is_base = law.is_some();
+    }
+
+    /// The satellite level's base ([`Controller::set_satellite_base`]), when one is set.
+    pub fn satellite_base(&self) -> Option<&ExtraLaw> {
+        self.extra.as_ref().filter(|_| self.extra_is_base)
     }
 
     /// Sets the law (`None`: none) the tether level flies on top of PD in place of a tether
@@ -604,8 +628,12 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     p.outside |= command_flags::TETHER_OUTSIDE_ENVELOPE;
                 }
             }
-            // An extra law flies the satellite level in place of a satellite policy.
-            let satellite = self.satellite.as_ref().filter(|_| self.extra.is_none());
+            // An extra law flies the satellite level in place of a satellite policy; a base
+            // flies under it.
+            let satellite = self
+                .satellite
+                .as_ref()
+                .filter(|_| self.extra.is_none() || self.extra_is_base);
             if let Some(m) = satellite.filter(|_| !p.satellite_faulty) {
                 let obs = satellite_observation(state, &reference, &d, m.obs_bounds());
                 if self.envelope.admits(state.step, Role::Satellite, &obs, &d) {
@@ -646,6 +674,8 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 // the controller at PD only. An extra law's thrust u_x is added last, under
                 // the same thrust limit and monitor: u = u_b + u_l + u_x; a tether law's
                 // voltage nu_x likewise, under the same clamp and monitor: nu = nu_b + nu_x.
+                // A satellite base (an extra law the satellite policy was trained on) is
+                // composed before the learned term, which is then limited around u_b + u_x.
                 let (nu_b, u_b) = (&p.nu_b, &p.u_b);
                 self.last_baseline = (*nu_b, *u_b);
                 let mut nu_l = [0.0; 3];
@@ -661,8 +691,23 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                         contributed = true;
                     }
                 }
-                if let Some(mut term) = self.satellite_term(p, satellite, overrides, &mut outside) {
+                let extra = self.extra.filter(|_| {
+                    (self.extra_is_base || overrides.satellite.is_none()) && !p.satellite_faulty
+                });
+                // A base flies first: the learned satellite term corrects around u_b + u_x.
+                let mut u_bx = *u_b;
+                if let Some(x) = extra.filter(|_| self.extra_is_base) {
+                    let mut term = x.satellite_term(state, &self.last_reference, &p.deviation, u_b);
                     law::within_thrust_limit(u_b, &mut term);
+                    if self.monitor.check_effort(step, Role::Satellite, &term) {
+                        for (b, x) in u_bx.iter_mut().zip(term) {
+                            *b += x;
+                        }
+                        u_x = Some(term);
+                    }
+                }
+                if let Some(mut term) = self.satellite_term(p, satellite, overrides, &mut outside) {
+                    law::within_thrust_limit(&u_bx, &mut term);
                     if self.monitor.check_effort(step, Role::Satellite, &term) {
                         u_l = term;
                         contributed = true;
@@ -677,10 +722,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                         nu_x = Some(term);
                     }
                 }
-                let extra = self
-                    .extra
-                    .filter(|_| overrides.satellite.is_none() && !p.satellite_faulty);
-                if let Some(x) = extra {
+                if let Some(x) = extra.filter(|_| !self.extra_is_base) {
                     let mut term = x.satellite_term(state, &self.last_reference, &p.deviation, u_b);
                     law::within_thrust_limit(u_b, &mut term);
                     if self.monitor.check_effort(step, Role::Satellite, &term) {
