@@ -225,6 +225,81 @@ fn a_campaign_with_fixed_gain_arms_writes_the_pareto_plot_and_the_right_verdict(
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A satellite policy flown on its base (`satellite_base`): PD + the schedule + the policy's
+/// term, neither the schedule alone nor the policy on PD; campaign.json says what it flies, and
+/// its replay flies again in `plant-sim simulate` (the scenario's `[policies] satellite_base`),
+/// the same trace.
+#[test]
+fn a_satellite_policy_flies_on_its_base_in_a_campaign_and_its_replay() {
+    let dir = tmp("base");
+    let (t, sat) = (policy("tether.policy"), policy("satellite.policy"));
+    let schedule = "{ soft = { kp = 5.0, kd = 20.0 }, stiff = { kp = 160.0, kd = 15.0 }, \
+                    from = 0.0, to = 4.0 }";
+    let arms = format!(
+        "pd = {{ pd_only = true }}\n\
+         scheduled = {{ tether_policy = \"{t}\", scheduled_gain = {schedule} }}\n\
+         sac = {{ tether_policy = \"{t}\", satellite_policy = \"{sat}\" }}\n\
+         residual = {{ tether_policy = \"{t}\", satellite_policy = \"{sat}\", satellite_base = \
+         {{ scheduled_gain = {schedule}, policy = \"8d64ea4e\" }} }}\n"
+    );
+    let spec = spec(&dir, 3, &arms);
+    let out = dir.join("run");
+    ok(campaign(&["run", "--quiet"], &spec, &out), "run");
+    let meta = json(&out.join("campaign.json"));
+    let flies = &meta["arm_flies"]["residual"];
+    assert_eq!(flies["satellite"], "8d64ea4e");
+    assert_eq!(flies["satellite_base"]["policy"], "8d64ea4e");
+    assert_eq!(
+        flies["satellite_base"]["scheduled_gain"]["stiff"],
+        serde_json::json!({"kp": 160.0, "kd": 15.0})
+    );
+    let lines: Vec<Value> = std::fs::read_to_string(out.join("samples.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    for l in &lines {
+        let e = |a: &str| {
+            l["arms"][a]["position_error"]["ss_max_abs"]
+                .as_f64()
+                .unwrap()
+        };
+        assert_ne!(
+            e("residual"),
+            e("scheduled"),
+            "the policy flies on the base"
+        );
+        assert_ne!(e("residual"), e("sac"), "the base flies under the policy");
+    }
+    let o = ok(
+        Command::new(env!("CARGO_BIN_EXE_plant-sim"))
+            .args(["campaign", "replay", "--index", "0", "--spec"])
+            .arg(&spec)
+            .arg("--out")
+            .arg(dir.join("replay"))
+            .output()
+            .unwrap(),
+        "replay",
+    );
+    drop(o);
+    let r = dir.join("replay/residual");
+    let scen = std::fs::read_to_string(r.join("scenario.toml")).unwrap();
+    assert!(scen.contains("satellite_base"), "{scen}");
+    let sim = dir.join("sim/trace.csv");
+    ok(
+        bin()
+            .args(["simulate", "--scenario"])
+            .arg(r.join("scenario.toml"))
+            .arg("--out")
+            .arg(sim.parent().unwrap())
+            .output()
+            .unwrap(),
+        "simulate",
+    );
+    assert!(std::fs::read(r.join("trace.csv")).unwrap() == std::fs::read(&sim).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A spec over a noisy base scenario (`filter` sets its `[estimator] enabled`), with `arms`.
 fn noisy_spec(dir: &Path, filter: bool, arms: &str) -> PathBuf {
     std::fs::write(
@@ -345,8 +420,46 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
             "fg = { fixed_gian = { kp = 1.0, kd = 2.0 } }".to_string(),
             "campaign spec key `arms.fg.fixed_gian` is not a key of an arm: use pd_only, \
              tether_policy, satellite_policy, policy_dir, fixed_gain, scheduled_gain, lqr, \
-             reel_law or estimator"
+             satellite_base, reel_law or estimator"
                 .to_string(),
+        ),
+        (
+            format!(
+                "r = {{ satellite_policy = \"{}\", satellite_base = {{ scheduled_gain = {{ soft = \
+                 {{ kp = 5, kd = 20 }}, stiff = {{ kp = 160, kd = 15 }}, from = 0.0, to = 4.0 }}, \
+                 policy = \"0badf00d\" }} }}",
+                policy("satellite.policy")
+            ),
+            "satellite_base goes with satellite policy 0badf00d, but \
+             satellite policy 8d64ea4e flies: a residual flies only on the base it was trained \
+             on; fly policy 0badf00d or drop satellite_base"
+                .into(),
+        ),
+        (
+            "r = { satellite_base = { scheduled_gain = { soft = { kp = 5, kd = 20 }, stiff = { \
+             kp = 160, kd = 15 }, from = 0.0, to = 4.0 }, policy = \"8d64ea4e\" } }"
+                .into(),
+            "campaign spec key `arms.r.satellite_base` needs the satellite policy it flies \
+             under: add satellite_policy = \"FILE\""
+                .into(),
+        ),
+        (
+            format!(
+                "r = {{ satellite_policy = \"{}\", satellite_base = {{ scheduled_gain = {{ soft = \
+                 {{ kp = 5, kd = 20 }}, stiff = {{ kp = 160, kd = 15 }}, from = 0.0, to = 4.0 }}, \
+                 policy = \"8d64ea4\" }} }}",
+                policy("satellite.policy")
+            ),
+            "campaign spec key `arms.r.satellite_base.policy` = \"8d64ea4\" is not allowed: must \
+             be the satellite policy's hash, 8 hex digits"
+                .into(),
+        ),
+        (
+            "r = { fixed_gain = { kp = 1.0, kd = 4.0 }, satellite_base = { scheduled_gain = { \
+             soft = { kp = 5, kd = 20 }, stiff = { kp = 160, kd = 15 }, from = 0.0, to = 4.0 }, \
+             policy = \"8d64ea4e\" } }"
+                .into(),
+            "campaign spec key `arms.r.satellite_base` is not allowed with fixed_gain".into(),
         ),
         (
             "sg = { scheduled_gain = { soft = { kp = 5, kd = 20 }, stiff = { kp = 40, kd = 60 }, \
@@ -651,7 +764,8 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
             "lqr_soft",
             "reel_law",
             "reel_stiff",
-            "pd_sac"
+            "pd_sac",
+            "residual"
         ]
     );
     assert_eq!(names(&eval), names(&train));
@@ -673,6 +787,13 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
         assert!(arm(n).plan.satellite_law.is_some() && arm(n).plan.satellite.is_none());
     }
     assert!(arm("scheduled").scheduled_gain().is_some());
+    // The residual flies its satellite policy on the scheduled arm's schedule.
+    let base = arm("residual").plan.satellite_base.unwrap();
+    assert_eq!(Some(base.schedule), arm("scheduled").scheduled_gain());
+    assert_eq!(
+        Some(base.policy),
+        arm("residual").plan.satellite.as_ref().map(|p| p.hash)
+    );
     // Every arm of both flies the navigation filter: the comparison is of controllers as they
     // would fly, on the estimate.
     for a in eval.arms.iter().chain(&train.arms) {

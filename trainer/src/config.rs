@@ -531,6 +531,7 @@ impl RunConfig {
             return bad("env.episode_steps", "0".into(), "must be > 0");
         }
         self.validate_satellite_gains()?;
+        self.validate_satellite_base()?;
         let w = &self.env.rewards;
         if !(w.thrust_charge >= 0.0 && w.thrust_charge.is_finite()) {
             return bad(
@@ -649,6 +650,41 @@ impl RunConfig {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// `env.satellite_base`: a satellite agent, a schedule whose gains and times can fly
+    /// (the checks of a campaign arm's `scheduled_gain`).
+    fn validate_satellite_base(&self) -> Result<(), RunError> {
+        let Some(b) = self.env.satellite_base else {
+            return Ok(());
+        };
+        let g = b.scheduled_gain;
+        if self.level != LevelKind::Satellite {
+            return Err(RunError::Config(
+                "`env.satellite_base` is set for a tether or central run: it is the law a \
+                 satellite agent is trained on top of (`trainer satellite`); remove it"
+                    .into(),
+            ));
+        }
+        let key = "env.satellite_base.scheduled_gain";
+        for (k, gain) in [("soft", g.soft), ("stiff", g.stiff)] {
+            plant_sim::closed_loop::control::FixedGain::checked(gain.kp, gain.kd).map_err(|e| {
+                RunError::Config(format!(
+                    "`{key}.{k}.{}` = {} is not allowed: {}",
+                    e.name,
+                    e.value,
+                    e.allowed()
+                ))
+            })?;
+        }
+        plant_sim::closed_loop::control::ScheduledGain::checked(g.soft, g.stiff, g.from, g.to)
+            .map_err(|e| {
+                RunError::Config(format!(
+                    "`{key}.{}` = {} is not allowed: {}",
+                    e.name, e.value, e.allowed
+                ))
+            })?;
         Ok(())
     }
 

@@ -152,6 +152,24 @@ impl SatelliteGains {
     }
 }
 
+/// The satellite law a satellite agent is trained on top of (`[env] satellite_base =
+/// { scheduled_gain = { soft = { kp, kd }, stiff = { kp, kd }, from, to } }`, the key of a
+/// campaign arm's and a scenario's `scheduled_gain`): the control core flies it under the
+/// agent's term (`Controller::set_satellite_base`), so the agent learns a residual on it. Its
+/// policy flies on the same base (a campaign arm's or a scenario's `satellite_base`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SatelliteBase {
+    pub scheduled_gain: plant_sim::closed_loop::control::ScheduledGain,
+}
+
+impl SatelliteBase {
+    /// The control core's law of the base.
+    pub fn law(&self) -> controller::core::law::ExtraLaw {
+        self.scheduled_gain.law()
+    }
+}
+
 /// The environment's settings (saved in the run's config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -195,6 +213,10 @@ pub struct EnvConfig {
     /// given.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub satellite_initial_gains: Option<SatelliteGains>,
+    /// The satellite law the satellite agent's term flies on top of ([`SatelliteBase`]).
+    /// Absent (the default, not written to a saved config): PD alone under the term.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub satellite_base: Option<SatelliteBase>,
 }
 
 impl Default for EnvConfig {
@@ -214,6 +236,7 @@ impl Default for EnvConfig {
             law: Law::Direct,
             satellite_gain_max: None,
             satellite_initial_gains: None,
+            satellite_base: None,
         }
     }
 }
@@ -302,6 +325,8 @@ impl FormationEnv {
             m.load_bytes(bytes).map_err(EnvError::TetherPolicy)?;
             controller.activate(AnyPolicy::Tether(m));
         }
+        // The base flies under the agent's term in the core's one composition.
+        controller.set_satellite_base(config.satellite_base.map(|b| b.law()));
         Ok(FormationEnv {
             norm: Normalisation::for_config(&scenario, &config),
             controller,

@@ -11,7 +11,7 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
-use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteLaw};
+use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
@@ -48,6 +48,11 @@ pub enum PolicyError {
     LawInProcessOnly { law: SatelliteLaw },
     /// The scenario's satellite law cannot be made (the LQR's design failed).
     LawRefused { law: SatelliteLaw, error: String },
+    /// The scenario's `[policies] satellite_base` asked of a run whose controller is a process.
+    BaseInProcessOnly { base: SatelliteBase },
+    /// The scenario's `[policies] satellite_base` goes with another satellite policy than the
+    /// one planned (or none is).
+    BaseRefused { base: SatelliteBase, error: String },
 }
 
 impl std::fmt::Display for PolicyError {
@@ -95,6 +100,19 @@ impl std::fmt::Display for PolicyError {
                 law.key(),
                 law.label()
             ),
+            PolicyError::BaseInProcessOnly { base } => write!(
+                f,
+                "the scenario's [policies] satellite_base ({}) flies only in-process (plant-sim \
+                 simulate, plant-sim campaign); the controller process flies policy files on PD: \
+                 remove satellite_base and its satellite policy from the scenario, or fly \
+                 --satellite-policy FILE of a policy trained on PD",
+                base.label()
+            ),
+            PolicyError::BaseRefused { base, error } => write!(
+                f,
+                "the scenario's [policies] satellite_base ({}) cannot fly: {error}",
+                base.label()
+            ),
         }
     }
 }
@@ -130,6 +148,10 @@ pub struct PolicyPlan {
     /// A scheduled gain or the LQR in the satellite slot (the scenario's `[policies]
     /// scheduled_gain` or `lqr`; in-process runs only).
     pub satellite_law: Option<SatelliteLaw>,
+    /// The scheduled gain the satellite policy was trained on, flown under it (the
+    /// scenario's `[policies] satellite_base`, checked against the planned satellite policy's
+    /// hash; in-process runs only).
+    pub satellite_base: Option<SatelliteBase>,
     /// One line per empty slot (a missing default, `--pd-only`, an open-loop scenario).
     pub notes: Vec<String>,
     /// The slots left on PD because their default policy was not found (a checkout's
@@ -169,6 +191,9 @@ impl PolicyPlan {
         }
         if let Some(l) = self.satellite_law {
             v[l.key()] = l.to_json();
+        }
+        if let Some(b) = self.satellite_base {
+            v[SatelliteBase::KEY] = b.to_json();
         }
         v
     }
@@ -226,7 +251,14 @@ impl PolicyPlan {
         let satellite = match (self.fixed_gain, self.satellite_law) {
             (Some(g), _) => format!("none, fixed gain {} (scenario [policies])", g.label()),
             (None, Some(l)) => format!("none, {} (scenario [policies])", l.label()),
-            (None, None) => slot(&self.satellite, "thrusters"),
+            (None, None) => match self.satellite_base {
+                Some(b) => format!(
+                    "{} on the {} (scenario [policies])",
+                    slot(&self.satellite, "thrusters"),
+                    b.label()
+                ),
+                None => slot(&self.satellite, "thrusters"),
+            },
         };
         let tether = match self.reel_law {
             Some(r) => format!("none, reel law {} (scenario [policies])", r.label()),
@@ -362,6 +394,9 @@ pub fn plan_policies(args: &PolicyArgs, scenario: &Scenario) -> Result<PolicyPla
     let plan = plan_policies_in_process(args, scenario)?;
     if let Some(law) = plan.reel_law {
         return Err(PolicyError::ReelLawInProcessOnly { law });
+    }
+    if let Some(base) = plan.satellite_base {
+        return Err(PolicyError::BaseInProcessOnly { base });
     }
     match (plan.fixed_gain, plan.satellite_law) {
         (Some(gain), _) => Err(PolicyError::FixedGainInProcessOnly { gain }),
@@ -507,6 +542,11 @@ pub fn plan_policies_in_process(
             Role::Satellite => plan.satellite = Some(p),
         }
     }
+    if let Some(base) = scenario.policies.satellite_base {
+        base.check(plan.satellite.as_ref().map(|p| p.hash))
+            .map_err(|error| PolicyError::BaseRefused { base, error })?;
+        plan.satellite_base = Some(base);
+    }
     Ok(plan)
 }
 
@@ -517,8 +557,17 @@ impl PolicyPlan {
         let mut core = scenario.controller();
         self.activate(&mut core)?;
         core.set_extra_law(self.extra_law(scenario)?);
+        self.set_base(&mut core);
         core.set_tether_law(self.tether_law(scenario));
         Ok(core)
+    }
+
+    /// Sets the planned satellite base, if any, under `core`'s satellite policy (in place of
+    /// the extra law: a plan with a base has none).
+    pub fn set_base(&self, core: &mut Controller) {
+        if let Some(b) = self.satellite_base {
+            core.set_satellite_base(Some(b.law()));
+        }
     }
 
     /// The control core's tether law of the planned reel law, on `scenario`'s nominal model.

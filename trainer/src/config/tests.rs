@@ -162,6 +162,63 @@ fn satellite_gain_bounds_and_initial_gains_are_set_and_checked_by_key() {
     refused(&t, "env.satellite_gain_max");
 }
 
+/// The satellite base: absent, not in a saved config; set, it reads back from a saved config
+/// as written in the run's `--config` (`[env] satellite_base = { scheduled_gain = .. }`); a
+/// schedule that cannot fly, an unknown key and a base on the tether level are refused by key.
+#[test]
+fn the_satellite_base_is_read_saved_and_checked_by_key() {
+    let base = RunConfig {
+        tether_policy: "tether.policy".into(),
+        ..RunConfig::default_for(LevelKind::Satellite)
+    };
+    assert!(!toml::to_string(&base).unwrap().contains("satellite_base"));
+    let env: crate::env::EnvConfig = toml::from_str(
+        "satellite_base = { scheduled_gain = { soft = { kp = 5.0, kd = 20.0 }, stiff = { kp = \
+         160.0, kd = 15.0 }, from = 0.0, to = 4.0 } }",
+    )
+    .unwrap();
+    let c = RunConfig { env, ..base };
+    c.validate().unwrap();
+    let g = c.env.satellite_base.unwrap().scheduled_gain;
+    assert_eq!((g.stiff.kp, g.stiff.kd, g.to), (160.0, 15.0, 4.0));
+    let back: RunConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+    assert_eq!(back, c);
+    let refused = |c: &RunConfig, says: &str| {
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains(says), "{says}: {e}");
+    };
+    let mut d = c.clone();
+    d.env.satellite_base.as_mut().unwrap().scheduled_gain.to = -1.0;
+    refused(
+        &d,
+        "`env.satellite_base.scheduled_gain.to` = -1 is not allowed",
+    );
+    let mut d = c.clone();
+    d.env
+        .satellite_base
+        .as_mut()
+        .unwrap()
+        .scheduled_gain
+        .stiff
+        .kd = f64::NAN;
+    refused(
+        &d,
+        "`env.satellite_base.scheduled_gain.stiff.kd` = NaN is not allowed",
+    );
+    let mut t = RunConfig::default_for(LevelKind::Tether);
+    t.env.satellite_base = c.env.satellite_base;
+    refused(
+        &t,
+        "`env.satellite_base` is set for a tether or central run",
+    );
+    let unknown = toml::from_str::<crate::env::EnvConfig>(
+        "satellite_base = { fixed_gain = { kp = 5.0, kd = 20.0 } }",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(unknown.contains("fixed_gain"), "{unknown}");
+}
+
 /// A replay capacity or batch whose memory the machine cannot give is refused before the run
 /// starts, naming the key, the bytes it needs and the limit; the shipped settings fit.
 #[test]

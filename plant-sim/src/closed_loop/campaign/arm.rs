@@ -2,7 +2,7 @@
 //! gain, the navigation filter switch), and its table in the spec, checked key by key.
 use toml::Value;
 
-use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteLaw, ScheduledGain};
+use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw, ScheduledGain};
 use crate::closed_loop::policies::PolicyPlan;
 
 use super::spec::invalid;
@@ -17,7 +17,9 @@ use super::CampaignError;
 /// folder); `fixed_gain = { kp, kd }` flies a fixed extra satellite gain on the thrusters in
 /// place of a satellite policy, `scheduled_gain = { soft, stiff, from, to }` a gain scheduled
 /// from soft to stiff over time since the start, `lqr = { position, velocity }` the LQR's
-/// thrusts in place of PD's (at most one of the three); `reel_law = { kp, kd, feed_forward }`
+/// thrusts in place of PD's (at most one of the three); `satellite_base = { scheduled_gain =
+/// { .. }, policy = "hash" }` the scheduled gain a satellite policy was trained on, under that
+/// policy (the arm's `satellite_policy`, which must have that hash); `reel_law = { kp, kd, feed_forward }`
 /// flies a tuned reel law on the reels in place of a tether policy; `policy_dir` is where
 /// `"default"` looks; `estimator = true`
 /// or `false` flies the navigation filter (the base scenario's `[estimator]` settings) or not,
@@ -88,6 +90,9 @@ impl Arm {
         if let Some(l) = self.plan.satellite_law {
             v[l.key()] = l.to_json();
         }
+        if let Some(b) = self.plan.satellite_base {
+            v[SatelliteBase::KEY] = b.to_json();
+        }
         if let Some(on) = self.estimator {
             v["estimator"] = serde_json::json!(on);
         }
@@ -98,7 +103,7 @@ impl Arm {
 /// The keys an arm may have.
 pub(super) const ARM_KEYS: &str =
     "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain, scheduled_gain, lqr, \
-     reel_law or estimator";
+     satellite_base, reel_law or estimator";
 
 /// An arm's table as the spec writes it, each key checked for its type.
 #[derive(Debug, Default)]
@@ -110,6 +115,7 @@ pub(super) struct RawArm {
     pub(super) fixed_gain: Option<FixedGain>,
     pub(super) reel_law: Option<ReelLaw>,
     pub(super) satellite_law: Option<SatelliteLaw>,
+    pub(super) satellite_base: Option<SatelliteBase>,
     pub(super) estimator: Option<bool>,
 }
 
@@ -191,6 +197,16 @@ pub(super) fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> 
                     ));
                 }
                 arm.satellite_law = Some(law);
+            }
+            "satellite_base" => {
+                arm.satellite_base = Some(
+                    SatelliteBase::parse(&format!("arms.{name}."), x).map_err(|e| {
+                        invalid(
+                            &e.key,
+                            format!("= {} is not allowed: {}", e.value, e.allowed),
+                        )
+                    })?,
+                )
             }
             "estimator" => {
                 arm.estimator = Some(x.as_bool().ok_or_else(|| {

@@ -817,6 +817,12 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         if let Some(l) = arm.plan.satellite_law {
             pol.insert(l.key().into(), l.to_toml());
         }
+        if let Some(b) = arm.plan.satellite_base {
+            pol.insert(
+                crate::closed_loop::control::SatelliteBase::KEY.into(),
+                b.to_toml(),
+            );
+        }
         table.insert("policies".into(), toml::Value::Table(pol));
         write(
             dir.join("scenario.toml"),

@@ -352,6 +352,7 @@ impl Spec {
                     || a.policy_dir.is_some()
                     || a.fixed_gain.is_some()
                     || a.satellite_law.is_some()
+                    || a.satellite_base.is_some()
                     || a.reel_law.is_some())
             {
                 return Err(invalid(
@@ -383,6 +384,24 @@ impl Spec {
                 .fixed_gain
                 .map(|_| "fixed_gain")
                 .or(a.satellite_law.map(|l| l.key()));
+            if let (Some(_), Some(law)) = (&a.satellite_base, law_key) {
+                return Err(invalid(
+                    &format!("arms.{name}.satellite_base"),
+                    format!(
+                        "is not allowed with {law}: {law} flies in place of a satellite policy, \
+                         a base flies under one; keep one of them"
+                    ),
+                ));
+            }
+            if a.satellite_base.is_some()
+                && a.satellite_policy.as_deref().is_none_or(|s| s == "none")
+            {
+                return Err(invalid(
+                    &format!("arms.{name}.satellite_base"),
+                    "needs the satellite policy it flies under: add satellite_policy = \"FILE\" \
+                     (the policy trained on that base, of the base's hash)",
+                ));
+            }
             if let (Some(law), Some(sat)) = (law_key, &a.satellite_policy) {
                 if sat != "none" {
                     return Err(invalid(
@@ -411,16 +430,19 @@ impl Spec {
                 scenario.policies.satellite = source("satellite_policy", sp)?;
                 scenario.policies.fixed_gain = None;
                 scenario.policies.satellite_law = None;
+                scenario.policies.satellite_base = a.satellite_base;
             }
             if let Some(g) = a.fixed_gain {
                 scenario.policies.satellite = PolicySource::None;
                 scenario.policies.fixed_gain = Some(g);
                 scenario.policies.satellite_law = None;
+                scenario.policies.satellite_base = None;
             }
             if let Some(l) = a.satellite_law {
                 scenario.policies.satellite = PolicySource::None;
                 scenario.policies.fixed_gain = None;
                 scenario.policies.satellite_law = Some(l);
+                scenario.policies.satellite_base = None;
             }
             if let Some(t) = &a.tether_policy {
                 if t != "none" {

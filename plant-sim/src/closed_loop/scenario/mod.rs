@@ -9,7 +9,7 @@ use controller::core::estimator::EstimatorConfig;
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
-use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteLaw};
+use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
 use crate::closed_loop::sensors::SensorNoise;
 use crate::plant::actuators::ActuatorLimits;
 use crate::plant::dynamics::{Plant, Switches};
@@ -102,6 +102,10 @@ pub struct ScenarioPolicies {
     /// `scheduled_gain = { .. }` or `lqr = { .. }`: a classical satellite law flown on the
     /// thrusters in place of a satellite policy, as `fixed_gain` is (at most one of the three).
     pub satellite_law: Option<SatelliteLaw>,
+    /// `satellite_base = { scheduled_gain = { .. }, policy = "hash" }`: the scheduled gain a
+    /// satellite policy was trained on top of, flown under that policy (and only that one,
+    /// by its hash: `SatelliteBase::check`); in-process runs only.
+    pub satellite_base: Option<SatelliteBase>,
     /// `trust = "keys/policy-signing.pub"`: the public key `sil run` gives its controller
     /// (`controller run --trust`), which then flies only policies signed by it (a relative
     /// path is taken from the scenario file's folder). In-process runs do not check
@@ -385,6 +389,7 @@ impl Scenario {
             fixed_gain: None,
             reel_law: None,
             satellite_law: None,
+            satellite_base: None,
             trust: match raw.policies.trust.as_deref() {
                 None => None,
                 Some("") => {
@@ -476,6 +481,26 @@ impl Scenario {
             }
             policies.satellite = PolicySource::None;
             policies.satellite_law = Some(law);
+        }
+        if let Some(v) = &raw.policies.satellite_base {
+            let base = SatelliteBase::parse("policies.", v)
+                .map_err(|e| invalid(&e.key, e.value, &e.allowed))?;
+            let taken = if policies.fixed_gain.is_some() {
+                Some("fixed_gain")
+            } else {
+                policies.satellite_law.map(|l| l.key())
+            };
+            if let Some(other) = taken {
+                return Err(invalid(
+                    "policies.satellite_base",
+                    v,
+                    &format!(
+                        "policies.{other} flies in place of a satellite policy, and a base \
+                         flies under one: keep one of them"
+                    ),
+                ));
+            }
+            policies.satellite_base = Some(base);
         }
         let sensors = sensor_noise(&raw.sensors)?;
         let actuators = actuator_limits(&raw.actuators)?;
