@@ -13,6 +13,7 @@ use msgs::state_flags;
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+use crate::auth::{Kind, Seal};
 use crate::link::{self, LinkArgs};
 use crate::wire::{self, CommandMsg, Inbox, StateMsg};
 use crate::{zerr, GatewayError, StopFlag};
@@ -44,6 +45,8 @@ pub struct ControllerSideStats {
     pub states_lost: u64,
     pub out_of_order: u64,
     pub foreign_messages: u64,
+    /// States without the run's tag (a peer without the link key): dropped.
+    pub unauthenticated: u64,
     pub refused_peers: u64,
     /// The plant's gateway was lost (its session closed) this many times.
     pub disconnects: u64,
@@ -83,8 +86,9 @@ pub fn run(
     if let Some(r) = &args.run {
         ipc::check_prefix(r)?;
     }
+    let key = link::link_key(&args.link)?;
     link::LogCounter::install();
-    let session = link::open(&args.link)?;
+    let session = link::open(&args.link, "controller")?;
     let mut stats = ControllerSideStats::default();
     // The controller sees a plant node as long as this gateway runs.
     let node = bridge::node_as(&local, Role::Plant)?;
@@ -123,6 +127,7 @@ pub fn run(
     };
     eprintln!("ttfs-gateway: joined run {run} (local prefix {local})");
     stats.run = run.clone();
+    let seal = link::seal(key.as_ref(), &run);
     let (states, publisher) = link::ends(&session, &run, wire::STATE, wire::COMMAND)?;
     let shared = Arc::new(Shared {
         held: Mutex::new(vec![Held::default(); RING]),
@@ -132,21 +137,30 @@ pub fn run(
         finished: StopFlag::new(),
     });
     let commands = {
-        let (shared, run, local, stop, session) = (
+        let (shared, run, local, stop, session, seal) = (
             shared.clone(),
             run.clone(),
             local.clone(),
             stop.clone(),
             session.clone(),
+            seal.clone(),
         );
         std::thread::Builder::new()
             .name("commands".into())
-            .spawn(move || forward_commands(&session, &run, &local, &publisher, &shared, &stop))
+            .spawn(move || {
+                forward_commands(&session, &run, &local, &publisher, &seal, &shared, &stop)
+            })
             .expect("a thread can be started")
     };
-    let policy =
-        crate::policy::serve_controller_side(&session, &run, &local, stop, &shared.finished)?;
-    let mut inbox = Inbox::default();
+    let policy = crate::policy::serve_controller_side(
+        &session,
+        &run,
+        &local,
+        &seal,
+        stop,
+        &shared.finished,
+    )?;
+    let mut inbox = Inbox::new(seal.clone(), Kind::State);
     let mut lost_since: Option<std::time::Instant> = None;
     while !stop.raised() && !shared.finished.raised() && !commands.is_finished() {
         while let Ok(Some(s)) = runs.try_recv() {
@@ -200,6 +214,7 @@ pub fn run(
     stats.states_lost = inbox.seq.lost;
     stats.out_of_order = inbox.seq.out_of_order;
     stats.foreign_messages = inbox.foreign;
+    stats.unauthenticated = inbox.unauthenticated;
     stats.commands_sent = shared.commands_sent.load(Ordering::Relaxed);
     stats.refused_peers = link::REFUSED_HANDSHAKES.load(Ordering::Relaxed);
     r.map(|()| stats)
@@ -210,6 +225,7 @@ fn forward_commands(
     run: &str,
     local: &str,
     publisher: &zenoh::pubsub::Publisher<'_>,
+    seal: &Seal,
     shared: &Shared,
     stop: &StopFlag,
 ) -> Result<(), GatewayError> {
@@ -250,7 +266,10 @@ fn forward_commands(
                 states_lost: shared.states_lost.load(Ordering::Relaxed),
                 frame: CommandFrame::of(&c, 0, 0),
             };
-            if let Err(e) = publisher.put(wire::encode(&msg)).wait() {
+            if let Err(e) = publisher
+                .put(seal.seal(Kind::Command, wire::encode(&msg)))
+                .wait()
+            {
                 eprintln!(
                     "ttfs-gateway: sending the command for step {}: {e}",
                     c.answers_step

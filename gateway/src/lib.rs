@@ -9,8 +9,11 @@
 //!
 //! [`link`] sets up the zenoh session (a listening and a connecting peer, TCP or mutual TLS,
 //! a short lease so that a cut link is noticed and the session opened again) and [`certs`] writes
-//! the certificates of a TLS link. What the plant's gateway measured goes to `link.json` and
+//! the certificates of a TLS link. Every envelope carries a tag under a key of the run
+//! ([`auth`]), derived from the link's secret both gateways are given: what lacks it is
+//! dropped and counted, so only the two gateways can drive the link. What the plant's gateway measured goes to `link.json` and
 //! `link.csv` in the run folder ([`report`]), which `sil run` reads into summary.json.
+pub mod auth;
 pub mod certs;
 pub mod controller_side;
 pub mod link;

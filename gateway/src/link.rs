@@ -13,6 +13,7 @@ use std::sync::Arc;
 use serde_json::json;
 use zenoh::{Session, Wait};
 
+use crate::auth::{LinkKey, Seal};
 use crate::{zerr, GatewayError};
 
 /// How a gateway reaches its peer.
@@ -38,6 +39,62 @@ pub struct LinkArgs {
     /// Lease of the zenoh session [ms]: a link silent this long is closed and opened again.
     #[arg(long, value_name = "MS", default_value_t = 1000)]
     pub lease_ms: u64,
+    /// The link's secret (64 hex digits, mode 0600; `ttfs-gateway link-key --out FILE` writes
+    /// one), the same file on both hosts: every message carries a tag under a key of the run
+    /// derived from it, and what lacks the tag is dropped. A tcp/ link needs it (or
+    /// --insecure); a tls/ link may add it.
+    #[arg(long, value_name = "FILE")]
+    pub link_key: Option<PathBuf>,
+    /// A plain tcp/ link without a key: any peer that reaches the endpoint can read the states
+    /// and send commands. Only for a network no one else is on; link.json and the run's
+    /// report say so.
+    #[arg(long)]
+    pub insecure: bool,
+}
+
+/// The link's secret of `args` (`--link-key`), checked against the endpoint: a tcp/ link takes
+/// a key or, asked by name, `--insecure`; `None` for a link without one.
+pub fn link_key(args: &LinkArgs) -> Result<Option<LinkKey>, GatewayError> {
+    let (ep, _) = endpoint(args)?;
+    let tls = ep.starts_with("tls/");
+    match (&args.link_key, args.insecure) {
+        (Some(_), true) => Err(GatewayError::Usage(
+            "--link-key and --insecure: a link is keyed or it is not; drop one".into(),
+        )),
+        (Some(f), false) => LinkKey::read(f).map(Some),
+        (None, true) if tls => Err(GatewayError::Usage(format!(
+            "--insecure is for a plain tcp/ link, and endpoint {ep} is TLS: drop --insecure"
+        ))),
+        (None, true) => {
+            eprintln!(
+                "ttfs-gateway: {ep} is a plain TCP link without a key (--insecure): any peer \
+                 that reaches it can read the states and send commands"
+            );
+            Ok(None)
+        }
+        (None, false) if tls => Ok(None),
+        (None, false) => Err(GatewayError::Usage(format!(
+            "endpoint {ep} is a plain TCP link: give --link-key FILE, the link's secret \
+             (`ttfs-gateway link-key --out FILE` writes one; copy it to the other host), so \
+             that only the two gateways can drive the link; or --insecure to let any peer \
+             that reaches {ep} send commands"
+        ))),
+    }
+}
+
+/// The seal of run `prefix` (its prefix on the plant's host) under `key`.
+pub fn seal(key: Option<&LinkKey>, prefix: &str) -> Seal {
+    key.map_or(Seal::Untagged, |k| Seal::Keyed(k.for_run(prefix)))
+}
+
+/// How a link is protected, as link.json's `protection` and the run's report say it.
+pub fn protection(tls: bool, keyed: bool) -> &'static str {
+    match (tls, keyed) {
+        (true, true) => "mutual TLS and the link key",
+        (true, false) => "mutual TLS",
+        (false, true) => "TCP, every message tagged under the link key",
+        (false, false) => "plain TCP, unauthenticated (--insecure)",
+    }
 }
 
 /// The files of one side's TLS identity in `dir`.
@@ -163,9 +220,14 @@ pub fn config(args: &LinkArgs) -> Result<zenoh::Config, GatewayError> {
     Ok(c)
 }
 
-/// Opens the session of `args`.
-pub fn open(args: &LinkArgs) -> Result<Session, GatewayError> {
+/// Opens the session of `args` for the gateway of `side` (`plant` or `controller`, one of
+/// [`crate::certs::SIDES`]): on a TLS link its folder must be that side's
+/// ([`crate::certs::check_folder`]).
+pub fn open(args: &LinkArgs, side: &str) -> Result<Session, GatewayError> {
     let c = config(args)?;
+    if let Some(dir) = &args.tls {
+        crate::certs::check_folder(dir, side)?;
+    }
     zenoh::open(c).wait().map_err(zerr("open the session"))
 }
 
@@ -173,7 +235,7 @@ pub fn open(args: &LinkArgs) -> Result<Session, GatewayError> {
 /// (`take`: the states on the controller's side, the commands on the plant's) and the
 /// publisher of what it puts on (`put`). Each message goes out at once (express, real-time
 /// priority) and waits for the wire rather than being dropped.
-pub(crate) fn ends(
+pub fn ends(
     session: &Session,
     prefix: &str,
     take: &str,
@@ -289,7 +351,47 @@ mod tests {
             connect: connect.map(Into::into),
             tls: tls.map(Into::into),
             lease_ms: 1000,
+            link_key: None,
+            insecure: false,
         }
+    }
+
+    #[test]
+    fn a_plain_link_takes_a_key_or_insecure_by_name() {
+        let plain = args(Some("tcp/0.0.0.0:7447"), None, None);
+        let e = link_key(&plain).unwrap_err().to_string();
+        assert!(
+            e.contains("give --link-key FILE") && e.contains("--insecure"),
+            "{e}"
+        );
+        let insecure = LinkArgs {
+            insecure: true,
+            ..plain.clone()
+        };
+        assert_eq!(link_key(&insecure).unwrap(), None);
+        let both = LinkArgs {
+            link_key: Some("/nonexistent".into()),
+            ..insecure.clone()
+        };
+        assert!(link_key(&both)
+            .unwrap_err()
+            .to_string()
+            .contains("drop one"));
+        let missing = LinkArgs {
+            insecure: false,
+            ..both
+        };
+        let e = link_key(&missing).unwrap_err().to_string();
+        assert!(e.contains("--link-key /nonexistent"), "{e}");
+        let tls = args(Some("tls/0.0.0.0:7447"), None, Some("/x"));
+        assert_eq!(link_key(&tls).unwrap(), None);
+        let e = link_key(&LinkArgs {
+            insecure: true,
+            ..tls
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("drop --insecure"), "{e}");
     }
 
     #[test]

@@ -15,6 +15,7 @@ use msgs::{state_flags, Command};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+use crate::auth::{Kind, Seal};
 use crate::link::{self, LinkArgs};
 use crate::report::{self, Gap, LinkReport, LinkRow};
 use crate::wire::{self, CommandMsg, Inbox, StateMsg};
@@ -64,8 +65,10 @@ pub(crate) fn sender_id() -> u64 {
 pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayError> {
     let prefix = args.prefix.clone();
     ipc::check_prefix(&prefix)?;
+    let key = link::link_key(&args.link)?;
+    let seal = link::seal(key.as_ref(), &prefix);
     link::LogCounter::install();
-    let session = link::open(&args.link)?;
+    let session = link::open(&args.link, "plant")?;
     let started = Instant::now();
     let mut base = args
         .out
@@ -80,6 +83,8 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         .or(args.link.connect.clone())
         .unwrap_or_default();
     base.tls = args.link.tls.is_some();
+    base.authenticated = seal.keyed();
+    base.protection = link::protection(base.tls, base.authenticated).to_string();
     let base_refused = base.refused_peers;
     let mut csv = match &args.out {
         Some(o) => Some(report::open_csv(o).map_err(|source| GatewayError::Io {
@@ -109,12 +114,13 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         done: StopFlag::new(),
         base_states_sent: base.states_sent,
     });
-    let policy = crate::policy::PlantPolicyBridge::start(&session, &prefix, stop)?;
+    let policy = crate::policy::PlantPolicyBridge::start(&session, &prefix, stop, &seal, sender)?;
     let states = {
-        let (shared, prefix, stop) = (shared.clone(), prefix.clone(), stop.clone());
+        let (shared, prefix, stop, seal) =
+            (shared.clone(), prefix.clone(), stop.clone(), seal.clone());
         std::thread::Builder::new()
             .name("states".into())
-            .spawn(move || forward_states(&prefix, sender, &publisher, &shared, &stop))
+            .spawn(move || forward_states(&prefix, sender, &seal, &publisher, &shared, &stop))
             .expect("a thread can be started")
     };
 
@@ -135,7 +141,9 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
     eprintln!("ttfs-gateway: the controller's gateway is there; the plant may start");
     let node = bridge::node_as(&prefix, Role::Controller)?;
     let feed = bridge::command_feed(&node, &prefix)?;
-    let mut inbox = Inbox::default();
+    // Commands are taken only from the peer holding the run's key (on a keyed link), each
+    // sender's numbers in their own window.
+    let mut inbox = Inbox::new(seal.clone(), Kind::Command);
     let mut remote_lost: BTreeMap<u64, u64> = BTreeMap::new();
     let mut last_command: Option<Instant> = None;
     let mut last_written = Instant::now();
@@ -172,6 +180,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         let next =
             inbox.next::<CommandMsg>(&commands, "a command", &prefix, Duration::from_millis(50));
         report.foreign_messages = base.foreign_messages + inbox.foreign;
+        report.unauthenticated = base.unauthenticated + inbox.unauthenticated;
         let Some((msg, received_ns)) = next? else {
             continue;
         };
@@ -274,6 +283,7 @@ fn finish(
 fn forward_states(
     prefix: &str,
     sender: u64,
+    seal: &Seal,
     publisher: &zenoh::pubsub::Publisher<'_>,
     shared: &Shared,
     stop: &StopFlag,
@@ -290,7 +300,7 @@ fn forward_states(
                 published_ns: s.published_ns,
                 frame: StateFrame::of(&s),
             };
-            let bytes = wire::encode(&msg);
+            let bytes = seal.seal(Kind::State, wire::encode(&msg));
             let forwarded_ns = monotonic_ns();
             shared.sent.lock().expect("no thread panics holding it")
                 [(s.step % RING as u64) as usize] = Sent {

@@ -3,7 +3,9 @@
 //! gateway serves that service in the controller's place and forwards each file as a zenoh
 //! query; on the controller's host the controller's gateway pushes it to the local controller
 //! (`controller::swap::client::push_policy`), which validates it as it validates every push,
-//! and its acknowledgement travels back as the query's reply.
+//! and its acknowledgement travels back as the query's reply. Both carry the run's tag
+//! ([`crate::auth`]) and a push its number: the controller's gateway pushes nothing without
+//! them, nor a push it took before, and the plant's takes only the reply to its push.
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -13,7 +15,8 @@ use msgs::ipc::{self, swap::PolicyAck};
 use msgs::policy::Role;
 use zenoh::Wait;
 
-use crate::wire::{self, PolicyReply};
+use crate::auth::{Kind, Seal};
+use crate::wire::{self, Inbox, PolicyPush, PolicyReply};
 use crate::{zerr, GatewayError, StopFlag};
 
 /// How long a push waits for the controller's host across the link.
@@ -33,6 +36,8 @@ impl PlantPolicyBridge {
         session: &zenoh::Session,
         prefix: &str,
         stop: &StopFlag,
+        seal: &Seal,
+        sender: u64,
     ) -> Result<PlantPolicyBridge, GatewayError> {
         let node = ipc::aux_node(prefix, &format!("gateway-policy-{}", std::process::id()))?;
         let service = ipc::swap::policy_service(&node, prefix)?;
@@ -46,17 +51,24 @@ impl PlantPolicyBridge {
         let done = StopFlag::new();
         let (pushes, failures) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
         let thread = {
-            let (session, prefix, stop, done) = (
+            let (session, prefix, stop, done, seal) = (
                 session.clone(),
                 prefix.to_string(),
                 stop.clone(),
                 done.clone(),
+                seal.clone(),
             );
             let (pushes, failures) = (pushes.clone(), failures.clone());
             std::thread::Builder::new()
                 .name("policy".into())
                 .spawn(move || {
-                    if let Err(e) = serve(&session, &prefix, &stop, &done, &pushes, &failures) {
+                    let pusher = Pusher {
+                        session: &session,
+                        prefix: &prefix,
+                        seal: &seal,
+                        sender,
+                    };
+                    if let Err(e) = serve(&pusher, &stop, &done, &pushes, &failures) {
                         eprintln!("ttfs-gateway: policy pushes stop crossing the link: {e}");
                     }
                 })
@@ -90,14 +102,22 @@ fn ipc_err(what: &str, e: impl std::fmt::Debug) -> GatewayError {
     })
 }
 
+/// What the plant side pushes across the link with.
+struct Pusher<'a> {
+    session: &'a zenoh::Session,
+    prefix: &'a str,
+    seal: &'a Seal,
+    sender: u64,
+}
+
 fn serve(
-    session: &zenoh::Session,
-    prefix: &str,
+    pusher: &Pusher<'_>,
     stop: &StopFlag,
     done: &StopFlag,
     pushes: &AtomicU64,
     failures: &AtomicU64,
 ) -> Result<(), GatewayError> {
+    let prefix = pusher.prefix;
     // Made in this thread: iceoryx2 ports stay on the thread that made them.
     let node = ipc::aux_node(prefix, &format!("gateway-policy-{}", std::process::id()))?;
     let service = ipc::swap::policy_service(&node, prefix)?;
@@ -105,7 +125,7 @@ fn serve(
         .server_builder()
         .create()
         .map_err(|e| ipc_err("create the policy server", e))?;
-    let key = wire::key(prefix, wire::POLICY);
+    let mut seq = 0u64;
     while !stop.raised() && !done.raised() {
         let request = match server.receive() {
             Ok(Some(r)) => r,
@@ -117,7 +137,8 @@ fn serve(
         };
         let bytes: Vec<u8> = request.payload().to_vec();
         pushes.fetch_add(1, Ordering::Relaxed);
-        let reply = forward(session, &key, bytes);
+        let reply = forward(pusher, seq, bytes);
+        seq += 1;
         let ack = match reply {
             Ok(r) => {
                 let role = u8::try_from(r.role).ok().and_then(Role::from_code);
@@ -138,11 +159,18 @@ fn serve(
     Ok(())
 }
 
-/// Sends `bytes` to the controller's host and waits for its reply.
-fn forward(session: &zenoh::Session, key: &str, bytes: Vec<u8>) -> Result<PolicyReply, String> {
-    let replies = session
-        .get(key)
-        .payload(bytes)
+/// Sends the policy file `file` to the controller's host as push `seq` and waits for its reply.
+fn forward(p: &Pusher<'_>, seq: u64, file: Vec<u8>) -> Result<PolicyReply, String> {
+    let push = PolicyPush {
+        prefix: p.prefix.to_string(),
+        sender: p.sender,
+        seq,
+        file,
+    };
+    let replies = p
+        .session
+        .get(wire::key(p.prefix, wire::POLICY))
+        .payload(p.seal.seal(Kind::PolicyPush, wire::encode(&push)))
         .timeout(PUSH_TIMEOUT)
         .wait()
         .map_err(|e| format!("the query could not be sent: {e}"))?;
@@ -153,8 +181,23 @@ fn forward(session: &zenoh::Session, key: &str, bytes: Vec<u8>) -> Result<Policy
     );
     match replies.recv_timeout(PUSH_TIMEOUT + Duration::from_secs(1)) {
         Ok(Some(reply)) => match reply.result() {
-            Ok(sample) => wire::decode::<PolicyReply>(&sample.payload().to_bytes())
-                .ok_or_else(|| "the controller's host answered with no policy reply".to_string()),
+            Ok(sample) => {
+                let bytes = sample.payload().to_bytes();
+                let body = p.seal.open(Kind::PolicyReply, &bytes).ok_or_else(|| {
+                    "the answer across the link does not carry the run's tag (not the \
+                     controller's gateway); whether the controller took the policy is not known \
+                     here"
+                        .to_string()
+                })?;
+                match wire::decode::<PolicyReply>(body) {
+                    Some(r) if r.push_seq == seq => Ok(r),
+                    Some(r) => Err(format!(
+                        "the controller's host answered push {} instead of push {seq}",
+                        r.push_seq
+                    )),
+                    None => Err("the controller's host answered with no policy reply".into()),
+                }
+            }
             Err(e) => Err(format!(
                 "the controller's host answered with an error: {}",
                 String::from_utf8_lossy(&e.payload().to_bytes())
@@ -169,6 +212,7 @@ pub fn serve_controller_side(
     session: &zenoh::Session,
     run: &str,
     local: &str,
+    seal: &Seal,
     stop: &StopFlag,
     done: &StopFlag,
 ) -> Result<JoinHandle<()>, GatewayError> {
@@ -176,7 +220,14 @@ pub fn serve_controller_side(
         .declare_queryable(wire::key(run, wire::POLICY))
         .wait()
         .map_err(zerr("declare the policy queryable"))?;
-    let (local, stop, done) = (local.to_string(), stop.clone(), done.clone());
+    let (run, local, stop, done) = (
+        run.to_string(),
+        local.to_string(),
+        stop.clone(),
+        done.clone(),
+    );
+    let mut inbox = Inbox::new(seal.clone(), Kind::PolicyPush);
+    let seal = seal.clone();
     Ok(std::thread::Builder::new()
         .name("policy".into())
         .spawn(move || {
@@ -188,9 +239,18 @@ pub fn serve_controller_side(
                     .payload()
                     .map(|p| p.to_bytes().into_owned())
                     .unwrap_or_default();
+                let Some(push) = inbox.take::<PolicyPush>(&bytes, &run) else {
+                    eprintln!(
+                        "ttfs-gateway: refused a policy push across the link: without the \
+                         run's tag, of another run, or a push taken before ({} so far)",
+                        inbox.unauthenticated + inbox.foreign + inbox.seq.out_of_order
+                    );
+                    continue;
+                };
                 let reply =
-                    match controller::swap::client::push_policy(&local, &bytes, PUSH_TIMEOUT) {
+                    match controller::swap::client::push_policy(&local, &push.file, PUSH_TIMEOUT) {
                         Ok(ack) => PolicyReply {
+                            push_seq: push.seq,
                             at_step: ack.at_step,
                             hash: ack.hash,
                             outcome: ack.outcome,
@@ -198,6 +258,7 @@ pub fn serve_controller_side(
                             reason: ack.reason().to_string(),
                         },
                         Err(e) => PolicyReply {
+                            push_seq: push.seq,
                             at_step: 0,
                             hash: 0,
                             outcome: ipc::swap::ACK_REJECTED,
@@ -206,7 +267,10 @@ pub fn serve_controller_side(
                         },
                     };
                 if let Err(e) = query
-                    .reply(query.key_expr().clone(), wire::encode(&reply))
+                    .reply(
+                        query.key_expr().clone(),
+                        seal.seal(Kind::PolicyReply, wire::encode(&reply)),
+                    )
                     .wait()
                 {
                     eprintln!("ttfs-gateway: answering a policy push: {e}");

@@ -32,6 +32,11 @@ pub struct LinkReport {
     pub endpoint: String,
     /// Mutual TLS (else plain TCP).
     pub tls: bool,
+    /// Every message carries a tag under the run's key from the link's secret (`--link-key`).
+    pub authenticated: bool,
+    /// How the link is protected, in words ([`crate::link::protection`]); a plain link
+    /// without a key says `--insecure`.
+    pub protection: String,
     /// Times the gateway started (1 + its restarts).
     pub starts: u64,
     /// States sent onto the link.
@@ -46,6 +51,9 @@ pub struct LinkReport {
     pub out_of_order: u64,
     /// Messages of another run, or not a message of this link at all: dropped.
     pub foreign_messages: u64,
+    /// Messages without the run's tag (a peer without the link key): dropped, never
+    /// published.
+    pub unauthenticated: u64,
     /// Peers refused during the TLS handshake (no certificate of the run's CA).
     pub refused_peers: u64,
     /// Times the controller's gateway was lost and came back ([`Gap`]s).

@@ -1,8 +1,11 @@
 //! What crosses the link: a state or a command in its `msgs` postcard encoding
 //! ([`msgs::frame::StateFrame`], [`msgs::frame::CommandFrame`]) inside an envelope with the run
-//! prefix, the sender and its sequence number; and the zenoh key expressions of a run.
+//! prefix, the sender and its sequence number, sealed with the run's tag ([`crate::auth`]);
+//! and the zenoh key expressions of a run.
 use msgs::frame::{CommandFrame, StateFrame};
 use serde::{Deserialize, Serialize};
+
+use crate::auth::{Kind, Seal};
 
 /// The key of `what` in the run `prefix` (`ttfs/<prefix>/<what>`).
 pub fn key(prefix: &str, what: &str) -> String {
@@ -65,10 +68,23 @@ pub struct CommandMsg {
     pub frame: CommandFrame,
 }
 
+/// A policy file pushed across the link, in an envelope as states and commands are: a push
+/// replayed from the wire is refused by its number.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicyPush {
+    pub prefix: String,
+    pub sender: u64,
+    pub seq: u64,
+    /// The policy file's bytes.
+    pub file: Vec<u8>,
+}
+
 /// The controller's answer to a policy file pushed across the link: the
 /// [`msgs::ipc::swap::PolicyAck`] fields, or why no answer came.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyReply {
+    /// [`PolicyPush::seq`] of the push answered (a reply to another push is not this one's).
+    pub push_seq: u64,
     pub at_step: u64,
     pub hash: u32,
     pub outcome: u32,
@@ -103,13 +119,19 @@ macro_rules! envelope {
 }
 envelope!(StateMsg);
 envelope!(CommandMsg);
+envelope!(PolicyPush);
 
-/// What a subscriber of the link takes in: the run it belongs to, the gaps in the senders'
-/// numbers, and the messages dropped as another run's or as no message of the link at all.
-#[derive(Debug, Default)]
+/// What a subscriber of the link takes in: the run it belongs to, each sender's sequence
+/// numbers, and the messages dropped: another run's or no message of the link at all
+/// ([`Inbox::foreign`]), or without the run's tag ([`Inbox::unauthenticated`]).
+#[derive(Debug)]
 pub struct Inbox {
     pub seq: SeqGaps,
     pub foreign: u64,
+    /// Envelopes whose tag is missing or not the run's ([`crate::auth::Seal::open`]): dropped.
+    pub unauthenticated: u64,
+    seal: Seal,
+    kind: Kind,
 }
 
 /// The zenoh subscriber of one key of the link.
@@ -117,10 +139,20 @@ pub type Sub =
     zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
 
 impl Inbox {
+    /// An inbox of envelopes of `kind`, opened with `seal`.
+    pub fn new(seal: Seal, kind: Kind) -> Inbox {
+        Inbox {
+            seq: SeqGaps::default(),
+            foreign: 0,
+            unauthenticated: 0,
+            seal,
+            kind,
+        }
+    }
+
     /// Waits up to `wait` for the next message of run `prefix` on `sub` (`what` names it for
     /// the error): `None` when none came, or what came was not a new message of this run
-    /// (counted in [`Inbox::foreign`] or by [`Inbox::seq`]); else the message and its arrival
-    /// on this host's monotonic clock [ns].
+    /// ([`Inbox::take`]); else the message and its arrival on this host's monotonic clock [ns].
     pub fn next<T: Envelope>(
         &mut self,
         sub: &Sub,
@@ -139,18 +171,37 @@ impl Inbox {
             }
         };
         let arrived_ns = msgs::ipc::clock::monotonic_ns();
-        let Some(msg) = decode::<T>(&sample.payload().to_bytes()) else {
+        Ok(self
+            .take(&sample.payload().to_bytes(), prefix)
+            .map(|m| (m, arrived_ns)))
+    }
+
+    /// The message of run `prefix` in `bytes` taken off the link, if it is one: its tag is the
+    /// run's (else counted in [`Inbox::unauthenticated`]), it decodes and names the run (else
+    /// counted in [`Inbox::foreign`]), and its sender has not had its number yet
+    /// ([`SeqGaps::see`]).
+    pub fn take<T: Envelope>(&mut self, bytes: &[u8], prefix: &str) -> Option<T> {
+        let Some(body) = self.seal.open(self.kind, bytes) else {
+            if self.unauthenticated == 0 {
+                eprintln!(
+                    "ttfs-gateway: dropped a {} without this run's tag (the peer has another \
+                     --link-key, none, or is no gateway of this link); such messages are \
+                     counted, never published",
+                    self.kind.noun()
+                );
+            }
+            self.unauthenticated += 1;
+            return None;
+        };
+        let Some(msg) = decode::<T>(body) else {
             self.foreign += 1;
-            return Ok(None);
+            return None;
         };
         if msg.prefix() != prefix {
             self.foreign += 1;
-            return Ok(None);
+            return None;
         }
-        if !self.seq.see(msg.sender(), msg.seq()) {
-            return Ok(None);
-        }
-        Ok(Some((msg, arrived_ns)))
+        self.seq.see(msg.sender(), msg.seq()).then_some(msg)
     }
 }
 
@@ -164,13 +215,36 @@ pub fn decode<T: for<'a> Deserialize<'a>>(b: &[u8]) -> Option<T> {
     postcard::from_bytes(b).ok()
 }
 
-/// Counts gaps in one sender's sequence numbers (a new sender restarts the count).
+/// The senders whose sequence numbers an [`Inbox`] remembers; past that, the one heard from
+/// least recently is forgotten (a gateway restarted that often within a run is long gone).
+pub const MAX_SENDERS: usize = 16;
+
+/// How far behind a sender's highest number a message may come and still be taken, once.
+pub const WINDOW: u64 = 64;
+
+/// One sender's numbers: the highest seen and which of the [`WINDOW`] below it came.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    top: u64,
+    /// Bit i: number `top - i` came.
+    seen: u64,
+    /// When it was last heard from ([`SeqGaps`]'s count of messages taken).
+    heard: u64,
+}
+
+/// Each sender's sequence numbers, in a window per sender: a number is taken once, a number
+/// more than [`WINDOW`] below the sender's highest is refused, and a gap is counted as lost
+/// until its message comes late. One sender's numbers never affect another's, so no message
+/// under another sender id (an earlier incarnation's, or anyone's on an `--insecure` link) can
+/// make the live sender's messages look old.
 #[derive(Debug, Default, Clone)]
 pub struct SeqGaps {
-    last: Option<(u64, u64)>,
-    /// Messages missing between two received ones.
+    windows: std::collections::BTreeMap<u64, Window>,
+    taken: u64,
+    /// Messages missing between two received ones (less those that came late).
     pub lost: u64,
-    /// Messages received with a number not above the last one (replayed or reordered).
+    /// Messages refused as replays: a number already taken from its sender, or more than
+    /// [`WINDOW`] below its highest.
     pub out_of_order: u64,
     /// Senders seen (a restarted gateway is a new one).
     pub senders: u64,
@@ -179,21 +253,44 @@ pub struct SeqGaps {
 impl SeqGaps {
     /// Records message `seq` of `sender`; true when it is new (not a replay).
     pub fn see(&mut self, sender: u64, seq: u64) -> bool {
-        match self.last {
-            Some((s, last)) if s == sender => {
-                if seq <= last {
-                    self.out_of_order += 1;
-                    return false;
+        self.taken += 1;
+        let heard = self.taken;
+        let Some(w) = self.windows.get_mut(&sender) else {
+            // A sender's first message may not be its number 0 (joined late): what came
+            // before is not this link's loss.
+            self.senders += 1;
+            if self.windows.len() >= MAX_SENDERS {
+                if let Some(old) = self.windows.iter().min_by_key(|(_, w)| w.heard) {
+                    let old = *old.0;
+                    self.windows.remove(&old);
                 }
-                self.lost += seq - last - 1;
             }
-            _ => {
-                self.senders += 1;
-                // A sender's first message may not be its number 0 (joined late): what came
-                // before is not this link's loss.
+            self.windows.insert(
+                sender,
+                Window {
+                    top: seq,
+                    seen: 1,
+                    heard,
+                },
+            );
+            return true;
+        };
+        if seq > w.top {
+            let d = seq - w.top;
+            self.lost += d - 1;
+            w.seen = if d >= WINDOW { 1 } else { (w.seen << d) | 1 };
+            w.top = seq;
+        } else {
+            let d = w.top - seq;
+            if d >= WINDOW || w.seen & (1 << d) != 0 {
+                self.out_of_order += 1;
+                return false;
             }
+            // Counted lost when a later one came; it came after all.
+            w.seen |= 1 << d;
+            self.lost = self.lost.saturating_sub(1);
         }
-        self.last = Some((sender, seq));
+        w.heard = heard;
         true
     }
 }
@@ -233,6 +330,88 @@ mod tests {
         assert!(g.see(2, 0));
         assert!(g.see(2, 2));
         assert_eq!((g.lost, g.out_of_order, g.senders), (3, 1, 2));
+    }
+
+    #[test]
+    fn one_senders_numbers_never_make_anothers_look_old_and_a_late_one_is_taken_once() {
+        let mut g = SeqGaps::default();
+        assert!(g.see(1, 0));
+        // Another sender at the top of the range: sender 1 carries on.
+        assert!(g.see(2, u64::MAX));
+        for n in 1..5 {
+            assert!(g.see(1, n));
+        }
+        assert!(g.see(1, 7));
+        assert_eq!(g.lost, 2);
+        assert!(g.see(1, 6), "a late message within the window is taken");
+        assert!(!g.see(1, 6), "once");
+        assert_eq!((g.lost, g.out_of_order), (1, 1));
+        assert!(g.see(1, 7 + WINDOW));
+        assert!(
+            !g.see(1, 7),
+            "more than the window below the highest: refused"
+        );
+        // A flood of senders forgets the one heard from least recently, not the live one.
+        for s in 100..100 + 3 * MAX_SENDERS as u64 {
+            assert!(g.see(s, 0));
+            assert!(g.see(1, 8 + WINDOW + s));
+        }
+        assert!(!g.see(1, 8 + WINDOW + 100), "the live sender is remembered");
+    }
+
+    fn command(sender: u64, seq: u64) -> CommandMsg {
+        CommandMsg {
+            prefix: "ttfs-run1".into(),
+            sender,
+            seq,
+            state_published_ns: 0,
+            held_ns: 0,
+            received_after_ns: 0,
+            published_after_ns: 0,
+            compute_ns: 0,
+            states_lost: 0,
+            frame: CommandFrame::of(&msgs::Command::ZERO, 0, 0),
+        }
+    }
+
+    #[test]
+    fn a_command_without_the_runs_tag_is_dropped_and_cannot_lock_out_the_real_peer() {
+        let key = crate::auth::LinkKey::generate().unwrap();
+        let seal = Seal::Keyed(key.for_run("ttfs-run1"));
+        let mut inbox = Inbox::new(seal.clone(), Kind::Command);
+        let real = 0x5eed;
+        // The attack: the real sender's id and the highest number, untagged, tagged under
+        // another secret or another run's key, or a real peer's state sent back as a command.
+        let forged = encode(&command(real, u64::MAX));
+        let other = Seal::Keyed(
+            crate::auth::LinkKey::generate()
+                .unwrap()
+                .for_run("ttfs-run1"),
+        );
+        let other_run = Seal::Keyed(key.for_run("ttfs-run2"));
+        for bytes in [
+            forged.clone(),
+            other.seal(Kind::Command, forged.clone()),
+            other_run.seal(Kind::Command, forged.clone()),
+            seal.seal(Kind::State, forged.clone()),
+        ] {
+            assert_eq!(inbox.take::<CommandMsg>(&bytes, "ttfs-run1"), None);
+        }
+        assert_eq!((inbox.unauthenticated, inbox.foreign), (4, 0));
+        // The real peer's commands are all taken, and a replay of one is not.
+        for n in 0..3 {
+            let b = seal.seal(Kind::Command, encode(&command(real, n)));
+            assert_eq!(inbox.take(&b, "ttfs-run1"), Some(command(real, n)));
+        }
+        let replay = seal.seal(Kind::Command, encode(&command(real, 1)));
+        assert_eq!(inbox.take::<CommandMsg>(&replay, "ttfs-run1"), None);
+        assert_eq!(inbox.seq.out_of_order, 1);
+        // Tagged, but another run's prefix inside: foreign.
+        let mut c = command(real, 9);
+        c.prefix = "ttfs-run2".into();
+        let b = seal.seal(Kind::Command, encode(&c));
+        assert_eq!(inbox.take::<CommandMsg>(&b, "ttfs-run1"), None);
+        assert_eq!(inbox.foreign, 1);
     }
 
     #[test]

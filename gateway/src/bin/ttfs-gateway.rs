@@ -1,6 +1,6 @@
 //! `ttfs-gateway`: one side of a run across two hosts (see the crate's documentation).
 use clap::{Parser, Subcommand};
-use ttfs_gateway::{certs, controller_side, plant_side, StopFlag};
+use ttfs_gateway::{auth, certs, controller_side, plant_side, StopFlag};
 
 #[derive(Parser)]
 #[command(
@@ -21,6 +21,8 @@ enum Cmd {
     Controller(controller_side::ControllerSideArgs),
     /// Writes the CA, keys and certificates of a mutual-TLS link (plant/ and controller/).
     Certs(certs::CertsArgs),
+    /// Writes a new link secret (64 hex digits, mode 0600) for both gateways' --link-key.
+    LinkKey(auth::LinkKeyArgs),
 }
 
 fn main() {
@@ -33,13 +35,16 @@ fn main() {
                 Ok(r) => {
                     eprintln!(
                         "ttfs-gateway plant: {} states sent, {} commands received, lost {} states \
-                     and {} commands, {} disconnects, {} refused peers",
+                     and {} commands, {} disconnects, {} refused peers, {} messages without the \
+                     run's tag dropped ({})",
                         r.states_sent,
                         r.commands_received,
                         r.states_lost,
                         r.commands_lost,
                         r.disconnects,
-                        r.refused_peers
+                        r.refused_peers,
+                        r.unauthenticated,
+                        r.protection
                     );
                     0
                 }
@@ -53,9 +58,10 @@ fn main() {
                     Ok(s) => {
                         eprintln!(
                     "ttfs-gateway controller: run {}: {} states received, {} commands sent, \
-                     {} states lost, {} disconnects, {} refused peers",
+                     {} states lost, {} disconnects, {} refused peers, {} messages without the \
+                     run's tag dropped",
                     s.run, s.states_received, s.commands_sent, s.states_lost, s.disconnects,
-                    s.refused_peers
+                    s.refused_peers, s.unauthenticated
                 );
                         0
                     }
@@ -65,6 +71,16 @@ fn main() {
                     }
                 }
             }
+            Cmd::LinkKey(a) => match auth::write_link_key(&a) {
+                Ok(()) => {
+                    println!("{}", a.out.display());
+                    0
+                }
+                Err(e) => {
+                    eprintln!("ttfs-gateway link-key: {e}");
+                    2
+                }
+            },
             Cmd::Certs(a) => match certs::write(&a) {
                 Ok(dirs) => {
                     for d in dirs {
