@@ -159,22 +159,24 @@ fn sil_bin() -> PathBuf {
     bin_dir().join("sil")
 }
 
-/// Starts `sil run --remote` on the plant's host.
+/// Starts `sil run --remote` on the plant's host (a tcp/ link with the test's link key).
 fn plant_side(h: &Hosts, endpoint: &str, out: &Path, extra: &[&str]) -> Child {
     let mut c = h.on(true, &sil_bin());
     c.args(["run", "--remote", endpoint, "--quiet", "--out"])
         .arg(out)
+        .args(link_key_args(endpoint))
         .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
     c.spawn().unwrap()
 }
 
-/// Starts `sil run-controller --connect` on the controller's host.
+/// Starts `sil run-controller --connect` on the controller's host (with the same key).
 fn controller_side(h: &Hosts, endpoint: &str, out: &Path, extra: &[&str]) -> Child {
     let mut c = h.on(false, &sil_bin());
     c.args(["run-controller", "--connect", endpoint, "--quiet", "--out"])
         .arg(out)
+        .args(link_key_args(endpoint))
         .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::piped());

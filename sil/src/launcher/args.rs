@@ -107,6 +107,21 @@ pub struct RunArgs {
     /// certs`); the link is mutual TLS.
     #[arg(long, value_name = "DIR", requires = "remote")]
     pub tls: Option<PathBuf>,
+    /// With --remote: the link's secret (`ttfs-gateway link-key --out FILE`, the same file on
+    /// the controller's host): every message carries a tag under a key of this run derived
+    /// from it, and the plant flies only the commands of the gateway holding it. A tcp/
+    /// endpoint takes it or --insecure.
+    #[arg(
+        long,
+        value_name = "FILE",
+        requires = "remote",
+        conflicts_with = "insecure"
+    )]
+    pub link_key: Option<PathBuf>,
+    /// With a tcp/ --remote: a plain link without a key, on which any peer that reaches the
+    /// endpoint can send commands; summary.json and report.md say so.
+    #[arg(long, requires = "remote")]
+    pub insecure: bool,
 }
 
 impl RunArgs {

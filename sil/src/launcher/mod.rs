@@ -199,6 +199,31 @@ fn check_remote(args: &RunArgs) -> Result<(), LaunchError> {
             "--remote {endpoint}: a tls/ endpoint takes --tls DIR (from `ttfs-gateway certs`),              a tcp/ one none"
         )));
     }
+    check_link_key("--remote", endpoint, args.link_key.is_some(), args.insecure)
+}
+
+/// A tcp/ endpoint (`flag`) takes `--link-key FILE` or, asked by name, `--insecure`; a tls/
+/// one no `--insecure` (`ttfs-gateway` refuses the same, for a gateway started by hand).
+pub(crate) fn check_link_key(
+    flag: &str,
+    endpoint: &str,
+    key: bool,
+    insecure: bool,
+) -> Result<(), LaunchError> {
+    let tls = endpoint.starts_with("tls/");
+    if !tls && !key && !insecure {
+        return Err(LaunchError::Remote(format!(
+            "{flag} {endpoint} is a plain TCP link: give --link-key FILE, the link's secret \
+             (`ttfs-gateway link-key --out FILE` writes one; give the same file on the other \
+             host), so that only the two gateways can drive the link; or --insecure to let any \
+             peer that reaches it send commands"
+        )));
+    }
+    if tls && insecure {
+        return Err(LaunchError::Remote(format!(
+            "--insecure is for a plain tcp/ link, and {flag} {endpoint} is TLS: drop --insecure"
+        )));
+    }
     Ok(())
 }
 

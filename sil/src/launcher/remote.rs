@@ -29,6 +29,14 @@ pub struct ControllerHostArgs {
     /// This host's TLS folder (ca.pem, cert.pem, key.pem from `ttfs-gateway certs`).
     #[arg(long, value_name = "DIR")]
     pub tls: Option<PathBuf>,
+    /// The link's secret, the file given to `sil run --remote --link-key` on the plant's host.
+    /// A tcp/ endpoint takes it or --insecure.
+    #[arg(long, value_name = "FILE", conflicts_with = "insecure")]
+    pub link_key: Option<PathBuf>,
+    /// With a tcp/ endpoint: a plain link without a key (any peer that reaches the plant's
+    /// gateway can send it commands).
+    #[arg(long)]
+    pub insecure: bool,
     /// The run to join, by its prefix on the plant's host (default: the first one found).
     #[arg(long, value_name = "PREFIX")]
     pub run: Option<String>,
@@ -114,6 +122,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
             a.connect
         )));
     }
+    super::check_link_key("--connect", &a.connect, a.link_key.is_some(), a.insecure)?;
     let scenario_path = args.scenario.clone().or_else(default_scenario);
     let scenario = match &scenario_path {
         Some(p) => Scenario::load(p)?,
@@ -145,6 +154,12 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         cmd.args(["controller", "--prefix", &prefix, "--connect", &a.connect]);
         if let Some(d) = &a.tls {
             cmd.arg("--tls").arg(d);
+        }
+        if let Some(k) = &a.link_key {
+            cmd.arg("--link-key").arg(k);
+        }
+        if a.insecure {
+            cmd.arg("--insecure");
         }
         if let Some(r) = joined.or(a.run.as_deref()) {
             cmd.args(["--run", r]);
@@ -263,6 +278,8 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         "prefix": prefix,
         "connect": a.connect,
         "tls": a.tls.is_some(),
+        "link_key": a.link_key.is_some(),
+        "insecure": a.insecure,
         "joined": joined,
         "controller_restarts": restarts,
         "controller_exits": controller_events,

@@ -252,7 +252,7 @@ pub(super) fn bridge_args(
 }
 
 /// `ttfs-gateway plant`'s command line: the run's prefix, the endpoint it listens on, its TLS
-/// folder, and the run folder for link.json and link.csv.
+/// folder, the link's secret (or `--insecure`), and the run folder for link.json and link.csv.
 pub(super) fn gateway_args(
     prefix: &str,
     endpoint: &str,
@@ -271,6 +271,13 @@ pub(super) fn gateway_args(
     if let Some(dir) = &args.tls {
         v.push("--tls".into());
         v.push(dir.display().to_string());
+    }
+    if let Some(key) = &args.link_key {
+        v.push("--link-key".into());
+        v.push(key.display().to_string());
+    }
+    if args.insecure {
+        v.push("--insecure".into());
     }
     v
 }

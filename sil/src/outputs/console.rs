@@ -46,11 +46,7 @@ pub(super) fn short(
             "  link {} ({}): messages lost {} (states {}, commands {}), disconnects {}, \
              reconnects {}, refused peers {}",
             l["endpoint"].as_str().unwrap_or("?"),
-            if l["tls"] == true {
-                "mutual TLS"
-            } else {
-                "TCP"
-            },
+            super::link::protection(l),
             l["messages_lost"],
             l["states_lost"],
             l["commands_lost"],

@@ -28,6 +28,16 @@ pub(super) fn read(out: &Path) -> (Value, Latency) {
     (link, Latency::of(&us))
 }
 
+/// How summary.json's `link` says the link was protected (`protection`, from the gateway), in
+/// the words report.md and the console line use.
+pub(super) fn protection(l: &Value) -> &str {
+    l["protection"].as_str().unwrap_or(if l["tls"] == true {
+        "mutual TLS"
+    } else {
+        "TCP"
+    })
+}
+
 fn figures(l: &Latency) -> Value {
     if l.count == 0 {
         return Value::Null;

@@ -501,12 +501,15 @@ fn report_md(
              the wire's round trip; `round_trip_us` adds both hosts' iceoryx2 hops and the \
              control step.\n",
             l["endpoint"].as_str().unwrap_or("?"),
-            if l["tls"] == true {
-                "mutual TLS"
-            } else {
-                "TCP"
-            }
+            super::link::protection(l)
         );
+        if l["tls"] != true && l["authenticated"] == false {
+            let _ = writeln!(
+                s,
+                "**The link was plain and unauthenticated (`--insecure`)**: any peer that \
+                 reached the endpoint could read the states and send commands.\n"
+            );
+        }
         let _ = writeln!(s, "| figure | value |\n|---|---|");
         for k in [
             "states_sent",
@@ -516,6 +519,7 @@ fn report_md(
             "commands_lost",
             "out_of_order",
             "foreign_messages",
+            "unauthenticated",
             "refused_peers",
             "disconnects",
             "reconnects",

@@ -136,6 +136,29 @@ pub fn ensure_gateway() {
     ONCE.call_once(|| ensure(&[("ttfs-gateway", "ttfs-gateway", &["msgs", "gateway"])]));
 }
 
+/// The flags that give a gateway on `endpoint` the link's secret: for a tcp/ endpoint
+/// `--link-key FILE`, one file per test process written by `ttfs-gateway link-key` (both hosts
+/// of a test are one machine); none for a tls/ one.
+pub fn link_key_args(endpoint: &str) -> Vec<String> {
+    static FILE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    if !endpoint.starts_with("tcp/") {
+        return Vec::new();
+    }
+    let f = FILE.get_or_init(|| {
+        ensure_gateway();
+        let f = std::env::temp_dir().join(format!("ttfs-link-{}.key", std::process::id()));
+        let _ = std::fs::remove_file(&f);
+        let o = Command::new(bin_dir().join("ttfs-gateway"))
+            .args(["link-key", "--out"])
+            .arg(&f)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        f
+    });
+    vec!["--link-key".into(), f.display().to_string()]
+}
+
 /// `pil-bridge` (see [`ensure`]), checked once per test process.
 pub fn ensure_pil_bridge() {
     static ONCE: Once = Once::new();
