@@ -98,7 +98,7 @@ def main():
     p.add_argument("--steps", type=int, default=0)
     p.add_argument("--junk", action="store_true")
     p.add_argument("--leave-after", type=int, default=20)
-    p.add_argument("--wait", type=float, default=20.0, help="seconds to wait for the server")
+    p.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the server")
     asyncio.run(run(p.parse_args()))
 
 

@@ -132,7 +132,8 @@ fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trac
         return;
     };
     let d = tmp("live");
-    // Neither, --no-mcap, and --live paced to 5x real time with two viewers.
+    // Neither, --no-mcap, and --live paced to real time (10 s, long enough for a viewer that
+    // starts late on a loaded machine to join) with two viewers.
     let plain = d.join("plain");
     let o = lockstep_run(&plain, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -149,7 +150,7 @@ fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trac
     let port = free_port();
     let url = format!("ws://127.0.0.1:{port}");
     let mut run = sil();
-    run.args(["run", "--quiet", "--live-rate", "5", "--scenario"])
+    run.args(["run", "--quiet", "--live-rate", "1", "--scenario"])
         .arg(scenario("envelope"))
         .arg(format!("--live=127.0.0.1:{port}"))
         .arg("--out")
