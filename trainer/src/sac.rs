@@ -85,6 +85,24 @@ pub struct UpdateStats {
     pub entropy: f32,
 }
 
+/// The losses of one update ([`Sac::losses`]), scalars whose backward gives the gradients.
+pub struct Losses {
+    /// Eq. (29) of both critics: 1/2 mean (Q1 - y)^2 + 1/2 mean (Q2 - y)^2.
+    pub critic: Tensor,
+    /// The actor's and the temperature's, when the update includes them.
+    pub pi: Option<PolicyLosses>,
+}
+
+/// The actor's and the temperature's losses of one update.
+pub struct PolicyLosses {
+    /// Eq. (31): mean (alpha log pi(a~|s) - min Q(s, a~)).
+    pub actor: Tensor,
+    /// Eq. (32): -log_alpha mean (log pi(a~|s) + H0).
+    pub alpha: Tensor,
+    /// log pi(a~|s) [N, 1], detached.
+    pub log_prob: Tensor,
+}
+
 /// The tanh-Gaussian actor: obs -> (mean, log_std) -> a = (tanh(mean + std eps) + 1) / 2.
 #[derive(Debug)]
 pub struct Actor {
@@ -319,60 +337,27 @@ impl Sac {
         rng: &mut Rng,
         actor: bool,
     ) -> Result<UpdateStats> {
-        let (n, od, ad) = (batch.len, self.obs_dim, self.act_dim);
-        let dev = &self.device;
-        let obs = Tensor::from_slice(&batch.obs, (n, od), dev)?; // [N, obs]
-        let act = Tensor::from_slice(&batch.act, (n, ad), dev)?; // [N, act]
-        let rew = Tensor::from_slice(&batch.rew, (n, 1), dev)?; // [N, 1]
-        let next_obs = Tensor::from_slice(&batch.next_obs, (n, od), dev)?; // [N, obs]
-        let not_done: Vec<f32> = batch.done.iter().map(|d| 1.0 - d).collect();
-        let not_done = Tensor::from_vec(not_done, (n, 1), dev)?; // [N, 1]
-        let alpha = self.alpha()? as f64;
-        let gamma = self.config.gamma;
-
-        // The three forward passes below depend only on the batch and the current weights,
-        // so they run side by side when there is a second thread; the noise is drawn first, in
-        // the order it always was (next, then now).
-        let eps_next: Vec<f32> = (0..n * ad).map(|_| rng.normal() as f32).collect();
+        // The noise is drawn first, in the order it always was (next, then now).
+        let n_eps = batch.len * self.act_dim;
+        let eps_next: Vec<f32> = (0..n_eps).map(|_| rng.normal() as f32).collect();
         let eps_now: Option<Vec<f32>> =
-            actor.then(|| (0..n * ad).map(|_| rng.normal() as f32).collect());
-        let this = &*self;
-        let (y, (q, now)) = par::join(
-            // Eq. (30): y = r + gamma (1 - done) (min Q_target(s', a') - alpha log pi(a'|s')).
-            || -> Result<Tensor> {
-                let next = this.actor.sample(&next_obs, &eps_next, true)?;
-                let (q1t, q2t) = Sac::twin_q(
-                    &this.q1_target,
-                    &this.q2_target,
-                    &next_obs,
-                    &next.action,
-                    true,
-                )?;
-                let soft_v = (q1t.minimum(&q2t)? - next.log_prob.affine(alpha, 0.0)?)?;
-                Ok((rew + (soft_v * not_done)?.affine(gamma, 0.0)?)?.detach()) // [N, 1]
-            },
-            || {
-                par::join(
-                    || Sac::twin_q(&this.q1, &this.q2, &obs, &act, false),
-                    // Eq. (31)'s terms: a~ ~ pi(.|s) and the detached critics at (s, a~).
-                    || -> Result<Option<(Sampled, Tensor, Tensor)>> {
-                        let Some(eps_now) = &eps_now else {
-                            return Ok(None);
-                        };
-                        let now = this.actor.sample(&obs, eps_now, false)?;
-                        let (q1p, q2p) = Sac::twin_q(&this.q1, &this.q2, &obs, &now.action, true)?;
-                        Ok(Some((now, q1p, q2p)))
-                    },
-                )
-            },
-        );
-        let (y, (q1, q2), now) = (y?, q?, now?);
+            actor.then(|| (0..n_eps).map(|_| rng.normal() as f32).collect());
+        self.update_with_noise(batch, &eps_next, eps_now.as_deref())
+    }
 
-        // Eq. (29): 1/2 (Q - y)^2 for each critic.
-        let critic_loss =
-            ((q1 - &y)?.sqr()?.mean_all()? + (q2 - &y)?.sqr()?.mean_all()?)?.affine(0.5, 0.0)?;
+    /// One update ([`Sac::update_parts`]) with the noise given, as [`Sac::losses`] takes it
+    /// (`eps_now = None`: the critics alone).
+    pub fn update_with_noise(
+        &mut self,
+        batch: &Batch,
+        eps_next: &[f32],
+        eps_now: Option<&[f32]>,
+    ) -> Result<UpdateStats> {
+        let alpha = self.alpha()?;
+        let losses = self.losses(batch, eps_next, eps_now)?;
+        let critic_loss = losses.critic;
 
-        let Some((now, q1p, q2p)) = now else {
+        let Some(pi) = losses.pi else {
             let grads = critic_loss.backward()?;
             self.critic_opt
                 .step(&[&self.q1.params, &self.q2.params], &grads)?;
@@ -381,22 +366,12 @@ impl Sac {
             return Ok(UpdateStats {
                 critic_loss: critic_loss.to_scalar::<f32>()?,
                 actor_loss: f32::NAN,
-                alpha: alpha as f32,
+                alpha,
                 entropy: f32::NAN,
             });
         };
 
-        // Eq. (31): alpha log pi(a~|s) - min Q(s, a~), critics detached.
-        let actor_loss = (now.log_prob.affine(alpha, 0.0)? - q1p.minimum(&q2p)?)?.mean_all()?;
-
-        // Eq. (32): -log_alpha (log pi + H0), log pi detached.
-        let lp = now.log_prob.detach();
-        let lp_plus_h0 = lp.affine(1.0, self.target_entropy())?.mean_all()?;
-        let alpha_loss = (self.log_alpha.as_tensor() * lp_plus_h0.reshape(1)?)?
-            .neg()?
-            .sum_all()?;
-
-        let total = ((&critic_loss + &actor_loss)? + &alpha_loss)?;
+        let total = ((&critic_loss + &pi.actor)? + &pi.alpha)?;
         let grads = total.backward()?;
         let (critic_vars, actor_vars) =
             ([&self.q1.params, &self.q2.params], [&self.actor.net.params]);
@@ -412,9 +387,100 @@ impl Sac {
         self.updates += 1;
         Ok(UpdateStats {
             critic_loss: critic_loss.to_scalar::<f32>()?,
-            actor_loss: actor_loss.to_scalar::<f32>()?,
-            alpha: alpha as f32,
-            entropy: -lp.mean_all()?.to_scalar::<f32>()?,
+            actor_loss: pi.actor.to_scalar::<f32>()?,
+            alpha,
+            entropy: -pi.log_prob.mean_all()?.to_scalar::<f32>()?,
+        })
+    }
+
+    /// The losses of one update on `batch` with the noise given: `eps_next` [N, act] for the
+    /// target's a' ~ pi(.|s'), `eps_now` [N, act] for the actor's a~ ~ pi(.|s) (`None`: the
+    /// critics alone). The three touch disjoint parameters (targets and cross terms use
+    /// detached weights), so one backward pass of their sum serves all three.
+    pub fn losses(
+        &self,
+        batch: &Batch,
+        eps_next: &[f32],
+        eps_now: Option<&[f32]>,
+    ) -> Result<Losses> {
+        let (n, od, ad) = (batch.len, self.obs_dim, self.act_dim);
+        for (what, eps) in [("eps_next", Some(eps_next)), ("eps_now", eps_now)] {
+            if let Some(eps) = eps {
+                if eps.len() != n * ad {
+                    candle_core::bail!(
+                        "{what} holds {} values; a batch of {n} with {ad} actions needs {}",
+                        eps.len(),
+                        n * ad
+                    );
+                }
+            }
+        }
+        let dev = &self.device;
+        let obs = Tensor::from_slice(&batch.obs, (n, od), dev)?; // [N, obs]
+        let act = Tensor::from_slice(&batch.act, (n, ad), dev)?; // [N, act]
+        let rew = Tensor::from_slice(&batch.rew, (n, 1), dev)?; // [N, 1]
+        let next_obs = Tensor::from_slice(&batch.next_obs, (n, od), dev)?; // [N, obs]
+        let not_done: Vec<f32> = batch.done.iter().map(|d| 1.0 - d).collect();
+        let not_done = Tensor::from_vec(not_done, (n, 1), dev)?; // [N, 1]
+        let alpha = self.alpha()? as f64;
+        let gamma = self.config.gamma;
+
+        // The three forward passes below depend only on the batch and the current weights,
+        // so they run side by side when there is a second thread.
+        let (y, (q, now)) = par::join(
+            // Eq. (30): y = r + gamma (1 - done) (min Q_target(s', a') - alpha log pi(a'|s')).
+            || -> Result<Tensor> {
+                let next = self.actor.sample(&next_obs, eps_next, true)?;
+                let (q1t, q2t) = Sac::twin_q(
+                    &self.q1_target,
+                    &self.q2_target,
+                    &next_obs,
+                    &next.action,
+                    true,
+                )?;
+                let soft_v = (q1t.minimum(&q2t)? - next.log_prob.affine(alpha, 0.0)?)?;
+                Ok((rew + (soft_v * not_done)?.affine(gamma, 0.0)?)?.detach()) // [N, 1]
+            },
+            || {
+                par::join(
+                    || Sac::twin_q(&self.q1, &self.q2, &obs, &act, false),
+                    // Eq. (31)'s terms: a~ ~ pi(.|s) and the detached critics at (s, a~).
+                    || -> Result<Option<(Sampled, Tensor, Tensor)>> {
+                        let Some(eps_now) = eps_now else {
+                            return Ok(None);
+                        };
+                        let now = self.actor.sample(&obs, eps_now, false)?;
+                        let (q1p, q2p) = Sac::twin_q(&self.q1, &self.q2, &obs, &now.action, true)?;
+                        Ok(Some((now, q1p, q2p)))
+                    },
+                )
+            },
+        );
+        let (y, (q1, q2), now) = (y?, q?, now?);
+
+        // Eq. (29): 1/2 (Q - y)^2 for each critic.
+        let critic =
+            ((q1 - &y)?.sqr()?.mean_all()? + (q2 - &y)?.sqr()?.mean_all()?)?.affine(0.5, 0.0)?;
+        let Some((now, q1p, q2p)) = now else {
+            return Ok(Losses { critic, pi: None });
+        };
+
+        // Eq. (31): alpha log pi(a~|s) - min Q(s, a~), critics detached.
+        let actor = (now.log_prob.affine(alpha, 0.0)? - q1p.minimum(&q2p)?)?.mean_all()?;
+
+        // Eq. (32): -log_alpha (log pi + H0), log pi detached.
+        let log_prob = now.log_prob.detach();
+        let lp_plus_h0 = log_prob.affine(1.0, self.target_entropy())?.mean_all()?;
+        let alpha = (self.log_alpha.as_tensor() * lp_plus_h0.reshape(1)?)?
+            .neg()?
+            .sum_all()?;
+        Ok(Losses {
+            critic,
+            pi: Some(PolicyLosses {
+                actor,
+                alpha,
+                log_prob,
+            }),
         })
     }
 

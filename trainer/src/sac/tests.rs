@@ -233,3 +233,193 @@ fn a_restored_agent_updates_exactly_as_the_original() {
     assert_eq!(ea, eb);
     assert_eq!(a.q2_target.export().unwrap(), b.q2_target.export().unwrap());
 }
+
+/// The largest difference of `ours` from `theirs` relative to the largest value of `theirs`.
+fn rel_diff(ours: &[f32], theirs: &[f64]) -> f64 {
+    assert_eq!(ours.len(), theirs.len(), "lengths differ");
+    let scale = theirs.iter().fold(1e-6f64, |m, v| m.max(v.abs()));
+    ours.iter()
+        .zip(theirs)
+        .map(|(a, b)| (*a as f64 - b).abs())
+        .fold(0.0, f64::max)
+        / scale
+}
+
+fn f64s(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .expect("an array")
+        .iter()
+        .map(|x| x.as_f64().expect("a number"))
+        .collect()
+}
+
+fn f32s(v: &serde_json::Value) -> Vec<f32> {
+    f64s(v).iter().map(|x| *x as f32).collect()
+}
+
+/// The agent, the batch and the noise (next, now) of a file of `scripts/match/fixed_batch.py`.
+fn fixture(p: &serde_json::Value) -> (Sac, Batch, Vec<f32>, Vec<f32>) {
+    let us = |k: &str| p[k].as_u64().expect("a size") as usize;
+    let (od, ad) = (us("obs_dim"), us("act_dim"));
+    let hidden: Vec<usize> = f64s(&p["hidden"]).iter().map(|h| *h as usize).collect();
+    let cfg = SacConfig {
+        hidden,
+        gamma: p["gamma"].as_f64().unwrap(),
+        target_entropy: Some(p["target_entropy"].as_f64().unwrap()),
+        ..SacConfig::default()
+    };
+    let sac = Sac::new(od, ad, cfg, &mut Rng::seeded(0)).unwrap();
+    for (net, key) in [
+        (&sac.actor.net, "actor"),
+        (&sac.q1, "q1"),
+        (&sac.q2, "q2"),
+        (&sac.q1_target, "q1_target"),
+        (&sac.q2_target, "q2_target"),
+    ] {
+        let v = f32s(&p[key]);
+        let n = v.len();
+        net.params
+            .set(&Tensor::from_vec(v, n, &Device::Cpu).unwrap())
+            .unwrap();
+    }
+    let la = p["log_alpha"].as_f64().unwrap() as f32;
+    sac.log_alpha
+        .set(&Tensor::from_vec(vec![la], 1, &Device::Cpu).unwrap())
+        .unwrap();
+    let b = &p["batch"];
+    let batch = Batch {
+        len: b["rew"].as_array().unwrap().len(),
+        obs: f32s(&b["obs"]),
+        act: f32s(&b["act"]),
+        rew: f32s(&b["rew"]),
+        next_obs: f32s(&b["next_obs"]),
+        done: f32s(&b["done"]),
+    };
+    (sac, batch, f32s(&p["eps_next"]), f32s(&p["eps_now"]))
+}
+
+/// Loads a file of `scripts/match/fixed_batch.py` into an agent and a batch, computes our
+/// losses and gradients on them and holds them to PyTorch's (CleanRL's formulas), then runs
+/// the file's number of updates on that batch and noise and holds the weights to PyTorch's
+/// after as many (its Adam, the Polyak step); returns the largest relative difference of each,
+/// by name.
+fn check_against_pytorch(text: &str) -> Vec<(&'static str, f64)> {
+    let p: serde_json::Value = serde_json::from_str(text).expect("a fixed_batch.py file");
+    let (mut sac, batch, eps_next, eps_now) = fixture(&p);
+    let losses = sac.losses(&batch, &eps_next, Some(&eps_now)).unwrap();
+    let pi = losses.pi.expect("the actor's losses");
+    let e = &p["expected"];
+    let scalar = |t: &Tensor| vec![t.to_scalar::<f32>().unwrap()];
+    let one = |k: &str| vec![e[k].as_f64().unwrap()];
+    let grad = |loss: &Tensor, var: &Var| -> Vec<f32> {
+        loss.backward()
+            .unwrap()
+            .get(var.as_tensor())
+            .expect("a gradient")
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+    };
+    let lp: Vec<f32> = pi.log_prob.flatten_all().unwrap().to_vec1().unwrap();
+    let mut diffs = vec![
+        ("log_prob", rel_diff(&lp, &f64s(&e["log_prob"]))),
+        (
+            "critic_loss",
+            rel_diff(&scalar(&losses.critic), &one("critic_loss")),
+        ),
+        (
+            "actor_loss",
+            rel_diff(&scalar(&pi.actor), &one("actor_loss")),
+        ),
+        (
+            "alpha_loss",
+            rel_diff(&scalar(&pi.alpha), &one("alpha_loss")),
+        ),
+        (
+            "grad_q1",
+            rel_diff(&grad(&losses.critic, &sac.q1.params), &f64s(&e["grad_q1"])),
+        ),
+        (
+            "grad_q2",
+            rel_diff(&grad(&losses.critic, &sac.q2.params), &f64s(&e["grad_q2"])),
+        ),
+        (
+            "grad_actor",
+            rel_diff(
+                &grad(&pi.actor, &sac.actor.net.params),
+                &f64s(&e["grad_actor"]),
+            ),
+        ),
+        (
+            "grad_log_alpha",
+            rel_diff(&grad(&pi.alpha, &sac.log_alpha), &one("grad_log_alpha")),
+        ),
+    ];
+    let after = &p["after"];
+    assert_eq!(
+        after["lr"].as_f64(),
+        Some(sac.config.lr),
+        "the fixture's learning rate"
+    );
+    assert_eq!(
+        after["tau"].as_f64(),
+        Some(sac.config.tau),
+        "the fixture's tau"
+    );
+    for _ in 0..after["updates"].as_u64().expect("a number of updates") {
+        sac.update_with_noise(&batch, &eps_next, Some(&eps_now))
+            .unwrap();
+    }
+    for (name, net) in [
+        ("after.actor", &sac.actor.net),
+        ("after.q1", &sac.q1),
+        ("after.q2", &sac.q2),
+        ("after.q1_target", &sac.q1_target),
+        ("after.q2_target", &sac.q2_target),
+    ] {
+        let key = name.trim_start_matches("after.");
+        diffs.push((name, rel_diff(&net.values().unwrap(), &f64s(&after[key]))));
+    }
+    let la = sac.log_alpha.as_tensor().to_vec1::<f32>().unwrap();
+    diffs.push((
+        "after.log_alpha",
+        rel_diff(&la, &[after["log_alpha"].as_f64().unwrap()]),
+    ));
+    diffs
+}
+
+fn assert_agreement(diffs: &[(&str, f64)], tolerance: f64) {
+    // A NaN is a difference too.
+    let bad: Vec<_> = diffs
+        .iter()
+        .filter(|(_, d)| d.is_nan() || *d > tolerance)
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "relative differences from PyTorch above {tolerance}: {bad:?} (all: {diffs:?})"
+    );
+}
+
+/// Our critic, actor and temperature losses and their gradients are PyTorch's (CleanRL's
+/// formulas, SB3's scale of the critic and temperature losses) on one fixed batch with the
+/// same weights and noise, and so are the weights after 20 updates on it (PyTorch's Adam, the
+/// Polyak step): trainer/src/sac/fixed_batch.json, written by
+/// `python scripts/match/fixed_batch.py` (its `command` says with which torch).
+#[test]
+fn losses_and_gradients_match_pytorch_on_a_fixed_batch() {
+    let diffs = check_against_pytorch(include_str!("fixed_batch.json"));
+    assert_agreement(&diffs, 1e-5);
+}
+
+/// The same on any file of `scripts/match/fixed_batch.py` named by `TTFS_FIXED_BATCH` (a
+/// run's checkpoint: `--checkpoint RUN_DIR --out FILE`); prints the differences.
+#[test]
+#[ignore = "needs TTFS_FIXED_BATCH=FILE from scripts/match/fixed_batch.py"]
+fn losses_and_gradients_match_the_fixture_in_ttfs_fixed_batch() {
+    let path = std::env::var("TTFS_FIXED_BATCH").expect("TTFS_FIXED_BATCH=FILE");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let diffs = check_against_pytorch(&text);
+    println!("{path}: {diffs:?}");
+    assert_agreement(&diffs, 1e-4);
+}
