@@ -325,7 +325,13 @@ def main() -> None:
     r.add_argument("--figure", help="PNG of the learning curves")
     r.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     args = ap.parse_args()
-    BIN_DIR = getattr(args, "bin_dir", None) or BIN_DIR
+    BIN_DIR = (getattr(args, "bin_dir", None) or BIN_DIR).resolve()
+    args.out = str(Path(args.out).resolve())
+    if getattr(args, "figure", None):
+        args.figure = str(Path(args.figure).resolve())
+    # tether.toml names its scenario relative to the checkout: the trainer and the env read it
+    # from there.
+    os.chdir(ROOT)
     train(args) if args.cmd == "train" else report(args)
 
 
