@@ -1,7 +1,8 @@
 //! `trainer bench`: SAC updates per second and environment steps per second of one config.
 use std::time::Instant;
 
-use crate::config::{RunConfig, RunError};
+use crate::config::RunConfig;
+use crate::error::RunError;
 use crate::par::Threads;
 use crate::replay::{Replay, Transition};
 use crate::rng::Rng;

@@ -10,81 +10,13 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{io, RunError};
 use crate::curves::{EpisodeRow, EvalRow};
+use crate::error::{io, read_text, RunError};
 use crate::replay::Replay;
 use crate::rng::{Rng, RngState};
 use crate::sac::Sac;
 
-/// Why a checkpoint's tensors could not be restored into the agent ([`Sac::restore`]).
-#[derive(Debug)]
-pub enum RestoreError {
-    /// A network tensor is not in the checkpoint.
-    NoTensor { key: String },
-    /// An optimiser moment is not in the checkpoint.
-    NoOptimiserTensor { key: String },
-    /// The temperature `log_alpha` is not in the checkpoint.
-    NoTemperature,
-    /// A network tensor has another shape than the network (another network size).
-    Shape {
-        key: String,
-        found: Vec<usize>,
-        expected: Vec<usize>,
-    },
-    /// An optimiser moment holds another number of values than its parameters.
-    Length {
-        key: String,
-        found: usize,
-        expected: usize,
-    },
-    /// candle failed to read or set a tensor.
-    Tensor(candle_core::Error),
-}
-
-impl std::fmt::Display for RestoreError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            RestoreError::NoTensor { key } => write!(f, "checkpoint has no tensor `{key}`"),
-            RestoreError::NoOptimiserTensor { key } => {
-                write!(f, "checkpoint has no optimiser tensor `{key}`")
-            }
-            RestoreError::NoTemperature => write!(f, "checkpoint has no `log_alpha`"),
-            RestoreError::Shape {
-                key,
-                found,
-                expected,
-            } => write!(
-                f,
-                "checkpoint tensor `{key}` is {found:?}, the network expects {expected:?} \
-                 (another network size? use the config saved beside the checkpoint)"
-            ),
-            RestoreError::Length {
-                key,
-                found,
-                expected,
-            } => write!(
-                f,
-                "optimiser tensor `{key}` has {found} values, expected {expected}"
-            ),
-            RestoreError::Tensor(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for RestoreError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            RestoreError::Tensor(e) => Some(e),
-            _ => None,
-        }
-    }
-}
-
-impl From<candle_core::Error> for RestoreError {
-    fn from(e: candle_core::Error) -> Self {
-        RestoreError::Tensor(e)
-    }
-}
+pub use crate::error::RestoreError;
 
 /// The state a checkpoint carries besides the tensors.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -193,10 +125,7 @@ pub(crate) fn load_checkpoint(
         }
         None => {
             let j = out.join("checkpoint.json");
-            (
-                io(&j, crate::config::read_text(&j, msgs::file::MAX_RECORD_LEN))?,
-                j,
-            )
+            (io(&j, read_text(&j, msgs::file::MAX_RECORD_LEN))?, j)
         }
     };
     let meta: Meta = serde_json::from_str(&text)

@@ -1,13 +1,17 @@
 //! A training run's settings (`config.toml`): the level defaults of the shipped runs, the
-//! `--config` merge, validation with the key and what to do, and the run's errors.
-use std::path::{Path, PathBuf};
+//! `--config` merge and validation with the key and what to do (the run's errors are in
+//! `error.rs`).
+use std::path::Path;
 
 use msgs::policy::Law;
 use plant_sim::closed_loop::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
 use crate::env::{EnvConfig, LevelKind, Normalisation};
+use crate::error::{io, read_text};
 use crate::sac::{SacConfig, LOG_STD_MAX, LOG_STD_MIN};
+
+pub use crate::error::RunError;
 
 /// What the warm-up steps (before the first update) act with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -184,87 +188,6 @@ impl Default for RunConfig {
             dispersion: None,
         }
     }
-}
-
-/// Why a run could not start or go on.
-#[derive(Debug)]
-pub enum RunError {
-    /// The configuration is invalid; the text says which key and what to do.
-    Config(String),
-    /// A file could not be read or written.
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    /// A checkpoint could not be used.
-    Checkpoint(String),
-    /// A checkpoint's tensors do not fit the agent.
-    Restore(crate::checkpoint::RestoreError),
-    /// A policy file (the frozen tether policy, an actor file) could not be read, made or
-    /// written.
-    Policy(crate::export::ExportError),
-    /// An episode could not be drawn (a dispersion sample the scenario checks refuse).
-    Env(crate::env::EnvError),
-    /// The run's folder is refused: another run is writing into it, or it holds an earlier
-    /// run's files (neither `resume` nor `force` given).
-    Out(msgs::file::OutFolderError),
-    /// candle failed.
-    Tensor(candle_core::Error),
-}
-
-impl std::fmt::Display for RunError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            RunError::Config(m) => write!(f, "bad training config: {m}"),
-            RunError::Io { path, source } => write!(f, "{}: {source}", path.display()),
-            RunError::Checkpoint(m) => write!(f, "cannot resume: {m}"),
-            RunError::Restore(e) => write!(f, "cannot resume: {e}"),
-            // A file the run could not write (a full disk) is not a config error.
-            RunError::Policy(e @ crate::export::ExportError::Write { .. }) => write!(f, "{e}"),
-            RunError::Policy(e) => write!(f, "bad training config: {e}"),
-            RunError::Env(e) => write!(f, "bad training config: {e}"),
-            RunError::Out(e @ msgs::file::OutFolderError::Holds { .. }) => {
-                write!(f, "{e}; or continue that run with --resume")
-            }
-            RunError::Out(e) => write!(f, "{e}"),
-            RunError::Tensor(e) => write!(f, "tensor computation failed: {e}"),
-        }
-    }
-}
-
-impl std::error::Error for RunError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            RunError::Io { source, .. } => Some(source),
-            RunError::Restore(e) => Some(e),
-            RunError::Policy(e) => Some(e),
-            RunError::Env(e) => Some(e),
-            RunError::Out(e) => Some(e),
-            RunError::Tensor(e) => Some(e),
-            RunError::Config(_) | RunError::Checkpoint(_) => None,
-        }
-    }
-}
-
-impl From<candle_core::Error> for RunError {
-    fn from(e: candle_core::Error) -> Self {
-        RunError::Tensor(e)
-    }
-}
-
-/// The text of `path`, read with a bound ([`msgs::file::read_bounded_text`]) as an I/O result.
-pub(crate) fn read_text(path: &Path, limit: u64) -> std::io::Result<String> {
-    msgs::file::read_bounded_text(path, limit).map_err(|e| match e {
-        msgs::file::ReadError::Io { error, .. } => error,
-        e => std::io::Error::other(e.to_string()),
-    })
-}
-
-pub(crate) fn io<T>(path: &Path, r: std::io::Result<T>) -> Result<T, RunError> {
-    r.map_err(|source| RunError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
 }
 
 /// The shipped settings of the tether level (`trainer/configs/tether.toml`, built in): the one

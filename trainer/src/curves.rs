@@ -4,7 +4,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{io, RunError, Selection};
+use crate::config::Selection;
+use crate::error::{io, read_text, RunError};
 
 /// One finished episode, a row of `curves.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -128,10 +129,7 @@ pub(crate) fn write_csvs(
 
 /// Reads a run's `curves.csv`.
 pub fn read_curves(path: &Path) -> Result<Vec<EpisodeRow>, RunError> {
-    let text = io(
-        path,
-        crate::config::read_text(path, msgs::file::MAX_RECORD_LEN),
-    )?;
+    let text = io(path, read_text(path, msgs::file::MAX_RECORD_LEN))?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let f: Vec<&str> = line.split(',').collect();

@@ -15,7 +15,7 @@ use std::path::Path;
 use plant_sim::closed_loop::campaign::{CampaignError, Spec};
 use plant_sim::closed_loop::scenario::Scenario;
 
-use crate::config::RunError;
+use crate::error::RunError;
 use crate::rng::Rng;
 
 /// The dispersed keys a training episode applies: the plant and its disturbances, the initial

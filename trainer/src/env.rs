@@ -16,24 +16,24 @@
 //! its `[actuators]` limits, the rewards and terminations take the true state. With a
 //! dispersion ([`crate::dispersion`]) each episode flies a sample of the spec instead of the
 //! base scenario.
-use std::path::PathBuf;
 use std::sync::Arc;
 
 use controller::core::normalise::{
     SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
-use controller::core::policy::{LoadError, TetherMlp};
+use controller::core::policy::TetherMlp;
 use controller::core::{AnyPolicy, LearnedSatellite, LearnedTether, Mode, Overrides};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
 use msgs::policy::Law;
 use msgs::{Command, State};
-use plant_sim::closed_loop::campaign::CampaignError;
 use plant_sim::closed_loop::period::{ClosedLoop, Pilot};
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::plant::simulation::Simulation;
 use serde::{Deserialize, Serialize};
 
 use crate::dispersion::Dispersion;
+
+pub use crate::error::EnvError;
 use crate::rng::Rng;
 
 mod obs;
@@ -44,38 +44,6 @@ pub use reward::{
     length_error, position_error, satellite_reward, satellite_reward_tracking, tether_reward,
     thrust_charge, worst_reward, RewardWeights, DEFAULT_THRUST_FREE,
 };
-
-/// Why an environment could not be built or an episode started.
-#[derive(Debug)]
-pub enum EnvError {
-    /// The satellite level's frozen tether policy does not load into the controller.
-    TetherPolicy(LoadError),
-    /// The episode's dispersion sample (of the spec at `spec`) is refused.
-    Dispersion {
-        spec: PathBuf,
-        source: CampaignError,
-    },
-}
-
-impl std::fmt::Display for EnvError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            EnvError::TetherPolicy(e) => write!(f, "the frozen tether policy: {e}"),
-            EnvError::Dispersion { spec, source } => {
-                write!(f, "--dispersion {}: {source}", spec.display())
-            }
-        }
-    }
-}
-
-impl std::error::Error for EnvError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            EnvError::TetherPolicy(e) => Some(e),
-            EnvError::Dispersion { source, .. } => Some(source),
-        }
-    }
-}
 
 /// Which agent an environment trains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]

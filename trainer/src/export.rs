@@ -1,95 +1,15 @@
 //! Writing trained policies in the flight format (`msgs::policy`, with provenance) and reading
 //! them back; the trainer's JSON actor files stay readable for resuming pipelines.
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use controller::core::policy::LoadError;
-use msgs::file::ReadError;
-use msgs::policy::{self, Activation, EncodeError, Law, PolicyError, PolicyHeader, Provenance};
-use msgs::policy::{Role, TooLong};
+use msgs::policy::{self, Activation, Law, PolicyHeader, Provenance, Role};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{RunConfig, RunError};
+use crate::config::RunConfig;
 use crate::env::{FormationEnv, LevelKind, ObsMode};
 use crate::frozen::FrozenPolicy;
 
-/// Why a policy could not be read, made or written.
-#[derive(Debug)]
-pub enum ExportError {
-    /// A policy, actor or config file could not be read.
-    Read(ReadError),
-    /// The file is neither a flight policy nor a trainer actor file.
-    NotActor {
-        path: PathBuf,
-        source: serde_json::Error,
-    },
-    /// A flight policy file does not decode.
-    BadPolicy { path: PathBuf, source: PolicyError },
-    /// A file could not be written.
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    /// A centralised (ablation) actor has no flight format.
-    Central,
-    /// The actor's layers do not fit a policy header.
-    Header(TooLong),
-    /// The policy could not be encoded.
-    Encode(EncodeError),
-    /// The policy made does not decode.
-    Decode(PolicyError),
-    /// The controller's network refuses the policy.
-    Load(LoadError),
-    /// The run's config (`--run-config`) or its scenario is refused.
-    Config(Box<RunError>),
-    /// The policy could not be signed (the key, the counter).
-    Sign(String),
-}
-
-impl std::fmt::Display for ExportError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            ExportError::Read(e) => write!(f, "{e}"),
-            ExportError::NotActor { path, source } => {
-                write!(
-                    f,
-                    "{} is not a trainer actor file: {source}",
-                    path.display()
-                )
-            }
-            ExportError::BadPolicy { path, source } => write!(f, "{}: {source}", path.display()),
-            ExportError::Write { path, source } => {
-                write!(f, "cannot write {}: {source}", path.display())
-            }
-            ExportError::Central => write!(
-                f,
-                "a centralised (ablation) actor drives both levels and has no flight format; \
-                 export the hierarchical tether and satellite actors instead"
-            ),
-            ExportError::Header(e) => write!(f, "{e}"),
-            ExportError::Encode(e) => write!(f, "{e}"),
-            ExportError::Decode(e) => write!(f, "{e}"),
-            ExportError::Load(e) => write!(f, "{e}"),
-            ExportError::Config(e) => write!(f, "{e}"),
-            ExportError::Sign(m) => write!(f, "{m}"),
-        }
-    }
-}
-
-impl std::error::Error for ExportError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            ExportError::Read(e) => Some(e),
-            ExportError::NotActor { source, .. } => Some(source),
-            ExportError::BadPolicy { source, .. } | ExportError::Decode(source) => Some(source),
-            ExportError::Write { source, .. } => Some(source),
-            ExportError::Header(e) => Some(e),
-            ExportError::Encode(e) => Some(e),
-            ExportError::Load(e) => Some(e),
-            ExportError::Config(e) => Some(e.as_ref()),
-            ExportError::Central | ExportError::Sign(_) => None,
-        }
-    }
-}
+pub use crate::error::ExportError;
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
     msgs::file::write_atomic(path, bytes).map_err(|source| ExportError::Write {

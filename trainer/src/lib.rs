@@ -1,14 +1,16 @@
 //! Hierarchical SAC training of the ttfs compensators on the real plant and control core.
 //!
 //! `env` (tether and satellite environments), `replay`, `sac` (networks and update), `config`
-//! (a run's settings), `dispersion` (episodes drawn from a campaign spec), `run` (the loop), `curves`, `checkpoint`, `evaluation` (during
-//! training), `bench`, `eval` (`trainer eval`: the four-way comparison) and `export`.
+//! (a run's settings), `dispersion` (episodes drawn from a campaign spec), `run` (the loop),
+//! `curves`, `checkpoint`, `training_eval` (evaluation during training), `bench`, `eval`
+//! (`trainer eval`: the four-way comparison), `export` and `error` (the crate's error enums).
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
 pub mod curves;
 pub mod dispersion;
 pub mod env;
+pub mod error;
 pub mod eval;
 pub mod export;
 pub mod frozen;

@@ -21,7 +21,7 @@ use candle_core::{
     Var,
 };
 
-use crate::checkpoint::RestoreError;
+use crate::error::RestoreError;
 use crate::gemm::{gemm, View};
 use crate::optim::Polyak;
 use crate::par;

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 use candle_core::{bail, CpuStorage, DType, Device, InplaceOp2, Layout, Result, Tensor, Var};
 
-use crate::checkpoint::RestoreError;
+use crate::error::RestoreError;
 use crate::nn::{values, Mlp};
 use crate::par;
 

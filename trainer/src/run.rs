@@ -9,9 +9,9 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::checkpoint::{load_checkpoint, save_checkpoint, Meta};
-use crate::config::io;
 use crate::curves::write_csvs;
 use crate::env::worst_reward;
+use crate::error::io;
 use crate::par::Threads;
 use crate::replay::{Replay, Transition};
 use crate::rng::Rng;
@@ -19,8 +19,9 @@ use crate::sac::Sac;
 use crate::vec_env::VecEnv;
 
 pub use crate::bench::{bench, Bench};
-pub use crate::config::{RunConfig, RunError, Selection, WarmupMode};
+pub use crate::config::{RunConfig, Selection, WarmupMode};
 pub use crate::curves::{read_curves, EpisodeRow, EvalRow};
+pub use crate::error::RunError;
 pub use crate::training_eval::{evaluate, freeze, make_env};
 
 /// One environment's running episode.

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use candle_core::{DType, Device, Result, Tensor, Var};
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::RestoreError;
+use crate::error::RestoreError;
 use crate::nn::{twin_forward, Mlp};
 use crate::optim::Adam;
 use crate::par::{self, Threads};

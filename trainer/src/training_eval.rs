@@ -6,11 +6,11 @@ use std::sync::Arc;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 
-use crate::config::{RunConfig, RunError};
+use crate::config::RunConfig;
 use crate::curves::EvalRow;
 use crate::dispersion::Dispersion;
 use crate::env::{FormationEnv, Level, LevelKind, ObsMode, ResetMode};
-use crate::export::ExportError;
+use crate::error::{ExportError, RunError};
 use crate::frozen::FrozenPolicy;
 use crate::rng::Rng;
 use crate::sac::Sac;
