@@ -1,4 +1,5 @@
 use super::*;
+use msgs::policy::Law;
 use std::fs;
 
 /// A `--config` file without `level` changes only the keys it names, on top of the
