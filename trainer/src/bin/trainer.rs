@@ -316,45 +316,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             let s = train(&cfg, &a.out, &options(&a.common, a.resume, a.force)?)?;
             report(&s, cfg.selection, cfg.selection_tolerance);
         }
-        Cmd::Pipeline(a) => {
-            let t0 = std::time::Instant::now();
-            let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
-            // The whole folder is refused (or its results replaced) before anything runs.
-            let _lock = msgs::file::take_out_folder(&a.out, PIPELINE_FILES, a.force)?;
-            let tdir = a.out.join("tether");
-            let s = train(&cfg, &tdir, &options(&a.common, false, false)?)?;
-            report(&s, cfg.selection, cfg.selection_tolerance);
-            let tp = tdir.join("best.actor.json");
-            let cfg = build_config(
-                LevelKind::Satellite,
-                &a.common,
-                Some(a.satellite_steps),
-                Some(&tp),
-            )?;
-            let sdir = a.out.join("satellite");
-            let s = train(&cfg, &sdir, &options(&a.common, false, false)?)?;
-            report(&s, cfg.selection, cfg.selection_tolerance);
-            let tpol = a.out.join("tether.policy");
-            let spol = a.out.join("satellite.policy");
-            let th = trainer::export::export(&tp, &tpol)?;
-            let sh = trainer::export::export(&sdir.join("best.actor.json"), &spol)?;
-            println!(
-                "exported {} (hash {th:08x}) and {} (hash {sh:08x})",
-                tpol.display(),
-                spol.display()
-            );
-            let scenario = build_config(LevelKind::Tether, &a.common, None, None)?.scenario()?;
-            let policies = trainer::eval::Policies {
-                tether: controller::policy_cli::read_policy_file(&tpol)?,
-                satellite: Some(controller::policy_cli::read_policy_file(&spol)?),
-            };
-            let table = trainer::eval::eval(&scenario, &policies, &a.out.join("eval"))?;
-            print!("{table}");
-            println!(
-                "pipeline finished in {:.1} min",
-                t0.elapsed().as_secs_f64() / 60.0
-            );
-        }
+        Cmd::Pipeline(a) => pipeline(&a)?,
         Cmd::Export {
             actor,
             out,
@@ -391,25 +353,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             tether_policy,
             threads,
             envs,
-        } => {
-            let kind = level;
-            let mut cfg = RunConfig {
-                level: kind,
-                envs,
-                ..RunConfig::default()
-            };
-            cfg.sac.hidden = hidden;
-            if let Some(t) = tether_policy {
-                cfg.tether_policy = t.display().to_string();
-            }
-            cfg.validate()?;
-            let threads = Threads::new(threads)?;
-            let b = trainer::run::bench(&cfg, updates, &threads)?;
-            println!(
-                "{:?} hidden {:?} batch {}, {} update thread(s): {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps, {} env(s) at once), {:.0} env steps/s plant + PD alone (one control period per env step: no action hold)",
-                kind, cfg.sac.hidden, cfg.sac.batch, threads.count(), b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, cfg.envs, b.plant_steps_per_s
-            );
-        }
+        } => bench(level, hidden, updates, tether_policy, threads, envs)?,
         Cmd::Curves { runs, out, title } => {
             let mut all = Vec::new();
             for r in &runs {
@@ -422,35 +366,110 @@ fn run(cli: Cli) -> Result<(), Error> {
             trainer::plot::curves_compare_png(&out, &title, &all)?;
             println!("wrote {}", out.display());
         }
-        Cmd::Eval(a) => {
-            let scenario = match &a.scenario {
-                Some(p) => plant_sim::closed_loop::scenario::Scenario::load(p)?,
-                None => plant_sim::closed_loop::scenario::Scenario::default(),
-            };
-            let policies = trainer::eval::Policies {
-                tether: trainer::export::policy_bytes(&a.tether_policy)?,
-                satellite: a
-                    .satellite_policy
-                    .as_deref()
-                    .map(trainer::export::policy_bytes)
-                    .transpose()?,
-            };
-            let table =
-                trainer::eval::eval_logged(&scenario, &policies, &a.out, !a.no_mcap, a.force)?;
-            println!(
-                "scenario {:?}, {} s; written {}/eval.json{} and fig4-8 PNGs",
-                scenario.name,
-                scenario.duration,
-                a.out.display(),
-                if a.no_mcap {
-                    ""
-                } else {
-                    ", run.mcap (PD + SAC)"
-                }
-            );
-            print!("{table}");
-        }
+        Cmd::Eval(a) => eval(&a)?,
     }
+    Ok(())
+}
+
+/// `trainer pipeline`: the tether level, the satellite level on its best policy, both
+/// exported, then `trainer eval` on them.
+fn pipeline(a: &PipelineArgs) -> Result<(), Error> {
+    let t0 = std::time::Instant::now();
+    let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
+    // The whole folder is refused (or its results replaced) before anything runs.
+    let _lock = msgs::file::take_out_folder(&a.out, PIPELINE_FILES, a.force)?;
+    let tdir = a.out.join("tether");
+    let s = train(&cfg, &tdir, &options(&a.common, false, false)?)?;
+    report(&s, cfg.selection, cfg.selection_tolerance);
+    let tp = tdir.join("best.actor.json");
+    let cfg = build_config(
+        LevelKind::Satellite,
+        &a.common,
+        Some(a.satellite_steps),
+        Some(&tp),
+    )?;
+    let sdir = a.out.join("satellite");
+    let s = train(&cfg, &sdir, &options(&a.common, false, false)?)?;
+    report(&s, cfg.selection, cfg.selection_tolerance);
+    let tpol = a.out.join("tether.policy");
+    let spol = a.out.join("satellite.policy");
+    let th = trainer::export::export(&tp, &tpol)?;
+    let sh = trainer::export::export(&sdir.join("best.actor.json"), &spol)?;
+    println!(
+        "exported {} (hash {th:08x}) and {} (hash {sh:08x})",
+        tpol.display(),
+        spol.display()
+    );
+    let scenario = build_config(LevelKind::Tether, &a.common, None, None)?.scenario()?;
+    let policies = trainer::eval::Policies {
+        tether: controller::policy_cli::read_policy_file(&tpol)?,
+        satellite: Some(controller::policy_cli::read_policy_file(&spol)?),
+    };
+    let table = trainer::eval::eval(&scenario, &policies, &a.out.join("eval"))?;
+    print!("{table}");
+    println!(
+        "pipeline finished in {:.1} min",
+        t0.elapsed().as_secs_f64() / 60.0
+    );
+    Ok(())
+}
+
+/// `trainer eval`: PD alone against PD + SAC on one scenario.
+fn eval(a: &EvalArgs) -> Result<(), Error> {
+    let scenario = match &a.scenario {
+        Some(p) => plant_sim::closed_loop::scenario::Scenario::load(p)?,
+        None => plant_sim::closed_loop::scenario::Scenario::default(),
+    };
+    let policies = trainer::eval::Policies {
+        tether: trainer::export::policy_bytes(&a.tether_policy)?,
+        satellite: a
+            .satellite_policy
+            .as_deref()
+            .map(trainer::export::policy_bytes)
+            .transpose()?,
+    };
+    let table = trainer::eval::eval_logged(&scenario, &policies, &a.out, !a.no_mcap, a.force)?;
+    println!(
+        "scenario {:?}, {} s; written {}/eval.json{} and fig4-8 PNGs",
+        scenario.name,
+        scenario.duration,
+        a.out.display(),
+        if a.no_mcap {
+            ""
+        } else {
+            ", run.mcap (PD + SAC)"
+        }
+    );
+    print!("{table}");
+    Ok(())
+}
+
+/// `trainer bench`: SAC updates and environment steps per second at a network size.
+fn bench(
+    level: LevelKind,
+    hidden: Vec<usize>,
+    updates: u64,
+    tether_policy: Option<PathBuf>,
+    threads: usize,
+    envs: usize,
+) -> Result<(), Error> {
+    let kind = level;
+    let mut cfg = RunConfig {
+        level: kind,
+        envs,
+        ..RunConfig::default()
+    };
+    cfg.sac.hidden = hidden;
+    if let Some(t) = tether_policy {
+        cfg.tether_policy = t.display().to_string();
+    }
+    cfg.validate()?;
+    let threads = Threads::new(threads)?;
+    let b = trainer::run::bench(&cfg, updates, &threads)?;
+    println!(
+        "{:?} hidden {:?} batch {}, {} update thread(s): {:.1} SAC updates/s ({} updates), {:.0} env steps/s with stochastic actions ({} steps, {} env(s) at once), {:.0} env steps/s plant + PD alone (one control period per env step: no action hold)",
+        kind, cfg.sac.hidden, cfg.sac.batch, threads.count(), b.updates_per_s, updates, b.env_steps_per_s, b.env_steps, cfg.envs, b.plant_steps_per_s
+    );
     Ok(())
 }
 
