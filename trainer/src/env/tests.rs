@@ -2,6 +2,7 @@ use super::*;
 use controller::core::law;
 use controller::core::normalise;
 use controller::core::reference::Deviation;
+use msgs::policy::Law;
 
 fn tether_env(cfg: EnvConfig) -> FormationEnv {
     FormationEnv::new(Scenario::default(), Level::Tether, cfg).unwrap()
