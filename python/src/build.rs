@@ -61,16 +61,33 @@ pub fn run_error(e: RunError) -> PyErr {
     }
 }
 
+/// The levels by the names the Python side gives them (`level=`, `Env.level`).
+const LEVELS: [(&str, LevelKind); 3] = [
+    ("tether", LevelKind::Tether),
+    ("satellite", LevelKind::Satellite),
+    ("central", LevelKind::Central),
+];
+
 /// The level named `name`.
 pub fn level(name: &str) -> PyResult<LevelKind> {
-    match name {
-        "tether" => Ok(LevelKind::Tether),
-        "satellite" => Ok(LevelKind::Satellite),
-        "central" => Ok(LevelKind::Central),
-        _ => Err(PyValueError::new_err(format!(
-            "level {name:?} is not a ttfs level; use \"tether\", \"satellite\" or \"central\""
-        ))),
-    }
+    LEVELS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|&(_, k)| k)
+        .ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "level {name:?} is not a ttfs level; use \"tether\", \"satellite\" or \"central\""
+            ))
+        })
+}
+
+/// The name of level `kind`.
+pub fn level_name(kind: LevelKind) -> &'static str {
+    LEVELS
+        .iter()
+        .find(|(_, k)| *k == kind)
+        .map(|&(n, _)| n)
+        .expect("every level has a name")
 }
 
 /// The run config of `level` with `o` over it, validated.
@@ -91,7 +108,7 @@ pub fn config(level: LevelKind, o: &Options) -> PyResult<RunConfig> {
         return Err(PyValueError::new_err(format!(
             "tether_policy= is the satellite level's frozen tether policy; the {} level has none \
              (drop it, or make ttfs/Satellite-v0)",
-            format!("{level:?}").to_lowercase()
+            level_name(level)
         )));
     }
     let mut cfg = match &o.config {

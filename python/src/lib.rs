@@ -16,6 +16,7 @@ use pyo3::prelude::*;
 mod build;
 mod envs;
 mod policy;
+mod vector;
 
 /// Runs `f`, turning a panic into a `RuntimeError` that says what failed.
 pub(crate) fn guarded<T>(what: &str, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
@@ -39,6 +40,7 @@ pub(crate) fn guarded<T>(what: &str, f: impl FnOnce() -> PyResult<T>) -> PyResul
 fn _ttfs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     envs::register(m)?;
+    vector::register(m)?;
     policy::register(m)?;
     Ok(())
 }
