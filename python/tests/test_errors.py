@@ -17,6 +17,25 @@ def test_a_wrong_action_shape_is_named():
         env().step(np.zeros((1, 3), dtype=np.float32))
 
 
+def test_every_entry_point_checks_an_action_against_its_own_level():
+    from ttfs import _ttfs
+
+    one = _ttfs.Env("satellite")
+    one.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \[3\]; the satellite level takes shape \[6\]"):
+        one.step(np.zeros(3, dtype=np.float32))
+    lanes = _ttfs.VectorEnv("central", 2)
+    lanes.reset()
+    with pytest.raises(ValueError, match=r"shape \[2, 3\]; the central level takes shape \[2, 9\]"):
+        lanes.step(np.zeros((2, 3), dtype=np.float32))
+    with pytest.raises(ValueError, match=r"shape \[4, 3\]; the satellite level takes shape \[4, 6\]"):
+        _ttfs.rollout("satellite", 0, np.zeros((4, 3), dtype=np.float32))
+    bad = np.full((2, 6), 0.5, dtype=np.float32)
+    bad[1, 4] = np.inf
+    with pytest.raises(ValueError, match=r"action\[1, 4\] is inf"):
+        _ttfs.rollout("satellite", 0, bad)
+
+
 def test_a_wrong_action_dtype_is_named():
     with pytest.raises(ValueError, match="dtype int64"):
         env().step(np.zeros(3, dtype=np.int64))
