@@ -12,14 +12,16 @@
 //! ([`SwapRecord`](record::SwapRecord)). A rejected policy never reaches the control thread: the active one keeps
 //! running and no step is missed.
 //!
-//! The parts: [`client`] (the sender, [`push_policy`](client::push_policy)), [`service`] (the loader thread and the
-//! control-thread hook), [`store`] (the accepted policies a restarted controller resumes
+//! The parts: [`client`] (the sender, [`push_policy`](client::push_policy)), [`service`] (the
+//! service and the control-thread hook; its loader thread validates each request, then
+//! commits it), [`store`] (the accepted policies a restarted controller resumes
 //! with) and [`record`] (the outcome of each request, as `sil run` reads it). The service and
 //! its settings are declared with the rest of the transport, in [`msgs::ipc::swap`].
 use msgs::ipc::swap::policy_service_name;
 use msgs::ipc::LinkError;
 
 pub mod client;
+mod loader;
 pub mod record;
 pub mod service;
 pub mod store;
