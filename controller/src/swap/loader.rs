@@ -10,12 +10,12 @@ use std::time::{Duration, Instant};
 
 use msgs::ipc;
 use msgs::ipc::swap::PolicyAck;
-use msgs::policy::{self, Role};
+use msgs::policy::{self, PolicyError, Role, TrustError};
 
 use super::record::{sha256, Digest, RecordWriter, SwapRecord};
 use super::store::{prune_store, store_policy, Kept};
 use super::SwapError;
-use crate::core::policy::{SatelliteMlp, TetherMlp};
+use crate::core::policy::{LoadError, SatelliteMlp, TetherMlp};
 use crate::core::AnyPolicy;
 use crate::keys::{SignatureNote, Trust};
 
@@ -96,10 +96,88 @@ struct Candidate {
     note: SignatureNote,
 }
 
-/// A request refused: the slot it named (if the file said) and why.
+/// Why a pushed policy was refused: a stable [`Refusal::code`] and a sentence (its `Display`:
+/// what was wrong, with the values, and what happens next), the reason the acknowledgement
+/// and the swap record carry. Each refusal leaves the running policy flying.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    /// The bytes are not a policy file.
+    Malformed(PolicyError),
+    /// The trusted key refuses the file (`controller run --trust`).
+    Untrusted { role: Role, error: TrustError },
+    /// The file decodes but does not load into its slot.
+    Invalid { role: Role, error: LoadError },
+    /// Its forward takes longer than [`FORWARD_BUDGET`] (median of [`COST_RUNS`]).
+    TooSlow { role: Role, cost: Duration },
+    /// An earlier policy still waits for the control loop to take it.
+    Busy { role: Role },
+    /// The control loop has ended.
+    LoopEnded { role: Role },
+    /// The control loop did not take it within `ACTIVATION_TIMEOUT`; it stays staged and
+    /// may still fly from a later step.
+    NotTaken { role: Role },
+}
+
+impl Refusal {
+    /// The refusal's stable name.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Refusal::Malformed(_) => "malformed",
+            Refusal::Untrusted { .. } => "untrusted",
+            Refusal::Invalid { .. } => "invalid",
+            Refusal::TooSlow { .. } => "too-slow",
+            Refusal::Busy { .. } => "busy",
+            Refusal::LoopEnded { .. } => "loop-ended",
+            Refusal::NotTaken { .. } => "not-taken",
+        }
+    }
+
+    /// The slot the file names; `None` when it does not decode.
+    pub fn role(&self) -> Option<Role> {
+        match self {
+            Refusal::Malformed(_) => None,
+            Refusal::Untrusted { role, .. }
+            | Refusal::Invalid { role, .. }
+            | Refusal::TooSlow { role, .. }
+            | Refusal::Busy { role }
+            | Refusal::LoopEnded { role }
+            | Refusal::NotTaken { role } => Some(*role),
+        }
+    }
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Refusal::Malformed(e) => write!(f, "{e}"),
+            Refusal::Untrusted { error, .. } => write!(f, "{error}"),
+            Refusal::Invalid { error, .. } => write!(f, "{error}"),
+            Refusal::TooSlow { cost, .. } => write!(
+                f,
+                "policy rejected: its forward takes {} us (median of {COST_RUNS} on canned \
+                 states, measured off the control path), over the {} us a learned term may \
+                 cost a control step; the active policy stays",
+                cost.as_micros(),
+                FORWARD_BUDGET.as_micros()
+            ),
+            Refusal::Busy { .. } => f.write_str(
+                "policy rejected: an earlier policy is still waiting for the control loop to \
+                 take it (not stepping?)",
+            ),
+            Refusal::LoopEnded { .. } => f.write_str("policy rejected: the control loop has ended"),
+            Refusal::NotTaken { .. } => write!(
+                f,
+                "policy not acknowledged: the control loop did not take it within {} s (not \
+                 stepping?); it may still activate at the next step",
+                ACTIVATION_TIMEOUT.as_secs()
+            ),
+        }
+    }
+}
+
+/// A request refused, and how its signature was judged.
 struct Refused {
-    role: Option<Role>,
-    reason: String,
+    why: Refusal,
     note: SignatureNote,
 }
 
@@ -163,8 +241,7 @@ impl Loader {
     /// `spares`.
     fn validate(&self, req: &Request<'_>, spares: &mut Spares) -> Result<Candidate, Refused> {
         let view = policy::decode(req.bytes).map_err(|e| Refused {
-            role: None,
-            reason: e.to_string(),
+            why: Refusal::Malformed(e),
             note: SignatureNote::default(),
         })?;
         let (note, counter) = match self.trust.as_ref().map(|t| t.check(&view)) {
@@ -172,15 +249,16 @@ impl Loader {
             Some(Ok(c)) => (SignatureNote::of(&view, "verified"), Some(c)),
             Some(Err(e)) => {
                 return Err(Refused {
-                    role: Some(view.role()),
-                    reason: e.to_string(),
+                    why: Refusal::Untrusted {
+                        role: view.role(),
+                        error: e,
+                    },
                     note: SignatureNote::of(&view, e.code()),
                 })
             }
         };
-        let refused = |role, reason: String, note: &SignatureNote| Refused {
-            role: Some(role),
-            reason,
+        let refused = |why, note: &SignatureNote| Refused {
+            why,
             note: note.clone(),
         };
         let policy = match view.role() {
@@ -190,7 +268,13 @@ impl Loader {
                     Ok(_) => AnyPolicy::Tether(m),
                     Err(e) => {
                         spares.tether = Some(m);
-                        return Err(refused(Role::Tether, e.to_string(), &note));
+                        return Err(refused(
+                            Refusal::Invalid {
+                                role: Role::Tether,
+                                error: e,
+                            },
+                            &note,
+                        ));
                     }
                 }
             }
@@ -200,7 +284,13 @@ impl Loader {
                     Ok(_) => AnyPolicy::Satellite(m),
                     Err(e) => {
                         spares.satellite = Some(m);
-                        return Err(refused(Role::Satellite, e.to_string(), &note));
+                        return Err(refused(
+                            Refusal::Invalid {
+                                role: Role::Satellite,
+                                error: e,
+                            },
+                            &note,
+                        ));
                     }
                 }
             }
@@ -209,17 +299,7 @@ impl Loader {
         if cost > FORWARD_BUDGET {
             let role = policy.role();
             spares.give_back(policy);
-            return Err(refused(
-                role,
-                format!(
-                    "policy rejected: its forward takes {} us (median of {COST_RUNS} on \
-                     canned states, measured off the control path), over the {} us a \
-                     learned term may cost a control step; the active policy stays",
-                    cost.as_micros(),
-                    FORWARD_BUDGET.as_micros()
-                ),
-                &note,
-            ));
+            return Err(refused(Refusal::TooSlow { role, cost }, &note));
         }
         Ok(Candidate {
             policy,
@@ -250,11 +330,11 @@ impl Loader {
             },
             Err(r) => SwapRecord {
                 at_step: self.next_step.load(Ordering::Relaxed),
-                role: r.role,
+                role: r.why.role(),
                 hash: req.hash,
                 digest: req.digest,
                 accepted: false,
-                reason: r.reason,
+                reason: r.why.to_string(),
                 signature: r.note,
             },
         };
@@ -336,12 +416,9 @@ impl Loader {
         let role = c.policy.role();
         let hash = c.policy.hash();
         let (at_step, old) =
-            hand_over(&self.staged, &self.done, c.policy, &self.stop).map_err(|reason| {
-                Refused {
-                    role: Some(role),
-                    reason,
-                    note: c.note.clone(),
-                }
+            hand_over(&self.staged, &self.done, c.policy, &self.stop).map_err(|why| Refused {
+                why,
+                note: c.note.clone(),
             })?;
         if let Some(old) = old {
             spares.give_back(old);
@@ -405,38 +482,25 @@ fn hand_over(
     done: &Receiver<Activated>,
     policy: AnyPolicy,
     stop: &AtomicBool,
-) -> Result<(u64, Option<AnyPolicy>), String> {
+) -> Result<(u64, Option<AnyPolicy>), Refusal> {
+    let role = policy.role();
     // An answer to an earlier, timed-out hand-over is stale now.
     while done.try_recv().is_ok() {}
     match staged.try_send(Staged { policy }) {
         Ok(()) => {}
-        Err(TrySendError::Full(_)) => {
-            return Err(
-                "policy rejected: an earlier policy is still waiting for the control loop to \
-                 take it (not stepping?)"
-                    .into(),
-            )
-        }
-        Err(TrySendError::Disconnected(_)) => {
-            return Err("policy rejected: the control loop has ended".into())
-        }
+        Err(TrySendError::Full(_)) => return Err(Refusal::Busy { role }),
+        Err(TrySendError::Disconnected(_)) => return Err(Refusal::LoopEnded { role }),
     }
     let start = Instant::now();
     loop {
         match done.recv_timeout(Duration::from_millis(20)) {
             Ok(a) => return Ok((a.at_step, a.old)),
-            Err(RecvTimeoutError::Disconnected) => {
-                return Err("policy rejected: the control loop has ended".into())
-            }
+            Err(RecvTimeoutError::Disconnected) => return Err(Refusal::LoopEnded { role }),
             Err(RecvTimeoutError::Timeout) => {
                 if stop.load(Ordering::SeqCst) || start.elapsed() >= ACTIVATION_TIMEOUT {
                     // The staged policy stays in the channel and may still be activated by a
                     // later step; say so instead of pretending it was refused.
-                    return Err(format!(
-                        "policy not acknowledged: the control loop did not take it within {} s \
-                         (not stepping?); it may still activate at the next step",
-                        ACTIVATION_TIMEOUT.as_secs()
-                    ));
+                    return Err(Refusal::NotTaken { role });
                 }
             }
         }
@@ -451,5 +515,71 @@ mod tests {
     fn a_repeated_receive_error_is_logged_once_per_order_of_magnitude() {
         let logged: Vec<u64> = (0..=2000).filter(|&n| worth_logging(n)).collect();
         assert_eq!(logged, [1, 10, 100, 1000]);
+    }
+
+    #[test]
+    fn each_refusal_has_its_own_stable_code_and_the_sentence_the_ack_carries() {
+        let role = Role::Satellite;
+        let all = [
+            Refusal::Malformed(PolicyError::Empty),
+            Refusal::Untrusted {
+                role,
+                error: TrustError::Unsigned,
+            },
+            Refusal::Invalid {
+                role,
+                error: LoadError::Capacity {
+                    role,
+                    params: 9,
+                    capacity: 1,
+                },
+            },
+            Refusal::TooSlow {
+                role,
+                cost: Duration::from_micros(2500),
+            },
+            Refusal::Busy { role },
+            Refusal::LoopEnded { role },
+            Refusal::NotTaken { role },
+        ];
+        let codes: Vec<&str> = all.iter().map(Refusal::code).collect();
+        assert_eq!(
+            codes,
+            [
+                "malformed",
+                "untrusted",
+                "invalid",
+                "too-slow",
+                "busy",
+                "loop-ended",
+                "not-taken"
+            ]
+        );
+        // A file that does not decode names no slot; every other refusal names its own.
+        assert_eq!(all[0].role(), None);
+        assert!(all[1..].iter().all(|r| r.role() == Some(role)));
+        // The sentences are the ones acknowledgements and swap records have carried.
+        assert_eq!(all[0].to_string(), PolicyError::Empty.to_string());
+        assert_eq!(all[1].to_string(), TrustError::Unsigned.to_string());
+        assert_eq!(
+            all[3].to_string(),
+            "policy rejected: its forward takes 2500 us (median of 16 on canned states, \
+             measured off the control path), over the 1000 us a learned term may cost a \
+             control step; the active policy stays"
+        );
+        assert_eq!(
+            all[4].to_string(),
+            "policy rejected: an earlier policy is still waiting for the control loop to take \
+             it (not stepping?)"
+        );
+        assert_eq!(
+            all[5].to_string(),
+            "policy rejected: the control loop has ended"
+        );
+        assert_eq!(
+            all[6].to_string(),
+            "policy not acknowledged: the control loop did not take it within 5 s (not \
+             stepping?); it may still activate at the next step"
+        );
     }
 }

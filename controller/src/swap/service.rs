@@ -5,7 +5,7 @@ use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
-pub use super::loader::{describe_signature, COST_RUNS, FORWARD_BUDGET};
+pub use super::loader::{describe_signature, Refusal, COST_RUNS, FORWARD_BUDGET};
 use super::loader::{Activated, Loader, Staged};
 use super::record::{CheckedRecord, RecordKey, RecordWriter, Started, SwapRecord};
 use super::store::Kept;
