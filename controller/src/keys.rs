@@ -49,25 +49,74 @@ pub struct KeyPair {
     pub public: [u8; PUBLIC_KEY_LEN],
 }
 
+/// Why `controller keys init` wrote no key pair.
+#[derive(Debug)]
+pub enum InitKeysError {
+    /// A key file of that name is there already.
+    Exists { path: PathBuf },
+    /// The folder cannot be created.
+    CreateDir {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// The operating system gave no randomness.
+    NoRandomness { error: String },
+    /// A key file cannot be created.
+    Create {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A key file cannot be written.
+    Write {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+}
+
+impl std::fmt::Display for InitKeysError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            InitKeysError::Exists { path } => write!(
+                f,
+                "{} exists; refusing to overwrite a key (a policy signed with it could no longer \
+                 be trusted). Move it away or choose another --out",
+                path.display()
+            ),
+            InitKeysError::CreateDir { path, error } | InitKeysError::Create { path, error } => {
+                write!(f, "cannot create {}: {error}", path.display())
+            }
+            InitKeysError::NoRandomness { error } => write!(
+                f,
+                "the operating system gave no randomness for a key: {error}"
+            ),
+            InitKeysError::Write { path, error } => {
+                write!(f, "cannot write {}: {error}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for InitKeysError {}
+
 /// Writes a new key pair into `dir` (created if missing): [`SECRET_FILE`] with mode 0600 and
 /// [`PUBLIC_FILE`]. The secret comes from the operating system's randomness. Refuses to
 /// overwrite either file.
-pub fn init_keys(dir: &Path) -> Result<KeyPair, String> {
+pub fn init_keys(dir: &Path) -> Result<KeyPair, InitKeysError> {
     let secret_file = dir.join(SECRET_FILE);
     let public_file = dir.join(PUBLIC_FILE);
     for f in [&secret_file, &public_file] {
         if std::fs::symlink_metadata(f).is_ok() {
-            return Err(format!(
-                "{} exists; refusing to overwrite a key (a policy signed with it could no longer \
-                 be trusted). Move it away or choose another --out",
-                f.display()
-            ));
+            return Err(InitKeysError::Exists { path: f.clone() });
         }
     }
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(|error| InitKeysError::CreateDir {
+        path: dir.to_path_buf(),
+        error,
+    })?;
     let mut secret = [0u8; SECRET_KEY_LEN];
-    getrandom::fill(&mut secret)
-        .map_err(|e| format!("the operating system gave no randomness for a key: {e}"))?;
+    getrandom::fill(&mut secret).map_err(|e| InitKeysError::NoRandomness {
+        error: e.to_string(),
+    })?;
     let public = policy::public_key(&secret);
     write_new(&secret_file, &key_line(KeyKind::Secret, &secret), 0o600)?;
     secret.fill(0);
@@ -80,7 +129,7 @@ pub fn init_keys(dir: &Path) -> Result<KeyPair, String> {
 }
 
 /// Creates `path` (never an existing file, never through a link) with `mode` and `text`.
-fn write_new(path: &Path, text: &str, mode: u32) -> Result<(), String> {
+fn write_new(path: &Path, text: &str, mode: u32) -> Result<(), InitKeysError> {
     use std::io::Write as _;
     use std::os::unix::fs::OpenOptionsExt as _;
     let mut f = std::fs::OpenOptions::new()
@@ -88,28 +137,129 @@ fn write_new(path: &Path, text: &str, mode: u32) -> Result<(), String> {
         .create_new(true)
         .mode(mode)
         .open(path)
-        .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        .map_err(|error| InitKeysError::Create {
+            path: path.to_path_buf(),
+            error,
+        })?;
     f.write_all(text.as_bytes())
         .and_then(|()| f.sync_all())
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+        .map_err(|error| InitKeysError::Write {
+            path: path.to_path_buf(),
+            error,
+        })
 }
 
+/// Why a key file cannot be used. Each says what is wrong with the file and what to do.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum KeyFileError {
+    /// Over `MAX_KEY_FILE_LEN` (4096) bytes.
+    TooLarge { path: PathBuf },
+    /// It cannot be read (the system's error).
+    Unreadable { path: PathBuf, error: String },
+    /// Not one line `ttfs-policy-key ed25519 <kind> <64 hex digits>`.
+    NotAKeyFile { path: PathBuf, kind: KeyKind },
+    /// A key of another algorithm.
+    Algorithm { path: PathBuf, algorithm: String },
+    /// A public key where the secret one is needed.
+    PublicNotSecret { path: PathBuf },
+    /// A secret key where the public one is needed.
+    SecretNotPublic { path: PathBuf },
+    /// The key is not hexadecimal.
+    NotHex { path: PathBuf, text: String },
+    /// The key has `digits` hex digits, not 64.
+    Length {
+        path: PathBuf,
+        digits: usize,
+        kind: KeyKind,
+    },
+    /// A secret key others may read (`mode`: its permission bits).
+    Exposed { path: PathBuf, mode: u32 },
+    /// The public key is not a valid Ed25519 point.
+    InvalidPublic { path: PathBuf, key: KeyId },
+}
+
+impl std::fmt::Display for KeyFileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            KeyFileError::TooLarge { path } => write!(
+                f,
+                "{} is over {MAX_KEY_FILE_LEN} bytes: not a key file (one line, as `controller \
+                 keys init` writes it)",
+                path.display()
+            ),
+            KeyFileError::Unreadable { path, error } => {
+                write!(f, "cannot read key file {}: {error}", path.display())
+            }
+            KeyFileError::NotAKeyFile { path, kind } => write!(
+                f,
+                "{} is not a ttfs key file: it should hold one line `{TAG} {ALGORITHM} {} <64 \
+                 hex digits>`, as `controller keys init` writes it",
+                path.display(),
+                kind.word()
+            ),
+            KeyFileError::Algorithm { path, algorithm } => write!(
+                f,
+                "{} holds a {algorithm} key; policies are signed with {ALGORITHM} keys \
+                 (`controller keys init`)",
+                path.display()
+            ),
+            KeyFileError::PublicNotSecret { path } => write!(
+                f,
+                "{} is a public key; signing needs the secret key ({SECRET_FILE} beside it)",
+                path.display()
+            ),
+            KeyFileError::SecretNotPublic { path } => write!(
+                f,
+                "{} is a secret key; a controller trusts the public key ({PUBLIC_FILE} beside \
+                 it), and the secret key should stay with whoever signs",
+                path.display()
+            ),
+            KeyFileError::NotHex { path, text } => write!(
+                f,
+                "{}: the key {text:?} is not hexadecimal (64 digits 0-9, a-f)",
+                path.display()
+            ),
+            KeyFileError::Length { path, digits, kind } => write!(
+                f,
+                "{}: the key has {digits} hex digits ({} bytes), an Ed25519 {} key has 64 (32 \
+                 bytes); the file is cut or not an Ed25519 key",
+                path.display(),
+                digits / 2,
+                kind.word()
+            ),
+            KeyFileError::Exposed { path, mode } => {
+                let p = path.display();
+                write!(
+                    f,
+                    "{p} is a secret key that others may read (mode {mode:04o}); `chmod 600 \
+                     {p}`, and make a new key pair if others did read it"
+                )
+            }
+            KeyFileError::InvalidPublic { path, key } => write!(
+                f,
+                "{}: {key} is not a valid Ed25519 public key; write a new pair with \
+                 `controller keys init`",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for KeyFileError {}
+
 /// Reads a key file of `kind`; the error says what is wrong with it and what to do.
-pub fn read_key(path: &Path, kind: KeyKind) -> Result<[u8; 32], String> {
-    let p = path.display();
+pub fn read_key(path: &Path, kind: KeyKind) -> Result<[u8; 32], KeyFileError> {
+    let path_buf = || path.to_path_buf();
     let bytes = msgs::file::read_bounded(path, MAX_KEY_FILE_LEN).map_err(|e| match e {
-        msgs::file::ReadError::TooLarge { .. } => format!(
-            "{p} is over {MAX_KEY_FILE_LEN} bytes: not a key file (one line, as `controller keys \
-             init` writes it)"
-        ),
-        e => format!("cannot read key file {p}: {e}"),
+        msgs::file::ReadError::TooLarge { .. } => KeyFileError::TooLarge { path: path_buf() },
+        e => KeyFileError::Unreadable {
+            path: path_buf(),
+            error: e.to_string(),
+        },
     })?;
-    let format = || {
-        format!(
-            "{p} is not a ttfs key file: it should hold one line `{TAG} {ALGORITHM} {} <64 hex \
-             digits>`, as `controller keys init` writes it",
-            kind.word()
-        )
+    let format = || KeyFileError::NotAKeyFile {
+        path: path_buf(),
+        kind,
     };
     let text = std::str::from_utf8(&bytes).map_err(|_| format())?;
     let fields: Vec<&str> = text.split_whitespace().collect();
@@ -120,39 +270,33 @@ pub fn read_key(path: &Path, kind: KeyKind) -> Result<[u8; 32], String> {
         return Err(format());
     }
     if alg != ALGORITHM {
-        return Err(format!(
-            "{p} holds a {alg} key; policies are signed with {ALGORITHM} keys (`controller keys \
-             init`)"
-        ));
+        return Err(KeyFileError::Algorithm {
+            path: path_buf(),
+            algorithm: alg.to_string(),
+        });
     }
     match (kind, word) {
         (KeyKind::Secret, "public") => {
-            return Err(format!(
-                "{p} is a public key; signing needs the secret key ({SECRET_FILE} beside it)"
-            ))
+            return Err(KeyFileError::PublicNotSecret { path: path_buf() })
         }
         (KeyKind::Public, "secret") => {
-            return Err(format!(
-                "{p} is a secret key; a controller trusts the public key ({PUBLIC_FILE} beside \
-                 it), and the secret key should stay with whoever signs"
-            ))
+            return Err(KeyFileError::SecretNotPublic { path: path_buf() })
         }
         (_, w) if w == kind.word() => {}
         _ => return Err(format()),
     }
     if !hex.bytes().all(|c| c.is_ascii_hexdigit()) {
-        return Err(format!(
-            "{p}: the key {hex:?} is not hexadecimal (64 digits 0-9, a-f)"
-        ));
+        return Err(KeyFileError::NotHex {
+            path: path_buf(),
+            text: hex.to_string(),
+        });
     }
     if hex.len() != 64 {
-        return Err(format!(
-            "{p}: the key has {} hex digits ({} bytes), an Ed25519 {} key has 64 (32 bytes); the \
-             file is cut or not an Ed25519 key",
-            hex.len(),
-            hex.len() / 2,
-            kind.word()
-        ));
+        return Err(KeyFileError::Length {
+            path: path_buf(),
+            digits: hex.len(),
+            kind,
+        });
     }
     let mut key = [0u8; 32];
     for (i, b) in key.iter_mut().enumerate() {
@@ -161,22 +305,23 @@ pub fn read_key(path: &Path, kind: KeyKind) -> Result<[u8; 32], String> {
     if kind == KeyKind::Secret {
         use std::os::unix::fs::PermissionsExt as _;
         let mode = std::fs::metadata(path)
-            .map_err(|e| format!("cannot read key file {p}: {e}"))?
+            .map_err(|e| KeyFileError::Unreadable {
+                path: path_buf(),
+                error: e.to_string(),
+            })?
             .permissions()
             .mode();
         if mode & 0o077 != 0 {
-            return Err(format!(
-                "{p} is a secret key that others may read (mode {:04o}); `chmod 600 {p}`, and \
-                 make a new key pair if others did read it",
-                mode & 0o7777
-            ));
+            return Err(KeyFileError::Exposed {
+                path: path_buf(),
+                mode: mode & 0o7777,
+            });
         }
     } else if !policy::is_valid_public_key(&key) {
-        return Err(format!(
-            "{p}: {} is not a valid Ed25519 public key; write a new pair with `controller keys \
-             init`",
-            KeyId::of(&key)
-        ));
+        return Err(KeyFileError::InvalidPublic {
+            path: path_buf(),
+            key: KeyId::of(&key),
+        });
     }
     Ok(key)
 }
@@ -198,6 +343,37 @@ pub fn signed_counter(path: &Path) -> Option<u64> {
     view.envelope().map(|e| e.counter())
 }
 
+/// Why `controller policy sign` signed nothing.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SignError {
+    /// The secret key file cannot be used.
+    Key(KeyFileError),
+    /// The bytes are not a policy file.
+    Policy(policy::PolicyError),
+    /// `--counter 0`.
+    ZeroCounter,
+    /// The counter to follow is `u64::MAX`.
+    CounterAtMax,
+}
+
+impl std::fmt::Display for SignError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SignError::Key(e) => write!(f, "{e}"),
+            SignError::Policy(e) => write!(f, "{e}"),
+            SignError::ZeroCounter => f.write_str(
+                "--counter 0 is not allowed: counters start at 1 (a controller accepts \
+                        only a counter above the last it accepted)",
+            ),
+            SignError::CounterAtMax => {
+                f.write_str("the counter is at its maximum; make a new key pair")
+            }
+        }
+    }
+}
+
+impl std::error::Error for SignError {}
+
 /// Signs the policy `bytes` with the secret key in `key_file` for its own role, with `counter`
 /// or, by default, one above the counter of the file itself (when signed) and of `out` (when
 /// it exists and is signed), else 1. Returns the signed file.
@@ -206,33 +382,25 @@ pub fn sign_file(
     key_file: &Path,
     counter: Option<u64>,
     previous: &[Option<u64>],
-) -> Result<(Vec<u8>, Signed), String> {
-    let secret = read_key(key_file, KeyKind::Secret)?;
-    let view = policy::decode(bytes).map_err(|e| e.to_string())?;
+) -> Result<(Vec<u8>, Signed), SignError> {
+    let secret = read_key(key_file, KeyKind::Secret).map_err(SignError::Key)?;
+    let view = policy::decode(bytes).map_err(SignError::Policy)?;
     let role = view.role();
     let own = view.envelope().map(|e| e.counter());
     let counter = match counter {
-        Some(0) => {
-            return Err(
-                "--counter 0 is not allowed: counters start at 1 (a controller accepts \
-                        only a counter above the last it accepted)"
-                    .into(),
-            )
-        }
+        Some(0) => return Err(SignError::ZeroCounter),
         Some(n) => n,
         None => {
             let last = previous.iter().chain([&own]).flatten().max().copied();
             match last {
-                Some(u64::MAX) => {
-                    return Err("the counter is at its maximum; make a new key pair".into())
-                }
+                Some(u64::MAX) => return Err(SignError::CounterAtMax),
                 Some(n) => n + 1,
                 None => 1,
             }
         }
     };
-    let out = policy::sign(bytes, role, counter, &secret).map_err(|e| e.to_string())?;
-    let hash = policy::decode(&out).map_err(|e| e.to_string())?.hash();
+    let out = policy::sign(bytes, role, counter, &secret).map_err(SignError::Policy)?;
+    let hash = policy::decode(&out).map_err(SignError::Policy)?.hash();
     Ok((
         out,
         Signed {
@@ -259,8 +427,8 @@ pub struct Trust {
 /// Why a trusted key could not be set up.
 #[derive(Debug)]
 pub enum TrustFileError {
-    /// The key file is not a public key ([`read_key`]'s message).
-    Key(String),
+    /// The key file is not a public key.
+    Key(KeyFileError),
     /// Its counter state cannot be read.
     Counters(CounterStateError),
 }
@@ -268,7 +436,7 @@ pub enum TrustFileError {
 impl std::fmt::Display for TrustFileError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            TrustFileError::Key(e) => f.write_str(e),
+            TrustFileError::Key(e) => write!(f, "{e}"),
             TrustFileError::Counters(e) => write!(f, "{e}"),
         }
     }
@@ -542,7 +710,7 @@ pub struct CounterReset {
 #[derive(Debug)]
 pub enum ResetError {
     /// The key file is not a public key.
-    Key(String),
+    Key(KeyFileError),
     /// The counter state cannot be read or written.
     Counters(CounterStateError),
     /// The reset could not be logged (the counter state was reset).
@@ -555,7 +723,7 @@ pub enum ResetError {
 impl std::fmt::Display for ResetError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            ResetError::Key(e) => f.write_str(e),
+            ResetError::Key(e) => write!(f, "{e}"),
             ResetError::Counters(e) => write!(f, "{e}"),
             ResetError::Log { path, error } => write!(
                 f,
@@ -773,7 +941,10 @@ mod tests {
             .permissions()
             .mode();
         assert_eq!(mode & 0o777, 0o600);
-        assert!(init_keys(&d).unwrap_err().contains("refusing to overwrite"));
+        assert!(init_keys(&d)
+            .unwrap_err()
+            .to_string()
+            .contains("refusing to overwrite"));
         let public = read_key(&pair.public_file, KeyKind::Public).unwrap();
         assert_eq!(public, pair.public);
         let f =
@@ -793,14 +964,17 @@ mod tests {
         // Each key-file mistake has its own message.
         assert!(read_key(&pair.secret_file, KeyKind::Public)
             .unwrap_err()
+            .to_string()
             .contains("is a secret key"));
         assert!(read_key(&pair.public_file, KeyKind::Secret)
             .unwrap_err()
+            .to_string()
             .contains("is a public key"));
         std::fs::set_permissions(&pair.secret_file, std::fs::Permissions::from_mode(0o644))
             .unwrap();
         assert!(read_key(&pair.secret_file, KeyKind::Secret)
             .unwrap_err()
+            .to_string()
             .contains("others may read (mode 0644)"));
         let short = d.join("short.pub");
         std::fs::write(
@@ -810,10 +984,12 @@ mod tests {
         .unwrap();
         assert!(read_key(&short, KeyKind::Public)
             .unwrap_err()
+            .to_string()
             .contains("has 62 hex digits (31 bytes)"));
         std::fs::write(&short, "hello\n").unwrap();
         assert!(read_key(&short, KeyKind::Public)
             .unwrap_err()
+            .to_string()
             .contains("is not a ttfs key file"));
         std::fs::remove_dir_all(&d).unwrap();
     }

@@ -65,42 +65,68 @@ impl SplitMix64 {
 /// initial outputs within about +-1 % of the action range's middle ("small outputs").
 const OUTPUT_SCALE: f32 = 1.0e-2;
 
+/// Why `controller policy init` could not make a policy file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum InitPolicyError {
+    /// The observation bounds of the reference and horizon cannot be computed.
+    Bounds(normalise::BoundsError),
+    /// The provenance's version string does not fit its field.
+    VersionTooLong,
+    /// The header cannot be built (too many layers for the format).
+    Header(policy::TooLong),
+    /// The file cannot be encoded (a hidden width the format refuses).
+    Encode(policy::EncodeError),
+}
+
+impl std::fmt::Display for InitPolicyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            InitPolicyError::Bounds(e) => write!(f, "{e}"),
+            InitPolicyError::VersionTooLong => f.write_str("version string too long"),
+            InitPolicyError::Header(e) => write!(f, "cannot build the policy header: {e}"),
+            InitPolicyError::Encode(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for InitPolicyError {}
+
 /// A valid, seeded random policy file: `U(-1/sqrt(in), 1/sqrt(in))` weights and biases (as
 /// PyTorch's `Linear` default), the output layer scaled by 1e-2, the Eq. (13) bounds of
 /// `normalise::{tether,satellite}_bounds` and the default Eq. (14) action ranges.
-pub fn init_policy(o: &InitOptions) -> Result<Vec<u8>, String> {
+pub fn init_policy(o: &InitOptions) -> Result<Vec<u8>, InitPolicyError> {
     let m = ObsMargins::default();
-    let (obs_min, obs_max, act_min, act_max): (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) = match o
-        .role
-    {
-        Role::Tether => {
-            let b = normalise::tether_bounds(&o.reference, o.t_f, &m).map_err(|e| e.to_string())?;
-            let a = law::tether_action_bounds(o.law);
-            (
-                b.min.to_vec(),
-                b.max.to_vec(),
-                a.min.to_vec(),
-                a.max.to_vec(),
-            )
-        }
-        Role::Satellite => {
-            let b =
-                normalise::satellite_bounds(&o.reference, o.t_f, &m).map_err(|e| e.to_string())?;
-            let a = law::satellite_action_bounds(o.law);
-            (
-                b.min.to_vec(),
-                b.max.to_vec(),
-                a.min.to_vec(),
-                a.max.to_vec(),
-            )
-        }
-    };
+    let (obs_min, obs_max, act_min, act_max): (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) =
+        match o.role {
+            Role::Tether => {
+                let b = normalise::tether_bounds(&o.reference, o.t_f, &m)
+                    .map_err(InitPolicyError::Bounds)?;
+                let a = law::tether_action_bounds(o.law);
+                (
+                    b.min.to_vec(),
+                    b.max.to_vec(),
+                    a.min.to_vec(),
+                    a.max.to_vec(),
+                )
+            }
+            Role::Satellite => {
+                let b = normalise::satellite_bounds(&o.reference, o.t_f, &m)
+                    .map_err(InitPolicyError::Bounds)?;
+                let a = law::satellite_action_bounds(o.law);
+                (
+                    b.min.to_vec(),
+                    b.max.to_vec(),
+                    a.min.to_vec(),
+                    a.max.to_vec(),
+                )
+            }
+        };
     let provenance = Provenance {
         trainer_version: policy::heapless::String::try_from(concat!(
             "controller policy init ",
             env!("CARGO_PKG_VERSION")
         ))
-        .map_err(|_| "version string too long".to_string())?,
+        .map_err(|_| InitPolicyError::VersionTooLong)?,
         config_hash: 0,
         seed: o.seed,
         steps: 0,
@@ -114,7 +140,7 @@ pub fn init_policy(o: &InitOptions) -> Result<Vec<u8>, String> {
         (&act_min, &act_max),
         provenance,
     )
-    .map_err(|e| format!("cannot build the policy header: {e}"))?
+    .map_err(InitPolicyError::Header)?
     .with_law(o.law);
     let mut rng = SplitMix64(o.seed);
     let mut params = Vec::with_capacity(header.param_count());
@@ -125,7 +151,7 @@ pub fn init_policy(o: &InitOptions) -> Result<Vec<u8>, String> {
             params.push(rng.symmetric() * scale);
         }
     }
-    policy::encode(&header, &params).map_err(|e| e.to_string())
+    policy::encode(&header, &params).map_err(InitPolicyError::Encode)
 }
 
 /// Why a policy file could not be read.

@@ -118,7 +118,8 @@ fn verify_policy(
                 key.display().to_string()
             )));
         }
-        let trusted = keys::read_key(&key, KeyKind::Public).map_err(PyValueError::new_err)?;
+        let trusted = keys::read_key(&key, KeyKind::Public)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
         let v = policy::decode(data).map_err(|e| PyValueError::new_err(e.to_string()))?;
         let e = v.envelope().ok_or_else(|| {
             PyValueError::new_err(
@@ -136,7 +137,7 @@ fn verify_policy(
 /// file).
 #[pyfunction]
 fn init_keys(dir: PathBuf) -> PyResult<(PathBuf, PathBuf)> {
-    let k = keys::init_keys(&dir).map_err(PyValueError::new_err)?;
+    let k = keys::init_keys(&dir).map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok((k.secret_file, k.public_file))
 }
 
@@ -156,7 +157,8 @@ fn sign_policy<'py>(
             key.display().to_string()
         )));
     }
-    let (signed, _) = keys::sign_file(data, &key, counter, &[]).map_err(PyValueError::new_err)?;
+    let (signed, _) = keys::sign_file(data, &key, counter, &[])
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(PyBytes::new(py, &signed))
 }
 

@@ -308,8 +308,8 @@ pub fn export_signed(
 ) -> Result<controller::keys::Signed, ExportError> {
     let bytes = exported_bytes(actor, run_config)?;
     let previous = [controller::keys::signed_counter(out)];
-    let (signed, s) =
-        controller::keys::sign_file(&bytes, key, counter, &previous).map_err(ExportError::Sign)?;
+    let (signed, s) = controller::keys::sign_file(&bytes, key, counter, &previous)
+        .map_err(|e| ExportError::Sign(e.to_string()))?;
     write(out, &signed)?;
     Ok(s)
 }

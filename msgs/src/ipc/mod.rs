@@ -174,22 +174,57 @@ pub fn config() -> Config {
     c
 }
 
+/// Why a name is not an iceoryx2 domain ([`DOMAIN_ENV`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DomainError {
+    /// Empty, over 32 characters, or a character other than A-Z a-z 0-9 _ -.
+    BadName { name: String },
+    /// iceoryx2 takes no file prefix made of it (its error, as it prints it).
+    NoPrefix { name: String, error: String },
+    /// iceoryx2 takes no root folder made of it (its error, as it prints it).
+    NoRoot { name: String, error: String },
+}
+
+impl fmt::Display for DomainError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DomainError::BadName { name } => write!(
+                f,
+                "{name:?} is not a domain name (use 1 to 32 of A-Z a-z 0-9 _ -)"
+            ),
+            DomainError::NoPrefix { name, error } => {
+                write!(f, "{name:?} makes no file prefix: {error}")
+            }
+            DomainError::NoRoot { name, error } => {
+                write!(f, "{name:?} makes no root folder: {error}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for DomainError {}
+
 /// The shared-memory prefix and the root folder of the iceoryx2 domain `name`.
-fn domain_paths(name: &str) -> Result<(FileName, Path), String> {
+fn domain_paths(name: &str) -> Result<(FileName, Path), DomainError> {
     let ok = !name.is_empty()
         && name.len() <= 32
         && name
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-'));
     if !ok {
-        return Err(format!(
-            "{name:?} is not a domain name (use 1 to 32 of A-Z a-z 0-9 _ -)"
-        ));
+        return Err(DomainError::BadName { name: name.into() });
     }
-    let prefix = FileName::new(format!("ttfs_{name}_").as_bytes())
-        .map_err(|e| format!("{name:?} makes no file prefix: {e:?}"))?;
-    let root = Path::new(format!("/tmp/iceoryx2-{name}/").as_bytes())
-        .map_err(|e| format!("{name:?} makes no root folder: {e:?}"))?;
+    let prefix =
+        FileName::new(format!("ttfs_{name}_").as_bytes()).map_err(|e| DomainError::NoPrefix {
+            name: name.into(),
+            error: format!("{e:?}"),
+        })?;
+    let root = Path::new(format!("/tmp/iceoryx2-{name}/").as_bytes()).map_err(|e| {
+        DomainError::NoRoot {
+            name: name.into(),
+            error: format!("{e:?}"),
+        }
+    })?;
     Ok((prefix, root))
 }
 
@@ -674,7 +709,10 @@ mod tests {
         let (prefix, root) = domain_paths("plant-1").unwrap();
         assert_eq!(prefix.as_bytes(), b"ttfs_plant-1_");
         assert_eq!(root.as_bytes(), b"/tmp/iceoryx2-plant-1/");
-        assert!(domain_paths("a/b").is_err());
+        assert_eq!(
+            domain_paths("a/b").unwrap_err().to_string(),
+            "\"a/b\" is not a domain name (use 1 to 32 of A-Z a-z 0-9 _ -)"
+        );
         assert!(domain_paths("").is_err());
         assert!(domain_paths(&"x".repeat(33)).is_err());
     }

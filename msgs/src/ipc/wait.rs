@@ -75,21 +75,42 @@ impl fmt::Display for WaitMode {
     }
 }
 
-impl FromStr for WaitMode {
-    type Err = String;
+/// Why a word is not a [`WaitMode`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum WaitModeError {
+    /// None of the modes' words.
+    Unknown { given: String },
+}
 
-    fn from_str(s: &str) -> Result<WaitMode, String> {
+impl fmt::Display for WaitModeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            WaitModeError::Unknown { given } => write!(
+                f,
+                "--wait {given:?} is not a waiting strategy: give spin (the default), event or \
+                 busy-poll"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for WaitModeError {}
+
+impl FromStr for WaitMode {
+    type Err = WaitModeError;
+
+    fn from_str(s: &str) -> Result<WaitMode, WaitModeError> {
         WaitMode::ALL
             .into_iter()
             .find(|m| m.as_str() == s)
-            .ok_or_else(|| {
-                format!("--wait {s:?} is not a waiting strategy: give spin (the default), event or busy-poll")
+            .ok_or_else(|| WaitModeError::Unknown {
+                given: s.to_string(),
             })
     }
 }
 
 /// `--wait MODE` of every process that waits on a peer (clap's value parser).
-pub fn parse_wait(s: &str) -> Result<WaitMode, String> {
+pub fn parse_wait(s: &str) -> Result<WaitMode, WaitModeError> {
     s.parse()
 }
 
@@ -168,7 +189,17 @@ mod tests {
         }
         assert_eq!(WaitMode::default(), WaitMode::Spin);
         let e = "poll".parse::<WaitMode>().unwrap_err();
-        assert!(e.contains("spin (the default), event or busy-poll"), "{e}");
+        assert_eq!(
+            e,
+            WaitModeError::Unknown {
+                given: "poll".into()
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "--wait \"poll\" is not a waiting strategy: give spin (the default), event or \
+             busy-poll"
+        );
         assert_eq!(
             WaitMode::from_flags(Some(WaitMode::Event), false),
             WaitMode::Event
