@@ -207,8 +207,10 @@ pub enum StoredRefusal {
     Unlisted { role: Role, digest: Digest },
     /// A CRC-32 name of earlier versions.
     CrcName,
-    /// No swap record: nothing can be checked.
-    NoRecord(String),
+    /// No swap record was given (`--swap-record`): nothing can be checked.
+    NoRecordGiven,
+    /// The swap record cannot be read (its error's text): nothing can be checked.
+    RecordUnreadable { error: String },
 }
 
 impl std::fmt::Display for StoredRefusal {
@@ -263,7 +265,10 @@ impl std::fmt::Display for StoredRefusal {
                  by SHA-256 now and it is not resumed: remove it (push the policy again if it \
                  should fly)",
             ),
-            StoredRefusal::NoRecord(why) => f.write_str(why),
+            StoredRefusal::NoRecordGiven => f.write_str(
+                "no swap record (--swap-record) names the policies accepted in this run",
+            ),
+            StoredRefusal::RecordUnreadable { error } => f.write_str(error),
         }
     }
 }
@@ -391,92 +396,19 @@ pub fn resume_from_store(
             }
         }
     }
-    let no_record = |e: &NoRecord<'_>| match e {
-        NoRecord::NotGiven => StoredRefusal::NoRecord(
-            "no swap record (--swap-record) names the policies accepted in this run".into(),
-        ),
-        NoRecord::Unreadable(e) => StoredRefusal::NoRecord(e.to_string()),
-    };
     let entries = store_entries(dir);
     let shown = |h: Option<u32>| h.map_or_else(|| "--------".to_string(), |h| format!("{h:08x}"));
     for role in Role::ALL {
-        // Newest first, each policy once (a policy accepted twice is one file).
-        let mut walk: Vec<AcceptedSwap> = Vec::new();
-        for s in accepted.iter().flatten().rev().filter(|s| s.role == role) {
-            if !walk.iter().any(|w| w.digest == s.digest) {
-                walk.push(*s);
-            }
-        }
-        let mut refused: Vec<(Option<u32>, PathBuf, StoredRefusal)> = Vec::new();
-        let mut resumed = None;
-        for (rank, s) in walk.iter().enumerate() {
-            let path = store_path(dir, role, &s.digest);
-            if std::fs::symlink_metadata(&path).is_err() {
-                // Older ones than the store keeps were removed on purpose.
-                if rank < STORE_KEEP {
-                    refused.push((Some(s.hash), path, StoredRefusal::Missing));
-                }
-                continue;
-            }
-            match check_stored(&path, s, trust.as_deref()) {
-                Ok((p, counter)) => {
-                    controller.activate(p);
-                    let signed = match (counter, trust.as_deref_mut()) {
-                        (Some(c), Some(t)) => {
-                            t.accept(role, c);
-                            format!(", signature of key {} verified, counter {c}", t.key_id())
-                        }
-                        _ => String::new(),
-                    };
-                    let fallback = match refused.len() {
-                        0 => String::new(),
-                        n => format!(
-                            ", the newest accepted {} policy whose stored file is good: {n} \
-                             newer refused",
-                            role.name()
-                        ),
-                    };
-                    resumed = Some((s.hash, path, signed, fallback));
-                    break;
-                }
-                Err((hash, why)) => refused.push((hash, path, why)),
-            }
-        }
-        let mut unlisted = Vec::new();
-        for (name, _, path) in entries.iter().filter(|(_, r, _)| *r == role) {
-            let parsed = parse_store_name(name);
-            let listed = match parsed {
-                Some(StoreName::Digest(_, d)) => accepted
-                    .iter()
-                    .flatten()
-                    .any(|s| (s.role, s.digest) == (role, d)),
-                _ => false,
-            };
-            if listed {
-                continue;
-            }
-            let (hash, why) = match read_stored(path) {
-                Err(e) => (None, e),
-                Ok(b) => {
-                    let hash = policy::file_hash(&b);
-                    let why = match (&accepted, parsed) {
-                        (_, Some(StoreName::Crc(..))) => StoredRefusal::CrcName,
-                        (Err(e), _) => no_record(e),
-                        (Ok(_), _) => StoredRefusal::Unlisted {
-                            role,
-                            digest: sha256(&b),
-                        },
-                    };
-                    (hash, why)
-                }
-            };
-            unlisted.push((hash, path.clone(), why));
-        }
+        let (refused, resumed) = match &accepted {
+            Ok(a) => resume_role(controller, dir, role, a, trust.as_deref_mut()),
+            Err(_) => (Vec::new(), None),
+        };
+        let unlisted = unlisted_files(&entries, role, &accepted);
         let then = match &resumed {
-            Some((h, ..)) => format!("{} policy {h:08x} from the store flies", role.name()),
+            Some(r) => format!("{} policy {:08x} from the store flies", role.name(), r.hash),
             None => "the start policy flies".to_string(),
         };
-        let refusal = |(hash, path, why): (Option<u32>, PathBuf, StoredRefusal)| Resumed {
+        let refusal = |(hash, path, why): Refused| Resumed {
             role,
             hash,
             resumed: false,
@@ -488,22 +420,139 @@ pub fn resume_from_store(
             ),
         };
         out.extend(refused.into_iter().map(&refusal));
-        if let Some((hash, path, signed, fallback)) = resumed {
+        if let Some(r) = resumed {
             out.push(Resumed {
                 role,
-                hash: Some(hash),
+                hash: Some(r.hash),
                 resumed: true,
                 line: format!(
-                    "policy store: resumed {} policy {hash:08x} from {} (accepted in this run \
-                     before a restart{signed}{fallback}; it replaces the start policy)",
+                    "policy store: resumed {} policy {:08x} from {} (accepted in this run \
+                     before a restart{}{}; it replaces the start policy)",
                     role.name(),
-                    path.display()
+                    r.hash,
+                    r.path.display(),
+                    r.signed,
+                    r.fallback
                 ),
             });
         }
         out.extend(unlisted.into_iter().map(&refusal));
     }
     out
+}
+
+/// A stored file refused at start: its hash (when it has one), its path and why.
+type Refused = (Option<u32>, PathBuf, StoredRefusal);
+
+/// The stored file a role resumed, and what its log line adds.
+struct Flying {
+    hash: u32,
+    path: PathBuf,
+    /// `, signature of key K verified, counter N` (with a trusted key), else empty.
+    signed: String,
+    /// How many newer accepted files were refused before it, else empty.
+    fallback: String,
+}
+
+/// Walks the `role` swaps of `accepted` from the newest, each policy once, and activates the
+/// first whose stored file is good; returns those refused on the way and the one resumed.
+fn resume_role(
+    controller: &mut Controller,
+    dir: &Path,
+    role: Role,
+    accepted: &[AcceptedSwap],
+    mut trust: Option<&mut Trust>,
+) -> (Vec<Refused>, Option<Flying>) {
+    // Newest first, each policy once (a policy accepted twice is one file).
+    let mut walk: Vec<AcceptedSwap> = Vec::new();
+    for s in accepted.iter().rev().filter(|s| s.role == role) {
+        if !walk.iter().any(|w| w.digest == s.digest) {
+            walk.push(*s);
+        }
+    }
+    let mut refused: Vec<Refused> = Vec::new();
+    for (rank, s) in walk.iter().enumerate() {
+        let path = store_path(dir, role, &s.digest);
+        if std::fs::symlink_metadata(&path).is_err() {
+            // Older ones than the store keeps were removed on purpose.
+            if rank < STORE_KEEP {
+                refused.push((Some(s.hash), path, StoredRefusal::Missing));
+            }
+            continue;
+        }
+        match check_stored(&path, s, trust.as_deref()) {
+            Ok((p, counter)) => {
+                controller.activate(p);
+                let signed = match (counter, trust.as_deref_mut()) {
+                    (Some(c), Some(t)) => {
+                        t.accept(role, c);
+                        format!(", signature of key {} verified, counter {c}", t.key_id())
+                    }
+                    _ => String::new(),
+                };
+                let fallback = match refused.len() {
+                    0 => String::new(),
+                    n => format!(
+                        ", the newest accepted {} policy whose stored file is good: {n} newer \
+                         refused",
+                        role.name()
+                    ),
+                };
+                let flying = Flying {
+                    hash: s.hash,
+                    path,
+                    signed,
+                    fallback,
+                };
+                return (refused, Some(flying));
+            }
+            Err((hash, why)) => refused.push((hash, path, why)),
+        }
+    }
+    (refused, None)
+}
+
+/// Every `role` file of the store that no accepted swap of `accepted` lists, and why it is
+/// refused (all of them when there is no record).
+fn unlisted_files(
+    entries: &[(String, Role, PathBuf)],
+    role: Role,
+    accepted: &Result<Vec<AcceptedSwap>, NoRecord<'_>>,
+) -> Vec<Refused> {
+    let mut unlisted = Vec::new();
+    for (name, _, path) in entries.iter().filter(|(_, r, _)| *r == role) {
+        let parsed = parse_store_name(name);
+        let listed = match parsed {
+            Some(StoreName::Digest(_, d)) => accepted
+                .iter()
+                .flatten()
+                .any(|s| (s.role, s.digest) == (role, d)),
+            _ => false,
+        };
+        if listed {
+            continue;
+        }
+        let (hash, why) = match read_stored(path) {
+            Err(e) => (None, e),
+            Ok(b) => {
+                let hash = policy::file_hash(&b);
+                let why = match (accepted, parsed) {
+                    (_, Some(StoreName::Crc(..))) => StoredRefusal::CrcName,
+                    (Err(NoRecord::NotGiven), _) => StoredRefusal::NoRecordGiven,
+                    (Err(NoRecord::Unreadable(e)), _) => StoredRefusal::RecordUnreadable {
+                        error: e.to_string(),
+                    },
+                    (Ok(_), _) => StoredRefusal::Unlisted {
+                        role,
+                        digest: sha256(&b),
+                    },
+                };
+                (hash, why)
+            }
+        };
+        unlisted.push((hash, path.clone(), why));
+    }
+    unlisted
 }
 
 #[cfg(test)]
