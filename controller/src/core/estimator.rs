@@ -21,9 +21,11 @@ use msgs::{layout, State, TETHER_ENDS};
 use super::math::Real;
 
 mod config;
+mod error;
 mod gains;
 
-pub use config::{EstimatorConfig, EstimatorError, MAX_NOISE};
+pub use config::{EstimatorConfig, MAX_NOISE};
+pub use error::EstimatorError;
 use gains::{kalman_update, predict_covariance, Gain32, M3f};
 pub use gains::{AxisGain, Gain, MAX_RICCATI_ITERATIONS, START_UP_HORIZON, START_UP_TOLERANCE};
 

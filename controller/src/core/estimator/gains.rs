@@ -1,7 +1,7 @@
 //! Each filter's model and its gains: the transition and process noise of `[q, qdot, b]` over
 //! one period, the Kalman update, and the steady-state solution of the discrete Riccati
 //! equation (with the start-up that leads to it), solved once in double precision.
-use super::config::EstimatorError;
+use super::error::EstimatorError;
 use crate::core::math::Real;
 
 /// Most Riccati iterations tried before a configuration is refused.
