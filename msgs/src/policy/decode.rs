@@ -4,8 +4,8 @@ use serde::Deserialize;
 #[cfg(test)]
 use serde::Serialize;
 
+use super::envelope::{parse_block, Envelope, SIGNATURE_BLOCK_LEN, SIGNED_VERSION};
 use super::header::PolicyHeaderV1;
-use super::signature::{parse_block, Envelope, SIGNATURE_BLOCK_LEN, SIGNED_VERSION};
 use super::{
     crc32, Activation, Law, PolicyError, PolicyHeader, Role, CRC_LEN, MAGIC, MAX_FILE_LEN,
     MAX_LINEAR_LAYERS, MAX_WIDTH, MIN_FILE_LEN, MIN_OBS_RANGE, OBS_BOUND_LIMIT, OLDEST_VERSION,

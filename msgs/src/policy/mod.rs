@@ -31,6 +31,7 @@
 //! a pushed policy is part of the swap protocol, not of the file: `msgs::ipc::swap`.
 mod decode;
 mod encode;
+mod envelope;
 mod error;
 mod header;
 mod signature;
@@ -42,14 +43,15 @@ pub use decode::{decode, decode_for, PolicyView};
 #[cfg(feature = "alloc")]
 pub use encode::{encode, encode_unchecked};
 pub use encode::{encode_into, encode_unchecked_into, encoded_len, EncodeError};
+pub use envelope::{
+    is_valid_public_key, public_key, Envelope, KeyId, TrustError, PUBLIC_KEY_LEN, SECRET_KEY_LEN,
+    SIGNATURE_BLOCK_LEN, SIGNATURE_LEN, SIGNED_VERSION,
+};
 pub use error::PolicyError;
 pub use header::{LayerSpec, PolicyHeader, Provenance, TooLong};
+pub use signature::check_trust;
 #[cfg(feature = "alloc")]
 pub use signature::sign;
-pub use signature::{
-    check_trust, is_valid_public_key, public_key, Envelope, KeyId, TrustError, PUBLIC_KEY_LEN,
-    SECRET_KEY_LEN, SIGNATURE_BLOCK_LEN, SIGNATURE_LEN, SIGNED_VERSION,
-};
 pub use vocabulary::{Activation, Law, Role};
 
 /// The `heapless` the header's lists and strings come from, for writers.
