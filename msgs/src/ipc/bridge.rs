@@ -15,9 +15,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use super::{
-    exclusive_publisher, node_name, open_services, Ipc, LinkError, Role, Services, BUFFER,
-};
+use super::services::{exclusive_publisher, open_services, Services, BUFFER};
+use super::{node_name, Ipc, LinkError, Role};
 use crate::{Command, State};
 
 /// The node of `role` in the run `prefix` (the name [`super::peer_state`] looks for), leaving
