@@ -118,6 +118,46 @@ impl core::fmt::Display for PolicyError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         use PolicyError::*;
         match self {
+            Empty
+            | TooShort { .. }
+            | WrongMagic { .. }
+            | UnsupportedVersion { .. }
+            | FutureVersion { .. }
+            | TooLarge { .. }
+            | Truncated { .. }
+            | TrailingBytes { .. }
+            | CrcMismatch { .. }
+            | Malformed { .. }
+            | NoSignatureBlock { .. }
+            | UnknownSignedRole { .. } => self.file_message(f),
+            UnknownRole { .. }
+            | WrongRole { .. }
+            | LayerCount { .. }
+            | InputSize { .. }
+            | OutputSize { .. }
+            | LayerChain { .. }
+            | EmptyLayer { .. }
+            | LayerTooWide { .. }
+            | UnknownActivation { .. }
+            | OutputNotTanh { .. }
+            | OverCapacity { .. } => self.shape_message(f),
+            WeightCount { .. }
+            | NonFiniteWeight { .. }
+            | SubnormalWeight { .. }
+            | BoundsLength { .. }
+            | AbsurdObsBounds { .. }
+            | AbsurdActionBounds { .. }
+            | UnknownLaw { .. }
+            | AbsurdGainBounds { .. } => self.value_message(f),
+        }
+    }
+}
+
+impl PolicyError {
+    /// The message of a file that is not a whole policy file: its length, magic, version, CRC, body or signature block.
+    fn file_message(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        use PolicyError::*;
+        match self {
             Empty => write!(
                 f,
                 "policy rejected: the file is empty (0 bytes); was the export interrupted? \
@@ -169,6 +209,25 @@ impl core::fmt::Display for PolicyError {
                 "policy rejected: the CRC matches but the body does not decode ({reason}); the \
                  writer is broken, re-export with `trainer export`"
             ),
+            NoSignatureBlock { len } => write!(
+                f,
+                "policy rejected: a signed file (format version {SIGNED_VERSION}) of {len} bytes \
+                 cannot hold its {SIGNATURE_BLOCK_LEN}-byte signature block; the file is \
+                 truncated or corrupt, copy it again"
+            ),
+            UnknownSignedRole { code } => write!(
+                f,
+                "policy rejected: the signature block's role code {code} is neither tether (1) \
+                 nor satellite (2); the signer is broken, sign it again"
+            ),
+            _ => unreachable!("PolicyError::fmt hands file_message only its own variants"),
+        }
+    }
+
+    /// The message of a network of the wrong role or shape.
+    fn shape_message(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        use PolicyError::*;
+        match self {
             UnknownRole { code } => write!(
                 f,
                 "policy rejected: role code {code} is neither tether (1) nor satellite (2)"
@@ -182,17 +241,29 @@ impl core::fmt::Display for PolicyError {
                 f,
                 "policy rejected: {found} linear layers, a policy has 1 to {MAX_LINEAR_LAYERS}"
             ),
-            InputSize { role, expected, found } => write!(
+            InputSize {
+                role,
+                expected,
+                found,
+            } => write!(
                 f,
                 "policy rejected: layer 0 takes {found} inputs, the {role} observation has \
                  {expected} (trained for another observation? re-export with `trainer export`)"
             ),
-            OutputSize { role, expected, found } => write!(
+            OutputSize {
+                role,
+                expected,
+                found,
+            } => write!(
                 f,
                 "policy rejected: the last layer gives {found} outputs, the {role} action has \
                  {expected} (trained for another agent? re-export with `trainer export`)"
             ),
-            LayerChain { layer, expected, found } => write!(
+            LayerChain {
+                layer,
+                expected,
+                found,
+            } => write!(
                 f,
                 "policy rejected: layer {layer} takes {found} inputs but layer {} gives {expected} \
                  outputs (wrong layer sizes; re-export with `trainer export`)",
@@ -219,29 +290,56 @@ impl core::fmt::Display for PolicyError {
                  are (tanh + 1) / 2 in [0, 1])",
                 found.name()
             ),
-            OverCapacity { role, params, capacity } => write!(
+            OverCapacity {
+                role,
+                params,
+                capacity,
+            } => write!(
                 f,
                 "policy rejected: {params} parameters, over the controller's {role} capacity of \
                  {capacity} (two hidden layers of {CAPACITY_HIDDEN}); train a smaller network"
             ),
-            WeightCount { expected, found_bytes } => write!(
+            _ => unreachable!("PolicyError::fmt hands shape_message only its own variants"),
+        }
+    }
+
+    /// The message of a weight or bound value the controller refuses.
+    fn value_message(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        use PolicyError::*;
+        match self {
+            WeightCount {
+                expected,
+                found_bytes,
+            } => write!(
                 f,
                 "policy rejected: the layers need {expected} weights ({} bytes), the file holds \
                  {found_bytes} bytes of weights",
                 4 * expected
             ),
-            NonFiniteWeight { layer, index, value } => write!(
+            NonFiniteWeight {
+                layer,
+                index,
+                value,
+            } => write!(
                 f,
                 "policy rejected: layer {layer} parameter {index} is {value}; a policy must hold \
                  finite weights only (training diverged? export an earlier checkpoint)"
             ),
-            SubnormalWeight { layer, index, value } => write!(
+            SubnormalWeight {
+                layer,
+                index,
+                value,
+            } => write!(
                 f,
                 "policy rejected: layer {layer} parameter {index} is {value:e}, a subnormal \
                  float; such weights do nothing but slow every step down (re-export it with \
                  `trainer export`, which writes them as 0)"
             ),
-            BoundsLength { what, expected, found } => write!(
+            BoundsLength {
+                what,
+                expected,
+                found,
+            } => write!(
                 f,
                 "policy rejected: {what} has {found} values, the network needs {expected}"
             ),
@@ -250,33 +348,35 @@ impl core::fmt::Display for PolicyError {
                 "policy rejected: observation bounds {index} are [{min}, {max}]; they must be \
                  finite, within +-{OBS_BOUND_LIMIT} and at least {MIN_OBS_RANGE} apart"
             ),
-            AbsurdActionBounds { index, min, max, limit } => write!(
+            AbsurdActionBounds {
+                index,
+                min,
+                max,
+                limit,
+            } => write!(
                 f,
                 "policy rejected: action bounds {index} are [{min}, {max}]; they must be finite, \
                  within +-{limit} and min < max"
-            ),
-            NoSignatureBlock { len } => write!(
-                f,
-                "policy rejected: a signed file (format version {SIGNED_VERSION}) of {len} bytes \
-                 cannot hold its {SIGNATURE_BLOCK_LEN}-byte signature block; the file is \
-                 truncated or corrupt, copy it again"
-            ),
-            UnknownSignedRole { code } => write!(
-                f,
-                "policy rejected: the signature block's role code {code} is neither tether (1) \
-                 nor satellite (2); the signer is broken, sign it again"
             ),
             UnknownLaw { code } => write!(
                 f,
                 "policy rejected: output law code {code} is neither direct (0) nor gains (1); \
                  update the controller or export with a matching trainer"
             ),
-            AbsurdGainBounds { index, output, min, max, lo, hi } => write!(
+            AbsurdGainBounds {
+                index,
+                output,
+                min,
+                max,
+                lo,
+                hi,
+            } => write!(
                 f,
                 "policy rejected: gain-law output {index} ({output}) has bounds [{min}, {max}]; \
                  they must be finite, within [{lo}, {hi}] and min < max (a negative gain is \
                  positive feedback)"
             ),
+            _ => unreachable!("PolicyError::fmt hands value_message only its own variants"),
         }
     }
 }
