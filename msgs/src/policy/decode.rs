@@ -198,6 +198,15 @@ pub fn decode_for(bytes: &[u8], expected: Role) -> Result<PolicyView<'_>, Policy
 /// Checks a header and its weight bytes; returns the role.
 fn validate(h: &PolicyHeader, weights: &[u8]) -> Result<Role, PolicyError> {
     let role = Role::from_code(h.role).ok_or(PolicyError::UnknownRole { code: h.role })?;
+    validate_layers(h, role)?;
+    validate_weights(h, role, weights)?;
+    validate_bounds(h, role)?;
+    Ok(role)
+}
+
+/// The layers: their count, widths and activations, chained from the role's observation to
+/// its action through a tanh output.
+fn validate_layers(h: &PolicyHeader, role: Role) -> Result<(), PolicyError> {
     let n = h.layers.len();
     if n == 0 || n > MAX_LINEAR_LAYERS {
         return Err(PolicyError::LayerCount { found: n });
@@ -251,6 +260,12 @@ fn validate(h: &PolicyHeader, weights: &[u8]) -> Result<Role, PolicyError> {
     if out_act != Activation::Tanh {
         return Err(PolicyError::OutputNotTanh { found: out_act });
     }
+    Ok(())
+}
+
+/// The weights: within the role's capacity, as many as the layers need, each finite and not
+/// subnormal.
+fn validate_weights(h: &PolicyHeader, role: Role, weights: &[u8]) -> Result<(), PolicyError> {
     let params = h.param_count();
     if params > role.param_capacity() {
         return Err(PolicyError::OverCapacity {
@@ -288,6 +303,12 @@ fn validate(h: &PolicyHeader, weights: &[u8]) -> Result<Role, PolicyError> {
             });
         }
     }
+    Ok(())
+}
+
+/// The observation and action bounds: one per input and output, finite, within their limits
+/// (the action's those of its law).
+fn validate_bounds(h: &PolicyHeader, role: Role) -> Result<(), PolicyError> {
     for (what, list, expected) in [
         ("obs_min", &h.obs_min, role.obs_dim()),
         ("obs_max", &h.obs_max, role.obs_dim()),
@@ -336,5 +357,5 @@ fn validate(h: &PolicyHeader, weights: &[u8]) -> Result<Role, PolicyError> {
             },
         });
     }
-    Ok(role)
+    Ok(())
 }
