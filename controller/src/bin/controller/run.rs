@@ -7,7 +7,7 @@ use controller::core::AnyPolicy;
 use controller::keys::{SignatureNote, Trust};
 use controller::policy_cli::read_policy_file;
 use controller::setup::Setup;
-use controller::shell::run::{run, NoSwap, Outcome, RunConfig};
+use controller::shell::run::{run, NoSwap, Outcome, RunConfig, RunStats};
 use controller::swap::record::{read_record, sha256, CheckedRecord, RecordKey, Started};
 use controller::swap::service::describe_signature;
 use controller::swap::service::{RecordSetup, SwapService};
@@ -188,6 +188,28 @@ fn load_policies(
 
 pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     ipc::quiet_logs();
+    let (mut controller, config) = configure(&args)?;
+    let mut trust = trust_of(&args)?;
+    let (record_key, record) = swap_record_of(&args)?;
+    let started = load_policies(&mut controller, &args, trust.as_mut(), record.as_ref())?;
+    let stats = if args.no_swap {
+        run(&mut controller, &config, &mut NoSwap)?
+    } else {
+        let swaps = Swaps {
+            key: record_key,
+            record: record.as_ref(),
+            started: &started,
+            trust,
+        };
+        fly_with_swaps(&mut controller, &config, &args, swaps)?
+    };
+    report(&controller, &stats);
+    Ok(())
+}
+
+/// The controller of `--setup` with the monitor's flags, and the run's settings; refuses a
+/// flag out of its range.
+fn configure(args: &Args) -> Result<(Controller, RunConfig), Box<dyn std::error::Error>> {
     let setup = match &args.setup {
         Some(path) => Setup::read(path).map_err(|e| format!("--setup: {e}"))?,
         None => Setup::default(),
@@ -235,7 +257,12 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         max_satellite_effort: args.monitor_satellite_effort,
         ..MonitorConfig::from_seconds(args.monitor_saturation, 0.01)
     });
-    let mut trust = match &args.trust {
+    Ok((controller, config))
+}
+
+/// The trusted key of `--trust`, with its counter state.
+fn trust_of(args: &Args) -> Result<Option<Trust>, Box<dyn std::error::Error>> {
+    let trust = match &args.trust {
         None => None,
         Some(f) => {
             let t = Trust::from_file(f).map_err(|e| format!("--trust: {e}"))?;
@@ -247,6 +274,18 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             Some(t)
         }
     };
+    Ok(trust)
+}
+
+/// The swap record as read back at start.
+type ReadRecord = Result<CheckedRecord, controller::swap::record::RecordError>;
+
+/// The run's record key and the swap record of `--swap-record` as read back with it (its
+/// refused lines logged).
+#[allow(clippy::type_complexity)]
+fn swap_record_of(
+    args: &Args,
+) -> Result<(Option<RecordKey>, Option<ReadRecord>), Box<dyn std::error::Error>> {
     // The run's record key tags each line of the swap record, so a restarted controller
     // believes only what a controller of this run wrote.
     let record_key = match (&args.swap_record, RecordKey::from_env()?) {
@@ -278,37 +317,61 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         Some(Err(e)) => eprintln!("controller: {e}"),
         None => {}
     }
-    let started = load_policies(&mut controller, &args, trust.as_mut(), record.as_ref())?;
-    let stats = if args.no_swap {
-        run(&mut controller, &config, &mut NoSwap)?
-    } else {
-        let empty = CheckedRecord::default();
-        let setup = match (&args.swap_record, record_key) {
-            (Some(path), Some(key)) => Some(RecordSetup {
-                path,
-                key,
-                read: match &record {
-                    Some(Ok(r)) => r,
-                    _ => &empty,
-                },
-                started: &started,
-            }),
-            _ => None,
-        };
-        let (swaps, mut hook) =
-            SwapService::start_with(&args.prefix, setup, args.policy_store.as_deref(), trust)?;
-        let stats = run(&mut controller, &config, &mut hook);
-        let records = swaps.stop();
-        let accepted = records.iter().filter(|r| r.accepted).count();
-        if !records.is_empty() {
-            eprintln!(
-                "controller: {} policy swaps ({accepted} accepted, {} rejected)",
-                records.len(),
-                records.len() - accepted
-            );
-        }
-        stats?
+    Ok((record_key, record))
+}
+
+/// What the swap service of a run starts from.
+struct Swaps<'a> {
+    key: Option<RecordKey>,
+    record: Option<&'a ReadRecord>,
+    started: &'a [Started],
+    trust: Option<Trust>,
+}
+
+/// Runs the control loop with the swap service serving `<prefix>/policy`, and logs the
+/// swaps' count.
+fn fly_with_swaps(
+    controller: &mut Controller,
+    config: &RunConfig,
+    args: &Args,
+    swaps: Swaps<'_>,
+) -> Result<RunStats, Box<dyn std::error::Error>> {
+    let Swaps {
+        key: record_key,
+        record,
+        started,
+        trust,
+    } = swaps;
+    let empty = CheckedRecord::default();
+    let setup = match (&args.swap_record, record_key) {
+        (Some(path), Some(key)) => Some(RecordSetup {
+            path,
+            key,
+            read: match record {
+                Some(Ok(r)) => r,
+                _ => &empty,
+            },
+            started,
+        }),
+        _ => None,
     };
+    let (swaps, mut hook) =
+        SwapService::start_with(&args.prefix, setup, args.policy_store.as_deref(), trust)?;
+    let stats = run(controller, config, &mut hook);
+    let records = swaps.stop();
+    let accepted = records.iter().filter(|r| r.accepted).count();
+    if !records.is_empty() {
+        eprintln!(
+            "controller: {} policy swaps ({accepted} accepted, {} rejected)",
+            records.len(),
+            records.len() - accepted
+        );
+    }
+    Ok(stats?)
+}
+
+/// The last lines of a run: the monitor's trip, the envelope's exits, the loop's counts.
+fn report(controller: &Controller, stats: &RunStats) {
     if let Some(trip) = controller.monitor().trip() {
         eprintln!("controller: {trip}");
     }
@@ -338,7 +401,6 @@ pub fn main(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             .last_step
             .map_or_else(|| "none".to_string(), |k| k.to_string())
     );
-    Ok(())
 }
 
 /// A number as a user typed it, or in exponent form when it is huge.
