@@ -60,38 +60,7 @@ fn main() -> ! {
     board::paint_stack();
     board::timer_start();
     let instructions_per_tick = board::instructions_per_tick();
-
-    // SAFETY: `main` runs once and never returns, and nothing else names these statics, so
-    // these are the only references to them for the rest of the program.
-    let (tbuf, sbuf) = unsafe {
-        (
-            &mut *core::ptr::addr_of_mut!(TETHER_BUF),
-            &mut *core::ptr::addr_of_mut!(SATELLITE_BUF),
-        )
-    };
-    let mut error = Text::new();
-    let trust: Option<&[u8; PUBLIC_KEY_LEN]> = TRUST_KEY.try_into().ok();
-    let mut verify_ticks = 0u32;
-    let mut tether = load::<18, 3, TETHER_CAPACITY>(
-        TETHER_FILE,
-        Held::Static(tbuf),
-        trust,
-        &mut verify_ticks,
-        &mut error,
-    );
-    let mut satellite = load::<36, 6, SATELLITE_CAPACITY>(
-        SATELLITE_FILE,
-        Held::Static(sbuf),
-        trust,
-        &mut verify_ticks,
-        &mut error,
-    );
-    let verify_instructions = u64::from(verify_ticks) * u64::from(instructions_per_tick);
-    let trust_key_id = trust.map(|k| KeyId::of(k).0);
-    let (tether_hash, satellite_hash) = (
-        tether.as_ref().map_or(0, Mlp::hash),
-        satellite.as_ref().map_or(0, Mlp::hash),
-    );
+    let mut boot = boot(instructions_per_tick);
 
     // `controller run`'s default configuration until the host sends the run's
     // (`Request::Configure`): PD gains and reference at their defaults, the monitor at its 1 s
@@ -103,7 +72,7 @@ fn main() -> ! {
         estimator: None,
     });
     ctl.set_monitor(MonitorConfig::default());
-    fly(&mut ctl, &mut tether, &mut satellite, true, true);
+    fly(&mut ctl, &mut boot.tether, &mut boot.satellite, true, true);
 
     let mut config_error = Text::new();
     let mut decoder = Decoder::new();
@@ -122,70 +91,33 @@ fn main() -> ! {
             };
             let reply = match frame {
                 Frame::State(s) => {
-                    let state = s.to_state();
-                    let mut command = Command::ZERO;
-                    // With the filter on, its part is timed alone first, on what the step takes
-                    // in (an isolated length sensor's reading replaced: the fault detector); the
-                    // step then flies the estimate it made (the same state is taken in once).
-                    let t0 = board::timer_now();
-                    let filtered = ctl.estimator().is_some() && {
-                        let seen = ctl.fault_detector().and_then(|d| d.isolated(&state));
-                        ctl.estimate_state(seen.as_ref().unwrap_or(&state)).is_ok()
-                    };
-                    let t1 = board::timer_now();
-                    let stepped = ctl.step(&state, &mut command);
-                    let t2 = board::timer_now();
-                    if stepped.is_err() {
-                        continue;
+                    match answer_state(&mut ctl, &s.to_state(), instructions_per_tick) {
+                        Some(command) => {
+                            steps += 1;
+                            command
+                        }
+                        None => continue,
                     }
-                    steps += 1;
-                    let ticks = board::ticks_between(t0, t2);
-                    let filter_ticks = if filtered {
-                        board::ticks_between(t0, t1)
-                    } else {
-                        0
-                    };
-                    Frame::Command(CommandFrame::of(
-                        &command,
-                        ticks.saturating_mul(instructions_per_tick),
-                        filter_ticks.saturating_mul(instructions_per_tick),
-                    ))
                 }
                 Frame::Request(r) => {
-                    match r {
-                        Request::Policies {
-                            tether: t,
-                            satellite: s,
-                        } => fly(&mut ctl, &mut tether, &mut satellite, t, s),
-                        Request::Configure(message) => {
-                            config_error.clear();
-                            match configure(&message) {
-                                Ok(c) => reconfigure(&mut ctl, &mut tether, &mut satellite, &c),
-                                Err(e) => {
-                                    use core::fmt::Write;
-                                    let _ = write!(Truncating(&mut config_error), "{e}");
-                                }
-                            }
-                        }
-                        Request::Report => {}
-                    }
+                    serve_request(&mut ctl, &mut boot, &mut config_error, &r);
                     let (stack_used, stack_size) = board::stack_use();
                     Frame::Report(Report {
                         steps,
                         stack_used,
                         stack_size,
                         bad_frames: decoder.bad_frames(),
-                        tether_hash,
-                        satellite_hash,
+                        tether_hash: boot.tether_hash,
+                        satellite_hash: boot.satellite_hash,
                         policy_hash: ctl.policy_hash(),
                         instructions_per_tick,
-                        error: error.clone(),
+                        error: boot.error.clone(),
                         config_version: msgs::config::VERSION,
                         config_error: config_error.clone(),
                         estimator_on: ctl.estimator().is_some(),
                         fault_detector_on: ctl.fault_detector().is_some(),
-                        trust_key_id,
-                        verify_instructions,
+                        trust_key_id: boot.trust_key_id,
+                        verify_instructions: boot.verify_instructions,
                     })
                 }
                 Frame::Command(_) | Frame::Report(_) => {
@@ -197,6 +129,119 @@ fn main() -> ! {
                 board::link_send(&mut tx, &out[..n]);
             }
         }
+    }
+}
+
+/// What boot found: the embedded policies, loaded (each flies PD only when refused), and what
+/// every report says of them.
+struct Boot {
+    tether: Option<Tether>,
+    satellite: Option<Satellite>,
+    /// The first refusal of an embedded policy (empty: none).
+    error: Text,
+    tether_hash: u32,
+    satellite_hash: u32,
+    trust_key_id: Option<[u8; 8]>,
+    /// What checking the embedded policies' signatures took.
+    verify_instructions: u64,
+}
+
+/// Loads the embedded policies into the static buffers (checked with the trusted key when
+/// there is one).
+fn boot(instructions_per_tick: u32) -> Boot {
+    // SAFETY: `boot` runs once, from `main`, which never returns, and nothing else names these
+    // statics, so these are the only references to them for the rest of the program.
+    let (tbuf, sbuf) = unsafe {
+        (
+            &mut *core::ptr::addr_of_mut!(TETHER_BUF),
+            &mut *core::ptr::addr_of_mut!(SATELLITE_BUF),
+        )
+    };
+    let mut error = Text::new();
+    let trust: Option<&[u8; PUBLIC_KEY_LEN]> = TRUST_KEY.try_into().ok();
+    let mut verify_ticks = 0u32;
+    let tether = load::<18, 3, TETHER_CAPACITY>(
+        TETHER_FILE,
+        Held::Static(tbuf),
+        trust,
+        &mut verify_ticks,
+        &mut error,
+    );
+    let satellite = load::<36, 6, SATELLITE_CAPACITY>(
+        SATELLITE_FILE,
+        Held::Static(sbuf),
+        trust,
+        &mut verify_ticks,
+        &mut error,
+    );
+    let verify_instructions = u64::from(verify_ticks) * u64::from(instructions_per_tick);
+    let trust_key_id = trust.map(|k| KeyId::of(k).0);
+    let (tether_hash, satellite_hash) = (
+        tether.as_ref().map_or(0, Mlp::hash),
+        satellite.as_ref().map_or(0, Mlp::hash),
+    );
+    Boot {
+        tether,
+        satellite,
+        error,
+        tether_hash,
+        satellite_hash,
+        trust_key_id,
+        verify_instructions,
+    }
+}
+
+/// Steps the core on `state` and gives the command frame, with the step's instructions and
+/// the navigation filter's share; `None` when the core refuses the state (it is answered by
+/// nothing).
+fn answer_state(ctl: &mut Ctl, state: &msgs::State, instructions_per_tick: u32) -> Option<Frame> {
+    let mut command = Command::ZERO;
+    // With the filter on, its part is timed alone first, on what the step takes in (an
+    // isolated length sensor's reading replaced: the fault detector); the step then flies the
+    // estimate it made (the same state is taken in once).
+    let t0 = board::timer_now();
+    let filtered = ctl.estimator().is_some() && {
+        let seen = ctl.fault_detector().and_then(|d| d.isolated(state));
+        ctl.estimate_state(seen.as_ref().unwrap_or(state)).is_ok()
+    };
+    let t1 = board::timer_now();
+    let stepped = ctl.step(state, &mut command);
+    let t2 = board::timer_now();
+    if stepped.is_err() {
+        return None;
+    }
+    let ticks = board::ticks_between(t0, t2);
+    let filter_ticks = if filtered {
+        board::ticks_between(t0, t1)
+    } else {
+        0
+    };
+    Some(Frame::Command(CommandFrame::of(
+        &command,
+        ticks.saturating_mul(instructions_per_tick),
+        filter_ticks.saturating_mul(instructions_per_tick),
+    )))
+}
+
+/// Does what a request asks before its report: fly the chosen policies, or configure the
+/// core anew (a refused configuration's key and value go into `config_error`).
+fn serve_request(ctl: &mut Ctl, boot: &mut Boot, config_error: &mut Text, r: &Request) {
+    match r {
+        Request::Policies {
+            tether: t,
+            satellite: s,
+        } => fly(ctl, &mut boot.tether, &mut boot.satellite, *t, *s),
+        Request::Configure(message) => {
+            config_error.clear();
+            match configure(message) {
+                Ok(c) => reconfigure(ctl, &mut boot.tether, &mut boot.satellite, &c),
+                Err(e) => {
+                    use core::fmt::Write;
+                    let _ = write!(Truncating(config_error), "{e}");
+                }
+            }
+        }
+        Request::Report => {}
     }
 }
 
