@@ -17,7 +17,6 @@ pub mod reference;
 pub mod ride;
 mod step;
 
-use msgs::policy::Role;
 use msgs::{Command, State};
 
 use self::envelope::{Envelope, EnvelopeConfig};
@@ -214,8 +213,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     }
 
     /// Tells the navigation filter (and the fault detector) the command that is finally sent
-    /// for the last stepped state, when the caller changed the one [`Controller::step`] wrote
-    /// (the trainer adds its agent's term): the filter predicts the next state with it.
+    /// for the last stepped state, when the caller replaced what [`Controller::step`] wrote
+    /// with a law of its own (`plant-sim/examples/lqr_flight.rs` flies an LQR schedule in
+    /// PD's place): the filter predicts the next state with it. A learned term flown from
+    /// outside the core goes through [`Controller::step_with`] instead, which needs no such
+    /// call.
     pub fn command_sent(&mut self, command: &Command) {
         if let Some(f) = self.estimator.as_mut() {
             f.set_input(&command.nu, &command.u);
@@ -335,14 +337,6 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     /// `Mode::Pd`).
     pub fn last_baseline(&self) -> ([f64; 3], [f64; 6]) {
         self.last_baseline
-    }
-
-    /// Judges a learned term flown outside the core (the trainer adds its agent's term to the
-    /// command [`Controller::step`] wrote) against the safety monitor's effort bound, as the
-    /// core judges its own policies' terms ([`Monitor::check_effort`]); false: the monitor is
-    /// tripped (now or before) and the command must be PD alone.
-    pub fn check_learned_effort(&mut self, step: u64, agent: Role, term: &[f64]) -> bool {
-        self.monitor.check_effort(step, agent, term)
     }
 
     /// Sets the extra law (`None`: none) the satellite level flies on top of PD in place of
