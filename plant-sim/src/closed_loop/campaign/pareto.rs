@@ -1,13 +1,15 @@
 //! The Pareto plots: the campaign's arms at their medians with p5-p95 whiskers
-//! (`pareto.png`), and `campaign tune`'s gains, front, target and pick (`tune-pareto.png`).
+//! (`pareto.png`), the arms' median position error against their share of samples no worse
+//! than the first arm (`pareto-share.png`), and `campaign tune`'s gains, front, target and pick
+//! (`tune-pareto.png`).
 use std::path::Path;
 
 use plotters::prelude::*;
 
 use super::plots::{register_font, DynErr, COLORS, FONT};
 
-/// One point of a Pareto plot: a name, (p5, p50, p95) on x and on y, and whether another
-/// point dominates it.
+/// One point of a Pareto plot: a name, (p5, p50, p95) on x and on y (NaN ends: no whisker),
+/// and whether another point dominates it.
 pub struct ParetoPoint {
     pub name: String,
     pub x: [f64; 3],
@@ -75,11 +77,13 @@ macro_rules! with_marker {
     }};
 }
 
-/// The Pareto plot: each point at its medians with p5-p95 whiskers on both axes, a distinct
-/// colour, marker and size per point (a later point is drawn smaller on top, so coinciding
-/// points stay visible), filled when nothing dominates it and hollow when something does,
-/// its name beside it and in a legend panel to the right; log axes where the values span more
-/// than a factor 10. Returns false (nothing drawn) without a positive value.
+/// The Pareto plot: each point at its middle value with p5-p95 whiskers where its ends are
+/// given, a distinct colour, marker and size per point (a later point is drawn smaller on top,
+/// so coinciding points stay visible), filled when nothing dominates it and hollow when
+/// something does, its name beside it and in a legend panel to the right; log axes where the
+/// values span more than a factor 10. Each axis is named by what its points are (`x_name`,
+/// e.g. "median position error") and its unit; an axis with whiskers says so. Returns false
+/// (nothing drawn) without a positive value.
 pub fn pareto_plot(
     path: &Path,
     title: &str,
@@ -98,8 +102,18 @@ pub fn pareto_plot(
     root.fill(&WHITE)?;
     let (plot, side) = root.split_horizontally(820);
     let scale = |log: bool| if log { " (log)" } else { "" };
-    let x_desc = format!("median {x_name} [{x_unit}]{}, whiskers p5-p95", scale(xlog));
-    let y_desc = format!("median {y_name} [{y_unit}]{}, whiskers p5-p95", scale(ylog));
+    let whiskers = |w: bool| if w { ", whiskers p5-p95" } else { "" };
+    let has = |v: &[f64; 3]| v[0].is_finite() && v[2].is_finite();
+    let x_desc = format!(
+        "{x_name} [{x_unit}]{}{}",
+        scale(xlog),
+        whiskers(points.iter().any(|p| has(&p.x)))
+    );
+    let y_desc = format!(
+        "{y_name} [{y_unit}]{}{}",
+        scale(ylog),
+        whiskers(points.iter().any(|p| has(&p.y)))
+    );
     let n = points.len();
     macro_rules! draw {
         ($chart:expr) => {{
@@ -179,7 +193,7 @@ pub fn pareto_plot(
     let y = 75 + 30 * n as i32 + 10;
     side.draw(&Text::new("filled: on the front", (10, y), (FONT, 12)))?;
     side.draw(&Text::new(
-        "hollow: dominated on both medians",
+        "hollow: dominated on both axes",
         (10, y + 18),
         (FONT, 12),
     ))?;

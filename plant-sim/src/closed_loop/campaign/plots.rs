@@ -14,7 +14,9 @@ pub(super) type DynErr = Box<dyn std::error::Error>;
 
 pub(super) use crate::plot_style::{register_font, FONT};
 
-pub(super) const COLORS: [RGBColor; 8] = [
+/// One colour per arm up to twelve (the Pareto plots also vary the marker by index mod 4, so a
+/// colour and a marker together stay distinct for twelve arms).
+pub(super) const COLORS: [RGBColor; 12] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -23,6 +25,10 @@ pub(super) const COLORS: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(0, 0, 0),
+    RGBColor(174, 99, 0),
 ];
 
 pub(super) fn unit_of(figure: &str) -> &'static str {
@@ -290,7 +296,7 @@ pub fn report(
             lines.len()
         )?;
     }
-    pareto_section(&mut md, out, summary, &arms)?;
+    pareto_section(&mut md, out, summary, &arms, lines.len())?;
     writeln!(md, "\n## CDFs\n")?;
     for fig in MAIN_FIGURES {
         let cols: Vec<Vec<f64>> = arms.iter().map(|a| column(lines, a, fig)).collect();
@@ -350,12 +356,14 @@ pub fn report(
     Ok(md)
 }
 
-/// report.md's Pareto section: the table, the dominance verdict and `pareto.png`.
+/// report.md's Pareto sections: the table, the dominance verdict and `pareto.png`, then the
+/// share no worse than the first arm (`pareto-share.png`).
 fn pareto_section(
     md: &mut String,
     out: &Path,
     summary: &Value,
     arms: &[String],
+    samples: usize,
 ) -> Result<(), DynErr> {
     let p = &summary["pareto"];
     let [xf, yf] = PARETO_FIGURES;
@@ -419,11 +427,101 @@ fn pareto_section(
     if pareto_plot(
         &out.join("pareto.png"),
         "Arms: median position error against median ISV",
-        ("position error, t >= settle", unit_of(xf)),
-        ("ISV (Eq. 63)", unit_of(yf)),
+        ("median position error, t >= settle", unit_of(xf)),
+        ("median ISV (Eq. 63)", unit_of(yf)),
         &points,
     )? {
         writeln!(md, "\n![Pareto](pareto.png)")?;
+    }
+    share_section(md, out, summary, arms, samples)
+}
+
+/// Each arm's share of samples no worse than the first arm on every main figure (the first
+/// arm's own share is 1), from summary.json's paired comparison.
+fn share_no_worse(summary: &Value, arms: &[String], arm: &str, samples: usize) -> f64 {
+    if arm == arms[0] || samples == 0 {
+        return 1.0;
+    }
+    let key = format!("{arm} vs {}", arms[0]);
+    summary["paired"][&key]["worse_on_any_main_figure"]
+        .as_u64()
+        .map_or(f64::NAN, |w| 1.0 - w as f64 / samples as f64)
+}
+
+/// report.md's second Pareto section: the median position error against the share of samples
+/// no worse than the first arm on all the main figures (`pareto-share.png`), with the arms
+/// that beat each on both (lower or equal median, higher or equal share, one strictly).
+fn share_section(
+    md: &mut String,
+    out: &Path,
+    summary: &Value,
+    arms: &[String],
+    samples: usize,
+) -> Result<(), DynErr> {
+    let [xf, _] = PARETO_FIGURES;
+    let first = &arms[0];
+    let points: Vec<(String, f64, f64)> = arms
+        .iter()
+        .map(|a| {
+            let x = summary["pareto"]["arms"][a][xf]["p50"]
+                .as_f64()
+                .unwrap_or(f64::NAN);
+            (a.clone(), x, share_no_worse(summary, arms, a, samples))
+        })
+        .collect();
+    let beaten_by = |i: usize| -> Vec<String> {
+        let (_, x, y) = &points[i];
+        points
+            .iter()
+            .enumerate()
+            .filter(|&(j, (_, bx, by))| j != i && bx <= x && by >= y && (bx < x || by > y))
+            .map(|(_, (n, _, _))| format!("`{n}`"))
+            .collect()
+    };
+    writeln!(
+        md,
+        "\n## Pareto: median position error against the share no worse than `{first}`\n\n\
+         One point per arm: its median position error over the samples and the share of samples \
+         in which it is no worse than `{first}` on all {} main figures ({}). An arm is beaten \
+         when another has a median no higher and a share no lower, one of them strictly.\n",
+        MAIN_FIGURES.len(),
+        MAIN_FIGURES.map(|f| format!("`{f}`")).join(", ")
+    )?;
+    writeln!(
+        md,
+        "| arm | position error p50 [m] | no worse than `{first}` | beaten by |\n|---|---|---|---|"
+    )?;
+    let mut plotted = Vec::new();
+    for (i, (a, x, y)) in points.iter().enumerate() {
+        let by = beaten_by(i);
+        writeln!(
+            md,
+            "| {a} | {x:.4e} | {:.1} % | {} |",
+            100.0 * y,
+            if by.is_empty() {
+                "-".to_string()
+            } else {
+                by.join(", ")
+            }
+        )?;
+        plotted.push(ParetoPoint {
+            name: a.clone(),
+            x: [f64::NAN, *x, f64::NAN],
+            y: [f64::NAN, *y, f64::NAN],
+            dominated: !by.is_empty(),
+        });
+    }
+    if pareto_plot(
+        &out.join("pareto-share.png"),
+        &format!("Arms: median position error against the share no worse than {first}"),
+        ("median position error, t >= settle", unit_of(xf)),
+        (
+            &format!("share of samples no worse than {first} on all main figures"),
+            "-",
+        ),
+        &plotted,
+    )? {
+        writeln!(md, "\n![Pareto, share](pareto-share.png)")?;
     }
     Ok(())
 }
