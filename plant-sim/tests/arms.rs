@@ -240,15 +240,15 @@ fn a_satellite_policy_flies_on_its_base_in_a_campaign_and_its_replay() {
          scheduled = {{ tether_policy = \"{t}\", scheduled_gain = {schedule} }}\n\
          sac = {{ tether_policy = \"{t}\", satellite_policy = \"{sat}\" }}\n\
          residual = {{ tether_policy = \"{t}\", satellite_policy = \"{sat}\", satellite_base = \
-         {{ scheduled_gain = {schedule}, policy = \"8d64ea4e\" }} }}\n"
+         {{ scheduled_gain = {schedule}, policy = \"c1cb8d00\" }} }}\n"
     );
     let spec = spec(&dir, 3, &arms);
     let out = dir.join("run");
     ok(campaign(&["run", "--quiet"], &spec, &out), "run");
     let meta = json(&out.join("campaign.json"));
     let flies = &meta["arm_flies"]["residual"];
-    assert_eq!(flies["satellite"], "8d64ea4e");
-    assert_eq!(flies["satellite_base"]["policy"], "8d64ea4e");
+    assert_eq!(flies["satellite"], "c1cb8d00");
+    assert_eq!(flies["satellite_base"]["policy"], "c1cb8d00");
     assert_eq!(
         flies["satellite_base"]["scheduled_gain"]["stiff"],
         serde_json::json!({"kp": 160.0, "kd": 15.0})
@@ -431,13 +431,13 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
                 policy("satellite.policy")
             ),
             "satellite_base goes with satellite policy 0badf00d, but \
-             satellite policy 8d64ea4e flies: a residual flies only on the base it was trained \
+             satellite policy c1cb8d00 flies: a residual flies only on the base it was trained \
              on; fly policy 0badf00d or drop satellite_base"
                 .into(),
         ),
         (
             "r = { satellite_base = { scheduled_gain = { soft = { kp = 5, kd = 20 }, stiff = { \
-             kp = 160, kd = 15 }, from = 0.0, to = 4.0 }, policy = \"8d64ea4e\" } }"
+             kp = 160, kd = 15 }, from = 0.0, to = 4.0 }, policy = \"c1cb8d00\" } }"
                 .into(),
             "campaign spec key `arms.r.satellite_base` needs the satellite policy it flies \
              under: add satellite_policy = \"FILE\""
@@ -457,7 +457,7 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
         (
             "r = { fixed_gain = { kp = 1.0, kd = 4.0 }, satellite_base = { scheduled_gain = { \
              soft = { kp = 5, kd = 20 }, stiff = { kp = 160, kd = 15 }, from = 0.0, to = 4.0 }, \
-             policy = \"8d64ea4e\" } }"
+             policy = \"c1cb8d00\" } }"
                 .into(),
             "campaign spec key `arms.r.satellite_base` is not allowed with fixed_gain".into(),
         ),

@@ -295,3 +295,79 @@ fn a_copied_checkout_flies_its_own_files_and_outside_one_the_built_in_copies_fly
         .iter()
         .all(|(_, h)| *h == pair));
 }
+
+/// Every shipped policy file, its hash, and the commands that trained and exported it, as
+/// docs/training.md gives them (run from the checkout, after `cargo build --release -p trainer`).
+/// Training costs minutes, so the test does not train: it pins the files' hashes to the ones
+/// those commands printed when the files were shipped, and checks that docs/training.md gives
+/// each file's commands with that hash beside the export. A change of the simulation's bits
+/// moves what the commands train (docs/training.md, "The shipped policies, again", says which
+/// file the commands of today's binaries still give); a file shipped again moves its pin here.
+const SHIPPED: [(&str, &str, &str, &str); 3] = [
+    (
+        "tether.policy",
+        "fbb4e645",
+        "RAYON_NUM_THREADS=1 target/release/trainer tether --out runs/tether --seed 1",
+        "target/release/trainer export runs/tether/best.actor.json --out policies/tether.policy",
+    ),
+    (
+        "satellite.policy",
+        "c1cb8d00",
+        "RAYON_NUM_THREADS=1 target/release/trainer satellite --config \
+         trainer/configs/dispersed-satellite-settled-peak-32.toml --dispersion \
+         campaigns/training.toml --out runs/sat --seed 1 --tether-policy policies/tether.policy",
+        "target/release/trainer export runs/sat/best.actor.json --out policies/satellite.policy",
+    ),
+    (
+        "residual/satellite.policy",
+        "f25c9c79",
+        "RAYON_NUM_THREADS=1 target/release/trainer satellite --config \
+         trainer/configs/dispersed-satellite-residual-scheduled.toml --dispersion \
+         campaigns/training.toml --out runs/sat-residual --seed 1 --tether-policy \
+         policies/tether.policy",
+        "target/release/trainer export runs/sat-residual/best.actor.json --out \
+         policies/residual/satellite.policy",
+    ),
+];
+
+/// The text with shell line continuations joined and every run of blanks one space.
+fn one_line(text: &str) -> String {
+    text.replace("\\\n", " ")
+        .split(' ')
+        .filter(|w| !w.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[test]
+fn every_shipped_policy_has_its_pinned_hash_and_its_documented_commands() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let doc = std::fs::read_to_string(root.join("docs/training.md")).unwrap();
+    let doc_lines: Vec<String> = one_line(&doc).lines().map(one_line).collect();
+    for (file, hash, train, export) in SHIPPED {
+        let path = shipped_policy(file).unwrap_or_else(|| panic!("policies/{file} is shipped"));
+        assert_eq!(
+            format!("{:08x}", policy_hash(&path)),
+            hash,
+            "policies/{file}: not the file `{train}` then `{export}` gave; train it again with \
+             them and pin the hash they print, or say in docs/training.md why it moved"
+        );
+        assert!(
+            doc_lines.iter().any(|l| l.starts_with(train)),
+            "docs/training.md does not give `{train}` for policies/{file}"
+        );
+        let line = format!("{export} # {hash}");
+        assert!(
+            doc_lines.iter().any(|l| *l == line),
+            "docs/training.md does not give `{line}`"
+        );
+    }
+    // The residual's campaign arms name the shipped residual file's hash as their base's.
+    for spec in ["dispersed.toml", "training.toml", "faults.toml"] {
+        let text = std::fs::read_to_string(root.join("campaigns").join(spec)).unwrap();
+        assert!(
+            text.contains(&format!("policy = \"{}\"", SHIPPED[2].1)),
+            "campaigns/{spec}"
+        );
+    }
+}

@@ -127,7 +127,7 @@ fn a_lockstep_pil_run_of_the_default_scenario_passes_and_agrees_with_sil() {
     assert!(f("policy_bytes") > 0.0 && f("policy_bytes") < f("flash_bytes"));
     assert!(p["instructions_per_step"]["max"].as_u64().unwrap() > 0);
     assert_eq!(p["tether_hash"], "fbb4e645");
-    assert_eq!(p["satellite_hash"], "8d64ea4e");
+    assert_eq!(p["satellite_hash"], "c1cb8d00");
     // Built without TTFS_TRUST_KEY: it checks no signature and says so.
     assert_eq!(p["signatures"]["status"], "unsigned", "{p:#}");
     assert_eq!(p["signatures"]["verify_instructions"], 0, "{p:#}");
