@@ -330,6 +330,10 @@ const SHIPPED: [(&str, &str, &str, &str); 3] = [
     ),
 ];
 
+/// The hash (`Spec::hash`) of campaigns/training.toml and its base scenario when the shipped
+/// satellite policy was trained.
+const TRAINING_SPEC_HASH: &str = "74b6a533133f8e4b";
+
 /// The text with shell line continuations joined and every run of blanks one space.
 fn one_line(text: &str) -> String {
     text.replace("\\\n", " ")
@@ -362,6 +366,20 @@ fn every_shipped_policy_has_its_pinned_hash_and_its_documented_commands() {
             "docs/training.md does not give `{line}`"
         );
     }
+    // A satellite file's provenance names its config by a hash that takes in the training
+    // spec's text, comments and arms too, and its base scenario's: an edit of either moves the
+    // hash the satellite commands export, weights unchanged. c1cb8d00 came from this text.
+    let train = plant_sim::closed_loop::campaign::Spec::load_dispersion(
+        &root.join("campaigns/training.toml"),
+    )
+    .unwrap();
+    assert_eq!(
+        format!("{:016x}", train.hash),
+        TRAINING_SPEC_HASH,
+        "campaigns/training.toml or its base scenario changed: the satellite commands of \
+         docs/training.md now export files other than the shipped ones; train them again and \
+         ship their output with its hash, or undo the edit"
+    );
     // The residual's campaign arms name the shipped residual file's hash as their base's.
     for spec in ["dispersed.toml", "training.toml", "faults.toml"] {
         let text = std::fs::read_to_string(root.join("campaigns").join(spec)).unwrap();
