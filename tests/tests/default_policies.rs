@@ -362,7 +362,7 @@ fn every_shipped_policy_has_its_pinned_hash_and_its_documented_commands() {
         );
         let line = format!("{export} # {hash}");
         assert!(
-            doc_lines.iter().any(|l| *l == line),
+            doc_lines.contains(&line),
             "docs/training.md does not give `{line}`"
         );
     }
