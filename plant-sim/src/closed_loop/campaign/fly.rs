@@ -37,7 +37,7 @@ pub struct Outcome {
 
 impl Outcome {
     /// The report's figures plus `failed` (and `reason` when failed), as samples.jsonl holds them.
-    pub fn to_json(&self) -> Value {
+    pub fn to_json(&self) -> Map<String, Value> {
         let mut m = match serde_json::to_value(&self.report) {
             Ok(Value::Object(m)) => m,
             _ => Map::new(),
@@ -60,7 +60,7 @@ impl Outcome {
         if !self.reasons.is_empty() {
             m.insert("reason".into(), Value::String(self.reasons.join("; ")));
         }
-        Value::Object(m)
+        m
     }
 }
 

@@ -19,18 +19,25 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
 use serde_json::{json, Map, Value};
 
 pub mod arm;
+pub mod fault_summary;
 pub mod fly;
 pub mod line;
 pub mod pareto;
 pub mod plots;
+pub mod records;
 pub mod spec;
+pub mod stats;
 pub mod summary;
 pub mod tune;
 pub mod tune_reel;
 
+pub use records::{CampaignMeta, SampleLine, ShardRecord};
 pub use spec::{Sample, Spec};
 
 /// Why a campaign could not run, merge or replay.
@@ -177,23 +184,27 @@ impl Shard {
 }
 
 /// What identifies a campaign in every folder it writes (`campaign.json`).
-pub fn meta(spec: &Spec, shard: Shard) -> Value {
+pub fn meta(spec: &Spec, shard: Shard) -> CampaignMeta {
     let range = shard.range(spec.samples);
-    json!({
-        "spec": spec.path.display().to_string(),
-        "spec_hash": format!("{:016x}", spec.hash),
-        "samples": spec.samples,
-        "seed": spec.seed,
-        "arms": spec.arms.iter().map(|a| a.name.clone()).collect::<Vec<_>>(),
-        "arm_flies": spec
+    CampaignMeta {
+        arm_flies: spec
             .arms
             .iter()
             .map(|a| (a.name.clone(), a.flies()))
-            .collect::<Map<String, Value>>(),
-        "dispersion": spec.dispersion.iter().map(|(k, _)| k.clone()).collect::<Vec<_>>(),
-        "shard": {"index": shard.index, "count": shard.count,
-                  "first": range.start, "end": range.end},
-    })
+            .collect(),
+        arms: spec.arms.iter().map(|a| a.name.clone()).collect(),
+        dispersion: spec.dispersion.iter().map(|(k, _)| k.clone()).collect(),
+        samples: spec.samples,
+        seed: spec.seed,
+        shard: ShardRecord {
+            count: shard.count,
+            end: range.end,
+            first: range.start,
+            index: shard.index,
+        },
+        spec: spec.path.display().to_string(),
+        spec_hash: format!("{:016x}", spec.hash),
+    }
 }
 
 fn toml_to_json(v: &toml::Value) -> Value {
@@ -210,7 +221,7 @@ fn toml_to_json(v: &toml::Value) -> Value {
 /// Sample `s` flown by every arm of `spec`, one run at a time ([`fly::fly`]): its line of
 /// `samples.jsonl` (no newline).
 pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
-    let mut arms = Map::new();
+    let mut arms = BTreeMap::new();
     for arm in &spec.arms {
         let (o, _) = fly::fly::<std::io::Sink>(arm, s.scenario_for(arm), None)
             .map_err(io_err(format!("sample {}", s.index)))?;
@@ -222,35 +233,26 @@ pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
 /// A sample's line from its arms' figures, with its checksum ([`line::seal`]); a faulted
 /// sample's line also gives its fault's bound (`fault_bound`,
 /// [`crate::closed_loop::fault_bound`]).
-fn line_of(s: &Sample, arms: Map<String, Value>) -> String {
-    let params: Map<String, Value> = s
-        .params
-        .iter()
-        .map(|(k, v)| (k.clone(), toml_to_json(v)))
-        .collect();
-    let mut line = json!({
-        "index": s.index,
-        "params": params,
-        "sensor_seed": s.sensor_seed,
-        "arms": arms,
-    });
-    if let Some(b) = crate::closed_loop::fault_bound::bound(&s.scenario) {
-        line["fault_bound"] = json!({
-            "inside": b.inside(),
-            "need": b.need,
-            "have": b.have,
-            "unit": b.unit,
-            "what": b.what,
-        });
-    }
-    line::seal(&line.to_string())
+fn line_of(s: &Sample, arms: BTreeMap<String, Map<String, Value>>) -> String {
+    let line = SampleLine {
+        arms,
+        fault_bound: crate::closed_loop::fault_bound::bound(&s.scenario).map(Into::into),
+        index: s.index,
+        params: s
+            .params
+            .iter()
+            .map(|(k, v)| (k.clone(), toml_to_json(v)))
+            .collect(),
+        sensor_seed: s.sensor_seed,
+    };
+    line::seal(&serde_json::to_string(&line).unwrap_or_default())
 }
 
 /// The samples `samples` flown by every arm of `spec`, all samples of one arm at once in lanes
 /// ([`fly::fly_lanes`]): their lines of `samples.jsonl`, in order. Each line is the one
 /// [`fly::fly`] gives the sample alone, whatever the samples flown beside it.
 pub fn sample_lines(spec: &Spec, samples: &[Sample]) -> Result<Vec<String>, CampaignError> {
-    let mut arms: Vec<Map<String, Value>> = vec![Map::new(); samples.len()];
+    let mut arms: Vec<BTreeMap<String, Map<String, Value>>> = vec![BTreeMap::new(); samples.len()];
     // Every arm of a sample sees the same sensor noise: drawn by the first arm, read by the rest.
     let mut memos = vec![crate::closed_loop::sensors::NormalMemo::default(); samples.len()];
     for arm in &spec.arms {
@@ -513,7 +515,7 @@ struct SamplesFile {
 
 impl SamplesFile {
     /// Writes `campaign.json` (`meta`) into `out` and starts `samples.jsonl` there.
-    fn create(out: &Path, meta: &Value) -> Result<SamplesFile, CampaignError> {
+    fn create(out: &Path, meta: &CampaignMeta) -> Result<SamplesFile, CampaignError> {
         let p = out.join("campaign.json");
         std::fs::write(
             &p,
@@ -549,7 +551,7 @@ impl SamplesFile {
 
     /// Closes `samples.jsonl` and writes what is computed from all its lines, read back from
     /// the file: `summary.json`, `report.md` and the plots.
-    fn finish(self, out: &Path, meta: &Value) -> Result<u64, CampaignError> {
+    fn finish(self, out: &Path, meta: &CampaignMeta) -> Result<u64, CampaignError> {
         use std::io::{BufRead, Write};
         let SamplesFile {
             path,
@@ -561,21 +563,34 @@ impl SamplesFile {
         drop(file);
         let read = std::fs::File::open(&path)
             .map_err(io_err(format!("cannot read {}", path.display())))?;
-        let mut parsed: Vec<Value> = Vec::new();
-        for l in std::io::BufReader::new(read).lines() {
+        // Each line as JSON (what the report's plots read) and typed (what the summary reads).
+        let (mut json, mut typed): (Vec<Value>, Vec<SampleLine>) = (Vec::new(), Vec::new());
+        for (n, l) in std::io::BufReader::new(read).lines().enumerate() {
             let l = l.map_err(io_err(format!("cannot read {}", path.display())))?;
-            parsed.push(serde_json::from_str(&l).unwrap_or(Value::Null));
+            let v: Value = serde_json::from_str(&l).map_err(|e| {
+                CampaignError::Merge(format!("{} line {}: {e}", path.display(), n + 1))
+            })?;
+            typed.push(SampleLine::deserialize(&v).map_err(|e| {
+                CampaignError::Merge(format!(
+                    "{} line {} is not a line of samples.jsonl: {e}",
+                    path.display(),
+                    n + 1
+                ))
+            })?);
+            json.push(v);
         }
         let write = |name: &str, bytes: &[u8]| {
             let p = out.join(name);
             std::fs::write(&p, bytes).map_err(io_err(format!("cannot write {}", p.display())))
         };
-        let summary = summary::summarize(meta, &parsed);
+        let summary = summary::summarize(meta, &typed);
+        drop(typed);
         write(
             "summary.json",
             (serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n").as_bytes(),
         )?;
-        let md = plots::report(out, meta, &summary, &parsed).map_err(|e| CampaignError::Io {
+        let (meta, summary) = (to_json(meta), to_json(&summary));
+        let md = plots::report(out, &meta, &summary, &json).map_err(|e| CampaignError::Io {
             what: format!("cannot draw the plots in {}", out.display()),
             error: e.to_string(),
         })?;
@@ -636,15 +651,25 @@ pub fn run(spec: &Spec, opts: &RunOptions) -> Result<RunStats, CampaignError> {
     })
 }
 
-fn read_json(p: &Path) -> Result<Value, CampaignError> {
+/// `v` as JSON (what the report's plots read).
+fn to_json(v: &impl serde::Serialize) -> Value {
+    serde_json::to_value(v).unwrap_or(Value::Null)
+}
+
+/// The `campaign.json` at `p`.
+fn read_meta(p: &Path) -> Result<CampaignMeta, CampaignError> {
     let text = msgs::file::read_bounded_text(p, msgs::file::MAX_TEXT_LEN).map_err(|e| {
         CampaignError::Io {
             what: format!("cannot read {}", p.display()),
             error: e.to_string(),
         }
     })?;
-    serde_json::from_str(&text)
-        .map_err(|e| CampaignError::Merge(format!("{} is not valid JSON: {e}", p.display())))
+    serde_json::from_str(&text).map_err(|e| {
+        CampaignError::Merge(format!(
+            "{} is not the campaign.json of a `campaign run`: {e}",
+            p.display()
+        ))
+    })
 }
 
 /// Merges shard folders into `out`: the same `samples.jsonl` (sorted by index), `summary.json`
@@ -652,10 +677,10 @@ fn read_json(p: &Path) -> Result<Value, CampaignError> {
 /// exactly once. An `out` that already holds a campaign's files is refused unless `force`
 /// (then they are replaced), so a merge never overwrites a campaign silently.
 pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, CampaignError> {
+    let no_shards =
+        || CampaignError::Merge("campaign merge needs at least one shard folder".into());
     if shards.is_empty() {
-        return Err(CampaignError::Merge(
-            "campaign merge needs at least one shard folder".into(),
-        ));
+        return Err(no_shards());
     }
     let held: Vec<&str> = [
         "samples.jsonl",
@@ -674,24 +699,25 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
             held.join(", ")
         )));
     }
-    let mut first: Option<Value> = None;
+    let mut first: Option<CampaignMeta> = None;
     let mut lines: Vec<(u64, String)> = Vec::new();
     for dir in shards {
-        let mut m = read_json(&dir.join("campaign.json"))?;
-        m.as_object_mut().map(|o| o.remove("shard"));
+        let mut m = read_meta(&dir.join("campaign.json"))?;
+        // Shards of one campaign differ only in their shard.
+        m.shard = ShardRecord::whole(m.samples);
         match &first {
             None => first = Some(m),
             Some(f) if *f == m => {}
             Some(f) => {
                 return Err(CampaignError::Merge(format!(
-                "{} is another campaign than {} (spec {} hash {} against {} hash {}): merge the \
+                "{} is another campaign than {} (spec {:?} hash {:?} against {:?} hash {:?}): merge the \
                      shards of one spec only",
                 dir.display(),
                 shards[0].display(),
-                m["spec"],
-                m["spec_hash"],
-                f["spec"],
-                f["spec_hash"]
+                m.spec,
+                m.spec_hash,
+                f.spec,
+                f.spec_hash
             )))
             }
         }
@@ -711,17 +737,14 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
                     n + 1
                 ))
             })?;
-            let v: Value = serde_json::from_str(l).map_err(|e| {
+            let v: SampleLine = serde_json::from_str(l).map_err(|e| {
                 CampaignError::Merge(format!("{} line {}: {e}", p.display(), n + 1))
             })?;
-            let i = v["index"].as_u64().ok_or_else(|| {
-                CampaignError::Merge(format!("{} line {}: no index", p.display(), n + 1))
-            })?;
-            lines.push((i, l.to_string()));
+            lines.push((v.index, l.to_string()));
         }
     }
-    let mut meta = first.unwrap_or(Value::Null);
-    let samples = meta["samples"].as_u64().unwrap_or(0);
+    let meta = first.ok_or_else(no_shards)?;
+    let samples = meta.samples;
     lines.sort_by_key(|(i, _)| *i);
     for w in lines.windows(2) {
         if w[0].0 == w[1].0 {
@@ -740,12 +763,6 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
             have.len(),
             missing.map_or("none".into(), |i| i.to_string())
         )));
-    }
-    if let Some(o) = meta.as_object_mut() {
-        o.insert(
-            "shard".into(),
-            json!({"index": 0, "count": 1, "first": 0, "end": samples}),
-        );
     }
     std::fs::create_dir_all(out).map_err(io_err(format!("cannot create {}", out.display())))?;
     let mut file = SamplesFile::create(out, &meta)?;
@@ -782,7 +799,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
     };
     write(out.join("scenario.toml"), s.toml.as_bytes())?;
     let mut done = Vec::new();
-    let mut arms = Map::new();
+    let mut arms = BTreeMap::new();
     for arm in &spec.arms {
         let dir = out.join(&arm.name);
         std::fs::create_dir_all(&dir)

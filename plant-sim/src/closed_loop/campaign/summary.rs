@@ -2,7 +2,138 @@
 //! max, the failures; each arm against the first, sample by sample (paired); the worst samples
 //! by position error with the command that replays each. A function of the lines alone, so one
 //! run and the merge of its shards give the same bytes.
-use serde_json::{json, Map, Value};
+use std::collections::BTreeMap;
+
+use serde::ser::SerializeMap;
+use serde::{Serialize, Serializer};
+use serde_json::{Map, Value};
+
+use super::fault_summary::{faults, FaultSummary};
+use super::records::{figure_of, CampaignMeta, LineRead, MetaRead, SampleLine};
+use super::stats::{num, percentile, spearman};
+
+/// `summary.json`. Fields are declared in the order of their names (the file's order).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The arm names in the spec's order (the first is the reference of `paired`).
+    pub arm_order: Vec<String>,
+    /// Per arm: its figures' percentiles and its failures.
+    pub arms: BTreeMap<String, ArmSummary>,
+    pub faults: FaultSummary,
+    /// Per later arm, `"ARM vs FIRST"`: the paired comparison.
+    pub paired: BTreeMap<String, Paired>,
+    pub pareto: Pareto,
+    pub samples: usize,
+    pub seed: u64,
+    pub spec: String,
+    pub spec_hash: String,
+    /// Per arm, the 10 worst samples by [`RANK_FIGURE`].
+    pub worst: BTreeMap<String, Vec<WorstSample>>,
+    pub worst_figure: WorstFigure,
+}
+
+/// One arm over the campaign.
+#[derive(Debug, Clone, Serialize)]
+pub struct ArmSummary {
+    /// The samples where the arm failed (or has no entry).
+    pub failures: usize,
+    /// Per figure (dotted name), its percentiles over the samples.
+    pub figures: BTreeMap<String, Percentiles>,
+}
+
+/// Nearest-rank percentiles of one figure (none where not finite).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Percentiles {
+    pub max: Option<f64>,
+    pub p50: Option<f64>,
+    pub p95: Option<f64>,
+    pub p99: Option<f64>,
+}
+
+/// One later arm against the first, sample by sample.
+#[derive(Debug, Clone, Serialize)]
+pub struct Paired {
+    /// Per lower-is-better figure.
+    pub figures: BTreeMap<String, PairedFigure>,
+    pub main_figures: [&'static str; 5],
+    /// The samples where the arm is worse than the first on any of [`MAIN_FIGURES`].
+    pub worse_on_any_main_figure: usize,
+}
+
+/// One figure of a paired comparison.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct PairedFigure {
+    /// The samples where the arm is lower than the first.
+    pub better: u64,
+    /// The samples where it is higher (or not a number where the first is).
+    pub worse: u64,
+    /// The sample of `worst_ratio`.
+    pub worst_index: Option<u64>,
+    /// The largest ratio arm / first over the samples.
+    pub worst_ratio: Option<f64>,
+}
+
+/// One of an arm's worst samples, with the command that replays it.
+#[derive(Debug, Clone)]
+pub struct WorstSample {
+    pub failed: Option<bool>,
+    pub index: u64,
+    /// Its [`RANK_FIGURE`].
+    pub figure: Option<f64>,
+    pub reason: Option<String>,
+    pub replay: String,
+}
+
+impl Serialize for WorstSample {
+    /// The fields by name, the ranked figure under its own name ([`RANK_FIGURE`]).
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut m = s.serialize_map(Some(5))?;
+        m.serialize_entry("failed", &self.failed)?;
+        m.serialize_entry("index", &self.index)?;
+        m.serialize_entry(RANK_FIGURE, &self.figure)?;
+        m.serialize_entry("reason", &self.reason)?;
+        m.serialize_entry("replay", &self.replay)?;
+        m.end()
+    }
+}
+
+/// The worst figure and the dispersed scalar that explains it best ([`worst_figure`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct WorstFigure {
+    pub arm: String,
+    pub figure: String,
+    pub parameter: Option<String>,
+    pub spearman: Option<f64>,
+    pub worst_ratio: Option<f64>,
+}
+
+/// The Pareto comparison of the arms ([`DOMINANCE_RULE`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct Pareto {
+    pub arms: BTreeMap<String, ParetoArm>,
+    pub figures: [&'static str; 2],
+    /// The arms nothing dominates.
+    pub front: Vec<String>,
+    pub rule: &'static str,
+}
+
+/// One arm of the Pareto comparison.
+#[derive(Debug, Clone, Serialize)]
+pub struct ParetoArm {
+    pub dominated_by: Vec<String>,
+    pub dominates: Vec<String>,
+    /// Per figure of [`PARETO_FIGURES`], under its name.
+    #[serde(flatten)]
+    pub bands: BTreeMap<&'static str, Band>,
+}
+
+/// The p5, p50 and p95 of one figure.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Band {
+    pub p5: Option<f64>,
+    pub p50: Option<f64>,
+    pub p95: Option<f64>,
+}
 
 /// The figure the worst samples are ranked by: the steady-state position error [m].
 pub const RANK_FIGURE: &str = "position_error.ss_max_abs";
@@ -25,10 +156,9 @@ pub fn lower_is_better(figure: &str) -> bool {
 }
 
 /// The figures of one arm's entry, flattened to dotted names (bands as `position_error.ss_max`).
-pub fn figures(entry: &Value) -> Vec<(String, f64)> {
+pub fn figures(entry: &Map<String, Value>) -> Vec<(String, f64)> {
     let mut v = Vec::new();
-    let Some(o) = entry.as_object() else { return v };
-    for (k, x) in o.iter().filter(|(k, _)| !k.starts_with("fault")) {
+    for (k, x) in entry.iter().filter(|(k, _)| !k.starts_with("fault")) {
         match x {
             Value::Object(sub) => {
                 for (s, y) in sub {
@@ -46,185 +176,167 @@ pub fn figures(entry: &Value) -> Vec<(String, f64)> {
 }
 
 /// One figure of one arm over every line (NaN where absent).
-pub fn column(lines: &[Value], arm: &str, figure: &str) -> Vec<f64> {
+pub fn column<L: LineRead>(lines: &[L], arm: &str, figure: &str) -> Vec<f64> {
     lines
         .iter()
-        .map(|l| {
-            let e = &l["arms"][arm];
-            match figure.split_once('.') {
-                Some((a, b)) => e[a][b].as_f64(),
-                None => e[figure].as_f64(),
-            }
-            .unwrap_or(f64::NAN)
-        })
+        .map(|l| figure_of(l.arm(arm), figure))
         .collect()
 }
 
-/// Nearest-rank percentile of sorted values (NaN sorts last, so it counts as the worst).
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = ((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
-    sorted[rank - 1]
-}
-
-fn num(v: f64) -> Value {
-    if v.is_finite() {
-        json!(v)
-    } else {
-        Value::Null
-    }
-}
-
 /// The arm names in the spec's order (the first is the reference of the paired comparison).
-pub fn arm_names(meta: &Value) -> Vec<String> {
-    meta["arms"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|x| x.as_str().map(str::to_string))
-                .collect()
-        })
-        .unwrap_or_default()
+pub fn arm_names(meta: &impl MetaRead) -> Vec<String> {
+    meta.arm_names()
 }
 
 /// Per arm and figure: p50, p95, p99, max; failures.
-fn per_arm(lines: &[Value], arms: &[String], names: &[String]) -> Value {
-    let mut out = Map::new();
+fn per_arm(
+    lines: &[SampleLine],
+    arms: &[String],
+    names: &[String],
+) -> BTreeMap<String, ArmSummary> {
+    let mut out = BTreeMap::new();
     for arm in arms {
-        let mut figs = Map::new();
+        let mut figs = BTreeMap::new();
         for f in names {
             let mut c = column(lines, arm, f);
             c.sort_by(f64::total_cmp);
+            let p = |q: f64| num(percentile(&c, q));
             figs.insert(
                 f.clone(),
-                json!({"p50": num(percentile(&c, 0.5)), "p95": num(percentile(&c, 0.95)),
-                       "p99": num(percentile(&c, 0.99)), "max": num(percentile(&c, 1.0))}),
+                Percentiles {
+                    max: p(1.0),
+                    p50: p(0.5),
+                    p95: p(0.95),
+                    p99: p(0.99),
+                },
             );
         }
         let failures = lines
             .iter()
-            .filter(|l| l["arms"][arm]["failed"].as_bool().unwrap_or(true))
+            .filter(|l| {
+                l.arm(arm)
+                    .and_then(|e| e.get("failed"))
+                    .and_then(Value::as_bool)
+                    .unwrap_or(true)
+            })
             .count();
-        out.insert(arm.clone(), json!({"figures": figs, "failures": failures}));
+        out.insert(
+            arm.clone(),
+            ArmSummary {
+                failures,
+                figures: figs,
+            },
+        );
     }
-    Value::Object(out)
+    out
+}
+
+/// `arm` against `first` on figure `f`, sample by sample.
+fn paired_figure(lines: &[SampleLine], arm: &str, first: &str, f: &str) -> PairedFigure {
+    let (a, b) = (column(lines, arm, f), column(lines, first, f));
+    let (mut better, mut worse) = (0u64, 0u64);
+    let mut worst: Option<(f64, u64)> = None;
+    for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+        if x < y {
+            better += 1;
+        } else if x > y || (x.is_nan() && !y.is_nan()) {
+            worse += 1;
+        }
+        if *y > 0.0 && x.is_finite() {
+            let r = x / y;
+            if worst.is_none_or(|(w, _)| r > w) {
+                worst = Some((r, lines[k].index));
+            }
+        }
+    }
+    PairedFigure {
+        better,
+        worse,
+        worst_index: worst.map(|(_, i)| i),
+        worst_ratio: worst.and_then(|(r, _)| num(r)),
+    }
 }
 
 /// Each later arm against the first, sample by sample: per lower-is-better figure the samples
 /// where it is better, worse, and the worst ratio arm / first (with its sample).
-fn paired(lines: &[Value], arms: &[String], names: &[String]) -> Value {
-    let mut out = Map::new();
+fn paired(lines: &[SampleLine], arms: &[String], names: &[String]) -> BTreeMap<String, Paired> {
+    let mut out = BTreeMap::new();
     let Some(first) = arms.first() else {
-        return Value::Object(out);
+        return out;
     };
     for arm in &arms[1..] {
-        let mut figs = Map::new();
-        for f in names.iter().filter(|f| lower_is_better(f)) {
-            let (a, b) = (column(lines, arm, f), column(lines, first, f));
-            let (mut better, mut worse) = (0u64, 0u64);
-            let mut worst: Option<(f64, u64)> = None;
-            for (k, (x, y)) in a.iter().zip(&b).enumerate() {
-                if x < y {
-                    better += 1;
-                } else if x > y || (x.is_nan() && !y.is_nan()) {
-                    worse += 1;
-                }
-                if *y > 0.0 && x.is_finite() {
-                    let r = x / y;
-                    let idx = lines[k]["index"].as_u64().unwrap_or(k as u64);
-                    if worst.is_none_or(|(w, _)| r > w) {
-                        worst = Some((r, idx));
-                    }
-                }
-            }
-            figs.insert(
-                f.clone(),
-                json!({"better": better, "worse": worse,
-                       "worst_ratio": worst.map_or(Value::Null, |(r, _)| num(r)),
-                       "worst_index": worst.map(|(_, i)| i)}),
-            );
-        }
+        let figures = names
+            .iter()
+            .filter(|f| lower_is_better(f))
+            .map(|f| (f.clone(), paired_figure(lines, arm, first, f)))
+            .collect();
         let worse_any = lines
             .iter()
             .filter(|l| {
                 MAIN_FIGURES.iter().any(|f| {
-                    let v = |a: &str| {
-                        let e = &l["arms"][a];
-                        let (x, y) = f.split_once('.').unwrap_or((f, ""));
-                        if y.is_empty() {
-                            e[x].as_f64()
-                        } else {
-                            e[x][y].as_f64()
-                        }
-                        .unwrap_or(f64::NAN)
-                    };
-                    let (x, y) = (v(arm), v(first));
+                    let (x, y) = (figure_of(l.arm(arm), f), figure_of(l.arm(first), f));
                     x > y || (x.is_nan() && !y.is_nan())
                 })
             })
             .count();
         out.insert(
             format!("{arm} vs {first}"),
-            json!({"figures": figs, "worse_on_any_main_figure": worse_any,
-                   "main_figures": MAIN_FIGURES}),
+            Paired {
+                figures,
+                main_figures: MAIN_FIGURES,
+                worse_on_any_main_figure: worse_any,
+            },
         );
     }
-    Value::Object(out)
+    out
 }
 
 /// The 10 worst samples per arm by [`RANK_FIGURE`], each with its replay command.
-fn worst(lines: &[Value], arms: &[String], spec: &str) -> Value {
-    let mut out = Map::new();
+fn worst(lines: &[SampleLine], arms: &[String], spec: &str) -> BTreeMap<String, Vec<WorstSample>> {
+    let mut out = BTreeMap::new();
     for arm in arms {
         let c = column(lines, arm, RANK_FIGURE);
         let mut order: Vec<usize> = (0..lines.len()).collect();
         // Largest first (NaN, a diverged run, before everything); ties by index.
         order.sort_by(|&i, &j| c[j].total_cmp(&c[i]).then(i.cmp(&j)));
-        let list: Vec<Value> = order
+        let list = order
             .iter()
             .take(10)
             .map(|&k| {
-                let idx = lines[k]["index"].as_u64().unwrap_or(k as u64);
-                let e = &lines[k]["arms"][arm];
-                json!({"index": idx, RANK_FIGURE: num(c[k]),
-                       "failed": e["failed"], "reason": e.get("reason").cloned().unwrap_or(Value::Null),
-                       "replay": super::replay_command(spec, idx)})
+                let index = lines[k].index;
+                let e = lines[k].arm(arm);
+                WorstSample {
+                    failed: e.and_then(|e| e.get("failed")).and_then(Value::as_bool),
+                    index,
+                    figure: num(c[k]),
+                    reason: e
+                        .and_then(|e| e.get("reason"))
+                        .and_then(Value::as_str)
+                        .map(str::to_string),
+                    replay: super::replay_command(spec, index),
+                }
             })
             .collect();
-        out.insert(arm.clone(), Value::Array(list));
+        out.insert(arm.clone(), list);
     }
-    Value::Object(out)
+    out
 }
 
 /// The dispersed values of every line as numbers, one column per scalar (arrays element by
 /// element as `key[i]`, booleans as 0/1); keys of text values are left out.
-pub fn param_columns(lines: &[Value], meta: &Value) -> Vec<(String, Vec<f64>)> {
+pub fn param_columns<L: LineRead>(lines: &[L], meta: &impl MetaRead) -> Vec<(String, Vec<f64>)> {
     let mut cols: Vec<(String, Vec<f64>)> = Vec::new();
-    let keys: Vec<String> = meta["dispersion"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|x| x.as_str().map(str::to_string))
-                .collect()
-        })
-        .unwrap_or_default();
-    let as_num = |v: &Value| match v {
-        Value::Bool(b) => Some(*b as u8 as f64),
-        v => v.as_f64(),
+    let as_num = |v: Option<&Value>| match v {
+        Some(Value::Bool(b)) => Some(*b as u8 as f64),
+        v => v.and_then(Value::as_f64),
     };
-    for key in keys {
-        let first = &lines
-            .first()
-            .map(|l| l["params"][&key].clone())
-            .unwrap_or(Value::Null);
-        match first {
-            Value::Array(a) => {
+    for key in meta.dispersion_keys() {
+        match lines.first().and_then(|l| l.param(&key)) {
+            Some(Value::Array(a)) => {
                 for i in 0..a.len() {
                     let c: Vec<f64> = lines
                         .iter()
-                        .map(|l| as_num(&l["params"][&key][i]).unwrap_or(f64::NAN))
+                        .map(|l| as_num(l.param(&key).and_then(|v| v.get(i))).unwrap_or(f64::NAN))
                         .collect();
                     cols.push((format!("{key}[{i}]"), c));
                 }
@@ -232,7 +344,7 @@ pub fn param_columns(lines: &[Value], meta: &Value) -> Vec<(String, Vec<f64>)> {
             v if as_num(v).is_some() => {
                 let c = lines
                     .iter()
-                    .map(|l| as_num(&l["params"][&key]).unwrap_or(f64::NAN))
+                    .map(|l| as_num(l.param(&key)).unwrap_or(f64::NAN))
                     .collect();
                 cols.push((key, c));
             }
@@ -242,51 +354,15 @@ pub fn param_columns(lines: &[Value], meta: &Value) -> Vec<(String, Vec<f64>)> {
     cols
 }
 
-fn ranks(v: &[f64]) -> Vec<f64> {
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
-    let mut r = vec![0.0; v.len()];
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i;
-        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
-            j += 1;
-        }
-        let mean = (i + j) as f64 / 2.0;
-        for &k in &idx[i..=j] {
-            r[k] = mean;
-        }
-        i = j + 1;
-    }
-    r
-}
-
-/// Spearman's rank correlation of two columns (0 when either is constant).
-pub fn spearman(a: &[f64], b: &[f64]) -> f64 {
-    let (ra, rb) = (ranks(a), ranks(b));
-    let n = ra.len() as f64;
-    if n < 2.0 {
-        return 0.0;
-    }
-    let (ma, mb) = (ra.iter().sum::<f64>() / n, rb.iter().sum::<f64>() / n);
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for (x, y) in ra.iter().zip(&rb) {
-        sab += (x - ma) * (y - mb);
-        saa += (x - ma) * (x - ma);
-        sbb += (y - mb) * (y - mb);
-    }
-    if saa == 0.0 || sbb == 0.0 {
-        0.0
-    } else {
-        sab / (saa * sbb).sqrt()
-    }
-}
-
 /// The worst figure (the main figure of a later arm with the largest worst ratio against the
 /// first arm; with one arm, the first arm's position error) and the dispersed scalar whose rank
 /// correlation with it is the largest in magnitude.
-pub fn worst_figure(summary_paired: &Value, lines: &[Value], meta: &Value) -> Value {
-    let arms = arm_names(meta);
+pub fn worst_figure(
+    paired: &BTreeMap<String, Paired>,
+    lines: &[SampleLine],
+    meta: &CampaignMeta,
+) -> WorstFigure {
+    let arms = &meta.arms;
     let mut pick = (
         arms.first().cloned().unwrap_or_default(),
         RANK_FIGURE.to_string(),
@@ -296,7 +372,11 @@ pub fn worst_figure(summary_paired: &Value, lines: &[Value], meta: &Value) -> Va
     for arm in arms.iter().skip(1) {
         let key = format!("{arm} vs {}", arms[0]);
         for f in MAIN_FIGURES {
-            if let Some(r) = summary_paired[&key]["figures"][f]["worst_ratio"].as_f64() {
+            let ratio = paired
+                .get(&key)
+                .and_then(|p| p.figures.get(f))
+                .and_then(|p| p.worst_ratio);
+            if let Some(r) = ratio {
                 if r > best {
                     best = r;
                     pick = (arm.clone(), f.to_string(), Some(r));
@@ -313,9 +393,13 @@ pub fn worst_figure(summary_paired: &Value, lines: &[Value], meta: &Value) -> Va
             explained = Some((name, rho));
         }
     }
-    json!({"arm": arm, "figure": figure, "worst_ratio": ratio.map(num),
-           "parameter": explained.as_ref().map(|(n, _)| n.clone()),
-           "spearman": explained.map(|(_, r)| num(r))})
+    WorstFigure {
+        arm,
+        figure,
+        parameter: explained.as_ref().map(|(n, _)| n.clone()),
+        spearman: explained.and_then(|(_, r)| num(r)),
+        worst_ratio: ratio.and_then(num),
+    }
 }
 
 /// The two figures of the Pareto comparison: steady-state position error [m] against ISV
@@ -344,7 +428,7 @@ pub fn dominates(a: [f64; 2], b: [f64; 2]) -> bool {
 
 /// Per arm: p5, p50 and p95 of the two Pareto figures, the arms that dominate it and those
 /// it dominates (on the two medians); the front (the arms nothing dominates).
-fn pareto(lines: &[Value], arms: &[String]) -> Value {
+fn pareto(lines: &[SampleLine], arms: &[String]) -> Pareto {
     let stats: Vec<[[f64; 3]; 2]> = arms
         .iter()
         .map(|arm| {
@@ -360,180 +444,93 @@ fn pareto(lines: &[Value], arms: &[String]) -> Value {
         })
         .collect();
     let median = |i: usize| [stats[i][0][1], stats[i][1][1]];
-    let mut per = Map::new();
+    let mut per = BTreeMap::new();
     let mut front = Vec::new();
     for (i, arm) in arms.iter().enumerate() {
-        let by: Vec<&String> = (0..arms.len())
-            .filter(|&j| j != i && dominates(median(j), median(i)))
-            .map(|j| &arms[j])
-            .collect();
-        let over: Vec<&String> = (0..arms.len())
-            .filter(|&j| j != i && dominates(median(i), median(j)))
-            .map(|j| &arms[j])
-            .collect();
-        if by.is_empty() {
+        let names = |keep: &dyn Fn(usize) -> bool| -> Vec<String> {
+            (0..arms.len())
+                .filter(|&j| j != i && keep(j))
+                .map(|j| arms[j].clone())
+                .collect()
+        };
+        let dominated_by = names(&|j| dominates(median(j), median(i)));
+        let dominates = names(&|j| dominates(median(i), median(j)));
+        if dominated_by.is_empty() {
             front.push(arm.clone());
         }
-        let band = |s: [f64; 3]| json!({"p5": num(s[0]), "p50": num(s[1]), "p95": num(s[2])});
+        let band = |s: [f64; 3]| Band {
+            p5: num(s[0]),
+            p50: num(s[1]),
+            p95: num(s[2]),
+        };
+        let bands = (0..2)
+            .map(|k| (PARETO_FIGURES[k], band(stats[i][k])))
+            .collect();
         per.insert(
             arm.clone(),
-            json!({PARETO_FIGURES[0]: band(stats[i][0]), PARETO_FIGURES[1]: band(stats[i][1]),
-                   "dominated_by": by, "dominates": over}),
+            ParetoArm {
+                dominated_by,
+                dominates,
+                bands,
+            },
         );
     }
-    json!({"figures": PARETO_FIGURES, "rule": DOMINANCE_RULE, "arms": per, "front": front})
+    Pareto {
+        arms: per,
+        figures: PARETO_FIGURES,
+        front,
+        rule: DOMINANCE_RULE,
+    }
 }
 
 /// `summary.json` of the campaign `meta` from its lines (in index order).
-pub fn summarize(meta: &Value, lines: &[Value]) -> Value {
-    let arms = arm_names(meta);
+pub fn summarize(meta: &CampaignMeta, lines: &[SampleLine]) -> Summary {
+    let arms = meta.arms.clone();
     let names: Vec<String> = lines
         .first()
-        .and_then(|l| arms.first().map(|a| figures(&l["arms"][a])))
+        .and_then(|l| arms.first().and_then(|a| l.arm(a)).map(figures))
         .unwrap_or_default()
         .into_iter()
         .map(|(n, _)| n)
         .collect();
-    let spec = meta["spec"].as_str().unwrap_or("SPEC.toml");
     let paired = paired(lines, &arms, &names);
-    let explained = worst_figure(&paired, lines, meta);
-    json!({
-        "spec": meta["spec"],
-        "spec_hash": meta["spec_hash"],
-        "seed": meta["seed"],
-        "samples": lines.len(),
-        "arm_order": arms,
-        "arms": per_arm(lines, &arms, &names),
-        "paired": paired,
-        "pareto": pareto(lines, &arms),
-        "worst": worst(lines, &arms, spec),
-        "worst_figure": explained,
-        "faults": faults(lines, &arms),
-    })
-}
-
-/// Eq. (20)-(21)'s termination limits, crossed by `arm` on line `l`.
-fn terminated(l: &Value, arm: &str) -> bool {
-    let e = &l["arms"][arm];
-    let over = |k: &str, limit: f64| e[k].as_f64().is_none_or(|v| v > limit);
-    over("peak_tether_error_norm", super::fly::TETHER_LIMIT)
-        || over("peak_position_error_norm", super::fly::SATELLITE_LIMIT)
-}
-
-/// Whether `arm` held the deployment on line `l` (a jammed reel: the report's
-/// `deployment_held`), judged against the held reference from then on.
-fn held(l: &Value, arm: &str) -> bool {
-    l["arms"][arm].get("deployment_held").is_some()
-}
-
-/// The fault detector over the campaign: per arm the false alarms (a detection where no fault
-/// was active) over every sample; and per fault kind the samples and, per arm, in how many the
-/// fault was detected on its level, the median and largest delay from the fault to the
-/// detection, how many crossed a termination limit, and how many crossed one where the first
-/// arm did not; and how each sample ended: `lost` (a termination limit crossed, the same count
-/// as `terminated`), `held` (not lost, the deployment held short) or `completed` (neither),
-/// in all and split into the samples `inside` and `beyond` their fault's bound.
-fn faults(lines: &[Value], arms: &[String]) -> Value {
-    let mut false_alarms = Map::new();
-    for arm in arms {
-        let n = lines
-            .iter()
-            .filter(|l| l["arms"][arm]["false_alarm"].as_bool() == Some(true))
-            .count();
-        false_alarms.insert(arm.clone(), json!(n));
+    let worst_figure = worst_figure(&paired, lines, meta);
+    Summary {
+        arms: per_arm(lines, &arms, &names),
+        faults: faults(lines, &arms),
+        paired,
+        pareto: pareto(lines, &arms),
+        samples: lines.len(),
+        seed: meta.seed,
+        spec: meta.spec.clone(),
+        spec_hash: meta.spec_hash.clone(),
+        worst: worst(lines, &arms, &meta.spec),
+        worst_figure,
+        arm_order: arms,
     }
-    let kind_of = |l: &Value| {
-        l["params"]["faults.kind"]
-            .as_str()
-            .unwrap_or("none")
-            .to_string()
-    };
-    let mut kinds: Vec<String> = Vec::new();
-    for l in lines {
-        let k = kind_of(l);
-        if !kinds.contains(&k) {
-            kinds.push(k);
-        }
-    }
-    let mut per_kind = Map::new();
-    if lines
-        .iter()
-        .any(|l| l["params"].get("faults.kind").is_some())
-    {
-        for kind in &kinds {
-            let of: Vec<&Value> = lines.iter().filter(|l| kind_of(l) == *kind).collect();
-            let mut by_arm = Map::new();
-            for arm in arms {
-                let mut delays: Vec<f64> = of
-                    .iter()
-                    .filter_map(|l| {
-                        let at = l["arms"][arm]["fault_detected_at"].as_f64()?;
-                        Some(at - l["params"]["faults.time"].as_f64()?)
-                    })
-                    .collect();
-                delays.sort_by(f64::total_cmp);
-                let term = of.iter().filter(|l| terminated(l, arm)).count();
-                let term_alone = of
-                    .iter()
-                    .filter(|l| terminated(l, arm) && !terminated(l, &arms[0]))
-                    .count();
-                let fa = of
-                    .iter()
-                    .filter(|l| l["arms"][arm]["false_alarm"].as_bool() == Some(true))
-                    .count();
-                // How the samples inside and beyond their fault's bound ended
-                // (`fault_bound.inside` of the line, crate::closed_loop::fault_bound).
-                let split = |inside: bool| {
-                    let of: Vec<&&Value> = of
-                        .iter()
-                        .filter(|l| l["fault_bound"]["inside"].as_bool() == Some(inside))
-                        .collect();
-                    let lost = of.iter().filter(|l| terminated(l, arm)).count();
-                    let held = of
-                        .iter()
-                        .filter(|l| !terminated(l, arm) && held(l, arm))
-                        .count();
-                    json!({"samples": of.len(), "completed": of.len() - lost - held,
-                           "held": held, "lost": lost})
-                };
-                let held = of
-                    .iter()
-                    .filter(|l| !terminated(l, arm) && held(l, arm))
-                    .count();
-                by_arm.insert(
-                    arm.clone(),
-                    json!({
-                        "inside": split(true),
-                        "beyond": split(false),
-                        "detected": delays.len(),
-                        "detection_rate": if of.is_empty() || kind == "none" {
-                            Value::Null
-                        } else {
-                            num(delays.len() as f64 / of.len() as f64)
-                        },
-                        "delay_p50": num(percentile(&delays, 0.5)),
-                        "delay_max": num(percentile(&delays, 1.0)),
-                        "terminated": term,
-                        "terminated_where_first_did_not": term_alone,
-                        "false_alarms": fa,
-                        "completed": of.len() - term - held,
-                        "held": held,
-                        "lost": term,
-                    }),
-                );
-            }
-            per_kind.insert(kind.clone(), json!({"samples": of.len(), "arms": by_arm}));
-        }
-    }
-    json!({"false_alarms": false_alarms, "kinds": per_kind})
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::json;
+
+    /// The campaign of `arms` dispersing `dispersion`.
+    fn meta(arms: &[&str], dispersion: &[&str]) -> CampaignMeta {
+        CampaignMeta {
+            arm_flies: BTreeMap::new(),
+            arms: arms.iter().map(|a| a.to_string()).collect(),
+            dispersion: dispersion.iter().map(|a| a.to_string()).collect(),
+            samples: 5,
+            seed: 3,
+            shard: super::super::records::ShardRecord::whole(5),
+            spec: "s.toml".into(),
+            spec_hash: "00000000000000ab".into(),
+        }
+    }
 
     /// A line whose arms have the given position error and ISV.
-    fn line(index: u64, arms: &[(&str, f64, f64)]) -> Value {
+    fn line(index: u64, arms: &[(&str, f64, f64)]) -> SampleLine {
         let mut a = Map::new();
         for (name, pos, isv) in arms {
             a.insert(
@@ -541,7 +538,8 @@ mod tests {
                 json!({"position_error": {"ss_max_abs": pos}, "isv": isv, "failed": false}),
             );
         }
-        json!({"index": index, "params": {}, "arms": a})
+        serde_json::from_value(json!({"index": index, "params": {}, "sensor_seed": 0, "arms": a}))
+            .unwrap()
     }
 
     #[test]
@@ -549,7 +547,7 @@ mod tests {
         // Medians: pd (0.3 m, 14), tight (4 mm, 50), soft (10 mm, 5.5), softer (16 mm, 4.3),
         // wasteful (10 mm, 9: worse than soft on ISV, equal on position), twin (= soft).
         let arms = ["pd", "tight", "soft", "softer", "wasteful", "twin"];
-        let lines: Vec<Value> = (0..5)
+        let lines: Vec<SampleLine> = (0..5)
             .map(|k| {
                 let s = 1.0 + 0.1 * (k as f64 - 2.0); // the median sample has s = 1
                 line(
@@ -565,8 +563,8 @@ mod tests {
                 )
             })
             .collect();
-        let meta = json!({"arms": arms, "dispersion": [], "spec": "s.toml"});
-        let p = &summarize(&meta, &lines)["pareto"];
+        let summary = serde_json::to_value(summarize(&meta(&arms, &[]), &lines)).unwrap();
+        let p = &summary["pareto"];
         let by = |a: &str| p["arms"][a]["dominated_by"].clone();
         assert_eq!(by("pd"), json!(["soft", "softer", "wasteful", "twin"]));
         assert_eq!(by("tight"), json!([]));
@@ -586,16 +584,45 @@ mod tests {
     }
 
     #[test]
-    fn nearest_rank_percentiles_and_spearman() {
-        let v: Vec<f64> = (1..=100).map(|x| x as f64).collect();
-        assert_eq!(percentile(&v, 0.5), 50.0);
-        assert_eq!(percentile(&v, 0.95), 95.0);
-        assert_eq!(percentile(&v, 0.99), 99.0);
-        assert_eq!(percentile(&v, 1.0), 100.0);
-        let sq: Vec<f64> = v.iter().map(|x| x * x).collect();
-        assert!((spearman(&v, &sq) - 1.0).abs() < 1e-12);
-        let neg: Vec<f64> = v.iter().map(|x| -x).collect();
-        assert!((spearman(&v, &neg) + 1.0).abs() < 1e-12);
-        assert_eq!(spearman(&v, &[1.0; 100]), 0.0);
+    fn the_files_hold_their_keys_in_name_order_as_before_they_were_typed() {
+        // The records are written from structs; a field declared out of order would move the
+        // bytes of summary.json, campaign.json and samples.jsonl (built from sorted JSON maps).
+        let arm = |pos: f64, detected: Value| {
+            json!({"position_error": {"ss_max_abs": pos, "ss_max": pos}, "isv": 2.0 * pos,
+                   "peak_thrust": 0.5, "peak_tether_error_norm": 0.1,
+                   "peak_position_error_norm": 3.0 * pos, "failed": pos > 0.3,
+                   "reason": "r", "fault_detected_at": detected, "false_alarm": false,
+                   "deployment_held": 1.0})
+        };
+        let lines: Vec<SampleLine> = (0..4u64)
+            .map(|k| {
+                let x = 0.1 * (k + 1) as f64;
+                serde_json::from_value(json!({
+                    "index": k, "sensor_seed": 9 + k,
+                    "params": {"faults.kind": if k % 2 == 0 { "reel_jam" } else { "thruster_lost" },
+                               "faults.time": 20.0, "plant.m": 45.0 + k as f64,
+                               "initial.position_offset": [x, -x]},
+                    "arms": {"pd": arm(x, json!(25.0)), "sac": arm(0.5 * x, Value::Null)},
+                    "fault_bound": {"inside": k < 2, "need": x,
+                                    // No limit: not finite, null in the line.
+                                    "have": if k == 3 { Value::Null } else { json!(0.25) },
+                                    "unit": "m/s^2", "what": "thrust"}
+                }))
+                .unwrap()
+            })
+            .collect();
+        let meta = meta(&["pd", "sac"], &["plant.m", "initial.position_offset"]);
+        let summary = summarize(&meta, &lines);
+        assert_eq!(summary.faults.kinds["reel_jam"].arms["pd"].detected, 2);
+        assert_eq!(summary.worst_figure.parameter.as_deref(), Some("plant.m"));
+        assert!(in_key_order(&summary), "summary.json");
+        assert!(in_key_order(&meta), "campaign.json");
+        assert!(in_key_order(&lines[0]), "a line of samples.jsonl");
+    }
+
+    /// Whether `v` writes the bytes of its JSON value (a map sorted by key).
+    fn in_key_order<T: Serialize>(v: &T) -> bool {
+        let sorted = serde_json::to_value(v).unwrap();
+        serde_json::to_string_pretty(v).unwrap() == serde_json::to_string_pretty(&sorted).unwrap()
     }
 }
