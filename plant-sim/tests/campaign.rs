@@ -251,6 +251,35 @@ fn four_shards_in_four_processes_merge_to_the_unsharded_run_byte_for_byte() {
         "{err}"
     );
     assert!(!dir.join("edited-merge/samples.jsonl").exists());
+    // A shard of another version of the campaign files (here: one written before they carried
+    // a version) is refused, naming its file, and nothing is written.
+    let old = dir.join("s1-old");
+    std::fs::create_dir_all(&old).unwrap();
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s1/campaign.json")).unwrap())
+            .unwrap();
+    assert_eq!(meta["version"], 1, "{meta}");
+    meta.as_object_mut().unwrap().remove("version");
+    std::fs::write(old.join("campaign.json"), meta.to_string()).unwrap();
+    std::fs::copy(dir.join("s1/samples.jsonl"), old.join("samples.jsonl")).unwrap();
+    let mut m = bin();
+    m.args(["campaign", "merge", "--out"])
+        .arg(dir.join("old-merge"))
+        .arg(dir.join("s0"))
+        .arg(&old)
+        .arg(dir.join("s2"))
+        .arg(dir.join("s3"));
+    let out = m.output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!(
+            "{} is a campaign.json of version 0 (no version",
+            old.join("campaign.json").display()
+        )),
+        "{err}"
+    );
+    assert!(!dir.join("old-merge/samples.jsonl").exists());
 }
 
 #[test]

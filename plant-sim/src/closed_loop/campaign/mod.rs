@@ -204,6 +204,7 @@ pub fn meta(spec: &Spec, shard: Shard) -> CampaignMeta {
         },
         spec: spec.path.display().to_string(),
         spec_hash: format!("{:016x}", spec.hash),
+        version: records::VERSION,
     }
 }
 
@@ -244,6 +245,7 @@ fn line_of(s: &Sample, arms: BTreeMap<String, Map<String, Value>>) -> String {
             .map(|(k, v)| (k.clone(), toml_to_json(v)))
             .collect(),
         sensor_seed: s.sensor_seed,
+        version: records::VERSION,
     };
     line::seal(&serde_json::to_string(&line).unwrap_or_default())
 }
@@ -664,12 +666,15 @@ fn read_meta(p: &Path) -> Result<CampaignMeta, CampaignError> {
             error: e.to_string(),
         }
     })?;
-    serde_json::from_str(&text).map_err(|e| {
+    let meta: CampaignMeta = serde_json::from_str(&text).map_err(|e| {
         CampaignError::Merge(format!(
             "{} is not the campaign.json of a `campaign run`: {e}",
             p.display()
         ))
-    })
+    })?;
+    meta.check_version()
+        .map_err(|e| CampaignError::Merge(format!("{} {e}", p.display())))?;
+    Ok(meta)
 }
 
 /// Merges shard folders into `out`: the same `samples.jsonl` (sorted by index), `summary.json`
@@ -740,6 +745,8 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
             let v: SampleLine = serde_json::from_str(l).map_err(|e| {
                 CampaignError::Merge(format!("{} line {}: {e}", p.display(), n + 1))
             })?;
+            v.check_version()
+                .map_err(|e| CampaignError::Merge(format!("{} line {} {e}", p.display(), n + 1)))?;
             lines.push((v.index, l.to_string()));
         }
     }

@@ -3,9 +3,50 @@
 //! [`super::summary::Summary`]. Fields are declared in the order of their names, so the files
 //! read as they did when they were built from `serde_json::Value` (whose maps sort their keys).
 use std::collections::BTreeMap;
+use std::fmt;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
+
+/// The version of the records of a campaign folder: `campaign.json`, each line of
+/// `samples.jsonl` and `summary.json` carry it as `version` (a file without one reads as 0,
+/// written before they carried it).
+pub const VERSION: u32 = 1;
+
+/// A record of another version than [`VERSION`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct VersionError {
+    /// What was read (`campaign.json`, a line of `samples.jsonl`).
+    pub what: &'static str,
+    pub found: u32,
+}
+
+impl fmt::Display for VersionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let when = if self.found == 0 {
+            " (no version: written before the campaign files carried one)".to_string()
+        } else {
+            String::new()
+        };
+        write!(
+            f,
+            "is a {} of version {}{when}; this plant-sim reads version {VERSION}: fly the campaign \
+             (or that shard) again with it",
+            self.what, self.found
+        )
+    }
+}
+
+impl std::error::Error for VersionError {}
+
+/// `Ok` when `found` is [`VERSION`].
+fn check_version(what: &'static str, found: u32) -> Result<(), VersionError> {
+    if found == VERSION {
+        Ok(())
+    } else {
+        Err(VersionError { what, found })
+    }
+}
 
 /// What identifies a campaign in every folder it writes (`campaign.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -23,6 +64,16 @@ pub struct CampaignMeta {
     pub spec: String,
     /// The spec's hash (`Spec::hash`) in 16 hex digits: shards of one campaign agree.
     pub spec_hash: String,
+    /// [`VERSION`].
+    #[serde(default)]
+    pub version: u32,
+}
+
+impl CampaignMeta {
+    /// `Ok` when this `campaign.json` is of [`VERSION`].
+    pub fn check_version(&self) -> Result<(), VersionError> {
+        check_version("campaign.json", self.version)
+    }
 }
 
 /// The shard a folder holds: shard `index` of `count`, the samples `first..end`.
@@ -59,6 +110,16 @@ pub struct SampleLine {
     pub params: Map<String, Value>,
     /// The seed of this sample's sensor noise (`sensors.seed`).
     pub sensor_seed: u64,
+    /// [`VERSION`].
+    #[serde(default)]
+    pub version: u32,
+}
+
+impl SampleLine {
+    /// `Ok` when this line is of [`VERSION`].
+    pub fn check_version(&self) -> Result<(), VersionError> {
+        check_version("line of samples.jsonl", self.version)
+    }
 }
 
 /// A sample's fault bound ([`crate::closed_loop::fault_bound::FaultBound`]) as its line holds it.

@@ -27,6 +27,8 @@ pub struct Summary {
     pub seed: u64,
     pub spec: String,
     pub spec_hash: String,
+    /// [`super::records::VERSION`].
+    pub version: u32,
     /// Per arm, the 10 worst samples by [`RANK_FIGURE`].
     pub worst: BTreeMap<String, Vec<WorstSample>>,
     pub worst_figure: WorstFigure,
@@ -504,6 +506,7 @@ pub fn summarize(meta: &CampaignMeta, lines: &[SampleLine]) -> Summary {
         seed: meta.seed,
         spec: meta.spec.clone(),
         spec_hash: meta.spec_hash.clone(),
+        version: super::records::VERSION,
         worst: worst(lines, &arms, &meta.spec),
         worst_figure,
         arm_order: arms,
@@ -526,6 +529,7 @@ mod tests {
             shard: super::super::records::ShardRecord::whole(5),
             spec: "s.toml".into(),
             spec_hash: "00000000000000ab".into(),
+            version: super::super::records::VERSION,
         }
     }
 
@@ -538,8 +542,11 @@ mod tests {
                 json!({"position_error": {"ss_max_abs": pos}, "isv": isv, "failed": false}),
             );
         }
-        serde_json::from_value(json!({"index": index, "params": {}, "sensor_seed": 0, "arms": a}))
-            .unwrap()
+        serde_json::from_value(
+            json!({"index": index, "params": {}, "sensor_seed": 0, "arms": a,
+                                      "version": 1}),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -598,7 +605,7 @@ mod tests {
             .map(|k| {
                 let x = 0.1 * (k + 1) as f64;
                 serde_json::from_value(json!({
-                    "index": k, "sensor_seed": 9 + k,
+                    "index": k, "sensor_seed": 9 + k, "version": 1,
                     "params": {"faults.kind": if k % 2 == 0 { "reel_jam" } else { "thruster_lost" },
                                "faults.time": 20.0, "plant.m": 45.0 + k as f64,
                                "initial.position_offset": [x, -x]},
