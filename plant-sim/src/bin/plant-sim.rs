@@ -508,7 +508,7 @@ mod serve_cmd {
         let live = args
             .live
             .as_deref()
-            .map(runlog::live::parse_addr)
+            .map(runlog::live::live_addr)
             .transpose()?;
         let pace = match (args.live_rate, args.mode) {
             (None, _) => None,

@@ -1,6 +1,6 @@
 //! `plant.json`: what a served plant leaves for the launcher, typed on both sides (written by
 //! `plant-sim serve`, read by `sil run`), so a figure is named in one place.
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -35,13 +35,19 @@ pub struct PlantRecord {
 
 impl PlantRecord {
     /// Writes `dir/plant.json` whole or not at all, never through a link.
-    pub fn write(&self, dir: &Path) -> Result<(), String> {
-        let p = dir.join(FILE_NAME);
-        let text = serde_json::to_string_pretty(self)
-            .map_err(|e| format!("cannot encode {}: {e}", p.display()))?
-            + "\n";
-        msgs::file::write_atomic(&p, text.as_bytes())
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))
+    pub fn write(&self, dir: &Path) -> Result<(), RecordWriteError> {
+        let path = dir.join(FILE_NAME);
+        let text = match serde_json::to_string_pretty(self) {
+            Ok(t) => t + "\n",
+            Err(e) => {
+                return Err(RecordWriteError::Encode {
+                    path,
+                    error: e.to_string(),
+                })
+            }
+        };
+        msgs::file::write_atomic(&path, text.as_bytes())
+            .map_err(|e| RecordWriteError::Write { path, error: e })
     }
 
     /// Reads `dir/plant.json` (with a bound); `Ok(None)` when the plant left none (it was
@@ -58,6 +64,38 @@ impl PlantRecord {
             .map_err(|e| format!("{} is not a plant record: {e}", p.display()))
     }
 }
+
+/// Why `plant.json` could not be written.
+#[derive(Debug)]
+pub enum RecordWriteError {
+    /// The record does not encode as JSON.
+    Encode { path: PathBuf, error: String },
+    /// The file could not be written.
+    Write {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+}
+
+impl std::fmt::Display for RecordWriteError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RecordWriteError::Encode { path, error } => write!(
+                f,
+                "cannot encode {}: {error} (a figure of the run does not encode; the trace and \
+                 run log stand)",
+                path.display()
+            ),
+            RecordWriteError::Write { path, error } => write!(
+                f,
+                "cannot write {}: {error} (is the run folder writable, with room left?)",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for RecordWriteError {}
 
 #[cfg(test)]
 mod tests {

@@ -19,35 +19,62 @@ pub fn seal(body: &str) -> String {
     format!("{}{PREFIX}{crc:08x}\"}}", &body[..body.len() - 1])
 }
 
+/// Why a line of `samples.jsonl` fails [`check`]; its Display follows the file and line
+/// (`FILE line N ...`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LineError {
+    /// The line does not end in its checksum field.
+    NoChecksum,
+    /// The checksum is not 8 hex digits.
+    NotHex(String),
+    /// The line's bytes do not give the checksum it says.
+    Mismatch { said: u32, got: u32 },
+}
+
+impl std::fmt::Display for LineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LineError::NoChecksum => write!(
+                f,
+                "has no checksum (each line ends in ,\"{FIELD}\":\"XXXXXXXX\"}}, the CRC-32 of the \
+                 line without it)"
+            ),
+            LineError::NotHex(said) => {
+                write!(f, "has a checksum {said:?} that is not 8 hex digits")
+            }
+            LineError::Mismatch { said, got } => write!(
+                f,
+                "fails its checksum (the line says {said:08x}, its bytes give {got:08x}): it was \
+                 changed after the campaign wrote it"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for LineError {}
+
 /// Checks a line [`seal`] wrote: `Err` says what is wrong with it.
-pub fn check(line: &str) -> Result<(), String> {
+pub fn check(line: &str) -> Result<(), LineError> {
     let tail = line
         .len()
         .checked_sub(SUFFIX_LEN)
         .and_then(|at| line.get(at..).map(|t| (at, t)));
     let Some((at, tail)) = tail.filter(|(_, t)| t.starts_with(PREFIX) && t.ends_with("\"}")) else {
-        return Err(format!(
-            "has no checksum (each line ends in ,\"{FIELD}\":\"XXXXXXXX\"}}, the CRC-32 of the \
-             line without it)"
-        ));
+        return Err(LineError::NoChecksum);
     };
     let said = &tail[PREFIX.len()..PREFIX.len() + 8];
-    let said = u32::from_str_radix(said, 16)
-        .map_err(|_| format!("has a checksum {said:?} that is not 8 hex digits"))?;
+    let said = u32::from_str_radix(said, 16).map_err(|_| LineError::NotHex(said.to_string()))?;
     let body = format!("{}}}", &line[..at]);
     let got = msgs::policy::crc32(body.as_bytes());
     if got != said {
-        return Err(format!(
-            "fails its checksum (the line says {said:08x}, its bytes give {got:08x}): it was \
-             changed after the campaign wrote it"
-        ));
+        return Err(LineError::Mismatch { said, got });
     }
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{check, seal};
+    use super::{check, seal, LineError};
 
     #[test]
     fn a_sealed_line_checks_and_stays_json_and_any_edit_fails() {
@@ -62,10 +89,12 @@ mod tests {
             format!("{:08x}", msgs::policy::crc32(body.as_bytes()))
         );
         let edited = line.replace("1.5", "1.4");
-        assert!(check(&edited).unwrap_err().contains("fails its checksum"));
-        assert!(check(body).unwrap_err().contains("has no checksum"));
-        assert!(check("").unwrap_err().contains("has no checksum"));
+        let why = |l: &str| check(l).unwrap_err().to_string();
+        assert!(why(&edited).contains("fails its checksum"));
+        assert!(why(body).contains("has no checksum"));
+        assert!(why("").contains("has no checksum"));
         let bad_hex = format!("{}zzzzzzzz\"}}", &line[..line.len() - 10]);
-        assert!(check(&bad_hex).unwrap_err().contains("not 8 hex digits"));
+        assert_eq!(check(&bad_hex), Err(LineError::NotHex("zzzzzzzz".into())));
+        assert!(why(&bad_hex).contains("not 8 hex digits"));
     }
 }

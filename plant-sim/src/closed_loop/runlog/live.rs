@@ -38,21 +38,65 @@ const CLIENT_STEPS: usize = 4096;
 
 /// `ADDR` of `--live ADDR`: a socket address on a loopback interface.
 pub fn parse_addr(text: &str) -> Result<SocketAddr, String> {
-    let addr: SocketAddr = text.parse().map_err(|_| {
-        format!(
-            "--live {text} is not an address: give IP:PORT on the loopback interface, e.g. \
-             {DEFAULT_ADDR} or [::1]:8765"
-        )
-    })?;
+    live_addr(text).map_err(|e| e.to_string())
+}
+
+/// `--live`'s address, checked: an IP:PORT on the loopback interface.
+pub fn live_addr(text: &str) -> Result<SocketAddr, LiveError> {
+    let addr: SocketAddr = text
+        .parse()
+        .map_err(|_| LiveError::NotAnAddress(text.to_string()))?;
     if !addr.ip().is_loopback() {
-        return Err(format!(
-            "--live {text} is not allowed: the live view serves on a loopback address only \
-             (127.0.0.0/8 or [::1]); to watch from another machine, forward the port over SSH \
-             (ssh -L 8765:127.0.0.1:8765 HOST)"
-        ));
+        return Err(LiveError::NotLoopback(text.to_string()));
     }
     Ok(addr)
 }
+
+/// Why the live view could not start.
+#[derive(Debug)]
+pub enum LiveError {
+    /// `--live` is not an IP:PORT.
+    NotAnAddress(String),
+    /// `--live` is not on the loopback interface.
+    NotLoopback(String),
+    /// The address could not be bound.
+    Bind {
+        addr: SocketAddr,
+        error: std::io::Error,
+    },
+    /// A thread of the live view could not start.
+    Thread(std::io::Error),
+}
+
+impl std::fmt::Display for LiveError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LiveError::NotAnAddress(text) => write!(
+                f,
+                "--live {text} is not an address: give IP:PORT on the loopback interface, e.g. \
+                 {DEFAULT_ADDR} or [::1]:8765"
+            ),
+            LiveError::NotLoopback(text) => write!(
+                f,
+                "--live {text} is not allowed: the live view serves on a loopback address only \
+                 (127.0.0.0/8 or [::1]); to watch from another machine, forward the port over \
+                 SSH (ssh -L 8765:127.0.0.1:8765 HOST)"
+            ),
+            LiveError::Bind { addr, error } => write!(
+                f,
+                "the live view cannot listen on {addr}: {error} (another run's --live, or give \
+                 another port: --live 127.0.0.1:PORT)"
+            ),
+            LiveError::Thread(e) => write!(
+                f,
+                "cannot start the live view: {e} (the system is out of threads; run without \
+                 --live or stop other runs)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for LiveError {}
 
 /// What the live view saw; written to `plant.json` and `summary.json` (`live`).
 #[derive(Debug, Default, Serialize)]
@@ -112,16 +156,11 @@ pub struct Feed {
 
 impl Feed {
     /// Binds `addr` (loopback only) and serves `topics` to every viewer that connects.
-    pub fn start(addr: SocketAddr, topics: &[Topic]) -> Result<Feed, String> {
+    pub fn start(addr: SocketAddr, topics: &[Topic]) -> Result<Feed, LiveError> {
         if !addr.ip().is_loopback() {
-            return Err(parse_addr(&addr.to_string()).unwrap_err());
+            return Err(LiveError::NotLoopback(addr.to_string()));
         }
-        let listener = TcpListener::bind(addr).map_err(|e| {
-            format!(
-                "the live view cannot listen on {addr}: {e} (another run's --live, or give \
-                 another port: --live 127.0.0.1:PORT)"
-            )
-        })?;
+        let listener = TcpListener::bind(addr).map_err(|error| LiveError::Bind { addr, error })?;
         let stats = Arc::new(LiveStats {
             address: listener
                 .local_addr()
@@ -138,7 +177,7 @@ impl Feed {
             std::thread::Builder::new()
                 .name("live-feed".into())
                 .spawn(move || distribute(rx, clients, stats))
-                .map_err(|e| format!("cannot start the live view: {e}"))?;
+                .map_err(LiveError::Thread)?;
         }
         {
             let stats = stats.clone();
@@ -155,7 +194,7 @@ impl Feed {
                             .spawn(move || serve_client(stream, crx, &advertise, &stats));
                     }
                 })
-                .map_err(|e| format!("cannot start the live view: {e}"))?;
+                .map_err(LiveError::Thread)?;
         }
         Ok(Feed {
             tx: Some(tx),

@@ -146,7 +146,7 @@ impl RunLog {
     }
 
     /// Serves the log live on `addr` (loopback only).
-    pub fn with_live(mut self, addr: std::net::SocketAddr) -> Result<RunLog, String> {
+    pub fn with_live(mut self, addr: std::net::SocketAddr) -> Result<RunLog, live::LiveError> {
         self.live = Some(live::Feed::start(addr, &self.encoder.topics())?);
         Ok(self)
     }
@@ -202,9 +202,16 @@ pub fn complete_sil(
     swaps: &[Value],
     summary: &Value,
     dt: f64,
-) -> Result<Option<String>, String> {
-    let err = |what: &str, e: &dyn std::fmt::Display| format!("{what} {}: {e}", path.display());
-    let bytes = std::fs::read(path).map_err(|e| err("cannot read", &e))?;
+) -> Result<Option<String>, CompleteError> {
+    let err = |step: CompleteStep| {
+        let path = path.to_path_buf();
+        move |e: &dyn std::fmt::Display| CompleteError {
+            step,
+            path,
+            error: e.to_string(),
+        }
+    };
+    let bytes = std::fs::read(path).map_err(|e| err(CompleteStep::Read)(&e))?;
     let tmp = path.with_extension("mcap.tmp");
     let mut seen: Vec<u16> = match mcap::Summary::read(&bytes) {
         Ok(Some(s)) => s.channels.keys().copied().collect(),
@@ -233,7 +240,7 @@ pub fn complete_sil(
                 }
             }
         }
-        Err(e) => return Err(err("cannot read the MCAP log", &e)),
+        Err(e) => return Err(err(CompleteStep::Decode)(&e)),
     }
     let mut topics: Vec<Topic> = CHANNELS
         .iter()
@@ -300,7 +307,55 @@ pub fn complete_sil(
         }
         log.finish(summary)
     };
-    write().map_err(|e| err("cannot complete", &e))?;
-    std::fs::rename(&tmp, path).map_err(|e| err("cannot replace", &e))?;
+    write().map_err(|e| err(CompleteStep::Write)(&e))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(CompleteStep::Replace)(&e))?;
     Ok(note)
 }
+
+/// Why [`complete_sil`] could not complete a run's log; the log at `path` is left as the plant
+/// wrote it (or, after [`CompleteStep::Replace`], beside its completed copy).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CompleteError {
+    pub step: CompleteStep,
+    pub path: std::path::PathBuf,
+    /// What the file system or the MCAP reader said.
+    pub error: String,
+}
+
+/// Where [`complete_sil`] stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CompleteStep {
+    /// The log could not be read.
+    Read,
+    /// The log is not an MCAP file the reader takes.
+    Decode,
+    /// The completed copy (`.mcap.tmp` beside it) could not be written.
+    Write,
+    /// The completed copy could not replace the log.
+    Replace,
+}
+
+impl std::fmt::Display for CompleteError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (p, e) = (self.path.display(), &self.error);
+        match self.step {
+            CompleteStep::Read => write!(f, "cannot read {p}: {e} (is the run folder readable?)"),
+            CompleteStep::Decode => write!(
+                f,
+                "cannot read the MCAP log {p}: {e} (the plant did not finish it; its trace.csv \
+                 holds the run)"
+            ),
+            CompleteStep::Write => write!(
+                f,
+                "cannot complete {p}: {e} (is there room in the run folder?)"
+            ),
+            CompleteStep::Replace => write!(
+                f,
+                "cannot replace {p}: {e} (the completed log is beside it, with the extension \
+                 .mcap.tmp)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for CompleteError {}
