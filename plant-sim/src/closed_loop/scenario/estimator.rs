@@ -5,9 +5,9 @@
 //! the plant: the flight computer knows only the nominal plant).
 use controller::core::estimator::{EstimatorConfig, MAX_NOISE};
 use msgs::estimator::EstimatorSettings;
-use serde::Deserialize;
 use toml::Value;
 
+use super::raw::RawEstimator;
 use super::validate::{finite_positive, invalid};
 use super::ScenarioError;
 use crate::closed_loop::sensors::SensorNoise;
@@ -23,44 +23,6 @@ pub const SATELLITE_DISTURBANCE_WALK: f64 = 0.03;
 pub const TETHER_ACCEL_NOISE: f64 = 0.001;
 /// Default random walk of each reel's unknown acceleration [m/s^3/sqrt(Hz)].
 pub const TETHER_DISTURBANCE_WALK: f64 = 0.3;
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(super) struct RawEstimator {
-    enabled: Option<bool>,
-    position_noise: Option<Value>,
-    velocity_noise: Option<Value>,
-    length_noise: Option<Value>,
-    length_rate_noise: Option<Value>,
-    satellite_accel_noise: Option<f64>,
-    satellite_disturbance_walk: Option<f64>,
-    tether_accel_noise: Option<f64>,
-    tether_disturbance_walk: Option<f64>,
-    #[serde(default)]
-    model: RawModel,
-}
-
-/// The nominal plant of the filter's model, by the `[plant]` names.
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(super) struct RawModel {
-    m: Option<f64>,
-    #[serde(rename = "R")]
-    orbit_radius: Option<f64>,
-    mu: Option<f64>,
-    #[serde(rename = "E")]
-    youngs_modulus: Option<f64>,
-    #[serde(rename = "A")]
-    area: Option<f64>,
-    #[serde(rename = "Dr")]
-    drum: Option<f64>,
-    #[serde(rename = "Ra")]
-    armature_resistance: Option<f64>,
-    ke: Option<f64>,
-    km: Option<f64>,
-    #[serde(rename = "J")]
-    inertia: Option<f64>,
-}
 
 /// The `[plant]` keys the filter's nominal model takes (each `[estimator.model]` key).
 pub const MODEL_KEYS: [&str; 10] = ["m", "R", "mu", "E", "A", "Dr", "Ra", "ke", "km", "J"];

@@ -34,7 +34,7 @@ pub(super) struct RawScenario {
     #[serde(default)]
     pub(super) actuators: RawActuators,
     #[serde(default)]
-    pub(super) estimator: super::estimator::RawEstimator,
+    pub(super) estimator: RawEstimator,
     #[serde(default)]
     pub(super) faults: RawFaults,
     #[serde(default)]
@@ -162,4 +162,44 @@ pub(super) struct RawInitial {
     pub(super) velocity: Option<Vec<f64>>,
     pub(super) tether_length: Option<Vec<f64>>,
     pub(super) reel_speed: Option<Vec<f64>>,
+}
+
+/// `[estimator]`: the navigation filter (checked in `estimator.rs`).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawEstimator {
+    pub(super) enabled: Option<bool>,
+    pub(super) position_noise: Option<toml::Value>,
+    pub(super) velocity_noise: Option<toml::Value>,
+    pub(super) length_noise: Option<toml::Value>,
+    pub(super) length_rate_noise: Option<toml::Value>,
+    pub(super) satellite_accel_noise: Option<f64>,
+    pub(super) satellite_disturbance_walk: Option<f64>,
+    pub(super) tether_accel_noise: Option<f64>,
+    pub(super) tether_disturbance_walk: Option<f64>,
+    #[serde(default)]
+    pub(super) model: RawEstimatorModel,
+}
+
+/// `[estimator.model]`: the nominal plant of the navigation filter's model, by the `[plant]`
+/// names.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawEstimatorModel {
+    pub(super) m: Option<f64>,
+    #[serde(rename = "R")]
+    pub(super) orbit_radius: Option<f64>,
+    pub(super) mu: Option<f64>,
+    #[serde(rename = "E")]
+    pub(super) youngs_modulus: Option<f64>,
+    #[serde(rename = "A")]
+    pub(super) area: Option<f64>,
+    #[serde(rename = "Dr")]
+    pub(super) drum: Option<f64>,
+    #[serde(rename = "Ra")]
+    pub(super) armature_resistance: Option<f64>,
+    pub(super) ke: Option<f64>,
+    pub(super) km: Option<f64>,
+    #[serde(rename = "J")]
+    pub(super) inertia: Option<f64>,
 }
