@@ -5,8 +5,7 @@ use toml::Value;
 use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw, ScheduledGain};
 use crate::closed_loop::policies::PolicyPlan;
 
-use super::spec::invalid;
-use super::CampaignError;
+use super::{invalid, CampaignError};
 
 /// One arm: what flies with the PD law.
 ///

@@ -20,7 +20,7 @@ use crate::closed_loop::sensors::{NormalMemo, Sensors};
 use crate::plant::lanes::Lanes;
 use crate::plant::simulation::Simulation;
 
-use super::spec::Arm;
+use super::arm::Arm;
 
 /// Eq. (20)'s termination limit on ||l - l_d|| [m].
 pub const TETHER_LIMIT: f64 = 2.0;

@@ -82,6 +82,14 @@ impl fmt::Display for CampaignError {
 
 impl std::error::Error for CampaignError {}
 
+/// A spec key whose value cannot run: `key` is its dotted path, `what` says why.
+fn invalid(key: &str, what: impl std::fmt::Display) -> CampaignError {
+    CampaignError::Spec {
+        key: key.to_string(),
+        message: what.to_string(),
+    }
+}
+
 fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> CampaignError {
     let what = what.into();
     move |e| CampaignError::Io {

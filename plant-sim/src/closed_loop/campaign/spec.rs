@@ -14,7 +14,7 @@ use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 use super::arm::parse_arm;
 pub use super::arm::Arm;
-use super::CampaignError;
+use super::{invalid, CampaignError};
 
 mod dist;
 mod faults;
@@ -134,13 +134,6 @@ pub(super) fn stream_seed(seed: u64, index: u64, key: &str) -> u64 {
         z ^= z >> 31;
     }
     z
-}
-
-pub(super) fn invalid(key: &str, what: impl std::fmt::Display) -> CampaignError {
-    CampaignError::Spec {
-        key: key.to_string(),
-        message: what.to_string(),
-    }
 }
 
 /// Sets the dotted `key` of `table` to `value`, creating tables on the way.

@@ -9,9 +9,9 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
+use super::arm::Arm;
 use super::fly::fly_lanes;
 use super::pareto::{tune_plot, TunePlot};
-use super::spec::Arm;
 use super::summary::dominates;
 use super::{io_err, parallel, CampaignError, Sample, Spec};
 use crate::closed_loop::control::{FixedGain, ReelLaw, ScheduledGain};

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use super::spec::Arm;
+use super::arm::Arm;
 use super::summary::dominates;
 use super::tune::{Figures, Spread, TuneOptions, Tuned};
 use super::{io_err, CampaignError, Sample, Spec};

@@ -4,8 +4,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::Value;
 
-use super::invalid;
-use crate::closed_loop::campaign::CampaignError;
+use crate::closed_loop::campaign::{invalid, CampaignError};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -7,8 +7,8 @@ use serde::Deserialize;
 use toml::{Table, Value};
 
 use super::dist::{dist_of, unit, Dist, RawDist};
-use super::{invalid, set, stream_seed};
-use crate::closed_loop::campaign::CampaignError;
+use super::{set, stream_seed};
+use crate::closed_loop::campaign::{invalid, CampaignError};
 use crate::closed_loop::scenario::Scenario;
 
 /// The spec's `[faults]` table: which kind each sample flies (in turn), and how its time, its
