@@ -5,9 +5,15 @@
 //! - [`spec`]: the campaign spec, the dispersion and sample k's scenario, which depends only on
 //!   (seed, k), never on the shard split or the job count.
 //! - [`fly`]: one sample flown by one arm: its report, and whether it failed.
+//! - [`shard`]: which samples one process flies.
+//! - [`records`]: `campaign.json` and the lines of `samples.jsonl` as serde structs, with the
+//!   version of the campaign files.
 //! - [`line`]: the checksum each line of `samples.jsonl` carries, which a merge checks.
 //! - [`summary`]: `summary.json` (percentiles, paired counts, worst samples) from the lines of
-//!   `samples.jsonl`, the same for one run and a merge of its shards.
+//!   `samples.jsonl`, the same for one run and a merge of its shards; [`fault_summary`] its
+//!   faults section, [`stats`] the percentiles and rank correlation.
+//! - [`merge`]: shard folders into the files of one unsharded run.
+//! - [`replay`]: one sample flown again, with the files `plant-sim simulate` flies it from.
 //! - [`plots`]: `report.md` with the arms' Pareto plot and dominance verdict (median position
 //!   error against median ISV), CDF plots of the main figures and the worst figure's scatter.
 //! - [`pareto`]: the Pareto plots of the arms and of `campaign tune`.
@@ -28,16 +34,22 @@ pub mod arm;
 pub mod fault_summary;
 pub mod fly;
 pub mod line;
+pub mod merge;
 pub mod pareto;
 pub mod plots;
 pub mod records;
+pub mod replay;
+pub mod shard;
 pub mod spec;
 pub mod stats;
 pub mod summary;
 pub mod tune;
 pub mod tune_reel;
 
+pub use merge::merge;
 pub use records::{CampaignMeta, SampleLine, ShardRecord};
+pub use replay::{replay, Replayed};
+pub use shard::Shard;
 pub use spec::{Sample, Spec};
 
 /// Why a campaign could not run, merge or replay.
@@ -95,99 +107,6 @@ fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> CampaignErr
     move |e| CampaignError::Io {
         what,
         error: e.to_string(),
-    }
-}
-
-/// Shard `index` of `count`: the samples [index * n / count, (index + 1) * n / count).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Shard {
-    pub index: u64,
-    pub count: u64,
-}
-
-impl Shard {
-    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
-
-    /// The sample indices of this shard of `samples`.
-    pub fn range(&self, samples: u64) -> std::ops::Range<u64> {
-        let at = |i: u64| ((i as u128 * samples as u128) / self.count as u128) as u64;
-        at(self.index)..at(self.index + 1)
-    }
-
-    /// Parses `I/N`.
-    pub fn parse(s: &str) -> Result<Shard, CampaignError> {
-        let bad = || {
-            CampaignError::Shard(format!(
-                "--shard {s} is not allowed: write I/N with 0 <= I < N (e.g. 0/4)"
-            ))
-        };
-        let (i, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count) = (
-            i.trim().parse().map_err(|_| bad())?,
-            n.trim().parse().map_err(|_| bad())?,
-        );
-        Shard::new(index, count).map_err(|_| bad())
-    }
-
-    fn new(index: u64, count: u64) -> Result<Shard, CampaignError> {
-        if count == 0 || index >= count {
-            return Err(CampaignError::Shard(format!(
-                "shard {index} of {count} is not allowed: need 0 <= index < count"
-            )));
-        }
-        Ok(Shard { index, count })
-    }
-
-    /// The shard: `--shard` when given; else a Slurm array task (`SLURM_ARRAY_TASK_ID` less
-    /// `SLURM_ARRAY_TASK_MIN`, of `SLURM_ARRAY_TASK_COUNT`); else a Kubernetes Indexed Job
-    /// (`JOB_COMPLETION_INDEX` of `--shard-count`); else the whole campaign. `env` reads a
-    /// variable (`std::env::var` in the binary).
-    pub fn resolve(
-        flag: Option<&str>,
-        shard_count: Option<u64>,
-        env: impl Fn(&str) -> Option<String>,
-    ) -> Result<Shard, CampaignError> {
-        if let Some(s) = flag {
-            return Shard::parse(s);
-        }
-        let num = |name: &str| -> Result<Option<u64>, CampaignError> {
-            env(name)
-                .map(|v| {
-                    v.trim().parse::<u64>().map_err(|_| {
-                        CampaignError::Shard(format!(
-                            "{name}={v} is not a whole number; unset it or pass --shard I/N"
-                        ))
-                    })
-                })
-                .transpose()
-        };
-        if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
-            let count = num("SLURM_ARRAY_TASK_COUNT")?.ok_or_else(|| {
-                CampaignError::Shard(
-                    "SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not; pass --shard I/N"
-                        .into(),
-                )
-            })?;
-            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-            return Shard::new(id.saturating_sub(min), count);
-        }
-        if let Some(i) = num("JOB_COMPLETION_INDEX")? {
-            let count = shard_count.ok_or_else(|| {
-                CampaignError::Shard(
-                    "JOB_COMPLETION_INDEX is set: pass --shard-count N (the Job's completions)"
-                        .into(),
-                )
-            })?;
-            return Shard::new(i, count);
-        }
-        match shard_count {
-            Some(_) => Err(CampaignError::Shard(
-                "--shard-count needs JOB_COMPLETION_INDEX (a Kubernetes Indexed Job); \
-                 elsewhere pass --shard I/N"
-                    .into(),
-            )),
-            None => Ok(Shard::WHOLE),
-        }
     }
 }
 
@@ -664,237 +583,6 @@ pub fn run(spec: &Spec, opts: &RunOptions) -> Result<RunStats, CampaignError> {
 /// `v` as JSON (what the report's plots read).
 fn to_json(v: &impl serde::Serialize) -> Value {
     serde_json::to_value(v).unwrap_or(Value::Null)
-}
-
-/// The `campaign.json` at `p`.
-fn read_meta(p: &Path) -> Result<CampaignMeta, CampaignError> {
-    let text = msgs::file::read_bounded_text(p, msgs::file::MAX_TEXT_LEN).map_err(|e| {
-        CampaignError::Io {
-            what: format!("cannot read {}", p.display()),
-            error: e.to_string(),
-        }
-    })?;
-    let meta: CampaignMeta = serde_json::from_str(&text).map_err(|e| {
-        CampaignError::Merge(format!(
-            "{} is not the campaign.json of a `campaign run`: {e}",
-            p.display()
-        ))
-    })?;
-    meta.check_version()
-        .map_err(|e| CampaignError::Merge(format!("{} {e}", p.display())))?;
-    Ok(meta)
-}
-
-/// Merges shard folders into `out`: the same `samples.jsonl` (sorted by index), `summary.json`
-/// and report as one unsharded run. The shards must come from one spec and cover every sample
-/// exactly once. An `out` that already holds a campaign's files is refused unless `force`
-/// (then they are replaced), so a merge never overwrites a campaign silently.
-pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, CampaignError> {
-    let no_shards =
-        || CampaignError::Merge("campaign merge needs at least one shard folder".into());
-    if shards.is_empty() {
-        return Err(no_shards());
-    }
-    let held: Vec<&str> = [
-        "samples.jsonl",
-        "campaign.json",
-        "summary.json",
-        "report.md",
-    ]
-    .into_iter()
-    .filter(|f| std::fs::symlink_metadata(out.join(f)).is_ok())
-    .collect();
-    if !held.is_empty() && !force {
-        return Err(CampaignError::Merge(format!(
-            "--out {} already holds a campaign's files ({}); give another --out, or add --force \
-             to replace them",
-            out.display(),
-            held.join(", ")
-        )));
-    }
-    let mut first: Option<CampaignMeta> = None;
-    let mut lines: Vec<(u64, String)> = Vec::new();
-    for dir in shards {
-        let mut m = read_meta(&dir.join("campaign.json"))?;
-        // Shards of one campaign differ only in their shard.
-        m.shard = ShardRecord::whole(m.samples);
-        match &first {
-            None => first = Some(m),
-            Some(f) if *f == m => {}
-            Some(f) => {
-                return Err(CampaignError::Merge(format!(
-                "{} is another campaign than {} (spec {:?} hash {:?} against {:?} hash {:?}): merge the \
-                     shards of one spec only",
-                dir.display(),
-                shards[0].display(),
-                m.spec,
-                m.spec_hash,
-                f.spec,
-                f.spec_hash
-            )))
-            }
-        }
-        let p = dir.join("samples.jsonl");
-        let text = msgs::file::read_bounded_text(&p, msgs::file::MAX_RECORD_LEN).map_err(|e| {
-            CampaignError::Io {
-                what: format!("cannot read {}", p.display()),
-                error: e.to_string(),
-            }
-        })?;
-        for (n, l) in text.lines().enumerate() {
-            line::check(l).map_err(|why| {
-                CampaignError::Merge(format!(
-                    "{} line {} {why}; fly that shard again with `campaign run` (a merge takes \
-                     only the lines a campaign wrote)",
-                    p.display(),
-                    n + 1
-                ))
-            })?;
-            let v: SampleLine = serde_json::from_str(l).map_err(|e| {
-                CampaignError::Merge(format!("{} line {}: {e}", p.display(), n + 1))
-            })?;
-            v.check_version()
-                .map_err(|e| CampaignError::Merge(format!("{} line {} {e}", p.display(), n + 1)))?;
-            lines.push((v.index, l.to_string()));
-        }
-    }
-    let meta = first.ok_or_else(no_shards)?;
-    let samples = meta.samples;
-    lines.sort_by_key(|(i, _)| *i);
-    for w in lines.windows(2) {
-        if w[0].0 == w[1].0 {
-            return Err(CampaignError::Merge(format!(
-                "sample {} is in two shard folders: merge each shard once",
-                w[0].0
-            )));
-        }
-    }
-    let have: Vec<u64> = lines.iter().map(|(i, _)| *i).collect();
-    if have.len() as u64 != samples || have.iter().enumerate().any(|(k, i)| k as u64 != *i) {
-        let missing = (0..samples).find(|i| have.binary_search(i).is_err());
-        return Err(CampaignError::Merge(format!(
-            "the shards hold {} of the campaign's {samples} samples (first missing: {}); merge \
-             every shard's folder",
-            have.len(),
-            missing.map_or("none".into(), |i| i.to_string())
-        )));
-    }
-    std::fs::create_dir_all(out).map_err(io_err(format!("cannot create {}", out.display())))?;
-    let mut file = SamplesFile::create(out, &meta)?;
-    let lines: Vec<String> = lines.into_iter().map(|(_, l)| l).collect();
-    file.write(&lines)?;
-    drop(lines);
-    file.finish(out, &meta)?;
-    Ok(samples)
-}
-
-/// What `campaign replay` wrote for one arm.
-#[derive(Debug, Clone)]
-pub struct Replayed {
-    pub arm: String,
-    pub dir: PathBuf,
-    pub outcome: fly::Outcome,
-}
-
-/// Replays sample `index` into `out`: `scenario.toml` (the sample's scenario), `sample.json`
-/// (its line of `samples.jsonl`) and, per arm, `ARM/scenario.toml` (the same with the arm's
-/// `[policies]`, so `plant-sim simulate --scenario ARM/scenario.toml` flies it again),
-/// `ARM/trace.csv` and `ARM/report.json`.
-pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, CampaignError> {
-    if index >= spec.samples {
-        return Err(CampaignError::Shard(format!(
-            "--index {index} is not a sample of this campaign (0..{})",
-            spec.samples
-        )));
-    }
-    let s = spec.sample(index)?;
-    std::fs::create_dir_all(out).map_err(io_err(format!("cannot create {}", out.display())))?;
-    let write = |p: PathBuf, bytes: &[u8]| {
-        std::fs::write(&p, bytes).map_err(io_err(format!("cannot write {}", p.display())))
-    };
-    write(out.join("scenario.toml"), s.toml.as_bytes())?;
-    let mut done = Vec::new();
-    let mut arms = BTreeMap::new();
-    for arm in &spec.arms {
-        let dir = out.join(&arm.name);
-        std::fs::create_dir_all(&dir)
-            .map_err(io_err(format!("cannot create {}", dir.display())))?;
-        let text = match arm.estimator {
-            Some(on) => spec::with_estimator(&s.toml, on).map_err(|e| CampaignError::Io {
-                what: "the sample's scenario".into(),
-                error: e,
-            })?,
-            None => s.toml.clone(),
-        };
-        let mut table: toml::Table = toml::from_str(&text).map_err(|e| CampaignError::Io {
-            what: "the sample's scenario".into(),
-            error: e.to_string(),
-        })?;
-        let slot = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
-            toml::Value::String(p.as_ref().map_or("none".into(), |p| {
-                p.file
-                    .canonicalize()
-                    .unwrap_or(p.file.clone())
-                    .display()
-                    .to_string()
-            }))
-        };
-        let mut pol = toml::Table::new();
-        pol.insert("tether".into(), slot(&arm.plan.tether));
-        pol.insert("satellite".into(), slot(&arm.plan.satellite));
-        if let Some(g) = arm.plan.fixed_gain {
-            let mut t = toml::Table::new();
-            t.insert("kp".into(), toml::Value::Float(g.kp));
-            t.insert("kd".into(), toml::Value::Float(g.kd));
-            pol.insert("fixed_gain".into(), toml::Value::Table(t));
-        }
-        if let Some(r) = arm.plan.reel_law {
-            let mut t = toml::Table::new();
-            t.insert("kp".into(), toml::Value::Float(r.kp));
-            t.insert("kd".into(), toml::Value::Float(r.kd));
-            t.insert("feed_forward".into(), toml::Value::Boolean(r.feed_forward));
-            pol.insert("reel_law".into(), toml::Value::Table(t));
-        }
-        if let Some(l) = arm.plan.satellite_law {
-            pol.insert(l.key().into(), l.to_toml());
-        }
-        if let Some(b) = arm.plan.satellite_base {
-            pol.insert(
-                crate::closed_loop::control::SatelliteBase::KEY.into(),
-                b.to_toml(),
-            );
-        }
-        table.insert("policies".into(), toml::Value::Table(pol));
-        write(
-            dir.join("scenario.toml"),
-            toml::to_string(&table).unwrap_or_default().as_bytes(),
-        )?;
-        let tp = dir.join("trace.csv");
-        let file = std::fs::File::create(&tp)
-            .map_err(io_err(format!("cannot create {}", tp.display())))?;
-        let scenario = s.scenario_for(arm);
-        let mp = dir.join(crate::closed_loop::runlog::FILE_NAME);
-        let log = crate::closed_loop::runlog::RunLog::new(scenario, false)
-            .with_mcap_file(&mp)
-            .map_err(io_err(format!("cannot create {}", mp.display())))?;
-        let (outcome, _) = fly::fly_logged(arm, scenario, Some(file), Some(log)).map_err(
-            io_err(format!("cannot write {} or {}", tp.display(), mp.display())),
-        )?;
-        let j = outcome.to_json();
-        write(
-            dir.join("report.json"),
-            (serde_json::to_string_pretty(&j).unwrap_or_default() + "\n").as_bytes(),
-        )?;
-        arms.insert(arm.name.clone(), j);
-        done.push(Replayed {
-            arm: arm.name.clone(),
-            dir,
-            outcome,
-        });
-    }
-    let line = line_of(&s, arms);
-    write(out.join("sample.json"), (line + "\n").as_bytes())?;
-    Ok(done)
 }
 
 /// The command that replays sample `index` of the campaign at `spec`.
