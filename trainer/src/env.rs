@@ -18,6 +18,7 @@
 //! base scenario.
 use std::sync::Arc;
 
+use controller::core::faults::FaultDetectorConfig;
 use controller::core::policy::TetherMlp;
 use controller::core::{AnyPolicy, LearnedSatellite, LearnedTether, Mode, Overrides};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
@@ -99,14 +100,25 @@ impl Clone for FormationEnv {
         env.episode = self.episode.clone();
         env.controller.set_estimator(self.episode.estimator);
         env.controller
-            .set_fault_detector(self.episode.fault_detection);
+            .set_fault_detector(env.detector(&self.episode));
         env.end = self.end;
         env.begin = self.begin;
         env
     }
 }
 
+/// The fault detector an environment of `config` flies on `scenario`: the scenario's when
+/// `config.fault_detection` asks for it, else none ([`EnvConfig::fault_detection`]).
+fn detector(config: &EnvConfig, scenario: &Scenario) -> Option<FaultDetectorConfig> {
+    scenario.fault_detection.filter(|_| config.fault_detection)
+}
+
 impl FormationEnv {
+    /// The fault detector this environment flies on `scenario` ([`detector`]).
+    fn detector(&self, scenario: &Scenario) -> Option<FaultDetectorConfig> {
+        detector(&self.config, scenario)
+    }
+
     /// The environment of `level` on `scenario`; fails when the frozen tether policy of the
     /// satellite level is not a flight tether policy the controller loads.
     pub fn new(
@@ -120,8 +132,9 @@ impl FormationEnv {
             reference: scenario.reference_params(),
             estimator: scenario.estimator,
         });
-        // The fault detector flies as in flight (`Scenario::controller`).
-        controller.set_fault_detector(scenario.fault_detection);
+        // The fault detector flies as in flight (`Scenario::controller`) only when the
+        // environment asks for it (`EnvConfig::fault_detection`).
+        controller.set_fault_detector(detector(&config, &scenario));
         if let Level::Satellite(bytes) = &level {
             let mut m = TetherMlp::boxed();
             m.load_bytes(bytes).map_err(EnvError::TetherPolicy)?;
@@ -297,7 +310,7 @@ impl FormationEnv {
         // And the navigation filter, started by the episode's first state.
         self.controller.set_estimator(self.scenario.estimator);
         self.controller
-            .set_fault_detector(self.scenario.fault_detection);
+            .set_fault_detector(self.detector(&self.scenario));
         let kind = self.kind();
         if kind != LevelKind::Satellite {
             let [dl, dv] = self.config.tether_noise;
@@ -323,7 +336,7 @@ impl FormationEnv {
     /// actuator limits and navigation filter (started afresh by the first state).
     fn start(&mut self, scenario: Scenario, k: u64, y: [f64; msgs::STATE_DIM]) {
         self.controller.set_estimator(scenario.estimator);
-        self.controller.set_fault_detector(scenario.fault_detection);
+        self.controller.set_fault_detector(self.detector(&scenario));
         self.closed = ClosedLoop::of(&scenario);
         self.closed.sim_mut().restart_at(k, y);
         self.episode = scenario;

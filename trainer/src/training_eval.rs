@@ -111,6 +111,8 @@ fn evaluate_one(
     env.config.action_repeat = 1;
     env.config.tether_noise = [0.0; 2];
     env.config.satellite_noise = [0.0; 2];
+    // The evaluation flies the fault detector as in flight, whatever the episodes do.
+    env.config.fault_detection = true;
     let flight = match (env.kind(), policy.obs_mode) {
         (LevelKind::Central, _) | (_, ObsMode::Raw) => None,
         (kind, ObsMode::Normalised) => match flight_network(policy, kind) {

@@ -147,6 +147,16 @@ pub struct EnvConfig {
     /// Absent (the default, not written to a saved config): PD alone under the term.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub satellite_base: Option<SatelliteBase>,
+    /// Whether the controller's fault detector flies in the training episodes, as the
+    /// scenario sets it (`true`), or is off (`false`, the default, not written to a saved
+    /// config). On, an exploring agent's commands trip it within an episode (reel commands
+    /// that drive the three reels apart trip the reel residual, which assumes they run
+    /// together), the learned term is taken off that level for the rest of the episode and PD
+    /// flies it: the transitions after the trip say nothing of the agent's actions. Turn it on
+    /// for episodes with faults, where what the level does after a detection is the point.
+    /// The training's evaluations fly the detector as the scenario sets it, as in flight.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub fault_detection: bool,
 }
 
 impl Default for EnvConfig {
@@ -167,6 +177,7 @@ impl Default for EnvConfig {
             satellite_gain_max: None,
             satellite_initial_gains: None,
             satellite_base: None,
+            fault_detection: false,
         }
     }
 }

@@ -320,10 +320,11 @@ fn observations_are_the_control_cores_normalised_ones_or_raw_for_the_ablation() 
     assert_eq!(obs[0] as f64, rf.l as f32 as f64);
 }
 
-/// The trained agent's term passes the control core's fault detector as a policy's term
-/// does: before a thruster is lost the satellite agent's action moves the thrust, and once
-/// the detector has found the thruster lost its term is off (PD alone flies the thrusters,
-/// as in flight), whatever the action.
+/// With `[env] fault_detection = true` the trained agent's term passes the control core's
+/// fault detector as a policy's term does: before a thruster is lost the satellite agent's
+/// action moves the thrust, and once the detector has found the thruster lost its term is off
+/// (PD alone flies the thrusters, as in flight), whatever the action. By default the detector
+/// does not fly, and the action still moves the thrust after the fault.
 #[test]
 fn a_detected_thruster_fault_takes_the_trained_satellite_term_off_as_in_flight() {
     let scenario = Scenario::from_toml_str(
@@ -331,7 +332,7 @@ fn a_detected_thruster_fault_takes_the_trained_satellite_term_off_as_in_flight()
         "thruster-lost",
     )
     .unwrap();
-    let thrust_after = |steps: usize, satellite: f32| {
+    let thrust_after = |steps: usize, satellite: f32, fault_detection: bool| {
         let mut env = FormationEnv::new(
             scenario.clone(),
             Level::Central,
@@ -339,6 +340,7 @@ fn a_detected_thruster_fault_takes_the_trained_satellite_term_off_as_in_flight()
                 reset: ResetMode::Fixed,
                 tether_noise: [0.0; 2],
                 satellite_noise: [0.0; 2],
+                fault_detection,
                 ..EnvConfig::default()
             },
         )
@@ -353,13 +355,18 @@ fn a_detected_thruster_fault_takes_the_trained_satellite_term_off_as_in_flight()
         env.step(&a).thrust
     };
     assert_ne!(
-        thrust_after(50, 0.75),
-        thrust_after(50, 0.5),
+        thrust_after(50, 0.75, true),
+        thrust_after(50, 0.5, true),
         "before the fault"
     );
     assert_eq!(
-        thrust_after(900, 0.75),
-        thrust_after(900, 0.5),
+        thrust_after(900, 0.75, true),
+        thrust_after(900, 0.5, true),
         "once detected"
+    );
+    assert_ne!(
+        thrust_after(900, 0.75, false),
+        thrust_after(900, 0.5, false),
+        "with the detector off (the default)"
     );
 }
