@@ -6,9 +6,9 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::launcher::TimingRow;
 use crate::stats::{Latency, BIN_EDGES_US};
 use plant_sim::closed_loop::timing::Applied;
+use plant_sim::closed_loop::timing::TimingRow;
 use plant_sim::closed_loop::trace::TraceFile;
 
 type DynErr = Box<dyn std::error::Error>;

@@ -29,6 +29,8 @@ pub enum LaunchError {
         path: String,
         source: std::io::Error,
     },
+    /// A file of the run could not be written at its end (summary.json, report.md, ...).
+    Output(crate::outputs::WriteError),
     /// A process could not be started.
     Spawn {
         binary: PathBuf,
@@ -109,6 +111,7 @@ impl fmt::Display for LaunchError {
                 write!(f, "cannot start {}: {source}", binary.display())
             }
             LaunchError::Wait(e) => write!(f, "{e}"),
+            LaunchError::Output(e) => write!(f, "{e}"),
             LaunchError::RecordKey(e) => write!(f, "{e}; nothing was started"),
             LaunchError::Out(e) => write!(f, "{e}"),
             LaunchError::BadSwap {
@@ -137,6 +140,7 @@ impl std::error::Error for LaunchError {
             | LaunchError::Wait(e) => Some(e),
             LaunchError::Scenario(e) => Some(e),
             LaunchError::Policy(e) => Some(e),
+            LaunchError::Output(e) => Some(e),
             _ => None,
         }
     }
@@ -145,6 +149,12 @@ impl std::error::Error for LaunchError {
 impl From<msgs::file::OutFolderError> for LaunchError {
     fn from(e: msgs::file::OutFolderError) -> Self {
         LaunchError::Out(e)
+    }
+}
+
+impl From<crate::outputs::WriteError> for LaunchError {
+    fn from(e: crate::outputs::WriteError) -> Self {
+        LaunchError::Output(e)
     }
 }
 

@@ -15,12 +15,10 @@ use std::time::Instant;
 use msgs::ipc::WaitMode;
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::serve::TimeMode;
-use plant_sim::closed_loop::timing::Applied;
-pub use plant_sim::closed_loop::timing::TimingRow;
-use serde_json::Value;
 
 use crate::os;
-use crate::stats::Latency;
+use crate::outputs::Collected;
+pub use crate::outputs::RunResult;
 
 pub mod args;
 pub mod error;
@@ -31,6 +29,7 @@ pub mod spawn;
 pub mod supervise;
 pub mod swapper;
 
+pub use crate::run::ControllerKind;
 pub use args::RunArgs;
 pub use error::LaunchError;
 use floor::start_floor;
@@ -63,25 +62,6 @@ impl std::str::FromStr for Pin {
             n => n.parse().map(Pin::Cpu).map_err(|_| {
                 format!("--pin {n:?} is not known: use `auto`, `none` or a CPU number")
             }),
-        }
-    }
-}
-
-/// What stands where the controller process stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ControllerKind {
-    /// `controller run`: the control core on this machine (software in the loop).
-    Sil,
-    /// `pil-bridge run`: the control core as firmware on a Cortex-M4F under QEMU
-    /// (processor in the loop); the bridge starts QEMU.
-    Pil,
-}
-
-impl ControllerKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            ControllerKind::Sil => "sil",
-            ControllerKind::Pil => "pil",
         }
     }
 }
@@ -225,14 +205,6 @@ pub(crate) fn check_link_key(
         )));
     }
     Ok(())
-}
-
-/// A run's result: the exit code `sil` should return, and where the files are.
-#[derive(Debug)]
-pub struct RunResult {
-    pub out: PathBuf,
-    pub passed: bool,
-    pub summary: Value,
 }
 
 /// Runs one SIL pair to its end and writes every output file. `Err` only when the run could
@@ -517,7 +489,12 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         &prefix,
     );
     let ctx = Collected {
-        args,
+        controller: args.controller,
+        mode: args.mode,
+        no_mcap: args.no_mcap,
+        remote: args.remote.is_some(),
+        quiet: args.quiet,
+        pil_record: out.join(spawn::PIL_JSON),
         policies: &plan,
         firmware: firmware.as_ref(),
         trust: trust.as_ref(),
@@ -533,82 +510,5 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         floor_us,
         conditions,
     };
-    crate::outputs::write_all(ctx)
-}
-
-/// What the launcher hands to the output writers.
-pub struct Collected<'a> {
-    pub args: &'a RunArgs,
-    pub policies: &'a PolicyPlan,
-    /// The firmware ELF a `--controller pil` run flies (`None`: a SIL run).
-    pub firmware: Option<&'a pil::firmware::Identity>,
-    /// The key the controller trusts (`[policies] trust`); `None`: unsigned policies fly.
-    pub trust: Option<&'a plan::TrustPlan>,
-    pub policy_swaps: &'a [Value],
-    pub scenario: &'a Scenario,
-    pub scenario_path: Option<&'a Path>,
-    pub out: &'a Path,
-    pub prefix: &'a str,
-    pub wall_s: f64,
-    pub restarts: u32,
-    pub controller_events: Vec<Value>,
-    pub failures: Vec<String>,
-    pub floor_us: Vec<f64>,
-    pub conditions: os::Conditions,
-}
-
-/// Latency figures of one run, from timing.csv and the floor thread.
-pub fn latencies(
-    rows: &[TimingRow],
-    floor_us: &[f64],
-    realtime: bool,
-) -> Vec<(&'static str, Latency)> {
-    let answered: Vec<&TimingRow> = rows
-        .iter()
-        .filter(|r| r.applied == Applied::Answer)
-        .collect();
-    let us = |a: u64, b: u64| (a as f64 - b as f64) * 1e-3;
-    let mut v = vec![
-        (
-            "round_trip_us",
-            Latency::of(
-                &answered
-                    .iter()
-                    .map(|r| us(r.plant_received_ns, r.state_published_ns))
-                    .collect::<Vec<_>>(),
-            ),
-        ),
-        (
-            "compute_us",
-            Latency::of(
-                &answered
-                    .iter()
-                    .map(|r| r.compute_ns as f64 * 1e-3)
-                    .collect::<Vec<_>>(),
-            ),
-        ),
-        (
-            "controller_wake_us",
-            Latency::of(
-                &answered
-                    .iter()
-                    .map(|r| us(r.ctrl_received_ns, r.state_published_ns))
-                    .collect::<Vec<_>>(),
-            ),
-        ),
-        ("machine_floor_us", Latency::of(floor_us)),
-    ];
-    if realtime {
-        v.push((
-            "plant_lateness_us",
-            Latency::of(
-                &rows
-                    .iter()
-                    .filter(|r| r.deadline_ns > 0)
-                    .map(|r| us(r.state_published_ns, r.deadline_ns))
-                    .collect::<Vec<_>>(),
-            ),
-        ));
-    }
-    v
+    crate::outputs::write_all(ctx).map_err(LaunchError::from)
 }

@@ -8,6 +8,7 @@ pub use plant_sim::closed_loop::policies::{
 use plant_sim::closed_loop::scenario::Scenario;
 
 use super::{LaunchError, RunArgs};
+pub use crate::run::TrustPlan;
 
 /// The scenario `sil run` uses with no `--scenario`: `scenarios/deployment.toml` of the
 /// checkout around the current folder ([`checkout_root`]), else (outside a checkout) the
@@ -34,14 +35,6 @@ pub fn plan_policies(args: &RunArgs, scenario: &Scenario) -> Result<PolicyPlan, 
         &args.policy_args(),
         scenario,
     )?)
-}
-
-/// The key a run's controller trusts (`[policies] trust`), as summary.json and the report
-/// name it.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct TrustPlan {
-    pub file: PathBuf,
-    pub key_id: String,
 }
 
 /// Reads the scenario's `[policies] trust` key and checks, before anything starts, that each

@@ -195,7 +195,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         eprintln!("sil: controller host: waiting for a run at {}", a.connect);
     }
     let joined = loop {
-        let log = super::super::outputs::read_run_file(&out.join("gateway.log"));
+        let log = crate::outputs::read_run_file(&out.join("gateway.log"));
         if let Some(run) = joined_run(&log) {
             break run;
         }
@@ -268,7 +268,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     if let Some(sig) = interrupted {
         failures.push(format!("interrupted by signal {sig}"));
     }
-    let gateway_log = super::super::outputs::read_run_file(&out.join("gateway.log"));
+    let gateway_log = crate::outputs::read_run_file(&out.join("gateway.log"));
     let last = gateway_log
         .lines()
         .rfind(|l| l.starts_with("ttfs-gateway controller:"))
@@ -311,9 +311,10 @@ fn write_host_summary(
     out: &std::path::Path,
     summary: &serde_json::Value,
 ) -> Result<(), LaunchError> {
-    super::super::outputs::summary_write_whole(
+    crate::outputs::write_whole(
         out,
         "controller-host.json",
         serde_json::to_string_pretty(summary).unwrap_or_default() + "\n",
     )
+    .map_err(LaunchError::from)
 }

@@ -16,7 +16,7 @@ pub(super) fn short(
     summary: &Value,
     lat: &[(&str, Latency)],
     out: &Path,
-    policies: &crate::launcher::PolicyPlan,
+    policies: &plant_sim::closed_loop::policies::PolicyPlan,
 ) -> String {
     let mut s = String::new();
     let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);

@@ -2,26 +2,35 @@
 //! - [`trace`]: the trace check (rows, non-finite values, malformed lines, envelope exits);
 //! - [`pass`]: the steady state a short run does not have (the `[pass]` criteria are judged by
 //!   `plant_sim::closed_loop::pass`, as in campaigns);
-//! - `summary`: summary.json and timing.json, written whole or not at all;
+//! - `summary`: summary.json, written whole or not at all;
+//! - `timing`: the latency figures and timing.json;
 //! - `report`: report.md;
 //! - `console`: the lines `sil run` prints.
 //!
 //! [`write_all`] reads back what the processes left (plant.json, timing.csv, trace.csv,
 //! controller.log, pil.json), judges the run and writes the files; the plots come from
-//! [`crate::plots`].
+//! [`crate::plots`]. What the launcher knows of the run comes in as plain data
+//! ([`Collected`]): this module does not reach back into the launcher.
+use std::path::{Path, PathBuf};
+
 use plant_sim::closed_loop::pass::PassFigures;
+use plant_sim::closed_loop::policies::PolicyPlan;
 use plant_sim::closed_loop::record::PlantRecord;
+use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::serve::TimeMode;
 use plant_sim::closed_loop::timing::TimingFile;
 use serde_json::Value;
 
-use crate::launcher::{latencies, Collected, LaunchError, RunResult};
+use crate::os;
+use crate::run::{ControllerKind, TrustPlan};
+pub use timing::latencies;
 
 mod console;
 mod link;
 pub mod pass;
 mod report;
 mod summary;
+mod timing;
 pub mod trace;
 
 /// A log or record the run's processes left, read with a bound; empty when missing or refused.
@@ -37,17 +46,75 @@ fn num(v: &Value, path: &[&str]) -> Option<f64> {
     v.as_f64()
 }
 
-/// Writes every output file of the run and prints the short report.
-/// Writes `text` to `name` in `out` whole or not at all.
-pub(crate) fn summary_write_whole(
-    out: &std::path::Path,
-    name: &str,
-    text: String,
-) -> Result<(), LaunchError> {
-    summary::write_whole(out, name, text)
+/// What the launcher hands to the output writers: what the run was asked and what the
+/// launcher saw while it flew.
+pub struct Collected<'a> {
+    pub controller: ControllerKind,
+    pub mode: TimeMode,
+    /// `--no-mcap`: the plant wrote no run.mcap.
+    pub no_mcap: bool,
+    /// `--remote`: the controller flew on another host, and the plant's gateway left the
+    /// link's files.
+    pub remote: bool,
+    /// `--quiet`: the short report is not printed.
+    pub quiet: bool,
+    /// Where the bridge of a `--controller pil` run writes pil.json (nothing there in a SIL
+    /// run).
+    pub pil_record: PathBuf,
+    pub policies: &'a PolicyPlan,
+    /// The firmware ELF a `--controller pil` run flies (`None`: a SIL run).
+    pub firmware: Option<&'a pil::firmware::Identity>,
+    /// The key the controller trusts (`[policies] trust`); `None`: unsigned policies fly.
+    pub trust: Option<&'a TrustPlan>,
+    pub policy_swaps: &'a [Value],
+    pub scenario: &'a Scenario,
+    pub scenario_path: Option<&'a Path>,
+    pub out: &'a Path,
+    pub prefix: &'a str,
+    pub wall_s: f64,
+    pub restarts: u32,
+    pub controller_events: Vec<Value>,
+    pub failures: Vec<String>,
+    pub floor_us: Vec<f64>,
+    pub conditions: os::Conditions,
 }
 
-pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
+/// A run's result: the exit code `sil` should return, and where the files are.
+#[derive(Debug)]
+pub struct RunResult {
+    pub out: PathBuf,
+    pub passed: bool,
+    pub summary: Value,
+}
+
+/// A file of the run that could not be written.
+#[derive(Debug)]
+pub struct WriteError {
+    pub path: PathBuf,
+    pub source: std::io::Error,
+}
+
+impl std::fmt::Display for WriteError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "cannot write {}: {}", self.path.display(), self.source)
+    }
+}
+
+impl std::error::Error for WriteError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.source)
+    }
+}
+
+/// Writes `text` to `out/name` whole or not at all (a full disk leaves no empty summary.json
+/// behind), never through a link ([`msgs::file::write_atomic`]).
+pub fn write_whole(out: &Path, name: &str, text: String) -> Result<(), WriteError> {
+    let path = out.join(name);
+    msgs::file::write_atomic(&path, text.as_bytes()).map_err(|source| WriteError { path, source })
+}
+
+/// Writes every output file of the run and prints the short report.
+pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
     let out = ctx.out;
     let plant = match PlantRecord::read(out) {
         Ok(Some(r)) => Some(r),
@@ -94,7 +161,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     let timing_malformed = timing_malformed.len();
     let rows = timing_file.rows;
     let trace = trace::check_trace(&out.join("trace.csv"));
-    let realtime = ctx.args.mode == TimeMode::Realtime;
+    let realtime = ctx.mode == TimeMode::Realtime;
     let steps_planned = ctx.scenario.steps + 1;
     if trace.malformed > 0 {
         ctx.failures.push(format!(
@@ -144,13 +211,10 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         .lines()
         .find(|l| l.contains("safety monitor tripped"))
         .map(|l| l.trim_start_matches("controller: ").to_string());
-    let pil: Value = msgs::file::read_bounded_text(
-        &out.join(crate::launcher::spawn::PIL_JSON),
-        msgs::file::MAX_TEXT_LEN,
-    )
-    .ok()
-    .and_then(|t| serde_json::from_str(&t).ok())
-    .unwrap_or(Value::Null);
+    let pil: Value = msgs::file::read_bounded_text(&ctx.pil_record, msgs::file::MAX_TEXT_LEN)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
     let summary = summary::summary(
         &ctx,
         summary::Facts {
@@ -171,7 +235,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
     );
     let mut summary = summary;
     let mcap_path = out.join(plant_sim::closed_loop::runlog::FILE_NAME);
-    let mcap = !ctx.args.no_mcap && mcap_path.exists();
+    let mcap = !ctx.no_mcap && mcap_path.exists();
     if let Some(m) = summary.as_object_mut() {
         m.insert(
             "mcap".into(),
@@ -189,7 +253,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         );
     }
     let mut lat = latencies(&rows, &ctx.floor_us, realtime);
-    if ctx.args.remote.is_some() {
+    if ctx.remote {
         let (link, link_rtt) = link::read(out);
         if let Some(m) = summary.as_object_mut() {
             m.insert(
@@ -199,8 +263,8 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
         }
         lat.push(("link_round_trip_us", link_rtt));
     }
-    let timing = summary::timing(&ctx, &lat, &stats, mode, realtime);
-    summary::write_whole(
+    let timing = timing::timing(&ctx, &lat, &stats, mode, realtime);
+    write_whole(
         out,
         "summary.json",
         serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
@@ -219,15 +283,15 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, LaunchError> {
             Err(e) => eprintln!("sil: {e}; the trace and summary.json are complete"),
         }
     }
-    summary::write_whole(
+    write_whole(
         out,
         "timing.json",
         serde_json::to_string_pretty(&timing).unwrap_or_default() + "\n",
     )?;
     let plots = crate::plots::write_all(out, &rows, &lat, ctx.scenario.dt);
     let md = report::markdown(&ctx, &summary, &lat, &plots, monitor_trip.as_deref());
-    summary::write_whole(out, "report.md", md)?;
-    if !ctx.args.quiet {
+    write_whole(out, "report.md", md)?;
+    if !ctx.quiet {
         print!("{}", console::short(&summary, &lat, out, ctx.policies));
     }
     Ok(RunResult {

@@ -7,7 +7,7 @@ use plant_sim::closed_loop::serve::TimeMode;
 use serde_json::Value;
 
 use super::num;
-use crate::launcher::Collected;
+use super::Collected;
 use crate::stats::Latency;
 
 /// The whole of report.md.
@@ -24,7 +24,7 @@ pub(super) fn markdown(
     md.push_str(&envelope_md(&summary["envelope"]));
     md.push_str(&faults_md(&summary["faults"]));
     md.push_str(&estimation_md(&summary["report"]["estimation"]));
-    if ctx.args.controller == crate::launcher::ControllerKind::Pil {
+    if ctx.controller == crate::run::ControllerKind::Pil {
         md.push_str(&pil_md(&summary["pil"], ctx.restarts));
         if let Some(f) = ctx.firmware {
             let _ = writeln!(
@@ -545,7 +545,7 @@ fn report_md(
         }
     }
     let _ = writeln!(s, "\n## Timing [us]\n\n| latency | count | min | p50 | p99 | p99.9 | max |\n|---|---|---|---|---|---|---|");
-    let lockstep = ctx.args.mode == TimeMode::Lockstep;
+    let lockstep = ctx.mode == TimeMode::Lockstep;
     for (name, l) in lat {
         let _ = if l.count > 0 {
             writeln!(

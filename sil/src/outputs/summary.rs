@@ -1,12 +1,8 @@
-//! The JSON files of a SIL run: summary.json (what ran and how it went) and timing.json (the
-//! latency figures and the run's conditions), each written whole or not at all.
-use std::path::Path;
-
+//! summary.json of a SIL run: what ran and how it went.
 use serde_json::{json, Value};
 
 use super::trace::TraceCheck;
-use crate::launcher::{Collected, LaunchError};
-use crate::stats::Latency;
+use super::Collected;
 
 /// What [`super::write_all`] read back from the run's files and judged, for summary.json.
 pub(super) struct Facts<'a> {
@@ -89,7 +85,7 @@ pub(super) fn summary(ctx: &Collected, facts: Facts) -> Value {
     });
     let mut summary = json!({
         "mode": mode,
-        "controller": ctx.args.controller.name(),
+        "controller": ctx.controller.name(),
         "pil": pil,
         "scenario": ctx.scenario.name,
         "scenario_file": ctx.scenario_path.map(|p| p.display().to_string()),
@@ -224,50 +220,4 @@ pub(super) fn policies_flown(ctx: &Collected, log: &str) -> Vec<Value> {
         }));
     }
     v
-}
-
-/// timing.json: every latency's figures, the misses, the machine floor's method and the run's
-/// conditions.
-pub(super) fn timing(
-    ctx: &Collected,
-    lat: &[(&str, Latency)],
-    stats: &Value,
-    mode: &str,
-    realtime: bool,
-) -> Value {
-    let stat = |k: &str| stat(stats, k);
-    let mut timing = serde_json::Map::new();
-    for (name, l) in lat {
-        timing.insert(
-            name.to_string(),
-            serde_json::to_value(l).unwrap_or(Value::Null),
-        );
-    }
-    timing.insert("deadline_misses".into(), stat("deadline_misses"));
-    timing.insert("missed_commands".into(), stat("missed_commands"));
-    timing.insert("late_commands".into(), stat("late_commands"));
-    timing.insert("mode".into(), json!(mode));
-    timing.insert(
-        "machine_floor_method".into(),
-        json!(if realtime {
-            "a thread at the pair's scheduling (SCHED_FIFO 80 with --rt) and CPU sleeping to \
-             absolute 1 ms deadlines on CLOCK_MONOTONIC (clock_nanosleep TIMER_ABSTIME), its \
-             wake-up lateness, as cyclictest measures; taken during this run"
-        } else {
-            "not measured in lockstep"
-        }),
-    );
-    timing.insert(
-        "conditions".into(),
-        serde_json::to_value(&ctx.conditions).unwrap_or(Value::Null),
-    );
-    Value::Object(timing)
-}
-
-/// Writes `text` to `out/name` whole or not at all (a full disk leaves no empty summary.json
-/// behind), never through a link ([`msgs::file::write_atomic`]).
-pub(super) fn write_whole(out: &Path, name: &str, text: String) -> Result<(), LaunchError> {
-    let p = out.join(name);
-    msgs::file::write_atomic(&p, text.as_bytes())
-        .map_err(|e| LaunchError::io("write", p.display(), e))
 }
