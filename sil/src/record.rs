@@ -258,3 +258,88 @@ pub struct HostSummary {
 pub fn to_file_text(record: &impl Serialize) -> String {
     serde_json::to_string_pretty(record).unwrap_or_default() + "\n"
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bytes a record writes are those of the same record as a sorted JSON map (what
+    /// the files held when they were built as `serde_json::Value`).
+    fn sorted_bytes(record: &impl Serialize) {
+        let typed = to_file_text(record);
+        let value = serde_json::to_value(record).unwrap();
+        assert_eq!(typed, to_file_text(&value));
+    }
+
+    fn swap() -> PolicySwap {
+        PolicySwap {
+            at_s: 1.0,
+            at_step: None,
+            counter: None,
+            file: Some("t2.pol".into()),
+            hash: Some("e2ea7228".into()),
+            outcome: "rejected".into(),
+            reason: "not sent: the run ended before the plant reached t = 1 s".into(),
+            role: None,
+            signature: None,
+            signer: None,
+            source: "sil --swap".into(),
+        }
+    }
+
+    #[test]
+    fn a_swap_keeps_its_keys_sorted_and_leaves_out_what_the_record_did_not_hold() {
+        let sent = swap();
+        sorted_bytes(&sent);
+        let v = serde_json::to_value(&sent).unwrap();
+        for absent in ["counter", "role", "signature", "signer"] {
+            assert!(v.get(absent).is_none(), "{absent} in {v}");
+        }
+        assert_eq!(v["at_step"], Value::Null);
+        let pushed = PolicySwap {
+            at_step: Some(113),
+            counter: Some(None),
+            file: None,
+            role: Some(Some("tether".into())),
+            signature: Some("unchecked".into()),
+            signer: Some(None),
+            source: "pushed to ttfs-1-ab/policy".into(),
+            ..swap()
+        };
+        sorted_bytes(&pushed);
+        let v = serde_json::to_value(&pushed).unwrap();
+        assert_eq!(v["counter"], Value::Null);
+        assert_eq!(v["signer"], Value::Null);
+        assert_eq!(v["role"], "tether");
+    }
+
+    #[test]
+    fn the_controller_hosts_record_keeps_its_keys_sorted() {
+        let exit = ProcessExit {
+            at_s: Some(0.25),
+            pid: 7,
+            status: "exit code 0".into(),
+        };
+        let host = HostSummary {
+            connect: "tcp/10.0.0.1:7447".into(),
+            controller_exits: vec![exit.clone()],
+            controller_restarts: 0,
+            failures: Vec::new(),
+            gateway: Some("ttfs-gateway controller: done".into()),
+            gateway_exits: vec![ProcessExit { at_s: None, ..exit }],
+            gateway_restarts: 0,
+            insecure: Some(false),
+            joined: Some("ttfs-1-ab".into()),
+            link_key: Some(true),
+            passed: true,
+            prefix: "ttfs-2-cd".into(),
+            tls: false,
+            version: HOST_SUMMARY_VERSION,
+            wall_s: 3.5,
+        };
+        sorted_bytes(&host);
+        let v = serde_json::to_value(&host).unwrap();
+        assert!(v["gateway_exits"][0].get("at_s").is_none());
+        assert_eq!(v["version"], 1);
+    }
+}

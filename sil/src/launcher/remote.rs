@@ -10,7 +10,6 @@ use std::time::Instant;
 
 use clap::{Args, FromArgMatches};
 use plant_sim::closed_loop::scenario::Scenario;
-use serde_json::json;
 
 use super::spawn::{bin_dir, binary, controller_args, describe, fresh_prefix, spawn_logged};
 use super::supervise::{supervise, Supervised};
@@ -18,6 +17,7 @@ use super::{
     default_scenario, plan_policies, take_out_folder, write_run_file, LaunchError, RunArgs,
 };
 use crate::os;
+use crate::record::{HostSummary, ProcessExit, HOST_SUMMARY_VERSION};
 
 /// What `sil run-controller` is asked.
 #[derive(Debug, Clone, clap::Args)]
@@ -200,14 +200,31 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
             break run;
         }
         if let Some(st) = gateway.try_wait().map_err(LaunchError::Wait)? {
-            let summary = json!({
-                "prefix": prefix, "connect": a.connect, "tls": a.tls.is_some(), "joined": null,
-                "controller_restarts": 0, "controller_exits": [],
-                "gateway_restarts": 0, "gateway_exits": [{"pid": gateway.id(), "status": describe(&st)}],
-                "gateway": log.lines().last(), "wall_s": started.elapsed().as_secs_f64(),
-                "passed": false,
-                "failures": [format!("the gateway ended ({}) before a run was joined", describe(&st))],
-            });
+            let wall_s = started.elapsed().as_secs_f64();
+            let summary = HostSummary {
+                connect: a.connect.clone(),
+                controller_exits: Vec::new(),
+                controller_restarts: 0,
+                failures: vec![format!(
+                    "the gateway ended ({}) before a run was joined",
+                    describe(&st)
+                )],
+                gateway: log.lines().last().map(str::to_string),
+                gateway_exits: vec![ProcessExit {
+                    at_s: None,
+                    pid: gateway.id(),
+                    status: describe(&st),
+                }],
+                gateway_restarts: 0,
+                insecure: None,
+                joined: None,
+                link_key: None,
+                passed: false,
+                prefix: prefix.clone(),
+                tls: a.tls.is_some(),
+                version: HOST_SUMMARY_VERSION,
+                wall_s,
+            };
             write_host_summary(&out, &summary)?;
             if !a.quiet {
                 eprintln!(
@@ -274,32 +291,35 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         .rfind(|l| l.starts_with("ttfs-gateway controller:"))
         .map(str::to_string);
     let ok = failures.is_empty();
-    let summary = json!({
-        "prefix": prefix,
-        "connect": a.connect,
-        "tls": a.tls.is_some(),
-        "link_key": a.link_key.is_some(),
-        "insecure": a.insecure,
-        "joined": joined,
-        "controller_restarts": restarts,
-        "controller_exits": controller_events,
-        "gateway_restarts": gateway_restarts,
-        "gateway_exits": gateway_exits,
-        "gateway": last,
-        "wall_s": started.elapsed().as_secs_f64(),
-        "passed": ok,
-        "failures": failures,
-    });
+    let summary = HostSummary {
+        connect: a.connect.clone(),
+        controller_exits: controller_events,
+        controller_restarts: restarts,
+        failures,
+        gateway: last,
+        gateway_exits,
+        gateway_restarts,
+        insecure: Some(a.insecure),
+        joined: Some(joined),
+        link_key: Some(a.link_key.is_some()),
+        passed: ok,
+        prefix,
+        tls: a.tls.is_some(),
+        version: HOST_SUMMARY_VERSION,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
     write_host_summary(&out, &summary)?;
     if !a.quiet {
         eprintln!(
             "sil run-controller: {}; controller restarts {restarts}; {}",
-            last.as_deref()
+            summary
+                .gateway
+                .as_deref()
                 .unwrap_or("the gateway said nothing at its end"),
             if ok {
                 "ended well".to_string()
             } else {
-                failures.join("; ")
+                summary.failures.join("; ")
             }
         );
     }
@@ -307,14 +327,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
 }
 
 /// Writes this host's `controller-host.json` (whole, through a temporary file).
-fn write_host_summary(
-    out: &std::path::Path,
-    summary: &serde_json::Value,
-) -> Result<(), LaunchError> {
-    crate::outputs::write_whole(
-        out,
-        "controller-host.json",
-        serde_json::to_string_pretty(summary).unwrap_or_default() + "\n",
-    )
-    .map_err(LaunchError::from)
+fn write_host_summary(out: &std::path::Path, summary: &HostSummary) -> Result<(), LaunchError> {
+    let text = crate::record::to_file_text(summary);
+    crate::outputs::write_whole(out, "controller-host.json", text).map_err(LaunchError::from)
 }

@@ -4,11 +4,10 @@
 use std::process::{Child, ExitStatus};
 use std::time::{Duration, Instant};
 
-use serde_json::{json, Value};
-
 use super::spawn::describe;
 use super::LaunchError;
 use crate::os;
+use crate::record::ProcessExit;
 
 /// How long the pair may take to stop after SIGINT/SIGTERM before sil kills it.
 pub const STOP_GRACE: Duration = Duration::from_secs(5);
@@ -17,7 +16,7 @@ pub const STOP_GRACE: Duration = Duration::from_secs(5);
 pub struct Supervised {
     pub restarts: u32,
     /// One entry per controller exit: when, its pid, how it ended.
-    pub controller_events: Vec<Value>,
+    pub controller_events: Vec<ProcessExit>,
     pub plant_status: ExitStatus,
     pub ctrl_status: ExitStatus,
     pub failures: Vec<String>,
@@ -26,7 +25,7 @@ pub struct Supervised {
     /// Restarts of the first process (only with a `respawn_plant`: a gateway in the plant's
     /// place), and one entry per exit of it, as `controller_events`.
     pub plant_restarts: u32,
-    pub plant_events: Vec<Value>,
+    pub plant_events: Vec<ProcessExit>,
 }
 
 /// How to start the first process again when it dies (a gateway standing in the plant's
@@ -46,9 +45,9 @@ pub fn supervise(
     mut respawn_plant: Option<Respawn>,
 ) -> Result<Supervised, LaunchError> {
     let mut plant_restarts: u32 = 0;
-    let mut plant_events: Vec<Value> = Vec::new();
+    let mut plant_events: Vec<ProcessExit> = Vec::new();
     let mut restarts: u32 = 0;
-    let mut controller_events: Vec<Value> = Vec::new();
+    let mut controller_events: Vec<ProcessExit> = Vec::new();
     let mut plant_status: Option<ExitStatus> = None;
     let mut ctrl_status: Option<ExitStatus> = None;
     let mut failures: Vec<String> = Vec::new();
@@ -73,8 +72,11 @@ pub fn supervise(
             if let Some(st) = plant.try_wait().map_err(LaunchError::Wait)? {
                 if respawn_plant.is_some() {
                     let at = started.elapsed().as_secs_f64();
-                    plant_events
-                        .push(json!({"at_s": at, "pid": plant.id(), "status": describe(&st)}));
+                    plant_events.push(ProcessExit {
+                        at_s: Some(at),
+                        pid: plant.id(),
+                        status: describe(&st),
+                    });
                 }
                 match respawn_plant.as_mut() {
                     Some(respawn)
@@ -96,8 +98,11 @@ pub fn supervise(
         if ctrl_status.is_none() {
             if let Some(st) = ctrl.try_wait().map_err(LaunchError::Wait)? {
                 let at = started.elapsed().as_secs_f64();
-                controller_events
-                    .push(json!({"at_s": at, "pid": ctrl.id(), "status": describe(&st)}));
+                controller_events.push(ProcessExit {
+                    at_s: Some(at),
+                    pid: ctrl.id(),
+                    status: describe(&st),
+                });
                 if st.success() || plant_status.is_some() || interrupted.is_some() {
                     ctrl_status = Some(st);
                 } else if restarts < max_restarts {

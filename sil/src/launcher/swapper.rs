@@ -6,7 +6,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use controller::swap::record::{read_record, RecordKey, SwapRecord};
-use serde_json::{json, Value};
+
+use crate::record::PolicySwap;
 
 /// Pushes each swap of `swaps` (sorted by time) when the plant's time reaches it; returns the
 /// `policy_swaps` entries of summary.json.
@@ -14,7 +15,7 @@ pub(super) fn start_swapper(
     prefix: String,
     mut swaps: Vec<(f64, PathBuf)>,
     stop: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<Vec<Value>> {
+) -> std::thread::JoinHandle<Vec<PolicySwap>> {
     use controller::swap::client::push_policy;
     use msgs::ipc::PlantClock;
     swaps.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -24,19 +25,28 @@ pub(super) fn start_swapper(
         let mut clock: Option<PlantClock> = None;
         for (t, file) in swaps {
             let bytes = controller::policy_cli::read_policy_file(&file);
-            let hash = match bytes.as_deref().ok().and_then(msgs::policy::file_hash) {
-                Some(h) => json!(format!("{h:08x}")),
-                None => Value::Null,
-            };
-            let entry = |at_step: Value, outcome: &str, reason: String| {
-                json!({"at_s": t, "at_step": at_step, "file": file.display().to_string(),
-                       "hash": hash, "outcome": outcome, "reason": reason,
-                       "source": "sil --swap"})
+            let hash = bytes
+                .as_deref()
+                .ok()
+                .and_then(msgs::policy::file_hash)
+                .map(|h| format!("{h:08x}"));
+            let entry = |at_step: Option<u64>, outcome: &str, reason: String| PolicySwap {
+                at_s: t,
+                at_step,
+                counter: None,
+                file: Some(file.display().to_string()),
+                hash: hash.clone(),
+                outcome: outcome.to_string(),
+                reason,
+                role: None,
+                signature: None,
+                signer: None,
+                source: "sil --swap".to_string(),
             };
             let bytes = match bytes {
                 Ok(b) => b,
                 Err(e) => {
-                    out.push(entry(Value::Null, "rejected", e.to_string()));
+                    out.push(entry(None, "rejected", e.to_string()));
                     continue;
                 }
             };
@@ -55,7 +65,7 @@ pub(super) fn start_swapper(
             }
             if !reached {
                 out.push(entry(
-                    Value::Null,
+                    None,
                     "rejected",
                     format!("not sent: the run ended before the plant reached t = {t} s"),
                 ));
@@ -63,19 +73,19 @@ pub(super) fn start_swapper(
             }
             match push_policy(&prefix, &bytes, Duration::from_secs(10)) {
                 Ok(ack) if ack.is_accepted() => {
-                    out.push(entry(json!(ack.at_step), "accepted", String::new()))
+                    out.push(entry(Some(ack.at_step), "accepted", String::new()))
                 }
                 Ok(ack) => out.push(entry(
-                    json!(ack.at_step),
+                    Some(ack.at_step),
                     "rejected",
                     ack.reason().to_string(),
                 )),
                 Err(_) if stop.load(Ordering::Relaxed) => out.push(entry(
-                    Value::Null,
+                    None,
                     "rejected",
                     "not acknowledged: the run ended while the policy was being sent".into(),
                 )),
-                Err(e) => out.push(entry(Value::Null, "rejected", e.to_string())),
+                Err(e) => out.push(entry(None, "rejected", e.to_string())),
             }
         }
         out
@@ -96,11 +106,11 @@ pub fn read_swap_record(path: &Path, key: &RecordKey) -> Vec<SwapRecord> {
 /// step. A controller record is matched to the `--swap` it acknowledged by (step, hash,
 /// outcome).
 pub fn merge_swaps(
-    mut sent: Vec<Value>,
+    mut sent: Vec<PolicySwap>,
     record: &[SwapRecord],
     dt: f64,
     prefix: &str,
-) -> Vec<Value> {
+) -> Vec<PolicySwap> {
     let mut matched = vec![false; sent.len()];
     let mut external = Vec::new();
     for r in record {
@@ -108,34 +118,34 @@ pub fn merge_swaps(
         let sig = &r.signature;
         let hit = sent.iter().enumerate().position(|(i, s)| {
             !matched[i]
-                && s["at_step"].as_u64() == Some(r.at_step)
-                && s["hash"].as_str() == Some(hash.as_str())
-                && s["outcome"].as_str() == Some(r.outcome())
+                && s.at_step == Some(r.at_step)
+                && s.hash.as_deref() == Some(hash.as_str())
+                && s.outcome == r.outcome()
         });
         match hit {
             Some(i) => {
                 matched[i] = true;
-                sent[i]["signature"] = json!(sig.status);
-                sent[i]["signer"] = json!(sig.signer);
-                sent[i]["counter"] = json!(sig.counter);
+                sent[i].signature = Some(sig.status.clone());
+                sent[i].signer = Some(sig.signer.clone());
+                sent[i].counter = Some(sig.counter);
             }
-            None => external.push(json!({
-                "at_s": r.at_step as f64 * dt,
-                "at_step": r.at_step,
-                "file": Value::Null,
-                "hash": hash,
-                "role": r.role.map(|r| r.name()),
-                "outcome": r.outcome(),
-                "reason": r.reason,
-                "signature": sig.status,
-                "signer": sig.signer,
-                "counter": sig.counter,
-                "source": format!("pushed to {prefix}/policy"),
-            })),
+            None => external.push(PolicySwap {
+                at_s: r.at_step as f64 * dt,
+                at_step: Some(r.at_step),
+                counter: Some(sig.counter),
+                file: None,
+                hash: Some(hash),
+                outcome: r.outcome().to_string(),
+                reason: r.reason.clone(),
+                role: Some(r.role.map(|r| r.name().to_string())),
+                signature: Some(sig.status.clone()),
+                signer: Some(sig.signer.clone()),
+                source: format!("pushed to {prefix}/policy"),
+            }),
         }
     }
     sent.extend(external);
     // Stable: equal steps keep their order; unsent swaps (no step) go last.
-    sent.sort_by_key(|s| s["at_step"].as_u64().unwrap_or(u64::MAX));
+    sent.sort_by_key(|s| s.at_step.unwrap_or(u64::MAX));
     sent
 }

@@ -54,7 +54,7 @@ pub(super) fn summary(
     rtt: &Latency,
     lat: &[(&str, Latency)],
     restarts: u32,
-    exits: &[Value],
+    exits: &[crate::record::ProcessExit],
 ) -> Value {
     let end_to_end = lat
         .iter()

@@ -22,6 +22,7 @@ use plant_sim::closed_loop::timing::TimingFile;
 use serde_json::Value;
 
 use crate::os;
+use crate::record::{PolicySwap, ProcessExit, Summary};
 use crate::run::{ControllerKind, TrustPlan};
 pub use timing::latencies;
 
@@ -66,14 +67,14 @@ pub struct Collected<'a> {
     pub firmware: Option<&'a pil::firmware::Identity>,
     /// The key the controller trusts (`[policies] trust`); `None`: unsigned policies fly.
     pub trust: Option<&'a TrustPlan>,
-    pub policy_swaps: &'a [Value],
+    pub policy_swaps: &'a [PolicySwap],
     pub scenario: &'a Scenario,
     pub scenario_path: Option<&'a Path>,
     pub out: &'a Path,
     pub prefix: &'a str,
     pub wall_s: f64,
     pub restarts: u32,
-    pub controller_events: Vec<Value>,
+    pub controller_events: Vec<ProcessExit>,
     pub failures: Vec<String>,
     pub floor_us: Vec<f64>,
     pub conditions: os::Conditions,
@@ -84,7 +85,7 @@ pub struct Collected<'a> {
 pub struct RunResult {
     pub out: PathBuf,
     pub passed: bool,
-    pub summary: Value,
+    pub summary: Summary,
 }
 
 /// A file of the run that could not be written.
@@ -131,12 +132,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
     if let Some(e) = plant.as_ref().and_then(|p| p.error.as_deref()) {
         ctx.failures.push(format!("plant: {e}"));
     }
-    let stats = plant
-        .as_ref()
-        .and_then(|p| p.stats.as_ref())
-        .map_or(Value::Null, |s| {
-            serde_json::to_value(s).unwrap_or(Value::Null)
-        });
+    let stats = plant.as_ref().and_then(|p| p.stats.as_ref());
     let mut report = plant.as_ref().map_or(Value::Null, |p| {
         serde_json::to_value(&p.report).unwrap_or(Value::Null)
     });
@@ -215,14 +211,23 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(Value::Null);
-    let summary = summary::summary(
+    let mcap_path = out.join(plant_sim::closed_loop::runlog::FILE_NAME);
+    let mcap =
+        (!ctx.no_mcap && mcap_path.exists()).then_some(plant_sim::closed_loop::runlog::FILE_NAME);
+    let live = plant
+        .as_ref()
+        .and_then(|p| p.live.as_ref())
+        .map_or(Value::Null, |l| {
+            serde_json::to_value(l).unwrap_or(Value::Null)
+        });
+    let mut summary = summary::summary(
         &ctx,
         summary::Facts {
             mode,
             pil,
             trace,
             steps_planned,
-            stats: &stats,
+            stats,
             log: &log,
             timing_malformed,
             plant_wall,
@@ -231,51 +236,37 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
             monitor_trip: monitor_trip.as_deref(),
             no_steady,
             report,
+            live,
+            mcap,
         },
     );
-    let mut summary = summary;
-    let mcap_path = out.join(plant_sim::closed_loop::runlog::FILE_NAME);
-    let mcap = !ctx.no_mcap && mcap_path.exists();
-    if let Some(m) = summary.as_object_mut() {
-        m.insert(
-            "mcap".into(),
-            mcap.then_some(plant_sim::closed_loop::runlog::FILE_NAME)
-                .into(),
-        );
-        m.insert(
-            "live".into(),
-            plant
-                .as_ref()
-                .and_then(|p| p.live.as_ref())
-                .map_or(Value::Null, |l| {
-                    serde_json::to_value(l).unwrap_or(Value::Null)
-                }),
-        );
-    }
     let mut lat = latencies(&rows, &ctx.floor_us, realtime);
     if ctx.remote {
         let (link, link_rtt) = link::read(out);
-        if let Some(m) = summary.as_object_mut() {
-            m.insert(
-                "link".into(),
-                link::summary(link, &link_rtt, &lat, ctx.restarts, &ctx.controller_events),
-            );
-        }
+        summary.link = Some(link::summary(
+            link,
+            &link_rtt,
+            &lat,
+            ctx.restarts,
+            &ctx.controller_events,
+        ));
         lat.push(("link_round_trip_us", link_rtt));
     }
-    let timing = timing::timing(&ctx, &lat, &stats, mode, realtime);
-    write_whole(
-        out,
-        "summary.json",
-        serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
-    )?;
-    if mcap {
+    let timing = timing::timing(&ctx, &lat, stats, mode, realtime);
+    write_whole(out, "summary.json", crate::record::to_file_text(&summary))?;
+    // The readers below (the MCAP log's summary, report.md, the printed lines) read it as
+    // the file holds it.
+    let summary_json = serde_json::to_value(&summary).unwrap_or(Value::Null);
+    if mcap.is_some() {
         // The swaps' outcomes and the summary join the plant's log; the run's other files do
         // not depend on it.
         match plant_sim::closed_loop::runlog::complete_sil(
             &mcap_path,
-            ctx.policy_swaps,
-            &summary,
+            &summary_json["policy_swaps"]
+                .as_array()
+                .cloned()
+                .unwrap_or_default(),
+            &summary_json,
             ctx.scenario.dt,
         ) {
             Ok(None) => {}
@@ -289,10 +280,10 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
         serde_json::to_string_pretty(&timing).unwrap_or_default() + "\n",
     )?;
     let plots = crate::plots::write_all(out, &rows, &lat, ctx.scenario.dt);
-    let md = report::markdown(&ctx, &summary, &lat, &plots, monitor_trip.as_deref());
+    let md = report::markdown(&ctx, &summary_json, &lat, &plots, monitor_trip.as_deref());
     write_whole(out, "report.md", md)?;
     if !ctx.quiet {
-        print!("{}", console::short(&summary, &lat, out, ctx.policies));
+        print!("{}", console::short(&summary_json, &lat, out, ctx.policies));
     }
     Ok(RunResult {
         out: out.to_path_buf(),

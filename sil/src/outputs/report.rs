@@ -248,22 +248,25 @@ fn policies_md(ctx: &Collected, monitor_trip: Option<&str>) -> String {
     if !ctx.policy_swaps.is_empty() {
         md.push_str("\n## Policy swaps\n\n| at t [s] | at step | file | hash | source | outcome | signature | reason |\n|---|---|---|---|---|---|---|---|\n");
         for s in ctx.policy_swaps {
-            let text = |k: &str| s[k].as_str().unwrap_or("").to_string();
-            let signature = match (text("signature").as_str(), s["counter"].as_u64()) {
-                ("", _) => String::new(),
-                (status, Some(c)) => format!("{status} ({}, counter {c})", text("signer")),
-                (status, None) => status.to_string(),
+            let signature = match (s.signature.as_deref(), s.counter.flatten()) {
+                (None | Some(""), _) => String::new(),
+                (Some(status), Some(c)) => {
+                    let signer = s.signer.clone().flatten().unwrap_or_default();
+                    format!("{status} ({signer}, counter {c})")
+                }
+                (Some(status), None) => status.to_string(),
             };
+            // The step and time as summary.json writes them (`null`: never acknowledged).
             let _ = writeln!(
                 md,
                 "| {} | {} | {} | {} | {} | {} | {signature} | {} |",
-                s["at_s"],
-                s["at_step"],
-                text("file"),
-                text("hash"),
-                text("source"),
-                text("outcome"),
-                text("reason")
+                Value::from(s.at_s),
+                Value::from(s.at_step),
+                s.file.as_deref().unwrap_or(""),
+                s.hash.as_deref().unwrap_or(""),
+                s.source,
+                s.outcome,
+                s.reason
             );
         }
     }

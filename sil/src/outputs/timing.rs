@@ -1,8 +1,8 @@
 //! The latency figures of a run (from timing.csv and the floor thread) and timing.json.
+use plant_sim::closed_loop::serve::ServeStats;
 use plant_sim::closed_loop::timing::{Applied, TimingRow};
 use serde_json::{json, Value};
 
-use super::summary::stat;
 use super::Collected;
 use crate::stats::Latency;
 
@@ -67,11 +67,11 @@ pub fn latencies(
 pub(super) fn timing(
     ctx: &Collected,
     lat: &[(&str, Latency)],
-    stats: &Value,
+    stats: Option<&ServeStats>,
     mode: &str,
     realtime: bool,
 ) -> Value {
-    let stat = |k: &str| stat(stats, k);
+    let stat = |f: fn(&ServeStats) -> u64| json!(stats.map(f));
     let mut timing = serde_json::Map::new();
     for (name, l) in lat {
         timing.insert(
@@ -79,9 +79,9 @@ pub(super) fn timing(
             serde_json::to_value(l).unwrap_or(Value::Null),
         );
     }
-    timing.insert("deadline_misses".into(), stat("deadline_misses"));
-    timing.insert("missed_commands".into(), stat("missed_commands"));
-    timing.insert("late_commands".into(), stat("late_commands"));
+    timing.insert("deadline_misses".into(), stat(|s| s.deadline_misses));
+    timing.insert("missed_commands".into(), stat(|s| s.missed_commands));
+    timing.insert("late_commands".into(), stat(|s| s.late_commands));
     timing.insert("mode".into(), json!(mode));
     timing.insert(
         "machine_floor_method".into(),
