@@ -19,8 +19,10 @@ use plant_sim::closed_loop::serve::TimeMode;
 use crate::os;
 use crate::outputs::Collected;
 pub use crate::outputs::RunResult;
+use crate::record::{PolicySwap, ProcessExit};
 
 pub mod args;
+mod checks;
 pub mod error;
 pub mod floor;
 pub mod plan;
@@ -31,6 +33,8 @@ pub mod swapper;
 
 pub use crate::run::ControllerKind;
 pub use args::RunArgs;
+pub(crate) use checks::check_link_key;
+use checks::{check_live, check_remote, check_swaps};
 pub use error::LaunchError;
 use floor::start_floor;
 pub use plan::{
@@ -111,110 +115,29 @@ fn write_run_file(p: &Path, text: &str) -> Result<(), LaunchError> {
         .map_err(|e| LaunchError::io("write", p.display(), e))
 }
 
-/// Checks every `--swap` file before anything starts: it must be readable. Its contents are
-/// the controller's to judge while the run flies (a corrupt one is refused there, on the
-/// record, with the active policy staying).
-fn check_swaps(swaps: &[(f64, PathBuf)]) -> Result<(), LaunchError> {
-    for (seconds, file) in swaps {
-        let bad = |reason: String| LaunchError::BadSwap {
-            seconds: *seconds,
-            file: file.clone(),
-            reason,
-        };
-        controller::policy_cli::read_policy_file(file).map_err(|e| bad(e.to_string()))?;
-    }
-    Ok(())
+/// What a run flies, checked before anything starts.
+struct Prepared {
+    plant_bin: PathBuf,
+    /// `controller`, `pil-bridge`, or with `--remote` the plant's gateway (`ttfs-gateway`),
+    /// supervised (restarted) as the controller is.
+    controller_bin: PathBuf,
+    /// The log and pid file of the process in the controller's place.
+    ctrl_log: &'static str,
+    ctrl_pid: &'static str,
+    scenario_path: Option<PathBuf>,
+    scenario: Scenario,
+    plan: PolicyPlan,
+    trust: Option<plan::TrustPlan>,
+    /// The firmware of a PIL run (None: a SIL run).
+    firmware: Option<pil::firmware::Identity>,
 }
 
-/// Checks `--live` and `--live-rate` before anything starts: a loopback address that is
-/// free, a positive rate of a lockstep run.
-fn check_live(args: &RunArgs) -> Result<(), LaunchError> {
-    use plant_sim::closed_loop::runlog::live;
-    if let Some(r) = args.live_rate {
-        if args.mode == TimeMode::Realtime {
-            return Err(LaunchError::Live(
-                "--live-rate paces a lockstep run; a realtime run already goes at real time: \
-                 drop --live-rate"
-                    .into(),
-            ));
-        }
-        if !(r.is_finite() && r > 0.0) {
-            return Err(LaunchError::Live(format!(
-                "--live-rate {r} is not allowed: give a positive factor of real time (1.0: \
-                 real time, 10: ten times faster)"
-            )));
-        }
-    }
-    if let Some(a) = &args.live {
-        let addr = live::parse_addr(a).map_err(LaunchError::Live)?;
-        std::net::TcpListener::bind(addr).map_err(|e| {
-            LaunchError::Live(format!(
-                "--live {a}: cannot listen there ({e}); another run's live view may hold it: \
-                 give another port, e.g. --live 127.0.0.1:8766"
-            ))
-        })?;
-    }
-    Ok(())
-}
-
-/// Checks `--remote` before anything starts: the controller on the other host is a
-/// `controller run` (`sil run-controller`), and the endpoint and TLS folder agree.
-fn check_remote(args: &RunArgs) -> Result<(), LaunchError> {
-    let Some(endpoint) = &args.remote else {
-        return Ok(());
-    };
-    if args.controller == ControllerKind::Pil {
-        return Err(LaunchError::Remote(
-            "--remote runs the controller on another host with `sil run-controller`;              --controller pil is for a controller on this host"
-                .into(),
-        ));
-    }
-    if !(endpoint.starts_with("tcp/") || endpoint.starts_with("tls/")) {
-        return Err(LaunchError::Remote(format!(
-            "--remote {endpoint}: give the endpoint to listen on as tcp/HOST:PORT or              tls/HOST:PORT (e.g. tcp/0.0.0.0:7447)"
-        )));
-    }
-    if endpoint.starts_with("tls/") != args.tls.is_some() {
-        return Err(LaunchError::Remote(format!(
-            "--remote {endpoint}: a tls/ endpoint takes --tls DIR (from `ttfs-gateway certs`),              a tcp/ one none"
-        )));
-    }
-    check_link_key("--remote", endpoint, args.link_key.is_some(), args.insecure)
-}
-
-/// A tcp/ endpoint (`flag`) takes `--link-key FILE` or, asked by name, `--insecure`; a tls/
-/// one no `--insecure` (`ttfs-gateway` refuses the same, for a gateway started by hand).
-pub(crate) fn check_link_key(
-    flag: &str,
-    endpoint: &str,
-    key: bool,
-    insecure: bool,
-) -> Result<(), LaunchError> {
-    let tls = endpoint.starts_with("tls/");
-    if !tls && !key && !insecure {
-        return Err(LaunchError::Remote(format!(
-            "{flag} {endpoint} is a plain TCP link: give --link-key FILE, the link's secret \
-             (`ttfs-gateway link-key --out FILE` writes one; give the same file on the other \
-             host), so that only the two gateways can drive the link; or --insecure to let any \
-             peer that reaches it send commands"
-        )));
-    }
-    if tls && insecure {
-        return Err(LaunchError::Remote(format!(
-            "--insecure is for a plain tcp/ link, and {flag} {endpoint} is TLS: drop --insecure"
-        )));
-    }
-    Ok(())
-}
-
-/// Runs one SIL pair to its end and writes every output file. `Err` only when the run could
-/// not start (missing binary, bad scenario, unwritable folder).
-pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
+/// Finds the binaries and checks the scenario, the policies, their signatures, the swaps,
+/// the live view and the firmware before anything starts.
+fn prepare(args: &RunArgs) -> Result<Prepared, LaunchError> {
     let bins = bin_dir(args)?;
     let plant_bin = binary(&bins, "plant-sim")?;
     check_remote(args)?;
-    // With --remote the plant's gateway stands where the controller stands, and is supervised
-    // (restarted) as the controller is.
     let controller_bin = binary(
         &bins,
         match (args.controller, &args.remote) {
@@ -242,42 +165,69 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     let trust = plan::check_trust(&scenario, &plan)?;
     check_swaps(&args.swaps)?;
     check_live(args)?;
-    // The firmware of a PIL run (None: a SIL run).
     let firmware = match args.controller {
         ControllerKind::Pil => Some(spawn::check_pil(args)?),
         ControllerKind::Sil => None,
     };
-    let out = args.out.clone().unwrap_or_else(|| default_out(args.mode));
-    let _lock = take_out_folder(&out, args.force)?;
-    let prefix = fresh_prefix();
-    // Written first: another process (`controller push-policy`, `trainer --push`) finds the
-    // running pair's services by it.
+    Ok(Prepared {
+        plant_bin,
+        controller_bin,
+        ctrl_log,
+        ctrl_pid,
+        scenario_path,
+        scenario,
+        plan,
+        trust,
+        firmware,
+    })
+}
+
+/// Readies the taken run folder: `prefix` first (another process, `controller push-policy`
+/// or `trainer --push`, finds the running pair's services by it), and no swap record or
+/// policy store of an earlier run in the same folder (the first controller starts with the
+/// planned policies, restarts with what it accepted since).
+fn ready_folder(out: &Path, prefix: &str) -> Result<(), LaunchError> {
     write_run_file(&out.join("prefix"), &format!("{prefix}\n"))?;
     let _ = std::fs::remove_file(out.join(SWAP_RECORD));
-    // A store left by an earlier run in the same folder is not this run's: the first
-    // controller starts with the planned policies, restarts with what it accepted since.
     let _ = std::fs::remove_dir_all(out.join(POLICY_STORE));
-    if !args.quiet {
-        if scenario_path.is_none() {
-            eprintln!("sil: {}", default_scenario_note());
-        }
-        for l in plan.start_lines() {
-            eprintln!("sil: {l}");
-        }
-        if let Some(fw) = &firmware {
-            eprintln!("sil: {}", fw.line());
-        }
-        for n in &plan.notes {
-            eprintln!("sil: {n}");
-        }
-        if args.mode == TimeMode::Realtime && !plan.pd_only {
-            eprintln!(
-                "sil: prefix {prefix} (also in {}); push a policy into this run with \
-                 `controller push-policy --prefix {prefix} FILE` or `trainer ... --push {prefix}`",
-                out.join("prefix").display()
-            );
-        }
+    Ok(())
+}
+
+/// The lines `sil run` prints before the pair starts: the scenario, the policies, the
+/// firmware, and how to push a policy into a realtime run.
+fn announce(args: &RunArgs, p: &Prepared, prefix: &str, out: &Path) {
+    if p.scenario_path.is_none() {
+        eprintln!("sil: {}", default_scenario_note());
     }
+    for l in p.plan.start_lines() {
+        eprintln!("sil: {l}");
+    }
+    if let Some(fw) = &p.firmware {
+        eprintln!("sil: {}", fw.line());
+    }
+    for n in &p.plan.notes {
+        eprintln!("sil: {n}");
+    }
+    if args.mode == TimeMode::Realtime && !p.plan.pd_only {
+        eprintln!(
+            "sil: prefix {prefix} (also in {}); push a policy into this run with \
+             `controller push-policy --prefix {prefix} FILE` or `trainer ... --push {prefix}`",
+            out.join("prefix").display()
+        );
+    }
+}
+
+/// Where the pair runs and how it waits for each other.
+#[derive(Debug, Clone, Copy)]
+struct Placement {
+    cpus_online: usize,
+    /// The CPU both processes are pinned to (`None`: where the OS puts them).
+    pin_cpu: Option<usize>,
+    wait: WaitMode,
+}
+
+/// Resolves `--pin` and `--wait` on this machine.
+fn place(args: &RunArgs) -> Result<Placement, LaunchError> {
     let ncpu = os::cpus_online();
     let asked = args.wait_mode();
     let pin_cpu = match args.pin {
@@ -305,54 +255,63 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     } else {
         asked
     };
-    let resolved = RunArgs {
-        wait: Some(wait),
-        busy_poll: false,
-        ..args.clone()
-    };
-    let args = &resolved;
-    let mut refused = Vec::new();
-    let prepare = |pid: u32, refused: &mut Vec<String>, who: &str| {
-        if let Some(c) = pin_cpu {
-            if let Err(e) = os::pin(Some(pid), &[c]) {
-                refused.push(format!("pinning the {who} to CPU {c}: {e}"));
-            }
-        }
-        if args.rt {
-            if let Err(e) = os::set_fifo(pid as i32, os::RT_PRIORITY) {
-                refused.push(format!("SCHED_FIFO {} for the {who}: {e}", os::RT_PRIORITY));
-            }
-        }
-    };
+    Ok(Placement {
+        cpus_online: ncpu,
+        pin_cpu,
+        wait,
+    })
+}
 
-    // The plant first: it creates the services and waits for a controller.
-    let mut plant_cmd = Command::new(&plant_bin);
-    plant_cmd
-        .arg("serve")
+/// Pins a started process (`who`) and gives it SCHED_FIFO as the run asks; what the OS
+/// refuses goes into `refused`, and the run goes on.
+fn schedule(args: &RunArgs, place: Placement, pid: u32, who: &str, refused: &mut Vec<String>) {
+    if let Some(c) = place.pin_cpu {
+        if let Err(e) = os::pin(Some(pid), &[c]) {
+            refused.push(format!("pinning the {who} to CPU {c}: {e}"));
+        }
+    }
+    if args.rt {
+        if let Err(e) = os::set_fifo(pid as i32, os::RT_PRIORITY) {
+            refused.push(format!("SCHED_FIFO {} for the {who}: {e}", os::RT_PRIORITY));
+        }
+    }
+}
+
+/// `plant-sim serve`'s command line: the plant creates the services and waits for a
+/// controller.
+fn plant_command(
+    args: &RunArgs,
+    p: &Prepared,
+    wait: WaitMode,
+    prefix: &str,
+    out: &Path,
+) -> Command {
+    let mut cmd = Command::new(&p.plant_bin);
+    cmd.arg("serve")
         .arg("--prefix")
-        .arg(&prefix)
+        .arg(prefix)
         .arg("--mode")
         .arg(match args.mode {
             TimeMode::Lockstep => "lockstep",
             TimeMode::Realtime => "realtime",
         })
         .arg("--out")
-        .arg(&out);
-    if let Some(p) = &scenario_path {
-        plant_cmd.arg("--scenario").arg(p);
+        .arg(out);
+    if let Some(s) = &p.scenario_path {
+        cmd.arg("--scenario").arg(s);
     }
     if let Some(d) = args.duration {
-        plant_cmd.arg(format!("--duration={d}"));
+        cmd.arg(format!("--duration={d}"));
     }
-    plant_cmd.arg(format!("--wait={wait}"));
+    cmd.arg(format!("--wait={wait}"));
     if args.rt {
-        plant_cmd.arg("--rt");
+        cmd.arg("--rt");
     }
     if args.no_mcap {
-        plant_cmd.arg("--no-mcap");
+        cmd.arg("--no-mcap");
     }
     if let Some(addr) = &args.live {
-        plant_cmd.arg(format!("--live={addr}"));
+        cmd.arg(format!("--live={addr}"));
         if !args.quiet {
             eprintln!(
                 "sil: live view on ws://{addr} ({}; in Foxglove: Open connection, Foxglove \
@@ -362,7 +321,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         }
     }
     if let Some(r) = args.live_rate {
-        plant_cmd.arg(format!("--live-rate={r}"));
+        cmd.arg(format!("--live-rate={r}"));
     }
     let connect_timeout = args
         .connect_timeout
@@ -372,59 +331,71 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
             (ControllerKind::Sil, None) => 10.0,
             (ControllerKind::Pil, None) => 60.0,
         });
-    plant_cmd.arg(format!("--connect-timeout={connect_timeout}"));
+    cmd.arg(format!("--connect-timeout={connect_timeout}"));
+    cmd
+}
+
+/// What the launcher saw while the pair flew, for the output writers.
+struct Flown {
+    wall_s: f64,
+    restarts: u32,
+    controller_events: Vec<ProcessExit>,
+    failures: Vec<String>,
+    floor_us: Vec<f64>,
+    conditions: os::Conditions,
+    policy_swaps: Vec<PolicySwap>,
+}
+
+/// Starts the plant and the controller, the swapper and the machine floor, supervises the
+/// pair to its end and gathers what it saw.
+fn fly(
+    args: &RunArgs,
+    p: &Prepared,
+    place: Placement,
+    out: &Path,
+    prefix: &str,
+) -> Result<Flown, LaunchError> {
+    let mut refused = Vec::new();
+    let plant_cmd = plant_command(args, p, place.wait, prefix, out);
     os::catch_stop_signals();
     // The controller's command line (and its setup file) before anything starts.
-    let ctrl_args = match (&firmware, &args.remote) {
-        (_, Some(endpoint)) => spawn::gateway_args(&prefix, endpoint, args, &out),
-        (None, None) => controller_args(&scenario, &prefix, args, &plan, &out)?,
-        (Some(fw), None) => spawn::bridge_args(&scenario, &prefix, &fw.file, args, &plan, &out)?,
+    let ctrl_args = match (&p.firmware, &args.remote) {
+        (_, Some(endpoint)) => spawn::gateway_args(prefix, endpoint, args, out),
+        (None, None) => controller_args(&p.scenario, prefix, args, &p.plan, out)?,
+        (Some(fw), None) => spawn::bridge_args(&p.scenario, prefix, &fw.file, args, &p.plan, out)?,
     };
     let started = Instant::now();
-    let mut plant = spawn::spawn_logged(plant_cmd, &out, "plant.log")?;
-    prepare(plant.id(), &mut refused, "plant");
+    let mut plant = spawn::spawn_logged(plant_cmd, out, "plant.log")?;
+    schedule(args, place, plant.id(), "plant", &mut refused);
     let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
     let record_key =
         controller::swap::record::RecordKey::generate().map_err(LaunchError::RecordKey)?;
     let record_key_hex = record_key.to_hex();
     let spawn_controller = |refused: &mut Vec<String>| -> Result<Child, LaunchError> {
-        let mut cmd = Command::new(&controller_bin);
+        let mut cmd = Command::new(&p.controller_bin);
         cmd.args(&ctrl_args);
         // Every controller of the run tags the swap record with the run's key, so a
         // restarted one believes only what a controller of this run wrote.
         cmd.env(controller::swap::record::RECORD_KEY_ENV, &record_key_hex);
-        let child = spawn::spawn_logged(cmd, &out, ctrl_log)?;
-        prepare(child.id(), refused, "controller");
-        write_run_file(&out.join(ctrl_pid), &format!("{}\n", child.id()))?;
+        let child = spawn::spawn_logged(cmd, out, p.ctrl_log)?;
+        schedule(args, place, child.id(), "controller", refused);
+        write_run_file(&out.join(p.ctrl_pid), &format!("{}\n", child.id()))?;
         Ok(child)
     };
     let ctrl = spawn_controller(&mut refused)?;
     write_run_file(&out.join("plant.pid"), &format!("{}\n", plant.id()))?;
-    let plant_sched = os::scheduling_of(plant.id() as i32);
-    let controller_sched = os::scheduling_of(ctrl.id() as i32);
-    let plant_cpus = os::affinity_of(Some(plant.id()));
-    let controller_cpus = os::affinity_of(Some(ctrl.id()));
+    let seen = Started::of(&plant, &ctrl);
     let swap_stop = Arc::new(AtomicBool::new(false));
     let swapper = (!args.swaps.is_empty())
-        .then(|| start_swapper(prefix.clone(), args.swaps.clone(), swap_stop.clone()));
+        .then(|| start_swapper(prefix.to_string(), args.swaps.clone(), swap_stop.clone()));
     let floor = (args.mode == TimeMode::Realtime).then(|| {
-        let expected = (scenario.duration * 1000.0) as usize + 10_000;
-        start_floor(args.rt, pin_cpu, expected)
+        let expected = (p.scenario.duration * 1000.0) as usize + 10_000;
+        start_floor(args.rt, place.pin_cpu, expected)
     });
-
-    // Supervise.
-    let Supervised {
-        restarts,
-        controller_events,
-        plant_status,
-        ctrl_status,
-        mut failures,
-        interrupted,
-        ..
-    } = supervise(
+    let supervised = supervise(
         &mut plant,
         ctrl,
-        scenario.sil.max_restarts,
+        p.scenario.sil.max_restarts,
         started,
         &mut refused,
         spawn_controller,
@@ -432,62 +403,122 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
     )?;
     let wall_s = started.elapsed().as_secs_f64();
     swap_stop.store(true, Ordering::Relaxed);
-    let policy_swaps = swapper.map(|h| h.join().unwrap_or_default());
-    let floor_result = floor.map(|f| {
+    let sent = swapper.map(|h| h.join().unwrap_or_default());
+    let (floor_us, floor_sched, floor_refused) = match floor.map(|f| {
         f.stop.store(true, Ordering::Relaxed);
         f.handle.join().unwrap_or_default()
-    });
-    if !plant_status.success() {
-        failures.push(format!("the plant failed ({})", describe(&plant_status)));
-    }
-    if !ctrl_status.success() && !failures.iter().any(|f| f.contains("restart limit")) {
-        failures.push(format!(
-            "the controller failed ({})",
-            describe(&ctrl_status)
-        ));
-    }
-    if let Some(sig) = interrupted {
-        failures.push(format!(
-            "interrupted by signal {sig}: the files hold what was recorded"
-        ));
-    }
-    let (floor_us, floor_sched, floor_refused) = match floor_result {
+    }) {
         Some((v, s, r)) => (v, Some(s), r),
         None => (Vec::new(), None, None),
     };
     refused.extend(floor_refused);
-    let mlock = if args.rt {
-        let logs = crate::outputs::read_run_file(&out.join("plant.log"))
-            + &crate::outputs::read_run_file(&out.join("controller.log"));
-        if logs.contains("mlockall refused") {
-            refused.push("mlockall (see plant.log / controller.log)".into());
-            "refused".to_string()
-        } else {
-            "locked".to_string()
-        }
-    } else {
-        "not requested".to_string()
-    };
+    let mlockall = mlockall(args, out, &mut refused);
     let conditions = os::Conditions {
         kernel: os::kernel(),
-        cpus_online: ncpu,
+        cpus_online: place.cpus_online,
         load_average: os::load_average(),
         rt_requested: args.rt,
-        plant_scheduling: plant_sched,
-        controller_scheduling: controller_sched,
+        plant_scheduling: seen.plant_sched,
+        controller_scheduling: seen.controller_sched,
         floor_scheduling: floor_sched,
-        plant_cpus,
-        controller_cpus,
-        mlockall: mlock,
-        wait: wait.as_str().into(),
+        plant_cpus: seen.plant_cpus,
+        controller_cpus: seen.controller_cpus,
+        mlockall,
+        wait: place.wait.as_str().into(),
         refused,
     };
     let policy_swaps = merge_swaps(
-        policy_swaps.unwrap_or_default(),
+        sent.unwrap_or_default(),
         &read_swap_record(&out.join(SWAP_RECORD), &record_key),
-        scenario.dt,
-        &prefix,
+        p.scenario.dt,
+        prefix,
     );
+    Ok(Flown {
+        wall_s,
+        restarts: supervised.restarts,
+        controller_events: supervised.controller_events.clone(),
+        failures: end_failures(supervised),
+        floor_us,
+        conditions,
+        policy_swaps,
+    })
+}
+
+/// The pair's scheduling and CPUs as the OS reports them just after both started.
+struct Started {
+    plant_sched: (String, i32),
+    controller_sched: (String, i32),
+    plant_cpus: Vec<usize>,
+    controller_cpus: Vec<usize>,
+}
+
+impl Started {
+    fn of(plant: &Child, ctrl: &Child) -> Started {
+        Started {
+            plant_sched: os::scheduling_of(plant.id() as i32),
+            controller_sched: os::scheduling_of(ctrl.id() as i32),
+            plant_cpus: os::affinity_of(Some(plant.id())),
+            controller_cpus: os::affinity_of(Some(ctrl.id())),
+        }
+    }
+}
+
+/// The supervisor's failures, with how the plant and the controller ended and the stop
+/// signal sil received.
+fn end_failures(s: Supervised) -> Vec<String> {
+    let mut failures = s.failures;
+    if !s.plant_status.success() {
+        failures.push(format!("the plant failed ({})", describe(&s.plant_status)));
+    }
+    if !s.ctrl_status.success() && !failures.iter().any(|f| f.contains("restart limit")) {
+        failures.push(format!(
+            "the controller failed ({})",
+            describe(&s.ctrl_status)
+        ));
+    }
+    if let Some(sig) = s.interrupted {
+        failures.push(format!(
+            "interrupted by signal {sig}: the files hold what was recorded"
+        ));
+    }
+    failures
+}
+
+/// timing.json's `mlockall`: what the processes' logs say of `--rt`'s memory lock (a refusal
+/// also goes into `refused`).
+fn mlockall(args: &RunArgs, out: &Path, refused: &mut Vec<String>) -> String {
+    if !args.rt {
+        return "not requested".to_string();
+    }
+    let logs = crate::outputs::read_run_file(&out.join("plant.log"))
+        + &crate::outputs::read_run_file(&out.join("controller.log"));
+    if logs.contains("mlockall refused") {
+        refused.push("mlockall (see plant.log / controller.log)".into());
+        "refused".to_string()
+    } else {
+        "locked".to_string()
+    }
+}
+
+/// Runs one SIL pair to its end and writes every output file. `Err` only when the run could
+/// not start (missing binary, bad scenario, unwritable folder).
+pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
+    let p = prepare(args)?;
+    let out = args.out.clone().unwrap_or_else(|| default_out(args.mode));
+    let _lock = take_out_folder(&out, args.force)?;
+    let prefix = fresh_prefix();
+    ready_folder(&out, &prefix)?;
+    if !args.quiet {
+        announce(args, &p, &prefix, &out);
+    }
+    let place = place(args)?;
+    let resolved = RunArgs {
+        wait: Some(place.wait),
+        busy_poll: false,
+        ..args.clone()
+    };
+    let args = &resolved;
+    let flown = fly(args, &p, place, &out, &prefix)?;
     let ctx = Collected {
         controller: args.controller,
         mode: args.mode,
@@ -495,20 +526,20 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         remote: args.remote.is_some(),
         quiet: args.quiet,
         pil_record: out.join(spawn::PIL_JSON),
-        policies: &plan,
-        firmware: firmware.as_ref(),
-        trust: trust.as_ref(),
-        policy_swaps: &policy_swaps,
-        scenario: &scenario,
-        scenario_path: scenario_path.as_deref(),
+        policies: &p.plan,
+        firmware: p.firmware.as_ref(),
+        trust: p.trust.as_ref(),
+        policy_swaps: &flown.policy_swaps,
+        scenario: &p.scenario,
+        scenario_path: p.scenario_path.as_deref(),
         out: &out,
         prefix: &prefix,
-        wall_s,
-        restarts,
-        controller_events,
-        failures,
-        floor_us,
-        conditions,
+        wall_s: flown.wall_s,
+        restarts: flown.restarts,
+        controller_events: flown.controller_events,
+        failures: flown.failures,
+        floor_us: flown.floor_us,
+        conditions: flown.conditions,
     };
     crate::outputs::write_all(ctx).map_err(LaunchError::from)
 }

@@ -18,13 +18,14 @@ use plant_sim::closed_loop::policies::PolicyPlan;
 use plant_sim::closed_loop::record::PlantRecord;
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::serve::TimeMode;
-use plant_sim::closed_loop::timing::TimingFile;
+use plant_sim::closed_loop::timing::{TimingFile, TimingRow};
 use serde_json::Value;
 
 use crate::os;
 use crate::record::{PolicySwap, ProcessExit, Summary};
 use crate::run::{ControllerKind, TrustPlan};
 pub use timing::latencies;
+use trace::TraceCheck;
 
 mod console;
 mod link;
@@ -114,79 +115,81 @@ pub fn write_whole(out: &Path, name: &str, text: String) -> Result<(), WriteErro
     msgs::file::write_atomic(&path, text.as_bytes()).map_err(|source| WriteError { path, source })
 }
 
-/// Writes every output file of the run and prints the short report.
-pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
-    let out = ctx.out;
+/// plant.json, or `None` with the failure that it is missing or unreadable (a plant's error
+/// joins the failures too).
+fn read_plant(out: &Path, failures: &mut Vec<String>) -> Option<PlantRecord> {
     let plant = match PlantRecord::read(out) {
         Ok(Some(r)) => Some(r),
         Ok(None) => {
-            ctx.failures
-                .push("the plant wrote no plant.json (it was killed or crashed)".into());
+            failures.push("the plant wrote no plant.json (it was killed or crashed)".into());
             None
         }
         Err(e) => {
-            ctx.failures.push(e);
+            failures.push(e);
             None
         }
     };
     if let Some(e) = plant.as_ref().and_then(|p| p.error.as_deref()) {
-        ctx.failures.push(format!("plant: {e}"));
+        failures.push(format!("plant: {e}"));
     }
-    let stats = plant.as_ref().and_then(|p| p.stats.as_ref());
-    let mut report = plant.as_ref().map_or(Value::Null, |p| {
-        serde_json::to_value(&p.report).unwrap_or(Value::Null)
-    });
+    plant
+}
+
+/// timing.csv's rows and how many of its lines are malformed (a failure, as an unreadable
+/// file is).
+fn read_timing(out: &Path, failures: &mut Vec<String>) -> (Vec<TimingRow>, usize) {
     let timing_file = match TimingFile::read(&out.join("timing.csv")) {
         Ok(t) => t,
         Err(e) => {
-            ctx.failures
-                .push(format!("{e}: the run has no latency figures"));
+            failures.push(format!("{e}: the run has no latency figures"));
             TimingFile::default()
         }
     };
-    let timing_malformed: Vec<_> = timing_file.malformed().collect();
-    if let Some(first) = timing_malformed.first() {
-        ctx.failures.push(format!(
+    let malformed: Vec<_> = timing_file.malformed().collect();
+    if let Some(first) = malformed.first() {
+        failures.push(format!(
             "timing.csv has {} malformed line(s), left out of the latency figures (first: line \
              {}, {})",
-            timing_malformed.len(),
+            malformed.len(),
             first.line,
             first.why
         ));
     }
-    let timing_malformed = timing_malformed.len();
-    let rows = timing_file.rows;
-    let trace = trace::check_trace(&out.join("trace.csv"));
-    let realtime = ctx.mode == TimeMode::Realtime;
-    let steps_planned = ctx.scenario.steps + 1;
+    let malformed = malformed.len();
+    (timing_file.rows, malformed)
+}
+
+/// The trace's failures: malformed lines, non-finite values, and a lockstep trace short of
+/// its steps (judged only when nothing else failed: a failed process explains it).
+fn judge_trace(trace: &TraceCheck, realtime: bool, steps_planned: u64, failures: &mut Vec<String>) {
     if trace.malformed > 0 {
-        ctx.failures.push(format!(
+        failures.push(format!(
             "the trace has {} malformed line(s) (not the torn last line of a killed plant)",
             trace.malformed
         ));
     }
     if trace.non_finite > 0 {
-        ctx.failures.push(format!(
+        failures.push(format!(
             "the trace holds {} non-finite values",
             trace.non_finite
         ));
     }
-    if !realtime && trace.rows != steps_planned && ctx.failures.is_empty() {
-        ctx.failures.push(format!(
+    if !realtime && trace.rows != steps_planned && failures.is_empty() {
+        failures.push(format!(
             "lockstep trace has {} rows, {} steps were run: telemetry was lost",
             trace.rows, steps_planned
         ));
     }
-    let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
-    let no_steady = pass::no_steady_state(sim_s, ctx.scenario.settle_time, ctx.scenario.dt);
-    if no_steady.is_some() {
-        pass::drop_steady_figures(&mut report);
-    }
-    match &plant {
+}
+
+/// The scenario's `[pass]` criteria on the plant's figures (steady-state ones only with a
+/// steady state).
+fn judge_pass(ctx: &mut Collected, plant: Option<&PlantRecord>, steady: bool) {
+    match plant {
         Some(p) => ctx.failures.extend(
             ctx.scenario.pass.failures(&PassFigures {
                 report: &p.report,
-                steady: no_steady.is_none(),
+                steady,
                 missed_commands: p.stats.as_ref().map(|s| s.missed_commands),
                 safe_mode_steps: p
                     .stats
@@ -199,6 +202,49 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
             .push("the [pass] criteria cannot be judged without the plant's figures".into()),
         None => {}
     }
+}
+
+/// A JSON record another process of the run wrote (pil.json), null when missing or not JSON.
+fn read_json(path: &Path) -> Value {
+    msgs::file::read_bounded_text(path, msgs::file::MAX_TEXT_LEN)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null)
+}
+
+/// The swaps' outcomes and the summary join the plant's MCAP log; the run's other files do
+/// not depend on it.
+fn complete_mcap(path: &Path, summary: &Value, dt: f64) {
+    let swaps = summary["policy_swaps"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    match plant_sim::closed_loop::runlog::complete_sil(path, &swaps, summary, dt) {
+        Ok(None) => {}
+        Ok(Some(note)) => eprintln!("sil: {note}"),
+        Err(e) => eprintln!("sil: {e}; the trace and summary.json are complete"),
+    }
+}
+
+/// Writes every output file of the run and prints the short report.
+pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
+    let out = ctx.out;
+    let plant = read_plant(out, &mut ctx.failures);
+    let stats = plant.as_ref().and_then(|p| p.stats.as_ref());
+    let mut report = plant.as_ref().map_or(Value::Null, |p| {
+        serde_json::to_value(&p.report).unwrap_or(Value::Null)
+    });
+    let (rows, timing_malformed) = read_timing(out, &mut ctx.failures);
+    let trace = trace::check_trace(&out.join("trace.csv"));
+    let realtime = ctx.mode == TimeMode::Realtime;
+    let steps_planned = ctx.scenario.steps + 1;
+    judge_trace(&trace, realtime, steps_planned, &mut ctx.failures);
+    let sim_s = trace.rows.saturating_sub(1) as f64 * ctx.scenario.dt;
+    let no_steady = pass::no_steady_state(sim_s, ctx.scenario.settle_time, ctx.scenario.dt);
+    if no_steady.is_some() {
+        pass::drop_steady_figures(&mut report);
+    }
+    judge_pass(&mut ctx, plant.as_ref(), no_steady.is_none());
     let passed = ctx.failures.is_empty();
     let mode = if realtime { "realtime" } else { "lockstep" };
     let plant_wall = plant.as_ref().map(|p| p.wall_s);
@@ -207,10 +253,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
         .lines()
         .find(|l| l.contains("safety monitor tripped"))
         .map(|l| l.trim_start_matches("controller: ").to_string());
-    let pil: Value = msgs::file::read_bounded_text(&ctx.pil_record, msgs::file::MAX_TEXT_LEN)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(Value::Null);
+    let pil = read_json(&ctx.pil_record);
     let mcap_path = out.join(plant_sim::closed_loop::runlog::FILE_NAME);
     let mcap =
         (!ctx.no_mcap && mcap_path.exists()).then_some(plant_sim::closed_loop::runlog::FILE_NAME);
@@ -258,21 +301,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
     // the file holds it.
     let summary_json = serde_json::to_value(&summary).unwrap_or(Value::Null);
     if mcap.is_some() {
-        // The swaps' outcomes and the summary join the plant's log; the run's other files do
-        // not depend on it.
-        match plant_sim::closed_loop::runlog::complete_sil(
-            &mcap_path,
-            &summary_json["policy_swaps"]
-                .as_array()
-                .cloned()
-                .unwrap_or_default(),
-            &summary_json,
-            ctx.scenario.dt,
-        ) {
-            Ok(None) => {}
-            Ok(Some(note)) => eprintln!("sil: {note}"),
-            Err(e) => eprintln!("sil: {e}; the trace and summary.json are complete"),
-        }
+        complete_mcap(&mcap_path, &summary_json, ctx.scenario.dt);
     }
     write_whole(
         out,
