@@ -18,6 +18,17 @@ pub(super) fn short(
     out: &Path,
     policies: &plant_sim::closed_loop::policies::PolicyPlan,
 ) -> String {
+    let mut s = run_lines(summary);
+    s.push_str(&policy_lines(summary, policies));
+    s.push_str(&figure_lines(summary));
+    s.push_str(&latency_lines(lat));
+    s.push_str(&file_lines(summary, out));
+    s.push_str(&verdict(summary, policies, out));
+    s
+}
+
+/// The run's steps and wall time, its counts, and the link of a run across two hosts.
+fn run_lines(summary: &Value) -> String {
     let mut s = String::new();
     let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
     let _ = writeln!(
@@ -55,6 +66,16 @@ pub(super) fn short(
             l["refused_peers"]
         );
     }
+    s
+}
+
+/// The policies that started and the swaps.
+fn policy_lines(
+    summary: &Value,
+    policies: &plant_sim::closed_loop::policies::PolicyPlan,
+) -> String {
+    let mut s = String::new();
+    let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
     let _ = writeln!(s, "  {}", policies.line());
     let swaps = g("policy_swaps");
     let swaps = swaps.as_array().map_or(&[][..], Vec::as_slice);
@@ -67,6 +88,12 @@ pub(super) fn short(
             swaps.len() - accepted
         );
     }
+    s
+}
+
+/// The control figures (or why there are no steady-state ones) and the navigation filter's.
+fn figure_lines(summary: &Value) -> String {
+    let mut s = String::new();
     let steady_reason = summary["steady_state"]["reason"].as_str();
     if let (Some(r), Some(why)) = (
         summary.get("report").filter(|r| !r.is_null()),
@@ -101,6 +128,12 @@ pub(super) fn short(
             g("velocity", "raw_rms")
         );
     }
+    s
+}
+
+/// Each latency's figures, and the round trip against this machine's floor.
+fn latency_lines(lat: &[(&str, Latency)]) -> String {
+    let mut s = String::new();
     for name in [
         "round_trip_us",
         "link_round_trip_us",
@@ -124,6 +157,13 @@ pub(super) fn short(
             rt.p99 / fl.p99
         );
     }
+    s
+}
+
+/// Where the MCAP log is, and what the live view served.
+fn file_lines(summary: &Value, out: &Path) -> String {
+    let mut s = String::new();
+    let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
     if let Some(m) = g("mcap").as_str() {
         let _ = writeln!(
             s,
@@ -141,6 +181,17 @@ pub(super) fn short(
             l.get("dropped_steps").unwrap_or(&Value::Null),
         );
     }
+    s
+}
+
+/// PASSED or FAILED with the failures, and where the files are.
+fn verdict(
+    summary: &Value,
+    policies: &plant_sim::closed_loop::policies::PolicyPlan,
+    out: &Path,
+) -> String {
+    let mut s = String::new();
+    let g = |k: &str| summary.get(k).cloned().unwrap_or(Value::Null);
     let passed = g("passed").as_bool().unwrap_or(false);
     // A run whose default policy was not found is no pass (or failure) of the shipped
     // controller: the verdict says what flew instead.
