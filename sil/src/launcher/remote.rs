@@ -115,26 +115,14 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     let bins = bin_dir(&args)?;
     let gateway_bin = binary(&bins, "ttfs-gateway")?;
     let controller_bin = binary(&bins, "controller")?;
-    if a.connect.starts_with("tls/") != a.tls.is_some() {
-        return Err(LaunchError::Remote(format!(
-            "--connect {}: a tls/ endpoint takes --tls DIR (from `ttfs-gateway certs`), a tcp/ \
-             one none",
-            a.connect
-        )));
-    }
-    super::check_link_key("--connect", &a.connect, a.link_key.is_some(), a.insecure)?;
+    check_connect(a)?;
     let scenario_path = args.scenario.clone().or_else(default_scenario);
     let scenario = match &scenario_path {
         Some(p) => Scenario::load(p)?,
         None => Scenario::default(),
     };
     let plan = plan_policies(&args, &scenario)?;
-    let out = a.out.clone().unwrap_or_else(|| {
-        let secs = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        PathBuf::from("out").join(format!("controller-host-{secs}-{}", std::process::id()))
-    });
+    let out = a.out.clone().unwrap_or_else(default_host_out);
     let _lock = take_out_folder(&out, a.force)?;
     let prefix = a.prefix.clone().unwrap_or_else(fresh_prefix);
     msgs::ipc::check_prefix(&prefix).map_err(|e| LaunchError::Remote(e.to_string()))?;
@@ -150,23 +138,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     // The gateway's command line: the first joins `--run` or the first run it finds, a
     // restarted one the run joined, within the time a plant's gateway may be gone.
     let spawn_gateway = |joined: Option<&str>| -> Result<Child, LaunchError> {
-        let mut cmd = Command::new(&gateway_bin);
-        cmd.args(["controller", "--prefix", &prefix, "--connect", &a.connect]);
-        if let Some(d) = &a.tls {
-            cmd.arg("--tls").arg(d);
-        }
-        if let Some(k) = &a.link_key {
-            cmd.arg("--link-key").arg(k);
-        }
-        if a.insecure {
-            cmd.arg("--insecure");
-        }
-        if let Some(r) = joined.or(a.run.as_deref()) {
-            cmd.args(["--run", r]);
-        }
-        if joined.is_some() {
-            cmd.arg(format!("--join-timeout={REJOIN_WITHIN_S}"));
-        }
+        let cmd = gateway_command(a, &gateway_bin, &prefix, joined);
         let child = spawn_logged(cmd, &out, "gateway.log")?;
         write_run_file(&out.join("gateway.pid"), &format!("{}\n", child.id()))?;
         Ok(child)
@@ -194,10 +166,153 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     if !a.quiet {
         eprintln!("sil: controller host: waiting for a run at {}", a.connect);
     }
-    let joined = loop {
+    let Some(joined) = wait_for_join(a, &mut gateway, &out, &prefix, started)? else {
+        return Ok(false);
+    };
+    let mut refused = Vec::new();
+    let ctrl = spawn_controller(&mut refused)?;
+    if !a.quiet {
+        eprintln!(
+            "sil: controller host: prefix {prefix}, connecting to {}; logs in {}",
+            a.connect,
+            out.display()
+        );
+    }
+    let supervised = supervise(
+        &mut gateway,
+        ctrl,
+        scenario.sil.max_restarts,
+        started,
+        &mut refused,
+        spawn_controller,
+        Some(&mut || spawn_gateway(Some(&joined))),
+    )?;
+    let summary = host_summary(a, &out, prefix, joined, supervised, started);
+    write_host_summary(&out, &summary)?;
+    if !a.quiet {
+        eprintln!(
+            "sil run-controller: {}; controller restarts {}; {}",
+            summary
+                .gateway
+                .as_deref()
+                .unwrap_or("the gateway said nothing at its end"),
+            summary.controller_restarts,
+            if summary.passed {
+                "ended well".to_string()
+            } else {
+                summary.failures.join("; ")
+            }
+        );
+    }
+    Ok(summary.passed)
+}
+
+/// controller-host.json of a run this host joined and flew to its end.
+fn host_summary(
+    a: &ControllerHostArgs,
+    out: &std::path::Path,
+    prefix: String,
+    joined: String,
+    supervised: Supervised,
+    started: Instant,
+) -> HostSummary {
+    let Supervised {
+        restarts,
+        controller_events,
+        plant_status: gateway_status,
+        ctrl_status,
+        failures,
+        interrupted,
+        plant_restarts: gateway_restarts,
+        plant_events: gateway_exits,
+    } = supervised;
+    let failures = host_failures(failures, &gateway_status, &ctrl_status, interrupted);
+    let gateway_log = crate::outputs::read_run_file(&out.join("gateway.log"));
+    let last = gateway_log
+        .lines()
+        .rfind(|l| l.starts_with("ttfs-gateway controller:"))
+        .map(str::to_string);
+    HostSummary {
+        connect: a.connect.clone(),
+        controller_exits: controller_events,
+        controller_restarts: restarts,
+        passed: failures.is_empty(),
+        failures,
+        gateway: last,
+        gateway_exits,
+        gateway_restarts,
+        insecure: Some(a.insecure),
+        joined: Some(joined),
+        link_key: Some(a.link_key.is_some()),
+        prefix,
+        tls: a.tls.is_some(),
+        version: HOST_SUMMARY_VERSION,
+        wall_s: started.elapsed().as_secs_f64(),
+    }
+}
+
+/// `--connect` and its TLS folder agree, and a tcp/ link has its key (or `--insecure`).
+fn check_connect(a: &ControllerHostArgs) -> Result<(), LaunchError> {
+    if a.connect.starts_with("tls/") != a.tls.is_some() {
+        return Err(LaunchError::Remote(format!(
+            "--connect {}: a tls/ endpoint takes --tls DIR (from `ttfs-gateway certs`), a tcp/ \
+             one none",
+            a.connect
+        )));
+    }
+    super::check_link_key("--connect", &a.connect, a.link_key.is_some(), a.insecure)
+}
+
+/// The controller host's folder without `--out`: a new one under out/.
+fn default_host_out() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from("out").join(format!("controller-host-{secs}-{}", std::process::id()))
+}
+
+/// The gateway's command line: the first joins `--run` or the first run it finds, a
+/// restarted one the run it `joined`, within the time a plant's gateway may be gone.
+fn gateway_command(
+    a: &ControllerHostArgs,
+    gateway_bin: &std::path::Path,
+    prefix: &str,
+    joined: Option<&str>,
+) -> Command {
+    let mut cmd = Command::new(gateway_bin);
+    cmd.args(["controller", "--prefix", prefix, "--connect", &a.connect]);
+    if let Some(d) = &a.tls {
+        cmd.arg("--tls").arg(d);
+    }
+    if let Some(k) = &a.link_key {
+        cmd.arg("--link-key").arg(k);
+    }
+    if a.insecure {
+        cmd.arg("--insecure");
+    }
+    if let Some(r) = joined.or(a.run.as_deref()) {
+        cmd.args(["--run", r]);
+    }
+    if joined.is_some() {
+        cmd.arg(format!("--join-timeout={REJOIN_WITHIN_S}"));
+    }
+    cmd
+}
+
+/// Waits until the gateway has joined a run and returns the run's prefix; `None` when the
+/// gateway ended first (controller-host.json then says so). A stop signal is passed on to
+/// the gateway.
+fn wait_for_join(
+    a: &ControllerHostArgs,
+    gateway: &mut Child,
+    out: &std::path::Path,
+    prefix: &str,
+    started: Instant,
+) -> Result<Option<String>, LaunchError> {
+    loop {
         let log = crate::outputs::read_run_file(&out.join("gateway.log"));
         if let Some(run) = joined_run(&log) {
-            break run;
+            return Ok(Some(run));
         }
         if let Some(st) = gateway.try_wait().map_err(LaunchError::Wait)? {
             let wall_s = started.elapsed().as_secs_f64();
@@ -220,110 +335,49 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
                 joined: None,
                 link_key: None,
                 passed: false,
-                prefix: prefix.clone(),
+                prefix: prefix.to_string(),
                 tls: a.tls.is_some(),
                 version: HOST_SUMMARY_VERSION,
                 wall_s,
             };
-            write_host_summary(&out, &summary)?;
+            write_host_summary(out, &summary)?;
             if !a.quiet {
                 eprintln!(
                     "sil run-controller: the gateway ended ({}) before a run was joined",
                     describe(&st)
                 );
             }
-            return Ok(false);
+            return Ok(None);
         }
         if let Some(sig) = os::stop_signal() {
             os::signal(gateway.id(), sig);
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
-    };
-    let mut refused = Vec::new();
-    let ctrl = spawn_controller(&mut refused)?;
-    if !a.quiet {
-        eprintln!(
-            "sil: controller host: prefix {prefix}, connecting to {}; logs in {}",
-            a.connect,
-            out.display()
-        );
     }
-    let Supervised {
-        restarts,
-        controller_events,
-        plant_status: gateway_status,
-        ctrl_status,
-        failures,
-        interrupted,
-        plant_restarts: gateway_restarts,
-        plant_events: gateway_exits,
-    } = supervise(
-        &mut gateway,
-        ctrl,
-        scenario.sil.max_restarts,
-        started,
-        &mut refused,
-        spawn_controller,
-        Some(&mut || spawn_gateway(Some(&joined))),
-    )?;
-    let mut failures: Vec<String> = failures
+}
+
+/// The supervisor's failures in the words of this host (a gateway stands in the plant's
+/// place), with how the gateway and the controller ended and the stop signal sil received.
+fn host_failures(
+    supervised: Vec<String>,
+    gateway_status: &std::process::ExitStatus,
+    ctrl_status: &std::process::ExitStatus,
+    interrupted: Option<i32>,
+) -> Vec<String> {
+    let mut failures: Vec<String> = supervised
         .into_iter()
         .map(|f| f.replace("the plant", "the gateway"))
         .collect();
     if !gateway_status.success() {
-        failures.push(format!(
-            "the gateway failed ({})",
-            describe(&gateway_status)
-        ));
+        failures.push(format!("the gateway failed ({})", describe(gateway_status)));
     }
     if !ctrl_status.success() && !failures.iter().any(|f| f.contains("restart limit")) {
-        failures.push(format!(
-            "the controller failed ({})",
-            describe(&ctrl_status)
-        ));
+        failures.push(format!("the controller failed ({})", describe(ctrl_status)));
     }
     if let Some(sig) = interrupted {
         failures.push(format!("interrupted by signal {sig}"));
     }
-    let gateway_log = crate::outputs::read_run_file(&out.join("gateway.log"));
-    let last = gateway_log
-        .lines()
-        .rfind(|l| l.starts_with("ttfs-gateway controller:"))
-        .map(str::to_string);
-    let ok = failures.is_empty();
-    let summary = HostSummary {
-        connect: a.connect.clone(),
-        controller_exits: controller_events,
-        controller_restarts: restarts,
-        failures,
-        gateway: last,
-        gateway_exits,
-        gateway_restarts,
-        insecure: Some(a.insecure),
-        joined: Some(joined),
-        link_key: Some(a.link_key.is_some()),
-        passed: ok,
-        prefix,
-        tls: a.tls.is_some(),
-        version: HOST_SUMMARY_VERSION,
-        wall_s: started.elapsed().as_secs_f64(),
-    };
-    write_host_summary(&out, &summary)?;
-    if !a.quiet {
-        eprintln!(
-            "sil run-controller: {}; controller restarts {restarts}; {}",
-            summary
-                .gateway
-                .as_deref()
-                .unwrap_or("the gateway said nothing at its end"),
-            if ok {
-                "ended well".to_string()
-            } else {
-                summary.failures.join("; ")
-            }
-        );
-    }
-    Ok(ok)
+    failures
 }
 
 /// Writes this host's `controller-host.json` (whole, through a temporary file).

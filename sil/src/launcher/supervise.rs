@@ -32,6 +32,156 @@ pub struct Supervised {
 /// place; a plant itself is never restarted).
 pub type Respawn<'a> = &'a mut dyn FnMut() -> Result<Child, LaunchError>;
 
+/// What the supervisor knows between its polls.
+struct Watch {
+    max_restarts: u32,
+    started: Instant,
+    plant_restarts: u32,
+    plant_events: Vec<ProcessExit>,
+    restarts: u32,
+    controller_events: Vec<ProcessExit>,
+    plant_status: Option<ExitStatus>,
+    ctrl_status: Option<ExitStatus>,
+    failures: Vec<String>,
+    interrupted: Option<i32>,
+    plant_done_at: Option<Instant>,
+    ctrl_termed: bool,
+    interrupted_at: Option<Instant>,
+    escalated: bool,
+}
+
+impl Watch {
+    /// A stop signal sil received goes on to both processes (SIGTERM).
+    fn pass_on_stop(&mut self, plant: &Child, ctrl: &Child) {
+        if self.interrupted.is_some() {
+            return;
+        }
+        if let Some(sig) = os::stop_signal() {
+            self.interrupted = Some(sig);
+            self.interrupted_at = Some(Instant::now());
+            os::signal(plant.id(), libc::SIGTERM);
+            if self.ctrl_status.is_none() {
+                os::signal(ctrl.id(), libc::SIGTERM);
+            }
+        }
+    }
+
+    /// The first process's end: with `respawn_plant`, a failed one is started again (up to
+    /// `max_restarts`); otherwise its end is noted.
+    fn poll_plant(
+        &mut self,
+        plant: &mut Child,
+        respawn_plant: &mut Option<Respawn>,
+    ) -> Result<(), LaunchError> {
+        if self.plant_status.is_some() {
+            return Ok(());
+        }
+        let Some(st) = plant.try_wait().map_err(LaunchError::Wait)? else {
+            return Ok(());
+        };
+        if respawn_plant.is_some() {
+            self.plant_events.push(ProcessExit {
+                at_s: Some(self.started.elapsed().as_secs_f64()),
+                pid: plant.id(),
+                status: describe(&st),
+            });
+        }
+        match respawn_plant.as_mut() {
+            Some(respawn)
+                if !st.success()
+                    && self.interrupted.is_none()
+                    && self.plant_restarts < self.max_restarts =>
+            {
+                std::thread::sleep(Duration::from_millis(50));
+                self.plant_restarts += 1;
+                *plant = respawn()?;
+            }
+            _ => {
+                self.plant_status = Some(st);
+                self.plant_done_at = Some(Instant::now());
+            }
+        }
+        Ok(())
+    }
+
+    /// The controller's end: one that died while the plant runs is restarted (up to
+    /// `max_restarts`; past it the plant is stopped too).
+    fn poll_controller(
+        &mut self,
+        plant: &Child,
+        ctrl: &mut Child,
+        refused: &mut Vec<String>,
+        spawn_controller: &mut impl FnMut(&mut Vec<String>) -> Result<Child, LaunchError>,
+    ) -> Result<(), LaunchError> {
+        if self.ctrl_status.is_some() {
+            return Ok(());
+        }
+        let Some(st) = ctrl.try_wait().map_err(LaunchError::Wait)? else {
+            return Ok(());
+        };
+        self.controller_events.push(ProcessExit {
+            at_s: Some(self.started.elapsed().as_secs_f64()),
+            pid: ctrl.id(),
+            status: describe(&st),
+        });
+        if st.success() || self.plant_status.is_some() || self.interrupted.is_some() {
+            self.ctrl_status = Some(st);
+        } else if self.restarts < self.max_restarts {
+            // A short back-off, as a supervisor does; the plant flies its safe command.
+            std::thread::sleep(Duration::from_millis(50));
+            self.restarts += 1;
+            *ctrl = spawn_controller(refused)?;
+        } else {
+            self.ctrl_status = Some(st);
+            self.failures.push(format!(
+                "the controller died ({}) and the restart limit ([sil] max_restarts = {}) is \
+                 reached",
+                describe(&st),
+                self.max_restarts
+            ));
+            os::signal(plant.id(), libc::SIGTERM);
+        }
+        Ok(())
+    }
+
+    /// A controller that outlives its plant: SIGTERM after 3 s, SIGKILL after 6 s.
+    fn stop_lingering_controller(&mut self, ctrl: &Child) {
+        if let (Some(done), None) = (self.plant_done_at, self.ctrl_status) {
+            let waited = done.elapsed();
+            if waited > Duration::from_secs(3) && !self.ctrl_termed {
+                os::signal(ctrl.id(), libc::SIGTERM);
+                self.ctrl_termed = true;
+            } else if waited > Duration::from_secs(6) {
+                os::signal(ctrl.id(), libc::SIGKILL);
+            }
+        }
+    }
+
+    /// A process that sleeps through SIGTERM (a plant waiting out a 1000 s period) is killed
+    /// after the grace period: a stop request always ends the run.
+    fn escalate(&mut self, plant: &Child, ctrl: &Child) {
+        let Some(at) = self.interrupted_at else {
+            return;
+        };
+        if self.escalated || at.elapsed() <= STOP_GRACE {
+            return;
+        }
+        self.escalated = true;
+        for (running, pid, who) in [
+            (self.plant_status.is_none(), plant.id(), "plant"),
+            (self.ctrl_status.is_none(), ctrl.id(), "controller"),
+        ] {
+            if running {
+                os::signal(pid, libc::SIGKILL);
+                self.failures.push(format!(
+                    "the {who} did not stop within {} s of the stop request: killed",
+                    STOP_GRACE.as_secs()
+                ));
+            }
+        }
+    }
+}
+
 /// Supervises `plant` and `ctrl` until both have ended, restarting the controller with
 /// `spawn_controller` when it dies while the plant runs, and, with `respawn_plant`, the first
 /// process when it fails (each up to `max_restarts` times).
@@ -44,123 +194,41 @@ pub fn supervise(
     mut spawn_controller: impl FnMut(&mut Vec<String>) -> Result<Child, LaunchError>,
     mut respawn_plant: Option<Respawn>,
 ) -> Result<Supervised, LaunchError> {
-    let mut plant_restarts: u32 = 0;
-    let mut plant_events: Vec<ProcessExit> = Vec::new();
-    let mut restarts: u32 = 0;
-    let mut controller_events: Vec<ProcessExit> = Vec::new();
-    let mut plant_status: Option<ExitStatus> = None;
-    let mut ctrl_status: Option<ExitStatus> = None;
-    let mut failures: Vec<String> = Vec::new();
-    let mut interrupted: Option<i32> = None;
-    let mut plant_done_at: Option<Instant> = None;
-    let mut ctrl_termed = false;
-    let mut interrupted_at: Option<Instant> = None;
-    let mut escalated = false;
-    loop {
+    let mut w = Watch {
+        max_restarts,
+        started,
+        plant_restarts: 0,
+        plant_events: Vec::new(),
+        restarts: 0,
+        controller_events: Vec::new(),
+        plant_status: None,
+        ctrl_status: None,
+        failures: Vec::new(),
+        interrupted: None,
+        plant_done_at: None,
+        ctrl_termed: false,
+        interrupted_at: None,
+        escalated: false,
+    };
+    let (plant_status, ctrl_status) = loop {
         std::thread::sleep(Duration::from_millis(5));
-        if interrupted.is_none() {
-            if let Some(sig) = os::stop_signal() {
-                interrupted = Some(sig);
-                interrupted_at = Some(Instant::now());
-                os::signal(plant.id(), libc::SIGTERM);
-                if ctrl_status.is_none() {
-                    os::signal(ctrl.id(), libc::SIGTERM);
-                }
-            }
+        w.pass_on_stop(plant, &ctrl);
+        w.poll_plant(plant, &mut respawn_plant)?;
+        w.poll_controller(plant, &mut ctrl, refused, &mut spawn_controller)?;
+        w.stop_lingering_controller(&ctrl);
+        w.escalate(plant, &ctrl);
+        if let (Some(p), Some(c)) = (w.plant_status, w.ctrl_status) {
+            break (p, c);
         }
-        if plant_status.is_none() {
-            if let Some(st) = plant.try_wait().map_err(LaunchError::Wait)? {
-                if respawn_plant.is_some() {
-                    let at = started.elapsed().as_secs_f64();
-                    plant_events.push(ProcessExit {
-                        at_s: Some(at),
-                        pid: plant.id(),
-                        status: describe(&st),
-                    });
-                }
-                match respawn_plant.as_mut() {
-                    Some(respawn)
-                        if !st.success()
-                            && interrupted.is_none()
-                            && plant_restarts < max_restarts =>
-                    {
-                        std::thread::sleep(Duration::from_millis(50));
-                        plant_restarts += 1;
-                        *plant = respawn()?;
-                    }
-                    _ => {
-                        plant_status = Some(st);
-                        plant_done_at = Some(Instant::now());
-                    }
-                }
-            }
-        }
-        if ctrl_status.is_none() {
-            if let Some(st) = ctrl.try_wait().map_err(LaunchError::Wait)? {
-                let at = started.elapsed().as_secs_f64();
-                controller_events.push(ProcessExit {
-                    at_s: Some(at),
-                    pid: ctrl.id(),
-                    status: describe(&st),
-                });
-                if st.success() || plant_status.is_some() || interrupted.is_some() {
-                    ctrl_status = Some(st);
-                } else if restarts < max_restarts {
-                    // A short back-off, as a supervisor does; the plant flies its safe command.
-                    std::thread::sleep(Duration::from_millis(50));
-                    restarts += 1;
-                    ctrl = spawn_controller(refused)?;
-                } else {
-                    ctrl_status = Some(st);
-                    failures.push(format!(
-                        "the controller died ({}) and the restart limit ([sil] max_restarts = \
-                         {max_restarts}) is reached",
-                        describe(&st)
-                    ));
-                    os::signal(plant.id(), libc::SIGTERM);
-                }
-            }
-        }
-        if let (Some(done), None) = (plant_done_at, ctrl_status) {
-            let waited = done.elapsed();
-            if waited > Duration::from_secs(3) && !ctrl_termed {
-                os::signal(ctrl.id(), libc::SIGTERM);
-                ctrl_termed = true;
-            } else if waited > Duration::from_secs(6) {
-                os::signal(ctrl.id(), libc::SIGKILL);
-            }
-        }
-        // A process that sleeps through SIGTERM (a plant waiting out a 1000 s period) is
-        // killed after the grace period: a stop request always ends the run.
-        if let (Some(at), false) = (interrupted_at, escalated) {
-            if at.elapsed() > STOP_GRACE {
-                escalated = true;
-                for (status, pid, who) in [
-                    (plant_status.is_none(), plant.id(), "plant"),
-                    (ctrl_status.is_none(), ctrl.id(), "controller"),
-                ] {
-                    if status {
-                        os::signal(pid, libc::SIGKILL);
-                        failures.push(format!(
-                            "the {who} did not stop within {} s of the stop request: killed",
-                            STOP_GRACE.as_secs()
-                        ));
-                    }
-                }
-            }
-        }
-        if plant_status.is_some() && ctrl_status.is_some() {
-            break;
-        }
-    }
+    };
     Ok(Supervised {
-        restarts,
-        controller_events,
-        plant_status: plant_status.expect("loop ends with both"),
-        ctrl_status: ctrl_status.expect("loop ends with both"),
-        failures,
-        interrupted,
-        plant_restarts,
-        plant_events,
+        restarts: w.restarts,
+        controller_events: w.controller_events,
+        plant_status,
+        ctrl_status,
+        failures: w.failures,
+        interrupted: w.interrupted,
+        plant_restarts: w.plant_restarts,
+        plant_events: w.plant_events,
     })
 }
