@@ -169,6 +169,73 @@ pub struct Target {
     boot: Report,
 }
 
+/// QEMU's command line: the mps2-an386 board with the firmware, counting instructions, its
+/// Ethernet on the datagram socket pair; stderr kept for a failed start.
+fn spawn_qemu(
+    config: &TargetConfig,
+    qemu_socket: &std::path::Path,
+    socket: &std::path::Path,
+) -> Result<std::process::Child, StartError> {
+    let mut qemu = Process::new(&config.qemu);
+    die_with_parent(&mut qemu);
+    qemu.args(["-machine", "mps2-an386", "-cpu", "cortex-m4"])
+        .args(["-icount", "shift=0"])
+        .args(["-display", "none", "-monitor", "none", "-nodefaults"])
+        .arg("-netdev")
+        .arg(format!(
+            "dgram,id=n0,local.type=unix,local.path={},remote.type=unix,remote.path={}",
+            qemu_socket.display(),
+            socket.display()
+        ))
+        .args(["-net", "nic,netdev=n0,model=lan9118", "-kernel"])
+        .arg(&config.elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|source| StartError::Spawn {
+            qemu: config.qemu.clone(),
+            source,
+        })
+}
+
+/// Connects the link to QEMU's socket once QEMU made it; a QEMU that ended or a socket that
+/// never came within the boot timeout is an error.
+fn connect_link(
+    config: &TargetConfig,
+    child: &mut std::process::Child,
+    link: &UnixDatagram,
+    qemu_socket: &std::path::Path,
+    socket: &std::path::Path,
+    started: Instant,
+) -> Result<(), StartError> {
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            let mut stderr = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                let _ = e.read_to_string(&mut stderr);
+            }
+            return Err(StartError::Exited {
+                status: status.to_string(),
+                stderr,
+            });
+        }
+        if link.connect(qemu_socket).is_ok() {
+            return Ok(());
+        }
+        if started.elapsed() > config.boot_timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            let _ = std::fs::remove_file(socket);
+            return Err(StartError::NoSocket {
+                path: qemu_socket.to_path_buf(),
+                waited: config.boot_timeout,
+            });
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 static STARTS: AtomicU32 = AtomicU32::new(0);
 
 impl Target {
@@ -194,54 +261,9 @@ impl Target {
                 format!("binding the link's socket {}: {e}", socket.display()),
             ),
         })?;
-        let mut qemu = Process::new(&config.qemu);
-        die_with_parent(&mut qemu);
-        let mut child = qemu
-            .args(["-machine", "mps2-an386", "-cpu", "cortex-m4"])
-            .args(["-icount", "shift=0"])
-            .args(["-display", "none", "-monitor", "none", "-nodefaults"])
-            .arg("-netdev")
-            .arg(format!(
-                "dgram,id=n0,local.type=unix,local.path={},remote.type=unix,remote.path={}",
-                qemu_socket.display(),
-                socket.display()
-            ))
-            .args(["-net", "nic,netdev=n0,model=lan9118", "-kernel"])
-            .arg(&config.elf)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|source| StartError::Spawn {
-                qemu: config.qemu.clone(),
-                source,
-            })?;
+        let mut child = spawn_qemu(config, &qemu_socket, &socket)?;
         let started = Instant::now();
-        loop {
-            if let Ok(Some(status)) = child.try_wait() {
-                let mut stderr = String::new();
-                if let Some(mut e) = child.stderr.take() {
-                    let _ = e.read_to_string(&mut stderr);
-                }
-                return Err(StartError::Exited {
-                    status: status.to_string(),
-                    stderr,
-                });
-            }
-            if link.connect(&qemu_socket).is_ok() {
-                break;
-            }
-            if started.elapsed() > config.boot_timeout {
-                let _ = child.kill();
-                let _ = child.wait();
-                let _ = std::fs::remove_file(&socket);
-                return Err(StartError::NoSocket {
-                    path: qemu_socket,
-                    waited: config.boot_timeout,
-                });
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        connect_link(config, &mut child, &link, &qemu_socket, &socket, started)?;
         let mut t = Target {
             child,
             link,
@@ -270,18 +292,28 @@ impl Target {
                 verify_instructions: 0,
             },
         };
-        // The firmware drops what comes before its link is up: ask until it answers.
+        t.boot = t.first_report(config, started)?;
+        Ok(t)
+    }
+
+    /// Asks for the firmware's first report until it answers (it drops what comes before its
+    /// link is up), within the boot timeout from `started`; a policy it refused is an error.
+    fn first_report(
+        &mut self,
+        config: &TargetConfig,
+        started: Instant,
+    ) -> Result<Report, StartError> {
         let mut asks = 0u32;
         let boot = loop {
             asks += 1;
             let left = config.boot_timeout.saturating_sub(started.elapsed());
-            match t.exchange(
+            match self.exchange(
                 &Frame::Request(Request::Report),
                 left.min(BOOT_ASK_EVERY),
                 |f| matches!(f, Frame::Report(_)),
             ) {
                 Ok(f) => break f,
-                Err(LinkError::Timeout { .. }) if !left.is_zero() && t.is_running() => {}
+                Err(LinkError::Timeout { .. }) if !left.is_zero() && self.is_running() => {}
                 Err(LinkError::Timeout { .. }) => {
                     return Err(StartError::NoReport(LinkError::Timeout {
                         waited: config.boot_timeout,
@@ -296,13 +328,12 @@ impl Target {
         if asks > 1 {
             // An earlier ask may have come in just before its answer was given up on: its
             // report follows this one at once. It answers nothing: not counted as unexpected.
-            t.drop_spare_reports(BOOT_SPARE_WAIT);
+            self.drop_spare_reports(BOOT_SPARE_WAIT);
         }
         if !boot.error.is_empty() {
             return Err(StartError::Policy(boot.error.to_string()));
         }
-        t.boot = boot;
-        Ok(t)
+        Ok(boot)
     }
 
     /// The report the firmware gave at boot.
