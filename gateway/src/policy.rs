@@ -151,7 +151,7 @@ fn serve(
             Err(why) => {
                 failures.fetch_add(1, Ordering::Relaxed);
                 eprintln!("ttfs-gateway: a policy push got no answer across the link: {why}");
-                PolicyAck::rejected(0, None, 0, &why)
+                PolicyAck::rejected(0, None, 0, &why.to_string())
             }
         };
         let _ = request.send_copy(ack);
@@ -159,8 +159,53 @@ fn serve(
     Ok(())
 }
 
+/// Why a policy push forwarded across the link got no usable reply; whether the controller
+/// took the policy is then not known on the plant's host.
+#[derive(Debug)]
+enum PushError {
+    /// The query could not be sent.
+    Send(String),
+    /// No reply within the timeout [s].
+    NoAnswer(u64),
+    /// The reply does not carry the run's tag.
+    Untagged,
+    /// The reply answers another push.
+    OtherPush { answered: u64, sent: u64 },
+    /// The reply is not a policy reply.
+    NotAReply,
+    /// The controller's host answered with an error.
+    Remote(String),
+}
+
+impl std::fmt::Display for PushError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PushError::Send(e) => write!(f, "the query could not be sent: {e}"),
+            PushError::NoAnswer(s) => write!(
+                f,
+                "no answer from the controller's host within {s} s across the link (is its \
+                 gateway connected?); whether it took the policy is not known here"
+            ),
+            PushError::Untagged => f.write_str(
+                "the answer across the link does not carry the run's tag (not the controller's \
+                 gateway); whether the controller took the policy is not known here",
+            ),
+            PushError::OtherPush { answered, sent } => write!(
+                f,
+                "the controller's host answered push {answered} instead of push {sent}"
+            ),
+            PushError::NotAReply => {
+                f.write_str("the controller's host answered with no policy reply")
+            }
+            PushError::Remote(e) => {
+                write!(f, "the controller's host answered with an error: {e}")
+            }
+        }
+    }
+}
+
 /// Sends the policy file `file` to the controller's host as push `seq` and waits for its reply.
-fn forward(p: &Pusher<'_>, seq: u64, file: Vec<u8>) -> Result<PolicyReply, String> {
+fn forward(p: &Pusher<'_>, seq: u64, file: Vec<u8>) -> Result<PolicyReply, PushError> {
     let push = PolicyPush {
         prefix: p.prefix.to_string(),
         sender: p.sender,
@@ -173,37 +218,29 @@ fn forward(p: &Pusher<'_>, seq: u64, file: Vec<u8>) -> Result<PolicyReply, Strin
         .payload(p.seal.seal(Kind::PolicyPush, wire::encode(&push)))
         .timeout(PUSH_TIMEOUT)
         .wait()
-        .map_err(|e| format!("the query could not be sent: {e}"))?;
-    let none = format!(
-        "no answer from the controller's host within {} s across the link (is its gateway \
-         connected?); whether it took the policy is not known here",
-        PUSH_TIMEOUT.as_secs()
-    );
+        .map_err(|e| PushError::Send(e.to_string()))?;
     match replies.recv_timeout(PUSH_TIMEOUT + Duration::from_secs(1)) {
         Ok(Some(reply)) => match reply.result() {
             Ok(sample) => {
                 let bytes = sample.payload().to_bytes();
-                let body = p.seal.open(Kind::PolicyReply, &bytes).ok_or_else(|| {
-                    "the answer across the link does not carry the run's tag (not the \
-                     controller's gateway); whether the controller took the policy is not known \
-                     here"
-                        .to_string()
-                })?;
+                let body = p
+                    .seal
+                    .open(Kind::PolicyReply, &bytes)
+                    .ok_or(PushError::Untagged)?;
                 match wire::decode::<PolicyReply>(body) {
                     Some(r) if r.push_seq == seq => Ok(r),
-                    Some(r) => Err(format!(
-                        "the controller's host answered push {} instead of push {seq}",
-                        r.push_seq
-                    )),
-                    None => Err("the controller's host answered with no policy reply".into()),
+                    Some(r) => Err(PushError::OtherPush {
+                        answered: r.push_seq,
+                        sent: seq,
+                    }),
+                    None => Err(PushError::NotAReply),
                 }
             }
-            Err(e) => Err(format!(
-                "the controller's host answered with an error: {}",
-                String::from_utf8_lossy(&e.payload().to_bytes())
+            Err(e) => Err(PushError::Remote(
+                String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
             )),
         },
-        _ => Err(none),
+        _ => Err(PushError::NoAnswer(PUSH_TIMEOUT.as_secs())),
     }
 }
 

@@ -54,9 +54,40 @@ pub struct BridgeConfig {
     pub trust: Option<[u8; 8]>,
 }
 
+/// Why a `--trust` key file gives no key id.
+#[derive(Debug)]
+pub enum TrustKeyError {
+    /// The file cannot be read.
+    Read {
+        path: std::path::PathBuf,
+        source: msgs::file::ReadError,
+    },
+    /// The file is not a public key file.
+    NotAKey(std::path::PathBuf),
+}
+
+impl std::fmt::Display for TrustKeyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TrustKeyError::Read { source, .. } => write!(f, "{source}"),
+            TrustKeyError::NotAKey(path) => write!(
+                f,
+                "{} is not a public key file (one line `ttfs-policy-key ed25519 public <64 hex \
+                 digits>`, as `controller keys init` writes it)",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for TrustKeyError {}
+
 /// The key id of a public key file (`ttfs-policy-key ed25519 public <64 hex digits>`).
-pub fn trust_key_id(path: &std::path::Path) -> Result<[u8; 8], String> {
-    let text = msgs::file::read_bounded_text(path, 4096).map_err(|e| e.to_string())?;
+pub fn trust_key_id(path: &std::path::Path) -> Result<[u8; 8], TrustKeyError> {
+    let text = msgs::file::read_bounded_text(path, 4096).map_err(|source| TrustKeyError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let fields: Vec<&str> = text.split_whitespace().collect();
     let hex = match fields[..] {
         ["ttfs-policy-key", "ed25519", "public", hex]
@@ -64,17 +95,13 @@ pub fn trust_key_id(path: &std::path::Path) -> Result<[u8; 8], String> {
         {
             hex
         }
-        _ => {
-            return Err(format!(
-                "{} is not a public key file (one line `ttfs-policy-key ed25519 public <64 hex \
-                 digits>`, as `controller keys init` writes it)",
-                path.display()
-            ))
-        }
+        _ => return Err(TrustKeyError::NotAKey(path.to_path_buf())),
     };
     let mut id = [0u8; 8];
     for (i, b) in id.iter_mut().enumerate() {
-        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).map_err(|e| e.to_string())?;
+        // Hex digits, checked above.
+        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16)
+            .map_err(|_| TrustKeyError::NotAKey(path.to_path_buf()))?;
     }
     Ok(id)
 }

@@ -16,22 +16,114 @@ pub fn checkout_root_from(start: &Path) -> Option<PathBuf> {
 /// The variable that names a firmware ELF built beforehand (CI builds it once).
 pub const ELF_VAR: &str = "TTFS_FIRMWARE_ELF";
 
-/// The firmware package folder of the checkout around the current folder, or why there is
-/// none and what to pass.
-pub fn dir() -> Result<PathBuf, String> {
-    let cwd = std::env::current_dir()
-        .map_err(|e| format!("cannot read the current folder to find firmware/: {e}"))?;
-    let cwd = cwd.canonicalize().unwrap_or(cwd);
-    checkout_root_from(&cwd)
-        .map(|root| root.join("firmware"))
-        .ok_or_else(|| {
-            format!(
+/// Why there is no firmware ELF to fly. Clone: a failed build is remembered for the process
+/// ([`elf`]), so the OS's words are kept as text.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FirmwareError {
+    /// The current folder cannot be read.
+    CurrentDir(String),
+    /// The current folder is not inside a checkout.
+    NoCheckout(PathBuf),
+    /// `TTFS_FIRMWARE_ELF` names no Arm ELF; `build` is where a build would write one.
+    BadElfVar {
+        path: PathBuf,
+        why: ElfCheckError,
+        build: String,
+    },
+    /// The toolchain cannot build for [`TARGET`] ([`target_missing`]'s line).
+    TargetMissing(String),
+    /// cargo could not be run.
+    Cargo { dir: PathBuf, error: String },
+    /// `cargo build --release` failed.
+    BuildFailed {
+        dir: PathBuf,
+        status: String,
+        stderr: String,
+    },
+}
+
+impl std::fmt::Display for FirmwareError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FirmwareError::CurrentDir(e) => {
+                write!(f, "cannot read the current folder to find firmware/: {e}")
+            }
+            FirmwareError::NoCheckout(cwd) => write!(
+                f,
                 "{} is not inside a ttfs checkout (no folder from it upward holds a workspace \
                  Cargo.toml and firmware/), so there is no firmware to build: run from a \
                  checkout, or pass --firmware ELF (or set TTFS_FIRMWARE_ELF)",
                 cwd.display()
-            )
-        })
+            ),
+            FirmwareError::BadElfVar { path, why, build } => write!(
+                f,
+                "{ELF_VAR}={} {why}; point it at the firmware `cargo build --release` in \
+                 firmware/ writes ({build}), or unset it to have the firmware built",
+                path.display()
+            ),
+            FirmwareError::TargetMissing(why) => f.write_str(why),
+            FirmwareError::Cargo { dir, error } => write!(
+                f,
+                "cannot run cargo to build the firmware in {}: {error}",
+                dir.display()
+            ),
+            FirmwareError::BuildFailed {
+                dir,
+                status,
+                stderr,
+            } => write!(
+                f,
+                "`cargo build --release` of the firmware in {} failed ({status}); cargo \
+                 said:\n{stderr}",
+                dir.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for FirmwareError {}
+
+/// What a file that should be the firmware ELF is instead ([`check_elf`]; the caller names
+/// the file).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ElfCheckError {
+    Open(String),
+    NotAFile,
+    Read(String),
+    NotElf,
+    NotArm { class: u8, data: u8, machine: u16 },
+}
+
+impl std::fmt::Display for ElfCheckError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ElfCheckError::Open(e) => write!(f, "cannot be opened ({e})"),
+            ElfCheckError::NotAFile => f.write_str("is not a file"),
+            ElfCheckError::Read(e) => write!(f, "cannot be read ({e})"),
+            ElfCheckError::NotElf => f.write_str("is not an ELF file"),
+            ElfCheckError::NotArm {
+                class,
+                data,
+                machine,
+            } => write!(
+                f,
+                "is not a 32-bit little-endian Arm ELF (class {class}, data {data}, machine \
+                 {machine}), so not a {TARGET} firmware"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ElfCheckError {}
+
+/// The firmware package folder of the checkout around the current folder, or why there is
+/// none and what to pass.
+pub fn dir() -> Result<PathBuf, FirmwareError> {
+    let cwd = std::env::current_dir().map_err(|e| FirmwareError::CurrentDir(e.to_string()))?;
+    let cwd = cwd.canonicalize().unwrap_or(cwd);
+    checkout_root_from(&cwd)
+        .map(|root| root.join("firmware"))
+        .ok_or(FirmwareError::NoCheckout(cwd))
 }
 
 /// The target the firmware is built for (firmware/.cargo/config.toml).
@@ -46,23 +138,21 @@ pub fn built_path(dir: &Path) -> PathBuf {
 
 /// The firmware ELF: `TTFS_FIRMWARE_ELF` (checked by [`check_elf`]), or [`built_path`] of
 /// [`dir`] after building it.
-pub fn elf() -> Result<PathBuf, String> {
-    static BUILT: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+pub fn elf() -> Result<PathBuf, FirmwareError> {
+    static BUILT: OnceLock<Result<PathBuf, FirmwareError>> = OnceLock::new();
     if let Some(p) = std::env::var_os(ELF_VAR) {
         let p = PathBuf::from(p);
         let Err(why) = check_elf(&p) else {
             return Ok(p);
         };
-        return Err({
-            let build = dir().map_or_else(
-                |_| "firmware/".to_string(),
-                |d| built_path(&d).display().to_string(),
-            );
-            format!(
-                "{ELF_VAR}={} {why}; point it at the firmware `cargo build --release` \
-                 in firmware/ writes ({build}), or unset it to have the firmware built",
-                p.display()
-            )
+        let build = dir().map_or_else(
+            |_| "firmware/".to_string(),
+            |d| built_path(&d).display().to_string(),
+        );
+        return Err(FirmwareError::BadElfVar {
+            path: p,
+            why,
+            build,
         });
     }
     BUILT.get_or_init(build).clone()
@@ -73,26 +163,26 @@ const EM_ARM: u16 = 40;
 
 /// Checks that `path` is a 32-bit little-endian Arm ELF file, as the firmware is, before QEMU
 /// is asked to load it; `Err` says what it is instead (the caller names the file).
-pub fn check_elf(path: &Path) -> Result<(), String> {
+pub fn check_elf(path: &Path) -> Result<(), ElfCheckError> {
     use std::io::Read as _;
     let mut head = [0u8; 20];
-    let mut f = std::fs::File::open(path).map_err(|e| format!("cannot be opened ({e})"))?;
+    let mut f = std::fs::File::open(path).map_err(|e| ElfCheckError::Open(e.to_string()))?;
     if !f.metadata().is_ok_and(|m| m.is_file()) {
-        return Err("is not a file".into());
+        return Err(ElfCheckError::NotAFile);
     }
     let n = f
         .read(&mut head)
-        .map_err(|e| format!("cannot be read ({e})"))?;
+        .map_err(|e| ElfCheckError::Read(e.to_string()))?;
     if n < head.len() || head[..4] != *b"\x7fELF" {
-        return Err("is not an ELF file".into());
+        return Err(ElfCheckError::NotElf);
     }
     let machine = u16::from_le_bytes([head[18], head[19]]);
     if head[4] != 1 || head[5] != 1 || machine != EM_ARM {
-        return Err(format!(
-            "is not a 32-bit little-endian Arm ELF (class {}, data {}, machine {machine}), so \
-             not a {TARGET} firmware",
-            head[4], head[5]
-        ));
+        return Err(ElfCheckError::NotArm {
+            class: head[4],
+            data: head[5],
+            machine,
+        });
     }
     Ok(())
 }
@@ -164,12 +254,36 @@ pub struct Identity {
     pub source: String,
 }
 
+/// Why a firmware ELF cannot be named ([`Identity::of`]).
+#[derive(Debug)]
+pub enum IdentityError {
+    Read(msgs::file::ReadError),
+    Resolve {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+impl std::fmt::Display for IdentityError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            IdentityError::Read(e) => write!(f, "cannot read the firmware ELF: {e}"),
+            IdentityError::Resolve { path, source } => write!(
+                f,
+                "cannot resolve the firmware ELF {}: {source}",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for IdentityError {}
+
 impl Identity {
     /// Reads `path` (bounded, [`MAX_ELF_LEN`]) and names it; `source` says where it came from.
-    pub fn of(path: &Path, source: &str) -> Result<Identity, String> {
+    pub fn of(path: &Path, source: &str) -> Result<Identity, IdentityError> {
         use sha2::Digest as _;
-        let bytes = msgs::file::read_bounded(path, MAX_ELF_LEN)
-            .map_err(|e| format!("cannot read the firmware ELF: {e}"))?;
+        let bytes = msgs::file::read_bounded(path, MAX_ELF_LEN).map_err(IdentityError::Read)?;
         let digest = sha2::Sha256::digest(&bytes);
         let sha256 = digest.iter().fold(String::with_capacity(64), |mut s, b| {
             use std::fmt::Write as _;
@@ -178,7 +292,10 @@ impl Identity {
         });
         let file = path
             .canonicalize()
-            .map_err(|e| format!("cannot resolve the firmware ELF {}: {e}", path.display()))?;
+            .map_err(|source| IdentityError::Resolve {
+                path: path.to_path_buf(),
+                source,
+            })?;
         Ok(Identity {
             file,
             sha256,
@@ -209,10 +326,10 @@ pub fn elf_source() -> String {
     }
 }
 
-fn build() -> Result<PathBuf, String> {
+fn build() -> Result<PathBuf, FirmwareError> {
     let dir = dir()?;
     if let Some(why) = target_missing(&dir) {
-        return Err(why);
+        return Err(FirmwareError::TargetMissing(why));
     }
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     // cargo's own output, shown whole when the build fails.
@@ -226,19 +343,16 @@ fn build() -> Result<PathBuf, String> {
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
         .env_remove("CARGO_BUILD_TARGET")
         .output()
-        .map_err(|e| {
-            format!(
-                "cannot run cargo to build the firmware in {}: {e}",
-                dir.display()
-            )
+        .map_err(|e| FirmwareError::Cargo {
+            dir: dir.clone(),
+            error: e.to_string(),
         })?;
     if !o.status.success() {
-        return Err(format!(
-            "`cargo build --release` of the firmware in {} failed ({}); cargo said:\n{}",
-            dir.display(),
-            o.status,
-            String::from_utf8_lossy(&o.stderr).trim_end()
-        ));
+        return Err(FirmwareError::BuildFailed {
+            dir,
+            status: o.status.to_string(),
+            stderr: String::from_utf8_lossy(&o.stderr).trim_end().to_string(),
+        });
     }
     Ok(built_path(&dir))
 }

@@ -8,8 +8,42 @@ use serde::Serialize;
 /// The SCHED_FIFO priority `--rt` asks for (cyclictest's usual choice).
 pub const RT_PRIORITY: i32 = 80;
 
+/// A scheduling request the OS refused (the run goes on without it).
+#[derive(Debug)]
+pub enum SchedError {
+    /// `sched_setscheduler(SCHED_FIFO)` was refused.
+    Fifo {
+        priority: i32,
+        source: std::io::Error,
+    },
+    /// `sched_setaffinity` was refused.
+    Affinity {
+        cpus: Vec<usize>,
+        source: rustix::io::Errno,
+    },
+}
+
+impl std::fmt::Display for SchedError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SchedError::Fifo { priority, source } => write!(
+                f,
+                "SCHED_FIFO {priority} refused: {source}; it needs root, CAP_SYS_NICE or an \
+                 rtprio limit of at least {priority} (ulimit -r)"
+            ),
+            SchedError::Affinity { cpus, source } => write!(
+                f,
+                "CPUs {cpus:?} refused: {source}; give CPUs this process may use (taskset -p \
+                 $$ lists them)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SchedError {}
+
 /// Puts thread/process `pid` (0 = the calling thread) under SCHED_FIFO at `priority`.
-pub fn set_fifo(pid: i32, priority: i32) -> Result<(), String> {
+pub fn set_fifo(pid: i32, priority: i32) -> Result<(), SchedError> {
     let param = libc::sched_param {
         sched_priority: priority,
     };
@@ -19,7 +53,10 @@ pub fn set_fifo(pid: i32, priority: i32) -> Result<(), String> {
     if r == 0 {
         Ok(())
     } else {
-        Err(std::io::Error::last_os_error().to_string())
+        Err(SchedError::Fifo {
+            priority,
+            source: std::io::Error::last_os_error(),
+        })
     }
 }
 
@@ -42,13 +79,16 @@ pub fn scheduling_of(pid: i32) -> (String, i32) {
 }
 
 /// Pins `pid` (None = the calling thread) to the CPUs in `cpus`.
-pub fn pin(pid: Option<u32>, cpus: &[usize]) -> Result<(), String> {
+pub fn pin(pid: Option<u32>, cpus: &[usize]) -> Result<(), SchedError> {
     let mut set = rustix::thread::CpuSet::new();
     for &c in cpus {
         set.set(c);
     }
     let pid = pid.and_then(|p| rustix::thread::Pid::from_raw(p as i32));
-    rustix::thread::sched_setaffinity(pid, &set).map_err(|e| e.to_string())
+    rustix::thread::sched_setaffinity(pid, &set).map_err(|source| SchedError::Affinity {
+        cpus: cpus.to_vec(),
+        source,
+    })
 }
 
 /// The CPUs `pid` (None = the calling thread) may run on.

@@ -174,19 +174,59 @@ impl clap::builder::TypedValueParser for PinParser {
     }
 }
 
+/// A `--pin` or `--swap` value that cannot be taken as given.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ArgError {
+    /// `--pin` is neither `auto`, `none` nor a CPU number.
+    Pin(String),
+    /// `--swap` has no `:` between its time and its file.
+    SwapForm(String),
+    /// `--swap`'s time is not a number.
+    SwapTime { arg: String, time: String },
+    /// `--swap`'s time is negative or not finite.
+    SwapTimeRange(String),
+    /// `--swap` names no file.
+    SwapFile(String),
+}
+
+impl std::fmt::Display for ArgError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ArgError::Pin(n) => write!(
+                f,
+                "--pin {n:?} is not known: use `auto`, `none` or a CPU number"
+            ),
+            ArgError::SwapForm(s) => write!(
+                f,
+                "--swap {s:?} is not SECONDS:FILE (e.g. --swap 30:tether.pol)"
+            ),
+            ArgError::SwapTime { arg, time } => {
+                write!(f, "--swap {arg:?}: {time:?} is not a number of seconds")
+            }
+            ArgError::SwapTimeRange(s) => {
+                write!(f, "--swap {s:?}: the time must be finite and >= 0 s")
+            }
+            ArgError::SwapFile(s) => write!(f, "--swap {s:?}: the file is missing"),
+        }
+    }
+}
+
+impl std::error::Error for ArgError {}
+
 /// `SECONDS:FILE` of `--swap`.
-fn parse_swap(s: &str) -> Result<(f64, PathBuf), String> {
+fn parse_swap(s: &str) -> Result<(f64, PathBuf), ArgError> {
     let (t, f) = s
         .split_once(':')
-        .ok_or_else(|| format!("--swap {s:?} is not SECONDS:FILE (e.g. --swap 30:tether.pol)"))?;
-    let t: f64 = t
-        .parse()
-        .map_err(|_| format!("--swap {s:?}: {t:?} is not a number of seconds"))?;
+        .ok_or_else(|| ArgError::SwapForm(s.to_string()))?;
+    let t: f64 = t.parse().map_err(|_| ArgError::SwapTime {
+        arg: s.to_string(),
+        time: t.to_string(),
+    })?;
     if !(t.is_finite() && t >= 0.0) {
-        return Err(format!("--swap {s:?}: the time must be finite and >= 0 s"));
+        return Err(ArgError::SwapTimeRange(s.to_string()));
     }
     if f.is_empty() {
-        return Err(format!("--swap {s:?}: the file is missing"));
+        return Err(ArgError::SwapFile(s.to_string()));
     }
     Ok((t, PathBuf::from(f)))
 }

@@ -23,7 +23,7 @@ pub(super) fn start_floor(rt: bool, cpu: Option<usize>, expected: usize) -> Floo
         let mut refused = None;
         if rt {
             if let Err(e) = os::set_fifo(0, os::RT_PRIORITY) {
-                refused = Some(format!("SCHED_FIFO for the floor thread: {e}"));
+                refused = Some(format!("the floor thread's {e}"));
             }
         }
         if let Some(c) = cpu {

@@ -58,14 +58,15 @@ pub enum Pin {
 }
 
 impl std::str::FromStr for Pin {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = args::ArgError;
+    fn from_str(s: &str) -> Result<Self, args::ArgError> {
         match s {
             "auto" => Ok(Pin::Auto),
             "none" => Ok(Pin::None),
-            n => n.parse().map(Pin::Cpu).map_err(|_| {
-                format!("--pin {n:?} is not known: use `auto`, `none` or a CPU number")
-            }),
+            n => n
+                .parse()
+                .map(Pin::Cpu)
+                .map_err(|_| args::ArgError::Pin(n.to_string())),
         }
     }
 }

@@ -183,7 +183,7 @@ pub(super) fn check_pil(args: &RunArgs) -> Result<pil::firmware::Identity, Launc
             }
         },
         None if std::env::var_os(pil::firmware::ELF_VAR).is_some() => Some((
-            pil::firmware::elf().map_err(LaunchError::Pil)?,
+            pil::firmware::elf().map_err(|e| LaunchError::Pil(e.to_string()))?,
             pil::firmware::elf_source(),
         )),
         None => None,
@@ -194,11 +194,11 @@ pub(super) fn check_pil(args: &RunArgs) -> Result<pil::firmware::Identity, Launc
     let (elf, source) = match given {
         Some(g) => g,
         None => (
-            pil::firmware::elf().map_err(LaunchError::Pil)?,
+            pil::firmware::elf().map_err(|e| LaunchError::Pil(e.to_string()))?,
             pil::firmware::elf_source(),
         ),
     };
-    pil::firmware::Identity::of(&elf, &source).map_err(LaunchError::Pil)
+    pil::firmware::Identity::of(&elf, &source).map_err(|e| LaunchError::Pil(e.to_string()))
 }
 
 /// `--tether-policy FILE` and `--satellite-policy FILE` for the start policies that `plan` has.
