@@ -2,10 +2,11 @@
 //! (restarting a controller that died), then turns what the plant recorded into `summary.json`,
 //! `timing.json`, `report.md` and plots.
 //!
-//! The parts: [`args`] (what `sil run` is asked), [`plan`] (the scenario and the start
-//! policies), [`spawn`] (binaries, command lines, logs), [`supervise`] (waiting, restarts,
-//! signals), [`swapper`] (`--swap`), [`floor`] (the machine floor of a realtime run) and
-//! [`error`] (why a run could not start).
+//! The parts: [`args`] (what `sil run` is asked), `checks` (the `--swap` files, `--live`,
+//! `--remote` before a start), [`plan`] (the scenario and the start policies), [`spawn`]
+//! (binaries, command lines, logs), [`supervise`] (waiting, restarts, signals), [`swapper`]
+//! (`--swap`), [`floor`] (the machine floor of a realtime run) and [`error`] (why a run could
+//! not start).
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::sync::atomic::{AtomicBool, Ordering};
