@@ -76,6 +76,69 @@ struct Shared {
     finished: StopFlag,
 }
 
+/// A state received across the link, stamped with this host's clock for the local
+/// controller; its stamps are held for the command that answers it, and a final state is
+/// noted.
+fn hold(shared: &Shared, msg: &StateMsg, arrived_ns: u64) -> msgs::State {
+    let mut state = msg.frame.to_state();
+    state.published_ns = monotonic_ns();
+    shared.held.lock().expect("no thread panics holding it")[(state.step % RING as u64) as usize] =
+        Held {
+            step: state.step,
+            local_published_ns: state.published_ns,
+            remote_published_ns: msg.published_ns,
+            arrived_ns,
+        };
+    if state.flags & state_flags::FINAL != 0 {
+        shared.final_step.store(state.step, Ordering::Relaxed);
+    }
+    state
+}
+
+/// The error of a plant's gateway gone for longer than [`GONE_AFTER`].
+fn plant_gone(run: &str) -> GatewayError {
+    GatewayError::Usage(format!(
+        "the plant's gateway of run {run} has been gone for {} s: the run ended without its \
+         final state reaching this host, or the plant's host is gone",
+        GONE_AFTER.as_secs()
+    ))
+}
+
+/// The link's counts at the end: the states' sequence windows, foreign and unauthenticated
+/// messages, commands sent, refused handshakes.
+fn tally(stats: &mut ControllerSideStats, inbox: &Inbox, shared: &Shared) {
+    stats.states_lost = inbox.seq.lost;
+    stats.out_of_order = inbox.seq.out_of_order;
+    stats.foreign_messages = inbox.foreign;
+    stats.unauthenticated = inbox.unauthenticated;
+    stats.commands_sent = shared.commands_sent.load(Ordering::Relaxed);
+    stats.refused_peers = link::REFUSED_HANDSHAKES.load(Ordering::Relaxed);
+}
+
+/// The thread that forwards the local controller's commands across the link.
+fn start_commands(
+    session: &zenoh::Session,
+    run: &str,
+    local: &str,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    seal: &Seal,
+    shared: &Arc<Shared>,
+    stop: &StopFlag,
+) -> std::thread::JoinHandle<Result<(), GatewayError>> {
+    let (shared, run, local, stop, session, seal) = (
+        shared.clone(),
+        run.to_string(),
+        local.to_string(),
+        stop.clone(),
+        session.clone(),
+        seal.clone(),
+    );
+    std::thread::Builder::new()
+        .name("commands".into())
+        .spawn(move || forward_commands(&session, &run, &local, &publisher, &seal, &shared, &stop))
+        .expect("a thread can be started")
+}
+
 /// Serves the link until the answer to the plant's final state went out, or a signal.
 pub fn run(
     args: &ControllerSideArgs,
@@ -136,22 +199,7 @@ pub fn run(
         commands_sent: AtomicU64::new(0),
         finished: StopFlag::new(),
     });
-    let commands = {
-        let (shared, run, local, stop, session, seal) = (
-            shared.clone(),
-            run.clone(),
-            local.clone(),
-            stop.clone(),
-            session.clone(),
-            seal.clone(),
-        );
-        std::thread::Builder::new()
-            .name("commands".into())
-            .spawn(move || {
-                forward_commands(&session, &run, &local, &publisher, &seal, &shared, &stop)
-            })
-            .expect("a thread can be started")
-    };
+    let commands = start_commands(&session, &run, &local, publisher, &seal, &shared, stop);
     let policy = crate::policy::serve_controller_side(
         &session,
         &run,
@@ -178,11 +226,7 @@ pub fn run(
         if lost_since.is_some_and(|t| t.elapsed() > GONE_AFTER) {
             shared.finished.raise();
             let _ = commands.join();
-            return Err(GatewayError::Usage(format!(
-                "the plant's gateway of run {run} has been gone for {} s: the run ended \
-                 without its final state reaching this host, or the plant's host is gone",
-                GONE_AFTER.as_secs()
-            )));
+            return Err(plant_gone(&run));
         }
         let Some((msg, arrived_ns)) =
             inbox.next::<StateMsg>(&states, "a state", &run, Duration::from_millis(50))?
@@ -190,18 +234,7 @@ pub fn run(
             continue;
         };
         shared.states_lost.store(inbox.seq.lost, Ordering::Relaxed);
-        let mut state = msg.frame.to_state();
-        state.published_ns = monotonic_ns();
-        shared.held.lock().expect("no thread panics holding it")
-            [(state.step % RING as u64) as usize] = Held {
-            step: state.step,
-            local_published_ns: state.published_ns,
-            remote_published_ns: msg.published_ns,
-            arrived_ns,
-        };
-        if state.flags & state_flags::FINAL != 0 {
-            shared.final_step.store(state.step, Ordering::Relaxed);
-        }
+        let state = hold(&shared, &msg, arrived_ns);
         ipc::send(&feed.state, state)?;
         bridge::notify(&feed.state_event)?;
         stats.states_received += 1;
@@ -211,12 +244,7 @@ pub fn run(
         .join()
         .unwrap_or_else(|_| Err(GatewayError::Usage("the command thread panicked".into())));
     let _ = policy.join();
-    stats.states_lost = inbox.seq.lost;
-    stats.out_of_order = inbox.seq.out_of_order;
-    stats.foreign_messages = inbox.foreign;
-    stats.unauthenticated = inbox.unauthenticated;
-    stats.commands_sent = shared.commands_sent.load(Ordering::Relaxed);
-    stats.refused_peers = link::REFUSED_HANDSHAKES.load(Ordering::Relaxed);
+    tally(&mut stats, &inbox, &shared);
     r.map(|()| stats)
 }
 

@@ -61,15 +61,9 @@ pub(crate) fn sender_id() -> u64 {
     (monotonic_ns() << 16) ^ u64::from(std::process::id())
 }
 
-/// Serves the link until the plant's final state is answered or a signal.
-pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayError> {
-    let prefix = args.prefix.clone();
-    ipc::check_prefix(&prefix)?;
-    let key = link::link_key(&args.link)?;
-    let seal = link::seal(key.as_ref(), &prefix);
-    link::LogCounter::install();
-    let session = link::open(&args.link, "plant")?;
-    let started = Instant::now();
+/// This run's link.json as the gateway starts: what its earlier incarnations counted (read
+/// back from the run folder), one more start, and how this link is protected.
+fn start_report(args: &PlantSideArgs, seal: &Seal) -> LinkReport {
     let mut base = args
         .out
         .as_deref()
@@ -85,6 +79,99 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
     base.tls = args.link.tls.is_some();
     base.authenticated = seal.keyed();
     base.protection = link::protection(base.tls, base.authenticated).to_string();
+    base
+}
+
+/// The controller's gateway went (a gap opens) or came back (the gap closes) at `at_s`.
+fn note_peer(kind: SampleKind, report: &mut LinkReport, shared: &Shared, at_s: f64) {
+    match kind {
+        SampleKind::Delete => {
+            report.disconnects += 1;
+            let last = shared.last_forwarded.load(Ordering::Relaxed);
+            report.gaps.push(Gap {
+                lost_at_s: at_s,
+                back_at_s: None,
+                last_step_before: (last != u64::MAX).then_some(last),
+            });
+            eprintln!("ttfs-gateway: lost the controller's gateway");
+        }
+        SampleKind::Put => {
+            if let Some(g) = report.gaps.last_mut().filter(|g| g.back_at_s.is_none()) {
+                g.back_at_s = Some(at_s);
+                report.reconnects += 1;
+                eprintln!("ttfs-gateway: the controller's gateway is back");
+            }
+        }
+    }
+}
+
+/// The losses so far: the earlier incarnations' (`base`) and this one's, commands as the
+/// inbox's sequence windows count them, states as each sender of commands says it lost them.
+fn tally(
+    report: &mut LinkReport,
+    base: &LinkReport,
+    inbox: &Inbox,
+    remote_lost: &BTreeMap<u64, u64>,
+) {
+    report.commands_lost = base.commands_lost + inbox.seq.lost;
+    report.out_of_order = base.out_of_order + inbox.seq.out_of_order;
+    report.states_lost = base.states_lost + remote_lost.values().sum::<u64>();
+}
+
+/// The command for the local plant from a command message received at `received_ns`: the
+/// controller's stamps put on this host's clock (half the wire time each way) when the state
+/// it answers is the one this gateway forwarded, and its row in link.csv.
+fn command_of(
+    msg: &CommandMsg,
+    received_ns: u64,
+    shared: &Shared,
+    csv: Option<&mut std::io::BufWriter<std::fs::File>>,
+) -> Command {
+    let step = msg.frame.answers_step;
+    let sent = {
+        let ring = shared.sent.lock().expect("no thread panics holding it");
+        let s = ring[(step % RING as u64) as usize];
+        (s.step == step && s.published_ns == msg.state_published_ns).then_some(s)
+    };
+    let mut c = Command::ZERO;
+    msg.frame.write_into(&mut c);
+    c.state_published_ns = msg.state_published_ns;
+    c.compute_ns = msg.compute_ns;
+    match sent {
+        Some(s) => {
+            let row = LinkRow {
+                step,
+                state_published_ns: s.published_ns,
+                forwarded_ns: s.forwarded_ns,
+                command_received_ns: received_ns,
+                remote_held_ns: msg.held_ns,
+            };
+            // The controller's stamps on this host's clock: half the wire time each way.
+            let arrived = s.forwarded_ns + row.round_trip_ns() / 2;
+            c.received_ns = arrived + msg.received_after_ns;
+            c.published_ns = arrived + msg.published_after_ns;
+            if let Some(w) = csv {
+                let _ = row.write(w);
+            }
+        }
+        None => {
+            c.received_ns = received_ns;
+            c.published_ns = received_ns;
+        }
+    }
+    c
+}
+
+/// Serves the link until the plant's final state is answered or a signal.
+pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayError> {
+    let prefix = args.prefix.clone();
+    ipc::check_prefix(&prefix)?;
+    let key = link::link_key(&args.link)?;
+    let seal = link::seal(key.as_ref(), &prefix);
+    link::LogCounter::install();
+    let session = link::open(&args.link, "plant")?;
+    let started = Instant::now();
+    let base = start_report(args, &seal);
     let base_refused = base.refused_peers;
     let mut csv = match &args.out {
         Some(o) => Some(report::open_csv(o).map_err(|source| GatewayError::Io {
@@ -153,25 +240,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
             break;
         }
         while let Ok(Some(s)) = peers.try_recv() {
-            match s.kind() {
-                SampleKind::Delete => {
-                    report.disconnects += 1;
-                    let last = shared.last_forwarded.load(Ordering::Relaxed);
-                    report.gaps.push(Gap {
-                        lost_at_s: at(Instant::now()),
-                        back_at_s: None,
-                        last_step_before: (last != u64::MAX).then_some(last),
-                    });
-                    eprintln!("ttfs-gateway: lost the controller's gateway");
-                }
-                SampleKind::Put => {
-                    if let Some(g) = report.gaps.last_mut().filter(|g| g.back_at_s.is_none()) {
-                        g.back_at_s = Some(at(Instant::now()));
-                        report.reconnects += 1;
-                        eprintln!("ttfs-gateway: the controller's gateway is back");
-                    }
-                }
-            }
+            note_peer(s.kind(), &mut report, &shared, at(Instant::now()));
         }
         if last_written.elapsed() > Duration::from_secs(1) {
             write_report(args, &report, base_refused);
@@ -186,37 +255,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         };
         remote_lost.insert(msg.sender, msg.states_lost);
         let step = msg.frame.answers_step;
-        let sent = {
-            let ring = shared.sent.lock().expect("no thread panics holding it");
-            let s = ring[(step % RING as u64) as usize];
-            (s.step == step && s.published_ns == msg.state_published_ns).then_some(s)
-        };
-        let mut c = Command::ZERO;
-        msg.frame.write_into(&mut c);
-        c.state_published_ns = msg.state_published_ns;
-        c.compute_ns = msg.compute_ns;
-        match sent {
-            Some(s) => {
-                let row = LinkRow {
-                    step,
-                    state_published_ns: s.published_ns,
-                    forwarded_ns: s.forwarded_ns,
-                    command_received_ns: received_ns,
-                    remote_held_ns: msg.held_ns,
-                };
-                // The controller's stamps on this host's clock: half the wire time each way.
-                let arrived = s.forwarded_ns + row.round_trip_ns() / 2;
-                c.received_ns = arrived + msg.received_after_ns;
-                c.published_ns = arrived + msg.published_after_ns;
-                if let Some(w) = csv.as_mut() {
-                    let _ = row.write(w);
-                }
-            }
-            None => {
-                c.received_ns = received_ns;
-                c.published_ns = received_ns;
-            }
-        }
+        let c = command_of(&msg, received_ns, &shared, csv.as_mut());
         ipc::send(&feed.command, c)?;
         bridge::notify(&feed.command_event)?;
         report.commands_received += 1;
@@ -227,9 +266,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
                 .max(now.duration_since(l).as_secs_f64());
         }
         last_command = Some(now);
-        report.commands_lost = base.commands_lost + inbox.seq.lost;
-        report.out_of_order = base.out_of_order + inbox.seq.out_of_order;
-        report.states_lost = base.states_lost + remote_lost.values().sum::<u64>();
+        tally(&mut report, &base, &inbox, &remote_lost);
         report.states_sent = base.states_sent + shared.states_sent.load(Ordering::Relaxed);
         if shared.final_step.load(Ordering::Relaxed) == step {
             eprintln!("ttfs-gateway: the plant's final state {step} is answered; stopping");
@@ -240,9 +277,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         use std::io::Write as _;
         let _ = w.flush();
     }
-    report.commands_lost = base.commands_lost + inbox.seq.lost;
-    report.out_of_order = base.out_of_order + inbox.seq.out_of_order;
-    report.states_lost = base.states_lost + remote_lost.values().sum::<u64>();
+    tally(&mut report, &base, &inbox, &remote_lost);
     finish(states, &shared, policy, report, args, base_refused)
 }
 
