@@ -10,7 +10,6 @@ use std::time::Instant;
 
 use clap::{Args, FromArgMatches};
 use plant_sim::closed_loop::scenario::Scenario;
-use serde_json::json;
 
 use super::spawn::{bin_dir, binary, controller_args, describe, fresh_prefix, spawn_logged};
 use super::supervise::{supervise, Supervised};
@@ -18,6 +17,7 @@ use super::{
     default_scenario, plan_policies, take_out_folder, write_run_file, LaunchError, RunArgs,
 };
 use crate::os;
+use crate::record::{HostSummary, ProcessExit, HOST_SUMMARY_VERSION};
 
 /// What `sil run-controller` is asked.
 #[derive(Debug, Clone, clap::Args)]
@@ -115,26 +115,14 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     let bins = bin_dir(&args)?;
     let gateway_bin = binary(&bins, "ttfs-gateway")?;
     let controller_bin = binary(&bins, "controller")?;
-    if a.connect.starts_with("tls/") != a.tls.is_some() {
-        return Err(LaunchError::Remote(format!(
-            "--connect {}: a tls/ endpoint takes --tls DIR (from `ttfs-gateway certs`), a tcp/ \
-             one none",
-            a.connect
-        )));
-    }
-    super::check_link_key("--connect", &a.connect, a.link_key.is_some(), a.insecure)?;
+    check_connect(a)?;
     let scenario_path = args.scenario.clone().or_else(default_scenario);
     let scenario = match &scenario_path {
         Some(p) => Scenario::load(p)?,
         None => Scenario::default(),
     };
     let plan = plan_policies(&args, &scenario)?;
-    let out = a.out.clone().unwrap_or_else(|| {
-        let secs = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        PathBuf::from("out").join(format!("controller-host-{secs}-{}", std::process::id()))
-    });
+    let out = a.out.clone().unwrap_or_else(default_host_out);
     let _lock = take_out_folder(&out, a.force)?;
     let prefix = a.prefix.clone().unwrap_or_else(fresh_prefix);
     msgs::ipc::check_prefix(&prefix).map_err(|e| LaunchError::Remote(e.to_string()))?;
@@ -150,23 +138,7 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     // The gateway's command line: the first joins `--run` or the first run it finds, a
     // restarted one the run joined, within the time a plant's gateway may be gone.
     let spawn_gateway = |joined: Option<&str>| -> Result<Child, LaunchError> {
-        let mut cmd = Command::new(&gateway_bin);
-        cmd.args(["controller", "--prefix", &prefix, "--connect", &a.connect]);
-        if let Some(d) = &a.tls {
-            cmd.arg("--tls").arg(d);
-        }
-        if let Some(k) = &a.link_key {
-            cmd.arg("--link-key").arg(k);
-        }
-        if a.insecure {
-            cmd.arg("--insecure");
-        }
-        if let Some(r) = joined.or(a.run.as_deref()) {
-            cmd.args(["--run", r]);
-        }
-        if joined.is_some() {
-            cmd.arg(format!("--join-timeout={REJOIN_WITHIN_S}"));
-        }
+        let cmd = gateway_command(a, &gateway_bin, &prefix, joined);
         let child = spawn_logged(cmd, &out, "gateway.log")?;
         write_run_file(&out.join("gateway.pid"), &format!("{}\n", child.id()))?;
         Ok(child)
@@ -194,33 +166,8 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     if !a.quiet {
         eprintln!("sil: controller host: waiting for a run at {}", a.connect);
     }
-    let joined = loop {
-        let log = super::super::outputs::read_run_file(&out.join("gateway.log"));
-        if let Some(run) = joined_run(&log) {
-            break run;
-        }
-        if let Some(st) = gateway.try_wait().map_err(LaunchError::Wait)? {
-            let summary = json!({
-                "prefix": prefix, "connect": a.connect, "tls": a.tls.is_some(), "joined": null,
-                "controller_restarts": 0, "controller_exits": [],
-                "gateway_restarts": 0, "gateway_exits": [{"pid": gateway.id(), "status": describe(&st)}],
-                "gateway": log.lines().last(), "wall_s": started.elapsed().as_secs_f64(),
-                "passed": false,
-                "failures": [format!("the gateway ended ({}) before a run was joined", describe(&st))],
-            });
-            write_host_summary(&out, &summary)?;
-            if !a.quiet {
-                eprintln!(
-                    "sil run-controller: the gateway ended ({}) before a run was joined",
-                    describe(&st)
-                );
-            }
-            return Ok(false);
-        }
-        if let Some(sig) = os::stop_signal() {
-            os::signal(gateway.id(), sig);
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
+    let Some(joined) = wait_for_join(a, &mut gateway, &out, &prefix, started)? else {
+        return Ok(false);
     };
     let mut refused = Vec::new();
     let ctrl = spawn_controller(&mut refused)?;
@@ -231,6 +178,44 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
             out.display()
         );
     }
+    let supervised = supervise(
+        &mut gateway,
+        ctrl,
+        scenario.sil.max_restarts,
+        started,
+        &mut refused,
+        spawn_controller,
+        Some(&mut || spawn_gateway(Some(&joined))),
+    )?;
+    let summary = host_summary(a, &out, prefix, joined, supervised, started);
+    write_host_summary(&out, &summary)?;
+    if !a.quiet {
+        eprintln!(
+            "sil run-controller: {}; controller restarts {}; {}",
+            summary
+                .gateway
+                .as_deref()
+                .unwrap_or("the gateway said nothing at its end"),
+            summary.controller_restarts,
+            if summary.passed {
+                "ended well".to_string()
+            } else {
+                summary.failures.join("; ")
+            }
+        );
+    }
+    Ok(summary.passed)
+}
+
+/// controller-host.json of a run this host joined and flew to its end.
+fn host_summary(
+    a: &ControllerHostArgs,
+    out: &std::path::Path,
+    prefix: String,
+    joined: String,
+    supervised: Supervised,
+    started: Instant,
+) -> HostSummary {
     let Supervised {
         restarts,
         controller_events,
@@ -240,80 +225,163 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         interrupted,
         plant_restarts: gateway_restarts,
         plant_events: gateway_exits,
-    } = supervise(
-        &mut gateway,
-        ctrl,
-        scenario.sil.max_restarts,
-        started,
-        &mut refused,
-        spawn_controller,
-        Some(&mut || spawn_gateway(Some(&joined))),
-    )?;
-    let mut failures: Vec<String> = failures
-        .into_iter()
-        .map(|f| f.replace("the plant", "the gateway"))
-        .collect();
-    if !gateway_status.success() {
-        failures.push(format!(
-            "the gateway failed ({})",
-            describe(&gateway_status)
-        ));
-    }
-    if !ctrl_status.success() && !failures.iter().any(|f| f.contains("restart limit")) {
-        failures.push(format!(
-            "the controller failed ({})",
-            describe(&ctrl_status)
-        ));
-    }
-    if let Some(sig) = interrupted {
-        failures.push(format!("interrupted by signal {sig}"));
-    }
-    let gateway_log = super::super::outputs::read_run_file(&out.join("gateway.log"));
+    } = supervised;
+    let failures = host_failures(failures, &gateway_status, &ctrl_status, interrupted);
+    let gateway_log = crate::outputs::read_run_file(&out.join("gateway.log"));
     let last = gateway_log
         .lines()
         .rfind(|l| l.starts_with("ttfs-gateway controller:"))
         .map(str::to_string);
-    let ok = failures.is_empty();
-    let summary = json!({
-        "prefix": prefix,
-        "connect": a.connect,
-        "tls": a.tls.is_some(),
-        "link_key": a.link_key.is_some(),
-        "insecure": a.insecure,
-        "joined": joined,
-        "controller_restarts": restarts,
-        "controller_exits": controller_events,
-        "gateway_restarts": gateway_restarts,
-        "gateway_exits": gateway_exits,
-        "gateway": last,
-        "wall_s": started.elapsed().as_secs_f64(),
-        "passed": ok,
-        "failures": failures,
-    });
-    write_host_summary(&out, &summary)?;
-    if !a.quiet {
-        eprintln!(
-            "sil run-controller: {}; controller restarts {restarts}; {}",
-            last.as_deref()
-                .unwrap_or("the gateway said nothing at its end"),
-            if ok {
-                "ended well".to_string()
-            } else {
-                failures.join("; ")
-            }
-        );
+    HostSummary {
+        connect: a.connect.clone(),
+        controller_exits: controller_events,
+        controller_restarts: restarts,
+        passed: failures.is_empty(),
+        failures,
+        gateway: last,
+        gateway_exits,
+        gateway_restarts,
+        insecure: Some(a.insecure),
+        joined: Some(joined),
+        link_key: Some(a.link_key.is_some()),
+        prefix,
+        tls: a.tls.is_some(),
+        version: HOST_SUMMARY_VERSION,
+        wall_s: started.elapsed().as_secs_f64(),
     }
-    Ok(ok)
+}
+
+/// `--connect` and its TLS folder agree, and a tcp/ link has its key (or `--insecure`).
+fn check_connect(a: &ControllerHostArgs) -> Result<(), LaunchError> {
+    if a.connect.starts_with("tls/") != a.tls.is_some() {
+        return Err(LaunchError::Remote(format!(
+            "--connect {}: a tls/ endpoint takes --tls DIR (from `ttfs-gateway certs`), a tcp/ \
+             one none",
+            a.connect
+        )));
+    }
+    super::check_link_key("--connect", &a.connect, a.link_key.is_some(), a.insecure)
+}
+
+/// The controller host's folder without `--out`: a new one under out/.
+fn default_host_out() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from("out").join(format!("controller-host-{secs}-{}", std::process::id()))
+}
+
+/// The gateway's command line: the first joins `--run` or the first run it finds, a
+/// restarted one the run it `joined`, within the time a plant's gateway may be gone.
+fn gateway_command(
+    a: &ControllerHostArgs,
+    gateway_bin: &std::path::Path,
+    prefix: &str,
+    joined: Option<&str>,
+) -> Command {
+    let mut cmd = Command::new(gateway_bin);
+    cmd.args(["controller", "--prefix", prefix, "--connect", &a.connect]);
+    if let Some(d) = &a.tls {
+        cmd.arg("--tls").arg(d);
+    }
+    if let Some(k) = &a.link_key {
+        cmd.arg("--link-key").arg(k);
+    }
+    if a.insecure {
+        cmd.arg("--insecure");
+    }
+    if let Some(r) = joined.or(a.run.as_deref()) {
+        cmd.args(["--run", r]);
+    }
+    if joined.is_some() {
+        cmd.arg(format!("--join-timeout={REJOIN_WITHIN_S}"));
+    }
+    cmd
+}
+
+/// Waits until the gateway has joined a run and returns the run's prefix; `None` when the
+/// gateway ended first (controller-host.json then says so). A stop signal is passed on to
+/// the gateway.
+fn wait_for_join(
+    a: &ControllerHostArgs,
+    gateway: &mut Child,
+    out: &std::path::Path,
+    prefix: &str,
+    started: Instant,
+) -> Result<Option<String>, LaunchError> {
+    loop {
+        let log = crate::outputs::read_run_file(&out.join("gateway.log"));
+        if let Some(run) = joined_run(&log) {
+            return Ok(Some(run));
+        }
+        if let Some(st) = gateway.try_wait().map_err(LaunchError::Wait)? {
+            let wall_s = started.elapsed().as_secs_f64();
+            let summary = HostSummary {
+                connect: a.connect.clone(),
+                controller_exits: Vec::new(),
+                controller_restarts: 0,
+                failures: vec![format!(
+                    "the gateway ended ({}) before a run was joined",
+                    describe(&st)
+                )],
+                gateway: log.lines().last().map(str::to_string),
+                gateway_exits: vec![ProcessExit {
+                    at_s: None,
+                    pid: gateway.id(),
+                    status: describe(&st),
+                }],
+                gateway_restarts: 0,
+                insecure: None,
+                joined: None,
+                link_key: None,
+                passed: false,
+                prefix: prefix.to_string(),
+                tls: a.tls.is_some(),
+                version: HOST_SUMMARY_VERSION,
+                wall_s,
+            };
+            write_host_summary(out, &summary)?;
+            if !a.quiet {
+                eprintln!(
+                    "sil run-controller: the gateway ended ({}) before a run was joined",
+                    describe(&st)
+                );
+            }
+            return Ok(None);
+        }
+        if let Some(sig) = os::stop_signal() {
+            os::signal(gateway.id(), sig);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// The supervisor's failures in the words of this host (a gateway stands in the plant's
+/// place), with how the gateway and the controller ended and the stop signal sil received.
+fn host_failures(
+    supervised: Vec<String>,
+    gateway_status: &std::process::ExitStatus,
+    ctrl_status: &std::process::ExitStatus,
+    interrupted: Option<i32>,
+) -> Vec<String> {
+    let mut failures: Vec<String> = supervised
+        .into_iter()
+        .map(|f| f.replace("the plant", "the gateway"))
+        .collect();
+    if !gateway_status.success() {
+        failures.push(format!("the gateway failed ({})", describe(gateway_status)));
+    }
+    if !ctrl_status.success() && !failures.iter().any(|f| f.contains("restart limit")) {
+        failures.push(format!("the controller failed ({})", describe(ctrl_status)));
+    }
+    if let Some(sig) = interrupted {
+        failures.push(format!("interrupted by signal {sig}"));
+    }
+    failures
 }
 
 /// Writes this host's `controller-host.json` (whole, through a temporary file).
-fn write_host_summary(
-    out: &std::path::Path,
-    summary: &serde_json::Value,
-) -> Result<(), LaunchError> {
-    super::super::outputs::summary_write_whole(
-        out,
-        "controller-host.json",
-        serde_json::to_string_pretty(summary).unwrap_or_default() + "\n",
-    )
+fn write_host_summary(out: &std::path::Path, summary: &HostSummary) -> Result<(), LaunchError> {
+    let text = crate::record::to_file_text(summary);
+    crate::outputs::write_whole(out, "controller-host.json", text).map_err(LaunchError::from)
 }
