@@ -2,28 +2,9 @@
 //! merge to the bytes of one unsharded run, the job count changes nothing, a replay gives the
 //! figures of its line, and bad specs are refused before anything runs, naming the key.
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_plant-sim"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ttfs-campaign-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn policy(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../policies")
-        .join(name)
-        .canonicalize()
-        .unwrap()
-        .display()
-        .to_string()
-}
+mod common;
+use common::{bin, ok, policy, tmp};
 
 /// A 10 s base scenario and a spec of `samples` samples beside it.
 fn spec(dir: &Path, samples: u64, dispersion: &str) -> PathBuf {
@@ -51,16 +32,6 @@ const DISPERSION: &str = r#""plant.m" = { uniform = [45.0, 55.0] }
 "sensors.position_noise" = { uniform = [0.0, 0.01] }
 "actuators.max_thrust" = { uniform = [0.2, 1.0] }
 "#;
-
-fn ok(out: Output, what: &str) -> Output {
-    assert!(
-        out.status.success(),
-        "{what} failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    out
-}
 
 fn run(spec: &Path, out: &Path, extra: &[&str], envs: &[(&str, &str)]) -> std::process::Child {
     let mut c = bin();

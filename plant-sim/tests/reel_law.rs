@@ -3,42 +3,14 @@
 //! `campaign replay` and `plant-sim simulate` of the replayed scenario; its keys are checked
 //! by name; and its feed-forward alone holds the nominal ramp's reel speed.
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
+
+mod common;
+use common::{bin, ok, policy, tmp};
 
 use msgs::Command as ControlCommand;
 use plant_sim::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
 use plant_sim::closed_loop::scenario::Scenario;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_plant-sim"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ttfs-reel-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn policy(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../policies")
-        .join(name)
-        .canonicalize()
-        .unwrap()
-        .display()
-        .to_string()
-}
-
-fn ok(out: Output, what: &str) -> Output {
-    assert!(
-        out.status.success(),
-        "{what} failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    out
-}
 
 /// A 10 s base (settle 2 s) and a spec of 7 samples dispersed as campaigns/dispersed.toml is
 /// (the reel motor constants too: the law's feed-forward must take the nominal ke, not the
