@@ -173,22 +173,18 @@ pub fn step_lanes<const TP: usize, const SP: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::policy::tests::header;
     use crate::core::policy::{SatelliteMlp, TetherMlp};
     use crate::core::{AnyPolicy, ControllerConfig, Mode};
+    use crate::policy_cli::{init_policy, InitOptions};
     use crate::{Gains, Reference, ReferenceParams};
-    use msgs::policy::{encode, Activation, Role};
+    use msgs::policy::Role;
 
-    fn weights(n: usize, seed: u64) -> Vec<f32> {
-        let mut x = seed;
-        (0..n)
-            .map(|_| {
-                x = x
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((x >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.1
-            })
-            .collect()
+    /// A seeded random policy file of two hidden layers of 64, as `controller policy init`
+    /// writes it.
+    fn policy(role: Role, seed: u64) -> Vec<u8> {
+        let mut o = InitOptions::new(role, seed);
+        o.hidden = vec![64, 64];
+        init_policy(&o).unwrap()
     }
 
     #[test]
@@ -200,11 +196,9 @@ mod tests {
             reference: rp,
             estimator: None,
         };
-        let th = header(Role::Tether, &[64, 64], Activation::Relu);
-        let tether = encode(&th, &weights(th.param_count(), 1)).unwrap();
-        let sh = header(Role::Satellite, &[64, 64], Activation::Relu);
-        let satellite = encode(&sh, &weights(sh.param_count(), 2)).unwrap();
-        let other = encode(&sh, &weights(sh.param_count(), 3)).unwrap();
+        let tether = policy(Role::Tether, 1);
+        let satellite = policy(Role::Satellite, 2);
+        let other = policy(Role::Satellite, 3);
         // Six lanes: both policies, the tether one alone, PD alone, another satellite network.
         let make = |t: bool, s: Option<&[u8]>| {
             let mut c = Controller::new(config);

@@ -1,8 +1,10 @@
 //! The ttfs controller.
 //!
-//! [`core`] is the control law: `no_std`, allocation-free and free of `unsafe`. It is what flies,
-//! what the in-process simulator runs and what the trainer trains around. Everything that needs
-//! an operating system (the iceoryx2 loop, file loading) sits behind the `std` feature.
+//! [`core`] is the control law, the crate `controller-core` (`no_std`, allocation-free and free
+//! of `unsafe`), re-exported here with its [`configure`]: what flies, what the in-process
+//! simulator runs and what the trainer trains around. This crate is the process around it:
+//! everything that needs an operating system (the iceoryx2 loop, the policy swap, keys, file
+//! loading) sits behind the `std` feature.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![forbid(unsafe_code)]
 
@@ -11,8 +13,8 @@ extern crate alloc;
 
 #[cfg(feature = "std")]
 pub mod batch;
-pub mod configure;
-pub mod core;
+pub use controller_core as core;
+pub use controller_core::configure;
 #[cfg(feature = "std")]
 pub mod cpu;
 #[cfg(feature = "std")]

@@ -7,7 +7,7 @@
 //! `Controller::step` and the command it computed (with the navigation filter's estimate and
 //! its share of the instructions when the filter is on), each request with a report. The host
 //! configures the core at start (`Request::Configure`: the run's controller setup, read by
-//! `controller::configure` as on the host: mode, gains, reference, navigation filter, fault
+//! `controller_core::configure` as on the host: mode, gains, reference, navigation filter, fault
 //! detector); a refused configuration is answered with the key and its value in the report. A
 //! refused frame and a state the core refuses (non-finite) are answered by nothing.
 //!
@@ -20,11 +20,11 @@
 
 mod board;
 
-use controller::configure::{configure, Configured};
-use controller::core::monitor::MonitorConfig;
-use controller::core::policy::{Held, Mlp, SatelliteMlpOf, TetherMlpOf};
-use controller::core::AnyPolicy;
-use controller::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
+use controller_core::configure::{configure, Configured};
+use controller_core::monitor::MonitorConfig;
+use controller_core::policy::{Held, Mlp, SatelliteMlpOf, TetherMlpOf};
+use controller_core::AnyPolicy;
+use controller_core::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
 use cortex_m_rt::entry;
 use msgs::frame::{self, CommandFrame, Decoder, Frame, Report, Request, MAX_FRAME};
 use msgs::policy::{check_trust, decode_for, heapless, KeyId, Role, PUBLIC_KEY_LEN};

@@ -3,7 +3,7 @@
 //! [0, 1]; never a panic, never an out-of-bounds access.
 #![no_main]
 
-use controller::core::policy::{canned_observation, SatelliteMlp, TetherMlp};
+use controller_core::policy::{canned_observation, SatelliteMlp, TetherMlp};
 use libfuzzer_sys::fuzz_target;
 use msgs::policy::{self, decode, Role};
 

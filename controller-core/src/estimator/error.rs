@@ -1,5 +1,5 @@
 //! Why a filter could not be built from its settings.
-use crate::core::math::Real;
+use crate::math::Real;
 
 /// Why a filter could not be built from its settings.
 #[derive(Debug, Clone, Copy, PartialEq)]

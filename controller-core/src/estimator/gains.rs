@@ -2,7 +2,7 @@
 //! one period, the Kalman update, and the steady-state solution of the discrete Riccati
 //! equation (with the start-up that leads to it), solved once in double precision.
 use super::error::EstimatorError;
-use crate::core::math::Real;
+use crate::math::Real;
 
 /// Most Riccati iterations tried before a configuration is refused.
 pub const MAX_RICCATI_ITERATIONS: u32 = 1_000_000;

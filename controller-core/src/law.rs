@@ -112,8 +112,8 @@ pub fn within_thrust_limit(u_b: &[Real; SATELLITE_ACT_DIM], u_l: &mut [Real; SAT
 }
 
 /// A control law the core flies on top of PD beside (or in place of) the learned terms of
-/// Eq. (12), set by [`crate::core::Controller::set_extra_law`] and composed by
-/// [`crate::core::Controller::complete`] with the same thrust limit and safety monitor as a
+/// Eq. (12), set by [`crate::Controller::set_extra_law`] and composed by
+/// [`crate::Controller::complete`] with the same thrust limit and safety monitor as a
 /// learned term. Each variant is a satellite-level law; it stands in for a satellite policy,
 /// so while one is set the core flies no satellite policy.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -199,8 +199,8 @@ impl ExtraLaw {
 }
 
 /// A classical law the core flies on the tether level on top of PD in place of a tether
-/// policy, set by [`crate::core::Controller::set_tether_law`] and composed by
-/// [`crate::core::Controller::complete`] with the same clamp, effort bound, trip rule and
+/// policy, set by [`crate::Controller::set_tether_law`] and composed by
+/// [`crate::Controller::complete`] with the same clamp, effort bound, trip rule and
 /// fault-detector level rule as a learned tether term. While one is set the core flies no
 /// tether policy.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -246,7 +246,7 @@ fn clamped<const N: usize>(v: [Fast; N], (lo, hi): (f32, f32)) -> [Real; N] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::reference::{Reference, ReferenceParams};
+    use crate::reference::{Reference, ReferenceParams};
     use msgs::State;
 
     fn reference(t: Real) -> Reference {
@@ -356,12 +356,12 @@ mod tests {
 
     #[test]
     fn the_core_adds_the_reel_law_to_pd_under_the_monitor() {
-        use crate::core::monitor::MonitorConfig;
-        use crate::core::{Controller, ControllerConfig, Mode};
+        use crate::monitor::MonitorConfig;
+        use crate::{Controller, ControllerConfig, Mode};
         use msgs::{command_flags, Command};
         let config = ControllerConfig {
             mode: Mode::Pd,
-            gains: crate::core::pd::Gains::default(),
+            gains: crate::pd::Gains::default(),
             reference: ReferenceParams::default(),
             estimator: None,
         };
@@ -450,7 +450,7 @@ mod tests {
 
     #[test]
     fn the_lqr_law_flies_the_tables_thrust_in_place_of_pds() {
-        use crate::core::lqr::{GainMatrix, LQR_INPUTS, LQR_STATES};
+        use crate::lqr::{GainMatrix, LQR_INPUTS, LQR_STATES};
         // One gain: satellite 1's thrust along the triangle's x axis from its x deviation.
         let mut g: [GainMatrix; DEPLOYMENT_TABLE_POINTS] =
             [[[0.0 as Fast; LQR_STATES]; LQR_INPUTS]; DEPLOYMENT_TABLE_POINTS];

@@ -1,7 +1,16 @@
-//! The control core: the navigation filter, reference (Eqs. 60-62), PD baseline (Eqs. 34, 56)
-//! and the composition of baseline and learned terms (Eq. 12). No heap, no syscalls, no locks,
-//! no logging.
+//! The ttfs control core: the navigation filter, reference (Eqs. 60-62), PD baseline (Eqs. 34, 56)
+//! and the composition of baseline and learned terms (Eq. 12), configured from the one
+//! configuration message ([`configure`]). `no_std`, allocation-free in the step and free of
+//! `unsafe`: no heap, no syscalls, no locks, no logging. It is what flies on the board, what
+//! the controller process wraps, what the in-process simulator runs and what the trainer
+//! trains around.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![forbid(unsafe_code)]
 
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
+pub mod configure;
 pub mod envelope;
 pub mod estimator;
 pub mod faults;
@@ -24,9 +33,9 @@ use self::estimator::{Estimator, EstimatorConfig};
 use self::faults::{FaultDetector, FaultDetectorConfig};
 use self::law::{ExtraLaw, TetherLaw};
 use self::monitor::{Monitor, MonitorConfig};
-use self::pd::Gains;
+pub use self::pd::Gains;
 use self::policy::{Activations, SatelliteMlpOf, TetherMlpOf, SATELLITE_PARAMS, TETHER_PARAMS};
-use self::reference::{Reference, ReferenceParams};
+pub use self::reference::{Reference, ReferenceParams};
 pub use self::step::{Learned, LearnedSatellite, LearnedTether, Overrides, Prepared};
 
 /// What the controller computes.

@@ -56,7 +56,7 @@ pub fn thrust_of(g: &Gains, d: &Deviation) -> [Real; 6] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::reference::ReferenceParams;
+    use crate::reference::ReferenceParams;
 
     #[test]
     fn pd_pushes_back_towards_the_reference() {

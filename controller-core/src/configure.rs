@@ -7,10 +7,12 @@
 //! No heap: the navigation filter's gains are solved into the returned value.
 use msgs::config::{self as wire, ControllerConfig as Message, VERSION};
 
-use crate::core::estimator::{EstimatorConfig, EstimatorError};
-use crate::core::faults::FaultDetectorConfig;
-use crate::core::reallocation::Reallocation;
-use crate::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
+use crate::estimator::{EstimatorConfig, EstimatorError};
+use crate::faults::FaultDetectorConfig;
+use crate::pd::Gains;
+use crate::reallocation::Reallocation;
+use crate::reference::ReferenceParams;
+use crate::{Controller, ControllerConfig, Mode};
 
 /// A checked configuration: the control core's and its fault detector's.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -213,7 +213,7 @@ pub fn to_triangle_axes(d: &Deviation, c: Fast, s: Fast) -> [Fast; LQR_STATES] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::reference::ReferenceParams;
+    use crate::reference::ReferenceParams;
 
     fn table() -> LqrSchedule<3> {
         let mut g = [[[0.0 as Fast; LQR_STATES]; LQR_INPUTS]; 3];

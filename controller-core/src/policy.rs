@@ -264,7 +264,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
         &self.act
     }
 
-    /// How the loaded policy's outputs become its learned term ([`crate::core::law`]).
+    /// How the loaded policy's outputs become its learned term ([`crate::law`]).
     pub fn law(&self) -> Law {
         self.law
     }
@@ -445,4 +445,4 @@ use self::kernels::{activate, affine_input_major, affine_output_major, panel_ind
 pub use lanes::LaneScratch;
 
 #[cfg(test)]
-pub(crate) mod tests;
+mod tests;

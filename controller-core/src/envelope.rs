@@ -188,7 +188,7 @@ impl Envelope {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::reference::{Reference, ReferenceParams};
+    use crate::reference::{Reference, ReferenceParams};
     use msgs::State;
 
     #[test]

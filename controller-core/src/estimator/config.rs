@@ -3,7 +3,7 @@ use msgs::estimator::EstimatorSettings;
 
 use super::error::EstimatorError;
 use super::gains::AxisGain;
-use crate::core::math::Real;
+use crate::math::Real;
 
 /// Largest noise setting (a standard deviation or a noise density, SI units): beyond it the
 /// Riccati iteration loses its precision, and no sensor of this formation is that poor.
