@@ -9,6 +9,7 @@ use msgs::policy::{self, Activation, Law, PolicyHeader, Provenance, Role};
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
+use plant_sim::closed_loop::runlog::{self, REFERENCE_FIELDS};
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
@@ -336,6 +337,92 @@ fn policy_forward<'py>(
     PyArray1::from_vec(py, out).reshape([shape[0], m])
 }
 
+/// The controller's own Eq. (13) observation of each control period, as it forms it each
+/// period (`controller::core::normalise`, normalised by the policy `data`'s bounds as the
+/// loaded network holds them): `states` float64 [n, 18] in `msgs::State`'s layout (`x1` ..
+/// `l13dot`: a run log's `/measurement`, or `/estimate` with the navigation filter on) against
+/// the reference in the same row of `references` (float64 [n, 14]: `ld`, `ldot_d`, `x1` ..
+/// `y3`, `vx1` .. `vy3`, the run log's `/reference`). Returns float32 [n, obs_dim], what the
+/// forward takes.
+#[pyfunction]
+fn policy_observations<'py>(
+    py: Python<'py>,
+    data: &[u8],
+    states: PyReadonlyArray2<'py, f64>,
+    references: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    use controller::core::normalise::{satellite_observation, tether_observation};
+    use controller::core::reference::{Deviation, Reference};
+
+    let v = policy::decode(data).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let (s, q) = (states.as_array(), references.as_array());
+    if s.ncols() != msgs::STATE_DIM || q.ncols() != REFERENCE_FIELDS.len() || s.nrows() != q.nrows()
+    {
+        return Err(PyValueError::new_err(format!(
+            "states have shape {:?} and references {:?}; give states as [n, {}] (x1 .. l13dot) \
+             and references as [n, {}] (ld, ldot_d, x1 .. y3, vx1 .. vy3), one row per control \
+             period",
+            s.shape(),
+            q.shape(),
+            msgs::STATE_DIM,
+            REFERENCE_FIELDS.len()
+        )));
+    }
+    for (what, a, names) in [
+        ("states", &s, runlog::state_fields()),
+        ("references", &q, &REFERENCE_FIELDS[..]),
+    ] {
+        if let Some(((i, k), x)) = a.indexed_iter().find(|(_, x)| !x.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "{what}[{i}, {k}] ({}) is {x}; every value must be finite (drop the periods \
+                 the log has no value for)",
+                names[k]
+            )));
+        }
+    }
+    let rows: Vec<(msgs::State, Reference)> = s
+        .rows()
+        .into_iter()
+        .zip(q.rows())
+        .enumerate()
+        .map(|(i, (y, r))| {
+            let rf = Reference {
+                l: r[0],
+                ldot: r[1],
+                r: core::array::from_fn(|k| r[2 + k]),
+                v: core::array::from_fn(|k| r[8 + k]),
+            };
+            let y = core::array::from_fn(|k| y[k]);
+            (msgs::State::new(i as u64, 0.0, y), rf)
+        })
+        .collect();
+    let n = v.role().obs_dim();
+    let out = guarded("the observations", || {
+        let err = |e: controller::core::policy::LoadError| PyValueError::new_err(e.to_string());
+        let mut out = Vec::with_capacity(rows.len() * n);
+        match v.role() {
+            Role::Tether => {
+                let mut net = TetherMlp::boxed();
+                net.load(&v).map_err(err)?;
+                for (st, rf) in &rows {
+                    let d = Deviation::of(st, rf);
+                    out.extend(tether_observation(st, rf, &d, net.obs_bounds()));
+                }
+            }
+            Role::Satellite => {
+                let mut net = SatelliteMlp::boxed();
+                net.load(&v).map_err(err)?;
+                for (st, rf) in &rows {
+                    let d = Deviation::of(st, rf);
+                    out.extend(satellite_observation(st, rf, &d, net.obs_bounds()));
+                }
+            }
+        }
+        Ok(out)
+    })?;
+    PyArray1::from_vec(py, out).reshape([rows.len(), n])
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_policy_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(decode_policy, m)?)?;
@@ -344,5 +431,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sign_policy, m)?)?;
     m.add_function(wrap_pyfunction!(encode_policy, m)?)?;
     m.add_function(wrap_pyfunction!(policy_forward, m)?)?;
+    m.add_function(wrap_pyfunction!(policy_observations, m)?)?;
+    m.add("STATE_FIELDS", runlog::state_fields().to_vec())?;
+    m.add("REFERENCE_FIELDS", REFERENCE_FIELDS.to_vec())?;
     Ok(())
 }

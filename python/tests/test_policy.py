@@ -114,10 +114,68 @@ def test_an_onnx_mlp_imports_as_a_flight_policy(root):
         Policy.from_onnx("tether", b"\x08\x08", env.bounds())
 
 
-def test_importing_the_package_imports_neither_torch_nor_sb3():
+def eq13(p, raw):
+    """Eq. (13) with the file's bounds, in float64, rounded once to float32 (the host's)."""
+    lo, hi = p.obs_min.astype(np.float64), p.obs_max.astype(np.float64)
+    return ((raw - lo) / (hi - lo)).astype(np.float32)
+
+
+def test_observe_forms_the_tether_observation_from_logged_states(root):
+    p = Policy.read(root / "policies" / "tether.policy")
+    assert ttfs.policy.STATE_FIELDS[12:] == ("l12", "l23", "l13", "l12dot", "l23dot", "l13dot")
+    assert ttfs.policy.REFERENCE_FIELDS[:2] == ("ld", "ldot_d")
+    # Two control periods: the reference at l_d = 12 m reeling out at 1 m/s, the tethers
+    # 0.5, 0.4 and 0.3 m short and 0.2 m/s slow in the first, on the reference in the second.
+    refs = np.zeros((2, 14))
+    refs[:, 0], refs[:, 1] = 12.0, 1.0
+    states = np.zeros((2, 18))
+    states[0, 12:15], states[0, 15:18] = [11.5, 11.6, 11.7], 0.8
+    states[1, 12:15], states[1, 15:18] = 12.0, 1.0
+    obs = p.observe(states, refs)
+    assert obs.shape == (2, 18) and obs.dtype == np.float32
+    # s_l = {eta_r, eta, e_l}: (l_d, ldot_d) per tether, the tethers' (l, ldot), e_l = eta_r - eta.
+    eta_r = np.repeat(refs[:, :2], 3, axis=1)
+    eta = states[:, 12:18]
+    raw = np.concatenate([eta_r, eta, eta_r - eta], axis=1)
+    assert raw[0].tolist()[:12] == [12] * 3 + [1] * 3 + [11.5, 11.6, 11.7] + [0.8] * 3
+    np.testing.assert_array_equal(obs, eq13(p, raw))
+    # One period as a row; what the controller's forward flies on them.
+    np.testing.assert_array_equal(p.observe(states[0], refs[0]), obs[0])
+    assert p.forward(obs).shape == (2, 3)
+
+
+def test_observe_forms_the_satellite_observation_from_logged_states(root):
+    p = Policy.read(root / "policies" / "satellite.policy")
+    rng = np.random.default_rng(5)
+    refs = rng.normal(0, 5, (50, 14))
+    states = rng.normal(0, 5, (50, 18))
+    obs = p.observe(states, refs)
+    assert obs.shape == (50, 36)
+    # s_sat = {eps_r, eps, e_sat}: the reference's positions and velocities, the state's,
+    # e_sat = eps_r - eps; the tether lengths are not observed.
+    eps_r, eps = refs[:, 2:14], states[:, :12]
+    np.testing.assert_array_equal(obs, eq13(p, np.concatenate([eps_r, eps, eps_r - eps], axis=1)))
+    moved = states.copy()
+    moved[:, 12:] += 1.0
+    np.testing.assert_array_equal(p.observe(moved, refs), obs)
+
+
+def test_observe_refuses_bad_logs_naming_what_is_wrong(root):
+    p = Policy.read(root / "policies" / "tether.policy")
+    states, refs = np.zeros((2, 18)), np.zeros((2, 14))
+    with pytest.raises(ValueError, match=r"references as \[n, 14\]"):
+        p.observe(states, refs[:, :13])
+    with pytest.raises(ValueError, match=r"states have shape \[1, 18\] and references \[2, 14\]"):
+        p.observe(states[:1], refs)
+    states[1, 13] = np.nan
+    with pytest.raises(ValueError, match=r"states\[1, 13\] \(l23\) is NaN"):
+        p.observe(states, refs)
+
+
+def test_importing_the_package_imports_neither_torch_nor_sb3_nor_ray():
     import subprocess
     import sys
 
-    code = "import sys, ttfs; print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))"
+    code = "import sys, ttfs; print(sorted(m for m in ('torch', 'stable_baselines3', 'ray') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

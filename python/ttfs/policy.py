@@ -23,6 +23,12 @@ from . import _ttfs
 
 #: Observation and action sizes of each role.
 SIZES = {"tether": (18, 3), "satellite": (36, 6)}
+#: The columns of ``Policy.observe``'s ``states``: a run log's ``/measurement`` (and
+#: ``/estimate``) fields, ``x1`` .. ``l13dot``.
+STATE_FIELDS = tuple(_ttfs.STATE_FIELDS)
+#: The columns of ``Policy.observe``'s ``references``: a run log's ``/reference`` fields,
+#: ``ld``, ``ldot_d``, ``x1`` .. ``y3``, ``vx1`` .. ``vy3``.
+REFERENCE_FIELDS = tuple(_ttfs.REFERENCE_FIELDS)
 
 
 @dataclass
@@ -132,6 +138,21 @@ class Policy:
         o = np.ascontiguousarray(obs, dtype=np.float32)
         one = o.ndim == 1
         out = _ttfs.policy_forward(self.data, o.reshape(1, -1) if one else o)
+        return out[0] if one else out
+
+    def observe(self, states, references) -> np.ndarray:
+        """The observations this policy flies on, formed by the controller's own Eq. (13)
+        (``controller::core::normalise``, with this file's bounds) from ``states`` (``[n, 18]``
+        or ``[18]``, the columns ``STATE_FIELDS``: a run log's ``/measurement``, or its
+        ``/estimate`` with the navigation filter on) against ``references`` (``[n, 14]`` or
+        ``[14]``, the columns ``REFERENCE_FIELDS``: its ``/reference``), row by row: float32
+        ``[n, obs_dim]`` (or ``[obs_dim]``), what ``forward`` takes. A thruster's reallocation
+        through the tethers (a fault the detector found) moves the tether policy's reference
+        lengths in flight; these are the observations without it."""
+        s = np.ascontiguousarray(states, dtype=np.float64)
+        r = np.ascontiguousarray(references, dtype=np.float64)
+        one = s.ndim == 1 and r.ndim == 1
+        out = _ttfs.policy_observations(self.data, np.atleast_2d(s), np.atleast_2d(r))
         return out[0] if one else out
 
     def to_onnx(self) -> bytes:

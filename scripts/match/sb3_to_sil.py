@@ -9,12 +9,13 @@ observations the controller formed.
 
 The run log (DIR/sil/run.mcap) gives per control period the state the controller flew on
 (`/measurement`; `/estimate` with the navigation filter on), the reference and the applied
-command's learned part (`learned.nu1` .. `nu3`: the command less PD). `tether_observation` forms
-the controller's observation from them (Eq. 13 as `controller::core::normalise` forms it; the
-controller's forward on it is compared too), PyTorch runs the SB3 actor on it
-(`actor(obs, deterministic=True)` in [-1, 1], taken to [0, 1] by SB3's `unscale_action`) and the
-Eq. (14) map gives nu_l. The script prints the largest difference over the periods where the
-tether policy flew (policy active, inside its envelope) and exits 1 above 1e-5 V.
+command's learned part (`learned.nu1` .. `nu3`: the command less PD). `Policy.observe` forms
+the controller's observation from them (the controller's own Eq. 13,
+`controller::core::normalise`; the controller's forward on it is compared too), PyTorch runs
+the SB3 actor on it (`actor(obs, deterministic=True)` in [-1, 1], taken to [0, 1] by SB3's
+`unscale_action`) and the Eq. (14) map gives nu_l. The script prints the largest difference
+over the periods where the tether policy flew (policy active, inside its envelope) and exits 1
+above 1e-5 V.
 """
 from __future__ import annotations
 
@@ -38,23 +39,6 @@ TOLERANCE = 1e-5
 #: `msgs::command_flags::TETHER_FAULT_DETECTED`: the fault detector found a reel or length
 #: sensor failing, and PD alone flies the reels from then on (no tether policy term).
 TETHER_FAULT_DETECTED = 1 << 7
-STATE = ["x1", "y1", "x2", "y2", "x3", "y3", "vx1", "vy1", "vx2", "vy2", "vx3", "vy3",
-         "l12", "l23", "l13", "l12dot", "l23dot", "l13dot"]
-REFERENCE = ["ld", "ldot_d", "x1", "y1", "x2", "y2", "x3", "y3",
-             "vx1", "vy1", "vx2", "vy2", "vx3", "vy3"]
-
-
-def tether_observation(policy: ttfs.Policy, states: np.ndarray, refs: np.ndarray) -> np.ndarray:
-    """The controller's tether observation s_l (Eq. 13) of logged states against logged
-    references, restated from `controller::core::normalise::tether_observation` for this check:
-    `{eta_r, eta, e_l}` = (l_d, ldot_d per tether; l, ldot; l_d - l, ldot_d - ldot), formed and
-    normalised in float64 by the policy's bounds, rounded once to float32 (the host's `Fast`)."""
-    l, ldot = states[:, 12:15], states[:, 15:18]
-    ld, ldot_d = refs[:, :1], refs[:, 1:2]
-    raw = np.concatenate([np.repeat(ld, 3, 1), np.repeat(ldot_d, 3, 1), l, ldot,
-                          -(l - ld), -(ldot - ldot_d)], axis=1)
-    lo, hi = policy.obs_min.astype(np.float64), policy.obs_max.astype(np.float64)
-    return ((raw - lo) / (hi - lo)).astype(np.float32)
 
 
 def read_log(path: Path) -> dict:
@@ -143,11 +127,11 @@ def main() -> int:
         print("FAILED: the tether policy flew no control period")
         return 1
     seen = "/estimate" if all(log["/estimate"].get(k, {}).get("x1") is not None for k in flown) else "/measurement"
-    states = np.array([[log[seen][k][f] for f in STATE] for k in flown])
-    refs = np.array([[log["/reference"][k][f] for f in REFERENCE] for k in flown])
+    states = np.array([[log[seen][k][f] for f in ttfs.policy.STATE_FIELDS] for k in flown])
+    refs = np.array([[log["/reference"][k][f] for f in ttfs.policy.REFERENCE_FIELDS] for k in flown])
     nu_sil = np.array([[log["/command"][k]["learned"][f"nu{j}"] for j in (1, 2, 3)] for k in flown])
 
-    obs = tether_observation(policy, states, refs)
+    obs = policy.observe(states, refs)
     with torch.no_grad():
         y = model.actor(torch.as_tensor(obs), deterministic=True).numpy().astype(np.float64)
     a = model.policy.unscale_action(y)  # SB3's [-1, 1] -> the env's [0, 1]

@@ -237,7 +237,8 @@ fn time_schema(nullable: bool) -> Value {
     }))
 }
 
-pub(super) const REFERENCE_FIELDS: [&str; 14] = [
+/// The fields of `/reference`: l_d, ldot_d, then the reference positions and velocities.
+pub const REFERENCE_FIELDS: [&str; 14] = [
     "ld", "ldot_d", "x1", "y1", "x2", "y2", "x3", "y3", "vx1", "vy1", "vx2", "vy2", "vx3", "vy3",
 ];
 pub(super) const TETHER_FIELDS: [&str; 13] = [

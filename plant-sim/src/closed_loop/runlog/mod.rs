@@ -19,7 +19,7 @@ mod channels;
 mod encoder;
 pub mod live;
 
-pub use channels::{state_fields, Topic, CHANNELS, COMMAND_FIELDS};
+pub use channels::{state_fields, Topic, CHANNELS, COMMAND_FIELDS, REFERENCE_FIELDS};
 pub use encoder::{event_json, log_time, Encoder, Message, Stamps};
 
 /// A sink the MCAP writer takes: a file, or memory in the benches.
