@@ -23,9 +23,17 @@ fn values_mut<'a>(
     }
 }
 
+/// Polyak averaging in place (the target critics): `target <- tau * src + (1 - tau) * target`.
+pub fn polyak(target: &Mlp, src: &Mlp, tau: f64) -> Result<()> {
+    target
+        .params
+        .as_tensor()
+        .inplace_op2(&src.params.as_detached_tensor(), &Polyak { tau })
+}
+
 /// `target <- tau * src + (1 - tau) * target`, element by element, in place.
-pub(crate) struct Polyak {
-    pub(crate) tau: f64,
+struct Polyak {
+    tau: f64,
 }
 
 impl InplaceOp2 for Polyak {

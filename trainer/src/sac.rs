@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::RestoreError;
 use crate::nn::{twin_forward, Mlp};
-use crate::optim::Adam;
+use crate::optim::{polyak, Adam};
 use crate::par::{self, Threads};
 use crate::replay::Batch;
 use crate::rng::Rng;
@@ -488,8 +488,8 @@ impl Sac {
     fn polyak(&self) -> Result<()> {
         let tau = self.config.tau;
         let (a, b) = par::join(
-            || self.q1_target.polyak_from(&self.q1, tau),
-            || self.q2_target.polyak_from(&self.q2, tau),
+            || polyak(&self.q1_target, &self.q1, tau),
+            || polyak(&self.q2_target, &self.q2, tau),
         );
         a.and(b)
     }
