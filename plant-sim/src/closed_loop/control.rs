@@ -8,18 +8,15 @@
 //! PD under the thrust limit and the safety monitor, as it composes a learned term.
 //! `plant-sim simulate`, campaigns and `trainer eval` all fly it so; the controller process
 //! does not (`sil run` refuses a scenario that sets one).
-use std::sync::Mutex;
-
 use controller::core::law::{ExtraLaw, TetherLaw};
-use controller::core::lqr::{LqrSchedule, DEPLOYMENT_TABLE_POINTS};
 use controller::{Controller, Gains, StepError};
 use msgs::{Command, State};
 
-use crate::closed_loop::scenario::Scenario;
-use crate::design::lqr::{
-    deployment_grid, flight_schedule, schedule, Design, Reels, TensionModel, Weights,
-};
 use crate::plant::params::Params;
+
+mod lqr;
+
+pub use lqr::LqrArm;
 
 /// A fixed extra satellite gain: `u_l = kp (r^d - r) + kd (v^d - v)` per axis, on top of PD.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -159,113 +156,6 @@ pub struct ScheduleRefused {
     pub allowed: String,
 }
 
-/// The LQR arm: the thrusts of the LQR designed on the scenario's nominal model
-/// (`plant_sim::design::lqr`, docs/model.md "The LQR arm"), with Bryson's values `position`
-/// [m] and `velocity` [m/s] and the rest of [`Weights::LIMITS`], PD's reel law closed inside
-/// the design model ([`Reels::Pd`], the scenario's gains), the tension on its taut side, over
-/// the deployment's grid, in place of PD's thrusts.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct LqrArm {
-    /// Bryson's largest acceptable position deviation per axis [m].
-    pub position: f64,
-    /// Bryson's largest acceptable velocity deviation per axis [m/s].
-    pub velocity: f64,
-}
-
-/// The flight tables designed so far, by their design's inputs: a campaign flies one design
-/// on every sample, so each is designed once and lives as long as the process (the core takes
-/// a `&'static` table, as it would a table in flash).
-type DesignKey = (Vec<u64>, [u64; 2]);
-static DESIGNED: Mutex<Vec<(DesignKey, &'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>)>> =
-    Mutex::new(Vec::new());
-
-impl LqrArm {
-    /// The weights of this arm's design.
-    pub fn weights(&self) -> Weights {
-        Weights {
-            position: self.position,
-            velocity: self.velocity,
-            ..Weights::LIMITS
-        }
-    }
-
-    /// Checked: both values finite and > 0.
-    pub fn checked(position: f64, velocity: f64) -> Result<LqrArm, ScheduleRefused> {
-        for (name, value, unit) in [("position", position, "m"), ("velocity", velocity, "m/s")] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ScheduleRefused {
-                    name,
-                    value,
-                    allowed: format!(
-                        "must be finite and > 0 [{unit}] (Bryson's largest acceptable \
-                         deviation: smaller is stiffer)"
-                    ),
-                });
-            }
-        }
-        Ok(LqrArm { position, velocity })
-    }
-
-    /// The flight table designed for `scenario`: on its nominal model (`Scenario::nominal`,
-    /// what the flight computer knows, not the sample's dispersed plant), its PD gains and its
-    /// control period. Designed once per distinct input and kept.
-    pub fn table(
-        &self,
-        scenario: &Scenario,
-    ) -> Result<&'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>, String> {
-        let design = Design {
-            weights: self.weights(),
-            tension: TensionModel::Taut,
-            reels: Reels::Pd(scenario.gains),
-        };
-        let p: &Params = &scenario.nominal;
-        let key: DesignKey = (
-            [
-                p.m,
-                p.orbit_radius,
-                p.mu,
-                p.omega0,
-                p.youngs_modulus,
-                p.area,
-                p.drum,
-                p.armature_resistance,
-                p.ke,
-                p.km,
-                p.inertia,
-                p.a,
-                p.l0,
-                scenario.dt,
-                scenario.gains.kp1,
-                scenario.gains.kd1,
-                scenario.gains.kp2,
-                scenario.gains.kd2,
-            ]
-            .iter()
-            .map(|v| v.to_bits())
-            .collect(),
-            [self.position.to_bits(), self.velocity.to_bits()],
-        );
-        let mut designed = DESIGNED.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((_, t)) = designed.iter().find(|(k, _)| *k == key) {
-            return Ok(t);
-        }
-        let points = schedule(p, &design, &deployment_grid(), scenario.dt)
-            .map_err(|e| format!("the LQR design ({}) failed: {e}", self.label()))?;
-        let table = flight_schedule::<DEPLOYMENT_TABLE_POINTS>(&points)?;
-        let table: &'static LqrSchedule<DEPLOYMENT_TABLE_POINTS> = Box::leak(Box::new(table));
-        designed.push((key, table));
-        Ok(table)
-    }
-
-    /// `LQR, Bryson position 0.02 m, velocity 0.05 m/s`.
-    pub fn label(&self) -> String {
-        format!(
-            "LQR, Bryson position {} m, velocity {} m/s",
-            self.position, self.velocity
-        )
-    }
-}
-
 /// A classical satellite law flown in place of a satellite policy, beside the fixed gain: the
 /// scheduled gain (`scheduled_gain = { .. }`) or the LQR (`lqr = { .. }`), the keys of a
 /// scenario's `[policies]` and of a campaign arm alike.
@@ -284,11 +174,12 @@ impl SatelliteLaw {
         }
     }
 
-    /// The control core's extra law for `scenario` (the LQR is designed on its nominal model).
-    pub fn law(&self, scenario: &Scenario) -> Result<ExtraLaw, String> {
+    /// The control core's extra law for a scenario's PD `gains`, `nominal` model and control
+    /// period `dt` [s] (the LQR is designed on them: [`LqrArm::table`]).
+    pub fn law(&self, gains: &Gains, nominal: &Params, dt: f64) -> Result<ExtraLaw, String> {
         Ok(match self {
             SatelliteLaw::Scheduled(g) => g.law(),
-            SatelliteLaw::Lqr(l) => ExtraLaw::Lqr(l.table(scenario)?),
+            SatelliteLaw::Lqr(l) => ExtraLaw::Lqr(l.table(gains, nominal, dt)?),
         })
     }
 

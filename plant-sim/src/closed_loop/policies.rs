@@ -14,6 +14,10 @@ use serde_json::{json, Value};
 use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
+mod error;
+
+pub use error::PolicyError;
+
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PolicyArgs {
@@ -26,98 +30,6 @@ pub struct PolicyArgs {
     /// Folder of the default policies instead of the shipped `policies/`.
     pub policy_dir: Option<PathBuf>,
 }
-
-/// Why the start policies cannot fly.
-#[derive(Debug, Clone, PartialEq)]
-pub enum PolicyError {
-    /// A start policy cannot be read.
-    Unreadable { what: String, error: String },
-    /// A start policy is not a valid policy for its slot.
-    Invalid {
-        what: String,
-        role: Role,
-        flag: &'static str,
-        error: String,
-    },
-    /// The scenario's `[policies] fixed_gain` asked of a run whose controller is a process
-    /// (`sil run`), which flies policy files only.
-    FixedGainInProcessOnly { gain: FixedGain },
-    /// The scenario's `[policies] reel_law` asked of a run whose controller is a process.
-    ReelLawInProcessOnly { law: ReelLaw },
-    /// The same for `[policies] scheduled_gain` or `lqr`.
-    LawInProcessOnly { law: SatelliteLaw },
-    /// The scenario's satellite law cannot be made (the LQR's design failed).
-    LawRefused { law: SatelliteLaw, error: String },
-    /// The scenario's `[policies] satellite_base` asked of a run whose controller is a process.
-    BaseInProcessOnly { base: SatelliteBase },
-    /// The scenario's `[policies] satellite_base` goes with another satellite policy than the
-    /// one planned (or none is).
-    BaseRefused { base: SatelliteBase, error: String },
-}
-
-impl std::fmt::Display for PolicyError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            PolicyError::Unreadable { what, error } => write!(f, "{what} cannot be read: {error}"),
-            PolicyError::Invalid {
-                what,
-                role,
-                flag,
-                error,
-            } => write!(
-                f,
-                "{what} is not a valid {role} policy: {error}. Check it with `controller policy \
-                 verify FILE --role {role}`; fly another with {flag} FILE, or the baseline with \
-                 --pd-only"
-            ),
-            PolicyError::FixedGainInProcessOnly { gain } => write!(
-                f,
-                "the scenario's [policies] fixed_gain ({}) flies only in-process (plant-sim \
-                 simulate, plant-sim campaign, trainer eval); the controller process flies policy \
-                 files: remove fixed_gain from the scenario, or fly --satellite-policy FILE or \
-                 --pd-only",
-                gain.label()
-            ),
-            PolicyError::ReelLawInProcessOnly { law } => write!(
-                f,
-                "the scenario's [policies] reel_law ({}) flies only in-process (plant-sim \
-                 simulate, plant-sim campaign); the controller process flies policy files: \
-                 remove reel_law from the scenario, or fly --tether-policy FILE or --pd-only",
-                law.label()
-            ),
-            PolicyError::LawInProcessOnly { law } => write!(
-                f,
-                "the scenario's [policies] {} ({}) flies only in-process (plant-sim simulate, \
-                 plant-sim campaign); the controller process flies policy files: remove {} from \
-                 the scenario, or fly --satellite-policy FILE or --pd-only",
-                law.key(),
-                law.label(),
-                law.key()
-            ),
-            PolicyError::LawRefused { law, error } => write!(
-                f,
-                "the scenario's [policies] {} ({}) cannot fly: {error}",
-                law.key(),
-                law.label()
-            ),
-            PolicyError::BaseInProcessOnly { base } => write!(
-                f,
-                "the scenario's [policies] satellite_base ({}) flies only in-process (plant-sim \
-                 simulate, plant-sim campaign); the controller process flies policy files on PD: \
-                 remove satellite_base and its satellite policy from the scenario, or fly \
-                 --satellite-policy FILE of a policy trained on PD",
-                base.label()
-            ),
-            PolicyError::BaseRefused { base, error } => write!(
-                f,
-                "the scenario's [policies] satellite_base ({}) cannot fly: {error}",
-                base.label()
-            ),
-        }
-    }
-}
-
-impl std::error::Error for PolicyError {}
 
 /// A policy the controller starts with.
 #[derive(Debug, Clone, PartialEq)]
@@ -464,7 +376,7 @@ pub fn plan_policies_in_process(
             (None, PolicySource::None) if role == Role::Satellite && law.is_some() => {
                 if let Some(l) = law {
                     // Designed here once, so that a failing design is refused before the run.
-                    l.law(scenario)
+                    l.law(&scenario.gains, &scenario.nominal, scenario.dt)
                         .map_err(|error| PolicyError::LawRefused { law: l, error })?;
                 }
                 plan.satellite_law = law;
@@ -488,55 +400,20 @@ pub fn plan_policies_in_process(
                 ));
                 continue;
             }
-            None => match default_policy(args.policy_dir.as_deref(), name) {
-                Some(p) => (absolute(&p), "default"),
-                None => match default_policy_candidates(args.policy_dir.as_deref(), name).first() {
-                    Some(looked) => {
-                        plan.notes.push(format!(
-                            "no {role} policy at {}: {level} fly PD alone (pass {flag} FILE \
-                             to fly one)",
-                            shown(looked)
-                        ));
-                        plan.missing_defaults.push(role);
-                        continue;
-                    }
-                    // Outside any checkout: the copy built into this binary.
-                    None => {
-                        let (file, _) =
-                            built_in_file(name).map_err(|error| PolicyError::Unreadable {
-                                what: format!("the built-in {role} policy"),
-                                error,
-                            })?;
-                        (file, "built-in")
-                    }
-                },
+            None => match default_file(args.policy_dir.as_deref(), role, name)? {
+                DefaultPolicy::Found(file, source) => (file, source),
+                DefaultPolicy::Missing(looked) => {
+                    plan.notes.push(format!(
+                        "no {role} policy at {}: {level} fly PD alone (pass {flag} FILE to fly \
+                         one)",
+                        shown(&looked)
+                    ));
+                    plan.missing_defaults.push(role);
+                    continue;
+                }
             },
         };
-        let what = if source == "default" || source == "built-in" {
-            format!("the {source} {role} policy {}", shown(&file))
-        } else {
-            format!("{flag} {}", file.display())
-        };
-        let bytes = controller::policy_cli::read_policy_file(&file).map_err(|e| {
-            PolicyError::Unreadable {
-                what: what.clone(),
-                error: e.to_string(),
-            }
-        })?;
-        let (_, hash) = controller::policy_cli::verify(&bytes, Some(role)).map_err(|e| {
-            PolicyError::Invalid {
-                what: what.clone(),
-                role,
-                flag,
-                error: e.to_string(),
-            }
-        })?;
-        let p = StartPolicy {
-            role,
-            file: absolute(&file),
-            hash,
-            source,
-        };
+        let p = start_policy(role, flag, &file, source)?;
         match role {
             Role::Tether => plan.tether = Some(p),
             Role::Satellite => plan.satellite = Some(p),
@@ -548,6 +425,68 @@ pub fn plan_policies_in_process(
         plan.satellite_base = Some(base);
     }
     Ok(plan)
+}
+
+/// Where a level's default policy is.
+enum DefaultPolicy {
+    /// The file and its source, `"default"` or `"built-in"`.
+    Found(PathBuf, &'static str),
+    /// Not in the checkout: where it was looked for.
+    Missing(PathBuf),
+}
+
+/// The default policy `name` of `role`: in `policy_dir`, else in `policies/` of the checkout
+/// around the current folder; outside any checkout the copy built into this binary.
+fn default_file(
+    policy_dir: Option<&Path>,
+    role: Role,
+    name: &str,
+) -> Result<DefaultPolicy, PolicyError> {
+    if let Some(p) = default_policy(policy_dir, name) {
+        return Ok(DefaultPolicy::Found(absolute(&p), "default"));
+    }
+    if let Some(looked) = default_policy_candidates(policy_dir, name).first() {
+        return Ok(DefaultPolicy::Missing(looked.clone()));
+    }
+    // Outside any checkout: the copy built into this binary.
+    let (file, _) = built_in_file(name).map_err(|error| PolicyError::Unreadable {
+        what: format!("the built-in {role} policy"),
+        error,
+    })?;
+    Ok(DefaultPolicy::Found(file, "built-in"))
+}
+
+/// The policy `file` for `role`, read and verified for its role; `source` is where it came
+/// from (`"default"`, `"built-in"`, the scenario's `[policies]` or `flag`).
+fn start_policy(
+    role: Role,
+    flag: &'static str,
+    file: &Path,
+    source: &'static str,
+) -> Result<StartPolicy, PolicyError> {
+    let what = if source == "default" || source == "built-in" {
+        format!("the {source} {role} policy {}", shown(file))
+    } else {
+        format!("{flag} {}", file.display())
+    };
+    let bytes =
+        controller::policy_cli::read_policy_file(file).map_err(|e| PolicyError::Unreadable {
+            what: what.clone(),
+            error: e.to_string(),
+        })?;
+    let (_, hash) =
+        controller::policy_cli::verify(&bytes, Some(role)).map_err(|e| PolicyError::Invalid {
+            what: what.clone(),
+            role,
+            flag,
+            error: e.to_string(),
+        })?;
+    Ok(StartPolicy {
+        role,
+        file: absolute(file),
+        hash,
+        source,
+    })
 }
 
 impl PolicyPlan {
@@ -586,7 +525,7 @@ impl PolicyPlan {
         }
         self.satellite_law
             .map(|l| {
-                l.law(scenario)
+                l.law(&scenario.gains, &scenario.nominal, scenario.dt)
                     .map_err(|error| PolicyError::LawRefused { law: l, error })
             })
             .transpose()
