@@ -21,11 +21,14 @@ use controller::core::faults::FaultDetectorConfig;
 mod error;
 pub mod estimator;
 mod initial;
+mod model;
+mod policy_table;
 mod raw;
 mod validate;
 
 pub use error::ScenarioError;
 use initial::initial_state;
+use policy_table::policies;
 use raw::*;
 use validate::*;
 
@@ -185,33 +188,6 @@ impl Default for Scenario {
     }
 }
 
-/// The `[policies] reel_law` table, checked: kp and kd finite and >= 0, feed_forward given.
-fn reel_law(r: &RawReelLaw) -> Result<ReelLaw, ScenarioError> {
-    let (Some(kp), Some(kd), Some(ff)) = (r.kp, r.kd, r.feed_forward) else {
-        let given: String = [
-            r.kp.map(|v| format!("kp = {v} ")),
-            r.kd.map(|v| format!("kd = {v} ")),
-            r.feed_forward.map(|v| format!("feed_forward = {v} ")),
-        ]
-        .into_iter()
-        .flatten()
-        .collect();
-        return Err(invalid(
-            "policies.reel_law",
-            format!("{{ {given}}}"),
-            "needs kp [V/m], kd [V s/m] and feed_forward (true or false), e.g. \
-             { kp = 20.0, kd = 1.0, feed_forward = true }",
-        ));
-    };
-    ReelLaw::checked(kp, kd, ff).map_err(|e| {
-        invalid(
-            &format!("policies.reel_law.{}", e.name),
-            e.value,
-            &e.allowed(),
-        )
-    })
-}
-
 /// Largest control period a scenario may have [s].
 pub const MAX_DT: f64 = 1.0;
 /// Most control periods a scenario may have.
@@ -224,6 +200,65 @@ fn too_many_steps(dt: f64) -> String {
          many steps is about 7 GB)",
         MAX_STEPS as f64 * dt
     )
+}
+
+/// The `dt` key (default the paper's 0.01 s): finite, > 0 and at most [`MAX_DT`].
+fn control_period(dt: Option<f64>) -> Result<f64, ScenarioError> {
+    let dt = finite_positive("dt", dt.unwrap_or(0.01), "s")?;
+    if dt > MAX_DT {
+        return Err(invalid(
+            "dt",
+            dt,
+            &format!("must be at most {MAX_DT} s (the control period; 0.01 s is the paper's)"),
+        ));
+    }
+    Ok(dt)
+}
+
+/// The control periods of `duration` [s] (the key `key`): a whole number of `dt`, at most
+/// [`MAX_STEPS`].
+fn whole_steps(key: &str, duration: f64, dt: f64) -> Result<u64, ScenarioError> {
+    let steps_f = (duration / dt).round();
+    if (steps_f * dt - duration).abs() > 1e-9 * duration.max(1.0) || steps_f < 1.0 {
+        return Err(invalid(
+            key,
+            duration,
+            &format!(
+                "must be a whole number of control periods dt = {dt} s (e.g. {})",
+                steps_f.max(1.0) * dt
+            ),
+        ));
+    }
+    if steps_f > MAX_STEPS as f64 {
+        return Err(invalid(key, duration, &too_many_steps(dt)));
+    }
+    Ok(steps_f as u64)
+}
+
+/// The `controller` key: `"pd"` (the default) or `"none"`.
+fn controller_mode(controller: Option<&str>) -> Result<Mode, ScenarioError> {
+    match controller.unwrap_or("pd") {
+        "pd" => Ok(Mode::Pd),
+        "none" => Ok(Mode::None),
+        other => Err(invalid(
+            "controller",
+            format!("\"{other}\""),
+            "must be \"pd\" (PD baseline) or \"none\" (every command zero)",
+        )),
+    }
+}
+
+/// The `settle_time` key (default 10 s): finite and within the run.
+fn settle_time(settle_time: Option<f64>, duration: f64) -> Result<f64, ScenarioError> {
+    let settle_time = settle_time.unwrap_or(10.0);
+    if !(settle_time.is_finite() && (0.0..=duration).contains(&settle_time)) {
+        return Err(invalid(
+            "settle_time",
+            settle_time,
+            &format!("must be finite and within [0, duration = {duration}] [s]"),
+        ));
+    }
+    Ok(settle_time)
 }
 
 /// Largest scenario file read [bytes]: a scenario is a page of TOML.
@@ -288,220 +323,19 @@ impl Scenario {
             message: e.to_string(),
         })?;
         let _ = raw.description;
-        let dt = finite_positive("dt", raw.dt.unwrap_or(0.01), "s")?;
-        if dt > MAX_DT {
-            return Err(invalid(
-                "dt",
-                dt,
-                &format!("must be at most {MAX_DT} s (the control period; 0.01 s is the paper's)"),
-            ));
-        }
+        let dt = control_period(raw.dt)?;
         let duration = finite_positive("duration", raw.duration.unwrap_or(100.0), "s")?;
-        let steps_f = (duration / dt).round();
-        if (steps_f * dt - duration).abs() > 1e-9 * duration.max(1.0) || steps_f < 1.0 {
-            return Err(invalid(
-                "duration",
-                duration,
-                &format!(
-                    "must be a whole number of control periods dt = {dt} s (e.g. {})",
-                    steps_f.max(1.0) * dt
-                ),
-            ));
-        }
-        if steps_f > MAX_STEPS as f64 {
-            return Err(invalid("duration", duration, &too_many_steps(dt)));
-        }
-        let steps = steps_f as u64;
-        let controller = match raw.controller.as_deref().unwrap_or("pd") {
-            "pd" => Mode::Pd,
-            "none" => Mode::None,
-            other => {
-                return Err(invalid(
-                    "controller",
-                    format!("\"{other}\""),
-                    "must be \"pd\" (PD baseline) or \"none\" (every command zero)",
-                ))
-            }
-        };
-        let settle_time = raw.settle_time.unwrap_or(10.0);
-        if !(settle_time.is_finite() && (0.0..=duration).contains(&settle_time)) {
-            return Err(invalid(
-                "settle_time",
-                settle_time,
-                &format!("must be finite and within [0, duration = {duration}] [s]"),
-            ));
-        }
-        let d = Gains::default();
-        let gains = Gains {
-            kp1: finite_non_negative("gains.kp1", raw.gains.kp1.unwrap_or(d.kp1), "V/m")?,
-            kd1: finite_non_negative("gains.kd1", raw.gains.kd1.unwrap_or(d.kd1), "V s/m")?,
-            kp2: finite_non_negative("gains.kp2", raw.gains.kp2.unwrap_or(d.kp2), "1/s^2")?,
-            kd2: finite_non_negative("gains.kd2", raw.gains.kd2.unwrap_or(d.kd2), "1/s")?,
-        };
-        let delta_sign = raw.disturbances.delta_sign.unwrap_or(1.0);
-        if !delta_sign.is_finite() {
-            return Err(invalid(
-                "disturbances.delta_sign",
-                delta_sign,
-                "must be finite (1.0 as Eq. 6 prints it, -1.0 as Eq. 3 rearranged gives)",
-            ));
-        }
-        let switches = Switches {
-            satellite_disturbance: raw.disturbances.satellites.unwrap_or(true),
-            reel_disturbance: raw.disturbances.reels.unwrap_or(true),
-            delta_sign,
-            orbit_terms: raw.model.orbit_terms.unwrap_or(true),
-        };
-        let substeps = raw.model.substeps.unwrap_or(1);
-        if !(1..=1000).contains(&substeps) {
-            return Err(invalid(
-                "model.substeps",
-                substeps,
-                "must be a whole number from 1 to 1000 (RK4 steps per control period)",
-            ));
-        }
-        let params = raw.plant;
-        for (name, v) in params.named() {
-            let key = format!("plant.{name}");
-            if !v.is_finite() {
-                return Err(invalid(&key, v, "must be finite"));
-            }
-            if Params::must_be_positive(name) && v <= 0.0 {
-                return Err(invalid(&key, v, "must be > 0 (a physical quantity)"));
-            }
-        }
+        let steps = whole_steps("duration", duration, dt)?;
+        let controller = controller_mode(raw.controller.as_deref())?;
+        let settle_time = settle_time(raw.settle_time, duration)?;
+        let gains = model::gains(&raw.gains)?;
+        let switches = model::switches(&raw.disturbances, &raw.model)?;
+        let substeps = model::substeps(&raw.model)?;
+        let params = model::plant(raw.plant)?;
         let initial = initial_state(&raw.initial, &params)?;
         let pass = pass_criteria(&raw.pass)?;
         let sil = sil_settings(&raw.sil)?;
-        let source = |key: &str, v: &Option<String>| match v.as_deref() {
-            None | Some("default") => Ok(PolicySource::Default),
-            Some("none") => Ok(PolicySource::None),
-            Some("") => Err(invalid(
-                key,
-                "\"\"",
-                "use \"default\" (the shipped policy), \"none\" (PD alone) or a policy file",
-            )),
-            Some(f) => Ok(PolicySource::File(PathBuf::from(f))),
-        };
-        let mut policies = ScenarioPolicies {
-            tether: source("policies.tether", &raw.policies.tether)?,
-            satellite: source("policies.satellite", &raw.policies.satellite)?,
-            fixed_gain: None,
-            reel_law: None,
-            satellite_law: None,
-            satellite_base: None,
-            trust: match raw.policies.trust.as_deref() {
-                None => None,
-                Some("") => {
-                    return Err(invalid(
-                        "policies.trust",
-                        "\"\"",
-                        "name a public key file (`controller keys init` writes \
-                         policy-signing.pub), or drop the key to fly unsigned policies",
-                    ))
-                }
-                Some(f) => Some(PathBuf::from(f)),
-            },
-        };
-        if let Some(g) = &raw.policies.fixed_gain {
-            let (Some(kp), Some(kd)) = (g.kp, g.kd) else {
-                return Err(invalid(
-                    "policies.fixed_gain",
-                    format!(
-                        "{{ {}}}",
-                        [("kp", g.kp), ("kd", g.kd)]
-                            .iter()
-                            .filter_map(|(n, v)| v.map(|v| format!("{n} = {v} ")))
-                            .collect::<String>()
-                    ),
-                    "needs both kp [s^-2] and kd [s^-1], e.g. { kp = 10.0, kd = 4.0 }",
-                ));
-            };
-            let gain = FixedGain::checked(kp, kd).map_err(|e| {
-                invalid(
-                    &format!("policies.fixed_gain.{}", e.name),
-                    e.value,
-                    &e.allowed(),
-                )
-            })?;
-            if let Some(sat) = raw.policies.satellite.as_deref().filter(|s| *s != "none") {
-                return Err(invalid(
-                    "policies.satellite",
-                    format!("\"{sat}\""),
-                    "policies.fixed_gain flies on the thrusters in place of a satellite policy: \
-                     drop policies.satellite or set it to \"none\"",
-                ));
-            }
-            policies.satellite = PolicySource::None;
-            policies.fixed_gain = Some(gain);
-        }
-        if let Some(r) = &raw.policies.reel_law {
-            policies.reel_law = Some(reel_law(r)?);
-            if let Some(t) = raw.policies.tether.as_deref().filter(|s| *s != "none") {
-                return Err(invalid(
-                    "policies.tether",
-                    format!("\"{t}\""),
-                    "policies.reel_law flies on the reels in place of a tether policy: drop \
-                     policies.tether or set it to \"none\"",
-                ));
-            }
-            policies.tether = PolicySource::None;
-        }
-        for (key, v) in [
-            ("scheduled_gain", &raw.policies.scheduled_gain),
-            ("lqr", &raw.policies.lqr),
-        ] {
-            let Some(v) = v else { continue };
-            let law = SatelliteLaw::parse(key, "policies.", v)
-                .map_err(|e| invalid(&e.key, e.value, &e.allowed))?;
-            let taken = if policies.fixed_gain.is_some() {
-                Some("fixed_gain")
-            } else {
-                policies.satellite_law.map(|l| l.key())
-            };
-            if let Some(other) = taken {
-                return Err(invalid(
-                    &format!("policies.{key}"),
-                    v,
-                    &format!(
-                        "policies.{other} is set too: one law flies on the thrusters in place of \
-                         a satellite policy; keep one of them"
-                    ),
-                ));
-            }
-            if let Some(sat) = raw.policies.satellite.as_deref().filter(|s| *s != "none") {
-                return Err(invalid(
-                    "policies.satellite",
-                    format!("\"{sat}\""),
-                    &format!(
-                        "policies.{key} flies on the thrusters in place of a satellite policy: \
-                         drop policies.satellite or set it to \"none\""
-                    ),
-                ));
-            }
-            policies.satellite = PolicySource::None;
-            policies.satellite_law = Some(law);
-        }
-        if let Some(v) = &raw.policies.satellite_base {
-            let base = SatelliteBase::parse("policies.", v)
-                .map_err(|e| invalid(&e.key, e.value, &e.allowed))?;
-            let taken = if policies.fixed_gain.is_some() {
-                Some("fixed_gain")
-            } else {
-                policies.satellite_law.map(|l| l.key())
-            };
-            if let Some(other) = taken {
-                return Err(invalid(
-                    "policies.satellite_base",
-                    v,
-                    &format!(
-                        "policies.{other} flies in place of a satellite policy, and a base \
-                         flies under one: keep one of them"
-                    ),
-                ));
-            }
-            policies.satellite_base = Some(base);
-        }
+        let policies = policies(&raw.policies)?;
         let sensors = sensor_noise(&raw.sensors)?;
         let actuators = actuator_limits(&raw.actuators)?;
         let nominal_plant = estimator::nominal_params(&raw.estimator, &params)?;
@@ -518,7 +352,7 @@ impl Scenario {
             settle_time,
             gains,
             switches,
-            substeps: substeps as u32,
+            substeps,
             params,
             nominal: nominal_plant,
             initial,
@@ -609,26 +443,12 @@ impl Scenario {
     pub fn with_duration(&self, duration: f64) -> Result<Scenario, ScenarioError> {
         let key = "--duration";
         let duration = finite_positive(key, duration, "s")?;
-        let steps_f = (duration / self.dt).round();
-        if (steps_f * self.dt - duration).abs() > 1e-9 * duration.max(1.0) || steps_f < 1.0 {
-            return Err(invalid(
-                key,
-                duration,
-                &format!(
-                    "must be a whole number of control periods dt = {} s (e.g. {})",
-                    self.dt,
-                    steps_f.max(1.0) * self.dt
-                ),
-            ));
-        }
-        if steps_f > MAX_STEPS as f64 {
-            return Err(invalid(key, duration, &too_many_steps(self.dt)));
-        }
+        let steps = whole_steps(key, duration, self.dt)?;
         // A run shorter than settle_time is allowed: it has no steady state, and its report
         // says so (`Report::has_steady_state`).
         let mut s = self.clone();
         s.duration = duration;
-        s.steps = steps_f as u64;
+        s.steps = steps;
         Ok(s)
     }
 
