@@ -16,8 +16,10 @@
 //! - [`replay`]: one sample flown again, with the files `plant-sim simulate` flies it from.
 //! - [`plots`]: `report.md` with the arms' Pareto plot and dominance verdict (median position
 //!   error against median ISV), CDF plots of the main figures and the worst figure's scatter.
+//! - [`chart`]: what those PNGs share: the colours, the units and the log axes.
 //! - [`pareto`]: the Pareto plots of the arms and of `campaign tune`.
-//! - [`tune`]: `campaign tune`, the fixed gain picked on a spec's samples by a written rule.
+//! - [`tune`]: `campaign tune`, the fixed gain (or a reel law) picked on a spec's samples by a
+//!   written rule; [`spread`]: the figures it compares, over the samples.
 use std::fmt;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -31,6 +33,7 @@ use serde::Deserialize;
 use serde_json::{json, Map, Value};
 
 pub mod arm;
+mod chart;
 pub mod fault_summary;
 pub mod fly;
 pub mod line;
@@ -41,10 +44,10 @@ pub mod records;
 pub mod replay;
 pub mod shard;
 pub mod spec;
+pub mod spread;
 pub mod stats;
 pub mod summary;
 pub mod tune;
-pub mod tune_reel;
 
 pub use merge::merge;
 pub use records::{CampaignMeta, SampleLine, ShardRecord};

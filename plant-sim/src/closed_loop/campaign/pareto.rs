@@ -4,9 +4,12 @@
 //! (`tune-pareto.png`).
 use std::path::Path;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::plots::{register_font, DynErr, COLORS, FONT};
+use super::chart::{DynErr, COLORS};
+use super::spread::Spread;
+use crate::plot_style::{register_font, FONT};
 
 /// One point of a Pareto plot: a name, (p5, p50, p95) on x and on y (NaN ends: no whisker),
 /// and whether another point dominates it.
@@ -17,9 +20,12 @@ pub struct ParetoPoint {
     pub dominated: bool,
 }
 
+/// A plot axis: its low and high ends, and whether it is a log scale.
+type Axis = (f64, f64, bool);
+
 /// An axis range over the finite positive values, and whether a log scale helps (they span
 /// more than a factor 10).
-fn axis_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64, bool)> {
+fn axis_range(v: impl Iterator<Item = f64>) -> Option<Axis> {
     let (lo, hi) = v
         .filter(|x| x.is_finite() && *x > 0.0)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
@@ -209,11 +215,32 @@ pub struct TunePlot {
     /// position error.
     pub front: Vec<usize>,
     /// The gain the rule picked and its spread over the samples.
-    pub pick: (crate::closed_loop::control::FixedGain, super::tune::Spread),
+    pub pick: (crate::closed_loop::control::FixedGain, Spread),
     /// The spec's arms on the same samples.
-    pub arms: Vec<(String, super::tune::Spread)>,
+    pub arms: Vec<(String, Spread)>,
     /// The median position target [m].
     pub target_m: f64,
+}
+
+impl TunePlot {
+    /// The x (median position error) and y (median ISV) ranges over every point drawn and the
+    /// target, each (low, high, log); `None` without a positive value.
+    fn ranges(&self) -> Option<(Axis, Axis)> {
+        let xs = self
+            .gains
+            .iter()
+            .map(|g| g.1[0])
+            .chain(self.arms.iter().flat_map(|a| a.1.position))
+            .chain(self.pick.1.position)
+            .chain(std::iter::once(self.target_m));
+        let ys = self
+            .gains
+            .iter()
+            .map(|g| g.1[1])
+            .chain(self.arms.iter().flat_map(|a| a.1.isv))
+            .chain(self.pick.1.isv);
+        Some((axis_range(xs)?, axis_range(ys)?))
+    }
 }
 
 /// `campaign tune`'s plot: every gain flown as a small grey point (a cross when past the
@@ -222,20 +249,7 @@ pub struct TunePlot {
 /// the campaign's Pareto plot). Returns false (nothing drawn) without a positive value.
 pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
     register_font();
-    let xs = t
-        .gains
-        .iter()
-        .map(|g| g.1[0])
-        .chain(t.arms.iter().flat_map(|a| a.1.position))
-        .chain(t.pick.1.position)
-        .chain(std::iter::once(t.target_m));
-    let ys = t
-        .gains
-        .iter()
-        .map(|g| g.1[1])
-        .chain(t.arms.iter().flat_map(|a| a.1.isv))
-        .chain(t.pick.1.isv);
-    let (Some((x0, x1, xlog)), Some((y0, y1, ylog))) = (axis_range(xs), axis_range(ys)) else {
+    let Some(((x0, x1, xlog), (y0, y1, ylog))) = t.ranges() else {
         return Ok(false);
     };
     let root = BitMapBackend::new(path, (1100, 640)).into_drawing_area();
@@ -247,7 +261,7 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
     let ok = |v: f64| v.is_finite() && v > 0.0;
     let in_range = |x: f64, y: f64| ok(x) && ok(y) && x <= x1 && y <= y1;
     let pick_name = format!("pick kp {} kd {}", t.pick.0.kp, t.pick.0.kd);
-    let named: Vec<(String, super::tune::Spread)> = std::iter::once((pick_name, t.pick.1))
+    let named: Vec<(String, Spread)> = std::iter::once((pick_name, t.pick.1))
         .chain(t.arms.iter().cloned())
         .collect();
     let n = named.len();
@@ -339,6 +353,19 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
         (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?),
         (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1)?),
     }
+    tune_legend(&side, &named, t.target_m)?;
+    root.present()?;
+    Ok(true)
+}
+
+/// The side panel of `campaign tune`'s plot: the pick's and the arms' markers and names, then
+/// what the grey points, the black line and the dashed line (the target `target_m` [m]) are.
+fn tune_legend(
+    side: &DrawingArea<BitMapBackend, Shift>,
+    named: &[(String, Spread)],
+    target_m: f64,
+) -> Result<(), DynErr> {
+    let n = named.len();
     side.draw(&Text::new("medians, p5-p95 whiskers", (10, 40), (FONT, 15)))?;
     for (i, (name, _)) in named.iter().enumerate() {
         let y = 75 + 30 * i as i32;
@@ -355,7 +382,7 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
         "grey dot: a gain flown".to_string(),
         "grey cross: past the stability limit".into(),
         "black line: the gains' front".into(),
-        format!("dashed: the target {:.3e} m", t.target_m),
+        format!("dashed: the target {target_m:.3e} m"),
     ]
     .iter()
     .enumerate()
@@ -366,6 +393,5 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
             (FONT, 12),
         ))?;
     }
-    root.present()?;
-    Ok(true)
+    Ok(())
 }

@@ -7,99 +7,10 @@ use std::path::Path;
 use plotters::prelude::*;
 use serde_json::Value;
 
+use super::chart::{log_tick, param_unit, positive_range, unit_of, DynErr, COLORS};
 use super::pareto::{pareto_plot, ParetoPoint};
 use super::summary::{arm_names, column, param_columns, MAIN_FIGURES, PARETO_FIGURES};
-
-pub(super) type DynErr = Box<dyn std::error::Error>;
-
-pub(super) use crate::plot_style::{register_font, FONT};
-
-/// One colour per arm up to twelve (the Pareto plots also vary the marker by index mod 4, so a
-/// colour and a marker together stay distinct for twelve arms).
-pub(super) const COLORS: [RGBColor; 12] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-    RGBColor(0, 0, 0),
-    RGBColor(174, 99, 0),
-];
-
-pub(super) fn unit_of(figure: &str) -> &'static str {
-    match figure {
-        f if f.starts_with("position_error") || f.starts_with("tether_length") => "m",
-        f if f.starts_with("velocity_error") || f.starts_with("reel_speed") => "m/s",
-        "isv" => "m^2/s^3",
-        "peak_thrust" | "peak_thrust_norm" => "m/s^2",
-        "peak_tension" => "N",
-        "peak_voltage" => "V",
-        _ => "",
-    }
-}
-
-/// A log axis's tick: plain digits from 0.001 to 10 000 ("0.1", "1", "250"), else
-/// scientific ("2e-5").
-pub(super) fn log_tick(v: f64) -> String {
-    if v != 0.0 && !(1e-3..1e4).contains(&v.abs()) {
-        return format!("{v:.0e}");
-    }
-    let s = format!("{v:.3}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s.is_empty() || s == "-" {
-        "0".into()
-    } else {
-        s.into()
-    }
-}
-
-/// The unit of a dispersed scenario key (an array element `key[k]` has its key's), as
-/// scenarios/deployment.toml documents it; "-" for a dimensionless one.
-pub(super) fn param_unit(param: &str) -> &'static str {
-    let key = param.split('[').next().unwrap_or(param);
-    match key {
-        "plant.m" => "kg",
-        "plant.R" | "plant.Dr" | "plant.l0" => "m",
-        "plant.mu" => "m^3/s^2",
-        "plant.omega0" => "rad/s",
-        "plant.E" => "Pa",
-        "plant.A" => "m^2",
-        "plant.Ra" => "Ohm",
-        "plant.ke" => "V s/rad",
-        "plant.km" => "N m/A",
-        "plant.J" => "kg m^2",
-        "plant.a" => "m/s",
-        "actuators.max_thrust" => "m/s^2",
-        "actuators.max_voltage" => "V",
-        "initial.position_offset" | "initial.position" | "initial.tether_length" => "m",
-        "initial.velocity_offset" | "initial.velocity" | "initial.reel_speed" => "m/s",
-        "sensors.position_noise" | "sensors.length_noise" => "m",
-        "sensors.velocity_noise" | "sensors.length_rate_noise" => "m/s",
-        _ => "-",
-    }
-}
-
-/// The range of positive finite values, for a log axis; None when there are none.
-pub(super) fn positive_range(cols: &[Vec<f64>]) -> Option<(f64, f64)> {
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    for v in cols.iter().flatten().filter(|v| v.is_finite() && **v > 0.0) {
-        lo = lo.min(*v);
-        hi = hi.max(*v);
-    }
-    (lo <= hi).then(|| {
-        if lo == hi {
-            (lo * 0.5, hi * 2.0)
-        } else {
-            (lo / 1.2, hi * 1.2)
-        }
-    })
-}
+use crate::plot_style::{register_font, FONT};
 
 fn cdf_plot(path: &Path, figure: &str, arms: &[String], cols: &[Vec<f64>]) -> Result<bool, DynErr> {
     let Some((lo, hi)) = positive_range(cols) else {
@@ -237,65 +148,9 @@ pub fn report(
             .join(", "),
         arms.first().map_or("", |a| a.as_str())
     )?;
-    writeln!(md, "## Figures per arm (t >= settle time for the errors)\n")?;
-    writeln!(
-        md,
-        "| arm | figure | p50 | p95 | p99 | max |\n|---|---|---|---|---|---|"
-    )?;
-    for arm in &arms {
-        for fig in MAIN_FIGURES.iter().chain(["clipped_commands"].iter()) {
-            let s = &summary["arms"][arm]["figures"][*fig];
-            writeln!(
-                md,
-                "| {arm} | {fig} | {} | {} | {} | {} |",
-                f(&s["p50"]),
-                f(&s["p95"]),
-                f(&s["p99"]),
-                f(&s["max"])
-            )?;
-        }
-    }
-    writeln!(
-        md,
-        "\nFailures (a `[pass]` criterion or a termination limit crossed):"
-    )?;
-    for arm in &arms {
-        writeln!(
-            md,
-            "- `{arm}`: {} of {}",
-            summary["arms"][arm]["failures"],
-            lines.len()
-        )?;
-    }
+    figures_section(&mut md, summary, &arms, lines.len())?;
     faults_section(&mut md, summary, &arms, lines.len())?;
-    if arms.len() > 1 {
-        writeln!(md, "\n## Paired comparison\n")?;
-        writeln!(md, "| arms | figure | better | worse | worst ratio | at sample |\n|---|---|---|---|---|---|")?;
-        for arm in &arms[1..] {
-            let key = format!("{arm} vs {}", arms[0]);
-            for fig in MAIN_FIGURES {
-                let p = &summary["paired"][&key]["figures"][fig];
-                writeln!(
-                    md,
-                    "| {key} | {fig} | {} | {} | {} | {} |",
-                    p["better"],
-                    p["worse"],
-                    f(&p["worst_ratio"]),
-                    p["worst_index"]
-                )?;
-            }
-        }
-    }
-    for arm in arms.iter().skip(1) {
-        let key = format!("{arm} vs {}", arms[0]);
-        writeln!(
-            md,
-            "\n`{arm}` is worse than `{}` on at least one main figure in {} of {} samples.",
-            arms[0],
-            summary["paired"][&key]["worse_on_any_main_figure"],
-            lines.len()
-        )?;
-    }
+    paired_section(&mut md, summary, &arms, lines.len())?;
     pareto_section(&mut md, out, summary, &arms, lines.len())?;
     writeln!(md, "\n## CDFs\n")?;
     for fig in MAIN_FIGURES {
@@ -329,8 +184,89 @@ pub fn report(
             writeln!(md, "![worst figure](worst-scatter.png)\n")?;
         }
     }
+    worst_samples_section(&mut md, summary, &arms)?;
+    Ok(md)
+}
+
+/// report.md's figures per arm (p50, p95, p99, max of each main figure) and its failures.
+fn figures_section(
+    md: &mut String,
+    summary: &Value,
+    arms: &[String],
+    samples: usize,
+) -> std::fmt::Result {
+    writeln!(md, "## Figures per arm (t >= settle time for the errors)\n")?;
+    writeln!(
+        md,
+        "| arm | figure | p50 | p95 | p99 | max |\n|---|---|---|---|---|---|"
+    )?;
+    for arm in arms {
+        for fig in MAIN_FIGURES.iter().chain(["clipped_commands"].iter()) {
+            let s = &summary["arms"][arm]["figures"][*fig];
+            writeln!(
+                md,
+                "| {arm} | {fig} | {} | {} | {} | {} |",
+                f(&s["p50"]),
+                f(&s["p95"]),
+                f(&s["p99"]),
+                f(&s["max"])
+            )?;
+        }
+    }
+    writeln!(
+        md,
+        "\nFailures (a `[pass]` criterion or a termination limit crossed):"
+    )?;
+    for arm in arms {
+        writeln!(
+            md,
+            "- `{arm}`: {} of {}",
+            summary["arms"][arm]["failures"], samples
+        )?;
+    }
+    Ok(())
+}
+
+/// report.md's paired comparison of each later arm with the first, sample by sample.
+fn paired_section(
+    md: &mut String,
+    summary: &Value,
+    arms: &[String],
+    samples: usize,
+) -> std::fmt::Result {
+    if arms.len() > 1 {
+        writeln!(md, "\n## Paired comparison\n")?;
+        writeln!(md, "| arms | figure | better | worse | worst ratio | at sample |\n|---|---|---|---|---|---|")?;
+        for arm in &arms[1..] {
+            let key = format!("{arm} vs {}", arms[0]);
+            for fig in MAIN_FIGURES {
+                let p = &summary["paired"][&key]["figures"][fig];
+                writeln!(
+                    md,
+                    "| {key} | {fig} | {} | {} | {} | {} |",
+                    p["better"],
+                    p["worse"],
+                    f(&p["worst_ratio"]),
+                    p["worst_index"]
+                )?;
+            }
+        }
+    }
+    for arm in arms.iter().skip(1) {
+        let key = format!("{arm} vs {}", arms[0]);
+        writeln!(
+            md,
+            "\n`{arm}` is worse than `{}` on at least one main figure in {} of {} samples.",
+            arms[0], summary["paired"][&key]["worse_on_any_main_figure"], samples
+        )?;
+    }
+    Ok(())
+}
+
+/// report.md's five worst samples by position error per arm, each with its replay command.
+fn worst_samples_section(md: &mut String, summary: &Value, arms: &[String]) -> std::fmt::Result {
     writeln!(md, "## Worst samples by position error\n")?;
-    for arm in &arms {
+    for arm in arms {
         writeln!(md, "`{arm}`:\n")?;
         for e in summary["worst"][arm]
             .as_array()
@@ -353,7 +289,7 @@ pub fn report(
         }
         writeln!(md)?;
     }
-    Ok(md)
+    Ok(())
 }
 
 /// report.md's Pareto sections: the table, the dominance verdict and `pareto.png`, then the

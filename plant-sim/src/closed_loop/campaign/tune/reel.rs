@@ -4,14 +4,13 @@
 //! read as the reel law's kp [V/m] and kd [V s/m], on top of PD's kp1 and kd1), the arm's
 //! feed-forward switch kept, the reel loop's sampled stability limit
 //! ([`ReelLaw::sampled_loop_stable`]) and its own rule ([`REEL_RULE`]).
-use std::time::Instant;
-
 use serde_json::{json, Map, Value};
 
-use super::arm::Arm;
-use super::summary::dominates;
-use super::tune::{Figures, Spread, TuneOptions, Tuned};
-use super::{io_err, CampaignError, Sample, Spec};
+use super::{Flights, TuneOptions, Tuned};
+use crate::closed_loop::campaign::arm::Arm;
+use crate::closed_loop::campaign::spread::Spread;
+use crate::closed_loop::campaign::summary::dominates;
+use crate::closed_loop::campaign::{io_err, CampaignError, Spec};
 use crate::closed_loop::control::{FixedGain, ReelLaw};
 use crate::closed_loop::gain_search::{self, SearchResult, SearchSpec};
 
@@ -40,19 +39,16 @@ fn law_of(g: FixedGain, base: ReelLaw) -> ReelLaw {
     }
 }
 
-/// The search of [`super::tune::tune`] on `arm`'s reel law `base`, over `samples` (the
-/// spec's arms already flown on them: `arms`), writing `tune.json` and `tune.md`.
-#[allow(clippy::too_many_arguments)]
+/// The search of [`super::tune`] on `arm`'s reel law `base`, over the samples of `flights`
+/// (the spec's arms already flown on them), writing `tune.json` and `tune.md`.
 pub(super) fn tune(
     spec: &Spec,
     opts: &TuneOptions,
     arm: &Arm,
     base: ReelLaw,
-    samples: &[Sample],
-    arms: &[(String, Spread)],
-    flown: impl Fn(&[Arm]) -> Result<Vec<Vec<Figures>>, CampaignError>,
-    started: Instant,
+    flights: &Flights,
 ) -> Result<Tuned, CampaignError> {
+    let (samples, arms) = (&flights.samples, &flights.arms);
     let n = samples.len() as u64;
     let mut runs = 0u64;
     let first = samples[0].scenario_for(arm);
@@ -69,15 +65,12 @@ pub(super) fn tune(
                 .iter()
                 .map(|g| arm.with_reel_law(law_of(*g, base)))
                 .collect();
-            let all = flown(&arms_of)?;
+            let all = flights.fly(&arms_of)?;
             runs += (gains.len() * n as usize) as u64;
-            if opts.progress {
-                eprintln!(
-                    "campaign tune: {} reel laws x {n} samples flown ({runs} runs so far) ({:.1} s)",
-                    gains.len(),
-                    started.elapsed().as_secs_f64()
-                );
-            }
+            flights.log(format!(
+                "{} reel laws x {n} samples flown ({runs} runs so far)",
+                gains.len()
+            ));
             Ok(all.iter().map(|r| Spread::of(r)).collect())
         },
         better,
@@ -88,7 +81,7 @@ pub(super) fn tune(
         target_m: f64::NAN,
         samples: n,
         runs,
-        seconds: started.elapsed().as_secs_f64(),
+        seconds: flights.seconds(),
         arm: arm.name.clone(),
         schedule: None,
     };
@@ -126,6 +119,7 @@ fn front(search: &SearchResult<Spread>) -> Vec<usize> {
     f
 }
 
+/// The spec line of the reel law `l`: `reel_law = { kp = .., kd = .., feed_forward = .. }`.
 pub(super) fn spec_line(l: &ReelLaw) -> String {
     format!(
         "reel_law = {{ kp = {}, kd = {}, feed_forward = {} }}",
