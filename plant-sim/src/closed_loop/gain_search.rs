@@ -8,7 +8,7 @@
 //! position error), `plant-sim campaign tune` a campaign's samples (criterion: the lowest
 //! median ISV among the gains that meet a median position target), and a reel law's kp and kd
 //! the same way (the pair read as [V/m], [V s/m], with the reel loop's stability limit:
-//! `campaign::tune_reel`). The search knows none of them:
+//! `campaign::tune::reel`). The search knows none of them:
 //! it takes a function that flies a batch of gains and a strict "better than" on what it
 //! returns.
 use serde_json::{json, Value};
@@ -235,20 +235,7 @@ pub fn search<F, E>(
     mut fly: impl FnMut(&[FixedGain]) -> Result<Vec<F>, E>,
     better: impl Fn(&F, &F) -> bool,
 ) -> Result<SearchResult<F>, E> {
-    let clean = |v: &[f64]| {
-        let mut a: Vec<f64> = v
-            .iter()
-            .copied()
-            .filter(|x| x.is_finite() && *x >= 0.0)
-            .collect();
-        a.sort_by(f64::total_cmp);
-        a.dedup();
-        if a.is_empty() {
-            a.push(1.0);
-        }
-        a
-    };
-    let (mut kp_axis, mut kd_axis) = (clean(&spec.kp), clean(&spec.kd));
+    let (mut kp_axis, mut kd_axis) = (clean_axis(&spec.kp), clean_axis(&spec.kd));
     let mut points: Vec<Point<F>> = Vec::new();
     let mut run = |gains: Vec<FixedGain>, points: &mut Vec<Point<F>>| -> Result<(), E> {
         let gains: Vec<FixedGain> = gains
@@ -278,72 +265,28 @@ pub fn search<F, E>(
         .flat_map(|&kp| kd_axis.iter().map(move |&kd| FixedGain { kp, kd }))
         .collect();
     run(grid, &mut points)?;
-    // A gain past the stability limit never wins over a stable one (its clamped limit cycle
-    // can look accurate, but no engineer flies it).
-    let best_of = |points: &[Point<F>]| {
-        let mut b = 0;
-        for i in 1..points.len() {
-            let (p, q) = (&points[i], &points[b]);
-            if (p.stable && !q.stable) || (p.stable == q.stable && better(&p.figures, &q.figures)) {
-                b = i;
-            }
-        }
-        b
-    };
     // Extensions made past each edge: kp below, kp above, kd below, kd above.
     let mut extended = [0u32; 4];
     for level in 0..=spec.refine {
         // Fly the best gain's missing neighbours (widening the grid where it is on an edge)
         // until the best gain has them all.
         for _ in 0..64 {
-            let b = points[best_of(&points)].gain;
-            for (k, above) in [false, true, false, true].into_iter().enumerate() {
-                let on_kp = k < 2;
-                let (axis, v) = if on_kp {
-                    (&mut kp_axis, b.kp)
-                } else {
-                    (&mut kd_axis, b.kd)
-                };
-                let (lo, hi) = adjacent(axis, v);
-                let at_edge = if above { hi.is_none() } else { lo.is_none() };
-                if !at_edge {
-                    continue;
-                }
-                if extended[k] >= spec.max_extend {
-                    // Past its extensions a lower edge still gets 0, the lowest gain there is.
-                    if !above && v > 0.0 {
-                        insert(axis, 0.0);
-                        extended[k] += 1;
-                    }
-                    continue;
-                }
-                // Never past a gain already unstable on that side.
-                if above && !stable(b) {
-                    continue;
-                }
-                if let Some(x) = beyond(axis, above) {
-                    insert(axis, x);
-                    extended[k] += 1;
-                }
-            }
-            let (kp_lo, kp_hi) = adjacent(&kp_axis, b.kp);
-            let (kd_lo, kd_hi) = adjacent(&kd_axis, b.kd);
-            let mut missing = Vec::new();
-            for kp in [kp_lo, Some(b.kp), kp_hi].into_iter().flatten() {
-                for kd in [kd_lo, Some(b.kd), kd_hi].into_iter().flatten() {
-                    let g = FixedGain { kp, kd };
-                    if !points.iter().any(|p| p.gain == g) {
-                        missing.push(g);
-                    }
-                }
-            }
+            let b = points[best_of(&points, &better)].gain;
+            widen(
+                [&mut kp_axis, &mut kd_axis],
+                b,
+                &mut extended,
+                spec.max_extend,
+                &stable,
+            );
+            let missing = missing_neighbours(&points, &kp_axis, &kd_axis, b);
             if missing.is_empty() {
                 break;
             }
             run(missing, &mut points)?;
         }
         if level < spec.refine {
-            let b = points[best_of(&points)].gain;
+            let b = points[best_of(&points, &better)].gain;
             for (axis, v) in [(&mut kp_axis, b.kp), (&mut kd_axis, b.kd)] {
                 let (lo, hi) = adjacent(axis, v);
                 for n in [lo, hi].into_iter().flatten() {
@@ -352,8 +295,110 @@ pub fn search<F, E>(
             }
         }
     }
-    let best = best_of(&points);
-    let b = points[best].gain;
+    let best = best_of(&points, &better);
+    let bracket = bracket(&points, &kp_axis, &kd_axis, points[best].gain);
+    Ok(SearchResult {
+        points,
+        best,
+        bracket,
+        kp_axis,
+        kd_axis,
+    })
+}
+
+/// The axis of the finite values >= 0 of `v`, sorted, each once; `[1]` when there is none.
+fn clean_axis(v: &[f64]) -> Vec<f64> {
+    let mut a: Vec<f64> = v
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite() && *x >= 0.0)
+        .collect();
+    a.sort_by(f64::total_cmp);
+    a.dedup();
+    if a.is_empty() {
+        a.push(1.0);
+    }
+    a
+}
+
+/// The best point by `better`, the first flown among equals. A gain past the stability limit
+/// never wins over a stable one (its clamped limit cycle can look accurate, but no engineer
+/// flies it).
+fn best_of<F>(points: &[Point<F>], better: &impl Fn(&F, &F) -> bool) -> usize {
+    let mut b = 0;
+    for i in 1..points.len() {
+        let (p, q) = (&points[i], &points[b]);
+        if (p.stable && !q.stable) || (p.stable == q.stable && better(&p.figures, &q.figures)) {
+            b = i;
+        }
+    }
+    b
+}
+
+/// Widens the axes (kp, kd) past each edge the best gain `b` sits on, a step at a time, at
+/// most `max_extend` times per edge (`extended` counts them: kp below, kp above, kd below, kd
+/// above), never above a gain already unstable.
+fn widen(
+    [kp_axis, kd_axis]: [&mut Vec<f64>; 2],
+    b: FixedGain,
+    extended: &mut [u32; 4],
+    max_extend: u32,
+    stable: &impl Fn(FixedGain) -> bool,
+) {
+    for (k, above) in [false, true, false, true].into_iter().enumerate() {
+        let on_kp = k < 2;
+        let (axis, v) = if on_kp {
+            (&mut *kp_axis, b.kp)
+        } else {
+            (&mut *kd_axis, b.kd)
+        };
+        let (lo, hi) = adjacent(axis, v);
+        let at_edge = if above { hi.is_none() } else { lo.is_none() };
+        if !at_edge {
+            continue;
+        }
+        if extended[k] >= max_extend {
+            // Past its extensions a lower edge still gets 0, the lowest gain there is.
+            if !above && v > 0.0 {
+                insert(axis, 0.0);
+                extended[k] += 1;
+            }
+            continue;
+        }
+        // Never past a gain already unstable on that side.
+        if above && !stable(b) {
+            continue;
+        }
+        if let Some(x) = beyond(axis, above) {
+            insert(axis, x);
+            extended[k] += 1;
+        }
+    }
+}
+
+/// The gains next to `b` on the axes (and `b` itself) not flown yet.
+fn missing_neighbours<F>(
+    points: &[Point<F>],
+    kp_axis: &[f64],
+    kd_axis: &[f64],
+    b: FixedGain,
+) -> Vec<FixedGain> {
+    let (kp_lo, kp_hi) = adjacent(kp_axis, b.kp);
+    let (kd_lo, kd_hi) = adjacent(kd_axis, b.kd);
+    let mut missing = Vec::new();
+    for kp in [kp_lo, Some(b.kp), kp_hi].into_iter().flatten() {
+        for kd in [kd_lo, Some(b.kd), kd_hi].into_iter().flatten() {
+            let g = FixedGain { kp, kd };
+            if !points.iter().any(|p| p.gain == g) {
+                missing.push(g);
+            }
+        }
+    }
+    missing
+}
+
+/// What bounds the best gain `b` on each side of each axis.
+fn bracket<F>(points: &[Point<F>], kp_axis: &[f64], kd_axis: &[f64], b: FixedGain) -> Bracket {
     let bound = |n: Option<f64>, on_kp: bool| -> Bound {
         let at = if on_kp { b.kp } else { b.kd };
         let Some(x) = n else {
@@ -370,21 +415,14 @@ pub fn search<F, E>(
             None => Bound::Edge,
         }
     };
-    let (kp_lo, kp_hi) = adjacent(&kp_axis, b.kp);
-    let (kd_lo, kd_hi) = adjacent(&kd_axis, b.kd);
-    let bracket = Bracket {
+    let (kp_lo, kp_hi) = adjacent(kp_axis, b.kp);
+    let (kd_lo, kd_hi) = adjacent(kd_axis, b.kd);
+    Bracket {
         kp_below: bound(kp_lo, true),
         kp_above: bound(kp_hi, true),
         kd_below: bound(kd_lo, false),
         kd_above: bound(kd_hi, false),
-    };
-    Ok(SearchResult {
-        points,
-        best,
-        bracket,
-        kp_axis,
-        kd_axis,
-    })
+    }
 }
 
 /// The rule "the cheapest gain that is accurate enough": true when `a` = (position error,
