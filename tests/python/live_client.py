@@ -2,7 +2,8 @@
 """A Foxglove WebSocket viewer of `sil run --live` (PyPI `websockets`), for the tests.
 
 Connects with the foxglove.websocket.v1 subprotocol (retrying until the server is up), reads
-serverInfo and the advertised channels, subscribes to TOPIC and reads its messages:
+serverInfo and the advertised channels, subscribes to every channel, checks each message
+against its channel's JSON Schema (PyPI `jsonschema`) and follows TOPIC:
 
 - `--steps N`: until the stream ends or N steps arrived in a row; prints the longest run of
   consecutive steps, the first and last step and the gaps;
@@ -19,6 +20,7 @@ import struct
 import sys
 import time
 
+import jsonschema
 import websockets
 
 SUBPROTOCOL = "foxglove.websocket.v1"
@@ -47,9 +49,20 @@ async def run(a):
         elif m["op"] == "advertise":
             channels = {c["topic"]: c for c in m["channels"]}
     ch = channels[a.topic]
-    json.loads(ch["schema"])  # every channel carries a JSON Schema
-    await ws.send(json.dumps({"op": "subscribe",
-                              "subscriptions": [{"id": 7, "channelId": ch["id"]}]}))
+    # Every channel carries a JSON Schema, and each message it sends validates against it: the
+    # viewer subscribes to every channel (TOPIC as subscription 7) and checks them all.
+    validators, topic_of = {}, {}
+    subscriptions = [{"id": 7, "channelId": ch["id"]}]
+    for i, c in enumerate(sorted(channels.values(), key=lambda c: c["id"])):
+        sub = 7 if c["id"] == ch["id"] else 100 + i
+        if sub != 7:
+            subscriptions.append({"id": sub, "channelId": c["id"]})
+        schema = json.loads(c["schema"])
+        jsonschema.validators.validator_for(schema).check_schema(schema)
+        validators[sub] = jsonschema.validators.validator_for(schema)(schema)
+        topic_of[sub] = c["topic"]
+    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+    invalid, validated = [], {}
     steps, statuses, sent = [], [], 0
     best = run_len = 0
     try:
@@ -64,8 +77,15 @@ async def run(a):
             if m[0] != 0x01:
                 continue
             sub, log_time = struct.unpack_from("<IQ", m, 1)
-            assert sub == 7, sub
-            step = json.loads(m[13:])["step"]
+            data = json.loads(m[13:])
+            error = jsonschema.exceptions.best_match(validators[sub].iter_errors(data))
+            validated[topic_of[sub]] = validated.get(topic_of[sub], 0) + 1
+            if error is not None and len(invalid) < 10:
+                invalid.append(f"{topic_of[sub]} at {log_time} ns: {error.message} at "
+                               f"{list(error.absolute_path)}")
+            if sub != 7:
+                continue
+            step = data["step"]
             run_len = run_len + 1 if steps and step == steps[-1] + 1 else 1
             best = max(best, run_len)
             steps.append(step)
@@ -86,7 +106,7 @@ async def run(a):
         "server": info and info.get("name"), "capabilities": info and info.get("capabilities"),
         "topics": sorted(channels), "messages": len(steps), "consecutive": best,
         "first": steps[0] if steps else None, "last": steps[-1] if steps else None,
-        "gaps": gaps[:10], "sent": sent,
+        "gaps": gaps[:10], "sent": sent, "validated": validated, "invalid": invalid,
         "warnings": sum(s["level"] == 1 for s in statuses),
     }))
 

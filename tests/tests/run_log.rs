@@ -128,7 +128,7 @@ fn free_port() -> u16 {
 
 #[test]
 fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trace() {
-    let Some(_) = python(&["websockets"]) else {
+    let Some(_) = python(&["websockets", "jsonschema"]) else {
         return;
     };
     let d = tmp("live");
@@ -165,21 +165,32 @@ fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trac
     };
     let watcher = viewer(&["--topic", "/state", "--steps", "100"]);
     let leaver = viewer(&["--topic", "/command", "--junk", "--leave-after", "20"]);
+    let ender = viewer(&["--topic", "/state"]);
     let watched = python_result(&watcher.join().unwrap(), "the watching viewer");
     let left = python_result(&leaver.join().unwrap(), "the viewer that leaves");
+    let ended = python_result(&ender.join().unwrap(), "the viewer to the end");
     let status = wait_or_kill(&mut child, WATCHDOG, "sil run --live");
     assert!(status.success(), "sil run --live failed");
 
     assert!(watched["consecutive"].as_u64().unwrap() >= 100, "{watched}");
     assert_eq!(watched["gaps"], serde_json::json!([]), "{watched}");
     assert_eq!(watched["capabilities"], serde_json::json!(["time"]));
+    // Every message on the socket validates against its channel's schema, /summary included.
+    for v in [&watched, &left, &ended] {
+        assert_eq!(v["invalid"], serde_json::json!([]), "{v}");
+    }
+    assert_eq!(ended["validated"]["/summary"], 1, "{ended}");
+    assert!(
+        ended["validated"]["/timing"].as_u64().unwrap() > 0,
+        "{ended}"
+    );
     // The leaver sent 4 messages, got a warning for each and left in the middle of the run.
     assert_eq!(left["sent"], 4, "{left}");
     assert_eq!(left["warnings"], 4, "{left}");
     assert!(left["last"].as_u64().unwrap() < 1000, "{left}");
     let summary = json(&live.join("summary.json"));
     assert_eq!(summary["live"]["ignored_client_messages"], 4, "{summary}");
-    assert_eq!(summary["live"]["clients"], 2, "{summary}");
+    assert_eq!(summary["live"]["clients"], 3, "{summary}");
     assert_eq!(summary["live"]["dropped_steps"], 0, "{summary}");
 
     let trace = |dir: &Path| std::fs::read(dir.join("trace.csv")).unwrap();
@@ -237,4 +248,109 @@ fn a_missing_python_or_package_is_named_in_one_line_with_its_install_command() {
          with `python3 -m pip install \"mcap>=1.2,<2\" \"websockets>=13,<18\"`"
     );
     assert!(!why.contains('\n'));
+}
+
+/// `sil run --live` paced to half real time (20 s) under `ulimit -n 1024`, with
+/// `tests/python/live_attack.py ATTACK` against its live view: the run must pass, and the
+/// script's viewer that comes after the attack must be served. Returns what the script saw
+/// and summary.json.
+fn attacked_run(attack: &str) -> Option<(serde_json::Value, serde_json::Value)> {
+    python(&["websockets"])?;
+    let d = tmp(&format!("live-{attack}"));
+    let out = d.join("run");
+    let port = free_port();
+    let mut run = Command::new("sh");
+    run.arg("-c")
+        .arg(r#"ulimit -n 1024 && exec "$@""#)
+        .arg("sh")
+        .arg(sil().get_program())
+        .args(["run", "--quiet", "--live-rate", "0.5", "--scenario"])
+        .arg(scenario("envelope"))
+        .arg(format!("--live=127.0.0.1:{port}"))
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let mut child = run.spawn().unwrap();
+    let mut py = Command::new("python3");
+    py.arg(script("live_attack.py"))
+        .arg(format!("ws://127.0.0.1:{port}"))
+        .arg(attack);
+    let r = python_result(&output_within(py, WATCHDOG * 3, "live_attack.py"), attack);
+    let status = wait_or_kill(&mut child, WATCHDOG * 2, "sil run --live");
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).ok();
+    assert!(
+        status.success(),
+        "sil run --live under {attack} failed: {err}"
+    );
+    assert_eq!(r["served_after"], true, "{r}");
+    let summary = json(&out.join("summary.json"));
+    assert!(out.join("plant.json").exists());
+    let _ = std::fs::remove_dir_all(&d);
+    Some((r, summary))
+}
+
+#[test]
+fn a_60_mb_message_closes_that_viewer_and_the_run_passes() {
+    let Some((r, _)) = attacked_run("big") else {
+        return;
+    };
+    assert!(r["bytes"].as_u64().unwrap() > 60_000_000, "{r}");
+    assert_eq!(r["closed"], true, "{r}");
+}
+
+#[test]
+fn unfinished_handshakes_are_closed_and_the_run_passes() {
+    let Some((r, summary)) = attacked_run("handshakes") else {
+        return;
+    };
+    assert_eq!(r["opened"], 300, "{r}");
+    assert_eq!(r["left_open"], 0, "{r}");
+    assert!(
+        summary["live"]["refused_connections"].as_u64().unwrap() >= 300,
+        "{summary}"
+    );
+}
+
+/// 1100 silent connections against a plant allowed 1024 descriptors, once and then again to
+/// the run's end: the plant still writes its files and the run passes.
+#[test]
+fn a_flood_of_silent_connections_past_the_descriptor_limit_costs_the_run_nothing() {
+    let Some((r, summary)) = attacked_run("flood") else {
+        return;
+    };
+    assert_eq!(r["left_open"], 0, "{r}");
+    assert!(r["opened"].as_u64().unwrap() > 1024, "{r}");
+    assert!(
+        summary["live"]["refused_connections"].as_u64().unwrap() >= 1024,
+        "{summary}"
+    );
+}
+
+#[test]
+fn subscriptions_are_capped_per_viewer_and_a_subscribe_above_the_size_limit_closes_it() {
+    let Some((r, _)) = attacked_run("subscriptions") else {
+        return;
+    };
+    assert!(r["asked"].as_u64().unwrap() > 1000, "{r}");
+    assert_eq!(r["ids_per_step"], 64, "{r}");
+    let complaint = r["complaint"].as_str().unwrap();
+    assert!(
+        complaint.contains("a viewer holds at most 64 subscriptions"),
+        "{r}"
+    );
+    assert!(!r["close_code"].is_null(), "{r}");
+}
+
+#[test]
+fn viewers_past_the_cap_get_503_and_the_run_passes() {
+    let Some((r, summary)) = attacked_run("viewers") else {
+        return;
+    };
+    let served = r["served"].as_u64().unwrap();
+    // The rest were refused: most read the 503, a few may see the socket reset first.
+    assert!((1..=16).contains(&served), "{r}");
+    assert!(r["busy"].as_u64().unwrap() > 0, "{r}");
+    assert_eq!(summary["live"]["dropped_steps"], 0, "{summary}");
 }
