@@ -34,16 +34,17 @@ pub struct Message {
     pub data: Vec<u8>,
 }
 
-/// A small JSON writer over a reused buffer (numbers in the shortest round-trip form, as the
-/// trace prints them; a non-finite number is `null`, which JSON needs).
+/// A small JSON writer over a reused buffer (numbers in the shortest form that reads back
+/// the same, the trace's numbers bit for bit, written by `zmij`, the formatter serde_json uses,
+/// faster than the trace's `ryu`; a non-finite number is `null`, which JSON needs).
 struct Json<'a> {
     out: &'a mut Vec<u8>,
-    fmt: &'a mut ryu::Buffer,
+    fmt: &'a mut zmij::Buffer,
     first: bool,
 }
 
 impl<'a> Json<'a> {
-    fn object(out: &'a mut Vec<u8>, fmt: &'a mut ryu::Buffer, step: u64, t: f64) -> Json<'a> {
+    fn object(out: &'a mut Vec<u8>, fmt: &'a mut zmij::Buffer, step: u64, t: f64) -> Json<'a> {
         out.clear();
         out.push(b'{');
         let mut j = Json {
@@ -97,6 +98,11 @@ impl<'a> Json<'a> {
             );
         }
     }
+    /// A policy hash as its 8 hex digits, a string.
+    fn hash(&mut self, k: &str, v: u32) {
+        self.key(k);
+        let _ = write!(self.out, "\"{v:08x}\"");
+    }
     fn raw(&mut self, k: &str, v: &str) {
         self.key(k);
         self.out.extend_from_slice(v.as_bytes());
@@ -120,7 +126,7 @@ pub struct Encoder {
     config: ControllerConfig,
     estimated: bool,
     served: bool,
-    fmt: ryu::Buffer,
+    fmt: zmij::Buffer,
     last_flags: u32,
     last_policy: Option<u32>,
     /// The step's messages, reused from step to step (only `len` of them are this step's).
@@ -136,7 +142,7 @@ impl Encoder {
             config,
             estimated,
             served,
-            fmt: ryu::Buffer::new(),
+            fmt: zmij::Buffer::new(),
             last_flags: 0,
             last_policy: None,
             messages: Vec::new(),
@@ -157,7 +163,7 @@ impl Encoder {
             .collect()
     }
 
-    fn slot(&mut self, topic: Topic, log_time: u64) -> (&mut Vec<u8>, &mut ryu::Buffer) {
+    fn slot(&mut self, topic: Topic, log_time: u64) -> (&mut Vec<u8>, &mut zmij::Buffer) {
         if self.messages.len() == self.len {
             self.messages.push(Message {
                 topic,
@@ -221,7 +227,7 @@ impl Encoder {
             j.nums(&COMMAND_FIELDS, &learned);
             j.close();
             j.int("flags", c.flags as u64);
-            j.raw("policy", &format!("\"{:08x}\"", c.policy_hash));
+            j.hash("policy", c.policy_hash);
             for (bit, name, _) in FLAG_NAMES {
                 j.raw(name, if c.flags & bit != 0 { "true" } else { "false" });
             }
