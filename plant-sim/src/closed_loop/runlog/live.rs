@@ -869,6 +869,40 @@ mod tests {
         assert_eq!(feed.finish().clients, 2);
     }
 
+    /// A viewer that reads nothing while big steps come: the steps queued for it never take
+    /// more than the cap, and those beyond are dropped and counted.
+    #[test]
+    fn the_queued_steps_never_take_more_than_the_cap() {
+        let mut feed = Feed::start("127.0.0.1:0".parse().unwrap(), &[Topic::State]).unwrap();
+        let mut ws = viewer(&feed);
+        let sub = json!({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 1}]});
+        ws.send(WsMessage::text(sub.to_string())).unwrap();
+        // The subscription holds once a message of the channel arrives.
+        let step = |k: u64| Message {
+            topic: Topic::State,
+            log_time: k,
+            data: vec![b' '; 64 << 10],
+        };
+        let mut k = 0;
+        loop {
+            feed.send(k, &[step(k)]);
+            k += 1;
+            if let Ok(WsMessage::Binary(b)) = ws.read() {
+                if b[0] == 0x01 {
+                    break;
+                }
+            }
+        }
+        // Now it reads nothing: its socket fills, then its queue, then the cap.
+        for k in k..k + 2 * CLIENT_STEPS as u64 {
+            feed.send(k, &[step(k)]);
+            assert!(feed.queued.load(Ordering::Relaxed) <= MAX_QUEUED_BYTES);
+        }
+        assert!(feed.stats().dropped_steps > 0, "{:?}", feed.stats());
+        drop(ws);
+        feed.finish();
+    }
+
     #[test]
     fn the_live_address_must_be_loopback() {
         assert!(parse_addr("127.0.0.1:8765").is_ok());
