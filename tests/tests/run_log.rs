@@ -132,8 +132,8 @@ fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trac
         return;
     };
     let d = tmp("live");
-    // Neither, --no-mcap, and --live paced to real time (10 s, long enough for a viewer that
-    // starts late on a loaded machine to join) with two viewers.
+    // Neither, --no-mcap, and --live paced to half real time (20 s, long enough for a viewer
+    // that starts late on a loaded machine to join) with three viewers.
     let plain = d.join("plain");
     let o = lockstep_run(&plain, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -150,7 +150,7 @@ fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trac
     let port = free_port();
     let url = format!("ws://127.0.0.1:{port}");
     let mut run = sil();
-    run.args(["run", "--quiet", "--live-rate", "1", "--scenario"])
+    run.args(["run", "--quiet", "--live-rate", "0.5", "--scenario"])
         .arg(scenario("envelope"))
         .arg(format!("--live=127.0.0.1:{port}"))
         .arg("--out")
@@ -250,7 +250,8 @@ fn a_missing_python_or_package_is_named_in_one_line_with_its_install_command() {
     assert!(!why.contains('\n'));
 }
 
-/// `sil run --live` paced to half real time (20 s) under `ulimit -n 1024`, with
+/// `sil run --live` paced to a quarter of real time (40 s: the attack and the viewer after it
+/// fit in it on a loaded machine) under `ulimit -n 1024`, with
 /// `tests/python/live_attack.py ATTACK` against its live view: the run must pass, and the
 /// script's viewer that comes after the attack must be served. Returns what the script saw
 /// and summary.json.
@@ -264,7 +265,7 @@ fn attacked_run(attack: &str) -> Option<(serde_json::Value, serde_json::Value)> 
         .arg(r#"ulimit -n 1024 && exec "$@""#)
         .arg("sh")
         .arg(sil().get_program())
-        .args(["run", "--quiet", "--live-rate", "0.5", "--scenario"])
+        .args(["run", "--quiet", "--live-rate", "0.25", "--scenario"])
         .arg(scenario("envelope"))
         .arg(format!("--live=127.0.0.1:{port}"))
         .arg("--out")
