@@ -721,3 +721,54 @@ fn while_the_formation_rides_the_reels_fly_pd_and_the_ramp_voltage_alone() {
         run.report.peak_position_error_norm
     );
 }
+
+/// campaigns/faults.toml sample 930: uy3 stuck at +0.95 m/s^2 from 23.85 s, its valve closed
+/// at the detection 0.2-0.3 s later, the formation riding y. Its bound says inside: once the
+/// valve is closed the lost axis needs the reference's own 0.0035 m/s^2 and the transient a
+/// few decimetres. Satellite 3 sits on the -y side of the other two, and the stuck thrust and
+/// the tethers' pretension leave it drifting +y at about 0.5 m/s, towards them, where a tether
+/// cannot push it back: the formation follows it for the rest of the run, some 30 m. The
+/// healthy pair's slow PD on the common motion once pushed them towards it (-y) all the same,
+/// slackening its tethers by up to 2 m and squeezing the triangle by 3 |u| / kp2 on satellite 3,
+/// growing with the offset: both arms crossed the 1 m limit (PD at 1.75 m, PD + the tether
+/// policy at 1.28 m), as every arm did (docs/model.md, "What the tethers can carry across a
+/// lost axis, and the ride"). That thrust is given only when it pulls the pair away from the
+/// failing satellite, and the prediction holds: both stay inside both limits.
+#[test]
+fn a_stuck_thruster_of_the_fault_campaign_inside_its_bound_is_kept() {
+    use plant_sim::closed_loop::campaign::{fly, Spec};
+    use plant_sim::closed_loop::fault_bound::bound;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns");
+    let spec = Spec::load(&root.join("faults.toml")).unwrap();
+    let sample = spec.sample(930).unwrap();
+    let s = &sample.scenario;
+    let f = s.faults.expect("sample 930 flies a fault");
+    assert!(
+        matches!(f.kind, FaultKind::ThrusterStuck { axis: 5, value } if value > 0.9),
+        "{f:?}"
+    );
+    let b = bound(s).expect("a faulted sample has a bound");
+    assert!(b.inside(), "{b:?}");
+    for name in ["pd", "pd_tether"] {
+        let arm = spec.arms.iter().find(|a| a.name == name).unwrap();
+        let (out, _) = fly::fly::<std::io::Sink>(arm, sample.scenario_for(arm), None).unwrap();
+        let r = &out.report;
+        let rides = r.formation_rides.expect("the formation rides");
+        eprintln!(
+            "sample 930, {name}: peak ||r - r^d|| {:.3} m, ||l - l_d|| {:.3} m, ridden {:.1} m \
+             along y; {:?}",
+            r.peak_position_error_norm, r.peak_tether_error_norm, rides.peak_offset, out.reasons
+        );
+        assert_eq!(rides.axis, 1);
+        assert!(
+            rides.peak_offset > 10.0,
+            "{name}: the formation follows satellite 3"
+        );
+        assert!(
+            r.peak_position_error_norm < 1.0,
+            "{name}: {:?}",
+            out.reasons
+        );
+        assert!(r.peak_tether_error_norm < 2.0, "{name}: {:?}", out.reasons);
+    }
+}

@@ -20,7 +20,8 @@
 //! - the two healthy satellites hold the common motion with a slow PD of their own,
 //!   [`RIDE_KP`] and [`RIDE_KD`] (the common mode's poles at -0.1 rad/s, double: the disturbance's
 //!   1 rad/s rides through, a drift does not), each thrusting 3/2 of it so that the three
-//!   masses get it on average. A tether only pulls, so where the failing satellite cannot be
+//!   masses get it on average, when it moves them away from the failing satellite along `a`
+//!   ([`common_thrust`]). A tether only pulls, so where the failing satellite cannot be
 //!   pulled back along `a`, it does not come along, and the formation follows it: the ridden
 //!   reference moves off the planned one.
 //!
@@ -59,9 +60,20 @@ pub fn ride(d: &mut Deviation, axis: usize) -> (Fast, Fast) {
 
 /// The slow PD's thrust on the common motion `(c, cd)` that each healthy satellite adds along
 /// the lost axis [m/s^2]: 3/2 of `-(RIDE_KP c + RIDE_KD cd)`, so that the two healthy masses
-/// give the three its value on average.
-pub fn common_thrust(c: Fast, cd: Fast) -> Fast {
-    -1.5 * (RIDE_KP * c + RIDE_KD * cd)
+/// give the three its value on average, when it moves them away from the failing satellite.
+/// `away` is the healthy pair's mean position less the failing satellite's along the axis
+/// [m]. The pair moves the failing satellite only through its two tethers, and a tether only
+/// pulls: a thrust towards it (`u away <= 0`) slackens them and carries none of the common
+/// motion, only squeezes the triangle, by `3 |u| / kp2` on the failing satellite along the
+/// axis, growing with the common offset c for as long as the formation rides. It is not
+/// given.
+pub fn common_thrust(c: Fast, cd: Fast, away: Fast) -> Fast {
+    let u = -1.5 * (RIDE_KP * c + RIDE_KD * cd);
+    if u * away > 0.0 {
+        u
+    } else {
+        0.0
+    }
 }
 
 /// The reel voltage that holds the reference's reel speed `ldot` [m/s] steadily on the
@@ -107,8 +119,11 @@ mod tests {
             [1.0, 2.0, 3.0]
         );
         assert!(offset(&d, 0).0.abs() < 1e-12);
-        // The common motion is pushed back: a positive offset or drift asks for negative thrust.
-        assert!(common_thrust(c, cd) < 0.0);
-        assert_eq!(common_thrust(0.0, 0.0), 0.0);
+        // The common motion is pushed back: a positive offset or drift asks for negative thrust,
+        // given when it moves the healthy pair away from the failing satellite (the pair on its
+        // negative side), not when it would push the pair into it.
+        assert!(common_thrust(c, cd, -1.0) < 0.0);
+        assert_eq!(common_thrust(c, cd, 1.0), 0.0);
+        assert_eq!(common_thrust(0.0, 0.0, -1.0), 0.0);
     }
 }

@@ -229,7 +229,10 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         p.rides = ride.is_some();
         p.u_b = pd::thrust_of(&self.config.gains, &d);
         if let Some((k, (c, cd))) = ride {
-            let u = ride::common_thrust(c, cd) as Real;
+            let (i, a, r) = (k / 2, k % 2, state.positions());
+            let pair: Real = (0..3).filter(|&j| j != i).map(|j| r[2 * j + a]).sum();
+            let away = (0.5 * pair - r[2 * i + a]) as Fast;
+            let u = ride::common_thrust(c, cd, away) as Real;
             for i in (0..3).filter(|&i| i != k / 2) {
                 p.u_b[2 * i + k % 2] += u;
             }

@@ -184,9 +184,11 @@ fn thruster(s: &Scenario, axis: usize, stuck: Option<f64>, ea_m: f64, lag: f64) 
         // bounded by its largest shift and by the pretension (a tether only pulls), across
         // the bisector, `|e_1 - e_2| = 1`. With the ride the formation follows the failing
         // satellite instead: the healthy pair's PD flies the shape, and its slow PD on the
-        // common motion pushes back with F / 2 each, so a force F on the failing satellite
-        // leaves a relative drift of at most 3/2 F times the step response's peak (9/2 F /
-        // kp2 steadily), sqrt(2/3) of it as position error norm, which the 1 m limit bounds.
+        // common motion pushes back with F / 2 each (only where that pulls the pair away from
+        // the failing satellite; without it the drift is smaller), so a force F on the
+        // failing satellite leaves a relative drift of at most 3/2 F times the step
+        // response's peak (9/2 F / kp2 steadily), sqrt(2/3) of it as position error norm,
+        // which the 1 m limit bounds.
         // A stuck thrust that stays is not carried so: the formation following it would
         // accelerate with F / 3 for the rest of the run, and the tethers, tension-free under
         // the ride, hold none of it.
