@@ -1,10 +1,10 @@
 //! What a controller process flies, as one typed file: the contract between whoever starts a
 //! controller (`sil run`, the PIL bridge, a user by hand) and the controller itself.
 //!
-//! `sil run` writes the scenario's [`Setup`] into the run folder ([`FILE_NAME`]) and starts
-//! `controller run --setup FILE` (and `pil-bridge run --setup FILE`) on it; the in-process runs
-//! (`plant-sim simulate`, campaigns, the trainer) build their controller from the same
-//! [`Setup`] ([`Setup::controller`]). So there is one reading of a scenario's controller
+//! `sil run` writes the scenario's [`Setup`] into the run folder
+//! ([`msgs::folder::run::CONTROLLER_SETUP`]) and starts `controller run --setup FILE` (and
+//! `pil-bridge run --setup FILE`) on it; the in-process runs (`plant-sim simulate`, campaigns,
+//! the trainer) build their controller from the same [`Setup`] ([`Setup::controller`]). So there is one reading of a scenario's controller
 //! settings, and the file in the run folder says what flew. A setup configures its core through
 //! its [`Setup::message`] (`controller::configure`), which is also what the PIL bridge sends
 //! the firmware at start.
@@ -15,15 +15,13 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use msgs::estimator::EstimatorSettings;
+use msgs::folder::run::CONTROLLER_SETUP;
 use serde::{Deserialize, Serialize};
 
 use crate::configure::{configure, ConfigError, Configured};
 use crate::core::faults::FaultDetectorConfig;
 use crate::core::reallocation::Reallocation;
 use crate::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
-
-/// The file name `sil run` gives a run's setup in its run folder.
-pub const FILE_NAME: &str = "controller-setup.toml";
 
 /// Everything a controller is configured with before its first step (the policies apart: they
 /// come as files, checked against the trusted key, and may be swapped in flight).
@@ -97,7 +95,7 @@ impl fmt::Display for SetupError {
             SetupError::Read(e) => write!(f, "{e}"),
             SetupError::Parse { path, message } => write!(
                 f,
-                "{} is not a controller setup: {}; `sil run` writes one as {FILE_NAME} in its \
+                "{} is not a controller setup: {}; `sil run` writes one as {CONTROLLER_SETUP} in its \
                  run folder, start from that",
                 path.display(),
                 message.trim_end()
@@ -267,7 +265,7 @@ mod tests {
     #[test]
     fn a_setup_reads_back_bit_for_bit_with_an_infinite_limit() {
         let d = dir("round-trip");
-        let p = d.join(FILE_NAME);
+        let p = d.join(CONTROLLER_SETUP);
         for s in [full(), Setup::default()] {
             s.write(&p).unwrap();
             let back = Setup::read(&p).unwrap();
@@ -286,7 +284,7 @@ mod tests {
     #[test]
     fn a_bad_setup_is_refused_naming_the_key() {
         let d = dir("bad");
-        let p = d.join(FILE_NAME);
+        let p = d.join(CONTROLLER_SETUP);
         let refused = |text: String| {
             std::fs::write(&p, text).unwrap();
             Setup::read(&p).unwrap_err().to_string()

@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use controller::setup::{Setup, FILE_NAME};
+use controller::setup::Setup;
+use msgs::folder::run::CONTROLLER_SETUP;
 
 fn dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("ttfs-setup-cli-{}-{name}", std::process::id()));
@@ -28,7 +29,7 @@ fn run_on(setup: &std::path::Path) -> (Option<i32>, String) {
 #[test]
 fn a_setup_the_controller_cannot_fly_is_refused_naming_its_key() {
     let d = dir("refused");
-    let path = d.join(FILE_NAME);
+    let path = d.join(CONTROLLER_SETUP);
     let good = Setup::default().to_toml();
     for (text, says) in [
         (

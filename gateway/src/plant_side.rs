@@ -175,7 +175,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
     let base_refused = base.refused_peers;
     let mut csv = match &args.out {
         Some(o) => Some(report::open_csv(o).map_err(|source| GatewayError::Io {
-            path: o.join(report::LINK_CSV).display().to_string(),
+            path: o.join(msgs::folder::run::LINK_CSV).display().to_string(),
             source,
         })?),
         None => None,
@@ -288,7 +288,7 @@ fn write_report(args: &PlantSideArgs, report: &LinkReport, base_refused: u64) {
         if let Err(e) = r.write(o) {
             eprintln!(
                 "ttfs-gateway: writing {}: {e}",
-                o.join(report::LINK_JSON).display()
+                o.join(msgs::folder::run::LINK).display()
             );
         }
     }

@@ -4,12 +4,9 @@
 use std::io::Write as _;
 use std::path::Path;
 
+use msgs::folder::run::{LINK, LINK_CSV, LINK_TMP};
 use serde::{Deserialize, Serialize};
 
-/// The counts of the link.
-pub const LINK_JSON: &str = "link.json";
-/// One row per command received across the link.
-pub const LINK_CSV: &str = "link.csv";
 /// The columns of [`LINK_CSV`] (times on the plant host's monotonic clock).
 pub const LINK_HEADER: &str =
     "step,state_published_ns,forwarded_ns,command_received_ns,remote_held_ns,link_round_trip_ns";
@@ -70,16 +67,16 @@ pub struct LinkReport {
 impl LinkReport {
     /// Reads `link.json` in `out`, if a gateway of this run wrote one before.
     pub fn read(out: &Path) -> Option<LinkReport> {
-        let text = std::fs::read_to_string(out.join(LINK_JSON)).ok()?;
+        let text = std::fs::read_to_string(out.join(LINK)).ok()?;
         serde_json::from_str(&text).ok()
     }
 
     /// Writes `link.json` into `out` (through a temporary file, so a reader never sees half).
     pub fn write(&self, out: &Path) -> std::io::Result<()> {
-        let tmp = out.join(format!("{LINK_JSON}.tmp"));
+        let tmp = out.join(LINK_TMP);
         let text = serde_json::to_string_pretty(self).expect("the report always serialises");
         std::fs::write(&tmp, text + "\n")?;
-        std::fs::rename(&tmp, out.join(LINK_JSON))
+        std::fs::rename(&tmp, out.join(LINK))
     }
 }
 

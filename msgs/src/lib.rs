@@ -20,6 +20,8 @@ pub mod estimator;
 pub mod exit;
 #[cfg(feature = "std")]
 pub mod file;
+#[cfg(feature = "std")]
+pub mod folder;
 pub mod frame;
 #[cfg(feature = "ipc")]
 pub mod ipc;

@@ -3,6 +3,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use msgs::folder::run;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -315,7 +316,7 @@ pub fn write_all(out: &Path, rows: &[TimingRow], lat: &[(&str, Latency)], dt: f6
         Ok(()) => {}
         Err(e) => eprintln!("sil: plot {name} skipped: {e}"),
     };
-    let trace = match Trace::read(&out.join("trace.csv")) {
+    let trace = match Trace::read(&out.join(run::TRACE)) {
         Ok(t) if !t.col("t").is_empty() => Some(t),
         _ => None,
     };
@@ -324,7 +325,7 @@ pub fn write_all(out: &Path, rows: &[TimingRow], lat: &[(&str, Latency)], dt: f6
         let len_err = |n: &'static str| -> (&'static str, Vec<f64>) {
             (n, trace.col(n).iter().zip(ld).map(|(l, d)| l - d).collect())
         };
-        attempt("tracking.png", &|p| {
+        attempt(run::TRACKING_PLOT, &|p| {
             time_plot(
                 p,
                 trace,
@@ -342,7 +343,7 @@ pub fn write_all(out: &Path, rows: &[TimingRow], lat: &[(&str, Latency)], dt: f6
                 ],
             )
         });
-        attempt("tethers.png", &|p| {
+        attempt(run::TETHERS_PLOT, &|p| {
             time_plot(
                 p,
                 trace,
@@ -356,7 +357,7 @@ pub fn write_all(out: &Path, rows: &[TimingRow], lat: &[(&str, Latency)], dt: f6
                 ],
             )
         });
-        attempt("commands.png", &|p| {
+        attempt(run::COMMANDS_PLOT, &|p| {
             time_plot(
                 p,
                 trace,
@@ -371,7 +372,7 @@ pub fn write_all(out: &Path, rows: &[TimingRow], lat: &[(&str, Latency)], dt: f6
             )
         });
     }
-    attempt("timing.png", &|p| histograms(p, lat, rows, dt));
+    attempt(run::TIMING_PLOT, &|p| histograms(p, lat, rows, dt));
     written
 }
 

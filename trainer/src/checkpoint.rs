@@ -8,6 +8,7 @@ use std::fs;
 use std::path::Path;
 
 use candle_core::{Device, Tensor};
+use msgs::folder::train as files;
 use serde::{Deserialize, Serialize};
 
 use crate::curves::{EpisodeRow, EvalRow};
@@ -84,16 +85,16 @@ pub(crate) fn save_checkpoint(
     );
     // Write-then-rename (synced) so an interrupted save never leaves a torn checkpoint: a crash
     // mid-write resumes from the previous one. A full disk fails naming the file.
-    let tmp = out.join("checkpoint.safetensors.tmp");
+    let tmp = out.join(files::CHECKPOINT_TMP);
     let _ = fs::remove_file(&tmp);
     candle_core::safetensors::save(&t, &tmp).map_err(|e| RunError::Io {
         path: tmp.clone(),
         source: std::io::Error::other(e.to_string()),
     })?;
     io(&tmp, fs::File::open(&tmp).and_then(|f| f.sync_all()))?;
-    let p = out.join("checkpoint.safetensors");
+    let p = out.join(files::CHECKPOINT);
     io(&p, fs::rename(&tmp, &p))?;
-    let p = out.join("checkpoint.json");
+    let p = out.join(files::CHECKPOINT_META);
     io(&p, msgs::file::write_atomic(&p, text.as_bytes()))
 }
 
@@ -105,7 +106,7 @@ pub(crate) fn load_checkpoint(
     sac: &mut Sac,
     replay: &mut Replay,
 ) -> Result<(Meta, Rng), RunError> {
-    let p = out.join("checkpoint.safetensors");
+    let p = out.join(files::CHECKPOINT);
     let t: HashMap<String, Tensor> = candle_core::safetensors::load(&p, &Device::Cpu)
         .map_err(|e| RunError::Checkpoint(format!("{}: {e}", p.display())))?;
     // The progress saved with these tensors; a checkpoint from before it was kept inside
@@ -124,7 +125,7 @@ pub(crate) fn load_checkpoint(
             (text, p.clone())
         }
         None => {
-            let j = out.join("checkpoint.json");
+            let j = out.join(files::CHECKPOINT_META);
             (io(&j, read_text(&j, msgs::file::MAX_RECORD_LEN))?, j)
         }
     };

@@ -2,6 +2,7 @@
 //! (`evals.csv`), and the selection of the kept policy among the evaluations.
 use std::path::Path;
 
+use msgs::folder::train as files;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Selection;
@@ -107,7 +108,7 @@ pub(crate) fn write_csvs(
     curves: &[EpisodeRow],
     evals: &[EvalRow],
 ) -> Result<(), RunError> {
-    let p = out.join("curves.csv");
+    let p = out.join(files::CURVES);
     let mut s = String::from("episode,total_steps,reward,length,t0,terminated\n");
     for r in curves {
         s.push_str(&format!(
@@ -116,7 +117,7 @@ pub(crate) fn write_csvs(
         ));
     }
     io(&p, msgs::file::write_atomic(&p, s.as_bytes()))?;
-    let p = out.join("evals.csv");
+    let p = out.join(files::EVALS);
     let mut s = String::from("total_steps,reward,length,ss_error,ss_max_abs,isv\n");
     for r in evals {
         s.push_str(&format!(

@@ -8,6 +8,7 @@ use std::path::Path;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
+use msgs::folder::{run, train as files};
 use plant_sim::closed_loop::gain_search::{self, par_map, SearchResult, SearchSpec};
 use plant_sim::closed_loop::report::Report;
 use plant_sim::closed_loop::runlog::RunLog;
@@ -424,13 +425,13 @@ pub fn eval(scenario: &Scenario, policies: &Policies, dir: &Path) -> Result<Stri
 
 /// The files [`eval`] writes into its folder.
 pub const EVAL_FILES: &[&str] = &[
-    "eval.json",
-    plant_sim::closed_loop::runlog::FILE_NAME,
-    "fig4_tether_length_error.png",
-    "fig5_position_error.png",
-    "fig6_velocity_error.png",
-    "fig7_elongation.png",
-    "fig8_thrust.png",
+    files::EVAL,
+    run::MCAP,
+    files::FIG4_PLOT,
+    files::FIG5_PLOT,
+    files::FIG6_PLOT,
+    files::FIG7_PLOT,
+    files::FIG8_PLOT,
 ];
 
 /// [`eval`], and with `mcap` the PD + SAC arm's steps in `dir/run.mcap` (the channels of
@@ -451,7 +452,7 @@ pub fn eval_logged(
     };
     let (pd, pd_series) = run(scenario, None, None)?;
     let (pdt, pdt_series) = run(scenario, Some(&tether_only), None)?;
-    let log = dir.join(plant_sim::closed_loop::runlog::FILE_NAME);
+    let log = dir.join(run::MCAP);
     let (sac, sac_series) = run_logged(
         scenario,
         Some(policies),
@@ -475,7 +476,7 @@ pub fn eval_logged(
         "fixed_gain_search": search_json(&search, accurate, &sac),
         "fixed_gain_matched_search": search_json(&matched, within, &sac),
     });
-    let p = dir.join("eval.json");
+    let p = dir.join(files::EVAL);
     let text = serde_json::to_string_pretty(&json).expect("json");
     written(&p, std::fs::write(&p, text))?;
     let fixed_name = format!("fixed {gain}");

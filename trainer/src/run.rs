@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use msgs::folder::train as files;
 
 use crate::checkpoint::{load_checkpoint, save_checkpoint, Meta};
 use crate::curves::write_csvs;
@@ -61,17 +62,17 @@ pub type OnBest = Box<dyn Fn(&Path)>;
 /// The files a run writes into its folder ([`train`]); a folder that holds any of them holds
 /// an earlier run, refused unless `force` ([`RunOptions::force`]) or continued (`resume`).
 pub const TRAIN_FILES: &[&str] = &[
-    "config.toml",
-    "curves.csv",
-    "evals.csv",
-    "curves.png",
-    "checkpoint.safetensors",
-    "checkpoint.safetensors.tmp",
-    "checkpoint.json",
-    "final.actor.json",
-    "best.actor.json",
-    "evals",
-    "timing.txt",
+    files::CONFIG,
+    files::CURVES,
+    files::EVALS,
+    files::CURVES_PLOT,
+    files::CHECKPOINT,
+    files::CHECKPOINT_TMP,
+    files::CHECKPOINT_META,
+    files::FINAL_ACTOR,
+    files::BEST_ACTOR,
+    files::EVALS_DIR,
+    files::TIMING,
 ];
 
 /// Options that do not change what is learned.
@@ -204,7 +205,7 @@ impl<'a> Training<'a> {
         let mut sac = Sac::new(od, ad, cfg.sac_config(), &mut rng)?;
         sac.set_threads(opts.threads.clone());
         let mut replay = Replay::new(od, ad, cfg.replay_capacity);
-        let cfg_path = out.join("config.toml");
+        let cfg_path = out.join(files::CONFIG);
         let mut meta = fresh_meta();
         if opts.resume {
             let saved = RunConfig::load(&cfg_path)?;
@@ -390,7 +391,7 @@ impl<'a> Training<'a> {
         // Best = survives longest, then the highest reward: a policy that fails early
         // collects fewer (negative) rewards and must not win on that.
         if cfg.keep_evaluated {
-            let d = out.join("evals");
+            let d = out.join(files::EVALS_DIR);
             io(&d, fs::create_dir_all(&d))?;
             let p = d.join(format!("step-{}.actor.json", meta.total_steps));
             crate::export::write_policy(&p, &policy, env, cfg, meta.total_steps)
@@ -399,7 +400,7 @@ impl<'a> Training<'a> {
         let score = row.score_by(cfg.selection, &meta.evals[0], cfg.selection_tolerance);
         if meta.best_reward.is_none_or(|b| score > b) {
             meta.best_reward = Some(score);
-            let p = out.join("best.actor.json");
+            let p = out.join(files::BEST_ACTOR);
             crate::export::write_policy(&p, &policy, env, cfg, meta.total_steps)
                 .map_err(RunError::Policy)?;
             if let Some(f) = &self.opts.on_best {
@@ -466,7 +467,7 @@ impl<'a> Training<'a> {
         let env = self.envs.first();
         let policy = freeze(&self.sac, env)?;
         crate::export::write_policy(
-            &out.join("final.actor.json"),
+            &out.join(files::FINAL_ACTOR),
             &policy,
             env,
             cfg,
@@ -475,7 +476,7 @@ impl<'a> Training<'a> {
         .map_err(RunError::Policy)?;
         write_csvs(out, &meta.curves, &meta.evals)?;
         if let Err(e) = crate::plot::curves_png(
-            &out.join("curves.png"),
+            &out.join(files::CURVES_PLOT),
             &format!("{:?}", cfg.level),
             &meta.curves,
         ) {
@@ -491,7 +492,7 @@ impl<'a> Training<'a> {
             env_seconds: meta.env_seconds,
             wall_seconds: wall.elapsed().as_secs_f64(),
         };
-        let p = out.join("timing.txt");
+        let p = out.join(files::TIMING);
         let mut f = io(&p, fs::File::create(&p))?;
         let _ = writeln!(
             f,

@@ -54,7 +54,7 @@ enum Cmd {
         #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
         step_timeout: f64,
         /// Where to write the figures at exit (QEMU's pid goes to qemu.pid beside it).
-        #[arg(long, value_name = "FILE", default_value = "pil.json")]
+        #[arg(long, value_name = "FILE", default_value = msgs::folder::run::PIL)]
         pil_json: PathBuf,
         /// The controller setup the run flies (`controller run --setup`, the file `sil run`
         /// writes in its run folder): sent to the firmware at start, which configures its core
@@ -130,7 +130,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                 target,
                 tether_policy,
                 satellite_policy,
-                qemu_pid_file: Some(pil_json.with_file_name("qemu.pid")),
+                qemu_pid_file: Some(pil_json.with_file_name(msgs::folder::run::QEMU_PID)),
                 controller: setup.message(),
                 trust: trust
                     .as_deref()

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use plant_sim::closed_loop::policies::{plan_policies_in_process, PolicyArgs};
-use plant_sim::closed_loop::runlog::{self, RunLog};
+use plant_sim::closed_loop::runlog::RunLog;
 use plant_sim::closed_loop::scenario::Scenario;
 
 #[derive(Parser)]
@@ -535,8 +535,8 @@ mod serve_cmd {
             msgs::file::create_nofollow(&p, false)
                 .map_err(|e| format!("cannot create {}: {e}", p.display()))
         };
-        let trace = create("trace.csv")?;
-        let mut timing = BufWriter::with_capacity(1 << 16, create("timing.csv")?);
+        let trace = create(msgs::folder::run::TRACE)?;
+        let mut timing = BufWriter::with_capacity(1 << 16, create(msgs::folder::run::TIMING_CSV)?);
         if args.rt {
             if let Err(e) = mlockall() {
                 eprintln!("plant-sim serve: mlockall refused ({e}); running without locked memory");
@@ -551,7 +551,7 @@ mod serve_cmd {
         };
         let mut log = RunLog::new(&scenario, true);
         if !args.no_mcap {
-            log = log.with_mcap_file(&args.out.join(runlog::FILE_NAME))?;
+            log = log.with_mcap_file(&args.out.join(msgs::folder::run::MCAP))?;
         }
         if let Some(addr) = live {
             log = log.with_live(addr)?;
@@ -581,7 +581,7 @@ mod serve_cmd {
             stats,
             error: error.clone(),
             report,
-            mcap: (!args.no_mcap).then(|| runlog::FILE_NAME.to_string()),
+            mcap: (!args.no_mcap).then(|| msgs::folder::run::MCAP.to_string()),
             live: live_stats,
         };
         record.write(&args.out)?;
@@ -599,10 +599,10 @@ mod serve_cmd {
 
 /// The files `plant-sim simulate` writes into its `--out` folder (`--force` replaces these).
 const SIMULATE_FILES: &[&str] = &[
-    "trace.csv",
-    runlog::FILE_NAME,
-    "run.mcap.tmp",
-    "report.json",
+    msgs::folder::run::TRACE,
+    msgs::folder::run::MCAP,
+    msgs::folder::run::MCAP_TMP,
+    msgs::folder::run::FIGURES,
 ];
 
 fn simulate(
@@ -656,10 +656,10 @@ fn simulate(
     }
     let mut controller = plan.in_process_controller(&scenario)?;
     let _lock = msgs::file::take_out_folder(out, SIMULATE_FILES, force)?;
-    let trace_path = out.join("trace.csv");
+    let trace_path = out.join(msgs::folder::run::TRACE);
     let file = msgs::file::create_nofollow(&trace_path, false)
         .map_err(|e| format!("cannot create {}: {e}", trace_path.display()))?;
-    let mcap_path = out.join(runlog::FILE_NAME);
+    let mcap_path = out.join(msgs::folder::run::MCAP);
     let log = if no_mcap {
         None
     } else {
@@ -674,7 +674,7 @@ fn simulate(
         log,
     )?;
     let elapsed = started.elapsed();
-    let report_path = out.join("report.json");
+    let report_path = out.join(msgs::folder::run::FIGURES);
     msgs::file::write_atomic(
         &report_path,
         (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),

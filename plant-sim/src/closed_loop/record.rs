@@ -2,14 +2,12 @@
 //! `plant-sim serve`, read by `sil run`), so a figure is named in one place.
 use std::path::{Path, PathBuf};
 
+use msgs::folder::run::PLANT as FILE_NAME;
 use serde::{Deserialize, Serialize};
 
 use crate::closed_loop::report::Report;
 use crate::closed_loop::runlog::live::LiveFigures;
 use crate::closed_loop::serve::{ServeStats, TimeMode};
-
-/// The file's name in the run folder.
-pub const FILE_NAME: &str = "plant.json";
 
 /// One served run, as the plant saw it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -120,7 +118,7 @@ mod tests {
             }),
             error: None,
             report: ReportBuilder::new(10.0, 0.01).finish(),
-            mcap: Some("run.mcap".into()),
+            mcap: Some(msgs::folder::run::MCAP.into()),
             live: None,
         };
         record.write(&dir).unwrap();

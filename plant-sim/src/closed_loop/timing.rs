@@ -158,7 +158,7 @@ mod tests {
     fn timing_rows_read_back_as_written_and_bad_lines_are_named() {
         let dir = std::env::temp_dir().join(format!("ttfs-timing-read-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("timing.csv");
+        let p = dir.join(msgs::folder::run::TIMING_CSV);
         let row = TimingRow {
             step: 3,
             deadline_ns: 10,

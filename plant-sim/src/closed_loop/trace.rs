@@ -314,7 +314,7 @@ mod tests {
     fn a_trace_reads_back_its_rows_and_names_the_lines_it_skipped() {
         let dir = std::env::temp_dir().join(format!("ttfs-trace-read-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("trace.csv");
+        let p = dir.join(msgs::folder::run::TRACE);
         std::fs::write(
             &p,
             "t,step,policy\n0,0,00000000\n0.01,1\n0.02,2,0000abcd\n0.03,3",

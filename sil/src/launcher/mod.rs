@@ -13,6 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
+use msgs::folder::run;
 use msgs::ipc::WaitMode;
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::serve::TimeMode;
@@ -43,7 +44,6 @@ pub use plan::{
     default_scenario_note, plan_policies, shown, PolicyPlan, StartPolicy,
 };
 use spawn::{bin_dir, binary, controller_args, default_out, describe, fresh_prefix};
-pub use spawn::{POLICY_STORE, SWAP_RECORD};
 use supervise::{supervise, Supervised};
 use swapper::start_swapper;
 pub use swapper::{merge_swaps, read_swap_record};
@@ -74,34 +74,34 @@ impl std::str::FromStr for Pin {
 
 /// The files (and folders) a run writes into its folder; `--force` removes these, nothing else.
 pub const RUN_FILES: &[&str] = &[
-    "trace.csv",
-    "run.mcap",
-    "run.mcap.tmp",
-    "summary.json",
-    "timing.json",
-    "timing.csv",
-    "report.md",
-    "tracking.png",
-    "tethers.png",
-    "commands.png",
-    "timing.png",
-    "plant.json",
-    "prefix",
-    "policy-swaps.jsonl",
-    "policy-store",
-    "plant.log",
-    "controller.log",
-    "plant.pid",
-    "controller.pid",
-    controller::setup::FILE_NAME,
-    "pil.json",
-    "qemu.pid",
-    "gateway.log",
-    "gateway.pid",
-    "link.json",
-    "link.json.tmp",
-    "link.csv",
-    "controller-host.json",
+    run::TRACE,
+    run::MCAP,
+    run::MCAP_TMP,
+    run::SUMMARY,
+    run::TIMING,
+    run::TIMING_CSV,
+    run::REPORT,
+    run::TRACKING_PLOT,
+    run::TETHERS_PLOT,
+    run::COMMANDS_PLOT,
+    run::TIMING_PLOT,
+    run::PLANT,
+    run::PREFIX,
+    run::SWAP_RECORD,
+    run::POLICY_STORE,
+    run::PLANT_LOG,
+    run::CONTROLLER_LOG,
+    run::PLANT_PID,
+    run::CONTROLLER_PID,
+    run::CONTROLLER_SETUP,
+    run::PIL,
+    run::QEMU_PID,
+    run::GATEWAY_LOG,
+    run::GATEWAY_PID,
+    run::LINK,
+    run::LINK_TMP,
+    run::LINK_CSV,
+    run::CONTROLLER_HOST,
 ];
 
 /// Takes the run folder `out` ([`msgs::file::take_out_folder`] with [`RUN_FILES`]).
@@ -149,8 +149,8 @@ fn prepare(args: &RunArgs) -> Result<Prepared, LaunchError> {
         },
     )?;
     let (ctrl_log, ctrl_pid) = match args.remote {
-        Some(_) => ("gateway.log", "gateway.pid"),
-        None => ("controller.log", "controller.pid"),
+        Some(_) => (run::GATEWAY_LOG, run::GATEWAY_PID),
+        None => (run::CONTROLLER_LOG, run::CONTROLLER_PID),
     };
     let scenario_path = args.scenario.clone().or_else(default_scenario);
     let mut scenario = match &scenario_path {
@@ -189,9 +189,9 @@ fn prepare(args: &RunArgs) -> Result<Prepared, LaunchError> {
 /// policy store of an earlier run in the same folder (the first controller starts with the
 /// planned policies, restarts with what it accepted since).
 fn ready_folder(out: &Path, prefix: &str) -> Result<(), LaunchError> {
-    write_run_file(&out.join("prefix"), &format!("{prefix}\n"))?;
-    let _ = std::fs::remove_file(out.join(SWAP_RECORD));
-    let _ = std::fs::remove_dir_all(out.join(POLICY_STORE));
+    write_run_file(&out.join(run::PREFIX), &format!("{prefix}\n"))?;
+    let _ = std::fs::remove_file(out.join(run::SWAP_RECORD));
+    let _ = std::fs::remove_dir_all(out.join(run::POLICY_STORE));
     Ok(())
 }
 
@@ -214,7 +214,7 @@ fn announce(args: &RunArgs, p: &Prepared, prefix: &str, out: &Path) {
         eprintln!(
             "sil: prefix {prefix} (also in {}); push a policy into this run with \
              `controller push-policy --prefix {prefix} FILE` or `trainer ... --push {prefix}`",
-            out.join("prefix").display()
+            out.join(run::PREFIX).display()
         );
     }
 }
@@ -367,9 +367,9 @@ fn fly(
         (Some(fw), None) => spawn::bridge_args(&p.scenario, prefix, &fw.file, args, &p.plan, out)?,
     };
     let started = Instant::now();
-    let mut plant = spawn::spawn_logged(plant_cmd, out, "plant.log")?;
+    let mut plant = spawn::spawn_logged(plant_cmd, out, run::PLANT_LOG)?;
     schedule(args, place, plant.id(), "plant", &mut refused);
-    let _ = std::fs::remove_file(out.join(spawn::PIL_JSON));
+    let _ = std::fs::remove_file(out.join(run::PIL));
     let record_key =
         controller::swap::record::RecordKey::generate().map_err(LaunchError::RecordKey)?;
     let record_key_hex = record_key.to_hex();
@@ -385,7 +385,7 @@ fn fly(
         Ok(child)
     };
     let ctrl = spawn_controller(&mut refused)?;
-    write_run_file(&out.join("plant.pid"), &format!("{}\n", plant.id()))?;
+    write_run_file(&out.join(run::PLANT_PID), &format!("{}\n", plant.id()))?;
     let seen = Started::of(&plant, &ctrl);
     let swap_stop = Arc::new(AtomicBool::new(false));
     let swapper = (!args.swaps.is_empty())
@@ -431,7 +431,7 @@ fn fly(
     };
     let policy_swaps = merge_swaps(
         sent.unwrap_or_default(),
-        &read_swap_record(&out.join(SWAP_RECORD), &record_key),
+        &read_swap_record(&out.join(run::SWAP_RECORD), &record_key),
         p.scenario.dt,
         prefix,
     );
@@ -492,8 +492,8 @@ fn mlockall(args: &RunArgs, out: &Path, refused: &mut Vec<String>) -> String {
     if !args.rt {
         return "not requested".to_string();
     }
-    let logs = crate::outputs::read_run_file(&out.join("plant.log"))
-        + &crate::outputs::read_run_file(&out.join("controller.log"));
+    let logs = crate::outputs::read_run_file(&out.join(run::PLANT_LOG))
+        + &crate::outputs::read_run_file(&out.join(run::CONTROLLER_LOG));
     if logs.contains("mlockall refused") {
         refused.push("mlockall (see plant.log / controller.log)".into());
         "refused".to_string()
@@ -527,7 +527,7 @@ pub fn run(args: &RunArgs) -> Result<RunResult, LaunchError> {
         no_mcap: args.no_mcap,
         remote: args.remote.is_some(),
         quiet: args.quiet,
-        pil_record: out.join(spawn::PIL_JSON),
+        pil_record: out.join(run::PIL),
         policies: &p.plan,
         firmware: p.firmware.as_ref(),
         trust: p.trust.as_ref(),

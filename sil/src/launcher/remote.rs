@@ -9,6 +9,7 @@ use std::process::{Child, Command};
 use std::time::Instant;
 
 use clap::{Args, FromArgMatches};
+use msgs::folder::run;
 use plant_sim::closed_loop::scenario::Scenario;
 
 use super::spawn::{bin_dir, binary, controller_args, describe, fresh_prefix, spawn_logged};
@@ -126,8 +127,8 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     let _lock = take_out_folder(&out, a.force)?;
     let prefix = a.prefix.clone().unwrap_or_else(fresh_prefix);
     msgs::ipc::check_prefix(&prefix).map_err(|e| LaunchError::Remote(e.to_string()))?;
-    write_run_file(&out.join("prefix"), &format!("{prefix}\n"))?;
-    let _ = std::fs::remove_dir_all(out.join(super::POLICY_STORE));
+    write_run_file(&out.join(run::PREFIX), &format!("{prefix}\n"))?;
+    let _ = std::fs::remove_dir_all(out.join(run::POLICY_STORE));
     if !a.quiet {
         for n in &plan.notes {
             eprintln!("sil: {n}");
@@ -139,8 +140,8 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
     // restarted one the run joined, within the time a plant's gateway may be gone.
     let spawn_gateway = |joined: Option<&str>| -> Result<Child, LaunchError> {
         let cmd = gateway_command(a, &gateway_bin, &prefix, joined);
-        let child = spawn_logged(cmd, &out, "gateway.log")?;
-        write_run_file(&out.join("gateway.pid"), &format!("{}\n", child.id()))?;
+        let child = spawn_logged(cmd, &out, run::GATEWAY_LOG)?;
+        write_run_file(&out.join(run::GATEWAY_PID), &format!("{}\n", child.id()))?;
         Ok(child)
     };
     let mut gateway = spawn_gateway(None)?;
@@ -157,8 +158,8 @@ pub fn run_controller(a: &ControllerHostArgs) -> Result<bool, LaunchError> {
         // Every controller of the run tags the swap record with the run's key, so a
         // restarted one believes only what a controller of this run wrote.
         cmd.env(controller::swap::record::RECORD_KEY_ENV, &record_key);
-        let child = spawn_logged(cmd, &out, "controller.log")?;
-        write_run_file(&out.join("controller.pid"), &format!("{}\n", child.id()))?;
+        let child = spawn_logged(cmd, &out, run::CONTROLLER_LOG)?;
+        write_run_file(&out.join(run::CONTROLLER_PID), &format!("{}\n", child.id()))?;
         Ok(child)
     };
     // The controller starts once the gateway has joined a run: before, it would only wait
@@ -227,7 +228,7 @@ fn host_summary(
         plant_events: gateway_exits,
     } = supervised;
     let failures = host_failures(failures, &gateway_status, &ctrl_status, interrupted);
-    let gateway_log = crate::outputs::read_run_file(&out.join("gateway.log"));
+    let gateway_log = crate::outputs::read_run_file(&out.join(run::GATEWAY_LOG));
     let last = gateway_log
         .lines()
         .rfind(|l| l.starts_with("ttfs-gateway controller:"))
@@ -310,7 +311,7 @@ fn wait_for_join(
     started: Instant,
 ) -> Result<Option<String>, LaunchError> {
     loop {
-        let log = crate::outputs::read_run_file(&out.join("gateway.log"));
+        let log = crate::outputs::read_run_file(&out.join(run::GATEWAY_LOG));
         if let Some(run) = joined_run(&log) {
             return Ok(Some(run));
         }
@@ -383,5 +384,5 @@ fn host_failures(
 /// Writes this host's `controller-host.json` (whole, through a temporary file).
 fn write_host_summary(out: &std::path::Path, summary: &HostSummary) -> Result<(), LaunchError> {
     let text = crate::record::to_file_text(summary);
-    crate::outputs::write_whole(out, "controller-host.json", text).map_err(LaunchError::from)
+    crate::outputs::write_whole(out, run::CONTROLLER_HOST, text).map_err(LaunchError::from)
 }

@@ -4,14 +4,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 
 use controller::setup;
+use msgs::folder::run;
 use msgs::ipc::clock::monotonic_ns;
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::serve::TimeMode;
 
 use super::{LaunchError, PolicyPlan, RunArgs};
-
-/// The figures `pil-bridge` writes at exit (flash, RAM, stack, instructions per step).
-pub const PIL_JSON: &str = "pil.json";
 
 pub(super) fn binary(dir: &Path, name: &str) -> Result<PathBuf, LaunchError> {
     let p = dir.join(name);
@@ -92,17 +90,10 @@ pub(super) fn describe(status: &ExitStatus) -> String {
     }
 }
 
-/// The folder where the controller keeps each accepted policy (`--policy-store`), so a
-/// restarted controller resumes with what was flying.
-pub const POLICY_STORE: &str = "policy-store";
-
-/// The file the controller appends its swap outcomes to (`--swap-record`).
-pub const SWAP_RECORD: &str = "policy-swaps.jsonl";
-
-/// Writes the controller's setup for `scenario` into the run folder ([`setup::FILE_NAME`]),
+/// Writes the controller's setup for `scenario` into the run folder ([`run::CONTROLLER_SETUP`]),
 /// where it stays as the record of what flew, and returns its path.
 pub(super) fn write_setup(scenario: &Scenario, out: &Path) -> Result<PathBuf, LaunchError> {
-    let path = out.join(setup::FILE_NAME);
+    let path = out.join(run::CONTROLLER_SETUP);
     scenario
         .controller_setup()
         .write(&path)
@@ -142,9 +133,9 @@ pub(super) fn controller_args(
         v.push("--no-swap".into());
     } else {
         v.push("--swap-record".into());
-        v.push(out.join(SWAP_RECORD).display().to_string());
+        v.push(out.join(run::SWAP_RECORD).display().to_string());
         v.push("--policy-store".into());
-        v.push(out.join(POLICY_STORE).display().to_string());
+        v.push(out.join(run::POLICY_STORE).display().to_string());
         if let Some(key) = &scenario.policies.trust {
             v.push("--trust".into());
             v.push(key.display().to_string());
@@ -229,7 +220,7 @@ pub(super) fn bridge_args(
         "--prefix".into(),
         prefix.into(),
         "--pil-json".into(),
-        out.join(PIL_JSON).display().to_string(),
+        out.join(run::PIL).display().to_string(),
     ];
     v.push("--elf".into());
     v.push(elf.display().to_string());

@@ -2,6 +2,7 @@
 //! into the run folder (`link.json`, `link.csv`), for summary.json, timing.json and report.md.
 use std::path::Path;
 
+use msgs::folder::run;
 use serde_json::{json, Value};
 
 use crate::stats::Latency;
@@ -9,11 +10,11 @@ use crate::stats::Latency;
 /// link.json as written (null when the gateway wrote none) and the wire round trips of
 /// link.csv (its last column, in ns; a torn last line is left out).
 pub(super) fn read(out: &Path) -> (Value, Latency) {
-    let link = msgs::file::read_bounded_text(&out.join("link.json"), msgs::file::MAX_TEXT_LEN)
+    let link = msgs::file::read_bounded_text(&out.join(run::LINK), msgs::file::MAX_TEXT_LEN)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(Value::Null);
-    let text = std::fs::read_to_string(out.join("link.csv")).unwrap_or_default();
+    let text = std::fs::read_to_string(out.join(run::LINK_CSV)).unwrap_or_default();
     let us: Vec<f64> = text
         .lines()
         .skip(1)

@@ -13,6 +13,7 @@
 //! ([`Collected`]): this module does not reach back into the launcher.
 use std::path::{Path, PathBuf};
 
+use msgs::folder::run;
 use plant_sim::closed_loop::pass::PassFigures;
 use plant_sim::closed_loop::policies::PolicyPlan;
 use plant_sim::closed_loop::record::PlantRecord;
@@ -138,7 +139,7 @@ fn read_plant(out: &Path, failures: &mut Vec<String>) -> Option<PlantRecord> {
 /// timing.csv's rows and how many of its lines are malformed (a failure, as an unreadable
 /// file is).
 fn read_timing(out: &Path, failures: &mut Vec<String>) -> (Vec<TimingRow>, usize) {
-    let timing_file = match TimingFile::read(&out.join("timing.csv")) {
+    let timing_file = match TimingFile::read(&out.join(run::TIMING_CSV)) {
         Ok(t) => t,
         Err(e) => {
             failures.push(format!("{e}: the run has no latency figures"));
@@ -235,7 +236,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
         serde_json::to_value(&p.report).unwrap_or(Value::Null)
     });
     let (rows, timing_malformed) = read_timing(out, &mut ctx.failures);
-    let trace = trace::check_trace(&out.join("trace.csv"));
+    let trace = trace::check_trace(&out.join(run::TRACE));
     let realtime = ctx.mode == TimeMode::Realtime;
     let steps_planned = ctx.scenario.steps + 1;
     judge_trace(&trace, realtime, steps_planned, &mut ctx.failures);
@@ -248,15 +249,14 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
     let passed = ctx.failures.is_empty();
     let mode = if realtime { "realtime" } else { "lockstep" };
     let plant_wall = plant.as_ref().map(|p| p.wall_s);
-    let log = read_run_file(&out.join("controller.log"));
+    let log = read_run_file(&out.join(run::CONTROLLER_LOG));
     let monitor_trip = log
         .lines()
         .find(|l| l.contains("safety monitor tripped"))
         .map(|l| l.trim_start_matches("controller: ").to_string());
     let pil = read_json(&ctx.pil_record);
-    let mcap_path = out.join(plant_sim::closed_loop::runlog::FILE_NAME);
-    let mcap =
-        (!ctx.no_mcap && mcap_path.exists()).then_some(plant_sim::closed_loop::runlog::FILE_NAME);
+    let mcap_path = out.join(run::MCAP);
+    let mcap = (!ctx.no_mcap && mcap_path.exists()).then_some(run::MCAP);
     let live = plant
         .as_ref()
         .and_then(|p| p.live.as_ref())
@@ -296,7 +296,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
         lat.push(("link_round_trip_us", link_rtt));
     }
     let timing = timing::timing(&ctx, &lat, stats, mode, realtime);
-    write_whole(out, "summary.json", crate::record::to_file_text(&summary))?;
+    write_whole(out, run::SUMMARY, crate::record::to_file_text(&summary))?;
     // The readers below (the MCAP log's summary, report.md, the printed lines) read it as
     // the file holds it.
     let summary_json = serde_json::to_value(&summary).unwrap_or(Value::Null);
@@ -305,12 +305,12 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
     }
     write_whole(
         out,
-        "timing.json",
+        run::TIMING,
         serde_json::to_string_pretty(&timing).unwrap_or_default() + "\n",
     )?;
     let plots = crate::plots::write_all(out, &rows, &lat, ctx.scenario.dt);
     let md = report::markdown(&ctx, &summary_json, &lat, &plots, monitor_trip.as_deref());
-    write_whole(out, "report.md", md)?;
+    write_whole(out, run::REPORT, md)?;
     if !ctx.quiet {
         print!("{}", console::short(&summary_json, &lat, out, ctx.policies));
     }

@@ -3,6 +3,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use msgs::folder::train as files;
 use trainer::env::{LevelKind, ObsMode, ResetMode};
 use trainer::par::Threads;
 use trainer::run::{train, RunConfig, RunOptions};
@@ -204,11 +205,11 @@ struct EvalArgs {
 
 /// What `trainer pipeline` writes into its `--out` folder (`--force` replaces these).
 const PIPELINE_FILES: &[&str] = &[
-    "tether",
-    "satellite",
-    "eval",
-    "tether.policy",
-    "satellite.policy",
+    files::PIPELINE_TETHER,
+    files::PIPELINE_SATELLITE,
+    files::PIPELINE_EVAL,
+    files::PIPELINE_TETHER_POLICY,
+    files::PIPELINE_SATELLITE_POLICY,
 ];
 
 fn build_config(
@@ -360,7 +361,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 let (name, dir) = r
                     .split_once('=')
                     .ok_or_else(|| format!("--run {r}: expected NAME=RUN_DIR"))?;
-                let rows = trainer::run::read_curves(&Path::new(dir).join("curves.csv"))?;
+                let rows = trainer::run::read_curves(&Path::new(dir).join(files::CURVES))?;
                 all.push((name.to_string(), rows));
             }
             trainer::plot::curves_compare_png(&out, &title, &all)?;
@@ -378,23 +379,23 @@ fn pipeline(a: &PipelineArgs) -> Result<(), Error> {
     let cfg = build_config(LevelKind::Tether, &a.common, Some(a.tether_steps), None)?;
     // The whole folder is refused (or its results replaced) before anything runs.
     let _lock = msgs::file::take_out_folder(&a.out, PIPELINE_FILES, a.force)?;
-    let tdir = a.out.join("tether");
+    let tdir = a.out.join(files::PIPELINE_TETHER);
     let s = train(&cfg, &tdir, &options(&a.common, false, false)?)?;
     report(&s, cfg.selection, cfg.selection_tolerance);
-    let tp = tdir.join("best.actor.json");
+    let tp = tdir.join(files::BEST_ACTOR);
     let cfg = build_config(
         LevelKind::Satellite,
         &a.common,
         Some(a.satellite_steps),
         Some(&tp),
     )?;
-    let sdir = a.out.join("satellite");
+    let sdir = a.out.join(files::PIPELINE_SATELLITE);
     let s = train(&cfg, &sdir, &options(&a.common, false, false)?)?;
     report(&s, cfg.selection, cfg.selection_tolerance);
-    let tpol = a.out.join("tether.policy");
-    let spol = a.out.join("satellite.policy");
+    let tpol = a.out.join(files::PIPELINE_TETHER_POLICY);
+    let spol = a.out.join(files::PIPELINE_SATELLITE_POLICY);
     let th = trainer::export::export(&tp, &tpol)?;
-    let sh = trainer::export::export(&sdir.join("best.actor.json"), &spol)?;
+    let sh = trainer::export::export(&sdir.join(files::BEST_ACTOR), &spol)?;
     println!(
         "exported {} (hash {th:08x}) and {} (hash {sh:08x})",
         tpol.display(),
@@ -405,7 +406,7 @@ fn pipeline(a: &PipelineArgs) -> Result<(), Error> {
         tether: controller::policy_cli::read_policy_file(&tpol)?,
         satellite: Some(controller::policy_cli::read_policy_file(&spol)?),
     };
-    let table = trainer::eval::eval(&scenario, &policies, &a.out.join("eval"))?;
+    let table = trainer::eval::eval(&scenario, &policies, &a.out.join(files::PIPELINE_EVAL))?;
     print!("{table}");
     println!(
         "pipeline finished in {:.1} min",

@@ -1,6 +1,7 @@
 //! The paper's Figs. 4-8 of a `trainer eval` comparison, one line per arm.
 use std::path::Path;
 
+use msgs::folder::train as files;
 use plotters::style::{RGBColor, BLUE, RED};
 
 use super::Series;
@@ -40,7 +41,7 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
             .collect()
     };
     crate::plot::lines_log(
-        &dir.join("fig4_tether_length_error.png"),
+        &dir.join(files::FIG4_PLOT),
         "Largest tether length error |l - l_d| (Fig. 4)",
         "t [s]",
         "m",
@@ -48,7 +49,7 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
         1e-5,
     )?;
     crate::plot::lines_log(
-        &dir.join("fig5_position_error.png"),
+        &dir.join(files::FIG5_PLOT),
         "Largest satellite position error |r - r^d| (Fig. 5)",
         "t [s]",
         "m",
@@ -56,7 +57,7 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
         1e-5,
     )?;
     crate::plot::lines_log(
-        &dir.join("fig6_velocity_error.png"),
+        &dir.join(files::FIG6_PLOT),
         "Largest satellite velocity error |v - v^d| (Fig. 6)",
         "t [s]",
         "m/s",
@@ -69,14 +70,14 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
         el.push((format!("{name} min"), pts(&s.t, &s.elongation[1]), *c));
     }
     crate::plot::lines(
-        &dir.join("fig7_elongation.png"),
+        &dir.join(files::FIG7_PLOT),
         "Tether elongation dist/l - 1 (Fig. 7)",
         "t [s]",
         "-",
         &el,
     )?;
     crate::plot::lines(
-        &dir.join("fig8_thrust.png"),
+        &dir.join(files::FIG8_PLOT),
         "Largest thrust component |u| (Fig. 8)",
         "t [s]",
         "m/s^2",

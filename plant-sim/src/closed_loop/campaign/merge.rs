@@ -1,8 +1,10 @@
 //! `campaign merge`: shard folders of one campaign into the files of one unsharded run.
 use std::path::{Path, PathBuf};
 
+use msgs::folder::campaign as files;
+
 use super::records::{CampaignMeta, SampleLine, ShardRecord};
-use super::{io_err, line, CampaignError, SamplesFile};
+use super::{io_err, line, CampaignError, SamplesFile, CAMPAIGN_FILES};
 
 /// The `campaign.json` at `p`.
 fn read_meta(p: &Path) -> Result<CampaignMeta, CampaignError> {
@@ -33,15 +35,11 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
     if shards.is_empty() {
         return Err(no_shards());
     }
-    let held: Vec<&str> = [
-        "samples.jsonl",
-        "campaign.json",
-        "summary.json",
-        "report.md",
-    ]
-    .into_iter()
-    .filter(|f| std::fs::symlink_metadata(out.join(f)).is_ok())
-    .collect();
+    let held: Vec<&str> = CAMPAIGN_FILES
+        .iter()
+        .copied()
+        .filter(|f| std::fs::symlink_metadata(out.join(f)).is_ok())
+        .collect();
     if !held.is_empty() && !force {
         return Err(CampaignError::Merge(format!(
             "--out {} already holds a campaign's files ({}); give another --out, or add --force \
@@ -53,7 +51,7 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
     let mut first: Option<CampaignMeta> = None;
     let mut lines: Vec<(u64, String)> = Vec::new();
     for dir in shards {
-        let mut m = read_meta(&dir.join("campaign.json"))?;
+        let mut m = read_meta(&dir.join(files::META))?;
         // Shards of one campaign differ only in their shard.
         m.shard = ShardRecord::whole(m.samples);
         match &first {
@@ -72,7 +70,7 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<u64, Campaig
             )))
             }
         }
-        let p = dir.join("samples.jsonl");
+        let p = dir.join(files::SAMPLES);
         let text = msgs::file::read_bounded_text(&p, msgs::file::MAX_RECORD_LEN).map_err(|e| {
             CampaignError::Io {
                 what: format!("cannot read {}", p.display()),

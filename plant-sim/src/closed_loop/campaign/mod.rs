@@ -27,6 +27,7 @@ use std::time::Instant;
 
 use std::collections::BTreeMap;
 
+use msgs::folder::campaign as files;
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
 
@@ -223,12 +224,7 @@ pub struct RunOptions {
 
 /// The files a campaign run writes into its folder whose presence marks an earlier campaign
 /// there (`--force` replaces them; the plots are redrawn).
-pub const CAMPAIGN_FILES: &[&str] = &[
-    "samples.jsonl",
-    "campaign.json",
-    "summary.json",
-    "report.md",
-];
+pub const CAMPAIGN_FILES: &[&str] = &[files::SAMPLES, files::META, files::SUMMARY, files::REPORT];
 
 /// What a run did.
 #[derive(Debug, Clone)]
@@ -445,13 +441,13 @@ struct SamplesFile {
 impl SamplesFile {
     /// Writes `campaign.json` (`meta`) into `out` and starts `samples.jsonl` there.
     fn create(out: &Path, meta: &CampaignMeta) -> Result<SamplesFile, CampaignError> {
-        let p = out.join("campaign.json");
+        let p = out.join(files::META);
         std::fs::write(
             &p,
             (serde_json::to_string_pretty(meta).unwrap_or_default() + "\n").as_bytes(),
         )
         .map_err(io_err(format!("cannot write {}", p.display())))?;
-        let path = out.join("samples.jsonl");
+        let path = out.join(files::SAMPLES);
         let file = std::fs::File::create(&path)
             .map_err(io_err(format!("cannot write {}", path.display())))?;
         Ok(SamplesFile {
@@ -501,9 +497,10 @@ impl SamplesFile {
             })?;
             typed.push(SampleLine::deserialize(&v).map_err(|e| {
                 CampaignError::Merge(format!(
-                    "{} line {} is not a line of samples.jsonl: {e}",
+                    "{} line {} is not a line of {}: {e}",
                     path.display(),
-                    n + 1
+                    n + 1,
+                    files::SAMPLES
                 ))
             })?);
             json.push(v);
@@ -515,7 +512,7 @@ impl SamplesFile {
         let summary = summary::summarize(meta, &typed);
         drop(typed);
         write(
-            "summary.json",
+            files::SUMMARY,
             (serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n").as_bytes(),
         )?;
         let (meta, summary) = (to_json(meta), to_json(&summary));
@@ -523,7 +520,7 @@ impl SamplesFile {
             what: format!("cannot draw the plots in {}", out.display()),
             error: e.to_string(),
         })?;
-        write("report.md", md.as_bytes())?;
+        write(files::REPORT, md.as_bytes())?;
         Ok(lines)
     }
 }

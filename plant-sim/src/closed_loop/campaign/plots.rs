@@ -300,7 +300,11 @@ pub fn report(
     writeln!(md, "\n## CDFs\n")?;
     for fig in MAIN_FIGURES {
         let cols: Vec<Vec<f64>> = arms.iter().map(|a| column(lines, a, fig)).collect();
-        let name = format!("cdf-{}.png", fig.replace('.', "-"));
+        let name = format!(
+            "{}{}.png",
+            msgs::folder::campaign::CDF_PLOT_PREFIX,
+            fig.replace('.', "-")
+        );
         if cdf_plot(&out.join(&name), fig, &arms, &cols)? {
             writeln!(md, "![{fig}]({name})\n")?;
         }
@@ -325,8 +329,9 @@ pub fn report(
             f(&w["worst_ratio"]),
             f(&w["spearman"])
         )?;
-        if scatter_plot(&out.join("worst-scatter.png"), fig, param, &x, &series)? {
-            writeln!(md, "![worst figure](worst-scatter.png)\n")?;
+        let scatter = msgs::folder::campaign::WORST_SCATTER_PLOT;
+        if scatter_plot(&out.join(scatter), fig, param, &x, &series)? {
+            writeln!(md, "![worst figure]({scatter})\n")?;
         }
     }
     writeln!(md, "## Worst samples by position error\n")?;
@@ -425,13 +430,13 @@ fn pareto_section(
         }
     }
     if pareto_plot(
-        &out.join("pareto.png"),
+        &out.join(msgs::folder::campaign::PARETO_PLOT),
         "Arms: median position error against median ISV",
         ("median position error, t >= settle", unit_of(xf)),
         ("median ISV (Eq. 63)", unit_of(yf)),
         &points,
     )? {
-        writeln!(md, "\n![Pareto](pareto.png)")?;
+        writeln!(md, "\n![Pareto]({})", msgs::folder::campaign::PARETO_PLOT)?;
     }
     share_section(md, out, summary, arms, samples)
 }
@@ -512,7 +517,7 @@ fn share_section(
         });
     }
     if pareto_plot(
-        &out.join("pareto-share.png"),
+        &out.join(msgs::folder::campaign::PARETO_SHARE_PLOT),
         &format!("Arms: median position error against the share no worse than {first}"),
         ("median position error, t >= settle", unit_of(xf)),
         (
@@ -521,7 +526,11 @@ fn share_section(
         ),
         &plotted,
     )? {
-        writeln!(md, "\n![Pareto, share](pareto-share.png)")?;
+        writeln!(
+            md,
+            "\n![Pareto, share]({})",
+            msgs::folder::campaign::PARETO_SHARE_PLOT
+        )?;
     }
     Ok(())
 }

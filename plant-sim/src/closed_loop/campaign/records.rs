@@ -72,7 +72,7 @@ pub struct CampaignMeta {
 impl CampaignMeta {
     /// `Ok` when this `campaign.json` is of [`VERSION`].
     pub fn check_version(&self) -> Result<(), VersionError> {
-        check_version("campaign.json", self.version)
+        check_version(msgs::folder::campaign::META, self.version)
     }
 }
 

@@ -3,6 +3,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use msgs::folder::{campaign as files, run};
+
 use super::arm::Arm;
 use super::{fly, io_err, line_of, spec, CampaignError, Spec};
 
@@ -30,7 +32,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
     let write = |p: PathBuf, bytes: &[u8]| {
         std::fs::write(&p, bytes).map_err(io_err(format!("cannot write {}", p.display())))
     };
-    write(out.join("scenario.toml"), s.toml.as_bytes())?;
+    write(out.join(files::SCENARIO), s.toml.as_bytes())?;
     let mut done = Vec::new();
     let mut arms = BTreeMap::new();
     for arm in &spec.arms {
@@ -50,14 +52,14 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         })?;
         table.insert("policies".into(), toml::Value::Table(policies_table(arm)));
         write(
-            dir.join("scenario.toml"),
+            dir.join(files::SCENARIO),
             toml::to_string(&table).unwrap_or_default().as_bytes(),
         )?;
-        let tp = dir.join("trace.csv");
+        let tp = dir.join(run::TRACE);
         let file = std::fs::File::create(&tp)
             .map_err(io_err(format!("cannot create {}", tp.display())))?;
         let scenario = s.scenario_for(arm);
-        let mp = dir.join(crate::closed_loop::runlog::FILE_NAME);
+        let mp = dir.join(run::MCAP);
         let log = crate::closed_loop::runlog::RunLog::new(scenario, false)
             .with_mcap_file(&mp)
             .map_err(io_err(format!("cannot create {}", mp.display())))?;
@@ -66,7 +68,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         )?;
         let j = outcome.to_json();
         write(
-            dir.join("report.json"),
+            dir.join(run::FIGURES),
             (serde_json::to_string_pretty(&j).unwrap_or_default() + "\n").as_bytes(),
         )?;
         arms.insert(arm.name.clone(), j);
@@ -77,7 +79,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
         });
     }
     let line = line_of(&s, arms);
-    write(out.join("sample.json"), (line + "\n").as_bytes())?;
+    write(out.join(files::SAMPLE), (line + "\n").as_bytes())?;
     Ok(done)
 }
 

@@ -359,11 +359,11 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
         std::fs::write(&p, bytes).map_err(io_err(format!("cannot write {}", p.display())))
     };
     write(
-        "tune.json",
+        msgs::folder::campaign::TUNE,
         (serde_json::to_string_pretty(&json).unwrap_or_default() + "\n").as_bytes(),
     )?;
     let drawn = tune_plot(
-        &opts.out.join("tune-pareto.png"),
+        &opts.out.join(msgs::folder::campaign::TUNE_PLOT),
         &TunePlot {
             gains: tuned
                 .search
@@ -378,10 +378,16 @@ pub fn tune(spec: &Spec, opts: &TuneOptions) -> Result<Tuned, CampaignError> {
         },
     )
     .map_err(|e| CampaignError::Io {
-        what: format!("cannot draw {}", opts.out.join("tune-pareto.png").display()),
+        what: format!(
+            "cannot draw {}",
+            opts.out.join(msgs::folder::campaign::TUNE_PLOT).display()
+        ),
         error: e.to_string(),
     })?;
-    write("tune.md", tune_md(spec, &tuned, &arms, drawn).as_bytes())?;
+    write(
+        msgs::folder::campaign::TUNE_REPORT,
+        tune_md(spec, &tuned, &arms, drawn).as_bytes(),
+    )?;
     Ok(tuned)
 }
 
@@ -534,7 +540,10 @@ fn tune_md(spec: &Spec, t: &Tuned, arms: &[(String, Spread)], drawn: bool) -> St
         ));
     }
     if drawn {
-        md.push_str("\n![gains and arms](tune-pareto.png)\n");
+        md.push_str(&format!(
+            "\n![gains and arms]({})\n",
+            msgs::folder::campaign::TUNE_PLOT
+        ));
     }
     md
 }

@@ -100,10 +100,13 @@ pub(super) fn tune(
     };
     let json = tune_json(spec, opts, &tuned, base, arms);
     write(
-        "tune.json",
+        msgs::folder::campaign::TUNE,
         (serde_json::to_string_pretty(&json).unwrap_or_default() + "\n").as_bytes(),
     )?;
-    write("tune.md", tune_md(spec, &tuned, base, arms).as_bytes())?;
+    write(
+        msgs::folder::campaign::TUNE_REPORT,
+        tune_md(spec, &tuned, base, arms).as_bytes(),
+    )?;
     Ok(tuned)
 }
 
