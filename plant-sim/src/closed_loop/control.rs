@@ -17,7 +17,7 @@ use msgs::{Command, State};
 
 use crate::closed_loop::scenario::Scenario;
 use crate::design::lqr::{
-    deployment_grid, flight_schedule, schedule, Design, Reels, TensionModel, Weights,
+    deployment_grid, flight_schedule, schedule, Design, DesignError, Reels, TensionModel, Weights,
 };
 use crate::plant::params::Params;
 
@@ -212,7 +212,7 @@ impl LqrArm {
     pub fn table(
         &self,
         scenario: &Scenario,
-    ) -> Result<&'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>, String> {
+    ) -> Result<&'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>, LqrDesignError> {
         let design = Design {
             weights: self.weights(),
             tension: TensionModel::Taut,
@@ -249,9 +249,9 @@ impl LqrArm {
         if let Some((_, t)) = designed.iter().find(|(k, _)| *k == key) {
             return Ok(t);
         }
-        let points = schedule(p, &design, &deployment_grid(), scenario.dt)
-            .map_err(|e| format!("the LQR design ({}) failed: {e}", self.label()))?;
-        let table = flight_schedule::<DEPLOYMENT_TABLE_POINTS>(&points)?;
+        let failed = |error| LqrDesignError { arm: *self, error };
+        let points = schedule(p, &design, &deployment_grid(), scenario.dt).map_err(failed)?;
+        let table = flight_schedule::<DEPLOYMENT_TABLE_POINTS>(&points).map_err(failed)?;
         let table: &'static LqrSchedule<DEPLOYMENT_TABLE_POINTS> = Box::leak(Box::new(table));
         designed.push((key, table));
         Ok(table)
@@ -263,6 +263,31 @@ impl LqrArm {
             "LQR, Bryson position {} m, velocity {} m/s",
             self.position, self.velocity
         )
+    }
+}
+
+/// Why the LQR arm's flight table could not be designed for a scenario.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LqrDesignError {
+    /// The arm whose design failed.
+    pub arm: LqrArm,
+    pub error: DesignError,
+}
+
+impl std::fmt::Display for LqrDesignError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the LQR design ({}) failed: {}",
+            self.arm.label(),
+            self.error
+        )
+    }
+}
+
+impl std::error::Error for LqrDesignError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.error)
     }
 }
 
@@ -285,7 +310,7 @@ impl SatelliteLaw {
     }
 
     /// The control core's extra law for `scenario` (the LQR is designed on its nominal model).
-    pub fn law(&self, scenario: &Scenario) -> Result<ExtraLaw, String> {
+    pub fn law(&self, scenario: &Scenario) -> Result<ExtraLaw, LqrDesignError> {
         Ok(match self {
             SatelliteLaw::Scheduled(g) => g.law(),
             SatelliteLaw::Lqr(l) => ExtraLaw::Lqr(l.table(scenario)?),
@@ -439,6 +464,36 @@ pub struct SatelliteBase {
     pub policy: u32,
 }
 
+/// A satellite base refused because another satellite policy (or none) flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BaseMismatch {
+    /// The hash of the satellite policy the base goes with.
+    pub base: u32,
+    /// The hash of the one that flies; `None`: no satellite policy flies.
+    pub flown: Option<u32>,
+}
+
+impl std::fmt::Display for BaseMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let base = self.base;
+        match self.flown {
+            Some(h) => write!(
+                f,
+                "satellite_base goes with satellite policy {base:08x}, but satellite policy \
+                 {h:08x} flies: a residual flies only on the base it was trained on; fly policy \
+                 {base:08x} or drop satellite_base"
+            ),
+            None => write!(
+                f,
+                "satellite_base goes with satellite policy {base:08x}, but no satellite policy \
+                 flies: name that policy's file as the satellite policy, or drop satellite_base"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for BaseMismatch {}
+
 impl SatelliteBase {
     /// The key that sets it.
     pub const KEY: &'static str = "satellite_base";
@@ -459,20 +514,13 @@ impl SatelliteBase {
 
     /// Whether it may fly under the satellite policy of hash `flown` (`None`: no satellite
     /// policy); the refusal says what flies, what the base goes with and what to do.
-    pub fn check(&self, flown: Option<u32>) -> Result<(), String> {
+    pub fn check(&self, flown: Option<u32>) -> Result<(), BaseMismatch> {
         match flown {
             Some(h) if h == self.policy => Ok(()),
-            Some(h) => Err(format!(
-                "satellite_base goes with satellite policy {:08x}, but satellite policy {h:08x} \
-                 flies: a residual flies only on the base it was trained on; fly policy {:08x} \
-                 or drop satellite_base",
-                self.policy, self.policy
-            )),
-            None => Err(format!(
-                "satellite_base goes with satellite policy {:08x}, but no satellite policy \
-                 flies: name that policy's file as the satellite policy, or drop satellite_base",
-                self.policy
-            )),
+            flown => Err(BaseMismatch {
+                base: self.policy,
+                flown,
+            }),
         }
     }
 

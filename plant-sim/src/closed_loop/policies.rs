@@ -11,7 +11,9 @@ use controller::{Controller, Mode};
 use msgs::policy::Role;
 use serde_json::{json, Value};
 
-use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
+use crate::closed_loop::control::{
+    BaseMismatch, FixedGain, LqrDesignError, ReelLaw, SatelliteBase, SatelliteLaw,
+};
 use crate::closed_loop::scenario::{PolicySource, Scenario};
 
 /// What the command line says about policies (`sil run` and `plant-sim simulate` alike).
@@ -47,12 +49,18 @@ pub enum PolicyError {
     /// The same for `[policies] scheduled_gain` or `lqr`.
     LawInProcessOnly { law: SatelliteLaw },
     /// The scenario's satellite law cannot be made (the LQR's design failed).
-    LawRefused { law: SatelliteLaw, error: String },
+    LawRefused {
+        law: SatelliteLaw,
+        error: LqrDesignError,
+    },
     /// The scenario's `[policies] satellite_base` asked of a run whose controller is a process.
     BaseInProcessOnly { base: SatelliteBase },
     /// The scenario's `[policies] satellite_base` goes with another satellite policy than the
     /// one planned (or none is).
-    BaseRefused { base: SatelliteBase, error: String },
+    BaseRefused {
+        base: SatelliteBase,
+        error: BaseMismatch,
+    },
 }
 
 impl std::fmt::Display for PolicyError {

@@ -50,16 +50,49 @@ impl PlantRecord {
 
     /// Reads `dir/plant.json` (with a bound); `Ok(None)` when the plant left none (it was
     /// killed or crashed), an error when the file is there but is not a plant record.
-    pub fn read(dir: &Path) -> Result<Option<PlantRecord>, String> {
+    pub fn read(dir: &Path) -> Result<Option<PlantRecord>, RecordReadError> {
         let p = dir.join(FILE_NAME);
         if std::fs::symlink_metadata(&p).is_err() {
             return Ok(None);
         }
         let text = msgs::file::read_bounded_text(&p, msgs::file::MAX_TEXT_LEN)
-            .map_err(|e| e.to_string())?;
+            .map_err(RecordReadError::Read)?;
         serde_json::from_str(&text)
             .map(Some)
-            .map_err(|e| format!("{} is not a plant record: {e}", p.display()))
+            .map_err(|error| RecordReadError::NotARecord { path: p, error })
+    }
+}
+
+/// Why a `plant.json` that is there could not be read.
+#[derive(Debug)]
+pub enum RecordReadError {
+    /// The file cannot be read, is over the bound or is not text.
+    Read(msgs::file::ReadError),
+    /// The file is not a plant record (another program's file, or one a plant of another
+    /// version wrote).
+    NotARecord {
+        path: PathBuf,
+        error: serde_json::Error,
+    },
+}
+
+impl std::fmt::Display for RecordReadError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RecordReadError::Read(e) => write!(f, "{e}"),
+            RecordReadError::NotARecord { path, error } => {
+                write!(f, "{} is not a plant record: {error}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for RecordReadError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            RecordReadError::Read(e) => Some(e),
+            RecordReadError::NotARecord { error, .. } => Some(error),
+        }
     }
 }
 
@@ -131,7 +164,8 @@ mod tests {
         assert_eq!(std::fs::read_to_string(dir.join(FILE_NAME)).unwrap(), text);
         std::fs::write(dir.join(FILE_NAME), "{\"scenario\": 3}").unwrap();
         let e = PlantRecord::read(&dir).unwrap_err();
-        assert!(e.contains("is not a plant record"), "{e}");
+        assert!(matches!(e, RecordReadError::NotARecord { .. }), "{e}");
+        assert!(e.to_string().contains("is not a plant record"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

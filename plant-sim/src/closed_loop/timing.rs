@@ -99,14 +99,16 @@ impl TimingRow {
         )
     }
 
-    fn parse(line: &str) -> Result<TimingRow, String> {
+    fn parse(line: &str) -> Result<TimingRow, RowError> {
         let f: Vec<&str> = line.split(',').collect();
         if f.len() != 8 {
-            return Err(format!("{} fields, the header has 8", f.len()));
+            return Err(RowError::Fields(f.len()));
         }
         let n = |j: usize| {
-            f[j].parse::<u64>()
-                .map_err(|_| format!("field {} is {:?}, not a whole number", j + 1, f[j]))
+            f[j].parse::<u64>().map_err(|_| RowError::NotWhole {
+                field: j + 1,
+                text: f[j].to_string(),
+            })
         };
         Ok(TimingRow {
             step: n(0)?,
@@ -116,9 +118,31 @@ impl TimingRow {
             compute_ns: n(4)?,
             cmd_published_ns: n(5)?,
             plant_received_ns: n(6)?,
-            applied: Applied::parse(f[7])
-                .ok_or_else(|| format!("`applied` is {:?}, not answer, hold or safe", f[7]))?,
+            applied: Applied::parse(f[7]).ok_or_else(|| RowError::Applied(f[7].to_string()))?,
         })
+    }
+}
+
+/// Why a line of timing.csv is not a row (kept as the [`SkippedLine`]'s reason).
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum RowError {
+    /// The line has this many fields, not the header's 8.
+    Fields(usize),
+    /// A time or step field (1-based) does not hold a whole number.
+    NotWhole { field: usize, text: String },
+    /// The `applied` field holds another word.
+    Applied(String),
+}
+
+impl std::fmt::Display for RowError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RowError::Fields(n) => write!(f, "{n} fields, the header has 8"),
+            RowError::NotWhole { field, text } => {
+                write!(f, "field {field} is {text:?}, not a whole number")
+            }
+            RowError::Applied(w) => write!(f, "`applied` is {w:?}, not answer, hold or safe"),
+        }
     }
 }
 
@@ -138,7 +162,11 @@ impl TimingFile {
         for crate::closed_loop::trace::CsvLine { line, torn, text } in body {
             match TimingRow::parse(&text) {
                 Ok(r) => t.rows.push(r),
-                Err(why) => t.skipped.push(SkippedLine { line, torn, why }),
+                Err(why) => t.skipped.push(SkippedLine {
+                    line,
+                    torn,
+                    why: why.to_string(),
+                }),
             }
         }
         Ok(t)

@@ -6,7 +6,7 @@
 //! docs/model.md, "The LQR arm: linearisation and gains", states the coordinates, the
 //! linearisation and its caveat at the tension's switch, the weights and the grid.
 use controller::core::lqr::{
-    GainMatrix, LqrSchedule, DEPLOYMENT_TABLE_POINTS, LQR_INPUTS, LQR_STATES,
+    GainMatrix, LqrSchedule, ScheduleError, DEPLOYMENT_TABLE_POINTS, LQR_INPUTS, LQR_STATES,
 };
 use controller::core::math::Fast;
 use controller::{Gains, Reference, ReferenceParams};
@@ -139,6 +139,10 @@ pub enum DesignError {
     Singular { iteration: usize },
     /// The Riccati iteration did not converge within its iterations.
     NoConvergence { iterations: usize, change: f64 },
+    /// The design gave `points` gain points for a flight table of `table`.
+    TablePoints { points: usize, table: usize },
+    /// The flight side refused the designed table.
+    Table(ScheduleError),
 }
 
 impl std::fmt::Display for DesignError {
@@ -161,6 +165,12 @@ impl std::fmt::Display for DesignError {
                 "the Riccati doubling did not converge in {iterations} iterations (last \
                  relative change {change:e}); check the model and the weights"
             ),
+            DesignError::TablePoints { points, table } => write!(
+                f,
+                "{points} design points for a table of {table}: design on the table's grid \
+                 (deployment_grid)"
+            ),
+            DesignError::Table(e) => write!(f, "the flight table is refused: {e}"),
         }
     }
 }
@@ -532,13 +542,18 @@ pub fn flight_gains(point: &GainPoint) -> GainMatrix {
 }
 
 /// The flight table of `points` (`N` of them, in increasing length).
-pub fn flight_schedule<const N: usize>(points: &[GainPoint]) -> Result<LqrSchedule<N>, String> {
+pub fn flight_schedule<const N: usize>(
+    points: &[GainPoint],
+) -> Result<LqrSchedule<N>, DesignError> {
     if points.len() != N {
-        return Err(format!("{} design points for a table of {N}", points.len()));
+        return Err(DesignError::TablePoints {
+            points: points.len(),
+            table: N,
+        });
     }
     let lengths = std::array::from_fn(|i| points[i].length);
     let gains = std::array::from_fn(|i| flight_gains(&points[i]));
-    LqrSchedule::new(lengths, gains).map_err(|e| e.to_string())
+    LqrSchedule::new(lengths, gains).map_err(DesignError::Table)
 }
 
 /// The number of states and inputs agree with the flight side's.

@@ -126,7 +126,7 @@ fn read_plant(out: &Path, failures: &mut Vec<String>) -> Option<PlantRecord> {
             None
         }
         Err(e) => {
-            failures.push(e);
+            failures.push(e.to_string());
             None
         }
     };

@@ -2,7 +2,7 @@
 //! report figures and whether a pass criterion or a termination limit was crossed.
 use std::io::Write;
 
-use controller::core::policy::{SatelliteMlp, TetherMlp};
+use controller::core::policy::{LoadError, SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::{Controller, Reference, ReferenceParams};
 use serde_json::{Map, Value};
@@ -65,22 +65,39 @@ impl Outcome {
 }
 
 /// The policies `arm` flies, loaded into the control core's networks.
-pub fn load_policies(arm: &Arm) -> Result<Vec<AnyPolicy>, String> {
+pub fn load_policies(arm: &Arm) -> Result<Vec<AnyPolicy>, PolicyLoadError> {
     let mut v = Vec::new();
     if let Some(b) = &arm.tether {
         let mut m = TetherMlp::boxed();
-        m.load_bytes(b)
-            .map_err(|e| format!("the tether policy does not load: {e}"))?;
+        m.load_bytes(b).map_err(PolicyLoadError::Tether)?;
         v.push(AnyPolicy::Tether(m));
     }
     if let Some(b) = &arm.satellite {
         let mut m = SatelliteMlp::boxed();
-        m.load_bytes(b)
-            .map_err(|e| format!("the satellite policy does not load: {e}"))?;
+        m.load_bytes(b).map_err(PolicyLoadError::Satellite)?;
         v.push(AnyPolicy::Satellite(m));
     }
     Ok(v)
 }
+
+/// Why an arm's policy file does not load into the control core's network (the reason says
+/// what the file holds and what the network takes).
+#[derive(Debug, Clone, PartialEq)]
+pub enum PolicyLoadError {
+    Tether(LoadError),
+    Satellite(LoadError),
+}
+
+impl std::fmt::Display for PolicyLoadError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PolicyLoadError::Tether(e) => write!(f, "the tether policy does not load: {e}"),
+            PolicyLoadError::Satellite(e) => write!(f, "the satellite policy does not load: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for PolicyLoadError {}
 
 /// The controller `arm` flies on `scenario`: the control core with the arm's policies, and
 /// its fixed gain, scheduled gain or LQR as the core's extra law, its reel law as the core's
