@@ -137,25 +137,26 @@ pub fn stop_signal() -> Option<i32> {
     }
 }
 
-/// Where and how a run ran, for timing.json.
+/// Where and how a run ran, for timing.json (its fields in the order of their names, as the
+/// file's keys stand).
 #[derive(Debug, Clone, Serialize)]
 pub struct Conditions {
-    pub kernel: String,
-    pub cpus_online: usize,
-    pub load_average: String,
-    /// Whether `--rt` was given, and what the OS granted.
-    pub rt_requested: bool,
-    pub plant_scheduling: (String, i32),
-    pub controller_scheduling: (String, i32),
-    pub floor_scheduling: Option<(String, i32)>,
-    pub plant_cpus: Vec<usize>,
     pub controller_cpus: Vec<usize>,
+    pub controller_scheduling: (String, i32),
+    pub cpus_online: usize,
+    pub floor_scheduling: Option<(String, i32)>,
+    pub kernel: String,
+    pub load_average: String,
     pub mlockall: String,
+    pub plant_cpus: Vec<usize>,
+    pub plant_scheduling: (String, i32),
+    /// Requests the OS refused, in words.
+    pub refused: Vec<String>,
+    /// Whether `--rt` was given (what the OS granted: the scheduling, `mlockall`, `refused`).
+    pub rt_requested: bool,
     /// How the pair waited for each other: `spin` (a bounded spin, then the event), `event`
     /// (iceoryx2 listener wake-ups) or `busy-poll`.
     pub wait: String,
-    /// Requests the OS refused, in words.
-    pub refused: Vec<String>,
 }
 
 fn read_trim(path: &str) -> String {

@@ -7,25 +7,27 @@ pub const BIN_EDGES_US: [f64; 16] = [
     50000.0, 100000.0,
 ];
 
-/// One histogram bin: samples in (`lower_us`, `upper_us`]; `upper_us` None = unbounded.
+/// One histogram bin: samples in (`lower_us`, `upper_us`]; `upper_us` None = unbounded (fields
+/// in the order of their names).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Bin {
+    pub count: u64,
     pub lower_us: f64,
     pub upper_us: Option<f64>,
-    pub count: u64,
 }
 
-/// The distribution of one latency.
+/// The distribution of one latency (its fields in the order of their names, as timing.json's
+/// keys stand).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Latency {
     pub count: u64,
+    pub histogram: Vec<Bin>,
+    pub max: f64,
+    pub mean: f64,
     pub min: f64,
     pub p50: f64,
     pub p99: f64,
     pub p999: f64,
-    pub max: f64,
-    pub mean: f64,
-    pub histogram: Vec<Bin>,
 }
 
 /// The q-quantile (0..=1) of sorted values, nearest rank.

@@ -25,7 +25,6 @@ use serde_json::Value;
 use crate::os;
 use crate::record::{PolicySwap, ProcessExit, Summary};
 use crate::run::{ControllerKind, TrustPlan};
-pub use timing::latencies;
 use trace::TraceCheck;
 
 mod console;
@@ -283,19 +282,19 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
             mcap,
         },
     );
-    let mut lat = latencies(&rows, &ctx.floor_us, realtime);
+    let mut timing = timing::timing(&ctx, &rows, stats, mode, realtime);
     if ctx.remote {
         let (link, link_rtt) = link::read(out);
         summary.link = Some(link::summary(
             link,
             &link_rtt,
-            &lat,
+            &timing.latencies(),
             ctx.restarts,
             &ctx.controller_events,
         ));
-        lat.push(("link_round_trip_us", link_rtt));
+        timing.link_round_trip_us = Some(link_rtt);
     }
-    let timing = timing::timing(&ctx, &lat, stats, mode, realtime);
+    let lat = timing.latencies();
     write_whole(out, run::SUMMARY, crate::record::to_file_text(&summary))?;
     // The readers below (the MCAP log's summary, report.md, the printed lines) read it as
     // the file holds it.
@@ -303,11 +302,7 @@ pub fn write_all(mut ctx: Collected) -> Result<RunResult, WriteError> {
     if mcap.is_some() {
         complete_mcap(&mcap_path, &summary_json, ctx.scenario.dt);
     }
-    write_whole(
-        out,
-        run::TIMING,
-        serde_json::to_string_pretty(&timing).unwrap_or_default() + "\n",
-    )?;
+    write_whole(out, run::TIMING, crate::record::to_file_text(&timing))?;
     let plots = crate::plots::write_all(out, &rows, &lat, ctx.scenario.dt);
     let md = report::markdown(&ctx, &summary_json, &lat, &plots, monitor_trip.as_deref());
     write_whole(out, run::REPORT, md)?;
