@@ -16,7 +16,7 @@ use crate::plant::params::Params;
 
 mod lqr;
 
-pub use lqr::LqrArm;
+pub use lqr::{LqrArm, LqrDesignError};
 
 /// A fixed extra satellite gain: `u_l = kp (r^d - r) + kd (v^d - v)` per axis, on top of PD.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -176,7 +176,12 @@ impl SatelliteLaw {
 
     /// The control core's extra law for a scenario's PD `gains`, `nominal` model and control
     /// period `dt` [s] (the LQR is designed on them: [`LqrArm::table`]).
-    pub fn law(&self, gains: &Gains, nominal: &Params, dt: f64) -> Result<ExtraLaw, String> {
+    pub fn law(
+        &self,
+        gains: &Gains,
+        nominal: &Params,
+        dt: f64,
+    ) -> Result<ExtraLaw, LqrDesignError> {
         Ok(match self {
             SatelliteLaw::Scheduled(g) => g.law(),
             SatelliteLaw::Lqr(l) => ExtraLaw::Lqr(l.table(gains, nominal, dt)?),
@@ -330,6 +335,36 @@ pub struct SatelliteBase {
     pub policy: u32,
 }
 
+/// A satellite base refused because another satellite policy (or none) flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BaseMismatch {
+    /// The hash of the satellite policy the base goes with.
+    pub base: u32,
+    /// The hash of the one that flies; `None`: no satellite policy flies.
+    pub flown: Option<u32>,
+}
+
+impl std::fmt::Display for BaseMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let base = self.base;
+        match self.flown {
+            Some(h) => write!(
+                f,
+                "satellite_base goes with satellite policy {base:08x}, but satellite policy \
+                 {h:08x} flies: a residual flies only on the base it was trained on; fly policy \
+                 {base:08x} or drop satellite_base"
+            ),
+            None => write!(
+                f,
+                "satellite_base goes with satellite policy {base:08x}, but no satellite policy \
+                 flies: name that policy's file as the satellite policy, or drop satellite_base"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for BaseMismatch {}
+
 impl SatelliteBase {
     /// The key that sets it.
     pub const KEY: &'static str = "satellite_base";
@@ -350,20 +385,13 @@ impl SatelliteBase {
 
     /// Whether it may fly under the satellite policy of hash `flown` (`None`: no satellite
     /// policy); the refusal says what flies, what the base goes with and what to do.
-    pub fn check(&self, flown: Option<u32>) -> Result<(), String> {
+    pub fn check(&self, flown: Option<u32>) -> Result<(), BaseMismatch> {
         match flown {
             Some(h) if h == self.policy => Ok(()),
-            Some(h) => Err(format!(
-                "satellite_base goes with satellite policy {:08x}, but satellite policy {h:08x} \
-                 flies: a residual flies only on the base it was trained on; fly policy {:08x} \
-                 or drop satellite_base",
-                self.policy, self.policy
-            )),
-            None => Err(format!(
-                "satellite_base goes with satellite policy {:08x}, but no satellite policy \
-                 flies: name that policy's file as the satellite policy, or drop satellite_base",
-                self.policy
-            )),
+            flown => Err(BaseMismatch {
+                base: self.policy,
+                flown,
+            }),
         }
     }
 

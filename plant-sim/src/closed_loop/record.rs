@@ -2,14 +2,12 @@
 //! `plant-sim serve`, read by `sil run`), so a figure is named in one place.
 use std::path::{Path, PathBuf};
 
+use msgs::folder::run::PLANT as FILE_NAME;
 use serde::{Deserialize, Serialize};
 
 use crate::closed_loop::report::Report;
 use crate::closed_loop::runlog::live::LiveFigures;
 use crate::closed_loop::serve::{ServeStats, TimeMode};
-
-/// The file's name in the run folder.
-pub const FILE_NAME: &str = "plant.json";
 
 /// One served run, as the plant saw it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -52,16 +50,49 @@ impl PlantRecord {
 
     /// Reads `dir/plant.json` (with a bound); `Ok(None)` when the plant left none (it was
     /// killed or crashed), an error when the file is there but is not a plant record.
-    pub fn read(dir: &Path) -> Result<Option<PlantRecord>, String> {
+    pub fn read(dir: &Path) -> Result<Option<PlantRecord>, RecordReadError> {
         let p = dir.join(FILE_NAME);
         if std::fs::symlink_metadata(&p).is_err() {
             return Ok(None);
         }
         let text = msgs::file::read_bounded_text(&p, msgs::file::MAX_TEXT_LEN)
-            .map_err(|e| e.to_string())?;
+            .map_err(RecordReadError::Read)?;
         serde_json::from_str(&text)
             .map(Some)
-            .map_err(|e| format!("{} is not a plant record: {e}", p.display()))
+            .map_err(|error| RecordReadError::NotARecord { path: p, error })
+    }
+}
+
+/// Why a `plant.json` that is there could not be read.
+#[derive(Debug)]
+pub enum RecordReadError {
+    /// The file cannot be read, is over the bound or is not text.
+    Read(msgs::file::ReadError),
+    /// The file is not a plant record (another program's file, or one a plant of another
+    /// version wrote).
+    NotARecord {
+        path: PathBuf,
+        error: serde_json::Error,
+    },
+}
+
+impl std::fmt::Display for RecordReadError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RecordReadError::Read(e) => write!(f, "{e}"),
+            RecordReadError::NotARecord { path, error } => {
+                write!(f, "{} is not a plant record: {error}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for RecordReadError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            RecordReadError::Read(e) => Some(e),
+            RecordReadError::NotARecord { error, .. } => Some(error),
+        }
     }
 }
 
@@ -120,7 +151,7 @@ mod tests {
             }),
             error: None,
             report: ReportBuilder::new(10.0, 0.01).finish(),
-            mcap: Some("run.mcap".into()),
+            mcap: Some(msgs::folder::run::MCAP.into()),
             live: None,
         };
         record.write(&dir).unwrap();
@@ -133,7 +164,8 @@ mod tests {
         assert_eq!(std::fs::read_to_string(dir.join(FILE_NAME)).unwrap(), text);
         std::fs::write(dir.join(FILE_NAME), "{\"scenario\": 3}").unwrap();
         let e = PlantRecord::read(&dir).unwrap_err();
-        assert!(e.contains("is not a plant record"), "{e}");
+        assert!(matches!(e, RecordReadError::NotARecord { .. }), "{e}");
+        assert!(e.to_string().contains("is not a plant record"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

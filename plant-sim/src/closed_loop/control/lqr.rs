@@ -7,7 +7,7 @@ use controller::Gains;
 
 use super::ScheduleRefused;
 use crate::design::lqr::{
-    deployment_grid, flight_schedule, schedule, Design, Reels, TensionModel, Weights,
+    deployment_grid, flight_schedule, schedule, Design, DesignError, Reels, TensionModel, Weights,
 };
 use crate::plant::params::Params;
 
@@ -66,7 +66,7 @@ impl LqrArm {
         gains: &Gains,
         nominal: &Params,
         dt: f64,
-    ) -> Result<&'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>, String> {
+    ) -> Result<&'static LqrSchedule<DEPLOYMENT_TABLE_POINTS>, LqrDesignError> {
         let design = Design {
             weights: self.weights(),
             tension: TensionModel::Taut,
@@ -103,9 +103,9 @@ impl LqrArm {
         if let Some((_, t)) = designed.iter().find(|(k, _)| *k == key) {
             return Ok(t);
         }
-        let points = schedule(p, &design, &deployment_grid(), dt)
-            .map_err(|e| format!("the LQR design ({}) failed: {e}", self.label()))?;
-        let table = flight_schedule::<DEPLOYMENT_TABLE_POINTS>(&points)?;
+        let failed = |error| LqrDesignError { arm: *self, error };
+        let points = schedule(p, &design, &deployment_grid(), dt).map_err(failed)?;
+        let table = flight_schedule::<DEPLOYMENT_TABLE_POINTS>(&points).map_err(failed)?;
         let table: &'static LqrSchedule<DEPLOYMENT_TABLE_POINTS> = Box::leak(Box::new(table));
         designed.push((key, table));
         Ok(table)
@@ -117,5 +117,30 @@ impl LqrArm {
             "LQR, Bryson position {} m, velocity {} m/s",
             self.position, self.velocity
         )
+    }
+}
+
+/// Why the LQR arm's flight table could not be designed for a scenario.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LqrDesignError {
+    /// The arm whose design failed.
+    pub arm: LqrArm,
+    pub error: DesignError,
+}
+
+impl std::fmt::Display for LqrDesignError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the LQR design ({}) failed: {}",
+            self.arm.label(),
+            self.error
+        )
+    }
+}
+
+impl std::error::Error for LqrDesignError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.error)
     }
 }

@@ -2,7 +2,9 @@
 //! scenario's key and what to do.
 use msgs::policy::Role;
 
-use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
+use crate::closed_loop::control::{
+    BaseMismatch, FixedGain, LqrDesignError, ReelLaw, SatelliteBase, SatelliteLaw,
+};
 
 /// Why the start policies cannot fly.
 #[derive(Debug, Clone, PartialEq)]
@@ -24,12 +26,18 @@ pub enum PolicyError {
     /// The same for `[policies] scheduled_gain` or `lqr`.
     LawInProcessOnly { law: SatelliteLaw },
     /// The scenario's satellite law cannot be made (the LQR's design failed).
-    LawRefused { law: SatelliteLaw, error: String },
+    LawRefused {
+        law: SatelliteLaw,
+        error: LqrDesignError,
+    },
     /// The scenario's `[policies] satellite_base` asked of a run whose controller is a process.
     BaseInProcessOnly { base: SatelliteBase },
     /// The scenario's `[policies] satellite_base` goes with another satellite policy than the
     /// one planned (or none is).
-    BaseRefused { base: SatelliteBase, error: String },
+    BaseRefused {
+        base: SatelliteBase,
+        error: BaseMismatch,
+    },
 }
 
 impl std::fmt::Display for PolicyError {
