@@ -392,7 +392,7 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
             "fg = { fixed_gian = { kp = 1.0, kd = 2.0 } }".to_string(),
             "campaign spec key `arms.fg.fixed_gian` is not a key of an arm: use pd_only, \
              tether_policy, satellite_policy, policy_dir, fixed_gain, scheduled_gain, lqr, \
-             satellite_base, reel_law or estimator"
+             disturbance_feed_forward, satellite_base, reel_law or estimator"
                 .to_string(),
         ),
         (
@@ -454,6 +454,25 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
                 .into(),
             "is not allowed: stiff is missing, e.g. { soft = { kp = 5.0, kd = 20.0 }, stiff = \
              { kp = 40.0, kd = 60.0 }, from = 2.0, to = 8.0 }"
+                .into(),
+        ),
+        (
+            "ff = { disturbance_feed_forward = { scheduled_gain = { soft = { kp = 5, kd = 20 }, \
+             stiff = { kp = 160, kd = 15 }, from = 0.0, to = 4.0 }, gain = 1.0 }, estimator = \
+             false }"
+                .into(),
+            "campaign spec key `arms.ff.disturbance_feed_forward` is not allowed: the \
+             disturbance feed-forward flies the navigation filter's estimate of the disturbance, \
+             and the filter is off"
+                .into(),
+        ),
+        (
+            "ff = { disturbance_feed_forward = { scheduled_gain = { soft = { kp = 5, kd = 20 }, \
+             stiff = { kp = 160, kd = 15 }, from = 0.0, to = 4.0 }, gain = 3.0 }, estimator = \
+             true }"
+                .into(),
+            "campaign spec key `arms.ff.disturbance_feed_forward.gain` = 3 is not allowed: must \
+             be a number from 0 to 2"
                 .into(),
         ),
         (

@@ -15,7 +15,8 @@ fn json(p: &Path) -> Value {
 
 /// A 6 s base (settle 2 s, the schedule's ramp inside it) with sensor noise and the navigation
 /// filter, dispersed as campaigns/dispersed.toml is (plant, start, noise, thrust limit), flown
-/// by PD, the scheduled gain and the LQR as campaigns/dispersed.toml writes them.
+/// by PD, the scheduled gain and the LQR as campaigns/dispersed.toml writes them, and the
+/// scheduled gain with the disturbance feed-forward.
 fn spec(dir: &Path) -> PathBuf {
     std::fs::write(
         dir.join("base.toml"),
@@ -35,7 +36,10 @@ fn spec(dir: &Path) -> PathBuf {
          [arms]\npd = {{ pd_only = true, estimator = true }}\n\
          scheduled = {{ tether_policy = \"{t}\", scheduled_gain = {{ soft = {{ kp = 5.0, kd = 20.0 }}, \
          stiff = {{ kp = 160.0, kd = 15.0 }}, from = 0.0, to = 4.0 }}, estimator = true }}\n\
-         lqr = {{ tether_policy = \"{t}\", lqr = {{ position = 0.0125, velocity = 0.01 }}, estimator = true }}\n",
+         lqr = {{ tether_policy = \"{t}\", lqr = {{ position = 0.0125, velocity = 0.01 }}, estimator = true }}\n\
+         feed_forward = {{ tether_policy = \"{t}\", disturbance_feed_forward = {{ scheduled_gain = {{ \
+         soft = {{ kp = 5.0, kd = 20.0 }}, stiff = {{ kp = 160.0, kd = 15.0 }}, from = 0.0, to = 4.0 }}, \
+         gain = 1.0 }}, estimator = true }}\n",
         t = policy("tether.policy"),
     );
     let p = dir.join("spec.toml");
@@ -82,7 +86,23 @@ fn the_scheduled_and_lqr_arms_fly_the_same_bits_in_lanes_alone_in_replay_and_in_
         let isv = |arm: &str| l["arms"][arm]["isv"].as_f64().unwrap();
         assert_ne!(isv("scheduled"), isv("pd"), "{l}");
         assert_ne!(isv("lqr"), isv("scheduled"), "{l}");
+        assert_ne!(isv("feed_forward"), isv("scheduled"), "{l}");
     }
+    // The feed-forward takes the satellites' disturbance off the schedule's error: a lower
+    // position error than the schedule alone on most samples.
+    let position = |l: &Value, arm: &str| {
+        l["arms"][arm]["position_error"]["ss_max_abs"]
+            .as_f64()
+            .unwrap()
+    };
+    let lower = lines
+        .iter()
+        .filter(|l| position(l, "feed_forward") < position(l, "scheduled"))
+        .count();
+    assert!(
+        lower >= 7,
+        "lower than the schedule in {lower} of 9 samples"
+    );
     // The report's second Pareto figure: each arm's median position error against its share of
     // samples no worse than PD on all five main figures, the share counted here from the lines.
     let run = dir.join("run-lanes-1-jobs-1");
@@ -101,7 +121,7 @@ fn the_scheduled_and_lqr_arms_fly_the_same_bits_in_lanes_alone_in_replay_and_in_
         ("isv", ""),
         ("peak_thrust", ""),
     ];
-    for arm in ["scheduled", "lqr"] {
+    for arm in ["scheduled", "lqr", "feed_forward"] {
         let v = |l: &Value, a: &str, (f, g): (&str, &str)| {
             let e = &l["arms"][a][f];
             if g.is_empty() { e } else { &e[g] }.as_f64().unwrap()
@@ -139,14 +159,14 @@ fn the_scheduled_and_lqr_arms_fly_the_same_bits_in_lanes_alone_in_replay_and_in_
             sample, lines[index],
             "sample {index}: replay against its line"
         );
-        for arm in ["scheduled", "lqr"] {
+        for arm in ["scheduled", "lqr", "feed_forward"] {
             let report = json(&rdir.join(arm).join("report.json"));
             assert_eq!(report, lines[index]["arms"][arm], "sample {index}, {arm}");
             let scen = std::fs::read_to_string(rdir.join(arm).join("scenario.toml")).unwrap();
-            let law = if arm == "lqr" {
-                "lqr"
-            } else {
-                "scheduled_gain"
+            let law = match arm {
+                "lqr" => "lqr",
+                "feed_forward" => "disturbance_feed_forward",
+                _ => "scheduled_gain",
             };
             assert!(scen.contains(law), "{arm}: {scen}");
             // simulate of the replayed scenario: the same trace, byte for byte, and the same

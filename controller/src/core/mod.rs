@@ -5,6 +5,7 @@
 pub mod envelope;
 pub mod estimator;
 pub mod faults;
+pub mod feed_forward;
 pub mod law;
 pub mod lqr;
 pub mod math;
@@ -22,6 +23,7 @@ use msgs::{Command, State};
 use self::envelope::{Envelope, EnvelopeConfig};
 use self::estimator::{Estimator, EstimatorConfig};
 use self::faults::{FaultDetector, FaultDetectorConfig};
+use self::feed_forward::DisturbanceFeedForward;
 use self::law::{ExtraLaw, TetherLaw};
 use self::monitor::{Monitor, MonitorConfig};
 use self::pd::Gains;
@@ -133,6 +135,8 @@ pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLI
     /// The law flown on the tether level in place of a tether policy, when set
     /// ([`Controller::set_tether_law`]).
     tether_law: Option<TetherLaw>,
+    /// The disturbance feed-forward, when set ([`Controller::set_disturbance_feed_forward`]).
+    feed_forward: Option<DisturbanceFeedForward>,
     monitor: Monitor,
     envelope: Envelope,
     /// The navigation filter, when the configuration has one.
@@ -166,6 +170,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             extra: None,
             extra_is_base: false,
             tether_law: None,
+            feed_forward: None,
             monitor: Monitor::new(MonitorConfig::default()),
             envelope: Envelope::new(EnvelopeConfig::default()),
             estimator: config.estimator.map(Estimator::new),

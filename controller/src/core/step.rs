@@ -383,6 +383,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                         u_x = Some(term);
                     }
                 }
+                // The disturbance feed-forward on top of the rest (feed_forward.rs).
+                let u_f = self.feed_forward_term(
+                    p.satellite_faulty,
+                    &core::array::from_fn(|k| u_b[k] + u_l[k] + u_x.map_or(0.0, |x| x[k])),
+                );
                 if self.monitor.is_tripped() {
                     // A trip in this step discards the other agent's term too: PD only.
                     nu_l = [0.0; 3];
@@ -391,6 +396,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                     nu_x = None;
                     contributed = false;
                 }
+                let u_f = u_f.filter(|_| !self.monitor.is_tripped());
                 for j in 0..3 {
                     out.nu[j] = nu_b[j] + nu_l[j];
                 }
@@ -405,6 +411,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 if let Some(u_x) = u_x {
                     for (u, x) in out.u.iter_mut().zip(u_x) {
                         *u += x;
+                    }
+                }
+                if let Some(u_f) = u_f {
+                    for (u, f) in out.u.iter_mut().zip(u_f) {
+                        *u += f;
                     }
                 }
                 out.flags = outside;

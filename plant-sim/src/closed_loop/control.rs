@@ -10,6 +10,7 @@
 //! does not (`sil run` refuses a scenario that sets one).
 use std::sync::Mutex;
 
+use controller::core::feed_forward::DisturbanceFeedForward;
 use controller::core::law::{ExtraLaw, TetherLaw};
 use controller::core::lqr::{LqrSchedule, DEPLOYMENT_TABLE_POINTS};
 use controller::{Controller, Gains, StepError};
@@ -267,12 +268,16 @@ impl LqrArm {
 }
 
 /// A classical satellite law flown in place of a satellite policy, beside the fixed gain: the
-/// scheduled gain (`scheduled_gain = { .. }`) or the LQR (`lqr = { .. }`), the keys of a
-/// scenario's `[policies]` and of a campaign arm alike.
+/// scheduled gain (`scheduled_gain = { .. }`), the LQR (`lqr = { .. }`) or the scheduled gain
+/// with the navigation filter's estimated disturbance fed forward
+/// (`disturbance_feed_forward = { scheduled_gain = { .. }, gain = .. }`, the core's
+/// `feed_forward.rs`; it needs the filter), the keys of a scenario's `[policies]` and of a
+/// campaign arm alike.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SatelliteLaw {
     Scheduled(ScheduledGain),
     Lqr(LqrArm),
+    FeedForward(ScheduledGain, DisturbanceFeedForward),
 }
 
 impl SatelliteLaw {
@@ -281,6 +286,30 @@ impl SatelliteLaw {
         match self {
             SatelliteLaw::Scheduled(_) => "scheduled_gain",
             SatelliteLaw::Lqr(_) => "lqr",
+            SatelliteLaw::FeedForward(..) => "disturbance_feed_forward",
+        }
+    }
+
+    /// The disturbance feed-forward the law flies beside its extra law, if any
+    /// (`Controller::set_disturbance_feed_forward`).
+    pub fn feed_forward(&self) -> Option<DisturbanceFeedForward> {
+        match self {
+            SatelliteLaw::FeedForward(_, ff) => Some(*ff),
+            _ => None,
+        }
+    }
+
+    /// Why the law cannot fly with the navigation filter `filter_on` or not: the feed-forward
+    /// flies the filter's estimate of the disturbance.
+    pub fn needs_filter(&self, filter_on: bool) -> Result<(), String> {
+        match self {
+            SatelliteLaw::FeedForward(..) if !filter_on => Err(
+                "the disturbance feed-forward flies the navigation filter's estimate of the \
+                 disturbance, and the filter is off: switch it on ([estimator] enabled = true in \
+                 a scenario, estimator = true in a campaign arm)"
+                    .into(),
+            ),
+            _ => Ok(()),
         }
     }
 
@@ -289,6 +318,7 @@ impl SatelliteLaw {
         Ok(match self {
             SatelliteLaw::Scheduled(g) => g.law(),
             SatelliteLaw::Lqr(l) => ExtraLaw::Lqr(l.table(scenario)?),
+            SatelliteLaw::FeedForward(g, _) => g.law(),
         })
     }
 
@@ -296,6 +326,11 @@ impl SatelliteLaw {
         match self {
             SatelliteLaw::Scheduled(g) => format!("scheduled gain {}", g.label()),
             SatelliteLaw::Lqr(l) => l.label(),
+            SatelliteLaw::FeedForward(g, ff) => format!(
+                "scheduled gain {} and {} x the estimated disturbance fed forward",
+                g.label(),
+                ff.gain
+            ),
         }
     }
 
@@ -310,6 +345,8 @@ impl SatelliteLaw {
             SatelliteLaw::Lqr(l) => {
                 serde_json::json!({"position": l.position, "velocity": l.velocity})
             }
+            SatelliteLaw::FeedForward(g, ff) => serde_json::json!({
+                "scheduled_gain": SatelliteLaw::Scheduled(*g).to_json(), "gain": ff.gain}),
         }
     }
 
@@ -333,12 +370,20 @@ impl SatelliteLaw {
                 t.insert("position".into(), toml::Value::Float(l.position));
                 t.insert("velocity".into(), toml::Value::Float(l.velocity));
             }
+            SatelliteLaw::FeedForward(g, ff) => {
+                t.insert(
+                    "scheduled_gain".into(),
+                    SatelliteLaw::Scheduled(*g).to_toml(),
+                );
+                t.insert("gain".into(), toml::Value::Float(ff.gain));
+            }
         }
         toml::Value::Table(t)
     }
 
-    /// Reads `v`, the value of key `key` (`scheduled_gain` or `lqr`; `prefix` is the dotted
-    /// path before it, for messages), checked key by key.
+    /// Reads `v`, the value of key `key` (`scheduled_gain`, `lqr` or
+    /// `disturbance_feed_forward`; `prefix` is the dotted path before it, for messages), checked
+    /// key by key.
     pub fn parse(key: &str, prefix: &str, v: &toml::Value) -> Result<SatelliteLaw, LawRefused> {
         let at = |k: &str| format!("{prefix}{key}.{k}");
         let refuse = |key: String, value: &dyn std::fmt::Display, allowed: String| LawRefused {
@@ -347,6 +392,12 @@ impl SatelliteLaw {
             allowed,
         };
         let (example, keys): (&str, &[&str]) = match key {
+            "disturbance_feed_forward" => (
+                "e.g. { scheduled_gain = { soft = { kp = 5.0, kd = 20.0 }, stiff = { kp = 160.0, \
+                 kd = 15.0 }, from = 0.0, to = 4.0 }, gain = 1.0 } (gain: the share of the \
+                 filter's estimated disturbance fed forward, 0 to 2)",
+                &["scheduled_gain", "gain"],
+            ),
             "scheduled_gain" => (
                 "e.g. { soft = { kp = 5.0, kd = 20.0 }, stiff = { kp = 40.0, kd = 60.0 }, from = \
                  2.0, to = 8.0 } (kp [s^-2], kd [s^-1], from and to [s] since the start)",
@@ -386,6 +437,23 @@ impl SatelliteLaw {
             }
         };
         let refused = |e: ScheduleRefused| refuse(at(e.name), &e.value, e.allowed);
+        if key == "disturbance_feed_forward" {
+            let g = number(&t["gain"], at("gain"))?;
+            let ff = DisturbanceFeedForward::checked(g).map_err(|g| {
+                refuse(
+                    at("gain"),
+                    &g,
+                    "must be a number from 0 to 2 (1: all of the filter's \
+                                        estimated disturbance fed forward)"
+                        .into(),
+                )
+            })?;
+            let inner = format!("{prefix}{key}.");
+            return match SatelliteLaw::parse("scheduled_gain", &inner, &t["scheduled_gain"])? {
+                SatelliteLaw::Scheduled(s) => Ok(SatelliteLaw::FeedForward(s, ff)),
+                _ => unreachable!("scheduled_gain parses as a schedule"),
+            };
+        }
         if key == "lqr" {
             let position = number(&t["position"], at("position"))?;
             let velocity = number(&t["velocity"], at("velocity"))?;

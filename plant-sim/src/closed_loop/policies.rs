@@ -557,6 +557,7 @@ impl PolicyPlan {
         let mut core = scenario.controller();
         self.activate(&mut core)?;
         core.set_extra_law(self.extra_law(scenario)?);
+        core.set_disturbance_feed_forward(self.satellite_law.and_then(|l| l.feed_forward()));
         self.set_base(&mut core);
         core.set_tether_law(self.tether_law(scenario));
         Ok(core)

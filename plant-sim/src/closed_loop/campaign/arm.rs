@@ -102,7 +102,7 @@ impl Arm {
 /// The keys an arm may have.
 pub(super) const ARM_KEYS: &str =
     "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain, scheduled_gain, lqr, \
-     satellite_base, reel_law or estimator";
+     disturbance_feed_forward, satellite_base, reel_law or estimator";
 
 /// An arm's table as the spec writes it, each key checked for its type.
 #[derive(Debug, Default)]
@@ -178,7 +178,7 @@ pub(super) fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> 
             }
             "fixed_gain" => arm.fixed_gain = Some(parse_fixed_gain(&key(k), x)?),
             "reel_law" => arm.reel_law = Some(parse_reel_law(&key(k), x)?),
-            "scheduled_gain" | "lqr" => {
+            "scheduled_gain" | "lqr" | "disturbance_feed_forward" => {
                 let law = SatelliteLaw::parse(k, &format!("arms.{name}."), x).map_err(|e| {
                     invalid(
                         &e.key,

@@ -92,6 +92,7 @@ pub fn controller_for(arm: &Arm, scenario: &Scenario) -> Controller {
     }
     let law = arm.plan.extra_law(scenario);
     c.set_extra_law(law.expect("the arm's law was made once when the spec was checked"));
+    c.set_disturbance_feed_forward(arm.plan.satellite_law.and_then(|l| l.feed_forward()));
     arm.plan.set_base(&mut c);
     c.set_tether_law(arm.plan.tether_law(scenario));
     c

@@ -470,6 +470,15 @@ impl Spec {
                     })
                     .transpose()
             };
+            if let Some(l) = plan.satellite_law {
+                let on = a.estimator.unwrap_or(base_scenario.estimator.is_some());
+                l.needs_filter(on).map_err(|e| {
+                    invalid(
+                        &format!("arms.{name}.{}", l.key()),
+                        format!("is not allowed: {e}"),
+                    )
+                })?;
+            }
             let arm = Arm {
                 tether: read(&plan.tether)?,
                 satellite: read(&plan.satellite)?,

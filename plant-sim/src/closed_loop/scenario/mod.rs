@@ -450,6 +450,10 @@ impl Scenario {
         for (key, v) in [
             ("scheduled_gain", &raw.policies.scheduled_gain),
             ("lqr", &raw.policies.lqr),
+            (
+                "disturbance_feed_forward",
+                &raw.policies.disturbance_feed_forward,
+            ),
         ] {
             let Some(v) = v else { continue };
             let law = SatelliteLaw::parse(key, "policies.", v)
@@ -507,6 +511,12 @@ impl Scenario {
         let nominal_plant = estimator::nominal_params(&raw.estimator, &params)?;
         let (nominal, estimator) =
             estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
+        if let Some(l) = policies.satellite_law {
+            let key = format!("policies.{}", l.key());
+            let on = estimator.is_some();
+            l.needs_filter(on)
+                .map_err(|e| invalid(&key, l.label(), &e))?;
+        }
         let faults = fault(&raw.faults, duration, &actuators)?;
         let fault_detection = fault_detection(&raw.fault_detection, &nominal, &actuators)?;
         Ok(Scenario {

@@ -88,6 +88,7 @@ pub(super) struct RawPolicies {
     /// Checked key by key by `SatelliteLaw::parse`.
     pub(super) scheduled_gain: Option<toml::Value>,
     pub(super) lqr: Option<toml::Value>,
+    pub(super) disturbance_feed_forward: Option<toml::Value>,
     /// Checked key by key by `SatelliteBase::parse`.
     pub(super) satellite_base: Option<toml::Value>,
     pub(super) trust: Option<String>,
