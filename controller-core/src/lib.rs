@@ -14,6 +14,7 @@ pub mod configure;
 pub mod envelope;
 pub mod estimator;
 pub mod faults;
+pub mod feed_forward;
 pub mod law;
 pub mod lqr;
 pub mod math;
@@ -31,6 +32,7 @@ use msgs::{Command, State};
 use self::envelope::{Envelope, EnvelopeConfig};
 use self::estimator::{Estimator, EstimatorConfig};
 use self::faults::{FaultDetector, FaultDetectorConfig};
+use self::feed_forward::DisturbanceFeedForward;
 use self::law::{ExtraLaw, TetherLaw};
 use self::monitor::{Monitor, MonitorConfig};
 pub use self::pd::Gains;
@@ -142,6 +144,8 @@ pub struct Controller<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLI
     /// The law flown on the tether level in place of a tether policy, when set
     /// ([`Controller::set_tether_law`]).
     tether_law: Option<TetherLaw>,
+    /// The disturbance feed-forward, when set ([`Controller::set_disturbance_feed_forward`]).
+    feed_forward: Option<DisturbanceFeedForward>,
     monitor: Monitor,
     envelope: Envelope,
     /// The navigation filter, when the configuration has one.
@@ -175,6 +179,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             extra: None,
             extra_is_base: false,
             tether_law: None,
+            feed_forward: None,
             monitor: Monitor::new(MonitorConfig::default()),
             envelope: Envelope::new(EnvelopeConfig::default()),
             estimator: config.estimator.map(Estimator::new),

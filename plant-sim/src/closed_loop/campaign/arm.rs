@@ -107,7 +107,7 @@ impl Arm {
 /// The keys an arm may have.
 pub(super) const ARM_KEYS: &str =
     "pd_only, tether_policy, satellite_policy, policy_dir, fixed_gain, scheduled_gain, lqr, \
-     satellite_base, reel_law or estimator";
+     disturbance_feed_forward, satellite_base, reel_law or estimator";
 
 /// An arm's table as the spec writes it, each key checked for its type.
 #[derive(Debug, Default)]
@@ -151,7 +151,7 @@ fn parse_arm(name: &str, v: &Value) -> Result<RawArm, CampaignError> {
             }
             "fixed_gain" => arm.fixed_gain = Some(parse_fixed_gain(&at, x)?),
             "reel_law" => arm.reel_law = Some(parse_reel_law(&at, x)?),
-            "scheduled_gain" | "lqr" => {
+            "scheduled_gain" | "lqr" | "disturbance_feed_forward" => {
                 let law = SatelliteLaw::parse(k, &prefix, x).map_err(law_refused)?;
                 if let Some(other) = arm.satellite_law {
                     return Err(invalid(
@@ -493,6 +493,15 @@ impl Arm {
                 })
                 .transpose()
         };
+        if let Some(l) = plan.satellite_law {
+            let on = a.estimator.unwrap_or(base.estimator.is_some());
+            l.needs_filter(on).map_err(|e| {
+                invalid(
+                    &format!("arms.{name}.{}", l.key()),
+                    format!("is not allowed: {e}"),
+                )
+            })?;
+        }
         Ok(Arm {
             tether: read(&plan.tether)?,
             satellite: read(&plan.satellite)?,

@@ -341,6 +341,12 @@ impl Scenario {
         let nominal_plant = estimator::nominal_params(&raw.estimator, &params)?;
         let (nominal, estimator) =
             estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
+        if let Some(l) = policies.satellite_law {
+            let key = format!("policies.{}", l.key());
+            let on = estimator.is_some();
+            l.needs_filter(on)
+                .map_err(|e| invalid(&key, l.label(), &e))?;
+        }
         let faults = fault(&raw.faults, duration, &actuators)?;
         let fault_detection = fault_detection(&raw.fault_detection, &nominal, &actuators)?;
         Ok(Scenario {

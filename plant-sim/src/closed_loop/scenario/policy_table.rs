@@ -37,7 +37,11 @@ pub(super) fn policies(raw: &RawPolicies) -> Result<ScenarioPolicies, ScenarioEr
         }
         policies.tether = PolicySource::None;
     }
-    for (key, v) in [("scheduled_gain", &raw.scheduled_gain), ("lqr", &raw.lqr)] {
+    for (key, v) in [
+        ("scheduled_gain", &raw.scheduled_gain),
+        ("lqr", &raw.lqr),
+        ("disturbance_feed_forward", &raw.disturbance_feed_forward),
+    ] {
         let Some(v) = v else { continue };
         let law = SatelliteLaw::parse(key, "policies.", v)
             .map_err(|e| invalid(&e.key, e.value, &e.allowed))?;
