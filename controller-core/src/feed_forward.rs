@@ -135,8 +135,23 @@ mod tests {
             c.step(&drifting(k), &mut out).unwrap();
             let b = c.estimator().unwrap().unknown_accelerations();
             let (_, u_b) = c.last_baseline();
+            // Minus the estimate (in the action range), inside the thrust limit around PD as
+            // every added term is.
+            let mut term = DisturbanceFeedForward { gain: 1.0 }
+                .satellite_term(&b)
+                .unwrap();
             for i in 0..6 {
-                assert_eq!(out.u[i], u_b[i] - b[i], "step {k}, axis {i}");
+                assert!(
+                    term[i] == -b[i] || term[i].abs() < b[i].abs(),
+                    "step {k}, axis {i}"
+                );
+            }
+            law::within_thrust_limit(&u_b, &mut term);
+            for i in 0..6 {
+                assert_eq!(out.u[i], u_b[i] + term[i], "step {k}, axis {i}");
+                if u_b[i].abs() <= law::THRUST_LIMIT {
+                    assert!(out.u[i].abs() <= law::THRUST_LIMIT, "step {k}, axis {i}");
+                }
             }
         }
         // The filter sees the unmodelled acceleration, and the feed-forward pushes against it.
