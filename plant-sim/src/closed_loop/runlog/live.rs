@@ -729,21 +729,8 @@ mod tests {
     #[test]
     fn the_live_view_closes_with_status_1000_and_a_reason() {
         let feed = Feed::start("127.0.0.1:0".parse().unwrap(), &[Topic::State]).unwrap();
-        let url = format!("ws://{}", feed.address());
-        let stream = TcpStream::connect(feed.address()).unwrap();
-        stream
-            .set_read_timeout(Some(Duration::from_secs(30)))
-            .unwrap();
-        let mut req = tungstenite::client::IntoClientRequest::into_client_request(url).unwrap();
-        req.headers_mut().insert(
-            "Sec-WebSocket-Protocol",
-            tungstenite::http::HeaderValue::from_static(SUBPROTOCOL),
-        );
-        let (mut ws, _) = tungstenite::client::client(req, stream).unwrap();
         // serverInfo and advertise: the viewer is served.
-        for _ in 0..2 {
-            assert!(matches!(ws.read().unwrap(), WsMessage::Text(_)));
-        }
+        let mut ws = viewer(&feed);
         feed.finish();
         let mut status = None;
         let frame = loop {
