@@ -1,14 +1,16 @@
 //! The run log as a user meets it: `plant-sim simulate` writes `run.mcap` beside the trace
 //! (read back here with the `mcap` crate's reader), `--no-mcap` writes none and the same
 //! trace, the shipped Foxglove layout plots only fields the channels carry, every message
-//! validates against its channel's strict schema, and a log cut short keeps what it had when
-//! a SIL run completes it.
+//! decodes by the schema in the file with every field set, and a log cut short keeps what it
+//! had when a SIL run completes it.
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use plant_sim::closed_loop::runlog::schema::{self, Kind, Msg};
 use plant_sim::closed_loop::runlog::{self, Topic, CHANNELS};
 use plant_sim::closed_loop::trace::TraceFile;
+use prost::Message as _;
 use serde_json::Value;
 
 fn tmp(name: &str) -> PathBuf {
@@ -35,35 +37,26 @@ fn simulate(scenario: &Path, trace: &Path, extra: &[&str]) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-/// The number `key` of the JSON object text `json`, parsed by Rust's correctly rounded
-/// `f64::from_str` (serde_json's default float parsing may miss by an ulp).
-fn raw_number(json: &str, key: &str) -> f64 {
-    let pat = format!("\"{key}\":");
-    let at = json
-        .find(&pat)
-        .unwrap_or_else(|| panic!("no {key} in {json}"))
-        + pat.len();
-    let end = json[at..].find([',', '}']).unwrap() + at;
-    json[at..end].parse().unwrap()
+/// A message of an MCAP file decoded by the schema its channel carries in the file (a
+/// protobuf `FileDescriptorSet`), strictly: every field set, none other.
+fn decode(m: &mcap::Message<'_>) -> Result<Value, String> {
+    let schema = m.channel.schema.as_ref().expect("a schema");
+    assert_eq!(schema.encoding, "protobuf", "{}", m.channel.topic);
+    assert_eq!(m.channel.message_encoding, "protobuf");
+    let set = prost_types::FileDescriptorSet::decode(&schema.data[..]).unwrap();
+    schema::to_json(&set, &schema.name, &m.data)
 }
 
-/// Every message of an MCAP file by topic: (log time, JSON); the JSON text keeps the raw
-/// text under the key "raw".
+/// Every message of an MCAP file by topic: (log time, the message as JSON).
 fn read(path: &Path) -> HashMap<String, Vec<(u64, Value)>> {
     let bytes = std::fs::read(path).unwrap();
     let mut by: HashMap<String, Vec<(u64, Value)>> = HashMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
-        let schema = m.channel.schema.as_ref().expect("a schema");
-        assert_eq!(schema.encoding, "jsonschema", "{}", m.channel.topic);
-        assert_eq!(m.channel.message_encoding, "json");
+        let v = decode(&m).unwrap_or_else(|e| panic!("{e}"));
         by.entry(m.channel.topic.clone())
             .or_default()
-            .push((m.log_time, {
-                let mut v: Value = serde_json::from_slice(&m.data).unwrap();
-                v["raw"] = Value::String(String::from_utf8(m.data.to_vec()).unwrap());
-                v
-            }));
+            .push((m.log_time, v));
     }
     by
 }
@@ -84,7 +77,7 @@ fn simulate_writes_a_log_whose_states_and_estimates_are_the_trace_rows() {
             assert_eq!(*lt, runlog::log_time(t.numbers("t")[k]));
             for f in runlog::state_fields() {
                 let want = t.numbers(&format!("{f}{suffix}"))[k];
-                let got = raw_number(m["raw"].as_str().unwrap(), f);
+                let got = m[f].as_f64().unwrap();
                 assert_eq!(got.to_bits(), want.to_bits(), "{topic} {f} {k}");
             }
         }
@@ -108,7 +101,7 @@ fn simulate_writes_a_log_whose_states_and_estimates_are_the_trace_rows() {
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("a/report.json")).unwrap()).unwrap();
     assert_eq!(log["/summary"].len(), 1);
-    assert_eq!(log["/summary"][0].1["summary"], report);
+    assert_eq!(summary_of(&log), report);
 
     let b = d.join("b/trace.csv");
     simulate(&scenario, &b, &["--no-mcap"]);
@@ -131,10 +124,14 @@ fn the_shipped_foxglove_layout_plots_fields_the_channels_carry() {
                 .iter()
                 .find(|t| t.name() == topic)
                 .unwrap_or_else(|| panic!("{panel}: no channel {topic}"));
-            let mut schema = t.schema();
+            let mut msg = t.message();
             for f in fields.split('.') {
-                schema = schema["properties"][f].clone();
-                assert!(!schema.is_null(), "{panel}: {topic} has no field {fields}");
+                let kind = msg.fields().into_iter().find(|(n, _)| *n == f);
+                match kind {
+                    Some((_, Kind::Part)) => msg = Msg::CommandPart,
+                    Some(_) => {}
+                    None => panic!("{panel}: {topic} has no field {fields}"),
+                }
             }
             n += 1;
         }
@@ -167,7 +164,7 @@ fn completing_a_log_cut_short_keeps_its_messages_and_adds_the_swaps_and_summary(
     let log = read(&path);
     let kept = log["/state"].len();
     assert!(kept > 0 && kept < whole, "{kept} of {whole}");
-    assert_eq!(log["/summary"][0].1["summary"], summary);
+    assert_eq!(summary_of(&log), summary);
     let swap = &log["/policy_swaps"][0];
     assert_eq!(swap.0, runlog::log_time(0.03));
     assert_eq!(swap.1["hash"], "0000abcd");
@@ -177,113 +174,14 @@ fn completing_a_log_cut_short_keeps_its_messages_and_adds_the_swaps_and_summary(
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// Checks `v` against the JSON Schema `schema` (at `at`, for the message). A strict checker of
-/// the keywords the channels' schemas use (`type`, `properties`, `required`,
-/// `additionalProperties`, `minimum`, `maximum`, and the annotations `title` and
-/// `description`): a schema with any other keyword fails, so a keyword it cannot check is
-/// never passed over.
-fn validate(schema: &Value, v: &Value, at: &str) -> Result<(), String> {
-    let s = schema
-        .as_object()
-        .ok_or_else(|| format!("{at}: the schema {schema} is not an object"))?;
-    for k in s.keys() {
-        let known = [
-            "title",
-            "description",
-            "type",
-            "properties",
-            "required",
-            "additionalProperties",
-            "minimum",
-            "maximum",
-        ];
-        if !known.contains(&k.as_str()) {
-            return Err(format!("{at}: the checker does not know the keyword {k:?}"));
-        }
-    }
-    if let Some(t) = s.get("type") {
-        let types: Vec<&str> = match t {
-            Value::String(t) => vec![t.as_str()],
-            Value::Array(a) => a.iter().map(|x| x.as_str().unwrap()).collect(),
-            _ => return Err(format!("{at}: type {t} is neither a name nor a list")),
-        };
-        let is = |ty: &str| match ty {
-            "null" => v.is_null(),
-            "boolean" => v.is_boolean(),
-            "integer" => v.is_u64() || v.is_i64(),
-            "number" => v.is_number(),
-            "string" => v.is_string(),
-            "object" => v.is_object(),
-            "array" => v.is_array(),
-            other => panic!("{at}: unknown type {other}"),
-        };
-        if !types.iter().any(|ty| is(ty)) {
-            return Err(format!("{at} = {v} is not of type {t}"));
-        }
-    }
-    if let Some(x) = v.as_f64() {
-        if let Some(m) = s.get("minimum").and_then(Value::as_f64) {
-            if x < m {
-                return Err(format!("{at} = {v} is below the minimum {m}"));
-            }
-        }
-        if let Some(m) = s.get("maximum").and_then(Value::as_f64) {
-            if x > m {
-                return Err(format!("{at} = {v} is above the maximum {m}"));
-            }
-        }
-    }
-    if let Some(o) = v.as_object() {
-        let props = s.get("properties").and_then(Value::as_object);
-        for r in s
-            .get("required")
-            .and_then(Value::as_array)
-            .into_iter()
-            .flatten()
-        {
-            let r = r.as_str().unwrap();
-            if !o.contains_key(r) {
-                return Err(format!("{at} lacks the required field {r:?}"));
-            }
-        }
-        for (k, x) in o {
-            match props.and_then(|p| p.get(k)) {
-                Some(sub) => validate(sub, x, &format!("{at}.{k}"))?,
-                None if s.get("additionalProperties") == Some(&Value::Bool(false)) => {
-                    return Err(format!(
-                        "{at} has the field {k:?} its schema does not allow"
-                    ))
-                }
-                None => {}
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Every object schema in `schema` requires each property it names and allows no other.
-fn assert_strict(schema: &Value, at: &str) {
-    let Some(props) = schema.get("properties").and_then(Value::as_object) else {
-        return;
-    };
-    let mut req: Vec<&str> = schema["required"]
-        .as_array()
-        .unwrap_or_else(|| panic!("{at} declares no required fields"))
-        .iter()
-        .map(|r| r.as_str().unwrap())
-        .collect();
-    req.sort();
-    let mut names: Vec<&str> = props.keys().map(String::as_str).collect();
-    names.sort();
-    assert_eq!(req, names, "{at}: required is not every property");
-    assert_eq!(schema["additionalProperties"], false, "{at}");
-    for (k, sub) in props {
-        assert_strict(sub, &format!("{at}.{k}"));
-    }
+/// `/summary`'s summary, the JSON it carries as text.
+fn summary_of(log: &HashMap<String, Vec<(u64, Value)>>) -> Value {
+    assert_eq!(log["/summary"].len(), 1);
+    serde_json::from_str(log["/summary"][0].1["summary"].as_str().unwrap()).unwrap()
 }
 
 #[test]
-fn every_message_of_a_run_validates_against_its_channels_strict_schema() {
+fn every_message_of_a_run_decodes_by_the_schema_in_the_file_with_every_field_set() {
     let d = tmp("schemas");
     let scenario = workspace().join("tests/scenarios/estimated.toml");
     let trace = d.join("trace.csv");
@@ -296,19 +194,18 @@ fn every_message_of_a_run_validates_against_its_channels_strict_schema() {
     runlog::complete_sil(&path, &swaps, &summary, 0.01).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let mut count: HashMap<String, usize> = HashMap::new();
-    let mut schemas: HashMap<String, Value> = HashMap::new();
+    let mut first_state = None;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let topic = m.channel.topic.clone();
-        let schema = schemas.entry(topic.clone()).or_insert_with(|| {
-            let s: Value =
-                serde_json::from_slice(&m.channel.schema.as_ref().unwrap().data).unwrap();
-            assert_strict(&s, &topic);
-            s
-        });
-        let v: Value = serde_json::from_slice(&m.data).unwrap();
-        if let Err(e) = validate(schema, &v, &topic) {
-            panic!("{e}\n{v}");
+        let schema = m.channel.schema.as_ref().unwrap();
+        let t = CHANNELS.iter().find(|t| t.name() == topic).unwrap();
+        assert_eq!(schema.name, t.schema_name(), "{topic}");
+        if let Err(e) = decode(&m) {
+            panic!("{topic} at {} ns: {e}", m.log_time);
+        }
+        if topic == "/state" && first_state.is_none() {
+            first_state = Some(m.data.to_vec());
         }
         *count.entry(topic).or_default() += 1;
     }
@@ -320,31 +217,34 @@ fn every_message_of_a_run_validates_against_its_channels_strict_schema() {
             t.name()
         );
     }
-    // The checker refuses what a strict schema must: a missing field, an extra field, a
-    // field of another type, a step that is not an integer.
-    let state = &schemas["/state"];
-    let good: Value = serde_json::from_slice(
-        &mcap::MessageStream::new(&bytes)
-            .unwrap()
-            .map(|m| m.unwrap())
-            .find(|m| m.channel.topic == "/state")
-            .unwrap()
-            .data,
-    )
-    .unwrap();
-    validate(state, &good, "/state").unwrap();
-    let edit = |f: &dyn Fn(&mut serde_json::Map<String, Value>)| {
-        let mut v = good.clone();
-        f(v.as_object_mut().unwrap());
-        validate(state, &v, "/state").unwrap_err()
+    // The reader refuses what a message with every field set must not be: one without a
+    // field, with a field its schema does not have, a field twice, a field of another type.
+    let good = first_state.unwrap();
+    let set = schema::descriptor_set();
+    let read = |b: &[u8]| schema::to_json(&set, "ttfs.State", b);
+    read(&good).unwrap();
+    // The last field, l13dot (tag 20), a double: its key and 8 bytes.
+    use prost::encoding::{encode_key, WireType};
+    let key = |tag: u32, wire: WireType| {
+        let mut k = Vec::new();
+        encode_key(tag, wire, &mut k);
+        k
     };
-    assert!(edit(&|o| drop(o.remove("x1"))).contains("required field \"x1\""));
-    assert!(edit(&|o| drop(o.insert("extra".into(), 1.into()))).contains("does not allow"));
-    assert!(edit(&|o| drop(o.insert("x1".into(), "1".into()))).contains("not of type"));
-    assert!(edit(&|o| drop(o.insert("step".into(), Value::Null))).contains("not of type"));
+    let double = key(20, WireType::SixtyFourBit);
+    let (head, last) = good.split_at(good.len() - double.len() - 8);
+    assert_eq!(&last[..double.len()], &double[..]);
+    let e = read(head).unwrap_err();
+    assert!(e.contains("lacks the field l13dot"), "{e}");
+    let extra = key(21, WireType::SixtyFourBit);
+    let e = read(&[&good[..], &extra, &[0; 8]].concat()).unwrap_err();
+    assert!(e.contains("has no field 21"), "{e}");
+    let e = read(&[&good[..], last].concat()).unwrap_err();
+    assert!(e.contains("l13dot is set twice"), "{e}");
+    let e = read(&[head, &key(20, WireType::Varint), &[1]].concat()).unwrap_err();
+    assert!(e.contains("l13dot: wire type Varint"), "{e}");
     // The live view's summary message is the file's.
-    let s: Value = serde_json::from_slice(&runlog::summary_json(7, &summary)).unwrap();
-    validate(&Topic::Summary.schema(), &s, "/summary").unwrap();
+    let s = schema::to_json(&set, "ttfs.Summary", &runlog::summary_message(7, &summary)).unwrap();
+    assert_eq!(s["summary"].as_str().unwrap(), summary.to_string());
     let _ = std::fs::remove_dir_all(&d);
 }
 
@@ -372,7 +272,7 @@ fn a_completed_log_is_in_log_time_order_with_the_swaps_at_their_steps() {
         .unwrap()
         .map(|m| {
             let m = m.unwrap();
-            let v = serde_json::from_slice(&m.data).unwrap();
+            let v = decode(&m).unwrap();
             (m.log_time, m.channel.topic.clone(), v)
         })
         .collect();

@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
-"""Reads a run's run.mcap with the official MCAP reader (PyPI `mcap`) and checks it against
-the run's trace.csv and summary.json:
+"""Reads a run's run.mcap with the official MCAP reader and its protobuf decoder (PyPI `mcap`
+and `mcap-protobuf-support`) and checks it against the run's trace.csv and summary.json:
 
-- every channel has a JSON Schema, and every message is JSON that validates against it (PyPI
-  `jsonschema`, the schema's required fields and no others);
+- every channel's schema is protobuf, and every message decodes by the schema in the file with
+  every field set and no other (`run_log_pb.py`);
 - /state has one sample per trace row, and each equals the row of the same step, bit for bit;
 - the envelope exits and returns on /events are at the steps where the trace's flags change,
   and the first exit is summary.json's envelope.first_exit_step;
@@ -21,8 +21,10 @@ import json
 import sys
 from pathlib import Path
 
-import jsonschema
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from run_log_pb import not_as_declared, to_dict
 
 STATE = ["x1", "y1", "x2", "y2", "x3", "y3", "vx1", "vy1", "vx2", "vy2", "vx3", "vy3",
          "l12", "l23", "l13", "l12dot", "l23dot", "l13dot"]
@@ -34,26 +36,17 @@ def main(out: Path) -> int:
     rows = list(csv.DictReader(open(out / "trace.csv", newline="")))
     summary = json.load(open(out / "summary.json"))
     by_topic = {}
-    schemas = {}
-    validators = {}
     with open(out / "run.mcap", "rb") as f:
-        reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages():
-            if channel.topic not in schemas:
-                if schema is None or schema.encoding != "jsonschema":
-                    failures.append(f"{channel.topic} has no JSON Schema")
-                    schemas[channel.topic] = {}
-                else:
-                    schemas[channel.topic] = json.loads(schema.data)
-                cls = jsonschema.validators.validator_for(schemas[channel.topic])
-                cls.check_schema(schemas[channel.topic])
-                validators[channel.topic] = cls(schemas[channel.topic])
-            data = json.loads(message.data)
-            error = jsonschema.exceptions.best_match(validators[channel.topic].iter_errors(data))
-            if error is not None and len(failures) < 20:
-                failures.append(f"{channel.topic} message of log time {message.log_time} does "
-                                f"not validate: {error.message} at {list(error.absolute_path)}")
-            by_topic.setdefault(channel.topic, []).append((message.log_time, data))
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            if schema is None or schema.encoding != "protobuf":
+                failures.append(f"{channel.topic} has no protobuf schema")
+                break
+            wrong = not_as_declared(decoded)
+            if wrong and len(failures) < 20:
+                failures.append(f"{channel.topic} message of log time {message.log_time}: "
+                                f"{', '.join(wrong)}")
+            by_topic.setdefault(channel.topic, []).append((message.log_time, to_dict(decoded)))
 
     # In file order, as a streaming reader meets them, the log times never go back.
     with open(out / "run.mcap", "rb") as f:
@@ -103,7 +96,7 @@ def main(out: Path) -> int:
 
     swaps = [d for _, d in by_topic.get("/policy_swaps", [])]
     want = [(s["at_step"], s["hash"], s["outcome"]) for s in summary["policy_swaps"]]
-    got = [(s["step"], s["hash"], s["outcome"]) for s in swaps]
+    got = [(s["step"] if s["landed"] else None, s["hash"] or None, s["outcome"]) for s in swaps]
     if got != want:
         failures.append(f"/policy_swaps {got}, summary.json's policy_swaps {want}")
     swap_events = [e["step"] for e in events if e["kind"] == "policy_swap"]
@@ -111,7 +104,7 @@ def main(out: Path) -> int:
         failures.append(f"policy_swap events at steps {swap_events}")
 
     summaries = [d for _, d in by_topic.get("/summary", [])]
-    if len(summaries) != 1 or summaries[0]["summary"] != summary:
+    if len(summaries) != 1 or json.loads(summaries[0]["summary"]) != summary:
         failures.append("/summary is not summary.json")
 
     found = {

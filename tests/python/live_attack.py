@@ -67,7 +67,8 @@ async def viewer(url, steps=10, wait=WATCHDOG):
     got = []
     async for m in ws:
         if isinstance(m, bytes) and m[0] == 0x01:
-            got.append(json.loads(m[13:])["step"])
+            # A /state message: its log time.
+            got.append(struct.unpack_from("<Q", m, 5)[0])
             if len(got) >= steps:
                 break
     await ws.close()

@@ -2,8 +2,9 @@
 """A Foxglove WebSocket viewer of `sil run --live` (PyPI `websockets`), for the tests.
 
 Connects with the foxglove.websocket.v1 subprotocol (retrying until the server is up), reads
-serverInfo and the advertised channels, subscribes to every channel, checks each message
-against its channel's JSON Schema (PyPI `jsonschema`) and follows TOPIC:
+serverInfo and the advertised channels, subscribes to every channel, decodes each message by
+its channel's protobuf schema (PyPI `protobuf`, `run_log_pb.py`), checks that it sets every
+field of it, and follows TOPIC:
 
 - `--steps N`: until the stream ends or N steps arrived in a row; prints the longest run of
   consecutive steps, the first and last step and the gaps;
@@ -15,13 +16,15 @@ against its channel's JSON Schema (PyPI `jsonschema`) and follows TOPIC:
 """
 import argparse
 import asyncio
+import base64
 import json
 import struct
 import sys
 import time
 
-import jsonschema
 import websockets
+
+from run_log_pb import message_class, not_as_declared
 
 SUBPROTOCOL = "foxglove.websocket.v1"
 
@@ -49,17 +52,18 @@ async def run(a):
         elif m["op"] == "advertise":
             channels = {c["topic"]: c for c in m["channels"]}
     ch = channels[a.topic]
-    # Every channel carries a JSON Schema, and each message it sends validates against it: the
-    # viewer subscribes to every channel (TOPIC as subscription 7) and checks them all.
-    validators, topic_of = {}, {}
+    # Every channel carries its protobuf schema, and each message it sends decodes by it with
+    # every field set: the viewer subscribes to every channel (TOPIC as subscription 7) and
+    # checks them all.
+    classes, topic_of = {}, {}
     subscriptions = [{"id": 7, "channelId": ch["id"]}]
     for i, c in enumerate(sorted(channels.values(), key=lambda c: c["id"])):
         sub = 7 if c["id"] == ch["id"] else 100 + i
         if sub != 7:
             subscriptions.append({"id": sub, "channelId": c["id"]})
-        schema = json.loads(c["schema"])
-        jsonschema.validators.validator_for(schema).check_schema(schema)
-        validators[sub] = jsonschema.validators.validator_for(schema)(schema)
+        if (c["encoding"], c["schemaEncoding"]) != ("protobuf", "protobuf"):
+            raise SystemExit(f"{c['topic']} is {c['encoding']} with a {c['schemaEncoding']} schema")
+        classes[sub] = message_class(base64.b64decode(c["schema"]), c["schemaName"])
         topic_of[sub] = c["topic"]
     await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
     invalid, validated = [], {}
@@ -77,15 +81,14 @@ async def run(a):
             if m[0] != 0x01:
                 continue
             sub, log_time = struct.unpack_from("<IQ", m, 1)
-            data = json.loads(m[13:])
-            error = jsonschema.exceptions.best_match(validators[sub].iter_errors(data))
+            data = classes[sub].FromString(m[13:])
+            wrong = not_as_declared(data)
             validated[topic_of[sub]] = validated.get(topic_of[sub], 0) + 1
-            if error is not None and len(invalid) < 10:
-                invalid.append(f"{topic_of[sub]} at {log_time} ns: {error.message} at "
-                               f"{list(error.absolute_path)}")
+            if wrong and len(invalid) < 10:
+                invalid.append(f"{topic_of[sub]} at {log_time} ns: {', '.join(wrong)}")
             if sub != 7:
                 continue
-            step = data["step"]
+            step = data.step
             run_len = run_len + 1 if steps and step == steps[-1] + 1 else 1
             best = max(best, run_len)
             steps.append(step)

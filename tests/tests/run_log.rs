@@ -1,5 +1,5 @@
 //! The run log across real processes: `run.mcap` of a lockstep SIL read back by the official
-//! Python MCAP reader and checked by a JSON Schema validator (PyPI `mcap` and `jsonschema`,
+//! Python MCAP reader and its protobuf decoder (PyPI `mcap` and `mcap-protobuf-support`,
 //! `tests/python/check_mcap.py`), and the live view of
 //! `sil run --live` followed by Foxglove WebSocket clients (PyPI `websockets`,
 //! `tests/python/live_client.py`). Skipped, with one line naming what is missing and the
@@ -54,7 +54,7 @@ fn lockstep_run(out: &Path, extra: &[&str]) -> std::process::Output {
 
 #[test]
 fn the_mcap_log_of_a_lockstep_run_holds_every_state_and_the_swaps_and_envelope_events() {
-    let Some(mut py) = python(&["mcap", "jsonschema"]) else {
+    let Some(mut py) = python(&["mcap", "mcap_protobuf"]) else {
         return;
     };
     let d = tmp("mcap");
@@ -128,7 +128,7 @@ fn free_port() -> u16 {
 
 #[test]
 fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trace() {
-    let Some(_) = python(&["websockets", "jsonschema"]) else {
+    let Some(_) = python(&["websockets", "mcap_protobuf"]) else {
         return;
     };
     let d = tmp("live");
@@ -175,7 +175,8 @@ fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trac
     assert!(watched["consecutive"].as_u64().unwrap() >= 100, "{watched}");
     assert_eq!(watched["gaps"], serde_json::json!([]), "{watched}");
     assert_eq!(watched["capabilities"], serde_json::json!(["time"]));
-    // Every message on the socket validates against its channel's schema, /summary included.
+    // Every message on the socket decodes by its channel's schema with every field set,
+    // /summary included.
     for v in [&watched, &left, &ended] {
         assert_eq!(v["invalid"], serde_json::json!([]), "{v}");
     }

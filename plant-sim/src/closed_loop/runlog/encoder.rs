@@ -1,15 +1,11 @@
-//! Step records as JSON messages: the encoder of every channel, with the reused buffers of one run.
-use std::io::Write;
-
+//! Step records as protobuf messages: the encoder of every channel, with the reused buffers
+//! of one run.
 use controller::core::pd;
 use controller::{ControllerConfig, Mode, Reference};
-use msgs::{command_flags, State};
-use serde_json::{json, Value};
+use msgs::{command_flags, Command, State};
 
-use super::channels::{
-    flag_event, state_fields, Topic, CHANNELS, COMMAND_FIELDS, FLAG_NAMES, REFERENCE_FIELDS,
-    TETHER_FIELDS, TIMING_LATENCIES, TRACKING_FIELDS,
-};
+use super::channels::{flag_event, Topic, CHANNELS, FLAG_NAMES};
+use super::schema::Pb;
 use crate::closed_loop::trace::Row;
 
 /// Simulated time `t` [s] as log time [ns].
@@ -34,99 +30,11 @@ pub struct Message {
     pub data: Vec<u8>,
 }
 
-/// A small JSON writer over a reused buffer (numbers in the shortest form that reads back
-/// the same, the trace's numbers bit for bit, written by `zmij`, the formatter serde_json uses,
-/// faster than the trace's `ryu`; a non-finite number is `null`, which JSON needs).
-struct Json<'a> {
-    out: &'a mut Vec<u8>,
-    fmt: &'a mut zmij::Buffer,
-    first: bool,
-}
-
-impl<'a> Json<'a> {
-    fn object(out: &'a mut Vec<u8>, fmt: &'a mut zmij::Buffer, step: u64, t: f64) -> Json<'a> {
-        out.clear();
-        out.push(b'{');
-        let mut j = Json {
-            out,
-            fmt,
-            first: true,
-        };
-        j.int("step", step);
-        j.num("t", t);
-        j
-    }
-    fn key(&mut self, k: &str) {
-        if !self.first {
-            self.out.push(b',');
-        }
-        self.first = false;
-        self.out.push(b'"');
-        self.out.extend_from_slice(k.as_bytes());
-        self.out.extend_from_slice(b"\":");
-    }
-    fn num(&mut self, k: &str, v: f64) {
-        self.key(k);
-        if v.is_finite() {
-            self.out
-                .extend_from_slice(self.fmt.format_finite(v).as_bytes());
-        } else {
-            self.out.extend_from_slice(b"null");
-        }
-    }
-    fn nums(&mut self, ks: &[&str], vs: &[f64]) {
-        for (k, &v) in ks.iter().zip(vs) {
-            self.num(k, v);
-        }
-    }
-    fn int(&mut self, k: &str, v: u64) {
-        self.key(k);
-        let _ = write!(self.out, "{v}");
-    }
-    /// A time of `ns` nanoseconds as {"sec", "nsec"} (each exact in a JavaScript number,
-    /// which `ns` above 2^53 is not); 0, no stamp, is null.
-    fn time(&mut self, k: &str, ns: u64) {
-        self.key(k);
-        if ns == 0 {
-            self.out.extend_from_slice(b"null");
-        } else {
-            let _ = write!(
-                self.out,
-                "{{\"sec\":{},\"nsec\":{}}}",
-                ns / 1_000_000_000,
-                ns % 1_000_000_000
-            );
-        }
-    }
-    /// A policy hash as its 8 hex digits, a string.
-    fn hash(&mut self, k: &str, v: u32) {
-        self.key(k);
-        let _ = write!(self.out, "\"{v:08x}\"");
-    }
-    fn raw(&mut self, k: &str, v: &str) {
-        self.key(k);
-        self.out.extend_from_slice(v.as_bytes());
-    }
-    fn open(&mut self, k: &str) {
-        self.key(k);
-        self.out.push(b'{');
-        self.first = true;
-    }
-    fn close(&mut self) {
-        self.out.push(b'}');
-        self.first = false;
-    }
-    fn end(self) {
-        self.out.push(b'}');
-    }
-}
-
 /// Turns each recorded step into the messages of the step channels and the events.
 pub struct Encoder {
     config: ControllerConfig,
     estimated: bool,
     served: bool,
-    fmt: zmij::Buffer,
     last_flags: u32,
     last_policy: Option<u32>,
     /// The step's messages, reused from step to step (only `len` of them are this step's).
@@ -142,7 +50,6 @@ impl Encoder {
             config,
             estimated,
             served,
-            fmt: zmij::Buffer::new(),
             last_flags: 0,
             last_policy: None,
             messages: Vec::new(),
@@ -163,19 +70,20 @@ impl Encoder {
             .collect()
     }
 
-    fn slot(&mut self, topic: Topic, log_time: u64) -> (&mut Vec<u8>, &mut zmij::Buffer) {
+    /// The buffer of the step's next message, on `topic` at `log_time`.
+    fn slot(&mut self, topic: Topic, log_time: u64) -> &mut Vec<u8> {
         if self.messages.len() == self.len {
             self.messages.push(Message {
                 topic,
                 log_time,
-                data: Vec::with_capacity(1024),
+                data: Vec::with_capacity(512),
             });
         }
         let m = &mut self.messages[self.len];
         m.topic = topic;
         m.log_time = log_time;
         self.len += 1;
-        (&mut m.data, &mut self.fmt)
+        &mut m.data
     }
 
     /// The step's messages: `row` as the trace has it, `stamps` of a served step.
@@ -185,10 +93,8 @@ impl Encoder {
         let (k, t) = (s.step, s.t);
         let lt = log_time(t);
         let state_msg = |enc: &mut Encoder, topic: Topic, y: &[f64]| {
-            let (out, fmt) = enc.slot(topic, lt);
-            let mut j = Json::object(out, fmt, k, t);
-            j.nums(state_fields(), y);
-            j.end();
+            let mut p = Pb::stepped(enc.slot(topic, lt), k, t);
+            p.doubles(y);
         };
         state_msg(self, Topic::State, &s.y);
         state_msg(self, Topic::Measurement, &row.measured.y);
@@ -196,8 +102,44 @@ impl Encoder {
             let e = row.estimate.copied().unwrap_or([f64::NAN; msgs::STATE_DIM]);
             state_msg(self, Topic::Estimate, &e);
         }
-        // PD on the state the controller flew on: the estimate with the filter, else the
-        // measurement.
+        self.command(row, lt);
+        let r = row.reference;
+        {
+            let mut p = Pb::stepped(self.slot(Topic::Reference, lt), k, t);
+            p.doubles(&[r.l, r.ldot]);
+            p.doubles(&r.r);
+            p.doubles(&r.v);
+        }
+        let lerr: [f64; 3] = std::array::from_fn(|j| s.tether_length(j) - r.l);
+        {
+            let el = row.elongations();
+            let mut p = Pb::stepped(self.slot(Topic::Tethers, lt), k, t);
+            p.doubles(row.tensions);
+            p.doubles(&s.y[12..15]);
+            p.double(r.l);
+            p.doubles(&lerr);
+            p.doubles(&el);
+        }
+        {
+            let pos = s.positions();
+            let sat: [f64; 3] = std::array::from_fn(|i| {
+                ((pos[2 * i] - r.r[2 * i]).powi(2) + (pos[2 * i + 1] - r.r[2 * i + 1]).powi(2))
+                    .sqrt()
+            });
+            let mut p = Pb::stepped(self.slot(Topic::Tracking, lt), k, t);
+            p.doubles(&sat);
+            p.double(row.position_error());
+            p.doubles(&lerr);
+        }
+        if let (true, Some(st)) = (self.served, stamps) {
+            self.timing(row, st, lt);
+        }
+        self.events(k, t, row.command);
+    }
+
+    /// `/command`: the applied command, its PD part on the state the controller flew on (the
+    /// estimate with the filter, else the measurement) and the rest, the flags and the policy.
+    fn command(&mut self, row: &Row<'_>, lt: u64) {
         let flown = match row.estimate {
             Some(e) if e.iter().all(|v| v.is_finite()) => State {
                 y: *e,
@@ -216,93 +158,51 @@ impl Encoder {
         applied[..3].copy_from_slice(&c.nu);
         applied[3..].copy_from_slice(&c.u);
         let learned: [f64; 9] = std::array::from_fn(|i| applied[i] - pd_cmd[i]);
-        {
-            let (out, fmt) = self.slot(Topic::Command, lt);
-            let mut j = Json::object(out, fmt, k, t);
-            j.nums(&COMMAND_FIELDS, &applied);
-            j.open("pd");
-            j.nums(&COMMAND_FIELDS, &pd_cmd);
-            j.close();
-            j.open("learned");
-            j.nums(&COMMAND_FIELDS, &learned);
-            j.close();
-            j.int("flags", c.flags as u64);
-            j.hash("policy", c.policy_hash);
-            for (bit, name, _) in FLAG_NAMES {
-                j.raw(name, if c.flags & bit != 0 { "true" } else { "false" });
-            }
-            j.end();
+        let mut p = Pb::stepped(self.slot(Topic::Command, lt), row.state.step, row.state.t);
+        p.doubles(&applied);
+        p.nested(|q| q.doubles(&pd_cmd));
+        p.nested(|q| q.doubles(&learned));
+        p.uint64(c.flags as u64);
+        p.hash(c.policy_hash);
+        for (bit, _, _) in FLAG_NAMES {
+            p.bool(c.flags & bit != 0);
         }
-        let r = row.reference;
-        {
-            let (out, fmt) = self.slot(Topic::Reference, lt);
-            let mut j = Json::object(out, fmt, k, t);
-            j.nums(&REFERENCE_FIELDS[..2], &[r.l, r.ldot]);
-            j.nums(&REFERENCE_FIELDS[2..8], &r.r);
-            j.nums(&REFERENCE_FIELDS[8..], &r.v);
-            j.end();
-        }
-        let lerr: [f64; 3] = std::array::from_fn(|j| s.tether_length(j) - r.l);
-        {
-            let el = row.elongations();
-            let (out, fmt) = self.slot(Topic::Tethers, lt);
-            let mut j = Json::object(out, fmt, k, t);
-            j.nums(&TETHER_FIELDS[..3], row.tensions);
-            j.nums(&TETHER_FIELDS[3..6], &s.y[12..15]);
-            j.num("ld", r.l);
-            j.nums(&TETHER_FIELDS[7..10], &lerr);
-            j.nums(&TETHER_FIELDS[10..], &el);
-            j.end();
-        }
-        {
-            let pos = s.positions();
-            let sat: [f64; 3] = std::array::from_fn(|i| {
-                ((pos[2 * i] - r.r[2 * i]).powi(2) + (pos[2 * i + 1] - r.r[2 * i + 1]).powi(2))
-                    .sqrt()
-            });
-            let pe = row.position_error();
-            let (out, fmt) = self.slot(Topic::Tracking, lt);
-            let mut j = Json::object(out, fmt, k, t);
-            j.nums(&TRACKING_FIELDS[..3], &sat);
-            j.num("pos_err", pe);
-            j.nums(&TRACKING_FIELDS[4..], &lerr);
-            j.end();
-        }
-        if let (true, Some(st)) = (self.served, stamps) {
-            let us = |a: u64, b: u64| {
-                if a > 0 && b >= a {
-                    (b - a) as f64 * 1e-3
-                } else {
-                    f64::NAN
-                }
-            };
-            let answered = c.answers_step == k && c.published_ns > 0;
-            let pub_ns = row.measured.published_ns;
-            let recv = st.plant_received_ns.unwrap_or(0);
-            let (out, fmt) = self.slot(Topic::Timing, lt);
-            let mut j = Json::object(out, fmt, k, t);
-            j.time("state_published", pub_ns);
-            j.time(
-                "controller_received",
-                if answered { c.received_ns } else { 0 },
-            );
-            j.time(
-                "command_published",
-                if answered { c.published_ns } else { 0 },
-            );
-            j.time("plant_received", recv);
-            if answered {
-                j.num("controller_wake_us", us(pub_ns, c.received_ns));
-                j.num("compute_us", c.compute_ns as f64 * 1e-3);
-                j.num("answer_us", us(pub_ns, c.published_ns));
+    }
+
+    /// `/timing` of a served step: its stamps (0: the step had none), then its latencies [us]
+    /// (NaN: the step had no answer).
+    fn timing(&mut self, row: &Row<'_>, st: &Stamps, lt: u64) {
+        let us = |a: u64, b: u64| {
+            if a > 0 && b >= a {
+                (b - a) as f64 * 1e-3
             } else {
-                j.nums(&TIMING_LATENCIES[..3], &[f64::NAN; 3]);
+                f64::NAN
             }
-            j.num("round_trip_us", us(pub_ns, recv));
-            j.time("wall_time", st.wall_time_ns);
-            j.end();
+        };
+        let c = row.command;
+        let k = row.state.step;
+        let answered = c.answers_step == k && c.published_ns > 0;
+        let pub_ns = row.measured.published_ns;
+        let recv = st.plant_received_ns.unwrap_or(0);
+        let mut p = Pb::stepped(self.slot(Topic::Timing, lt), k, row.state.t);
+        p.time(pub_ns);
+        p.time(if answered { c.received_ns } else { 0 });
+        p.time(if answered { c.published_ns } else { 0 });
+        p.time(recv);
+        p.time(st.wall_time_ns);
+        if answered {
+            p.double(us(pub_ns, c.received_ns));
+            p.double(c.compute_ns as f64 * 1e-3);
+            p.double(us(pub_ns, c.published_ns));
+        } else {
+            p.doubles(&[f64::NAN; 3]);
         }
-        // Events: flag edges and policy changes, at the step where they show in the trace.
+        p.double(us(pub_ns, recv));
+    }
+
+    /// Events: flag edges, latch valves closing and policy changes, at the step where they
+    /// show in the trace.
+    fn events(&mut self, k: u64, t: f64, c: &Command) {
         for (bit, _, _) in FLAG_NAMES {
             let (was, is) = (self.last_flags & bit != 0, c.flags & bit != 0);
             if was != is {
@@ -338,32 +238,47 @@ impl Encoder {
     }
 
     fn event(&mut self, step: u64, t: f64, kind: &str, level: u8, text: &str) {
-        let lt = log_time(t);
-        let (out, _) = self.slot(Topic::Events, lt);
-        out.clear();
-        let v = event_json(step, t, kind, level, text);
-        serde_json::to_writer(&mut *out, &v).expect("JSON into memory");
+        write_event(
+            self.slot(Topic::Events, log_time(t)),
+            step,
+            t,
+            kind,
+            level,
+            text,
+        );
     }
 }
 
-/// An `/events` message (foxglove.Log fields, then ours).
-pub fn event_json(step: u64, t: f64, kind: &str, level: u8, text: &str) -> Value {
-    let lt = log_time(t);
-    json!({
-        "timestamp": {"sec": lt / 1_000_000_000, "nsec": lt % 1_000_000_000},
-        "level": level, "message": format!("step {step}, t = {t} s: {text}"),
-        "name": "ttfs", "file": "", "line": 0,
-        "step": step, "t": t, "kind": kind,
-    })
+/// An `/events` message (foxglove.Log's fields, then ours) into `out`.
+pub fn write_event(out: &mut Vec<u8>, step: u64, t: f64, kind: &str, level: u8, text: &str) {
+    let mut p = Pb::new(out);
+    p.time(log_time(t));
+    p.uint64(level as u64);
+    p.string(&format!("step {step}, t = {t} s: {text}"));
+    p.string("ttfs");
+    p.string("");
+    p.fixed32(0);
+    p.uint64(step);
+    p.double(t);
+    p.string(kind);
+}
+
+/// An `/events` message (foxglove.Log's fields, then ours).
+pub fn event_message(step: u64, t: f64, kind: &str, level: u8, text: &str) -> Vec<u8> {
+    let mut out = Vec::new();
+    write_event(&mut out, step, t, kind, level, text);
+    out
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::schema::{descriptor_set, to_json};
     use super::*;
+    use serde_json::Value;
 
-    /// `/timing` of a served step: every stamp a time {sec, nsec} whose two integers are exact
-    /// in a JavaScript number (a UNIX time in ns is above 2^53) and give back the nanoseconds;
-    /// a stamp the step did not have is null.
+    /// `/timing` of a served step: every stamp a time {seconds, nanos} whose two integers are
+    /// exact in a JavaScript number (a UNIX time in ns is above 2^53) and give back the
+    /// nanoseconds; a stamp the step did not have is time 0, a latency it did not have NaN.
     #[test]
     fn timing_stamps_are_times_that_javascript_keeps_exact() {
         let s = crate::closed_loop::scenario::Scenario::default();
@@ -398,10 +313,10 @@ mod tests {
             .iter()
             .find(|m| m.topic == Topic::Timing)
             .expect("a /timing message");
-        let v: Value = serde_json::from_slice(&m.data).unwrap();
+        let v = to_json(&descriptor_set(), "ttfs.Timing", &m.data).unwrap();
         let ns = |k: &str| {
             let t = &v[k];
-            let (sec, nsec) = (t["sec"].as_u64().unwrap(), t["nsec"].as_u64().unwrap());
+            let (sec, nsec) = (t["seconds"].as_u64().unwrap(), t["nanos"].as_u64().unwrap());
             assert!(sec < 1 << 53 && nsec < 1_000_000_000, "{k}: {t}");
             sec * 1_000_000_000 + nsec
         };
@@ -409,7 +324,8 @@ mod tests {
         assert_eq!(ns("state_published"), 123_456_789_012);
         assert_eq!(ns("controller_received"), 123_456_790_000);
         assert_eq!(ns("command_published"), 123_456_799_999);
-        assert!(v["plant_received"].is_null(), "{v}");
+        assert_eq!(ns("plant_received"), 0, "{v}");
+        assert!(v["round_trip_us"].is_null(), "NaN: {v}");
         assert!(
             (v["answer_us"].as_f64().unwrap() - 10.987).abs() < 1e-9,
             "{v}"
@@ -458,7 +374,7 @@ mod tests {
             enc.encode(&row, None);
             for m in enc.messages[..enc.len].iter() {
                 if m.topic == Topic::Events {
-                    events.push(serde_json::from_slice::<Value>(&m.data).unwrap());
+                    events.push(to_json(&descriptor_set(), "foxglove.Log", &m.data).unwrap());
                 }
             }
         }

@@ -273,17 +273,20 @@ impl Feed {
     }
 }
 
+/// The channels as the file has them: protobuf, each with the schema's `FileDescriptorSet` in
+/// base64 (as the protocol carries a binary schema).
 fn advertise(topics: &[Topic]) -> String {
+    let schema = data_encoding::BASE64.encode(&super::schema::schema_data());
     let channels: Vec<Value> = topics
         .iter()
         .map(|t| {
             json!({
                 "id": t.id(),
                 "topic": t.name(),
-                "encoding": "json",
+                "encoding": "protobuf",
                 "schemaName": t.schema_name(),
-                "schema": t.schema().to_string(),
-                "schemaEncoding": "jsonschema",
+                "schema": schema,
+                "schemaEncoding": "protobuf",
             })
         })
         .collect();

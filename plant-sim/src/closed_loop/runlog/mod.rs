@@ -1,16 +1,16 @@
-//! The run log: every recorded step as JSON messages on named channels, written into
+//! The run log: every recorded step as protobuf messages on named channels, written into
 //! `run.mcap` (MCAP, the format Foxglove, PlotJuggler and ROS 2 bags use) and served live over
 //! the Foxglove WebSocket protocol ([`live`]).
 //!
-//! Each channel carries a JSON Schema (`jsonschema` encoding), so a viewer reads it without a
-//! plugin. Log time is the plant's simulated time in nanoseconds; SIL runs add the wall-clock
+//! Each channel's schema is the `FileDescriptorSet` of its message ([`schema`]), so a viewer
+//! decodes it without a plugin. Log time is the plant's simulated time in nanoseconds; SIL runs add the wall-clock
 //! and monotonic stamps of each step on `/timing`. [`CHANNELS`] lists them; the step channels
 //! are written by the [`crate::closed_loop::runner::Recorder`] on the thread that writes the
 //! trace, between two steps, exactly as the trace is.
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::closed_loop::scenario::Scenario;
 use crate::closed_loop::trace::Row;
@@ -18,9 +18,11 @@ use crate::closed_loop::trace::Row;
 mod channels;
 mod encoder;
 pub mod live;
+pub mod schema;
 
 pub use channels::{state_fields, Topic, CHANNELS, COMMAND_FIELDS, REFERENCE_FIELDS};
-pub use encoder::{event_json, log_time, Encoder, Message, Stamps};
+pub use encoder::{event_message, log_time, Encoder, Message, Stamps};
+use schema::Pb;
 
 /// A sink the MCAP writer takes: a file, or memory in the benches.
 pub trait WriteSeek: Write + Seek + Send {}
@@ -48,13 +50,14 @@ impl McapLog {
             .compression(Some(mcap::Compression::Lz4))
             .library(format!("ttfs {}", env!("CARGO_PKG_VERSION")));
         let mut writer = opts.create(sink).map_err(mcap_err)?;
+        let data = schema::schema_data();
         for &t in topics {
-            let schema = serde_json::to_vec(&t.schema()).expect("JSON into memory");
+            // One schema record per message (the three state channels share one).
             let sid = writer
-                .add_schema_with_id(t.id(), t.schema_name(), "jsonschema", &schema)
+                .add_schema(t.schema_name(), "protobuf", &data)
                 .map_err(mcap_err)?;
             writer
-                .add_channel_with_id(t.id(), sid, t.name(), "json", &BTreeMap::new())
+                .add_channel_with_id(t.id(), sid, t.name(), "protobuf", &BTreeMap::new())
                 .map_err(mcap_err)?;
         }
         Ok(McapLog {
@@ -95,7 +98,7 @@ impl McapLog {
     /// Writes `summary` on `/summary` at the last log time and closes the file.
     pub fn finish(mut self, summary: &Value) -> std::io::Result<()> {
         let last = self.last_time;
-        let msg = summary_json(last, summary);
+        let msg = summary_message(last, summary);
         self.write(Topic::Summary, last, &msg)?;
         self.writer.finish().map_err(mcap_err)?;
         let mut sink = self.writer.into_inner();
@@ -103,10 +106,14 @@ impl McapLog {
     }
 }
 
-/// A `/summary` message at log time `lt` (the run's, not a step's: it has no `step`).
-pub fn summary_json(lt: u64, summary: &Value) -> Vec<u8> {
-    serde_json::to_vec(&json!({"t": lt as f64 * 1e-9, "summary": summary}))
-        .expect("JSON into memory")
+/// A `/summary` message at log time `lt` (the run's, not a step's: it has no `step`): `summary`
+/// as JSON text.
+pub fn summary_message(lt: u64, summary: &Value) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut p = Pb::new(&mut out);
+    p.double(lt as f64 * 1e-9);
+    p.string(&summary.to_string());
+    out
 }
 
 /// What the recorder writes each step into: `run.mcap`, the live view, or both.
@@ -173,7 +180,7 @@ impl RunLog {
             // The plant's report, at the last step (a SIL run's summary.json comes later, in
             // the file only).
             let lt = self.last_time;
-            let data = summary_json(lt, summary);
+            let data = summary_message(lt, summary);
             l.send(
                 lt,
                 &[Message {
@@ -258,23 +265,23 @@ pub fn complete_sil(
     let last = messages.iter().map(|m| m.log_time).max().unwrap_or(0);
     let mut swap_msgs: Vec<(u64, Topic, Vec<u8>)> = Vec::new();
     for s in swaps {
-        let step = s.get("at_step").and_then(Value::as_u64);
-        let lt = step.map_or(last, |k| log_time(k as f64 * dt));
+        let at_step = s.get("at_step").and_then(Value::as_u64);
+        let lt = at_step.map_or(last, |k| log_time(k as f64 * dt));
         let t = lt as f64 * 1e-9;
-        let hash = s.get("hash").and_then(Value::as_str);
-        let outcome = s
-            .get("outcome")
-            .and_then(Value::as_str)
-            .unwrap_or("unknown");
-        let reason = s.get("reason").and_then(Value::as_str);
-        let file = s.get("file").and_then(Value::as_str);
-        let source = s.get("source").and_then(Value::as_str);
-        let msg = json!({
-            "step": step, "t": t, "file": file, "hash": hash, "outcome": outcome,
-            "reason": reason, "source": source,
-        });
-        let to_vec = |v: &Value| serde_json::to_vec(v).expect("JSON into memory");
-        swap_msgs.push((lt, Topic::PolicySwaps, to_vec(&msg)));
+        // A swap that landed at no step sits at the run's last step.
+        let step = at_step.unwrap_or_else(|| (t / dt).round() as u64);
+        let text_of = |k: &str| s.get(k).and_then(Value::as_str);
+        let (hash, file, reason) = (text_of("hash"), text_of("file"), text_of("reason"));
+        let outcome = text_of("outcome").unwrap_or("unknown");
+        let mut msg = Vec::new();
+        let mut p = Pb::new(&mut msg);
+        p.uint64(step);
+        p.double(t);
+        p.bool(at_step.is_some());
+        for v in [file, hash, Some(outcome), reason, text_of("source")] {
+            p.string(v.unwrap_or(""));
+        }
+        swap_msgs.push((lt, Topic::PolicySwaps, msg));
         let text = format!(
             "policy swap {}: {}{}{}",
             hash.unwrap_or("-"),
@@ -283,8 +290,8 @@ pub fn complete_sil(
             reason.map(|r| format!(": {r}")).unwrap_or_default(),
         );
         let level = if outcome == "accepted" { 2 } else { 3 };
-        let ev = event_json(step.unwrap_or(0), t, "policy_swap", level, &text);
-        swap_msgs.push((lt, Topic::Events, to_vec(&ev)));
+        let ev = event_message(step, t, "policy_swap", level, &text);
+        swap_msgs.push((lt, Topic::Events, ev));
     }
     // Stable: the swaps of one step keep summary.json's order.
     swap_msgs.sort_by_key(|m| m.0);
