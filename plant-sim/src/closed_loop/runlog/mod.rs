@@ -47,7 +47,9 @@ impl McapLog {
     pub fn new(sink: Box<dyn WriteSeek>, topics: &[Topic]) -> std::io::Result<McapLog> {
         let opts = mcap::WriteOptions::new()
             .profile("")
-            .compression(Some(mcap::Compression::Lz4))
+            // Uncompressed chunks: protobuf numbers are 8 bytes of near-random bits each, which
+            // LZ4 shrank by a fifth at twice the log's cost (docs/foxglove.md).
+            .compression(None)
             .library(format!("ttfs {}", env!("CARGO_PKG_VERSION")));
         let mut writer = opts.create(sink).map_err(mcap_err)?;
         let data = schema::schema_data();
