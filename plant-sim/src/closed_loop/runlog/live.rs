@@ -15,25 +15,26 @@
 //! and hold at most [`MAX_SUBSCRIPTIONS`], and the queued steps take at most
 //! [`MAX_QUEUED_BYTES`]. When a flood of connections ends, the server serves again.
 //!
-//! The crates.io `foxglove` SDK serves this protocol too, but brings tokio, prost and the C
-//! builds of zstd and lz4 (61 crates this workspace does not have); this server is one file
-//! over `tungstenite`'s blocking sockets.
-use std::collections::BTreeMap;
+//! The crates.io `foxglove` SDK serves this protocol too, but brings tokio and the C builds of
+//! zstd and lz4, which this workspace does not have; this server is over `tungstenite`'s
+//! blocking sockets: this file (the feed and the connections), [`viewer`] (one viewer) and
+//! [`subscriptions`].
 use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::net::{SocketAddr, TcpListener};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
-use tungstenite::handshake::server::{ErrorResponse, Request, Response};
-use tungstenite::protocol::frame::coding::CloseCode;
-use tungstenite::protocol::WebSocketConfig;
-use tungstenite::{Message as WsMessage, WebSocket};
 
 use super::{Message, Topic};
+
+mod subscriptions;
+mod viewer;
+
+pub use viewer::RUN_ENDED;
 
 /// The subprotocol a viewer must ask for.
 pub const SUBPROTOCOL: &str = "foxglove.websocket.v1";
@@ -368,364 +369,17 @@ fn accept(listener: TcpListener, clients: Clients, advertise: Arc<str>, stats: A
             .stack_size(CLIENT_STACK)
             .spawn(move || {
                 let _slot = slot;
-                serve_client(stream, crx, &advertise, &stats)
+                viewer::serve_client(stream, crx, &advertise, &stats)
             });
-    }
-}
-
-/// A socket whose reads end at a deadline (the handshake's), or after the socket's own read
-/// timeout once the deadline is lifted.
-struct Deadline {
-    stream: TcpStream,
-    until: Option<Instant>,
-}
-
-impl Read for Deadline {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        if let Some(until) = self.until {
-            let left = until.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(std::io::ErrorKind::TimedOut.into());
-            }
-            self.stream.set_read_timeout(Some(left))?;
-        }
-        self.stream.read(buf)
-    }
-}
-
-impl Write for Deadline {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.stream.write(buf)
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.stream.flush()
-    }
-}
-
-type Socket = WebSocket<Deadline>;
-
-/// The limits of one viewer's socket: messages and frames up to [`MAX_MESSAGE_BYTES`], small
-/// buffers, and a write buffer that cannot grow past 1 MiB.
-fn ws_config() -> WebSocketConfig {
-    WebSocketConfig::default()
-        .read_buffer_size(16 << 10)
-        .write_buffer_size(64 << 10)
-        .max_write_buffer_size(1 << 20)
-        .max_message_size(Some(MAX_MESSAGE_BYTES))
-        .max_frame_size(Some(MAX_MESSAGE_BYTES))
-}
-
-/// The handshake: only viewers that speak `foxglove.websocket.v1`.
-#[allow(clippy::result_large_err)]
-fn handshake(req: &Request, mut resp: Response) -> Result<Response, ErrorResponse> {
-    let offered = req
-        .headers()
-        .get_all("Sec-WebSocket-Protocol")
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .any(|p| p.trim() == SUBPROTOCOL);
-    if !offered {
-        let mut e = ErrorResponse::new(Some(format!(
-            "this is a Foxglove WebSocket server: connect with the subprotocol {SUBPROTOCOL}\n"
-        )));
-        *e.status_mut() = tungstenite::http::StatusCode::BAD_REQUEST;
-        return Err(e);
-    }
-    resp.headers_mut().insert(
-        "Sec-WebSocket-Protocol",
-        tungstenite::http::HeaderValue::from_static(SUBPROTOCOL),
-    );
-    Ok(resp)
-}
-
-fn serve_client(stream: TcpStream, rx: Receiver<Arc<Batch>>, advertise: &str, stats: &LiveStats) {
-    let _ = stream.set_nodelay(true);
-    let _ = stream.set_write_timeout(Some(Duration::from_secs(2)));
-    let socket = Deadline {
-        stream,
-        until: Some(Instant::now() + HANDSHAKE_TIMEOUT),
-    };
-    let mut ws = match tungstenite::accept_hdr_with_config(socket, handshake, Some(ws_config())) {
-        Ok(ws) => ws,
-        Err(_) => {
-            stats.refused_connections.fetch_add(1, Ordering::Relaxed);
-            return;
-        }
-    };
-    stats.clients.fetch_add(1, Ordering::Relaxed);
-    ws.get_mut().until = None;
-    let _ = ws
-        .get_ref()
-        .stream
-        .set_read_timeout(Some(Duration::from_millis(2)));
-    let info = json!({
-        "op": "serverInfo",
-        "name": "ttfs plant (read-only)",
-        "capabilities": ["time"],
-        "supportedEncodings": [],
-        "metadata": {"read_only": "true"},
-        "sessionId": format!("{}", std::process::id()),
-    });
-    if ws.send(WsMessage::text(info.to_string())).is_err()
-        || ws.send(WsMessage::text(advertise.to_string())).is_err()
-    {
-        return;
-    }
-    let mut subs = Subscriptions::default();
-    loop {
-        // Send what is queued.
-        let mut ended = false;
-        let mut first = true;
-        loop {
-            let got = if first {
-                first = false;
-                rx.recv_timeout(Duration::from_millis(5))
-            } else {
-                rx.try_recv().map_err(|e| match e {
-                    std::sync::mpsc::TryRecvError::Empty => RecvTimeoutError::Timeout,
-                    std::sync::mpsc::TryRecvError::Disconnected => RecvTimeoutError::Disconnected,
-                })
-            };
-            match got {
-                Ok(b) => {
-                    if send_batch(&mut ws, &b, &subs).is_err() {
-                        return;
-                    }
-                }
-                Err(RecvTimeoutError::Timeout) => break,
-                Err(RecvTimeoutError::Disconnected) => {
-                    ended = true;
-                    break;
-                }
-            }
-        }
-        if ws.flush().is_err() {
-            return;
-        }
-        if ended {
-            let _ = ws.send(WsMessage::text(
-                json!({"op": "status", "level": 0, "message": RUN_ENDED, "id": "ended"})
-                    .to_string(),
-            ));
-            close(&mut ws, CloseCode::Normal, RUN_ENDED);
-            return;
-        }
-        // Read what the viewer sent.
-        match ws.read() {
-            Ok(WsMessage::Text(t)) => handle_text(&mut ws, t.as_str(), &mut subs, stats),
-            Ok(WsMessage::Binary(_)) => ignored(&mut ws, "a binary message", stats),
-            Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
-            Err(tungstenite::Error::Capacity(_)) => {
-                stats
-                    .ignored_client_messages
-                    .fetch_add(1, Ordering::Relaxed);
-                // A close reason fits in 123 bytes.
-                let why = format!(
-                    "the ttfs live view takes messages of at most {MAX_MESSAGE_BYTES} bytes"
-                );
-                close(&mut ws, CloseCode::Size, &why);
-                return;
-            }
-            Err(_) => return,
-        }
-    }
-}
-
-/// What the live view tells its viewers when the run ends: in a status and as the reason of
-/// the close frame (status 1000, a normal closure).
-pub const RUN_ENDED: &str = "the run ended";
-
-/// Closes with status `code` and `reason`, then reads until the viewer answers the close
-/// (a few hundred reads of the 2 ms timeout at most: a viewer that never answers is left).
-fn close(ws: &mut Socket, code: CloseCode, reason: &str) {
-    let frame = tungstenite::protocol::CloseFrame {
-        code,
-        reason: reason.into(),
-    };
-    if ws.close(Some(frame)).is_err() {
-        return;
-    }
-    for _ in 0..250 {
-        match ws.read() {
-            Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) =>
-            {
-                let _ = ws.flush();
-            }
-            Err(_) => return,
-        }
-    }
-}
-
-fn send_batch(ws: &mut Socket, b: &Batch, subs: &Subscriptions) -> tungstenite::Result<()> {
-    let mut time = Vec::with_capacity(9);
-    time.push(0x02);
-    time.extend_from_slice(&b.log_time.to_le_bytes());
-    ws.write(WsMessage::binary(time))?;
-    for (channel, data) in &b.messages {
-        for sub in subs.of(*channel) {
-            let mut m = Vec::with_capacity(13 + data.len());
-            m.push(0x01);
-            m.extend_from_slice(&sub.to_le_bytes());
-            m.extend_from_slice(&b.log_time.to_le_bytes());
-            m.extend_from_slice(data);
-            ws.write(WsMessage::binary(m))?;
-        }
-    }
-    Ok(())
-}
-
-fn status(ws: &mut Socket, level: u8, message: &str) {
-    let _ = ws.send(WsMessage::text(
-        json!({"op": "status", "level": level, "message": message}).to_string(),
-    ));
-}
-
-fn ignored(ws: &mut Socket, what: &str, stats: &LiveStats) {
-    stats
-        .ignored_client_messages
-        .fetch_add(1, Ordering::Relaxed);
-    status(
-        ws,
-        1,
-        &format!("the ttfs live view is read-only: {what} was ignored"),
-    );
-}
-
-/// A viewer's subscriptions: subscription id -> channel id, at most [`MAX_SUBSCRIPTIONS`].
-#[derive(Debug, Default)]
-struct Subscriptions {
-    by_id: BTreeMap<u32, u16>,
-}
-
-/// What one subscribe message did.
-#[derive(Debug, Default, PartialEq, Eq)]
-struct Subscribed {
-    added: usize,
-    /// Entries that name no channel of the log or are not {id, channelId}, and the first.
-    malformed: usize,
-    first_malformed: Option<String>,
-    /// Entries refused because the viewer holds [`MAX_SUBSCRIPTIONS`].
-    over_limit: usize,
-}
-
-impl Subscriptions {
-    /// Adds the entries of a subscribe's `subscriptions` (an id already held moves to the
-    /// entry's channel).
-    fn subscribe(&mut self, list: &[Value]) -> Subscribed {
-        let mut r = Subscribed::default();
-        for s in list {
-            let id = s
-                .get("id")
-                .and_then(Value::as_u64)
-                .and_then(|i| u32::try_from(i).ok());
-            let ch = s.get("channelId").and_then(Value::as_u64);
-            match (id, ch) {
-                (Some(id), Some(ch)) if super::CHANNELS.iter().any(|t| t.id() as u64 == ch) => {
-                    if self.by_id.len() >= MAX_SUBSCRIPTIONS && !self.by_id.contains_key(&id) {
-                        r.over_limit += 1;
-                    } else {
-                        self.by_id.insert(id, ch as u16);
-                        r.added += 1;
-                    }
-                }
-                _ => {
-                    r.malformed += 1;
-                    if r.first_malformed.is_none() {
-                        let mut text = s.to_string();
-                        if text.len() > 200 {
-                            let mut cut = 200;
-                            while !text.is_char_boundary(cut) {
-                                cut -= 1;
-                            }
-                            text.truncate(cut);
-                            text.push_str("...");
-                        }
-                        r.first_malformed = Some(text);
-                    }
-                }
-            }
-        }
-        r
-    }
-
-    fn unsubscribe(&mut self, ids: &[Value]) {
-        for id in ids.iter().filter_map(Value::as_u64) {
-            if let Ok(id) = u32::try_from(id) {
-                self.by_id.remove(&id);
-            }
-        }
-    }
-
-    /// The subscription ids on `channel`.
-    fn of(&self, channel: u16) -> impl Iterator<Item = u32> + '_ {
-        self.by_id
-            .iter()
-            .filter(move |(_, &c)| c == channel)
-            .map(|(&s, _)| s)
-    }
-}
-
-impl Subscribed {
-    /// The one status a subscribe gets when some of it was refused.
-    fn complaint(&self) -> Option<String> {
-        let mut parts = Vec::new();
-        if self.malformed > 0 {
-            parts.push(format!(
-                "{} entries name no channel of the log or are not {{\"id\", \"channelId\"}} \
-                 (the first: {})",
-                self.malformed,
-                self.first_malformed.as_deref().unwrap_or("")
-            ));
-        }
-        if self.over_limit > 0 {
-            parts.push(format!(
-                "{} entries were refused: a viewer holds at most {MAX_SUBSCRIPTIONS} \
-                 subscriptions (unsubscribe some first)",
-                self.over_limit
-            ));
-        }
-        (!parts.is_empty()).then(|| format!("subscribe: {}", parts.join("; ")))
-    }
-}
-
-fn handle_text(ws: &mut Socket, text: &str, subs: &mut Subscriptions, stats: &LiveStats) {
-    let v: Value = match serde_json::from_str(text) {
-        Ok(v) => v,
-        Err(_) => return ignored(ws, "a message that is not JSON", stats),
-    };
-    match v.get("op").and_then(Value::as_str) {
-        Some("subscribe") => {
-            let list = v.get("subscriptions").and_then(Value::as_array);
-            let Some(list) = list else {
-                return ignored(ws, "a subscribe without subscriptions", stats);
-            };
-            if let Some(why) = subs.subscribe(list).complaint() {
-                status(ws, 2, &why);
-            }
-        }
-        Some("unsubscribe") => {
-            let ids = v.get("subscriptionIds").and_then(Value::as_array);
-            subs.unsubscribe(ids.map_or(&[][..], Vec::as_slice));
-        }
-        Some(op) => ignored(ws, &format!("op {op:?}"), stats),
-        None => ignored(ws, "a message without an op", stats),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Read;
+    use std::net::TcpStream;
+    use tungstenite::{Message as WsMessage, WebSocket};
 
     /// When the run ends, a viewer gets the close frame with status 1000 (normal closure) and
     /// the reason, after the status that says so.
@@ -746,37 +400,6 @@ mod tests {
         assert_eq!(u16::from(frame.code), 1000);
         assert_eq!(frame.reason.as_str(), RUN_ENDED);
         assert!(status.is_some_and(|s| s.contains(RUN_ENDED)));
-    }
-
-    /// A subscribe beyond the cap adds nothing past it and says so once, however many
-    /// entries it has; ids are kept by id, so re-subscribing an id moves it, and unsubscribe
-    /// removes exactly the ids named.
-    #[test]
-    fn subscriptions_are_capped_and_a_subscribe_gets_one_complaint() {
-        let mut subs = Subscriptions::default();
-        let ch = Topic::State.id() as u64;
-        let list: Vec<Value> = (0..5000)
-            .map(|i| json!({"id": i, "channelId": ch}))
-            .chain([json!({"id": 9, "channelId": 999}), json!("junk")])
-            .collect();
-        let r = subs.subscribe(&list);
-        assert_eq!(r.added, MAX_SUBSCRIPTIONS);
-        assert_eq!(r.over_limit, 5000 - MAX_SUBSCRIPTIONS);
-        assert_eq!(r.malformed, 2);
-        let why = r.complaint().unwrap();
-        assert!(why.contains("at most 64 subscriptions"), "{why}");
-        assert!(
-            why.contains(r#"the first: {"channelId":999,"id":9}"#),
-            "{why}"
-        );
-        assert_eq!(subs.of(Topic::State.id()).count(), MAX_SUBSCRIPTIONS);
-        // An id held moves to another channel even at the cap.
-        let r = subs.subscribe(&[json!({"id": 3, "channelId": Topic::Command.id()})]);
-        assert_eq!((r.added, r.complaint()), (1, None));
-        assert_eq!(subs.of(Topic::Command.id()).collect::<Vec<_>>(), [3]);
-        subs.unsubscribe(&[json!(3), json!(4), json!(1u64 << 40)]);
-        assert_eq!(subs.of(Topic::Command.id()).count(), 0);
-        assert_eq!(subs.of(Topic::State.id()).count(), MAX_SUBSCRIPTIONS - 2);
     }
 
     /// A viewer of `feed`: the handshake done, serverInfo and advertise read.
