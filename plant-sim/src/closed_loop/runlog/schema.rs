@@ -395,7 +395,13 @@ impl<'a> Pb<'a> {
 
     fn key(&mut self, wire: WireType) {
         self.tag += 1;
-        encode_key(self.tag, wire, self.out);
+        // A field of the first 15 has a key of one byte: written here, not by the varint loop.
+        let key = self.tag << 3 | wire as u32;
+        if key < 0x80 {
+            self.out.push(key as u8);
+        } else {
+            encode_key(self.tag, wire, self.out);
+        }
     }
 
     pub(super) fn double(&mut self, v: f64) {
