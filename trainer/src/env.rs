@@ -41,7 +41,7 @@ pub use reward::{
     thrust_charge, worst_reward, RewardWeights, DEFAULT_THRUST_FREE,
 };
 pub use settings::{
-    EnvConfig, Level, LevelKind, ObsMode, ResetMode, SatelliteBase, SatelliteGains,
+    EnvConfig, FeedForwardBase, Level, LevelKind, ObsMode, ResetMode, SatelliteBase, SatelliteGains,
 };
 
 /// The outcome of one step.
@@ -142,6 +142,9 @@ impl FormationEnv {
         }
         // The base flies under the agent's term in the core's one composition.
         controller.set_satellite_base(config.satellite_base.map(|b| b.law()));
+        let ff = config.satellite_base.map(|b| b.feed_forward()).transpose();
+        let ff = ff.map_err(EnvError::FeedForwardGain)?.flatten();
+        controller.set_disturbance_feed_forward(ff);
         Ok(FormationEnv {
             norm: Normalisation::for_config(&scenario, &config),
             controller,

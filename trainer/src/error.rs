@@ -251,6 +251,11 @@ pub enum EnvError {
         spec: PathBuf,
         source: CampaignError,
     },
+    /// `[env] satellite_base`'s feed-forward gain is one the control core refuses.
+    FeedForwardGain(f64),
+    /// `[env] satellite_base` feeds the filter's estimate forward, and the run's episodes fly
+    /// no navigation filter (`make_env_with` checks).
+    FeedForwardWithoutFilter,
 }
 
 impl std::fmt::Display for EnvError {
@@ -260,6 +265,19 @@ impl std::fmt::Display for EnvError {
             EnvError::Dispersion { spec, source } => {
                 write!(f, "--dispersion {}: {source}", spec.display())
             }
+            EnvError::FeedForwardGain(g) => write!(
+                f,
+                "`env.satellite_base.disturbance_feed_forward.gain` = {g} is not allowed: must \
+                 be a number from 0 to {} (1: all of the filter's estimated disturbance fed \
+                 forward)",
+                controller::core::feed_forward::MAX_FEED_FORWARD_GAIN
+            ),
+            EnvError::FeedForwardWithoutFilter => f.write_str(
+                "`env.satellite_base.disturbance_feed_forward` flies the navigation filter's \
+                 estimate of the disturbance, and the episodes fly no filter: set \
+                 `[dispersion] estimator = true` (without a dispersion, `[estimator] enabled = \
+                 true` in the scenario)",
+            ),
         }
     }
 }
@@ -269,6 +287,7 @@ impl std::error::Error for EnvError {
         match self {
             EnvError::TetherPolicy(e) => Some(e),
             EnvError::Dispersion { source, .. } => Some(source),
+            EnvError::FeedForwardGain(_) | EnvError::FeedForwardWithoutFilter => None,
         }
     }
 }

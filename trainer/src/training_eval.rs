@@ -9,7 +9,7 @@ use controller::core::AnyPolicy;
 use crate::config::RunConfig;
 use crate::curves::EvalRow;
 use crate::dispersion::Dispersion;
-use crate::env::{FormationEnv, Level, LevelKind, ObsMode, ResetMode};
+use crate::env::{EnvError, FormationEnv, Level, LevelKind, ObsMode, ResetMode};
 use crate::error::{ExportError, RunError};
 use crate::frozen::FrozenPolicy;
 use crate::rng::Rng;
@@ -47,13 +47,26 @@ pub fn make_env_with(
         Some(d) => d.base()?,
         None => cfg.scenario()?,
     };
+    // The feed-forward base flies the filter's estimate: every episode flies the filter.
+    let filtered = match &dispersion {
+        Some(d) => d.estimator == Some(true),
+        None => scenario.estimator.is_some(),
+    };
+    let ff = cfg.env.satellite_base.map(|b| b.feed_forward());
+    if matches!(ff, Some(Ok(Some(_)))) && !filtered {
+        return Err(RunError::Config(
+            EnvError::FeedForwardWithoutFilter.to_string(),
+        ));
+    }
     let level = match cfg.level {
         LevelKind::Tether => Level::Tether,
         LevelKind::Central => Level::Central,
         LevelKind::Satellite => Level::Satellite(tether_policy()?),
     };
-    let env = FormationEnv::new(scenario, level, cfg.env.clone())
-        .map_err(|e| RunError::Config(format!("{}: {e}", cfg.tether_policy)))?;
+    let env = FormationEnv::new(scenario, level, cfg.env.clone()).map_err(|e| match e {
+        EnvError::TetherPolicy(_) => RunError::Config(format!("{}: {e}", cfg.tether_policy)),
+        e => RunError::Config(e.to_string()),
+    })?;
     Ok(match dispersion {
         Some(d) => env.with_dispersion(Arc::new(d)),
         None => env,

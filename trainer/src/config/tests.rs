@@ -180,8 +180,9 @@ fn the_satellite_base_is_read_saved_and_checked_by_key() {
     .unwrap();
     let c = RunConfig { env, ..base };
     c.validate().unwrap();
-    let g = c.env.satellite_base.unwrap().scheduled_gain;
+    let g = *c.env.satellite_base.unwrap().schedule();
     assert_eq!((g.stiff.kp, g.stiff.kd, g.to), (160.0, 15.0, 4.0));
+    assert_eq!(c.env.satellite_base.unwrap().feed_forward(), Ok(None));
     let back: RunConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
     assert_eq!(back, c);
     let refused = |c: &RunConfig, says: &str| {
@@ -189,7 +190,7 @@ fn the_satellite_base_is_read_saved_and_checked_by_key() {
         assert!(e.contains(says), "{says}: {e}");
     };
     let mut d = c.clone();
-    d.env.satellite_base.as_mut().unwrap().scheduled_gain.to = -1.0;
+    d.env.satellite_base.as_mut().unwrap().schedule_mut().to = -1.0;
     refused(
         &d,
         "`env.satellite_base.scheduled_gain.to` = -1 is not allowed",
@@ -199,7 +200,7 @@ fn the_satellite_base_is_read_saved_and_checked_by_key() {
         .satellite_base
         .as_mut()
         .unwrap()
-        .scheduled_gain
+        .schedule_mut()
         .stiff
         .kd = f64::NAN;
     refused(
@@ -218,6 +219,63 @@ fn the_satellite_base_is_read_saved_and_checked_by_key() {
     .unwrap_err()
     .to_string();
     assert!(unknown.contains("fixed_gain"), "{unknown}");
+}
+
+/// The feed-forward base (`satellite_base = { disturbance_feed_forward = { scheduled_gain = ..,
+/// gain = .. } }`, a campaign arm's key) reads and saves as written, flies its gain beside the
+/// schedule, and a gain the core refuses is refused by key; the direct law's thrust bound
+/// (`satellite_thrust_max`) sets the satellite action range, and is refused under the gains
+/// law, outside (0, 1] m/s^2 and on the tether level.
+#[test]
+fn the_feed_forward_base_and_the_thrust_bound_are_read_saved_and_checked_by_key() {
+    let base = RunConfig {
+        tether_policy: "tether.policy".into(),
+        ..RunConfig::default_for(LevelKind::Satellite)
+    };
+    assert!(!toml::to_string(&base)
+        .unwrap()
+        .contains("satellite_thrust_max"));
+    let env: crate::env::EnvConfig = toml::from_str(
+        "satellite_thrust_max = 0.05\nsatellite_base = { disturbance_feed_forward = { \
+         scheduled_gain = { soft = { kp = 5.0, kd = 20.0 }, stiff = { kp = 160.0, kd = 15.0 }, \
+         from = 0.0, to = 4.0 }, gain = 1.0 } }",
+    )
+    .unwrap();
+    let c = RunConfig { env, ..base };
+    c.validate().unwrap();
+    let b = c.env.satellite_base.unwrap();
+    assert_eq!(b.schedule().stiff.kp, 160.0);
+    assert_eq!(b.feed_forward().unwrap().unwrap().gain, 1.0);
+    let back: RunConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+    assert_eq!(back, c);
+    let act = crate::env::Normalisation::for_config(&Default::default(), &c.env).satellite_act;
+    assert_eq!((act.min, act.max), ([-0.05; 6], [0.05; 6]));
+    let refused = |c: &RunConfig, says: &str| {
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains(says), "{says}: {e}");
+    };
+    let mut d = c.clone();
+    if let Some(crate::env::SatelliteBase::DisturbanceFeedForward(f)) = &mut d.env.satellite_base {
+        f.gain = 2.5;
+    }
+    refused(
+        &d,
+        "`env.satellite_base.disturbance_feed_forward.gain` = 2.5 is not allowed",
+    );
+    let mut d = c.clone();
+    d.env.satellite_base.as_mut().unwrap().schedule_mut().from = f64::NAN;
+    refused(
+        &d,
+        "`env.satellite_base.disturbance_feed_forward.scheduled_gain.from` = NaN",
+    );
+    for u in [0.0, 1.5, f64::NAN] {
+        let mut d = c.clone();
+        d.env.satellite_thrust_max = Some(u);
+        refused(&d, "must be in (0, 1] m/s^2");
+    }
+    let mut d = c.clone();
+    d.env.law = Law::Gains;
+    refused(&d, "`env.satellite_thrust_max` = 0.05 needs the direct law");
 }
 
 /// A replay capacity or batch whose memory the machine cannot give is refused before the run

@@ -215,6 +215,7 @@ impl RunConfig {
             return bad("env.episode_steps", "0".into(), "must be > 0");
         }
         self.validate_satellite_gains()?;
+        self.validate_satellite_thrust()?;
         self.validate_satellite_base()?;
         let w = &self.env.rewards;
         if !(w.thrust_charge >= 0.0 && w.thrust_charge.is_finite()) {
@@ -335,13 +336,43 @@ impl RunConfig {
         Ok(())
     }
 
+    /// `env.satellite_thrust_max`: the direct law, a satellite agent, a bound in (0, 1] m/s^2
+    /// (the learned thrust's clamp, `controller::core::law`).
+    fn validate_satellite_thrust(&self) -> Result<(), RunError> {
+        let Some(u) = self.env.satellite_thrust_max else {
+            return Ok(());
+        };
+        let top = controller::core::law::THRUST_LIMIT;
+        let fail = |what: &str| {
+            Err(RunError::Config(format!(
+                "`env.satellite_thrust_max` = {u} {what}"
+            )))
+        };
+        if self.env.law != Law::Direct {
+            return fail(
+                "needs the direct law (`env.law = \"direct\"`): under the gains law the \
+                 outputs are gains (bound them with `env.satellite_gain_max`)",
+            );
+        }
+        if self.level != LevelKind::Satellite {
+            return fail("applies to the satellite level only (`trainer satellite`)");
+        }
+        if !(u > 0.0 && u <= top) {
+            return fail(&format!(
+                "must be in (0, {top}] m/s^2 (the learned thrust's range per axis, e.g. 0.05)"
+            ));
+        }
+        Ok(())
+    }
+
     /// `env.satellite_base`: a satellite agent, a schedule whose gains and times can fly
-    /// (the checks of a campaign arm's `scheduled_gain`).
+    /// (the checks of a campaign arm's `scheduled_gain`), and for the feed-forward a gain the
+    /// core takes (the environment checks that the filter it flies on is on).
     fn validate_satellite_base(&self) -> Result<(), RunError> {
         let Some(b) = self.env.satellite_base else {
             return Ok(());
         };
-        let g = b.scheduled_gain;
+        let g = *b.schedule();
         if self.level != LevelKind::Satellite {
             return Err(RunError::Config(
                 "`env.satellite_base` is set for a tether or central run: it is the law a \
@@ -349,7 +380,12 @@ impl RunConfig {
                     .into(),
             ));
         }
-        let key = "env.satellite_base.scheduled_gain";
+        if let Err(gain) = b.feed_forward() {
+            return Err(RunError::Config(
+                crate::env::EnvError::FeedForwardGain(gain).to_string(),
+            ));
+        }
+        let key = format!("env.satellite_base.{}", b.key());
         for (k, gain) in [("soft", g.soft), ("stiff", g.stiff)] {
             plant_sim::closed_loop::control::FixedGain::checked(gain.kp, gain.kd).map_err(|e| {
                 RunError::Config(format!(

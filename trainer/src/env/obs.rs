@@ -45,6 +45,10 @@ impl Normalisation {
         if let (Law::Gains, Some(g)) = (config.law, config.satellite_gain_max) {
             n.satellite_act.max = g.per_output().map(|v| v as f32);
         }
+        if let (Law::Direct, Some(u)) = (config.law, config.satellite_thrust_max) {
+            n.satellite_act.min = [-u as f32; SATELLITE_ACT_DIM];
+            n.satellite_act.max = [u as f32; SATELLITE_ACT_DIM];
+        }
         n
     }
 }

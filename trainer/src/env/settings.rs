@@ -83,20 +83,71 @@ impl SatelliteGains {
 }
 
 /// The satellite law a satellite agent is trained on top of (`[env] satellite_base =
-/// { scheduled_gain = { soft = { kp, kd }, stiff = { kp, kd }, from, to } }`, the key of a
-/// campaign arm's and a scenario's `scheduled_gain`): the control core flies it under the
-/// agent's term (`Controller::set_satellite_base`), so the agent learns a residual on it. Its
-/// policy flies on the same base (a campaign arm's or a scenario's `satellite_base`).
+/// { scheduled_gain = { soft = { kp, kd }, stiff = { kp, kd }, from, to } }`, or the schedule
+/// with the navigation filter's estimated disturbance fed forward, `satellite_base =
+/// { disturbance_feed_forward = { scheduled_gain = { .. }, gain = 1.0 } }`: the keys of a
+/// campaign arm's and a scenario's `scheduled_gain` and `disturbance_feed_forward`): the
+/// control core flies it under the agent's term (`Controller::set_satellite_base`, and
+/// `Controller::set_disturbance_feed_forward` for the feed-forward), so the agent learns a
+/// residual on it. Its policy flies on the same base (a campaign arm's or a scenario's
+/// `satellite_base`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum SatelliteBase {
+    ScheduledGain(plant_sim::closed_loop::control::ScheduledGain),
+    DisturbanceFeedForward(FeedForwardBase),
+}
+
+/// The schedule with `gain` x the filter's estimated disturbance fed forward (the core's
+/// `feed_forward.rs`), the value of `satellite_base = { disturbance_feed_forward = .. }`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SatelliteBase {
+pub struct FeedForwardBase {
     pub scheduled_gain: plant_sim::closed_loop::control::ScheduledGain,
+    pub gain: f64,
 }
 
 impl SatelliteBase {
+    /// The key of the base inside `satellite_base` (for messages).
+    pub fn key(&self) -> &'static str {
+        match self {
+            SatelliteBase::ScheduledGain(_) => "scheduled_gain",
+            SatelliteBase::DisturbanceFeedForward(_) => "disturbance_feed_forward.scheduled_gain",
+        }
+    }
+
+    /// The base's schedule.
+    pub fn schedule(&self) -> &plant_sim::closed_loop::control::ScheduledGain {
+        match self {
+            SatelliteBase::ScheduledGain(g) => g,
+            SatelliteBase::DisturbanceFeedForward(f) => &f.scheduled_gain,
+        }
+    }
+
+    /// The base's schedule, to change it.
+    pub fn schedule_mut(&mut self) -> &mut plant_sim::closed_loop::control::ScheduledGain {
+        match self {
+            SatelliteBase::ScheduledGain(g) => g,
+            SatelliteBase::DisturbanceFeedForward(f) => &mut f.scheduled_gain,
+        }
+    }
+
     /// The control core's law of the base.
     pub fn law(&self) -> controller::core::law::ExtraLaw {
-        self.scheduled_gain.law()
+        self.schedule().law()
+    }
+
+    /// The feed-forward the base flies beside its schedule, if any; `Err` holds a gain the
+    /// core refuses.
+    pub fn feed_forward(
+        &self,
+    ) -> Result<Option<controller::core::feed_forward::DisturbanceFeedForward>, f64> {
+        match self {
+            SatelliteBase::ScheduledGain(_) => Ok(None),
+            SatelliteBase::DisturbanceFeedForward(f) => {
+                controller::core::feed_forward::DisturbanceFeedForward::checked(f.gain).map(Some)
+            }
+        }
     }
 }
 
@@ -143,6 +194,11 @@ pub struct EnvConfig {
     /// given.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub satellite_initial_gains: Option<SatelliteGains>,
+    /// Under the direct law, the satellite agent's thrust bound [m/s^2]: its outputs range
+    /// over +-this per axis (the exported policy declares it), a small residual on its base.
+    /// Absent (the default, not written to a saved config): the paper's +-1 m/s^2.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub satellite_thrust_max: Option<f64>,
     /// The satellite law the satellite agent's term flies on top of ([`SatelliteBase`]).
     /// Absent (the default, not written to a saved config): PD alone under the term.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -176,6 +232,7 @@ impl Default for EnvConfig {
             law: Law::Direct,
             satellite_gain_max: None,
             satellite_initial_gains: None,
+            satellite_thrust_max: None,
             satellite_base: None,
             fault_detection: false,
         }
