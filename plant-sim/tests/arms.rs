@@ -9,6 +9,7 @@ use std::process::{Command, Output};
 mod common;
 use common::{bin, ok, policy, tmp};
 
+use plant_sim::closed_loop::control::SatelliteLaw;
 use serde_json::Value;
 
 /// A short noise-free base scenario (20 s from the reference, settle 2 s), dispersed in mass
@@ -759,13 +760,17 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
             "residual"
         ]
     );
-    // The evaluation flies the training spec's arms in its order, then the laws tuned on the
-    // training samples (`campaign tune --spec campaigns/training.toml`), which the training
-    // spec does not fly.
+    // The evaluation flies the training spec's arms in its order, then the laws chosen on the
+    // training samples that the training spec does not fly: the reel law tuned again by
+    // `campaign tune --spec campaigns/training.toml --arm reel_law`, and the feed-forward,
+    // whose gain was picked from specs of the training samples that no `campaign tune` makes
+    // (docs/measurements.md, "The disturbance feed-forward on the schedule"). Adding them to
+    // training.toml would move its hash, which the shipped satellite policy's provenance takes
+    // in (TRAINING_SPEC_HASH, tests/tests/default_policies.rs).
     let eval_names = names(&eval);
     let (common, tuned) = eval_names.split_at(names(&train).len());
     assert_eq!(common, names(&train));
-    assert_eq!(tuned, ["reel_tuned"]);
+    assert_eq!(tuned, ["reel_tuned", "feed_forward"]);
     // No training sample is an evaluation sample.
     let draws = |s: &plant_sim::closed_loop::campaign::Spec, i| {
         format!("{:?}", s.sample(i).unwrap().params)
@@ -786,7 +791,15 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
     assert!(arm("scheduled").scheduled_gain().is_some());
     // The residual flies its satellite policy on the scheduled arm's schedule.
     let base = arm("residual").plan.satellite_base.unwrap();
-    assert_eq!(Some(base.schedule), arm("scheduled").scheduled_gain());
+    assert_eq!(Some(base.law), arm("scheduled").plan.satellite_law);
+    // The feed-forward flies the scheduled arm's schedule and all of the estimate (gain 1).
+    match arm("feed_forward").plan.satellite_law {
+        Some(SatelliteLaw::FeedForward(g, ff)) => {
+            assert_eq!(Some(g), arm("scheduled").scheduled_gain());
+            assert_eq!(ff.gain, 1.0);
+        }
+        other => panic!("feed_forward flies {other:?}"),
+    }
     assert_eq!(
         Some(base.policy),
         arm("residual").plan.satellite.as_ref().map(|p| p.hash)

@@ -390,15 +390,19 @@ impl SatelliteLaw {
     }
 }
 
-/// A satellite policy's base: the scheduled gain it was trained on top of (the trainer's
-/// `[env] satellite_base`), flown under that policy's term (`Controller::set_satellite_base`),
-/// and the hash of the one satellite policy it goes with. `satellite_base = { scheduled_gain
-/// = { .. }, policy = "8d64ea4e" }` in a scenario's `[policies]` and a campaign arm alike: a
-/// run whose satellite policy has another hash (or none) is refused before it starts, so a
+/// A satellite policy's base: the law it was trained on top of (the trainer's `[env]
+/// satellite_base`), the scheduled gain or the scheduled gain with the disturbance
+/// feed-forward, flown under that policy's term (`Controller::set_satellite_base`, and
+/// `Controller::set_disturbance_feed_forward` for the feed-forward), and the hash of the one
+/// satellite policy it goes with. `satellite_base = { scheduled_gain = { .. }, policy =
+/// "8d64ea4e" }` or `satellite_base = { disturbance_feed_forward = { scheduled_gain = { .. },
+/// gain = 1.0 }, policy = ".." }` in a scenario's `[policies]` and a campaign arm alike: a run
+/// whose satellite policy has another hash (or none) is refused before it starts, so a
 /// residual never flies on a base it was not trained on. In-process runs only.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SatelliteBase {
-    pub schedule: ScheduledGain,
+    /// [`SatelliteLaw::Scheduled`] or [`SatelliteLaw::FeedForward`] (never the LQR).
+    pub law: SatelliteLaw,
     /// The satellite policy's hash (CRC-32, as `controller policy inspect` prints it).
     pub policy: u32,
 }
@@ -437,16 +441,19 @@ impl SatelliteBase {
     /// The key that sets it.
     pub const KEY: &'static str = "satellite_base";
 
-    /// The control core's law of the base.
+    /// The control core's law of the base (its schedule).
     pub fn law(&self) -> ExtraLaw {
-        self.schedule.law()
+        match self.law {
+            SatelliteLaw::Scheduled(g) | SatelliteLaw::FeedForward(g, _) => g.law(),
+            SatelliteLaw::Lqr(_) => unreachable!("a base is a schedule (SatelliteBase::parse)"),
+        }
     }
 
     /// `scheduled gain .. under satellite policy 8d64ea4e`.
     pub fn label(&self) -> String {
         format!(
-            "scheduled gain {} under satellite policy {:08x}",
-            self.schedule.label(),
+            "{} under satellite policy {:08x}",
+            self.law.label(),
             self.policy
         )
     }
@@ -465,19 +472,15 @@ impl SatelliteBase {
 
     /// The value for `campaign.json` and `summary.json`.
     pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
-            "scheduled_gain": SatelliteLaw::Scheduled(self.schedule).to_json(),
-            "policy": format!("{:08x}", self.policy),
-        })
+        let mut v = serde_json::json!({"policy": format!("{:08x}", self.policy)});
+        v[self.law.key()] = self.law.to_json();
+        v
     }
 
     /// The value as a scenario's `[policies]` writes it (a replay's scenario file).
     pub fn to_toml(&self) -> toml::Value {
         let mut t = toml::Table::new();
-        t.insert(
-            "scheduled_gain".into(),
-            SatelliteLaw::Scheduled(self.schedule).to_toml(),
-        );
+        t.insert(self.law.key().into(), self.law.to_toml());
         t.insert(
             "policy".into(),
             toml::Value::String(format!("{:08x}", self.policy)),
@@ -492,7 +495,8 @@ impl SatelliteBase {
         let example = "e.g. { scheduled_gain = { soft = { kp = 5.0, kd = 20.0 }, stiff = { kp = \
                        160.0, kd = 15.0 }, from = 0.0, to = 4.0 }, policy = \"8d64ea4e\" } (the \
                        schedule the policy was trained on, the trainer's [env] satellite_base, \
-                       and the policy's hash)";
+                       and the policy's hash), or disturbance_feed_forward = { scheduled_gain = \
+                       { .. }, gain = 1.0 } in place of scheduled_gain";
         let refuse = |key: String, value: &dyn std::fmt::Display, allowed: String| LawRefused {
             key,
             value: value.to_string(),
@@ -501,28 +505,29 @@ impl SatelliteBase {
         let toml::Value::Table(t) = v else {
             return Err(refuse(at, v, format!("must be a table, {example}")));
         };
+        let laws = ["scheduled_gain", "disturbance_feed_forward"];
         if let Some((k, x)) = t
             .iter()
-            .find(|(k, _)| *k != "scheduled_gain" && *k != "policy")
+            .find(|(k, _)| !laws.contains(&k.as_str()) && *k != "policy")
         {
             return Err(refuse(
                 format!("{at}.{k}"),
                 x,
-                format!("{k} is not a key of satellite_base: use scheduled_gain and policy"),
+                format!(
+                    "{k} is not a key of satellite_base: use scheduled_gain (or \
+                     disturbance_feed_forward) and policy"
+                ),
             ));
         }
-        let (Some(g), Some(h)) = (t.get("scheduled_gain"), t.get("policy")) else {
+        let given: Vec<&str> = laws.into_iter().filter(|k| t.contains_key(*k)).collect();
+        let (&[key], Some(h)) = (given.as_slice(), t.get("policy")) else {
             return Err(refuse(
                 at,
                 v,
-                format!("needs scheduled_gain and policy, {example}"),
+                format!("needs one of scheduled_gain and disturbance_feed_forward, and policy, {example}"),
             ));
         };
-        let SatelliteLaw::Scheduled(schedule) =
-            SatelliteLaw::parse("scheduled_gain", &format!("{at}."), g)?
-        else {
-            unreachable!("scheduled_gain parses to a schedule")
-        };
+        let law = SatelliteLaw::parse(key, &format!("{at}."), &t[key])?;
         let policy = h
             .as_str()
             .filter(|s| s.len() == 8)
@@ -536,7 +541,7 @@ impl SatelliteBase {
                         .into(),
                 )
             })?;
-        Ok(SatelliteBase { schedule, policy })
+        Ok(SatelliteBase { law, policy })
     }
 }
 

@@ -507,6 +507,7 @@ impl PolicyPlan {
     pub fn set_base(&self, core: &mut Controller) {
         if let Some(b) = self.satellite_base {
             core.set_satellite_base(Some(b.law()));
+            core.set_disturbance_feed_forward(b.law.feed_forward());
         }
     }
 

@@ -493,11 +493,17 @@ impl Arm {
                 })
                 .transpose()
         };
-        if let Some(l) = plan.satellite_law {
+        // The law in place of a satellite policy, or the one under it (a base).
+        let laws = [
+            plan.satellite_law.map(|l| (l, l.key().to_string())),
+            plan.satellite_base
+                .map(|b| (b.law, format!("{}.{}", SatelliteBase::KEY, b.law.key()))),
+        ];
+        for (l, key) in laws.into_iter().flatten() {
             let on = a.estimator.unwrap_or(base.estimator.is_some());
             l.needs_filter(on).map_err(|e| {
                 invalid(
-                    &format!("arms.{name}.{}", l.key()),
+                    &format!("arms.{name}.{key}"),
                     format!("is not allowed: {e}"),
                 )
             })?;

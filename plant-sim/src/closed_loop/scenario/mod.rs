@@ -341,8 +341,15 @@ impl Scenario {
         let nominal_plant = estimator::nominal_params(&raw.estimator, &params)?;
         let (nominal, estimator) =
             estimator::estimator(&raw.estimator, dt, &params, &switches, &sensors, &actuators)?;
-        if let Some(l) = policies.satellite_law {
-            let key = format!("policies.{}", l.key());
+        // The law in place of a satellite policy, or the one under it (a base).
+        let laws = [
+            policies.satellite_law.map(|l| (l, l.key().to_string())),
+            policies
+                .satellite_base
+                .map(|b| (b.law, format!("{}.{}", SatelliteBase::KEY, b.law.key()))),
+        ];
+        for (l, key) in laws.into_iter().flatten() {
+            let key = format!("policies.{key}");
             let on = estimator.is_some();
             l.needs_filter(on)
                 .map_err(|e| invalid(&key, l.label(), &e))?;
