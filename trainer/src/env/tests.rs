@@ -370,3 +370,63 @@ fn a_detected_thruster_fault_takes_the_trained_satellite_term_off_as_in_flight()
         "with the detector off (the default)"
     );
 }
+
+/// A satellite agent on the feed-forward base (`satellite_base = { disturbance_feed_forward =
+/// .. }`) flies the schedule, the filter's estimated disturbance fed forward and its own thrust
+/// within `satellite_thrust_max`: at its middle action (zero thrust) the commands are the
+/// schedule's plus the feed-forward, not the schedule's alone; at its top action every thrust
+/// component is 0.05 m/s^2 above the middle one's.
+#[test]
+fn a_residual_on_the_feed_forward_base_flies_the_estimate_and_its_bounded_thrust() {
+    use plant_sim::closed_loop::control::{FixedGain, ScheduledGain};
+    let scenario =
+        Scenario::from_toml_str("duration = 10.0\n[estimator]\nenabled = true\n", "filtered")
+            .unwrap();
+    let tether = std::fs::read(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../policies/tether.policy"),
+    )
+    .unwrap();
+    let schedule = ScheduledGain {
+        soft: FixedGain { kp: 5.0, kd: 20.0 },
+        stiff: FixedGain {
+            kp: 160.0,
+            kd: 15.0,
+        },
+        from: 0.0,
+        to: 4.0,
+    };
+    let run = |base: SatelliteBase, steps: usize, last: f32| {
+        let mut env = FormationEnv::new(
+            scenario.clone(),
+            Level::Satellite(tether.clone()),
+            EnvConfig {
+                reset: ResetMode::Fixed,
+                tether_noise: [0.0; 2],
+                satellite_noise: [0.0; 2],
+                law: Law::Direct,
+                satellite_thrust_max: Some(0.05),
+                satellite_base: Some(base),
+                ..EnvConfig::default()
+            },
+        )
+        .unwrap();
+        env.reset(&mut Rng::seeded(0));
+        for _ in 0..steps {
+            env.step(&[0.5; 6]);
+        }
+        env.step(&[last; 6]).thrust
+    };
+    let ff = SatelliteBase::DisturbanceFeedForward(FeedForwardBase {
+        scheduled_gain: schedule,
+        gain: 1.0,
+    });
+    let alone = SatelliteBase::ScheduledGain(schedule);
+    assert_ne!(run(ff, 300, 0.5), run(alone, 300, 0.5));
+    let (mid, top) = (run(ff, 300, 0.5), run(ff, 300, 1.0));
+    for k in 0..6 {
+        assert!(
+            (top[k] - mid[k] - 0.05).abs() < 1e-9,
+            "axis {k}: {top:?} {mid:?}"
+        );
+    }
+}
