@@ -458,6 +458,30 @@ fn bad_arm_keys_are_refused_naming_the_key_and_nothing_is_written() {
                 .into(),
         ),
         (
+            format!(
+                "r = {{ satellite_policy = \"{}\", satellite_base = {{ disturbance_feed_forward = \
+                 {{ scheduled_gain = {{ soft = {{ kp = 5, kd = 20 }}, stiff = {{ kp = 160, kd = 15 \
+                 }}, from = 0.0, to = 4.0 }}, gain = 1.0 }}, policy = \"c1cb8d00\" }}, estimator \
+                 = false }}",
+                policy("satellite.policy")
+            ),
+            "campaign spec key `arms.r.satellite_base.disturbance_feed_forward` is not allowed: \
+             the disturbance feed-forward flies the navigation filter's estimate of the \
+             disturbance, and the filter is off"
+                .into(),
+        ),
+        (
+            format!(
+                "r = {{ satellite_policy = \"{}\", satellite_base = {{ scheduled_gain = {{ soft = \
+                 {{ kp = 5, kd = 20 }}, stiff = {{ kp = 160, kd = 15 }}, from = 0.0, to = 4.0 }}, \
+                 disturbance_feed_forward = {{ scheduled_gain = {{ soft = {{ kp = 5, kd = 20 }}, \
+                 stiff = {{ kp = 160, kd = 15 }}, from = 0.0, to = 4.0 }}, gain = 1.0 }}, policy = \
+                 \"c1cb8d00\" }} }}",
+                policy("satellite.policy")
+            ),
+            "needs one of scheduled_gain and disturbance_feed_forward, and policy".into(),
+        ),
+        (
             "ff = { disturbance_feed_forward = { scheduled_gain = { soft = { kp = 5, kd = 20 }, \
              stiff = { kp = 160, kd = 15 }, from = 0.0, to = 4.0 }, gain = 1.0 }, estimator = \
              false }"
