@@ -49,6 +49,11 @@ impl LinkKey {
         Ok(LinkKey(k))
     }
 
+    /// The secret of these 32 bytes.
+    pub fn from_bytes(secret: [u8; 32]) -> LinkKey {
+        LinkKey(secret)
+    }
+
     /// The secret in `path`: one line of 64 lower-case hex digits. A file that others than its
     /// owner may read is refused (`chmod 600` it), as is anything else than a key.
     pub fn read(path: &Path) -> Result<LinkKey, GatewayError> {
@@ -110,8 +115,7 @@ impl LinkKey {
     pub fn for_run(&self, prefix: &str) -> RunKeys {
         let derive = |kind: Kind| {
             let mut m = mac(&self.0);
-            m.update(b"ttfs-link/1/");
-            m.update(kind.name().as_bytes());
+            m.update(kind.label().as_bytes());
             m.update(b"/");
             m.update(prefix.as_bytes());
             m.finalize().into_bytes().into()
@@ -123,6 +127,10 @@ impl LinkKey {
 fn mac(key: &[u8]) -> Hmac<Sha256> {
     <Hmac<Sha256>>::new_from_slice(key).expect("HMAC takes any key length")
 }
+
+/// The version of the link's layout (docs/link-wire.md): the first part of each kind's
+/// [`Kind::label`], which names its zenoh encoding and derives its key.
+pub const LINK_VERSION: &str = "ttfs-link/1";
 
 /// What an envelope carries: each kind has its own key.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -145,13 +153,21 @@ impl Kind {
         Kind::PolicyReply,
     ];
 
-    fn name(self) -> &'static str {
+    /// The kind's name, as its [`Kind::label`] ends.
+    pub fn name(self) -> &'static str {
         match self {
             Kind::State => "state",
             Kind::Command => "command",
             Kind::PolicyPush => "policy-push",
             Kind::PolicyReply => "policy-reply",
         }
+    }
+
+    /// `ttfs-link/1/<name>`: the schema of the kind's zenoh encoding
+    /// ([`crate::wire::encoding`]) and, followed by `/<prefix>`, what its run key is derived
+    /// from ([`LinkKey::for_run`]).
+    pub fn label(self) -> String {
+        format!("{LINK_VERSION}/{}", self.name())
     }
 
     /// The envelope's name in a log line.

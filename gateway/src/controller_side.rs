@@ -40,7 +40,11 @@ pub struct ControllerSideArgs {
 pub struct ControllerSideStats {
     /// The run joined (its prefix on the plant's host).
     pub run: String,
+    /// States received, each step once: as many as the steps the plant published.
     pub states_received: u64,
+    /// The plant's republications of a step's state, received marked as such (passed on to
+    /// the controller, which does not answer a step twice).
+    pub states_republished: u64,
     pub commands_sent: u64,
     pub states_lost: u64,
     pub out_of_order: u64,
@@ -60,11 +64,24 @@ pub const GONE_AFTER: Duration = Duration::from_secs(15);
 #[derive(Debug, Clone, Copy, Default)]
 struct Held {
     step: u64,
-    /// The publication on this host (what the controller echoes).
+    /// The latest publication of the step on this host (what the controller echoes).
     local_published_ns: u64,
+    /// Its first publication here: a republished step keeps it, as the controller may answer
+    /// any of the step's publications (the one it took before the others came).
+    first_local_published_ns: u64,
     /// The plant's publication stamp (its host's clock), echoed back.
     remote_published_ns: u64,
     arrived_ns: u64,
+}
+
+impl Held {
+    /// Whether `c` answers a publication of this step on this host: its first, its latest or
+    /// one between (the clock is monotonic).
+    fn answered_by(&self, c: &msgs::Command) -> bool {
+        self.step == c.answers_step
+            && (self.first_local_published_ns..=self.local_published_ns)
+                .contains(&c.state_published_ns)
+    }
 }
 
 struct Shared {
@@ -82,13 +99,21 @@ struct Shared {
 fn hold(shared: &Shared, msg: &StateMsg, arrived_ns: u64) -> msgs::State {
     let mut state = msg.frame.to_state();
     state.published_ns = monotonic_ns();
-    shared.held.lock().expect("no thread panics holding it")[(state.step % RING as u64) as usize] =
-        Held {
-            step: state.step,
-            local_published_ns: state.published_ns,
-            remote_published_ns: msg.published_ns,
-            arrived_ns,
-        };
+    let mut held = shared.held.lock().expect("no thread panics holding it");
+    let h = &mut held[(state.step % RING as u64) as usize];
+    let first = if msg.republished && h.step == state.step {
+        h.first_local_published_ns
+    } else {
+        state.published_ns
+    };
+    *h = Held {
+        step: state.step,
+        local_published_ns: state.published_ns,
+        first_local_published_ns: first,
+        remote_published_ns: msg.published_ns,
+        arrived_ns,
+    };
+    drop(held);
     if state.flags & state_flags::FINAL != 0 {
         shared.final_step.store(state.step, Ordering::Relaxed);
     }
@@ -191,7 +216,7 @@ pub fn run(
     eprintln!("ttfs-gateway: joined run {run} (local prefix {local})");
     stats.run = run.clone();
     let seal = link::seal(key.as_ref(), &run);
-    let (states, publisher) = link::ends(&session, &run, wire::STATE, wire::COMMAND)?;
+    let (states, publisher) = link::ends(&session, &run, Kind::State, Kind::Command)?;
     let shared = Arc::new(Shared {
         held: Mutex::new(vec![Held::default(); RING]),
         final_step: AtomicU64::new(u64::MAX),
@@ -237,7 +262,11 @@ pub fn run(
         let state = hold(&shared, &msg, arrived_ns);
         ipc::send(&feed.state, state)?;
         bridge::notify(&feed.state_event)?;
-        stats.states_received += 1;
+        if msg.republished {
+            stats.states_republished += 1;
+        } else {
+            stats.states_received += 1;
+        }
     }
     shared.finished.raise();
     let r = commands
@@ -277,7 +306,7 @@ fn forward_commands(
         crate::drain(&tap.command_event, &tap.command, "command", |c| {
             let h = shared.held.lock().expect("no thread panics holding it")
                 [(c.answers_step % RING as u64) as usize];
-            if h.step != c.answers_step || h.local_published_ns != c.state_published_ns {
+            if !h.answered_by(&c) {
                 // Not the answer to a state this gateway published (a stale controller's).
                 return Ok(true);
             }
@@ -319,4 +348,68 @@ fn forward_commands(
         })?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state_msg(step: u64, republished: bool) -> StateMsg {
+        StateMsg {
+            prefix: "ttfs-run1".into(),
+            sender: 1,
+            seq: 0,
+            published_ns: 5,
+            republished,
+            frame: msgs::frame::StateFrame::of(&msgs::State::new(
+                step,
+                0.0,
+                [0.0; msgs::STATE_DIM],
+            )),
+        }
+    }
+
+    fn answer(step: u64, state_published_ns: u64) -> msgs::Command {
+        let mut c = msgs::Command::ZERO;
+        c.answers_step = step;
+        c.state_published_ns = state_published_ns;
+        c
+    }
+
+    /// A lockstep plant publishes a slow step again; the controller answers the publication it
+    /// took, the first as well as a later one, and that answer goes back to the plant.
+    #[test]
+    fn an_answer_to_any_publication_of_a_republished_step_goes_back() {
+        let shared = Shared {
+            held: Mutex::new(vec![Held::default(); RING]),
+            final_step: AtomicU64::new(u64::MAX),
+            states_lost: AtomicU64::new(0),
+            commands_sent: AtomicU64::new(0),
+            finished: StopFlag::new(),
+        };
+        let held = |step: u64| shared.held.lock().unwrap()[(step % RING as u64) as usize];
+        // Each publication a little after the one before (the clock moves on).
+        let publish = |step: u64, republished: bool| {
+            std::thread::sleep(Duration::from_millis(1));
+            hold(&shared, &state_msg(step, republished), 0).published_ns
+        };
+        let first = publish(7, false);
+        let again = publish(7, true);
+        let last = publish(7, true);
+        assert!(first < again && again < last);
+        let h = held(7);
+        for stamp in [first, again, last] {
+            assert!(h.answered_by(&answer(7, stamp)), "{stamp}: {h:?}");
+        }
+        assert!(!h.answered_by(&answer(7, first - 1)));
+        assert!(!h.answered_by(&answer(7, last + 1)));
+        assert!(!h.answered_by(&answer(8, last)));
+        // A new step starts afresh, and an unmarked state of the same step does too.
+        let next = publish(8, false);
+        assert!(!held(8).answered_by(&answer(8, first)));
+        assert!(held(8).answered_by(&answer(8, next)));
+        let fresh = publish(8, false);
+        assert!(!held(8).answered_by(&answer(8, next)));
+        assert!(held(8).answered_by(&answer(8, fresh)));
+    }
 }

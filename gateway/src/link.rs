@@ -233,15 +233,15 @@ pub fn open(args: &LinkArgs, side: &str) -> Result<Session, GatewayError> {
 
 /// A gateway's two ends of the run `prefix` on the link: the subscriber of what it takes off
 /// (`take`: the states on the controller's side, the commands on the plant's) and the
-/// publisher of what it puts on (`put`). Each message goes out at once (express, real-time
-/// priority) and waits for the wire rather than being dropped.
+/// publisher of what it puts on (`put`, each payload in its kind's encoding). Each message goes
+/// out at once (express, real-time priority) and waits for the wire rather than being dropped.
 pub fn ends(
     session: &Session,
     prefix: &str,
-    take: &str,
-    put: &str,
+    take: crate::auth::Kind,
+    put: crate::auth::Kind,
 ) -> Result<(crate::wire::Sub, zenoh::pubsub::Publisher<'static>), GatewayError> {
-    use crate::wire::key;
+    use crate::wire::{encoding, key, topic};
     use zenoh::qos::{CongestionControl, Priority};
     let failed = |what: String| {
         move |e: zenoh::Error| GatewayError::Zenoh {
@@ -250,16 +250,17 @@ pub fn ends(
         }
     };
     let sub = session
-        .declare_subscriber(key(prefix, take))
+        .declare_subscriber(key(prefix, topic(take)))
         .wait()
-        .map_err(failed(format!("subscribe to the {take}s")))?;
+        .map_err(failed(format!("subscribe to the {}s", take.noun())))?;
     let publisher = session
-        .declare_publisher(key(prefix, put))
+        .declare_publisher(key(prefix, topic(put)))
+        .encoding(encoding(put))
         .congestion_control(CongestionControl::Block)
         .priority(Priority::RealTime)
         .express(true)
         .wait()
-        .map_err(failed(format!("declare the {put} publisher")))?;
+        .map_err(failed(format!("declare the {} publisher", put.noun())))?;
     Ok((sub, publisher))
 }
 

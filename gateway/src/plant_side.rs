@@ -46,14 +46,28 @@ struct Sent {
 
 struct Shared {
     sent: Mutex<Vec<Sent>>,
+    /// States sent, each step once.
     states_sent: AtomicU64,
+    /// The plant's republications of a step's state, sent marked as such.
+    states_republished: AtomicU64,
     /// The step of the plant's final state, once it went out; `u64::MAX` before.
     final_step: AtomicU64,
     last_forwarded: AtomicU64,
     /// Ends the state thread.
     done: StopFlag,
-    /// States sent by the gateway's earlier incarnations in this run.
+    /// States sent and republished by the gateway's earlier incarnations in this run.
     base_states_sent: u64,
+    base_states_republished: u64,
+}
+
+impl Shared {
+    /// The states sent and republished so far, the earlier incarnations' with them, into
+    /// `report`.
+    fn count_states(&self, report: &mut LinkReport) {
+        report.states_sent = self.base_states_sent + self.states_sent.load(Ordering::Relaxed);
+        report.states_republished =
+            self.base_states_republished + self.states_republished.load(Ordering::Relaxed);
+    }
 }
 
 /// A number to tell this gateway's messages from an earlier incarnation's.
@@ -192,14 +206,16 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         .history(true)
         .wait()
         .map_err(zerr("watch the controller gateway's token"))?;
-    let (commands, publisher) = link::ends(&session, &prefix, wire::COMMAND, wire::STATE)?;
+    let (commands, publisher) = link::ends(&session, &prefix, Kind::Command, Kind::State)?;
     let shared = Arc::new(Shared {
         sent: Mutex::new(vec![Sent::default(); RING]),
         states_sent: AtomicU64::new(0),
+        states_republished: AtomicU64::new(0),
         final_step: AtomicU64::new(u64::MAX),
         last_forwarded: AtomicU64::new(u64::MAX),
         done: StopFlag::new(),
         base_states_sent: base.states_sent,
+        base_states_republished: base.states_republished,
     });
     let policy = crate::policy::PlantPolicyBridge::start(&session, &prefix, stop, &seal, sender)?;
     let states = {
@@ -267,7 +283,7 @@ pub fn run(args: &PlantSideArgs, stop: &StopFlag) -> Result<LinkReport, GatewayE
         }
         last_command = Some(now);
         tally(&mut report, &base, &inbox, &remote_lost);
-        report.states_sent = base.states_sent + shared.states_sent.load(Ordering::Relaxed);
+        shared.count_states(&mut report);
         if shared.final_step.load(Ordering::Relaxed) == step {
             eprintln!("ttfs-gateway: the plant's final state {step} is answered; stopping");
             break;
@@ -310,7 +326,7 @@ fn finish(
     report.policy_pushes += pushes;
     report.policy_push_failures += failures;
     report.refused_peers = base_refused + link::REFUSED_HANDSHAKES.load(Ordering::Relaxed);
-    report.states_sent = shared.base_states_sent + shared.states_sent.load(Ordering::Relaxed);
+    shared.count_states(&mut report);
     write_report(args, &report, base_refused);
     r.map(|()| report)
 }
@@ -326,13 +342,20 @@ fn forward_states(
     let node = ipc::aux_node(prefix, &format!("gateway-states-{}", std::process::id()))?;
     let tap = bridge::state_tap(&node, prefix)?;
     let mut seq = 0u64;
+    // The step of the state sent last: the plant publishes a step's state again only while it
+    // waits for its answer, so a state of the same step is a republication. (A restarted
+    // gateway sends its first state unmarked, whatever its predecessor sent.)
+    let mut last_step = None;
     while !stop.raised() && !shared.done.raised() {
         crate::drain(&tap.state_event, &tap.state, "state", |s| {
+            let republished = last_step == Some(s.step);
+            last_step = Some(s.step);
             let msg = StateMsg {
                 prefix: prefix.to_string(),
                 sender,
                 seq,
                 published_ns: s.published_ns,
+                republished,
                 frame: StateFrame::of(&s),
             };
             let bytes = seal.seal(Kind::State, wire::encode(&msg));
@@ -349,7 +372,11 @@ fn forward_states(
                 eprintln!("ttfs-gateway: sending state {}: {e}", s.step);
             }
             seq += 1;
-            shared.states_sent.fetch_add(1, Ordering::Relaxed);
+            if republished {
+                shared.states_republished.fetch_add(1, Ordering::Relaxed);
+            } else {
+                shared.states_sent.fetch_add(1, Ordering::Relaxed);
+            }
             shared.last_forwarded.store(s.step, Ordering::Relaxed);
             if s.flags & state_flags::FINAL != 0 {
                 shared.final_step.store(s.step, Ordering::Relaxed);

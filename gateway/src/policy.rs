@@ -216,6 +216,7 @@ fn forward(p: &Pusher<'_>, seq: u64, file: Vec<u8>) -> Result<PolicyReply, PushE
         .session
         .get(wire::key(p.prefix, wire::POLICY))
         .payload(p.seal.seal(Kind::PolicyPush, wire::encode(&push)))
+        .encoding(wire::encoding(Kind::PolicyPush))
         .timeout(PUSH_TIMEOUT)
         .wait()
         .map_err(|e| PushError::Send(e.to_string()))?;
@@ -308,6 +309,7 @@ pub fn serve_controller_side(
                         query.key_expr().clone(),
                         seal.seal(Kind::PolicyReply, wire::encode(&reply)),
                     )
+                    .encoding(wire::encoding(Kind::PolicyReply))
                     .wait()
                 {
                     eprintln!("ttfs-gateway: answering a policy push: {e}");

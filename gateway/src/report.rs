@@ -36,8 +36,12 @@ pub struct LinkReport {
     pub protection: String,
     /// Times the gateway started (1 + its restarts).
     pub starts: u64,
-    /// States sent onto the link.
+    /// States sent onto the link, each step once: as many as the steps the plant published.
     pub states_sent: u64,
+    /// The plant's republications of a step's state (a lockstep plant's after 100 ms without
+    /// an answer), sent marked as such and not counted in `states_sent`.
+    #[serde(default)]
+    pub states_republished: u64,
     /// Commands received from the link and published to the plant.
     pub commands_received: u64,
     /// States the controller's gateway found missing (gaps in their sequence numbers).

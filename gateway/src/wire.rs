@@ -1,7 +1,8 @@
 //! What crosses the link: a state or a command in its `msgs` postcard encoding
 //! ([`msgs::frame::StateFrame`], [`msgs::frame::CommandFrame`]) inside an envelope with the run
 //! prefix, the sender and its sequence number, sealed with the run's tag ([`crate::auth`]);
-//! and the zenoh key expressions of a run.
+//! the zenoh key expressions of a run and the encoding every payload declares. The layout, byte
+//! by byte, for a client written without this crate: docs/link-wire.md.
 use msgs::frame::{CommandFrame, StateFrame};
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +24,23 @@ pub const CONTROLLER_GATEWAY: &str = "controller-gateway";
 /// Policy files (queries), plant side to controller side, answered with a [`PolicyReply`].
 pub const POLICY: &str = "policy";
 
+/// The key (its last chunk) an envelope of `kind` travels on: a policy push and its reply
+/// are the query and the answer on [`POLICY`].
+pub fn topic(kind: Kind) -> &'static str {
+    match kind {
+        Kind::State => STATE,
+        Kind::Command => COMMAND,
+        Kind::PolicyPush | Kind::PolicyReply => POLICY,
+    }
+}
+
+/// The zenoh encoding every payload of `kind` declares: `application/octet-stream` (postcard
+/// has no media type of its own) with the schema [`Kind::label`], `ttfs-link/1/<kind>`,
+/// naming the envelope and the version of its layout.
+pub fn encoding(kind: Kind) -> zenoh::bytes::Encoding {
+    zenoh::bytes::Encoding::APPLICATION_OCTET_STREAM.with_schema(kind.label())
+}
+
 /// The run prefix in a key `ttfs/<prefix>/<what>`.
 pub fn prefix_of(key: &str, what: &str) -> Option<String> {
     let rest = key.strip_prefix("ttfs/")?;
@@ -43,6 +61,9 @@ pub struct StateMsg {
     /// The plant's publication time on its own host's clock [ns], echoed back in
     /// [`CommandMsg::state_published_ns`].
     pub published_ns: u64,
+    /// The plant published this step's state again (a lockstep plant does after 100 ms without
+    /// an answer): the step was sent before, under an earlier `seq`.
+    pub republished: bool,
     pub frame: StateFrame,
 }
 
@@ -308,6 +329,7 @@ mod tests {
             sender: 7,
             seq: 3,
             published_ns: 99,
+            republished: false,
             frame: StateFrame::of(&s),
         };
         let b = encode(&m);
@@ -318,6 +340,85 @@ mod tests {
         let inner = postcard::to_stdvec(&StateFrame::of(&s)).unwrap();
         assert!(b.windows(inner.len()).any(|w| w == inner.as_slice()));
         assert!(decode::<StateMsg>(&b[..b.len() - 3]).is_none());
+    }
+
+    /// The worked example of docs/link-wire.md: (the secret, the `field: value` notes of its
+    /// lines, its bytes).
+    fn documented_state() -> ([u8; 32], Vec<(String, String)>, Vec<u8>) {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/link-wire.md");
+        let doc = std::fs::read_to_string(path).unwrap();
+        let block = doc
+            .split("<!-- state example -->\n```text\n")
+            .nth(1)
+            .and_then(|b| b.split("```").next())
+            .unwrap_or_else(|| panic!("{path} has no block after <!-- state example -->"));
+        let hex = |h: &str| -> Vec<u8> {
+            h.split_whitespace()
+                .map(|b| u8::from_str_radix(b, 16).unwrap_or_else(|_| panic!("{b:?} in {path}")))
+                .collect()
+        };
+        let (mut secret, mut notes, mut bytes) = (None, Vec::new(), Vec::new());
+        for line in block.lines() {
+            if let Some(s) = line.strip_prefix("secret ") {
+                let s: Vec<u8> = (0..32)
+                    .map(|i| u8::from_str_radix(&s[2 * i..2 * i + 2], 16).unwrap())
+                    .collect();
+                secret = Some(s.try_into().unwrap());
+                continue;
+            }
+            let (h, note) = line.split_once("  ").unwrap_or((line, ""));
+            bytes.extend(hex(h));
+            if let Some((field, value)) = note.trim().split_once(": ") {
+                notes.push((field.to_string(), value.to_string()));
+            }
+        }
+        (secret.expect("a secret line"), notes, bytes)
+    }
+
+    #[test]
+    fn the_documents_state_is_what_the_encoder_writes_and_its_tag_the_runs() {
+        let (secret, notes, bytes) = documented_state();
+        let get = |name: &str| {
+            notes
+                .iter()
+                .find(|(f, _)| f == name)
+                .map(|(_, v)| v.as_str())
+                .unwrap_or_else(|| panic!("the example states no {name}"))
+        };
+        let num = |name: &str| get(name).parse::<u64>().unwrap();
+        let mut y = [0.0; msgs::STATE_DIM];
+        for (i, v) in y.iter_mut().enumerate() {
+            *v = get(&format!("y[{i}]")).parse().unwrap();
+        }
+        let prefix = get("prefix").trim_matches('"').to_string();
+        let msg = StateMsg {
+            prefix: prefix.clone(),
+            sender: num("sender"),
+            seq: num("seq"),
+            published_ns: num("published_ns"),
+            republished: get("republished").parse().unwrap(),
+            frame: StateFrame {
+                step: num("step"),
+                t: get("t").parse().unwrap(),
+                y,
+                flags: get("flags").parse().unwrap(),
+            },
+        };
+        let key = crate::auth::LinkKey::from_bytes(secret);
+        let seal = Seal::Keyed(key.for_run(&prefix));
+        let ours = seal.seal(Kind::State, encode(&msg));
+        let hex = |b: &[u8]| b.iter().map(|x| format!("{x:02x}")).collect::<String>();
+        assert_eq!(
+            hex(&bytes),
+            hex(&ours),
+            "docs/link-wire.md's example is not what the encoder writes for its values"
+        );
+        let mut inbox = Inbox::new(seal, Kind::State);
+        assert_eq!(inbox.take::<StateMsg>(&bytes, &prefix), Some(msg));
+        assert_eq!(
+            encoding(Kind::State).to_string(),
+            "application/octet-stream;ttfs-link/1/state"
+        );
     }
 
     #[test]

@@ -83,12 +83,12 @@ fn a_flood_of_commands_from_a_peer_without_the_key_is_dropped_and_the_real_peer_
     let seal = link::seal(key.as_ref(), prefix);
     assert!(seal.keyed());
     let plant = link::open(&plant_args, "plant").unwrap();
-    let (commands, _states) = link::ends(&plant, prefix, wire::COMMAND, wire::STATE).unwrap();
+    let (commands, _states) = link::ends(&plant, prefix, Kind::Command, Kind::State).unwrap();
 
     let real = link::open(&args(None, Some(ep.clone())), "controller").unwrap();
-    let (_, real_pub) = link::ends(&real, prefix, wire::STATE, wire::COMMAND).unwrap();
+    let (_, real_pub) = link::ends(&real, prefix, Kind::State, Kind::Command).unwrap();
     let attacker = link::open(&args(None, Some(ep)), "controller").unwrap();
-    let (_, attack_pub) = link::ends(&attacker, prefix, wire::STATE, wire::COMMAND).unwrap();
+    let (_, attack_pub) = link::ends(&attacker, prefix, Kind::State, Kind::Command).unwrap();
     wait_matching(&real_pub, "the real peer");
     wait_matching(&attack_pub, "the attacker");
 

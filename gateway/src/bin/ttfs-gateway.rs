@@ -34,10 +34,11 @@ fn main() {
             Cmd::Plant(a) => match plant_side::run(&a, &stop) {
                 Ok(r) => {
                     eprintln!(
-                        "ttfs-gateway plant: {} states sent, {} commands received, lost {} states \
-                     and {} commands, {} disconnects, {} refused peers, {} messages without the \
-                     run's tag dropped ({})",
+                        "ttfs-gateway plant: {} states sent ({} republished), {} commands \
+                     received, lost {} states and {} commands, {} disconnects, {} refused peers, \
+                     {} messages without the run's tag dropped ({})",
                         r.states_sent,
+                        r.states_republished,
                         r.commands_received,
                         r.states_lost,
                         r.commands_lost,
@@ -57,10 +58,11 @@ fn main() {
                 match controller_side::run(&a, &stop) {
                     Ok(s) => {
                         eprintln!(
-                    "ttfs-gateway controller: run {}: {} states received, {} commands sent, \
-                     {} states lost, {} disconnects, {} refused peers, {} messages without the \
-                     run's tag dropped",
-                    s.run, s.states_received, s.commands_sent, s.states_lost, s.disconnects,
+                    "ttfs-gateway controller: run {}: {} states received ({} republished), {} \
+                     commands sent, {} states lost, {} disconnects, {} refused peers, {} \
+                     messages without the run's tag dropped",
+                    s.run, s.states_received, s.states_republished, s.commands_sent,
+                    s.states_lost, s.disconnects,
                     s.refused_peers, s.unauthenticated
                 );
                         0
