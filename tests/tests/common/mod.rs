@@ -340,8 +340,10 @@ pub fn policy_hash(path: &Path) -> u32 {
 }
 
 /// The Python packages the tests run, as `.ci/run` installs them: (module, pip requirement).
-pub const PYTHON_PACKAGES: [(&str, &str); 8] = [
+pub const PYTHON_PACKAGES: [(&str, &str); 9] = [
     ("iceoryx2", "iceoryx2>=0.10,<0.11"),
+    // The release of the zenoh crate in Cargo.lock: its protocol is the gateways'.
+    ("zenoh", "eclipse-zenoh==1.10.2"),
     ("mcap", "mcap>=1.2,<2"),
     ("websockets", "websockets>=13,<18"),
     ("maturin", "maturin>=1.9,<2"),
