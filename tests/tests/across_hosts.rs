@@ -275,6 +275,13 @@ fn a_lockstep_run_across_two_hosts_equals_simulate_byte_for_byte() {
     assert_eq!(link["tls"], false, "{link:#}");
     assert_eq!(link["messages_lost"], 0, "{link:#}");
     assert_eq!(link["commands_received"], 2001, "{link:#}");
+    // Each step's state once; the lockstep plant's republications (after 100 ms without an
+    // answer, on a loaded host) apart, as many as the plant counts.
+    assert_eq!(link["states_sent"], 2001, "{link:#}");
+    assert_eq!(
+        link["states_republished"], summary["republished_states"],
+        "{summary:#}"
+    );
     assert!(
         link["round_trip_us"]["count"].as_u64().unwrap() >= 2001,
         "{link:#}"
