@@ -115,16 +115,54 @@ pub fn bound(s: &Scenario) -> Option<FaultBound> {
 /// along the failing axis over the rest of the run, and the position the stuck thrust leaves
 /// before its detection.
 fn thruster(s: &Scenario, axis: usize, stuck: Option<f64>, ea_m: f64, lag: f64) -> FaultBound {
+    let r = response(s, stuck, ea_m, lag);
+    let worst = steady_balance(s, axis, &r, ea_m, lag);
+    let transient = transient(s, stuck, &r);
+    let steady_ok = worst.0 <= worst.1;
+    if transient > SATELLITE_LIMIT && steady_ok {
+        return FaultBound {
+            need: transient,
+            have: SATELLITE_LIMIT,
+            unit: "m",
+            what: "the position a stuck thrust leaves before its detection",
+        };
+    }
+    FaultBound {
+        need: worst.0,
+        have: worst.1,
+        unit: "m/s^2",
+        what: "the steady force along the failing axis against what the tethers or the followed \
+               formation give",
+    }
+}
+
+/// Whether the detector finds a thruster fault, and what the controller does after it.
+struct Response {
+    /// The fault is detected.
+    detected: bool,
+    /// The thrust residual's threshold at the fault [m/s^2].
+    theta: f64,
+    /// The detector's persistence [s] and low-pass time constant [s].
+    persistence: f64,
+    tc: f64,
+    /// The formation rides the lost axis.
+    ride: bool,
+    /// The reallocation's largest shift [m], when it carries the lost command.
+    shift: Option<f64>,
+    /// The stuck thrust that stays after the detection (none once its valve is closed)
+    /// [m/s^2].
+    left: f64,
+}
+
+/// The detector's answer to a thruster fault stuck at `stuck` (or lost) from the fault's time.
+fn response(s: &Scenario, stuck: Option<f64>, ea_m: f64, lag: f64) -> Response {
     let p = &s.params;
     let f = s.faults.expect("a thruster fault");
     let det = s.fault_detection.as_ref();
-    let sat = axis / 2;
-    let along = axis % 2;
     let dt = det.map_or(s.dt, |d| d.dt);
     let persistence = det.map_or(0.0, |d| d.persistence as f64 * dt);
     let tc = det.map_or(0.0, |d| d.time_constant);
-    let length = |t: f64| p.l0 + p.a * t;
-    let l_f = length(f.time).max(1e-3);
+    let l_f = (p.l0 + p.a * f.time).max(1e-3);
     // The thrust residual's threshold at the fault, with PD's pretension in its tension term
     // (the sum of the two tethers' pulls, sqrt 3 EA lambda / (m l), at most).
     let theta = det.map_or(f64::INFINITY, |d| {
@@ -139,15 +177,34 @@ fn thruster(s: &Scenario, axis: usize, stuck: Option<f64>, ea_m: f64, lag: f64) 
         };
     let valves = detected && s.actuators.latch_valves && det.is_some_and(|d| d.latch_valves);
     let ride = detected && det.is_some_and(|d| d.ride);
-    let realloc = det
+    let shift = det
         .filter(|_| detected && !ride)
         .map(|d| d.reallocation)
-        .filter(|r| r.is_on());
-    // The stuck thrust that stays after the detection (none once its valve is closed).
+        .filter(|r| r.is_on())
+        .map(|r| r.max_shift);
     let left = match stuck {
         Some(v) if !valves => v.abs(),
         _ => 0.0,
     };
+    Response {
+        detected,
+        theta,
+        persistence,
+        tc,
+        ride,
+        shift,
+        left,
+    }
+}
+
+/// The worst `(need, have)` of the steady force balance along thrust axis `axis` over the rest
+/// of the run after the fault, each second and at its end [m/s^2].
+fn steady_balance(s: &Scenario, axis: usize, r: &Response, ea_m: f64, lag: f64) -> (f64, f64) {
+    let p = &s.params;
+    let f = s.faults.expect("a thruster fault");
+    let (sat, along) = (axis / 2, axis % 2);
+    let (ride, left) = (r.ride, r.left);
+    let length = |t: f64| p.l0 + p.a * t;
     let sqrt3 = 3f64.sqrt();
     // The length limit on a shift s of two tethers from PD's lag lambda, the third at lambda:
     // ||(lambda + s, lambda - s, lambda)|| <= 2 m, s <= sqrt((4 - 3 lambda^2) / 2).
@@ -192,8 +249,8 @@ fn thruster(s: &Scenario, axis: usize, stuck: Option<f64>, ea_m: f64, lag: f64) 
         // A stuck thrust that stays is not carried so: the formation following it would
         // accelerate with F / 3 for the rest of the run, and the tethers, tension-free under
         // the ride, hold none of it.
-        let have = match realloc {
-            Some(r) => ea_m * r.max_shift.min(lag).min(shift_limit) / l * tangent.abs(),
+        let have = match r.shift {
+            Some(max_shift) => ea_m * max_shift.min(lag).min(shift_limit) / l * tangent.abs(),
             None if ride && left == 0.0 => {
                 SATELLITE_LIMIT / ((2.0f64 / 3.0).sqrt() * 1.5 * step_peak)
             }
@@ -216,40 +273,29 @@ fn thruster(s: &Scenario, axis: usize, stuck: Option<f64>, ea_m: f64, lag: f64) 
         }
         t = (t + 1.0).min(end);
     }
-    // Before its detection a stuck thrust pushes the satellite off the formation for the
-    // detector's delay tau: a velocity error |v| tau and a drift |v| tau^2 / 2 relative to the
-    // others, which then take it up (the healthy pair's PD follows it at kp2 / 3, kd2 / 3);
-    // the position error norm of a relative drift z is sqrt(2/3) z (2/3 of it on the failing
-    // satellite, 1/3 on each other). Without the ride d also drives the failing satellite
-    // against the others: |d| / rate^2 at its 1 rad/s.
-    let transient = match stuck {
-        Some(v) if detected => {
+    worst
+}
+
+/// Before its detection a stuck thrust pushes the satellite off the formation for the
+/// detector's delay tau: a velocity error |v| tau and a drift |v| tau^2 / 2 relative to the
+/// others, which then take it up (the healthy pair's PD follows it at kp2 / 3, kd2 / 3); the
+/// position error norm of a relative drift z is sqrt(2/3) z (2/3 of it on the failing
+/// satellite, 1/3 on each other). Without the ride d also drives the failing satellite against
+/// the others: |d| / rate^2 at its 1 rad/s. The position it leaves [m].
+fn transient(s: &Scenario, stuck: Option<f64>, r: &Response) -> f64 {
+    let (theta, tc, persistence) = (r.theta, r.tc, r.persistence);
+    (match stuck {
+        Some(v) if r.detected => {
             let r = v.abs();
             let tau = tc * (r / (r - theta)).ln() + persistence;
             let z = r * tau * tau / 2.0 + follow_peak(s.gains.kp2, s.gains.kd2, false) * r * tau;
             (2.0f64 / 3.0).sqrt() * z
         }
         _ => 0.0,
-    } + if ride || !s.switches.satellite_disturbance {
+    }) + if r.ride || !s.switches.satellite_disturbance {
         0.0
     } else {
         D_AMPLITUDE / (D_RATE * D_RATE)
-    };
-    let steady_ok = worst.0 <= worst.1;
-    if transient > SATELLITE_LIMIT && steady_ok {
-        return FaultBound {
-            need: transient,
-            have: SATELLITE_LIMIT,
-            unit: "m",
-            what: "the position a stuck thrust leaves before its detection",
-        };
-    }
-    FaultBound {
-        need: worst.0,
-        have: worst.1,
-        unit: "m/s^2",
-        what: "the steady force along the failing axis against what the tethers or the followed \
-               formation give",
     }
 }
 

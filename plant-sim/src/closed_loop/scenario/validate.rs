@@ -264,6 +264,35 @@ pub(super) fn fault(
     duration: f64,
     actuators: &ActuatorLimits,
 ) -> Result<Option<Fault>, ScenarioError> {
+    let Some(kind) = fault_kind_name(raw)? else {
+        return Ok(None);
+    };
+    let axis = fault_axis(raw, kind)?;
+    let time = fault_time(raw, duration)?;
+    let unused = |key: &str, given: bool, owner: &str| -> Result<(), ScenarioError> {
+        if given {
+            Err(invalid(
+                key,
+                "(set)",
+                &format!("applies to kind \"{owner}\" only, not \"{kind}\""),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    if kind != "thruster_stuck" {
+        unused("faults.value", raw.value.is_some(), "thruster_stuck")?;
+    }
+    if kind != "reel_torque" {
+        unused("faults.fraction", raw.fraction.is_some(), "reel_torque")?;
+    }
+    let kind = fault_kind(raw, kind, axis, actuators)?;
+    Ok(Some(Fault { kind, time }))
+}
+
+/// The `[faults]` table's kind: `None` without one (or with `kind = "none"`, and then no other
+/// key), else a known kind's name.
+fn fault_kind_name(raw: &RawFaults) -> Result<Option<&str>, ScenarioError> {
     let kinds = || {
         format!(
             "must be \"none\" or one of {}",
@@ -296,66 +325,60 @@ pub(super) fn fault(
     if !KIND_NAMES.contains(&kind) {
         return Err(invalid("faults.kind", format!("\"{kind}\""), &kinds()));
     }
+    Ok(Some(kind))
+}
+
+/// The `[faults]` table's axis: a thrust axis 0..5 for a thruster kind, else a reel or tether
+/// 0..2.
+fn fault_axis(raw: &RawFaults, kind: &str) -> Result<usize, ScenarioError> {
     let thruster = kind.starts_with("thruster");
     let (hi, names) = if thruster {
         (5, "a thrust axis 0..5: ux1, uy1, ux2, uy2, ux3, uy3")
     } else {
         (2, "a reel or tether 0..2: l12, l23, l13")
     };
-    let axis = match raw.axis {
-        None => {
-            return Err(invalid(
-                "faults.axis",
-                "(missing)",
-                &format!("is required: {names}"),
-            ))
-        }
-        Some(a) if (0..=hi).contains(&a) => a as usize,
-        Some(a) => {
-            return Err(invalid(
-                "faults.axis",
-                a,
-                &format!("is out of range for kind \"{kind}\": {names}"),
-            ))
-        }
-    };
-    let time = match raw.time {
-        None => {
-            return Err(invalid(
-                "faults.time",
-                "(missing)",
-                "is required: when the fault starts [s]",
-            ))
-        }
-        Some(t) if t.is_finite() && (0.0..duration).contains(&t) => t,
-        Some(t) => {
-            return Err(invalid(
-                "faults.time",
-                t,
-                &format!(
+    match raw.axis {
+        None => Err(invalid(
+            "faults.axis",
+            "(missing)",
+            &format!("is required: {names}"),
+        )),
+        Some(a) if (0..=hi).contains(&a) => Ok(a as usize),
+        Some(a) => Err(invalid(
+            "faults.axis",
+            a,
+            &format!("is out of range for kind \"{kind}\": {names}"),
+        )),
+    }
+}
+
+/// The `[faults]` table's time: within the run.
+fn fault_time(raw: &RawFaults, duration: f64) -> Result<f64, ScenarioError> {
+    match raw.time {
+        None => Err(invalid(
+            "faults.time",
+            "(missing)",
+            "is required: when the fault starts [s]",
+        )),
+        Some(t) if t.is_finite() && (0.0..duration).contains(&t) => Ok(t),
+        Some(t) => Err(invalid(
+            "faults.time",
+            t,
+            &format!(
                 "must be within [0, duration = {duration}) [s]: a fault past the run never happens"
             ),
-            ))
-        }
-    };
-    let unused = |key: &str, given: bool, owner: &str| -> Result<(), ScenarioError> {
-        if given {
-            Err(invalid(
-                key,
-                "(set)",
-                &format!("applies to kind \"{owner}\" only, not \"{kind}\""),
-            ))
-        } else {
-            Ok(())
-        }
-    };
-    if kind != "thruster_stuck" {
-        unused("faults.value", raw.value.is_some(), "thruster_stuck")?;
+        )),
     }
-    if kind != "reel_torque" {
-        unused("faults.fraction", raw.fraction.is_some(), "reel_torque")?;
-    }
-    let kind = match kind {
+}
+
+/// The fault of the known kind `kind` on `axis`, with the value or fraction it needs.
+fn fault_kind(
+    raw: &RawFaults,
+    kind: &str,
+    axis: usize,
+    actuators: &ActuatorLimits,
+) -> Result<FaultKind, ScenarioError> {
+    Ok(match kind {
         "thruster_stuck" => {
             let limit = actuators.max_thrust.unwrap_or(f64::INFINITY);
             let value = match raw.value {
@@ -405,6 +428,5 @@ pub(super) fn fault(
         }
         "reel_jam" => FaultKind::ReelJam { reel: axis },
         _ => FaultKind::LengthSensorFrozen { tether: axis },
-    };
-    Ok(Some(Fault { kind, time }))
+    })
 }
