@@ -4,7 +4,8 @@
 //!
 //! Three residuals, each low-passed (first order, time constant `time_constant`) and compared
 //! with its threshold; one that stays beyond it for `persistence` consecutive steps is a
-//! detection, latched for the rest of the run:
+//! detection, latched for the rest of the run (a reel found failing flies PD and the ramp's
+//! steady voltage; a length sensor found failing is isolated, and its level flies on):
 //! - **thrust** (satellite level), per axis: the acceleration of the state the law flies (the
 //!   navigation filter's estimate when it is on, else the measurement), `(v_k - v_{k-1}) / dt`,
 //!   minus what the nominal model gives for the command sent at k-1 (Eq. 1 linearised at the
@@ -291,6 +292,20 @@ impl FaultDetector {
         self.tether.as_ref()
     }
 
+    /// A reel found failing: a tether-level detection is latched and no length sensor is
+    /// isolated. The reel residual judges the flown reel speeds, which with the navigation
+    /// filter on take in the length readings too: a frozen length pulls the filter's reel-speed
+    /// estimate and trips a reel residual before the length-rate residual has lasted its
+    /// persistence (about 0.25 s after the freeze against 0.38 s on the 1 m/s ramp). That
+    /// detection is the sensor's: it isolates the sensor at once when the tether's length rate
+    /// is beyond its threshold then, else when the length rate trips. From then on its
+    /// tether's length is carried on the reel speeds, and the tether level is healthy again.
+    /// No reel fault breaks the length rate (both sensors read one motion), so an isolated
+    /// sensor never hides a failing reel.
+    pub fn reel_failing(&self) -> bool {
+        self.tether.is_some() && !self.isolated.contains(&true)
+    }
+
     /// The largest low-passed residual seen since the detector armed, per group (thrust, reel,
     /// length rate), as a fraction of its threshold then: 1 and above trips once it lasts.
     pub fn peak_residuals(&self) -> [Real; 3] {
@@ -468,10 +483,21 @@ impl FaultDetector {
             if self.over[k] < c.persistence {
                 continue;
             }
-            if k >= 9 {
+            // A length-rate residual names its sensor. So does a reel residual that trips
+            // while its tether's length rate is beyond its threshold too: with the navigation
+            // filter on, a frozen length pulls the filter's reel speed, and the reel residual
+            // (which judges it) trips before the length rate has lasted its persistence; a reel
+            // fault leaves the length rate whole (the length and the reel speed measure one
+            // motion). The sensor is isolated then, a few hundredths of a second sooner.
+            let sensor = match k {
+                6..9 if self.z[k + 3].abs() > c.length_rate_threshold => Some(k - 6),
+                9.. => Some(k - 9),
+                _ => None,
+            };
+            if let Some(j) = sensor {
                 self.lengths_failed = true;
-                if !self.isolated[k - 9] {
-                    self.isolate(k - 9);
+                if !self.isolated[j] {
+                    self.isolate(j);
                 }
             }
             let (slot, channel) = match k {

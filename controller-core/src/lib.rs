@@ -242,8 +242,10 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     }
 
     /// Switches the fault detector on with `config` (fresh: nothing detected) or off
-    /// (`None`). Off by default. A detection takes the learned term off its level for the
-    /// rest of the run ([`msgs::command_flags::TETHER_FAULT_DETECTED`],
+    /// (`None`). Off by default. A thruster detection takes the learned term off the satellite
+    /// level, a reel found failing takes it off the tether level (PD and the ramp's steady
+    /// voltage fly it), for the rest of the run; a length sensor found failing is isolated and
+    /// its level flies on ([`msgs::command_flags::TETHER_FAULT_DETECTED`],
     /// [`msgs::command_flags::SATELLITE_FAULT_DETECTED`]).
     pub fn set_fault_detector(&mut self, config: Option<FaultDetectorConfig>) {
         self.detector = config.map(FaultDetector::new);

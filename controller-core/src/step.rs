@@ -142,7 +142,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             outside: 0,
             tether_faulty: false,
             satellite_faulty: false,
-            rides: false,
+            ramp_reels: false,
         };
         if self.config.mode == Mode::Pd {
             // The detector judges the last period before the learned terms are flown.
@@ -188,6 +188,9 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 p.outside |= command_flags::DEPLOYMENT_HELD;
             }
             p.tether_faulty = d.tether().is_some();
+            // A reel found failing flies PD and the ramp's steady voltage (below); a length
+            // sensor found failing is isolated, and the tether level flies on as before.
+            p.ramp_reels = d.reel_failing();
             p.satellite_faulty = d.satellite().is_some();
             if let Some(Detection {
                 channel: Channel::Thrust(axis),
@@ -226,7 +229,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         // forward twice and run every tether long and slack, loosening the failing
         // satellite from the formation that follows it (docs/model.md, "What the tethers
         // can carry across a lost axis, and the ride").
-        p.rides = ride.is_some();
+        p.ramp_reels |= ride.is_some();
         p.u_b = pd::thrust_of(&self.config.gains, &d);
         if let Some((k, (c, cd))) = ride {
             let (i, a, r) = (k / 2, k % 2, state.positions());
@@ -264,8 +267,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         p.nu_b = pd::reel_voltage_of(&self.config.gains, &d);
         // The ride relieves the tethers' pretension (ride.rs): the reels get the ramp's
         // steady voltage, so that PD's lag, which keeps every tether taut and pulls the
-        // failing satellite inwards where it cannot thrust, goes.
-        if let (Some(_), Some(det)) = (ride, self.detector.as_ref()) {
+        // failing satellite inwards where it cannot thrust, goes. A reel found failing gets
+        // it too: its torque drop scales the whole of Eq. (6), so the steady speed per volt,
+        // and the voltage the ramp needs, stay the nominal model's, and PD flies on it without
+        // its ramp lag (docs/faults.md, "A failing reel flies PD and the ramp's voltage").
+        if let (true, Some(det)) = (p.ramp_reels, self.detector.as_ref()) {
             let v = ride::ramp_voltage(reference.ldot, det.config());
             for nu in p.nu_b.iter_mut() {
                 *nu += v;
@@ -279,7 +285,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         let (state, d, shortening) = (&p.state, &p.deviation, &p.shortening);
         // A tether law flies the tether level in place of a tether policy.
         let tether = self.tether.as_ref().filter(|_| self.tether_law.is_none());
-        if let Some(m) = tether.filter(|_| !p.tether_faulty && !p.rides) {
+        if let Some(m) = tether.filter(|_| !p.ramp_reels) {
             let obs = tether_observation_shifted(state, reference, d, shortening, m.obs_bounds());
             if self.envelope.admits(state.step, Role::Tether, &obs, d) {
                 p.tether_obs = Some(obs);
@@ -372,7 +378,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
                 }
                 let tether_law = self
                     .tether_law
-                    .filter(|_| overrides.tether.is_none() && !p.tether_faulty && !p.rides);
+                    .filter(|_| overrides.tether.is_none() && !p.ramp_reels);
                 if let Some(x) = tether_law {
                     let term = x.tether_term(&p.deviation, self.last_reference.ldot);
                     if self.monitor.check_effort(step, Role::Tether, &term) {
@@ -459,7 +465,7 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
     ) -> Option<[Real; TETHER_ACT_DIM]> {
         let step = p.state.step;
         if let Some(o) = &overrides.tether {
-            if p.tether_faulty || p.rides {
+            if p.ramp_reels {
                 return None;
             }
             if let Some(bounds) = o.obs_bounds {
@@ -532,13 +538,14 @@ pub struct Prepared {
     /// The flags prepare sets: an agent outside its envelope, a held deployment, a closed latch
     /// valve, a ridden axis.
     outside: u32,
-    /// The fault detector found the tether (reel) level failing: it flies PD alone.
+    /// The fault detector made a tether-level detection (the command's flag).
     tether_faulty: bool,
     /// The same for the satellite (thrust) level.
     satellite_faulty: bool,
-    /// The formation rides a lost thrust axis (`ride`): the tether level flies PD and the
-    /// ramp's steady voltage alone.
-    rides: bool,
+    /// The tether level flies PD and the ramp's steady voltage alone: the formation rides a
+    /// lost thrust axis (`ride`), or a reel was found failing
+    /// ([`super::faults::FaultDetector::reel_failing`]).
+    ramp_reels: bool,
 }
 
 /// The safety monitor's verdict on one policy output: saturation counts only for the direct

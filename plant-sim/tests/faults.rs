@@ -191,28 +191,36 @@ fn the_detector_trips_on_each_kind_on_its_level_and_not_on_a_fault_free_run() {
     }
 }
 
+/// After a thruster detection PD alone flies the satellite level; after a reel detection PD
+/// and the ramp's steady voltage fly the tether level; after a frozen length sensor is
+/// isolated the tether policy flies on, on the length carried on the reel speeds (the reel
+/// residual, on the filter's estimate, may trip first: the freeze pulls the estimated reel
+/// speed). The other level's policy flies on throughout.
 #[test]
-fn after_a_detection_pd_alone_flies_the_faulty_level() {
+fn after_a_detection_the_faulty_level_flies_what_its_fault_leaves() {
     let gains = Gains::default();
     let rp = controller::ReferenceParams::default();
-    for (faults, tether) in [(LOST, false), (FREEZE, true)] {
-        let run = fly(&scenario(faults));
+    for (faults, tether) in [(LOST, false), (REEL, true), (FREEZE, true)] {
+        let s = scenario(faults);
+        let detector = s.fault_detection.expect("on by default");
+        let run = fly(&s);
         let bit = if tether {
             command_flags::TETHER_FAULT_DETECTED
         } else {
             command_flags::SATELLITE_FAULT_DETECTED
         };
         let at = first_flag(&run, bit).unwrap();
+        let freeze = faults == FREEZE;
         let mut learned_before = false;
         for (k, (truth, _, c)) in run.steps.iter().enumerate() {
             // The law flies the filter's estimate, which the command carries.
             let flown = State::new(truth.step, truth.t, *c.estimated().unwrap());
             let r = Reference::at(truth.t, &rp);
             let (pd, got): (Vec<f64>, Vec<f64>) = if tether {
-                (
-                    controller::core::pd::reel_voltage(&gains, &flown, &r).to_vec(),
-                    c.nu.to_vec(),
-                )
+                let ramp = controller::core::ride::ramp_voltage(r.ldot, &detector);
+                let pd = controller::core::pd::reel_voltage(&gains, &flown, &r);
+                let pd = if k >= at { pd.map(|v| v + ramp) } else { pd };
+                (pd.to_vec(), c.nu.to_vec())
             } else {
                 // Axis 0 is the lost one; the others are as commanded (within the limit).
                 let pd = controller::core::pd::thrust(&gains, &flown, &r);
@@ -224,23 +232,56 @@ fn after_a_detection_pd_alone_flies_the_faulty_level() {
                 .iter()
                 .zip(&got)
                 .all(|(a, b)| (a.clamp(-limit, limit) - b).abs() < 1e-12);
-            if k >= at {
+            if freeze && k >= at + 100 {
+                // Isolated (0.4 s after the freeze at the latest on the 1 m/s ramp): the
+                // tether policy's term flies again on top of PD.
+                let pd = controller::core::pd::reel_voltage(&gains, &flown, &r);
                 assert!(
-                    same,
-                    "step {k}: PD alone after the detection: {pd:?} vs {got:?}"
+                    !same && pd.iter().zip(&got).all(|(a, b)| (a - b).abs() > 0.1),
+                    "step {k}: the tether policy flies after the isolation: PD {pd:?} vs {got:?}"
                 );
+            } else if k >= at && !freeze {
+                assert!(same, "step {k}: after the detection: {pd:?} vs {got:?}");
+            } else if k < at && !same {
+                learned_before = true;
+            }
+            if k >= at {
                 // The other level's policy still flies.
                 assert!(
                     c.flags & command_flags::POLICY_ACTIVE != 0,
                     "step {k}: flags {:#b}",
                     c.flags
                 );
-            } else if !same {
-                learned_before = true;
             }
         }
         assert!(learned_before, "the learned term flew before the detection");
     }
+}
+
+/// A frozen length sensor (l23 at 40 s) on the default deployment with the navigation filter
+/// and the shipped policies: the reel residual, on the filter's estimate, trips first, then
+/// the length-rate residual isolates the sensor, and the tether policy flies on on the length
+/// carried on the reel speeds. The largest tether length error after the fault stays under
+/// 0.1 m; when the tether level flew PD alone from the detection on, PD's ramp lag came back
+/// (0.8 m).
+#[test]
+fn after_a_length_freeze_the_tether_length_error_stays_under_a_tenth_of_a_metre() {
+    let text = "[estimator]\nenabled = true\n\
+                [faults]\nkind = \"length_sensor_freeze\"\naxis = 1\ntime = 40.0\n";
+    let s = Scenario::from_toml_str(text, "frozen").unwrap();
+    let run = fly(&s);
+    let rp = controller::ReferenceParams::default();
+    let at = first_flag(&run, command_flags::TETHER_FAULT_DETECTED).expect("detected");
+    assert!((4000..4050).contains(&at), "detected at step {at}");
+    let worst = run.steps[4000..]
+        .iter()
+        .flat_map(|(truth, _, _)| {
+            let l = Reference::at(truth.t, &rp).l;
+            (12..15).map(move |j| (truth.y[j] - l).abs())
+        })
+        .fold(0.0f64, f64::max);
+    eprintln!("largest tether length error after the freeze: {worst:.4} m");
+    assert!(worst < 0.1, "{worst} m after the freeze");
 }
 
 /// A fault campaign of a few samples per kind on a short base: `summary.json` and report.md
