@@ -35,10 +35,17 @@
 //! are two measurements of one motion.
 //!
 //! No heap, no allocation in a step: a few dozen multiply-adds and three medians.
+//!
+//! **Precision** ([docs/model.md, "Precision on the target"](../../docs/model.md)): the
+//! differences of large numbers stay f64 (two velocities, two lengths, a tether's span and its
+//! length, a reel speed and its prediction), everything after them is [`Fast`] (f32 on the
+//! Cortex-M4F, f64 on the host, so the host's residuals are what they were, bit for bit). The
+//! tensions of the last state are kept from the step before, and the reel model's constants
+//! from the start.
 use msgs::estimator::EstimatorSettings;
 use msgs::{layout, State, TETHER_ENDS};
 
-use super::math::Real;
+use super::math::{Fast, Real};
 use super::reallocation::Reallocation;
 
 /// Default low-pass time constant of every residual [s].
@@ -202,17 +209,25 @@ pub struct FaultDetector {
     config: FaultDetectorConfig,
     /// The last measured and flown states and the command sent for them.
     last: Option<(State, State)>,
-    input_u: [Real; 6],
+    input_u: [Fast; 6],
     input_nu: [Real; 3],
+    /// The nominal acceleration without thrust of the last flown state and the tensions' part
+    /// of it ([`FaultDetector::satellite_accel`]), once computed.
+    accel: Option<([Fast; 6], [Fast; 6])>,
+    /// The reel model over one period (Eq. 6 integrated exactly, from the start): the speed's
+    /// decay exp(-dt / Tm), phi1 = Tm (1 - decay) and phi1 times the voltage gain.
+    decay: Real,
+    phi1: Real,
+    phi1_gain: Real,
     /// Low-passed residuals: thrust 0..6, reel 6..9, length rate 9..12.
-    z: [Real; CHANNELS],
+    z: [Fast; CHANNELS],
     over: [u32; CHANNELS],
     /// The largest tension acceleration of the model over the satellite axes, low-passed (it
     /// follows a rise at once) [m/s^2].
-    tension: Real,
+    tension: Fast,
     /// Largest |z| per channel group (thrust, reel, length rate) since armed, as a fraction
     /// of its threshold then.
-    peak: [Real; 3],
+    peak: [Fast; 3],
     steps: u64,
     satellite: Option<Detection>,
     tether: Option<Detection>,
@@ -237,11 +252,17 @@ pub struct FaultDetector {
 
 impl FaultDetector {
     pub fn new(config: FaultDetectorConfig) -> FaultDetector {
+        let decay = libm::exp(-config.dt / config.motor_time_constant);
+        let phi1 = config.motor_time_constant * (1.0 - decay);
         FaultDetector {
             config,
             last: None,
             input_u: [0.0; 6],
             input_nu: [0.0; 3],
+            accel: None,
+            decay,
+            phi1,
+            phi1_gain: phi1 * config.voltage_gain,
             z: [0.0; CHANNELS],
             over: [0; CHANNELS],
             tension: 0.0,
@@ -309,7 +330,7 @@ impl FaultDetector {
     /// The largest low-passed residual seen since the detector armed, per group (thrust, reel,
     /// length rate), as a fraction of its threshold then: 1 and above trips once it lasts.
     pub fn peak_residuals(&self) -> [Real; 3] {
-        self.peak
+        self.peak.map(|p| p as Real)
     }
 
     /// The length sensors isolated (found failing: their tethers' lengths are carried on the
@@ -337,15 +358,16 @@ impl FaultDetector {
     /// How far tether `j` reeled between the measured states `last` and `now`: the trapezoid on
     /// the two reel speeds over the periods between them (none when `now` is not later).
     fn carried_increment(&self, j: usize, last: &State, now: &State) -> Real {
-        let periods = now.step.saturating_sub(last.step) as Real;
+        let periods = now.step.saturating_sub(last.step) as Fast;
         let ld = layout::REEL_SPEED + j;
-        periods * self.config.dt * 0.5 * (last.y[ld] + now.y[ld])
+        (periods * self.config.dt as Fast * 0.5 * (last.y[ld] as Fast + now.y[ld] as Fast)) as Real
     }
 
     /// Carries the lengths from `last` to `now` and renews the anchors of the tethers not
     /// isolated on the flown lengths.
     fn carry(&mut self, last: Option<&State>, now: &State, flown: &State) {
         let w = u64::from(self.config.anchor_steps);
+        let phase = self.anchor_age % (2 * w);
         for j in 0..3 {
             if let Some(last) = last {
                 let inc = self.carried_increment(j, last, now);
@@ -359,9 +381,9 @@ impl FaultDetector {
             let l = flown.y[layout::LENGTH + j];
             if last.is_none() {
                 self.carried[j] = [l; 2];
-            } else if self.anchor_age.is_multiple_of(2 * w) {
+            } else if phase == 0 {
                 self.carried[j][0] = l;
-            } else if self.anchor_age % (2 * w) == w {
+            } else if phase == w {
                 self.carried[j][1] = l;
             }
         }
@@ -386,8 +408,9 @@ impl FaultDetector {
     /// The command that is held over the coming period (the one sent for the last state).
     pub fn set_input(&mut self, nu: &[Real; 3], u: &[Real; 6]) {
         let c = &self.config;
+        let max = c.max_thrust as Fast;
         for (i, v) in self.input_u.iter_mut().zip(u) {
-            *i = v.clamp(-c.max_thrust, c.max_thrust);
+            *i = (*v as Fast).clamp(-max, max);
         }
         for (i, v) in self.input_nu.iter_mut().zip(nu) {
             *i = v.clamp(-c.max_voltage, c.max_voltage);
@@ -412,11 +435,11 @@ impl FaultDetector {
         self.carry(earlier.as_ref(), measured, flown);
         if follows {
             let (lm, lf) = self.last.expect("checked");
-            let mut r = [0.0; CHANNELS];
+            let mut r: [Fast; CHANNELS] = [0.0; CHANNELS];
             let tension = self.thrust_residuals(&lf.y, &flown.y, &mut r);
             self.reel_residuals(&lf.y, &flown.y, &mut r);
             self.length_rate_residuals(&lm.y, &measured.y, &mut r);
-            let alpha = (self.config.dt / self.config.time_constant).min(1.0);
+            let alpha = (self.config.dt / self.config.time_constant).min(1.0) as Fast;
             for (z, r) in self.z.iter_mut().zip(r) {
                 *z += alpha * (r - *z);
             }
@@ -447,6 +470,7 @@ impl FaultDetector {
             self.tension = 0.0;
             self.over = [0; CHANNELS];
             self.steps = 0;
+            self.accel = None;
         }
         self.last = Some((*measured, *flown));
     }
@@ -467,9 +491,12 @@ impl FaultDetector {
                 continue;
             }
             let (threshold, group) = match k {
-                0..6 => (c.thrust_threshold + c.tension_uncertainty * self.tension, 0),
-                6..9 => (c.reel_threshold, 1),
-                _ => (c.length_rate_threshold, 2),
+                0..6 => (
+                    c.thrust_threshold as Fast + c.tension_uncertainty as Fast * self.tension,
+                    0,
+                ),
+                6..9 => (c.reel_threshold as Fast, 1),
+                _ => (c.length_rate_threshold as Fast, 2),
             };
             let a = self.z[k].abs();
             if a / threshold > self.peak[group] {
@@ -490,7 +517,7 @@ impl FaultDetector {
             // fault leaves the length rate whole (the length and the reel speed measure one
             // motion). The sensor is isolated then, a few hundredths of a second sooner.
             let sensor = match k {
-                6..9 if self.z[k + 3].abs() > c.length_rate_threshold => Some(k - 6),
+                6..9 if self.z[k + 3].abs() > c.length_rate_threshold as Fast => Some(k - 6),
                 9.. => Some(k - 9),
                 _ => None,
             };
@@ -509,23 +536,25 @@ impl FaultDetector {
                 *slot = Some(Detection {
                     step,
                     channel,
-                    residual: self.z[k],
+                    residual: self.z[k] as Real,
                 });
             }
         }
     }
 
     /// The nominal acceleration of each satellite axis at state `y` without thrust, and the
-    /// tensions' part of it.
-    fn satellite_accel(&self, y: &[Real; msgs::STATE_DIM]) -> ([Real; 6], [Real; 6]) {
+    /// tensions' part of it. A tether's span and its stretch past its length are f64 (two
+    /// numbers of up to 100 m whose difference is millimetres), the rest [`Fast`].
+    fn satellite_accel(&self, y: &[Real; msgs::STATE_DIM]) -> ([Fast; 6], [Fast; 6]) {
         let c = &self.config;
-        let n = c.orbital_rate;
-        let mut a = [0.0; 6];
-        let mut t = [0.0; 6];
+        let n = c.orbital_rate as Fast;
+        let mut a: [Fast; 6] = [0.0; 6];
+        let mut t: [Fast; 6] = [0.0; 6];
         for i in 0..3 {
-            let (vx, vy) = (y[layout::VELOCITY + 2 * i], y[layout::VELOCITY + 2 * i + 1]);
+            let vx = y[layout::VELOCITY + 2 * i] as Fast;
+            let vy = y[layout::VELOCITY + 2 * i + 1] as Fast;
             a[2 * i] = 2.0 * n * vy;
-            a[2 * i + 1] = -2.0 * n * vx + 3.0 * n * n * y[2 * i + 1];
+            a[2 * i + 1] = -2.0 * n * vx + 3.0 * n * n * y[2 * i + 1] as Fast;
         }
         for (j, &(p, q)) in TETHER_ENDS.iter().enumerate() {
             let dx = y[2 * q] - y[2 * p];
@@ -533,7 +562,8 @@ impl FaultDetector {
             let l = y[layout::LENGTH + j];
             let dist = libm::sqrt(dx * dx + dy * dy);
             if dist > l && dist > 0.0 {
-                let k = c.ea_over_m * (dist - l) / (l * dist);
+                let k = c.ea_over_m as Fast * (dist - l) as Fast / (l as Fast * dist as Fast);
+                let (dx, dy) = (dx as Fast, dy as Fast);
                 t[2 * p] += k * dx;
                 t[2 * p + 1] += k * dy;
                 t[2 * q] -= k * dx;
@@ -546,21 +576,30 @@ impl FaultDetector {
         (a, t)
     }
 
+    /// The thrust residuals of the period from `last` to `now` (the flown states) into `r`,
+    /// and the largest tension acceleration over both ends. The nominal accelerations of
+    /// `now` are kept for the next period, whose `last` it is.
     fn thrust_residuals(
-        &self,
+        &mut self,
         last: &[Real; msgs::STATE_DIM],
         now: &[Real; msgs::STATE_DIM],
-        r: &mut [Real; CHANNELS],
-    ) -> Real {
-        let ((a0, t0), (a1, t1)) = (self.satellite_accel(last), self.satellite_accel(now));
-        let mut tension: Real = 0.0;
+        r: &mut [Fast; CHANNELS],
+    ) -> Fast {
+        let (a0, t0) = match self.accel {
+            Some(at) => at,
+            None => self.satellite_accel(last),
+        };
+        let (a1, t1) = self.satellite_accel(now);
+        self.accel = Some((a1, t1));
+        let mut tension: Fast = 0.0;
         for k in 0..6 {
             tension = tension.max(t0[k].abs()).max(t1[k].abs());
         }
-        let dt = self.config.dt;
-        let mut e = [0.0; 6];
+        let dt = self.config.dt as Fast;
+        let mut e: [Fast; 6] = [0.0; 6];
         for k in 0..6 {
-            let measured = (now[layout::VELOCITY + k] - last[layout::VELOCITY + k]) / dt;
+            let dv = now[layout::VELOCITY + k] - last[layout::VELOCITY + k];
+            let measured = dv as Fast / dt;
             e[k] = measured - (0.5 * (a0[k] + a1[k]) + self.input_u[k]);
         }
         for axis in 0..2 {
@@ -572,20 +611,20 @@ impl FaultDetector {
         tension
     }
 
+    /// The reel residuals into `r`: each measured reel speed against its prediction (f64: two
+    /// speeds of about 1 m/s a few um/s apart), as an acceleration.
     fn reel_residuals(
         &self,
         last: &[Real; msgs::STATE_DIM],
         now: &[Real; msgs::STATE_DIM],
-        r: &mut [Real; CHANNELS],
+        r: &mut [Fast; CHANNELS],
     ) {
-        let c = &self.config;
-        let decay = libm::exp(-c.dt / c.motor_time_constant);
-        let phi1 = c.motor_time_constant * (1.0 - decay);
-        let mut e = [0.0; 3];
+        let phi1 = self.phi1 as Fast;
+        let mut e: [Fast; 3] = [0.0; 3];
         for (j, e) in e.iter_mut().enumerate() {
             let predicted =
-                decay * last[layout::REEL_SPEED + j] + phi1 * c.voltage_gain * self.input_nu[j];
-            *e = (now[layout::REEL_SPEED + j] - predicted) / phi1;
+                self.decay * last[layout::REEL_SPEED + j] + self.phi1_gain * self.input_nu[j];
+            *e = (now[layout::REEL_SPEED + j] - predicted) as Fast / phi1;
         }
         let m = median3(e[0], e[1], e[2]);
         for j in 0..3 {
@@ -593,21 +632,24 @@ impl FaultDetector {
         }
     }
 
+    /// The length-rate residuals into `r` (the length's change f64: two lengths of up to
+    /// 100 m a centimetre apart).
     fn length_rate_residuals(
         &self,
         last: &[Real; msgs::STATE_DIM],
         now: &[Real; msgs::STATE_DIM],
-        r: &mut [Real; CHANNELS],
+        r: &mut [Fast; CHANNELS],
     ) {
+        let dt = self.config.dt as Fast;
         for j in 0..3 {
             let (l, ld) = (layout::LENGTH + j, layout::REEL_SPEED + j);
-            r[9 + j] = (now[l] - last[l]) / self.config.dt - 0.5 * (now[ld] + last[ld]);
+            r[9 + j] = (now[l] - last[l]) as Fast / dt - 0.5 * (now[ld] as Fast + last[ld] as Fast);
         }
     }
 }
 
 /// The median of three values.
-fn median3(a: Real, b: Real, c: Real) -> Real {
+fn median3(a: Fast, b: Fast, c: Fast) -> Fast {
     a.max(b).min(a.min(b).max(c))
 }
 

@@ -77,7 +77,12 @@ fn scenario() -> Scenario {
 
 fn fly_host(with_policies: bool) -> Vec<[f64; COLUMNS]> {
     let s = scenario();
-    let mut c = Controller::new(s.controller_config());
+    let c = Controller::new(s.controller_config());
+    fly_host_core(&s, c, with_policies).rows
+}
+
+/// Flies `s` on the host core `c`, with the shipped policies or PD only.
+fn fly_host_core(s: &Scenario, mut c: Controller, with_policies: bool) -> Flown {
     if with_policies {
         let mut t = TetherMlp::boxed();
         t.load_bytes(&std::fs::read(repo("policies/tether.policy")).unwrap())
@@ -89,15 +94,22 @@ fn fly_host(with_policies: bool) -> Vec<[f64; COLUMNS]> {
         c.activate(AnyPolicy::Satellite(sat));
     }
     let mut sim = s.simulation();
-    let mut rows = Vec::new();
+    let mut out = Flown {
+        rows: Vec::new(),
+        instructions: Vec::new(),
+        flags: Vec::new(),
+    };
     loop {
         let state = sim.state();
         let mut command = Command::ZERO;
         c.step(&state, &mut command).unwrap();
-        rows.push(row(&s, &sim, &state, &command));
+        out.rows.push(row(s, &sim, &state, &command));
+        out.flags.push(command.flags);
         if sim.is_done() {
-            return rows;
+            return out;
         }
+        // The plant applies it through its actuators: the limits, the fault, the valves.
+        sim.actuate(&mut command);
         sim.advance(&command);
     }
 }
@@ -109,7 +121,10 @@ struct Flown {
 }
 
 fn fly_target(target: &mut Target) -> Flown {
-    let s = scenario();
+    fly_target_on(target, &scenario())
+}
+
+fn fly_target_on(target: &mut Target, s: &Scenario) -> Flown {
     let mut sim = s.simulation();
     let mut out = Flown {
         rows: Vec::new(),
@@ -123,12 +138,13 @@ fn fly_target(target: &mut Target) -> Flown {
             .unwrap_or_else(|e| panic!("step {}: {e}", state.step));
         let mut command = Command::ZERO;
         answer.write_into(&mut command);
-        out.rows.push(row(&s, &sim, &state, &command));
+        out.rows.push(row(s, &sim, &state, &command));
         out.instructions.push(answer.instructions);
         out.flags.push(answer.flags);
         if sim.is_done() {
             return out;
         }
+        sim.actuate(&mut command);
         sim.advance(&command);
     }
 }
@@ -292,6 +308,99 @@ fn killing_qemu_ends_the_link_with_an_error_not_a_command() {
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
     assert!(!target.is_running());
+}
+
+/// The fault detector on the board: `tests/scenarios/pil-stuck.toml` (uy2 stuck at 0.5 m/s^2
+/// from 4 s, latch valves, the ride, the navigation filter), its first 6 s on the true state,
+/// with the run's whole controller configuration sent over the link as `sil run` sends it,
+/// against the host core configured from the same message: the detection, the valve and the
+/// ride come at the same step with the same flags, and the trajectories agree within the f32
+/// rounding of the target's laws. Prints the instructions per step, the detector's cost on the
+/// board (docs/pil.md).
+#[test]
+fn the_firmware_s_fault_detector_finds_a_stuck_thruster_at_the_host_core_s_step() {
+    let Some(mut target) = target() else {
+        return;
+    };
+    let text = std::fs::read_to_string(repo("tests/scenarios/pil-stuck.toml")).unwrap();
+    let text = text.replace("duration = 10.0", "duration = 6.0");
+    assert!(text.contains("duration = 6.0"));
+    let s = Scenario::from_toml_str(&text, "pil-stuck.toml, first 6 s").unwrap();
+    let message = s.controller_setup().message();
+    let host_core = controller::configure::configure(&message)
+        .unwrap()
+        .controller();
+    let host = fly_host_core(&s, host_core, true);
+    pil::bridge::configure(&mut target, &message, std::time::Duration::from_secs(60)).unwrap();
+    let pil = fly_target_on(&mut target, &s);
+    assert_eq!(pil.rows.len(), 601);
+    let detected = |f: &Flown| {
+        f.flags
+            .iter()
+            .position(|f| f & msgs::command_flags::SATELLITE_FAULT_DETECTED != 0)
+    };
+    let at = detected(&host).expect("the host core finds the stuck thruster");
+    assert!((400..500).contains(&at), "detected at step {at}");
+    assert_eq!(
+        detected(&pil),
+        Some(at),
+        "the board finds it at the host's step"
+    );
+    assert_eq!(pil.flags, host.flags, "the same flags every step");
+    let (worst, col, step) = largest_difference(&host.rows, &pil.rows);
+    let pos = column_difference(&host.rows, &pil.rows, 27);
+    let len = column_difference(&host.rows, &pil.rows, 28);
+    let before = Percentiles::of(&pil.instructions[..at]);
+    let after = Percentiles::of(&pil.instructions[at..]);
+    eprintln!(
+        "PIL vs host core, pil-stuck.toml's first 6 s with the detector: detected at step {at} \
+         on both; position error differs by at most {pos:.3e} m, tether length error by \
+         {len:.3e} m; largest difference of any column {worst:.3e} ({} at step {step})",
+        column_name(col)
+    );
+    eprintln!(
+        "instructions per step before the detection p50 {} p99 {} max {} ({:.2} / {:.2} % of \
+         10 ms at 168 MHz); after it p50 {} max {}",
+        before.p50,
+        before.p99,
+        before.max,
+        period_share_percent(before.p50),
+        period_share_percent(before.max),
+        after.p50,
+        after.max
+    );
+    assert!(pos <= 1e-4, "position error differs by {pos} m");
+    assert!(len <= 1e-4, "tether length error differs by {len} m");
+
+    // The default deployment's setup (the detector on, no filter), its first 6 s (the
+    // detector judges from 2 s on): the step docs/pil.md quotes against the period.
+    let text = std::fs::read_to_string(repo("scenarios/deployment.toml")).unwrap();
+    let text = text
+        .replace("duration = 100.0", "duration = 6.0")
+        .replace("settle_time = 10.0", "settle_time = 1.0");
+    assert!(text.contains("duration = 6.0") && text.contains("settle_time = 1.0"));
+    let s = Scenario::from_toml_str(&text, "deployment.toml, first 6 s").unwrap();
+    let message = s.controller_setup().message();
+    assert!(message.fault_detection.is_some() && message.estimator.is_none());
+    let host_core = controller::configure::configure(&message)
+        .unwrap()
+        .controller();
+    let host = fly_host_core(&s, host_core, true);
+    pil::bridge::configure(&mut target, &message, std::time::Duration::from_secs(60)).unwrap();
+    let pil = fly_target_on(&mut target, &s);
+    assert_eq!(pil.flags, host.flags, "the same flags every step");
+    let len = column_difference(&host.rows, &pil.rows, 28);
+    let ins = Percentiles::of(&pil.instructions);
+    eprintln!(
+        "the default deployment's setup, 6 s: instructions per step p50 {} p99 {} max {} \
+         ({:.2} / {:.2} % of 10 ms at 168 MHz); tether length error differs by {len:.3e} m",
+        ins.p50,
+        ins.p99,
+        ins.max,
+        period_share_percent(ins.p50),
+        period_share_percent(ins.max)
+    );
+    assert!(len <= 1e-4, "tether length error differs by {len} m");
 }
 
 /// The firmware configures its core from the run's controller configuration over the link, as
