@@ -210,15 +210,17 @@ pub struct FaultDetector {
     /// The last measured and flown states and the command sent for them.
     last: Option<(State, State)>,
     input_u: [Fast; 6],
-    input_nu: [Real; 3],
-    /// The nominal acceleration without thrust of the last flown state and the tensions' part
-    /// of it ([`FaultDetector::satellite_accel`]), once computed.
-    accel: Option<([Fast; 6], [Fast; 6])>,
+    input_nu: [Fast; 3],
+    /// The nominal acceleration without thrust of the last flown state, the tensions' part of
+    /// it and its velocities ([`FaultDetector::satellite_accel`]), once computed.
+    accel: Option<Accel>,
     /// The reel model over one period (Eq. 6 integrated exactly, from the start): the speed's
     /// decay exp(-dt / Tm), phi1 = Tm (1 - decay) and phi1 times the voltage gain.
     decay: Real,
     phi1: Real,
     phi1_gain: Real,
+    /// The constants the residuals take, converted to [`Fast`] once.
+    k: Constants,
     /// Low-passed residuals: thrust 0..6, reel 6..9, length rate 9..12.
     z: [Fast; CHANNELS],
     over: [u32; CHANNELS],
@@ -237,8 +239,9 @@ pub struct FaultDetector {
     /// second renewed `anchor_steps` after the first); once its sensor is isolated, the first
     /// holds the length carried from the older of the two, and is renewed no more.
     carried: [[Real; 2]; 3],
-    /// Steps since the anchors were first set.
-    anchor_age: u64,
+    /// Steps since the anchors were first set, modulo `2 anchor_steps` (a u32 remainder is
+    /// one instruction on the target, a u64 one a software routine).
+    anchor_phase: u32,
     /// The length sensors found failing: their readings are replaced by the carried lengths.
     isolated: [bool; 3],
     /// Per reel, the steps its measured speed has stayed below `jam_speed`.
@@ -263,6 +266,23 @@ impl FaultDetector {
             decay,
             phi1,
             phi1_gain: phi1 * config.voltage_gain,
+            k: Constants {
+                dt: config.dt as Fast,
+                alpha: (config.dt / config.time_constant).min(1.0) as Fast,
+                orbital_rate: config.orbital_rate as Fast,
+                ea_over_m: config.ea_over_m as Fast,
+                max_thrust: config.max_thrust as Fast,
+                max_voltage: config.max_voltage as Fast,
+                thrust_threshold: config.thrust_threshold as Fast,
+                tension_uncertainty: config.tension_uncertainty as Fast,
+                reel_threshold: config.reel_threshold as Fast,
+                length_rate_threshold: config.length_rate_threshold as Fast,
+                phi1: phi1 as Fast,
+                #[cfg(feature = "f32-fpu")]
+                keep: (1.0 - decay) as Fast,
+                #[cfg(feature = "f32-fpu")]
+                gain: (phi1 * config.voltage_gain) as Fast,
+            },
             z: [0.0; CHANNELS],
             over: [0; CHANNELS],
             tension: 0.0,
@@ -272,7 +292,7 @@ impl FaultDetector {
             tether: None,
             lengths_failed: false,
             carried: [[0.0; 2]; 3],
-            anchor_age: 0,
+            anchor_phase: 0,
             isolated: [false; 3],
             still: [0; 3],
             jammed: None,
@@ -348,29 +368,29 @@ impl FaultDetector {
         }
         let (last, _) = self.last.as_ref()?;
         let mut s = *measured;
+        let half = self.half_span(last.step, measured.step);
         for j in (0..3).filter(|&j| self.isolated[j]) {
             s.y[layout::LENGTH + j] =
-                self.carried[j][0] + self.carried_increment(j, last, measured);
+                self.carried[j][0] + carried_increment(j, half, last, measured);
         }
         Some(s)
     }
 
-    /// How far tether `j` reeled between the measured states `last` and `now`: the trapezoid on
-    /// the two reel speeds over the periods between them (none when `now` is not later).
-    fn carried_increment(&self, j: usize, last: &State, now: &State) -> Real {
-        let periods = now.step.saturating_sub(last.step) as Fast;
-        let ld = layout::REEL_SPEED + j;
-        (periods * self.config.dt as Fast * 0.5 * (last.y[ld] as Fast + now.y[ld] as Fast)) as Real
+    /// Half the time from the measured state `last` to `now` (none when `now` is not later)
+    /// [s]: the trapezoid's weight.
+    fn half_span(&self, last: u64, now: u64) -> Fast {
+        now.saturating_sub(last) as Fast * self.k.dt * 0.5
     }
 
-    /// Carries the lengths from `last` to `now` and renews the anchors of the tethers not
-    /// isolated on the flown lengths.
-    fn carry(&mut self, last: Option<&State>, now: &State, flown: &State) {
-        let w = u64::from(self.config.anchor_steps);
-        let phase = self.anchor_age % (2 * w);
+    /// Carries the lengths to `now` from `last`, the step of the last measured state and the
+    /// sums of its reel speeds and `now`'s, and renews the anchors of the tethers not isolated
+    /// on the flown lengths.
+    fn carry(&mut self, last: Option<(u64, [Fast; 3])>, now: &State, flown: &State) {
+        let w = self.config.anchor_steps;
+        let phase = self.anchor_phase;
         for j in 0..3 {
-            if let Some(last) = last {
-                let inc = self.carried_increment(j, last, now);
+            if let Some((step, sums)) = last {
+                let inc = (self.half_span(step, now.step) * sums[j]) as Real;
                 for c in self.carried[j].iter_mut() {
                     *c += inc;
                 }
@@ -387,18 +407,21 @@ impl FaultDetector {
                 self.carried[j][1] = l;
             }
         }
-        self.anchor_age = if last.is_none() {
-            1
+        self.anchor_phase = if last.is_none() {
+            1 % (2 * w)
+        } else if phase + 1 == 2 * w {
+            0
         } else {
-            self.anchor_age + 1
+            phase + 1
         };
     }
 
     /// Isolates length sensor `j`: its tether is carried on from the older anchor.
     fn isolate(&mut self, j: usize) {
-        let w = u64::from(self.config.anchor_steps);
-        // Anchor 0 was renewed (age mod 2W) steps ago, anchor 1 (age - W mod 2W) steps ago.
-        let phase = self.anchor_age.saturating_sub(1) % (2 * w);
+        let w = self.config.anchor_steps;
+        // Anchor 0 was renewed (age mod 2W) steps ago, anchor 1 (age - W mod 2W) steps ago;
+        // here age - 1 mod 2W (a carry came before: the phase is the age's, one on).
+        let phase = (self.anchor_phase + 2 * w - 1) % (2 * w);
         if phase < w {
             self.carried[j][0] = self.carried[j][1];
         }
@@ -407,13 +430,13 @@ impl FaultDetector {
 
     /// The command that is held over the coming period (the one sent for the last state).
     pub fn set_input(&mut self, nu: &[Real; 3], u: &[Real; 6]) {
-        let c = &self.config;
-        let max = c.max_thrust as Fast;
+        let max = self.k.max_thrust;
         for (i, v) in self.input_u.iter_mut().zip(u) {
             *i = (*v as Fast).clamp(-max, max);
         }
+        let max = self.k.max_voltage;
         for (i, v) in self.input_nu.iter_mut().zip(nu) {
-            *i = v.clamp(-c.max_voltage, c.max_voltage);
+            *i = (*v as Fast).clamp(-max, max);
         }
     }
 
@@ -431,15 +454,24 @@ impl FaultDetector {
         {
             return;
         }
-        let earlier = self.last.map(|(m, _)| m).filter(|m| measured.step > m.step);
-        self.carry(earlier.as_ref(), measured, flown);
-        if follows {
-            let (lm, lf) = self.last.expect("checked");
+        // The last measured state's step and the sums of its reel speeds and the new ones (the
+        // trapezoid's, which the carried lengths and the length-rate residuals take).
+        let earlier = self
+            .last
+            .as_ref()
+            .filter(|(m, _)| measured.step > m.step)
+            .map(|(m, _)| {
+                let ld = |s: &State, j: usize| s.y[layout::REEL_SPEED + j] as Fast;
+                (m.step, core::array::from_fn(|j| ld(m, j) + ld(measured, j)))
+            });
+        self.carry(earlier, measured, flown);
+        if let (true, Some((lm, lf)), Some((_, sums))) = (follows, self.last.as_ref(), earlier) {
             let mut r: [Fast; CHANNELS] = [0.0; CHANNELS];
-            let tension = self.thrust_residuals(&lf.y, &flown.y, &mut r);
+            let (tension, accel) = self.thrust_residuals(&lf.y, &flown.y, &mut r);
             self.reel_residuals(&lf.y, &flown.y, &mut r);
-            self.length_rate_residuals(&lm.y, &measured.y, &mut r);
-            let alpha = (self.config.dt / self.config.time_constant).min(1.0) as Fast;
+            self.length_rate_residuals(&lm.y, &measured.y, &sums, &mut r);
+            self.accel = Some(accel);
+            let alpha = self.k.alpha;
             for (z, r) in self.z.iter_mut().zip(r) {
                 *z += alpha * (r - *z);
             }
@@ -492,11 +524,11 @@ impl FaultDetector {
             }
             let (threshold, group) = match k {
                 0..6 => (
-                    c.thrust_threshold as Fast + c.tension_uncertainty as Fast * self.tension,
+                    self.k.thrust_threshold + self.k.tension_uncertainty * self.tension,
                     0,
                 ),
-                6..9 => (c.reel_threshold as Fast, 1),
-                _ => (c.length_rate_threshold as Fast, 2),
+                6..9 => (self.k.reel_threshold, 1),
+                _ => (self.k.length_rate_threshold, 2),
             };
             let a = self.z[k].abs();
             if a / threshold > self.peak[group] {
@@ -517,7 +549,7 @@ impl FaultDetector {
             // fault leaves the length rate whole (the length and the reel speed measure one
             // motion). The sensor is isolated then, a few hundredths of a second sooner.
             let sensor = match k {
-                6..9 if self.z[k + 3].abs() > c.length_rate_threshold as Fast => Some(k - 6),
+                6..9 if self.z[k + 3].abs() > self.k.length_rate_threshold => Some(k - 6),
                 9.. => Some(k - 9),
                 _ => None,
             };
@@ -545,14 +577,13 @@ impl FaultDetector {
     /// The nominal acceleration of each satellite axis at state `y` without thrust, and the
     /// tensions' part of it. A tether's span and its stretch past its length are f64 (two
     /// numbers of up to 100 m whose difference is millimetres), the rest [`Fast`].
-    fn satellite_accel(&self, y: &[Real; msgs::STATE_DIM]) -> ([Fast; 6], [Fast; 6]) {
-        let c = &self.config;
-        let n = c.orbital_rate as Fast;
+    fn satellite_accel(&self, y: &[Real; msgs::STATE_DIM]) -> Accel {
+        let n = self.k.orbital_rate;
         let mut a: [Fast; 6] = [0.0; 6];
         let mut t: [Fast; 6] = [0.0; 6];
+        let v: [Fast; 6] = core::array::from_fn(|k| y[layout::VELOCITY + k] as Fast);
         for i in 0..3 {
-            let vx = y[layout::VELOCITY + 2 * i] as Fast;
-            let vy = y[layout::VELOCITY + 2 * i + 1] as Fast;
+            let (vx, vy) = (v[2 * i], v[2 * i + 1]);
             a[2 * i] = 2.0 * n * vy;
             a[2 * i + 1] = -2.0 * n * vx + 3.0 * n * n * y[2 * i + 1] as Fast;
         }
@@ -560,9 +591,8 @@ impl FaultDetector {
             let dx = y[2 * q] - y[2 * p];
             let dy = y[2 * q + 1] - y[2 * p + 1];
             let l = y[layout::LENGTH + j];
-            let dist = libm::sqrt(dx * dx + dy * dy);
-            if dist > l && dist > 0.0 {
-                let k = c.ea_over_m as Fast * (dist - l) as Fast / (l as Fast * dist as Fast);
+            if let Some((stretch, dist)) = taut(dx, dy, l) {
+                let k = self.k.ea_over_m * stretch / (l as Fast * dist);
                 let (dx, dy) = (dx as Fast, dy as Fast);
                 t[2 * p] += k * dx;
                 t[2 * p + 1] += k * dy;
@@ -573,33 +603,39 @@ impl FaultDetector {
         for (a, t) in a.iter_mut().zip(t) {
             *a += t;
         }
-        (a, t)
+        Accel { a, t, v }
     }
 
     /// The thrust residuals of the period from `last` to `now` (the flown states) into `r`,
-    /// and the largest tension acceleration over both ends. The nominal accelerations of
-    /// `now` are kept for the next period, whose `last` it is.
+    /// the largest tension acceleration over both ends, and the nominal accelerations of `now`
+    /// (kept for the next period, whose `last` it is).
     fn thrust_residuals(
-        &mut self,
+        &self,
         last: &[Real; msgs::STATE_DIM],
         now: &[Real; msgs::STATE_DIM],
         r: &mut [Fast; CHANNELS],
-    ) -> Fast {
-        let (a0, t0) = match self.accel {
+    ) -> (Fast, Accel) {
+        let before = match self.accel {
             Some(at) => at,
             None => self.satellite_accel(last),
         };
-        let (a1, t1) = self.satellite_accel(now);
-        self.accel = Some((a1, t1));
+        let after = self.satellite_accel(now);
+        let (a0, t0, a1, t1) = (&before.a, &before.t, &after.a, &after.t);
         let mut tension: Fast = 0.0;
         for k in 0..6 {
             tension = tension.max(t0[k].abs()).max(t1[k].abs());
         }
-        let dt = self.config.dt as Fast;
+        let dt = self.k.dt;
         let mut e: [Fast; 6] = [0.0; 6];
         for k in 0..6 {
-            let dv = now[layout::VELOCITY + k] - last[layout::VELOCITY + k];
-            let measured = dv as Fast / dt;
+            // On the target two f32 velocities (of at most metres per second: f32 rounds them
+            // to 5e-7 m/s, 5e-5 m/s^2 after the division, 0.2 % of the 0.03 m/s^2 threshold)
+            // cost less than an f64 difference and its conversion; each is converted once.
+            #[cfg(not(feature = "f32-fpu"))]
+            let dv = (now[layout::VELOCITY + k] - last[layout::VELOCITY + k]) as Fast;
+            #[cfg(feature = "f32-fpu")]
+            let dv = after.v[k] - before.v[k];
+            let measured = dv / dt;
             e[k] = measured - (0.5 * (a0[k] + a1[k]) + self.input_u[k]);
         }
         for axis in 0..2 {
@@ -608,7 +644,7 @@ impl FaultDetector {
                 r[2 * i + axis] = e[2 * i + axis] - m;
             }
         }
-        tension
+        (tension, after)
     }
 
     /// The reel residuals into `r`: each measured reel speed against its prediction (f64: two
@@ -619,12 +655,21 @@ impl FaultDetector {
         now: &[Real; msgs::STATE_DIM],
         r: &mut [Fast; CHANNELS],
     ) {
-        let phi1 = self.phi1 as Fast;
+        let phi1 = self.k.phi1;
         let mut e: [Fast; 3] = [0.0; 3];
+        #[cfg(feature = "f32-fpu")]
+        let (keep, gain) = (self.k.keep, self.k.gain);
         for (j, e) in e.iter_mut().enumerate() {
-            let predicted =
-                self.decay * last[layout::REEL_SPEED + j] + self.phi1_gain * self.input_nu[j];
-            *e = (now[layout::REEL_SPEED + j] - predicted) as Fast / phi1;
+            let (ld0, ld1) = (last[layout::REEL_SPEED + j], now[layout::REEL_SPEED + j]);
+            #[cfg(not(feature = "f32-fpu"))]
+            let miss = ld1 - (self.decay * ld0 + self.phi1_gain * self.input_nu[j] as Real);
+            // On the target the speed's change over the period is the one f64 difference:
+            // ld1 - decay ld0 = (ld1 - ld0) + (1 - decay) ld0, and (1 - decay) ld0 and the
+            // voltage's share (both about 0.1 m/s) are f32 within 1e-8 m/s, 0.2 % of the
+            // threshold's 5 um/s.
+            #[cfg(feature = "f32-fpu")]
+            let miss = (ld1 - ld0) as Fast + keep * ld0 as Fast - gain * self.input_nu[j];
+            *e = miss as Fast / phi1;
         }
         let m = median3(e[0], e[1], e[2]);
         for j in 0..3 {
@@ -638,14 +683,78 @@ impl FaultDetector {
         &self,
         last: &[Real; msgs::STATE_DIM],
         now: &[Real; msgs::STATE_DIM],
+        sums: &[Fast; 3],
         r: &mut [Fast; CHANNELS],
     ) {
-        let dt = self.config.dt as Fast;
+        let dt = self.k.dt;
         for j in 0..3 {
-            let (l, ld) = (layout::LENGTH + j, layout::REEL_SPEED + j);
-            r[9 + j] = (now[l] - last[l]) as Fast / dt - 0.5 * (now[ld] as Fast + last[ld] as Fast);
+            let l = layout::LENGTH + j;
+            r[9 + j] = (now[l] - last[l]) as Fast / dt - 0.5 * sums[j];
         }
     }
+}
+
+/// The detector's constants in [`Fast`], converted once (an f64 to f32 conversion is a
+/// software routine on the target).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Constants {
+    dt: Fast,
+    /// The low-pass's weight per step, dt / time_constant (at most 1).
+    alpha: Fast,
+    orbital_rate: Fast,
+    ea_over_m: Fast,
+    max_thrust: Fast,
+    max_voltage: Fast,
+    thrust_threshold: Fast,
+    tension_uncertainty: Fast,
+    reel_threshold: Fast,
+    length_rate_threshold: Fast,
+    phi1: Fast,
+    /// 1 - decay and phi1 times the voltage gain, the target's reel prediction.
+    #[cfg(feature = "f32-fpu")]
+    keep: Fast,
+    #[cfg(feature = "f32-fpu")]
+    gain: Fast,
+}
+
+/// A flown state's nominal acceleration without thrust per satellite axis (`a`), the tensions'
+/// part of it (`t`) and its velocities (`v`), all [`Fast`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Accel {
+    a: [Fast; 6],
+    t: [Fast; 6],
+    v: [Fast; 6],
+}
+
+/// How far tether `j` reeled between the measured states `last` and `now`, `half` the time
+/// between them apart: the trapezoid on the two reel speeds.
+fn carried_increment(j: usize, half: Fast, last: &State, now: &State) -> Real {
+    let ld = layout::REEL_SPEED + j;
+    (half * (last.y[ld] as Fast + now.y[ld] as Fast)) as Real
+}
+
+/// A tether's stretch past its length `l` [m] and its span [m], from the span's components
+/// `dx`, `dy`, when it is taut (`None`: slack). The stretch is millimetres of up to 100 m, so
+/// the difference is f64: on the host the span's root, then `span - l`; on the target (where
+/// an f64 root is a long software routine) `(span^2 - l^2) / (span + l)`, the f64 difference
+/// of the squares over an f32 sum, within f32 rounding of the same stretch.
+#[cfg(not(feature = "f32-fpu"))]
+fn taut(dx: Real, dy: Real, l: Real) -> Option<(Fast, Fast)> {
+    let dist = libm::sqrt(dx * dx + dy * dy);
+    (dist > l && dist > 0.0).then(|| ((dist - l) as Fast, dist as Fast))
+}
+
+/// See the host's definition.
+#[cfg(feature = "f32-fpu")]
+fn taut(dx: Real, dy: Real, l: Real) -> Option<(Fast, Fast)> {
+    let s2 = dx * dx + dy * dy;
+    // Its sign is exact: positive when s2 > l^2 (>= 0), so when dist > l and dist > 0.
+    let excess = (s2 - l * l) as f32;
+    if !(excess > 0.0) {
+        return None;
+    }
+    let dist = libm::sqrtf(s2 as f32);
+    Some((excess / (dist + l as f32), dist))
 }
 
 /// The median of three values.
