@@ -741,7 +741,7 @@ fn carried_increment(j: usize, half: Fast, last: &State, now: &State) -> Real {
 #[cfg(not(feature = "f32-fpu"))]
 fn taut(dx: Real, dy: Real, l: Real) -> Option<(Fast, Fast)> {
     let dist = libm::sqrt(dx * dx + dy * dy);
-    (dist > l && dist > 0.0).then(|| ((dist - l) as Fast, dist as Fast))
+    (dist > l && dist > 0.0).then_some(((dist - l) as Fast, dist as Fast))
 }
 
 /// See the host's definition.
