@@ -37,8 +37,8 @@ mod settings;
 pub use crate::error::EnvError;
 pub use obs::{satellite_obs, tether_obs, Normalisation};
 pub use reward::{
-    length_error, position_error, satellite_reward, satellite_reward_tracking, tether_reward,
-    thrust_charge, worst_reward, RewardWeights, DEFAULT_THRUST_FREE,
+    length_error, position_error, satellite_reward, satellite_reward_tracking, slack_charge,
+    tether_reward, thrust_charge, worst_reward, RewardWeights, DEFAULT_THRUST_FREE,
 };
 pub use settings::{
     EnvConfig, Level, LevelKind, ObsMode, ResetMode, SatelliteBase, SatelliteGains,
@@ -113,6 +113,15 @@ fn detector(config: &EnvConfig, scenario: &Scenario) -> Option<FaultDetectorConf
     scenario.fault_detection.filter(|_| config.fault_detection)
 }
 
+/// The tension floor of the slack charge ([`RewardWeights::tension_floor`]): the configured
+/// one, else the scenario's `[pass] min_peak_tension`.
+fn tension_floor(config: &EnvConfig, scenario: &Scenario) -> Option<f64> {
+    config
+        .rewards
+        .tension_floor
+        .or(scenario.pass.min_peak_tension)
+}
+
 impl FormationEnv {
     /// The fault detector this environment flies on `scenario` ([`detector`]).
     fn detector(&self, scenario: &Scenario) -> Option<FaultDetectorConfig> {
@@ -126,6 +135,11 @@ impl FormationEnv {
         level: Level,
         config: EnvConfig,
     ) -> Result<FormationEnv, EnvError> {
+        if config.rewards.slack_charge > 0.0 && tension_floor(&config, &scenario).is_none() {
+            return Err(EnvError::NoTensionFloor {
+                slack_charge: config.rewards.slack_charge,
+            });
+        }
         let mut controller = Controller::new(ControllerConfig {
             mode: Mode::Pd,
             gains: scenario.gains,
@@ -457,14 +471,24 @@ impl FormationEnv {
         } else {
             let tether_failed = length_error(&s, &rf) > self.config.tether_limit;
             let sat_failed = position_error(&s, &rf) > self.config.satellite_limit;
+            // The slack charge takes the true tensions of the episode's plant (its EA);
+            // off (0), no tension is computed.
+            let slack = if w.slack_charge == 0.0 || self.kind() == LevelKind::Satellite {
+                0.0
+            } else {
+                let floor = tension_floor(&self.config, &self.scenario)
+                    .expect("checked when the environment was built");
+                slack_charge(w, floor, &self.closed.sim().tensions())
+            };
             match self.kind() {
-                LevelKind::Tether => (tether_reward(w, &s, &rf), tether_failed),
+                LevelKind::Tether => (tether_reward(w, &s, &rf) + slack, tether_failed),
                 LevelKind::Satellite => (
                     satellite_reward_tracking(w, &s, &rf, &cmd.u, tracking),
                     sat_failed,
                 ),
                 LevelKind::Central => (
                     tether_reward(w, &s, &rf)
+                        + slack
                         + satellite_reward_tracking(w, &s, &rf, &cmd.u, tracking),
                     tether_failed || sat_failed,
                 ),

@@ -251,6 +251,9 @@ pub enum EnvError {
         spec: PathBuf,
         source: CampaignError,
     },
+    /// The slack charge is on but has no tension floor: none configured and the scenario
+    /// has no `[pass] min_peak_tension`.
+    NoTensionFloor { slack_charge: f64 },
 }
 
 impl std::fmt::Display for EnvError {
@@ -260,6 +263,12 @@ impl std::fmt::Display for EnvError {
             EnvError::Dispersion { spec, source } => {
                 write!(f, "--dispersion {}: {source}", spec.display())
             }
+            EnvError::NoTensionFloor { slack_charge } => write!(
+                f,
+                "`env.rewards.slack_charge` = {slack_charge} needs a tension floor: the \
+                 scenario has no [pass] min_peak_tension; set `env.rewards.tension_floor` [N] \
+                 (e.g. 0.01) or give the scenario that criterion"
+            ),
         }
     }
 }
@@ -269,6 +278,7 @@ impl std::error::Error for EnvError {
         match self {
             EnvError::TetherPolicy(e) => Some(e),
             EnvError::Dispersion { source, .. } => Some(source),
+            EnvError::NoTensionFloor { .. } => None,
         }
     }
 }

@@ -116,6 +116,8 @@ fn satellite_gain_bounds_and_initial_gains_are_set_and_checked_by_key() {
         "thrust_charge",
         "thrust_free",
         "tracking_after",
+        "slack_charge",
+        "tension_floor",
     ] {
         assert!(!text.contains(key), "{key} in the default config:\n{text}");
     }
@@ -158,6 +160,23 @@ fn satellite_gain_bounds_and_initial_gains_are_set_and_checked_by_key() {
     let mut d = c.clone();
     d.env.rewards.tracking_after = -1.0;
     refused(&d, "env.rewards.tracking_after");
+    // The slack charge charges the tether reward: refused at the satellite level, and
+    // negative or with a floor that is no tension.
+    let mut d = c.clone();
+    d.env.rewards.slack_charge = 0.005;
+    refused(&d, "env.rewards.slack_charge");
+    let mut t = RunConfig::default_for(LevelKind::Tether);
+    assert!(!toml::to_string(&t).unwrap().contains("slack_charge"));
+    t.env.rewards.slack_charge = 0.005;
+    t.validate().unwrap();
+    t.env.rewards.tension_floor = Some(0.0);
+    refused(&t, "env.rewards.tension_floor");
+    t.env.rewards.tension_floor = Some(0.02);
+    t.validate().unwrap();
+    let back: RunConfig = toml::from_str(&toml::to_string(&t).unwrap()).unwrap();
+    assert_eq!(back, t);
+    t.env.rewards.slack_charge = -1.0;
+    refused(&t, "env.rewards.slack_charge");
     let mut t = RunConfig::default_for(LevelKind::Tether);
     t.env.satellite_gain_max = Some(SatelliteGains { kp: 30.0, kd: 50.0 });
     refused(&t, "env.satellite_gain_max");

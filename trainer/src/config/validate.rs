@@ -232,6 +232,31 @@ impl RunConfig {
                  10.0, the deployment's settle_time)",
             );
         }
+        if !(w.slack_charge >= 0.0 && w.slack_charge.is_finite()) {
+            return bad(
+                "env.rewards.slack_charge",
+                w.slack_charge.to_string(),
+                "must be finite and >= 0 (0 turns the slack charge off; e.g. 0.005)",
+            );
+        }
+        if let Some(f) = w.tension_floor {
+            if !(f > 0.0 && f.is_finite()) {
+                return bad(
+                    "env.rewards.tension_floor",
+                    f.to_string(),
+                    "must be a finite tension > 0 [N] (or absent: the scenario's [pass] \
+                     min_peak_tension)",
+                );
+            }
+        }
+        if w.slack_charge > 0.0 && self.level == LevelKind::Satellite {
+            return bad(
+                "env.rewards.slack_charge",
+                w.slack_charge.to_string(),
+                "charges the tether reward, which the satellite level does not train on: \
+                 remove it, or train the tether or central level",
+            );
+        }
         if !(0.0..1.0).contains(&w.thrust_free) {
             return bad(
                 "env.rewards.thrust_free",

@@ -33,6 +33,16 @@ pub struct RewardWeights {
     /// default, not written to a saved config): every period, the paper's reward.
     #[serde(skip_serializing_if = "is_zero")]
     pub tracking_after: f64,
+    /// Weight c of the slack charge on the tether reward (tether and central levels, see
+    /// [`slack_charge`]): what a campaign fails a run on and Eq. (15) misses, tethers that
+    /// stay slack (`[pass] min_peak_tension`). 0 (the default, not written to a saved config)
+    /// leaves the paper's reward.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub slack_charge: f64,
+    /// The tension floor [N] of the slack charge. Absent (the default, not written to a saved
+    /// config): the scenario's `[pass] min_peak_tension`, the floor a campaign judges.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tension_floor: Option<f64>,
 }
 
 /// The default `thrust_free`: three quarters of the thrust limit.
@@ -59,6 +69,8 @@ impl Default for RewardWeights {
             thrust_charge: 0.0,
             thrust_free: DEFAULT_THRUST_FREE,
             tracking_after: 0.0,
+            slack_charge: 0.0,
+            tension_floor: None,
         }
     }
 }
@@ -82,6 +94,18 @@ pub fn tether_reward(w: &RewardWeights, s: &State, rf: &Reference) -> f64 {
     let el = length_error(s, rf);
     let ev = norm3((0..3).map(|j| s.reel_speed(j) - rf.ldot));
     w.a1 * (1.0 / (1.0 + el) - 1.0) + w.a2 * (-ev).tanh()
+}
+
+/// The slack charge (not in the paper; `slack_charge` = 0 turns it off): `-c (1 - min(1,
+/// T / floor))` per period, with T the largest of the three tensions [N] (the tensions a
+/// run's peak tension takes its maximum over), c `slack_charge` and `floor` the tension floor
+/// [N]. Nothing while one tether pulls with at least the floor, c when all three are slack.
+pub fn slack_charge(w: &RewardWeights, floor: f64, tensions: &[f64; 3]) -> f64 {
+    if w.slack_charge == 0.0 {
+        return 0.0;
+    }
+    let peak = tensions.iter().fold(0.0f64, |m, &t| m.max(t));
+    -w.slack_charge * (1.0 - (peak / floor).min(1.0))
 }
 
 /// Eqs. (16)-(19): tracking + energy (total thrust u) + tether term (l / dist - 1).
@@ -138,7 +162,7 @@ pub fn thrust_charge(w: &RewardWeights, u: &[f64; 6]) -> f64 {
 
 /// The worst reward one step can give at `level` (each term is bounded below).
 pub fn worst_reward(w: &RewardWeights, level: LevelKind) -> f64 {
-    let tether = -(w.a1 + w.a2);
+    let tether = -(w.a1 + w.a2 + w.slack_charge);
     let sat = -(w.a3 + w.a4 + w.b1 + 3.0 + 6.0 * w.thrust_charge);
     match level {
         LevelKind::Tether => tether,

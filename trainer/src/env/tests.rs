@@ -130,6 +130,87 @@ fn the_thrust_charge_charges_only_thrust_above_the_free_share() {
     assert!(worst_reward(&on, LevelKind::Satellite) < worst_reward(&off, LevelKind::Satellite));
 }
 
+/// The slack charge: nothing while the largest tension reaches the floor, linear below it,
+/// `slack_charge` with every tether slack, within the worst reward; off (0) it is nothing.
+#[test]
+fn the_slack_charge_charges_only_tensions_below_the_floor() {
+    let off = RewardWeights::default();
+    let on = RewardWeights {
+        slack_charge: 0.5,
+        ..off
+    };
+    for t in [[0.0; 3], [0.004, 0.0, 0.001], [3.0, 0.0, 0.0]] {
+        assert_eq!(slack_charge(&off, 0.01, &t), 0.0);
+    }
+    assert_eq!(slack_charge(&on, 0.01, &[0.0; 3]), -0.5);
+    // The largest of the three counts: 0.005 N is half the floor.
+    let c = slack_charge(&on, 0.01, &[0.002, 0.005, 0.0]);
+    assert!((c - -0.25).abs() < 1e-12, "{c}");
+    assert_eq!(slack_charge(&on, 0.01, &[0.0, 0.0, 0.01]), 0.0);
+    assert_eq!(slack_charge(&on, 0.01, &[0.0, 40.0, 0.0]), 0.0);
+    assert_eq!(
+        worst_reward(&on, LevelKind::Tether),
+        worst_reward(&off, LevelKind::Tether) - 0.5
+    );
+    assert_eq!(
+        worst_reward(&on, LevelKind::Satellite),
+        worst_reward(&off, LevelKind::Satellite)
+    );
+}
+
+/// In an episode the slack charge takes the plant's tensions against the scenario's `[pass]
+/// min_peak_tension` (0.01 N): with it on, each period's reward is the same flight's reward
+/// without it plus the charge of the period's tensions; the reels' ramp lag under PD pulls
+/// the tethers taut (no charge), the feed-forward that removes the lag holds them near the
+/// tension-free reference (charged).
+#[test]
+fn the_slack_charge_in_an_episode_is_the_charge_of_the_plants_tensions() {
+    let run = |charge: f64, a: f32| {
+        let mut cfg = EnvConfig {
+            reset: ResetMode::Fixed,
+            episode_steps: 300,
+            tether_noise: [0.0; 2],
+            ..EnvConfig::default()
+        };
+        cfg.rewards.slack_charge = charge;
+        let mut env = tether_env(cfg);
+        env.reset(&mut Rng::seeded(5));
+        (0..300)
+            .map(|_| {
+                let r = env.step(&[a; 3]).reward;
+                (r, env.closed.sim().tensions())
+            })
+            .collect::<Vec<_>>()
+    };
+    let on = RewardWeights {
+        slack_charge: 0.1,
+        ..RewardWeights::default()
+    };
+    // The direct law: 0.5 is nu_l = 0 (PD alone), 0.84375 the feed-forward 5.5 V.
+    let mut charged = [0usize; 2];
+    for (i, a) in [0.5f32, 0.84375].into_iter().enumerate() {
+        let (plain, with) = (run(0.0, a), run(0.1, a));
+        for (k, ((p, t), (w, t2))) in plain.iter().zip(&with).enumerate() {
+            assert_eq!(t, t2, "period {k}: the charge changes the reward only");
+            let c = slack_charge(&on, 0.01, t);
+            assert!((w - p - c).abs() < 1e-12, "period {k}: {w} {p} {c}");
+            charged[i] += usize::from(c < 0.0);
+        }
+    }
+    // PD's lag: taut after the first periods; the feed-forward: slack in most periods.
+    assert!(charged[0] < 30, "{charged:?}");
+    assert!(charged[1] > 150, "{charged:?}");
+    // Without a floor (no [pass] min_peak_tension, none configured) the charge is refused.
+    let mut scenario = Scenario::default();
+    scenario.pass.min_peak_tension = None;
+    let mut cfg = EnvConfig::default();
+    cfg.rewards.slack_charge = 0.1;
+    let e = FormationEnv::new(scenario.clone(), Level::Tether, cfg.clone()).unwrap_err();
+    assert!(e.to_string().contains("env.rewards.tension_floor"), "{e}");
+    cfg.rewards.tension_floor = Some(0.01);
+    FormationEnv::new(scenario, Level::Tether, cfg).unwrap();
+}
+
 /// `tracking_after`: the satellite tracking terms count from that long after the
 /// episode's start on; before it the reward is the rest of Eqs. (16)-(19) alone (the same
 /// flight, so from then on the rewards are equal step for step).
