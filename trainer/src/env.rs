@@ -471,9 +471,11 @@ impl FormationEnv {
         } else {
             let tether_failed = length_error(&s, &rf) > self.config.tether_limit;
             let sat_failed = position_error(&s, &rf) > self.config.satellite_limit;
-            // The slack charge takes the true tensions of the episode's plant (its EA);
-            // off (0), no tension is computed.
-            let slack = if w.slack_charge == 0.0 || self.kind() == LevelKind::Satellite {
+            // The slack charge takes the true tensions of the episode's plant (its EA),
+            // before `slack_until` of the deployment; off (0), no tension is computed.
+            let charged = w.slack_until == 0.0 || s.t < w.slack_until - 1e-9;
+            let slack = if w.slack_charge == 0.0 || !charged || self.kind() == LevelKind::Satellite
+            {
                 0.0
             } else {
                 let floor = tension_floor(&self.config, &self.scenario)

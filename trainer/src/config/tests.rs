@@ -118,6 +118,7 @@ fn satellite_gain_bounds_and_initial_gains_are_set_and_checked_by_key() {
         "tracking_after",
         "slack_charge",
         "tension_floor",
+        "slack_until",
     ] {
         assert!(!text.contains(key), "{key} in the default config:\n{text}");
     }
@@ -175,6 +176,10 @@ fn satellite_gain_bounds_and_initial_gains_are_set_and_checked_by_key() {
     t.validate().unwrap();
     let back: RunConfig = toml::from_str(&toml::to_string(&t).unwrap()).unwrap();
     assert_eq!(back, t);
+    t.env.rewards.slack_until = -1.0;
+    refused(&t, "env.rewards.slack_until");
+    t.env.rewards.slack_until = 10.0;
+    t.validate().unwrap();
     t.env.rewards.slack_charge = -1.0;
     refused(&t, "env.rewards.slack_charge");
     let mut t = RunConfig::default_for(LevelKind::Tether);

@@ -249,6 +249,14 @@ impl RunConfig {
                 );
             }
         }
+        if !(w.slack_until >= 0.0 && w.slack_until.is_finite()) {
+            return bad(
+                "env.rewards.slack_until",
+                w.slack_until.to_string(),
+                "must be finite and >= 0 [s of the deployment] (0: every period; e.g. 10.0, \
+                 the deployment's settle_time)",
+            );
+        }
         if w.slack_charge > 0.0 && self.level == LevelKind::Satellite {
             return bad(
                 "env.rewards.slack_charge",

@@ -43,6 +43,13 @@ pub struct RewardWeights {
     /// config): the scenario's `[pass] min_peak_tension`, the floor a campaign judges.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tension_floor: Option<f64>,
+    /// Time of the deployment [s] (the reference's t, not the episode's) before which the
+    /// slack charge counts: a campaign fails a run whose tethers stay slack all run and ranks
+    /// the position error from the settle time on, when a taut tether's pull on the
+    /// satellites is a position error. 0 (the default, not written to a saved config): every
+    /// period.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub slack_until: f64,
 }
 
 /// The default `thrust_free`: three quarters of the thrust limit.
@@ -71,6 +78,7 @@ impl Default for RewardWeights {
             tracking_after: 0.0,
             slack_charge: 0.0,
             tension_floor: None,
+            slack_until: 0.0,
         }
     }
 }

@@ -165,7 +165,7 @@ fn the_slack_charge_charges_only_tensions_below_the_floor() {
 /// tension-free reference (charged).
 #[test]
 fn the_slack_charge_in_an_episode_is_the_charge_of_the_plants_tensions() {
-    let run = |charge: f64, a: f32| {
+    let run_until = |charge: f64, until: f64, a: f32| {
         let mut cfg = EnvConfig {
             reset: ResetMode::Fixed,
             episode_steps: 300,
@@ -173,13 +173,20 @@ fn the_slack_charge_in_an_episode_is_the_charge_of_the_plants_tensions() {
             ..EnvConfig::default()
         };
         cfg.rewards.slack_charge = charge;
+        cfg.rewards.slack_until = until;
         let mut env = tether_env(cfg);
         env.reset(&mut Rng::seeded(5));
         (0..300)
             .map(|_| {
                 let r = env.step(&[a; 3]).reward;
-                (r, env.closed.sim().tensions())
+                (r, env.closed.sim().tensions(), env.state().t)
             })
+            .collect::<Vec<_>>()
+    };
+    let run = |charge: f64, a: f32| {
+        run_until(charge, 0.0, a)
+            .into_iter()
+            .map(|(r, t, _)| (r, t))
             .collect::<Vec<_>>()
     };
     let on = RewardWeights {
@@ -200,6 +207,23 @@ fn the_slack_charge_in_an_episode_is_the_charge_of_the_plants_tensions() {
     // PD's lag: taut after the first periods; the feed-forward: slack in most periods.
     assert!(charged[0] < 30, "{charged:?}");
     assert!(charged[1] > 150, "{charged:?}");
+    // With `slack_until` = 1 s only the periods that end before 1 s of the deployment are
+    // charged; the flight is the same.
+    let (plain, early) = (run_until(0.0, 0.0, 0.84375), run_until(0.1, 1.0, 0.84375));
+    let mut before = 0;
+    for (k, ((p, t, time), (w, _, _))) in plain.iter().zip(&early).enumerate() {
+        let c = if *time < 1.0 - 1e-9 {
+            slack_charge(&on, 0.01, t)
+        } else {
+            0.0
+        };
+        assert!(
+            (w - p - c).abs() < 1e-12,
+            "period {k} at {time} s: {w} {p} {c}"
+        );
+        before += usize::from(c < 0.0);
+    }
+    assert!(before > 50 && before < 100, "{before}");
     // Without a floor (no [pass] min_peak_tension, none configured) the charge is refused.
     let mut scenario = Scenario::default();
     scenario.pass.min_peak_tension = None;
