@@ -759,13 +759,14 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
             "residual"
         ]
     );
-    // The evaluation flies the training spec's arms in its order, then the laws tuned on the
-    // training samples (`campaign tune --spec campaigns/training.toml`), which the training
-    // spec does not fly.
+    // The evaluation flies the training spec's arms in its order, then the law tuned and the
+    // tether policy picked on the training samples (`campaign tune --spec
+    // campaigns/training.toml`, a campaign of the candidates on it), which the training spec
+    // does not fly.
     let eval_names = names(&eval);
     let (common, tuned) = eval_names.split_at(names(&train).len());
     assert_eq!(common, names(&train));
-    assert_eq!(tuned, ["reel_tuned"]);
+    assert_eq!(tuned, ["reel_tuned", "tether_reel"]);
     // No training sample is an evaluation sample.
     let draws = |s: &plant_sim::closed_loop::campaign::Spec, i| {
         format!("{:?}", s.sample(i).unwrap().params)

@@ -303,7 +303,7 @@ fn a_copied_checkout_flies_its_own_files_and_outside_one_the_built_in_copies_fly
 /// each file's commands with that hash beside the export. A change of the simulation's bits
 /// moves what the commands train (docs/training.md, "The shipped policies, again", says which
 /// file the commands of today's binaries still give); a file shipped again moves its pin here.
-const SHIPPED: [(&str, &str, &str, &str); 3] = [
+const SHIPPED: [(&str, &str, &str, &str); 4] = [
     (
         "tether.policy",
         "fbb4e645",
@@ -327,6 +327,15 @@ const SHIPPED: [(&str, &str, &str, &str); 3] = [
          policies/tether.policy",
         "target/release/trainer export runs/sat-residual/best.actor.json --out \
          policies/residual/satellite.policy",
+    ),
+    (
+        "tether-reel/tether.policy",
+        "039ea481",
+        "RAYON_NUM_THREADS=1 target/release/trainer tether --config \
+         trainer/configs/tether-reel-tension-early.toml --dispersion campaigns/training.toml \
+         --out runs/tether-early-disp-s1 --seed 1",
+        "target/release/trainer export runs/tether-early-disp-s1/evals/step-45658.actor.json \
+         --out policies/tether-reel/tether.policy",
     ),
 ];
 
