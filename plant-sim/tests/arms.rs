@@ -784,17 +784,18 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
             "residual"
         ]
     );
-    // The evaluation flies the training spec's arms in its order, then the laws chosen on the
-    // training samples that the training spec does not fly: the reel law tuned again by
-    // `campaign tune --spec campaigns/training.toml --arm reel_law`, and the feed-forward,
-    // whose gain was picked from specs of the training samples that no `campaign tune` makes
-    // (docs/measurements.md, "The disturbance feed-forward on the schedule"). Adding them to
+    // The evaluation flies the training spec's arms in its order, then the laws and the tether
+    // policy chosen on the training samples that the training spec does not fly: the reel law
+    // tuned again by `campaign tune --spec campaigns/training.toml --arm reel_law`, the
+    // feed-forward, whose gain was picked from specs of the training samples that no `campaign
+    // tune` makes (docs/measurements.md, "The disturbance feed-forward on the schedule"), and the
+    // tether policy picked by a campaign of the candidates on the training samples. Adding them to
     // training.toml would move its hash, which the shipped satellite policy's provenance takes
     // in (TRAINING_SPEC_HASH, tests/tests/default_policies.rs).
     let eval_names = names(&eval);
     let (common, tuned) = eval_names.split_at(names(&train).len());
     assert_eq!(common, names(&train));
-    assert_eq!(tuned, ["reel_tuned", "feed_forward"]);
+    assert_eq!(tuned, ["reel_tuned", "feed_forward", "tether_reel"]);
     // No training sample is an evaluation sample.
     let draws = |s: &plant_sim::closed_loop::campaign::Spec, i| {
         format!("{:?}", s.sample(i).unwrap().params)

@@ -256,6 +256,9 @@ pub enum EnvError {
     /// `[env] satellite_base` feeds the filter's estimate forward, and the run's episodes fly
     /// no navigation filter (`make_env_with` checks).
     FeedForwardWithoutFilter,
+    /// The slack charge is on but has no tension floor: none configured and the scenario
+    /// has no `[pass] min_peak_tension`.
+    NoTensionFloor { slack_charge: f64 },
 }
 
 impl std::fmt::Display for EnvError {
@@ -278,6 +281,12 @@ impl std::fmt::Display for EnvError {
                  `[dispersion] estimator = true` (without a dispersion, `[estimator] enabled = \
                  true` in the scenario)",
             ),
+            EnvError::NoTensionFloor { slack_charge } => write!(
+                f,
+                "`env.rewards.slack_charge` = {slack_charge} needs a tension floor: the \
+                 scenario has no [pass] min_peak_tension; set `env.rewards.tension_floor` [N] \
+                 (e.g. 0.01) or give the scenario that criterion"
+            ),
         }
     }
 }
@@ -287,7 +296,9 @@ impl std::error::Error for EnvError {
         match self {
             EnvError::TetherPolicy(e) => Some(e),
             EnvError::Dispersion { source, .. } => Some(source),
-            EnvError::FeedForwardGain(_) | EnvError::FeedForwardWithoutFilter => None,
+            EnvError::FeedForwardGain(_)
+            | EnvError::FeedForwardWithoutFilter
+            | EnvError::NoTensionFloor { .. } => None,
         }
     }
 }
