@@ -36,6 +36,15 @@ pub struct CertsArgs {
 /// The two sides' folders, and the roles their certificates carry.
 pub const SIDES: [&str; 2] = ["plant", "controller"];
 
+/// The files of one side's TLS identity in `dir`.
+pub fn tls_files(dir: &Path) -> [PathBuf; 3] {
+    [
+        dir.join("ca.pem"),
+        dir.join("cert.pem"),
+        dir.join("key.pem"),
+    ]
+}
+
 /// The side across the link from `side`.
 fn other(side: &str) -> &'static str {
     if side == SIDES[0] {
@@ -85,7 +94,7 @@ fn common_name(path: &Path) -> Result<String, GatewayError> {
 /// and a folder of an earlier `certs`, whose one CA signed both sides' certificates (a peer
 /// holding either would be taken for the other side), saying what to do.
 pub fn check_folder(dir: &Path, side: &str) -> Result<(), GatewayError> {
-    let [ca, cert, _] = crate::link::tls_files(dir);
+    let [ca, cert, _] = tls_files(dir);
     let d = dir.display();
     let again = "run `ttfs-gateway certs --out DIR --host NAME` again and copy each side's \
                  folder to its host";
@@ -162,7 +171,7 @@ fn make_ca(side: &str) -> Result<CertifiedIssuer<'static, KeyPair>, GatewayError
 pub fn write(args: &CertsArgs) -> Result<Vec<PathBuf>, GatewayError> {
     if !args.force {
         for side in SIDES {
-            let files = crate::link::tls_files(&args.out.join(side));
+            let files = tls_files(&args.out.join(side));
             if let Some(f) = files.iter().find(|f| f.exists()) {
                 return Err(GatewayError::Usage(format!(
                     "{} exists: an earlier `certs` wrote there; give --force to replace it, or \
@@ -197,7 +206,7 @@ pub fn write(args: &CertsArgs) -> Result<Vec<PathBuf>, GatewayError> {
         let cert = p
             .signed_by(&key, &cas[i])
             .map_err(cert_err("a certificate"))?;
-        let [ca_pem, cert_pem, key_pem] = crate::link::tls_files(&dir);
+        let [ca_pem, cert_pem, key_pem] = tls_files(&dir);
         write_file(&ca_pem, &cas[1 - i].pem(), false)?;
         write_file(&cert_pem, &cert.pem(), false)?;
         write_file(&key_pem, &key.serialize_pem(), true)?;
@@ -226,7 +235,7 @@ mod tests {
     fn each_side_has_its_role_and_trusts_only_the_others_ca() {
         let d = certs("roles");
         for side in SIDES {
-            let [ca, cert, _] = crate::link::tls_files(&d.join(side));
+            let [ca, cert, _] = tls_files(&d.join(side));
             assert_eq!(common_name(&cert).unwrap(), cert_name(side));
             assert_eq!(common_name(&ca).unwrap(), ca_name(other(side)));
             check_folder(&d.join(side), side).unwrap();

@@ -6,7 +6,7 @@
 //! The lease is short (1 s by default): a cut link closes the session within a lease, both
 //! sides see the other's liveliness token go, and the connecting side opens the session again
 //! as soon as the link is back (retrying every 250 ms, at most 1 s apart).
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
@@ -97,15 +97,6 @@ pub fn protection(tls: bool, keyed: bool) -> &'static str {
     }
 }
 
-/// The files of one side's TLS identity in `dir`.
-pub fn tls_files(dir: &Path) -> [PathBuf; 3] {
-    [
-        dir.join("ca.pem"),
-        dir.join("cert.pem"),
-        dir.join("key.pem"),
-    ]
-}
-
 /// The endpoint and whether this side listens; refuses a protocol other than tcp and tls and
 /// a tls endpoint without --tls (or --tls with a tcp endpoint).
 fn endpoint(args: &LinkArgs) -> Result<(String, bool), GatewayError> {
@@ -190,7 +181,7 @@ pub fn config(args: &LinkArgs) -> Result<zenoh::Config, GatewayError> {
         json!(if args.tls.is_some() { ["tls"] } else { ["tcp"] }),
     )?;
     if let Some(dir) = &args.tls {
-        let [ca, cert, key] = tls_files(dir);
+        let [ca, cert, key] = crate::certs::tls_files(dir);
         for f in [&ca, &cert, &key] {
             if !f.is_file() {
                 return Err(GatewayError::Usage(format!(
