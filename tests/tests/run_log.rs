@@ -250,12 +250,17 @@ fn a_missing_python_or_package_is_named_in_one_line_with_its_install_command() {
     assert!(!why.contains('\n'));
 }
 
-/// `sil run --live` paced to a quarter of real time (40 s: the attack and the viewer after it
-/// fit in it on a loaded machine) under `ulimit -n 1024`, with
-/// `tests/python/live_attack.py ATTACK` against its live view: the run must pass, and the
-/// script's viewer that comes after the attack must be served. Returns what the script saw
-/// and summary.json.
-fn attacked_run(attack: &str) -> Option<(serde_json::Value, serde_json::Value)> {
+/// `sil run --live` of `tests/scenarios/envelope.toml` (10 s) paced to `rate` of real time
+/// under `ulimit -n 1024`, with `tests/python/live_attack.py ATTACK` against its live view:
+/// the run must pass, and the script's viewer that comes after the attack must be served
+/// while the run lasts. Returns what the script saw and summary.json.
+///
+/// Each attack's rate gives its run at least twice the time its attack and the viewer after
+/// it took from the server's start on the 2-core host at a load average of 15-20
+/// (docs/measurements.md, "Tests and fuzzing"): `flood` and `handshakes` 4-5 s (10 s at real
+/// time), `subscriptions` 7 s and `big` 9 s (20 s at half real time), `viewers` 14 s (40 s at a
+/// quarter: its 16 admitted viewers take 10 s to close).
+fn attacked_run(attack: &str, rate: f64) -> Option<(serde_json::Value, serde_json::Value)> {
     python(&["websockets"])?;
     let d = tmp(&format!("live-{attack}"));
     let out = d.join("run");
@@ -265,7 +270,9 @@ fn attacked_run(attack: &str) -> Option<(serde_json::Value, serde_json::Value)> 
         .arg(r#"ulimit -n 1024 && exec "$@""#)
         .arg("sh")
         .arg(sil().get_program())
-        .args(["run", "--quiet", "--live-rate", "0.25", "--scenario"])
+        .args(["run", "--quiet", "--live-rate"])
+        .arg(rate.to_string())
+        .arg("--scenario")
         .arg(scenario("envelope"))
         .arg(format!("--live=127.0.0.1:{port}"))
         .arg("--out")
@@ -294,7 +301,7 @@ fn attacked_run(attack: &str) -> Option<(serde_json::Value, serde_json::Value)> 
 
 #[test]
 fn a_60_mb_message_closes_that_viewer_and_the_run_passes() {
-    let Some((r, _)) = attacked_run("big") else {
+    let Some((r, _)) = attacked_run("big", 0.5) else {
         return;
     };
     assert!(r["bytes"].as_u64().unwrap() > 60_000_000, "{r}");
@@ -303,7 +310,7 @@ fn a_60_mb_message_closes_that_viewer_and_the_run_passes() {
 
 #[test]
 fn unfinished_handshakes_are_closed_and_the_run_passes() {
-    let Some((r, summary)) = attacked_run("handshakes") else {
+    let Some((r, summary)) = attacked_run("handshakes", 1.0) else {
         return;
     };
     assert_eq!(r["opened"], 300, "{r}");
@@ -318,7 +325,7 @@ fn unfinished_handshakes_are_closed_and_the_run_passes() {
 /// the run's end: the plant still writes its files and the run passes.
 #[test]
 fn a_flood_of_silent_connections_past_the_descriptor_limit_costs_the_run_nothing() {
-    let Some((r, summary)) = attacked_run("flood") else {
+    let Some((r, summary)) = attacked_run("flood", 1.0) else {
         return;
     };
     assert_eq!(r["left_open"], 0, "{r}");
@@ -331,7 +338,7 @@ fn a_flood_of_silent_connections_past_the_descriptor_limit_costs_the_run_nothing
 
 #[test]
 fn subscriptions_are_capped_per_viewer_and_a_subscribe_above_the_size_limit_closes_it() {
-    let Some((r, _)) = attacked_run("subscriptions") else {
+    let Some((r, _)) = attacked_run("subscriptions", 0.5) else {
         return;
     };
     assert!(r["asked"].as_u64().unwrap() > 1000, "{r}");
@@ -346,7 +353,7 @@ fn subscriptions_are_capped_per_viewer_and_a_subscribe_above_the_size_limit_clos
 
 #[test]
 fn viewers_past_the_cap_get_503_and_the_run_passes() {
-    let Some((r, summary)) = attacked_run("viewers") else {
+    let Some((r, summary)) = attacked_run("viewers", 0.25) else {
         return;
     };
     let served = r["served"].as_u64().unwrap();
