@@ -278,3 +278,69 @@ fn a_simulation_restarted_at_step_k_continues_the_full_run_exactly() {
     }
     assert_ne!(shifted.y(), same.y());
 }
+
+/// The lanes against the scalar plant, each lane built from its own scenario.
+mod lanes {
+    use controller::Controller;
+    use msgs::Command;
+    use plant_sim::closed_loop::scenario::Scenario;
+    use plant_sim::plant::lanes::Lanes;
+    use plant_sim::plant::simulation::Simulation;
+
+    fn scenario(extra: &str) -> Scenario {
+        Scenario::from_toml_str(&format!("duration = 20.0\n{extra}"), "lanes.toml").unwrap()
+    }
+
+    #[test]
+    fn every_lane_equals_the_scalar_simulation_bit_for_bit() {
+        // Lanes of different plants, switches, periods and substeps (7 lanes: one chunk and a
+        // partial one), each flown under its own PD command.
+        let scenarios = [
+            scenario(""),
+            scenario("[plant]\nm = 47.5\nE = 1.3e9\nke = 0.27\n[initial]\nposition_offset = [0.03, -0.02, 0.01, 0.0, -0.04, 0.02]"),
+            scenario("[disturbances]\ndelta_sign = -1.0\n"),
+            scenario("[disturbances]\nsatellites = false\nreels = false\n"),
+            scenario("[model]\norbit_terms = false\nsubsteps = 3\n"),
+            scenario("dt = 0.02\n[plant]\nRa = 0.06\n"),
+            scenario("[initial]\nvelocity_offset = [0.01, 0.0, -0.01, 0.005, 0.0, 0.0]"),
+        ];
+        let mut scalar: Vec<Simulation> = scenarios.iter().map(Scenario::simulation).collect();
+        let mut lanes = Lanes::new(scalar.clone());
+        let mut ctl: Vec<Controller> = scenarios
+            .iter()
+            .map(|s| Controller::new(s.controller_config()))
+            .collect();
+        let mut commands = vec![Command::ZERO; scenarios.len()];
+        let mut steps = 0;
+        loop {
+            let live: Vec<bool> = scalar.iter().map(|s| !s.is_done()).collect();
+            if !live.iter().any(|&b| b) {
+                break;
+            }
+            for (l, s) in scalar.iter_mut().enumerate() {
+                let lane = lanes.lane(l);
+                assert_eq!(lane.step_index(), s.step_index(), "lane {l}");
+                for (k, (a, b)) in lane.y().iter().zip(s.y()).enumerate() {
+                    assert_eq!(
+                        a.to_bits(),
+                        b.to_bits(),
+                        "lane {l} step {} y[{k}]",
+                        s.step_index()
+                    );
+                }
+                if live[l] {
+                    ctl[l].step(&s.state(), &mut commands[l]).unwrap();
+                    s.advance(&commands[l]);
+                }
+            }
+            lanes.advance(&commands, &live);
+            steps += 1;
+        }
+        assert_eq!(steps, 2000, "the longest lane flew its 2000 steps");
+        assert_eq!(
+            lanes.lane(5).step_index(),
+            1000,
+            "the 0.02 s lane stopped at its end"
+        );
+    }
+}

@@ -12,7 +12,7 @@ pub fn sil() -> Command {
         ensure(&[(
             "sil",
             "sil",
-            &["msgs", "controller", "plant-sim", "pil", "sil"],
+            &["msgs", "controller", "plant", "plant-sim", "pil", "sil"],
         )])
     });
     ensure_binaries();
@@ -123,7 +123,7 @@ pub fn ensure_binaries() {
             (
                 "plant-sim",
                 "plant-sim",
-                &["msgs", "controller", "plant-sim"],
+                &["msgs", "controller", "plant", "plant-sim"],
             ),
             ("controller", "controller", &["msgs", "controller"]),
         ])
@@ -172,7 +172,7 @@ pub fn trainer() -> Command {
         ensure(&[(
             "trainer",
             "trainer",
-            &["msgs", "controller", "plant-sim", "trainer"],
+            &["msgs", "controller", "plant", "plant-sim", "trainer"],
         )])
     });
     Command::new(bin_dir().join("trainer"))

@@ -1,7 +1,7 @@
 //! The number the plant's equations are written over: one plant in `f64`, or four lanes of
-//! plants in [`F4`] (see [`crate::plant::lanes`]).
+//! plants in [`F4`] (see [`crate::lanes`]).
 //!
-//! [`crate::plant::dynamics`] and [`crate::plant::integrate`] write Eqs. (1), (2) and (6) and
+//! [`crate::dynamics`] and [`crate::integrate`] write Eqs. (1), (2) and (6) and
 //! RK4 once, generic over [`Real`]. An `F4` lane computes what `f64` computes: the same
 //! operations in the same order, each one element-wise, and a branch of the scalar plant is a
 //! select of the same values ([`Real::taut`], [`Real::select`]). Rust never fuses a multiply-add,
@@ -12,7 +12,7 @@
 
 use core::ops::{Add, Div, Index, IndexMut, Mul, Neg, Sub};
 
-use crate::plant::trig;
+use crate::trig;
 
 /// Lanes in an [`F4`]: four f64 fill one 256-bit AVX2 register.
 pub const WIDTH: usize = 4;

@@ -1,10 +1,10 @@
 //! Classical RK4 with the command held over the period (zero-order hold), written once over
-//! [`Real`]: [`rk4_step`] for one plant, and the lanes' chunks ([`crate::plant::lanes`]) call
+//! [`Real`]: [`rk4_step`] for one plant, and the lanes' chunks ([`crate::lanes`]) call
 //! [`rk4`] with four lanes at once.
 use msgs::STATE_DIM;
 
-use crate::plant::dynamics::{derivative, Coeffs, Input, Plant};
-use crate::plant::real::Real;
+use crate::dynamics::{derivative, Coeffs, Input, Plant};
+use crate::real::Real;
 
 /// Advances `y` from `t` by `dt` with `substeps` equal RK4 steps under the held `input`.
 /// The disturbances are evaluated at every stage time.

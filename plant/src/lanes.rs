@@ -8,9 +8,9 @@
 //! `vsqrtpd` on ymm registers; `cargo bench -p plant-sim --bench plant` times it against the
 //! scalar step).
 //!
-//! The equations and RK4 are the scalar plant's own ([`crate::plant::dynamics::derivative`] and
-//! [`crate::plant::integrate::rk4`], written once over [`Real`]), and each lane's constants are
-//! its plant's [`crate::plant::dynamics::Plant::coeffs`]. So every lane computes exactly what
+//! The equations and RK4 are the scalar plant's own ([`crate::dynamics::derivative`] and
+//! [`crate::integrate::rk4`], written once over [`Real`]), and each lane's constants are
+//! its plant's [`crate::dynamics::Plant::coeffs`]. So every lane computes exactly what
 //! [`Simulation::advance`] computes: the same operations in the same order, branches replaced
 //! by selects of the same values, in f64, with no fused multiply-add (Rust never contracts
 //! `a * b + c`), and a lane equals the scalar plant bit for bit (pinned by a test below). The sine of the tether lengths is the plant's own
@@ -27,13 +27,13 @@
 
 use msgs::{layout, Command, STATE_DIM};
 
-use crate::plant::dynamics::Coeffs;
-use crate::plant::integrate::rk4;
-use crate::plant::real::{Real, F4};
-use crate::plant::simulation::Simulation;
-use crate::plant::trig;
+use crate::dynamics::Coeffs;
+use crate::integrate::rk4;
+use crate::real::{Real, F4};
+use crate::simulation::Simulation;
+use crate::trig;
 
-pub use crate::plant::real::WIDTH;
+pub use crate::real::WIDTH;
 
 /// Lane `l` of `c` set to one plant's constants.
 fn set_lane(c: &mut Coeffs<F4>, l: usize, p: &Coeffs<f64>) {
@@ -67,7 +67,7 @@ struct Chunk {
 
 impl Chunk {
     /// Advances every lane from its time `t` over its period (its substeps), holding the
-    /// chunk's inputs: [`crate::plant::integrate::rk4_step`] lane by lane.
+    /// chunk's inputs: [`crate::integrate::rk4_step`] lane by lane.
     fn advance(&mut self, t: &F4) {
         let steps = *self.substeps.iter().max().unwrap_or(&1);
         let mut h = F4::default();
@@ -251,69 +251,5 @@ impl Lanes {
                 }
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::closed_loop::scenario::Scenario;
-    use controller::Controller;
-
-    fn scenario(extra: &str) -> Scenario {
-        Scenario::from_toml_str(&format!("duration = 20.0\n{extra}"), "lanes.toml").unwrap()
-    }
-
-    #[test]
-    fn every_lane_equals_the_scalar_simulation_bit_for_bit() {
-        // Lanes of different plants, switches, periods and substeps (7 lanes: one chunk and a
-        // partial one), each flown under its own PD command.
-        let scenarios = [
-            scenario(""),
-            scenario("[plant]\nm = 47.5\nE = 1.3e9\nke = 0.27\n[initial]\nposition_offset = [0.03, -0.02, 0.01, 0.0, -0.04, 0.02]"),
-            scenario("[disturbances]\ndelta_sign = -1.0\n"),
-            scenario("[disturbances]\nsatellites = false\nreels = false\n"),
-            scenario("[model]\norbit_terms = false\nsubsteps = 3\n"),
-            scenario("dt = 0.02\n[plant]\nRa = 0.06\n"),
-            scenario("[initial]\nvelocity_offset = [0.01, 0.0, -0.01, 0.005, 0.0, 0.0]"),
-        ];
-        let mut scalar: Vec<Simulation> = scenarios.iter().map(Scenario::simulation).collect();
-        let mut lanes = Lanes::new(scalar.clone());
-        let mut ctl: Vec<Controller> = scenarios
-            .iter()
-            .map(|s| Controller::new(s.controller_config()))
-            .collect();
-        let mut commands = vec![Command::ZERO; scenarios.len()];
-        let mut steps = 0;
-        loop {
-            let live: Vec<bool> = scalar.iter().map(|s| !s.is_done()).collect();
-            if !live.iter().any(|&b| b) {
-                break;
-            }
-            for (l, s) in scalar.iter_mut().enumerate() {
-                let lane = lanes.lane(l);
-                assert_eq!(lane.step_index(), s.step_index(), "lane {l}");
-                for (k, (a, b)) in lane.y().iter().zip(s.y()).enumerate() {
-                    assert_eq!(
-                        a.to_bits(),
-                        b.to_bits(),
-                        "lane {l} step {} y[{k}]",
-                        s.step_index()
-                    );
-                }
-                if live[l] {
-                    ctl[l].step(&s.state(), &mut commands[l]).unwrap();
-                    s.advance(&commands[l]);
-                }
-            }
-            lanes.advance(&commands, &live);
-            steps += 1;
-        }
-        assert_eq!(steps, 2000, "the longest lane flew its 2000 steps");
-        assert_eq!(
-            lanes.lane(5).step_index(),
-            1000,
-            "the 0.02 s lane stopped at its end"
-        );
     }
 }

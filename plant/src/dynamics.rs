@@ -1,11 +1,11 @@
 //! The plant's equations of motion: Eq. (1) (typos fixed, orbital terms literal), the tether
 //! tension of Eq. (2), the reel motors of Eq. (6) and the disturbances of Section VI.
 //! Pure functions of state, command and time, written once over [`Real`]: one plant in `f64`
-//! ([`Plant::derivative`]) or four lanes at once ([`crate::plant::lanes`]).
+//! ([`Plant::derivative`]) or four lanes at once ([`crate::lanes`]).
 use msgs::{layout, STATE_DIM, TETHER_ENDS};
 
-use crate::plant::params::Params;
-use crate::plant::real::Real;
+use crate::params::Params;
+use crate::real::Real;
 
 /// Which terms of the model are switched on.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,11 +107,11 @@ impl Plant {
     }
 
     /// Section VI: d_i(t) = 0.1 [sin t, cos t] [m/s^2], the same on every satellite (the
-    /// plant's own sine and cosine, [`crate::plant::trig`]).
+    /// plant's own sine and cosine, [`crate::trig`]).
     #[inline]
     pub fn satellite_disturbance(&self, t: f64) -> [f64; 2] {
         if self.switches.satellite_disturbance {
-            let (s, c) = crate::plant::trig::sin_cos(t);
+            let (s, c) = crate::trig::sin_cos(t);
             [0.1 * s, 0.1 * c]
         } else {
             [0.0, 0.0]
@@ -119,7 +119,7 @@ impl Plant {
     }
 
     /// Section VI: delta_i = ldot_i sin(l_i) (l in metres), with the plant's own sine
-    /// ([`crate::plant::trig`], which the lanes evaluate four at a time).
+    /// ([`crate::trig`], which the lanes evaluate four at a time).
     #[inline]
     pub fn reel_disturbance(&self, l: f64, ldot: f64) -> f64 {
         reel_disturbance(self.switches.reel_disturbance, l, ldot)
@@ -156,7 +156,7 @@ impl Plant {
 }
 
 /// The constants of Eqs. (1), (2) and (6), as [`Plant::coeffs`] derives them: of one plant in
-/// `f64`, or of four lanes' plants in [`crate::plant::real::F4`].
+/// `f64`, or of four lanes' plants in [`crate::real::F4`].
 #[derive(Debug, Clone, Copy)]
 pub struct Coeffs<T: Real> {
     /// EA [N].

@@ -1,10 +1,10 @@
 //! The plant stepped one control period at a time.
 use msgs::{command_flags, layout, Command, State, STATE_DIM};
 
-use crate::plant::actuators::ActuatorLimits;
-use crate::plant::dynamics::{Input, Plant};
-use crate::plant::faults::Fault;
-use crate::plant::integrate::rk4_step;
+use crate::actuators::ActuatorLimits;
+use crate::dynamics::{Input, Plant};
+use crate::faults::Fault;
+use crate::integrate::rk4_step;
 
 /// What the plant of one run is made of: the dynamics, where they start, how a control period
 /// is integrated, how long the run lasts and what the actuators saturate at. A scenario gives
