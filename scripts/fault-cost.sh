@@ -8,7 +8,7 @@
 #
 #   scripts/fault-cost.sh [ROUNDS]      (default 7)
 #
-# Needs target/release/plant-sim (cargo build --release -p plant-sim). Prints every run and, per
+# Needs target/release/plant-sim (cargo build --release -p campaign). Prints every run and, per
 # case, the median and its ratio to the fault-free median.
 set -euo pipefail
 cd "$(dirname "$0")/.."

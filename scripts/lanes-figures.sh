@@ -11,7 +11,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cpu=${1:-1}
-cargo build --release -q -p plant-sim -p trainer --bins
+cargo build --release -q -p campaign -p trainer --bins
 bin=target/release/plant-sim
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT

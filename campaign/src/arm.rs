@@ -4,11 +4,13 @@ use std::path::{Path, PathBuf};
 
 use toml::Value;
 
-use crate::closed_loop::control::{
+use plant_sim::closed_loop::control::{
     FixedGain, LawRefused, ReelLaw, SatelliteBase, SatelliteLaw, ScheduledGain,
 };
-use crate::closed_loop::policies::{plan_policies_in_process, PolicyArgs, PolicyPlan, StartPolicy};
-use crate::closed_loop::scenario::{PolicySource, Scenario};
+use plant_sim::closed_loop::policies::{
+    plan_policies_in_process, PolicyArgs, PolicyPlan, StartPolicy,
+};
+use plant_sim::closed_loop::scenario::{PolicySource, Scenario};
 
 use super::{invalid, CampaignError};
 
@@ -76,7 +78,7 @@ impl Arm {
     /// What each level flies, by hash (the same on every machine, for `campaign.json`):
     /// `{"tether": "fbb4e645" | "none", "satellite": hash | "none", "fixed_gain": {kp, kd}}`.
     pub fn flies(&self) -> serde_json::Value {
-        let slot = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
+        let slot = |p: &Option<plant_sim::closed_loop::policies::StartPolicy>| {
             p.as_ref()
                 .map_or("none".to_string(), |p| format!("{:08x}", p.hash))
         };

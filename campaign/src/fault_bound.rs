@@ -13,10 +13,10 @@
 //! learned terms fly: it is the physics every arm flies in.
 use std::f64::consts::PI;
 
-use crate::closed_loop::scenario::Scenario;
-use crate::plant::faults::FaultKind;
+use plant::faults::FaultKind;
+use plant_sim::closed_loop::scenario::Scenario;
 
-use super::campaign::fly::{SATELLITE_LIMIT, TETHER_LIMIT};
+use crate::fly::{SATELLITE_LIMIT, TETHER_LIMIT};
 
 /// A faulted scenario's bound: inside when `need <= have`.
 #[derive(Debug, Clone, PartialEq)]

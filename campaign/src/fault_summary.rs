@@ -119,7 +119,7 @@ fn kind_arm(of: &[&SampleLine], kind: &str, arm: &str, first: &str) -> KindArm {
         .collect();
     delays.sort_by(f64::total_cmp);
     // How the samples inside and beyond their fault's bound ended (`fault_bound.inside` of
-    // the line, crate::closed_loop::fault_bound).
+    // the line, crate::fault_bound).
     let split = |inside: bool| {
         let of: Vec<&SampleLine> = of
             .iter()

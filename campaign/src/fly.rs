@@ -10,15 +10,15 @@ use serde_json::{Map, Value};
 use controller::batch::{step_lanes, LaneBuffers};
 use msgs::{Command, State};
 
-use crate::closed_loop::pass::PassFigures;
-use crate::closed_loop::period::{sensors_of, ClosedLoop, Pilot};
-use crate::closed_loop::report::Report;
-use crate::closed_loop::runlog::RunLog;
-use crate::closed_loop::runner::{run_in_process, Recorder, RunError};
-use crate::closed_loop::scenario::Scenario;
-use crate::closed_loop::sensors::{NormalMemo, Sensors};
-use crate::plant::lanes::Lanes;
-use crate::plant::simulation::Simulation;
+use plant::lanes::Lanes;
+use plant::simulation::Simulation;
+use plant_sim::closed_loop::pass::PassFigures;
+use plant_sim::closed_loop::period::{sensors_of, ClosedLoop, Pilot};
+use plant_sim::closed_loop::report::Report;
+use plant_sim::closed_loop::runlog::RunLog;
+use plant_sim::closed_loop::runner::{run_in_process, Recorder, RunError};
+use plant_sim::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::sensors::{NormalMemo, Sensors};
 
 use super::arm::Arm;
 

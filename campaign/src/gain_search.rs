@@ -13,7 +13,7 @@
 //! returns.
 use serde_json::{json, Value};
 
-use crate::closed_loop::control::FixedGain;
+use plant_sim::closed_loop::control::FixedGain;
 
 /// Where the search starts and how far it may go.
 #[derive(Debug, Clone, PartialEq)]

@@ -20,6 +20,10 @@
 //! - [`pareto`]: the Pareto plots of the arms and of `campaign tune`.
 //! - [`tune`]: `campaign tune`, the fixed gain (or a reel law) picked on a spec's samples by a
 //!   written rule; [`spread`]: the figures it compares, over the samples.
+//! - [`gain_search`]: the grid search of a fixed gain that `campaign tune` and `trainer eval`
+//!   share.
+//! - [`fault_bound`]: what a sample's fault asks of its actuators against what they have, on
+//!   its line.
 use std::fmt;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -35,8 +39,10 @@ use serde_json::{json, Map, Value};
 
 pub mod arm;
 mod chart;
+pub mod fault_bound;
 pub mod fault_summary;
 pub mod fly;
+pub mod gain_search;
 pub mod line;
 pub mod merge;
 pub mod pareto;
@@ -164,11 +170,11 @@ pub fn sample_line(spec: &Spec, s: &Sample) -> Result<String, CampaignError> {
 
 /// A sample's line from its arms' figures, with its checksum ([`line::seal`]); a faulted
 /// sample's line also gives its fault's bound (`fault_bound`,
-/// [`crate::closed_loop::fault_bound`]).
+/// [`crate::fault_bound`]).
 fn line_of(s: &Sample, arms: BTreeMap<String, Map<String, Value>>) -> String {
     let line = SampleLine {
         arms,
-        fault_bound: crate::closed_loop::fault_bound::bound(&s.scenario).map(Into::into),
+        fault_bound: crate::fault_bound::bound(&s.scenario).map(Into::into),
         index: s.index,
         params: s
             .params
@@ -187,9 +193,9 @@ fn line_of(s: &Sample, arms: BTreeMap<String, Map<String, Value>>) -> String {
 pub fn sample_lines(spec: &Spec, samples: &[Sample]) -> Result<Vec<String>, CampaignError> {
     let mut arms: Vec<BTreeMap<String, Map<String, Value>>> = vec![BTreeMap::new(); samples.len()];
     // Every arm of a sample sees the same sensor noise: drawn by the first arm, read by the rest.
-    let mut memos = vec![crate::closed_loop::sensors::NormalMemo::default(); samples.len()];
+    let mut memos = vec![plant_sim::closed_loop::sensors::NormalMemo::default(); samples.len()];
     for arm in &spec.arms {
-        let scenarios: Vec<&crate::closed_loop::scenario::Scenario> =
+        let scenarios: Vec<&plant_sim::closed_loop::scenario::Scenario> =
             samples.iter().map(|s| s.scenario_for(arm)).collect();
         let first = samples.first().map_or(0, |s| s.index);
         let outcomes = fly::fly_lanes(arm, &scenarios, &mut memos)

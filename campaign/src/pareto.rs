@@ -9,7 +9,7 @@ use plotters::prelude::*;
 
 use super::chart::{DynErr, COLORS};
 use super::spread::Spread;
-use crate::plot_style::{register_font, FONT};
+use plant_sim::plot_style::{register_font, FONT};
 
 /// One point of a Pareto plot: a name, (p5, p50, p95) on x and on y (NaN ends: no whisker),
 /// and whether another point dominates it.
@@ -210,12 +210,12 @@ pub fn pareto_plot(
 /// What `campaign tune`'s plot shows.
 pub struct TunePlot {
     /// Every gain flown: the gain, its (median position error, median ISV), whether stable.
-    pub gains: Vec<(crate::closed_loop::control::FixedGain, [f64; 2], bool)>,
+    pub gains: Vec<(plant_sim::closed_loop::control::FixedGain, [f64; 2], bool)>,
     /// Indices into `gains` of the front (nothing flown better on both medians), by rising
     /// position error.
     pub front: Vec<usize>,
     /// The gain the rule picked and its spread over the samples.
-    pub pick: (crate::closed_loop::control::FixedGain, Spread),
+    pub pick: (plant_sim::closed_loop::control::FixedGain, Spread),
     /// The spec's arms on the same samples.
     pub arms: Vec<(String, Spread)>,
     /// The median position target [m].

@@ -10,7 +10,7 @@ use serde_json::Value;
 use super::chart::{log_tick, param_unit, positive_range, unit_of, DynErr, COLORS};
 use super::pareto::{pareto_plot, ParetoPoint};
 use super::summary::{arm_names, column, param_columns, MAIN_FIGURES, PARETO_FIGURES};
-use crate::plot_style::{register_font, FONT};
+use plant_sim::plot_style::{register_font, FONT};
 
 fn cdf_plot(path: &Path, figure: &str, arms: &[String], cols: &[Vec<f64>]) -> Result<bool, DynErr> {
     let Some((lo, hi)) = positive_range(cols) else {

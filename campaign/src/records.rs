@@ -122,7 +122,7 @@ impl SampleLine {
     }
 }
 
-/// A sample's fault bound ([`crate::closed_loop::fault_bound::FaultBound`]) as its line holds it.
+/// A sample's fault bound ([`crate::fault_bound::FaultBound`]) as its line holds it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FaultBoundLine {
     /// None where it is not finite (no limit: `null` in the line).
@@ -135,8 +135,8 @@ pub struct FaultBoundLine {
     pub what: String,
 }
 
-impl From<crate::closed_loop::fault_bound::FaultBound> for FaultBoundLine {
-    fn from(b: crate::closed_loop::fault_bound::FaultBound) -> FaultBoundLine {
+impl From<crate::fault_bound::FaultBound> for FaultBoundLine {
+    fn from(b: crate::fault_bound::FaultBound) -> FaultBoundLine {
         FaultBoundLine {
             have: super::stats::num(b.have),
             inside: b.inside(),

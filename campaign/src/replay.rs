@@ -60,7 +60,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
             .map_err(io_err(format!("cannot create {}", tp.display())))?;
         let scenario = s.scenario_for(arm);
         let mp = dir.join(run::MCAP);
-        let log = crate::closed_loop::runlog::RunLog::new(scenario, false)
+        let log = plant_sim::closed_loop::runlog::RunLog::new(scenario, false)
             .with_mcap_file(&mp)
             .map_err(io_err(format!("cannot create {}", mp.display())))?;
         let (outcome, _) = fly::fly_logged(arm, scenario, Some(file), Some(log)).map_err(
@@ -86,7 +86,7 @@ pub fn replay(spec: &Spec, index: u64, out: &Path) -> Result<Vec<Replayed>, Camp
 /// The `[policies]` table that flies `arm` in `plant-sim simulate`: each level's policy file
 /// (or "none") and the arm's laws.
 fn policies_table(arm: &Arm) -> toml::Table {
-    let slot = |p: &Option<crate::closed_loop::policies::StartPolicy>| {
+    let slot = |p: &Option<plant_sim::closed_loop::policies::StartPolicy>| {
         toml::Value::String(p.as_ref().map_or("none".into(), |p| {
             p.file
                 .canonicalize()
@@ -116,7 +116,7 @@ fn policies_table(arm: &Arm) -> toml::Table {
     }
     if let Some(b) = arm.plan.satellite_base {
         pol.insert(
-            crate::closed_loop::control::SatelliteBase::KEY.into(),
+            plant_sim::closed_loop::control::SatelliteBase::KEY.into(),
             b.to_toml(),
         );
     }

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::{Spanned, Table, Value};
 
-use crate::closed_loop::scenario::Scenario;
+use plant_sim::closed_loop::scenario::Scenario;
 
 pub use super::arm::Arm;
 use super::{invalid, CampaignError};
@@ -420,7 +420,7 @@ impl Spec {
                 .and_then(|e| e.get("model"))
                 .and_then(|m| m.get(*name))
                 .is_some();
-            if crate::closed_loop::scenario::estimator::MODEL_KEYS.contains(name)
+            if plant_sim::closed_loop::scenario::estimator::MODEL_KEYS.contains(name)
                 && dispersed(&plant_key)
                 && !dispersed(&model_key)
                 && !in_base

@@ -15,9 +15,9 @@ use super::arm::Arm;
 use super::fly::fly_lanes;
 use super::spread::{Figures, Spread};
 use super::{io_err, parallel, CampaignError, Sample, Spec};
-use crate::closed_loop::control::{ReelLaw, ScheduledGain};
-use crate::closed_loop::gain_search::SearchResult;
-use crate::closed_loop::sensors::NormalMemo;
+use crate::gain_search::SearchResult;
+use plant_sim::closed_loop::control::{ReelLaw, ScheduledGain};
+use plant_sim::closed_loop::sensors::NormalMemo;
 
 mod gain;
 mod reel;

@@ -732,17 +732,16 @@ fn tune_picks_the_cheapest_gain_meeting_the_target_and_brackets_it() {
 #[test]
 fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns");
-    let eval = plant_sim::closed_loop::campaign::Spec::load(&root.join("dispersed.toml")).unwrap();
-    let train = plant_sim::closed_loop::campaign::Spec::load(&root.join("training.toml")).unwrap();
+    let eval = campaign::Spec::load(&root.join("dispersed.toml")).unwrap();
+    let train = campaign::Spec::load(&root.join("training.toml")).unwrap();
     assert_eq!(train.dispersion, eval.dispersion);
     assert_eq!(
         train.base_path.canonicalize().unwrap(),
         eval.base_path.canonicalize().unwrap()
     );
     assert_ne!(train.seed, eval.seed);
-    let names = |s: &plant_sim::closed_loop::campaign::Spec| -> Vec<String> {
-        s.arms.iter().map(|a| a.name.clone()).collect()
-    };
+    let names =
+        |s: &campaign::Spec| -> Vec<String> { s.arms.iter().map(|a| a.name.clone()).collect() };
     assert_eq!(
         names(&train),
         [
@@ -767,9 +766,7 @@ fn the_training_dispersion_is_the_evaluation_one_with_another_seed() {
     assert_eq!(common, names(&train));
     assert_eq!(tuned, ["reel_tuned"]);
     // No training sample is an evaluation sample.
-    let draws = |s: &plant_sim::closed_loop::campaign::Spec, i| {
-        format!("{:?}", s.sample(i).unwrap().params)
-    };
+    let draws = |s: &campaign::Spec, i| format!("{:?}", s.sample(i).unwrap().params);
     for i in 0..20 {
         assert_ne!(draws(&train, i), draws(&eval, i));
     }

@@ -220,7 +220,7 @@ fn the_scheduled_and_lqr_arms_fly_the_same_bits_in_lanes_alone_in_replay_and_in_
 /// the same names in the same order, each flying the same plan, policies and filter.
 #[test]
 fn the_fault_campaign_flies_the_arms_of_the_evaluation_campaign() {
-    use plant_sim::closed_loop::campaign::Spec;
+    use campaign::Spec;
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns");
     let eval = Spec::load(&root.join("dispersed.toml")).unwrap();
     let faults = Spec::load(&root.join("faults.toml")).unwrap();

@@ -2,9 +2,9 @@
 //! changes nothing; on with a zero noise model, its estimate is the measurement; on a noisy
 //! run it is closer to the truth than the measurement by the factors pinned here; the trace
 //! and the report carry it; a campaign's samples keep the nominal plant in the filter.
+use campaign::spec::Spec;
 use controller::Controller;
 use msgs::State;
-use plant_sim::closed_loop::campaign::spec::Spec;
 use plant_sim::closed_loop::runner::{report_of, run_in_process, Recorder};
 use plant_sim::closed_loop::scenario::Scenario;
 use plant_sim::closed_loop::sensors::Sensors;

@@ -248,7 +248,7 @@ fn after_a_detection_pd_alone_flies_the_faulty_level() {
 /// turn and recorded with its draws.
 #[test]
 fn a_small_fault_campaign_writes_the_figures_per_kind() {
-    use plant_sim::closed_loop::campaign::{run, spec::Spec, RunOptions, Shard};
+    use campaign::{run, spec::Spec, RunOptions, Shard};
     let dir = std::env::temp_dir().join(format!("ttfs-fault-campaign-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -297,7 +297,7 @@ fn a_small_fault_campaign_writes_the_figures_per_kind() {
             out: out.clone(),
             shard: Shard::parse("0/1").unwrap(),
             jobs: 2,
-            lanes: plant_sim::closed_loop::campaign::DEFAULT_LANES,
+            lanes: campaign::DEFAULT_LANES,
             progress: false,
             force: false,
         },
@@ -624,7 +624,7 @@ fn lost(run: &Run) -> bool {
 /// Each prediction holds: inside, the run stays inside both limits; beyond, it crosses one.
 #[test]
 fn a_thruster_fault_inside_its_bound_is_kept_and_one_beyond_is_lost() {
-    use plant_sim::closed_loop::fault_bound::bound;
+    use campaign::fault_bound::bound;
     let base = "[estimator]\nenabled = true\n[actuators]\nmax_thrust = 1.0\nmax_voltage = 12.0\n";
     let cases = [
         (
@@ -736,8 +736,8 @@ fn while_the_formation_rides_the_reels_fly_pd_and_the_ramp_voltage_alone() {
 /// failing satellite, and the prediction holds: both stay inside both limits.
 #[test]
 fn a_stuck_thruster_of_the_fault_campaign_inside_its_bound_is_kept() {
-    use plant_sim::closed_loop::campaign::{fly, Spec};
-    use plant_sim::closed_loop::fault_bound::bound;
+    use campaign::fault_bound::bound;
+    use campaign::{fly, Spec};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns");
     let spec = Spec::load(&root.join("faults.toml")).unwrap();
     let sample = spec.sample(930).unwrap();

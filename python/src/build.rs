@@ -3,7 +3,7 @@
 //! `trainer::training_eval::make_env`.
 use std::path::{Path, PathBuf};
 
-use plant_sim::closed_loop::campaign::spec::with_estimator;
+use campaign::spec::with_estimator;
 use plant_sim::closed_loop::scenario::Scenario;
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;

@@ -99,7 +99,7 @@ def main() -> int:
 
     sil = args.bin_dir / "sil"
     if not sil.exists():
-        sys.exit(f"{sil} is missing: cargo build --release -p sil -p plant-sim -p controller "
+        sys.exit(f"{sil} is missing: cargo build --release -p sil -p campaign -p controller "
                  "(or give --bin-dir)")
     run = out / "sil"
     cmd = [str(sil), "run", "--tether-policy", str(pfile), "--out", str(run), "--force", "--quiet"]

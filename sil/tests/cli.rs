@@ -68,7 +68,7 @@ fn a_missing_binary_is_named_with_the_command_that_builds_it() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("the `plant-sim` binary is missing"), "{err}");
     assert!(
-        err.contains("cargo build -p plant-sim -p controller --bins"),
+        err.contains("cargo build -p campaign -p controller --bins"),
         "{err}"
     );
 }

@@ -369,10 +369,7 @@ fn every_shipped_policy_has_its_pinned_hash_and_its_documented_commands() {
     // A satellite file's provenance names its config by a hash that takes in the training
     // spec's text, comments and arms too, and its base scenario's: an edit of either moves the
     // hash the satellite commands export, weights unchanged. c1cb8d00 came from this text.
-    let train = plant_sim::closed_loop::campaign::Spec::load_dispersion(
-        &root.join("campaigns/training.toml"),
-    )
-    .unwrap();
+    let train = campaign::Spec::load_dispersion(&root.join("campaigns/training.toml")).unwrap();
     assert_eq!(
         format!("{:016x}", train.hash),
         TRAINING_SPEC_HASH,

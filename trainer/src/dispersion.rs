@@ -1,6 +1,6 @@
 //! Training across dispersions (`--dispersion SPEC`): each episode flies a plant, an initial
 //! deviation, sensor noise and actuator limits drawn from a campaign spec, with the drawing
-//! code of `plant-sim campaign` ([`plant_sim::closed_loop::campaign::Spec::sample`]), never a copy.
+//! code of `plant-sim campaign` ([`campaign::Spec::sample`]), never a copy.
 //!
 //! The draws are deterministic from the run's seed: each episode's sample index comes from the
 //! run's RNG (whose position a checkpoint stores), so a resumed run draws what an
@@ -12,7 +12,7 @@
 //! do, about 2^-64 per pair.)
 use std::path::Path;
 
-use plant_sim::closed_loop::campaign::{CampaignError, Spec};
+use campaign::{CampaignError, Spec};
 use plant_sim::closed_loop::scenario::Scenario;
 
 use crate::error::RunError;

@@ -6,10 +6,10 @@
 //! `export`, `env`).
 use std::path::{Path, PathBuf};
 
+use campaign::CampaignError;
 use controller::core::policy::LoadError;
 use msgs::file::ReadError;
 use msgs::policy::{EncodeError, PolicyError, TooLong};
-use plant_sim::closed_loop::campaign::CampaignError;
 
 /// Why a run could not start or go on.
 #[derive(Debug)]

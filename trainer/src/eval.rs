@@ -5,11 +5,11 @@
 //! ([`best_fixed_gain`]): the most accurate one, and the cheapest one as accurate as PD + SAC.
 use std::path::Path;
 
+use campaign::gain_search::{self, par_map, SearchResult, SearchSpec};
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 use controller::{Controller, Reference};
 use msgs::folder::{run, train as files};
-use plant_sim::closed_loop::gain_search::{self, par_map, SearchResult, SearchSpec};
 use plant_sim::closed_loop::report::Report;
 use plant_sim::closed_loop::runlog::RunLog;
 use plant_sim::closed_loop::runner::{run_in_process_observed, Recorder};
@@ -189,7 +189,7 @@ pub type GainCache = std::collections::HashMap<(u64, u64), Report>;
 /// A fixed extra satellite gain on `scenario` by `criterion`, flown on PD + the tether policy
 /// of `policies` within the learned term's thrust limits: the grid [`FIXED_GAIN_KP`] x
 /// [`FIXED_GAIN_KD`], widened and refined until the best gain is bracketed
-/// (`plant_sim::closed_loop::gain_search`), the gains flown on every core (those in `cache` are not flown
+/// (`campaign::gain_search`), the gains flown on every core (those in `cache` are not flown
 /// again). Returns the search and the best gain's series.
 pub fn best_fixed_gain(
     scenario: &Scenario,

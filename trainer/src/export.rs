@@ -66,9 +66,7 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 pub fn config_hash(cfg: &RunConfig) -> u64 {
     let mut c = cfg.clone();
     if let Some(d) = c.dispersion.as_mut() {
-        if let Ok(spec) =
-            plant_sim::closed_loop::campaign::Spec::load_dispersion(Path::new(&d.spec))
-        {
+        if let Ok(spec) = campaign::Spec::load_dispersion(Path::new(&d.spec)) {
             d.spec = format!("fnv:{:016x}", spec.hash);
         }
     }

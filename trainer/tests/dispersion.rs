@@ -340,7 +340,7 @@ fn no_campaign_spec_can_draw_the_training_streams() {
     ] {
         std::fs::write(&p, text.replace("seed = 3", &format!("seed = {seed}"))).unwrap();
         assert!(
-            plant_sim::closed_loop::campaign::Spec::load_dispersion(&p).is_err(),
+            campaign::Spec::load_dispersion(&p).is_err(),
             "a spec with seed {seed} was accepted"
         );
     }

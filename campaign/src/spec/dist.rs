@@ -4,7 +4,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 use toml::Value;
 
-use crate::closed_loop::campaign::{invalid, CampaignError};
+use crate::{invalid, CampaignError};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

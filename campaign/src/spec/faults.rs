@@ -8,8 +8,8 @@ use toml::{Table, Value};
 
 use super::dist::{dist_of, unit, Dist, RawDist};
 use super::{set, stream_seed};
-use crate::closed_loop::campaign::{invalid, CampaignError};
-use crate::closed_loop::scenario::Scenario;
+use crate::{invalid, CampaignError};
+use plant_sim::closed_loop::scenario::Scenario;
 
 /// The spec's `[faults]` table: which kind each sample flies (in turn), and how its time, its
 /// stuck thrust and its torque drop are drawn.
@@ -76,7 +76,7 @@ impl FaultSpec {
         base: &Table,
         base_path: &Path,
     ) -> Result<FaultSpec, CampaignError> {
-        use crate::plant::faults::KIND_NAMES;
+        use plant::faults::KIND_NAMES;
         if raw.kinds.is_empty() {
             return Err(invalid("faults.kinds", "needs at least one kind"));
         }

@@ -5,13 +5,13 @@
 use serde_json::{json, Map, Value};
 
 use super::{Flights, PositionTarget, TuneOptions, Tuned};
-use crate::closed_loop::campaign::arm::Arm;
-use crate::closed_loop::campaign::pareto::{tune_plot, TunePlot};
-use crate::closed_loop::campaign::spread::Spread;
-use crate::closed_loop::campaign::summary::dominates;
-use crate::closed_loop::campaign::{io_err, CampaignError, Spec};
-use crate::closed_loop::control::FixedGain;
-use crate::closed_loop::gain_search::{self, SearchResult, SearchSpec};
+use crate::arm::Arm;
+use crate::gain_search::{self, SearchResult, SearchSpec};
+use crate::pareto::{tune_plot, TunePlot};
+use crate::spread::Spread;
+use crate::summary::dominates;
+use crate::{io_err, CampaignError, Spec};
+use plant_sim::closed_loop::control::FixedGain;
 
 /// The rule, as tune.json and tune.md state it.
 pub const TUNE_RULE: &str = "among the gains whose median steady-state position error is at \
@@ -278,7 +278,7 @@ fn tune_md(spec: &Spec, t: &Tuned, arms: &[(String, Spread)], drawn: bool) -> St
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::closed_loop::control::ScheduledGain;
+    use plant_sim::closed_loop::control::ScheduledGain;
 
     /// A synthetic spread whose answer is known: the median position error falls with kp
     /// (1 cm is met from kp 4 on), the median ISV is a bowl around kp 8, kd 4. Of the 3 x 3

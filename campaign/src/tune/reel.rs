@@ -7,12 +7,12 @@
 use serde_json::{json, Map, Value};
 
 use super::{Flights, TuneOptions, Tuned};
-use crate::closed_loop::campaign::arm::Arm;
-use crate::closed_loop::campaign::spread::Spread;
-use crate::closed_loop::campaign::summary::dominates;
-use crate::closed_loop::campaign::{io_err, CampaignError, Spec};
-use crate::closed_loop::control::{FixedGain, ReelLaw};
-use crate::closed_loop::gain_search::{self, SearchResult, SearchSpec};
+use crate::arm::Arm;
+use crate::gain_search::{self, SearchResult, SearchSpec};
+use crate::spread::Spread;
+use crate::summary::dominates;
+use crate::{io_err, CampaignError, Spec};
+use plant_sim::closed_loop::control::{FixedGain, ReelLaw};
 
 /// The rule a reel law is picked by, as tune.json and tune.md state it.
 pub const REEL_RULE: &str = "the fewest failed samples (a pass criterion or a termination \

@@ -6,10 +6,7 @@
 //! and `serve` (feature `sil`): the plant as a SIL process over the transport of `msgs::ipc`,
 //! with the record it leaves (`record`, plant.json).
 
-pub mod campaign;
 pub mod control;
-pub mod fault_bound;
-pub mod gain_search;
 pub mod pass;
 pub mod period;
 pub mod policies;

@@ -3,7 +3,7 @@
 //!
 //! Every run of the plant beside a controller flies it: `plant-sim simulate`
 //! ([`super::runner`]), `plant-sim serve` in lockstep and in realtime (`super::serve`), the
-//! campaigns' lanes ([`super::campaign::fly`]) and the trainer's environments. They differ
+//! campaigns' lanes (`campaign::fly`) and the trainer's environments. They differ
 //! only in where the command comes from and what they record: their [`Pilot`].
 use msgs::{Command, State};
 

@@ -84,7 +84,7 @@ impl fmt::Display for LaunchError {
             } => write!(
                 f,
                 "the `{name}` binary is missing: sil looks for it beside itself, at {}. Build \
-                 both with `cargo build{} -p plant-sim -p {} --bins` (the same profile as sil)",
+                 both with `cargo build{} -p campaign -p {} --bins` (the same profile as sil)",
                 path.display(),
                 if *release { " --release" } else { "" },
                 if name == "pil-bridge" {
@@ -184,7 +184,7 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "the `plant-sim` binary is missing: sil looks for it beside itself, at \
-             /t/release/plant-sim. Build both with `cargo build --release -p plant-sim -p \
+             /t/release/plant-sim. Build both with `cargo build --release -p campaign -p \
              controller --bins` (the same profile as sil)"
         );
         let e = LaunchError::MissingBinary {
@@ -194,7 +194,7 @@ mod tests {
         };
         assert!(
             e.to_string()
-                .ends_with("Build both with `cargo build --release -p plant-sim -p pil --bins` (the same profile as sil)"),
+                .ends_with("Build both with `cargo build --release -p campaign -p pil --bins` (the same profile as sil)"),
             "{e}"
         );
         let pin = LaunchError::PinOutOfRange { cpu: 4, cpus: 2 };

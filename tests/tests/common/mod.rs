@@ -12,7 +12,15 @@ pub fn sil() -> Command {
         ensure(&[(
             "sil",
             "sil",
-            &["msgs", "controller", "plant", "plant-sim", "pil", "sil"],
+            &[
+                "msgs",
+                "controller",
+                "plant",
+                "plant-sim",
+                "campaign",
+                "pil",
+                "sil",
+            ],
         )])
     });
     ensure_binaries();
@@ -122,8 +130,8 @@ pub fn ensure_binaries() {
         ensure(&[
             (
                 "plant-sim",
-                "plant-sim",
-                &["msgs", "controller", "plant", "plant-sim"],
+                "campaign",
+                &["msgs", "controller", "plant", "plant-sim", "campaign"],
             ),
             ("controller", "controller", &["msgs", "controller"]),
         ])
@@ -172,7 +180,14 @@ pub fn trainer() -> Command {
         ensure(&[(
             "trainer",
             "trainer",
-            &["msgs", "controller", "plant", "plant-sim", "trainer"],
+            &[
+                "msgs",
+                "controller",
+                "plant",
+                "plant-sim",
+                "campaign",
+                "trainer",
+            ],
         )])
     });
     Command::new(bin_dir().join("trainer"))

@@ -2,8 +2,8 @@
 //! over the library's `closed_loop::campaign`.
 use std::path::{Path, PathBuf};
 
-use plant_sim::closed_loop::campaign::tune::{self, PositionTarget, TuneOptions};
-use plant_sim::closed_loop::campaign::{self, RunOptions, Shard, Spec};
+use campaign::tune::{self, PositionTarget, TuneOptions};
+use campaign::{self, RunOptions, Shard, Spec};
 
 #[derive(clap::Subcommand)]
 pub enum Cmd {
