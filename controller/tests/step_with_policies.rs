@@ -275,7 +275,7 @@ fn a_detected_thruster_fault_takes_the_satellite_term_off_and_the_tether_term_fl
     use controller::core::faults::FaultDetectorConfig;
     let (mut c, s, _) = controller();
     // Without the lost thrust's reallocation to the tethers, which moves their references
-    // (plant-sim/tests/faults.rs flies it): here the tether command is the tether policy's.
+    // (campaign/tests/faults.rs flies it): here the tether command is the tether policy's.
     let mut config = FaultDetectorConfig::from_model(&nominal_model());
     config.reallocation = controller::core::reallocation::Reallocation::OFF;
     c.set_fault_detector(Some(config));
