@@ -1,7 +1,6 @@
 //! The channels of the log: their topics, messages and field names.
 use msgs::command_flags;
 
-use super::schema::Msg;
 use crate::closed_loop::trace::REQUIRED_COLUMNS;
 
 /// The state fields, in [`State::y`]'s order (the trace's column names).
@@ -66,26 +65,6 @@ impl Topic {
     /// The channel id (its place in [`CHANNELS`], from 1).
     pub fn id(self) -> u16 {
         CHANNELS.iter().position(|&t| t == self).unwrap_or(0) as u16 + 1
-    }
-
-    /// The message it carries.
-    pub fn message(self) -> Msg {
-        match self {
-            Topic::State | Topic::Measurement | Topic::Estimate => Msg::State,
-            Topic::Command => Msg::Command,
-            Topic::Reference => Msg::Reference,
-            Topic::Tethers => Msg::Tethers,
-            Topic::Tracking => Msg::Tracking,
-            Topic::Timing => Msg::Timing,
-            Topic::Events => Msg::Log,
-            Topic::PolicySwaps => Msg::PolicySwap,
-            Topic::Summary => Msg::Summary,
-        }
-    }
-
-    /// The schema's name: its message's full name.
-    pub fn schema_name(self) -> &'static str {
-        self.message().full_name()
     }
 }
 

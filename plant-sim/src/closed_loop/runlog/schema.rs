@@ -15,9 +15,33 @@ use prost_types::{
 };
 
 use super::channels::{
-    state_fields, COMMAND_FIELDS, FLAG_NAMES, REFERENCE_FIELDS, TETHER_FIELDS, TIMING_LATENCIES,
-    TIMING_STAMPS, TRACKING_FIELDS,
+    state_fields, Topic, COMMAND_FIELDS, FLAG_NAMES, REFERENCE_FIELDS, TETHER_FIELDS,
+    TIMING_LATENCIES, TIMING_STAMPS, TRACKING_FIELDS,
 };
+
+/// Each channel's message and schema, here beside the messages so that the channel list
+/// ([`super::channels`]) needs nothing of the schema.
+impl Topic {
+    /// The message it carries.
+    pub fn message(self) -> Msg {
+        match self {
+            Topic::State | Topic::Measurement | Topic::Estimate => Msg::State,
+            Topic::Command => Msg::Command,
+            Topic::Reference => Msg::Reference,
+            Topic::Tethers => Msg::Tethers,
+            Topic::Tracking => Msg::Tracking,
+            Topic::Timing => Msg::Timing,
+            Topic::Events => Msg::Log,
+            Topic::PolicySwaps => Msg::PolicySwap,
+            Topic::Summary => Msg::Summary,
+        }
+    }
+
+    /// The schema's name: its message's full name.
+    pub fn schema_name(self) -> &'static str {
+        self.message().full_name()
+    }
+}
 
 /// What a field holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
