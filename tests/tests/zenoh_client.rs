@@ -18,6 +18,9 @@ use common::*;
 
 const WATCHDOG: Duration = Duration::from_secs(180);
 
+/// The steps of tests/scenarios/zenoh-client.toml (100 s at 100 Hz, and step 0).
+const STEPS: u64 = 10_001;
+
 /// A loopback port free now.
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -55,7 +58,7 @@ fn a_client_written_from_the_document_decodes_every_state_of_a_run() {
     let (out, ctrl_out) = (dir.join("plant-host"), dir.join("controller-host"));
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let key = link_key_args(&ep);
-    let scen = scenario("across");
+    let scen = scenario("zenoh-client");
     let domain = format!("zc{}", std::process::id());
     let side = |name: &str, args: &[&str], folder: &Path| {
         let mut c = sil();
@@ -132,21 +135,21 @@ fn a_client_written_from_the_document_decodes_every_state_of_a_run() {
     eprintln!("zenoh_client.py: {s}");
     let summary = json(&out.join("summary.json"));
     assert_eq!(s["problems"], serde_json::json!([]), "{s}");
-    assert_eq!(summary["steps"], 2001, "{summary:#}");
+    assert_eq!(summary["steps"], STEPS, "{summary:#}");
     assert_eq!(
         (&s["first_step"], &s["last_step"]),
-        (&serde_json::json!(0), &serde_json::json!(2000)),
+        (&serde_json::json!(0), &serde_json::json!(STEPS - 1)),
         "{s}"
     );
     assert_eq!(s["states"], summary["steps"], "{s}");
-    assert_eq!(s["trace_rows"], 2001, "{s}");
+    assert_eq!(s["trace_rows"], STEPS, "{s}");
     // The plant republished at least one state while its controller was stopped; the client,
     // the plant's gateway and the plant itself count the same republications.
     let republished = s["republished"].as_u64().unwrap();
     assert!(republished >= 1, "{s}");
     assert_eq!(summary["republished_states"], republished, "{summary:#}");
     assert_eq!(summary["link"]["states_republished"], republished);
-    assert_eq!(summary["link"]["states_sent"], 2001);
+    assert_eq!(summary["link"]["states_sent"], STEPS);
     assert_eq!(
         (&s["seq_gaps"], &s["senders"], &s["all_tagged"]),
         (
@@ -173,7 +176,9 @@ fn a_client_written_from_the_document_decodes_every_state_of_a_run() {
     let host = json(&ctrl_out.join("controller-host.json"));
     let gateway = host["gateway"].as_str().unwrap_or_default();
     assert!(
-        gateway.contains(&format!("2001 states received ({republished} republished)")),
+        gateway.contains(&format!(
+            "{STEPS} states received ({republished} republished)"
+        )),
         "{host:#}"
     );
     let _ = std::fs::remove_dir_all(&dir);
