@@ -320,15 +320,6 @@ fn answered_after_the_gap(rows: &[(u64, String)]) {
     );
 }
 
-/// A count in the plant gateway's link.json (0 before it is written).
-fn link_count(out: &Path, key: &str) -> u64 {
-    std::fs::read_to_string(out.join("link.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v[key].as_u64())
-        .unwrap_or(0)
-}
-
 /// Waits (under the watchdog) until the plant's gateway has received `n` commands.
 fn wait_for_commands(out: &Path, n: u64) {
     let start = Instant::now();

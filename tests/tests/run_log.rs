@@ -117,15 +117,6 @@ fn the_mcap_log_of_a_lockstep_run_holds_every_state_and_the_swaps_and_envelope_e
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// A loopback port nobody listens on now.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 #[test]
 fn live_viewers_get_consecutive_steps_are_ignored_and_change_nothing_in_the_trace() {
     let Some(_) = python(&["websockets", "mcap_protobuf"]) else {

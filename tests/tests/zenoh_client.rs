@@ -21,24 +21,6 @@ const WATCHDOG: Duration = Duration::from_secs(180);
 /// The steps of tests/scenarios/zenoh-client.toml (100 s at 100 Hz, and step 0).
 const STEPS: u64 = 10_001;
 
-/// A loopback port free now.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A count in the plant gateway's link.json (0 before it is written).
-fn link_count(out: &Path, key: &str) -> u64 {
-    std::fs::read_to_string(out.join("link.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v[key].as_u64())
-        .unwrap_or(0)
-}
-
 fn signal(pid: &str, sig: &str) {
     let s = Command::new("kill")
         .args([sig, pid.trim()])

@@ -425,3 +425,21 @@ pub fn python_missing(python: &[&str], modules: &[&str]) -> Option<String> {
         requirements.join(" ")
     ))
 }
+
+/// A loopback port nobody listens on now.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A count in the plant gateway's link.json (0 before it is written).
+pub fn link_count(out: &Path, key: &str) -> u64 {
+    std::fs::read_to_string(out.join("link.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v[key].as_u64())
+        .unwrap_or(0)
+}
