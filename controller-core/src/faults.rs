@@ -218,9 +218,9 @@ pub struct FaultDetector {
     /// it and its velocities ([`FaultDetector::satellite_accel`]), once computed.
     accel: Option<Accel>,
     /// The reel model over one period (Eq. 6 integrated exactly, from the start): the speed's
-    /// decay exp(-dt / Tm), phi1 = Tm (1 - decay) and phi1 times the voltage gain.
+    /// decay exp(-dt / Tm) and phi1 = Tm (1 - decay) times the voltage gain (phi1 itself is
+    /// in [`Constants`]).
     decay: Real,
-    phi1: Real,
     phi1_gain: Real,
     /// The constants the residuals take, converted to [`Fast`] once.
     k: Constants,
@@ -267,7 +267,6 @@ impl FaultDetector {
             input_nu: [0.0; 3],
             accel: None,
             decay,
-            phi1,
             phi1_gain: phi1 * config.voltage_gain,
             k: Constants {
                 dt: config.dt as Fast,
