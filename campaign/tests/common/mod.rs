@@ -10,13 +10,13 @@ pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_plant-sim"))
 }
 
-/// An empty scratch folder for `name` in this test binary and process.
+/// An empty scratch folder for `name` in the calling test file and this process: the file's
+/// name keeps two files' `tmp("bits")` apart in their one test binary (tests/main.rs).
+#[track_caller]
 pub fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "ttfs-{}-{name}-{}",
-        env!("CARGO_CRATE_NAME"),
-        std::process::id()
-    ));
+    let file = Path::new(std::panic::Location::caller().file());
+    let stem = file.file_stem().and_then(|s| s.to_str()).unwrap_or("test");
+    let d = std::env::temp_dir().join(format!("ttfs-{stem}-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
