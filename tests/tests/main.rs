@@ -14,6 +14,8 @@
 
 #[path = "default_policies.rs"]
 mod default_policies;
+#[path = "layout.rs"]
+mod layout;
 #[path = "lockstep.rs"]
 mod lockstep;
 #[path = "pil.rs"]
