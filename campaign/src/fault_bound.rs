@@ -70,10 +70,11 @@ pub fn bound(s: &Scenario) -> Option<FaultBound> {
         FaultKind::LengthSensorFrozen { .. } => {
             // The length-rate residual of a frozen sensor is the reel speed a; it must cross
             // its threshold within the carried length's anchor age W, or the length is carried
-            // from after the freeze: a >= theta / (1 - exp(-(W - persistence) / tc)).
+            // from after the freeze: a >= theta / (1 - exp(-(W - persistence) / tc)), with
+            // the length rate's own persistence.
             let need = match det {
                 Some(d) => {
-                    let w = d.anchor_steps as f64 * d.dt - persistence;
+                    let w = (d.anchor_steps as f64 - d.length_persistence as f64) * d.dt;
                     if w > 0.0 && tc > 0.0 {
                         d.length_rate_threshold / (1.0 - (-w / tc).exp())
                     } else {

@@ -61,10 +61,20 @@ pub const REEL_THRESHOLD: Real = 0.0005;
 /// What the reel threshold grows by per m/s of reel-speed noise (about six standard deviations
 /// of the low-passed residual that the noise gives) [m/s^2 per m/s].
 pub const REEL_NOISE_FACTOR: Real = 100.0;
-/// Length-rate residual threshold with noise-free lengths [m/s].
-pub const LENGTH_RATE_THRESHOLD: Real = 0.3;
-/// What the length-rate threshold grows by per m of length noise [m/s per m].
-pub const LENGTH_NOISE_FACTOR: Real = 100.0;
+/// Length-rate residual threshold with noise-free lengths [m/s]. The low-passed length rate
+/// is the leaky integral of the length's gap from its reel-speed integral divided by the time
+/// constant, so this is a gap of 0.03 m: a healthy pair of noise-free sensors leaves a few
+/// micrometres (the trapezoid's error), a frozen sensor on the 1 m/s ramp a centimetre a
+/// period, beyond it after 4 periods.
+pub const LENGTH_RATE_THRESHOLD: Real = 0.06;
+/// What the length-rate threshold grows by per m of length noise [m/s per m]: the low-passed
+/// residual of white length noise has a standard deviation of about the noise over the time
+/// constant (0.01 m/s at 0.005 m), so this is ten of them.
+pub const LENGTH_NOISE_FACTOR: Real = 20.0;
+/// The length-rate residual's persistence [s]: the frozen gap only grows, so a few periods
+/// (against the other residuals' [`PERSISTENCE`]) tell it from noise, and the controller flies
+/// on the frozen reading 0.06 s on the 1 m/s ramp instead of 0.35 s.
+pub const LENGTH_PERSISTENCE: Real = 0.03;
 /// What the thrust threshold grows by per m/s^2 of modelled tension acceleration (the largest
 /// over the satellites, low-passed): Eq. (2)'s EA and the mass are known to +-20 % and +-10 %
 /// in a dispersed campaign, and the median over the satellites can double what is left.
@@ -76,8 +86,8 @@ pub const PERSISTENCE: Real = 0.2;
 pub const ARM_AFTER: Real = 2.0;
 /// The least age W of the anchor a failed length sensor's tether is carried on from [s]: a
 /// length-rate detection made within W of the sensor's failure carries the length from before
-/// it. On the 1 m/s deployment ramp a frozen sensor is found in about 0.4 s; a freeze is found
-/// within W = 2 s down to a reel speed of 0.31 m/s (below 0.3 m/s the residual never reaches
+/// it. On the 1 m/s deployment ramp a frozen sensor is found in 0.06 s; a freeze is found
+/// within W = 2 s down to a reel speed of 0.061 m/s (below 0.06 m/s the residual never reaches
 /// its threshold). The carried length drifts by the trapezoid's error over at most 2 W before
 /// the detection and by the reel-speed noise integrated after it.
 pub const CARRY_ANCHOR_AGE: Real = 2.0;
@@ -114,8 +124,10 @@ pub struct FaultDetectorConfig {
     pub tension_uncertainty: Real,
     pub reel_threshold: Real,
     pub length_rate_threshold: Real,
-    /// Steps a residual must stay beyond its threshold.
+    /// Steps a thrust or reel residual must stay beyond its threshold.
     pub persistence: u32,
+    /// Steps a length-rate residual must stay beyond its threshold ([`LENGTH_PERSISTENCE`]).
+    pub length_persistence: u32,
     /// Steps after the first state before a detection may be made.
     pub arm_steps: u32,
     /// The least age W of a carried length's anchor [steps] ([`CARRY_ANCHOR_AGE`]).
@@ -155,6 +167,7 @@ impl FaultDetectorConfig {
             reel_threshold: REEL_THRESHOLD + REEL_NOISE_FACTOR * model.length_rate_noise,
             length_rate_threshold: LENGTH_RATE_THRESHOLD + LENGTH_NOISE_FACTOR * model.length_noise,
             persistence: steps(PERSISTENCE).max(1),
+            length_persistence: steps(LENGTH_PERSISTENCE).max(1),
             arm_steps: steps(ARM_AFTER),
             anchor_steps: steps(CARRY_ANCHOR_AGE).max(1),
             jam_speed: JAM_SPEED + 6.0 * model.length_rate_noise,
@@ -338,9 +351,9 @@ impl FaultDetector {
     /// A reel found failing: a tether-level detection is latched and no length sensor is
     /// isolated. The reel residual judges the flown reel speeds, which with the navigation
     /// filter on take in the length readings too: a frozen length pulls the filter's reel-speed
-    /// estimate and trips a reel residual before the length-rate residual has lasted its
-    /// persistence (about 0.25 s after the freeze against 0.38 s on the 1 m/s ramp). That
-    /// detection is the sensor's: it isolates the sensor at once when the tether's length rate
+    /// estimate and can trip a reel residual before the length-rate residual has lasted its
+    /// persistence (0.22 s after the freeze on the 1 m/s ramp, when the length rate took
+    /// 0.38 s; it now takes 0.06 s and comes first). Such a detection is the sensor's: it isolates the sensor at once when the tether's length rate
     /// is beyond its threshold then, else when the length rate trips. From then on its
     /// tether's length is carried on the reel speeds, and the tether level is healthy again.
     /// No reel fault breaks the length rate (both sensors read one motion), so an isolated
@@ -541,7 +554,12 @@ impl FaultDetector {
             } else {
                 self.over[k] = 0;
             }
-            if self.over[k] < c.persistence {
+            let persistence = if k < 9 {
+                c.persistence
+            } else {
+                c.length_persistence
+            };
+            if self.over[k] < persistence {
                 continue;
             }
             // A length-rate residual names its sensor. So does a reel residual that trips
