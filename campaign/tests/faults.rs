@@ -233,8 +233,8 @@ fn after_a_detection_the_faulty_level_flies_what_its_fault_leaves() {
                 .zip(&got)
                 .all(|(a, b)| (a.clamp(-limit, limit) - b).abs() < 1e-12);
             if freeze && k >= at + 100 {
-                // Isolated (0.4 s after the freeze at the latest on the 1 m/s ramp): the
-                // tether policy's term flies again on top of PD.
+                // Isolated (0.06 s after the freeze on the 1 m/s ramp, whichever residual
+                // tripped first): the tether policy's term flies again on top of PD.
                 let pd = controller::core::pd::reel_voltage(&gains, &flown, &r);
                 assert!(
                     !same && pd.iter().zip(&got).all(|(a, b)| (a - b).abs() > 0.1),
@@ -259,20 +259,21 @@ fn after_a_detection_the_faulty_level_flies_what_its_fault_leaves() {
 }
 
 /// A frozen length sensor (l23 at 40 s) on the default deployment with the navigation filter
-/// and the shipped policies: the reel residual, on the filter's estimate, trips first, then
-/// the length-rate residual isolates the sensor, and the tether policy flies on on the length
-/// carried on the reel speeds. The largest tether length error after the fault stays under
-/// 0.1 m; when the tether level flew PD alone from the detection on, PD's ramp lag came back
-/// (0.8 m).
+/// and the shipped policies: the length-rate residual isolates the sensor within a tenth of a
+/// second, and the tether policy flies on on the length carried on the reel speeds. The
+/// largest tether length error after the fault stays under 0.02 m (0.006 m: what the policy
+/// did on the frozen reading for the 0.06 s before the detection); with the detection at
+/// 0.25-0.38 s it was 0.080 m, and when the tether level flew PD alone from the detection on,
+/// PD's ramp lag came back (0.8 m).
 #[test]
-fn after_a_length_freeze_the_tether_length_error_stays_under_a_tenth_of_a_metre() {
+fn after_a_length_freeze_the_tether_length_error_stays_under_two_centimetres() {
     let text = "[estimator]\nenabled = true\n\
                 [faults]\nkind = \"length_sensor_freeze\"\naxis = 1\ntime = 40.0\n";
     let s = Scenario::from_toml_str(text, "frozen").unwrap();
     let run = fly(&s);
     let rp = controller::ReferenceParams::default();
     let at = first_flag(&run, command_flags::TETHER_FAULT_DETECTED).expect("detected");
-    assert!((4000..4050).contains(&at), "detected at step {at}");
+    assert!((4000..4010).contains(&at), "detected at step {at}");
     let worst = run.steps[4000..]
         .iter()
         .flat_map(|(truth, _, _)| {
@@ -281,7 +282,7 @@ fn after_a_length_freeze_the_tether_length_error_stays_under_a_tenth_of_a_metre(
         })
         .fold(0.0f64, f64::max);
     eprintln!("largest tether length error after the freeze: {worst:.4} m");
-    assert!(worst < 0.1, "{worst} m after the freeze");
+    assert!(worst < 0.02, "{worst} m after the freeze");
 }
 
 /// A fault campaign of a few samples per kind on a short base: `summary.json` and report.md
