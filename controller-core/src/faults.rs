@@ -225,6 +225,8 @@ pub struct FaultDetector {
     config: FaultDetectorConfig,
     /// The last measured and flown states and the command sent for them.
     last: Option<(State, State)>,
+    /// The last measured state's reel speeds, converted to [`Fast`] once.
+    last_ld: [Fast; 3],
     input_u: [Fast; 6],
     input_nu: [Fast; 3],
     /// The nominal acceleration without thrust of the last flown state, the tensions' part of
@@ -251,10 +253,14 @@ pub struct FaultDetector {
     tether: Option<Detection>,
     /// A length-rate residual has tripped (whichever tether detection came first).
     lengths_failed: bool,
-    /// Per tether, its length carried on the measured reel speeds from two anchors (the
-    /// second renewed `anchor_steps` after the first); once its sensor is isolated, the first
-    /// holds the length carried from the older of the two, and is renewed no more.
-    carried: [[Real; 2]; 3],
+    /// Per tether, the length its measured reel speeds have reeled since the first state (the
+    /// trapezoid): one f64 sum a step, which both anchors share.
+    reeled: [Real; 3],
+    /// Per tether, two anchors of its carried length (the second renewed `anchor_steps` after
+    /// the first), each the flown length then less `reeled` then: the length carried from it
+    /// is the anchor plus `reeled`. Once its sensor is isolated, the first holds the older of
+    /// the two, and is renewed no more.
+    anchors: [[Real; 2]; 3],
     /// Steps since the anchors were first set, modulo `2 anchor_steps` (a u32 remainder is
     /// one instruction on the target, a u64 one a software routine).
     anchor_phase: u32,
@@ -276,6 +282,7 @@ impl FaultDetector {
         FaultDetector {
             config,
             last: None,
+            last_ld: [0.0; 3],
             input_u: [0.0; 6],
             input_nu: [0.0; 3],
             accel: None,
@@ -293,6 +300,7 @@ impl FaultDetector {
                 reel_threshold: config.reel_threshold as Fast,
                 length_rate_threshold: config.length_rate_threshold as Fast,
                 phi1: phi1 as Fast,
+                jam_speed: config.jam_speed as Fast,
                 #[cfg(feature = "f32-fpu")]
                 keep: (1.0 - decay) as Fast,
                 #[cfg(feature = "f32-fpu")]
@@ -306,7 +314,8 @@ impl FaultDetector {
             satellite: None,
             tether: None,
             lengths_failed: false,
-            carried: [[0.0; 2]; 3],
+            reeled: [0.0; 3],
+            anchors: [[0.0; 2]; 3],
             anchor_phase: 0,
             isolated: [false; 3],
             still: [0; 3],
@@ -385,8 +394,10 @@ impl FaultDetector {
         let mut s = *measured;
         let half = self.half_span(last.step, measured.step);
         for j in (0..3).filter(|&j| self.isolated[j]) {
-            s.y[layout::LENGTH + j] =
-                self.carried[j][0] + carried_increment(j, half, last, measured);
+            // How far the tether reeled since `last`: the trapezoid on the two reel speeds.
+            let ld = measured.y[layout::REEL_SPEED + j] as Fast;
+            let increment = (half * (self.last_ld[j] + ld)) as Real;
+            s.y[layout::LENGTH + j] = self.anchors[j][0] + self.reeled[j] + increment;
         }
         Some(s)
     }
@@ -403,23 +414,21 @@ impl FaultDetector {
     fn carry(&mut self, last: Option<(u64, [Fast; 3])>, now: &State, flown: &State) {
         let w = self.config.anchor_steps;
         let phase = self.anchor_phase;
+        let half = last.map(|(step, sums)| (self.half_span(step, now.step), sums));
         for j in 0..3 {
-            if let Some((step, sums)) = last {
-                let inc = (self.half_span(step, now.step) * sums[j]) as Real;
-                for c in self.carried[j].iter_mut() {
-                    *c += inc;
-                }
+            if let Some((half, sums)) = half {
+                self.reeled[j] += (half * sums[j]) as Real;
             }
             if self.isolated[j] {
                 continue;
             }
-            let l = flown.y[layout::LENGTH + j];
+            let anchor = flown.y[layout::LENGTH + j] - self.reeled[j];
             if last.is_none() {
-                self.carried[j] = [l; 2];
+                self.anchors[j] = [anchor; 2];
             } else if phase == 0 {
-                self.carried[j][0] = l;
+                self.anchors[j][0] = anchor;
             } else if phase == w {
-                self.carried[j][1] = l;
+                self.anchors[j][1] = anchor;
             }
         }
         self.anchor_phase = if last.is_none() {
@@ -438,7 +447,7 @@ impl FaultDetector {
         // here age - 1 mod 2W (a carry came before: the phase is the age's, one on).
         let phase = (self.anchor_phase + 2 * w - 1) % (2 * w);
         if phase < w {
-            self.carried[j][0] = self.carried[j][1];
+            self.anchors[j][0] = self.anchors[j][1];
         }
         self.isolated[j] = true;
     }
@@ -471,14 +480,12 @@ impl FaultDetector {
         }
         // The last measured state's step and the sums of its reel speeds and the new ones (the
         // trapezoid's, which the carried lengths and the length-rate residuals take).
+        let ld: [Fast; 3] = core::array::from_fn(|j| measured.y[layout::REEL_SPEED + j] as Fast);
         let earlier = self
             .last
             .as_ref()
             .filter(|(m, _)| measured.step > m.step)
-            .map(|(m, _)| {
-                let ld = |s: &State, j: usize| s.y[layout::REEL_SPEED + j] as Fast;
-                (m.step, core::array::from_fn(|j| ld(m, j) + ld(measured, j)))
-            });
+            .map(|(m, _)| (m.step, core::array::from_fn(|j| self.last_ld[j] + ld[j])));
         self.carry(earlier, measured, flown);
         if let (true, Some((lm, lf)), Some((_, sums))) = (follows, self.last.as_ref(), earlier) {
             let mut r: [Fast; CHANNELS] = [0.0; CHANNELS];
@@ -495,10 +502,10 @@ impl FaultDetector {
             if self.steps > u64::from(self.config.arm_steps) {
                 self.judge(measured.step);
             }
-            for j in 0..3 {
-                let still = measured.y[layout::REEL_SPEED + j].abs() < self.config.jam_speed;
-                self.still[j] = if still {
-                    self.still[j].saturating_add(1)
+            let jam_speed = self.k.jam_speed;
+            for (still, ld) in self.still.iter_mut().zip(ld) {
+                *still = if ld.abs() < jam_speed {
+                    still.saturating_add(1)
                 } else {
                     0
                 };
@@ -520,6 +527,7 @@ impl FaultDetector {
             self.accel = None;
         }
         self.last = Some((*measured, *flown));
+        self.last_ld = ld;
     }
 
     fn judge(&mut self, step: u64) {
@@ -593,11 +601,4 @@ impl FaultDetector {
             }
         }
     }
-}
-
-/// How far tether `j` reeled between the measured states `last` and `now`, `half` the time
-/// between them apart: the trapezoid on the two reel speeds.
-fn carried_increment(j: usize, half: Fast, last: &State, now: &State) -> Real {
-    let ld = layout::REEL_SPEED + j;
-    (half * (last.y[ld] as Fast + now.y[ld] as Fast)) as Real
 }

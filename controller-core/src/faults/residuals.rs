@@ -143,6 +143,8 @@ pub(super) struct Constants {
     pub(super) reel_threshold: Fast,
     pub(super) length_rate_threshold: Fast,
     pub(super) phi1: Fast,
+    /// The reel speed below which a tripped reel is jammed.
+    pub(super) jam_speed: Fast,
     /// 1 - decay and phi1 times the voltage gain, the target's reel prediction.
     #[cfg(feature = "f32-fpu")]
     pub(super) keep: Fast,
@@ -179,7 +181,10 @@ fn taut(dx: Real, dy: Real, l: Real) -> Option<(Fast, Fast)> {
     if !(excess > 0.0) {
         return None;
     }
-    let dist = libm::sqrtf(s2 as f32);
+    // The span from the components in f32 (the caller converts them too, once): within f32
+    // rounding of the root of s2, without its conversion.
+    let (fx, fy) = (dx as f32, dy as f32);
+    let dist = libm::sqrtf(fx * fx + fy * fy);
     Some((excess / (dist + l as f32), dist))
 }
 
