@@ -61,10 +61,20 @@ pub const REEL_THRESHOLD: Real = 0.0005;
 /// What the reel threshold grows by per m/s of reel-speed noise (about six standard deviations
 /// of the low-passed residual that the noise gives) [m/s^2 per m/s].
 pub const REEL_NOISE_FACTOR: Real = 100.0;
-/// Length-rate residual threshold with noise-free lengths [m/s].
-pub const LENGTH_RATE_THRESHOLD: Real = 0.3;
-/// What the length-rate threshold grows by per m of length noise [m/s per m].
-pub const LENGTH_NOISE_FACTOR: Real = 100.0;
+/// Length-rate residual threshold with noise-free lengths [m/s]. The low-passed length rate
+/// is the leaky integral of the length's gap from its reel-speed integral divided by the time
+/// constant, so this is a gap of 0.03 m: a healthy pair of noise-free sensors leaves a few
+/// micrometres (the trapezoid's error), a frozen sensor on the 1 m/s ramp a centimetre a
+/// period, beyond it after 4 periods.
+pub const LENGTH_RATE_THRESHOLD: Real = 0.06;
+/// What the length-rate threshold grows by per m of length noise [m/s per m]: the low-passed
+/// residual of white length noise has a standard deviation of about the noise over the time
+/// constant (0.01 m/s at 0.005 m), so this is ten of them.
+pub const LENGTH_NOISE_FACTOR: Real = 20.0;
+/// The length-rate residual's persistence [s]: the frozen gap only grows, so a few periods
+/// (against the other residuals' [`PERSISTENCE`]) tell it from noise, and the controller flies
+/// on the frozen reading 0.06 s on the 1 m/s ramp instead of 0.35 s.
+pub const LENGTH_PERSISTENCE: Real = 0.03;
 /// What the thrust threshold grows by per m/s^2 of modelled tension acceleration (the largest
 /// over the satellites, low-passed): Eq. (2)'s EA and the mass are known to +-20 % and +-10 %
 /// in a dispersed campaign, and the median over the satellites can double what is left.
@@ -76,8 +86,8 @@ pub const PERSISTENCE: Real = 0.2;
 pub const ARM_AFTER: Real = 2.0;
 /// The least age W of the anchor a failed length sensor's tether is carried on from [s]: a
 /// length-rate detection made within W of the sensor's failure carries the length from before
-/// it. On the 1 m/s deployment ramp a frozen sensor is found in about 0.4 s; a freeze is found
-/// within W = 2 s down to a reel speed of 0.31 m/s (below 0.3 m/s the residual never reaches
+/// it. On the 1 m/s deployment ramp a frozen sensor is found in 0.06 s; a freeze is found
+/// within W = 2 s down to a reel speed of 0.061 m/s (below 0.06 m/s the residual never reaches
 /// its threshold). The carried length drifts by the trapezoid's error over at most 2 W before
 /// the detection and by the reel-speed noise integrated after it.
 pub const CARRY_ANCHOR_AGE: Real = 2.0;
@@ -114,8 +124,10 @@ pub struct FaultDetectorConfig {
     pub tension_uncertainty: Real,
     pub reel_threshold: Real,
     pub length_rate_threshold: Real,
-    /// Steps a residual must stay beyond its threshold.
+    /// Steps a thrust or reel residual must stay beyond its threshold.
     pub persistence: u32,
+    /// Steps a length-rate residual must stay beyond its threshold ([`LENGTH_PERSISTENCE`]).
+    pub length_persistence: u32,
     /// Steps after the first state before a detection may be made.
     pub arm_steps: u32,
     /// The least age W of a carried length's anchor [steps] ([`CARRY_ANCHOR_AGE`]).
@@ -155,6 +167,7 @@ impl FaultDetectorConfig {
             reel_threshold: REEL_THRESHOLD + REEL_NOISE_FACTOR * model.length_rate_noise,
             length_rate_threshold: LENGTH_RATE_THRESHOLD + LENGTH_NOISE_FACTOR * model.length_noise,
             persistence: steps(PERSISTENCE).max(1),
+            length_persistence: steps(LENGTH_PERSISTENCE).max(1),
             arm_steps: steps(ARM_AFTER),
             anchor_steps: steps(CARRY_ANCHOR_AGE).max(1),
             jam_speed: JAM_SPEED + 6.0 * model.length_rate_noise,
@@ -212,6 +225,8 @@ pub struct FaultDetector {
     config: FaultDetectorConfig,
     /// The last measured and flown states and the command sent for them.
     last: Option<(State, State)>,
+    /// The last measured state's reel speeds, converted to [`Fast`] once.
+    last_ld: [Fast; 3],
     input_u: [Fast; 6],
     input_nu: [Fast; 3],
     /// The nominal acceleration without thrust of the last flown state, the tensions' part of
@@ -238,10 +253,14 @@ pub struct FaultDetector {
     tether: Option<Detection>,
     /// A length-rate residual has tripped (whichever tether detection came first).
     lengths_failed: bool,
-    /// Per tether, its length carried on the measured reel speeds from two anchors (the
-    /// second renewed `anchor_steps` after the first); once its sensor is isolated, the first
-    /// holds the length carried from the older of the two, and is renewed no more.
-    carried: [[Real; 2]; 3],
+    /// Per tether, the length its measured reel speeds have reeled since the first state (the
+    /// trapezoid): one f64 sum a step, which both anchors share.
+    reeled: [Real; 3],
+    /// Per tether, two anchors of its carried length (the second renewed `anchor_steps` after
+    /// the first), each the flown length then less `reeled` then: the length carried from it
+    /// is the anchor plus `reeled`. Once its sensor is isolated, the first holds the older of
+    /// the two, and is renewed no more.
+    anchors: [[Real; 2]; 3],
     /// Steps since the anchors were first set, modulo `2 anchor_steps` (a u32 remainder is
     /// one instruction on the target, a u64 one a software routine).
     anchor_phase: u32,
@@ -263,6 +282,7 @@ impl FaultDetector {
         FaultDetector {
             config,
             last: None,
+            last_ld: [0.0; 3],
             input_u: [0.0; 6],
             input_nu: [0.0; 3],
             accel: None,
@@ -280,6 +300,7 @@ impl FaultDetector {
                 reel_threshold: config.reel_threshold as Fast,
                 length_rate_threshold: config.length_rate_threshold as Fast,
                 phi1: phi1 as Fast,
+                jam_speed: config.jam_speed as Fast,
                 #[cfg(feature = "f32-fpu")]
                 keep: (1.0 - decay) as Fast,
                 #[cfg(feature = "f32-fpu")]
@@ -293,7 +314,8 @@ impl FaultDetector {
             satellite: None,
             tether: None,
             lengths_failed: false,
-            carried: [[0.0; 2]; 3],
+            reeled: [0.0; 3],
+            anchors: [[0.0; 2]; 3],
             anchor_phase: 0,
             isolated: [false; 3],
             still: [0; 3],
@@ -338,9 +360,9 @@ impl FaultDetector {
     /// A reel found failing: a tether-level detection is latched and no length sensor is
     /// isolated. The reel residual judges the flown reel speeds, which with the navigation
     /// filter on take in the length readings too: a frozen length pulls the filter's reel-speed
-    /// estimate and trips a reel residual before the length-rate residual has lasted its
-    /// persistence (about 0.25 s after the freeze against 0.38 s on the 1 m/s ramp). That
-    /// detection is the sensor's: it isolates the sensor at once when the tether's length rate
+    /// estimate and can trip a reel residual before the length-rate residual has lasted its
+    /// persistence (0.22 s after the freeze on the 1 m/s ramp, when the length rate took
+    /// 0.38 s; it now takes 0.06 s and comes first). Such a detection is the sensor's: it isolates the sensor at once when the tether's length rate
     /// is beyond its threshold then, else when the length rate trips. From then on its
     /// tether's length is carried on the reel speeds, and the tether level is healthy again.
     /// No reel fault breaks the length rate (both sensors read one motion), so an isolated
@@ -372,8 +394,10 @@ impl FaultDetector {
         let mut s = *measured;
         let half = self.half_span(last.step, measured.step);
         for j in (0..3).filter(|&j| self.isolated[j]) {
-            s.y[layout::LENGTH + j] =
-                self.carried[j][0] + carried_increment(j, half, last, measured);
+            // How far the tether reeled since `last`: the trapezoid on the two reel speeds.
+            let ld = measured.y[layout::REEL_SPEED + j] as Fast;
+            let increment = (half * (self.last_ld[j] + ld)) as Real;
+            s.y[layout::LENGTH + j] = self.anchors[j][0] + self.reeled[j] + increment;
         }
         Some(s)
     }
@@ -390,23 +414,21 @@ impl FaultDetector {
     fn carry(&mut self, last: Option<(u64, [Fast; 3])>, now: &State, flown: &State) {
         let w = self.config.anchor_steps;
         let phase = self.anchor_phase;
+        let half = last.map(|(step, sums)| (self.half_span(step, now.step), sums));
         for j in 0..3 {
-            if let Some((step, sums)) = last {
-                let inc = (self.half_span(step, now.step) * sums[j]) as Real;
-                for c in self.carried[j].iter_mut() {
-                    *c += inc;
-                }
+            if let Some((half, sums)) = half {
+                self.reeled[j] += (half * sums[j]) as Real;
             }
             if self.isolated[j] {
                 continue;
             }
-            let l = flown.y[layout::LENGTH + j];
+            let anchor = flown.y[layout::LENGTH + j] - self.reeled[j];
             if last.is_none() {
-                self.carried[j] = [l; 2];
+                self.anchors[j] = [anchor; 2];
             } else if phase == 0 {
-                self.carried[j][0] = l;
+                self.anchors[j][0] = anchor;
             } else if phase == w {
-                self.carried[j][1] = l;
+                self.anchors[j][1] = anchor;
             }
         }
         self.anchor_phase = if last.is_none() {
@@ -425,7 +447,7 @@ impl FaultDetector {
         // here age - 1 mod 2W (a carry came before: the phase is the age's, one on).
         let phase = (self.anchor_phase + 2 * w - 1) % (2 * w);
         if phase < w {
-            self.carried[j][0] = self.carried[j][1];
+            self.anchors[j][0] = self.anchors[j][1];
         }
         self.isolated[j] = true;
     }
@@ -458,14 +480,12 @@ impl FaultDetector {
         }
         // The last measured state's step and the sums of its reel speeds and the new ones (the
         // trapezoid's, which the carried lengths and the length-rate residuals take).
+        let ld: [Fast; 3] = core::array::from_fn(|j| measured.y[layout::REEL_SPEED + j] as Fast);
         let earlier = self
             .last
             .as_ref()
             .filter(|(m, _)| measured.step > m.step)
-            .map(|(m, _)| {
-                let ld = |s: &State, j: usize| s.y[layout::REEL_SPEED + j] as Fast;
-                (m.step, core::array::from_fn(|j| ld(m, j) + ld(measured, j)))
-            });
+            .map(|(m, _)| (m.step, core::array::from_fn(|j| self.last_ld[j] + ld[j])));
         self.carry(earlier, measured, flown);
         if let (true, Some((lm, lf)), Some((_, sums))) = (follows, self.last.as_ref(), earlier) {
             let mut r: [Fast; CHANNELS] = [0.0; CHANNELS];
@@ -482,10 +502,10 @@ impl FaultDetector {
             if self.steps > u64::from(self.config.arm_steps) {
                 self.judge(measured.step);
             }
-            for j in 0..3 {
-                let still = measured.y[layout::REEL_SPEED + j].abs() < self.config.jam_speed;
-                self.still[j] = if still {
-                    self.still[j].saturating_add(1)
+            let jam_speed = self.k.jam_speed;
+            for (still, ld) in self.still.iter_mut().zip(ld) {
+                *still = if ld.abs() < jam_speed {
+                    still.saturating_add(1)
                 } else {
                     0
                 };
@@ -507,6 +527,7 @@ impl FaultDetector {
             self.accel = None;
         }
         self.last = Some((*measured, *flown));
+        self.last_ld = ld;
     }
 
     fn judge(&mut self, step: u64) {
@@ -541,7 +562,12 @@ impl FaultDetector {
             } else {
                 self.over[k] = 0;
             }
-            if self.over[k] < c.persistence {
+            let persistence = if k < 9 {
+                c.persistence
+            } else {
+                c.length_persistence
+            };
+            if self.over[k] < persistence {
                 continue;
             }
             // A length-rate residual names its sensor. So does a reel residual that trips
@@ -575,11 +601,4 @@ impl FaultDetector {
             }
         }
     }
-}
-
-/// How far tether `j` reeled between the measured states `last` and `now`, `half` the time
-/// between them apart: the trapezoid on the two reel speeds.
-fn carried_increment(j: usize, half: Fast, last: &State, now: &State) -> Real {
-    let ld = layout::REEL_SPEED + j;
-    (half * (last.y[ld] as Fast + now.y[ld] as Fast)) as Real
 }
