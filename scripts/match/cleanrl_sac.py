@@ -11,7 +11,8 @@ buffer without time-out handling, the truncated episode's last observation taken
 vector env's ``final_obs``. What changes: the script's command-line arguments are this function's
 keyword arguments, the hidden width (256 in the script) is a parameter, the env is the ttfs
 native vector env of one lane (``AutoresetMode.SAME_STEP``, as the script's gymnasium 0.29), and
-the run keeps an actor snapshot every ``snapshot_every`` steps instead of logging to TensorBoard.
+the run keeps an actor snapshot every ``snapshot_every`` steps instead of logging to TensorBoard,
+and the replay buffer stores the env's reward times ``reward_scale`` (1: the reward as it is).
 """
 from __future__ import annotations
 
@@ -109,10 +110,13 @@ def sac(
     hidden: int = 256,
     snapshot_every: int = 0,
     torch_deterministic: bool = True,
+    reward_scale: float = 1.0,
 ):
     """Trains CleanRL's SAC on ``env_id`` (the defaults are the script's); returns
     ``(actor, snapshots, seconds)``: the final actor, ``[(step, mean_layers), ...]`` every
-    ``snapshot_every`` steps and at the end, and the training's wall-clock time."""
+    ``snapshot_every`` steps and at the end, and the training's wall-clock time. The agent
+    learns ``reward_scale`` times the env's reward (at the satellite level the env's reward sums
+    the control periods of a decision; our trainer learns their mean)."""
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)
@@ -172,6 +176,8 @@ def sac(
         for idx, trunc in enumerate(truncations):
             if trunc:
                 real_next_obs[idx] = infos["final_obs"][idx]
+        if reward_scale != 1.0:
+            rewards = rewards * reward_scale
         rb.add(obs, real_next_obs, actions, rewards, terminations, [{}])
         obs = next_obs.copy()
 
