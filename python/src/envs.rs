@@ -7,7 +7,7 @@ use numpy::{PyArray1, PyArray2, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedA
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use trainer::env::{length_error, position_error, FormationEnv, LevelKind, Step};
+use trainer::env::{length_error, position_error, worst_reward, FormationEnv, LevelKind, Step};
 use trainer::rng::Rng;
 use trainer::vec_env;
 
@@ -266,6 +266,15 @@ impl Env {
     #[getter]
     fn law(&self) -> &'static str {
         self.env.config.law.name()
+    }
+
+    /// The worst reward one control period can give at this level with its reward weights
+    /// (every term is bounded below; `trainer::env::worst_reward`): a failure bootstrapped
+    /// with the worst reward forever (`failure_value = true`) is `gamma * worst_reward / (1 -
+    /// gamma)` on the failed step's reward per period.
+    #[getter]
+    fn worst_reward(&self) -> f64 {
+        worst_reward(&self.env.config.rewards, self.env.kind())
     }
 
     /// The environment's settings (`[env]` of a trainer config) as TOML.

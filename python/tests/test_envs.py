@@ -49,6 +49,43 @@ def test_the_same_seed_and_actions_give_the_rust_envs_observations_and_rewards_b
         assert info["termination"] in ("tether_limit", "satellite_limit", "diverged")
 
 
+@pytest.mark.parametrize("level", IDS)
+def test_no_control_period_rewards_less_than_the_worst_reward(level):
+    # The failure value of SB3 and CleanRL in scripts/match is built on it: a bound that some
+    # period's reward fell below would make failing pay again.
+    env = gym.make(IDS[level], episode_steps=1000)
+    worst = env.unwrapped.worst_reward
+    assert np.isfinite(worst) and worst < 0
+    dt = env.unwrapped.dt
+    lowest = 0.0
+    for seed in (1, 2):
+        _, info = env.reset(seed=seed)
+        done = False
+        for a in actions(level, 1000, seed):
+            t = info["t"]
+            _, r, te, tr, info = env.step(a)
+            periods = round((info["t"] - t) / dt)
+            assert periods >= 1
+            assert r >= worst * periods, (r, worst, periods)
+            lowest = min(lowest, r / periods)
+            if te or tr:
+                done = True
+                break
+        assert done
+    # Random actions come within a factor of 20 of the bound (2026-12-24, seeds 1 and 2: 0.59
+    # of it at the tether level, 1/13 at the satellite level, 1/3.6 at the central one), so
+    # the bound is not a vacuous one.
+    assert lowest < worst / 20, (lowest, worst)
+
+
+def test_the_worst_reward_follows_the_reward_weights(tmp_path):
+    # Eq. (16)'s position term a3 (1/(1 + |e|) - 1) is bounded below by -a3.
+    shipped = gym.make("ttfs/Satellite-v0").unwrapped.worst_reward
+    cfg = tmp_path / "a3.toml"
+    cfg.write_text("[env.rewards]\na3 = 150.0\n")
+    assert gym.make("ttfs/Satellite-v0", config=cfg).unwrapped.worst_reward == pytest.approx(shipped - 100)
+
+
 def test_reset_is_deterministic_and_the_seed_matters():
     env = gym.make("ttfs/Tether-v0")
     a, _ = env.reset(seed=5)

@@ -111,6 +111,14 @@ class FormationEnv(gym.Env):
         """The control period [s]."""
         return self._core.dt
 
+    @property
+    def worst_reward(self) -> float:
+        """The worst reward one control period can give at this level with its reward weights
+        (every term is bounded below; ``trainer::env::worst_reward``). The trainer's
+        ``failure_value = true`` adds ``gamma * worst_reward / (1 - gamma)`` to the reward per
+        control period of a failed step: the worst reward forever, so that failing never pays."""
+        return self._core.worst_reward
+
     def bounds(self):
         """(obs_min, obs_max, act_min, act_max): this level's Eq. (13) observation bounds and
         Eq. (14) action ranges, as a policy for it declares them."""
