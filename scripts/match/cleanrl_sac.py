@@ -12,7 +12,8 @@ vector env's ``final_obs``. What changes: the script's command-line arguments ar
 keyword arguments, the hidden width (256 in the script) is a parameter, the env is the ttfs
 native vector env of one lane (``AutoresetMode.SAME_STEP``, as the script's gymnasium 0.29), and
 the run keeps an actor snapshot every ``snapshot_every`` steps instead of logging to TensorBoard,
-and the replay buffer stores the env's reward times ``reward_scale`` (1: the reward as it is).
+and the replay buffer stores the env's reward times ``reward_scale`` (1: the reward as it is),
+plus ``failure_reward`` on a step that terminated (0: none, the script's).
 """
 from __future__ import annotations
 
@@ -111,6 +112,7 @@ def sac(
     snapshot_every: int = 0,
     torch_deterministic: bool = True,
     reward_scale: float = 1.0,
+    failure_reward: float = 0.0,
 ):
     """Trains CleanRL's SAC on ``env_id`` (the defaults are the script's); returns
     ``(actor, snapshots, seconds)``: the final actor, ``[(step, mean_layers), ...]`` every
@@ -178,6 +180,8 @@ def sac(
                 real_next_obs[idx] = infos["final_obs"][idx]
         if reward_scale != 1.0:
             rewards = rewards * reward_scale
+        if failure_reward:
+            rewards = rewards + failure_reward * terminations
         rb.add(obs, real_next_obs, actions, rewards, terminations, [{}])
         obs = next_obs.copy()
 

@@ -159,7 +159,19 @@ def sac_settings(cfg: dict) -> dict:
         "batch": sac["batch"], "init_alpha": sac["init_alpha"],
         "warmup_steps": cfg["warmup_steps"], "buffer": cfg["replay_capacity"],
         "eval_every": cfg["eval_every"], "action_repeat": cfg["env"]["action_repeat"],
+        "failure_value": cfg["failure_value"],
     }
+
+
+def failure_bootstrap(hp: dict) -> float:
+    """What a failed step adds to the reward SB3 and CleanRL learn, as our trainer does
+    (`trainer/src/run.rs`): with `failure_value = true` the worst reward forever,
+    `gamma * worst_reward / (1 - gamma)` (the env's `worst_reward`, the trainer's own bound),
+    else 0 (SB3's and CleanRL's convention)."""
+    if not hp["failure_value"]:
+        return 0.0
+    worst = gym.make(env_id(), **env_kwargs()).unwrapped.worst_reward
+    return hp["gamma"] * worst / (1 - hp["gamma"])
 
 
 def reference_config(out_root: Path) -> dict:
@@ -188,8 +200,9 @@ def train_sb3(seed: int, steps: int, out: Path, hp: dict) -> dict:
 
     torch.set_num_threads(1)
     env = VecEnv(env_id(), num_envs=1, **env_kwargs())
-    if hp["action_repeat"] != 1:
-        env = MeanPerPeriod(env, hp["action_repeat"])
+    fail = failure_bootstrap(hp)
+    if hp["action_repeat"] != 1 or fail:
+        env = MeanPerPeriod(env, hp["action_repeat"], fail)
     model = SAC(
         "MlpPolicy", env, learning_rate=hp["lr"], buffer_size=hp["buffer"],
         learning_starts=hp["warmup_steps"], batch_size=hp["batch"], tau=hp["tau"],
@@ -215,11 +228,12 @@ def train_sb3(seed: int, steps: int, out: Path, hp: dict) -> dict:
     return {"seconds": seconds, "env_steps": int(model.num_timesteps), "curve": curve}
 
 
-def MeanPerPeriod(venv, repeat: int):
+def MeanPerPeriod(venv, repeat: int, fail: float = 0.0):
     """SB3's VecEnv `venv` learning the mean reward per control period of a decision, as our
     trainer does (`trainer/src/run.rs`: the env's reward sums the `repeat` periods a decision
-    holds): the reward divided by `repeat`. A decision an episode end cuts short held fewer
-    periods, and its reward is divided by `repeat` all the same."""
+    holds): the reward divided by `repeat`, plus `fail` on a step that failed (terminated, not
+    cut by the episode's length). A decision an episode end cuts short held fewer periods,
+    and its reward is divided by `repeat` all the same."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     class Wrapper(VecEnvWrapper):
@@ -228,7 +242,11 @@ def MeanPerPeriod(venv, repeat: int):
 
         def step_wait(self):
             obs, rewards, dones, infos = self.venv.step_wait()
-            return obs, rewards / repeat, dones, infos
+            rewards = rewards / repeat
+            for i, done in enumerate(dones):
+                if done and not infos[i].get("TimeLimit.truncated", False):
+                    rewards[i] += fail
+            return obs, rewards, dones, infos
 
     return Wrapper(venv)
 
@@ -259,6 +277,7 @@ def train_cleanrl(seed: int, steps: int, out: Path, hp: dict) -> dict:
         gamma=hp["gamma"], tau=hp["tau"], batch_size=hp["batch"], learning_starts=hp["warmup_steps"],
         policy_lr=hp["lr"], q_lr=hp["lr"], policy_frequency=1, hidden=hp["hidden"][0],
         snapshot_every=hp["eval_every"], reward_scale=1 / hp["action_repeat"],
+        failure_reward=failure_bootstrap(hp),
     )
     torch.save(actor.state_dict(), out / "actor.pt")
     curve = [(s, evaluate(policy_of(layers, s, seed))) for s, layers in snaps]
