@@ -133,6 +133,9 @@ def sac(
         **env_kwargs,
     )
     assert isinstance(envs.single_action_space, gym.spaces.Box), "only continuous action space is supported"
+    # The warm-up actions are drawn from the action space: seeded, as CleanRL's own sac_continuous_action.py
+    # does, so a run repeats bit for bit.
+    envs.single_action_space.seed(seed)
     obs_dim = int(np.prod(envs.single_observation_space.shape))
     act_dim = int(np.prod(envs.single_action_space.shape))
     low, high = envs.single_action_space.low, envs.single_action_space.high
