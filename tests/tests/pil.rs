@@ -431,7 +431,7 @@ fn killing_qemu_mid_run_is_a_controller_fault_and_the_bridge_is_restarted() {
 /// signatures at boot and pil.json reports what that cost; a run that trusts a key the
 /// firmware was not built with is refused. Builds the firmware a second time (its own target
 /// folder, a few minutes), so not in CI:
-/// `cargo test --release -p ttfs-tests --test pil -- --ignored signed`.
+/// `cargo test --release -p ttfs-tests --test integration -- --ignored pil::a_firmware_built_with_a_trusted_key`.
 #[test]
 #[ignore]
 fn a_firmware_built_with_a_trusted_key_verifies_its_policies_and_reports_the_cost() {
