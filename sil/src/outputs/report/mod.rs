@@ -179,6 +179,7 @@ fn link_md(l: &Value) -> String {
     let _ = writeln!(s, "| figure | value |\n|---|---|");
     for k in [
         "states_sent",
+        "states_republished",
         "commands_received",
         "messages_lost",
         "states_lost",
@@ -274,4 +275,29 @@ fn plots_md(plots: &[String]) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The link table holds each of the gateway's counters, the republished states among them
+    /// (a lockstep plant's republications of a step its controller did not answer).
+    #[test]
+    fn the_link_table_lists_the_republished_states_beside_the_sent_ones() {
+        let l = serde_json::json!({
+            "endpoint": "tcp/10.0.0.2:7447",
+            "protection": "mutual TLS",
+            "tls": true,
+            "states_sent": 1001,
+            "states_republished": 3,
+            "commands_received": 1001,
+        });
+        let md = link_md(&l);
+        let sent = md.find("| states_sent | 1001 |").expect("states_sent");
+        let again = md
+            .find("| states_republished | 3 |")
+            .expect("states_republished");
+        assert!(sent < again, "{md}");
+    }
 }
