@@ -7,9 +7,6 @@
 //! and monotonic stamps of each step on `/timing`. [`CHANNELS`] lists them; the step channels
 //! are written by the [`crate::closed_loop::runner::Recorder`] on the thread that writes the
 //! trace, between two steps, exactly as the trace is.
-use std::collections::BTreeMap;
-use std::io::{Seek, Write};
-
 use serde_json::Value;
 
 use crate::closed_loop::scenario::Scenario;
@@ -19,94 +16,15 @@ mod channels;
 mod encoder;
 pub mod live;
 pub mod schema;
+mod writer;
 
 pub use channels::{state_fields, Topic, CHANNELS, COMMAND_FIELDS, REFERENCE_FIELDS};
 pub use encoder::{event_message, log_time, Encoder, Message, Stamps};
 use schema::Pb;
-
-/// A sink the MCAP writer takes: a file, or memory in the benches.
-pub trait WriteSeek: Write + Seek + Send {}
-impl<T: Write + Seek + Send> WriteSeek for T {}
+pub use writer::{McapLog, Sink, CHUNK_SIZE};
 
 /// The name of the log beside `trace.csv`.
 pub const FILE_NAME: &str = "run.mcap";
-
-fn mcap_err(e: mcap::McapError) -> std::io::Error {
-    std::io::Error::other(format!("writing the MCAP log: {e}"))
-}
-
-/// `run.mcap` being written.
-pub struct McapLog {
-    writer: mcap::Writer<Box<dyn WriteSeek>>,
-    seq: u32,
-    last_time: u64,
-}
-
-impl McapLog {
-    /// Starts a log with `topics` in `sink`.
-    pub fn new(sink: Box<dyn WriteSeek>, topics: &[Topic]) -> std::io::Result<McapLog> {
-        let opts = mcap::WriteOptions::new()
-            .profile("")
-            // Uncompressed chunks: protobuf numbers are 8 bytes of near-random bits each, which
-            // LZ4 shrank by a fifth at twice the log's cost (docs/foxglove.md).
-            .compression(None)
-            .library(format!("ttfs {}", env!("CARGO_PKG_VERSION")));
-        let mut writer = opts.create(sink).map_err(mcap_err)?;
-        let data = schema::schema_data();
-        for &t in topics {
-            // One schema record per message (the three state channels share one).
-            let sid = writer
-                .add_schema(t.schema_name(), "protobuf", &data)
-                .map_err(mcap_err)?;
-            writer
-                .add_channel_with_id(t.id(), sid, t.name(), "protobuf", &BTreeMap::new())
-                .map_err(mcap_err)?;
-        }
-        Ok(McapLog {
-            writer,
-            seq: 0,
-            last_time: 0,
-        })
-    }
-
-    /// Creates `path` and starts a log in it.
-    pub fn create(path: &std::path::Path, topics: &[Topic]) -> std::io::Result<McapLog> {
-        let f = std::fs::File::create(path).map_err(|e| {
-            std::io::Error::new(e.kind(), format!("cannot create {}: {e}", path.display()))
-        })?;
-        McapLog::new(
-            Box::new(std::io::BufWriter::with_capacity(1 << 16, f)),
-            topics,
-        )
-    }
-
-    /// Writes one message.
-    pub fn write(&mut self, topic: Topic, log_time: u64, data: &[u8]) -> std::io::Result<()> {
-        self.seq = self.seq.wrapping_add(1);
-        self.last_time = self.last_time.max(log_time);
-        self.writer
-            .write_to_known_channel(
-                &mcap::records::MessageHeader {
-                    channel_id: topic.id(),
-                    sequence: self.seq,
-                    log_time,
-                    publish_time: log_time,
-                },
-                data,
-            )
-            .map_err(mcap_err)
-    }
-
-    /// Writes `summary` on `/summary` at the last log time and closes the file.
-    pub fn finish(mut self, summary: &Value) -> std::io::Result<()> {
-        let last = self.last_time;
-        let msg = summary_message(last, summary);
-        self.write(Topic::Summary, last, &msg)?;
-        self.writer.finish().map_err(mcap_err)?;
-        let mut sink = self.writer.into_inner();
-        sink.flush()
-    }
-}
 
 /// A `/summary` message at log time `lt` (the run's, not a step's: it has no `step`): `summary`
 /// as JSON text.
@@ -143,7 +61,7 @@ impl RunLog {
     }
 
     /// Writes the log into `sink` (MCAP).
-    pub fn with_mcap(mut self, sink: Box<dyn WriteSeek>) -> std::io::Result<RunLog> {
+    pub fn with_mcap(mut self, sink: Box<dyn Sink>) -> std::io::Result<RunLog> {
         self.mcap = Some(McapLog::new(sink, &self.encoder.topics())?);
         Ok(self)
     }
