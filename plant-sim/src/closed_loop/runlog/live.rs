@@ -26,6 +26,7 @@ use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use rustix::thread::CpuSet;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
@@ -209,19 +210,26 @@ impl Feed {
         let advertise: Arc<str> = advertise(topics).into();
         let clients: Clients = Arc::new(Mutex::new(Vec::new()));
         let (tx, rx) = sync_channel::<Arc<Batch>>(FEED_STEPS);
+        let cpus = off_the_loop();
         {
             let clients = clients.clone();
             let stats = stats.clone();
             std::thread::Builder::new()
                 .name("live-feed".into())
-                .spawn(move || distribute(rx, clients, stats))
+                .spawn(move || {
+                    keep_off(cpus);
+                    distribute(rx, clients, stats)
+                })
                 .map_err(LiveError::Thread)?;
         }
         {
             let stats = stats.clone();
             std::thread::Builder::new()
                 .name("live-accept".into())
-                .spawn(move || accept(listener, clients, advertise, stats))
+                .spawn(move || {
+                    keep_off(cpus);
+                    accept(listener, clients, advertise, stats, cpus)
+                })
                 .map_err(LiveError::Thread)?;
         }
         Ok(Feed {
@@ -310,6 +318,39 @@ fn distribute(rx: Receiver<Arc<Batch>>, clients: Clients, stats: Arc<LiveStats>)
     clients.lock().unwrap_or_else(|p| p.into_inner()).clear();
 }
 
+/// The CPUs the live view's threads run on: every CPU but those the thread that starts the
+/// view may run on, when that leaves one (none: where the OS puts them). A thread takes its
+/// creator's CPUs and scheduling, so after `sil run --rt` (the plant and its controller pinned
+/// to one CPU under SCHED_FIFO 80) the viewers' threads would compete with the pair on its CPU
+/// at its own priority; moved off it, they take nothing from the loop.
+fn off_the_loop() -> Option<CpuSet> {
+    let mine = rustix::thread::sched_getaffinity(None).ok()?;
+    let mut others = CpuSet::new();
+    for c in (0..CpuSet::MAX_CPU).filter(|&c| !mine.is_set(c)) {
+        others.set(c);
+    }
+    // An empty intersection with the CPUs online (the plant may run on all) is refused.
+    let online = std::fs::read_to_string("/sys/devices/system/cpu/online").ok()?;
+    online
+        .trim()
+        .split(',')
+        .filter_map(|r| {
+            let (a, b) = r.split_once('-').unwrap_or((r, r));
+            Some(a.parse::<usize>().ok()?..=b.parse::<usize>().ok()?)
+        })
+        .flatten()
+        .any(|c| c < CpuSet::MAX_CPU && others.is_set(c))
+        .then_some(others)
+}
+
+/// Moves the calling thread, one of the live view's, to `cpus` ([`off_the_loop`]); what the
+/// OS refuses leaves it where it was.
+fn keep_off(cpus: Option<CpuSet>) {
+    if let Some(c) = cpus {
+        let _ = rustix::thread::sched_setaffinity(None, &c);
+    }
+}
+
 /// One of the [`MAX_CONNECTIONS`] connections, held by its thread while it lives.
 struct Slot(Arc<AtomicUsize>);
 
@@ -334,7 +375,13 @@ fn busy_response() -> String {
 
 /// Takes connections: each within [`MAX_CONNECTIONS`] gets a thread of its own, one beyond is
 /// answered 503 and closed at once, without a thread and without waiting on it.
-fn accept(listener: TcpListener, clients: Clients, advertise: Arc<str>, stats: Arc<LiveStats>) {
+fn accept(
+    listener: TcpListener,
+    clients: Clients,
+    advertise: Arc<str>,
+    stats: Arc<LiveStats>,
+    cpus: Option<CpuSet>,
+) {
     let open = Arc::new(AtomicUsize::new(0));
     let busy = busy_response();
     loop {
@@ -368,6 +415,7 @@ fn accept(listener: TcpListener, clients: Clients, advertise: Arc<str>, stats: A
             .name("live-client".into())
             .stack_size(CLIENT_STACK)
             .spawn(move || {
+                keep_off(cpus);
                 let _slot = slot;
                 viewer::serve_client(stream, crx, &advertise, &stats)
             });
@@ -512,6 +560,66 @@ mod tests {
             assert!(feed.queued.load(Ordering::Relaxed) <= MAX_QUEUED_BYTES);
         }
         assert!(feed.stats().dropped_steps > 0, "{:?}", feed.stats());
+        drop(ws);
+        feed.finish();
+    }
+
+    /// Started by a thread pinned to one CPU (as `sil run --rt` pins the plant), the live
+    /// view's threads run on the other CPUs only.
+    #[test]
+    fn the_live_view_threads_keep_off_the_cpu_the_loop_is_pinned_to() {
+        let mine = rustix::thread::sched_getaffinity(None).unwrap();
+        let cpus: Vec<usize> = (0..CpuSet::MAX_CPU).filter(|&c| mine.is_set(c)).collect();
+        if cpus.len() < 2 {
+            eprintln!("one CPU only: nothing to keep off");
+            return;
+        }
+        let pinned = cpus[cpus.len() - 1];
+        let mut feed = std::thread::spawn(move || {
+            let mut one = CpuSet::new();
+            one.set(pinned);
+            rustix::thread::sched_setaffinity(None, &one).unwrap();
+            Feed::start("127.0.0.1:0".parse().unwrap(), &[Topic::State]).unwrap()
+        })
+        .join()
+        .unwrap();
+        let mut ws = viewer(&feed);
+        // A step's time frame: the feed's thread and this viewer's have run.
+        let step = Message {
+            topic: Topic::State,
+            log_time: 5,
+            data: vec![1],
+        };
+        feed.send(5, &[step]);
+        while !matches!(ws.read().unwrap(), WsMessage::Binary(_)) {}
+        let mut seen = 0;
+        for t in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
+            let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+            if !comm.starts_with("live-") {
+                continue;
+            }
+            // Another test's live view, started by an unpinned thread, may run anywhere.
+            let status = std::fs::read_to_string(t.path().join("status")).unwrap_or_default();
+            let Some(list) = status
+                .lines()
+                .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+            else {
+                continue;
+            };
+            let set: Vec<usize> = list
+                .trim()
+                .split(',')
+                .flat_map(|r| {
+                    let (a, b) = r.split_once('-').unwrap_or((r, r));
+                    a.parse().unwrap_or(0)..=b.parse().unwrap_or(0)
+                })
+                .collect();
+            if !set.contains(&pinned) {
+                seen += 1;
+            }
+        }
+        // Its feed, its accept and its viewer's threads at least.
+        assert!(seen >= 3, "{seen} live threads off CPU {pinned}");
         drop(ws);
         feed.finish();
     }
