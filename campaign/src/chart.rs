@@ -1,26 +1,6 @@
-//! What the campaign's charts share (`report.md`'s PNGs and `campaign tune`'s plot): the
-//! error they return, one colour per arm, the units of the figures and of the dispersed
-//! parameters on their axes, a log axis's ticks and range.
-use plotters::prelude::RGBColor;
-
-pub(super) type DynErr = Box<dyn std::error::Error>;
-
-/// One colour per arm up to twelve (the Pareto plots also vary the marker by index mod 4, so a
-/// colour and a marker together stay distinct for twelve arms).
-pub(super) const COLORS: [RGBColor; 12] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-    RGBColor(0, 0, 0),
-    RGBColor(174, 99, 0),
-];
+//! What the campaign's charts name on their axes (`report.md`'s PNGs and `campaign tune`'s
+//! plot): the units of the figures and of the dispersed parameters. The `plots` crate draws
+//! them.
 
 pub(super) fn unit_of(figure: &str) -> &'static str {
     match figure {
@@ -31,21 +11,6 @@ pub(super) fn unit_of(figure: &str) -> &'static str {
         "peak_tension" => "N",
         "peak_voltage" => "V",
         _ => "",
-    }
-}
-
-/// A log axis's tick: plain digits from 0.001 to 10 000 ("0.1", "1", "250"), else
-/// scientific ("2e-5").
-pub(super) fn log_tick(v: f64) -> String {
-    if v != 0.0 && !(1e-3..1e4).contains(&v.abs()) {
-        return format!("{v:.0e}");
-    }
-    let s = format!("{v:.3}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s.is_empty() || s == "-" {
-        "0".into()
-    } else {
-        s.into()
     }
 }
 
@@ -73,21 +38,4 @@ pub(super) fn param_unit(param: &str) -> &'static str {
         "sensors.velocity_noise" | "sensors.length_rate_noise" => "m/s",
         _ => "-",
     }
-}
-
-/// The range of positive finite values, for a log axis; None when there are none.
-pub(super) fn positive_range(cols: &[Vec<f64>]) -> Option<(f64, f64)> {
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    for v in cols.iter().flatten().filter(|v| v.is_finite() && **v > 0.0) {
-        lo = lo.min(*v);
-        hi = hi.max(*v);
-    }
-    (lo <= hi).then(|| {
-        if lo == hi {
-            (lo * 0.5, hi * 2.0)
-        } else {
-            (lo / 1.2, hi * 1.2)
-        }
-    })
 }

@@ -15,9 +15,9 @@
 //! - [`merge`]: shard folders into the files of one unsharded run.
 //! - [`replay`]: one sample flown again, with the files `plant-sim simulate` flies it from.
 //! - [`plots`]: `report.md` with the arms' Pareto plot and dominance verdict (median position
-//!   error against median ISV), CDF plots of the main figures and the worst figure's scatter.
-//! - [`chart`]: what those PNGs share: the colours, the units and the log axes.
-//! - [`pareto`]: the Pareto plots of the arms and of `campaign tune`.
+//!   error against median ISV), CDF plots of the main figures and the worst figure's scatter,
+//!   drawn by the `plots` crate (as `campaign tune`'s plot is).
+//! - [`chart`]: the units those PNGs name on their axes.
 //! - [`tune`]: `campaign tune`, the fixed gain (or a reel law) picked on a spec's samples by a
 //!   written rule; [`spread`]: the figures it compares, over the samples.
 //! - [`gain_search`]: the grid search of a fixed gain that `campaign tune` and `trainer eval`
@@ -45,7 +45,6 @@ pub mod fly;
 pub mod gain_search;
 pub mod line;
 pub mod merge;
-pub mod pareto;
 pub mod plots;
 pub mod records;
 pub mod replay;

@@ -1,124 +1,15 @@
 //! `report.md` of a campaign and its PNGs: the CDF of each main figure per arm, and the worst
-//! figure against the dispersed parameter that explains it best (plotters, bitmap backend, the
-//! font shipped in the workspace's `assets/`).
+//! figure against the dispersed parameter that explains it best (drawn by the `plots` crate).
 use std::fmt::Write as _;
 use std::path::Path;
 
-use plotters::prelude::*;
+use plots::distribution::{cdf_plot, scatter_plot};
+use plots::pareto::{pareto_plot, ParetoPoint};
+use plots::DynErr;
 use serde_json::Value;
 
-use super::chart::{log_tick, param_unit, positive_range, unit_of, DynErr, COLORS};
-use super::pareto::{pareto_plot, ParetoPoint};
+use super::chart::{param_unit, unit_of};
 use super::summary::{arm_names, column, param_columns, MAIN_FIGURES, PARETO_FIGURES};
-use plant_sim::plot_style::{register_font, FONT};
-
-fn cdf_plot(path: &Path, figure: &str, arms: &[String], cols: &[Vec<f64>]) -> Result<bool, DynErr> {
-    let Some((lo, hi)) = positive_range(cols) else {
-        return Ok(false);
-    };
-    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("CDF of {figure} per arm"), (FONT, 18))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(56)
-        .build_cartesian_2d((lo..hi).log_scale(), 0.0..1.0)?;
-    chart
-        .configure_mesh()
-        .x_desc(format!("{figure} [{}] (log)", unit_of(figure)))
-        .y_desc("share of samples")
-        .label_style((FONT, 12))
-        .draw()?;
-    for (i, (arm, c)) in arms.iter().zip(cols).enumerate() {
-        let mut v: Vec<f64> = c
-            .iter()
-            .copied()
-            .filter(|x| x.is_finite() && *x > 0.0)
-            .collect();
-        v.sort_by(f64::total_cmp);
-        let n = c.len().max(1) as f64;
-        let color = COLORS[i % COLORS.len()];
-        chart
-            .draw_series(LineSeries::new(
-                v.iter().enumerate().map(|(k, x)| (*x, (k + 1) as f64 / n)),
-                color.stroke_width(2),
-            ))?
-            .label(arm.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
-    }
-    chart
-        .configure_series_labels()
-        .label_font((FONT, 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()?;
-    root.present()?;
-    Ok(true)
-}
-
-fn scatter_plot(
-    path: &Path,
-    figure: &str,
-    param: &str,
-    x: &[f64],
-    series: &[(String, Vec<f64>)],
-) -> Result<bool, DynErr> {
-    let ys: Vec<Vec<f64>> = series.iter().map(|(_, y)| y.clone()).collect();
-    let Some((lo, hi)) = positive_range(&ys) else {
-        return Ok(false);
-    };
-    let xs: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
-    let (mut x0, mut x1) = xs
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(*v), b.max(*v))
-        });
-    if !(x0.is_finite() && x1.is_finite()) {
-        (x0, x1) = (-0.5, 0.5);
-    } else if x0 >= x1 {
-        (x0, x1) = (x0 - 0.5, x0 + 0.5);
-    }
-    let pad = 0.03 * (x1 - x0);
-    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{figure} against {param}"), (FONT, 18))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(64)
-        .build_cartesian_2d((x0 - pad)..(x1 + pad), (lo..hi).log_scale())?;
-    chart
-        .configure_mesh()
-        .x_desc(format!("{param} [{}]", param_unit(param)))
-        .y_desc(format!("{figure} [{}] (log)", unit_of(figure)))
-        .y_labels(6)
-        .y_label_formatter(&|v| log_tick(*v))
-        .label_style((FONT, 12))
-        .draw()?;
-    for (i, (arm, y)) in series.iter().enumerate() {
-        let color = COLORS[i % COLORS.len()];
-        chart
-            .draw_series(
-                x.iter()
-                    .zip(y)
-                    .filter(|(a, b)| a.is_finite() && b.is_finite() && **b > 0.0)
-                    .map(|(a, b)| Circle::new((*a, *b), 2, color.filled())),
-            )?
-            .label(arm.as_str())
-            .legend(move |(x, y)| Circle::new((x + 8, y), 3, color.filled()));
-    }
-    chart
-        .configure_series_labels()
-        .label_font((FONT, 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()?;
-    root.present()?;
-    Ok(true)
-}
 
 fn f(v: &Value) -> String {
     v.as_f64().map_or("-".into(), |x| format!("{x:.4}"))
@@ -131,7 +22,6 @@ pub fn report(
     summary: &Value,
     lines: &[Value],
 ) -> Result<String, DynErr> {
-    register_font();
     let arms = arm_names(meta);
     let mut md = String::new();
     writeln!(md, "# Campaign {}\n", meta["spec"].as_str().unwrap_or(""))?;
@@ -160,7 +50,7 @@ pub fn report(
             msgs::folder::campaign::CDF_PLOT_PREFIX,
             fig.replace('.', "-")
         );
-        if cdf_plot(&out.join(&name), fig, &arms, &cols)? {
+        if cdf_plot(&out.join(&name), fig, unit_of(fig), &arms, &cols)? {
             writeln!(md, "![{fig}]({name})\n")?;
         }
     }
@@ -185,7 +75,13 @@ pub fn report(
             f(&w["spearman"])
         )?;
         let scatter = msgs::folder::campaign::WORST_SCATTER_PLOT;
-        if scatter_plot(&out.join(scatter), fig, param, &x, &series)? {
+        if scatter_plot(
+            &out.join(scatter),
+            (fig, unit_of(fig)),
+            (param, param_unit(param)),
+            &x,
+            &series,
+        )? {
             writeln!(md, "![worst figure]({scatter})\n")?;
         }
     }

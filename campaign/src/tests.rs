@@ -57,7 +57,8 @@ fn shards_cover_every_sample_once() {
 
 #[test]
 fn scatter_axes_name_their_units_and_log_ticks_read_plainly() {
-    use super::chart::{log_tick, param_unit};
+    use super::chart::param_unit;
+    use ::plots::axis::log_tick;
     assert_eq!(param_unit("plant.m"), "kg");
     assert_eq!(param_unit("initial.position_offset[2]"), "m");
     assert_eq!(param_unit("disturbances.delta_sign"), "-");

@@ -12,4 +12,3 @@
 pub mod closed_loop;
 pub mod design;
 pub use plant;
-pub mod plot_style;

@@ -20,7 +20,7 @@ mod plots;
 
 use error::written;
 pub use error::EvalError;
-pub use plots::{plots, Arm, ARM_COLOURS};
+pub use plots::{plots, Arm};
 
 /// Time series of one run for the figures (one row per control step).
 #[derive(Debug, Clone, Default)]
@@ -496,7 +496,7 @@ pub fn eval_logged(
         &sac_series,
     ];
     let arms: Vec<Arm<'_>> = (0..names.len())
-        .map(|k| (names[k], series[k], ARM_COLOURS[k]))
+        .map(|k| (names[k], series[k], ::plots::color(k)))
         .collect();
     if let Err(e) = plots(dir, &arms) {
         eprintln!("warning: eval plots not drawn: {e}");

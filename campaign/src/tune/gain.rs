@@ -7,11 +7,11 @@ use serde_json::{json, Map, Value};
 use super::{Flights, PositionTarget, TuneOptions, Tuned};
 use crate::arm::Arm;
 use crate::gain_search::{self, SearchResult, SearchSpec};
-use crate::pareto::{tune_plot, TunePlot};
 use crate::spread::Spread;
 use crate::summary::dominates;
 use crate::{io_err, CampaignError, Spec};
 use plant_sim::closed_loop::control::FixedGain;
+use plots::pareto::{tune_plot, ParetoPoint, TunePlot};
 
 /// The rule, as tune.json and tune.md state it.
 pub const TUNE_RULE: &str = "among the gains whose median steady-state position error is at \
@@ -96,11 +96,10 @@ pub(super) fn tune(
                 .search
                 .points
                 .iter()
-                .map(|p| (p.gain, p.figures.medians(), p.stable))
+                .map(|p| (p.figures.medians(), p.stable))
                 .collect(),
             front: front(&tuned.search),
-            pick: (tuned.search.best().gain, tuned.search.best().figures),
-            arms: arms.clone(),
+            named: named_points(tuned.search.best().gain, &tuned.search.best().figures, arms),
             target_m,
         },
     )
@@ -116,6 +115,20 @@ pub(super) fn tune(
         tune_md(spec, &tuned, arms, drawn).as_bytes(),
     )?;
     Ok(tuned)
+}
+
+/// The pick (named by its gain) and the spec's arms as the tune plot names them, each with its
+/// position error's and ISV's spread.
+fn named_points(pick: FixedGain, spread: &Spread, arms: &[(String, Spread)]) -> Vec<ParetoPoint> {
+    let point = |name: String, s: &Spread| ParetoPoint {
+        name,
+        x: s.position,
+        y: s.isv,
+        dominated: false,
+    };
+    std::iter::once(point(format!("pick kp {} kd {}", pick.kp, pick.kd), spread))
+        .chain(arms.iter().map(|(n, s)| point(n.clone(), s)))
+        .collect()
 }
 
 /// The gains no other flown gain dominates on the two medians, by rising position error.

@@ -1,8 +1,9 @@
 //! The paper's Figs. 4-8 of a `trainer eval` comparison, one line per arm.
 use std::path::Path;
 
+use ::plots::lines::{lines, lines_log};
+use ::plots::RGBColor;
 use msgs::folder::train as files;
-use plotters::style::{RGBColor, BLUE, RED};
 
 use super::Series;
 
@@ -13,20 +14,11 @@ fn pts(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
 /// One arm of the comparison: its name, its series and its colour in the figures.
 pub type Arm<'a> = (&'a str, &'a Series, RGBColor);
 
-/// The colours of the arms, in the order `eval` runs them.
-pub const ARM_COLOURS: [RGBColor; 5] = [
-    RED,
-    RGBColor(255, 140, 0),
-    RGBColor(0, 160, 0),
-    RGBColor(150, 0, 200),
-    BLUE,
-];
-
 /// The paper's Figs. 4-8 for every arm on shared axes, as PNGs in `dir`. Fig. 4 shows each
 /// arm's largest |l_j - l_d| over the three tethers, Fig. 7 each arm's largest and smallest
 /// elongation; Figs. 4-6 have a logarithmic error axis (PD's metres beside millimetres).
 pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Error>> {
-    let each = |f: &dyn Fn(&Series) -> Vec<f64>| -> Vec<crate::plot::Series> {
+    let each = |f: &dyn Fn(&Series) -> Vec<f64>| -> Vec<::plots::lines::Series> {
         arms.iter()
             .map(|(name, s, c)| (name.to_string(), pts(&s.t, &f(s)), *c))
             .collect()
@@ -40,7 +32,7 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
             })
             .collect()
     };
-    crate::plot::lines_log(
+    lines_log(
         &dir.join(files::FIG4_PLOT),
         "Largest tether length error |l - l_d| (Fig. 4)",
         "t [s]",
@@ -48,7 +40,7 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
         &each(&worst_length),
         1e-5,
     )?;
-    crate::plot::lines_log(
+    lines_log(
         &dir.join(files::FIG5_PLOT),
         "Largest satellite position error |r - r^d| (Fig. 5)",
         "t [s]",
@@ -56,7 +48,7 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
         &each(&|s| s.position_error.clone()),
         1e-5,
     )?;
-    crate::plot::lines_log(
+    lines_log(
         &dir.join(files::FIG6_PLOT),
         "Largest satellite velocity error |v - v^d| (Fig. 6)",
         "t [s]",
@@ -69,14 +61,14 @@ pub fn plots(dir: &Path, arms: &[Arm<'_>]) -> Result<(), Box<dyn std::error::Err
         el.push((format!("{name} max"), pts(&s.t, &s.elongation[0]), *c));
         el.push((format!("{name} min"), pts(&s.t, &s.elongation[1]), *c));
     }
-    crate::plot::lines(
+    lines(
         &dir.join(files::FIG7_PLOT),
         "Tether elongation dist/l - 1 (Fig. 7)",
         "t [s]",
         "-",
         &el,
     )?;
-    crate::plot::lines(
+    lines(
         &dir.join(files::FIG8_PLOT),
         "Largest thrust component |u| (Fig. 8)",
         "t [s]",

@@ -7,9 +7,8 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::chart::{DynErr, COLORS};
-use super::spread::Spread;
-use plant_sim::plot_style::{register_font, FONT};
+use crate::axis::{axis_range, Axis};
+use crate::style::{color, register_font, DynErr, FONT};
 
 /// One point of a Pareto plot: a name, (p5, p50, p95) on x and on y (NaN ends: no whisker),
 /// and whether another point dominates it.
@@ -18,29 +17,6 @@ pub struct ParetoPoint {
     pub x: [f64; 3],
     pub y: [f64; 3],
     pub dominated: bool,
-}
-
-/// A plot axis: its low and high ends, and whether it is a log scale.
-type Axis = (f64, f64, bool);
-
-/// An axis range over the finite positive values, and whether a log scale helps (they span
-/// more than a factor 10).
-fn axis_range(v: impl Iterator<Item = f64>) -> Option<Axis> {
-    let (lo, hi) = v
-        .filter(|x| x.is_finite() && *x > 0.0)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-            (a.min(x), b.max(x))
-        });
-    if lo > hi || lo.is_nan() {
-        return None;
-    }
-    let log = hi / lo > 10.0;
-    Some(if log {
-        (lo / 1.5, hi * 1.5, true)
-    } else {
-        let pad = 0.08 * (hi - lo).max(0.05 * hi);
-        ((lo - pad).max(0.0), hi + pad, false)
-    })
 }
 
 /// Binds `$e` to the marker of point `$i` of `$n` at `$at` and evaluates `$body`: a shape by
@@ -131,7 +107,7 @@ pub fn pareto_plot(
                 .label_style((FONT, 12))
                 .draw()?;
             for (i, p) in points.iter().enumerate() {
-                let color = COLORS[i % COLORS.len()];
+                let color = color(i);
                 let ok = |v: f64| v.is_finite() && v > 0.0;
                 let (mx, my) = (p.x[1], p.y[1]);
                 if !(ok(mx) && ok(my)) {
@@ -184,7 +160,7 @@ pub fn pareto_plot(
     side.draw(&Text::new("arms", (10, 40), (FONT, 15)))?;
     for (i, p) in points.iter().enumerate() {
         let y = 75 + 30 * i as i32;
-        let color = COLORS[i % COLORS.len()];
+        let color = color(i);
         with_marker!((20, y), i, n, color, p.dominated, |e| side.draw(&e)?);
         side.draw(&Text::new(
             format!(
@@ -209,15 +185,15 @@ pub fn pareto_plot(
 
 /// What `campaign tune`'s plot shows.
 pub struct TunePlot {
-    /// Every gain flown: the gain, its (median position error, median ISV), whether stable.
-    pub gains: Vec<(plant_sim::closed_loop::control::FixedGain, [f64; 2], bool)>,
+    /// Every gain flown: its (median position error, median ISV), whether stable.
+    pub gains: Vec<([f64; 2], bool)>,
     /// Indices into `gains` of the front (nothing flown better on both medians), by rising
     /// position error.
     pub front: Vec<usize>,
-    /// The gain the rule picked and its spread over the samples.
-    pub pick: (plant_sim::closed_loop::control::FixedGain, Spread),
-    /// The spec's arms on the same samples.
-    pub arms: Vec<(String, Spread)>,
+    /// The gain the rule picked, then the spec's arms on the same samples: each named, with
+    /// the p5, p50 and p95 of its position error (`x`) and its ISV (`y`) over the samples
+    /// (`dominated` is not read).
+    pub named: Vec<ParetoPoint>,
     /// The median position target [m].
     pub target_m: f64,
 }
@@ -229,16 +205,14 @@ impl TunePlot {
         let xs = self
             .gains
             .iter()
-            .map(|g| g.1[0])
-            .chain(self.arms.iter().flat_map(|a| a.1.position))
-            .chain(self.pick.1.position)
+            .map(|g| g.0[0])
+            .chain(self.named.iter().flat_map(|a| a.x))
             .chain(std::iter::once(self.target_m));
         let ys = self
             .gains
             .iter()
-            .map(|g| g.1[1])
-            .chain(self.arms.iter().flat_map(|a| a.1.isv))
-            .chain(self.pick.1.isv);
+            .map(|g| g.0[1])
+            .chain(self.named.iter().flat_map(|a| a.y));
         Some((axis_range(xs)?, axis_range(ys)?))
     }
 }
@@ -260,10 +234,7 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
     let y_desc = format!("median ISV (Eq. 63) [m^2/s^3]{}", scale(ylog));
     let ok = |v: f64| v.is_finite() && v > 0.0;
     let in_range = |x: f64, y: f64| ok(x) && ok(y) && x <= x1 && y <= y1;
-    let pick_name = format!("pick kp {} kd {}", t.pick.0.kp, t.pick.0.kd);
-    let named: Vec<(String, Spread)> = std::iter::once((pick_name, t.pick.1))
-        .chain(t.arms.iter().cloned())
-        .collect();
+    let named = &t.named;
     let n = named.len();
     macro_rules! draw {
         ($chart:expr) => {{
@@ -275,7 +246,7 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
                 .label_style((FONT, 12))
                 .draw()?;
             let grey = RGBColor(150, 150, 150);
-            for (_, m, stable) in &t.gains {
+            for (m, stable) in &t.gains {
                 if !in_range(m[0], m[1]) {
                     continue;
                 }
@@ -296,7 +267,7 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
             let front: Vec<(f64, f64)> = t
                 .front
                 .iter()
-                .map(|&i| (t.gains[i].1[0], t.gains[i].1[1]))
+                .map(|&i| (t.gains[i].0[0], t.gains[i].0[1]))
                 .filter(|&(x, y)| in_range(x, y))
                 .collect();
             chart.draw_series(std::iter::once(PathElement::new(
@@ -309,22 +280,22 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
                 4,
                 BLACK.stroke_width(1),
             ))?;
-            for (i, (name, s)) in named.iter().enumerate() {
-                let color = COLORS[i % COLORS.len()];
-                let (mx, my) = (s.position[1], s.isv[1]);
+            for (i, s) in named.iter().enumerate() {
+                let color = color(i);
+                let (mx, my) = (s.x[1], s.y[1]);
                 if !in_range(mx, my) {
                     continue;
                 }
                 let line = color.stroke_width(2);
-                if ok(s.position[0]) && ok(s.position[2]) {
+                if ok(s.x[0]) && ok(s.x[2]) {
                     chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(s.position[0], my), (s.position[2].min(x1), my)],
+                        vec![(s.x[0], my), (s.x[2].min(x1), my)],
                         line,
                     )))?;
                 }
-                if ok(s.isv[0]) && ok(s.isv[2]) {
+                if ok(s.y[0]) && ok(s.y[2]) {
                     chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(mx, s.isv[0]), (mx, s.isv[2].min(y1))],
+                        vec![(mx, s.y[0]), (mx, s.y[2].min(y1))],
                         line,
                     )))?;
                 }
@@ -334,7 +305,11 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
                 let dy = -22 + 15 * (i % 4) as i32;
                 chart.draw_series(std::iter::once(
                     EmptyElement::at((mx, my))
-                        + Text::new(name.clone(), (14, dy), (FONT, 14).into_font().color(&color)),
+                        + Text::new(
+                            s.name.clone(),
+                            (14, dy),
+                            (FONT, 14).into_font().color(&color),
+                        ),
                 ))?;
             }
         }};
@@ -353,7 +328,7 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
         (false, true) => draw!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?),
         (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1)?),
     }
-    tune_legend(&side, &named, t.target_m)?;
+    tune_legend(&side, named, t.target_m)?;
     root.present()?;
     Ok(true)
 }
@@ -362,17 +337,17 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
 /// what the grey points, the black line and the dashed line (the target `target_m` [m]) are.
 fn tune_legend(
     side: &DrawingArea<BitMapBackend, Shift>,
-    named: &[(String, Spread)],
+    named: &[ParetoPoint],
     target_m: f64,
 ) -> Result<(), DynErr> {
     let n = named.len();
     side.draw(&Text::new("medians, p5-p95 whiskers", (10, 40), (FONT, 15)))?;
-    for (i, (name, _)) in named.iter().enumerate() {
+    for (i, p) in named.iter().enumerate() {
         let y = 75 + 30 * i as i32;
-        let color = COLORS[i % COLORS.len()];
+        let color = color(i);
         with_marker!((20, y), i, n, color, false, |e| side.draw(&e)?);
         side.draw(&Text::new(
-            name.clone(),
+            p.name.clone(),
             (44, y - 7),
             (FONT, 14).into_font().color(&color),
         ))?;
