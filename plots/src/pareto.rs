@@ -59,6 +59,46 @@ macro_rules! with_marker {
     }};
 }
 
+/// Draws `$p`, point `$i` of `$n`, on `$chart`: its p5-p95 whiskers where both ends are
+/// positive (cut at the axes' high ends `$x1`, `$y1`), its marker (hollow when `$hollow`) and
+/// its name beside it; nothing when its middle is not positive or lies past those ends.
+macro_rules! named_point {
+    ($chart:ident, $p:expr, $i:expr, $n:expr, $hollow:expr, ($x1:expr, $y1:expr)) => {{
+        let (p, i): (&ParetoPoint, usize) = ($p, $i);
+        let color = color(i);
+        let ok = |v: f64| v.is_finite() && v > 0.0;
+        let (mx, my) = (p.x[1], p.y[1]);
+        if ok(mx) && ok(my) && mx <= $x1 && my <= $y1 {
+            let line = color.stroke_width(2);
+            if ok(p.x[0]) && ok(p.x[2]) {
+                $chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(p.x[0], my), (p.x[2].min($x1), my)],
+                    line,
+                )))?;
+            }
+            if ok(p.y[0]) && ok(p.y[2]) {
+                $chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(mx, p.y[0]), (mx, p.y[2].min($y1))],
+                    line,
+                )))?;
+            }
+            with_marker!((mx, my), i, $n, color, $hollow, |e| {
+                $chart.draw_series(std::iter::once(e))?;
+            });
+            // The name beside the point, staggered so that neighbours do not overwrite.
+            let dy = -22 + 15 * (i % 4) as i32;
+            $chart.draw_series(std::iter::once(
+                EmptyElement::at((mx, my))
+                    + Text::new(
+                        p.name.clone(),
+                        (14, dy),
+                        (FONT, 14).into_font().color(&color),
+                    ),
+            ))?;
+        }
+    }};
+}
+
 /// The Pareto plot: each point at its middle value with p5-p95 whiskers where its ends are
 /// given, a distinct colour, marker and size per point (a later point is drawn smaller on top,
 /// so coinciding points stay visible), filled when nothing dominates it and hollow when
@@ -107,38 +147,7 @@ pub fn pareto_plot(
                 .label_style((FONT, 12))
                 .draw()?;
             for (i, p) in points.iter().enumerate() {
-                let color = color(i);
-                let ok = |v: f64| v.is_finite() && v > 0.0;
-                let (mx, my) = (p.x[1], p.y[1]);
-                if !(ok(mx) && ok(my)) {
-                    continue;
-                }
-                let line = color.stroke_width(2);
-                if ok(p.x[0]) && ok(p.x[2]) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(p.x[0], my), (p.x[2], my)],
-                        line,
-                    )))?;
-                }
-                if ok(p.y[0]) && ok(p.y[2]) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(mx, p.y[0]), (mx, p.y[2])],
-                        line,
-                    )))?;
-                }
-                with_marker!((mx, my), i, n, color, p.dominated, |e| {
-                    chart.draw_series(std::iter::once(e))?;
-                });
-                // The name beside the point, staggered so that neighbours do not overwrite.
-                let dy = -22 + 15 * (i % 4) as i32;
-                chart.draw_series(std::iter::once(
-                    EmptyElement::at((mx, my))
-                        + Text::new(
-                            p.name.clone(),
-                            (14, dy),
-                            (FONT, 14).into_font().color(&color),
-                        ),
-                ))?;
+                named_point!(chart, p, i, n, p.dominated, (x1, y1));
             }
         }};
     }
@@ -280,37 +289,8 @@ pub fn tune_plot(path: &Path, t: &TunePlot) -> Result<bool, DynErr> {
                 4,
                 BLACK.stroke_width(1),
             ))?;
-            for (i, s) in named.iter().enumerate() {
-                let color = color(i);
-                let (mx, my) = (s.x[1], s.y[1]);
-                if !in_range(mx, my) {
-                    continue;
-                }
-                let line = color.stroke_width(2);
-                if ok(s.x[0]) && ok(s.x[2]) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(s.x[0], my), (s.x[2].min(x1), my)],
-                        line,
-                    )))?;
-                }
-                if ok(s.y[0]) && ok(s.y[2]) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(mx, s.y[0]), (mx, s.y[2].min(y1))],
-                        line,
-                    )))?;
-                }
-                with_marker!((mx, my), i, n, color, false, |e| {
-                    chart.draw_series(std::iter::once(e))?;
-                });
-                let dy = -22 + 15 * (i % 4) as i32;
-                chart.draw_series(std::iter::once(
-                    EmptyElement::at((mx, my))
-                        + Text::new(
-                            s.name.clone(),
-                            (14, dy),
-                            (FONT, 14).into_font().color(&color),
-                        ),
-                ))?;
+            for (i, p) in named.iter().enumerate() {
+                named_point!(chart, p, i, n, false, (x1, y1));
             }
         }};
     }
