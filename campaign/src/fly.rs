@@ -12,7 +12,7 @@ use msgs::{Command, State};
 
 use plant::lanes::Lanes;
 use plant::simulation::Simulation;
-use plant_sim::closed_loop::pass::PassFigures;
+use plant_sim::closed_loop::pass::{PassFigures, PassJudge};
 use plant_sim::closed_loop::period::{sensors_of, ClosedLoop, Pilot};
 use plant_sim::closed_loop::report::Report;
 use plant_sim::closed_loop::runlog::RunLog;

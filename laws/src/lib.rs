@@ -13,9 +13,10 @@ use controller::core::law::{ExtraLaw, TetherLaw};
 use controller::{Controller, Gains, StepError};
 use msgs::{Command, State};
 
-use crate::plant::params::Params;
+use plant::params::Params;
 
 mod base;
+pub mod design;
 mod lqr;
 
 pub use base::{BaseMismatch, SatelliteBase};
@@ -523,7 +524,6 @@ impl ControlStep for Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::closed_loop::scenario::Scenario;
 
     #[test]
     fn the_sampled_loop_limit_is_kd_dt_below_2_and_kp_dt_below_2_kd() {
@@ -550,7 +550,8 @@ mod tests {
 
     #[test]
     fn the_reel_loop_limit_is_the_sampled_loop_of_eq_6() {
-        let nominal = Scenario::default().nominal;
+        // Table 1, the default scenario's nominal plant.
+        let nominal = Params::default();
         let (pd, dt) = (Gains::default(), 0.01);
         // Table 1: ke / Dr = 5.5 V s/m.
         let ff = ReelLaw::ramp_voltage_per_speed(&nominal);

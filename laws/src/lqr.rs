@@ -9,7 +9,7 @@ use super::ScheduleRefused;
 use crate::design::lqr::{
     deployment_grid, flight_schedule, schedule, Design, DesignError, Reels, TensionModel, Weights,
 };
-use crate::plant::params::Params;
+use plant::params::Params;
 
 /// The LQR arm: the thrusts of the LQR designed on the scenario's nominal model
 /// (`plant_sim::design::lqr`, docs/model.md "The LQR arm"), with Bryson's values `position`

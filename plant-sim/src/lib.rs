@@ -10,5 +10,5 @@
 #![forbid(unsafe_code)]
 
 pub mod closed_loop;
-pub mod design;
+pub use laws::design;
 pub use plant;

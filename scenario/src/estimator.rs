@@ -10,10 +10,10 @@ use toml::Value;
 use super::raw::RawEstimator;
 use super::validate::{finite_positive, invalid};
 use super::ScenarioError;
-use crate::closed_loop::sensors::SensorNoise;
-use crate::plant::actuators::ActuatorLimits;
-use crate::plant::dynamics::Switches;
-use crate::plant::params::Params;
+use super::SensorNoise;
+use plant::actuators::ActuatorLimits;
+use plant::dynamics::Switches;
+use plant::params::Params;
 
 /// Default process noise: white acceleration noise on each satellite axis [m/s^2/sqrt(Hz)].
 pub const SATELLITE_ACCEL_NOISE: f64 = 0.001;

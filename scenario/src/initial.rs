@@ -4,8 +4,8 @@ use msgs::STATE_DIM;
 
 use super::raw::RawInitial;
 use super::validate::*;
-use crate::closed_loop::scenario::ScenarioError;
-use crate::plant::params::Params;
+use crate::ScenarioError;
+use plant::params::Params;
 
 pub(super) fn initial_state(
     raw: &RawInitial,

@@ -9,14 +9,13 @@ use controller::core::estimator::EstimatorConfig;
 use controller::{ControllerConfig, Gains, Mode, ReferenceParams};
 use msgs::STATE_DIM;
 
-use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
-use crate::closed_loop::sensors::SensorNoise;
-use crate::plant::actuators::ActuatorLimits;
-use crate::plant::dynamics::{Plant, Switches};
-use crate::plant::faults::Fault;
-use crate::plant::params::Params;
-use crate::plant::simulation::{PlantSetup, Simulation};
 use controller::core::faults::FaultDetectorConfig;
+use laws::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
+use plant::actuators::ActuatorLimits;
+use plant::dynamics::{Plant, Switches};
+use plant::faults::Fault;
+use plant::params::Params;
+use plant::simulation::{PlantSetup, Simulation};
 
 mod error;
 pub mod estimator;
@@ -24,12 +23,14 @@ mod initial;
 mod model;
 mod policy_table;
 mod raw;
+mod sensors;
 mod validate;
 
 pub use error::ScenarioError;
 use initial::initial_state;
 use policy_table::policies;
 use raw::*;
+pub use sensors::SensorNoise;
 use validate::*;
 
 /// A validated scenario.

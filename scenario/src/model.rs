@@ -5,8 +5,8 @@ use controller::Gains;
 use super::raw::{RawDisturbances, RawGains, RawModel};
 use super::validate::{finite_non_negative, invalid};
 use super::ScenarioError;
-use crate::plant::dynamics::Switches;
-use crate::plant::params::Params;
+use plant::dynamics::Switches;
+use plant::params::Params;
 
 /// PD's gains (`[gains]`), each finite and >= 0, the controller's defaults where not given.
 pub(super) fn gains(raw: &RawGains) -> Result<Gains, ScenarioError> {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use super::raw::{RawFixedGain, RawPolicies, RawReelLaw};
 use super::validate::invalid;
 use super::{PolicySource, ScenarioError, ScenarioPolicies};
-use crate::closed_loop::control::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
+use laws::{FixedGain, ReelLaw, SatelliteBase, SatelliteLaw};
 
 /// The `[policies]` table, checked key by key in the table's order.
 pub(super) fn policies(raw: &RawPolicies) -> Result<ScenarioPolicies, ScenarioError> {

@@ -2,7 +2,7 @@
 //! refused.
 use serde::Deserialize;
 
-use crate::plant::params::Params;
+use plant::params::Params;
 
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]

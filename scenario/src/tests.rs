@@ -326,7 +326,7 @@ fn the_estimator_is_off_by_default_takes_its_noise_from_sensors_and_is_refused_b
 
 #[test]
 fn each_fault_kind_is_read_and_a_wrong_fault_is_refused_by_name() {
-    use crate::plant::faults::FaultKind;
+    use plant::faults::FaultKind;
     let s = Scenario::default();
     assert_eq!(s.faults, None);
     assert!(s.fault_detection.is_some(), "the detector is on by default");

@@ -4,12 +4,11 @@ use std::fmt;
 
 use super::raw::{RawActuators, RawFaultDetection, RawFaults, RawPass, RawSensors, RawSil};
 use super::{PassCriteria, SafeCommand, SilSettings};
-use crate::closed_loop::scenario::ScenarioError;
-use crate::closed_loop::sensors::SensorNoise;
-use crate::plant::actuators::ActuatorLimits;
-use crate::plant::faults::{Fault, FaultKind, KIND_NAMES};
+use super::{ScenarioError, SensorNoise};
 use controller::core::faults::FaultDetectorConfig;
 use msgs::estimator::EstimatorSettings;
+use plant::actuators::ActuatorLimits;
+use plant::faults::{Fault, FaultKind, KIND_NAMES};
 
 pub(super) fn invalid(key: &str, value: impl fmt::Display, allowed: &str) -> ScenarioError {
     ScenarioError::Invalid {

@@ -13,8 +13,8 @@ use controller::{Gains, Reference, ReferenceParams};
 use msgs::{layout, STATE_DIM, TETHER_ENDS};
 use nalgebra::{DMatrix, DVector};
 
-use crate::plant::dynamics::{Plant, Switches};
-use crate::plant::params::Params;
+use plant::dynamics::{Plant, Switches};
+use plant::params::Params;
 
 /// Thrust inputs (the first six columns of B, rows of K).
 pub const THRUSTS: usize = 6;

@@ -6,7 +6,7 @@
 //! and `serve` (feature `sil`): the plant as a SIL process over the transport of `msgs::ipc`,
 //! with the record it leaves (`record`, plant.json).
 
-pub mod control;
+pub use laws as control;
 pub mod pass;
 pub mod period;
 pub mod policies;
@@ -15,7 +15,7 @@ pub mod record;
 pub mod report;
 pub mod runlog;
 pub mod runner;
-pub mod scenario;
+pub use scenario;
 pub mod sensors;
 #[cfg(feature = "sil")]
 pub mod serve;

@@ -17,10 +17,16 @@ pub struct PassFigures<'a> {
     pub safe_mode_steps: u64,
 }
 
-impl PassCriteria {
+/// The judge of a run's figures against its scenario's `[pass]` criteria (the scenario crate
+/// holds the criteria, this one the report they are judged on).
+pub trait PassJudge {
     /// The criteria `f` crosses, each in one sentence naming the figure, its value and the
     /// limit; empty when the run passes.
-    pub fn failures(&self, f: &PassFigures<'_>) -> Vec<String> {
+    fn failures(&self, f: &PassFigures<'_>) -> Vec<String>;
+}
+
+impl PassJudge for PassCriteria {
+    fn failures(&self, f: &PassFigures<'_>) -> Vec<String> {
         let r = f.report;
         let mut v = Vec::new();
         let mut above = |name: &str, limit: Option<f64>, value: f64, unit: &str| {

@@ -14,7 +14,7 @@
 use std::path::{Path, PathBuf};
 
 use msgs::folder::run;
-use plant_sim::closed_loop::pass::PassFigures;
+use plant_sim::closed_loop::pass::{PassFigures, PassJudge};
 use plant_sim::closed_loop::policies::PolicyPlan;
 use plant_sim::closed_loop::record::PlantRecord;
 use plant_sim::closed_loop::scenario::Scenario;
