@@ -13,9 +13,13 @@
 //! its plant's [`crate::dynamics::Plant::coeffs`]. So every lane computes exactly what
 //! [`Simulation::advance`] computes: the same operations in the same order, branches replaced
 //! by selects of the same values, in f64, with no fused multiply-add (Rust never contracts
-//! `a * b + c`), and a lane equals the scalar plant bit for bit (pinned by a test below). The sine of the tether lengths is the plant's own
-//! ([`trig::sin4`], four lanes in one go, equal to the scalar plant's [`trig::sin`]); the
-//! sine and cosine of the time are [`trig::sin_cos`], one call for the lanes at the same time.
+//! `a * b + c`), and a lane equals the scalar plant bit for bit (pinned by plant-sim's
+//! `--test physics`, `lanes::every_lane_equals_the_scalar_simulation_bit_for_bit`). A
+//! switch or a comparison of four lanes is a mask of all-ones or zero bits per lane, so a
+//! select is a bitwise and, and no branch splits the f64x4 stream. The sine of the tether
+//! lengths is the plant's own ([`trig::sin4`], four lanes in one go, equal to the scalar
+//! plant's [`trig::sin`]); the sine and cosine of the time are [`trig::sin_cos4`], the four
+//! lanes' times in one go.
 //!
 //! Each lane carries its own constants (mass, stiffness, reel constants, switches, period,
 //! substeps) and its own command, so lanes of different draws of a dispersion fly side by side,
@@ -29,7 +33,7 @@ use msgs::{layout, Command, STATE_DIM};
 
 use crate::dynamics::Coeffs;
 use crate::integrate::rk4;
-use crate::real::{Real, F4};
+use crate::real::{lane_mask, Real, F4};
 use crate::simulation::Simulation;
 use crate::trig;
 
@@ -46,9 +50,9 @@ fn set_lane(c: &mut Coeffs<F4>, l: usize, p: &Coeffs<f64>) {
     c.n2[l] = p.n2;
     c.mu[l] = p.mu;
     c.big_r[l] = p.big_r;
-    c.satellite_disturbance[l] = p.satellite_disturbance;
-    c.reel_disturbance[l] = p.reel_disturbance;
-    c.orbit_terms[l] = p.orbit_terms;
+    c.satellite_disturbance[l] = lane_mask(p.satellite_disturbance);
+    c.reel_disturbance[l] = lane_mask(p.reel_disturbance);
+    c.orbit_terms[l] = lane_mask(p.orbit_terms);
     for j in 0..3 {
         c.torque_scale[j][l] = p.torque_scale[j];
     }
@@ -66,26 +70,34 @@ struct Chunk {
 }
 
 impl Chunk {
-    /// Advances every lane from its time `t` over its period (its substeps), holding the
-    /// chunk's inputs: [`crate::integrate::rk4_step`] lane by lane.
-    fn advance(&mut self, t: &F4) {
-        let steps = *self.substeps.iter().max().unwrap_or(&1);
+    /// Advances every lane with `live[l]` from its time `t` over its period (its substeps),
+    /// holding the chunk's inputs: [`crate::integrate::rk4_step`] lane by lane. The other
+    /// lanes keep their state.
+    fn advance(&mut self, t: &F4, live: &[bool; WIDTH]) {
+        let mut steps = 0;
         let mut h = F4::default();
         for l in 0..WIDTH {
             h[l] = self.dt[l] / self.substeps[l] as f64;
+            if live[l] {
+                steps = steps.max(self.substeps[l]);
+            }
         }
         for s in 0..steps {
             let mut ts = F4::default();
             for l in 0..WIDTH {
                 ts[l] = t[l] + h[l] * s as f64;
             }
-            let y = self.y;
-            let next = rk4(&self.c, ts, h, &y, &self.nu, &self.u, |t| {
+            let next = rk4(&self.c, ts, h, &self.y, &self.nu, &self.u, |t| {
                 self.disturbance(&t)
             });
+            // A lane not flying, or with fewer substeps once they are done, keeps its state.
+            let on: [bool; WIDTH] = core::array::from_fn(|l| live[l] && s < self.substeps[l]);
+            if on.iter().all(|&b| b) {
+                self.y = next;
+                continue;
+            }
             for l in 0..WIDTH {
-                // A lane with fewer substeps keeps its state once they are done.
-                if s < self.substeps[l] {
+                if on[l] {
                     for i in 0..STATE_DIM {
                         self.y[i][l] = next[i][l];
                     }
@@ -94,30 +106,14 @@ impl Chunk {
         }
     }
 
-    /// `0.1 [sin t, cos t]` per lane where the satellite disturbance is on, else zero; one
-    /// `sin`/`cos` for a run of lanes at the same time.
+    /// `0.1 [sin t, cos t]` per lane where the satellite disturbance is on, else zero
+    /// ([`crate::dynamics::Plant::satellite_disturbance`], the four lanes' sines and cosines
+    /// in one go).
     #[inline(always)]
     fn disturbance(&self, t: &F4) -> [F4; 2] {
-        let mut d = [F4::default(); 2];
-        let mut last: Option<(u64, f64, f64)> = None;
-        for l in 0..WIDTH {
-            if !self.c.satellite_disturbance[l] {
-                continue;
-            }
-            let bits = t[l].to_bits();
-            let (s, c) = match last {
-                Some((b, s, c)) if b == bits => (s, c),
-                _ => {
-                    let (s, c) = trig::sin_cos(t[l]);
-                    let sc = (0.1 * s, 0.1 * c);
-                    last = Some((bits, sc.0, sc.1));
-                    sc
-                }
-            };
-            d[0][l] = s;
-            d[1][l] = c;
-        }
-        d
+        let (s, c) = trig::sin_cos4(&t.0);
+        let (on, tenth) = (self.c.satellite_disturbance, F4::splat(0.1));
+        [F4::select(on, tenth * F4(s)), F4::select(on, tenth * F4(c))]
     }
 }
 
@@ -144,9 +140,9 @@ impl Lanes {
                 n2: zero,
                 mu: zero,
                 big_r: one,
-                satellite_disturbance: [false; WIDTH],
-                reel_disturbance: [false; WIDTH],
-                orbit_terms: [false; WIDTH],
+                satellite_disturbance: [0; WIDTH],
+                reel_disturbance: [0; WIDTH],
+                orbit_terms: [0; WIDTH],
                 torque_scale: [one; 3],
             },
             dt: zero,
@@ -234,20 +230,17 @@ impl Lanes {
                     ch.u[k][l] = cmd.u[k];
                 }
             }
-            let before = ch.y;
-            ch.advance(&t);
+            let mut flying = [false; WIDTH];
+            flying[..n].copy_from_slice(&live[first..first + n]);
+            ch.advance(&t, &flying);
             for l in 0..n {
-                let s = &mut self.sims[first + l];
-                if live[first + l] {
+                if flying[l] {
+                    let s = &mut self.sims[first + l];
                     let mut y = [0.0; STATE_DIM];
                     for (k, v) in y.iter_mut().enumerate() {
                         *v = ch.y[k][l];
                     }
                     s.restart_at(s.step_index() + 1, y);
-                } else {
-                    for k in 0..STATE_DIM {
-                        ch.y[k][l] = before[k][l];
-                    }
                 }
             }
         }

@@ -26,7 +26,7 @@ pub trait Real:
     + Div<Output = Self>
     + Neg<Output = Self>
 {
-    /// A switch or a comparison: `bool`, or one per lane.
+    /// A switch or a comparison: `bool`, or one per lane ([`lane_mask`]).
     type Mask: Copy;
     fn splat(x: f64) -> Self;
     fn sqrt(self) -> Self;
@@ -55,7 +55,8 @@ impl Real for f64 {
     }
     #[inline(always)]
     fn taut(dist: f64, l: f64) -> bool {
-        dist > l && dist > 0.0
+        // Both comparisons, no early exit: four lanes of them are two `vcmppd` and an and.
+        (dist > l) & (dist > 0.0)
     }
     #[inline(always)]
     fn select(on: bool, v: f64) -> f64 {
@@ -69,8 +70,9 @@ impl Real for f64 {
 
 /// [`WIDTH`] lanes of `f64`, operated on element by element (the compiler turns a chunk's
 /// sequence of them into AVX2 f64x4 instructions: `vaddpd`, `vmulpd`, `vdivpd`, `vsqrtpd`).
+/// Aligned to its 32 bytes, so that no load or store of one straddles two cache lines.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[repr(transparent)]
+#[repr(C, align(32))]
 pub struct F4(pub [f64; WIDTH]);
 
 impl F4 {
@@ -132,8 +134,15 @@ impl Neg for F4 {
     }
 }
 
+/// A lane's switch in a [`F4`] mask: all ones where on, zero where off, so that a select is a
+/// bitwise and (`vandpd`) and a comparison of four lanes is one `vcmppd`.
+#[inline(always)]
+pub fn lane_mask(on: bool) -> u64 {
+    0u64.wrapping_sub(on as u64)
+}
+
 impl Real for F4 {
-    type Mask = [bool; WIDTH];
+    type Mask = [u64; WIDTH];
     #[inline(always)]
     fn splat(x: f64) -> F4 {
         F4([x; WIDTH])
@@ -147,18 +156,19 @@ impl Real for F4 {
         F4(trig::sin4(&self.0))
     }
     #[inline(always)]
-    fn taut(dist: F4, l: F4) -> [bool; WIDTH] {
-        let mut m = [false; WIDTH];
+    fn taut(dist: F4, l: F4) -> [u64; WIDTH] {
+        let mut m = [0; WIDTH];
         for k in 0..WIDTH {
-            m[k] = <f64 as Real>::taut(dist.0[k], l.0[k]);
+            m[k] = lane_mask(<f64 as Real>::taut(dist.0[k], l.0[k]));
         }
         m
     }
+    /// `v` where the lane's mask is all ones, `+0.0` (the scalar select's `0.0`) where zero.
     #[inline(always)]
-    fn select(on: [bool; WIDTH], v: F4) -> F4 {
+    fn select(on: [u64; WIDTH], v: F4) -> F4 {
         let mut o = [0.0; WIDTH];
         for k in 0..WIDTH {
-            o[k] = <f64 as Real>::select(on[k], v.0[k]);
+            o[k] = f64::from_bits(v.0[k].to_bits() & on[k]);
         }
         F4(o)
     }

@@ -63,15 +63,22 @@ fn reduced(x: f64) -> (f64, f64) {
     let one_minus = 1.0 - hz;
     let c = one_minus + (((1.0 - one_minus) - hz) + z * r);
     // x = n pi/2 + y: by n mod 4, sin x is sin y, cos y, -sin y, -cos y and cos x is
-    // cos y, -sin y, -cos y, sin y.
-    let odd = quadrant & 1 != 0;
-    let (a, b) = if odd { (c, s) } else { (s, c) };
-    let sin_negative = quadrant & 2 != 0;
-    let cos_negative = (quadrant + 1) & 2 != 0;
-    (
-        if sin_negative { -a } else { a },
-        if cos_negative { -b } else { b },
-    )
+    // cos y, -sin y, -cos y, sin y. The choice and the signs are bit operations (a negation
+    // flips the sign bit), so that four lanes of them run as f64x4 arithmetic too.
+    let odd = 0u64.wrapping_sub(quadrant & 1);
+    let (s, c) = (s.to_bits(), c.to_bits());
+    let a = (c & odd) | (s & !odd);
+    let b = (s & odd) | (c & !odd);
+    let sin_sign = (quadrant & 2) << 62;
+    let cos_sign = ((quadrant + 1) & 2) << 62;
+    (f64::from_bits(a ^ sin_sign), f64::from_bits(b ^ cos_sign))
+}
+
+/// Whether all four arguments lie in the exactly reduced range (one test of the four, no
+/// early exit, so that it runs as one f64x4 comparison).
+#[inline(always)]
+fn all_reduced(x: &[f64; 4]) -> bool {
+    x.iter().fold(true, |ok, v| ok & (v.abs() < REDUCED_MAX))
 }
 
 /// The plant's sine of `x`.
@@ -97,19 +104,44 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// [`sin`] of four arguments at once, bit for bit.
 #[inline(always)]
 pub fn sin4(x: &[f64; 4]) -> [f64; 4] {
-    let mut out = [0.0; 4];
     // One test for the four (the common case, every tether shorter than 1e5 m), so that the
     // arithmetic runs as one f64x4 stream; the C library's call stays out of it.
-    if x.iter().all(|v| v.abs() < REDUCED_MAX) {
-        for l in 0..4 {
-            out[l] = reduced(x[l]).0;
-        }
-    } else {
-        for l in 0..4 {
-            out[l] = sin(x[l]);
-        }
+    if !all_reduced(x) {
+        return x.map(sin_each);
+    }
+    let mut out = [0.0; 4];
+    for l in 0..4 {
+        out[l] = reduced(x[l]).0;
     }
     out
+}
+
+/// [`sin_cos`] of four arguments at once, bit for bit: `(sines, cosines)`.
+#[inline(always)]
+pub fn sin_cos4(x: &[f64; 4]) -> ([f64; 4], [f64; 4]) {
+    if !all_reduced(x) {
+        let each = x.map(sin_cos_each);
+        return (each.map(|sc| sc.0), each.map(|sc| sc.1));
+    }
+    let (mut s, mut c) = ([0.0; 4], [0.0; 4]);
+    for l in 0..4 {
+        (s[l], c[l]) = reduced(x[l]);
+    }
+    (s, c)
+}
+
+/// [`sin`] of a lane of [`sin4`] outside the reduced range, out of the f64x4 stream.
+#[cold]
+#[inline(never)]
+fn sin_each(x: f64) -> f64 {
+    sin(x)
+}
+
+/// [`sin_cos`] of a lane of [`sin_cos4`] outside the reduced range.
+#[cold]
+#[inline(never)]
+fn sin_cos_each(x: f64) -> (f64, f64) {
+    sin_cos(x)
 }
 
 #[cfg(test)]
@@ -185,9 +217,14 @@ mod tests {
             .chain([f64::NAN, 2.0e5, -0.0, 0.0])
             .collect();
         for c in xs.chunks_exact(4) {
-            let four = sin4(&[c[0], c[1], c[2], c[3]]);
+            let x = [c[0], c[1], c[2], c[3]];
+            let four = sin4(&x);
+            let (s4, c4) = sin_cos4(&x);
             for l in 0..4 {
                 assert_eq!(four[l].to_bits(), sin(c[l]).to_bits(), "sin({:e})", c[l]);
+                let (s, co) = sin_cos(c[l]);
+                assert_eq!(s4[l].to_bits(), s.to_bits(), "sin_cos({:e}).0", c[l]);
+                assert_eq!(c4[l].to_bits(), co.to_bits(), "sin_cos({:e}).1", c[l]);
             }
         }
     }
