@@ -92,8 +92,12 @@ impl core::fmt::Display for StepError {
 impl core::error::Error for StepError {}
 
 /// A loaded policy of either agent, on its way to or from a [`Controller`] (of the same
-/// parameter capacities `TP`, `SP`).
+/// parameter capacities `TP`, `SP`). The variants hold their networks inline (the weights sit
+/// behind a [`policy::Held`]; inline are the shapes and bounds, the satellite's 42 observation
+/// bounds the larger): a policy moves once on activation or swap, and the bare-metal build has
+/// no heap to box one on.
 #[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum AnyPolicy<const TP: usize = TETHER_PARAMS, const SP: usize = SATELLITE_PARAMS> {
     Tether(TetherMlpOf<TP>),
     Satellite(SatelliteMlpOf<SP>),

@@ -29,6 +29,7 @@
 //! A policy's output is in `[0, 1]` (`(tanh z + 1) / 2`) and is de-normalised with
 //! `x = x_min + x_norm (x_max - x_min)` (Eq. 14, with the missing `+` of the `nu_l` line
 //! restored). Default ranges: `nu_l` in `[-8, 8]` V, `u_l` in `[-1, 1]` m/s^2 per axis.
+use msgs::policy::{Observation, Role, DISTURBANCE_DIM};
 use msgs::State;
 
 use super::math::{Fast, Real};
@@ -38,6 +39,13 @@ use super::reference::{satellite_reference, Deviation, Reference, ReferenceParam
 pub const TETHER_OBS_DIM: usize = 18;
 /// Length of the satellite agent's observation s_sat.
 pub const SATELLITE_OBS_DIM: usize = 36;
+/// Length of the longest satellite observation: s_sat and the filter's unknown accelerations
+/// of [`Observation::WithDisturbance`] (42). A satellite network takes the first
+/// `observation.dim(Role::Satellite)` values of an array this long.
+pub const SATELLITE_OBS_MAX: usize = Role::Satellite.max_obs_dim();
+/// The bounds [m/s^2] of each unknown acceleration b in [`Observation::WithDisturbance`]: the
+/// thrust range, the most a thrust can take back.
+pub const DISTURBANCE_RANGE: (f32, f32) = SATELLITE_ACTION_RANGE;
 /// Length of the tether agent's action nu_l (one voltage per reel).
 pub const TETHER_ACT_DIM: usize = 3;
 /// Length of the satellite agent's action u_l (x and y thrust per satellite).
@@ -232,6 +240,62 @@ pub fn tether_observation_shifted(
         }
     }
     bounds.normalise(&raw)
+}
+
+/// The raw satellite observation of a policy taking `observation`, at the front of an array of
+/// [`SATELLITE_OBS_MAX`]: s_sat ([`satellite_observation_raw`]), then for
+/// [`Observation::WithDisturbance`] the navigation filter's unknown accelerations `b` of x1,
+/// y1, .., y3 [m/s^2]; zero past the observation's length.
+pub fn satellite_policy_observation_raw(
+    state: &State,
+    reference: &Reference,
+    d: &Deviation,
+    observation: Observation,
+    b: &[Real; DISTURBANCE_DIM],
+) -> [Fast; SATELLITE_OBS_MAX] {
+    let mut s = [0.0; SATELLITE_OBS_MAX];
+    s[..SATELLITE_OBS_DIM].copy_from_slice(&satellite_observation_raw(state, reference, d));
+    if observation == Observation::WithDisturbance {
+        for (v, &bk) in s[SATELLITE_OBS_DIM..].iter_mut().zip(b) {
+            *v = bk as Fast;
+        }
+    }
+    s
+}
+
+/// Eq. (13) on [`satellite_policy_observation_raw`]: the normalised observation of a satellite
+/// policy taking `observation` with the (full-length) `bounds` of its file
+/// ([`crate::policy::Mlp::obs_bounds`]). Its first 36 values are [`satellite_observation`]'s,
+/// bit for bit. The one place a satellite policy's observation is built: the controller's step
+/// and the trainer's environment both call it.
+pub fn satellite_policy_observation(
+    state: &State,
+    reference: &Reference,
+    d: &Deviation,
+    observation: Observation,
+    b: &[Real; DISTURBANCE_DIM],
+    bounds: &ObsBounds<SATELLITE_OBS_MAX>,
+) -> [f32; SATELLITE_OBS_MAX] {
+    bounds.normalise(&satellite_policy_observation_raw(
+        state,
+        reference,
+        d,
+        observation,
+        b,
+    ))
+}
+
+/// The full-length bounds of a satellite policy's observation: s_sat's `bounds`, then
+/// [`DISTURBANCE_RANGE`] for each unknown acceleration (read by a network taking
+/// [`Observation::WithDisturbance`] only).
+pub fn satellite_policy_bounds(bounds: &SatelliteObsBounds) -> ObsBounds<SATELLITE_OBS_MAX> {
+    let mut b = ObsBounds {
+        min: [DISTURBANCE_RANGE.0; SATELLITE_OBS_MAX],
+        max: [DISTURBANCE_RANGE.1; SATELLITE_OBS_MAX],
+    };
+    b.min[..SATELLITE_OBS_DIM].copy_from_slice(&bounds.min);
+    b.max[..SATELLITE_OBS_DIM].copy_from_slice(&bounds.max);
+    b
 }
 
 /// Eq. (13): the normalised satellite observation s_sat (36 values).

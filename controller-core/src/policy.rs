@@ -4,7 +4,10 @@
 //! Capacity is fixed at compile time by the type: [`TetherMlp`] holds up to
 //! `18 -> 256 -> 256 -> 3` (71 427 parameters), [`SatelliteMlp`] up to `36 -> 256 -> 256 -> 6`
 //! (76 806), and any smaller network of up to four linear layers of width <= 256 within the
-//! same parameter count. A smaller part picks a smaller capacity `P` (at most the role's):
+//! same parameter count. A satellite network takes the 36 values of s_sat or, for a file of
+//! [`Observation::WithDisturbance`], 42 (s_sat and the filter's unknown accelerations): its
+//! observation array is [`SATELLITE_OBS_MAX`] long and it reads the first values its file's
+//! observation has ([`Mlp::observation`]). A smaller part picks a smaller capacity `P` (at most the role's):
 //! [`Mlp::load`] refuses a policy with more than `P` parameters ([`LoadError::Capacity`]). The parameter buffer (~300 KB) lives behind a [`Held`]: a `Box` made
 //! once at start (feature `alloc`) or a `&'static mut` array on a bare-metal target; the
 //! small rest of the network (shapes, bounds) sits inline.
@@ -15,10 +18,13 @@
 //! chunked dot products. It then runs a behavioural check on canned observations.
 use core::ops::{Deref, DerefMut};
 
-use msgs::policy::{self, Activation, Law, PolicyView, Role, MAX_LINEAR_LAYERS, MAX_WIDTH};
+use msgs::policy::{
+    self, Activation, Law, Observation, PolicyView, Role, MAX_LINEAR_LAYERS, MAX_WIDTH,
+};
 
 use super::normalise::{
-    ActionBounds, ObsBounds, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
+    ActionBounds, ObsBounds, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, SATELLITE_OBS_MAX,
+    TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 
 /// Parameter capacity of a tether policy.
@@ -30,15 +36,16 @@ const _: () = assert!(Role::Tether.obs_dim() == TETHER_OBS_DIM);
 const _: () = assert!(Role::Tether.act_dim() == TETHER_ACT_DIM);
 const _: () = assert!(Role::Satellite.obs_dim() == SATELLITE_OBS_DIM);
 const _: () = assert!(Role::Satellite.act_dim() == SATELLITE_ACT_DIM);
+const _: () = assert!(Role::Satellite.max_obs_dim() == SATELLITE_OBS_MAX);
 
 /// The tether agent's network: s_l (18) -> nu_l (3).
 pub type TetherMlp = TetherMlpOf<TETHER_PARAMS>;
-/// The satellite agent's network: s_sat (36) -> u_l (6).
+/// The satellite agent's network: s_sat (36, or 42 with the disturbance) -> u_l (6).
 pub type SatelliteMlp = SatelliteMlpOf<SATELLITE_PARAMS>;
 /// The tether agent's network with room for `P` parameters (`P <= TETHER_PARAMS`).
 pub type TetherMlpOf<const P: usize> = Mlp<TETHER_OBS_DIM, TETHER_ACT_DIM, P>;
 /// The satellite agent's network with room for `P` parameters (`P <= SATELLITE_PARAMS`).
-pub type SatelliteMlpOf<const P: usize> = Mlp<SATELLITE_OBS_DIM, SATELLITE_ACT_DIM, P>;
+pub type SatelliteMlpOf<const P: usize> = Mlp<SATELLITE_OBS_MAX, SATELLITE_ACT_DIM, P>;
 
 /// Layers at least this wide are stored transposed (input-major) for the `axpy` kernel.
 const TRANSPOSE_MIN_OUTPUTS: usize = 16;
@@ -177,25 +184,34 @@ pub const CANNED_CASES: usize = 5;
 /// Canned normalised observation `case`: all 0.5 (on the reference), all 0, all 1, alternating
 /// 0/1, and a ramp from -0.5 to 1.5 (outside the training box).
 pub fn canned_observation<const N: usize>(case: usize) -> [f32; N] {
+    canned_observation_of::<N>(case, N)
+}
+
+/// [`canned_observation`] of `len` values (at most `N`) at the front of an array of `N`, zero
+/// after them: a network reading `len` inputs sees `canned_observation::<len>(case)`.
+pub fn canned_observation_of<const N: usize>(case: usize, len: usize) -> [f32; N] {
     let mut x = [0.0f32; N];
-    for (i, v) in x.iter_mut().enumerate() {
+    for (i, v) in x.iter_mut().enumerate().take(len) {
         *v = match case {
             0 => 0.5,
             1 => 0.0,
             2 => 1.0,
             3 => (i % 2) as f32,
-            _ => -0.5 + 2.0 * i as f32 / (N.max(2) - 1) as f32,
+            _ => -0.5 + 2.0 * i as f32 / (len.max(2) - 1) as f32,
         };
     }
     x
 }
 
-/// A frozen actor of up to `P` parameters mapping an `IN`-value normalised observation to an
-/// `OUT`-value normalised action in [0, 1].
+/// A frozen actor of up to `P` parameters mapping a normalised observation (the first
+/// [`Mlp::obs_len`] of `IN` values) to an `OUT`-value normalised action in [0, 1].
 #[derive(Debug)]
 pub struct Mlp<const IN: usize, const OUT: usize, const P: usize> {
     layers: [Layer; MAX_LINEAR_LAYERS],
     n_layers: usize,
+    /// What the loaded policy observes; its bounds fill the front of `obs`.
+    observation: Observation,
+    /// Eq. (13) bounds of the observation; past [`Mlp::obs_len`], 0..1 (read by nothing).
     obs: ObsBounds<IN>,
     act: ActionBounds<OUT>,
     law: Law,
@@ -211,7 +227,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
         Role::Satellite
     };
     const SHAPES_MATCH_ROLE: () = assert!(
-        IN == Self::ROLE.obs_dim()
+        IN == Self::ROLE.max_obs_dim()
             && OUT == Self::ROLE.act_dim()
             && P <= Self::ROLE.param_capacity()
             && IN <= MAX_WIDTH
@@ -224,6 +240,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
         Mlp {
             layers: [NO_LAYER; MAX_LINEAR_LAYERS],
             n_layers: 0,
+            observation: Observation::Standard,
             obs: ObsBounds {
                 min: [0.0; IN],
                 max: [1.0; IN],
@@ -254,9 +271,20 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
         self.hash
     }
 
-    /// Observation bounds of the loaded policy (Eq. 13).
+    /// Observation bounds of the loaded policy (Eq. 13), its [`Mlp::obs_len`] values at the
+    /// front.
     pub fn obs_bounds(&self) -> &ObsBounds<IN> {
         &self.obs
+    }
+
+    /// What the loaded policy observes ([`Observation::Standard`] when empty).
+    pub fn observation(&self) -> Observation {
+        self.observation
+    }
+
+    /// Length of the loaded policy's observation: the inputs its network reads.
+    pub fn obs_len(&self) -> usize {
+        self.observation.dim(Self::ROLE)
     }
 
     /// Action bounds of the loaded policy (Eq. 14).
@@ -302,8 +330,21 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
             });
         }
         let h = view.header();
-        self.obs.min.copy_from_slice(&h.obs_min);
-        self.obs.max.copy_from_slice(&h.obs_max);
+        let observation = view.observation();
+        let n = observation.dim(Self::ROLE);
+        if n > IN {
+            return Err(LoadError::Decode(policy::PolicyError::ObservationForRole {
+                role: Self::ROLE,
+                observation,
+            }));
+        }
+        self.observation = observation;
+        self.obs = ObsBounds {
+            min: [0.0; IN],
+            max: [1.0; IN],
+        };
+        self.obs.min[..n].copy_from_slice(&h.obs_min);
+        self.obs.max[..n].copy_from_slice(&h.obs_max);
         self.act.min.copy_from_slice(&h.act_min);
         self.act.max.copy_from_slice(&h.act_max);
         self.law = view.law();
@@ -342,7 +383,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
         self.layers = layers;
         self.n_layers = n;
         for case in 0..CANNED_CASES {
-            let y = self.forward_tanh(&canned_observation::<IN>(case));
+            let y = self.forward_tanh(&canned_observation_of::<IN>(case, n));
             if let Some((output, &value)) = y
                 .iter()
                 .enumerate()
@@ -364,6 +405,7 @@ impl<const IN: usize, const OUT: usize, const P: usize> Mlp<IN, OUT, P> {
     pub fn clear(&mut self) {
         self.n_layers = 0;
         self.hash = 0;
+        self.observation = Observation::Standard;
     }
 
     /// The network's last-layer output, in [-1, 1] (tanh), for a normalised observation.

@@ -2,7 +2,7 @@
 //! detector, PD and the policies' observations), the policies' forwards, and
 //! [`Controller::complete`] (Eq. 12 composed under the envelope, the limits and the safety
 //! monitor). [`Controller::step`] is the three in a row.
-use msgs::policy::{Law, Role};
+use msgs::policy::{Law, Observation, Role, DISTURBANCE_DIM};
 use msgs::{command_flags, Command, State};
 
 use super::faults::{Channel, Detection};
@@ -10,8 +10,8 @@ use super::law;
 use super::math::{Fast, Real};
 use super::monitor::Monitor;
 use super::normalise::{
-    satellite_observation, tether_observation_shifted, ObsBounds, SATELLITE_ACT_DIM,
-    SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
+    satellite_policy_observation, tether_observation_shifted, ObsBounds, SATELLITE_ACT_DIM,
+    SATELLITE_OBS_MAX, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 use super::reference::{Deviation, Reference, ReferenceParams};
 use super::{pd, ride, Controller, Mode, StepError};
@@ -32,12 +32,15 @@ pub struct Learned<'a, const A: usize, const O: usize> {
     /// The bounds the agent's observation is normalised by (Eq. 13), which the envelope judges
     /// it on; `None`: no envelope (an agent trained on raw observations has no bounds to leave).
     pub obs_bounds: Option<&'a ObsBounds<O>>,
+    /// What the agent observes (the envelope judges that many values of it).
+    pub observation: Observation,
 }
 
 /// The tether level's [`Learned`] term: nu_l [V] from 3 outputs, 18 observations.
 pub type LearnedTether<'a> = Learned<'a, TETHER_ACT_DIM, TETHER_OBS_DIM>;
-/// The satellite level's [`Learned`] term: u_l [m/s^2] from 6 outputs, 36 observations.
-pub type LearnedSatellite<'a> = Learned<'a, SATELLITE_ACT_DIM, SATELLITE_OBS_DIM>;
+/// The satellite level's [`Learned`] term: u_l [m/s^2] from 6 outputs, 36 observations (42
+/// with the disturbance: its bounds are [`SATELLITE_OBS_MAX`] long).
+pub type LearnedSatellite<'a> = Learned<'a, SATELLITE_ACT_DIM, SATELLITE_OBS_MAX>;
 
 /// The per-step input of [`Controller::step_with`]: for each level, a learned term that flies
 /// in place of the active policy's output (`None`: the policy's, if any).
@@ -279,6 +282,18 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
         }
     }
 
+    /// The navigation filter's estimated unknown accelerations b of the six satellite axes
+    /// (x1..y3) [m/s^2] after its last update, as the disturbance feed-forward flies them back
+    /// ([`super::estimator::Estimator::unknown_accelerations`]); zero without the filter.
+    /// What [`Observation::WithDisturbance`] adds to a satellite policy's observation.
+    pub fn satellite_disturbance(&self) -> [Real; DISTURBANCE_DIM] {
+        let mut b = [0.0; DISTURBANCE_DIM];
+        if let Some(e) = self.estimator.as_ref() {
+            b.copy_from_slice(&e.unknown_accelerations()[..DISTURBANCE_DIM]);
+        }
+        b
+    }
+
     /// The observation of each active policy whose envelope admits the state, into `p` (its
     /// forward is to run); a policy outside its envelope sets its flag instead.
     fn observe(&mut self, p: &mut Prepared, reference: &Reference) {
@@ -300,8 +315,11 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             .as_ref()
             .filter(|_| self.extra.is_none() || self.extra_is_base);
         if let Some(m) = satellite.filter(|_| !p.satellite_faulty) {
-            let obs = satellite_observation(state, reference, d, m.obs_bounds());
-            if self.envelope.admits(state.step, Role::Satellite, &obs, d) {
+            let b = self.satellite_disturbance();
+            let o = m.observation();
+            let obs = satellite_policy_observation(state, reference, d, o, &b, m.obs_bounds());
+            let seen = &obs[..o.dim(Role::Satellite)];
+            if self.envelope.admits(state.step, Role::Satellite, seen, d) {
                 p.satellite_obs = Some(obs);
             } else {
                 p.outside |= command_flags::SATELLITE_OUTSIDE_ENVELOPE;
@@ -502,8 +520,10 @@ impl<const TP: usize, const SP: usize> Controller<TP, SP> {
             }
             if let Some(bounds) = o.obs_bounds {
                 let (rf, d) = (&self.last_reference, &p.deviation);
-                let obs = satellite_observation(&p.state, rf, d, bounds);
-                if !self.envelope.admits(step, Role::Satellite, &obs, d) {
+                let b = self.satellite_disturbance();
+                let obs = satellite_policy_observation(&p.state, rf, d, o.observation, &b, bounds);
+                let seen = &obs[..o.observation.dim(Role::Satellite)];
+                if !self.envelope.admits(step, Role::Satellite, seen, d) {
                     *outside |= command_flags::SATELLITE_OUTSIDE_ENVELOPE;
                     return None;
                 }
@@ -532,7 +552,7 @@ pub struct Prepared {
     /// its forward is to run.
     pub tether_obs: Option<[f32; TETHER_OBS_DIM]>,
     /// The same for the satellite policy.
-    pub satellite_obs: Option<[f32; SATELLITE_OBS_DIM]>,
+    pub satellite_obs: Option<[f32; SATELLITE_OBS_MAX]>,
     /// How far a lost thruster's reallocation moved each tether's reference length [m].
     shortening: [Fast; 3],
     /// The flags prepare sets: an agent outside its envelope, a held deployment, a closed latch

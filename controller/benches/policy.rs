@@ -11,7 +11,9 @@ use std::hint::black_box;
 
 use candle_core::{Device, Tensor};
 use controller::core::estimator::EstimatorConfig;
-use controller::core::policy::{canned_observation, SatelliteMlp, TetherMlp};
+use controller::core::policy::{
+    canned_observation, canned_observation_of, SatelliteMlp, TetherMlp,
+};
 use controller::core::AnyPolicy;
 use controller::policy_cli::{init_policy, InitOptions};
 use controller::{Controller, ControllerConfig, Gains, Mode, Reference, ReferenceParams};
@@ -82,16 +84,17 @@ fn benches(c: &mut Criterion) {
     let ct = CandleMlp::from_file(&tfile);
     let cs = CandleMlp::from_file(&sfile);
     for case in 0..5 {
-        let x: [f32; 36] = canned_observation(case);
-        check_agree(&s.forward(&x), &cs.forward(&x), "satellite");
+        // The standard observation's 36 values at the front of the network's 42.
+        let x: [f32; 42] = canned_observation_of(case, 36);
+        check_agree(&s.forward(&x), &cs.forward(&x[..36]), "satellite");
         let x: [f32; 18] = canned_observation(case);
         check_agree(&t.forward(&x), &ct.forward(&x), "tether");
     }
 
-    let xs: [f32; 36] = canned_observation(4);
+    let xs: [f32; 42] = canned_observation_of(4, 36);
     let mut g = c.benchmark_group("forward_36_256_256_6");
     g.bench_function("ours", |b| b.iter(|| s.forward(black_box(&xs))));
-    g.bench_function("candle", |b| b.iter(|| cs.forward(black_box(&xs))));
+    g.bench_function("candle", |b| b.iter(|| cs.forward(black_box(&xs[..36]))));
     g.finish();
     let xt: [f32; 18] = canned_observation(4);
     let mut g = c.benchmark_group("forward_18_256_256_3");

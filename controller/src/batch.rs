@@ -13,7 +13,7 @@
 use msgs::{Command, State};
 
 use crate::core::normalise::{
-    SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
+    SATELLITE_ACT_DIM, SATELLITE_OBS_MAX, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
 use crate::core::policy::{LaneScratch, Mlp};
 use crate::core::{Controller, Prepared, StepError};
@@ -24,7 +24,7 @@ use crate::core::{Controller, Prepared, StepError};
 pub struct LaneBuffers {
     prepared: Vec<Option<Prepared>>,
     tether: LevelBatch<TETHER_OBS_DIM, TETHER_ACT_DIM>,
-    satellite: LevelBatch<SATELLITE_OBS_DIM, SATELLITE_ACT_DIM>,
+    satellite: LevelBatch<SATELLITE_OBS_MAX, SATELLITE_ACT_DIM>,
     done: Vec<bool>,
     scratch: LaneScratch,
 }

@@ -470,7 +470,7 @@ fn a_learned_override_flies_as_the_policy_with_that_output_would() {
         .unwrap();
     let bounds = *sat.obs_bounds();
     // The weights are zero: the output is tanh(bias) whatever the observation.
-    let y = sat.forward_tanh(&[0.5; 36]);
+    let y = sat.forward_tanh(&[0.5; 42]);
     let outputs = sat.action_bounds().denormalise(&y.map(|v| (v + 1.0) * 0.5));
     c.activate(AnyPolicy::Satellite(sat));
     let mut by_policy = Command::ZERO;
@@ -483,6 +483,7 @@ fn a_learned_override_flies_as_the_policy_with_that_output_would() {
             law: Law::Direct,
             outputs,
             obs_bounds: Some(&bounds),
+            observation: msgs::policy::Observation::Standard,
         }),
     };
     let mut out = Command::ZERO;
@@ -545,7 +546,7 @@ fn a_satellite_base_flies_under_the_policy_and_alone_outside_its_envelope() {
     sat.load_bytes(&constant_policy(Role::Satellite, &bs))
         .unwrap();
     let bounds = *sat.obs_bounds();
-    let y = sat.forward_tanh(&[0.5; 36]);
+    let y = sat.forward_tanh(&[0.5; 42]);
     let outputs = sat.action_bounds().denormalise(&y.map(|v| (v + 1.0) * 0.5));
     c.activate(AnyPolicy::Satellite(sat));
     let mut out = Command::ZERO;
@@ -569,6 +570,7 @@ fn a_satellite_base_flies_under_the_policy_and_alone_outside_its_envelope() {
             law: Law::Direct,
             outputs,
             obs_bounds: Some(&bounds),
+            observation: msgs::policy::Observation::Standard,
         }),
     };
     let mut by_override = Command::ZERO;

@@ -3,7 +3,7 @@
 //! [0, 1]; never a panic, never an out-of-bounds access.
 #![no_main]
 
-use controller_core::policy::{canned_observation, SatelliteMlp, TetherMlp};
+use controller_core::policy::{canned_observation, canned_observation_of, SatelliteMlp, TetherMlp};
 use libfuzzer_sys::fuzz_target;
 use msgs::policy::{self, decode, Role};
 
@@ -34,7 +34,7 @@ fn check(data: &[u8]) {
         Role::Satellite => {
             let mut m = SatelliteMlp::boxed();
             if m.load(&view).is_ok() {
-                let y = m.forward(&canned_observation::<36>(0));
+                let y = m.forward(&canned_observation_of::<42>(0, m.obs_len()));
                 assert!(y.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
             }
         }

@@ -351,10 +351,18 @@ fn policy_observations<'py>(
     states: PyReadonlyArray2<'py, f64>,
     references: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-    use controller::core::normalise::{satellite_observation, tether_observation};
+    use controller::core::normalise::{satellite_policy_observation, tether_observation};
     use controller::core::reference::{Deviation, Reference};
 
     let v = policy::decode(data).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    if v.observation() != policy::Observation::Standard {
+        return Err(PyValueError::new_err(format!(
+            "the policy observes `{}`: the navigation filter's estimated disturbance, which \
+             states and references alone do not give; observations() builds the standard \
+             observation only (fly the policy in a simulation instead)",
+            v.observation()
+        )));
+    }
     let (s, q) = (states.as_array(), references.as_array());
     if s.ncols() != msgs::STATE_DIM || q.ncols() != REFERENCE_FIELDS.len() || s.nrows() != q.nrows()
     {
@@ -414,7 +422,9 @@ fn policy_observations<'py>(
                 net.load(&v).map_err(err)?;
                 for (st, rf) in &rows {
                     let d = Deviation::of(st, rf);
-                    out.extend(satellite_observation(st, rf, &d, net.obs_bounds()));
+                    let (o, b) = (net.observation(), [0.0; policy::DISTURBANCE_DIM]);
+                    let x = satellite_policy_observation(st, rf, &d, o, &b, net.obs_bounds());
+                    out.extend_from_slice(&x[..net.obs_len()]);
                 }
             }
         }

@@ -264,17 +264,24 @@ impl RunConfig {
         Ok(cfg)
     }
 
+    /// Length of the trained agent's observation (the satellite agent's as
+    /// `env.satellite_observation` says).
+    pub fn obs_dim(&self) -> usize {
+        self.level
+            .obs_dim_of(self.env.satellite_observation.unwrap_or_default())
+    }
+
     /// Bytes the replay buffer takes when full: `replay_capacity` transitions
     /// ([`crate::replay::Replay::transition_bytes`]).
     pub fn replay_bytes(&self) -> u64 {
-        let t = crate::replay::Replay::transition_bytes(self.level.obs_dim(), self.level.act_dim());
+        let t = crate::replay::Replay::transition_bytes(self.obs_dim(), self.level.act_dim());
         (self.replay_capacity as u64).saturating_mul(t)
     }
 
     /// Bytes one update's batch takes (an estimate from above): the sampled transitions and
     /// each layer's values and gradients ([`BATCH_FLOATS_PER_UNIT`]) for every sample.
     pub fn batch_bytes(&self) -> u64 {
-        let (od, ad) = (self.level.obs_dim() as u64, self.level.act_dim() as u64);
+        let (od, ad) = (self.obs_dim() as u64, self.level.act_dim() as u64);
         let units = od + ad + 1 + self.sac.hidden.iter().map(|&h| h as u64).sum::<u64>();
         let per_sample = crate::replay::Replay::transition_bytes(od as usize, ad as usize)
             .saturating_add(units.saturating_mul(BATCH_FLOATS_PER_UNIT * 4));

@@ -22,6 +22,7 @@ use controller::core::faults::FaultDetectorConfig;
 use controller::core::policy::TetherMlp;
 use controller::core::{AnyPolicy, LearnedSatellite, LearnedTether, Mode, Overrides};
 use controller::{Controller, ControllerConfig, Reference, ReferenceParams};
+use msgs::policy::Observation;
 use msgs::{Command, State};
 use plant_sim::closed_loop::period::{ClosedLoop, Pilot};
 use plant_sim::closed_loop::scenario::Scenario;
@@ -183,7 +184,7 @@ impl FormationEnv {
     }
 
     pub fn obs_dim(&self) -> usize {
-        self.kind().obs_dim()
+        self.kind().obs_dim_of(self.norm.satellite_observation)
     }
 
     pub fn act_dim(&self) -> usize {
@@ -203,14 +204,14 @@ impl FormationEnv {
                 ta.max.to_vec(),
             ),
             LevelKind::Satellite => (
-                s.min.to_vec(),
-                s.max.to_vec(),
+                s.min[..n.satellite_obs_len()].to_vec(),
+                s.max[..n.satellite_obs_len()].to_vec(),
                 sa.min.to_vec(),
                 sa.max.to_vec(),
             ),
             LevelKind::Central => (
-                [&t.min[..], &s.min[..]].concat(),
-                [&t.max[..], &s.max[..]].concat(),
+                [&t.min[..], &s.min[..n.satellite_obs_len()]].concat(),
+                [&t.max[..], &s.max[..n.satellite_obs_len()]].concat(),
                 [&ta.min[..], &sa.min[..]].concat(),
                 [&ta.max[..], &sa.max[..]].concat(),
             ),
@@ -257,12 +258,13 @@ impl FormationEnv {
 
     fn observe(&self, s: &State, rf: &Reference) -> Vec<f32> {
         let mode = self.config.observation;
+        let b = self.controller.satellite_disturbance();
         match self.kind() {
             LevelKind::Tether => tether_obs(&self.norm, mode, s, rf).to_vec(),
-            LevelKind::Satellite => satellite_obs(&self.norm, mode, s, rf).to_vec(),
+            LevelKind::Satellite => satellite_obs(&self.norm, mode, s, rf, &b),
             LevelKind::Central => {
                 let mut o = tether_obs(&self.norm, mode, s, rf).to_vec();
-                o.extend_from_slice(&satellite_obs(&self.norm, mode, s, rf));
+                o.extend_from_slice(&satellite_obs(&self.norm, mode, s, rf, &b));
                 o
             }
         }
@@ -449,11 +451,13 @@ impl FormationEnv {
                 law,
                 outputs: *g,
                 obs_bounds: normalised.then_some(&self.norm.tether_obs),
+                observation: Observation::Standard,
             }),
             satellite: g_sat.map(|g| LearnedSatellite {
                 law,
                 outputs: *g,
                 obs_bounds: normalised.then_some(&self.norm.satellite_obs),
+                observation: self.norm.satellite_observation,
             }),
         };
         // The plant applies the command within its [actuators] limits, and its [faults]; the

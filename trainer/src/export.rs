@@ -190,7 +190,9 @@ pub fn to_policy_bytes(a: &ActorFile) -> Result<Vec<u8>, ExportError> {
         prov,
     )
     .map_err(ExportError::Header)?
-    .with_law(a.law);
+    .with_law(a.law)
+    // The observation whose length the bounds have (the encoder's check refuses any other).
+    .with_observation(policy::Observation::of_inputs(role, omin.len()).unwrap_or_default());
     policy::encode(&header, &params).map_err(ExportError::Encode)
 }
 

@@ -380,7 +380,7 @@ fn configured_satellite_gain_bounds_and_initial_gains_reach_the_flight_file() {
     assert_eq!(b.min, [0.0; 6]);
     assert_eq!(b.max, [30.0, 40.0, 30.0, 40.0, 30.0, 40.0]);
     // The near-zero head's output varies by well under a percent over observations.
-    for obs in [[0.5f32; 36], [0.2; 36], [0.8; 36]] {
+    for obs in [[0.5f32; 42], [0.2; 42], [0.8; 42]] {
         let g = b.denormalise(&m.forward(&obs));
         for (i, v) in g.iter().enumerate() {
             let want = if i % 2 == 0 { 10.0 } else { 30.0 };

@@ -68,9 +68,9 @@ fn forward_matches_the_textbook_mlp_for_both_roles_and_activations() {
         let mut m = SatelliteMlp::boxed();
         m.load_bytes(&file).unwrap();
         for case in 0..CANNED_CASES {
-            let x = canned_observation::<36>(case);
+            let x = canned_observation_of::<42>(case, 36);
             let got = m.forward(&x);
-            let want = reference_forward(&h, &w, &x);
+            let want = reference_forward(&h, &w, &x[..36]);
             for k in 0..6 {
                 assert!(
                     (got[k] as f64 - want[k]).abs() < 1e-5,
@@ -109,10 +109,10 @@ fn the_batched_forward_equals_the_single_forward_bit_for_bit() {
         m.load_bytes(&encode(&h, &w).unwrap()).unwrap();
         let mut scratch = LaneScratch::default();
         for lanes in [1usize, 3, 4, 5, 8, 13] {
-            let obs: Vec<[f32; 36]> = (0..lanes)
+            let obs: Vec<[f32; 42]> = (0..lanes)
                 .map(|l| {
-                    let mut x = canned_observation::<36>(l % CANNED_CASES);
-                    for (i, v) in x.iter_mut().enumerate() {
+                    let mut x = canned_observation_of::<42>(l % CANNED_CASES, 36);
+                    for (i, v) in x.iter_mut().enumerate().take(36) {
                         *v += 0.37 * ((l * 7 + i) % 5) as f32 - 0.6;
                     }
                     x
@@ -212,4 +212,41 @@ fn weights_that_overflow_fail_the_behavioural_check() {
     );
     assert!(!m.is_loaded());
     assert_eq!(m.hash(), 0);
+}
+
+#[test]
+fn a_disturbance_policy_reads_all_42_inputs_and_a_standard_one_the_first_36() {
+    use msgs::policy::Observation;
+    let mut h = header(Role::Satellite, &[32, 16], Activation::Relu)
+        .with_observation(Observation::WithDisturbance);
+    h.obs_min = msgs::policy::heapless::Vec::from_slice(&[-1.0; 42]).unwrap();
+    h.obs_max = msgs::policy::heapless::Vec::from_slice(&[2.0; 42]).unwrap();
+    let w = weights(h.param_count(), 11, 0.3);
+    let mut m = SatelliteMlp::boxed();
+    m.load_bytes(&encode(&h, &w).unwrap()).unwrap();
+    assert_eq!(
+        (m.observation(), m.obs_len()),
+        (Observation::WithDisturbance, 42)
+    );
+    assert_eq!(m.obs_bounds().min, [-1.0; 42]);
+    let x = canned_observation_of::<42>(4, 42);
+    let got = m.forward(&x);
+    let want = reference_forward(&h, &w, &x);
+    for k in 0..6 {
+        assert!((got[k] as f64 - want[k]).abs() < 1e-5, "out {k}");
+    }
+    // The disturbance's inputs move the output.
+    let mut moved = x;
+    moved[40] += 0.5;
+    assert_ne!(m.forward(&moved), got);
+
+    // A standard policy in the same network type reads the first 36 only; its bounds past
+    // them are 0..1.
+    let h = header(Role::Satellite, &[32, 16], Activation::Relu);
+    let w = weights(h.param_count(), 12, 0.3);
+    m.load_bytes(&encode(&h, &w).unwrap()).unwrap();
+    assert_eq!((m.observation(), m.obs_len()), (Observation::Standard, 36));
+    assert_eq!(m.obs_bounds().max[36..], [1.0; 6]);
+    let before = m.forward(&x);
+    assert_eq!(m.forward(&moved), before);
 }

@@ -11,11 +11,21 @@ use super::{
     MAX_LINEAR_LAYERS, MAX_WIDTH, MIN_FILE_LEN, MIN_OBS_RANGE, OBS_BOUND_LIMIT, OLDEST_VERSION,
     PREAMBLE_LEN,
 };
+use super::{Observation, OBSERVATION_VERSION, SIGNED_OBSERVATION_VERSION};
 
 /// The body as it is decoded: the header and the weights borrowed from the input.
 #[derive(Deserialize)]
 struct BodyIn<'a> {
     header: PolicyHeader,
+    #[serde(borrow)]
+    weights: &'a [u8],
+}
+
+/// The body of a format version 4 or 5 file: the header, the observation's code, the weights.
+#[derive(Deserialize)]
+struct BodyInV4<'a> {
+    header: PolicyHeader,
+    observation: u8,
     #[serde(borrow)]
     weights: &'a [u8],
 }
@@ -62,6 +72,11 @@ impl<'a> PolicyView<'a> {
     /// How its outputs become the learned term (checked by [`decode`]).
     pub fn law(&self) -> Law {
         Law::from_code(self.header.law).unwrap_or(Law::Direct)
+    }
+
+    /// What the network observes (checked on decode).
+    pub fn observation(&self) -> Observation {
+        Observation::from_code(self.header.observation).unwrap_or_default()
     }
 
     /// The policy's hash: the file's CRC-32.
@@ -124,7 +139,7 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
     }
     let version = match u16_at(bytes, 8) {
         0 => return Err(PolicyError::UnsupportedVersion { found: 0 }),
-        v @ OLDEST_VERSION..=SIGNED_VERSION => v,
+        v @ OLDEST_VERSION..=SIGNED_OBSERVATION_VERSION => v,
         found => return Err(PolicyError::FutureVersion { found }),
     };
     let declared = u32_at(bytes, 10) as usize;
@@ -142,7 +157,7 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
     if stored != computed {
         return Err(PolicyError::CrcMismatch { stored, computed });
     }
-    let (body, envelope) = if version == SIGNED_VERSION {
+    let (body, envelope) = if version == SIGNED_VERSION || version == SIGNED_OBSERVATION_VERSION {
         if len < MIN_FILE_LEN + SIGNATURE_BLOCK_LEN {
             return Err(PolicyError::NoSignatureBlock { len });
         }
@@ -160,6 +175,17 @@ pub fn decode(bytes: &[u8]) -> Result<PolicyView<'_>, PolicyError> {
             BodyIn {
                 header: v1.header.into(),
                 weights: v1.weights,
+            },
+            rest,
+        )
+    } else if version >= OBSERVATION_VERSION {
+        let (v4, rest): (BodyInV4<'_>, _) = postcard::take_from_bytes(body).map_err(malformed)?;
+        let mut header = v4.header;
+        header.observation = v4.observation;
+        (
+            BodyIn {
+                header,
+                weights: v4.weights,
             },
             rest,
         )
@@ -198,15 +224,23 @@ pub fn decode_for(bytes: &[u8], expected: Role) -> Result<PolicyView<'_>, Policy
 /// Checks a header and its weight bytes; returns the role.
 fn validate(h: &PolicyHeader, weights: &[u8]) -> Result<Role, PolicyError> {
     let role = Role::from_code(h.role).ok_or(PolicyError::UnknownRole { code: h.role })?;
-    validate_layers(h, role)?;
+    let observation =
+        Observation::from_code(h.observation).ok_or(PolicyError::UnknownObservation {
+            code: h.observation,
+        })?;
+    if !observation.fits(role) {
+        return Err(PolicyError::ObservationForRole { role, observation });
+    }
+    let inputs = observation.dim(role);
+    validate_layers(h, role, inputs)?;
     validate_weights(h, role, weights)?;
-    validate_bounds(h, role)?;
+    validate_bounds(h, role, inputs)?;
     Ok(role)
 }
 
-/// The layers: their count, widths and activations, chained from the role's observation to
-/// its action through a tanh output.
-fn validate_layers(h: &PolicyHeader, role: Role) -> Result<(), PolicyError> {
+/// The layers: their count, widths and activations, chained from the observation's `inputs`
+/// values to the role's action through a tanh output.
+fn validate_layers(h: &PolicyHeader, role: Role, inputs: usize) -> Result<(), PolicyError> {
     let n = h.layers.len();
     if n == 0 || n > MAX_LINEAR_LAYERS {
         return Err(PolicyError::LayerCount { found: n });
@@ -228,10 +262,10 @@ fn validate_layers(h: &PolicyHeader, role: Role) -> Result<(), PolicyError> {
         }
     }
     let first = h.layers[0].inputs as usize;
-    if first != role.obs_dim() {
+    if first != inputs {
         return Err(PolicyError::InputSize {
             role,
-            expected: role.obs_dim(),
+            expected: inputs,
             found: first,
         });
     }
@@ -308,10 +342,10 @@ fn validate_weights(h: &PolicyHeader, role: Role, weights: &[u8]) -> Result<(), 
 
 /// The observation and action bounds: one per input and output, finite, within their limits
 /// (the action's those of its law).
-fn validate_bounds(h: &PolicyHeader, role: Role) -> Result<(), PolicyError> {
+fn validate_bounds(h: &PolicyHeader, role: Role, inputs: usize) -> Result<(), PolicyError> {
     for (what, list, expected) in [
-        ("obs_min", &h.obs_min, role.obs_dim()),
-        ("obs_max", &h.obs_max, role.obs_dim()),
+        ("obs_min", &h.obs_min, inputs),
+        ("obs_max", &h.obs_max, inputs),
         ("act_min", &h.act_min, role.act_dim()),
         ("act_max", &h.act_max, role.act_dim()),
     ] {

@@ -3,8 +3,8 @@
 use serde::Serialize;
 
 use super::{
-    crc32, decode, PolicyError, PolicyHeader, CRC_LEN, FORMAT_VERSION, MAGIC, MIN_FILE_LEN,
-    PREAMBLE_LEN,
+    crc32, decode, Observation, PolicyError, PolicyHeader, CRC_LEN, FORMAT_VERSION, MAGIC,
+    MIN_FILE_LEN, OBSERVATION_VERSION, PREAMBLE_LEN,
 };
 
 /// The weights as a byte string: postcard writes a sequence of `u8` exactly as it writes bytes
@@ -24,10 +24,42 @@ impl Serialize for WeightBytes<'_> {
     }
 }
 
-#[derive(Serialize)]
+/// The body: the header, the observation's code when it is not the standard one (format
+/// version 4), the weights. Postcard writes a tuple's elements as a struct's fields, one after
+/// another, so a standard-observation body is version 2's byte for byte.
 struct BodyOut<'a> {
     header: &'a PolicyHeader,
     weights: WeightBytes<'a>,
+}
+
+impl BodyOut<'_> {
+    /// Whether the body names its observation (format version 4).
+    fn names_observation(&self) -> bool {
+        self.header.observation != Observation::Standard.code()
+    }
+
+    /// The format version of an unsigned file of this body.
+    fn version(&self) -> u16 {
+        if self.names_observation() {
+            OBSERVATION_VERSION
+        } else {
+            FORMAT_VERSION
+        }
+    }
+}
+
+impl Serialize for BodyOut<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeTuple;
+        let named = self.names_observation();
+        let mut t = s.serialize_tuple(if named { 3 } else { 2 })?;
+        t.serialize_element(self.header)?;
+        if named {
+            t.serialize_element(&self.header.observation)?;
+        }
+        t.serialize_element(&self.weights)?;
+        t.end()
+    }
 }
 
 /// Why a policy could not be encoded.
@@ -98,7 +130,7 @@ pub fn encode_unchecked_into(
     let len = PREAMBLE_LEN + body_len + CRC_LEN;
     let len32 = u32::try_from(len).map_err(|_| EncodeError::TooLarge { len })?;
     out[..8].copy_from_slice(&MAGIC);
-    out[8..10].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out[8..10].copy_from_slice(&body.version().to_le_bytes());
     out[10..14].copy_from_slice(&len32.to_le_bytes());
     let crc = crc32(&out[..len - CRC_LEN]);
     out[len - CRC_LEN..len].copy_from_slice(&crc.to_le_bytes());

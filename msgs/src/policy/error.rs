@@ -2,7 +2,8 @@
 //! refusal gives (what was wrong, with the values, and what to do).
 use super::{
     Activation, Role, CAPACITY_HIDDEN, MAX_FILE_LEN, MAX_LINEAR_LAYERS, MAX_WIDTH, MIN_FILE_LEN,
-    MIN_OBS_RANGE, OBS_BOUND_LIMIT, SIGNATURE_BLOCK_LEN, SIGNED_VERSION,
+    MIN_OBS_RANGE, OBS_BOUND_LIMIT, SIGNATURE_BLOCK_LEN, SIGNED_OBSERVATION_VERSION,
+    SIGNED_VERSION,
 };
 
 /// Why a byte string is not an acceptable policy file. Each message says what was wrong, with
@@ -103,6 +104,14 @@ pub enum PolicyError {
     UnknownSignedRole { code: u8 },
     /// The law code is neither direct nor gains.
     UnknownLaw { code: u8 },
+    /// The observation code is none this code knows ([`super::Observation`]).
+    UnknownObservation { code: u8 },
+    /// The observation is not one a policy of the role may take (the disturbance is the
+    /// satellite level's).
+    ObservationForRole {
+        role: Role,
+        observation: super::Observation,
+    },
     /// A gain-law bound is not finite, outside [`Law::bound_interval`], or its range is empty.
     AbsurdGainBounds {
         index: usize,
@@ -148,6 +157,8 @@ impl core::fmt::Display for PolicyError {
             | AbsurdObsBounds { .. }
             | AbsurdActionBounds { .. }
             | UnknownLaw { .. }
+            | UnknownObservation { .. }
+            | ObservationForRole { .. }
             | AbsurdGainBounds { .. } => self.value_message(f),
         }
     }
@@ -176,13 +187,13 @@ impl PolicyError {
             UnsupportedVersion { found } => write!(
                 f,
                 "policy rejected: format version {found} does not exist (this controller reads \
-                 versions 1 to {SIGNED_VERSION}); the file is corrupt"
+                 versions 1 to {SIGNED_OBSERVATION_VERSION}); the file is corrupt"
             ),
             FutureVersion { found } => write!(
                 f,
                 "policy rejected: format version {found} is newer than this controller reads \
-                 (versions 1 to {SIGNED_VERSION}); update the controller or export with a \
-                 matching trainer"
+                 (versions 1 to {SIGNED_OBSERVATION_VERSION}); update the controller or export \
+                 with a matching trainer"
             ),
             TooLarge { declared } => write!(
                 f,
@@ -211,7 +222,8 @@ impl PolicyError {
             ),
             NoSignatureBlock { len } => write!(
                 f,
-                "policy rejected: a signed file (format version {SIGNED_VERSION}) of {len} bytes \
+                "policy rejected: a signed file (format version {SIGNED_VERSION} or \
+                 {SIGNED_OBSERVATION_VERSION}) of {len} bytes \
                  cannot hold its {SIGNATURE_BLOCK_LEN}-byte signature block; the file is \
                  truncated or corrupt, copy it again"
             ),
@@ -362,6 +374,17 @@ impl PolicyError {
                 f,
                 "policy rejected: output law code {code} is neither direct (0) nor gains (1); \
                  update the controller or export with a matching trainer"
+            ),
+            UnknownObservation { code } => write!(
+                f,
+                "policy rejected: observation code {code} is neither standard (0) nor \
+                 with_disturbance (1); update the controller or export with a matching trainer"
+            ),
+            ObservationForRole { role, observation } => write!(
+                f,
+                "policy rejected: a {role} policy cannot take the {observation} observation \
+                 (the filter's disturbance estimate is the satellite level's); export it with \
+                 the standard observation"
             ),
             AbsurdGainBounds {
                 index,

@@ -2,7 +2,7 @@
 //! the provenance and the output law.
 use serde::{Deserialize, Serialize};
 
-use super::{Activation, Law, Role, LIST_ROOM};
+use super::{Activation, Law, Observation, Role, LIST_ROOM};
 
 /// One linear layer: `outputs x inputs` weights, `outputs` biases, then the activation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -65,6 +65,11 @@ pub struct PolicyHeader {
     pub provenance: Provenance,
     /// [`Law::code`]: how the outputs become the learned term (format version 2 on).
     pub law: u8,
+    /// [`Observation::code`]: what the network observes. Not part of the header's encoding:
+    /// format version 4 on stores it after the header ([`super::OBSERVATION_VERSION`]);
+    /// earlier files are [`Observation::Standard`] (0).
+    #[serde(skip)]
+    pub observation: u8,
 }
 
 /// The header of a format version 1 file: [`PolicyHeader`] without the law.
@@ -91,6 +96,7 @@ impl From<PolicyHeaderV1> for PolicyHeader {
             act_max: h.act_max,
             provenance: h.provenance,
             law: Law::Direct.code(),
+            observation: Observation::Standard.code(),
         }
     }
 }
@@ -152,12 +158,24 @@ impl PolicyHeader {
             act_max: fill("act_max", act_bounds.1)?,
             provenance,
             law: Law::Direct.code(),
+            observation: Observation::Standard.code(),
         })
     }
 
     /// The same header with the outputs read under `law`.
     pub fn with_law(mut self, law: Law) -> PolicyHeader {
         self.law = law.code();
+        self
+    }
+
+    /// The same header for a network taking `observation`: its first layer's inputs become
+    /// that observation's length for the header's role (the observation bounds are the
+    /// caller's, one per input).
+    pub fn with_observation(mut self, observation: Observation) -> PolicyHeader {
+        self.observation = observation.code();
+        if let (Some(role), Some(first)) = (Role::from_code(self.role), self.layers.first_mut()) {
+            first.inputs = observation.dim(role) as u16;
+        }
         self
     }
 

@@ -4,8 +4,8 @@
 //! ```text
 //! offset  size  field
 //! 0       8     magic "TTFSPOL\0"
-//! 8       2     format version, u16 little-endian (this code writes 2, or 3 when signed;
-//!               reads 1 to 3)
+//! 8       2     format version, u16 little-endian (this code writes 2, or 3 when signed,
+//!               and 4 / 5 for an observation other than the standard one; reads 1 to 5)
 //! 10      4     total file length in bytes, u32 little-endian (CRC included)
 //! 14      n     postcard body: PolicyHeader, then the weights as a byte string
 //!               (varint length + f32 little-endian values)
@@ -52,17 +52,25 @@ pub use header::{LayerSpec, PolicyHeader, Provenance, TooLong};
 pub use signature::check_trust;
 #[cfg(feature = "alloc")]
 pub use signature::sign;
-pub use vocabulary::{Activation, Law, Role};
+pub use vocabulary::{Activation, Law, Observation, Role, DISTURBANCE_DIM};
 
 /// The `heapless` the header's lists and strings come from, for writers.
 pub use heapless;
 
 /// The first eight bytes of every policy file.
 pub const MAGIC: [u8; 8] = *b"TTFSPOL\0";
-/// The format version this code writes for an unsigned file ([`SIGNED_VERSION`], 3, for a
-/// signed one). Version 2 added the header's output law
+/// The format version this code writes for an unsigned file of the standard observation
+/// ([`SIGNED_VERSION`], 3, for a signed one). Version 2 added the header's output law
 /// ([`Law`]); version 1 files (no law) still load, as [`Law::Direct`].
 pub const FORMAT_VERSION: u16 = 2;
+/// The format version of an unsigned file that names its [`Observation`] (written for every
+/// observation but [`Observation::Standard`], so the files of the paper's observation stay
+/// byte for byte version 2's): version 2's body with the observation's code between the header
+/// and the weights. [`SIGNED_OBSERVATION_VERSION`] is its signed form; files before it are
+/// [`Observation::Standard`].
+pub const OBSERVATION_VERSION: u16 = 4;
+/// A signed [`OBSERVATION_VERSION`] file: its body, then version 3's signature block.
+pub const SIGNED_OBSERVATION_VERSION: u16 = 5;
 /// The oldest format version this code reads.
 pub const OLDEST_VERSION: u16 = 1;
 /// Bytes before the postcard body: magic, version, length.
@@ -77,8 +85,9 @@ pub const MAX_LINEAR_LAYERS: usize = 4;
 pub const MAX_WIDTH: usize = 256;
 /// Hidden width whose two-hidden-layer network sets each role's parameter capacity.
 pub const CAPACITY_HIDDEN: usize = 256;
-/// Largest observation (the satellite agent's 36 values).
-pub const MAX_OBS_DIM: usize = 36;
+/// Largest observation (the satellite agent's 36 values and the 6 of
+/// [`Observation::WithDisturbance`]).
+pub const MAX_OBS_DIM: usize = Role::Satellite.max_obs_dim();
 /// Largest action (the satellite agent's 6 thrusts).
 pub const MAX_ACT_DIM: usize = 6;
 /// Largest length a file may declare (16 MiB): a guard against absurd length fields. Files

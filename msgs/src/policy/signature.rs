@@ -39,7 +39,8 @@ pub fn check_trust(
 }
 
 /// Signs the policy file `file` (any version; a signed file loses its old signature) for
-/// `role` with `counter`, by `secret`: returns the format version 3 file. The policy itself
+/// `role` with `counter`, by `secret`: returns the format version 3 file (5 for a file that
+/// names its observation, version 4). The policy itself
 /// (header and weights) is unchanged; the file is checked by decoding it first.
 #[cfg(feature = "alloc")]
 pub fn sign(
@@ -56,7 +57,12 @@ pub fn sign(
     let len = PREAMBLE_LEN + body.len() + SIGNATURE_BLOCK_LEN + CRC_LEN;
     let mut out = alloc::vec::Vec::with_capacity(len);
     out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&SIGNED_VERSION.to_le_bytes());
+    let version = if view.version() >= super::OBSERVATION_VERSION {
+        super::SIGNED_OBSERVATION_VERSION
+    } else {
+        SIGNED_VERSION
+    };
+    out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(&(len as u32).to_le_bytes());
     out.extend_from_slice(body);
     out.push(role.code());

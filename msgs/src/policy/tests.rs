@@ -204,19 +204,19 @@ fn wrong_magic_is_refused() {
 #[test]
 fn future_and_zero_versions_are_refused() {
     let mut b = file(Role::Tether, &[4]);
-    b[8..10].copy_from_slice(&4u16.to_le_bytes());
+    b[8..10].copy_from_slice(&6u16.to_le_bytes());
     let b = recrc(b);
     assert_eq!(
         refusal(&b),
-        "policy rejected: format version 4 is newer than this controller reads (versions 1 to \
-         3); update the controller or export with a matching trainer"
+        "policy rejected: format version 6 is newer than this controller reads (versions 1 to \
+         5); update the controller or export with a matching trainer"
     );
     let mut b = b;
     b[8..10].copy_from_slice(&0u16.to_le_bytes());
     assert_eq!(
         refusal(&recrc(b)),
         "policy rejected: format version 0 does not exist (this controller reads versions 1 to \
-         3); the file is corrupt"
+         5); the file is corrupt"
     );
 }
 
@@ -641,4 +641,87 @@ fn a_signed_file_too_short_for_its_block_or_with_an_unknown_role_is_refused() {
     let at = s.len() - CRC_LEN - SIGNATURE_BLOCK_LEN;
     s[at] = 9;
     assert!(refusal(&recrc(s)).contains("role code 9"));
+}
+
+/// A satellite header for the network taking `observation`, with one bound pair per input.
+fn observing(observation: Observation, hidden: &[usize]) -> PolicyHeader {
+    let mut h = header(Role::Satellite, hidden).with_observation(observation);
+    let n = observation.dim(Role::Satellite);
+    h.obs_min = heapless::Vec::from_slice(&alloc::vec![-1.0; n]).unwrap();
+    h.obs_max = heapless::Vec::from_slice(&alloc::vec![2.0; n]).unwrap();
+    h
+}
+
+#[test]
+fn the_standard_observation_writes_version_2_and_the_disturbance_version_4() {
+    // The paper's observation: version 2, byte for byte as before the observation was named.
+    let f = file(Role::Satellite, &[8]);
+    assert_eq!(u16_at(&f, 8), FORMAT_VERSION);
+    let v = decode(&f).unwrap();
+    assert_eq!(v.observation(), Observation::Standard);
+    assert_eq!(v.header().layers[0].inputs, 36);
+
+    let h = observing(Observation::WithDisturbance, &[8]);
+    assert_eq!(h.layers[0].inputs, 42);
+    let w = weights(h.param_count(), 3);
+    let f4 = encode(&h, &w).unwrap();
+    assert_eq!(u16_at(&f4, 8), OBSERVATION_VERSION);
+    // One byte more than the same header's version 2 body: the observation's code.
+    let as_standard = PolicyHeader {
+        observation: 0,
+        ..h.clone()
+    };
+    assert_eq!(f4.len(), encoded_len(&as_standard, &w) + 1);
+    let v = decode(&f4).unwrap();
+    assert_eq!(v.observation(), Observation::WithDisturbance);
+    assert_eq!(v.header(), &h);
+    assert!(v.params().eq(w.iter().copied()));
+
+    // Signed, it is version 5 and the same policy.
+    let signed = sign(&f4, Role::Satellite, 1, &SECRET).unwrap();
+    assert_eq!(u16_at(&signed, 8), SIGNED_OBSERVATION_VERSION);
+    let s = decode(&signed).unwrap();
+    assert_eq!(s.header(), &h);
+    assert_eq!(s.envelope().unwrap().verify(&public_key(&SECRET)), Ok(()));
+    // A standard file signed stays version 3.
+    assert_eq!(
+        u16_at(&sign(&f, Role::Satellite, 1, &SECRET).unwrap(), 8),
+        SIGNED_VERSION
+    );
+}
+
+#[test]
+fn an_observation_must_fit_its_role_its_inputs_and_its_bounds() {
+    // The disturbance is the satellite level's.
+    let mut h = header(Role::Tether, &[4]);
+    h.observation = Observation::WithDisturbance.code();
+    assert_eq!(
+        refusal(&bad(&h, &weights(h.param_count(), 1))),
+        "policy rejected: a tether policy cannot take the with_disturbance observation (the \
+         filter's disturbance estimate is the satellite level's); export it with the standard \
+         observation"
+    );
+    // An unknown code.
+    let mut h = observing(Observation::WithDisturbance, &[4]);
+    h.observation = 7;
+    assert!(refusal(&bad(&h, &weights(h.param_count(), 1))).contains("observation code 7"));
+    // 42 inputs named standard, and 36 named with the disturbance.
+    let mut h = observing(Observation::WithDisturbance, &[4]);
+    h.observation = 0;
+    assert!(refusal(&bad(&h, &weights(h.param_count(), 1)))
+        .contains("layer 0 takes 42 inputs, the satellite observation has 36"));
+    let mut h = header(Role::Satellite, &[4]);
+    h.observation = Observation::WithDisturbance.code();
+    assert!(refusal(&bad(&h, &weights(h.param_count(), 1)))
+        .contains("layer 0 takes 36 inputs, the satellite observation has 42"));
+    // 42 inputs, 36 bounds.
+    let mut h = observing(Observation::WithDisturbance, &[4]);
+    h.obs_min.truncate(36);
+    assert!(refusal(&bad(&h, &weights(h.param_count(), 1)))
+        .contains("obs_min has 36 values, the network needs 42"));
+    assert_eq!(
+        Observation::of_inputs(Role::Satellite, 42),
+        Some(Observation::WithDisturbance)
+    );
+    assert_eq!(Observation::of_inputs(Role::Tether, 24), None);
 }

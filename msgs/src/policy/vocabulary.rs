@@ -17,11 +17,21 @@ impl Role {
     /// Both roles.
     pub const ALL: [Role; 2] = [Role::Tether, Role::Satellite];
 
-    /// Observation length (network inputs).
+    /// Observation length (network inputs) of the role's own observation
+    /// ([`Observation::Standard`]; [`Observation::dim`] gives every observation's).
     pub const fn obs_dim(self) -> usize {
         match self {
             Role::Tether => 18,
             Role::Satellite => 36,
+        }
+    }
+
+    /// The longest observation a policy of this role may take (18 tether; 42 satellite, the
+    /// 36 values and the filter's unknown accelerations of [`Observation::WithDisturbance`]).
+    pub const fn max_obs_dim(self) -> usize {
+        match self {
+            Role::Tether => self.obs_dim(),
+            Role::Satellite => self.obs_dim() + DISTURBANCE_DIM,
         }
     }
 
@@ -179,6 +189,89 @@ impl Law {
 }
 
 impl core::fmt::Display for Law {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The navigation filter's estimated unknown accelerations b of the six satellite axes (x1..y3)
+/// that [`Observation::WithDisturbance`] adds to the satellite observation.
+pub const DISTURBANCE_DIM: usize = 6;
+
+/// What a policy observes: its network's inputs, normalised by the file's bounds (Eq. 13).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Observation {
+    /// The paper's: s_l (18 values) for a tether policy, s_sat (36) for a satellite policy.
+    #[default]
+    Standard,
+    /// Satellite policies only: s_sat (36 values), then the navigation filter's estimated
+    /// unknown acceleration b of each satellite axis x1, y1, .., y3 [m/s^2] (6): what the
+    /// filter knows of the disturbance, which the disturbance feed-forward flies back.
+    WithDisturbance,
+}
+
+impl Observation {
+    /// Both observations.
+    pub const ALL: [Observation; 2] = [Observation::Standard, Observation::WithDisturbance];
+
+    /// The code stored in the file (format version 4 on; earlier files are
+    /// [`Observation::Standard`]).
+    pub const fn code(self) -> u8 {
+        match self {
+            Observation::Standard => 0,
+            Observation::WithDisturbance => 1,
+        }
+    }
+
+    /// The observation stored as `code`, if any.
+    pub const fn from_code(code: u8) -> Option<Observation> {
+        match code {
+            0 => Some(Observation::Standard),
+            1 => Some(Observation::WithDisturbance),
+            _ => None,
+        }
+    }
+
+    /// `"standard"` or `"with_disturbance"`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Observation::Standard => "standard",
+            Observation::WithDisturbance => "with_disturbance",
+        }
+    }
+
+    /// The observation called `name`.
+    pub fn from_name(name: &str) -> Option<Observation> {
+        Observation::ALL.into_iter().find(|o| o.name() == name)
+    }
+
+    /// Whether a `role` policy may take this observation (the disturbance is the satellite
+    /// level's).
+    pub const fn fits(self, role: Role) -> bool {
+        matches!(
+            (self, role),
+            (Observation::Standard, _) | (Observation::WithDisturbance, Role::Satellite)
+        )
+    }
+
+    /// Observation length of a `role` policy taking this observation.
+    pub const fn dim(self, role: Role) -> usize {
+        match self {
+            Observation::Standard => role.obs_dim(),
+            Observation::WithDisturbance => role.obs_dim() + DISTURBANCE_DIM,
+        }
+    }
+
+    /// The observation of a `role` policy with `inputs` network inputs, if one has that length.
+    pub fn of_inputs(role: Role, inputs: usize) -> Option<Observation> {
+        Observation::ALL
+            .into_iter()
+            .find(|o| o.fits(role) && o.dim(role) == inputs)
+    }
+}
+
+impl core::fmt::Display for Observation {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(self.name())
     }

@@ -1,6 +1,6 @@
 //! A run config's checks ([`RunConfig::validate`]): each refusal names the key, its value and
 //! what to give.
-use msgs::policy::Law;
+use msgs::policy::{Law, Observation};
 
 use super::{memory_limit, RunConfig, MAX_ENVS};
 use crate::env::LevelKind;
@@ -31,10 +31,7 @@ impl RunConfig {
         let need = replay.saturating_add(batch);
         if need > limit {
             let fits = (limit - batch)
-                / crate::replay::Replay::transition_bytes(
-                    self.level.obs_dim(),
-                    self.level.act_dim(),
-                );
+                / crate::replay::Replay::transition_bytes(self.obs_dim(), self.level.act_dim());
             return Err(RunError::Config(format!(
                 "`replay_capacity` = {} is not allowed: the full replay buffer needs {replay} \
                  bytes ({:.2} GiB; with the batch {need} bytes) and the limit is {limit} bytes \
@@ -217,6 +214,7 @@ impl RunConfig {
         self.validate_satellite_gains()?;
         self.validate_satellite_thrust()?;
         self.validate_satellite_base()?;
+        self.validate_satellite_observation()?;
         let w = &self.env.rewards;
         if !(w.thrust_charge >= 0.0 && w.thrust_charge.is_finite()) {
             return bad(
@@ -401,6 +399,34 @@ impl RunConfig {
     /// `env.satellite_base`: a satellite agent, a schedule whose gains and times can fly
     /// (the checks of a campaign arm's `scheduled_gain`), and for the feed-forward a gain the
     /// core takes (the environment checks that the filter it flies on is on).
+    /// `env.satellite_observation`: an observation other than the standard one is the
+    /// satellite agent's, and `with_disturbance` needs the navigation filter whose estimate
+    /// it observes.
+    fn validate_satellite_observation(&self) -> Result<(), RunError> {
+        let o = self.env.satellite_observation.unwrap_or_default();
+        if o == Observation::Standard {
+            return Ok(());
+        }
+        if self.level != LevelKind::Satellite {
+            return Err(RunError::Config(format!(
+                "`env.satellite_observation` = \"{o}\" is set for a tether or central run: it \
+                 is what a satellite agent observes (`trainer satellite`); remove it"
+            )));
+        }
+        let filter = match self.dispersion.as_ref().and_then(|d| d.estimator) {
+            Some(on) => on,
+            None => self.scenario()?.estimator.is_some(),
+        };
+        if !filter {
+            return Err(RunError::Config(format!(
+                "`env.satellite_observation` = \"{o}\" observes the navigation filter's \
+                 estimated disturbance, and this run flies no filter: set `[dispersion] \
+                 estimator = true` or train on a scenario with `[estimator] enabled = true`"
+            )));
+        }
+        Ok(())
+    }
+
     fn validate_satellite_base(&self) -> Result<(), RunError> {
         let Some(b) = self.env.satellite_base else {
             return Ok(());

@@ -2,7 +2,7 @@
 use controller::core::normalise::{
     SATELLITE_ACT_DIM, SATELLITE_OBS_DIM, TETHER_ACT_DIM, TETHER_OBS_DIM,
 };
-use msgs::policy::Law;
+use msgs::policy::{Law, Observation, Role};
 use serde::{Deserialize, Serialize};
 
 use super::RewardWeights;
@@ -26,12 +26,19 @@ impl LevelKind {
         }
     }
 
-    /// Length of the level's observation.
+    /// Length of the level's observation (the satellite agent's standard one).
     pub fn obs_dim(self) -> usize {
+        self.obs_dim_of(Observation::Standard)
+    }
+
+    /// Length of the level's observation with the satellite agent observing `satellite`.
+    pub fn obs_dim_of(self, satellite: Observation) -> usize {
+        let s = satellite.dim(Role::Satellite);
+        debug_assert!(satellite != Observation::Standard || s == SATELLITE_OBS_DIM);
         match self {
             LevelKind::Tether => TETHER_OBS_DIM,
-            LevelKind::Satellite => SATELLITE_OBS_DIM,
-            LevelKind::Central => TETHER_OBS_DIM + SATELLITE_OBS_DIM,
+            LevelKind::Satellite => s,
+            LevelKind::Central => TETHER_OBS_DIM + s,
         }
     }
 }
@@ -213,6 +220,14 @@ pub struct EnvConfig {
     /// The training's evaluations fly the detector as the scenario sets it, as in flight.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub fault_detection: bool,
+    /// What the satellite agent observes (`msgs::policy::Observation`): `standard` (the
+    /// paper's 36 values) or `with_disturbance` (those and the navigation filter's estimated
+    /// unknown acceleration b of each satellite axis, 6 more: what the filter knows of the
+    /// disturbance; needs the filter, `[dispersion] estimator = true` or the scenario's
+    /// `[estimator]`). The exported policy declares it. Absent (the default, not written to a
+    /// saved config): `standard`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub satellite_observation: Option<Observation>,
 }
 
 impl Default for EnvConfig {
@@ -235,6 +250,7 @@ impl Default for EnvConfig {
             satellite_thrust_max: None,
             satellite_base: None,
             fault_detection: false,
+            satellite_observation: None,
         }
     }
 }

@@ -535,3 +535,74 @@ fn a_residual_on_the_feed_forward_base_flies_the_estimate_and_its_bounded_thrust
         );
     }
 }
+
+/// With `satellite_observation = "with_disturbance"` the satellite agent observes the 36
+/// values and the filter's estimated unknown accelerations: 42 values, the control core's
+/// (`normalise::satellite_policy_observation` with `Controller::satellite_disturbance`), whose
+/// first 36 are the standard observation's, and the six after them the filter's b within the
+/// thrust range, which the filter moves off zero as it estimates the disturbance.
+#[test]
+fn the_disturbance_observation_is_the_cores_with_the_filters_estimate() {
+    use msgs::policy::Observation;
+    let scenario =
+        Scenario::from_toml_str("duration = 10.0\n[estimator]\nenabled = true\n", "filtered")
+            .unwrap();
+    let tether = std::fs::read(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../policies/tether.policy"),
+    )
+    .unwrap();
+    let env_of = |observation| {
+        FormationEnv::new(
+            scenario.clone(),
+            Level::Satellite(tether.clone()),
+            EnvConfig {
+                reset: ResetMode::Fixed,
+                satellite_observation: observation,
+                ..EnvConfig::default()
+            },
+        )
+        .unwrap()
+    };
+    let (mut env, mut standard) = (env_of(Some(Observation::WithDisturbance)), env_of(None));
+    assert_eq!((env.obs_dim(), standard.obs_dim()), (42, 36));
+    assert_eq!(env.bounds().0.len(), 42);
+    let (mut o, mut o36) = (
+        env.reset(&mut Rng::seeded(4)),
+        standard.reset(&mut Rng::seeded(4)),
+    );
+    for _ in 0..200 {
+        o = env.step(&[0.5; 6]).obs;
+        o36 = standard.step(&[0.5; 6]).obs;
+    }
+    assert_eq!(o.len(), 42);
+    assert_eq!(
+        o[..36],
+        o36[..],
+        "the first 36 are the standard observation"
+    );
+    let b = env.controller.satellite_disturbance();
+    assert!(
+        b.iter().any(|v| v.abs() > 1e-4),
+        "the filter estimates b: {b:?}"
+    );
+    let m = env.measured();
+    let s = env.controller.estimate_state(&m).unwrap();
+    let rf = Reference::at(s.t, &env.scenario.reference_params());
+    let want = normalise::satellite_policy_observation(
+        &s,
+        &rf,
+        &Deviation::of(&s, &rf),
+        Observation::WithDisturbance,
+        &b,
+        &env.norm.satellite_obs,
+    );
+    assert_eq!(o[36..], want[36..42]);
+    for (k, v) in o[36..].iter().enumerate() {
+        let (lo, hi) = normalise::DISTURBANCE_RANGE;
+        assert_eq!(
+            *v,
+            ((b[k] - lo as f64) / (hi - lo) as f64) as f32,
+            "axis {k}"
+        );
+    }
+}
