@@ -218,10 +218,11 @@ pub fn describe(v: &PolicyView<'_>, len: usize) -> String {
         ),
         None => writeln!(s, "signature       none (unsigned)"),
     };
-    let shape: Vec<String> = core::iter::once(v.role().obs_dim().to_string())
+    let shape: Vec<String> = core::iter::once(v.observation().dim(v.role()).to_string())
         .chain(v.layers().map(|(_, o, a)| format!("{o} {}", a.name())))
         .collect();
     let _ = writeln!(s, "layers          {}", shape.join(" -> "));
+    let _ = writeln!(s, "observation     {}", v.observation());
     let _ = writeln!(
         s,
         "parameters      {} (capacity {})",
