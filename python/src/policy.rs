@@ -303,7 +303,7 @@ fn policy_forward<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let v = policy::decode(data).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let r = v.role();
-    let (n, m) = (r.obs_dim(), r.act_dim());
+    let (n, m) = (v.observation().dim(r), r.act_dim());
     let shape = obs.shape();
     if shape[1] != n {
         return Err(PyValueError::new_err(format!(
@@ -328,7 +328,10 @@ fn policy_forward<'py>(
                 let mut net = SatelliteMlp::boxed();
                 net.load(&v).map_err(err)?;
                 for o in flat.chunks(n) {
-                    out.extend(net.forward(o.try_into().expect("36 values")));
+                    // The observation's values at the front of the network's input array.
+                    let mut x = [0.0f32; controller::core::normalise::SATELLITE_OBS_MAX];
+                    x[..n].copy_from_slice(o);
+                    out.extend(net.forward(&x));
                 }
             }
         }

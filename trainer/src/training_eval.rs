@@ -3,6 +3,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
+use controller::core::normalise::SATELLITE_OBS_MAX;
 use controller::core::policy::{SatelliteMlp, TetherMlp};
 use controller::core::AnyPolicy;
 
@@ -145,7 +146,12 @@ fn evaluate_one(
     let act = |obs: &[f32]| -> Vec<f32> {
         match &flight {
             Some(AnyPolicy::Tether(m)) => m.forward(obs.try_into().expect("18 values")).to_vec(),
-            Some(AnyPolicy::Satellite(m)) => m.forward(obs.try_into().expect("36 values")).to_vec(),
+            Some(AnyPolicy::Satellite(m)) => {
+                // The observation's values at the front of the network's input array.
+                let mut x = [0.0f32; SATELLITE_OBS_MAX];
+                x[..obs.len()].copy_from_slice(obs);
+                m.forward(&x).to_vec()
+            }
             None => policy.mean_action(obs),
         }
     };
