@@ -303,7 +303,7 @@ fn policy_forward<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let v = policy::decode(data).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let r = v.role();
-    let (n, m) = (r.obs_dim(), r.act_dim());
+    let (n, m) = (v.observation().dim(r), r.act_dim());
     let shape = obs.shape();
     if shape[1] != n {
         return Err(PyValueError::new_err(format!(
@@ -328,7 +328,10 @@ fn policy_forward<'py>(
                 let mut net = SatelliteMlp::boxed();
                 net.load(&v).map_err(err)?;
                 for o in flat.chunks(n) {
-                    out.extend(net.forward(o.try_into().expect("36 values")));
+                    // The observation's values at the front of the network's input array.
+                    let mut x = [0.0f32; controller::core::normalise::SATELLITE_OBS_MAX];
+                    x[..n].copy_from_slice(o);
+                    out.extend(net.forward(&x));
                 }
             }
         }
@@ -351,10 +354,18 @@ fn policy_observations<'py>(
     states: PyReadonlyArray2<'py, f64>,
     references: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-    use controller::core::normalise::{satellite_observation, tether_observation};
+    use controller::core::normalise::{satellite_policy_observation, tether_observation};
     use controller::core::reference::{Deviation, Reference};
 
     let v = policy::decode(data).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    if v.observation() != policy::Observation::Standard {
+        return Err(PyValueError::new_err(format!(
+            "the policy observes `{}`: the navigation filter's estimated disturbance, which \
+             states and references alone do not give; observations() builds the standard \
+             observation only (fly the policy in a simulation instead)",
+            v.observation()
+        )));
+    }
     let (s, q) = (states.as_array(), references.as_array());
     if s.ncols() != msgs::STATE_DIM || q.ncols() != REFERENCE_FIELDS.len() || s.nrows() != q.nrows()
     {
@@ -414,7 +425,9 @@ fn policy_observations<'py>(
                 net.load(&v).map_err(err)?;
                 for (st, rf) in &rows {
                     let d = Deviation::of(st, rf);
-                    out.extend(satellite_observation(st, rf, &d, net.obs_bounds()));
+                    let (o, b) = (net.observation(), [0.0; policy::DISTURBANCE_DIM]);
+                    let x = satellite_policy_observation(st, rf, &d, o, &b, net.obs_bounds());
+                    out.extend_from_slice(&x[..net.obs_len()]);
                 }
             }
         }
