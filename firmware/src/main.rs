@@ -22,6 +22,9 @@ mod board;
 
 use controller_core::configure::{configure, Configured};
 use controller_core::monitor::MonitorConfig;
+use controller_core::normalise::{
+    SATELLITE_ACT_DIM, SATELLITE_OBS_MAX, TETHER_ACT_DIM, TETHER_OBS_DIM,
+};
 use controller_core::policy::{Held, Mlp, SatelliteMlpOf, TetherMlpOf};
 use controller_core::AnyPolicy;
 use controller_core::{Controller, ControllerConfig, Gains, Mode, ReferenceParams};
@@ -160,14 +163,14 @@ fn boot(instructions_per_tick: u32) -> Boot {
     let mut error = Text::new();
     let trust: Option<&[u8; PUBLIC_KEY_LEN]> = TRUST_KEY.try_into().ok();
     let mut verify_ticks = 0u32;
-    let tether = load::<18, 3, TETHER_CAPACITY>(
+    let tether = load::<TETHER_OBS_DIM, TETHER_ACT_DIM, TETHER_CAPACITY>(
         TETHER_FILE,
         Held::Static(tbuf),
         trust,
         &mut verify_ticks,
         &mut error,
     );
-    let satellite = load::<36, 6, SATELLITE_CAPACITY>(
+    let satellite = load::<SATELLITE_OBS_MAX, SATELLITE_ACT_DIM, SATELLITE_CAPACITY>(
         SATELLITE_FILE,
         Held::Static(sbuf),
         trust,
